@@ -1,0 +1,128 @@
+"""PID altitude controller with gravity feed-forward (paper eq. 8–15).
+
+    e_z = z_ref − z                       (8)
+    e_v = ż_ref − ż   (= −ż for a raw step) (9)
+    a_cmd = a_ff + Kp·e_z + Ki·ξ + Kd·e_v  (10, a_ff = z̈_ref + (B/m)·ż_ref), ξ = ∫e_z dt clamped to [ξ_min, ξ_max] (15)
+    T_cmd = m·(g + a_cmd) clamped to [0, T_max]  (11, 14)
+    u_cmd = sqrt(T_cmd / k_u)               (13)
+
+Semantics follow PX4's ``PID`` and ArduPilot's ``AC_PID``: explicit dt; the derivative acts on the measured
+climb rate, not on the differentiated error (no kick on a step); the integrator limit is separate from the
+output limit; while the thrust saturates the integrator may only shrink; non-finite input is refused and the
+previous command is held; every term is exposed for logging.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .errors import ConfigError
+from .model import VehicleModel
+
+
+@dataclass(frozen=True)
+class PidGains:
+    """Gains of eq. 10 (kp 1/s², ki 1/s³, kd 1/s) and the integral clamp ξ (m·s) of eq. 15."""
+
+    kp: float
+    ki: float
+    kd: float
+    i_min_ms: float
+    i_max_ms: float
+
+    def __post_init__(self) -> None:
+        for name in ("kp", "ki", "kd", "i_min_ms", "i_max_ms"):
+            if not math.isfinite(getattr(self, name)):
+                raise ConfigError(f"PidGains.{name} must be finite, got {getattr(self, name)!r}")
+        if min(self.kp, self.ki, self.kd) < 0.0:
+            raise ConfigError(f"PID gains must be >= 0, got kp={self.kp} ki={self.ki} kd={self.kd}")
+        if self.i_min_ms > self.i_max_ms:
+            raise ConfigError(f"integral clamp: i_min_ms {self.i_min_ms} > i_max_ms {self.i_max_ms}")
+
+
+@dataclass(frozen=True)
+class Setpoint:
+    """Altitude reference with optional velocity and acceleration feed-forward (positive up)."""
+
+    alt_m: float
+    climb_mps: float = 0.0
+    accel_mps2: float = 0.0
+
+
+@dataclass(frozen=True)
+class ControlTerms:
+    """Everything the controller computed on one tick, for logs and PID_TUNING."""
+
+    err_alt_m: float
+    err_climb_mps: float
+    p_mps2: float
+    i_mps2: float
+    d_mps2: float
+    ff_mps2: float
+    integral_ms: float
+    accel_cmd_mps2: float
+    thrust_n: float
+    u: float
+    saturation: int  # -1 thrust at 0, +1 thrust at T_max, 0 inside
+    valid: bool = True
+
+
+class AltitudeController:
+    """The control law as a plain class: no clocks, no parameters read, no I/O."""
+
+    def __init__(self, model: VehicleModel, gains: PidGains) -> None:
+        self.model = model
+        self.gains = gains
+        self.integral_ms = 0.0
+        self.last_terms: ControlTerms | None = None
+        self.refused_count = 0
+
+    def set_gains(self, gains: PidGains) -> None:
+        """Apply new gains (live tuning); the integral is re-clamped to the new limits."""
+        self.gains = gains
+        self.integral_ms = min(max(self.integral_ms, gains.i_min_ms), gains.i_max_ms)
+
+    def reset(self) -> None:
+        self.integral_ms = 0.0
+        self.last_terms = None
+
+    def _thrust(self, accel_cmd: float) -> tuple[float, int]:
+        t = self.model.mass_kg * (self.model.gravity_mps2 + accel_cmd)
+        if t <= 0.0:
+            return 0.0, -1
+        if t >= self.model.thrust_max_n:
+            return self.model.thrust_max_n, 1
+        return t, 0
+
+    def update(self, alt_m: float, climb_mps: float, setpoint: Setpoint, dt_s: float) -> tuple[float, ControlTerms]:
+        """One tick. Returns (u_cmd, terms). Refused input returns the previous command, ``terms.valid`` false."""
+        values = (alt_m, climb_mps, setpoint.alt_m, setpoint.climb_mps, setpoint.accel_mps2, dt_s)
+        if not all(math.isfinite(v) for v in values) or dt_s <= 0.0:
+            self.refused_count += 1
+            prev = self.last_terms
+            u = prev.u if prev is not None else self.model.u_hover
+            thrust = self.model.thrust_n(u)
+            return u, ControlTerms(math.nan, math.nan, 0.0, 0.0, 0.0, 0.0, self.integral_ms, 0.0, thrust, u, 0, False)
+        g = self.gains
+        e_z = setpoint.alt_m - alt_m
+        e_v = setpoint.climb_mps - climb_mps
+        p = g.kp * e_z
+        d = g.kd * e_v
+        # Feed-forward of the reference's acceleration plus the drag its climb rate will meet (B/m·ż_ref),
+        # so a shaped climb is tracked without a steady lag; zero for the paper's raw step.
+        ff = setpoint.accel_mps2 + self.model.drag_nspm / self.model.mass_kg * setpoint.climb_mps
+        xi_old = self.integral_ms
+        xi = min(max(xi_old + e_z * dt_s, g.i_min_ms), g.i_max_ms)
+        a_cmd = ff + p + g.ki * xi + d
+        thrust, sat = self._thrust(a_cmd)
+        if sat != 0 and abs(xi) > abs(xi_old):
+            # Anti-windup: while saturated the integrator may only shrink.
+            xi = xi_old
+            a_cmd = ff + p + g.ki * xi + d
+            thrust, sat = self._thrust(a_cmd)
+        self.integral_ms = xi
+        u = self.model.u_for_thrust(thrust)
+        terms = ControlTerms(e_z, e_v, p, g.ki * xi, d, ff, xi, a_cmd, thrust, u, sat)
+        self.last_terms = terms
+        return u, terms

@@ -1,0 +1,97 @@
+"""Design tools: linearisation at hover and the continuous linear-quadratic estimator (LQE).
+
+Pure functions in the manner of python-control's ``control.lqe``: they return gains, the Riccati solution
+and the closed-loop poles, and raise :class:`ConfigError` on bad shapes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+from .errors import ConfigError
+from .model import VehicleModel
+
+
+@dataclass(frozen=True)
+class LinearModel:
+    """ẋ = A·x + B·δu, y = C·x + D·δu, with x = [alt_m, climb_mps] and δu = u − u_eq."""
+
+    A: np.ndarray  # (2, 2)
+    B: np.ndarray  # (2, 1)
+    C: np.ndarray  # (1, 2)
+    D: np.ndarray  # (1, 1)
+    u_eq: float
+
+
+def linearise(model: VehicleModel, u_eq: float | None = None) -> LinearModel:
+    """Jacobian of eq. 7 at the hover point (paper eq. 4–5).
+
+    ∂ż/∂x = [[0, 1], [0, −B/m]], ∂z̈/∂u = 2·k_u·u_eq/m; the barometer measures altitude: C = [1, 0].
+    """
+    u0 = model.u_hover if u_eq is None else float(u_eq)
+    a = np.array([[0.0, 1.0], [0.0, -model.drag_nspm / model.mass_kg]])
+    b = np.array([[0.0], [2.0 * model.thrust_coeff_n * u0 / model.mass_kg]])
+    c = np.array([[1.0, 0.0]])
+    d = np.array([[0.0]])
+    return LinearModel(A=a, B=b, C=c, D=d, u_eq=u0)
+
+
+@dataclass(frozen=True)
+class LqeResult:
+    """Gain ``K`` (n, p), Riccati solution ``P`` (n, n) and estimator poles eig(A − K·C)."""
+
+    K: np.ndarray
+    P: np.ndarray
+    poles: np.ndarray
+
+
+def lqe(A, G, C, Q, R) -> LqeResult:
+    """Continuous Kalman–Bucy gain for ẋ = A·x + G·w, y = C·x + v, E[wwᵀ] = Q, E[vvᵀ] = R.
+
+    Solves A·P + P·Aᵀ − P·Cᵀ·R⁻¹·C·P + G·Q·Gᵀ = 0 and returns K = P·Cᵀ·R⁻¹ (the dual of LQR).
+    """
+    A, G, C = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (A, G, C))
+    Q, R = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (Q, R))
+    n = A.shape[0]
+    if A.shape != (n, n) or G.shape[0] != n or C.shape[1] != n:
+        raise ConfigError(f"lqe: inconsistent shapes A{A.shape} G{G.shape} C{C.shape}")
+    if Q.shape != (G.shape[1], G.shape[1]) or R.shape != (C.shape[0], C.shape[0]):
+        raise ConfigError(f"lqe: Q{Q.shape} must match G's columns and R{R.shape} C's rows")
+    if np.any(np.linalg.eigvalsh(R) <= 0.0):
+        raise ConfigError("lqe: R must be positive definite")
+    P = scipy.linalg.solve_continuous_are(A.T, C.T, G @ Q @ G.T, R)
+    K = P @ C.T @ np.linalg.inv(R)
+    return LqeResult(K=K, P=P, poles=np.linalg.eigvals(A - K @ C))
+
+
+def discretise(lin: LinearModel, Q_c: np.ndarray, R_c: float, dt_s: float):
+    """Zero-order-hold discretisation of the model and the continuous noise intensities.
+
+    Van Loan's method gives F = e^{A·dt}, B_d = ∫e^{Aτ}dτ·B and Q_d = ∫e^{Aτ}·Q_c·e^{Aᵀτ}dτ; a continuous
+    measurement intensity R_c sampled every dt has variance R_d = R_c / dt. With these, the steady-state
+    discrete gain divided by dt tends to the continuous LQE gain as dt → 0.
+
+    Returns (F (2,2), B_d (2,1), Q_d (2,2), R_d (1,1)).
+    """
+    if not dt_s > 0.0:
+        raise ConfigError(f"discretise: dt_s must be > 0, got {dt_s!r}")
+    n = lin.A.shape[0]
+    # Van Loan block matrix for F and Q_d.
+    m = np.zeros((2 * n, 2 * n))
+    m[:n, :n] = -lin.A
+    m[:n, n:] = Q_c
+    m[n:, n:] = lin.A.T
+    e = scipy.linalg.expm(m * dt_s)
+    F = e[n:, n:].T
+    Q_d = F @ e[:n, n:]
+    Q_d = 0.5 * (Q_d + Q_d.T)
+    # Input matrix by the augmented exponential.
+    mb = np.zeros((n + 1, n + 1))
+    mb[:n, :n] = lin.A
+    mb[:n, n:] = lin.B
+    B_d = scipy.linalg.expm(mb * dt_s)[:n, n:]
+    R_d = np.array([[R_c / dt_s]])
+    return F, B_d, Q_d, R_d

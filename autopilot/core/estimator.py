@@ -1,0 +1,174 @@
+"""Altitude Kalman filter: state x = [alt_m, climb_mps], barometric altitude measurements.
+
+The runtime filter is filterpy's :class:`~filterpy.kalman.KalmanFilter`, configured from the paper's
+continuous design (Q = 0.1·I, R = 0.01, section 3) and discretised for the loop's dt, so that its
+steady-state gain divided by dt tends to the continuous LQE gain K = [3.8608, 2.4528] as dt shrinks.
+
+Like PX4's ekf2 aiding sources it exposes ``predict(dt_s, u)`` and ``fuse_baro(alt_m, var_m2)`` and returns
+a small status record; an innovation whose normalised square exceeds the gate is rejected and counted.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from filterpy.kalman import KalmanFilter
+
+from .design import LinearModel, discretise, linearise
+from .errors import ConfigError
+from .model import VehicleModel
+
+
+@dataclass(frozen=True)
+class KfConfig:
+    """Continuous noise intensities and gating.
+
+    ``q_alt``/``q_climb``: process noise intensity on each state (paper: Q = 0.1·I; units m²/s and m²/s³).
+    ``r_alt``: continuous measurement intensity (paper: 0.01, m²·s); sampled at dt its variance is r_alt/dt.
+    ``gate_nis``: reject a measurement whose innovation² / S exceeds this (25 = 5 sigma).
+    ``reset_after_s``: after measurements have been rejected continuously this long, reset to them
+    (a real step, e.g. a re-zeroed barometer, must not be locked out forever).
+    """
+
+    q_alt: float = 0.1
+    q_climb: float = 0.1
+    r_alt: float = 0.01
+    gate_nis: float = 25.0
+    reset_after_s: float = 3.0
+    init_var_alt_m2: float = 1.0
+    init_var_climb_m2s2: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("q_alt", "q_climb", "r_alt", "gate_nis", "reset_after_s", "init_var_alt_m2", "init_var_climb_m2s2"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0.0):
+                raise ConfigError(f"KfConfig.{name} must be a positive finite number, got {v!r}")
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """The filter's output at one instant. ``valid`` is false until the filter has fused a measurement."""
+
+    alt_m: float
+    climb_mps: float
+    var_alt_m2: float
+    var_climb_m2s2: float
+    valid: bool
+
+
+@dataclass(frozen=True)
+class EstimatorStatus:
+    """One fusion attempt: innovation (m), its variance S (m²), test ratio = innovation²/S ÷ gate."""
+
+    innovation_m: float
+    innovation_var_m2: float
+    test_ratio: float
+    accepted: bool
+    rejected_count: int
+    reset: bool = False
+
+
+class AltitudeKF:
+    """Linear Kalman filter on the hover-linearised model (paper eq. 4–6)."""
+
+    def __init__(self, model: VehicleModel, config: KfConfig | None = None) -> None:
+        self.model = model
+        self.config = config or KfConfig()
+        self.lin: LinearModel = linearise(model)
+        self._kf = KalmanFilter(dim_x=2, dim_z=1, dim_u=1)
+        self._kf.H = self.lin.C.copy()
+        self._dt_cache: dict[float, tuple] = {}
+        self.rejected_count = 0
+        self._rejected_for_s = 0.0
+        self._last_dt_s = 0.01
+        self.fused_count = 0
+        self.reset(0.0)
+
+    # -- configuration -------------------------------------------------------------------------------
+    def set_config(self, config: KfConfig) -> None:
+        """Apply new noise settings (live tuning); the state and covariance are kept."""
+        self.config = config
+        self._dt_cache.clear()
+
+    def _matrices(self, dt_s: float):
+        key = round(dt_s, 9)
+        mats = self._dt_cache.get(key)
+        if mats is None:
+            q_c = np.diag([self.config.q_alt, self.config.q_climb])
+            mats = discretise(self.lin, q_c, self.config.r_alt, dt_s)
+            if len(self._dt_cache) > 64:
+                self._dt_cache.clear()
+            self._dt_cache[key] = mats
+        return mats
+
+    # -- state ---------------------------------------------------------------------------------------
+    def reset(self, alt_m: float, climb_mps: float = 0.0) -> None:
+        """Restart at a known state with the initial covariance; the fused count restarts too."""
+        self._kf.x = np.array([[float(alt_m)], [float(climb_mps)]])
+        self._kf.P = np.diag([self.config.init_var_alt_m2, self.config.init_var_climb_m2s2])
+        self._rejected_for_s = 0.0
+        self.fused_count = 0
+
+    @property
+    def estimate(self) -> Estimate:
+        x, p = self._kf.x, self._kf.P
+        return Estimate(float(x[0, 0]), float(x[1, 0]), float(p[0, 0]), float(p[1, 1]), self.fused_count > 0)
+
+    @property
+    def P(self) -> np.ndarray:
+        return self._kf.P.copy()
+
+    def equivalent_input(self, u: float) -> float:
+        """δu for the linear model that gives the same acceleration as the thrust k_u·u² (eq. 12).
+
+        The paper's filter uses δu = u − u_eq; this maps u through the exact thrust so the linear filter
+        stays right far from hover (e.g. u = 0 is −g, not −2g). At u = u_eq both agree to first order.
+        """
+        return (self.model.thrust_n(u) - self.model.weight_n) / (2.0 * self.model.thrust_coeff_n * self.lin.u_eq)
+
+    def predict(self, dt_s: float, u: float) -> None:
+        """Propagate through F(dt), B_d(dt), Q_d(dt) with the commanded motor input ``u``."""
+        F, B_d, Q_d, _ = self._matrices(dt_s)
+        self._last_dt_s = dt_s
+        kf = self._kf
+        kf.F, kf.B, kf.Q = F, B_d, Q_d
+        kf.predict(u=np.array([[self.equivalent_input(u)]]))
+
+    def fuse_baro(self, alt_m: float, var_m2: float | None = None) -> EstimatorStatus:
+        """Fuse one barometric altitude. ``var_m2`` defaults to the design's r_alt / dt.
+
+        Non-finite measurements are refused (counted as rejected). An innovation whose normalised square
+        exceeds ``gate_nis`` is rejected; after ``reset_after_s`` of continuous rejection the filter resets to
+        the measurement.
+        """
+        kf = self._kf
+        R = self._matrices(self._last_dt_s)[3] if var_m2 is None else np.array([[float(var_m2)]])
+        if not math.isfinite(alt_m):
+            self.rejected_count += 1
+            return EstimatorStatus(math.nan, math.nan, math.inf, False, self.rejected_count)
+        y = alt_m - float(kf.x[0, 0])
+        s = float(kf.P[0, 0] + R[0, 0])
+        ratio = (y * y / s) / self.config.gate_nis
+        if ratio > 1.0:
+            self.rejected_count += 1
+            self._rejected_for_s += self._last_dt_s
+            if self._rejected_for_s >= self.config.reset_after_s:
+                self.reset(alt_m, float(kf.x[1, 0]))
+                self.fused_count = 1
+                return EstimatorStatus(y, s, ratio, False, self.rejected_count, reset=True)
+            return EstimatorStatus(y, s, ratio, False, self.rejected_count)
+        kf.update(np.array([[alt_m]]), R=R)
+        self._rejected_for_s = 0.0
+        self.fused_count += 1
+        return EstimatorStatus(y, s, ratio, True, self.rejected_count)
+
+    def steady_state_gain(self, dt_s: float) -> np.ndarray:
+        """The discrete steady-state Kalman gain (2, 1) for this dt (from the discrete Riccati equation)."""
+        import scipy.linalg
+
+        F, _, Q_d, R_d = self._matrices(dt_s)
+        H = self.lin.C
+        P = scipy.linalg.solve_discrete_are(F.T, H.T, Q_d, R_d)
+        return P @ H.T @ np.linalg.inv(H @ P @ H.T + R_d)

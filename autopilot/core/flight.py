@@ -1,0 +1,396 @@
+"""The transport-agnostic flight core: one ``step(inputs, dt_s) -> outputs`` for every runner.
+
+It owns the barometer zero, the Kalman filter, the reference generator, the PID controller, flight modes
+(ArduCopter's numbers: ALT_HOLD 2, GUIDED 4, LAND 9), the landed-state machine, the land detector and
+auto-disarm. The MAVLink shell and the in-process runner both call it; nothing here reads a clock.
+Commands return a :class:`CommandResult`; refusals say why. Events (for STATUSTEXT) are queued.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import IntEnum
+
+from ..params import ParamSet
+from .baro_alt import BaroZero
+from .controller import AltitudeController, ControlTerms, PidGains, Setpoint
+from .estimator import AltitudeKF, Estimate, EstimatorStatus, KfConfig
+from .model import VehicleModel
+from .reference import ReferenceGenerator, ReferenceLimits
+
+
+class Mode(IntEnum):
+    """ArduCopter custom_mode numbers, so pymavlink and MAVProxy show them by name."""
+
+    ALT_HOLD = 2
+    GUIDED = 4
+    LAND = 9
+
+
+class FlightState(IntEnum):
+    """Values of MAV_LANDED_STATE."""
+
+    ON_GROUND = 1
+    IN_AIR = 2
+    TAKEOFF = 3
+    LANDING = 4
+
+
+class Severity(IntEnum):
+    """MAV_SEVERITY."""
+
+    CRITICAL = 2
+    ERROR = 3
+    WARNING = 4
+    NOTICE = 5
+    INFO = 6
+
+
+@dataclass(frozen=True)
+class CommandResult:
+    ok: bool
+    reason: str = ""
+    failed: bool = False  # True: accepted but could not be carried out (MAV_RESULT_FAILED), else DENIED
+
+
+@dataclass(frozen=True)
+class CoreInputs:
+    """One tick's sensor input. ``press_hpa`` is NaN when no new barometer sample arrived this tick."""
+
+    time_s: float
+    press_hpa: float = math.nan
+    temp_c: float = math.nan
+
+
+@dataclass(frozen=True)
+class CoreOutputs:
+    time_s: float
+    u: float
+    thrust_n: float
+    estimate: Estimate
+    setpoint: Setpoint
+    target_alt_m: float
+    terms: ControlTerms | None
+    est_status: EstimatorStatus | None
+    baro_alt_m: float
+    baro_fresh: bool
+    mode: Mode
+    state: FlightState
+    armed: bool
+
+
+LAND_DETECT_S = 1.0
+LAND_DETECT_CLIMB_MPS = 0.25
+LAND_DETECT_THRUST = 0.95  # fraction of the weight
+TAKEOFF_DONE_M = 0.1
+BARO_ZERO_S = 1.0
+CONVERGED_FUSIONS = 20
+CONVERGED_VAR_M2 = 0.5
+
+
+class FlightCore:
+    """The vehicle software, transport-agnostic. Build it from a :class:`ParamSet`."""
+
+    def __init__(self, params: ParamSet | None = None) -> None:
+        self.params = params or ParamSet()
+        self._params_version = -1
+        self.events: list[tuple[Severity, str]] = []
+        self.baro = BaroZero(BARO_ZERO_S)
+        self._configure()
+        self.kf = AltitudeKF(self.model, self.kf_config)
+        self.controller = AltitudeController(self.model, self.gains)
+        self.reference = ReferenceGenerator(self.ref_limits, enabled=self.ref_enabled)
+        self.mode = Mode.GUIDED
+        self.state = FlightState.ON_GROUND
+        self.armed = False
+        self.time_s = 0.0
+        self.target_alt_m = 0.0
+        self.u = 0.0
+        self._baro_time_s = -math.inf
+        self._baro_alt_m = math.nan
+        self._land_timer_s = 0.0
+        self._disarm_timer_s = 0.0
+        self._state_time_s = 0.0
+        self._last_terms: ControlTerms | None = None
+        self._last_status: EstimatorStatus | None = None
+
+    # -- configuration -------------------------------------------------------------------------------
+    def _configure(self) -> None:
+        p = self.params
+        self.model = VehicleModel(p["VEH_MASS"], 9.81, p["VEH_KU"], p["VEH_DRAG"], p["THR_MAX_G"])
+        self.gains = PidGains(p["ALT_KP"], p["ALT_KI"], p["ALT_KD"], -p["ALT_IMAX"], p["ALT_IMAX"])
+        self.kf_config = KfConfig(q_alt=p["KF_Q_ALT"], q_climb=p["KF_Q_CLIMB"], r_alt=p["KF_R"], gate_nis=p["KF_GATE"])
+        self.ref_limits = ReferenceLimits(p["ALT_CLIMB_MAX"], p["ALT_SINK_MAX"], p["ALT_ACC_MAX"])
+        self.ref_enabled = bool(p["ALT_REF_ENABLE"])
+        self._params_version = p.version
+
+    def _apply_params(self) -> None:
+        """Re-read the table after a change: gains, limits and noise apply live."""
+        old_model = self.model
+        self._configure()
+        if self.model != old_model:
+            self.kf.model = self.model
+            est = self.kf.estimate
+            self.kf = AltitudeKF(self.model, self.kf_config)
+            self.kf.reset(est.alt_m, est.climb_mps)
+            self.kf.fused_count = CONVERGED_FUSIONS
+            self.controller.model = self.model
+        else:
+            self.kf.set_config(self.kf_config)
+        self.controller.set_gains(self.gains)
+        self.reference.limits = self.ref_limits
+        self.reference.enabled = self.ref_enabled
+
+    def _event(self, severity: Severity, text: str) -> None:
+        self.events.append((severity, text[:50]))
+
+    def drain_events(self) -> list[tuple[Severity, str]]:
+        ev, self.events = self.events, []
+        return ev
+
+    # -- state helpers -------------------------------------------------------------------------------
+    @property
+    def baro_fresh(self) -> bool:
+        return self.time_s - self._baro_time_s <= self.params["BARO_TIMEOUT"]
+
+    @property
+    def estimate(self) -> Estimate:
+        return self.kf.estimate
+
+    @property
+    def home_amsl_m(self) -> float:
+        return self.baro.ground_amsl_m
+
+    def _set_state(self, state: FlightState) -> None:
+        if state != self.state:
+            self.state = state
+            self._state_time_s = 0.0
+            self._land_timer_s = 0.0
+            self._disarm_timer_s = 0.0
+
+    def prearm_failures(self) -> list[str]:
+        """Reasons arming is refused, empty when every check passes."""
+        reasons = []
+        if not self.baro.done:
+            reasons.append("baro not zeroed yet")
+        if not self.baro_fresh:
+            reasons.append("baro data stale")
+        est = self.kf.estimate
+        if self.kf.fused_count < CONVERGED_FUSIONS or est.var_alt_m2 > CONVERGED_VAR_M2:
+            reasons.append("estimator not converged")
+        if self.mode == Mode.LAND:
+            reasons.append("mode LAND is not armable")
+        return reasons
+
+    # -- commands ------------------------------------------------------------------------------------
+    def arm(self, force: bool = False) -> CommandResult:
+        if self.armed:
+            return CommandResult(True)
+        if self.state != FlightState.ON_GROUND:
+            return CommandResult(False, "Arm: not on the ground")
+        failures = [] if force else self.prearm_failures()
+        if failures:
+            return CommandResult(False, "PreArm: " + failures[0])
+        self.armed = True
+        self.controller.reset()
+        self._disarm_timer_s = 0.0
+        self._event(Severity.INFO, "Arming motors")
+        return CommandResult(True)
+
+    def disarm(self, force: bool = False) -> CommandResult:
+        if not self.armed:
+            return CommandResult(True)
+        if self.state != FlightState.ON_GROUND and not force:
+            return CommandResult(False, "Disarm: vehicle in the air (use force)")
+        self._disarm("Disarming motors")
+        return CommandResult(True)
+
+    def _disarm(self, text: str) -> None:
+        self.armed = False
+        self.u = 0.0
+        self._set_state(FlightState.ON_GROUND)
+        self.controller.reset()
+        if self.mode == Mode.LAND:
+            self.mode = Mode.GUIDED
+        self._event(Severity.INFO, text)
+
+    def _check_alt(self, alt_m: float) -> CommandResult | None:
+        if not math.isfinite(alt_m):
+            return CommandResult(False, "altitude must be finite")
+        if not (0.0 < alt_m <= self.params["ALT_MAX"]):
+            return CommandResult(False, f"altitude {alt_m:.1f} m outside (0, {self.params['ALT_MAX']:g}] m")
+        return None
+
+    def takeoff(self, alt_m: float | None = None) -> CommandResult:
+        """Take off to ``alt_m`` above home (None, NaN or 0: TKOFF_ALT)."""
+        if alt_m is None or (isinstance(alt_m, float) and math.isnan(alt_m)) or alt_m == 0.0:
+            alt_m = self.params["TKOFF_ALT"]
+        bad = self._check_alt(alt_m)
+        if bad:
+            return CommandResult(False, "Takeoff: " + bad.reason)
+        if not self.armed:
+            return CommandResult(False, "Takeoff: vehicle not armed")
+        if self.mode != Mode.GUIDED:
+            return CommandResult(False, f"Takeoff: needs GUIDED, mode is {self.mode.name}")
+        if self.state != FlightState.ON_GROUND:
+            return CommandResult(False, "Takeoff: already flying")
+        est = self.kf.estimate
+        self.controller.reset()
+        self.reference.reset(max(est.alt_m, 0.0), 0.0)
+        self._set_target(alt_m)
+        self._set_state(FlightState.TAKEOFF)
+        self._event(Severity.INFO, f"Takeoff to {alt_m:.1f} m")
+        return CommandResult(True)
+
+    def _set_target(self, alt_m: float) -> None:
+        self.target_alt_m = float(alt_m)
+        self.reference.set_target(self.target_alt_m)
+
+    def set_target_alt(self, alt_m: float) -> CommandResult:
+        """Change the altitude target (GUIDED, in the air)."""
+        bad = self._check_alt(alt_m)
+        if bad:
+            return bad
+        if self.mode != Mode.GUIDED:
+            return CommandResult(False, f"altitude change needs GUIDED, mode is {self.mode.name}")
+        if self.state not in (FlightState.IN_AIR, FlightState.TAKEOFF):
+            return CommandResult(False, "altitude change needs the vehicle in the air")
+        self._set_target(alt_m)
+        return CommandResult(True)
+
+    def land(self) -> CommandResult:
+        return self.set_mode(Mode.LAND)
+
+    def set_mode(self, mode: int) -> CommandResult:
+        try:
+            mode = Mode(int(mode))
+        except (ValueError, TypeError):
+            return CommandResult(False, f"unknown mode {mode!r}")
+        if mode == self.mode:
+            return CommandResult(True)
+        if mode == Mode.LAND:
+            if self.state in (FlightState.IN_AIR, FlightState.TAKEOFF):
+                est = self.kf.estimate
+                self.reference.reset(est.alt_m, est.climb_mps)
+                self._set_state(FlightState.LANDING)
+            elif not self.armed:
+                # ArduCopter allows LAND on the ground; nothing to do but the mode change.
+                pass
+        elif mode == Mode.ALT_HOLD:
+            if self.state in (FlightState.IN_AIR, FlightState.TAKEOFF, FlightState.LANDING):
+                est = self.kf.estimate
+                self.reference.reset(est.alt_m, est.climb_mps)
+                self._set_target(max(est.alt_m, 0.5))
+                if self.state != FlightState.IN_AIR:
+                    self._set_state(FlightState.IN_AIR)
+        elif mode == Mode.GUIDED:
+            if self.state == FlightState.LANDING:
+                est = self.kf.estimate
+                self.reference.reset(est.alt_m, est.climb_mps)
+                self._set_target(max(est.alt_m, 0.5))
+                self._set_state(FlightState.IN_AIR)
+        self.mode = mode
+        self._event(Severity.INFO, f"Mode {mode.name}")
+        return CommandResult(True)
+
+    def rezero_baro(self) -> CommandResult:
+        if self.armed:
+            return CommandResult(False, "Calibration: disarm first")
+        self.baro.restart()
+        self.kf.reset(0.0)
+        self._event(Severity.INFO, "Baro re-zero started")
+        return CommandResult(True)
+
+    def reset_estimator(self, reason: str) -> None:
+        """Called by the shell on a sim restart (time went backwards)."""
+        alt = self._baro_alt_m if math.isfinite(self._baro_alt_m) else 0.0
+        self.kf.reset(alt)
+        self.controller.reset()
+        self.reference.reset(alt)
+        self.reference.set_target(self.target_alt_m if self.state != FlightState.LANDING else alt)
+        self._baro_time_s = -math.inf
+        self._event(Severity.WARNING, reason)
+
+    # -- the tick ------------------------------------------------------------------------------------
+    def step(self, inp: CoreInputs, dt_s: float) -> CoreOutputs:
+        if self.params.version != self._params_version:
+            self._apply_params()
+        self.time_s = inp.time_s
+        self._state_time_s += dt_s
+        est_before = self.kf.estimate
+
+        # 1. Estimator: propagate over the last interval with the command that was applied.
+        ground_held = self.state == FlightState.ON_GROUND or (
+            est_before.alt_m <= 0.05 and self.model.thrust_n(self.u) <= self.model.weight_n)
+        self.kf.predict(dt_s, self.model.u_hover if ground_held else self.u)
+        status = None
+        baro_alt = math.nan
+        if math.isfinite(inp.press_hpa):
+            was_zeroed = self.baro.done
+            baro_alt = self.baro.add(inp.press_hpa, dt_s)
+            if not was_zeroed and self.baro.done:
+                self.kf.reset(0.0)
+                self._event(Severity.INFO, "Baro zeroed")
+            if math.isfinite(baro_alt):
+                self._baro_time_s = inp.time_s
+                self._baro_alt_m = baro_alt
+                status = self.kf.fuse_baro(baro_alt)
+                if status.reset:
+                    self._event(Severity.WARNING, "EKF reset to baro after rejections")
+        self._last_status = status
+        est = self.kf.estimate
+
+        # 2. Flight state machine.
+        self._update_state(est, dt_s)
+
+        # 3. Reference and control.
+        terms = None
+        if not self.armed:
+            self.u = 0.0
+            setpoint = Setpoint(0.0)
+        elif self.state == FlightState.ON_GROUND:
+            self.u = self.params["MOT_SPIN_ARM"] * self.model.u_hover
+            setpoint = Setpoint(0.0)
+        else:
+            if self.state == FlightState.LANDING:
+                # Descend at LAND_SPEED with no floor: the land detector ends it on the ground.
+                land = self.params["LAND_SPEED"]
+                self.reference.alt_m -= land * dt_s
+                self.reference.target_alt_m = self.reference.alt_m
+                setpoint = Setpoint(self.reference.alt_m, -land, 0.0)
+            else:
+                setpoint = self.reference.update(dt_s)
+            self.u, terms = self.controller.update(est.alt_m, est.climb_mps, setpoint, dt_s)
+        self._last_terms = terms
+        return CoreOutputs(inp.time_s, self.u, self.model.thrust_n(self.u), est, setpoint, self.target_alt_m,
+                           terms, status, baro_alt, self.baro_fresh, self.mode, self.state, self.armed)
+
+    def _update_state(self, est: Estimate, dt_s: float) -> None:
+        p = self.params
+        if not self.armed:
+            return
+        if self.state == FlightState.ON_GROUND:
+            delay = p["DISARM_DELAY"]
+            self._disarm_timer_s += dt_s
+            if delay > 0.0 and self._disarm_timer_s >= delay:
+                self._disarm("Auto-disarm: landed")
+            return
+        if self.state == FlightState.TAKEOFF:
+            if est.alt_m >= self.target_alt_m - max(TAKEOFF_DONE_M, 0.01 * self.target_alt_m):
+                self._set_state(FlightState.IN_AIR)
+                self._event(Severity.INFO, "Takeoff complete")
+            elif self._state_time_s >= p["TKOFF_TIMEOUT"] and est.alt_m < 0.5:
+                self._event(Severity.WARNING, "Takeoff timed out: landing")
+                self.set_mode(Mode.LAND)
+            return
+        if self.state == FlightState.LANDING:
+            thrust = self.model.thrust_n(self.u)
+            if abs(est.climb_mps) < LAND_DETECT_CLIMB_MPS and thrust < LAND_DETECT_THRUST * self.model.weight_n:
+                self._land_timer_s += dt_s
+            else:
+                self._land_timer_s = 0.0
+            if self._land_timer_s >= LAND_DETECT_S:
+                # As ArduCopter's LAND mode does: disarm as soon as the land detector is sure.
+                self._event(Severity.INFO, "Landed")
+                self._disarm("Disarming motors")

@@ -1,0 +1,83 @@
+"""Altitude reference generator: a climb-rate and acceleration limited path to the target altitude.
+
+Its output (alt, climb, accel) feeds the controller's position error and its velocity and acceleration
+feed-forward. The velocity demand follows a square-root law near the target (like ArduPilot's
+``sqrt_controller``) so the path stops at the target with the acceleration limit and does not overshoot.
+Switched off, the controller sees the raw step (alt = target, climb = accel = 0), as in the paper.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .controller import Setpoint
+from .errors import ConfigError
+
+
+@dataclass(frozen=True)
+class ReferenceLimits:
+    """``climb_max_mps`` up, ``sink_max_mps`` down (both > 0), ``accel_max_mps2`` (> 0)."""
+
+    climb_max_mps: float = 2.5
+    sink_max_mps: float = 1.5
+    accel_max_mps2: float = 2.5
+
+    def __post_init__(self) -> None:
+        for name in ("climb_max_mps", "sink_max_mps", "accel_max_mps2"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0.0):
+                raise ConfigError(f"ReferenceLimits.{name} must be a positive finite number, got {v!r}")
+
+
+class ReferenceGenerator:
+    """Integrates a kinematic reference toward ``target_alt_m`` within the limits."""
+
+    def __init__(self, limits: ReferenceLimits | None = None, enabled: bool = True) -> None:
+        self.limits = limits or ReferenceLimits()
+        self.enabled = enabled
+        self.target_alt_m = 0.0
+        self.alt_m = 0.0
+        self.climb_mps = 0.0
+        self.accel_mps2 = 0.0
+
+    def reset(self, alt_m: float, climb_mps: float = 0.0) -> None:
+        """Start the path at the vehicle's state (no jump in the reference)."""
+        self.alt_m = float(alt_m)
+        self.climb_mps = float(climb_mps)
+        self.accel_mps2 = 0.0
+        self.target_alt_m = float(alt_m)
+
+    def set_target(self, alt_m: float) -> None:
+        if math.isfinite(alt_m):
+            self.target_alt_m = float(alt_m)
+
+    @property
+    def done(self) -> bool:
+        return abs(self.target_alt_m - self.alt_m) < 1e-6 and abs(self.climb_mps) < 1e-6
+
+    def update(self, dt_s: float) -> Setpoint:
+        """Advance the path by ``dt_s`` and return the setpoint for this tick."""
+        if not self.enabled:
+            self.alt_m, self.climb_mps, self.accel_mps2 = self.target_alt_m, 0.0, 0.0
+            return Setpoint(self.target_alt_m)
+        lim = self.limits
+        a_max = lim.accel_max_mps2
+        err = self.target_alt_m - self.alt_m
+        # Velocity that still allows stopping at the target with a_max (sqrt law), linear near zero so
+        # the demand is smooth; capped by the climb and sink limits.
+        gain = a_max / max(lim.climb_max_mps, lim.sink_max_mps) * 2.0
+        lin_region = a_max / (gain * gain)
+        if abs(err) <= lin_region:
+            v_des = gain * err
+        else:
+            v_des = math.copysign(math.sqrt(2.0 * a_max * (abs(err) - 0.5 * lin_region)), err)
+        v_des = min(max(v_des, -lim.sink_max_mps), lim.climb_max_mps)
+        accel = min(max((v_des - self.climb_mps) / dt_s, -a_max), a_max)
+        if abs(err) < 1e-4 and abs(self.climb_mps) < a_max * dt_s:
+            self.alt_m, self.climb_mps, accel = self.target_alt_m, 0.0, 0.0
+        else:
+            self.alt_m += self.climb_mps * dt_s + 0.5 * accel * dt_s * dt_s
+            self.climb_mps += accel * dt_s
+        self.accel_mps2 = accel
+        return Setpoint(self.alt_m, self.climb_mps, accel)

@@ -1,0 +1,139 @@
+"""The parameter table: one declaration per parameter (name ≤ 16 chars, default, unit, range, doc).
+
+Like PX4's ``*_params.yaml`` and ArduPilot's ``@Param`` blocks, this table is the single source: the MAVLink
+parameter protocol serves it (all REAL32 on the wire), the core is configured from it, and the README's
+parameter table is generated from it (``python -m autopilot.params --markdown``).
+Units are SI (m, m/s, s), unlike ArduPilot's cm-based names; each row says its unit.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+import sys
+from dataclasses import dataclass
+from typing import Iterable, Mapping
+
+from .core.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    name: str
+    default: float
+    unit: str
+    min: float
+    max: float
+    doc: str
+    integer: bool = False
+    reboot: bool = False  # takes effect at the next start only
+
+    def __post_init__(self) -> None:
+        if not (1 <= len(self.name) <= 16) or not self.name.isascii():
+            raise ConfigError(f"parameter name {self.name!r} must be 1..16 ASCII characters")
+        if not (self.min <= self.default <= self.max):
+            raise ConfigError(f"parameter {self.name}: default {self.default} outside [{self.min}, {self.max}]")
+
+
+def _p(*args, **kw) -> ParamSpec:
+    return ParamSpec(*args, **kw)
+
+
+# Gains: chosen to reproduce the paper's Fig. 13-14 (see README "Controller gains").
+PARAMS: tuple[ParamSpec, ...] = (
+    _p("ALT_KP", 0.5, "1/s^2", 0.0, 10.0, "Altitude error gain Kp of eq. 10 (acceleration per metre of error)"),
+    _p("ALT_KI", 0.1, "1/s^3", 0.0, 5.0, "Integral gain Ki of eq. 10"),
+    _p("ALT_KD", 1.3, "1/s", 0.0, 10.0, "Climb-rate error gain Kd of eq. 10 (derivative on the estimate)"),
+    _p("ALT_IMAX", 0.25, "m.s", 0.0, 100.0, "Integral clamp of eq. 15: xi in [-ALT_IMAX, ALT_IMAX]"),
+    _p("ALT_REF_ENABLE", 1, "", 0, 1, "1: shaped reference (climb and acceleration limits, feed-forward); 0: raw step as in the paper", integer=True),
+    _p("ALT_CLIMB_MAX", 2.5, "m/s", 0.1, 10.0, "Largest climb rate of the shaped reference"),
+    _p("ALT_SINK_MAX", 1.5, "m/s", 0.1, 10.0, "Largest sink rate of the shaped reference"),
+    _p("ALT_ACC_MAX", 2.5, "m/s^2", 0.1, 20.0, "Largest acceleration of the shaped reference"),
+    _p("ALT_MAX", 120.0, "m", 1.0, 10000.0, "Highest altitude target accepted above home"),
+    _p("TKOFF_ALT", 10.0, "m", 0.5, 1000.0, "Takeoff altitude when NAV_TAKEOFF gives 0 or NaN"),
+    _p("TKOFF_TIMEOUT", 30.0, "s", 1.0, 600.0, "Takeoff must leave the ground within this much vehicle time, else land"),
+    _p("LAND_SPEED", 0.5, "m/s", 0.1, 5.0, "Descent rate in LAND"),
+    _p("DISARM_DELAY", 10.0, "s", 0.0, 127.0, "Auto-disarm this long after landing or arming without takeoff (0 = never)"),
+    _p("MOT_SPIN_ARM", 0.1, "", 0.0, 0.5, "Motor command while armed on the ground (fraction of hover input)"),
+    _p("KF_Q_ALT", 0.1, "m^2/s", 1e-9, 1e6, "Kalman process noise intensity on altitude (paper Q = 0.1 I)"),
+    _p("KF_Q_CLIMB", 0.1, "m^2/s^3", 1e-9, 1e6, "Kalman process noise intensity on climb rate"),
+    _p("KF_R", 0.01, "m^2.s", 1e-9, 1e6, "Kalman measurement noise intensity (paper R = 0.01); variance R/dt"),
+    _p("KF_GATE", 25.0, "", 1.0, 1e6, "Innovation gate on normalised innovation squared (25 = 5 sigma)"),
+    _p("VEH_MASS", 2.5, "kg", 0.1, 100.0, "Vehicle mass m used by the feed-forward and the filter"),
+    _p("VEH_KU", 30.0, "N", 0.1, 1000.0, "Thrust coefficient k_u (T = k_u u^2)"),
+    _p("VEH_DRAG", 0.5, "N.s/m", 0.0, 100.0, "Linear drag coefficient B"),
+    _p("THR_MAX_G", 3.0, "", 1.1, 10.0, "Thrust limit T_max as a multiple of m g (paper eq. 14)"),
+    _p("BARO_TIMEOUT", 0.5, "s", 0.05, 10.0, "A barometer older than this (vehicle time) is stale"),
+    _p("FS_GCS_ENABLE", 0, "", 0, 2, "GCS heartbeat loss: 0 off, 1 land, 2 hold altitude", integer=True),
+    _p("FS_GCS_TIMEOUT", 5.0, "s", 1.0, 120.0, "GCS heartbeat loss after this much wall time"),
+)
+
+PARAM_INDEX: dict[str, int] = {spec.name: i for i, spec in enumerate(PARAMS)}
+SPECS: dict[str, ParamSpec] = {spec.name: spec for spec in PARAMS}
+
+
+def as_real32(value: float) -> float:
+    """The value as the wire carries it (IEEE single precision)."""
+    return struct.unpack("<f", struct.pack("<f", value))[0]
+
+
+class ParamSet:
+    """Current values, validated against the table. ``set`` never raises on bad input: it refuses."""
+
+    def __init__(self, values: Mapping[str, float] | None = None) -> None:
+        self._values = {s.name: float(s.default) for s in PARAMS}
+        self.version = 0  # bumped on every accepted change, so consumers re-read cheaply
+        if values:
+            for name, value in values.items():
+                ok, reason = self.set(name, value)
+                if not ok:
+                    raise ConfigError(reason)
+
+    def __getitem__(self, name: str) -> float:
+        return self._values[name]
+
+    def get(self, name: str, default: float | None = None) -> float | None:
+        return self._values.get(name.upper(), default)
+
+    def items(self) -> Iterable[tuple[str, float]]:
+        return ((s.name, self._values[s.name]) for s in PARAMS)
+
+    def as_dict(self) -> dict[str, float]:
+        return dict(self.items())
+
+    def check(self, name: str, value: float) -> tuple[bool, str, float]:
+        """(ok, reason, value as stored) for a proposed value, without applying it."""
+        spec = SPECS.get(name)
+        if spec is None:
+            return False, f"unknown parameter {name!r}", math.nan
+        try:
+            value = float(value)
+        except (TypeError, ValueError):
+            return False, f"{name}: value {value!r} is not a number", self._values[name]
+        if not math.isfinite(value):
+            return False, f"{name}: value must be finite", self._values[name]
+        if spec.integer:
+            value = float(round(value))
+        if not (spec.min <= value <= spec.max):
+            return False, f"{name}: {value:g} outside [{spec.min:g}, {spec.max:g}] {spec.unit}".rstrip(), self._values[name]
+        return True, "", as_real32(value)
+
+    def set(self, name: str, value: float) -> tuple[bool, str]:
+        ok, reason, stored = self.check(name, value)
+        if ok and stored != self._values[name]:
+            self._values[name] = stored
+            self.version += 1
+        return ok, reason
+
+
+def markdown_table() -> str:
+    """The README's parameter table, generated from :data:`PARAMS`."""
+    rows = ["| name | default | unit | range | description |", "|---|---|---|---|---|"]
+    for s in PARAMS:
+        rows.append(f"| `{s.name}` | {s.default:g} | {s.unit} | {s.min:g} … {s.max:g} | {s.doc} |")
+    return "\n".join(rows)
+
+
+if __name__ == "__main__":  # pragma: no cover - a docs helper
+    if "--markdown" in sys.argv:
+        print(markdown_table())

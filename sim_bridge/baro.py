@@ -1,0 +1,72 @@
+"""Barometer model: ISA static pressure from altitude, with seeded noise, bias drift and quantisation.
+
+ISA troposphere (ICAO Doc 7488): p = p0·(1 − L·h / T0)^(g·M / (R·L)), with p0 = 1013.25 hPa at sea level,
+T0 = 288.15 K, L = 0.0065 K/m, g·M/(R·L) = 5.25588. Temperature T = T0 − L·h.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+P0_HPA = 1013.25
+T0_K = 288.15
+LAPSE_KPM = 0.0065
+ISA_EXP = 5.25588
+
+
+def isa_pressure_hpa(amsl_m: float) -> float:
+    """Static pressure (hPa) at geopotential altitude ``amsl_m`` (m above mean sea level)."""
+    return P0_HPA * (1.0 - LAPSE_KPM * amsl_m / T0_K) ** ISA_EXP
+
+
+def isa_temperature_c(amsl_m: float) -> float:
+    return T0_K - LAPSE_KPM * amsl_m - 273.15
+
+
+@dataclass(frozen=True)
+class BaroConfig:
+    """``noise_std_m``: Gaussian noise as altitude-equivalent metres (converted at the local gradient);
+    ``bias_drift_mps``: random-walk intensity of the bias (m/√s); ``quant_hpa``: output resolution (0 = none);
+    ``field_amsl_m``: height of the ground above sea level."""
+
+    noise_std_m: float = 0.1
+    bias_drift_mps: float = 0.0
+    quant_hpa: float = 0.0
+    field_amsl_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("noise_std_m", "bias_drift_mps", "quant_hpa"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f"BaroConfig.{name} must be finite and >= 0, got {v!r}")
+
+
+@dataclass(frozen=True)
+class BaroReading:
+    press_hpa: float
+    temp_c: float
+    alt_amsl_m: float  # the altitude the reading corresponds to, noise included (for logs)
+
+
+class Barometer:
+    """Reads the true altitude above ground; randomness only from the injected ``rng``."""
+
+    def __init__(self, rng: np.random.Generator, config: BaroConfig | None = None) -> None:
+        self.rng = rng
+        self.config = config or BaroConfig()
+        self.bias_m = 0.0
+        self.glitch_m = 0.0  # fault injection: an added altitude offset (e.g. +20 m for a glitch test)
+
+    def read(self, alt_m: float, dt_s: float) -> BaroReading:
+        c = self.config
+        if c.bias_drift_mps > 0.0:
+            self.bias_m += c.bias_drift_mps * math.sqrt(dt_s) * float(self.rng.standard_normal())
+        noise = c.noise_std_m * float(self.rng.standard_normal()) if c.noise_std_m > 0.0 else 0.0
+        h = c.field_amsl_m + alt_m + self.bias_m + noise + self.glitch_m
+        p = isa_pressure_hpa(h)
+        if c.quant_hpa > 0.0:
+            p = round(p / c.quant_hpa) * c.quant_hpa
+        return BaroReading(p, isa_temperature_c(c.field_amsl_m + alt_m), h)

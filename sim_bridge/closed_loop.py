@@ -1,0 +1,131 @@
+"""In-process closed loop: plant + barometer + the autopilot's flight core on one sim clock.
+
+The same :class:`~autopilot.core.flight.FlightCore` the MAVLink shell runs, without sockets, for batch
+experiments (``vtol-paper``) and closed-loop tests. Deterministic for a given seed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from autopilot.core.flight import CoreInputs, CoreOutputs, FlightCore, FlightState
+from autopilot.params import ParamSet
+
+from .baro import BaroConfig, Barometer
+from .plant import PlantParams, VerticalPlant
+
+
+@dataclass
+class Trace:
+    """Per-tick arrays of one run (time, truth, estimate, reference, command)."""
+
+    t: list = field(default_factory=list)
+    alt: list = field(default_factory=list)
+    climb: list = field(default_factory=list)
+    est_alt: list = field(default_factory=list)
+    est_climb: list = field(default_factory=list)
+    ref_alt: list = field(default_factory=list)
+    ref_climb: list = field(default_factory=list)
+    baro_alt: list = field(default_factory=list)
+    u: list = field(default_factory=list)
+    thrust: list = field(default_factory=list)
+    saturated: list = field(default_factory=list)
+    state: list = field(default_factory=list)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {k: np.asarray(v, dtype=float) for k, v in self.__dict__.items()}
+
+
+class ClosedLoop:
+    """Runs the flight core against the plant at ``rate_hz``; ``run_until`` advances sim time."""
+
+    def __init__(self, params: ParamSet | None = None, plant_params: PlantParams | None = None,
+                 baro: BaroConfig | None = None, seed: int = 1, rate_hz: float = 100.0,
+                 disturbance: Callable[[float], float] | None = None, initial_alt_m: float = 0.0) -> None:
+        self.dt_s = 1.0 / rate_hz
+        self.rng = np.random.default_rng(seed)
+        self.plant = VerticalPlant(plant_params, alt_m=initial_alt_m, disturbance=disturbance)
+        self.baro = Barometer(self.rng, baro or BaroConfig())
+        self.core = FlightCore(params)
+        self.trace = Trace()
+        self.k = 0
+        self.last: CoreOutputs | None = None
+
+    @property
+    def time_s(self) -> float:
+        return self.k * self.dt_s
+
+    def tick(self) -> CoreOutputs:
+        """One control period: sense at t_k, compute, apply u over [t_k, t_k+1]."""
+        t = self.time_s
+        reading = self.baro.read(self.plant.alt_m, self.dt_s)
+        out = self.core.step(CoreInputs(t, reading.press_hpa, reading.temp_c), self.dt_s)
+        tr = self.trace
+        tr.t.append(t)
+        tr.alt.append(self.plant.alt_m)
+        tr.climb.append(self.plant.climb_mps)
+        tr.est_alt.append(out.estimate.alt_m)
+        tr.est_climb.append(out.estimate.climb_mps)
+        tr.ref_alt.append(out.setpoint.alt_m)
+        tr.ref_climb.append(out.setpoint.climb_mps)
+        tr.baro_alt.append(out.baro_alt_m)
+        tr.u.append(out.u)
+        tr.thrust.append(out.thrust_n)
+        tr.saturated.append(0 if out.terms is None else out.terms.saturation)
+        tr.state.append(int(out.state))
+        self.plant.step(out.u, self.dt_s)
+        self.k += 1
+        self.last = out
+        return out
+
+    def run_for(self, duration_s: float) -> None:
+        for _ in range(int(round(duration_s / self.dt_s))):
+            self.tick()
+
+    def run_until(self, predicate: Callable[[CoreOutputs], bool], timeout_s: float) -> bool:
+        """Tick until ``predicate(outputs)`` holds or ``timeout_s`` of sim time passes."""
+        end = self.time_s + timeout_s
+        while self.time_s < end:
+            if predicate(self.tick()):
+                return True
+        return False
+
+    def arm_and_takeoff(self, alt_m: float, timeout_s: float = 5.0) -> None:
+        """Wait for the pre-arm checks, arm, command the takeoff (raises RuntimeError on refusal)."""
+        if not self.run_until(lambda o: not self.core.prearm_failures(), timeout_s):
+            raise RuntimeError(f"pre-arm checks still failing: {self.core.prearm_failures()}")
+        for result in (self.core.arm(), self.core.takeoff(alt_m)):
+            if not result.ok:
+                raise RuntimeError(result.reason)
+
+
+def step_metrics(t: np.ndarray, alt: np.ndarray, climb: np.ndarray, target_m: float, t0_s: float,
+                 saturated: np.ndarray | None = None, dt_s: float = 0.01) -> dict:
+    """Step-response figures from ``t0_s`` on: overshoot %, peak climb, times within 2 % / 0.5 %, final error."""
+    sel = t >= t0_s
+    tt, zz, vv = t[sel] - t0_s, alt[sel], climb[sel]
+    start = zz[0]
+    span = target_m - start
+    overshoot = max(0.0, float(np.max((zz - target_m) * np.sign(span))) / abs(span) * 100.0)
+
+    def settle(frac: float) -> float:
+        outside = np.nonzero(np.abs(zz - target_m) > frac * abs(target_m))[0]
+        if len(outside) == 0:
+            return 0.0
+        if outside[-1] == len(zz) - 1:
+            return math.inf
+        return float(tt[outside[-1] + 1])
+
+    sat_s = 0.0 if saturated is None else float(np.count_nonzero(saturated[sel]) * dt_s)
+    return {
+        "overshoot_pct": overshoot,
+        "peak_climb_mps": float(np.max(vv * np.sign(span))),
+        "t_within_2pct_s": settle(0.02),
+        "t_within_0p5pct_s": settle(0.005),
+        "thrust_saturated_s": sat_s,
+        "final_error_m": float(zz[-1] - target_m),
+    }

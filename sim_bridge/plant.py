@@ -1,0 +1,124 @@
+"""Nonlinear vertical dynamics of the vehicle (paper eq. 7, 12, 14), integrated with fixed-step RK4.
+
+    m·z̈ = k_u·u² − m·g − B·ż + F_ext(t)
+
+Plain floats, no numpy, so one step costs a few microseconds. Ground contact: z ≥ 0; on the ground the
+vehicle cannot sink and leaves only when the net upward force is positive (T + F_ext > m·g).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+DisturbanceFn = Callable[[float], float]  # time_s -> external vertical force, newtons (positive up)
+
+
+@dataclass(frozen=True)
+class PlantParams:
+    """Physical constants of the simulated vehicle (paper Table 1); may differ from the autopilot's model."""
+
+    mass_kg: float = 2.5
+    gravity_mps2: float = 9.81
+    thrust_coeff_n: float = 30.0
+    drag_nspm: float = 0.5
+    thrust_max_g: float = 3.0
+
+    def __post_init__(self) -> None:
+        for name in ("mass_kg", "gravity_mps2", "thrust_coeff_n", "thrust_max_g"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0.0):
+                raise ValueError(f"PlantParams.{name} must be a positive finite number, got {v!r}")
+        if not (math.isfinite(self.drag_nspm) and self.drag_nspm >= 0.0):
+            raise ValueError(f"PlantParams.drag_nspm must be finite and >= 0, got {self.drag_nspm!r}")
+
+    @property
+    def u_max(self) -> float:
+        """sqrt(T_max / k_u): the largest motor command the plant accepts."""
+        return math.sqrt(self.thrust_max_g * self.mass_kg * self.gravity_mps2 / self.thrust_coeff_n)
+
+    @property
+    def u_hover(self) -> float:
+        return math.sqrt(self.mass_kg * self.gravity_mps2 / self.thrust_coeff_n)
+
+
+@dataclass(frozen=True)
+class PlantState:
+    """True state: time (s), altitude (m, up), climb rate (m/s), acceleration (m/s²), thrust (N)."""
+
+    time_s: float
+    alt_m: float
+    climb_mps: float
+    accel_mps2: float
+    thrust_n: float
+    on_ground: bool
+
+
+class VerticalPlant:
+    """``step(u, dt_s)`` advances the true state by ``dt_s`` with the motor command held (zero-order hold)."""
+
+    def __init__(self, params: PlantParams | None = None, alt_m: float = 0.0, climb_mps: float = 0.0,
+                 disturbance: DisturbanceFn | None = None, substeps: int = 4) -> None:
+        self.p = params or PlantParams()
+        if substeps < 1:
+            raise ValueError(f"substeps must be >= 1, got {substeps}")
+        self.substeps = substeps
+        self.disturbance = disturbance
+        self.reset(alt_m, climb_mps)
+
+    def reset(self, alt_m: float = 0.0, climb_mps: float = 0.0, time_s: float = 0.0) -> None:
+        if not (math.isfinite(alt_m) and alt_m >= 0.0):
+            raise ValueError(f"initial altitude must be finite and >= 0, got {alt_m!r}")
+        self.time_s = time_s
+        self.alt_m = float(alt_m)
+        self.climb_mps = float(climb_mps)
+        self.u = 0.0
+        self.accel_mps2 = 0.0
+
+    def clamp_u(self, u: float) -> float:
+        """Motor command limits [0, sqrt(T_max/k_u)]; a non-finite command is treated as motors off."""
+        if not math.isfinite(u):
+            return 0.0
+        return min(max(u, 0.0), self.p.u_max)
+
+    def _force_n(self, t: float, thrust_n: float) -> float:
+        f = thrust_n - self.p.mass_kg * self.p.gravity_mps2
+        if self.disturbance is not None:
+            f += self.disturbance(t)
+        return f
+
+    def _accel(self, t: float, v: float, thrust_n: float) -> float:
+        return (self._force_n(t, thrust_n) - self.p.drag_nspm * v) / self.p.mass_kg
+
+    def step(self, u: float, dt_s: float) -> PlantState:
+        u = self.clamp_u(u)
+        self.u = u
+        thrust = self.p.thrust_coeff_n * u * u
+        h = dt_s / self.substeps
+        z, v, t = self.alt_m, self.climb_mps, self.time_s
+        for _ in range(self.substeps):
+            if z <= 0.0 and v <= 0.0 and self._force_n(t, thrust) <= 0.0:
+                # Resting on the ground: the ground reaction cancels the net force.
+                z, v = 0.0, 0.0
+                t += h
+                continue
+            k1z, k1v = v, self._accel(t, v, thrust)
+            k2z, k2v = v + 0.5 * h * k1v, self._accel(t + 0.5 * h, v + 0.5 * h * k1v, thrust)
+            k3z, k3v = v + 0.5 * h * k2v, self._accel(t + 0.5 * h, v + 0.5 * h * k2v, thrust)
+            k4z, k4v = v + h * k3v, self._accel(t + h, v + h * k3v, thrust)
+            z += h / 6.0 * (k1z + 2.0 * k2z + 2.0 * k3z + k4z)
+            v += h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
+            t += h
+            if z < 0.0:
+                # Touchdown inside the sub-step: the ground stops the vehicle.
+                z, v = 0.0, 0.0
+        on_ground = z <= 0.0 and v <= 0.0
+        self.accel_mps2 = 0.0 if on_ground and self._force_n(t, thrust) <= 0.0 else self._accel(t, v, thrust)
+        self.alt_m, self.climb_mps, self.time_s = z, v, t
+        return self.state(thrust)
+
+    def state(self, thrust_n: float | None = None) -> PlantState:
+        thrust = self.p.thrust_coeff_n * self.u * self.u if thrust_n is None else thrust_n
+        return PlantState(self.time_s, self.alt_m, self.climb_mps, self.accel_mps2, thrust,
+                          self.alt_m <= 0.0 and self.climb_mps <= 0.0)

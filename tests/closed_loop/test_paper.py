@@ -1,0 +1,70 @@
+"""The paper's numbers, reproduced by ``vtol-paper --json`` (issue 2, must-show items 1-5)."""
+
+import json
+
+import pytest
+
+from sim_bridge import paper
+
+pytestmark = pytest.mark.closed_loop
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    out = tmp_path_factory.mktemp("paper")
+    import contextlib
+    import io
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        assert paper.main(["--out", str(out), "--json"]) == 0
+    data = json.loads(buf.getvalue())
+    data["_out"] = out
+    return data
+
+
+def test_design_numbers(report):
+    assert abs(report["u_eq"] - 0.9042) < 1e-4
+    k = report["lqe_gain"]
+    assert abs(k[0] - 3.8608) < 5e-4 and abs(k[1] - 2.4528) < 5e-4
+    assert report["A"] == [[0.0, 1.0], [0.0, -0.2]]
+    assert abs(report["B"][1][0] - 21.70) < 5e-3 and report["B"][0][0] == 0.0
+    assert report["C"] == [[1.0, 0.0]] and report["D"] == [[0.0]]
+
+
+def test_hover_is_still(report):
+    assert report["hover"]["max_abs_alt_m"] < 1e-9
+    assert report["hover"]["max_abs_climb_mps"] < 1e-9
+
+
+def test_r_sweep_shows_three_regimes(report):
+    rows = {r["R"]: r for r in report["r_sweep"]}
+    assert set(rows) == {0.01, 10000.0, 1e-6}
+    under, over, balanced = rows[1e-6], rows[10000.0], rows[0.01]
+    assert under["alt_rmse_m"] >= 0.8 * under["meas_rmse_m"]
+    assert under["climb_rmse_mps"] == max(r["climb_rmse_mps"] for r in rows.values())
+    assert over["ramp_lag_s"] == max(r["ramp_lag_s"] for r in rows.values())
+    assert balanced["alt_rmse_m"] == min(r["alt_rmse_m"] for r in rows.values())
+
+
+def test_paper_profile(report):
+    s = report["step_paper"]
+    assert s["overshoot_pct"] <= 0.5
+    assert 2.0 <= s["peak_climb_mps"] <= 3.0
+    assert s["t_within_2pct_s"] <= 12.0
+    assert s["t_within_0p5pct_s"] <= 20.0
+    assert s["thrust_saturated_s"] <= 0.5
+    assert s["thrust_max_n"] <= s["thrust_limit_n"]
+
+
+def test_shaped_profile(report):
+    s = report["step_shaped"]
+    assert s["overshoot_pct"] <= 1.0
+    assert s["t_within_2pct_s"] <= 6.0
+
+
+def test_report_files_written(report):
+    out = report["_out"]
+    assert (out / "report.md").read_text().startswith("# vtol-sitl")
+    pngs = sorted(p.name for p in out.glob("*.png"))
+    assert len(pngs) == 4 and all((out / p).stat().st_size > 10_000 for p in pngs)
