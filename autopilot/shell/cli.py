@@ -1,0 +1,135 @@
+"""``vtol-autopilot``: command line of the autopilot process."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from autopilot.core.errors import ConfigError
+
+from .links import Endpoint, parse_endpoint
+
+BASE_SIM_PORT, BASE_QGC_PORT, BASE_MAVSDK_PORT, BASE_TCP_PORT = 4560, 14550, 14540, 5760
+
+
+def check_rate(rate_hz: float) -> float:
+    """Rates whose period is a whole number of milliseconds, 50–500 Hz (DESIGN.md section 3)."""
+    period_ms = 1000.0 / rate_hz if rate_hz > 0 else 0.0
+    if not (50.0 <= rate_hz <= 500.0) or abs(period_ms - round(period_ms)) > 1e-9:
+        raise ConfigError(f"--rate-hz {rate_hz:g}: use 50-500 Hz with a whole-millisecond period (50, 100, 125, 200, 250, 500)")
+    return rate_hz
+
+
+def default_endpoints(instance: int) -> list[Endpoint]:
+    off = 10 * instance
+    # MAVSDK's port follows PX4 (14540+i): 14540+10·i would be instance i−1's QGC port.
+    return [Endpoint("udpout", "127.0.0.1", BASE_QGC_PORT + off), Endpoint("udpout", "127.0.0.1", BASE_MAVSDK_PORT + instance),
+            Endpoint("tcpin", "127.0.0.1", BASE_TCP_PORT + off)]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="vtol-autopilot", description="vtol-sitl autopilot process (Kalman filter + PID altitude control).")
+    ap.add_argument("-I", "--instance", type=int, default=0, help="instance number i: ports +10*i, sysid i+1 (default 0)")
+    ap.add_argument("--sysid", type=int, default=None, help="MAVLink system id (default instance+1)")
+    ap.add_argument("--rate-hz", type=float, default=100.0, help="control rate (default 100)")
+    ap.add_argument("--realtime", action="store_true", help="run a fixed-rate loop on the wall clock (default: lockstep)")
+    ap.add_argument("--sim", default=None, help="sim address HOST:PORT (default 127.0.0.1:4560+10*i)")
+    ap.add_argument("--gcs", action="append", default=[], metavar="URL",
+                    help="extra GCS endpoint: udpout:HOST:PORT, udpin:HOST:PORT or tcpin:HOST:PORT (repeatable)")
+    ap.add_argument("--no-default-gcs", action="store_true", help="do not open the default endpoints (UDP 14550+10i, UDP 14540+i, TCP 5760+10i)")
+    ap.add_argument("--log-dir", default="logs", help="folder for the .tlog (default ./logs)")
+    ap.add_argument("--no-tlog", action="store_true", help="do not write a .tlog")
+    ap.add_argument("--state-dir", default=None, help="folder for persisted parameters (default ./state/instance-i)")
+    ap.add_argument("--script", default=None, metavar="PLAN",
+                    help="commands at fixed vehicle times, for deterministic batch runs: e.g. "
+                         "'arm@2,takeoff:10@3,land@20' (arm, disarm, takeoff:ALT, alt:ALT, land, mode:NAME)")
+    ap.add_argument("--run-for", type=float, default=None, help=argparse.SUPPRESS)
+    return ap
+
+
+SCRIPT_MODES = {"ALT_HOLD": 2, "GUIDED": 4, "LAND": 9}
+
+
+def parse_script(text: str, sysid: int) -> list:
+    """``'arm@2,takeoff:10@3,land@20'`` → [(2.0, Command), ...] run through the same handler as a GCS command."""
+    from .commands import Command
+    from .mav import MAV
+
+    out = []
+    for item in filter(None, (x.strip() for x in text.split(","))):
+        try:
+            what, at = item.rsplit("@", 1)
+            t = float(at)
+            name, _, arg = what.partition(":")
+            value = float(arg) if arg and name != "mode" else 0.0
+        except ValueError:
+            raise ConfigError(f"--script item {item!r}: expected NAME[:VALUE]@TIME_S") from None
+        nan = float("nan")
+        table = {
+            "arm": (MAV.MAV_CMD_COMPONENT_ARM_DISARM, (1.0, 0, 0, 0, 0, 0, 0)),
+            "disarm": (MAV.MAV_CMD_COMPONENT_ARM_DISARM, (0.0, 0, 0, 0, 0, 0, 0)),
+            "takeoff": (MAV.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, nan, nan, nan, value)),
+            "alt": (MAV.MAV_CMD_DO_CHANGE_ALTITUDE, (value, MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT, 0, 0, 0, 0, 0)),
+            "land": (MAV.MAV_CMD_NAV_LAND, (0, 0, 0, nan, nan, nan, nan)),
+        }
+        if name == "mode":
+            if arg.upper() not in SCRIPT_MODES:
+                raise ConfigError(f"--script item {item!r}: mode must be one of {', '.join(SCRIPT_MODES)}")
+            table["mode"] = (MAV.MAV_CMD_DO_SET_MODE, (1.0, float(SCRIPT_MODES[arg.upper()]), 0, 0, 0, 0, 0))
+        if name not in table or not (t >= 0.0):
+            raise ConfigError(f"--script item {item!r}: use arm, disarm, takeoff:ALT, alt:ALT, land or mode:NAME at a time >= 0")
+        cmd, params = table[name]
+        out.append((t, Command(cmd, tuple(float(p) for p in params), None, sysid, 1)))
+    return out
+
+
+def config_from_args(argv: list[str] | None = None):
+    from .vehicle import VehicleConfig
+
+    args = build_parser().parse_args(argv)
+    if not (0 <= args.instance <= 99):
+        raise ConfigError(f"--instance {args.instance}: use 0..99")
+    sysid = args.sysid if args.sysid is not None else args.instance + 1
+    if not (1 <= sysid <= 255):
+        raise ConfigError(f"--sysid {sysid}: use 1..255")
+    rate = check_rate(args.rate_hz)
+    host, port = "127.0.0.1", BASE_SIM_PORT + 10 * args.instance
+    if args.sim:
+        try:
+            host, p = args.sim.rsplit(":", 1)
+            port = int(p)
+        except ValueError:
+            raise ConfigError(f"--sim {args.sim!r}: expected HOST:PORT") from None
+    gcs = [] if args.no_default_gcs else default_endpoints(args.instance)
+    try:
+        gcs += [parse_endpoint(u) for u in args.gcs]
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+    state = Path(args.state_dir) if args.state_dir else Path("state") / f"instance-{args.instance}"
+    return VehicleConfig(instance=args.instance, sysid=sysid, rate_hz=rate, realtime=args.realtime, sim_host=host,
+                         sim_port=port, gcs=gcs, log_dir=None if args.no_tlog else Path(args.log_dir),
+                         state_dir=state, run_for_s=args.run_for,
+                         script=parse_script(args.script, sysid) if args.script else [])
+
+
+def main(argv: list[str] | None = None) -> int:
+    from .vehicle import Vehicle
+
+    try:
+        cfg = config_from_args(argv)
+        while True:
+            try:
+                vehicle = Vehicle(cfg)
+            except OSError as exc:
+                raise ConfigError(f"cannot open a link: {exc.strerror or exc} (is another instance using these ports? try --instance)") from None
+            print(f"vtol-autopilot: sysid {cfg.sysid}, {'realtime' if cfg.realtime else 'lockstep'} {cfg.rate_hz:g} Hz, "
+                  f"sim {cfg.sim_host}:{cfg.sim_port}, GCS " + ", ".join(e.url for e in cfg.gcs)
+                  + (f", tlog {vehicle.tlog.path}" if vehicle.tlog else ""), flush=True)
+            vehicle.run()
+            if vehicle._reboot != "reboot":
+                return 0
+            print("vtol-autopilot: rebooting", flush=True)
+    except ConfigError as exc:
+        print(f"vtol-autopilot: {exc}", file=sys.stderr)
+        return 2

@@ -1,0 +1,216 @@
+"""COMMAND_LONG / COMMAND_INT handling (MAVLink Command Protocol).
+
+Every received copy of a command addressed to us (or broadcast) gets exactly one COMMAND_ACK, addressed to
+its sender; duplicates are answered again (the protocol's retransmission relies on it). Unknown commands get
+MAV_RESULT_UNSUPPORTED; refusals get DENIED (or FAILED when accepted but not carried out) with a STATUSTEXT
+that says why. Parameter meanings follow the MAVLink common.xml definitions.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Callable
+
+from autopilot.core.flight import CommandResult, Mode
+
+from .mav import MAV
+from .telemetry import msg_id
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .vehicle import Vehicle
+
+FORCE_MAGIC = 21196.0  # MAV_CMD_COMPONENT_ARM_DISARM param2: force (bypass checks)
+
+
+@dataclass(frozen=True)
+class Command:
+    command: int
+    p: tuple  # param1..param7 as floats; for COMMAND_INT, p[4], p[5] are x, y (int, degE7) and p[6] is z
+    frame: int | None  # COMMAND_INT's frame, None for COMMAND_LONG
+    src_system: int
+    src_component: int
+
+
+ACCEPTED, DENIED, UNSUPPORTED, FAILED = (MAV.MAV_RESULT_ACCEPTED, MAV.MAV_RESULT_DENIED,
+                                         MAV.MAV_RESULT_UNSUPPORTED, MAV.MAV_RESULT_FAILED)
+
+RELATIVE_FRAMES = {MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, MAV.MAV_FRAME_LOCAL_NED}
+AMSL_FRAMES = {MAV.MAV_FRAME_GLOBAL, MAV.MAV_FRAME_GLOBAL_INT}
+
+
+def _unset(x: float) -> bool:
+    return isinstance(x, float) and math.isnan(x)
+
+
+class CommandHandler:
+    """Maps each command to a handler returning (MAV_RESULT, reason)."""
+
+    def __init__(self, vehicle: "Vehicle") -> None:
+        self.v = vehicle
+        self.table: dict[int, Callable[[Command], tuple[int, str]]] = {
+            MAV.MAV_CMD_COMPONENT_ARM_DISARM: self.arm_disarm,
+            MAV.MAV_CMD_NAV_TAKEOFF: self.takeoff,
+            MAV.MAV_CMD_NAV_LAND: self.land,
+            MAV.MAV_CMD_DO_SET_MODE: self.set_mode,
+            MAV.MAV_CMD_DO_CHANGE_ALTITUDE: self.change_altitude,
+            MAV.MAV_CMD_DO_REPOSITION: self.reposition,
+            MAV.MAV_CMD_SET_MESSAGE_INTERVAL: self.set_message_interval,
+            MAV.MAV_CMD_GET_MESSAGE_INTERVAL: self.get_message_interval,
+            MAV.MAV_CMD_REQUEST_MESSAGE: self.request_message,
+            MAV.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: self.request_capabilities,
+            MAV.MAV_CMD_REQUEST_PROTOCOL_VERSION: self.request_protocol_version,
+            MAV.MAV_CMD_GET_HOME_POSITION: self.get_home_position,
+            MAV.MAV_CMD_PREFLIGHT_CALIBRATION: self.calibration,
+            MAV.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: self.reboot,
+        }
+
+    # -- dispatch --------------------------------------------------------------------------------------
+    def handle(self, cmd: Command) -> tuple[int, str]:
+        fn = self.table.get(cmd.command)
+        if fn is None:
+            return UNSUPPORTED, ""
+        try:
+            return fn(cmd)
+        except Exception as exc:  # a handler bug must not take the vehicle down
+            return FAILED, f"command {cmd.command} failed: {type(exc).__name__}"
+
+    @staticmethod
+    def _result(res: CommandResult) -> tuple[int, str]:
+        if res.ok:
+            return ACCEPTED, ""
+        return (FAILED if res.failed else DENIED), res.reason
+
+    def _relative_alt(self, alt: float, frame: int | None) -> tuple[float | None, str]:
+        """Altitude above home from a command's altitude and frame; (None, reason) when it cannot be used."""
+        if not math.isfinite(alt):
+            return None, "altitude must be finite"
+        if frame is None or frame in RELATIVE_FRAMES:
+            return alt, ""
+        if frame in AMSL_FRAMES:
+            home = self.v.core.home_amsl_m
+            if not math.isfinite(home):
+                return None, "home altitude not known yet"
+            return alt - home, ""
+        return None, f"frame {frame} not supported for altitude"
+
+    # -- handlers ------------------------------------------------------------------------------------
+    def arm_disarm(self, c: Command):
+        arm, force = c.p[0], c.p[1] == FORCE_MAGIC
+        if arm == 1.0:
+            return self._result(self.v.core.arm(force))
+        if arm == 0.0:
+            return self._result(self.v.core.disarm(force))
+        return DENIED, "Arm: param1 must be 0 or 1"
+
+    def takeoff(self, c: Command):
+        alt = c.p[6]
+        if _unset(alt) or alt == 0.0:
+            return self._result(self.v.core.takeoff(None))
+        rel, why = self._relative_alt(alt, c.frame)
+        if rel is None:
+            return DENIED, "Takeoff: " + why
+        return self._result(self.v.core.takeoff(rel))
+
+    def land(self, c: Command):
+        return self._result(self.v.core.land())
+
+    def set_mode(self, c: Command):
+        base, custom = c.p[0], c.p[1]
+        if not (math.isfinite(base) and math.isfinite(custom)):
+            return DENIED, "Mode: parameters must be finite"
+        if not int(base) & MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return DENIED, "Mode: only custom modes (ALT_HOLD 2, GUIDED 4, LAND 9)"
+        if int(custom) not in {m.value for m in Mode}:
+            return DENIED, f"Mode: {int(custom)} unknown (ALT_HOLD 2, GUIDED 4, LAND 9)"
+        return self._result(self.v.core.set_mode(int(custom)))
+
+    def change_altitude(self, c: Command):
+        frame = int(c.p[1]) if math.isfinite(c.p[1]) else -1
+        rel, why = self._relative_alt(c.p[0], frame)
+        if rel is None:
+            return DENIED, "Altitude: " + why
+        return self._result(self.v.core.set_target_alt(rel))
+
+    def reposition(self, c: Command):
+        alt = c.p[6]
+        if _unset(alt):
+            return ACCEPTED, ""  # altitude unchanged; we have no horizontal axis
+        frame = c.frame if c.frame is not None else MAV.MAV_FRAME_GLOBAL
+        rel, why = self._relative_alt(alt, frame)
+        if rel is None:
+            return DENIED, "Reposition: " + why
+        return self._result(self.v.core.set_target_alt(rel))
+
+    def set_message_interval(self, c: Command):
+        mid, interval = c.p[0], c.p[1]
+        if not (math.isfinite(mid) and math.isfinite(interval)):
+            return DENIED, "Interval: parameters must be finite"
+        name = self.v.msg_name(int(mid))
+        if name is None or name not in self.v.streams.rates_hz:
+            return DENIED, f"Interval: message {int(mid)} is not streamed"
+        if interval == 0:
+            self.v.streams.reset_to_default(name)
+        elif interval < 0:
+            self.v.streams.set_rate(name, 0.0)
+        else:
+            rate = 1e6 / interval
+            if rate > self.v.rate_hz:
+                rate = self.v.rate_hz
+            self.v.streams.set_rate(name, rate)
+        return ACCEPTED, ""
+
+    def get_message_interval(self, c: Command):
+        name = self.v.msg_name(int(c.p[0])) if math.isfinite(c.p[0]) else None
+        if name is None:
+            return DENIED, "Interval: unknown message"
+        self.v.send_to_requester(self.v.mav.message_interval_encode(int(c.p[0]), self.v.streams.interval_us(name)))
+        return ACCEPTED, ""
+
+    def request_message(self, c: Command):
+        if not math.isfinite(c.p[0]):
+            return DENIED, "Request: message id must be finite"
+        mid = int(c.p[0])
+        if mid == msg_id("PROTOCOL_VERSION") or mid == 300:
+            return self.request_protocol_version(c)
+        name = self.v.msg_name(mid)
+        msg = self.v.builder.build(name) if name else None
+        if msg is None:
+            return DENIED, f"Request: message {mid} not available"
+        self.v.send_to_requester(msg)
+        return ACCEPTED, ""
+
+    def request_capabilities(self, c: Command):
+        if c.p[0] != 1.0:
+            return ACCEPTED, ""
+        self.v.send_to_requester(self.v.builder.autopilot_version())
+        return ACCEPTED, ""
+
+    def request_protocol_version(self, c: Command):
+        self.v.send_protocol_version()
+        return ACCEPTED, ""
+
+    def get_home_position(self, c: Command):
+        self.v.send_to_requester(self.v.builder.home_position())
+        return ACCEPTED, ""
+
+    def calibration(self, c: Command):
+        p = c.p
+        if not all(math.isfinite(x) for x in p):
+            return DENIED, "Calibration: parameters must be finite"
+        if p[2] == 1.0 and all(x == 0.0 for i, x in enumerate(p) if i != 2):
+            return self._result(self.v.core.rezero_baro())
+        if all(x == 0.0 for x in p):
+            return ACCEPTED, ""
+        return UNSUPPORTED, "Calibration: only the barometer (param3 = 1)"
+
+    def reboot(self, c: Command):
+        what = c.p[0]
+        if what == 0.0:
+            return ACCEPTED, ""
+        if what not in (1.0, 2.0):
+            return UNSUPPORTED, "Reboot: param1 must be 1 (reboot) or 2 (shutdown)"
+        if self.v.core.armed:
+            return DENIED, "Reboot: disarm first"
+        self.v.request_reboot(shutdown=what == 2.0)
+        return ACCEPTED, ""

@@ -1,0 +1,206 @@
+"""MAVLink transports of the autopilot: UDP out, UDP in (reply to the latest sender), TCP server.
+
+Each link owns a parser, so a frame split across reads or interleaved with another peer's never mixes.
+Sending never raises: an unreachable peer is counted, not fatal (a GCS may come and go).
+"""
+
+from __future__ import annotations
+
+import errno
+import socket
+from dataclasses import dataclass
+from urllib.parse import urlparse
+
+from .mav import codec, parse_all
+
+RECV_BYTES = 65535
+
+
+@dataclass(frozen=True)
+class Endpoint:
+    kind: str  # "udpout" | "udpin" | "tcpin"
+    host: str
+    port: int
+
+    @property
+    def url(self) -> str:
+        return f"{self.kind}:{self.host}:{self.port}"
+
+
+def parse_endpoint(text: str) -> Endpoint:
+    """``udpout:HOST:PORT``, ``udpin:HOST:PORT``, ``tcpin:HOST:PORT`` (MAVProxy's spelling) or
+    ``udp://HOST:PORT`` (= udpout), ``tcp://HOST:PORT`` (= tcpin). Raises ValueError with a usable message."""
+    s = text.strip()
+    if "://" in s:
+        u = urlparse(s)
+        kind = {"udp": "udpout", "udpout": "udpout", "udpin": "udpin", "tcp": "tcpin", "tcpin": "tcpin"}.get(u.scheme)
+        host, port = u.hostname, u.port
+    else:
+        parts = s.split(":")
+        if len(parts) != 3:
+            raise ValueError(f"bad endpoint {text!r}: expected udpout:HOST:PORT, udpin:HOST:PORT or tcpin:HOST:PORT")
+        kind, host = parts[0], parts[1]
+        try:
+            port = int(parts[2])
+        except ValueError:
+            port = None
+        kind = kind if kind in ("udpout", "udpin", "tcpin") else None
+    if kind is None or not host or port is None or not (0 < port < 65536):
+        raise ValueError(f"bad endpoint {text!r}: expected udpout:HOST:PORT, udpin:HOST:PORT or tcpin:HOST:PORT")
+    return Endpoint(kind, host, port)
+
+
+class Link:
+    """A message stream to one peer (or, for UDP in, the latest peer)."""
+
+    def __init__(self, name: str, sock: socket.socket) -> None:
+        self.name = name
+        self.sock = sock
+        self.parser = codec(0)
+        self.rx_msgs = 0
+        self.tx_msgs = 0
+        self.tx_errors = 0
+        self.closed = False
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def read(self) -> list:
+        """Everything available now, as parsed messages (never blocks)."""
+        raise NotImplementedError
+
+    def write(self, buf: bytes) -> None:
+        raise NotImplementedError
+
+    @property
+    def connected(self) -> bool:
+        return True
+
+    def close(self) -> None:
+        self.closed = True
+        try:
+            self.sock.close()
+        except OSError:
+            pass
+
+    def _parse(self, data: bytes) -> list:
+        msgs = parse_all(self.parser, data)
+        self.rx_msgs += len(msgs)
+        return msgs
+
+
+class UdpLink(Link):
+    """UDP out (fixed peer, replies come back to our ephemeral port) or UDP in (bound; reply to latest sender)."""
+
+    def __init__(self, endpoint: Endpoint) -> None:
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        if endpoint.kind == "udpin":
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            sock.bind((endpoint.host, endpoint.port))
+            self.peer = None
+        else:
+            sock.bind(("127.0.0.1" if endpoint.host.startswith("127.") else "0.0.0.0", 0))
+            self.peer = (endpoint.host, endpoint.port)
+        sock.setblocking(False)
+        super().__init__(endpoint.url, sock)
+        self.endpoint = endpoint
+
+    def read(self) -> list:
+        out = []
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(RECV_BYTES)
+            except (BlockingIOError, InterruptedError):
+                return out
+            except OSError:
+                return out  # e.g. ECONNREFUSED from an earlier send: nothing to read
+            if self.endpoint.kind == "udpin":
+                self.peer = addr
+            out.extend(self._parse(data))
+
+    def write(self, buf: bytes) -> None:
+        if self.peer is None:
+            return
+        try:
+            self.sock.sendto(buf, self.peer)
+            self.tx_msgs += 1
+        except OSError as exc:
+            self.tx_errors += 1
+            if exc.errno not in (errno.ECONNREFUSED, errno.EAGAIN, errno.ENOBUFS, errno.EWOULDBLOCK):
+                pass
+
+    @property
+    def connected(self) -> bool:
+        return self.peer is not None
+
+
+class TcpClientLink(Link):
+    """One accepted TCP client; a full send buffer drops the frame rather than stall the loop."""
+
+    def __init__(self, sock: socket.socket, addr) -> None:
+        sock.setblocking(False)
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        super().__init__(f"tcp:{addr[0]}:{addr[1]}", sock)
+
+    def read(self) -> list:
+        out = []
+        while not self.closed:
+            try:
+                data = self.sock.recv(RECV_BYTES)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                self.close()
+                break
+            if not data:
+                self.close()
+                break
+            out.extend(self._parse(data))
+        return out
+
+    def write(self, buf: bytes) -> None:
+        if self.closed:
+            return
+        try:
+            sent = self.sock.send(buf)
+            self.tx_msgs += 1
+            if sent != len(buf):
+                # Partial write: the stream would desynchronise; drop the client (it reconnects).
+                self.close()
+        except (BlockingIOError, InterruptedError):
+            self.tx_errors += 1
+        except OSError:
+            self.close()
+
+
+class TcpServer:
+    """Listening socket; ``accept_all`` returns new client links."""
+
+    def __init__(self, endpoint: Endpoint) -> None:
+        self.endpoint = endpoint
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self.sock.bind((endpoint.host, endpoint.port))
+        self.sock.listen(8)
+        self.sock.setblocking(False)
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def accept_all(self) -> list[TcpClientLink]:
+        out = []
+        while True:
+            try:
+                s, addr = self.sock.accept()
+            except (BlockingIOError, InterruptedError):
+                return out
+            except OSError:
+                return out
+            out.append(TcpClientLink(s, addr))
+
+    def close(self) -> None:
+        try:
+            self.sock.close()
+        except OSError:
+            pass

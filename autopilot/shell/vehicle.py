@@ -1,0 +1,426 @@
+"""The autopilot process: the fixed-rate shell around the flight core.
+
+Owns the links (sim, ground stations), the vehicle clock, the task table, telemetry, the parameter service
+and the .tlog. Lockstep: one core step per sensor frame, on the frame's sim time. Realtime: a fixed-rate
+loop that sleeps to an absolute deadline plus a short spin, runs on the latest frame, and counts and skips
+missed ticks. Vehicle timers run on vehicle time; timers about peers (GCS heartbeat, a silent sim) on wall
+time. The loop never raises: errors are reported by a rate-limited STATUSTEXT.
+"""
+
+from __future__ import annotations
+
+import math
+import selectors
+import signal
+import struct
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from autopilot.core.flight import CoreInputs, CoreOutputs, FlightCore, Severity
+from autopilot.params import ParamSet
+
+from . import units
+from .gcs import GcsService
+from .links import Endpoint, Link, TcpServer, UdpLink
+from .mav import MAV, codec
+from .param_service import ParamService, ParamStore, load_into
+from .scheduler import LoopStats, Scheduler, Task
+from .simlink import SensorFrame, SimLink
+from .telemetry import LOG_STREAMS, Builder, Streams
+from .tlog import TlogWriter, new_log_path
+
+SIM_HEARTBEAT_S = 0.5  # wall: how often to knock on the sim's door while no frames arrive
+SIM_LOST_S = 1.0  # wall: a silent sim link is reported after this long
+HOUSEKEEPING_S = 0.01  # wall
+SPIN_S = 0.0005  # realtime: busy-wait this long before each deadline
+STATUSTEXT_REPEAT_S = 1.0  # wall: the same rate-limited text at most this often
+LOG_RATE_HZ = 50.0
+DT_CLAMP = (0.25, 4.0)  # dt limits as multiples of the nominal period
+
+
+@dataclass
+class VehicleConfig:
+    instance: int = 0
+    sysid: int = 1
+    rate_hz: float = 100.0
+    realtime: bool = False
+    sim_host: str = "127.0.0.1"
+    sim_port: int = 4560
+    gcs: list[Endpoint] = field(default_factory=list)
+    log_dir: Path | None = Path("logs")
+    state_dir: Path | None = None
+    run_for_s: float | None = None  # wall seconds, for benchmarks and tests
+    script: list = field(default_factory=list)  # [(vehicle_time_s, Command)], see cli.parse_script
+
+
+class Stats(LoopStats):
+    def summary_load(self) -> int:
+        if not self.work_us:
+            return 0
+        recent = self.work_us[-200:]
+        return int(min(1000.0, sum(recent) / len(recent) / (self.period_s * 1e6) * 1000.0))
+
+
+class Vehicle:
+    def __init__(self, cfg: VehicleConfig) -> None:
+        self.cfg = cfg
+        self.sysid, self.compid = cfg.sysid, MAV.MAV_COMP_ID_AUTOPILOT1
+        self.rate_hz = cfg.rate_hz
+        self.period_s = 1.0 / cfg.rate_hz
+        self.mav = codec(self.sysid, self.compid)
+        self.params = ParamSet()
+        self.store = ParamStore(Path(cfg.state_dir) / "params.json") if cfg.state_dir else None
+        self._pending_texts: list[tuple[Severity, str]] = []
+        if self.store:
+            for w in load_into(self.params, self.store):
+                self._pending_texts.append((Severity.WARNING, w))
+        self.core = FlightCore(self.params)
+        self.builder = Builder(self)
+        self.streams = Streams()
+        self.gcs = GcsService(self)
+        self.param_service = ParamService(self.params, self.mav, self.store, can_write=self._param_veto,
+                                          on_text=lambda sev, text: self.statustext(Severity(sev), text))
+        self.stats = Stats(self.period_s)
+        self.sim = SimLink(cfg.sim_host, cfg.sim_port, self.sysid)
+        self.links: list[Link] = []
+        self.tcp_servers: list[TcpServer] = []
+        self.sel = selectors.DefaultSelector()
+        self.sel.register(self.sim, selectors.EVENT_READ, self._on_sim_readable)
+        for ep in cfg.gcs:
+            self._open(ep)
+        self.tlog = TlogWriter(new_log_path(cfg.log_dir, self.sysid)) if cfg.log_dir else None
+        self.vehicle_time_s = 0.0
+        self.last_out: CoreOutputs | None = None
+        self.last_frame: SensorFrame | None = None
+        self.requester_link: Link | None = None
+        self._last_sim_ms: int | None = None
+        self._time_offset_s = 0.0
+        self._last_frame_wall = None
+        self._sim_lost_reported = False
+        self._sim_hb_wall = 0.0
+        self._housekeeping_wall = 0.0
+        self._hb_wall = 0.0
+        self._hb_vehicle_s = -1.0
+        self._text_wall: dict[str, float] = {}
+        self._next_log_s = 0.0
+        self._reboot = None
+        self._script = sorted(cfg.script, key=lambda tc: tc[0])
+        self.running = True
+        self.scheduler = Scheduler([
+            # task               rate Hz   budget µs  function
+            Task("telemetry", cfg.rate_hz, 400.0, self._task_telemetry),
+            Task("log internals", LOG_RATE_HZ, 200.0, self._task_log),
+            Task("params", 50.0, 500.0, lambda t: self.param_service.poll()),
+            Task("events", 50.0, 200.0, lambda t: self._flush_events()),
+        ], on_error=lambda name, exc: self.statustext(Severity.ERROR, f"task {name}: {type(exc).__name__}: {exc}"[:50],
+                                                      rate_limited=True))
+
+    # -- links ---------------------------------------------------------------------------------------
+    def _open(self, ep: Endpoint) -> None:
+        if ep.kind == "tcpin":
+            srv = TcpServer(ep)
+            self.tcp_servers.append(srv)
+            self.sel.register(srv, selectors.EVENT_READ, lambda: self._accept(srv))
+        else:
+            link = UdpLink(ep)
+            self._add_link(link)
+
+    def _add_link(self, link: Link) -> None:
+        self.links.append(link)
+        self.sel.register(link, selectors.EVENT_READ, lambda: self._on_gcs_readable(link))
+
+    def _accept(self, srv: TcpServer) -> None:
+        for link in srv.accept_all():
+            self._add_link(link)
+
+    def _on_gcs_readable(self, link: Link) -> None:
+        for msg in link.read():
+            if self.tlog:
+                self.tlog.write(msg.get_msgbuf(), self.vehicle_time_s)
+            try:
+                self.gcs.handle(msg, link)
+            except Exception as exc:  # never let one bad message stop the loop
+                self.statustext(Severity.ERROR, f"GCS msg {msg.get_type()}: {type(exc).__name__}", rate_limited=True)
+        if link.closed:
+            self.sel.unregister(link)
+            self.links.remove(link)
+
+    # -- sending -------------------------------------------------------------------------------------
+    def _pack(self, msg) -> bytes:
+        buf = msg.pack(self.mav)
+        if self.tlog:
+            self.tlog.write(buf, self.vehicle_time_s)
+        return buf
+
+    def broadcast(self, msg) -> None:
+        buf = self._pack(msg)
+        for link in self.links:
+            link.write(buf)
+
+    def send_on(self, link: Link, msg) -> None:
+        link.write(self._pack(msg))
+
+    def send_to_requester(self, msg) -> None:
+        if self.requester_link is not None:
+            self.send_on(self.requester_link, msg)
+        else:
+            self.broadcast(msg)
+
+    def send_protocol_version(self) -> None:
+        """PROTOCOL_VERSION (id 300) is missing from pymavlink's generated dialects: frame it by hand."""
+        payload = struct.pack("<HHH8s8s", 200, 100, 200, bytes(8), bytes(8))
+        from pymavlink.generator.mavcrc import x25crc
+
+        seq = self.mav.seq
+        self.mav.seq = (seq + 1) % 256
+        header = struct.pack("<BBBBBBBHB", 0xFD, len(payload), 0, 0, seq, self.sysid, self.compid, 300 & 0xFFFF, 300 >> 16)
+        crc = x25crc(header[1:] + payload)
+        crc.accumulate(bytes([217]))  # CRC_EXTRA of PROTOCOL_VERSION
+        buf = header + payload + struct.pack("<H", crc.crc)
+        if self.tlog:
+            self.tlog.write(buf, self.vehicle_time_s)
+        targets = [self.requester_link] if self.requester_link is not None else self.links
+        for link in targets:
+            link.write(buf)
+
+    def statustext(self, severity: Severity, text: str, rate_limited: bool = False) -> None:
+        if rate_limited:
+            now = time.monotonic()
+            if now - self._text_wall.get(text, -1e9) < STATUSTEXT_REPEAT_S:
+                return
+            self._text_wall[text] = now
+            if len(self._text_wall) > 256:
+                self._text_wall.clear()
+        data = text.encode("utf-8", "replace")
+        if len(data) <= 50:
+            self.broadcast(self.mav.statustext_encode(int(severity), data))
+            return
+        # Longer texts go out in 50-byte chunks sharing an id (MAVLink STATUSTEXT chunking).
+        self._text_id = (getattr(self, "_text_id", 0) % 65535) + 1
+        for i in range(0, len(data), 50):
+            self.broadcast(self.mav.statustext_encode(int(severity), data[i:i + 50], self._text_id, i // 50))
+
+    def _flush_events(self) -> None:
+        for sev, text in self._pending_texts:
+            self.statustext(sev, text)
+        self._pending_texts.clear()
+        for sev, text in self.core.drain_events():
+            self.statustext(sev, text)
+
+    # -- vehicle state for telemetry --------------------------------------------------------------------
+    def system_status(self) -> int:
+        if not self.core.baro.done:
+            return MAV.MAV_STATE_BOOT
+        return MAV.MAV_STATE_ACTIVE if self.core.armed else MAV.MAV_STATE_STANDBY
+
+    def msg_name(self, mid: int) -> str | None:
+        cls = MAV.mavlink_map.get(mid)
+        return cls.msgname if cls is not None else None
+
+    def _param_veto(self, name: str, value: float) -> tuple[bool, str]:
+        if self.core.armed and name.startswith("VEH_"):
+            return False, f"{name} can only change while disarmed"
+        return True, ""
+
+    def params_service_handle(self, msg, link: Link) -> None:
+        self.param_service.handle(msg, lambda m: self.send_on(link, m), self.broadcast)
+
+    def request_reboot(self, shutdown: bool) -> None:
+        self._reboot = "shutdown" if shutdown else "reboot"
+
+    # -- the tick ------------------------------------------------------------------------------------
+    def _on_sim_readable(self) -> None:
+        frames = self.sim.read_frames()
+        if not frames:
+            return
+        self._last_frame_wall = time.monotonic()
+        if self._sim_lost_reported:
+            self._sim_lost_reported = False
+            self.statustext(Severity.NOTICE, "Sim link restored")
+        if self.cfg.realtime:
+            for f in frames:
+                self._accept_frame_time(f)
+            self.last_frame = frames[-1]
+            self._new_frame = True
+            return
+        for f in frames:
+            self._lockstep_frame(f)
+
+    def _accept_frame_time(self, f: SensorFrame) -> bool:
+        """Duplicate / restart detection on the sim's clock. Returns False for a duplicate."""
+        last = self._last_sim_ms
+        if last is not None:
+            if f.time_ms == last:
+                return False
+            if f.time_ms < last:
+                # Sim restarted: reset the estimator and our reference time; keep the vehicle clock monotonic.
+                if not self.cfg.realtime:
+                    self._time_offset_s = self.vehicle_time_s + self.period_s - f.time_ms / 1000.0
+                self.core.reset_estimator("Sim restarted: estimator reset")
+                self._last_sim_ms = None
+                self._restarted = True
+        self._last_sim_ms = f.time_ms
+        return True
+
+    def _lockstep_frame(self, f: SensorFrame) -> None:
+        t0 = time.perf_counter()
+        prev_ms = self._last_sim_ms
+        if not self._accept_frame_time(f):
+            self.sim.resend_last()  # the sim lost our reply: answer again, do not step twice
+            return
+        if prev_ms is None or f.time_ms < prev_ms:
+            dt = self.period_s
+        else:
+            dt = self._clamp_dt((f.time_ms - prev_ms) / 1000.0)
+        self.last_frame = f
+        self._step(self._time_offset_s + f.time_ms / 1000.0, f, dt, True)
+        self.stats.add(0.0, (time.perf_counter() - t0) * 1e6)
+
+    def _clamp_dt(self, dt: float) -> float:
+        lo, hi = DT_CLAMP[0] * self.period_s, DT_CLAMP[1] * self.period_s
+        if dt < lo or dt > hi:
+            self.stats.dt_clamps += 1
+            return min(max(dt, lo), hi)
+        return dt
+
+    def _run_script(self, vehicle_time_s: float) -> None:
+        """Scripted commands (``--script``) run at their vehicle time through the normal command handler."""
+        while self._script and self._script[0][0] <= vehicle_time_s + 1e-9:
+            _t, cmd = self._script.pop(0)
+            result, reason = self.gcs.commands.handle(cmd)
+            self.statustext(Severity.INFO if result == MAV.MAV_RESULT_ACCEPTED else Severity.WARNING,
+                            f"script cmd {cmd.command}: result {result}" + (f" ({reason})" if reason else ""))
+
+    def _step(self, vehicle_time_s: float, f: SensorFrame | None, dt: float, fresh: bool) -> None:
+        self.vehicle_time_s = vehicle_time_s
+        if self._script:
+            self._run_script(vehicle_time_s)
+        press = f.press_hpa if (f is not None and fresh) else math.nan
+        temp = f.temp_c if f is not None else math.nan
+        try:
+            out = self.core.step(CoreInputs(vehicle_time_s, press, temp), dt)
+            self.last_out = out
+            u = out.u
+        except Exception as exc:  # never raise in the loop: hold the last command and say so
+            u = self.core.u if math.isfinite(self.core.u) else 0.0
+            self.statustext(Severity.CRITICAL, f"core step failed: {type(exc).__name__}", rate_limited=True)
+        if f is not None:
+            buf = self.sim.send_actuator(f.time_ms * 1000, u, not self.cfg.realtime)
+            if self.tlog:
+                if fresh:
+                    for m in f.raw:
+                        self.tlog.write(m.get_msgbuf(), vehicle_time_s)
+                self.tlog.write(buf, vehicle_time_s)
+        self.scheduler.run_due(vehicle_time_s)
+
+    def _task_telemetry(self, t_s: float) -> None:
+        if t_s - self._hb_vehicle_s >= 1.0:
+            self._send_heartbeat()
+        if not self.links:
+            return
+        for name in self.streams.due(t_s):
+            msg = self.builder.build(name)
+            if msg is not None:
+                self.broadcast(msg)
+
+    def _task_log(self, t_s: float) -> None:
+        if not self.tlog:
+            return
+        for name in LOG_STREAMS:
+            self._pack(self.builder.build(name))
+
+    def _send_heartbeat(self) -> None:
+        self._hb_vehicle_s = self.vehicle_time_s
+        self._hb_wall = time.monotonic()
+        self.broadcast(self.builder.heartbeat())
+
+    # -- housekeeping on wall time -------------------------------------------------------------------
+    def _housekeeping(self, now: float) -> None:
+        if now - self._housekeeping_wall < HOUSEKEEPING_S:
+            return
+        self._housekeeping_wall = now
+        if self._last_frame_wall is None or now - self._last_frame_wall > SIM_HEARTBEAT_S:
+            if now - self._sim_hb_wall >= SIM_HEARTBEAT_S:
+                self._sim_hb_wall = now
+                self.sim.send_heartbeat()
+        if (self._last_frame_wall is not None and not self._sim_lost_reported
+                and now - self._last_frame_wall > SIM_LOST_S):
+            self._sim_lost_reported = True
+            self.statustext(Severity.CRITICAL, "Sim link lost: no sensor frames")
+        if now - self._hb_wall >= 1.0:
+            self._send_heartbeat()
+        self.param_service.poll()
+        self._flush_events()
+        if self.tlog:
+            self.tlog.maybe_flush(now)
+
+    # -- main loops ----------------------------------------------------------------------------------
+    def stop(self, *_args) -> None:
+        self.running = False
+
+    def run(self) -> int:
+        signal.signal(signal.SIGTERM, self.stop)
+        signal.signal(signal.SIGINT, self.stop)
+        self._new_frame = False
+        self._restarted = False
+        end = None if self.cfg.run_for_s is None else time.monotonic() + self.cfg.run_for_s
+        try:
+            if self.cfg.realtime:
+                self._run_realtime(end)
+            else:
+                self._run_lockstep(end)
+        finally:
+            self.close()
+        return 0
+
+    def _poll(self, timeout_s: float) -> None:
+        for key, _ in self.sel.select(max(timeout_s, 0.0)):
+            key.data()
+
+    def _run_lockstep(self, end: float | None) -> None:
+        while self.running and self._reboot is None:
+            self._poll(0.02)
+            now = time.monotonic()
+            self._housekeeping(now)
+            if end is not None and now >= end:
+                break
+
+    def _run_realtime(self, end: float | None) -> None:
+        t0 = time.monotonic()
+        k = 0
+        while self.running and self._reboot is None:
+            deadline = t0 + k * self.period_s
+            while True:
+                now = time.monotonic()
+                if now >= deadline - SPIN_S:
+                    break
+                self._poll(deadline - SPIN_S - now)
+                self._housekeeping(time.monotonic())
+            while time.monotonic() < deadline:
+                pass
+            start = time.monotonic()
+            self._poll(0.0)
+            fresh, self._new_frame = self._new_frame, False
+            self._step(self._time_offset_s + k * self.period_s, self.last_frame, self.period_s, fresh)
+            done = time.monotonic()
+            self.stats.add((start - deadline) * 1e6, (done - start) * 1e6)
+            k += 1
+            behind = done - (t0 + k * self.period_s)
+            if behind > 0.0:
+                missed = int(behind // self.period_s) + 1
+                self.stats.missed += missed
+                k += missed  # skip, never catch up in a burst
+            if end is not None and done >= end:
+                break
+
+    def close(self) -> None:
+        if self.store:
+            self.store.close()
+        if self.tlog:
+            self.tlog.close()
+        for link in self.links:
+            link.close()
+        for srv in self.tcp_servers:
+            srv.close()
+        self.sim.close()

@@ -1,0 +1,192 @@
+"""``vtol-sitl``: start a sim and an autopilot per instance, like ArduPilot's ``sim_vehicle.py``.
+
+Instance i uses sim port 4560+10·i, GCS ports 14550+10·i (QGroundControl, MAVProxy), 14540+i (MAVSDK, PX4's
+convention: 14540+10·i would be instance i−1's 14550 port) and TCP 5760+10·i, and sysid i+1. Each process writes
+to its own log file. In lockstep each sim/autopilot pair is pinned to one core: waking a process on the
+other core costs more than the work of a step. Ctrl-C or SIGTERM stops everything (terminate, wait, kill);
+a child that dies ends the run with a non-zero exit and the tail of its log.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+STOP_WAIT_S = 3.0
+
+
+def ports(instance: int) -> dict[str, int]:
+    off = 10 * instance
+    return {"sim": 4560 + off, "qgc": 14550 + off, "mavsdk": 14540 + instance, "tcp": 5760 + off}
+
+
+def instance_ok(instance: int) -> bool:
+    """MAVSDK's 14540+i meets a QGC port 14550+10·j only when i is a non-zero multiple of 10."""
+    return 0 <= instance <= 99 and (instance < 10 or instance % 10 != 0)
+
+
+@dataclass
+class Instance:
+    """One sim + autopilot pair and its log files."""
+
+    index: int
+    log_dir: Path
+    state_dir: Path
+    speed: float = 0.0
+    realtime: bool = False
+    seed: int = 1
+    rate_hz: float = 100.0
+    pin: bool = True
+    sim_args: list[str] = field(default_factory=list)
+    autopilot_args: list[str] = field(default_factory=list)
+    procs: dict[str, subprocess.Popen] = field(default_factory=dict)
+    logs: dict[str, Path] = field(default_factory=dict)
+
+    @property
+    def sysid(self) -> int:
+        return self.index + 1
+
+    @property
+    def ports(self) -> dict[str, int]:
+        return ports(self.index)
+
+    def endpoints(self) -> dict[str, str]:
+        p = self.ports
+        return {
+            "mavproxy": f"udpin:127.0.0.1:{p['qgc']}",
+            "qgroundcontrol": f"UDP 127.0.0.1:{p['qgc']} (autopilot sends there)",
+            "mavsdk": f"udp://:{p['mavsdk']}",
+            "tcp": f"tcp:127.0.0.1:{p['tcp']}",
+            "sim": f"udp 127.0.0.1:{p['sim']}",
+        }
+
+    def _cmd(self, what: str) -> list[str]:
+        py = sys.executable
+        if what == "sim":
+            cmd = [py, "-m", "sim_bridge.sim", "--instance", str(self.index), "--seed", str(self.seed),
+                   "--rate-hz", f"{self.rate_hz:g}", "--speed", f"{self.speed:g}"]
+            if self.realtime:
+                cmd.append("--realtime")
+            return cmd + self.sim_args
+        cmd = [py, "-m", "autopilot", "--instance", str(self.index), "--rate-hz", f"{self.rate_hz:g}",
+               "--log-dir", str(self.log_dir), "--state-dir", str(self.state_dir)]
+        if self.realtime:
+            cmd.append("--realtime")
+        return cmd + self.autopilot_args
+
+    def start(self, which: tuple[str, ...] = ("sim", "autopilot")) -> None:
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.state_dir.mkdir(parents=True, exist_ok=True)
+        cpus = sorted(os.sched_getaffinity(0))
+        core = cpus[self.index % len(cpus)]
+        for what in which:
+            log = self.log_dir / f"{what}-{self.index}.log"
+            self.logs[what] = log
+            fh = open(log, "ab")
+            proc = subprocess.Popen(self._cmd(what), stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                    start_new_session=True)
+            fh.close()
+            if self.pin and not self.realtime and len(cpus) > 1:
+                try:
+                    os.sched_setaffinity(proc.pid, {core})
+                except OSError:
+                    pass
+            self.procs[what] = proc
+
+    def dead(self) -> list[str]:
+        return [w for w, p in self.procs.items() if p.poll() is not None]
+
+    def stop_one(self, what: str, kill: bool = False) -> None:
+        proc = self.procs.pop(what, None)
+        if proc is None:
+            return
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGKILL if kill else signal.SIGTERM)
+            try:
+                proc.wait(STOP_WAIT_S)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(STOP_WAIT_S)
+
+    def stop(self) -> None:
+        # Autopilot first so its tlog closes cleanly while the sim still answers.
+        for what in ("autopilot", "sim"):
+            self.stop_one(what)
+
+    def tail(self, what: str, lines: int = 10) -> str:
+        try:
+            return "\n".join(self.logs[what].read_text(errors="replace").splitlines()[-lines:])
+        except (OSError, KeyError):
+            return ""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="vtol-sitl", description="Start N lockstep (or realtime) vtol-sitl vehicles.")
+    ap.add_argument("-n", "--instances", type=int, default=1, help="number of vehicles (default 1)")
+    ap.add_argument("--first-instance", type=int, default=0, help="instance number of the first vehicle (default 0)")
+    ap.add_argument("--speed", type=float, default=1.0, help="lockstep speed, sim s per wall s; 0 = as fast as possible (default 1)")
+    ap.add_argument("--realtime", action="store_true", help="wall-clock mode instead of lockstep")
+    ap.add_argument("--rate-hz", type=float, default=100.0, help="control rate (default 100)")
+    ap.add_argument("--seed", type=int, default=1, help="seed of instance 0; instance i uses seed+i (default 1)")
+    ap.add_argument("--log-dir", default="logs", help="folder for process logs and tlogs (default ./logs)")
+    ap.add_argument("--state-dir", default="state", help="folder for per-instance parameters (default ./state)")
+    ap.add_argument("--no-pin", action="store_true", help="do not pin each lockstep pair to one core")
+    ap.add_argument("--sim-arg", action="append", default=[], help="extra argument for every vtol-sim (repeatable)")
+    ap.add_argument("--autopilot-arg", action="append", default=[], help="extra argument for every vtol-autopilot (repeatable)")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if not (1 <= args.instances <= 10) or not all(instance_ok(args.first_instance + n) for n in range(args.instances)):
+        print(f"vtol-sitl: --instances {args.instances} from {args.first_instance}: use at most 10 instances, numbered "
+              "0..99 but not 10, 20, ... (their MAVSDK port 14540+i would be another instance's 14550+10*i)", file=sys.stderr)
+        return 2
+    if args.speed < 0:
+        print(f"vtol-sitl: --speed {args.speed}: use 0 or a positive factor", file=sys.stderr)
+        return 2
+    stop = {"flag": False}
+
+    def on_signal(*_a):
+        stop["flag"] = True
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    instances = []
+    for n in range(args.instances):
+        i = args.first_instance + n
+        inst = Instance(i, Path(args.log_dir) / f"instance-{i}", Path(args.state_dir) / f"instance-{i}",
+                        speed=args.speed, realtime=args.realtime, seed=args.seed + i, rate_hz=args.rate_hz,
+                        pin=not args.no_pin, sim_args=args.sim_arg, autopilot_args=args.autopilot_arg)
+        inst.start()
+        instances.append(inst)
+        ep = inst.endpoints()
+        print(f"instance {i}: sysid {inst.sysid}; MAVProxy --master={ep['mavproxy']}; QGroundControl {ep['qgroundcontrol']}; "
+              f"MAVSDK {ep['mavsdk']}; TCP {ep['tcp']}; logs {inst.log_dir}", flush=True)
+    rc = 0
+    try:
+        while not stop["flag"]:
+            for inst in instances:
+                for what in inst.dead():
+                    code = inst.procs[what].returncode
+                    print(f"vtol-sitl: {what} of instance {inst.index} exited with code {code}; log {inst.logs[what]}:\n"
+                          f"{inst.tail(what)}", file=sys.stderr)
+                    rc = 1
+            if rc:
+                break
+            time.sleep(0.5)  # supervisor poll of the children, not a synchronisation
+    finally:
+        for inst in instances:
+            inst.stop()
+    print("vtol-sitl: stopped", flush=True)
+    return rc
+
+
+if __name__ == "__main__":
+    sys.exit(main())

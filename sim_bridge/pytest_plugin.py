@@ -1,0 +1,161 @@
+"""pytest plugin (entry point ``pytest11``): a ``sitl`` fixture that flies a real lockstep vehicle.
+
+    def test_hover(sitl):
+        sitl.client.arm(); sitl.client.takeoff(5)
+        sitl.client.wait_altitude(5, tol_m=0.3, hold_s=3, vehicle_s=30)
+
+Each vehicle gets an instance number nobody else holds (a lock file per instance, and its ports checked
+free), so parallel pytest workers never clash. Teardown terminates, waits, then kills; the processes' logs
+and the .tlog are kept in pytest's tmp folder and their path is printed when a test fails.
+``sitl_factory(**options)`` starts more or differently configured vehicles.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import socket
+import tempfile
+from pathlib import Path
+
+import pytest
+
+from gcs_scripts.client import VehicleClient
+
+from .launcher import Instance, instance_ok, ports
+
+LOCK_DIR = Path(tempfile.gettempdir()) / "vtol-sitl-locks"
+FIRST_TEST_INSTANCE = 11
+
+
+def _ports_free(instance: int) -> bool:
+    p = ports(instance)
+    checks = [(socket.SOCK_DGRAM, p["sim"]), (socket.SOCK_DGRAM, p["qgc"]), (socket.SOCK_DGRAM, p["mavsdk"]),
+              (socket.SOCK_STREAM, p["tcp"])]
+    for kind, port in checks:
+        s = socket.socket(socket.AF_INET, kind)
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+        finally:
+            s.close()
+    return True
+
+
+def claim_instance(first: int = FIRST_TEST_INSTANCE, last: int = 99):
+    """(instance, lock file) for the first instance whose lock we get and whose ports are free."""
+    LOCK_DIR.mkdir(parents=True, exist_ok=True)
+    for i in range(first, last + 1):
+        if not instance_ok(i):
+            continue
+        fh = open(LOCK_DIR / f"instance-{i}.lock", "w")
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.close()
+            continue
+        if _ports_free(i):
+            return i, fh
+        fh.close()
+    raise RuntimeError(f"no free vtol-sitl instance in {first}..{last}")
+
+
+class SitlVehicle:
+    """A running sim + autopilot, its URLs, logs and a connected :class:`VehicleClient`."""
+
+    def __init__(self, instance: int, lock, root: Path, connect: bool = True, timeout_s: float = 20.0, **options) -> None:
+        self.instance = instance
+        self._lock = lock
+        self.root = root
+        self.truth_csv = root / "truth.csv"
+        sim_args = list(options.pop("sim_args", [])) + ["--truth-csv", str(self.truth_csv)]
+        self.proc = Instance(instance, root / "logs", root / "state", sim_args=sim_args, **options)
+        p = self.proc.ports
+        self.sysid = instance + 1
+        self.urls = {"gcs": f"udpin:127.0.0.1:{p['qgc']}", "mavsdk": f"udpin://127.0.0.1:{p['mavsdk']}",
+                     "mavproxy": f"udpin:127.0.0.1:{p['qgc']}", "tcp": f"tcp:127.0.0.1:{p['tcp']}"}
+        self.client: VehicleClient | None = None
+        self.proc.start()
+        if connect:
+            self.client = VehicleClient(self.urls["gcs"], timeout_s=timeout_s).connect()
+
+    @property
+    def mav(self):
+        """The ready pymavlink connection (``mavutil`` object) of :attr:`client`."""
+        return self.client.conn
+
+    @property
+    def log_dir(self) -> Path:
+        return self.proc.log_dir
+
+    def tlogs(self) -> list[Path]:
+        return sorted(self.proc.log_dir.glob("*.tlog"))
+
+    def stop_sim(self, kill: bool = True) -> None:
+        self.proc.stop_one("sim", kill=kill)
+
+    def start_sim(self) -> None:
+        self.proc.start(("sim",))
+
+    def stop_autopilot(self, kill: bool = True) -> None:
+        self.proc.stop_one("autopilot", kill=kill)
+
+    def start_autopilot(self) -> None:
+        self.proc.start(("autopilot",))
+
+    def close(self) -> None:
+        if self.client is not None:
+            self.client.close()
+        self.proc.stop()
+        if self._lock is not None:
+            self._lock.close()
+            self._lock = None
+
+
+@pytest.hookimpl(tryfirst=True, hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    rep = outcome.get_result()
+    setattr(item, f"rep_{rep.when}", rep)
+
+
+@pytest.fixture
+def sitl_factory(request, tmp_path):
+    """``sitl_factory(**options)`` → :class:`SitlVehicle`; options: speed, realtime, seed, rate_hz, sim_args,
+    autopilot_args, connect (default True), instance (default: the first free from 11)."""
+    started: list[SitlVehicle] = []
+
+    def make(**options) -> SitlVehicle:
+        instance = options.pop("instance", None)
+        if instance is None:
+            instance, lock = claim_instance()
+        else:
+            instance, lock = claim_instance(instance, instance)
+        root = tmp_path / f"vehicle-{instance}"
+        vehicle = SitlVehicle(instance, lock, root, **options)
+        started.append(vehicle)
+        return vehicle
+
+    yield make
+    failed = getattr(request.node, "rep_call", None) is not None and request.node.rep_call.failed
+    for v in started:
+        v.close()
+        if failed:
+            print(f"\nvtol-sitl instance {v.instance}: logs kept in {v.root}")
+            for what in ("sim", "autopilot"):
+                tail = v.proc.tail(what, 15)
+                if tail:
+                    print(f"--- {what} log (tail) ---\n{tail}")
+
+
+@pytest.fixture
+def sitl(sitl_factory) -> SitlVehicle:
+    """A lockstep vehicle (as fast as possible) with a connected client; torn down after the test."""
+    return sitl_factory()
+
+
+def pytest_configure(config):
+    # Our marker, registered so users' --strict-markers suites accept it.
+    config.addinivalue_line("markers", "sitl: flies a real vtol-sitl vehicle (processes over MAVLink)")
+    os.environ.setdefault("MAVLINK20", "1")

@@ -1,0 +1,109 @@
+"""Issue 3: determinism, restarts of either process, several instances, pacing."""
+
+import subprocess
+import sys
+import time
+
+import pytest
+
+from gcs_scripts.client import VehicleClient
+from sim_bridge.pytest_plugin import claim_instance
+
+pytestmark = pytest.mark.sitl
+
+SCRIPT = "arm@2,takeoff:10@2.5,alt:6@15,land@22"
+
+
+def run_scripted(sitl_factory, seed):
+    v = sitl_factory(seed=seed, sim_args=["--duration", "40"], autopilot_args=["--script", SCRIPT], connect=False)
+    v.proc.procs["sim"].wait(timeout=120)
+    v.close()
+    return v.truth_csv.read_text()
+
+
+def test_same_seed_gives_bit_identical_truth(sitl_factory):
+    a = run_scripted(sitl_factory, 5)
+    b = run_scripted(sitl_factory, 5)
+    c = run_scripted(sitl_factory, 6)
+    rows = a.splitlines()
+    assert len(rows) == 4001  # header + 40 s at 100 Hz
+    alts = [float(r.split(",")[1]) for r in rows[1:]]
+    assert max(alts) > 9.5  # it really flew
+    assert a == b
+    assert a != c  # the seed matters: the comparison can fail
+
+
+def test_sim_killed_mid_flight_autopilot_reports_resets_continues(sitl):
+    c = sitl.client
+    c.wait_ready()
+    c.arm()
+    c.takeoff(5.0)
+    c.wait_altitude(5.0, 0.5, 1.0, vehicle_s=30.0)
+    sitl.stop_sim(kill=True)
+    c.wait(lambda s: any("Sim link lost" in t for t in s.texts), vehicle_s=1e9, what="sim lost text", wall_s=10.0)
+    sitl.start_sim()
+    c.wait(lambda s: any("Sim restarted" in t for t in s.texts), vehicle_s=1e9, what="restart text", wall_s=10.0)
+    t_restart = c.state.time_s
+    # The vehicle keeps running: its clock goes on and it flies again to its target from the new sim's ground.
+    c.wait_altitude(5.0, 0.5, 2.0, vehicle_s=40.0, truth=True)
+    assert c.state.time_s > t_restart
+
+
+def test_autopilot_killed_sim_waits_then_serves_new_one(sitl):
+    c = sitl.client
+    c.wait_ready()
+    t_before = c.state.time_s
+    sitl.stop_autopilot(kill=True)
+    sitl.start_autopilot()
+    c2 = VehicleClient(sitl.urls["tcp"], timeout_s=20.0).connect()
+    try:
+        # The new autopilot gets frames: it zeroes its baro and passes the pre-arm checks, then flies.
+        c2.wait_ready(vehicle_s=20.0)
+        c2.arm()
+        c2.takeoff(3.0)
+        c2.wait_altitude(3.0, 0.3, 2.0, vehicle_s=30.0, truth=True)
+        assert c2.state.time_s > t_before  # the sim's clock went on; nothing restarted from zero
+    finally:
+        c2.close()
+    assert sitl.proc.dead() == []
+
+
+def test_three_instances_with_vtol_sitl(tmp_path):
+    locks = [claim_instance(i, i) for i in (0, 1, 2)]
+    proc = subprocess.Popen([sys.executable, "-m", "sim_bridge.launcher", "--instances", "3", "--speed", "0",
+                             "--log-dir", str(tmp_path / "logs"), "--state-dir", str(tmp_path / "state")],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    clients = []
+    try:
+        for i, alt in enumerate((4.0, 6.0, 8.0)):
+            cl = VehicleClient(f"udpin:127.0.0.1:{14550 + 10 * i}", timeout_s=20.0).connect()
+            clients.append(cl)
+            assert cl.sysid == i + 1
+        for cl, alt in zip(clients, (4.0, 6.0, 8.0)):
+            cl.wait_ready()
+            cl.arm()
+            cl.takeoff(alt)
+        for cl, alt in zip(clients, (4.0, 6.0, 8.0)):
+            cl.wait_altitude(alt, 0.3, 2.0, vehicle_s=40.0, truth=True)
+        assert proc.poll() is None
+    finally:
+        for cl in clients:
+            cl.close()
+        proc.terminate()
+        out, _ = proc.communicate(timeout=15)
+        for _i, fh in locks:
+            fh.close()
+    assert proc.returncode == 0, out
+    for i in range(3):
+        assert f"instance {i}: sysid {i + 1}" in out
+
+
+def test_speed_factor_paces_lockstep(sitl_factory):
+    """--speed 10: 3 s of sim time cannot take less than 0.3 s of wall time (pacing is a lower bound)."""
+    v = sitl_factory(speed=10.0, sim_args=["--duration", "3"], connect=False)
+    t0 = time.monotonic()
+    v.proc.procs["sim"].wait(timeout=60)
+    wall = time.monotonic() - t0
+    assert wall >= 0.3 * 0.95
+    v.close()
+    assert "stopped at t = 3.00 s" in v.proc.logs["sim"].read_text()
