@@ -81,6 +81,8 @@ class VehicleClient:
                                                dialect="ardupilotmega", autoreconnect=True)
         self.listeners: list[Callable] = []
         self.params: dict[str, float] = {}
+        self.latest: dict[str, object] = {}  # the last message of each type
+        self.counts: dict[str, int] = {}  # how many of each type have arrived
 
     # -- receiving -----------------------------------------------------------------------------------
     def _heartbeat(self) -> None:
@@ -105,8 +107,15 @@ class VehicleClient:
     def _update(self, msg) -> None:
         s = self.state
         t = msg.get_type()
+        if t.startswith("UNKNOWN_"):
+            # pymavlink keeps messages missing from its dialect (e.g. PROTOCOL_VERSION) raw, without a header.
+            for fn in self.listeners:
+                fn(msg)
+            return
         if self.sysid is not None and msg.get_srcSystem() != self.sysid:
             return
+        self.latest[t] = msg
+        self.counts[t] = self.counts.get(t, 0) + 1
         tb = getattr(msg, "time_boot_ms", None)
         if tb is not None and t != "SCALED_PRESSURE":
             s.time_s = tb / 1000.0
@@ -162,6 +171,15 @@ class VehicleClient:
                     return
                 continue
             self._update(msg)
+
+    def expect(self, msg_type: str, since: int, wall_s: float = 2.0):
+        """The newest ``msg_type`` once more than ``since`` of them have arrived (``since`` from :attr:`counts`)."""
+        end = time.monotonic() + wall_s
+        while self.counts.get(msg_type, 0) <= since:
+            if time.monotonic() >= end:
+                return None
+            self.recv(timeout_s=0.1)
+        return self.latest[msg_type]
 
     def wait(self, predicate: Callable[[VehicleState], bool], vehicle_s: float, what: str = "condition",
              wall_s: float | None = None, hold_s: float = 0.0) -> VehicleState:

@@ -9,6 +9,7 @@ time. The loop never raises: errors are reported by a rate-limited STATUSTEXT.
 
 from __future__ import annotations
 
+import json
 import math
 import selectors
 import signal
@@ -81,7 +82,8 @@ class Vehicle:
         self.gcs = GcsService(self)
         self.param_service = ParamService(self.params, self.mav, self.store, can_write=self._param_veto,
                                           on_text=lambda sev, text: self.statustext(Severity(sev), text))
-        self.stats = Stats(self.period_s)
+        # A timed run (--run-for) keeps every tick's statistics, so vtol-bench sees the whole run.
+        self.stats = Stats(self.period_s, window=max(2000, int((cfg.run_for_s or 0.0) * cfg.rate_hz) + 100))
         self.sim = SimLink(cfg.sim_host, cfg.sim_port, self.sysid)
         self.links: list[Link] = []
         self.tcp_servers: list[TcpServer] = []
@@ -372,6 +374,9 @@ class Vehicle:
                 self._run_lockstep(end)
         finally:
             self.close()
+            # The loop statistics at exit, one JSON line (read by vtol-bench) and the task table.
+            print("vtol-autopilot: loop stats " + json.dumps(self.stats.summary()), flush=True)
+            print(self.scheduler.table(), flush=True)
         return 0
 
     def _poll(self, timeout_s: float) -> None:
