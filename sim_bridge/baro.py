@@ -59,6 +59,7 @@ class Barometer:
         self.config = config or BaroConfig()
         self.bias_m = 0.0
         self.glitch_m = 0.0  # fault injection: an added altitude offset (e.g. +20 m for a glitch test)
+        self.failed = False  # fault injection: the sensor gives no reading (NaN pressure)
 
     def read(self, alt_m: float, dt_s: float) -> BaroReading:
         c = self.config
@@ -66,6 +67,8 @@ class Barometer:
             self.bias_m += c.bias_drift_mps * math.sqrt(dt_s) * float(self.rng.standard_normal())
         noise = c.noise_std_m * float(self.rng.standard_normal()) if c.noise_std_m > 0.0 else 0.0
         h = c.field_amsl_m + alt_m + self.bias_m + noise + self.glitch_m
+        if self.failed:
+            return BaroReading(math.nan, isa_temperature_c(c.field_amsl_m + alt_m), math.nan)
         p = isa_pressure_hpa(h)
         if c.quant_hpa > 0.0:
             p = round(p / c.quant_hpa) * c.quant_hpa

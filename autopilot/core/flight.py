@@ -87,6 +87,8 @@ TAKEOFF_DONE_M = 0.1
 BARO_ZERO_S = 1.0
 CONVERGED_FUSIONS = 20
 CONVERGED_VAR_M2 = 0.5
+EKF_VAR_MAX_M2 = 1e4
+BARO_LOST_MARGIN_M = 1.5
 
 
 class FlightCore:
@@ -114,6 +116,8 @@ class FlightCore:
         self._state_time_s = 0.0
         self._last_terms: ControlTerms | None = None
         self._last_status: EstimatorStatus | None = None
+        self.failsafes: set[str] = set()  # active failsafes: "gcs", "baro", "ekf"
+        self._baro_lost_alt_m = 0.0
 
     # -- configuration -------------------------------------------------------------------------------
     def _configure(self) -> None:
@@ -302,6 +306,61 @@ class FlightCore:
         self._event(Severity.INFO, "Baro re-zero started")
         return CommandResult(True)
 
+    # -- failsafes (DESIGN.md section 5; shown in HEARTBEAT.system_status by the shell) ------------------
+    @property
+    def flying(self) -> bool:
+        return self.armed and self.state != FlightState.ON_GROUND
+
+    def gcs_lost(self, action: int) -> None:
+        """GCS heartbeat loss (timed by the shell on wall time). action: FS_GCS_ENABLE 1 land, 2 hold."""
+        if "gcs" in self.failsafes or action == 0:
+            return
+        self.failsafes.add("gcs")
+        if not self.flying:
+            self._event(Severity.CRITICAL, "GCS lost" + (": disarming" if self.armed else ""))
+            if self.armed:
+                self._disarm("Disarming motors")
+            return
+        if action == 1:
+            self._event(Severity.CRITICAL, "GCS lost: landing")
+            self.set_mode(Mode.LAND)
+        else:
+            self._event(Severity.CRITICAL, "GCS lost: holding altitude")
+            self.set_mode(Mode.ALT_HOLD)
+
+    def gcs_regained(self) -> None:
+        if "gcs" in self.failsafes:
+            self.failsafes.discard("gcs")
+            self._event(Severity.NOTICE, "GCS regained")
+
+    def _baro_failsafe(self, est: Estimate) -> None:
+        """No fresh barometer in flight: dead-reckon on the model and descend at LAND_SPEED, then cut."""
+        self.failsafes.add("baro")
+        self._baro_lost_alt_m = max(est.alt_m, 0.0)
+        self._event(Severity.CRITICAL, "Baro lost: dead-reckoning descent")
+        if self.state != FlightState.LANDING:
+            self.reference.reset(est.alt_m, est.climb_mps)
+            self.mode = Mode.LAND
+            self._set_state(FlightState.LANDING)
+
+    def _baro_recovered(self, baro_alt_m: float) -> None:
+        self.failsafes.discard("baro")
+        self.kf.reset(baro_alt_m, self.kf.estimate.climb_mps)
+        self.kf.fused_count = 1
+        self.reference.reset(baro_alt_m, self.kf.estimate.climb_mps)
+        self._event(Severity.NOTICE, "Baro recovered: estimator reset")
+
+    def _check_estimator(self, est: Estimate) -> None:
+        """Divergence: a non-finite state or an altitude variance far beyond anything fusion allows."""
+        if math.isfinite(est.alt_m) and math.isfinite(est.climb_mps) and est.var_alt_m2 < EKF_VAR_MAX_M2:
+            self.failsafes.discard("ekf")
+            return
+        if "ekf" not in self.failsafes:
+            self._event(Severity.CRITICAL, "Estimator diverged: reset")
+        self.failsafes.add("ekf")
+        alt = self._baro_alt_m if (self.baro_fresh and math.isfinite(self._baro_alt_m)) else 0.0
+        self.kf.reset(alt)
+
     def reset_estimator(self, reason: str) -> None:
         """Called by the shell on a sim restart (time went backwards)."""
         alt = self._baro_alt_m if math.isfinite(self._baro_alt_m) else 0.0
@@ -335,11 +394,16 @@ class FlightCore:
             if math.isfinite(baro_alt):
                 self._baro_time_s = inp.time_s
                 self._baro_alt_m = baro_alt
+                if "baro" in self.failsafes:
+                    self._baro_recovered(baro_alt)
                 status = self.kf.fuse_baro(baro_alt)
                 if status.reset:
                     self._event(Severity.WARNING, "EKF reset to baro after rejections")
         self._last_status = status
+        self._check_estimator(self.kf.estimate)
         est = self.kf.estimate
+        if self.flying and not self.baro_fresh and "baro" not in self.failsafes:
+            self._baro_failsafe(est)
 
         # 2. Flight state machine.
         self._update_state(est, dt_s)
@@ -361,7 +425,10 @@ class FlightCore:
                 setpoint = Setpoint(self.reference.alt_m, -land, 0.0)
             else:
                 setpoint = self.reference.update(dt_s)
+            xi = self.controller.integral_ms
             self.u, terms = self.controller.update(est.alt_m, est.climb_mps, setpoint, dt_s)
+            if "baro" in self.failsafes:
+                self.controller.integral_ms = xi  # learn nothing from a dead-reckoned estimate
         self._last_terms = terms
         return CoreOutputs(inp.time_s, self.u, self.model.thrust_n(self.u), est, setpoint, self.target_alt_m,
                            terms, status, baro_alt, self.baro_fresh, self.mode, self.state, self.armed)
@@ -384,6 +451,15 @@ class FlightCore:
                 self._event(Severity.WARNING, "Takeoff timed out: landing")
                 self.set_mode(Mode.LAND)
             return
+        if self.state == FlightState.LANDING and "baro" in self.failsafes:
+            # Without a barometer the estimate keeps descending after touchdown: once it is well below the
+            # ground the vehicle has been down for a while (LAND_SPEED·t of margin); cut the motors.
+            # The normal land detector below also works: the dead-reckoned estimate stops at the ground
+            # once the thrust is below the weight (the filter's ground contact hint).
+            if est.alt_m < -(BARO_LOST_MARGIN_M + 0.1 * self._baro_lost_alt_m):
+                self._event(Severity.CRITICAL, "Baro lost: landed by dead reckoning")
+                self._disarm("Disarming motors")
+                return
         if self.state == FlightState.LANDING:
             thrust = self.model.thrust_n(self.u)
             if abs(est.climb_mps) < LAND_DETECT_CLIMB_MPS and thrust < LAND_DETECT_THRUST * self.model.weight_n:

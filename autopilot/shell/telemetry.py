@@ -154,8 +154,10 @@ class Builder:
     def sys_status(self):
         v = self.v
         healthy = SENSORS
-        if not v.core.baro_fresh:
+        if not v.core.baro_fresh or "baro" in v.core.failsafes:
             healthy &= ~MAV.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+        if v.core.failsafes:
+            healthy &= ~MAV.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
         if v.core.prearm_failures():
             healthy &= ~MAV.MAV_SYS_STATUS_PREARM_CHECK
         st = v.stats

@@ -212,6 +212,8 @@ class Vehicle:
 
     # -- vehicle state for telemetry --------------------------------------------------------------------
     def system_status(self) -> int:
+        if self.core.failsafes:
+            return MAV.MAV_STATE_CRITICAL
         if not self.core.baro.done:
             return MAV.MAV_STATE_BOOT
         return MAV.MAV_STATE_ACTIVE if self.core.armed else MAV.MAV_STATE_STANDBY
@@ -352,10 +354,24 @@ class Vehicle:
             self.statustext(Severity.CRITICAL, "Sim link lost: no sensor frames")
         if now - self._hb_wall >= 1.0:
             self._send_heartbeat()
+        self._check_gcs(now)
         self.param_service.poll()
         self._flush_events()
         if self.tlog:
             self.tlog.maybe_flush(now)
+
+    def _check_gcs(self, now: float) -> None:
+        """GCS heartbeat-loss failsafe, on wall time, armed only once a GCS has been heard (FS_GCS_*)."""
+        last = self.gcs.last_gcs_heartbeat_wall
+        if last is None:
+            return
+        lost = now - last > self.params["FS_GCS_TIMEOUT"]
+        action = int(self.params["FS_GCS_ENABLE"])
+        if lost and action and "gcs" not in self.core.failsafes:
+            self.core.gcs_lost(action)
+            self._send_heartbeat()
+        elif not lost and "gcs" in self.core.failsafes:
+            self.core.gcs_regained()
 
     # -- main loops ----------------------------------------------------------------------------------
     def stop(self, *_args) -> None:
