@@ -101,6 +101,8 @@ class VehicleClient:
                 self.sysid = msg.get_srcSystem()
                 self.conn.target_system, self.conn.target_component = self.sysid, self.compid
                 self._update(msg)
+                self._hb_wall = 0.0
+                self._heartbeat()  # now that the link has a peer: the vehicle hears a GCS at once
                 return self
         raise NoVehicle(f"no vehicle heartbeat on {self.url} within {self.timeout_s:g} s (is vtol-sitl running?)")
 
@@ -165,12 +167,13 @@ class VehicleClient:
         """Read everything waiting (for up to ``wall_s``)."""
         end = time.monotonic() + wall_s
         while True:
+            self._heartbeat()
             msg = self.conn.recv_match(blocking=wall_s > 0, timeout=max(0.0, min(0.05, end - time.monotonic())))
-            if msg is None:
-                if time.monotonic() >= end:
-                    return
-                continue
-            self._update(msg)
+            if msg is not None:
+                self._update(msg)
+            now = time.monotonic()
+            if now >= end and (msg is None or wall_s > 0 or now >= end + 0.25):
+                return  # (a fast vehicle may never leave the socket empty: bounded all the same)
 
     def expect(self, msg_type: str, since: int, wall_s: float = 2.0):
         """The newest ``msg_type`` once more than ``since`` of them have arrived (``since`` from :attr:`counts`)."""
@@ -302,7 +305,7 @@ class VehicleClient:
         return {name: value for _i, (name, value) in sorted(got.items())}
 
     # -- flights -------------------------------------------------------------------------------------
-    def wait_ready(self, vehicle_s: float = 10.0) -> None:
+    def wait_ready(self, vehicle_s: float = 10.0, wall_s: float | None = None) -> None:
         """Until the vehicle reports itself ready to arm (pre-arm checks pass: SYS_STATUS health bit)."""
         def ready(s):
             return getattr(self, "_prearm_ok", False)
@@ -313,20 +316,22 @@ class VehicleClient:
 
         self.listeners.append(on_msg)
         try:
-            self.wait(ready, vehicle_s, "pre-arm checks")
+            self.wait(ready, vehicle_s, "pre-arm checks", wall_s=wall_s)
         finally:
             self.listeners.remove(on_msg)
 
-    def wait_altitude(self, alt_m: float, tol_m: float, hold_s: float, vehicle_s: float, truth: bool = False) -> VehicleState:
+    def wait_altitude(self, alt_m: float, tol_m: float, hold_s: float, vehicle_s: float, truth: bool = False,
+                      wall_s: float | None = None) -> VehicleState:
         def near(s):
             ok = abs(s.alt_m - alt_m) <= tol_m
             return ok and (not truth or abs(s.true_alt_m - alt_m) <= tol_m)
 
-        return self.wait(near, vehicle_s, f"altitude {alt_m:g} ± {tol_m:g} m for {hold_s:g} s", hold_s=hold_s)
+        return self.wait(near, vehicle_s, f"altitude {alt_m:g} ± {tol_m:g} m for {hold_s:g} s", hold_s=hold_s,
+                         wall_s=wall_s)
 
-    def wait_landed(self, vehicle_s: float = 60.0, disarmed: bool = True) -> VehicleState:
+    def wait_landed(self, vehicle_s: float = 60.0, disarmed: bool = True, wall_s: float | None = None) -> VehicleState:
         return self.wait(lambda s: s.landed == "ON_GROUND" and (not disarmed or not s.armed), vehicle_s,
-                         "landed" + (" and disarmed" if disarmed else ""))
+                         "landed" + (" and disarmed" if disarmed else ""), wall_s=wall_s)
 
     def close(self) -> None:
         try:
