@@ -14,10 +14,10 @@ BASE_SIM_PORT, BASE_QGC_PORT, BASE_MAVSDK_PORT, BASE_TCP_PORT = 4560, 14550, 145
 
 
 def check_rate(rate_hz: float) -> float:
-    """Rates whose period is a whole number of milliseconds, 50–500 Hz (DESIGN.md section 3)."""
-    period_ms = 1000.0 / rate_hz if rate_hz > 0 else 0.0
-    if not (50.0 <= rate_hz <= 500.0) or abs(period_ms - round(period_ms)) > 1e-9:
-        raise ConfigError(f"--rate-hz {rate_hz:g}: use 50-500 Hz with a whole-millisecond period (50, 100, 125, 200, 250, 500)")
+    """Rates 50–500 Hz whose period is a whole number of microseconds (100 Hz: 10 000 µs, 400 Hz: 2 500 µs)."""
+    period_us = 1e6 / rate_hz if rate_hz > 0 else 0.0
+    if not (50.0 <= rate_hz <= 500.0) or abs(period_us - round(period_us)) > 1e-6 * period_us:
+        raise ConfigError(f"--rate-hz {rate_hz:g}: use 50-500 Hz with a whole-microsecond period (e.g. 50, 100, 200, 250, 400, 500)")
     return rate_hz
 
 
@@ -44,6 +44,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--script", default=None, metavar="PLAN",
                     help="commands at fixed vehicle times, for deterministic batch runs: e.g. "
                          "'arm@2,takeoff:10@3,land@20' (arm, disarm, takeoff:ALT, alt:ALT, land, mode:NAME)")
+    ap.add_argument("--signing-key", default=None, metavar="FILE",
+                    help="MAVLink 2 signing key file (64 hex chars, 32 bytes, or a passphrase); created 0600 by SETUP_SIGNING")
     ap.add_argument("--run-for", type=float, default=None, help=argparse.SUPPRESS)
     return ap
 
@@ -110,7 +112,8 @@ def config_from_args(argv: list[str] | None = None):
     return VehicleConfig(instance=args.instance, sysid=sysid, rate_hz=rate, realtime=args.realtime, sim_host=host,
                          sim_port=port, gcs=gcs, log_dir=None if args.no_tlog else Path(args.log_dir),
                          state_dir=state, run_for_s=args.run_for,
-                         script=parse_script(args.script, sysid) if args.script else [])
+                         script=parse_script(args.script, sysid) if args.script else [],
+                         signing_key=Path(args.signing_key) if args.signing_key else None)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -122,7 +125,10 @@ def main(argv: list[str] | None = None) -> int:
             try:
                 vehicle = Vehicle(cfg)
             except OSError as exc:
-                raise ConfigError(f"cannot open a link: {exc.strerror or exc} (is another instance using these ports? try --instance)") from None
+                where = f" {exc.filename}" if getattr(exc, "filename", None) else ""
+                raise ConfigError(f"cannot open{where}: {exc.strerror or exc} (another instance on these ports? try --instance)") from None
+            except ValueError as exc:
+                raise ConfigError(str(exc)) from None
             print(f"vtol-autopilot: sysid {cfg.sysid}, {'realtime' if cfg.realtime else 'lockstep'} {cfg.rate_hz:g} Hz, "
                   f"sim {cfg.sim_host}:{cfg.sim_port}, GCS " + ", ".join(e.url for e in cfg.gcs)
                   + (f", tlog {vehicle.tlog.path}" if vehicle.tlog else ""), flush=True)

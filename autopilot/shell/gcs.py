@@ -49,6 +49,7 @@ class GcsService:
             "FILE_TRANSFER_PROTOCOL": self.on_ftp,
             "TIMESYNC": self.on_timesync,
             "PING": self.on_ping,
+            "SETUP_SIGNING": self.on_setup_signing,
         }
 
     # -- addressing ----------------------------------------------------------------------------------
@@ -197,3 +198,7 @@ class GcsService:
         if msg.target_system != 0:
             return  # a response, not a request
         self._reply(link, self.v.mav.ping_encode(msg.time_usec, msg.seq, msg.get_srcSystem(), msg.get_srcComponent()))
+
+    def on_setup_signing(self, msg, link) -> None:
+        ok, text = self.v.setup_signing(bytes(msg.secret_key))
+        self.v.statustext(Severity.NOTICE if ok else Severity.WARNING, text)

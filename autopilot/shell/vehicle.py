@@ -27,6 +27,7 @@ from .links import Endpoint, Link, TcpServer, UdpLink
 from .mav import MAV, codec
 from .param_service import ParamService, ParamStore, load_into
 from .scheduler import LoopStats, Scheduler, Task
+from .signing import Signing
 from .simlink import SensorFrame, SimLink
 from .telemetry import LOG_STREAMS, Builder, Streams
 from .tlog import TlogWriter, new_log_path
@@ -53,6 +54,7 @@ class VehicleConfig:
     state_dir: Path | None = None
     run_for_s: float | None = None  # wall seconds, for benchmarks and tests
     script: list = field(default_factory=list)  # [(vehicle_time_s, Command)], see cli.parse_script
+    signing_key: Path | None = None  # MAVLink 2 signing key file (GCS links)
 
 
 class Stats(LoopStats):
@@ -70,6 +72,8 @@ class Vehicle:
         self.rate_hz = cfg.rate_hz
         self.period_s = 1.0 / cfg.rate_hz
         self.mav = codec(self.sysid, self.compid)
+        self.signing = Signing(cfg.signing_key)
+        self.signing.apply_outgoing(self.mav)
         self.params = ParamSet()
         self.store = ParamStore(Path(cfg.state_dir) / "params.json") if cfg.state_dir else None
         self._pending_texts: list[tuple[Severity, str]] = []
@@ -84,7 +88,7 @@ class Vehicle:
                                           on_text=lambda sev, text: self.statustext(Severity(sev), text))
         # A timed run (--run-for) keeps every tick's statistics, so vtol-bench sees the whole run.
         self.stats = Stats(self.period_s, window=max(2000, int((cfg.run_for_s or 0.0) * cfg.rate_hz) + 100))
-        self.sim = SimLink(cfg.sim_host, cfg.sim_port, self.sysid)
+        self.sim = SimLink(cfg.sim_host, cfg.sim_port, self.sysid, period_us=int(round(1e6 / cfg.rate_hz)))
         self.links: list[Link] = []
         self.tcp_servers: list[TcpServer] = []
         self.sel = selectors.DefaultSelector()
@@ -96,7 +100,7 @@ class Vehicle:
         self.last_out: CoreOutputs | None = None
         self.last_frame: SensorFrame | None = None
         self.requester_link: Link | None = None
-        self._last_sim_ms: int | None = None
+        self._last_sim_us: int | None = None
         self._time_offset_s = 0.0
         self._last_frame_wall = None
         self._sim_lost_reported = False
@@ -129,6 +133,7 @@ class Vehicle:
             self._add_link(link)
 
     def _add_link(self, link: Link) -> None:
+        self.signing.apply_incoming(link.parser)
         self.links.append(link)
         self.sel.register(link, selectors.EVENT_READ, lambda: self._on_gcs_readable(link))
 
@@ -138,7 +143,7 @@ class Vehicle:
 
     def _on_gcs_readable(self, link: Link) -> None:
         for msg in link.read():
-            if self.tlog:
+            if self.tlog and msg.get_type() != "SETUP_SIGNING":  # the key never reaches the log
                 self.tlog.write(msg.get_msgbuf(), self.vehicle_time_s)
             try:
                 self.gcs.handle(msg, link)
@@ -227,6 +232,16 @@ class Vehicle:
             return False, f"{name} can only change while disarmed"
         return True, ""
 
+    def setup_signing(self, key: bytes) -> tuple[bool, str]:
+        """SETUP_SIGNING: refused while armed; applies the key to every link at once."""
+        if self.core.armed:
+            return False, "Signing: disarm first"
+        self.signing.set_key(key)
+        self.signing.apply_outgoing(self.mav)
+        for link in self.links:
+            self.signing.apply_incoming(link.parser)
+        return True, "Signing " + ("enabled" if self.signing.enabled else "disabled")
+
     def params_service_handle(self, msg, link: Link) -> None:
         self.param_service.handle(msg, lambda m: self.send_on(link, m), self.broadcast)
 
@@ -253,32 +268,32 @@ class Vehicle:
 
     def _accept_frame_time(self, f: SensorFrame) -> bool:
         """Duplicate / restart detection on the sim's clock. Returns False for a duplicate."""
-        last = self._last_sim_ms
+        last = self._last_sim_us
         if last is not None:
-            if f.time_ms == last:
+            if f.time_us == last:
                 return False
-            if f.time_ms < last:
+            if f.time_us < last:
                 # Sim restarted: reset the estimator and our reference time; keep the vehicle clock monotonic.
                 if not self.cfg.realtime:
-                    self._time_offset_s = self.vehicle_time_s + self.period_s - f.time_ms / 1000.0
+                    self._time_offset_s = self.vehicle_time_s + self.period_s - f.time_us / 1e6
                 self.core.reset_estimator("Sim restarted: estimator reset")
-                self._last_sim_ms = None
+                self._last_sim_us = None
                 self._restarted = True
-        self._last_sim_ms = f.time_ms
+        self._last_sim_us = f.time_us
         return True
 
     def _lockstep_frame(self, f: SensorFrame) -> None:
         t0 = time.perf_counter()
-        prev_ms = self._last_sim_ms
+        prev_us = self._last_sim_us
         if not self._accept_frame_time(f):
             self.sim.resend_last()  # the sim lost our reply: answer again, do not step twice
             return
-        if prev_ms is None or f.time_ms < prev_ms:
+        if prev_us is None or f.time_us < prev_us:
             dt = self.period_s
         else:
-            dt = self._clamp_dt((f.time_ms - prev_ms) / 1000.0)
+            dt = self._clamp_dt((f.time_us - prev_us) / 1e6)
         self.last_frame = f
-        self._step(self._time_offset_s + f.time_ms / 1000.0, f, dt, True)
+        self._step(self._time_offset_s + f.time_us / 1e6, f, dt, True)
         self.stats.add(0.0, (time.perf_counter() - t0) * 1e6)
 
     def _clamp_dt(self, dt: float) -> float:
@@ -310,7 +325,7 @@ class Vehicle:
             u = self.core.u if math.isfinite(self.core.u) else 0.0
             self.statustext(Severity.CRITICAL, f"core step failed: {type(exc).__name__}", rate_limited=True)
         if f is not None:
-            buf = self.sim.send_actuator(f.time_ms * 1000, u, not self.cfg.realtime)
+            buf = self.sim.send_actuator(f.time_us, u, not self.cfg.realtime)
             if self.tlog:
                 if fresh:
                     for m in f.raw:
