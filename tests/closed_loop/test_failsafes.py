@@ -68,3 +68,14 @@ def test_gcs_loss_actions():
         assert cl.core.mode == mode and "gcs" in cl.core.failsafes
         cl.core.gcs_regained()
         assert "gcs" not in cl.core.failsafes
+
+
+def test_estimator_divergence_is_reset_and_reported():
+    cl = hovering(5.0)
+    cl.core.kf._kf.x[:] = float("nan")  # a numerical fault: the state is no longer a number
+    cl.tick()
+    texts = [t for _s, t in cl.core.events]
+    assert any("diverged" in t for t in texts)
+    assert cl.core.estimate.var_alt_m2 < 10.0
+    cl.run_for(5.0)
+    assert abs(cl.plant.alt_m - 5.0) < 0.3 and "ekf" not in cl.core.failsafes

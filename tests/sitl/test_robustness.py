@@ -1,5 +1,7 @@
 """Issue 3: determinism, restarts of either process, several instances, pacing."""
 
+import os
+import signal
 import subprocess
 import sys
 import time
@@ -107,3 +109,28 @@ def test_speed_factor_paces_lockstep(sitl_factory):
     assert wall >= 0.3 * 0.95
     v.close()
     assert "stopped at t = 3.00 s" in v.proc.logs["sim"].read_text()
+
+
+def test_vtol_sitl_exits_nonzero_when_a_child_dies(tmp_path):
+    locks = [claim_instance(5, 5)]
+    proc = subprocess.Popen([sys.executable, "-m", "sim_bridge.launcher", "--first-instance", "5", "--speed", "1",
+                             "--log-dir", str(tmp_path / "logs"), "--state-dir", str(tmp_path / "state")],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        cl = VehicleClient("udpin:127.0.0.1:14600", timeout_s=20.0).connect()  # up and running
+        cl.close()
+        children_file = f"/proc/{proc.pid}/task/{proc.pid}/children"
+        with open(children_file) as fh:
+            children = [int(x) for x in fh.read().split()]
+        sims = [pid for pid in children if b"sim_bridge.sim" in open(f"/proc/{pid}/cmdline", "rb").read()]
+        assert len(sims) == 1
+        os.kill(sims[0], signal.SIGKILL)
+        out, _ = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+        for _i, fh in locks:
+            fh.close()
+    assert proc.returncode == 1
+    assert "sim of instance 5 exited with code -9" in out
