@@ -370,6 +370,8 @@ class Vehicle:
         if now - self._hb_wall >= 1.0:
             self._send_heartbeat()
         self._check_gcs(now)
+        if self.signing.enabled:
+            self.signing.apply_outgoing(self.mav)  # keep the signing timestamp on the wall clock
         self.param_service.poll()
         self._flush_events()
         if self.tlog:

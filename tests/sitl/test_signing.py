@@ -65,14 +65,14 @@ def signed_vehicle(sitl_factory, tmp_path):
 
 def test_unsigned_refused_signed_accepted_replay_refused(signed_vehicle):
     v, c = signed_vehicle
+    c.param_set("DISARM_DELAY", 0)  # no auto-disarm: the raw links below wait on wall time
     c.wait_ready()
     raw = RawTcp(v.proc.ports["tcp"])
     raw.command(v.sysid, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
     assert raw.acks(M.MAV_CMD_COMPONENT_ARM_DISARM) == []  # unsigned: dropped, not even an ACK
     raw.command(v.sysid, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 5)
     assert raw.acks(M.MAV_CMD_NAV_TAKEOFF) == []
-    c.pump(0.2)
-    assert not c.state.armed
+    c.wait(lambda s: not s.armed, vehicle_s=10.0, what="still disarmed", hold_s=2.0)
     raw.close()
 
     signed = RawTcp(v.proc.ports["tcp"], KEY)
@@ -80,10 +80,11 @@ def test_unsigned_refused_signed_accepted_replay_refused(signed_vehicle):
     assert [a.result for a in signed.acks(M.MAV_CMD_COMPONENT_ARM_DISARM)] == [0]
     signed.command(v.sysid, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196)
     assert [a.result for a in signed.acks(M.MAV_CMD_COMPONENT_ARM_DISARM)] == [0]
+    c.wait(lambda s: "Disarming motors" in s.texts, vehicle_s=10.0, what="disarmed")
     signed.sock.sendall(arm_bytes)  # the captured, validly signed ARM again
     assert signed.acks(M.MAV_CMD_COMPONENT_ARM_DISARM) == []
-    c.pump(0.3)
-    assert not c.state.armed
+    c.wait(lambda s: not s.armed, vehicle_s=10.0, what="replay refused", hold_s=2.0)
+    assert c.state.texts.count("Arming motors") == 1
     signed.close()
 
 
