@@ -77,12 +77,25 @@ class VehicleClient:
         self.compid = mavlink.MAV_COMP_ID_AUTOPILOT1
         self._send_hb = heartbeat
         self._hb_wall = 0.0
-        self.conn = mavutil.mavlink_connection(url, source_system=source_system, source_component=source_component,
-                                               dialect="ardupilotmega", autoreconnect=True)
+        self.conn = self._open(url, source_system, source_component)
         self.listeners: list[Callable] = []
         self.params: dict[str, float] = {}
         self.latest: dict[str, object] = {}  # the last message of each type
         self.counts: dict[str, int] = {}  # how many of each type have arrived
+
+    def _open(self, url: str, source_system: int, source_component: int):
+        """The pymavlink connection; a TCP server still starting is retried until the timeout."""
+        end = time.monotonic() + self.timeout_s
+        while True:
+            try:
+                return mavutil.mavlink_connection(url, source_system=source_system, source_component=source_component,
+                                                  dialect="ardupilotmega", autoreconnect=True, retries=0)
+            except (ConnectionRefusedError, ConnectionResetError) as exc:
+                if time.monotonic() >= end:
+                    raise NoVehicle(f"cannot connect to {url}: {exc.strerror} (is vtol-sitl running?)") from None
+                time.sleep(0.1)  # a retry interval for a refused connect, not a synchronisation
+            except OSError as exc:
+                raise NoVehicle(f"cannot open {url}: {exc.strerror or exc}") from None
 
     # -- receiving -----------------------------------------------------------------------------------
     def _heartbeat(self) -> None:
@@ -168,7 +181,9 @@ class VehicleClient:
         end = time.monotonic() + wall_s
         while True:
             self._heartbeat()
-            msg = self.conn.recv_match(blocking=wall_s > 0, timeout=max(0.0, min(0.05, end - time.monotonic())))
+            left = end - time.monotonic()
+            # pymavlink checks a timeout before it reads: a zero timeout would never read anything.
+            msg = self.conn.recv_match(blocking=left > 0, timeout=min(0.05, left) if left > 0 else None)
             if msg is not None:
                 self._update(msg)
             now = time.monotonic()

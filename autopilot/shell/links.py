@@ -136,12 +136,18 @@ class UdpLink(Link):
 
 
 class TcpClientLink(Link):
-    """One accepted TCP client; a full send buffer drops the frame rather than stall the loop."""
+    """One accepted TCP client. A slow reader never stalls the loop: what the socket does not take is kept
+    (up to ``MAX_PENDING`` bytes) and sent first next time; beyond that whole frames are dropped, so the
+    stream stays aligned on frame boundaries."""
+
+    MAX_PENDING = 1 << 18
 
     def __init__(self, sock: socket.socket, addr) -> None:
         sock.setblocking(False)
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         super().__init__(f"tcp:{addr[0]}:{addr[1]}", sock)
+        self._pending = bytearray()
+        self.tx_dropped = 0
 
     def read(self) -> list:
         out = []
@@ -159,19 +165,31 @@ class TcpClientLink(Link):
             out.extend(self._parse(data))
         return out
 
+    def _send_some(self, data) -> int:
+        try:
+            return self.sock.send(data)
+        except (BlockingIOError, InterruptedError):
+            return 0
+        except OSError:
+            self.close()
+            return 0
+
     def write(self, buf: bytes) -> None:
         if self.closed:
             return
-        try:
-            sent = self.sock.send(buf)
-            self.tx_msgs += 1
-            if sent != len(buf):
-                # Partial write: the stream would desynchronise; drop the client (it reconnects).
-                self.close()
-        except (BlockingIOError, InterruptedError):
-            self.tx_errors += 1
-        except OSError:
-            self.close()
+        if self._pending:
+            sent = self._send_some(self._pending)
+            del self._pending[:sent]
+            if self._pending:
+                if len(self._pending) + len(buf) > self.MAX_PENDING:
+                    self.tx_dropped += 1
+                else:
+                    self._pending += buf
+                return
+        sent = self._send_some(buf)
+        self.tx_msgs += 1
+        if sent < len(buf) and not self.closed:
+            self._pending += buf[sent:]
 
 
 class TcpServer:

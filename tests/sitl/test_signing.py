@@ -35,9 +35,11 @@ class RawTcp:
         self.sock.sendall(buf)
         return buf
 
-    def acks(self, command, wall_s=1.5):
+    def acks(self, command, wall_s=1.5, drain=None):
         out, end = [], time.monotonic() + wall_s
         while time.monotonic() < end:
+            if drain:
+                drain()  # keep the observing client current while we wait on this raw link
             try:
                 data = self.sock.recv(65535)
             except socket.timeout:
@@ -69,20 +71,20 @@ def test_unsigned_refused_signed_accepted_replay_refused(signed_vehicle):
     c.wait_ready()
     raw = RawTcp(v.proc.ports["tcp"])
     raw.command(v.sysid, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-    assert raw.acks(M.MAV_CMD_COMPONENT_ARM_DISARM) == []  # unsigned: dropped, not even an ACK
+    assert raw.acks(M.MAV_CMD_COMPONENT_ARM_DISARM, drain=c.pump) == []  # unsigned: dropped, not even an ACK
     raw.command(v.sysid, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 5)
-    assert raw.acks(M.MAV_CMD_NAV_TAKEOFF) == []
+    assert raw.acks(M.MAV_CMD_NAV_TAKEOFF, drain=c.pump) == []
     c.wait(lambda s: not s.armed, vehicle_s=10.0, what="still disarmed", hold_s=2.0)
     raw.close()
 
     signed = RawTcp(v.proc.ports["tcp"], KEY)
     arm_bytes = signed.command(v.sysid, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-    assert [a.result for a in signed.acks(M.MAV_CMD_COMPONENT_ARM_DISARM)] == [0]
+    assert [a.result for a in signed.acks(M.MAV_CMD_COMPONENT_ARM_DISARM, drain=c.pump)] == [0]
     signed.command(v.sysid, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196)
-    assert [a.result for a in signed.acks(M.MAV_CMD_COMPONENT_ARM_DISARM)] == [0]
+    assert [a.result for a in signed.acks(M.MAV_CMD_COMPONENT_ARM_DISARM, drain=c.pump)] == [0]
     c.wait(lambda s: "Disarming motors" in s.texts, vehicle_s=10.0, what="disarmed")
     signed.sock.sendall(arm_bytes)  # the captured, validly signed ARM again
-    assert signed.acks(M.MAV_CMD_COMPONENT_ARM_DISARM) == []
+    assert signed.acks(M.MAV_CMD_COMPONENT_ARM_DISARM, drain=c.pump) == []
     c.wait(lambda s: not s.armed, vehicle_s=10.0, what="replay refused", hold_s=2.0)
     assert c.state.texts.count("Arming motors") == 1
     signed.close()
