@@ -2,7 +2,7 @@
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
-STAMP := $(VENV)/.installed-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
+STAMP := $(VENV)/.installed-$(shell cat pyproject.toml Makefile | cksum | cut -d" " -f1)
 
 .PHONY: demo test paper bench clean
 
@@ -12,10 +12,13 @@ $(BIN)/python:
 
 $(STAMP): $(BIN)/python pyproject.toml
 	$(BIN)/python -m pip install -q -e '.[test]'
+	@# MAVProxy headless: its declared deps pull GUI packages (wxPython, opencv, vtk) a console run never
+	@# imports; what it does import headless (pyserial) comes with the test extras above.
+	$(BIN)/python -m pip install -q --no-deps --no-warn-conflicts MAVProxy==1.8.75
 	rm -f $(VENV)/.installed-* && touch $@
 
 demo: $(STAMP)
-	$(BIN)/vtol-paper --out build/paper
+	$(BIN)/python -m gcs_scripts.demo --out build/demo --speed 10 $(DEMO_ARGS)
 
 paper: $(STAMP)
 	$(BIN)/vtol-paper --out build/paper

@@ -82,6 +82,9 @@ class VehicleClient:
         self.params: dict[str, float] = {}
         self.latest: dict[str, object] = {}  # the last message of each type
         self.counts: dict[str, int] = {}  # how many of each type have arrived
+        # Optional: called while receiving; a non-empty string ends the current wait or command with a VehicleError
+        # (e.g. "the vehicle process exited"), so a caller that knows the vehicle is gone need not sit out a timeout.
+        self.watchdog: Callable[[], str | None] | None = None
 
     def _open(self, url: str, source_system: int, source_component: int):
         """The pymavlink connection; a TCP server still starting is retried until the timeout."""
@@ -164,6 +167,10 @@ class VehicleClient:
         end = time.monotonic() + timeout_s
         while True:
             self._heartbeat()
+            if self.watchdog is not None:
+                why = self.watchdog()
+                if why:
+                    raise VehicleError(why)
             left = end - time.monotonic()
             if left <= 0:
                 return None

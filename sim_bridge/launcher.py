@@ -19,6 +19,18 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 STOP_WAIT_S = 3.0
+PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent() -> None:
+    """In the child before exec: SIGTERM when the parent dies, so no sim or autopilot outlives a crashed
+    launcher or test run (Linux prctl; elsewhere a no-op)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    except (OSError, AttributeError):
+        pass
 
 
 def ports(instance: int) -> dict[str, int]:
@@ -90,7 +102,7 @@ class Instance:
             self.logs[what] = log
             fh = open(log, "ab")
             proc = subprocess.Popen(self._cmd(what), stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                    start_new_session=True)
+                                    start_new_session=True, preexec_fn=_die_with_parent)
             fh.close()
             if self.pin and not self.realtime and len(cpus) > 1:
                 try:

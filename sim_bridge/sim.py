@@ -15,8 +15,10 @@ command is held between replies (zero-order hold).
 from __future__ import annotations
 
 import argparse
+import json
 import math
-import selectors
+import resource
+import select
 import signal
 import socket
 import sys
@@ -29,15 +31,17 @@ from .baro import BaroConfig, Barometer
 from .mavcodec import SimCodec
 from .plant import PlantParams, VerticalPlant
 
-RESEND_S = 0.05
+RESEND_S = 0.02  # wall: re-send a frame whose reply has not come (lost frame or lost reply)
 BASE_PORT = 4560
 
 
 class Sim:
     def __init__(self, args: argparse.Namespace) -> None:
         self.args = args
-        self.period_ms = int(round(1000.0 / args.rate_hz))
-        self.dt_s = self.period_ms / 1000.0
+        # Sim time counts whole microseconds: k * period_us. SCALED_PRESSURE carries it in ms (floor), the
+        # actuator reply's time_usec in µs; periods are >= 2 ms, so every frame has its own millisecond.
+        self.period_us = period_us(args.rate_hz)
+        self.dt_s = self.period_us / 1e6
         self.rng = np.random.default_rng(args.seed)
         gust = None
         if args.gust_n:
@@ -56,25 +60,42 @@ class Sim:
         self.running = True
         self.resends = 0
         self.stale = 0
+        self.first_frame_wall: float | None = None  # wall time the first frame went to an autopilot
         self.truth_file = open(args.truth_csv, "w") if args.truth_csv else None
         if self.truth_file:
             self.truth_file.write("time_s,alt_m,climb_mps,u\n")
 
     @property
+    def time_us(self) -> int:
+        return self.k * self.period_us
+
+    @property
     def time_ms(self) -> int:
-        return self.k * self.period_ms
+        return self.time_us // 1000
+
+    def _answers(self, t_us: int) -> bool:
+        """True when a reply's time_usec answers the current frame (exact µs, or the frame's whole ms)."""
+        return t_us == self.time_us or t_us == self.time_ms * 1000
 
     def frame(self) -> bytes:
         """The sensor frame for the current tick (the random draw happens here, once per tick)."""
+        self._apply_faults(self.time_ms / 1000.0)
         reading = self.baro.read(self.plant.alt_m, self.dt_s)
         p = self.plant
         return self.codec.sensor_frame(self.time_ms, reading.press_hpa, reading.temp_c,
                                        self.args.field_amsl + p.alt_m, p.climb_mps, p.accel_mps2)
 
+    def _apply_faults(self, t_s: float) -> None:
+        """Barometer faults on sim time: --baro-fail-at/--baro-fail-for, --baro-glitch-at/-m/-for."""
+        a = self.args
+        self.baro.failed = a.baro_fail_at is not None and a.baro_fail_at <= t_s < a.baro_fail_at + a.baro_fail_for
+        in_glitch = a.baro_glitch_at is not None and a.baro_glitch_at <= t_s < a.baro_glitch_at + a.baro_glitch_for
+        self.baro.glitch_m = a.baro_glitch_m if in_glitch else 0.0
+
     def _advance(self, u: float) -> None:
         self.u = u
         if self.truth_file:
-            self.truth_file.write(f"{self.time_ms / 1000.0!r},{self.plant.alt_m!r},{self.plant.climb_mps!r},{u!r}\n")
+            self.truth_file.write(f"{self.time_us / 1e6!r},{self.plant.alt_m!r},{self.plant.climb_mps!r},{u!r}\n")
         self.plant.step(u, self.dt_s)
         self.k += 1
 
@@ -91,12 +112,13 @@ class Sim:
                 yield kind, t_us, u, addr
 
     def done(self) -> bool:
-        return self.args.duration is not None and self.time_ms / 1000.0 >= self.args.duration
+        return self.args.duration is not None and self.time_us >= self.args.duration * 1e6 - 0.5
 
     # -- lockstep ------------------------------------------------------------------------------------
     def run_lockstep(self) -> None:
-        sel = selectors.DefaultSelector()
-        sel.register(self.sock, selectors.EVENT_READ)
+        poller = select.poll()  # one fd: poll() directly, without the selectors layer (a step costs ~100 µs)
+        poller.register(self.sock, select.POLLIN)
+        sock, parse = self.sock, self.codec.parse
         speed = self.args.speed
         wall0 = None
         frame = None
@@ -105,35 +127,41 @@ class Sim:
             if frame is None:
                 frame = self.frame()
                 if speed > 0 and wall0 is not None:
-                    delay = wall0 + self.time_ms / 1000.0 / speed - time.monotonic()
+                    delay = wall0 + self.time_us / 1e6 / speed - time.monotonic()
                     if delay > 0:
-                        sel.select(delay)  # pacing only; replies are read below
+                        time.sleep(delay)  # pacing only; replies are read below
                 if self.peer is not None:
-                    self.sock.sendto(frame, self.peer)
+                    sock.sendto(frame, self.peer)
                     sent_at = time.monotonic()
-            timeout = RESEND_S if self.peer is not None else 0.2
-            if not sel.select(timeout):
+            if not poller.poll(1000.0 * (RESEND_S if self.peer is not None else 0.2)):
                 if self.peer is not None and time.monotonic() - sent_at >= RESEND_S:
-                    self.sock.sendto(frame, self.peer)  # lost frame or lost reply: the same frame again
+                    sock.sendto(frame, self.peer)  # lost frame or lost reply: the same frame again
                     sent_at = time.monotonic()
                     self.resends += 1
                 continue
-            for kind, t_us, u, addr in self._recv():
-                if kind == "heartbeat":
-                    if addr != self.peer:
-                        self.peer = addr  # a new autopilot: serve it from the current frame
-                        if wall0 is None:
-                            wall0 = time.monotonic() - self.time_ms / 1000.0 / speed if speed > 0 else 0.0
-                        self.sock.sendto(frame, self.peer)
-                        sent_at = time.monotonic()
-                    continue
-                self.peer = addr
-                if t_us != self.time_ms * 1000:
-                    self.stale += 1  # a duplicate or late reply for an earlier frame
-                    continue
-                self._advance(u)
-                frame = None
-                break
+            while frame is not None:
+                try:
+                    data, addr = sock.recvfrom(65535)
+                except OSError:  # BlockingIOError: all read; anything else: nothing to read either
+                    break
+                for kind, t_us, u in parse(data):
+                    if kind == "heartbeat":
+                        if addr != self.peer:
+                            self.peer = addr  # a new autopilot: serve it from the current frame
+                            if wall0 is None:
+                                wall0 = time.monotonic() - self.time_us / 1e6 / speed if speed > 0 else 0.0
+                            if self.first_frame_wall is None:
+                                self.first_frame_wall = time.monotonic()
+                            sock.sendto(frame, self.peer)
+                            sent_at = time.monotonic()
+                        continue
+                    self.peer = addr
+                    if not self._answers(t_us):
+                        self.stale += 1  # a duplicate or late reply for an earlier frame
+                        continue
+                    self._advance(u)
+                    frame = None  # the rest of this datagram and any queued ones wait for the next frame
+                    break
 
     # -- realtime ------------------------------------------------------------------------------------
     def run_realtime(self) -> None:
@@ -143,9 +171,11 @@ class Sim:
             now = time.monotonic()
             if deadline > now:
                 sel_timeout = deadline - now
-                r, _, _ = __import__("select").select([self.sock], [], [], sel_timeout)
+                select.select([self.sock], [], [], sel_timeout)
             for kind, _t_us, u, addr in self._recv():
                 self.peer = addr
+                if self.first_frame_wall is None:
+                    self.first_frame_wall = time.monotonic()
                 if kind == "actuator":
                     self.u = u
             frame = self.frame()
@@ -170,7 +200,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("-I", "--instance", type=int, default=0, help="instance i: port 4560+10*i (default 0)")
     ap.add_argument("--host", default="127.0.0.1", help="bind address (default 127.0.0.1)")
     ap.add_argument("--port", type=int, default=None, help="bind port (default 4560+10*i)")
-    ap.add_argument("--rate-hz", type=float, default=100.0, help="sensor/control rate, whole-ms period, 50-500 Hz (default 100)")
+    ap.add_argument("--rate-hz", type=float, default=100.0, help="sensor/control rate, whole-µs period, 50-500 Hz (default 100)")
     ap.add_argument("--speed", type=float, default=0.0, help="lockstep pacing: sim seconds per wall second; 0 = as fast as possible (default)")
     ap.add_argument("--realtime", action="store_true", help="integrate on the wall clock instead of lockstep")
     ap.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
@@ -183,13 +213,29 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--gust-at", type=float, default=0.0, help="disturbance start, sim s")
     ap.add_argument("--gust-for", type=float, default=1e9, help="disturbance duration, s")
     ap.add_argument("--truth-csv", default=None, help="write the true trajectory (float64) to this CSV")
+    ap.add_argument("--baro-fail-at", type=float, default=None, help="fault: the barometer gives no reading from this sim time, s")
+    ap.add_argument("--baro-fail-for", type=float, default=1e9, help="fault: ... for this long, s (default: for ever)")
+    ap.add_argument("--baro-glitch-at", type=float, default=None, help="fault: add --baro-glitch-m to the baro from this sim time, s")
+    ap.add_argument("--baro-glitch-m", type=float, default=20.0, help="fault: glitch size, m (default 20)")
+    ap.add_argument("--baro-glitch-for", type=float, default=1.0, help="fault: glitch duration, s (default 1)")
     return ap
 
 
+def period_us(rate_hz: float) -> int:
+    return int(round(1e6 / rate_hz))
+
+
+def rate_ok(rate_hz: float) -> bool:
+    """50-500 Hz with a period of a whole number of microseconds (e.g. 100, 250, 400: 2500 µs)."""
+    if not (math.isfinite(rate_hz) and 50.0 <= rate_hz <= 500.0):
+        return False
+    p = 1e6 / rate_hz
+    return abs(p - round(p)) <= 1e-6
+
+
 def check_args(args: argparse.Namespace) -> str | None:
-    period_ms = 1000.0 / args.rate_hz if args.rate_hz > 0 else 0
-    if not (50 <= args.rate_hz <= 500) or abs(period_ms - round(period_ms)) > 1e-9:
-        return f"--rate-hz {args.rate_hz:g}: use 50-500 Hz with a whole-millisecond period (50, 100, 125, 200, 250, 500)"
+    if not rate_ok(args.rate_hz):
+        return f"--rate-hz {args.rate_hz:g}: use 50-500 Hz with a whole-microsecond period (e.g. 50, 100, 200, 250, 400, 500)"
     if not (math.isfinite(args.speed) and args.speed >= 0):
         return f"--speed {args.speed}: use 0 (as fast as possible) or a positive factor"
     if not (math.isfinite(args.initial_alt) and args.initial_alt >= 0):
@@ -229,10 +275,17 @@ def main(argv: list[str] | None = None) -> int:
         sim.run_realtime() if args.realtime else sim.run_lockstep()
     finally:
         sim.close()
-    wall = time.monotonic() - wall0
-    t = sim.time_ms / 1000.0
+    end = time.monotonic()
+    wall = end - wall0
+    t = sim.time_us / 1e6
     print(f"vtol-sim: stopped at t = {t:.2f} s after {wall:.2f} s wall ({t / wall if wall > 0 else 0:.1f} sim s per wall s "
           f"incl. waiting for the autopilot), resends {sim.resends}, stale replies {sim.stale}", flush=True)
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    served = end - sim.first_frame_wall if sim.first_frame_wall is not None else None
+    # One machine-readable line for vtol-bench: wall time from the first frame served to the end.
+    print("vtol-sim: summary " + json.dumps({"sim_s": t, "ticks": sim.k, "wall_s": wall, "served_wall_s": served,
+                                             "resends": sim.resends, "stale": sim.stale,
+                                             "cpu_s": ru.ru_utime + ru.ru_stime}), flush=True)
     return 0
 
 

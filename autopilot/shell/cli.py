@@ -16,7 +16,7 @@ BASE_SIM_PORT, BASE_QGC_PORT, BASE_MAVSDK_PORT, BASE_TCP_PORT = 4560, 14550, 145
 def check_rate(rate_hz: float) -> float:
     """Rates 50–500 Hz whose period is a whole number of microseconds (100 Hz: 10 000 µs, 400 Hz: 2 500 µs)."""
     period_us = 1e6 / rate_hz if rate_hz > 0 else 0.0
-    if not (50.0 <= rate_hz <= 500.0) or abs(period_us - round(period_us)) > 1e-6 * period_us:
+    if not (50.0 <= rate_hz <= 500.0) or abs(period_us - round(period_us)) > 1e-6:
         raise ConfigError(f"--rate-hz {rate_hz:g}: use 50-500 Hz with a whole-microsecond period (e.g. 50, 100, 200, 250, 400, 500)")
     return rate_hz
 

@@ -61,9 +61,10 @@ class Link:
         self.tx_msgs = 0
         self.tx_errors = 0
         self.closed = False
+        self._fd = sock.fileno()  # kept after close, so a selector can still unregister the link
 
     def fileno(self) -> int:
-        return self.sock.fileno()
+        return self._fd
 
     def read(self) -> list:
         """Everything available now, as parsed messages (never blocks)."""

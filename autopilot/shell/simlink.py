@@ -4,45 +4,148 @@ The autopilot sends to the sim's fixed port (HEARTBEAT first, repeated until sen
 sim answers the latest sender. A sensor frame is SIM_STATE (truth, for logs only) followed by
 SCALED_PRESSURE, whose ``time_boot_ms`` is the sim time the frame belongs to. Our answer is
 HIL_ACTUATOR_CONTROLS with ``time_usec`` = that time, ``controls[0]`` = u and ``flags`` bit 0 = lockstep.
+
+Sim time is kept in microseconds. The sim runs on the grid k·period (a whole number of µs, e.g. 2500 µs at
+400 Hz) and sends ``time_boot_ms`` = floor(t / 1 ms); since every period is at least 2 ms, the grid point in
+[time_boot_ms, time_boot_ms + 1 ms) is unique and is the frame's exact time (``SensorFrame.time_us``). A sim on
+another grid gets time_boot_ms · 1000, as before.
+
+The two hot messages are framed and parsed by hand (MAVLink 2, unsigned, pymavlink's CRC_EXTRA, layouts and
+trailing-zero truncation; byte for byte what pymavlink gives, see tests/unit/test_sim_framer.py). A datagram the
+fast path does not recognise (other messages, MAVLink 1, signing, corruption) goes to pymavlink's parser.
 """
 
 from __future__ import annotations
 
 import math
 import socket
-from dataclasses import dataclass
+import struct
+from typing import NamedTuple
+
+from fastcrc import crc16  # pymavlink's own dependency: the same CRC-16/MCRF4XX it uses
 
 from .mav import MAV, codec, parse_all
 
 HIL_FLAG_LOCKSTEP = 1
 
+_HEADER = struct.Struct("<BBBBBBBHB")
+_CRC = struct.Struct("<H")
+_mcrf4xx = crc16.mcrf4xx
+_SIM_STATE = MAV.MAVLINK_MSG_ID_SIM_STATE
+_SCALED_PRESSURE = MAV.MAVLINK_MSG_ID_SCALED_PRESSURE
+_ACT_ID = MAV.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS
+_ACT_EXTRA = MAV.MAVLink_hil_actuator_controls_message.crc_extra
+_ACT_HEAD = struct.Struct("<QQf")  # time_usec, flags, controls[0]
+_ACT_TAIL = bytes(MAV.MAVLink_hil_actuator_controls_message.unpacker.size - _ACT_HEAD.size)  # controls[1:], mode
+_SS_P = MAV.MAVLink_sim_state_message.unpacker
+_SP_P = MAV.MAVLink_scaled_pressure_message.unpacker
+# msgid: (CRC_EXTRA, full payload length)
+_FRAME_MSGS = {_SIM_STATE: (MAV.MAVLink_sim_state_message.crc_extra, _SS_P.size),
+               _SCALED_PRESSURE: (MAV.MAVLink_scaled_pressure_message.crc_extra, _SP_P.size)}
+_SS_ALT, _SS_VD = 15, 20  # field indices in SIM_STATE's wire order
 
-@dataclass(frozen=True)
-class SensorFrame:
-    time_ms: int
+
+def frame_v2(seq: int, sysid: int, compid: int, msgid: int, crc_extra: int, payload: bytes) -> bytes:
+    """One unsigned MAVLink 2 frame, exactly as pymavlink packs it (trailing zero bytes of the payload dropped)."""
+    payload = payload.rstrip(b"\0") or payload[:1]
+    body = _HEADER.pack(0xFD, len(payload), 0, 0, seq, sysid, compid, msgid & 0xFFFF, msgid >> 16) + payload
+    return body + _CRC.pack(_mcrf4xx(body[1:] + bytes((crc_extra,)), 0xFFFF))
+
+
+def split_v2(data: bytes, known: dict[int, tuple[int, int]]):
+    """[(msgid, payload, start, end)] for a datagram made only of valid unsigned MAVLink 2 frames of ``known``
+    ids ({msgid: (crc_extra, full payload length)}), else None."""
+    out = []
+    off, n = 0, len(data)
+    while off < n:
+        if n - off < 12 or data[off] != 0xFD or data[off + 2] != 0:
+            return None
+        plen = data[off + 1]
+        end = off + 12 + plen
+        msgid = data[off + 7] | (data[off + 8] << 8) | (data[off + 9] << 16)
+        spec = known.get(msgid)
+        if end > n or spec is None or plen > spec[1]:
+            return None
+        if _mcrf4xx(data[off + 1:end - 2] + bytes((spec[0],)), 0xFFFF) != (data[end - 2] | (data[end - 1] << 8)):
+            return None
+        out.append((msgid, data[off + 10:end - 2], off, end))
+        off = end
+    return out
+
+
+class RawMessage:
+    """A received frame kept as its bytes (for the tlog); pymavlink decodes it only when a field is asked for
+    (e.g. SIM_STATE forwarded to the GCS), so it behaves like the message pymavlink would have returned."""
+
+    __slots__ = ("_buf", "_type", "_decoder", "_msg")
+
+    def __init__(self, buf: bytes, type_name: str, decoder) -> None:
+        self._buf = buf
+        self._type = type_name
+        self._decoder = decoder
+        self._msg = None
+
+    def get_msgbuf(self) -> bytes:
+        return self._buf
+
+    def get_type(self) -> str:
+        return self._type
+
+    def decoded(self):
+        if self._msg is None:
+            self._msg = self._decoder.decode(bytearray(self._buf))
+        return self._msg
+
+    def pack(self, mav, force_mavlink1: bool = False) -> bytes:
+        return self.decoded().pack(mav, force_mavlink1=force_mavlink1)
+
+    def __getattr__(self, name: str):
+        return getattr(self.decoded(), name)
+
+
+class SensorFrame(NamedTuple):
+    """One sensor frame (immutable; a NamedTuple: built every tick, ~3 µs cheaper than a frozen dataclass)."""
+
+    time_ms: int  # SCALED_PRESSURE.time_boot_ms as received
     press_hpa: float
     temp_c: float
     truth_alt_m: float
     truth_climb_mps: float
     raw: tuple  # the frame's messages as received, for the tlog
+    time_us: int  # the frame's exact sim time, µs (see the module docstring)
 
 
 class SimLink:
-    def __init__(self, host: str, port: int, sysid: int) -> None:
+    def __init__(self, host: str, port: int, sysid: int, period_us: int | None = None) -> None:
         self.addr = (host, port)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1" if host.startswith("127.") else "0.0.0.0", 0))
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
         self.sock.setblocking(False)
+        self.period_us = period_us
         self.parser = codec(0)
+        self.decoder = codec(0)  # decodes RawMessage on demand; separate from the stream parser's state
         self.mav = codec(sysid)
+        self.sysid, self.compid = sysid, self.mav.srcComponent
+        self.seq = 0  # MAVLink sequence number of our messages on this link
         self._truth: tuple[float, float, object] | None = None
         self.frames_rx = 0
         self.bad_rx = 0
+        self.slow_rx = 0  # datagrams that needed pymavlink's parser
         self.last_reply: bytes | None = None
 
     def fileno(self) -> int:
         return self.sock.fileno()
+
+    def time_us(self, time_ms: int) -> int:
+        """The sim-grid time in [time_ms, time_ms + 1 ms), or time_ms · 1000 when there is none."""
+        base = time_ms * 1000
+        p = self.period_us
+        if p:
+            t = -(-base // p) * p
+            if t - base < 1000:
+                return t
+        return base
 
     def read_frames(self) -> list[SensorFrame]:
         frames = []
@@ -53,20 +156,44 @@ class SimLink:
                 return frames
             except OSError:
                 return frames
-            for msg in parse_all(self.parser, data):
-                t = msg.get_type()
-                if t == "SIM_STATE":
-                    self._truth = (msg.alt, -msg.vd, msg)
-                elif t == "SCALED_PRESSURE":
-                    alt, climb, truth_msg = self._truth if self._truth else (math.nan, math.nan, None)
-                    raw = (truth_msg, msg) if truth_msg is not None else (msg,)
-                    frames.append(SensorFrame(msg.time_boot_ms, msg.press_abs, msg.temperature / 100.0, alt, climb, raw))
-                    self._truth = None
-                    self.frames_rx += 1
+            parts = split_v2(data, _FRAME_MSGS)
+            if parts is None:
+                self._read_slow(data, frames)
+                continue
+            for msgid, payload, start, end in parts:
+                full = _SS_P.size if msgid == _SIM_STATE else _SP_P.size
+                if len(payload) < full:
+                    payload = payload + bytes(full - len(payload))
+                if msgid == _SIM_STATE:
+                    v = _SS_P.unpack(payload)
+                    self._truth = (v[_SS_ALT], -v[_SS_VD], RawMessage(data[start:end], "SIM_STATE", self.decoder))
+                else:
+                    t_ms, press, _diff, temp, _tdiff = _SP_P.unpack(payload)
+                    msg = RawMessage(data[start:end], "SCALED_PRESSURE", self.decoder)
+                    self._add_frame(frames, t_ms, press, temp, msg)
+
+    def _read_slow(self, data: bytes, frames: list) -> None:
+        self.slow_rx += 1
+        for msg in parse_all(self.parser, data):
+            t = msg.get_type()
+            if t == "SIM_STATE":
+                self._truth = (msg.alt, -msg.vd, msg)
+            elif t == "SCALED_PRESSURE":
+                self._add_frame(frames, msg.time_boot_ms, msg.press_abs, msg.temperature, msg)
+
+    def _add_frame(self, frames: list, t_ms: int, press: float, temp_cdeg: int, msg) -> None:
+        alt, climb, truth_msg = self._truth if self._truth else (math.nan, math.nan, None)
+        raw = (truth_msg, msg) if truth_msg is not None else (msg,)
+        frames.append(SensorFrame(t_ms, press, temp_cdeg / 100.0, alt, climb, raw, self.time_us(t_ms)))
+        self._truth = None
+        self.frames_rx += 1
 
     def send_actuator(self, time_usec: int, u: float, lockstep: bool) -> bytes:
-        controls = [u if math.isfinite(u) else 0.0] + [0.0] * 15
-        buf = self.mav.hil_actuator_controls_encode(time_usec, controls, 0, HIL_FLAG_LOCKSTEP if lockstep else 0).pack(self.mav)
+        """HIL_ACTUATOR_CONTROLS(time_usec, controls = [u, 0 × 15], mode 0, flags), as pymavlink would pack it."""
+        seq = self.seq
+        self.seq = (seq + 1) & 0xFF
+        payload = _ACT_HEAD.pack(int(time_usec), HIL_FLAG_LOCKSTEP if lockstep else 0, u if math.isfinite(u) else 0.0)
+        buf = frame_v2(seq, self.sysid, self.compid, _ACT_ID, _ACT_EXTRA, payload + _ACT_TAIL)
         self.last_reply = buf
         self._send(buf)
         return buf
@@ -76,6 +203,8 @@ class SimLink:
             self._send(self.last_reply)
 
     def send_heartbeat(self) -> bytes:
+        self.mav.seq = self.seq
+        self.seq = (self.seq + 1) & 0xFF
         buf = self.mav.heartbeat_encode(MAV.MAV_TYPE_QUADROTOR, MAV.MAV_AUTOPILOT_GENERIC, 0, 0, 0).pack(self.mav)
         self._send(buf)
         return buf

@@ -153,7 +153,9 @@ class Builder:
 
     def sys_status(self):
         v = self.v
-        healthy = SENSORS
+        # No geofence: reported "not breached" (healthy, not present), as ArduPilot does; MAVProxy says
+        # "fence breach" when the bit is clear.
+        healthy = SENSORS | MAV.MAV_SYS_STATUS_GEOFENCE
         if not v.core.baro_fresh or "baro" in v.core.failsafes:
             healthy &= ~MAV.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
         if v.core.failsafes:

@@ -10,6 +10,7 @@ time. The loop never raises: errors are reported by a rate-limited STATUSTEXT.
 from __future__ import annotations
 
 import json
+import hashlib
 import math
 import selectors
 import signal
@@ -35,7 +36,7 @@ from .tlog import TlogWriter, new_log_path
 SIM_HEARTBEAT_S = 0.5  # wall: how often to knock on the sim's door while no frames arrive
 SIM_LOST_S = 1.0  # wall: a silent sim link is reported after this long
 HOUSEKEEPING_S = 0.01  # wall
-SPIN_S = 0.0005  # realtime: busy-wait this long before each deadline
+SPIN_S = 0.0002  # realtime: busy-wait this long before each deadline (covers the ~0.1 ms timer wake-up)
 STATUSTEXT_REPEAT_S = 1.0  # wall: the same rate-limited text at most this often
 LOG_RATE_HZ = 50.0
 DT_CLAMP = (0.25, 4.0)  # dt limits as multiples of the nominal period
@@ -133,9 +134,19 @@ class Vehicle:
             self._add_link(link)
 
     def _add_link(self, link: Link) -> None:
+        self._prune_links()  # a closed link must leave the selector before its descriptor is reused
         self.signing.apply_incoming(link.parser)
         self.links.append(link)
         self.sel.register(link, selectors.EVENT_READ, lambda: self._on_gcs_readable(link))
+
+    def _prune_links(self) -> None:
+        """Forget links that closed (a TCP client that left, or one dropped while sending)."""
+        for link in [lk for lk in self.links if lk.closed]:
+            self.links.remove(link)
+            try:
+                self.sel.unregister(link)
+            except (KeyError, ValueError):
+                pass
 
     def _accept(self, srv: TcpServer) -> None:
         for link in srv.accept_all():
@@ -150,8 +161,7 @@ class Vehicle:
             except Exception as exc:  # never let one bad message stop the loop
                 self.statustext(Severity.ERROR, f"GCS msg {msg.get_type()}: {type(exc).__name__}", rate_limited=True)
         if link.closed:
-            self.sel.unregister(link)
-            self.links.remove(link)
+            self._prune_links()
 
     # -- sending -------------------------------------------------------------------------------------
     def _pack(self, msg) -> bytes:
@@ -175,16 +185,24 @@ class Vehicle:
             self.broadcast(msg)
 
     def send_protocol_version(self) -> None:
-        """PROTOCOL_VERSION (id 300) is missing from pymavlink's generated dialects: frame it by hand."""
-        payload = struct.pack("<HHH8s8s", 200, 100, 200, bytes(8), bytes(8))
+        """PROTOCOL_VERSION (id 300) is missing from pymavlink's generated dialects: frame it by hand,
+        signed like every other frame when signing is on (MAVLink 2 frame and signature layout)."""
         from pymavlink.generator.mavcrc import x25crc
 
+        payload = struct.pack("<HHH8s8s", 200, 100, 200, bytes(8), bytes(8))
+        signing = self.mav.signing
+        signed = signing.sign_outgoing and signing.secret_key is not None
         seq = self.mav.seq
         self.mav.seq = (seq + 1) % 256
-        header = struct.pack("<BBBBBBBHB", 0xFD, len(payload), 0, 0, seq, self.sysid, self.compid, 300 & 0xFFFF, 300 >> 16)
+        header = struct.pack("<BBBBBBBHB", 0xFD, len(payload), 0x01 if signed else 0, 0, seq, self.sysid,
+                             self.compid, 300 & 0xFFFF, 300 >> 16)
         crc = x25crc(header[1:] + payload)
         crc.accumulate(bytes([217]))  # CRC_EXTRA of PROTOCOL_VERSION
         buf = header + payload + struct.pack("<H", crc.crc)
+        if signed:
+            buf += struct.pack("<BQ", signing.link_id, signing.timestamp)[:7]
+            buf += hashlib.sha256(signing.secret_key + buf).digest()[:6]
+            signing.timestamp += 1
         if self.tlog:
             self.tlog.write(buf, self.vehicle_time_s)
         targets = [self.requester_link] if self.requester_link is not None else self.links
@@ -370,6 +388,7 @@ class Vehicle:
         if now - self._hb_wall >= 1.0:
             self._send_heartbeat()
         self._check_gcs(now)
+        self._prune_links()
         if self.signing.enabled:
             self.signing.apply_outgoing(self.mav)  # keep the signing timestamp on the wall clock
         self.param_service.poll()
@@ -431,9 +450,15 @@ class Vehicle:
             deadline = t0 + k * self.period_s
             while True:
                 now = time.monotonic()
-                if now >= deadline - SPIN_S:
+                wait = deadline - SPIN_S - now
+                if wait <= 0.0:
                     break
-                self._poll(deadline - SPIN_S - now)
+                if wait > 0.002:
+                    # epoll sleeps whole milliseconds rounded up, twice through selectors (0.009 s sleeps
+                    # 10.1 ms): ask 1-2 ms less so it never wakes past the spin, then sleep the rest below.
+                    self._poll((math.floor(wait * 1e3) - 1.5) * 1e-3)
+                else:
+                    time.sleep(wait)  # high-resolution timer: wakes ~0.1 ms late, inside the spin
                 self._housekeeping(time.monotonic())
             while time.monotonic() < deadline:
                 pass

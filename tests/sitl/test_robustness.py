@@ -112,12 +112,13 @@ def test_speed_factor_paces_lockstep(sitl_factory):
 
 
 def test_vtol_sitl_exits_nonzero_when_a_child_dies(tmp_path):
-    locks = [claim_instance(5, 5)]
-    proc = subprocess.Popen([sys.executable, "-m", "sim_bridge.launcher", "--first-instance", "5", "--speed", "1",
+    i, lock = claim_instance(1, 9)
+    locks = [(i, lock)]
+    proc = subprocess.Popen([sys.executable, "-m", "sim_bridge.launcher", "--first-instance", str(i), "--speed", "1",
                              "--log-dir", str(tmp_path / "logs"), "--state-dir", str(tmp_path / "state")],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
-        cl = VehicleClient("udpin:127.0.0.1:14600", timeout_s=20.0).connect()  # up and running
+        cl = VehicleClient(f"udpin:127.0.0.1:{14550 + 10 * i}", timeout_s=20.0).connect()  # up and running
         cl.close()
         children_file = f"/proc/{proc.pid}/task/{proc.pid}/children"
         with open(children_file) as fh:
@@ -133,4 +134,4 @@ def test_vtol_sitl_exits_nonzero_when_a_child_dies(tmp_path):
         for _i, fh in locks:
             fh.close()
     assert proc.returncode == 1
-    assert "sim of instance 5 exited with code -9" in out
+    assert f"sim of instance {i} exited with code -9" in out

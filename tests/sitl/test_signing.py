@@ -124,3 +124,17 @@ def test_setup_signing_creates_0600_key_file(sitl_factory, tmp_path):
     assert e.value.result is None
     c.conn.setup_signing(KEY, sign_outgoing=True)
     assert c.command(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_HOME_POSITION) == 0
+
+
+def test_protocol_version_is_signed_when_signing_is_on(signed_vehicle):
+    """The hand-framed PROTOCOL_VERSION carries a valid signature too (a signing client drops unsigned ones)."""
+    v, c = signed_vehicle
+    raw = []
+    c.listeners.append(lambda m: raw.append(bytes(m.get_msgbuf())) if m.get_type() == "UNKNOWN_300" else None)
+    assert c.command(M.MAV_CMD_REQUEST_MESSAGE, 300) == 0
+    c.pump(0.5)
+    assert raw, "no PROTOCOL_VERSION frame"
+    buf = raw[0]
+    assert buf[2] & 0x01  # incompat flag: signed
+    body, sig = buf[:-6], buf[-6:]
+    assert hashlib.sha256(KEY + body).digest()[:6] == sig

@@ -1,0 +1,103 @@
+"""Flight procedures shared by ``takeoff``, ``goto``, ``land`` and ``demo``: command, then wait on vehicle time.
+
+Every wait is "held within ±tol for N s of vehicle time" with a vehicle-time limit and the command's wall-clock
+deadline, so the procedures are right at any lockstep speed and never hang.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+from .client import VehicleClient, VehicleState
+from .common import IN_AIR_STATES, Deadline, GcsError, landed_state
+
+PREARM_VEHICLE_S = 30.0
+CLIMB_ALLOWANCE_MPS = 1.0  # vehicle-time limits assume at least this climb rate (the default limit is 2.5 m/s)
+SINK_ALLOWANCE_MPS = 0.25  # and this sink rate (LAND_SPEED defaults to 0.5 m/s)
+
+
+def _watch(client: VehicleClient, on_message: Callable | None):
+    if on_message is not None:
+        client.listeners.append(on_message)
+    return on_message
+
+
+def _unwatch(client: VehicleClient, on_message: Callable | None) -> None:
+    if on_message is not None and on_message in client.listeners:
+        client.listeners.remove(on_message)
+
+
+def _summary(s: VehicleState) -> dict:
+    return {"time_s": s.time_s, "alt_m": s.alt_m, "climb_mps": s.climb_mps, "true_alt_m": s.true_alt_m,
+            "mode": s.mode, "armed": s.armed, "landed": s.landed}
+
+
+def check_alt(alt_m: float) -> None:
+    if not alt_m > 0:
+        raise GcsError(f"--alt {alt_m:g}: must be above 0 m (above home)", 2)
+
+
+def takeoff_and_hold(client: VehicleClient, deadline: Deadline, alt_m: float, tol_m: float, hold_s: float,
+                     truth: bool = False, on_message: Callable | None = None) -> dict:
+    """GUIDED, wait for the pre-arm checks, arm, NAV_TAKEOFF to ``alt_m`` and wait until it is held."""
+    check_alt(alt_m)
+    _watch(client, on_message)
+    try:
+        landed = landed_state(client, deadline)
+        if landed in IN_AIR_STATES:
+            raise GcsError(f"already flying ({landed}, altitude {client.state.alt_m:.1f} m): use goto to change altitude")
+        if client.state.mode != "GUIDED":
+            client.set_mode("GUIDED")
+        client.wait_ready(vehicle_s=PREARM_VEHICLE_S, wall_s=deadline.left())
+        if not client.state.armed:
+            client.arm()
+        t_cmd = client.state.time_s
+        client.takeoff(alt_m)
+        limit_s = 20.0 + alt_m / CLIMB_ALLOWANCE_MPS + hold_s
+        held = client.wait_altitude(alt_m, tol_m, hold_s, vehicle_s=limit_s, truth=truth, wall_s=deadline.left())
+    finally:
+        _unwatch(client, on_message)
+    return {"target_alt_m": alt_m, "tol_m": tol_m, "hold_s": hold_s, "takeoff_at_s": t_cmd,
+            "held_from_s": held.time_s - hold_s, "reached_after_s": held.time_s - hold_s - t_cmd, **_summary(held)}
+
+
+def goto_and_hold(client: VehicleClient, deadline: Deadline, alt_m: float, tol_m: float, hold_s: float,
+                  truth: bool = False, on_message: Callable | None = None) -> dict:
+    """DO_CHANGE_ALTITUDE to ``alt_m`` (relative to home) and wait until it is held."""
+    check_alt(alt_m)
+    _watch(client, on_message)
+    try:
+        landed = landed_state(client, deadline)
+        if landed not in IN_AIR_STATES:
+            raise GcsError(f"the vehicle is not flying ({landed}): take off first")
+        start_alt = client.state.alt_m
+        t_cmd = client.state.time_s
+        client.change_altitude(alt_m)
+        limit_s = 20.0 + abs(alt_m - start_alt) / min(CLIMB_ALLOWANCE_MPS, SINK_ALLOWANCE_MPS * 2) + hold_s
+        held = client.wait_altitude(alt_m, tol_m, hold_s, vehicle_s=limit_s, truth=truth, wall_s=deadline.left())
+    finally:
+        _unwatch(client, on_message)
+    return {"target_alt_m": alt_m, "from_alt_m": start_alt, "tol_m": tol_m, "hold_s": hold_s, "command_at_s": t_cmd,
+            "held_from_s": held.time_s - hold_s, "reached_after_s": held.time_s - hold_s - t_cmd, **_summary(held)}
+
+
+def land_and_wait(client: VehicleClient, deadline: Deadline, on_message: Callable | None = None) -> dict:
+    """NAV_LAND and wait until the vehicle reports itself on the ground and disarmed."""
+    _watch(client, on_message)
+    try:
+        landed = landed_state(client, deadline)
+        start_alt = client.state.alt_m
+        t_cmd = client.state.time_s
+        if landed == "ON_GROUND" and not client.state.armed:
+            return {"already_landed": True, "command_at_s": t_cmd, "landed_after_s": 0.0, **_summary(client.state)}
+        if landed == "ON_GROUND":
+            client.disarm()  # armed on the ground: nothing to descend, just disarm
+        else:
+            client.land()
+        alt = start_alt if start_alt == start_alt else 50.0
+        limit_s = 30.0 + max(alt, 0.0) / SINK_ALLOWANCE_MPS
+        done = client.wait_landed(vehicle_s=limit_s, disarmed=True, wall_s=deadline.left())
+    finally:
+        _unwatch(client, on_message)
+    return {"already_landed": False, "from_alt_m": start_alt, "command_at_s": t_cmd,
+            "landed_after_s": done.time_s - t_cmd, **_summary(done)}

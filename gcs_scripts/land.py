@@ -1,0 +1,35 @@
+"""``vtol-gcs land``: land (NAV_LAND) and wait until the vehicle is on the ground and disarmed."""
+
+from __future__ import annotations
+
+import sys
+
+from . import common, flying
+from .common import Context, Result, fmt
+from .status import StatusTracker
+
+NAME = "land"
+HELP = "land and wait until the vehicle is on the ground and disarmed"
+
+
+def add_arguments(ap) -> None:
+    common.add_vehicle_options(ap, timeout_s=180.0)
+    common.add_json_option(ap)
+
+
+def run(ctx: Context) -> Result:
+    c = ctx.vehicle()
+    tracker = StatusTracker(c)
+    data = flying.land_and_wait(c, ctx.deadline, on_message=lambda _m: ctx.progress.show(tracker.line("land  ")))
+    ctx.progress.done()
+    if data["already_landed"]:
+        return Result(data, "already on the ground and disarmed")
+    return Result(data, f"landed and disarmed {fmt(data['landed_after_s'], '.1f', 's')} after the land command (vehicle time)")
+
+
+def main(argv=None) -> int:
+    return common.main(sys.modules[__name__], argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

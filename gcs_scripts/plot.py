@@ -1,0 +1,184 @@
+"""``vtol-gcs plot LOG``: a PNG of a flight from its .tlog, in the spirit of the paper's figures.
+
+Four panels on one vehicle-time axis: altitude (estimate, reference, target, truth), climb rate (estimate vs
+truth, and the reference), thrust T = k_u·u² with the motor command u (and the hover thrust and the limit),
+and the raw barometric altitude against the estimate. The flight phases (takeoff, in the air, landing) shade
+every panel; with the step's analysis the hold window is marked too.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from . import common
+from .common import Context, GcsError, Result
+from .logread import FlightLog, LogError, mavlink, read_tlog
+
+NAME = "plot"
+HELP = "figures from a .tlog: altitude vs reference and truth, climb estimate vs truth, thrust and u, raw baro vs estimate"
+
+G_MPS2 = 9.81
+PHASES = {mavlink.MAV_LANDED_STATE_TAKEOFF: ("takeoff", "#fde9c9"), mavlink.MAV_LANDED_STATE_IN_AIR: ("in the air", "#e3f0e3"),
+          mavlink.MAV_LANDED_STATE_LANDING: ("landing", "#e6e6f5")}
+
+
+def add_arguments(ap) -> None:
+    ap.add_argument("log", type=Path, metavar="LOG", help="a .tlog written by the vtol-sitl autopilot")
+    ap.add_argument("-o", "--out", type=Path, default=None, help="PNG to write (default: LOG with .png)")
+    ap.add_argument("--title", default=None, help="figure title (default: the log's file name)")
+    common.add_json_option(ap)
+
+
+def _phases(log: FlightLog) -> list[tuple[float, float, int]]:
+    if not log.has("landed"):
+        return []
+    t, s = log["landed"]["t"], log["landed"]["state"].astype(int)
+    spans, start = [], 0
+    for i in range(1, len(t) + 1):
+        if i == len(t) or s[i] != s[start]:
+            end = t[i] if i < len(t) else t[-1]
+            if s[start] in PHASES:
+                spans.append((float(t[start]), float(end), int(s[start])))
+            start = i
+    return spans
+
+
+def plot_log(log: FlightLog, out: Path, title: str | None = None, metrics: dict | None = None) -> dict:
+    """Write the PNG; returns what it drew (panels and their curves)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(4, 1, figsize=(11, 13), sharex=True, constrained_layout=True)
+    drawn: dict[str, list[str]] = {}
+    phase_spans = _phases(log)
+
+    def shade(ax):
+        for t0, t1, state in phase_spans:
+            ax.axvspan(t0, t1, color=PHASES[state][1], zorder=0, lw=0)
+
+    def curve(ax, panel, series, key, label, **kw):
+        if log.has(series):
+            s = log[series]
+            ax.plot(s["t"], s[key], label=label, **kw)
+            drawn.setdefault(panel, []).append(label)
+
+    # 1. Altitude
+    ax = axes[0]
+    shade(ax)
+    curve(ax, "altitude", "truth", "alt", "truth (SIM_STATE)", color="k", lw=2.2, alpha=0.35)
+    curve(ax, "altitude", "ref", "alt", "reference (POSITION_TARGET)", color="tab:orange", lw=1.3, ls="--")
+    curve(ax, "altitude", "est", "alt", "estimate (LOCAL_POSITION_NED)", color="tab:blue", lw=1.1)
+    if metrics:
+        ax.axhline(metrics["target_alt_m"], color="tab:red", lw=0.8, ls=":", label=f"target {metrics['target_alt_m']:g} m")
+        drawn["altitude"].append("target")
+        if metrics.get("settling_time_s") is not None:
+            h0 = metrics["takeoff_at_s"] + metrics["settling_time_s"]
+            ax.axvspan(h0, h0 + metrics["hold_s"], ymin=0, ymax=1, facecolor="none", edgecolor="tab:red", hatch="//",
+                       alpha=0.25, lw=0, label=f"hold ({metrics['hold_s']:.1f} s)")
+    ax.set_ylabel("altitude above home [m]")
+    ax.set_title("Altitude: estimate vs reference and truth")
+
+    # 2. Climb rate
+    ax = axes[1]
+    shade(ax)
+    curve(ax, "climb", "truth", "climb", "truth (SIM_STATE)", color="k", lw=2.2, alpha=0.35)
+    curve(ax, "climb", "ref", "climb", "reference climb rate", color="tab:orange", lw=1.2, ls="--")
+    curve(ax, "climb", "est", "climb", "estimate (Kalman filter)", color="tab:blue", lw=1.0)
+    ax.axhline(0.0, color="0.5", lw=0.6)
+    ax.set_ylabel("climb rate [m/s] (up +)")
+    ax.set_title("Vertical velocity: estimate vs truth")
+
+    # 3. Thrust and u
+    ax = axes[2]
+    shade(ax)
+    ku, mass, gmax = log.param("VEH_KU"), log.param("VEH_MASS"), log.param("THR_MAX_G")
+    if log.has("u"):
+        u = log["u"]
+        ax.plot(u["t"], ku * np.square(u["u"]), color="tab:green", lw=1.1, label=f"thrust T = k_u·u² (k_u = {ku:g} N)")
+        drawn.setdefault("thrust", []).append("thrust")
+        ax.axhline(mass * G_MPS2, color="tab:green", lw=0.8, ls=":", label=f"hover thrust m·g = {mass * G_MPS2:.1f} N")
+        t_max = gmax * mass * G_MPS2
+        ax.axhline(t_max, color="tab:red", lw=0.8, ls=":", label=f"thrust limit {gmax:g}·m·g = {t_max:.1f} N")
+        ax2 = ax.twinx()
+        ax2.plot(u["t"], u["u"], color="tab:purple", lw=0.9, alpha=0.8, label="motor command u (right axis)")
+        drawn["thrust"].append("u")
+        ax2.set_ylabel("motor command u [-]", color="tab:purple")
+        ax2.tick_params(axis="y", colors="tab:purple")
+        # Both axes end just above their limit: T_max on the left, u_max = sqrt(T_max / k_u) on the right.
+        ax.set_ylim(0.0, 1.08 * t_max)
+        ax2.set_ylim(0.0, 1.08 * float(np.sqrt(t_max / ku)))
+        h1, l1 = ax.get_legend_handles_labels()
+        h2, l2 = ax2.get_legend_handles_labels()
+        ax.legend(h1 + h2, l1 + l2, loc="upper right", fontsize=8, framealpha=0.9)
+    ax.set_ylabel("thrust [N]", color="tab:green")
+    ax.set_title("Thrust and motor command u (HIL_ACTUATOR_CONTROLS)")
+
+    # 4. Raw baro vs estimate
+    ax = axes[3]
+    shade(ax)
+    curve(ax, "baro", "baro", "alt", "raw barometric altitude (ALTITUDE.altitude_monotonic)", color="tab:gray", lw=0.6,
+          marker=".", ms=1.5, alpha=0.7)
+    curve(ax, "baro", "est", "alt", "estimate (Kalman filter)", color="tab:blue", lw=1.1)
+    curve(ax, "baro", "truth", "alt", "truth (SIM_STATE)", color="k", lw=0.8, ls="--", alpha=0.6)
+    ax.set_ylabel("altitude above home [m]")
+    ax.set_xlabel("vehicle time [s]")
+    ax.set_title("Barometer: raw altitude vs estimate")
+
+    # Phase legend entries on the first panel, then every legend.
+    from matplotlib.patches import Patch
+
+    seen = sorted({s for _a, _b, s in phase_spans})
+    for i, ax in enumerate(axes):
+        ax.grid(True, alpha=0.3)
+        if i == 2:
+            continue
+        handles, labels = ax.get_legend_handles_labels()
+        if i == 0:
+            handles += [Patch(color=PHASES[s][1], label=f"phase: {PHASES[s][0]} (landed state)") for s in seen]
+        ax.legend(handles=handles, loc="best", fontsize=8, framealpha=0.9)
+    t_lo, t_hi = log.t_span
+    axes[-1].set_xlim(t_lo, t_hi)
+    head = title or log.path.name
+    if metrics:
+        bits = [f"{k} {common.fmt(metrics.get(v), s, u)}" for k, v, s, u in (
+            ("reach", "time_to_reach_s", ".1f", "s"), ("overshoot", "overshoot_pct", ".2f", "%"),
+            ("hold RMS", "hold_rms_m", ".3f", "m"), ("est RMS", "est_alt_rms_m", ".3f", "m"),
+            ("touchdown", "touchdown_speed_mps", ".2f", "m/s"))]
+        head += "\n" + ", ".join(bits)
+    fig.suptitle(head, fontsize=11)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return {"png": str(out), "panels": drawn, "t_span_s": [t_lo, t_hi]}
+
+
+def run(ctx: Context) -> Result:
+    a = ctx.args
+    try:
+        log = read_tlog(a.log)
+    except LogError as exc:
+        raise GcsError(str(exc)) from None
+    metrics = None
+    try:
+        from .analyze import analyze
+
+        metrics = analyze(log)
+    except GcsError:
+        pass  # a log without a takeoff still plots, just without the target and hold marks
+    out = a.out or a.log.with_suffix(".png")
+    data = plot_log(log, out, a.title, metrics)
+    return Result(data, f"wrote {out} ({', '.join(data['panels'])})")
+
+
+def main(argv=None) -> int:
+    return common.main(sys.modules[__name__], argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,158 @@
+"""Helpers of the third-party client tests: a console driver for MAVProxy, a vehicle clock over pymavlink,
+and free ports. Nothing here replaces the clients: they run unmodified, as users run them."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import socket
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+
+def free_tcp_port() -> int:
+    """A TCP port free now on 127.0.0.1 (for mavsdk_server's gRPC endpoint)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def stop_process(proc: subprocess.Popen, wait_s: float = 5.0) -> None:
+    """Terminate, wait, then kill the process group of a process this test started."""
+    if proc.poll() is not None:
+        return
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        try:
+            os.killpg(proc.pid, sig)
+        except (ProcessLookupError, PermissionError):
+            proc.send_signal(sig)
+        try:
+            proc.wait(wait_s)
+            return
+        except subprocess.TimeoutExpired:
+            continue
+
+
+class VehicleClock:
+    """The vehicle's time (``time_boot_ms``) read from a pymavlink connection without blocking.
+
+    ``drain()`` reads every message waiting on the connection (bounded, in case a fast vehicle never lets the
+    socket run empty) and keeps the newest ``time_boot_ms`` of the vehicle's GLOBAL_POSITION_INT or
+    SYSTEM_TIME."""
+
+    TYPES = ("GLOBAL_POSITION_INT", "SYSTEM_TIME")
+
+    def __init__(self, conn, sysid: int) -> None:
+        self.conn = conn
+        self.sysid = sysid
+        self.time_s = float("nan")
+        self.alt_m = float("nan")
+
+    def drain(self, max_msgs: int = 2000) -> float:
+        for _ in range(max_msgs):
+            msg = self.conn.recv_match(blocking=False)
+            if msg is None:
+                break
+            if msg.get_srcSystem() != self.sysid or msg.get_type() not in self.TYPES:
+                continue
+            self.time_s = msg.time_boot_ms / 1000.0
+            if msg.get_type() == "GLOBAL_POSITION_INT":
+                self.alt_m = msg.relative_alt / 1000.0
+        return self.time_s
+
+
+class Console:
+    """A program driven over its console through pipes: ``send(line)``, ``expect(regex)``.
+
+    Every output line is kept (and written to ``log_path``); ``expect`` searches the lines after a mark, so
+    an answer is never confused with an older line. Every wait has a wall-clock timeout and fails with the
+    console's last lines."""
+
+    def __init__(self, cmd: list[str], cwd: Path, env: dict, log_path: Path, name: str) -> None:
+        self.name = name
+        self.log_path = log_path
+        self.lines: list[str] = []
+        self._cond = threading.Condition()
+        self._log = open(log_path, "w", encoding="utf-8")
+        self.proc = subprocess.Popen(cmd, cwd=cwd, env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                     stderr=subprocess.STDOUT, text=True, encoding="utf-8", errors="replace",
+                                     bufsize=1, start_new_session=True)
+        self._reader = threading.Thread(target=self._read, name=f"{name}-stdout", daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        for line in self.proc.stdout:
+            line = line.rstrip("\n")
+            with self._cond:
+                self.lines.append(line)
+                self._log.write(line + "\n")
+                self._log.flush()
+                self._cond.notify_all()
+        with self._cond:
+            self._cond.notify_all()
+
+    def mark(self) -> int:
+        with self._cond:
+            return len(self.lines)
+
+    def send(self, line: str) -> int:
+        """Write one command line; returns the mark to expect its answer from."""
+        mark = self.mark()
+        if self.proc.poll() is not None:
+            self.fail(f"cannot send {line!r}: exited with code {self.proc.returncode}")
+        self.proc.stdin.write(line + "\n")
+        self.proc.stdin.flush()
+        return mark
+
+    def tail(self, n: int = 40) -> str:
+        with self._cond:
+            return "\n".join(self.lines[-n:])
+
+    def fail(self, what: str):
+        pytest.fail(f"{self.name}: {what}\n--- {self.name} output (last lines; all in {self.log_path}) ---\n"
+                    f"{self.tail()}", pytrace=False)
+
+    def expect(self, pattern: str, timeout_s: float, since: int = 0, what: str | None = None) -> re.Match:
+        """The first match of ``pattern`` in a line after mark ``since``; fails after ``timeout_s`` wall seconds."""
+        rx = re.compile(pattern)
+        end = time.monotonic() + timeout_s
+        pos = since
+        with self._cond:
+            while True:
+                while pos < len(self.lines):
+                    m = rx.search(self.lines[pos])
+                    pos += 1
+                    if m:
+                        return m
+                if self.proc.poll() is not None and not self._reader.is_alive():
+                    self.fail(f"exited (code {self.proc.returncode}) before {what or pattern!r} appeared")
+                left = end - time.monotonic()
+                if left <= 0:
+                    self.fail(f"{what or pattern!r} not seen within {timeout_s:g} s")
+                self._cond.wait(min(left, 0.5))
+
+    def output(self) -> str:
+        with self._cond:
+            return "\n".join(self.lines)
+
+    def close(self, exit_line: str | None = None, wait_s: float = 10.0) -> int | None:
+        """Ask the program to exit (``exit_line`` if given, then end of input), wait, then terminate and kill."""
+        try:
+            if exit_line is not None and self.proc.poll() is None:
+                self.proc.stdin.write(exit_line + "\n")
+                self.proc.stdin.flush()
+            self.proc.stdin.close()
+        except (BrokenPipeError, OSError):
+            pass
+        try:
+            self.proc.wait(wait_s)
+        except subprocess.TimeoutExpired:
+            stop_process(self.proc)
+        self._reader.join(5.0)
+        self._log.close()
+        return self.proc.returncode

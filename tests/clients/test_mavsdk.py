@@ -1,0 +1,139 @@
+"""MAVSDK-Python, unmodified, flies the vehicle: connect, arm, takeoff to 10 m, hold, land, disarmed.
+
+MAVSDK runs its own ``mavsdk_server`` (the binary inside the ``mavsdk`` wheel) listening where the autopilot
+sends its MAVSDK stream (``udpin://127.0.0.1:14540+i``). The altitude checked is MAVSDK's own
+``relative_altitude_m``; the hold is timed on the vehicle's clock (``time_boot_ms``), read from the fixture's
+parallel pymavlink client.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import subprocess
+import time
+import warnings
+from pathlib import Path
+
+import pytest
+
+from .helpers import VehicleClock, free_tcp_port, stop_process
+
+pytestmark = pytest.mark.clients
+
+SPEED = 2.0  # lockstep sim seconds per wall second: a real client's wall-clock timeouts keep their meaning
+ALT_M, TOL_M, HOLD_S = 10.0, 0.3, 5.0
+
+
+def import_mavsdk():
+    try:
+        with warnings.catch_warnings():
+            # mavsdk 3.17.4 warns that the gRPC wrapper continues as 'mavsdk-grpc'; the API is the same.
+            warnings.simplefilter("ignore", FutureWarning)
+            import mavsdk
+            from mavsdk import System
+            import mavsdk.bin
+    except ImportError as exc:
+        pytest.fail(f"MAVSDK-Python is not installed ({exc}): install the test extras (make test, or "
+                    "pip install -e '.[test]')", pytrace=False)
+    server = Path(mavsdk.bin.__file__).parent / "mavsdk_server"
+    if not server.is_file():
+        pytest.fail(f"the mavsdk wheel has no mavsdk_server binary for this platform ({server})", pytrace=False)
+    return System, server
+
+
+async def first(stream, pred, timeout_s: float, what: str):
+    """The first item of a MAVSDK subscription satisfying ``pred``, within ``timeout_s`` of wall time."""
+    async def run():
+        async for item in stream:
+            if pred(item):
+                return item
+        raise AssertionError(f"MAVSDK: the {what} stream ended")
+
+    try:
+        return await asyncio.wait_for(run(), timeout_s)
+    except asyncio.TimeoutError:
+        raise AssertionError(f"MAVSDK: {what} not seen within {timeout_s:g} s of wall time") from None
+
+
+async def hold_altitude(drone, clock: VehicleClock, vehicle_s: float, wall_s: float) -> dict:
+    """Until MAVSDK's relative altitude has stayed within ALT_M ± TOL_M for HOLD_S of vehicle time."""
+    async def run():
+        start_t = held_since = None
+        samples = in_band = 0
+        async for pos in drone.telemetry.position():
+            t = clock.drain()
+            if math.isnan(t):
+                continue
+            samples += 1
+            start_t = t if start_t is None else start_t
+            if abs(pos.relative_altitude_m - ALT_M) <= TOL_M:
+                held_since = t if held_since is None else held_since
+                in_band += 1
+                if t - held_since >= HOLD_S:
+                    return {"alt_m": pos.relative_altitude_m, "held_s": t - held_since, "samples_held": in_band,
+                            "took_vehicle_s": t - start_t}
+            else:
+                held_since, in_band = None, 0
+            if t - start_t > vehicle_s:
+                raise AssertionError(f"MAVSDK: relative altitude not held at {ALT_M} ± {TOL_M} m for {HOLD_S} s "
+                                     f"within {vehicle_s} s of vehicle time (last {pos.relative_altitude_m:.2f} m)")
+        raise AssertionError("MAVSDK: the position stream ended")
+
+    try:
+        return await asyncio.wait_for(run(), wall_s)
+    except asyncio.TimeoutError:
+        raise AssertionError(f"MAVSDK: altitude hold not complete within {wall_s:g} s of wall time") from None
+
+
+async def fly(System, grpc_port: int, sysid: int, clock: VehicleClock) -> dict:
+    drone = System(mavsdk_server_address="127.0.0.1", port=grpc_port)
+    await asyncio.wait_for(drone.connect(), 30)
+    await first(drone.core.connection_state(), lambda s: s.is_connected, 30, "connection")
+    info = {}
+    health = await first(drone.telemetry.health(), lambda h: h.is_armable, 60, "is_armable (pre-arm checks)")
+    info["health"] = str(health)
+    await asyncio.wait_for(drone.action.arm(), 20)
+    await first(drone.telemetry.armed(), bool, 20, "armed")
+    await asyncio.wait_for(drone.action.set_takeoff_altitude(ALT_M), 20)
+    info["takeoff_altitude_m"] = await asyncio.wait_for(drone.action.get_takeoff_altitude(), 20)
+    await asyncio.wait_for(drone.action.takeoff(), 20)
+    info["hold"] = await hold_altitude(drone, clock, vehicle_s=40.0, wall_s=120.0)
+    await first(drone.telemetry.in_air(), bool, 20, "in_air = True")
+    await asyncio.wait_for(drone.action.land(), 20)
+    await first(drone.telemetry.in_air(), lambda a: not a, 90, "in_air = False (landed)")
+    await first(drone.telemetry.armed(), lambda a: not a, 60, "disarmed")
+    return info
+
+
+def test_mavsdk_takeoff_hold_land(sitl_factory, tmp_path):
+    System, server = import_mavsdk()
+    vehicle = sitl_factory(speed=SPEED)
+    url = vehicle.urls["mavsdk"]
+    assert url == f"udpin://127.0.0.1:{vehicle.proc.ports['mavsdk']}"
+    grpc_port = free_tcp_port()
+    log = tmp_path / "mavsdk_server.log"
+    with open(log, "wb") as fh:
+        server_proc = subprocess.Popen([str(server), "-p", str(grpc_port), url], stdout=fh, stderr=subprocess.STDOUT,
+                                       stdin=subprocess.DEVNULL, start_new_session=True)
+    clock = VehicleClock(vehicle.client.conn, vehicle.sysid)
+    t0 = time.monotonic()
+    try:
+        info = asyncio.run(asyncio.wait_for(fly(System, grpc_port, vehicle.sysid, clock), 300))
+    except BaseException as exc:
+        tail = "\n".join(log.read_text(errors="replace").splitlines()[-25:]) if log.exists() else ""
+        code = server_proc.poll()
+        raise AssertionError(f"{exc}\nmavsdk_server {'exited with code %s' % code if code is not None else 'running'}"
+                             f"; its log ({log}):\n{tail}") from exc
+    finally:
+        stop_process(server_proc)
+    wall = time.monotonic() - t0
+    print(f"\nMAVSDK flight: {info}; wall {wall:.1f} s at lockstep speed {SPEED:g}")
+    assert info["takeoff_altitude_m"] == pytest.approx(ALT_M)
+    assert abs(info["hold"]["alt_m"] - ALT_M) <= TOL_M and info["hold"]["held_s"] >= HOLD_S
+    # Position samples seen by MAVSDK during the hold (GLOBAL_POSITION_INT streams at several Hz).
+    assert info["hold"]["samples_held"] >= 10
+    # The fixture's own client agrees: on the ground and disarmed.
+    st = vehicle.client.wait_landed(vehicle_s=30.0)
+    assert st.landed == "ON_GROUND" and not st.armed
+    assert "MAVSDK version" in log.read_text(errors="replace")
