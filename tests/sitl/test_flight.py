@@ -5,7 +5,9 @@ import pytest
 pytestmark = pytest.mark.sitl
 
 
-def fly_takeoff_hold_land(client, alt_m=10.0, tol_m=0.3, hold_s=5.0):
+def fly_takeoff_hold_land(client, alt_m=10.0, tol_m=0.3, hold_s=5.0, land_speed_mps=None):
+    if land_speed_mps is not None:
+        client.param_set("LAND_SPEED", land_speed_mps)
     client.wait_ready(vehicle_s=10.0)
     client.arm()
     client.takeoff(alt_m)
@@ -25,10 +27,10 @@ def test_lockstep_flight_takeoff_hold_land(sitl):
     assert sitl.tlogs(), "the autopilot wrote no tlog"
 
 
-@pytest.mark.slow
 def test_realtime_flight_takeoff_hold_land(sitl_factory):
     v = sitl_factory(realtime=True)
-    fly_takeoff_hold_land(v.client, tol_m=0.5)
+    # Real time is real time: a 2 m/s descent keeps the test at ~17 s instead of 35 s.
+    fly_takeoff_hold_land(v.client, tol_m=0.5, land_speed_mps=2.0)
     assert v.client.state.landed == "ON_GROUND"
 
 

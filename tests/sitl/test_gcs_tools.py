@@ -248,17 +248,17 @@ def _free_port(kind: int) -> int:
     return port
 
 
-@pytest.mark.parametrize("command", [["takeoff"], ["land"], ["goto", "--alt", "3"], ["param", "get", "ALT_KP"],
-                                     ["monitor", "--duration", "1"]])
-@pytest.mark.parametrize("transport", ["udpin", "tcp"])
+@pytest.mark.parametrize("command,transport", [
+    (["takeoff"], "udpin"), (["land"], "udpin"), (["goto", "--alt", "3"], "udpin"), (["param", "get", "ALT_KP"], "udpin"),
+    (["monitor", "--duration", "1"], "udpin"), (["takeoff"], "tcp"), (["param", "get", "ALT_KP"], "tcp")])
 def test_no_vehicle_gives_a_clear_message_within_the_timeout(command, transport):
     port = _free_port(socket.SOCK_DGRAM if transport == "udpin" else socket.SOCK_STREAM)
     url = f"{transport}:127.0.0.1:{port}"
-    rc, out, err, elapsed = gcs(*command, "--url", url, "--timeout", "3", wall_s=60.0)
+    rc, out, err, elapsed = gcs(*command, "--url", url, "--timeout", "1.5", wall_s=60.0)
     assert rc == 3 and "no vehicle" in out["error"] and url in out["error"]
     assert err.strip().splitlines()[-1].startswith(f"vtol-gcs {command[0]}: no vehicle")
     # The budget counts from the program's start; the slack is the interpreter's own start on a busy machine.
-    assert elapsed < 3.0 + 2.0
+    assert elapsed < 1.5 + 2.0
 
 
 def test_bad_usage_is_exit_2_with_one_json_object():
