@@ -104,6 +104,42 @@ def test_set_message_interval_changes_rate(c):
     assert c.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, math.nan, 1000, check=False) == DENIED
 
 
+def test_get_message_interval_and_request_data_stream(c):
+    n = c.counts.get("MESSAGE_INTERVAL", 0)
+    assert c.command(M.MAV_CMD_GET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT) == ACCEPTED
+    mi = c.expect("MESSAGE_INTERVAL", n)
+    assert mi.message_id == M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT and mi.interval_us == 100_000  # 10 Hz default
+    c.conn.mav.request_data_stream_send(c.sysid, 1, M.MAV_DATA_STREAM_EXTRA2, 0, 0)  # stop VFR_HUD
+    c.pump(0.3)
+    assert c.recv(("VFR_HUD",), timeout_s=0.5) is None
+    c.conn.mav.request_data_stream_send(c.sysid, 1, M.MAV_DATA_STREAM_EXTRA2, 4, 1)
+    assert c.recv(("VFR_HUD",), timeout_s=2.0) is not None
+
+
+def test_timesync_ping_ftp_and_mission_protocol_answered(c):
+    n = {t: c.counts.get(t, 0) for t in ("TIMESYNC", "PING", "FILE_TRANSFER_PROTOCOL", "MISSION_COUNT", "MISSION_ACK")}
+    c.conn.mav.timesync_send(0, 123456789)
+    ts = c.expect("TIMESYNC", n["TIMESYNC"])
+    assert ts.ts1 == 123456789 and ts.tc1 > 0
+    c.conn.mav.ping_send(42, 7, 0, 0)
+    ping = c.expect("PING", n["PING"])
+    assert (ping.time_usec, ping.seq, ping.target_system) == (42, 7, 255)
+    req = bytearray(251)
+    req[0:2] = (5).to_bytes(2, "little")
+    req[3] = 3  # ListDirectory, as MAVProxy asks for @PARAM/param.pck
+    c.conn.mav.file_transfer_protocol_send(0, c.sysid, 1, list(req))
+    ftp = c.expect("FILE_TRANSFER_PROTOCOL", n["FILE_TRANSFER_PROTOCOL"])
+    payload = bytes(ftp.payload)
+    assert payload[3] == 129 and payload[5] == 3 and int.from_bytes(payload[0:2], "little") == 6  # NAK of our seq
+    for mission_type in (0, 1, 2):
+        k = c.counts.get("MISSION_COUNT", 0)
+        c.conn.mav.mission_request_list_send(c.sysid, 1, mission_type)
+        mc = c.expect("MISSION_COUNT", k)
+        assert mc.count == 0 and mc.mission_type == mission_type
+    c.conn.mav.mission_count_send(c.sysid, 1, 3, 0)  # an upload: we store no missions
+    assert c.expect("MISSION_ACK", n["MISSION_ACK"]).type == M.MAV_MISSION_UNSUPPORTED
+
+
 def test_calibration_rezeroes_baro_when_disarmed(c):
     n = len(c.state.texts)
     assert c.command(M.MAV_CMD_PREFLIGHT_CALIBRATION, 0, 0, 1, 0, 0, 0, 0) == ACCEPTED
