@@ -1,0 +1,522 @@
+"""``vtol-bench``: how fast the two-process SITL runs, and how well the realtime loop keeps time.
+
+Measures, on this machine, with the real processes started as ``vtol-sitl`` starts them (sim_bridge.launcher's
+:class:`Instance`, each lockstep pair pinned to one core):
+
+* **lockstep_speedup**: sim seconds per wall second of a full lockstep flight (autopilot + sim over UDP
+  MAVLink, the autopilot's default GCS endpoints with telemetry at default rates, a socket of the bench bound
+  on UDP 14550+10·i draining it, tlog on), ``--script 'arm@2,takeoff:10@3,land@40'``, 60 s of sim time at
+  100 Hz; the median of ``--runs`` runs. Wall time counts from the first frame the sim serves to its end.
+* **ceiling_speedup**: in the same runs, a bare two-process UDP ping-pong of the same two messages (the sensor
+  frame SIM_STATE + SCALED_PRESSURE in one datagram, answered by HIL_ACTUATOR_CONTROLS), packed and parsed by
+  pymavlink on both sides, pinned as the pair is: steps per second ÷ 100. ``lockstep_over_ceiling`` is the ratio.
+  ``ceiling_fast_speedup``: the same ping-pong with the SITL's own framers (SimCodec / SimLink), its IPC floor.
+  The pair goes to the least busy core (an instance number the launcher's rule pins there); the GCS sink reads
+  in batches every 5 ms from another core, so the autopilot's telemetry never has to wake it.
+* **realtime**: 100 Hz and 400 Hz, ``--realtime`` for 20 s each: the autopilot's tick lateness p50 / p99 / max
+  and missed ticks (its LoopStats, printed at exit), and the CPU % of one core of each process (utime + stime
+  from /proc/<pid>/stat over the measured window, after start-up).
+* **core_step_us**: the median cost of one ``FlightCore.step`` (estimator, controller, reference, modes),
+  measured in-process during a closed-loop take-off.
+
+``--quick`` shortens everything (for the test), ``--json`` prints one JSON object, ``--runs N`` sets the number
+of lockstep runs. A benchmark shares the machine: the load average is reported with the numbers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import fcntl
+import json
+import os
+import re
+import shutil
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+from .launcher import Instance, instance_ok, ports
+
+SCRIPT = "arm@2,takeoff:10@3,land@40"
+LOCK_DIR = Path(tempfile.gettempdir()) / "vtol-sitl-locks"  # shared with the pytest plugin's instances
+FIRST_BENCH_INSTANCE = 61
+CLK_TCK = os.sysconf("SC_CLK_TCK")
+LOOP_STATS_RE = re.compile(r"^vtol-autopilot: loop stats (\{.*\})\s*$", re.M)
+SIM_SUMMARY_RE = re.compile(r"^vtol-sim: summary (\{.*\})\s*$", re.M)
+
+
+class BenchError(RuntimeError):
+    pass
+
+
+# -- instances and processes ---------------------------------------------------------------------------
+def _ports_free(instance: int) -> bool:
+    p = ports(instance)
+    for kind, port in ((socket.SOCK_DGRAM, p["sim"]), (socket.SOCK_DGRAM, p["qgc"]), (socket.SOCK_DGRAM, p["mavsdk"]),
+                       (socket.SOCK_STREAM, p["tcp"])):
+        s = socket.socket(socket.AF_INET, kind)
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+        finally:
+            s.close()
+    return True
+
+
+def cpu_busy(sample_s: float = 0.3) -> dict[int, float]:
+    """Fraction of each CPU busy over ``sample_s`` (from /proc/stat), for the CPUs we may run on."""
+    def read() -> dict[int, tuple[int, int]]:
+        out = {}
+        try:
+            lines = Path("/proc/stat").read_text().splitlines()
+        except OSError:
+            return out
+        for line in lines:
+            name, *vals = line.split()
+            if name.startswith("cpu") and name != "cpu":
+                v = [int(x) for x in vals]
+                out[int(name[3:])] = (sum(v), v[3] + (v[4] if len(v) > 4 else 0))  # total, idle + iowait
+        return out
+
+    a = read()
+    time.sleep(sample_s)
+    b = read()
+    busy = {}
+    for cpu in sorted(os.sched_getaffinity(0)):
+        if cpu in a and cpu in b and b[cpu][0] > a[cpu][0]:
+            busy[cpu] = 1.0 - (b[cpu][1] - a[cpu][1]) / (b[cpu][0] - a[cpu][0])
+    return busy
+
+
+def claim_instance(first: int = FIRST_BENCH_INSTANCE, last: int = 99, core: int | None = None):
+    """(instance, lock file handle): an instance nobody else (pytest workers, another bench) holds; with
+    ``core``, one the launcher's rule (cpus[i % n]) pins to that core."""
+    LOCK_DIR.mkdir(parents=True, exist_ok=True)
+    cpus = sorted(os.sched_getaffinity(0))
+    for i in range(first, last + 1):
+        if not instance_ok(i) or (core is not None and cpus[i % len(cpus)] != core):
+            continue
+        fh = open(LOCK_DIR / f"instance-{i}.lock", "w")
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.close()
+            continue
+        if _ports_free(i):
+            return i, fh
+        fh.close()
+    raise BenchError(f"no free vtol-sitl instance in {first}..{last}")
+
+
+def proc_cpu_s(pid: int) -> float | None:
+    """utime + stime of a live process, seconds (None once it is gone)."""
+    try:
+        text = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    fields = text[text.rindex(")") + 2:].split()
+    return (int(fields[11]) + int(fields[12])) / CLK_TCK  # fields 14 and 15 of proc(5)
+
+
+class Drain:
+    """A UDP socket bound on the GCS port the autopilot sends to, emptied by a thread every few ms.
+
+    Like a ground station's event loop it reads in batches: it does not sleep in recv(), so a datagram from the
+    autopilot never has to wake it (a wake-up would land on the pinned pair's core). The thread keeps off the
+    cores in ``avoid`` when there is another one."""
+
+    PERIOD_S = 0.005
+
+    def __init__(self, port: int, avoid: set[int] | None = None) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 21)
+        self.sock.bind(("127.0.0.1", port))
+        self.sock.setblocking(False)
+        self.packets = 0
+        self.bytes = 0
+        self.avoid = avoid or set()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        others = set(os.sched_getaffinity(0)) - self.avoid
+        if others:
+            try:
+                os.sched_setaffinity(0, others)  # pid 0 from a thread: this thread only (Linux)
+            except OSError:
+                pass
+        while True:
+            stop = self._stop.wait(self.PERIOD_S)
+            while True:
+                try:
+                    data = self.sock.recv(65535)
+                except (BlockingIOError, InterruptedError):
+                    break
+                except OSError:
+                    return
+                self.packets += 1
+                self.bytes += len(data)
+            if stop:
+                return
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(1.0)
+        self.sock.close()
+
+
+def _wait_for(pred, timeout_s: float, what: str, inst: Instance | None = None) -> None:
+    end = time.monotonic() + timeout_s
+    while not pred():
+        if time.monotonic() > end:
+            raise BenchError(f"timed out waiting for {what}")
+        if inst is not None and inst.dead():
+            dead = inst.dead()[0]
+            raise BenchError(f"{dead} exited early (code {inst.procs[dead].returncode}):\n{inst.tail(dead)}")
+        time.sleep(0.02)
+
+
+def _json_line(regex: re.Pattern, path: Path, what: str) -> dict:
+    m = None
+    try:
+        for m in regex.finditer(path.read_text(errors="replace")):
+            pass
+    except OSError:
+        pass
+    if m is None:
+        raise BenchError(f"no {what} line in {path}")
+    return json.loads(m.group(1))
+
+
+class _Run:
+    """A claimed instance, a scratch folder and a GCS drain; cleaned up on exit."""
+
+    def __init__(self, prefer_idle_core: bool = False) -> None:
+        core = None
+        if prefer_idle_core:
+            busy = cpu_busy()
+            core = min(busy, key=busy.get) if busy else None
+        try:
+            self.index, self._lock = claim_instance(core=core)
+        except BenchError:
+            self.index, self._lock = claim_instance()
+        self.root = Path(tempfile.mkdtemp(prefix=f"vtol-bench-{self.index}-"))
+        self.inst: Instance | None = None
+        self.drain: Drain | None = None
+
+    @property
+    def core(self) -> int:
+        """The core the launcher pins this instance's lockstep pair to."""
+        cpus = sorted(os.sched_getaffinity(0))
+        return cpus[self.index % len(cpus)]
+
+    def __enter__(self) -> "_Run":
+        try:
+            self.drain = Drain(ports(self.index)["qgc"], avoid={self.core})
+        except BaseException:
+            self.__exit__()
+            raise
+        return self
+
+    def instance(self, **kw) -> Instance:
+        self.inst = Instance(self.index, self.root / "logs", self.root / "state", **kw)
+        return self.inst
+
+    def __exit__(self, *_exc) -> None:
+        if self.inst is not None:
+            self.inst.stop()
+        if self.drain is not None:
+            self.drain.close()
+        self._lock.close()
+        shutil.rmtree(self.root, ignore_errors=True)
+
+
+# -- lockstep --------------------------------------------------------------------------------------------
+def _tlog_max_alt(log_dir: Path) -> float | None:
+    """Highest estimated altitude in the run's tlog (LOCAL_POSITION_NED): proof that a flight happened."""
+    from pymavlink import mavutil
+
+    best = None
+    for path in log_dir.glob("*.tlog"):
+        conn = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
+        try:
+            while (m := conn.recv_match(type="LOCAL_POSITION_NED")) is not None:
+                best = -m.z if best is None else max(best, -m.z)
+        finally:
+            conn.close()
+    return best
+
+
+def run_lockstep(duration_s: float, rate_hz: float = 100.0) -> dict:
+    with _Run(prefer_idle_core=True) as run:
+        inst = run.instance(speed=0.0, seed=1, rate_hz=rate_hz, pin=True,
+                            sim_args=["--duration", f"{duration_s:g}"], autopilot_args=["--script", SCRIPT])
+        inst.start()
+        sim = inst.procs["sim"]
+        _wait_for(lambda: sim.poll() is not None, max(300.0, 10.0 * duration_s), "the lockstep run to end")
+        inst.stop()
+        summary = _json_line(SIM_SUMMARY_RE, inst.logs["sim"], "sim summary")
+        loop = _json_line(LOOP_STATS_RE, inst.logs["autopilot"], "autopilot loop stats")
+        wall = summary["served_wall_s"]
+        if not wall or summary["sim_s"] < duration_s - 1e-6:
+            raise BenchError(f"lockstep run incomplete: {summary}")
+        return {"speedup": summary["sim_s"] / wall, "sim_s": summary["sim_s"], "wall_s": wall, "core": run.core,
+                "resends": summary["resends"], "stale": summary["stale"], "sim_cpu_s": summary["cpu_s"],
+                "autopilot_work_p50_us": loop["work_p50_us"], "autopilot_ticks": loop["ticks"],
+                "gcs_packets": run.drain.packets, "gcs_bytes": run.drain.bytes,
+                "max_alt_m": _tlog_max_alt(inst.log_dir)}
+
+
+# -- ping-pong ceiling -------------------------------------------------------------------------------------
+def _pingpong_sim(steps: int, warmup: int, fast: bool) -> None:
+    """The sim's side: pack the sensor frame, send it, wait for and parse the reply (pymavlink, or the SITL's
+    own hand framer with ``fast``)."""
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    from .mavcodec import SimCodec
+
+    out, inp = mavlink.MAVLink(None, srcSystem=250, srcComponent=1), mavlink.MAVLink(None)
+    inp.robust_parsing = True
+    fast_codec = SimCodec()
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.settimeout(10.0)
+    print(sock.getsockname()[1], flush=True)
+    _, peer = sock.recvfrom(65535)  # the autopilot side's hello
+    t0 = 0.0
+    for k in range(warmup + steps):
+        if k == warmup:
+            t0 = time.perf_counter()
+        t_ms, alt, press = k * 10, 1.0 + k * 1e-4, 1013.0 - k * 1e-5
+        if fast:
+            sock.sendto(fast_codec.sensor_frame(t_ms, press, 15.0, alt, 0.1, 0.0), peer)
+            while not any(kind == "actuator" and t == t_ms * 1000 for kind, t, _u in fast_codec.parse(sock.recv(65535))):
+                pass
+            continue
+        st = out.sim_state_encode(1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -9.81, 0.0, 0.0, 0.0,
+                                  47.397742, 8.545594, alt, 0.0, 0.0, 0.0, 0.0, -0.1)
+        sp = out.scaled_pressure_encode(t_ms, press, 0.0, 1500)
+        sock.sendto(st.pack(out) + sp.pack(out), peer)
+        while True:
+            msgs = inp.parse_buffer(sock.recv(65535)) or []
+            if any(m.get_type() == "HIL_ACTUATOR_CONTROLS" and m.time_usec == t_ms * 1000 for m in msgs):
+                break
+    wall = time.perf_counter() - t0
+    sock.sendto(b"", peer)  # tell the other side to stop
+    print(json.dumps({"steps": steps, "wall_s": wall, "steps_per_s": steps / wall}), flush=True)
+
+
+def _pingpong_autopilot(port: int, fast: bool) -> None:
+    """The autopilot's side: parse the frame, pack and send HIL_ACTUATOR_CONTROLS (pymavlink, or with ``fast``
+    the autopilot's own SimLink: ``read_frames`` and ``send_actuator``)."""
+    import select
+
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    from autopilot.shell.simlink import SimLink
+
+    out, inp = mavlink.MAVLink(None, srcSystem=1, srcComponent=1), mavlink.MAVLink(None)
+    inp.robust_parsing = True
+    link = SimLink("127.0.0.1", port, 1, period_us=10000)  # a non-blocking socket
+    poller = select.poll()
+    poller.register(link.sock, select.POLLIN)
+    link.sock.sendto(b"hello", link.addr)
+    while poller.poll(10_000):
+        if fast:
+            for f in link.read_frames():
+                link.send_actuator(f.time_us, 0.9, True)
+            continue
+        try:
+            data = link.sock.recv(65535)
+        except BlockingIOError:
+            continue
+        if not data:
+            return
+        for m in inp.parse_buffer(data) or []:
+            if m.get_type() == "SCALED_PRESSURE":
+                controls = [0.9] + [0.0] * 15
+                link.sock.sendto(out.hil_actuator_controls_encode(m.time_boot_ms * 1000, controls, 0, 1).pack(out), link.addr)
+
+
+def run_pingpong(steps: int, core: int, fast: bool = False, warmup: int = 500) -> dict:
+    """Both sides as processes pinned to ``core``, as the launcher pins a lockstep pair."""
+    cpus = sorted(os.sched_getaffinity(0))
+    me = [sys.executable, "-m", "sim_bridge.bench"]
+    flag = ["--pingpong-fast"] if fast else []
+    sim = subprocess.Popen(me + ["--pingpong-sim", str(steps), "--pingpong-warmup", str(warmup)] + flag,
+                           stdout=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
+    ap = None
+    try:
+        if len(cpus) > 1:
+            os.sched_setaffinity(sim.pid, {core})
+        port = int(sim.stdout.readline())
+        ap = subprocess.Popen(me + ["--pingpong-autopilot", str(port)] + flag, stdin=subprocess.DEVNULL)
+        if len(cpus) > 1:
+            os.sched_setaffinity(ap.pid, {core})
+        out, _ = sim.communicate(timeout=300)
+        res = json.loads(out.strip().splitlines()[-1])
+        return {"steps_per_s": res["steps_per_s"], "speedup": res["steps_per_s"] / 100.0}
+    finally:
+        for p in (sim, ap):
+            if p is not None and p.poll() is None:
+                p.kill()
+                p.wait()
+
+
+# -- realtime ---------------------------------------------------------------------------------------------
+def run_realtime(rate_hz: float, duration_s: float) -> dict:
+    settle_s = 0.5
+    with _Run() as run:
+        inst = run.instance(realtime=True, seed=1, rate_hz=rate_hz,
+                            autopilot_args=["--run-for", f"{duration_s + 2 * settle_s:g}"])
+        inst.start(("sim",))
+        inst.start(("autopilot",))
+        ap, sim = inst.procs["autopilot"], inst.procs["sim"]
+        _wait_for(lambda: "vtol-autopilot: sysid" in inst.logs["autopilot"].read_text(errors="replace"), 60.0,
+                  "the autopilot to start", inst)
+        time.sleep(settle_s)
+        w0, a0, s0 = time.monotonic(), proc_cpu_s(ap.pid), proc_cpu_s(sim.pid)
+        time.sleep(duration_s)
+        w1, a1, s1 = time.monotonic(), proc_cpu_s(ap.pid), proc_cpu_s(sim.pid)
+        _wait_for(lambda: ap.poll() is not None, 30.0 + duration_s, "the autopilot's --run-for to end")
+        loop = _json_line(LOOP_STATS_RE, inst.logs["autopilot"], "autopilot loop stats")
+        if None in (a0, a1, s0, s1):
+            raise BenchError("a realtime process ended inside the measured window")
+        wall = w1 - w0
+        return {"rate_hz": rate_hz, "duration_s": wall, "ticks": loop["ticks"], "missed": loop["missed"],
+                "overruns": loop["overruns"], "lateness_p50_us": loop["lateness_p50_us"],
+                "lateness_p99_us": loop["lateness_p99_us"], "lateness_max_us": loop["lateness_max_us"],
+                "work_p50_us": loop["work_p50_us"], "cpu_autopilot_pct": 100.0 * (a1 - a0) / wall,
+                "cpu_sim_pct": 100.0 * (s1 - s0) / wall, "gcs_packets": run.drain.packets}
+
+
+# -- the core step in-process -----------------------------------------------------------------------------
+def core_step(steps: int) -> dict:
+    """``FlightCore.step`` timed per call: baro zeroing, arm, take-off to 10 m and climb."""
+    from .closed_loop import ClosedLoop
+
+    cl = ClosedLoop(seed=1, rate_hz=100.0)
+    times: list[float] = []
+    step = cl.core.step
+    clock = time.perf_counter
+
+    def timed(inp, dt):
+        t0 = clock()
+        out = step(inp, dt)
+        times.append(clock() - t0)
+        return out
+
+    cl.core.step = timed
+    cl.arm_and_takeoff(10.0)
+    cl.run_for(max(0.0, steps - len(times)) * cl.dt_s)
+    us = sorted(t * 1e6 for t in times)
+    return {"median_us": statistics.median(us), "p99_us": us[int(0.99 * (len(us) - 1))], "steps": len(us)}
+
+
+# -- the report -------------------------------------------------------------------------------------------
+def measure(args: argparse.Namespace) -> dict:
+    quick = args.quick
+    runs = args.runs if args.runs is not None else (1 if quick else 3)
+    lock_s = args.lockstep_s if args.lockstep_s is not None else (10.0 if quick else 60.0)
+    rt_s = args.realtime_s if args.realtime_s is not None else (2.0 if quick else 20.0)
+    pp_steps = 2000 if quick else 20000
+    load0 = os.getloadavg()
+    lock, ceil, fast = [], [], []
+    for _ in range(runs):  # each lockstep run next to its ceilings, on the same core, so they see the same load
+        lock.append(run_lockstep(lock_s))
+        ceil.append(run_pingpong(pp_steps, lock[-1]["core"]))
+        fast.append(run_pingpong(pp_steps, lock[-1]["core"], fast=True))
+    lock_speed = statistics.median(r["speedup"] for r in lock)
+    ceil_speed = statistics.median(r["speedup"] for r in ceil)
+    realtime = {f"{r:g}": run_realtime(r, rt_s) for r in (100.0, 400.0)}
+    core = core_step(500 if quick else 5000)
+    return {
+        "lockstep_speedup": lock_speed,
+        "lockstep_runs": [r["speedup"] for r in lock],
+        "lockstep": {"sim_s": lock_s, "rate_hz": 100.0, "script": SCRIPT, "runs": lock},
+        "ceiling_speedup": ceil_speed,
+        "ceiling_steps_per_s": statistics.median(r["steps_per_s"] for r in ceil),
+        "lockstep_over_ceiling": lock_speed / ceil_speed if ceil_speed > 0 else 0.0,
+        "ceiling_fast_speedup": statistics.median(r["speedup"] for r in fast),
+        "realtime": realtime,
+        "core_step_us": core["median_us"],
+        "core_step_p99_us": core["p99_us"],
+        "cpus": len(os.sched_getaffinity(0)),
+        "loadavg_start": list(load0),
+        "loadavg_end": list(os.getloadavg()),
+        "quick": quick,
+    }
+
+
+def table(r: dict) -> str:
+    lines = [f"vtol-bench ({'quick, ' if r['quick'] else ''}{r['cpus']} CPUs, load "
+             f"{r['loadavg_start'][0]:.2f} -> {r['loadavg_end'][0]:.2f})", ""]
+    lk = r["lockstep"]
+    lines.append(f"lockstep 100 Hz, {lk['sim_s']:g} s sim, telemetry + tlog, script {lk['script']}")
+    lines.append(f"  speedup (median)        {r['lockstep_speedup']:8.1f} x   runs: "
+                 + ", ".join(f"{x:.1f}" for x in r["lockstep_runs"]))
+    run0 = lk["runs"][0]
+    lines.append(f"  autopilot work p50      {run0['autopilot_work_p50_us']:8.0f} us/frame, max alt "
+                 f"{run0['max_alt_m'] if run0['max_alt_m'] is not None else float('nan'):.2f} m, "
+                 f"resends {run0['resends']}, GCS packets {run0['gcs_packets']}")
+    lines.append(f"  ceiling (ping-pong)     {r['ceiling_speedup']:8.1f} x   ({r['ceiling_steps_per_s']:.0f} steps/s, pymavlink "
+                 "both sides)")
+    lines.append(f"  ping-pong, own framer   {r['ceiling_fast_speedup']:8.1f} x   (SimCodec / SimLink, as the SITL now runs)")
+    lines.append(f"  lockstep / ceiling      {r['lockstep_over_ceiling']:8.2f}")
+    lines.append("")
+    lines.append(f"realtime {'rate':>6} {'p50 us':>8} {'p99 us':>8} {'max us':>8} {'missed':>7} {'ticks':>7} "
+                 f"{'AP cpu%':>8} {'sim cpu%':>9}")
+    for rt in r["realtime"].values():
+        lines.append(f"         {rt['rate_hz']:>6g} {rt['lateness_p50_us']:>8.0f} {rt['lateness_p99_us']:>8.0f} "
+                     f"{rt['lateness_max_us']:>8.0f} {rt['missed']:>7} {rt['ticks']:>7} {rt['cpu_autopilot_pct']:>8.1f} "
+                     f"{rt['cpu_sim_pct']:>9.1f}")
+    lines.append("")
+    lines.append(f"core step (in-process)  {r['core_step_us']:8.1f} us median, {r['core_step_p99_us']:.1f} us p99")
+    return "\n".join(lines)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="vtol-bench", description="Benchmark the vtol-sitl lockstep speed and realtime loop.")
+    ap.add_argument("--quick", action="store_true", help="short runs (10 s lockstep, 2 s realtime, one run)")
+    ap.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    ap.add_argument("--runs", type=int, default=None, help="lockstep runs, the median is reported (default 3, quick 1)")
+    ap.add_argument("--lockstep-s", type=float, default=None, help="sim seconds per lockstep run (default 60)")
+    ap.add_argument("--realtime-s", type=float, default=None, help="measured wall seconds per realtime rate (default 20)")
+    ap.add_argument("--pingpong-sim", type=int, default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--pingpong-warmup", type=int, default=500, help=argparse.SUPPRESS)
+    ap.add_argument("--pingpong-autopilot", type=int, default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--pingpong-fast", action="store_true", help=argparse.SUPPRESS)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.pingpong_sim is not None:
+        _pingpong_sim(args.pingpong_sim, args.pingpong_warmup, args.pingpong_fast)
+        return 0
+    if args.pingpong_autopilot is not None:
+        _pingpong_autopilot(args.pingpong_autopilot, args.pingpong_fast)
+        return 0
+    if args.runs is not None and args.runs < 1:
+        print("vtol-bench: --runs must be >= 1", file=sys.stderr)
+        return 2
+    try:
+        result = measure(args)
+    except BenchError as exc:
+        print(f"vtol-bench: {exc}", file=sys.stderr)
+        return 1
+    print(json.dumps(result) if args.json else table(result), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,78 @@
+"""``vtol-bench --quick --json`` runs and reports every figure with a sane type. A benchmark is not a timed
+test: no speed is asserted here (the machine is shared)."""
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+# It starts real sim and autopilot processes (lockstep and realtime) and a ping-pong pair.
+pytestmark = pytest.mark.sitl
+
+
+def bench_cmd() -> list[str]:
+    script = Path(sys.executable).parent / "vtol-bench"
+    return [str(script)] if script.exists() else [sys.executable, "-m", "sim_bridge.bench"]
+
+
+def positive(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and x > 0
+
+
+def count(x) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool) and x >= 0
+
+
+@pytest.fixture(scope="module")
+def report():
+    proc = subprocess.run(bench_cmd() + ["--quick", "--json"], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    lines = proc.stdout.strip().splitlines()
+    assert len(lines) == 1, proc.stdout  # one JSON object, nothing else on stdout
+    return json.loads(lines[0])
+
+
+def test_lockstep_and_ceiling(report):
+    for key in ("lockstep_speedup", "ceiling_speedup", "ceiling_steps_per_s", "lockstep_over_ceiling",
+                "ceiling_fast_speedup", "core_step_us", "core_step_p99_us"):
+        assert positive(report[key]), key
+    assert report["lockstep_over_ceiling"] == pytest.approx(report["lockstep_speedup"] / report["ceiling_speedup"])
+    assert report["ceiling_speedup"] == pytest.approx(report["ceiling_steps_per_s"] / 100.0)
+    assert len(report["lockstep_runs"]) == 1 and all(positive(x) for x in report["lockstep_runs"])
+    lk = report["lockstep"]
+    assert lk["rate_hz"] == 100.0 and lk["script"] == "arm@2,takeoff:10@3,land@40"
+    (run,) = lk["runs"]
+    assert run["sim_s"] == pytest.approx(lk["sim_s"])
+    assert count(run["resends"]) and count(run["stale"]) and count(run["gcs_packets"])
+    assert run["gcs_packets"] > 0  # the GCS sink really received the telemetry
+    assert run["autopilot_ticks"] >= int(lk["sim_s"] * 100) - 1
+    assert run["max_alt_m"] is not None and run["max_alt_m"] > 1.0  # a real take-off happened (10 s: climbing)
+
+
+@pytest.mark.parametrize("rate", ["100", "400"])
+def test_realtime(report, rate):
+    rt = report["realtime"][rate]
+    assert rt["rate_hz"] == float(rate)
+    assert positive(rt["duration_s"])
+    for key in ("ticks", "missed", "overruns"):
+        assert count(rt[key]), key
+    assert rt["ticks"] > 0
+    for key in ("lateness_p50_us", "lateness_p99_us", "lateness_max_us", "work_p50_us", "cpu_autopilot_pct", "cpu_sim_pct"):
+        assert isinstance(rt[key], float) and math.isfinite(rt[key]) and rt[key] >= 0.0, key
+    assert rt["lateness_p50_us"] <= rt["lateness_p99_us"] <= rt["lateness_max_us"]
+
+
+def test_context(report):
+    assert count(report["cpus"]) and report["cpus"] >= 1
+    assert len(report["loadavg_start"]) == 3 and len(report["loadavg_end"]) == 3
+    assert report["quick"] is True
+
+
+def test_bad_arguments_and_help():
+    proc = subprocess.run(bench_cmd() + ["--runs", "0"], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "--runs" in proc.stderr
+    proc = subprocess.run(bench_cmd() + ["--help"], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0 and "--quick" in proc.stdout and "--json" in proc.stdout

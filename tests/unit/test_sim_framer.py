@@ -1,0 +1,215 @@
+"""The hand-written sim-link framer against pymavlink, byte for byte (sim_bridge.mavcodec, autopilot.shell.simlink)."""
+
+import argparse
+import math
+import os
+import random
+import socket
+import struct
+
+import pytest
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
+
+from autopilot.core.errors import ConfigError  # noqa: E402
+from autopilot.shell.cli import check_rate  # noqa: E402
+from autopilot.shell.simlink import SimLink  # noqa: E402
+from sim_bridge import sim as sim_mod  # noqa: E402
+from sim_bridge.mavcodec import HOME_LAT_DEG, HOME_LON_DEG, SimCodec  # noqa: E402
+
+pytestmark = pytest.mark.unit
+
+
+def reference_frame(ref, seq, time_ms, press, temp, alt, climb, accel) -> bytes:
+    """What the sim sent with pymavlink: sim_state_encode + scaled_pressure_encode, packed with seq, seq+1."""
+    ref.seq = seq
+    st = ref.sim_state_encode(1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -(accel + 9.81), 0.0, 0.0, 0.0,
+                              HOME_LAT_DEG, HOME_LON_DEG, alt, 0.0, 0.0, 0.0, 0.0, -climb).pack(ref)
+    ref.seq = (seq + 1) % 256
+    sp = ref.scaled_pressure_encode(time_ms, press, 0.0, int(round(temp * 100.0))).pack(ref)
+    return st + sp
+
+
+def frame_cases(n=400):
+    rng = random.Random(7)
+    cases = [(0, 1013.25, 15.0, 0.0, 0.0, -9.81),  # zacc 0, vd 0, alt 0: the payload is truncated a lot
+             (0, 0.0, 0.0, 0.0, -0.0, 0.0),  # -0.0 is not a zero byte string
+             (4294967295, 1e5, -40.0, 1e4, 50.0, 100.0),
+             (10, float("nan"), 20.0, float("inf"), 1.0, 0.0)]
+    for k in range(n):
+        cases.append((k * 10, rng.uniform(800, 1100), rng.uniform(-20, 45), rng.uniform(0, 500),
+                      rng.choice([0.0, rng.uniform(-5, 5)]), rng.choice([-9.81, rng.uniform(-20, 20)])))
+    return cases
+
+
+def test_sensor_frame_matches_pymavlink_byte_for_byte():
+    codec = SimCodec(sysid=250, compid=1)
+    ref = mavlink.MAVLink(None, srcSystem=250, srcComponent=1)
+    for case in frame_cases():
+        seq = codec.seq
+        mine = codec.sensor_frame(*case)
+        assert mine == reference_frame(ref, seq, *case), case
+    assert codec.seq == (2 * len(frame_cases())) % 256  # one sequence number per message, wrapping at 256
+
+
+def test_sequence_wraps_inside_a_frame():
+    codec = SimCodec()
+    codec.seq = 255
+    ref = mavlink.MAVLink(None, srcSystem=250, srcComponent=1)
+    assert codec.sensor_frame(10, 1000.0, 15.0, 1.0, 0.5, 0.0) == reference_frame(ref, 255, 10, 1000.0, 15.0, 1.0, 0.5, 0.0)
+    assert codec.seq == 1
+
+
+@pytest.fixture
+def link():
+    sl = SimLink("127.0.0.1", 9, sysid=7, period_us=10000)
+    yield sl
+    sl.close()
+
+
+@pytest.fixture
+def tx():
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    yield s
+    s.close()
+
+
+def deliver(tx, link, *datagrams):
+    """Loopback UDP queues a datagram before sendto returns, so one read gets them all."""
+    for d in datagrams:
+        tx.sendto(d, link.sock.getsockname())
+    return link.read_frames()
+
+
+@pytest.mark.parametrize("u", [0.0, 0.9042, 1.7, -0.0, 1e-30, math.nan, math.inf])
+@pytest.mark.parametrize("lockstep", [True, False])
+def test_actuator_matches_pymavlink_byte_for_byte(link, u, lockstep):
+    ref = mavlink.MAVLink(None, srcSystem=7, srcComponent=mavlink.MAV_COMP_ID_AUTOPILOT1)
+    for t_us in (0, 10000, 2500, 123456789012, 2**64 - 1):
+        ref.seq = link.seq
+        controls = [u if math.isfinite(u) else 0.0] + [0.0] * 15
+        want = ref.hil_actuator_controls_encode(t_us, controls, 0, 1 if lockstep else 0).pack(ref)
+        assert link.send_actuator(t_us, u, lockstep) == want
+        assert link.last_reply == want
+
+
+def test_heartbeat_uses_the_link_sequence(link):
+    link.seq = 41
+    buf = link.send_heartbeat()
+    assert buf[4] == 41 and link.seq == 42
+    assert mavlink.MAVLink(None).parse_buffer(buf)[0].get_type() == "HEARTBEAT"
+
+
+def test_autopilot_parses_what_pymavlink_parses(link, tx):
+    codec = SimCodec()
+    parser = mavlink.MAVLink(None)
+    for case in frame_cases(50)[:40]:
+        if not all(math.isfinite(v) for v in case[1:]):
+            continue
+        data = codec.sensor_frame(*case)
+        (f,) = deliver(tx, link, data)
+        st, sp = parser.parse_buffer(data)
+        assert (f.time_ms, f.press_hpa, f.temp_c) == (sp.time_boot_ms, sp.press_abs, sp.temperature / 100.0)
+        assert (f.truth_alt_m, f.truth_climb_mps) == (st.alt, -st.vd)
+        assert [m.get_type() for m in f.raw] == ["SIM_STATE", "SCALED_PRESSURE"]
+        assert b"".join(m.get_msgbuf() for m in f.raw) == data
+        # Decoded on demand, the raw messages are pymavlink's: fields, and re-packing for the GCS.
+        assert f.raw[0].alt == st.alt and f.raw[0].vd == st.vd and f.raw[1].press_abs == sp.press_abs
+        out = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+        assert f.raw[0].pack(out) == st.pack(out)
+        assert f.time_us == f.time_ms * 1000  # 100 Hz: the whole-ms grid
+    assert link.slow_rx == 0
+
+
+def test_fallback_to_pymavlink_for_other_datagrams(link, tx):
+    ref = mavlink.MAVLink(None, srcSystem=250, srcComponent=1)
+    good = reference_frame(ref, 3, 20, 1000.0, 15.0, 2.0, 0.5, 0.0)
+    corrupt = bytearray(good)
+    corrupt[20] ^= 0xFF
+    # A corrupt SIM_STATE is dropped by pymavlink and the SCALED_PRESSURE still makes a frame (without truth);
+    # a sensor frame behind another message parses as well.
+    extra = ref.heartbeat_encode(6, 8, 0, 0, 0).pack(ref) + good
+    first, second = deliver(tx, link, bytes(corrupt), extra)
+    assert first.time_ms == 20 and math.isnan(first.truth_alt_m) and len(first.raw) == 1
+    assert second.time_ms == 20 and second.truth_alt_m == pytest.approx(2.0)
+    assert link.slow_rx == 2
+
+
+def test_sim_parses_actuator_and_heartbeat():
+    codec = SimCodec()
+    ap = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    for u in (0.0, 0.9, 1.5):
+        buf = ap.hil_actuator_controls_encode(30000, [u] + [0.0] * 15, 0, 1).pack(ap)
+        assert codec.parse(buf) == [("actuator", 30000, struct.unpack("<f", struct.pack("<f", u))[0])]
+    assert codec.parse(ap.heartbeat_encode(2, 8, 0, 0, 0).pack(ap)) == [("heartbeat", 0, 0.0)]
+    both = ap.heartbeat_encode(2, 8, 0, 0, 0).pack(ap) + ap.hil_actuator_controls_encode(5, [0.5] + [0.0] * 15, 0, 1).pack(ap)
+    assert codec.parse(both) == [("heartbeat", 0, 0.0), ("actuator", 5, 0.5)]
+    assert codec.fast_rx == 5 and codec.slow_rx == 0
+    # Anything else goes to pymavlink: another message in the datagram, a corrupt frame, garbage.
+    other = ap.statustext_encode(6, b"hi").pack(ap) + ap.hil_actuator_controls_encode(7, [0.25] + [0.0] * 15, 0, 1).pack(ap)
+    assert codec.parse(other) == [("actuator", 7, 0.25)]
+    bad = bytearray(ap.hil_actuator_controls_encode(9, [0.25] + [0.0] * 15, 0, 1).pack(ap))
+    bad[-1] ^= 0x55
+    assert codec.parse(bytes(bad)) == []
+    assert codec.parse(b"\xfd\x01garbage") == []
+    assert codec.slow_rx == 3
+
+
+def test_sim_parse_agrees_with_pymavlink_on_a_round_trip(link):
+    """The autopilot's actuator frame, parsed by the sim's fast path and by pymavlink."""
+    codec = SimCodec()
+    parser = mavlink.MAVLink(None)
+    for k in range(200):
+        buf = link.send_actuator(k * 2500, 0.5 + k * 1e-3, True)
+        (m,) = parser.parse_buffer(buf)
+        assert codec.parse(buf) == [("actuator", m.time_usec, float(m.controls[0]))]
+
+
+@pytest.mark.parametrize("rate_hz,period_us", [(100.0, 10000), (400.0, 2500), (160.0, 6250), (500.0, 2000), (50.0, 20000)])
+def test_frame_time_in_microseconds(rate_hz, period_us):
+    """The sim sends floor(t / 1 ms); the autopilot recovers t exactly on its own grid."""
+    sl = SimLink("127.0.0.1", 9, sysid=1, period_us=period_us)
+    try:
+        for k in range(2000):
+            t_us = k * period_us
+            assert sl.time_us(t_us // 1000) == t_us
+    finally:
+        sl.close()
+
+
+def test_frame_time_off_grid_falls_back_to_milliseconds():
+    sl = SimLink("127.0.0.1", 9, sysid=1, period_us=10000)  # the autopilot at 100 Hz, a sim at 400 Hz
+    try:
+        assert [sl.time_us(ms) for ms in (0, 2, 5, 7, 10)] == [0, 2000, 5000, 7000, 10000]
+    finally:
+        sl.close()
+
+
+@pytest.mark.parametrize("rate_hz", [50, 100, 125, 160, 200, 250, 400, 500])
+def test_rates_with_whole_microsecond_periods_are_accepted(rate_hz):
+    assert check_rate(float(rate_hz)) == rate_hz
+    assert sim_mod.check_args(argparse.Namespace(**vars(sim_mod.build_parser().parse_args(["--rate-hz", str(rate_hz)])))) is None
+
+
+@pytest.mark.parametrize("rate_hz", [49.0, 300.0, 333.333, 501.0, 0.0, -100.0, math.nan])
+def test_other_rates_are_refused(rate_hz):
+    with pytest.raises(ConfigError):
+        check_rate(rate_hz)
+    args = sim_mod.build_parser().parse_args([])
+    args.rate_hz = rate_hz
+    assert "whole-microsecond" in sim_mod.check_args(args)
+
+
+def test_sim_counts_microseconds_and_answers_both_reply_forms():
+    args = sim_mod.build_parser().parse_args(["--rate-hz", "400", "--port", "0", "--duration", "1"])
+    s = sim_mod.Sim(args)
+    try:
+        s.k = 3
+        assert (s.time_us, s.time_ms) == (7500, 7)
+        assert s._answers(7500) and s._answers(7000) and not s._answers(5000) and not s._answers(10000)
+        s.k = 400
+        assert s.done()
+    finally:
+        s.close()
