@@ -70,10 +70,12 @@ class Streams:
         self.defaults = dict(defaults or DEFAULT_RATES_HZ)
         self.rates_hz = dict(self.defaults)
         self._next_s: dict[str, float] = {n: 0.0 for n in self.rates_hz}
+        self._earliest_s = 0.0  # no stream is due before this: most ticks return at once
 
     def set_rate(self, name: str, rate_hz: float) -> None:
         self.rates_hz[name] = max(0.0, rate_hz)
         self._next_s[name] = 0.0
+        self._earliest_s = 0.0
 
     def reset_to_default(self, name: str) -> None:
         self.set_rate(name, self.defaults.get(name, 0.0))
@@ -83,20 +85,26 @@ class Streams:
         return int(1e6 / r) if r > 0 else -1
 
     def due(self, t_s: float) -> list[str]:
+        if t_s + 1e-9 < self._earliest_s:
+            return []
         out = []
+        earliest = float("inf")
         for name, rate in self.rates_hz.items():
             if rate <= 0.0:
                 continue
             nxt = self._next_s[name]
             if t_s + 1e-9 >= nxt:
                 period = 1.0 / rate
-                self._next_s[name] = t_s + period if t_s - nxt > period else nxt + period
+                nxt = self._next_s[name] = t_s + period if t_s - nxt > period else nxt + period
                 out.append(name)
+            earliest = min(earliest, nxt)
+        self._earliest_s = earliest
         return out
 
     def restart(self) -> None:
         for n in self._next_s:
             self._next_s[n] = 0.0
+        self._earliest_s = 0.0
 
 
 class Builder:

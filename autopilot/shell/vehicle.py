@@ -38,7 +38,7 @@ SIM_LOST_S = 1.0  # wall: a silent sim link is reported after this long
 HOUSEKEEPING_S = 0.01  # wall
 SPIN_S = 0.0002  # realtime: busy-wait this long before each deadline (covers the ~0.1 ms timer wake-up)
 STATUSTEXT_REPEAT_S = 1.0  # wall: the same rate-limited text at most this often
-LOG_RATE_HZ = 50.0
+LOG_RATE_HZ = 25.0  # controller/estimator internals in the tlog; truth and u are logged every tick
 DT_CLAMP = (0.25, 4.0)  # dt limits as multiples of the nominal period
 
 
@@ -166,6 +166,7 @@ class Vehicle:
     # -- sending -------------------------------------------------------------------------------------
     def _pack(self, msg) -> bytes:
         buf = msg.pack(self.mav)
+        self.mav.seq = (self.mav.seq + 1) % 256  # pymavlink's pack() leaves the sequence to send(); we count
         if self.tlog:
             self.tlog.write(buf, self.vehicle_time_s)
         return buf
