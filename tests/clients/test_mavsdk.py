@@ -11,6 +11,7 @@ from __future__ import annotations
 import asyncio
 import math
 import subprocess
+import threading
 import time
 import warnings
 from pathlib import Path
@@ -117,6 +118,22 @@ def test_mavsdk_takeoff_hold_land(sitl_factory, tmp_path):
         server_proc = subprocess.Popen([str(server), "-p", str(grpc_port), url], stdout=fh, stderr=subprocess.STDOUT,
                                        stdin=subprocess.DEVNULL, start_new_session=True)
     clock = VehicleClock(vehicle.client.conn, vehicle.sysid)
+    # A third ground station at the same time: a script on TCP 5760+10i watching the whole flight.
+    from gcs_scripts.client import VehicleClient
+
+    script = VehicleClient(vehicle.urls["tcp"], timeout_s=20.0).connect()
+    seen = {"max_alt_m": 0.0, "states": set()}
+    stop = threading.Event()
+
+    def watch():
+        while not stop.is_set():
+            if script.recv(timeout_s=0.2) is not None:
+                if not math.isnan(script.state.alt_m):
+                    seen["max_alt_m"] = max(seen["max_alt_m"], script.state.alt_m)
+                seen["states"].add(script.state.landed)
+
+    watcher = threading.Thread(target=watch, daemon=True)
+    watcher.start()
     t0 = time.monotonic()
     try:
         info = asyncio.run(asyncio.wait_for(fly(System, grpc_port, vehicle.sysid, clock), 300))
@@ -127,6 +144,10 @@ def test_mavsdk_takeoff_hold_land(sitl_factory, tmp_path):
                              f"; its log ({log}):\n{tail}") from exc
     finally:
         stop_process(server_proc)
+        stop.set()
+        watcher.join(5)
+        script.close()
+    assert seen["max_alt_m"] >= ALT_M - TOL_M and {"IN_AIR", "ON_GROUND"} <= seen["states"], seen
     wall = time.monotonic() - t0
     print(f"\nMAVSDK flight: {info}; wall {wall:.1f} s at lockstep speed {SPEED:g}")
     assert info["takeoff_altitude_m"] == pytest.approx(ALT_M)
