@@ -114,8 +114,6 @@ class FlightCore:
         self._land_timer_s = 0.0
         self._disarm_timer_s = 0.0
         self._state_time_s = 0.0
-        self._last_terms: ControlTerms | None = None
-        self._last_status: EstimatorStatus | None = None
         self.failsafes: set[str] = set()  # active failsafes: "gcs", "baro", "ekf"
         self._baro_lost_alt_m = 0.0
 
@@ -399,7 +397,6 @@ class FlightCore:
                 status = self.kf.fuse_baro(baro_alt)
                 if status.reset:
                     self._event(Severity.WARNING, "EKF reset to baro after rejections")
-        self._last_status = status
         self._check_estimator(self.kf.estimate)
         est = self.kf.estimate
         if self.flying and not self.baro_fresh and "baro" not in self.failsafes:
@@ -429,7 +426,6 @@ class FlightCore:
             self.u, terms = self.controller.update(est.alt_m, est.climb_mps, setpoint, dt_s)
             if "baro" in self.failsafes:
                 self.controller.integral_ms = xi  # learn nothing from a dead-reckoned estimate
-        self._last_terms = terms
         return CoreOutputs(inp.time_s, self.u, self.model.thrust_n(self.u), est, setpoint, self.target_alt_m,
                            terms, status, baro_alt, self.baro_fresh, self.mode, self.state, self.armed)
 

@@ -73,10 +73,6 @@ class Link:
     def write(self, buf: bytes) -> None:
         raise NotImplementedError
 
-    @property
-    def connected(self) -> bool:
-        return True
-
     def close(self) -> None:
         self.closed = True
         try:
@@ -130,10 +126,6 @@ class UdpLink(Link):
             self.tx_errors += 1
             if exc.errno not in (errno.ECONNREFUSED, errno.EAGAIN, errno.ENOBUFS, errno.EWOULDBLOCK):
                 pass
-
-    @property
-    def connected(self) -> bool:
-        return self.peer is not None
 
 
 class TcpClientLink(Link):

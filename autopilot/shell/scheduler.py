@@ -50,10 +50,6 @@ class Scheduler:
             if us > task.budget_us:
                 task.overruns += 1
 
-    def reset_clock(self, vehicle_time_s: float) -> None:
-        for task in self.tasks:
-            task.next_s = vehicle_time_s
-
     def table(self) -> str:
         lines = [f"{'task':<16}{'rate Hz':>8}{'budget us':>10}{'runs':>9}{'overruns':>9}{'max us':>9}"]
         for t in self.tasks:

@@ -130,7 +130,6 @@ class SimLink:
         self.seq = 0  # MAVLink sequence number of our messages on this link
         self._truth: tuple[float, float, object] | None = None
         self.frames_rx = 0
-        self.bad_rx = 0
         self.slow_rx = 0  # datagrams that needed pymavlink's parser
         self.last_reply: bytes | None = None
 

@@ -132,10 +132,6 @@ class Builder:
             "SIM_STATE": self.sim_state,
         }
 
-    @property
-    def names(self) -> tuple[str, ...]:
-        return tuple(self._table)
-
     def build(self, name: str):
         fn = self._table.get(name)
         return fn() if fn else None

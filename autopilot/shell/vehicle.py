@@ -297,7 +297,6 @@ class Vehicle:
                     self._time_offset_s = self.vehicle_time_s + self.period_s - f.time_us / 1e6
                 self.core.reset_estimator("Sim restarted: estimator reset")
                 self._last_sim_us = None
-                self._restarted = True
         self._last_sim_us = f.time_us
         return True
 
@@ -418,7 +417,6 @@ class Vehicle:
         signal.signal(signal.SIGTERM, self.stop)
         signal.signal(signal.SIGINT, self.stop)
         self._new_frame = False
-        self._restarted = False
         end = None if self.cfg.run_for_s is None else time.monotonic() + self.cfg.run_for_s
         try:
             if self.cfg.realtime:
