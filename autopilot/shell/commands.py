@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Callable
 from autopilot.core.flight import CommandResult, Mode
 
 from .mav import MAV
-from .telemetry import msg_id
+from .telemetry import DEFAULT_RATES_HZ, msg_id
 
 if TYPE_CHECKING:  # pragma: no cover
     from .vehicle import Vehicle
@@ -147,24 +147,24 @@ class CommandHandler:
         if not (math.isfinite(mid) and math.isfinite(interval)):
             return DENIED, "Interval: parameters must be finite"
         name = self.v.msg_name(int(mid))
-        if name is None or name not in self.v.streams.rates_hz:
+        if name is None or name not in DEFAULT_RATES_HZ:
             return DENIED, f"Interval: message {int(mid)} is not streamed"
-        if interval == 0:
-            self.v.streams.reset_to_default(name)
-        elif interval < 0:
-            self.v.streams.set_rate(name, 0.0)
-        else:
-            rate = 1e6 / interval
-            if rate > self.v.rate_hz:
-                rate = self.v.rate_hz
-            self.v.streams.set_rate(name, rate)
+        for streams in self.v.requested_streams():
+            if interval == 0:
+                streams.reset_to_default(name)
+            elif interval < 0:
+                streams.set_rate(name, 0.0)
+            else:
+                streams.set_rate(name, min(1e6 / interval, self.v.rate_hz))
         return ACCEPTED, ""
 
     def get_message_interval(self, c: Command):
         name = self.v.msg_name(int(c.p[0])) if math.isfinite(c.p[0]) else None
         if name is None:
             return DENIED, "Interval: unknown message"
-        self.v.send_to_requester(self.v.mav.message_interval_encode(int(c.p[0]), self.v.streams.interval_us(name)))
+        tables = self.v.requested_streams()
+        interval = tables[0].interval_us(name) if tables else -1
+        self.v.send_to_requester(self.v.mav.message_interval_encode(int(c.p[0]), interval))
         return ACCEPTED, ""
 
     def request_message(self, c: Command):

@@ -119,7 +119,7 @@ class GcsService:
         else:
             names.extend(DATA_STREAM_GROUPS.get(msg.req_stream_id, ()))
         for name in set(names):
-            self.v.streams.set_rate(name, float(msg.req_message_rate) if msg.start_stop else 0.0)
+            link.streams.set_rate(name, float(msg.req_message_rate) if msg.start_stop else 0.0)
 
     def _guided_alt(self, alt_m: float, what: str) -> None:
         if self.v.core.mode != Mode.GUIDED:

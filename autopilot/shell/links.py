@@ -62,6 +62,7 @@ class Link:
         self.tx_errors = 0
         self.closed = False
         self._fd = sock.fileno()  # kept after close, so a selector can still unregister the link
+        self.streams = None  # this link's telemetry rates (telemetry.Streams), set by the vehicle
 
     def fileno(self) -> int:
         return self._fd

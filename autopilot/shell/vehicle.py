@@ -83,7 +83,6 @@ class Vehicle:
                 self._pending_texts.append((Severity.WARNING, w))
         self.core = FlightCore(self.params)
         self.builder = Builder(self)
-        self.streams = Streams()
         self.gcs = GcsService(self)
         self.param_service = ParamService(self.params, self.mav, self.store, can_write=self._param_veto,
                                           on_text=lambda sev, text: self.statustext(Severity(sev), text))
@@ -136,6 +135,7 @@ class Vehicle:
     def _add_link(self, link: Link) -> None:
         self._prune_links()  # a closed link must leave the selector before its descriptor is reused
         self.signing.apply_incoming(link.parser)
+        link.streams = Streams()  # rates are per link, as MAVLink's per-channel message intervals
         self.links.append(link)
         self.sel.register(link, selectors.EVENT_READ, lambda: self._on_gcs_readable(link))
 
@@ -351,15 +351,23 @@ class Vehicle:
                 self.tlog.write(buf, vehicle_time_s)
         self.scheduler.run_due(vehicle_time_s)
 
+    def requested_streams(self) -> list[Streams]:
+        """The rate tables a rate request applies to: the requesting link's, or every link's for a scripted one."""
+        if self.requester_link is not None:
+            return [self.requester_link.streams]
+        return [link.streams for link in self.links]
+
     def _task_telemetry(self, t_s: float) -> None:
         if t_s - self._hb_vehicle_s >= 1.0:
             self._send_heartbeat()
-        if not self.links:
-            return
-        for name in self.streams.due(t_s):
-            msg = self.builder.build(name)
-            if msg is not None:
-                self.broadcast(msg)
+        frames: dict[str, bytes | None] = {}  # each message built and packed once per tick, for every link due
+        for link in self.links:
+            for name in link.streams.due(t_s):
+                if name not in frames:
+                    msg = self.builder.build(name)
+                    frames[name] = self._pack(msg) if msg is not None else None
+                if frames[name] is not None:
+                    link.write(frames[name])
 
     def _task_log(self, t_s: float) -> None:
         if not self.tlog:

@@ -104,6 +104,19 @@ def test_set_message_interval_changes_rate(c):
     assert c.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, math.nan, 1000, check=False) == DENIED
 
 
+def test_message_rates_are_per_link(c, shared_vehicle):
+    from gcs_scripts.client import VehicleClient
+
+    tcp = VehicleClient(shared_vehicle.urls["tcp"], timeout_s=20.0).connect()
+    try:
+        assert tcp.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_VFR_HUD, -1) == ACCEPTED
+        tcp.pump(0.3)
+        assert tcp.recv(("VFR_HUD",), timeout_s=0.5) is None  # off on the link that asked
+        assert c.recv(("VFR_HUD",), timeout_s=2.0) is not None  # still on at its default on ours
+    finally:
+        tcp.close()
+
+
 def test_get_message_interval_and_request_data_stream(c):
     n = c.counts.get("MESSAGE_INTERVAL", 0)
     assert c.command(M.MAV_CMD_GET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT) == ACCEPTED
