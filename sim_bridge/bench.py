@@ -26,7 +26,6 @@ of lockstep runs. A benchmark shares the machine: the load average is reported w
 from __future__ import annotations
 
 import argparse
-import fcntl
 import json
 import os
 import re
@@ -40,10 +39,10 @@ import threading
 import time
 from pathlib import Path
 
-from .launcher import Instance, instance_ok, ports
+from .launcher import Instance, ports
+from .launcher import claim_instance as launcher_claim
 
 SCRIPT = "arm@2,takeoff:10@3,land@40"
-LOCK_DIR = Path(tempfile.gettempdir()) / "vtol-sitl-locks"  # shared with the pytest plugin's instances
 FIRST_BENCH_INSTANCE = 61
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 LOOP_STATS_RE = re.compile(r"^vtol-autopilot: loop stats (\{.*\})\s*$", re.M)
@@ -55,20 +54,6 @@ class BenchError(RuntimeError):
 
 
 # -- instances and processes ---------------------------------------------------------------------------
-def _ports_free(instance: int) -> bool:
-    p = ports(instance)
-    for kind, port in ((socket.SOCK_DGRAM, p["sim"]), (socket.SOCK_DGRAM, p["qgc"]), (socket.SOCK_DGRAM, p["mavsdk"]),
-                       (socket.SOCK_STREAM, p["tcp"])):
-        s = socket.socket(socket.AF_INET, kind)
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError:
-            return False
-        finally:
-            s.close()
-    return True
-
-
 def cpu_busy(sample_s: float = 0.3) -> dict[int, float]:
     """Fraction of each CPU busy over ``sample_s`` (from /proc/stat), for the CPUs we may run on."""
     def read() -> dict[int, tuple[int, int]]:
@@ -95,23 +80,11 @@ def cpu_busy(sample_s: float = 0.3) -> dict[int, float]:
 
 
 def claim_instance(first: int = FIRST_BENCH_INSTANCE, last: int = 99, core: int | None = None):
-    """(instance, lock file handle): an instance nobody else (pytest workers, another bench) holds; with
-    ``core``, one the launcher's rule (cpus[i % n]) pins to that core."""
-    LOCK_DIR.mkdir(parents=True, exist_ok=True)
-    cpus = sorted(os.sched_getaffinity(0))
-    for i in range(first, last + 1):
-        if not instance_ok(i) or (core is not None and cpus[i % len(cpus)] != core):
-            continue
-        fh = open(LOCK_DIR / f"instance-{i}.lock", "w")
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            fh.close()
-            continue
-        if _ports_free(i):
-            return i, fh
-        fh.close()
-    raise BenchError(f"no free vtol-sitl instance in {first}..{last}")
+    """The launcher's instance claim (shared locks with the pytest plugin), as a BenchError when none is free."""
+    try:
+        return launcher_claim(first, last, core)
+    except RuntimeError as exc:
+        raise BenchError(str(exc)) from None
 
 
 def proc_cpu_s(pid: int) -> float | None:

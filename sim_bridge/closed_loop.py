@@ -12,7 +12,7 @@ from typing import Callable
 
 import numpy as np
 
-from autopilot.core.flight import CoreInputs, CoreOutputs, FlightCore, FlightState
+from autopilot.core.flight import CoreInputs, CoreOutputs, FlightCore
 from autopilot.params import ParamSet
 
 from .baro import BaroConfig, Barometer

@@ -10,10 +10,13 @@ a child that dies ends the run with a non-zero exit and the tail of its log.
 from __future__ import annotations
 
 import argparse
+import fcntl
 import os
 import signal
+import socket
 import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -136,6 +139,45 @@ class Instance:
             return "\n".join(self.logs[what].read_text(errors="replace").splitlines()[-lines:])
         except (OSError, KeyError):
             return ""
+
+
+LOCK_DIR = Path(tempfile.gettempdir()) / "vtol-sitl-locks"
+
+
+def ports_free(instance: int) -> bool:
+    """Every port of ``instance`` can be bound on loopback right now."""
+    p = ports(instance)
+    for kind, port in ((socket.SOCK_DGRAM, p["sim"]), (socket.SOCK_DGRAM, p["qgc"]), (socket.SOCK_DGRAM, p["mavsdk"]),
+                       (socket.SOCK_STREAM, p["tcp"])):
+        s = socket.socket(socket.AF_INET, kind)
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+        finally:
+            s.close()
+    return True
+
+
+def claim_instance(first: int, last: int = 99, core: int | None = None):
+    """(instance, lock file) for the first instance in first..last whose lock we get and whose ports are free,
+    so parallel pytest workers and benchmarks never clash; with ``core``, only instances the pinning rule
+    (cpus[i % n]) puts on that core. Raises RuntimeError when none is free."""
+    LOCK_DIR.mkdir(parents=True, exist_ok=True)
+    cpus = sorted(os.sched_getaffinity(0))
+    for i in range(first, last + 1):
+        if not instance_ok(i) or (core is not None and cpus[i % len(cpus)] != core):
+            continue
+        fh = open(LOCK_DIR / f"instance-{i}.lock", "w")
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.close()
+            continue
+        if ports_free(i):
+            return i, fh
+        fh.close()
+    raise RuntimeError(f"no free vtol-sitl instance in {first}..{last}")
 
 
 def build_parser() -> argparse.ArgumentParser:

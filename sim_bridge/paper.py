@@ -99,7 +99,7 @@ def r_sweep(seed: int = 7, duration_s: float = 60.0, noise_std_m: float = 0.1) -
     hover_meas = hover_z + noise_std_m * rng.standard_normal(n)
     # Truth 2: a steady 1 m/s climb (thrust balancing weight and drag), unknown to the filter.
     t = np.arange(n) * dt
-    ramp_z, ramp_v = t * 1.0, np.ones(n)
+    ramp_z = t * 1.0
     ramp_meas = ramp_z + noise_std_m * rng.standard_normal(n)
     rows, traces = [], {"t": t, "hover_alt": hover_z, "hover_climb": hover_v, "hover_meas": hover_meas, "R": {}}
     half = n // 2

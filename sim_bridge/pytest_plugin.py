@@ -12,53 +12,22 @@ and the .tlog are kept in pytest's tmp folder and their path is printed when a t
 
 from __future__ import annotations
 
-import fcntl
 import os
-import socket
-import tempfile
 from pathlib import Path
 
 import pytest
 
 from gcs_scripts.client import VehicleClient
 
-from .launcher import Instance, instance_ok, ports
+from .launcher import Instance
+from .launcher import claim_instance as launcher_claim
 
-LOCK_DIR = Path(tempfile.gettempdir()) / "vtol-sitl-locks"
 FIRST_TEST_INSTANCE = 11
 
 
-def _ports_free(instance: int) -> bool:
-    p = ports(instance)
-    checks = [(socket.SOCK_DGRAM, p["sim"]), (socket.SOCK_DGRAM, p["qgc"]), (socket.SOCK_DGRAM, p["mavsdk"]),
-              (socket.SOCK_STREAM, p["tcp"])]
-    for kind, port in checks:
-        s = socket.socket(socket.AF_INET, kind)
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError:
-            return False
-        finally:
-            s.close()
-    return True
-
-
 def claim_instance(first: int = FIRST_TEST_INSTANCE, last: int = 99):
-    """(instance, lock file) for the first instance whose lock we get and whose ports are free."""
-    LOCK_DIR.mkdir(parents=True, exist_ok=True)
-    for i in range(first, last + 1):
-        if not instance_ok(i):
-            continue
-        fh = open(LOCK_DIR / f"instance-{i}.lock", "w")
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            fh.close()
-            continue
-        if _ports_free(i):
-            return i, fh
-        fh.close()
-    raise RuntimeError(f"no free vtol-sitl instance in {first}..{last}")
+    """(instance, lock file): the launcher's claim, from the first test instance on."""
+    return launcher_claim(first, last)
 
 
 class SitlVehicle:

@@ -23,7 +23,6 @@ import signal
 import socket
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 

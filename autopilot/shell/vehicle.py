@@ -22,7 +22,6 @@ from pathlib import Path
 from autopilot.core.flight import CoreInputs, CoreOutputs, FlightCore, Severity
 from autopilot.params import ParamSet
 
-from . import units
 from .gcs import GcsService
 from .links import Endpoint, Link, TcpServer, UdpLink
 from .mav import MAV, codec

@@ -5,14 +5,13 @@ import math
 import os
 import signal
 import socket
-import struct
 import time
 
 import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as M
 
-from autopilot.params import PARAMS, SPECS
+from autopilot.params import SPECS
 from gcs_scripts.client import VehicleClient
 from sim_bridge.fault_proxy import FaultProxy, Faults
 from sim_bridge.launcher import Instance
@@ -36,7 +35,7 @@ def test_gcs_link_with_loss_duplicates_and_reordering(sitl_factory):
     try:
         # Paced at 3x: a lost ACK is retried after 1 s of wall time, and DISARM_DELAY (10 s of vehicle time)
         # must not run out between an arm and a takeoff that needed retries.
-        v = sitl_factory(speed=3.0, autopilot_args=["--gcs", f"udpout:127.0.0.1:{proxy.listen_addr[1]}"])
+        sitl_factory(speed=3.0, autopilot_args=["--gcs", f"udpout:127.0.0.1:{proxy.listen_addr[1]}"])
         c = VehicleClient(f"udpin:127.0.0.1:{client_port}", timeout_s=20.0).connect()
         try:
             c.wait_ready()
