@@ -133,6 +133,13 @@ class Context:
             self._client = None
 
 
+def add_hold_options(ap: argparse.ArgumentParser) -> None:
+    """--tol, --hold, --truth: what "held" means for takeoff and goto."""
+    ap.add_argument("--tol", type=positive_float, default=0.3, help="hold band, ± m (default 0.3)")
+    ap.add_argument("--hold", type=finite_float, default=3.0, help="seconds of vehicle time inside the band (default 3)")
+    ap.add_argument("--truth", action="store_true", help="SITL only: the simulator's true altitude must be inside the band too")
+
+
 def add_vehicle_options(ap: argparse.ArgumentParser, timeout_s: float) -> None:
     ap.add_argument("--url", default=DEFAULT_URL,
                     help=f"MAVLink link to the vehicle: udpin:HOST:PORT, udpout:HOST:PORT or tcp:HOST:PORT (default {DEFAULT_URL})")

@@ -14,10 +14,7 @@ HELP = "change altitude to --alt metres above home (in the air, GUIDED) and wait
 
 def add_arguments(ap) -> None:
     ap.add_argument("--alt", type=common.finite_float, required=True, help="new altitude above home, m")
-    ap.add_argument("--tol", type=common.positive_float, default=0.3, help="hold band, ± m (default 0.3)")
-    ap.add_argument("--hold", type=common.finite_float, default=3.0,
-                    help="seconds of vehicle time inside the band (default 3)")
-    ap.add_argument("--truth", action="store_true", help="SITL only: the simulator's true altitude must be inside the band too")
+    common.add_hold_options(ap)
     common.add_vehicle_options(ap, timeout_s=120.0)
     common.add_json_option(ap)
 

@@ -18,10 +18,7 @@ HELP = "arm, take off to --alt metres and wait until the altitude is held"
 
 def add_arguments(ap) -> None:
     ap.add_argument("--alt", type=common.finite_float, default=10.0, help="target altitude above home, m (default 10)")
-    ap.add_argument("--tol", type=common.positive_float, default=0.3, help="hold band, ± m (default 0.3)")
-    ap.add_argument("--hold", type=common.finite_float, default=3.0,
-                    help="seconds of vehicle time inside the band (default 3)")
-    ap.add_argument("--truth", action="store_true", help="SITL only: the simulator's true altitude must be inside the band too")
+    common.add_hold_options(ap)
     common.add_vehicle_options(ap, timeout_s=120.0)
     common.add_json_option(ap)
 
