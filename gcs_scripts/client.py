@@ -328,17 +328,17 @@ class VehicleClient:
 
     # -- flights -------------------------------------------------------------------------------------
     def wait_ready(self, vehicle_s: float = 10.0, wall_s: float | None = None) -> None:
-        """Until the vehicle reports itself ready to arm (pre-arm checks pass: SYS_STATUS health bit)."""
-        def ready(s):
-            return getattr(self, "_prearm_ok", False)
+        """Until the vehicle reports itself ready to arm (pre-arm checks pass: SYS_STATUS health bit), judged
+        on SYS_STATUS received from now on (an earlier "ready" says nothing after a reboot)."""
+        ready = {"ok": False}
 
         def on_msg(msg):
             if msg.get_type() == "SYS_STATUS":
-                self._prearm_ok = bool(msg.onboard_control_sensors_health & mavlink.MAV_SYS_STATUS_PREARM_CHECK)
+                ready["ok"] = bool(msg.onboard_control_sensors_health & mavlink.MAV_SYS_STATUS_PREARM_CHECK)
 
         self.listeners.append(on_msg)
         try:
-            self.wait(ready, vehicle_s, "pre-arm checks", wall_s=wall_s)
+            self.wait(lambda _s: ready["ok"], vehicle_s, "pre-arm checks", wall_s=wall_s)
         finally:
             self.listeners.remove(on_msg)
 

@@ -255,3 +255,17 @@ def test_reboot_when_disarmed(c):
     # After the reboot the baro is zeroed again and the parameters persisted before it are back.
     c.wait(lambda s: "Baro zeroed" in s.texts[n:], vehicle_s=10.0, what="reboot", wall_s=20.0)
     assert c.param_get("TKOFF_ALT") == 4.0
+
+
+def test_takeoff_command_int_with_amsl_frame(c):
+    c.wait_ready()
+    n = c.counts.get("HOME_POSITION", 0)
+    c.command(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_HOME_POSITION)
+    home_amsl = c.expect("HOME_POSITION", n).altitude / 1000.0
+    c.arm()
+    c.conn.mav.command_int_send(c.sysid, 1, M.MAV_FRAME_GLOBAL_INT, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, math.nan,
+                                0, 0, home_amsl + 3.0)
+    assert acks_for(c, M.MAV_CMD_NAV_TAKEOFF, 1)[0].result == ACCEPTED
+    c.wait_altitude(3.0, 0.3, 1.0, vehicle_s=30.0)  # 3 m above home, not 3 m above sea level
+    c.land()
+    c.wait_landed(vehicle_s=60.0)
