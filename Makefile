@@ -23,6 +23,9 @@ demo: $(STAMP)
 paper: $(STAMP)
 	$(BIN)/vtol-paper --out build/paper
 
+bench: $(STAMP)
+	$(BIN)/vtol-bench $(BENCH_ARGS)
+
 test: $(STAMP)
 	$(BIN)/python -m pytest $(PYTEST_ARGS); rc=$$?; \
 	  if [ $$rc -eq 5 ]; then echo "pytest collected no tests: failing the run" >&2; exit 1; fi; exit $$rc
