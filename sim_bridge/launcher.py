@@ -76,7 +76,7 @@ class Instance:
         return {
             "mavproxy": f"udpin:127.0.0.1:{p['qgc']}",
             "qgroundcontrol": f"UDP 127.0.0.1:{p['qgc']} (autopilot sends there)",
-            "mavsdk": f"udp://:{p['mavsdk']}",
+            "mavsdk": f"udpin://0.0.0.0:{p['mavsdk']}",  # MAVSDK 2+ spelling (README)
             "tcp": f"tcp:127.0.0.1:{p['tcp']}",
             "sim": f"udp 127.0.0.1:{p['sim']}",
         }
