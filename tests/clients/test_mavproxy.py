@@ -41,15 +41,20 @@ def start_mavproxy(vehicle, tmp_path) -> Console:
     return Console(cmd, cwd=state, env=env, log_path=tmp_path / "mavproxy-console.log", name="MAVProxy")
 
 
+def expect_detected(mp, vehicle) -> None:
+    """MAVProxy saw our autopilot (sysid, component 1) and shows its boot mode by name."""
+    m = mp.expect(r"Detected vehicle (\d+):(\d+)", 60, what="vehicle detection")
+    assert (int(m[1]), int(m[2])) == (vehicle.sysid, 1)
+    mp.expect(r"\bMode GUIDED\b", 30, what="boot mode shown by name")
+
+
 def test_mavproxy_console_flight_modes_and_params(sitl_factory, tmp_path):
     vehicle = sitl_factory(speed=SPEED, connect=False)
     mp = start_mavproxy(vehicle, tmp_path)
     tcp = None
     t0 = time.monotonic()
     try:
-        m = mp.expect(r"Detected vehicle (\d+):(\d+)", 60, what="vehicle detection")
-        assert (int(m[1]), int(m[2])) == (vehicle.sysid, 1)
-        mp.expect(r"\bMode GUIDED\b", 30, what="boot mode shown by name")
+        expect_detected(mp, vehicle)
         n_params = int(mp.expect(r"Received (\d+) parameters", 60, what="parameter download")[1])
 
         tcp = VehicleClient(vehicle.urls["tcp"], timeout_s=30.0).connect()

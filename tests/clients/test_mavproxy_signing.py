@@ -18,7 +18,7 @@ import pytest
 from autopilot.shell.signing import key_from_bytes
 from gcs_scripts.client import VehicleClient, mavlink
 
-from .test_mavproxy import start_mavproxy
+from .test_mavproxy import expect_detected, start_mavproxy
 
 pytestmark = pytest.mark.clients
 
@@ -90,9 +90,7 @@ def test_mavproxy_signing_key_flight(sitl_factory, tmp_path):
     t0 = time.monotonic()
     try:
         # The vehicle signs what it sends; MAVProxy without a key accepts signed frames unchecked.
-        m = mp.expect(r"Detected vehicle (\d+):(\d+)", 60, what="vehicle detection")
-        assert (int(m[1]), int(m[2])) == (vehicle.sysid, 1)
-        mp.expect(r"\bMode GUIDED\b", 30, what="boot mode shown by name")
+        expect_detected(mp, vehicle)
 
         tcp = VehicleClient(vehicle.urls["tcp"], timeout_s=30.0).connect()  # heartbeats may come unsigned
         tcp.conn.setup_signing(key, sign_outgoing=True)
