@@ -173,7 +173,7 @@ def test_takeoff_nan_uses_tkoff_alt_and_set_mode_and_change_altitude(c):
     c.wait(lambda s: s.armed, 2.0, "armed")
     c.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
     c.wait_altitude(4.0, 0.3, 1.0, vehicle_s=30.0)
-    assert c.state.landed == "IN_AIR"
+    c.wait(lambda s: s.landed == "IN_AIR", vehicle_s=20.0, what="takeoff complete (IN_AIR)")  # EXTENDED_SYS_STATE at 2 Hz
     # DO_CHANGE_ALTITUDE (relative frame)
     assert c.command(M.MAV_CMD_DO_CHANGE_ALTITUDE, 6.0, M.MAV_FRAME_GLOBAL_RELATIVE_ALT) == ACCEPTED
     c.wait_altitude(6.0, 0.3, 1.0, vehicle_s=30.0)
