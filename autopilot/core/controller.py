@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from .errors import ConfigError
 from .model import VehicleModel
@@ -41,8 +42,7 @@ class PidGains:
             raise ConfigError(f"integral clamp: i_min_ms {self.i_min_ms} > i_max_ms {self.i_max_ms}")
 
 
-@dataclass(frozen=True)
-class Setpoint:
+class Setpoint(NamedTuple):
     """Altitude reference with optional velocity and acceleration feed-forward (positive up)."""
 
     alt_m: float
@@ -50,8 +50,7 @@ class Setpoint:
     accel_mps2: float = 0.0
 
 
-@dataclass(frozen=True)
-class ControlTerms:
+class ControlTerms(NamedTuple):
     """Everything the controller computed on one tick, for logs and PID_TUNING."""
 
     err_alt_m: float

@@ -6,12 +6,19 @@ steady-state gain divided by dt tends to the continuous LQE gain K = [3.8608, 2.
 
 Like PX4's ekf2 aiding sources it exposes ``predict(dt_s, u)`` and ``fuse_baro(alt_m, var_m2)`` and returns
 a small status record; an innovation whose normalised square exceeds the gate is rejected and counted.
+
+The model is time-invariant at a fixed dt, so P converges. Once an update leaves P where the previous one did
+(to rounding, ``STEADY_RTOL``), the filter runs filterpy's ``predict_steadystate`` / ``update_steadystate``
+with that P and K: the same x to rounding, at about a third of the cost. Anything that would move P (a reset,
+a rejected or missing measurement, another dt, an explicit variance, new noise settings) returns it to the
+full equations, which then continue from the exact P the full filter would hold.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from filterpy.kalman import KalmanFilter
@@ -47,9 +54,10 @@ class KfConfig:
                 raise ConfigError(f"KfConfig.{name} must be a positive finite number, got {v!r}")
 
 
-@dataclass(frozen=True)
-class Estimate:
-    """The filter's output at one instant. ``valid`` is false until the filter has fused a measurement."""
+class Estimate(NamedTuple):
+    """The filter's output at one instant. ``valid`` is false until the filter has fused a measurement.
+
+    Per-tick records are NamedTuples: immutable like a frozen dataclass, built in a fifth of the time."""
 
     alt_m: float
     climb_mps: float
@@ -58,8 +66,7 @@ class Estimate:
     valid: bool
 
 
-@dataclass(frozen=True)
-class EstimatorStatus:
+class EstimatorStatus(NamedTuple):
     """One fusion attempt: innovation (m), its variance S (m²), test ratio = innovation²/S ÷ gate."""
 
     innovation_m: float
@@ -68,6 +75,18 @@ class EstimatorStatus:
     accepted: bool
     rejected_count: int
     reset: bool = False
+
+
+STEADY_RTOL = 1e-14  # P counts as converged when an update changes it by less than this, relative
+
+
+class _Steady(NamedTuple):
+    """The converged covariance and gain for one set of discrete matrices."""
+
+    mats: tuple
+    P_prior: np.ndarray
+    P_post: np.ndarray
+    K: np.ndarray
 
 
 def _inv_1x1(s: np.ndarray) -> np.ndarray:
@@ -91,6 +110,11 @@ class AltitudeKF:
         self._last_dt_s = 0.01
         self.fused_count = 0
         self._est_cache: tuple | None = None
+        self._steady: _Steady | None = None  # the converged P and K, while they apply
+        self._steady_predicted = False  # this tick's predict ran on the steady path
+        self._last_post: tuple | None = None  # (matrices, P after the last full update) for the convergence test
+        self._unfused = False  # a predict has run with no update after it yet
+        self.steady_steps = 0
         self.reset(0.0)
 
     # -- configuration -------------------------------------------------------------------------------
@@ -98,6 +122,7 @@ class AltitudeKF:
         """Apply new noise settings (live tuning); the state and covariance are kept."""
         self.config = config
         self._dt_cache.clear()
+        self._leave_steady()
 
     def _matrices(self, dt_s: float):
         key = round(dt_s, 9)
@@ -117,6 +142,17 @@ class AltitudeKF:
         self._kf.P = np.diag([self.config.init_var_alt_m2, self.config.init_var_climb_m2s2])
         self._rejected_for_s = 0.0
         self.fused_count = 0
+        self._leave_steady()
+
+    def _leave_steady(self) -> None:
+        self._steady = None
+        self._steady_predicted = False
+        self._last_post = None
+
+    @property
+    def steady(self) -> bool:
+        """True while the filter runs on its converged covariance."""
+        return self._steady is not None
 
     @property
     def estimate(self) -> Estimate:
@@ -144,11 +180,25 @@ class AltitudeKF:
 
     def predict(self, dt_s: float, u: float) -> None:
         """Propagate through F(dt), B_d(dt), Q_d(dt) with the commanded motor input ``u``."""
-        F, B_d, Q_d, _ = self._matrices(dt_s)
+        mats = self._matrices(dt_s)
+        if self._unfused:
+            self._last_post = None  # the last predict had no update after it: P moved without one
+        self._unfused = True
         self._last_dt_s = dt_s
         kf = self._kf
-        kf.F, kf.B, kf.Q = F, B_d, Q_d
-        kf.predict(u=np.array([[self.equivalent_input(u)]]))
+        kf.F, kf.B, kf.Q = mats[0], mats[1], mats[2]
+        u_arr = np.array([[self.equivalent_input(u)]])
+        ss = self._steady
+        if ss is not None and ss.mats is mats and not kf.P is ss.P_prior:
+            # (kf.P is ss.P_prior: last tick fused nothing, so P has grown; the full equations take over.)
+            kf.predict_steadystate(u=u_arr)
+            kf.P = ss.P_prior  # filterpy keeps P as it was; the prior is what the full predict would give
+            self._steady_predicted = True
+            return
+        if ss is not None:
+            self._leave_steady()
+        self._steady_predicted = False
+        kf.predict(u=u_arr)
 
     def fuse_baro(self, alt_m: float, var_m2: float | None = None) -> EstimatorStatus:
         """Fuse one barometric altitude. ``var_m2`` defaults to the design's r_alt / dt.
@@ -160,12 +210,14 @@ class AltitudeKF:
         kf = self._kf
         R = self._matrices(self._last_dt_s)[3] if var_m2 is None else np.array([[float(var_m2)]])
         if not math.isfinite(alt_m):
+            self._leave_steady()  # P is not updated this tick
             self.rejected_count += 1
             return EstimatorStatus(math.nan, math.nan, math.inf, False, self.rejected_count)
         y = alt_m - float(kf.x[0, 0])
         s = float(kf.P[0, 0] + R[0, 0])
         ratio = (y * y / s) / self.config.gate_nis
         if ratio > 1.0:
+            self._leave_steady()  # P is not updated this tick
             self.rejected_count += 1
             self._rejected_for_s += self._last_dt_s
             if self._rejected_for_s >= self.config.reset_after_s:
@@ -173,10 +225,35 @@ class AltitudeKF:
                 self.fused_count = 1
                 return EstimatorStatus(y, s, ratio, False, self.rejected_count, reset=True)
             return EstimatorStatus(y, s, ratio, False, self.rejected_count)
-        kf.update(np.array([[alt_m]]), R=R)
+        if self._steady_predicted and var_m2 is None:
+            kf.update_steadystate(np.array([[alt_m]]))  # x += K·y with the converged K
+            kf.P = self._steady.P_post
+            self.steady_steps += 1
+        else:
+            if self._steady is not None:
+                self._leave_steady()
+            kf.update(np.array([[alt_m]]), R=R)
+            self._check_converged(R if var_m2 is None else None)
+        self._steady_predicted = False
+        self._unfused = False
         self._rejected_for_s = 0.0
         self.fused_count += 1
         return EstimatorStatus(y, s, ratio, True, self.rejected_count)
+
+    def _check_converged(self, R_default: np.ndarray | None) -> None:
+        """After a full update with the design's R: switch to the steady path when P stopped moving."""
+        kf = self._kf
+        mats = self._matrices(self._last_dt_s)
+        if R_default is None or R_default is not mats[3]:
+            self._last_post = None
+            return
+        last = self._last_post
+        P = kf.P
+        if last is not None and last[0] is mats and float(np.max(np.abs(P - last[1]))) <= STEADY_RTOL * float(np.max(np.abs(P))):
+            self._steady = _Steady(mats, kf.P_prior, P, kf.K)
+            self._last_post = None
+            return
+        self._last_post = (mats, P)
 
     def steady_state_gain(self, dt_s: float) -> np.ndarray:
         """The discrete steady-state Kalman gain (2, 1) for this dt (from the discrete Riccati equation)."""

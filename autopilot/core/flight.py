@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import IntEnum
+from typing import NamedTuple
 
 from ..params import ParamSet
 from .baro_alt import BaroZero
@@ -54,8 +55,7 @@ class CommandResult:
     failed: bool = False  # True: accepted but could not be carried out (MAV_RESULT_FAILED), else DENIED
 
 
-@dataclass(frozen=True)
-class CoreInputs:
+class CoreInputs(NamedTuple):
     """One tick's sensor input. ``press_hpa`` is NaN when no new barometer sample arrived this tick."""
 
     time_s: float
@@ -63,8 +63,7 @@ class CoreInputs:
     temp_c: float = math.nan
 
 
-@dataclass(frozen=True)
-class CoreOutputs:
+class CoreOutputs(NamedTuple):
     time_s: float
     u: float
     thrust_n: float

@@ -101,3 +101,45 @@ def test_equivalent_input_is_exact_thrust():
     b = kf.lin.B[1, 0]
     for u in (0.0, 0.5, model.u_hover, 1.2):
         assert b * kf.equivalent_input(u) == pytest.approx((model.thrust_n(u) - model.weight_n) / model.mass_kg)
+
+
+EVENTS = {"missing": 2000, "outliers": 3600, "variance": 5200, "dt": 6800, "reset": 8400}
+
+
+def run_sequence(kf, rng_seed=9, n=10000):
+    """Noisy ticks with, ~16 s apart: missing samples, an outlier burst, an explicit variance, another dt, a reset."""
+    rng = np.random.default_rng(rng_seed)
+    model = VehicleModel()
+    ev = EVENTS
+    out = []
+    for k in range(n):
+        dt = 0.02 if ev["dt"] <= k < ev["dt"] + 100 else 0.01
+        kf.predict(dt, model.u_hover + 0.02 * float(rng.standard_normal()))
+        z = 0.1 * float(rng.standard_normal())
+        if ev["missing"] <= k < ev["missing"] + 10:
+            z = math.nan
+        elif ev["outliers"] <= k < ev["outliers"] + 5:
+            z += 20.0  # rejected by the gate
+        if k == ev["reset"]:
+            kf.reset(0.5)
+        kf.fuse_baro(z, var_m2=2.0 if k == ev["variance"] else None)
+        e = kf.estimate
+        out.append((e.alt_m, e.climb_mps, e.var_alt_m2, e.var_climb_m2s2, kf.steady))
+    return out
+
+
+def test_steady_state_path_gives_the_full_filters_numbers(monkeypatch):
+    steady = run_sequence(AltitudeKF(VehicleModel(), KfConfig()))
+    import autopilot.core.estimator as est_mod
+
+    monkeypatch.setattr(est_mod, "STEADY_RTOL", -1.0)  # never converged: filterpy's full equations every tick
+    full = run_sequence(AltitudeKF(VehicleModel(), KfConfig()))
+    assert not any(s[4] for s in full)
+    flags = [s[4] for s in steady]
+    # The steady path engages once P has converged, drops out at each disturbance and comes back after it.
+    for k in EVENTS.values():
+        assert flags[k - 1] and not flags[k], k
+    assert flags[-1]
+    assert sum(flags) > 2000
+    worst = max(max(abs(a - b) for a, b in zip(s[:4], f[:4])) for s, f in zip(steady, full))
+    assert worst < 1e-12
