@@ -37,7 +37,7 @@ SIM_LOST_S = 1.0  # wall: a silent sim link is reported after this long
 HOUSEKEEPING_S = 0.01  # wall
 SPIN_S = 0.0002  # realtime: busy-wait this long before each deadline (covers the ~0.1 ms timer wake-up)
 STATUSTEXT_REPEAT_S = 1.0  # wall: the same rate-limited text at most this often
-LOG_RATE_HZ = 25.0  # controller/estimator internals in the tlog; truth and u are logged every tick
+LOG_RATE_HZ = 10.0  # controller/estimator internals in the tlog; truth and u are logged every tick
 DT_CLAMP = (0.25, 4.0)  # dt limits as multiples of the nominal period
 
 
@@ -72,6 +72,10 @@ class Vehicle:
         self.rate_hz = cfg.rate_hz
         self.period_s = 1.0 / cfg.rate_hz
         self.mav = codec(self.sysid, self.compid)
+        # Frames only the .tlog gets (the internals at LOG_RATE_HZ) come from the log component with their own
+        # sequence, so a ground station never sees a gap in the autopilot's sequence numbers.
+        self.log_mav = codec(self.sysid, MAV.MAV_COMP_ID_LOG)
+        self.log_streams = Streams({name: LOG_RATE_HZ for name in LOG_STREAMS})
         self.signing = Signing(cfg.signing_key)
         self.signing.apply_outgoing(self.mav)
         self.params = ParamSet()
@@ -115,7 +119,6 @@ class Vehicle:
         self.scheduler = Scheduler([
             # task               rate Hz   budget µs  function
             Task("telemetry", cfg.rate_hz, 400.0, self._task_telemetry),
-            Task("log internals", LOG_RATE_HZ, 200.0, self._task_log),
             Task("params", 50.0, 500.0, lambda t: self.param_service.poll()),
             Task("events", 50.0, 200.0, lambda t: self._flush_events()),
         ], on_error=lambda name, exc: self.statustext(Severity.ERROR, f"task {name}: {type(exc).__name__}: {exc}"[:50],
@@ -367,12 +370,13 @@ class Vehicle:
                     frames[name] = self._pack(msg) if msg is not None else None
                 if frames[name] is not None:
                     link.write(frames[name])
-
-    def _task_log(self, t_s: float) -> None:
-        if not self.tlog:
-            return
-        for name in LOG_STREAMS:
-            self._pack(self.builder.build(name))
+        if self.tlog:
+            for name in self.log_streams.due(t_s):
+                if name not in frames:  # a link sent it this tick: already in the log
+                    msg = self.builder.build(name)
+                    buf = msg.pack(self.log_mav)
+                    self.log_mav.seq = (self.log_mav.seq + 1) % 256
+                    self.tlog.write(buf, self.vehicle_time_s)
 
     def _send_heartbeat(self) -> None:
         self._hb_vehicle_s = self.vehicle_time_s

@@ -25,6 +25,11 @@ def test_lockstep_flight_takeoff_hold_land(sitl):
     assert s.landed == "ON_GROUND" and not s.armed
     assert s.true_alt_m == pytest.approx(0.0, abs=0.05)
     assert sitl.tlogs(), "the autopilot wrote no tlog"
+    # The autopilot's sequence numbers on this link have no gaps (frames for the tlog alone once made the
+    # client count 60 % "loss"); one link, so every frame the autopilot numbered came here.
+    conn = sitl.client.conn
+    assert conn.mav_count > 1000
+    assert conn.mav_loss <= 0.001 * conn.mav_count, (conn.mav_loss, conn.mav_count)
 
 
 def test_realtime_flight_takeoff_hold_land(sitl_factory):
