@@ -1,18 +1,23 @@
 """``vtol-bench``: how fast the two-process SITL runs, and how well the realtime loop keeps time.
 
 Measures, on this machine, with the real processes started as ``vtol-sitl`` starts them (sim_bridge.launcher's
-:class:`Instance`, each lockstep pair pinned to one core):
+:class:`Instance`):
 
 * **lockstep_speedup**: sim seconds per wall second of a full lockstep flight (autopilot + sim over UDP
   MAVLink, the autopilot's default GCS endpoints with telemetry at default rates, a socket of the bench bound
   on UDP 14550+10·i draining it, tlog on), ``--script 'arm@2,takeoff:10@3,land@40'``, 60 s of sim time at
   100 Hz; the median of ``--runs`` runs. Wall time counts from the first frame the sim serves to its end.
+  The pair runs as ``vtol-sitl --speed 0`` runs one instance: with two or more cores, the sim and the autopilot
+  on a core each, busy-waiting for each other (``--spin-us``); on one core, pinned together.
 * **ceiling_speedup**: in the same runs, a bare two-process UDP ping-pong of the same two messages (the sensor
   frame SIM_STATE + SCALED_PRESSURE in one datagram, answered by HIL_ACTUATOR_CONTROLS), packed and parsed by
-  pymavlink on both sides, pinned as the pair is: steps per second ÷ 100. ``lockstep_over_ceiling`` is the ratio.
-  ``ceiling_fast_speedup``: the same ping-pong with the SITL's own framers (SimCodec / SimLink), its IPC floor.
+  pymavlink on both sides, pinned (and busy-waiting) as the pair is: steps per second ÷ 100.
+  ``lockstep_over_ceiling`` is the ratio. ``ceiling_fast_speedup``: the same ping-pong with the SITL's own
+  framers (SimCodec / SimLink), its IPC floor.
+* **one_core**: the same three figures with the pair pinned to one core and sleeping in poll() between
+  datagrams (``vtol-sitl --no-spin``, and how every lockstep pair in the test suite runs).
   The pair goes to the least busy core (an instance number the launcher's rule pins there); the GCS sink reads
-  in batches every 5 ms from another core, so the autopilot's telemetry never has to wake it.
+  in batches every 5 ms, off the pair's cores when there is a free one, so telemetry never has to wake it.
 * **realtime**: 100 Hz and 400 Hz, ``--realtime`` for 20 s each: the autopilot's tick lateness p50 / p99 / max
   and missed ticks (its LoopStats, printed at exit), and the CPU % of one core of each process (utime + stime
   from /proc/<pid>/stat over the measured window, after start-up).
@@ -39,7 +44,7 @@ import threading
 import time
 from pathlib import Path
 
-from .launcher import Instance, ports
+from .launcher import SPIN_US, Instance, ports
 from .launcher import claim_instance as launcher_claim
 
 SCRIPT = "arm@2,takeoff:10@3,land@40"
@@ -171,7 +176,8 @@ def _json_line(regex: re.Pattern, path: Path, what: str) -> dict:
 class _Run:
     """A claimed instance, a scratch folder and a GCS drain; cleaned up on exit."""
 
-    def __init__(self, prefer_idle_core: bool = False) -> None:
+    def __init__(self, prefer_idle_core: bool = False, spin_us: int = 0) -> None:
+        self.spin_us = spin_us
         core = None
         if prefer_idle_core:
             busy = cpu_busy()
@@ -185,14 +191,13 @@ class _Run:
         self.drain: Drain | None = None
 
     @property
-    def core(self) -> int:
-        """The core the launcher pins this instance's lockstep pair to."""
-        cpus = sorted(os.sched_getaffinity(0))
-        return cpus[self.index % len(cpus)]
+    def cores(self) -> dict[str, int]:
+        """The cores the launcher pins this instance's sim and autopilot to in lockstep."""
+        return Instance(self.index, self.root, self.root, spin_us=self.spin_us).cores()
 
     def __enter__(self) -> "_Run":
         try:
-            self.drain = Drain(ports(self.index)["qgc"], avoid={self.core})
+            self.drain = Drain(ports(self.index)["qgc"], avoid=set(self.cores.values()))
         except BaseException:
             self.__exit__()
             raise
@@ -227,9 +232,9 @@ def _tlog_max_alt(log_dir: Path) -> float | None:
     return best
 
 
-def run_lockstep(duration_s: float, rate_hz: float = 100.0) -> dict:
-    with _Run(prefer_idle_core=True) as run:
-        inst = run.instance(speed=0.0, seed=1, rate_hz=rate_hz, pin=True,
+def run_lockstep(duration_s: float, rate_hz: float = 100.0, spin_us: int = 0) -> dict:
+    with _Run(prefer_idle_core=True, spin_us=spin_us) as run:
+        inst = run.instance(speed=0.0, seed=1, rate_hz=rate_hz, pin=True, spin_us=spin_us,
                             sim_args=["--duration", f"{duration_s:g}"], autopilot_args=["--script", SCRIPT])
         inst.start()
         sim = inst.procs["sim"]
@@ -240,7 +245,8 @@ def run_lockstep(duration_s: float, rate_hz: float = 100.0) -> dict:
         wall = summary["served_wall_s"]
         if not wall or summary["sim_s"] < duration_s - 1e-6:
             raise BenchError(f"lockstep run incomplete: {summary}")
-        return {"speedup": summary["sim_s"] / wall, "sim_s": summary["sim_s"], "wall_s": wall, "core": run.core,
+        return {"speedup": summary["sim_s"] / wall, "sim_s": summary["sim_s"], "wall_s": wall, "cores": run.cores,
+                "spinning": inst.spinning,
                 "resends": summary["resends"], "stale": summary["stale"], "sim_cpu_s": summary["cpu_s"],
                 "autopilot_work_p50_us": loop["work_p50_us"], "autopilot_ticks": loop["ticks"],
                 "gcs_packets": run.drain.packets, "gcs_bytes": run.drain.bytes,
@@ -248,7 +254,23 @@ def run_lockstep(duration_s: float, rate_hz: float = 100.0) -> dict:
 
 
 # -- ping-pong ceiling -------------------------------------------------------------------------------------
-def _pingpong_sim(steps: int, warmup: int, fast: bool) -> None:
+def _recv_spinning(sock: socket.socket, spin_s: float, timeout_s: float = 10.0) -> bytes:
+    """recv() on a non-blocking socket, busy-waiting up to ``spin_s`` first (as a spinning pair waits), then
+    sleeping in poll() up to ``timeout_s``."""
+    give_up = time.perf_counter() + spin_s
+    while True:
+        try:
+            return sock.recv(65535)
+        except BlockingIOError:
+            pass
+        if time.perf_counter() >= give_up:
+            import select
+
+            if not select.select([sock], [], [], timeout_s)[0]:
+                raise TimeoutError("ping-pong: no reply")
+
+
+def _pingpong_sim(steps: int, warmup: int, fast: bool, spin_us: int = 0) -> None:
     """The sim's side: pack the sensor frame, send it, wait for and parse the reply (pymavlink, or the SITL's
     own hand framer with ``fast``)."""
     os.environ.setdefault("MAVLINK20", "1")
@@ -259,11 +281,13 @@ def _pingpong_sim(steps: int, warmup: int, fast: bool) -> None:
     out, inp = mavlink.MAVLink(None, srcSystem=250, srcComponent=1), mavlink.MAVLink(None)
     inp.robust_parsing = True
     fast_codec = SimCodec()
+    spin_s = spin_us * 1e-6
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
     sock.settimeout(10.0)
     print(sock.getsockname()[1], flush=True)
     _, peer = sock.recvfrom(65535)  # the autopilot side's hello
+    sock.setblocking(False)  # (a socket with a timeout polls before every recv, even with MSG_DONTWAIT)
     t0 = 0.0
     for k in range(warmup + steps):
         if k == warmup:
@@ -271,7 +295,8 @@ def _pingpong_sim(steps: int, warmup: int, fast: bool) -> None:
         t_ms, alt, press = k * 10, 1.0 + k * 1e-4, 1013.0 - k * 1e-5
         if fast:
             sock.sendto(fast_codec.sensor_frame(t_ms, press, 15.0, alt, 0.1, 0.0), peer)
-            while not any(kind == "actuator" and t == t_ms * 1000 for kind, t, _u in fast_codec.parse(sock.recv(65535))):
+            while not any(kind == "actuator" and t == t_ms * 1000
+                          for kind, t, _u in fast_codec.parse(_recv_spinning(sock, spin_s))):
                 pass
             continue
         st = out.sim_state_encode(1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -9.81, 0.0, 0.0, 0.0,
@@ -279,7 +304,7 @@ def _pingpong_sim(steps: int, warmup: int, fast: bool) -> None:
         sp = out.scaled_pressure_encode(t_ms, press, 0.0, 1500)
         sock.sendto(st.pack(out) + sp.pack(out), peer)
         while True:
-            msgs = inp.parse_buffer(sock.recv(65535)) or []
+            msgs = inp.parse_buffer(_recv_spinning(sock, spin_s)) or []
             if any(m.get_type() == "HIL_ACTUATOR_CONTROLS" and m.time_usec == t_ms * 1000 for m in msgs):
                 break
     wall = time.perf_counter() - t0
@@ -287,7 +312,7 @@ def _pingpong_sim(steps: int, warmup: int, fast: bool) -> None:
     print(json.dumps({"steps": steps, "wall_s": wall, "steps_per_s": steps / wall}), flush=True)
 
 
-def _pingpong_autopilot(port: int, fast: bool) -> None:
+def _pingpong_autopilot(port: int, fast: bool, spin_us: int = 0) -> None:
     """The autopilot's side: parse the frame, pack and send HIL_ACTUATOR_CONTROLS (pymavlink, or with ``fast``
     the autopilot's own SimLink: ``read_frames`` and ``send_actuator``)."""
     import select
@@ -303,7 +328,14 @@ def _pingpong_autopilot(port: int, fast: bool) -> None:
     poller = select.poll()
     poller.register(link.sock, select.POLLIN)
     link.sock.sendto(b"hello", link.addr)
-    while poller.poll(10_000):
+    spin_s = spin_us * 1e-6
+    while True:
+        if spin_s:
+            give_up = time.perf_counter() + spin_s
+            while not poller.poll(0) and time.perf_counter() < give_up:
+                pass
+        if not poller.poll(10_000):
+            return
         if fast:
             for f in link.read_frames():
                 link.send_actuator(f.time_us, 0.9, True)
@@ -320,21 +352,22 @@ def _pingpong_autopilot(port: int, fast: bool) -> None:
                 link.sock.sendto(out.hil_actuator_controls_encode(m.time_boot_ms * 1000, controls, 0, 1).pack(out), link.addr)
 
 
-def run_pingpong(steps: int, core: int, fast: bool = False, warmup: int = 500) -> dict:
-    """Both sides as processes pinned to ``core``, as the launcher pins a lockstep pair."""
+def run_pingpong(steps: int, cores: dict[str, int], fast: bool = False, warmup: int = 500, spin_us: int = 0) -> dict:
+    """Both sides as processes pinned to ``cores`` ({"sim": c, "autopilot": c}) and busy-waiting with ``spin_us``,
+    as the launcher runs a lockstep pair."""
     cpus = sorted(os.sched_getaffinity(0))
     me = [sys.executable, "-m", "sim_bridge.bench"]
-    flag = ["--pingpong-fast"] if fast else []
+    flag = (["--pingpong-fast"] if fast else []) + ["--pingpong-spin-us", str(spin_us)]
     sim = subprocess.Popen(me + ["--pingpong-sim", str(steps), "--pingpong-warmup", str(warmup)] + flag,
                            stdout=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
     ap = None
     try:
         if len(cpus) > 1:
-            os.sched_setaffinity(sim.pid, {core})
+            os.sched_setaffinity(sim.pid, {cores["sim"]})
         port = int(sim.stdout.readline())
         ap = subprocess.Popen(me + ["--pingpong-autopilot", str(port)] + flag, stdin=subprocess.DEVNULL)
         if len(cpus) > 1:
-            os.sched_setaffinity(ap.pid, {core})
+            os.sched_setaffinity(ap.pid, {cores["autopilot"]})
         out, _ = sim.communicate(timeout=300)
         res = json.loads(out.strip().splitlines()[-1])
         return {"steps_per_s": res["steps_per_s"], "speedup": res["steps_per_s"] / 100.0}
@@ -403,23 +436,34 @@ def measure(args: argparse.Namespace) -> dict:
     rt_s = args.realtime_s if args.realtime_s is not None else (2.0 if quick else 20.0)
     pp_steps = 2000 if quick else 20000
     load0 = os.getloadavg()
-    lock, ceil, fast = [], [], []
-    for _ in range(runs):  # each lockstep run next to its ceilings, on the same core, so they see the same load
-        lock.append(run_lockstep(lock_s))
-        ceil.append(run_pingpong(pp_steps, lock[-1]["core"]))
-        fast.append(run_pingpong(pp_steps, lock[-1]["core"], fast=True))
-    lock_speed = statistics.median(r["speedup"] for r in lock)
-    ceil_speed = statistics.median(r["speedup"] for r in ceil)
+    spin = SPIN_US if len(os.sched_getaffinity(0)) > 1 else 0  # as vtol-sitl --speed 0 runs one instance
+    modes = {"default": spin, "one_core": 0} if spin else {"default": 0}
+    res = {m: {"lock": [], "ceil": [], "fast": []} for m in modes}
+    for _ in range(runs):  # each lockstep run next to its ceilings, on the same cores, so they see the same load
+        for mode, spin_us in modes.items():
+            r = res[mode]
+            r["lock"].append(run_lockstep(lock_s, spin_us=spin_us))
+            cores = r["lock"][-1]["cores"]
+            r["ceil"].append(run_pingpong(pp_steps, cores, spin_us=spin_us))
+            r["fast"].append(run_pingpong(pp_steps, cores, fast=True, spin_us=spin_us))
+
+    def figures(r: dict) -> dict:
+        lock_speed = statistics.median(x["speedup"] for x in r["lock"])
+        ceil_speed = statistics.median(x["speedup"] for x in r["ceil"])
+        return {"lockstep_speedup": lock_speed, "lockstep_runs": [x["speedup"] for x in r["lock"]],
+                "ceiling_speedup": ceil_speed,
+                "ceiling_steps_per_s": statistics.median(x["steps_per_s"] for x in r["ceil"]),
+                "lockstep_over_ceiling": lock_speed / ceil_speed if ceil_speed > 0 else 0.0,
+                "ceiling_fast_speedup": statistics.median(x["speedup"] for x in r["fast"])}
+
+    main_fig = figures(res["default"])
+    lock = res["default"]["lock"]
     realtime = {f"{r:g}": run_realtime(r, rt_s) for r in (100.0, 400.0)}
     core = core_step(500 if quick else 5000)
     return {
-        "lockstep_speedup": lock_speed,
-        "lockstep_runs": [r["speedup"] for r in lock],
-        "lockstep": {"sim_s": lock_s, "rate_hz": 100.0, "script": SCRIPT, "runs": lock},
-        "ceiling_speedup": ceil_speed,
-        "ceiling_steps_per_s": statistics.median(r["steps_per_s"] for r in ceil),
-        "lockstep_over_ceiling": lock_speed / ceil_speed if ceil_speed > 0 else 0.0,
-        "ceiling_fast_speedup": statistics.median(r["speedup"] for r in fast),
+        **main_fig,
+        "lockstep": {"sim_s": lock_s, "rate_hz": 100.0, "script": SCRIPT, "spin_us": spin, "runs": lock},
+        "one_core": figures(res["one_core"]) | {"runs": res["one_core"]["lock"]} if "one_core" in res else None,
         "realtime": realtime,
         "core_step_us": core["median_us"],
         "core_step_p99_us": core["p99_us"],
@@ -435,16 +479,21 @@ def table(r: dict) -> str:
              f"{r['loadavg_start'][0]:.2f} -> {r['loadavg_end'][0]:.2f})", ""]
     lk = r["lockstep"]
     lines.append(f"lockstep 100 Hz, {lk['sim_s']:g} s sim, telemetry + tlog, script {lk['script']}")
-    lines.append(f"  speedup (median)        {r['lockstep_speedup']:8.1f} x   runs: "
-                 + ", ".join(f"{x:.1f}" for x in r["lockstep_runs"]))
-    run0 = lk["runs"][0]
-    lines.append(f"  autopilot work p50      {run0['autopilot_work_p50_us']:8.0f} us/frame, max alt "
-                 f"{run0['max_alt_m'] if run0['max_alt_m'] is not None else float('nan'):.2f} m, "
-                 f"resends {run0['resends']}, GCS packets {run0['gcs_packets']}")
-    lines.append(f"  ceiling (ping-pong)     {r['ceiling_speedup']:8.1f} x   ({r['ceiling_steps_per_s']:.0f} steps/s, pymavlink "
-                 "both sides)")
-    lines.append(f"  ping-pong, own framer   {r['ceiling_fast_speedup']:8.1f} x   (SimCodec / SimLink, as the SITL now runs)")
-    lines.append(f"  lockstep / ceiling      {r['lockstep_over_ceiling']:8.2f}")
+    blocks = [(r, "sim and autopilot on a core each, busy-waiting" if lk["spin_us"] else "pair pinned to one core")]
+    if r.get("one_core"):
+        blocks.append((r["one_core"], "pair pinned to one core, sleeping in poll() (--no-spin)"))
+    for fig, how in blocks:
+        lines.append(f" {how}:")
+        lines.append(f"  speedup (median)        {fig['lockstep_speedup']:8.1f} x   runs: "
+                     + ", ".join(f"{x:.1f}" for x in fig["lockstep_runs"]))
+        run0 = (lk["runs"] if fig is r else fig["runs"])[0]
+        lines.append(f"  autopilot work p50      {run0['autopilot_work_p50_us']:8.0f} us/frame, max alt "
+                     f"{run0['max_alt_m'] if run0['max_alt_m'] is not None else float('nan'):.2f} m, "
+                     f"resends {run0['resends']}, GCS packets {run0['gcs_packets']}")
+        lines.append(f"  ceiling (ping-pong)     {fig['ceiling_speedup']:8.1f} x   ({fig['ceiling_steps_per_s']:.0f} steps/s, "
+                     "pymavlink both sides)")
+        lines.append(f"  ping-pong, own framer   {fig['ceiling_fast_speedup']:8.1f} x   (SimCodec / SimLink, as the SITL runs)")
+        lines.append(f"  lockstep / ceiling      {fig['lockstep_over_ceiling']:8.2f}")
     lines.append("")
     lines.append(f"realtime {'rate':>6} {'p50 us':>8} {'p99 us':>8} {'max us':>8} {'missed':>7} {'ticks':>7} "
                  f"{'AP cpu%':>8} {'sim cpu%':>9}")
@@ -468,16 +517,17 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--pingpong-warmup", type=int, default=500, help=argparse.SUPPRESS)
     ap.add_argument("--pingpong-autopilot", type=int, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--pingpong-fast", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--pingpong-spin-us", type=int, default=0, help=argparse.SUPPRESS)
     return ap
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.pingpong_sim is not None:
-        _pingpong_sim(args.pingpong_sim, args.pingpong_warmup, args.pingpong_fast)
+        _pingpong_sim(args.pingpong_sim, args.pingpong_warmup, args.pingpong_fast, args.pingpong_spin_us)
         return 0
     if args.pingpong_autopilot is not None:
-        _pingpong_autopilot(args.pingpong_autopilot, args.pingpong_fast)
+        _pingpong_autopilot(args.pingpong_autopilot, args.pingpong_fast, args.pingpong_spin_us)
         return 0
     if args.runs is not None and args.runs < 1:
         print("vtol-bench: --runs must be >= 1", file=sys.stderr)

@@ -2,9 +2,13 @@
 
 Instance i uses sim port 4560+10·i, GCS ports 14550+10·i (QGroundControl, MAVProxy), 14540+i (MAVSDK, PX4's
 convention: 14540+10·i would be instance i−1's 14550 port) and TCP 5760+10·i, and sysid i+1. Each process writes
-to its own log file. In lockstep each sim/autopilot pair is pinned to one core: waking a process on the
-other core costs more than the work of a step. Ctrl-C or SIGTERM stops everything (terminate, wait, kill);
-a child that dies ends the run with a non-zero exit and the tail of its log.
+to its own log file. In lockstep each sim/autopilot pair is pinned to one core: waking a sleeping process on
+the other core (~40 µs on a VM) costs about as much as a step's work. The exception is a single instance at
+``--speed 0`` on a machine with two or more cores: there the sim and the autopilot each get a core of their
+own and busy-wait for each other's datagrams (``--spin-us``), which keeps their caches warm and lets the
+autopilot's telemetry and logging run while the sim steps; the pair then uses two cores fully while it runs
+(``--no-spin`` turns it off). Ctrl-C or SIGTERM stops everything (terminate, wait, kill); a child that dies
+ends the run with a non-zero exit and the tail of its log.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 STOP_WAIT_S = 3.0
+SPIN_US = 500  # busy-wait budget of a spinning pair (a step takes 50-100 µs; a miss falls back to sleeping)
 PR_SET_PDEATHSIG = 1
 
 
@@ -58,6 +63,7 @@ class Instance:
     seed: int = 1
     rate_hz: float = 100.0
     pin: bool = True
+    spin_us: int = 0  # lockstep: busy-wait budget; > 0 puts the sim and the autopilot on two different cores
     sim_args: list[str] = field(default_factory=list)
     autopilot_args: list[str] = field(default_factory=list)
     procs: dict[str, subprocess.Popen] = field(default_factory=dict)
@@ -88,18 +94,34 @@ class Instance:
                    "--rate-hz", f"{self.rate_hz:g}", "--speed", f"{self.speed:g}"]
             if self.realtime:
                 cmd.append("--realtime")
+            elif self.spinning:
+                cmd += ["--spin-us", str(self.spin_us)]
             return cmd + self.sim_args
         cmd = [py, "-m", "autopilot", "--instance", str(self.index), "--rate-hz", f"{self.rate_hz:g}",
                "--log-dir", str(self.log_dir), "--state-dir", str(self.state_dir)]
         if self.realtime:
             cmd.append("--realtime")
+        elif self.spinning:
+            cmd += ["--spin-us", str(self.spin_us)]
         return cmd + self.autopilot_args
+
+    @property
+    def spinning(self) -> bool:
+        """Busy-waiting needs a core per process: never on one CPU, never in realtime."""
+        return self.spin_us > 0 and self.pin and not self.realtime and len(os.sched_getaffinity(0)) > 1
+
+    def cores(self) -> dict[str, int]:
+        """The core each process is pinned to in lockstep: cpus[i % n] for both, or for the autopilot the next
+        core when the pair spins."""
+        cpus = sorted(os.sched_getaffinity(0))
+        k = self.index % len(cpus)
+        return {"sim": cpus[k], "autopilot": cpus[(k + 1) % len(cpus)] if self.spinning else cpus[k]}
 
     def start(self, which: tuple[str, ...] = ("sim", "autopilot")) -> None:
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.state_dir.mkdir(parents=True, exist_ok=True)
         cpus = sorted(os.sched_getaffinity(0))
-        core = cpus[self.index % len(cpus)]
+        cores = self.cores()
         for what in which:
             log = self.log_dir / f"{what}-{self.index}.log"
             self.logs[what] = log
@@ -109,7 +131,7 @@ class Instance:
             fh.close()
             if self.pin and not self.realtime and len(cpus) > 1:
                 try:
-                    os.sched_setaffinity(proc.pid, {core})
+                    os.sched_setaffinity(proc.pid, {cores[what]})
                 except OSError:
                     pass
             self.procs[what] = proc
@@ -191,6 +213,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--log-dir", default="logs", help="folder for process logs and tlogs (default ./logs)")
     ap.add_argument("--state-dir", default="state", help="folder for per-instance parameters (default ./state)")
     ap.add_argument("--no-pin", action="store_true", help="do not pin each lockstep pair to one core")
+    ap.add_argument("--no-spin", action="store_true",
+                    help="at --speed 0 with one instance, keep the pair on one core instead of busy-waiting on two")
     ap.add_argument("--sim-arg", action="append", default=[], help="extra argument for every vtol-sim (repeatable)")
     ap.add_argument("--autopilot-arg", action="append", default=[], help="extra argument for every vtol-autopilot (repeatable)")
     return ap
@@ -217,7 +241,8 @@ def main(argv: list[str] | None = None) -> int:
         i = args.first_instance + n
         inst = Instance(i, Path(args.log_dir) / f"instance-{i}", Path(args.state_dir) / f"instance-{i}",
                         speed=args.speed, realtime=args.realtime, seed=args.seed + i, rate_hz=args.rate_hz,
-                        pin=not args.no_pin, sim_args=args.sim_arg, autopilot_args=args.autopilot_arg)
+                        pin=not args.no_pin, sim_args=args.sim_arg, autopilot_args=args.autopilot_arg,
+                        spin_us=SPIN_US if (args.speed == 0 and args.instances == 1 and not args.no_spin) else 0)
         inst.start()
         instances.append(inst)
         ep = inst.endpoints()

@@ -31,6 +31,7 @@ from .mavcodec import SimCodec
 from .plant import PlantParams, VerticalPlant
 
 RESEND_S = 0.02  # wall: re-send a frame whose reply has not come (lost frame or lost reply)
+SPIN_BACKOFF = 50  # after a busy-wait that timed out, block for this many waits before spinning again
 BASE_PORT = 4560
 
 
@@ -119,6 +120,9 @@ class Sim:
         poller.register(self.sock, select.POLLIN)
         sock, parse = self.sock, self.codec.parse
         speed = self.args.speed
+        spin_s = self.args.spin_us * 1e-6
+        backoff = 0
+        clock = time.perf_counter
         wall0 = None
         frame = None
         sent_at = 0.0
@@ -132,6 +136,17 @@ class Sim:
                 if self.peer is not None:
                     sock.sendto(frame, self.peer)
                     sent_at = time.monotonic()
+            if spin_s and self.peer is not None:
+                # --spin-us: busy-wait for the reply before sleeping in poll(). On its own core the autopilot
+                # answers in ~50 µs, and a sleeping vCPU takes ~40 µs to wake; a spin that times out backs off.
+                if backoff:
+                    backoff -= 1
+                else:
+                    give_up = clock() + spin_s
+                    while not poller.poll(0):
+                        if clock() >= give_up:
+                            backoff = SPIN_BACKOFF
+                            break
             if not poller.poll(1000.0 * (RESEND_S if self.peer is not None else 0.2)):
                 if self.peer is not None and time.monotonic() - sent_at >= RESEND_S:
                     sock.sendto(frame, self.peer)  # lost frame or lost reply: the same frame again
@@ -202,6 +217,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--rate-hz", type=float, default=100.0, help="sensor/control rate, whole-µs period, 50-500 Hz (default 100)")
     ap.add_argument("--speed", type=float, default=0.0, help="lockstep pacing: sim seconds per wall second; 0 = as fast as possible (default)")
     ap.add_argument("--realtime", action="store_true", help="integrate on the wall clock instead of lockstep")
+    ap.add_argument("--spin-us", type=int, default=0, metavar="US",
+                    help="lockstep: busy-wait up to US µs for each reply before sleeping (needs its own core; default 0)")
     ap.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
     ap.add_argument("--duration", type=float, default=None, help="stop after this much sim time, s")
     ap.add_argument("--initial-alt", type=float, default=0.0, help="initial altitude above ground, m (default 0)")
@@ -235,6 +252,8 @@ def rate_ok(rate_hz: float) -> bool:
 def check_args(args: argparse.Namespace) -> str | None:
     if not rate_ok(args.rate_hz):
         return f"--rate-hz {args.rate_hz:g}: use 50-500 Hz with a whole-microsecond period (e.g. 50, 100, 200, 250, 400, 500)"
+    if not 0 <= args.spin_us <= 100_000:
+        return f"--spin-us {args.spin_us}: use 0 (off) to 100000"
     if not (math.isfinite(args.speed) and args.speed >= 0):
         return f"--speed {args.speed}: use 0 (as fast as possible) or a positive factor"
     if not (math.isfinite(args.initial_alt) and args.initial_alt >= 0):

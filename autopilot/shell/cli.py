@@ -34,6 +34,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--sysid", type=int, default=None, help="MAVLink system id (default instance+1)")
     ap.add_argument("--rate-hz", type=float, default=100.0, help="control rate (default 100)")
     ap.add_argument("--realtime", action="store_true", help="run a fixed-rate loop on the wall clock (default: lockstep)")
+    ap.add_argument("--spin-us", type=int, default=0, metavar="US",
+                    help="lockstep: busy-wait up to US µs for the next sensor frame before sleeping "
+                         "(for a sim running flat out on another core; default 0)")
     ap.add_argument("--sim", default=None, help="sim address HOST:PORT (default 127.0.0.1:4560+10*i)")
     ap.add_argument("--gcs", action="append", default=[], metavar="URL",
                     help="extra GCS endpoint: udpout:HOST:PORT, udpin:HOST:PORT or tcpin:HOST:PORT (repeatable)")
@@ -93,6 +96,8 @@ def config_from_args(argv: list[str] | None = None):
     if not (0 <= args.instance <= 99):
         raise ConfigError(f"--instance {args.instance}: use 0..99")
     sysid = args.sysid if args.sysid is not None else args.instance + 1
+    if not 0 <= args.spin_us <= 100_000:
+        raise ConfigError(f"--spin-us {args.spin_us}: use 0 (off) to 100000")
     if not (1 <= sysid <= 255):
         raise ConfigError(f"--sysid {sysid}: use 1..255")
     rate = check_rate(args.rate_hz)
@@ -111,7 +116,7 @@ def config_from_args(argv: list[str] | None = None):
     state = Path(args.state_dir) if args.state_dir else Path("state") / f"instance-{args.instance}"
     return VehicleConfig(instance=args.instance, sysid=sysid, rate_hz=rate, realtime=args.realtime, sim_host=host,
                          sim_port=port, gcs=gcs, log_dir=None if args.no_tlog else Path(args.log_dir),
-                         state_dir=state, run_for_s=args.run_for,
+                         state_dir=state, run_for_s=args.run_for, spin_us=args.spin_us,
                          script=parse_script(args.script, sysid) if args.script else [],
                          signing_key=Path(args.signing_key) if args.signing_key else None)
 

@@ -36,6 +36,7 @@ SIM_HEARTBEAT_S = 0.5  # wall: how often to knock on the sim's door while no fra
 SIM_LOST_S = 1.0  # wall: a silent sim link is reported after this long
 HOUSEKEEPING_S = 0.01  # wall
 SPIN_S = 0.0002  # realtime: busy-wait this long before each deadline (covers the ~0.1 ms timer wake-up)
+SPIN_BACKOFF = 50  # lockstep --spin-us: after a busy-wait that timed out, sleep for this many waits
 STATUSTEXT_REPEAT_S = 1.0  # wall: the same rate-limited text at most this often
 LOG_RATE_HZ = 10.0  # controller/estimator internals in the tlog; truth and u are logged every tick
 DT_CLAMP = (0.25, 4.0)  # dt limits as multiples of the nominal period
@@ -55,6 +56,7 @@ class VehicleConfig:
     run_for_s: float | None = None  # wall seconds, for benchmarks and tests
     script: list = field(default_factory=list)  # [(vehicle_time_s, Command)], see cli.parse_script
     signing_key: Path | None = None  # MAVLink 2 signing key file (GCS links)
+    spin_us: int = 0  # lockstep: busy-wait this long for the next frame before sleeping (0 = never)
 
 
 class Stats(LoopStats):
@@ -446,7 +448,22 @@ class Vehicle:
             key.data()
 
     def _run_lockstep(self, end: float | None) -> None:
+        spin_s = self.cfg.spin_us * 1e-6
+        backoff = 0
+        select, clock = self.sel.select, time.perf_counter
         while self.running and self._reboot is None:
+            if spin_s:
+                # Busy-wait for the next frame (or any GCS datagram): a sim running flat out on another core
+                # answers in tens of µs, and waking a sleeping vCPU costs about as much. A sim that is paced or
+                # slower makes the spin time out; then it backs off.
+                if backoff:
+                    backoff -= 1
+                else:
+                    give_up = clock() + spin_s
+                    while not select(0):
+                        if clock() >= give_up:
+                            backoff = SPIN_BACKOFF
+                            break
             self._poll(0.02)
             now = time.monotonic()
             self._housekeeping(now)

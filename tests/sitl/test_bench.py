@@ -50,6 +50,19 @@ def test_lockstep_and_ceiling(report):
     assert run["gcs_packets"] > 0  # the GCS sink really received the telemetry
     assert run["autopilot_ticks"] >= int(lk["sim_s"] * 100) - 1
     assert run["max_alt_m"] is not None and run["max_alt_m"] > 1.0  # a real take-off happened (10 s: climbing)
+    # With two or more cores the pair runs as vtol-sitl --speed 0 runs it: a core each, busy-waiting; the
+    # one-core figures are reported beside it.
+    assert run["spinning"] == (report["cpus"] > 1) and (lk["spin_us"] > 0) == (report["cpus"] > 1)
+    assert run["cores"]["sim"] != run["cores"]["autopilot"] if run["spinning"] else True
+    one = report["one_core"]
+    if report["cpus"] > 1:
+        for key in ("lockstep_speedup", "ceiling_speedup", "lockstep_over_ceiling", "ceiling_fast_speedup"):
+            assert positive(one[key]), key
+        (run1,) = one["runs"]
+        assert not run1["spinning"] and run1["cores"]["sim"] == run1["cores"]["autopilot"]
+        assert run1["max_alt_m"] > 1.0
+    else:
+        assert one is None
 
 
 @pytest.mark.parametrize("rate", ["100", "400"])
