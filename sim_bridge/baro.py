@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -44,8 +45,7 @@ class BaroConfig:
                 raise ValueError(f"BaroConfig.{name} must be finite and >= 0, got {v!r}")
 
 
-@dataclass(frozen=True)
-class BaroReading:
+class BaroReading(NamedTuple):
     press_hpa: float
     temp_c: float
     alt_amsl_m: float  # the altitude the reading corresponds to, noise included (for logs)

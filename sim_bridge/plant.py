@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable
+from typing import Callable, NamedTuple
 
 DisturbanceFn = Callable[[float], float]  # time_s -> external vertical force, newtons (positive up)
 
@@ -43,8 +43,7 @@ class PlantParams:
         return math.sqrt(self.mass_kg * self.gravity_mps2 / self.thrust_coeff_n)
 
 
-@dataclass(frozen=True)
-class PlantState:
+class PlantState(NamedTuple):
     """True state: time (s), altitude (m, up), climb rate (m/s), acceleration (m/s²), thrust (N)."""
 
     time_s: float

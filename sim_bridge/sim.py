@@ -56,6 +56,8 @@ class Sim:
         self.sock.setblocking(False)
         self.peer = None
         self.k = 0
+        # --duration as a tick count: the first k with k·period >= duration (the loop asks every step)
+        self._end_k = math.inf if args.duration is None else math.ceil((args.duration * 1e6 - 0.5) / self.period_us)
         self.u = 0.0
         self.running = True
         self.resends = 0
@@ -112,7 +114,7 @@ class Sim:
                 yield kind, t_us, u, addr
 
     def done(self) -> bool:
-        return self.args.duration is not None and self.time_us >= self.args.duration * 1e6 - 0.5
+        return self.k >= self._end_k
 
     # -- lockstep ------------------------------------------------------------------------------------
     def run_lockstep(self) -> None:

@@ -124,6 +124,10 @@ class FlightCore:
         self.kf_config = KfConfig(q_alt=p["KF_Q_ALT"], q_climb=p["KF_Q_CLIMB"], r_alt=p["KF_R"], gate_nis=p["KF_GATE"])
         self.ref_limits = ReferenceLimits(p["ALT_CLIMB_MAX"], p["ALT_SINK_MAX"], p["ALT_ACC_MAX"])
         self.ref_enabled = bool(p["ALT_REF_ENABLE"])
+        # Read every tick: kept as plain attributes (refreshed with the rest when the table changes).
+        self._baro_timeout_s = p["BARO_TIMEOUT"]
+        self._spin_arm = p["MOT_SPIN_ARM"]
+        self._land_speed = p["LAND_SPEED"]
         self._params_version = p.version
 
     def _apply_params(self) -> None:
@@ -153,7 +157,7 @@ class FlightCore:
     # -- state helpers -------------------------------------------------------------------------------
     @property
     def baro_fresh(self) -> bool:
-        return self.time_s - self._baro_time_s <= self.params["BARO_TIMEOUT"]
+        return self.time_s - self._baro_time_s <= self._baro_timeout_s
 
     @property
     def estimate(self) -> Estimate:
@@ -374,12 +378,13 @@ class FlightCore:
             self._apply_params()
         self.time_s = inp.time_s
         self._state_time_s += dt_s
-        est_before = self.kf.estimate
+        kf, model = self.kf, self.model
+        est_before = kf.estimate
 
         # 1. Estimator: propagate over the last interval with the command that was applied.
         ground_held = self.state == FlightState.ON_GROUND or (
-            est_before.alt_m <= 0.05 and self.model.thrust_n(self.u) <= self.model.weight_n)
-        self.kf.predict(dt_s, self.model.u_hover if ground_held else self.u)
+            est_before.alt_m <= 0.05 and model.thrust_n(self.u) <= model.weight_n)
+        kf.predict(dt_s, model.u_hover if ground_held else self.u)
         status = None
         baro_alt = math.nan
         if math.isfinite(inp.press_hpa):
@@ -398,7 +403,8 @@ class FlightCore:
                     self._event(Severity.WARNING, "EKF reset to baro after rejections")
         self._check_estimator(self.kf.estimate)
         est = self.kf.estimate
-        if self.flying and not self.baro_fresh and "baro" not in self.failsafes:
+        fresh = self.time_s - self._baro_time_s <= self._baro_timeout_s
+        if not fresh and self.flying and "baro" not in self.failsafes:
             self._baro_failsafe(est)
 
         # 2. Flight state machine.
@@ -410,12 +416,12 @@ class FlightCore:
             self.u = 0.0
             setpoint = Setpoint(0.0)
         elif self.state == FlightState.ON_GROUND:
-            self.u = self.params["MOT_SPIN_ARM"] * self.model.u_hover
+            self.u = self._spin_arm * self.model.u_hover
             setpoint = Setpoint(0.0)
         else:
             if self.state == FlightState.LANDING:
                 # Descend at LAND_SPEED with no floor: the land detector ends it on the ground.
-                land = self.params["LAND_SPEED"]
+                land = self._land_speed
                 self.reference.alt_m -= land * dt_s
                 self.reference.target_alt_m = self.reference.alt_m
                 setpoint = Setpoint(self.reference.alt_m, -land, 0.0)
@@ -426,7 +432,7 @@ class FlightCore:
             if "baro" in self.failsafes:
                 self.controller.integral_ms = xi  # learn nothing from a dead-reckoned estimate
         return CoreOutputs(inp.time_s, self.u, self.model.thrust_n(self.u), est, setpoint, self.target_alt_m,
-                           terms, status, baro_alt, self.baro_fresh, self.mode, self.state, self.armed)
+                           terms, status, baro_alt, fresh, self.mode, self.state, self.armed)
 
     def _update_state(self, est: Estimate, dt_s: float) -> None:
         p = self.params

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 from .errors import ConfigError
 
@@ -37,22 +38,22 @@ class VehicleModel:
         if self.thrust_max_g <= 1.0:
             raise ConfigError(f"VehicleModel.thrust_max_g must exceed 1 (the vehicle must be able to climb), got {self.thrust_max_g!r}")
 
-    @property
+    @cached_property  # derived constants: asked for every tick, computed once (the model is frozen)
     def weight_n(self) -> float:
         """m·g, newtons."""
         return self.mass_kg * self.gravity_mps2
 
-    @property
+    @cached_property
     def thrust_max_n(self) -> float:
         """T_max = thrust_max_g·m·g (paper eq. 14), newtons."""
         return self.thrust_max_g * self.weight_n
 
-    @property
+    @cached_property
     def u_hover(self) -> float:
         """Equilibrium input u_eq = sqrt(m·g / k_u) (paper section 3; 0.9042 for Table 1)."""
         return math.sqrt(self.weight_n / self.thrust_coeff_n)
 
-    @property
+    @cached_property
     def u_max(self) -> float:
         """Largest motor command, sqrt(T_max / k_u)."""
         return math.sqrt(self.thrust_max_n / self.thrust_coeff_n)

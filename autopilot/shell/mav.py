@@ -3,12 +3,50 @@
 from __future__ import annotations
 
 import os
+import struct
 
 os.environ.setdefault("MAVLINK20", "1")
 
+from fastcrc import crc16  # noqa: E402  (pymavlink's own dependency: the same CRC-16/MCRF4XX it uses)
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402  (common + PID_TUNING etc.)
 
 MAV = mavlink
+
+_HEADER = struct.Struct("<BBBBBBBHB")  # STX, len, incompat, compat, seq, sysid, compid, msgid (24 bit)
+_CRC = struct.Struct("<H")
+_mcrf4xx = crc16.mcrf4xx
+
+
+def frame_v2(seq: int, sysid: int, compid: int, msgid: int, crc_extra: int, payload: bytes) -> bytes:
+    """One unsigned MAVLink 2 frame, exactly as pymavlink packs it (trailing zero bytes of the payload dropped)."""
+    payload = payload.rstrip(b"\0") or payload[:1]
+    body = _HEADER.pack(0xFD, len(payload), 0, 0, seq, sysid, compid, msgid & 0xFFFF, msgid >> 16) + payload
+    return body + _CRC.pack(_mcrf4xx(body[1:] + bytes((crc_extra,)), 0xFFFF))
+
+
+class WireSpec:
+    """How pymavlink lays out one message class on the wire: id, CRC_EXTRA, the payload struct (wire order) and
+    the permutation from the encode argument order. None from :meth:`of` for messages with array fields."""
+
+    __slots__ = ("msgid", "crc_extra", "payload", "order")
+    _cache: dict = {}
+
+    def __init__(self, cls) -> None:
+        self.msgid, self.crc_extra, self.payload = cls.id, cls.crc_extra, cls.unpacker
+        self.order = tuple(cls.fieldnames.index(n) for n in cls.ordered_fieldnames)
+
+    @classmethod
+    def of(cls, msg_cls) -> "WireSpec | None":
+        try:
+            return cls._cache[msg_cls]
+        except KeyError:
+            spec = cls(msg_cls) if not any(msg_cls.array_lengths) else None
+            cls._cache[msg_cls] = spec
+            return spec
+
+    def frame(self, seq: int, sysid: int, compid: int, fields: tuple) -> bytes:
+        """The frame pymavlink's ``msg_cls(*fields).pack(mav)`` gives (unsigned, MAVLink 2)."""
+        return frame_v2(seq, sysid, compid, self.msgid, self.crc_extra, self.payload.pack(*[fields[i] for i in self.order]))
 
 
 def codec(sysid: int, compid: int = mavlink.MAV_COMP_ID_AUTOPILOT1) -> mavlink.MAVLink:

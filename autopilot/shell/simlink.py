@@ -22,15 +22,10 @@ import socket
 import struct
 from typing import NamedTuple
 
-from fastcrc import crc16  # pymavlink's own dependency: the same CRC-16/MCRF4XX it uses
-
-from .mav import MAV, codec, parse_all
+from .mav import MAV, _mcrf4xx, codec, frame_v2, parse_all
 
 HIL_FLAG_LOCKSTEP = 1
 
-_HEADER = struct.Struct("<BBBBBBBHB")
-_CRC = struct.Struct("<H")
-_mcrf4xx = crc16.mcrf4xx
 _SIM_STATE = MAV.MAVLINK_MSG_ID_SIM_STATE
 _SCALED_PRESSURE = MAV.MAVLINK_MSG_ID_SCALED_PRESSURE
 _ACT_ID = MAV.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS
@@ -43,13 +38,6 @@ _SP_P = MAV.MAVLink_scaled_pressure_message.unpacker
 _FRAME_MSGS = {_SIM_STATE: (MAV.MAVLink_sim_state_message.crc_extra, _SS_P.size),
                _SCALED_PRESSURE: (MAV.MAVLink_scaled_pressure_message.crc_extra, _SP_P.size)}
 _SS_ALT, _SS_VD = 15, 20  # field indices in SIM_STATE's wire order
-
-
-def frame_v2(seq: int, sysid: int, compid: int, msgid: int, crc_extra: int, payload: bytes) -> bytes:
-    """One unsigned MAVLink 2 frame, exactly as pymavlink packs it (trailing zero bytes of the payload dropped)."""
-    payload = payload.rstrip(b"\0") or payload[:1]
-    body = _HEADER.pack(0xFD, len(payload), 0, 0, seq, sysid, compid, msgid & 0xFFFF, msgid >> 16) + payload
-    return body + _CRC.pack(_mcrf4xx(body[1:] + bytes((crc_extra,)), 0xFFFF))
 
 
 def split_v2(data: bytes, known: dict[int, tuple[int, int]]):
@@ -146,9 +134,11 @@ class SimLink:
                 return t
         return base
 
-    def read_frames(self) -> list[SensorFrame]:
+    def read_frames(self, max_datagrams: int = 1 << 30) -> list[SensorFrame]:
+        """The frames of the datagrams waiting (at most ``max_datagrams``: lockstep reads one per wake-up and
+        leaves the rest to the next select, which saves the failing recv() that ends a drain)."""
         frames = []
-        while True:
+        for _ in range(max_datagrams):
             try:
                 data = self.sock.recv(65535)
             except (BlockingIOError, InterruptedError):
@@ -170,6 +160,7 @@ class SimLink:
                     t_ms, press, _diff, temp, _tdiff = _SP_P.unpack(payload)
                     msg = RawMessage(data[start:end], "SCALED_PRESSURE", self.decoder)
                     self._add_frame(frames, t_ms, press, temp, msg)
+        return frames
 
     def _read_slow(self, data: bytes, frames: list) -> None:
         self.slow_rx += 1

@@ -19,6 +19,8 @@ if TYPE_CHECKING:  # pragma: no cover
 
 HOME_LAT_DEG = 47.397742
 HOME_LON_DEG = 8.545594
+HOME_LAT_E7 = units.deg_to_e7(HOME_LAT_DEG)
+HOME_LON_E7 = units.deg_to_e7(HOME_LON_DEG)
 
 # Default GCS stream rates (Hz, vehicle time). 0 = only on request.
 DEFAULT_RATES_HZ: dict[str, float] = {
@@ -63,13 +65,25 @@ def msg_id(name: str) -> int | None:
     return getattr(MAV, f"MAVLINK_MSG_ID_{name}", None)
 
 
+PHASE_S = 0.01  # stream k of DEFAULT_RATES_HZ first goes out at k·PHASE_S, then on its own grid
+
+
+def phase_s(name: str) -> float:
+    """A fixed phase per message, so the streams do not all fall on the same tick (at whole seconds the
+    default table would otherwise send 15 messages in one tick: a ~250 µs burst)."""
+    try:
+        return list(DEFAULT_RATES_HZ).index(name) * PHASE_S
+    except ValueError:
+        return 0.0
+
+
 class Streams:
     """Per-message intervals. ``due(t)`` lists the names whose time has come on vehicle time ``t``."""
 
     def __init__(self, defaults: dict[str, float] | None = None) -> None:
         self.defaults = dict(defaults or DEFAULT_RATES_HZ)
         self.rates_hz = dict(self.defaults)
-        self._next_s: dict[str, float] = {n: 0.0 for n in self.rates_hz}
+        self._next_s: dict[str, float] = {n: phase_s(n) for n in self.rates_hz}
         self._earliest_s = 0.0  # no stream is due before this: most ticks return at once
 
     def set_rate(self, name: str, rate_hz: float) -> None:
@@ -103,38 +117,69 @@ class Streams:
 
     def restart(self) -> None:
         for n in self._next_s:
-            self._next_s[n] = 0.0
+            self._next_s[n] = phase_s(n)
         self._earliest_s = 0.0
 
 
 class Builder:
-    """Builds each telemetry message from the vehicle; ``build(name)`` returns None for unknown names."""
+    """Builds each telemetry message from the vehicle.
+
+    ``fields(name)`` gives (message class, encode arguments) without building a pymavlink object, for the
+    streams' fast framer (:class:`~autopilot.shell.mav.WireSpec`); ``build(name)`` gives the message object
+    (None for unknown names). SIM_STATE is the sim's frame as received (``sim_state_raw``)."""
 
     def __init__(self, vehicle: "Vehicle") -> None:
         self.v = vehicle
-        self._table: dict[str, Callable] = {
-            "HEARTBEAT": self.heartbeat,
-            "SYS_STATUS": self.sys_status,
-            "GLOBAL_POSITION_INT": self.global_position_int,
-            "LOCAL_POSITION_NED": self.local_position_ned,
-            "ALTITUDE": self.altitude,
-            "ATTITUDE": self.attitude,
-            "VFR_HUD": self.vfr_hud,
-            "EXTENDED_SYS_STATE": self.extended_sys_state,
-            "HOME_POSITION": self.home_position,
-            "SYSTEM_TIME": self.system_time,
-            "SERVO_OUTPUT_RAW": self.servo_output_raw,
-            "SCALED_PRESSURE": self.scaled_pressure,
-            "PID_TUNING": self.pid_tuning,
-            "ESTIMATOR_STATUS": self.estimator_status,
-            "POSITION_TARGET_LOCAL_NED": self.position_target,
-            "AUTOPILOT_VERSION": self.autopilot_version,
-            "SIM_STATE": self.sim_state,
+        self._table: dict[str, tuple[type, Callable]] = {
+            "HEARTBEAT": (MAV.MAVLink_heartbeat_message, self._heartbeat),
+            "SYS_STATUS": (MAV.MAVLink_sys_status_message, self._sys_status),
+            "GLOBAL_POSITION_INT": (MAV.MAVLink_global_position_int_message, self._global_position_int),
+            "LOCAL_POSITION_NED": (MAV.MAVLink_local_position_ned_message, self._local_position_ned),
+            "ALTITUDE": (MAV.MAVLink_altitude_message, self._altitude),
+            "ATTITUDE": (MAV.MAVLink_attitude_message, self._attitude),
+            "VFR_HUD": (MAV.MAVLink_vfr_hud_message, self._vfr_hud),
+            "EXTENDED_SYS_STATE": (MAV.MAVLink_extended_sys_state_message, self._extended_sys_state),
+            "HOME_POSITION": (MAV.MAVLink_home_position_message, self._home_position),
+            "SYSTEM_TIME": (MAV.MAVLink_system_time_message, self._system_time),
+            "SERVO_OUTPUT_RAW": (MAV.MAVLink_servo_output_raw_message, self._servo_output_raw),
+            "SCALED_PRESSURE": (MAV.MAVLink_scaled_pressure_message, self._scaled_pressure),
+            "PID_TUNING": (MAV.MAVLink_pid_tuning_message, self._pid_tuning),
+            "ESTIMATOR_STATUS": (MAV.MAVLink_estimator_status_message, self._estimator_status),
+            "POSITION_TARGET_LOCAL_NED": (MAV.MAVLink_position_target_local_ned_message, self._position_target),
+            "AUTOPILOT_VERSION": (MAV.MAVLink_autopilot_version_message, self._autopilot_version),
         }
+        self._names = frozenset(self._table) | {"SIM_STATE"}
+
+    @property
+    def names(self):
+        """Every name this builder knows (the streamable messages)."""
+        return self._names
+
+    def fields(self, name: str) -> tuple[type, tuple] | None:
+        entry = self._table.get(name)
+        return (entry[0], entry[1]()) if entry else None
 
     def build(self, name: str):
-        fn = self._table.get(name)
-        return fn() if fn else None
+        if name == "SIM_STATE":
+            return self.sim_state_raw()
+        entry = self._table.get(name)
+        return entry[0](*entry[1]()) if entry else None
+
+    def heartbeat(self):
+        return self.build("HEARTBEAT")
+
+    def home_position(self):
+        return self.build("HOME_POSITION")
+
+    def autopilot_version(self):
+        return self.build("AUTOPILOT_VERSION")
+
+    def sim_state_raw(self):
+        """The latest SIM_STATE from the sim, as received (None before the first frame)."""
+        f = self.v.last_frame
+        if f is None or len(f.raw) < 2:
+            return None
+        return f.raw[0]
 
     # -- helpers ---------------------------------------------------------------------------------------
     @property
@@ -146,16 +191,15 @@ class Builder:
         h = self.v.core.home_amsl_m
         return h if math.isfinite(h) else 0.0
 
-    # -- messages ------------------------------------------------------------------------------------
-    def heartbeat(self):
+    # -- messages: encode arguments in pymavlink's order ---------------------------------------------------
+    def _heartbeat(self) -> tuple:
         core = self.v.core
         base = MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | MAV.MAV_MODE_FLAG_GUIDED_ENABLED | MAV.MAV_MODE_FLAG_STABILIZE_ENABLED
         if core.armed:
             base |= MAV.MAV_MODE_FLAG_SAFETY_ARMED
-        return self.v.mav.heartbeat_encode(MAV.MAV_TYPE_QUADROTOR, MAV.MAV_AUTOPILOT_GENERIC, base, int(core.mode),
-                                           self.v.system_status())
+        return (MAV.MAV_TYPE_QUADROTOR, MAV.MAV_AUTOPILOT_GENERIC, base, int(core.mode), self.v.system_status(), 3)
 
-    def sys_status(self):
+    def _sys_status(self) -> tuple:
         v = self.v
         # No geofence: reported "not breached" (healthy, not present), as ArduPilot does; MAVProxy says
         # "fence breach" when the bit is clear.
@@ -167,73 +211,66 @@ class Builder:
         if v.core.prearm_failures():
             healthy &= ~MAV.MAV_SYS_STATUS_PREARM_CHECK
         st = v.stats
-        return v.mav.sys_status_encode(SENSORS, SENSORS, healthy, st.summary_load(), 16000, -1, -1,
-                                       0, 0, min(st.missed, 65535), min(st.dt_clamps, 65535),
-                                       min(st.overruns, 65535), min(v.core.kf.rejected_count, 65535))
+        return (SENSORS, SENSORS, healthy, st.summary_load(), 16000, -1, -1, 0, 0, min(st.missed, 65535),
+                min(st.dt_clamps, 65535), min(st.overruns, 65535), min(v.core.kf.rejected_count, 65535), 0, 0, 0)
 
-    def global_position_int(self):
+    def _global_position_int(self) -> tuple:
         est = self.v.core.estimate
         alt = est.alt_m
-        return self.v.mav.global_position_int_encode(
-            self._ms, units.deg_to_e7(HOME_LAT_DEG), units.deg_to_e7(HOME_LON_DEG),
-            units.m_to_mm(self._home_amsl_m + alt), units.m_to_mm(alt), 0, 0,
-            units.mps_to_cms_i16(units.up_to_ned_z(est.climb_mps)), 65535)
+        return (self._ms, HOME_LAT_E7, HOME_LON_E7, units.m_to_mm(self._home_amsl_m + alt), units.m_to_mm(alt), 0, 0,
+                units.mps_to_cms_i16(units.up_to_ned_z(est.climb_mps)), 65535)
 
-    def local_position_ned(self):
+    def _local_position_ned(self) -> tuple:
         est = self.v.core.estimate
-        return self.v.mav.local_position_ned_encode(self._ms, 0.0, 0.0, units.up_to_ned_z(est.alt_m), 0.0, 0.0,
-                                                    units.up_to_ned_z(est.climb_mps))
+        return (self._ms, 0.0, 0.0, units.up_to_ned_z(est.alt_m), 0.0, 0.0, units.up_to_ned_z(est.climb_mps))
 
-    def altitude(self):
+    def _altitude(self) -> tuple:
         v = self.v
         est = v.core.estimate
         baro = v.last_out.baro_alt_m if v.last_out is not None else math.nan
         home = self._home_amsl_m
         # monotonic: raw barometric altitude above home; local and relative: the estimate.
-        return v.mav.altitude_encode(units.s_to_us(v.vehicle_time_s), baro if math.isfinite(baro) else est.alt_m,
-                                     home + est.alt_m, est.alt_m, est.alt_m, math.nan, math.nan)
+        return (units.s_to_us(v.vehicle_time_s), baro if math.isfinite(baro) else est.alt_m, home + est.alt_m,
+                est.alt_m, est.alt_m, math.nan, math.nan)
 
-    def attitude(self):
-        return self.v.mav.attitude_encode(self._ms, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    def _attitude(self) -> tuple:
+        return (self._ms, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
-    def vfr_hud(self):
+    def _vfr_hud(self) -> tuple:
         core = self.v.core
         est = core.estimate
         throttle = int(round(100.0 * min(max(core.u / core.model.u_max, 0.0), 1.0)))
-        return self.v.mav.vfr_hud_encode(0.0, 0.0, 0, throttle, self._home_amsl_m + est.alt_m, est.climb_mps)
+        return (0.0, 0.0, 0, throttle, self._home_amsl_m + est.alt_m, est.climb_mps)
 
-    def extended_sys_state(self):
-        return self.v.mav.extended_sys_state_encode(MAV.MAV_VTOL_STATE_UNDEFINED, int(self.v.core.state))
+    def _extended_sys_state(self) -> tuple:
+        return (MAV.MAV_VTOL_STATE_UNDEFINED, int(self.v.core.state))
 
-    def home_position(self):
-        lat, lon = units.deg_to_e7(HOME_LAT_DEG), units.deg_to_e7(HOME_LON_DEG)
-        return self.v.mav.home_position_encode(lat, lon, units.m_to_mm(self._home_amsl_m), 0.0, 0.0, 0.0,
-                                               [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, units.s_to_us(self.v.vehicle_time_s))
+    def _home_position(self) -> tuple:
+        return (HOME_LAT_E7, HOME_LON_E7, units.m_to_mm(self._home_amsl_m), 0.0, 0.0, 0.0,
+                [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, units.s_to_us(self.v.vehicle_time_s))
 
-    def system_time(self):
-        return self.v.mav.system_time_encode(int(time.time() * 1e6), self._ms)
+    def _system_time(self) -> tuple:
+        return (int(time.time() * 1e6), self._ms)
 
-    def servo_output_raw(self):
+    def _servo_output_raw(self) -> tuple:
         core = self.v.core
         pwm = units.motor_to_pwm(core.u, core.model.u_max)
-        return self.v.mav.servo_output_raw_encode(units.s_to_us(self.v.vehicle_time_s) & 0xFFFFFFFF, 0,
-                                                  pwm, pwm, pwm, pwm, 0, 0, 0, 0)
+        return (units.s_to_us(self.v.vehicle_time_s) & 0xFFFFFFFF, 0, pwm, pwm, pwm, pwm) + (0,) * 12
 
-    def scaled_pressure(self):
+    def _scaled_pressure(self) -> tuple:
         f = self.v.last_frame
         press, temp = (f.press_hpa, f.temp_c) if f is not None else (0.0, 0.0)
-        return self.v.mav.scaled_pressure_encode(self._ms, press, 0.0, int(round(temp * 100)) if math.isfinite(temp) else 0)
+        return (self._ms, press, 0.0, int(round(temp * 100)) if math.isfinite(temp) else 0, 0)
 
-    def pid_tuning(self):
+    def _pid_tuning(self) -> tuple:
         out = self.v.last_out
         t = out.terms if out is not None else None
         if t is None or not t.valid:
-            return self.v.mav.pid_tuning_encode(MAV.PID_TUNING_ACCZ, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+            return (MAV.PID_TUNING_ACCZ, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         # desired: commanded acceleration; achieved: the estimate's climb-rate error (what the D term sees).
-        return self.v.mav.pid_tuning_encode(MAV.PID_TUNING_ACCZ, t.accel_cmd_mps2, t.err_alt_m, t.ff_mps2,
-                                            t.p_mps2, t.i_mps2, t.d_mps2)
+        return (MAV.PID_TUNING_ACCZ, t.accel_cmd_mps2, t.err_alt_m, t.ff_mps2, t.p_mps2, t.i_mps2, t.d_mps2, 0.0, 0.0)
 
-    def estimator_status(self):
+    def _estimator_status(self) -> tuple:
         v = self.v
         est = v.core.estimate
         st = v.last_out.est_status if v.last_out is not None else None
@@ -241,19 +278,18 @@ class Builder:
         ratio = float(st.test_ratio) if st is not None and math.isfinite(st.test_ratio) else 0.0
         innov = float(st.innovation_m) if st is not None and math.isfinite(st.innovation_m) else 0.0
         # vel_ratio: innovation in metres (our one aiding source); pos_vert_ratio: gate test ratio.
-        return v.mav.estimator_status_encode(units.s_to_us(v.vehicle_time_s), flags, innov, 0.0, ratio, 0.0, 0.0, 0.0,
-                                             0.0, math.sqrt(max(est.var_alt_m2, 0.0)))
+        return (units.s_to_us(v.vehicle_time_s), flags, innov, 0.0, ratio, 0.0, 0.0, 0.0, 0.0,
+                math.sqrt(max(est.var_alt_m2, 0.0)))
 
-    def position_target(self):
+    def _position_target(self) -> tuple:
         out = self.v.last_out
         sp = out.setpoint if out is not None else None
         alt, climb, acc = (sp.alt_m, sp.climb_mps, sp.accel_mps2) if sp is not None else (0.0, 0.0, 0.0)
         mask = 0b0000_1001_1011_011  # x, y, vx, vy, afx, afy, yaw, yaw rate ignored
-        return self.v.mav.position_target_local_ned_encode(self._ms, MAV.MAV_FRAME_LOCAL_NED, mask, 0.0, 0.0,
-                                                           units.up_to_ned_z(alt), 0.0, 0.0, units.up_to_ned_z(climb),
-                                                           0.0, 0.0, units.up_to_ned_z(acc), 0.0, 0.0)
+        return (self._ms, MAV.MAV_FRAME_LOCAL_NED, mask, 0.0, 0.0, units.up_to_ned_z(alt), 0.0, 0.0,
+                units.up_to_ned_z(climb), 0.0, 0.0, units.up_to_ned_z(acc), 0.0, 0.0)
 
-    def autopilot_version(self):
+    def _autopilot_version(self) -> tuple:
         caps = (MAV.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | MAV.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                 | MAV.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
                 | MAV.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
@@ -263,10 +299,4 @@ class Builder:
         major, minor, patch = (int(x) for x in __version__.split(".")[:3])
         sw = (major << 24) | (minor << 16) | (patch << 8) | 0xFF  # FIRMWARE_VERSION_TYPE_OFFICIAL
         uid = 0x5654_4F4C_0000_0000 | self.v.sysid
-        return self.v.mav.autopilot_version_encode(caps, sw, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, uid)
-
-    def sim_state(self):
-        f = self.v.last_frame
-        if f is None or len(f.raw) < 2:
-            return None
-        return f.raw[0]
+        return (caps, sw, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, uid, [0] * 18)

@@ -24,7 +24,7 @@ from autopilot.params import ParamSet
 
 from .gcs import GcsService
 from .links import Endpoint, Link, TcpServer, UdpLink
-from .mav import MAV, codec
+from .mav import MAV, WireSpec, codec
 from .param_service import ParamService, ParamStore, load_into
 from .scheduler import LoopStats, Scheduler, Task
 from .signing import Signing
@@ -175,6 +175,23 @@ class Vehicle:
             self.tlog.write(buf, self.vehicle_time_s)
         return buf
 
+    def _frame(self, name: str) -> bytes | None:
+        """Telemetry message ``name`` framed for every link, without a pymavlink object when it can be
+        (unsigned, no array fields: byte for byte what pymavlink packs); logged like every frame we send."""
+        if name == "SIM_STATE":
+            raw = self.builder.sim_state_raw()
+            return self._pack(raw) if raw is not None else None
+        cls, fields = self.builder.fields(name)
+        spec = WireSpec.of(cls)
+        if spec is None or self.mav.signing.sign_outgoing:
+            return self._pack(cls(*fields))
+        mav = self.mav
+        buf = spec.frame(mav.seq, self.sysid, self.compid, fields)
+        mav.seq = (mav.seq + 1) % 256
+        if self.tlog:
+            self.tlog.write(buf, self.vehicle_time_s)
+        return buf
+
     def broadcast(self, msg) -> None:
         buf = self._pack(msg)
         for link in self.links:
@@ -273,7 +290,7 @@ class Vehicle:
 
     # -- the tick ------------------------------------------------------------------------------------
     def _on_sim_readable(self) -> None:
-        frames = self.sim.read_frames()
+        frames = self.sim.read_frames(1 << 30 if self.cfg.realtime else 1)
         if not frames:
             return
         self._last_frame_wall = time.monotonic()
@@ -368,22 +385,23 @@ class Vehicle:
         for link in self.links:
             for name in link.streams.due(t_s):
                 if name not in frames:
-                    msg = self.builder.build(name)
-                    frames[name] = self._pack(msg) if msg is not None else None
+                    frames[name] = self._frame(name) if name in self.builder.names else None
                 if frames[name] is not None:
                     link.write(frames[name])
         if self.tlog:
             for name in self.log_streams.due(t_s):
                 if name not in frames:  # a link sent it this tick: already in the log
-                    msg = self.builder.build(name)
-                    buf = msg.pack(self.log_mav)
-                    self.log_mav.seq = (self.log_mav.seq + 1) % 256
-                    self.tlog.write(buf, self.vehicle_time_s)
+                    cls, fields = self.builder.fields(name)
+                    log = self.log_mav
+                    self.tlog.write(WireSpec.of(cls).frame(log.seq, self.sysid, log.srcComponent, fields), self.vehicle_time_s)
+                    log.seq = (log.seq + 1) % 256
 
     def _send_heartbeat(self) -> None:
         self._hb_vehicle_s = self.vehicle_time_s
         self._hb_wall = time.monotonic()
-        self.broadcast(self.builder.heartbeat())
+        buf = self._frame("HEARTBEAT")
+        for link in self.links:
+            link.write(buf)
 
     # -- housekeeping on wall time -------------------------------------------------------------------
     def _housekeeping(self, now: float) -> None:

@@ -1,0 +1,72 @@
+"""The telemetry fast framer (WireSpec) against pymavlink, byte for byte, for every streamed message."""
+
+import math
+import os
+
+import pytest
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from autopilot.core.flight import CoreInputs  # noqa: E402
+from autopilot.shell.mav import MAV, WireSpec, codec  # noqa: E402
+from autopilot.shell.telemetry import DEFAULT_RATES_HZ, LOG_STREAMS  # noqa: E402
+from autopilot.shell.vehicle import Vehicle, VehicleConfig  # noqa: E402
+
+pytestmark = pytest.mark.unit
+
+
+@pytest.fixture
+def vehicle(tmp_path):
+    v = Vehicle(VehicleConfig(sysid=7, sim_port=9, gcs=[], log_dir=tmp_path / "logs", state_dir=tmp_path / "state"))
+    yield v
+    v.close()
+
+
+def fly_a_little(v, ticks=300):
+    """Baro zeroing and a few steps, so every message carries non-trivial values (estimate, terms, status)."""
+    for k in range(ticks):
+        t = k * 0.01
+        v.vehicle_time_s = t
+        v.last_out = v.core.step(CoreInputs(t, 1013.25 - 0.0001 * k, 15.0 + 0.001 * k), 0.01)
+    assert v.last_out.est_status is not None
+
+
+@pytest.mark.parametrize("name", sorted((set(DEFAULT_RATES_HZ) | set(LOG_STREAMS) | {"HEARTBEAT"}) - {"SIM_STATE"}))
+def test_fast_frame_is_what_pymavlink_packs(vehicle, name, monkeypatch):
+    import autopilot.shell.telemetry as telemetry
+
+    monkeypatch.setattr(telemetry.time, "time", lambda: 1_765_000_000.123456)  # SYSTEM_TIME: one clock reading
+    fly_a_little(vehicle)
+    cls, fields = vehicle.builder.fields(name)
+    assert len(fields) == len(cls.fieldnames)  # every field given, extensions included
+    ref = codec(vehicle.sysid)
+    for seq in (0, 41, 255):
+        vehicle.mav.seq = seq
+        ref.seq = seq
+        buf = vehicle._frame(name)
+        assert buf == cls(*fields).pack(ref)
+        assert vehicle.mav.seq == (seq + 1) % 256
+        msg = ref.decode(bytearray(buf))
+        assert msg.get_type() == name and msg.get_srcSystem() == 7
+
+
+def test_messages_with_arrays_and_signed_frames_go_through_pymavlink(vehicle):
+    assert WireSpec.of(MAV.MAVLink_home_position_message) is None  # q[4]
+    assert WireSpec.of(MAV.MAVLink_local_position_ned_message) is not None
+    home = vehicle._frame("HOME_POSITION")
+    assert codec(1).decode(bytearray(home)).q == [1.0, 0.0, 0.0, 0.0]
+    vehicle.signing.set_key(bytes(range(32)))
+    vehicle.signing.apply_outgoing(vehicle.mav)
+    buf = vehicle._frame("LOCAL_POSITION_NED")
+    assert buf[2] & MAV.MAVLINK_IFLAG_SIGNED and len(buf) == 12 + buf[1] + 13  # 13-byte signature
+
+
+def test_wire_spec_on_edge_values():
+    """Trailing-zero truncation, -0.0, NaN and the largest integers frame as pymavlink frames them."""
+    cls = MAV.MAVLink_local_position_ned_message
+    ref = codec(250, 1)
+    spec = WireSpec.of(cls)
+    for fields in [(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), (0, 0.0, 0.0, -0.0, 0.0, 0.0, 0.0),
+                   (4294967295, math.nan, math.inf, -math.inf, 1e38, -1e-38, 0.0), (1, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)]:
+        ref.seq = 3
+        assert spec.frame(3, 250, 1, fields) == cls(*fields).pack(ref), fields
