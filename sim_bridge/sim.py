@@ -31,7 +31,7 @@ from .mavcodec import SimCodec
 from .plant import PlantParams, VerticalPlant
 
 RESEND_S = 0.02  # wall: re-send a frame whose reply has not come (lost frame or lost reply)
-SPIN_BACKOFF = 50  # after a busy-wait that timed out, block for this many waits before spinning again
+SPIN_MISSES, SPIN_BACKOFF = 3, 50  # after 3 busy-waits in a row time out, block for 50 waits before spinning again
 BASE_PORT = 4560
 
 
@@ -123,7 +123,7 @@ class Sim:
         sock, parse = self.sock, self.codec.parse
         speed = self.args.speed
         spin_s = self.args.spin_us * 1e-6
-        backoff = 0
+        backoff = misses = 0
         clock = time.perf_counter
         wall0 = None
         frame = None
@@ -140,15 +140,19 @@ class Sim:
                     sent_at = time.monotonic()
             if spin_s and self.peer is not None:
                 # --spin-us: busy-wait for the reply before sleeping in poll(). On its own core the autopilot
-                # answers in ~50 µs, and a sleeping vCPU takes ~40 µs to wake; a spin that times out backs off.
+                # answers in ~50 µs, and a sleeping vCPU takes ~40 µs to wake; spins that keep timing out back off.
                 if backoff:
                     backoff -= 1
                 else:
                     give_up = clock() + spin_s
                     while not poller.poll(0):
                         if clock() >= give_up:
-                            backoff = SPIN_BACKOFF
+                            misses += 1
+                            if misses >= SPIN_MISSES:
+                                backoff, misses = SPIN_BACKOFF, 0
                             break
+                    else:
+                        misses = 0
             if not poller.poll(1000.0 * (RESEND_S if self.peer is not None else 0.2)):
                 if self.peer is not None and time.monotonic() - sent_at >= RESEND_S:
                     sock.sendto(frame, self.peer)  # lost frame or lost reply: the same frame again

@@ -7,6 +7,7 @@ estimator internals (estimate, setpoint, PID terms, innovation) so one log holds
 
 from __future__ import annotations
 
+import heapq
 import math
 import time
 from typing import TYPE_CHECKING, Callable
@@ -78,18 +79,21 @@ def phase_s(name: str) -> float:
 
 
 class Streams:
-    """Per-message intervals. ``due(t)`` lists the names whose time has come on vehicle time ``t``."""
+    """Per-message intervals. ``due(t)`` lists the names whose time has come on vehicle time ``t``.
+
+    The next send times sit in a heap, so a tick with nothing due costs one comparison and a tick with one
+    message due one pop, whatever the number of streams."""
 
     def __init__(self, defaults: dict[str, float] | None = None) -> None:
         self.defaults = dict(defaults or DEFAULT_RATES_HZ)
         self.rates_hz = dict(self.defaults)
         self._next_s: dict[str, float] = {n: phase_s(n) for n in self.rates_hz}
-        self._earliest_s = 0.0  # no stream is due before this: most ticks return at once
+        self._heap: list[tuple[float, str]] | None = None  # (next send time, name); rebuilt after a change
 
     def set_rate(self, name: str, rate_hz: float) -> None:
         self.rates_hz[name] = max(0.0, rate_hz)
         self._next_s[name] = 0.0
-        self._earliest_s = 0.0
+        self._heap = None
 
     def reset_to_default(self, name: str) -> None:
         self.set_rate(name, self.defaults.get(name, 0.0))
@@ -99,26 +103,30 @@ class Streams:
         return int(1e6 / r) if r > 0 else -1
 
     def due(self, t_s: float) -> list[str]:
-        if t_s + 1e-9 < self._earliest_s:
+        heap = self._heap
+        if heap is None:
+            heap = self._heap = [(self._next_s[n], n) for n, r in self.rates_hz.items() if r > 0.0]
+            heapq.heapify(heap)
+        t = t_s + 1e-9
+        if not heap or heap[0][0] > t:
             return []
-        out = []
-        earliest = float("inf")
-        for name, rate in self.rates_hz.items():
-            if rate <= 0.0:
-                continue
-            nxt = self._next_s[name]
-            if t_s + 1e-9 >= nxt:
-                period = 1.0 / rate
-                nxt = self._next_s[name] = t_s + period if t_s - nxt > period else nxt + period
-                out.append(name)
-            earliest = min(earliest, nxt)
-        self._earliest_s = earliest
+        out, again = [], []
+        while heap and heap[0][0] <= t:
+            nxt, name = heapq.heappop(heap)
+            period = 1.0 / self.rates_hz[name]
+            # The next slot on the stream's own grid; after a gap (e.g. a long tick) no burst to catch up.
+            nxt = t_s + period if t_s - nxt > period else nxt + period
+            self._next_s[name] = nxt
+            again.append((nxt, name))  # back in after the loop: each stream at most once per tick
+            out.append(name)
+        for entry in again:
+            heapq.heappush(heap, entry)
         return out
 
     def restart(self) -> None:
         for n in self._next_s:
             self._next_s[n] = phase_s(n)
-        self._earliest_s = 0.0
+        self._heap = None
 
 
 class Builder:

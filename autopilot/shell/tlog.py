@@ -27,9 +27,12 @@ class TlogWriter:
 
     def write(self, frame: bytes, vehicle_time_s: float | None = None) -> None:
         t = self.vehicle_time_s if vehicle_time_s is None else vehicle_time_s
-        self._f.write(_TS.pack(self.epoch_us + int(t * 1e6)))
-        self._f.write(frame)
-        self.bytes_written += 8 + len(frame)
+        self.bytes_written += self._f.write(_TS.pack(self.epoch_us + int(t * 1e6)) + frame)
+
+    def write_many(self, frames: list[bytes], vehicle_time_s: float) -> None:
+        """Several frames with one timestamp, in one write (the sensor frame and our reply each tick)."""
+        ts = _TS.pack(self.epoch_us + int(vehicle_time_s * 1e6))
+        self.bytes_written += self._f.write(ts + ts.join(frames))
 
     def maybe_flush(self, now_wall_s: float) -> None:
         if now_wall_s - self._last_flush >= 1.0:

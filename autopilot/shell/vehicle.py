@@ -36,7 +36,7 @@ SIM_HEARTBEAT_S = 0.5  # wall: how often to knock on the sim's door while no fra
 SIM_LOST_S = 1.0  # wall: a silent sim link is reported after this long
 HOUSEKEEPING_S = 0.01  # wall
 SPIN_S = 0.0002  # realtime: busy-wait this long before each deadline (covers the ~0.1 ms timer wake-up)
-SPIN_BACKOFF = 50  # lockstep --spin-us: after a busy-wait that timed out, sleep for this many waits
+SPIN_MISSES, SPIN_BACKOFF = 3, 50  # lockstep --spin-us: after 3 busy-waits in a row time out, sleep for 50 waits
 STATUSTEXT_REPEAT_S = 1.0  # wall: the same rate-limited text at most this often
 LOG_RATE_HZ = 10.0  # controller/estimator internals in the tlog; truth and u are logged every tick
 DT_CLAMP = (0.25, 4.0)  # dt limits as multiples of the nominal period
@@ -367,9 +367,9 @@ class Vehicle:
             buf = self.sim.send_actuator(f.time_us, u, not self.cfg.realtime)
             if self.tlog:
                 if fresh:
-                    for m in f.raw:
-                        self.tlog.write(m.get_msgbuf(), vehicle_time_s)
-                self.tlog.write(buf, vehicle_time_s)
+                    self.tlog.write_many([m.get_msgbuf() for m in f.raw] + [buf], vehicle_time_s)
+                else:
+                    self.tlog.write(buf, vehicle_time_s)
         self.scheduler.run_due(vehicle_time_s)
 
     def requested_streams(self) -> list[Streams]:
@@ -383,11 +383,15 @@ class Vehicle:
             self._send_heartbeat()
         frames: dict[str, bytes | None] = {}  # each message built and packed once per tick, for every link due
         for link in self.links:
-            for name in link.streams.due(t_s):
+            due = link.streams.due(t_s)
+            if not due:  # most ticks
+                continue
+            for name in due:
                 if name not in frames:
                     frames[name] = self._frame(name) if name in self.builder.names else None
-                if frames[name] is not None:
-                    link.write(frames[name])
+                buf = frames[name]
+                if buf is not None:
+                    link.write(buf)
         if self.tlog:
             for name in self.log_streams.due(t_s):
                 if name not in frames:  # a link sent it this tick: already in the log
@@ -467,21 +471,25 @@ class Vehicle:
 
     def _run_lockstep(self, end: float | None) -> None:
         spin_s = self.cfg.spin_us * 1e-6
-        backoff = 0
+        backoff = misses = 0
         select, clock = self.sel.select, time.perf_counter
         while self.running and self._reboot is None:
             if spin_s:
                 # Busy-wait for the next frame (or any GCS datagram): a sim running flat out on another core
                 # answers in tens of µs, and waking a sleeping vCPU costs about as much. A sim that is paced or
-                # slower makes the spin time out; then it backs off.
+                # slower makes the spins time out; then they back off.
                 if backoff:
                     backoff -= 1
                 else:
                     give_up = clock() + spin_s
                     while not select(0):
                         if clock() >= give_up:
-                            backoff = SPIN_BACKOFF
+                            misses += 1
+                            if misses >= SPIN_MISSES:
+                                backoff, misses = SPIN_BACKOFF, 0
                             break
+                    else:
+                        misses = 0
             self._poll(0.02)
             now = time.monotonic()
             self._housekeeping(now)
