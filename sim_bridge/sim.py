@@ -190,8 +190,9 @@ class Sim:
             deadline = t0 + self.k * self.dt_s
             now = time.monotonic()
             if deadline > now:
-                sel_timeout = deadline - now
-                select.select([self.sock], [], [], sel_timeout)
+                # Sleep to the tick, not until a datagram: the autopilot's reply waits in the socket (the
+                # command is held until the next tick either way), and the process wakes once per tick.
+                time.sleep(deadline - now)
             for kind, _t_us, u, addr in self._recv():
                 self.peer = addr
                 if self.first_frame_wall is None:

@@ -34,8 +34,8 @@ from .tlog import TlogWriter, new_log_path
 
 SIM_HEARTBEAT_S = 0.5  # wall: how often to knock on the sim's door while no frames arrive
 SIM_LOST_S = 1.0  # wall: a silent sim link is reported after this long
-HOUSEKEEPING_S = 0.01  # wall
-SPIN_S = 0.0002  # realtime: busy-wait this long before each deadline (covers the ~0.1 ms timer wake-up)
+HOUSEKEEPING_S = 0.05  # wall: peer timers (GCS and sim link loss), param store, tlog flush
+SPIN_S = 0.00015  # realtime: busy-wait this long before each deadline (covers the ~0.1 ms timer wake-up)
 SPIN_MISSES, SPIN_BACKOFF = 3, 50  # lockstep --spin-us: after 3 busy-waits in a row time out, sleep for 50 waits
 STATUSTEXT_REPEAT_S = 1.0  # wall: the same rate-limited text at most this often
 LOG_RATE_HZ = 10.0  # controller/estimator internals in the tlog; truth and u are logged every tick
@@ -501,22 +501,17 @@ class Vehicle:
         k = 0
         while self.running and self._reboot is None:
             deadline = t0 + k * self.period_s
-            while True:
-                now = time.monotonic()
-                wait = deadline - SPIN_S - now
-                if wait <= 0.0:
-                    break
-                if wait > 0.002:
-                    # epoll sleeps whole milliseconds rounded up, twice through selectors (0.009 s sleeps
-                    # 10.1 ms): ask 1-2 ms less so it never wakes past the spin, then sleep the rest below.
-                    self._poll((math.floor(wait * 1e3) - 1.5) * 1e-3)
-                else:
-                    time.sleep(wait)  # high-resolution timer: wakes ~0.1 ms late, inside the spin
-                self._housekeeping(time.monotonic())
+            # One wake-up per tick: sleep on the high-resolution timer (it wakes ~0.1 ms late, inside the
+            # spin), not in epoll, so the sim's frames and GCS datagrams wait in their sockets until the tick
+            # instead of waking the process for each (on a VM every wake-up costs ~0.25 ms of CPU).
+            wait = deadline - SPIN_S - time.monotonic()
+            if wait > 0.0:
+                time.sleep(wait)
             while time.monotonic() < deadline:
                 pass
             start = time.monotonic()
             self._poll(0.0)
+            self._housekeeping(start)
             fresh, self._new_frame = self._new_frame, False
             self._step(self._time_offset_s + k * self.period_s, self.last_frame, self.period_s, fresh)
             done = time.monotonic()
