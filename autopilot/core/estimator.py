@@ -249,7 +249,7 @@ class AltitudeKF:
             return
         last = self._last_post
         P = kf.P
-        if last is not None and last[0] is mats and float(np.max(np.abs(P - last[1]))) <= STEADY_RTOL * float(np.max(np.abs(P))):
+        if last is not None and last[0] is mats and abs(P - last[1]).max() <= STEADY_RTOL * abs(P).max():
             self._steady = _Steady(mats, kf.P_prior, P, kf.K)
             self._last_post = None
             return
