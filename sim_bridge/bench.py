@@ -432,9 +432,9 @@ def core_step(steps: int) -> dict:
 def measure(args: argparse.Namespace) -> dict:
     quick = args.quick
     runs = args.runs if args.runs is not None else (1 if quick else 3)
-    lock_s = args.lockstep_s if args.lockstep_s is not None else (10.0 if quick else 60.0)
-    rt_s = args.realtime_s if args.realtime_s is not None else (2.0 if quick else 20.0)
-    pp_steps = 2000 if quick else 20000
+    lock_s = args.lockstep_s if args.lockstep_s is not None else (6.0 if quick else 60.0)
+    rt_s = args.realtime_s if args.realtime_s is not None else (1.0 if quick else 20.0)
+    pp_steps = 1000 if quick else 20000
     load0 = os.getloadavg()
     spin = SPIN_US if len(os.sched_getaffinity(0)) > 1 else 0  # as vtol-sitl --speed 0 runs one instance
     modes = {"default": spin, "one_core": 0} if spin else {"default": 0}
@@ -508,7 +508,7 @@ def table(r: dict) -> str:
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="vtol-bench", description="Benchmark the vtol-sitl lockstep speed and realtime loop.")
-    ap.add_argument("--quick", action="store_true", help="short runs (10 s lockstep, 2 s realtime, one run)")
+    ap.add_argument("--quick", action="store_true", help="short runs (6 s lockstep, 1 s realtime, one run)")
     ap.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     ap.add_argument("--runs", type=int, default=None, help="lockstep runs, the median is reported (default 3, quick 1)")
     ap.add_argument("--lockstep-s", type=float, default=None, help="sim seconds per lockstep run (default 60)")

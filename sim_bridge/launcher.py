@@ -202,6 +202,11 @@ def claim_instance(first: int, last: int = 99, core: int | None = None):
     raise RuntimeError(f"no free vtol-sitl instance in {first}..{last}")
 
 
+def spin_us_for(speed: float, instances: int, no_spin: bool = False) -> int:
+    """Busy-wait budget for vtol-sitl's pairs: only one instance flat out (speed 0) may take two cores."""
+    return SPIN_US if speed == 0 and instances == 1 and not no_spin else 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="vtol-sitl", description="Start N lockstep (or realtime) vtol-sitl vehicles.")
     ap.add_argument("-n", "--instances", type=int, default=1, help="number of vehicles (default 1)")
@@ -242,12 +247,17 @@ def main(argv: list[str] | None = None) -> int:
         inst = Instance(i, Path(args.log_dir) / f"instance-{i}", Path(args.state_dir) / f"instance-{i}",
                         speed=args.speed, realtime=args.realtime, seed=args.seed + i, rate_hz=args.rate_hz,
                         pin=not args.no_pin, sim_args=args.sim_arg, autopilot_args=args.autopilot_arg,
-                        spin_us=SPIN_US if (args.speed == 0 and args.instances == 1 and not args.no_spin) else 0)
+                        spin_us=spin_us_for(args.speed, args.instances, args.no_spin))
         inst.start()
         instances.append(inst)
         ep = inst.endpoints()
         print(f"instance {i}: sysid {inst.sysid}; MAVProxy --master={ep['mavproxy']}; QGroundControl {ep['qgroundcontrol']}; "
               f"MAVSDK {ep['mavsdk']}; TCP {ep['tcp']}; logs {inst.log_dir}", flush=True)
+        if inst.spinning:
+            cores = inst.cores()
+            print(f"instance {i}: as fast as possible with the sim on core {cores['sim']} and the autopilot on core "
+                  f"{cores['autopilot']}, busy-waiting for each other (both cores stay busy; --no-spin shares one core)",
+                  flush=True)
     rc = 0
     try:
         while not stop["flag"]:
