@@ -24,7 +24,7 @@ from autopilot.params import ParamSet
 
 from .gcs import GcsService
 from .links import Endpoint, Link, TcpServer, UdpLink
-from .mav import MAV, WireSpec, codec
+from .mav import MAV, WireSpec, codec, frame_v2
 from .param_service import ParamService, ParamStore, load_into
 from .scheduler import LoopStats, Scheduler, Task
 from .signing import Signing
@@ -40,6 +40,7 @@ SPIN_MISSES, SPIN_BACKOFF = 3, 50  # lockstep --spin-us: after 3 busy-waits in a
 STATUSTEXT_REPEAT_S = 1.0  # wall: the same rate-limited text at most this often
 LOG_RATE_HZ = 10.0  # controller/estimator internals in the tlog; truth and u are logged every tick
 DT_CLAMP = (0.25, 4.0)  # dt limits as multiples of the nominal period
+_SIM_STATE_ID, _SIM_STATE_EXTRA = MAV.MAVLINK_MSG_ID_SIM_STATE, MAV.MAVLink_sim_state_message.crc_extra
 
 
 @dataclass
@@ -178,15 +179,22 @@ class Vehicle:
     def _frame(self, name: str) -> bytes | None:
         """Telemetry message ``name`` framed for every link, without a pymavlink object when it can be
         (unsigned, no array fields: byte for byte what pymavlink packs); logged like every frame we send."""
+        mav = self.mav
         if name == "SIM_STATE":
             raw = self.builder.sim_state_raw()
-            return self._pack(raw) if raw is not None else None
-        cls, fields = self.builder.fields(name)
-        spec = WireSpec.of(cls)
-        if spec is None or self.mav.signing.sign_outgoing:
-            return self._pack(cls(*fields))
-        mav = self.mav
-        buf = spec.frame(mav.seq, self.sysid, self.compid, fields)
+            if raw is None:
+                return None
+            frame = raw.get_msgbuf()
+            if mav.signing.sign_outgoing or frame[0] != 0xFD or frame[2] != 0:
+                return self._pack(raw)  # signing on, or a MAVLink 1 / signed frame from the sim
+            # The sim's unsigned MAVLink 2 frame re-addressed: its payload as received (wire order, trimmed).
+            buf = frame_v2(mav.seq, self.sysid, self.compid, _SIM_STATE_ID, _SIM_STATE_EXTRA, bytes(frame[10:-2]))
+        else:
+            cls, fields = self.builder.fields(name)
+            spec = WireSpec.of(cls)
+            if spec is None or mav.signing.sign_outgoing:
+                return self._pack(cls(*fields))
+            buf = spec.frame(mav.seq, self.sysid, self.compid, fields)
         mav.seq = (mav.seq + 1) % 256
         if self.tlog:
             self.tlog.write(buf, self.vehicle_time_s)

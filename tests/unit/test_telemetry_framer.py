@@ -2,6 +2,7 @@
 
 import math
 import os
+import socket
 
 import pytest
 
@@ -70,3 +71,24 @@ def test_wire_spec_on_edge_values():
                    (4294967295, math.nan, math.inf, -math.inf, 1e38, -1e-38, 0.0), (1, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)]:
         ref.seq = 3
         assert spec.frame(3, 250, 1, fields) == cls(*fields).pack(ref), fields
+
+
+def test_sim_state_is_forwarded_as_pymavlink_would_repack_it(vehicle):
+    """SIM_STATE goes to the GCS re-addressed from the sim's frame, without a decode (unsigned MAVLink 2)."""
+    from autopilot.shell.simlink import SimLink
+    from sim_bridge.mavcodec import SimCodec
+
+    codec_sim = SimCodec(sysid=250)
+    rx = SimLink("127.0.0.1", 9, 7)
+    for alt, climb in ((10.25, -0.5), (0.0, 0.0), (1e4, 33.0)):
+        data = codec_sim.sensor_frame(1234, 1012.5, 15.0, alt, climb, 0.3)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
+            tx.sendto(data, rx.sock.getsockname())
+            (frame,) = rx.read_frames()
+        vehicle.last_frame = frame
+        ref = codec(vehicle.sysid)
+        vehicle.mav.seq = ref.seq = 17
+        buf = vehicle._frame("SIM_STATE")
+        assert buf == frame.raw[0].decoded().pack(ref)
+        assert ref.decode(bytearray(buf)).alt == pytest.approx(alt)
+    rx.close()
