@@ -105,6 +105,8 @@ class AltitudeKF:
         self._kf.inv = _inv_1x1  # filterpy's documented hook for S⁻¹; S is 1×1 here
         self._kf.H = self.lin.C.copy()
         self._dt_cache: dict[float, tuple] = {}
+        self._mats_dt: float | None = None  # the dt of the last matrices asked for, and them
+        self._mats: tuple | None = None
         self.rejected_count = 0
         self._rejected_for_s = 0.0
         self._last_dt_s = 0.01
@@ -122,9 +124,12 @@ class AltitudeKF:
         """Apply new noise settings (live tuning); the state and covariance are kept."""
         self.config = config
         self._dt_cache.clear()
+        self._mats_dt = None
         self._leave_steady()
 
     def _matrices(self, dt_s: float):
+        if dt_s == self._mats_dt:  # the same dt as last time: every tick at a fixed rate
+            return self._mats
         key = round(dt_s, 9)
         mats = self._dt_cache.get(key)
         if mats is None:
@@ -133,6 +138,7 @@ class AltitudeKF:
             if len(self._dt_cache) > 64:
                 self._dt_cache.clear()
             self._dt_cache[key] = mats
+        self._mats_dt, self._mats = dt_s, mats
         return mats
 
     # -- state ---------------------------------------------------------------------------------------

@@ -35,6 +35,8 @@ class ReferenceGenerator:
 
     def __init__(self, limits: ReferenceLimits | None = None, enabled: bool = True) -> None:
         self.limits = limits or ReferenceLimits()
+        self._shape_for: ReferenceLimits | None = None  # the limits _shape (gain, linear region) was computed for
+        self._shape = (0.0, 0.0)
         self.enabled = enabled
         self.target_alt_m = 0.0
         self.alt_m = 0.0
@@ -62,12 +64,15 @@ class ReferenceGenerator:
             self.alt_m, self.climb_mps, self.accel_mps2 = self.target_alt_m, 0.0, 0.0
             return Setpoint(self.target_alt_m)
         lim = self.limits
+        if lim is not self._shape_for:
+            # Velocity that still allows stopping at the target with a_max (sqrt law), linear near zero so
+            # the demand is smooth; capped by the climb and sink limits. Constants of the limits.
+            gain = lim.accel_max_mps2 / max(lim.climb_max_mps, lim.sink_max_mps) * 2.0
+            self._shape = (gain, lim.accel_max_mps2 / (gain * gain))
+            self._shape_for = lim
+        gain, lin_region = self._shape
         a_max = lim.accel_max_mps2
         err = self.target_alt_m - self.alt_m
-        # Velocity that still allows stopping at the target with a_max (sqrt law), linear near zero so
-        # the demand is smooth; capped by the climb and sink limits.
-        gain = a_max / max(lim.climb_max_mps, lim.sink_max_mps) * 2.0
-        lin_region = a_max / (gain * gain)
         if abs(err) <= lin_region:
             v_des = gain * err
         else:
