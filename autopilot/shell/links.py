@@ -11,9 +11,11 @@ import socket
 from dataclasses import dataclass
 from urllib.parse import urlparse
 
-from .mav import codec, parse_all
+from .mav import MAV, _mcrf4xx, codec, parse_all
 
 RECV_BYTES = 65535
+# CRC_EXTRA by message id, to renumber frames per link (PROTOCOL_VERSION, framed by hand, is not in the dialect)
+_CRC_EXTRA = {mid: cls.crc_extra for mid, cls in MAV.mavlink_map.items()} | {300: 217}
 
 
 @dataclass(frozen=True)
@@ -60,6 +62,7 @@ class Link:
         self.rx_msgs = 0
         self.tx_msgs = 0
         self.tx_errors = 0
+        self.seq = 0  # this link's MAVLink sequence number (MAVLink counts per channel)
         self.closed = False
         self._fd = sock.fileno()  # kept after close, so a selector can still unregister the link
         self.streams = None  # this link's telemetry rates (telemetry.Streams), set by the vehicle
@@ -80,6 +83,25 @@ class Link:
             self.sock.close()
         except OSError:
             pass
+
+    def _numbered(self, buf: bytes) -> bytes:
+        """``buf`` with this link's next sequence number. The vehicle numbers each frame once for all links; a
+        frame that went to another link only (a reply, a stream at another rate) would look like a lost frame
+        here, so an unsigned MAVLink 2 frame gets this link's number and a new CRC. A signed frame keeps its
+        number: the signature covers it."""
+        seq = self.seq
+        self.seq = (seq + 1) & 0xFF
+        if buf[4] == seq or buf[0] != 0xFD or buf[2] & 0x01:
+            return buf
+        extra = _CRC_EXTRA.get(buf[7] | (buf[8] << 8) | (buf[9] << 16))
+        if extra is None:
+            return buf
+        out = bytearray(buf)
+        out[4] = seq
+        end = 10 + out[1]
+        crc = _mcrf4xx(bytes(out[1:end]) + bytes((extra,)), 0xFFFF)
+        out[end], out[end + 1] = crc & 0xFF, crc >> 8
+        return bytes(out)
 
     def _parse(self, data: bytes) -> list:
         msgs = parse_all(self.parser, data)
@@ -121,7 +143,7 @@ class UdpLink(Link):
         if self.peer is None:
             return
         try:
-            self.sock.sendto(buf, self.peer)
+            self.sock.sendto(self._numbered(buf), self.peer)
             self.tx_msgs += 1
         except OSError as exc:
             self.tx_errors += 1
@@ -171,6 +193,7 @@ class TcpClientLink(Link):
     def write(self, buf: bytes) -> None:
         if self.closed:
             return
+        buf = self._numbered(buf)
         if self._pending:
             sent = self._send_some(self._pending)
             del self._pending[:sent]
