@@ -138,6 +138,7 @@ class Sim:
                 if self.peer is not None:
                     sock.sendto(frame, self.peer)
                     sent_at = time.monotonic()
+            ready = None
             if spin_s and self.peer is not None:
                 # --spin-us: busy-wait for the reply before sleeping in poll(). On its own core the autopilot
                 # answers in ~50 µs, and a sleeping vCPU takes ~40 µs to wake; spins that keep timing out back off.
@@ -145,7 +146,7 @@ class Sim:
                     backoff -= 1
                 else:
                     give_up = clock() + spin_s
-                    while not poller.poll(0):
+                    while not (ready := poller.poll(0)):
                         if clock() >= give_up:
                             misses += 1
                             if misses >= SPIN_MISSES:
@@ -153,7 +154,7 @@ class Sim:
                             break
                     else:
                         misses = 0
-            if not poller.poll(1000.0 * (RESEND_S if self.peer is not None else 0.2)):
+            if not (ready or poller.poll(1000.0 * (RESEND_S if self.peer is not None else 0.2))):
                 if self.peer is not None and time.monotonic() - sent_at >= RESEND_S:
                     sock.sendto(frame, self.peer)  # lost frame or lost reply: the same frame again
                     sent_at = time.monotonic()

@@ -482,6 +482,7 @@ class Vehicle:
         backoff = misses = 0
         select, clock = self.sel.select, time.perf_counter
         while self.running and self._reboot is None:
+            ready = None
             if spin_s:
                 # Busy-wait for the next frame (or any GCS datagram): a sim running flat out on another core
                 # answers in tens of µs, and waking a sleeping vCPU costs about as much. A sim that is paced or
@@ -490,7 +491,7 @@ class Vehicle:
                     backoff -= 1
                 else:
                     give_up = clock() + spin_s
-                    while not select(0):
+                    while not (ready := select(0)):
                         if clock() >= give_up:
                             misses += 1
                             if misses >= SPIN_MISSES:
@@ -498,7 +499,8 @@ class Vehicle:
                             break
                     else:
                         misses = 0
-            self._poll(0.02)
+            for key, _ in ready or select(0.02):
+                key.data()
             now = time.monotonic()
             self._housekeeping(now)
             if end is not None and now >= end:
