@@ -118,8 +118,9 @@ class GcsService:
                 names.extend(group)
         else:
             names.extend(DATA_STREAM_GROUPS.get(msg.req_stream_id, ()))
+        streams = self.v.own_streams(link)
         for name in set(names):
-            link.streams.set_rate(name, float(msg.req_message_rate) if msg.start_stop else 0.0)
+            streams.set_rate(name, float(msg.req_message_rate) if msg.start_stop else 0.0)
 
     def _guided_alt(self, alt_m: float, what: str) -> None:
         if self.v.core.mode != Mode.GUIDED:

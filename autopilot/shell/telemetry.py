@@ -95,6 +95,13 @@ class Streams:
         self._next_s[name] = 0.0
         self._heap = None
 
+    def copy(self) -> "Streams":
+        """The same rates and next send times, as a table of its own."""
+        twin = Streams(self.defaults)
+        twin.rates_hz = dict(self.rates_hz)
+        twin._next_s = dict(self._next_s)
+        return twin
+
     def reset_to_default(self, name: str) -> None:
         self.set_rate(name, self.defaults.get(name, 0.0))
 

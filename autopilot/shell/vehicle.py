@@ -79,6 +79,9 @@ class Vehicle:
         # sequence, so a ground station never sees a gap in the autopilot's sequence numbers.
         self.log_mav = codec(self.sysid, MAV.MAV_COMP_ID_LOG)
         self.log_streams = Streams({name: LOG_RATE_HZ for name in LOG_STREAMS})
+        # Links whose rates were never changed share one table, so its due times are worked out once a tick;
+        # a rate request gives the requesting link a copy of its own first (rates are per link).
+        self.default_streams = Streams()
         self.signing = Signing(cfg.signing_key)
         self.signing.apply_outgoing(self.mav)
         self.params = ParamSet()
@@ -140,7 +143,7 @@ class Vehicle:
     def _add_link(self, link: Link) -> None:
         self._prune_links()  # a closed link must leave the selector before its descriptor is reused
         self.signing.apply_incoming(link.parser)
-        link.streams = Streams()  # rates are per link, as MAVLink's per-channel message intervals
+        link.streams = self.default_streams  # until a request gives it its own (see own_streams)
         self.links.append(link)
         self.sel.register(link, selectors.EVENT_READ, lambda: self._on_gcs_readable(link))
 
@@ -380,18 +383,31 @@ class Vehicle:
                     self.tlog.write(buf, vehicle_time_s)
         self.scheduler.run_due(vehicle_time_s)
 
+    def own_streams(self, link: Link) -> Streams:
+        """The link's own rate table, split off the shared default one before its first change."""
+        if link.streams is self.default_streams:
+            link.streams = self.default_streams.copy()
+        return link.streams
+
     def requested_streams(self) -> list[Streams]:
         """The rate tables a rate request applies to: the requesting link's, or every link's for a scripted one."""
         if self.requester_link is not None:
-            return [self.requester_link.streams]
-        return [link.streams for link in self.links]
+            return [self.own_streams(self.requester_link)]
+        tables = {id(link.streams): link.streams for link in self.links} or {0: self.default_streams}
+        return list(tables.values())
 
     def _task_telemetry(self, t_s: float) -> None:
         if t_s - self._hb_vehicle_s >= 1.0:
             self._send_heartbeat()
         frames: dict[str, bytes | None] = {}  # each message built and packed once per tick, for every link due
+        shared_due = None
         for link in self.links:
-            due = link.streams.due(t_s)
+            if link.streams is self.default_streams:
+                if shared_due is None:
+                    shared_due = self.default_streams.due(t_s)
+                due = shared_due
+            else:
+                due = link.streams.due(t_s)
             if not due:  # most ticks
                 continue
             for name in due:
