@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import resource
 import select
 import signal
@@ -24,11 +25,14 @@ import socket
 import sys
 import time
 
-import numpy as np
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # one draw a tick: BLAS threads only cost (see autopilot cli)
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from .baro import BaroConfig, Barometer
-from .mavcodec import SimCodec
-from .plant import PlantParams, VerticalPlant
+import numpy as np  # noqa: E402
+
+from .baro import BaroConfig, Barometer  # noqa: E402
+from .mavcodec import SimCodec  # noqa: E402
+from .plant import PlantParams, VerticalPlant  # noqa: E402
 
 RESEND_S = 0.02  # wall: re-send a frame whose reply has not come (lost frame or lost reply)
 SPIN_MISSES, SPIN_BACKOFF = 3, 50  # after 3 busy-waits in a row time out, block for 50 waits before spinning again

@@ -3,12 +3,18 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
-from autopilot.core.errors import ConfigError
+# 2x2 matrices: BLAS threads only cost (an idle thread per core, and cross-core TLB shootdowns). Set before
+# anything imports numpy.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from .links import Endpoint, parse_endpoint
+from autopilot.core.errors import ConfigError  # noqa: E402
+
+from .links import Endpoint, parse_endpoint  # noqa: E402
 
 BASE_SIM_PORT, BASE_QGC_PORT, BASE_MAVSDK_PORT, BASE_TCP_PORT = 4560, 14550, 14540, 5760
 
