@@ -108,6 +108,7 @@ class Vehicle:
         self.vehicle_time_s = 0.0
         self.last_out: CoreOutputs | None = None
         self.last_frame: SensorFrame | None = None
+        self._new_frame = False  # realtime: a frame arrived since the last tick
         self.requester_link: Link | None = None
         self._last_sim_us: int | None = None
         self._time_offset_s = 0.0
@@ -525,6 +526,7 @@ class Vehicle:
     def _run_realtime(self, end: float | None) -> None:
         t0 = time.monotonic()
         k = 0
+        last_k = -1
         while self.running and self._reboot is None:
             deadline = t0 + k * self.period_s
             # One wake-up per tick: sleep on the high-resolution timer (it wakes ~0.1 ms late, inside the
@@ -539,7 +541,10 @@ class Vehicle:
             self._poll(0.0)
             self._housekeeping(start)
             fresh, self._new_frame = self._new_frame, False
-            self._step(self._time_offset_s + k * self.period_s, self.last_frame, self.period_s, fresh)
+            # After skipped ticks the step covers all of the time since the last one (clamped, and counted).
+            dt = self.period_s if last_k < 0 else self._clamp_dt((k - last_k) * self.period_s)
+            last_k = k
+            self._step(self._time_offset_s + k * self.period_s, self.last_frame, dt, fresh)
             done = time.monotonic()
             self.stats.add((start - deadline) * 1e6, (done - start) * 1e6)
             k += 1
