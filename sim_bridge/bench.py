@@ -19,8 +19,10 @@ Measures, on this machine, with the real processes started as ``vtol-sitl`` star
   The pair goes to the least busy core (an instance number the launcher's rule pins there); the GCS sink reads
   in batches every 5 ms, off the pair's cores when there is a free one, so telemetry never has to wake it.
 * **realtime**: 100 Hz and 400 Hz, ``--realtime`` for 20 s each: the autopilot's tick lateness p50 / p99 / max
-  and missed ticks (its LoopStats, printed at exit), and the CPU % of one core of each process (utime + stime
-  from /proc/<pid>/stat over the measured window, after start-up).
+  and missed ticks (its LoopStats, printed at exit), and the CPU % of one core of each process (the scheduler's
+  run time from /proc/<pid>/schedstat over the measured window, after start-up).
+* **realtime baseline**: beside each rate, an empty loop that sleeps and spins to its deadlines the same way:
+  the lateness and CPU the machine itself gives (a VM's timer wake-ups can be milliseconds late and cost CPU).
 * **core_step_us**: the median cost of one ``FlightCore.step`` (estimator, controller, reference, modes),
   measured in-process during a closed-loop take-off.
 
@@ -93,7 +95,12 @@ def claim_instance(first: int = FIRST_BENCH_INSTANCE, last: int = 99, core: int 
 
 
 def proc_cpu_s(pid: int) -> float | None:
-    """utime + stime of a live process, seconds (None once it is gone)."""
+    """CPU time of a live process, seconds (None once it is gone): the scheduler's own count in ns from
+    /proc/<pid>/schedstat, else utime + stime (whole clock ticks) from /proc/<pid>/stat."""
+    try:
+        return int(Path(f"/proc/{pid}/schedstat").read_text().split()[0]) / 1e9
+    except (OSError, ValueError, IndexError):
+        pass
     try:
         text = Path(f"/proc/{pid}/stat").read_text()
     except OSError:
@@ -379,6 +386,38 @@ def run_pingpong(steps: int, cores: dict[str, int], fast: bool = False, warmup: 
 
 
 # -- realtime ---------------------------------------------------------------------------------------------
+def _baseline_loop(rate_hz: float, duration_s: float) -> None:
+    """An empty fixed-rate loop that sleeps and spins to each deadline like the autopilot's: what the machine
+    itself allows (its timer and scheduler), printed as one JSON line."""
+    period, spin = 1.0 / rate_hz, 0.0002
+    late = []
+    c0, t0 = time.process_time(), time.monotonic()
+    k = 1
+    while True:
+        deadline = t0 + k * period
+        wait = deadline - spin - time.monotonic()
+        if wait > 0:
+            time.sleep(wait)
+        while (now := time.monotonic()) < deadline:
+            pass
+        late.append((now - deadline) * 1e6)
+        k = int((now - t0) / period) + 1  # skip missed ticks, as the autopilot does
+        if now - t0 >= duration_s:
+            break
+    cpu = (time.process_time() - c0) / (time.monotonic() - t0) * 100.0
+    late.sort()
+    print(json.dumps({"lateness_p50_us": late[len(late) // 2], "lateness_p99_us": late[int(0.99 * (len(late) - 1))],
+                      "lateness_max_us": late[-1], "cpu_pct": cpu, "ticks": len(late)}), flush=True)
+
+
+def run_baseline(rate_hz: float, duration_s: float) -> dict:
+    me = [sys.executable, "-m", "sim_bridge.bench", "--baseline-loop", f"{rate_hz:g}", "--realtime-s", f"{duration_s:g}"]
+    out = subprocess.run(me, capture_output=True, text=True, timeout=60.0 + 2 * duration_s, stdin=subprocess.DEVNULL)
+    if out.returncode != 0:
+        raise BenchError(f"baseline loop failed: {out.stderr[-500:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
 def run_realtime(rate_hz: float, duration_s: float) -> dict:
     settle_s = 0.5
     with _Run() as run:
@@ -458,7 +497,7 @@ def measure(args: argparse.Namespace) -> dict:
 
     main_fig = figures(res["default"])
     lock = res["default"]["lock"]
-    realtime = {f"{r:g}": run_realtime(r, rt_s) for r in (100.0, 400.0)}
+    realtime = {f"{r:g}": run_realtime(r, rt_s) | {"baseline": run_baseline(r, rt_s)} for r in (100.0, 400.0)}
     core = core_step(500 if quick else 5000)
     return {
         **main_fig,
@@ -501,6 +540,10 @@ def table(r: dict) -> str:
         lines.append(f"         {rt['rate_hz']:>6g} {rt['lateness_p50_us']:>8.0f} {rt['lateness_p99_us']:>8.0f} "
                      f"{rt['lateness_max_us']:>8.0f} {rt['missed']:>7} {rt['ticks']:>7} {rt['cpu_autopilot_pct']:>8.1f} "
                      f"{rt['cpu_sim_pct']:>9.1f}")
+        b = rt["baseline"]
+        lines.append(f"   empty  {rt['rate_hz']:>6g} {b['lateness_p50_us']:>8.0f} {b['lateness_p99_us']:>8.0f} "
+                     f"{b['lateness_max_us']:>8.0f} {'':>7} {b['ticks']:>7} {b['cpu_pct']:>8.1f}   (a sleep-and-spin loop "
+                     "with no work: the machine's own floor)")
     lines.append("")
     lines.append(f"core step (in-process)  {r['core_step_us']:8.1f} us median, {r['core_step_p99_us']:.1f} us p99")
     return "\n".join(lines)
@@ -518,6 +561,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--pingpong-autopilot", type=int, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--pingpong-fast", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--pingpong-spin-us", type=int, default=0, help=argparse.SUPPRESS)
+    ap.add_argument("--baseline-loop", type=float, default=None, help=argparse.SUPPRESS)
     return ap
 
 
@@ -525,6 +569,9 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.pingpong_sim is not None:
         _pingpong_sim(args.pingpong_sim, args.pingpong_warmup, args.pingpong_fast, args.pingpong_spin_us)
+        return 0
+    if args.baseline_loop is not None:
+        _baseline_loop(args.baseline_loop, args.realtime_s or 20.0)
         return 0
     if args.pingpong_autopilot is not None:
         _pingpong_autopilot(args.pingpong_autopilot, args.pingpong_fast, args.pingpong_spin_us)

@@ -36,7 +36,7 @@ SIM_HEARTBEAT_S = 0.5  # wall: how often to knock on the sim's door while no fra
 SIM_LOST_S = 1.0  # wall: a silent sim link is reported after this long
 HOUSEKEEPING_S = 0.05  # wall: peer timers (GCS and sim link loss), param store, tlog flush
 SPIN_S = 0.0002  # realtime: longest busy-wait before each deadline (the timer wakes ~0.1 ms late)
-SPIN_MARGIN_S = 0.00003  # realtime: spin this much beyond the timer's average lateness
+SPIN_MARGIN_S = 0.00002  # realtime: spin this much beyond the timer's median lateness
 SPIN_MISSES, SPIN_BACKOFF = 3, 50  # lockstep --spin-us: after 3 busy-waits in a row time out, sleep for 50 waits
 STATUSTEXT_REPEAT_S = 1.0  # wall: the same rate-limited text at most this often
 LOG_RATE_HZ = 10.0  # controller/estimator internals in the tlog; truth and u are logged every tick
@@ -528,21 +528,22 @@ class Vehicle:
         t0 = time.monotonic()
         k = 0
         last_k = -1
-        spin_s, late_avg = SPIN_S, SPIN_S - SPIN_MARGIN_S
+        spin_s, wakes = SPIN_S, []  # the spin before each deadline, and the timer's recent lateness
         while self.running and self._reboot is None:
             deadline = t0 + k * self.period_s
             # One wake-up per tick: sleep on the high-resolution timer, not in epoll, so the sim's frames and
             # GCS datagrams wait in their sockets until the tick instead of waking the process for each (on a
             # VM every wake-up costs ~0.25 ms of CPU). The timer wakes late by a fairly steady amount: sleep to
-            # that much (a running average, plus a margin) before the deadline and spin the rest.
+            # that much (the median of the last 64 wake-ups, plus a margin) before the deadline, spin the rest.
             target = deadline - spin_s
             wait = target - time.monotonic()
             if wait > 0.0:
                 time.sleep(wait)
-                woke_late = time.monotonic() - target
-                if woke_late < 2 * SPIN_S:  # a VM stall says nothing about the timer
-                    late_avg += 0.05 * (woke_late - late_avg)
-                    spin_s = min(max(late_avg + SPIN_MARGIN_S, SPIN_MARGIN_S), SPIN_S)
+                wakes.append(time.monotonic() - target)
+                if len(wakes) == 64:
+                    wakes.sort()
+                    spin_s = min(max(wakes[32] + SPIN_MARGIN_S, SPIN_MARGIN_S), SPIN_S)
+                    wakes.clear()
             while time.monotonic() < deadline:
                 pass
             start = time.monotonic()

@@ -76,6 +76,9 @@ def test_realtime(report, rate):
     for key in ("lateness_p50_us", "lateness_p99_us", "lateness_max_us", "work_p50_us", "cpu_autopilot_pct", "cpu_sim_pct"):
         assert isinstance(rt[key], float) and math.isfinite(rt[key]) and rt[key] >= 0.0, key
     assert rt["lateness_p50_us"] <= rt["lateness_p99_us"] <= rt["lateness_max_us"]
+    b = rt["baseline"]  # the empty loop beside it: the machine's own floor
+    assert b["ticks"] > 0 and 0.0 <= b["lateness_p50_us"] <= b["lateness_p99_us"] <= b["lateness_max_us"]
+    assert math.isfinite(b["cpu_pct"]) and b["cpu_pct"] >= 0.0
 
 
 def test_context(report):
