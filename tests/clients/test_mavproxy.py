@@ -21,7 +21,7 @@ from .helpers import Console
 
 pytestmark = pytest.mark.clients
 
-SPEED = 2.0  # lockstep sim seconds per wall second: MAVProxy's wall-clock timers keep their meaning
+SPEED = 4.0  # lockstep sim seconds per wall second: MAVProxy's wall-clock timers keep their meaning
 ALT_M, TOL_M, HOLD_S = 10.0, 0.3, 5.0
 NEW_KP = 0.6
 

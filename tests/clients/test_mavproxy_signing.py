@@ -22,7 +22,7 @@ from .test_mavproxy import expect_detected, start_mavproxy
 
 pytestmark = pytest.mark.clients
 
-SPEED = 2.0  # lockstep: MAVProxy's wall-clock timers keep their meaning
+SPEED = 4.0  # lockstep: MAVProxy's wall-clock timers keep their meaning
 PASSPHRASE = "vtol-sitl-mavproxy-signing"  # no spaces (one console argument), neither 32 bytes nor 64 hex chars
 WRONG_PASSPHRASE = "not-the-vehicle-passphrase"
 ALT_M, TOL_M, HOLD_S = 5.0, 0.3, 5.0

@@ -22,7 +22,7 @@ from .helpers import VehicleClock, free_tcp_port, stop_process
 
 pytestmark = pytest.mark.clients
 
-SPEED = 2.0  # lockstep sim seconds per wall second: a real client's wall-clock timeouts keep their meaning
+SPEED = 4.0  # lockstep sim seconds per wall second: a real client's wall-clock timeouts keep their meaning
 ALT_M, TOL_M, HOLD_S = 10.0, 0.3, 5.0
 
 

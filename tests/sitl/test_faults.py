@@ -54,7 +54,7 @@ def test_gcs_link_with_loss_duplicates_and_reordering(sitl_factory):
         proxy.stop()
 
 
-SCRIPT = "arm@2,takeoff:8@2.5,alt:5@12,land@18"
+SCRIPT = "arm@2,takeoff:8@2.5,alt:5@8,land@12"
 
 
 def scripted_truth(sitl_factory, via_proxy):
@@ -67,7 +67,7 @@ def scripted_truth(sitl_factory, via_proxy):
         proxy = FaultProxy(("127.0.0.1", 0), ("127.0.0.1", sim_port), Faults(drop_pct=5), seed=3).start()
         args += ["--sim", f"127.0.0.1:{proxy.listen_addr[1]}"]
     try:
-        v = sitl_factory(instance=instance, seed=9, sim_args=["--duration", "30"], autopilot_args=args, connect=False)
+        v = sitl_factory(instance=instance, seed=9, sim_args=["--duration", "18"], autopilot_args=args, connect=False)
         v.proc.procs["sim"].wait(timeout=240)
         v.close()
         return v.truth_csv.read_text(), (proxy.stats() if proxy else None)
@@ -80,7 +80,7 @@ def test_sim_link_loss_in_lockstep_leaves_trajectory_unchanged(sitl_factory):
     clean, _ = scripted_truth(sitl_factory, False)
     lossy, stats = scripted_truth(sitl_factory, True)
     assert stats["a_to_b"]["dropped"] > 50 and stats["b_to_a"]["dropped"] > 50
-    assert len(clean.splitlines()) == 3001
+    assert len(clean.splitlines()) == 1801
     assert lossy == clean
 
 
