@@ -113,10 +113,7 @@ class AltitudeKF:
         self.fused_count = 0
         self._est_cache: tuple | None = None
         self._steady: _Steady | None = None  # the converged P and K, while they apply
-        self._steady_predicted = False  # this tick's predict ran on the steady path
         self._last_post: tuple | None = None  # (matrices, P after the last full update) for the convergence test
-        self._unfused = False  # a predict has run with no update after it yet
-        self.steady_steps = 0
         self.reset(0.0)
 
     # -- configuration -------------------------------------------------------------------------------
@@ -152,7 +149,6 @@ class AltitudeKF:
 
     def _leave_steady(self) -> None:
         self._steady = None
-        self._steady_predicted = False
         self._last_post = None
 
     @property
@@ -187,23 +183,20 @@ class AltitudeKF:
     def predict(self, dt_s: float, u: float) -> None:
         """Propagate through F(dt), B_d(dt), Q_d(dt) with the commanded motor input ``u``."""
         mats = self._matrices(dt_s)
-        if self._unfused:
-            self._last_post = None  # the last predict had no update after it: P moved without one
-        self._unfused = True
-        self._last_dt_s = dt_s
         kf = self._kf
+        if self._last_post is not None and kf.P is not self._last_post[1]:
+            self._last_post = None  # P moved since that update without another one: no test across the gap
+        self._last_dt_s = dt_s
         kf.F, kf.B, kf.Q = mats[0], mats[1], mats[2]
         u_arr = np.array([[self.equivalent_input(u)]])
         ss = self._steady
-        if ss is not None and ss.mats is mats and not kf.P is ss.P_prior:
-            # (kf.P is ss.P_prior: last tick fused nothing, so P has grown; the full equations take over.)
+        if ss is not None and ss.mats is mats and kf.P is ss.P_post:
+            # The last tick ended with an update on the converged covariance: stay on the steady path.
             kf.predict_steadystate(u=u_arr)
             kf.P = ss.P_prior  # filterpy keeps P as it was; the prior is what the full predict would give
-            self._steady_predicted = True
             return
         if ss is not None:
-            self._leave_steady()
-        self._steady_predicted = False
+            self._leave_steady()  # another dt, or P grew (a tick without an update)
         kf.predict(u=u_arr)
 
     def fuse_baro(self, alt_m: float, var_m2: float | None = None) -> EstimatorStatus:
@@ -231,17 +224,15 @@ class AltitudeKF:
                 self.fused_count = 1
                 return EstimatorStatus(y, s, ratio, False, self.rejected_count, reset=True)
             return EstimatorStatus(y, s, ratio, False, self.rejected_count)
-        if self._steady_predicted and var_m2 is None:
+        ss = self._steady
+        if ss is not None and kf.P is ss.P_prior and var_m2 is None:  # predicted on the steady path
             kf.update_steadystate(np.array([[alt_m]]))  # x += K·y with the converged K
-            kf.P = self._steady.P_post
-            self.steady_steps += 1
+            kf.P = ss.P_post
         else:
-            if self._steady is not None:
+            if ss is not None:
                 self._leave_steady()
             kf.update(np.array([[alt_m]]), R=R)
             self._check_converged(R if var_m2 is None else None)
-        self._steady_predicted = False
-        self._unfused = False
         self._rejected_for_s = 0.0
         self.fused_count += 1
         return EstimatorStatus(y, s, ratio, True, self.rejected_count)
