@@ -96,28 +96,27 @@ class VerticalPlant:
         thrust = self.p.thrust_coeff_n * u * u
         h = dt_s / self.substeps
         z, v, t = self.alt_m, self.climb_mps, self.time_s
-        p = self.p
-        f0 = None if self.disturbance is not None else thrust - p.mass_kg * p.gravity_mps2
+        p, disturbance = self.p, self.disturbance
         drag, m = p.drag_nspm, p.mass_kg
+        f_thrust = thrust - m * p.gravity_mps2
+        f1 = f2 = f4 = f_thrust
         for _ in range(self.substeps):
-            if z <= 0.0 and v <= 0.0 and self._force_n(t, thrust) <= 0.0:
+            if disturbance is not None:  # _force_n at the stage times t, t + h/2, t + h
+                f1 = f_thrust + disturbance(t)
+                f2, f4 = f_thrust + disturbance(t + 0.5 * h), f_thrust + disturbance(t + h)
+            if z <= 0.0 and v <= 0.0 and f1 <= 0.0:
                 # Resting on the ground: the ground reaction cancels the net force.
                 z, v = 0.0, 0.0
                 t += h
                 continue
-            if f0 is None:  # a time-varying disturbance: through _accel
-                k1z, k1v = v, self._accel(t, v, thrust)
-                k2z, k2v = v + 0.5 * h * k1v, self._accel(t + 0.5 * h, v + 0.5 * h * k1v, thrust)
-                k3z, k3v = v + 0.5 * h * k2v, self._accel(t + 0.5 * h, v + 0.5 * h * k2v, thrust)
-                k4z, k4v = v + h * k3v, self._accel(t + h, v + h * k3v, thrust)
-            else:  # _accel's arithmetic written out (the same bits, a third of the time)
-                k1z, k1v = v, (f0 - drag * v) / m
-                k2z = v + 0.5 * h * k1v
-                k2v = (f0 - drag * k2z) / m
-                k3z = v + 0.5 * h * k2v
-                k3v = (f0 - drag * k3z) / m
-                k4z = v + h * k3v
-                k4v = (f0 - drag * k4z) / m
+            # RK4 on ż = v, v̇ = (F − B·v)/m: _accel's arithmetic written out (the same bits, a third of the time).
+            k1z, k1v = v, (f1 - drag * v) / m
+            k2z = v + 0.5 * h * k1v
+            k2v = (f2 - drag * k2z) / m
+            k3z = v + 0.5 * h * k2v
+            k3v = (f2 - drag * k3z) / m
+            k4z = v + h * k3v
+            k4v = (f4 - drag * k4z) / m
             z += h / 6.0 * (k1z + 2.0 * k2z + 2.0 * k3z + k4z)
             v += h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
             t += h
