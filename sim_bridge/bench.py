@@ -33,6 +33,7 @@ of lockstep runs. A benchmark shares the machine: the load average is reported w
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import re
@@ -261,20 +262,20 @@ def run_lockstep(duration_s: float, rate_hz: float = 100.0, spin_us: int = 0) ->
 
 
 # -- ping-pong ceiling -------------------------------------------------------------------------------------
-def _recv_spinning(sock: socket.socket, spin_s: float, timeout_s: float = 10.0) -> bytes:
-    """recv() on a non-blocking socket, busy-waiting up to ``spin_s`` first (as a spinning pair waits), then
-    sleeping in poll() up to ``timeout_s``."""
-    give_up = time.perf_counter() + spin_s
-    while True:
-        try:
-            return sock.recv(65535)
-        except BlockingIOError:
-            pass
-        if time.perf_counter() >= give_up:
-            import select
+def _waiter(sock: socket.socket, spin_us: int):
+    """wait() for ``sock`` to be readable as a lockstep end waits: SpinWait, then poll() (10 s at most)."""
+    import select
 
-            if not select.select([sock], [], [], timeout_s)[0]:
-                raise TimeoutError("ping-pong: no reply")
+    from autopilot.core.spin import SpinWait
+
+    poller = select.poll()
+    poller.register(sock, select.POLLIN)
+    spin, poll_now = SpinWait(spin_us * 1e-6, time.perf_counter), functools.partial(poller.poll, 0)
+
+    def wait() -> None:
+        if not (spin.wait(poll_now) or poller.poll(10_000)):
+            raise TimeoutError("ping-pong: no datagram for 10 s")
+    return wait
 
 
 def _pingpong_sim(steps: int, warmup: int, fast: bool, spin_us: int = 0) -> None:
@@ -288,13 +289,17 @@ def _pingpong_sim(steps: int, warmup: int, fast: bool, spin_us: int = 0) -> None
     out, inp = mavlink.MAVLink(None, srcSystem=250, srcComponent=1), mavlink.MAVLink(None)
     inp.robust_parsing = True
     fast_codec = SimCodec()
-    spin_s = spin_us * 1e-6
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
     sock.settimeout(10.0)
     print(sock.getsockname()[1], flush=True)
     _, peer = sock.recvfrom(65535)  # the autopilot side's hello
-    sock.setblocking(False)  # (a socket with a timeout polls before every recv, even with MSG_DONTWAIT)
+    sock.setblocking(False)
+    wait = _waiter(sock, spin_us)
+
+    def recv() -> bytes:
+        wait()
+        return sock.recv(65535)
     t0 = 0.0
     for k in range(warmup + steps):
         if k == warmup:
@@ -303,7 +308,7 @@ def _pingpong_sim(steps: int, warmup: int, fast: bool, spin_us: int = 0) -> None
         if fast:
             sock.sendto(fast_codec.sensor_frame(t_ms, press, 15.0, alt, 0.1, 0.0), peer)
             while not any(kind == "actuator" and t == t_ms * 1000
-                          for kind, t, _u in fast_codec.parse(_recv_spinning(sock, spin_s))):
+                          for kind, t, _u in fast_codec.parse(recv())):
                 pass
             continue
         st = out.sim_state_encode(1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -9.81, 0.0, 0.0, 0.0,
@@ -311,7 +316,7 @@ def _pingpong_sim(steps: int, warmup: int, fast: bool, spin_us: int = 0) -> None
         sp = out.scaled_pressure_encode(t_ms, press, 0.0, 1500)
         sock.sendto(st.pack(out) + sp.pack(out), peer)
         while True:
-            msgs = inp.parse_buffer(_recv_spinning(sock, spin_s)) or []
+            msgs = inp.parse_buffer(recv()) or []
             if any(m.get_type() == "HIL_ACTUATOR_CONTROLS" and m.time_usec == t_ms * 1000 for m in msgs):
                 break
     wall = time.perf_counter() - t0
@@ -322,8 +327,6 @@ def _pingpong_sim(steps: int, warmup: int, fast: bool, spin_us: int = 0) -> None
 def _pingpong_autopilot(port: int, fast: bool, spin_us: int = 0) -> None:
     """The autopilot's side: parse the frame, pack and send HIL_ACTUATOR_CONTROLS (pymavlink, or with ``fast``
     the autopilot's own SimLink: ``read_frames`` and ``send_actuator``)."""
-    import select
-
     os.environ.setdefault("MAVLINK20", "1")
     from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -332,16 +335,12 @@ def _pingpong_autopilot(port: int, fast: bool, spin_us: int = 0) -> None:
     out, inp = mavlink.MAVLink(None, srcSystem=1, srcComponent=1), mavlink.MAVLink(None)
     inp.robust_parsing = True
     link = SimLink("127.0.0.1", port, 1, period_us=10000)  # a non-blocking socket
-    poller = select.poll()
-    poller.register(link.sock, select.POLLIN)
+    wait = _waiter(link.sock, spin_us)
     link.sock.sendto(b"hello", link.addr)
-    spin_s = spin_us * 1e-6
     while True:
-        if spin_s:
-            give_up = time.perf_counter() + spin_s
-            while not poller.poll(0) and time.perf_counter() < give_up:
-                pass
-        if not poller.poll(10_000):
+        try:
+            wait()
+        except TimeoutError:
             return
         if fast:
             for f in link.read_frames():

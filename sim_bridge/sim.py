@@ -15,6 +15,7 @@ command is held between replies (zero-order hold).
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import os
@@ -30,12 +31,13 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
+from autopilot.core.spin import SpinWait  # noqa: E402  (a pure helper shared with the autopilot's loop)
+
 from .baro import BaroConfig, Barometer  # noqa: E402
 from .mavcodec import SimCodec  # noqa: E402
 from .plant import PlantParams, VerticalPlant  # noqa: E402
 
 RESEND_S = 0.02  # wall: re-send a frame whose reply has not come (lost frame or lost reply)
-SPIN_MISSES, SPIN_BACKOFF = 3, 50  # after 3 busy-waits in a row time out, block for 50 waits before spinning again
 BASE_PORT = 4560
 
 
@@ -126,9 +128,10 @@ class Sim:
         poller.register(self.sock, select.POLLIN)
         sock, parse = self.sock, self.codec.parse
         speed = self.args.speed
-        spin_s = self.args.spin_us * 1e-6
-        backoff = misses = 0
-        clock = time.perf_counter
+        # --spin-us: busy-wait for the reply before sleeping in poll(). On its own core the autopilot answers in
+        # ~50 µs, and a sleeping vCPU takes ~40 µs to wake; spins that keep timing out back off.
+        spin = SpinWait(self.args.spin_us * 1e-6, time.perf_counter)
+        poll_now = functools.partial(poller.poll, 0)
         wall0 = None
         frame = None
         sent_at = 0.0
@@ -142,22 +145,7 @@ class Sim:
                 if self.peer is not None:
                     sock.sendto(frame, self.peer)
                     sent_at = time.monotonic()
-            ready = None
-            if spin_s and self.peer is not None:
-                # --spin-us: busy-wait for the reply before sleeping in poll(). On its own core the autopilot
-                # answers in ~50 µs, and a sleeping vCPU takes ~40 µs to wake; spins that keep timing out back off.
-                if backoff:
-                    backoff -= 1
-                else:
-                    give_up = clock() + spin_s
-                    while not (ready := poller.poll(0)):
-                        if clock() >= give_up:
-                            misses += 1
-                            if misses >= SPIN_MISSES:
-                                backoff, misses = SPIN_BACKOFF, 0
-                            break
-                    else:
-                        misses = 0
+            ready = spin.wait(poll_now) if self.peer is not None else None
             if not (ready or poller.poll(1000.0 * (RESEND_S if self.peer is not None else 0.2))):
                 if self.peer is not None and time.monotonic() - sent_at >= RESEND_S:
                     sock.sendto(frame, self.peer)  # lost frame or lost reply: the same frame again

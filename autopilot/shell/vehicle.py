@@ -9,8 +9,9 @@ time. The loop never raises: errors are reported by a rate-limited STATUSTEXT.
 
 from __future__ import annotations
 
-import json
+import functools
 import hashlib
+import json
 import math
 import selectors
 import signal
@@ -20,6 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from autopilot.core.flight import CoreInputs, CoreOutputs, FlightCore, Severity
+from autopilot.core.spin import SpinWait
 from autopilot.params import ParamSet
 
 from .gcs import GcsService
@@ -37,7 +39,6 @@ SIM_LOST_S = 1.0  # wall: a silent sim link is reported after this long
 HOUSEKEEPING_S = 0.05  # wall: peer timers (GCS and sim link loss), param store, tlog flush
 SPIN_S = 0.0002  # realtime: longest busy-wait before each deadline (the timer wakes ~0.1 ms late)
 SPIN_MARGIN_S = 0.00002  # realtime: spin this much beyond the timer's median lateness
-SPIN_MISSES, SPIN_BACKOFF = 3, 50  # lockstep --spin-us: after 3 busy-waits in a row time out, sleep for 50 waits
 STATUSTEXT_REPEAT_S = 1.0  # wall: the same rate-limited text at most this often
 LOG_RATE_HZ = 10.0  # controller/estimator internals in the tlog; truth and u are logged every tick
 DT_CLAMP = (0.25, 4.0)  # dt limits as multiples of the nominal period
@@ -496,28 +497,14 @@ class Vehicle:
             key.data()
 
     def _run_lockstep(self, end: float | None) -> None:
-        spin_s = self.cfg.spin_us * 1e-6
-        backoff = misses = 0
-        select, clock = self.sel.select, time.perf_counter
+        # --spin-us: busy-wait for the next frame (or any GCS datagram). A sim running flat out on another core
+        # answers in tens of µs, and waking a sleeping vCPU costs about as much; a paced sim makes the spins time
+        # out, and then they back off.
+        spin = SpinWait(self.cfg.spin_us * 1e-6, time.perf_counter)
+        select = self.sel.select
+        poll_now = functools.partial(select, 0)
         while self.running and self._reboot is None:
-            ready = None
-            if spin_s:
-                # Busy-wait for the next frame (or any GCS datagram): a sim running flat out on another core
-                # answers in tens of µs, and waking a sleeping vCPU costs about as much. A sim that is paced or
-                # slower makes the spins time out; then they back off.
-                if backoff:
-                    backoff -= 1
-                else:
-                    give_up = clock() + spin_s
-                    while not (ready := select(0)):
-                        if clock() >= give_up:
-                            misses += 1
-                            if misses >= SPIN_MISSES:
-                                backoff, misses = SPIN_BACKOFF, 0
-                            break
-                    else:
-                        misses = 0
-            for key, _ in ready or select(0.02):
+            for key, _ in spin.wait(poll_now) or select(0.02):
                 key.data()
             now = time.monotonic()
             self._housekeeping(now)
