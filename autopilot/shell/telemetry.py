@@ -66,16 +66,10 @@ def msg_id(name: str) -> int | None:
     return getattr(MAV, f"MAVLINK_MSG_ID_{name}", None)
 
 
-PHASE_S = 0.01  # stream k of DEFAULT_RATES_HZ first goes out at k·PHASE_S, then on its own grid
-
-
-def phase_s(name: str) -> float:
-    """A fixed phase per message, so the streams do not all fall on the same tick (at whole seconds the
-    default table would otherwise send 15 messages in one tick: a ~250 µs burst)."""
-    try:
-        return list(DEFAULT_RATES_HZ).index(name) * PHASE_S
-    except ValueError:
-        return 0.0
+# Stream k of DEFAULT_RATES_HZ first goes out at k·PHASE_S, then on its own grid, so the streams do not all
+# fall on the same tick (at whole seconds the default table would otherwise send 15 messages in one tick).
+PHASE_S = 0.01
+_PHASE_S = {name: k * PHASE_S for k, name in enumerate(DEFAULT_RATES_HZ)}
 
 
 class Streams:
@@ -87,7 +81,7 @@ class Streams:
     def __init__(self, defaults: dict[str, float] | None = None) -> None:
         self.defaults = dict(defaults or DEFAULT_RATES_HZ)
         self.rates_hz = dict(self.defaults)
-        self._next_s: dict[str, float] = {n: phase_s(n) for n in self.rates_hz}
+        self._next_s: dict[str, float] = {n: _PHASE_S.get(n, 0.0) for n in self.rates_hz}
         self._heap: list[tuple[float, str]] | None = None  # (next send time, name); rebuilt after a change
 
     def set_rate(self, name: str, rate_hz: float) -> None:
@@ -130,11 +124,6 @@ class Streams:
             heapq.heappush(heap, entry)
         return out
 
-    def restart(self) -> None:
-        for n in self._next_s:
-            self._next_s[n] = phase_s(n)
-        self._heap = None
-
 
 class Builder:
     """Builds each telemetry message from the vehicle.
@@ -163,12 +152,6 @@ class Builder:
             "POSITION_TARGET_LOCAL_NED": (MAV.MAVLink_position_target_local_ned_message, self._position_target),
             "AUTOPILOT_VERSION": (MAV.MAVLink_autopilot_version_message, self._autopilot_version),
         }
-        self._names = frozenset(self._table) | {"SIM_STATE"}
-
-    @property
-    def names(self):
-        """Every name this builder knows (the streamable messages)."""
-        return self._names
 
     def fields(self, name: str) -> tuple[type, tuple] | None:
         entry = self._table.get(name)
@@ -179,9 +162,6 @@ class Builder:
             return self.sim_state_raw()
         entry = self._table.get(name)
         return entry[0](*entry[1]()) if entry else None
-
-    def heartbeat(self):
-        return self.build("HEARTBEAT")
 
     def home_position(self):
         return self.build("HOME_POSITION")

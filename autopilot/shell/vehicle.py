@@ -175,41 +175,50 @@ class Vehicle:
             self._prune_links()
 
     # -- sending -------------------------------------------------------------------------------------
-    def _pack(self, msg) -> bytes:
-        buf = msg.pack(self.mav)
+    def _sent(self, buf: bytes) -> bytes:
+        """Every frame we send, once framed with ``mav.seq``: count the sequence and log the frame."""
         self.mav.seq = (self.mav.seq + 1) % 256  # pymavlink's pack() leaves the sequence to send(); we count
         if self.tlog:
             self.tlog.write(buf, self.vehicle_time_s)
         return buf
 
-    def _frame(self, name: str) -> bytes | None:
-        """Telemetry message ``name`` framed for every link, without a pymavlink object when it can be
-        (unsigned, no array fields: byte for byte what pymavlink packs); logged like every frame we send."""
-        mav = self.mav
+    def _pack(self, msg) -> bytes:
+        return self._sent(msg.pack(self.mav))
+
+    def _write_all(self, buf: bytes) -> None:
+        for link in self.links:
+            link.write(buf)
+
+    def _encode(self, name: str, mav) -> bytes | None:
+        """Telemetry message ``name`` framed with ``mav``'s identity and sequence number (neither counted nor
+        logged here), without a pymavlink object when it can be: unsigned and no array fields, byte for byte
+        what pymavlink packs. SIM_STATE is the sim's frame re-addressed. None for a name we do not build."""
         if name == "SIM_STATE":
             raw = self.builder.sim_state_raw()
             if raw is None:
                 return None
             frame = raw.get_msgbuf()
             if mav.signing.sign_outgoing or frame[0] != 0xFD or frame[2] != 0:
-                return self._pack(raw)  # signing on, or a MAVLink 1 / signed frame from the sim
+                return raw.pack(mav)  # signing on, or a MAVLink 1 / signed frame from the sim
             # The sim's unsigned MAVLink 2 frame re-addressed: its payload as received (wire order, trimmed).
-            buf = frame_v2(mav.seq, self.sysid, self.compid, _SIM_STATE_ID, _SIM_STATE_EXTRA, bytes(frame[10:-2]))
-        else:
-            cls, fields = self.builder.fields(name)
-            spec = WireSpec.of(cls)
-            if spec is None or mav.signing.sign_outgoing:
-                return self._pack(cls(*fields))
-            buf = spec.frame(mav.seq, self.sysid, self.compid, fields)
-        mav.seq = (mav.seq + 1) % 256
-        if self.tlog:
-            self.tlog.write(buf, self.vehicle_time_s)
-        return buf
+            return frame_v2(mav.seq, mav.srcSystem, mav.srcComponent, _SIM_STATE_ID, _SIM_STATE_EXTRA,
+                            bytes(frame[10:-2]))
+        entry = self.builder.fields(name)
+        if entry is None:
+            return None
+        cls, fields = entry
+        spec = WireSpec.of(cls)
+        if spec is None or mav.signing.sign_outgoing:
+            return cls(*fields).pack(mav)
+        return spec.frame(mav.seq, mav.srcSystem, mav.srcComponent, fields)
+
+    def _frame(self, name: str) -> bytes | None:
+        """Telemetry message ``name`` framed for every link, counted and logged like every frame we send."""
+        buf = self._encode(name, self.mav)
+        return self._sent(buf) if buf is not None else None
 
     def broadcast(self, msg) -> None:
-        buf = self._pack(msg)
-        for link in self.links:
-            link.write(buf)
+        self._write_all(self._pack(msg))
 
     def send_on(self, link: Link, msg) -> None:
         link.write(self._pack(msg))
@@ -229,7 +238,6 @@ class Vehicle:
         signing = self.mav.signing
         signed = signing.sign_outgoing and signing.secret_key is not None
         seq = self.mav.seq
-        self.mav.seq = (seq + 1) % 256
         header = struct.pack("<BBBBBBBHB", 0xFD, len(payload), 0x01 if signed else 0, 0, seq, self.sysid,
                              self.compid, 300 & 0xFFFF, 300 >> 16)
         crc = x25crc(header[1:] + payload)
@@ -239,8 +247,7 @@ class Vehicle:
             buf += struct.pack("<BQ", signing.link_id, signing.timestamp)[:7]
             buf += hashlib.sha256(signing.secret_key + buf).digest()[:6]
             signing.timestamp += 1
-        if self.tlog:
-            self.tlog.write(buf, self.vehicle_time_s)
+        self._sent(buf)
         targets = [self.requester_link] if self.requester_link is not None else self.links
         for link in targets:
             link.write(buf)
@@ -304,7 +311,7 @@ class Vehicle:
 
     # -- the tick ------------------------------------------------------------------------------------
     def _on_sim_readable(self) -> None:
-        frames = self.sim.read_frames(1 << 30 if self.cfg.realtime else 1)
+        frames = self.sim.read_frames(None if self.cfg.realtime else 1)
         if not frames:
             return
         self._last_frame_wall = time.monotonic()
@@ -415,24 +422,20 @@ class Vehicle:
                 continue
             for name in due:
                 if name not in frames:
-                    frames[name] = self._frame(name) if name in self.builder.names else None
+                    frames[name] = self._frame(name)
                 buf = frames[name]
                 if buf is not None:
                     link.write(buf)
         if self.tlog:
             for name in self.log_streams.due(t_s):
                 if name not in frames:  # a link sent it this tick: already in the log
-                    cls, fields = self.builder.fields(name)
-                    log = self.log_mav
-                    self.tlog.write(WireSpec.of(cls).frame(log.seq, self.sysid, log.srcComponent, fields), self.vehicle_time_s)
-                    log.seq = (log.seq + 1) % 256
+                    self.tlog.write(self._encode(name, self.log_mav), self.vehicle_time_s)
+                    self.log_mav.seq = (self.log_mav.seq + 1) % 256
 
     def _send_heartbeat(self) -> None:
         self._hb_vehicle_s = self.vehicle_time_s
         self._hb_wall = time.monotonic()
-        buf = self._frame("HEARTBEAT")
-        for link in self.links:
-            link.write(buf)
+        self._write_all(self._frame("HEARTBEAT"))
 
     # -- housekeeping on wall time -------------------------------------------------------------------
     def _housekeeping(self, now: float) -> None:
