@@ -17,6 +17,7 @@ fast path does not recognise (other messages, MAVLink 1, signing, corruption) go
 
 from __future__ import annotations
 
+import itertools
 import math
 import socket
 import struct
@@ -134,11 +135,11 @@ class SimLink:
                 return t
         return base
 
-    def read_frames(self, max_datagrams: int = 1 << 30) -> list[SensorFrame]:
-        """The frames of the datagrams waiting (at most ``max_datagrams``: lockstep reads one per wake-up and
-        leaves the rest to the next select, which saves the failing recv() that ends a drain)."""
+    def read_frames(self, max_datagrams: int | None = None) -> list[SensorFrame]:
+        """The frames of the datagrams waiting, all of them or at most ``max_datagrams`` (lockstep reads one per
+        wake-up and leaves the rest to the next select, which saves the failing recv() that ends a drain)."""
         frames = []
-        for _ in range(max_datagrams):
+        for _ in itertools.repeat(None) if max_datagrams is None else range(max_datagrams):
             try:
                 data = self.sock.recv(65535)
             except (BlockingIOError, InterruptedError):
