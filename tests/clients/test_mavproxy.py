@@ -48,6 +48,17 @@ def expect_detected(mp, vehicle) -> None:
     mp.expect(r"\bMode GUIDED\b", 30, what="boot mode shown by name")
 
 
+def land_with_mavproxy(mp, tcp) -> None:
+    """``mode LAND`` from MAVProxy: accepted, shown by name, landed and disarmed (seen by both), "Landed" text."""
+    mark = mp.send("mode LAND")
+    mp.expect(r"DO_SET_MODE: ACCEPTED", 20, mark)
+    mp.expect(r"\bMode LAND\b", 20, mark, what="LAND shown by name")
+    landed = tcp.wait_landed(vehicle_s=60.0)
+    assert landed.landed == "ON_GROUND" and not landed.armed
+    mp.expect(r"\bDISARMED\b", 20, mark, what="DISARMED")
+    mp.expect(r"AP: Landed", 20, mark, what="the autopilot's Landed text")
+
+
 def test_mavproxy_console_flight_modes_and_params(sitl_factory, tmp_path):
     vehicle = sitl_factory(speed=SPEED, connect=False)
     mp = start_mavproxy(vehicle, tmp_path)
@@ -75,13 +86,7 @@ def test_mavproxy_console_flight_modes_and_params(sitl_factory, tmp_path):
         m = mp.expect(r"GLOBAL_POSITION_INT \{time_boot_ms : (\d+),.*relative_alt : (-?\d+)", 20, mark)
         assert abs(int(m[2]) / 1000.0 - ALT_M) <= TOL_M, m[0]
 
-        mark = mp.send("mode LAND")
-        mp.expect(r"DO_SET_MODE: ACCEPTED", 20, mark)
-        mp.expect(r"\bMode LAND\b", 20, mark, what="LAND shown by name")
-        landed = tcp.wait_landed(vehicle_s=60.0)
-        assert landed.landed == "ON_GROUND" and not landed.armed
-        mp.expect(r"\bDISARMED\b", 20, mark, what="DISARMED")
-        mp.expect(r"AP: Landed", 20, mark, what="the autopilot's Landed text")
+        land_with_mavproxy(mp, tcp)
 
         # Parameters: set through MAVProxy, read back by MAVProxy and independently.
         before = tcp.param_get("ALT_KP")

@@ -18,7 +18,7 @@ import pytest
 from autopilot.shell.signing import key_from_bytes
 from gcs_scripts.client import VehicleClient, mavlink
 
-from .test_mavproxy import expect_detected, start_mavproxy
+from .test_mavproxy import expect_detected, land_with_mavproxy, start_mavproxy
 
 pytestmark = pytest.mark.clients
 
@@ -131,13 +131,7 @@ def test_mavproxy_signing_key_flight(sitl_factory, tmp_path):
         n_params = int(mp.expect(r"Received (\d+) parameters", 30, key_mark, what="parameter download")[1])
         assert n_params == len(tcp.param_list())
 
-        mark = mp.send("mode LAND")
-        mp.expect(r"DO_SET_MODE: ACCEPTED", 20, mark)
-        mp.expect(r"\bMode LAND\b", 20, mark, what="LAND shown by name")
-        landed = tcp.wait_landed(vehicle_s=60.0)
-        assert landed.landed == "ON_GROUND" and not landed.armed
-        mp.expect(r"\bDISARMED\b", 20, mark, what="DISARMED")
-        mp.expect(r"AP: Landed", 20, mark, what="the autopilot's Landed text")
+        land_with_mavproxy(mp, tcp)
     finally:
         code = mp.close()
         if tcp is not None:
