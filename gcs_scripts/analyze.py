@@ -28,7 +28,7 @@ import numpy as np
 
 from . import common
 from .common import Context, GcsError, Result
-from .logread import FlightLog, LogError, mavlink, read_tlog
+from .logread import FlightLog, mavlink, read_tlog_or_fail
 
 NAME = "analyze"
 HELP = "rise time, overshoot, settling, hold RMS, estimator RMS and touchdown speed of a flight's .tlog"
@@ -261,10 +261,7 @@ def summary_table(m: dict, checks: list[dict] | None = None) -> str:
 
 def run(ctx: Context) -> Result:
     a = ctx.args
-    try:
-        log = read_tlog(a.log)
-    except LogError as exc:
-        raise GcsError(str(exc)) from None
+    log = read_tlog_or_fail(a.log)
     m = analyze(log, a.target, a.band)
     checks = check(m, Criteria(min_hold_s=a.min_hold)) if a.check else None
     data = {"metrics": m}

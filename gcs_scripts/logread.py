@@ -95,6 +95,16 @@ def _finish(rows: dict[str, list], t_key: str = "t") -> dict[str, np.ndarray]:
     return {k: v[idx] for k, v in out.items()}
 
 
+def read_tlog_or_fail(path: str | Path) -> FlightLog:
+    """``read_tlog`` for a command: an unreadable log is a GcsError with its one-line message."""
+    from .common import GcsError
+
+    try:
+        return read_tlog(path)
+    except LogError as exc:
+        raise GcsError(str(exc)) from None
+
+
 def read_tlog(path: str | Path) -> FlightLog:
     path = Path(path)
     if not path.is_file():

@@ -15,7 +15,7 @@ import numpy as np
 
 from . import common
 from .common import Context, GcsError, Result
-from .logread import FlightLog, LogError, mavlink, read_tlog
+from .logread import FlightLog, mavlink, read_tlog_or_fail
 
 NAME = "plot"
 HELP = "figures from a .tlog: altitude vs reference and truth, climb estimate vs truth, thrust and u, raw baro vs estimate"
@@ -160,10 +160,7 @@ def plot_log(log: FlightLog, out: Path, title: str | None = None, metrics: dict 
 
 def run(ctx: Context) -> Result:
     a = ctx.args
-    try:
-        log = read_tlog(a.log)
-    except LogError as exc:
-        raise GcsError(str(exc)) from None
+    log = read_tlog_or_fail(a.log)
     metrics = None
     try:
         from .analyze import analyze
