@@ -6,6 +6,7 @@ deadline, so the procedures are right at any lockstep speed and never hang.
 
 from __future__ import annotations
 
+import contextlib
 from typing import Callable
 
 from .client import VehicleClient, VehicleState
@@ -16,15 +17,16 @@ CLIMB_ALLOWANCE_MPS = 1.0  # vehicle-time limits assume at least this climb rate
 SINK_ALLOWANCE_MPS = 0.25  # and this sink rate (LAND_SPEED defaults to 0.5 m/s)
 
 
-def _watch(client: VehicleClient, on_message: Callable | None):
+@contextlib.contextmanager
+def _watching(client: VehicleClient, on_message: Callable | None):
+    """``on_message`` sees every message the client reads while the procedure runs."""
     if on_message is not None:
         client.listeners.append(on_message)
-    return on_message
-
-
-def _unwatch(client: VehicleClient, on_message: Callable | None) -> None:
-    if on_message is not None and on_message in client.listeners:
-        client.listeners.remove(on_message)
+    try:
+        yield
+    finally:
+        if on_message is not None and on_message in client.listeners:
+            client.listeners.remove(on_message)
 
 
 def _summary(s: VehicleState) -> dict:
@@ -41,8 +43,7 @@ def takeoff_and_hold(client: VehicleClient, deadline: Deadline, alt_m: float, to
                      truth: bool = False, on_message: Callable | None = None) -> dict:
     """GUIDED, wait for the pre-arm checks, arm, NAV_TAKEOFF to ``alt_m`` and wait until it is held."""
     check_alt(alt_m)
-    _watch(client, on_message)
-    try:
+    with _watching(client, on_message):
         landed = landed_state(client, deadline)
         if landed in IN_AIR_STATES:
             raise GcsError(f"already flying ({landed}, altitude {client.state.alt_m:.1f} m): use goto to change altitude")
@@ -55,8 +56,6 @@ def takeoff_and_hold(client: VehicleClient, deadline: Deadline, alt_m: float, to
         client.takeoff(alt_m)
         limit_s = 20.0 + alt_m / CLIMB_ALLOWANCE_MPS + hold_s
         held = client.wait_altitude(alt_m, tol_m, hold_s, vehicle_s=limit_s, truth=truth, wall_s=deadline.left())
-    finally:
-        _unwatch(client, on_message)
     return {"target_alt_m": alt_m, "tol_m": tol_m, "hold_s": hold_s, "takeoff_at_s": t_cmd,
             "held_from_s": held.time_s - hold_s, "reached_after_s": held.time_s - hold_s - t_cmd, **_summary(held)}
 
@@ -65,8 +64,7 @@ def goto_and_hold(client: VehicleClient, deadline: Deadline, alt_m: float, tol_m
                   truth: bool = False, on_message: Callable | None = None) -> dict:
     """DO_CHANGE_ALTITUDE to ``alt_m`` (relative to home) and wait until it is held."""
     check_alt(alt_m)
-    _watch(client, on_message)
-    try:
+    with _watching(client, on_message):
         landed = landed_state(client, deadline)
         if landed not in IN_AIR_STATES:
             raise GcsError(f"the vehicle is not flying ({landed}): take off first")
@@ -75,16 +73,13 @@ def goto_and_hold(client: VehicleClient, deadline: Deadline, alt_m: float, tol_m
         client.change_altitude(alt_m)
         limit_s = 20.0 + abs(alt_m - start_alt) / min(CLIMB_ALLOWANCE_MPS, SINK_ALLOWANCE_MPS * 2) + hold_s
         held = client.wait_altitude(alt_m, tol_m, hold_s, vehicle_s=limit_s, truth=truth, wall_s=deadline.left())
-    finally:
-        _unwatch(client, on_message)
     return {"target_alt_m": alt_m, "from_alt_m": start_alt, "tol_m": tol_m, "hold_s": hold_s, "command_at_s": t_cmd,
             "held_from_s": held.time_s - hold_s, "reached_after_s": held.time_s - hold_s - t_cmd, **_summary(held)}
 
 
 def land_and_wait(client: VehicleClient, deadline: Deadline, on_message: Callable | None = None) -> dict:
     """NAV_LAND and wait until the vehicle reports itself on the ground and disarmed."""
-    _watch(client, on_message)
-    try:
+    with _watching(client, on_message):
         landed = landed_state(client, deadline)
         start_alt = client.state.alt_m
         t_cmd = client.state.time_s
@@ -97,7 +92,5 @@ def land_and_wait(client: VehicleClient, deadline: Deadline, on_message: Callabl
         alt = start_alt if start_alt == start_alt else 50.0
         limit_s = 30.0 + max(alt, 0.0) / SINK_ALLOWANCE_MPS
         done = client.wait_landed(vehicle_s=limit_s, disarmed=True, wall_s=deadline.left())
-    finally:
-        _unwatch(client, on_message)
     return {"already_landed": False, "from_alt_m": start_alt, "command_at_s": t_cmd,
             "landed_after_s": done.time_s - t_cmd, **_summary(done)}
