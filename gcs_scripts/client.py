@@ -85,6 +85,8 @@ class VehicleClient:
         # Optional: called while receiving; a non-empty string ends the current wait or command with a VehicleError
         # (e.g. "the vehicle process exited"), so a caller that knows the vehicle is gone need not sit out a timeout.
         self.watchdog: Callable[[], str | None] | None = None
+        self._timesync = True  # the vehicle answers TIMESYNC (catch_up's marker) until shown otherwise
+        self._sync_token = time.monotonic_ns() & 0xFFFFFFFFFFFF
 
     def _open(self, url: str, source_system: int, source_component: int):
         """The pymavlink connection; a TCP server still starting is retried until the timeout."""
@@ -197,6 +199,31 @@ class VehicleClient:
             if now >= end and (msg is None or wall_s > 0 or now >= end + 0.25):
                 return  # (a fast vehicle may never leave the socket empty: bounded all the same)
 
+    def catch_up(self, wall_s: float = 2.0) -> bool:
+        """Read everything the vehicle sent before now, so what follows is current. A link nobody read for a
+        while holds stale messages (a lockstep vehicle fills a socket buffer in a few vehicle seconds, and then
+        the newest are the ones dropped); a wait that started on them would judge old states and time its limit
+        from an old clock. The marker is a TIMESYNC request: the vehicle answers it after all it had queued.
+        Re-sent every 0.2 s (a full buffer drops the answer). False if the vehicle never answered within
+        ``wall_s``; a vehicle without TIMESYNC is not asked again."""
+        if not self._timesync:
+            self.pump()
+            return False
+        token = self._sync_token = self._sync_token + 1
+        end = time.monotonic() + wall_s
+        resend = 0.0
+        while True:
+            now = time.monotonic()
+            if now >= end:
+                self._timesync = False
+                return False
+            if now >= resend:
+                self.conn.mav.timesync_send(0, token)
+                resend = now + 0.2
+            msg = self.recv(("TIMESYNC",), timeout_s=min(0.2, end - now))
+            if msg is not None and msg.tc1 != 0 and msg.ts1 == token:
+                return True
+
     def expect(self, msg_type: str, since: int, wall_s: float = 2.0):
         """The newest ``msg_type`` once more than ``since`` of them have arrived (``since`` from :attr:`counts`)."""
         end = time.monotonic() + wall_s
@@ -211,6 +238,7 @@ class VehicleClient:
         """Until ``predicate(state)`` has held for ``hold_s`` of vehicle time; fail after ``vehicle_s`` of vehicle
         time or ``wall_s`` of wall time (default: the client's timeout plus the vehicle span at 1x)."""
         wall_end = time.monotonic() + (wall_s if wall_s is not None else self.timeout_s + vehicle_s)
+        self.catch_up(wall_s=min(2.0, max(wall_end - time.monotonic(), 0.0)))  # judge current states only
         start_t = None
         held_since = None
         while time.monotonic() < wall_end:
@@ -230,8 +258,13 @@ class VehicleClient:
             else:
                 held_since = None
             if s.time_s - start_t > vehicle_s:
-                raise WaitTimeout(f"{what}: not reached within {vehicle_s:g} s of vehicle time")
-        raise WaitTimeout(f"{what}: not reached within the wall-clock timeout")
+                raise WaitTimeout(f"{what}: not reached within {vehicle_s:g} s of vehicle time ({self._last(s)})")
+        raise WaitTimeout(f"{what}: not reached within the wall-clock timeout ({self._last(self.state)})")
+
+    @staticmethod
+    def _last(s: VehicleState) -> str:
+        return (f"last seen at t = {s.time_s:.2f} s: alt {s.alt_m:.2f} m, true alt {s.true_alt_m:.2f} m, "
+                f"{s.mode}, {'armed' if s.armed else 'disarmed'}, {s.landed}")
 
     # -- commands ------------------------------------------------------------------------------------
     def command(self, command: int, *params: float, retries: int = 3, ack_timeout_s: float = 1.0,

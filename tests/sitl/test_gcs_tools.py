@@ -73,7 +73,7 @@ def test_takeoff_arms_climbs_and_holds(sitl):
     assert rc == 0, err
     assert out["target_alt_m"] == 5.0 and abs(out["alt_m"] - 5.0) <= 0.3 and out["armed"]
     assert out["landed"] in ("IN_AIR", "TAKEOFF") and out["reached_after_s"] > 0
-    sitl.client.pump()  # drop what queued up on the fixture's link while the command flew
+    sitl.client.catch_up()  # read what queued up on the fixture's link while the command flew
     held = sitl.client.wait_altitude(5.0, 0.3, 2.0, vehicle_s=20.0, truth=True)  # the vehicle really is there
     assert held.armed
     # A second takeoff in the air is refused with a reason, not retried blindly.
@@ -88,7 +88,7 @@ def test_goto_changes_altitude_in_flight_and_refuses_on_the_ground(sitl):
     rc, out, err, _ = gcs("goto", "--alt", "6", "--hold", "2", "--url", url(sitl), "--timeout", "120", how="module")
     assert rc == 0, err
     assert abs(out["alt_m"] - 6.0) <= 0.3 and abs(out["from_alt_m"] - 3.0) <= 0.3
-    sitl.client.pump()
+    sitl.client.catch_up()
     sitl.client.wait_altitude(6.0, 0.3, 1.0, vehicle_s=20.0, truth=True)
 
 
@@ -98,7 +98,7 @@ def test_land_waits_until_landed_and_disarmed(sitl):
     assert rc == 0, err
     assert out["landed"] == "ON_GROUND" and out["armed"] is False and not out["already_landed"]
     assert out["landed_after_s"] >= 3.0 / 0.5 * 0.8  # 3 m at LAND_SPEED 0.5 m/s cannot take much less than 6 s
-    sitl.client.pump()
+    sitl.client.catch_up()
     s = sitl.client.wait_landed(vehicle_s=10.0)
     assert abs(s.true_alt_m) < 0.05
     rc, out, _, _ = gcs("land", "--url", url(sitl), "--timeout", "60", how="module")
@@ -113,7 +113,7 @@ def test_param_get_set_list_save_load_on_the_ground(sitl, tmp_path):
     rc, out, err, _ = gcs("param", "set", "ALT_KP", "0.6", "--url", link, how="module")
     assert rc == 0, err
     assert out["old"] == pytest.approx(0.5) and out["value"] == pytest.approx(0.6)
-    sitl.client.pump()
+    sitl.client.catch_up()
     assert sitl.client.param_get("ALT_KP") == pytest.approx(0.6)
     # Out of range: the vehicle's echo keeps the old value and the command says why.
     rc, out, _, _ = gcs("param", "set", "ALT_KP", "99", "--url", link)
@@ -152,11 +152,11 @@ def test_param_writes_refused_in_the_air_unless_forced(sitl, tmp_path):
     parm.write_text("ALT_KP 0.6\n")
     rc, out, _, _ = gcs("param", "load", str(parm), "--url", link)
     assert rc == 1 and "in the air" in out["error"]
-    sitl.client.pump()
+    sitl.client.catch_up()
     assert sitl.client.param_get("ALT_KP") == pytest.approx(0.5)  # nothing was written
     rc, out, err, _ = gcs("param", "set", "ALT_KP", "0.6", "--force", "--url", link)
     assert rc == 0 and out["forced"] is True, err
-    sitl.client.pump()
+    sitl.client.catch_up()
     assert sitl.client.param_get("ALT_KP") == pytest.approx(0.6)
     rc, out, _, _ = gcs("param", "get", "ALT_KP", "--url", link)  # reads are always fine
     assert rc == 0

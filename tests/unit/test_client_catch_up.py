@@ -1,0 +1,103 @@
+"""VehicleClient waits judge current messages only, not what queued up on the link while nobody read it.
+
+A fake vehicle on loopback: before the client's first wait it has queued stale telemetry (t = 1..20 s at 3 m).
+It answers each TIMESYNC request with a burst of current telemetry (at 6 m, on a clock well past the stale
+one), then the TIMESYNC answer, then more current telemetry. A wait that started on the stale messages would
+time its vehicle-time limit from t = 1 s and fail at once on the first current message, or accept 3 m from
+the stale ones.
+"""
+
+from __future__ import annotations
+
+import socket
+import threading
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from gcs_scripts.client import VehicleClient, WaitTimeout
+
+
+class FakeVehicle:
+    def __init__(self, client_port: int) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(0.05)
+        self.dest = ("127.0.0.1", client_port)
+        self.mav = mavlink.MAVLink(None, srcSystem=7, srcComponent=mavlink.MAV_COMP_ID_AUTOPILOT1)
+        self.t_ms = 40_000
+        self.answers = 0
+        self.running = True
+        self.thread = threading.Thread(target=self._serve, daemon=True)
+
+    def send(self, msg) -> None:
+        self.sock.sendto(msg.pack(self.mav), self.dest)
+
+    def heartbeat(self) -> None:
+        self.send(self.mav.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_GENERIC, 0, 0, 0))
+
+    def position(self, t_ms: int, alt_m: float) -> None:
+        self.send(self.mav.global_position_int_encode(t_ms, 0, 0, 0, int(alt_m * 1000), 0, 0, 0, 0))
+        self.send(self.mav.sim_state_encode(*([0.0] * 15), alt_m, *([0.0] * 5)))
+
+    def current(self, seconds: float) -> None:
+        for _ in range(int(seconds * 10)):
+            self.t_ms += 100
+            self.position(self.t_ms, 6.0)
+
+    def _serve(self) -> None:
+        parser = mavlink.MAVLink(None)
+        while self.running:
+            try:
+                data = self.sock.recv(65535)
+            except socket.timeout:
+                continue
+            for msg in parser.parse_buffer(data) or []:
+                if msg.get_type() == "TIMESYNC" and msg.tc1 == 0:
+                    self.current(2.0)
+                    self.send(self.mav.timesync_encode(self.t_ms * 1_000_000, msg.ts1))
+                    self.answers += 1
+                    self.current(3.0)
+
+    def close(self) -> None:
+        self.running = False
+        self.thread.join(timeout=2.0)
+        self.sock.close()
+
+
+@pytest.fixture
+def pair():
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    probe.bind(("127.0.0.1", 0))
+    port = probe.getsockname()[1]
+    probe.close()
+    client = VehicleClient(f"udpin:127.0.0.1:{port}", timeout_s=5.0)
+    vehicle = FakeVehicle(port)
+    vehicle.heartbeat()
+    client.connect()
+    for k in range(1, 201):  # stale: queued before anyone waits
+        vehicle.position(k * 100, 3.0)
+    vehicle.thread.start()
+    yield client, vehicle
+    vehicle.close()
+    client.close()
+
+
+def test_wait_starts_on_current_messages(pair):
+    client, vehicle = pair
+    held = client.wait_altitude(6.0, 0.3, 1.0, vehicle_s=5.0, truth=True, wall_s=10.0)
+    assert vehicle.answers >= 1
+    assert held.time_s > 40.0 and held.alt_m == pytest.approx(6.0)
+
+
+def test_stale_messages_do_not_satisfy_a_wait(pair):
+    client, vehicle = pair
+    with pytest.raises(WaitTimeout, match="true alt 6.00 m"):
+        client.wait_altitude(3.0, 0.3, 0.5, vehicle_s=2.0, wall_s=10.0)
+    assert vehicle.answers >= 1
+
+
+def test_catch_up_reads_to_the_marker(pair):
+    client, vehicle = pair
+    assert client.catch_up(wall_s=5.0)
+    assert client.state.time_s == pytest.approx(42.0) and client.state.alt_m == pytest.approx(6.0)
