@@ -21,8 +21,10 @@ Measures, on this machine, with the real processes started as ``vtol-sitl`` star
 * **realtime**: 100 Hz and 400 Hz, ``--realtime`` for 20 s each: the autopilot's tick lateness p50 / p99 / max
   and missed ticks (its LoopStats, printed at exit), and the CPU % of one core of each process (the scheduler's
   run time from /proc/<pid>/schedstat over the measured window, after start-up).
-* **realtime baseline**: beside each rate, an empty loop that sleeps and spins to its deadlines the same way:
-  the lateness and CPU the machine itself gives (a VM's timer wake-ups can be milliseconds late and cost CPU).
+* **realtime baseline**: beside each rate, an empty loop that sleeps to its deadlines the same way: the
+  lateness and CPU the machine itself gives (a VM's timer wake-ups can be milliseconds late and cost CPU).
+* **stalls**: a loop that never sleeps reads the clock for a few seconds on each CPU; every gap over 1 ms is
+  time the CPU was taken away (on a VM, by the hypervisor: also counted as steal). Lateness p99 cannot beat it.
 * **core_step_us**: the median cost of one ``FlightCore.step`` (estimator, controller, reference, modes),
   measured in-process during a closed-loop take-off.
 
@@ -34,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import gc
 import json
 import os
 import re
@@ -386,19 +389,18 @@ def run_pingpong(steps: int, cores: dict[str, int], fast: bool = False, warmup: 
 
 # -- realtime ---------------------------------------------------------------------------------------------
 def _baseline_loop(rate_hz: float, duration_s: float) -> None:
-    """An empty fixed-rate loop that sleeps and spins to each deadline like the autopilot's: what the machine
-    itself allows (its timer and scheduler), printed as one JSON line."""
-    period, spin = 1.0 / rate_hz, 0.0002
+    """An empty fixed-rate loop that sleeps to each deadline like the autopilot's: what the machine itself
+    allows (its timer and scheduler), printed as one JSON line."""
+    period = 1.0 / rate_hz
     late = []
     c0, t0 = time.process_time(), time.monotonic()
     k = 1
     while True:
         deadline = t0 + k * period
-        wait = deadline - spin - time.monotonic()
+        wait = deadline - time.monotonic()
         if wait > 0:
             time.sleep(wait)
-        while (now := time.monotonic()) < deadline:
-            pass
+        now = time.monotonic()
         late.append((now - deadline) * 1e6)
         k = int((now - t0) / period) + 1  # skip missed ticks, as the autopilot does
         if now - t0 >= duration_s:
@@ -407,6 +409,47 @@ def _baseline_loop(rate_hz: float, duration_s: float) -> None:
     late.sort()
     print(json.dumps({"lateness_p50_us": late[len(late) // 2], "lateness_p99_us": late[int(0.99 * (len(late) - 1))],
                       "lateness_max_us": late[-1], "cpu_pct": cpu, "ticks": len(late)}), flush=True)
+
+
+def stall_probe(duration_s: float) -> dict:
+    """Busy-read the clock on each CPU in turn for ``duration_s``: every gap over 1 ms is time the CPU did not
+    run this process although it never slept (on an idle VM: the hypervisor ran something else). No loop that
+    keeps deadlines can do better than these gaps. Also the steal time the kernel counted meanwhile."""
+    cpus = sorted(os.sched_getaffinity(0))
+    steal0 = _steal_s()
+    per_cpu = {}
+    gc_was = gc.isenabled()
+    gc.disable()
+    try:
+        for cpu in cpus:
+            os.sched_setaffinity(0, {cpu})
+            gaps = []
+            last = t0 = time.monotonic()
+            while last - t0 < duration_s:
+                now = time.monotonic()
+                if now - last > 0.001:
+                    gaps.append(now - last)
+                last = now
+            span = last - t0
+            per_cpu[str(cpu)] = {"stalls_over_1ms_per_s": len(gaps) / span, "stalled_pct": 100.0 * sum(gaps) / span,
+                                 "longest_ms": 1e3 * max(gaps, default=0.0)}
+    finally:
+        os.sched_setaffinity(0, set(cpus))
+        if gc_was:
+            gc.enable()
+    steal1 = _steal_s()
+    wall = duration_s * len(cpus)
+    return {"duration_s": duration_s, "cpus": per_cpu,
+            "steal_pct": 100.0 * (steal1 - steal0) / wall if None not in (steal0, steal1) else None}
+
+
+def _steal_s() -> float | None:
+    """Steal time of all CPUs (seconds, /proc/stat): time the hypervisor ran something else on our vCPUs."""
+    try:
+        fields = Path("/proc/stat").read_text().splitlines()[0].split()
+        return int(fields[8]) / CLK_TCK
+    except (OSError, ValueError, IndexError):
+        return None
 
 
 def run_baseline(rate_hz: float, duration_s: float) -> dict:
@@ -497,12 +540,14 @@ def measure(args: argparse.Namespace) -> dict:
     main_fig = figures(res["default"])
     lock = res["default"]["lock"]
     realtime = {f"{r:g}": run_realtime(r, rt_s) | {"baseline": run_baseline(r, rt_s)} for r in (100.0, 400.0)}
+    stalls = stall_probe(0.5 if quick else 3.0)
     core = core_step(500 if quick else 5000)
     return {
         **main_fig,
         "lockstep": {"sim_s": lock_s, "rate_hz": 100.0, "script": SCRIPT, "spin_us": spin, "runs": lock},
         "one_core": figures(res["one_core"]) | {"runs": res["one_core"]["lock"]} if "one_core" in res else None,
         "realtime": realtime,
+        "stalls": stalls,
         "core_step_us": core["median_us"],
         "core_step_p99_us": core["p99_us"],
         "cpus": len(os.sched_getaffinity(0)),
@@ -541,8 +586,14 @@ def table(r: dict) -> str:
                      f"{rt['cpu_sim_pct']:>9.1f}")
         b = rt["baseline"]
         lines.append(f"   empty  {rt['rate_hz']:>6g} {b['lateness_p50_us']:>8.0f} {b['lateness_p99_us']:>8.0f} "
-                     f"{b['lateness_max_us']:>8.0f} {'':>7} {b['ticks']:>7} {b['cpu_pct']:>8.1f}   (a sleep-and-spin loop "
+                     f"{b['lateness_max_us']:>8.0f} {'':>7} {b['ticks']:>7} {b['cpu_pct']:>8.1f}   (a sleeping loop "
                      "with no work: the machine's own floor)")
+    st = r["stalls"]
+    lines.append(f"vCPU stalls (a busy loop that never sleeps, {st['duration_s']:g} s per CPU; steal "
+                 + (f"{st['steal_pct']:.1f} %" if st["steal_pct"] is not None else "n/a") + "):")
+    for cpu, c in st["cpus"].items():
+        lines.append(f"  cpu {cpu}: {c['stalls_over_1ms_per_s']:6.1f} gaps > 1 ms per s, {c['stalled_pct']:5.1f} % of the "
+                     f"time, longest {c['longest_ms']:.1f} ms")
     lines.append("")
     lines.append(f"core step (in-process)  {r['core_step_us']:8.1f} us median, {r['core_step_p99_us']:.1f} us p99")
     return "\n".join(lines)

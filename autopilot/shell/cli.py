@@ -41,8 +41,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--rate-hz", type=float, default=100.0, help="control rate (default 100)")
     ap.add_argument("--realtime", action="store_true", help="run a fixed-rate loop on the wall clock (default: lockstep)")
     ap.add_argument("--spin-us", type=int, default=0, metavar="US",
-                    help="lockstep: busy-wait up to US µs for the next sensor frame before sleeping "
-                         "(for a sim running flat out on another core; default 0)")
+                    help="lockstep: busy-wait up to US µs for the next sensor frame before sleeping (for a sim "
+                         "running flat out on another core); realtime: spin up to US µs before each deadline "
+                         "instead of sleeping (lower lateness, more CPU); default 0")
     ap.add_argument("--sim", default=None, help="sim address HOST:PORT (default 127.0.0.1:4560+10*i)")
     ap.add_argument("--gcs", action="append", default=[], metavar="URL",
                     help="extra GCS endpoint: udpout:HOST:PORT, udpin:HOST:PORT or tcpin:HOST:PORT (repeatable)")

@@ -2,8 +2,8 @@
 
 Owns the links (sim, ground stations), the vehicle clock, the task table, telemetry, the parameter service
 and the .tlog. Lockstep: one core step per sensor frame, on the frame's sim time. Realtime: a fixed-rate
-loop that sleeps to an absolute deadline plus a short spin, runs on the latest frame, and counts and skips
-missed ticks. Vehicle timers run on vehicle time; timers about peers (GCS heartbeat, a silent sim) on wall
+loop that sleeps to an absolute deadline (and with ``--spin-us`` spins the last part of the way), runs on
+the latest frame, and counts and skips missed ticks. Vehicle timers run on vehicle time; timers about peers (GCS heartbeat, a silent sim) on wall
 time. The loop never raises: errors are reported by a rate-limited STATUSTEXT.
 """
 
@@ -37,8 +37,7 @@ from .tlog import TlogWriter, new_log_path
 SIM_HEARTBEAT_S = 0.5  # wall: how often to knock on the sim's door while no frames arrive
 SIM_LOST_S = 1.0  # wall: a silent sim link is reported after this long
 HOUSEKEEPING_S = 0.05  # wall: peer timers (GCS and sim link loss), param store, tlog flush
-SPIN_S = 0.0002  # realtime: longest busy-wait before each deadline (the timer wakes ~0.1 ms late)
-SPIN_MARGIN_S = 0.00002  # realtime: spin this much beyond the timer's median lateness
+SPIN_MARGIN_S = 0.00002  # realtime with --spin-us: spin this much beyond the timer's median lateness
 STATUSTEXT_REPEAT_S = 1.0  # wall: the same rate-limited text at most this often
 LOG_RATE_HZ = 10.0  # controller/estimator internals in the tlog; truth and u are logged every tick
 DT_CLAMP = (0.25, 4.0)  # dt limits as multiples of the nominal period
@@ -59,7 +58,8 @@ class VehicleConfig:
     run_for_s: float | None = None  # wall seconds, for benchmarks and tests
     script: list = field(default_factory=list)  # [(vehicle_time_s, Command)], see cli.parse_script
     signing_key: Path | None = None  # MAVLink 2 signing key file (GCS links)
-    spin_us: int = 0  # lockstep: busy-wait this long for the next frame before sleeping (0 = never)
+    spin_us: int = 0  # lockstep: busy-wait this long for the next frame; realtime: at most this long before each
+    # deadline (0 = never)
 
 
 class Stats(LoopStats):
@@ -518,22 +518,25 @@ class Vehicle:
         t0 = time.monotonic()
         k = 0
         last_k = -1
-        spin_s, wakes = SPIN_S, []  # the spin before each deadline, and the timer's recent lateness
+        # One wake-up per tick: sleep on the high-resolution timer, not in epoll, so the sim's frames and GCS
+        # datagrams wait in their sockets until the tick instead of waking the process for each (on a VM every
+        # wake-up costs ~0.25 ms of CPU). The timer wakes ~0.1-0.15 ms late here; --spin-us trades CPU for that:
+        # sleep to the timer's median lateness (of the last 64 wake-ups, plus a margin, at most --spin-us)
+        # before the deadline and spin the rest. By default (0) the loop only sleeps.
+        spin_max = self.cfg.spin_us * 1e-6
+        spin_s, wakes = spin_max, []
         while self.running and self._reboot is None:
             deadline = t0 + k * self.period_s
-            # One wake-up per tick: sleep on the high-resolution timer, not in epoll, so the sim's frames and
-            # GCS datagrams wait in their sockets until the tick instead of waking the process for each (on a
-            # VM every wake-up costs ~0.25 ms of CPU). The timer wakes late by a fairly steady amount: sleep to
-            # that much (the median of the last 64 wake-ups, plus a margin) before the deadline, spin the rest.
             target = deadline - spin_s
             wait = target - time.monotonic()
             if wait > 0.0:
                 time.sleep(wait)
-                wakes.append(time.monotonic() - target)
-                if len(wakes) == 64:
-                    wakes.sort()
-                    spin_s = min(max(wakes[32] + SPIN_MARGIN_S, SPIN_MARGIN_S), SPIN_S)
-                    wakes.clear()
+                if spin_max:
+                    wakes.append(time.monotonic() - target)
+                    if len(wakes) == 64:
+                        wakes.sort()
+                        spin_s = min(max(wakes[32] + SPIN_MARGIN_S, SPIN_MARGIN_S), spin_max)
+                        wakes.clear()
             while time.monotonic() < deadline:
                 pass
             start = time.monotonic()

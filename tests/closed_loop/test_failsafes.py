@@ -72,7 +72,7 @@ def test_gcs_loss_actions():
 
 def test_estimator_divergence_is_reset_and_reported():
     cl = hovering(5.0)
-    cl.core.kf._kf.x[:] = float("nan")  # a numerical fault: the state is no longer a number
+    cl.core.kf.x0 = cl.core.kf.x1 = float("nan")  # a numerical fault: the state is no longer a number
     cl.tick()
     texts = [t for _s, t in cl.core.events]
     assert any("diverged" in t for t in texts)

@@ -81,6 +81,15 @@ def test_realtime(report, rate):
     assert math.isfinite(b["cpu_pct"]) and b["cpu_pct"] >= 0.0
 
 
+def test_stall_probe(report):
+    st = report["stalls"]
+    assert st["duration_s"] == 0.5 and len(st["cpus"]) == report["cpus"]
+    for c in st["cpus"].values():
+        assert c["stalls_over_1ms_per_s"] >= 0.0 and 0.0 <= c["stalled_pct"] < 100.0
+        assert (c["longest_ms"] > 1.0) == (c["stalls_over_1ms_per_s"] > 0.0)
+    assert st["steal_pct"] is None or st["steal_pct"] >= 0.0
+
+
 def test_context(report):
     assert count(report["cpus"]) and report["cpus"] >= 1
     assert len(report["loadavg_start"]) == 3 and len(report["loadavg_end"]) == 3

@@ -103,43 +103,60 @@ def test_equivalent_input_is_exact_thrust():
         assert b * kf.equivalent_input(u) == pytest.approx((model.thrust_n(u) - model.weight_n) / model.mass_kg)
 
 
-EVENTS = {"missing": 2000, "outliers": 3600, "variance": 5200, "dt": 6800, "reset": 8400}
+def test_filter_gives_filterpys_numbers_through_every_event():
+    """filterpy's KalmanFilter side by side, 10 000 ticks: missing samples, an outlier burst, an explicit
+    variance, another dt, a reset, and a rejection burst long enough to reset to the measurement."""
+    from filterpy.kalman import KalmanFilter
 
+    model, cfg = VehicleModel(), KfConfig()
+    lin = linearise(model)
+    q_c = np.diag([cfg.q_alt, cfg.q_climb])
+    kf = AltitudeKF(model, cfg)
+    ref = KalmanFilter(dim_x=2, dim_z=1, dim_u=1)
+    ref.H = np.array([[1.0, 0.0]])
 
-def run_sequence(kf, rng_seed=9, n=10000):
-    """Noisy ticks with, ~16 s apart: missing samples, an outlier burst, an explicit variance, another dt, a reset."""
-    rng = np.random.default_rng(rng_seed)
-    model = VehicleModel()
-    ev = EVENTS
-    out = []
-    for k in range(n):
-        dt = 0.02 if ev["dt"] <= k < ev["dt"] + 100 else 0.01
-        kf.predict(dt, model.u_hover + 0.02 * float(rng.standard_normal()))
+    def ref_reset(alt, climb):
+        ref.x = np.array([[alt], [climb]])
+        ref.P = np.diag([cfg.init_var_alt_m2, cfg.init_var_climb_m2s2])
+
+    ref_reset(0.0, 0.0)
+    missing, outliers, variance, other_dt, reset_at, step_at = 2000, 3600, 5200, 6800, 8400, 9000
+    rng = np.random.default_rng(9)
+    worst, resets, rejected = 0.0, [], 0
+    for k in range(10000):
+        dt = 0.02 if other_dt <= k < other_dt + 100 else 0.01
+        F, B, Q, R = discretise(lin, q_c, cfg.r_alt, dt)
+        u = model.u_hover + 0.02 * float(rng.standard_normal())
+        du = (model.thrust_coeff_n * u * u - model.weight_n) / (2 * model.thrust_coeff_n * lin.u_eq)
+        kf.predict(dt, u)
+        ref.predict(u=np.array([[du]]), B=B, F=F, Q=Q)
         z = 0.1 * float(rng.standard_normal())
-        if ev["missing"] <= k < ev["missing"] + 10:
-            z = math.nan
-        elif ev["outliers"] <= k < ev["outliers"] + 5:
-            z += 20.0  # rejected by the gate
-        if k == ev["reset"]:
+        bad = False
+        if missing <= k < missing + 10:
+            z, bad = math.nan, True
+        elif outliers <= k < outliers + 5:
+            z, bad = z + 20.0, True
+        elif k >= step_at:
+            z, bad = z + 50.0, not resets  # a 50 m step: rejected until the filter resets to it
+        if k == reset_at:
             kf.reset(0.5)
-        kf.fuse_baro(z, var_m2=2.0 if k == ev["variance"] else None)
+            ref_reset(0.5, 0.0)
+        var = 2.0 if k == variance else None
+        st = kf.fuse_baro(z, var_m2=var)
+        if st.reset:
+            resets.append(k)
+            ref_reset(z, float(ref.x[1, 0]))
+        elif not bad:
+            assert st.accepted, k
+            ref.update(np.array([[z]]), R=R if var is None else np.array([[var]]))
+        else:
+            assert not st.accepted, k
+            rejected += 1
         e = kf.estimate
-        out.append((e.alt_m, e.climb_mps, e.var_alt_m2, e.var_climb_m2s2, kf.steady))
-    return out
-
-
-def test_steady_state_path_gives_the_full_filters_numbers(monkeypatch):
-    steady = run_sequence(AltitudeKF(VehicleModel(), KfConfig()))
-    import autopilot.core.estimator as est_mod
-
-    monkeypatch.setattr(est_mod, "STEADY_RTOL", -1.0)  # never converged: filterpy's full equations every tick
-    full = run_sequence(AltitudeKF(VehicleModel(), KfConfig()))
-    assert not any(s[4] for s in full)
-    flags = [s[4] for s in steady]
-    # The steady path engages once P has converged, drops out at each disturbance and comes back after it.
-    for k in EVENTS.values():
-        assert flags[k - 1] and not flags[k], k
-    assert flags[-1]
-    assert sum(flags) > 2000
-    worst = max(max(abs(a - b) for a, b in zip(s[:4], f[:4])) for s, f in zip(steady, full))
-    assert worst < 1e-12
+        worst = max(worst, abs(e.alt_m - ref.x[0, 0]), abs(e.climb_mps - ref.x[1, 0]),
+                    float(np.max(np.abs(kf.P - ref.P))))
+    # The step resets the filter once, when reset_after_s of rejections have run up; it then follows the step.
+    assert len(resets) == 1 and step_at + 299 <= resets[0] <= step_at + 301, resets
+    assert rejected == 10 + 5 + resets[0] - step_at
+    assert abs(kf.estimate.alt_m - 50.0) < 0.2
+    assert worst < 1e-12, worst
