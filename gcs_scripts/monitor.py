@@ -61,8 +61,11 @@ def run(ctx: Context) -> Result:
             if t_first is None:
                 t_first = t
             if t_start is None:
-                # Start once the picture is complete (landed state and estimator reported), or after 1 s anyway.
-                if (c.state.landed == "UNDEFINED" or tracker.est.valid is None) and t - t_first < FIRST_SAMPLE_WAIT_S:
+                # Start once the picture is complete (landed state, altitude and estimator reported), or after
+                # 1 s anyway.
+                incomplete = (c.state.landed == "UNDEFINED" or not math.isfinite(c.state.alt_m)
+                              or tracker.est.valid is None)
+                if incomplete and t - t_first < FIRST_SAMPLE_WAIT_S:
                     continue
                 t_start = next_t = t
             if t + 1e-9 >= next_t:

@@ -102,8 +102,12 @@ class Vehicle:
         self.sim = SimLink(cfg.sim_host, cfg.sim_port, self.sysid, period_us=int(round(1e6 / cfg.rate_hz)))
         self.links: list[Link] = []
         self.tcp_servers: list[TcpServer] = []
-        self.sel = selectors.DefaultSelector()
-        self.sel.register(self.sim, selectors.EVENT_READ, self._on_sim_readable)
+        # Lockstep waits for the sim and the peers (GCS links, TCP servers) in one epoll. Realtime sleeps in
+        # select(2) on the peers only: its timeout has µs resolution (epoll's has ms), and the sim's frames,
+        # which are read at each tick, do not wake the process between ticks.
+        self.sel = selectors.SelectSelector() if cfg.realtime else selectors.DefaultSelector()
+        if not cfg.realtime:
+            self.sel.register(self.sim, selectors.EVENT_READ, self._on_sim_readable)
         for ep in cfg.gcs:
             self._open(ep)
         self.tlog = TlogWriter(new_log_path(cfg.log_dir, self.sysid)) if cfg.log_dir else None
@@ -495,9 +499,16 @@ class Vehicle:
             print(self.scheduler.table(), flush=True)
         return 0
 
-    def _poll(self, timeout_s: float) -> None:
-        for key, _ in self.sel.select(max(timeout_s, 0.0)):
+    def _serve_peers(self, timeout_s: float) -> bool:
+        """Realtime: wait up to ``timeout_s`` for a peer and serve what arrived; False when none did."""
+        try:
+            ready = self.sel.select(timeout_s)
+        except (OSError, ValueError):  # a link closed since it was last pruned: select(2) refuses its fd
+            self._prune_links()
+            return True
+        for key, _ in ready:
             key.data()
+        return bool(ready)
 
     def _run_lockstep(self, end: float | None) -> None:
         # --spin-us: busy-wait for the next frame (or any GCS datagram). A sim running flat out on another core
@@ -518,29 +529,31 @@ class Vehicle:
         t0 = time.monotonic()
         k = 0
         last_k = -1
-        # One wake-up per tick: sleep on the high-resolution timer, not in epoll, so the sim's frames and GCS
-        # datagrams wait in their sockets until the tick instead of waking the process for each (on a VM every
-        # wake-up costs ~0.25 ms of CPU). The timer wakes ~0.1-0.15 ms late here; --spin-us trades CPU for that:
-        # sleep to the timer's median lateness (of the last 64 wake-ups, plus a margin, at most --spin-us)
-        # before the deadline and spin the rest. By default (0) the loop only sleeps.
+        # One wake-up per tick: sleep to the deadline in select() on the peers, so the sim's frames wait in their
+        # socket until the tick instead of waking the process for each (on a VM every wake-up costs ~0.1 ms of
+        # CPU); a GCS datagram or connection is served when it arrives. The tick then reads the sim socket
+        # directly, which saves a poll per tick. The timer wakes ~0.1-0.15 ms late here; --spin-us trades CPU
+        # for that: sleep to the timer's median lateness (of the last 64 wake-ups, plus a margin, at most
+        # --spin-us) before the deadline and spin the rest. By default (0) the loop only sleeps.
         spin_max = self.cfg.spin_us * 1e-6
         spin_s, wakes = spin_max, []
         while self.running and self._reboot is None:
             deadline = t0 + k * self.period_s
             target = deadline - spin_s
-            wait = target - time.monotonic()
-            if wait > 0.0:
-                time.sleep(wait)
+            while (wait := target - time.monotonic()) > 0.0:
+                if self._serve_peers(wait):
+                    continue  # served a peer before the deadline: sleep again for the rest
                 if spin_max:
                     wakes.append(time.monotonic() - target)
                     if len(wakes) == 64:
                         wakes.sort()
                         spin_s = min(max(wakes[32] + SPIN_MARGIN_S, SPIN_MARGIN_S), spin_max)
                         wakes.clear()
+                break
             while time.monotonic() < deadline:
                 pass
             start = time.monotonic()
-            self._poll(0.0)
+            self._on_sim_readable()
             self._housekeeping(start)
             fresh, self._new_frame = self._new_frame, False
             # After skipped ticks the step covers all of the time since the last one (clamped, and counted).

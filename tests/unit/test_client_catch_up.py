@@ -100,4 +100,6 @@ def test_stale_messages_do_not_satisfy_a_wait(pair):
 def test_catch_up_reads_to_the_marker(pair):
     client, vehicle = pair
     assert client.catch_up(wall_s=5.0)
-    assert client.state.time_s == pytest.approx(42.0) and client.state.alt_m == pytest.approx(6.0)
+    # At least up to the first answer (t = 42 s); later if that answer was dropped by a full socket buffer
+    # and a re-sent request was answered instead.
+    assert client.state.time_s >= 42.0 - 1e-9 and client.state.alt_m == pytest.approx(6.0)

@@ -33,6 +33,7 @@ def test_skipped_ticks_are_counted_and_the_next_dt_covers_them(tmp_path, monkeyp
                                                                      ("monotonic", "perf_counter", "sleep", "time")}))
     v = Vehicle(VehicleConfig(sysid=9, rate_hz=100.0, realtime=True, sim_port=9, gcs=[], log_dir=None,
                               state_dir=tmp_path / "state"))
+    v.sel.select = lambda timeout_s: clock.sleep(timeout_s) or []  # the loop sleeps in select(): no peer speaks
     steps = []
 
     def step(t_s, frame, dt, fresh):
