@@ -17,7 +17,6 @@ fast path does not recognise (other messages, MAVLink 1, signing, corruption) go
 
 from __future__ import annotations
 
-import itertools
 import math
 import socket
 import struct
@@ -135,11 +134,11 @@ class SimLink:
                 return t
         return base
 
-    def read_frames(self, max_datagrams: int | None = None) -> list[SensorFrame]:
-        """The frames of the datagrams waiting, all of them or at most ``max_datagrams`` (lockstep reads one per
-        wake-up and leaves the rest to the next select, which saves the failing recv() that ends a drain)."""
+    def read_frames(self, max_frames: int | None = None) -> list[SensorFrame]:
+        """The sensor frames waiting, all of them or the first ``max_frames`` (the loops read one at a time and
+        so save the failing recv() that ends a drain). Datagrams that hold no frame are consumed on the way."""
         frames = []
-        for _ in itertools.repeat(None) if max_datagrams is None else range(max_datagrams):
+        while max_frames is None or len(frames) < max_frames:
             try:
                 data = self.sock.recv(65535)
             except (BlockingIOError, InterruptedError):

@@ -115,6 +115,7 @@ class Vehicle:
         self.last_out: CoreOutputs | None = None
         self.last_frame: SensorFrame | None = None
         self._new_frame = False  # realtime: a frame arrived since the last tick
+        self._frame_k = 0  # realtime: the tick that read the last frame
         self.requester_link: Link | None = None
         self._last_sim_us: int | None = None
         self._time_offset_s = 0.0
@@ -315,21 +316,42 @@ class Vehicle:
 
     # -- the tick ------------------------------------------------------------------------------------
     def _on_sim_readable(self) -> None:
-        frames = self.sim.read_frames(None if self.cfg.realtime else 1)
+        """Lockstep: the sim's next frame (one per wake-up; the next select finds any other)."""
+        frames = self.sim.read_frames(1)
+        if frames:
+            self._sim_heard()
+            for f in frames:
+                self._lockstep_frame(f)
+
+    def _read_sim_latest(self, k: int) -> None:
+        """Realtime, at tick ``k``: the newest sensor frame. The sim sends one per period, so the frame waiting is
+        normally the newest and one recv() does. Reading on until the socket is empty costs a failing recv()
+        (25-45 µs on a tick after a sleep), so it is done only while the frame read is older than this tick
+        expects (by half a period or more): after skipped ticks, when the two clocks' phases cross, after a
+        sim restart."""
+        sim = self.sim
+        frames = sim.read_frames(1)
         if not frames:
             return
+        if self._last_sim_us is not None:
+            expect_us = self._last_sim_us + (k - self._frame_k) * sim.period_us - sim.period_us // 2
+            while frames[-1].time_us < expect_us:
+                more = sim.read_frames(1)
+                if not more:
+                    break
+                frames += more
+        self._frame_k = k
+        self._sim_heard()
+        for f in frames:
+            self._accept_frame_time(f)
+        self.last_frame = frames[-1]
+        self._new_frame = True
+
+    def _sim_heard(self) -> None:
         self._last_frame_wall = time.monotonic()
         if self._sim_lost_reported:
             self._sim_lost_reported = False
             self.statustext(Severity.NOTICE, "Sim link restored")
-        if self.cfg.realtime:
-            for f in frames:
-                self._accept_frame_time(f)
-            self.last_frame = frames[-1]
-            self._new_frame = True
-            return
-        for f in frames:
-            self._lockstep_frame(f)
 
     def _accept_frame_time(self, f: SensorFrame) -> bool:
         """Duplicate / restart detection on the sim's clock. Returns False for a duplicate."""
@@ -553,7 +575,7 @@ class Vehicle:
             while time.monotonic() < deadline:
                 pass
             start = time.monotonic()
-            self._on_sim_readable()
+            self._read_sim_latest(k)
             self._housekeeping(start)
             fresh, self._new_frame = self._new_frame, False
             # After skipped ticks the step covers all of the time since the last one (clamped, and counted).

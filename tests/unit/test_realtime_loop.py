@@ -47,3 +47,56 @@ def test_skipped_ticks_are_counted_and_the_next_dt_covers_them(tmp_path, monkeyp
     assert steps[:3] == [(0.0, 0.01), (0.01, 0.01), (0.02, 0.01)]
     assert steps[3] == (0.05, 0.03)  # ticks 3 and 4 skipped: the step after them covers 30 ms
     assert all(dt == 0.01 for _t, dt in steps[4:])
+
+
+class QueuedSock:
+    """The sim socket as a queue of datagrams; counts recv() calls, and the failing ones."""
+
+    def __init__(self) -> None:
+        self.queue, self.calls, self.empty_calls = [], 0, 0
+
+    def recv(self, _n: int) -> bytes:
+        self.calls += 1
+        if not self.queue:
+            self.empty_calls += 1
+            raise BlockingIOError
+        return self.queue.pop(0)
+
+
+def test_a_tick_reads_the_newest_frame_without_a_failing_recv_when_it_can(tmp_path):
+    from sim_bridge.mavcodec import SimCodec
+
+    v = Vehicle(VehicleConfig(sysid=9, rate_hz=100.0, realtime=True, sim_port=9, gcs=[], log_dir=None,
+                              state_dir=tmp_path / "state"))
+    real_sock, sock, codec = v.sim.sock, QueuedSock(), SimCodec()
+    v.sim.sock = sock
+
+    def frame(t_ms):
+        return codec.sensor_frame(t_ms, 1013.0, 20.0, 400.0, 0.0, 0.0)
+
+    try:
+        sock.queue.append(frame(0))
+        v._read_sim_latest(0)  # the first frame: nothing to compare with, one recv
+        assert v.last_frame.time_us == 0 and (sock.calls, sock.empty_calls) == (1, 0)
+        for k in range(1, 50):  # one frame per tick: one recv each, never a failing one
+            sock.queue.append(frame(10 * k))
+            v._read_sim_latest(k)
+            assert v.last_frame.time_us == 10_000 * k
+        assert (sock.calls, sock.empty_calls) == (50, 0)
+        # Ticks 50 and 51 skipped: three frames wait at tick 52, and the tick reads on to the newest.
+        sock.queue += [frame(500), frame(510), frame(520)]
+        v._read_sim_latest(52)
+        assert v.last_frame.time_us == 520_000 and not sock.queue and sock.empty_calls == 0
+        # The phases cross: no frame at tick 53 (one failing recv), two at tick 54.
+        v._read_sim_latest(53)
+        assert sock.empty_calls == 1 and v.last_frame.time_us == 520_000
+        sock.queue += [frame(530), frame(540)]
+        v._read_sim_latest(54)
+        assert v.last_frame.time_us == 540_000 and not sock.queue
+        # A sim restart (time goes back): the old-looking frame is read on to the end of the queue.
+        sock.queue.append(frame(0))
+        v._read_sim_latest(55)
+        assert v.last_frame.time_us == 0 and sock.empty_calls == 2
+    finally:
+        v.sim.sock = real_sock
+        v.close()
