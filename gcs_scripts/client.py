@@ -85,7 +85,7 @@ class VehicleClient:
         # Optional: called while receiving; a non-empty string ends the current wait or command with a VehicleError
         # (e.g. "the vehicle process exited"), so a caller that knows the vehicle is gone need not sit out a timeout.
         self.watchdog: Callable[[], str | None] | None = None
-        self._timesync = True  # the vehicle answers TIMESYNC (catch_up's marker) until shown otherwise
+        self._timesync: bool | None = None  # whether the vehicle answers TIMESYNC (catch_up's marker); None: not known
         self._sync_token = time.monotonic_ns() & 0xFFFFFFFFFFFF
 
     def _open(self, url: str, source_system: int, source_component: int):
@@ -204,9 +204,9 @@ class VehicleClient:
         while holds stale messages (a lockstep vehicle fills a socket buffer in a few vehicle seconds, and then
         the newest are the ones dropped); a wait that started on them would judge old states and time its limit
         from an old clock. The marker is a TIMESYNC request: the vehicle answers it after all it had queued.
-        Re-sent every 0.2 s (a full buffer drops the answer). False if the vehicle never answered within
-        ``wall_s``; a vehicle without TIMESYNC is not asked again."""
-        if not self._timesync:
+        Re-sent every 0.2 s (a full buffer drops the answer). False if no answer came within ``wall_s``; a
+        vehicle that has never answered one is taken not to support TIMESYNC and is not asked again."""
+        if self._timesync is False:
             self.pump()
             return False
         token = self._sync_token = self._sync_token + 1
@@ -215,13 +215,15 @@ class VehicleClient:
         while True:
             now = time.monotonic()
             if now >= end:
-                self._timesync = False
+                if self._timesync is None:
+                    self._timesync = False
                 return False
             if now >= resend:
                 self.conn.mav.timesync_send(0, token)
                 resend = now + 0.2
             msg = self.recv(("TIMESYNC",), timeout_s=min(0.2, end - now))
             if msg is not None and msg.tc1 != 0 and msg.ts1 == token:
+                self._timesync = True
                 return True
 
     def expect(self, msg_type: str, since: int, wall_s: float = 2.0):

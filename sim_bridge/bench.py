@@ -24,7 +24,8 @@ Measures, on this machine, with the real processes started as ``vtol-sitl`` star
 * **realtime baseline**: beside each rate, an empty loop that sleeps to its deadlines the same way: the
   lateness and CPU the machine itself gives (a VM's timer wake-ups can be milliseconds late and cost CPU).
 * **stalls**: a loop that never sleeps reads the clock for a few seconds on each CPU; every gap over 1 ms is
-  time the CPU was taken away (on a VM, by the hypervisor: also counted as steal). Lateness p99 cannot beat it.
+  time the CPU was taken away (on a VM, by the hypervisor, whether or not the kernel counts it as steal).
+  Lateness p99 cannot beat it.
 * **core_step_us**: the median cost of one ``FlightCore.step`` (estimator, controller, reference, modes),
   measured in-process during a closed-loop take-off.
 

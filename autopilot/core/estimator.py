@@ -118,13 +118,17 @@ class AltitudeKF:
         self._dt_cache.clear()
         self._mats_dt = None
 
+    def _discretise(self, dt_s: float):
+        """(F, B_d, Q_d, R_d) as numpy arrays for this dt and the current noise settings."""
+        return discretise(self.lin, np.diag([self.config.q_alt, self.config.q_climb]), self.config.r_alt, dt_s)
+
     def _matrices(self, dt_s: float) -> _Discrete:
         if dt_s == self._mats_dt:  # the same dt as last time: every tick at a fixed rate
             return self._mats
         key = round(dt_s, 9)
         mats = self._dt_cache.get(key)
         if mats is None:
-            F, B, Q, R = discretise(self.lin, np.diag([self.config.q_alt, self.config.q_climb]), self.config.r_alt, dt_s)
+            F, B, Q, R = self._discretise(dt_s)
             mats = _Discrete(*(float(v) for v in (F[0, 0], F[0, 1], F[1, 0], F[1, 1], B[0, 0], B[1, 0],
                                                    Q[0, 0], Q[0, 1], Q[1, 1], R[0, 0])))
             if len(self._dt_cache) > 64:
@@ -217,7 +221,7 @@ class AltitudeKF:
         """The discrete steady-state Kalman gain (2, 1) for this dt (from the discrete Riccati equation)."""
         import scipy.linalg
 
-        F, _, Q_d, R_d = discretise(self.lin, np.diag([self.config.q_alt, self.config.q_climb]), self.config.r_alt, dt_s)
+        F, _, Q_d, R_d = self._discretise(dt_s)
         H = self.lin.C
         P = scipy.linalg.solve_discrete_are(F.T, H.T, Q_d, R_d)
         return P @ H.T @ np.linalg.inv(H @ P @ H.T + R_d)

@@ -3,8 +3,9 @@
 Owns the links (sim, ground stations), the vehicle clock, the task table, telemetry, the parameter service
 and the .tlog. Lockstep: one core step per sensor frame, on the frame's sim time. Realtime: a fixed-rate
 loop that sleeps to an absolute deadline (and with ``--spin-us`` spins the last part of the way), runs on
-the latest frame, and counts and skips missed ticks. Vehicle timers run on vehicle time; timers about peers (GCS heartbeat, a silent sim) on wall
-time. The loop never raises: errors are reported by a rate-limited STATUSTEXT.
+the latest frame, and counts and skips missed ticks. Vehicle timers run on vehicle time; timers about peers
+(GCS heartbeat, a silent sim) on wall time. The loop never raises: errors are reported by a rate-limited
+STATUSTEXT.
 """
 
 from __future__ import annotations

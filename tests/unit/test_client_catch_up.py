@@ -103,3 +103,26 @@ def test_catch_up_reads_to_the_marker(pair):
     # At least up to the first answer (t = 42 s); later if that answer was dropped by a full socket buffer
     # and a re-sent request was answered instead.
     assert client.state.time_s >= 42.0 - 1e-9 and client.state.alt_m == pytest.approx(6.0)
+
+
+def test_a_vehicle_without_timesync_is_asked_once(pair):
+    client, vehicle = pair
+    vehicle.running = False  # from now on nobody answers
+    vehicle.thread.join(timeout=2.0)
+    sent = []
+    real_send = client.conn.mav.timesync_send
+    client.conn.mav.timesync_send = lambda *a, **k: sent.append(a) or real_send(*a, **k)
+    assert not client.catch_up(wall_s=0.3)
+    assert client._timesync is False and len(sent) >= 1
+    n = len(sent)
+    assert not client.catch_up(wall_s=5.0)  # not asked again: it only reads what is there
+    assert len(sent) == n
+
+
+def test_one_unanswered_request_does_not_give_up_on_a_vehicle_that_answered_before(pair):
+    client, vehicle = pair
+    assert client.catch_up(wall_s=5.0)
+    vehicle.running = False
+    vehicle.thread.join(timeout=2.0)
+    assert not client.catch_up(wall_s=0.3)  # e.g. the vehicle restarting
+    assert client._timesync is True
