@@ -17,6 +17,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs_scripts.client import VehicleClient, WaitTimeout
 
+pytestmark = pytest.mark.unit  # a fake vehicle on loopback, no processes
+
 
 class FakeVehicle:
     def __init__(self, client_port: int) -> None:
