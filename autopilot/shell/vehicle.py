@@ -115,7 +115,6 @@ class Vehicle:
         self.vehicle_time_s = 0.0
         self.last_out: CoreOutputs | None = None
         self.last_frame: SensorFrame | None = None
-        self._new_frame = False  # realtime: a frame arrived since the last tick
         self._frame_k = 0  # realtime: the tick that read the last frame
         self.requester_link: Link | None = None
         self._last_sim_us: int | None = None
@@ -324,8 +323,8 @@ class Vehicle:
             for f in frames:
                 self._lockstep_frame(f)
 
-    def _read_sim_latest(self, k: int) -> None:
-        """Realtime, at tick ``k``: the newest sensor frame. The sim sends one per period, so the frame waiting is
+    def _read_sim_latest(self, k: int) -> bool:
+        """Realtime, at tick ``k``: the newest sensor frame into ``last_frame``; True if a new one came. The sim sends one per period, so the frame waiting is
         normally the newest and one recv() does. Reading on until the socket is empty costs a failing recv()
         (25-45 µs on a tick after a sleep), so it is done only while the frame read is older than this tick
         expects (by half a period or more): after skipped ticks, when the two clocks' phases cross, after a
@@ -333,7 +332,7 @@ class Vehicle:
         sim = self.sim
         frames = sim.read_frames(1)
         if not frames:
-            return
+            return False
         if self._last_sim_us is not None:
             expect_us = self._last_sim_us + (k - self._frame_k) * sim.period_us - sim.period_us // 2
             while frames[-1].time_us < expect_us:
@@ -346,7 +345,7 @@ class Vehicle:
         for f in frames:
             self._accept_frame_time(f)
         self.last_frame = frames[-1]
-        self._new_frame = True
+        return True
 
     def _sim_heard(self) -> None:
         self._last_frame_wall = time.monotonic()
@@ -508,7 +507,6 @@ class Vehicle:
     def run(self) -> int:
         signal.signal(signal.SIGTERM, self.stop)
         signal.signal(signal.SIGINT, self.stop)
-        self._new_frame = False
         end = None if self.cfg.run_for_s is None else time.monotonic() + self.cfg.run_for_s
         try:
             if self.cfg.realtime:
@@ -576,9 +574,8 @@ class Vehicle:
             while time.monotonic() < deadline:
                 pass
             start = time.monotonic()
-            self._read_sim_latest(k)
+            fresh = self._read_sim_latest(k)
             self._housekeeping(start)
-            fresh, self._new_frame = self._new_frame, False
             # After skipped ticks the step covers all of the time since the last one (clamped, and counted).
             dt = self.period_s if last_k < 0 else self._clamp_dt((k - last_k) * self.period_s)
             last_k = k

@@ -76,7 +76,7 @@ def test_a_tick_reads_the_newest_frame_without_a_failing_recv_when_it_can(tmp_pa
 
     try:
         sock.queue.append(frame(0))
-        v._read_sim_latest(0)  # the first frame: nothing to compare with, one recv
+        assert v._read_sim_latest(0)  # the first frame: nothing to compare with, one recv
         assert v.last_frame.time_us == 0 and (sock.calls, sock.empty_calls) == (1, 0)
         for k in range(1, 50):  # one frame per tick: one recv each, never a failing one
             sock.queue.append(frame(10 * k))
@@ -88,7 +88,7 @@ def test_a_tick_reads_the_newest_frame_without_a_failing_recv_when_it_can(tmp_pa
         v._read_sim_latest(52)
         assert v.last_frame.time_us == 520_000 and not sock.queue and sock.empty_calls == 0
         # The phases cross: no frame at tick 53 (one failing recv), two at tick 54.
-        v._read_sim_latest(53)
+        assert not v._read_sim_latest(53)
         assert sock.empty_calls == 1 and v.last_frame.time_us == 520_000
         sock.queue += [frame(530), frame(540)]
         v._read_sim_latest(54)
