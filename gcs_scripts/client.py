@@ -236,11 +236,13 @@ class VehicleClient:
         return self.latest[msg_type]
 
     def wait(self, predicate: Callable[[VehicleState], bool], vehicle_s: float, what: str = "condition",
-             wall_s: float | None = None, hold_s: float = 0.0) -> VehicleState:
+             wall_s: float | None = None, hold_s: float = 0.0, caught_up: bool = False) -> VehicleState:
         """Until ``predicate(state)`` has held for ``hold_s`` of vehicle time; fail after ``vehicle_s`` of vehicle
-        time or ``wall_s`` of wall time (default: the client's timeout plus the vehicle span at 1x)."""
+        time or ``wall_s`` of wall time (default: the client's timeout plus the vehicle span at 1x). It first
+        reads up to now (:meth:`catch_up`) unless the caller just did (``caught_up``)."""
         wall_end = time.monotonic() + (wall_s if wall_s is not None else self.timeout_s + vehicle_s)
-        self.catch_up(wall_s=min(2.0, max(wall_end - time.monotonic(), 0.0)))  # judge current states only
+        if not caught_up:
+            self.catch_up(wall_s=min(2.0, max(wall_end - time.monotonic(), 0.0)))  # judge current states only
         start_t = None
         held_since = None
         while time.monotonic() < wall_end:
@@ -371,9 +373,10 @@ class VehicleClient:
             if msg.get_type() == "SYS_STATUS":
                 ready["ok"] = bool(msg.onboard_control_sensors_health & mavlink.MAV_SYS_STATUS_PREARM_CHECK)
 
+        self.catch_up(wall_s=2.0 if wall_s is None else min(2.0, wall_s))  # queued SYS_STATUS predate "now"
         self.listeners.append(on_msg)
         try:
-            self.wait(lambda _s: ready["ok"], vehicle_s, "pre-arm checks", wall_s=wall_s)
+            self.wait(lambda _s: ready["ok"], vehicle_s, "pre-arm checks", wall_s=wall_s, caught_up=True)
         finally:
             self.listeners.remove(on_msg)
 

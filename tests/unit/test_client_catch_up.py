@@ -128,3 +128,12 @@ def test_one_unanswered_request_does_not_give_up_on_a_vehicle_that_answered_befo
     vehicle.thread.join(timeout=2.0)
     assert not client.catch_up(wall_s=0.3)  # e.g. the vehicle restarting
     assert client._timesync is True
+
+
+def test_a_stale_ready_does_not_pass_the_prearm_wait(pair):
+    client, vehicle = pair
+    ready = mavlink.MAV_SYS_STATUS_PREARM_CHECK
+    assert client.catch_up(wall_s=5.0)  # an empty queue, so the stale SYS_STATUS below is not dropped
+    vehicle.send(vehicle.mav.sys_status_encode(ready, ready, ready, 0, 0, -1, -1, 0, 0, 0, 0, 0, 0))  # queued: stale
+    with pytest.raises(WaitTimeout, match="pre-arm"):
+        client.wait_ready(vehicle_s=2.0, wall_s=10.0)  # the current messages never say ready
