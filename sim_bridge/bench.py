@@ -51,7 +51,7 @@ import threading
 import time
 from pathlib import Path
 
-from .launcher import SPIN_US, Instance, ports
+from .launcher import Instance, ports, spin_us_for
 from .launcher import claim_instance as launcher_claim
 
 SCRIPT = "arm@2,takeoff:10@3,land@40"
@@ -417,7 +417,7 @@ def stall_probe(duration_s: float) -> dict:
     run this process although it never slept (on an idle VM: the hypervisor ran something else). No loop that
     keeps deadlines can do better than these gaps. Also the steal time the kernel counted meanwhile."""
     cpus = sorted(os.sched_getaffinity(0))
-    steal0 = _steal_s()
+    steal0, start = _steal_s(), time.monotonic()
     per_cpu = {}
     gc_was = gc.isenabled()
     gc.disable()
@@ -438,10 +438,9 @@ def stall_probe(duration_s: float) -> dict:
         os.sched_setaffinity(0, set(cpus))
         if gc_was:
             gc.enable()
-    steal1 = _steal_s()
-    wall = duration_s * len(cpus)
+    steal1, capacity = _steal_s(), (time.monotonic() - start) * len(cpus)  # CPU-seconds the machine had meanwhile
     return {"duration_s": duration_s, "cpus": per_cpu,
-            "steal_pct": 100.0 * (steal1 - steal0) / wall if None not in (steal0, steal1) else None}
+            "steal_pct": 100.0 * (steal1 - steal0) / capacity if None not in (steal0, steal1) else None}
 
 
 def _steal_s() -> float | None:
@@ -518,7 +517,7 @@ def measure(args: argparse.Namespace) -> dict:
     rt_s = args.realtime_s if args.realtime_s is not None else (1.0 if quick else 20.0)
     pp_steps = 1000 if quick else 20000
     load0 = os.getloadavg()
-    spin = SPIN_US if len(os.sched_getaffinity(0)) > 1 else 0  # as vtol-sitl --speed 0 runs one instance
+    spin = spin_us_for(0.0, 1) if len(os.sched_getaffinity(0)) > 1 else 0  # as vtol-sitl --speed 0 runs one instance
     modes = {"default": spin, "one_core": 0} if spin else {"default": 0}
     res = {m: {"lock": [], "ceil": [], "fast": []} for m in modes}
     for _ in range(runs):  # each lockstep run next to its ceilings, on the same cores, so they see the same load

@@ -403,7 +403,7 @@ class FlightCore:
                     self._event(Severity.WARNING, "EKF reset to baro after rejections")
         self._check_estimator(self.kf.estimate)
         est = self.kf.estimate
-        fresh = self.time_s - self._baro_time_s <= self._baro_timeout_s
+        fresh = self.baro_fresh
         if not fresh and self.flying and "baro" not in self.failsafes:
             self._baro_failsafe(est)
 
