@@ -1,7 +1,8 @@
 """``vtol-gcs demo`` (``make demo``): fly takeoff to 10 m, a 5 s hold and a landing, and report on the flight.
 
 Starts a lockstep vehicle with the project's own launcher (``python -m sim_bridge.launcher --speed 10``, a
-subprocess: ground-station code never imports the simulator) on the first instance whose ports are free,
+subprocess: ground-station code never imports the simulator) on the first free instance, which the launcher
+picks (``--first-free``) and announces,
 downloads the parameters (so the log holds the values flown), takes off, holds, lands, stops the vehicle and
 then works only from the .tlog the autopilot wrote: the summary table comes from the same code as
 ``vtol-gcs analyze`` on that file, so ``vtol-gcs analyze OUT/flight.tlog`` prints the same numbers.
@@ -13,11 +14,12 @@ Writes into ``--out`` (default build/demo): ``flight.tlog``, ``flight.png``, ``s
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import signal
-import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -43,7 +45,7 @@ def add_arguments(ap) -> None:
     ap.add_argument("--hold", type=common.positive_float, default=5.0, help="hold at altitude, s of vehicle time (default 5)")
     ap.add_argument("--band", type=common.positive_float, default=2.0,
                     help="hold band, %% of the altitude: estimate and truth both inside it (default 2)")
-    ap.add_argument("--instance", type=int, default=None, help="vtol-sitl instance (default: the first free of 0..9)")
+    ap.add_argument("--instance", type=int, default=None, help="vtol-sitl instance (default: the first free one)")
     ap.add_argument("--seed", type=int, default=1, help="simulator seed (default 1)")
     ap.add_argument("--timeout", type=common.positive_float, default=300.0,
                     help="give up after this many wall-clock seconds (default 300)")
@@ -51,54 +53,55 @@ def add_arguments(ap) -> None:
 
 
 # -- the vehicle ------------------------------------------------------------------------------------------
-def instance_ports(i: int) -> dict[str, int]:
-    """vtol-sitl's port plan (README "Ports"): sim 4560+10i, GCS 14550+10i, MAVSDK 14540+i, TCP 5760+10i."""
-    return {"sim": 4560 + 10 * i, "gcs": 14550 + 10 * i, "mavsdk": 14540 + i, "tcp": 5760 + 10 * i}
-
-
-def ports_free(i: int) -> bool:
-    p = instance_ports(i)
-    for kind, port in ((socket.SOCK_DGRAM, p["sim"]), (socket.SOCK_DGRAM, p["gcs"]), (socket.SOCK_DGRAM, p["mavsdk"]),
-                       (socket.SOCK_STREAM, p["tcp"])):
-        s = socket.socket(socket.AF_INET, kind)
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError:
-            return False
-        finally:
-            s.close()
-    return True
-
-
-def pick_instance(wanted: int | None) -> int:
-    if wanted is not None:
-        if not (0 <= wanted <= 99) or (wanted >= 10 and wanted % 10 == 0):
-            raise GcsError(f"--instance {wanted}: use 0..99 but not 10, 20, ... (see vtol-sitl --help)", 2)
-        if not ports_free(wanted):
-            raise GcsError(f"instance {wanted}: its ports {instance_ports(wanted)} are in use (another vehicle or GCS?)")
-        return wanted
-    for i in range(10):
-        if ports_free(i):
-            return i
-    raise GcsError("no free vtol-sitl instance in 0..9: their ports are all in use")
+# vtol-sitl announces each vehicle it starts; the demo connects where the announcement says.
+ANNOUNCED = re.compile(r"^instance (\d+): sysid (\d+); MAVProxy --master=(\S+);")
 
 
 class Vehicle:
-    """The launcher subprocess (sim + autopilot) and how to stop it: SIGTERM, wait, then kill."""
+    """The launcher subprocess (sim + autopilot) and how to stop it: SIGTERM, wait, then kill. Its output is
+    copied to ``launcher.log``; its announcement of the vehicle gives ``instance``, ``sysid`` and ``url``."""
 
-    def __init__(self, instance: int, out: Path, speed: float, seed: int) -> None:
-        self.instance = instance
+    def __init__(self, instance: int | None, out: Path, speed: float, seed: int) -> None:
+        self.instance: int | None = None
+        self.sysid: int | None = None
+        self.url: str | None = None
+        self._announced = threading.Event()
         self.log_dir = out / "logs"
         self.state_dir = out / "state"
         for d in (self.log_dir, self.state_dir):
             shutil.rmtree(d, ignore_errors=True)  # a fresh vehicle: default parameters, one tlog
         self.log_dir.mkdir(parents=True)
         self.launcher_log = self.log_dir / "launcher.log"
-        cmd = [sys.executable, "-m", "sim_bridge.launcher", "--first-instance", str(instance), "--speed", f"{speed:g}",
+        where = ["--first-instance", str(instance)] if instance is not None else ["--first-free"]
+        cmd = [sys.executable, "-m", "sim_bridge.launcher", *where, "--speed", f"{speed:g}",
                "--seed", str(seed), "--log-dir", str(self.log_dir), "--state-dir", str(self.state_dir)]
-        with open(self.launcher_log, "wb") as fh:
-            self.proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
-        self.url = f"udpin:127.0.0.1:{instance_ports(instance)['gcs']}"
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                     text=True, errors="replace")
+        self._copier = threading.Thread(target=self._copy_output, daemon=True)
+        self._copier.start()
+
+    def _copy_output(self) -> None:
+        with open(self.launcher_log, "w") as log:
+            for line in self.proc.stdout:
+                log.write(line)
+                log.flush()
+                m = ANNOUNCED.match(line)
+                if m and not self._announced.is_set():
+                    self.instance, self.sysid, self.url = int(m[1]), int(m[2]), m[3]
+                    self._announced.set()
+        self._announced.set()  # the launcher ended (before announcing, if url is still None)
+
+    def wait_started(self, deadline: common.Deadline) -> None:
+        """Until the launcher has announced the vehicle; a launcher that exits or stays silent is an error."""
+        if not self._announced.wait(max(deadline.left(), 0.0)):
+            raise GcsError(f"vtol-sitl announced no vehicle within --timeout; see {self.launcher_log}",
+                           common.EXIT_NO_VEHICLE)
+        if self.url is None:
+            self.proc.wait(STOP_WAIT_S)
+            self._copier.join(STOP_WAIT_S)
+            # vtol-sitl exits 2 when it refuses its arguments (a bad or busy --instance): a usage error here too.
+            code = common.EXIT_USAGE if self.proc.returncode == 2 else common.EXIT_NO_VEHICLE
+            raise GcsError(f"vtol-sitl did not start (code {self.proc.returncode}): {self.tail(1)}", code)
 
     def alive(self) -> bool:
         return self.proc.poll() is None
@@ -117,6 +120,7 @@ class Vehicle:
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait(STOP_WAIT_S)
+        self._copier.join(STOP_WAIT_S)  # the rest of its output into launcher.log
 
     def tlogs(self) -> list[Path]:
         return sorted(self.log_dir.glob("instance-*/*.tlog"), key=lambda p: p.stat().st_mtime)
@@ -185,14 +189,14 @@ def run(ctx: Context) -> Result:
     out.mkdir(parents=True, exist_ok=True)
     for stale in ("flight.tlog", "flight.png", "summary.json"):
         (out / stale).unlink(missing_ok=True)
-    instance = pick_instance(a.instance)
     speed = "as fast as possible" if a.speed == 0 else f"{a.speed:g}x"
-    if not ctx.json:
-        ctx.err.write(f"demo: vehicle instance {instance} (sysid {instance + 1}), lockstep {speed}; "
-                      f"takeoff to {a.alt:g} m, {a.hold:g} s hold, land; output in {out}/\n")
-    vehicle = Vehicle(instance, out, a.speed, a.seed)
+    vehicle = Vehicle(a.instance, out, a.speed, a.seed)
     flight, error = {}, None
     try:
+        vehicle.wait_started(ctx.deadline)
+        if not ctx.json:
+            ctx.err.write(f"demo: vehicle instance {vehicle.instance} (sysid {vehicle.sysid}), lockstep {speed}; "
+                          f"takeoff to {a.alt:g} m, {a.hold:g} s hold, land; output in {out}/\n")
         client = connect(vehicle, ctx.deadline)
         try:
             flight = fly(client, ctx, a.alt, a.hold, a.band)
@@ -203,7 +207,7 @@ def run(ctx: Context) -> Result:
     finally:
         ctx.progress.done()
         vehicle.stop()
-    data: dict = {"instance": instance, "speed": a.speed, "flight": flight, "out": str(out)}
+    data: dict = {"instance": vehicle.instance, "speed": a.speed, "flight": flight, "out": str(out)}
     logs = vehicle.tlogs()
     if not logs:
         if error is not None:

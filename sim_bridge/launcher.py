@@ -166,11 +166,15 @@ class Instance:
 LOCK_DIR = Path(tempfile.gettempdir()) / "vtol-sitl-locks"
 
 
-def ports_free(instance: int) -> bool:
-    """Every port of ``instance`` can be bound on loopback right now."""
+def ports_free(instance: int, gcs: bool = True) -> bool:
+    """Every port of ``instance`` can be bound on loopback right now; with ``gcs=False`` only those the vehicle
+    binds itself (the sim's UDP port and the autopilot's TCP server): a ground station already listening on its
+    GCS ports is how a vehicle is meant to be met."""
     p = ports(instance)
-    for kind, port in ((socket.SOCK_DGRAM, p["sim"]), (socket.SOCK_DGRAM, p["qgc"]), (socket.SOCK_DGRAM, p["mavsdk"]),
-                       (socket.SOCK_STREAM, p["tcp"])):
+    checks = [(socket.SOCK_DGRAM, p["sim"]), (socket.SOCK_STREAM, p["tcp"])]
+    if gcs:
+        checks += [(socket.SOCK_DGRAM, p["qgc"]), (socket.SOCK_DGRAM, p["mavsdk"])]
+    for kind, port in checks:
         s = socket.socket(socket.AF_INET, kind)
         try:
             s.bind(("127.0.0.1", port))
@@ -211,6 +215,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="vtol-sitl", description="Start N lockstep (or realtime) vtol-sitl vehicles.")
     ap.add_argument("-n", "--instances", type=int, default=1, help="number of vehicles (default 1)")
     ap.add_argument("--first-instance", type=int, default=0, help="instance number of the first vehicle (default 0)")
+    ap.add_argument("--first-free", action="store_true",
+                    help="take the first free instances from --first-instance on (ports free, not held by a test run "
+                         "or a benchmark) instead of exactly --first-instance, --first-instance + 1, ...")
     ap.add_argument("--speed", type=float, default=1.0, help="lockstep speed, sim s per wall s; 0 = as fast as possible (default 1)")
     ap.add_argument("--realtime", action="store_true", help="wall-clock mode instead of lockstep")
     ap.add_argument("--rate-hz", type=float, default=100.0, help="control rate (default 100)")
@@ -239,11 +246,27 @@ def main(argv: list[str] | None = None) -> int:
     def on_signal(*_a):
         stop["flag"] = True
 
+    numbers, locks = [], []  # the locks of --first-free claims, held while the vehicles run
+    for n in range(args.instances):
+        if args.first_free:
+            try:
+                i, lock = claim_instance(numbers[-1] + 1 if numbers else args.first_instance)
+            except RuntimeError as exc:
+                print(f"vtol-sitl: {exc}", file=sys.stderr)
+                return 2
+            locks.append(lock)
+        else:
+            i = args.first_instance + n
+            if not ports_free(i, gcs=False):
+                p = ports(i)
+                print(f"vtol-sitl: instance {i}: its sim port {p['sim']} or TCP port {p['tcp']} is in use (another "
+                      "vehicle?); --first-free takes the next free instance", file=sys.stderr)
+                return 2
+        numbers.append(i)
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     instances = []
-    for n in range(args.instances):
-        i = args.first_instance + n
+    for i in numbers:
         inst = Instance(i, Path(args.log_dir) / f"instance-{i}", Path(args.state_dir) / f"instance-{i}",
                         speed=args.speed, realtime=args.realtime, seed=args.seed + i, rate_hz=args.rate_hz,
                         pin=not args.no_pin, sim_args=args.sim_arg, autopilot_args=args.autopilot_arg,

@@ -1,7 +1,9 @@
 """Issue 3: determinism, restarts of either process, several instances, pacing."""
 
 import os
+import select
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -135,3 +137,27 @@ def test_vtol_sitl_exits_nonzero_when_a_child_dies(tmp_path):
             fh.close()
     assert proc.returncode == 1
     assert f"sim of instance {i} exited with code -9" in out
+
+
+def test_vtol_sitl_first_free_skips_a_held_instance_and_refuses_a_busy_one(tmp_path):
+    held, lock = claim_instance(1, 8)  # a test run holds this one: --first-free must pass it by
+    busy = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    busy.bind(("127.0.0.1", 4560 + 10 * (held + 1)))  # and this one's sim port is taken
+    cmd = [sys.executable, "-m", "sim_bridge.launcher", "--speed", "1", "--log-dir", str(tmp_path / "logs"),
+           "--state-dir", str(tmp_path / "state")]
+    try:
+        refused = subprocess.run(cmd + ["--first-instance", str(held + 1)], capture_output=True, text=True, timeout=60)
+        assert refused.returncode == 2 and f"instance {held + 1}: its sim port" in refused.stderr
+        proc = subprocess.Popen(cmd + ["--first-instance", str(held), "--first-free"], stdout=subprocess.PIPE,
+                                stderr=subprocess.STDOUT, text=True)
+        try:
+            assert select.select([proc.stdout], [], [], 60.0)[0], "vtol-sitl printed nothing within 60 s"
+            first = proc.stdout.readline()  # the announcement, printed once the vehicle is started
+        finally:
+            proc.terminate()
+            out, _ = proc.communicate(timeout=15)
+    finally:
+        busy.close()
+        lock.close()
+    took = int(first.split(":")[0].split()[1])
+    assert took > held + 1 and first.startswith(f"instance {took}: sysid {took + 1}; MAVProxy"), first + out
