@@ -11,8 +11,8 @@ from __future__ import annotations
 import math
 import struct
 import sys
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
-from typing import Iterable, Mapping
 
 from .core.errors import ConfigError
 
@@ -45,15 +45,32 @@ PARAMS: tuple[ParamSpec, ...] = (
     _p("ALT_KI", 0.1, "1/s^3", 0.0, 5.0, "Integral gain Ki of eq. 10"),
     _p("ALT_KD", 1.3, "1/s", 0.0, 10.0, "Climb-rate error gain Kd of eq. 10 (derivative on the estimate)"),
     _p("ALT_IMAX", 0.25, "m.s", 0.0, 100.0, "Integral clamp of eq. 15: xi in [-ALT_IMAX, ALT_IMAX]"),
-    _p("ALT_REF_ENABLE", 1, "", 0, 1, "1: shaped reference (climb and acceleration limits, feed-forward); 0: raw step as in the paper", integer=True),
+    _p(
+        "ALT_REF_ENABLE",
+        1,
+        "",
+        0,
+        1,
+        "1: shaped reference (climb and acceleration limits, feed-forward); 0: raw step as in the paper",
+        integer=True,
+    ),
     _p("ALT_CLIMB_MAX", 2.5, "m/s", 0.1, 10.0, "Largest climb rate of the shaped reference"),
     _p("ALT_SINK_MAX", 1.5, "m/s", 0.1, 10.0, "Largest sink rate of the shaped reference"),
     _p("ALT_ACC_MAX", 2.5, "m/s^2", 0.1, 20.0, "Largest acceleration of the shaped reference"),
     _p("ALT_MAX", 120.0, "m", 1.0, 10000.0, "Highest altitude target accepted above home"),
     _p("TKOFF_ALT", 10.0, "m", 0.5, 1000.0, "Takeoff altitude when NAV_TAKEOFF gives 0 or NaN"),
-    _p("TKOFF_TIMEOUT", 30.0, "s", 1.0, 600.0, "Takeoff must leave the ground within this much vehicle time, else land"),
+    _p(
+        "TKOFF_TIMEOUT", 30.0, "s", 1.0, 600.0, "Takeoff must leave the ground within this much vehicle time, else land"
+    ),
     _p("LAND_SPEED", 0.5, "m/s", 0.1, 5.0, "Descent rate in LAND"),
-    _p("DISARM_DELAY", 10.0, "s", 0.0, 127.0, "Auto-disarm this long after landing or arming without takeoff (0 = never)"),
+    _p(
+        "DISARM_DELAY",
+        10.0,
+        "s",
+        0.0,
+        127.0,
+        "Auto-disarm this long after landing or arming without takeoff (0 = never)",
+    ),
     _p("MOT_SPIN_ARM", 0.1, "", 0.0, 0.5, "Motor command while armed on the ground (fraction of hover input)"),
     _p("KF_Q_ALT", 0.1, "m^2/s", 1e-9, 1e6, "Kalman process noise intensity on altitude (paper Q = 0.1 I)"),
     _p("KF_Q_CLIMB", 0.1, "m^2/s^3", 1e-9, 1e6, "Kalman process noise intensity on climb rate"),
@@ -115,7 +132,11 @@ class ParamSet:
         if spec.integer:
             value = float(round(value))
         if not (spec.min <= value <= spec.max):
-            return False, f"{name}: {value:g} outside [{spec.min:g}, {spec.max:g}] {spec.unit}".rstrip(), self._values[name]
+            return (
+                False,
+                f"{name}: {value:g} outside [{spec.min:g}, {spec.max:g}] {spec.unit}".rstrip(),
+                self._values[name],
+            )
         return True, "", as_real32(value)
 
     def set(self, name: str, value: float) -> tuple[bool, str]:

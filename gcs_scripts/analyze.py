@@ -36,8 +36,12 @@ HELP = "rise time, overshoot, settling, hold RMS, estimator RMS and touchdown sp
 G_MPS2 = 9.81
 GROUND_EPS_M = 1e-3  # the plant holds z = 0 on the ground exactly; anything above is in the air
 TAKEOFF_TEXT = re.compile(r"Takeoff to ([-+0-9.]+) m")
-END_COMMANDS = (mavlink.MAV_CMD_NAV_LAND, mavlink.MAV_CMD_DO_CHANGE_ALTITUDE, mavlink.MAV_CMD_DO_REPOSITION,
-                mavlink.MAV_CMD_DO_SET_MODE)
+END_COMMANDS = (
+    mavlink.MAV_CMD_NAV_LAND,
+    mavlink.MAV_CMD_DO_CHANGE_ALTITUDE,
+    mavlink.MAV_CMD_DO_REPOSITION,
+    mavlink.MAV_CMD_DO_SET_MODE,
+)
 
 
 @dataclass(frozen=True)
@@ -55,7 +59,9 @@ class Criteria:
 
 def add_arguments(ap) -> None:
     ap.add_argument("log", type=Path, metavar="LOG", help="a .tlog written by the vtol-sitl autopilot")
-    ap.add_argument("--target", type=common.finite_float, default=None, help="altitude target, m (default: from the log)")
+    ap.add_argument(
+        "--target", type=common.finite_float, default=None, help="altitude target, m (default: from the log)"
+    )
     ap.add_argument("--band", type=common.positive_float, default=2.0, help="settling band, %% of the step (default 2)")
     ap.add_argument("--check", action="store_true", help="apply the pass criteria: exit 1 if the flight misses one")
     ap.add_argument("--min-hold", type=float, default=0.0, help="with --check: shortest acceptable hold, s (default 0)")
@@ -65,8 +71,14 @@ def add_arguments(ap) -> None:
 # -- the step ---------------------------------------------------------------------------------------------
 def find_takeoff(log: FlightLog, target: float | None = None) -> tuple[float, float, str]:
     """(takeoff time, target altitude, how they were found)."""
-    cmd = next((c for c in log.commands if c.command == mavlink.MAV_CMD_NAV_TAKEOFF
-                and c.result == mavlink.MAV_RESULT_ACCEPTED), None)
+    cmd = next(
+        (
+            c
+            for c in log.commands
+            if c.command == mavlink.MAV_CMD_NAV_TAKEOFF and c.result == mavlink.MAV_RESULT_ACCEPTED
+        ),
+        None,
+    )
     t0 = None
     how = ""
     if cmd is not None:
@@ -91,8 +103,14 @@ def find_takeoff(log: FlightLog, target: float | None = None) -> tuple[float, fl
 
 
 def find_step_end(log: FlightLog, t0: float) -> float:
-    ends = [c.ack_t for c in log.commands if c.command in END_COMMANDS and c.result == mavlink.MAV_RESULT_ACCEPTED
-            and math.isfinite(c.ack_t) and c.ack_t > t0]
+    ends = [
+        c.ack_t
+        for c in log.commands
+        if c.command in END_COMMANDS
+        and c.result == mavlink.MAV_RESULT_ACCEPTED
+        and math.isfinite(c.ack_t)
+        and c.ack_t > t0
+    ]
     ends += [t for t, s in log.texts if t > t0 and (s.startswith("Mode ") or "Takeoff timed out" in s)]
     return min(ends) if ends else log.t_span[1]
 
@@ -132,8 +150,13 @@ def analyze(log: FlightLog, target: float | None = None, band_pct: float = 2.0) 
         outside = np.flatnonzero(~inside)
         settle_t = float(tt[outside[-1] + 1]) if len(outside) else float(tt[0])
     m: dict = {
-        "log": str(log.path), "source": "truth" if use_truth else "estimate", "takeoff_found_by": how,
-        "target_alt_m": target_m, "takeoff_at_s": t0, "step_end_s": t_end, "band_m": band_m,
+        "log": str(log.path),
+        "source": "truth" if use_truth else "estimate",
+        "takeoff_found_by": how,
+        "target_alt_m": target_m,
+        "takeoff_at_s": t0,
+        "step_end_s": t_end,
+        "band_m": band_m,
         "rise_time_s": float(tt[i90] - tt[i10]) if i10 is not None and i90 is not None else None,
         "time_to_reach_s": float(tt[i_reach] - t0) if i_reach is not None else None,
         "overshoot_pct": max(0.0, float(np.max(beyond)) / abs(step) * 100.0) if step != 0 else 0.0,
@@ -141,7 +164,7 @@ def analyze(log: FlightLog, target: float | None = None, band_pct: float = 2.0) 
         "settling_time_s": settle_t - t0 if settle_t is not None else None,
     }
     if settle_t is not None:
-        hold = (tt >= settle_t)
+        hold = tt >= settle_t
         err = zz[hold] - target_m
         m.update(hold_s=float(tt[-1] - settle_t), hold_rms_m=_rms(err), hold_max_err_m=float(np.max(np.abs(err))))
     else:
@@ -171,8 +194,11 @@ def analyze(log: FlightLog, target: float | None = None, band_pct: float = 2.0) 
         te = e["t"][w]
         d_alt = e["alt"][w] - np.interp(te, t, z)
         d_climb = e["climb"][w] - np.interp(te, t, climb)
-        m.update(est_alt_rms_m=_rms(d_alt), est_climb_rms_mps=_rms(d_climb),
-                 est_alt_max_err_m=float(np.max(np.abs(d_alt))) if len(d_alt) else None)
+        m.update(
+            est_alt_rms_m=_rms(d_alt),
+            est_climb_rms_mps=_rms(d_climb),
+            est_alt_max_err_m=float(np.max(np.abs(d_alt))) if len(d_alt) else None,
+        )
     else:
         m.update(est_alt_rms_m=None, est_climb_rms_mps=None, est_alt_max_err_m=None)
     if log.has("estst"):
@@ -185,11 +211,17 @@ def analyze(log: FlightLog, target: float | None = None, band_pct: float = 2.0) 
         ku, mass, gmax = log.param("VEH_KU"), log.param("VEH_MASS"), log.param("THR_MAX_G")
         thrust = ku * np.square(log["u"]["u"])
         limit = gmax * mass * G_MPS2
-        m.update(max_thrust_n=float(np.max(thrust)), thrust_limit_n=limit,
-                 thrust_saturated=bool(np.max(thrust) >= 0.999 * limit))
+        m.update(
+            max_thrust_n=float(np.max(thrust)),
+            thrust_limit_n=limit,
+            thrust_saturated=bool(np.max(thrust) >= 0.999 * limit),
+        )
     # Landed and disarmed at the end of the log?
-    landed = log.has("landed") and int(log["landed"]["state"][-1]) == mavlink.MAV_LANDED_STATE_ON_GROUND \
+    landed = (
+        log.has("landed")
+        and int(log["landed"]["state"][-1]) == mavlink.MAV_LANDED_STATE_ON_GROUND
         and float(log["landed"]["t"][-1]) > t_end
+    )
     disarmed = log.has("hb") and float(log["hb"]["armed"][-1]) == 0.0 and float(log["hb"]["t"][-1]) > t_end
     m["landed_disarmed"] = bool(landed and disarmed)
     return m
@@ -205,12 +237,27 @@ def check(m: dict, c: Criteria) -> list[dict]:
         return v is not None and math.isfinite(v) and v <= limit
 
     rows = [
-        row("time_to_reach_s", m.get("time_to_reach_s"), c.max_time_to_reach_s, le("time_to_reach_s", c.max_time_to_reach_s), "s"),
-        row("overshoot_pct", m.get("overshoot_pct"), c.max_overshoot_pct, le("overshoot_pct", c.max_overshoot_pct), "%"),
+        row(
+            "time_to_reach_s",
+            m.get("time_to_reach_s"),
+            c.max_time_to_reach_s,
+            le("time_to_reach_s", c.max_time_to_reach_s),
+            "s",
+        ),
+        row(
+            "overshoot_pct", m.get("overshoot_pct"), c.max_overshoot_pct, le("overshoot_pct", c.max_overshoot_pct), "%"
+        ),
         row("hold_rms_m", m.get("hold_rms_m"), c.max_hold_rms_m, le("hold_rms_m", c.max_hold_rms_m), "m"),
-        row("est_alt_rms_m", m.get("est_alt_rms_m"), c.max_est_alt_rms_m, le("est_alt_rms_m", c.max_est_alt_rms_m), "m"),
-        row("touchdown_speed_mps", m.get("touchdown_speed_mps"), c.max_touchdown_mps,
-            le("touchdown_speed_mps", c.max_touchdown_mps), "m/s"),
+        row(
+            "est_alt_rms_m", m.get("est_alt_rms_m"), c.max_est_alt_rms_m, le("est_alt_rms_m", c.max_est_alt_rms_m), "m"
+        ),
+        row(
+            "touchdown_speed_mps",
+            m.get("touchdown_speed_mps"),
+            c.max_touchdown_mps,
+            le("touchdown_speed_mps", c.max_touchdown_mps),
+            "m/s",
+        ),
     ]
     if c.min_hold_s > 0:
         rows.append(row("hold_s", m.get("hold_s"), c.min_hold_s, (m.get("hold_s") or 0.0) >= c.min_hold_s, "s"))
@@ -242,7 +289,7 @@ def summary_table(m: dict, checks: list[dict] | None = None) -> str:
         ("est_alt_rms_m", "estimator RMS altitude (vs truth)", ".3f", "m"),
         ("est_climb_rms_mps", "estimator RMS climb rate (vs truth)", ".3f", "m/s"),
         ("peak_climb_mps", "peak climb rate", ".2f", "m/s"),
-        ("max_thrust_n", "max thrust (limit %s)" % _v(m.get("thrust_limit_n"), ".1f", "N"), ".1f", "N"),
+        ("max_thrust_n", f"max thrust (limit {_v(m.get('thrust_limit_n'), '.1f', 'N')})", ".1f", "N"),
         ("touchdown_speed_mps", "touchdown speed", ".2f", "m/s"),
         ("landed_disarmed", "landed and disarmed", "", ""),
     ]

@@ -13,8 +13,11 @@ COMMANDS = (takeoff, land, goto, param, monitor, plot, analyze, demo)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = common.Parser(prog="vtol-gcs", description="vtol-sitl ground-station tools over MAVLink.",
-                                 epilog="Exit codes: 0 success, 1 failure, 2 bad usage, 3 no vehicle, 130 interrupted.")
+    ap = common.Parser(
+        prog="vtol-gcs",
+        description="vtol-sitl ground-station tools over MAVLink.",
+        epilog="Exit codes: 0 success, 1 failure, 2 bad usage, 3 no vehicle, 130 interrupted.",
+    )
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for mod in COMMANDS:
         p = sub.add_parser(mod.NAME, help=mod.HELP, description=mod.HELP)

@@ -12,8 +12,8 @@ import dataclasses
 import math
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 os.environ.setdefault("MAVLINK20", "1")
 
@@ -22,9 +22,13 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 MODES = {"ALT_HOLD": 2, "GUIDED": 4, "LAND": 9}
 MODE_NAMES = {v: k for k, v in MODES.items()}
-LANDED = {mavlink.MAV_LANDED_STATE_ON_GROUND: "ON_GROUND", mavlink.MAV_LANDED_STATE_IN_AIR: "IN_AIR",
-          mavlink.MAV_LANDED_STATE_TAKEOFF: "TAKEOFF", mavlink.MAV_LANDED_STATE_LANDING: "LANDING",
-          mavlink.MAV_LANDED_STATE_UNDEFINED: "UNDEFINED"}
+LANDED = {
+    mavlink.MAV_LANDED_STATE_ON_GROUND: "ON_GROUND",
+    mavlink.MAV_LANDED_STATE_IN_AIR: "IN_AIR",
+    mavlink.MAV_LANDED_STATE_TAKEOFF: "TAKEOFF",
+    mavlink.MAV_LANDED_STATE_LANDING: "LANDING",
+    mavlink.MAV_LANDED_STATE_UNDEFINED: "UNDEFINED",
+}
 RESULTS = {v.name.replace("MAV_RESULT_", ""): k for k, v in mavlink.enums["MAV_RESULT"].items()}
 RESULT_NAMES = {k: v for v, k in RESULTS.items()}
 
@@ -68,8 +72,14 @@ class VehicleState:
 
 
 class VehicleClient:
-    def __init__(self, url: str, timeout_s: float = 10.0, source_system: int = 255, source_component: int = 190,
-                 heartbeat: bool = True) -> None:
+    def __init__(
+        self,
+        url: str,
+        timeout_s: float = 10.0,
+        source_system: int = 255,
+        source_component: int = 190,
+        heartbeat: bool = True,
+    ) -> None:
         self.url = url
         self.timeout_s = timeout_s
         self.state = VehicleState()
@@ -93,8 +103,14 @@ class VehicleClient:
         end = time.monotonic() + self.timeout_s
         while True:
             try:
-                return mavutil.mavlink_connection(url, source_system=source_system, source_component=source_component,
-                                                  dialect="ardupilotmega", autoreconnect=True, retries=0)
+                return mavutil.mavlink_connection(
+                    url,
+                    source_system=source_system,
+                    source_component=source_component,
+                    dialect="ardupilotmega",
+                    autoreconnect=True,
+                    retries=0,
+                )
             except (ConnectionRefusedError, ConnectionResetError) as exc:
                 if time.monotonic() >= end:
                     raise NoVehicle(f"cannot connect to {url}: {exc.strerror} (is vtol-sitl running?)") from None
@@ -109,7 +125,7 @@ class VehicleClient:
             self._hb_wall = now
             self.conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
 
-    def connect(self) -> "VehicleClient":
+    def connect(self) -> VehicleClient:
         """Wait for the autopilot's HEARTBEAT (raises :class:`NoVehicle`)."""
         end = time.monotonic() + self.timeout_s
         while time.monotonic() < end:
@@ -235,8 +251,15 @@ class VehicleClient:
             self.recv(timeout_s=0.1)
         return self.latest[msg_type]
 
-    def wait(self, predicate: Callable[[VehicleState], bool], vehicle_s: float, what: str = "condition",
-             wall_s: float | None = None, hold_s: float = 0.0, caught_up: bool = False) -> VehicleState:
+    def wait(
+        self,
+        predicate: Callable[[VehicleState], bool],
+        vehicle_s: float,
+        what: str = "condition",
+        wall_s: float | None = None,
+        hold_s: float = 0.0,
+        caught_up: bool = False,
+    ) -> VehicleState:
         """Until ``predicate(state)`` has held for ``hold_s`` of vehicle time; fail after ``vehicle_s`` of vehicle
         time or ``wall_s`` of wall time (default: the client's timeout plus the vehicle span at 1x). It first
         reads up to now (:meth:`catch_up`) unless the caller just did (``caught_up``)."""
@@ -267,12 +290,15 @@ class VehicleClient:
 
     @staticmethod
     def _last(s: VehicleState) -> str:
-        return (f"last seen at t = {s.time_s:.2f} s: alt {s.alt_m:.2f} m, true alt {s.true_alt_m:.2f} m, "
-                f"{s.mode}, {'armed' if s.armed else 'disarmed'}, {s.landed}")
+        return (
+            f"last seen at t = {s.time_s:.2f} s: alt {s.alt_m:.2f} m, true alt {s.true_alt_m:.2f} m, "
+            f"{s.mode}, {'armed' if s.armed else 'disarmed'}, {s.landed}"
+        )
 
     # -- commands ------------------------------------------------------------------------------------
-    def command(self, command: int, *params: float, retries: int = 3, ack_timeout_s: float = 1.0,
-                check: bool = True) -> int:
+    def command(
+        self, command: int, *params: float, retries: int = 3, ack_timeout_s: float = 1.0, check: bool = True
+    ) -> int:
         """COMMAND_LONG with retransmission (confirmation field counts up); returns the MAV_RESULT."""
         p = list(params) + [0.0] * (7 - len(params))
         n_texts = len(self.state.texts)
@@ -330,8 +356,9 @@ class VehicleClient:
         name = name.upper()
         n_texts = len(self.state.texts)
         for _ in range(retries):
-            self.conn.mav.param_set_send(self.sysid or 1, self.compid, name.encode(), float(value),
-                                         mavlink.MAV_PARAM_TYPE_REAL32)
+            self.conn.mav.param_set_send(
+                self.sysid or 1, self.compid, name.encode(), float(value), mavlink.MAV_PARAM_TYPE_REAL32
+            )
             end = time.monotonic() + timeout_s / retries
             while time.monotonic() < end:
                 msg = self.recv(("PARAM_VALUE",), timeout_s=end - time.monotonic())
@@ -380,18 +407,30 @@ class VehicleClient:
         finally:
             self.listeners.remove(on_msg)
 
-    def wait_altitude(self, alt_m: float, tol_m: float, hold_s: float, vehicle_s: float, truth: bool = False,
-                      wall_s: float | None = None) -> VehicleState:
+    def wait_altitude(
+        self,
+        alt_m: float,
+        tol_m: float,
+        hold_s: float,
+        vehicle_s: float,
+        truth: bool = False,
+        wall_s: float | None = None,
+    ) -> VehicleState:
         def near(s):
             ok = abs(s.alt_m - alt_m) <= tol_m
             return ok and (not truth or abs(s.true_alt_m - alt_m) <= tol_m)
 
-        return self.wait(near, vehicle_s, f"altitude {alt_m:g} ± {tol_m:g} m for {hold_s:g} s", hold_s=hold_s,
-                         wall_s=wall_s)
+        return self.wait(
+            near, vehicle_s, f"altitude {alt_m:g} ± {tol_m:g} m for {hold_s:g} s", hold_s=hold_s, wall_s=wall_s
+        )
 
     def wait_landed(self, vehicle_s: float = 60.0, disarmed: bool = True, wall_s: float | None = None) -> VehicleState:
-        return self.wait(lambda s: s.landed == "ON_GROUND" and (not disarmed or not s.armed), vehicle_s,
-                         "landed" + (" and disarmed" if disarmed else ""), wall_s=wall_s)
+        return self.wait(
+            lambda s: s.landed == "ON_GROUND" and (not disarmed or not s.armed),
+            vehicle_s,
+            "landed" + (" and disarmed" if disarmed else ""),
+            wall_s=wall_s,
+        )
 
     def close(self) -> None:
         try:

@@ -19,8 +19,9 @@ import math
 import socket
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable, TextIO
+from typing import Any, TextIO
 
 from . import STARTED_MONOTONIC
 from .client import CommandError, NoVehicle, VehicleClient, VehicleError, WaitTimeout, mavlink
@@ -136,15 +137,26 @@ class Context:
 def add_hold_options(ap: argparse.ArgumentParser) -> None:
     """--tol, --hold, --truth: what "held" means for takeoff and goto."""
     ap.add_argument("--tol", type=positive_float, default=0.3, help="hold band, ± m (default 0.3)")
-    ap.add_argument("--hold", type=finite_float, default=3.0, help="seconds of vehicle time inside the band (default 3)")
-    ap.add_argument("--truth", action="store_true", help="SITL only: the simulator's true altitude must be inside the band too")
+    ap.add_argument(
+        "--hold", type=finite_float, default=3.0, help="seconds of vehicle time inside the band (default 3)"
+    )
+    ap.add_argument(
+        "--truth", action="store_true", help="SITL only: the simulator's true altitude must be inside the band too"
+    )
 
 
 def add_vehicle_options(ap: argparse.ArgumentParser, timeout_s: float) -> None:
-    ap.add_argument("--url", default=DEFAULT_URL,
-                    help=f"MAVLink link to the vehicle: udpin:HOST:PORT, udpout:HOST:PORT or tcp:HOST:PORT (default {DEFAULT_URL})")
-    ap.add_argument("--timeout", type=positive_float, default=timeout_s,
-                    help=f"give up after this many wall-clock seconds, connecting included (default {timeout_s:g})")
+    ap.add_argument(
+        "--url",
+        default=DEFAULT_URL,
+        help=f"MAVLink link to the vehicle: udpin:HOST:PORT, udpout:HOST:PORT or tcp:HOST:PORT (default {DEFAULT_URL})",
+    )
+    ap.add_argument(
+        "--timeout",
+        type=positive_float,
+        default=timeout_s,
+        help=f"give up after this many wall-clock seconds, connecting included (default {timeout_s:g})",
+    )
 
 
 def add_json_option(ap: argparse.ArgumentParser) -> None:
@@ -198,9 +210,10 @@ def _wait_tcp(url: str, deadline: Deadline) -> None:
         finally:
             s.close()
         if deadline.left() <= 0.2 + CLOSE_MARGIN_S:
-            raise GcsError(f"no vehicle on {url} within --timeout {deadline.seconds:g} s: {last.lower()} "
-                           "(is vtol-sitl running?)",
-                           EXIT_NO_VEHICLE)
+            raise GcsError(
+                f"no vehicle on {url} within --timeout {deadline.seconds:g} s: {last.lower()} (is vtol-sitl running?)",
+                EXIT_NO_VEHICLE,
+            )
         time.sleep(0.2)  # retry pacing of a connection attempt, not a synchronisation
 
 
@@ -222,16 +235,19 @@ def connect(url: str, deadline: Deadline) -> VehicleClient:
         return client.connect()
     except NoVehicle:
         client.close()
-        raise GcsError(f"no vehicle heartbeat on {url} within --timeout {deadline.seconds:g} s (is vtol-sitl running?)",
-                       EXIT_NO_VEHICLE) from None
+        raise GcsError(
+            f"no vehicle heartbeat on {url} within --timeout {deadline.seconds:g} s (is vtol-sitl running?)",
+            EXIT_NO_VEHICLE,
+        ) from None
 
 
 def landed_state(client: VehicleClient, deadline: Deadline) -> str:
     """The vehicle's landed state (EXTENDED_SYS_STATE), waiting briefly for the first report; UNDEFINED if none."""
     if client.state.landed == "UNDEFINED":
         try:
-            client.wait(lambda s: s.landed != "UNDEFINED", vehicle_s=3.0, what="landed state",
-                        wall_s=min(deadline.left(), 3.0))
+            client.wait(
+                lambda s: s.landed != "UNDEFINED", vehicle_s=3.0, what="landed state", wall_s=min(deadline.left(), 3.0)
+            )
         except WaitTimeout:
             pass
     return client.state.landed
@@ -273,8 +289,11 @@ def describe_failure(exc: BaseException) -> tuple[str, int, dict]:
         return str(exc), exc.code, exc.data
     if isinstance(exc, CommandError):
         what = "no COMMAND_ACK" if exc.result is None else f"{exc}".split(": ", 1)[-1]
-        return f"{command_name(exc.command)} refused: {what}", EXIT_FAIL, {"command_id": exc.command, "result": exc.result,
-                                                                            "reason": exc.reason}
+        return (
+            f"{command_name(exc.command)} refused: {what}",
+            EXIT_FAIL,
+            {"command_id": exc.command, "result": exc.result, "reason": exc.reason},
+        )
     if isinstance(exc, WaitTimeout):
         return str(exc), EXIT_FAIL, {}
     if isinstance(exc, VehicleError):
@@ -289,8 +308,13 @@ def describe_failure(exc: BaseException) -> tuple[str, int, dict]:
     return f"{type(exc).__name__}: {exc}", EXIT_FAIL, {}
 
 
-def execute(name: str, args: argparse.Namespace, run: Callable[[Context], Result],
-            out: TextIO | None = None, err: TextIO | None = None) -> int:
+def execute(
+    name: str,
+    args: argparse.Namespace,
+    run: Callable[[Context], Result],
+    out: TextIO | None = None,
+    err: TextIO | None = None,
+) -> int:
     out = out or sys.stdout
     err = err or sys.stderr
     ctx = Context(name, args, out, err)
@@ -346,7 +370,9 @@ def parse(ap: argparse.ArgumentParser, argv: list[str] | None, command: str = ""
     return ap.parse_args(argv)
 
 
-def build_parser(name: str, help_text: str, add_arguments: Callable, prog: str | None = None) -> argparse.ArgumentParser:
+def build_parser(
+    name: str, help_text: str, add_arguments: Callable, prog: str | None = None
+) -> argparse.ArgumentParser:
     ap = Parser(prog=prog or f"vtol-gcs {name}", description=help_text)
     add_arguments(ap)
     return ap

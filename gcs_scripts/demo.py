@@ -39,16 +39,30 @@ HOLD_SHORTFALL = 0.9  # the settled hold measured from the log must be at least 
 
 def add_arguments(ap) -> None:
     ap.add_argument("--out", type=Path, default=Path("build/demo"), help="output folder (default build/demo)")
-    ap.add_argument("--speed", type=float, default=10.0,
-                    help="lockstep speed, vehicle seconds per wall second; 0 = as fast as possible (default 10)")
+    ap.add_argument(
+        "--speed",
+        type=float,
+        default=10.0,
+        help="lockstep speed, vehicle seconds per wall second; 0 = as fast as possible (default 10)",
+    )
     ap.add_argument("--alt", type=common.positive_float, default=10.0, help="takeoff altitude, m (default 10)")
-    ap.add_argument("--hold", type=common.positive_float, default=5.0, help="hold at altitude, s of vehicle time (default 5)")
-    ap.add_argument("--band", type=common.positive_float, default=2.0,
-                    help="hold band, %% of the altitude: estimate and truth both inside it (default 2)")
+    ap.add_argument(
+        "--hold", type=common.positive_float, default=5.0, help="hold at altitude, s of vehicle time (default 5)"
+    )
+    ap.add_argument(
+        "--band",
+        type=common.positive_float,
+        default=2.0,
+        help="hold band, %% of the altitude: estimate and truth both inside it (default 2)",
+    )
     ap.add_argument("--instance", type=int, default=None, help="vtol-sitl instance (default: the first free one)")
     ap.add_argument("--seed", type=int, default=1, help="simulator seed (default 1)")
-    ap.add_argument("--timeout", type=common.positive_float, default=300.0,
-                    help="give up after this many wall-clock seconds (default 300)")
+    ap.add_argument(
+        "--timeout",
+        type=common.positive_float,
+        default=300.0,
+        help="give up after this many wall-clock seconds (default 300)",
+    )
     common.add_json_option(ap)
 
 
@@ -73,10 +87,23 @@ class Vehicle:
         self.log_dir.mkdir(parents=True)
         self.launcher_log = self.log_dir / "launcher.log"
         where = ["--first-instance", str(instance)] if instance is not None else ["--first-free"]
-        cmd = [sys.executable, "-m", "sim_bridge.launcher", *where, "--speed", f"{speed:g}",
-               "--seed", str(seed), "--log-dir", str(self.log_dir), "--state-dir", str(self.state_dir)]
-        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                     text=True, errors="replace")
+        cmd = [
+            sys.executable,
+            "-m",
+            "sim_bridge.launcher",
+            *where,
+            "--speed",
+            f"{speed:g}",
+            "--seed",
+            str(seed),
+            "--log-dir",
+            str(self.log_dir),
+            "--state-dir",
+            str(self.state_dir),
+        ]
+        self.proc = subprocess.Popen(
+            cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, text=True, errors="replace"
+        )
         self._copier = threading.Thread(target=self._copy_output, daemon=True)
         self._copier.start()
 
@@ -94,8 +121,9 @@ class Vehicle:
     def wait_started(self, deadline: common.Deadline) -> None:
         """Until the launcher has announced the vehicle; a launcher that exits or stays silent is an error."""
         if not self._announced.wait(max(deadline.left(), 0.0)):
-            raise GcsError(f"vtol-sitl announced no vehicle within --timeout; see {self.launcher_log}",
-                           common.EXIT_NO_VEHICLE)
+            raise GcsError(
+                f"vtol-sitl announced no vehicle within --timeout; see {self.launcher_log}", common.EXIT_NO_VEHICLE
+            )
         if self.url is None:
             self.proc.wait(STOP_WAIT_S)
             self._copier.join(STOP_WAIT_S)
@@ -130,24 +158,33 @@ def connect(vehicle: Vehicle, deadline: common.Deadline) -> VehicleClient:
     try:
         client = VehicleClient(vehicle.url, timeout_s=2.0)
     except (NoVehicle, OSError) as exc:
-        raise GcsError(f"cannot open {vehicle.url}: {getattr(exc, 'strerror', None) or exc}", common.EXIT_NO_VEHICLE) from None
+        raise GcsError(
+            f"cannot open {vehicle.url}: {getattr(exc, 'strerror', None) or exc}", common.EXIT_NO_VEHICLE
+        ) from None
     while True:
         if not vehicle.alive():
             client.close()
-            raise GcsError(f"the vehicle exited (code {vehicle.proc.returncode}) before it answered; see "
-                           f"{vehicle.launcher_log}", common.EXIT_NO_VEHICLE)
+            raise GcsError(
+                f"the vehicle exited (code {vehicle.proc.returncode}) before it answered; see {vehicle.launcher_log}",
+                common.EXIT_NO_VEHICLE,
+            )
         client.timeout_s = max(0.1, min(2.0, deadline.left()))
         try:
             client.connect()
             client.timeout_s = 10.0
             # If the vehicle's processes die mid-flight, say so at once instead of waiting out --timeout.
-            client.watchdog = lambda: None if vehicle.alive() else (
-                f"the vehicle exited (code {vehicle.proc.returncode}) during the flight; see {vehicle.log_dir}")
+            client.watchdog = lambda: (
+                None
+                if vehicle.alive()
+                else (f"the vehicle exited (code {vehicle.proc.returncode}) during the flight; see {vehicle.log_dir}")
+            )
             return client
         except NoVehicle:
             if deadline.left() <= 0:
                 client.close()
-                raise GcsError(f"no heartbeat from the demo vehicle on {vehicle.url} within --timeout", common.EXIT_NO_VEHICLE)
+                raise GcsError(
+                    f"no heartbeat from the demo vehicle on {vehicle.url} within --timeout", common.EXIT_NO_VEHICLE
+                ) from None
 
 
 # -- the flight -------------------------------------------------------------------------------------------
@@ -169,7 +206,13 @@ def fly(client: VehicleClient, ctx: Context, alt_m: float, hold_s: float, band_p
     ctx.progress.done()
     wall = time.monotonic() - t0_wall
     span = client.state.time_s - t0_vehicle
-    return {"takeoff": up, "land": down, "vehicle_s": span, "wall_s": wall, "speed_achieved": span / wall if wall > 0 else None}
+    return {
+        "takeoff": up,
+        "land": down,
+        "vehicle_s": span,
+        "wall_s": wall,
+        "speed_achieved": span / wall if wall > 0 else None,
+    }
 
 
 def report(tlog: Path, out: Path, hold_s: float) -> tuple[dict, list[dict], str, dict]:
@@ -195,8 +238,10 @@ def run(ctx: Context) -> Result:
     try:
         vehicle.wait_started(ctx.deadline)
         if not ctx.json:
-            ctx.err.write(f"demo: vehicle instance {vehicle.instance} (sysid {vehicle.sysid}), lockstep {speed}; "
-                          f"takeoff to {a.alt:g} m, {a.hold:g} s hold, land; output in {out}/\n")
+            ctx.err.write(
+                f"demo: vehicle instance {vehicle.instance} (sysid {vehicle.sysid}), lockstep {speed}; "
+                f"takeoff to {a.alt:g} m, {a.hold:g} s hold, land; output in {out}/\n"
+            )
         client = connect(vehicle, ctx.deadline)
         try:
             flight = fly(client, ctx, a.alt, a.hold, a.band)
@@ -220,17 +265,27 @@ def run(ctx: Context) -> Result:
         metrics, checks, table, figure = report(tlog, out, a.hold)
     except GcsError as exc:
         if error is not None:
-            raise error
-        raise exc
+            raise error from exc
+        raise
     failed = [c["name"] for c in checks if not c["ok"]]
     data.update(metrics=metrics, checks=checks, passed=not failed and error is None, png=figure["png"])
     (out / "summary.json").write_text(json.dumps(common.jsonable(data), indent=2) + "\n")
     achieved = flight.get("speed_achieved")
-    lines = [f"vtol-sitl demo: takeoff to {a.alt:g} m, {a.hold:g} s hold, landing — lockstep {speed}"
-             + (f" (achieved {achieved:.1f}x: {flight['vehicle_s']:.1f} s of vehicle time in {flight['wall_s']:.1f} s)"
-                if achieved else ""), "", table, "",
-             f"tlog  {tlog}", f"plot  {figure['png']}", f"json  {out / 'summary.json'}",
-             f"same numbers: vtol-gcs analyze {tlog} --check --min-hold {HOLD_SHORTFALL * a.hold:g}"]
+    lines = [
+        f"vtol-sitl demo: takeoff to {a.alt:g} m, {a.hold:g} s hold, landing — lockstep {speed}"
+        + (
+            f" (achieved {achieved:.1f}x: {flight['vehicle_s']:.1f} s of vehicle time in {flight['wall_s']:.1f} s)"
+            if achieved
+            else ""
+        ),
+        "",
+        table,
+        "",
+        f"tlog  {tlog}",
+        f"plot  {figure['png']}",
+        f"json  {out / 'summary.json'}",
+        f"same numbers: vtol-gcs analyze {tlog} --check --min-hold {HOLD_SHORTFALL * a.hold:g}",
+    ]
     if error is not None:
         message, code, extra = common.describe_failure(error)
         data.update(extra)

@@ -7,7 +7,7 @@ deadline, so the procedures are right at any lockstep speed and never hang.
 from __future__ import annotations
 
 import contextlib
-from typing import Callable
+from collections.abc import Callable
 
 from .client import VehicleClient, VehicleState
 from .common import IN_AIR_STATES, Deadline, GcsError, landed_state
@@ -30,8 +30,15 @@ def _watching(client: VehicleClient, on_message: Callable | None):
 
 
 def _summary(s: VehicleState) -> dict:
-    return {"time_s": s.time_s, "alt_m": s.alt_m, "climb_mps": s.climb_mps, "true_alt_m": s.true_alt_m,
-            "mode": s.mode, "armed": s.armed, "landed": s.landed}
+    return {
+        "time_s": s.time_s,
+        "alt_m": s.alt_m,
+        "climb_mps": s.climb_mps,
+        "true_alt_m": s.true_alt_m,
+        "mode": s.mode,
+        "armed": s.armed,
+        "landed": s.landed,
+    }
 
 
 def check_alt(alt_m: float) -> None:
@@ -39,14 +46,23 @@ def check_alt(alt_m: float) -> None:
         raise GcsError(f"--alt {alt_m:g}: must be above 0 m (above home)", 2)
 
 
-def takeoff_and_hold(client: VehicleClient, deadline: Deadline, alt_m: float, tol_m: float, hold_s: float,
-                     truth: bool = False, on_message: Callable | None = None) -> dict:
+def takeoff_and_hold(
+    client: VehicleClient,
+    deadline: Deadline,
+    alt_m: float,
+    tol_m: float,
+    hold_s: float,
+    truth: bool = False,
+    on_message: Callable | None = None,
+) -> dict:
     """GUIDED, wait for the pre-arm checks, arm, NAV_TAKEOFF to ``alt_m`` and wait until it is held."""
     check_alt(alt_m)
     with _watching(client, on_message):
         landed = landed_state(client, deadline)
         if landed in IN_AIR_STATES:
-            raise GcsError(f"already flying ({landed}, altitude {client.state.alt_m:.1f} m): use goto to change altitude")
+            raise GcsError(
+                f"already flying ({landed}, altitude {client.state.alt_m:.1f} m): use goto to change altitude"
+            )
         if client.state.mode != "GUIDED":
             client.set_mode("GUIDED")
         client.wait_ready(vehicle_s=PREARM_VEHICLE_S, wall_s=deadline.left())
@@ -56,12 +72,26 @@ def takeoff_and_hold(client: VehicleClient, deadline: Deadline, alt_m: float, to
         client.takeoff(alt_m)
         limit_s = 20.0 + alt_m / CLIMB_ALLOWANCE_MPS + hold_s
         held = client.wait_altitude(alt_m, tol_m, hold_s, vehicle_s=limit_s, truth=truth, wall_s=deadline.left())
-    return {"target_alt_m": alt_m, "tol_m": tol_m, "hold_s": hold_s, "takeoff_at_s": t_cmd,
-            "held_from_s": held.time_s - hold_s, "reached_after_s": held.time_s - hold_s - t_cmd, **_summary(held)}
+    return {
+        "target_alt_m": alt_m,
+        "tol_m": tol_m,
+        "hold_s": hold_s,
+        "takeoff_at_s": t_cmd,
+        "held_from_s": held.time_s - hold_s,
+        "reached_after_s": held.time_s - hold_s - t_cmd,
+        **_summary(held),
+    }
 
 
-def goto_and_hold(client: VehicleClient, deadline: Deadline, alt_m: float, tol_m: float, hold_s: float,
-                  truth: bool = False, on_message: Callable | None = None) -> dict:
+def goto_and_hold(
+    client: VehicleClient,
+    deadline: Deadline,
+    alt_m: float,
+    tol_m: float,
+    hold_s: float,
+    truth: bool = False,
+    on_message: Callable | None = None,
+) -> dict:
     """DO_CHANGE_ALTITUDE to ``alt_m`` (relative to home) and wait until it is held."""
     check_alt(alt_m)
     with _watching(client, on_message):
@@ -73,8 +103,16 @@ def goto_and_hold(client: VehicleClient, deadline: Deadline, alt_m: float, tol_m
         client.change_altitude(alt_m)
         limit_s = 20.0 + abs(alt_m - start_alt) / min(CLIMB_ALLOWANCE_MPS, SINK_ALLOWANCE_MPS * 2) + hold_s
         held = client.wait_altitude(alt_m, tol_m, hold_s, vehicle_s=limit_s, truth=truth, wall_s=deadline.left())
-    return {"target_alt_m": alt_m, "from_alt_m": start_alt, "tol_m": tol_m, "hold_s": hold_s, "command_at_s": t_cmd,
-            "held_from_s": held.time_s - hold_s, "reached_after_s": held.time_s - hold_s - t_cmd, **_summary(held)}
+    return {
+        "target_alt_m": alt_m,
+        "from_alt_m": start_alt,
+        "tol_m": tol_m,
+        "hold_s": hold_s,
+        "command_at_s": t_cmd,
+        "held_from_s": held.time_s - hold_s,
+        "reached_after_s": held.time_s - hold_s - t_cmd,
+        **_summary(held),
+    }
 
 
 def land_and_wait(client: VehicleClient, deadline: Deadline, on_message: Callable | None = None) -> dict:
@@ -92,5 +130,10 @@ def land_and_wait(client: VehicleClient, deadline: Deadline, on_message: Callabl
         alt = start_alt if start_alt == start_alt else 50.0
         limit_s = 30.0 + max(alt, 0.0) / SINK_ALLOWANCE_MPS
         done = client.wait_landed(vehicle_s=limit_s, disarmed=True, wall_s=deadline.left())
-    return {"already_landed": False, "from_alt_m": start_alt, "command_at_s": t_cmd,
-            "landed_after_s": done.time_s - t_cmd, **_summary(done)}
+    return {
+        "already_landed": False,
+        "from_alt_m": start_alt,
+        "command_at_s": t_cmd,
+        "landed_after_s": done.time_s - t_cmd,
+        **_summary(done),
+    }

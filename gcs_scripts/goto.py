@@ -23,11 +23,20 @@ def run(ctx: Context) -> Result:
     a = ctx.args
     c = ctx.vehicle()
     tracker = StatusTracker(c)
-    data = flying.goto_and_hold(c, ctx.deadline, a.alt, a.tol, max(a.hold, 0.0), truth=a.truth,
-                                on_message=lambda _m: ctx.progress.show(tracker.line("goto  ")))
+    data = flying.goto_and_hold(
+        c,
+        ctx.deadline,
+        a.alt,
+        a.tol,
+        max(a.hold, 0.0),
+        truth=a.truth,
+        on_message=lambda _m: ctx.progress.show(tracker.line("goto  ")),
+    )
     ctx.progress.done()
-    text = (f"at {a.alt:g} m: held {fmt(data['alt_m'], '.2f', 'm')} (±{a.tol:g} m for {a.hold:g} s) "
-            f"{fmt(data['reached_after_s'], '.1f', 's')} after the command (vehicle time)")
+    text = (
+        f"at {a.alt:g} m: held {fmt(data['alt_m'], '.2f', 'm')} (±{a.tol:g} m for {a.hold:g} s) "
+        f"{fmt(data['reached_after_s'], '.1f', 's')} after the command (vehicle time)"
+    )
     return Result(data, text)
 
 

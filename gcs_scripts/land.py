@@ -24,7 +24,9 @@ def run(ctx: Context) -> Result:
     ctx.progress.done()
     if data["already_landed"]:
         return Result(data, "already on the ground and disarmed")
-    return Result(data, f"landed and disarmed {fmt(data['landed_after_s'], '.1f', 's')} after the land command (vehicle time)")
+    return Result(
+        data, f"landed and disarmed {fmt(data['landed_after_s'], '.1f', 's')} after the land command (vehicle time)"
+    )
 
 
 def main(argv=None) -> int:

@@ -34,8 +34,13 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 SIM_SYSID = 250  # the simulator's MAVLink system id
 VEHICLE_COMPID = mavlink.MAV_COMP_ID_AUTOPILOT1
-ALTITUDE_COMMANDS = (mavlink.MAV_CMD_NAV_LAND, mavlink.MAV_CMD_DO_CHANGE_ALTITUDE, mavlink.MAV_CMD_DO_REPOSITION,
-                     mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_CMD_NAV_TAKEOFF)
+ALTITUDE_COMMANDS = (
+    mavlink.MAV_CMD_NAV_LAND,
+    mavlink.MAV_CMD_DO_CHANGE_ALTITUDE,
+    mavlink.MAV_CMD_DO_REPOSITION,
+    mavlink.MAV_CMD_DO_SET_MODE,
+    mavlink.MAV_CMD_NAV_TAKEOFF,
+)
 
 # Vehicle defaults used when the log holds no PARAM_VALUE (the autopilot's documented parameter table).
 DEFAULT_PARAMS = {"VEH_MASS": 2.5, "VEH_KU": 30.0, "THR_MAX_G": 3.0, "TKOFF_ALT": 10.0}
@@ -147,12 +152,20 @@ def read_tlog(path: str | Path) -> FlightLog:
                 continue
             if typ in ("COMMAND_LONG", "COMMAND_INT"):
                 if sysid is None or msg.target_system in (0, sysid):
-                    p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.x, msg.y, msg.z) if typ == "COMMAND_INT" else (
-                        msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
+                    p = (
+                        (msg.param1, msg.param2, msg.param3, msg.param4, msg.x, msg.y, msg.z)
+                        if typ == "COMMAND_INT"
+                        else (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
+                    )
                     commands.append(Command(ts, msg.command, p))
                 continue
-            if sysid is None and typ == "HEARTBEAT" and comp == VEHICLE_COMPID and msg.type != mavlink.MAV_TYPE_GCS \
-                    and src != SIM_SYSID:
+            if (
+                sysid is None
+                and typ == "HEARTBEAT"
+                and comp == VEHICLE_COMPID
+                and msg.type != mavlink.MAV_TYPE_GCS
+                and src != SIM_SYSID
+            ):
                 sysid = src
             if sysid is None or src != sysid or comp != VEHICLE_COMPID:
                 continue
@@ -171,13 +184,25 @@ def read_tlog(path: str | Path) -> FlightLog:
                 rows["u"]["u"].append(msg.controls[0])
             elif typ == "PID_TUNING":
                 r = rows["pid"]
-                for k, v in (("t", ts), ("accel_cmd", msg.desired), ("err_alt", msg.achieved), ("ff", msg.FF),
-                             ("p", msg.P), ("i", msg.I), ("d", msg.D)):
+                for k, v in (
+                    ("t", ts),
+                    ("accel_cmd", msg.desired),
+                    ("err_alt", msg.achieved),
+                    ("ff", msg.FF),
+                    ("p", msg.P),
+                    ("i", msg.I),
+                    ("d", msg.D),
+                ):
                     r[k].append(v)
             elif typ == "ESTIMATOR_STATUS":
                 r = rows["estst"]
-                for k, v in (("t", ts), ("ratio", msg.pos_vert_ratio), ("innov", msg.vel_ratio),
-                             ("std", msg.pos_vert_accuracy), ("valid", float(bool(msg.flags & mavlink.ESTIMATOR_POS_VERT_ABS)))):
+                for k, v in (
+                    ("t", ts),
+                    ("ratio", msg.pos_vert_ratio),
+                    ("innov", msg.vel_ratio),
+                    ("std", msg.pos_vert_accuracy),
+                    ("valid", float(bool(msg.flags & mavlink.ESTIMATOR_POS_VERT_ABS))),
+                ):
                     r[k].append(v)
             elif typ == "EXTENDED_SYS_STATE":
                 rows["landed"]["t"].append(ts)

@@ -22,9 +22,15 @@ HELP = "a live line of mode, altitude, climb, thrust and estimator health (--csv
 
 
 def add_arguments(ap) -> None:
-    ap.add_argument("--duration", type=common.positive_float, default=None,
-                    help="stop after this many seconds of vehicle time (default: until Ctrl-C)")
-    ap.add_argument("--rate", type=common.positive_float, default=2.0, help="samples per second of vehicle time (default 2)")
+    ap.add_argument(
+        "--duration",
+        type=common.positive_float,
+        default=None,
+        help="stop after this many seconds of vehicle time (default: until Ctrl-C)",
+    )
+    ap.add_argument(
+        "--rate", type=common.positive_float, default=2.0, help="samples per second of vehicle time (default 2)"
+    )
     ap.add_argument("--csv", action="store_true", help="print CSV rows (header first) instead of a live line")
     common.add_vehicle_options(ap, timeout_s=10.0)
     common.add_json_option(ap)
@@ -63,8 +69,9 @@ def run(ctx: Context) -> Result:
             if t_start is None:
                 # Start once the picture is complete (landed state, altitude and estimator reported), or after
                 # 1 s anyway.
-                incomplete = (c.state.landed == "UNDEFINED" or not math.isfinite(c.state.alt_m)
-                              or tracker.est.valid is None)
+                incomplete = (
+                    c.state.landed == "UNDEFINED" or not math.isfinite(c.state.alt_m) or tracker.est.valid is None
+                )
                 if incomplete and t - t_first < FIRST_SAMPLE_WAIT_S:
                     continue
                 t_start = next_t = t
@@ -86,14 +93,22 @@ def run(ctx: Context) -> Result:
                 if t - t_start >= a.duration:
                     break
                 if now > wall_end:
-                    raise GcsError(f"--duration {a.duration:g} s of vehicle time not reached within "
-                                   f"{silence_s + a.duration:g} s of wall time", samples=len(rows))
+                    raise GcsError(
+                        f"--duration {a.duration:g} s of vehicle time not reached within "
+                        f"{silence_s + a.duration:g} s of wall time",
+                        samples=len(rows),
+                    )
     except KeyboardInterrupt:
         interrupted = True  # Ctrl-C is how a person ends an open-ended monitor: not an error
     ctx.progress.done()
     span = (rows[-1]["time_s"] - rows[0]["time_s"]) if rows else 0.0
-    data = {"samples": len(rows), "span_s": span, "interrupted": interrupted,
-            "last": rows[-1] if rows else None, "rows": rows}
+    data = {
+        "samples": len(rows),
+        "span_s": span,
+        "interrupted": interrupted,
+        "last": rows[-1] if rows else None,
+        "rows": rows,
+    }
     # On a terminal the live line is gone once it ends: say what was seen. Elsewhere every line is still there.
     text = f"{len(rows)} samples over {span:.1f} s of vehicle time" if live and ctx.progress.tty and rows else ""
     return Result(data, text)

@@ -64,8 +64,10 @@ def _refuse_in_air(c: VehicleClient, ctx: Context) -> None:
     if common.in_the_air(c, ctx.deadline):
         s = c.state
         where = f"{s.landed}, altitude {s.alt_m:.1f} m" if math.isfinite(s.alt_m) else s.landed
-        raise GcsError(f"refusing to write parameters while the vehicle is in the air ({where}): land first, or use --force",
-                       in_air=True)
+        raise GcsError(
+            f"refusing to write parameters while the vehicle is in the air ({where}): land first, or use --force",
+            in_air=True,
+        )
 
 
 def read_param_file(path: Path) -> dict[str, float]:
@@ -102,7 +104,9 @@ def run(ctx: Context) -> Result:
     c = ctx.vehicle()
     if a.action == "list":
         params = _matching(c.param_list(timeout_s=ctx.deadline.left()), a.pattern)
-        return Result({"action": "list", "count": len(params), "params": params}, _table(params) or "no parameter matches")
+        return Result(
+            {"action": "list", "count": len(params), "params": params}, _table(params) or "no parameter matches"
+        )
     if a.action == "get":
         params = {}
         for name in a.names:
@@ -113,16 +117,22 @@ def run(ctx: Context) -> Result:
         old = c.param_get(name, timeout_s=max(min(ctx.deadline.left(), 3.0), 0.1))
         _refuse_in_air(c, ctx)
         value = c.param_set(name, a.value, timeout_s=max(min(ctx.deadline.left(), 3.0), 0.1))
-        return Result({"action": "set", "name": name, "old": old, "value": value, "forced": a.force},
-                      f"{name} = {fmt_value(value)} (was {fmt_value(old)})")
+        return Result(
+            {"action": "set", "name": name, "old": old, "value": value, "forced": a.force},
+            f"{name} = {fmt_value(value)} (was {fmt_value(old)})",
+        )
     if a.action == "save":
         params = _matching(c.param_list(timeout_s=ctx.deadline.left()), a.pattern)
         if not params:
             raise GcsError(f"no parameter matches {a.pattern!r}: nothing saved")
         a.file.parent.mkdir(parents=True, exist_ok=True)
-        header = f"# vtol-gcs param save: sysid {c.sysid}, {len(params)} parameters, vehicle time {c.state.time_s:.1f} s\n"
+        header = (
+            f"# vtol-gcs param save: sysid {c.sysid}, {len(params)} parameters, vehicle time {c.state.time_s:.1f} s\n"
+        )
         a.file.write_text(header + "".join(f"{k} {fmt_value(v)}\n" for k, v in sorted(params.items())))
-        return Result({"action": "save", "file": str(a.file), "count": len(params)}, f"saved {len(params)} parameters to {a.file}")
+        return Result(
+            {"action": "save", "file": str(a.file), "count": len(params)}, f"saved {len(params)} parameters to {a.file}"
+        )
     if a.action == "load":
         wanted = read_param_file(a.file)
         if not wanted:
@@ -146,8 +156,12 @@ def run(ctx: Context) -> Result:
         lines = [f"{k}: {fmt_value(v['old'])} -> {fmt_value(v['new'])}" for k, v in changed.items()]
         lines.append(f"loaded {a.file}: {len(changed)} changed, {unchanged} unchanged, {len(failed)} failed")
         if failed:
-            return Result(data, "\n".join(lines), ok=False,
-                          error="not loaded: " + "; ".join(f"{k}: {v}" for k, v in failed.items()))
+            return Result(
+                data,
+                "\n".join(lines),
+                ok=False,
+                error="not loaded: " + "; ".join(f"{k}: {v}" for k, v in failed.items()),
+            )
         return Result(data, "\n".join(lines))
     raise GcsError(f"unknown action {a.action!r}", 2)
 

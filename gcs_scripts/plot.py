@@ -18,11 +18,16 @@ from .common import Context, GcsError, Result
 from .logread import FlightLog, mavlink, read_tlog_or_fail
 
 NAME = "plot"
-HELP = "figures from a .tlog: altitude vs reference and truth, climb estimate vs truth, thrust and u, raw baro vs estimate"
+HELP = (
+    "figures from a .tlog: altitude vs reference and truth, climb estimate vs truth, thrust and u, raw baro vs estimate"
+)
 
 G_MPS2 = 9.81
-PHASES = {mavlink.MAV_LANDED_STATE_TAKEOFF: ("takeoff", "#fde9c9"), mavlink.MAV_LANDED_STATE_IN_AIR: ("in the air", "#e3f0e3"),
-          mavlink.MAV_LANDED_STATE_LANDING: ("landing", "#e6e6f5")}
+PHASES = {
+    mavlink.MAV_LANDED_STATE_TAKEOFF: ("takeoff", "#fde9c9"),
+    mavlink.MAV_LANDED_STATE_IN_AIR: ("in the air", "#e3f0e3"),
+    mavlink.MAV_LANDED_STATE_LANDING: ("landing", "#e6e6f5"),
+}
 
 
 def add_arguments(ap) -> None:
@@ -74,12 +79,24 @@ def plot_log(log: FlightLog, out: Path, title: str | None = None, metrics: dict 
     curve(ax, "altitude", "ref", "alt", "reference (POSITION_TARGET)", color="tab:orange", lw=1.3, ls="--")
     curve(ax, "altitude", "est", "alt", "estimate (LOCAL_POSITION_NED)", color="tab:blue", lw=1.1)
     if metrics:
-        ax.axhline(metrics["target_alt_m"], color="tab:red", lw=0.8, ls=":", label=f"target {metrics['target_alt_m']:g} m")
+        ax.axhline(
+            metrics["target_alt_m"], color="tab:red", lw=0.8, ls=":", label=f"target {metrics['target_alt_m']:g} m"
+        )
         drawn["altitude"].append("target")
         if metrics.get("settling_time_s") is not None:
             h0 = metrics["takeoff_at_s"] + metrics["settling_time_s"]
-            ax.axvspan(h0, h0 + metrics["hold_s"], ymin=0, ymax=1, facecolor="none", edgecolor="tab:red", hatch="//",
-                       alpha=0.25, lw=0, label=f"hold ({metrics['hold_s']:.1f} s)")
+            ax.axvspan(
+                h0,
+                h0 + metrics["hold_s"],
+                ymin=0,
+                ymax=1,
+                facecolor="none",
+                edgecolor="tab:red",
+                hatch="//",
+                alpha=0.25,
+                lw=0,
+                label=f"hold ({metrics['hold_s']:.1f} s)",
+            )
     ax.set_ylabel("altitude above home [m]")
     ax.set_title("Altitude: estimate vs reference and truth")
 
@@ -121,8 +138,18 @@ def plot_log(log: FlightLog, out: Path, title: str | None = None, metrics: dict 
     # 4. Raw baro vs estimate
     ax = axes[3]
     shade(ax)
-    curve(ax, "baro", "baro", "alt", "raw barometric altitude (ALTITUDE.altitude_monotonic)", color="tab:gray", lw=0.6,
-          marker=".", ms=1.5, alpha=0.7)
+    curve(
+        ax,
+        "baro",
+        "baro",
+        "alt",
+        "raw barometric altitude (ALTITUDE.altitude_monotonic)",
+        color="tab:gray",
+        lw=0.6,
+        marker=".",
+        ms=1.5,
+        alpha=0.7,
+    )
     curve(ax, "baro", "est", "alt", "estimate (Kalman filter)", color="tab:blue", lw=1.1)
     curve(ax, "baro", "truth", "alt", "truth (SIM_STATE)", color="k", lw=0.8, ls="--", alpha=0.6)
     ax.set_ylabel("altitude above home [m]")
@@ -145,10 +172,16 @@ def plot_log(log: FlightLog, out: Path, title: str | None = None, metrics: dict 
     axes[-1].set_xlim(t_lo, t_hi)
     head = title or log.path.name
     if metrics:
-        bits = [f"{k} {common.fmt(metrics.get(v), s, u)}" for k, v, s, u in (
-            ("reach", "time_to_reach_s", ".1f", "s"), ("overshoot", "overshoot_pct", ".2f", "%"),
-            ("hold RMS", "hold_rms_m", ".3f", "m"), ("est RMS", "est_alt_rms_m", ".3f", "m"),
-            ("touchdown", "touchdown_speed_mps", ".2f", "m/s"))]
+        bits = [
+            f"{k} {common.fmt(metrics.get(v), s, u)}"
+            for k, v, s, u in (
+                ("reach", "time_to_reach_s", ".1f", "s"),
+                ("overshoot", "overshoot_pct", ".2f", "%"),
+                ("hold RMS", "hold_rms_m", ".3f", "m"),
+                ("est RMS", "est_alt_rms_m", ".3f", "m"),
+                ("touchdown", "touchdown_speed_mps", ".2f", "m/s"),
+            )
+        ]
         head += "\n" + ", ".join(bits)
     fig.suptitle(head, fontsize=11)
     out = Path(out)

@@ -13,8 +13,22 @@ from dataclasses import dataclass
 
 from .client import VehicleClient, mavlink
 
-CSV_FIELDS = ("time_s", "mode", "armed", "landed", "alt_m", "climb_mps", "thrust_pct", "est_health", "est_ratio",
-              "est_innovation_m", "est_std_m", "est_rejected", "true_alt_m", "true_climb_mps")
+CSV_FIELDS = (
+    "time_s",
+    "mode",
+    "armed",
+    "landed",
+    "alt_m",
+    "climb_mps",
+    "thrust_pct",
+    "est_health",
+    "est_ratio",
+    "est_innovation_m",
+    "est_std_m",
+    "est_rejected",
+    "true_alt_m",
+    "true_climb_mps",
+)
 
 
 @dataclass
@@ -45,7 +59,9 @@ class StatusTracker:
             self.est.innovation_m = msg.vel_ratio  # our autopilot puts the baro innovation (m) here
             self.est.std_m = msg.pos_vert_accuracy
         elif t == "SYS_STATUS":
-            self.est.baro_ok = bool(msg.onboard_control_sensors_health & mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE)
+            self.est.baro_ok = bool(
+                msg.onboard_control_sensors_health & mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+            )
             self.est.rejected = msg.errors_count4
 
     def health(self) -> str:
@@ -60,10 +76,22 @@ class StatusTracker:
 
     def row(self) -> dict:
         s = self.client.state
-        return {"time_s": s.time_s, "mode": s.mode, "armed": s.armed, "landed": s.landed, "alt_m": s.alt_m,
-                "climb_mps": s.climb_mps, "thrust_pct": s.thrust_pct, "est_health": self.health(),
-                "est_ratio": self.est.ratio, "est_innovation_m": self.est.innovation_m, "est_std_m": self.est.std_m,
-                "est_rejected": self.est.rejected, "true_alt_m": s.true_alt_m, "true_climb_mps": s.true_climb_mps}
+        return {
+            "time_s": s.time_s,
+            "mode": s.mode,
+            "armed": s.armed,
+            "landed": s.landed,
+            "alt_m": s.alt_m,
+            "climb_mps": s.climb_mps,
+            "thrust_pct": s.thrust_pct,
+            "est_health": self.health(),
+            "est_ratio": self.est.ratio,
+            "est_innovation_m": self.est.innovation_m,
+            "est_std_m": self.est.std_m,
+            "est_rejected": self.est.rejected,
+            "true_alt_m": s.true_alt_m,
+            "true_climb_mps": s.true_climb_mps,
+        }
 
     def line(self, prefix: str = "") -> str:
         return format_line(self.row(), prefix)
@@ -74,10 +102,12 @@ def _num(x, spec: str) -> str:
 
 
 def format_line(r: dict, prefix: str = "") -> str:
-    line = (f"{prefix}t {_num(r['time_s'], '7.1f')} s | {r['mode']:<8} {'ARMED' if r['armed'] else 'disarmed':<8} "
-            f"{r['landed']:<9} | alt {_num(r['alt_m'], '6.2f')} m  climb {_num(r['climb_mps'], '+5.2f')} m/s | "
-            f"thrust {_num(r['thrust_pct'], '3.0f')} % | est {r['est_health']:<4} ratio {_num(r['est_ratio'], '4.2f')} "
-            f"σ {_num(r['est_std_m'], '4.2f')} m rej {r['est_rejected']}")
+    line = (
+        f"{prefix}t {_num(r['time_s'], '7.1f')} s | {r['mode']:<8} {'ARMED' if r['armed'] else 'disarmed':<8} "
+        f"{r['landed']:<9} | alt {_num(r['alt_m'], '6.2f')} m  climb {_num(r['climb_mps'], '+5.2f')} m/s | "
+        f"thrust {_num(r['thrust_pct'], '3.0f')} % | est {r['est_health']:<4} ratio {_num(r['est_ratio'], '4.2f')} "
+        f"σ {_num(r['est_std_m'], '4.2f')} m rej {r['est_rejected']}"
+    )
     if isinstance(r.get("true_alt_m"), float) and math.isfinite(r["true_alt_m"]):
         line += f" | truth {_num(r['true_alt_m'], '6.2f')} m"
     return line

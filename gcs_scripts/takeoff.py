@@ -27,11 +27,20 @@ def run(ctx: Context) -> Result:
     a = ctx.args
     c = ctx.vehicle()
     tracker = StatusTracker(c)
-    data = flying.takeoff_and_hold(c, ctx.deadline, a.alt, a.tol, max(a.hold, 0.0), truth=a.truth,
-                                   on_message=lambda _m: ctx.progress.show(tracker.line("takeoff  ")))
+    data = flying.takeoff_and_hold(
+        c,
+        ctx.deadline,
+        a.alt,
+        a.tol,
+        max(a.hold, 0.0),
+        truth=a.truth,
+        on_message=lambda _m: ctx.progress.show(tracker.line("takeoff  ")),
+    )
     ctx.progress.done()
-    text = (f"took off to {a.alt:g} m: held {fmt(data['alt_m'], '.2f', 'm')} (±{a.tol:g} m for {a.hold:g} s) "
-            f"{fmt(data['reached_after_s'], '.1f', 's')} after the takeoff command (vehicle time)")
+    text = (
+        f"took off to {a.alt:g} m: held {fmt(data['alt_m'], '.2f', 'm')} (±{a.tol:g} m for {a.hold:g} s) "
+        f"{fmt(data['reached_after_s'], '.1f', 's')} after the takeoff command (vehicle time)"
+    )
     return Result(data, text)
 
 

@@ -68,6 +68,7 @@ class BenchError(RuntimeError):
 # -- instances and processes ---------------------------------------------------------------------------
 def cpu_busy(sample_s: float = 0.3) -> dict[int, float]:
     """Fraction of each CPU busy over ``sample_s`` (from /proc/stat), for the CPUs we may run on."""
+
     def read() -> dict[int, tuple[int, int]]:
         out = {}
         try:
@@ -110,7 +111,7 @@ def proc_cpu_s(pid: int) -> float | None:
         text = Path(f"/proc/{pid}/stat").read_text()
     except OSError:
         return None
-    fields = text[text.rindex(")") + 2:].split()
+    fields = text[text.rindex(")") + 2 :].split()
     return (int(fields[11]) + int(fields[12])) / CLK_TCK  # fields 14 and 15 of proc(5)
 
 
@@ -176,8 +177,8 @@ def _wait_for(pred, timeout_s: float, what: str, inst: Instance | None = None) -
 def _json_line(regex: re.Pattern, path: Path, what: str) -> dict:
     m = None
     try:
-        for m in regex.finditer(path.read_text(errors="replace")):
-            pass
+        matches = list(regex.finditer(path.read_text(errors="replace")))
+        m = matches[-1] if matches else None
     except OSError:
         pass
     if m is None:
@@ -207,7 +208,7 @@ class _Run:
         """The cores the launcher pins this instance's sim and autopilot to in lockstep."""
         return Instance(self.index, self.root, self.root, spin_us=self.spin_us).cores()
 
-    def __enter__(self) -> "_Run":
+    def __enter__(self) -> _Run:
         try:
             self.drain = Drain(ports(self.index)["qgc"], avoid=set(self.cores.values()))
         except BaseException:
@@ -246,8 +247,15 @@ def _tlog_max_alt(log_dir: Path) -> float | None:
 
 def run_lockstep(duration_s: float, rate_hz: float = 100.0, spin_us: int = 0) -> dict:
     with _Run(prefer_idle_core=True, spin_us=spin_us) as run:
-        inst = run.instance(speed=0.0, seed=1, rate_hz=rate_hz, pin=True, spin_us=spin_us,
-                            sim_args=["--duration", f"{duration_s:g}"], autopilot_args=["--script", SCRIPT])
+        inst = run.instance(
+            speed=0.0,
+            seed=1,
+            rate_hz=rate_hz,
+            pin=True,
+            spin_us=spin_us,
+            sim_args=["--duration", f"{duration_s:g}"],
+            autopilot_args=["--script", SCRIPT],
+        )
         inst.start()
         sim = inst.procs["sim"]
         _wait_for(lambda: sim.poll() is not None, max(300.0, 10.0 * duration_s), "the lockstep run to end")
@@ -257,12 +265,21 @@ def run_lockstep(duration_s: float, rate_hz: float = 100.0, spin_us: int = 0) ->
         wall = summary["served_wall_s"]
         if not wall or summary["sim_s"] < duration_s - 1e-6:
             raise BenchError(f"lockstep run incomplete: {summary}")
-        return {"speedup": summary["sim_s"] / wall, "sim_s": summary["sim_s"], "wall_s": wall, "cores": run.cores,
-                "spinning": inst.spinning,
-                "resends": summary["resends"], "stale": summary["stale"], "sim_cpu_s": summary["cpu_s"],
-                "autopilot_work_p50_us": loop["work_p50_us"], "autopilot_ticks": loop["ticks"],
-                "gcs_packets": run.drain.packets, "gcs_bytes": run.drain.bytes,
-                "max_alt_m": _tlog_max_alt(inst.log_dir)}
+        return {
+            "speedup": summary["sim_s"] / wall,
+            "sim_s": summary["sim_s"],
+            "wall_s": wall,
+            "cores": run.cores,
+            "spinning": inst.spinning,
+            "resends": summary["resends"],
+            "stale": summary["stale"],
+            "sim_cpu_s": summary["cpu_s"],
+            "autopilot_work_p50_us": loop["work_p50_us"],
+            "autopilot_ticks": loop["ticks"],
+            "gcs_packets": run.drain.packets,
+            "gcs_bytes": run.drain.bytes,
+            "max_alt_m": _tlog_max_alt(inst.log_dir),
+        }
 
 
 # -- ping-pong ceiling -------------------------------------------------------------------------------------
@@ -279,6 +296,7 @@ def _waiter(sock: socket.socket, spin_us: int):
     def wait() -> None:
         if not (spin.wait(poll_now) or poller.poll(10_000)):
             raise TimeoutError("ping-pong: no datagram for 10 s")
+
     return wait
 
 
@@ -304,6 +322,7 @@ def _pingpong_sim(steps: int, warmup: int, fast: bool, spin_us: int = 0) -> None
     def recv() -> bytes:
         wait()
         return sock.recv(65535)
+
     t0 = 0.0
     for k in range(warmup + steps):
         if k == warmup:
@@ -311,12 +330,32 @@ def _pingpong_sim(steps: int, warmup: int, fast: bool, spin_us: int = 0) -> None
         t_ms, alt, press = k * 10, 1.0 + k * 1e-4, 1013.0 - k * 1e-5
         if fast:
             sock.sendto(fast_codec.sensor_frame(t_ms, press, 15.0, alt, 0.1, 0.0), peer)
-            while not any(kind == "actuator" and t == t_ms * 1000
-                          for kind, t, _u in fast_codec.parse(recv())):
+            while not any(kind == "actuator" and t == t_ms * 1000 for kind, t, _u in fast_codec.parse(recv())):
                 pass
             continue
-        st = out.sim_state_encode(1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -9.81, 0.0, 0.0, 0.0,
-                                  47.397742, 8.545594, alt, 0.0, 0.0, 0.0, 0.0, -0.1)
+        st = out.sim_state_encode(
+            1.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            -9.81,
+            0.0,
+            0.0,
+            0.0,
+            47.397742,
+            8.545594,
+            alt,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            -0.1,
+        )
         sp = out.scaled_pressure_encode(t_ms, press, 0.0, 1500)
         sock.sendto(st.pack(out) + sp.pack(out), peer)
         while True:
@@ -359,7 +398,9 @@ def _pingpong_autopilot(port: int, fast: bool, spin_us: int = 0) -> None:
         for m in inp.parse_buffer(data) or []:
             if m.get_type() == "SCALED_PRESSURE":
                 controls = [0.9] + [0.0] * 15
-                link.sock.sendto(out.hil_actuator_controls_encode(m.time_boot_ms * 1000, controls, 0, 1).pack(out), link.addr)
+                link.sock.sendto(
+                    out.hil_actuator_controls_encode(m.time_boot_ms * 1000, controls, 0, 1).pack(out), link.addr
+                )
 
 
 def run_pingpong(steps: int, cores: dict[str, int], fast: bool = False, warmup: int = 500, spin_us: int = 0) -> dict:
@@ -368,8 +409,12 @@ def run_pingpong(steps: int, cores: dict[str, int], fast: bool = False, warmup: 
     cpus = sorted(os.sched_getaffinity(0))
     me = [sys.executable, "-m", "sim_bridge.bench"]
     flag = (["--pingpong-fast"] if fast else []) + ["--pingpong-spin-us", str(spin_us)]
-    sim = subprocess.Popen(me + ["--pingpong-sim", str(steps), "--pingpong-warmup", str(warmup)] + flag,
-                           stdout=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
+    sim = subprocess.Popen(
+        me + ["--pingpong-sim", str(steps), "--pingpong-warmup", str(warmup)] + flag,
+        stdout=subprocess.PIPE,
+        text=True,
+        stdin=subprocess.DEVNULL,
+    )
     ap = None
     try:
         if len(cpus) > 1:
@@ -408,8 +453,18 @@ def _baseline_loop(rate_hz: float, duration_s: float) -> None:
             break
     cpu = (time.process_time() - c0) / (time.monotonic() - t0) * 100.0
     late.sort()
-    print(json.dumps({"lateness_p50_us": late[len(late) // 2], "lateness_p99_us": late[int(0.99 * (len(late) - 1))],
-                      "lateness_max_us": late[-1], "cpu_pct": cpu, "ticks": len(late)}), flush=True)
+    print(
+        json.dumps(
+            {
+                "lateness_p50_us": late[len(late) // 2],
+                "lateness_p99_us": late[int(0.99 * (len(late) - 1))],
+                "lateness_max_us": late[-1],
+                "cpu_pct": cpu,
+                "ticks": len(late),
+            }
+        ),
+        flush=True,
+    )
 
 
 def stall_probe(duration_s: float) -> dict:
@@ -432,15 +487,21 @@ def stall_probe(duration_s: float) -> dict:
                     gaps.append(now - last)
                 last = now
             span = last - t0
-            per_cpu[str(cpu)] = {"stalls_over_1ms_per_s": len(gaps) / span, "stalled_pct": 100.0 * sum(gaps) / span,
-                                 "longest_ms": 1e3 * max(gaps, default=0.0)}
+            per_cpu[str(cpu)] = {
+                "stalls_over_1ms_per_s": len(gaps) / span,
+                "stalled_pct": 100.0 * sum(gaps) / span,
+                "longest_ms": 1e3 * max(gaps, default=0.0),
+            }
     finally:
         os.sched_setaffinity(0, set(cpus))
         if gc_was:
             gc.enable()
     steal1, capacity = _steal_s(), (time.monotonic() - start) * len(cpus)  # CPU-seconds the machine had meanwhile
-    return {"duration_s": duration_s, "cpus": per_cpu,
-            "steal_pct": 100.0 * (steal1 - steal0) / capacity if None not in (steal0, steal1) else None}
+    return {
+        "duration_s": duration_s,
+        "cpus": per_cpu,
+        "steal_pct": 100.0 * (steal1 - steal0) / capacity if None not in (steal0, steal1) else None,
+    }
 
 
 def _steal_s() -> float | None:
@@ -453,7 +514,15 @@ def _steal_s() -> float | None:
 
 
 def run_baseline(rate_hz: float, duration_s: float) -> dict:
-    me = [sys.executable, "-m", "sim_bridge.bench", "--baseline-loop", f"{rate_hz:g}", "--realtime-s", f"{duration_s:g}"]
+    me = [
+        sys.executable,
+        "-m",
+        "sim_bridge.bench",
+        "--baseline-loop",
+        f"{rate_hz:g}",
+        "--realtime-s",
+        f"{duration_s:g}",
+    ]
     out = subprocess.run(me, capture_output=True, text=True, timeout=60.0 + 2 * duration_s, stdin=subprocess.DEVNULL)
     if out.returncode != 0:
         raise BenchError(f"baseline loop failed: {out.stderr[-500:]}")
@@ -463,13 +532,18 @@ def run_baseline(rate_hz: float, duration_s: float) -> dict:
 def run_realtime(rate_hz: float, duration_s: float) -> dict:
     settle_s = 0.5
     with _Run() as run:
-        inst = run.instance(realtime=True, seed=1, rate_hz=rate_hz,
-                            autopilot_args=["--run-for", f"{duration_s + 2 * settle_s:g}"])
+        inst = run.instance(
+            realtime=True, seed=1, rate_hz=rate_hz, autopilot_args=["--run-for", f"{duration_s + 2 * settle_s:g}"]
+        )
         inst.start(("sim",))
         inst.start(("autopilot",))
         ap, sim = inst.procs["autopilot"], inst.procs["sim"]
-        _wait_for(lambda: "vtol-autopilot: sysid" in inst.logs["autopilot"].read_text(errors="replace"), 60.0,
-                  "the autopilot to start", inst)
+        _wait_for(
+            lambda: "vtol-autopilot: sysid" in inst.logs["autopilot"].read_text(errors="replace"),
+            60.0,
+            "the autopilot to start",
+            inst,
+        )
         time.sleep(settle_s)
         w0, a0, s0 = time.monotonic(), proc_cpu_s(ap.pid), proc_cpu_s(sim.pid)
         time.sleep(duration_s)
@@ -479,11 +553,20 @@ def run_realtime(rate_hz: float, duration_s: float) -> dict:
         if None in (a0, a1, s0, s1):
             raise BenchError("a realtime process ended inside the measured window")
         wall = w1 - w0
-        return {"rate_hz": rate_hz, "duration_s": wall, "ticks": loop["ticks"], "missed": loop["missed"],
-                "overruns": loop["overruns"], "lateness_p50_us": loop["lateness_p50_us"],
-                "lateness_p99_us": loop["lateness_p99_us"], "lateness_max_us": loop["lateness_max_us"],
-                "work_p50_us": loop["work_p50_us"], "cpu_autopilot_pct": 100.0 * (a1 - a0) / wall,
-                "cpu_sim_pct": 100.0 * (s1 - s0) / wall, "gcs_packets": run.drain.packets}
+        return {
+            "rate_hz": rate_hz,
+            "duration_s": wall,
+            "ticks": loop["ticks"],
+            "missed": loop["missed"],
+            "overruns": loop["overruns"],
+            "lateness_p50_us": loop["lateness_p50_us"],
+            "lateness_p99_us": loop["lateness_p99_us"],
+            "lateness_max_us": loop["lateness_max_us"],
+            "work_p50_us": loop["work_p50_us"],
+            "cpu_autopilot_pct": 100.0 * (a1 - a0) / wall,
+            "cpu_sim_pct": 100.0 * (s1 - s0) / wall,
+            "gcs_packets": run.drain.packets,
+        }
 
 
 # -- the core step in-process -----------------------------------------------------------------------------
@@ -531,11 +614,14 @@ def measure(args: argparse.Namespace) -> dict:
     def figures(r: dict) -> dict:
         lock_speed = statistics.median(x["speedup"] for x in r["lock"])
         ceil_speed = statistics.median(x["speedup"] for x in r["ceil"])
-        return {"lockstep_speedup": lock_speed, "lockstep_runs": [x["speedup"] for x in r["lock"]],
-                "ceiling_speedup": ceil_speed,
-                "ceiling_steps_per_s": statistics.median(x["steps_per_s"] for x in r["ceil"]),
-                "lockstep_over_ceiling": lock_speed / ceil_speed if ceil_speed > 0 else 0.0,
-                "ceiling_fast_speedup": statistics.median(x["speedup"] for x in r["fast"])}
+        return {
+            "lockstep_speedup": lock_speed,
+            "lockstep_runs": [x["speedup"] for x in r["lock"]],
+            "ceiling_speedup": ceil_speed,
+            "ceiling_steps_per_s": statistics.median(x["steps_per_s"] for x in r["ceil"]),
+            "lockstep_over_ceiling": lock_speed / ceil_speed if ceil_speed > 0 else 0.0,
+            "ceiling_fast_speedup": statistics.median(x["speedup"] for x in r["fast"]),
+        }
 
     main_fig = figures(res["default"])
     lock = res["default"]["lock"]
@@ -558,8 +644,11 @@ def measure(args: argparse.Namespace) -> dict:
 
 
 def table(r: dict) -> str:
-    lines = [f"vtol-bench ({'quick, ' if r['quick'] else ''}{r['cpus']} CPUs, load "
-             f"{r['loadavg_start'][0]:.2f} -> {r['loadavg_end'][0]:.2f})", ""]
+    lines = [
+        f"vtol-bench ({'quick, ' if r['quick'] else ''}{r['cpus']} CPUs, load "
+        f"{r['loadavg_start'][0]:.2f} -> {r['loadavg_end'][0]:.2f})",
+        "",
+    ]
     lk = r["lockstep"]
     lines.append(f"lockstep 100 Hz, {lk['sim_s']:g} s sim, telemetry + tlog, script {lk['script']}")
     blocks = [(r, "sim and autopilot on a core each, busy-waiting" if lk["spin_us"] else "pair pinned to one core")]
@@ -567,45 +656,68 @@ def table(r: dict) -> str:
         blocks.append((r["one_core"], "pair pinned to one core, sleeping in poll() (--no-spin)"))
     for fig, how in blocks:
         lines.append(f" {how}:")
-        lines.append(f"  speedup (median)        {fig['lockstep_speedup']:8.1f} x   runs: "
-                     + ", ".join(f"{x:.1f}" for x in fig["lockstep_runs"]))
+        lines.append(
+            f"  speedup (median)        {fig['lockstep_speedup']:8.1f} x   runs: "
+            + ", ".join(f"{x:.1f}" for x in fig["lockstep_runs"])
+        )
         run0 = (lk["runs"] if fig is r else fig["runs"])[0]
-        lines.append(f"  autopilot work p50      {run0['autopilot_work_p50_us']:8.0f} us/frame, max alt "
-                     f"{run0['max_alt_m'] if run0['max_alt_m'] is not None else float('nan'):.2f} m, "
-                     f"resends {run0['resends']}, GCS packets {run0['gcs_packets']}")
-        lines.append(f"  ceiling (ping-pong)     {fig['ceiling_speedup']:8.1f} x   ({fig['ceiling_steps_per_s']:.0f} steps/s, "
-                     "pymavlink both sides)")
-        lines.append(f"  ping-pong, own framer   {fig['ceiling_fast_speedup']:8.1f} x   (SimCodec / SimLink, as the SITL runs)")
+        lines.append(
+            f"  autopilot work p50      {run0['autopilot_work_p50_us']:8.0f} us/frame, max alt "
+            f"{run0['max_alt_m'] if run0['max_alt_m'] is not None else float('nan'):.2f} m, "
+            f"resends {run0['resends']}, GCS packets {run0['gcs_packets']}"
+        )
+        lines.append(
+            f"  ceiling (ping-pong)     {fig['ceiling_speedup']:8.1f} x   ({fig['ceiling_steps_per_s']:.0f} steps/s, "
+            "pymavlink both sides)"
+        )
+        lines.append(
+            f"  ping-pong, own framer   {fig['ceiling_fast_speedup']:8.1f} x   (SimCodec / SimLink, as the SITL runs)"
+        )
         lines.append(f"  lockstep / ceiling      {fig['lockstep_over_ceiling']:8.2f}")
     lines.append("")
-    lines.append(f"realtime {'rate':>6} {'p50 us':>8} {'p99 us':>8} {'max us':>8} {'missed':>7} {'ticks':>7} "
-                 f"{'AP cpu%':>8} {'sim cpu%':>9}")
+    lines.append(
+        f"realtime {'rate':>6} {'p50 us':>8} {'p99 us':>8} {'max us':>8} {'missed':>7} {'ticks':>7} "
+        f"{'AP cpu%':>8} {'sim cpu%':>9}"
+    )
     for rt in r["realtime"].values():
-        lines.append(f"         {rt['rate_hz']:>6g} {rt['lateness_p50_us']:>8.0f} {rt['lateness_p99_us']:>8.0f} "
-                     f"{rt['lateness_max_us']:>8.0f} {rt['missed']:>7} {rt['ticks']:>7} {rt['cpu_autopilot_pct']:>8.1f} "
-                     f"{rt['cpu_sim_pct']:>9.1f}")
+        lines.append(
+            f"         {rt['rate_hz']:>6g} {rt['lateness_p50_us']:>8.0f} {rt['lateness_p99_us']:>8.0f} "
+            f"{rt['lateness_max_us']:>8.0f} {rt['missed']:>7} {rt['ticks']:>7} {rt['cpu_autopilot_pct']:>8.1f} "
+            f"{rt['cpu_sim_pct']:>9.1f}"
+        )
         b = rt["baseline"]
-        lines.append(f"   empty  {rt['rate_hz']:>6g} {b['lateness_p50_us']:>8.0f} {b['lateness_p99_us']:>8.0f} "
-                     f"{b['lateness_max_us']:>8.0f} {'':>7} {b['ticks']:>7} {b['cpu_pct']:>8.1f}   (a sleeping loop "
-                     "with no work: the machine's own floor)")
+        lines.append(
+            f"   empty  {rt['rate_hz']:>6g} {b['lateness_p50_us']:>8.0f} {b['lateness_p99_us']:>8.0f} "
+            f"{b['lateness_max_us']:>8.0f} {'':>7} {b['ticks']:>7} {b['cpu_pct']:>8.1f}   (a sleeping loop "
+            "with no work: the machine's own floor)"
+        )
     st = r["stalls"]
-    lines.append(f"vCPU stalls (a busy loop that never sleeps, {st['duration_s']:g} s per CPU; steal "
-                 + (f"{st['steal_pct']:.1f} %" if st["steal_pct"] is not None else "n/a") + "):")
+    lines.append(
+        f"vCPU stalls (a busy loop that never sleeps, {st['duration_s']:g} s per CPU; steal "
+        + (f"{st['steal_pct']:.1f} %" if st["steal_pct"] is not None else "n/a")
+        + "):"
+    )
     for cpu, c in st["cpus"].items():
-        lines.append(f"  cpu {cpu}: {c['stalls_over_1ms_per_s']:6.1f} gaps > 1 ms per s, {c['stalled_pct']:5.1f} % of the "
-                     f"time, longest {c['longest_ms']:.1f} ms")
+        lines.append(
+            f"  cpu {cpu}: {c['stalls_over_1ms_per_s']:6.1f} gaps > 1 ms per s, {c['stalled_pct']:5.1f} % of the "
+            f"time, longest {c['longest_ms']:.1f} ms"
+        )
     lines.append("")
     lines.append(f"core step (in-process)  {r['core_step_us']:8.1f} us median, {r['core_step_p99_us']:.1f} us p99")
     return "\n".join(lines)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="vtol-bench", description="Benchmark the vtol-sitl lockstep speed and realtime loop.")
+    ap = argparse.ArgumentParser(
+        prog="vtol-bench", description="Benchmark the vtol-sitl lockstep speed and realtime loop."
+    )
     ap.add_argument("--quick", action="store_true", help="short runs (6 s lockstep, 1 s realtime, one run)")
     ap.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     ap.add_argument("--runs", type=int, default=None, help="lockstep runs, the median is reported (default 3, quick 1)")
     ap.add_argument("--lockstep-s", type=float, default=None, help="sim seconds per lockstep run (default 60)")
-    ap.add_argument("--realtime-s", type=float, default=None, help="measured wall seconds per realtime rate (default 20)")
+    ap.add_argument(
+        "--realtime-s", type=float, default=None, help="measured wall seconds per realtime rate (default 20)"
+    )
     ap.add_argument("--pingpong-sim", type=int, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--pingpong-warmup", type=int, default=500, help=argparse.SUPPRESS)
     ap.add_argument("--pingpong-autopilot", type=int, default=None, help=argparse.SUPPRESS)

@@ -7,8 +7,8 @@ experiments (``vtol-paper``) and closed-loop tests. Deterministic for a given se
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -43,9 +43,16 @@ class Trace:
 class ClosedLoop:
     """Runs the flight core against the plant at ``rate_hz``; ``run_until`` advances sim time."""
 
-    def __init__(self, params: ParamSet | None = None, plant_params: PlantParams | None = None,
-                 baro: BaroConfig | None = None, seed: int = 1, rate_hz: float = 100.0,
-                 disturbance: Callable[[float], float] | None = None, initial_alt_m: float = 0.0) -> None:
+    def __init__(
+        self,
+        params: ParamSet | None = None,
+        plant_params: PlantParams | None = None,
+        baro: BaroConfig | None = None,
+        seed: int = 1,
+        rate_hz: float = 100.0,
+        disturbance: Callable[[float], float] | None = None,
+        initial_alt_m: float = 0.0,
+    ) -> None:
         self.dt_s = 1.0 / rate_hz
         self.rng = np.random.default_rng(seed)
         self.plant = VerticalPlant(plant_params, alt_m=initial_alt_m, disturbance=disturbance)
@@ -103,8 +110,15 @@ class ClosedLoop:
                 raise RuntimeError(result.reason)
 
 
-def step_metrics(t: np.ndarray, alt: np.ndarray, climb: np.ndarray, target_m: float, t0_s: float,
-                 saturated: np.ndarray | None = None, dt_s: float = 0.01) -> dict:
+def step_metrics(
+    t: np.ndarray,
+    alt: np.ndarray,
+    climb: np.ndarray,
+    target_m: float,
+    t0_s: float,
+    saturated: np.ndarray | None = None,
+    dt_s: float = 0.01,
+) -> dict:
     """Step-response figures from ``t0_s`` on: overshoot %, peak climb, times within 2 % / 0.5 %, final error."""
     sel = t >= t0_s
     tt, zz, vv = t[sel] - t0_s, alt[sel], climb[sel]

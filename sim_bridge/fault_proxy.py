@@ -445,8 +445,13 @@ def _build_parser() -> argparse.ArgumentParser:
         prog="python -m sim_bridge.fault_proxy",
         description="UDP proxy that drops, duplicates, reorders, delays and corrupts datagrams.",
     )
-    parser.add_argument("--listen", type=_host_port, required=True, metavar="HOST:PORT",
-                        help="where peer A sends (port 0: pick a free one, printed at start)")
+    parser.add_argument(
+        "--listen",
+        type=_host_port,
+        required=True,
+        metavar="HOST:PORT",
+        help="where peer A sends (port 0: pick a free one, printed at start)",
+    )
     parser.add_argument("--target", type=_host_port, required=True, metavar="HOST:PORT", help="peer B")
     parser.add_argument("--drop", type=float, default=0.0, metavar="PCT", help="drop percentage")
     parser.add_argument("--dup", type=float, default=0.0, metavar="PCT", help="duplicate percentage")
@@ -507,11 +512,14 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         for signum, handler in previous_handlers.items():
             signal.signal(signum, handler)
+        stop_error = None
         try:
             proxy.stop()
         except (RuntimeError, TimeoutError) as exc:
-            print(f"fault_proxy: error: {_one_line(exc.__cause__ or exc)}", file=sys.stderr)
-            return 1
+            stop_error = exc
+    if stop_error is not None:
+        print(f"fault_proxy: error: {_one_line(stop_error.__cause__ or stop_error)}", file=sys.stderr)
+        return 1
     print(json.dumps(proxy.stats(), sort_keys=True), flush=True)
     return 0
 

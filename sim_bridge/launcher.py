@@ -90,15 +90,37 @@ class Instance:
     def _cmd(self, what: str) -> list[str]:
         py = sys.executable
         if what == "sim":
-            cmd = [py, "-m", "sim_bridge.sim", "--instance", str(self.index), "--seed", str(self.seed),
-                   "--rate-hz", f"{self.rate_hz:g}", "--speed", f"{self.speed:g}"]
+            cmd = [
+                py,
+                "-m",
+                "sim_bridge.sim",
+                "--instance",
+                str(self.index),
+                "--seed",
+                str(self.seed),
+                "--rate-hz",
+                f"{self.rate_hz:g}",
+                "--speed",
+                f"{self.speed:g}",
+            ]
             if self.realtime:
                 cmd.append("--realtime")
             elif self.spinning:
                 cmd += ["--spin-us", str(self.spin_us)]
             return cmd + self.sim_args
-        cmd = [py, "-m", "autopilot", "--instance", str(self.index), "--rate-hz", f"{self.rate_hz:g}",
-               "--log-dir", str(self.log_dir), "--state-dir", str(self.state_dir)]
+        cmd = [
+            py,
+            "-m",
+            "autopilot",
+            "--instance",
+            str(self.index),
+            "--rate-hz",
+            f"{self.rate_hz:g}",
+            "--log-dir",
+            str(self.log_dir),
+            "--state-dir",
+            str(self.state_dir),
+        ]
         if self.realtime:
             cmd.append("--realtime")
         elif self.spinning:
@@ -126,8 +148,14 @@ class Instance:
             log = self.log_dir / f"{what}-{self.index}.log"
             self.logs[what] = log
             fh = open(log, "ab")
-            proc = subprocess.Popen(self._cmd(what), stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                    start_new_session=True, preexec_fn=_die_with_parent)
+            proc = subprocess.Popen(
+                self._cmd(what),
+                stdout=fh,
+                stderr=subprocess.STDOUT,
+                stdin=subprocess.DEVNULL,
+                start_new_session=True,
+                preexec_fn=_die_with_parent,
+            )
             fh.close()
             if self.pin and not self.realtime and len(cpus) > 1:
                 try:
@@ -215,28 +243,41 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="vtol-sitl", description="Start N lockstep (or realtime) vtol-sitl vehicles.")
     ap.add_argument("-n", "--instances", type=int, default=1, help="number of vehicles (default 1)")
     ap.add_argument("--first-instance", type=int, default=0, help="instance number of the first vehicle (default 0)")
-    ap.add_argument("--first-free", action="store_true",
-                    help="take the first free instances from --first-instance on (ports free, not held by a test run "
-                         "or a benchmark) instead of exactly --first-instance, --first-instance + 1, ...")
-    ap.add_argument("--speed", type=float, default=1.0, help="lockstep speed, sim s per wall s; 0 = as fast as possible (default 1)")
+    ap.add_argument(
+        "--first-free",
+        action="store_true",
+        help="take the first free instances from --first-instance on (ports free, not held by a test run "
+        "or a benchmark) instead of exactly --first-instance, --first-instance + 1, ...",
+    )
+    ap.add_argument(
+        "--speed", type=float, default=1.0, help="lockstep speed, sim s per wall s; 0 = as fast as possible (default 1)"
+    )
     ap.add_argument("--realtime", action="store_true", help="wall-clock mode instead of lockstep")
     ap.add_argument("--rate-hz", type=float, default=100.0, help="control rate (default 100)")
     ap.add_argument("--seed", type=int, default=1, help="seed of instance 0; instance i uses seed+i (default 1)")
     ap.add_argument("--log-dir", default="logs", help="folder for process logs and tlogs (default ./logs)")
     ap.add_argument("--state-dir", default="state", help="folder for per-instance parameters (default ./state)")
     ap.add_argument("--no-pin", action="store_true", help="do not pin each lockstep pair to one core")
-    ap.add_argument("--no-spin", action="store_true",
-                    help="at --speed 0 with one instance, keep the pair on one core instead of busy-waiting on two")
+    ap.add_argument(
+        "--no-spin",
+        action="store_true",
+        help="at --speed 0 with one instance, keep the pair on one core instead of busy-waiting on two",
+    )
     ap.add_argument("--sim-arg", action="append", default=[], help="extra argument for every vtol-sim (repeatable)")
-    ap.add_argument("--autopilot-arg", action="append", default=[], help="extra argument for every vtol-autopilot (repeatable)")
+    ap.add_argument(
+        "--autopilot-arg", action="append", default=[], help="extra argument for every vtol-autopilot (repeatable)"
+    )
     return ap
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if not (1 <= args.instances <= 10) or not all(instance_ok(args.first_instance + n) for n in range(args.instances)):
-        print(f"vtol-sitl: --instances {args.instances} from {args.first_instance}: use at most 10 instances, numbered "
-              "0..99 but not 10, 20, ... (their MAVSDK port 14540+i would be another instance's 14550+10*i)", file=sys.stderr)
+        print(
+            f"vtol-sitl: --instances {args.instances} from {args.first_instance}: use at most 10 instances, numbered "
+            "0..99 but not 10, 20, ... (their MAVSDK port 14540+i would be another instance's 14550+10*i)",
+            file=sys.stderr,
+        )
         return 2
     if args.speed < 0:
         print(f"vtol-sitl: --speed {args.speed}: use 0 or a positive factor", file=sys.stderr)
@@ -259,36 +300,57 @@ def main(argv: list[str] | None = None) -> int:
             i = args.first_instance + n
             if not ports_free(i, gcs=False):
                 p = ports(i)
-                print(f"vtol-sitl: instance {i}: its sim port {p['sim']} or TCP port {p['tcp']} is in use (another "
-                      "vehicle?); --first-free takes the next free instance", file=sys.stderr)
+                print(
+                    f"vtol-sitl: instance {i}: its sim port {p['sim']} or TCP port {p['tcp']} is in use (another "
+                    "vehicle?); --first-free takes the next free instance",
+                    file=sys.stderr,
+                )
                 return 2
         numbers.append(i)
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     instances = []
     for i in numbers:
-        inst = Instance(i, Path(args.log_dir) / f"instance-{i}", Path(args.state_dir) / f"instance-{i}",
-                        speed=args.speed, realtime=args.realtime, seed=args.seed + i, rate_hz=args.rate_hz,
-                        pin=not args.no_pin, sim_args=args.sim_arg, autopilot_args=args.autopilot_arg,
-                        spin_us=spin_us_for(args.speed, args.instances, args.no_spin))
+        inst = Instance(
+            i,
+            Path(args.log_dir) / f"instance-{i}",
+            Path(args.state_dir) / f"instance-{i}",
+            speed=args.speed,
+            realtime=args.realtime,
+            seed=args.seed + i,
+            rate_hz=args.rate_hz,
+            pin=not args.no_pin,
+            sim_args=args.sim_arg,
+            autopilot_args=args.autopilot_arg,
+            spin_us=spin_us_for(args.speed, args.instances, args.no_spin),
+        )
         inst.start()
         instances.append(inst)
         ep = inst.endpoints()
-        print(f"instance {i}: sysid {inst.sysid}; MAVProxy --master={ep['mavproxy']}; QGroundControl {ep['qgroundcontrol']}; "
-              f"MAVSDK {ep['mavsdk']}; TCP {ep['tcp']}; logs {inst.log_dir}", flush=True)
+        print(
+            f"instance {i}: sysid {inst.sysid}; MAVProxy --master={ep['mavproxy']}; "
+            f"QGroundControl {ep['qgroundcontrol']}; "
+            f"MAVSDK {ep['mavsdk']}; TCP {ep['tcp']}; logs {inst.log_dir}",
+            flush=True,
+        )
         if inst.spinning:
             cores = inst.cores()
-            print(f"instance {i}: as fast as possible with the sim on core {cores['sim']} and the autopilot on core "
-                  f"{cores['autopilot']}, busy-waiting for each other (both cores stay busy; --no-spin shares one core)",
-                  flush=True)
+            print(
+                f"instance {i}: as fast as possible with the sim on core {cores['sim']} and the autopilot on core "
+                f"{cores['autopilot']}, busy-waiting for each other (both cores stay busy; --no-spin shares one core)",
+                flush=True,
+            )
     rc = 0
     try:
         while not stop["flag"]:
             for inst in instances:
                 for what in inst.dead():
                     code = inst.procs[what].returncode
-                    print(f"vtol-sitl: {what} of instance {inst.index} exited with code {code}; log {inst.logs[what]}:\n"
-                          f"{inst.tail(what)}", file=sys.stderr)
+                    print(
+                        f"vtol-sitl: {what} of instance {inst.index} exited with code {code}; log {inst.logs[what]}:\n"
+                        f"{inst.tail(what)}",
+                        file=sys.stderr,
+                    )
                     rc = 1
             if rc:
                 break

@@ -36,8 +36,10 @@ _SIM_STATE_P = mavlink.MAVLink_sim_state_message.unpacker  # <21f2i
 _SCALED_PRESSURE_P = mavlink.MAVLink_scaled_pressure_message.unpacker  # <Iffhh
 _ACT_FULL = mavlink.MAVLink_hil_actuator_controls_message.unpacker.size  # <QQ16fB
 _ACT_HEAD = struct.Struct("<QQf")  # time_usec, flags, controls[0]: the first 20 bytes of the payload
-_IN = {HIL_ACTUATOR_CONTROLS: (mavlink.MAVLink_hil_actuator_controls_message.crc_extra, _ACT_FULL),
-       HEARTBEAT: (mavlink.MAVLink_heartbeat_message.crc_extra, mavlink.MAVLink_heartbeat_message.unpacker.size)}
+_IN = {
+    HIL_ACTUATOR_CONTROLS: (mavlink.MAVLink_hil_actuator_controls_message.crc_extra, _ACT_FULL),
+    HEARTBEAT: (mavlink.MAVLink_heartbeat_message.crc_extra, mavlink.MAVLink_heartbeat_message.unpacker.size),
+}
 _SIM_STATE_EXTRA = mavlink.MAVLink_sim_state_message.crc_extra
 _SCALED_PRESSURE_EXTRA = mavlink.MAVLink_scaled_pressure_message.crc_extra
 
@@ -63,9 +65,9 @@ def split_v2(data: bytes, known: dict[int, tuple[int, int]]):
         spec = known.get(msgid)
         if end > n or spec is None or plen > spec[1]:
             return None
-        if _mcrf4xx(data[off + 1:end - 2] + bytes((spec[0],)), 0xFFFF) != (data[end - 2] | (data[end - 1] << 8)):
+        if _mcrf4xx(data[off + 1 : end - 2] + bytes((spec[0],)), 0xFFFF) != (data[end - 2] | (data[end - 1] << 8)):
             return None
-        out.append((msgid, data[off + HEADER_LEN:end - 2], off, end))
+        out.append((msgid, data[off + HEADER_LEN : end - 2], off, end))
         off = end
     return out
 
@@ -79,19 +81,44 @@ class SimCodec:
         self.fast_rx = 0
         self.slow_rx = 0
 
-    def sensor_frame(self, time_ms: int, press_hpa: float, temp_c: float, alt_amsl_m: float, climb_mps: float,
-                     accel_mps2: float) -> bytes:
+    def sensor_frame(
+        self, time_ms: int, press_hpa: float, temp_c: float, alt_amsl_m: float, climb_mps: float, accel_mps2: float
+    ) -> bytes:
         """SIM_STATE (truth) + SCALED_PRESSURE in one datagram; SCALED_PRESSURE ends the frame.
 
         The same fields as ``sim_state_encode(1, 0, 0, 0, 0, 0, 0, 0, 0, -(a + g), 0, 0, 0, lat, lon, alt, 0, 0,
         0, 0, -climb)`` and ``scaled_pressure_encode(time_ms, press, 0, round(temp * 100))``."""
         seq = self.seq
         self.seq = (seq + 2) & 0xFF
-        st = _SIM_STATE_P.pack(1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -(accel_mps2 + 9.81), 0.0, 0.0, 0.0,
-                               HOME_LAT_DEG, HOME_LON_DEG, alt_amsl_m, 0.0, 0.0, 0.0, 0.0, -climb_mps, 0, 0)
+        st = _SIM_STATE_P.pack(
+            1.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            -(accel_mps2 + 9.81),
+            0.0,
+            0.0,
+            0.0,
+            HOME_LAT_DEG,
+            HOME_LON_DEG,
+            alt_amsl_m,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            -climb_mps,
+            0,
+            0,
+        )
         sp = _SCALED_PRESSURE_P.pack(time_ms, press_hpa, 0.0, int(round(temp_c * 100.0)), 0)
-        return (frame_v2(seq, self.sysid, self.compid, SIM_STATE, _SIM_STATE_EXTRA, st)
-                + frame_v2((seq + 1) & 0xFF, self.sysid, self.compid, SCALED_PRESSURE, _SCALED_PRESSURE_EXTRA, sp))
+        return frame_v2(seq, self.sysid, self.compid, SIM_STATE, _SIM_STATE_EXTRA, st) + frame_v2(
+            (seq + 1) & 0xFF, self.sysid, self.compid, SCALED_PRESSURE, _SCALED_PRESSURE_EXTRA, sp
+        )
 
     def parse(self, data: bytes) -> list:
         """[("actuator", time_usec, u) or ("heartbeat", 0, 0.0)] for the messages in ``data``."""

@@ -37,8 +37,15 @@ def design_figures() -> dict:
     model = VehicleModel()
     lin = linearise(model)
     res = lqe(lin.A, np.eye(2), lin.C, 0.1 * np.eye(2), 0.01)
-    return {"u_eq": model.u_hover, "A": lin.A.tolist(), "B": lin.B.tolist(), "C": lin.C.tolist(),
-            "D": lin.D.tolist(), "lqe_gain": res.K[:, 0].tolist(), "lqe_poles": [complex(p).real for p in res.poles]}
+    return {
+        "u_eq": model.u_hover,
+        "A": lin.A.tolist(),
+        "B": lin.B.tolist(),
+        "C": lin.C.tolist(),
+        "D": lin.D.tolist(),
+        "lqe_gain": res.K[:, 0].tolist(),
+        "lqe_poles": [complex(p).real for p in res.poles],
+    }
 
 
 def hover_experiment(duration_s: float = 20.0, alt0_m: float = 10.0) -> tuple[dict, dict]:
@@ -106,13 +113,15 @@ def r_sweep(seed: int = 7, duration_s: float = 60.0, noise_std_m: float = 0.1) -
     for r in R_VALUES:
         ez, ev = _kf_run(r, hover_z, hover_meas, dt)
         rz, _ = _kf_run(r, ramp_z, ramp_meas, dt)
-        rows.append({
-            "R": r,
-            "alt_rmse_m": float(np.sqrt(np.mean((ez - hover_z) ** 2))),
-            "climb_rmse_mps": float(np.sqrt(np.mean((ev - hover_v) ** 2))),
-            "meas_rmse_m": float(np.sqrt(np.mean((hover_meas - hover_z) ** 2))),
-            "ramp_lag_s": float(np.mean(ramp_z[half:] - rz[half:]) / 1.0),
-        })
+        rows.append(
+            {
+                "R": r,
+                "alt_rmse_m": float(np.sqrt(np.mean((ez - hover_z) ** 2))),
+                "climb_rmse_mps": float(np.sqrt(np.mean((ev - hover_v) ** 2))),
+                "meas_rmse_m": float(np.sqrt(np.mean((hover_meas - hover_z) ** 2))),
+                "ramp_lag_s": float(np.mean(ramp_z[half:] - rz[half:]) / 1.0),
+            }
+        )
         traces["R"][r] = {"est_alt": ez, "est_climb": ev}
     return rows, traces
 
@@ -190,8 +199,10 @@ def _figures(out: Path, tr: dict) -> list[str]:
     plt.close(fig)
     files.append("fig7_12_r_sweep.png")
 
-    for key, title, name in (("paper", "raw 10 m step (paper profile)", "fig13_14_step_paper.png"),
-                             ("shaped", "shaped reference, baro noise on", "fig13_14_step_shaped.png")):
+    for key, title, name in (
+        ("paper", "raw 10 m step (paper profile)", "fig13_14_step_paper.png"),
+        ("shaped", "shaped reference, baro noise on", "fig13_14_step_shaped.png"),
+    ):
         p = tr[key]
         fig, ax = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
         ax[0].plot(p["t"], p["ref_alt"], color="gold", label="reference")
@@ -220,23 +231,38 @@ def _figures(out: Path, tr: dict) -> list[str]:
 def _markdown(report: dict, files: list[str]) -> str:
     k = report["lqe_gain"]
     lines = [
-        "# vtol-sitl — reproduction of the paper's experiments", "",
+        "# vtol-sitl — reproduction of the paper's experiments",
+        "",
         f"- u_eq = {report['u_eq']:.4f} (paper 0.9042)",
         f"- A = {report['A']}, B = {[[round(x, 4) for x in r] for r in report['B']]}",
         f"- LQE gain K = [{k[0]:.4f}, {k[1]:.4f}] (paper eq. 6: [3.8608, 2.4528])",
         f"- hover at u_eq for 20 s: max |Δalt| = {report['hover']['max_abs_alt_m']:.2e} m, "
-        f"max |climb| = {report['hover']['max_abs_climb_mps']:.2e} m/s", "",
-        "## Kalman filter, R sweep", "", "| R | alt RMSE [m] | climb RMSE [m/s] | baro RMSE [m] | ramp lag [s] |",
+        f"max |climb| = {report['hover']['max_abs_climb_mps']:.2e} m/s",
+        "",
+        "## Kalman filter, R sweep",
+        "",
+        "| R | alt RMSE [m] | climb RMSE [m/s] | baro RMSE [m] | ramp lag [s] |",
         "|---|---|---|---|---|",
     ]
     for r in report["r_sweep"]:
-        lines.append(f"| {r['R']:g} | {r['alt_rmse_m']:.4f} | {r['climb_rmse_mps']:.4f} | {r['meas_rmse_m']:.4f} | {r['ramp_lag_s']:.3f} |")
-    lines += ["", "## 10 m step", "", "| profile | overshoot % | peak climb m/s | within 2 % [s] | within 0.5 % [s] | saturated [s] | final error [m] |",
-              "|---|---|---|---|---|---|---|"]
+        lines.append(
+            f"| {r['R']:g} | {r['alt_rmse_m']:.4f} | {r['climb_rmse_mps']:.4f} | {r['meas_rmse_m']:.4f} "
+            f"| {r['ramp_lag_s']:.3f} |"
+        )
+    lines += [
+        "",
+        "## 10 m step",
+        "",
+        "| profile | overshoot % | peak climb m/s | within 2 % [s] | within 0.5 % [s] | saturated [s] "
+        "| final error [m] |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for key in ("step_paper", "step_shaped"):
         m = report[key]
-        lines.append(f"| {key} | {m['overshoot_pct']:.3f} | {m['peak_climb_mps']:.3f} | {m['t_within_2pct_s']:.2f} | "
-                     f"{m['t_within_0p5pct_s']:.2f} | {m['thrust_saturated_s']:.2f} | {m['final_error_m']:+.4f} |")
+        lines.append(
+            f"| {key} | {m['overshoot_pct']:.3f} | {m['peak_climb_mps']:.3f} | {m['t_within_2pct_s']:.2f} | "
+            f"{m['t_within_0p5pct_s']:.2f} | {m['thrust_saturated_s']:.2f} | {m['final_error_m']:+.4f} |"
+        )
     g = report["gains"]
     lines += ["", f"Gains: Kp = {g['ALT_KP']}, Ki = {g['ALT_KI']}, Kd = {g['ALT_KD']}, ξ_max = {g['ALT_IMAX']} m·s", ""]
     lines += [f"![{f}]({f})" for f in files]
@@ -245,7 +271,9 @@ def _markdown(report: dict, files: list[str]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="vtol-paper", description="Reproduce the paper's experiments in-process.")
-    ap.add_argument("--out", default="build/paper", help="folder for report.md and the PNG figures (default %(default)s)")
+    ap.add_argument(
+        "--out", default="build/paper", help="folder for report.md and the PNG figures (default %(default)s)"
+    )
     ap.add_argument("--json", action="store_true", help="print one JSON object with the figures on stdout")
     ap.add_argument("--seed", type=int, default=7, help="random seed (default %(default)s)")
     ap.add_argument("--no-plots", action="store_true", help="skip the figures")

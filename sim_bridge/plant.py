@@ -9,8 +9,9 @@ vehicle cannot sink and leaves only when the net upward force is positive (T + F
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable, NamedTuple
+from typing import NamedTuple
 
 DisturbanceFn = Callable[[float], float]  # time_s -> external vertical force, newtons (positive up)
 
@@ -57,8 +58,14 @@ class PlantState(NamedTuple):
 class VerticalPlant:
     """``step(u, dt_s)`` advances the true state by ``dt_s`` with the motor command held (zero-order hold)."""
 
-    def __init__(self, params: PlantParams | None = None, alt_m: float = 0.0, climb_mps: float = 0.0,
-                 disturbance: DisturbanceFn | None = None, substeps: int = 4) -> None:
+    def __init__(
+        self,
+        params: PlantParams | None = None,
+        alt_m: float = 0.0,
+        climb_mps: float = 0.0,
+        disturbance: DisturbanceFn | None = None,
+        substeps: int = 4,
+    ) -> None:
         self.p = params or PlantParams()
         if substeps < 1:
             raise ValueError(f"substeps must be >= 1, got {substeps}")
@@ -130,5 +137,11 @@ class VerticalPlant:
 
     def state(self, thrust_n: float | None = None) -> PlantState:
         thrust = self.p.thrust_coeff_n * self.u * self.u if thrust_n is None else thrust_n
-        return PlantState(self.time_s, self.alt_m, self.climb_mps, self.accel_mps2, thrust,
-                          self.alt_m <= 0.0 and self.climb_mps <= 0.0)
+        return PlantState(
+            self.time_s,
+            self.alt_m,
+            self.climb_mps,
+            self.accel_mps2,
+            thrust,
+            self.alt_m <= 0.0 and self.climb_mps <= 0.0,
+        )

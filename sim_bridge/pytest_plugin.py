@@ -33,7 +33,9 @@ def claim_instance(first: int = FIRST_TEST_INSTANCE, last: int = 99):
 class SitlVehicle:
     """A running sim + autopilot, its URLs, logs and a connected :class:`VehicleClient`."""
 
-    def __init__(self, instance: int, lock, root: Path, connect: bool = True, timeout_s: float = 20.0, **options) -> None:
+    def __init__(
+        self, instance: int, lock, root: Path, connect: bool = True, timeout_s: float = 20.0, **options
+    ) -> None:
         self.instance = instance
         self._lock = lock
         self.root = root
@@ -42,8 +44,12 @@ class SitlVehicle:
         self.proc = Instance(instance, root / "logs", root / "state", sim_args=sim_args, **options)
         p = self.proc.ports
         self.sysid = instance + 1
-        self.urls = {"gcs": f"udpin:127.0.0.1:{p['qgc']}", "mavsdk": f"udpin://127.0.0.1:{p['mavsdk']}",
-                     "mavproxy": f"udpin:127.0.0.1:{p['qgc']}", "tcp": f"tcp:127.0.0.1:{p['tcp']}"}
+        self.urls = {
+            "gcs": f"udpin:127.0.0.1:{p['qgc']}",
+            "mavsdk": f"udpin://127.0.0.1:{p['mavsdk']}",
+            "mavproxy": f"udpin:127.0.0.1:{p['qgc']}",
+            "tcp": f"tcp:127.0.0.1:{p['tcp']}",
+        }
         self.client: VehicleClient | None = None
         self.proc.start()
         if connect:

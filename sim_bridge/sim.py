@@ -90,8 +90,9 @@ class Sim:
         self._apply_faults(self.time_ms / 1000.0)
         reading = self.baro.read(self.plant.alt_m, self.dt_s)
         p = self.plant
-        return self.codec.sensor_frame(self.time_ms, reading.press_hpa, reading.temp_c,
-                                       self.args.field_amsl + p.alt_m, p.climb_mps, p.accel_mps2)
+        return self.codec.sensor_frame(
+            self.time_ms, reading.press_hpa, reading.temp_c, self.args.field_amsl + p.alt_m, p.climb_mps, p.accel_mps2
+        )
 
     def _apply_faults(self, t_s: float) -> None:
         """Barometer faults on sim time: --baro-fail-at/--baro-fail-for, --baro-glitch-at/-m/-for."""
@@ -210,28 +211,54 @@ class Sim:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="vtol-sim", description="vtol-sitl plant simulator (vertical dynamics + barometer).")
+    ap = argparse.ArgumentParser(
+        prog="vtol-sim", description="vtol-sitl plant simulator (vertical dynamics + barometer)."
+    )
     ap.add_argument("-I", "--instance", type=int, default=0, help="instance i: port 4560+10*i (default 0)")
     ap.add_argument("--host", default="127.0.0.1", help="bind address (default 127.0.0.1)")
     ap.add_argument("--port", type=int, default=None, help="bind port (default 4560+10*i)")
-    ap.add_argument("--rate-hz", type=float, default=100.0, help="sensor/control rate, whole-µs period, 50-500 Hz (default 100)")
-    ap.add_argument("--speed", type=float, default=0.0, help="lockstep pacing: sim seconds per wall second; 0 = as fast as possible (default)")
+    ap.add_argument(
+        "--rate-hz", type=float, default=100.0, help="sensor/control rate, whole-µs period, 50-500 Hz (default 100)"
+    )
+    ap.add_argument(
+        "--speed",
+        type=float,
+        default=0.0,
+        help="lockstep pacing: sim seconds per wall second; 0 = as fast as possible (default)",
+    )
     ap.add_argument("--realtime", action="store_true", help="integrate on the wall clock instead of lockstep")
-    ap.add_argument("--spin-us", type=int, default=0, metavar="US",
-                    help="lockstep: busy-wait up to US µs for each reply before sleeping (needs its own core; default 0)")
+    ap.add_argument(
+        "--spin-us",
+        type=int,
+        default=0,
+        metavar="US",
+        help="lockstep: busy-wait up to US µs for each reply before sleeping (needs its own core; default 0)",
+    )
     ap.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
     ap.add_argument("--duration", type=float, default=None, help="stop after this much sim time, s")
     ap.add_argument("--initial-alt", type=float, default=0.0, help="initial altitude above ground, m (default 0)")
     ap.add_argument("--baro-noise", type=float, default=0.1, help="baro noise std, m (default 0.1)")
     ap.add_argument("--field-amsl", type=float, default=0.0, help="ground height above sea level, m (default 0)")
     ap.add_argument("--mass", type=float, default=2.5, help="true vehicle mass, kg (default 2.5)")
-    ap.add_argument("--gust-n", type=float, default=0.0, help="disturbance force, N (positive up), applied from --gust-at for --gust-for")
+    ap.add_argument(
+        "--gust-n",
+        type=float,
+        default=0.0,
+        help="disturbance force, N (positive up), applied from --gust-at for --gust-for",
+    )
     ap.add_argument("--gust-at", type=float, default=0.0, help="disturbance start, sim s")
     ap.add_argument("--gust-for", type=float, default=1e9, help="disturbance duration, s")
     ap.add_argument("--truth-csv", default=None, help="write the true trajectory (float64) to this CSV")
-    ap.add_argument("--baro-fail-at", type=float, default=None, help="fault: the barometer gives no reading from this sim time, s")
+    ap.add_argument(
+        "--baro-fail-at", type=float, default=None, help="fault: the barometer gives no reading from this sim time, s"
+    )
     ap.add_argument("--baro-fail-for", type=float, default=1e9, help="fault: ... for this long, s (default: for ever)")
-    ap.add_argument("--baro-glitch-at", type=float, default=None, help="fault: add --baro-glitch-m to the baro from this sim time, s")
+    ap.add_argument(
+        "--baro-glitch-at",
+        type=float,
+        default=None,
+        help="fault: add --baro-glitch-m to the baro from this sim time, s",
+    )
     ap.add_argument("--baro-glitch-m", type=float, default=20.0, help="fault: glitch size, m (default 20)")
     ap.add_argument("--baro-glitch-for", type=float, default=1.0, help="fault: glitch duration, s (default 1)")
     return ap
@@ -251,7 +278,10 @@ def rate_ok(rate_hz: float) -> bool:
 
 def check_args(args: argparse.Namespace) -> str | None:
     if not rate_ok(args.rate_hz):
-        return f"--rate-hz {args.rate_hz:g}: use 50-500 Hz with a whole-microsecond period (e.g. 50, 100, 200, 250, 400, 500)"
+        return (
+            f"--rate-hz {args.rate_hz:g}: use 50-500 Hz with a whole-microsecond period "
+            "(e.g. 50, 100, 200, 250, 400, 500)"
+        )
     if not 0 <= args.spin_us <= 100_000:
         return f"--spin-us {args.spin_us}: use 0 (off) to 100000"
     if not (math.isfinite(args.speed) and args.speed >= 0):
@@ -278,7 +308,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         sim = Sim(args)
     except OSError as exc:
-        print(f"vtol-sim: cannot bind {args.host}:{args.port}: {exc.strerror} (another sim running? use --instance)", file=sys.stderr)
+        print(
+            f"vtol-sim: cannot bind {args.host}:{args.port}: {exc.strerror} (another sim running? use --instance)",
+            file=sys.stderr,
+        )
         return 2
 
     def stop(*_a):
@@ -286,7 +319,13 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
-    mode = "realtime" if args.realtime else f"lockstep speed {args.speed:g}" if args.speed else "lockstep as fast as possible"
+    mode = (
+        "realtime"
+        if args.realtime
+        else f"lockstep speed {args.speed:g}"
+        if args.speed
+        else "lockstep as fast as possible"
+    )
     print(f"vtol-sim: {args.host}:{args.port}, {mode}, {args.rate_hz:g} Hz, seed {args.seed}", flush=True)
     wall0 = time.monotonic()
     try:
@@ -296,14 +335,30 @@ def main(argv: list[str] | None = None) -> int:
     end = time.monotonic()
     wall = end - wall0
     t = sim.time_us / 1e6
-    print(f"vtol-sim: stopped at t = {t:.2f} s after {wall:.2f} s wall ({t / wall if wall > 0 else 0:.1f} sim s per wall s "
-          f"incl. waiting for the autopilot), resends {sim.resends}, stale replies {sim.stale}", flush=True)
+    print(
+        f"vtol-sim: stopped at t = {t:.2f} s after {wall:.2f} s wall "
+        f"({t / wall if wall > 0 else 0:.1f} sim s per wall s "
+        f"incl. waiting for the autopilot), resends {sim.resends}, stale replies {sim.stale}",
+        flush=True,
+    )
     ru = resource.getrusage(resource.RUSAGE_SELF)
     served = end - sim.first_frame_wall if sim.first_frame_wall is not None else None
     # One machine-readable line for vtol-bench: wall time from the first frame served to the end.
-    print("vtol-sim: summary " + json.dumps({"sim_s": t, "ticks": sim.k, "wall_s": wall, "served_wall_s": served,
-                                             "resends": sim.resends, "stale": sim.stale,
-                                             "cpu_s": ru.ru_utime + ru.ru_stime}), flush=True)
+    print(
+        "vtol-sim: summary "
+        + json.dumps(
+            {
+                "sim_s": t,
+                "ticks": sim.k,
+                "wall_s": wall,
+                "served_wall_s": served,
+                "resends": sim.resends,
+                "stale": sim.stale,
+                "cpu_s": ru.ru_utime + ru.ru_stime,
+            }
+        ),
+        flush=True,
+    )
     return 0
 
 

@@ -97,8 +97,17 @@ class AltitudeController:
     def update(self, alt_m: float, climb_mps: float, setpoint: Setpoint, dt_s: float) -> tuple[float, ControlTerms]:
         """One tick. Returns (u_cmd, terms). Refused input returns the previous command, ``terms.valid`` false."""
         isfinite = math.isfinite
-        if not (isfinite(alt_m) and isfinite(climb_mps) and isfinite(setpoint.alt_m) and isfinite(setpoint.climb_mps)
-                and isfinite(setpoint.accel_mps2) and isfinite(dt_s)) or dt_s <= 0.0:
+        if (
+            not (
+                isfinite(alt_m)
+                and isfinite(climb_mps)
+                and isfinite(setpoint.alt_m)
+                and isfinite(setpoint.climb_mps)
+                and isfinite(setpoint.accel_mps2)
+                and isfinite(dt_s)
+            )
+            or dt_s <= 0.0
+        ):
             self.refused_count += 1
             prev = self.last_terms
             u = prev.u if prev is not None else self.model.u_hover

@@ -46,7 +46,15 @@ class KfConfig:
     init_var_climb_m2s2: float = 1.0
 
     def __post_init__(self) -> None:
-        for name in ("q_alt", "q_climb", "r_alt", "gate_nis", "reset_after_s", "init_var_alt_m2", "init_var_climb_m2s2"):
+        for name in (
+            "q_alt",
+            "q_climb",
+            "r_alt",
+            "gate_nis",
+            "reset_after_s",
+            "init_var_alt_m2",
+            "init_var_climb_m2s2",
+        ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 raise ConfigError(f"KfConfig.{name} must be a positive finite number, got {v!r}")
@@ -123,14 +131,19 @@ class AltitudeKF:
         return discretise(self.lin, np.diag([self.config.q_alt, self.config.q_climb]), self.config.r_alt, dt_s)
 
     def _matrices(self, dt_s: float) -> _Discrete:
-        if dt_s == self._mats_dt:  # the same dt as last time: every tick at a fixed rate
-            return self._mats
+        mats = self._mats
+        if dt_s == self._mats_dt and mats is not None:  # the same dt as last time: every tick at a fixed rate
+            return mats
         key = round(dt_s, 9)
         mats = self._dt_cache.get(key)
         if mats is None:
             F, B, Q, R = self._discretise(dt_s)
-            mats = _Discrete(*(float(v) for v in (F[0, 0], F[0, 1], F[1, 0], F[1, 1], B[0, 0], B[1, 0],
-                                                   Q[0, 0], Q[0, 1], Q[1, 1], R[0, 0])))
+            mats = _Discrete(
+                *(
+                    float(v)
+                    for v in (F[0, 0], F[0, 1], F[1, 0], F[1, 1], B[0, 0], B[1, 0], Q[0, 0], Q[0, 1], Q[1, 1], R[0, 0])
+                )
+            )
             if len(self._dt_cache) > 64:
                 self._dt_cache.clear()
             self._dt_cache[key] = mats

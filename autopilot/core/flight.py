@@ -383,7 +383,8 @@ class FlightCore:
 
         # 1. Estimator: propagate over the last interval with the command that was applied.
         ground_held = self.state == FlightState.ON_GROUND or (
-            est_before.alt_m <= 0.05 and model.thrust_n(self.u) <= model.weight_n)
+            est_before.alt_m <= 0.05 and model.thrust_n(self.u) <= model.weight_n
+        )
         kf.predict(dt_s, model.u_hover if ground_held else self.u)
         status = None
         baro_alt = math.nan
@@ -431,8 +432,21 @@ class FlightCore:
             self.u, terms = self.controller.update(est.alt_m, est.climb_mps, setpoint, dt_s)
             if "baro" in self.failsafes:
                 self.controller.integral_ms = xi  # learn nothing from a dead-reckoned estimate
-        return CoreOutputs(inp.time_s, self.u, self.model.thrust_n(self.u), est, setpoint, self.target_alt_m,
-                           terms, status, baro_alt, fresh, self.mode, self.state, self.armed)
+        return CoreOutputs(
+            inp.time_s,
+            self.u,
+            self.model.thrust_n(self.u),
+            est,
+            setpoint,
+            self.target_alt_m,
+            terms,
+            status,
+            baro_alt,
+            fresh,
+            self.mode,
+            self.state,
+            self.armed,
+        )
 
     def _update_state(self, est: Estimate, dt_s: float) -> None:
         p = self.params

@@ -36,7 +36,10 @@ class VehicleModel:
         if not (math.isfinite(self.drag_nspm) and self.drag_nspm >= 0.0):
             raise ConfigError(f"VehicleModel.drag_nspm must be finite and >= 0, got {self.drag_nspm!r}")
         if self.thrust_max_g <= 1.0:
-            raise ConfigError(f"VehicleModel.thrust_max_g must exceed 1 (the vehicle must be able to climb), got {self.thrust_max_g!r}")
+            raise ConfigError(
+                "VehicleModel.thrust_max_g must exceed 1 (the vehicle must be able to climb), "
+                f"got {self.thrust_max_g!r}"
+            )
 
     @cached_property  # derived constants: asked for every tick, computed once (the model is frozen)
     def weight_n(self) -> float:

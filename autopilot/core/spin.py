@@ -8,15 +8,16 @@ almost nothing. Used by the autopilot's and the sim's lockstep loops and by vtol
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 SPIN_MISSES = 3  # busy-waits in a row that time out before backing off
 SPIN_BACKOFF = 50  # waits without spinning after that
 
 
 class SpinWait:
-    def __init__(self, budget_s: float, clock: Callable[[], float], misses: int = SPIN_MISSES,
-                 backoff: int = SPIN_BACKOFF) -> None:
+    def __init__(
+        self, budget_s: float, clock: Callable[[], float], misses: int = SPIN_MISSES, backoff: int = SPIN_BACKOFF
+    ) -> None:
         self.budget_s = budget_s
         self.clock = clock
         self.max_misses, self.backoff_waits = misses, backoff

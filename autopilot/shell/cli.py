@@ -23,39 +23,72 @@ def check_rate(rate_hz: float) -> float:
     """Rates 50–500 Hz whose period is a whole number of microseconds (100 Hz: 10 000 µs, 400 Hz: 2 500 µs)."""
     period_us = 1e6 / rate_hz if rate_hz > 0 else 0.0
     if not (50.0 <= rate_hz <= 500.0) or abs(period_us - round(period_us)) > 1e-6:
-        raise ConfigError(f"--rate-hz {rate_hz:g}: use 50-500 Hz with a whole-microsecond period (e.g. 50, 100, 200, 250, 400, 500)")
+        raise ConfigError(
+            f"--rate-hz {rate_hz:g}: use 50-500 Hz with a whole-microsecond period (e.g. 50, 100, 200, 250, 400, 500)"
+        )
     return rate_hz
 
 
 def default_endpoints(instance: int) -> list[Endpoint]:
     off = 10 * instance
     # MAVSDK's port follows PX4 (14540+i): 14540+10·i would be instance i−1's QGC port.
-    return [Endpoint("udpout", "127.0.0.1", BASE_QGC_PORT + off), Endpoint("udpout", "127.0.0.1", BASE_MAVSDK_PORT + instance),
-            Endpoint("tcpin", "127.0.0.1", BASE_TCP_PORT + off)]
+    return [
+        Endpoint("udpout", "127.0.0.1", BASE_QGC_PORT + off),
+        Endpoint("udpout", "127.0.0.1", BASE_MAVSDK_PORT + instance),
+        Endpoint("tcpin", "127.0.0.1", BASE_TCP_PORT + off),
+    ]
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="vtol-autopilot", description="vtol-sitl autopilot process (Kalman filter + PID altitude control).")
-    ap.add_argument("-I", "--instance", type=int, default=0, help="instance number i: ports +10*i, sysid i+1 (default 0)")
+    ap = argparse.ArgumentParser(
+        prog="vtol-autopilot", description="vtol-sitl autopilot process (Kalman filter + PID altitude control)."
+    )
+    ap.add_argument(
+        "-I", "--instance", type=int, default=0, help="instance number i: ports +10*i, sysid i+1 (default 0)"
+    )
     ap.add_argument("--sysid", type=int, default=None, help="MAVLink system id (default instance+1)")
     ap.add_argument("--rate-hz", type=float, default=100.0, help="control rate (default 100)")
-    ap.add_argument("--realtime", action="store_true", help="run a fixed-rate loop on the wall clock (default: lockstep)")
-    ap.add_argument("--spin-us", type=int, default=0, metavar="US",
-                    help="lockstep: busy-wait up to US µs for the next sensor frame before sleeping (for a sim "
-                         "running flat out on another core); realtime: spin up to US µs before each deadline "
-                         "instead of sleeping (lower lateness, more CPU); default 0")
+    ap.add_argument(
+        "--realtime", action="store_true", help="run a fixed-rate loop on the wall clock (default: lockstep)"
+    )
+    ap.add_argument(
+        "--spin-us",
+        type=int,
+        default=0,
+        metavar="US",
+        help="lockstep: busy-wait up to US µs for the next sensor frame before sleeping (for a sim "
+        "running flat out on another core); realtime: spin up to US µs before each deadline "
+        "instead of sleeping (lower lateness, more CPU); default 0",
+    )
     ap.add_argument("--sim", default=None, help="sim address HOST:PORT (default 127.0.0.1:4560+10*i)")
-    ap.add_argument("--gcs", action="append", default=[], metavar="URL",
-                    help="extra GCS endpoint: udpout:HOST:PORT, udpin:HOST:PORT or tcpin:HOST:PORT (repeatable)")
-    ap.add_argument("--no-default-gcs", action="store_true", help="do not open the default endpoints (UDP 14550+10i, UDP 14540+i, TCP 5760+10i)")
+    ap.add_argument(
+        "--gcs",
+        action="append",
+        default=[],
+        metavar="URL",
+        help="extra GCS endpoint: udpout:HOST:PORT, udpin:HOST:PORT or tcpin:HOST:PORT (repeatable)",
+    )
+    ap.add_argument(
+        "--no-default-gcs",
+        action="store_true",
+        help="do not open the default endpoints (UDP 14550+10i, UDP 14540+i, TCP 5760+10i)",
+    )
     ap.add_argument("--log-dir", default="logs", help="folder for the .tlog (default ./logs)")
     ap.add_argument("--no-tlog", action="store_true", help="do not write a .tlog")
     ap.add_argument("--state-dir", default=None, help="folder for persisted parameters (default ./state/instance-i)")
-    ap.add_argument("--script", default=None, metavar="PLAN",
-                    help="commands at fixed vehicle times, for deterministic batch runs: e.g. "
-                         "'arm@2,takeoff:10@3,land@20' (arm, disarm, takeoff:ALT, alt:ALT, land, mode:NAME)")
-    ap.add_argument("--signing-key", default=None, metavar="FILE",
-                    help="MAVLink 2 signing key file (64 hex chars, 32 bytes, or a passphrase); created 0600 by SETUP_SIGNING")
+    ap.add_argument(
+        "--script",
+        default=None,
+        metavar="PLAN",
+        help="commands at fixed vehicle times, for deterministic batch runs: e.g. "
+        "'arm@2,takeoff:10@3,land@20' (arm, disarm, takeoff:ALT, alt:ALT, land, mode:NAME)",
+    )
+    ap.add_argument(
+        "--signing-key",
+        default=None,
+        metavar="FILE",
+        help="MAVLink 2 signing key file (64 hex chars, 32 bytes, or a passphrase); created 0600 by SETUP_SIGNING",
+    )
     ap.add_argument("--run-for", type=float, default=None, help=argparse.SUPPRESS)
     return ap
 
@@ -90,7 +123,9 @@ def parse_script(text: str, sysid: int) -> list:
                 raise ConfigError(f"--script item {item!r}: mode must be one of {', '.join(SCRIPT_MODES)}")
             table["mode"] = (MAV.MAV_CMD_DO_SET_MODE, (1.0, float(SCRIPT_MODES[arg.upper()]), 0, 0, 0, 0, 0))
         if name not in table or not (t >= 0.0):
-            raise ConfigError(f"--script item {item!r}: use arm, disarm, takeoff:ALT, alt:ALT, land or mode:NAME at a time >= 0")
+            raise ConfigError(
+                f"--script item {item!r}: use arm, disarm, takeoff:ALT, alt:ALT, land or mode:NAME at a time >= 0"
+            )
         cmd, params = table[name]
         out.append((t, Command(cmd, tuple(float(p) for p in params), None, sysid, 1)))
     return out
@@ -121,11 +156,21 @@ def config_from_args(argv: list[str] | None = None):
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
     state = Path(args.state_dir) if args.state_dir else Path("state") / f"instance-{args.instance}"
-    return VehicleConfig(instance=args.instance, sysid=sysid, rate_hz=rate, realtime=args.realtime, sim_host=host,
-                         sim_port=port, gcs=gcs, log_dir=None if args.no_tlog else Path(args.log_dir),
-                         state_dir=state, run_for_s=args.run_for, spin_us=args.spin_us,
-                         script=parse_script(args.script, sysid) if args.script else [],
-                         signing_key=Path(args.signing_key) if args.signing_key else None)
+    return VehicleConfig(
+        instance=args.instance,
+        sysid=sysid,
+        rate_hz=rate,
+        realtime=args.realtime,
+        sim_host=host,
+        sim_port=port,
+        gcs=gcs,
+        log_dir=None if args.no_tlog else Path(args.log_dir),
+        state_dir=state,
+        run_for_s=args.run_for,
+        spin_us=args.spin_us,
+        script=parse_script(args.script, sysid) if args.script else [],
+        signing_key=Path(args.signing_key) if args.signing_key else None,
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -138,12 +183,18 @@ def main(argv: list[str] | None = None) -> int:
                 vehicle = Vehicle(cfg)
             except OSError as exc:
                 where = f" {exc.filename}" if getattr(exc, "filename", None) else ""
-                raise ConfigError(f"cannot open{where}: {exc.strerror or exc} (another instance on these ports? try --instance)") from None
+                raise ConfigError(
+                    f"cannot open{where}: {exc.strerror or exc} (another instance on these ports? try --instance)"
+                ) from None
             except ValueError as exc:
                 raise ConfigError(str(exc)) from None
-            print(f"vtol-autopilot: sysid {cfg.sysid}, {'realtime' if cfg.realtime else 'lockstep'} {cfg.rate_hz:g} Hz, "
-                  f"sim {cfg.sim_host}:{cfg.sim_port}, GCS " + ", ".join(e.url for e in cfg.gcs)
-                  + (f", tlog {vehicle.tlog.path}" if vehicle.tlog else ""), flush=True)
+            print(
+                f"vtol-autopilot: sysid {cfg.sysid}, {'realtime' if cfg.realtime else 'lockstep'} {cfg.rate_hz:g} Hz, "
+                f"sim {cfg.sim_host}:{cfg.sim_port}, GCS "
+                + ", ".join(e.url for e in cfg.gcs)
+                + (f", tlog {vehicle.tlog.path}" if vehicle.tlog else ""),
+                flush=True,
+            )
             vehicle.run()
             if vehicle._reboot != "reboot":
                 return 0

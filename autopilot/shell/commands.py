@@ -9,8 +9,9 @@ that says why. Parameter meanings follow the MAVLink common.xml definitions.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Callable
+from typing import TYPE_CHECKING
 
 from autopilot.core.flight import CommandResult, Mode
 
@@ -32,8 +33,12 @@ class Command:
     src_component: int
 
 
-ACCEPTED, DENIED, UNSUPPORTED, FAILED = (MAV.MAV_RESULT_ACCEPTED, MAV.MAV_RESULT_DENIED,
-                                         MAV.MAV_RESULT_UNSUPPORTED, MAV.MAV_RESULT_FAILED)
+ACCEPTED, DENIED, UNSUPPORTED, FAILED = (
+    MAV.MAV_RESULT_ACCEPTED,
+    MAV.MAV_RESULT_DENIED,
+    MAV.MAV_RESULT_UNSUPPORTED,
+    MAV.MAV_RESULT_FAILED,
+)
 
 RELATIVE_FRAMES = {MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, MAV.MAV_FRAME_LOCAL_NED}
 AMSL_FRAMES = {MAV.MAV_FRAME_GLOBAL, MAV.MAV_FRAME_GLOBAL_INT}
@@ -46,7 +51,7 @@ def _unset(x: float) -> bool:
 class CommandHandler:
     """Maps each command to a handler returning (MAV_RESULT, reason)."""
 
-    def __init__(self, vehicle: "Vehicle") -> None:
+    def __init__(self, vehicle: Vehicle) -> None:
         self.v = vehicle
         self.table: dict[int, Callable[[Command], tuple[int, str]]] = {
             MAV.MAV_CMD_COMPONENT_ARM_DISARM: self.arm_disarm,

@@ -29,7 +29,7 @@ LOCAL_FRAMES = {MAV.MAV_FRAME_LOCAL_NED: False, MAV.MAV_FRAME_LOCAL_OFFSET_NED: 
 
 
 class GcsService:
-    def __init__(self, vehicle: "Vehicle") -> None:
+    def __init__(self, vehicle: Vehicle) -> None:
         self.v = vehicle
         self.commands = CommandHandler(vehicle)
         self.last_gcs_heartbeat_wall: float | None = None
@@ -58,7 +58,7 @@ class GcsService:
         tc = getattr(msg, "target_component", 0)
         return ts in (0, self.v.sysid) and tc in (0, self.v.compid)
 
-    def handle(self, msg, link: "Link") -> None:
+    def handle(self, msg, link: Link) -> None:
         if msg.get_srcSystem() == self.v.sysid and msg.get_srcComponent() == self.v.compid:
             return  # our own echo
         fn = self.handlers.get(msg.get_type())
@@ -68,7 +68,7 @@ class GcsService:
             return
         self.v.params_service_handle(msg, link)
 
-    def _reply(self, link: "Link", msg) -> None:
+    def _reply(self, link: Link, msg) -> None:
         self.v.send_on(link, msg)
 
     # -- messages ------------------------------------------------------------------------------------
@@ -162,16 +162,31 @@ class GcsService:
 
     def on_mission_request_list(self, msg, link) -> None:
         # No missions are stored; QGroundControl's connect sequence needs the empty count for each type.
-        self._reply(link, self.v.mav.mission_count_encode(msg.get_srcSystem(), msg.get_srcComponent(), 0,
-                                                          getattr(msg, "mission_type", 0)))
+        self._reply(
+            link,
+            self.v.mav.mission_count_encode(
+                msg.get_srcSystem(), msg.get_srcComponent(), 0, getattr(msg, "mission_type", 0)
+            ),
+        )
 
     def on_mission_clear_all(self, msg, link) -> None:
-        self._reply(link, self.v.mav.mission_ack_encode(msg.get_srcSystem(), msg.get_srcComponent(),
-                                                        MAV.MAV_MISSION_ACCEPTED, getattr(msg, "mission_type", 0)))
+        self._reply(
+            link,
+            self.v.mav.mission_ack_encode(
+                msg.get_srcSystem(), msg.get_srcComponent(), MAV.MAV_MISSION_ACCEPTED, getattr(msg, "mission_type", 0)
+            ),
+        )
 
     def on_mission_count(self, msg, link) -> None:
-        self._reply(link, self.v.mav.mission_ack_encode(msg.get_srcSystem(), msg.get_srcComponent(),
-                                                        MAV.MAV_MISSION_UNSUPPORTED, getattr(msg, "mission_type", 0)))
+        self._reply(
+            link,
+            self.v.mav.mission_ack_encode(
+                msg.get_srcSystem(),
+                msg.get_srcComponent(),
+                MAV.MAV_MISSION_UNSUPPORTED,
+                getattr(msg, "mission_type", 0),
+            ),
+        )
 
     def on_ftp(self, msg, link) -> None:
         payload = bytes(msg.payload)
@@ -186,8 +201,9 @@ class GcsService:
         reply[4] = 1
         reply[5] = req_opcode
         reply[12] = FTP_ERR_UNKNOWN_COMMAND
-        self._reply(link, self.v.mav.file_transfer_protocol_encode(0, msg.get_srcSystem(), msg.get_srcComponent(),
-                                                                   list(reply)))
+        self._reply(
+            link, self.v.mav.file_transfer_protocol_encode(0, msg.get_srcSystem(), msg.get_srcComponent(), list(reply))
+        )
 
     def on_timesync(self, msg, link) -> None:
         if msg.tc1 != 0:

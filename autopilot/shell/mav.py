@@ -1,4 +1,7 @@
-"""pymavlink codec set-up shared by the shell: the MAVLink 2 ardupilotmega dialect (common plus PID_TUNING), no file or socket of its own."""
+"""pymavlink codec set-up shared by the shell: the MAVLink 2 ardupilotmega dialect (common plus PID_TUNING).
+
+No file or socket of its own.
+"""
 
 from __future__ import annotations
 
@@ -36,7 +39,7 @@ class WireSpec:
         self.order = tuple(cls.fieldnames.index(n) for n in cls.ordered_fieldnames)
 
     @classmethod
-    def of(cls, msg_cls) -> "WireSpec | None":
+    def of(cls, msg_cls) -> WireSpec | None:
         try:
             return cls._cache[msg_cls]
         except KeyError:
@@ -46,7 +49,9 @@ class WireSpec:
 
     def frame(self, seq: int, sysid: int, compid: int, fields: tuple) -> bytes:
         """The frame pymavlink's ``msg_cls(*fields).pack(mav)`` gives (unsigned, MAVLink 2)."""
-        return frame_v2(seq, sysid, compid, self.msgid, self.crc_extra, self.payload.pack(*[fields[i] for i in self.order]))
+        return frame_v2(
+            seq, sysid, compid, self.msgid, self.crc_extra, self.payload.pack(*[fields[i] for i in self.order])
+        )
 
 
 def codec(sysid: int, compid: int = mavlink.MAV_COMP_ID_AUTOPILOT1) -> mavlink.MAVLink:

@@ -14,8 +14,9 @@ import os
 import pathlib
 import tempfile
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 from ..params import PARAM_INDEX, PARAMS, SPECS, ParamSet, as_real32
 
@@ -112,7 +113,9 @@ class ParamStore:
             if self._thread is not None and self._thread.is_alive():
                 return
             self._stop = False
-            self._thread = threading.Thread(target=self._writer_loop, name=f"param-writer-{self.path.name}", daemon=True)
+            self._thread = threading.Thread(
+                target=self._writer_loop, name=f"param-writer-{self.path.name}", daemon=True
+            )
             self._thread.start()
 
     def save_async(self, values: dict[str, float]) -> None:
@@ -301,7 +304,7 @@ class ParamService:
     # -- messages ---------------------------------------------------------------------------------------
 
     def _handle_read(self, msg: Any, reply: Reply) -> None:
-        """"Read Single Parameter": index -1 means by name, else by index (name ignored). Unknown: no reply."""
+        """ "Read Single Parameter": index -1 means by name, else by index (name ignored). Unknown: no reply."""
         index = _as_int(getattr(msg, "param_index", None))
         if index == -1:
             name = _param_name(msg)
@@ -315,7 +318,7 @@ class ParamService:
         reply(self._value_msg(index))
 
     def _handle_set(self, msg: Any, reply: Reply, broadcast: Reply) -> None:
-        """"Write Parameters": an accepted value is broadcast to all GCSs; a refusal echoes the old value.
+        """ "Write Parameters": an accepted value is broadcast to all GCSs; a refusal echoes the old value.
 
         The echo lets the setter stop retrying and see the value did not change; the STATUSTEXT says why.
         param_type is not consulted: every parameter here is REAL32 and the value field is a float.

@@ -6,8 +6,8 @@ Every task runs on vehicle time at its rate; a run longer than its budget is an 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -36,7 +36,9 @@ class Scheduler:
                 continue
             period = 1.0 / task.rate_hz
             # Next slot on the task's own grid; after a gap (restart, missed ticks) do not run in a burst.
-            task.next_s = max(task.next_s + period, vehicle_time_s + 0.5 * period) if task.runs else vehicle_time_s + period
+            task.next_s = (
+                max(task.next_s + period, vehicle_time_s + 0.5 * period) if task.runs else vehicle_time_s + period
+            )
             t0 = time.perf_counter()
             try:
                 task.fn(vehicle_time_s)

@@ -35,8 +35,10 @@ _ACT_TAIL = bytes(MAV.MAVLink_hil_actuator_controls_message.unpacker.size - _ACT
 _SS_P = MAV.MAVLink_sim_state_message.unpacker
 _SP_P = MAV.MAVLink_scaled_pressure_message.unpacker
 # msgid: (CRC_EXTRA, full payload length)
-_FRAME_MSGS = {_SIM_STATE: (MAV.MAVLink_sim_state_message.crc_extra, _SS_P.size),
-               _SCALED_PRESSURE: (MAV.MAVLink_scaled_pressure_message.crc_extra, _SP_P.size)}
+_FRAME_MSGS = {
+    _SIM_STATE: (MAV.MAVLink_sim_state_message.crc_extra, _SS_P.size),
+    _SCALED_PRESSURE: (MAV.MAVLink_scaled_pressure_message.crc_extra, _SP_P.size),
+}
 _SS_ALT, _SS_VD = 15, 20  # field indices in SIM_STATE's wire order
 
 
@@ -54,9 +56,9 @@ def split_v2(data: bytes, known: dict[int, tuple[int, int]]):
         spec = known.get(msgid)
         if end > n or spec is None or plen > spec[1]:
             return None
-        if _mcrf4xx(data[off + 1:end - 2] + bytes((spec[0],)), 0xFFFF) != (data[end - 2] | (data[end - 1] << 8)):
+        if _mcrf4xx(data[off + 1 : end - 2] + bytes((spec[0],)), 0xFFFF) != (data[end - 2] | (data[end - 1] << 8)):
             return None
-        out.append((msgid, data[off + 10:end - 2], off, end))
+        out.append((msgid, data[off + 10 : end - 2], off, end))
         off = end
     return out
 

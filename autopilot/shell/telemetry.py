@@ -10,7 +10,8 @@ from __future__ import annotations
 import heapq
 import math
 import time
-from typing import TYPE_CHECKING, Callable
+from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from . import units
 from .mav import MAV
@@ -58,8 +59,12 @@ DATA_STREAM_GROUPS: dict[int, tuple[str, ...]] = {
     MAV.MAV_DATA_STREAM_RC_CHANNELS: ("SERVO_OUTPUT_RAW",),
 }
 
-SENSORS = (MAV.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | MAV.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
-           | MAV.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | MAV.MAV_SYS_STATUS_PREARM_CHECK)
+SENSORS = (
+    MAV.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+    | MAV.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+    | MAV.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    | MAV.MAV_SYS_STATUS_PREARM_CHECK
+)
 
 
 def msg_id(name: str) -> int | None:
@@ -87,7 +92,7 @@ class Streams:
         self._next_s[name] = 0.0
         self._heap = None
 
-    def copy(self) -> "Streams":
+    def copy(self) -> Streams:
         """The same rates and next send times, as a table of its own."""
         twin = Streams(self.defaults)
         twin.rates_hz = dict(self.rates_hz)
@@ -130,7 +135,7 @@ class Builder:
     streams' fast framer (:class:`~autopilot.shell.mav.WireSpec`); ``build(name)`` gives the message object
     (None for unknown names). SIM_STATE is the sim's frame as received (``sim_state_raw``)."""
 
-    def __init__(self, vehicle: "Vehicle") -> None:
+    def __init__(self, vehicle: Vehicle) -> None:
         self.v = vehicle
         self._table: dict[str, tuple[type, Callable]] = {
             "HEARTBEAT": (MAV.MAVLink_heartbeat_message, self._heartbeat),
@@ -187,7 +192,11 @@ class Builder:
     # -- messages: encode arguments in pymavlink's order ---------------------------------------------------
     def _heartbeat(self) -> tuple:
         core = self.v.core
-        base = MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | MAV.MAV_MODE_FLAG_GUIDED_ENABLED | MAV.MAV_MODE_FLAG_STABILIZE_ENABLED
+        base = (
+            MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+            | MAV.MAV_MODE_FLAG_GUIDED_ENABLED
+            | MAV.MAV_MODE_FLAG_STABILIZE_ENABLED
+        )
         if core.armed:
             base |= MAV.MAV_MODE_FLAG_SAFETY_ARMED
         return (MAV.MAV_TYPE_QUADROTOR, MAV.MAV_AUTOPILOT_GENERIC, base, int(core.mode), self.v.system_status(), 3)
@@ -204,14 +213,39 @@ class Builder:
         if v.core.prearm_failures():
             healthy &= ~MAV.MAV_SYS_STATUS_PREARM_CHECK
         st = v.stats
-        return (SENSORS, SENSORS, healthy, st.summary_load(), 16000, -1, -1, 0, 0, min(st.missed, 65535),
-                min(st.dt_clamps, 65535), min(st.overruns, 65535), min(v.core.kf.rejected_count, 65535), 0, 0, 0)
+        return (
+            SENSORS,
+            SENSORS,
+            healthy,
+            st.summary_load(),
+            16000,
+            -1,
+            -1,
+            0,
+            0,
+            min(st.missed, 65535),
+            min(st.dt_clamps, 65535),
+            min(st.overruns, 65535),
+            min(v.core.kf.rejected_count, 65535),
+            0,
+            0,
+            0,
+        )
 
     def _global_position_int(self) -> tuple:
         est = self.v.core.estimate
         alt = est.alt_m
-        return (self._ms, HOME_LAT_E7, HOME_LON_E7, units.m_to_mm(self._home_amsl_m + alt), units.m_to_mm(alt), 0, 0,
-                units.mps_to_cms_i16(units.up_to_ned_z(est.climb_mps)), 65535)
+        return (
+            self._ms,
+            HOME_LAT_E7,
+            HOME_LON_E7,
+            units.m_to_mm(self._home_amsl_m + alt),
+            units.m_to_mm(alt),
+            0,
+            0,
+            units.mps_to_cms_i16(units.up_to_ned_z(est.climb_mps)),
+            65535,
+        )
 
     def _local_position_ned(self) -> tuple:
         est = self.v.core.estimate
@@ -223,8 +257,15 @@ class Builder:
         baro = v.last_out.baro_alt_m if v.last_out is not None else math.nan
         home = self._home_amsl_m
         # monotonic: raw barometric altitude above home; local and relative: the estimate.
-        return (units.s_to_us(v.vehicle_time_s), baro if math.isfinite(baro) else est.alt_m, home + est.alt_m,
-                est.alt_m, est.alt_m, math.nan, math.nan)
+        return (
+            units.s_to_us(v.vehicle_time_s),
+            baro if math.isfinite(baro) else est.alt_m,
+            home + est.alt_m,
+            est.alt_m,
+            est.alt_m,
+            math.nan,
+            math.nan,
+        )
 
     def _attitude(self) -> tuple:
         return (self._ms, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
@@ -239,8 +280,19 @@ class Builder:
         return (MAV.MAV_VTOL_STATE_UNDEFINED, int(self.v.core.state))
 
     def _home_position(self) -> tuple:
-        return (HOME_LAT_E7, HOME_LON_E7, units.m_to_mm(self._home_amsl_m), 0.0, 0.0, 0.0,
-                [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, units.s_to_us(self.v.vehicle_time_s))
+        return (
+            HOME_LAT_E7,
+            HOME_LON_E7,
+            units.m_to_mm(self._home_amsl_m),
+            0.0,
+            0.0,
+            0.0,
+            [1.0, 0.0, 0.0, 0.0],
+            0.0,
+            0.0,
+            0.0,
+            units.s_to_us(self.v.vehicle_time_s),
+        )
 
     def _system_time(self) -> tuple:
         return (int(time.time() * 1e6), self._ms)
@@ -267,26 +319,55 @@ class Builder:
         v = self.v
         est = v.core.estimate
         st = v.last_out.est_status if v.last_out is not None else None
-        flags = MAV.ESTIMATOR_VELOCITY_VERT | MAV.ESTIMATOR_POS_VERT_ABS | MAV.ESTIMATOR_POS_VERT_AGL if est.valid else 0
+        flags = (
+            MAV.ESTIMATOR_VELOCITY_VERT | MAV.ESTIMATOR_POS_VERT_ABS | MAV.ESTIMATOR_POS_VERT_AGL if est.valid else 0
+        )
         ratio = float(st.test_ratio) if st is not None and math.isfinite(st.test_ratio) else 0.0
         innov = float(st.innovation_m) if st is not None and math.isfinite(st.innovation_m) else 0.0
         # vel_ratio: innovation in metres (our one aiding source); pos_vert_ratio: gate test ratio.
-        return (units.s_to_us(v.vehicle_time_s), flags, innov, 0.0, ratio, 0.0, 0.0, 0.0, 0.0,
-                math.sqrt(max(est.var_alt_m2, 0.0)))
+        return (
+            units.s_to_us(v.vehicle_time_s),
+            flags,
+            innov,
+            0.0,
+            ratio,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            math.sqrt(max(est.var_alt_m2, 0.0)),
+        )
 
     def _position_target(self) -> tuple:
         out = self.v.last_out
         sp = out.setpoint if out is not None else None
         alt, climb, acc = (sp.alt_m, sp.climb_mps, sp.accel_mps2) if sp is not None else (0.0, 0.0, 0.0)
         mask = 0b0000_1001_1011_011  # x, y, vx, vy, afx, afy, yaw, yaw rate ignored
-        return (self._ms, MAV.MAV_FRAME_LOCAL_NED, mask, 0.0, 0.0, units.up_to_ned_z(alt), 0.0, 0.0,
-                units.up_to_ned_z(climb), 0.0, 0.0, units.up_to_ned_z(acc), 0.0, 0.0)
+        return (
+            self._ms,
+            MAV.MAV_FRAME_LOCAL_NED,
+            mask,
+            0.0,
+            0.0,
+            units.up_to_ned_z(alt),
+            0.0,
+            0.0,
+            units.up_to_ned_z(climb),
+            0.0,
+            0.0,
+            units.up_to_ned_z(acc),
+            0.0,
+            0.0,
+        )
 
     def _autopilot_version(self) -> tuple:
-        caps = (MAV.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | MAV.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-                | MAV.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
-                | MAV.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
-                | MAV.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST)
+        caps = (
+            MAV.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+            | MAV.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+            | MAV.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+            | MAV.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+            | MAV.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+        )
         from autopilot import __version__
 
         major, minor, patch = (int(x) for x in __version__.split(".")[:3])

@@ -96,8 +96,13 @@ class Vehicle:
         self.core = FlightCore(self.params)
         self.builder = Builder(self)
         self.gcs = GcsService(self)
-        self.param_service = ParamService(self.params, self.mav, self.store, can_write=self._param_veto,
-                                          on_text=lambda sev, text: self.statustext(Severity(sev), text))
+        self.param_service = ParamService(
+            self.params,
+            self.mav,
+            self.store,
+            can_write=self._param_veto,
+            on_text=lambda sev, text: self.statustext(Severity(sev), text),
+        )
         # A timed run (--run-for) keeps every tick's statistics, so vtol-bench sees the whole run.
         self.stats = Stats(self.period_s, window=max(2000, int((cfg.run_for_s or 0.0) * cfg.rate_hz) + 100))
         self.sim = SimLink(cfg.sim_host, cfg.sim_port, self.sysid, period_us=int(round(1e6 / cfg.rate_hz)))
@@ -130,13 +135,17 @@ class Vehicle:
         self._reboot = None
         self._script = sorted(cfg.script, key=lambda tc: tc[0])
         self.running = True
-        self.scheduler = Scheduler([
-            # task               rate Hz   budget µs  function
-            Task("telemetry", cfg.rate_hz, 400.0, self._task_telemetry),
-            Task("params", 50.0, 500.0, lambda t: self.param_service.poll()),
-            Task("events", 50.0, 200.0, lambda t: self._flush_events()),
-        ], on_error=lambda name, exc: self.statustext(Severity.ERROR, f"task {name}: {type(exc).__name__}: {exc}"[:50],
-                                                      rate_limited=True))
+        self.scheduler = Scheduler(
+            [
+                # task               rate Hz   budget µs  function
+                Task("telemetry", cfg.rate_hz, 400.0, self._task_telemetry),
+                Task("params", 50.0, 500.0, lambda t: self.param_service.poll()),
+                Task("events", 50.0, 200.0, lambda t: self._flush_events()),
+            ],
+            on_error=lambda name, exc: self.statustext(
+                Severity.ERROR, f"task {name}: {type(exc).__name__}: {exc}"[:50], rate_limited=True
+            ),
+        )
 
     # -- links ---------------------------------------------------------------------------------------
     def _open(self, ep: Endpoint) -> None:
@@ -206,8 +215,9 @@ class Vehicle:
             if mav.signing.sign_outgoing or frame[0] != 0xFD or frame[2] != 0:
                 return raw.pack(mav)  # signing on, or a MAVLink 1 / signed frame from the sim
             # The sim's unsigned MAVLink 2 frame re-addressed: its payload as received (wire order, trimmed).
-            return frame_v2(mav.seq, mav.srcSystem, mav.srcComponent, _SIM_STATE_ID, _SIM_STATE_EXTRA,
-                            bytes(frame[10:-2]))
+            return frame_v2(
+                mav.seq, mav.srcSystem, mav.srcComponent, _SIM_STATE_ID, _SIM_STATE_EXTRA, bytes(frame[10:-2])
+            )
         entry = self.builder.fields(name)
         if entry is None:
             return None
@@ -243,8 +253,18 @@ class Vehicle:
         signing = self.mav.signing
         signed = signing.sign_outgoing and signing.secret_key is not None
         seq = self.mav.seq
-        header = struct.pack("<BBBBBBBHB", 0xFD, len(payload), 0x01 if signed else 0, 0, seq, self.sysid,
-                             self.compid, 300 & 0xFFFF, 300 >> 16)
+        header = struct.pack(
+            "<BBBBBBBHB",
+            0xFD,
+            len(payload),
+            0x01 if signed else 0,
+            0,
+            seq,
+            self.sysid,
+            self.compid,
+            300 & 0xFFFF,
+            300 >> 16,
+        )
         crc = x25crc(header[1:] + payload)
         crc.accumulate(bytes([217]))  # CRC_EXTRA of PROTOCOL_VERSION
         buf = header + payload + struct.pack("<H", crc.crc)
@@ -272,7 +292,7 @@ class Vehicle:
         # Longer texts go out in 50-byte chunks sharing an id (MAVLink STATUSTEXT chunking).
         self._text_id = (getattr(self, "_text_id", 0) % 65535) + 1
         for i in range(0, len(data), 50):
-            self.broadcast(self.mav.statustext_encode(int(severity), data[i:i + 50], self._text_id, i // 50))
+            self.broadcast(self.mav.statustext_encode(int(severity), data[i : i + 50], self._text_id, i // 50))
 
     def _flush_events(self) -> None:
         for sev, text in self._pending_texts:
@@ -324,11 +344,12 @@ class Vehicle:
                 self._lockstep_frame(f)
 
     def _read_sim_latest(self, k: int) -> bool:
-        """Realtime, at tick ``k``: the newest sensor frame into ``last_frame``; True if a new one came. The sim sends one per period, so the frame waiting is
-        normally the newest and one recv() does. Reading on until the socket is empty costs a failing recv()
-        (25-45 µs on a tick after a sleep), so it is done only while the frame read is older than this tick
-        expects (by half a period or more): after skipped ticks, when the two clocks' phases cross, after a
-        sim restart."""
+        """Realtime, at tick ``k``: the newest sensor frame into ``last_frame``; True if a new one came.
+
+        The sim sends one per period, so the frame waiting is normally the newest and one recv() does. Reading on
+        until the socket is empty costs a failing recv() on a cold cache, so it is done only while the frame read is
+        older than this tick expects (by half a period or more): after skipped ticks, when the two clocks' phases
+        cross, after a sim restart."""
         sim = self.sim
         frames = sim.read_frames(1)
         if not frames:
@@ -394,8 +415,10 @@ class Vehicle:
         while self._script and self._script[0][0] <= vehicle_time_s + 1e-9:
             _t, cmd = self._script.pop(0)
             result, reason = self.gcs.commands.handle(cmd)
-            self.statustext(Severity.INFO if result == MAV.MAV_RESULT_ACCEPTED else Severity.WARNING,
-                            f"script cmd {cmd.command}: result {result}" + (f" ({reason})" if reason else ""))
+            self.statustext(
+                Severity.INFO if result == MAV.MAV_RESULT_ACCEPTED else Severity.WARNING,
+                f"script cmd {cmd.command}: result {result}" + (f" ({reason})" if reason else ""),
+            )
 
     def _step(self, vehicle_time_s: float, f: SensorFrame | None, dt: float, fresh: bool) -> None:
         self.vehicle_time_s = vehicle_time_s
@@ -472,8 +495,11 @@ class Vehicle:
             if now - self._sim_hb_wall >= SIM_HEARTBEAT_S:
                 self._sim_hb_wall = now
                 self.sim.send_heartbeat()
-        if (self._last_frame_wall is not None and not self._sim_lost_reported
-                and now - self._last_frame_wall > SIM_LOST_S):
+        if (
+            self._last_frame_wall is not None
+            and not self._sim_lost_reported
+            and now - self._last_frame_wall > SIM_LOST_S
+        ):
             self._sim_lost_reported = True
             self.statustext(Severity.CRITICAL, "Sim link lost: no sensor frames")
         if now - self._hb_wall >= 1.0:

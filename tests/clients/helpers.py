@@ -79,9 +79,19 @@ class Console:
         self.lines: list[str] = []
         self._cond = threading.Condition()
         self._log = open(log_path, "w", encoding="utf-8")
-        self.proc = subprocess.Popen(cmd, cwd=cwd, env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                     stderr=subprocess.STDOUT, text=True, encoding="utf-8", errors="replace",
-                                     bufsize=1, start_new_session=True)
+        self.proc = subprocess.Popen(
+            cmd,
+            cwd=cwd,
+            env=env,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            encoding="utf-8",
+            errors="replace",
+            bufsize=1,
+            start_new_session=True,
+        )
         self._reader = threading.Thread(target=self._read, name=f"{name}-stdout", daemon=True)
         self._reader.start()
 
@@ -114,8 +124,10 @@ class Console:
             return "\n".join(self.lines[-n:])
 
     def fail(self, what: str):
-        pytest.fail(f"{self.name}: {what}\n--- {self.name} output (last lines; all in {self.log_path}) ---\n"
-                    f"{self.tail()}", pytrace=False)
+        pytest.fail(
+            f"{self.name}: {what}\n--- {self.name} output (last lines; all in {self.log_path}) ---\n{self.tail()}",
+            pytrace=False,
+        )
 
     def expect(self, pattern: str, timeout_s: float, since: int = 0, what: str | None = None) -> re.Match:
         """The first match of ``pattern`` in a line after mark ``since``; fails after ``timeout_s`` wall seconds."""

@@ -28,16 +28,24 @@ NEW_KP = 0.6
 
 def start_mavproxy(vehicle, tmp_path) -> Console:
     if importlib.util.find_spec("MAVProxy") is None:
-        pytest.fail("MAVProxy is not installed: `make test` installs it headless (pip install --no-deps "
-                    "MAVProxy==1.8.75, its headless imports come with the test extras)", pytrace=False)
+        pytest.fail(
+            "MAVProxy is not installed: `make test` installs it headless (pip install --no-deps "
+            "MAVProxy==1.8.75, its headless imports come with the test extras)",
+            pytrace=False,
+        )
     state = tmp_path / "mavproxy"
     home = tmp_path / "home"
     state.mkdir()
     home.mkdir()
     env = dict(os.environ, PYTHONUNBUFFERED="1", HOME=str(home))
     env.pop("DISPLAY", None)
-    cmd = [sys.executable, "-m", "MAVProxy.mavproxy", f"--master={vehicle.urls['mavproxy']}",
-           f"--state-basedir={state}"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "MAVProxy.mavproxy",
+        f"--master={vehicle.urls['mavproxy']}",
+        f"--state-basedir={state}",
+    ]
     return Console(cmd, cwd=state, env=env, log_path=tmp_path / "mavproxy-console.log", name="MAVProxy")
 
 
@@ -111,14 +119,17 @@ def test_mavproxy_console_flight_modes_and_params(sitl_factory, tmp_path):
         if tcp is not None:
             tcp.close()
     out = mp.output()
-    print(f"\nMAVProxy flight: {n_params} parameters, wall {time.monotonic() - t0:.1f} s at lockstep speed {SPEED:g}, "
-          f"exit code {code}")
+    print(
+        f"\nMAVProxy flight: {n_params} parameters, wall {time.monotonic() - t0:.1f} s at lockstep speed {SPEED:g}, "
+        f"exit code {code}"
+    )
     assert "Traceback" not in out, "MAVProxy raised an exception:\n" + mp.tail()
     assert "fence breach" not in out, "MAVProxy reported a fence breach on a vehicle without a fence"
     assert "GUIDED>" in out and "LAND>" in out, "MAVProxy's prompt did not show the modes by name"
     # At the end of its input MAVProxy unloads its modules and exits by itself (its main ends in sys.exit(1)).
-    assert code is not None and code >= 0 and "Unloading module link" in out, \
+    assert code is not None and code >= 0 and "Unloading module link" in out, (
         f"MAVProxy did not shut down by itself at the end of its input (exit code {code})"
+    )
     # Its state stayed in the tmp folder given to it.
     assert (tmp_path / "mavproxy" / "mav.tlog").exists()
     assert list((tmp_path / "mavproxy").glob("mav_*.parm"))

@@ -47,9 +47,12 @@ class ArmWatch:
 
     def __call__(self, msg) -> None:
         t = msg.get_type()
-        if (t == "HEARTBEAT" and msg.get_srcSystem() == self.client.sysid
-                and msg.get_srcComponent() == self.client.compid
-                and msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED):
+        if (
+            t == "HEARTBEAT"
+            and msg.get_srcSystem() == self.client.sysid
+            and msg.get_srcComponent() == self.client.compid
+            and msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        ):
             self.armed_at.append(self.client.state.time_s)
         elif t == "STATUSTEXT" and "arm" in msg.text.lower():
             self.texts.append(msg.text)
@@ -63,8 +66,13 @@ def assert_arm_refused(mp, tcp: VehicleClient, why: str) -> None:
     watch = ArmWatch(tcp)
     try:
         mark = mp.send("arm throttle")
-        held = tcp.wait(lambda s: not s.armed, vehicle_s=REFUSED_HOLD_S + 4.0, what=f"disarmed ({why})",
-                        hold_s=REFUSED_HOLD_S, wall_s=30.0)
+        held = tcp.wait(
+            lambda s: not s.armed,
+            vehicle_s=REFUSED_HOLD_S + 4.0,
+            what=f"disarmed ({why})",
+            hold_s=REFUSED_HOLD_S,
+            wall_s=30.0,
+        )
     finally:
         watch.close()
     assert not held.armed
@@ -109,8 +117,9 @@ def test_mavproxy_signing_key_flight(sitl_factory, tmp_path):
         key_mark = mp.send(f"signing key {PASSPHRASE}")
         mp.expect(r"Setup signing key", 20, key_mark, what="key set")
         # MAVProxy's parameter requests were dropped too until now: no download before the key.
-        assert not any(line.startswith("Received ") and "parameters" in line for line in mp.lines[:key_mark]), \
+        assert not any(line.startswith("Received ") and "parameters" in line for line in mp.lines[:key_mark]), (
             "MAVProxy downloaded parameters with unsigned / wrongly signed requests"
+        )
 
         mark = mp.send("arm throttle")
         mp.expect(r"COMPONENT_ARM_DISARM: ACCEPTED", 20, mark)
@@ -139,8 +148,9 @@ def test_mavproxy_signing_key_flight(sitl_factory, tmp_path):
     out = mp.output()
     print(f"\nMAVProxy signed flight: wall {time.monotonic() - t0:.1f} s at lockstep speed {SPEED:g}, exit code {code}")
     assert "Traceback" not in out, "MAVProxy raised an exception:\n" + mp.tail()
-    assert code is not None and code >= 0 and "Unloading module link" in out, \
+    assert code is not None and code >= 0 and "Unloading module link" in out, (
         f"MAVProxy did not shut down by itself at the end of its input (exit code {code})"
+    )
     for tlog in vehicle.tlogs():  # the key is in neither the vehicle's log nor MAVProxy's
         data = tlog.read_bytes()
         assert key not in data and key.hex().encode() not in data and PASSPHRASE.encode() not in data

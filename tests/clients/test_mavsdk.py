@@ -32,11 +32,13 @@ def import_mavsdk():
             # mavsdk 3.17.4 warns that the gRPC wrapper continues as 'mavsdk-grpc'; the API is the same.
             warnings.simplefilter("ignore", FutureWarning)
             import mavsdk
-            from mavsdk import System
             import mavsdk.bin
+            from mavsdk import System
     except ImportError as exc:
-        pytest.fail(f"MAVSDK-Python is not installed ({exc}): install the test extras (make test, or "
-                    "pip install -e '.[test]')", pytrace=False)
+        pytest.fail(
+            f"MAVSDK-Python is not installed ({exc}): install the test extras (make test, or pip install -e '.[test]')",
+            pytrace=False,
+        )
     server = Path(mavsdk.bin.__file__).parent / "mavsdk_server"
     if not server.is_file():
         pytest.fail(f"the mavsdk wheel has no mavsdk_server binary for this platform ({server})", pytrace=False)
@@ -45,6 +47,7 @@ def import_mavsdk():
 
 async def first(stream, pred, timeout_s: float, what: str):
     """The first item of a MAVSDK subscription satisfying ``pred``, within ``timeout_s`` of wall time."""
+
     async def run():
         async for item in stream:
             if pred(item):
@@ -53,12 +56,13 @@ async def first(stream, pred, timeout_s: float, what: str):
 
     try:
         return await asyncio.wait_for(run(), timeout_s)
-    except asyncio.TimeoutError:
+    except TimeoutError:
         raise AssertionError(f"MAVSDK: {what} not seen within {timeout_s:g} s of wall time") from None
 
 
 async def hold_altitude(drone, clock: VehicleClock, vehicle_s: float, wall_s: float) -> dict:
     """Until MAVSDK's relative altitude has stayed within ALT_M ± TOL_M for HOLD_S of vehicle time."""
+
     async def run():
         start_t = held_since = None
         samples = in_band = 0
@@ -72,18 +76,24 @@ async def hold_altitude(drone, clock: VehicleClock, vehicle_s: float, wall_s: fl
                 held_since = t if held_since is None else held_since
                 in_band += 1
                 if t - held_since >= HOLD_S:
-                    return {"alt_m": pos.relative_altitude_m, "held_s": t - held_since, "samples_held": in_band,
-                            "took_vehicle_s": t - start_t}
+                    return {
+                        "alt_m": pos.relative_altitude_m,
+                        "held_s": t - held_since,
+                        "samples_held": in_band,
+                        "took_vehicle_s": t - start_t,
+                    }
             else:
                 held_since, in_band = None, 0
             if t - start_t > vehicle_s:
-                raise AssertionError(f"MAVSDK: relative altitude not held at {ALT_M} ± {TOL_M} m for {HOLD_S} s "
-                                     f"within {vehicle_s} s of vehicle time (last {pos.relative_altitude_m:.2f} m)")
+                raise AssertionError(
+                    f"MAVSDK: relative altitude not held at {ALT_M} ± {TOL_M} m for {HOLD_S} s "
+                    f"within {vehicle_s} s of vehicle time (last {pos.relative_altitude_m:.2f} m)"
+                )
         raise AssertionError("MAVSDK: the position stream ended")
 
     try:
         return await asyncio.wait_for(run(), wall_s)
-    except asyncio.TimeoutError:
+    except TimeoutError:
         raise AssertionError(f"MAVSDK: altitude hold not complete within {wall_s:g} s of wall time") from None
 
 
@@ -115,8 +125,13 @@ def test_mavsdk_takeoff_hold_land(sitl_factory, tmp_path):
     grpc_port = free_tcp_port()
     log = tmp_path / "mavsdk_server.log"
     with open(log, "wb") as fh:
-        server_proc = subprocess.Popen([str(server), "-p", str(grpc_port), url], stdout=fh, stderr=subprocess.STDOUT,
-                                       stdin=subprocess.DEVNULL, start_new_session=True)
+        server_proc = subprocess.Popen(
+            [str(server), "-p", str(grpc_port), url],
+            stdout=fh,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            start_new_session=True,
+        )
     clock = VehicleClock(vehicle.client.conn, vehicle.sysid)
     # A third ground station at the same time: a script on TCP 5760+10i watching the whole flight.
     from gcs_scripts.client import VehicleClient
@@ -140,8 +155,10 @@ def test_mavsdk_takeoff_hold_land(sitl_factory, tmp_path):
     except BaseException as exc:
         tail = "\n".join(log.read_text(errors="replace").splitlines()[-25:]) if log.exists() else ""
         code = server_proc.poll()
-        raise AssertionError(f"{exc}\nmavsdk_server {'exited with code %s' % code if code is not None else 'running'}"
-                             f"; its log ({log}):\n{tail}") from exc
+        raise AssertionError(
+            f"{exc}\nmavsdk_server {f'exited with code {code}' if code is not None else 'running'}"
+            f"; its log ({log}):\n{tail}"
+        ) from exc
     finally:
         stop_process(server_proc)
         stop.set()

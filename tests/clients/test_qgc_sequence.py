@@ -26,8 +26,9 @@ STEP_TIMEOUT_S = 10.0  # per step, so a missing reply fails with its name rather
 
 class Gcs:
     def __init__(self, url: str) -> None:
-        self.conn = mavutil.mavlink_connection(url, source_system=QGC_SYSID, source_component=QGC_COMPID,
-                                               dialect="ardupilotmega")
+        self.conn = mavutil.mavlink_connection(
+            url, source_system=QGC_SYSID, source_component=QGC_COMPID, dialect="ardupilotmega"
+        )
         self.sysid = None
         self._hb = 0.0
 
@@ -69,12 +70,19 @@ def test_qgc_connect_sequence_under_3s(sitl_factory):
         t0 = time.monotonic()
 
         # 1. AUTOPILOT_VERSION by MAV_CMD_REQUEST_MESSAGE: an ACCEPTED COMMAND_ACK to us, and the message.
-        gcs.conn.mav.command_long_send(sysid, 1, mavlink.MAV_CMD_REQUEST_MESSAGE, 0,
-                                       mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0)
+        gcs.conn.mav.command_long_send(
+            sysid, 1, mavlink.MAV_CMD_REQUEST_MESSAGE, 0, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0
+        )
         got = {}
         while len(got) < 2:
-            m = gcs.recv(lambda m: (m.get_type() == "COMMAND_ACK" and m.command == mavlink.MAV_CMD_REQUEST_MESSAGE)
-                         or m.get_type() == "AUTOPILOT_VERSION", STEP_TIMEOUT_S, "COMMAND_ACK or AUTOPILOT_VERSION")
+            m = gcs.recv(
+                lambda m: (
+                    (m.get_type() == "COMMAND_ACK" and m.command == mavlink.MAV_CMD_REQUEST_MESSAGE)
+                    or m.get_type() == "AUTOPILOT_VERSION"
+                ),
+                STEP_TIMEOUT_S,
+                "COMMAND_ACK or AUTOPILOT_VERSION",
+            )
             got[m.get_type()] = m
         ack, version = got["COMMAND_ACK"], got["AUTOPILOT_VERSION"]
         assert ack.result == mavlink.MAV_RESULT_ACCEPTED and to_us(ack)
@@ -109,12 +117,17 @@ def test_qgc_connect_sequence_under_3s(sitl_factory):
         steps[f"PARAM_REQUEST_LIST ({count} params)"] = time.monotonic() - t0
 
         # 3. Mission, fence and rally lists: a MISSION_COUNT of the same type, addressed to us.
-        for mission_type, name in ((mavlink.MAV_MISSION_TYPE_MISSION, "mission"),
-                                   (mavlink.MAV_MISSION_TYPE_FENCE, "fence"),
-                                   (mavlink.MAV_MISSION_TYPE_RALLY, "rally")):
+        for mission_type, name in (
+            (mavlink.MAV_MISSION_TYPE_MISSION, "mission"),
+            (mavlink.MAV_MISSION_TYPE_FENCE, "fence"),
+            (mavlink.MAV_MISSION_TYPE_RALLY, "rally"),
+        ):
             gcs.conn.mav.mission_request_list_send(sysid, 1, mission_type)
-            m = gcs.recv(lambda m: m.get_type() == "MISSION_COUNT" and m.mission_type == mission_type,
-                         STEP_TIMEOUT_S, f"MISSION_COUNT for the {name} list (type {mission_type})")
+            m = gcs.recv(
+                lambda m, mt=mission_type: m.get_type() == "MISSION_COUNT" and m.mission_type == mt,
+                STEP_TIMEOUT_S,
+                f"MISSION_COUNT for the {name} list (type {mission_type})",
+            )
             assert to_us(m) and m.count == 0
             steps[f"MISSION_COUNT {name}"] = time.monotonic() - t0
         total = time.monotonic() - t0

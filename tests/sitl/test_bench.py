@@ -36,8 +36,15 @@ def report():
 
 
 def test_lockstep_and_ceiling(report):
-    for key in ("lockstep_speedup", "ceiling_speedup", "ceiling_steps_per_s", "lockstep_over_ceiling",
-                "ceiling_fast_speedup", "core_step_us", "core_step_p99_us"):
+    for key in (
+        "lockstep_speedup",
+        "ceiling_speedup",
+        "ceiling_steps_per_s",
+        "lockstep_over_ceiling",
+        "ceiling_fast_speedup",
+        "core_step_us",
+        "core_step_p99_us",
+    ):
         assert positive(report[key]), key
     assert report["lockstep_over_ceiling"] == pytest.approx(report["lockstep_speedup"] / report["ceiling_speedup"])
     assert report["ceiling_speedup"] == pytest.approx(report["ceiling_steps_per_s"] / 100.0)
@@ -73,7 +80,14 @@ def test_realtime(report, rate):
     for key in ("ticks", "missed", "overruns"):
         assert count(rt[key]), key
     assert rt["ticks"] > 0
-    for key in ("lateness_p50_us", "lateness_p99_us", "lateness_max_us", "work_p50_us", "cpu_autopilot_pct", "cpu_sim_pct"):
+    for key in (
+        "lateness_p50_us",
+        "lateness_p99_us",
+        "lateness_max_us",
+        "work_p50_us",
+        "cpu_autopilot_pct",
+        "cpu_sim_pct",
+    ):
         assert isinstance(rt[key], float) and math.isfinite(rt[key]) and rt[key] >= 0.0, key
     assert rt["lateness_p50_us"] <= rt["lateness_p99_us"] <= rt["lateness_max_us"]
     b = rt["baseline"]  # the empty loop beside it: the machine's own floor

@@ -37,7 +37,9 @@ def test_unknown_command_unsupported(c):
 
 def test_every_copy_gets_one_ack_addressed_to_sender(c):
     for _ in range(3):
-        c.conn.mav.command_long_send(c.sysid, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_HOME_POSITION, 0, 0, 0, 0, 0, 0)
+        c.conn.mav.command_long_send(
+            c.sysid, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_HOME_POSITION, 0, 0, 0, 0, 0, 0
+        )
     acks = acks_for(c, M.MAV_CMD_REQUEST_MESSAGE, 3)
     assert len(acks) == 3
     assert all(a.result == ACCEPTED and a.target_system == 255 and a.target_component == 190 for a in acks)
@@ -51,9 +53,11 @@ def test_command_for_another_system_is_ignored(c):
 
 
 def test_request_message_autopilot_version_home_and_streamed(c):
-    for mid, name in ((M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, "AUTOPILOT_VERSION"),
-                      (M.MAVLINK_MSG_ID_HOME_POSITION, "HOME_POSITION"),
-                      (M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, "EXTENDED_SYS_STATE")):
+    for mid, name in (
+        (M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, "AUTOPILOT_VERSION"),
+        (M.MAVLINK_MSG_ID_HOME_POSITION, "HOME_POSITION"),
+        (M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, "EXTENDED_SYS_STATE"),
+    ):
         n = c.counts.get(name, 0)
         assert c.command(M.MAV_CMD_REQUEST_MESSAGE, mid) == ACCEPTED
         assert c.expect(name, n) is not None
@@ -78,9 +82,9 @@ def test_request_protocol_version_is_a_valid_frame(c):
     buf = bytes(frames[0])
     assert buf[0] == 0xFD  # pymavlink keeps the whole frame of a message it has no definition for
     n = buf[1]
-    crc = x25crc(buf[1:10 + n])
+    crc = x25crc(buf[1 : 10 + n])
     crc.accumulate(bytes([217]))
-    assert struct.unpack("<H", buf[10 + n:12 + n])[0] == crc.crc
+    assert struct.unpack("<H", buf[10 + n : 12 + n])[0] == crc.crc
     version, vmin, vmax = struct.unpack("<HHH", buf[10:16])
     assert (version, vmin, vmax) == (200, 100, 200)
 
@@ -173,7 +177,9 @@ def test_takeoff_nan_uses_tkoff_alt_and_set_mode_and_change_altitude(c):
     c.wait(lambda s: s.armed, 2.0, "armed")
     c.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
     c.wait_altitude(4.0, 0.3, 1.0, vehicle_s=30.0)
-    c.wait(lambda s: s.landed == "IN_AIR", vehicle_s=20.0, what="takeoff complete (IN_AIR)")  # EXTENDED_SYS_STATE at 2 Hz
+    c.wait(
+        lambda s: s.landed == "IN_AIR", vehicle_s=20.0, what="takeoff complete (IN_AIR)"
+    )  # EXTENDED_SYS_STATE at 2 Hz
     # DO_CHANGE_ALTITUDE (relative frame)
     assert c.command(M.MAV_CMD_DO_CHANGE_ALTITUDE, 6.0, M.MAV_FRAME_GLOBAL_RELATIVE_ALT) == ACCEPTED
     c.wait_altitude(6.0, 0.3, 1.0, vehicle_s=30.0)
@@ -188,31 +194,37 @@ def test_reposition_command_int_amsl_and_relative(c):
     c.command(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_HOME_POSITION)
     home = c.expect("HOME_POSITION", n)
     home_amsl = home.altitude / 1000.0
-    c.conn.mav.command_int_send(c.sysid, 1, M.MAV_FRAME_GLOBAL_INT, M.MAV_CMD_DO_REPOSITION, 0, 0, -1, 0, 0, math.nan,
-                                0, 0, home_amsl + 5.0)
+    c.conn.mav.command_int_send(
+        c.sysid, 1, M.MAV_FRAME_GLOBAL_INT, M.MAV_CMD_DO_REPOSITION, 0, 0, -1, 0, 0, math.nan, 0, 0, home_amsl + 5.0
+    )
     ack = acks_for(c, M.MAV_CMD_DO_REPOSITION, 1)[0]
     assert ack.result == ACCEPTED
     c.wait_altitude(5.0, 0.3, 1.0, vehicle_s=30.0)
-    c.conn.mav.command_int_send(c.sysid, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_DO_REPOSITION, 0, 0, -1, 0,
-                                0, math.nan, 0, 0, 7.0)
+    c.conn.mav.command_int_send(
+        c.sysid, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_DO_REPOSITION, 0, 0, -1, 0, 0, math.nan, 0, 0, 7.0
+    )
     assert acks_for(c, M.MAV_CMD_DO_REPOSITION, 1)[0].result == ACCEPTED
     c.wait_altitude(7.0, 0.3, 1.0, vehicle_s=30.0)
-    c.conn.mav.command_int_send(c.sysid, 1, M.MAV_FRAME_BODY_FRD, M.MAV_CMD_DO_REPOSITION, 0, 0, -1, 0, 0, math.nan,
-                                0, 0, 7.0)
+    c.conn.mav.command_int_send(
+        c.sysid, 1, M.MAV_FRAME_BODY_FRD, M.MAV_CMD_DO_REPOSITION, 0, 0, -1, 0, 0, math.nan, 0, 0, 7.0
+    )
     assert acks_for(c, M.MAV_CMD_DO_REPOSITION, 1)[0].result == DENIED
 
 
 def test_set_position_target_local_and_global(c):
     mask_z_only = 0b0000_1101_1111_1011  # everything ignored but z
-    c.conn.mav.set_position_target_local_ned_send(0, c.sysid, 1, M.MAV_FRAME_LOCAL_NED, mask_z_only,
-                                                  0, 0, -5.0, 0, 0, 0, 0, 0, 0, 0, 0)
+    c.conn.mav.set_position_target_local_ned_send(
+        0, c.sysid, 1, M.MAV_FRAME_LOCAL_NED, mask_z_only, 0, 0, -5.0, 0, 0, 0, 0, 0, 0, 0, 0
+    )
     c.wait_altitude(5.0, 0.3, 1.0, vehicle_s=30.0)
-    c.conn.mav.set_position_target_global_int_send(0, c.sysid, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mask_z_only,
-                                                   0, 0, 6.5, 0, 0, 0, 0, 0, 0, 0, 0)
+    c.conn.mav.set_position_target_global_int_send(
+        0, c.sysid, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mask_z_only, 0, 0, 6.5, 0, 0, 0, 0, 0, 0, 0, 0
+    )
     c.wait_altitude(6.5, 0.3, 1.0, vehicle_s=30.0)
     n = len(c.state.texts)
-    c.conn.mav.set_position_target_local_ned_send(0, c.sysid, 1, M.MAV_FRAME_LOCAL_NED, mask_z_only,
-                                                  0, 0, math.nan, 0, 0, 0, 0, 0, 0, 0, 0)
+    c.conn.mav.set_position_target_local_ned_send(
+        0, c.sysid, 1, M.MAV_FRAME_LOCAL_NED, mask_z_only, 0, 0, math.nan, 0, 0, 0, 0, 0, 0, 0, 0
+    )
     c.wait(lambda s: any("Target" in t for t in s.texts[n:]), 5.0, "refusal text")
     assert c.state.alt_m == pytest.approx(6.5, abs=0.3)
 
@@ -263,8 +275,9 @@ def test_takeoff_command_int_with_amsl_frame(c):
     c.command(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_HOME_POSITION)
     home_amsl = c.expect("HOME_POSITION", n).altitude / 1000.0
     c.arm()
-    c.conn.mav.command_int_send(c.sysid, 1, M.MAV_FRAME_GLOBAL_INT, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, math.nan,
-                                0, 0, home_amsl + 3.0)
+    c.conn.mav.command_int_send(
+        c.sysid, 1, M.MAV_FRAME_GLOBAL_INT, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, math.nan, 0, 0, home_amsl + 3.0
+    )
     assert acks_for(c, M.MAV_CMD_NAV_TAKEOFF, 1)[0].result == ACCEPTED
     c.wait_altitude(3.0, 0.3, 1.0, vehicle_s=30.0)  # 3 m above home, not 3 m above sea level
     c.land()

@@ -30,8 +30,9 @@ def free_udp_port():
 
 def test_gcs_link_with_loss_duplicates_and_reordering(sitl_factory):
     client_port = free_udp_port()
-    proxy = FaultProxy(("127.0.0.1", 0), ("127.0.0.1", client_port),
-                       Faults(drop_pct=10, duplicate_pct=5, reorder_pct=5), seed=11).start()
+    proxy = FaultProxy(
+        ("127.0.0.1", 0), ("127.0.0.1", client_port), Faults(drop_pct=10, duplicate_pct=5, reorder_pct=5), seed=11
+    ).start()
     try:
         # Paced at 3x: a lost ACK is retried after 1 s of wall time, and DISARM_DELAY (10 s of vehicle time)
         # must not run out between an arm and a takeoff that needed retries.
@@ -104,8 +105,9 @@ def malformed_frames(n, seed, for_sim=False):
         if for_sim:
             msg = mav.hil_actuator_controls_encode(int(rng.integers(0, 2**40)), [p[0]] * 16, 0, 1)
         elif k % 4 == 0:
-            msg = mav.param_set_encode(1 if k % 8 else 99, 1, b"ALT_KP" if k % 3 else b"NOPE\xff", p[1],
-                                       M.MAV_PARAM_TYPE_REAL32)
+            msg = mav.param_set_encode(
+                1 if k % 8 else 99, 1, b"ALT_KP" if k % 3 else b"NOPE\xff", p[1], M.MAV_PARAM_TYPE_REAL32
+            )
         elif k % 4 == 1:
             msg = mav.command_long_encode(int(rng.integers(0, 3)), 1, int(rng.choice(cmds)), 0, *p)
         elif k % 4 == 2:
@@ -167,19 +169,22 @@ def test_100k_malformed_frames_to_each_process(sitl_factory):
     assert c.state.armed and c.state.mode == "GUIDED"
     for w, pid in pids.items():
         assert rss_kb(pid) - rss0[w] < 30_000, f"{w} grew by {rss_kb(pid) - rss0[w]} kB"
-    print(f"flood: {2 * n} frames at {rate:.0f} frames/s; RSS growth kB:",
-          {w: rss_kb(pid) - rss0[w] for w, pid in pids.items()})
+    print(
+        f"flood: {2 * n} frames at {rate:.0f} frames/s; RSS growth kB:",
+        {w: rss_kb(pid) - rss0[w] for w, pid in pids.items()},
+    )
     assert c.param_get("ALT_KP") == pytest.approx(0.5)
 
 
 # -- SIGKILL during parameter writes -----------------------------------------------------------------------
+
 
 def test_sigkill_during_param_set_burst_never_corrupts_the_file(tmp_path):
     instance, lock = claim_instance()
     state = tmp_path / "state"
     rng = np.random.default_rng(4)
     try:
-        for round_ in range(20):
+        for _round in range(20):
             inst = Instance(instance, tmp_path / "logs", state, autopilot_args=["--no-tlog"])
             inst.start(("autopilot",))
             sock = None
@@ -200,7 +205,9 @@ def test_sigkill_during_param_set_burst_never_corrupts_the_file(tmp_path):
                 name = names[k % len(names)]
                 spec = SPECS[name]
                 value = float(rng.uniform(spec.min, spec.max))
-                sock.sendall(mav.param_set_encode(instance + 1, 1, name.encode(), value, M.MAV_PARAM_TYPE_REAL32).pack(mav))
+                sock.sendall(
+                    mav.param_set_encode(instance + 1, 1, name.encode(), value, M.MAV_PARAM_TYPE_REAL32).pack(mav)
+                )
             echoes, parser = 0, M.MAVLink(None)
             sock.settimeout(5)
             while echoes < kill_after:

@@ -69,7 +69,9 @@ def land_and_stop(sitl) -> Path:
 # -- takeoff, goto, land ------------------------------------------------------------------------------------
 def test_takeoff_arms_climbs_and_holds(sitl):
     # Over the vehicle's TCP server, by the console script.
-    rc, out, err, _ = gcs("takeoff", "--alt", "5", "--hold", "2", "--url", sitl.urls["tcp"], "--timeout", "120", how="script")
+    rc, out, err, _ = gcs(
+        "takeoff", "--alt", "5", "--hold", "2", "--url", sitl.urls["tcp"], "--timeout", "120", how="script"
+    )
     assert rc == 0, err
     assert out["target_alt_m"] == 5.0 and abs(out["alt_m"] - 5.0) <= 0.3 and out["armed"]
     assert out["landed"] in ("IN_AIR", "TAKEOFF") and out["reached_after_s"] > 0
@@ -175,8 +177,7 @@ def test_monitor_reports_mode_altitude_climb_thrust_and_estimator(sitl):
         assert r["mode"] == "GUIDED" and r["armed"] and r["landed"] == "IN_AIR"
         assert abs(r["alt_m"] - 4.0) < 0.3 and abs(r["climb_mps"]) < 0.3
         assert 30 < r["thrust_pct"] < 90 and r["est_health"] == "OK"
-    rc, text, err, _ = gcs("monitor", "--duration", "1", "--csv", "--url", url(sitl), "--timeout", "30",
-                           json_out=False)
+    rc, text, err, _ = gcs("monitor", "--duration", "1", "--csv", "--url", url(sitl), "--timeout", "30", json_out=False)
     assert rc == 0, err
     lines = text.strip().splitlines()
     assert lines[0].startswith("time_s,mode,armed,landed,alt_m,climb_mps,thrust_pct,est_health")
@@ -248,9 +249,18 @@ def _free_port(kind: int) -> int:
     return port
 
 
-@pytest.mark.parametrize("command,transport", [
-    (["takeoff"], "udpin"), (["land"], "udpin"), (["goto", "--alt", "3"], "udpin"), (["param", "get", "ALT_KP"], "udpin"),
-    (["monitor", "--duration", "1"], "udpin"), (["takeoff"], "tcp"), (["param", "get", "ALT_KP"], "tcp")])
+@pytest.mark.parametrize(
+    "command,transport",
+    [
+        (["takeoff"], "udpin"),
+        (["land"], "udpin"),
+        (["goto", "--alt", "3"], "udpin"),
+        (["param", "get", "ALT_KP"], "udpin"),
+        (["monitor", "--duration", "1"], "udpin"),
+        (["takeoff"], "tcp"),
+        (["param", "get", "ALT_KP"], "tcp"),
+    ],
+)
 def test_no_vehicle_gives_a_clear_message_within_the_timeout(command, transport):
     port = _free_port(socket.SOCK_DGRAM if transport == "udpin" else socket.SOCK_STREAM)
     url = f"{transport}:127.0.0.1:{port}"

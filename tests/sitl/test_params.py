@@ -38,7 +38,9 @@ def test_read_by_name_and_by_index(sitl):
     assert read_by_index(c, 9999, wall_s=0.5) is None  # unknown index: no PARAM_VALUE
 
 
-@pytest.mark.parametrize("name,value", [("ALT_KP", 99.0), ("ALT_KP", math.nan), ("ALT_KP", -1.0), ("NO_SUCH_PARAM", 1.0)])
+@pytest.mark.parametrize(
+    "name,value", [("ALT_KP", 99.0), ("ALT_KP", math.nan), ("ALT_KP", -1.0), ("NO_SUCH_PARAM", 1.0)]
+)
 def test_rejected_set_echoes_old_value(sitl, name, value):
     c = sitl.client
     if name == "NO_SUCH_PARAM":
@@ -77,7 +79,9 @@ def test_corrupt_parameter_file_is_set_aside_with_warning(sitl):
     path.write_text("{ not json")
     n = len(c.state.texts)
     sitl.start_autopilot()
-    c.wait(lambda s: any("using defaults" in t for t in s.texts[n:]), 10.0, "warning about the corrupt file", wall_s=20.0)
+    c.wait(
+        lambda s: any("using defaults" in t for t in s.texts[n:]), 10.0, "warning about the corrupt file", wall_s=20.0
+    )
     assert c.param_get("ALT_KP") == pytest.approx(0.5)  # defaults loaded
     assert list(sitl.proc.state_dir.glob("params.json.corrupt-*"))
 

@@ -37,8 +37,14 @@ def test_readme_example_passes_in_a_fresh_folder(tmp_path):
     work.mkdir()
     assert repo not in work.parents
     (work / "test_example.py").write_text(readme_example())
-    p = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "test_example.py"],
-                       cwd=work, capture_output=True, text=True, timeout=300, stdin=subprocess.DEVNULL)
+    p = subprocess.run(
+        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "test_example.py"],
+        cwd=work,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        stdin=subprocess.DEVNULL,
+    )
     assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-2000:]
     assert "1 passed" in p.stdout
     # It really ran against the installed package, not a copy next to the test.

@@ -74,12 +74,27 @@ def test_autopilot_killed_sim_waits_then_serves_new_one(sitl):
 
 def test_three_instances_with_vtol_sitl(tmp_path):
     locks = [claim_instance(i, i) for i in (0, 1, 2)]
-    proc = subprocess.Popen([sys.executable, "-m", "sim_bridge.launcher", "--instances", "3", "--speed", "0",
-                             "--log-dir", str(tmp_path / "logs"), "--state-dir", str(tmp_path / "state")],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "sim_bridge.launcher",
+            "--instances",
+            "3",
+            "--speed",
+            "0",
+            "--log-dir",
+            str(tmp_path / "logs"),
+            "--state-dir",
+            str(tmp_path / "state"),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     clients = []
     try:
-        for i, alt in enumerate((4.0, 6.0, 8.0)):
+        for i in range(3):
             cl = VehicleClient(f"udpin:127.0.0.1:{14550 + 10 * i}", timeout_s=20.0).connect()
             clients.append(cl)
             assert cl.sysid == i + 1
@@ -116,9 +131,24 @@ def test_speed_factor_paces_lockstep(sitl_factory):
 def test_vtol_sitl_exits_nonzero_when_a_child_dies(tmp_path):
     i, lock = claim_instance(1, 9)
     locks = [(i, lock)]
-    proc = subprocess.Popen([sys.executable, "-m", "sim_bridge.launcher", "--first-instance", str(i), "--speed", "1",
-                             "--log-dir", str(tmp_path / "logs"), "--state-dir", str(tmp_path / "state")],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "sim_bridge.launcher",
+            "--first-instance",
+            str(i),
+            "--speed",
+            "1",
+            "--log-dir",
+            str(tmp_path / "logs"),
+            "--state-dir",
+            str(tmp_path / "state"),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     try:
         cl = VehicleClient(f"udpin:127.0.0.1:{14550 + 10 * i}", timeout_s=20.0).connect()  # up and running
         cl.close()
@@ -143,13 +173,26 @@ def test_vtol_sitl_first_free_skips_a_held_instance_and_refuses_a_busy_one(tmp_p
     held, lock = claim_instance(1, 8)  # a test run holds this one: --first-free must pass it by
     busy = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     busy.bind(("127.0.0.1", 4560 + 10 * (held + 1)))  # and this one's sim port is taken
-    cmd = [sys.executable, "-m", "sim_bridge.launcher", "--speed", "1", "--log-dir", str(tmp_path / "logs"),
-           "--state-dir", str(tmp_path / "state")]
+    cmd = [
+        sys.executable,
+        "-m",
+        "sim_bridge.launcher",
+        "--speed",
+        "1",
+        "--log-dir",
+        str(tmp_path / "logs"),
+        "--state-dir",
+        str(tmp_path / "state"),
+    ]
     try:
         refused = subprocess.run(cmd + ["--first-instance", str(held + 1)], capture_output=True, text=True, timeout=60)
         assert refused.returncode == 2 and f"instance {held + 1}: its sim port" in refused.stderr
-        proc = subprocess.Popen(cmd + ["--first-instance", str(held), "--first-free"], stdout=subprocess.PIPE,
-                                stderr=subprocess.STDOUT, text=True)
+        proc = subprocess.Popen(
+            cmd + ["--first-instance", str(held), "--first-free"],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
         try:
             assert select.select([proc.stdout], [], [], 60.0)[0], "vtol-sitl printed nothing within 60 s"
             first = proc.stdout.readline()  # the announcement, printed once the vehicle is started

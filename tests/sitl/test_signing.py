@@ -42,7 +42,7 @@ class RawTcp:
                 drain()  # keep the observing client current while we wait on this raw link
             try:
                 data = self.sock.recv(65535)
-            except socket.timeout:
+            except TimeoutError:
                 continue
             for m in self.mav.parse_buffer(data) or []:
                 if m.get_type() == "COMMAND_ACK" and m.command == command and m.target_system == 254:

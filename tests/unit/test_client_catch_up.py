@@ -52,7 +52,7 @@ class FakeVehicle:
         while self.running:
             try:
                 data = self.sock.recv(65535)
-            except socket.timeout:
+            except TimeoutError:
                 continue
             for msg in parser.parse_buffer(data) or []:
                 if msg.get_type() == "TIMESYNC" and msg.tc1 == 0:

@@ -153,8 +153,9 @@ def test_filter_gives_filterpys_numbers_through_every_event():
             assert not st.accepted, k
             rejected += 1
         e = kf.estimate
-        worst = max(worst, abs(e.alt_m - ref.x[0, 0]), abs(e.climb_mps - ref.x[1, 0]),
-                    float(np.max(np.abs(kf.P - ref.P))))
+        worst = max(
+            worst, abs(e.alt_m - ref.x[0, 0]), abs(e.climb_mps - ref.x[1, 0]), float(np.max(np.abs(kf.P - ref.P)))
+        )
     # The step resets the filter once, when reset_after_s of rejections have run up; it then follows the step.
     assert len(resets) == 1 and step_at + 299 <= resets[0] <= step_at + 301, resets
     assert rejected == 10 + 5 + resets[0] - step_at

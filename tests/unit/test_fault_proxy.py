@@ -294,7 +294,7 @@ def test_context_manager_and_single_start(peers):
             proxy.start()
     assert not proxy.is_running
     with pytest.raises(RuntimeError):
-        FaultProxy((LOOPBACK, 0), peers[1].getsockname(), Faults()).listen_addr
+        _ = FaultProxy((LOOPBACK, 0), peers[1].getsockname(), Faults()).listen_addr
 
 
 # --------------------------------------------------------------------------------------------- CLI
@@ -324,12 +324,27 @@ def test_cli_bad_argument_exits_2_with_one_line(argv, capsys):
 
 def test_cli_forwards_and_prints_counters_on_sigterm(peers):
     a, b = peers
-    target = "%s:%d" % b.getsockname()
+    target = "{}:{}".format(*b.getsockname())
     env = dict(os.environ, PYTHONPATH=str(REPO_ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     proc = subprocess.Popen(
-        [sys.executable, "-m", "sim_bridge.fault_proxy", "--listen", "127.0.0.1:0", "--target", target,
-         "--delay-ms", "5", "--seed", "3"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=REPO_ROOT, env=env, text=True,
+        [
+            sys.executable,
+            "-m",
+            "sim_bridge.fault_proxy",
+            "--listen",
+            "127.0.0.1:0",
+            "--target",
+            target,
+            "--delay-ms",
+            "5",
+            "--seed",
+            "3",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        cwd=REPO_ROOT,
+        env=env,
+        text=True,
     )
     try:
         with selectors.DefaultSelector() as sel:

@@ -37,7 +37,9 @@ class Link:
         self.texts: list[tuple[int, str]] = []
         self.params = params if params is not None else ParamSet()
         kw = dict(service_kw or {})
-        self.service = ParamService(self.params, self.vehicle, on_text=lambda sev, text: self.texts.append((sev, text)), **kw)
+        self.service = ParamService(
+            self.params, self.vehicle, on_text=lambda sev, text: self.texts.append((sev, text)), **kw
+        )
         self.gcs = self.new_gcs(gcs_sys, gcs_comp)
 
     def new_gcs(self, sysid, compid):
@@ -158,7 +160,11 @@ def test_read_by_name_and_by_index():
     link.gcs.read(b"VEH_MASS")
     link.gcs.read(b"IGNORED_NAME", index=3)  # index given: the name is ignored
     a, b = link.gcs.replies
-    assert (a.param_id, a.param_index, a.param_count) == ("VEH_MASS", PARAMS.index(next(s for s in PARAMS if s.name == "VEH_MASS")), N)
+    assert (a.param_id, a.param_index, a.param_count) == (
+        "VEH_MASS",
+        PARAMS.index(next(s for s in PARAMS if s.name == "VEH_MASS")),
+        N,
+    )
     assert a.param_value == default_wire("VEH_MASS")
     assert (b.param_id, b.param_index) == (PARAMS[3].name, 3)
     assert b.param_value == as_real32(PARAMS[3].default)
@@ -180,7 +186,11 @@ def test_set_broadcasts_new_value_and_read_confirms_it():
     assert link.gcs.set(b"ALT_KP", 0.7)
     assert link.gcs.replies == []
     (echo,) = link.gcs.broadcasts
-    assert (echo.param_id, echo.param_value, echo.param_type) == ("ALT_KP", as_real32(0.7), mavlink2.MAV_PARAM_TYPE_REAL32)
+    assert (echo.param_id, echo.param_value, echo.param_type) == (
+        "ALT_KP",
+        as_real32(0.7),
+        mavlink2.MAV_PARAM_TYPE_REAL32,
+    )
     assert (echo.param_index, echo.param_count) == ([s.name for s in PARAMS].index("ALT_KP"), N)
     assert link.gcs.read_value("ALT_KP") == as_real32(0.7)
     assert link.texts == []

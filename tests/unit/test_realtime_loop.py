@@ -29,10 +29,16 @@ class FakeClock:
 
 def test_skipped_ticks_are_counted_and_the_next_dt_covers_them(tmp_path, monkeypatch):
     clock = FakeClock()
-    monkeypatch.setattr(vehicle_mod, "time", types.SimpleNamespace(**{n: getattr(clock, n) for n in
-                                                                     ("monotonic", "perf_counter", "sleep", "time")}))
-    v = Vehicle(VehicleConfig(sysid=9, rate_hz=100.0, realtime=True, sim_port=9, gcs=[], log_dir=None,
-                              state_dir=tmp_path / "state"))
+    monkeypatch.setattr(
+        vehicle_mod,
+        "time",
+        types.SimpleNamespace(**{n: getattr(clock, n) for n in ("monotonic", "perf_counter", "sleep", "time")}),
+    )
+    v = Vehicle(
+        VehicleConfig(
+            sysid=9, rate_hz=100.0, realtime=True, sim_port=9, gcs=[], log_dir=None, state_dir=tmp_path / "state"
+        )
+    )
     v.sel.select = lambda timeout_s: clock.sleep(timeout_s) or []  # the loop sleeps in select(): no peer speaks
     steps = []
 
@@ -40,6 +46,7 @@ def test_skipped_ticks_are_counted_and_the_next_dt_covers_them(tmp_path, monkeyp
         steps.append((round(t_s, 6), round(dt, 6)))
         if len(steps) == 3:
             clock.now += 0.025  # this tick's work takes 2.5 periods
+
     v._step = step
     v._run_realtime(end=clock.now + 0.1)
     v.close()
@@ -66,8 +73,11 @@ class QueuedSock:
 def test_a_tick_reads_the_newest_frame_without_a_failing_recv_when_it_can(tmp_path):
     from sim_bridge.mavcodec import SimCodec
 
-    v = Vehicle(VehicleConfig(sysid=9, rate_hz=100.0, realtime=True, sim_port=9, gcs=[], log_dir=None,
-                              state_dir=tmp_path / "state"))
+    v = Vehicle(
+        VehicleConfig(
+            sysid=9, rate_hz=100.0, realtime=True, sim_port=9, gcs=[], log_dir=None, state_dir=tmp_path / "state"
+        )
+    )
     real_sock, sock, codec = v.sim.sock, QueuedSock(), SimCodec()
     v.sim.sock = sock
 

@@ -25,8 +25,29 @@ pytestmark = pytest.mark.unit
 def reference_frame(ref, seq, time_ms, press, temp, alt, climb, accel) -> bytes:
     """What the sim sent with pymavlink: sim_state_encode + scaled_pressure_encode, packed with seq, seq+1."""
     ref.seq = seq
-    st = ref.sim_state_encode(1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -(accel + 9.81), 0.0, 0.0, 0.0,
-                              HOME_LAT_DEG, HOME_LON_DEG, alt, 0.0, 0.0, 0.0, 0.0, -climb).pack(ref)
+    st = ref.sim_state_encode(
+        1.0,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        -(accel + 9.81),
+        0.0,
+        0.0,
+        0.0,
+        HOME_LAT_DEG,
+        HOME_LON_DEG,
+        alt,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        -climb,
+    ).pack(ref)
     ref.seq = (seq + 1) % 256
     sp = ref.scaled_pressure_encode(time_ms, press, 0.0, int(round(temp * 100.0))).pack(ref)
     return st + sp
@@ -34,13 +55,23 @@ def reference_frame(ref, seq, time_ms, press, temp, alt, climb, accel) -> bytes:
 
 def frame_cases(n=400):
     rng = random.Random(7)
-    cases = [(0, 1013.25, 15.0, 0.0, 0.0, -9.81),  # zacc 0, vd 0, alt 0: the payload is truncated a lot
-             (0, 0.0, 0.0, 0.0, -0.0, 0.0),  # -0.0 is not a zero byte string
-             (4294967295, 1e5, -40.0, 1e4, 50.0, 100.0),
-             (10, float("nan"), 20.0, float("inf"), 1.0, 0.0)]
+    cases = [
+        (0, 1013.25, 15.0, 0.0, 0.0, -9.81),  # zacc 0, vd 0, alt 0: the payload is truncated a lot
+        (0, 0.0, 0.0, 0.0, -0.0, 0.0),  # -0.0 is not a zero byte string
+        (4294967295, 1e5, -40.0, 1e4, 50.0, 100.0),
+        (10, float("nan"), 20.0, float("inf"), 1.0, 0.0),
+    ]
     for k in range(n):
-        cases.append((k * 10, rng.uniform(800, 1100), rng.uniform(-20, 45), rng.uniform(0, 500),
-                      rng.choice([0.0, rng.uniform(-5, 5)]), rng.choice([-9.81, rng.uniform(-20, 20)])))
+        cases.append(
+            (
+                k * 10,
+                rng.uniform(800, 1100),
+                rng.uniform(-20, 45),
+                rng.uniform(0, 500),
+                rng.choice([0.0, rng.uniform(-5, 5)]),
+                rng.choice([-9.81, rng.uniform(-20, 20)]),
+            )
+        )
     return cases
 
 
@@ -58,7 +89,9 @@ def test_sequence_wraps_inside_a_frame():
     codec = SimCodec()
     codec.seq = 255
     ref = mavlink.MAVLink(None, srcSystem=250, srcComponent=1)
-    assert codec.sensor_frame(10, 1000.0, 15.0, 1.0, 0.5, 0.0) == reference_frame(ref, 255, 10, 1000.0, 15.0, 1.0, 0.5, 0.0)
+    assert codec.sensor_frame(10, 1000.0, 15.0, 1.0, 0.5, 0.0) == reference_frame(
+        ref, 255, 10, 1000.0, 15.0, 1.0, 0.5, 0.0
+    )
     assert codec.seq == 1
 
 
@@ -144,11 +177,15 @@ def test_sim_parses_actuator_and_heartbeat():
         buf = ap.hil_actuator_controls_encode(30000, [u] + [0.0] * 15, 0, 1).pack(ap)
         assert codec.parse(buf) == [("actuator", 30000, struct.unpack("<f", struct.pack("<f", u))[0])]
     assert codec.parse(ap.heartbeat_encode(2, 8, 0, 0, 0).pack(ap)) == [("heartbeat", 0, 0.0)]
-    both = ap.heartbeat_encode(2, 8, 0, 0, 0).pack(ap) + ap.hil_actuator_controls_encode(5, [0.5] + [0.0] * 15, 0, 1).pack(ap)
+    both = ap.heartbeat_encode(2, 8, 0, 0, 0).pack(ap) + ap.hil_actuator_controls_encode(
+        5, [0.5] + [0.0] * 15, 0, 1
+    ).pack(ap)
     assert codec.parse(both) == [("heartbeat", 0, 0.0), ("actuator", 5, 0.5)]
     assert codec.fast_rx == 5 and codec.slow_rx == 0
     # Anything else goes to pymavlink: another message in the datagram, a corrupt frame, garbage.
-    other = ap.statustext_encode(6, b"hi").pack(ap) + ap.hil_actuator_controls_encode(7, [0.25] + [0.0] * 15, 0, 1).pack(ap)
+    other = ap.statustext_encode(6, b"hi").pack(ap) + ap.hil_actuator_controls_encode(
+        7, [0.25] + [0.0] * 15, 0, 1
+    ).pack(ap)
     assert codec.parse(other) == [("actuator", 7, 0.25)]
     bad = bytearray(ap.hil_actuator_controls_encode(9, [0.25] + [0.0] * 15, 0, 1).pack(ap))
     bad[-1] ^= 0x55
@@ -167,7 +204,9 @@ def test_sim_parse_agrees_with_pymavlink_on_a_round_trip(link):
         assert codec.parse(buf) == [("actuator", m.time_usec, float(m.controls[0]))]
 
 
-@pytest.mark.parametrize("rate_hz,period_us", [(100.0, 10000), (400.0, 2500), (160.0, 6250), (500.0, 2000), (50.0, 20000)])
+@pytest.mark.parametrize(
+    "rate_hz,period_us", [(100.0, 10000), (400.0, 2500), (160.0, 6250), (500.0, 2000), (50.0, 20000)]
+)
 def test_frame_time_in_microseconds(rate_hz, period_us):
     """The sim sends floor(t / 1 ms); the autopilot recovers t exactly on its own grid."""
     sl = SimLink("127.0.0.1", 9, sysid=1, period_us=period_us)
@@ -190,7 +229,10 @@ def test_frame_time_off_grid_falls_back_to_milliseconds():
 @pytest.mark.parametrize("rate_hz", [50, 100, 125, 160, 200, 250, 400, 500])
 def test_rates_with_whole_microsecond_periods_are_accepted(rate_hz):
     assert check_rate(float(rate_hz)) == rate_hz
-    assert sim_mod.check_args(argparse.Namespace(**vars(sim_mod.build_parser().parse_args(["--rate-hz", str(rate_hz)])))) is None
+    assert (
+        sim_mod.check_args(argparse.Namespace(**vars(sim_mod.build_parser().parse_args(["--rate-hz", str(rate_hz)]))))
+        is None
+    )
 
 
 @pytest.mark.parametrize("rate_hz", [49.0, 300.0, 333.333, 501.0, 0.0, -100.0, math.nan])

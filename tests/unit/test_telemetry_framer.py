@@ -67,8 +67,12 @@ def test_wire_spec_on_edge_values():
     cls = MAV.MAVLink_local_position_ned_message
     ref = codec(250, 1)
     spec = WireSpec.of(cls)
-    for fields in [(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), (0, 0.0, 0.0, -0.0, 0.0, 0.0, 0.0),
-                   (4294967295, math.nan, math.inf, -math.inf, 1e38, -1e-38, 0.0), (1, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)]:
+    for fields in [
+        (0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        (0, 0.0, 0.0, -0.0, 0.0, 0.0, 0.0),
+        (4294967295, math.nan, math.inf, -math.inf, 1e38, -1e-38, 0.0),
+        (1, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0),
+    ]:
         ref.seq = 3
         assert spec.frame(3, 250, 1, fields) == cls(*fields).pack(ref), fields
 
