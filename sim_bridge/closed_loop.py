@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from autopilot.core.flight import CoreInputs, CoreOutputs, FlightCore
-from autopilot.params import ParamSet
+from autopilot.core.params import ParamSet
 
 from .baro import BaroConfig, Barometer
 from .plant import PlantParams, VerticalPlant

@@ -23,7 +23,7 @@ import numpy as np
 from autopilot.core.design import linearise, lqe
 from autopilot.core.estimator import AltitudeKF, KfConfig
 from autopilot.core.model import VehicleModel
-from autopilot.params import ParamSet
+from autopilot.core.params import ParamSet
 
 from .baro import BaroConfig
 from .closed_loop import ClosedLoop, step_metrics

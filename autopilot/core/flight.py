@@ -9,75 +9,28 @@ Commands return a :class:`CommandResult`; refusals say why. Events (for STATUSTE
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from enum import IntEnum
-from typing import NamedTuple
 
-from ..params import ParamSet
 from .baro_alt import BaroZero
 from .controller import AltitudeController, ControlTerms, PidGains, Setpoint
 from .estimator import AltitudeKF, Estimate, EstimatorStatus, KfConfig
 from .model import VehicleModel
+from .modes import ModeCommands
+from .params import ParamSet
+from .records import (
+    FS_BARO,
+    FS_EKF,
+    FS_GCS,
+    CoreInputs,
+    CoreOutputs,
+    CoreStatus,
+    Failsafe,
+    FlightState,
+    Mode,
+    Severity,
+)
 from .reference import ReferenceGenerator, ReferenceLimits
 
-
-class Mode(IntEnum):
-    """ArduCopter custom_mode numbers, so pymavlink and MAVProxy show them by name."""
-
-    ALT_HOLD = 2
-    GUIDED = 4
-    LAND = 9
-
-
-class FlightState(IntEnum):
-    """Values of MAV_LANDED_STATE."""
-
-    ON_GROUND = 1
-    IN_AIR = 2
-    TAKEOFF = 3
-    LANDING = 4
-
-
-class Severity(IntEnum):
-    """MAV_SEVERITY."""
-
-    CRITICAL = 2
-    ERROR = 3
-    WARNING = 4
-    NOTICE = 5
-    INFO = 6
-
-
-@dataclass(frozen=True)
-class CommandResult:
-    ok: bool
-    reason: str = ""
-    failed: bool = False  # True: accepted but could not be carried out (MAV_RESULT_FAILED), else DENIED
-
-
-class CoreInputs(NamedTuple):
-    """One tick's sensor input. ``press_hpa`` is NaN when no new barometer sample arrived this tick."""
-
-    time_s: float
-    press_hpa: float = math.nan
-    temp_c: float = math.nan
-
-
-class CoreOutputs(NamedTuple):
-    time_s: float
-    u: float
-    thrust_n: float
-    estimate: Estimate
-    setpoint: Setpoint
-    target_alt_m: float
-    terms: ControlTerms | None
-    est_status: EstimatorStatus | None
-    baro_alt_m: float
-    baro_fresh: bool
-    mode: Mode
-    state: FlightState
-    armed: bool
-
+__all__ = ["CoreInputs", "CoreOutputs", "CoreStatus", "Failsafe", "FlightCore", "FlightState", "Mode", "Severity"]
 
 LAND_DETECT_S = 1.0
 LAND_DETECT_CLIMB_MPS = 0.25
@@ -90,7 +43,7 @@ EKF_VAR_MAX_M2 = 1e4
 BARO_LOST_MARGIN_M = 1.5
 
 
-class FlightCore:
+class FlightCore(ModeCommands):
     """The vehicle software, transport-agnostic. Build it from a :class:`ParamSet`."""
 
     def __init__(self, params: ParamSet | None = None) -> None:
@@ -113,8 +66,16 @@ class FlightCore:
         self._land_timer_s = 0.0
         self._disarm_timer_s = 0.0
         self._state_time_s = 0.0
-        self.failsafes: set[str] = set()  # active failsafes: "gcs", "baro", "ekf"
+        self._failsafes = 0  # Failsafe bits as a plain int
         self._baro_lost_alt_m = 0.0
+        # The last tick's signals (setpoint, controller terms, estimator status, barometric altitude): outputs()
+        # between ticks reports them with the current state.
+        self._tick: tuple[Setpoint, ControlTerms | None, EstimatorStatus | None, float] = (
+            Setpoint(0.0),
+            None,
+            None,
+            math.nan,
+        )
 
     # -- configuration -------------------------------------------------------------------------------
     def _configure(self) -> None:
@@ -167,6 +128,42 @@ class FlightCore:
     def home_amsl_m(self) -> float:
         return self.baro.ground_amsl_m
 
+    @property
+    def failsafes(self) -> Failsafe:
+        return Failsafe(self._failsafes)
+
+    def status(self) -> CoreStatus:
+        kf = self.kf
+        return CoreStatus(
+            Failsafe(self._failsafes),
+            tuple(self.prearm_failures()),
+            self.baro.done,
+            self.baro.ground_amsl_m,
+            self.model.u_max,
+            kf.fused_count,
+            kf.rejected_count,
+        )
+
+    def outputs(self) -> CoreOutputs:
+        """The current outputs: the last tick's signals with the state as it is now (commands change it)."""
+        setpoint, terms, est_status, baro_alt = self._tick
+        return CoreOutputs(
+            self.time_s,
+            self.u,
+            self.model.thrust_n(self.u),
+            self.kf.estimate,
+            setpoint,
+            self.target_alt_m,
+            terms,
+            est_status,
+            baro_alt,
+            self.baro_fresh,
+            self.mode,
+            self.state,
+            self.armed,
+            self.status(),
+        )
+
     def _set_state(self, state: FlightState) -> None:
         if state != self.state:
             self.state = state
@@ -188,125 +185,6 @@ class FlightCore:
             reasons.append("mode LAND is not armable")
         return reasons
 
-    # -- commands ------------------------------------------------------------------------------------
-    def arm(self, force: bool = False) -> CommandResult:
-        if self.armed:
-            return CommandResult(True)
-        if self.state != FlightState.ON_GROUND:
-            return CommandResult(False, "Arm: not on the ground")
-        failures = [] if force else self.prearm_failures()
-        if failures:
-            return CommandResult(False, "PreArm: " + failures[0])
-        self.armed = True
-        self.controller.reset()
-        self._disarm_timer_s = 0.0
-        self._event(Severity.INFO, "Arming motors")
-        return CommandResult(True)
-
-    def disarm(self, force: bool = False) -> CommandResult:
-        if not self.armed:
-            return CommandResult(True)
-        if self.state != FlightState.ON_GROUND and not force:
-            return CommandResult(False, "Disarm: vehicle in the air (use force)")
-        self._disarm("Disarming motors")
-        return CommandResult(True)
-
-    def _disarm(self, text: str) -> None:
-        self.armed = False
-        self.u = 0.0
-        self._set_state(FlightState.ON_GROUND)
-        self.controller.reset()
-        if self.mode == Mode.LAND:
-            self.mode = Mode.GUIDED
-        self._event(Severity.INFO, text)
-
-    def _check_alt(self, alt_m: float) -> CommandResult | None:
-        if not math.isfinite(alt_m):
-            return CommandResult(False, "altitude must be finite")
-        if not (0.0 < alt_m <= self.params["ALT_MAX"]):
-            return CommandResult(False, f"altitude {alt_m:.1f} m outside (0, {self.params['ALT_MAX']:g}] m")
-        return None
-
-    def takeoff(self, alt_m: float | None = None) -> CommandResult:
-        """Take off to ``alt_m`` above home (None, NaN or 0: TKOFF_ALT)."""
-        if alt_m is None or (isinstance(alt_m, float) and math.isnan(alt_m)) or alt_m == 0.0:
-            alt_m = self.params["TKOFF_ALT"]
-        bad = self._check_alt(alt_m)
-        if bad:
-            return CommandResult(False, "Takeoff: " + bad.reason)
-        if not self.armed:
-            return CommandResult(False, "Takeoff: vehicle not armed")
-        if self.mode != Mode.GUIDED:
-            return CommandResult(False, f"Takeoff: needs GUIDED, mode is {self.mode.name}")
-        if self.state != FlightState.ON_GROUND:
-            return CommandResult(False, "Takeoff: already flying")
-        est = self.kf.estimate
-        self.controller.reset()
-        self.reference.reset(max(est.alt_m, 0.0), 0.0)
-        self._set_target(alt_m)
-        self._set_state(FlightState.TAKEOFF)
-        self._event(Severity.INFO, f"Takeoff to {alt_m:.1f} m")
-        return CommandResult(True)
-
-    def _set_target(self, alt_m: float) -> None:
-        self.target_alt_m = float(alt_m)
-        self.reference.set_target(self.target_alt_m)
-
-    def set_target_alt(self, alt_m: float) -> CommandResult:
-        """Change the altitude target (GUIDED, in the air)."""
-        bad = self._check_alt(alt_m)
-        if bad:
-            return bad
-        if self.mode != Mode.GUIDED:
-            return CommandResult(False, f"altitude change needs GUIDED, mode is {self.mode.name}")
-        if self.state not in (FlightState.IN_AIR, FlightState.TAKEOFF):
-            return CommandResult(False, "altitude change needs the vehicle in the air")
-        self._set_target(alt_m)
-        return CommandResult(True)
-
-    def land(self) -> CommandResult:
-        return self.set_mode(Mode.LAND)
-
-    def set_mode(self, mode: int) -> CommandResult:
-        try:
-            mode = Mode(int(mode))
-        except (ValueError, TypeError):
-            return CommandResult(False, f"unknown mode {mode!r}")
-        if mode == self.mode:
-            return CommandResult(True)
-        if mode == Mode.LAND:
-            if self.state in (FlightState.IN_AIR, FlightState.TAKEOFF):
-                est = self.kf.estimate
-                self.reference.reset(est.alt_m, est.climb_mps)
-                self._set_state(FlightState.LANDING)
-            elif not self.armed:
-                # ArduCopter allows LAND on the ground; nothing to do but the mode change.
-                pass
-        elif mode == Mode.ALT_HOLD:
-            if self.state in (FlightState.IN_AIR, FlightState.TAKEOFF, FlightState.LANDING):
-                est = self.kf.estimate
-                self.reference.reset(est.alt_m, est.climb_mps)
-                self._set_target(max(est.alt_m, 0.5))
-                if self.state != FlightState.IN_AIR:
-                    self._set_state(FlightState.IN_AIR)
-        elif mode == Mode.GUIDED:
-            if self.state == FlightState.LANDING:
-                est = self.kf.estimate
-                self.reference.reset(est.alt_m, est.climb_mps)
-                self._set_target(max(est.alt_m, 0.5))
-                self._set_state(FlightState.IN_AIR)
-        self.mode = mode
-        self._event(Severity.INFO, f"Mode {mode.name}")
-        return CommandResult(True)
-
-    def rezero_baro(self) -> CommandResult:
-        if self.armed:
-            return CommandResult(False, "Calibration: disarm first")
-        self.baro.restart()
-        self.kf.reset(0.0)
-        self._event(Severity.INFO, "Baro re-zero started")
-        return CommandResult(True)
-
     # -- failsafes (DESIGN.md section 5; shown in HEARTBEAT.system_status by the shell) ------------------
     @property
     def flying(self) -> bool:
@@ -314,9 +192,9 @@ class FlightCore:
 
     def gcs_lost(self, action: int) -> None:
         """GCS heartbeat loss (timed by the shell on wall time). action: FS_GCS_ENABLE 1 land, 2 hold."""
-        if "gcs" in self.failsafes or action == 0:
+        if self._failsafes & FS_GCS or action == 0:
             return
-        self.failsafes.add("gcs")
+        self._failsafes |= FS_GCS
         if not self.flying:
             self._event(Severity.CRITICAL, "GCS lost" + (": disarming" if self.armed else ""))
             if self.armed:
@@ -330,13 +208,13 @@ class FlightCore:
             self.set_mode(Mode.ALT_HOLD)
 
     def gcs_regained(self) -> None:
-        if "gcs" in self.failsafes:
-            self.failsafes.discard("gcs")
+        if self._failsafes & FS_GCS:
+            self._failsafes &= ~FS_GCS
             self._event(Severity.NOTICE, "GCS regained")
 
     def _baro_failsafe(self, est: Estimate) -> None:
         """No fresh barometer in flight: dead-reckon on the model and descend at LAND_SPEED, then cut."""
-        self.failsafes.add("baro")
+        self._failsafes |= FS_BARO
         self._baro_lost_alt_m = max(est.alt_m, 0.0)
         self._event(Severity.CRITICAL, "Baro lost: dead-reckoning descent")
         if self.state != FlightState.LANDING:
@@ -345,7 +223,7 @@ class FlightCore:
             self._set_state(FlightState.LANDING)
 
     def _baro_recovered(self, baro_alt_m: float) -> None:
-        self.failsafes.discard("baro")
+        self._failsafes &= ~FS_BARO
         self.kf.reset(baro_alt_m, self.kf.estimate.climb_mps)
         self.kf.fused_count = 1
         self.reference.reset(baro_alt_m, self.kf.estimate.climb_mps)
@@ -354,11 +232,11 @@ class FlightCore:
     def _check_estimator(self, est: Estimate) -> None:
         """Divergence: a non-finite state or an altitude variance far beyond anything fusion allows."""
         if math.isfinite(est.alt_m) and math.isfinite(est.climb_mps) and est.var_alt_m2 < EKF_VAR_MAX_M2:
-            self.failsafes.discard("ekf")
+            self._failsafes &= ~FS_EKF
             return
-        if "ekf" not in self.failsafes:
+        if not self._failsafes & FS_EKF:
             self._event(Severity.CRITICAL, "Estimator diverged: reset")
-        self.failsafes.add("ekf")
+        self._failsafes |= FS_EKF
         alt = self._baro_alt_m if (self.baro_fresh and math.isfinite(self._baro_alt_m)) else 0.0
         self.kf.reset(alt)
 
@@ -397,7 +275,7 @@ class FlightCore:
             if math.isfinite(baro_alt):
                 self._baro_time_s = inp.time_s
                 self._baro_alt_m = baro_alt
-                if "baro" in self.failsafes:
+                if self._failsafes & FS_BARO:
                     self._baro_recovered(baro_alt)
                 status = self.kf.fuse_baro(baro_alt)
                 if status.reset:
@@ -405,7 +283,7 @@ class FlightCore:
         self._check_estimator(self.kf.estimate)
         est = self.kf.estimate
         fresh = self.baro_fresh
-        if not fresh and self.flying and "baro" not in self.failsafes:
+        if not fresh and self.flying and not self._failsafes & FS_BARO:
             self._baro_failsafe(est)
 
         # 2. Flight state machine.
@@ -430,23 +308,10 @@ class FlightCore:
                 setpoint = self.reference.update(dt_s)
             xi = self.controller.integral_ms
             self.u, terms = self.controller.update(est.alt_m, est.climb_mps, setpoint, dt_s)
-            if "baro" in self.failsafes:
+            if self._failsafes & FS_BARO:
                 self.controller.integral_ms = xi  # learn nothing from a dead-reckoned estimate
-        return CoreOutputs(
-            inp.time_s,
-            self.u,
-            self.model.thrust_n(self.u),
-            est,
-            setpoint,
-            self.target_alt_m,
-            terms,
-            status,
-            baro_alt,
-            fresh,
-            self.mode,
-            self.state,
-            self.armed,
-        )
+        self._tick = (setpoint, terms, status, baro_alt)
+        return self.outputs()
 
     def _update_state(self, est: Estimate, dt_s: float) -> None:
         p = self.params
@@ -466,7 +331,7 @@ class FlightCore:
                 self._event(Severity.WARNING, "Takeoff timed out: landing")
                 self.set_mode(Mode.LAND)
             return
-        if self.state == FlightState.LANDING and "baro" in self.failsafes:
+        if self.state == FlightState.LANDING and self._failsafes & FS_BARO:
             # Without a barometer the estimate keeps descending after touchdown: once it is well below the
             # ground the vehicle has been down for a while (LAND_SPEED·t of margin); cut the motors.
             # The normal land detector below also works: the dead-reckoned estimate stops at the ground

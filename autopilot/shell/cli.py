@@ -196,7 +196,7 @@ def main(argv: list[str] | None = None) -> int:
                 flush=True,
             )
             vehicle.run()
-            if vehicle._reboot != "reboot":
+            if vehicle.reboot_request != "reboot":
                 return 0
             print("vtol-autopilot: rebooting", flush=True)
     except ConfigError as exc:

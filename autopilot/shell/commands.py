@@ -11,16 +11,16 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
-from autopilot.core.flight import CommandResult, Mode
+from autopilot.core.flight import FlightCore, Severity
+from autopilot.core.records import CommandResult, Mode
 
+from .downlink import Downlink
 from .mav import MAV
-from .telemetry import DEFAULT_RATES_HZ, msg_id
+from .outbox import Outbox, Reply
+from .streams import DEFAULT_RATES_HZ, StreamTables
 
-if TYPE_CHECKING:  # pragma: no cover
-    from .vehicle import Vehicle
-
+PROTOCOL_VERSION_ID = 300  # missing from pymavlink's generated dialects
 FORCE_MAGIC = 21196.0  # MAV_CMD_COMPONENT_ARM_DISARM param2: force (bypass checks)
 
 
@@ -48,12 +48,35 @@ def _unset(x: float) -> bool:
     return isinstance(x, float) and math.isnan(x)
 
 
-class CommandHandler:
-    """Maps each command to a handler returning (MAV_RESULT, reason)."""
+def msg_name(mid: int) -> str | None:
+    cls = MAV.mavlink_map.get(mid)
+    return cls.msgname if cls is not None else None
 
-    def __init__(self, vehicle: Vehicle) -> None:
-        self.v = vehicle
-        self.table: dict[int, Callable[[Command], tuple[int, str]]] = {
+
+class CommandHandler:
+    """Maps each command to a handler returning (MAV_RESULT, reason); answers go out through the request's
+    :class:`~.outbox.Reply`.
+
+    Collaborators: the flight core (commands), the per-link rate tables (message intervals), the downlink (messages
+    asked for), the outbox (PROTOCOL_VERSION framing), the control rate (the fastest stream) and a callback that
+    asks the process to reboot or shut down."""
+
+    def __init__(
+        self,
+        core: FlightCore,
+        streams: StreamTables,
+        downlink: Downlink,
+        outbox: Outbox,
+        rate_hz: float,
+        request_reboot: Callable[[bool], None],
+    ) -> None:
+        self.core = core
+        self.streams = streams
+        self.downlink = downlink
+        self.outbox = outbox
+        self.rate_hz = rate_hz
+        self.request_reboot = request_reboot
+        self.table: dict[int, Callable[[Command, Reply], tuple[int, str]]] = {
             MAV.MAV_CMD_COMPONENT_ARM_DISARM: self.arm_disarm,
             MAV.MAV_CMD_NAV_TAKEOFF: self.takeoff,
             MAV.MAV_CMD_NAV_LAND: self.land,
@@ -71,12 +94,12 @@ class CommandHandler:
         }
 
     # -- dispatch --------------------------------------------------------------------------------------
-    def handle(self, cmd: Command) -> tuple[int, str]:
+    def handle(self, cmd: Command, reply: Reply) -> tuple[int, str]:
         fn = self.table.get(cmd.command)
         if fn is None:
             return UNSUPPORTED, ""
         try:
-            return fn(cmd)
+            return fn(cmd, reply)
         except Exception as exc:  # a handler bug must not take the vehicle down
             return FAILED, f"command {cmd.command} failed: {type(exc).__name__}"
 
@@ -93,34 +116,34 @@ class CommandHandler:
         if frame is None or frame in RELATIVE_FRAMES:
             return alt, ""
         if frame in AMSL_FRAMES:
-            home = self.v.core.home_amsl_m
+            home = self.core.home_amsl_m
             if not math.isfinite(home):
                 return None, "home altitude not known yet"
             return alt - home, ""
         return None, f"frame {frame} not supported for altitude"
 
     # -- handlers ------------------------------------------------------------------------------------
-    def arm_disarm(self, c: Command):
+    def arm_disarm(self, c: Command, reply: Reply) -> tuple[int, str]:
         arm, force = c.p[0], c.p[1] == FORCE_MAGIC
         if arm == 1.0:
-            return self._result(self.v.core.arm(force))
+            return self._result(self.core.arm(force))
         if arm == 0.0:
-            return self._result(self.v.core.disarm(force))
+            return self._result(self.core.disarm(force))
         return DENIED, "Arm: param1 must be 0 or 1"
 
-    def takeoff(self, c: Command):
+    def takeoff(self, c: Command, reply: Reply) -> tuple[int, str]:
         alt = c.p[6]
         if _unset(alt) or alt == 0.0:
-            return self._result(self.v.core.takeoff(None))
+            return self._result(self.core.takeoff(None))
         rel, why = self._relative_alt(alt, c.frame)
         if rel is None:
             return DENIED, "Takeoff: " + why
-        return self._result(self.v.core.takeoff(rel))
+        return self._result(self.core.takeoff(rel))
 
-    def land(self, c: Command):
-        return self._result(self.v.core.land())
+    def land(self, c: Command, reply: Reply) -> tuple[int, str]:
+        return self._result(self.core.land())
 
-    def set_mode(self, c: Command):
+    def set_mode(self, c: Command, reply: Reply) -> tuple[int, str]:
         base, custom = c.p[0], c.p[1]
         if not (math.isfinite(base) and math.isfinite(custom)):
             return DENIED, "Mode: parameters must be finite"
@@ -128,16 +151,16 @@ class CommandHandler:
             return DENIED, "Mode: only custom modes (ALT_HOLD 2, GUIDED 4, LAND 9)"
         if int(custom) not in {m.value for m in Mode}:
             return DENIED, f"Mode: {int(custom)} unknown (ALT_HOLD 2, GUIDED 4, LAND 9)"
-        return self._result(self.v.core.set_mode(int(custom)))
+        return self._result(self.core.set_mode(int(custom)))
 
-    def change_altitude(self, c: Command):
+    def change_altitude(self, c: Command, reply: Reply) -> tuple[int, str]:
         frame = int(c.p[1]) if math.isfinite(c.p[1]) else -1
         rel, why = self._relative_alt(c.p[0], frame)
         if rel is None:
             return DENIED, "Altitude: " + why
-        return self._result(self.v.core.set_target_alt(rel))
+        return self._result(self.core.set_target_alt(rel))
 
-    def reposition(self, c: Command):
+    def reposition(self, c: Command, reply: Reply) -> tuple[int, str]:
         alt = c.p[6]
         if _unset(alt):
             return ACCEPTED, ""  # altitude unchanged; we have no horizontal axis
@@ -145,77 +168,100 @@ class CommandHandler:
         rel, why = self._relative_alt(alt, frame)
         if rel is None:
             return DENIED, "Reposition: " + why
-        return self._result(self.v.core.set_target_alt(rel))
+        return self._result(self.core.set_target_alt(rel))
 
-    def set_message_interval(self, c: Command):
+    def set_message_interval(self, c: Command, reply: Reply) -> tuple[int, str]:
         mid, interval = c.p[0], c.p[1]
         if not (math.isfinite(mid) and math.isfinite(interval)):
             return DENIED, "Interval: parameters must be finite"
-        name = self.v.msg_name(int(mid))
+        name = msg_name(int(mid))
         if name is None or name not in DEFAULT_RATES_HZ:
             return DENIED, f"Interval: message {int(mid)} is not streamed"
-        for streams in self.v.requested_streams():
+        for streams in self.streams.for_request(reply.link):
             if interval == 0:
                 streams.reset_to_default(name)
             elif interval < 0:
                 streams.set_rate(name, 0.0)
             else:
-                streams.set_rate(name, min(1e6 / interval, self.v.rate_hz))
+                streams.set_rate(name, min(1e6 / interval, self.rate_hz))
         return ACCEPTED, ""
 
-    def get_message_interval(self, c: Command):
-        name = self.v.msg_name(int(c.p[0])) if math.isfinite(c.p[0]) else None
+    def get_message_interval(self, c: Command, reply: Reply) -> tuple[int, str]:
+        name = msg_name(int(c.p[0])) if math.isfinite(c.p[0]) else None
         if name is None:
             return DENIED, "Interval: unknown message"
-        tables = self.v.requested_streams()
+        tables = self.streams.for_request(reply.link)
         interval = tables[0].interval_us(name) if tables else -1
-        self.v.send_to_requester(self.v.mav.message_interval_encode(int(c.p[0]), interval))
+        reply(reply.mav.message_interval_encode(int(c.p[0]), interval))
         return ACCEPTED, ""
 
-    def request_message(self, c: Command):
+    def request_message(self, c: Command, reply: Reply) -> tuple[int, str]:
         if not math.isfinite(c.p[0]):
             return DENIED, "Request: message id must be finite"
         mid = int(c.p[0])
-        if mid == msg_id("PROTOCOL_VERSION") or mid == 300:
-            return self.request_protocol_version(c)
-        name = self.v.msg_name(mid)
-        msg = self.v.builder.build(name) if name else None
+        if mid == PROTOCOL_VERSION_ID:
+            return self.request_protocol_version(c, reply)
+        name = msg_name(mid)
+        msg = self.downlink.build(name) if name else None
         if msg is None:
             return DENIED, f"Request: message {mid} not available"
-        self.v.send_to_requester(msg)
+        reply(msg)
         return ACCEPTED, ""
 
-    def request_capabilities(self, c: Command):
+    def request_capabilities(self, c: Command, reply: Reply) -> tuple[int, str]:
         if c.p[0] != 1.0:
             return ACCEPTED, ""
-        self.v.send_to_requester(self.v.builder.autopilot_version())
+        reply(self.downlink.build("AUTOPILOT_VERSION"))
         return ACCEPTED, ""
 
-    def request_protocol_version(self, c: Command):
-        self.v.send_protocol_version()
+    def request_protocol_version(self, c: Command, reply: Reply) -> tuple[int, str]:
+        reply.frame(self.outbox.protocol_version())
         return ACCEPTED, ""
 
-    def get_home_position(self, c: Command):
-        self.v.send_to_requester(self.v.builder.home_position())
+    def get_home_position(self, c: Command, reply: Reply) -> tuple[int, str]:
+        reply(self.downlink.build("HOME_POSITION"))
         return ACCEPTED, ""
 
-    def calibration(self, c: Command):
+    def calibration(self, c: Command, reply: Reply) -> tuple[int, str]:
         p = c.p
         if not all(math.isfinite(x) for x in p):
             return DENIED, "Calibration: parameters must be finite"
         if p[2] == 1.0 and all(x == 0.0 for i, x in enumerate(p) if i != 2):
-            return self._result(self.v.core.rezero_baro())
+            return self._result(self.core.rezero_baro())
         if all(x == 0.0 for x in p):
             return ACCEPTED, ""
         return UNSUPPORTED, "Calibration: only the barometer (param3 = 1)"
 
-    def reboot(self, c: Command):
+    def reboot(self, c: Command, reply: Reply) -> tuple[int, str]:
         what = c.p[0]
         if what == 0.0:
             return ACCEPTED, ""
         if what not in (1.0, 2.0):
             return UNSUPPORTED, "Reboot: param1 must be 1 (reboot) or 2 (shutdown)"
-        if self.v.core.armed:
+        if self.core.armed:
             return DENIED, "Reboot: disarm first"
-        self.v.request_reboot(shutdown=what == 2.0)
+        self.request_reboot(what == 2.0)
         return ACCEPTED, ""
+
+
+class ScriptRunner:
+    """Scripted commands (``--script``) run at their vehicle time through the normal command handler; their
+    answers go to every link, and each result is reported by a STATUSTEXT."""
+
+    def __init__(self, script: list, commands: CommandHandler, outbox: Outbox) -> None:
+        self.pending = sorted(script, key=lambda tc: tc[0])
+        self.commands = commands
+        self.outbox = outbox
+        self.reply = outbox.reply_to(None)
+
+    def __bool__(self) -> bool:
+        return bool(self.pending)
+
+    def run(self, vehicle_time_s: float) -> None:
+        while self.pending and self.pending[0][0] <= vehicle_time_s + 1e-9:
+            _t, cmd = self.pending.pop(0)
+            result, reason = self.commands.handle(cmd, self.reply)
+            self.outbox.statustext(
+                Severity.INFO if result == MAV.MAV_RESULT_ACCEPTED else Severity.WARNING,
+                f"script cmd {cmd.command}: result {result}" + (f" ({reason})" if reason else ""),
+            )

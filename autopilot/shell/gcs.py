@@ -9,18 +9,20 @@ PING. Parameter messages go to the parameter service.
 from __future__ import annotations
 
 import math
-import time
-from typing import TYPE_CHECKING
+from collections.abc import Callable
+from typing import Any
 
-from autopilot.core.flight import Mode, Severity
+from autopilot.core.flight import FlightCore, Mode, Severity
+from autopilot.core.params import ParamSet
+from autopilot.core.records import Failsafe
 
 from .commands import Command, CommandHandler
 from .mav import MAV
-from .telemetry import DATA_STREAM_GROUPS
+from .outbox import Reply
+from .param_service import ParamService
+from .streams import DATA_STREAM_GROUPS, StreamTables
 
-if TYPE_CHECKING:  # pragma: no cover
-    from .links import Link
-    from .vehicle import Vehicle
+Text = Callable[..., None]  # statustext(severity, text, rate_limited=False)
 
 FTP_OPCODE_NAK = 129
 FTP_ERR_UNKNOWN_COMMAND = 7  # MAVLink FTP "UnknownCommand": the service is not provided
@@ -29,9 +31,40 @@ LOCAL_FRAMES = {MAV.MAV_FRAME_LOCAL_NED: False, MAV.MAV_FRAME_LOCAL_OFFSET_NED: 
 
 
 class GcsService:
-    def __init__(self, vehicle: Vehicle) -> None:
-        self.v = vehicle
-        self.commands = CommandHandler(vehicle)
+    """Dispatches each message from a ground station and answers it through the :class:`~.outbox.Reply` it
+    came with.
+
+    Collaborators, all explicit: our identity, the flight core, the command handler, the parameter service, the
+    per-link rate tables, the vehicle clock (TIMESYNC), the wall clock (GCS presence), a STATUSTEXT callable, a
+    signing callable (``set_signing_key(key) -> (ok, text)``), the parameter table (FS_GCS_*) and what to do
+    when the GCS failsafe starts."""
+
+    def __init__(
+        self,
+        sysid: int,
+        compid: int,
+        core: FlightCore,
+        commands: CommandHandler,
+        params: ParamService,
+        streams: StreamTables,
+        vehicle_time: Callable[[], float],
+        wall_time: Callable[[], float],
+        text: Text,
+        set_signing_key: Callable[[bytes], tuple[bool, str]],
+        table: ParamSet,
+        on_gcs_lost: Callable[[], None],
+    ) -> None:
+        self.sysid, self.compid = sysid, compid
+        self.core = core
+        self.commands = commands
+        self.params = params
+        self.streams = streams
+        self.vehicle_time = vehicle_time
+        self.wall_time = wall_time
+        self.text = text
+        self.set_signing_key = set_signing_key
+        self.table = table
+        self.on_gcs_lost = on_gcs_lost  # report the failsafe at once (a HEARTBEAT showing CRITICAL)
         self.last_gcs_heartbeat_wall: float | None = None
         self.gcs_sysids: set[int] = set()
         self.handlers = {
@@ -45,7 +78,7 @@ class GcsService:
             "MISSION_REQUEST_LIST": self.on_mission_request_list,
             "MISSION_CLEAR_ALL": self.on_mission_clear_all,
             "MISSION_COUNT": self.on_mission_count,
-            "MISSION_ACK": lambda msg, link: None,
+            "MISSION_ACK": lambda msg, reply: None,
             "FILE_TRANSFER_PROTOCOL": self.on_ftp,
             "TIMESYNC": self.on_timesync,
             "PING": self.on_ping,
@@ -56,131 +89,135 @@ class GcsService:
     def for_us(self, msg) -> bool:
         ts = getattr(msg, "target_system", 0)
         tc = getattr(msg, "target_component", 0)
-        return ts in (0, self.v.sysid) and tc in (0, self.v.compid)
+        return ts in (0, self.sysid) and tc in (0, self.compid)
 
-    def handle(self, msg, link: Link) -> None:
-        if msg.get_srcSystem() == self.v.sysid and msg.get_srcComponent() == self.v.compid:
+    def handle(self, msg: Any, reply: Reply) -> None:
+        if msg.get_srcSystem() == self.sysid and msg.get_srcComponent() == self.compid:
             return  # our own echo
         fn = self.handlers.get(msg.get_type())
         if fn is not None:
-            if fn is self.on_heartbeat or self.for_us(msg):
-                fn(msg, link)
+            if fn == self.on_heartbeat or self.for_us(msg):
+                fn(msg, reply)
             return
-        self.v.params_service_handle(msg, link)
-
-    def _reply(self, link: Link, msg) -> None:
-        self.v.send_on(link, msg)
+        self.params.handle(msg, reply, reply.outbox.broadcast)
 
     # -- messages ------------------------------------------------------------------------------------
-    def on_heartbeat(self, msg, link) -> None:
+    def on_heartbeat(self, msg: Any, reply: Reply) -> None:
         if msg.type == MAV.MAV_TYPE_GCS:
-            self.last_gcs_heartbeat_wall = time.monotonic()
+            self.last_gcs_heartbeat_wall = self.wall_time()
             self.gcs_sysids.add(msg.get_srcSystem())
 
-    def _ack(self, link, msg, command: int, result: int, reason: str) -> None:
-        ack = self.v.mav.command_ack_encode(command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
-        self._reply(link, ack)
+    def check_link(self) -> None:
+        """Wall-clock task: the GCS heartbeat-loss failsafe, armed only once a GCS has been heard (FS_GCS_*)."""
+        last = self.last_gcs_heartbeat_wall
+        if last is None:
+            return
+        lost = self.wall_time() - last > self.table["FS_GCS_TIMEOUT"]
+        action = int(self.table["FS_GCS_ENABLE"])
+        active = bool(self.core.failsafes & Failsafe.GCS)
+        if lost and action and not active:
+            self.core.gcs_lost(action)
+            self.on_gcs_lost()
+        elif not lost and active:
+            self.core.gcs_regained()
+
+    def _ack(self, reply: Reply, msg: Any, command: int, result: int, reason: str) -> None:
+        ack = reply.mav.command_ack_encode(command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
+        reply(ack)
         if reason:
-            self.v.statustext(Severity.WARNING, reason)
+            self.text(Severity.WARNING, reason)
 
-    def on_command_long(self, msg, link) -> None:
+    def on_command_long(self, msg: Any, reply: Reply) -> None:
         p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
-        self._run(Command(msg.command, p, None, msg.get_srcSystem(), msg.get_srcComponent()), msg, link)
+        self._run(Command(msg.command, p, None, msg.get_srcSystem(), msg.get_srcComponent()), msg, reply)
 
-    def on_command_int(self, msg, link) -> None:
+    def on_command_int(self, msg: Any, reply: Reply) -> None:
         p = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z)
-        self._run(Command(msg.command, p, msg.frame, msg.get_srcSystem(), msg.get_srcComponent()), msg, link)
+        self._run(Command(msg.command, p, msg.frame, msg.get_srcSystem(), msg.get_srcComponent()), msg, reply)
 
-    def _run(self, cmd: Command, msg, link) -> None:
-        self.v.requester_link = link
-        try:
-            result, reason = self.commands.handle(cmd)
-        finally:
-            self.v.requester_link = None
-        self._ack(link, msg, cmd.command, result, reason)
+    def _run(self, cmd: Command, msg: Any, reply: Reply) -> None:
+        result, reason = self.commands.handle(cmd, reply)
+        self._ack(reply, msg, cmd.command, result, reason)
 
-    def on_set_mode(self, msg, link) -> None:
-        if msg.target_system != self.v.sysid:
+    def on_set_mode(self, msg: Any, reply: Reply) -> None:
+        if msg.target_system != self.sysid:
             return
         if not msg.base_mode & MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-            self.v.statustext(Severity.WARNING, "Mode: only custom modes are supported")
+            self.text(Severity.WARNING, "Mode: only custom modes are supported")
             return
-        res = self.v.core.set_mode(msg.custom_mode)
+        res = self.core.set_mode(msg.custom_mode)
         if not res.ok:
-            self.v.statustext(Severity.WARNING, res.reason)
+            self.text(Severity.WARNING, res.reason)
         # ArduPilot answers the legacy SET_MODE with a COMMAND_ACK for MAV_CMD_DO_SET_MODE.
-        self._ack(link, msg, MAV.MAV_CMD_DO_SET_MODE, MAV.MAV_RESULT_ACCEPTED if res.ok else MAV.MAV_RESULT_DENIED, "")
+        self._ack(reply, msg, MAV.MAV_CMD_DO_SET_MODE, MAV.MAV_RESULT_ACCEPTED if res.ok else MAV.MAV_RESULT_DENIED, "")
 
-    def on_request_data_stream(self, msg, link) -> None:
+    def on_request_data_stream(self, msg: Any, reply: Reply) -> None:
         names = []
         if msg.req_stream_id == MAV.MAV_DATA_STREAM_ALL:
             for group in DATA_STREAM_GROUPS.values():
                 names.extend(group)
         else:
             names.extend(DATA_STREAM_GROUPS.get(msg.req_stream_id, ()))
-        streams = self.v.own_streams(link)
+        streams = self.streams.own(reply.link)
         for name in set(names):
             streams.set_rate(name, float(msg.req_message_rate) if msg.start_stop else 0.0)
 
     def _guided_alt(self, alt_m: float, what: str) -> None:
-        if self.v.core.mode != Mode.GUIDED:
-            self.v.statustext(Severity.WARNING, f"{what}: needs GUIDED", rate_limited=True)
+        if self.core.mode != Mode.GUIDED:
+            self.text(Severity.WARNING, f"{what}: needs GUIDED", rate_limited=True)
             return
-        res = self.v.core.set_target_alt(alt_m)
+        res = self.core.set_target_alt(alt_m)
         if not res.ok:
-            self.v.statustext(Severity.WARNING, f"{what}: {res.reason}", rate_limited=True)
+            self.text(Severity.WARNING, f"{what}: {res.reason}", rate_limited=True)
 
-    def on_target_local(self, msg, link) -> None:
+    def on_target_local(self, msg: Any, reply: Reply) -> None:
         if msg.type_mask & POS_Z_IGNORED:
             return
         if msg.coordinate_frame not in LOCAL_FRAMES or not math.isfinite(msg.z):
-            self.v.statustext(Severity.WARNING, "Target: frame or z not usable", rate_limited=True)
+            self.text(Severity.WARNING, "Target: frame or z not usable", rate_limited=True)
             return
         alt = -msg.z
         if LOCAL_FRAMES[msg.coordinate_frame]:
-            alt += self.v.core.estimate.alt_m
+            alt += self.core.estimate.alt_m
         self._guided_alt(alt, "Target")
 
-    def on_target_global(self, msg, link) -> None:
+    def on_target_global(self, msg: Any, reply: Reply) -> None:
         if msg.type_mask & POS_Z_IGNORED:
             return
         if not math.isfinite(msg.alt):
-            self.v.statustext(Severity.WARNING, "Target: altitude not finite", rate_limited=True)
+            self.text(Severity.WARNING, "Target: altitude not finite", rate_limited=True)
             return
         if msg.coordinate_frame in (MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT):
             alt = msg.alt
         elif msg.coordinate_frame in (MAV.MAV_FRAME_GLOBAL_INT, MAV.MAV_FRAME_GLOBAL):
-            home = self.v.core.home_amsl_m
+            home = self.core.home_amsl_m
             if not math.isfinite(home):
-                self.v.statustext(Severity.WARNING, "Target: home altitude not known", rate_limited=True)
+                self.text(Severity.WARNING, "Target: home altitude not known", rate_limited=True)
                 return
             alt = msg.alt - home
         else:
-            self.v.statustext(Severity.WARNING, f"Target: frame {msg.coordinate_frame} unsupported", rate_limited=True)
+            self.text(Severity.WARNING, f"Target: frame {msg.coordinate_frame} unsupported", rate_limited=True)
             return
         self._guided_alt(alt, "Target")
 
-    def on_mission_request_list(self, msg, link) -> None:
+    def on_mission_request_list(self, msg: Any, reply: Reply) -> None:
         # No missions are stored; QGroundControl's connect sequence needs the empty count for each type.
-        self._reply(
-            link,
-            self.v.mav.mission_count_encode(
+        reply(
+            reply.mav.mission_count_encode(
                 msg.get_srcSystem(), msg.get_srcComponent(), 0, getattr(msg, "mission_type", 0)
             ),
         )
 
-    def on_mission_clear_all(self, msg, link) -> None:
-        self._reply(
-            link,
-            self.v.mav.mission_ack_encode(
+    def on_mission_clear_all(self, msg: Any, reply: Reply) -> None:
+        reply(
+            reply.mav.mission_ack_encode(
                 msg.get_srcSystem(), msg.get_srcComponent(), MAV.MAV_MISSION_ACCEPTED, getattr(msg, "mission_type", 0)
             ),
         )
 
-    def on_mission_count(self, msg, link) -> None:
-        self._reply(
-            link,
-            self.v.mav.mission_ack_encode(
+    def on_mission_count(self, msg: Any, reply: Reply) -> None:
+        reply(
+            reply.mav.mission_ack_encode(
                 msg.get_srcSystem(),
                 msg.get_srcComponent(),
                 MAV.MAV_MISSION_UNSUPPORTED,
@@ -188,34 +225,35 @@ class GcsService:
             ),
         )
 
-    def on_ftp(self, msg, link) -> None:
+    def on_ftp(self, msg: Any, reply: Reply) -> None:
         payload = bytes(msg.payload)
         seq = int.from_bytes(payload[0:2], "little") if len(payload) >= 2 else 0
         session = payload[2] if len(payload) > 2 else 0
         req_opcode = payload[3] if len(payload) > 3 else 0
         # Header: seq(2) session(1) opcode(1) size(1) req_opcode(1) burst_complete(1) padding(1) offset(4).
-        reply = bytearray(251)
-        reply[0:2] = ((seq + 1) & 0xFFFF).to_bytes(2, "little")
-        reply[2] = session
-        reply[3] = FTP_OPCODE_NAK
-        reply[4] = 1
-        reply[5] = req_opcode
-        reply[12] = FTP_ERR_UNKNOWN_COMMAND
-        self._reply(
-            link, self.v.mav.file_transfer_protocol_encode(0, msg.get_srcSystem(), msg.get_srcComponent(), list(reply))
-        )
+        body = bytearray(251)
+        body[0:2] = ((seq + 1) & 0xFFFF).to_bytes(2, "little")
+        body[2] = session
+        body[3] = FTP_OPCODE_NAK
+        body[4] = 1
+        body[5] = req_opcode
+        body[12] = FTP_ERR_UNKNOWN_COMMAND
+        reply(reply.mav.file_transfer_protocol_encode(0, msg.get_srcSystem(), msg.get_srcComponent(), list(body)))
 
-    def on_timesync(self, msg, link) -> None:
+    def on_timesync(self, msg: Any, reply: Reply) -> None:
         if msg.tc1 != 0:
             return  # a reply to someone's request, not ours to answer
-        now_ns = int(self.v.vehicle_time_s * 1e9)
-        self._reply(link, self.v.mav.timesync_encode(now_ns, msg.ts1))
+        now_ns = int(self.vehicle_time() * 1e9)
+        reply(reply.mav.timesync_encode(now_ns, msg.ts1))
 
-    def on_ping(self, msg, link) -> None:
+    def on_ping(self, msg: Any, reply: Reply) -> None:
         if msg.target_system != 0:
             return  # a response, not a request
-        self._reply(link, self.v.mav.ping_encode(msg.time_usec, msg.seq, msg.get_srcSystem(), msg.get_srcComponent()))
+        reply(reply.mav.ping_encode(msg.time_usec, msg.seq, msg.get_srcSystem(), msg.get_srcComponent()))
 
-    def on_setup_signing(self, msg, link) -> None:
-        ok, text = self.v.setup_signing(bytes(msg.secret_key))
-        self.v.statustext(Severity.NOTICE if ok else Severity.WARNING, text)
+    def on_setup_signing(self, msg: Any, reply: Reply) -> None:
+        if self.core.armed:
+            ok, text = False, "Signing: disarm first"
+        else:
+            ok, text = self.set_signing_key(bytes(msg.secret_key))
+        self.text(Severity.NOTICE if ok else Severity.WARNING, text)

@@ -74,3 +74,23 @@ def parse_all(parser: mavlink.MAVLink, data: bytes) -> list:
     if not msgs:
         return []
     return [m for m in msgs if m.get_type() != "BAD_DATA"]
+
+
+def protocol_version_frame(seq: int, sysid: int, compid: int, signing) -> bytes:
+    """PROTOCOL_VERSION (id 300) is missing from pymavlink's generated dialects: frame it by hand,
+    signed like every other frame when signing is on (MAVLink 2 frame and signature layout)."""
+    import hashlib
+
+    from pymavlink.generator.mavcrc import x25crc
+
+    payload = struct.pack("<HHH8s8s", 200, 100, 200, bytes(8), bytes(8))
+    signed = signing.sign_outgoing and signing.secret_key is not None
+    header = struct.pack("<BBBBBBBHB", 0xFD, len(payload), 0x01 if signed else 0, 0, seq, sysid, compid, 300, 0)
+    crc = x25crc(header[1:] + payload)
+    crc.accumulate(bytes([217]))  # CRC_EXTRA of PROTOCOL_VERSION
+    buf = header + payload + struct.pack("<H", crc.crc)
+    if signed:
+        buf += struct.pack("<BQ", signing.link_id, signing.timestamp)[:7]
+        buf += hashlib.sha256(signing.secret_key + buf).digest()[:6]
+        signing.timestamp += 1
+    return buf

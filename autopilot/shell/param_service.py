@@ -1,4 +1,4 @@
-"""The MAVLink parameter microservice over :mod:`autopilot.params`, plus per-instance persistence.
+"""The MAVLink parameter microservice over :mod:`autopilot.core.params`, plus per-instance persistence.
 
 Spec: https://mavlink.io/en/services/parameter.html ("Parameter Protocol"); section names below refer to it.
 Socket-free on purpose: :class:`ParamService` only *builds* messages with a pymavlink ``MAVLink`` object and
@@ -18,7 +18,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from ..params import PARAM_INDEX, PARAMS, SPECS, ParamSet, as_real32
+from ..core.params import PARAM_INDEX, PARAMS, SPECS, ParamSet, as_real32
 
 MAV_PARAM_TYPE_REAL32 = 9  # MAV_PARAM_TYPE enum
 MAV_COMP_ID_ALL = 0

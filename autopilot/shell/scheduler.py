@@ -1,15 +1,20 @@
-"""The autopilot's cadence in one table (after ArduPilot's AP_Scheduler), and loop statistics.
+"""The autopilot's cadence in one table (after ArduPilot's AP_Scheduler), and the loop statistics.
 
-Every task runs on vehicle time at its rate; a run longer than its budget is an overrun, counted per task.
+Every periodic job is a task with a rate, a time budget and overrun counts. A task runs on the vehicle clock
+(after each core step), on the wall clock (from the loop, whatever the sim does), or on either: the heartbeat
+goes out once a second of vehicle time and also once a second of wall time, so a ground station sees the
+vehicle while the sim is stalled or slow, and both periods restart whenever it goes out.
 """
 
 from __future__ import annotations
 
-import time
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+
+VEHICLE, WALL, EITHER = "vehicle", "wall", "either"
 
 
 @dataclass
@@ -17,45 +22,95 @@ class Task:
     name: str
     rate_hz: float
     budget_us: float
-    fn: Callable[[float], None]
-    next_s: float = 0.0
+    fn: Callable[[], None]
+    clock: str = VEHICLE
+    next_s: float = 0.0  # the next run on the task's clock (VEHICLE or WALL)
+    last_vehicle_s: float = -math.inf  # EITHER: when it last ran, on each clock
+    last_wall_s: float = -math.inf
     runs: int = 0
     overruns: int = 0
     max_us: float = 0.0
 
 
 class Scheduler:
-    def __init__(self, tasks: list[Task], on_error: Callable[[str, Exception], None] | None = None) -> None:
+    """Runs the due tasks of a clock; a task that raises is counted and reported, never allowed to stop the loop."""
+
+    def __init__(
+        self,
+        tasks: list[Task],
+        vehicle_time: Callable[[], float],
+        wall_time: Callable[[], float],
+        perf_counter: Callable[[], float],
+        on_error: Callable[[str, Exception], None] | None = None,
+    ) -> None:
         self.tasks = tasks
+        self._vehicle = [t for t in tasks if t.clock in (VEHICLE, EITHER)]
+        self._wall = [t for t in tasks if t.clock in (WALL, EITHER)]
+        self._by_name = {t.name: t for t in tasks if t.clock == EITHER}
+        self.vehicle_time, self.wall_time, self.perf_counter = vehicle_time, wall_time, perf_counter
         self.on_error = on_error
         self.errors = 0
+        self._wall_next = -math.inf  # the earliest wall time any wall task can be due: most passes stop here
 
-    def run_due(self, vehicle_time_s: float) -> None:
-        for task in self.tasks:
-            if vehicle_time_s + 1e-9 < task.next_s:
-                continue
-            period = 1.0 / task.rate_hz
-            # Next slot on the task's own grid; after a gap (restart, missed ticks) do not run in a burst.
-            task.next_s = (
-                max(task.next_s + period, vehicle_time_s + 0.5 * period) if task.runs else vehicle_time_s + period
-            )
-            t0 = time.perf_counter()
-            try:
-                task.fn(vehicle_time_s)
-            except Exception as exc:  # a task's bug is reported, never allowed to stop the loop
-                self.errors += 1
-                if self.on_error:
-                    self.on_error(task.name, exc)
-            us = (time.perf_counter() - t0) * 1e6
-            task.runs += 1
-            task.max_us = max(task.max_us, us)
-            if us > task.budget_us:
-                task.overruns += 1
+    def run_vehicle(self, t_s: float) -> None:
+        """After each core step, at vehicle time ``t_s``."""
+        for task in self._vehicle:
+            if task.clock == EITHER:
+                if t_s - task.last_vehicle_s >= 1.0 / task.rate_hz:
+                    self._run_either(task, t_s, self.wall_time())
+            elif t_s + 1e-9 >= task.next_s:
+                self._reschedule(task, t_s)
+                self._run(task)
+
+    def run_wall(self, now_s: float) -> None:
+        """From the loop (every pass), at wall time ``now_s``."""
+        if now_s < self._wall_next:
+            return
+        for task in self._wall:
+            if task.clock == EITHER:
+                if now_s - task.last_wall_s >= 1.0 / task.rate_hz:
+                    self._run_either(task, self.vehicle_time(), now_s)
+            elif now_s + 1e-9 >= task.next_s:
+                self._reschedule(task, now_s)
+                self._run(task)
+        self._wall_next = min(
+            (t.last_wall_s + 1.0 / t.rate_hz) if t.clock == EITHER else t.next_s - 1e-9 for t in self._wall
+        )
+
+    def run_now(self, name: str) -> None:
+        """An either-clock task at once (an event that must be reported now); its periods restart."""
+        self._run_either(self._by_name[name], self.vehicle_time(), self.wall_time())
+
+    @staticmethod
+    def _reschedule(task: Task, now_s: float) -> None:
+        period = 1.0 / task.rate_hz
+        # The next slot on the task's own grid; after a gap (restart, missed ticks) no burst to catch up.
+        task.next_s = max(task.next_s + period, now_s + 0.5 * period) if task.runs else now_s + period
+
+    def _run_either(self, task: Task, vehicle_s: float, wall_s: float) -> None:
+        task.last_vehicle_s, task.last_wall_s = vehicle_s, wall_s
+        self._run(task)
+
+    def _run(self, task: Task) -> None:
+        t0 = self.perf_counter()
+        try:
+            task.fn()
+        except Exception as exc:  # a task's bug is reported, never allowed to stop the loop
+            self.errors += 1
+            if self.on_error:
+                self.on_error(task.name, exc)
+        us = (self.perf_counter() - t0) * 1e6
+        task.runs += 1
+        task.max_us = max(task.max_us, us)
+        if us > task.budget_us:
+            task.overruns += 1
 
     def table(self) -> str:
-        lines = [f"{'task':<16}{'rate Hz':>8}{'budget us':>10}{'runs':>9}{'overruns':>9}{'max us':>9}"]
+        lines = [f"{'task':<16}{'clock':>8}{'rate Hz':>8}{'budget us':>10}{'runs':>9}{'overruns':>9}{'max us':>9}"]
         for t in self.tasks:
-            lines.append(f"{t.name:<16}{t.rate_hz:>8g}{t.budget_us:>10g}{t.runs:>9}{t.overruns:>9}{t.max_us:>9.0f}")
+            lines.append(
+                f"{t.name:<16}{t.clock:>8}{t.rate_hz:>8g}{t.budget_us:>10g}{t.runs:>9}{t.overruns:>9}{t.max_us:>9.0f}"
+            )
         return "\n".join(lines)
 
 
@@ -80,6 +135,13 @@ class LoopStats:
             buf.append(v)
             if len(buf) > self.window:
                 del buf[: len(buf) - self.window]
+
+    def load_permille(self) -> int:
+        """Loop utilisation over the last 200 ticks, for SYS_STATUS.load (0..1000)."""
+        if not self.work_us:
+            return 0
+        recent = self.work_us[-200:]
+        return int(min(1000.0, sum(recent) / len(recent) / (self.period_s * 1e6) * 1000.0))
 
     def summary(self) -> dict:
         lat = np.asarray(self.lateness_us) if self.lateness_us else np.zeros(1)

@@ -5,7 +5,7 @@ import math
 import pytest
 
 from autopilot.core.flight import FlightState, Mode
-from autopilot.params import ParamSet
+from autopilot.core.params import ParamSet
 from sim_bridge.closed_loop import ClosedLoop
 
 pytestmark = pytest.mark.closed_loop

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as M
 
-from autopilot.params import SPECS
+from autopilot.core.params import SPECS
 from gcs_scripts.client import VehicleClient
 from sim_bridge.fault_proxy import FaultProxy, Faults
 from sim_bridge.launcher import Instance

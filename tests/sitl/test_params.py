@@ -7,7 +7,7 @@ import time
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as M
 
-from autopilot.params import PARAMS
+from autopilot.core.params import PARAMS
 from gcs_scripts.client import VehicleClient, VehicleError
 
 pytestmark = pytest.mark.sitl
@@ -89,7 +89,8 @@ def test_corrupt_parameter_file_is_set_aside_with_warning(sitl):
 def test_readme_parameter_table_is_generated_from_the_table():
     from pathlib import Path
 
-    from autopilot.params import markdown_table
+    from autopilot.core.params import markdown_table
 
     readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
-    assert markdown_table() in readme, "README parameter table is stale: run `python -m autopilot.params --markdown`"
+    stale = "README parameter table is stale: run `python -m autopilot.core.params --markdown`"
+    assert markdown_table() in readme, stale

@@ -17,7 +17,7 @@ import time
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from autopilot.params import PARAMS, ParamSet, as_real32
+from autopilot.core.params import PARAMS, ParamSet, as_real32
 from autopilot.shell.param_service import ParamService, ParamStore, load_into
 
 pytestmark = pytest.mark.unit

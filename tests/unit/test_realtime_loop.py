@@ -1,10 +1,10 @@
 """The realtime loop on a fake clock: skipped ticks are counted and the next step covers the time they took."""
 
-import types
-
 import pytest
 
-import autopilot.shell.vehicle as vehicle_mod
+from autopilot.shell.loops import run_realtime
+from autopilot.shell.scheduler import LoopStats
+from autopilot.shell.simclock import SimClock
 from autopilot.shell.vehicle import Vehicle, VehicleConfig
 
 pytestmark = pytest.mark.unit
@@ -23,37 +23,33 @@ class FakeClock:
     def sleep(self, s: float) -> None:
         self.now += max(s, 0.0)
 
-    def time(self) -> float:
-        return 1.7e9 + self.now
 
-
-def test_skipped_ticks_are_counted_and_the_next_dt_covers_them(tmp_path, monkeypatch):
+def test_skipped_ticks_are_counted_and_the_next_dt_covers_them():
     clock = FakeClock()
-    monkeypatch.setattr(
-        vehicle_mod,
-        "time",
-        types.SimpleNamespace(**{n: getattr(clock, n) for n in ("monotonic", "perf_counter", "sleep", "time")}),
-    )
-    v = Vehicle(
-        VehicleConfig(
-            sysid=9, rate_hz=100.0, realtime=True, sim_port=9, gcs=[], log_dir=None, state_dir=tmp_path / "state"
-        )
-    )
-    v.sel.select = lambda timeout_s: clock.sleep(timeout_s) or []  # the loop sleeps in select(): no peer speaks
+    stats = LoopStats(0.01)
+    simclock = SimClock(0.01, realtime=True, stats=stats, on_restart=lambda: None)
     steps = []
 
-    def step(t_s, frame, dt, fresh):
-        steps.append((round(t_s, 6), round(dt, 6)))
-        if len(steps) == 3:
-            clock.now += 0.025  # this tick's work takes 2.5 periods
+    class FakeTick:
+        def read_latest(self, k):
+            return True
 
-    v._step = step
-    v._run_realtime(end=clock.now + 0.1)
-    v.close()
-    assert v.stats.missed == 2
+        def realtime_step(self, k, dt, fresh):
+            steps.append((round(k * 0.01, 6), round(dt, 6)))
+            if len(steps) == 3:
+                clock.now += 0.025  # this tick's work takes 2.5 periods
+
+    def serve_peers(timeout_s):  # the loop sleeps in select(): no peer speaks
+        clock.sleep(timeout_s)
+        return False
+
+    end = clock.now + 0.1
+    run_realtime(FakeTick(), serve_peers, lambda now: None, lambda: True, clock, simclock, stats, 0, end)
+    assert stats.missed == 2
     assert steps[:3] == [(0.0, 0.01), (0.01, 0.01), (0.02, 0.01)]
     assert steps[3] == (0.05, 0.03)  # ticks 3 and 4 skipped: the step after them covers 30 ms
     assert all(dt == 0.01 for _t, dt in steps[4:])
+    assert [t for t, _dt in steps] == [0.0, 0.01, 0.02, 0.05, 0.06, 0.07, 0.08, 0.09, 0.1]  # ends at end
 
 
 class QueuedSock:
@@ -86,27 +82,27 @@ def test_a_tick_reads_the_newest_frame_without_a_failing_recv_when_it_can(tmp_pa
 
     try:
         sock.queue.append(frame(0))
-        assert v._read_sim_latest(0)  # the first frame: nothing to compare with, one recv
-        assert v.last_frame.time_us == 0 and (sock.calls, sock.empty_calls) == (1, 0)
+        assert v.tick.read_latest(0)  # the first frame: nothing to compare with, one recv
+        assert v.tick.last_frame.time_us == 0 and (sock.calls, sock.empty_calls) == (1, 0)
         for k in range(1, 50):  # one frame per tick: one recv each, never a failing one
             sock.queue.append(frame(10 * k))
-            v._read_sim_latest(k)
-            assert v.last_frame.time_us == 10_000 * k
+            v.tick.read_latest(k)
+            assert v.tick.last_frame.time_us == 10_000 * k
         assert (sock.calls, sock.empty_calls) == (50, 0)
         # Ticks 50 and 51 skipped: three frames wait at tick 52, and the tick reads on to the newest.
         sock.queue += [frame(500), frame(510), frame(520)]
-        v._read_sim_latest(52)
-        assert v.last_frame.time_us == 520_000 and not sock.queue and sock.empty_calls == 0
+        v.tick.read_latest(52)
+        assert v.tick.last_frame.time_us == 520_000 and not sock.queue and sock.empty_calls == 0
         # The phases cross: no frame at tick 53 (one failing recv), two at tick 54.
-        assert not v._read_sim_latest(53)
-        assert sock.empty_calls == 1 and v.last_frame.time_us == 520_000
+        assert not v.tick.read_latest(53)
+        assert sock.empty_calls == 1 and v.tick.last_frame.time_us == 520_000
         sock.queue += [frame(530), frame(540)]
-        v._read_sim_latest(54)
-        assert v.last_frame.time_us == 540_000 and not sock.queue
+        v.tick.read_latest(54)
+        assert v.tick.last_frame.time_us == 540_000 and not sock.queue
         # A sim restart (time goes back): the old-looking frame is read on to the end of the queue.
         sock.queue.append(frame(0))
-        v._read_sim_latest(55)
-        assert v.last_frame.time_us == 0 and sock.empty_calls == 2
+        v.tick.read_latest(55)
+        assert v.tick.last_frame.time_us == 0 and sock.empty_calls == 2
     finally:
         v.sim.sock = real_sock
         v.close()

@@ -10,7 +10,7 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from autopilot.core.flight import CoreInputs  # noqa: E402
 from autopilot.shell.mav import MAV, WireSpec, codec  # noqa: E402
-from autopilot.shell.telemetry import DEFAULT_RATES_HZ, LOG_STREAMS  # noqa: E402
+from autopilot.shell.streams import DEFAULT_RATES_HZ, LOG_STREAMS  # noqa: E402
 from autopilot.shell.vehicle import Vehicle, VehicleConfig  # noqa: E402
 
 pytestmark = pytest.mark.unit
@@ -27,24 +27,22 @@ def fly_a_little(v, ticks=300):
     """Baro zeroing and a few steps, so every message carries non-trivial values (estimate, terms, status)."""
     for k in range(ticks):
         t = k * 0.01
-        v.vehicle_time_s = t
-        v.last_out = v.core.step(CoreInputs(t, 1013.25 - 0.0001 * k, 15.0 + 0.001 * k), 0.01)
-    assert v.last_out.est_status is not None
+        v.simclock.time_s = t
+        v.core.step(CoreInputs(t, 1013.25 - 0.0001 * k, 15.0 + 0.001 * k), 0.01)
+    assert v.core.outputs().est_status is not None
 
 
 @pytest.mark.parametrize("name", sorted((set(DEFAULT_RATES_HZ) | set(LOG_STREAMS) | {"HEARTBEAT"}) - {"SIM_STATE"}))
-def test_fast_frame_is_what_pymavlink_packs(vehicle, name, monkeypatch):
-    import autopilot.shell.telemetry as telemetry
-
-    monkeypatch.setattr(telemetry.time, "time", lambda: 1_765_000_000.123456)  # SYSTEM_TIME: one clock reading
+def test_fast_frame_is_what_pymavlink_packs(vehicle, name):
+    vehicle.downlink.builder.unix_time = lambda: 1_765_000_000.123456  # SYSTEM_TIME: one clock reading
     fly_a_little(vehicle)
-    cls, fields = vehicle.builder.fields(name)
+    cls, fields = vehicle.downlink.builder.fields(name, vehicle.snapshot())
     assert len(fields) == len(cls.fieldnames)  # every field given, extensions included
     ref = codec(vehicle.sysid)
     for seq in (0, 41, 255):
         vehicle.mav.seq = seq
         ref.seq = seq
-        buf = vehicle._frame(name)
+        buf = vehicle.downlink.frame(name, vehicle.snapshot())
         assert buf == cls(*fields).pack(ref)
         assert vehicle.mav.seq == (seq + 1) % 256
         msg = ref.decode(bytearray(buf))
@@ -54,11 +52,11 @@ def test_fast_frame_is_what_pymavlink_packs(vehicle, name, monkeypatch):
 def test_messages_with_arrays_and_signed_frames_go_through_pymavlink(vehicle):
     assert WireSpec.of(MAV.MAVLink_home_position_message) is None  # q[4]
     assert WireSpec.of(MAV.MAVLink_local_position_ned_message) is not None
-    home = vehicle._frame("HOME_POSITION")
+    home = vehicle.downlink.frame("HOME_POSITION", vehicle.snapshot())
     assert codec(1).decode(bytearray(home)).q == [1.0, 0.0, 0.0, 0.0]
     vehicle.signing.set_key(bytes(range(32)))
     vehicle.signing.apply_outgoing(vehicle.mav)
-    buf = vehicle._frame("LOCAL_POSITION_NED")
+    buf = vehicle.downlink.frame("LOCAL_POSITION_NED", vehicle.snapshot())
     assert buf[2] & MAV.MAVLINK_IFLAG_SIGNED and len(buf) == 12 + buf[1] + 13  # 13-byte signature
 
 
@@ -89,10 +87,10 @@ def test_sim_state_is_forwarded_as_pymavlink_would_repack_it(vehicle):
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
             tx.sendto(data, rx.sock.getsockname())
             (frame,) = rx.read_frames()
-        vehicle.last_frame = frame
+        vehicle.tick.last_frame = frame
         ref = codec(vehicle.sysid)
         vehicle.mav.seq = ref.seq = 17
-        buf = vehicle._frame("SIM_STATE")
+        buf = vehicle.downlink.frame("SIM_STATE", vehicle.snapshot())
         assert buf == frame.raw[0].decoded().pack(ref)
         assert ref.decode(bytearray(buf)).alt == pytest.approx(alt)
     rx.close()

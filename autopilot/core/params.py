@@ -2,7 +2,7 @@
 
 Like PX4's ``*_params.yaml`` and ArduPilot's ``@Param`` blocks, this table is the single source: the MAVLink
 parameter protocol serves it (all REAL32 on the wire), the core is configured from it, and the README's
-parameter table is generated from it (``python -m autopilot.params --markdown``).
+parameter table is generated from it (``python -m autopilot.core.params --markdown``).
 Units are SI (m, m/s, s), unlike ArduPilot's cm-based names; each row says its unit.
 """
 
@@ -14,7 +14,7 @@ import sys
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
-from .core.errors import ConfigError
+from .errors import ConfigError
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,99 @@
+"""The flight core's records: modes, states, severities, failsafes, and what ``FlightCore.step`` takes and gives.
+
+Per-tick records are NamedTuples (immutable, and cheap to build every tick); the enums use MAVLink's and
+ArduCopter's numbers so the shell sends them as they are.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import IntEnum, IntFlag
+from typing import NamedTuple
+
+from .controller import ControlTerms, Setpoint
+from .estimator import Estimate, EstimatorStatus
+
+
+class Mode(IntEnum):
+    """ArduCopter custom_mode numbers, so pymavlink and MAVProxy show them by name."""
+
+    ALT_HOLD = 2
+    GUIDED = 4
+    LAND = 9
+
+
+class FlightState(IntEnum):
+    """Values of MAV_LANDED_STATE."""
+
+    ON_GROUND = 1
+    IN_AIR = 2
+    TAKEOFF = 3
+    LANDING = 4
+
+
+class Severity(IntEnum):
+    """MAV_SEVERITY."""
+
+    CRITICAL = 2
+    ERROR = 3
+    WARNING = 4
+    NOTICE = 5
+    INFO = 6
+
+
+class Failsafe(IntFlag):
+    """Active failsafes (DESIGN.md section 5): shown as HEARTBEAT ``system_status`` CRITICAL by the shell."""
+
+    NONE = 0
+    GCS = 1  # ground-station heartbeats lost (timed by the shell on wall time)
+    BARO = 2  # no fresh barometer in flight: dead-reckoning descent
+    EKF = 4  # estimator state diverged: reset to the barometer
+
+
+# Plain ints for the per-tick checks (IntFlag arithmetic builds enum members, which the tick need not pay for).
+FS_GCS, FS_BARO, FS_EKF = int(Failsafe.GCS), int(Failsafe.BARO), int(Failsafe.EKF)
+
+
+@dataclass(frozen=True)
+class CommandResult:
+    ok: bool
+    reason: str = ""
+    failed: bool = False  # True: accepted but could not be carried out (MAV_RESULT_FAILED), else DENIED
+
+
+class CoreInputs(NamedTuple):
+    """One tick's sensor input. ``press_hpa`` is NaN when no new barometer sample arrived this tick."""
+
+    time_s: float
+    press_hpa: float = math.nan
+    temp_c: float = math.nan
+
+
+class CoreStatus(NamedTuple):
+    """What the shell reports about the core beyond the tick's signals (so it never reads core members)."""
+
+    failsafes: Failsafe
+    prearm_failures: tuple[str, ...]  # empty when arming is allowed
+    baro_zeroed: bool  # the ground reference is known (HEARTBEAT leaves BOOT)
+    home_amsl_m: float  # NaN until the barometer is zeroed
+    u_max: float  # the largest motor command (thrust limit)
+    est_fused: int  # barometer samples fused since the last reset
+    est_rejected: int  # barometer samples rejected by the innovation gate, ever
+
+
+class CoreOutputs(NamedTuple):
+    time_s: float
+    u: float
+    thrust_n: float
+    estimate: Estimate
+    setpoint: Setpoint
+    target_alt_m: float
+    terms: ControlTerms | None
+    est_status: EstimatorStatus | None
+    baro_alt_m: float
+    baro_fresh: bool
+    mode: Mode
+    state: FlightState
+    armed: bool
+    status: CoreStatus

@@ -1,0 +1,98 @@
+"""The autopilot's two main loops, on an injected clock (DESIGN.md section 3).
+
+Lockstep: wait for the sim's next frame (or any ground-station datagram) in one epoll; with a spin budget,
+busy-wait for it first (a sim running flat out on another core answers faster than a sleeping core wakes; a paced
+sim makes the spins time out, and then they back off). Every pass runs the wall-clock tasks.
+
+Realtime: one wake-up per tick. Sleep to the deadline in select() on the ground-station links only (so the sim's
+frames wait in their socket instead of waking the process for each), serve a peer that speaks, then read the sim's
+newest frame and step on it. With a spin budget the loop sleeps to the timer's median lateness (of the last 64
+wake-ups, plus a margin, at most the budget) before the deadline and spins the rest. A missed tick is counted and
+skipped, never caught up in a burst; the step after skipped ticks covers the time they took.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable
+from typing import Any
+
+from autopilot.core.spin import SpinWait
+
+from .clock import Clock
+from .scheduler import LoopStats
+from .simclock import SimClock
+
+SPIN_MARGIN_S = 0.00002  # realtime spin: this much beyond the timer's median lateness
+
+
+def run_lockstep(
+    select: Callable[[float], list],
+    wall_tasks: Callable[[float], None],
+    running: Callable[[], bool],
+    clock: Clock,
+    spin_us: int,
+    end: float | None,
+) -> None:
+    spin = SpinWait(spin_us * 1e-6, clock.perf_counter)
+    poll_now = functools.partial(select, 0)
+    monotonic = clock.monotonic
+    while running():
+        for key, _ in spin.wait(poll_now) or select(0.02):
+            key.data()
+        now = monotonic()
+        wall_tasks(now)
+        if end is not None and now >= end:
+            break
+
+
+def run_realtime(
+    tick: Any,  # read_latest(k) -> fresh; realtime_step(k, dt_s, fresh) (see .tick.Tick)
+    serve_peers: Callable[[float], bool],
+    wall_tasks: Callable[[float], None],
+    running: Callable[[], bool],
+    clock: Clock,
+    simclock: SimClock,
+    stats: LoopStats,
+    spin_us: int,
+    end: float | None,
+) -> None:
+    monotonic = clock.monotonic
+    period_s = simclock.period_s
+    t0 = monotonic()
+    k = 0
+    last_k = -1
+    spin_max = spin_us * 1e-6
+    spin_s, wakes = spin_max, []
+    while running():
+        deadline = t0 + k * period_s
+        target = deadline - spin_s
+        while (wait := target - monotonic()) > 0.0:
+            if serve_peers(wait):
+                continue  # served a peer before the deadline: sleep again for the rest
+            if spin_max:
+                wakes.append(monotonic() - target)
+                if len(wakes) == 64:
+                    wakes.sort()
+                    spin_s = min(max(wakes[32] + SPIN_MARGIN_S, SPIN_MARGIN_S), spin_max)
+                    wakes.clear()
+            break
+        while monotonic() < deadline:
+            pass
+        start = monotonic()
+        fresh = tick.read_latest(k)
+        wall_tasks(start)
+        # After skipped ticks the step covers all of the time since the last one (clamped, and counted).
+        dt = period_s if last_k < 0 else simclock.clamp((k - last_k) * period_s)
+        last_k = k
+        tick.realtime_step(k, dt, fresh)
+        done = monotonic()
+        stats.add((start - deadline) * 1e6, (done - start) * 1e6)
+        k += 1
+        behind = done - (t0 + k * period_s)
+        if behind > 0.0:
+            missed = int(behind // period_s) + 1
+            stats.missed += missed
+            k += missed  # skip, never catch up in a burst
+        if end is not None and done >= end:
+            break

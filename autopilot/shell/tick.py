@@ -1,0 +1,154 @@
+"""The tick: one sensor frame in, one core step, one actuator command out, then the vehicle-clock tasks.
+
+Lockstep: one step per sensor frame, on the frame's sim time; the reply goes to the sim before anything else
+(the sim waits for it), then the .tlog and the tasks. Realtime: the loop asks for the newest frame at each tick
+and steps on it (zero-order hold). The tick never raises: a core failure holds the last command and is reported
+by a rate-limited STATUSTEXT. :class:`SimWatch` times the sim link on the wall clock: it knocks (HEARTBEAT) while
+no frames arrive and reports a silent link.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+from autopilot.core.flight import CoreInputs, FlightCore, Severity
+
+from .clock import Clock
+from .commands import ScriptRunner
+from .scheduler import LoopStats, Scheduler
+from .simclock import SimClock
+from .simlink import SensorFrame, SimLink
+
+SIM_HEARTBEAT_S = 0.5  # wall: how often to knock on the sim's door while no frames arrive
+SIM_LOST_S = 1.0  # wall: a silent sim link is reported after this long
+
+Text = Callable[..., None]  # statustext(severity, text, rate_limited=False)
+
+
+class SimWatch:
+    def __init__(self, sim: SimLink, clock: Clock, text: Text) -> None:
+        self.sim, self.clock, self.text = sim, clock, text
+        self.last_frame_wall: float | None = None
+        self.lost_reported = False
+        self._knock_wall = 0.0
+
+    def heard(self) -> None:
+        self.last_frame_wall = self.clock.monotonic()
+        if self.lost_reported:
+            self.lost_reported = False
+            self.text(Severity.NOTICE, "Sim link restored")
+
+    def check(self) -> None:
+        """Wall-clock task: knock while the sim is silent, report it lost once."""
+        now = self.clock.monotonic()
+        last = self.last_frame_wall
+        if last is None or now - last > SIM_HEARTBEAT_S:
+            if now - self._knock_wall >= SIM_HEARTBEAT_S:
+                self._knock_wall = now
+                self.sim.send_heartbeat()
+        if last is not None and not self.lost_reported and now - last > SIM_LOST_S:
+            self.lost_reported = True
+            self.text(Severity.CRITICAL, "Sim link lost: no sensor frames")
+
+
+class Tick:
+    def __init__(
+        self,
+        core: FlightCore,
+        sim: SimLink,
+        simclock: SimClock,
+        watch: SimWatch,
+        scheduler: Scheduler,
+        stats: LoopStats,
+        script: ScriptRunner | None,
+        tlog: Any,
+        text: Text,
+        clock: Clock,
+        realtime: bool,
+    ) -> None:
+        self.core, self.sim, self.simclock, self.watch = core, sim, simclock, watch
+        self.scheduler, self.stats, self.script, self.tlog = scheduler, stats, script, tlog
+        self.text, self.clock, self.realtime = text, clock, realtime
+        self.last_frame: SensorFrame | None = None
+        self._frame_k = 0  # realtime: the tick that read the last frame
+
+    # -- lockstep ------------------------------------------------------------------------------------
+    def on_sim_readable(self) -> None:
+        """Lockstep: the sim's next frame (one per wake-up; the next select finds any other)."""
+        frames = self.sim.read_frames(1)
+        if frames:
+            self.watch.heard()
+            for f in frames:
+                self.lockstep_frame(f)
+
+    def lockstep_frame(self, f: SensorFrame) -> None:
+        perf = self.clock.perf_counter
+        t0 = perf()
+        simclock = self.simclock
+        prev_us = simclock.last_us
+        if not simclock.accept(f.time_us):
+            self.sim.resend_last()  # the sim lost our reply: answer again, do not step twice
+            return
+        if prev_us is None or f.time_us < prev_us:
+            dt = simclock.period_s
+        else:
+            dt = simclock.clamp((f.time_us - prev_us) / 1e6)
+        self.last_frame = f
+        self.step(simclock.offset_s + f.time_us / 1e6, f, dt, True)
+        self.stats.add(0.0, (perf() - t0) * 1e6)
+
+    # -- realtime ------------------------------------------------------------------------------------
+    def read_latest(self, k: int) -> bool:
+        """Realtime, at tick ``k``: the newest sensor frame into ``last_frame``; True if a new one came.
+
+        The sim sends one per period, so the frame waiting is normally the newest and one recv() does. Reading on
+        until the socket is empty costs a failing recv() on a cold cache, so it is done only while the frame read is
+        older than this tick expects (by half a period or more): after skipped ticks, when the two clocks' phases
+        cross, after a sim restart."""
+        sim = self.sim
+        frames = sim.read_frames(1)
+        if not frames:
+            return False
+        last_us = self.simclock.last_us
+        if last_us is not None:
+            expect_us = last_us + (k - self._frame_k) * sim.period_us - sim.period_us // 2
+            while frames[-1].time_us < expect_us:
+                more = sim.read_frames(1)
+                if not more:
+                    break
+                frames += more
+        self._frame_k = k
+        self.watch.heard()
+        for f in frames:
+            self.simclock.accept(f.time_us)
+        self.last_frame = frames[-1]
+        return True
+
+    def realtime_step(self, k: int, dt_s: float, fresh: bool) -> None:
+        self.step(self.simclock.offset_s + k * self.simclock.period_s, self.last_frame, dt_s, fresh)
+
+    # -- both ----------------------------------------------------------------------------------------
+    def step(self, vehicle_time_s: float, f: SensorFrame | None, dt: float, fresh: bool) -> None:
+        self.simclock.time_s = vehicle_time_s
+        script = self.script
+        if script is not None and script.pending:
+            script.run(vehicle_time_s)
+        press = f.press_hpa if (f is not None and fresh) else math.nan
+        temp = f.temp_c if f is not None else math.nan
+        core = self.core
+        try:
+            u = core.step(CoreInputs(vehicle_time_s, press, temp), dt).u
+        except Exception as exc:  # never raise in the loop: hold the last command and say so
+            u = core.u if math.isfinite(core.u) else 0.0
+            self.text(Severity.CRITICAL, f"core step failed: {type(exc).__name__}", rate_limited=True)
+        if f is not None:
+            buf = self.sim.send_actuator(f.time_us, u, not self.realtime)
+            tlog = self.tlog
+            if tlog:
+                if fresh:
+                    tlog.write_many([m.get_msgbuf() for m in f.raw] + [buf], vehicle_time_s)
+                else:
+                    tlog.write(buf, vehicle_time_s)
+        self.scheduler.run_vehicle(vehicle_time_s)
