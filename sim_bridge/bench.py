@@ -51,7 +51,9 @@ import threading
 import time
 from pathlib import Path
 
-from .launcher import Instance, ports, spin_us_for
+from autopilot.wire.instance import SIM_SYSID, ports
+
+from .launcher import Instance, spin_us_for
 from .launcher import claim_instance as launcher_claim
 
 SCRIPT = "arm@2,takeoff:10@3,land@40"
@@ -287,7 +289,7 @@ def _waiter(sock: socket.socket, spin_us: int):
     """wait() for ``sock`` to be readable as a lockstep end waits: SpinWait, then poll() (10 s at most)."""
     import select
 
-    from autopilot.core.spin import SpinWait
+    from autopilot.wire.spin import SpinWait
 
     poller = select.poll()
     poller.register(sock, select.POLLIN)
@@ -306,9 +308,9 @@ def _pingpong_sim(steps: int, warmup: int, fast: bool, spin_us: int = 0) -> None
     os.environ.setdefault("MAVLINK20", "1")
     from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-    from .mavcodec import SimCodec
+    from autopilot.wire.simlink import SimCodec
 
-    out, inp = mavlink.MAVLink(None, srcSystem=250, srcComponent=1), mavlink.MAVLink(None)
+    out, inp = mavlink.MAVLink(None, srcSystem=SIM_SYSID, srcComponent=1), mavlink.MAVLink(None)
     inp.robust_parsing = True
     fast_codec = SimCodec()
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)

@@ -25,6 +25,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from autopilot.wire.instance import instance_ok, ports, sysid_for
+
 STOP_WAIT_S = 3.0
 SPIN_US = 500  # busy-wait budget of a spinning pair (a step takes 50-100 µs; a miss falls back to sleeping)
 PR_SET_PDEATHSIG = 1
@@ -39,16 +41,6 @@ def _die_with_parent() -> None:
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
     except (OSError, AttributeError):
         pass
-
-
-def ports(instance: int) -> dict[str, int]:
-    off = 10 * instance
-    return {"sim": 4560 + off, "qgc": 14550 + off, "mavsdk": 14540 + instance, "tcp": 5760 + off}
-
-
-def instance_ok(instance: int) -> bool:
-    """MAVSDK's 14540+i meets a QGC port 14550+10·j only when i is a non-zero multiple of 10."""
-    return 0 <= instance <= 99 and (instance < 10 or instance % 10 != 0)
 
 
 @dataclass
@@ -71,7 +63,7 @@ class Instance:
 
     @property
     def sysid(self) -> int:
-        return self.index + 1
+        return sysid_for(self.index)
 
     @property
     def ports(self) -> dict[str, int]:

@@ -31,14 +31,15 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from autopilot.core.spin import SpinWait  # noqa: E402  (a pure helper shared with the autopilot's loop)
+from autopilot.core.errors import ConfigError  # noqa: E402
+from autopilot.wire.instance import SIM_SYSID, check_rate, period_us, ports  # noqa: E402
+from autopilot.wire.simlink import SimCodec  # noqa: E402
+from autopilot.wire.spin import SpinWait  # noqa: E402  (a pure helper shared with the autopilot's loop)
 
 from .baro import BaroConfig, Barometer  # noqa: E402
-from .mavcodec import SimCodec  # noqa: E402
 from .plant import PlantParams, VerticalPlant  # noqa: E402
 
 RESEND_S = 0.02  # wall: re-send a frame whose reply has not come (lost frame or lost reply)
-BASE_PORT = 4560
 
 
 class Sim:
@@ -55,7 +56,7 @@ class Sim:
             gust = lambda t: f if t0 <= t < t1 else 0.0  # noqa: E731
         self.plant = VerticalPlant(PlantParams(mass_kg=args.mass), alt_m=args.initial_alt, disturbance=gust)
         self.baro = Barometer(self.rng, BaroConfig(noise_std_m=args.baro_noise, field_amsl_m=args.field_amsl))
-        self.codec = SimCodec(sysid=250)
+        self.codec = SimCodec(sysid=SIM_SYSID)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
         self.sock.bind((args.host, args.port))
@@ -264,24 +265,11 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-def period_us(rate_hz: float) -> int:
-    return int(round(1e6 / rate_hz))
-
-
-def rate_ok(rate_hz: float) -> bool:
-    """50-500 Hz with a period of a whole number of microseconds (e.g. 100, 250, 400: 2500 µs)."""
-    if not (math.isfinite(rate_hz) and 50.0 <= rate_hz <= 500.0):
-        return False
-    p = 1e6 / rate_hz
-    return abs(p - round(p)) <= 1e-6
-
-
 def check_args(args: argparse.Namespace) -> str | None:
-    if not rate_ok(args.rate_hz):
-        return (
-            f"--rate-hz {args.rate_hz:g}: use 50-500 Hz with a whole-microsecond period "
-            "(e.g. 50, 100, 200, 250, 400, 500)"
-        )
+    try:
+        check_rate(args.rate_hz)
+    except ConfigError as exc:
+        return str(exc)
     if not 0 <= args.spin_us <= 100_000:
         return f"--spin-us {args.spin_us}: use 0 (off) to 100000"
     if not (math.isfinite(args.speed) and args.speed >= 0):
@@ -300,7 +288,7 @@ def check_args(args: argparse.Namespace) -> str | None:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.port is None:
-        args.port = BASE_PORT + 10 * args.instance
+        args.port = ports(args.instance)["sim"]
     err = check_args(args)
     if err:
         print(f"vtol-sim: {err}", file=sys.stderr)

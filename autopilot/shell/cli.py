@@ -13,29 +13,17 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from autopilot.core.errors import ConfigError  # noqa: E402
+from autopilot.wire.instance import check_rate, ports, sysid_for  # noqa: E402
 
 from .links import Endpoint, parse_endpoint  # noqa: E402
 
-BASE_SIM_PORT, BASE_QGC_PORT, BASE_MAVSDK_PORT, BASE_TCP_PORT = 4560, 14550, 14540, 5760
-
-
-def check_rate(rate_hz: float) -> float:
-    """Rates 50–500 Hz whose period is a whole number of microseconds (100 Hz: 10 000 µs, 400 Hz: 2 500 µs)."""
-    period_us = 1e6 / rate_hz if rate_hz > 0 else 0.0
-    if not (50.0 <= rate_hz <= 500.0) or abs(period_us - round(period_us)) > 1e-6:
-        raise ConfigError(
-            f"--rate-hz {rate_hz:g}: use 50-500 Hz with a whole-microsecond period (e.g. 50, 100, 200, 250, 400, 500)"
-        )
-    return rate_hz
-
 
 def default_endpoints(instance: int) -> list[Endpoint]:
-    off = 10 * instance
-    # MAVSDK's port follows PX4 (14540+i): 14540+10·i would be instance i−1's QGC port.
+    p = ports(instance)  # MAVSDK's port follows PX4 (14540+i): 14540+10·i would be instance i−1's QGC port
     return [
-        Endpoint("udpout", "127.0.0.1", BASE_QGC_PORT + off),
-        Endpoint("udpout", "127.0.0.1", BASE_MAVSDK_PORT + instance),
-        Endpoint("tcpin", "127.0.0.1", BASE_TCP_PORT + off),
+        Endpoint("udpout", "127.0.0.1", p["qgc"]),
+        Endpoint("udpout", "127.0.0.1", p["mavsdk"]),
+        Endpoint("tcpin", "127.0.0.1", p["tcp"]),
     ]
 
 
@@ -98,8 +86,9 @@ SCRIPT_MODES = {"ALT_HOLD": 2, "GUIDED": 4, "LAND": 9}
 
 def parse_script(text: str, sysid: int) -> list:
     """``'arm@2,takeoff:10@3,land@20'`` → [(2.0, Command), ...] run through the same handler as a GCS command."""
+    from autopilot.wire.dialect import MAV
+
     from .commands import Command
-    from .mav import MAV
 
     out = []
     for item in filter(None, (x.strip() for x in text.split(","))):
@@ -137,13 +126,13 @@ def config_from_args(argv: list[str] | None = None):
     args = build_parser().parse_args(argv)
     if not (0 <= args.instance <= 99):
         raise ConfigError(f"--instance {args.instance}: use 0..99")
-    sysid = args.sysid if args.sysid is not None else args.instance + 1
+    sysid = args.sysid if args.sysid is not None else sysid_for(args.instance)
     if not 0 <= args.spin_us <= 100_000:
         raise ConfigError(f"--spin-us {args.spin_us}: use 0 (off) to 100000")
     if not (1 <= sysid <= 255):
         raise ConfigError(f"--sysid {sysid}: use 1..255")
     rate = check_rate(args.rate_hz)
-    host, port = "127.0.0.1", BASE_SIM_PORT + 10 * args.instance
+    host, port = "127.0.0.1", ports(args.instance)["sim"]
     if args.sim:
         try:
             host, p = args.sim.rsplit(":", 1)

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from autopilot.core.flight import CommandResult, Mode
+from autopilot.wire.dialect import MAV
 
-from .mav import MAV
 from .telemetry import DEFAULT_RATES_HZ, msg_id
 
 if TYPE_CHECKING:  # pragma: no cover

@@ -13,9 +13,9 @@ import time
 from typing import TYPE_CHECKING
 
 from autopilot.core.flight import Mode, Severity
+from autopilot.wire.dialect import MAV
 
 from .commands import Command, CommandHandler
-from .mav import MAV
 from .telemetry import DATA_STREAM_GROUPS
 
 if TYPE_CHECKING:  # pragma: no cover

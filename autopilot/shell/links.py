@@ -11,11 +11,10 @@ import socket
 from dataclasses import dataclass
 from urllib.parse import urlparse
 
-from .mav import MAV, _mcrf4xx, codec, parse_all
+from autopilot.wire.dialect import codec, parse_all
+from autopilot.wire.framing import resequence
 
 RECV_BYTES = 65535
-# CRC_EXTRA by message id, to renumber frames per link (PROTOCOL_VERSION, framed by hand, is not in the dialect)
-_CRC_EXTRA = {mid: cls.crc_extra for mid, cls in MAV.mavlink_map.items()} | {300: 217}
 
 
 @dataclass(frozen=True)
@@ -91,17 +90,7 @@ class Link:
         number: the signature covers it."""
         seq = self.seq
         self.seq = (seq + 1) & 0xFF
-        if buf[4] == seq or buf[0] != 0xFD or buf[2] & 0x01:
-            return buf
-        extra = _CRC_EXTRA.get(buf[7] | (buf[8] << 8) | (buf[9] << 16))
-        if extra is None:
-            return buf
-        out = bytearray(buf)
-        out[4] = seq
-        end = 10 + out[1]
-        crc = _mcrf4xx(bytes(out[1:end]) + bytes((extra,)), 0xFFFF)
-        out[end], out[end + 1] = crc & 0xFF, crc >> 8
-        return bytes(out)
+        return buf if buf[4] == seq else resequence(buf, seq)
 
     def _parse(self, data: bytes) -> list:
         msgs = parse_all(self.parser, data)

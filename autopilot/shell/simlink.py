@@ -10,57 +10,19 @@ Sim time is kept in microseconds. The sim runs on the grid k·period (a whole nu
 [time_boot_ms, time_boot_ms + 1 ms) is unique and is the frame's exact time (``SensorFrame.time_us``). A sim on
 another grid gets time_boot_ms · 1000, as before.
 
-The two hot messages are framed and parsed by hand (MAVLink 2, unsigned, pymavlink's CRC_EXTRA, layouts and
-trailing-zero truncation; byte for byte what pymavlink gives, see tests/unit/test_sim_framer.py). A datagram the
-fast path does not recognise (other messages, MAVLink 1, signing, corruption) goes to pymavlink's parser.
+The frame format (both ends) is :mod:`autopilot.wire.simlink`; this module holds the socket. A datagram the
+fast parser does not recognise goes to pymavlink's parser.
 """
 
 from __future__ import annotations
 
 import math
 import socket
-import struct
 from typing import NamedTuple
 
-from .mav import MAV, _mcrf4xx, codec, frame_v2, parse_all
-
-HIL_FLAG_LOCKSTEP = 1
-
-_SIM_STATE = MAV.MAVLINK_MSG_ID_SIM_STATE
-_SCALED_PRESSURE = MAV.MAVLINK_MSG_ID_SCALED_PRESSURE
-_ACT_ID = MAV.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS
-_ACT_EXTRA = MAV.MAVLink_hil_actuator_controls_message.crc_extra
-_ACT_HEAD = struct.Struct("<QQf")  # time_usec, flags, controls[0]
-_ACT_TAIL = bytes(MAV.MAVLink_hil_actuator_controls_message.unpacker.size - _ACT_HEAD.size)  # controls[1:], mode
-_SS_P = MAV.MAVLink_sim_state_message.unpacker
-_SP_P = MAV.MAVLink_scaled_pressure_message.unpacker
-# msgid: (CRC_EXTRA, full payload length)
-_FRAME_MSGS = {
-    _SIM_STATE: (MAV.MAVLink_sim_state_message.crc_extra, _SS_P.size),
-    _SCALED_PRESSURE: (MAV.MAVLink_scaled_pressure_message.crc_extra, _SP_P.size),
-}
-_SS_ALT, _SS_VD = 15, 20  # field indices in SIM_STATE's wire order
-
-
-def split_v2(data: bytes, known: dict[int, tuple[int, int]]):
-    """[(msgid, payload, start, end)] for a datagram made only of valid unsigned MAVLink 2 frames of ``known``
-    ids ({msgid: (crc_extra, full payload length)}), else None."""
-    out = []
-    off, n = 0, len(data)
-    while off < n:
-        if n - off < 12 or data[off] != 0xFD or data[off + 2] != 0:
-            return None
-        plen = data[off + 1]
-        end = off + 12 + plen
-        msgid = data[off + 7] | (data[off + 8] << 8) | (data[off + 9] << 16)
-        spec = known.get(msgid)
-        if end > n or spec is None or plen > spec[1]:
-            return None
-        if _mcrf4xx(data[off + 1 : end - 2] + bytes((spec[0],)), 0xFFFF) != (data[end - 2] | (data[end - 1] << 8)):
-            return None
-        out.append((msgid, data[off + 10 : end - 2], off, end))
-        off = end
-    return out
+from autopilot.wire.dialect import MAV, codec, parse_all
+from autopilot.wire.framing import split_v2
+from autopilot.wire.simlink import SENSOR_MSGS, SIM_STATE, SS_ALT, SS_VD, actuator_frame
 
 
 class RawMessage:
@@ -147,19 +109,15 @@ class SimLink:
                 return frames
             except OSError:
                 return frames
-            parts = split_v2(data, _FRAME_MSGS)
+            parts = split_v2(data, SENSOR_MSGS)
             if parts is None:
                 self._read_slow(data, frames)
                 continue
-            for msgid, payload, start, end in parts:
-                full = _SS_P.size if msgid == _SIM_STATE else _SP_P.size
-                if len(payload) < full:
-                    payload = payload + bytes(full - len(payload))
-                if msgid == _SIM_STATE:
-                    v = _SS_P.unpack(payload)
-                    self._truth = (v[_SS_ALT], -v[_SS_VD], RawMessage(data[start:end], "SIM_STATE", self.decoder))
+            for msgid, v, start, end in parts:
+                if msgid == SIM_STATE:
+                    self._truth = (v[SS_ALT], -v[SS_VD], RawMessage(data[start:end], "SIM_STATE", self.decoder))
                 else:
-                    t_ms, press, _diff, temp, _tdiff = _SP_P.unpack(payload)
+                    t_ms, press, _diff, temp, _tdiff = v
                     msg = RawMessage(data[start:end], "SCALED_PRESSURE", self.decoder)
                     self._add_frame(frames, t_ms, press, temp, msg)
         return frames
@@ -184,8 +142,7 @@ class SimLink:
         """HIL_ACTUATOR_CONTROLS(time_usec, controls = [u, 0 × 15], mode 0, flags), as pymavlink would pack it."""
         seq = self.seq
         self.seq = (seq + 1) & 0xFF
-        payload = _ACT_HEAD.pack(int(time_usec), HIL_FLAG_LOCKSTEP if lockstep else 0, u if math.isfinite(u) else 0.0)
-        buf = frame_v2(seq, self.sysid, self.compid, _ACT_ID, _ACT_EXTRA, payload + _ACT_TAIL)
+        buf = actuator_frame(seq, self.sysid, self.compid, time_usec, u, lockstep)
         self.last_reply = buf
         self._send(buf)
         return buf

@@ -13,16 +13,12 @@ import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
-from . import units
-from .mav import MAV
+from autopilot.wire import units
+from autopilot.wire.dialect import MAV
+from autopilot.wire.instance import HOME_LAT_E7, HOME_LON_E7
 
 if TYPE_CHECKING:  # pragma: no cover
     from .vehicle import Vehicle
-
-HOME_LAT_DEG = 47.397742
-HOME_LON_DEG = 8.545594
-HOME_LAT_E7 = units.deg_to_e7(HOME_LAT_DEG)
-HOME_LON_E7 = units.deg_to_e7(HOME_LON_DEG)
 
 # Default GCS stream rates (Hz, vehicle time). 0 = only on request.
 DEFAULT_RATES_HZ: dict[str, float] = {
@@ -132,7 +128,7 @@ class Builder:
     """Builds each telemetry message from the vehicle.
 
     ``fields(name)`` gives (message class, encode arguments) without building a pymavlink object, for the
-    streams' fast framer (:class:`~autopilot.shell.mav.WireSpec`); ``build(name)`` gives the message object
+    streams' fast framer (:class:`~autopilot.wire.framing.WireSpec`); ``build(name)`` gives the message object
     (None for unknown names). SIM_STATE is the sim's frame as received (``sim_state_raw``)."""
 
     def __init__(self, vehicle: Vehicle) -> None:

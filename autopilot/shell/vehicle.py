@@ -11,26 +11,25 @@ STATUSTEXT.
 from __future__ import annotations
 
 import functools
-import hashlib
 import json
 import math
 import selectors
 import signal
-import struct
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from autopilot.core.flight import CoreInputs, CoreOutputs, FlightCore, Severity
-from autopilot.core.spin import SpinWait
 from autopilot.params import ParamSet
+from autopilot.wire.dialect import MAV, codec
+from autopilot.wire.framing import WireSpec, frame_v2, protocol_version_frame
+from autopilot.wire.signing import Signing
+from autopilot.wire.spin import SpinWait
 
 from .gcs import GcsService
 from .links import Endpoint, Link, TcpServer, UdpLink
-from .mav import MAV, WireSpec, codec, frame_v2
 from .param_service import ParamService, ParamStore, load_into
 from .scheduler import LoopStats, Scheduler, Task
-from .signing import Signing
 from .simlink import SensorFrame, SimLink
 from .telemetry import LOG_STREAMS, Builder, Streams
 from .tlog import TlogWriter, new_log_path
@@ -245,33 +244,9 @@ class Vehicle:
             self.broadcast(msg)
 
     def send_protocol_version(self) -> None:
-        """PROTOCOL_VERSION (id 300) is missing from pymavlink's generated dialects: frame it by hand,
-        signed like every other frame when signing is on (MAVLink 2 frame and signature layout)."""
-        from pymavlink.generator.mavcrc import x25crc
-
-        payload = struct.pack("<HHH8s8s", 200, 100, 200, bytes(8), bytes(8))
-        signing = self.mav.signing
-        signed = signing.sign_outgoing and signing.secret_key is not None
-        seq = self.mav.seq
-        header = struct.pack(
-            "<BBBBBBBHB",
-            0xFD,
-            len(payload),
-            0x01 if signed else 0,
-            0,
-            seq,
-            self.sysid,
-            self.compid,
-            300 & 0xFFFF,
-            300 >> 16,
-        )
-        crc = x25crc(header[1:] + payload)
-        crc.accumulate(bytes([217]))  # CRC_EXTRA of PROTOCOL_VERSION
-        buf = header + payload + struct.pack("<H", crc.crc)
-        if signed:
-            buf += struct.pack("<BQ", signing.link_id, signing.timestamp)[:7]
-            buf += hashlib.sha256(signing.secret_key + buf).digest()[:6]
-            signing.timestamp += 1
+        """PROTOCOL_VERSION (id 300, missing from pymavlink's generated dialects, framed by autopilot.wire),
+        signed like every other frame when signing is on."""
+        buf = protocol_version_frame(self.mav.seq, self.sysid, self.compid, self.mav.signing)
         self._sent(buf)
         targets = [self.requester_link] if self.requester_link is not None else self.links
         for link in targets:

@@ -15,7 +15,7 @@ import time
 
 import pytest
 
-from autopilot.shell.signing import key_from_bytes
+from autopilot.wire.signing import key_from_bytes
 from gcs_scripts.client import VehicleClient, mavlink
 
 from .test_mavproxy import expect_detected, land_with_mavproxy, start_mavproxy

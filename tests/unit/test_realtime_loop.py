@@ -71,7 +71,7 @@ class QueuedSock:
 
 
 def test_a_tick_reads_the_newest_frame_without_a_failing_recv_when_it_can(tmp_path):
-    from sim_bridge.mavcodec import SimCodec
+    from autopilot.wire.simlink import SimCodec
 
     v = Vehicle(
         VehicleConfig(

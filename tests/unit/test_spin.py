@@ -2,7 +2,7 @@
 
 import pytest
 
-from autopilot.core.spin import SPIN_BACKOFF, SPIN_MISSES, SpinWait
+from autopilot.wire.spin import SPIN_BACKOFF, SPIN_MISSES, SpinWait
 
 pytestmark = pytest.mark.unit
 

@@ -9,9 +9,10 @@ import pytest
 os.environ.setdefault("MAVLINK20", "1")
 
 from autopilot.core.flight import CoreInputs  # noqa: E402
-from autopilot.shell.mav import MAV, WireSpec, codec  # noqa: E402
 from autopilot.shell.telemetry import DEFAULT_RATES_HZ, LOG_STREAMS  # noqa: E402
 from autopilot.shell.vehicle import Vehicle, VehicleConfig  # noqa: E402
+from autopilot.wire.dialect import MAV, codec  # noqa: E402
+from autopilot.wire.framing import WireSpec  # noqa: E402
 
 pytestmark = pytest.mark.unit
 
@@ -80,7 +81,7 @@ def test_wire_spec_on_edge_values():
 def test_sim_state_is_forwarded_as_pymavlink_would_repack_it(vehicle):
     """SIM_STATE goes to the GCS re-addressed from the sim's frame, without a decode (unsigned MAVLink 2)."""
     from autopilot.shell.simlink import SimLink
-    from sim_bridge.mavcodec import SimCodec
+    from autopilot.wire.simlink import SimCodec
 
     codec_sim = SimCodec(sysid=250)
     rx = SimLink("127.0.0.1", 9, 7)

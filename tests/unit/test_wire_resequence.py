@@ -5,7 +5,7 @@ import socket
 import pytest
 
 from autopilot.shell.links import Endpoint, UdpLink
-from autopilot.shell.mav import MAV, codec
+from autopilot.wire.dialect import MAV, codec
 
 pytestmark = pytest.mark.unit
 

@@ -18,7 +18,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from .mav import MAV
+from .dialect import MAV
 
 UNSIGNED_OK = {MAV.MAVLINK_MSG_ID_HEARTBEAT, MAV.MAVLINK_MSG_ID_RADIO_STATUS}
 EPOCH_2015_S = 1420070400

@@ -1,4 +1,4 @@
-"""The hand-written sim-link framer against pymavlink, byte for byte (sim_bridge.mavcodec, autopilot.shell.simlink)."""
+"""The hand-written sim-link framer against pymavlink, byte for byte (autopilot.wire.simlink, both ends)."""
 
 import argparse
 import math
@@ -14,10 +14,10 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 from autopilot.core.errors import ConfigError  # noqa: E402
-from autopilot.shell.cli import check_rate  # noqa: E402
 from autopilot.shell.simlink import SimLink  # noqa: E402
+from autopilot.wire.instance import HOME_LAT_DEG, HOME_LON_DEG, check_rate  # noqa: E402
+from autopilot.wire.simlink import SimCodec  # noqa: E402
 from sim_bridge import sim as sim_mod  # noqa: E402
-from sim_bridge.mavcodec import HOME_LAT_DEG, HOME_LON_DEG, SimCodec  # noqa: E402
 
 pytestmark = pytest.mark.unit
 

@@ -1,0 +1,145 @@
+"""MAVLink 2 frames by hand: the one CRC, framing, renumbering, signing (MAVLink spec "Packet Serialization"
+and "Message Signing"), byte for byte what pymavlink packs (tests/unit/test_wire_framing.py).
+
+The hot messages (telemetry, the sim link) are framed here without building pymavlink objects.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import struct
+from typing import Any
+
+from fastcrc import crc16
+
+from .dialect import CRC_EXTRA, PROTOCOL_VERSION_CRC_EXTRA, PROTOCOL_VERSION_ID
+
+STX_V2 = 0xFD
+IFLAG_SIGNED = 0x01  # incompat_flags bit 0: a 13-byte signature follows the CRC
+HEADER_LEN = 10  # STX to the end of the 24-bit message id
+_HEADER = struct.Struct("<BBBBBBBHB")  # STX, len, incompat, compat, seq, sysid, compid, msgid (24 bit)
+_CRC = struct.Struct("<H")
+_SIGN_HEAD = struct.Struct("<BQ")  # link id, timestamp (48 bit: the first 7 bytes are sent)
+
+# CRC-16/MCRF4XX (X.25 as MAVLink uses it), initial 0xFFFF: crc16_mcrf4xx(data) or crc16_mcrf4xx(data, crc)
+crc16_mcrf4xx = crc16.mcrf4xx
+_mcrf4xx = crc16.mcrf4xx
+
+
+def frame_v2(
+    seq: int,
+    sysid: int,
+    compid: int,
+    msgid: int,
+    crc_extra: int,
+    payload: bytes,
+    incompat_flags: int = 0,
+    trim: bool = True,
+) -> bytes:
+    """One MAVLink 2 frame, exactly as pymavlink packs it: trailing zero bytes of the payload dropped (not with
+    ``trim`` False), no signature (``incompat_flags`` = IFLAG_SIGNED when :func:`sign_v2` appends one)."""
+    if trim:
+        payload = payload.rstrip(b"\0") or payload[:1]
+    body = _HEADER.pack(STX_V2, len(payload), incompat_flags, 0, seq, sysid, compid, msgid & 0xFFFF, msgid >> 16)
+    body += payload
+    return body + _CRC.pack(_mcrf4xx(body[1:] + bytes((crc_extra,)), 0xFFFF))
+
+
+def split_v2(data: bytes, known: dict[int, tuple[int, int, struct.Struct]]) -> list[tuple[int, tuple, int, int]] | None:
+    """[(msgid, fields, start, end)] for a datagram made only of valid unsigned MAVLink 2 frames of ``known``
+    ids, else None (the caller falls back to pymavlink). ``known`` is {msgid: (crc_extra, full payload length,
+    struct)}: the payload, zero-filled to the struct's size, gives ``fields`` (the struct may cover only its
+    head)."""
+    out = []
+    off, n = 0, len(data)
+    while off < n:
+        if n - off < HEADER_LEN + 2 or data[off] != STX_V2 or data[off + 2] != 0:
+            return None
+        plen = data[off + 1]
+        end = off + HEADER_LEN + plen + 2
+        msgid = data[off + 7] | (data[off + 8] << 8) | (data[off + 9] << 16)
+        spec = known.get(msgid)
+        if end > n or spec is None or plen > spec[1]:
+            return None
+        if _mcrf4xx(data[off + 1 : end - 2] + bytes((spec[0],)), 0xFFFF) != (data[end - 2] | (data[end - 1] << 8)):
+            return None
+        payload = data[off + HEADER_LEN : end - 2]
+        unpacker = spec[2]
+        if plen < unpacker.size:
+            payload += bytes(unpacker.size - plen)
+        out.append((msgid, unpacker.unpack_from(payload), off, end))
+        off = end
+    return out
+
+
+def resequence(buf: bytes, seq: int) -> bytes:
+    """``buf`` with sequence number ``seq``: an unsigned MAVLink 2 frame of a known id gets it and a new CRC; a
+    signed frame keeps its number (the signature covers it), and so do MAVLink 1 and unknown ids."""
+    if buf[4] == seq or buf[0] != STX_V2 or buf[2] & IFLAG_SIGNED:
+        return buf
+    extra = CRC_EXTRA.get(buf[7] | (buf[8] << 8) | (buf[9] << 16))
+    if extra is None:
+        return buf
+    out = bytearray(buf)
+    out[4] = seq
+    end = HEADER_LEN + out[1]
+    crc = _mcrf4xx(bytes(out[1:end]) + bytes((extra,)), 0xFFFF)
+    out[end], out[end + 1] = crc & 0xFF, crc >> 8
+    return bytes(out)
+
+
+def sign_v2(buf: bytes, signing: Any) -> bytes:
+    """``buf`` (a frame with IFLAG_SIGNED set) with its signature: link id, 48-bit timestamp and the first 6
+    bytes of SHA-256(key + frame + link id + timestamp). ``signing`` is a pymavlink codec's ``signing``
+    (``secret_key``, ``link_id``, ``timestamp``); its timestamp advances by one, as pymavlink's does."""
+    buf += _SIGN_HEAD.pack(signing.link_id, signing.timestamp)[:7]
+    buf += hashlib.sha256(signing.secret_key + buf).digest()[:6]
+    signing.timestamp += 1
+    return buf
+
+
+_PROTOCOL_VERSION = struct.Struct("<HHH8s8s").pack(200, 100, 200, bytes(8), bytes(8))  # MAVLink 2.0, hashes 0
+
+
+def protocol_version_frame(seq: int, sysid: int, compid: int, signing: Any) -> bytes:
+    """PROTOCOL_VERSION (version 200, min 100, max 200, no spec or library hash), signed when ``signing``
+    (a pymavlink codec's) signs outgoing frames. Sent with its full payload (not trimmed), as always."""
+    signed = signing.sign_outgoing and signing.secret_key is not None
+    buf = frame_v2(
+        seq,
+        sysid,
+        compid,
+        PROTOCOL_VERSION_ID,
+        PROTOCOL_VERSION_CRC_EXTRA,
+        _PROTOCOL_VERSION,
+        IFLAG_SIGNED if signed else 0,
+        trim=False,
+    )
+    return sign_v2(buf, signing) if signed else buf
+
+
+class WireSpec:
+    """How pymavlink lays out one message class on the wire: id, CRC_EXTRA, the payload struct (wire order) and
+    the permutation from the encode argument order. None from :meth:`of` for messages with array fields."""
+
+    __slots__ = ("msgid", "crc_extra", "payload", "order")
+    _cache: dict = {}
+
+    def __init__(self, cls: Any) -> None:
+        self.msgid, self.crc_extra, self.payload = cls.id, cls.crc_extra, cls.unpacker
+        self.order = tuple(cls.fieldnames.index(n) for n in cls.ordered_fieldnames)
+
+    @classmethod
+    def of(cls, msg_cls: Any) -> WireSpec | None:
+        try:
+            return cls._cache[msg_cls]
+        except KeyError:
+            spec = cls(msg_cls) if not any(msg_cls.array_lengths) else None
+            cls._cache[msg_cls] = spec
+            return spec
+
+    def frame(self, seq: int, sysid: int, compid: int, fields: tuple) -> bytes:
+        """The frame pymavlink's ``msg_cls(*fields).pack(mav)`` gives (unsigned, MAVLink 2)."""
+        return frame_v2(
+            seq, sysid, compid, self.msgid, self.crc_extra, self.payload.pack(*[fields[i] for i in self.order])
+        )

@@ -1,0 +1,135 @@
+"""The sim link's frame format, both ends (DESIGN.md section 3).
+
+A sensor frame is SIM_STATE (truth, for logs only) followed by SCALED_PRESSURE (``time_boot_ms`` = sim time)
+in one datagram; the answer is HIL_ACTUATOR_CONTROLS (``time_usec`` = that time, ``controls[0]`` = u,
+``flags`` bit 0 = lockstep) or a HEARTBEAT. These hot messages are framed and parsed by hand: MAVLink 2,
+unsigned, pymavlink's CRC_EXTRA values, payload layouts and trailing-zero truncation, so the bytes are exactly
+what pymavlink's ``encode().pack()`` gives (tests/unit/test_wire_simlink.py). A datagram the fast parsers do
+not recognise (another message, MAVLink 1, a signed or corrupt frame) is the caller's to give to pymavlink.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections.abc import Iterator
+
+from .dialect import MAV
+from .framing import frame_v2, split_v2
+from .instance import HOME_LAT_DEG, HOME_LON_DEG, SIM_SYSID
+
+HIL_FLAG_LOCKSTEP = 1  # HIL_ACTUATOR_CONTROLS.flags bit 0
+
+SIM_STATE = MAV.MAVLINK_MSG_ID_SIM_STATE
+SCALED_PRESSURE = MAV.MAVLINK_MSG_ID_SCALED_PRESSURE
+HIL_ACTUATOR_CONTROLS = MAV.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS
+HEARTBEAT = MAV.MAVLINK_MSG_ID_HEARTBEAT
+
+_SS = MAV.MAVLink_sim_state_message
+_SP = MAV.MAVLink_scaled_pressure_message
+_ACT = MAV.MAVLink_hil_actuator_controls_message
+_HB = MAV.MAVLink_heartbeat_message
+SIM_STATE_P = _SS.unpacker  # <21f2i, wire order
+SCALED_PRESSURE_P = _SP.unpacker  # <Iffhh: time_boot_ms, press_abs, press_diff, temperature, temperature_press_diff
+ACT_HEAD = struct.Struct("<QQf")  # time_usec, flags, controls[0]: the head of HIL_ACTUATOR_CONTROLS' payload
+_ACT_TAIL = bytes(_ACT.unpacker.size - ACT_HEAD.size)  # controls[1:], mode
+SS_ALT, SS_VD = 15, 20  # field indices in SIM_STATE's wire order
+ACT_TIME_USEC, ACT_U = 0, 2  # field indices in ACT_HEAD
+
+# What each end's fast parser takes, for split_v2: {msgid: (CRC_EXTRA, full payload length, struct)}
+SENSOR_MSGS = {
+    SIM_STATE: (_SS.crc_extra, SIM_STATE_P.size, SIM_STATE_P),
+    SCALED_PRESSURE: (_SP.crc_extra, SCALED_PRESSURE_P.size, SCALED_PRESSURE_P),
+}
+REPLY_MSGS = {
+    HIL_ACTUATOR_CONTROLS: (_ACT.crc_extra, _ACT.unpacker.size, ACT_HEAD),
+    HEARTBEAT: (_HB.crc_extra, _HB.unpacker.size, _HB.unpacker),
+}
+
+
+def actuator_frame(seq: int, sysid: int, compid: int, time_usec: int, u: float, lockstep: bool) -> bytes:
+    """HIL_ACTUATOR_CONTROLS(time_usec, controls = [u, 0 × 15], mode 0, flags), as pymavlink would pack it; a
+    non-finite u is sent as 0."""
+    payload = ACT_HEAD.pack(int(time_usec), HIL_FLAG_LOCKSTEP if lockstep else 0, u if math.isfinite(u) else 0.0)
+    return frame_v2(seq, sysid, compid, HIL_ACTUATOR_CONTROLS, _ACT.crc_extra, payload + _ACT_TAIL)
+
+
+class SimCodec:
+    """The sim's end: its sequence number, the sensor frame it sends, the replies it parses (fast, else with
+    pymavlink's robust parser)."""
+
+    def __init__(self, sysid: int = SIM_SYSID, compid: int = 1) -> None:
+        self.sysid, self.compid = sysid, compid
+        self.seq = 0  # MAVLink sequence number, one per message sent
+        self.inp = MAV.MAVLink(None)
+        self.inp.robust_parsing = True
+        self.fast_rx = 0
+        self.slow_rx = 0
+
+    def sensor_frame(
+        self, time_ms: int, press_hpa: float, temp_c: float, alt_amsl_m: float, climb_mps: float, accel_mps2: float
+    ) -> bytes:
+        """SIM_STATE (truth) + SCALED_PRESSURE in one datagram; SCALED_PRESSURE ends the frame.
+
+        The same fields as ``sim_state_encode(1, 0, 0, 0, 0, 0, 0, 0, 0, -(a + g), 0, 0, 0, lat, lon, alt, 0, 0,
+        0, 0, -climb)`` and ``scaled_pressure_encode(time_ms, press, 0, round(temp * 100))``."""
+        seq = self.seq
+        self.seq = (seq + 2) & 0xFF
+        st = SIM_STATE_P.pack(
+            1.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            -(accel_mps2 + 9.81),
+            0.0,
+            0.0,
+            0.0,
+            HOME_LAT_DEG,
+            HOME_LON_DEG,
+            alt_amsl_m,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            -climb_mps,
+            0,
+            0,
+        )
+        sp = SCALED_PRESSURE_P.pack(time_ms, press_hpa, 0.0, int(round(temp_c * 100.0)), 0)
+        return frame_v2(seq, self.sysid, self.compid, SIM_STATE, _SS.crc_extra, st) + frame_v2(
+            (seq + 1) & 0xFF, self.sysid, self.compid, SCALED_PRESSURE, _SP.crc_extra, sp
+        )
+
+    def parse(self, data: bytes) -> list:
+        """[("actuator", time_usec, u) or ("heartbeat", 0, 0.0)] for the messages in ``data``."""
+        frames = split_v2(data, REPLY_MSGS)
+        if frames is not None:
+            self.fast_rx += 1
+            out = []
+            for msgid, fields, _s, _e in frames:
+                if msgid == HIL_ACTUATOR_CONTROLS:
+                    out.append(("actuator", fields[ACT_TIME_USEC], fields[ACT_U]))
+                else:
+                    out.append(("heartbeat", 0, 0.0))
+            return out
+        self.slow_rx += 1
+        return list(self._parse_slow(data))
+
+    def _parse_slow(self, data: bytes) -> Iterator[tuple[str, int, float]]:
+        try:
+            msgs = self.inp.parse_buffer(data) or []
+        except Exception:
+            self.inp = MAV.MAVLink(None)
+            self.inp.robust_parsing = True
+            return
+        for m in msgs:
+            t = m.get_type()
+            if t == "HIL_ACTUATOR_CONTROLS":
+                yield "actuator", m.time_usec, float(m.controls[0])
+            elif t == "HEARTBEAT":
+                yield "heartbeat", 0, 0.0
