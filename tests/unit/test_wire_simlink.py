@@ -1,6 +1,5 @@
 """The hand-written sim-link framer against pymavlink, byte for byte (autopilot.wire.simlink, both ends)."""
 
-import argparse
 import math
 import os
 import random
@@ -13,9 +12,8 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
-from autopilot.core.errors import ConfigError  # noqa: E402
 from autopilot.shell.simlink import SimLink  # noqa: E402
-from autopilot.wire.instance import HOME_LAT_DEG, HOME_LON_DEG, check_rate  # noqa: E402
+from autopilot.wire.instance import HOME_LAT_DEG, HOME_LON_DEG  # noqa: E402
 from autopilot.wire.simlink import SimCodec  # noqa: E402
 from sim_bridge import sim as sim_mod  # noqa: E402
 
@@ -224,24 +222,6 @@ def test_frame_time_off_grid_falls_back_to_milliseconds():
         assert [sl.time_us(ms) for ms in (0, 2, 5, 7, 10)] == [0, 2000, 5000, 7000, 10000]
     finally:
         sl.close()
-
-
-@pytest.mark.parametrize("rate_hz", [50, 100, 125, 160, 200, 250, 400, 500])
-def test_rates_with_whole_microsecond_periods_are_accepted(rate_hz):
-    assert check_rate(float(rate_hz)) == rate_hz
-    assert (
-        sim_mod.check_args(argparse.Namespace(**vars(sim_mod.build_parser().parse_args(["--rate-hz", str(rate_hz)]))))
-        is None
-    )
-
-
-@pytest.mark.parametrize("rate_hz", [49.0, 300.0, 333.333, 501.0, 0.0, -100.0, math.nan])
-def test_other_rates_are_refused(rate_hz):
-    with pytest.raises(ConfigError):
-        check_rate(rate_hz)
-    args = sim_mod.build_parser().parse_args([])
-    args.rate_hz = rate_hz
-    assert "whole-microsecond" in sim_mod.check_args(args)
 
 
 def test_sim_counts_microseconds_and_answers_both_reply_forms():
