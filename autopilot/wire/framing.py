@@ -23,7 +23,9 @@ _SIGN_HEAD = struct.Struct("<BQ")  # link id, timestamp (48 bit: the first 7 byt
 
 # CRC-16/MCRF4XX (X.25 as MAVLink uses it), initial 0xFFFF: crc16_mcrf4xx(data) or crc16_mcrf4xx(data, crc)
 crc16_mcrf4xx = crc16.mcrf4xx
+_BYTE = [bytes((i,)) for i in range(256)]  # CRC_EXTRA as the byte the CRC takes last, without building it
 _mcrf4xx = crc16.mcrf4xx
+_BYTE = [bytes((i,)) for i in range(256)]  # CRC_EXTRA as the byte the CRC takes last, without building it
 
 
 def frame_v2(
@@ -40,9 +42,10 @@ def frame_v2(
     ``trim`` False), no signature (``incompat_flags`` = IFLAG_SIGNED when :func:`sign_v2` appends one)."""
     if trim:
         payload = payload.rstrip(b"\0") or payload[:1]
-    body = _HEADER.pack(STX_V2, len(payload), incompat_flags, 0, seq, sysid, compid, msgid & 0xFFFF, msgid >> 16)
-    body += payload
-    return body + _CRC.pack(_mcrf4xx(body[1:] + bytes((crc_extra,)), 0xFFFF))
+    body = (
+        _HEADER.pack(STX_V2, len(payload), incompat_flags, 0, seq, sysid, compid, msgid & 0xFFFF, msgid >> 16) + payload
+    )
+    return body + _CRC.pack(_mcrf4xx(body[1:] + _BYTE[crc_extra], 0xFFFF))
 
 
 def split_v2(data: bytes, known: dict[int, tuple[int, int, struct.Struct]]) -> list[tuple[int, tuple, int, int]] | None:
@@ -61,7 +64,7 @@ def split_v2(data: bytes, known: dict[int, tuple[int, int, struct.Struct]]) -> l
         spec = known.get(msgid)
         if end > n or spec is None or plen > spec[1]:
             return None
-        if _mcrf4xx(data[off + 1 : end - 2] + bytes((spec[0],)), 0xFFFF) != (data[end - 2] | (data[end - 1] << 8)):
+        if _mcrf4xx(data[off + 1 : end - 2] + _BYTE[spec[0]], 0xFFFF) != (data[end - 2] | (data[end - 1] << 8)):
             return None
         payload = data[off + HEADER_LEN : end - 2]
         unpacker = spec[2]
@@ -73,19 +76,16 @@ def split_v2(data: bytes, known: dict[int, tuple[int, int, struct.Struct]]) -> l
 
 
 def resequence(buf: bytes, seq: int) -> bytes:
-    """``buf`` with sequence number ``seq``: an unsigned MAVLink 2 frame of a known id gets it and a new CRC; a
-    signed frame keeps its number (the signature covers it), and so do MAVLink 1 and unknown ids."""
-    if buf[4] == seq or buf[0] != STX_V2 or buf[2] & IFLAG_SIGNED:
+    """``buf`` (a frame) with sequence number ``seq``: an unsigned MAVLink 2 frame of a known id gets it and a
+    new CRC; a signed frame keeps its number (the signature covers it), and so do MAVLink 1 and unknown ids."""
+    if buf[0] != STX_V2 or buf[2] & IFLAG_SIGNED:
         return buf
     extra = CRC_EXTRA.get(buf[7] | (buf[8] << 8) | (buf[9] << 16))
     if extra is None:
         return buf
-    out = bytearray(buf)
-    out[4] = seq
-    end = HEADER_LEN + out[1]
-    crc = _mcrf4xx(bytes(out[1:end]) + bytes((extra,)), 0xFFFF)
-    out[end], out[end + 1] = crc & 0xFF, crc >> 8
-    return bytes(out)
+    end = HEADER_LEN + buf[1]
+    body = buf[1:4] + _BYTE[seq] + buf[5:end]  # len to the end of the payload: what the CRC covers
+    return _BYTE[STX_V2] + body + _CRC.pack(_mcrf4xx(body + _BYTE[extra], 0xFFFF)) + buf[end + 2 :]
 
 
 def sign_v2(buf: bytes, signing: Any) -> bytes:

@@ -32,9 +32,8 @@ _HB = MAV.MAVLink_heartbeat_message
 SIM_STATE_P = _SS.unpacker  # <21f2i, wire order
 SCALED_PRESSURE_P = _SP.unpacker  # <Iffhh: time_boot_ms, press_abs, press_diff, temperature, temperature_press_diff
 ACT_HEAD = struct.Struct("<QQf")  # time_usec, flags, controls[0]: the head of HIL_ACTUATOR_CONTROLS' payload
-_ACT_TAIL = bytes(_ACT.unpacker.size - ACT_HEAD.size)  # controls[1:], mode
+_SS_EXTRA, _SP_EXTRA, _ACT_EXTRA = _SS.crc_extra, _SP.crc_extra, _ACT.crc_extra
 SS_ALT, SS_VD = 15, 20  # field indices in SIM_STATE's wire order
-ACT_TIME_USEC, ACT_U = 0, 2  # field indices in ACT_HEAD
 
 # What each end's fast parser takes, for split_v2: {msgid: (CRC_EXTRA, full payload length, struct)}
 SENSOR_MSGS = {
@@ -50,8 +49,9 @@ REPLY_MSGS = {
 def actuator_frame(seq: int, sysid: int, compid: int, time_usec: int, u: float, lockstep: bool) -> bytes:
     """HIL_ACTUATOR_CONTROLS(time_usec, controls = [u, 0 × 15], mode 0, flags), as pymavlink would pack it; a
     non-finite u is sent as 0."""
+    # The rest of the payload (controls[1:], mode) is zeros, which framing trims: it is left out from the start.
     payload = ACT_HEAD.pack(int(time_usec), HIL_FLAG_LOCKSTEP if lockstep else 0, u if math.isfinite(u) else 0.0)
-    return frame_v2(seq, sysid, compid, HIL_ACTUATOR_CONTROLS, _ACT.crc_extra, payload + _ACT_TAIL)
+    return frame_v2(seq, sysid, compid, HIL_ACTUATOR_CONTROLS, _ACT_EXTRA, payload)
 
 
 class SimCodec:
@@ -101,8 +101,8 @@ class SimCodec:
             0,
         )
         sp = SCALED_PRESSURE_P.pack(time_ms, press_hpa, 0.0, int(round(temp_c * 100.0)), 0)
-        return frame_v2(seq, self.sysid, self.compid, SIM_STATE, _SS.crc_extra, st) + frame_v2(
-            (seq + 1) & 0xFF, self.sysid, self.compid, SCALED_PRESSURE, _SP.crc_extra, sp
+        return frame_v2(seq, self.sysid, self.compid, SIM_STATE, _SS_EXTRA, st) + frame_v2(
+            (seq + 1) & 0xFF, self.sysid, self.compid, SCALED_PRESSURE, _SP_EXTRA, sp
         )
 
     def parse(self, data: bytes) -> list:
@@ -113,7 +113,8 @@ class SimCodec:
             out = []
             for msgid, fields, _s, _e in frames:
                 if msgid == HIL_ACTUATOR_CONTROLS:
-                    out.append(("actuator", fields[ACT_TIME_USEC], fields[ACT_U]))
+                    t_us, _flags, u = fields
+                    out.append(("actuator", t_us, u))
                 else:
                     out.append(("heartbeat", 0, 0.0))
             return out

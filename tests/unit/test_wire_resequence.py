@@ -93,4 +93,4 @@ def test_resequence_keeps_signed_v1_and_unknown_frames():
         assert resequence(buf, (buf[2] + 7) & 0xFF) == buf
         assert resequence(buf, 200) == buf
     same = frame_v2(42, 1, 1, 0, 50, b"\x00" * 9)
-    assert resequence(same, 42) is same
+    assert resequence(same, 42) == same
