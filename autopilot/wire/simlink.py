@@ -75,31 +75,18 @@ class SimCodec:
         0, 0, -climb)`` and ``scaled_pressure_encode(time_ms, press, 0, round(temp * 100))``."""
         seq = self.seq
         self.seq = (seq + 2) & 0xFF
+        # fmt: off
         st = SIM_STATE_P.pack(
-            1.0,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            -(accel_mps2 + 9.81),
-            0.0,
-            0.0,
-            0.0,
-            HOME_LAT_DEG,
-            HOME_LON_DEG,
-            alt_amsl_m,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            -climb_mps,
-            0,
-            0,
+            1.0, 0.0, 0.0, 0.0,  # q1..q4: level
+            0.0, 0.0, 0.0,  # roll, pitch, yaw
+            0.0, 0.0, -(accel_mps2 + 9.81),  # xacc, yacc, zacc (body z down: -g at rest)
+            0.0, 0.0, 0.0,  # xgyro, ygyro, zgyro
+            HOME_LAT_DEG, HOME_LON_DEG, alt_amsl_m,  # lat, lon, alt
+            0.0, 0.0,  # std_dev_horz, std_dev_vert
+            0.0, 0.0, -climb_mps,  # vn, ve, vd
+            0, 0,  # lat_int, lon_int
         )
+        # fmt: on
         sp = SCALED_PRESSURE_P.pack(time_ms, press_hpa, 0.0, int(round(temp_c * 100.0)), 0)
         return frame_v2(seq, self.sysid, self.compid, SIM_STATE, _SS_EXTRA, st) + frame_v2(
             (seq + 1) & 0xFF, self.sysid, self.compid, SCALED_PRESSURE, _SP_EXTRA, sp

@@ -23,29 +23,9 @@ pytestmark = pytest.mark.unit
 def reference_frame(ref, seq, time_ms, press, temp, alt, climb, accel) -> bytes:
     """What the sim sent with pymavlink: sim_state_encode + scaled_pressure_encode, packed with seq, seq+1."""
     ref.seq = seq
-    st = ref.sim_state_encode(
-        1.0,
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-        -(accel + 9.81),
-        0.0,
-        0.0,
-        0.0,
-        HOME_LAT_DEG,
-        HOME_LON_DEG,
-        alt,
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-        -climb,
-    ).pack(ref)
+    fields = dict.fromkeys(mavlink.MAVLink_sim_state_message.fieldnames, 0)
+    fields.update(q1=1.0, zacc=-(accel + 9.81), lat=HOME_LAT_DEG, lon=HOME_LON_DEG, alt=alt, vd=-climb)
+    st = ref.sim_state_encode(**fields).pack(ref)
     ref.seq = (seq + 1) % 256
     sp = ref.scaled_pressure_encode(time_ms, press, 0.0, int(round(temp * 100.0))).pack(ref)
     return st + sp
