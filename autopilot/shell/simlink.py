@@ -56,7 +56,7 @@ class RawMessage:
 
 
 class SensorFrame(NamedTuple):
-    """One sensor frame (immutable; a NamedTuple: built every tick, ~3 µs cheaper than a frozen dataclass)."""
+    """One sensor frame (immutable; a NamedTuple: built every tick, cheaper than a frozen dataclass)."""
 
     time_ms: int  # SCALED_PRESSURE.time_boot_ms as received
     press_hpa: float
