@@ -8,9 +8,9 @@ Like PX4's ekf2 aiding sources it exposes ``predict(dt_s, u)`` and ``fuse_baro(a
 a small status record; an innovation whose normalised square exceeds the gate is rejected and counted.
 
 The equations are filterpy's ``KalmanFilter.predict`` / ``update`` (Joseph form) written out for two
-states and a measurement of the first, in Python floats: numpy's small-matrix calls cost ~20 µs a tick warm
-and ~300 µs after a 10 ms sleep (realtime), these ~2 and ~20. tests/unit/test_estimator.py holds them to
-filterpy's numbers, tick by tick, through resets, rejections, missing samples and dt changes.
+states and a measurement of the first, in Python floats: numpy's small-matrix calls cost several times more
+per tick, and far more on a cold cache after a realtime sleep (README, Speed). tests/unit/test_estimator.py holds
+them to filterpy's numbers, tick by tick, through resets, rejections, missing samples and dt changes.
 """
 
 from __future__ import annotations

@@ -14,13 +14,12 @@ from dataclasses import dataclass
 
 from autopilot.core.flight import FlightCore, Severity
 from autopilot.core.records import CommandResult, Mode
+from autopilot.wire.dialect import MAV, PROTOCOL_VERSION_ID, msg_name
 
 from .downlink import Downlink
-from .mav import MAV
 from .outbox import Outbox, Reply
 from .streams import DEFAULT_RATES_HZ, StreamTables
 
-PROTOCOL_VERSION_ID = 300  # missing from pymavlink's generated dialects
 FORCE_MAGIC = 21196.0  # MAV_CMD_COMPONENT_ARM_DISARM param2: force (bypass checks)
 
 
@@ -46,11 +45,6 @@ AMSL_FRAMES = {MAV.MAV_FRAME_GLOBAL, MAV.MAV_FRAME_GLOBAL_INT}
 
 def _unset(x: float) -> bool:
     return isinstance(x, float) and math.isnan(x)
-
-
-def msg_name(mid: int) -> str | None:
-    cls = MAV.mavlink_map.get(mid)
-    return cls.msgname if cls is not None else None
 
 
 class CommandHandler:

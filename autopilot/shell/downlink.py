@@ -12,8 +12,10 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+from autopilot.wire.dialect import MAV
+from autopilot.wire.framing import WireSpec, frame_v2
+
 from .links import Link
-from .mav import MAV, WireSpec, frame_v2
 from .outbox import Outbox
 from .streams import LOG_STREAMS, Streams, StreamTables
 from .telemetry import Builder, Snapshot, sim_state_raw

@@ -15,9 +15,9 @@ from typing import Any
 from autopilot.core.flight import FlightCore, Mode, Severity
 from autopilot.core.params import ParamSet
 from autopilot.core.records import Failsafe
+from autopilot.wire.dialect import MAV
 
 from .commands import Command, CommandHandler
-from .mav import MAV
 from .outbox import Reply
 from .param_service import ParamService
 from .streams import DATA_STREAM_GROUPS, StreamTables

@@ -17,7 +17,7 @@ import functools
 from collections.abc import Callable
 from typing import Any
 
-from autopilot.core.spin import SpinWait
+from autopilot.wire.spin import SpinWait
 
 from .clock import Clock
 from .scheduler import LoopStats

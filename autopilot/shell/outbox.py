@@ -11,8 +11,9 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+from autopilot.wire.framing import protocol_version_frame
+
 from .links import Link
-from .mav import protocol_version_frame
 
 STATUSTEXT_REPEAT_S = 1.0  # wall: the same rate-limited text at most this often
 STATUSTEXT_BYTES = 50  # STATUSTEXT.text is char[50]

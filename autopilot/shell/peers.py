@@ -11,8 +11,9 @@ import selectors
 from collections.abc import Callable
 from typing import Any
 
+from autopilot.wire.signing import Signing
+
 from .links import Endpoint, Link, TcpServer, UdpLink
-from .signing import Signing
 from .streams import StreamTables
 
 

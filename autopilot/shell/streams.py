@@ -7,7 +7,7 @@ from __future__ import annotations
 import heapq
 from typing import Any
 
-from .mav import MAV
+from autopilot.wire.dialect import MAV
 
 # Default GCS stream rates (Hz, vehicle time). 0 = only on request.
 DEFAULT_RATES_HZ: dict[str, float] = {

@@ -15,16 +15,12 @@ from collections.abc import Callable
 from typing import Any, NamedTuple
 
 from autopilot.core.records import CoreOutputs, Failsafe
+from autopilot.wire import units
+from autopilot.wire.dialect import MAV
+from autopilot.wire.instance import HOME_LAT_E7, HOME_LON_E7
 
-from . import units
-from .mav import MAV
 from .scheduler import LoopStats
 from .simlink import SensorFrame
-
-HOME_LAT_DEG = 47.397742
-HOME_LON_DEG = 8.545594
-HOME_LAT_E7 = units.deg_to_e7(HOME_LAT_DEG)
-HOME_LON_E7 = units.deg_to_e7(HOME_LON_DEG)
 
 SENSORS = (
     MAV.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
@@ -55,7 +51,7 @@ class Builder:
     """Each telemetry message's encode arguments (pymavlink's order) from a :class:`Snapshot`.
 
     ``fields(name, snap)`` gives (message class, arguments) without building a pymavlink object, for the fast
-    framer (:class:`~autopilot.shell.mav.WireSpec`); ``build(name, snap)`` gives the message object (None for a
+    framer (:class:`~autopilot.wire.framing.WireSpec`); ``build(name, snap)`` gives the message object (None for a
     name we do not build). SIM_STATE is the sim's frame as received."""
 
     def __init__(self, sysid: int, unix_time: Callable[[], float] = time.time) -> None:

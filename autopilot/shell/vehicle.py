@@ -18,6 +18,8 @@ from typing import Any
 
 from autopilot.core.flight import FlightCore, Severity
 from autopilot.core.params import ParamSet
+from autopilot.wire.dialect import MAV, codec
+from autopilot.wire.signing import Signing
 
 from .clock import SYSTEM_CLOCK, Clock
 from .commands import CommandHandler, ScriptRunner
@@ -25,12 +27,10 @@ from .downlink import Downlink
 from .gcs import GcsService
 from .links import Endpoint, Link
 from .loops import run_lockstep, run_realtime
-from .mav import MAV, codec
 from .outbox import Outbox
 from .param_service import ParamService, ParamStore, load_into
 from .peers import Peers
 from .scheduler import EITHER, WALL, LoopStats, Scheduler, Task
-from .signing import Signing
 from .simclock import SimClock
 from .simlink import SimLink
 from .telemetry import Builder, Snapshot

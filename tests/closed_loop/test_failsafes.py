@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from autopilot.core.flight import FlightState, Mode
+from autopilot.core.flight import Failsafe, FlightState, Mode
 from sim_bridge.closed_loop import ClosedLoop
 
 pytestmark = pytest.mark.closed_loop
@@ -33,17 +33,17 @@ def test_baro_stops_in_flight_descends_and_lands_softly():
     assert any("Baro lost" in t for t in texts)
     assert cl.plant.alt_m == 0.0
     assert touchdown_speed(cl) <= 1.0
-    assert "baro" in cl.core.failsafes
+    assert Failsafe.BARO in cl.core.failsafes
 
 
 def test_baro_returns_during_descent_recovers_and_lands_normally():
     cl = hovering()
     cl.baro.failed = True
     cl.run_for(4.0)
-    assert "baro" in cl.core.failsafes and cl.core.mode == Mode.LAND
+    assert Failsafe.BARO in cl.core.failsafes and cl.core.mode == Mode.LAND
     cl.baro.failed = False
     cl.run_for(0.1)
-    assert "baro" not in cl.core.failsafes
+    assert Failsafe.BARO not in cl.core.failsafes
     assert abs(cl.core.estimate.alt_m - cl.plant.alt_m) < 0.5
     assert cl.run_until(lambda o: not o.armed, 60.0)
     assert touchdown_speed(cl) <= 1.0
@@ -65,9 +65,9 @@ def test_gcs_loss_actions():
     for action, mode in ((1, Mode.LAND), (2, Mode.ALT_HOLD)):
         cl = hovering(5.0)
         cl.core.gcs_lost(action)
-        assert cl.core.mode == mode and "gcs" in cl.core.failsafes
+        assert cl.core.mode == mode and Failsafe.GCS in cl.core.failsafes
         cl.core.gcs_regained()
-        assert "gcs" not in cl.core.failsafes
+        assert Failsafe.GCS not in cl.core.failsafes
 
 
 def test_estimator_divergence_is_reset_and_reported():
@@ -78,4 +78,4 @@ def test_estimator_divergence_is_reset_and_reported():
     assert any("diverged" in t for t in texts)
     assert cl.core.estimate.var_alt_m2 < 10.0
     cl.run_for(5.0)
-    assert abs(cl.plant.alt_m - 5.0) < 0.3 and "ekf" not in cl.core.failsafes
+    assert abs(cl.plant.alt_m - 5.0) < 0.3 and Failsafe.EKF not in cl.core.failsafes
