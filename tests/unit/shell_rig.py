@@ -129,6 +129,7 @@ class Rig:
             on_gcs_lost=self._on_gcs_lost,
         )
         self.gcs_mav = codec(GCS_SYS, GCS_COMP)
+        self.downlink_k = 0  # the downlink's own tick count (see streamed)
 
     def _set_key(self, key: bytes) -> tuple[bool, str]:
         self.keys.append(key)
@@ -161,6 +162,15 @@ class Rig:
         assert self.loop.run_until(lambda o: o.state == FlightState.IN_AIR, 20.0)
         self.core.drain_events()
         return self
+
+    def streamed(self, seconds: float, name: str) -> tuple[int, ...]:
+        """How many ``name`` frames each link gets from the downlink over the next ``seconds`` of its ticks."""
+        for link in self.links:
+            link.take()
+        for _ in range(int(round(seconds * RATE_HZ))):
+            self.downlink.run(self.downlink_k / RATE_HZ)
+            self.downlink_k += 1
+        return tuple(len(of_type(link.take(), name)) for link in self.links)
 
     # -- talking to the services ---------------------------------------------------------------------
     def command(self, command: int, *p: float, frame: int | None = None, link: FakeLink | None = None):
