@@ -88,10 +88,19 @@ def test_get_interval_reads_the_links_own_table():
         assert [m.interval_us for m in of_type(link.take(), "MESSAGE_INTERVAL")] == [interval]
 
 
-def test_get_interval_of_a_message_not_streamed_is_minus_one():
+def test_get_interval_of_a_stream_switched_off_is_minus_one():
     rig = Rig()
-    assert rig.command(GET_INTERVAL, MAV.MAVLINK_MSG_ID_HEARTBEAT, link=rig.a) == (ACCEPTED, "")
+    mid = MAV.MAVLINK_MSG_ID_AUTOPILOT_VERSION  # available on request, not streamed by default
+    assert rig.command(GET_INTERVAL, mid, link=rig.a) == (ACCEPTED, "")
     assert [m.interval_us for m in of_type(rig.a.take(), "MESSAGE_INTERVAL")] == [-1]
+
+
+def test_get_interval_of_a_message_never_sent_is_not_available():
+    # MESSAGE_INTERVAL.interval_us (common.xml): -1 the stream is disabled, 0 it is not available.
+    rig = Rig()
+    mid = MAV.MAVLINK_MSG_ID_ATTITUDE_QUATERNION  # a known message this vehicle never sends
+    assert rig.command(GET_INTERVAL, mid, link=rig.a) == (ACCEPTED, "")
+    assert [m.interval_us for m in of_type(rig.a.take(), "MESSAGE_INTERVAL")] == [0]
 
 
 @pytest.mark.parametrize("mid", [99999, math.nan])
