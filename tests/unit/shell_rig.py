@@ -14,7 +14,7 @@ from autopilot.core.params import ParamSet
 from autopilot.shell.commands import Command, CommandHandler
 from autopilot.shell.downlink import Downlink
 from autopilot.shell.gcs import GcsService
-from autopilot.shell.mav import MAV, codec
+from autopilot.wire.dialect import MAV, codec
 from autopilot.shell.outbox import Outbox
 from autopilot.shell.param_service import ParamService
 from autopilot.shell.scheduler import LoopStats

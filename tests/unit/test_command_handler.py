@@ -13,7 +13,7 @@ from autopilot.core.flight import FlightState, Mode, Severity
 from autopilot.core.params import ParamSet
 from autopilot.core.records import CommandResult
 from autopilot.shell.commands import FORCE_MAGIC, Command, ScriptRunner
-from autopilot.shell.mav import MAV
+from autopilot.wire.dialect import MAV
 
 from .shell_rig import ACCEPTED, DENIED, FAILED, GCS_COMP, GCS_SYS, UNSUPPORTED, Rig, statustexts
 

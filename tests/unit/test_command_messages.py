@@ -11,7 +11,7 @@ from pymavlink.generator.mavcrc import x25crc
 
 from autopilot.core.flight import FlightState
 from autopilot.shell.commands import PROTOCOL_VERSION_ID
-from autopilot.shell.mav import MAV
+from autopilot.wire.dialect import MAV
 
 from .shell_rig import ACCEPTED, COMPID, DENIED, RATE_HZ, SYSID, Rig, of_type
 

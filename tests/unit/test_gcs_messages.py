@@ -5,7 +5,7 @@ TIMESYNC, PING and SETUP_SIGNING, each packed by a ground station's codec and an
 import pytest
 
 from autopilot.core.flight import Severity
-from autopilot.shell.mav import MAV
+from autopilot.wire.dialect import MAV
 
 from .shell_rig import COMPID, GCS_COMP, GCS_SYS, SYSID, Rig, of_type, statustexts
 

@@ -13,7 +13,7 @@ import pytest
 
 from autopilot.core.flight import Failsafe, FlightState, Mode, Severity
 from autopilot.core.params import ParamSet
-from autopilot.shell.mav import MAV, codec
+from autopilot.wire.dialect import MAV, codec
 from autopilot.shell.streams import DATA_STREAM_GROUPS, DEFAULT_RATES_HZ
 
 from .shell_rig import ACCEPTED, COMPID, DENIED, GCS_COMP, GCS_SYS, SYSID, Rig, of_type, statustexts, texts
