@@ -18,7 +18,7 @@ $(STAMP): $(BIN)/python pyproject.toml
 	rm -f $(VENV)/.installed-* && touch $@
 
 demo: $(STAMP)
-	$(BIN)/python -m gcs_scripts.demo --out build/demo --speed 10 $(DEMO_ARGS)
+	$(BIN)/python -m gcs_scripts demo --out build/demo --speed 10 $(DEMO_ARGS)
 
 paper: $(STAMP)
 	$(BIN)/vtol-paper --out build/paper

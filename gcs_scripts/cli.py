@@ -1,19 +1,20 @@
-"""``vtol-gcs <command>``: the ground-station tools, one subcommand per module (each also runs as
-``python -m gcs_scripts.<command>``). They speak MAVLink only: pymavlink, numpy and matplotlib, never the
-autopilot's or the simulator's code."""
+"""``vtol-gcs <command>`` (also ``python -m gcs_scripts <command>``): the ground-station tools, one subcommand
+per module of :mod:`gcs_scripts.commands` (each also runs as ``python -m gcs_scripts.commands.<command>``). They
+speak MAVLink only: pymavlink, numpy and matplotlib, never the autopilot's or the simulator's code."""
 
 from __future__ import annotations
 
 import argparse
 import sys
 
-from . import analyze, common, demo, goto, land, monitor, param, plot, takeoff
+from . import cli_support
+from .commands import analyze, demo, goto, land, monitor, param, plot, takeoff
 
 COMMANDS = (takeoff, land, goto, param, monitor, plot, analyze, demo)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = common.Parser(
+    ap = cli_support.Parser(
         prog="vtol-gcs",
         description="vtol-sitl ground-station tools over MAVLink.",
         epilog="Exit codes: 0 success, 1 failure, 2 bad usage, 3 no vehicle, 130 interrupted.",
@@ -27,9 +28,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = common.parse(build_parser(), argv)
+    args = cli_support.parse(build_parser(), argv)
     mod = args._module
-    return common.execute(mod.NAME, args, mod.run)
+    return cli_support.execute(mod.NAME, args, mod.run)
 
 
 if __name__ == "__main__":

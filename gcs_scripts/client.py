@@ -1,77 +1,37 @@
 """A small ground-station client over pymavlink: connect, follow the vehicle's state, command, wait.
 
-Waits run on the *vehicle's* clock (``time_boot_ms`` of its messages), with a wall-clock timeout as well, so
-they are right at any lockstep speed and never hang: "held within ±tol for N s of vehicle time", as
-ArduPilot's autotest does. Commands follow the MAVLink command protocol: resent on a missing ACK, and a
-non-accepted result raises :class:`CommandError` carrying the vehicle's STATUSTEXT reason.
+Connecting is one loop (:meth:`VehicleClient.connect`): open the link, retrying a TCP server that does not
+accept yet, then wait for the autopilot's HEARTBEAT, all within one wall-clock budget: the client's
+``deadline`` when it has one (the command-line tools' ``--timeout``), otherwise ``timeout_s``. Waits run on the
+*vehicle's* clock (``time_boot_ms`` of its messages), with a wall-clock limit as well, so they are right at any
+lockstep speed and never hang: "held within ±tol for N s of vehicle time", as ArduPilot's autotest does.
+Commands follow the MAVLink command protocol: resent on a missing ACK, and a non-accepted result raises
+:class:`CommandError` carrying the vehicle's STATUSTEXT reason.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-import os
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from typing import Any
 
-os.environ.setdefault("MAVLINK20", "1")
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from pymavlink import mavutil  # noqa: E402
-from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
+# Re-exported (noqa F401): users and the pytest plugin import the client's whole vocabulary from here.
+from . import link
+from .errors import RESULT_NAMES, RESULTS, CommandError, NoVehicle, VehicleError, WaitTimeout  # noqa: F401
+from .link import Deadline
+from .param_protocol import ParamProtocol
+from .state import IN_AIR_STATES, LANDED, MODE_NAMES, MODES, VehicleState  # noqa: F401
 
-MODES = {"ALT_HOLD": 2, "GUIDED": 4, "LAND": 9}
-MODE_NAMES = {v: k for k, v in MODES.items()}
-LANDED = {
-    mavlink.MAV_LANDED_STATE_ON_GROUND: "ON_GROUND",
-    mavlink.MAV_LANDED_STATE_IN_AIR: "IN_AIR",
-    mavlink.MAV_LANDED_STATE_TAKEOFF: "TAKEOFF",
-    mavlink.MAV_LANDED_STATE_LANDING: "LANDING",
-    mavlink.MAV_LANDED_STATE_UNDEFINED: "UNDEFINED",
-}
-RESULTS = {v.name.replace("MAV_RESULT_", ""): k for k, v in mavlink.enums["MAV_RESULT"].items()}
-RESULT_NAMES = {k: v for v, k in RESULTS.items()}
+CONNECT_RETRY_S = 0.1  # pacing of a TCP connect's retries while the server is not accepting, not a synchronisation
+CONNECT_MARGIN_S = 0.25  # with a deadline, connecting gives up this much before it: the caller closes and reports
+LANDED_WAIT_S = 3.0  # how long landed_state waits for a first EXTENDED_SYS_STATE (vehicle and wall time)
 
 
-class VehicleError(RuntimeError):
-    """Base of the client's errors."""
-
-
-class NoVehicle(VehicleError):
-    """No heartbeat from a vehicle within the timeout."""
-
-
-class WaitTimeout(VehicleError, TimeoutError):
-    """A wait did not complete in vehicle time or wall time."""
-
-
-class CommandError(VehicleError):
-    def __init__(self, command: int, result: int | None, reason: str = "") -> None:
-        self.command, self.result, self.reason = command, result, reason
-        what = "no COMMAND_ACK" if result is None else RESULT_NAMES.get(result, str(result))
-        super().__init__(f"command {command}: {what}" + (f" ({reason})" if reason else ""))
-
-
-@dataclass
-class VehicleState:
-    """What the client knows of the vehicle, updated from every message received."""
-
-    time_s: float = math.nan  # vehicle time (time_boot_ms)
-    alt_m: float = math.nan  # relative altitude (GLOBAL_POSITION_INT)
-    climb_mps: float = math.nan
-    true_alt_m: float = math.nan  # SIM_STATE (SITL truth)
-    true_climb_mps: float = math.nan
-    armed: bool = False
-    mode: str = "?"
-    custom_mode: int = -1
-    system_status: int = 0
-    landed: str = "UNDEFINED"
-    thrust_pct: float = math.nan
-    est_ratio: float = math.nan
-    texts: list = field(default_factory=list)
-
-
-class VehicleClient:
+class VehicleClient(ParamProtocol):
     def __init__(
         self,
         url: str,
@@ -79,56 +39,75 @@ class VehicleClient:
         source_system: int = 255,
         source_component: int = 190,
         heartbeat: bool = True,
+        deadline: Deadline | None = None,
     ) -> None:
+        """Open the link (``url`` as pymavlink takes it); raises :class:`NoVehicle` if it cannot be opened.
+
+        ``timeout_s``: the connect budget without a deadline, and a wait's wall-clock slack beyond its span of
+        vehicle time. ``deadline``: an overall wall-clock budget; connecting and every wait end by it."""
         self.url = url
         self.timeout_s = timeout_s
+        self.deadline = deadline
         self.state = VehicleState()
         self.sysid: int | None = None
         self.compid = mavlink.MAV_COMP_ID_AUTOPILOT1
+        self._source = (source_system, source_component)
         self._send_hb = heartbeat
         self._hb_wall = 0.0
-        self.conn = self._open(url, source_system, source_component)
         self.listeners: list[Callable] = []
         self.params: dict[str, float] = {}
         self.latest: dict[str, object] = {}  # the last message of each type
         self.counts: dict[str, int] = {}  # how many of each type have arrived
         # Optional: called while receiving; a non-empty string ends the current wait or command with a VehicleError
         # (e.g. "the vehicle process exited"), so a caller that knows the vehicle is gone need not sit out a timeout.
+        # While connecting it ends the connect with NoVehicle.
         self.watchdog: Callable[[], str | None] | None = None
         self._timesync: bool | None = None  # whether the vehicle answers TIMESYNC (catch_up's marker); None: not known
         self._sync_token = time.monotonic_ns() & 0xFFFFFFFFFFFF
+        self.conn: Any = None  # the pymavlink connection (mavutil.mavfile)
+        self._reach(heartbeat=False)
 
-    def _open(self, url: str, source_system: int, source_component: int):
-        """The pymavlink connection; a TCP server still starting is retried until the timeout."""
-        end = time.monotonic() + self.timeout_s
-        while True:
-            try:
-                return mavutil.mavlink_connection(
-                    url,
-                    source_system=source_system,
-                    source_component=source_component,
-                    dialect="ardupilotmega",
-                    autoreconnect=True,
-                    retries=0,
-                )
-            except (ConnectionRefusedError, ConnectionResetError) as exc:
-                if time.monotonic() >= end:
-                    raise NoVehicle(f"cannot connect to {url}: {exc.strerror} (is vtol-sitl running?)") from None
-                time.sleep(0.1)  # a retry interval for a refused connect, not a synchronisation
-            except OSError as exc:
-                raise NoVehicle(f"cannot open {url}: {exc.strerror or exc}") from None
-
-    # -- receiving -----------------------------------------------------------------------------------
-    def _heartbeat(self) -> None:
-        now = time.monotonic()
-        if self._send_hb and now - self._hb_wall >= 1.0:
-            self._hb_wall = now
-            self.conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-
+    # -- connecting ----------------------------------------------------------------------------------
     def connect(self) -> VehicleClient:
         """Wait for the autopilot's HEARTBEAT (raises :class:`NoVehicle`)."""
-        end = time.monotonic() + self.timeout_s
-        while time.monotonic() < end:
+        self._reach(heartbeat=True)
+        return self
+
+    def _connect_budget(self) -> Deadline:
+        return self.deadline.sooner(CONNECT_MARGIN_S) if self.deadline is not None else Deadline(self.timeout_s)
+
+    def _reach(self, heartbeat: bool) -> None:
+        """The connect loop: open the link if it is not open (a TCP server still starting is retried) and, with
+        ``heartbeat``, wait for the autopilot's HEARTBEAT. :class:`NoVehicle` when the budget runs out, when the
+        link cannot be opened at all, or as soon as the watchdog says the vehicle is gone."""
+        budget = self._connect_budget()
+        cause = "no answer"
+        while True:
+            why = self.watchdog() if self.watchdog is not None else None
+            if why:
+                raise NoVehicle(why, url=self.url)
+            if self.conn is None:
+                try:
+                    self.conn = link.open_link(self.url, *self._source, connect_s=min(1.0, budget.left()))
+                except OSError as exc:
+                    if not link.retryable(self.url, exc):
+                        raise NoVehicle(f"cannot open {self.url}: {exc.strerror or exc}", url=self.url) from None
+                    cause = exc.strerror or str(exc)
+                except ValueError as exc:
+                    raise NoVehicle(f"cannot open {self.url}: {exc}", url=self.url) from None
+                if self.conn is None:
+                    if budget.left() <= CONNECT_RETRY_S:
+                        raise NoVehicle(
+                            f"cannot connect to {self.url}: {cause} (is vtol-sitl running?)",
+                            url=self.url,
+                            waiting_for="link",
+                            cause=cause,
+                            budget_s=budget.seconds,
+                        )
+                    time.sleep(CONNECT_RETRY_S)
+                    continue
+            if not heartbeat:
+                return
             self._heartbeat()
             msg = self.conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.2)
             if msg is not None and msg.get_srcComponent() == self.compid and msg.type != mavlink.MAV_TYPE_GCS:
@@ -137,11 +116,23 @@ class VehicleClient:
                 self._update(msg)
                 self._hb_wall = 0.0
                 self._heartbeat()  # now that the link has a peer: the vehicle hears a GCS at once
-                return self
-        raise NoVehicle(f"no vehicle heartbeat on {self.url} within {self.timeout_s:g} s (is vtol-sitl running?)")
+                return
+            if budget.left() <= 0.0:
+                raise NoVehicle(
+                    f"no vehicle heartbeat on {self.url} within {budget.seconds:g} s (is vtol-sitl running?)",
+                    url=self.url,
+                    waiting_for="heartbeat",
+                    budget_s=budget.seconds,
+                )
+
+    # -- receiving -----------------------------------------------------------------------------------
+    def _heartbeat(self) -> None:
+        now = time.monotonic()
+        if self._send_hb and now - self._hb_wall >= 1.0:
+            self._hb_wall = now
+            self.conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
 
     def _update(self, msg) -> None:
-        s = self.state
         t = msg.get_type()
         if t.startswith("UNKNOWN_"):
             # pymavlink keeps messages missing from its dialect (e.g. PROTOCOL_VERSION) raw, without a header.
@@ -152,30 +143,8 @@ class VehicleClient:
             return
         self.latest[t] = msg
         self.counts[t] = self.counts.get(t, 0) + 1
-        tb = getattr(msg, "time_boot_ms", None)
-        if tb is not None and t != "SCALED_PRESSURE":
-            s.time_s = tb / 1000.0
-        if t == "HEARTBEAT" and msg.get_srcComponent() == self.compid:
-            s.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-            s.custom_mode = msg.custom_mode
-            s.mode = MODE_NAMES.get(msg.custom_mode, str(msg.custom_mode))
-            s.system_status = msg.system_status
-        elif t == "GLOBAL_POSITION_INT":
-            s.alt_m = msg.relative_alt / 1000.0
-            s.climb_mps = -msg.vz / 100.0
-        elif t == "EXTENDED_SYS_STATE":
-            s.landed = LANDED.get(msg.landed_state, str(msg.landed_state))
-        elif t == "SIM_STATE":
-            s.true_alt_m = msg.alt
-            s.true_climb_mps = -msg.vd
-        elif t == "VFR_HUD":
-            s.thrust_pct = msg.throttle
-        elif t == "ESTIMATOR_STATUS":
-            s.est_ratio = msg.pos_vert_ratio
-        elif t == "STATUSTEXT":
-            s.texts.append(msg.text)
-            del s.texts[:-100]
-        elif t == "PARAM_VALUE":
+        self.state.apply(msg, t, self.compid)
+        if t == "PARAM_VALUE":
             self.params[msg.param_id] = msg.param_value
         for fn in self.listeners:
             fn(msg)
@@ -261,9 +230,10 @@ class VehicleClient:
         caught_up: bool = False,
     ) -> VehicleState:
         """Until ``predicate(state)`` has held for ``hold_s`` of vehicle time; fail after ``vehicle_s`` of vehicle
-        time or ``wall_s`` of wall time (default: the client's timeout plus the vehicle span at 1x). It first
-        reads up to now (:meth:`catch_up`) unless the caller just did (``caught_up``)."""
-        wall_end = time.monotonic() + (wall_s if wall_s is not None else self.timeout_s + vehicle_s)
+        time or ``wall_s`` of wall time (default: the client's timeout plus the vehicle span at 1x, or what is left
+        of the deadline; never past the deadline). It first reads up to now (:meth:`catch_up`) unless the caller
+        just did (``caught_up``)."""
+        wall_end = time.monotonic() + self._wall_s(wall_s, self.timeout_s + vehicle_s)
         if not caught_up:
             self.catch_up(wall_s=min(2.0, max(wall_end - time.monotonic(), 0.0)))  # judge current states only
         start_t = None
@@ -287,6 +257,14 @@ class VehicleClient:
             if s.time_s - start_t > vehicle_s:
                 raise WaitTimeout(f"{what}: not reached within {vehicle_s:g} s of vehicle time ({self._last(s)})")
         raise WaitTimeout(f"{what}: not reached within the wall-clock timeout ({self._last(self.state)})")
+
+    def _wall_s(self, wall_s: float | None, default_s: float) -> float:
+        """The wall-clock limit of a wait: ``wall_s`` (default ``default_s``, or all that is left of the deadline),
+        never past the deadline."""
+        if self.deadline is None:
+            return default_s if wall_s is None else wall_s
+        left = self.deadline.left()
+        return left if wall_s is None else min(wall_s, left)
 
     @staticmethod
     def _last(s: VehicleState) -> str:
@@ -339,56 +317,20 @@ class VehicleClient:
     def set_message_rate(self, msg_id: int, rate_hz: float) -> None:
         self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / rate_hz if rate_hz > 0 else -1)
 
-    # -- parameters ----------------------------------------------------------------------------------
-    def param_get(self, name: str, timeout_s: float = 2.0, retries: int = 3) -> float:
-        name = name.upper()
-        for _ in range(retries):
-            self.conn.mav.param_request_read_send(self.sysid or 1, self.compid, name.encode(), -1)
-            end = time.monotonic() + timeout_s / retries
-            while time.monotonic() < end:
-                msg = self.recv(("PARAM_VALUE",), timeout_s=end - time.monotonic())
-                if msg is not None and msg.param_id == name:
-                    return msg.param_value
-        raise VehicleError(f"parameter {name}: no PARAM_VALUE (unknown name?)")
+    # -- the vehicle's state -------------------------------------------------------------------------
+    def landed_state(self) -> str:
+        """The landed state (EXTENDED_SYS_STATE), waiting briefly for the first report; UNDEFINED if none comes."""
+        if self.state.landed == "UNDEFINED":
+            try:
+                self.wait(lambda s: s.landed != "UNDEFINED", LANDED_WAIT_S, what="landed state", wall_s=LANDED_WAIT_S)
+            except WaitTimeout:
+                pass
+        return self.state.landed
 
-    def param_set(self, name: str, value: float, timeout_s: float = 2.0, retries: int = 3) -> float:
-        """Set and return the echoed value; raises :class:`VehicleError` if the echo differs (rejected)."""
-        name = name.upper()
-        n_texts = len(self.state.texts)
-        for _ in range(retries):
-            self.conn.mav.param_set_send(
-                self.sysid or 1, self.compid, name.encode(), float(value), mavlink.MAV_PARAM_TYPE_REAL32
-            )
-            end = time.monotonic() + timeout_s / retries
-            while time.monotonic() < end:
-                msg = self.recv(("PARAM_VALUE",), timeout_s=end - time.monotonic())
-                if msg is not None and msg.param_id == name:
-                    if not math.isclose(msg.param_value, float(value), rel_tol=1e-6, abs_tol=1e-9):
-                        self.pump(0.05)
-                        reason = "; ".join(self.state.texts[n_texts:]) or "rejected"
-                        raise VehicleError(f"parameter {name} = {value}: {reason} (value stays {msg.param_value:g})")
-                    return msg.param_value
-        raise VehicleError(f"parameter {name}: no PARAM_VALUE echo (unknown name?)")
-
-    def param_list(self, timeout_s: float = 5.0) -> dict[str, float]:
-        """Full download by PARAM_REQUEST_LIST, re-reading missing indices individually."""
-        got: dict[int, tuple[str, float]] = {}
-        count = None
-        self.conn.mav.param_request_list_send(self.sysid or 1, self.compid)
-        end = time.monotonic() + timeout_s
-        while time.monotonic() < end and (count is None or len(got) < count):
-            msg = self.recv(("PARAM_VALUE",), timeout_s=0.3)
-            if msg is None:
-                if count is not None:
-                    for i in range(count):
-                        if i not in got:
-                            self.conn.mav.param_request_read_send(self.sysid or 1, self.compid, b"", i)
-                continue
-            count = msg.param_count
-            got[msg.param_index] = (msg.param_id, msg.param_value)
-        if count is None or len(got) < count:
-            raise VehicleError(f"parameter download incomplete: {len(got)} of {count}")
-        return {name: value for _i, (name, value) in sorted(got.items())}
+    def in_the_air(self) -> bool:
+        """Taking off, flying or landing; or armed, for a vehicle that reports no landed state."""
+        landed = self.landed_state()
+        return landed in IN_AIR_STATES or (landed == "UNDEFINED" and self.state.armed)
 
     # -- flights -------------------------------------------------------------------------------------
     def wait_ready(self, vehicle_s: float = 10.0, wall_s: float | None = None) -> None:
@@ -400,7 +342,7 @@ class VehicleClient:
             if msg.get_type() == "SYS_STATUS":
                 ready["ok"] = bool(msg.onboard_control_sensors_health & mavlink.MAV_SYS_STATUS_PREARM_CHECK)
 
-        self.catch_up(wall_s=2.0 if wall_s is None else min(2.0, wall_s))  # queued SYS_STATUS predate "now"
+        self.catch_up(wall_s=min(2.0, self._wall_s(wall_s, 2.0)))  # queued SYS_STATUS predate "now"
         self.listeners.append(on_msg)
         try:
             self.wait(lambda _s: ready["ok"], vehicle_s, "pre-arm checks", wall_s=wall_s, caught_up=True)
@@ -433,6 +375,8 @@ class VehicleClient:
         )
 
     def close(self) -> None:
+        if self.conn is None:
+            return
         try:
             self.conn.close()
         except Exception:

@@ -21,16 +21,12 @@ plus ``texts`` (STATUSTEXT), ``commands`` (COMMAND_LONG/INT received, with the v
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-
-os.environ.setdefault("MAVLINK20", "1")
-
-from pymavlink import mavutil  # noqa: E402
-from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 SIM_SYSID = 250  # the simulator's MAVLink system id
 VEHICLE_COMPID = mavlink.MAV_COMP_ID_AUTOPILOT1
@@ -98,16 +94,6 @@ def _finish(rows: dict[str, list], t_key: str = "t") -> dict[str, np.ndarray]:
     keep[1:] = np.diff(t_sorted) > 0
     idx = order[keep]
     return {k: v[idx] for k, v in out.items()}
-
-
-def read_tlog_or_fail(path: str | Path) -> FlightLog:
-    """``read_tlog`` for a command: an unreadable log is a GcsError with its one-line message."""
-    from .common import GcsError
-
-    try:
-        return read_tlog(path)
-    except LogError as exc:
-        raise GcsError(str(exc)) from None
 
 
 def read_tlog(path: str | Path) -> FlightLog:

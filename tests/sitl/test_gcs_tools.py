@@ -27,7 +27,7 @@ def gcs(*args: str, how: str = "package", wall_s: float = WALL_S, json_out: bool
     if how == "script":
         cmd = [str(Path(sys.executable).parent / "vtol-gcs"), *args]
     elif how == "module":
-        cmd = [sys.executable, "-m", f"gcs_scripts.{args[0]}", *args[1:]]
+        cmd = [sys.executable, "-m", f"gcs_scripts.commands.{args[0]}", *args[1:]]
     else:
         cmd = [sys.executable, "-m", "gcs_scripts", *args]
     if json_out:
@@ -287,7 +287,7 @@ def test_gcs_scripts_import_only_pymavlink_numpy_matplotlib_and_the_standard_lib
     allowed = {"pymavlink", "numpy", "matplotlib"} | set(sys.stdlib_module_names)
     pkg = Path(__file__).resolve().parents[2] / "gcs_scripts"
     bad = []
-    for path in sorted(pkg.glob("*.py")):
+    for path in sorted(pkg.rglob("*.py")):
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.Import):
                 names = [a.name for a in node.names]
@@ -295,7 +295,7 @@ def test_gcs_scripts_import_only_pymavlink_numpy_matplotlib_and_the_standard_lib
                 names = [node.module or ""]
             else:
                 continue
-            bad += [f"{path.name}: {n}" for n in names if n.split(".")[0] not in allowed]
+            bad += [f"{path.relative_to(pkg)}: {n}" for n in names if n.split(".")[0] not in allowed]
     assert not bad, bad
     # And at run time: the whole CLI loads without the autopilot or the simulator.
     code = "import sys, gcs_scripts.cli; print(sorted(m for m in ('autopilot', 'sim_bridge') if m in sys.modules))"

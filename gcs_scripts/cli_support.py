@@ -1,13 +1,15 @@
 """What every ``vtol-gcs`` command shares: options, the wall-clock budget, output, one-line errors, exit codes.
 
-A command is a module with ``NAME``, ``HELP``, ``add_arguments(parser)`` and ``run(ctx) -> Result``; :func:`main`
-turns it into a program (``python -m gcs_scripts.<command>``) and :mod:`gcs_scripts.cli` gathers them all under
-``vtol-gcs <command>``. Output is for people by default; with ``--json`` stdout carries exactly one JSON object,
-success or failure. pymavlink prints some notices on stdout, so while a command runs stdout is redirected to
-stderr and only the command's own output reaches the real stdout.
+A command is a module of :mod:`gcs_scripts.commands` with ``NAME``, ``HELP``, ``add_arguments(parser)`` and
+``run(ctx) -> Result``; :func:`main` turns it into a program (``python -m gcs_scripts.commands.<command>``) and
+:mod:`gcs_scripts.cli` gathers them all under ``vtol-gcs <command>``. Output is for people by default; with
+``--json`` stdout carries exactly one JSON object, success or failure. pymavlink prints some notices on stdout,
+so while a command runs stdout is redirected to stderr and only the command's own output reaches the real stdout.
 
 Exit codes: 0 success, 1 the command failed (refused, timed out, criteria not met), 2 bad usage,
-3 no vehicle (nothing answered within ``--timeout``), 130 interrupted.
+3 no vehicle (nothing answered within ``--timeout``), 130 interrupted. This module alone maps failures to them
+(:func:`describe_failure`): the client and the procedures raise their own errors, which carry what happened as
+fields, and the one-line messages are worded here from those fields.
 """
 
 from __future__ import annotations
@@ -16,21 +18,23 @@ import argparse
 import contextlib
 import json
 import math
-import socket
 import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, TextIO
 
 from . import STARTED_MONOTONIC
-from .client import CommandError, NoVehicle, VehicleClient, VehicleError, WaitTimeout, mavlink
+from .client import CommandError, Deadline, NoVehicle, VehicleClient, VehicleError
+from .link import host_port
+from .logread import FlightLog, LogError, read_tlog
+from .ports import BASE_QGC_PORT
+from .procedures import BadTarget
 
 EXIT_OK, EXIT_FAIL, EXIT_USAGE, EXIT_NO_VEHICLE, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
-DEFAULT_URL = "udpin:127.0.0.1:14550"
+DEFAULT_URL = f"udpin:127.0.0.1:{BASE_QGC_PORT}"
 URL_SCHEMES = ("udpin:", "udpout:", "udp:", "tcp:", "tcpin:")
-IN_AIR_STATES = ("TAKEOFF", "IN_AIR", "LANDING")
-CLOSE_MARGIN_S = 0.25
 IMPORT_LOOKBACK_S = 5.0
 
 
@@ -43,19 +47,11 @@ class GcsError(Exception):
         self.data = data
 
 
-class Deadline:
-    """The command's wall-clock budget (``--timeout``), counted from ``start`` (default: now)."""
+class UsageError(GcsError):
+    """Bad usage: an option value the command cannot use (exit 2)."""
 
-    def __init__(self, seconds: float, start: float | None = None) -> None:
-        self.seconds = seconds
-        self.end = (time.monotonic() if start is None else start) + seconds
-
-    def left(self) -> float:
-        return max(0.0, self.end - time.monotonic())
-
-    def check(self, what: str) -> None:
-        if self.left() <= 0.0:
-            raise GcsError(f"{what}: not done within --timeout {self.seconds:g} s (wall clock)")
+    def __init__(self, message: str, **data: Any) -> None:
+        super().__init__(message, EXIT_USAGE, **data)
 
 
 @dataclass
@@ -184,83 +180,33 @@ def finite_float(text: str) -> float:
 
 
 # -- connecting -------------------------------------------------------------------------------------------
-def _host_port(url: str) -> tuple[str, int]:
-    scheme, _, rest = url.partition(":")
-    host, sep, port = rest.rpartition(":")
-    if not sep or not host:
-        raise GcsError(f"--url {url!r}: expected {scheme}:HOST:PORT", EXIT_USAGE)
+def check_url(url: str) -> None:
+    """A ``--url`` the tools can use (``SCHEME:HOST:PORT``), or :class:`UsageError`."""
+    if not url.startswith(URL_SCHEMES):
+        raise UsageError(f"--url {url!r}: use udpin:HOST:PORT, udpout:HOST:PORT or tcp:HOST:PORT")
     try:
-        return host, int(port)
-    except ValueError:
-        raise GcsError(f"--url {url!r}: port {port!r} is not a number", EXIT_USAGE) from None
-
-
-def _wait_tcp(url: str, deadline: Deadline) -> None:
-    """Wait for the vehicle's TCP server (pymavlink would sleep a whole second between its own tries)."""
-    addr = _host_port(url)
-    last = "no answer"
-    while True:
-        s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-        s.settimeout(max(0.05, min(1.0, deadline.left())))
-        try:
-            s.connect(addr)
-            return
-        except OSError as exc:
-            last = exc.strerror or str(exc)
-        finally:
-            s.close()
-        if deadline.left() <= 0.2 + CLOSE_MARGIN_S:
-            raise GcsError(
-                f"no vehicle on {url} within --timeout {deadline.seconds:g} s: {last.lower()} (is vtol-sitl running?)",
-                EXIT_NO_VEHICLE,
-            )
-        time.sleep(0.2)  # retry pacing of a connection attempt, not a synchronisation
+        host_port(url)
+    except ValueError as exc:
+        raise UsageError(f"--url {url!r}: {exc}") from None
 
 
 def connect(url: str, deadline: Deadline) -> VehicleClient:
-    """A :class:`VehicleClient` that has seen the vehicle's heartbeat, or :class:`GcsError` within the deadline."""
-    if not url.startswith(URL_SCHEMES):
-        raise GcsError(f"--url {url!r}: use udpin:HOST:PORT, udpout:HOST:PORT or tcp:HOST:PORT", EXIT_USAGE)
-    _host_port(url)
-    if url.startswith("tcp:"):
-        _wait_tcp(url, deadline)
-    try:
-        # A little before the deadline, so that closing and reporting still fit inside it.
-        client = VehicleClient(url, timeout_s=max(deadline.left() - CLOSE_MARGIN_S, 0.1))
-    except NoVehicle as exc:
-        raise GcsError(str(exc), EXIT_NO_VEHICLE) from None
-    except OSError as exc:
-        raise GcsError(f"cannot open {url}: {exc.strerror or exc}", EXIT_NO_VEHICLE) from None
+    """A :class:`VehicleClient` that has seen the vehicle's heartbeat, or :class:`NoVehicle` within the deadline."""
+    check_url(url)
+    client = VehicleClient(url, deadline=deadline)
     try:
         return client.connect()
-    except NoVehicle:
+    except BaseException:
         client.close()
-        raise GcsError(
-            f"no vehicle heartbeat on {url} within --timeout {deadline.seconds:g} s (is vtol-sitl running?)",
-            EXIT_NO_VEHICLE,
-        ) from None
+        raise
 
 
-def landed_state(client: VehicleClient, deadline: Deadline) -> str:
-    """The vehicle's landed state (EXTENDED_SYS_STATE), waiting briefly for the first report; UNDEFINED if none."""
-    if client.state.landed == "UNDEFINED":
-        try:
-            client.wait(
-                lambda s: s.landed != "UNDEFINED", vehicle_s=3.0, what="landed state", wall_s=min(deadline.left(), 3.0)
-            )
-        except WaitTimeout:
-            pass
-    return client.state.landed
-
-
-def in_the_air(client: VehicleClient, deadline: Deadline) -> bool:
-    landed = landed_state(client, deadline)
-    return landed in IN_AIR_STATES or (landed == "UNDEFINED" and client.state.armed)
-
-
-def command_name(command: int) -> str:
-    entry = mavlink.enums["MAV_CMD"].get(command)
-    return entry.name.replace("MAV_CMD_", "") if entry is not None else str(command)
+def read_tlog_or_fail(path: str | Path) -> FlightLog:
+    """``read_tlog`` for a command: an unreadable log is a GcsError with its one-line message."""
+    try:
+        return read_tlog(path)
+    except LogError as exc:
+        raise GcsError(str(exc)) from None
 
 
 def jsonable(value: Any) -> Any:
@@ -285,17 +231,22 @@ def fmt(value: Any, spec: str = ".2f", unit: str = "") -> str:
 
 # -- running a command --------------------------------------------------------------------------------------
 def describe_failure(exc: BaseException) -> tuple[str, int, dict]:
+    """The one-line message, the exit code and the JSON fields of a failure: a command's own :class:`GcsError`
+    says its code; :class:`NoVehicle` is 3, a target a procedure will not fly is bad usage (2), any other
+    client or procedure error is 1, an interrupt 130, and anything else 1."""
     if isinstance(exc, GcsError):
         return str(exc), exc.code, exc.data
+    if isinstance(exc, NoVehicle):
+        return _no_vehicle(exc), EXIT_NO_VEHICLE, {}
+    if isinstance(exc, BadTarget):
+        return f"--alt {exc.alt_m:g}: {exc.RULE}", EXIT_USAGE, {}
     if isinstance(exc, CommandError):
-        what = "no COMMAND_ACK" if exc.result is None else f"{exc}".split(": ", 1)[-1]
+        what = exc.result_name if exc.result is None else exc.outcome
         return (
-            f"{command_name(exc.command)} refused: {what}",
+            f"{exc.command_name} refused: {what}",
             EXIT_FAIL,
             {"command_id": exc.command, "result": exc.result, "reason": exc.reason},
         )
-    if isinstance(exc, WaitTimeout):
-        return str(exc), EXIT_FAIL, {}
     if isinstance(exc, VehicleError):
         return str(exc), EXIT_FAIL, {}
     if isinstance(exc, KeyboardInterrupt):
@@ -306,6 +257,17 @@ def describe_failure(exc: BaseException) -> tuple[str, int, dict]:
         where = f" ({exc.filename})" if getattr(exc, "filename", None) else ""
         return f"{exc.strerror or exc}{where}", EXIT_FAIL, {}
     return f"{type(exc).__name__}: {exc}", EXIT_FAIL, {}
+
+
+def _no_vehicle(exc: NoVehicle) -> str:
+    """Worded for the command line: the budget the client gave up at is ``--timeout``."""
+    if exc.waiting_for == "link":
+        return (
+            f"no vehicle on {exc.url} within --timeout {exc.budget_s:g} s: {exc.cause.lower()} (is vtol-sitl running?)"
+        )
+    if exc.waiting_for == "heartbeat":
+        return f"no vehicle heartbeat on {exc.url} within --timeout {exc.budget_s:g} s (is vtol-sitl running?)"
+    return str(exc)
 
 
 def execute(
@@ -379,7 +341,8 @@ def build_parser(
 
 
 def main(module, argv: list[str] | None = None) -> int:
-    """``python -m gcs_scripts.<command>``: parse, run, report."""
-    ap = build_parser(module.NAME, module.HELP, module.add_arguments, prog=f"python -m gcs_scripts.{module.NAME}")
+    """``python -m gcs_scripts.commands.<command>``: parse, run, report."""
+    prog = f"python -m gcs_scripts.commands.{module.NAME}"
+    ap = build_parser(module.NAME, module.HELP, module.add_arguments, prog=prog)
     args = parse(ap, argv, module.NAME)
     return execute(module.NAME, args, module.run)

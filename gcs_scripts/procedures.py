@@ -1,7 +1,8 @@
 """Flight procedures shared by ``takeoff``, ``goto``, ``land`` and ``demo``: command, then wait on vehicle time.
 
-Every wait is "held within ±tol for N s of vehicle time" with a vehicle-time limit and the command's wall-clock
-deadline, so the procedures are right at any lockstep speed and never hang.
+Every wait is "held within ±tol for N s of vehicle time" with a vehicle-time limit, and ends by the client's
+deadline, so the procedures are right at any lockstep speed and never hang. They raise the client's errors
+(:class:`ProcedureError` when they will not start), never exit codes: the command-line layer maps those.
 """
 
 from __future__ import annotations
@@ -9,12 +10,33 @@ from __future__ import annotations
 import contextlib
 from collections.abc import Callable
 
-from .client import VehicleClient, VehicleState
-from .common import IN_AIR_STATES, Deadline, GcsError, landed_state
+from .client import IN_AIR_STATES, VehicleClient, VehicleError, VehicleState
 
 PREARM_VEHICLE_S = 30.0
 CLIMB_ALLOWANCE_MPS = 1.0  # vehicle-time limits assume at least this climb rate (the default limit is 2.5 m/s)
 SINK_ALLOWANCE_MPS = 0.25  # and this sink rate (LAND_SPEED defaults to 0.5 m/s)
+
+
+class ProcedureError(VehicleError):
+    """A procedure that will not start: a target it will not fly, or a vehicle state it cannot start from."""
+
+
+class BadTarget(ProcedureError, ValueError):
+    """An altitude target at or below home (``alt_m``); nothing was sent."""
+
+    RULE = "must be above 0 m (above home)"
+
+    def __init__(self, alt_m: float) -> None:
+        super().__init__(f"altitude {alt_m:g} m: {self.RULE}")
+        self.alt_m = alt_m
+
+
+class WrongState(ProcedureError):
+    """The vehicle is not in a state the procedure starts from (``landed``: its landed state); nothing was sent."""
+
+    def __init__(self, message: str, landed: str) -> None:
+        super().__init__(message)
+        self.landed = landed
 
 
 @contextlib.contextmanager
@@ -43,12 +65,11 @@ def _summary(s: VehicleState) -> dict:
 
 def check_alt(alt_m: float) -> None:
     if not alt_m > 0:
-        raise GcsError(f"--alt {alt_m:g}: must be above 0 m (above home)", 2)
+        raise BadTarget(alt_m)
 
 
 def takeoff_and_hold(
     client: VehicleClient,
-    deadline: Deadline,
     alt_m: float,
     tol_m: float,
     hold_s: float,
@@ -58,20 +79,20 @@ def takeoff_and_hold(
     """GUIDED, wait for the pre-arm checks, arm, NAV_TAKEOFF to ``alt_m`` and wait until it is held."""
     check_alt(alt_m)
     with _watching(client, on_message):
-        landed = landed_state(client, deadline)
+        landed = client.landed_state()
         if landed in IN_AIR_STATES:
-            raise GcsError(
-                f"already flying ({landed}, altitude {client.state.alt_m:.1f} m): use goto to change altitude"
+            raise WrongState(
+                f"already flying ({landed}, altitude {client.state.alt_m:.1f} m): use goto to change altitude", landed
             )
         if client.state.mode != "GUIDED":
             client.set_mode("GUIDED")
-        client.wait_ready(vehicle_s=PREARM_VEHICLE_S, wall_s=deadline.left())
+        client.wait_ready(vehicle_s=PREARM_VEHICLE_S)
         if not client.state.armed:
             client.arm()
         t_cmd = client.state.time_s
         client.takeoff(alt_m)
         limit_s = 20.0 + alt_m / CLIMB_ALLOWANCE_MPS + hold_s
-        held = client.wait_altitude(alt_m, tol_m, hold_s, vehicle_s=limit_s, truth=truth, wall_s=deadline.left())
+        held = client.wait_altitude(alt_m, tol_m, hold_s, vehicle_s=limit_s, truth=truth)
     return {
         "target_alt_m": alt_m,
         "tol_m": tol_m,
@@ -85,7 +106,6 @@ def takeoff_and_hold(
 
 def goto_and_hold(
     client: VehicleClient,
-    deadline: Deadline,
     alt_m: float,
     tol_m: float,
     hold_s: float,
@@ -95,14 +115,14 @@ def goto_and_hold(
     """DO_CHANGE_ALTITUDE to ``alt_m`` (relative to home) and wait until it is held."""
     check_alt(alt_m)
     with _watching(client, on_message):
-        landed = landed_state(client, deadline)
+        landed = client.landed_state()
         if landed not in IN_AIR_STATES:
-            raise GcsError(f"the vehicle is not flying ({landed}): take off first")
+            raise WrongState(f"the vehicle is not flying ({landed}): take off first", landed)
         start_alt = client.state.alt_m
         t_cmd = client.state.time_s
         client.change_altitude(alt_m)
         limit_s = 20.0 + abs(alt_m - start_alt) / min(CLIMB_ALLOWANCE_MPS, SINK_ALLOWANCE_MPS * 2) + hold_s
-        held = client.wait_altitude(alt_m, tol_m, hold_s, vehicle_s=limit_s, truth=truth, wall_s=deadline.left())
+        held = client.wait_altitude(alt_m, tol_m, hold_s, vehicle_s=limit_s, truth=truth)
     return {
         "target_alt_m": alt_m,
         "from_alt_m": start_alt,
@@ -115,10 +135,10 @@ def goto_and_hold(
     }
 
 
-def land_and_wait(client: VehicleClient, deadline: Deadline, on_message: Callable | None = None) -> dict:
+def land_and_wait(client: VehicleClient, on_message: Callable | None = None) -> dict:
     """NAV_LAND and wait until the vehicle reports itself on the ground and disarmed."""
     with _watching(client, on_message):
-        landed = landed_state(client, deadline)
+        landed = client.landed_state()
         start_alt = client.state.alt_m
         t_cmd = client.state.time_s
         if landed == "ON_GROUND" and not client.state.armed:
@@ -129,7 +149,7 @@ def land_and_wait(client: VehicleClient, deadline: Deadline, on_message: Callabl
             client.land()
         alt = start_alt if start_alt == start_alt else 50.0
         limit_s = 30.0 + max(alt, 0.0) / SINK_ALLOWANCE_MPS
-        done = client.wait_landed(vehicle_s=limit_s, disarmed=True, wall_s=deadline.left())
+        done = client.wait_landed(vehicle_s=limit_s, disarmed=True)
     return {
         "already_landed": False,
         "from_alt_m": start_alt,

@@ -14,9 +14,9 @@ import struct
 import sys
 from pathlib import Path
 
-from . import common
-from .client import VehicleClient, VehicleError
-from .common import Context, GcsError, Result
+from .. import cli_support
+from ..cli_support import Context, GcsError, Result, UsageError
+from ..client import VehicleClient, VehicleError
 
 NAME = "param"
 HELP = "list, get, set, save or load the vehicle's parameters (writes refused in the air unless --force)"
@@ -35,7 +35,7 @@ def add_arguments(ap) -> None:
     p.add_argument("names", nargs="+", metavar="NAME")
     p = action("set", "set one parameter and check the vehicle's echo")
     p.add_argument("name", metavar="NAME")
-    p.add_argument("value", type=common.finite_float, metavar="VALUE")
+    p.add_argument("value", type=cli_support.finite_float, metavar="VALUE")
     p.add_argument("--force", action="store_true", help="write even while the vehicle is in the air")
     p = action("save", "save the parameters (or those matching PATTERN) to a local file")
     p.add_argument("file", type=Path, metavar="FILE")
@@ -44,8 +44,8 @@ def add_arguments(ap) -> None:
     p.add_argument("file", type=Path, metavar="FILE")
     p.add_argument("--force", action="store_true", help="write even while the vehicle is in the air")
     for p in sub.choices.values():
-        common.add_vehicle_options(p, timeout_s=30.0)
-        common.add_json_option(p)
+        cli_support.add_vehicle_options(p, timeout_s=30.0)
+        cli_support.add_json_option(p)
 
 
 def real32(value: float) -> float:
@@ -61,7 +61,7 @@ def fmt_value(value: float) -> str:
 def _refuse_in_air(c: VehicleClient, ctx: Context) -> None:
     if getattr(ctx.args, "force", False):
         return
-    if common.in_the_air(c, ctx.deadline):
+    if c.in_the_air():
         s = c.state
         where = f"{s.landed}, altitude {s.alt_m:.1f} m" if math.isfinite(s.alt_m) else s.landed
         raise GcsError(
@@ -78,13 +78,13 @@ def read_param_file(path: Path) -> dict[str, float]:
             continue
         parts = line.replace(",", " ").split()
         if len(parts) < 2:
-            raise GcsError(f"{path}:{n}: expected NAME VALUE, got {raw.strip()!r}", 2)
+            raise UsageError(f"{path}:{n}: expected NAME VALUE, got {raw.strip()!r}")
         try:
             value = float(parts[1])
         except ValueError:
-            raise GcsError(f"{path}:{n}: {parts[1]!r} is not a number", 2) from None
+            raise UsageError(f"{path}:{n}: {parts[1]!r} is not a number") from None
         if not math.isfinite(value):
-            raise GcsError(f"{path}:{n}: {parts[0]} = {parts[1]} is not finite", 2)
+            raise UsageError(f"{path}:{n}: {parts[0]} = {parts[1]} is not finite")
         values[parts[0].upper()] = value
     return values
 
@@ -136,7 +136,7 @@ def run(ctx: Context) -> Result:
     if a.action == "load":
         wanted = read_param_file(a.file)
         if not wanted:
-            raise GcsError(f"{a.file}: no parameters in the file", 2)
+            raise UsageError(f"{a.file}: no parameters in the file")
         _refuse_in_air(c, ctx)
         current = c.param_list(timeout_s=ctx.deadline.left())
         changed, failed, unchanged = {}, {}, 0
@@ -163,11 +163,11 @@ def run(ctx: Context) -> Result:
                 error="not loaded: " + "; ".join(f"{k}: {v}" for k, v in failed.items()),
             )
         return Result(data, "\n".join(lines))
-    raise GcsError(f"unknown action {a.action!r}", 2)
+    raise UsageError(f"unknown action {a.action!r}")
 
 
 def main(argv=None) -> int:
-    return common.main(sys.modules[__name__], argv)
+    return cli_support.main(sys.modules[__name__], argv)
 
 
 if __name__ == "__main__":

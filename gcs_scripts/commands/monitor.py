@@ -12,9 +12,9 @@ import math
 import sys
 import time
 
-from . import common
-from .common import Context, GcsError, Result
-from .status import CSV_FIELDS, StatusTracker, csv_value, format_line
+from .. import cli_support
+from ..cli_support import Context, GcsError, Result
+from ..status import CSV_FIELDS, StatusTracker, csv_value, format_line
 
 NAME = "monitor"
 FIRST_SAMPLE_WAIT_S = 1.0  # vehicle time
@@ -24,16 +24,16 @@ HELP = "a live line of mode, altitude, climb, thrust and estimator health (--csv
 def add_arguments(ap) -> None:
     ap.add_argument(
         "--duration",
-        type=common.positive_float,
+        type=cli_support.positive_float,
         default=None,
         help="stop after this many seconds of vehicle time (default: until Ctrl-C)",
     )
     ap.add_argument(
-        "--rate", type=common.positive_float, default=2.0, help="samples per second of vehicle time (default 2)"
+        "--rate", type=cli_support.positive_float, default=2.0, help="samples per second of vehicle time (default 2)"
     )
     ap.add_argument("--csv", action="store_true", help="print CSV rows (header first) instead of a live line")
-    common.add_vehicle_options(ap, timeout_s=10.0)
-    common.add_json_option(ap)
+    cli_support.add_vehicle_options(ap, timeout_s=10.0)
+    cli_support.add_json_option(ap)
 
 
 def run(ctx: Context) -> Result:
@@ -115,7 +115,7 @@ def run(ctx: Context) -> Result:
 
 
 def main(argv=None) -> int:
-    return common.main(sys.modules[__name__], argv)
+    return cli_support.main(sys.modules[__name__], argv)
 
 
 if __name__ == "__main__":

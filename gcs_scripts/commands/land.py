@@ -4,23 +4,23 @@ from __future__ import annotations
 
 import sys
 
-from . import common, flying
-from .common import Context, Result, fmt
-from .status import StatusTracker
+from .. import cli_support, procedures
+from ..cli_support import Context, Result, fmt
+from ..status import StatusTracker
 
 NAME = "land"
 HELP = "land and wait until the vehicle is on the ground and disarmed"
 
 
 def add_arguments(ap) -> None:
-    common.add_vehicle_options(ap, timeout_s=180.0)
-    common.add_json_option(ap)
+    cli_support.add_vehicle_options(ap, timeout_s=180.0)
+    cli_support.add_json_option(ap)
 
 
 def run(ctx: Context) -> Result:
     c = ctx.vehicle()
     tracker = StatusTracker(c)
-    data = flying.land_and_wait(c, ctx.deadline, on_message=lambda _m: ctx.progress.show(tracker.line("land  ")))
+    data = procedures.land_and_wait(c, on_message=lambda _m: ctx.progress.show(tracker.line("land  ")))
     ctx.progress.done()
     if data["already_landed"]:
         return Result(data, "already on the ground and disarmed")
@@ -30,7 +30,7 @@ def run(ctx: Context) -> Result:
 
 
 def main(argv=None) -> int:
-    return common.main(sys.modules[__name__], argv)
+    return cli_support.main(sys.modules[__name__], argv)
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 """``vtol-gcs demo`` (``make demo``): fly takeoff to 10 m, a 5 s hold and a landing, and report on the flight.
 
-Starts a lockstep vehicle with the project's own launcher (``python -m sim_bridge.launcher --speed 10``, a
+Starts a lockstep vehicle with the project's own launcher (``python -m sim_bridge.sitl --speed 10``, a
 subprocess: ground-station code never imports the simulator) on the first free instance, which the launcher
 picks (``--first-free``) and announces,
 downloads the parameters (so the log holds the values flown), takes off, holds, lands, stops the vehicle and
@@ -23,12 +23,13 @@ import threading
 import time
 from pathlib import Path
 
-from . import analyze, common, flying
-from .client import NoVehicle, VehicleClient
-from .common import Context, GcsError, Result
-from .logread import read_tlog
+from .. import cli_support, procedures
+from ..cli_support import Context, GcsError, Result, UsageError
+from ..client import Deadline, NoVehicle, VehicleClient
+from ..logread import read_tlog
+from ..status import StatusTracker
+from . import analyze
 from .plot import plot_log
-from .status import StatusTracker
 
 NAME = "demo"
 HELP = "start a lockstep vehicle, fly takeoff to 10 m, a 5 s hold and a landing, then report and plot the flight"
@@ -45,13 +46,13 @@ def add_arguments(ap) -> None:
         default=10.0,
         help="lockstep speed, vehicle seconds per wall second; 0 = as fast as possible (default 10)",
     )
-    ap.add_argument("--alt", type=common.positive_float, default=10.0, help="takeoff altitude, m (default 10)")
+    ap.add_argument("--alt", type=cli_support.positive_float, default=10.0, help="takeoff altitude, m (default 10)")
     ap.add_argument(
-        "--hold", type=common.positive_float, default=5.0, help="hold at altitude, s of vehicle time (default 5)"
+        "--hold", type=cli_support.positive_float, default=5.0, help="hold at altitude, s of vehicle time (default 5)"
     )
     ap.add_argument(
         "--band",
-        type=common.positive_float,
+        type=cli_support.positive_float,
         default=2.0,
         help="hold band, %% of the altitude: estimate and truth both inside it (default 2)",
     )
@@ -59,11 +60,11 @@ def add_arguments(ap) -> None:
     ap.add_argument("--seed", type=int, default=1, help="simulator seed (default 1)")
     ap.add_argument(
         "--timeout",
-        type=common.positive_float,
+        type=cli_support.positive_float,
         default=300.0,
         help="give up after this many wall-clock seconds (default 300)",
     )
-    common.add_json_option(ap)
+    cli_support.add_json_option(ap)
 
 
 # -- the vehicle ------------------------------------------------------------------------------------------
@@ -90,7 +91,7 @@ class Vehicle:
         cmd = [
             sys.executable,
             "-m",
-            "sim_bridge.launcher",
+            "sim_bridge.sitl",
             *where,
             "--speed",
             f"{speed:g}",
@@ -118,21 +119,27 @@ class Vehicle:
                     self._announced.set()
         self._announced.set()  # the launcher ended (before announcing, if url is still None)
 
-    def wait_started(self, deadline: common.Deadline) -> None:
+    def wait_started(self, deadline: Deadline) -> None:
         """Until the launcher has announced the vehicle; a launcher that exits or stays silent is an error."""
         if not self._announced.wait(max(deadline.left(), 0.0)):
             raise GcsError(
-                f"vtol-sitl announced no vehicle within --timeout; see {self.launcher_log}", common.EXIT_NO_VEHICLE
+                f"vtol-sitl announced no vehicle within --timeout; see {self.launcher_log}", cli_support.EXIT_NO_VEHICLE
             )
         if self.url is None:
             self.proc.wait(STOP_WAIT_S)
             self._copier.join(STOP_WAIT_S)
             # vtol-sitl exits 2 when it refuses its arguments (a bad or busy --instance): a usage error here too.
-            code = common.EXIT_USAGE if self.proc.returncode == 2 else common.EXIT_NO_VEHICLE
+            code = cli_support.EXIT_USAGE if self.proc.returncode == 2 else cli_support.EXIT_NO_VEHICLE
             raise GcsError(f"vtol-sitl did not start (code {self.proc.returncode}): {self.tail(1)}", code)
 
     def alive(self) -> bool:
         return self.proc.poll() is None
+
+    def exited(self, when: str, see: Path) -> str | None:
+        """None while the launcher runs; once it has exited, a line saying so (a :class:`VehicleClient` watchdog)."""
+        if self.alive():
+            return None
+        return f"the vehicle exited (code {self.proc.returncode}) {when}; see {see}"
 
     def tail(self, lines: int = 8) -> str:
         try:
@@ -154,37 +161,26 @@ class Vehicle:
         return sorted(self.log_dir.glob("instance-*/*.tlog"), key=lambda p: p.stat().st_mtime)
 
 
-def connect(vehicle: Vehicle, deadline: common.Deadline) -> VehicleClient:
+def connect(vehicle: Vehicle, deadline: Deadline) -> VehicleClient:
+    """A client on the link the launcher announced, through the client's connect loop: it waits for the vehicle's
+    heartbeat until the deadline, and gives up at once if the launcher exits first."""
+    client = VehicleClient(vehicle.url, deadline=deadline)
+    client.watchdog = lambda: vehicle.exited("before it answered", vehicle.launcher_log)
     try:
-        client = VehicleClient(vehicle.url, timeout_s=2.0)
-    except (NoVehicle, OSError) as exc:
-        raise GcsError(
-            f"cannot open {vehicle.url}: {getattr(exc, 'strerror', None) or exc}", common.EXIT_NO_VEHICLE
-        ) from None
-    while True:
-        if not vehicle.alive():
-            client.close()
+        client.connect()
+    except NoVehicle as exc:
+        client.close()
+        if exc.waiting_for == "heartbeat":
             raise GcsError(
-                f"the vehicle exited (code {vehicle.proc.returncode}) before it answered; see {vehicle.launcher_log}",
-                common.EXIT_NO_VEHICLE,
-            )
-        client.timeout_s = max(0.1, min(2.0, deadline.left()))
-        try:
-            client.connect()
-            client.timeout_s = 10.0
-            # If the vehicle's processes die mid-flight, say so at once instead of waiting out --timeout.
-            client.watchdog = lambda: (
-                None
-                if vehicle.alive()
-                else (f"the vehicle exited (code {vehicle.proc.returncode}) during the flight; see {vehicle.log_dir}")
-            )
-            return client
-        except NoVehicle:
-            if deadline.left() <= 0:
-                client.close()
-                raise GcsError(
-                    f"no heartbeat from the demo vehicle on {vehicle.url} within --timeout", common.EXIT_NO_VEHICLE
-                ) from None
+                f"no heartbeat from the demo vehicle on {vehicle.url} within --timeout", cli_support.EXIT_NO_VEHICLE
+            ) from None
+        raise
+    except BaseException:
+        client.close()
+        raise
+    # If the vehicle's processes die mid-flight, say so at once instead of waiting out --timeout.
+    client.watchdog = lambda: vehicle.exited("during the flight", vehicle.log_dir)
+    return client
 
 
 # -- the flight -------------------------------------------------------------------------------------------
@@ -199,9 +195,9 @@ def fly(client: VehicleClient, ctx: Context, alt_m: float, hold_s: float, band_p
     t0_vehicle, t0_wall = client.state.time_s, time.monotonic()
     tol = band_pct / 100.0 * alt_m
     phase["name"] = "takeoff"
-    up = flying.takeoff_and_hold(client, ctx.deadline, alt_m, tol, hold_s, truth=True, on_message=show)
+    up = procedures.takeoff_and_hold(client, alt_m, tol, hold_s, truth=True, on_message=show)
     phase["name"] = "land"
-    down = flying.land_and_wait(client, ctx.deadline, on_message=show)
+    down = procedures.land_and_wait(client, on_message=show)
     ctx.progress.show(tracker.line("demo landed   "), force=True)
     ctx.progress.done()
     wall = time.monotonic() - t0_wall
@@ -227,7 +223,7 @@ def report(tlog: Path, out: Path, hold_s: float) -> tuple[dict, list[dict], str,
 def run(ctx: Context) -> Result:
     a = ctx.args
     if a.speed < 0:
-        raise GcsError(f"--speed {a.speed:g}: use 0 (as fast as possible) or a positive factor", 2)
+        raise UsageError(f"--speed {a.speed:g}: use 0 (as fast as possible) or a positive factor")
     out: Path = a.out
     out.mkdir(parents=True, exist_ok=True)
     for stale in ("flight.tlog", "flight.png", "summary.json"):
@@ -269,7 +265,7 @@ def run(ctx: Context) -> Result:
         raise
     failed = [c["name"] for c in checks if not c["ok"]]
     data.update(metrics=metrics, checks=checks, passed=not failed and error is None, png=figure["png"])
-    (out / "summary.json").write_text(json.dumps(common.jsonable(data), indent=2) + "\n")
+    (out / "summary.json").write_text(json.dumps(cli_support.jsonable(data), indent=2) + "\n")
     achieved = flight.get("speed_achieved")
     lines = [
         f"vtol-sitl demo: takeoff to {a.alt:g} m, {a.hold:g} s hold, landing — lockstep {speed}"
@@ -287,7 +283,7 @@ def run(ctx: Context) -> Result:
         f"same numbers: vtol-gcs analyze {tlog} --check --min-hold {HOLD_SHORTFALL * a.hold:g}",
     ]
     if error is not None:
-        message, code, extra = common.describe_failure(error)
+        message, code, extra = cli_support.describe_failure(error)
         data.update(extra)
         lines.append("FAILED: " + message)
         return Result(data, "\n".join(lines), ok=False, code=code, error=message)
@@ -299,7 +295,7 @@ def run(ctx: Context) -> Result:
 
 
 def main(argv=None) -> int:
-    return common.main(sys.modules[__name__], argv)
+    return cli_support.main(sys.modules[__name__], argv)
 
 
 if __name__ == "__main__":

@@ -26,9 +26,9 @@ from pathlib import Path
 
 import numpy as np
 
-from . import common
-from .common import Context, GcsError, Result
-from .logread import FlightLog, mavlink, read_tlog_or_fail
+from .. import cli_support
+from ..cli_support import Context, GcsError, Result, read_tlog_or_fail
+from ..logread import FlightLog, mavlink
 
 NAME = "analyze"
 HELP = "rise time, overshoot, settling, hold RMS, estimator RMS and touchdown speed of a flight's .tlog"
@@ -60,12 +60,14 @@ class Criteria:
 def add_arguments(ap) -> None:
     ap.add_argument("log", type=Path, metavar="LOG", help="a .tlog written by the vtol-sitl autopilot")
     ap.add_argument(
-        "--target", type=common.finite_float, default=None, help="altitude target, m (default: from the log)"
+        "--target", type=cli_support.finite_float, default=None, help="altitude target, m (default: from the log)"
     )
-    ap.add_argument("--band", type=common.positive_float, default=2.0, help="settling band, %% of the step (default 2)")
+    ap.add_argument(
+        "--band", type=cli_support.positive_float, default=2.0, help="settling band, %% of the step (default 2)"
+    )
     ap.add_argument("--check", action="store_true", help="apply the pass criteria: exit 1 if the flight misses one")
     ap.add_argument("--min-hold", type=float, default=0.0, help="with --check: shortest acceptable hold, s (default 0)")
-    common.add_json_option(ap)
+    cli_support.add_json_option(ap)
 
 
 # -- the step ---------------------------------------------------------------------------------------------
@@ -325,7 +327,7 @@ def run(ctx: Context) -> Result:
 
 
 def main(argv=None) -> int:
-    return common.main(sys.modules[__name__], argv)
+    return cli_support.main(sys.modules[__name__], argv)
 
 
 if __name__ == "__main__":

@@ -13,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from . import common
-from .common import Context, GcsError, Result
-from .logread import FlightLog, mavlink, read_tlog_or_fail
+from .. import cli_support
+from ..cli_support import Context, GcsError, Result, read_tlog_or_fail
+from ..logread import FlightLog, mavlink
 
 NAME = "plot"
 HELP = (
@@ -34,7 +34,7 @@ def add_arguments(ap) -> None:
     ap.add_argument("log", type=Path, metavar="LOG", help="a .tlog written by the vtol-sitl autopilot")
     ap.add_argument("-o", "--out", type=Path, default=None, help="PNG to write (default: LOG with .png)")
     ap.add_argument("--title", default=None, help="figure title (default: the log's file name)")
-    common.add_json_option(ap)
+    cli_support.add_json_option(ap)
 
 
 def _phases(log: FlightLog) -> list[tuple[float, float, int]]:
@@ -173,7 +173,7 @@ def plot_log(log: FlightLog, out: Path, title: str | None = None, metrics: dict 
     head = title or log.path.name
     if metrics:
         bits = [
-            f"{k} {common.fmt(metrics.get(v), s, u)}"
+            f"{k} {cli_support.fmt(metrics.get(v), s, u)}"
             for k, v, s, u in (
                 ("reach", "time_to_reach_s", ".1f", "s"),
                 ("overshoot", "overshoot_pct", ".2f", "%"),
@@ -207,7 +207,7 @@ def run(ctx: Context) -> Result:
 
 
 def main(argv=None) -> int:
-    return common.main(sys.modules[__name__], argv)
+    return cli_support.main(sys.modules[__name__], argv)
 
 
 if __name__ == "__main__":

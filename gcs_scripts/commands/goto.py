@@ -4,28 +4,27 @@ from __future__ import annotations
 
 import sys
 
-from . import common, flying
-from .common import Context, Result, fmt
-from .status import StatusTracker
+from .. import cli_support, procedures
+from ..cli_support import Context, Result, fmt
+from ..status import StatusTracker
 
 NAME = "goto"
 HELP = "change altitude to --alt metres above home (in the air, GUIDED) and wait until it is held"
 
 
 def add_arguments(ap) -> None:
-    ap.add_argument("--alt", type=common.finite_float, required=True, help="new altitude above home, m")
-    common.add_hold_options(ap)
-    common.add_vehicle_options(ap, timeout_s=120.0)
-    common.add_json_option(ap)
+    ap.add_argument("--alt", type=cli_support.finite_float, required=True, help="new altitude above home, m")
+    cli_support.add_hold_options(ap)
+    cli_support.add_vehicle_options(ap, timeout_s=120.0)
+    cli_support.add_json_option(ap)
 
 
 def run(ctx: Context) -> Result:
     a = ctx.args
     c = ctx.vehicle()
     tracker = StatusTracker(c)
-    data = flying.goto_and_hold(
+    data = procedures.goto_and_hold(
         c,
-        ctx.deadline,
         a.alt,
         a.tol,
         max(a.hold, 0.0),
@@ -41,7 +40,7 @@ def run(ctx: Context) -> Result:
 
 
 def main(argv=None) -> int:
-    return common.main(sys.modules[__name__], argv)
+    return cli_support.main(sys.modules[__name__], argv)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,70 @@
+"""Opening a MAVLink link with pymavlink, one attempt at a time, and the wall-clock :class:`Deadline` that bounds
+a session. The retrying is :meth:`gcs_scripts.client.VehicleClient.connect`'s, the one connect loop.
+"""
+
+from __future__ import annotations
+
+import copy
+import socket
+import time
+
+from pymavlink import mavutil
+
+
+class Deadline:
+    """A wall-clock budget: ``seconds`` counted from ``start`` (``time.monotonic()``; default: now)."""
+
+    def __init__(self, seconds: float, start: float | None = None) -> None:
+        self.seconds = seconds
+        self.end = (time.monotonic() if start is None else start) + seconds
+
+    def left(self) -> float:
+        return max(0.0, self.end - time.monotonic())
+
+    def sooner(self, margin_s: float) -> Deadline:
+        """The same budget (``seconds`` unchanged, for messages) ending ``margin_s`` earlier."""
+        early = copy.copy(self)
+        early.end -= margin_s
+        return early
+
+
+def host_port(url: str) -> tuple[str, int]:
+    """HOST and PORT of ``SCHEME:HOST:PORT``; ValueError saying what is wrong with it otherwise."""
+    scheme, _, rest = url.partition(":")
+    host, sep, port = rest.rpartition(":")
+    if not sep or not host:
+        raise ValueError(f"expected {scheme}:HOST:PORT")
+    try:
+        return host, int(port)
+    except ValueError:
+        raise ValueError(f"port {port!r} is not a number") from None
+
+
+def retryable(url: str, exc: OSError) -> bool:
+    """Whether a failed :func:`open_link` may succeed later: a TCP server not (yet) accepting, a refused connect.
+    Anything else (a UDP port already bound, a bad address) will not get better by waiting."""
+    return url.startswith("tcp:") or isinstance(exc, (ConnectionRefusedError, ConnectionResetError))
+
+
+def open_link(url: str, source_system: int, source_component: int, connect_s: float):
+    """One attempt at the pymavlink connection (``mavutil.mavfile``): OSError if it cannot be made now,
+    ValueError for an address that is not one.
+
+    For ``tcp:`` first a plain connect bounded by ``connect_s``: pymavlink's own connect has no time limit (an
+    address that never answers would hold it for minutes) and would sleep a second between its own tries."""
+    if url.startswith("tcp:"):
+        addr = host_port(url)
+        probe = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        probe.settimeout(max(0.05, connect_s))
+        try:
+            probe.connect(addr)
+        finally:
+            probe.close()
+    return mavutil.mavlink_connection(
+        url,
+        source_system=source_system,
+        source_component=source_component,
+        dialect="ardupilotmega",
+        autoreconnect=True,
+        retries=0,
+    )

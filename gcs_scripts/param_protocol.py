@@ -1,0 +1,74 @@
+"""The MAVLink parameter protocol (common.xml PARAM_REQUEST_READ, PARAM_SET, PARAM_REQUEST_LIST) as methods of
+:class:`gcs_scripts.client.VehicleClient`, which inherits them. All parameters are REAL32 on the wire; a set is
+confirmed by the vehicle's PARAM_VALUE echo, and an echo that differs means the vehicle rejected the value.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from .errors import VehicleError
+from .state import VehicleState
+
+
+class ParamProtocol:
+    """Needs the client's ``conn``, ``sysid``, ``compid``, ``state``, ``recv`` and ``pump``."""
+
+    conn: Any
+    sysid: int | None
+    compid: int
+    state: VehicleState
+
+    def param_get(self, name: str, timeout_s: float = 2.0, retries: int = 3) -> float:
+        name = name.upper()
+        for _ in range(retries):
+            self.conn.mav.param_request_read_send(self.sysid or 1, self.compid, name.encode(), -1)
+            end = time.monotonic() + timeout_s / retries
+            while time.monotonic() < end:
+                msg = self.recv(("PARAM_VALUE",), timeout_s=end - time.monotonic())
+                if msg is not None and msg.param_id == name:
+                    return msg.param_value
+        raise VehicleError(f"parameter {name}: no PARAM_VALUE (unknown name?)")
+
+    def param_set(self, name: str, value: float, timeout_s: float = 2.0, retries: int = 3) -> float:
+        """Set and return the echoed value; raises :class:`VehicleError` if the echo differs (rejected)."""
+        name = name.upper()
+        n_texts = len(self.state.texts)
+        for _ in range(retries):
+            self.conn.mav.param_set_send(
+                self.sysid or 1, self.compid, name.encode(), float(value), mavlink.MAV_PARAM_TYPE_REAL32
+            )
+            end = time.monotonic() + timeout_s / retries
+            while time.monotonic() < end:
+                msg = self.recv(("PARAM_VALUE",), timeout_s=end - time.monotonic())
+                if msg is not None and msg.param_id == name:
+                    if not math.isclose(msg.param_value, float(value), rel_tol=1e-6, abs_tol=1e-9):
+                        self.pump(0.05)
+                        reason = "; ".join(self.state.texts[n_texts:]) or "rejected"
+                        raise VehicleError(f"parameter {name} = {value}: {reason} (value stays {msg.param_value:g})")
+                    return msg.param_value
+        raise VehicleError(f"parameter {name}: no PARAM_VALUE echo (unknown name?)")
+
+    def param_list(self, timeout_s: float = 5.0) -> dict[str, float]:
+        """Full download by PARAM_REQUEST_LIST, re-reading missing indices individually."""
+        got: dict[int, tuple[str, float]] = {}
+        count = None
+        self.conn.mav.param_request_list_send(self.sysid or 1, self.compid)
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end and (count is None or len(got) < count):
+            msg = self.recv(("PARAM_VALUE",), timeout_s=0.3)
+            if msg is None:
+                if count is not None:
+                    for i in range(count):
+                        if i not in got:
+                            self.conn.mav.param_request_read_send(self.sysid or 1, self.compid, b"", i)
+                continue
+            count = msg.param_count
+            got[msg.param_index] = (msg.param_id, msg.param_value)
+        if count is None or len(got) < count:
+            raise VehicleError(f"parameter download incomplete: {len(got)} of {count}")
+        return {name: value for _i, (name, value) in sorted(got.items())}
