@@ -31,6 +31,7 @@ from .link import host_port
 from .logread import FlightLog, LogError, read_tlog
 from .ports import BASE_QGC_PORT
 from .procedures import BadTarget
+from .status import StatusTracker
 
 EXIT_OK, EXIT_FAIL, EXIT_USAGE, EXIT_NO_VEHICLE, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 DEFAULT_URL = f"udpin:127.0.0.1:{BASE_QGC_PORT}"
@@ -199,6 +200,24 @@ def connect(url: str, deadline: Deadline) -> VehicleClient:
     except BaseException:
         client.close()
         raise
+
+
+def fly(ctx: Context, procedure: Callable[..., dict], label: str, *args: Any, **kwargs: Any) -> dict:
+    """``procedure(client, *args, **kwargs)`` (one of :mod:`gcs_scripts.procedures`) on the connected vehicle, with
+    the live status line, ``label`` first, while it runs."""
+    client = ctx.vehicle()
+    tracker = StatusTracker(client)
+    data = procedure(client, *args, on_message=lambda _m: ctx.progress.show(tracker.line(label)), **kwargs)
+    ctx.progress.done()
+    return data
+
+
+def held_text(args: argparse.Namespace, data: dict, after: str) -> str:
+    """How a ``--alt`` target was held (takeoff, goto), for people."""
+    return (
+        f"held {fmt(data['alt_m'], '.2f', 'm')} (±{args.tol:g} m for {args.hold:g} s) "
+        f"{fmt(data['reached_after_s'], '.1f', 's')} after {after} (vehicle time)"
+    )
 
 
 def read_tlog_or_fail(path: str | Path) -> FlightLog:

@@ -5,8 +5,7 @@ from __future__ import annotations
 import sys
 
 from .. import cli_support, procedures
-from ..cli_support import Context, Result, fmt
-from ..status import StatusTracker
+from ..cli_support import Context, Result
 
 NAME = "goto"
 HELP = "change altitude to --alt metres above home (in the air, GUIDED) and wait until it is held"
@@ -21,22 +20,8 @@ def add_arguments(ap) -> None:
 
 def run(ctx: Context) -> Result:
     a = ctx.args
-    c = ctx.vehicle()
-    tracker = StatusTracker(c)
-    data = procedures.goto_and_hold(
-        c,
-        a.alt,
-        a.tol,
-        max(a.hold, 0.0),
-        truth=a.truth,
-        on_message=lambda _m: ctx.progress.show(tracker.line("goto  ")),
-    )
-    ctx.progress.done()
-    text = (
-        f"at {a.alt:g} m: held {fmt(data['alt_m'], '.2f', 'm')} (±{a.tol:g} m for {a.hold:g} s) "
-        f"{fmt(data['reached_after_s'], '.1f', 's')} after the command (vehicle time)"
-    )
-    return Result(data, text)
+    data = cli_support.fly(ctx, procedures.goto_and_hold, "goto  ", a.alt, a.tol, max(a.hold, 0.0), truth=a.truth)
+    return Result(data, f"at {a.alt:g} m: " + cli_support.held_text(a, data, "the command"))
 
 
 def main(argv=None) -> int:

@@ -6,7 +6,6 @@ import sys
 
 from .. import cli_support, procedures
 from ..cli_support import Context, Result, fmt
-from ..status import StatusTracker
 
 NAME = "land"
 HELP = "land and wait until the vehicle is on the ground and disarmed"
@@ -18,10 +17,7 @@ def add_arguments(ap) -> None:
 
 
 def run(ctx: Context) -> Result:
-    c = ctx.vehicle()
-    tracker = StatusTracker(c)
-    data = procedures.land_and_wait(c, on_message=lambda _m: ctx.progress.show(tracker.line("land  ")))
-    ctx.progress.done()
+    data = cli_support.fly(ctx, procedures.land_and_wait, "land  ")
     if data["already_landed"]:
         return Result(data, "already on the ground and disarmed")
     return Result(

@@ -9,8 +9,7 @@ from __future__ import annotations
 import sys
 
 from .. import cli_support, procedures
-from ..cli_support import Context, Result, fmt
-from ..status import StatusTracker
+from ..cli_support import Context, Result
 
 NAME = "takeoff"
 HELP = "arm, take off to --alt metres and wait until the altitude is held"
@@ -27,22 +26,8 @@ def add_arguments(ap) -> None:
 
 def run(ctx: Context) -> Result:
     a = ctx.args
-    c = ctx.vehicle()
-    tracker = StatusTracker(c)
-    data = procedures.takeoff_and_hold(
-        c,
-        a.alt,
-        a.tol,
-        max(a.hold, 0.0),
-        truth=a.truth,
-        on_message=lambda _m: ctx.progress.show(tracker.line("takeoff  ")),
-    )
-    ctx.progress.done()
-    text = (
-        f"took off to {a.alt:g} m: held {fmt(data['alt_m'], '.2f', 'm')} (±{a.tol:g} m for {a.hold:g} s) "
-        f"{fmt(data['reached_after_s'], '.1f', 's')} after the takeoff command (vehicle time)"
-    )
-    return Result(data, text)
+    data = cli_support.fly(ctx, procedures.takeoff_and_hold, "takeoff  ", a.alt, a.tol, max(a.hold, 0.0), truth=a.truth)
+    return Result(data, f"took off to {a.alt:g} m: " + cli_support.held_text(a, data, "the takeoff command"))
 
 
 def main(argv=None) -> int:
