@@ -1,1 +1,3 @@
-"""vtol-sitl plant simulator: vertical dynamics, barometer, the lockstep MAVLink link and launchers."""
+"""vtol-sitl's simulation side, by job: ``plant`` (dynamics, barometer, sensor faults), ``sim`` (the ``vtol-sim``
+process), ``batch`` (in-process closed loop, step metrics, ``vtol-paper``), ``sitl`` (``vtol-sitl``, instance
+claims, the pytest plugin) and ``tools`` (``vtol-bench``, the UDP fault proxy)."""

@@ -1,5 +1,5 @@
 import sys
 
-from sim_bridge.sim import main
+from sim_bridge.sim.cli import main
 
 sys.exit(main())

@@ -6,7 +6,6 @@ experiments (``vtol-paper``) and closed-loop tests. Deterministic for a given se
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -15,8 +14,8 @@ import numpy as np
 from autopilot.core.flight import CoreInputs, CoreOutputs, FlightCore
 from autopilot.params import ParamSet
 
-from .baro import BaroConfig, Barometer
-from .plant import PlantParams, VerticalPlant
+from ..plant.baro import BaroConfig, Barometer
+from ..plant.dynamics import PlantParams, VerticalPlant
 
 
 @dataclass
@@ -108,38 +107,3 @@ class ClosedLoop:
         for result in (self.core.arm(), self.core.takeoff(alt_m)):
             if not result.ok:
                 raise RuntimeError(result.reason)
-
-
-def step_metrics(
-    t: np.ndarray,
-    alt: np.ndarray,
-    climb: np.ndarray,
-    target_m: float,
-    t0_s: float,
-    saturated: np.ndarray | None = None,
-    dt_s: float = 0.01,
-) -> dict:
-    """Step-response figures from ``t0_s`` on: overshoot %, peak climb, times within 2 % / 0.5 %, final error."""
-    sel = t >= t0_s
-    tt, zz, vv = t[sel] - t0_s, alt[sel], climb[sel]
-    start = zz[0]
-    span = target_m - start
-    overshoot = max(0.0, float(np.max((zz - target_m) * np.sign(span))) / abs(span) * 100.0)
-
-    def settle(frac: float) -> float:
-        outside = np.nonzero(np.abs(zz - target_m) > frac * abs(target_m))[0]
-        if len(outside) == 0:
-            return 0.0
-        if outside[-1] == len(zz) - 1:
-            return math.inf
-        return float(tt[outside[-1] + 1])
-
-    sat_s = 0.0 if saturated is None else float(np.count_nonzero(saturated[sel]) * dt_s)
-    return {
-        "overshoot_pct": overshoot,
-        "peak_climb_mps": float(np.max(vv * np.sign(span))),
-        "t_within_2pct_s": settle(0.02),
-        "t_within_0p5pct_s": settle(0.005),
-        "thrust_saturated_s": sat_s,
-        "final_error_m": float(zz[-1] - target_m),
-    }

@@ -25,9 +25,10 @@ from autopilot.core.estimator import AltitudeKF, KfConfig
 from autopilot.core.model import VehicleModel
 from autopilot.params import ParamSet
 
-from .baro import BaroConfig
-from .closed_loop import ClosedLoop, step_metrics
-from .plant import VerticalPlant
+from ..plant.baro import BaroConfig
+from ..plant.dynamics import VerticalPlant
+from .closed_loop import ClosedLoop
+from .metrics import step_metrics
 
 R_VALUES = (0.01, 10000.0, 1e-6)
 RATE_HZ = 100.0

@@ -2,7 +2,7 @@
 
     m·z̈ = k_u·u² − m·g − B·ż + F_ext(t)
 
-Plain floats, no numpy, so one step costs a few microseconds. Ground contact: z ≥ 0; on the ground the
+Plain floats, no numpy: the lockstep sim steps it every tick. Ground contact: z ≥ 0; on the ground the
 vehicle cannot sink and leaves only when the net upward force is positive (T + F_ext > m·g).
 """
 
@@ -116,7 +116,7 @@ class VerticalPlant:
                 z, v = 0.0, 0.0
                 t += h
                 continue
-            # RK4 on ż = v, v̇ = (F − B·v)/m: _accel's arithmetic written out (the same bits, a third of the time).
+            # RK4 on ż = v, v̇ = (F − B·v)/m: _accel's arithmetic written out (the same bits, no calls).
             k1z, k1v = v, (f1 - drag * v) / m
             k2z = v + 0.5 * h * k1v
             k2v = (f2 - drag * k2z) / m

@@ -1,9 +1,8 @@
 """``vtol-sitl``: start a sim and an autopilot per instance, like ArduPilot's ``sim_vehicle.py``.
 
-Instance i uses sim port 4560+10·i, GCS ports 14550+10·i (QGroundControl, MAVProxy), 14540+i (MAVSDK, PX4's
-convention: 14540+10·i would be instance i−1's 14550 port) and TCP 5760+10·i, and sysid i+1. Each process writes
+Instance i's ports are the plan in :mod:`sim_bridge.sitl.instances`; its sysid is i+1. Each process writes
 to its own log file. In lockstep each sim/autopilot pair is pinned to one core: waking a sleeping process on
-the other core (~40 µs on a VM) costs about as much as a step's work. The exception is a single instance at
+the other core (on a VM) costs about as much as a step's work. The exception is a single instance at
 ``--speed 0`` on a machine with two or more cores: there the sim and the autopilot each get a core of their
 own and busy-wait for each other's datagrams (``--spin-us``), which keeps their caches warm and lets the
 autopilot's telemetry and logging run while the sim steps; the pair then uses two cores fully while it runs
@@ -14,19 +13,18 @@ ends the run with a non-zero exit and the tail of its log.
 from __future__ import annotations
 
 import argparse
-import fcntl
 import os
 import signal
-import socket
 import subprocess
 import sys
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .instances import claim_instance, instance_ok, ports, ports_free
+
 STOP_WAIT_S = 3.0
-SPIN_US = 500  # busy-wait budget of a spinning pair (a step takes 50-100 µs; a miss falls back to sleeping)
+SPIN_US = 500  # busy-wait budget of a spinning pair (a few steps' work; a miss falls back to sleeping)
 PR_SET_PDEATHSIG = 1
 
 
@@ -39,16 +37,6 @@ def _die_with_parent() -> None:
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
     except (OSError, AttributeError):
         pass
-
-
-def ports(instance: int) -> dict[str, int]:
-    off = 10 * instance
-    return {"sim": 4560 + off, "qgc": 14550 + off, "mavsdk": 14540 + instance, "tcp": 5760 + off}
-
-
-def instance_ok(instance: int) -> bool:
-    """MAVSDK's 14540+i meets a QGC port 14550+10·j only when i is a non-zero multiple of 10."""
-    return 0 <= instance <= 99 and (instance < 10 or instance % 10 != 0)
 
 
 @dataclass
@@ -189,49 +177,6 @@ class Instance:
             return "\n".join(self.logs[what].read_text(errors="replace").splitlines()[-lines:])
         except (OSError, KeyError):
             return ""
-
-
-LOCK_DIR = Path(tempfile.gettempdir()) / "vtol-sitl-locks"
-
-
-def ports_free(instance: int, gcs: bool = True) -> bool:
-    """Every port of ``instance`` can be bound on loopback right now; with ``gcs=False`` only those the vehicle
-    binds itself (the sim's UDP port and the autopilot's TCP server): a ground station already listening on its
-    GCS ports is how a vehicle is meant to be met."""
-    p = ports(instance)
-    checks = [(socket.SOCK_DGRAM, p["sim"]), (socket.SOCK_STREAM, p["tcp"])]
-    if gcs:
-        checks += [(socket.SOCK_DGRAM, p["qgc"]), (socket.SOCK_DGRAM, p["mavsdk"])]
-    for kind, port in checks:
-        s = socket.socket(socket.AF_INET, kind)
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError:
-            return False
-        finally:
-            s.close()
-    return True
-
-
-def claim_instance(first: int, last: int = 99, core: int | None = None):
-    """(instance, lock file) for the first instance in first..last whose lock we get and whose ports are free,
-    so parallel pytest workers and benchmarks never clash; with ``core``, only instances the pinning rule
-    (cpus[i % n]) puts on that core. Raises RuntimeError when none is free."""
-    LOCK_DIR.mkdir(parents=True, exist_ok=True)
-    cpus = sorted(os.sched_getaffinity(0))
-    for i in range(first, last + 1):
-        if not instance_ok(i) or (core is not None and cpus[i % len(cpus)] != core):
-            continue
-        fh = open(LOCK_DIR / f"instance-{i}.lock", "w")
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            fh.close()
-            continue
-        if ports_free(i):
-            return i, fh
-        fh.close()
-    raise RuntimeError(f"no free vtol-sitl instance in {first}..{last}")
 
 
 def spin_us_for(speed: float, instances: int, no_spin: bool = False) -> int:

@@ -19,8 +19,8 @@ import pytest
 
 from gcs_scripts.client import VehicleClient
 
+from .instances import claim_instance as launcher_claim
 from .launcher import Instance
-from .launcher import claim_instance as launcher_claim
 
 FIRST_TEST_INSTANCE = 11
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from autopilot.core.flight import FlightState, Mode
-from sim_bridge.closed_loop import ClosedLoop
+from sim_bridge.batch.closed_loop import ClosedLoop
 
 pytestmark = pytest.mark.closed_loop
 

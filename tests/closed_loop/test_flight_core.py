@@ -6,7 +6,7 @@ import pytest
 
 from autopilot.core.flight import FlightState, Mode
 from autopilot.params import ParamSet
-from sim_bridge.closed_loop import ClosedLoop
+from sim_bridge.batch.closed_loop import ClosedLoop
 
 pytestmark = pytest.mark.closed_loop
 

@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from sim_bridge import paper
+from sim_bridge.batch import paper
 
 pytestmark = pytest.mark.closed_loop
 

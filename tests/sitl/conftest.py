@@ -1,6 +1,6 @@
 import pytest
 
-from sim_bridge.pytest_plugin import SitlVehicle, claim_instance
+from sim_bridge.sitl.pytest_plugin import SitlVehicle, claim_instance
 
 
 @pytest.fixture(scope="module")

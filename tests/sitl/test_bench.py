@@ -15,7 +15,7 @@ pytestmark = pytest.mark.sitl
 
 def bench_cmd() -> list[str]:
     script = Path(sys.executable).parent / "vtol-bench"
-    return [str(script)] if script.exists() else [sys.executable, "-m", "sim_bridge.bench"]
+    return [str(script)] if script.exists() else [sys.executable, "-m", "sim_bridge.tools.bench"]
 
 
 def positive(x) -> bool:

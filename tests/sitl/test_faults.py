@@ -13,9 +13,9 @@ from pymavlink.dialects.v20 import ardupilotmega as M
 
 from autopilot.params import SPECS
 from gcs_scripts.client import VehicleClient
-from sim_bridge.fault_proxy import FaultProxy, Faults
-from sim_bridge.launcher import Instance
-from sim_bridge.pytest_plugin import claim_instance
+from sim_bridge.sitl.launcher import Instance
+from sim_bridge.sitl.pytest_plugin import claim_instance
+from sim_bridge.tools.fault_proxy import FaultProxy, Faults
 
 pytestmark = pytest.mark.sitl
 

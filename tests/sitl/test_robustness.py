@@ -11,7 +11,7 @@ import time
 import pytest
 
 from gcs_scripts.client import VehicleClient
-from sim_bridge.pytest_plugin import claim_instance
+from sim_bridge.sitl.pytest_plugin import claim_instance
 
 pytestmark = pytest.mark.sitl
 
@@ -78,7 +78,7 @@ def test_three_instances_with_vtol_sitl(tmp_path):
         [
             sys.executable,
             "-m",
-            "sim_bridge.launcher",
+            "sim_bridge.sitl",
             "--instances",
             "3",
             "--speed",
@@ -135,7 +135,7 @@ def test_vtol_sitl_exits_nonzero_when_a_child_dies(tmp_path):
         [
             sys.executable,
             "-m",
-            "sim_bridge.launcher",
+            "sim_bridge.sitl",
             "--first-instance",
             str(i),
             "--speed",
@@ -176,7 +176,7 @@ def test_vtol_sitl_first_free_skips_a_held_instance_and_refuses_a_busy_one(tmp_p
     cmd = [
         sys.executable,
         "-m",
-        "sim_bridge.launcher",
+        "sim_bridge.sitl",
         "--speed",
         "1",
         "--log-dir",

@@ -21,7 +21,8 @@ from pathlib import Path
 
 import pytest
 
-from sim_bridge.fault_proxy import COUNTER_NAMES, FaultProxy, Faults, main
+from sim_bridge.tools.fault_proxy import COUNTER_NAMES, FaultProxy, Faults
+from sim_bridge.tools.fault_proxy.cli import main
 
 pytestmark = pytest.mark.unit
 
@@ -330,7 +331,7 @@ def test_cli_forwards_and_prints_counters_on_sigterm(peers):
         [
             sys.executable,
             "-m",
-            "sim_bridge.fault_proxy",
+            "sim_bridge.tools.fault_proxy",
             "--listen",
             "127.0.0.1:0",
             "--target",

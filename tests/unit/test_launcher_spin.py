@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from sim_bridge.launcher import SPIN_US, Instance, spin_us_for
+from sim_bridge.sitl.launcher import SPIN_US, Instance, spin_us_for
 
 pytestmark = pytest.mark.unit
 

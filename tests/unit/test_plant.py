@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from autopilot.core.baro_alt import BaroZero, pressure_altitude_m
-from sim_bridge.baro import BaroConfig, Barometer, isa_pressure_hpa
-from sim_bridge.plant import PlantParams, VerticalPlant
+from sim_bridge.plant.baro import BaroConfig, Barometer, isa_pressure_hpa
+from sim_bridge.plant.dynamics import PlantParams, VerticalPlant
 
 pytestmark = pytest.mark.unit
 P = PlantParams()

@@ -1,6 +1,5 @@
 """The hand-written sim-link framer against pymavlink, byte for byte (sim_bridge.mavcodec, autopilot.shell.simlink)."""
 
-import argparse
 import math
 import os
 import random
@@ -16,8 +15,10 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 from autopilot.core.errors import ConfigError  # noqa: E402
 from autopilot.shell.cli import check_rate  # noqa: E402
 from autopilot.shell.simlink import SimLink  # noqa: E402
-from sim_bridge import sim as sim_mod  # noqa: E402
 from sim_bridge.mavcodec import HOME_LAT_DEG, HOME_LON_DEG, SimCodec  # noqa: E402
+from sim_bridge.sim.cli import build_parser  # noqa: E402
+from sim_bridge.sim.config import SimConfig  # noqa: E402
+from sim_bridge.sim.process import Sim  # noqa: E402
 
 pytestmark = pytest.mark.unit
 
@@ -229,24 +230,21 @@ def test_frame_time_off_grid_falls_back_to_milliseconds():
 @pytest.mark.parametrize("rate_hz", [50, 100, 125, 160, 200, 250, 400, 500])
 def test_rates_with_whole_microsecond_periods_are_accepted(rate_hz):
     assert check_rate(float(rate_hz)) == rate_hz
-    assert (
-        sim_mod.check_args(argparse.Namespace(**vars(sim_mod.build_parser().parse_args(["--rate-hz", str(rate_hz)]))))
-        is None
-    )
+    assert SimConfig.from_args(build_parser().parse_args(["--rate-hz", str(rate_hz)])).rate_hz == rate_hz
 
 
 @pytest.mark.parametrize("rate_hz", [49.0, 300.0, 333.333, 501.0, 0.0, -100.0, math.nan])
 def test_other_rates_are_refused(rate_hz):
     with pytest.raises(ConfigError):
         check_rate(rate_hz)
-    args = sim_mod.build_parser().parse_args([])
+    args = build_parser().parse_args([])
     args.rate_hz = rate_hz
-    assert "whole-microsecond" in sim_mod.check_args(args)
+    with pytest.raises(ConfigError, match="whole-microsecond"):
+        SimConfig.from_args(args)
 
 
 def test_sim_counts_microseconds_and_answers_both_reply_forms():
-    args = sim_mod.build_parser().parse_args(["--rate-hz", "400", "--port", "0", "--duration", "1"])
-    s = sim_mod.Sim(args)
+    s = Sim(SimConfig.from_args(build_parser().parse_args(["--rate-hz", "400", "--port", "0", "--duration", "1"])))
     try:
         s.k = 3
         assert (s.time_us, s.time_ms) == (7500, 7)

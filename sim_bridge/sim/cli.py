@@ -1,0 +1,137 @@
+"""``vtol-sim``: the plant-simulator process's command line (options, start-up line, exit summary).
+
+The process itself is :class:`~sim_bridge.sim.process.Sim`, configured by a
+:class:`~sim_bridge.sim.config.SimConfig`. Exit codes: 0 after a run, 2 for a bad option or a port that
+cannot be bound. The last line, ``vtol-sim: summary {json}``, is what ``vtol-bench`` reads.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import signal
+import sys
+import time
+
+from autopilot.core.errors import ConfigError
+
+from .config import SimConfig
+from .process import Sim
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="vtol-sim", description="vtol-sitl plant simulator (vertical dynamics + barometer)."
+    )
+    ap.add_argument("-I", "--instance", type=int, default=0, help="instance i: port 4560+10*i (default 0)")
+    ap.add_argument("--host", default="127.0.0.1", help="bind address (default 127.0.0.1)")
+    ap.add_argument("--port", type=int, default=None, help="bind port (default 4560+10*i)")
+    ap.add_argument(
+        "--rate-hz", type=float, default=100.0, help="sensor/control rate, whole-µs period, 50-500 Hz (default 100)"
+    )
+    ap.add_argument(
+        "--speed",
+        type=float,
+        default=0.0,
+        help="lockstep pacing: sim seconds per wall second; 0 = as fast as possible (default)",
+    )
+    ap.add_argument("--realtime", action="store_true", help="integrate on the wall clock instead of lockstep")
+    ap.add_argument(
+        "--spin-us",
+        type=int,
+        default=0,
+        metavar="US",
+        help="lockstep: busy-wait up to US µs for each reply before sleeping (needs its own core; default 0)",
+    )
+    ap.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
+    ap.add_argument("--duration", type=float, default=None, help="stop after this much sim time, s")
+    ap.add_argument("--initial-alt", type=float, default=0.0, help="initial altitude above ground, m (default 0)")
+    ap.add_argument("--baro-noise", type=float, default=0.1, help="baro noise std, m (default 0.1)")
+    ap.add_argument("--field-amsl", type=float, default=0.0, help="ground height above sea level, m (default 0)")
+    ap.add_argument("--mass", type=float, default=2.5, help="true vehicle mass, kg (default 2.5)")
+    ap.add_argument(
+        "--gust-n",
+        type=float,
+        default=0.0,
+        help="disturbance force, N (positive up), applied from --gust-at for --gust-for",
+    )
+    ap.add_argument("--gust-at", type=float, default=0.0, help="disturbance start, sim s")
+    ap.add_argument("--gust-for", type=float, default=1e9, help="disturbance duration, s")
+    ap.add_argument("--truth-csv", default=None, help="write the true trajectory (float64) to this CSV")
+    ap.add_argument(
+        "--baro-fail-at", type=float, default=None, help="fault: the barometer gives no reading from this sim time, s"
+    )
+    ap.add_argument("--baro-fail-for", type=float, default=1e9, help="fault: ... for this long, s (default: for ever)")
+    ap.add_argument(
+        "--baro-glitch-at",
+        type=float,
+        default=None,
+        help="fault: add --baro-glitch-m to the baro from this sim time, s",
+    )
+    ap.add_argument("--baro-glitch-m", type=float, default=20.0, help="fault: glitch size, m (default 20)")
+    ap.add_argument("--baro-glitch-for", type=float, default=1.0, help="fault: glitch duration, s (default 1)")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        config = SimConfig.from_args(build_parser().parse_args(argv))
+    except ConfigError as exc:
+        print(f"vtol-sim: {exc}", file=sys.stderr)
+        return 2
+    try:
+        sim = Sim(config)
+    except OSError as exc:
+        print(
+            f"vtol-sim: cannot bind {config.host}:{config.port}: {exc.strerror} (another sim running? use --instance)",
+            file=sys.stderr,
+        )
+        return 2
+
+    def stop(*_a):
+        sim.running = False
+
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
+    mode = (
+        "realtime"
+        if config.realtime
+        else f"lockstep speed {config.speed:g}"
+        if config.speed
+        else "lockstep as fast as possible"
+    )
+    print(f"vtol-sim: {config.host}:{config.port}, {mode}, {config.rate_hz:g} Hz, seed {config.seed}", flush=True)
+    wall0 = time.monotonic()
+    try:
+        sim.run_realtime() if config.realtime else sim.run_lockstep()
+    finally:
+        sim.close()
+    end = time.monotonic()
+    wall = end - wall0
+    t = sim.time_us / 1e6
+    print(
+        f"vtol-sim: stopped at t = {t:.2f} s after {wall:.2f} s wall "
+        f"({t / wall if wall > 0 else 0:.1f} sim s per wall s "
+        f"incl. waiting for the autopilot), resends {sim.resends}, stale replies {sim.stale}",
+        flush=True,
+    )
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    served = end - sim.first_frame_wall if sim.first_frame_wall is not None else None
+    # One machine-readable line for vtol-bench: wall time from the first frame served to the end.
+    print(
+        "vtol-sim: summary "
+        + json.dumps(
+            {
+                "sim_s": t,
+                "ticks": sim.k,
+                "wall_s": wall,
+                "served_wall_s": served,
+                "resends": sim.resends,
+                "stale": sim.stale,
+                "cpu_s": ru.ru_utime + ru.ru_stime,
+            }
+        ),
+        flush=True,
+    )
+    return 0

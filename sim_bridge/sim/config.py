@@ -1,0 +1,103 @@
+"""The sim's configuration: a frozen, typed record built from ``vtol-sim``'s options, checked on creation.
+
+Its error messages name the command-line options, since that is where every value comes from; ``vtol-sim``
+prints them as they are.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from dataclasses import dataclass, field
+
+from autopilot.core.errors import ConfigError
+
+from ..plant.faults import SensorFaults
+
+BASE_PORT = 4560
+
+
+def period_us(rate_hz: float) -> int:
+    return int(round(1e6 / rate_hz))
+
+
+def rate_ok(rate_hz: float) -> bool:
+    """50-500 Hz with a period of a whole number of microseconds (e.g. 100, 250, 400: 2500 µs)."""
+    if not (math.isfinite(rate_hz) and 50.0 <= rate_hz <= 500.0):
+        return False
+    p = 1e6 / rate_hz
+    return abs(p - round(p)) <= 1e-6
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Where the sim listens, how it runs, the simulated vehicle and its faults (units in the names)."""
+
+    host: str = "127.0.0.1"
+    port: int = BASE_PORT
+    rate_hz: float = 100.0
+    speed: float = 0.0  # lockstep pacing: sim seconds per wall second; 0 = as fast as possible
+    realtime: bool = False
+    spin_us: int = 0
+    seed: int = 1
+    duration_s: float | None = None
+    initial_alt_m: float = 0.0
+    baro_noise_m: float = 0.1
+    field_amsl_m: float = 0.0
+    mass_kg: float = 2.5
+    truth_csv: str | None = None
+    faults: SensorFaults = field(default_factory=SensorFaults)
+
+    def __post_init__(self) -> None:
+        err = self._check()
+        if err:
+            raise ConfigError(err)
+
+    def _check(self) -> str | None:
+        if not rate_ok(self.rate_hz):
+            return (
+                f"--rate-hz {self.rate_hz:g}: use 50-500 Hz with a whole-microsecond period "
+                "(e.g. 50, 100, 200, 250, 400, 500)"
+            )
+        if not 0 <= self.spin_us <= 100_000:
+            return f"--spin-us {self.spin_us}: use 0 (off) to 100000"
+        if not (math.isfinite(self.speed) and self.speed >= 0):
+            return f"--speed {self.speed}: use 0 (as fast as possible) or a positive factor"
+        if not (math.isfinite(self.initial_alt_m) and self.initial_alt_m >= 0):
+            return f"--initial-alt {self.initial_alt_m}: must be >= 0"
+        if not (math.isfinite(self.baro_noise_m) and self.baro_noise_m >= 0):
+            return f"--baro-noise {self.baro_noise_m}: must be >= 0"
+        if not (math.isfinite(self.mass_kg) and self.mass_kg > 0):
+            return f"--mass {self.mass_kg}: must be > 0"
+        if self.duration_s is not None and not self.duration_s > 0:
+            return f"--duration {self.duration_s}: must be > 0"
+        return None
+
+    @classmethod
+    def from_args(cls, args: argparse.Namespace) -> SimConfig:
+        """From ``vtol-sim``'s parsed options; the port defaults to 4560+10·instance. Raises ConfigError."""
+        return cls(
+            host=args.host,
+            port=BASE_PORT + 10 * args.instance if args.port is None else args.port,
+            rate_hz=args.rate_hz,
+            speed=args.speed,
+            realtime=args.realtime,
+            spin_us=args.spin_us,
+            seed=args.seed,
+            duration_s=args.duration,
+            initial_alt_m=args.initial_alt,
+            baro_noise_m=args.baro_noise,
+            field_amsl_m=args.field_amsl,
+            mass_kg=args.mass,
+            truth_csv=args.truth_csv,
+            faults=SensorFaults(
+                baro_fail_at_s=args.baro_fail_at,
+                baro_fail_for_s=args.baro_fail_for,
+                baro_glitch_at_s=args.baro_glitch_at,
+                baro_glitch_m=args.baro_glitch_m,
+                baro_glitch_for_s=args.baro_glitch_for,
+                gust_n=args.gust_n,
+                gust_at_s=args.gust_at,
+                gust_for_s=args.gust_for,
+            ),
+        )

@@ -1,0 +1,67 @@
+"""The instance plan and its claims: the ports of instance i, which instance numbers are usable, and a lock
+file per instance so parallel test workers, benchmarks and ``vtol-sitl --first-free`` never take the same one.
+
+Instance i uses sim port 4560+10·i, GCS ports 14550+10·i (QGroundControl, MAVProxy), 14540+i (MAVSDK, PX4's
+convention: 14540+10·i would be instance i−1's 14550 port) and TCP 5760+10·i.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import socket
+import tempfile
+from pathlib import Path
+
+
+def ports(instance: int) -> dict[str, int]:
+    off = 10 * instance
+    return {"sim": 4560 + off, "qgc": 14550 + off, "mavsdk": 14540 + instance, "tcp": 5760 + off}
+
+
+def instance_ok(instance: int) -> bool:
+    """MAVSDK's 14540+i meets a QGC port 14550+10·j only when i is a non-zero multiple of 10."""
+    return 0 <= instance <= 99 and (instance < 10 or instance % 10 != 0)
+
+
+LOCK_DIR = Path(tempfile.gettempdir()) / "vtol-sitl-locks"
+
+
+def ports_free(instance: int, gcs: bool = True) -> bool:
+    """Every port of ``instance`` can be bound on loopback right now; with ``gcs=False`` only those the vehicle
+    binds itself (the sim's UDP port and the autopilot's TCP server): a ground station already listening on its
+    GCS ports is how a vehicle is meant to be met."""
+    p = ports(instance)
+    checks = [(socket.SOCK_DGRAM, p["sim"]), (socket.SOCK_STREAM, p["tcp"])]
+    if gcs:
+        checks += [(socket.SOCK_DGRAM, p["qgc"]), (socket.SOCK_DGRAM, p["mavsdk"])]
+    for kind, port in checks:
+        s = socket.socket(socket.AF_INET, kind)
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+        finally:
+            s.close()
+    return True
+
+
+def claim_instance(first: int, last: int = 99, core: int | None = None):
+    """(instance, lock file) for the first instance in first..last whose lock we get and whose ports are free,
+    so parallel pytest workers and benchmarks never clash; with ``core``, only instances the pinning rule
+    (cpus[i % n]) puts on that core. Raises RuntimeError when none is free."""
+    LOCK_DIR.mkdir(parents=True, exist_ok=True)
+    cpus = sorted(os.sched_getaffinity(0))
+    for i in range(first, last + 1):
+        if not instance_ok(i) or (core is not None and cpus[i % len(cpus)] != core):
+            continue
+        fh = open(LOCK_DIR / f"instance-{i}.lock", "w")
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.close()
+            continue
+        if ports_free(i):
+            return i, fh
+        fh.close()
+    raise RuntimeError(f"no free vtol-sitl instance in {first}..{last}")

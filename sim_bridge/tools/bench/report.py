@@ -1,0 +1,128 @@
+"""All measurements in one run (:func:`measure`, the ``--json`` object) and the table printed without ``--json``."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+
+from ...sitl.launcher import spin_us_for
+from .core_step import core_step
+from .lockstep import SCRIPT, run_lockstep
+from .machine import stall_probe
+from .pingpong import run_pingpong
+from .realtime import run_baseline, run_realtime
+
+
+def measure(args: argparse.Namespace) -> dict:
+    quick = args.quick
+    runs = args.runs if args.runs is not None else (1 if quick else 3)
+    lock_s = args.lockstep_s if args.lockstep_s is not None else (6.0 if quick else 60.0)
+    rt_s = args.realtime_s if args.realtime_s is not None else (1.0 if quick else 20.0)
+    pp_steps = 1000 if quick else 20000
+    load0 = os.getloadavg()
+    spin = spin_us_for(0.0, 1) if len(os.sched_getaffinity(0)) > 1 else 0  # as vtol-sitl --speed 0 runs one instance
+    modes = {"default": spin, "one_core": 0} if spin else {"default": 0}
+    res = {m: {"lock": [], "ceil": [], "fast": []} for m in modes}
+    for _ in range(runs):  # each lockstep run next to its ceilings, on the same cores, so they see the same load
+        for mode, spin_us in modes.items():
+            r = res[mode]
+            r["lock"].append(run_lockstep(lock_s, spin_us=spin_us))
+            cores = r["lock"][-1]["cores"]
+            r["ceil"].append(run_pingpong(pp_steps, cores, spin_us=spin_us))
+            r["fast"].append(run_pingpong(pp_steps, cores, fast=True, spin_us=spin_us))
+
+    def figures(r: dict) -> dict:
+        lock_speed = statistics.median(x["speedup"] for x in r["lock"])
+        ceil_speed = statistics.median(x["speedup"] for x in r["ceil"])
+        return {
+            "lockstep_speedup": lock_speed,
+            "lockstep_runs": [x["speedup"] for x in r["lock"]],
+            "ceiling_speedup": ceil_speed,
+            "ceiling_steps_per_s": statistics.median(x["steps_per_s"] for x in r["ceil"]),
+            "lockstep_over_ceiling": lock_speed / ceil_speed if ceil_speed > 0 else 0.0,
+            "ceiling_fast_speedup": statistics.median(x["speedup"] for x in r["fast"]),
+        }
+
+    main_fig = figures(res["default"])
+    lock = res["default"]["lock"]
+    realtime = {f"{r:g}": run_realtime(r, rt_s) | {"baseline": run_baseline(r, rt_s)} for r in (100.0, 400.0)}
+    stalls = stall_probe(0.5 if quick else 3.0)
+    core = core_step(500 if quick else 5000)
+    return {
+        **main_fig,
+        "lockstep": {"sim_s": lock_s, "rate_hz": 100.0, "script": SCRIPT, "spin_us": spin, "runs": lock},
+        "one_core": figures(res["one_core"]) | {"runs": res["one_core"]["lock"]} if "one_core" in res else None,
+        "realtime": realtime,
+        "stalls": stalls,
+        "core_step_us": core["median_us"],
+        "core_step_p99_us": core["p99_us"],
+        "cpus": len(os.sched_getaffinity(0)),
+        "loadavg_start": list(load0),
+        "loadavg_end": list(os.getloadavg()),
+        "quick": quick,
+    }
+
+
+def table(r: dict) -> str:
+    lines = [
+        f"vtol-bench ({'quick, ' if r['quick'] else ''}{r['cpus']} CPUs, load "
+        f"{r['loadavg_start'][0]:.2f} -> {r['loadavg_end'][0]:.2f})",
+        "",
+    ]
+    lk = r["lockstep"]
+    lines.append(f"lockstep 100 Hz, {lk['sim_s']:g} s sim, telemetry + tlog, script {lk['script']}")
+    blocks = [(r, "sim and autopilot on a core each, busy-waiting" if lk["spin_us"] else "pair pinned to one core")]
+    if r.get("one_core"):
+        blocks.append((r["one_core"], "pair pinned to one core, sleeping in poll() (--no-spin)"))
+    for fig, how in blocks:
+        lines.append(f" {how}:")
+        lines.append(
+            f"  speedup (median)        {fig['lockstep_speedup']:8.1f} x   runs: "
+            + ", ".join(f"{x:.1f}" for x in fig["lockstep_runs"])
+        )
+        run0 = (lk["runs"] if fig is r else fig["runs"])[0]
+        lines.append(
+            f"  autopilot work p50      {run0['autopilot_work_p50_us']:8.0f} us/frame, max alt "
+            f"{run0['max_alt_m'] if run0['max_alt_m'] is not None else float('nan'):.2f} m, "
+            f"resends {run0['resends']}, GCS packets {run0['gcs_packets']}"
+        )
+        lines.append(
+            f"  ceiling (ping-pong)     {fig['ceiling_speedup']:8.1f} x   ({fig['ceiling_steps_per_s']:.0f} steps/s, "
+            "pymavlink both sides)"
+        )
+        lines.append(
+            f"  ping-pong, own framer   {fig['ceiling_fast_speedup']:8.1f} x   (SimCodec / SimLink, as the SITL runs)"
+        )
+        lines.append(f"  lockstep / ceiling      {fig['lockstep_over_ceiling']:8.2f}")
+    lines.append("")
+    lines.append(
+        f"realtime {'rate':>6} {'p50 us':>8} {'p99 us':>8} {'max us':>8} {'missed':>7} {'ticks':>7} "
+        f"{'AP cpu%':>8} {'sim cpu%':>9}"
+    )
+    for rt in r["realtime"].values():
+        lines.append(
+            f"         {rt['rate_hz']:>6g} {rt['lateness_p50_us']:>8.0f} {rt['lateness_p99_us']:>8.0f} "
+            f"{rt['lateness_max_us']:>8.0f} {rt['missed']:>7} {rt['ticks']:>7} {rt['cpu_autopilot_pct']:>8.1f} "
+            f"{rt['cpu_sim_pct']:>9.1f}"
+        )
+        b = rt["baseline"]
+        lines.append(
+            f"   empty  {rt['rate_hz']:>6g} {b['lateness_p50_us']:>8.0f} {b['lateness_p99_us']:>8.0f} "
+            f"{b['lateness_max_us']:>8.0f} {'':>7} {b['ticks']:>7} {b['cpu_pct']:>8.1f}   (a sleeping loop "
+            "with no work: the machine's own floor)"
+        )
+    st = r["stalls"]
+    lines.append(
+        f"vCPU stalls (a busy loop that never sleeps, {st['duration_s']:g} s per CPU; steal "
+        + (f"{st['steal_pct']:.1f} %" if st["steal_pct"] is not None else "n/a")
+        + "):"
+    )
+    for cpu, c in st["cpus"].items():
+        lines.append(
+            f"  cpu {cpu}: {c['stalls_over_1ms_per_s']:6.1f} gaps > 1 ms per s, {c['stalled_pct']:5.1f} % of the "
+            f"time, longest {c['longest_ms']:.1f} ms"
+        )
+    lines.append("")
+    lines.append(f"core step (in-process)  {r['core_step_us']:8.1f} us median, {r['core_step_p99_us']:.1f} us p99")
+    return "\n".join(lines)
