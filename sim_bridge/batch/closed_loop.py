@@ -13,9 +13,8 @@ import numpy as np
 
 from autopilot.core.flight import CoreInputs, CoreOutputs, FlightCore
 from autopilot.params import ParamSet
-
-from ..plant.baro import BaroConfig, Barometer
-from ..plant.dynamics import PlantParams, VerticalPlant
+from sim_bridge.plant.baro import BaroConfig, Barometer
+from sim_bridge.plant.dynamics import PlantParams, VerticalPlant
 
 
 @dataclass

@@ -24,9 +24,9 @@ from autopilot.core.design import linearise, lqe
 from autopilot.core.estimator import AltitudeKF, KfConfig
 from autopilot.core.model import VehicleModel
 from autopilot.params import ParamSet
+from sim_bridge.plant.baro import BaroConfig
+from sim_bridge.plant.dynamics import VerticalPlant
 
-from ..plant.baro import BaroConfig
-from ..plant.dynamics import VerticalPlant
 from .closed_loop import ClosedLoop
 from .metrics import step_metrics
 

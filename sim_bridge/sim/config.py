@@ -11,8 +11,7 @@ import math
 from dataclasses import dataclass, field
 
 from autopilot.core.errors import ConfigError
-
-from ..plant.faults import SensorFaults
+from sim_bridge.plant.faults import SensorFaults
 
 BASE_PORT = 4560
 

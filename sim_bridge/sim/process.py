@@ -23,10 +23,10 @@ import time
 import numpy as np
 
 from autopilot.core.spin import SpinWait  # a pure helper shared with the autopilot's loop
+from sim_bridge.mavcodec import SimCodec
+from sim_bridge.plant.baro import BaroConfig, Barometer
+from sim_bridge.plant.dynamics import PlantParams, VerticalPlant
 
-from ..mavcodec import SimCodec
-from ..plant.baro import BaroConfig, Barometer
-from ..plant.dynamics import PlantParams, VerticalPlant
 from .config import SimConfig, period_us
 
 RESEND_S = 0.02  # wall: re-send a frame whose reply has not come (lost frame or lost reply)

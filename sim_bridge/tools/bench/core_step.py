@@ -8,7 +8,7 @@ import time
 
 def core_step(steps: int) -> dict:
     """``FlightCore.step`` timed per call: baro zeroing, arm, take-off to 10 m and climb."""
-    from ...batch.closed_loop import ClosedLoop
+    from sim_bridge.batch.closed_loop import ClosedLoop
 
     cl = ClosedLoop(seed=1, rate_hz=100.0)
     times: list[float] = []

@@ -13,9 +13,10 @@ import threading
 import time
 from pathlib import Path
 
-from ...sitl.instances import claim_instance as launcher_claim
-from ...sitl.instances import ports
-from ...sitl.launcher import Instance
+from sim_bridge.sitl.instances import claim_instance as launcher_claim
+from sim_bridge.sitl.instances import ports
+from sim_bridge.sitl.launcher import Instance
+
 from .machine import cpu_busy
 
 FIRST_BENCH_INSTANCE = 61
@@ -28,7 +29,7 @@ class BenchError(RuntimeError):
 
 
 def claim_instance(first: int = FIRST_BENCH_INSTANCE, last: int = 99, core: int | None = None):
-    """The launcher's instance claim (shared locks with the pytest plugin), as a BenchError when none is free."""
+    """The SITL instance claim (locks shared with the pytest plugin), as a BenchError when none is free."""
     try:
         return launcher_claim(first, last, core)
     except RuntimeError as exc:

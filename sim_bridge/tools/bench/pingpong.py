@@ -35,7 +35,7 @@ def pingpong_sim(steps: int, warmup: int, fast: bool, spin_us: int = 0) -> None:
     os.environ.setdefault("MAVLINK20", "1")
     from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-    from ...mavcodec import SimCodec
+    from sim_bridge.mavcodec import SimCodec
 
     out, inp = mavlink.MAVLink(None, srcSystem=250, srcComponent=1), mavlink.MAVLink(None)
     inp.robust_parsing = True

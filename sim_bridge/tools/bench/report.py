@@ -6,7 +6,8 @@ import argparse
 import os
 import statistics
 
-from ...sitl.launcher import spin_us_for
+from sim_bridge.sitl.launcher import spin_us_for
+
 from .core_step import core_step
 from .lockstep import SCRIPT, run_lockstep
 from .machine import stall_probe
