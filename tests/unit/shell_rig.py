@@ -1,6 +1,6 @@
 """The shell's services wired as vehicle.py wires them, over in-memory links: no sockets, no processes.
 
-A real flight core flies a real plant and barometer (``sim_bridge.closed_loop.ClosedLoop``, seeded); the
+A real flight core flies a real plant and barometer (``sim_bridge.batch.closed_loop.ClosedLoop``, seeded); the
 command handler, GCS service, parameter service, downlink and outbox around it are the real ones, and every
 frame they send lands in a :class:`FakeLink`'s list, to be parsed back as a ground station would.
 """
@@ -14,14 +14,14 @@ from autopilot.core.params import ParamSet
 from autopilot.shell.commands import Command, CommandHandler
 from autopilot.shell.downlink import Downlink
 from autopilot.shell.gcs import GcsService
-from autopilot.wire.dialect import MAV, codec
 from autopilot.shell.outbox import Outbox
 from autopilot.shell.param_service import ParamService
 from autopilot.shell.scheduler import LoopStats
 from autopilot.shell.streams import StreamTables
 from autopilot.shell.telemetry import Builder, Snapshot
-from sim_bridge.baro import BaroConfig
-from sim_bridge.closed_loop import ClosedLoop
+from autopilot.wire.dialect import MAV, codec
+from sim_bridge.batch.closed_loop import ClosedLoop
+from sim_bridge.plant.baro import BaroConfig
 
 SYSID, COMPID = 1, MAV.MAV_COMP_ID_AUTOPILOT1
 GCS_SYS, GCS_COMP = 255, 190

@@ -99,7 +99,7 @@ def violations(root: Path = ROOT) -> list[str]:
             for line, target in imports_of(path, module):
                 where = f"{path.relative_to(root)}:{line}: {module} imports {target}"
                 head = target.split(".")[0]
-                if (module, target) in EXCEPTIONS or (module, head) in EXCEPTIONS:
+                if any(module == m and (target == t or target.startswith(t + ".")) for m, t in EXCEPTIONS):
                     continue
                 if target == COMPOSITION_ROOT or target.startswith(COMPOSITION_ROOT + "."):
                     if module not in MAY_IMPORT_ROOT and module != COMPOSITION_ROOT:

@@ -1,6 +1,5 @@
 """The instance plan and shared numbers (autopilot.wire.instance), and the command lines that use them."""
 
-import argparse
 import math
 
 import pytest
@@ -9,8 +8,9 @@ from autopilot.core.errors import ConfigError
 from autopilot.shell.cli import default_endpoints
 from autopilot.wire import instance
 from autopilot.wire.instance import check_rate, instance_ok, period_us, ports, rate_ok, sysid_for
-from sim_bridge import launcher
-from sim_bridge import sim as sim_mod
+from sim_bridge.sim.cli import build_parser
+from sim_bridge.sim.config import SimConfig
+from sim_bridge.sitl import launcher
 
 pytestmark = pytest.mark.unit
 
@@ -58,24 +58,24 @@ def test_check_rate_message(rate_hz, text):
     with pytest.raises(ConfigError) as exc:
         check_rate(rate_hz)
     assert str(exc.value) == text
-    args = sim_mod.build_parser().parse_args([])
+    args = build_parser().parse_args([])
     args.rate_hz = rate_hz
-    assert sim_mod.check_args(args) == text  # the sim prints the same words
+    with pytest.raises(ConfigError) as sim_exc:
+        SimConfig.from_args(args)
+    assert str(sim_exc.value) == text  # the sim prints the same words
 
 
 @pytest.mark.parametrize("rate_hz", [50, 100, 125, 160, 200, 250, 400, 500])
 def test_rates_with_whole_microsecond_periods_are_accepted(rate_hz):
     assert check_rate(float(rate_hz)) == rate_hz
-    assert (
-        sim_mod.check_args(argparse.Namespace(**vars(sim_mod.build_parser().parse_args(["--rate-hz", str(rate_hz)]))))
-        is None
-    )
+    assert SimConfig.from_args(build_parser().parse_args(["--rate-hz", str(rate_hz)])).rate_hz == rate_hz
 
 
 @pytest.mark.parametrize("rate_hz", [49.0, 300.0, 333.333, 501.0, 0.0, -100.0, math.nan])
 def test_other_rates_are_refused(rate_hz):
     with pytest.raises(ConfigError):
         check_rate(rate_hz)
-    args = sim_mod.build_parser().parse_args([])
+    args = build_parser().parse_args([])
     args.rate_hz = rate_hz
-    assert "whole-microsecond" in sim_mod.check_args(args)
+    with pytest.raises(ConfigError, match="whole-microsecond"):
+        SimConfig.from_args(args)

@@ -15,7 +15,9 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 from autopilot.shell.simlink import SimLink  # noqa: E402
 from autopilot.wire.instance import HOME_LAT_DEG, HOME_LON_DEG  # noqa: E402
 from autopilot.wire.simlink import SimCodec  # noqa: E402
-from sim_bridge import sim as sim_mod  # noqa: E402
+from sim_bridge.sim.cli import build_parser  # noqa: E402
+from sim_bridge.sim.config import SimConfig  # noqa: E402
+from sim_bridge.sim.process import Sim  # noqa: E402
 
 pytestmark = pytest.mark.unit
 
@@ -205,8 +207,7 @@ def test_frame_time_off_grid_falls_back_to_milliseconds():
 
 
 def test_sim_counts_microseconds_and_answers_both_reply_forms():
-    args = sim_mod.build_parser().parse_args(["--rate-hz", "400", "--port", "0", "--duration", "1"])
-    s = sim_mod.Sim(args)
+    s = Sim(SimConfig.from_args(build_parser().parse_args(["--rate-hz", "400", "--port", "0", "--duration", "1"])))
     try:
         s.k = 3
         assert (s.time_us, s.time_ms) == (7500, 7)

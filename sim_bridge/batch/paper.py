@@ -24,10 +24,11 @@ from autopilot.core.design import linearise, lqe
 from autopilot.core.estimator import AltitudeKF, KfConfig
 from autopilot.core.model import VehicleModel
 from autopilot.core.params import ParamSet
+from sim_bridge.plant.baro import BaroConfig
+from sim_bridge.plant.dynamics import VerticalPlant
 
-from .baro import BaroConfig
-from .closed_loop import ClosedLoop, step_metrics
-from .plant import VerticalPlant
+from .closed_loop import ClosedLoop
+from .metrics import step_metrics
 
 R_VALUES = (0.01, 10000.0, 1e-6)
 RATE_HZ = 100.0

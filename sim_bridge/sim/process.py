@@ -1,0 +1,200 @@
+"""The plant-simulator process's core: :class:`Sim` and its two loops (DESIGN.md section 3).
+
+Binds UDP 127.0.0.1:4560+10·i and serves the latest autopilot that talks to it. Per control tick it sends
+one sensor frame, SIM_STATE (truth, for logs and tests) then SCALED_PRESSURE (``time_boot_ms`` = sim time),
+in one datagram.
+
+Lockstep (default): send the frame for t_k, wait for HIL_ACTUATOR_CONTROLS answering t_k, integrate to
+t_k+1, repeat. A lost reply is answered by re-sending the same frame after ``RESEND_S`` of wall time; a
+duplicate or stale reply never advances time; a HEARTBEAT from a new address is a new autopilot, served
+from the current frame. Like ArduPilot's JSON SITL backend, the frame counter is the only clock.
+Realtime (``--realtime``): integrate on the wall clock and send frames at the sensor rate; the latest
+command is held between replies (zero-order hold).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import select
+import socket
+import time
+
+import numpy as np
+
+from autopilot.wire.instance import SIM_SYSID, period_us
+from autopilot.wire.simlink import SimCodec
+from autopilot.wire.spin import SpinWait  # the lockstep wait both ends of the sim link share
+from sim_bridge.plant.baro import BaroConfig, Barometer
+from sim_bridge.plant.dynamics import PlantParams, VerticalPlant
+
+from .config import SimConfig
+
+RESEND_S = 0.02  # wall: re-send a frame whose reply has not come (lost frame or lost reply)
+
+
+class Sim:
+    """One simulated vehicle on its sim-link socket: ``run_lockstep()`` or ``run_realtime()``, then ``close()``."""
+
+    def __init__(self, config: SimConfig) -> None:
+        self.config = config
+        # Sim time counts whole microseconds: k * period_us. SCALED_PRESSURE carries it in ms (floor), the
+        # actuator reply's time_usec in µs; periods are >= 2 ms, so every frame has its own millisecond.
+        self.period_us = period_us(config.rate_hz)
+        self.dt_s = self.period_us / 1e6
+        self.field_amsl_m = config.field_amsl_m
+        self.rng = np.random.default_rng(config.seed)
+        faults = config.faults
+        self._baro_faults = faults.baro_at if faults.baro_scheduled else None  # (failed, glitch_m) at t_s
+        self.plant = VerticalPlant(
+            PlantParams(mass_kg=config.mass_kg), alt_m=config.initial_alt_m, disturbance=faults.disturbance()
+        )
+        self.baro = Barometer(self.rng, BaroConfig(noise_std_m=config.baro_noise_m, field_amsl_m=config.field_amsl_m))
+        self.codec = SimCodec(sysid=SIM_SYSID)
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        self.sock.bind((config.host, config.port))
+        self.sock.setblocking(False)
+        self.peer = None
+        self.k = 0
+        # --duration as a tick count: the first k with k·period >= duration (the loop asks every step)
+        duration_s = config.duration_s
+        self._end_k = math.inf if duration_s is None else math.ceil((duration_s * 1e6 - 0.5) / self.period_us)
+        self.u = 0.0
+        self.running = True
+        self.resends = 0
+        self.stale = 0
+        self.first_frame_wall: float | None = None  # wall time the first frame went to an autopilot
+        self.truth_file = open(config.truth_csv, "w") if config.truth_csv else None
+        if self.truth_file:
+            self.truth_file.write("time_s,alt_m,climb_mps,u\n")
+
+    @property
+    def time_us(self) -> int:
+        return self.k * self.period_us
+
+    @property
+    def time_ms(self) -> int:
+        return self.time_us // 1000
+
+    def _answers(self, t_us: int) -> bool:
+        """True when a reply's time_usec answers the current frame (exact µs, or the frame's whole ms)."""
+        return t_us == self.time_us or t_us == self.time_ms * 1000
+
+    def frame(self) -> bytes:
+        """The sensor frame for the current tick (the random draw happens here, once per tick)."""
+        if self._baro_faults is not None:
+            self.baro.failed, self.baro.glitch_m = self._baro_faults(self.time_ms / 1000.0)
+        reading = self.baro.read(self.plant.alt_m, self.dt_s)
+        p = self.plant
+        return self.codec.sensor_frame(
+            self.time_ms, reading.press_hpa, reading.temp_c, self.field_amsl_m + p.alt_m, p.climb_mps, p.accel_mps2
+        )
+
+    def _advance(self, u: float) -> None:
+        self.u = u
+        if self.truth_file:
+            self.truth_file.write(f"{self.time_us / 1e6!r},{self.plant.alt_m!r},{self.plant.climb_mps!r},{u!r}\n")
+        self.plant.step(u, self.dt_s)
+        self.k += 1
+
+    def _recv(self):
+        """Yield (kind, time_usec, u, addr) for every datagram waiting."""
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                return
+            for kind, t_us, u in self.codec.parse(data):
+                yield kind, t_us, u, addr
+
+    def done(self) -> bool:
+        return self.k >= self._end_k
+
+    # -- lockstep ------------------------------------------------------------------------------------
+    def run_lockstep(self) -> None:
+        poller = select.poll()  # one fd: poll() directly, without the selectors layer (it runs every step)
+        poller.register(self.sock, select.POLLIN)
+        sock, parse = self.sock, self.codec.parse
+        speed = self.config.speed
+        # --spin-us: busy-wait for the reply before sleeping in poll(). On its own core the autopilot answers
+        # sooner than a sleeping vCPU wakes; spins that keep timing out back off.
+        spin = SpinWait(self.config.spin_us * 1e-6, time.perf_counter)
+        poll_now = functools.partial(poller.poll, 0)
+        wall0 = None
+        frame = None
+        sent_at = 0.0
+        while self.running and not self.done():
+            if frame is None:
+                frame = self.frame()
+                if speed > 0 and wall0 is not None:
+                    delay = wall0 + self.time_us / 1e6 / speed - time.monotonic()
+                    if delay > 0:
+                        time.sleep(delay)  # pacing only; replies are read below
+                if self.peer is not None:
+                    sock.sendto(frame, self.peer)
+                    sent_at = time.monotonic()
+            ready = spin.wait(poll_now) if self.peer is not None else None
+            if not (ready or poller.poll(1000.0 * (RESEND_S if self.peer is not None else 0.2))):
+                if self.peer is not None and time.monotonic() - sent_at >= RESEND_S:
+                    sock.sendto(frame, self.peer)  # lost frame or lost reply: the same frame again
+                    sent_at = time.monotonic()
+                    self.resends += 1
+                continue
+            while frame is not None:
+                try:
+                    data, addr = sock.recvfrom(65535)
+                except OSError:  # BlockingIOError: all read; anything else: nothing to read either
+                    break
+                for kind, t_us, u in parse(data):
+                    if kind == "heartbeat":
+                        if addr != self.peer:
+                            self.peer = addr  # a new autopilot: serve it from the current frame
+                            if wall0 is None:
+                                wall0 = time.monotonic() - self.time_us / 1e6 / speed if speed > 0 else 0.0
+                            if self.first_frame_wall is None:
+                                self.first_frame_wall = time.monotonic()
+                            sock.sendto(frame, self.peer)
+                            sent_at = time.monotonic()
+                        continue
+                    self.peer = addr
+                    if not self._answers(t_us):
+                        self.stale += 1  # a duplicate or late reply for an earlier frame
+                        continue
+                    self._advance(u)
+                    frame = None  # the rest of this datagram and any queued ones wait for the next frame
+                    break
+
+    # -- realtime ------------------------------------------------------------------------------------
+    def run_realtime(self) -> None:
+        t0 = time.monotonic()
+        while self.running and not self.done():
+            deadline = t0 + self.k * self.dt_s
+            now = time.monotonic()
+            if deadline > now:
+                # Sleep to the tick, not until a datagram: the autopilot's reply waits in the socket (the
+                # command is held until the next tick either way), and the process wakes once per tick.
+                time.sleep(deadline - now)
+            for kind, _t_us, u, addr in self._recv():
+                self.peer = addr
+                if self.first_frame_wall is None:
+                    self.first_frame_wall = time.monotonic()
+                if kind == "actuator":
+                    self.u = u
+            frame = self.frame()
+            if self.peer is not None:
+                try:
+                    self.sock.sendto(frame, self.peer)
+                except OSError:
+                    pass
+            # Integrate every elapsed period so physics keeps wall time even after a late tick.
+            self._advance(self.u)
+            while time.monotonic() > t0 + (self.k + 1) * self.dt_s:
+                self._advance(self.u)
+
+    def close(self) -> None:
+        self.sock.close()
+        if self.truth_file:
+            self.truth_file.close()
