@@ -18,7 +18,7 @@ from autopilot.wire.dialect import MAV, PROTOCOL_VERSION_ID, msg_name
 
 from .downlink import Downlink
 from .outbox import Outbox, Reply
-from .streams import DEFAULT_RATES_HZ, StreamTables
+from .streams import DEFAULT_RATES_HZ, HEARTBEAT_HZ, StreamTables
 
 FORCE_MAGIC = 21196.0  # MAV_CMD_COMPONENT_ARM_DISARM param2: force (bypass checks)
 
@@ -185,7 +185,10 @@ class CommandHandler:
         if name is None:
             return DENIED, "Interval: unknown message"
         tables = self.streams.for_request(reply.link)
-        interval = tables[0].interval_us(name) if tables else -1
+        if name == "HEARTBEAT":
+            interval = int(1e6 / HEARTBEAT_HZ)  # not a stream: the scheduler sends it
+        else:
+            interval = tables[0].interval_us(name) if tables else -1
         reply(reply.mav.message_interval_encode(int(c.p[0]), interval))
         return ACCEPTED, ""
 

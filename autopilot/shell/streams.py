@@ -29,6 +29,8 @@ DEFAULT_RATES_HZ: dict[str, float] = {
     "AUTOPILOT_VERSION": 0.0,
 }
 
+HEARTBEAT_HZ = 1.0  # on vehicle time and on wall time (the scheduler's either-clock task)
+
 # Messages written to the tlog at the log rate regardless of GCS rates (controller/estimator internals).
 LOG_STREAMS = ("LOCAL_POSITION_NED", "POSITION_TARGET_LOCAL_NED", "PID_TUNING", "ALTITUDE", "ESTIMATOR_STATUS")
 
@@ -77,7 +79,11 @@ class Streams:
         self.set_rate(name, self.defaults.get(name, 0.0))
 
     def interval_us(self, name: str) -> int:
-        r = self.rates_hz.get(name, 0.0)
+        """MESSAGE_INTERVAL.interval_us (common.xml): the interval, -1 for a stream switched off, 0 for a message
+        this vehicle never streams."""
+        r = self.rates_hz.get(name)
+        if r is None:
+            return 0
         return int(1e6 / r) if r > 0 else -1
 
     def due(self, t_s: float) -> list[str]:

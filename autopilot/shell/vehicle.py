@@ -19,6 +19,7 @@ from typing import Any
 from autopilot.core.flight import FlightCore, Severity
 from autopilot.core.params import ParamSet
 from autopilot.wire.dialect import MAV, codec
+from autopilot.wire.instance import BASE_SIM_PORT
 from autopilot.wire.signing import Signing
 
 from .clock import SYSTEM_CLOCK, Clock
@@ -33,6 +34,7 @@ from .peers import Peers
 from .scheduler import EITHER, WALL, LoopStats, Scheduler, Task
 from .simclock import SimClock
 from .simlink import SimLink
+from .streams import HEARTBEAT_HZ
 from .telemetry import Builder, Snapshot
 from .tick import SimWatch, Tick
 from .tlog import TlogWriter, new_log_path
@@ -45,7 +47,7 @@ class VehicleConfig:
     rate_hz: float = 100.0
     realtime: bool = False
     sim_host: str = "127.0.0.1"
-    sim_port: int = 4560
+    sim_port: int = BASE_SIM_PORT
     gcs: list[Endpoint] = field(default_factory=list)
     log_dir: Path | None = Path("logs")
     state_dir: Path | None = None
@@ -113,7 +115,7 @@ class Vehicle:
         self.scheduler = Scheduler(
             [
                 # task          rate Hz     budget µs  function                                clock
-                Task("heartbeat", 1.0, 300.0, downlink.heartbeat, EITHER),
+                Task("heartbeat", HEARTBEAT_HZ, 300.0, downlink.heartbeat, EITHER),
                 Task("telemetry", cfg.rate_hz, 400.0, lambda: downlink.run(simclock.time_s)),
                 Task("params", 50.0, 500.0, self.param_service.poll),
                 Task("events", 50.0, 200.0, self._flush_events),

@@ -43,8 +43,14 @@ def test_gcs_loss_with_fs_off_keeps_holding(sitl):
     assert not any("GCS lost" in t for t in c.state.texts)
 
 
+# The faults below are set for a sim time (25 s) that the vehicle must reach in the air: at full speed it gets
+# there in a fraction of a wall second, less than a loaded machine may take to arm it and command the takeoff.
+# Paced at 10x the client has seconds of wall time for that, whatever the machine's load.
+FAULT_SPEED = 10.0
+
+
 def test_baro_stops_in_flight_lands_softly(sitl_factory):
-    v = sitl_factory(sim_args=["--baro-fail-at", "25"])
+    v = sitl_factory(speed=FAULT_SPEED, sim_args=["--baro-fail-at", "25"])
     c = v.client
     climb_to(c, 8.0)
     assert c.state.time_s < 25.0
@@ -57,7 +63,9 @@ def test_baro_stops_in_flight_lands_softly(sitl_factory):
 
 
 def test_20m_baro_glitch_for_1s_moves_truth_less_than_half_a_metre(sitl_factory):
-    v = sitl_factory(sim_args=["--baro-glitch-at", "25", "--baro-glitch-m", "20", "--baro-glitch-for", "1"])
+    v = sitl_factory(
+        speed=FAULT_SPEED, sim_args=["--baro-glitch-at", "25", "--baro-glitch-m", "20", "--baro-glitch-for", "1"]
+    )
     c = v.client
     climb_to(c, 10.0)
     c.wait(lambda s: s.time_s > 32.0, vehicle_s=40.0, what="past the glitch")

@@ -196,3 +196,9 @@ def test_get_home_position_answers_home_amsl():
     [home] = of_type(rig.a.take(), "HOME_POSITION")
     assert home.altitude == int(round(rig.core.home_amsl_m * 1000.0))
     assert home.altitude == pytest.approx(488_000, abs=1000)
+
+
+def test_get_interval_of_the_heartbeat_is_its_scheduled_rate():
+    rig = Rig()
+    assert rig.command(GET_INTERVAL, MAV.MAVLINK_MSG_ID_HEARTBEAT, link=rig.a) == (ACCEPTED, "")
+    assert [m.interval_us for m in of_type(rig.a.take(), "MESSAGE_INTERVAL")] == [1_000_000]

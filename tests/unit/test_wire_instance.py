@@ -79,3 +79,18 @@ def test_other_rates_are_refused(rate_hz):
     args.rate_hz = rate_hz
     with pytest.raises(ConfigError, match="whole-microsecond"):
         SimConfig.from_args(args)
+
+
+def test_the_ground_station_tools_copy_of_the_ports_is_the_plan():
+    """gcs_scripts may not import the autopilot, so it keeps the port numbers it needs: they must stay equal."""
+    from autopilot.wire import instance
+    from gcs_scripts import ports as gcs_ports
+
+    for name in ("BASE_QGC_PORT", "BASE_MAVSDK_PORT", "BASE_TCP_PORT"):
+        assert getattr(gcs_ports, name) == getattr(instance, name), name
+    p = instance.ports(0)
+    assert (p["qgc"], p["mavsdk"], p["tcp"]) == (
+        gcs_ports.BASE_QGC_PORT,
+        gcs_ports.BASE_MAVSDK_PORT,
+        gcs_ports.BASE_TCP_PORT,
+    )
