@@ -70,6 +70,8 @@ class FlightCore(ModeCommands):
         self._baro_lost_alt_m = 0.0
         # The last tick's signals (setpoint, controller terms, estimator status, barometric altitude): outputs()
         # between ticks reports them with the current state.
+        self._status_key: tuple | None = None  # what the cached status record was built from (see status())
+        self._status: CoreStatus | None = None
         self._tick: tuple[Setpoint, ControlTerms | None, EstimatorStatus | None, float] = (
             Setpoint(0.0),
             None,
@@ -133,16 +135,25 @@ class FlightCore(ModeCommands):
         return Failsafe(self._failsafes)
 
     def status(self) -> CoreStatus:
+        """The status record as it is now. Its inputs change rarely (a failsafe, the baro zeroed, a mode, a
+        rejected sample), so it is rebuilt only when one of them did: every tick pays for a comparison only."""
         kf = self.kf
-        return CoreStatus(
-            Failsafe(self._failsafes),
-            tuple(self.prearm_failures()),
-            self.baro.done,
-            self.baro.ground_amsl_m,
-            self.model.u_max,
-            kf.fused_count,
-            kf.rejected_count,
-        )
+        fresh = self.baro_fresh
+        converged = kf.fused_count >= CONVERGED_FUSIONS and kf.estimate.var_alt_m2 <= CONVERGED_VAR_M2
+        key = (self._failsafes, self.baro.done, fresh, converged, self.mode, kf.rejected_count, self.model)
+        st = self._status
+        if key != self._status_key or st is None:
+            self._status_key = key
+            st = self._status = CoreStatus(
+                Failsafe(self._failsafes),
+                tuple(self.prearm_failures()),
+                self.baro.done,
+                self.baro.ground_amsl_m,
+                self.model.u_max,
+                converged,
+                kf.rejected_count,
+            )
+        return st
 
     def outputs(self) -> CoreOutputs:
         """The current outputs: the last tick's signals with the state as it is now (commands change it)."""
@@ -311,7 +322,22 @@ class FlightCore(ModeCommands):
             if self._failsafes & FS_BARO:
                 self.controller.integral_ms = xi  # learn nothing from a dead-reckoned estimate
         self._tick = (setpoint, terms, status, baro_alt)
-        return self.outputs()
+        return CoreOutputs(
+            inp.time_s,
+            self.u,
+            self.model.thrust_n(self.u),
+            est,
+            setpoint,
+            self.target_alt_m,
+            terms,
+            status,
+            baro_alt,
+            fresh,
+            self.mode,
+            self.state,
+            self.armed,
+            self.status(),
+        )
 
     def _update_state(self, est: Estimate, dt_s: float) -> None:
         p = self.params

@@ -78,7 +78,7 @@ class CoreStatus(NamedTuple):
     baro_zeroed: bool  # the ground reference is known (HEARTBEAT leaves BOOT)
     home_amsl_m: float  # NaN until the barometer is zeroed
     u_max: float  # the largest motor command (thrust limit)
-    est_fused: int  # barometer samples fused since the last reset
+    est_converged: bool  # enough samples fused, and the altitude variance small enough, to arm
     est_rejected: int  # barometer samples rejected by the innovation gate, ever
 
 

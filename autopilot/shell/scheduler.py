@@ -30,6 +30,12 @@ class Task:
     runs: int = 0
     overruns: int = 0
     max_us: float = 0.0
+    period_s: float = field(init=False)
+    either: bool = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.period_s = 1.0 / self.rate_hz
+        self.either = self.clock == EITHER
 
 
 class Scheduler:
@@ -55,8 +61,8 @@ class Scheduler:
     def run_vehicle(self, t_s: float) -> None:
         """After each core step, at vehicle time ``t_s``."""
         for task in self._vehicle:
-            if task.clock == EITHER:
-                if t_s - task.last_vehicle_s >= 1.0 / task.rate_hz:
+            if task.either:
+                if t_s - task.last_vehicle_s >= task.period_s:
                     self._run_either(task, t_s, self.wall_time())
             elif t_s + 1e-9 >= task.next_s:
                 self._reschedule(task, t_s)
@@ -67,14 +73,14 @@ class Scheduler:
         if now_s < self._wall_next:
             return
         for task in self._wall:
-            if task.clock == EITHER:
-                if now_s - task.last_wall_s >= 1.0 / task.rate_hz:
+            if task.either:
+                if now_s - task.last_wall_s >= task.period_s:
                     self._run_either(task, self.vehicle_time(), now_s)
             elif now_s + 1e-9 >= task.next_s:
                 self._reschedule(task, now_s)
                 self._run(task)
         self._wall_next = min(
-            (t.last_wall_s + 1.0 / t.rate_hz) if t.clock == EITHER else t.next_s - 1e-9 for t in self._wall
+            (t.last_wall_s + t.period_s) if t.either else t.next_s - 1e-9 for t in self._wall
         )
 
     def run_now(self, name: str) -> None:
@@ -83,7 +89,7 @@ class Scheduler:
 
     @staticmethod
     def _reschedule(task: Task, now_s: float) -> None:
-        period = 1.0 / task.rate_hz
+        period = task.period_s
         # The next slot on the task's own grid; after a gap (restart, missed ticks) no burst to catch up.
         task.next_s = max(task.next_s + period, now_s + 0.5 * period) if task.runs else now_s + period
 
