@@ -135,20 +135,24 @@ class FlightCore(ModeCommands):
         return Failsafe(self._failsafes)
 
     def status(self) -> CoreStatus:
-        """The status record as it is now. Its inputs change rarely (a failsafe, the baro zeroed, a mode, a
-        rejected sample), so it is rebuilt only when one of them did: every tick pays for a comparison only."""
-        kf = self.kf
-        fresh = self.baro_fresh
-        converged = kf.fused_count >= CONVERGED_FUSIONS and kf.estimate.var_alt_m2 <= CONVERGED_VAR_M2
-        key = (self._failsafes, self.baro.done, fresh, converged, self.mode, kf.rejected_count, self.model)
+        """The status record as it is now."""
+        return self._status_for(self.baro_fresh, self.kf.estimate)
+
+    def _status_for(self, fresh: bool, est: Estimate) -> CoreStatus:
+        """The status record for the current barometer freshness and estimate. Its inputs change rarely (a
+        failsafe, the baro zeroed, a mode, a rejected sample), so it is rebuilt only when one of them did: a tick
+        pays for a comparison only."""
+        kf, baro = self.kf, self.baro
+        converged = kf.fused_count >= CONVERGED_FUSIONS and est.var_alt_m2 <= CONVERGED_VAR_M2
+        key = (self._failsafes, baro.done, fresh, converged, self.mode, kf.rejected_count, self.model)
         st = self._status
         if key != self._status_key or st is None:
             self._status_key = key
             st = self._status = CoreStatus(
                 Failsafe(self._failsafes),
                 tuple(self.prearm_failures()),
-                self.baro.done,
-                self.baro.ground_amsl_m,
+                baro.done,
+                baro.ground_amsl_m,
                 self.model.u_max,
                 converged,
                 kf.rejected_count,
@@ -336,7 +340,7 @@ class FlightCore(ModeCommands):
             self.mode,
             self.state,
             self.armed,
-            self.status(),
+            self._status_for(fresh, est),
         )
 
     def _update_state(self, est: Estimate, dt_s: float) -> None:
