@@ -22,9 +22,7 @@ _CRC = struct.Struct("<H")
 _SIGN_HEAD = struct.Struct("<BQ")  # link id, timestamp (48 bit: the first 7 bytes are sent)
 
 # CRC-16/MCRF4XX (X.25 as MAVLink uses it), initial 0xFFFF: crc16_mcrf4xx(data) or crc16_mcrf4xx(data, crc)
-crc16_mcrf4xx = crc16.mcrf4xx
-_BYTE = [bytes((i,)) for i in range(256)]  # CRC_EXTRA as the byte the CRC takes last, without building it
-_mcrf4xx = crc16.mcrf4xx
+crc16_mcrf4xx = _mcrf4xx = crc16.mcrf4xx  # the one CRC (CRC-16/MCRF4XX, MAVLink's X.25): public, and local for speed
 _BYTE = [bytes((i,)) for i in range(256)]  # CRC_EXTRA as the byte the CRC takes last, without building it
 
 
