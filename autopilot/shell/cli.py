@@ -121,7 +121,7 @@ def parse_script(text: str, sysid: int) -> list:
 
 
 def config_from_args(argv: list[str] | None = None):
-    from .vehicle import VehicleConfig
+    from .config import VehicleConfig
 
     args = build_parser().parse_args(argv)
     if not (0 <= args.instance <= 99):

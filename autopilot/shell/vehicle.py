@@ -12,21 +12,20 @@ from __future__ import annotations
 import json
 import selectors
 import signal
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from autopilot.core.flight import FlightCore, Severity
 from autopilot.core.params import ParamSet
 from autopilot.wire.dialect import MAV, codec
-from autopilot.wire.instance import BASE_SIM_PORT
 from autopilot.wire.signing import Signing
 
 from .clock import SYSTEM_CLOCK, Clock
 from .commands import CommandHandler, ScriptRunner
+from .config import VehicleConfig
 from .downlink import Downlink
 from .gcs import GcsService
-from .links import Endpoint, Link
+from .links import Link
 from .loops import run_lockstep, run_realtime
 from .outbox import Outbox
 from .param_service import ParamService, ParamStore, load_into
@@ -38,24 +37,6 @@ from .streams import HEARTBEAT_HZ
 from .telemetry import Builder, Snapshot
 from .tick import SimWatch, Tick
 from .tlog import TlogWriter, new_log_path
-
-
-@dataclass
-class VehicleConfig:
-    instance: int = 0
-    sysid: int = 1
-    rate_hz: float = 100.0
-    realtime: bool = False
-    sim_host: str = "127.0.0.1"
-    sim_port: int = BASE_SIM_PORT
-    gcs: list[Endpoint] = field(default_factory=list)
-    log_dir: Path | None = Path("logs")
-    state_dir: Path | None = None
-    run_for_s: float | None = None  # wall seconds, for benchmarks and tests
-    script: list = field(default_factory=list)  # [(vehicle_time_s, Command)], see cli.parse_script
-    signing_key: Path | None = None  # MAVLink 2 signing key file (GCS links)
-    spin_us: int = 0  # lockstep: busy-wait this long for the next frame; realtime: at most this long before each
-    # deadline (0 = never)
 
 
 class Vehicle:

@@ -2,10 +2,11 @@
 
 import pytest
 
+from autopilot.shell.config import VehicleConfig
 from autopilot.shell.loops import run_realtime
 from autopilot.shell.scheduler import LoopStats
 from autopilot.shell.simclock import SimClock
-from autopilot.shell.vehicle import Vehicle, VehicleConfig
+from autopilot.shell.vehicle import Vehicle
 
 pytestmark = pytest.mark.unit
 

@@ -9,8 +9,9 @@ import pytest
 os.environ.setdefault("MAVLINK20", "1")
 
 from autopilot.core.flight import CoreInputs  # noqa: E402
+from autopilot.shell.config import VehicleConfig  # noqa: E402
 from autopilot.shell.streams import DEFAULT_RATES_HZ, LOG_STREAMS  # noqa: E402
-from autopilot.shell.vehicle import Vehicle, VehicleConfig  # noqa: E402
+from autopilot.shell.vehicle import Vehicle  # noqa: E402
 from autopilot.wire.dialect import MAV, codec  # noqa: E402
 from autopilot.wire.framing import WireSpec  # noqa: E402
 
