@@ -20,6 +20,7 @@ from typing import Any
 from autopilot.wire.spin import SpinWait
 
 from .clock import Clock
+from .dispatch import EpollDispatcher
 from .scheduler import LoopStats
 from .simclock import SimClock
 
@@ -27,7 +28,7 @@ SPIN_MARGIN_S = 0.00002  # realtime spin: this much beyond the timer's median la
 
 
 def run_lockstep(
-    select: Callable[[float], list],
+    dispatcher: EpollDispatcher,
     wall_tasks: Callable[[float], None],
     running: Callable[[], bool],
     clock: Clock,
@@ -35,11 +36,14 @@ def run_lockstep(
     end: float | None,
 ) -> None:
     spin = SpinWait(spin_us * 1e-6, clock.perf_counter)
-    poll_now = functools.partial(select, 0)
+    poll, callbacks = dispatcher.poll, dispatcher.callbacks
+    poll_now = functools.partial(poll, 0)
     monotonic = clock.monotonic
     while running():
-        for key, _ in spin.wait(poll_now) or select(0.02):
-            key.data()
+        for fd, _events in spin.wait(poll_now) or poll(0.02):
+            fn = callbacks.get(fd)  # an earlier callback may have closed and unregistered it
+            if fn is not None:
+                fn()
         now = monotonic()
         wall_tasks(now)
         if end is not None and now >= end:

@@ -20,7 +20,7 @@ from .streams import StreamTables
 class Peers:
     def __init__(
         self,
-        selector: selectors.BaseSelector,
+        selector: Any,  # selectors.SelectSelector (realtime) or .dispatch.EpollDispatcher (lockstep)
         signing: Signing,
         mav: Any,
         on_message: Callable[[Any, Link], None],

@@ -23,6 +23,7 @@ from autopilot.wire.signing import Signing
 from .clock import SYSTEM_CLOCK, Clock
 from .commands import CommandHandler, ScriptRunner
 from .config import VehicleConfig
+from .dispatch import EpollDispatcher
 from .downlink import Downlink
 from .gcs import GcsService
 from .links import Link
@@ -54,7 +55,7 @@ class Vehicle:
         # Lockstep waits for the sim and the peers (GCS links, TCP servers) in one epoll. Realtime sleeps in
         # select(2) on the peers only: its timeout has µs resolution (epoll's has ms), and the sim's frames,
         # which are read at each tick, do not wake the process between ticks.
-        sel = selectors.SelectSelector() if cfg.realtime else selectors.DefaultSelector()
+        sel: Any = selectors.SelectSelector() if cfg.realtime else EpollDispatcher()
         self.signing = Signing(cfg.signing_key)
         self.peers = peers = Peers(sel, self.signing, self.mav, self._on_gcs_message)
         self.simclock = simclock = SimClock(
@@ -184,7 +185,7 @@ class Vehicle:
                     self.stats, cfg.spin_us, end,
                 )  # fmt: skip
             else:
-                run_lockstep(self.peers.sel.select, self.scheduler.run_wall, self._running, clock, cfg.spin_us, end)
+                run_lockstep(self.peers.sel, self.scheduler.run_wall, self._running, clock, cfg.spin_us, end)
         finally:
             self.close()
             # The loop statistics at exit, one JSON line (read by vtol-bench) and the task table.
