@@ -2,8 +2,8 @@
 
 Handled here: HEARTBEAT (GCS presence), COMMAND_LONG / COMMAND_INT (via :mod:`.commands`), SET_MODE,
 REQUEST_DATA_STREAM, SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT (altitude in GUIDED), the mission
-protocol's empty answers, MAVLink FTP (NAK so clients fall back to the parameter protocol), TIMESYNC and
-PING. Parameter messages go to the parameter service.
+protocol's empty answers, TIMESYNC and PING. Parameter messages go to the parameter service, MAVLink FTP to the
+FTP service.
 """
 
 from __future__ import annotations
@@ -18,14 +18,13 @@ from autopilot.core.records import Failsafe
 from autopilot.wire.dialect import MAV
 
 from .commands import Command, CommandHandler
+from .ftp import FtpService
 from .outbox import Reply
 from .param_service import ParamService
 from .streams import DATA_STREAM_GROUPS, StreamTables
 
 Text = Callable[..., None]  # statustext(severity, text, rate_limited=False)
 
-FTP_OPCODE_NAK = 129
-FTP_ERR_UNKNOWN_COMMAND = 7  # MAVLink FTP "UnknownCommand": the service is not provided
 POS_Z_IGNORED = 0b100  # POSITION_TARGET_TYPEMASK_Z_IGNORE
 LOCAL_FRAMES = {MAV.MAV_FRAME_LOCAL_NED: False, MAV.MAV_FRAME_LOCAL_OFFSET_NED: True}
 
@@ -36,8 +35,8 @@ class GcsService:
 
     Collaborators, all explicit: our identity, the flight core, the command handler, the parameter service, the
     per-link rate tables, the vehicle clock (TIMESYNC), the wall clock (GCS presence), a STATUSTEXT callable, a
-    signing callable (``set_signing_key(key) -> (ok, text)``), the parameter table (FS_GCS_*) and what to do
-    when the GCS failsafe starts."""
+    signing callable (``set_signing_key(key) -> (ok, text)``), the parameter table (FS_GCS_*), what to do
+    when the GCS failsafe starts, and the FTP service."""
 
     def __init__(
         self,
@@ -53,6 +52,7 @@ class GcsService:
         set_signing_key: Callable[[bytes], tuple[bool, str]],
         table: ParamSet,
         on_gcs_lost: Callable[[], None],
+        ftp: FtpService,
     ) -> None:
         self.sysid, self.compid = sysid, compid
         self.core = core
@@ -65,6 +65,7 @@ class GcsService:
         self.set_signing_key = set_signing_key
         self.table = table
         self.on_gcs_lost = on_gcs_lost  # report the failsafe at once (a HEARTBEAT showing CRITICAL)
+        self.ftp = ftp
         self.last_gcs_heartbeat_wall: float | None = None
         self.gcs_sysids: set[int] = set()
         self.handlers = {
@@ -79,7 +80,7 @@ class GcsService:
             "MISSION_CLEAR_ALL": self.on_mission_clear_all,
             "MISSION_COUNT": self.on_mission_count,
             "MISSION_ACK": lambda msg, reply: None,
-            "FILE_TRANSFER_PROTOCOL": self.on_ftp,
+            "FILE_TRANSFER_PROTOCOL": ftp.handle,
             "TIMESYNC": self.on_timesync,
             "PING": self.on_ping,
             "SETUP_SIGNING": self.on_setup_signing,
@@ -224,21 +225,6 @@ class GcsService:
                 getattr(msg, "mission_type", 0),
             ),
         )
-
-    def on_ftp(self, msg: Any, reply: Reply) -> None:
-        payload = bytes(msg.payload)
-        seq = int.from_bytes(payload[0:2], "little") if len(payload) >= 2 else 0
-        session = payload[2] if len(payload) > 2 else 0
-        req_opcode = payload[3] if len(payload) > 3 else 0
-        # Header: seq(2) session(1) opcode(1) size(1) req_opcode(1) burst_complete(1) padding(1) offset(4).
-        body = bytearray(251)
-        body[0:2] = ((seq + 1) & 0xFFFF).to_bytes(2, "little")
-        body[2] = session
-        body[3] = FTP_OPCODE_NAK
-        body[4] = 1
-        body[5] = req_opcode
-        body[12] = FTP_ERR_UNKNOWN_COMMAND
-        reply(reply.mav.file_transfer_protocol_encode(0, msg.get_srcSystem(), msg.get_srcComponent(), list(body)))
 
     def on_timesync(self, msg: Any, reply: Reply) -> None:
         if msg.tc1 != 0:

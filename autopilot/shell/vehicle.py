@@ -25,6 +25,7 @@ from autopilot.wire.signing import Signing
 from .clock import SYSTEM_CLOCK, Clock
 from .commands import CommandHandler, ScriptRunner
 from .downlink import Downlink
+from .ftp import FtpService
 from .gcs import GcsService
 from .links import Endpoint, Link
 from .loops import run_lockstep, run_realtime
@@ -109,6 +110,7 @@ class Vehicle:
             set_signing_key=peers.set_signing_key,
             table=self.params,
             on_gcs_lost=lambda: self.scheduler.run_now("heartbeat"),
+            ftp=FtpService(self.params, wall_time=clock.monotonic),
         )
         watch = SimWatch(self.sim, clock, outbox.statustext)
         tlog = self.tlog

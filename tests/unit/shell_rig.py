@@ -13,6 +13,7 @@ from autopilot.core.flight import FlightState
 from autopilot.core.params import ParamSet
 from autopilot.shell.commands import Command, CommandHandler
 from autopilot.shell.downlink import Downlink
+from autopilot.shell.ftp import FtpService
 from autopilot.shell.gcs import GcsService
 from autopilot.shell.outbox import Outbox
 from autopilot.shell.param_service import ParamService
@@ -114,6 +115,7 @@ class Rig:
         self.keys: list[bytes] = []
         self.signing_answer = (True, "Signing: key set")
         self.gcs_lost_calls = 0
+        self.ftp = FtpService(self.params, wall_time=lambda: self.wall_s)
         self.gcs = GcsService(
             SYSID,
             COMPID,
@@ -127,6 +129,7 @@ class Rig:
             set_signing_key=self._set_key,
             table=self.params,
             on_gcs_lost=self._on_gcs_lost,
+            ftp=self.ftp,
         )
         self.gcs_mav = codec(GCS_SYS, GCS_COMP)
         self.downlink_k = 0  # the downlink's own tick count (see streamed)
