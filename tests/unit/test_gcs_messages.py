@@ -1,5 +1,5 @@
-"""GcsService's smaller services without sockets: the mission protocol's empty answers, MAVLink FTP's NAK,
-TIMESYNC, PING and SETUP_SIGNING, each packed by a ground station's codec and answered on its own link.
+"""GcsService's smaller services without sockets: the mission protocol's empty answers, TIMESYNC, PING and
+SETUP_SIGNING, each packed by a ground station's codec and answered on its own link (MAVLink FTP: test_ftp.py).
 """
 
 import pytest
@@ -46,38 +46,6 @@ def test_mission_ack_and_mission_messages_for_others_unanswered():
     rig = Rig()
     assert rig.send(rig.gcs_mav.mission_ack_encode(SYSID, COMPID, MAV.MAV_MISSION_ACCEPTED, 0)) == []
     assert rig.send(rig.gcs_mav.mission_request_list_encode(SYSID + 1, COMPID, 0)) == []
-
-
-# -- MAVLink FTP: not provided -------------------------------------------------------------------------
-def ftp(rig, seq, session, opcode, target=(SYSID, COMPID)):
-    payload = bytearray(251)
-    payload[0:2] = seq.to_bytes(2, "little")
-    payload[2], payload[3] = session, opcode
-    return rig.send(rig.gcs_mav.file_transfer_protocol_encode(0, *target, list(payload)))
-
-
-def test_ftp_request_answered_by_a_nak_unknown_command_with_the_next_seq():
-    rig = Rig()
-    [nak] = ftp(rig, 5, 2, 3)  # ListDirectory, as MAVProxy asks for @PARAM/param.pck
-    assert (nak.get_type(), nak.target_network, nak.target_system, nak.target_component) == (
-        "FILE_TRANSFER_PROTOCOL",
-        0,
-        GCS_SYS,
-        GCS_COMP,
-    )
-    body = bytes(nak.payload)
-    assert int.from_bytes(body[0:2], "little") == 6
-    assert (body[2], body[3], body[4], body[5]) == (2, 129, 1, 3)  # session, NAK, size 1, the request's opcode
-    assert body[12] == 7  # data[0]: UnknownCommand (MAVLink FTP error codes)
-
-
-def test_ftp_seq_wraps():
-    [nak] = ftp(Rig(), 0xFFFF, 0, 4)
-    assert int.from_bytes(bytes(nak.payload)[0:2], "little") == 0
-
-
-def test_ftp_for_another_system_unanswered():
-    assert ftp(Rig(), 5, 0, 3, target=(SYSID + 1, COMPID)) == []
 
 
 # -- TIMESYNC and PING -----------------------------------------------------------------------------------

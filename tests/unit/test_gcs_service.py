@@ -4,7 +4,7 @@ parsed back, handed to the service as received on fake link ``a``; what the link
 Here: the Command Protocol's answers (one COMMAND_ACK per copy, to the sender; the reason as a STATUSTEXT),
 addressing and our own echo, legacy SET_MODE, REQUEST_DATA_STREAM, the position targets, GCS presence and the
 GCS heartbeat-loss failsafe on a fake wall clock, and the parameter messages. The smaller services (missions,
-FTP, TIMESYNC, PING, signing) are in test_gcs_messages.py.
+TIMESYNC, PING, signing) are in test_gcs_messages.py, MAVLink FTP in test_ftp.py.
 """
 
 import math
