@@ -7,15 +7,16 @@ QGroundControl's ArduPilot plugin and MAVProxy are written against:
 - Files: ``@PARAM/param.pck`` (QGroundControl's first request at connect) and ``@PARAM/param.pck?withdefaults=1``
   (MAVProxy's, at connect and for ``param ftp``), packed by :mod:`autopilot.wire.parampck` from the parameter
   values when the file is opened: one snapshot per session, so every read of a download sees the same bytes.
-  Any other path or query is FileNotFound, on which QGroundControl falls back to PARAM_REQUEST_LIST at once.
+  One leading slash is ignored, as ArduPilot does. Any other path or query is FileNotFound, on which
+  QGroundControl falls back to PARAM_REQUEST_LIST at once.
   ListDirectory lists ``@PARAM`` (the file and its size) and ``/`` (the ``@PARAM`` directory).
 - Sessions: the id is the client's (an OpenFileRO's ACK carries the request's session, as ArduPilot does: QGC
   sends 0 and reads the ACK's, MAVProxy picks its own), owned by one requester (link, sysid, compid), one file
   each, at most five at once (ArduPilot's AP_MAVLINK_FTP_MAX_SESSIONS). A second OpenFileRO on an open session
   is NAK Fail (ArduPilot; MAVProxy reads a Fail after its own retry as "already open"); when all are open,
-  NoSessionsAvailable, unless the least recently used has been idle for 3 s (ArduPilot's FTP_SESSION_TIMEOUT:
-  its client has given up). Sessions idle for 20 s (FTP_SESSION_KILL_TIMEOUT) are closed. Idle time is wall
-  time: it measures a peer (DESIGN.md section 4), and it is looked at only when an FTP message arrives.
+  NoSessionsAvailable. A session idle for 3 s (ArduPilot's FTP_SESSION_TIMEOUT: its client has given up) may be
+  opened again or taken over for a new one; one idle for 20 s (FTP_SESSION_KILL_TIMEOUT) is closed. Idle time is
+  wall time, as it measures a peer (DESIGN.md section 4), looked at only when an FTP message arrives.
 - Answers: every request gets one reply with the request's seq + 1, its session and its opcode as req_opcode;
   a NAK carries the error in data[0] (size 1). A request that repeats the previous one from the same requester
   byte for byte gets the same reply again ("Timeouts/Resending": its reply was lost), which keeps a retried
@@ -195,7 +196,7 @@ class FtpService:
     def file(self, path: str) -> bytes | None:
         """The bytes of ``path`` now, or None if there is no such file (a query other than withdefaults=0|1 too)."""
         name, _, query = path.partition("?")
-        if name != PARAM_PATH:
+        if _without_leading_slash(name) != PARAM_PATH:
             return None
         with_defaults = False
         for part in query.split("&") if query else ():
@@ -208,7 +209,7 @@ class FtpService:
     def _listing(self, path: str) -> list[bytes] | None:
         """Directory entries ("List Directory": F<name>\\t<size>, D<name>), or None if no such directory."""
         path = path.rstrip("/") or "/"
-        if path == PARAM_DIR:
+        if _without_leading_slash(path) == PARAM_DIR:
             return [f"F{PARAM_FILE}\t{len(self.file(PARAM_PATH) or b'')}".encode("ascii")]
         if path == "/":
             return [f"D{PARAM_DIR}".encode("ascii")]
@@ -309,3 +310,8 @@ class FtpService:
             return nak(req, ERR_FILE_NOT_FOUND)
         # ArduPilot's crc_crc32: the reflected CRC-32 from a zero seed, no final inversion (zlib's, undone).
         return ack(req, _U32.pack(zlib.crc32(data, 0xFFFFFFFF) ^ 0xFFFFFFFF))
+
+
+def _without_leading_slash(path: str) -> str:
+    """ArduPilot ignores one leading slash (AP_Filesystem's backend_by_path); QGC's ``mftp://`` URIs keep one."""
+    return path[1:] if path.startswith("/") else path

@@ -178,7 +178,14 @@ def test_crc32_of_the_file_as_ardupilot_computes_it():
 
 
 # -- directory ---------------------------------------------------------------------------------------------
-@pytest.mark.parametrize("path", [b"@PARAM", b"@PARAM/"])
+@pytest.mark.parametrize("path", [b"/@PARAM/param.pck", b"@PARAM/param.pck\0", b"/@PARAM/param.pck?withdefaults=0"])
+def test_other_spellings_of_the_file(path):
+    """A leading slash (QGC's mftp:// URIs; ArduPilot ignores one), a counted NUL, withdefaults=0: the same file."""
+    rig = Rig()
+    assert burst_download(rig, path=path) == burst_download(rig, session=1, seq=50)
+
+
+@pytest.mark.parametrize("path", [b"@PARAM", b"@PARAM/", b"/@PARAM"])
 def test_list_param_directory(path):
     rig = Rig()
     length = len(burst_download(rig))
@@ -259,7 +266,7 @@ def test_seq_wraps():
         b"@PARAM/param.pck?withdefaults=2",
         b"@PARAM/param.pckx",
         b"@PARAM/other.pck",
-        b"/@PARAM/param.pck",
+        b"//@PARAM/param.pck",
         b"@SYS/uarts.txt",
         b"/fs/microsd/APM/LOGS/1.BIN",
         b"\xff\xfe",
