@@ -9,7 +9,8 @@ QGroundControl's ArduPilot plugin and MAVProxy are written against:
   values when the file is opened: one snapshot per session, so every read of a download sees the same bytes.
   One leading slash is ignored, as ArduPilot does. Any other path or query is FileNotFound, on which
   QGroundControl falls back to PARAM_REQUEST_LIST at once.
-  ListDirectory lists ``@PARAM`` (the file and its size) and ``/`` (the ``@PARAM`` directory).
+  ListDirectory lists ``@PARAM`` (the file and its size) and ``/`` (the ``@PARAM`` directory); CalcFileCRC32
+  gives the file's CRC as ArduPilot computes it (MAVProxy's ``ftp crc`` compares it with a local copy).
 - Sessions: the id is the client's (an OpenFileRO's ACK carries the request's session, as ArduPilot does: QGC
   sends 0 and reads the ACK's, MAVProxy picks its own), owned by one requester (link, sysid, compid), one file
   each, at most five at once (ArduPilot's AP_MAVLINK_FTP_MAX_SESSIONS). A second OpenFileRO on an open session
