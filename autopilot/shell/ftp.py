@@ -238,13 +238,18 @@ class FtpService:
         return True
 
     # -- opcodes -----------------------------------------------------------------------------------------
-    def _open(self, req: Request, who: Requester, now: float) -> list[bytes]:
+    def _named_file(self, req: Request) -> bytes | list[bytes]:
+        """The file the request's path names, or the NAK to answer instead (no path, or no such file)."""
         path = req.path()
         if path is None:
             return nak(req, ERR_INVALID_DATA_SIZE)
         data = self.file(path)
-        if data is None:
-            return nak(req, ERR_FILE_NOT_FOUND)
+        return nak(req, ERR_FILE_NOT_FOUND) if data is None else data
+
+    def _open(self, req: Request, who: Requester, now: float) -> list[bytes]:
+        data = self._named_file(req)
+        if isinstance(data, list):
+            return data
         key = (*who, req.session)
         current = self._sessions.get(key)
         if current is not None and now - current.used_wall_s < SESSION_REUSE_S:
@@ -303,12 +308,9 @@ class FtpService:
         return ack(req, b"".join(entry + b"\0" for entry in entries[req.offset :]), req.offset)
 
     def _crc32(self, req: Request, who: Requester, now: float) -> list[bytes]:
-        path = req.path()
-        if path is None:
-            return nak(req, ERR_INVALID_DATA_SIZE)
-        data = self.file(path)
-        if data is None:
-            return nak(req, ERR_FILE_NOT_FOUND)
+        data = self._named_file(req)
+        if isinstance(data, list):
+            return data
         # ArduPilot's crc_crc32: the reflected CRC-32 from a zero seed, no final inversion (zlib's, undone).
         return ack(req, _U32.pack(zlib.crc32(data, 0xFFFFFFFF) ^ 0xFFFFFFFF))
 
