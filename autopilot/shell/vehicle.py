@@ -25,6 +25,7 @@ from .commands import CommandHandler, ScriptRunner
 from .config import VehicleConfig
 from .dispatch import EpollDispatcher
 from .downlink import Downlink
+from .ftp import FtpService
 from .gcs import GcsService
 from .links import Link
 from .loops import run_lockstep, run_realtime
@@ -91,6 +92,7 @@ class Vehicle:
             set_signing_key=peers.set_signing_key,
             table=self.params,
             on_gcs_lost=lambda: self.scheduler.run_now("heartbeat"),
+            ftp=FtpService(self.params, wall_time=clock.monotonic),
         )
         watch = SimWatch(self.sim, clock, outbox.statustext)
         tlog = self.tlog
