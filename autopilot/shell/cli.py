@@ -15,6 +15,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 from autopilot.core.errors import ConfigError  # noqa: E402
 from autopilot.wire.instance import check_rate, ports, sysid_for  # noqa: E402
 
+from .identity import DEFAULT_IDENTITY, parse_identity  # noqa: E402
 from .links import Endpoint, parse_endpoint  # noqa: E402
 
 
@@ -77,6 +78,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="FILE",
         help="MAVLink 2 signing key file (64 hex chars, 32 bytes, or a passphrase); created 0600 by SETUP_SIGNING",
     )
+    ap.add_argument(
+        "--identity",
+        default=DEFAULT_IDENTITY.value,
+        metavar="NAME",
+        help="who the vehicle says it is: arducopter (HEARTBEAT autopilot ARDUPILOTMEGA, so QGroundControl loads "
+        "its ArduCopter plugin; the default) or generic (MAV_AUTOPILOT_GENERIC)",
+    )
     ap.add_argument("--run-for", type=float, default=None, help=argparse.SUPPRESS)
     return ap
 
@@ -132,6 +140,7 @@ def config_from_args(argv: list[str] | None = None):
     if not (1 <= sysid <= 255):
         raise ConfigError(f"--sysid {sysid}: use 1..255")
     rate = check_rate(args.rate_hz)
+    identity = parse_identity(args.identity)
     host, port = "127.0.0.1", ports(args.instance)["sim"]
     if args.sim:
         try:
@@ -159,6 +168,7 @@ def config_from_args(argv: list[str] | None = None):
         spin_us=args.spin_us,
         script=parse_script(args.script, sysid) if args.script else [],
         signing_key=Path(args.signing_key) if args.signing_key else None,
+        identity=identity,
     )
 
 

@@ -14,11 +14,13 @@ import time
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
-from autopilot.core.records import CoreOutputs, Failsafe
+from autopilot.core.records import CoreOutputs, Failsafe, FlightState
 from autopilot.wire import units
 from autopilot.wire.dialect import MAV
 from autopilot.wire.instance import HOME_LAT_E7, HOME_LON_E7
 
+from .identity import DEFAULT_IDENTITY, PRODUCT_ID, VENDOR_ID, Identity
+from .identity import capabilities as served_capabilities
 from .scheduler import LoopStats
 from .simlink import SensorFrame
 
@@ -37,13 +39,19 @@ class Snapshot(NamedTuple):
     stats: LoopStats
 
 
-def system_status(out: CoreOutputs) -> int:
-    """HEARTBEAT.system_status: CRITICAL in a failsafe, BOOT until the barometer is zeroed."""
+def system_status(out: CoreOutputs, identity: Identity) -> int:
+    """HEARTBEAT.system_status: CRITICAL in a failsafe, BOOT until the barometer is zeroed; then, as ArduCopter
+    (DESIGN.md section 5), ACTIVE in the air (TAKEOFF, IN_AIR, LANDING) and STANDBY on the ground, armed or not:
+    QGroundControl's "flying" is armed and ACTIVE, CRITICAL or EMERGENCY, and it offers Takeoff only when not
+    flying. Generic: ACTIVE whenever armed, as before there was a choice."""
     status = out.status
     if status.failsafes:
         return MAV.MAV_STATE_CRITICAL
     if not status.baro_zeroed:
         return MAV.MAV_STATE_BOOT
+    if identity is Identity.ARDUCOPTER:
+        in_air = out.armed and out.state != FlightState.ON_GROUND
+        return MAV.MAV_STATE_ACTIVE if in_air else MAV.MAV_STATE_STANDBY
     return MAV.MAV_STATE_ACTIVE if out.armed else MAV.MAV_STATE_STANDBY
 
 
@@ -52,10 +60,20 @@ class Builder:
 
     ``fields(name, snap)`` gives (message class, arguments) without building a pymavlink object, for the fast
     framer (:class:`~autopilot.wire.framing.WireSpec`); ``build(name, snap)`` gives the message object (None for a
-    name we do not build). SIM_STATE is the sim's frame as received."""
+    name we do not build). SIM_STATE is the sim's frame as received. ``identity`` sets HEARTBEAT's autopilot and
+    system_status rule and AUTOPILOT_VERSION's fields; ``capabilities`` (AUTOPILOT_VERSION's bits, see
+    :func:`~.identity.capabilities`) comes from the composition root, which knows the services it built."""
 
-    def __init__(self, sysid: int, unix_time: Callable[[], float] = time.time) -> None:
+    def __init__(
+        self,
+        sysid: int,
+        identity: Identity = DEFAULT_IDENTITY,
+        capabilities: int | None = None,
+        unix_time: Callable[[], float] = time.time,
+    ) -> None:
         self.sysid = sysid
+        self.identity = identity
+        self.capabilities = served_capabilities(identity) if capabilities is None else capabilities
         self.unix_time = unix_time  # SYSTEM_TIME carries the host's calendar time
         self._table: dict[str, tuple[Any, Callable[[Snapshot], tuple]]] = {
             "HEARTBEAT": (MAV.MAVLink_heartbeat_message, self._heartbeat),
@@ -87,8 +105,7 @@ class Builder:
         return entry[0](*entry[1](snap)) if entry else None
 
     # -- messages: encode arguments in pymavlink's order ---------------------------------------------------
-    @staticmethod
-    def _heartbeat(snap: Snapshot) -> tuple:
+    def _heartbeat(self, snap: Snapshot) -> tuple:
         out = snap.out
         base = (
             MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
@@ -97,7 +114,8 @@ class Builder:
         )
         if out.armed:
             base |= MAV.MAV_MODE_FLAG_SAFETY_ARMED
-        return (MAV.MAV_TYPE_QUADROTOR, MAV.MAV_AUTOPILOT_GENERIC, base, int(out.mode), system_status(out), 3)
+        identity = self.identity
+        return (MAV.MAV_TYPE_QUADROTOR, identity.mav_autopilot, base, int(out.mode), system_status(out, identity), 3)
 
     @staticmethod
     def _sys_status(snap: Snapshot) -> tuple:
@@ -277,19 +295,15 @@ class Builder:
         )
 
     def _autopilot_version(self, snap: Snapshot) -> tuple:
-        caps = (
-            MAV.MAV_PROTOCOL_CAPABILITY_MAVLINK2
-            | MAV.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-            | MAV.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
-            | MAV.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
-            | MAV.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
-        )
         from autopilot import __version__
 
+        identity = self.identity
         major, minor, patch = (int(x) for x in __version__.split(".")[:3])
-        sw = (major << 24) | (minor << 16) | (patch << 8) | 0xFF  # FIRMWARE_VERSION_TYPE_OFFICIAL
+        # flight_sw_version: major, minor, patch, FIRMWARE_VERSION_TYPE from the high byte down (common.xml).
+        sw = (major << 24) | (minor << 16) | (patch << 8) | identity.firmware_type
         uid = 0x5654_4F4C_0000_0000 | self.sysid
-        return (caps, sw, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, uid, [0] * 18)
+        vendor, product = (VENDOR_ID, PRODUCT_ID) if identity is Identity.ARDUCOPTER else (0, 0)
+        return (self.capabilities, sw, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, vendor, product, uid, [0] * 18)
 
 
 def _home_amsl_m(snap: Snapshot) -> float:

@@ -26,6 +26,7 @@ from .clock import SYSTEM_CLOCK, Clock
 from .commands import CommandHandler, ScriptRunner
 from .downlink import Downlink
 from .gcs import GcsService
+from .identity import DEFAULT_IDENTITY, Identity, capabilities
 from .links import Endpoint, Link
 from .loops import run_lockstep, run_realtime
 from .outbox import Outbox
@@ -56,6 +57,7 @@ class VehicleConfig:
     signing_key: Path | None = None  # MAVLink 2 signing key file (GCS links)
     spin_us: int = 0  # lockstep: busy-wait this long for the next frame; realtime: at most this long before each
     # deadline (0 = never)
+    identity: Identity = DEFAULT_IDENTITY  # who the vehicle says it is to ground stations (DESIGN.md section 5)
 
 
 class Vehicle:
@@ -84,8 +86,10 @@ class Vehicle:
         self.sim = SimLink(cfg.sim_host, cfg.sim_port, self.sysid, period_us=int(round(1e6 / cfg.rate_hz)))
         # Frames only the .tlog gets (the internals at the log rate) come from the log component with their own
         # sequence, so a ground station never sees a gap in the autopilot's sequence numbers.
+        # AUTOPILOT_VERSION's capability bits say what is served: no MAVLink FTP and no mission protocol (yet).
+        served = capabilities(cfg.identity, ftp=False, mission=False)
         self.downlink = downlink = Downlink(
-            Builder(self.sysid),
+            Builder(self.sysid, cfg.identity, served),
             outbox,
             peers.streams,
             peers.links,
