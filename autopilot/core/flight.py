@@ -13,6 +13,7 @@ import math
 from .baro_alt import BaroZero
 from .controller import AltitudeController, ControlTerms, PidGains, Setpoint
 from .estimator import AltitudeKF, Estimate, EstimatorStatus, KfConfig
+from .land_detector import LandDetector
 from .model import VehicleModel
 from .modes import ModeCommands
 from .params import ParamSet
@@ -32,9 +33,6 @@ from .reference import ReferenceGenerator, ReferenceLimits
 
 __all__ = ["CoreInputs", "CoreOutputs", "CoreStatus", "Failsafe", "FlightCore", "FlightState", "Mode", "Severity"]
 
-LAND_DETECT_S = 1.0
-LAND_DETECT_CLIMB_MPS = 0.25
-LAND_DETECT_THRUST = 0.95  # fraction of the weight
 TAKEOFF_DONE_M = 0.1
 BARO_ZERO_S = 1.0
 CONVERGED_FUSIONS = 20
@@ -63,7 +61,7 @@ class FlightCore(ModeCommands):
         self.u = 0.0
         self._baro_time_s = -math.inf
         self._baro_alt_m = math.nan
-        self._land_timer_s = 0.0
+        self.land_detector = LandDetector()
         self._disarm_timer_s = 0.0
         self._state_time_s = 0.0
         self._failsafes = 0  # Failsafe bits as a plain int
@@ -179,7 +177,7 @@ class FlightCore(ModeCommands):
         if state != self.state:
             self.state = state
             self._state_time_s = 0.0
-            self._land_timer_s = 0.0
+            self.land_detector.reset()
             self._disarm_timer_s = 0.0
 
     def prearm_failures(self) -> list[str]:
@@ -321,6 +319,12 @@ class FlightCore(ModeCommands):
             self.u, terms = self.controller.update(est.alt_m, est.climb_mps, setpoint, dt_s)
             if self._failsafes & FS_BARO:
                 self.controller.integral_ms = xi  # learn nothing from a dead-reckoned estimate
+            spool = self.land_detector.spool
+            if spool:
+                # Maybe landed: thrust spooled down towards the armed idle (land_detector.py, stage 3).
+                model = self.model
+                idle_n = model.thrust_n(self._spin_arm * model.u_hover)
+                self.u = model.u_for_thrust((1.0 - spool) * model.thrust_n(self.u) + spool * idle_n)
         self._tick = (setpoint, terms, status, baro_alt)
         return CoreOutputs(
             inp.time_s,
@@ -367,12 +371,8 @@ class FlightCore(ModeCommands):
                 self._disarm("Disarming motors")
                 return
         if self.state == FlightState.LANDING:
-            thrust = self.model.thrust_n(self.u)
-            if abs(est.climb_mps) < LAND_DETECT_CLIMB_MPS and thrust < LAND_DETECT_THRUST * self.model.weight_n:
-                self._land_timer_s += dt_s
-            else:
-                self._land_timer_s = 0.0
-            if self._land_timer_s >= LAND_DETECT_S:
+            model = self.model
+            if self.land_detector.update(dt_s, est.climb_mps, model.thrust_n(self.u), model.weight_n, self._land_speed):
                 # As ArduCopter's LAND mode does: disarm as soon as the land detector is sure.
                 self._event(Severity.INFO, "Landed")
                 self._disarm("Disarming motors")

@@ -79,6 +79,18 @@ class Downlink:
         if buf is not None:
             self.outbox.write(buf)
 
+    def send_now(self, name: str) -> None:
+        """Stream ``name`` out of turn, now, on every link that streams it (a link that switched it off gets
+        nothing): for a change a ground station should see at once, e.g. the landed state."""
+        buf = None
+        for link in self.links:
+            if link.streams.rates_hz.get(name, 0.0) > 0.0:
+                if buf is None:
+                    buf = self.frame(name, self.snapshot())
+                    if buf is None:
+                        return
+                link.write(buf)
+
     def run(self, t_s: float) -> None:
         """The streams due at vehicle time ``t_s`` on every link, and the log streams."""
         frames: dict[str, bytes | None] = {}  # each message built and packed once per tick, for every link due

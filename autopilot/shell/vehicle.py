@@ -155,6 +155,7 @@ class Vehicle:
             sel.register(self.sim, selectors.EVENT_READ, self.tick.on_sim_readable)
         for ep in cfg.gcs:
             peers.open(ep)
+        self._landed_sent = core.state  # the landed state a ground station was last told of (see _flush_events)
         self.running = True
         self.reboot_request: str | None = None  # "reboot" or "shutdown", once a command asked for it
 
@@ -179,6 +180,12 @@ class Vehicle:
         self._pending_texts.clear()
         for sev, text in self.core.drain_events():
             self._text(sev, text)
+        state = self.core.state
+        if state != self._landed_sent:
+            # A new landed state goes out at once (EXTENDED_SYS_STATE), not at its stream's next slot: a ground
+            # station sees the touchdown when the land detector does.
+            self._landed_sent = state
+            self.downlink.send_now("EXTENDED_SYS_STATE")
 
     def _param_veto(self, name: str, value: float) -> tuple[bool, str]:
         if self.core.armed and name.startswith("VEH_"):

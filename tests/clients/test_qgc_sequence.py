@@ -3,7 +3,8 @@
 QGC, after the first HEARTBEAT: requests AUTOPILOT_VERSION (MAV_CMD_REQUEST_MESSAGE 148), downloads all
 parameters (PARAM_REQUEST_LIST, re-reading missing indices), then asks for the mission, fence and rally
 lists (MISSION_REQUEST_LIST, mission_type 0, 1, 2), each answered by a MISSION_COUNT of the same type. The
-issue requires the whole sequence in under 3 s of wall time; each step's time is printed.
+issue requires the whole sequence in under 3 s of wall time; each step's time is printed. This is the sequence of
+QGC's generic plugin, which it picks for MAV_AUTOPILOT_GENERIC: the vehicle runs ``--identity generic``.
 """
 
 from __future__ import annotations
@@ -60,7 +61,7 @@ def to_us(msg) -> bool:
 
 
 def test_qgc_connect_sequence_under_3s(sitl_factory):
-    vehicle = sitl_factory(speed=1.0, connect=False)
+    vehicle = sitl_factory(speed=1.0, connect=False, autopilot_args=["--identity", "generic"])
     gcs = Gcs(vehicle.urls["gcs"])
     try:
         hb = gcs.recv(lambda m: m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1, 30, "HEARTBEAT")
