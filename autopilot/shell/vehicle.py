@@ -84,10 +84,10 @@ class Vehicle:
         self.tlog = TlogWriter(new_log_path(cfg.log_dir, self.sysid)) if cfg.log_dir else None
         self.outbox = outbox = Outbox(self.mav, peers.links, self.tlog, simclock.now, clock.monotonic)
         self.sim = SimLink(cfg.sim_host, cfg.sim_port, self.sysid, period_us=int(round(1e6 / cfg.rate_hz)))
-        # Frames only the .tlog gets (the internals at the log rate) come from the log component with their own
-        # sequence, so a ground station never sees a gap in the autopilot's sequence numbers.
         # AUTOPILOT_VERSION's capability bits say what is served: no MAVLink FTP and no mission protocol (yet).
         served = capabilities(cfg.identity, ftp=False, mission=False)
+        # Frames only the .tlog gets (the internals at the log rate) come from the log component with their own
+        # sequence, so a ground station never sees a gap in the autopilot's sequence numbers.
         self.downlink = downlink = Downlink(
             Builder(self.sysid, cfg.identity, served),
             outbox,
