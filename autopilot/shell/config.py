@@ -7,6 +7,7 @@ from pathlib import Path
 
 from autopilot.wire.instance import BASE_SIM_PORT
 
+from .identity import DEFAULT_IDENTITY, Identity
 from .links import Endpoint
 
 
@@ -26,3 +27,4 @@ class VehicleConfig:
     signing_key: Path | None = None  # MAVLink 2 signing key file (GCS links)
     spin_us: int = 0  # lockstep: busy-wait this long for the next frame; realtime: at most this long before each
     # deadline (0 = never)
+    identity: Identity = DEFAULT_IDENTITY  # who the vehicle says it is to ground stations (DESIGN.md section 5)

@@ -27,6 +27,7 @@ from .dispatch import EpollDispatcher
 from .downlink import Downlink
 from .ftp import FtpService
 from .gcs import GcsService
+from .identity import capabilities
 from .links import Link
 from .loops import run_lockstep, run_realtime
 from .outbox import Outbox
@@ -65,10 +66,12 @@ class Vehicle:
         self.tlog = TlogWriter(new_log_path(cfg.log_dir, self.sysid)) if cfg.log_dir else None
         self.outbox = outbox = Outbox(self.mav, peers.links, self.tlog, simclock.now, clock.monotonic)
         self.sim = SimLink(cfg.sim_host, cfg.sim_port, self.sysid, period_us=int(round(1e6 / cfg.rate_hz)))
+        # AUTOPILOT_VERSION's capability bits say what is served: no MAVLink FTP and no mission protocol (yet).
+        served = capabilities(cfg.identity, ftp=True, mission=False)
         # Frames only the .tlog gets (the internals at the log rate) come from the log component with their own
         # sequence, so a ground station never sees a gap in the autopilot's sequence numbers.
         self.downlink = downlink = Downlink(
-            Builder(self.sysid),
+            Builder(self.sysid, cfg.identity, served),
             outbox,
             peers.streams,
             peers.links,
@@ -135,6 +138,7 @@ class Vehicle:
             sel.register(self.sim, selectors.EVENT_READ, self.tick.on_sim_readable)
         for ep in cfg.gcs:
             peers.open(ep)
+        self._landed_sent = core.state  # the landed state a ground station was last told of (see _flush_events)
         self.running = True
         self.reboot_request: str | None = None  # "reboot" or "shutdown", once a command asked for it
 
@@ -159,6 +163,12 @@ class Vehicle:
         self._pending_texts.clear()
         for sev, text in self.core.drain_events():
             self._text(sev, text)
+        state = self.core.state
+        if state != self._landed_sent:
+            # A new landed state goes out at once (EXTENDED_SYS_STATE), not at its stream's next slot: a ground
+            # station sees the touchdown when the land detector does.
+            self._landed_sent = state
+            self.downlink.send_now("EXTENDED_SYS_STATE")
 
     def _param_veto(self, name: str, value: float) -> tuple[bool, str]:
         if self.core.armed and name.startswith("VEH_"):
