@@ -13,6 +13,7 @@ import math
 from .baro_alt import BaroZero
 from .controller import AltitudeController, ControlTerms, PidGains, Setpoint
 from .estimator import AltitudeKF, Estimate, EstimatorStatus, KfConfig
+from .health import SensorHealth
 from .model import VehicleModel
 from .modes import ModeCommands
 from .params import ParamSet
@@ -43,7 +44,7 @@ EKF_VAR_MAX_M2 = 1e4
 BARO_LOST_MARGIN_M = 1.5
 
 
-class FlightCore(ModeCommands):
+class FlightCore(ModeCommands, SensorHealth):
     """The vehicle software, transport-agnostic. Build it from a :class:`ParamSet`."""
 
     def __init__(self, params: ParamSet | None = None) -> None:
@@ -68,6 +69,7 @@ class FlightCore(ModeCommands):
         self._state_time_s = 0.0
         self._failsafes = 0  # Failsafe bits as a plain int
         self._baro_lost_alt_m = 0.0
+        self._init_health()  # the GPS receiver's and the battery's state (see .health)
         # The last tick's signals (setpoint, controller terms, estimator status, barometric altitude): outputs()
         # between ticks reports them with the current state.
         self._status_key: tuple | None = None  # what the cached status record was built from (see status())
@@ -140,7 +142,9 @@ class FlightCore(ModeCommands):
         kf = self.kf
         fresh = self.baro_fresh
         converged = kf.fused_count >= CONVERGED_FUSIONS and kf.estimate.var_alt_m2 <= CONVERGED_VAR_M2
-        key = (self._failsafes, self.baro.done, fresh, converged, self.mode, kf.rejected_count, self.model)
+        gps_fix = self.gps.fix_type
+        key = (self._failsafes, self.baro.done, fresh, converged, self.mode, kf.rejected_count, self.model, gps_fix,
+               self._params_version)  # fmt: skip
         st = self._status
         if key != self._status_key or st is None:
             self._status_key = key
@@ -152,6 +156,8 @@ class FlightCore(ModeCommands):
                 self.model.u_max,
                 converged,
                 kf.rejected_count,
+                gps_fix,
+                self.gps.healthy,
             )
         return st
 
@@ -173,6 +179,8 @@ class FlightCore(ModeCommands):
             self.state,
             self.armed,
             self.status(),
+            self.gps.last,
+            self.battery.state,
         )
 
     def _set_state(self, state: FlightState) -> None:
@@ -194,7 +202,7 @@ class FlightCore(ModeCommands):
             reasons.append("estimator not converged")
         if self.mode == Mode.LAND:
             reasons.append("mode LAND is not armable")
-        return reasons
+        return reasons + self._health_prearm()
 
     # -- failsafes (DESIGN.md section 5; shown in HEARTBEAT.system_status by the shell) ------------------
     @property
@@ -292,6 +300,8 @@ class FlightCore(ModeCommands):
                 if status.reset:
                     self._event(Severity.WARNING, "EKF reset to baro after rejections")
         self._check_estimator(self.kf.estimate)
+        if inp.gps is not None or inp.battery is not None or inp.time_s > self.gps.deadline_s:
+            self._sensor_reports(inp)  # GPS and battery health, the battery failsafe (see .health)
         est = self.kf.estimate
         fresh = self.baro_fresh
         if not fresh and self.flying and not self._failsafes & FS_BARO:
@@ -337,6 +347,8 @@ class FlightCore(ModeCommands):
             self.state,
             self.armed,
             self.status(),
+            self.gps.last,
+            self.battery.state,
         )
 
     def _update_state(self, est: Estimate, dt_s: float) -> None:

@@ -83,6 +83,21 @@ PARAMS: tuple[ParamSpec, ...] = (
     _p("BARO_TIMEOUT", 0.5, "s", 0.05, 10.0, "A barometer older than this (vehicle time) is stale"),
     _p("FS_GCS_ENABLE", 0, "", 0, 2, "GCS heartbeat loss: 0 off, 1 land, 2 hold altitude", integer=True),
     _p("FS_GCS_TIMEOUT", 5.0, "s", 1.0, 120.0, "GCS heartbeat loss after this much wall time"),
+    # Battery and GPS (ArduPilot's names, units and meanings: AP_BattMonitor, ArduCopter's failsafe).
+    _p("BATT_CAPACITY", 5000.0, "mAh", 1.0, 1e6, "Pack capacity: remaining = capacity - consumed (ArduPilot unit)"),
+    _p("BATT_LOW_MAH", 0.0, "mAh", 0.0, 1e6, "Battery low below this remaining capacity (0 = off)"),
+    _p("BATT_LOW_VOLT", 0.0, "V", 0.0, 100.0, "Battery low below this voltage for BATT_LOW_TIMER (0 = off)"),
+    _p("BATT_LOW_TIMER", 10.0, "s", 0.0, 120.0, "How long the voltage must stay below BATT_LOW_VOLT"),
+    _p(
+        "BATT_FS_LOW_ACT",
+        0,
+        "",
+        0,
+        2,
+        "Battery low: 0 report only, 1 land, 2 RTL (lands until RTL exists)",
+        integer=True,
+    ),
+    _p("ARMING_GPS", 0, "", 0, 1, "1: arming needs a GPS 3D fix", integer=True),
 )
 
 PARAM_INDEX: dict[str, int] = {spec.name: i for i, spec in enumerate(PARAMS)}

@@ -49,10 +49,12 @@ class Failsafe(IntFlag):
     GCS = 1  # ground-station heartbeats lost (timed by the shell on wall time)
     BARO = 2  # no fresh barometer in flight: dead-reckoning descent
     EKF = 4  # estimator state diverged: reset to the barometer
+    BATTERY = 8  # battery low (BATT_LOW_MAH / BATT_LOW_VOLT): BATT_FS_LOW_ACT's action
 
 
 # Plain ints for the per-tick checks (IntFlag arithmetic builds enum members, which the tick need not pay for).
 FS_GCS, FS_BARO, FS_EKF = int(Failsafe.GCS), int(Failsafe.BARO), int(Failsafe.EKF)
+FS_BATT = int(Failsafe.BATTERY)
 
 
 @dataclass(frozen=True)
@@ -62,12 +64,47 @@ class CommandResult:
     failed: bool = False  # True: accepted but could not be carried out (MAV_RESULT_FAILED), else DENIED
 
 
+class GpsFix(NamedTuple):
+    """One GPS receiver report (HIL_GPS): its time (s), GPS_FIX_TYPE, position (degE7, m AMSL), eph/epv (DOP × 100,
+    65535 unknown), satellites."""
+
+    time_s: float
+    fix_type: int
+    lat_e7: int
+    lon_e7: int
+    alt_amsl_m: float
+    eph: int
+    epv: int
+    satellites: int
+
+
+class BatteryReading(NamedTuple):
+    """One battery monitor report (BATTERY_STATUS): pack voltage (V), current (A), charge used (mAh), cells."""
+
+    voltage_v: float
+    current_a: float
+    consumed_mah: float
+    cells: int
+
+
+class BatteryState(NamedTuple):
+    """The last battery report with what the core worked out of it: remaining capacity (percent of
+    BATT_CAPACITY, 0…100) and the time left at the present current (s, NaN when unknown)."""
+
+    reading: BatteryReading
+    remaining_pct: float
+    time_left_s: float
+
+
 class CoreInputs(NamedTuple):
-    """One tick's sensor input. ``press_hpa`` is NaN when no new barometer sample arrived this tick."""
+    """One tick's sensor input. ``press_hpa`` is NaN when no new barometer sample arrived this tick; ``gps`` and
+    ``battery`` are None on ticks without a new report."""
 
     time_s: float
     press_hpa: float = math.nan
     temp_c: float = math.nan
+    gps: GpsFix | None = None
+    battery: BatteryReading | None = None
 
 
 class CoreStatus(NamedTuple):
@@ -80,6 +117,8 @@ class CoreStatus(NamedTuple):
     u_max: float  # the largest motor command (thrust limit)
     est_converged: bool  # enough samples fused, and the altitude variance small enough, to arm
     est_rejected: int  # barometer samples rejected by the innovation gate, ever
+    gps_fix_type: int = 0  # GPS_FIX_TYPE now: 0 no receiver heard (or timed out), 1 no fix, 3 3D fix
+    gps_healthy: bool = False  # a 3D fix, reported within the GPS timeout
 
 
 class CoreOutputs(NamedTuple):
@@ -97,3 +136,5 @@ class CoreOutputs(NamedTuple):
     state: FlightState
     armed: bool
     status: CoreStatus
+    gps: GpsFix | None = None  # the last GPS report (None before the first)
+    battery: BatteryState | None = None  # the last battery report (None before the first)

@@ -79,9 +79,7 @@ class Scheduler:
             elif now_s + 1e-9 >= task.next_s:
                 self._reschedule(task, now_s)
                 self._run(task)
-        self._wall_next = min(
-            (t.last_wall_s + t.period_s) if t.either else t.next_s - 1e-9 for t in self._wall
-        )
+        self._wall_next = min((t.last_wall_s + t.period_s) if t.either else t.next_s - 1e-9 for t in self._wall)
 
     def run_now(self, name: str) -> None:
         """An either-clock task at once (an event that must be reported now); its periods restart."""

@@ -1,8 +1,8 @@
 """The autopilot's end of the sim link (DESIGN.md section 3).
 
 The autopilot sends to the sim's fixed port (HEARTBEAT first, repeated until sensor frames arrive); the
-sim answers the latest sender. A sensor frame is SIM_STATE (truth, for logs only) followed by
-SCALED_PRESSURE, whose ``time_boot_ms`` is the sim time the frame belongs to. Our answer is
+sim answers the latest sender. A sensor frame is SIM_STATE (truth, for logs only), HIL_GPS and BATTERY_STATUS on
+the ticks they are due, then SCALED_PRESSURE, whose ``time_boot_ms`` is the sim time the frame belongs to. Our answer is
 HIL_ACTUATOR_CONTROLS with ``time_usec`` = that time, ``controls[0]`` = u and ``flags`` bit 0 = lockstep.
 
 Sim time is kept in microseconds. The sim runs on the grid k·period (a whole number of µs, e.g. 2500 µs at
@@ -20,9 +20,31 @@ import math
 import socket
 from typing import NamedTuple
 
+from autopilot.core.records import BatteryReading, GpsFix
 from autopilot.wire.dialect import MAV, codec, parse_all
 from autopilot.wire.framing import split_v2
-from autopilot.wire.simlink import SENSOR_MSGS, SIM_STATE, SS_ALT, SS_VD, actuator_frame
+from autopilot.wire.simlink import (
+    BAT_CELLS,
+    BAT_CONSUMED,
+    BAT_CURRENT,
+    BATTERY_STATUS,
+    GPS_ALT,
+    GPS_EPH,
+    GPS_EPV,
+    GPS_FIX,
+    GPS_LAT,
+    GPS_LON,
+    GPS_SATS,
+    GPS_T,
+    HIL_GPS,
+    MAX_CELLS,
+    SENSOR_MSGS,
+    SIM_STATE,
+    SS_ALT,
+    SS_VD,
+    UINT16_MAX,
+    actuator_frame,
+)
 
 
 class RawMessage:
@@ -65,6 +87,37 @@ class SensorFrame(NamedTuple):
     truth_climb_mps: float
     raw: tuple  # the frame's messages as received, for the tlog
     time_us: int  # the frame's exact sim time, µs (see the module docstring)
+    gps: GpsFix | None = None  # a GPS report in this frame
+    battery: BatteryReading | None = None  # a battery report in this frame
+
+
+def gps_fix(v: tuple) -> GpsFix:
+    """HIL_GPS's fields (wire order) as the core's record."""
+    return GpsFix(
+        v[GPS_T] / 1e6, v[GPS_FIX], v[GPS_LAT], v[GPS_LON], v[GPS_ALT] / 1000.0, v[GPS_EPH], v[GPS_EPV], v[GPS_SATS]
+    )
+
+
+def battery_reading(v: tuple) -> BatteryReading:
+    """BATTERY_STATUS's fields (wire order) as the core's record: the cells up to the first UINT16_MAX summed
+    (MAVLink common.xml: the pack voltage alone sits in cell 0 when cells are not measured)."""
+    volts, cells = 0.0, 0
+    for mv in v[BAT_CELLS : BAT_CELLS + MAX_CELLS]:
+        if mv == UINT16_MAX:
+            break
+        volts += mv
+        cells += 1
+    current = v[BAT_CURRENT]
+    return BatteryReading(volts / 1000.0, current / 100.0 if current >= 0 else float("nan"), v[BAT_CONSUMED], cells)
+
+
+def _wire_fields(msg) -> tuple:
+    """A pymavlink message's fields in wire order (arrays flattened), as the fast parser gives them: its payload
+    as received (MAVLink 1 or 2), zero-filled to the full length."""
+    buf = bytes(msg.get_msgbuf())
+    head = 10 if buf[0] == 0xFD else 6
+    unpacker = SENSOR_MSGS[msg.get_msgId()][2]
+    return unpacker.unpack(buf[head : head + buf[1]].ljust(unpacker.size, b"\0")[: unpacker.size])
 
 
 class SimLink:
@@ -81,6 +134,7 @@ class SimLink:
         self.sysid, self.compid = sysid, self.mav.srcComponent
         self.seq = 0  # MAVLink sequence number of our messages on this link
         self._truth: tuple[float, float, object] | None = None
+        self._extra: list | None = None  # this frame's HIL_GPS / BATTERY_STATUS so far: [gps, battery, *raw]
         self.frames_rx = 0
         self.slow_rx = 0  # datagrams that needed pymavlink's parser
         self.last_reply: bytes | None = None
@@ -116,11 +170,23 @@ class SimLink:
             for msgid, v, start, end in parts:
                 if msgid == SIM_STATE:
                     self._truth = (v[SS_ALT], -v[SS_VD], RawMessage(data[start:end], "SIM_STATE", self.decoder))
+                elif msgid == HIL_GPS:
+                    self._add_extra(0, gps_fix(v), RawMessage(data[start:end], "HIL_GPS", self.decoder))
+                elif msgid == BATTERY_STATUS:
+                    msg = RawMessage(data[start:end], "BATTERY_STATUS", self.decoder)
+                    self._add_extra(1, battery_reading(v), msg)
                 else:
                     t_ms, press, _diff, temp, _tdiff = v
                     msg = RawMessage(data[start:end], "SCALED_PRESSURE", self.decoder)
                     self._add_frame(frames, t_ms, press, temp, msg)
         return frames
+
+    def _add_extra(self, slot: int, record: object, msg: object) -> None:
+        extra = self._extra
+        if extra is None:
+            extra = self._extra = [None, None]
+        extra[slot] = record
+        extra.append(msg)
 
     def _read_slow(self, data: bytes, frames: list) -> None:
         self.slow_rx += 1
@@ -128,13 +194,27 @@ class SimLink:
             t = msg.get_type()
             if t == "SIM_STATE":
                 self._truth = (msg.alt, -msg.vd, msg)
+            elif t in ("HIL_GPS", "BATTERY_STATUS"):
+                fields = _wire_fields(msg)
+                if t == "HIL_GPS":
+                    self._add_extra(0, gps_fix(fields), msg)
+                else:
+                    self._add_extra(1, battery_reading(fields), msg)
             elif t == "SCALED_PRESSURE":
                 self._add_frame(frames, msg.time_boot_ms, msg.press_abs, msg.temperature, msg)
 
     def _add_frame(self, frames: list, t_ms: int, press: float, temp_cdeg: int, msg) -> None:
         alt, climb, truth_msg = self._truth if self._truth else (math.nan, math.nan, None)
         raw = (truth_msg, msg) if truth_msg is not None else (msg,)
-        frames.append(SensorFrame(t_ms, press, temp_cdeg / 100.0, alt, climb, raw, self.time_us(t_ms)))
+        extra = self._extra
+        if extra is None:  # most frames
+            frames.append(SensorFrame(t_ms, press, temp_cdeg / 100.0, alt, climb, raw, self.time_us(t_ms)))
+        else:
+            # SIM_STATE first (the downlink forwards raw[0] as the truth), the reports, SCALED_PRESSURE last.
+            raw = raw[:-1] + tuple(extra[2:]) + (msg,)
+            frame = SensorFrame(t_ms, press, temp_cdeg / 100.0, alt, climb, raw, self.time_us(t_ms), extra[0], extra[1])
+            frames.append(frame)
+            self._extra = None
         self._truth = None
         self.frames_rx += 1
 

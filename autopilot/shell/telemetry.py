@@ -302,4 +302,5 @@ def sim_state_raw(snap: Snapshot) -> Any:
     f = snap.frame
     if f is None or len(f.raw) < 2:
         return None
-    return f.raw[0]
+    raw = f.raw[0]
+    return raw if raw.get_type() == "SIM_STATE" else None  # a frame without truth may start with a GPS report

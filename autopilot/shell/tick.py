@@ -135,11 +135,13 @@ class Tick:
         script = self.script
         if script is not None and script.pending:
             script.run(vehicle_time_s)
-        press = f.press_hpa if (f is not None and fresh) else math.nan
-        temp = f.temp_c if f is not None else math.nan
+        if f is not None and fresh:  # a frame's GPS and battery reports count once, like its barometer
+            inp = CoreInputs(vehicle_time_s, f.press_hpa, f.temp_c, f.gps, f.battery)
+        else:
+            inp = CoreInputs(vehicle_time_s, math.nan, f.temp_c if f is not None else math.nan)
         core = self.core
         try:
-            u = core.step(CoreInputs(vehicle_time_s, press, temp), dt).u
+            u = core.step(inp, dt).u
         except Exception as exc:  # never raise in the loop: hold the last command and say so
             u = core.u if math.isfinite(core.u) else 0.0
             self.text(Severity.CRITICAL, f"core step failed: {type(exc).__name__}", rate_limited=True)

@@ -1,7 +1,8 @@
 """The sim link's frame format, both ends (DESIGN.md section 3).
 
-A sensor frame is SIM_STATE (truth, for logs only) followed by SCALED_PRESSURE (``time_boot_ms`` = sim time)
-in one datagram; the answer is HIL_ACTUATOR_CONTROLS (``time_usec`` = that time, ``controls[0]`` = u,
+A sensor frame is SIM_STATE (truth, for logs only), then on the ticks they are due HIL_GPS (a GPS fix, its own
+``time_usec``) and BATTERY_STATUS (the battery monitor), then SCALED_PRESSURE (``time_boot_ms`` = sim time) in one
+datagram; the answer is HIL_ACTUATOR_CONTROLS (``time_usec`` = that time, ``controls[0]`` = u,
 ``flags`` bit 0 = lockstep) or a HEARTBEAT. These hot messages are framed and parsed by hand: MAVLink 2,
 unsigned, pymavlink's CRC_EXTRA values, payload layouts and trailing-zero truncation, so the bytes are exactly
 what pymavlink's ``encode().pack()`` gives (tests/unit/test_wire_simlink.py). A datagram the fast parsers do
@@ -22,6 +23,8 @@ HIL_FLAG_LOCKSTEP = 1  # HIL_ACTUATOR_CONTROLS.flags bit 0
 
 SIM_STATE = MAV.MAVLINK_MSG_ID_SIM_STATE
 SCALED_PRESSURE = MAV.MAVLINK_MSG_ID_SCALED_PRESSURE
+HIL_GPS = MAV.MAVLINK_MSG_ID_HIL_GPS
+BATTERY_STATUS = MAV.MAVLINK_MSG_ID_BATTERY_STATUS
 HIL_ACTUATOR_CONTROLS = MAV.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS
 HEARTBEAT = MAV.MAVLINK_MSG_ID_HEARTBEAT
 
@@ -29,16 +32,28 @@ _SS = MAV.MAVLink_sim_state_message
 _SP = MAV.MAVLink_scaled_pressure_message
 _ACT = MAV.MAVLink_hil_actuator_controls_message
 _HB = MAV.MAVLink_heartbeat_message
+_GPS = MAV.MAVLink_hil_gps_message
+_BAT = MAV.MAVLink_battery_status_message
 SIM_STATE_P = _SS.unpacker  # <21f2i, wire order
 SCALED_PRESSURE_P = _SP.unpacker  # <Iffhh: time_boot_ms, press_abs, press_diff, temperature, temperature_press_diff
+HIL_GPS_P = _GPS.unpacker  # <QiiiHHHhhhHBBBH: time_usec, lat, lon, alt, eph, epv, vel, vn, ve, vd, cog, fix, sats, ...
+BATTERY_STATUS_P = _BAT.unpacker  # <iih10HhBBBbiB4HBI: consumed, energy, temperature, voltages[10], current, ...
 ACT_HEAD = struct.Struct("<QQf")  # time_usec, flags, controls[0]: the head of HIL_ACTUATOR_CONTROLS' payload
 _SS_EXTRA, _SP_EXTRA, _ACT_EXTRA = _SS.crc_extra, _SP.crc_extra, _ACT.crc_extra
+_GPS_EXTRA, _BAT_EXTRA = _GPS.crc_extra, _BAT.crc_extra
 SS_ALT, SS_VD = 15, 20  # field indices in SIM_STATE's wire order
+# Field indices in HIL_GPS's and BATTERY_STATUS's wire order (arrays flattened).
+GPS_T, GPS_LAT, GPS_LON, GPS_ALT, GPS_EPH, GPS_EPV, GPS_FIX, GPS_SATS = 0, 1, 2, 3, 4, 5, 11, 12
+BAT_CONSUMED, BAT_CELLS, BAT_CURRENT = 0, 3, 13  # voltages[10] at 3..12
+UINT16_MAX, INT16_MAX = 65535, 32767
+MAX_CELLS = 10  # BATTERY_STATUS.voltages
 
 # What each end's fast parser takes, for split_v2: {msgid: (CRC_EXTRA, full payload length, struct)}
 SENSOR_MSGS = {
     SIM_STATE: (_SS.crc_extra, SIM_STATE_P.size, SIM_STATE_P),
     SCALED_PRESSURE: (_SP.crc_extra, SCALED_PRESSURE_P.size, SCALED_PRESSURE_P),
+    HIL_GPS: (_GPS.crc_extra, HIL_GPS_P.size, HIL_GPS_P),
+    BATTERY_STATUS: (_BAT.crc_extra, BATTERY_STATUS_P.size, BATTERY_STATUS_P),
 }
 REPLY_MSGS = {
     HIL_ACTUATOR_CONTROLS: (_ACT.crc_extra, _ACT.unpacker.size, ACT_HEAD),
@@ -54,6 +69,29 @@ def actuator_frame(seq: int, sysid: int, compid: int, time_usec: int, u: float, 
     return frame_v2(seq, sysid, compid, HIL_ACTUATOR_CONTROLS, _ACT_EXTRA, payload)
 
 
+def hil_gps_payload(time_usec: int, fix_type: int, lat_e7: int, lon_e7: int, alt_mm: int, eph: int, epv: int,
+                    satellites: int) -> bytes:  # fmt: skip
+    """HIL_GPS's payload: the fix, ground speed and course unknown (UINT16_MAX), no NED velocity (the receiver
+    model reports position only), id 0, yaw 0; the fields of ``hil_gps_encode(time_usec, fix_type, lat, lon, alt,
+    eph, epv, 65535, 0, 0, 0, 65535, satellites)``."""
+    return HIL_GPS_P.pack(
+        time_usec, lat_e7, lon_e7, alt_mm, eph, epv, UINT16_MAX, 0, 0, 0, UINT16_MAX, fix_type, satellites, 0, 0
+    )
+
+
+def battery_payload(voltage_v: float, current_a: float, consumed_mah: float, remaining_pct: int, cells: int) -> bytes:
+    """BATTERY_STATUS's payload for a LiPo pack of ``cells`` equal cells powering everything (id 0, function ALL,
+    type LIPO): each cell's voltage in mV (the rest UINT16_MAX, MAVLink common.xml), current in cA, consumed mAh;
+    energy, temperature and time remaining unknown."""
+    n = min(max(cells, 1), MAX_CELLS)
+    cell_mv = min(int(round(voltage_v * 1000.0 / n)), UINT16_MAX - 1)
+    current_ca = min(max(int(round(current_a * 100.0)), -1), INT16_MAX)
+    return BATTERY_STATUS_P.pack(
+        int(round(consumed_mah)), -1, INT16_MAX, *([cell_mv] * n + [UINT16_MAX] * (MAX_CELLS - n)), current_ca,
+        0, MAV.MAV_BATTERY_FUNCTION_ALL, MAV.MAV_BATTERY_TYPE_LIPO, remaining_pct, 0, 0, 0, 0, 0, 0, 0, 0,
+    )  # fmt: skip
+
+
 class SimCodec:
     """The sim's end: its sequence number, the sensor frame it sends, the replies it parses (fast, else with
     pymavlink's robust parser)."""
@@ -67,14 +105,23 @@ class SimCodec:
         self.slow_rx = 0
 
     def sensor_frame(
-        self, time_ms: int, press_hpa: float, temp_c: float, alt_amsl_m: float, climb_mps: float, accel_mps2: float
+        self,
+        time_ms: int,
+        press_hpa: float,
+        temp_c: float,
+        alt_amsl_m: float,
+        climb_mps: float,
+        accel_mps2: float,
+        gps: bytes | None = None,
+        battery: bytes | None = None,
     ) -> bytes:
-        """SIM_STATE (truth) + SCALED_PRESSURE in one datagram; SCALED_PRESSURE ends the frame.
+        """SIM_STATE (truth) [+ HIL_GPS] [+ BATTERY_STATUS] + SCALED_PRESSURE in one datagram; SCALED_PRESSURE ends
+        the frame. ``gps`` and ``battery`` are payloads from :func:`hil_gps_payload` and :func:`battery_payload`.
 
         The same fields as ``sim_state_encode(1, 0, 0, 0, 0, 0, 0, 0, 0, -(a + g), 0, 0, 0, lat, lon, alt, 0, 0,
         0, 0, -climb)`` and ``scaled_pressure_encode(time_ms, press, 0, round(temp * 100))``."""
         seq = self.seq
-        self.seq = (seq + 2) & 0xFF
+        sysid, compid = self.sysid, self.compid
         # fmt: off
         st = SIM_STATE_P.pack(
             1.0, 0.0, 0.0, 0.0,  # q1..q4: level
@@ -88,9 +135,16 @@ class SimCodec:
         )
         # fmt: on
         sp = SCALED_PRESSURE_P.pack(time_ms, press_hpa, 0.0, int(round(temp_c * 100.0)), 0)
-        return frame_v2(seq, self.sysid, self.compid, SIM_STATE, _SS_EXTRA, st) + frame_v2(
-            (seq + 1) & 0xFF, self.sysid, self.compid, SCALED_PRESSURE, _SP_EXTRA, sp
-        )
+        out = frame_v2(seq, sysid, compid, SIM_STATE, _SS_EXTRA, st)
+        if gps is not None:
+            seq = (seq + 1) & 0xFF
+            out += frame_v2(seq, sysid, compid, HIL_GPS, _GPS_EXTRA, gps)
+        if battery is not None:
+            seq = (seq + 1) & 0xFF
+            out += frame_v2(seq, sysid, compid, BATTERY_STATUS, _BAT_EXTRA, battery)
+        seq = (seq + 1) & 0xFF
+        self.seq = (seq + 1) & 0xFF
+        return out + frame_v2(seq, sysid, compid, SCALED_PRESSURE, _SP_EXTRA, sp)
 
     def parse(self, data: bytes) -> list:
         """[("actuator", time_usec, u) or ("heartbeat", 0, 0.0)] for the messages in ``data``."""

@@ -16,7 +16,9 @@ class SensorFaults:
     """``baro_fail_*``: the barometer gives no reading (NaN pressure) from ``baro_fail_at_s`` (None: never) for
     ``baro_fail_for_s``; ``baro_glitch_*``: ``baro_glitch_m`` is added to the barometer's altitude from
     ``baro_glitch_at_s`` (None: never) for ``baro_glitch_for_s``; ``gust_*``: an external vertical force of
-    ``gust_n`` newtons (positive up; 0: none) from ``gust_at_s`` for ``gust_for_s``."""
+    ``gust_n`` newtons (positive up; 0: none) from ``gust_at_s`` for ``gust_for_s``; ``gps_fail_*``: the GPS
+    receiver loses its fix (NO_FIX, no satellites; or stops sending, ``gps_fail_silent``) from ``gps_fail_at_s``
+    (None: never) for ``gps_fail_for_s``."""
 
     baro_fail_at_s: float | None = None
     baro_fail_for_s: float = 1e9
@@ -26,6 +28,9 @@ class SensorFaults:
     gust_n: float = 0.0
     gust_at_s: float = 0.0
     gust_for_s: float = 1e9
+    gps_fail_at_s: float | None = None
+    gps_fail_for_s: float = 1e9
+    gps_fail_silent: bool = False  # the receiver stops sending instead of reporting NO_FIX
 
     @property
     def baro_scheduled(self) -> bool:
@@ -38,6 +43,17 @@ class SensorFaults:
         failed = fail_at is not None and fail_at <= t_s < fail_at + self.baro_fail_for_s
         in_glitch = glitch_at is not None and glitch_at <= t_s < glitch_at + self.baro_glitch_for_s
         return failed, self.baro_glitch_m if in_glitch else 0.0
+
+    @property
+    def gps_scheduled(self) -> bool:
+        return self.gps_fail_at_s is not None
+
+    def gps_at(self, t_s: float) -> tuple[bool, bool]:
+        """(failed, silent) of the GPS receiver at sim time ``t_s``: in the window it has lost its satellites,
+        and with ``gps_fail_silent`` it sends nothing at all."""
+        at = self.gps_fail_at_s
+        failed = at is not None and at <= t_s < at + self.gps_fail_for_s
+        return failed, failed and self.gps_fail_silent
 
     def disturbance(self) -> DisturbanceFn | None:
         """The gust as the plant's ``disturbance(t_s) -> force_n``, or None without one. A closure over plain

@@ -15,6 +15,8 @@ import sys
 import time
 
 from autopilot.core.errors import ConfigError
+from sim_bridge.plant.battery import BatteryConfig as Bat
+from sim_bridge.plant.gps import GpsConfig as Gps
 
 from .config import SimConfig
 from .process import Sim
@@ -71,6 +73,25 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--baro-glitch-m", type=float, default=20.0, help="fault: glitch size, m (default 20)")
     ap.add_argument("--baro-glitch-for", type=float, default=1.0, help="fault: glitch duration, s (default 1)")
+    gps = ap.add_argument_group("GPS receiver (HIL_GPS at 5 Hz, fix at home)")
+    gps.add_argument("--no-gps", action="store_true", help="no GPS receiver")
+    gps.add_argument("--gps-noise-m", type=float, default=Gps.noise_m, help="altitude error sigma, m (default 1.5)")
+    gps.add_argument("--gps-tau-s", type=float, default=Gps.tau_s, help="its correlation time, s (default 30)")
+    gps.add_argument("--gps-fail-at", type=float, default=None, help="fault: the fix is lost from this sim time, s")
+    gps.add_argument("--gps-fail-for", type=float, default=1e9, help="fault: ... for this long, s (default: for ever)")
+    gps.add_argument(
+        "--gps-fail-silent", action="store_true", help="fault: the receiver stops sending (default: it reports NO_FIX)"
+    )
+    bat = ap.add_argument_group("battery (BATTERY_STATUS at 10 Hz; current from the thrust's power)")
+    bat.add_argument("--no-battery", action="store_true", help="no battery monitor")
+    bat.add_argument("--battery-mah", type=float, default=Bat.capacity_mah, help="capacity, mAh (default 5000)")
+    bat.add_argument("--battery-cells", type=int, default=Bat.cells, help="LiPo cells in series (default 4)")
+    bat.add_argument("--battery-r-cell-ohm", type=float, default=Bat.r_cell_ohm, help="resistance per cell (0.006)")
+    bat.add_argument(
+        "--rotor-area-m2", type=float, default=Bat.rotor_area_m2, help="disk area of the 4 rotors, m^2 (12-inch: 0.292)"
+    )
+    bat.add_argument("--power-efficiency", type=float, default=Bat.efficiency, help="rotors, motors, ESCs (0.55)")
+    bat.add_argument("--avionics-w", type=float, default=Bat.avionics_w, help="constant draw, W (default 5)")
     return ap
 
 

@@ -12,7 +12,9 @@ from dataclasses import dataclass, field
 
 from autopilot.core.errors import ConfigError
 from autopilot.wire.instance import BASE_SIM_PORT, check_rate, ports
+from sim_bridge.plant.battery import BatteryConfig
 from sim_bridge.plant.faults import SensorFaults
+from sim_bridge.plant.gps import GpsConfig
 
 
 @dataclass(frozen=True)
@@ -33,6 +35,8 @@ class SimConfig:
     mass_kg: float = 2.5
     truth_csv: str | None = None
     faults: SensorFaults = field(default_factory=SensorFaults)
+    gps: GpsConfig | None = field(default_factory=GpsConfig)  # None: no receiver
+    battery: BatteryConfig | None = field(default_factory=BatteryConfig)  # None: no battery monitor
 
     def __post_init__(self) -> None:
         err = self._check()
@@ -56,6 +60,11 @@ class SimConfig:
             return f"--mass {self.mass_kg}: must be > 0"
         if self.duration_s is not None and not self.duration_s > 0:
             return f"--duration {self.duration_s}: must be > 0"
+        f = self.faults
+        if f.gps_fail_at_s is not None and not (math.isfinite(f.gps_fail_at_s) and f.gps_fail_for_s > 0):
+            return (
+                f"--gps-fail-at {f.gps_fail_at_s} --gps-fail-for {f.gps_fail_for_s}: a finite time and a duration > 0"
+            )
         return None
 
     @classmethod
@@ -84,5 +93,31 @@ class SimConfig:
                 gust_n=args.gust_n,
                 gust_at_s=args.gust_at,
                 gust_for_s=args.gust_for,
+                gps_fail_at_s=args.gps_fail_at,
+                gps_fail_for_s=args.gps_fail_for,
+                gps_fail_silent=args.gps_fail_silent,
+            ),
+            gps=None
+            if args.no_gps
+            else _built("--gps-noise-m / --gps-tau-s", GpsConfig, args.gps_noise_m, args.gps_tau_s),
+            battery=None
+            if args.no_battery
+            else _built(
+                "--battery-*",
+                BatteryConfig,
+                capacity_mah=args.battery_mah,
+                cells=args.battery_cells,
+                r_cell_ohm=args.battery_r_cell_ohm,
+                rotor_area_m2=args.rotor_area_m2,
+                efficiency=args.power_efficiency,
+                avionics_w=args.avionics_w,
             ),
         )
+
+
+def _built(options: str, cls, *args, **kw):
+    """``cls(*args, **kw)``, its ValueError as a ConfigError naming the options."""
+    try:
+        return cls(*args, **kw)
+    except ValueError as exc:
+        raise ConfigError(f"{options}: {exc}") from None

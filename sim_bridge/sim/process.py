@@ -1,8 +1,10 @@
 """The plant-simulator process's core: :class:`Sim` and its two loops (DESIGN.md section 3).
 
 Binds UDP 127.0.0.1:4560+10·i and serves the latest autopilot that talks to it. Per control tick it sends
-one sensor frame, SIM_STATE (truth, for logs and tests) then SCALED_PRESSURE (``time_boot_ms`` = sim time),
-in one datagram.
+one sensor frame, SIM_STATE (truth, for logs and tests), HIL_GPS on the ticks a fix is due (5 Hz), BATTERY_STATUS
+on the ticks a battery report is due (10 Hz), then SCALED_PRESSURE (``time_boot_ms`` = sim time), in one datagram.
+The GPS draws from a generator of its own (seeded from ``--seed``), so the barometer's noise is the same with or
+without it; the battery integrates its charge every tick.
 
 Lockstep (default): send the frame for t_k, wait for HIL_ACTUATOR_CONTROLS answering t_k, integrate to
 t_k+1, repeat. A lost reply is answered by re-sending the same frame after ``RESEND_S`` of wall time; a
@@ -23,14 +25,18 @@ import time
 import numpy as np
 
 from autopilot.wire.instance import SIM_SYSID, period_us
-from autopilot.wire.simlink import SimCodec
+from autopilot.wire.simlink import SimCodec, battery_payload, hil_gps_payload
 from autopilot.wire.spin import SpinWait  # the lockstep wait both ends of the sim link share
 from sim_bridge.plant.baro import BaroConfig, Barometer
+from sim_bridge.plant.battery import Battery
 from sim_bridge.plant.dynamics import PlantParams, VerticalPlant
+from sim_bridge.plant.gps import GpsReceiver
 
 from .config import SimConfig
 
 RESEND_S = 0.02  # wall: re-send a frame whose reply has not come (lost frame or lost reply)
+BATTERY_RATE_HZ = 10.0  # battery reports (ArduPilot reads its battery monitors at 10 Hz)
+GPS_STREAM = 1  # the GPS generator's seed is (GPS_STREAM, --seed): a stream apart from the barometer's
 
 
 class Sim:
@@ -50,6 +56,17 @@ class Sim:
             PlantParams(mass_kg=config.mass_kg), alt_m=config.initial_alt_m, disturbance=faults.disturbance()
         )
         self.baro = Barometer(self.rng, BaroConfig(noise_std_m=config.baro_noise_m, field_amsl_m=config.field_amsl_m))
+        # GPS and battery reports go out every whole number of ticks (5 Hz: every 20th tick at 100 Hz); the next
+        # tick due is kept, so a tick without one pays a comparison.
+        never = math.inf
+        self.gps = GpsReceiver(np.random.default_rng([GPS_STREAM, config.seed]), config.gps) if config.gps else None
+        self._gps_every = max(1, round(config.rate_hz / config.gps.rate_hz)) if config.gps else 0
+        self._gps_next_k = 0 if self.gps else never
+        self._gps_last_k = -self._gps_every
+        self._gps_faults = faults.gps_at if faults.gps_scheduled else None  # (failed, silent) at t_s
+        self.battery = Battery(config.battery) if config.battery else None
+        self._bat_every = max(1, round(config.rate_hz / BATTERY_RATE_HZ))
+        self._bat_next_k = 0 if self.battery else never
         self.codec = SimCodec(sysid=SIM_SYSID)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
@@ -87,15 +104,50 @@ class Sim:
             self.baro.failed, self.baro.glitch_m = self._baro_faults(self.time_ms / 1000.0)
         reading = self.baro.read(self.plant.alt_m, self.dt_s)
         p = self.plant
+        k = self.k
+        gps = self._gps_report(k) if k >= self._gps_next_k else None
+        battery = self._battery_report(k) if k >= self._bat_next_k else None
         return self.codec.sensor_frame(
-            self.time_ms, reading.press_hpa, reading.temp_c, self.field_amsl_m + p.alt_m, p.climb_mps, p.accel_mps2
+            self.time_ms,
+            reading.press_hpa,
+            reading.temp_c,
+            self.field_amsl_m + p.alt_m,
+            p.climb_mps,
+            p.accel_mps2,
+            gps,
+            battery,
+        )
+
+    def _gps_report(self, k: int) -> bytes | None:
+        """HIL_GPS's payload for tick ``k`` (None while the receiver is silent)."""
+        receiver = self.gps
+        assert receiver is not None
+        self._gps_next_k = k + self._gps_every
+        if self._gps_faults is not None:
+            receiver.failed, receiver.silent = self._gps_faults(self.time_us / 1e6)
+        fix = receiver.read(self.field_amsl_m + self.plant.alt_m, (k - self._gps_last_k) * self.dt_s)
+        self._gps_last_k = k
+        if fix is None:
+            return None
+        return hil_gps_payload(self.time_us, *fix)
+
+    def _battery_report(self, k: int) -> bytes:
+        battery = self.battery
+        assert battery is not None
+        self._bat_next_k = k + self._bat_every
+        b = battery.read()
+        return battery_payload(
+            b.voltage_v, b.current_a, b.consumed_mah, int(round(100.0 * b.soc)), battery.config.cells
         )
 
     def _advance(self, u: float) -> None:
         self.u = u
         if self.truth_file:
             self.truth_file.write(f"{self.time_us / 1e6!r},{self.plant.alt_m!r},{self.plant.climb_mps!r},{u!r}\n")
-        self.plant.step(u, self.dt_s)
+        plant = self.plant
+        plant.step(u, self.dt_s)
+        if self.battery is not None:
+            self.battery.step(plant.p.thrust_coeff_n * plant.u * plant.u, self.dt_s)  # the thrust held over the tick
         self.k += 1
 
     def _recv(self):
