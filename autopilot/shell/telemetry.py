@@ -19,6 +19,7 @@ from autopilot.wire import units
 from autopilot.wire.dialect import MAV
 from autopilot.wire.instance import HOME_LAT_E7, HOME_LON_E7
 
+from . import telemetry_power as power
 from .scheduler import LoopStats
 from .simlink import SensorFrame
 
@@ -74,6 +75,8 @@ class Builder:
             "ESTIMATOR_STATUS": (MAV.MAVLink_estimator_status_message, self._estimator_status),
             "POSITION_TARGET_LOCAL_NED": (MAV.MAVLink_position_target_local_ned_message, self._position_target),
             "AUTOPILOT_VERSION": (MAV.MAVLink_autopilot_version_message, self._autopilot_version),
+            "GPS_RAW_INT": (MAV.MAVLink_gps_raw_int_message, lambda snap: power.gps_raw_int(snap.time_s, snap.out)),
+            "BATTERY_STATUS": (MAV.MAVLink_battery_status_message, lambda snap: power.battery_status(snap.out)),
         }
 
     def fields(self, name: str, snap: Snapshot) -> tuple[Any, tuple] | None:
@@ -108,18 +111,20 @@ class Builder:
         healthy = SENSORS | MAV.MAV_SYS_STATUS_GEOFENCE
         if not out.baro_fresh or status.failsafes & Failsafe.BARO:
             healthy &= ~MAV.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
-        if status.failsafes:
+        if status.failsafes & ~Failsafe.BATTERY:  # a low battery is the battery's bit (below), not control's
             healthy &= ~MAV.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
         if status.prearm_failures:
             healthy &= ~MAV.MAV_SYS_STATUS_PREARM_CHECK
+        extra_present, extra_healthy = power.sensor_bits(out)  # GPS and battery
+        voltage_mv, current_ca, remaining_pct = power.sys_status_battery(out)
         return (
-            SENSORS,
-            SENSORS,
-            healthy,
+            SENSORS | extra_present,
+            SENSORS | extra_present,
+            healthy | extra_healthy,
             st.load_permille(),
-            16000,
-            -1,
-            -1,
+            voltage_mv,
+            current_ca,
+            remaining_pct,
             0,
             0,
             min(st.missed, 65535),

@@ -1,7 +1,9 @@
 """In-process closed loop: plant + barometer + the autopilot's flight core on one sim clock.
 
 The same :class:`~autopilot.core.flight.FlightCore` the MAVLink shell runs, without sockets, for batch
-experiments (``vtol-paper``) and closed-loop tests. Deterministic for a given seed.
+experiments (``vtol-paper``) and closed-loop tests. Deterministic for a given seed. A GPS receiver and a battery
+are optional (off by default, so the paper's runs are what they were); when on they report as the sim does
+(GPS 5 Hz, battery 10 Hz), the GPS from a generator of its own.
 """
 
 from __future__ import annotations
@@ -13,8 +15,13 @@ import numpy as np
 
 from autopilot.core.flight import CoreInputs, CoreOutputs, FlightCore
 from autopilot.core.params import ParamSet
+from autopilot.core.records import BatteryReading, GpsFix
 from sim_bridge.plant.baro import BaroConfig, Barometer
+from sim_bridge.plant.battery import Battery, BatteryConfig
 from sim_bridge.plant.dynamics import PlantParams, VerticalPlant
+from sim_bridge.plant.gps import GpsConfig, GpsReceiver
+
+GPS_EVERY_S, BATTERY_EVERY_S = 0.2, 0.1
 
 
 @dataclass
@@ -50,12 +57,18 @@ class ClosedLoop:
         rate_hz: float = 100.0,
         disturbance: Callable[[float], float] | None = None,
         initial_alt_m: float = 0.0,
+        gps: GpsConfig | None = None,
+        battery: BatteryConfig | None = None,
     ) -> None:
         self.dt_s = 1.0 / rate_hz
         self.rng = np.random.default_rng(seed)
         self.plant = VerticalPlant(plant_params, alt_m=initial_alt_m, disturbance=disturbance)
         self.baro = Barometer(self.rng, baro or BaroConfig())
         self.core = FlightCore(params)
+        self.gps = GpsReceiver(np.random.default_rng([1, seed]), gps) if gps else None
+        self.battery = Battery(battery) if battery else None
+        self._gps_every = max(1, round(GPS_EVERY_S * rate_hz))
+        self._bat_every = max(1, round(BATTERY_EVERY_S * rate_hz))
         self.trace = Trace()
         self.k = 0
         self.last: CoreOutputs | None = None
@@ -68,7 +81,17 @@ class ClosedLoop:
         """One control period: sense at t_k, compute, apply u over [t_k, t_k+1]."""
         t = self.time_s
         reading = self.baro.read(self.plant.alt_m, self.dt_s)
-        out = self.core.step(CoreInputs(t, reading.press_hpa, reading.temp_c), self.dt_s)
+        gps = bat = None
+        if self.gps is not None and self.k % self._gps_every == 0:
+            fix = self.gps.read(self.plant.alt_m, self._gps_every * self.dt_s)
+            if fix is not None:
+                gps = GpsFix(
+                    t, fix.fix_type, fix.lat_e7, fix.lon_e7, fix.alt_mm / 1000.0, fix.eph, fix.epv, fix.satellites
+                )
+        if self.battery is not None and self.k % self._bat_every == 0:
+            b = self.battery.read()
+            bat = BatteryReading(b.voltage_v, b.current_a, b.consumed_mah, self.battery.config.cells)
+        out = self.core.step(CoreInputs(t, reading.press_hpa, reading.temp_c, gps, bat), self.dt_s)
         tr = self.trace
         tr.t.append(t)
         tr.alt.append(self.plant.alt_m)
@@ -83,6 +106,8 @@ class ClosedLoop:
         tr.saturated.append(0 if out.terms is None else out.terms.saturation)
         tr.state.append(int(out.state))
         self.plant.step(out.u, self.dt_s)
+        if self.battery is not None:
+            self.battery.step(self.plant.p.thrust_coeff_n * self.plant.u**2, self.dt_s)
         self.k += 1
         self.last = out
         return out
