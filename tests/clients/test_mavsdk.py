@@ -103,6 +103,11 @@ async def fly(System, grpc_port: int, sysid: int, clock: VehicleClock) -> dict:
     await first(drone.core.connection_state(), lambda s: s.is_connected, 30, "connection")
     info = {}
     health = await first(drone.telemetry.health(), lambda h: h.is_armable, 60, "is_armable (pre-arm checks)")
+    # What MAVSDK's takeoff_and_land.py example waits for: SYS_STATUS' GPS bit present and healthy (a 3D fix) and a
+    # HOME_POSITION received (MAVSDK telemetry_impl.cpp).
+    health = await first(
+        drone.telemetry.health(), lambda h: h.is_global_position_ok and h.is_home_position_ok, 10, "GPS fix and home"
+    )
     info["health"] = str(health)
     await asyncio.wait_for(drone.action.arm(), 20)
     await first(drone.telemetry.armed(), bool, 20, "armed")

@@ -62,3 +62,34 @@ def test_gust_is_a_window_of_constant_force_or_none():
     gust = SensorFaults(gust_n=-3.0, gust_at_s=1.0, gust_for_s=2.0).disturbance()
     assert [gust(t) for t in (0.99, 1.0, 2.99, 3.0)] == [0.0, -3.0, -3.0, 0.0]
     assert SensorFaults(gust_n=4.0).disturbance()(math.nextafter(1e9, 0)) == 4.0
+
+
+def test_gps_and_battery_options():
+    cfg = SimConfig.from_args(
+        build_parser().parse_args(["--gps-noise-m", "3", "--gps-tau-s", "10", "--battery-mah", "300",
+                                   "--battery-cells", "6", "--gps-fail-at", "20", "--gps-fail-silent"])
+    )  # fmt: skip
+    assert (cfg.gps.noise_m, cfg.gps.tau_s, cfg.battery.capacity_mah, cfg.battery.cells) == (3.0, 10.0, 300.0, 6)
+    assert (
+        cfg.faults.gps_scheduled and cfg.faults.gps_at(19.9) == (False, False) and cfg.faults.gps_at(20) == (True, True)
+    )
+    off = SimConfig.from_args(build_parser().parse_args(["--no-gps", "--no-battery"]))
+    assert off.gps is None and off.battery is None
+    default = SimConfig.from_args(build_parser().parse_args([]))
+    assert default.gps.noise_m == 1.5 and default.battery.capacity_mah == 5000 and default.battery.cells == 4
+    assert not default.faults.gps_scheduled
+
+
+@pytest.mark.parametrize(
+    "argv,start",
+    [
+        (["--gps-noise-m", "-1"], "--gps-noise-m / --gps-tau-s: GpsConfig.noise_m"),
+        (["--battery-cells", "0"], "--battery-*: BatteryConfig.cells"),
+        (["--power-efficiency", "2"], "--battery-*: BatteryConfig.efficiency"),
+        (["--gps-fail-at", "5", "--gps-fail-for", "0"], "--gps-fail-at 5.0 --gps-fail-for 0.0"),
+    ],
+)
+def test_bad_gps_and_battery_options(argv, start):
+    with pytest.raises(ConfigError) as err:
+        SimConfig.from_args(build_parser().parse_args(argv))
+    assert str(err.value).startswith(start)
