@@ -123,7 +123,14 @@ class Tick:
         self.watch.heard()
         for f in frames:
             self.simclock.accept(f.time_us)
-        self.last_frame = frames[-1]
+        last = frames[-1]
+        if len(frames) > 1 and (last.gps is None or last.battery is None):
+            # The frames read past are dropped (the newest barometer is what the tick needs); a GPS or battery report
+            # in one of them is still the newest report of its kind.
+            gps = next((f.gps for f in reversed(frames) if f.gps is not None), None)
+            battery = next((f.battery for f in reversed(frames) if f.battery is not None), None)
+            last = last._replace(gps=gps, battery=battery)
+        self.last_frame = last
         return True
 
     def realtime_step(self, k: int, dt_s: float, fresh: bool) -> None:
