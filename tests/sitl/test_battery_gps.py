@@ -1,18 +1,16 @@
 """Issue 12: the sim's battery and GPS receiver with real processes — a small pack drained to the failsafe, the
 GPS fix lost in flight, a receiver that falls silent, ARMING_GPS."""
 
-import csv
-
 import pytest
 
 from gcs_scripts.errors import CommandError
+
+from .test_failsafes import FAULT_SPEED, climb_to, truth
 
 pytestmark = pytest.mark.sitl
 
 GPS_BIT = 32  # MAV_SYS_STATUS_SENSOR_GPS
 BATTERY_BIT = 1 << 25  # MAV_SYS_STATUS_SENSOR_BATTERY
-# Faults at a sim time the vehicle must reach in the air: paced at 10x as in test_failsafes.py.
-FAULT_SPEED = 10.0
 
 
 def record(c, kind):
@@ -20,13 +18,6 @@ def record(c, kind):
     seen = []
     c.listeners.append(lambda m: seen.append(m) if m.get_type() == kind else None)
     return seen
-
-
-def climb_to(c, alt):
-    c.wait_ready()
-    c.arm()
-    c.takeoff(alt)
-    c.wait_altitude(alt, 0.3, 1.0, vehicle_s=40.0)
 
 
 def test_small_pack_drains_to_the_failsafe_lands_and_disarms(sitl_factory):
@@ -56,18 +47,13 @@ def test_small_pack_drains_to_the_failsafe_lands_and_disarms(sitl_factory):
     assert any("battery low" in t for t in c.state.texts)
 
 
-def truth(v):
-    with open(v.truth_csv) as fh:
-        return [(float(r["time_s"]), float(r["alt_m"])) for r in csv.DictReader(fh)]
-
-
 def test_gps_fix_lost_in_flight_is_reported_and_the_vehicle_holds_on_the_barometer(sitl_factory):
-    v = sitl_factory(speed=FAULT_SPEED, sim_args=["--gps-fail-at", "25"])
+    v = sitl_factory(speed=FAULT_SPEED, sim_args=["--gps-fail-at", "30"])
     c = v.client
     status = record(c, "SYS_STATUS")
     gps = record(c, "GPS_RAW_INT")
     climb_to(c, 6.0)
-    assert c.state.time_s < 25.0
+    assert c.state.time_s < 30.0
     assert gps[-1].fix_type == 3 and gps[-1].satellites_visible == 10
     assert status[-1].onboard_control_sensors_health & GPS_BIT
     c.wait(lambda s: "GPS: fix lost (no 3D fix)" in s.texts, vehicle_s=30.0, what="fix lost text")
@@ -76,11 +62,11 @@ def test_gps_fix_lost_in_flight_is_reported_and_the_vehicle_holds_on_the_baromet
     assert status[-1].onboard_control_sensors_present & GPS_BIT  # the receiver still reports (without a fix)
     c.wait_altitude(6.0, 0.3, 5.0, vehicle_s=20.0, truth=True)  # keeps flying on the barometer
     assert c.state.mode == "GUIDED" and c.state.armed and c.state.system_status != 5
-    assert max(abs(alt - 6.0) for t, alt in truth(v) if t > 25.0) < 0.3
+    assert max(abs(alt - 6.0) for t, alt, _climb in truth(v) if t > 30.0) < 0.3
 
 
 def test_silent_gps_is_lost_after_the_timeout_and_arming_gps_refuses(sitl_factory):
-    v = sitl_factory(speed=FAULT_SPEED, sim_args=["--gps-fail-at", "15", "--gps-fail-silent"])
+    v = sitl_factory(speed=FAULT_SPEED, sim_args=["--gps-fail-at", "30", "--gps-fail-silent"])
     c = v.client
     status = record(c, "SYS_STATUS")
     gps = record(c, "GPS_RAW_INT")
@@ -88,7 +74,7 @@ def test_silent_gps_is_lost_after_the_timeout_and_arming_gps_refuses(sitl_factor
     c.wait(lambda s: bool(gps) and gps[-1].fix_type == 3, vehicle_s=5.0, what="3D fix")
     c.wait(lambda s: "GPS lost: no data for 4 s" in s.texts, vehicle_s=30.0, what="GPS lost text")
     t_lost = c.state.time_s
-    assert 18.7 <= t_lost <= 19.4  # the last fix at 14.8 s, silent from 15 s, lost 4 s after that fix
+    assert 33.6 <= t_lost <= 34.3  # the last fix at 29.8 s, silent from 30 s, lost 4 s after that fix
     c.wait(lambda s: gps[-1].fix_type == 1 and not status[-1].onboard_control_sensors_present & GPS_BIT,
            vehicle_s=1.0, what="NO_FIX and the GPS bits gone")  # fmt: skip
     with pytest.raises(CommandError):
