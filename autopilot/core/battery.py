@@ -3,8 +3,8 @@
 AP_BattMonitor's meanings: remaining capacity = ``BATT_CAPACITY`` − consumed (mAh), as a percentage of
 ``BATT_CAPACITY``; the pack is low when the remaining capacity falls below ``BATT_LOW_MAH`` (0 = off), at once,
 or when the voltage has stayed below ``BATT_LOW_VOLT`` (0 = off) for ``BATT_LOW_TIMER`` seconds without a break
-(so a sag under a climb does not trip it). Like ArduPilot, once low it stays low (the failsafe does not clear in
-flight, and arming stays refused). Time runs on the reports' vehicle time; nothing here reads a clock.
+(so a sag under a climb does not trip it). As in AP_BattMonitor::check_failsafes the conditions are judged only
+while armed, and once low the pack stays low (the failsafe does not clear, and arming stays refused). Time runs on the reports' vehicle time; nothing here reads a clock.
 """
 
 from __future__ import annotations
@@ -33,12 +33,16 @@ class BatteryMonitor:
         low_mah: float,
         low_volt_v: float,
         low_timer_s: float,
+        armed: bool = True,
     ) -> str | None:
         remaining_mah = capacity_mah - reading.consumed_mah
         pct = min(max(100.0 * remaining_mah / capacity_mah, 0.0), 100.0) if capacity_mah > 0.0 else math.nan
         current = reading.current_a
         left = max(remaining_mah, 0.0) * 3.6 / current if current >= MIN_CURRENT_FOR_ESTIMATE_A else math.nan
         self.state = BatteryState(reading, pct, left)
+        if not armed:
+            self._volt_low_since_s = None
+            return None
         if low_volt_v > 0.0 and reading.voltage_v < low_volt_v:
             if self._volt_low_since_s is None:
                 self._volt_low_since_s = time_s

@@ -4,8 +4,8 @@ A part of :class:`~autopilot.core.flight.FlightCore` (its mixin, like :mod:`.mod
 the core's, declared here for the type checker. The tick calls :meth:`SensorHealth._sensor_reports` only on a tick
 with a report or past the GPS timeout, so a vehicle without a GPS or a battery pays one comparison per tick.
 
-Battery failsafe (ArduCopter's ``BATT_FS_LOW_ACT``): 0 report only, 1 land, 2 RTL. On the ground an armed vehicle
-is disarmed instead, as ArduCopter does when it is landed. STATUSTEXT "Battery low: ..." on entry; the Failsafe
+Battery failsafe (ArduCopter's ``BATT_FS_LOW_ACT``): 0 report only, 1 land, 2 RTL, judged while armed (as
+AP_BattMonitor does). On the ground an armed vehicle is disarmed instead, as ArduCopter does when it is landed. STATUSTEXT "Battery low: ..." on entry; the Failsafe
 flag makes the HEARTBEAT CRITICAL. ``ARMING_GPS`` 1: arming needs a 3D fix.
 """
 
@@ -45,7 +45,13 @@ class SensorHealth:
         if battery is not None:
             p = self.params
             low = self.battery.add(
-                battery, inp.time_s, p["BATT_CAPACITY"], p["BATT_LOW_MAH"], p["BATT_LOW_VOLT"], p["BATT_LOW_TIMER"]
+                battery,
+                inp.time_s,
+                p["BATT_CAPACITY"],
+                p["BATT_LOW_MAH"],
+                p["BATT_LOW_VOLT"],
+                p["BATT_LOW_TIMER"],
+                self.armed,
             )
             if low is not None:
                 self._battery_failsafe(low)

@@ -39,6 +39,13 @@ def test_voltage_check_off_at_zero_and_capacity_check():
     assert mon.state.time_left_s == pytest.approx(999.0 * 3.6 / 10.0)
 
 
+def test_not_judged_while_disarmed():
+    mon = BatteryMonitor()
+    assert mon.add(BatteryReading(15.0, 10.0, 4900.0, 4), 0.0, 5000.0, 1000.0, 0.0, 10.0, armed=False) is None
+    assert not mon.low and mon.state.remaining_pct == pytest.approx(2.0)
+    assert mon.add(BatteryReading(15.0, 10.0, 4900.0, 4), 0.1, 5000.0, 1000.0, 0.0, 10.0, armed=True) is not None
+
+
 def test_remaining_clamped_and_time_left_unknown_at_low_current():
     mon = BatteryMonitor()
     mon.add(BatteryReading(15.0, 0.2, 6000.0, 4), 0.0, 5000.0, 0.0, 0.0, 10.0)

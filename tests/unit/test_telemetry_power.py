@@ -92,6 +92,7 @@ def test_battery_messages(vehicle):
     assert (st.voltage_battery, st.current_battery, st.battery_remaining) == (15200, 1796, 75)
     assert st.onboard_control_sensors_health & BAT_BIT
     vehicle.params.set("BATT_LOW_MAH", 4000)
+    assert vehicle.core.arm(force=True).ok  # the low-battery conditions are judged while armed (AP_BattMonitor)
     fly(vehicle, 1.0, 1.2, battery=BatteryReading(15.2, 17.96, 1250.0, 4))
     st = message(vehicle, "SYS_STATUS")
     assert st.onboard_control_sensors_present & BAT_BIT and not st.onboard_control_sensors_health & BAT_BIT
