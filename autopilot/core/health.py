@@ -5,9 +5,9 @@ the core's, declared here for the type checker. The tick calls :meth:`SensorHeal
 with a report or past the GPS timeout, so a vehicle without a GPS or a battery pays one comparison per tick.
 
 Battery failsafe (ArduCopter's ``BATT_FS_LOW_ACT``): 0 report only, 1 land, 2 RTL, judged while armed (as
-AP_BattMonitor does). On the ground an armed vehicle is disarmed instead, as ArduCopter does when it is landed. STATUSTEXT "Battery low: ..." on entry; the Failsafe
-flag makes the HEARTBEAT CRITICAL. ``ARMING_GPS`` 1: arming needs a 3D fix.
-"""
+AP_BattMonitor does). On the ground an armed vehicle is disarmed instead, as ArduCopter does when it is landed.
+STATUSTEXT "Battery low: ..." on entry; the Failsafe flag makes the HEARTBEAT CRITICAL. ``ARMING_GPS`` 1: arming
+needs a 3D fix."""
 
 from __future__ import annotations
 
