@@ -5,7 +5,8 @@ AP_BattMonitor's meanings: remaining capacity = ``BATT_CAPACITY`` − consumed (
 when the voltage has stayed below ``BATT_LOW_VOLT`` (0 = off) for ``BATT_LOW_TIMER`` seconds without a break (so a
 sag under a climb does not trip it). As in AP_BattMonitor::check_failsafes the conditions are judged only while
 armed, and once low the pack stays low (the failsafe does not clear, and arming stays refused). Time runs on the
-reports' vehicle time; nothing here reads a clock."""
+reports' vehicle time; nothing here reads a clock.
+"""
 
 from __future__ import annotations
 

@@ -7,7 +7,8 @@ with a report or past the GPS timeout, so a vehicle without a GPS or a battery p
 Battery failsafe (ArduCopter's ``BATT_FS_LOW_ACT``): 0 report only, 1 land, 2 RTL, judged while armed (as
 AP_BattMonitor does). On the ground an armed vehicle is disarmed instead, as ArduCopter does when it is landed.
 STATUSTEXT "Battery low: ..." on entry; the Failsafe flag makes the HEARTBEAT CRITICAL. ``ARMING_GPS`` 1: arming
-needs a 3D fix."""
+needs a 3D fix.
+"""
 
 from __future__ import annotations
 
