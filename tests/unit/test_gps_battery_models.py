@@ -104,7 +104,7 @@ def test_hover_current_is_what_a_2_5_kg_quad_draws():
 
 
 def test_consumed_charge_is_the_integral_of_the_current():
-    b = Battery(BatteryConfig(capacity_mah=300.0))
+    b = Battery(BatteryConfig(capacity_mah=500.0))
     charge_as = 0.0
     for k in range(6000):  # 60 s at 100 Hz, the thrust varying
         thrust = HOVER_N * (1.0 + 0.5 * math.sin(k / 50.0))
@@ -113,7 +113,7 @@ def test_consumed_charge_is_the_integral_of_the_current():
         if k % 10 == 9:
             b.read()
     assert b.consumed_mah == pytest.approx(charge_as / 3.6, rel=1e-12)
-    assert b.read().soc == pytest.approx(1.0 - b.consumed_mah / 300.0)
+    assert b.read().soc == pytest.approx(1.0 - b.consumed_mah / 500.0)
     assert 200.0 < b.consumed_mah < 400.0  # about 18 A for a minute
 
 
