@@ -72,7 +72,7 @@ def test_silent_gps_is_lost_after_the_timeout_and_arming_gps_refuses(sitl_factor
     gps = record(c, "GPS_RAW_INT")
     c.param_set("ARMING_GPS", 1)
     c.wait(lambda s: bool(gps) and gps[-1].fix_type == 3, vehicle_s=5.0, what="3D fix")
-    c.wait(lambda s: "GPS lost: no data for 4 s" in s.texts, vehicle_s=30.0, what="GPS lost text")
+    c.wait(lambda s: "GPS lost: no data for 4 s" in s.texts, vehicle_s=45.0, what="GPS lost text")
     t_lost = c.state.time_s
     assert 33.6 <= t_lost <= 34.3  # the last fix at 29.8 s, silent from 30 s, lost 4 s after that fix
     c.wait(lambda s: gps[-1].fix_type == 1 and not status[-1].onboard_control_sensors_present & GPS_BIT,
