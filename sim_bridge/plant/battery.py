@@ -98,17 +98,21 @@ class Battery:
         c = self.config = config or BatteryConfig()
         self._k_w = 1.0 / (math.sqrt(2.0 * AIR_DENSITY_KGPM3 * c.rotor_area_m2) * c.efficiency)  # W per N^1.5
         self._r_ohm = c.r_cell_ohm * c.cells
+        self._4r_ohm = 4.0 * self._r_ohm
+        self._avionics_w = c.avionics_w
         self._charge_as = c.capacity_mah * 3.6  # full charge, A·s
         self.consumed_as = 0.0
         self.current_a = 0.0
         self.ocv_v = ocv_cell_v(1.0) * c.cells
 
     def step(self, thrust_n: float, dt_s: float) -> None:
-        p = self._k_w * thrust_n**1.5 + self.config.avionics_w if thrust_n > 0.0 else self.config.avionics_w
+        p = self._avionics_w
+        if thrust_n > 0.0:
+            p += self._k_w * thrust_n * math.sqrt(thrust_n)  # T^1.5
         ocv = self.ocv_v
-        disc = ocv * ocv - 4.0 * self._r_ohm * p
+        disc = ocv * ocv - self._4r_ohm * p
         # Beyond the pack's maximum power (disc < 0) it delivers what it can: the current at OCV / 2R.
-        i = 2.0 * p / (ocv + math.sqrt(disc)) if disc > 0.0 else ocv / (2.0 * self._r_ohm)
+        i = 2.0 * p / (ocv + math.sqrt(disc)) if disc > 0.0 else 2.0 * ocv / self._4r_ohm
         self.current_a = i
         self.consumed_as += i * dt_s
 
