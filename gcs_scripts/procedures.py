@@ -14,7 +14,7 @@ from .client import IN_AIR_STATES, VehicleClient, VehicleError, VehicleState
 
 PREARM_VEHICLE_S = 30.0
 CLIMB_ALLOWANCE_MPS = 1.0  # vehicle-time limits assume at least this climb rate (the default limit is 2.5 m/s)
-SINK_ALLOWANCE_MPS = 0.25  # and this sink rate (LAND_SPEED defaults to 0.5 m/s)
+SINK_ALLOWANCE_MPS = 0.25  # and this sink rate (LAND_SPEED defaults to 50 cm/s)
 
 
 class ProcedureError(VehicleError):

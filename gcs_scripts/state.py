@@ -11,7 +11,9 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-MODES = {"ALT_HOLD": 2, "GUIDED": 4, "LAND": 9}
+# A copy of the autopilot's Mode (gcs_scripts never imports the autopilot): tests/unit/test_mode_tables.py holds them
+# equal.
+MODES = {"ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6, "LAND": 9, "BRAKE": 17}
 MODE_NAMES = {v: k for k, v in MODES.items()}
 LANDED = {
     mavlink.MAV_LANDED_STATE_ON_GROUND: "ON_GROUND",

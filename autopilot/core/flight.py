@@ -1,8 +1,8 @@
 """The transport-agnostic flight core: one ``step(inputs, dt_s) -> outputs`` for every runner.
 
 It owns the barometer zero, the Kalman filter, the reference generator, the PID controller, flight modes
-(ArduCopter's numbers: ALT_HOLD 2, GUIDED 4, LAND 9), the landed-state machine, the land detector and
-auto-disarm. The MAVLink shell and the in-process runner both call it; nothing here reads a clock.
+(ArduCopter's: see :mod:`.modes`), the landed-state machine, the land detector and auto-disarm. The MAVLink
+shell and the in-process runner both call it; nothing here reads a clock.
 Commands return a :class:`CommandResult`; refusals say why. Events (for STATUSTEXT) are queued.
 """
 
@@ -14,7 +14,7 @@ from .baro_alt import BaroZero
 from .controller import AltitudeController, ControlTerms, PidGains, Setpoint
 from .estimator import AltitudeKF, Estimate, EstimatorStatus, KfConfig
 from .model import VehicleModel
-from .modes import ModeCommands
+from .modes import GCS_FS_MODES, NOT_ARMABLE, ModeCommands
 from .params import ParamSet
 from .records import (
     FS_BARO,
@@ -89,8 +89,9 @@ class FlightCore(ModeCommands):
         self.ref_enabled = bool(p["ALT_REF_ENABLE"])
         # Read every tick: kept as plain attributes (refreshed with the rest when the table changes).
         self._baro_timeout_s = p["BARO_TIMEOUT"]
-        self._spin_arm = p["MOT_SPIN_ARM"]
-        self._land_speed = p["LAND_SPEED"]
+        # MOT_SPIN_ARM as ArduCopter's: a fraction of the whole output range (0 .. u_max).
+        self._u_spin_arm = p["MOT_SPIN_ARM"] * self.model.u_max
+        self._land_speed = p["LAND_SPEED"] / 100.0  # cm/s, ArduCopter's unit
         self._params_version = p.version
 
     def _apply_params(self) -> None:
@@ -192,8 +193,8 @@ class FlightCore(ModeCommands):
         est = self.kf.estimate
         if self.kf.fused_count < CONVERGED_FUSIONS or est.var_alt_m2 > CONVERGED_VAR_M2:
             reasons.append("estimator not converged")
-        if self.mode == Mode.LAND:
-            reasons.append("mode LAND is not armable")
+        if self.mode in NOT_ARMABLE:
+            reasons.append(f"mode {self.mode.name} is not armable")
         return reasons
 
     # -- failsafes (DESIGN.md section 5; shown in HEARTBEAT.system_status by the shell) ------------------
@@ -202,8 +203,10 @@ class FlightCore(ModeCommands):
         return self.armed and self.state != FlightState.ON_GROUND
 
     def gcs_lost(self, action: int) -> None:
-        """GCS heartbeat loss (timed by the shell on wall time). action: FS_GCS_ENABLE 1 land, 2 hold."""
-        if self._failsafes & FS_GCS or action == 0:
+        """GCS heartbeat loss (timed by the shell on wall time). action: FS_GCS_ENABLE, ArduCopter's values
+        (the mode each flies: ``modes.GCS_FS_MODES``; 0 off)."""
+        mode = GCS_FS_MODES.get(action)
+        if self._failsafes & FS_GCS or mode is None:
             return
         self._failsafes |= FS_GCS
         if not self.flying:
@@ -211,12 +214,13 @@ class FlightCore(ModeCommands):
             if self.armed:
                 self._disarm("Disarming motors")
             return
-        if action == 1:
-            self._event(Severity.CRITICAL, "GCS lost: landing")
-            self.set_mode(Mode.LAND)
-        else:
-            self._event(Severity.CRITICAL, "GCS lost: holding altitude")
-            self.set_mode(Mode.ALT_HOLD)
+        if self.state == FlightState.LANDING:
+            # Already coming down (LAND, RTL's descent, the baro failsafe): keep landing, as ArduCopter does
+            # with FS_OPTIONS "continue if landing".
+            self._event(Severity.CRITICAL, "GCS lost: continuing landing")
+            return
+        self._event(Severity.CRITICAL, f"GCS lost: {mode.name}")
+        self.set_mode(mode)
 
     def gcs_regained(self) -> None:
         if self._failsafes & FS_GCS:
@@ -299,6 +303,8 @@ class FlightCore(ModeCommands):
 
         # 2. Flight state machine.
         self._update_state(est, dt_s)
+        if self._rtl_phase:
+            self._rtl_update(est.alt_m, dt_s)
 
         # 3. Reference and control.
         terms = None
@@ -306,7 +312,7 @@ class FlightCore(ModeCommands):
             self.u = 0.0
             setpoint = Setpoint(0.0)
         elif self.state == FlightState.ON_GROUND:
-            self.u = self._spin_arm * self.model.u_hover
+            self.u = self._u_spin_arm
             setpoint = Setpoint(0.0)
         else:
             if self.state == FlightState.LANDING:

@@ -3,6 +3,29 @@ change mode, re-zero the barometer. Each returns a :class:`CommandResult`; a ref
 
 A part of :class:`~autopilot.core.flight.FlightCore` (its mixin), kept apart so the tick and the commands read
 separately; the attributes it uses are the core's, declared here for the type checker.
+
+Flight modes are ArduCopter's (``ArduCopter/mode.h``, ``mode_*.cpp``), for a vehicle that has only a vertical axis
+and so is always over home:
+
+- GUIDED (the boot mode): altitude targets from the ground station; the only mode that takes off.
+- ALT_HOLD: holds the altitude it had when entered.
+- LOITER: stops with the reference's acceleration limit (``ALT_ACC_MAX``, ArduCopter's ``PILOT_ACCEL_Z`` is the
+  same 2.5 m/s²) and holds where it stopped.
+- BRAKE: stops as hard as ArduCopter's BRAKE does on the vertical axis (``mode_brake.cpp`` sets the position
+  controller to ``BRAKE_MODE_DECEL_RATE`` 7.5 m/s² and ``BRAKE_MODE_SPEED_Z`` 2.5 m/s) and holds where it stopped.
+  QGroundControl's Pause button selects it.
+- RTL (``mode_rtl.cpp``): climbs to ``RTL_ALT`` if below it (else returns at the altitude where it can stop), has
+  no return leg (it is over home), loiters ``RTL_LOIT_TIME`` there, then descends and lands as LAND does; it
+  disarms on touchdown and the mode goes back to GUIDED, like LAND. ArduCopter's ``RTL_CONE_SLOPE`` would limit the
+  climb right over home to 2.5 m; it is not offered here (as if 0), so RTL always climbs to ``RTL_ALT``.
+- LAND: descends at ``LAND_SPEED`` and disarms on touchdown.
+- AUTO: refused (there are no missions yet).
+
+Mode changes as ArduCopter's ``Copter::set_mode`` checks them: any mode but AUTO may be selected on the ground,
+armed or not (ArduCopter skips the checks while disarmed, and its modes' ``init`` accept the ground); arming is
+refused in LAND, RTL, BRAKE and AUTO (their ``allows_arming`` is false); the modes that hold an altitude need an
+altitude estimate ("need alt estimate"), so LOITER, BRAKE and RTL are refused while the barometer is lost.
+Position-hold modes do not need a GPS here: the only position held is the altitude, from the barometer.
 """
 
 from __future__ import annotations
@@ -14,8 +37,22 @@ from .baro_alt import BaroZero
 from .controller import AltitudeController
 from .estimator import AltitudeKF
 from .params import ParamSet
-from .records import CommandResult, FlightState, Mode, Severity
-from .reference import ReferenceGenerator
+from .records import FS_BARO, CommandResult, FlightState, Mode, Severity
+from .reference import ReferenceGenerator, ReferenceLimits, stopping_point
+
+# ArduCopter's allows_arming() is false for these (mode.h).
+NOT_ARMABLE = frozenset({Mode.AUTO, Mode.RTL, Mode.LAND, Mode.BRAKE})
+# ArduCopter's BRAKE on the vertical axis: BRAKE_MODE_SPEED_Z 250 cm/s both ways, BRAKE_MODE_DECEL_RATE 750 cm/s².
+BRAKE_LIMITS = ReferenceLimits(climb_max_mps=2.5, sink_max_mps=2.5, accel_max_mps2=7.5)
+# FS_GCS_ENABLE (ArduCopter's values) -> the mode the GCS failsafe flies. 1 RTL, 5 Land, 7 Brake (or Land) as
+# ArduCopter; the others as ArduCopter falls back without the feature they need: 2 (removed in ArduCopter 4.0,
+# converted to 1) and 6 (Auto DO_LAND_START, no mission) -> RTL; 3 SmartRTL or RTL -> RTL and 4 SmartRTL or Land
+# -> Land (no SmartRTL here).
+GCS_FS_MODES = {1: Mode.RTL, 2: Mode.RTL, 3: Mode.RTL, 4: Mode.LAND, 5: Mode.LAND, 6: Mode.RTL, 7: Mode.BRAKE}
+MIN_HOLD_ALT_M = 0.5  # a hold below this is raised to it (as ALT_HOLD and GUIDED do)
+RTL_ARRIVED_M = 0.5  # RTL's climb is done when the reference is there and the estimate this close
+RTL_NONE, RTL_CLIMB, RTL_LOITER = 0, 1, 2  # RTL's phase; its descent is the LANDING state
+IN_FLIGHT = (FlightState.IN_AIR, FlightState.TAKEOFF, FlightState.LANDING)
 
 
 class ModeCommands:
@@ -24,15 +61,20 @@ class ModeCommands:
     baro: BaroZero
     controller: AltitudeController
     reference: ReferenceGenerator
+    ref_limits: ReferenceLimits
     mode: Mode
     state: FlightState
     armed: bool
     u: float
     target_alt_m: float
+    _failsafes: int
     _disarm_timer_s: float
     _event: Callable[[Severity, str], None]
     _set_state: Callable[[FlightState], None]
     prearm_failures: Callable[[], list[str]]
+    # RTL's progress (class defaults: nothing to set up per instance; the tick reads _rtl_phase only).
+    _rtl_phase: int = RTL_NONE
+    _rtl_timer_s: float = 0.0
 
     # -- commands ------------------------------------------------------------------------------------
     def arm(self, force: bool = False) -> CommandResult:
@@ -62,7 +104,8 @@ class ModeCommands:
         self.u = 0.0
         self._set_state(FlightState.ON_GROUND)
         self.controller.reset()
-        if self.mode == Mode.LAND:
+        self._rtl_phase = RTL_NONE
+        if self.mode in (Mode.LAND, Mode.RTL):  # landed: back to the armable boot mode for the next flight
             self.mode = Mode.GUIDED
         self._event(Severity.INFO, text)
 
@@ -113,37 +156,101 @@ class ModeCommands:
     def land(self) -> CommandResult:
         return self.set_mode(Mode.LAND)
 
+    # -- mode changes ------------------------------------------------------------------------------------
+    def _mode_refusal(self, mode: Mode) -> str:
+        """Why ``mode`` cannot be entered now ("" when it can)."""
+        if mode == Mode.AUTO:
+            return "AUTO: no mission"
+        if mode in (Mode.LOITER, Mode.BRAKE, Mode.RTL) and self._failsafes & FS_BARO:
+            return f"Mode {mode.name}: need alt estimate (baro lost)"
+        return ""
+
     def set_mode(self, mode: int) -> CommandResult:
         try:
             mode = Mode(int(mode))
-        except (ValueError, TypeError):
+        except (ValueError, TypeError, OverflowError):
             return CommandResult(False, f"unknown mode {mode!r}")
         if mode == self.mode:
             return CommandResult(True)
+        refusal = self._mode_refusal(mode)
+        if refusal:
+            return CommandResult(False, refusal)
+        old = self.mode
+        flying = self.state in IN_FLIGHT
+        self.reference.limits = self.ref_limits  # BRAKE's harder limits end with BRAKE
+        self._rtl_phase = RTL_NONE
         if mode == Mode.LAND:
             if self.state in (FlightState.IN_AIR, FlightState.TAKEOFF):
-                est = self.kf.estimate
-                self.reference.reset(est.alt_m, est.climb_mps)
-                self._set_state(FlightState.LANDING)
-            elif not self.armed:
-                # ArduCopter allows LAND on the ground; nothing to do but the mode change.
-                pass
+                self._start_landing()
+            # On the ground ArduCopter allows LAND too: nothing to do but the mode change.
         elif mode == Mode.ALT_HOLD:
-            if self.state in (FlightState.IN_AIR, FlightState.TAKEOFF, FlightState.LANDING):
+            if flying:
                 est = self.kf.estimate
                 self.reference.reset(est.alt_m, est.climb_mps)
-                self._set_target(max(est.alt_m, 0.5))
+                self._set_target(max(est.alt_m, MIN_HOLD_ALT_M))
                 if self.state != FlightState.IN_AIR:
                     self._set_state(FlightState.IN_AIR)
         elif mode == Mode.GUIDED:
             if self.state == FlightState.LANDING:
                 est = self.kf.estimate
                 self.reference.reset(est.alt_m, est.climb_mps)
-                self._set_target(max(est.alt_m, 0.5))
+                self._set_target(max(est.alt_m, MIN_HOLD_ALT_M))
                 self._set_state(FlightState.IN_AIR)
+            elif old == Mode.RTL and flying:
+                self._stop(self.ref_limits)  # ArduCopter's GUIDED starts at the stopping point
+        elif mode in (Mode.LOITER, Mode.BRAKE):
+            if flying:
+                self._stop(BRAKE_LIMITS if mode == Mode.BRAKE else self.ref_limits)
+        elif mode == Mode.RTL:
+            if flying:
+                self._rtl_start()
         self.mode = mode
         self._event(Severity.INFO, f"Mode {mode.name}")
+        if self._rtl_phase:
+            self._event(Severity.INFO, f"RTL: returning at {self.target_alt_m:.1f} m")
         return CommandResult(True)
+
+    def _start_landing(self) -> None:
+        """The descent of LAND and of RTL's last phase (the tick descends at LAND_SPEED in the LANDING state)."""
+        est = self.kf.estimate
+        self.reference.reset(est.alt_m, est.climb_mps)
+        self._set_state(FlightState.LANDING)
+
+    def _stop(self, limits: ReferenceLimits) -> None:
+        """Brake to a stop under ``limits`` from the estimated state and hold where the path stops."""
+        est = self.kf.estimate
+        self.reference.limits = limits
+        self.reference.reset(est.alt_m, est.climb_mps)
+        self._set_target(max(stopping_point(est.alt_m, est.climb_mps, limits), MIN_HOLD_ALT_M))
+        if self.state != FlightState.IN_AIR:
+            self._set_state(FlightState.IN_AIR)
+
+    # -- RTL (ArduCopter mode_rtl.cpp: initial climb, return, loiter at home, land) ----------------------
+    def _rtl_start(self) -> None:
+        p = self.params
+        self._stop(self.ref_limits)  # the return altitude is at least where the vehicle can stop
+        return_alt_m = min(max(self.target_alt_m, p["RTL_ALT"] / 100.0), p["ALT_MAX"])  # cm
+        self._set_target(return_alt_m)
+        self._rtl_phase = RTL_CLIMB
+        self._rtl_timer_s = 0.0
+
+    def _rtl_update(self, alt_m: float, dt_s: float) -> None:
+        """RTL's phases, each tick while one is active (``_rtl_phase`` non-zero) with the estimated altitude."""
+        if self.mode != Mode.RTL or self.state != FlightState.IN_AIR:
+            self._rtl_phase = RTL_NONE  # left by a failsafe or a disarm that did not go through set_mode
+            return
+        if self._rtl_phase == RTL_CLIMB:
+            # ArduCopter moves on when the waypoint controller's target has arrived; the estimate must be near
+            # too, so a raw-step reference (ALT_REF_ENABLE 0), which arrives at once, still waits for the vehicle.
+            if self.reference.done and abs(alt_m - self.target_alt_m) < RTL_ARRIVED_M:
+                self._rtl_phase = RTL_LOITER
+                self._rtl_timer_s = 0.0
+        else:
+            self._rtl_timer_s += dt_s
+            if self._rtl_timer_s * 1000.0 >= self.params["RTL_LOIT_TIME"]:
+                self._rtl_phase = RTL_NONE
+                self._start_landing()
+                self._event(Severity.INFO, "RTL: landing")
 
     def rezero_baro(self) -> CommandResult:
         if self.armed:

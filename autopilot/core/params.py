@@ -3,7 +3,9 @@
 Like PX4's ``*_params.yaml`` and ArduPilot's ``@Param`` blocks, this table is the single source: the MAVLink
 parameter protocol serves it (all REAL32 on the wire), the core is configured from it, and the README's
 parameter table is generated from it (``python -m autopilot.core.params --markdown``).
-Units are SI (m, m/s, s), unlike ArduPilot's cm-based names; each row says its unit.
+Units are SI (m, m/s, s) with one exception: a parameter whose name ArduCopter also uses has ArduCopter's meaning
+and unit (LAND_SPEED cm/s, RTL_ALT cm, RTL_LOIT_TIME ms, MOT_SPIN_ARM, FS_GCS_ENABLE's values...), because a
+ground station shows ArduCopter's description for it. Each row says its unit.
 """
 
 from __future__ import annotations
@@ -62,7 +64,17 @@ PARAMS: tuple[ParamSpec, ...] = (
     _p(
         "TKOFF_TIMEOUT", 30.0, "s", 1.0, 600.0, "Takeoff must leave the ground within this much vehicle time, else land"
     ),
-    _p("LAND_SPEED", 0.5, "m/s", 0.1, 5.0, "Descent rate in LAND"),
+    _p("LAND_SPEED", 50, "cm/s", 30, 200, "Descent rate in LAND and RTL (ArduCopter's)", integer=True),
+    _p(
+        "RTL_ALT",
+        1500,
+        "cm",
+        0,
+        300000,
+        "RTL climbs to this height above home if lower (ArduCopter's); 0: return at the current altitude",
+        integer=True,
+    ),
+    _p("RTL_LOIT_TIME", 5000, "ms", 0, 60000, "RTL waits this long over home before landing", integer=True),
     _p(
         "DISARM_DELAY",
         10.0,
@@ -71,7 +83,14 @@ PARAMS: tuple[ParamSpec, ...] = (
         127.0,
         "Auto-disarm this long after landing or arming without takeoff (0 = never)",
     ),
-    _p("MOT_SPIN_ARM", 0.1, "", 0.0, 0.5, "Motor command while armed on the ground (fraction of hover input)"),
+    _p(
+        "MOT_SPIN_ARM",
+        0.1,
+        "",
+        0.0,
+        0.2,
+        "Motor command armed on the ground, fraction of the output range (ArduCopter's)",
+    ),
     _p("KF_Q_ALT", 0.1, "m^2/s", 1e-9, 1e6, "Kalman process noise intensity on altitude (paper Q = 0.1 I)"),
     _p("KF_Q_CLIMB", 0.1, "m^2/s^3", 1e-9, 1e6, "Kalman process noise intensity on climb rate"),
     _p("KF_R", 0.01, "m^2.s", 1e-9, 1e6, "Kalman measurement noise intensity (paper R = 0.01); variance R/dt"),
@@ -81,7 +100,15 @@ PARAMS: tuple[ParamSpec, ...] = (
     _p("VEH_DRAG", 0.5, "N.s/m", 0.0, 100.0, "Linear drag coefficient B"),
     _p("THR_MAX_G", 3.0, "", 1.1, 10.0, "Thrust limit T_max as a multiple of m g (paper eq. 14)"),
     _p("BARO_TIMEOUT", 0.5, "s", 0.05, 10.0, "A barometer older than this (vehicle time) is stale"),
-    _p("FS_GCS_ENABLE", 0, "", 0, 2, "GCS heartbeat loss: 0 off, 1 land, 2 hold altitude", integer=True),
+    _p(
+        "FS_GCS_ENABLE",
+        0,
+        "",
+        0,
+        7,
+        "GCS heartbeat loss (ArduCopter's values): 0 off, 1 RTL, 5 land, 7 brake; 2, 3, 6 RTL, 4 land",
+        integer=True,
+    ),
     _p("FS_GCS_TIMEOUT", 5.0, "s", 1.0, 120.0, "GCS heartbeat loss after this much wall time"),
 )
 

@@ -16,11 +16,16 @@ from .estimator import Estimate, EstimatorStatus
 
 
 class Mode(IntEnum):
-    """ArduCopter custom_mode numbers, so pymavlink and MAVProxy show them by name."""
+    """ArduCopter custom_mode numbers (ArduCopter ``mode.h`` ``Mode::Number``), so pymavlink, MAVProxy and
+    QGroundControl show them by name. AUTO is listed so it is known by name; it is refused until missions exist."""
 
     ALT_HOLD = 2
+    AUTO = 3
     GUIDED = 4
+    LOITER = 5
+    RTL = 6
     LAND = 9
+    BRAKE = 17
 
 
 class FlightState(IntEnum):

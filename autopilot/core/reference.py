@@ -30,6 +30,26 @@ class ReferenceLimits:
                 raise ConfigError(f"ReferenceLimits.{name} must be a positive finite number, got {v!r}")
 
 
+def _shape(lim: ReferenceLimits) -> tuple[float, float]:
+    """(gain 1/s, linear region m) of the velocity law: velocity that still allows stopping at the target with a_max
+    (sqrt law), linear near zero so the demand is smooth, capped by the climb and sink limits."""
+    gain = lim.accel_max_mps2 / max(lim.climb_max_mps, lim.sink_max_mps) * 2.0
+    return gain, lim.accel_max_mps2 / (gain * gain)
+
+
+def stopping_point(alt_m: float, climb_mps: float, limits: ReferenceLimits) -> float:
+    """Where a path moving at ``climb_mps`` stops under ``limits``: the inverse of the velocity law in
+    :meth:`ReferenceGenerator.update`, so a target set here is approached without a jump in the demand (the
+    same idea as ArduPilot's ``AC_PosControl`` stopping point)."""
+    gain, lin_region = _shape(limits)
+    speed = abs(climb_mps)
+    if speed <= gain * lin_region:
+        dist = speed / gain
+    else:
+        dist = speed * speed / (2.0 * limits.accel_max_mps2) + 0.5 * lin_region
+    return alt_m + math.copysign(dist, climb_mps)
+
+
 class ReferenceGenerator:
     """Integrates a kinematic reference toward ``target_alt_m`` within the limits."""
 
@@ -64,11 +84,8 @@ class ReferenceGenerator:
             self.alt_m, self.climb_mps, self.accel_mps2 = self.target_alt_m, 0.0, 0.0
             return Setpoint(self.target_alt_m)
         lim = self.limits
-        if lim is not self._shape_for:
-            # Velocity that still allows stopping at the target with a_max (sqrt law), linear near zero so
-            # the demand is smooth; capped by the climb and sink limits. Constants of the limits.
-            gain = lim.accel_max_mps2 / max(lim.climb_max_mps, lim.sink_max_mps) * 2.0
-            self._shape = (gain, lim.accel_max_mps2 / (gain * gain))
+        if lim is not self._shape_for:  # constants of the limits (see _shape)
+            self._shape = _shape(lim)
             self._shape_for = lim
         gain, lin_region = self._shape
         a_max = lim.accel_max_mps2

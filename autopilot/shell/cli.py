@@ -13,6 +13,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from autopilot.core.errors import ConfigError  # noqa: E402
+from autopilot.core.records import Mode  # noqa: E402
 from autopilot.wire.instance import check_rate, ports, sysid_for  # noqa: E402
 
 from .links import Endpoint, parse_endpoint  # noqa: E402
@@ -81,7 +82,7 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-SCRIPT_MODES = {"ALT_HOLD": 2, "GUIDED": 4, "LAND": 9}
+SCRIPT_MODES = {m.name: int(m) for m in Mode}  # mode:NAME in --script: the core's modes by ArduCopter name
 
 
 def parse_script(text: str, sysid: int) -> list:

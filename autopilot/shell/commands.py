@@ -21,6 +21,7 @@ from .outbox import Outbox, Reply
 from .streams import DEFAULT_RATES_HZ, HEARTBEAT_HZ, StreamTables
 
 FORCE_MAGIC = 21196.0  # MAV_CMD_COMPONENT_ARM_DISARM param2: force (bypass checks)
+MODE_LIST = ", ".join(f"{m.name} {int(m)}" for m in Mode)  # for refusals: the modes there are, with their numbers
 
 
 @dataclass(frozen=True)
@@ -74,6 +75,7 @@ class CommandHandler:
             MAV.MAV_CMD_COMPONENT_ARM_DISARM: self.arm_disarm,
             MAV.MAV_CMD_NAV_TAKEOFF: self.takeoff,
             MAV.MAV_CMD_NAV_LAND: self.land,
+            MAV.MAV_CMD_NAV_RETURN_TO_LAUNCH: self.return_to_launch,
             MAV.MAV_CMD_DO_SET_MODE: self.set_mode,
             MAV.MAV_CMD_DO_CHANGE_ALTITUDE: self.change_altitude,
             MAV.MAV_CMD_DO_REPOSITION: self.reposition,
@@ -137,14 +139,18 @@ class CommandHandler:
     def land(self, c: Command, reply: Reply) -> tuple[int, str]:
         return self._result(self.core.land())
 
+    def return_to_launch(self, c: Command, reply: Reply) -> tuple[int, str]:
+        # MAV_CMD_NAV_RETURN_TO_LAUNCH (MAVSDK's return_to_launch): ArduCopter switches to RTL.
+        return self._result(self.core.set_mode(Mode.RTL))
+
     def set_mode(self, c: Command, reply: Reply) -> tuple[int, str]:
         base, custom = c.p[0], c.p[1]
         if not (math.isfinite(base) and math.isfinite(custom)):
             return DENIED, "Mode: parameters must be finite"
         if not int(base) & MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-            return DENIED, "Mode: only custom modes (ALT_HOLD 2, GUIDED 4, LAND 9)"
+            return DENIED, f"Mode: only custom modes ({MODE_LIST})"
         if int(custom) not in {m.value for m in Mode}:
-            return DENIED, f"Mode: {int(custom)} unknown (ALT_HOLD 2, GUIDED 4, LAND 9)"
+            return DENIED, f"Mode: {int(custom)} unknown ({MODE_LIST})"
         return self._result(self.core.set_mode(int(custom)))
 
     def change_altitude(self, c: Command, reply: Reply) -> tuple[int, str]:

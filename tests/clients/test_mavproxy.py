@@ -94,6 +94,16 @@ def test_mavproxy_console_flight_modes_and_params(sitl_factory, tmp_path):
         m = mp.expect(r"GLOBAL_POSITION_INT \{time_boot_ms : (\d+),.*relative_alt : (-?\d+)", 20, mark)
         assert abs(int(m[2]) / 1000.0 - ALT_M) <= TOL_M, m[0]
 
+        # ArduCopter's other modes, by name: Pause (BRAKE) holds; RTL climbs toward RTL_ALT (15 m); LAND ends it.
+        mark = mp.send("mode BRAKE")
+        mp.expect(r"DO_SET_MODE: ACCEPTED", 20, mark)
+        mp.expect(r"\bMode BRAKE\b", 20, mark, what="BRAKE shown by name")
+        tcp.wait_altitude(ALT_M, TOL_M, 2.0, vehicle_s=20.0)
+        mark = mp.send("mode RTL")
+        mp.expect(r"DO_SET_MODE: ACCEPTED", 20, mark)
+        mp.expect(r"\bMode RTL\b", 20, mark, what="RTL shown by name")
+        tcp.wait(lambda s: s.alt_m > ALT_M + 2.0, vehicle_s=20.0, what="RTL's climb toward RTL_ALT")
+
         land_with_mavproxy(mp, tcp)
 
         # Parameters: set through MAVProxy, read back by MAVProxy and independently.
@@ -113,7 +123,9 @@ def test_mavproxy_console_flight_modes_and_params(sitl_factory, tmp_path):
         assert float(m[1]) == pytest.approx(NEW_KP, rel=1e-6)
 
         mark = mp.send("mode")
-        mp.expect(r"Available modes:.*\bGUIDED\b.*\bLAND\b", 20, mark)
+        modes = mp.expect(r"Available modes:(.*)", 20, mark)[1]
+        for name in ("ALT_HOLD", "GUIDED", "LOITER", "RTL", "LAND", "BRAKE"):
+            assert name in modes, f"MAVProxy's mode list lacks {name}: {modes}"
     finally:
         code = mp.close()  # end of input: MAVProxy's 'exit' needs its requireexit setting
         if tcp is not None:
@@ -125,7 +137,8 @@ def test_mavproxy_console_flight_modes_and_params(sitl_factory, tmp_path):
     )
     assert "Traceback" not in out, "MAVProxy raised an exception:\n" + mp.tail()
     assert "fence breach" not in out, "MAVProxy reported a fence breach on a vehicle without a fence"
-    assert "GUIDED>" in out and "LAND>" in out, "MAVProxy's prompt did not show the modes by name"
+    for name in ("GUIDED", "BRAKE", "RTL", "LAND"):
+        assert f"{name}>" in out, f"MAVProxy's prompt did not show {name} by name"
     # At the end of its input MAVProxy unloads its modules and exits by itself (its main ends in sys.exit(1)).
     assert code is not None and code >= 0 and "Unloading module link" in out, (
         f"MAVProxy did not shut down by itself at the end of its input (exit code {code})"

@@ -61,13 +61,61 @@ def test_20m_baro_glitch_for_1s_barely_moves_the_vehicle():
     assert cl.core.kf.rejected_count >= 90  # the gate threw the glitch away
 
 
-def test_gcs_loss_actions():
-    for action, mode in ((1, Mode.LAND), (2, Mode.ALT_HOLD)):
-        cl = hovering(5.0)
-        cl.core.gcs_lost(action)
-        assert cl.core.mode == mode and Failsafe.GCS in cl.core.failsafes
-        cl.core.gcs_regained()
-        assert Failsafe.GCS not in cl.core.failsafes
+# FS_GCS_ENABLE, ArduCopter's values: 1 RTL, 5 Land, 7 Brake; the rest as ArduCopter falls back without SmartRTL
+# or a mission (2, 3, 6 RTL; 4 Land).
+GCS_FS = [(1, Mode.RTL), (2, Mode.RTL), (3, Mode.RTL), (4, Mode.LAND), (5, Mode.LAND), (6, Mode.RTL), (7, Mode.BRAKE)]
+
+
+@pytest.mark.parametrize("action, mode", GCS_FS)
+def test_gcs_loss_actions(action, mode):
+    cl = hovering(5.0)
+    cl.core.gcs_lost(action)
+    assert cl.core.mode == mode and Failsafe.GCS in cl.core.failsafes
+    assert f"GCS lost: {mode.name}" in [t for _s, t in cl.core.events]
+    cl.core.gcs_regained()
+    assert Failsafe.GCS not in cl.core.failsafes
+
+
+def test_gcs_loss_with_fs_rtl_returns_lands_and_disarms():
+    cl = hovering(5.0)
+    cl.core.gcs_lost(1)
+    assert cl.core.mode == Mode.RTL and cl.core.target_alt_m == pytest.approx(15.0)
+    assert cl.run_until(lambda o: not o.armed, 120.0)
+    assert max(cl.trace.alt) > 14.7 and cl.plant.alt_m == 0.0 and touchdown_speed(cl) <= 0.8
+
+
+def test_gcs_loss_with_fs_land_lands_and_disarms():
+    cl = hovering(5.0)
+    cl.core.gcs_lost(5)
+    assert cl.core.mode == Mode.LAND and cl.core.state == FlightState.LANDING
+    assert cl.run_until(lambda o: not o.armed, 60.0)
+    assert max(cl.trace.alt[-3000:]) < 5.3 and touchdown_speed(cl) <= 0.8
+
+
+def test_gcs_loss_while_landing_keeps_landing():
+    cl = hovering(5.0)
+    cl.core.land()
+    cl.core.gcs_lost(1)  # RTL would climb back to RTL_ALT: a landing continues instead
+    assert cl.core.mode == Mode.LAND and cl.core.state == FlightState.LANDING
+    assert "GCS lost: continuing landing" in [t for _s, t in cl.core.events]
+
+
+def test_gcs_loss_unknown_action_does_nothing():
+    cl = hovering(3.0)
+    cl.core.gcs_lost(0)
+    cl.core.gcs_lost(99)  # outside the table's range: never set, and not acted on
+    assert cl.core.failsafes == Failsafe.NONE and cl.core.mode == Mode.GUIDED
+
+
+@pytest.mark.parametrize("mode", [Mode.LOITER, Mode.BRAKE, Mode.RTL])
+def test_altitude_holding_modes_refused_while_the_baro_is_lost(mode):
+    cl = hovering()
+    cl.baro.failed = True
+    cl.run_for(2.0)
+    assert Failsafe.BARO in cl.core.failsafes and cl.core.mode == Mode.LAND
+    res = cl.core.set_mode(mode)
+    assert not res.ok and res.reason == f"Mode {mode.name}: need alt estimate (baro lost)"
+    assert cl.core.mode == Mode.LAND and cl.core.state == FlightState.LANDING
 
 
 def test_estimator_divergence_is_reset_and_reported():

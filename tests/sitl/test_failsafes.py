@@ -21,7 +21,7 @@ def truth(v):
 
 def test_gcs_loss_with_fs_land_lands_and_disarms(sitl):
     c = sitl.client
-    c.param_set("FS_GCS_ENABLE", 1)
+    c.param_set("FS_GCS_ENABLE", 5)  # ArduCopter's "Land"
     c.param_set("FS_GCS_TIMEOUT", 1)
     climb_to(c, 5.0)
     c._send_hb = False  # the ground station goes silent; we keep listening
@@ -29,6 +29,22 @@ def test_gcs_loss_with_fs_land_lands_and_disarms(sitl):
     assert c.state.system_status == 5  # MAV_STATE_CRITICAL while the failsafe is active
     c.wait(lambda s: any("GCS lost" in t for t in s.texts), vehicle_s=5.0, what="GCS lost text")
     c.wait_landed(vehicle_s=60.0)
+
+
+def test_gcs_loss_with_fs_rtl_returns_then_lands_and_disarms(sitl):
+    c = sitl.client
+    c.param_set("FS_GCS_ENABLE", 1)  # ArduCopter's "RTL"
+    c.param_set("FS_GCS_TIMEOUT", 1)
+    c.param_set("RTL_ALT", 800)  # cm: climb from 5 m to 8 m
+    c.param_set("RTL_LOIT_TIME", 1000)  # ms
+    climb_to(c, 5.0)
+    c._send_hb = False
+    c.wait(lambda s: s.mode == "RTL", vehicle_s=1e9, what="RTL after GCS loss", wall_s=15.0)
+    assert c.state.system_status == 5  # MAV_STATE_CRITICAL while the failsafe is active
+    c.wait(lambda s: s.alt_m > 7.7, vehicle_s=20.0, what="RTL's climb to RTL_ALT")
+    c.wait_landed(vehicle_s=60.0)
+    assert any("GCS lost: RTL" in t for t in c.state.texts) and any("RTL: landing" in t for t in c.state.texts)
+    assert c.state.mode == "GUIDED"  # disarmed after the landing, back in the armable boot mode
 
 
 def test_gcs_loss_with_fs_off_keeps_holding(sitl):

@@ -5,9 +5,9 @@ import pytest
 pytestmark = pytest.mark.sitl
 
 
-def fly_takeoff_hold_land(client, alt_m=10.0, tol_m=0.3, hold_s=5.0, land_speed_mps=None):
-    if land_speed_mps is not None:
-        client.param_set("LAND_SPEED", land_speed_mps)
+def fly_takeoff_hold_land(client, alt_m=10.0, tol_m=0.3, hold_s=5.0, land_speed_cms=None):
+    if land_speed_cms is not None:
+        client.param_set("LAND_SPEED", land_speed_cms)  # cm/s, ArduCopter's unit
     client.wait_ready(vehicle_s=10.0)
     client.arm()
     client.takeoff(alt_m)
@@ -35,7 +35,7 @@ def test_lockstep_flight_takeoff_hold_land(sitl):
 def test_realtime_flight_takeoff_hold_land(sitl_factory):
     v = sitl_factory(realtime=True)
     # Real time is real time: a 2 m/s descent keeps the test at ~17 s instead of 35 s.
-    fly_takeoff_hold_land(v.client, tol_m=0.5, land_speed_mps=2.0)
+    fly_takeoff_hold_land(v.client, tol_m=0.5, land_speed_cms=200)
     assert v.client.state.landed == "ON_GROUND"
 
 

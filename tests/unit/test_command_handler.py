@@ -12,7 +12,7 @@ import pytest
 from autopilot.core.flight import FlightState, Mode, Severity
 from autopilot.core.params import ParamSet
 from autopilot.core.records import CommandResult
-from autopilot.shell.commands import FORCE_MAGIC, Command, ScriptRunner
+from autopilot.shell.commands import FORCE_MAGIC, MODE_LIST, Command, ScriptRunner
 from autopilot.wire.dialect import MAV
 
 from .shell_rig import ACCEPTED, DENIED, FAILED, GCS_COMP, GCS_SYS, UNSUPPORTED, Rig, statustexts
@@ -23,6 +23,7 @@ ARM = MAV.MAV_CMD_COMPONENT_ARM_DISARM
 TAKEOFF = MAV.MAV_CMD_NAV_TAKEOFF
 LAND = MAV.MAV_CMD_NAV_LAND
 SET_MODE = MAV.MAV_CMD_DO_SET_MODE
+RTL = MAV.MAV_CMD_NAV_RETURN_TO_LAUNCH
 CHANGE_ALT = MAV.MAV_CMD_DO_CHANGE_ALTITUDE
 REPOSITION = MAV.MAV_CMD_DO_REPOSITION
 CALIBRATION = MAV.MAV_CMD_PREFLIGHT_CALIBRATION
@@ -165,15 +166,28 @@ def test_land_in_the_air_starts_the_descent():
 
 def test_set_mode_without_the_custom_flag_denied():
     rig = Rig().ready()
-    assert rig.command(SET_MODE, 0, Mode.ALT_HOLD) == (DENIED, "Mode: only custom modes (ALT_HOLD 2, GUIDED 4, LAND 9)")
+    assert MODE_LIST == "ALT_HOLD 2, AUTO 3, GUIDED 4, LOITER 5, RTL 6, LAND 9, BRAKE 17"
+    assert rig.command(SET_MODE, 0, Mode.ALT_HOLD) == (DENIED, f"Mode: only custom modes ({MODE_LIST})")
     assert rig.core.mode == Mode.GUIDED
 
 
 def test_set_mode_unknown_or_not_finite_denied():
     rig = Rig().ready()
-    assert rig.command(SET_MODE, CUSTOM, 77) == (DENIED, "Mode: 77 unknown (ALT_HOLD 2, GUIDED 4, LAND 9)")
+    assert rig.command(SET_MODE, CUSTOM, 77) == (DENIED, f"Mode: 77 unknown ({MODE_LIST})")
     assert rig.command(SET_MODE, CUSTOM, NAN) == (DENIED, "Mode: parameters must be finite")
     assert rig.core.mode == Mode.GUIDED
+
+
+def test_set_mode_auto_denied_with_the_reason():
+    rig = Rig().flying()
+    assert rig.command(SET_MODE, CUSTOM, Mode.AUTO) == (DENIED, "AUTO: no mission")
+    assert rig.core.mode == Mode.GUIDED
+
+
+def test_return_to_launch_switches_to_rtl():
+    rig = Rig().flying()
+    assert rig.command(RTL) == (ACCEPTED, "")
+    assert rig.core.mode == Mode.RTL and rig.core.target_alt_m == pytest.approx(15.0)  # RTL_ALT 1500 cm
 
 
 def test_set_mode_in_the_air_holds_the_altitude():

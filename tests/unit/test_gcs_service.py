@@ -299,14 +299,14 @@ def test_fs_gcs_enable_0_does_nothing_on_loss():
 
 
 def test_fs_gcs_land_after_the_timeout_from_the_last_heartbeat_then_regained():
-    rig = Rig(ParamSet({"FS_GCS_ENABLE": 1, "FS_GCS_TIMEOUT": 5.0})).flying()
+    rig = Rig(ParamSet({"FS_GCS_ENABLE": 5, "FS_GCS_TIMEOUT": 5.0})).flying()
     gcs_heartbeat(rig, 10.0)
     check_at(rig, 14.9)  # timed from the heartbeat's wall time
     assert rig.core.failsafes == Failsafe.NONE and rig.gcs_lost_calls == 0
     check_at(rig, 15.1)
     assert rig.core.failsafes == Failsafe.GCS and rig.gcs_lost_calls == 1
     assert rig.core.mode == Mode.LAND and rig.core.state == FlightState.LANDING
-    assert "GCS lost: landing" in [t for _, t in rig.core.drain_events()]
+    assert "GCS lost: LAND" in [t for _, t in rig.core.drain_events()]
     check_at(rig, 16.0)
     assert rig.gcs_lost_calls == 1  # reported once
     gcs_heartbeat(rig, 17.0)
@@ -316,12 +316,13 @@ def test_fs_gcs_land_after_the_timeout_from_the_last_heartbeat_then_regained():
     assert rig.core.failsafes == Failsafe.GCS and rig.gcs_lost_calls == 2
 
 
-def test_fs_gcs_hold_switches_to_alt_hold():
-    rig = Rig(ParamSet({"FS_GCS_ENABLE": 2, "FS_GCS_TIMEOUT": 2.0})).flying()
+def test_fs_gcs_rtl_switches_to_rtl():
+    rig = Rig(ParamSet({"FS_GCS_ENABLE": 1, "FS_GCS_TIMEOUT": 2.0})).flying()
     gcs_heartbeat(rig, 0.0)
     check_at(rig, 2.5)
     assert rig.core.failsafes == Failsafe.GCS and rig.gcs_lost_calls == 1
-    assert rig.core.mode == Mode.ALT_HOLD and rig.core.armed
+    assert rig.core.mode == Mode.RTL and rig.core.armed
+    assert "GCS lost: RTL" in [t for _, t in rig.core.drain_events()]
 
 
 def test_fs_gcs_on_the_ground_disarms():

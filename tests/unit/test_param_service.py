@@ -336,10 +336,10 @@ def test_invalid_entries_are_dropped_and_the_rest_kept(tmp_path):
     good = ParamStore(path)
     good.save({"ALT_KP": 0.6})
     doc = json.loads(path.read_text())
-    doc["values"].update({"NOPE": 1.0, "ALT_KI": 99.0, "ALT_KD": "2", "VEH_KU": True, "LAND_SPEED": 1.0})
+    doc["values"].update({"NOPE": 1.0, "ALT_KI": 99.0, "ALT_KD": "2", "VEH_KU": True, "LAND_SPEED": 100.0})
     path.write_text(json.dumps(doc))
     values, warning = ParamStore(path).load()
-    assert values == {"ALT_KP": as_real32(0.6), "LAND_SPEED": 1.0}
+    assert values == {"ALT_KP": as_real32(0.6), "LAND_SPEED": 100.0}
     for name in ("NOPE", "ALT_KI", "ALT_KD", "VEH_KU"):
         assert name in warning
     assert path.exists()  # a partly valid file is not set aside
