@@ -50,7 +50,7 @@ BRAKE_LIMITS = ReferenceLimits(climb_max_mps=2.5, sink_max_mps=2.5, accel_max_mp
 # -> Land (no SmartRTL here).
 GCS_FS_MODES = {1: Mode.RTL, 2: Mode.RTL, 3: Mode.RTL, 4: Mode.LAND, 5: Mode.LAND, 6: Mode.RTL, 7: Mode.BRAKE}
 MIN_HOLD_ALT_M = 0.5  # a hold below this is raised to it (as ALT_HOLD and GUIDED do)
-RTL_ARRIVED_M = 0.5  # RTL's climb is done when the reference is there and the estimate this close
+RTL_ARRIVED_M = 0.2  # RTL's climb is done when the reference and the estimate are this close (ArduCopter's 20 cm)
 RTL_NONE, RTL_CLIMB, RTL_LOITER = 0, 1, 2  # RTL's phase; its descent is the LANDING state
 IN_FLIGHT = (FlightState.IN_AIR, FlightState.TAKEOFF, FlightState.LANDING)
 
@@ -240,9 +240,11 @@ class ModeCommands:
             self._rtl_phase = RTL_NONE  # left by a failsafe or a disarm that did not go through set_mode
             return
         if self._rtl_phase == RTL_CLIMB:
-            # ArduCopter moves on when the waypoint controller's target has arrived; the estimate must be near
-            # too, so a raw-step reference (ALT_REF_ENABLE 0), which arrives at once, still waits for the vehicle.
-            if self.reference.done and abs(alt_m - self.target_alt_m) < RTL_ARRIVED_M:
+            # ArduCopter moves on when the waypoint controller's target has arrived (and ends its final descent
+            # within 20 cm); the estimate must be there too, so a raw-step reference (ALT_REF_ENABLE 0), which
+            # arrives at once, still waits for the vehicle.
+            target = self.target_alt_m
+            if abs(self.reference.alt_m - target) < RTL_ARRIVED_M and abs(alt_m - target) < RTL_ARRIVED_M:
                 self._rtl_phase = RTL_LOITER
                 self._rtl_timer_s = 0.0
         else:

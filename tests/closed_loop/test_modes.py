@@ -86,10 +86,11 @@ def test_rtl_from_5m_climbs_to_rtl_alt_loiters_over_home_then_lands_and_disarms(
     assert cl.run_until(lambda o: not o.armed, 120.0), "RTL did not land and disarm"
     a = {k: v[k0:] for k, v in cl.trace.arrays().items()}
     landing = np.nonzero(a["state"] == int(FlightState.LANDING))[0]
-    arrived = np.nonzero(np.isclose(a["ref_alt"], 15.0, rtol=0, atol=1e-9))[0]  # the reference is there
+    # Arrived: the reference and the estimate within 20 cm of the return altitude (ArduCopter's rule).
+    arrived = np.nonzero((np.abs(a["ref_alt"] - 15.0) < 0.2) & (np.abs(a["est_alt"] - 15.0) < 0.2))[0]
     assert len(landing) and len(arrived)
     t_arrived, t_descent = a["t"][arrived[0]], a["t"][landing[0]]
-    assert 5.0 <= t_descent - t_arrived <= 6.0  # RTL_LOIT_TIME over home (plus the vehicle settling)
+    assert 5.0 <= t_descent - t_arrived <= 5.1  # RTL_LOIT_TIME over home
     climb_end = np.nonzero(a["t"] >= t_arrived)[0][0]
     loiter = a["alt"][climb_end : landing[0]]
     assert np.abs(loiter - 15.0).max() < 0.3 and a["alt"][:climb_end].max() < 15.3
@@ -110,8 +111,8 @@ def test_rtl_at_or_above_rtl_alt_returns_at_the_current_altitude(hover_m, rtl_al
     k0 = len(cl.trace.t)
     assert cl.core.set_mode(Mode.RTL).ok
     assert cl.core.target_alt_m == pytest.approx(return_m, abs=0.1)
-    cl.run_for(2.0)
-    assert cl.core.state == FlightState.IN_AIR  # loitering, not yet descending
+    cl.run_for(1.5)
+    assert cl.core.state == FlightState.IN_AIR  # loitering RTL_LOIT_TIME (2 s), not yet descending
     assert cl.run_until(lambda o: not o.armed, 120.0)
     assert since(cl, k0, "alt").max() < return_m + 0.3
     assert cl.core.mode == Mode.GUIDED
