@@ -112,7 +112,7 @@ def flight_statuses(identity: Identity) -> dict[str, tuple[int, bool]]:
     at("takeoff")
     assert rig.loop.run_until(lambda o: o.state == FlightState.IN_AIR, 20.0)
     at("in the air")
-    rig.core.gcs_lost(1)  # GCS heartbeats lost, FS_GCS_ENABLE 1: land
+    rig.core.gcs_lost(5)  # GCS heartbeats lost, FS_GCS_ENABLE 5: land (ArduCopter's value)
     assert rig.core.mode == Mode.LAND and rig.core.state == FlightState.LANDING
     at("failsafe")
     rig.core.gcs_regained()
