@@ -67,8 +67,9 @@ def land_with_mavproxy(mp, tcp) -> None:
     mp.expect(r"AP: Landed", 20, mark, what="the autopilot's Landed text")
 
 
-def test_mavproxy_console_flight_modes_and_params(sitl_factory, tmp_path):
-    vehicle = sitl_factory(speed=SPEED, connect=False)
+@pytest.mark.parametrize("identity", ["arducopter", "generic"])
+def test_mavproxy_console_flight_modes_and_params(sitl_factory, tmp_path, identity):
+    vehicle = sitl_factory(speed=SPEED, connect=False, autopilot_args=["--identity", identity])
     mp = start_mavproxy(vehicle, tmp_path)
     tcp = None
     t0 = time.monotonic()

@@ -122,9 +122,10 @@ async def fly(System, grpc_port: int, sysid: int, clock: VehicleClock) -> dict:
     return info
 
 
-def test_mavsdk_takeoff_hold_land(sitl_factory, tmp_path):
+@pytest.mark.parametrize("identity", ["arducopter", "generic"])
+def test_mavsdk_takeoff_hold_land(sitl_factory, tmp_path, identity):
     System, server = import_mavsdk()
-    vehicle = sitl_factory(speed=SPEED)
+    vehicle = sitl_factory(speed=SPEED, autopilot_args=["--identity", identity])
     url = vehicle.urls["mavsdk"]
     assert url == f"udpin://127.0.0.1:{vehicle.proc.ports['mavsdk']}"
     grpc_port = free_tcp_port()
