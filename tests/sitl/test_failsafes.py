@@ -15,6 +15,9 @@ def climb_to(c, alt):
 
 
 def truth(v):
+    """The sim's true trajectory. The sim writes it buffered, so it is stopped first (SIGTERM: it closes the file):
+    rows of the last second of sim time could otherwise still be in its buffer."""
+    v.stop_sim(kill=False)
     with open(v.truth_csv) as fh:
         return [(float(r["time_s"]), float(r["alt_m"]), float(r["climb_mps"])) for r in csv.DictReader(fh)]
 
