@@ -23,6 +23,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from . import link
 from .errors import RESULT_NAMES, RESULTS, CommandError, NoVehicle, VehicleError, WaitTimeout  # noqa: F401
 from .link import Deadline
+from .mission_protocol import MissionError, MissionProtocol  # noqa: F401
 from .param_protocol import ParamProtocol
 from .state import IN_AIR_STATES, LANDED, MODE_NAMES, MODES, VehicleState  # noqa: F401
 
@@ -31,7 +32,7 @@ CONNECT_MARGIN_S = 0.25  # with a deadline, connecting gives up this much before
 LANDED_WAIT_S = 3.0  # how long landed_state waits for a first EXTENDED_SYS_STATE (vehicle and wall time)
 
 
-class VehicleClient(ParamProtocol):
+class VehicleClient(ParamProtocol, MissionProtocol):
     def __init__(
         self,
         url: str,
