@@ -166,7 +166,7 @@ def read_waypoints(path: str | Path) -> Mission:
         if len(values) != len(WPL_FIELDS):
             raise MissionFileError(path, f"line {number}", f"{len(values)} values, a {WPL_HEADER} item has 12")
         parsed: dict[str, float] = {}
-        for name, text in zip(WPL_FIELDS, values):
+        for name, text in zip(WPL_FIELDS, values, strict=True):
             try:
                 parsed[name] = float(text)
             except ValueError:
