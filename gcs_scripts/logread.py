@@ -14,8 +14,9 @@ time in µs). Series, each a dict of equal-length arrays with ``t``:
 - ``landed`` EXTENDED_SYS_STATE: ``state`` (MAV_LANDED_STATE)
 - ``hb``     HEARTBEAT of the vehicle: ``armed``, ``mode``
 
-plus ``texts`` (STATUSTEXT), ``commands`` (COMMAND_LONG/INT received, with the vehicle's ACK result) and
-``params`` (the last PARAM_VALUE of each name, if any were exchanged).
+plus ``texts`` (STATUSTEXT), ``commands`` (COMMAND_LONG/INT received, with the vehicle's ACK result),
+``params`` (the last PARAM_VALUE of each name, if any were exchanged) and ``mission`` (:class:`MissionLog`: the
+last mission transferred, MISSION_ITEM_REACHED and the changes of MISSION_CURRENT).
 """
 
 from __future__ import annotations
@@ -52,6 +53,20 @@ class Command:
 
 
 @dataclass
+class MissionLog:
+    """The mission events of a tlog, on vehicle time: ``items`` (seq -> MISSION_ITEM_INT) of the last upload or
+    download seen, ``reached`` [(t, seq)] and ``current`` [(t, seq, total, mission_state)] at each change."""
+
+    items: dict[int, object] = field(default_factory=dict)
+    reached: list[tuple[float, int]] = field(default_factory=list)
+    current: list[tuple[float, int, int, int]] = field(default_factory=list)
+
+    def _shift(self, epoch: float) -> None:
+        self.reached = [(t - epoch, s) for t, s in self.reached]
+        self.current = [(t - epoch, s, n, st) for t, s, n, st in self.current]
+
+
+@dataclass
 class FlightLog:
     path: Path
     sysid: int | None
@@ -59,6 +74,7 @@ class FlightLog:
     texts: list[tuple[float, str]] = field(default_factory=list)
     commands: list[Command] = field(default_factory=list)
     params: dict[str, float] = field(default_factory=dict)
+    mission: MissionLog = field(default_factory=MissionLog)
 
     def has(self, name: str) -> bool:
         s = self.series.get(name)
@@ -117,6 +133,7 @@ def read_tlog(path: str | Path) -> FlightLog:
     commands: list[Command] = []
     params: dict[str, float] = {}
     epochs: list[float] = []
+    mission = MissionLog()
     sysid = None
     n = 0
     try:
@@ -144,6 +161,12 @@ def read_tlog(path: str | Path) -> FlightLog:
                         else (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
                     )
                     commands.append(Command(ts, msg.command, p))
+                continue
+            if typ in ("MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM") and msg.mission_type == 0:
+                if typ == "MISSION_COUNT":
+                    mission.items = {}  # a new transfer, either way: its items replace the last one's
+                else:
+                    mission.items[msg.seq] = msg
                 continue
             if (
                 sysid is None
@@ -206,6 +229,13 @@ def read_tlog(path: str | Path) -> FlightLog:
                         break
             elif typ == "PARAM_VALUE":
                 params[msg.param_id] = msg.param_value
+            elif typ == "MISSION_ITEM_REACHED":
+                if not mission.reached or mission.reached[-1] != (ts, msg.seq):  # logged once per stream
+                    mission.reached.append((ts, msg.seq))
+            elif typ == "MISSION_CURRENT":
+                row = (ts, msg.seq, msg.total, getattr(msg, "mission_state", 0))
+                if not mission.current or mission.current[-1][1:] != row[1:]:
+                    mission.current.append(row)
     finally:
         conn.close()
     if n == 0 or sysid is None:
@@ -223,4 +253,5 @@ def read_tlog(path: str | Path) -> FlightLog:
     for cmd in commands:
         cmd.t -= epoch
         cmd.ack_t -= epoch
-    return FlightLog(path, sysid, series, [(t - epoch, s) for t, s in texts], commands, params)
+    mission._shift(epoch)
+    return FlightLog(path, sysid, series, [(t - epoch, s) for t, s in texts], commands, params, mission)

@@ -12,6 +12,7 @@ otherwise the estimate.
   and hold RMS / max are of (altitude − target) over it
 - estimator RMS: estimate (LOCAL_POSITION_NED) − truth, altitude and climb rate, from takeoff to touchdown
 - touchdown speed: the true sink rate at the last instant in the air (or the estimate's, without truth)
+- a mission flown: per item reached, its target, the altitude error then and the hold (:mod:`..mission_report`)
 
 ``--check`` also applies the pass criteria (exit 1 if one fails); the demo applies the same ones.
 """
@@ -29,6 +30,7 @@ import numpy as np
 from .. import cli_support
 from ..cli_support import Context, GcsError, Result, read_tlog_or_fail
 from ..logread import FlightLog, mavlink
+from ..mission_report import mission_report, report_table
 
 NAME = "analyze"
 HELP = "rise time, overshoot, settling, hold RMS, estimator RMS and touchdown speed of a flight's .tlog"
@@ -311,11 +313,20 @@ def summary_table(m: dict, checks: list[dict] | None = None) -> str:
 def run(ctx: Context) -> Result:
     a = ctx.args
     log = read_tlog_or_fail(a.log)
-    m = analyze(log, a.target, a.band)
+    report = mission_report(log)
+    try:
+        m = analyze(log, a.target, a.band)
+    except GcsError:
+        if report is None or a.check:
+            raise
+        return Result({"mission": report}, f"{a.log}: no takeoff step to measure\n\n" + report_table(report))
     checks = check(m, Criteria(min_hold_s=a.min_hold)) if a.check else None
     data = {"metrics": m}
     head = f"{a.log} ({m['source']}, takeoff at {m['takeoff_at_s']:.2f} s found by {m['takeoff_found_by']})"
     text = head + "\n" + summary_table(m, checks)
+    if report is not None:
+        data["mission"] = report
+        text += "\n\n" + report_table(report)
     if checks is None:
         return Result(data, text)
     data["checks"] = checks

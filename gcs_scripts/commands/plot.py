@@ -97,6 +97,13 @@ def plot_log(log: FlightLog, out: Path, title: str | None = None, metrics: dict 
                 lw=0,
                 label=f"hold ({metrics['hold_s']:.1f} s)",
             )
+    if log.mission.reached:
+        t_r = [t for t, _s in log.mission.reached]
+        alt_r = [float(np.interp(t, log["est"]["t"], log["est"]["alt"])) if log.has("est") else 0.0 for t in t_r]
+        ax.plot(t_r, alt_r, "v", color="tab:purple", ms=7, label="mission item reached", zorder=5)
+        for t, a, (_t, seq) in zip(t_r, alt_r, log.mission.reached, strict=True):
+            ax.annotate(str(seq), (t, a), textcoords="offset points", xytext=(0, 7), ha="center", fontsize=8)
+        drawn.setdefault("altitude", []).append("mission items reached")
     ax.set_ylabel("altitude above home [m]")
     ax.set_title("Altitude: estimate vs reference and truth")
 

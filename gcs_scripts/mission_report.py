@@ -1,0 +1,82 @@
+"""Per-item figures of a mission flown, from a .tlog (``vtol-gcs analyze`` and ``plot``).
+
+For each MISSION_ITEM_REACHED (tlog time = vehicle time): the item's target altitude above home (from the
+MISSION_ITEM_INT of the last transfer in the log, GLOBAL frames converted by home's altitude; without it, the
+controller's reference at that instant), the estimate and the truth at that instant and their error, and the
+hold: from REACHED(k) until MISSION_CURRENT first names another item (the vehicle sends it on change), against
+the hold the item asked for (WAYPOINT / LOITER_TIME / CONDITION_DELAY param1).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .logread import FlightLog
+from .mission_files import command_name
+from .mission_flight import HOLD_ITEMS, target_alt_m
+from .mission_protocol import item_from_message
+
+
+def _at(log: FlightLog, series: str, t: float) -> float:
+    if not log.has(series):
+        return math.nan
+    s = log[series]
+    return float(np.interp(t, s["t"], s["alt"]))
+
+
+def mission_report(log: FlightLog) -> dict | None:
+    """None when the log holds no MISSION_ITEM_REACHED."""
+    m = log.mission
+    if not m.reached:
+        return None
+    items = {seq: item_from_message(msg) for seq, msg in m.items.items()}
+    home_z = items[0].z if 0 in items else 0.0
+    rows = []
+    for t, seq in m.reached:
+        item = items.get(seq)
+        target = target_alt_m(item, home_z) if item is not None else None
+        source = "item"
+        if target is None:
+            target, source = _at(log, "ref", t), "reference"
+        est, truth = _at(log, "est", t), _at(log, "truth", t)
+        moved = next((tc for tc, s, _n, _st in m.current if tc >= t and s != seq), None)
+        asked = float(item.param1) if item is not None and item.command in HOLD_ITEMS else None
+        rows.append(
+            {
+                "seq": seq,
+                "command": command_name(item.command) if item is not None else "?",
+                "reached_at_s": t,
+                "target_alt_m": target,
+                "target_from": source,
+                "est_alt_m": est,
+                "true_alt_m": truth,
+                "est_err_m": est - target,
+                "true_err_m": truth - target,
+                "hold_asked_s": asked,
+                "hold_s": (moved - t) if moved is not None else None,
+            }
+        )
+    return {"items_known": len(items), "reached": rows, "current_changes": len(m.current)}
+
+
+def _f(value, spec: str) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "–"
+    return f"{value:{spec}}"
+
+
+def report_table(report: dict) -> str:
+    head = (
+        f"{'item':>4}  {'command':<22} {'reached s':>9} {'target m':>8} {'est m':>7} {'err m':>7} "
+        f"{'truth err':>9} {'hold s':>7} {'asked s':>7}"
+    )
+    lines = ["mission items reached (MISSION_ITEM_REACHED, vehicle time):", head, "-" * len(head)]
+    for r in report["reached"]:
+        lines.append(
+            f"{r['seq']:>4}  {r['command']:<22} {_f(r['reached_at_s'], '9.2f')} {_f(r['target_alt_m'], '8.2f')} "
+            f"{_f(r['est_alt_m'], '7.2f')} {_f(r['est_err_m'], '+7.3f')} {_f(r['true_err_m'], '+9.3f')} "
+            f"{_f(r['hold_s'], '7.2f')} {_f(r['hold_asked_s'], '7.1f')}"
+        )
+    return "\n".join(lines)
