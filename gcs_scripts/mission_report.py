@@ -67,10 +67,16 @@ def _f(value, spec: str) -> str:
     return f"{value:{spec}}"
 
 
-def report_table(report: dict) -> str:
+def report_table(report: dict, checks: list[dict] | None = None) -> str:
+    """The per-item table; with ``checks`` (:func:`mission_checks`), each item's verdict and the failed rows."""
+    verdicts: dict[int, bool] = {}
+    for c in checks or []:
+        if c["name"].startswith("item"):
+            k = int(c["name"][4:].split("_")[0])
+            verdicts[k] = verdicts.get(k, True) and c["ok"]
     head = (
         f"{'item':>4}  {'command':<22} {'reached s':>9} {'target m':>8} {'est m':>7} {'err m':>7} "
-        f"{'truth err':>9} {'hold s':>7} {'asked s':>7}"
+        f"{'truth err':>9} {'hold s':>7} {'asked s':>7}" + ("  result" if checks is not None else "")
     )
     lines = ["mission items reached (MISSION_ITEM_REACHED, vehicle time):", head, "-" * len(head)]
     for r in report["reached"]:
@@ -78,5 +84,34 @@ def report_table(report: dict) -> str:
             f"{r['seq']:>4}  {r['command']:<22} {_f(r['reached_at_s'], '9.2f')} {_f(r['target_alt_m'], '8.2f')} "
             f"{_f(r['est_alt_m'], '7.2f')} {_f(r['est_err_m'], '+7.3f')} {_f(r['true_err_m'], '+9.3f')} "
             f"{_f(r['hold_s'], '7.2f')} {_f(r['hold_asked_s'], '7.1f')}"
+            + (f"  {'ok' if verdicts.get(r['seq'], True) else 'FAIL'}" if checks is not None else "")
         )
+    for c in checks or []:
+        if not c["ok"] and (c["name"].startswith("item") or c["name"] == "WP_ALT_ACC"):
+            lines.append(f"FAIL {c['name']}: {_f(c['value'], '.3f')} (limit {c['limit']} {c['unit']})".rstrip())
     return "\n".join(lines)
+
+
+def mission_checks(report: dict | None, wp_alt_acc_m: float, tick_s: float) -> list[dict]:
+    """Rows in :func:`analyze.check`'s shape: each reached event within ``wp_alt_acc_m`` of its target (the
+    estimate, which the vehicle judges "reached" on, and the truth), each hold asked for honoured within a tick."""
+
+    def row(name, value, limit, ok, unit=""):
+        return {"name": name, "value": value, "limit": limit, "unit": unit, "ok": bool(ok)}
+
+    if report is None:
+        return [row("mission_items_reached", 0, "≥ 1", False)]
+    rows = []
+    if not math.isfinite(wp_alt_acc_m):
+        rows.append(row("WP_ALT_ACC", None, "in the log", False))
+    for r in report["reached"]:
+        k = r["seq"]
+        for key in ("est_err_m", "true_err_m"):
+            err = r[key]
+            if math.isfinite(err) and math.isfinite(wp_alt_acc_m):
+                rows.append(row(f"item{k}_{key}", err, wp_alt_acc_m, abs(err) <= wp_alt_acc_m, "m"))
+        if r["hold_asked_s"]:
+            held = r["hold_s"]
+            ok = held is not None and abs(held - r["hold_asked_s"]) <= tick_s + 1e-6
+            rows.append(row(f"item{k}_hold_s", held, r["hold_asked_s"], ok, "s"))
+    return rows

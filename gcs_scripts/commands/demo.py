@@ -7,6 +7,10 @@ downloads the parameters (so the log holds the values flown), takes off, holds, 
 then works only from the .tlog the autopilot wrote: the summary table comes from the same code as
 ``vtol-gcs analyze`` on that file, so ``vtol-gcs analyze OUT/flight.tlog`` prints the same numbers.
 
+With ``--mission FILE`` (a ``.plan`` or ``.waypoints``) it uploads that mission instead, starts it as
+QGroundControl does and waits until it has been flown; the criteria are then the mission's (every item reached
+within WP_ALT_ACC of its altitude, every hold honoured within a tick) plus touchdown, estimator and landing.
+
 Writes into ``--out`` (default build/demo): ``flight.tlog``, ``flight.png``, ``summary.json`` and, under
 ``logs/``, the processes' own logs. Exits 0 only when the flight met the criteria (:class:`analyze.Criteria`).
 """
@@ -23,10 +27,12 @@ import threading
 import time
 from pathlib import Path
 
-from .. import cli_support, procedures
+from .. import cli_support, mission_flight, procedures
 from ..cli_support import Context, GcsError, Result, UsageError
 from ..client import Deadline, NoVehicle, VehicleClient
 from ..logread import read_tlog
+from ..mission_files import MissionFileError, MissionItem, read_mission
+from ..mission_report import mission_checks, mission_report, report_table
 from ..status import StatusTracker
 from . import analyze
 from .plot import plot_log
@@ -36,6 +42,7 @@ HELP = "start a lockstep vehicle, fly takeoff to 10 m, a 5 s hold and a landing,
 
 STOP_WAIT_S = 15.0
 HOLD_SHORTFALL = 0.9  # the settled hold measured from the log must be at least this share of --hold
+TICK_S = 0.01  # the autopilot's default control rate, 100 Hz (DESIGN.md section 3): a hold's allowance
 
 
 def add_arguments(ap) -> None:
@@ -56,6 +63,7 @@ def add_arguments(ap) -> None:
         default=2.0,
         help="hold band, %% of the altitude: estimate and truth both inside it (default 2)",
     )
+    ap.add_argument("--mission", type=Path, default=None, help="fly this .plan or .waypoints mission instead")
     ap.add_argument("--instance", type=int, default=None, help="vtol-sitl instance (default: the first free one)")
     ap.add_argument("--seed", type=int, default=1, help="simulator seed (default 1)")
     ap.add_argument(
@@ -211,11 +219,32 @@ def fly(client: VehicleClient, ctx: Context, alt_m: float, hold_s: float, band_p
     }
 
 
-def report(tlog: Path, out: Path, hold_s: float) -> tuple[dict, list[dict], str, dict]:
+def fly_mission(client: VehicleClient, ctx: Context, items: list[MissionItem]) -> dict:
+    """Upload ``items``, start them (GUIDED, arm, MISSION_START) and wait until the mission has been flown."""
+    client.param_list(timeout_s=min(ctx.deadline.left(), 20.0))
+    t0_vehicle, t0_wall = client.state.time_s, time.monotonic()
+    client.mission_upload(items)
+    flown = mission_flight.start_and_fly(client, items, on_progress=lambda line: ctx.progress.show("demo " + line))
+    ctx.progress.done()
+    wall = time.monotonic() - t0_wall
+    span = client.state.time_s - t0_vehicle
+    return {"mission": flown, "vehicle_s": span, "wall_s": wall, "speed_achieved": span / wall if wall > 0 else None}
+
+
+def report(tlog: Path, out: Path, hold_s: float, mission: bool = False) -> tuple[dict, list[dict], str, dict]:
     log = read_tlog(tlog)
     metrics = analyze.analyze(log)
-    checks = analyze.check(metrics, analyze.Criteria(min_hold_s=HOLD_SHORTFALL * hold_s))
-    table = analyze.summary_table(metrics, checks)
+    if mission:
+        per_item = mission_report(log)
+        checks = analyze.check(metrics, analyze.Criteria())
+        checks = [c for c in checks if c["name"] in ("est_alt_rms_m", "touchdown_speed_mps", "landed_disarmed")]
+        checks += mission_checks(per_item, log.param("WP_ALT_ACC"), TICK_S)
+        metrics["mission"] = per_item
+        table = analyze.summary_table(metrics, checks)
+        table += "\n\n" + report_table(per_item, checks) if per_item else ""
+    else:
+        checks = analyze.check(metrics, analyze.Criteria(min_hold_s=HOLD_SHORTFALL * hold_s))
+        table = analyze.summary_table(metrics, checks)
     figure = plot_log(log, out / "flight.png", title=f"vtol-sitl demo: {tlog.name}", metrics=metrics)
     return metrics, checks, table, figure
 
@@ -229,6 +258,13 @@ def run(ctx: Context) -> Result:
     for stale in ("flight.tlog", "flight.png", "summary.json"):
         (out / stale).unlink(missing_ok=True)
     speed = "as fast as possible" if a.speed == 0 else f"{a.speed:g}x"
+    items = None
+    if a.mission is not None:
+        try:
+            items = read_mission(a.mission).items
+        except MissionFileError as exc:
+            raise UsageError(str(exc)) from None
+    what = f"mission {a.mission}" if items else f"takeoff to {a.alt:g} m, {a.hold:g} s hold, land"
     vehicle = Vehicle(a.instance, out, a.speed, a.seed)
     flight, error = {}, None
     try:
@@ -236,11 +272,11 @@ def run(ctx: Context) -> Result:
         if not ctx.json:
             ctx.err.write(
                 f"demo: vehicle instance {vehicle.instance} (sysid {vehicle.sysid}), lockstep {speed}; "
-                f"takeoff to {a.alt:g} m, {a.hold:g} s hold, land; output in {out}/\n"
+                f"{what}; output in {out}/\n"
             )
         client = connect(vehicle, ctx.deadline)
         try:
-            flight = fly(client, ctx, a.alt, a.hold, a.band)
+            flight = fly_mission(client, ctx, items) if items else fly(client, ctx, a.alt, a.hold, a.band)
         finally:
             client.close()
     except (Exception, KeyboardInterrupt) as exc:  # report what flew, then fail: the log is still worth reading
@@ -258,7 +294,7 @@ def run(ctx: Context) -> Result:
     shutil.copyfile(logs[-1], tlog)
     data["tlog"] = str(tlog)
     try:
-        metrics, checks, table, figure = report(tlog, out, a.hold)
+        metrics, checks, table, figure = report(tlog, out, a.hold, mission=bool(items))
     except GcsError as exc:
         if error is not None:
             raise error from exc
@@ -268,7 +304,7 @@ def run(ctx: Context) -> Result:
     (out / "summary.json").write_text(json.dumps(cli_support.jsonable(data), indent=2) + "\n")
     achieved = flight.get("speed_achieved")
     lines = [
-        f"vtol-sitl demo: takeoff to {a.alt:g} m, {a.hold:g} s hold, landing — lockstep {speed}"
+        f"vtol-sitl demo: {what} — lockstep {speed}"
         + (
             f" (achieved {achieved:.1f}x: {flight['vehicle_s']:.1f} s of vehicle time in {flight['wall_s']:.1f} s)"
             if achieved
@@ -280,7 +316,8 @@ def run(ctx: Context) -> Result:
         f"tlog  {tlog}",
         f"plot  {figure['png']}",
         f"json  {out / 'summary.json'}",
-        f"same numbers: vtol-gcs analyze {tlog} --check --min-hold {HOLD_SHORTFALL * a.hold:g}",
+        f"same numbers: vtol-gcs analyze {tlog}"
+        + ("" if items else f" --check --min-hold {HOLD_SHORTFALL * a.hold:g}"),
     ]
     if error is not None:
         message, code, extra = cli_support.describe_failure(error)

@@ -117,3 +117,16 @@ def test_time_left_follows_items_holds_and_jumps():
     tr.on_message(mavlink.MAVLink_mission_current_message(3, 5, 3, 0))
     tr.on_message(mavlink.MAVLink_mission_current_message(2, 5, 3, 0))  # jumped back once
     assert tr.jumps_seen == {4: 1}
+
+
+def test_mission_checks_hold_each_item_to_wp_alt_acc_and_its_hold(tlog):
+    from gcs_scripts.mission_report import mission_checks
+
+    rep = mission_report(read_tlog(tlog))
+    rows = {c["name"]: c for c in mission_checks(rep, 0.1, 0.01)}
+    assert rows["item1_est_err_m"]["ok"] and rows["item2_est_err_m"]["ok"]
+    assert not rows["item2_hold_s"]["ok"]  # held 3.02 s for 3 s asked: more than a tick over
+    assert all(c["ok"] for c in mission_checks(rep, 0.1, 0.05))
+    table = report_table(rep, mission_checks(rep, 0.1, 0.01))
+    assert "FAIL item2_hold_s" in table and table.count(" ok") == 1
+    assert not mission_checks(rep, float("nan"), 0.01)[0]["ok"]
