@@ -1,7 +1,8 @@
 """Flying an uploaded mission from the ground station: start it as QGroundControl does, follow it, wait for the end.
 
-Start (QGroundControl's "Start Mission" on ArduPilot): on the ground, GUIDED, wait for the pre-arm checks, arm;
-then MAV_CMD_MISSION_START, which puts ArduCopter in AUTO from the current item. The flight is followed on
+Start (QGroundControl's "Start Mission" on ArduPilot, APMFirmwarePlugin::startMission): already flying, just the
+mode AUTO; on the ground, GUIDED, (here: wait for the pre-arm checks), arm, then MAV_CMD_MISSION_START, which puts
+ArduCopter in AUTO from the current item. The flight is followed on
 MISSION_CURRENT (seq, total without home, mission_state) and MISSION_ITEM_REACHED, and ends when
 - the mission ends with NAV_LAND or NAV_RETURN_TO_LAUNCH: the vehicle is on the ground and disarmed;
 - otherwise: MISSION_CURRENT says COMPLETE (ArduCopter then holds position in LOITER).
@@ -191,14 +192,17 @@ def start_and_fly(
             on_progress(progress_line(tracker, rates, client.state.mode))
 
     with _watching(client, watch):
-        if not client.in_the_air():
+        t_start = client.state.time_s
+        if client.in_the_air():
+            client.set_mode("AUTO")
+        else:
             if client.state.mode != "GUIDED":
                 client.set_mode("GUIDED")
             client.wait_ready(vehicle_s=PREARM_VEHICLE_S)
             if not client.state.armed:
                 client.arm()
-        t_start = client.state.time_s
-        client.mission_start()
+            t_start = client.state.time_s
+            client.mission_start()
         landing = ends_with_landing(items)
         left_auto: dict[str, float] = {}
         seen_air = {"yes": False}

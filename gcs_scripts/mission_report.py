@@ -93,8 +93,9 @@ def report_table(report: dict, checks: list[dict] | None = None) -> str:
 
 
 def mission_checks(report: dict | None, wp_alt_acc_m: float, tick_s: float) -> list[dict]:
-    """Rows in :func:`analyze.check`'s shape: each reached event within ``wp_alt_acc_m`` of its target (the
-    estimate, which the vehicle judges "reached" on, and the truth), each hold asked for honoured within a tick."""
+    """Rows in :func:`analyze.check`'s shape: each reached event within ``wp_alt_acc_m`` of its target on the
+    estimate (what the vehicle judges "reached" on; the truth's error is in the table), each hold asked for
+    honoured within a tick."""
 
     def row(name, value, limit, ok, unit=""):
         return {"name": name, "value": value, "limit": limit, "unit": unit, "ok": bool(ok)}
@@ -106,10 +107,11 @@ def mission_checks(report: dict | None, wp_alt_acc_m: float, tick_s: float) -> l
         rows.append(row("WP_ALT_ACC", None, "in the log", False))
     for r in report["reached"]:
         k = r["seq"]
-        for key in ("est_err_m", "true_err_m"):
-            err = r[key]
-            if math.isfinite(err) and math.isfinite(wp_alt_acc_m):
-                rows.append(row(f"item{k}_{key}", err, wp_alt_acc_m, abs(err) <= wp_alt_acc_m, "m"))
+        err = r["est_err_m"]
+        if math.isfinite(wp_alt_acc_m):
+            rows.append(
+                row(f"item{k}_est_err_m", err, wp_alt_acc_m, math.isfinite(err) and abs(err) <= wp_alt_acc_m, "m")
+            )
         if r["hold_asked_s"]:
             held = r["hold_s"]
             ok = held is not None and abs(held - r["hold_asked_s"]) <= tick_s + 1e-6
