@@ -54,14 +54,26 @@ class Command:
 
 @dataclass
 class MissionLog:
-    """The mission events of a tlog, on vehicle time: ``items`` (seq -> MISSION_ITEM_INT) of the last upload or
-    download seen, ``reached`` [(t, seq)] and ``current`` [(t, seq, total, mission_state)] at each change."""
+    """The mission events of a tlog, on vehicle time: ``transfers`` [(t, {seq: MISSION_ITEM_INT})], one per
+    upload or download (its MISSION_COUNT's time), ``reached`` [(t, seq)] and ``current``
+    [(t, seq, total, mission_state)] at each change."""
 
-    items: dict[int, object] = field(default_factory=dict)
+    transfers: list[tuple[float, dict[int, object]]] = field(default_factory=list)
     reached: list[tuple[float, int]] = field(default_factory=list)
     current: list[tuple[float, int, int, int]] = field(default_factory=list)
 
+    @property
+    def items(self) -> dict[int, object]:
+        """The items of the last transfer."""
+        return self.transfers[-1][1] if self.transfers else {}
+
+    def items_at(self, t: float) -> dict[int, object]:
+        """The items of the last transfer before ``t`` (the mission being flown then)."""
+        before = [items for tt, items in self.transfers if tt <= t]
+        return before[-1] if before else {}
+
     def _shift(self, epoch: float) -> None:
+        self.transfers = [(t - epoch, items) for t, items in self.transfers]
         self.reached = [(t - epoch, s) for t, s in self.reached]
         self.current = [(t - epoch, s, n, st) for t, s, n, st in self.current]
 
@@ -164,9 +176,9 @@ def read_tlog(path: str | Path) -> FlightLog:
                 continue
             if typ in ("MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM") and msg.mission_type == 0:
                 if typ == "MISSION_COUNT":
-                    mission.items = {}  # a new transfer, either way: its items replace the last one's
-                else:
-                    mission.items[msg.seq] = msg
+                    mission.transfers.append((ts, {}))  # a new transfer, either way
+                elif mission.transfers:
+                    mission.transfers[-1][1][msg.seq] = msg
                 continue
             if (
                 sysid is None

@@ -1,7 +1,7 @@
 """Per-item figures of a mission flown, from a .tlog (``vtol-gcs analyze`` and ``plot``).
 
 For each MISSION_ITEM_REACHED (tlog time = vehicle time): the item's target altitude above home (from the
-MISSION_ITEM_INT of the last transfer in the log, GLOBAL frames converted by home's altitude; without it, the
+MISSION_ITEM_INT of the last transfer before it in the log, upload or download; GLOBAL frames converted by home's altitude; without it, the
 controller's reference at that instant), the estimate and the truth at that instant and their error, and the
 hold: from REACHED(k) until MISSION_CURRENT first names another item (the vehicle sends it on change), against
 the hold the item asked for (WAYPOINT / LOITER_TIME / CONDITION_DELAY param1).
@@ -31,10 +31,10 @@ def mission_report(log: FlightLog) -> dict | None:
     m = log.mission
     if not m.reached:
         return None
-    items = {seq: item_from_message(msg) for seq, msg in m.items.items()}
-    home_z = items[0].z if 0 in items else 0.0
     rows = []
     for t, seq in m.reached:
+        items = {k: item_from_message(msg) for k, msg in m.items_at(t).items()}
+        home_z = items[0].z if 0 in items else 0.0
         item = items.get(seq)
         target = target_alt_m(item, home_z) if item is not None else None
         source = "item"
@@ -58,7 +58,7 @@ def mission_report(log: FlightLog) -> dict | None:
                 "hold_s": (moved - t) if moved is not None else None,
             }
         )
-    return {"items_known": len(items), "reached": rows, "current_changes": len(m.current)}
+    return {"transfers": len(m.transfers), "reached": rows, "current_changes": len(m.current)}
 
 
 def _f(value, spec: str) -> str:
