@@ -1,0 +1,262 @@
+"""Third-party ground stations fly missions on one vehicle, in turn: MAVProxy (``wp load``, ``wp list``,
+``mode AUTO``), MAVSDK-Python's ``mission_raw`` and its high-level ``mission`` plugin, and QGroundControl's Start
+Mission played message for message; then AUTO from the ground without a takeoff item is refused with a reason.
+
+Every flight is checked on the autopilot's tlog (:mod:`.mission_helpers`): each item reached within WP_ALT_ACC
+(the vehicle's parameter, read from it) on the estimate, each hold within a tick, landed and disarmed at the end.
+A pymavlink watcher on the vehicle's TCP port follows the flights on vehicle time. The vehicle runs paced
+(``SPEED``): the clients' own timeouts are wall time.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import subprocess
+import time
+
+import pytest
+
+from gcs_scripts.client import VehicleClient
+from gcs_scripts.mission_files import read_mission, renumber
+from sim_bridge.sitl.pytest_plugin import SitlVehicle, claim_instance
+
+from .helpers import free_tcp_port, stop_process
+from .mission_helpers import EXAMPLES, check_flight, flight_rows, landed_and_disarmed
+from .test_mavproxy import start_mavproxy
+from .test_mavsdk import first, import_mavsdk
+from .test_qgc_arducopter import GUIDED, Qgc
+from .test_qgc_sequence import mavlink
+
+pytestmark = pytest.mark.clients
+
+SPEED = 4.0
+SIX = EXAMPLES / "six_items"
+SIX_REACHED = [1, 2, 3, 4, 5]  # takeoff, waypoint, loiter, change altitude, waypoint; the LAND (6) optional
+FLIGHT_WALL_S = 120.0
+
+
+@pytest.fixture(scope="module")
+def vehicle(tmp_path_factory):
+    instance, lock = claim_instance()
+    v = SitlVehicle(instance, lock, tmp_path_factory.mktemp(f"mission-vehicle-{instance}"), connect=False, speed=SPEED)
+    yield v
+    v.close()
+
+
+@pytest.fixture(scope="module")
+def watcher(vehicle):
+    client = VehicleClient(vehicle.urls["tcp"], timeout_s=30.0).connect()
+    yield client
+    client.close()
+
+
+@pytest.fixture(scope="module")
+def acc_m(watcher) -> float:
+    return watcher.param_get("WP_ALT_ACC")
+
+
+def start_time(watcher: VehicleClient) -> float:
+    watcher.catch_up()
+    watcher.wait_ready(vehicle_s=30.0)
+    return watcher.state.time_s
+
+
+# -- MAVProxy -----------------------------------------------------------------------------------------------
+def test_mavproxy_wp_load_list_and_auto(vehicle, watcher, acc_m, tmp_path):
+    items = read_mission(SIX.with_suffix(".waypoints")).items
+    mp = start_mavproxy(vehicle, tmp_path)
+    try:
+        mp.expect(r"Detected vehicle (\d+):1", 60, what="vehicle detection")
+        mp.expect(r"Received (\d+) parameters", 60, what="parameter download")
+        since = start_time(watcher)
+        mark = mp.send(f"wp load {SIX.with_suffix('.waypoints')}")
+        mp.expect(rf"Loaded {len(items)} waypoints from", 20, mark)
+        mp.expect(rf"Sent all {len(items)} waypoints", 30, mark)
+        mp.expect(r"Got MISSION_ACK: TYPE_MISSION: ACCEPTED", 20, mark)
+        mark = mp.send("wp list")
+        mp.expect(rf"Requesting {len(items)} waypoints", 20, mark)
+        mp.expect(rf"Saved {len(items)} waypoints to", 30, mark)
+        listed = [ln for ln in mp.lines[mark:] if ln.startswith(("16 ", "22 ", "19 ", "30 ", "21 "))]
+        assert [int(ln.split()[0]) for ln in listed[-len(items) + 1 :]] == [it.command for it in items[1:]]
+        mark = mp.send("arm throttle")
+        mp.expect(r"COMPONENT_ARM_DISARM: ACCEPTED", 20, mark)
+        mark = mp.send("mode AUTO")
+        mp.expect(r"DO_SET_MODE: ACCEPTED", 20, mark)
+        mp.expect(r"\bMode AUTO\b", 20, mark, what="AUTO shown by name")
+        for seq in range(1, len(items)):
+            mp.expect(rf"waypoint {seq}\b", FLIGHT_WALL_S, mark, what=f"MAVProxy's 'waypoint {seq}'")
+        landed_and_disarmed(watcher)
+    finally:
+        mp.close()
+    summary = check_flight(flight_rows(vehicle, watcher, since), SIX_REACHED, acc_m, optional=(6,))
+    assert "Traceback" not in mp.output(), mp.tail()
+    print(f"\nMAVProxy mission: {summary}")
+
+
+# -- MAVSDK -------------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def mavsdk_server(vehicle, tmp_path_factory):
+    System, server = import_mavsdk()
+    port = free_tcp_port()
+    log = tmp_path_factory.mktemp("mavsdk") / "mavsdk_server.log"
+    with open(log, "wb") as fh:
+        proc = subprocess.Popen(
+            [str(server), "-p", str(port), vehicle.urls["mavsdk"]],
+            stdout=fh,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            start_new_session=True,
+        )
+    yield System, port, log
+    stop_process(proc)
+
+
+async def connected(System, port: int):
+    drone = System(mavsdk_server_address="127.0.0.1", port=port)
+    await asyncio.wait_for(drone.connect(), 30)
+    await first(drone.core.connection_state(), lambda s: s.is_connected, 30, "connection")
+    await first(drone.telemetry.health(), lambda h: h.is_armable, 60, "is_armable")
+    return drone
+
+
+async def to_the_end(drone, what: str) -> list[tuple[int, int]]:
+    """MAVSDK's mission_progress until current == total; every progress seen."""
+    seen: list[tuple[int, int]] = []
+
+    def done(p) -> bool:
+        seen.append((p.current, p.total))
+        return p.total > 0 and p.current == p.total
+
+    await first(drone.mission_raw.mission_progress(), done, FLIGHT_WALL_S, f"{what}: mission_progress to the end")
+    return seen
+
+
+def run_mavsdk(coro, log) -> object:
+    try:
+        return asyncio.run(asyncio.wait_for(coro, 300))
+    except BaseException as exc:
+        tail = "\n".join(log.read_text(errors="replace").splitlines()[-25:]) if log.exists() else ""
+        raise AssertionError(f"{exc}\nmavsdk_server log ({log}):\n{tail}") from exc
+
+
+def test_mavsdk_mission_raw(vehicle, watcher, acc_m, mavsdk_server):
+    System, port, log = mavsdk_server
+    from mavsdk.mission_raw import MissionItem as RawItem
+
+    items = read_mission(SIX.with_suffix(".plan")).items
+    raw = [
+        RawItem(it.seq, it.frame, it.command, int(it.seq == 1), it.autocontinue, *it.params, it.x, it.y, it.z, 0)
+        for it in items
+    ]
+
+    async def fly():
+        drone = await connected(System, port)
+        await drone.mission_raw.upload_mission(raw)
+        back = await drone.mission_raw.download_mission()
+        await drone.action.arm()
+        await first(drone.telemetry.armed(), bool, 20, "armed")
+        await drone.mission_raw.start_mission()
+        progress = await to_the_end(drone, "mission_raw")
+        return back, progress
+
+    since = start_time(watcher)
+    back, progress = run_mavsdk(fly(), log)
+    assert [(b.command, round(b.z, 3)) for b in back[1:]] == [(it.command, round(it.z, 3)) for it in items[1:]]
+    landed_and_disarmed(watcher)
+    summary = check_flight(flight_rows(vehicle, watcher, since), SIX_REACHED, acc_m, optional=(6,))
+    print(f"\nMAVSDK mission_raw: {summary}; progress {sorted(set(progress))}")
+
+
+def test_mavsdk_mission_plan_ending_in_rtl(vehicle, watcher, acc_m, mavsdk_server):
+    System, port, log = mavsdk_server
+    from mavsdk.mission import MissionItem, MissionPlan
+
+    home = read_mission(SIX.with_suffix(".plan")).items[0]
+    lat, lon, nan = home.x / 1e7, home.y / 1e7, math.nan
+
+    def waypoint(alt_m: float, action=MissionItem.VehicleAction.NONE) -> MissionItem:
+        return MissionItem(
+            lat, lon, alt_m, nan, False, nan, nan, MissionItem.CameraAction.NONE, nan, nan, nan, nan, nan, action
+        )
+
+    plan = MissionPlan([waypoint(6.0, MissionItem.VehicleAction.TAKEOFF), waypoint(9.0), waypoint(5.0)])
+
+    async def fly():
+        drone = await connected(System, port)
+        await drone.mission.set_return_to_launch_after_mission(True)
+        await drone.mission.upload_mission(plan)
+        await drone.action.arm()
+        await first(drone.telemetry.armed(), bool, 20, "armed")
+        await drone.mission.start_mission()
+        end = time.monotonic() + FLIGHT_WALL_S
+        while not await drone.mission.is_mission_finished():
+            assert time.monotonic() < end, "MAVSDK: is_mission_finished still False"
+            await first(drone.mission.mission_progress(), lambda _p: True, 30, "mission_progress")
+        return await drone.mission_raw.download_mission()
+
+    since = start_time(watcher)
+    uploaded = run_mavsdk(fly(), log)
+    commands = [it.command for it in uploaded]
+    assert commands[-1] == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, commands
+    landed_and_disarmed(watcher, vehicle_s=120.0)
+    assert abs(watcher.state.alt_m) < 0.5, "RTL did not land at home"
+    rows = flight_rows(vehicle, watcher, since)
+    nav = [k for k, c in enumerate(commands) if c in (mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_CMD_NAV_WAYPOINT)]
+    summary = check_flight(rows, nav, acc_m, optional=tuple(k for k, c in enumerate(commands) if c not in nav))
+    print(f"\nMAVSDK mission plan ({commands}): {summary}")
+
+
+# -- QGroundControl ------------------------------------------------------------------------------------------
+def qgc_upload(qgc: Qgc, items) -> None:
+    """PlanManager's write: MISSION_COUNT, MISSION_ITEM_INT for each MISSION_REQUEST_INT, the vehicle's ACK."""
+    qgc.conn.mav.mission_count_send(qgc.sysid, 1, len(items), 0)
+    while True:
+        m = qgc.recv(lambda m: m.get_type() in ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"), 5.0, "req")
+        if m.get_type() == "MISSION_ACK":
+            assert m.type == mavlink.MAV_MISSION_ACCEPTED, f"upload refused: {m}"
+            return
+        it = items[m.seq]
+        qgc.conn.mav.mission_item_int_send(
+            qgc.sysid, 1, it.seq, it.frame, it.command, 0, it.autocontinue, *it.params, it.x, it.y, it.z, 0
+        )
+
+
+def qgc_arm_in_guided(qgc: Qgc) -> None:
+    """APMFirmwarePlugin::startMission on the ground: GUIDED (validated by HEARTBEAT), arm (within 1.5 s)."""
+    qgc.set_mode(GUIDED)
+    assert qgc.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == mavlink.MAV_RESULT_ACCEPTED
+    qgc.recv(lambda m: m.get_type() == "HEARTBEAT" and m.base_mode & 128, 1.5, "the armed HEARTBEAT within 1.5 s")
+
+
+def test_qgc_start_mission_and_refusal_without_takeoff(vehicle, watcher, acc_m):
+    items = read_mission(SIX.with_suffix(".plan")).items
+    qgc = Qgc(vehicle.urls["gcs"])
+    try:
+        hb = qgc.recv(lambda m: m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1, 30, "HEARTBEAT")
+        qgc.sysid = hb.get_srcSystem()
+        since = start_time(watcher)
+        qgc_upload(qgc, items)
+        qgc_arm_in_guided(qgc)
+        assert qgc.command(mavlink.MAV_CMD_MISSION_START, 0, 0) == mavlink.MAV_RESULT_ACCEPTED
+        qgc.recv(lambda m: m.get_type() == "HEARTBEAT" and m.custom_mode == 3, 5.0, "AUTO shown by HEARTBEAT")
+        qgc.wait_landed_and_disarmed(vehicle_s=120.0)
+        summary = check_flight(flight_rows(vehicle, watcher, since), SIX_REACHED, acc_m, optional=(6,))
+
+        # No takeoff item: from the ground, AUTO is refused with the reason (ArduCopter: "Missing Takeoff Cmd").
+        no_takeoff = renumber([items[0], *items[2:]])
+        start_time(watcher)
+        qgc_upload(qgc, no_takeoff)
+        qgc_arm_in_guided(qgc)
+        n_texts = len(watcher.state.texts)
+        result = qgc.command(mavlink.MAV_CMD_MISSION_START, 0, 0)
+        assert result != mavlink.MAV_RESULT_ACCEPTED
+        watcher.pump(0.5)
+        reasons = watcher.state.texts[n_texts:]
+        assert any("takeoff" in t.lower() for t in reasons), f"no reason given: {reasons}"
+        assert qgc.command(mavlink.MAV_CMD_DO_SET_MODE, 1, 3) != mavlink.MAV_RESULT_ACCEPTED
+        assert watcher.state.mode == "GUIDED" and watcher.state.landed == "ON_GROUND"
+        assert qgc.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0) == mavlink.MAV_RESULT_ACCEPTED
+    finally:
+        qgc.conn.close()
+    print(f"\nQGC Start Mission: {summary}; without a takeoff item: {reasons}")

@@ -1,0 +1,93 @@
+"""``vtol-gcs mission`` against a real lockstep vehicle: every example mission uploaded (both file formats),
+downloaded back, started and flown to its end; then ``vtol-gcs analyze`` on the vehicle's tlog reports each item
+reached within WP_ALT_ACC on the estimate and each hold honoured within a tick.
+
+One vehicle for the module, its tests in order; the commands run in-process (``gcs_scripts.cli.main``) on the
+vehicle's TCP port, each with its own connection, as a user would run them one after the other.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from gcs_scripts import cli
+from gcs_scripts.mission_files import read_mission, read_waypoints
+
+pytestmark = pytest.mark.sitl
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples" / "missions"
+FLIGHTS = (  # each example once, in the format named
+    "six_items.plan",
+    "survey_three_levels.waypoints",
+    "loiter_to_alt.plan",
+    "do_jump_loop.waypoints",
+)
+TICK_S = 0.01  # the fixture's vehicle runs at the default 100 Hz
+
+
+def gcs(capsys, *argv: str) -> tuple[int, dict]:
+    """``vtol-gcs ARGV --json`` in-process; (exit code, its one JSON object)."""
+    capsys.readouterr()
+    code = cli.main([*argv, "--json"])
+    out = capsys.readouterr().out.strip().splitlines()
+    assert out, f"vtol-gcs {' '.join(argv)} printed nothing on stdout"
+    return code, json.loads(out[-1])
+
+
+@pytest.fixture(scope="module")
+def flown():
+    return []
+
+
+@pytest.mark.parametrize("name", FLIGHTS)
+def test_upload_download_start(shared_vehicle, capsys, tmp_path, flown, name):
+    url = shared_vehicle.urls["tcp"]
+    path = EXAMPLES / name
+    code, up = gcs(capsys, "mission", "upload", str(path), "--url", url)
+    assert code == 0 and up["ok"], up
+    items = read_mission(path).items
+    assert up["items"] == len(items) - 1
+
+    copy = tmp_path / "downloaded.waypoints"
+    code, down = gcs(capsys, "mission", "download", str(copy), "--url", url)
+    assert code == 0, down
+    back = read_waypoints(copy).items
+    # item 0 comes back as the vehicle's home; the items flown come back as uploaded
+    assert len(back) == len(items) and all(a.same_as(b) for a, b in zip(back[1:], items[1:]))
+
+    code, st = gcs(capsys, "mission", "status", "--url", url)
+    assert code == 0 and st["count"] == len(items) - 1, st
+
+    code, run = gcs(capsys, "mission", "start", "--url", url, "--timeout", "300")
+    assert code == 0 and run["ok"], run
+    assert run["landed"] == "ON_GROUND" and run["armed"] is False
+    assert run["reached"], f"{name}: no MISSION_ITEM_REACHED seen during the flight"
+    flown.append((name, run))
+
+
+def test_analyze_reports_each_item(shared_vehicle, capsys, flown):
+    assert len(flown) == len(FLIGHTS), "the flights before this test did not all complete"
+    acc = shared_vehicle.client.param_get("WP_ALT_ACC")
+    shared_vehicle.client.close()
+    shared_vehicle.client = None
+    shared_vehicle.proc.stop()  # the autopilot closes its tlog
+    (tlog,) = shared_vehicle.tlogs()
+    code, rep = gcs(capsys, "analyze", str(tlog))
+    assert code == 0, rep
+    rows = rep["mission"]["reached"]
+    assert rep["mission"]["transfers"] >= len(FLIGHTS)
+    expected = sum(len(run["reached"]) for _n, run in flown)
+    assert len(rows) == expected, f"the tlog holds {len(rows)} reached events, the flights saw {expected}"
+    for r in rows:
+        assert r["target_from"] == "item", r
+        assert abs(r["est_err_m"]) <= acc + 1e-6, f"item {r['seq']} reached {r['est_err_m']:+.3f} m off"
+        if r["hold_asked_s"]:
+            assert abs(r["hold_s"] - r["hold_asked_s"]) <= TICK_S + 1e-6, f"item {r['seq']}: {r}"
+    capsys.readouterr()
+    assert cli.main(["analyze", str(tlog)]) == 0
+    text = capsys.readouterr().out
+    assert "mission items reached" in text and "NAV_LOITER_TIME" in text and "NAV_LOITER_TO_ALT" in text
+    print("\n" + text)
