@@ -25,7 +25,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from .client import VehicleClient, VehicleError
 from .mission_files import MissionItem, command_name
-from .procedures import PREARM_VEHICLE_S, _watching
+from .procedures import _watching, arm_in_guided
 
 C = mavlink
 ALTITUDE_ITEMS = frozenset(
@@ -196,11 +196,7 @@ def start_and_fly(
         if client.in_the_air():
             client.set_mode("AUTO")
         else:
-            if client.state.mode != "GUIDED":
-                client.set_mode("GUIDED")
-            client.wait_ready(vehicle_s=PREARM_VEHICLE_S)
-            if not client.state.armed:
-                client.arm()
+            arm_in_guided(client)
             t_start = client.state.time_s
             client.mission_start()
         landing = ends_with_landing(items)

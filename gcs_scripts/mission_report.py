@@ -1,10 +1,10 @@
 """Per-item figures of a mission flown, from a .tlog (``vtol-gcs analyze`` and ``plot``).
 
 For each MISSION_ITEM_REACHED (tlog time = vehicle time): the item's target altitude above home (from the
-MISSION_ITEM_INT of the last transfer before it in the log, upload or download; GLOBAL frames converted by home's altitude; without it, the
-controller's reference at that instant), the estimate and the truth at that instant and their error, and the
-hold: from REACHED(k) until MISSION_CURRENT first names another item (the vehicle sends it on change), against
-the hold the item asked for (WAYPOINT / LOITER_TIME / CONDITION_DELAY param1).
+MISSION_ITEM_INT of the last transfer before it in the log, upload or download; GLOBAL frames converted by home's
+altitude; without it, the controller's reference at that instant), the estimate and the truth at that instant
+and their error, and the hold: from REACHED(k) until MISSION_CURRENT first names another item (the vehicle sends
+it on change), against the hold the item asked for (WAYPOINT / LOITER_TIME / CONDITION_DELAY param1).
 """
 
 from __future__ import annotations

@@ -63,6 +63,15 @@ def _summary(s: VehicleState) -> dict:
     }
 
 
+def arm_in_guided(client: VehicleClient) -> None:
+    """On the ground: GUIDED if not already, wait for the pre-arm checks, arm if not armed."""
+    if client.state.mode != "GUIDED":
+        client.set_mode("GUIDED")
+    client.wait_ready(vehicle_s=PREARM_VEHICLE_S)
+    if not client.state.armed:
+        client.arm()
+
+
 def check_alt(alt_m: float) -> None:
     if not alt_m > 0:
         raise BadTarget(alt_m)
@@ -84,11 +93,7 @@ def takeoff_and_hold(
             raise WrongState(
                 f"already flying ({landed}, altitude {client.state.alt_m:.1f} m): use goto to change altitude", landed
             )
-        if client.state.mode != "GUIDED":
-            client.set_mode("GUIDED")
-        client.wait_ready(vehicle_s=PREARM_VEHICLE_S)
-        if not client.state.armed:
-            client.arm()
+        arm_in_guided(client)
         t_cmd = client.state.time_s
         client.takeoff(alt_m)
         limit_s = 20.0 + alt_m / CLIMB_ALLOWANCE_MPS + hold_s

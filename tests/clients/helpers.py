@@ -22,6 +22,21 @@ def free_tcp_port() -> int:
         return s.getsockname()[1]
 
 
+def start_mavsdk_server(server: Path, url: str, log: Path) -> tuple[subprocess.Popen, int]:
+    """MAVSDK's own ``mavsdk_server`` on ``url`` (the vehicle's MAVSDK stream), output to ``log``; (process, its gRPC
+    port). Stop it with :func:`stop_process`."""
+    port = free_tcp_port()
+    with open(log, "wb") as fh:
+        proc = subprocess.Popen(
+            [str(server), "-p", str(port), url],
+            stdout=fh,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            start_new_session=True,
+        )
+    return proc, port
+
+
 def stop_process(proc: subprocess.Popen, wait_s: float = 5.0) -> None:
     """Terminate, wait, then kill the process group of a process this test started."""
     if proc.poll() is not None:

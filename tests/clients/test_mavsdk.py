@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import asyncio
 import math
-import subprocess
 import threading
 import time
 import warnings
@@ -18,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from .helpers import VehicleClock, free_tcp_port, stop_process
+from .helpers import VehicleClock, start_mavsdk_server, stop_process
 
 pytestmark = pytest.mark.clients
 
@@ -128,16 +127,8 @@ def test_mavsdk_takeoff_hold_land(sitl_factory, tmp_path, identity):
     vehicle = sitl_factory(speed=SPEED, autopilot_args=["--identity", identity])
     url = vehicle.urls["mavsdk"]
     assert url == f"udpin://127.0.0.1:{vehicle.proc.ports['mavsdk']}"
-    grpc_port = free_tcp_port()
     log = tmp_path / "mavsdk_server.log"
-    with open(log, "wb") as fh:
-        server_proc = subprocess.Popen(
-            [str(server), "-p", str(grpc_port), url],
-            stdout=fh,
-            stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL,
-            start_new_session=True,
-        )
+    server_proc, grpc_port = start_mavsdk_server(server, url, log)
     clock = VehicleClock(vehicle.client.conn, vehicle.sysid)
     # A third ground station at the same time: a script on TCP 5760+10i watching the whole flight.
     from gcs_scripts.client import VehicleClient

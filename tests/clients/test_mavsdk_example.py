@@ -10,12 +10,11 @@ then waits, on MAVSDK's own telemetry, for the landing it commanded.
 from __future__ import annotations
 
 import asyncio
-import subprocess
 import time
 
 import pytest
 
-from .helpers import free_tcp_port, stop_process
+from .helpers import start_mavsdk_server, stop_process
 from .test_mavsdk import first, import_mavsdk
 
 pytestmark = pytest.mark.clients
@@ -50,16 +49,8 @@ async def takeoff_and_land(System, grpc_port: int) -> dict:
 def test_mavsdk_takeoff_and_land_example(sitl_factory, tmp_path):
     System, server = import_mavsdk()
     vehicle = sitl_factory(speed=SPEED)
-    grpc_port = free_tcp_port()
     log = tmp_path / "mavsdk_server.log"
-    with open(log, "wb") as fh:
-        server_proc = subprocess.Popen(
-            [str(server), "-p", str(grpc_port), vehicle.urls["mavsdk"]],
-            stdout=fh,
-            stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL,
-            start_new_session=True,
-        )
+    server_proc, grpc_port = start_mavsdk_server(server, vehicle.urls["mavsdk"], log)
     try:
         info = asyncio.run(asyncio.wait_for(takeoff_and_land(System, grpc_port), 240))
     except BaseException as exc:

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import asyncio
 import math
-import subprocess
 import time
 
 import pytest
@@ -21,7 +20,7 @@ from gcs_scripts.client import VehicleClient
 from gcs_scripts.mission_files import read_mission, renumber
 from sim_bridge.sitl.pytest_plugin import SitlVehicle, claim_instance
 
-from .helpers import free_tcp_port, stop_process
+from .helpers import start_mavsdk_server, stop_process
 from .mission_helpers import EXAMPLES, check_flight, flight_rows, landed_and_disarmed
 from .test_mavproxy import start_mavproxy
 from .test_mavsdk import first, import_mavsdk
@@ -98,16 +97,8 @@ def test_mavproxy_wp_load_list_and_auto(vehicle, watcher, acc_m, tmp_path):
 @pytest.fixture(scope="module")
 def mavsdk_server(vehicle, tmp_path_factory):
     System, server = import_mavsdk()
-    port = free_tcp_port()
     log = tmp_path_factory.mktemp("mavsdk") / "mavsdk_server.log"
-    with open(log, "wb") as fh:
-        proc = subprocess.Popen(
-            [str(server), "-p", str(port), vehicle.urls["mavsdk"]],
-            stdout=fh,
-            stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL,
-            start_new_session=True,
-        )
+    proc, port = start_mavsdk_server(server, vehicle.urls["mavsdk"], log)
     yield System, port, log
     stop_process(proc)
 
