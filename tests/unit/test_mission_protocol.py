@@ -7,20 +7,23 @@ with a MAV_MISSION_RESULT, or ignore a COUNT once. What the client uploaded is c
 
 from __future__ import annotations
 
+import json
 import socket
 import threading
 import time
+from pathlib import Path
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs_scripts import mission_protocol
 from gcs_scripts.client import MissionError, VehicleClient
-from gcs_scripts.mission_files import MissionItem, home_item
+from gcs_scripts.mission_files import MissionItem, home_item, read_plan
 
 pytestmark = pytest.mark.unit
 
 RE_REQUEST_S = 0.2
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples" / "missions"
 
 
 class FakeMissionVehicle:
@@ -64,9 +67,11 @@ class FakeMissionVehicle:
             now = time.monotonic()
             if now - hb > 0.5:
                 hb = now
-                self.sock.sendto(
-                    self.mav.heartbeat_encode(2, 3, 0, 0, 0).pack(self.mav), self.dest
-                )  # never lost: connecting is not under test
+                for msg in (  # never lost: connecting is not under test
+                    self.mav.heartbeat_encode(2, 3, 0, 0, 0),
+                    self.mav.mission_current_encode(1 if self.mission else 0, max(len(self.mission) - 1, 0), 2),
+                ):
+                    self.sock.sendto(msg.pack(self.mav), self.dest)
             up = self._upload
             if up is not None and now - up["asked_at"] > RE_REQUEST_S:
                 up["asked_at"] = now
@@ -214,3 +219,35 @@ def test_silent_vehicle_fails_within_the_retries(pair):
     with pytest.raises(MissionError, match="no answer") as info:
         client.mission_upload(mission(2))
     assert info.value.result is None and time.monotonic() - t0 < 3.0
+
+
+def test_the_command_line_uploads_downloads_shows_and_clears(pair, tmp_path, capsys):
+    from gcs_scripts import cli
+
+    client, vehicle = pair
+    url = client.url
+    client.close()  # the command line binds the same port, one command after the other
+
+    def gcs(*argv):
+        capsys.readouterr()
+        code = cli.main([*argv, "--url", url, "--json", "--timeout", "20"])
+        return code, json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+
+    plan = EXAMPLES / "six_items.plan"
+    code, up = gcs("mission", "upload", str(plan))
+    assert code == 0 and up["items"] == 6 and len(vehicle.mission) == 7
+    out = tmp_path / "back.plan"
+    code, down = gcs("mission", "download", str(out))
+    assert code == 0 and [it["command"] for it in down["items"]][1:] == [22, 16, 19, 30, 16, 21]
+    assert all(a.same_as(b) for a, b in zip(read_plan(out).items, read_plan(plan).items))
+    code, st = gcs("mission", "status")
+    assert code == 0 and st["count"] == 6 and st["seq"] == 1 and st["total"] == 6
+    assert st["mission_state"] == "NOT_STARTED"
+    vehicle.refuse = (3, mavlink.MAV_MISSION_INVALID_PARAM1)
+    code, bad = gcs("mission", "upload", str(EXAMPLES / "do_jump_loop.waypoints"))
+    assert code == 1 and bad["result"] == "INVALID_PARAM1" and "INVALID_PARAM1 at item 3" in bad["error"]
+    assert len(vehicle.mission) == 7  # the old mission stays
+    code, cleared = gcs("mission", "clear")
+    assert code == 0 and vehicle.mission == []
+    code, bad = gcs("mission", "upload", str(tmp_path / "missing.plan"))
+    assert code == 2 and "missing.plan: no such file" in bad["error"]
