@@ -2,7 +2,7 @@
 
 For each MISSION_ITEM_REACHED (tlog time = vehicle time): the item's target altitude above home (from the
 MISSION_ITEM_INT of the last transfer before it in the log, upload or download; GLOBAL frames converted by home's
-altitude; without it, the controller's reference at that instant), the estimate and the truth at that instant
+altitude; without it, the controller's reference at that instant; none for an item without one, as DO_JUMP), the estimate and the truth at that instant
 and their error, and the hold: from REACHED(k) until MISSION_CURRENT first names another item (the vehicle sends
 it on change), against the hold the item asked for (WAYPOINT / LOITER_TIME / CONDITION_DELAY param1).
 """
@@ -36,10 +36,12 @@ def mission_report(log: FlightLog) -> dict | None:
         items = {k: item_from_message(msg) for k, msg in m.items_at(t).items()}
         home_z = items[0].z if 0 in items else 0.0
         item = items.get(seq)
-        target = target_alt_m(item, home_z) if item is not None else None
-        source = "item"
-        if target is None:
+        if item is None:  # the transfer is not in the log: the controller's target then
             target, source = _at(log, "ref", t), "reference"
+        else:
+            target, source = target_alt_m(item, home_z), "item"
+        if target is None:  # an item without an altitude (DO_JUMP, CONDITION_DELAY, DO_CHANGE_SPEED)
+            target, source = math.nan, "none"
         est, truth = _at(log, "est", t), _at(log, "truth", t)
         moved = next((tc for tc, s, _n, _st in m.current if tc >= t and s != seq), None)
         asked = float(item.param1) if item is not None and item.command in HOLD_ITEMS else None
@@ -108,7 +110,7 @@ def mission_checks(report: dict | None, wp_alt_acc_m: float, tick_s: float) -> l
     for r in report["reached"]:
         k = r["seq"]
         err = r["est_err_m"]
-        if math.isfinite(wp_alt_acc_m):
+        if math.isfinite(wp_alt_acc_m) and r["target_from"] != "none":
             rows.append(
                 row(f"item{k}_est_err_m", err, wp_alt_acc_m, math.isfinite(err) and abs(err) <= wp_alt_acc_m, "m")
             )

@@ -50,7 +50,9 @@ def check_flight(
     assert [s for s in seqs if s not in optional] == expect_seqs, f"items reached {seqs}, expected {expect_seqs}"
     worst_err, worst_hold = 0.0, 0.0
     for r in rows:
-        assert r["target_from"] == "item", f"item {r['seq']}: its MISSION_ITEM_INT is not in the tlog"
+        assert r["target_from"] != "reference", f"item {r['seq']}: its MISSION_ITEM_INT is not in the tlog"
+        if r["target_from"] == "none":
+            continue  # an item without an altitude (DO_JUMP): reached when executed
         err = r["est_err_m"]
         assert abs(err) <= acc_m + 1e-6, f"item {r['seq']} reached at {r['est_alt_m']:.3f} m, {err:+.3f} m off"
         worst_err = max(worst_err, abs(err))

@@ -82,8 +82,9 @@ def test_analyze_reports_each_item(shared_vehicle, capsys, flown):
     expected = sum(len(run["reached"]) for _n, run in flown)
     assert len(rows) == expected, f"the tlog holds {len(rows)} reached events, the flights saw {expected}"
     for r in rows:
-        assert r["target_from"] == "item", r
-        assert abs(r["est_err_m"]) <= acc + 1e-6, f"item {r['seq']} reached {r['est_err_m']:+.3f} m off"
+        assert r["target_from"] in ("item", "none"), r  # none: DO_JUMP, no altitude
+        if r["target_from"] == "item":
+            assert abs(r["est_err_m"]) <= acc + 1e-6, f"item {r['seq']} reached {r['est_err_m']:+.3f} m off"
         if r["hold_asked_s"]:
             assert abs(r["hold_s"] - r["hold_asked_s"]) <= TICK_S + 1e-6, f"item {r['seq']}: {r}"
     capsys.readouterr()
