@@ -2,9 +2,10 @@
 
 For each MISSION_ITEM_REACHED (tlog time = vehicle time): the item's target altitude above home (from the
 MISSION_ITEM_INT of the last transfer before it in the log, upload or download; GLOBAL frames converted by home's
-altitude; without it, the controller's reference at that instant; none for an item without one, as DO_JUMP), the estimate and the truth at that instant
-and their error, and the hold: from REACHED(k) until MISSION_CURRENT first names another item (the vehicle sends
-it on change), against the hold the item asked for (WAYPOINT / LOITER_TIME / CONDITION_DELAY param1).
+altitude; without it, the controller's reference at that instant; none for an item without an altitude, as
+DO_JUMP), the estimate and the truth at that instant and their error, and the hold: from REACHED(k) until
+MISSION_CURRENT first names another item (the vehicle sends it on change), against the hold the item asked for
+(WAYPOINT / LOITER_TIME / CONDITION_DELAY param1).
 """
 
 from __future__ import annotations
