@@ -8,17 +8,15 @@ buffers. All values travel as MAV_PARAM_TYPE_REAL32 (integer table entries too),
 
 from __future__ import annotations
 
-import json
 import math
-import os
 import pathlib
-import tempfile
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 from ..core.params import PARAM_INDEX, PARAMS, SPECS, ParamSet, as_real32
+from .state_file import StateFile
 
 MAV_PARAM_TYPE_REAL32 = 9  # MAV_PARAM_TYPE enum
 MAV_COMP_ID_ALL = 0
@@ -40,12 +38,13 @@ class ParamStore:
 
     The file holds only values that differ from the table defaults (the caller decides what to hand over;
     :class:`ParamService` hands over non-defaults), so a changed default in a new release takes effect for
-    instances that never touched it, as PX4 does. Writes are atomic (temp file + fsync + ``os.replace``) so
-    a SIGKILL at any instant leaves either the old or the new complete file, never a torn one.
+    instances that never touched it, as PX4 does. Writes are atomic (:class:`~.state_file.StateFile`): a SIGKILL
+    at any instant leaves either the old or the new complete file, never a torn one.
     """
 
     def __init__(self, path: pathlib.Path) -> None:
         self.path = pathlib.Path(path)
+        self._file = StateFile(self.path, _FILE_FORMAT, "a parameter file")
         self._cond = threading.Condition()
         self._pending: dict[str, float] | None = None
         self._handed_seq = 0  # snapshots handed over by save_async
@@ -58,19 +57,11 @@ class ParamStore:
 
     def load(self) -> tuple[dict[str, float], str | None]:
         """(valid values, one-line warning or None). A bad file is renamed aside, never deleted."""
-        self._remove_stale_temps()
-        try:
-            text = self.path.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            return {}, None
-        except (OSError, UnicodeDecodeError) as exc:
-            return {}, self._set_aside(f"unreadable ({type(exc).__name__})")
-        try:
-            doc = json.loads(text)
-        except ValueError:
-            return {}, self._set_aside("not valid JSON")
-        if not (isinstance(doc, dict) and doc.get("format") == _FILE_FORMAT and isinstance(doc.get("values"), dict)):
-            return {}, self._set_aside("not a parameter file")
+        doc, warning = self._file.read()
+        if doc is None:
+            return {}, warning
+        if not isinstance(doc.get("values"), dict):
+            return {}, self._file.set_aside("not a parameter file")
         values, dropped = {}, []
         checker = ParamSet()  # defaults; used only for the table's validation rules
         for name, value in doc["values"].items():
@@ -86,24 +77,8 @@ class ParamStore:
         return values, warning
 
     def save(self, values: dict[str, float]) -> None:
-        """Write ``values`` atomically: temp file in the same folder, flush+fsync, ``os.replace``, fsync dir."""
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        doc = {"format": _FILE_FORMAT, "version": _FILE_VERSION, "values": dict(sorted(values.items()))}
-        fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=self._temp_prefix(), suffix=".tmp")
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8") as f:
-                json.dump(doc, f, indent=1)
-                f.write("\n")
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, self.path)
-        except BaseException:
-            try:
-                os.unlink(tmp)
-            except OSError:
-                pass
-            raise
-        self._fsync_dir()
+        """Write ``values`` atomically (see :class:`~.state_file.StateFile`)."""
+        self._file.write({"format": _FILE_FORMAT, "version": _FILE_VERSION, "values": dict(sorted(values.items()))})
 
     # -- background writer ------------------------------------------------------------------------------
 
@@ -168,42 +143,6 @@ class ParamStore:
                 self._done_seq = seq
                 self._error = error or self._error
                 self._cond.notify_all()
-
-    # -- helpers ----------------------------------------------------------------------------------------
-
-    def _temp_prefix(self) -> str:
-        return f".{self.path.name}."
-
-    def _remove_stale_temps(self) -> None:
-        """Temp files left by a killed writer hold nothing the target lacks; remove them."""
-        try:
-            for tmp in self.path.parent.glob(f"{self._temp_prefix()}*.tmp"):
-                tmp.unlink(missing_ok=True)
-        except OSError:
-            pass
-
-    def _set_aside(self, why: str) -> str:
-        n = 1
-        while (aside := self.path.with_name(f"{self.path.name}.corrupt-{n}")).exists():
-            n += 1
-        try:
-            os.rename(self.path, aside)
-        except OSError as exc:
-            return f"{self.path.name} {why}; could not set it aside ({exc}); using defaults"
-        return f"{self.path.name} {why}; moved to {aside.name}; using defaults"
-
-    def _fsync_dir(self) -> None:
-        """Make the rename itself durable (POSIX); best effort where directories cannot be opened."""
-        try:
-            fd = os.open(self.path.parent, os.O_RDONLY)
-        except OSError:
-            return
-        try:
-            os.fsync(fd)
-        except OSError:
-            pass
-        finally:
-            os.close(fd)
 
 
 def load_into(params: ParamSet, store: ParamStore) -> list[str]:
