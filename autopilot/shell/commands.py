@@ -87,6 +87,8 @@ class CommandHandler:
             MAV.MAV_CMD_GET_HOME_POSITION: self.get_home_position,
             MAV.MAV_CMD_PREFLIGHT_CALIBRATION: self.calibration,
             MAV.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: self.reboot,
+            MAV.MAV_CMD_MISSION_START: self.mission_start,
+            MAV.MAV_CMD_DO_SET_MISSION_CURRENT: self.set_mission_current,
         }
 
     # -- dispatch --------------------------------------------------------------------------------------
@@ -169,6 +171,25 @@ class CommandHandler:
         if rel is None:
             return DENIED, "Reposition: " + why
         return self._result(self.core.set_target_alt(rel))
+
+    def mission_start(self, c: Command, reply: Reply) -> tuple[int, str]:
+        # MAV_CMD_MISSION_START: param1 first item, param2 last item (0: from the current item / to the end).
+        first, last = c.p[0], c.p[1]
+        if not (math.isfinite(first) and math.isfinite(last)):
+            return DENIED, "Mission start: items must be finite"
+        return self._result(self.core.mission_start(int(first), int(last)))
+
+    def set_mission_current(self, c: Command, reply: Reply) -> tuple[int, str]:
+        # MAV_CMD_DO_SET_MISSION_CURRENT: param1 the item (-1: no change); param2 1 resets the mission (jump counters
+        # and a completed state), not supported here.
+        seq, reset = c.p[0], c.p[1]
+        if not math.isfinite(seq) or seq < -1:
+            return DENIED, "Mission current: item must be -1 or an item number"
+        if reset == 1.0:
+            return DENIED, "Mission current: reset (param2 1) not supported"
+        if seq == -1:
+            return ACCEPTED, ""
+        return self._result(self.core.set_mission_current(int(seq)))
 
     def set_message_interval(self, c: Command, reply: Reply) -> tuple[int, str]:
         mid, interval = c.p[0], c.p[1]

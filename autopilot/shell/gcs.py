@@ -1,9 +1,9 @@
 """Ground-station side of the autopilot: dispatches received messages and answers each on its own link.
 
 Handled here: HEARTBEAT (GCS presence), COMMAND_LONG / COMMAND_INT (via :mod:`.commands`), SET_MODE,
-REQUEST_DATA_STREAM, SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT (altitude in GUIDED), the mission
-protocol's empty answers, TIMESYNC and PING. Parameter messages go to the parameter service, MAVLink FTP to the
-FTP service.
+REQUEST_DATA_STREAM, SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT (altitude in GUIDED), TIMESYNC and PING.
+Parameter messages go to the parameter service, MAVLink FTP to the FTP service, the mission protocol to the mission
+service.
 """
 
 from __future__ import annotations
@@ -19,6 +19,8 @@ from autopilot.wire.dialect import MAV
 
 from .commands import Command, CommandHandler
 from .ftp import FtpService
+from .mission_service import MESSAGES as MISSION_MESSAGES
+from .mission_service import MissionService
 from .outbox import Reply
 from .param_service import ParamService
 from .streams import DATA_STREAM_GROUPS, StreamTables
@@ -36,7 +38,7 @@ class GcsService:
     Collaborators, all explicit: our identity, the flight core, the command handler, the parameter service, the
     per-link rate tables, the vehicle clock (TIMESYNC), the wall clock (GCS presence), a STATUSTEXT callable, a
     signing callable (``set_signing_key(key) -> (ok, text)``), the parameter table (FS_GCS_*), what to do
-    when the GCS failsafe starts, and the FTP service."""
+    when the GCS failsafe starts, the FTP service and the mission service."""
 
     def __init__(
         self,
@@ -53,6 +55,7 @@ class GcsService:
         table: ParamSet,
         on_gcs_lost: Callable[[], None],
         ftp: FtpService,
+        missions: MissionService,
     ) -> None:
         self.sysid, self.compid = sysid, compid
         self.core = core
@@ -66,6 +69,7 @@ class GcsService:
         self.table = table
         self.on_gcs_lost = on_gcs_lost  # report the failsafe at once (a HEARTBEAT showing CRITICAL)
         self.ftp = ftp
+        self.missions = missions
         self.last_gcs_heartbeat_wall: float | None = None
         self.gcs_sysids: set[int] = set()
         self.handlers = {
@@ -76,15 +80,11 @@ class GcsService:
             "REQUEST_DATA_STREAM": self.on_request_data_stream,
             "SET_POSITION_TARGET_LOCAL_NED": self.on_target_local,
             "SET_POSITION_TARGET_GLOBAL_INT": self.on_target_global,
-            "MISSION_REQUEST_LIST": self.on_mission_request_list,
-            "MISSION_CLEAR_ALL": self.on_mission_clear_all,
-            "MISSION_COUNT": self.on_mission_count,
-            "MISSION_ACK": lambda msg, reply: None,
             "FILE_TRANSFER_PROTOCOL": ftp.handle,
             "TIMESYNC": self.on_timesync,
             "PING": self.on_ping,
             "SETUP_SIGNING": self.on_setup_signing,
-        }
+        } | dict.fromkeys(MISSION_MESSAGES, missions.handle)
 
     # -- addressing ----------------------------------------------------------------------------------
     def for_us(self, msg) -> bool:
@@ -200,31 +200,6 @@ class GcsService:
             self.text(Severity.WARNING, f"Target: frame {msg.coordinate_frame} unsupported", rate_limited=True)
             return
         self._guided_alt(alt, "Target")
-
-    def on_mission_request_list(self, msg: Any, reply: Reply) -> None:
-        # No missions are stored; QGroundControl's connect sequence needs the empty count for each type.
-        reply(
-            reply.mav.mission_count_encode(
-                msg.get_srcSystem(), msg.get_srcComponent(), 0, getattr(msg, "mission_type", 0)
-            ),
-        )
-
-    def on_mission_clear_all(self, msg: Any, reply: Reply) -> None:
-        reply(
-            reply.mav.mission_ack_encode(
-                msg.get_srcSystem(), msg.get_srcComponent(), MAV.MAV_MISSION_ACCEPTED, getattr(msg, "mission_type", 0)
-            ),
-        )
-
-    def on_mission_count(self, msg: Any, reply: Reply) -> None:
-        reply(
-            reply.mav.mission_ack_encode(
-                msg.get_srcSystem(),
-                msg.get_srcComponent(),
-                MAV.MAV_MISSION_UNSUPPORTED,
-                getattr(msg, "mission_type", 0),
-            ),
-        )
 
     def on_timesync(self, msg: Any, reply: Reply) -> None:
         if msg.tc1 != 0:

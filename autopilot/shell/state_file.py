@@ -18,10 +18,11 @@ from typing import Any
 class StateFile:
     """The file at ``path`` holding a JSON object whose ``"format"`` is ``file_format``."""
 
-    def __init__(self, path: pathlib.Path, file_format: str, what: str) -> None:
+    def __init__(self, path: pathlib.Path, file_format: str, what: str, fallback: str = "using defaults") -> None:
         self.path = pathlib.Path(path)
         self.file_format = file_format
         self.what = what  # how the warnings name the content, e.g. "a parameter file"
+        self.fallback = fallback  # what the warnings say happens instead
 
     def read(self) -> tuple[dict[str, Any] | None, str | None]:
         """(the document, None); (None, None) when there is no file; (None, warning) for a bad file, set aside."""
@@ -67,8 +68,8 @@ class StateFile:
         try:
             os.rename(self.path, aside)
         except OSError as exc:
-            return f"{self.path.name} {why}; could not set it aside ({exc}); using defaults"
-        return f"{self.path.name} {why}; moved to {aside.name}; using defaults"
+            return f"{self.path.name} {why}; could not set it aside ({exc}); {self.fallback}"
+        return f"{self.path.name} {why}; moved to {aside.name}; {self.fallback}"
 
     def _temp_prefix(self) -> str:
         return f".{self.path.name}."

@@ -141,3 +141,16 @@ class WireSpec:
         return frame_v2(
             seq, sysid, compid, self.msgid, self.crc_extra, self.payload.pack(*[fields[i] for i in self.order])
         )
+
+
+def extended_frame(
+    spec: WireSpec, seq: int, sysid: int, compid: int, fields: tuple, extension: bytes, signing: Any
+) -> bytes:
+    """The frame of ``spec``'s message with ``fields`` (encode order) and ``extension`` appended to its payload:
+    MAVLink 2 extension fields newer than the dialect (MAVLink spec "Message Extensions"). CRC_EXTRA covers only
+    the base fields, so the seed is the dialect's; a receiver that knows fewer fields ignores the trailing bytes, one
+    that knows them reads them. Trailing zeros trimmed; signed when ``signing`` (a pymavlink codec's) signs."""
+    payload = spec.payload.pack(*[fields[i] for i in spec.order]) + extension
+    signed = signing.sign_outgoing and signing.secret_key is not None
+    buf = frame_v2(seq, sysid, compid, spec.msgid, spec.crc_extra, payload, IFLAG_SIGNED if signed else 0)
+    return sign_v2(buf, signing) if signed else buf
