@@ -1,7 +1,8 @@
 """The transport-agnostic flight core: one ``step(inputs, dt_s) -> outputs`` for every runner.
 
 It owns the barometer zero, the Kalman filter, the reference generator, the PID controller, flight modes
-(ArduCopter's: see :mod:`.modes`), the landed-state machine, the land detector and auto-disarm. The MAVLink
+(ArduCopter's: see :mod:`.modes`; AUTO's missions: :mod:`.auto`), the landed-state machine, the land detector and
+auto-disarm. The MAVLink
 shell and the in-process runner both call it; nothing here reads a clock.
 Commands return a :class:`CommandResult`; refusals say why. Events (for STATUSTEXT) are queued.
 """
@@ -10,18 +11,18 @@ from __future__ import annotations
 
 import math
 
+from .auto import AutoMission
 from .baro_alt import BaroZero
 from .controller import AltitudeController, ControlTerms, PidGains, Setpoint
 from .estimator import AltitudeKF, Estimate, EstimatorStatus, KfConfig
 from .health import SensorHealth
 from .land_detector import LandDetector
 from .model import VehicleModel
-from .modes import GCS_FS_MODES, NOT_ARMABLE, ModeCommands
+from .modes import NOT_ARMABLE, ModeCommands
 from .params import ParamSet
 from .records import (
     FS_BARO,
     FS_EKF,
-    FS_GCS,
     CoreInputs,
     CoreOutputs,
     CoreStatus,
@@ -42,7 +43,7 @@ EKF_VAR_MAX_M2 = 1e4
 BARO_LOST_MARGIN_M = 1.5
 
 
-class FlightCore(ModeCommands, SensorHealth):
+class FlightCore(ModeCommands, SensorHealth, AutoMission):
     """The vehicle software, transport-agnostic. Build it from a :class:`ParamSet`."""
 
     def __init__(self, params: ParamSet | None = None) -> None:
@@ -68,6 +69,7 @@ class FlightCore(ModeCommands, SensorHealth):
         self._failsafes = 0  # Failsafe bits as a plain int
         self._baro_lost_alt_m = 0.0
         self._init_health()  # the GPS receiver's and the battery's state (see .health)
+        self._init_mission()  # the stored mission and AUTO's progress (see .auto)
         # The last tick's signals (setpoint, controller terms, estimator status, barometric altitude): outputs()
         # between ticks reports them with the current state.
         self._status_key: tuple | None = None  # what the cached status record was built from (see status())
@@ -184,6 +186,7 @@ class FlightCore(ModeCommands, SensorHealth):
             self.status(),
             self.gps.last,
             self.battery.state,
+            self.mission_status,
         )
 
     def _set_state(self, state: FlightState) -> None:
@@ -211,31 +214,6 @@ class FlightCore(ModeCommands, SensorHealth):
     @property
     def flying(self) -> bool:
         return self.armed and self.state != FlightState.ON_GROUND
-
-    def gcs_lost(self, action: int) -> None:
-        """GCS heartbeat loss (timed by the shell on wall time). action: FS_GCS_ENABLE, ArduCopter's values
-        (the mode each flies: ``modes.GCS_FS_MODES``; 0 off)."""
-        mode = GCS_FS_MODES.get(action)
-        if self._failsafes & FS_GCS or mode is None:
-            return
-        self._failsafes |= FS_GCS
-        if not self.flying:
-            self._event(Severity.CRITICAL, "GCS lost" + (": disarming" if self.armed else ""))
-            if self.armed:
-                self._disarm("Disarming motors")
-            return
-        if self.state == FlightState.LANDING:
-            # Already coming down (LAND, RTL's descent, the baro failsafe): keep landing, as ArduCopter does
-            # with FS_OPTIONS "continue if landing".
-            self._event(Severity.CRITICAL, "GCS lost: continuing landing")
-            return
-        self._event(Severity.CRITICAL, f"GCS lost: {mode.name}")
-        self.set_mode(mode)
-
-    def gcs_regained(self) -> None:
-        if self._failsafes & FS_GCS:
-            self._failsafes &= ~FS_GCS
-            self._event(Severity.NOTICE, "GCS regained")
 
     def _baro_failsafe(self, est: Estimate) -> None:
         """No fresh barometer in flight: dead-reckon on the model and descend at LAND_SPEED, then cut."""
@@ -317,6 +295,8 @@ class FlightCore(ModeCommands, SensorHealth):
         self._update_state(est, dt_s)
         if self._rtl_phase:
             self._rtl_update(est.alt_m, dt_s)
+        if self._auto_active:
+            self._auto_update(est, dt_s)
 
         # 3. Reference and control.
         terms = None
@@ -363,6 +343,7 @@ class FlightCore(ModeCommands, SensorHealth):
             self._status_for(fresh, est),
             self.gps.last,
             self.battery.state,
+            self.mission_status,
         )
 
     def _update_state(self, est: Estimate, dt_s: float) -> None:
@@ -397,4 +378,6 @@ class FlightCore(ModeCommands, SensorHealth):
             if self.land_detector.update(dt_s, est.climb_mps, model.thrust_n(self.u), model.weight_n, self._land_speed):
                 # As ArduCopter's LAND mode does: disarm as soon as the land detector is sure.
                 self._event(Severity.INFO, "Landed")
+                if self._auto_active:
+                    self._auto_landed()
                 self._disarm("Disarming motors")

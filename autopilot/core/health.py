@@ -1,4 +1,5 @@
-"""The GPS receiver's and the battery's reports in the flight core: events, pre-arm checks, the battery failsafe.
+"""The GPS receiver's and the battery's reports in the flight core: events, pre-arm checks, the battery failsafe;
+and the ground-station link's failsafe (timed by the shell).
 
 A part of :class:`~autopilot.core.flight.FlightCore` (its mixin, like :mod:`.modes`); the attributes it uses are
 the core's, declared here for the type checker. The tick calls :meth:`SensorHealth._sensor_reports` only on a tick
@@ -16,8 +17,9 @@ from collections.abc import Callable
 
 from .battery import BatteryMonitor
 from .gps import GpsMonitor
+from .modes import GCS_FS_MODES
 from .params import ParamSet
-from .records import FS_BATT, CommandResult, CoreInputs, FlightState, Mode, Severity
+from .records import FS_BATT, FS_GCS, CommandResult, CoreInputs, FlightState, Mode, Severity
 
 
 class SensorHealth:
@@ -79,3 +81,28 @@ class SensorHealth:
         if self.params["ARMING_GPS"] and not self.gps.healthy:
             reasons.append("GPS: need 3D fix")
         return reasons
+
+    def gcs_lost(self, action: int) -> None:
+        """GCS heartbeat loss (timed by the shell on wall time). action: FS_GCS_ENABLE, ArduCopter's values
+        (the mode each flies: ``modes.GCS_FS_MODES``; 0 off)."""
+        mode = GCS_FS_MODES.get(action)
+        if self._failsafes & FS_GCS or mode is None:
+            return
+        self._failsafes |= FS_GCS
+        if not (self.armed and self.state != FlightState.ON_GROUND):
+            self._event(Severity.CRITICAL, "GCS lost" + (": disarming" if self.armed else ""))
+            if self.armed:
+                self._disarm("Disarming motors")
+            return
+        if self.state == FlightState.LANDING:
+            # Already coming down (LAND, RTL's descent, the baro failsafe): keep landing, as ArduCopter does
+            # with FS_OPTIONS "continue if landing".
+            self._event(Severity.CRITICAL, "GCS lost: continuing landing")
+            return
+        self._event(Severity.CRITICAL, f"GCS lost: {mode.name}")
+        self.set_mode(mode)
+
+    def gcs_regained(self) -> None:
+        if self._failsafes & FS_GCS:
+            self._failsafes &= ~FS_GCS
+            self._event(Severity.NOTICE, "GCS regained")

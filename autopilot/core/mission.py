@@ -16,7 +16,7 @@ import zlib
 from collections.abc import Iterable, Sequence
 from dataclasses import astuple, dataclass, fields
 from enum import IntEnum
-from typing import Any
+from typing import Any, NamedTuple
 
 MISSION_CAPACITY = 256  # items, home included (MAV_MISSION_NO_SPACE beyond)
 
@@ -92,6 +92,7 @@ ALT_CMDS = frozenset(
 )
 RELATIVE_FRAMES = frozenset({Frame.GLOBAL_RELATIVE_ALT, Frame.GLOBAL_RELATIVE_ALT_INT})
 AMSL_FRAMES = frozenset({Frame.GLOBAL, Frame.GLOBAL_INT})
+MISSION_MODE_UNKNOWN, MISSION_MODE_ACTIVE, MISSION_MODE_SUSPENDED = 0, 1, 2  # MISSION_CURRENT.mission_mode
 SPEED_CLIMB, SPEED_DESCENT = 2, 3  # DO_CHANGE_SPEED param1
 HOLD_MAX_S = 86400.0  # one day: a longer hold or delay is refused as a mistake
 
@@ -120,6 +121,17 @@ class MissionItem:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> MissionItem:
         return cls(**{f.name: d[f.name] for f in fields(cls) if f.name in d})
+
+
+class MissionStatus(NamedTuple):
+    """MISSION_CURRENT's content: the current item (1..total, 0 with no mission), the items flown (home
+    excluded), MISSION_STATE, mission_mode (1 AUTO, 2 suspended), and the mission's opaque id."""
+
+    seq: int
+    total: int
+    state: MissionState
+    mode: int
+    opaque_id: int
 
 
 @dataclass(frozen=True)

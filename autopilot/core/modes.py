@@ -19,10 +19,11 @@ and so is always over home:
   disarms on touchdown and the mode goes back to GUIDED, like LAND. ArduCopter's ``RTL_CONE_SLOPE`` would limit the
   climb right over home to 2.5 m; it is not offered here (as if 0), so RTL always climbs to ``RTL_ALT``.
 - LAND: descends at ``LAND_SPEED`` and disarms on touchdown.
-- AUTO: refused (there are no missions yet).
+- AUTO: flies the stored mission (see :mod:`.auto`).
 
-Mode changes as ArduCopter's ``Copter::set_mode`` checks them: any mode but AUTO may be selected on the ground,
-armed or not (ArduCopter skips the checks while disarmed, and its modes' ``init`` accept the ground); arming is
+Mode changes as ArduCopter's ``Copter::set_mode`` checks them: any mode may be selected on the ground, armed or not
+(ArduCopter skips the checks while disarmed, and its modes' ``init`` accept the ground), but AUTO needs a mission,
+and armed on the ground one that starts with NAV_TAKEOFF; arming is
 refused in LAND, RTL, BRAKE and AUTO (their ``allows_arming`` is false); the modes that hold an altitude need an
 altitude estimate ("need alt estimate"), so LOITER, BRAKE and RTL are refused while the barometer is lost.
 Position-hold modes do not need a GPS here: the only position held is the altitude, from the barometer.
@@ -72,6 +73,9 @@ class ModeCommands:
     _event: Callable[[Severity, str], None]
     _set_state: Callable[[FlightState], None]
     prearm_failures: Callable[[], list[str]]
+    _auto_refusal: Callable[[], str]
+    _auto_enter: Callable[[], None]
+    _auto_leave: Callable[[], None]
     # RTL's progress (class defaults: nothing to set up per instance; the tick reads _rtl_phase only).
     _rtl_phase: int = RTL_NONE
     _rtl_timer_s: float = 0.0
@@ -105,7 +109,9 @@ class ModeCommands:
         self._set_state(FlightState.ON_GROUND)
         self.controller.reset()
         self._rtl_phase = RTL_NONE
-        if self.mode in (Mode.LAND, Mode.RTL):  # landed: back to the armable boot mode for the next flight
+        if self.mode in (Mode.LAND, Mode.RTL, Mode.AUTO):  # landed: back to the armable boot mode
+            if self.mode == Mode.AUTO:
+                self._auto_leave()
             self.mode = Mode.GUIDED
         self._event(Severity.INFO, text)
 
@@ -129,13 +135,17 @@ class ModeCommands:
             return CommandResult(False, f"Takeoff: needs GUIDED, mode is {self.mode.name}")
         if self.state != FlightState.ON_GROUND:
             return CommandResult(False, "Takeoff: already flying")
+        self._begin_takeoff(alt_m)
+        return CommandResult(True)
+
+    def _begin_takeoff(self, alt_m: float) -> None:
+        """Leave the ground for ``alt_m`` (GUIDED's takeoff and AUTO's NAV_TAKEOFF)."""
         est = self.kf.estimate
         self.controller.reset()
         self.reference.reset(max(est.alt_m, 0.0), 0.0)
         self._set_target(alt_m)
         self._set_state(FlightState.TAKEOFF)
         self._event(Severity.INFO, f"Takeoff to {alt_m:.1f} m")
-        return CommandResult(True)
 
     def _set_target(self, alt_m: float) -> None:
         self.target_alt_m = float(alt_m)
@@ -160,8 +170,10 @@ class ModeCommands:
     def _mode_refusal(self, mode: Mode) -> str:
         """Why ``mode`` cannot be entered now ("" when it can)."""
         if mode == Mode.AUTO:
-            return "AUTO: no mission"
-        if mode in (Mode.LOITER, Mode.BRAKE, Mode.RTL) and self._failsafes & FS_BARO:
+            refusal = self._auto_refusal()
+            if refusal:
+                return refusal
+        if mode in (Mode.LOITER, Mode.BRAKE, Mode.RTL, Mode.AUTO) and self._failsafes & FS_BARO:
             return f"Mode {mode.name}: need alt estimate (baro lost)"
         return ""
 
@@ -176,6 +188,8 @@ class ModeCommands:
         if refusal:
             return CommandResult(False, refusal)
         old = self.mode
+        if old == Mode.AUTO:
+            self._auto_leave()
         flying = self.state in IN_FLIGHT
         self.reference.limits = self.ref_limits  # BRAKE's harder limits end with BRAKE
         self._rtl_phase = RTL_NONE
@@ -208,6 +222,8 @@ class ModeCommands:
         self._event(Severity.INFO, f"Mode {mode.name}")
         if self._rtl_phase:
             self._event(Severity.INFO, f"RTL: returning at {self.target_alt_m:.1f} m")
+        if mode == Mode.AUTO:
+            self._auto_enter()
         return CommandResult(True)
 
     def _start_landing(self) -> None:
@@ -236,7 +252,7 @@ class ModeCommands:
 
     def _rtl_update(self, alt_m: float, dt_s: float) -> None:
         """RTL's phases, each tick while one is active (``_rtl_phase`` non-zero) with the estimated altitude."""
-        if self.mode != Mode.RTL or self.state != FlightState.IN_AIR:
+        if self.mode not in (Mode.RTL, Mode.AUTO) or self.state != FlightState.IN_AIR:
             self._rtl_phase = RTL_NONE  # left by a failsafe or a disarm that did not go through set_mode
             return
         if self._rtl_phase == RTL_CLIMB:

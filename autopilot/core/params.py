@@ -65,6 +65,7 @@ PARAMS: tuple[ParamSpec, ...] = (
         "TKOFF_TIMEOUT", 30.0, "s", 1.0, 600.0, "Takeoff must leave the ground within this much vehicle time, else land"
     ),
     _p("LAND_SPEED", 50, "cm/s", 30, 200, "Descent rate in LAND and RTL (ArduCopter's)", integer=True),
+    _p("WP_ALT_ACC", 0.3, "m", 0.05, 5.0, "Mission: an item's altitude is reached when the estimate is this close"),
     _p(
         "RTL_ALT",
         1500,

@@ -13,11 +13,12 @@ from typing import NamedTuple
 
 from .controller import ControlTerms, Setpoint
 from .estimator import Estimate, EstimatorStatus
+from .mission import MissionStatus
 
 
 class Mode(IntEnum):
     """ArduCopter custom_mode numbers (ArduCopter ``mode.h`` ``Mode::Number``), so pymavlink, MAVProxy and
-    QGroundControl show them by name. AUTO is listed so it is known by name; it is refused until missions exist."""
+    QGroundControl show them by name. AUTO flies the stored mission (:mod:`.auto`)."""
 
     ALT_HOLD = 2
     AUTO = 3
@@ -143,3 +144,4 @@ class CoreOutputs(NamedTuple):
     status: CoreStatus
     gps: GpsFix | None = None  # the last GPS report (None before the first)
     battery: BatteryState | None = None  # the last battery report (None before the first)
+    mission: MissionStatus | None = None  # MISSION_CURRENT's content (the same object until it changes)
