@@ -13,12 +13,12 @@ from collections.abc import Callable
 from typing import Any
 
 from autopilot.wire.dialect import MAV
-from autopilot.wire.framing import WireSpec, frame_v2
+from autopilot.wire.framing import WireSpec, extended_frame, frame_v2
 
 from .links import Link
 from .outbox import Outbox
 from .streams import LOG_STREAMS, Streams, StreamTables
-from .telemetry import Builder, Snapshot, sim_state_raw
+from .telemetry import EXTENSIONS, Builder, Snapshot, sim_state_raw
 
 LOG_RATE_HZ = 10.0  # controller/estimator internals in the tlog; truth and u are logged every tick
 _SIM_STATE_ID, _SIM_STATE_EXTRA = MAV.MAVLINK_MSG_ID_SIM_STATE, MAV.MAVLink_sim_state_message.crc_extra
@@ -61,6 +61,9 @@ class Downlink:
             return None
         cls, fields = entry
         spec = WireSpec.of(cls)
+        extension = EXTENSIONS.get(name)
+        if extension is not None and spec is not None:
+            return extended_frame(spec, mav.seq, mav.srcSystem, mav.srcComponent, fields, extension(snap), mav.signing)
         if spec is None or mav.signing.sign_outgoing:
             return cls(*fields).pack(mav)
         return spec.frame(mav.seq, mav.srcSystem, mav.srcComponent, fields)

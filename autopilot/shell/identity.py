@@ -76,13 +76,22 @@ _PARAM_ENCODING = {
 }
 
 
+# The mission protocol: MISSION_INT (common.xml: set whenever missions are supported). ArduCopter also sets
+# MISSION_FLOAT (GCS_MAVLINK_Copter::capabilities), and the legacy MISSION_ITEM / MISSION_REQUEST are served too; no
+# MISSION_FENCE or MISSION_RALLY (their lists stay empty).
+_MISSION = {
+    Identity.ARDUCOPTER: MAV.MAV_PROTOCOL_CAPABILITY_MISSION_INT | MAV.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT,
+    Identity.GENERIC: MAV.MAV_PROTOCOL_CAPABILITY_MISSION_INT,
+}
+
+
 def capabilities(identity: Identity, *, ftp: bool = False, mission: bool = False) -> int:
     """AUTOPILOT_VERSION.capabilities for what this vehicle serves. ``ftp``: MAVLink FTP (FILE_TRANSFER_PROTOCOL)
-    is answered; ``mission``: the mission protocol with MISSION_ITEM_INT (common.xml: MISSION_INT must be set
-    whenever missions are supported). The composition root (vehicle.py) says which services exist."""
+    is answered; ``mission``: the mission protocol (see ``_MISSION``). The composition root (vehicle.py) says which
+    services exist."""
     caps = _SERVED | _PARAM_ENCODING[identity]
     if ftp:
         caps |= MAV.MAV_PROTOCOL_CAPABILITY_FTP
     if mission:
-        caps |= MAV.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+        caps |= _MISSION[identity]
     return caps

@@ -29,6 +29,7 @@ DEFAULT_RATES_HZ: dict[str, float] = {
     "AUTOPILOT_VERSION": 0.0,
     "GPS_RAW_INT": 2.0,
     "BATTERY_STATUS": 1.0,  # QGC re-requests the streams when BATTERY_STATUS is missing for 10 s
+    "MISSION_CURRENT": 1.0,  # also sent at once on every change (mission_service.MissionService.notify)
 }
 
 HEARTBEAT_HZ = 1.0  # on vehicle time and on wall time (the scheduler's either-clock task)
@@ -38,7 +39,14 @@ LOG_STREAMS = ("LOCAL_POSITION_NED", "POSITION_TARGET_LOCAL_NED", "PID_TUNING", 
 
 # REQUEST_DATA_STREAM groups (MAV_DATA_STREAM) mapped onto our messages, as ArduPilot groups them.
 DATA_STREAM_GROUPS: dict[int, tuple[str, ...]] = {
-    MAV.MAV_DATA_STREAM_EXTENDED_STATUS: ("SYS_STATUS", "EXTENDED_SYS_STATE", "SYSTEM_TIME", "GPS_RAW_INT"),
+    # ArduPilot streams MISSION_CURRENT in EXTENDED_STATUS too.
+    MAV.MAV_DATA_STREAM_EXTENDED_STATUS: (
+        "SYS_STATUS",
+        "EXTENDED_SYS_STATE",
+        "SYSTEM_TIME",
+        "GPS_RAW_INT",
+        "MISSION_CURRENT",
+    ),
     MAV.MAV_DATA_STREAM_POSITION: ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED"),
     MAV.MAV_DATA_STREAM_EXTRA1: ("ATTITUDE", "PID_TUNING"),
     MAV.MAV_DATA_STREAM_EXTRA2: ("VFR_HUD",),

@@ -10,10 +10,12 @@ flight. Rates and their bookkeeping are in :mod:`.streams`.
 from __future__ import annotations
 
 import math
+import struct
 import time
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
+from autopilot.core.mission import MissionState, MissionStatus
 from autopilot.core.records import CoreOutputs, Failsafe, FlightState
 from autopilot.wire import units
 from autopilot.wire.dialect import MAV
@@ -95,6 +97,7 @@ class Builder:
             "AUTOPILOT_VERSION": (MAV.MAVLink_autopilot_version_message, self._autopilot_version),
             "GPS_RAW_INT": (MAV.MAVLink_gps_raw_int_message, lambda snap: power.gps_raw_int(snap.time_s, snap.out)),
             "BATTERY_STATUS": (MAV.MAVLink_battery_status_message, lambda snap: power.battery_status(snap.out)),
+            "MISSION_CURRENT": (MAV.MAVLink_mission_current_message, _mission_current),
         }
 
     def fields(self, name: str, snap: Snapshot) -> tuple[Any, tuple] | None:
@@ -309,6 +312,26 @@ class Builder:
         uid = 0x5654_4F4C_0000_0000 | self.sysid
         vendor, product = (VENDOR_ID, PRODUCT_ID) if identity is Identity.ARDUCOPTER else (0, 0)
         return (self.capabilities, sw, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, vendor, product, uid, [0] * 18)
+
+
+_NO_MISSION = MissionStatus(0, 0, MissionState.NO_MISSION, 0, 0)
+_PLAN_IDS = struct.Struct("<III")  # MISSION_CURRENT's mission_id, fence_id, rally_points_id (common.xml extensions)
+
+
+def _mission_current(snap: Snapshot) -> tuple:
+    st = snap.out.mission or _NO_MISSION
+    return (st.seq, st.total, int(st.state), st.mode)
+
+
+def _mission_ids(snap: Snapshot) -> bytes:
+    """The plan ids the dialect lacks: the mission's opaque id (the one MISSION_COUNT and MISSION_ACK carry); no
+    fence or rally plan."""
+    return _PLAN_IDS.pack((snap.out.mission or _NO_MISSION).opaque_id, 0, 0)
+
+
+# Extension fields newer than pymavlink's dialect, by message: bytes the downlink appends to the payload
+# (framing.extended_frame).
+EXTENSIONS: dict[str, Callable[[Snapshot], bytes]] = {"MISSION_CURRENT": _mission_ids}
 
 
 def _home_amsl_m(snap: Snapshot) -> float:

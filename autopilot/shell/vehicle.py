@@ -3,8 +3,9 @@
 What each part owns: :mod:`.peers` the ground-station links, :mod:`.outbox` every frame sent to them,
 :mod:`.simlink` and :mod:`.simclock` the sim link and the vehicle clock, :mod:`.tick` one core step per frame,
 :mod:`.scheduler` every periodic job on the vehicle and the wall clock, :mod:`.downlink` / :mod:`.telemetry` /
-:mod:`.streams` the telemetry, :mod:`.gcs` / :mod:`.commands` / :mod:`.param_service` the services, :mod:`.loops`
-the lockstep and realtime loops, :mod:`.tlog` the log. Nothing imports this module but the CLI (and tests).
+:mod:`.streams` the telemetry, :mod:`.gcs` / :mod:`.commands` / :mod:`.param_service` / :mod:`.mission_service` the
+services, :mod:`.loops` the lockstep and realtime loops, :mod:`.tlog` the log. Nothing imports this module but the
+CLI (and tests).
 """
 
 from __future__ import annotations
@@ -30,6 +31,8 @@ from .gcs import GcsService
 from .identity import capabilities
 from .links import Link
 from .loops import run_lockstep, run_realtime
+from .mission_service import MissionService
+from .mission_store import MissionStore
 from .outbox import Outbox
 from .param_service import ParamService, ParamStore, load_into
 from .peers import Peers
@@ -66,8 +69,8 @@ class Vehicle:
         self.tlog = TlogWriter(new_log_path(cfg.log_dir, self.sysid)) if cfg.log_dir else None
         self.outbox = outbox = Outbox(self.mav, peers.links, self.tlog, simclock.now, clock.monotonic)
         self.sim = SimLink(cfg.sim_host, cfg.sim_port, self.sysid, period_us=int(round(1e6 / cfg.rate_hz)))
-        # AUTOPILOT_VERSION's capability bits say what is served: no MAVLink FTP and no mission protocol (yet).
-        served = capabilities(cfg.identity, ftp=True, mission=False)
+        # AUTOPILOT_VERSION's capability bits say what is served: MAVLink FTP and the mission protocol.
+        served = capabilities(cfg.identity, ftp=True, mission=True)
         # Frames only the .tlog gets (the internals at the log rate) come from the log component with their own
         # sequence, so a ground station never sees a gap in the autopilot's sequence numbers.
         self.downlink = downlink = Downlink(
@@ -81,6 +84,18 @@ class Vehicle:
         self.param_service = ParamService(
             self.params, self.mav, self.store, can_write=self._param_veto, on_text=self._text
         )
+        mission_store = MissionStore(Path(cfg.state_dir) / "missions.json") if cfg.state_dir else None
+        self.missions = MissionService(
+            core,
+            self.params,
+            mission_store,
+            wall_time=clock.monotonic,
+            on_text=self._text,
+            broadcast=outbox.broadcast,
+            send_current=self._send_mission_current,
+        )
+        if warning := self.missions.load():
+            self._pending_texts.append((Severity.WARNING, warning))
         self.commands = CommandHandler(core, peers.streams, downlink, outbox, cfg.rate_hz, self._request_reboot)
         self.gcs = GcsService(
             self.sysid,
@@ -96,6 +111,7 @@ class Vehicle:
             table=self.params,
             on_gcs_lost=lambda: self.scheduler.run_now("heartbeat"),
             ftp=FtpService(self.params, wall_time=clock.monotonic),
+            missions=self.missions,
         )
         watch = SimWatch(self.sim, clock, outbox.statustext)
         tlog = self.tlog
@@ -104,12 +120,14 @@ class Vehicle:
                 # task          rate Hz     budget µs  function                                clock
                 Task("heartbeat", HEARTBEAT_HZ, 300.0, downlink.heartbeat, EITHER),
                 Task("telemetry", cfg.rate_hz, 400.0, lambda: downlink.run(simclock.time_s)),
+                Task("mission-events", cfg.rate_hz, 100.0, self.missions.notify),
                 Task("params", 50.0, 500.0, self.param_service.poll),
                 Task("events", 50.0, 200.0, self._flush_events),
                 Task("sim-link", 20.0, 200.0, watch.check, WALL),
                 Task("gcs-failsafe", 20.0, 100.0, self.gcs.check_link, WALL),
                 Task("links", 20.0, 200.0, peers.housekeeping, WALL),
                 Task("params", 20.0, 500.0, self.param_service.poll, WALL),
+                Task("missions", 20.0, 200.0, self.missions.poll, WALL),
                 Task("events", 20.0, 200.0, self._flush_events, WALL),
                 Task("tlog-flush", 1.0, 5000.0, tlog.flush if tlog else (lambda: None), WALL),
             ],
@@ -169,6 +187,12 @@ class Vehicle:
             # station sees the touchdown when the land detector does.
             self._landed_sent = state
             self.downlink.send_now("EXTENDED_SYS_STATE")
+
+    def _send_mission_current(self) -> None:
+        """MISSION_CURRENT on every link now (a change of the mission's status), as ArduPilot sends it on change."""
+        buf = self.downlink.frame("MISSION_CURRENT", self.snapshot())
+        if buf is not None:
+            self.outbox.write(buf)
 
     def _param_veto(self, name: str, value: float) -> tuple[bool, str]:
         if self.core.armed and name.startswith("VEH_"):

@@ -1,7 +1,7 @@
 """The shell's services wired as vehicle.py wires them, over in-memory links: no sockets, no processes.
 
 A real flight core flies a real plant and barometer (``sim_bridge.batch.closed_loop.ClosedLoop``, seeded); the
-command handler, GCS service, parameter service, downlink and outbox around it are the real ones, and every
+command handler, GCS service, parameter and mission services, downlink and outbox around it are the real ones, and every
 frame they send lands in a :class:`FakeLink`'s list, to be parsed back as a ground station would.
 """
 
@@ -15,6 +15,7 @@ from autopilot.shell.commands import Command, CommandHandler
 from autopilot.shell.downlink import Downlink
 from autopilot.shell.ftp import FtpService
 from autopilot.shell.gcs import GcsService
+from autopilot.shell.mission_service import MissionService
 from autopilot.shell.outbox import Outbox
 from autopilot.shell.param_service import ParamService
 from autopilot.shell.scheduler import LoopStats
@@ -116,6 +117,16 @@ class Rig:
         self.signing_answer = (True, "Signing: key set")
         self.gcs_lost_calls = 0
         self.ftp = FtpService(self.params, wall_time=lambda: self.wall_s)
+        self.mission_texts: list[tuple[int, str]] = []
+        self.missions = MissionService(
+            core,
+            self.params,
+            None,
+            wall_time=lambda: self.wall_s,
+            on_text=lambda sev, text: self.mission_texts.append((sev, text)),
+            broadcast=self.outbox.broadcast,
+            send_current=self._send_mission_current,
+        )
         self.gcs = GcsService(
             SYSID,
             COMPID,
@@ -130,6 +141,7 @@ class Rig:
             table=self.params,
             on_gcs_lost=self._on_gcs_lost,
             ftp=self.ftp,
+            missions=self.missions,
         )
         self.gcs_mav = codec(GCS_SYS, GCS_COMP)
         self.downlink_k = 0  # the downlink's own tick count (see streamed)
@@ -140,6 +152,11 @@ class Rig:
 
     def _on_gcs_lost(self) -> None:
         self.gcs_lost_calls += 1
+
+    def _send_mission_current(self) -> None:
+        buf = self.downlink.frame("MISSION_CURRENT", self.snapshot())
+        if buf is not None:
+            self.outbox.write(buf)
 
     def snapshot(self) -> Snapshot:
         return Snapshot(self.core.time_s, self.core.outputs(), None, self.stats)

@@ -179,7 +179,7 @@ def test_request_capabilities_answers_autopilot_version():
     [version] = of_type(rig.a.take(), "AUTOPILOT_VERSION")
     assert version.capabilities & MAV.MAV_PROTOCOL_CAPABILITY_MAVLINK2
     assert version.capabilities & MAV.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-    assert not version.capabilities & MAV.MAV_PROTOCOL_CAPABILITY_MISSION_INT  # no missions stored
+    assert not version.capabilities & MAV.MAV_PROTOCOL_CAPABILITY_MISSION_INT  # the rig's Builder serves none
     assert version.uid & 0xFF == SYSID
 
 

@@ -1,4 +1,4 @@
-"""GcsService's smaller services without sockets: the mission protocol's empty answers, TIMESYNC, PING and
+"""GcsService's smaller services without sockets: the mission protocol's fence and rally answers, TIMESYNC, PING and
 SETUP_SIGNING, each packed by a ground station's codec and answered on its own link (MAVLink FTP: test_ftp.py).
 """
 
@@ -14,7 +14,7 @@ pytestmark = pytest.mark.unit
 KEY = bytes(range(1, 33))
 
 
-# -- mission protocol: no missions stored ------------------------------------------------------------
+# -- mission protocol: empty lists (the rest: test_mission_service.py) ---------------------------------
 @pytest.mark.parametrize("mission_type", [0, 1, 2])
 def test_mission_request_list_answered_by_an_empty_count_of_the_same_type(mission_type):
     rig = Rig()
@@ -26,20 +26,17 @@ def test_mission_request_list_answered_by_an_empty_count_of_the_same_type(missio
     assert rig.b.take() == []
 
 
-def test_mission_clear_all_accepted():
+@pytest.mark.parametrize("mission_type", [1, 2])
+def test_fence_and_rally_clear_and_upload_unsupported(mission_type):
     rig = Rig()
-    got = rig.send(rig.gcs_mav.mission_clear_all_encode(SYSID, COMPID, 1))
-    assert [(m.get_type(), m.type, m.mission_type, m.target_system, m.target_component) for m in got] == [
-        ("MISSION_ACK", MAV.MAV_MISSION_ACCEPTED, 1, GCS_SYS, GCS_COMP)
-    ]
-
-
-def test_mission_upload_unsupported():
-    rig = Rig()
-    got = rig.send(rig.gcs_mav.mission_count_encode(SYSID, COMPID, 3, 0))
-    assert [(m.get_type(), m.type, m.target_system, m.target_component) for m in got] == [
-        ("MISSION_ACK", MAV.MAV_MISSION_UNSUPPORTED, GCS_SYS, GCS_COMP)
-    ]
+    for msg in (
+        rig.gcs_mav.mission_clear_all_encode(SYSID, COMPID, mission_type),
+        rig.gcs_mav.mission_count_encode(SYSID, COMPID, 3, mission_type),
+    ):
+        got = rig.send(msg)
+        assert [(m.get_type(), m.type, m.mission_type, m.target_system, m.target_component) for m in got] == [
+            ("MISSION_ACK", MAV.MAV_MISSION_UNSUPPORTED, mission_type, GCS_SYS, GCS_COMP)
+        ]
 
 
 def test_mission_ack_and_mission_messages_for_others_unanswered():

@@ -203,6 +203,8 @@ def test_the_default_rig_is_arducopter():
 def test_capabilities_follow_the_services_served(identity):
     base = capabilities(identity)
     ftp, mission = MAV.MAV_PROTOCOL_CAPABILITY_FTP, MAV.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    if identity is Identity.ARDUCOPTER:  # as ArduCopter: the float items too
+        mission |= MAV.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
     assert not base & (ftp | mission)
     assert capabilities(identity, ftp=True) == base | ftp
     assert capabilities(identity, mission=True) == base | mission
