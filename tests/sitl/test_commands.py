@@ -66,7 +66,7 @@ def test_request_message_autopilot_version_home_and_streamed(c):
     v = c.expect("AUTOPILOT_VERSION", n)
     assert v is not None and v.capabilities & M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
     assert v.capabilities & M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-    assert not v.capabilities & M.MAV_PROTOCOL_CAPABILITY_MISSION_INT  # honest: no missions
+    assert v.capabilities & M.MAV_PROTOCOL_CAPABILITY_MISSION_INT  # the mission protocol is served
     assert c.command(M.MAV_CMD_REQUEST_MESSAGE, 99999, check=False) == DENIED
 
 
@@ -153,8 +153,9 @@ def test_timesync_ping_ftp_and_mission_protocol_answered(c):
         c.conn.mav.mission_request_list_send(c.sysid, 1, mission_type)
         mc = c.expect("MISSION_COUNT", k)
         assert mc.count == 0 and mc.mission_type == mission_type
-    c.conn.mav.mission_count_send(c.sysid, 1, 3, 0)  # an upload: we store no missions
-    assert c.expect("MISSION_ACK", n["MISSION_ACK"]).type == M.MAV_MISSION_UNSUPPORTED
+    c.conn.mav.mission_count_send(c.sysid, 1, 3, 1)  # a geofence upload: not served
+    ack = c.expect("MISSION_ACK", n["MISSION_ACK"])
+    assert (ack.type, ack.mission_type) == (M.MAV_MISSION_UNSUPPORTED, 1)
 
 
 def test_calibration_rezeroes_baro_when_disarmed(c):

@@ -496,3 +496,17 @@ def test_upload_and_clear_write_the_file_before_the_ack(tmp_path):
     assert len(json.loads(path.read_text())["items"]) == 7
     rig.send(rig.gcs_mav.mission_clear_all_encode(SYSID, COMPID, 0))
     assert json.loads(path.read_text())["items"] == []
+
+
+def test_extended_frames_are_signed_when_the_vehicle_signs_and_the_signature_checks():
+    key = bytes(range(32))
+    rig = Rig()
+    s = rig.mav.signing
+    s.secret_key, s.sign_outgoing, s.link_id, s.timestamp = key, True, 0, 1000
+    [frame] = raw(rig, rig.gcs_mav.mission_request_list_encode(SYSID, COMPID, 0))
+    assert frame[2] & 0x01  # IFLAG_SIGNED
+    gcs = codec(0)
+    gcs.signing.secret_key = key  # verify incoming signatures
+    [count] = gcs.parse_buffer(frame)
+    assert count.get_type() == "MISSION_COUNT" and count.get_signed()
+    assert rig.mav.signing.timestamp == 1001
