@@ -22,16 +22,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from autopilot.core.mission import (
-    ACCEPTED,
-    Check,
-    Mission,
-    MissionItem,
-    MissionState,
-    Result,
-    check_count,
-    check_item,
-)
+from autopilot.core.mission import ACCEPTED, Check, Mission, MissionItem, MissionState, Result, check_count, check_item
 from autopilot.core.params import ParamSet
 from autopilot.wire.dialect import MAV
 from autopilot.wire.framing import WireSpec, extended_frame
@@ -184,9 +175,7 @@ class MissionService:
 
     def _on_item(self, msg: Any, reply: Reply) -> None:
         sender = _sender(msg)
-        legacy = msg.get_type() == "MISSION_ITEM"
-        if legacy:
-            self._legacy.add(sender)
+        legacy = self._note_form(sender, msg.get_type() == "MISSION_ITEM")
         kind = getattr(msg, "mission_type", 0)
         up = self._upload
         if kind != MISSION_TYPE_MISSION:
@@ -200,7 +189,7 @@ class MissionService:
         if up.sender != sender:
             self._ack(reply, sender, Result.DENIED)  # never mixed into another station's upload
             return
-        up.legacy = up.legacy or legacy
+        up.legacy = legacy
         if msg.seq != len(up.items):  # a duplicate or one out of order: ask for the one expected
             self._request(up, self.wall_time())
             return
@@ -248,10 +237,16 @@ class MissionService:
         up.reply(msg)
 
     def _on_ack(self, msg: Any, reply: Reply) -> None:
-        """A download ends with the ground station's ACK (nothing is held for it); the uploader's ACK during an
-        upload cancels it ("Canceling Operations")."""
+        """A download ends with the ground station's ACK (nothing is held for it); the uploader's ACK
+        OPERATION_CANCELLED ends its upload ("Canceling Operations"). Any other ACK is left alone: a late ACCEPTED of
+        the station's last download must not end the upload it started since."""
         up = self._upload
-        if up is not None and up.sender == _sender(msg) and getattr(msg, "mission_type", 0) == MISSION_TYPE_MISSION:
+        if (
+            up is not None
+            and up.sender == _sender(msg)
+            and msg.type == Result.OPERATION_CANCELLED
+            and getattr(msg, "mission_type", 0) == MISSION_TYPE_MISSION
+        ):
             self._upload = None
             self.on_text(MAV_SEVERITY_WARNING, f"Mission upload cancelled at item {len(up.items)}")
 
@@ -271,9 +266,7 @@ class MissionService:
 
     def _on_request(self, msg: Any, reply: Reply) -> None:
         sender, kind, seq = _sender(msg), getattr(msg, "mission_type", 0), msg.seq
-        legacy = msg.get_type() == "MISSION_REQUEST"
-        if legacy:
-            self._legacy.add(sender)
+        legacy = self._note_form(sender, msg.get_type() == "MISSION_REQUEST")
         if kind in (MISSION_TYPE_FENCE, MISSION_TYPE_RALLY):
             self._ack(reply, sender, Result.INVALID_SEQUENCE, kind)  # their lists are empty
             return
@@ -341,6 +334,14 @@ class MissionService:
         self._send_current()
 
     # -- helpers ----------------------------------------------------------------------------------------
+    def _note_form(self, sender: tuple[int, int], legacy: bool) -> bool:
+        """Remember whether ``sender`` last used the float messages (it is asked with MISSION_REQUEST then)."""
+        if legacy:
+            self._legacy.add(sender)
+        else:
+            self._legacy.discard(sender)
+        return legacy
+
     def _save(self, mission: Mission) -> None:
         if self.store is None:
             return

@@ -8,7 +8,6 @@ no ACK comes; ask again for what does not come on a download. Waits are on the w
 """
 
 import json
-import socket
 import struct
 import time
 
@@ -18,6 +17,8 @@ from pymavlink.dialects.v20 import ardupilotmega as M
 from gcs_scripts.client import VehicleClient
 from sim_bridge.sitl.pytest_plugin import SitlVehicle, claim_instance
 from sim_bridge.tools.fault_proxy import FaultProxy, Faults
+
+from .test_faults import free_udp_port
 
 pytestmark = pytest.mark.sitl
 
@@ -40,14 +41,6 @@ PLAN = [
 SHORT = [HOME, (1, REL, M.MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, 0, 0, 4.0), (2, REL, M.MAV_CMD_NAV_LAND, 0.0, 0.0, 0, 0, 0.0)]
 WALL_S = 60.0  # one whole transfer over the lossy link
 ASK_S = 0.5  # a download's request unanswered this long is sent again (QGroundControl waits longer)
-
-
-def free_udp_port():
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 @pytest.fixture(scope="module")

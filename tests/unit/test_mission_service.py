@@ -161,9 +161,11 @@ def test_legacy_uploader_is_asked_with_mission_request_and_floats_become_deg_e7(
     count, flown, _ = download(rig, legacy=True)
     assert count == 7 and [f[:5] + (f[7],) for f in flown] == [it[:5] + (it[7],) for it in items[1:]]
     assert all(abs(a - b) <= 50 for f, e in zip(xy(flown), as_sent[1:]) for a, b in zip(f, e))  # float32 steps
-    # A sender known to be legacy is asked with MISSION_REQUEST from the first item on.
+    # A sender known to be legacy is asked with MISSION_REQUEST from the first item on, until it uses the INT form.
     got = rig.send(rig.gcs_mav.mission_count_encode(SYSID, COMPID, 2, 0))
     assert [m.get_type() for m in got] == ["MISSION_REQUEST"]
+    got = rig.send(item_msg(rig.gcs_mav, items[0]))
+    assert [m.get_type() for m in got] == ["MISSION_REQUEST_INT"]
 
 
 def test_count_zero_clears_the_mission():
@@ -232,6 +234,9 @@ def test_the_uploader_cancelling_with_an_ack_keeps_the_old_mission():
     rig = with_six()
     old = rig.core.mission
     rig.send(rig.gcs_mav.mission_count_encode(SYSID, COMPID, 3, 0))
+    # A late ACCEPTED (the end of a download the station made before) does not end the upload.
+    assert rig.send(rig.gcs_mav.mission_ack_encode(SYSID, COMPID, R.MAV_MISSION_ACCEPTED, 0)) == []
+    assert rig.missions.uploading
     rig.send(rig.gcs_mav.mission_ack_encode(SYSID, COMPID, R.MAV_MISSION_OPERATION_CANCELLED, 0))
     assert not rig.missions.uploading and rig.core.mission is old
 
