@@ -110,9 +110,10 @@ class ModeCommands:
         self.controller.reset()
         self._rtl_phase = RTL_NONE
         if self.mode in (Mode.LAND, Mode.RTL, Mode.AUTO):  # landed: back to the armable boot mode
-            if self.mode == Mode.AUTO:
-                self._auto_leave()
+            was_auto = self.mode == Mode.AUTO
             self.mode = Mode.GUIDED
+            if was_auto:
+                self._auto_leave()
         self._event(Severity.INFO, text)
 
     def _check_alt(self, alt_m: float) -> CommandResult | None:
@@ -188,8 +189,6 @@ class ModeCommands:
         if refusal:
             return CommandResult(False, refusal)
         old = self.mode
-        if old == Mode.AUTO:
-            self._auto_leave()
         flying = self.state in IN_FLIGHT
         self.reference.limits = self.ref_limits  # BRAKE's harder limits end with BRAKE
         self._rtl_phase = RTL_NONE
@@ -219,6 +218,8 @@ class ModeCommands:
             if flying:
                 self._rtl_start()
         self.mode = mode
+        if old == Mode.AUTO:
+            self._auto_leave()
         self._event(Severity.INFO, f"Mode {mode.name}")
         if self._rtl_phase:
             self._event(Severity.INFO, f"RTL: returning at {self.target_alt_m:.1f} m")

@@ -269,3 +269,13 @@ def test_a_new_mission_uploaded_in_flight_replaces_the_old_one_at_the_current_it
     assert [r[0] for r in log.reached] == [2, 3]
     assert cl.trace.arrays()["alt"].max() == pytest.approx(9.0, abs=0.4)
     assert cl.core.mode == Mode.GUIDED and cl.core.clear_mission().ok
+
+
+def test_mission_current_says_whether_auto_is_flying():
+    cl = armed_on_ground(plan((Cmd.NAV_TAKEOFF, 3.0), (Cmd.NAV_LAND,)))
+    assert cl.core.mission_status.mode == 2  # suspended: not in AUTO
+    cl.core.mission_start()
+    assert cl.core.mission_status.mode == 1 and cl.last.mission is not cl.core.mission_status
+    fly(cl, landed, 60.0)
+    assert cl.core.mode == Mode.GUIDED and cl.core.mission_status.mode == 2
+    assert cl.last.mission is cl.core.mission_status  # the outputs carry the record as it is now
