@@ -12,6 +12,7 @@ import struct
 import time
 
 import pytest
+from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as M
 
 from gcs_scripts.client import VehicleClient
@@ -206,3 +207,32 @@ def test_sigkill_mid_upload_keeps_the_old_mission_and_a_completed_upload_survive
     count, listed_id, items, _ = download(c)
     assert (count, listed_id) == (len(SHORT), new_id) and items[1:] == SHORT[1:]
     assert [p.name for p in v.proc.state_dir.iterdir() if p.name.startswith("missions")] == ["missions.json"]
+
+
+def tlog_events(path):
+    """(timestamp µs, type, seq) of each MISSION_ITEM_REACHED and MISSION_CURRENT the autopilot logged."""
+    log = mavutil.mavlink_connection(str(path))
+    out = []
+    while (m := log.recv_match(type=["MISSION_ITEM_REACHED", "MISSION_CURRENT"])) is not None:
+        if m.get_srcSystem() != 255:
+            out.append((round(m._timestamp * 1e6), m.get_type(), m.seq))
+    return out
+
+
+def test_the_stored_mission_flies_and_each_reached_item_is_logged_in_the_tick_the_next_one_starts(lossy):
+    v, c, _ = lossy  # after the restarts above: SHORT is the stored mission
+    c.wait_ready(vehicle_s=20.0)
+    reached = []
+    c.listeners.append(lambda m: reached.append(m.seq) if m.get_type() == "MISSION_ITEM_REACHED" else None)
+    c.arm()
+    assert c.command(M.MAV_CMD_MISSION_START, 0, 0) == M.MAV_RESULT_ACCEPTED
+    c.wait_landed(vehicle_s=60.0)
+    assert set(reached) == {1, 2}  # (a REACHED lost on the lossy link is not sent again)
+    v.stop_autopilot(kill=False)  # the tlog closed and complete
+    events = tlog_events(v.tlogs()[-1])
+    at = {(kind, seq): t for t, kind, seq in reversed(events)}  # the first of each
+    assert at[("MISSION_ITEM_REACHED", 1)] == at[("MISSION_CURRENT", 2)]  # the same tick
+    assert [e[1:] for e in events if e[1] == "MISSION_ITEM_REACHED"] == [
+        ("MISSION_ITEM_REACHED", 1),
+        ("MISSION_ITEM_REACHED", 2),
+    ]
