@@ -19,12 +19,30 @@ from .mission_files import command_name
 from .mission_flight import HOLD_ITEMS, target_alt_m
 from .mission_protocol import item_from_message
 
+EXACT_S = 1e-4  # a sample this close to the reached instant is the vehicle's value in that tick
+
 
 def _at(log: FlightLog, series: str, t: float) -> float:
     if not log.has(series):
         return math.nan
     s = log[series]
     return float(np.interp(t, s["t"], s["alt"]))
+
+
+def _estimate(log: FlightLog, t: float) -> tuple[float, float]:
+    """(estimate at ``t``, its uncertainty from interpolation: 0 when a sample is in that tick, else half the step
+    between the samples around ``t``). LOCAL_POSITION_NED streams at its rate, not every tick, unless a ground
+    station asks for it at the tick rate (the tests do)."""
+    if not log.has("est"):
+        return math.nan, math.nan
+    s = log["est"]
+    i = int(np.searchsorted(s["t"], t))
+    for k in (i - 1, i):
+        if 0 <= k < len(s["t"]) and abs(s["t"][k] - t) <= EXACT_S:
+            return float(s["alt"][k]), 0.0
+    if 0 < i < len(s["t"]):
+        return _at(log, "est", t), abs(float(s["alt"][i] - s["alt"][i - 1])) / 2.0
+    return _at(log, "est", t), math.nan
 
 
 def mission_report(log: FlightLog) -> dict | None:
@@ -43,7 +61,7 @@ def mission_report(log: FlightLog) -> dict | None:
             target, source = target_alt_m(item, home_z), "item"
         if target is None:  # an item without an altitude (DO_JUMP, CONDITION_DELAY, DO_CHANGE_SPEED)
             target, source = math.nan, "none"
-        est, truth = _at(log, "est", t), _at(log, "truth", t)
+        (est, est_unc), truth = _estimate(log, t), _at(log, "truth", t)
         moved = next((tc for tc, s, _n, _st in m.current if tc >= t and s != seq), None)
         asked = float(item.param1) if item is not None and item.command in HOLD_ITEMS else None
         rows.append(
@@ -56,6 +74,7 @@ def mission_report(log: FlightLog) -> dict | None:
                 "est_alt_m": est,
                 "true_alt_m": truth,
                 "est_err_m": est - target,
+                "est_interp_m": est_unc,
                 "true_err_m": truth - target,
                 "hold_asked_s": asked,
                 "hold_s": (moved - t) if moved is not None else None,
@@ -81,11 +100,13 @@ def report_table(report: dict, checks: list[dict] | None = None) -> str:
         f"{'item':>4}  {'command':<22} {'reached s':>9} {'target m':>8} {'est m':>7} {'err m':>7} "
         f"{'truth err':>9} {'hold s':>7} {'asked s':>7}" + ("  result" if checks is not None else "")
     )
-    lines = ["mission items reached (MISSION_ITEM_REACHED, vehicle time):", head, "-" * len(head)]
+    lines = ["mission items reached (MISSION_ITEM_REACHED, vehicle time; ~ estimate interpolated):", head]
+    lines.append("-" * len(head))
     for r in report["reached"]:
         lines.append(
             f"{r['seq']:>4}  {r['command']:<22} {_f(r['reached_at_s'], '9.2f')} {_f(r['target_alt_m'], '8.2f')} "
-            f"{_f(r['est_alt_m'], '7.2f')} {_f(r['est_err_m'], '+7.3f')} {_f(r['true_err_m'], '+9.3f')} "
+            f"{_f(r['est_alt_m'], '7.2f')}{'~' if r['est_interp_m'] else ' '}{_f(r['est_err_m'], '+6.3f')} "
+            f"{_f(r['true_err_m'], '+9.3f')} "
             f"{_f(r['hold_s'], '7.2f')} {_f(r['hold_asked_s'], '7.1f')}"
             + (f"  {'ok' if verdicts.get(r['seq'], True) else 'FAIL'}" if checks is not None else "")
         )
@@ -112,9 +133,9 @@ def mission_checks(report: dict | None, wp_alt_acc_m: float, tick_s: float) -> l
         k = r["seq"]
         err = r["est_err_m"]
         if math.isfinite(wp_alt_acc_m) and r["target_from"] != "none":
-            rows.append(
-                row(f"item{k}_est_err_m", err, wp_alt_acc_m, math.isfinite(err) and abs(err) <= wp_alt_acc_m, "m")
-            )
+            # an interpolated estimate is uncertain by up to half the step between its samples
+            limit = wp_alt_acc_m + (r["est_interp_m"] if math.isfinite(r["est_interp_m"]) else 0.0)
+            rows.append(row(f"item{k}_est_err_m", err, limit, math.isfinite(err) and abs(err) <= limit, "m"))
         if r["hold_asked_s"]:
             held = r["hold_s"]
             ok = held is not None and abs(held - r["hold_asked_s"]) <= tick_s + 1e-6

@@ -29,7 +29,7 @@ from pathlib import Path
 
 from .. import cli_support, mission_flight, procedures
 from ..cli_support import Context, GcsError, Result, UsageError
-from ..client import Deadline, NoVehicle, VehicleClient
+from ..client import Deadline, NoVehicle, VehicleClient, mavlink
 from ..logread import read_tlog
 from ..mission_files import MissionFileError, MissionItem, read_mission
 from ..mission_report import mission_checks, mission_report, report_table
@@ -222,6 +222,8 @@ def fly(client: VehicleClient, ctx: Context, alt_m: float, hold_s: float, band_p
 def fly_mission(client: VehicleClient, ctx: Context, items: list[MissionItem]) -> dict:
     """Upload ``items``, start them (GUIDED, arm, MISSION_START) and wait until the mission has been flown."""
     client.param_list(timeout_s=min(ctx.deadline.left(), 20.0))
+    # The estimate at the tick rate: the log then holds its value in the very tick each item is reached.
+    client.set_message_rate(mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 1.0 / TICK_S)
     t0_vehicle, t0_wall = client.state.time_s, time.monotonic()
     client.mission_upload(items)
     flown = mission_flight.start_and_fly(client, items, on_progress=lambda line: ctx.progress.show("demo " + line))

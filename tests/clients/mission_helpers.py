@@ -54,6 +54,7 @@ def check_flight(
         if r["target_from"] == "none":
             continue  # an item without an altitude (DO_JUMP): reached when executed
         err = r["est_err_m"]
+        assert r["est_interp_m"] == 0.0, f"item {r['seq']}: no estimate in the tick it was reached"
         assert abs(err) <= acc_m + 1e-6, f"item {r['seq']} reached at {r['est_alt_m']:.3f} m, {err:+.3f} m off"
         worst_err = max(worst_err, abs(err))
         if r["hold_asked_s"]:

@@ -21,7 +21,7 @@ from gcs_scripts.mission_files import read_mission, renumber
 from sim_bridge.sitl.pytest_plugin import SitlVehicle, claim_instance
 
 from .helpers import start_mavsdk_server, stop_process
-from .mission_helpers import EXAMPLES, check_flight, flight_rows, landed_and_disarmed
+from .mission_helpers import EXAMPLES, TICK_S, check_flight, flight_rows, landed_and_disarmed
 from .test_mavproxy import start_mavproxy
 from .test_mavsdk import first, import_mavsdk
 from .test_qgc_arducopter import GUIDED, Qgc
@@ -45,7 +45,10 @@ def vehicle(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def watcher(vehicle):
+    """A pymavlink client on TCP; it asks for the estimate at the tick rate, so the tlog holds the estimate of the
+    very tick each item was reached in."""
     client = VehicleClient(vehicle.urls["tcp"], timeout_s=30.0).connect()
+    client.set_message_rate(mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 1.0 / TICK_S)
     yield client
     client.close()
 

@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 
 from gcs_scripts import cli
+from gcs_scripts.client import mavlink
 from gcs_scripts.mission_files import read_mission, read_waypoints
 
 pytestmark = pytest.mark.sitl
@@ -38,7 +39,10 @@ def gcs(capsys, *argv: str) -> tuple[int, dict]:
 
 
 @pytest.fixture(scope="module")
-def flown():
+def flown(shared_vehicle):
+    """The flights' results, in order. The fixture's link asks for the estimate at the tick rate, so the tlog
+    holds the estimate of the very tick each item was reached in."""
+    shared_vehicle.client.set_message_rate(mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 1.0 / TICK_S)
     return []
 
 
@@ -84,6 +88,7 @@ def test_analyze_reports_each_item(shared_vehicle, capsys, flown):
     for r in rows:
         assert r["target_from"] in ("item", "none"), r  # none: DO_JUMP, no altitude
         if r["target_from"] == "item":
+            assert r["est_interp_m"] == 0.0, f"item {r['seq']}: no estimate in the tick it was reached"
             assert abs(r["est_err_m"]) <= acc + 1e-6, f"item {r['seq']} reached {r['est_err_m']:+.3f} m off"
         if r["hold_asked_s"]:
             assert abs(r["hold_s"] - r["hold_asked_s"]) <= TICK_S + 1e-6, f"item {r['seq']}: {r}"
