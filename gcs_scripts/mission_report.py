@@ -84,8 +84,10 @@ def mission_report(log: FlightLog) -> dict | None:
 
 
 def _f(value, spec: str) -> str:
+    """``value`` in ``spec`` (e.g. ``+7.3f``); a dash as wide for a missing one."""
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
-        return "–"
+        width = "".join(ch for ch in spec.split(".")[0] if ch.isdigit())
+        return "–".rjust(int(width or 0))
     return f"{value:{spec}}"
 
 
@@ -97,15 +99,15 @@ def report_table(report: dict, checks: list[dict] | None = None) -> str:
             k = int(c["name"][4:].split("_")[0])
             verdicts[k] = verdicts.get(k, True) and c["ok"]
     head = (
-        f"{'item':>4}  {'command':<22} {'reached s':>9} {'target m':>8} {'est m':>7} {'err m':>7} "
+        f"{'item':>4}  {'command':<27} {'reached s':>9} {'target m':>8} {'est m':>7} {'err m':>7} "
         f"{'truth err':>9} {'hold s':>7} {'asked s':>7}" + ("  result" if checks is not None else "")
     )
     lines = ["mission items reached (MISSION_ITEM_REACHED, vehicle time; ~ estimate interpolated):", head]
     lines.append("-" * len(head))
     for r in report["reached"]:
         lines.append(
-            f"{r['seq']:>4}  {r['command']:<22} {_f(r['reached_at_s'], '9.2f')} {_f(r['target_alt_m'], '8.2f')} "
-            f"{_f(r['est_alt_m'], '7.2f')}{'~' if r['est_interp_m'] else ' '}{_f(r['est_err_m'], '+6.3f')} "
+            f"{r['seq']:>4}  {r['command']:<27} {_f(r['reached_at_s'], '9.2f')} {_f(r['target_alt_m'], '8.2f')} "
+            f"{_f(r['est_alt_m'], '7.2f')}{'~' if r['est_interp_m'] else ' '}{_f(r['est_err_m'], '+7.3f')} "
             f"{_f(r['true_err_m'], '+9.3f')} "
             f"{_f(r['hold_s'], '7.2f')} {_f(r['hold_asked_s'], '7.1f')}"
             + (f"  {'ok' if verdicts.get(r['seq'], True) else 'FAIL'}" if checks is not None else "")

@@ -2,9 +2,9 @@
 
 The step is the first takeoff: it starts when the vehicle accepted NAV_TAKEOFF (its COMMAND_ACK, or its
 "Takeoff to X m" STATUSTEXT for scripted flights) and ends at the next command that changes the altitude
-target (land, mode change, altitude change) or at the end of the log. The target is what the vehicle said it
-took off to (``--target`` overrides). Altitudes are the simulator's truth (SIM_STATE) when the log has it,
-otherwise the estimate.
+target (land, mode change, altitude change), when a mission moves on to its next item, or at the end of the
+log. The target is what the vehicle said it took off to (``--target`` overrides). Altitudes are the simulator's
+truth (SIM_STATE) when the log has it, otherwise the estimate.
 
 - rise time: 10 % → 90 % of the step; time to reach: takeoff → first inside the band (±``--band`` % of the step)
 - overshoot: the highest point beyond the target, % of the step
@@ -116,6 +116,9 @@ def find_step_end(log: FlightLog, t0: float) -> float:
         and c.ack_t > t0
     ]
     ends += [t for t, s in log.texts if t > t0 and (s.startswith("Mode ") or "Takeoff timed out" in s)]
+    # in a mission, the takeoff item ends when the current item moves on (MISSION_CURRENT)
+    seqs = log.mission.current
+    ends += [row[0] for prev, row in zip(seqs[:-1], seqs[1:], strict=True) if row[0] > t0 and row[1] != prev[1]]
     return min(ends) if ends else log.t_span[1]
 
 
