@@ -163,7 +163,9 @@ def check_item(item: MissionItem, count: int, alt_max_m: float) -> Check:
     c = Cmd(cmd)
     if item.frame not in Frame.__members__.values():
         return Check(Result.UNSUPPORTED_FRAME, f"item {seq}: frame {item.frame} not supported")
-    if c in NAV_CMDS and item.frame == Frame.MISSION:
+    # RTL has no position or altitude (common.xml): MAVSDK's mission plugin sends it in MAV_FRAME_MISSION and
+    # ArduPilot flies it so; every other NAV item needs a global frame for its altitude.
+    if c in NAV_CMDS and c is not Cmd.NAV_RETURN_TO_LAUNCH and item.frame == Frame.MISSION:
         return Check(Result.UNSUPPORTED_FRAME, f"item {seq}: {c.name} needs a global frame")
     if c in ALT_CMDS:
         z = item.z

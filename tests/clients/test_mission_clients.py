@@ -86,8 +86,11 @@ def test_mavproxy_wp_load_list_and_auto(vehicle, watcher, acc_m, tmp_path):
         mark = mp.send("mode AUTO")
         mp.expect(r"DO_SET_MODE: ACCEPTED", 20, mark)
         mp.expect(r"\bMode AUTO\b", 20, mark, what="AUTO shown by name")
-        for seq in range(1, len(items)):
-            mp.expect(rf"waypoint {seq}\b", FLIGHT_WALL_S, mark, what=f"MAVProxy's 'waypoint {seq}'")
+        for seq in range(
+            2, len(items)
+        ):  # MAVProxy announces each change of MISSION_CURRENT (1 is current since upload)
+            mp.expect(rf"^waypoint {seq}\b", FLIGHT_WALL_S, mark, what=f"MAVProxy's 'waypoint {seq}'")
+        mp.expect(r"AP: Mission complete", FLIGHT_WALL_S, mark, what="the vehicle's 'Mission complete'")
         landed_and_disarmed(watcher)
     finally:
         mp.close()
@@ -174,7 +177,9 @@ def test_mavsdk_mission_plan_ending_in_rtl(vehicle, watcher, acc_m, mavsdk_serve
             lat, lon, alt_m, nan, False, nan, nan, MissionItem.CameraAction.NONE, nan, nan, nan, nan, nan, action
         )
 
-    plan = MissionPlan([waypoint(6.0, MissionItem.VehicleAction.TAKEOFF), waypoint(9.0), waypoint(5.0)])
+    # The plugin numbers its items from 0 and adds no home (MAVSDK issue 2023: ArduPilot wants home as item 0 and
+    # "the mission plugin" does not send it), so the first item stands in for home: the vehicle keeps its own.
+    plan = MissionPlan([waypoint(0.0), waypoint(6.0, MissionItem.VehicleAction.TAKEOFF), waypoint(9.0), waypoint(5.0)])
 
     async def fly():
         drone = await connected(System, port)
@@ -196,8 +201,9 @@ def test_mavsdk_mission_plan_ending_in_rtl(vehicle, watcher, acc_m, mavsdk_serve
     landed_and_disarmed(watcher, vehicle_s=120.0)
     assert abs(watcher.state.alt_m) < 0.5, "RTL did not land at home"
     rows = flight_rows(vehicle, watcher, since)
-    nav = [k for k, c in enumerate(commands) if c in (mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_CMD_NAV_WAYPOINT)]
-    summary = check_flight(rows, nav, acc_m, optional=tuple(k for k, c in enumerate(commands) if c not in nav))
+    flown = (mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_CMD_NAV_WAYPOINT)
+    nav = [k for k, c in enumerate(commands) if k > 0 and c in flown]  # item 0: home
+    summary = check_flight(rows, nav, acc_m, optional=tuple(k for k in range(len(commands)) if k not in nav))
     print(f"\nMAVSDK mission plan ({commands}): {summary}")
 
 

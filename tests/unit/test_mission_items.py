@@ -33,6 +33,7 @@ def it(seq=1, cmd=Cmd.NAV_WAYPOINT, frame=REL, z=10.0, p1=0.0, p2=0.0):
         (it(cmd=Cmd.NAV_TAKEOFF, z=0.0), Result.INVALID_PARAM7),
         (it(cmd=183), Result.UNSUPPORTED),  # DO_SET_SERVO
         (it(cmd=Cmd.NAV_WAYPOINT, frame=Frame.MISSION), Result.UNSUPPORTED_FRAME),
+        (it(cmd=Cmd.NAV_RETURN_TO_LAUNCH, frame=Frame.MISSION), Result.ACCEPTED),  # as MAVSDK sends it
         (it(cmd=Cmd.NAV_WAYPOINT, frame=1), Result.UNSUPPORTED_FRAME),  # LOCAL_NED
         (it(seq=3, cmd=Cmd.DO_JUMP, frame=Frame.MISSION, p1=1, p2=2), Result.ACCEPTED),
         (it(cmd=Cmd.NAV_WAYPOINT, z=500.0), Result.INVALID_PARAM7),
