@@ -101,8 +101,14 @@ def plot_log(log: FlightLog, out: Path, title: str | None = None, metrics: dict 
         t_r = [t for t, _s in log.mission.reached]
         alt_r = [float(np.interp(t, log["est"]["t"], log["est"]["alt"])) if log.has("est") else 0.0 for t in t_r]
         ax.plot(t_r, alt_r, "v", color="tab:purple", ms=7, label="mission item reached", zorder=5)
+        labels: list[list] = []  # items reached within a second share one label ("4,5")
         for t, a, (_t, seq) in zip(t_r, alt_r, log.mission.reached, strict=True):
-            ax.annotate(str(seq), (t, a), textcoords="offset points", xytext=(0, 7), ha="center", fontsize=8)
+            if labels and t - labels[-1][0] < 1.0:
+                labels[-1][2].append(str(seq))
+            else:
+                labels.append([t, a, [str(seq)]])
+        for t, a, seqs in labels:
+            ax.annotate(",".join(seqs), (t, a), textcoords="offset points", xytext=(0, 7), ha="center", fontsize=8)
         drawn.setdefault("altitude", []).append("mission items reached")
     ax.set_ylabel("altitude above home [m]")
     ax.set_title("Altitude: estimate vs reference and truth")
