@@ -9,6 +9,8 @@ vehicle's TCP port, each with its own connection, as a user would run them one a
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -97,3 +99,18 @@ def test_analyze_reports_each_item(shared_vehicle, capsys, flown):
     text = capsys.readouterr().out
     assert "mission items reached" in text and "NAV_LOITER_TIME" in text and "NAV_LOITER_TO_ALT" in text
     print("\n" + text)
+
+
+def test_demo_flies_a_mission_file(tmp_path):
+    """``vtol-gcs demo --mission FILE`` on its own vehicle: uploaded, flown, the mission's criteria met, and the
+    per-item table in its summary."""
+    out_dir = tmp_path / "demo"
+    cmd = [sys.executable, "-m", "gcs_scripts", "demo", "--mission", str(EXAMPLES / "loiter_to_alt.waypoints")]
+    cmd += ["--out", str(out_dir), "--speed", "0", "--timeout", "200", "--json"]
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=240, stdin=subprocess.DEVNULL)
+    out = json.loads(p.stdout.strip().splitlines()[-1])
+    assert p.returncode == 0 and out["passed"], (out.get("error"), p.stderr[-2000:])
+    names = {c["name"] for c in out["checks"]}
+    assert {"item1_est_err_m", "item2_est_err_m", "item3_hold_s", "landed_disarmed"} <= names
+    assert [r["seq"] for r in out["metrics"]["mission"]["reached"]][:3] == [1, 2, 3]
+    assert (out_dir / "flight.png").is_file() and (out_dir / "flight.tlog").is_file()
