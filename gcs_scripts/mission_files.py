@@ -30,7 +30,6 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 WPL_HEADER = "QGC WPL 110"
 PLAN_SUFFIXES = (".plan",)
-WPL_SUFFIXES = (".waypoints", ".txt", ".mission")
 GLOBAL_FRAMES = frozenset(
     (
         mavlink.MAV_FRAME_GLOBAL,
@@ -313,10 +312,6 @@ def _plan_item(path: Path, index: int, obj: object, seq: int) -> tuple[MissionIt
     return item, jump_id
 
 
-def _json_num(value: float) -> float | None:
-    return value if math.isfinite(value) else None
-
-
 def plan_document(items: list[MissionItem]) -> dict:
     """The ``.plan`` JSON of ``items`` (seq 0 home)."""
     if not items:
@@ -331,7 +326,7 @@ def plan_document(items: list[MissionItem]) -> dict:
             "doJumpId": it.seq,
             "frame": it.frame,
             "params": [
-                *(_json_num(p) for p in it.params),
+                *(p if math.isfinite(p) else None for p in it.params),  # QGroundControl writes NaN as null
                 _xy_to_file(it.frame, it.x),
                 _xy_to_file(it.frame, it.y),
                 it.z,
