@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field, make_dataclass, replace
 from pathlib import Path
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -55,23 +55,28 @@ class MissionFileError(ValueError):
         super().__init__(f"{path}: {where + ': ' if where else ''}{what}")
 
 
-@dataclass(frozen=True)
-class MissionItem:
-    """One mission item, MISSION_ITEM_INT's fields (x/y: degE7 in the global frames, z: m)."""
+def _wire_fields() -> list[tuple]:
+    """MISSION_ITEM_INT's fields after the target ids, typed as its definition types them (float or integer):
+    the message itself is the one statement of what a mission item holds."""
+    msg = mavlink.MAVLink_mission_item_int_message
+    out: list[tuple] = []
+    for name, ftype in zip(msg.fieldnames, msg.fieldtypes, strict=True):
+        if name in ("target_system", "target_component"):
+            continue
+        kind = float if ftype == "float" else int
+        if name in ("seq", "frame", "command"):
+            out.append((name, kind))
+        else:
+            out.append((name, kind, field(default=kind(1 if name == "autocontinue" else 0))))
+    return out
 
-    seq: int
-    frame: int
-    command: int
-    current: int = 0
-    autocontinue: int = 1
-    param1: float = 0.0
-    param2: float = 0.0
-    param3: float = 0.0
-    param4: float = 0.0
-    x: int = 0
-    y: int = 0
-    z: float = 0.0
-    mission_type: int = mavlink.MAV_MISSION_TYPE_MISSION
+
+_MissionItemFields = make_dataclass("_MissionItemFields", _wire_fields(), frozen=True)
+
+
+class MissionItem(_MissionItemFields):
+    """One mission item: MISSION_ITEM_INT's fields by name (seq, frame, command, current, autocontinue = 1,
+    param1..param4, x/y: degE7 in the global frames, z: m, mission_type), all but the first three defaulting to 0."""
 
     @property
     def params(self) -> tuple[float, float, float, float]:

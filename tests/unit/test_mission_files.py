@@ -51,17 +51,13 @@ def test_round_trip(tmp_path, name, suffix):
     assert same(read_mission(other).items, items)
 
 
-def test_six_item_plan_is_the_issues():
+def test_six_item_example_is_the_plan_the_closed_loop_flies():
+    from tests.closed_loop.test_missions import SIX  # the issue's plan: (command, altitude, param1)
+
     items = read_plan(EXAMPLES / "six_items.plan").items[1:]
-    c = mavlink
-    assert [(it.command, it.z, it.param1) for it in items] == [
-        (c.MAV_CMD_NAV_TAKEOFF, 10, 0),
-        (c.MAV_CMD_NAV_WAYPOINT, 15, 3),
-        (c.MAV_CMD_NAV_LOITER_TIME, 15, 5),
-        (c.MAV_CMD_NAV_CONTINUE_AND_CHANGE_ALT, 8, 2),
-        (c.MAV_CMD_NAV_WAYPOINT, 8, 2),
-        (c.MAV_CMD_NAV_LAND, 0, 0),
-    ]
+    spec = [(int(c), *([*rest, 0.0, 0.0][:2])) for c, *rest in SIX]  # z and param1 default to 0
+    assert [(it.command, it.z, it.param1) for it in items] == spec
+    assert all(it.frame == mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT for it in items)
 
 
 def plan_doc(items, home=(47.0, 8.0, 400.0), **extra) -> dict:

@@ -8,8 +8,6 @@ with a MAV_MISSION_RESULT, or ignore a COUNT once. What the client uploaded is c
 from __future__ import annotations
 
 import json
-import socket
-import threading
 import time
 from pathlib import Path
 
@@ -20,19 +18,20 @@ from gcs_scripts import mission_protocol
 from gcs_scripts.client import MissionError, VehicleClient
 from gcs_scripts.mission_files import MissionItem, home_item, read_plan
 
+from .test_client_catch_up import FakeVehicle
+
 pytestmark = pytest.mark.unit
 
 RE_REQUEST_S = 0.2
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples" / "missions"
 
 
-class FakeMissionVehicle:
+class FakeMissionVehicle(FakeVehicle):
+    """The catch-up test's loopback vehicle (socket, codec, thread), serving the mission protocol instead."""
+
     def __init__(self, client_port: int) -> None:
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", 0))
+        super().__init__(client_port)
         self.sock.settimeout(0.02)
-        self.dest = ("127.0.0.1", client_port)
-        self.mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=mavlink.MAV_COMP_ID_AUTOPILOT1)
         self.mission: list = []
         self.legacy = False
         self.drop_every = 0  # lose every n-th message sent and received
@@ -42,8 +41,6 @@ class FakeMissionVehicle:
         self._n = 0
         self._upload: dict | None = None
         self.requests = 0
-        self.running = True
-        self.thread = threading.Thread(target=self._serve, daemon=True)
 
     def _lost(self) -> bool:
         self._n += 1
@@ -125,20 +122,13 @@ class FakeMissionVehicle:
         fields = [getattr(m, f) for f in m.get_fieldnames()]
         return self.mav.mission_item_int_encode(255, 190, *fields[2:])
 
-    def close(self) -> None:
-        self.running = False
-        self.thread.join(timeout=2.0)
-        self.sock.close()
-
 
 @pytest.fixture
 def pair(monkeypatch):
     monkeypatch.setattr(mission_protocol, "ITEM_TIMEOUT_S", 0.25)  # the fake answers at once on loopback
-    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    probe.bind(("127.0.0.1", 0))
-    port = probe.getsockname()[1]
-    probe.close()
-    client = VehicleClient(f"udpin:127.0.0.1:{port}", timeout_s=5.0)
+    client = VehicleClient("udpin:127.0.0.1:0", timeout_s=5.0)  # any free port: the fake sends to it
+    port = client.conn.port.getsockname()[1]
+    client.url = f"udpin:127.0.0.1:{port}"
     vehicle = FakeMissionVehicle(port)
     vehicle.thread.start()
     client.connect()
