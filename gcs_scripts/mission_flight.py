@@ -9,10 +9,11 @@ MISSION_CURRENT (seq, total without home, mission_state) and MISSION_ITEM_REACHE
 A mode other than AUTO before then (a pilot or a failsafe took over) ends the wait with :class:`MissionInterrupted`.
 All waits are on vehicle time (:meth:`VehicleClient.wait`).
 
-Time left is an estimate: from the current item on, each altitude change at the vehicle's shaped-reference limits
-(ALT_CLIMB_MAX up, ALT_SINK_MAX down; LAND_SPEED for a landing), plus every hold (WAYPOINT and LOITER_TIME param1,
-CONDITION_DELAY), DO_JUMP loops followed for the repeats not yet seen, RTL at RTL_ALT with RTL_LOIT_TIME over
-home. It ignores the acceleration phases and DO_CHANGE_SPEED, so it runs a little short on long climbs.
+Time left is an estimate: from the current item on, each altitude change as the shaped reference flies it
+(ALT_CLIMB_MAX up, ALT_SINK_MAX down, ALT_ACC_MAX to speed up and slow down: a trapezoid, or a triangle when
+short; LAND_SPEED for a landing), plus every hold (WAYPOINT and LOITER_TIME param1, CONDITION_DELAY), DO_JUMP
+loops followed for the repeats not yet seen, RTL at RTL_ALT with RTL_LOIT_TIME over home. It ignores
+DO_CHANGE_SPEED and the land detector's last second.
 """
 
 from __future__ import annotations
@@ -41,7 +42,7 @@ ALTITUDE_ITEMS = frozenset(
 HOLD_ITEMS = frozenset((C.MAV_CMD_NAV_WAYPOINT, C.MAV_CMD_NAV_LOITER_TIME, C.MAV_CMD_CONDITION_DELAY))
 LANDING_ITEMS = frozenset((C.MAV_CMD_NAV_LAND, C.MAV_CMD_NAV_RETURN_TO_LAUNCH))
 MODE_GRACE_S = 1.0  # a mode change at the mission's end may reach us just before MISSION_CURRENT's COMPLETE
-DEFAULT_RATES = {"ALT_CLIMB_MAX": 2.5, "ALT_SINK_MAX": 1.5, "LAND_SPEED": 50.0, "RTL_ALT": 1500.0}
+DEFAULT_RATES = {"ALT_CLIMB_MAX": 2.5, "ALT_SINK_MAX": 1.5, "ALT_ACC_MAX": 2.5, "LAND_SPEED": 50.0, "RTL_ALT": 1500.0}
 DEFAULT_RATES.update(RTL_LOIT_TIME=5000.0, DISARM_DELAY=10.0)
 
 
@@ -104,6 +105,18 @@ def ends_with_landing(items: list[MissionItem]) -> bool:
     return bool(nav) and nav[-1].command in LANDING_ITEMS
 
 
+def move_s(distance_m: float, speed_mps: float, accel_mps2: float) -> float:
+    """Time to move ``distance_m`` from rest to rest at most ``speed_mps``, speeding up and slowing down at
+    ``accel_mps2``: a trapezoidal speed profile, or a triangular one when the move is too short to reach the speed."""
+    if distance_m <= 0.0:
+        return 0.0
+    if not math.isfinite(accel_mps2):
+        return distance_m / speed_mps
+    if distance_m >= speed_mps**2 / accel_mps2:
+        return distance_m / speed_mps + speed_mps / accel_mps2
+    return 2.0 * math.sqrt(distance_m / accel_mps2)
+
+
 def time_left_s(tracker: MissionTracker, rates: dict[str, float]) -> float:
     """The estimate of the module docstring, from the current item on."""
     items = tracker.items
@@ -113,6 +126,7 @@ def time_left_s(tracker: MissionTracker, rates: dict[str, float]) -> float:
     alt = tracker.alt_m if math.isfinite(tracker.alt_m) else 0.0
     climb, sink = rates["ALT_CLIMB_MAX"], rates["ALT_SINK_MAX"]
     land = rates["LAND_SPEED"] / 100.0
+    acc = rates.get("ALT_ACC_MAX", math.inf)
     reached_now = {s: t for s, t, _a in tracker.reached}
     jumps = dict(tracker.jumps_seen)
     total = 0.0
@@ -130,11 +144,13 @@ def time_left_s(tracker: MissionTracker, rates: dict[str, float]) -> float:
             continue
         if it.command == C.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             rtl = max(alt, rates["RTL_ALT"] / 100.0)
-            return total + (rtl - alt) / climb + rates["RTL_LOIT_TIME"] / 1000.0 + rtl / land
+            return total + move_s(rtl - alt, climb, acc) + rates["RTL_LOIT_TIME"] / 1000.0 + rtl / land
         target = target_alt_m(it, home)
         if target is not None:
-            rate = land if it.command == C.MAV_CMD_NAV_LAND else (climb if target > alt else sink)
-            total += abs(target - alt) / rate
+            if it.command == C.MAV_CMD_NAV_LAND:
+                total += max(alt, 0.0) / land
+            else:
+                total += move_s(abs(target - alt), climb if target > alt else sink, acc)
             alt = target
         if it.command in HOLD_ITEMS and it.param1 > 0:
             hold = it.param1

@@ -71,7 +71,12 @@ def test_upload_download_start(shared_vehicle, capsys, tmp_path, flown, name):
     assert code == 0 and run["ok"], run
     assert run["landed"] == "ON_GROUND" and run["armed"] is False
     assert run["reached"], f"{name}: no MISSION_ITEM_REACHED seen during the flight"
+    # the progress line's time left, as estimated at the start, within a tenth of the flight
+    assert abs(run["estimated_s"] - run["duration_s"]) <= 0.1 * run["duration_s"], run
     flown.append((name, run))
+    print(
+        f"\n{name}: flown in {run['duration_s']:.1f} s of vehicle time, estimated {run['estimated_s']:.1f} s at start"
+    )
 
 
 def test_analyze_reports_each_item(shared_vehicle, capsys, flown):

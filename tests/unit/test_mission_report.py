@@ -130,3 +130,11 @@ def test_mission_checks_hold_each_item_to_wp_alt_acc_and_its_hold(tlog):
     table = report_table(rep, mission_checks(rep, 0.1, 0.01))
     assert "FAIL item2_hold_s" in table and table.count(" ok") == 1
     assert not mission_checks(rep, float("nan"), 0.01)[0]["ok"]
+
+
+def test_move_time_is_the_shaped_references_trapezoid():
+    from gcs_scripts.mission_flight import move_s
+
+    assert move_s(10.0, 2.5, 2.5) == pytest.approx(10.0 / 2.5 + 1.0)  # 1 s lost speeding up and slowing down
+    assert move_s(1.0, 2.5, 2.5) == pytest.approx(2.0 * (1.0 / 2.5) ** 0.5)  # too short to reach 2.5 m/s
+    assert move_s(3.0, 1.5, float("inf")) == pytest.approx(2.0) and move_s(0.0, 1.0, 1.0) == 0.0
