@@ -39,6 +39,8 @@ ALTITUDE_COMMANDS = (
     mavlink.MAV_CMD_NAV_TAKEOFF,
 )
 
+MISSION_TRANSFER = ("MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_CLEAR_ALL")
+
 # Vehicle defaults used when the log holds no PARAM_VALUE (the autopilot's documented parameter table).
 DEFAULT_PARAMS = {"VEH_MASS": 2.5, "VEH_KU": 30.0, "THR_MAX_G": 3.0, "TKOFF_ALT": 10.0}
 
@@ -59,6 +61,7 @@ class MissionLog:
     [(t, seq, total, mission_state)] at each change."""
 
     transfers: list[tuple[float, dict[int, object]]] = field(default_factory=list)
+    replaced_t: list[float] = field(default_factory=list)  # a ground station's COUNT or CLEAR_ALL: a new mission
     reached: list[tuple[float, int]] = field(default_factory=list)
     current: list[tuple[float, int, int, int]] = field(default_factory=list)
 
@@ -74,6 +77,7 @@ class MissionLog:
 
     def _shift(self, epoch: float) -> None:
         self.transfers = [(t - epoch, items) for t, items in self.transfers]
+        self.replaced_t = [t - epoch for t in self.replaced_t]
         self.reached = [(t - epoch, s) for t, s in self.reached]
         self.current = [(t - epoch, s, n, st) for t, s, n, st in self.current]
 
@@ -174,11 +178,15 @@ def read_tlog(path: str | Path) -> FlightLog:
                     )
                     commands.append(Command(ts, msg.command, p))
                 continue
-            if typ in ("MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM") and msg.mission_type == 0:
+            if typ in MISSION_TRANSFER and msg.mission_type == mavlink.MAV_MISSION_TYPE_MISSION:
+                if typ in ("MISSION_ITEM_INT", "MISSION_ITEM"):
+                    if mission.transfers:
+                        mission.transfers[-1][1][msg.seq] = msg
+                    continue
+                if msg.get_srcSystem() != sysid:  # a ground station's COUNT or CLEAR_ALL: a new mission, or none
+                    mission.replaced_t.append(ts)
                 if typ == "MISSION_COUNT":
-                    mission.transfers.append((ts, {}))  # a new transfer, either way
-                elif mission.transfers:
-                    mission.transfers[-1][1][msg.seq] = msg
+                    mission.transfers.append((ts, {}))  # a new transfer, upload or download
                 continue
             if (
                 sysid is None

@@ -245,7 +245,9 @@ def start_and_fly(
         "ended_at_s": end.time_s,
         "duration_s": end.time_s - t_start,
         "estimated_s": estimate,
-        "reached": [{"seq": s, "time_s": t, "alt_m": a} for s, t, a in tracker.reached],
+        # as this client saw them: the last time_boot_ms and GLOBAL_POSITION_INT before each MISSION_ITEM_REACHED
+        # (the vehicle's tlog has the exact tick; `vtol-gcs analyze` reads it)
+        "reached": [{"seq": s, "seen_at_s": t, "alt_seen_m": a} for s, t, a in tracker.reached],
         "jumps": {str(k): v for k, v in tracker.jumps_seen.items()},
         "landed": end.landed,
         "armed": end.armed,

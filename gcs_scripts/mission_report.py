@@ -62,7 +62,9 @@ def mission_report(log: FlightLog) -> dict | None:
         if target is None:  # an item without an altitude (DO_JUMP, CONDITION_DELAY, DO_CHANGE_SPEED)
             target, source = math.nan, "none"
         (est, est_unc), truth = _estimate(log, t), _at(log, "truth", t)
-        moved = next((tc for tc, s, _n, _st in m.current if tc >= t and s != seq), None)
+        # moving past k within this mission: a later upload's or clear's current item is not the end of k's hold
+        upto = next((tt for tt in m.replaced_t if tt > t), math.inf)
+        moved = next((tc for tc, s, _n, _st in m.current if t <= tc < upto and s != seq), None)
         asked = float(item.param1) if item is not None and item.command in HOLD_ITEMS else None
         rows.append(
             {

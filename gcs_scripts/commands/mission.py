@@ -37,11 +37,11 @@ def add_arguments(ap) -> None:
 
 
 def _items_table(items: list[MissionItem]) -> str:
-    head = f"{'seq':>3}  {'command':<24} {'frame':<18} {'param1':>8} {'param2':>8} {'alt':>8}"
+    head = f"{'seq':>3}  {'command':<27} {'frame':<18} {'param1':>8} {'param2':>8} {'alt':>8}"
     lines = [head, "-" * len(head)]
     for it in items:
         lines.append(
-            f"{it.seq:>3}  {command_name(it.command):<24} {frame_name(it.frame):<18} "
+            f"{it.seq:>3}  {command_name(it.command):<27} {frame_name(it.frame):<18} "
             f"{cli_support.fmt(it.param1, '.2f'):>8} {cli_support.fmt(it.param2, '.2f'):>8} {it.z:>8.2f}"
         )
     return "\n".join(lines)
@@ -127,10 +127,10 @@ def start(ctx: Context) -> Result:
     items = client.mission_download()
     data = mission_flight.start_and_fly(client, items, on_progress=ctx.progress.show)
     ctx.progress.done()
-    reached = ", ".join(f"{r['seq']}@{cli_support.fmt(r['alt_m'], '.1f', 'm')}" for r in data["reached"])
+    reached = " ".join(str(r["seq"]) for r in data["reached"])
     text = (
         f"mission flown: {data['items']} items in {data['duration_s']:.1f} s of vehicle time "
-        f"(estimated {data['estimated_s']:.0f} s); reached {reached or 'none reported'}; "
+        f"(estimated {data['estimated_s']:.0f} s); items reached: {reached or 'none reported'}; "
         f"now {data['mode']}, {data['landed']}, {'armed' if data['armed'] else 'disarmed'}"
     )
     return Result(data, text)
