@@ -33,6 +33,9 @@ SPEED = 4.0
 SIX = EXAMPLES / "six_items"
 SIX_REACHED = [1, 2, 3, 4, 5]  # takeoff, waypoint, loiter, change altitude, waypoint; the LAND (6) optional
 FLIGHT_WALL_S = 120.0
+# the frames' _INT twins (MAVSDK's importers give MISSION_ITEM_INT frames)
+INT_FRAME = {mavlink.MAV_FRAME_GLOBAL: mavlink.MAV_FRAME_GLOBAL_INT}
+INT_FRAME[mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT] = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
 
 
 @pytest.fixture(scope="module")
@@ -149,16 +152,27 @@ def test_mavsdk_mission_raw(vehicle, watcher, acc_m, mavsdk_server):
 
     async def fly():
         drone = await connected(System, port)
+        # MAVSDK's own readers of QGroundControl's and Mission Planner's files take the example files as written
+        plan = await drone.mission_raw.import_qgroundcontrol_mission(str(SIX.with_suffix(".plan")))
+        wpl = await drone.mission_raw.import_mission_planner_mission(str(SIX.with_suffix(".waypoints")))
+        # (3.17.4's Mission Planner importer puts an item of its own before the file's home line: left out here)
+        imported = (plan.mission_items, wpl.mission_items[1:])
         await drone.mission_raw.upload_mission(raw)
         back = await drone.mission_raw.download_mission()
         await drone.action.arm()
         await first(drone.telemetry.armed(), bool, 20, "armed")
         await drone.mission_raw.start_mission()
         progress = await to_the_end(drone, "mission_raw")
-        return back, progress
+        return imported, back, progress
 
     since = start_time(watcher)
-    back, progress = run_mavsdk(fly(), log)
+    imported, back, progress = run_mavsdk(fly(), log)
+    for what, got in zip(("the .plan", "the .waypoints"), imported, strict=True):
+        theirs = [(g.command, INT_FRAME.get(g.frame, g.frame), round(g.z, 3), round(g.param1, 3), g.x) for g in got]
+        ours = [
+            (it.command, INT_FRAME.get(it.frame, it.frame), round(it.z, 3), round(it.param1, 3), it.x) for it in items
+        ]
+        assert theirs == ours, f"MAVSDK reads {what} otherwise: {theirs}"
     assert [(b.command, round(b.z, 3)) for b in back[1:]] == [(it.command, round(it.z, 3)) for it in items[1:]]
     landed_and_disarmed(watcher)
     summary = check_flight(flight_rows(vehicle, watcher, since), SIX_REACHED, acc_m, optional=(6,))
