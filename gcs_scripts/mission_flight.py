@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from .client import VehicleClient, VehicleError
+from .client import CommandError, VehicleClient, VehicleError
 from .mission_files import MissionItem, command_name
 from .procedures import _watching, arm_in_guided
 
@@ -212,9 +212,15 @@ def start_and_fly(
         if client.in_the_air():
             client.set_mode("AUTO")
         else:
+            was_armed = client.state.armed
             arm_in_guided(client)
             t_start = client.state.time_s
-            client.mission_start()
+            try:
+                client.mission_start()
+            except CommandError:
+                if not was_armed:
+                    client.disarm()  # armed here for nothing: leave the vehicle as it was
+                raise
         landing = ends_with_landing(items)
         left_auto: dict[str, float] = {}
         seen_air = {"yes": False}

@@ -17,7 +17,7 @@ import pytest
 
 from gcs_scripts import cli
 from gcs_scripts.client import mavlink
-from gcs_scripts.mission_files import read_mission, read_waypoints
+from gcs_scripts.mission_files import read_mission, read_waypoints, renumber, write_waypoints
 
 pytestmark = pytest.mark.sitl
 
@@ -77,6 +77,19 @@ def test_upload_download_start(shared_vehicle, capsys, tmp_path, flown, name):
     print(
         f"\n{name}: flown in {run['duration_s']:.1f} s of vehicle time, estimated {run['estimated_s']:.1f} s at start"
     )
+
+
+def test_start_without_takeoff_is_refused_with_the_reason(shared_vehicle, capsys, tmp_path):
+    url = shared_vehicle.urls["tcp"]
+    items = read_mission(EXAMPLES / "six_items.plan").items
+    path = tmp_path / "no_takeoff.waypoints"
+    write_waypoints(path, renumber([items[0], *items[2:]]))
+    code, up = gcs(capsys, "mission", "upload", str(path), "--url", url)
+    assert code == 0, up
+    code, run = gcs(capsys, "mission", "start", "--url", url, "--timeout", "60")
+    assert code == 1 and "MISSION_START refused" in run["error"] and "Missing Takeoff Cmd" in run["error"], run
+    st = shared_vehicle.client.wait(lambda s: not s.armed, 5.0, "disarmed again")  # start armed it; it disarms
+    assert st.landed == "ON_GROUND"
 
 
 def test_analyze_reports_each_item(shared_vehicle, capsys, flown):
