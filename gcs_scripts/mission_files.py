@@ -139,20 +139,7 @@ def renumber(items: list[MissionItem]) -> list[MissionItem]:
 
 
 # -- QGC WPL 110 ------------------------------------------------------------------------------------------
-WPL_FIELDS = (
-    "seq",
-    "current",
-    "frame",
-    "command",
-    "param1",
-    "param2",
-    "param3",
-    "param4",
-    "x",
-    "y",
-    "z",
-    "autocontinue",
-)
+WPL_FIELDS = tuple("seq current frame command param1 param2 param3 param4 x y z autocontinue".split())  # mavwp's order
 
 
 def read_waypoints(path: str | Path) -> Mission:
@@ -301,6 +288,9 @@ def _plan_item(path: Path, index: int, obj: object, seq: int) -> tuple[MissionIt
     if jump_id is not None and not isinstance(jump_id, int):
         raise MissionFileError(path, where, '"doJumpId" must be an integer')
     frame = obj["frame"]
+    if frame in GLOBAL_FRAMES and math.isnan(values[6]):
+        # QGroundControl's "calculated above terrain" mode (AltitudeMode 3) leaves the altitude to upload time
+        raise MissionFileError(path, where, "no altitude (param7 null): give the item a relative or AMSL altitude")
     item = MissionItem(
         seq=seq,
         frame=frame,

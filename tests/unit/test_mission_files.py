@@ -120,6 +120,7 @@ def test_fence_and_rally_are_ignored_with_a_warning(tmp_path):
         (plan_doc([simple(22, 5, params=[0, 0, 0])]), "item 1", '"params" must be a list of 7'),
         (plan_doc([simple(22, 5, params=[0, "x", 0, 0, 0, 0, 5])]), "item 1", "param2 'x' is not a number"),
         (plan_doc([simple(177, 0, p1=9, frame=2)]), "item 1", "DO_JUMP to doJumpId 9: no item has it"),
+        (plan_doc([simple(22, 5), simple(16, None, frame=0)]), "item 2", "no altitude (param7 null)"),
         ({"fileType": "Plan", "mission": {"items": []}}, "", "plannedHomePosition"),
         ({"fileType": "KML"}, "", 'no "fileType": "Plan"'),
     ],
