@@ -79,6 +79,14 @@ def test_upload_download_start(shared_vehicle, capsys, tmp_path, flown, name):
     )
 
 
+def test_set_current_moves_the_current_item(shared_vehicle, capsys):
+    url = shared_vehicle.urls["tcp"]
+    assert gcs(capsys, "mission", "upload", str(EXAMPLES / "six_items.plan"), "--url", url)[0] == 0
+    shared_vehicle.client.mission_set_current(3)  # MAV_CMD_DO_SET_MISSION_CURRENT, accepted on the ground
+    code, st = gcs(capsys, "mission", "status", "--url", url)
+    assert code == 0 and st["seq"] == 3 and st["total"] == 6, st
+
+
 def test_start_without_takeoff_is_refused_with_the_reason(shared_vehicle, capsys, tmp_path):
     url = shared_vehicle.urls["tcp"]
     items = read_mission(EXAMPLES / "six_items.plan").items
