@@ -26,7 +26,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from .client import CommandError, VehicleClient, VehicleError
 from .mission_files import MissionItem, command_name
-from .procedures import _watching, arm_in_guided
+from .procedures import arm_in_guided, watching
 
 C = mavlink
 ALTITUDE_ITEMS = frozenset(
@@ -207,7 +207,7 @@ def start_and_fly(
         if on_progress is not None:
             on_progress(progress_line(tracker, rates, client.state.mode))
 
-    with _watching(client, watch):
+    with watching(client, watch):
         t_start = client.state.time_s
         if client.in_the_air():
             client.set_mode("AUTO")

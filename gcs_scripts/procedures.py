@@ -40,7 +40,7 @@ class WrongState(ProcedureError):
 
 
 @contextlib.contextmanager
-def _watching(client: VehicleClient, on_message: Callable | None):
+def watching(client: VehicleClient, on_message: Callable | None):
     """``on_message`` sees every message the client reads while the procedure runs."""
     if on_message is not None:
         client.listeners.append(on_message)
@@ -87,7 +87,7 @@ def takeoff_and_hold(
 ) -> dict:
     """GUIDED, wait for the pre-arm checks, arm, NAV_TAKEOFF to ``alt_m`` and wait until it is held."""
     check_alt(alt_m)
-    with _watching(client, on_message):
+    with watching(client, on_message):
         landed = client.landed_state()
         if landed in IN_AIR_STATES:
             raise WrongState(
@@ -119,7 +119,7 @@ def goto_and_hold(
 ) -> dict:
     """DO_CHANGE_ALTITUDE to ``alt_m`` (relative to home) and wait until it is held."""
     check_alt(alt_m)
-    with _watching(client, on_message):
+    with watching(client, on_message):
         landed = client.landed_state()
         if landed not in IN_AIR_STATES:
             raise WrongState(f"the vehicle is not flying ({landed}): take off first", landed)
@@ -142,7 +142,7 @@ def goto_and_hold(
 
 def land_and_wait(client: VehicleClient, on_message: Callable | None = None) -> dict:
     """NAV_LAND and wait until the vehicle reports itself on the ground and disarmed."""
-    with _watching(client, on_message):
+    with watching(client, on_message):
         landed = client.landed_state()
         start_alt = client.state.alt_m
         t_cmd = client.state.time_s
