@@ -9,14 +9,16 @@ vehicle's TCP port, each with its own connection, as a user would run them one a
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
 
 from gcs_scripts import cli
-from gcs_scripts.client import mavlink
+from gcs_scripts.client import VehicleClient, mavlink
 from gcs_scripts.mission_files import read_mission, read_waypoints, renumber, write_waypoints
 
 pytestmark = pytest.mark.sitl
@@ -87,6 +89,32 @@ def test_set_current_moves_the_current_item(shared_vehicle, capsys):
     assert code == 0 and st["seq"] == 3 and st["total"] == 6, st
 
 
+def test_start_ends_when_the_vehicle_leaves_auto(shared_vehicle, tmp_path):
+    """A pilot's mode change mid-mission: ``mission start`` fails at once, saying where and to what."""
+    items = read_mission(EXAMPLES / "six_items.plan").items
+    home, takeoff = items[0], items[1]
+    loiter = replace(takeoff, seq=2, command=mavlink.MAV_CMD_NAV_LOITER_UNLIM, z=4.0)
+    path = tmp_path / "loiter_forever.waypoints"
+    write_waypoints(path, [home, replace(takeoff, z=4.0), loiter])
+    url = shared_vehicle.urls["tcp"]
+    cmd = [sys.executable, "-m", "gcs_scripts", "mission"]
+    assert subprocess.run([*cmd, "upload", str(path), "--url", url], capture_output=True, timeout=60).returncode == 0
+    run = subprocess.Popen([*cmd, "start", "--url", url, "--json"], stdout=subprocess.PIPE, text=True)
+    client = VehicleClient(url, timeout_s=20.0).connect()  # a fresh link: nothing stale queued on it
+    try:
+        client.wait(lambda s: s.mode == "AUTO" and abs(s.alt_m - 4.0) < 0.3, 60.0, "AUTO at 4 m", hold_s=1.0)
+        client.set_mode("LOITER")
+        out, _ = run.communicate(timeout=60)
+        res = json.loads(out.strip().splitlines()[-1])
+        assert run.returncode == 1 and "mission interrupted at item 2: the vehicle switched to LOITER" in res["error"]
+        client.land()
+        client.wait_landed(vehicle_s=60.0)
+    finally:
+        client.close()
+        if run.poll() is None:
+            run.kill()
+
+
 def test_start_without_takeoff_is_refused_with_the_reason(shared_vehicle, capsys, tmp_path):
     url = shared_vehicle.urls["tcp"]
     items = read_mission(EXAMPLES / "six_items.plan").items
@@ -96,7 +124,11 @@ def test_start_without_takeoff_is_refused_with_the_reason(shared_vehicle, capsys
     assert code == 0, up
     code, run = gcs(capsys, "mission", "start", "--url", url, "--timeout", "60")
     assert code == 1 and "MISSION_START refused" in run["error"] and "Missing Takeoff Cmd" in run["error"], run
-    st = shared_vehicle.client.wait(lambda s: not s.armed, 5.0, "disarmed again")  # start armed it; it disarms
+    client = VehicleClient(url, timeout_s=20.0).connect()  # a fresh link: nothing stale queued on it
+    try:
+        st = client.wait(lambda s: not s.armed, 5.0, "disarmed again")  # start disarms what it armed
+    finally:
+        client.close()
     assert st.landed == "ON_GROUND"
 
 
@@ -111,8 +143,10 @@ def test_analyze_reports_each_item(shared_vehicle, capsys, flown):
     assert code == 0, rep
     rows = rep["mission"]["reached"]
     assert rep["mission"]["transfers"] >= len(FLIGHTS)
-    expected = sum(len(run["reached"]) for _n, run in flown)
-    assert len(rows) == expected, f"the tlog holds {len(rows)} reached events, the flights saw {expected}"
+    starts = [run["started_at_s"] for _n, run in flown] + [math.inf]
+    for k, (name, run) in enumerate(flown):  # each flight's events in the tlog, as the command saw them
+        seqs = [r["seq"] for r in rows if starts[k] <= r["reached_at_s"] < min(starts[k + 1], run["ended_at_s"] + 1.0)]
+        assert seqs == [r["seq"] for r in run["reached"]], f"{name}: the tlog has {seqs}"
     for r in rows:
         assert r["target_from"] in ("item", "none"), r  # none: DO_JUMP, no altitude
         if r["target_from"] == "item":
