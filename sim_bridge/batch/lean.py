@@ -1,0 +1,147 @@
+"""The lean closed loop for sweeps: one seeded flight (take off, hold, optionally land) and only what its metrics need.
+
+The same :class:`~autopilot.core.flight.FlightCore`, :class:`~sim_bridge.plant.dynamics.VerticalPlant` and ISA
+barometer as ``vtol-sim`` + ``vtol-autopilot``, with the barometer's noise drawn from ``default_rng(seed)`` as the
+sim draws it, so a lean flight and a SITL flight with the same seed see the same noise. Unlike
+:class:`~sim_bridge.batch.closed_loop.ClosedLoop` it keeps no per-tick trace of a dozen series: five preallocated
+lists (true altitude and climb, estimate, motor command) that :mod:`.flight_metrics` reads once at the end.
+No GPS receiver and no battery: the altitude loop reads neither.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from autopilot.core.flight import CoreInputs, FlightCore
+from autopilot.core.params import ParamSet
+from sim_bridge.plant.baro import isa_pressure_hpa, isa_temperature_c
+from sim_bridge.plant.dynamics import PlantParams, VerticalPlant
+from sim_bridge.plant.faults import SensorFaults
+
+from .flight_metrics import FlightRecord, flight_metrics
+
+SCENARIOS = ("takeoff", "hold", "land")
+PREARM_TIMEOUT_S = 5.0
+LAND_TIMEOUT_S = 120.0
+ENVELOPE_EVERY_S = 0.1  # the altitude kept for the envelope plot: one sample per 0.1 s of vehicle time
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """``kind``: takeoff (take off to ``alt_m``, hold ``hold_s`` after first reaching the band, stop), hold (the
+    same, the hold figures over the whole hold rather than from settling) or land (the demo's flight: the
+    takeoff and hold, then LAND until disarmed). ``band_pct``: the settling band, % of the step (analyze's
+    ``--band``); ``timeout_s``: vehicle time allowed to reach the band."""
+
+    kind: str = "takeoff"
+    alt_m: float = 10.0
+    hold_s: float = 5.0
+    band_pct: float = 2.0
+    timeout_s: float = 60.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in SCENARIOS:
+            raise ValueError(f"scenario {self.kind!r}: use one of {', '.join(SCENARIOS)}")
+        for name in ("alt_m", "band_pct", "timeout_s"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
+                raise ValueError(f"scenario.{name} must be a positive number, got {getattr(self, name)!r}")
+        if not (math.isfinite(self.hold_s) and self.hold_s >= 0):
+            raise ValueError(f"scenario.hold_s must be >= 0, got {self.hold_s!r}")
+
+
+@dataclass(frozen=True)
+class SimTruth:
+    """The simulated vehicle and its sensors, named as ``vtol-sim``'s options (``mass`` is ``--mass``...)."""
+
+    mass: float = 2.5
+    ku: float = 30.0
+    drag: float = 0.5
+    baro_noise: float = 0.1
+    field_amsl: float = 0.0
+    gust_n: float = 0.0
+    gust_at: float = 0.0
+    gust_for: float = 1e9
+    rate_hz: float = 100.0
+
+    def plant(self) -> VerticalPlant:
+        faults = SensorFaults(gust_n=self.gust_n, gust_at_s=self.gust_at, gust_for_s=self.gust_for)
+        params = PlantParams(mass_kg=self.mass, thrust_coeff_n=self.ku, drag_nspm=self.drag)
+        # One RK4 step a tick (the sim takes 4): with the drag's time constant m/B of seconds the two agree to
+        # within 1e-12 m, and the plant is a fifth of a lean tick's cost.
+        return VerticalPlant(params, disturbance=faults.disturbance(), substeps=1)
+
+
+@dataclass
+class LeanFlight:
+    """One flight: ``fly()`` returns its metrics (the names of ``vtol-gcs analyze``) and the 10 Hz altitude."""
+
+    scenario: Scenario = field(default_factory=Scenario)
+    truth: SimTruth = field(default_factory=SimTruth)
+    params: dict[str, float] = field(default_factory=dict)
+    seed: int = 1
+
+    def fly(self) -> tuple[dict, np.ndarray]:
+        sc, truth = self.scenario, self.truth
+        dt = 1.0 / truth.rate_hz
+        core = FlightCore(ParamSet(self.params))
+        plant = truth.plant()
+        n_max = int(math.ceil((PREARM_TIMEOUT_S + sc.timeout_s + sc.hold_s + LAND_TIMEOUT_S) / dt)) + 2
+        rng = np.random.default_rng(self.seed)  # the sim's barometer stream: vtol-sim --seed
+        noise = (rng.standard_normal(n_max) * truth.baro_noise).tolist() if truth.baro_noise > 0 else [0.0] * n_max
+        field_m = truth.field_amsl
+        temp_c = isa_temperature_c(field_m)
+        zs, vs, ez, ev, us = ([0.0] * n_max for _ in range(5))
+        step, pstep = core.step, plant.step
+        k = 0
+
+        def tick() -> float:
+            """One control period (as ClosedLoop.tick); returns the true altitude after it."""
+            nonlocal k
+            z = plant.alt_m
+            zs[k] = z
+            vs[k] = plant.climb_mps
+            out = step(CoreInputs(k * dt, isa_pressure_hpa(field_m + z + noise[k]), temp_c), dt)
+            est = out.estimate
+            ez[k] = est.alt_m
+            ev[k] = est.climb_mps
+            us[k] = u = out.u
+            pstep(u, dt)
+            k += 1
+            return plant.alt_m
+
+        end = round(PREARM_TIMEOUT_S / dt)
+        while k < end and core.prearm_failures():
+            tick()
+        rec = FlightRecord(dt_s=dt, target_m=sc.alt_m, band_pct=sc.band_pct, hold_from_reach=sc.kind == "hold")
+        for result in (core.arm(), core.takeoff(sc.alt_m)):
+            if not result.ok:
+                raise RuntimeError(f"{result.reason} at t = {k * dt:.2f} s")
+        rec.takeoff_k = k
+        band_m = sc.band_pct / 100.0 * sc.alt_m
+        target, hold_n = sc.alt_m, round(sc.hold_s / dt)
+        end = k + round(sc.timeout_s / dt)
+        while k < end:
+            if abs(tick() - target) <= band_m:
+                end = k + hold_n
+                break
+        while k < end:
+            tick()
+        rec.step_end_k = k
+        if sc.kind == "land":
+            result = core.land()
+            if not result.ok:
+                raise RuntimeError(f"land refused: {result.reason}")
+            end = k + round(LAND_TIMEOUT_S / dt)
+            while k < end and core.armed:
+                tick()
+            rec.landed_disarmed = not core.armed and plant.alt_m <= 1e-3
+        rec.n = k
+        every = max(1, round(ENVELOPE_EVERY_S / dt))
+        alt = np.asarray(zs[:k])
+        rec.alt, rec.climb, rec.est_alt, rec.est_climb = alt, np.asarray(vs[:k]), np.asarray(ez[:k]), np.asarray(ev[:k])
+        rec.u = np.asarray(us[:k])
+        rec.ku_model, rec.thrust_limit_n = core.model.thrust_coeff_n, core.model.thrust_max_n
+        return flight_metrics(rec, landing=sc.kind == "land"), alt[rec.takeoff_k :: every].copy()

@@ -1,0 +1,52 @@
+"""One run of a sweep, as a worker flies it: run k's inputs (from the spec), the flight, its row of results.
+
+A run that raises is a row too, ``error`` holding the last line of its traceback: it never stops the sweep.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import traceback
+
+from sim_bridge.batch.lean import LeanFlight, SimTruth
+
+from .spec import Spec
+
+
+def split_inputs(values: dict[str, float]) -> tuple[SimTruth, dict[str, float]]:
+    """``sim.*`` values as the simulated vehicle, ``param.*`` as autopilot parameters."""
+    sim = {k[4:]: v for k, v in values.items() if k.startswith("sim.")}
+    params = {k[6:]: v for k, v in values.items() if k.startswith("param.")}
+    return dataclasses.replace(SimTruth(), **sim), params
+
+
+def _last_line(exc: BaseException) -> str:
+    lines = traceback.format_exception_only(type(exc), exc)
+    return lines[-1].strip() if lines else type(exc).__name__
+
+
+def fly_run(spec: Spec, k: int) -> dict:
+    """Run ``k``: {run, noise_seed, inputs..., metrics..., passed, error, alt_trace_m}."""
+    values, noise_seed = spec.inputs(k)
+    row: dict = {"run": k, "noise_seed": noise_seed, **values}
+    try:
+        if spec.mode == "sitl":
+            from .sitl_flight import fly_sitl  # imported on demand: it starts processes
+
+            metrics, trace = fly_sitl(spec.scenario, values, noise_seed)
+        else:
+            truth, params = split_inputs(values)
+            metrics, trace = LeanFlight(spec.scenario, truth, params, noise_seed).fly()
+    except Exception as exc:  # recorded, never raised: one bad run must not stop the sweep
+        row.update(passed=False, error=_last_line(exc), alt_trace_m=[])
+        return row
+    row.update(metrics)
+    row["passed"] = all(c.holds(metrics.get(c.metric)) for c in spec.criteria)
+    row["error"] = ""
+    row["alt_trace_m"] = [float(x) for x in trace]
+    return row
+
+
+def fly_chunk(spec: Spec, runs: list[int]) -> list[dict]:
+    """Several runs in one task (fewer, longer tasks keep the scheduler's share small)."""
+    return [fly_run(spec, k) for k in runs]

@@ -1,0 +1,243 @@
+"""A sweep's spec (TOML, read with :mod:`tomllib`), checked whole before anything runs, and run k's inputs.
+
+    [sweep]     scenario, runs, repeat, seed, mode
+    [scenario]  alt_m, hold_s, band_pct, timeout_s
+    [vary]      "sim.NAME" / "param.NAME" = { uniform = [lo, hi] } | { normal = [mean, std] } | { values = [...] }
+    [fixed]     "sim.NAME" / "param.NAME" = value (the same for every run)
+    [criteria]  METRIC = "<= 2" (also <, >=, >): a run passes when every criterion holds
+
+``sim.NAME`` means what ``vtol-sim --NAME`` means (``sim.mass`` is ``--mass``, ``sim.baro_noise`` ``--baro-noise``);
+``param.NAME`` is a parameter of the autopilot's table. Any mistake is a :class:`SpecError` with one line that
+says what and where (the CLI prints it and exits 2). Run k's inputs and its noise seed come from (seed, k) alone,
+so a run's result does not depend on the worker, the order or the cluster that flew it.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import operator
+import re
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+import numpy as np
+
+from autopilot.core.errors import ConfigError
+from autopilot.core.params import SPECS
+from sim_bridge.batch.flight_metrics import LANDING_ONLY, METRICS
+from sim_bridge.batch.lean import SCENARIOS, Scenario, SimTruth
+
+MODES = ("closed_loop", "sitl")
+SWEEP_KEYS = {"scenario": str, "runs": int, "repeat": int, "seed": int, "mode": str}
+SCENARIO_KEYS = {f.name for f in fields(Scenario)} - {"kind"}
+SIM_KEYS = tuple(f.name for f in fields(SimTruth))
+DISTRIBUTIONS = ("uniform", "normal", "values")
+OPS = {"<=": operator.le, "<": operator.lt, ">=": operator.ge, ">": operator.gt}
+CRITERION = re.compile(r"^\s*(<=|>=|<|>)\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*$")
+SECTIONS = ("sweep", "scenario", "vary", "fixed", "criteria")
+MAX_RUNS = 10_000_000
+
+
+class SpecError(ConfigError):
+    """A spec that cannot be flown: the message is one line naming the key."""
+
+
+@dataclass(frozen=True)
+class Vary:
+    key: str  # "sim.mass", "param.ALT_KP"
+    kind: str  # uniform | normal | values
+    args: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class Criterion:
+    metric: str
+    op: str
+    limit: float
+
+    def holds(self, value) -> bool:
+        return (
+            value is not None
+            and not (isinstance(value, float) and math.isnan(value))
+            and bool(OPS[self.op](float(value), self.limit))
+        )
+
+    def __str__(self) -> str:
+        return f"{self.metric} {self.op} {self.limit:g}"
+
+
+@dataclass(frozen=True)
+class Spec:
+    scenario: Scenario
+    runs: int
+    repeat: int = 1
+    seed: int = 1
+    mode: str = "closed_loop"
+    vary: tuple[Vary, ...] = ()
+    fixed: dict[str, float] = field(default_factory=dict)
+    criteria: tuple[Criterion, ...] = ()
+
+    @property
+    def grid(self) -> list[tuple[float, ...]] | None:
+        """The grid's points when every [vary] entry is a ``values`` list (flown ``repeat`` times), else None."""
+        if not self.vary or any(v.kind != "values" for v in self.vary):
+            return None
+        return list(itertools.product(*(v.args for v in self.vary)))
+
+    @property
+    def total_runs(self) -> int:
+        grid = self.grid
+        return len(grid) * self.repeat if grid is not None else self.runs
+
+    @property
+    def input_keys(self) -> list[str]:
+        return [v.key for v in self.vary]
+
+    def inputs(self, k: int) -> tuple[dict[str, float], int]:
+        """(input values by key, noise seed) of run ``k``: from (seed, k) alone."""
+        seq = np.random.SeedSequence([self.seed, k])
+        noise_seed = int(seq.generate_state(1, np.uint32)[0])
+        grid = self.grid
+        values = dict(self.fixed)
+        if grid is not None:
+            values.update(zip(self.input_keys, grid[k % len(grid)], strict=True))
+            return values, noise_seed
+        rng = np.random.default_rng(seq.spawn(1)[0])
+        for v in self.vary:
+            if v.kind == "uniform":
+                values[v.key] = float(rng.uniform(v.args[0], v.args[1]))
+            elif v.kind == "normal":
+                values[v.key] = float(rng.normal(v.args[0], v.args[1]))
+            else:
+                values[v.key] = float(v.args[int(rng.integers(len(v.args)))])
+        return values, noise_seed
+
+
+def valid_keys() -> list[str]:
+    return [f"sim.{k}" for k in SIM_KEYS] + [f"param.{k}" for k in SPECS]
+
+
+def _table(doc: dict, name: str) -> dict:
+    t = doc.get(name, {})
+    if not isinstance(t, dict):
+        raise SpecError(f"[{name}] must be a table")
+    return t
+
+
+def _number(where: str, v) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+        raise SpecError(f"{where}: {v!r} is not a finite number")
+    return float(v)
+
+
+def _check_key(where: str, key: str) -> None:
+    if key not in valid_keys():
+        raise SpecError(f"{where}: unknown key {key!r}; valid keys: {', '.join(valid_keys())}")
+
+
+def _check_param_range(where: str, key: str, lo: float, hi: float) -> None:
+    if key.startswith("param."):
+        s = SPECS[key[6:]]
+        if lo < s.min or hi > s.max:
+            raise SpecError(
+                f"{where}: {lo:g} … {hi:g} leaves {s.name}'s range [{s.min:g}, {s.max:g}] {s.unit}".rstrip()
+            )
+
+
+def _vary(key: str, entry) -> Vary:
+    where = f"[vary] {key!r}"
+    _check_key("[vary]", key)
+    if not isinstance(entry, dict) or len(entry) != 1 or next(iter(entry)) not in DISTRIBUTIONS:
+        raise SpecError(f"{where}: give exactly one of {', '.join(DISTRIBUTIONS)}, e.g. {{ uniform = [2.0, 3.0] }}")
+    kind, raw = next(iter(entry.items()))
+    if not isinstance(raw, list) or not raw:
+        raise SpecError(f"{where}: {kind} takes a list of numbers")
+    args = tuple(_number(where, x) for x in raw)
+    if kind == "uniform":
+        if len(args) != 2 or not args[0] <= args[1]:
+            raise SpecError(f"{where}: uniform = [lo, hi] with lo <= hi, got {list(args)}")
+        _check_param_range(where, key, *args)
+    elif kind == "normal":
+        if len(args) != 2 or not args[1] >= 0:
+            raise SpecError(f"{where}: normal = [mean, std] with std >= 0, got {list(args)}")
+    else:
+        _check_param_range(where, key, min(args), max(args))
+    return Vary(key, kind, args)
+
+
+def _criterion(metric: str, text, scenario: str) -> Criterion:
+    where = f"[criteria] {metric}"
+    if metric not in METRICS:
+        raise SpecError(f"{where}: unknown metric; valid metrics: {', '.join(METRICS)}")
+    m = CRITERION.match(text) if isinstance(text, str) else None
+    if m is None:
+        raise SpecError(f'{where} = {text!r}: write it as "<= 2" (operators <=, <, >=, >)')
+    op, limit = m.group(1), float(m.group(2))
+    unit, lowest, highest = METRICS[metric]
+    if metric in LANDING_ONLY and scenario != "land":
+        raise SpecError(f'{where}: a {scenario} flight never lands, so it has no {metric}; use scenario = "land"')
+    impossible = (op == "<=" and limit < lowest) or (op == "<" and limit <= lowest)
+    impossible |= (op == ">=" and limit > highest) or (op == ">" and limit >= highest)
+    if impossible:
+        raise SpecError(f"{where} {op} {limit:g}: impossible, {metric} is never below {lowest:g} nor above {highest:g}")
+    return Criterion(metric, op, limit)
+
+
+def parse(doc: dict) -> Spec:
+    """A :class:`Spec` from a TOML document's tables; raises :class:`SpecError`."""
+    for name in doc:
+        if name not in SECTIONS:
+            raise SpecError(f"unknown section [{name}]; valid sections: {', '.join(SECTIONS)}")
+    sw = _table(doc, "sweep")
+    for key, value in sw.items():
+        if key not in SWEEP_KEYS:
+            raise SpecError(f"[sweep] unknown key {key!r}; valid keys: {', '.join(SWEEP_KEYS)}")
+        if not isinstance(value, SWEEP_KEYS[key]) or isinstance(value, bool):
+            raise SpecError(
+                f"[sweep] {key} = {value!r}: must be a{'n integer' if SWEEP_KEYS[key] is int else ' string'}"
+            )
+    kind = sw.get("scenario", "takeoff")
+    if kind == "mission":
+        raise SpecError('[sweep] scenario = "mission": not available yet (needs missions in the core, issue 13)')
+    if kind not in SCENARIOS:
+        raise SpecError(f"[sweep] scenario = {kind!r}: use one of {', '.join(SCENARIOS)}")
+    mode = sw.get("mode", "closed_loop")
+    if mode not in MODES:
+        raise SpecError(f"[sweep] mode = {mode!r}: use one of {', '.join(MODES)}")
+    runs, repeat = sw.get("runs", 100), sw.get("repeat", 1)
+    if not (1 <= runs <= MAX_RUNS) or not (1 <= repeat <= MAX_RUNS):
+        raise SpecError(f"[sweep] runs = {runs}, repeat = {repeat}: each must be 1 … {MAX_RUNS}")
+    sc = _table(doc, "scenario")
+    for key in sc:
+        if key not in SCENARIO_KEYS:
+            raise SpecError(f"[scenario] unknown key {key!r}; valid keys: {', '.join(sorted(SCENARIO_KEYS))}")
+    try:
+        scenario = Scenario(kind, **{k: _number(f"[scenario] {k}", v) for k, v in sc.items()})
+    except ValueError as exc:
+        raise SpecError(f"[scenario] {exc}") from None
+    vary = tuple(_vary(k, v) for k, v in _table(doc, "vary").items())
+    fixed = {}
+    for key, value in _table(doc, "fixed").items():
+        _check_key("[fixed]", key)
+        fixed[key] = _number(f"[fixed] {key}", value)
+        _check_param_range(f"[fixed] {key!r}", key, fixed[key], fixed[key])
+    both = set(fixed) & {v.key for v in vary}
+    if both:
+        raise SpecError(f"{sorted(both)[0]!r} is both in [vary] and in [fixed]")
+    criteria = tuple(_criterion(k, v, kind) for k, v in _table(doc, "criteria").items())
+    spec = Spec(scenario, runs, repeat, sw.get("seed", 1), mode, vary, fixed, criteria)
+    if spec.total_runs > MAX_RUNS:
+        raise SpecError(f"the grid gives {spec.total_runs} runs, more than {MAX_RUNS}")
+    return spec
+
+
+def load(path: Path) -> Spec:
+    try:
+        doc = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise SpecError(f"{path}: {exc.strerror}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise SpecError(f"{path}: not TOML: {exc}") from None
+    return parse(doc)
