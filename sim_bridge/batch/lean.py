@@ -82,6 +82,7 @@ class LeanFlight:
     truth: SimTruth = field(default_factory=SimTruth)
     params: dict[str, float] = field(default_factory=dict)
     seed: int = 1
+    ticks: int = field(default=0, init=False)  # control periods the last fly() took
 
     def fly(self) -> tuple[dict, np.ndarray]:
         sc, truth = self.scenario, self.truth
@@ -138,7 +139,7 @@ class LeanFlight:
             while k < end and core.armed:
                 tick()
             rec.landed_disarmed = not core.armed and plant.alt_m <= 1e-3
-        rec.n = k
+        rec.n = self.ticks = k
         every = max(1, round(ENVELOPE_EVERY_S / dt))
         alt = np.asarray(zs[:k])
         rec.alt, rec.climb, rec.est_alt, rec.est_climb = alt, np.asarray(vs[:k]), np.asarray(ez[:k]), np.asarray(ev[:k])

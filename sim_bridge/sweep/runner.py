@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -72,8 +73,10 @@ def run_sweep(
     resume: bool = False,
     progress: bool = True,
     client: Client | None = None,
+    on_result: Callable[[int], None] | None = None,
 ) -> SweepRun:
-    """Fly every run of ``spec`` missing from ``out`` (all of them without ``resume``) and write the outputs."""
+    """Fly every run of ``spec`` missing from ``out`` (all of them without ``resume``) and write the outputs.
+    ``on_result(runs flown so far)`` is called as results arrive."""
     out.mkdir(parents=True, exist_ok=True)
     rows = outputs.read_results(out, spec) if resume else []
     done = {r["run"] for r in rows}
@@ -94,6 +97,8 @@ def run_sweep(
             rows.extend(got)
             if bar is not None:
                 bar.update(len(got))
+            if on_result is not None:
+                on_result(len(rows) - len(done))
             now = time.monotonic()
             if now - last_flush >= FLUSH_S:
                 outputs.write_results(out, spec, rows)

@@ -1,0 +1,70 @@
+"""``vtol-sweep --bench``: runs per second with 1 and 2 workers, the speed-up, and the lean loop's real-time factor.
+
+The real-time factor is one worker's: vehicle seconds flown per wall second of a 60 s lean flight (take off to
+10 m and hold), the best of five. The sweep figures time a 10 m takeoff-and-hold sweep on an embedded
+LocalCluster, from the first task submitted to the last result (the cluster's start is not counted).
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+from sim_bridge.batch.lean import LeanFlight, Scenario
+
+from .spec import parse
+
+FLIGHT_S = 60.0
+HOLD_STARTS_S = 6.2  # the pre-arm wait and the climb to 10 m before the hold
+BENCH_SPEC = {
+    "sweep": {"scenario": "takeoff", "seed": 1},
+    "scenario": {"alt_m": 10.0, "hold_s": 5.0},
+    "vary": {"sim.mass": {"uniform": [2.3, 2.7]}, "sim.baro_noise": {"uniform": [0.05, 0.2]}},
+}
+
+
+def realtime_factor(repeats: int = 5) -> dict:
+    """Vehicle s per wall s of one lean flight lasting ``FLIGHT_S`` of vehicle time (best of ``repeats``)."""
+    flight = LeanFlight(Scenario("takeoff", 10.0, hold_s=FLIGHT_S - HOLD_STARTS_S))
+    best, vehicle_s = 0.0, 0.0
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        flight.fly()
+        wall = time.perf_counter() - t0
+        vehicle_s = flight.ticks / flight.truth.rate_hz
+        best = max(best, vehicle_s / wall)
+    return {"vehicle_s": vehicle_s, "realtime_factor": best}
+
+
+def sweep_rate(runs: int, workers: int) -> float:
+    from distributed import Client, LocalCluster
+
+    from .runner import run_sweep
+
+    spec = parse({**BENCH_SPEC, "sweep": {**BENCH_SPEC["sweep"], "runs": runs}})
+    with LocalCluster(n_workers=workers, threads_per_worker=1, dashboard_address=None, silence_logs=40) as cluster:
+        with Client(cluster) as client:
+            client.submit(sum, [1]).result()  # the workers are up
+            with tempfile.TemporaryDirectory() as tmp:
+                res = run_sweep(spec, Path(tmp), progress=False, client=client)
+    return res.summary["runs_per_s"]
+
+
+def run_bench(runs: int = 200) -> dict:
+    rtf = realtime_factor()
+    one, two = sweep_rate(runs, 1), sweep_rate(runs, 2)
+    out = {
+        "runs": runs,
+        "runs_per_s_1_worker": one,
+        "runs_per_s_2_workers": two,
+        "speedup": two / one,
+        "flight_vehicle_s": rtf["vehicle_s"],
+        "realtime_factor_1_worker": rtf["realtime_factor"],
+    }
+    out["text"] = (
+        f"vtol-sweep --bench: {runs} runs (takeoff to 10 m, 5 s hold): {one:.1f} runs/s on 1 worker, "
+        f"{two:.1f} runs/s on 2 (speed-up {two / one:.2f}); one worker flies a {rtf['vehicle_s']:.0f} s flight "
+        f"at {rtf['realtime_factor']:.0f}x real time"
+    )
+    return out
