@@ -33,6 +33,8 @@ class SimConfig:
     baro_noise_m: float = 0.1
     field_amsl_m: float = 0.0
     mass_kg: float = 2.5
+    thrust_coeff_n: float = 30.0
+    drag_nspm: float = 0.5
     truth_csv: str | None = None
     faults: SensorFaults = field(default_factory=SensorFaults)
     gps: GpsConfig | None = field(default_factory=GpsConfig)  # None: no receiver
@@ -58,6 +60,10 @@ class SimConfig:
             return f"--baro-noise {self.baro_noise_m}: must be >= 0"
         if not (math.isfinite(self.mass_kg) and self.mass_kg > 0):
             return f"--mass {self.mass_kg}: must be > 0"
+        if not (math.isfinite(self.thrust_coeff_n) and self.thrust_coeff_n > 0):
+            return f"--ku {self.thrust_coeff_n}: must be > 0"
+        if not (math.isfinite(self.drag_nspm) and self.drag_nspm >= 0):
+            return f"--drag {self.drag_nspm}: must be >= 0"
         if self.duration_s is not None and not self.duration_s > 0:
             return f"--duration {self.duration_s}: must be > 0"
         f = self.faults
@@ -83,6 +89,8 @@ class SimConfig:
             baro_noise_m=args.baro_noise,
             field_amsl_m=args.field_amsl,
             mass_kg=args.mass,
+            thrust_coeff_n=args.ku,
+            drag_nspm=args.drag,
             truth_csv=args.truth_csv,
             faults=SensorFaults(
                 baro_fail_at_s=args.baro_fail_at,

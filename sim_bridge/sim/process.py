@@ -53,7 +53,9 @@ class Sim:
         faults = config.faults
         self._baro_faults = faults.baro_at if faults.baro_scheduled else None  # (failed, glitch_m) at t_s
         self.plant = VerticalPlant(
-            PlantParams(mass_kg=config.mass_kg), alt_m=config.initial_alt_m, disturbance=faults.disturbance()
+            PlantParams(mass_kg=config.mass_kg, thrust_coeff_n=config.thrust_coeff_n, drag_nspm=config.drag_nspm),
+            alt_m=config.initial_alt_m,
+            disturbance=faults.disturbance(),
         )
         self.baro = Barometer(self.rng, BaroConfig(noise_std_m=config.baro_noise_m, field_amsl_m=config.field_amsl_m))
         # GPS and battery reports go out every whole number of ticks (5 Hz: every 20th tick at 100 Hz); the next
