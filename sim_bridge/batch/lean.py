@@ -25,6 +25,7 @@ from .flight_metrics import FlightRecord, flight_metrics
 
 SCENARIOS = ("takeoff", "hold", "land")
 PREARM_TIMEOUT_S = 5.0
+ARM_AT_S, TAKEOFF_AT_S = 2.0, 2.5  # the fixed schedule's commands (vehicle time)
 LAND_TIMEOUT_S = 120.0
 ENVELOPE_EVERY_S = 0.1  # the altitude kept for the envelope plot: one sample per 0.1 s of vehicle time
 
@@ -34,13 +35,16 @@ class Scenario:
     """``kind``: takeoff (take off to ``alt_m``, hold ``hold_s`` after first reaching the band, stop), hold (the
     same, the hold figures over the whole hold rather than from settling) or land (the demo's flight: the
     takeoff and hold, then LAND until disarmed). ``band_pct``: the settling band, % of the step (analyze's
-    ``--band``); ``timeout_s``: vehicle time allowed to reach the band."""
+    ``--band``); ``timeout_s``: vehicle time allowed to reach the band. ``step_s`` > 0 flies a fixed schedule
+    instead, as ``vtol-autopilot --script`` does (what ``mode = "sitl"`` flies): arm at ``ARM_AT_S``, take off at
+    ``TAKEOFF_AT_S``, the step lasting ``step_s``; each command runs before the tick of its time, as the script's do."""
 
     kind: str = "takeoff"
     alt_m: float = 10.0
     hold_s: float = 5.0
     band_pct: float = 2.0
     timeout_s: float = 60.0
+    step_s: float = 0.0
 
     def __post_init__(self) -> None:
         if self.kind not in SCENARIOS:
@@ -48,8 +52,9 @@ class Scenario:
         for name in ("alt_m", "band_pct", "timeout_s"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
                 raise ValueError(f"scenario.{name} must be a positive number, got {getattr(self, name)!r}")
-        if not (math.isfinite(self.hold_s) and self.hold_s >= 0):
-            raise ValueError(f"scenario.hold_s must be >= 0, got {self.hold_s!r}")
+        for name in ("hold_s", "step_s"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
+                raise ValueError(f"scenario.{name} must be >= 0, got {getattr(self, name)!r}")
 
 
 @dataclass(frozen=True)
@@ -89,7 +94,7 @@ class LeanFlight:
         dt = 1.0 / truth.rate_hz
         core = FlightCore(ParamSet(self.params))
         plant = truth.plant()
-        n_max = int(math.ceil((PREARM_TIMEOUT_S + sc.timeout_s + sc.hold_s + LAND_TIMEOUT_S) / dt)) + 2
+        n_max = int(math.ceil((PREARM_TIMEOUT_S + max(sc.timeout_s + sc.hold_s, sc.step_s) + LAND_TIMEOUT_S) / dt)) + 2
         rng = np.random.default_rng(self.seed)  # the sim's barometer stream: vtol-sim --seed
         noise = (rng.standard_normal(n_max) * truth.baro_noise).tolist() if truth.baro_noise > 0 else [0.0] * n_max
         field_m = truth.field_amsl
@@ -113,23 +118,37 @@ class LeanFlight:
             k += 1
             return plant.alt_m
 
-        end = round(PREARM_TIMEOUT_S / dt)
-        while k < end and core.prearm_failures():
-            tick()
+        def until(t_s: float) -> None:  # the first tick k with k·dt >= t_s (the script's rule)
+            while k * dt < t_s - 1e-9:
+                tick()
+
+        fixed = sc.step_s > 0
+        if fixed:
+            until(ARM_AT_S)
+        else:
+            end = round(PREARM_TIMEOUT_S / dt)
+            while k < end and core.prearm_failures():
+                tick()
         rec = FlightRecord(dt_s=dt, target_m=sc.alt_m, band_pct=sc.band_pct, hold_from_reach=sc.kind == "hold")
-        for result in (core.arm(), core.takeoff(sc.alt_m)):
+        for i, command in enumerate((core.arm, lambda: core.takeoff(sc.alt_m))):
+            if fixed and i:
+                until(TAKEOFF_AT_S)
+            result = command()
             if not result.ok:
                 raise RuntimeError(f"{result.reason} at t = {k * dt:.2f} s")
         rec.takeoff_k = k
-        band_m = sc.band_pct / 100.0 * sc.alt_m
-        target, hold_n = sc.alt_m, round(sc.hold_s / dt)
-        end = k + round(sc.timeout_s / dt)
-        while k < end:
-            if abs(tick() - target) <= band_m:
-                end = k + hold_n
-                break
-        while k < end:
-            tick()
+        if fixed:
+            until(TAKEOFF_AT_S + sc.step_s)
+        else:
+            band_m = sc.band_pct / 100.0 * sc.alt_m
+            target, hold_n = sc.alt_m, round(sc.hold_s / dt)
+            end = k + round(sc.timeout_s / dt)
+            while k < end:
+                if abs(tick() - target) <= band_m:
+                    end = k + hold_n
+                    break
+            while k < end:
+                tick()
         rec.step_end_k = k
         if sc.kind == "land":
             result = core.land()

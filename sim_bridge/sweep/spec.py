@@ -1,7 +1,7 @@
 """A sweep's spec (TOML, read with :mod:`tomllib`), checked whole before anything runs, and run k's inputs.
 
     [sweep]     scenario, runs, repeat, seed, mode
-    [scenario]  alt_m, hold_s, band_pct, timeout_s
+    [scenario]  alt_m, hold_s, band_pct, timeout_s, step_s (> 0: a fixed schedule; needed by mode = "sitl")
     [vary]      "sim.NAME" / "param.NAME" = { uniform = [lo, hi] } | { normal = [mean, std] } | { values = [...] }
     [fixed]     "sim.NAME" / "param.NAME" = value (the same for every run)
     [criteria]  METRIC = "<= 2" (also <, >=, >): a run passes when every criterion holds
@@ -217,6 +217,10 @@ def parse(doc: dict) -> Spec:
         scenario = Scenario(kind, **{k: _number(f"[scenario] {k}", v) for k, v in sc.items()})
     except ValueError as exc:
         raise SpecError(f"[scenario] {exc}") from None
+    if mode == "sitl" and not scenario.step_s > 0:
+        raise SpecError(
+            '[scenario] step_s: mode = "sitl" flies a fixed schedule (the autopilot\'s --script), give step_s > 0'
+        )
     vary = tuple(_vary(k, v) for k, v in _table(doc, "vary").items())
     fixed = {}
     for key, value in _table(doc, "fixed").items():

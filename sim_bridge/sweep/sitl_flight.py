@@ -1,0 +1,131 @@
+"""``mode = "sitl"``: one run as a real two-process lockstep flight (``vtol-sim`` + ``vtol-autopilot``).
+
+The instance comes from the launcher's claims (a lock file per instance, its ports checked free), so runs on
+several workers, tests and ``vtol-sitl`` never share ports. The flight is the autopilot's ``--script``
+(arm, take off, optionally land, at fixed vehicle times: the fixed schedule of
+:class:`~sim_bridge.batch.lean.Scenario`), the sim runs ``--duration`` and stops; no GPS and no battery, as in the
+lean loop. ``param.*`` inputs go in the instance's parameter file before the autopilot starts, as values a
+ground station had set would. The figures come from the sim's per-tick truth (``--truth-csv``: altitude, climb,
+the command applied) and, for the estimator's, from the autopilot's .tlog (LOCAL_POSITION_NED against the
+SIM_STATE truth of the same log, as ``vtol-gcs analyze`` reads them).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from autopilot.core.params import ParamSet
+from sim_bridge.batch.flight_metrics import FlightRecord, flight_metrics
+from sim_bridge.batch.lean import ARM_AT_S, ENVELOPE_EVERY_S, TAKEOFF_AT_S, Scenario
+from sim_bridge.sitl.instances import claim_instance
+from sim_bridge.sitl.launcher import Instance
+
+from .flight import split_inputs
+
+FIRST_INSTANCE = 1
+WALL_TIMEOUT_S = 300.0
+LAND_EXTRA_S = 15.0  # after the land command: the descent at LAND_SPEED plus the land detector and disarm
+# The parameter file's layout (autopilot/shell/param_service.py ParamStore: "format", "version", "values")
+PARAM_FILE, PARAM_FORMAT, PARAM_VERSION = "params.json", "vtol-sitl-params", 1
+
+
+def schedule(sc: Scenario) -> tuple[str, float]:
+    """(the autopilot's --script, the sim's --duration) of the fixed schedule."""
+    land_at = TAKEOFF_AT_S + sc.step_s
+    script = f"arm@{ARM_AT_S:g},takeoff:{sc.alt_m:g}@{TAKEOFF_AT_S:g}"
+    if sc.kind != "land":
+        return script, land_at
+    return script + f",land@{land_at:g}", land_at + sc.alt_m / 0.3 + LAND_EXTRA_S
+
+
+def sim_args(values: dict[str, float], truth_csv: Path, duration_s: float) -> list[str]:
+    """``vtol-sim`` options of the ``sim.*`` inputs (sim.NAME is --NAME), with the lean loop's sensors."""
+    truth, _params = split_inputs(values)
+    args = ["--no-gps", "--no-battery", "--truth-csv", str(truth_csv), "--duration", f"{duration_s:g}"]
+    for key in ("mass", "ku", "drag", "baro_noise", "field_amsl", "gust_n", "gust_at", "gust_for"):
+        args += [f"--{key.replace('_', '-')}", repr(float(getattr(truth, key)))]
+    return args
+
+
+def _estimates(tlog: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(time s, estimated altitude m, estimated climb m/s) of the log's LOCAL_POSITION_NED (NED: z down)."""
+    from pymavlink import mavutil
+
+    conn = mavutil.mavlink_connection(str(tlog), dialect="ardupilotmega")
+    t, alt, climb = [], [], []
+    while (msg := conn.recv_match(type="LOCAL_POSITION_NED")) is not None:
+        t.append(msg.time_boot_ms / 1000.0)
+        alt.append(-msg.z)
+        climb.append(-msg.vz)
+    conn.close()
+    return np.asarray(t), np.asarray(alt), np.asarray(climb)
+
+
+def metrics_of(sc: Scenario, truth_csv: Path, tlog: Path, ku_model: float, thrust_limit_n: float) -> tuple[dict, list]:
+    data = np.loadtxt(truth_csv, delimiter=",", skiprows=1, ndmin=2)
+    t, alt, climb, u = data[:, 0], data[:, 1], data[:, 2], data[:, 3]
+    dt = float(t[1] - t[0])
+    k0 = int(round(TAKEOFF_AT_S / dt))
+    rec = FlightRecord(dt_s=dt, target_m=sc.alt_m, band_pct=sc.band_pct, hold_from_reach=sc.kind == "hold")
+    rec.takeoff_k, rec.step_end_k, rec.n = k0, min(len(t), int(round((TAKEOFF_AT_S + sc.step_s) / dt))), len(t)
+    rec.alt, rec.climb, rec.u = alt, climb, u
+    rec.est_alt, rec.est_climb = alt, climb  # replaced below by the telemetry's figures
+    rec.ku_model, rec.thrust_limit_n = ku_model, thrust_limit_n
+    rec.landed_disarmed = bool(u[-1] == 0.0 and alt[-1] <= 1e-3)
+    m = flight_metrics(rec, landing=sc.kind == "land")
+    te, ea, ec = _estimates(tlog)
+    t_end = TAKEOFF_AT_S + (m["flight_time_s"] if m["flight_time_s"] is not None else t[-1])
+    w = (te >= TAKEOFF_AT_S) & (te <= t_end)
+    d_alt = ea[w] - np.interp(te[w], t, alt)
+    d_climb = ec[w] - np.interp(te[w], t, climb)
+    m["est_alt_rms_m"] = float(np.sqrt(np.mean(d_alt**2))) if len(d_alt) else None
+    m["est_climb_rms_mps"] = float(np.sqrt(np.mean(d_climb**2))) if len(d_climb) else None
+    m["est_alt_max_err_m"] = float(np.max(np.abs(d_alt))) if len(d_alt) else None
+    every = max(1, round(ENVELOPE_EVERY_S / dt))
+    return m, alt[k0::every].tolist()
+
+
+def fly_sitl(sc: Scenario, values: dict[str, float], seed: int) -> tuple[dict, list]:
+    if not sc.step_s > 0:
+        raise ValueError('mode = "sitl" flies a fixed schedule: give [scenario] step_s')
+    truth, params = split_inputs(values)
+    table = ParamSet(params)  # out-of-range values are refused here, as PARAM_SET would
+    script, duration_s = schedule(sc)
+    instance, lock = claim_instance(FIRST_INSTANCE, 99)
+    root = Path(tempfile.mkdtemp(prefix=f"vtol-sweep-{instance}-"))
+    try:
+        state = root / "state"
+        state.mkdir()
+        doc = {"format": PARAM_FORMAT, "version": PARAM_VERSION, "values": dict(params)}
+        (state / PARAM_FILE).write_text(json.dumps(doc), encoding="utf-8")
+        truth_csv = root / "truth.csv"
+        proc = Instance(
+            instance,
+            root / "logs",
+            state,
+            seed=seed,
+            rate_hz=truth.rate_hz,
+            sim_args=sim_args(values, truth_csv, duration_s),
+            autopilot_args=["--script", script],
+        )
+        proc.start()
+        try:
+            code = proc.procs["sim"].wait(WALL_TIMEOUT_S)
+        finally:
+            proc.stop()
+        if code != 0:
+            raise RuntimeError(f"vtol-sim exited {code}: {proc.tail('sim', 1)}")
+        tlogs = sorted((root / "logs").glob("*.tlog"))
+        if not tlogs:
+            raise RuntimeError(f"the autopilot wrote no .tlog: {proc.tail('autopilot', 1)}")
+        model_ku, mass, gmax = table["VEH_KU"], table["VEH_MASS"], table["THR_MAX_G"]
+        return metrics_of(sc, truth_csv, tlogs[-1], model_ku, gmax * mass * 9.81 if math.isfinite(mass) else 0.0)
+    finally:
+        lock.close()
+        shutil.rmtree(root, ignore_errors=True)

@@ -1,0 +1,70 @@
+"""``mode = "sitl"`` (issue 14, must-show 3): 8 real lockstep SITL flights on 2 Dask workers, each on an instance of
+its own (the launcher's claims: a clash would fail the sim's bind and error the run), and their figures match the
+lean closed loop's for the same inputs and seed.
+
+Tolerance: the two fly the same core on the same barometer noise; they differ only by the sim link carrying the
+pressure as float32 (about 0.5 mm of altitude) and by the estimator's figures being read from the 10 Hz telemetry
+in SITL rather than every tick. So trajectory figures agree to 2 mm (0.05 % of overshoot), event times to one
+tick (0.01 s) and estimator figures to 1 cm: all far inside the barometer's 0.05-0.2 m noise."""
+
+from __future__ import annotations
+
+import tomllib
+
+import pytest
+
+from sim_bridge.batch.lean import LeanFlight
+from sim_bridge.sweep.flight import split_inputs
+from sim_bridge.sweep.runner import run_sweep
+from sim_bridge.sweep.spec import parse
+
+pytestmark = pytest.mark.sitl
+
+SPEC = """
+[sweep]
+scenario = "land"
+runs = 8
+seed = 21
+mode = "sitl"
+[scenario]
+alt_m = 4.0
+step_s = 7.0
+[vary]
+"sim.mass" = { uniform = [2.4, 2.6] }
+"sim.baro_noise" = { uniform = [0.05, 0.2] }
+"sim.gust_n" = { uniform = [-0.5, 0.5] }
+"param.ALT_KP" = { uniform = [0.45, 0.6] }
+[criteria]
+touchdown_speed_mps = "<= 1"
+"""
+TOL = {
+    "overshoot_pct": 0.05,
+    "hold_rms_m": 0.002,
+    "hold_max_err_m": 0.002,
+    "peak_alt_m": 0.002,
+    "peak_climb_mps": 0.002,
+    "max_thrust_n": 0.01,
+    "touchdown_speed_mps": 0.002,
+    "time_to_reach_s": 0.0101,
+    "rise_time_s": 0.0101,
+    "settling_time_s": 0.0101,
+    "flight_time_s": 0.0101,
+    "est_alt_rms_m": 0.01,
+    "est_climb_rms_mps": 0.01,
+}
+
+
+def test_eight_sitl_flights_on_two_workers_match_the_closed_loop(tmp_path):
+    spec = parse(tomllib.loads(SPEC))
+    res = run_sweep(spec, tmp_path, workers=2, progress=False)
+    rows = sorted(res.rows, key=lambda r: r["run"])
+    assert [r["error"] for r in rows] == [""] * 8
+    assert res.summary["workers"] == 2
+    for r in rows:
+        values, seed = spec.inputs(r["run"])
+        truth, params = split_inputs(values)
+        lean, _trace = LeanFlight(spec.scenario, truth, params, seed).fly()
+        assert r["landed_disarmed"] and lean["landed_disarmed"]
+        for metric, tol in TOL.items():
+            assert r[metric] == pytest.approx(lean[metric], abs=tol), (r["run"], metric)
+    assert len({r["max_thrust_n"] for r in rows}) == 8  # eight different flights
