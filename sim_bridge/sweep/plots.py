@@ -54,7 +54,7 @@ def most_varied(spec: Spec, rows: list[dict]) -> list[str]:
             return 0.0
         return float(np.std(x) / max(abs(float(np.mean(x))), 1e-9))
 
-    return sorted((k for k in spec.input_keys if spread(k) > 0), key=spread, reverse=True)[:2]
+    return sorted((v.key for v in spec.drawn if spread(v.key) > 0), key=spread, reverse=True)[:2]
 
 
 def scatter(spec: Spec, rows: list[dict], path: Path) -> Path | None:

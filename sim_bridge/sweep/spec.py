@@ -3,6 +3,7 @@
     [sweep]     scenario, runs, repeat, seed, mode
     [scenario]  alt_m, hold_s, band_pct, timeout_s, step_s (> 0: a fixed schedule; needed by mode = "sitl")
     [vary]      "sim.NAME" / "param.NAME" = { uniform = [lo, hi] } | { normal = [mean, std] } | { values = [...] }
+                | { same_as = "sim.OTHER" } (the other input's value: e.g. an autopilot that knows the true mass)
     [fixed]     "sim.NAME" / "param.NAME" = value (the same for every run)
     [criteria]  METRIC = "<= 2" (also <, >=, >): a run passes when every criterion holds
 
@@ -33,7 +34,7 @@ MODES = ("closed_loop", "sitl")
 SWEEP_KEYS = {"scenario": str, "runs": int, "repeat": int, "seed": int, "mode": str}
 SCENARIO_KEYS = {f.name for f in fields(Scenario)} - {"kind"}
 SIM_KEYS = tuple(f.name for f in fields(SimTruth))
-DISTRIBUTIONS = ("uniform", "normal", "values")
+DISTRIBUTIONS = ("uniform", "normal", "values", "same_as")
 OPS = {"<=": operator.le, "<": operator.lt, ">=": operator.ge, ">": operator.gt}
 CRITERION = re.compile(r"^\s*(<=|>=|<|>)\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*$")
 SECTIONS = ("sweep", "scenario", "vary", "fixed", "criteria")
@@ -47,8 +48,8 @@ class SpecError(ConfigError):
 @dataclass(frozen=True)
 class Vary:
     key: str  # "sim.mass", "param.ALT_KP"
-    kind: str  # uniform | normal | values
-    args: tuple[float, ...]
+    kind: str  # uniform | normal | values | same_as
+    args: tuple  # numbers; for same_as the other key
 
 
 @dataclass(frozen=True)
@@ -80,11 +81,15 @@ class Spec:
     criteria: tuple[Criterion, ...] = ()
 
     @property
+    def drawn(self) -> tuple[Vary, ...]:
+        return tuple(v for v in self.vary if v.kind != "same_as")
+
+    @property
     def grid(self) -> list[tuple[float, ...]] | None:
-        """The grid's points when every [vary] entry is a ``values`` list (flown ``repeat`` times), else None."""
-        if not self.vary or any(v.kind != "values" for v in self.vary):
+        """The grid's points when every drawn [vary] entry is a ``values`` list (flown ``repeat`` times), else None."""
+        if not self.drawn or any(v.kind != "values" for v in self.drawn):
             return None
-        return list(itertools.product(*(v.args for v in self.vary)))
+        return list(itertools.product(*(v.args for v in self.drawn)))
 
     @property
     def total_runs(self) -> int:
@@ -102,16 +107,19 @@ class Spec:
         grid = self.grid
         values = dict(self.fixed)
         if grid is not None:
-            values.update(zip(self.input_keys, grid[k % len(grid)], strict=True))
-            return values, noise_seed
-        rng = np.random.default_rng(seq.spawn(1)[0])
+            values.update(zip((v.key for v in self.drawn), grid[k % len(grid)], strict=True))
+        else:
+            rng = np.random.default_rng(seq.spawn(1)[0])
+            for v in self.drawn:
+                if v.kind == "uniform":
+                    values[v.key] = float(rng.uniform(v.args[0], v.args[1]))
+                elif v.kind == "normal":
+                    values[v.key] = float(rng.normal(v.args[0], v.args[1]))
+                else:
+                    values[v.key] = float(v.args[int(rng.integers(len(v.args)))])
         for v in self.vary:
-            if v.kind == "uniform":
-                values[v.key] = float(rng.uniform(v.args[0], v.args[1]))
-            elif v.kind == "normal":
-                values[v.key] = float(rng.normal(v.args[0], v.args[1]))
-            else:
-                values[v.key] = float(v.args[int(rng.integers(len(v.args)))])
+            if v.kind == "same_as":
+                values[v.key] = values[v.args[0]]
         return values, noise_seed
 
 
@@ -152,6 +160,11 @@ def _vary(key: str, entry) -> Vary:
     if not isinstance(entry, dict) or len(entry) != 1 or next(iter(entry)) not in DISTRIBUTIONS:
         raise SpecError(f"{where}: give exactly one of {', '.join(DISTRIBUTIONS)}, e.g. {{ uniform = [2.0, 3.0] }}")
     kind, raw = next(iter(entry.items()))
+    if kind == "same_as":
+        if not isinstance(raw, str):
+            raise SpecError(f'{where}: same_as takes another key, e.g. {{ same_as = "sim.mass" }}')
+        _check_key(where, raw)
+        return Vary(key, kind, (raw,))
     if not isinstance(raw, list) or not raw:
         raise SpecError(f"{where}: {kind} takes a list of numbers")
     args = tuple(_number(where, x) for x in raw)
@@ -222,6 +235,10 @@ def parse(doc: dict) -> Spec:
             '[scenario] step_s: mode = "sitl" flies a fixed schedule (the autopilot\'s --script), give step_s > 0'
         )
     vary = tuple(_vary(k, v) for k, v in _table(doc, "vary").items())
+    drawn = {v.key for v in vary if v.kind != "same_as"}
+    for v in vary:
+        if v.kind == "same_as" and v.args[0] not in drawn:
+            raise SpecError(f"[vary] {v.key!r}: same_as {v.args[0]!r} names no drawn [vary] entry")
     fixed = {}
     for key, value in _table(doc, "fixed").items():
         _check_key("[fixed]", key)
