@@ -42,11 +42,15 @@ def _p(*args, **kw) -> ParamSpec:
 
 
 # Gains: chosen to reproduce the paper's Fig. 13-14 (see README "Controller gains").
+# Ranges: what flies. Each range is the interval around the default where the demo's flight (10 m, a hold with a
+# 1 N gust up or down, land; shaped and raw reference) meets the demo's criteria, found by
+# `python -m sim_bridge.sweep.ranges_study` and rounded inwards (README "Sweeps"). Kept wider on purpose: KF_R (the
+# paper's R = 1e-6 ... 1e4 experiments are made with it) and LAND_SPEED (ArduCopter's 30 ... 200 cm/s).
 PARAMS: tuple[ParamSpec, ...] = (
-    _p("ALT_KP", 0.5, "1/s^2", 0.0, 10.0, "Altitude error gain Kp of eq. 10 (acceleration per metre of error)"),
-    _p("ALT_KI", 0.1, "1/s^3", 0.0, 5.0, "Integral gain Ki of eq. 10"),
-    _p("ALT_KD", 1.3, "1/s", 0.0, 10.0, "Climb-rate error gain Kd of eq. 10 (derivative on the estimate)"),
-    _p("ALT_IMAX", 0.25, "m.s", 0.0, 100.0, "Integral clamp of eq. 15: xi in [-ALT_IMAX, ALT_IMAX]"),
+    _p("ALT_KP", 0.5, "1/s^2", 0.33, 1.1, "Altitude error gain Kp of eq. 10 (acceleration per metre of error)"),
+    _p("ALT_KI", 0.1, "1/s^3", 0.0, 0.7, "Integral gain Ki of eq. 10"),
+    _p("ALT_KD", 1.3, "1/s", 1.1, 2.4, "Climb-rate error gain Kd of eq. 10 (derivative on the estimate)"),
+    _p("ALT_IMAX", 0.25, "m.s", 0.0, 1.0, "Integral clamp of eq. 15: xi in [-ALT_IMAX, ALT_IMAX]"),
     _p(
         "ALT_REF_ENABLE",
         1,
@@ -56,9 +60,9 @@ PARAMS: tuple[ParamSpec, ...] = (
         "1: shaped reference (climb and acceleration limits, feed-forward); 0: raw step as in the paper",
         integer=True,
     ),
-    _p("ALT_CLIMB_MAX", 2.5, "m/s", 0.1, 10.0, "Largest climb rate of the shaped reference"),
+    _p("ALT_CLIMB_MAX", 2.5, "m/s", 0.5, 10.0, "Largest climb rate of the shaped reference"),
     _p("ALT_SINK_MAX", 1.5, "m/s", 0.1, 10.0, "Largest sink rate of the shaped reference"),
-    _p("ALT_ACC_MAX", 2.5, "m/s^2", 0.1, 20.0, "Largest acceleration of the shaped reference"),
+    _p("ALT_ACC_MAX", 2.5, "m/s^2", 0.32, 11.0, "Largest acceleration of the shaped reference"),
     _p("ALT_MAX", 120.0, "m", 1.0, 10000.0, "Highest altitude target accepted above home"),
     _p("TKOFF_ALT", 10.0, "m", 0.5, 1000.0, "Takeoff altitude when NAV_TAKEOFF gives 0 or NaN"),
     _p(
@@ -91,13 +95,13 @@ PARAMS: tuple[ParamSpec, ...] = (
         0.2,
         "Motor command armed on the ground, fraction of the output range (ArduCopter's)",
     ),
-    _p("KF_Q_ALT", 0.1, "m^2/s", 1e-9, 1e6, "Kalman process noise intensity on altitude (paper Q = 0.1 I)"),
-    _p("KF_Q_CLIMB", 0.1, "m^2/s^3", 1e-9, 1e6, "Kalman process noise intensity on climb rate"),
+    _p("KF_Q_ALT", 0.1, "m^2/s", 1e-9, 0.3, "Kalman process noise intensity on altitude (paper Q = 0.1 I)"),
+    _p("KF_Q_CLIMB", 0.1, "m^2/s^3", 0.05, 100.0, "Kalman process noise intensity on climb rate"),
     _p("KF_R", 0.01, "m^2.s", 1e-9, 1e6, "Kalman measurement noise intensity (paper R = 0.01); variance R/dt"),
     _p("KF_GATE", 25.0, "", 1.0, 1e6, "Innovation gate on normalised innovation squared (25 = 5 sigma)"),
-    _p("VEH_MASS", 2.5, "kg", 0.1, 100.0, "Vehicle mass m used by the feed-forward and the filter"),
+    _p("VEH_MASS", 2.5, "kg", 0.5, 100.0, "Vehicle mass m used by the feed-forward and the filter"),
     _p("VEH_KU", 30.0, "N", 0.1, 1000.0, "Thrust coefficient k_u (T = k_u u^2)"),
-    _p("VEH_DRAG", 0.5, "N.s/m", 0.0, 100.0, "Linear drag coefficient B"),
+    _p("VEH_DRAG", 0.5, "N.s/m", 0.0, 3.0, "Linear drag coefficient B"),
     _p("THR_MAX_G", 3.0, "", 1.1, 10.0, "Thrust limit T_max as a multiple of m g (paper eq. 14)"),
     _p("BARO_TIMEOUT", 0.5, "s", 0.05, 10.0, "A barometer older than this (vehicle time) is stale"),
     _p(
@@ -129,6 +133,9 @@ PARAMS: tuple[ParamSpec, ...] = (
 
 PARAM_INDEX: dict[str, int] = {spec.name: i for i, spec in enumerate(PARAMS)}
 SPECS: dict[str, ParamSpec] = {spec.name: spec for spec in PARAMS}
+
+
+REAL32_MIN_NORMAL = 1.1754943508222875e-38  # FLT_MIN: the smallest normal IEEE single
 
 
 def as_real32(value: float) -> float:
@@ -171,6 +178,10 @@ class ParamSet:
             return False, f"{name}: value {value!r} is not a number", self._values[name]
         if not math.isfinite(value):
             return False, f"{name}: value must be finite", self._values[name]
+        if value != 0.0 and abs(value) < REAL32_MIN_NORMAL:
+            # PARAM_SET carries a REAL32 (MAVLink parameter protocol); a subnormal one (IEEE 754 binary32, below
+            # FLT_MIN) is 0 in effect but not in name (DISARM_DELAY 1.4e-45 s): refused, so a setting is meant.
+            return False, f"{name}: {value:g} is a subnormal REAL32: use 0 or a normal number", self._values[name]
         if spec.integer:
             value = float(round(value))
         if not (spec.min <= value <= spec.max):

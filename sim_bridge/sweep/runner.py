@@ -42,12 +42,36 @@ def default_workers() -> int:
     return len(os.sched_getaffinity(0))
 
 
-def _progress(total: int, initial: int, enabled: bool):
-    if not enabled:
-        return None
-    from tqdm import tqdm
+class Progress:
+    """A one-line progress bar on stderr (redrawn in place on a terminal, a line every 10 % otherwise)."""
 
-    return tqdm(total=total, initial=initial, unit="run", file=sys.stderr, disable=None, dynamic_ncols=True)
+    WIDTH = 30
+
+    def __init__(self, total: int, done: int) -> None:
+        self.total, self.done, self.start, self.t0 = total, done, done, time.monotonic()
+        self.tty = sys.stderr.isatty()
+        self._shown = -1
+
+    def update(self, n: int) -> None:
+        self.done += n
+        frac = self.done / self.total if self.total else 1.0
+        if not self.tty and int(frac * 10) == self._shown:
+            return
+        self._shown = int(frac * 10)
+        rate = (self.done - self.start) / max(time.monotonic() - self.t0, 1e-9)
+        bar = "#" * int(frac * self.WIDTH)
+        line = f"[{bar:<{self.WIDTH}}] {self.done}/{self.total} runs, {rate:.1f} runs/s"
+        sys.stderr.write(("\r" + line) if self.tty else line + "\n")
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.tty:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
+
+
+def _progress(total: int, initial: int, enabled: bool) -> Progress | None:
+    return Progress(total, initial) if enabled else None
 
 
 def open_client(workers: int | None, scheduler: str | None) -> tuple[Client, LocalCluster | None]:
@@ -58,6 +82,7 @@ def open_client(workers: int | None, scheduler: str | None) -> tuple[Client, Loc
         n_workers=workers or default_workers(),
         threads_per_worker=1,
         processes=True,
+        host="127.0.0.1",  # loopback: the embedded cluster serves nobody else
         dashboard_address=None,
         scheduler_port=0,
         silence_logs=40,

@@ -54,9 +54,10 @@ def test_json_line_summary_and_plots(tmp_path, capsys):
     assert worst["overshoot_pct"] == max(r["overshoot_pct"] for r in rows)
 
 
-def test_summary_line_without_json(tmp_path, capsys):
+def test_summary_line_and_progress_without_json(tmp_path, capsys):
     spec_path = tmp_path / "spec.toml"
     spec_path.write_text(SPEC.replace("runs = 12", "runs = 3"))
     assert cli.main([str(spec_path), "--out", str(tmp_path / "o"), "--workers", "1", "--no-plots"]) == 0
-    out = capsys.readouterr().out
-    assert out.count("\n") == 1 and out.startswith("vtol-sweep: 3 runs (3 flown now), ")
+    got = capsys.readouterr()
+    assert got.out.count("\n") == 1 and got.out.startswith("vtol-sweep: 3 runs (3 flown now), ")
+    assert "] 3/3 runs, " in got.err  # the progress bar (stderr: not a terminal here, so a line per step)
