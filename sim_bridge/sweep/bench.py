@@ -44,7 +44,7 @@ def sweep_rate(runs: int, workers: int) -> float:
 
     spec = parse({**BENCH_SPEC, "sweep": {**BENCH_SPEC["sweep"], "runs": runs}})
     with LocalCluster(
-        n_workers=workers, threads_per_worker=1, host="127.0.0.1", dashboard_address=None, silence_logs=40
+        n_workers=workers, threads_per_worker=1, host="127.0.0.1", dashboard_address=None, silence_logs=50
     ) as cluster:
         with Client(cluster) as client:
             client.submit(sum, [1]).result()  # the workers are up

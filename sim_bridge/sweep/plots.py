@@ -27,8 +27,13 @@ def _values(rows: list[dict], key: str) -> np.ndarray:
 def histograms(spec: Spec, rows: list[dict], path: Path) -> Path:
     names = list(dict.fromkeys([c.metric for c in spec.criteria if c.metric != "landed_disarmed"]))
     names = names or [m for m in DEFAULT_HISTOGRAMS if len(_values(rows, m))]
-    fig, axes = plt.subplots(1, max(1, len(names)), figsize=(4.2 * max(1, len(names)), 3.4), squeeze=False)
-    for ax, name in zip(axes[0], names, strict=False):
+    n = max(1, len(names))
+    cols = min(3, n)
+    rows_n = math.ceil(n / cols)
+    fig, axes = plt.subplots(rows_n, cols, figsize=(4.2 * cols, 3.2 * rows_n), squeeze=False)
+    for ax in axes.flat[len(names) :]:
+        ax.set_visible(False)
+    for ax, name in zip(axes.flat, names, strict=False):
         x = _values(rows, name)
         ax.hist(x, bins=min(40, max(5, len(x) // 5)), color="tab:blue", alpha=0.8)
         for c in spec.criteria:
@@ -38,7 +43,8 @@ def histograms(spec: Spec, rows: list[dict], path: Path) -> Path:
         missing = len(rows) - len(x)
         ax.set_title(name + (f" ({missing} runs without it)" if missing else ""), fontsize=9)
         ax.set_xlabel(METRICS[name][0] or "value")
-    axes[0][0].set_ylabel("runs")
+    for row in axes:
+        row[0].set_ylabel("runs")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

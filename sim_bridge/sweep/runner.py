@@ -85,7 +85,7 @@ def open_client(workers: int | None, scheduler: str | None) -> tuple[Client, Loc
         host="127.0.0.1",  # loopback: the embedded cluster serves nobody else
         dashboard_address=None,
         scheduler_port=0,
-        silence_logs=40,
+        silence_logs=50,
     )
     return Client(cluster), cluster
 
