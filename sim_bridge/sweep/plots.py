@@ -4,6 +4,7 @@ and the envelope (p5–p95 of altitude against time since takeoff over every run
 from __future__ import annotations
 
 import math
+import textwrap
 from pathlib import Path
 
 import matplotlib
@@ -80,7 +81,8 @@ def scatter(spec: Spec, rows: list[dict], path: Path) -> Path | None:
         ax.scatter(*zip(*errs, strict=True), s=18, marker="x", color="k", label=f"errored ({len(errs)})")
     ax.set_xlabel(x_key)
     ax.set_ylabel(y_key)
-    ax.set_title("pass / fail: " + (", ".join(str(c) for c in spec.criteria) or "no criteria"), fontsize=9)
+    title = "pass / fail: " + (", ".join(str(c) for c in spec.criteria) or "no criteria")
+    ax.set_title(textwrap.fill(title, 70), fontsize=8)
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

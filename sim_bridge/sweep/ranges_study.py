@@ -172,11 +172,12 @@ def _plot(results: list[dict], path: Path) -> None:
     fig, ax = plt.subplots(figsize=(8, 0.32 * len(flown) + 1.2))
     for i, r in enumerate(flown):
         lo, hi = r["declared"]
+        log = lo > 0 and hi / lo >= 100  # placed as the grid was drawn: log-spaced over wide ranges
         for x, ok in r["grid"]:
-            f = (x - lo) / (hi - lo) if hi > lo else 0.5
+            f = math.log(x / lo) / math.log(hi / lo) if log else (x - lo) / (hi - lo) if hi > lo else 0.5
             ax.plot(f, i, "o", ms=4, color="tab:green" if ok else "tab:red")
     ax.set_yticks(range(len(flown)), [r["name"] for r in flown], fontsize=8)
-    ax.set_xlabel("position in the declared range (0 = min, 1 = max); green flies, red misses the demo's criteria")
+    ax.set_xlabel("place in the range (0 = min, 1 = max; log over wide ranges): green flies, red misses the criteria")
     ax.set_xlim(-0.05, 1.05)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
