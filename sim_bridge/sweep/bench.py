@@ -37,7 +37,8 @@ def realtime_factor(repeats: int = 5) -> dict:
     return {"vehicle_s": vehicle_s, "realtime_factor": best}
 
 
-def sweep_rate(runs: int, workers: int) -> float:
+def sweep_rate(runs: int, workers: int) -> tuple[float, float]:
+    """(runs/s, vehicle s per wall s and worker) of the bench sweep on ``workers`` workers."""
     from distributed import Client, LocalCluster
 
     from .runner import run_sweep
@@ -50,23 +51,25 @@ def sweep_rate(runs: int, workers: int) -> float:
             client.submit(sum, [1]).result()  # the workers are up
             with tempfile.TemporaryDirectory() as tmp:
                 res = run_sweep(spec, Path(tmp), progress=False, client=client)
-    return res.summary["runs_per_s"]
+    return res.summary["runs_per_s"], res.summary["realtime_factor_per_worker"]
 
 
 def run_bench(runs: int = 200) -> dict:
     rtf = realtime_factor()
-    one, two = sweep_rate(runs, 1), sweep_rate(runs, 2)
+    (one, rtf_one), (two, rtf_two) = sweep_rate(runs, 1), sweep_rate(runs, 2)
     out = {
         "runs": runs,
         "runs_per_s_1_worker": one,
         "runs_per_s_2_workers": two,
         "speedup": two / one,
+        "sweep_realtime_factor_per_worker_1": rtf_one,
+        "sweep_realtime_factor_per_worker_2": rtf_two,
         "flight_vehicle_s": rtf["vehicle_s"],
         "realtime_factor_1_worker": rtf["realtime_factor"],
     }
     out["text"] = (
         f"vtol-sweep --bench: {runs} runs (takeoff to 10 m, 5 s hold): {one:.1f} runs/s on 1 worker, "
-        f"{two:.1f} runs/s on 2 (speed-up {two / one:.2f}); one worker flies a {rtf['vehicle_s']:.0f} s flight "
-        f"at {rtf['realtime_factor']:.0f}x real time"
+        f"{two:.1f} runs/s on 2 (speed-up {two / one:.2f}; per worker {rtf_one:.0f}x and {rtf_two:.0f}x real time "
+        f"in the sweep); one worker flies a {rtf['vehicle_s']:.0f} s flight at {rtf['realtime_factor']:.0f}x real time"
     )
     return out

@@ -26,21 +26,25 @@ def _last_line(exc: BaseException) -> str:
 
 
 def fly_run(spec: Spec, k: int) -> dict:
-    """Run ``k``: {run, noise_seed, inputs..., metrics..., passed, error, alt_trace_m}."""
+    """Run ``k``: {run, noise_seed, inputs..., metrics..., vehicle_s (vehicle time flown), passed, error,
+    alt_trace_m}."""
     values, noise_seed = spec.inputs(k)
     row: dict = {"run": k, "noise_seed": noise_seed, **values}
     try:
         if spec.mode == "sitl":
             from .sitl_flight import fly_sitl  # imported on demand: it starts processes
 
-            metrics, trace = fly_sitl(spec.scenario, values, noise_seed)
+            metrics, trace, vehicle_s = fly_sitl(spec.scenario, values, noise_seed)
         else:
             truth, params = split_inputs(values)
-            metrics, trace = LeanFlight(spec.scenario, truth, params, noise_seed).fly()
+            flight = LeanFlight(spec.scenario, truth, params, noise_seed)
+            metrics, trace = flight.fly()
+            vehicle_s = flight.ticks / truth.rate_hz
     except Exception as exc:  # recorded, never raised: one bad run must not stop the sweep
         row.update(passed=False, error=_last_line(exc), alt_trace_m=[])
         return row
     row.update(metrics)
+    row["vehicle_s"] = vehicle_s
     row["passed"] = all(c.holds(metrics.get(c.metric)) for c in spec.criteria)
     row["error"] = ""
     row["alt_trace_m"] = [float(x) for x in trace]

@@ -33,6 +33,7 @@ def schema(spec: Spec) -> pa.Schema:
     cols += [pa.field(k, pa.float64()) for k in (*spec.fixed, *spec.input_keys)]
     cols += [pa.field(m, pa.bool_() if m == "landed_disarmed" else pa.float64()) for m in METRICS]
     cols += [
+        pa.field("vehicle_s", pa.float64()),
         pa.field("passed", pa.bool_()),
         pa.field("error", pa.string()),
         pa.field("alt_trace_m", pa.list_(pa.float64())),
@@ -70,10 +71,12 @@ def percentiles(values: list[float]) -> dict | None:
     return {"p50": float(p50), "p95": float(p95), "p99": float(p99), "max": float(np.max(x))}
 
 
-def summarise(spec: Spec, rows: list[dict], wall_s: float, workers: int, flown: int) -> dict:
+def summarise(spec: Spec, rows: list[dict], wall_s: float, workers: int, flown: list[int]) -> dict:
     errored = sum(1 for r in rows if r["error"])
     passed = sum(1 for r in rows if r["passed"])
     ok_rows = [r for r in rows if not r["error"]]
+    now = set(flown)
+    vehicle_s = sum(r.get("vehicle_s") or 0.0 for r in rows if r["run"] in now)
     stats = {}
     for m in METRICS:
         if m == "landed_disarmed":
@@ -88,10 +91,12 @@ def summarise(spec: Spec, rows: list[dict], wall_s: float, workers: int, flown: 
         "errored": errored,
         "criteria": [str(c) for c in spec.criteria],
         "metrics": stats,
-        "flown_now": flown,
+        "flown_now": len(flown),
         "wall_s": wall_s,
         "workers": workers,
-        "runs_per_s": flown / wall_s if wall_s > 0 else None,
+        "runs_per_s": len(flown) / wall_s if wall_s > 0 else None,
+        # vehicle seconds flown per wall second and worker, by this call's runs
+        "realtime_factor_per_worker": vehicle_s / wall_s / workers if wall_s > 0 and workers else None,
     }
 
 

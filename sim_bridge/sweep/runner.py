@@ -137,6 +137,6 @@ def run_sweep(
             if cluster is not None:
                 cluster.close()
     outputs.write_results(out, spec, rows)
-    summary = outputs.summarise(spec, sorted(rows, key=lambda r: r["run"]), wall, n_workers, len(todo))
+    summary = outputs.summarise(spec, sorted(rows, key=lambda r: r["run"]), wall, n_workers, todo)
     outputs.write_summary(out, summary)
     return SweepRun(rows, summary, todo)

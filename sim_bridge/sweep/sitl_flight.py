@@ -67,7 +67,10 @@ def _estimates(tlog: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.asarray(t), np.asarray(alt), np.asarray(climb)
 
 
-def metrics_of(sc: Scenario, truth_csv: Path, tlog: Path, ku_model: float, thrust_limit_n: float) -> tuple[dict, list]:
+def metrics_of(
+    sc: Scenario, truth_csv: Path, tlog: Path, ku_model: float, thrust_limit_n: float
+) -> tuple[dict, list, float]:
+    """(figures, 10 Hz altitude from takeoff, vehicle time flown s) of one SITL flight."""
     data = np.loadtxt(truth_csv, delimiter=",", skiprows=1, ndmin=2)
     t, alt, climb, u = data[:, 0], data[:, 1], data[:, 2], data[:, 3]
     dt = float(t[1] - t[0])
@@ -88,10 +91,10 @@ def metrics_of(sc: Scenario, truth_csv: Path, tlog: Path, ku_model: float, thrus
     m["est_climb_rms_mps"] = float(np.sqrt(np.mean(d_climb**2))) if len(d_climb) else None
     m["est_alt_max_err_m"] = float(np.max(np.abs(d_alt))) if len(d_alt) else None
     every = max(1, round(ENVELOPE_EVERY_S / dt))
-    return m, alt[k0::every].tolist()
+    return m, alt[k0::every].tolist(), len(t) * dt
 
 
-def fly_sitl(sc: Scenario, values: dict[str, float], seed: int) -> tuple[dict, list]:
+def fly_sitl(sc: Scenario, values: dict[str, float], seed: int) -> tuple[dict, list, float]:
     if not sc.step_s > 0:
         raise ValueError('mode = "sitl" flies a fixed schedule: give [scenario] step_s')
     truth, params = split_inputs(values)

@@ -25,4 +25,5 @@ def test_bench_json(capsys):
     out = json.loads(capsys.readouterr().out)
     assert out["runs"] == 16 and out["runs_per_s_1_worker"] > 0 and out["runs_per_s_2_workers"] > 0
     assert out["speedup"] == pytest.approx(out["runs_per_s_2_workers"] / out["runs_per_s_1_worker"])
+    assert 1.0 < out["sweep_realtime_factor_per_worker_2"] and 1.0 < out["sweep_realtime_factor_per_worker_1"]
     assert "x real time" in out["text"]
