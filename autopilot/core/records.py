@@ -103,14 +103,16 @@ class BatteryState(NamedTuple):
 
 
 class CoreInputs(NamedTuple):
-    """One tick's sensor input. ``press_hpa`` is NaN when no new barometer sample arrived this tick; ``gps`` and
-    ``battery`` are None on ticks without a new report."""
+    """One tick's sensor input. ``press_hpa`` is NaN when no new barometer sample arrived this tick; ``gps``,
+    ``battery`` and ``rng_m`` (the downward rangefinder's distance, m; NaN: out of its range) are None on ticks
+    without a new report."""
 
     time_s: float
     press_hpa: float = math.nan
     temp_c: float = math.nan
     gps: GpsFix | None = None
     battery: BatteryReading | None = None
+    rng_m: float | None = None
 
 
 class CoreStatus(NamedTuple):

@@ -28,6 +28,7 @@ from autopilot.wire.simlink import (
     BAT_CONSUMED,
     BAT_CURRENT,
     BATTERY_STATUS,
+    DISTANCE_SENSOR,
     GPS_ALT,
     GPS_EPH,
     GPS_EPV,
@@ -44,6 +45,7 @@ from autopilot.wire.simlink import (
     SS_VD,
     UINT16_MAX,
     actuator_frame,
+    distance_m,
 )
 
 
@@ -89,6 +91,7 @@ class SensorFrame(NamedTuple):
     time_us: int  # the frame's exact sim time, µs (see the module docstring)
     gps: GpsFix | None = None  # a GPS report in this frame
     battery: BatteryReading | None = None  # a battery report in this frame
+    rng_m: float | None = None  # a rangefinder report in this frame (m; NaN: out of its range)
 
 
 def gps_fix(v: tuple) -> GpsFix:
@@ -134,7 +137,7 @@ class SimLink:
         self.sysid, self.compid = sysid, self.mav.srcComponent
         self.seq = 0  # MAVLink sequence number of our messages on this link
         self._truth: tuple[float, float, object] | None = None
-        self._extra: list | None = None  # this frame's HIL_GPS / BATTERY_STATUS so far: [gps, battery, *raw]
+        self._extra: list | None = None  # this frame's reports so far: [gps, battery, rng, *raw]
         self.frames_rx = 0
         self.slow_rx = 0  # datagrams that needed pymavlink's parser
         self.last_reply: bytes | None = None
@@ -175,6 +178,8 @@ class SimLink:
                 elif msgid == BATTERY_STATUS:
                     msg = RawMessage(data[start:end], "BATTERY_STATUS", self.decoder)
                     self._add_extra(1, battery_reading(v), msg)
+                elif msgid == DISTANCE_SENSOR:
+                    self._add_extra(2, distance_m(v), RawMessage(data[start:end], "DISTANCE_SENSOR", self.decoder))
                 else:
                     t_ms, press, _diff, temp, _tdiff = v
                     msg = RawMessage(data[start:end], "SCALED_PRESSURE", self.decoder)
@@ -184,7 +189,7 @@ class SimLink:
     def _add_extra(self, slot: int, record: object, msg: object) -> None:
         extra = self._extra
         if extra is None:
-            extra = self._extra = [None, None]
+            extra = self._extra = [None, None, None]
         extra[slot] = record
         extra.append(msg)
 
@@ -194,12 +199,14 @@ class SimLink:
             t = msg.get_type()
             if t == "SIM_STATE":
                 self._truth = (msg.alt, -msg.vd, msg)
-            elif t in ("HIL_GPS", "BATTERY_STATUS"):
+            elif t in ("HIL_GPS", "BATTERY_STATUS", "DISTANCE_SENSOR"):
                 fields = _wire_fields(msg)
                 if t == "HIL_GPS":
                     self._add_extra(0, gps_fix(fields), msg)
-                else:
+                elif t == "BATTERY_STATUS":
                     self._add_extra(1, battery_reading(fields), msg)
+                else:
+                    self._add_extra(2, distance_m(fields), msg)
             elif t == "SCALED_PRESSURE":
                 self._add_frame(frames, msg.time_boot_ms, msg.press_abs, msg.temperature, msg)
 
@@ -211,8 +218,10 @@ class SimLink:
             frames.append(SensorFrame(t_ms, press, temp_cdeg / 100.0, alt, climb, raw, self.time_us(t_ms)))
         else:
             # SIM_STATE first (the downlink forwards raw[0] as the truth), the reports, SCALED_PRESSURE last.
-            raw = raw[:-1] + tuple(extra[2:]) + (msg,)
-            frame = SensorFrame(t_ms, press, temp_cdeg / 100.0, alt, climb, raw, self.time_us(t_ms), extra[0], extra[1])
+            raw = raw[:-1] + tuple(extra[3:]) + (msg,)
+            frame = SensorFrame(
+                t_ms, press, temp_cdeg / 100.0, alt, climb, raw, self.time_us(t_ms), extra[0], extra[1], extra[2]
+            )
             frames.append(frame)
             self._extra = None
         self._truth = None

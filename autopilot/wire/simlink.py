@@ -25,6 +25,7 @@ SIM_STATE = MAV.MAVLINK_MSG_ID_SIM_STATE
 SCALED_PRESSURE = MAV.MAVLINK_MSG_ID_SCALED_PRESSURE
 HIL_GPS = MAV.MAVLINK_MSG_ID_HIL_GPS
 BATTERY_STATUS = MAV.MAVLINK_MSG_ID_BATTERY_STATUS
+DISTANCE_SENSOR = MAV.MAVLINK_MSG_ID_DISTANCE_SENSOR
 HIL_ACTUATOR_CONTROLS = MAV.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS
 HEARTBEAT = MAV.MAVLINK_MSG_ID_HEARTBEAT
 
@@ -34,17 +35,21 @@ _ACT = MAV.MAVLink_hil_actuator_controls_message
 _HB = MAV.MAVLink_heartbeat_message
 _GPS = MAV.MAVLink_hil_gps_message
 _BAT = MAV.MAVLink_battery_status_message
+_RNG = MAV.MAVLink_distance_sensor_message
 SIM_STATE_P = _SS.unpacker  # <21f2i, wire order
 SCALED_PRESSURE_P = _SP.unpacker  # <Iffhh: time_boot_ms, press_abs, press_diff, temperature, temperature_press_diff
 HIL_GPS_P = _GPS.unpacker  # <QiiiHHHhhhHBBBH: time_usec, lat, lon, alt, eph, epv, vel, vn, ve, vd, cog, fix, sats, ...
 BATTERY_STATUS_P = _BAT.unpacker  # <iih10HhBBBbiB4HBI: consumed, energy, temperature, voltages[10], current, ...
+DISTANCE_SENSOR_P = _RNG.unpacker  # <IHHHBBBBff4fB: time_boot_ms, min, max, current (cm), type, id, orientation, ...
 ACT_HEAD = struct.Struct("<QQf")  # time_usec, flags, controls[0]: the head of HIL_ACTUATOR_CONTROLS' payload
 _SS_EXTRA, _SP_EXTRA, _ACT_EXTRA = _SS.crc_extra, _SP.crc_extra, _ACT.crc_extra
-_GPS_EXTRA, _BAT_EXTRA = _GPS.crc_extra, _BAT.crc_extra
+_GPS_EXTRA, _BAT_EXTRA, _RNG_EXTRA = _GPS.crc_extra, _BAT.crc_extra, _RNG.crc_extra
 SS_ALT, SS_VD = 15, 20  # field indices in SIM_STATE's wire order
 # Field indices in HIL_GPS's and BATTERY_STATUS's wire order (arrays flattened).
 GPS_T, GPS_LAT, GPS_LON, GPS_ALT, GPS_EPH, GPS_EPV, GPS_FIX, GPS_SATS = 0, 1, 2, 3, 4, 5, 11, 12
 BAT_CONSUMED, BAT_CELLS, BAT_CURRENT = 0, 3, 13  # voltages[10] at 3..12
+RNG_T, RNG_MIN, RNG_MAX, RNG_CUR = 0, 1, 2, 3  # DISTANCE_SENSOR's, in cm
+RNG_ORIENT_DOWN = MAV.MAV_SENSOR_ROTATION_PITCH_270  # a downward-facing sensor (MAV_SENSOR_ORIENTATION)
 UINT16_MAX, INT16_MAX = 65535, 32767
 MAX_CELLS = 10  # BATTERY_STATUS.voltages
 
@@ -54,6 +59,7 @@ SENSOR_MSGS = {
     SCALED_PRESSURE: (_SP.crc_extra, SCALED_PRESSURE_P.size, SCALED_PRESSURE_P),
     HIL_GPS: (_GPS.crc_extra, HIL_GPS_P.size, HIL_GPS_P),
     BATTERY_STATUS: (_BAT.crc_extra, BATTERY_STATUS_P.size, BATTERY_STATUS_P),
+    DISTANCE_SENSOR: (_RNG.crc_extra, DISTANCE_SENSOR_P.size, DISTANCE_SENSOR_P),
 }
 REPLY_MSGS = {
     HIL_ACTUATOR_CONTROLS: (_ACT.crc_extra, _ACT.unpacker.size, ACT_HEAD),
@@ -92,6 +98,28 @@ def battery_payload(voltage_v: float, current_a: float, consumed_mah: float, rem
     )  # fmt: skip
 
 
+def distance_payload(time_ms: int, distance_m: float, min_m: float, max_m: float, noise_m: float) -> bytes:
+    """DISTANCE_SENSOR's payload for a downward laser rangefinder (id 0): distances in cm, the covariance in cm²
+    (255: unknown), fields of view and quaternion unknown (0), signal quality unknown (0). A reading out of range
+    (``distance_m`` NaN) is sent as ``max_distance`` + 1 cm: MAVLink common.xml's DISTANCE_SENSOR and ArduPilot's
+    MAVLink rangefinder treat a distance outside [min_distance, max_distance] as no valid reading."""
+    max_cm = int(round(max_m * 100.0))
+    cur_cm = max_cm + 1 if not math.isfinite(distance_m) else min(max(int(round(distance_m * 100.0)), 0), max_cm)
+    cov = min(int(round((noise_m * 100.0) ** 2)), 254)
+    return DISTANCE_SENSOR_P.pack(
+        time_ms & 0xFFFFFFFF, int(round(min_m * 100.0)), max_cm, cur_cm, MAV.MAV_DISTANCE_SENSOR_LASER, 0,
+        RNG_ORIENT_DOWN, cov, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0,
+    )  # fmt: skip
+
+
+def distance_m(v: tuple) -> float:
+    """A DISTANCE_SENSOR's (wire order) distance in m, NaN when outside its own [min, max] (no valid reading)."""
+    cur = v[RNG_CUR]
+    if cur < v[RNG_MIN] or cur > v[RNG_MAX]:
+        return math.nan
+    return cur / 100.0
+
+
 class SimCodec:
     """The sim's end: its sequence number, the sensor frame it sends, the replies it parses (fast, else with
     pymavlink's robust parser)."""
@@ -114,9 +142,11 @@ class SimCodec:
         accel_mps2: float,
         gps: bytes | None = None,
         battery: bytes | None = None,
+        rng: bytes | None = None,
     ) -> bytes:
-        """SIM_STATE (truth) [+ HIL_GPS] [+ BATTERY_STATUS] + SCALED_PRESSURE in one datagram; SCALED_PRESSURE ends
-        the frame. ``gps`` and ``battery`` are payloads from :func:`hil_gps_payload` and :func:`battery_payload`.
+        """SIM_STATE (truth) [+ HIL_GPS] [+ BATTERY_STATUS] [+ DISTANCE_SENSOR] + SCALED_PRESSURE in one datagram;
+        SCALED_PRESSURE ends the frame. ``gps``, ``battery`` and ``rng`` are payloads from :func:`hil_gps_payload`,
+        :func:`battery_payload` and :func:`distance_payload`.
 
         The same fields as ``sim_state_encode(1, 0, 0, 0, 0, 0, 0, 0, 0, -(a + g), 0, 0, 0, lat, lon, alt, 0, 0,
         0, 0, -climb)`` and ``scaled_pressure_encode(time_ms, press, 0, round(temp * 100))``."""
@@ -142,6 +172,9 @@ class SimCodec:
         if battery is not None:
             seq = (seq + 1) & 0xFF
             out += frame_v2(seq, sysid, compid, BATTERY_STATUS, _BAT_EXTRA, battery)
+        if rng is not None:
+            seq = (seq + 1) & 0xFF
+            out += frame_v2(seq, sysid, compid, DISTANCE_SENSOR, _RNG_EXTRA, rng)
         seq = (seq + 1) & 0xFF
         self.seq = (seq + 1) & 0xFF
         return out + frame_v2(seq, sysid, compid, SCALED_PRESSURE, _SP_EXTRA, sp)

@@ -25,6 +25,7 @@ sequence is the same with or without it).
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -41,12 +42,14 @@ UNKNOWN_U16 = 65535  # HIL_GPS: eph, epv, vel, cog unknown
 @dataclass(frozen=True)
 class GpsConfig:
     """``noise_m``: σ of the altitude error (m); ``tau_s``: its correlation time (s); ``rate_hz``: fixes per
-    second (the sim rounds it to a whole number of ticks); ``satellites``: satellites used in a fix."""
+    second (the sim rounds it to a whole number of ticks); ``satellites``: satellites used in a fix; ``delay_ms``:
+    the receiver's latency, from the instant the fix describes to its report (rounded to whole ticks)."""
 
     noise_m: float = 1.5
     tau_s: float = 30.0
     rate_hz: float = 5.0
     satellites: int = 10
+    delay_ms: float = 0.0
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.noise_m) and self.noise_m >= 0.0):
@@ -57,6 +60,8 @@ class GpsConfig:
             raise ValueError(f"GpsConfig.rate_hz must be in (0, 50], got {self.rate_hz!r}")
         if not 0 <= self.satellites <= 254:
             raise ValueError(f"GpsConfig.satellites must be 0..254, got {self.satellites!r}")
+        if not (math.isfinite(self.delay_ms) and 0.0 <= self.delay_ms <= 1000.0):
+            raise ValueError(f"GpsConfig.delay_ms must be in [0, 1000], got {self.delay_ms!r}")
 
     @property
     def epv(self) -> int:
@@ -108,3 +113,22 @@ class GpsReceiver:
             return GpsFixSample(FIX_NONE, 0, 0, 0, UNKNOWN_U16, UNKNOWN_U16, 0)
         alt_mm = int(round((alt_amsl_m + self.error_m) * 1000.0))
         return GpsFixSample(FIX_3D, HOME_LAT_E7, HOME_LON_E7, alt_mm, c.eph, c.epv, c.satellites)
+
+
+class DelayLine:
+    """Reports held back by a latency, in order: ``push(due_k, item)``, then ``pop()`` once tick ``due_k`` has come
+    (``due_k`` is the next one due, infinity when empty, so a tick without one pays a comparison)."""
+
+    def __init__(self) -> None:
+        self._items: deque = deque()
+        self.due_k: float = math.inf
+
+    def push(self, due_k: int, item: object) -> None:
+        self._items.append((due_k, item))
+        if len(self._items) == 1:
+            self.due_k = due_k
+
+    def pop(self) -> object:
+        _k, item = self._items.popleft()
+        self.due_k = self._items[0][0] if self._items else math.inf
+        return item
