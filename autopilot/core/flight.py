@@ -11,10 +11,11 @@ from __future__ import annotations
 
 import math
 
+from .alt_sources import AltSources
 from .auto import AutoMission
 from .baro_alt import BaroZero
 from .controller import AltitudeController, ControlTerms, PidGains, Setpoint
-from .estimator import AltitudeKF, Estimate, EstimatorStatus, KfConfig
+from .estimator import Estimate, EstimatorStatus, KfConfig
 from .health import SensorHealth
 from .land_detector import LandDetector
 from .model import VehicleModel
@@ -43,7 +44,7 @@ EKF_VAR_MAX_M2 = 1e4
 BARO_LOST_MARGIN_M = 1.5
 
 
-class FlightCore(ModeCommands, SensorHealth, AutoMission):
+class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
     """The vehicle software, transport-agnostic. Build it from a :class:`ParamSet`."""
 
     def __init__(self, params: ParamSet | None = None) -> None:
@@ -52,7 +53,8 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission):
         self.events: list[tuple[Severity, str]] = []
         self.baro = BaroZero(BARO_ZERO_S)
         self._configure()
-        self.kf = AltitudeKF(self.model, self.kf_config)
+        self._init_sources()  # GPS altitude and rangefinder fusion (see .alt_sources)
+        self.kf = self._new_filter()
         self.controller = AltitudeController(self.model, self.gains)
         self.reference = ReferenceGenerator(self.ref_limits, enabled=self.ref_enabled)
         self.mode = Mode.GUIDED
@@ -100,10 +102,11 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission):
         """Re-read the table after a change: gains, limits and noise apply live."""
         old_model = self.model
         self._configure()
-        if self.model != old_model:
+        self._configure_sources()
+        if self.model != old_model or self._filter_stale():
             self.kf.model = self.model
             est = self.kf.estimate
-            self.kf = AltitudeKF(self.model, self.kf_config)
+            self.kf = self._new_filter()
             self.kf.reset(est.alt_m, est.climb_mps)
             self.kf.fused_count = CONVERGED_FUSIONS
             self.controller.model = self.model
@@ -187,6 +190,7 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission):
             self.gps.last,
             self.battery.state,
             self.mission_status,
+            self.fusion_status,
         )
 
     def _set_state(self, state: FlightState) -> None:
@@ -283,12 +287,14 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission):
                 status = self.kf.fuse_baro(baro_alt)
                 if status.reset:
                     self._event(Severity.WARNING, "EKF reset to baro after rejections")
+        if self._fusing:
+            self._fuse_sources(inp, dt_s, status)
         self._check_estimator(self.kf.estimate)
         if inp.gps is not None or inp.battery is not None or inp.time_s > self.gps.deadline_s:
             self._sensor_reports(inp)  # GPS and battery health, the battery failsafe (see .health)
         est = self.kf.estimate
         fresh = self.baro_fresh
-        if not fresh and self.flying and not self._failsafes & FS_BARO:
+        if not fresh and self.flying and not self._failsafes & FS_BARO and not self._aided:
             self._baro_failsafe(est)
 
         # 2. Flight state machine.
@@ -309,7 +315,7 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission):
         else:
             if self.state == FlightState.LANDING:
                 # Descend at LAND_SPEED with no floor: the land detector ends it on the ground.
-                land = self._land_speed
+                land = self._sink_mps = self._land_sink_mps(est.alt_m) if self._fusing else self._land_speed
                 self.reference.alt_m -= land * dt_s
                 self.reference.target_alt_m = self.reference.alt_m
                 setpoint = Setpoint(self.reference.alt_m, -land, 0.0)
@@ -344,6 +350,7 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission):
             self.gps.last,
             self.battery.state,
             self.mission_status,
+            self.fusion_status,
         )
 
     def _update_state(self, est: Estimate, dt_s: float) -> None:
@@ -375,7 +382,9 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission):
                 return
         if self.state == FlightState.LANDING:
             model = self.model
-            if self.land_detector.update(dt_s, est.climb_mps, model.thrust_n(self.u), model.weight_n, self._land_speed):
+            climb, sink = (self._detector_climb(est.climb_mps), self._sink_mps) if self._fusing else (
+                est.climb_mps, self._land_speed)  # fmt: skip
+            if self.land_detector.update(dt_s, climb, model.thrust_n(self.u), model.weight_n, sink):
                 # As ArduCopter's LAND mode does: disarm as soon as the land detector is sure.
                 self._event(Severity.INFO, "Landed")
                 if self._auto_active:

@@ -40,6 +40,31 @@ class HeightGate(NamedTuple):
     gate_nis: float
 
 
+class SourceStatus(NamedTuple):
+    """One aiding source: switched on, healthy (being fused), samples fused and rejected, the last innovation (m),
+    its variance (m²) and test ratio (innovation²/S ÷ gate; > 1 rejected)."""
+
+    on: bool
+    healthy: bool
+    fused: int
+    rejected: int
+    innovation_m: float
+    innovation_var_m2: float
+    test_ratio: float
+
+
+class FusionStatus(NamedTuple):
+    """What the telemetry reports of the fusion (ESTIMATOR_STATUS, EKF_STATUS_REPORT): the baro bias (m) and its
+    variance (m²), the barometer's last test ratio, each source, and the last rangefinder distance (m, NaN)."""
+
+    bias_m: float
+    var_bias_m2: float
+    baro_test_ratio: float
+    gps: SourceStatus
+    rng: SourceStatus
+    rng_m: float
+
+
 class AltitudeKF3(AltitudeKF):
     """The bias-augmented filter. ``predict``, ``fuse_baro`` as the two-state filter's; ``fuse_height`` for GPS
     altitude and the rangefinder; ``reset_height`` for a rangefinder coming into range."""
@@ -153,11 +178,11 @@ class AltitudeKF3(AltitudeKF):
         self._rejected_for_s = 0.0
         return EstimatorStatus(y, s, ratio, True, self.rejected_count)
 
-    def fuse_height(self, z_m: float, gate: HeightGate, delay_ticks: int = 0) -> EstimatorStatus:
+    def fuse_height(self, z_m: float, gate: HeightGate, delay_ticks: int = 0, fuse: bool = True) -> EstimatorStatus:
         """Fuse a measurement of the altitude itself (GPS altitude above the origin, rangefinder distance):
         H = [1, 0, 0], variance ``gate.var_m2``, rejected when innovation²/S exceeds ``gate.gate_nis``. With
-        ``delay_ticks`` the innovation is against the altitude that many predictions ago. The status's
-        ``rejected_count`` is the caller's to keep (each source counts its own)."""
+        ``delay_ticks`` the innovation is against the altitude that many predictions ago; ``fuse`` False only tests
+        it. The status's ``rejected_count`` is the caller's to keep (each source counts its own)."""
         if not math.isfinite(z_m):
             return EstimatorStatus(math.nan, math.nan, math.inf, False, 0)
         then = self.x0
@@ -169,7 +194,7 @@ class AltitudeKF3(AltitudeKF):
         y = z_m - then
         s = v0 + r
         ratio = (y * y / s) / gate.gate_nis
-        if ratio > 1.0:
+        if ratio > 1.0 or not fuse:
             return EstimatorStatus(y, s, ratio, False, 0)
         self._update(y, v0, v1, v2, s)
         return EstimatorStatus(y, s, ratio, True, 0)

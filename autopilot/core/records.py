@@ -13,6 +13,7 @@ from typing import NamedTuple
 
 from .controller import ControlTerms, Setpoint
 from .estimator import Estimate, EstimatorStatus
+from .fusion import FusionStatus
 from .mission import MissionStatus
 
 
@@ -147,3 +148,4 @@ class CoreOutputs(NamedTuple):
     gps: GpsFix | None = None  # the last GPS report (None before the first)
     battery: BatteryState | None = None  # the last battery report (None before the first)
     mission: MissionStatus | None = None  # MISSION_CURRENT's content (the same object until it changes)
+    fusion: FusionStatus | None = None  # GPS / rangefinder fusion (None with ALT_SRC_GPS and ALT_SRC_RNG 0)

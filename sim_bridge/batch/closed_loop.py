@@ -3,11 +3,14 @@
 The same :class:`~autopilot.core.flight.FlightCore` the MAVLink shell runs, without sockets, for batch
 experiments (``vtol-paper``) and closed-loop tests. Deterministic for a given seed. A GPS receiver and a battery
 are optional (off by default, so the paper's runs are what they were); when on they report as the sim does
-(GPS 5 Hz, battery 10 Hz), the GPS from a generator of its own.
+(GPS 5 Hz, battery 10 Hz), the GPS from a generator of its own. So are a downward rangefinder (20 Hz), the vertical
+wind and the barometer's drift, each from a generator of its own as in the sim: a seeded baro-only flight is the
+same with or without them being possible.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -19,7 +22,10 @@ from autopilot.core.records import BatteryReading, GpsFix
 from sim_bridge.plant.baro import BaroConfig, Barometer
 from sim_bridge.plant.battery import Battery, BatteryConfig
 from sim_bridge.plant.dynamics import PlantParams, VerticalPlant
-from sim_bridge.plant.gps import GpsConfig, GpsReceiver
+from sim_bridge.plant.gps import DelayLine, GpsConfig, GpsReceiver
+from sim_bridge.plant.rangefinder import Rangefinder, RangefinderConfig
+from sim_bridge.plant.streams import BARO_DRIFT_STREAM, GPS_STREAM, RNG_STREAM, WIND_STREAM
+from sim_bridge.plant.wind import DrydenWind, WindConfig, disturbance_with_wind
 
 GPS_EVERY_S, BATTERY_EVERY_S = 0.2, 0.1
 
@@ -40,6 +46,8 @@ class Trace:
     thrust: list = field(default_factory=list)
     saturated: list = field(default_factory=list)
     state: list = field(default_factory=list)
+    baro_drift: list = field(default_factory=list)  # the barometer's true drift (m)
+    est_bias: list = field(default_factory=list)  # the filter's baro bias (m; NaN without fusion)
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {k: np.asarray(v, dtype=float) for k, v in self.__dict__.items()}
@@ -59,13 +67,23 @@ class ClosedLoop:
         initial_alt_m: float = 0.0,
         gps: GpsConfig | None = None,
         battery: BatteryConfig | None = None,
+        rangefinder: RangefinderConfig | None = None,
+        wind: WindConfig | None = None,
     ) -> None:
         self.dt_s = 1.0 / rate_hz
         self.rng = np.random.default_rng(seed)
+        self.wind = DrydenWind(np.random.default_rng([WIND_STREAM, seed]), wind, self.dt_s) if wind else None
+        if self.wind is not None:
+            drag = (plant_params or PlantParams()).drag_nspm
+            disturbance = disturbance_with_wind(disturbance, self.wind, drag)
         self.plant = VerticalPlant(plant_params, alt_m=initial_alt_m, disturbance=disturbance)
-        self.baro = Barometer(self.rng, baro or BaroConfig())
+        self.baro = Barometer(self.rng, baro or BaroConfig(), np.random.default_rng([BARO_DRIFT_STREAM, seed]))
         self.core = FlightCore(params)
-        self.gps = GpsReceiver(np.random.default_rng([1, seed]), gps) if gps else None
+        self.gps = GpsReceiver(np.random.default_rng([GPS_STREAM, seed]), gps) if gps else None
+        self._gps_delay = DelayLine()
+        self._gps_delay_k = round((gps.delay_ms if gps else 0.0) / 1000.0 * rate_hz)
+        self.rangefinder = Rangefinder(np.random.default_rng([RNG_STREAM, seed]), rangefinder) if rangefinder else None
+        self._rng_every = max(1, round(rate_hz / rangefinder.rate_hz)) if rangefinder else 0
         self.battery = Battery(battery) if battery else None
         self._gps_every = max(1, round(GPS_EVERY_S * rate_hz))
         self._bat_every = max(1, round(BATTERY_EVERY_S * rate_hz))
@@ -81,17 +99,15 @@ class ClosedLoop:
         """One control period: sense at t_k, compute, apply u over [t_k, t_k+1]."""
         t = self.time_s
         reading = self.baro.read(self.plant.alt_m, self.dt_s)
-        gps = bat = None
-        if self.gps is not None and self.k % self._gps_every == 0:
-            fix = self.gps.read(self.plant.alt_m, self._gps_every * self.dt_s)
-            if fix is not None:
-                gps = GpsFix(
-                    t, fix.fix_type, fix.lat_e7, fix.lon_e7, fix.alt_mm / 1000.0, fix.eph, fix.epv, fix.satellites
-                )
+        gps = bat = rng = None
+        if self.gps is not None:
+            gps = self._gps_report(t)
+        if self.rangefinder is not None and self.k % self._rng_every == 0:
+            rng = self.rangefinder.read(self.plant.alt_m)
         if self.battery is not None and self.k % self._bat_every == 0:
             b = self.battery.read()
             bat = BatteryReading(b.voltage_v, b.current_a, b.consumed_mah, self.battery.config.cells)
-        out = self.core.step(CoreInputs(t, reading.press_hpa, reading.temp_c, gps, bat), self.dt_s)
+        out = self.core.step(CoreInputs(t, reading.press_hpa, reading.temp_c, gps, bat, rng), self.dt_s)
         tr = self.trace
         tr.t.append(t)
         tr.alt.append(self.plant.alt_m)
@@ -105,12 +121,28 @@ class ClosedLoop:
         tr.thrust.append(out.thrust_n)
         tr.saturated.append(0 if out.terms is None else out.terms.saturation)
         tr.state.append(int(out.state))
+        tr.baro_drift.append(self.baro.drift_m)
+        tr.est_bias.append(out.fusion.bias_m if out.fusion is not None else math.nan)
+        if self.wind is not None:
+            self.wind.step()
         self.plant.step(out.u, self.dt_s)
         if self.battery is not None:
             self.battery.step(self.plant.p.thrust_coeff_n * self.plant.u**2, self.dt_s)
         self.k += 1
         self.last = out
         return out
+
+    def _gps_report(self, t: float) -> GpsFix | None:
+        """The fix reported this tick: measured now, or ``delay_ms`` ago (the receiver's latency)."""
+        assert self.gps is not None
+        if self.k % self._gps_every == 0:
+            fix = self.gps.read(self.plant.alt_m, self._gps_every * self.dt_s)
+            if fix is not None:
+                self._gps_delay.push(self.k + self._gps_delay_k, fix)
+        if self.k < self._gps_delay.due_k:
+            return None
+        fix = self._gps_delay.pop()
+        return GpsFix(t, fix.fix_type, fix.lat_e7, fix.lon_e7, fix.alt_mm / 1000.0, fix.eph, fix.epv, fix.satellites)
 
     def run_for(self, duration_s: float) -> None:
         for _ in range(int(round(duration_s / self.dt_s))):

@@ -22,10 +22,10 @@ class RangefinderConfig:
     landed (m)."""
 
     max_m: float = 8.0
-    min_m: float = 0.1
-    noise_m: float = 0.05
+    min_m: float = 0.05
+    noise_m: float = 0.02
     rate_hz: float = 20.0
-    mount_m: float = 0.0
+    mount_m: float = 0.1
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.min_m) and 0.0 <= self.min_m < self.max_m and math.isfinite(self.max_m)):

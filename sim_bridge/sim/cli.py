@@ -17,6 +17,8 @@ import time
 from autopilot.core.errors import ConfigError
 from sim_bridge.plant.battery import BatteryConfig as Bat
 from sim_bridge.plant.gps import GpsConfig as Gps
+from sim_bridge.plant.rangefinder import RangefinderConfig as Rng
+from sim_bridge.plant.wind import WindConfig as Wind
 
 from .config import SimConfig
 from .process import Sim
@@ -73,10 +75,22 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--baro-glitch-m", type=float, default=20.0, help="fault: glitch size, m (default 20)")
     ap.add_argument("--baro-glitch-for", type=float, default=1.0, help="fault: glitch duration, s (default 1)")
+    ap.add_argument("--baro-drift-mps", type=float, default=0.0, help="baro drift rate, m/s of pressure altitude")
+    ap.add_argument("--baro-walk-m", type=float, default=0.0, help="baro drift random walk, sigma after 100 s, m")
+    wind = ap.add_argument_group("vertical wind (Dryden-style turbulence through the drag)")
+    wind.add_argument("--wind-sigma-mps", type=float, default=0.0, help="turbulence intensity, m/s (default 0: none)")
+    wind.add_argument("--wind-length-m", type=float, default=Wind.length_m, help="its length scale, m (default 20)")
+    wind.add_argument("--wind-mean-mps", type=float, default=Wind.mean_mps, help="mean wind carrying it, m/s (5)")
+    rng = ap.add_argument_group("downward rangefinder (DISTANCE_SENSOR at 20 Hz, flat ground)")
+    rng.add_argument("--no-rng", action="store_true", help="no rangefinder")
+    rng.add_argument("--rng-max-m", type=float, default=Rng.max_m, help="maximum range, m (default 8)")
+    rng.add_argument("--rng-min-m", type=float, default=Rng.min_m, help="minimum range, m (default 0.05)")
+    rng.add_argument("--rng-noise-m", type=float, default=Rng.noise_m, help="distance noise sigma, m (default 0.02)")
     gps = ap.add_argument_group("GPS receiver (HIL_GPS at 5 Hz, fix at home)")
     gps.add_argument("--no-gps", action="store_true", help="no GPS receiver")
     gps.add_argument("--gps-noise-m", type=float, default=Gps.noise_m, help="altitude error sigma, m (default 1.5)")
     gps.add_argument("--gps-tau-s", type=float, default=Gps.tau_s, help="its correlation time, s (default 30)")
+    gps.add_argument("--gps-delay-ms", type=float, default=Gps.delay_ms, help="latency of a fix, ms (default 0)")
     gps.add_argument("--gps-fail-at", type=float, default=None, help="fault: the fix is lost from this sim time, s")
     gps.add_argument("--gps-fail-for", type=float, default=1e9, help="fault: ... for this long, s (default: for ever)")
     gps.add_argument(

@@ -8,13 +8,15 @@ from __future__ import annotations
 
 import argparse
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from autopilot.core.errors import ConfigError
 from autopilot.wire.instance import BASE_SIM_PORT, check_rate, ports
 from sim_bridge.plant.battery import BatteryConfig
 from sim_bridge.plant.faults import SensorFaults
 from sim_bridge.plant.gps import GpsConfig
+from sim_bridge.plant.rangefinder import RangefinderConfig
+from sim_bridge.plant.wind import WindConfig
 
 
 @dataclass(frozen=True)
@@ -37,6 +39,10 @@ class SimConfig:
     faults: SensorFaults = field(default_factory=SensorFaults)
     gps: GpsConfig | None = field(default_factory=GpsConfig)  # None: no receiver
     battery: BatteryConfig | None = field(default_factory=BatteryConfig)  # None: no battery monitor
+    baro_drift_mps: float = 0.0
+    baro_walk_m: float = 0.0
+    rangefinder: RangefinderConfig | None = field(default_factory=RangefinderConfig)  # None: no rangefinder
+    wind: WindConfig | None = None  # None: no turbulence (the gust pulse is in ``faults``)
 
     def __post_init__(self) -> None:
         err = self._check()
@@ -56,6 +62,10 @@ class SimConfig:
             return f"--initial-alt {self.initial_alt_m}: must be >= 0"
         if not (math.isfinite(self.baro_noise_m) and self.baro_noise_m >= 0):
             return f"--baro-noise {self.baro_noise_m}: must be >= 0"
+        if not math.isfinite(self.baro_drift_mps):
+            return f"--baro-drift-mps {self.baro_drift_mps}: must be finite"
+        if not (math.isfinite(self.baro_walk_m) and self.baro_walk_m >= 0):
+            return f"--baro-walk-m {self.baro_walk_m}: must be >= 0"
         if not (math.isfinite(self.mass_kg) and self.mass_kg > 0):
             return f"--mass {self.mass_kg}: must be > 0"
         if self.duration_s is not None and not self.duration_s > 0:
@@ -99,7 +109,28 @@ class SimConfig:
             ),
             gps=None
             if args.no_gps
-            else _built("--gps-noise-m / --gps-tau-s", GpsConfig, args.gps_noise_m, args.gps_tau_s),
+            else _built(
+                "--gps-delay-ms",
+                replace,
+                _built("--gps-noise-m / --gps-tau-s", GpsConfig, args.gps_noise_m, args.gps_tau_s),
+                delay_ms=args.gps_delay_ms,
+            ),
+            baro_drift_mps=args.baro_drift_mps,
+            baro_walk_m=args.baro_walk_m,
+            rangefinder=None
+            if args.no_rng
+            else _built(
+                "--rng-*", RangefinderConfig, max_m=args.rng_max_m, min_m=args.rng_min_m, noise_m=args.rng_noise_m
+            ),
+            wind=None
+            if not args.wind_sigma_mps
+            else _built(
+                "--wind-*",
+                WindConfig,
+                sigma_mps=args.wind_sigma_mps,
+                length_m=args.wind_length_m,
+                mean_mps=args.wind_mean_mps,
+            ),
             battery=None
             if args.no_battery
             else _built(

@@ -1,10 +1,11 @@
 """The plant-simulator process's core: :class:`Sim` and its two loops (DESIGN.md section 3).
 
 Binds UDP 127.0.0.1:4560+10·i and serves the latest autopilot that talks to it. Per control tick it sends
-one sensor frame, SIM_STATE (truth, for logs and tests), HIL_GPS on the ticks a fix is due (5 Hz), BATTERY_STATUS
-on the ticks a battery report is due (10 Hz), then SCALED_PRESSURE (``time_boot_ms`` = sim time), in one datagram.
-The GPS draws from a generator of its own (seeded from ``--seed``), so the barometer's noise is the same with or
-without it; the battery integrates its charge every tick.
+one sensor frame, SIM_STATE (truth, for logs and tests), HIL_GPS on the ticks a fix is due (5 Hz, ``--gps-delay-ms``
+after the instant it describes), BATTERY_STATUS on the ticks a battery report is due (10 Hz), DISTANCE_SENSOR on
+the rangefinder's ticks (20 Hz), then SCALED_PRESSURE (``time_boot_ms`` = sim time), in one datagram. The GPS, the
+rangefinder, the wind and the barometer's drift each draw from a generator of their own (:mod:`..plant.streams`),
+so the barometer's noise is the same with or without them; the battery integrates its charge every tick.
 
 Lockstep (default): send the frame for t_k, wait for HIL_ACTUATOR_CONTROLS answering t_k, integrate to
 t_k+1, repeat. A lost reply is answered by re-sending the same frame after ``RESEND_S`` of wall time; a
@@ -25,18 +26,20 @@ import time
 import numpy as np
 
 from autopilot.wire.instance import SIM_SYSID, period_us
-from autopilot.wire.simlink import SimCodec, battery_payload, hil_gps_payload
+from autopilot.wire.simlink import SimCodec, battery_payload, distance_payload, hil_gps_payload
 from autopilot.wire.spin import SpinWait  # the lockstep wait both ends of the sim link share
 from sim_bridge.plant.baro import BaroConfig, Barometer
 from sim_bridge.plant.battery import Battery
 from sim_bridge.plant.dynamics import PlantParams, VerticalPlant
-from sim_bridge.plant.gps import GpsReceiver
+from sim_bridge.plant.gps import DelayLine, GpsReceiver
+from sim_bridge.plant.rangefinder import Rangefinder
+from sim_bridge.plant.streams import BARO_DRIFT_STREAM, GPS_STREAM, RNG_STREAM, WIND_STREAM
+from sim_bridge.plant.wind import DrydenWind, disturbance_with_wind
 
 from .config import SimConfig
 
 RESEND_S = 0.02  # wall: re-send a frame whose reply has not come (lost frame or lost reply)
 BATTERY_RATE_HZ = 10.0  # battery reports (ArduPilot reads its battery monitors at 10 Hz)
-GPS_STREAM = 1  # the GPS generator's seed is (GPS_STREAM, --seed): a stream apart from the barometer's
 
 
 class Sim:
@@ -52,10 +55,16 @@ class Sim:
         self.rng = np.random.default_rng(config.seed)
         faults = config.faults
         self._baro_faults = faults.baro_at if faults.baro_scheduled else None  # (failed, glitch_m) at t_s
-        self.plant = VerticalPlant(
-            PlantParams(mass_kg=config.mass_kg), alt_m=config.initial_alt_m, disturbance=faults.disturbance()
-        )
-        self.baro = Barometer(self.rng, BaroConfig(noise_std_m=config.baro_noise_m, field_amsl_m=config.field_amsl_m))
+        plant_params = PlantParams(mass_kg=config.mass_kg)
+        disturbance = faults.disturbance()
+        self.wind = None
+        if config.wind is not None and config.wind.sigma_mps > 0.0:
+            self.wind = DrydenWind(np.random.default_rng([WIND_STREAM, config.seed]), config.wind, self.dt_s)
+            disturbance = disturbance_with_wind(disturbance, self.wind, plant_params.drag_nspm)
+        self.plant = VerticalPlant(plant_params, alt_m=config.initial_alt_m, disturbance=disturbance)
+        baro = BaroConfig(noise_std_m=config.baro_noise_m, field_amsl_m=config.field_amsl_m,
+                          drift_mps=config.baro_drift_mps, walk_m=config.baro_walk_m)  # fmt: skip
+        self.baro = Barometer(self.rng, baro, np.random.default_rng([BARO_DRIFT_STREAM, config.seed]))
         # GPS and battery reports go out every whole number of ticks (5 Hz: every 20th tick at 100 Hz); the next
         # tick due is kept, so a tick without one pays a comparison.
         never = math.inf
@@ -64,6 +73,12 @@ class Sim:
         self._gps_next_k = 0 if self.gps else never
         self._gps_last_k = -self._gps_every
         self._gps_faults = faults.gps_at if faults.gps_scheduled else None  # (failed, silent) at t_s
+        self._gps_delay = DelayLine()  # fixes measured, waiting for their latency
+        self._gps_delay_k = round(config.gps.delay_ms / 1000.0 * config.rate_hz) if config.gps else 0
+        rc = config.rangefinder
+        self.rangefinder = Rangefinder(np.random.default_rng([RNG_STREAM, config.seed]), rc) if rc else None
+        self._rng_every = max(1, round(config.rate_hz / rc.rate_hz)) if rc else 0
+        self._rng_next_k = 0 if rc else never
         self.battery = Battery(config.battery) if config.battery else None
         self._bat_every = max(1, round(config.rate_hz / BATTERY_RATE_HZ))
         self._bat_next_k = 0 if self.battery else never
@@ -105,8 +120,11 @@ class Sim:
         reading = self.baro.read(self.plant.alt_m, self.dt_s)
         p = self.plant
         k = self.k
-        gps = self._gps_report(k) if k >= self._gps_next_k else None
+        if k >= self._gps_next_k:
+            self._gps_sample(k)
+        gps = self._gps_delay.pop() if k >= self._gps_delay.due_k else None
         battery = self._battery_report(k) if k >= self._bat_next_k else None
+        rng = self._rng_report(k) if k >= self._rng_next_k else None
         return self.codec.sensor_frame(
             self.time_ms,
             reading.press_hpa,
@@ -116,10 +134,12 @@ class Sim:
             p.accel_mps2,
             gps,
             battery,
+            rng,
         )
 
-    def _gps_report(self, k: int) -> bytes | None:
-        """HIL_GPS's payload for tick ``k`` (None while the receiver is silent)."""
+    def _gps_sample(self, k: int) -> None:
+        """The fix of tick ``k`` into the delay line (HIL_GPS's payload; nothing while the receiver is silent). Its
+        ``time_usec`` is the tick it is sent on: the latency is the receiver's, unknown to the autopilot."""
         receiver = self.gps
         assert receiver is not None
         self._gps_next_k = k + self._gps_every
@@ -127,9 +147,16 @@ class Sim:
             receiver.failed, receiver.silent = self._gps_faults(self.time_us / 1e6)
         fix = receiver.read(self.field_amsl_m + self.plant.alt_m, (k - self._gps_last_k) * self.dt_s)
         self._gps_last_k = k
-        if fix is None:
-            return None
-        return hil_gps_payload(self.time_us, *fix)
+        if fix is not None:
+            due = k + self._gps_delay_k
+            self._gps_delay.push(due, hil_gps_payload(due * self.period_us, *fix))
+
+    def _rng_report(self, k: int) -> bytes:
+        sensor = self.rangefinder
+        assert sensor is not None
+        self._rng_next_k = k + self._rng_every
+        c = sensor.config
+        return distance_payload(self.time_ms, sensor.read(self.plant.alt_m), c.min_m, c.max_m, c.noise_m)
 
     def _battery_report(self, k: int) -> bytes:
         battery = self.battery
@@ -145,6 +172,8 @@ class Sim:
         if self.truth_file:
             self.truth_file.write(f"{self.time_us / 1e6!r},{self.plant.alt_m!r},{self.plant.climb_mps!r},{u!r}\n")
         plant = self.plant
+        if self.wind is not None:
+            self.wind.step()
         plant.step(u, self.dt_s)
         if self.battery is not None:
             self.battery.step(plant.p.thrust_coeff_n * plant.u * plant.u, self.dt_s)  # the thrust held over the tick

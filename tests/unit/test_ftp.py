@@ -101,7 +101,7 @@ def test_burst_download_parses_to_the_parameter_table():
     assert (magic, num, total) == (0x671B, len(PARAMS), len(PARAMS))
     assert [(name, value) for name, value, _ in entries] == table_entries(rig)
     assert all(default is None for _, _, default in entries)
-    assert len(data) <= 2 * 239  # a whole download is two burst replies
+    assert len(data) <= 3 * 239  # a whole download is a few burst replies (three for the table with fusion)
     print(f"\nparam.pck: {len(PARAMS)} parameters, {len(data)} bytes")
 
 
@@ -255,7 +255,7 @@ def test_seq_wraps():
     rig = Rig()
     assert one(rig, payload(0xFFFF, 0, OPEN_RO, PARAM_PATH))["seq"] == 0
     replies = ftp(rig, payload(0xFFFF, 0, BURST, size=239))
-    assert [r["seq"] for r in replies] == [0, 1]
+    assert [r["seq"] for r in replies][:2] == [0, 1]  # wraps from 0xFFFF to 0
 
 
 # -- the NAK codes -----------------------------------------------------------------------------------------

@@ -17,7 +17,16 @@ H_BARO = np.array([[1.0, 0.0, 1.0]])
 H_ALT = np.array([[1.0, 0.0, 0.0]])
 
 
+_CACHE: dict = {}
+
+
 def matrices(lin, cfg, dt):
+    if dt not in _CACHE:
+        _CACHE[dt] = _matrices(lin, cfg, dt)
+    return _CACHE[dt]
+
+
+def _matrices(lin, cfg, dt):
     F2, B2, Q2, R = discretise(lin, np.diag([cfg.q_alt, cfg.q_climb]), cfg.r_alt, dt)
     F, B, Q = np.eye(3), np.zeros((3, 1)), np.zeros((3, 3))
     F[:2, :2], B[:2], Q[:2, :2], Q[2, 2] = F2, B2, Q2, Q_BIAS * dt

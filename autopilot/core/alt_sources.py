@@ -1,0 +1,237 @@
+"""Altitude sources beyond the barometer in the flight core: GPS altitude and the downward rangefinder.
+
+A part of :class:`~autopilot.core.flight.FlightCore` (its mixin, like :mod:`.health`). With ``ALT_SRC_GPS`` and
+``ALT_SRC_RNG`` both 0 the core runs the paper's two-state filter and nothing here runs in the tick; with either on
+it runs the bias-augmented filter of :mod:`.fusion` and fuses each source with its own noise, gate and counters.
+
+Source management, after PX4's ekf2 aiding sources and ArduPilot's EKF3 height-source selection:
+
+- GPS altitude is measured from an origin taken at the first 3D fix once the filter has converged (the vehicle's
+  height above home then); a fix is fused against the state ``ALT_GPS_DELAY`` ago.
+- The rangefinder measures height above flat ground at home (its reading less ``ALT_RNG_GNDCLR``, what it reads
+  when landed). When it comes into range after being out of it for
+  ``RNG_REENTRY_S`` and its reading is outside its gate in its own noise (innovation² > ALT_RNG_GATE ·
+  ALT_RNG_NOISE², whatever the filter's uncertainty), the altitude is reset to its reading (the bias takes the difference, so the barometer's
+  prediction does not jump) and the reference is moved by the same step, so the vehicle does not jump either
+  (ArduCopter moves its position target on an EKF height reset).
+- A source silent for ``SRC_TIMEOUT_S`` (no 3D fix, no rangefinder message), or failing its gate continuously for
+  ``REJECT_DROP_S``, is dropped with a STATUSTEXT; a dropped source is still tested and comes back after passing
+  its gate for ``RECOVER_S``. While any source is healthy, a lost barometer does not start the dead-reckoning
+  descent: the vehicle keeps flying on what remains. All lost: the existing dead-reckoning descent.
+- With the rangefinder healthy, LAND flares: below ``FLARE_M`` the sink rate falls with the height, to
+  ``FLARE_MIN_MPS`` at touchdown; and while it measures more than ``AIRBORNE_M`` the land detector sees the
+  vehicle descending (PX4's land detector likewise asks the distance sensor whether it is close to the ground), so
+  a slow flare cannot look like a touchdown.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+from .estimator import AltitudeKF, EstimatorStatus, KfConfig
+from .fusion import AltitudeKF3, FusionStatus, HeightGate, SourceStatus
+from .gps import FIX_3D
+from .model import VehicleModel
+from .params import ParamSet
+from .records import CoreInputs, Severity
+from .reference import ReferenceGenerator
+
+SRC_TIMEOUT_S = 1.0
+REJECT_DROP_S = 5.0
+RECOVER_S = 1.0
+RNG_REENTRY_S = 0.5
+ORIGIN_FUSIONS = 20  # baro samples fused before the GPS origin is taken (the filter's convergence)
+FLARE_M = 1.5
+FLARE_MIN_MPS = 0.15
+AIRBORNE_M = 0.03  # the rangefinder's height above which the land detector is told the vehicle still descends
+
+
+class _Source:
+    """The bookkeeping of one source: when it was last heard, how long it has been rejected or passing."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self.on = False
+        self.dropped = False
+        self.heard_s = -math.inf
+        self.fused = 0
+        self.rejected = 0
+        self.rejecting_s = 0.0
+        self.passing_s = 0.0
+        self.last: EstimatorStatus | None = None
+
+    def healthy(self, time_s: float) -> bool:
+        return self.on and not self.dropped and time_s - self.heard_s <= SRC_TIMEOUT_S
+
+    def status(self, time_s: float) -> SourceStatus:
+        st = self.last
+        if st is None:
+            return SourceStatus(self.on, self.healthy(time_s), self.fused, self.rejected, math.nan, math.nan, math.nan)
+        return SourceStatus(self.on, self.healthy(time_s), self.fused, self.rejected, st.innovation_m,
+                            st.innovation_var_m2, st.test_ratio)  # fmt: skip
+
+    def record(self, st: EstimatorStatus, interval_s: float) -> str | None:
+        """Count one tested sample; the STATUSTEXT to send when the source is dropped or restored."""
+        self.last = st
+        if st.test_ratio <= 1.0:
+            self.rejecting_s = 0.0
+            if self.dropped:
+                self.passing_s += interval_s
+                if self.passing_s >= RECOVER_S:
+                    self.dropped = False
+                    return f"EKF: {self.name} restored"
+            else:
+                self.fused += 1
+            return None
+        self.rejected += 1
+        self.passing_s = 0.0
+        self.rejecting_s += interval_s
+        if not self.dropped and self.rejecting_s >= REJECT_DROP_S:
+            self.dropped = True
+            return f"EKF: {self.name} dropped: innovations fail gate"
+        return None
+
+
+class AltSources:
+    params: ParamSet
+    model: VehicleModel
+    kf_config: KfConfig
+    kf: AltitudeKF
+    reference: ReferenceGenerator
+    time_s: float
+    _land_speed: float
+    _event: Callable[[Severity, str], None]
+
+    def _init_sources(self) -> None:
+        self.src_gps = _Source("GPS alt")
+        self.src_rng = _Source("rangefinder")
+        self._gps_origin_m = math.nan
+        self._rng_in_range_s = -math.inf  # vehicle time of the last in-range reading
+        self._rng_m = math.nan
+        self._baro_ratio = math.nan
+        self.fusion_status: FusionStatus | None = None
+        self._configure_sources()
+
+    def _configure_sources(self) -> None:
+        """Read the sources' parameters (called with the rest when the table changes)."""
+        p = self.params
+        self.src_gps.on, self.src_rng.on = bool(p["ALT_SRC_GPS"]), bool(p["ALT_SRC_RNG"])
+        self._fusing = self.src_gps.on or self.src_rng.on
+        self._gps_gate = HeightGate(p["ALT_GPS_NOISE"] ** 2, p["ALT_GPS_GATE"])
+        self._rng_gate = HeightGate(p["ALT_RNG_NOISE"] ** 2, p["ALT_RNG_GATE"])
+        self._gps_delay_s = p["ALT_GPS_DELAY"] / 1000.0
+        self._rng_clear_m = p["ALT_RNG_GNDCLR"]
+        self._sink_mps = self._land_speed
+        self._q_bias = p["KF_Q_BIAS"]
+
+    def _new_filter(self) -> AltitudeKF:
+        """The paper's two-state filter with every source off, else the bias-augmented one."""
+        if not self._fusing:
+            return AltitudeKF(self.model, self.kf_config)
+        return AltitudeKF3(self.model, self.kf_config, q_bias=self._q_bias)
+
+    def _filter_stale(self) -> bool:
+        """Whether the filter in use is not the kind (or bias noise) the sources now ask for."""
+        if isinstance(self.kf, AltitudeKF3):
+            return not self._fusing or self.kf.q_bias != self._q_bias
+        return self._fusing
+
+    @property
+    def _aided(self) -> bool:
+        """A source other than the barometer is healthy: a lost barometer need not end the flight."""
+        t = self.time_s
+        return self._fusing and (self.src_gps.healthy(t) or self.src_rng.healthy(t))
+
+    def _fuse_sources(self, inp: CoreInputs, dt_s: float, baro: EstimatorStatus | None) -> None:
+        """One tick's GPS and rangefinder reports into the filter (only while fusing)."""
+        kf = self.kf
+        if not isinstance(kf, AltitudeKF3):
+            return
+        t = inp.time_s
+        if baro is not None:
+            self._baro_ratio = baro.test_ratio
+        changed = False
+        gps = inp.gps
+        if gps is not None and self.src_gps.on and gps.fix_type >= FIX_3D:
+            self._fuse_gps(kf, gps.alt_amsl_m, t, dt_s)
+            changed = True
+        if inp.rng_m is not None and self.src_rng.on:
+            self._fuse_rng(kf, inp.rng_m, t)
+            changed = True
+        for src in (self.src_gps, self.src_rng):
+            if (
+                src.on
+                and not src.dropped
+                and src.fused
+                and math.isfinite(src.heard_s)
+                and t - src.heard_s > SRC_TIMEOUT_S
+            ):
+                src.heard_s = -math.inf
+                self._event(Severity.WARNING, f"EKF: {src.name} lost: no data for {SRC_TIMEOUT_S:g} s")
+                changed = True
+        if changed or self.fusion_status is None:
+            self.fusion_status = FusionStatus(kf.bias_m, kf.var_bias_m2, self._baro_ratio, self.src_gps.status(t),
+                                              self.src_rng.status(t), self._rng_m)  # fmt: skip
+
+    def _fuse_gps(self, kf: AltitudeKF3, alt_amsl_m: float, t: float, dt_s: float) -> None:
+        src = self.src_gps
+        interval = t - src.heard_s if math.isfinite(src.heard_s) else 0.0
+        if src.heard_s == -math.inf and src.fused:
+            self._event(Severity.INFO, f"EKF: {src.name} back")
+        src.heard_s = t
+        delay_ticks = round(self._gps_delay_s / dt_s) if dt_s > 0 else 0
+        kf.keep_history(delay_ticks)
+        if not math.isfinite(self._gps_origin_m):
+            if kf.fused_count < ORIGIN_FUSIONS:
+                return
+            self._gps_origin_m = alt_amsl_m - kf.x0
+            self._event(Severity.INFO, "EKF: GPS alt origin set, fusing")
+        st = kf.fuse_height(alt_amsl_m - self._gps_origin_m, self._gps_gate, delay_ticks, fuse=not src.dropped)
+        self._report(src.record(st, interval))
+
+    def _fuse_rng(self, kf: AltitudeKF3, rng_m: float, t: float) -> None:
+        src = self.src_rng
+        interval = t - src.heard_s if math.isfinite(src.heard_s) else 0.0
+        if src.heard_s == -math.inf and src.fused:
+            self._event(Severity.INFO, f"EKF: {src.name} back")
+        src.heard_s = t
+        self._rng_m = rng_m
+        if not math.isfinite(rng_m):
+            return  # out of its range: alive, nothing to fuse
+        rng_m -= self._rng_clear_m  # height of the vehicle's bottom above the ground: its altitude above home
+        gate = self._rng_gate
+        if (
+            t - self._rng_in_range_s > RNG_REENTRY_S
+            and not src.dropped
+            and (rng_m - kf.x0) ** 2 > gate.gate_nis * gate.var_m2
+        ):
+            step = kf.reset_height(rng_m, gate.var_m2)
+            self._shift_reference(step)
+            self._event(Severity.INFO, f"EKF: rangefinder in range, height reset {step:+.2f} m")
+            src.fused += 1
+        else:
+            self._report(src.record(kf.fuse_height(rng_m, gate, fuse=not src.dropped), interval))
+        self._rng_in_range_s = t
+
+    def _report(self, text: str | None) -> None:
+        if text is not None:
+            self._event(Severity.WARNING, text)
+
+    def _shift_reference(self, step_m: float) -> None:
+        self.reference.alt_m += step_m  # the setpoint moves with the estimate; the target stays where it was asked
+
+    def _land_sink_mps(self, alt_m: float) -> float:
+        """LAND's sink rate: LAND_SPEED, flared near the ground while the rangefinder is healthy."""
+        land = self._land_speed
+        if self._fusing and self.src_rng.healthy(self.time_s) and self.time_s - self._rng_in_range_s <= SRC_TIMEOUT_S:
+            return min(land, max(FLARE_MIN_MPS, land * alt_m / FLARE_M))
+        return land
+
+    def _detector_climb(self, climb_mps: float) -> float:
+        """The climb rate the land detector judges: the estimate's, or at most −sink while the rangefinder says
+        the vehicle is still in the air."""
+        if self.src_rng.healthy(self.time_s) and self.time_s - self._rng_in_range_s <= SRC_TIMEOUT_S:
+            if self._rng_m - self._rng_clear_m > AIRBORNE_M:  # the last reading itself, not the fused estimate
+                return min(climb_mps, -self._sink_mps)
+        return climb_mps

@@ -1,0 +1,8 @@
+"""The random streams of the sim and of the closed loop: each sensor and the wind draw from a generator seeded
+with (stream, --seed), apart from the barometer's noise (seeded with --seed alone), so adding or removing one
+leaves the others' draws, and a baro-only flight, as they were."""
+
+GPS_STREAM = 1
+RNG_STREAM = 2
+WIND_STREAM = 3
+BARO_DRIFT_STREAM = 4
