@@ -9,11 +9,11 @@ Source management, after PX4's ekf2 aiding sources and ArduPilot's EKF3 height-s
 - GPS altitude is measured from an origin taken at the first 3D fix once the filter has converged (the vehicle's
   height above home then); a fix is fused against the state ``ALT_GPS_DELAY`` ago.
 - The rangefinder measures height above flat ground at home (its reading less ``ALT_RNG_GNDCLR``, what it reads
-  when landed). When it comes into range after being out of it for
-  ``RNG_REENTRY_S`` and its reading is outside its gate in its own noise (innovation² > ALT_RNG_GATE ·
-  ALT_RNG_NOISE², whatever the filter's uncertainty), the altitude is reset to its reading (the bias takes the difference, so the barometer's
-  prediction does not jump) and the reference is moved by the same step, so the vehicle does not jump either
-  (ArduCopter moves its position target on an EKF height reset).
+  when landed). When it comes into range after being out of it for ``RNG_REENTRY_S`` and its reading is outside
+  its gate in its own noise (innovation² > ALT_RNG_GATE · ALT_RNG_NOISE², whatever the filter's uncertainty), the
+  altitude is reset to its reading (the bias takes the difference, so the barometer's prediction does not jump)
+  and the reference is moved by the same step, so the vehicle does not jump either (ArduCopter moves its position
+  target on an EKF height reset).
 - A source silent for ``SRC_TIMEOUT_S`` (no 3D fix, no rangefinder message), or failing its gate continuously for
   ``REJECT_DROP_S``, is dropped with a STATUSTEXT; a dropped source is still tested and comes back after passing
   its gate for ``RECOVER_S``. While any source is healthy, a lost barometer does not start the dead-reckoning
