@@ -34,7 +34,7 @@ from .fusion import AltitudeKF3, FusionStatus, HeightGate, SourceStatus
 from .gps import FIX_3D
 from .model import VehicleModel
 from .params import ParamSet
-from .records import CoreInputs, Severity
+from .records import CoreInputs, RangeReading, Severity
 from .reference import ReferenceGenerator
 
 SRC_TIMEOUT_S = 1.0
@@ -108,7 +108,8 @@ class AltSources:
         self.src_rng = _Source("rangefinder")
         self._gps_origin_m = math.nan
         self._rng_in_range_s = -math.inf  # vehicle time of the last in-range reading
-        self._rng_m = math.nan
+        self._rng_m = math.nan  # the last rangefinder distance fused (m; NaN: out of range)
+        self._rng: RangeReading | None = None  # the last rangefinder report
         self._baro_ratio = math.nan
         self.fusion_status: FusionStatus | None = None
         self._configure_sources()
@@ -144,11 +145,16 @@ class AltSources:
         return self._fusing and (self.src_gps.healthy(t) or self.src_rng.healthy(t))
 
     def _fuse_sources(self, inp: CoreInputs, dt_s: float, baro: EstimatorStatus | None) -> None:
-        """One tick's GPS and rangefinder reports into the filter (only while fusing)."""
+        """One tick's GPS and rangefinder reports into the filter (while fusing; without fusion only a rangefinder
+        report is kept, for DISTANCE_SENSOR)."""
         kf = self.kf
-        if not isinstance(kf, AltitudeKF3):
-            return
         t = inp.time_s
+        rng = inp.rng
+        if rng is not None:
+            self._rng = rng
+        if not isinstance(kf, AltitudeKF3):
+            self.fusion_status = self._fusion_record(math.nan, math.nan, t)
+            return
         if baro is not None:
             self._baro_ratio = baro.test_ratio
         changed = False
@@ -156,23 +162,24 @@ class AltSources:
         if gps is not None and self.src_gps.on and gps.fix_type >= FIX_3D:
             self._fuse_gps(kf, gps.alt_amsl_m, t, dt_s)
             changed = True
-        if inp.rng_m is not None and self.src_rng.on:
-            self._fuse_rng(kf, inp.rng_m, t)
+        if rng is not None and self.src_rng.on:
+            self._fuse_rng(kf, rng.distance_m, t)
             changed = True
         for src in (self.src_gps, self.src_rng):
-            if (
-                src.on
-                and not src.dropped
-                and src.fused
-                and math.isfinite(src.heard_s)
-                and t - src.heard_s > SRC_TIMEOUT_S
-            ):
+            lost = src.on and not src.dropped and src.fused and math.isfinite(src.heard_s)
+            if lost and t - src.heard_s > SRC_TIMEOUT_S:
                 src.heard_s = -math.inf
                 self._event(Severity.WARNING, f"EKF: {src.name} lost: no data for {SRC_TIMEOUT_S:g} s")
                 changed = True
         if changed or self.fusion_status is None:
-            self.fusion_status = FusionStatus(kf.bias_m, kf.var_bias_m2, self._baro_ratio, self.src_gps.status(t),
-                                              self.src_rng.status(t), self._rng_m)  # fmt: skip
+            self.fusion_status = self._fusion_record(kf.bias_m, kf.var_bias_m2, t)
+
+    def _fusion_record(self, bias_m: float, var_bias_m2: float, t: float) -> FusionStatus:
+        r = self._rng
+        heard = r is not None
+        return FusionStatus(bias_m, var_bias_m2, self._baro_ratio, self.src_gps.status(t), self.src_rng.status(t),
+                            heard, r.distance_m if r else math.nan, r.min_m if r else math.nan,
+                            r.max_m if r else math.nan)  # fmt: skip
 
     def _fuse_gps(self, kf: AltitudeKF3, alt_amsl_m: float, t: float, dt_s: float) -> None:
         src = self.src_gps

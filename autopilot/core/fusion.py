@@ -54,15 +54,19 @@ class SourceStatus(NamedTuple):
 
 
 class FusionStatus(NamedTuple):
-    """What the telemetry reports of the fusion (ESTIMATOR_STATUS, EKF_STATUS_REPORT): the baro bias (m) and its
-    variance (m²), the barometer's last test ratio, each source, and the last rangefinder distance (m, NaN)."""
+    """What the telemetry reports of the fusion (ESTIMATOR_STATUS, EKF_STATUS_REPORT, DISTANCE_SENSOR): the baro
+    bias (m) and its variance (m², NaN without fusion), the barometer's last test ratio, each source, and the last
+    rangefinder report: whether one came, its distance (m, NaN out of range) and the sensor's range (m)."""
 
     bias_m: float
     var_bias_m2: float
     baro_test_ratio: float
     gps: SourceStatus
     rng: SourceStatus
+    rng_heard: bool
     rng_m: float
+    rng_min_m: float
+    rng_max_m: float
 
 
 class AltitudeKF3(AltitudeKF):

@@ -103,17 +103,25 @@ class BatteryState(NamedTuple):
     time_left_s: float
 
 
+class RangeReading(NamedTuple):
+    """One downward rangefinder report (DISTANCE_SENSOR): the distance (m; NaN outside the sensor's range) and the
+    sensor's range (m)."""
+
+    distance_m: float
+    min_m: float
+    max_m: float
+
+
 class CoreInputs(NamedTuple):
     """One tick's sensor input. ``press_hpa`` is NaN when no new barometer sample arrived this tick; ``gps``,
-    ``battery`` and ``rng_m`` (the downward rangefinder's distance, m; NaN: out of its range) are None on ticks
-    without a new report."""
+    ``battery`` and ``rng`` (the downward rangefinder) are None on ticks without a new report."""
 
     time_s: float
     press_hpa: float = math.nan
     temp_c: float = math.nan
     gps: GpsFix | None = None
     battery: BatteryReading | None = None
-    rng_m: float | None = None
+    rng: RangeReading | None = None
 
 
 class CoreStatus(NamedTuple):
@@ -148,4 +156,4 @@ class CoreOutputs(NamedTuple):
     gps: GpsFix | None = None  # the last GPS report (None before the first)
     battery: BatteryState | None = None  # the last battery report (None before the first)
     mission: MissionStatus | None = None  # MISSION_CURRENT's content (the same object until it changes)
-    fusion: FusionStatus | None = None  # GPS / rangefinder fusion (None with ALT_SRC_GPS and ALT_SRC_RNG 0)
+    fusion: FusionStatus | None = None  # GPS / rangefinder fusion (None until fusing or a rangefinder report)

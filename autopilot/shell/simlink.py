@@ -20,7 +20,7 @@ import math
 import socket
 from typing import NamedTuple
 
-from autopilot.core.records import BatteryReading, GpsFix
+from autopilot.core.records import BatteryReading, GpsFix, RangeReading
 from autopilot.wire.dialect import MAV, codec, parse_all
 from autopilot.wire.framing import split_v2
 from autopilot.wire.simlink import (
@@ -91,7 +91,7 @@ class SensorFrame(NamedTuple):
     time_us: int  # the frame's exact sim time, µs (see the module docstring)
     gps: GpsFix | None = None  # a GPS report in this frame
     battery: BatteryReading | None = None  # a battery report in this frame
-    rng_m: float | None = None  # a rangefinder report in this frame (m; NaN: out of its range)
+    rng: RangeReading | None = None  # a rangefinder report in this frame
 
 
 def gps_fix(v: tuple) -> GpsFix:
@@ -179,7 +179,9 @@ class SimLink:
                     msg = RawMessage(data[start:end], "BATTERY_STATUS", self.decoder)
                     self._add_extra(1, battery_reading(v), msg)
                 elif msgid == DISTANCE_SENSOR:
-                    self._add_extra(2, distance_m(v), RawMessage(data[start:end], "DISTANCE_SENSOR", self.decoder))
+                    self._add_extra(
+                        2, RangeReading(*distance_m(v)), RawMessage(data[start:end], "DISTANCE_SENSOR", self.decoder)
+                    )
                 else:
                     t_ms, press, _diff, temp, _tdiff = v
                     msg = RawMessage(data[start:end], "SCALED_PRESSURE", self.decoder)
@@ -206,7 +208,7 @@ class SimLink:
                 elif t == "BATTERY_STATUS":
                     self._add_extra(1, battery_reading(fields), msg)
                 else:
-                    self._add_extra(2, distance_m(fields), msg)
+                    self._add_extra(2, RangeReading(*distance_m(fields)), msg)
             elif t == "SCALED_PRESSURE":
                 self._add_frame(frames, msg.time_boot_ms, msg.press_abs, msg.temperature, msg)
 

@@ -29,6 +29,8 @@ DEFAULT_RATES_HZ: dict[str, float] = {
     "AUTOPILOT_VERSION": 0.0,
     "GPS_RAW_INT": 2.0,
     "BATTERY_STATUS": 1.0,  # QGC re-requests the streams when BATTERY_STATUS is missing for 10 s
+    "EKF_STATUS_REPORT": 1.0,  # MAVProxy's and QGC's EKF indicator (ArduPilot sends it in EXTRA3)
+    "DISTANCE_SENSOR": 4.0,  # only once a rangefinder has reported
 }
 
 HEARTBEAT_HZ = 1.0  # on vehicle time and on wall time (the scheduler's either-clock task)
@@ -43,7 +45,14 @@ DATA_STREAM_GROUPS: dict[int, tuple[str, ...]] = {
     MAV.MAV_DATA_STREAM_EXTRA1: ("ATTITUDE", "PID_TUNING"),
     MAV.MAV_DATA_STREAM_EXTRA2: ("VFR_HUD",),
     # ArduPilot: GPS_RAW_INT in EXTENDED_STATUS, BATTERY_STATUS in EXTRA3 (GCS_Mavlink.cpp's stream tables).
-    MAV.MAV_DATA_STREAM_EXTRA3: ("ALTITUDE", "ESTIMATOR_STATUS", "SCALED_PRESSURE", "BATTERY_STATUS"),
+    MAV.MAV_DATA_STREAM_EXTRA3: (
+        "ALTITUDE",
+        "ESTIMATOR_STATUS",
+        "SCALED_PRESSURE",
+        "BATTERY_STATUS",
+        "EKF_STATUS_REPORT",
+        "DISTANCE_SENSOR",
+    ),  # fmt: skip
     MAV.MAV_DATA_STREAM_RAW_SENSORS: ("SCALED_PRESSURE",),
     MAV.MAV_DATA_STREAM_RAW_CONTROLLER: ("SERVO_OUTPUT_RAW", "POSITION_TARGET_LOCAL_NED"),
     MAV.MAV_DATA_STREAM_RC_CHANNELS: ("SERVO_OUTPUT_RAW",),

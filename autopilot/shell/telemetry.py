@@ -19,6 +19,7 @@ from autopilot.wire import units
 from autopilot.wire.dialect import MAV
 from autopilot.wire.instance import HOME_LAT_E7, HOME_LON_E7
 
+from . import telemetry_fusion as fusion
 from . import telemetry_power as power
 from .identity import DEFAULT_IDENTITY, PRODUCT_ID, VENDOR_ID, Identity
 from .identity import capabilities as served_capabilities
@@ -95,17 +96,21 @@ class Builder:
             "AUTOPILOT_VERSION": (MAV.MAVLink_autopilot_version_message, self._autopilot_version),
             "GPS_RAW_INT": (MAV.MAVLink_gps_raw_int_message, lambda snap: power.gps_raw_int(snap.time_s, snap.out)),
             "BATTERY_STATUS": (MAV.MAVLink_battery_status_message, lambda snap: power.battery_status(snap.out)),
+            "EKF_STATUS_REPORT": (MAV.MAVLink_ekf_status_report_message, lambda s: fusion.ekf_status_report(s.out)),
+            "DISTANCE_SENSOR": (MAV.MAVLink_distance_sensor_message, lambda s: fusion.distance_sensor(s.time_s, s.out)),
         }
 
     def fields(self, name: str, snap: Snapshot) -> tuple[Any, tuple] | None:
+        """None for a name we do not build, or one with nothing to say now (DISTANCE_SENSOR without a sensor)."""
         entry = self._table.get(name)
-        return (entry[0], entry[1](snap)) if entry else None
+        args = entry[1](snap) if entry else None
+        return (entry[0], args) if entry and args is not None else None
 
     def build(self, name: str, snap: Snapshot) -> Any:
         if name == "SIM_STATE":
             return sim_state_raw(snap)
-        entry = self._table.get(name)
-        return entry[0](*entry[1](snap)) if entry else None
+        entry = self.fields(name, snap)
+        return entry[0](*entry[1]) if entry else None
 
     # -- messages: encode arguments in pymavlink's order ---------------------------------------------------
     def _heartbeat(self, snap: Snapshot) -> tuple:
@@ -256,6 +261,9 @@ class Builder:
 
     @staticmethod
     def _estimator_status(snap: Snapshot) -> tuple:
+        fused = fusion.estimator_status(snap.time_s, snap.out)
+        if fused is not None:
+            return fused
         est = snap.out.estimate
         st = snap.out.est_status
         flags = (

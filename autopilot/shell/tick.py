@@ -124,13 +124,13 @@ class Tick:
         for f in frames:
             self.simclock.accept(f.time_us)
         last = frames[-1]
-        if len(frames) > 1 and (last.gps is None or last.battery is None or last.rng_m is None):
+        if len(frames) > 1 and (last.gps is None or last.battery is None or last.rng is None):
             # The frames read past are dropped (the newest barometer is what the tick needs); a GPS or battery report
             # in one of them is still the newest report of its kind.
             gps = next((f.gps for f in reversed(frames) if f.gps is not None), None)
             battery = next((f.battery for f in reversed(frames) if f.battery is not None), None)
-            rng = next((f.rng_m for f in reversed(frames) if f.rng_m is not None), None)
-            last = last._replace(gps=gps, battery=battery, rng_m=rng)
+            rng = next((f.rng for f in reversed(frames) if f.rng is not None), None)
+            last = last._replace(gps=gps, battery=battery, rng=rng)
         self.last_frame = last
         return True
 
@@ -144,7 +144,7 @@ class Tick:
         if script is not None and script.pending:
             script.run(vehicle_time_s)
         if f is not None and fresh:  # a frame's GPS and battery reports count once, like its barometer
-            inp = CoreInputs(vehicle_time_s, f.press_hpa, f.temp_c, f.gps, f.battery, f.rng_m)
+            inp = CoreInputs(vehicle_time_s, f.press_hpa, f.temp_c, f.gps, f.battery, f.rng)
         else:
             inp = CoreInputs(vehicle_time_s, math.nan, f.temp_c if f is not None else math.nan)
         core = self.core

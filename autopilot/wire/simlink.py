@@ -112,12 +112,11 @@ def distance_payload(time_ms: int, distance_m: float, min_m: float, max_m: float
     )  # fmt: skip
 
 
-def distance_m(v: tuple) -> float:
-    """A DISTANCE_SENSOR's (wire order) distance in m, NaN when outside its own [min, max] (no valid reading)."""
-    cur = v[RNG_CUR]
-    if cur < v[RNG_MIN] or cur > v[RNG_MAX]:
-        return math.nan
-    return cur / 100.0
+def distance_m(v: tuple) -> tuple[float, float, float]:
+    """A DISTANCE_SENSOR's (wire order) (distance, min, max) in m, the distance NaN when outside its own
+    [min, max] (no valid reading)."""
+    cur, lo, hi = v[RNG_CUR], v[RNG_MIN], v[RNG_MAX]
+    return (math.nan if cur < lo or cur > hi else cur / 100.0), lo / 100.0, hi / 100.0
 
 
 class SimCodec:

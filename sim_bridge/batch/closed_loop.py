@@ -18,7 +18,7 @@ import numpy as np
 
 from autopilot.core.flight import CoreInputs, CoreOutputs, FlightCore
 from autopilot.core.params import ParamSet
-from autopilot.core.records import BatteryReading, GpsFix
+from autopilot.core.records import BatteryReading, GpsFix, RangeReading
 from sim_bridge.plant.baro import BaroConfig, Barometer
 from sim_bridge.plant.battery import Battery, BatteryConfig
 from sim_bridge.plant.dynamics import PlantParams, VerticalPlant
@@ -103,7 +103,8 @@ class ClosedLoop:
         if self.gps is not None:
             gps = self._gps_report(t)
         if self.rangefinder is not None and self.k % self._rng_every == 0:
-            rng = self.rangefinder.read(self.plant.alt_m)
+            c = self.rangefinder.config
+            rng = RangeReading(self.rangefinder.read(self.plant.alt_m), c.min_m, c.max_m)
         if self.battery is not None and self.k % self._bat_every == 0:
             b = self.battery.read()
             bat = BatteryReading(b.voltage_v, b.current_a, b.consumed_mah, self.battery.config.cells)

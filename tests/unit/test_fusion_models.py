@@ -55,9 +55,9 @@ def test_distance_sensor_payload_matches_pymavlink_and_marks_out_of_range():
     payload = distance_payload(1234, 5.12, 0.05, 8.0, 0.02)
     assert payload == bytes(ref.get_msgbuf()[10:-2]).ljust(len(payload), b"\0")
     fields = MAV.MAVLink_distance_sensor_message.unpacker.unpack(payload)
-    assert distance_m(fields) == pytest.approx(5.12)
+    assert distance_m(fields) == pytest.approx((5.12, 0.05, 8.0))
     out = MAV.MAVLink_distance_sensor_message.unpacker.unpack(distance_payload(0, math.nan, 0.05, 8.0, 0.02))
-    assert out[3] == 801 and math.isnan(distance_m(out))
+    assert out[3] == 801 and math.isnan(distance_m(out)[0])
 
 
 def test_dryden_wind_has_its_sigma_and_correlation_time():

@@ -9,6 +9,7 @@ import pytest
 os.environ.setdefault("MAVLINK20", "1")
 
 from autopilot.core.flight import CoreInputs  # noqa: E402
+from autopilot.core.records import RangeReading  # noqa: E402
 from autopilot.shell.config import VehicleConfig  # noqa: E402
 from autopilot.shell.streams import DEFAULT_RATES_HZ, LOG_STREAMS  # noqa: E402
 from autopilot.shell.vehicle import Vehicle  # noqa: E402
@@ -30,7 +31,8 @@ def fly_a_little(v, ticks=300):
     for k in range(ticks):
         t = k * 0.01
         v.simclock.time_s = t
-        v.core.step(CoreInputs(t, 1013.25 - 0.0001 * k, 15.0 + 0.001 * k), 0.01)
+        rng = RangeReading(0.1 + 0.001 * k, 0.05, 8.0) if k % 5 == 0 else None  # a rangefinder, for DISTANCE_SENSOR
+        v.core.step(CoreInputs(t, 1013.25 - 0.0001 * k, 15.0 + 0.001 * k, rng=rng), 0.01)
     assert v.core.outputs().est_status is not None
 
 
