@@ -8,9 +8,9 @@ import argparse
 import sys
 
 from . import cli_support
-from .commands import analyze, demo, goto, land, monitor, param, plot, takeoff
+from .commands import analyze, demo, goto, inject, land, monitor, param, plot, takeoff
 
-COMMANDS = (takeoff, land, goto, param, monitor, plot, analyze, demo)
+COMMANDS = (takeoff, land, goto, param, monitor, plot, analyze, demo, inject)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -54,7 +54,8 @@ class _Source:
         self.name = name
         self.on = False
         self.dropped = False
-        self.heard_s = -math.inf
+        self.heard_s = -math.inf  # the last report (the timeout)
+        self.valid_s = -math.inf  # the last usable measurement (a 3D fix, a distance in range)
         self.fused = 0
         self.rejected = 0
         self.rejecting_s = 0.0
@@ -62,7 +63,7 @@ class _Source:
         self.last: EstimatorStatus | None = None
 
     def healthy(self, time_s: float) -> bool:
-        return self.on and not self.dropped and time_s - self.heard_s <= SRC_TIMEOUT_S
+        return self.on and not self.dropped and time_s - self.valid_s <= SRC_TIMEOUT_S
 
     def status(self, time_s: float) -> SourceStatus:
         st = self.last
@@ -172,6 +173,7 @@ class AltSources:
                 self._event(Severity.WARNING, f"EKF: {src.name} lost: no data for {SRC_TIMEOUT_S:g} s")
                 changed = True
         if changed or self.fusion_status is None:
+            kf.aided = self.src_gps.healthy(t) or self.src_rng.healthy(t)
             self.fusion_status = self._fusion_record(kf.bias_m, kf.var_bias_m2, t)
 
     def _fusion_record(self, bias_m: float, var_bias_m2: float, t: float) -> FusionStatus:
@@ -186,7 +188,7 @@ class AltSources:
         interval = t - src.heard_s if math.isfinite(src.heard_s) else 0.0
         if src.heard_s == -math.inf and src.fused:
             self._event(Severity.INFO, f"EKF: {src.name} back")
-        src.heard_s = t
+        src.heard_s = src.valid_s = t
         delay_ticks = round(self._gps_delay_s / dt_s) if dt_s > 0 else 0
         kf.keep_history(delay_ticks)
         if not math.isfinite(self._gps_origin_m):
@@ -206,6 +208,7 @@ class AltSources:
         self._rng_m = rng_m
         if not math.isfinite(rng_m):
             return  # out of its range: alive, nothing to fuse
+        src.valid_s = t
         rng_m -= self._rng_clear_m  # height of the vehicle's bottom above the ground: its altitude above home
         gate = self._rng_gate
         if (

@@ -81,6 +81,7 @@ class AltitudeKF3(AltitudeKF):
         self.init_var_bias_m2 = init_var_bias_m2
         self._hist: deque[float] | None = None  # alt − corrections so far, one a prediction (see the module doc)
         self._corr_m = 0.0
+        self.aided = False
         super().__init__(model, config)
 
     # -- state ---------------------------------------------------------------------------------------
@@ -161,7 +162,9 @@ class AltitudeKF3(AltitudeKF):
 
     def fuse_baro(self, alt_m: float, var_m2: float | None = None) -> EstimatorStatus:
         """Fuse one barometric altitude (H = [1, 0, 1]); gate, counters and the reset after ``reset_after_s`` of
-        rejections as the two-state filter's (the reset keeps the bias: it moves the altitude to alt_m − bias)."""
+        rejections as the two-state filter's. The reset keeps the bias and moves the altitude to alt_m − bias; while
+        ``aided`` (GPS or rangefinder healthy, set by the core) it keeps the altitude and resets the bias to
+        alt_m − alt instead (ArduPilot's EKF3 likewise resets the baro offset, not the height, while it has GPS)."""
         r = self._matrices(self._last_dt_s).r if var_m2 is None else float(var_m2)
         if not math.isfinite(alt_m):
             self.rejected_count += 1
@@ -174,8 +177,14 @@ class AltitudeKF3(AltitudeKF):
             self.rejected_count += 1
             self._rejected_for_s += self._last_dt_s
             if self._rejected_for_s >= self.config.reset_after_s:
-                self.reset(alt_m - self.x2, self.x1, self.x2)
-                self.fused_count = 1
+                self._rejected_for_s = 0.0
+                if self.aided:  # another source holds the altitude: the barometer's offset is what moved
+                    self.x2 = alt_m - self.x0
+                    self.p02, self.p12, self.p22 = 0.0, 0.0, self.init_var_bias_m2
+                    self._est = None
+                else:
+                    self.reset(alt_m - self.x2, self.x1, self.x2)
+                    self.fused_count = 1
                 return EstimatorStatus(y, s, ratio, False, self.rejected_count, reset=True)
             return EstimatorStatus(y, s, ratio, False, self.rejected_count)
         self._update(y, v0, v1, v2, s)

@@ -136,6 +136,15 @@ PARAMS: tuple[ParamSpec, ...] = (
         integer=True,
     ),
     _p("ARMING_GPS", 0, "", 0, 1, "1: arming needs a GPS 3D fix", integer=True),
+    _p(
+        "SIM_FAIL_EN",
+        0,
+        "",
+        0,
+        1,
+        "1: MAV_CMD_INJECT_FAILURE accepted (PX4's SYS_FAILURE_EN); 0: refused",
+        integer=True,
+    ),
 )
 
 PARAM_INDEX: dict[str, int] = {spec.name: i for i, spec in enumerate(PARAMS)}

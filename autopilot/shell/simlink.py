@@ -46,6 +46,7 @@ from autopilot.wire.simlink import (
     UINT16_MAX,
     actuator_frame,
     distance_m,
+    failure_frame,
 )
 
 
@@ -237,6 +238,14 @@ class SimLink:
         self.last_reply = buf
         self._send(buf)
         return buf
+
+    def send_failure(self, unit: int, failure_type: int) -> None:
+        """Forward an injected failure (MAV_CMD_INJECT_FAILURE) to the sim, twice: it is idempotent, and a lost
+        datagram should not lose it."""
+        for _ in range(2):
+            seq = self.seq
+            self.seq = (seq + 1) & 0xFF
+            self._send(failure_frame(seq, self.sysid, self.compid, unit, failure_type))
 
     def resend_last(self) -> None:
         if self.last_reply is not None:

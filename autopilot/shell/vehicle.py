@@ -25,6 +25,7 @@ from .commands import CommandHandler, ScriptRunner
 from .config import VehicleConfig
 from .dispatch import EpollDispatcher
 from .downlink import Downlink
+from .failure_service import FailureInjector
 from .ftp import FtpService
 from .gcs import GcsService
 from .identity import capabilities
@@ -82,6 +83,8 @@ class Vehicle:
             self.params, self.mav, self.store, can_write=self._param_veto, on_text=self._text
         )
         self.commands = CommandHandler(core, peers.streams, downlink, outbox, cfg.rate_hz, self._request_reboot)
+        injector = FailureInjector(self.params, self.sim.send_failure, outbox.statustext)  # gated by SIM_FAIL_EN
+        self.commands.table[MAV.MAV_CMD_INJECT_FAILURE] = injector.inject
         self.gcs = GcsService(
             self.sysid,
             self.compid,

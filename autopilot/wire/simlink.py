@@ -67,6 +67,15 @@ REPLY_MSGS = {
 }
 
 
+def failure_frame(seq: int, sysid: int, compid: int, unit: int, failure_type: int) -> bytes:
+    """COMMAND_LONG(MAV_CMD_INJECT_FAILURE, param1 = FAILURE_UNIT, param2 = FAILURE_TYPE, param3 = 0: every
+    instance) to the sim: the autopilot forwards an injection so that the fault happens in the sensor."""
+    mav = MAV.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+    mav.seq = seq
+    msg = mav.command_long_encode(SIM_SYSID, 1, MAV.MAV_CMD_INJECT_FAILURE, 0, unit, failure_type, 0, 0, 0, 0, 0)
+    return bytes(msg.pack(mav))
+
+
 def actuator_frame(seq: int, sysid: int, compid: int, time_usec: int, u: float, lockstep: bool) -> bytes:
     """HIL_ACTUATOR_CONTROLS(time_usec, controls = [u, 0 × 15], mode 0, flags), as pymavlink would pack it; a
     non-finite u is sent as 0."""
@@ -179,7 +188,8 @@ class SimCodec:
         return out + frame_v2(seq, sysid, compid, SCALED_PRESSURE, _SP_EXTRA, sp)
 
     def parse(self, data: bytes) -> list:
-        """[("actuator", time_usec, u) or ("heartbeat", 0, 0.0)] for the messages in ``data``."""
+        """[("actuator", time_usec, u), ("heartbeat", 0, 0.0) or ("failure", unit, type)] for the messages in
+        ``data``; a failure is MAV_CMD_INJECT_FAILURE in a COMMAND_LONG, forwarded by the autopilot."""
         frames = split_v2(data, REPLY_MSGS)
         if frames is not None:
             self.fast_rx += 1
@@ -207,3 +217,5 @@ class SimCodec:
                 yield "actuator", m.time_usec, float(m.controls[0])
             elif t == "HEARTBEAT":
                 yield "heartbeat", 0, 0.0
+            elif t == "COMMAND_LONG" and m.command == MAV.MAV_CMD_INJECT_FAILURE:
+                yield "failure", int(m.param1), float(m.param2)  # (kind, FAILURE_UNIT, FAILURE_TYPE)

@@ -6,3 +6,4 @@ GPS_STREAM = 1
 RNG_STREAM = 2
 WIND_STREAM = 3
 BARO_DRIFT_STREAM = 4
+INJECT_STREAM = 5  # the random values of an injected GARBAGE failure

@@ -25,6 +25,7 @@ import time
 
 import numpy as np
 
+from autopilot.wire.dialect import MAV
 from autopilot.wire.instance import SIM_SYSID, period_us
 from autopilot.wire.simlink import SimCodec, battery_payload, distance_payload, hil_gps_payload
 from autopilot.wire.spin import SpinWait  # the lockstep wait both ends of the sim link share
@@ -32,8 +33,9 @@ from sim_bridge.plant.baro import BaroConfig, Barometer
 from sim_bridge.plant.battery import Battery
 from sim_bridge.plant.dynamics import PlantParams, VerticalPlant
 from sim_bridge.plant.gps import DelayLine, GpsReceiver
+from sim_bridge.plant.injection import TYPE_NAMES, SensorFailure, baro_failure, gps_failure, rng_failure
 from sim_bridge.plant.rangefinder import Rangefinder
-from sim_bridge.plant.streams import BARO_DRIFT_STREAM, GPS_STREAM, RNG_STREAM, WIND_STREAM
+from sim_bridge.plant.streams import BARO_DRIFT_STREAM, GPS_STREAM, INJECT_STREAM, RNG_STREAM, WIND_STREAM
 from sim_bridge.plant.wind import DrydenWind, disturbance_with_wind
 
 from .config import SimConfig
@@ -82,6 +84,8 @@ class Sim:
         self.battery = Battery(config.battery) if config.battery else None
         self._bat_every = max(1, round(config.rate_hz / BATTERY_RATE_HZ))
         self._bat_next_k = 0 if self.battery else never
+        # Injected failures (MAV_CMD_INJECT_FAILURE from the autopilot), by FAILURE_UNIT; None until the first.
+        self.failures: dict[int, SensorFailure] | None = None
         self.codec = SimCodec(sysid=SIM_SYSID)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
@@ -120,6 +124,11 @@ class Sim:
         reading = self.baro.read(self.plant.alt_m, self.dt_s)
         p = self.plant
         k = self.k
+        press = reading.press_hpa
+        failures = self.failures
+        if failures is not None:
+            press = failures[MAV.FAILURE_UNIT_SENSOR_BARO].apply(press, k)
+            press = math.nan if press is None else press
         if k >= self._gps_next_k:
             self._gps_sample(k)
         gps = self._gps_delay.pop() if k >= self._gps_delay.due_k else None
@@ -127,7 +136,7 @@ class Sim:
         rng = self._rng_report(k) if k >= self._rng_next_k else None
         return self.codec.sensor_frame(
             self.time_ms,
-            reading.press_hpa,
+            press,
             reading.temp_c,
             self.field_amsl_m + p.alt_m,
             p.climb_mps,
@@ -147,16 +156,42 @@ class Sim:
             receiver.failed, receiver.silent = self._gps_faults(self.time_us / 1e6)
         fix = receiver.read(self.field_amsl_m + self.plant.alt_m, (k - self._gps_last_k) * self.dt_s)
         self._gps_last_k = k
+        if self.failures is not None and fix is not None:
+            fix = self.failures[MAV.FAILURE_UNIT_SENSOR_GPS].apply(fix, k)
         if fix is not None:
             due = k + self._gps_delay_k
             self._gps_delay.push(due, hil_gps_payload(due * self.period_us, *fix))
 
-    def _rng_report(self, k: int) -> bytes:
+    def _rng_report(self, k: int) -> bytes | None:
         sensor = self.rangefinder
         assert sensor is not None
         self._rng_next_k = k + self._rng_every
         c = sensor.config
-        return distance_payload(self.time_ms, sensor.read(self.plant.alt_m), c.min_m, c.max_m, c.noise_m)
+        d = sensor.read(self.plant.alt_m)
+        if self.failures is not None:
+            d = self.failures[MAV.FAILURE_UNIT_SENSOR_DISTANCE_SENSOR].apply(d, k)
+            if d is None:
+                return None
+        return distance_payload(self.time_ms, d, c.min_m, c.max_m, c.noise_m)
+
+    def inject(self, unit: int, failure_type: int) -> None:
+        """Apply MAV_CMD_INJECT_FAILURE to a sensor (baro, GPS, distance sensor); others are ignored."""
+        if self.failures is None:
+            g = np.random.default_rng([INJECT_STREAM, self.config.seed])
+            rc = self.config.rangefinder
+            self.failures = {
+                MAV.FAILURE_UNIT_SENSOR_BARO: baro_failure(g, self.dt_s),
+                MAV.FAILURE_UNIT_SENSOR_GPS: gps_failure(g, self.dt_s),
+                MAV.FAILURE_UNIT_SENSOR_DISTANCE_SENSOR: rng_failure(
+                    g, self.dt_s, rc.min_m if rc else 0.0, rc.max_m if rc else 1.0
+                ),
+            }
+        failure = self.failures.get(unit)
+        if failure is not None and 0 <= failure_type < len(TYPE_NAMES) and failure.type != failure_type:
+            failure.set(failure_type, self.k)
+            print(
+                f"vtol-sim: t = {self.time_us / 1e6:.2f} s: failure unit {unit} {TYPE_NAMES[failure_type]}", flush=True
+            )
 
     def _battery_report(self, k: int) -> bytes:
         battery = self.battery
@@ -230,6 +265,9 @@ class Sim:
                 except OSError:  # BlockingIOError: all read; anything else: nothing to read either
                     break
                 for kind, t_us, u in parse(data):
+                    if kind == "failure":
+                        self.inject(t_us, int(u))
+                        continue
                     if kind == "heartbeat":
                         if addr != self.peer:
                             self.peer = addr  # a new autopilot: serve it from the current frame
@@ -264,6 +302,8 @@ class Sim:
                     self.first_frame_wall = time.monotonic()
                 if kind == "actuator":
                     self.u = u
+                elif kind == "failure":
+                    self.inject(_t_us, int(u))
             frame = self.frame()
             if self.peer is not None:
                 try:
