@@ -14,8 +14,8 @@ Source management, after PX4's ekf2 aiding sources and ArduPilot's EKF3 height-s
   altitude is reset to its reading (the bias takes the difference, so the barometer's prediction does not jump)
   and the reference is moved by the same step, so the vehicle does not jump either (ArduCopter moves its position
   target on an EKF height reset).
-- A source silent for ``SRC_TIMEOUT_S`` (no 3D fix, no rangefinder message), or failing its gate continuously for
-  ``REJECT_DROP_S``, is dropped with a STATUSTEXT; a dropped source is still tested and comes back after passing
+- A source silent for ``SRC_TIMEOUT_S`` (no 3D fix, no rangefinder message), or failing its gate for
+  ``REJECT_DROP_S`` (each pass taking back ``REJECT_FORGIVE`` failures), is dropped with a STATUSTEXT; a dropped source is still tested and comes back after passing
   its gate for ``RECOVER_S``. While any source is healthy, a lost barometer does not start the dead-reckoning
   descent: the vehicle keeps flying on what remains. All lost: the existing dead-reckoning descent.
 - With the rangefinder healthy, LAND flares: below ``FLARE_M`` the sink rate falls with the height, to
@@ -38,7 +38,8 @@ from .records import CoreInputs, RangeReading, Severity
 from .reference import ReferenceGenerator
 
 SRC_TIMEOUT_S = 1.0
-REJECT_DROP_S = 5.0
+REJECT_DROP_S = 3.0
+REJECT_FORGIVE = 1.0
 RECOVER_S = 1.0
 RNG_REENTRY_S = 0.5
 ORIGIN_FUSIONS = 20  # baro samples fused before the GPS origin is taken (the filter's convergence)
@@ -76,7 +77,9 @@ class _Source:
         """Count one tested sample; the STATUSTEXT to send when the source is dropped or restored."""
         self.last = st
         if st.test_ratio <= 1.0:
-            self.rejecting_s = 0.0
+            # A pass takes back REJECT_FORGIVE rejections' worth: a source that mostly fails (garbage now and then
+            # landing inside the gate) is still dropped; one that rarely fails never is.
+            self.rejecting_s = max(0.0, self.rejecting_s - REJECT_FORGIVE * interval_s)
             if self.dropped:
                 self.passing_s += interval_s
                 if self.passing_s >= RECOVER_S:

@@ -1,0 +1,122 @@
+"""Issue 15 in SITL: MAV_CMD_INJECT_FAILURE on each sensor and type, refused with SIM_FAIL_EN 0; the fused vehicle
+detects or tolerates each failure as the README's table says, keeps flying, and lands at the end.
+
+One vehicle per sensor runs through the eight types in turn (inject, watch, clear), to keep the suite short."""
+
+import math
+
+import pytest
+
+from gcs_scripts.errors import CommandError
+
+from .test_failsafes import FAULT_SPEED, climb_to
+
+pytestmark = pytest.mark.sitl
+
+INJECT = 420  # MAV_CMD_INJECT_FAILURE
+BARO, GPS, RNG = 3, 4, 7  # FAILURE_UNIT_SENSOR_*
+OK, OFF, STUCK, GARBAGE, WRONG, SLOW, DELAYED, INTERMITTENT = range(8)
+GOOD_GPS = ["--gps-noise-m", "0.3", "--gps-tau-s", "2"]
+WATCH_S = 7.0  # long enough for a gate failure to drop a source (3 s of failures, less the passes)
+
+
+class Watch:
+    """The truth's worst distance from a target altitude, and the STATUSTEXTs, since the last ``reset``."""
+
+    def __init__(self, c, target_m):
+        self.c, self.target_m = c, target_m
+        self.worst_m = 0.0
+        self.est_flags = []
+        c.listeners.append(self._on)
+        self.reset()
+
+    def _on(self, m):
+        t = m.get_type()
+        if t == "SIM_STATE":
+            self.worst_m = max(self.worst_m, abs(m.alt - self.target_m))
+        elif t == "ESTIMATOR_STATUS":
+            self.est_flags.append(m.flags)
+
+    def reset(self):
+        self.worst_m = 0.0
+        self.est_flags = []
+        self.n_texts = len(self.c.state.texts)
+
+    def texts(self):
+        return self.c.state.texts[self.n_texts :]
+
+    def run(self, unit, kind, seconds=WATCH_S):
+        self.reset()
+        self.c.command(INJECT, unit, kind, 0)
+        t0 = self.c.state.time_s
+        self.c.wait(lambda s: s.time_s >= t0 + seconds, vehicle_s=seconds + 2.0, what=f"{seconds} s of failure")
+        seen = (self.worst_m, self.texts(), list(self.est_flags))
+        print(f"\nunit {unit} type {kind}: truth within {self.worst_m:.2f} m of the target; {seen[1]}")
+        self.c.command(INJECT, unit, OK, 0)
+        t1 = self.c.state.time_s
+        self.c.wait(lambda s: s.time_s >= t1 + 3.0, vehicle_s=5.0, what="recovery")
+        return seen
+
+
+def fused_vehicle(sitl_factory, alt_m, **params):
+    v = sitl_factory(speed=FAULT_SPEED, sim_args=GOOD_GPS)
+    c = v.client
+    with pytest.raises(CommandError) as refused:
+        c.command(INJECT, BARO, OFF, 0)  # SIM_FAIL_EN is 0 by default
+    assert refused.value.result == 2 and "SIM_FAIL_EN 0" in refused.value.reason  # MAV_RESULT_DENIED
+    with pytest.raises(CommandError) as unsupported:
+        c.command(INJECT, 0, OFF, 0)  # FAILURE_UNIT_SENSOR_GYRO: we have none
+    assert unsupported.value.result == 3  # MAV_RESULT_UNSUPPORTED
+    for name, value in {"SIM_FAIL_EN": 1, "ALT_GPS_NOISE": 0.3, **params}.items():
+        c.param_set(name, value)
+    climb_to(c, alt_m)
+    return v, c, Watch(c, alt_m)
+
+
+def land_softly(v, c):
+    c.land()
+    c.wait(lambda s: not s.armed, vehicle_s=60.0, what="landed and disarmed")
+    assert c.state.true_alt_m < 0.05
+
+
+def test_baro_failures_with_gps_fused(sitl_factory):
+    v, c, w = fused_vehicle(sitl_factory, 10.0, ALT_SRC_GPS=1)
+    for kind in (STUCK, GARBAGE, WRONG, SLOW, DELAYED, INTERMITTENT, OFF):
+        worst, texts, _flags = w.run(BARO, kind)
+        assert c.state.armed and c.state.mode == "GUIDED", (kind, texts)
+        assert worst < 1.0, (kind, worst, texts)  # held on GPS altitude
+        assert not any("Baro lost" in t for t in texts), (kind, texts)  # no dead-reckoning: GPS holds it
+        if kind in (GARBAGE, WRONG):
+            assert any(t.startswith("Failure injected: baro") for t in texts)
+    land_softly(v, c)
+
+
+def test_gps_failures(sitl_factory):
+    v, c, w = fused_vehicle(sitl_factory, 10.0, ALT_SRC_GPS=1)
+    for kind in (OFF, STUCK, GARBAGE, WRONG, SLOW, DELAYED, INTERMITTENT):
+        worst, texts, flags = w.run(GPS, kind)
+        assert c.state.armed and worst < 1.0, (kind, worst, texts)
+        if kind == OFF:
+            assert "EKF: GPS alt lost: no data for 1 s" in texts
+        if kind in (GARBAGE, WRONG):
+            assert "EKF: GPS alt dropped: innovations fail gate" in texts, (kind, texts)
+            assert any(f & 1024 for f in flags)  # ESTIMATOR_GPS_GLITCH
+    land_softly(v, c)
+
+
+def test_rangefinder_failures(sitl_factory):
+    v, c, w = fused_vehicle(sitl_factory, 5.0, ALT_SRC_RNG=1)
+    distances = []
+    c.listeners.append(lambda m: distances.append(m.current_distance) if m.get_type() == "DISTANCE_SENSOR" else None)
+    c.wait(lambda s: bool(distances), vehicle_s=2.0, what="DISTANCE_SENSOR")
+    assert abs(distances[-1] - 510) < 15  # 5 m plus its 0.1 m ground clearance, in cm
+    for kind in (OFF, STUCK, GARBAGE, WRONG, SLOW, DELAYED, INTERMITTENT):
+        worst, texts, flags = w.run(RNG, kind)
+        assert c.state.armed and worst < 1.0, (kind, worst, texts)
+        if kind == OFF:
+            assert "EKF: rangefinder lost: no data for 1 s" in texts
+        if kind in (GARBAGE, WRONG):
+            assert "EKF: rangefinder dropped: innovations fail gate" in texts, (kind, texts)
+            assert not flags[-1] & 64  # ESTIMATOR_POS_VERT_AGL off while dropped
+    assert not math.isnan(c.state.true_alt_m)
+    land_softly(v, c)
