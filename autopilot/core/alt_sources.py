@@ -15,9 +15,10 @@ Source management, after PX4's ekf2 aiding sources and ArduPilot's EKF3 height-s
   and the reference is moved by the same step, so the vehicle does not jump either (ArduCopter moves its position
   target on an EKF height reset).
 - A source silent for ``SRC_TIMEOUT_S`` (no 3D fix, no rangefinder message), or failing its gate for
-  ``REJECT_DROP_S`` (each pass taking back ``REJECT_FORGIVE`` failures), is dropped with a STATUSTEXT; a dropped source is still tested and comes back after passing
-  its gate for ``RECOVER_S``. While any source is healthy, a lost barometer does not start the dead-reckoning
-  descent: the vehicle keeps flying on what remains. All lost: the existing dead-reckoning descent.
+  ``REJECT_DROP_S`` (each pass taking back ``REJECT_FORGIVE`` failures), is dropped with a STATUSTEXT; a dropped
+  source is still tested and comes back after passing its gate for ``RECOVER_S``. While any source is healthy, a
+  lost barometer does not start the dead-reckoning descent: the vehicle keeps flying on what remains. All lost:
+  the existing dead-reckoning descent.
 - With the rangefinder healthy, LAND flares: below ``FLARE_M`` the sink rate falls with the height, to
   ``FLARE_MIN_MPS`` at touchdown; and while it measures more than ``AIRBORNE_M`` the land detector sees the
   vehicle descending (PX4's land detector likewise asks the distance sensor whether it is close to the ground), so
