@@ -6,8 +6,9 @@ it runs the bias-augmented filter of :mod:`.fusion` and fuses each source with i
 
 Source management, after PX4's ekf2 aiding sources and ArduPilot's EKF3 height-source selection:
 
-- GPS altitude is measured from an origin taken at the first 3D fix once the filter has converged (the vehicle's
-  height above home then); a fix is fused against the state ``ALT_GPS_DELAY`` ago.
+- GPS altitude is measured from an origin: the mean of the fixes' altitude over every fix on the ground, where the
+  vehicle is at home's height (at least ``ORIGIN_FIXES``; in the air, less the estimate, if the vehicle leaves
+  sooner), so that one fix's error does not offset the flight; a fix is fused against the state ``ALT_GPS_DELAY`` ago.
 - The rangefinder measures height above flat ground at home (its reading less ``ALT_RNG_GNDCLR``, what it reads
   when landed). When it comes into range after being out of it for ``RNG_REENTRY_S`` and its reading is outside
   its gate in its own noise (innovation² > ALT_RNG_GATE · ALT_RNG_NOISE², whatever the filter's uncertainty), the
@@ -35,7 +36,7 @@ from .fusion import AltitudeKF3, FusionStatus, HeightGate, SourceStatus
 from .gps import FIX_3D
 from .model import VehicleModel
 from .params import ParamSet
-from .records import CoreInputs, RangeReading, Severity
+from .records import CoreInputs, FlightState, RangeReading, Severity
 from .reference import ReferenceGenerator
 
 SRC_TIMEOUT_S = 1.0
@@ -44,6 +45,7 @@ REJECT_FORGIVE = 1.0
 RECOVER_S = 1.0
 RNG_REENTRY_S = 0.5
 ORIGIN_FUSIONS = 20  # baro samples fused before the GPS origin is taken (the filter's convergence)
+ORIGIN_FIXES = 25  # fixes averaged into the origin at least (5 s at 5 Hz)
 FLARE_M = 1.5
 FLARE_MIN_MPS = 0.15
 AIRBORNE_M = 0.03  # the rangefinder's height above which the land detector is told the vehicle still descends
@@ -105,6 +107,7 @@ class AltSources:
     kf: AltitudeKF
     reference: ReferenceGenerator
     time_s: float
+    state: FlightState
     _land_speed: float
     _event: Callable[[Severity, str], None]
 
@@ -112,6 +115,7 @@ class AltSources:
         self.src_gps = _Source("GPS alt")
         self.src_rng = _Source("rangefinder")
         self._gps_origin_m = math.nan
+        self._origin_sum_m, self._origin_n = 0.0, 0
         self._rng_in_range_s = -math.inf  # vehicle time of the last in-range reading
         self._rng_m = math.nan  # the last rangefinder distance fused (m; NaN: out of range)
         self._rng: RangeReading | None = None  # the last rangefinder report
@@ -195,11 +199,18 @@ class AltSources:
         src.heard_s = src.valid_s = t
         delay_ticks = round(self._gps_delay_s / dt_s) if dt_s > 0 else 0
         kf.keep_history(delay_ticks)
+        unset = not math.isfinite(self._gps_origin_m)
+        landed = self.state == FlightState.ON_GROUND
+        if (unset or landed) and kf.fused_count >= ORIGIN_FUSIONS:
+            # On the ground the vehicle is at home's height (0), whatever a drifting barometer says.
+            self._origin_sum_m += alt_amsl_m - (0.0 if landed else kf.x0)
+            self._origin_n += 1
+            if self._origin_n >= ORIGIN_FIXES:
+                self._gps_origin_m = self._origin_sum_m / self._origin_n
+                if unset:
+                    self._event(Severity.INFO, "EKF: GPS alt origin set, fusing")
         if not math.isfinite(self._gps_origin_m):
-            if kf.fused_count < ORIGIN_FUSIONS:
-                return
-            self._gps_origin_m = alt_amsl_m - kf.x0
-            self._event(Severity.INFO, "EKF: GPS alt origin set, fusing")
+            return
         st = kf.fuse_height(alt_amsl_m - self._gps_origin_m, self._gps_gate, delay_ticks, fuse=not src.dropped)
         self._report(src.record(st, interval))
 

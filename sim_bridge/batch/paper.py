@@ -27,6 +27,7 @@ from autopilot.core.params import ParamSet
 from sim_bridge.plant.baro import BaroConfig
 from sim_bridge.plant.dynamics import VerticalPlant
 
+from . import beyond
 from .closed_loop import ClosedLoop
 from .metrics import step_metrics
 
@@ -151,7 +152,8 @@ def run_all(seed: int = 7) -> tuple[dict, dict]:
     report["step_paper"], paper_tr = step_experiment(False, seed)
     report["step_shaped"], shaped_tr = step_experiment(True, seed)
     report["gains"] = {k: ParamSet()[k] for k in ("ALT_KP", "ALT_KI", "ALT_KD", "ALT_IMAX")}
-    return report, {"hover": hover_tr, "sweep": sweep_tr, "paper": paper_tr, "shaped": shaped_tr}
+    report["beyond_paper"], beyond_tr = beyond.drift_experiment(seed)  # after the paper's: their draws are theirs
+    return report, {"hover": hover_tr, "sweep": sweep_tr, "paper": paper_tr, "shaped": shaped_tr, "beyond": beyond_tr}
 
 
 def _figures(out: Path, tr: dict) -> list[str]:
@@ -226,7 +228,7 @@ def _figures(out: Path, tr: dict) -> list[str]:
         fig.savefig(out / name, dpi=110)
         plt.close(fig)
         files.append(name)
-    return files
+    return files + beyond.figures(out, tr["beyond"])
 
 
 def _markdown(report: dict, files: list[str]) -> str:
@@ -266,6 +268,7 @@ def _markdown(report: dict, files: list[str]) -> str:
         )
     g = report["gains"]
     lines += ["", f"Gains: Kp = {g['ALT_KP']}, Ki = {g['ALT_KI']}, Kd = {g['ALT_KD']}, ξ_max = {g['ALT_IMAX']} m·s", ""]
+    lines += beyond.markdown(report["beyond_paper"])
     lines += [f"![{f}]({f})" for f in files]
     return "\n".join(lines) + "\n"
 

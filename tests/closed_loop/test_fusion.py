@@ -19,9 +19,11 @@ pytestmark = pytest.mark.closed_loop
 # A receiver good enough to hold 0.5 m: 0.3 m sigma, errors correlated over 2 s. The sim's default (1.5 m over 30 s)
 # bounds any fused estimate near its own 1.5 m (README, Altitude sources).
 GOOD_GPS = GpsConfig(noise_m=0.3, tau_s=2.0)
+GROUND_S = 30.0  # GPS warm-up on the ground before the drift experiment's takeoff
 
 
-def hover(loop, alt_m=10.0):
+def hover(loop, alt_m=10.0, ground_s=0.0):
+    loop.run_for(ground_s)  # on the ground first: the GPS origin averages the fixes meanwhile
     loop.arm_and_takeoff(alt_m)
     assert loop.run_until(lambda o: o.state == FlightState.IN_AIR, 30.0)
     loop.run_for(5.0)
@@ -30,7 +32,7 @@ def hover(loop, alt_m=10.0):
 def drift_hold(gps_on, seed=1):
     params = ParamSet({"ALT_SRC_GPS": gps_on, "ALT_GPS_NOISE": GOOD_GPS.noise_m})
     loop = ClosedLoop(params, baro=BaroConfig(drift_mps=0.02), gps=GOOD_GPS, seed=seed)
-    hover(loop)
+    hover(loop, ground_s=GROUND_S)
     k0 = loop.k
     loop.run_for(150.0)
     a = loop.trace.arrays()
@@ -61,6 +63,7 @@ def test_gps_delay_is_fused_against_the_state_history():
         params = ParamSet({"ALT_SRC_GPS": 1, "ALT_GPS_NOISE": 0.3, "ALT_GPS_DELAY": delay_param})
         gps = GpsConfig(noise_m=0.05, tau_s=2.0, delay_ms=300.0)
         loop = ClosedLoop(params, gps=gps, seed=2)
+        loop.run_for(6.0)  # the GPS origin: ORIGIN_FIXES on the ground
         loop.arm_and_takeoff(20.0)
         innov = []
         for _ in range(int(6.0 / loop.dt_s)):  # the climb

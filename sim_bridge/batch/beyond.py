@@ -1,0 +1,101 @@
+"""``vtol-paper``'s "beyond the paper" section: the paper's barometer-only filter against GPS fusion under baro drift.
+
+After 30 s on the ground (GPS warm-up), a 10 m hold for 150 s while the barometer's pressure altitude drifts at 0.02 m/s (weather and temperature): the
+barometer-only filter (ALT_SRC_GPS 0, the paper's) follows the drift and so does the vehicle; the three-state
+filter (:mod:`autopilot.core.fusion`) fusing GPS altitude estimates the drift as the baro bias and holds the true
+altitude. Two receivers: a good one (0.3 m sigma, errors correlated over 2 s) and the sim's default (1.5 m over
+30 s), whose own error bounds what any fusion can do. Seeded; the paper's experiments are untouched by it.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from autopilot.core.flight import FlightState
+from autopilot.core.params import ParamSet
+from sim_bridge.batch.closed_loop import ClosedLoop
+from sim_bridge.plant.baro import BaroConfig
+from sim_bridge.plant.gps import GpsConfig
+
+DRIFT_MPS = 0.02
+HOLD_S = 150.0
+TARGET_M = 10.0
+GROUND_S = 30.0
+CASES = (
+    ("baro only (paper)", 0, GpsConfig(noise_m=0.3, tau_s=2.0)),
+    ("GPS fused, 0.3 m / 2 s receiver", 1, GpsConfig(noise_m=0.3, tau_s=2.0)),
+    ("GPS fused, sim default 1.5 m / 30 s receiver", 1, GpsConfig()),
+)
+
+
+def drift_experiment(seed: int = 7) -> tuple[list, dict]:
+    """(one figures row per case, traces by case label)."""
+    rows, traces = [], {}
+    for label, gps_on, gps in CASES:
+        params = ParamSet({"ALT_SRC_GPS": gps_on, "ALT_GPS_NOISE": gps.noise_m})
+        loop = ClosedLoop(params, baro=BaroConfig(drift_mps=DRIFT_MPS), gps=gps, seed=seed)
+        loop.run_for(GROUND_S)  # the GPS origin averages the fixes on the ground
+        loop.arm_and_takeoff(TARGET_M)
+        loop.run_until(lambda o: o.state == FlightState.IN_AIR, 30.0)
+        loop.run_for(5.0)
+        k0 = loop.k
+        loop.run_for(HOLD_S)
+        a = {k: v[k0:] for k, v in loop.trace.arrays().items()}
+        a["t"] = a["t"] - a["t"][0]
+        err = a["est_alt"] - a["alt"]
+        bias_err = a["est_bias"] - a["baro_drift"]
+        rows.append(
+            {
+                "case": label,
+                "alt_error_rms_m": float(np.sqrt(np.mean(err**2))),
+                "alt_error_final_m": float(np.mean(err[-100:])),
+                "true_alt_final_m": float(np.mean(a["alt"][-100:])),
+                "bias_error_rms_m": float(np.sqrt(np.mean(bias_err**2))) if gps_on else None,
+            }
+        )
+        traces[label] = a
+    return rows, traces
+
+
+def markdown(rows: list) -> list[str]:
+    lines = [
+        "",
+        "## Beyond the paper: baro drift, barometer only vs GPS fused",
+        "",
+        f"Hold at {TARGET_M:g} m for {HOLD_S:g} s, barometer drifting at {DRIFT_MPS} m/s.",
+        "",
+        "| case | alt error RMS [m] | alt error at the end [m] | true alt at the end [m] | bias error RMS [m] |",
+        "|---|---|---|---|---|",
+    ]
+    for r in rows:
+        bias = "–" if r["bias_error_rms_m"] is None else f"{r['bias_error_rms_m']:.3f}"
+        lines.append(
+            f"| {r['case']} | {r['alt_error_rms_m']:.3f} | {r['alt_error_final_m']:+.3f} | "
+            f"{r['true_alt_final_m']:.3f} | {bias} |"
+        )
+    return lines + [""]
+
+
+def figures(out: Path, traces: dict) -> list[str]:
+    import matplotlib.pyplot as plt
+
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for label, a in traces.items():
+        ax1.plot(a["t"], a["alt"], label=f"{label}: truth")
+        if not np.all(np.isnan(a["est_bias"])):
+            ax2.plot(a["t"], a["est_bias"], label=f"{label}: bias estimate")
+    first = next(iter(traces.values()))
+    ax2.plot(first["t"], first["baro_drift"], "k--", label="true baro drift")
+    ax1.axhline(TARGET_M, color="k", lw=0.5)
+    ax1.set_ylabel("true altitude [m]")
+    ax2.set_ylabel("baro bias [m]")
+    ax2.set_xlabel("hold time [s]")
+    ax1.legend(fontsize=7)
+    ax2.legend(fontsize=7)
+    fig.tight_layout()
+    name = "beyond_drift.png"
+    fig.savefig(out / name, dpi=110)
+    plt.close(fig)
+    return [name]
