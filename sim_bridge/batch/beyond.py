@@ -1,10 +1,11 @@
 """``vtol-paper``'s "beyond the paper" section: the paper's barometer-only filter against GPS fusion under baro drift.
 
-After 30 s on the ground (GPS warm-up), a 10 m hold for 150 s while the barometer's pressure altitude drifts at 0.02 m/s (weather and temperature): the
-barometer-only filter (ALT_SRC_GPS 0, the paper's) follows the drift and so does the vehicle; the three-state
-filter (:mod:`autopilot.core.fusion`) fusing GPS altitude estimates the drift as the baro bias and holds the true
-altitude. Two receivers: a good one (0.3 m sigma, errors correlated over 2 s) and the sim's default (1.5 m over
-30 s), whose own error bounds what any fusion can do. Seeded; the paper's experiments are untouched by it.
+After 30 s on the ground (GPS warm-up), a 10 m hold for 150 s while the barometer's pressure altitude drifts at
+0.02 m/s (weather and temperature): the barometer-only filter (ALT_SRC_GPS 0, the paper's) follows the drift and so
+does the vehicle; the three-state filter (:mod:`autopilot.core.fusion`) fusing GPS altitude estimates the drift as
+the baro bias and holds the true altitude. Two receivers: a good one (0.3 m sigma, errors correlated over 2 s) and
+the sim's default (1.5 m over 30 s), whose own error bounds what any fusion can do. Seeded; the paper's experiments
+are untouched by it.
 """
 
 from __future__ import annotations
