@@ -86,6 +86,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="who the vehicle says it is: arducopter (HEARTBEAT autopilot ARDUPILOTMEGA, so QGroundControl loads "
         "its ArduCopter plugin; the default) or generic (MAV_AUTOPILOT_GENERIC)",
     )
+    ap.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="set a parameter at start, over the saved ones, without saving it (repeatable)",
+    )
     ap.add_argument("--run-for", type=float, default=None, help=argparse.SUPPRESS)
     return ap
 
@@ -170,7 +177,23 @@ def config_from_args(argv: list[str] | None = None):
         script=parse_script(args.script, sysid) if args.script else [],
         signing_key=Path(args.signing_key) if args.signing_key else None,
         identity=identity,
+        params=parse_params(args.param),
     )
+
+
+def parse_params(items: list[str]) -> dict[str, float]:
+    """``['ALT_SRC_GPS=1', ...]`` → {name: value}, each checked against the table (ConfigError naming it)."""
+    from autopilot.core.params import ParamSet
+
+    out, table = {}, ParamSet()
+    for item in items:
+        name, sep, value = item.partition("=")
+        name = name.strip().upper()
+        ok, reason = table.set(name, value) if sep else (False, "expected NAME=VALUE")
+        if not ok:
+            raise ConfigError(f"--param {item}: {reason}")
+        out[name] = table[name]
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -28,3 +28,4 @@ class VehicleConfig:
     spin_us: int = 0  # lockstep: busy-wait this long for the next frame; realtime: at most this long before each
     # deadline (0 = never)
     identity: Identity = DEFAULT_IDENTITY  # who the vehicle says it is to ground stations (DESIGN.md section 5)
+    params: dict = field(default_factory=dict)  # --param NAME=VALUE: set at start, over params.json, not saved

@@ -53,6 +53,8 @@ class Vehicle:
         self.params = ParamSet()
         self.store = ParamStore(Path(cfg.state_dir) / "params.json") if cfg.state_dir else None
         self._pending_texts = [(Severity.WARNING, w) for w in load_into(self.params, self.store)] if self.store else []
+        for name, value in cfg.params.items():  # --param: checked by the command line already
+            self.params.set(name, value)
         self.core = core = FlightCore(self.params)
         self.mav = codec(self.sysid, self.compid)
         # Lockstep waits for the sim and the peers (GCS links, TCP servers) in one epoll. Realtime sleeps in

@@ -78,3 +78,13 @@ def test_delay_line_releases_in_order_when_due():
     d.push(5, "a")
     d.push(25, "b")
     assert d.due_k == 5 and d.pop() == "a" and d.due_k == 25 and d.pop() == "b" and d.due_k == math.inf
+
+
+def test_autopilot_param_option_is_checked_against_the_table():
+    from autopilot.core.errors import ConfigError
+    from autopilot.shell.cli import parse_params
+
+    assert parse_params(["alt_src_gps=1", "ALT_GPS_DELAY=120"]) == {"ALT_SRC_GPS": 1.0, "ALT_GPS_DELAY": 120.0}
+    for bad in (["ALT_SRC_GPS"], ["NO_SUCH=1"], ["ALT_SRC_GPS=7"]):
+        with pytest.raises(ConfigError):
+            parse_params(bad)

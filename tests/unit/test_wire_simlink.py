@@ -336,3 +336,27 @@ def test_unknown_current_reads_as_nan(link, tx):
               link.sock.getsockname())  # fmt: skip
     (f,) = link.read_frames()
     assert math.isnan(f.battery.current_a)
+
+
+def test_rangefinder_report_rides_the_frame_and_a_failure_goes_back(link, tx):
+    """DISTANCE_SENSOR in the sensor frame reaches the core's record (fast path, in range and out of it); an
+    injected failure goes to the sim as COMMAND_LONG(MAV_CMD_INJECT_FAILURE) and the sim's codec reads it."""
+    from autopilot.wire.simlink import distance_payload
+
+    codec = SimCodec()
+    for d, expect in ((5.12, 5.12), (math.nan, math.nan)):
+        frame = codec.sensor_frame(0, 1000.0, 15.0, 0.0, 0.0, 0.0, rng=distance_payload(0, d, 0.05, 8.0, 0.02))
+        tx.sendto(frame, link.sock.getsockname())
+        (f,) = link.read_frames()
+        assert f.rng.min_m == 0.05 and f.rng.max_m == 8.0
+        assert (math.isnan(f.rng.distance_m) and math.isnan(expect)) or f.rng.distance_m == pytest.approx(expect)
+        assert [m.get_type() for m in f.raw] == ["SIM_STATE", "DISTANCE_SENSOR", "SCALED_PRESSURE"]
+    assert link.slow_rx == 0
+    sim = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sim.bind(("127.0.0.1", 0))
+    sim.settimeout(2.0)
+    link.addr = sim.getsockname()
+    link.send_failure(mavlink.FAILURE_UNIT_SENSOR_GPS, mavlink.FAILURE_TYPE_WRONG)
+    got = [codec.parse(sim.recvfrom(65535)[0]) for _ in range(2)]  # sent twice: a lost datagram must not lose it
+    sim.close()
+    assert got == [[("failure", mavlink.FAILURE_UNIT_SENSOR_GPS, float(mavlink.FAILURE_TYPE_WRONG))]] * 2

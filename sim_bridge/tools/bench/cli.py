@@ -24,6 +24,13 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "--realtime-s", type=float, default=None, help="measured wall seconds per realtime rate (default 20)"
     )
+    ap.add_argument(
+        "--sensors",
+        choices=("default", "baro", "all"),
+        default="default",
+        help="lockstep runs with the sim's default sensors, the barometer alone, or all of them with GPS altitude "
+        "and the rangefinder fused (default: default)",
+    )
     ap.add_argument("--pingpong-sim", type=int, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--pingpong-warmup", type=int, default=500, help=argparse.SUPPRESS)
     ap.add_argument("--pingpong-autopilot", type=int, default=None, help=argparse.SUPPRESS)

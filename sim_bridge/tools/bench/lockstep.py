@@ -25,7 +25,17 @@ def tlog_max_alt(log_dir: Path) -> float | None:
     return best
 
 
-def run_lockstep(duration_s: float, rate_hz: float = 100.0, spin_us: int = 0) -> dict:
+# --sensors: what the pair runs with. "default": the sim's defaults (barometer, GPS, battery, rangefinder), nothing
+# fused beyond the barometer; "baro": the barometer alone; "all": every sensor, GPS altitude and rangefinder fused.
+SENSORS = {
+    "default": ([], []),
+    "baro": (["--no-gps", "--no-rng", "--no-battery"], []),
+    "all": ([], ["--param", "ALT_SRC_GPS=1", "--param", "ALT_SRC_RNG=1"]),
+}
+
+
+def run_lockstep(duration_s: float, rate_hz: float = 100.0, spin_us: int = 0, sensors: str = "default") -> dict:
+    sim_extra, autopilot_extra = SENSORS[sensors]
     with Run(prefer_idle_core=True, spin_us=spin_us) as run:
         inst = run.instance(
             speed=0.0,
@@ -33,8 +43,8 @@ def run_lockstep(duration_s: float, rate_hz: float = 100.0, spin_us: int = 0) ->
             rate_hz=rate_hz,
             pin=True,
             spin_us=spin_us,
-            sim_args=["--duration", f"{duration_s:g}"],
-            autopilot_args=["--script", SCRIPT],
+            sim_args=["--duration", f"{duration_s:g}", *sim_extra],
+            autopilot_args=["--script", SCRIPT, *autopilot_extra],
         )
         inst.start()
         sim = inst.procs["sim"]

@@ -28,7 +28,7 @@ def measure(args: argparse.Namespace) -> dict:
     for _ in range(runs):  # each lockstep run next to its ceilings, on the same cores, so they see the same load
         for mode, spin_us in modes.items():
             r = res[mode]
-            r["lock"].append(run_lockstep(lock_s, spin_us=spin_us))
+            r["lock"].append(run_lockstep(lock_s, spin_us=spin_us, sensors=getattr(args, "sensors", "default")))
             cores = r["lock"][-1]["cores"]
             r["ceil"].append(run_pingpong(pp_steps, cores, spin_us=spin_us))
             r["fast"].append(run_pingpong(pp_steps, cores, fast=True, spin_us=spin_us))
@@ -52,7 +52,14 @@ def measure(args: argparse.Namespace) -> dict:
     core = core_step(500 if quick else 5000)
     return {
         **main_fig,
-        "lockstep": {"sim_s": lock_s, "rate_hz": 100.0, "script": SCRIPT, "spin_us": spin, "runs": lock},
+        "lockstep": {
+            "sim_s": lock_s,
+            "rate_hz": 100.0,
+            "script": SCRIPT,
+            "spin_us": spin,
+            "runs": lock,
+            "sensors": getattr(args, "sensors", "default"),
+        },  # fmt: skip
         "one_core": figures(res["one_core"]) | {"runs": res["one_core"]["lock"]} if "one_core" in res else None,
         "realtime": realtime,
         "stalls": stalls,
