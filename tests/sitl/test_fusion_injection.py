@@ -10,6 +10,7 @@ import pytest
 from gcs_scripts.errors import CommandError
 
 from .test_failsafes import FAULT_SPEED, climb_to
+from .test_gcs_tools import gcs, url
 
 pytestmark = pytest.mark.sitl
 
@@ -58,9 +59,12 @@ class Watch:
         return seen
 
 
-def fused_vehicle(sitl_factory, alt_m, **params):
+def fused_vehicle(sitl_factory, alt_m, cli=False, **params):
     v = sitl_factory(speed=FAULT_SPEED, sim_args=GOOD_GPS)
     c = v.client
+    if cli:  # vtol-gcs inject: refused (exit 1, the vehicle's reason), then accepted once SIM_FAIL_EN is 1
+        code, obj, _err, _s = gcs("inject", "rangefinder", "off", "--url", url(v))
+        assert code == 1 and "SIM_FAIL_EN 0" in obj["error"], obj
     with pytest.raises(CommandError) as refused:
         c.command(INJECT, BARO, OFF, 0)  # SIM_FAIL_EN is 0 by default
     assert refused.value.result == 2 and "SIM_FAIL_EN 0" in refused.value.reason  # MAV_RESULT_DENIED
@@ -69,6 +73,9 @@ def fused_vehicle(sitl_factory, alt_m, **params):
     assert unsupported.value.result == 3  # MAV_RESULT_UNSUPPORTED
     for name, value in {"SIM_FAIL_EN": 1, "ALT_GPS_NOISE": 0.3, **params}.items():
         c.param_set(name, value)
+    if cli:
+        code, obj, _err, _s = gcs("inject", "rangefinder", "ok", "--url", url(v))
+        assert code == 0 and obj["failure_unit"] == RNG and obj["failure_type"] == OK, obj
     climb_to(c, alt_m)
     return v, c, Watch(c, alt_m)
 
@@ -105,7 +112,7 @@ def test_gps_failures(sitl_factory):
 
 
 def test_rangefinder_failures(sitl_factory):
-    v, c, w = fused_vehicle(sitl_factory, 5.0, ALT_SRC_RNG=1)
+    v, c, w = fused_vehicle(sitl_factory, 5.0, cli=True, ALT_SRC_RNG=1)
     distances = []
     c.listeners.append(lambda m: distances.append(m.current_distance) if m.get_type() == "DISTANCE_SENSOR" else None)
     c.wait(lambda s: bool(distances), vehicle_s=2.0, what="DISTANCE_SENSOR")
