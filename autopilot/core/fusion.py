@@ -122,23 +122,15 @@ class AltitudeKF3(AltitudeKF):
 
     # -- propagation ---------------------------------------------------------------------------------
     def predict(self, dt_s: float, u: float) -> None:
-        """x = F·x + B_d·δu, P = F·P·Fᵀ + Q_d, F = [[F2, 0], [0, 1]], Q_d = diag(Q2, q_bias·dt)."""
-        m = self._matrices(dt_s)
-        self._last_dt_s = dt_s
-        du = self.equivalent_input(u)
-        x0, x1 = self.x0, self.x1
-        self.x0 = m.f00 * x0 + m.f01 * x1 + m.b0 * du
-        self.x1 = m.f10 * x0 + m.f11 * x1 + m.b1 * du
-        p00, p01, p02, p11, p12 = self.p00, self.p01, self.p02, self.p11, self.p12
-        a00, a01 = m.f00 * p00 + m.f01 * p01, m.f00 * p01 + m.f01 * p11  # F·P, rows 0 and 1
-        a10, a11 = m.f10 * p00 + m.f11 * p01, m.f10 * p01 + m.f11 * p11
-        self.p00 = a00 * m.f00 + a01 * m.f01 + m.q00
-        self.p01 = a00 * m.f10 + a01 * m.f11 + m.q01
-        self.p11 = a10 * m.f10 + a11 * m.f11 + m.q11
+        """x = F·x + B_d·δu, P = F·P·Fᵀ + Q_d, F = [[F2, 0], [0, 1]], Q_d = diag(Q2, q_bias·dt): the two-state
+        filter's prediction of altitude and climb, then the bias column (F2 applied to it) and the bias variance."""
+        super().predict(dt_s, u)
+        m = self._mats
+        assert m is not None
+        p02, p12 = self.p02, self.p12
         self.p02 = m.f00 * p02 + m.f01 * p12
         self.p12 = m.f10 * p02 + m.f11 * p12
         self.p22 += self.q_bias * dt_s
-        self._est = None
         if self._hist is not None:
             self._hist.append(self.x0 - self._corr_m)
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import argparse
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 from autopilot.core.errors import ConfigError
 from autopilot.wire.instance import BASE_SIM_PORT, check_rate, ports
@@ -107,47 +107,30 @@ class SimConfig:
                 gps_fail_for_s=args.gps_fail_for,
                 gps_fail_silent=args.gps_fail_silent,
             ),
-            gps=None
-            if args.no_gps
-            else _built(
-                "--gps-delay-ms",
-                replace,
-                _built("--gps-noise-m / --gps-tau-s", GpsConfig, args.gps_noise_m, args.gps_tau_s),
-                delay_ms=args.gps_delay_ms,
-            ),
+            gps=_built("--gps-noise-m / --gps-tau-s", GpsConfig, args.gps_noise_m, args.gps_tau_s,
+                       delay_ms=_checked_delay_ms(args.gps_delay_ms), when=not args.no_gps),
             baro_drift_mps=args.baro_drift_mps,
             baro_walk_m=args.baro_walk_m,
-            rangefinder=None
-            if args.no_rng
-            else _built(
-                "--rng-*", RangefinderConfig, max_m=args.rng_max_m, min_m=args.rng_min_m, noise_m=args.rng_noise_m
-            ),
-            wind=None
-            if not args.wind_sigma_mps
-            else _built(
-                "--wind-*",
-                WindConfig,
-                sigma_mps=args.wind_sigma_mps,
-                length_m=args.wind_length_m,
-                mean_mps=args.wind_mean_mps,
-            ),
-            battery=None
-            if args.no_battery
-            else _built(
-                "--battery-*",
-                BatteryConfig,
-                capacity_mah=args.battery_mah,
-                cells=args.battery_cells,
-                r_cell_ohm=args.battery_r_cell_ohm,
-                rotor_area_m2=args.rotor_area_m2,
-                efficiency=args.power_efficiency,
-                avionics_w=args.avionics_w,
-            ),
-        )
+            rangefinder=_built("--rng-*", RangefinderConfig, max_m=args.rng_max_m, min_m=args.rng_min_m,
+                               noise_m=args.rng_noise_m, when=not args.no_rng),
+            wind=_built("--wind-*", WindConfig, sigma_mps=args.wind_sigma_mps, length_m=args.wind_length_m,
+                        mean_mps=args.wind_mean_mps, when=bool(args.wind_sigma_mps)),
+            battery=_built("--battery-*", BatteryConfig, capacity_mah=args.battery_mah, cells=args.battery_cells,
+                           r_cell_ohm=args.battery_r_cell_ohm, rotor_area_m2=args.rotor_area_m2,
+                           efficiency=args.power_efficiency, avionics_w=args.avionics_w, when=not args.no_battery),
+        )  # fmt: skip
 
 
-def _built(options: str, cls, *args, **kw):
-    """``cls(*args, **kw)``, its ValueError as a ConfigError naming the options."""
+def _checked_delay_ms(delay_ms: float) -> float:
+    if not (math.isfinite(delay_ms) and 0.0 <= delay_ms <= 1000.0):
+        raise ConfigError(f"--gps-delay-ms {delay_ms:g}: use 0 to 1000")
+    return delay_ms
+
+
+def _built(options: str, cls, *args, when: bool = True, **kw):
+    """``cls(*args, **kw)`` (None unless ``when``), its ValueError as a ConfigError naming the options."""
+    if not when:
+        return None
     try:
         return cls(*args, **kw)
     except ValueError as exc:

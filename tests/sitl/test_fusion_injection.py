@@ -98,15 +98,23 @@ def test_baro_failures_with_gps_fused(sitl_factory):
     land_softly(v, c)
 
 
-def test_gps_failures(sitl_factory):
-    v, c, w = fused_vehicle(sitl_factory, 10.0, ALT_SRC_GPS=1)
+def through_the_types(c, w, unit, name):
+    """Each type but OK on one source: the vehicle keeps flying within 1 m; OFF is a timeout, GARBAGE and WRONG a
+    gate failure, each with its STATUSTEXT. Yields (type, ESTIMATOR_STATUS flags seen) for the caller's checks."""
     for kind in (OFF, STUCK, GARBAGE, WRONG, SLOW, DELAYED, INTERMITTENT):
-        worst, texts, flags = w.run(GPS, kind)
+        worst, texts, flags = w.run(unit, kind)
         assert c.state.armed and worst < 1.0, (kind, worst, texts)
         if kind == OFF:
-            assert "EKF: GPS alt lost: no data for 1 s" in texts
+            assert f"EKF: {name} lost: no data for 1 s" in texts
         if kind in (GARBAGE, WRONG):
-            assert "EKF: GPS alt dropped: innovations fail gate" in texts, (kind, texts)
+            assert f"EKF: {name} dropped: innovations fail gate" in texts, (kind, texts)
+        yield kind, flags
+
+
+def test_gps_failures(sitl_factory):
+    v, c, w = fused_vehicle(sitl_factory, 10.0, ALT_SRC_GPS=1)
+    for kind, flags in through_the_types(c, w, GPS, "GPS alt"):
+        if kind in (GARBAGE, WRONG):
             assert any(f & 1024 for f in flags)  # ESTIMATOR_GPS_GLITCH
     land_softly(v, c)
 
@@ -117,13 +125,29 @@ def test_rangefinder_failures(sitl_factory):
     c.listeners.append(lambda m: distances.append(m.current_distance) if m.get_type() == "DISTANCE_SENSOR" else None)
     c.wait(lambda s: bool(distances), vehicle_s=2.0, what="DISTANCE_SENSOR")
     assert abs(distances[-1] - 510) < 15  # 5 m plus its 0.1 m ground clearance, in cm
-    for kind in (OFF, STUCK, GARBAGE, WRONG, SLOW, DELAYED, INTERMITTENT):
-        worst, texts, flags = w.run(RNG, kind)
-        assert c.state.armed and worst < 1.0, (kind, worst, texts)
-        if kind == OFF:
-            assert "EKF: rangefinder lost: no data for 1 s" in texts
+    for kind, flags in through_the_types(c, w, RNG, "rangefinder"):
         if kind in (GARBAGE, WRONG):
-            assert "EKF: rangefinder dropped: innovations fail gate" in texts, (kind, texts)
             assert not flags[-1] & 64  # ESTIMATOR_POS_VERT_AGL off while dropped
     assert not math.isnan(c.state.true_alt_m)
     land_softly(v, c)
+
+
+def test_sim_drift_wind_and_gps_latency_options_fly(sitl_factory):
+    """The sim's new options over the real link: a drifting barometer (1.5 m in 30 s), turbulence and a 200 ms GPS
+    latency; with GPS altitude fused (ALT_GPS_DELAY 200) the vehicle holds the true altitude."""
+    v = sitl_factory(speed=FAULT_SPEED, sim_args=GOOD_GPS + ["--baro-drift-mps", "0.05", "--wind-sigma-mps", "0.3",
+                                                             "--gps-delay-ms", "200"])  # fmt: skip
+    c = v.client
+    for name, value in (("ALT_SRC_GPS", 1), ("ALT_GPS_NOISE", 0.3), ("ALT_GPS_DELAY", 200)):
+        c.param_set(name, value)
+    c.wait(lambda s: "EKF: GPS alt origin set, fusing" in s.texts, vehicle_s=15.0, what="GPS origin")
+    climb_to(c, 8.0)
+    w = Watch(c, 8.0)
+    press = []
+    c.listeners.append(lambda m: press.append(m.press_abs) if m.get_type() == "SCALED_PRESSURE" else None)
+    t0 = c.state.time_s
+    c.wait(lambda s: s.time_s >= t0 + 30.0, vehicle_s=32.0, what="30 s of hold")
+    assert w.worst_m < 1.0 and c.state.armed
+    drift_m = (press[0] - press[-1]) / 0.1201  # hPa to metres near sea level: the barometer rose 1.5 m
+    assert 1.0 < drift_m < 2.0, drift_m
+    assert abs(c.state.alt_m - 8.0) < 0.5  # the estimate stays on the target, not on the drifting barometer
