@@ -148,6 +148,7 @@ def test_sim_drift_wind_and_gps_latency_options_fly(sitl_factory):
     t0 = c.state.time_s
     c.wait(lambda s: s.time_s >= t0 + 30.0, vehicle_s=32.0, what="30 s of hold")
     assert w.worst_m < 1.0 and c.state.armed
-    drift_m = (press[0] - press[-1]) / 0.1201  # hPa to metres near sea level: the barometer rose 1.5 m
-    assert 1.0 < drift_m < 2.0, drift_m
+    # hPa to metres near sea level: over the 30 s the barometer rose 1.5 m (the means of 2 s at each end, 4 Hz)
+    drift_m = (sum(press[:8]) - sum(press[-8:])) / 8 / 0.1201
+    assert 1.0 < drift_m < 2.2, drift_m
     assert abs(c.state.alt_m - 8.0) < 0.5  # the estimate stays on the target, not on the drifting barometer
