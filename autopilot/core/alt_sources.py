@@ -121,13 +121,14 @@ class AltSources:
         self._rng: RangeReading | None = None  # the last rangefinder report
         self._baro_ratio = math.nan
         self.fusion_status: FusionStatus | None = None
-        self._configure_sources()
+        self._configure_sources()  # also _sources_due_s: the tick looks at the sources on a report or past it
 
     def _configure_sources(self) -> None:
         """Read the sources' parameters (called with the rest when the table changes)."""
         p = self.params
         self.src_gps.on, self.src_rng.on = bool(p["ALT_SRC_GPS"]), bool(p["ALT_SRC_RNG"])
         self._fusing = self.src_gps.on or self.src_rng.on
+        self._sources_due_s = -math.inf  # look again at the next tick
         self._gps_gate = HeightGate(p["ALT_GPS_NOISE"] ** 2, p["ALT_GPS_GATE"])
         self._rng_gate = HeightGate(p["ALT_RNG_NOISE"] ** 2, p["ALT_RNG_GATE"])
         self._gps_delay_s = p["ALT_GPS_DELAY"] / 1000.0
@@ -154,15 +155,18 @@ class AltSources:
         return self._fusing and (self.src_gps.healthy(t) or self.src_rng.healthy(t))
 
     def _fuse_sources(self, inp: CoreInputs, dt_s: float, baro: EstimatorStatus | None) -> None:
-        """One tick's GPS and rangefinder reports into the filter (while fusing; without fusion only a rangefinder
-        report is kept, for DISTANCE_SENSOR)."""
+        """A tick's GPS and rangefinder reports into the filter (while fusing; without fusion only a rangefinder
+        report is kept, for DISTANCE_SENSOR). The tick calls it on a tick with a report or past ``_sources_due_s``,
+        so a tick without either pays a comparison."""
         kf = self.kf
         t = inp.time_s
         rng = inp.rng
         if rng is not None:
             self._rng = rng
         if not isinstance(kf, AltitudeKF3):
-            self.fusion_status = self._fusion_record(math.nan, math.nan, t)
+            self._sources_due_s = math.inf  # nothing times out: only a report calls again
+            if rng is not None:
+                self.fusion_status = self._fusion_record(math.nan, math.nan, t)
             return
         if baro is not None:
             self._baro_ratio = baro.test_ratio
@@ -183,6 +187,18 @@ class AltSources:
         if changed or self.fusion_status is None:
             kf.aided = self.src_gps.healthy(t) or self.src_rng.healthy(t)
             self.fusion_status = self._fusion_record(kf.bias_m, kf.var_bias_m2, t)
+        self._sources_due_s = self._next_due(t)
+
+    def _next_due(self, t: float) -> float:
+        """The vehicle time the sources next need a look without a report: a timeout, or a health lapsing."""
+        due = math.inf
+        for src in (self.src_gps, self.src_rng):
+            if src.on and not src.dropped:
+                if src.fused and math.isfinite(src.heard_s):
+                    due = min(due, src.heard_s + SRC_TIMEOUT_S)
+                if src.healthy(t):
+                    due = min(due, src.valid_s + SRC_TIMEOUT_S)
+        return due
 
     def _fusion_record(self, bias_m: float, var_bias_m2: float, t: float) -> FusionStatus:
         r = self._rng

@@ -287,7 +287,7 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
                 status = self.kf.fuse_baro(baro_alt)
                 if status.reset:
                     self._event(Severity.WARNING, "EKF reset to baro after rejections")
-        if self._fusing or inp.rng is not None:
+        if inp.gps is not None or inp.rng is not None or inp.time_s > self._sources_due_s:
             self._fuse_sources(inp, dt_s, status)
         self._check_estimator(self.kf.estimate)
         if inp.gps is not None or inp.battery is not None or inp.time_s > self.gps.deadline_s:

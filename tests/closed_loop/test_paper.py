@@ -67,4 +67,12 @@ def test_report_files_written(report):
     out = report["_out"]
     assert (out / "report.md").read_text().startswith("# vtol-sitl")
     pngs = sorted(p.name for p in out.glob("*.png"))
-    assert len(pngs) == 4 and all((out / p).stat().st_size > 10_000 for p in pngs)
+    assert len(pngs) == 5 and all((out / p).stat().st_size > 10_000 for p in pngs)  # the paper's 4, beyond's 1
+    assert "## Beyond the paper: baro drift" in (out / "report.md").read_text()
+
+
+def test_beyond_the_paper_fused_holds_and_baro_only_drifts(report):
+    rows = {r["case"]: r for r in report["beyond_paper"]}
+    baro, fused = rows["baro only (paper)"], rows["GPS fused, 0.3 m / 2 s receiver"]
+    assert baro["alt_error_final_m"] > 2.5 and abs(baro["true_alt_final_m"] - 10.0) > 2.5
+    assert fused["alt_error_rms_m"] < 0.5 and fused["bias_error_rms_m"] < 0.3
