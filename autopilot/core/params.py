@@ -100,6 +100,16 @@ PARAMS: tuple[ParamSpec, ...] = (
     _p("KF_Q_CLIMB", 0.1, "m^2/s^3", 0.05, 100.0, "Kalman process noise intensity on climb rate"),
     _p("KF_R", 0.01, "m^2.s", 1e-9, 1e6, "Kalman measurement noise intensity (paper R = 0.01); variance R/dt"),
     _p("KF_GATE", 25.0, "", 1.0, 1e6, "Innovation gate on normalised innovation squared (25 = 5 sigma)"),
+    # Altitude sources beyond the barometer (autopilot/core/fusion.py; PX4's EKF2_GPS_CTRL / EKF2_RNG_CTRL idea).
+    _p("ALT_SRC_GPS", 0, "", 0, 1, "1: fuse GPS altitude (three-state filter with a baro bias); 0: off", integer=True),
+    _p("ALT_SRC_RNG", 0, "", 0, 1, "1: fuse the downward rangefinder inside its range; 0: off", integer=True),
+    _p("ALT_GPS_NOISE", 1.5, "m", 0.01, 100.0, "GPS altitude noise, one sigma"),
+    _p("ALT_GPS_DELAY", 0, "ms", 0, 1000, "GPS latency: fixes are fused against the state this long ago", integer=True),
+    _p("ALT_GPS_GATE", 25.0, "", 1.0, 1e6, "GPS altitude innovation gate, normalised innovation squared"),
+    _p("ALT_RNG_NOISE", 0.02, "m", 0.001, 10.0, "Rangefinder distance noise, one sigma"),
+    _p("ALT_RNG_GNDCLR", 0.1, "m", 0.0, 2.0, "Rangefinder distance when landed (ArduPilot's RNGFND1_GNDCLEAR)"),
+    _p("ALT_RNG_GATE", 25.0, "", 1.0, 1e6, "Rangefinder innovation gate, normalised innovation squared"),
+    _p("KF_Q_BIAS", 1e-3, "m^2/s", 1e-9, 1e3, "Process noise intensity of the baro bias state (random walk)"),
     _p("VEH_MASS", 2.5, "kg", 0.5, 100.0, "Vehicle mass m used by the feed-forward and the filter"),
     _p("VEH_KU", 30.0, "N", 0.1, 1000.0, "Thrust coefficient k_u (T = k_u u^2)"),
     _p("VEH_DRAG", 0.5, "N.s/m", 0.0, 3.0, "Linear drag coefficient B"),
@@ -130,6 +140,15 @@ PARAMS: tuple[ParamSpec, ...] = (
         integer=True,
     ),
     _p("ARMING_GPS", 0, "", 0, 1, "1: arming needs a GPS 3D fix", integer=True),
+    _p(
+        "SIM_FAIL_EN",
+        0,
+        "",
+        0,
+        1,
+        "1: MAV_CMD_INJECT_FAILURE accepted (PX4's SYS_FAILURE_EN); 0: refused",
+        integer=True,
+    ),
 )
 
 PARAM_INDEX: dict[str, int] = {spec.name: i for i, spec in enumerate(PARAMS)}

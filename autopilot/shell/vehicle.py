@@ -26,6 +26,7 @@ from .commands import CommandHandler, ScriptRunner
 from .config import VehicleConfig
 from .dispatch import EpollDispatcher
 from .downlink import Downlink
+from .failure_service import FailureInjector
 from .ftp import FtpService
 from .gcs import GcsService
 from .identity import capabilities
@@ -55,6 +56,8 @@ class Vehicle:
         self.params = ParamSet()
         self.store = ParamStore(Path(cfg.state_dir) / "params.json") if cfg.state_dir else None
         self._pending_texts = [(Severity.WARNING, w) for w in load_into(self.params, self.store)] if self.store else []
+        for name, value in cfg.params.items():  # --param: checked by the command line already
+            self.params.set(name, value)
         self.core = core = FlightCore(self.params)
         self.mav = codec(self.sysid, self.compid)
         # Lockstep waits for the sim and the peers (GCS links, TCP servers) in one epoll. Realtime sleeps in
@@ -97,6 +100,8 @@ class Vehicle:
         if warning := self.missions.load():
             self._pending_texts.append((Severity.WARNING, warning))
         self.commands = CommandHandler(core, peers.streams, downlink, outbox, cfg.rate_hz, self._request_reboot)
+        injector = FailureInjector(self.params, self.sim.send_failure, outbox.statustext)  # gated by SIM_FAIL_EN
+        self.commands.table[MAV.MAV_CMD_INJECT_FAILURE] = injector.inject
         self.gcs = GcsService(
             self.sysid,
             self.compid,

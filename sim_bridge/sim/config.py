@@ -15,6 +15,8 @@ from autopilot.wire.instance import BASE_SIM_PORT, check_rate, ports
 from sim_bridge.plant.battery import BatteryConfig
 from sim_bridge.plant.faults import SensorFaults
 from sim_bridge.plant.gps import GpsConfig
+from sim_bridge.plant.rangefinder import RangefinderConfig
+from sim_bridge.plant.wind import WindConfig
 
 
 @dataclass(frozen=True)
@@ -39,6 +41,10 @@ class SimConfig:
     faults: SensorFaults = field(default_factory=SensorFaults)
     gps: GpsConfig | None = field(default_factory=GpsConfig)  # None: no receiver
     battery: BatteryConfig | None = field(default_factory=BatteryConfig)  # None: no battery monitor
+    baro_drift_mps: float = 0.0
+    baro_walk_m: float = 0.0
+    rangefinder: RangefinderConfig | None = field(default_factory=RangefinderConfig)  # None: no rangefinder
+    wind: WindConfig | None = None  # None: no turbulence (the gust pulse is in ``faults``)
 
     def __post_init__(self) -> None:
         err = self._check()
@@ -58,6 +64,10 @@ class SimConfig:
             return f"--initial-alt {self.initial_alt_m}: must be >= 0"
         if not (math.isfinite(self.baro_noise_m) and self.baro_noise_m >= 0):
             return f"--baro-noise {self.baro_noise_m}: must be >= 0"
+        if not math.isfinite(self.baro_drift_mps):
+            return f"--baro-drift-mps {self.baro_drift_mps}: must be finite"
+        if not (math.isfinite(self.baro_walk_m) and self.baro_walk_m >= 0):
+            return f"--baro-walk-m {self.baro_walk_m}: must be >= 0"
         if not (math.isfinite(self.mass_kg) and self.mass_kg > 0):
             return f"--mass {self.mass_kg}: must be > 0"
         if not (math.isfinite(self.thrust_coeff_n) and self.thrust_coeff_n > 0):
@@ -105,26 +115,30 @@ class SimConfig:
                 gps_fail_for_s=args.gps_fail_for,
                 gps_fail_silent=args.gps_fail_silent,
             ),
-            gps=None
-            if args.no_gps
-            else _built("--gps-noise-m / --gps-tau-s", GpsConfig, args.gps_noise_m, args.gps_tau_s),
-            battery=None
-            if args.no_battery
-            else _built(
-                "--battery-*",
-                BatteryConfig,
-                capacity_mah=args.battery_mah,
-                cells=args.battery_cells,
-                r_cell_ohm=args.battery_r_cell_ohm,
-                rotor_area_m2=args.rotor_area_m2,
-                efficiency=args.power_efficiency,
-                avionics_w=args.avionics_w,
-            ),
-        )
+            gps=_built("--gps-noise-m / --gps-tau-s", GpsConfig, args.gps_noise_m, args.gps_tau_s,
+                       delay_ms=_checked_delay_ms(args.gps_delay_ms), when=not args.no_gps),
+            baro_drift_mps=args.baro_drift_mps,
+            baro_walk_m=args.baro_walk_m,
+            rangefinder=_built("--rng-*", RangefinderConfig, max_m=args.rng_max_m, min_m=args.rng_min_m,
+                               noise_m=args.rng_noise_m, when=not args.no_rng),
+            wind=_built("--wind-*", WindConfig, sigma_mps=args.wind_sigma_mps, length_m=args.wind_length_m,
+                        mean_mps=args.wind_mean_mps, when=bool(args.wind_sigma_mps)),
+            battery=_built("--battery-*", BatteryConfig, capacity_mah=args.battery_mah, cells=args.battery_cells,
+                           r_cell_ohm=args.battery_r_cell_ohm, rotor_area_m2=args.rotor_area_m2,
+                           efficiency=args.power_efficiency, avionics_w=args.avionics_w, when=not args.no_battery),
+        )  # fmt: skip
 
 
-def _built(options: str, cls, *args, **kw):
-    """``cls(*args, **kw)``, its ValueError as a ConfigError naming the options."""
+def _checked_delay_ms(delay_ms: float) -> float:
+    if not (math.isfinite(delay_ms) and 0.0 <= delay_ms <= 1000.0):
+        raise ConfigError(f"--gps-delay-ms {delay_ms:g}: use 0 to 1000")
+    return delay_ms
+
+
+def _built(options: str, cls, *args, when: bool = True, **kw):
+    """``cls(*args, **kw)`` (None unless ``when``), its ValueError as a ConfigError naming the options."""
+    if not when:
+        return None
     try:
         return cls(*args, **kw)
     except ValueError as exc:
