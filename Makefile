@@ -31,6 +31,10 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
 
+# Two pytest-xdist workers, one a core: SITL vehicles claim their own instances, and a module's tests (which
+# often share one vehicle) stay on one worker (--dist loadscope). PYTEST_ARGS="-n 0" runs them in one process.
+PYTEST_ARGS ?= -n 2 --dist loadscope
+
 test: lint
 	$(BIN)/python -m pytest $(PYTEST_ARGS); rc=$$?; \
 	  if [ $$rc -eq 5 ]; then echo "pytest collected no tests: failing the run" >&2; exit 1; fi; exit $$rc

@@ -12,7 +12,8 @@ import time
 
 import pytest
 
-from autopilot.core.params import PARAMS, SPECS
+from autopilot.core.params import PARAMS, SPECS, ParamSet
+from autopilot.wire import parampck
 from gcs_scripts.client import VehicleClient
 
 from .test_mavproxy import expect_detected, start_mavproxy
@@ -51,7 +52,10 @@ def test_mavproxy_fetches_parameters_over_ftp(sitl_factory, tmp_path):
 
         mark = mp.send("ftp list @PARAM")
         size = int(mp.expect(r"param\.pck\s+(\d+)", 20, mark, what="ftp list @PARAM")[1])
-        assert 6 < size <= 2 * 239
+        table = ParamSet()
+        for name, value in CHANGED.items():
+            table.set(name, value)
+        assert size == len(parampck.pack(table.items()))  # the listing gives the file's own size
     finally:
         mp.close()
         if tcp is not None:
