@@ -2,7 +2,8 @@
 WP_ALT_ACC on the estimate, holds timed to the tick, jumps, speed changes, the end of a mission (landed or
 LOITER), pauses and resumes, failsafes pre-empting, and AUTO's refusals."""
 
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,6 +11,7 @@ import pytest
 from autopilot.core.flight import FlightState, Mode
 from autopilot.core.mission import Cmd, Frame, Mission, MissionItem, MissionState
 from autopilot.core.params import ParamSet
+from gcs_scripts.mission_files import read_mission
 from sim_bridge.batch.closed_loop import ClosedLoop
 
 pytestmark = pytest.mark.closed_loop
@@ -279,3 +281,44 @@ def test_mission_current_says_whether_auto_is_flying():
     fly(cl, landed, 60.0)
     assert cl.core.mode == Mode.GUIDED and cl.core.mission_status.mode == 2
     assert cl.last.mission is cl.core.mission_status  # the outputs carry the record as it is now
+
+
+EXAMPLES = sorted((Path(__file__).parents[2] / "examples" / "missions").glob("*.*"))
+
+
+def core_mission(path):
+    """An example file read as the ground station reads it, handed to the core as the mission service would."""
+    items = [MissionItem(**asdict(it)) for it in read_mission(path).items]
+    m, check = Mission.checked(items, 120.0)
+    assert m is not None, f"{path.name}: {check.reason}"
+    return m
+
+
+@pytest.mark.parametrize("path", EXAMPLES, ids=[p.name for p in EXAMPLES])
+def test_each_example_mission_flies_to_its_end(path):
+    mission = core_mission(path)
+    cl = armed_on_ground(mission, seed=8)
+    acc = cl.core.params["WP_ALT_ACC"]
+    assert cl.core.mission_start().ok, path.name
+    log = fly(cl, lambda c: c.core.mission_status.state == MissionState.COMPLETE and not c.core.armed, 300.0)
+    items = mission.items
+    nav = [it.seq for it in items[1:] if it.command < 100 or it.command == Cmd.CONDITION_DELAY]
+    reached = [r[0] for r in log.reached]
+    assert set(nav) <= set(reached), (path.name, reached)
+    t_reached, started = {}, {}
+    for seq, t, est, _true in log.reached:
+        it = items[seq]
+        if it.command in (Cmd.NAV_WAYPOINT, Cmd.NAV_TAKEOFF, Cmd.NAV_LOITER_TIME, Cmd.NAV_LOITER_TO_ALT):
+            assert abs(est - it.z) <= acc, (path.name, seq, est)
+        t_reached.setdefault(seq, t)
+    for seq, t in log.started:
+        started.setdefault(seq, t)
+    for it in items[1:]:
+        hold = it.param1 if it.command in (Cmd.NAV_WAYPOINT, Cmd.NAV_LOITER_TIME, Cmd.CONDITION_DELAY) else 0.0
+        nxt = it.seq + 1
+        if hold and it.seq in t_reached and nxt in started:
+            assert abs((started[nxt] - t_reached[it.seq]) - hold) <= cl.dt_s + 1e-9, (path.name, it.seq)
+    assert cl.plant.alt_m == 0.0 and cl.core.mode == Mode.GUIDED
+    jumps = [it for it in items if it.command == Cmd.DO_JUMP]
+    for j in jumps:  # each DO_JUMP taken its count of times: its target reached 1 + repeat times
+        assert reached.count(int(j.param1)) == 1 + int(j.param2), (path.name, reached)
