@@ -39,8 +39,14 @@ METRICS: dict[str, tuple[str, float, float]] = {
     "touchdown_speed_mps": ("m/s", -math.inf, math.inf),
     "flight_time_s": ("s", 0.0, math.inf),
     "landed_disarmed": ("", 0.0, 1.0),
+    # mission scenario only: the plan flown (its takeoff item is the step above)
+    "mission_time_s": ("s", 0.0, math.inf),  # MISSION_START to the mission's end (landed and disarmed, or COMPLETE)
+    "items_reached": ("", 0.0, math.inf),  # distinct items reached
+    "reached_err_max_m": ("m", 0.0, math.inf),  # worst |truth - item altitude| at an altitude item's reached tick
+    "hold_err_max_s": ("s", 0.0, math.inf),  # worst |hold flown - hold asked| (reached to the next item's start)
 }
 LANDING_ONLY = ("touchdown_speed_mps", "flight_time_s", "landed_disarmed")
+MISSION_ONLY = ("mission_time_s", "items_reached", "reached_err_max_m", "hold_err_max_s")
 
 
 @dataclass

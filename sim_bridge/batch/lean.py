@@ -15,7 +15,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from autopilot.core.flight import CoreInputs, FlightCore
+from autopilot.core.flight import CoreInputs, FlightCore, Mode
+from autopilot.core.mission import AMSL_FRAMES, Cmd, Mission, MissionItem, MissionState
 from autopilot.core.params import ParamSet
 from sim_bridge.plant.baro import isa_pressure_hpa, isa_temperature_c
 from sim_bridge.plant.dynamics import PlantParams, VerticalPlant
@@ -23,10 +24,11 @@ from sim_bridge.plant.faults import SensorFaults
 
 from .flight_metrics import FlightRecord, flight_metrics
 
-SCENARIOS = ("takeoff", "hold", "land")
+SCENARIOS = ("takeoff", "hold", "land", "mission")
 PREARM_TIMEOUT_S = 5.0
 ARM_AT_S, TAKEOFF_AT_S = 2.0, 2.5  # the fixed schedule's commands (vehicle time)
 LAND_TIMEOUT_S = 120.0
+MISSION_TIMEOUT_S = 900.0  # vehicle time a mission may take, MISSION_START to its end
 ENVELOPE_EVERY_S = 0.1  # the altitude kept for the envelope plot: one sample per 0.1 s of vehicle time
 
 
@@ -45,10 +47,13 @@ class Scenario:
     band_pct: float = 2.0
     timeout_s: float = 60.0
     step_s: float = 0.0
+    mission: tuple[MissionItem, ...] = ()  # the plan of a mission scenario, home first (see sweep.mission_plan)
 
     def __post_init__(self) -> None:
         if self.kind not in SCENARIOS:
             raise ValueError(f"scenario {self.kind!r}: use one of {', '.join(SCENARIOS)}")
+        if (self.kind == "mission") != bool(self.mission):
+            raise ValueError("a mission scenario, and only one, flies a plan")
         for name in ("alt_m", "band_pct", "timeout_s"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
                 raise ValueError(f"scenario.{name} must be a positive number, got {getattr(self, name)!r}")
@@ -94,7 +99,10 @@ class LeanFlight:
         dt = 1.0 / truth.rate_hz
         core = FlightCore(ParamSet(self.params))
         plant = truth.plant()
-        n_max = int(math.ceil((PREARM_TIMEOUT_S + max(sc.timeout_s + sc.hold_s, sc.step_s) + LAND_TIMEOUT_S) / dt)) + 2
+        flight_s = (
+            MISSION_TIMEOUT_S if sc.kind == "mission" else max(sc.timeout_s + sc.hold_s, sc.step_s) + LAND_TIMEOUT_S
+        )
+        n_max = int(math.ceil((PREARM_TIMEOUT_S + flight_s) / dt)) + 2
         rng = np.random.default_rng(self.seed)  # the sim's barometer stream: vtol-sim --seed
         noise = (rng.standard_normal(n_max) * truth.baro_noise).tolist() if truth.baro_noise > 0 else [0.0] * n_max
         field_m = truth.field_amsl
@@ -130,14 +138,38 @@ class LeanFlight:
             while k < end and core.prearm_failures():
                 tick()
         rec = FlightRecord(dt_s=dt, target_m=sc.alt_m, band_pct=sc.band_pct, hold_from_reach=sc.kind == "hold")
-        for i, command in enumerate((core.arm, lambda: core.takeoff(sc.alt_m))):
+        mission = None
+        if sc.kind == "mission":
+            mission, check = Mission.checked(sc.mission, core.params["ALT_MAX"])
+            if mission is None:
+                raise RuntimeError(f"mission refused: {check.reason}")
+            core.set_mission(mission)
+        start = core.mission_start if mission else (lambda: core.takeoff(sc.alt_m))
+        for i, command in enumerate((core.arm, start)):
             if fixed and i:
                 until(TAKEOFF_AT_S)
             result = command()
             if not result.ok:
                 raise RuntimeError(f"{result.reason} at t = {k * dt:.2f} s")
         rec.takeoff_k = k
-        if fixed:
+        extra: dict = {}
+        if mission is not None:
+            reached: list[tuple[int, int]] = []  # (seq, the tick it was reached)
+            started: dict[int, int] = {}  # seq -> the tick it became current
+            end, last = k + round(MISSION_TIMEOUT_S / dt), core.mission_status
+            while k < end:
+                tick()
+                reached.extend((seq, k - 1) for seq in core.drain_reached())
+                st = core.mission_status
+                if st is not last:
+                    started.setdefault(st.seq, k - 1)
+                    last = st
+                if st.state == MissionState.COMPLETE and (not core.armed or core.mode != Mode.AUTO):
+                    break
+            rec.step_end_k = started.get(2, k)
+            rec.landed_disarmed = not core.armed and plant.alt_m <= 1e-3
+            extra = _mission_figures(mission, reached, started, zs, dt, k - rec.takeoff_k, core.home_amsl_m)
+        elif fixed:
             until(TAKEOFF_AT_S + sc.step_s)
         else:
             band_m = sc.band_pct / 100.0 * sc.alt_m
@@ -149,8 +181,9 @@ class LeanFlight:
                     break
             while k < end:
                 tick()
-        rec.step_end_k = k
-        if sc.kind == "land":
+        if mission is None:
+            rec.step_end_k = k
+        if sc.kind == "land" and mission is None:
             result = core.land()
             if not result.ok:
                 raise RuntimeError(f"land refused: {result.reason}")
@@ -164,4 +197,30 @@ class LeanFlight:
         rec.alt, rec.climb, rec.est_alt, rec.est_climb = alt, np.asarray(vs[:k]), np.asarray(ez[:k]), np.asarray(ev[:k])
         rec.u = np.asarray(us[:k])
         rec.ku_model, rec.thrust_limit_n = core.model.thrust_coeff_n, core.model.thrust_max_n
-        return flight_metrics(rec, landing=sc.kind == "land"), alt[rec.takeoff_k :: every].copy()
+        metrics = flight_metrics(rec, landing=sc.kind == "land" or bool(rec.landed_disarmed)) | extra
+        return metrics, alt[rec.takeoff_k :: every].copy()
+
+
+HOLD_CMDS = (Cmd.NAV_WAYPOINT, Cmd.NAV_LOITER_TIME, Cmd.CONDITION_DELAY)
+ALT_ITEMS = (Cmd.NAV_TAKEOFF, Cmd.NAV_WAYPOINT, Cmd.NAV_LOITER_TIME, Cmd.NAV_LOITER_TO_ALT,
+             Cmd.NAV_CONTINUE_AND_CHANGE_ALT, Cmd.NAV_LOITER_UNLIM)  # fmt: skip
+
+
+def _mission_figures(mission, reached, started, zs, dt, ticks, home_amsl_m) -> dict:
+    """The mission-only figures (:data:`~.flight_metrics.MISSION_ONLY`) from the reached and started ticks."""
+    items = mission.items
+    errs, holds = [], []
+    for seq, k in reached:
+        it = items[seq]
+        if it.command in ALT_ITEMS and it.z != 0.0:
+            alt = it.z - home_amsl_m if it.frame in AMSL_FRAMES else it.z
+            errs.append(abs(zs[k] - alt))
+        nxt = started.get(seq + 1)
+        if it.command in HOLD_CMDS and it.param1 > 0 and nxt is not None and nxt >= k:
+            holds.append(abs((nxt - k) * dt - it.param1))
+    return {
+        "mission_time_s": ticks * dt,
+        "items_reached": float(len({seq for seq, _ in reached})),
+        "reached_err_max_m": max(errs) if errs else None,
+        "hold_err_max_s": max(holds) if holds else None,
+    }

@@ -2,6 +2,7 @@
 
     [sweep]     scenario, runs, repeat, seed, mode
     [scenario]  alt_m, hold_s, band_pct, timeout_s, step_s (> 0: a fixed schedule; needed by mode = "sitl")
+                plan = "FILE.plan" (or .waypoints; relative to the spec): the plan a scenario = "mission" flies
     [vary]      "sim.NAME" / "param.NAME" = { uniform = [lo, hi] } | { normal = [mean, std] } | { values = [...] }
                 | { same_as = "sim.OTHER" } (the other input's value: e.g. an autopilot that knows the true mass)
     [fixed]     "sim.NAME" / "param.NAME" = value (the same for every run)
@@ -27,12 +28,12 @@ import numpy as np
 
 from autopilot.core.errors import ConfigError
 from autopilot.core.params import SPECS
-from sim_bridge.batch.flight_metrics import LANDING_ONLY, METRICS
+from sim_bridge.batch.flight_metrics import LANDING_ONLY, METRICS, MISSION_ONLY
 from sim_bridge.batch.lean import SCENARIOS, Scenario, SimTruth
 
 MODES = ("closed_loop", "sitl")
 SWEEP_KEYS = {"scenario": str, "runs": int, "repeat": int, "seed": int, "mode": str}
-SCENARIO_KEYS = {f.name for f in fields(Scenario)} - {"kind"}
+SCENARIO_KEYS = ({f.name for f in fields(Scenario)} - {"kind", "mission"}) | {"plan"}
 SIM_KEYS = tuple(f.name for f in fields(SimTruth))
 DISTRIBUTIONS = ("uniform", "normal", "values", "same_as")
 OPS = {"<=": operator.le, "<": operator.lt, ">=": operator.ge, ">": operator.gt}
@@ -189,8 +190,10 @@ def _criterion(metric: str, text, scenario: str) -> Criterion:
         raise SpecError(f'{where} = {text!r}: write it as "<= 2" (operators <=, <, >=, >)')
     op, limit = m.group(1), float(m.group(2))
     unit, lowest, highest = METRICS[metric]
-    if metric in LANDING_ONLY and scenario != "land":
+    if metric in LANDING_ONLY and scenario not in ("land", "mission"):
         raise SpecError(f'{where}: a {scenario} flight never lands, so it has no {metric}; use scenario = "land"')
+    if metric in MISSION_ONLY and scenario != "mission":
+        raise SpecError(f'{where}: only a scenario = "mission" has {metric}')
     impossible = (op == "<=" and limit < lowest) or (op == "<" and limit <= lowest)
     impossible |= (op == ">=" and limit > highest) or (op == ">" and limit >= highest)
     if impossible:
@@ -198,8 +201,25 @@ def _criterion(metric: str, text, scenario: str) -> Criterion:
     return Criterion(metric, op, limit)
 
 
-def parse(doc: dict) -> Spec:
-    """A :class:`Spec` from a TOML document's tables; raises :class:`SpecError`."""
+def _plan(value, kind: str, base_dir: Path) -> tuple[tuple, float] | None:
+    """``[scenario] plan``: the mission file of a mission scenario (relative to the spec's folder)."""
+    if kind != "mission":
+        if value is not None:
+            raise SpecError(f'[scenario] plan: only a scenario = "mission" flies a plan (this one is {kind!r})')
+        return None
+    if not isinstance(value, str) or not value:
+        raise SpecError('[scenario] plan: scenario = "mission" needs plan = "FILE.plan" (or a .waypoints file)')
+    from .mission_plan import load_plan  # the ground station's file reader, only when a plan is asked for
+
+    try:
+        return load_plan(base_dir / value)
+    except ValueError as exc:
+        raise SpecError(f"[scenario] plan: {exc}") from None
+
+
+def parse(doc: dict, base_dir: Path = Path(".")) -> Spec:
+    """A :class:`Spec` from a TOML document's tables (files it names are relative to ``base_dir``); raises
+    :class:`SpecError`."""
     for name in doc:
         if name not in SECTIONS:
             raise SpecError(f"unknown section [{name}]; valid sections: {', '.join(SECTIONS)}")
@@ -212,8 +232,6 @@ def parse(doc: dict) -> Spec:
                 f"[sweep] {key} = {value!r}: must be a{'n integer' if SWEEP_KEYS[key] is int else ' string'}"
             )
     kind = sw.get("scenario", "takeoff")
-    if kind == "mission":
-        raise SpecError('[sweep] scenario = "mission": not available yet (needs missions in the core, issue 13)')
     if kind not in SCENARIOS:
         raise SpecError(f"[sweep] scenario = {kind!r}: use one of {', '.join(SCENARIOS)}")
     mode = sw.get("mode", "closed_loop")
@@ -222,12 +240,16 @@ def parse(doc: dict) -> Spec:
     runs, repeat = sw.get("runs", 100), sw.get("repeat", 1)
     if not (1 <= runs <= MAX_RUNS) or not (1 <= repeat <= MAX_RUNS):
         raise SpecError(f"[sweep] runs = {runs}, repeat = {repeat}: each must be 1 … {MAX_RUNS}")
-    sc = _table(doc, "scenario")
+    sc = dict(_table(doc, "scenario"))
     for key in sc:
         if key not in SCENARIO_KEYS:
             raise SpecError(f"[scenario] unknown key {key!r}; valid keys: {', '.join(sorted(SCENARIO_KEYS))}")
+    plan = _plan(sc.pop("plan", None), kind, base_dir)
     try:
-        scenario = Scenario(kind, **{k: _number(f"[scenario] {k}", v) for k, v in sc.items()})
+        numbers = {k: _number(f"[scenario] {k}", v) for k, v in sc.items()}
+        if plan is not None:
+            numbers.setdefault("alt_m", plan[1])
+        scenario = Scenario(kind, **numbers, mission=plan[0] if plan else ())
     except ValueError as exc:
         raise SpecError(f"[scenario] {exc}") from None
     if mode == "sitl" and not scenario.step_s > 0:
@@ -261,4 +283,4 @@ def load(path: Path) -> Spec:
         raise SpecError(f"{path}: {exc.strerror}") from None
     except tomllib.TOMLDecodeError as exc:
         raise SpecError(f"{path}: not TOML: {exc}") from None
-    return parse(doc)
+    return parse(doc, Path(path).parent)

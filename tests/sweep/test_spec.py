@@ -85,7 +85,7 @@ def test_an_all_values_spec_flies_the_grid_repeat_times():
         (('overshoot_pct = "<= 2"', 'touchdown_speed_mps = "<= 1"'), "never lands"),
         (('overshoot_pct = "<= 2"', 'overshoot = "<= 2"'), "unknown metric; valid metrics: time_to_reach_s"),
         (('overshoot_pct = "<= 2"', 'overshoot_pct = "about 2"'), 'write it as "<= 2"'),
-        (('scenario = "takeoff"', 'scenario = "mission"'), "not available yet"),
+        (('scenario = "takeoff"', 'scenario = "mission"'), 'needs plan = "FILE.plan"'),
         (('scenario = "takeoff"', 'mode = "hitl"'), "mode = 'hitl': use one of closed_loop, sitl"),
         (("runs = 20", "runs = 0"), "each must be 1"),
         (("[sweep]", "[sweep\n"), "not TOML"),

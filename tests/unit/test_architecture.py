@@ -10,7 +10,8 @@
 
 The standard library is allowed everywhere but where a row says otherwise. One exception, on purpose: the pytest
 plugin (``sim_bridge/sitl/pytest_plugin.py``) hands users a ground-station client, so it imports
-``gcs_scripts.client`` (and pytest).
+``gcs_scripts.client`` (and pytest); a sweep's mission scenario reads its plan file with the ground station's own
+reader (``sim_bridge/sweep/mission_plan.py`` imports ``gcs_scripts.mission_files``), so it flies what an upload would.
 """
 
 from __future__ import annotations
@@ -46,6 +47,7 @@ RULES: dict[str, tuple[tuple[str, ...], set[str], set[str]]] = {
 EXCEPTIONS = {
     ("sim_bridge.sitl.pytest_plugin", "gcs_scripts.client"),
     ("sim_bridge.sitl.pytest_plugin", "pytest"),
+    ("sim_bridge.sweep.mission_plan", "gcs_scripts.mission_files"),
 }
 COMPOSITION_ROOT = "autopilot.shell.vehicle"
 MAY_IMPORT_ROOT = {"autopilot.shell.cli"}
