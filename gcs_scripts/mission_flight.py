@@ -245,6 +245,9 @@ def start_and_fly(
         estimate = time_left_s(tracker, rates)
         limit_s = 60.0 + 2.0 * estimate + rates["DISARM_DELAY"]
         end = client.wait(done, vehicle_s=limit_s, what=f"mission end (estimated {estimate:.0f} s)")
+        # The end is seen on the state (HEARTBEAT, EXTENDED_SYS_STATE); what the vehicle sent in the same ticks
+        # (the last item's MISSION_ITEM_REACHED) may still be queued: read up to now before reporting.
+        client.catch_up(wall_s=2.0)
     return {
         "items": len(items) - 1,
         "started_at_s": t_start,

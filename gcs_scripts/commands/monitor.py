@@ -67,10 +67,14 @@ def run(ctx: Context) -> Result:
             if t_first is None:
                 t_first = t
             if t_start is None:
-                # Start once the picture is complete (landed state, altitude and estimator reported), or after
-                # 1 s anyway.
+                # Start once the picture is complete (landed state, altitude, thrust and estimator reported), or
+                # after 1 s anyway.
+                st = c.state
                 incomplete = (
-                    c.state.landed == "UNDEFINED" or not math.isfinite(c.state.alt_m) or tracker.est.valid is None
+                    st.landed == "UNDEFINED"
+                    or not math.isfinite(st.alt_m)
+                    or not math.isfinite(st.thrust_pct)
+                    or tracker.est.valid is None
                 )
                 if incomplete and t - t_first < FIRST_SAMPLE_WAIT_S:
                     continue

@@ -82,7 +82,7 @@ def test_three_instances_with_vtol_sitl(tmp_path):
             "--instances",
             "3",
             "--speed",
-            "0",
+            "20",  # paced: at full speed three vehicles outrun a Python client, whose socket then drops most messages
             "--log-dir",
             str(tmp_path / "logs"),
             "--state-dir",
