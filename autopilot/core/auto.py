@@ -8,10 +8,10 @@ A part of :class:`~autopilot.core.flight.FlightCore` (its mixin, like :mod:`.mod
 - Each altitude item sets the target; the shaped reference drives the change. An item is *reached* when the
   estimate is within ``WP_ALT_ACC`` of its altitude: MISSION_ITEM_REACHED goes out then, and the item's hold
   (NAV_WAYPOINT param1, NAV_LOITER_TIME param1) starts, timed on vehicle time. NAV_LOITER_UNLIM holds until the
-  mode or the current item changes. CONDITION_DELAY holds the altitude for its time. DO_JUMP repeats a span
-  (param2 times, -1 forever); DO_CHANGE_SPEED sets the climb (type 2) or descent (type 3) speed for the rest of
-  the mission (-2 back to the parameters; types 0 and 1 are horizontal, so ignored). NAV_LAND lands and
-  disarms; NAV_RETURN_TO_LAUNCH flies RTL's climb, loiter and landing.
+  mode or the current item changes. CONDITION_DELAY and NAV_DELAY hold the altitude for their time. DO_JUMP
+  repeats a span (param2 times, -1 forever); DO_CHANGE_SPEED sets the climb (type 2) or descent (type 3) speed
+  for the rest of the mission (-2 back to the parameters; types 0 and 1 are horizontal, so ignored). NAV_LAND
+  lands and disarms; NAV_RETURN_TO_LAUNCH flies RTL's climb, loiter and landing.
 - After the last item the vehicle has landed (a LAND or RTL item) or it holds in LOITER. The mission is
   COMPLETE; entering AUTO again starts it over.
 - A mode change (a ground station's or a failsafe's) pauses the mission; AUTO resumes it at the current item,
@@ -28,6 +28,7 @@ from .baro_alt import BaroZero
 from .estimator import AltitudeKF, Estimate
 from .mission import (
     AMSL_FRAMES,
+    DELAY_CMDS,
     MISSION_MODE_ACTIVE,
     MISSION_MODE_SUSPENDED,
     NAV_CMDS,
@@ -238,7 +239,7 @@ class AutoMission:
                 self._finish()
                 return
             it = items[seq]
-            if it.command in NAV_CMDS or it.command == Cmd.CONDITION_DELAY:
+            if it.command in NAV_CMDS or it.command in DELAY_CMDS:
                 break
             self._do_item(it)
             self._reached.append(seq)
@@ -259,7 +260,7 @@ class AutoMission:
             self._hold_s = max(it.param1, 0.0)
         elif cmd == Cmd.NAV_LOITER_UNLIM:
             self._hold_s = math.inf
-        elif cmd == Cmd.CONDITION_DELAY:
+        elif cmd in DELAY_CMDS:
             self._hold_s, self._item_reached = it.param1, True
             self._reached.append(seq)
         if cmd == Cmd.NAV_LAND:
@@ -267,7 +268,7 @@ class AutoMission:
                 self._start_landing()
         elif cmd == Cmd.NAV_RETURN_TO_LAUNCH:
             self._rtl_start()
-        elif cmd != Cmd.CONDITION_DELAY:
+        elif cmd not in DELAY_CMDS:
             alt = self._alt_of(it)
             self._item_alt_m = alt
             if cmd == Cmd.NAV_TAKEOFF and self.state == FlightState.ON_GROUND:

@@ -32,6 +32,7 @@ class Cmd(IntEnum):
     NAV_TAKEOFF = 22  # z altitude
     NAV_CONTINUE_AND_CHANGE_ALT = 30  # param1 0 either way / 1 climb / 2 descend; z altitude
     NAV_LOITER_TO_ALT = 31  # z altitude
+    NAV_DELAY = 93  # param1 wait s, holding the altitude (MAVSDK's loiter_time_s); -1 (a time of day) is refused
     CONDITION_DELAY = 112  # param1 wait s, holding the altitude
     DO_JUMP = 177  # param1 target seq, param2 repeats (-1 forever)
     DO_CHANGE_SPEED = 178  # param1 speed type (2 climb, 3 descent; 0/1 horizontal: ignored), param2 m/s (-1, -2)
@@ -90,6 +91,8 @@ ALT_CMDS = frozenset(
         Cmd.NAV_LOITER_TO_ALT,
     }
 )
+NO_ALT_NAV = frozenset({Cmd.NAV_RETURN_TO_LAUNCH, Cmd.NAV_DELAY, Cmd.NAV_LAND})  # z is not read
+DELAY_CMDS = frozenset({Cmd.CONDITION_DELAY, Cmd.NAV_DELAY})  # hold the altitude param1 s
 RELATIVE_FRAMES = frozenset({Frame.GLOBAL_RELATIVE_ALT, Frame.GLOBAL_RELATIVE_ALT_INT})
 AMSL_FRAMES = frozenset({Frame.GLOBAL, Frame.GLOBAL_INT})
 MISSION_MODE_UNKNOWN, MISSION_MODE_ACTIVE, MISSION_MODE_SUSPENDED = 0, 1, 2  # MISSION_CURRENT.mission_mode
@@ -163,9 +166,9 @@ def check_item(item: MissionItem, count: int, alt_max_m: float) -> Check:
     c = Cmd(cmd)
     if item.frame not in Frame.__members__.values():
         return Check(Result.UNSUPPORTED_FRAME, f"item {seq}: frame {item.frame} not supported")
-    # RTL has no position or altitude (common.xml): MAVSDK's mission plugin sends it in MAV_FRAME_MISSION and
-    # ArduPilot flies it so; every other NAV item needs a global frame for its altitude.
-    if c in NAV_CMDS and c is not Cmd.NAV_RETURN_TO_LAUNCH and item.frame == Frame.MISSION:
+    # RTL and NAV_DELAY have no position or altitude (common.xml): MAVSDK's mission plugin sends them in
+    # MAV_FRAME_MISSION and ArduPilot flies them so; every other NAV item needs a global frame for its altitude.
+    if c in NAV_CMDS and c not in NO_ALT_NAV and item.frame == Frame.MISSION:
         return Check(Result.UNSUPPORTED_FRAME, f"item {seq}: {c.name} needs a global frame")
     if c in ALT_CMDS:
         z = item.z
@@ -175,7 +178,7 @@ def check_item(item: MissionItem, count: int, alt_max_m: float) -> Check:
             zero_ok = c in (Cmd.NAV_WAYPOINT, Cmd.NAV_LOITER_UNLIM, Cmd.NAV_LOITER_TIME)
             if not (0.0 < z <= alt_max_m or (zero_ok and z == 0.0)):
                 return Check(Result.INVALID_PARAM7, f"item {seq}: altitude {z:g} m outside (0, {alt_max_m:g}]")
-    if c in (Cmd.NAV_WAYPOINT, Cmd.NAV_LOITER_TIME, Cmd.CONDITION_DELAY):
+    if c in (Cmd.NAV_WAYPOINT, Cmd.NAV_LOITER_TIME, Cmd.CONDITION_DELAY, Cmd.NAV_DELAY):
         if not (math.isfinite(item.param1) and 0.0 <= item.param1 <= HOLD_MAX_S):
             return Check(Result.INVALID_PARAM1, f"item {seq}: time {item.param1:g} s outside [0, {HOLD_MAX_S:g}]")
     if c == Cmd.NAV_CONTINUE_AND_CHANGE_ALT and item.param1 not in (0.0, 1.0, 2.0):

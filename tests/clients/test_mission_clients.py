@@ -186,14 +186,25 @@ def test_mavsdk_mission_plan_ending_in_rtl(vehicle, watcher, acc_m, mavsdk_serve
     home = read_mission(SIX.with_suffix(".plan")).items[0]
     lat, lon, nan = home.x / 1e7, home.y / 1e7, math.nan
 
-    def waypoint(alt_m: float, action=MissionItem.VehicleAction.NONE) -> MissionItem:
+    def waypoint(alt_m: float, loiter_s: float = nan, action=MissionItem.VehicleAction.NONE) -> MissionItem:
         return MissionItem(
-            lat, lon, alt_m, nan, False, nan, nan, MissionItem.CameraAction.NONE, nan, nan, nan, nan, nan, action
+            lat, lon, alt_m, nan, False, nan, nan, MissionItem.CameraAction.NONE, loiter_s, nan, nan, nan, nan, action
         )
 
     # The plugin numbers its items from 0 and adds no home (MAVSDK issue 2023: ArduPilot wants home as item 0 and
     # "the mission plugin" does not send it), so the first item stands in for home: the vehicle keeps its own.
-    plan = MissionPlan([waypoint(0.0), waypoint(6.0, MissionItem.VehicleAction.TAKEOFF), waypoint(9.0), waypoint(5.0)])
+    # Then the six-item plan as the plugin can say it: takeoff 10 m, waypoint 15 m held 3 s, 5 s more at 15 m,
+    # down to 8 m, held 2 s there; a loiter time becomes a NAV_DELAY after its waypoint; RTL instead of the land.
+    plan = MissionPlan(
+        [
+            waypoint(0.0),
+            waypoint(10.0, action=MissionItem.VehicleAction.TAKEOFF),
+            waypoint(15.0, 3.0),
+            waypoint(15.0, 5.0),
+            waypoint(8.0),
+            waypoint(8.0, 2.0),
+        ]
+    )
 
     async def fly():
         drone = await connected(System, port)
@@ -212,10 +223,12 @@ def test_mavsdk_mission_plan_ending_in_rtl(vehicle, watcher, acc_m, mavsdk_serve
     uploaded = run_mavsdk(fly(), log)
     commands = [it.command for it in uploaded]
     assert commands[-1] == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, commands
+    delays = [it.param1 for it in uploaded if it.command == mavlink.MAV_CMD_NAV_DELAY]
+    assert delays == [3.0, 5.0, 2.0], commands  # the holds went up as NAV_DELAY items
     landed_and_disarmed(watcher, vehicle_s=120.0)
     assert abs(watcher.state.alt_m) < 0.5, "RTL did not land at home"
     rows = flight_rows(vehicle, watcher, since)
-    flown = (mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_CMD_NAV_WAYPOINT)
+    flown = (mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_CMD_NAV_DELAY)
     nav = [k for k, c in enumerate(commands) if k > 0 and c in flown]  # item 0: home
     summary = check_flight(rows, nav, acc_m, optional=tuple(k for k in range(len(commands)) if k not in nav))
     print(f"\nMAVSDK mission plan ({commands}): {summary}")

@@ -322,3 +322,16 @@ def test_each_example_mission_flies_to_its_end(path):
     jumps = [it for it in items if it.command == Cmd.DO_JUMP]
     for j in jumps:  # each DO_JUMP taken its count of times: its target reached 1 + repeat times
         assert reached.count(int(j.param1)) == 1 + int(j.param2), (path.name, reached)
+
+
+def test_nav_delay_holds_like_condition_delay():
+    cl = armed_on_ground(
+        plan((Cmd.NAV_TAKEOFF, 5.0), (Cmd.NAV_WAYPOINT, 7.0), (Cmd.NAV_DELAY, 0.0, 4.0), (Cmd.NAV_LAND,))
+    )
+    cl.core.mission_start()
+    log = fly(cl, landed, 90.0)
+    t_reached, t_started = {r[0]: r[1] for r in log.reached}, dict(log.started)
+    assert abs((t_started[4] - t_reached[3]) - 4.0) <= cl.dt_s + 1e-9
+    a = cl.trace.arrays()
+    k = int(round(t_reached[3] / cl.dt_s))
+    assert np.abs(a["alt"][k : k + 300] - 7.0).max() < 0.35  # held at the waypoint's altitude meanwhile

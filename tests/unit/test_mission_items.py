@@ -42,6 +42,8 @@ def it(seq=1, cmd=Cmd.NAV_WAYPOINT, frame=REL, z=10.0, p1=0.0, p2=0.0):
         (it(cmd=Cmd.NAV_WAYPOINT, p1=-1.0), Result.INVALID_PARAM1),
         (it(cmd=Cmd.NAV_LOITER_TIME, p1=math.inf), Result.INVALID_PARAM1),
         (it(cmd=Cmd.CONDITION_DELAY, frame=Frame.MISSION, p1=-2.0), Result.INVALID_PARAM1),
+        (it(cmd=Cmd.NAV_DELAY, frame=Frame.MISSION, p1=5.0), Result.ACCEPTED),  # MAVSDK's loiter_time_s
+        (it(cmd=Cmd.NAV_DELAY, frame=Frame.MISSION, p1=-1.0), Result.INVALID_PARAM1),  # a time of day
         (it(cmd=Cmd.NAV_CONTINUE_AND_CHANGE_ALT, p1=3.0), Result.INVALID_PARAM1),
         (it(seq=3, cmd=Cmd.DO_JUMP, p1=3, p2=1), Result.INVALID_PARAM1),  # onto itself
         (it(seq=3, cmd=Cmd.DO_JUMP, p1=9, p2=1), Result.INVALID_PARAM1),  # past the end
