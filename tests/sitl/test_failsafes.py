@@ -3,6 +3,7 @@
 import csv
 
 import pytest
+from pymavlink import mavutil
 
 pytestmark = pytest.mark.sitl
 
@@ -22,6 +23,17 @@ def truth(v):
         return [(float(r["time_s"]), float(r["alt_m"]), float(r["climb_mps"])) for r in csv.DictReader(fh)]
 
 
+def sent_texts(v):
+    """Every STATUSTEXT the autopilot sent, from its tlog (stopped first: it closes the log). A client reading a
+    lockstep vehicle at full speed can miss a datagram when its socket overflows; the log has what was sent."""
+    v.proc.stop()
+    log = mavutil.mavlink_connection(str(v.tlogs()[-1]))
+    out = []
+    while (m := log.recv_match(type="STATUSTEXT")) is not None:
+        out.append(m.text)
+    return out
+
+
 def test_gcs_loss_with_fs_land_lands_and_disarms(sitl):
     c = sitl.client
     c.param_set("FS_GCS_ENABLE", 5)  # ArduCopter's "Land"
@@ -30,8 +42,8 @@ def test_gcs_loss_with_fs_land_lands_and_disarms(sitl):
     c._send_hb = False  # the ground station goes silent; we keep listening
     c.wait(lambda s: s.mode == "LAND", vehicle_s=1e9, what="LAND after GCS loss", wall_s=15.0)
     assert c.state.system_status == 5  # MAV_STATE_CRITICAL while the failsafe is active
-    c.wait(lambda s: any("GCS lost" in t for t in s.texts), vehicle_s=5.0, what="GCS lost text")
     c.wait_landed(vehicle_s=60.0)
+    assert "GCS lost: LAND" in sent_texts(sitl)
 
 
 def test_gcs_loss_with_fs_rtl_returns_then_lands_and_disarms(sitl):
@@ -45,9 +57,10 @@ def test_gcs_loss_with_fs_rtl_returns_then_lands_and_disarms(sitl):
     c.wait(lambda s: s.mode == "RTL", vehicle_s=1e9, what="RTL after GCS loss", wall_s=15.0)
     assert c.state.system_status == 5  # MAV_STATE_CRITICAL while the failsafe is active
     c.wait(lambda s: s.alt_m > 7.7, vehicle_s=20.0, what="RTL's climb to RTL_ALT")
-    c.wait_landed(vehicle_s=60.0)
-    assert any("GCS lost: RTL" in t for t in c.state.texts) and any("RTL: landing" in t for t in c.state.texts)
-    assert c.state.mode == "GUIDED"  # disarmed after the landing, back in the armable boot mode
+    st = c.wait_landed(vehicle_s=60.0)
+    assert st.mode == "GUIDED"  # disarmed after the landing, back in the armable boot mode
+    texts = sent_texts(sitl)
+    assert "GCS lost: RTL" in texts and "RTL: landing" in texts
 
 
 def test_gcs_loss_with_fs_off_keeps_holding(sitl):
