@@ -35,10 +35,7 @@ class BaroZero:
         self._span_s = 0.0
         self.ground_hpa = math.nan
         self.ground_amsl_m = math.nan
-
-    @property
-    def done(self) -> bool:
-        return math.isfinite(self.ground_hpa)
+        self.done = False  # the ground pressure is known (finite): kept as a plain attribute, read every tick
 
     def add(self, press_hpa: float, dt_s: float) -> float:
         """Feed one sample; returns altitude above ground (m), or NaN while still calibrating."""
@@ -51,5 +48,6 @@ class BaroZero:
             if self._span_s >= self.zero_s and self._n >= 5:
                 self.ground_hpa = self._sum_hpa / self._n
                 self.ground_amsl_m = pressure_altitude_m(self.ground_hpa)
+                self.done = math.isfinite(self.ground_hpa)
             return math.nan
         return pressure_altitude_m(press_hpa) - self.ground_amsl_m

@@ -181,9 +181,12 @@ class AltitudeKF:
 
     def predict(self, dt_s: float, u: float) -> None:
         """x = F·x + B_d·δu, P = F·P·Fᵀ + Q_d, for this dt, with the commanded motor input ``u``."""
-        m = self._matrices(dt_s)
+        m = self._mats
+        if dt_s != self._mats_dt or m is None:
+            m = self._matrices(dt_s)
         self._last_dt_s = dt_s
-        du = self.equivalent_input(u)
+        model = self.model
+        du = (model.thrust_coeff_n * u * u - model.weight_n) * self._du_scale  # equivalent_input(u), written out
         x0, x1 = self.x0, self.x1
         self.x0 = m.f00 * x0 + m.f01 * x1 + m.b0 * du
         self.x1 = m.f10 * x0 + m.f11 * x1 + m.b1 * du

@@ -42,6 +42,9 @@ CONVERGED_FUSIONS = 20
 CONVERGED_VAR_M2 = 0.5
 EKF_VAR_MAX_M2 = 1e4
 BARO_LOST_MARGIN_M = 1.5
+GROUND_SETPOINT = Setpoint(0.0)  # the setpoint reported while the motors are off or idle
+ON_GROUND, LANDING = FlightState.ON_GROUND, FlightState.LANDING
+isfinite = math.isfinite
 
 
 class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
@@ -77,7 +80,7 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
         self._status_key: tuple | None = None  # what the cached status record was built from (see status())
         self._status: CoreStatus | None = None
         self._tick: tuple[Setpoint, ControlTerms | None, EstimatorStatus | None, float] = (
-            Setpoint(0.0),
+            GROUND_SETPOINT,
             None,
             None,
             math.nan,
@@ -259,46 +262,52 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
 
     # -- the tick ------------------------------------------------------------------------------------
     def step(self, inp: CoreInputs, dt_s: float) -> CoreOutputs:
+        # Every tick runs this: members read more than once are bound to locals, and the properties
+        # (baro_fresh, flying, the model's thrust) are written out.
         if self.params.version != self._params_version:
             self._apply_params()
-        self.time_s = inp.time_s
+        time_s = inp.time_s
+        self.time_s = time_s
         self._state_time_s += dt_s
-        kf, model = self.kf, self.model
+        kf, model, baro = self.kf, self.model, self.baro
         est_before = kf.estimate
 
         # 1. Estimator: propagate over the last interval with the command that was applied.
-        ground_held = self.state == FlightState.ON_GROUND or (
-            est_before.alt_m <= 0.05 and model.thrust_n(self.u) <= model.weight_n
+        u = self.u
+        ground_held = self.state == ON_GROUND or (
+            est_before.alt_m <= 0.05 and model.thrust_coeff_n * u * u <= model.weight_n
         )
-        kf.predict(dt_s, model.u_hover if ground_held else self.u)
+        kf.predict(dt_s, model.u_hover if ground_held else u)
         status = None
         baro_alt = math.nan
-        if math.isfinite(inp.press_hpa):
-            was_zeroed = self.baro.done
-            baro_alt = self.baro.add(inp.press_hpa, dt_s)
-            if not was_zeroed and self.baro.done:
-                self.kf.reset(0.0)
+        if isfinite(inp.press_hpa):
+            was_zeroed = baro.done
+            baro_alt = baro.add(inp.press_hpa, dt_s)
+            if not was_zeroed and baro.done:
+                kf.reset(0.0)
                 self._event(Severity.INFO, "Baro zeroed")
-            if math.isfinite(baro_alt):
-                self._baro_time_s = inp.time_s
+            if isfinite(baro_alt):
+                self._baro_time_s = time_s
                 self._baro_alt_m = baro_alt
                 if self._failsafes & FS_BARO:
                     self._baro_recovered(baro_alt)
-                status = self.kf.fuse_baro(baro_alt)
+                status = kf.fuse_baro(baro_alt)
                 if status.reset:
                     self._event(Severity.WARNING, "EKF reset to baro after rejections")
-        if inp.gps is not None or inp.rng is not None or inp.time_s > self._sources_due_s:
+        if inp.gps is not None or inp.rng is not None or time_s > self._sources_due_s:
             self._fuse_sources(inp, dt_s, status)
-        self._check_estimator(self.kf.estimate)
-        if inp.gps is not None or inp.battery is not None or inp.time_s > self.gps.deadline_s:
+        self._check_estimator(kf.estimate)
+        gps = self.gps
+        if inp.gps is not None or inp.battery is not None or time_s > gps.deadline_s:
             self._sensor_reports(inp)  # GPS and battery health, the battery failsafe (see .health)
-        est = self.kf.estimate
-        fresh = self.baro_fresh
-        if not fresh and self.flying and not self._failsafes & FS_BARO and not self._aided:
+        est = kf.estimate
+        fresh = time_s - self._baro_time_s <= self._baro_timeout_s  # baro_fresh
+        if not fresh and self.armed and self.state != ON_GROUND and not self._failsafes & FS_BARO and not self._aided:
             self._baro_failsafe(est)
 
         # 2. Flight state machine.
-        self._update_state(est, dt_s)
+        if self.armed:
+            self._update_state(est, dt_s)
         if self._rtl_phase:
             self._rtl_update(est.alt_m, dt_s)
         if self._auto_active:
@@ -306,36 +315,39 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
 
         # 3. Reference and control.
         terms = None
+        state = self.state
         if not self.armed:
-            self.u = 0.0
-            setpoint = Setpoint(0.0)
-        elif self.state == FlightState.ON_GROUND:
-            self.u = self._u_spin_arm
-            setpoint = Setpoint(0.0)
+            u = self.u = 0.0
+            setpoint = GROUND_SETPOINT
+        elif state == ON_GROUND:
+            u = self.u = self._u_spin_arm
+            setpoint = GROUND_SETPOINT
         else:
-            if self.state == FlightState.LANDING:
+            reference, controller = self.reference, self.controller
+            if state == LANDING:
                 # Descend at LAND_SPEED with no floor: the land detector ends it on the ground.
                 land = self._sink_mps = self._land_sink_mps(est.alt_m) if self._fusing else self._land_speed
-                self.reference.alt_m -= land * dt_s
-                self.reference.target_alt_m = self.reference.alt_m
-                setpoint = Setpoint(self.reference.alt_m, -land, 0.0)
+                reference.alt_m -= land * dt_s
+                reference.target_alt_m = reference.alt_m
+                setpoint = Setpoint(reference.alt_m, -land, 0.0)
             else:
-                setpoint = self.reference.update(dt_s)
-            xi = self.controller.integral_ms
-            self.u, terms = self.controller.update(est.alt_m, est.climb_mps, setpoint, dt_s)
+                setpoint = reference.update(dt_s)
+            xi = controller.integral_ms
+            u, terms = controller.update(est.alt_m, est.climb_mps, setpoint, dt_s)
             if self._failsafes & FS_BARO:
-                self.controller.integral_ms = xi  # learn nothing from a dead-reckoned estimate
+                controller.integral_ms = xi  # learn nothing from a dead-reckoned estimate
             spool = self.land_detector.spool
             if spool:
                 # Maybe landed: thrust spooled down towards the armed idle (land_detector.py, stage 3).
                 model = self.model
                 idle_n = model.thrust_n(self._u_spin_arm)  # the armed idle: the ON_GROUND command
-                self.u = model.u_for_thrust((1.0 - spool) * model.thrust_n(self.u) + spool * idle_n)
+                u = model.u_for_thrust((1.0 - spool) * model.thrust_n(u) + spool * idle_n)
+            self.u = u
         self._tick = (setpoint, terms, status, baro_alt)
         return CoreOutputs(
-            inp.time_s,
-            self.u,
-            self.model.thrust_n(self.u),
+            time_s,
+            u,
+            self.model.thrust_n(u),
             est,
             setpoint,
             self.target_alt_m,
@@ -344,19 +356,18 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
             baro_alt,
             fresh,
             self.mode,
-            self.state,
+            state,
             self.armed,
             self._status_for(fresh, est),
-            self.gps.last,
+            gps.last,
             self.battery.state,
             self.mission_status,
             self.fusion_status,
         )
 
     def _update_state(self, est: Estimate, dt_s: float) -> None:
+        """The landed-state machine, while armed."""
         p = self.params
-        if not self.armed:
-            return
         if self.state == FlightState.ON_GROUND:
             delay = p["DISARM_DELAY"]
             self._disarm_timer_s += dt_s
