@@ -87,23 +87,26 @@ class AltitudeController:
         self.last_terms = None
 
     def _thrust(self, accel_cmd: float) -> tuple[float, int]:
-        t = self.model.mass_kg * (self.model.gravity_mps2 + accel_cmd)
+        model = self.model
+        t = model.mass_kg * (model.gravity_mps2 + accel_cmd)
         if t <= 0.0:
             return 0.0, -1
-        if t >= self.model.thrust_max_n:
-            return self.model.thrust_max_n, 1
+        thrust_max = model.thrust_max_n
+        if t >= thrust_max:
+            return thrust_max, 1
         return t, 0
 
     def update(self, alt_m: float, climb_mps: float, setpoint: Setpoint, dt_s: float) -> tuple[float, ControlTerms]:
         """One tick. Returns (u_cmd, terms). Refused input returns the previous command, ``terms.valid`` false."""
         isfinite = math.isfinite
+        sp_alt_m, sp_climb_mps, sp_accel_mps2 = setpoint
         if (
             not (
                 isfinite(alt_m)
                 and isfinite(climb_mps)
-                and isfinite(setpoint.alt_m)
-                and isfinite(setpoint.climb_mps)
-                and isfinite(setpoint.accel_mps2)
+                and isfinite(sp_alt_m)
+                and isfinite(sp_climb_mps)
+                and isfinite(sp_accel_mps2)
                 and isfinite(dt_s)
             )
             or dt_s <= 0.0
@@ -113,25 +116,26 @@ class AltitudeController:
             u = prev.u if prev is not None else self.model.u_hover
             thrust = self.model.thrust_n(u)
             return u, ControlTerms(math.nan, math.nan, 0.0, 0.0, 0.0, 0.0, self.integral_ms, 0.0, thrust, u, 0, False)
-        g = self.gains
-        e_z = setpoint.alt_m - alt_m
-        e_v = setpoint.climb_mps - climb_mps
+        g, model = self.gains, self.model
+        ki = g.ki
+        e_z = sp_alt_m - alt_m
+        e_v = sp_climb_mps - climb_mps
         p = g.kp * e_z
         d = g.kd * e_v
         # Feed-forward of the reference's acceleration plus the drag its climb rate will meet (B/m·ż_ref),
         # so a shaped climb is tracked without a steady lag; zero for the paper's raw step.
-        ff = setpoint.accel_mps2 + self.model.drag_nspm / self.model.mass_kg * setpoint.climb_mps
+        ff = sp_accel_mps2 + model.drag_nspm / model.mass_kg * sp_climb_mps
         xi_old = self.integral_ms
         xi = min(max(xi_old + e_z * dt_s, g.i_min_ms), g.i_max_ms)
-        a_cmd = ff + p + g.ki * xi + d
+        a_cmd = ff + p + ki * xi + d
         thrust, sat = self._thrust(a_cmd)
         if sat != 0 and abs(xi) > abs(xi_old):
             # Anti-windup: while saturated the integrator may only shrink.
             xi = xi_old
-            a_cmd = ff + p + g.ki * xi + d
+            a_cmd = ff + p + ki * xi + d
             thrust, sat = self._thrust(a_cmd)
         self.integral_ms = xi
-        u = self.model.u_for_thrust(thrust)
-        terms = ControlTerms(e_z, e_v, p, g.ki * xi, d, ff, xi, a_cmd, thrust, u, sat)
+        u = model.u_for_thrust(thrust)
+        terms = ControlTerms(e_z, e_v, p, ki * xi, d, ff, xi, a_cmd, thrust, u, sat)
         self.last_terms = terms
         return u, terms

@@ -187,15 +187,16 @@ class AltitudeKF:
         self._last_dt_s = dt_s
         model = self.model
         du = (model.thrust_coeff_n * u * u - model.weight_n) * self._du_scale  # equivalent_input(u), written out
+        f00, f01, f10, f11, b0, b1, q00, q01, q11, _ = m  # one unpacking, not a field lookup per use
         x0, x1 = self.x0, self.x1
-        self.x0 = m.f00 * x0 + m.f01 * x1 + m.b0 * du
-        self.x1 = m.f10 * x0 + m.f11 * x1 + m.b1 * du
+        self.x0 = f00 * x0 + f01 * x1 + b0 * du
+        self.x1 = f10 * x0 + f11 * x1 + b1 * du
         p00, p01, p11 = self.p00, self.p01, self.p11
-        a00, a01 = m.f00 * p00 + m.f01 * p01, m.f00 * p01 + m.f01 * p11  # F·P
-        a10, a11 = m.f10 * p00 + m.f11 * p01, m.f10 * p01 + m.f11 * p11
-        self.p00 = a00 * m.f00 + a01 * m.f01 + m.q00
-        self.p01 = a00 * m.f10 + a01 * m.f11 + m.q01
-        self.p11 = a10 * m.f10 + a11 * m.f11 + m.q11
+        a00, a01 = f00 * p00 + f01 * p01, f00 * p01 + f01 * p11  # F·P
+        a10, a11 = f10 * p00 + f11 * p01, f10 * p01 + f11 * p11
+        self.p00 = a00 * f00 + a01 * f01 + q00
+        self.p01 = a00 * f10 + a01 * f11 + q01
+        self.p11 = a10 * f10 + a11 * f11 + q11
         self._est = None
 
     def fuse_baro(self, alt_m: float, var_m2: float | None = None) -> EstimatorStatus:
@@ -205,7 +206,11 @@ class AltitudeKF:
         exceeds ``gate_nis`` is rejected; after ``reset_after_s`` of continuous rejection the filter resets to
         the measurement. An accepted one is fused in Joseph form, P = (I − K·H)·P·(I − K·H)ᵀ + K·R·Kᵀ.
         """
-        r = self._matrices(self._last_dt_s).r if var_m2 is None else float(var_m2)
+        if var_m2 is None:
+            mats = self._mats
+            r = (mats if self._last_dt_s == self._mats_dt and mats is not None else self._matrices(self._last_dt_s)).r
+        else:
+            r = float(var_m2)
         if not math.isfinite(alt_m):
             self.rejected_count += 1
             return EstimatorStatus(math.nan, math.nan, math.inf, False, self.rejected_count)

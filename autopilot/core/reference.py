@@ -89,17 +89,19 @@ class ReferenceGenerator:
             self._shape_for = lim
         gain, lin_region = self._shape
         a_max = lim.accel_max_mps2
-        err = self.target_alt_m - self.alt_m
-        if abs(err) <= lin_region:
+        target, climb = self.target_alt_m, self.climb_mps
+        err = target - self.alt_m
+        dist = abs(err)
+        if dist <= lin_region:
             v_des = gain * err
         else:
-            v_des = math.copysign(math.sqrt(2.0 * a_max * (abs(err) - 0.5 * lin_region)), err)
+            v_des = math.copysign(math.sqrt(2.0 * a_max * (dist - 0.5 * lin_region)), err)
         v_des = min(max(v_des, -lim.sink_max_mps), lim.climb_max_mps)
-        accel = min(max((v_des - self.climb_mps) / dt_s, -a_max), a_max)
-        if abs(err) < 1e-4 and abs(self.climb_mps) < a_max * dt_s:
-            self.alt_m, self.climb_mps, accel = self.target_alt_m, 0.0, 0.0
-        else:
-            self.alt_m += self.climb_mps * dt_s + 0.5 * accel * dt_s * dt_s
-            self.climb_mps += accel * dt_s
+        accel = min(max((v_des - climb) / dt_s, -a_max), a_max)
+        if dist < 1e-4 and abs(climb) < a_max * dt_s:
+            self.alt_m, self.climb_mps, self.accel_mps2 = target, 0.0, 0.0
+            return Setpoint(target, 0.0, 0.0)
+        alt = self.alt_m = self.alt_m + (climb * dt_s + 0.5 * accel * dt_s * dt_s)
+        climb = self.climb_mps = climb + accel * dt_s
         self.accel_mps2 = accel
-        return Setpoint(self.alt_m, self.climb_mps, accel)
+        return Setpoint(alt, climb, accel)

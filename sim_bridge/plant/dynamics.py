@@ -71,6 +71,8 @@ class VerticalPlant:
             raise ValueError(f"substeps must be >= 1, got {substeps}")
         self.substeps = substeps
         self.disturbance = disturbance
+        self._u_max_for: PlantParams | None = None  # the params _u_max was computed from (see clamp_u)
+        self._u_max = 0.0
         self.reset(alt_m, climb_mps)
 
     def reset(self, alt_m: float = 0.0, climb_mps: float = 0.0, time_s: float = 0.0) -> None:
@@ -86,7 +88,9 @@ class VerticalPlant:
         """Motor command limits [0, sqrt(T_max/k_u)]; a non-finite command is treated as motors off."""
         if not math.isfinite(u):
             return 0.0
-        return min(max(u, 0.0), self.p.u_max)
+        if self.p is not self._u_max_for:  # u_max is a square root: computed once per parameter set
+            self._u_max, self._u_max_for = self.p.u_max, self.p
+        return min(max(u, 0.0), self._u_max)
 
     def _force_n(self, t: float, thrust_n: float) -> float:
         f = thrust_n - self.p.mass_kg * self.p.gravity_mps2
@@ -131,9 +135,12 @@ class VerticalPlant:
                 # Touchdown inside the sub-step: the ground stops the vehicle.
                 z, v = 0.0, 0.0
         on_ground = z <= 0.0 and v <= 0.0
-        self.accel_mps2 = 0.0 if on_ground and self._force_n(t, thrust) <= 0.0 else self._accel(t, v, thrust)
+        if disturbance is None:  # _force_n and _accel written out: the net force is f_thrust
+            self.accel_mps2 = 0.0 if on_ground and f_thrust <= 0.0 else (f_thrust - drag * v) / m
+        else:
+            self.accel_mps2 = 0.0 if on_ground and self._force_n(t, thrust) <= 0.0 else self._accel(t, v, thrust)
         self.alt_m, self.climb_mps, self.time_s = z, v, t
-        return self.state(thrust)
+        return PlantState(t, z, v, self.accel_mps2, thrust, on_ground)  # what state(thrust) reads back
 
     def state(self, thrust_n: float | None = None) -> PlantState:
         thrust = self.p.thrust_coeff_n * self.u * self.u if thrust_n is None else thrust_n
