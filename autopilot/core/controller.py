@@ -20,6 +20,7 @@ from typing import NamedTuple
 
 from .errors import ConfigError
 from .model import VehicleModel
+from .tuples import new_record
 
 
 @dataclass(frozen=True)
@@ -136,6 +137,6 @@ class AltitudeController:
             thrust, sat = self._thrust(a_cmd)
         self.integral_ms = xi
         u = model.u_for_thrust(thrust)
-        terms = ControlTerms(e_z, e_v, p, ki * xi, d, ff, xi, a_cmd, thrust, u, sat)
+        terms = new_record(ControlTerms, (e_z, e_v, p, ki * xi, d, ff, xi, a_cmd, thrust, u, sat, True))
         self.last_terms = terms
         return u, terms

@@ -24,6 +24,7 @@ import numpy as np
 from .design import LinearModel, discretise, linearise
 from .errors import ConfigError
 from .model import VehicleModel
+from .tuples import new_record
 
 
 @dataclass(frozen=True)
@@ -164,7 +165,7 @@ class AltitudeKF:
         # Asked for several times a tick (core, telemetry, log): built once per change.
         est = self._est
         if est is None or est.valid != (self.fused_count > 0):
-            est = self._est = Estimate(self.x0, self.x1, self.p00, self.p11, self.fused_count > 0)
+            est = self._est = new_record(Estimate, (self.x0, self.x1, self.p00, self.p11, self.fused_count > 0))
         return est
 
     @property
@@ -236,7 +237,7 @@ class AltitudeKF:
         self._est = None
         self._rejected_for_s = 0.0
         self.fused_count += 1
-        return EstimatorStatus(y, s, ratio, True, self.rejected_count)
+        return new_record(EstimatorStatus, (y, s, ratio, True, self.rejected_count, False))
 
     def steady_state_gain(self, dt_s: float) -> np.ndarray:
         """The discrete steady-state Kalman gain (2, 1) for this dt (from the discrete Riccati equation)."""

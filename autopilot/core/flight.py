@@ -33,6 +33,7 @@ from .records import (
     Severity,
 )
 from .reference import ReferenceGenerator, ReferenceLimits
+from .tuples import new_record
 
 __all__ = ["CoreInputs", "CoreOutputs", "CoreStatus", "Failsafe", "FlightCore", "FlightState", "Mode", "Severity"]
 
@@ -329,7 +330,7 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
                 land = self._sink_mps = self._land_sink_mps(est.alt_m) if self._fusing else self._land_speed
                 reference.alt_m -= land * dt_s
                 reference.target_alt_m = reference.alt_m
-                setpoint = Setpoint(reference.alt_m, -land, 0.0)
+                setpoint = new_record(Setpoint, (reference.alt_m, -land, 0.0))
             else:
                 setpoint = reference.update(dt_s)
             xi = controller.integral_ms
@@ -344,25 +345,28 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
                 u = model.u_for_thrust((1.0 - spool) * model.thrust_n(u) + spool * idle_n)
             self.u = u
         self._tick = (setpoint, terms, status, baro_alt)
-        return CoreOutputs(
-            time_s,
-            u,
-            self.model.thrust_n(u),
-            est,
-            setpoint,
-            self.target_alt_m,
-            terms,
-            status,
-            baro_alt,
-            fresh,
-            self.mode,
-            state,
-            self.armed,
-            self._status_for(fresh, est),
-            gps.last,
-            self.battery.state,
-            self.mission_status,
-            self.fusion_status,
+        return new_record(
+            CoreOutputs,
+            (
+                time_s,
+                u,
+                self.model.thrust_n(u),
+                est,
+                setpoint,
+                self.target_alt_m,
+                terms,
+                status,
+                baro_alt,
+                fresh,
+                self.mode,
+                state,
+                self.armed,
+                self._status_for(fresh, est),
+                gps.last,
+                self.battery.state,
+                self.mission_status,
+                self.fusion_status,
+            ),
         )
 
     def _update_state(self, est: Estimate, dt_s: float) -> None:

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 from .controller import Setpoint
 from .errors import ConfigError
+from .tuples import new_record
 
 
 @dataclass(frozen=True)
@@ -82,7 +83,7 @@ class ReferenceGenerator:
         """Advance the path by ``dt_s`` and return the setpoint for this tick."""
         if not self.enabled:
             self.alt_m, self.climb_mps, self.accel_mps2 = self.target_alt_m, 0.0, 0.0
-            return Setpoint(self.target_alt_m)
+            return new_record(Setpoint, (self.target_alt_m, 0.0, 0.0))
         lim = self.limits
         if lim is not self._shape_for:  # constants of the limits (see _shape)
             self._shape = _shape(lim)
@@ -100,8 +101,8 @@ class ReferenceGenerator:
         accel = min(max((v_des - climb) / dt_s, -a_max), a_max)
         if dist < 1e-4 and abs(climb) < a_max * dt_s:
             self.alt_m, self.climb_mps, self.accel_mps2 = target, 0.0, 0.0
-            return Setpoint(target, 0.0, 0.0)
+            return new_record(Setpoint, (target, 0.0, 0.0))
         alt = self.alt_m = self.alt_m + (climb * dt_s + 0.5 * accel * dt_s * dt_s)
         climb = self.climb_mps = climb + accel * dt_s
         self.accel_mps2 = accel
-        return Setpoint(alt, climb, accel)
+        return new_record(Setpoint, (alt, climb, accel))

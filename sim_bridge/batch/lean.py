@@ -18,6 +18,7 @@ import numpy as np
 from autopilot.core.flight import CoreInputs, FlightCore, Mode
 from autopilot.core.mission import AMSL_FRAMES, Cmd, Mission, MissionItem, MissionState
 from autopilot.core.params import ParamSet
+from autopilot.core.tuples import new_record
 from sim_bridge.plant.baro import isa_pressure_hpa, isa_temperature_c
 from sim_bridge.plant.dynamics import PlantParams, VerticalPlant
 from sim_bridge.plant.faults import SensorFaults
@@ -117,7 +118,9 @@ class LeanFlight:
             z = plant.alt_m
             zs[k] = z
             vs[k] = plant.climb_mps
-            out = step(CoreInputs(k * dt, isa_pressure_hpa(field_m + z + noise[k]), temp_c), dt)
+            out = step(
+                new_record(CoreInputs, (k * dt, isa_pressure_hpa(field_m + z + noise[k]), temp_c, None, None, None)), dt
+            )
             est = out.estimate
             ez[k] = est.alt_m
             ev[k] = est.climb_mps

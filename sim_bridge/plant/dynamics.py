@@ -13,6 +13,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
 
+from autopilot.core.tuples import new_record
+
 DisturbanceFn = Callable[[float], float]  # time_s -> external vertical force, newtons (positive up)
 
 
@@ -140,7 +142,7 @@ class VerticalPlant:
         else:
             self.accel_mps2 = 0.0 if on_ground and self._force_n(t, thrust) <= 0.0 else self._accel(t, v, thrust)
         self.alt_m, self.climb_mps, self.time_s = z, v, t
-        return PlantState(t, z, v, self.accel_mps2, thrust, on_ground)  # what state(thrust) reads back
+        return new_record(PlantState, (t, z, v, self.accel_mps2, thrust, on_ground))  # what state(thrust) reads back
 
     def state(self, thrust_n: float | None = None) -> PlantState:
         thrust = self.p.thrust_coeff_n * self.u * self.u if thrust_n is None else thrust_n
