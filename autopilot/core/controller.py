@@ -19,8 +19,8 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 from .errors import ConfigError
+from .hotpath import clamp, new_record
 from .model import VehicleModel
-from .tuples import new_record
 
 
 @dataclass(frozen=True)
@@ -127,7 +127,7 @@ class AltitudeController:
         # so a shaped climb is tracked without a steady lag; zero for the paper's raw step.
         ff = sp_accel_mps2 + model.drag_nspm / model.mass_kg * sp_climb_mps
         xi_old = self.integral_ms
-        xi = min(max(xi_old + e_z * dt_s, g.i_min_ms), g.i_max_ms)
+        xi = clamp(xi_old + e_z * dt_s, g.i_min_ms, g.i_max_ms)
         a_cmd = ff + p + ki * xi + d
         thrust, sat = self._thrust(a_cmd)
         if sat != 0 and abs(xi) > abs(xi_old):

@@ -23,8 +23,8 @@ import numpy as np
 
 from .design import LinearModel, discretise, linearise
 from .errors import ConfigError
+from .hotpath import new_record
 from .model import VehicleModel
-from .tuples import new_record
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,7 @@ from .baro_alt import BaroZero
 from .controller import AltitudeController, ControlTerms, PidGains, Setpoint
 from .estimator import Estimate, EstimatorStatus, KfConfig
 from .health import SensorHealth
+from .hotpath import new_record
 from .land_detector import LandDetector
 from .model import VehicleModel
 from .modes import NOT_ARMABLE, ModeCommands
@@ -33,7 +34,6 @@ from .records import (
     Severity,
 )
 from .reference import ReferenceGenerator, ReferenceLimits
-from .tuples import new_record
 
 __all__ = ["CoreInputs", "CoreOutputs", "CoreStatus", "Failsafe", "FlightCore", "FlightState", "Mode", "Severity"]
 
@@ -44,7 +44,9 @@ CONVERGED_VAR_M2 = 0.5
 EKF_VAR_MAX_M2 = 1e4
 BARO_LOST_MARGIN_M = 1.5
 GROUND_SETPOINT = Setpoint(0.0)  # the setpoint reported while the motors are off or idle
-ON_GROUND, LANDING = FlightState.ON_GROUND, FlightState.LANDING
+# The states the tick compares with, as module constants: an enum member's lookup through its class costs
+# more than the comparison.
+ON_GROUND, TAKEOFF, LANDING = FlightState.ON_GROUND, FlightState.TAKEOFF, FlightState.LANDING
 isfinite = math.isfinite
 
 
@@ -371,14 +373,14 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
 
     def _update_state(self, est: Estimate, dt_s: float) -> None:
         """The landed-state machine, while armed."""
-        p = self.params
-        if self.state == FlightState.ON_GROUND:
+        p, state = self.params, self.state
+        if state == ON_GROUND:
             delay = p["DISARM_DELAY"]
             self._disarm_timer_s += dt_s
             if delay > 0.0 and self._disarm_timer_s >= delay:
                 self._disarm("Auto-disarm: landed")
             return
-        if self.state == FlightState.TAKEOFF:
+        if state == TAKEOFF:
             if est.alt_m >= self.target_alt_m - max(TAKEOFF_DONE_M, 0.01 * self.target_alt_m):
                 self._set_state(FlightState.IN_AIR)
                 self._event(Severity.INFO, "Takeoff complete")
@@ -386,7 +388,9 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
                 self._event(Severity.WARNING, "Takeoff timed out: landing")
                 self.set_mode(Mode.LAND)
             return
-        if self.state == FlightState.LANDING and self._failsafes & FS_BARO:
+        if state != LANDING:
+            return  # IN_AIR: the modes and failsafes move it on
+        if self._failsafes & FS_BARO:
             # Without a barometer the estimate keeps descending after touchdown: once it is well below the
             # ground the vehicle has been down for a while (LAND_SPEED·t of margin); cut the motors.
             # The normal land detector below also works: the dead-reckoned estimate stops at the ground
@@ -395,13 +399,12 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
                 self._event(Severity.CRITICAL, "Baro lost: landed by dead reckoning")
                 self._disarm("Disarming motors")
                 return
-        if self.state == FlightState.LANDING:
-            model = self.model
-            climb, sink = (self._detector_climb(est.climb_mps), self._sink_mps) if self._fusing else (
-                est.climb_mps, self._land_speed)  # fmt: skip
-            if self.land_detector.update(dt_s, climb, model.thrust_n(self.u), model.weight_n, sink):
-                # As ArduCopter's LAND mode does: disarm as soon as the land detector is sure.
-                self._event(Severity.INFO, "Landed")
-                if self._auto_active:
-                    self._auto_landed()
-                self._disarm("Disarming motors")
+        model = self.model
+        climb, sink = (self._detector_climb(est.climb_mps), self._sink_mps) if self._fusing else (
+            est.climb_mps, self._land_speed)  # fmt: skip
+        if self.land_detector.update(dt_s, climb, model.thrust_n(self.u), model.weight_n, sink):
+            # As ArduCopter's LAND mode does: disarm as soon as the land detector is sure.
+            self._event(Severity.INFO, "Landed")
+            if self._auto_active:
+                self._auto_landed()
+            self._disarm("Disarming motors")

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 from .controller import Setpoint
 from .errors import ConfigError
-from .tuples import new_record
+from .hotpath import clamp, new_record
 
 
 @dataclass(frozen=True)
@@ -97,8 +97,8 @@ class ReferenceGenerator:
             v_des = gain * err
         else:
             v_des = math.copysign(math.sqrt(2.0 * a_max * (dist - 0.5 * lin_region)), err)
-        v_des = min(max(v_des, -lim.sink_max_mps), lim.climb_max_mps)
-        accel = min(max((v_des - climb) / dt_s, -a_max), a_max)
+        v_des = clamp(v_des, -lim.sink_max_mps, lim.climb_max_mps)
+        accel = clamp((v_des - climb) / dt_s, -a_max, a_max)
         if dist < 1e-4 and abs(climb) < a_max * dt_s:
             self.alt_m, self.climb_mps, self.accel_mps2 = target, 0.0, 0.0
             return new_record(Setpoint, (target, 0.0, 0.0))

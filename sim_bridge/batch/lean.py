@@ -16,9 +16,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from autopilot.core.flight import CoreInputs, FlightCore, Mode
+from autopilot.core.hotpath import new_record
 from autopilot.core.mission import AMSL_FRAMES, Cmd, Mission, MissionItem, MissionState
 from autopilot.core.params import ParamSet
-from autopilot.core.tuples import new_record
 from sim_bridge.plant.baro import isa_pressure_hpa, isa_temperature_c
 from sim_bridge.plant.dynamics import PlantParams, VerticalPlant
 from sim_bridge.plant.faults import SensorFaults

@@ -13,7 +13,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from autopilot.core.tuples import new_record
+from autopilot.core.hotpath import clamp, new_record
 
 DisturbanceFn = Callable[[float], float]  # time_s -> external vertical force, newtons (positive up)
 
@@ -92,7 +92,7 @@ class VerticalPlant:
             return 0.0
         if self.p is not self._u_max_for:  # u_max is a square root: computed once per parameter set
             self._u_max, self._u_max_for = self.p.u_max, self.p
-        return min(max(u, 0.0), self._u_max)
+        return clamp(u, 0.0, self._u_max)
 
     def _force_n(self, t: float, thrust_n: float) -> float:
         f = thrust_n - self.p.mass_kg * self.p.gravity_mps2

@@ -7,8 +7,8 @@ import pytest
 
 from autopilot.core.baro_alt import BaroZero
 from autopilot.core.flight import CoreInputs, FlightCore, FlightState
+from autopilot.core.hotpath import clamp, new_record
 from autopilot.core.params import ParamSet
-from autopilot.core.tuples import new_record
 from sim_bridge.plant.baro import isa_pressure_hpa
 from sim_bridge.plant.dynamics import PlantParams, VerticalPlant
 
@@ -93,3 +93,13 @@ def test_baro_zero_done_tracks_the_ground_pressure():
     assert zero.add(1000.0, DT_S) == 0.0
     zero.restart()
     assert not zero.done and math.isnan(zero.add(1000.0, DT_S))
+
+
+def test_clamp_is_min_max_bit_for_bit():
+    """NaN, infinities and signed zeros in any position give what min(max(x, lo), hi) gives."""
+    values = (math.nan, math.inf, -math.inf, 0.0, -0.0, 1.0, -1.0, 2.5, 5e-324)
+    for x in values:
+        for lo in values:
+            for hi in values:
+                want, got = min(max(x, lo), hi), clamp(x, lo, hi)
+                assert repr(got) == repr(want), (x, lo, hi)
