@@ -99,6 +99,7 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
         self.ref_enabled = bool(p["ALT_REF_ENABLE"])
         # Read every tick: kept as plain attributes (refreshed with the rest when the table changes).
         self._baro_timeout_s = p["BARO_TIMEOUT"]
+        self._disarm_delay_s, self._tkoff_timeout_s = p["DISARM_DELAY"], p["TKOFF_TIMEOUT"]
         # MOT_SPIN_ARM as ArduCopter's: a fraction of the whole output range (0 .. u_max).
         self._u_spin_arm = p["MOT_SPIN_ARM"] * self.model.u_max
         self._land_speed = p["LAND_SPEED"] / 100.0  # cm/s, ArduCopter's unit
@@ -347,35 +348,17 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
                 u = model.u_for_thrust((1.0 - spool) * model.thrust_n(u) + spool * idle_n)
             self.u = u
         self._tick = (setpoint, terms, status, baro_alt)
-        return new_record(
-            CoreOutputs,
-            (
-                time_s,
-                u,
-                self.model.thrust_n(u),
-                est,
-                setpoint,
-                self.target_alt_m,
-                terms,
-                status,
-                baro_alt,
-                fresh,
-                self.mode,
-                state,
-                self.armed,
-                self._status_for(fresh, est),
-                gps.last,
-                self.battery.state,
-                self.mission_status,
-                self.fusion_status,
-            ),
-        )
+        return new_record(CoreOutputs, (  # every field of CoreOutputs, in order
+            time_s, u, model.thrust_coeff_n * u * u, est, setpoint, self.target_alt_m, terms, status, baro_alt, fresh,
+            self.mode, state, self.armed, self._status_for(fresh, est), gps.last, self.battery.state,
+            self.mission_status, self.fusion_status,
+        ))  # fmt: skip
 
     def _update_state(self, est: Estimate, dt_s: float) -> None:
         """The landed-state machine, while armed."""
-        p, state = self.params, self.state
+        state = self.state
         if state == ON_GROUND:
-            delay = p["DISARM_DELAY"]
+            delay = self._disarm_delay_s
             self._disarm_timer_s += dt_s
             if delay > 0.0 and self._disarm_timer_s >= delay:
                 self._disarm("Auto-disarm: landed")
@@ -384,7 +367,7 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
             if est.alt_m >= self.target_alt_m - max(TAKEOFF_DONE_M, 0.01 * self.target_alt_m):
                 self._set_state(FlightState.IN_AIR)
                 self._event(Severity.INFO, "Takeoff complete")
-            elif self._state_time_s >= p["TKOFF_TIMEOUT"] and est.alt_m < 0.5:
+            elif self._state_time_s >= self._tkoff_timeout_s and est.alt_m < 0.5:
                 self._event(Severity.WARNING, "Takeoff timed out: landing")
                 self.set_mode(Mode.LAND)
             return
