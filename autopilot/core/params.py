@@ -44,8 +44,9 @@ def _p(*args, **kw) -> ParamSpec:
 # Gains: chosen to reproduce the paper's Fig. 13-14 (see README "Controller gains").
 # Ranges: what flies. Each range is the interval around the default where the demo's flight (10 m, a hold with a
 # 1 N gust up or down, land; shaped and raw reference) meets the demo's criteria, found by
-# `python -m sim_bridge.sweep.ranges_study` and rounded inwards (README "Sweeps"). Kept wider on purpose: KF_R (the
-# paper's R = 1e-6 ... 1e4 experiments are made with it) and LAND_SPEED (ArduCopter's 30 ... 200 cm/s).
+# `python -m sim_bridge.sweep.ranges_study` and rounded inwards (README "Sweeps"). KF_R too: the paper's R = 1e-6
+# ... 1e4 experiments (vtol-paper) build their filters directly, not through this table; and LAND_SPEED, below
+# ArduCopter's 200 cm/s, as faster landings touch down over the demo's 1 m/s.
 PARAMS: tuple[ParamSpec, ...] = (
     _p("ALT_KP", 0.5, "1/s^2", 0.33, 1.1, "Altitude error gain Kp of eq. 10 (acceleration per metre of error)"),
     _p("ALT_KI", 0.1, "1/s^3", 0.0, 0.7, "Integral gain Ki of eq. 10"),
@@ -68,7 +69,15 @@ PARAMS: tuple[ParamSpec, ...] = (
     _p(
         "TKOFF_TIMEOUT", 30.0, "s", 1.0, 600.0, "Takeoff must leave the ground within this much vehicle time, else land"
     ),
-    _p("LAND_SPEED", 50, "cm/s", 30, 200, "Descent rate in LAND and RTL (ArduCopter's)", integer=True),
+    _p(
+        "LAND_SPEED",
+        50,
+        "cm/s",
+        30,
+        95,
+        "Descent rate in LAND and RTL (ArduCopter's; 95 at most: a touchdown under 1 m/s)",
+        integer=True,
+    ),
     _p("WP_ALT_ACC", 0.3, "m", 0.05, 5.0, "Mission: an item's altitude is reached when the estimate is this close"),
     _p(
         "RTL_ALT",
@@ -98,7 +107,7 @@ PARAMS: tuple[ParamSpec, ...] = (
     ),
     _p("KF_Q_ALT", 0.1, "m^2/s", 1e-9, 0.3, "Kalman process noise intensity on altitude (paper Q = 0.1 I)"),
     _p("KF_Q_CLIMB", 0.1, "m^2/s^3", 0.05, 100.0, "Kalman process noise intensity on climb rate"),
-    _p("KF_R", 0.01, "m^2.s", 1e-9, 1e6, "Kalman measurement noise intensity (paper R = 0.01); variance R/dt"),
+    _p("KF_R", 0.01, "m^2.s", 1e-4, 0.03, "Kalman measurement noise intensity (paper R = 0.01); variance R/dt"),
     _p("KF_GATE", 25.0, "", 1.0, 1e6, "Innovation gate on normalised innovation squared (25 = 5 sigma)"),
     # Altitude sources beyond the barometer (autopilot/core/fusion.py; PX4's EKF2_GPS_CTRL / EKF2_RNG_CTRL idea).
     _p("ALT_SRC_GPS", 0, "", 0, 1, "1: fuse GPS altitude (three-state filter with a baro bias); 0: off", integer=True),

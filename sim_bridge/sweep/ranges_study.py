@@ -59,10 +59,7 @@ NOT_FLOWN = {
 }
 
 # Flown, found narrower, and kept wider on purpose (autopilot/core/params.py says so too)
-KEPT = {
-    "KF_R": "the paper's R = 1e-6 … 1e4 filter experiments (Fig. 7–12) are made with it",
-    "LAND_SPEED": "ArduCopter's range (30 … 200 cm/s); above 1 m/s it lands as fast as asked, past the demo's limit",
-}
+KEPT: dict[str, str] = {}  # none: KF_R and LAND_SPEED were narrowed too (autopilot/core/params.py)
 
 
 def grid(name: str) -> list[float]:

@@ -56,7 +56,7 @@ def test_on_ground_within_1_2_s_of_touchdown(alt_m, seed):
     assert not loop.core.armed and loop.core.mode == Mode.GUIDED  # disarmed, LAND left as ArduCopter does
 
 
-@pytest.mark.parametrize("land_speed_mps", [0.3, 1.0, 2.0])
+@pytest.mark.parametrize("land_speed_mps", [0.3, 0.6, 0.95])  # LAND_SPEED's range, 30…95 cm/s
 def test_prompt_at_other_landing_speeds(land_speed_mps):
     loop = hovering(5.0, seed=5)
     assert loop.core.params.set("LAND_SPEED", land_speed(land_speed_mps))[0]

@@ -102,7 +102,11 @@ def test_start_ends_when_the_vehicle_leaves_auto(shared_vehicle, tmp_path):
     run = subprocess.Popen([*cmd, "start", "--url", url, "--json"], stdout=subprocess.PIPE, text=True)
     client = VehicleClient(url, timeout_s=20.0).connect()  # a fresh link: nothing stale queued on it
     try:
-        client.wait(lambda s: s.mode == "AUTO" and abs(s.alt_m - 4.0) < 0.3, 60.0, "AUTO at 4 m", hold_s=1.0)
+        # On wall time: the command is a new process, and a full-speed vehicle flies a minute of vehicle time while
+        # a loaded machine starts it.
+        client.wait(
+            lambda s: s.mode == "AUTO" and abs(s.alt_m - 4.0) < 0.3, 1e9, "AUTO at 4 m", wall_s=60.0, hold_s=1.0
+        )
         client.set_mode("LOITER")
         out, _ = run.communicate(timeout=60)
         res = json.loads(out.strip().splitlines()[-1])

@@ -41,7 +41,7 @@ def test_not_armable_modes_are_arducopters():
 # name -> (unit, default, min, max) as ArduCopter 4.6 declares them (ArduCopter/Parameters.cpp @Param blocks,
 # AP_Motors MOT_SPIN_ARM). Where the range differs from ArduCopter's, the comment says why.
 ARDUCOPTER_PARAMS = {
-    "LAND_SPEED": ("cm/s", 50, 30, 200),
+    "LAND_SPEED": ("cm/s", 50, 30, 95),  # ArduCopter's unit and minimum; 95 at most: a touchdown under 1 m/s
     "RTL_ALT": ("cm", 1500, 0, 300000),  # ArduCopter's range starts at 200; 0 here: return at the current altitude
     "RTL_LOIT_TIME": ("ms", 5000, 0, 60000),
     "DISARM_DELAY": ("s", 10, 0, 127),
@@ -67,4 +67,4 @@ def test_every_fs_gcs_enable_value_maps_to_a_mode():
 
 def test_land_speed_in_metres_per_second_is_refused():
     ok, reason = ParamSet().set("LAND_SPEED", 0.5)  # the old m/s value: far below ArduCopter's 30 cm/s
-    assert not ok and reason == "LAND_SPEED: 0 outside [30, 200] cm/s"
+    assert not ok and reason == "LAND_SPEED: 0 outside [30, 95] cm/s"

@@ -336,10 +336,10 @@ def test_invalid_entries_are_dropped_and_the_rest_kept(tmp_path):
     good = ParamStore(path)
     good.save({"ALT_KP": 0.6})
     doc = json.loads(path.read_text())
-    doc["values"].update({"NOPE": 1.0, "ALT_KI": 99.0, "ALT_KD": "2", "VEH_KU": True, "LAND_SPEED": 100.0})
+    doc["values"].update({"NOPE": 1.0, "ALT_KI": 99.0, "ALT_KD": "2", "VEH_KU": True, "LAND_SPEED": 90.0})
     path.write_text(json.dumps(doc))
     values, warning = ParamStore(path).load()
-    assert values == {"ALT_KP": as_real32(0.6), "LAND_SPEED": 100.0}
+    assert values == {"ALT_KP": as_real32(0.6), "LAND_SPEED": 90.0}
     for name in ("NOPE", "ALT_KI", "ALT_KD", "VEH_KU"):
         assert name in warning
     assert path.exists()  # a partly valid file is not set aside
@@ -404,7 +404,7 @@ gen = int(sys.argv[2])
 while True:
     gen += 1
     other = float(1 + gen % 999)
-    store.save({"KF_GATE": float(gen), "VEH_KU": other, "TKOFF_ALT": other, "ALT_MAX": other, "KF_R": other})
+    store.save({"KF_GATE": float(gen), "VEH_KU": other, "TKOFF_ALT": other, "ALT_MAX": other, "RTL_ALT": other})
     print(gen, flush=True)
 """
 
@@ -427,9 +427,15 @@ def test_sigkill_at_random_moments_never_leaves_a_torn_file(tmp_path):
             child.stdout.close()
         values, warning = ParamStore(path).load()
         assert warning is None, warning
-        assert set(values) == {"KF_GATE", "VEH_KU", "TKOFF_ALT", "ALT_MAX", "KF_R"}
+        assert set(values) == {"KF_GATE", "VEH_KU", "TKOFF_ALT", "ALT_MAX", "RTL_ALT"}
         gen = int(values["KF_GATE"])
         assert last_done <= gen < base + 40_000  # a save that returned is on disk; nothing from older runs
         other = float(1 + gen % 999)
-        assert values == {"KF_GATE": float(gen), "VEH_KU": other, "TKOFF_ALT": other, "ALT_MAX": other, "KF_R": other}
+        assert values == {
+            "KF_GATE": float(gen),
+            "VEH_KU": other,
+            "TKOFF_ALT": other,
+            "ALT_MAX": other,
+            "RTL_ALT": other,
+        }
         assert list(tmp_path.glob(".params.json.*.tmp")) == []  # load removed a killed writer's temp file
