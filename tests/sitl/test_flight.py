@@ -34,8 +34,8 @@ def test_lockstep_flight_takeoff_hold_land(sitl):
 
 def test_realtime_flight_takeoff_hold_land(sitl_factory):
     v = sitl_factory(realtime=True)
-    # Real time is real time: a 2 m/s descent keeps the test at ~17 s instead of 35 s.
-    fly_takeoff_hold_land(v.client, tol_m=0.5, land_speed_cms=200)
+    # Real time is real time: 5 m and LAND_SPEED's fastest, 0.95 m/s, keep the test near 15 s instead of 35 s.
+    fly_takeoff_hold_land(v.client, alt_m=5.0, tol_m=0.5, land_speed_cms=95)
     assert v.client.state.landed == "ON_GROUND"
 
 
