@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from distributed import Client, LocalCluster, as_completed
+from tqdm import tqdm
 
 from . import outputs
 from .flight import fly_chunk
@@ -42,36 +43,9 @@ def default_workers() -> int:
     return len(os.sched_getaffinity(0))
 
 
-class Progress:
-    """A one-line progress bar on stderr (redrawn in place on a terminal, a line every 10 % otherwise)."""
-
-    WIDTH = 30
-
-    def __init__(self, total: int, done: int) -> None:
-        self.total, self.done, self.start, self.t0 = total, done, done, time.monotonic()
-        self.tty = sys.stderr.isatty()
-        self._shown = -1
-
-    def update(self, n: int) -> None:
-        self.done += n
-        frac = self.done / self.total if self.total else 1.0
-        if not self.tty and int(frac * 10) == self._shown:
-            return
-        self._shown = int(frac * 10)
-        rate = (self.done - self.start) / max(time.monotonic() - self.t0, 1e-9)
-        bar = "#" * int(frac * self.WIDTH)
-        line = f"[{bar:<{self.WIDTH}}] {self.done}/{self.total} runs, {rate:.1f} runs/s"
-        sys.stderr.write(("\r" + line) if self.tty else line + "\n")
-        sys.stderr.flush()
-
-    def close(self) -> None:
-        if self.tty:
-            sys.stderr.write("\n")
-            sys.stderr.flush()
-
-
-def _progress(total: int, initial: int, enabled: bool) -> Progress | None:
-    return Progress(total, initial) if enabled else None
+def _progress(total: int, initial: int, enabled: bool) -> tqdm | None:
+    """tqdm's bar on stderr: runs done of the sweep's total, counting those a resume found done."""
+    return tqdm(total=total, initial=initial, unit="run", file=sys.stderr, dynamic_ncols=True) if enabled else None
 
 
 def open_client(workers: int | None, scheduler: str | None) -> tuple[Client, LocalCluster | None]:

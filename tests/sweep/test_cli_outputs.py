@@ -60,4 +60,4 @@ def test_summary_line_and_progress_without_json(tmp_path, capsys):
     assert cli.main([str(spec_path), "--out", str(tmp_path / "o"), "--workers", "1", "--no-plots"]) == 0
     got = capsys.readouterr()
     assert got.out.count("\n") == 1 and got.out.startswith("vtol-sweep: 3 runs (3 flown now), ")
-    assert "] 3/3 runs, " in got.err  # the progress bar (stderr: not a terminal here, so a line per step)
+    assert "| 3/3 [" in got.err and "run/s" in got.err  # tqdm's bar, on stderr

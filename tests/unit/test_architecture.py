@@ -39,7 +39,7 @@ RULES: dict[str, tuple[tuple[str, ...], set[str], set[str]]] = {
     "autopilot": (("autopilot",), set(), set()),  # autopilot/__init__.py, __main__.py
     "sim_bridge": (
         ("autopilot.core", "autopilot.wire", "sim_bridge"),
-        {"numpy", "scipy", "pymavlink", "matplotlib", "dask", "distributed", "pandas", "pyarrow"},
+        {"numpy", "scipy", "pymavlink", "matplotlib", "dask", "distributed", "pandas", "pyarrow", "tqdm"},
         set(),
     ),
     "gcs_scripts": (("gcs_scripts",), {"pymavlink", "numpy", "matplotlib"}, set()),
