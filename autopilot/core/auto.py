@@ -161,7 +161,9 @@ class AutoMission:
         return CommandResult(True)
 
     def drain_reached(self) -> list[int]:
-        out, self._reached = self._reached, []
+        out = self._reached
+        if out:  # asked every tick in AUTO: nothing to build when nothing was reached
+            self._reached = []
         return out
 
     # -- entering and leaving AUTO (called by set_mode) ------------------------------------------------------

@@ -93,6 +93,7 @@ ALT_CMDS = frozenset(
 )
 NO_ALT_NAV = frozenset({Cmd.NAV_RETURN_TO_LAUNCH, Cmd.NAV_DELAY, Cmd.NAV_LAND})  # z is not read
 DELAY_CMDS = frozenset({Cmd.CONDITION_DELAY, Cmd.NAV_DELAY})  # hold the altitude param1 s
+HOLD_CMDS = frozenset({Cmd.NAV_WAYPOINT, Cmd.NAV_LOITER_TIME}) | DELAY_CMDS  # param1: a hold, s
 RELATIVE_FRAMES = frozenset({Frame.GLOBAL_RELATIVE_ALT, Frame.GLOBAL_RELATIVE_ALT_INT})
 AMSL_FRAMES = frozenset({Frame.GLOBAL, Frame.GLOBAL_INT})
 MISSION_MODE_UNKNOWN, MISSION_MODE_ACTIVE, MISSION_MODE_SUSPENDED = 0, 1, 2  # MISSION_CURRENT.mission_mode
@@ -178,7 +179,7 @@ def check_item(item: MissionItem, count: int, alt_max_m: float) -> Check:
             zero_ok = c in (Cmd.NAV_WAYPOINT, Cmd.NAV_LOITER_UNLIM, Cmd.NAV_LOITER_TIME)
             if not (0.0 < z <= alt_max_m or (zero_ok and z == 0.0)):
                 return Check(Result.INVALID_PARAM7, f"item {seq}: altitude {z:g} m outside (0, {alt_max_m:g}]")
-    if c in (Cmd.NAV_WAYPOINT, Cmd.NAV_LOITER_TIME, Cmd.CONDITION_DELAY, Cmd.NAV_DELAY):
+    if c in HOLD_CMDS:
         if not (math.isfinite(item.param1) and 0.0 <= item.param1 <= HOLD_MAX_S):
             return Check(Result.INVALID_PARAM1, f"item {seq}: time {item.param1:g} s outside [0, {HOLD_MAX_S:g}]")
     if c == Cmd.NAV_CONTINUE_AND_CHANGE_ALT and item.param1 not in (0.0, 1.0, 2.0):

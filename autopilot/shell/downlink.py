@@ -78,7 +78,11 @@ class Downlink:
         return self.builder.build(name, self.snapshot())
 
     def heartbeat(self) -> None:
-        buf = self.frame("HEARTBEAT", self.snapshot())
+        self.send_to_all("HEARTBEAT")
+
+    def send_to_all(self, name: str) -> None:
+        """Message ``name`` now on every link, whatever its stream rates (HEARTBEAT; MISSION_CURRENT on a change)."""
+        buf = self.frame(name, self.snapshot())
         if buf is not None:
             self.outbox.write(buf)
 

@@ -95,7 +95,7 @@ class Vehicle:
             wall_time=clock.monotonic,
             on_text=self._text,
             broadcast=outbox.broadcast,
-            send_current=self._send_mission_current,
+            send_current=lambda: downlink.send_to_all("MISSION_CURRENT"),
         )
         if warning := self.missions.load():
             self._pending_texts.append((Severity.WARNING, warning))
@@ -124,8 +124,7 @@ class Vehicle:
             [
                 # task          rate Hz     budget µs  function                                clock
                 Task("heartbeat", HEARTBEAT_HZ, 300.0, downlink.heartbeat, EITHER),
-                Task("telemetry", cfg.rate_hz, 400.0, lambda: downlink.run(simclock.time_s)),
-                Task("mission-events", cfg.rate_hz, 100.0, self.missions.notify),
+                Task("telemetry", cfg.rate_hz, 400.0, self._telemetry),
                 Task("params", 50.0, 500.0, self.param_service.poll),
                 Task("events", 50.0, 200.0, self._flush_events),
                 Task("sim-link", 20.0, 200.0, watch.check, WALL),
@@ -193,11 +192,11 @@ class Vehicle:
             self._landed_sent = state
             self.downlink.send_now("EXTENDED_SYS_STATE")
 
-    def _send_mission_current(self) -> None:
-        """MISSION_CURRENT on every link now (a change of the mission's status), as ArduPilot sends it on change."""
-        buf = self.downlink.frame("MISSION_CURRENT", self.snapshot())
-        if buf is not None:
-            self.outbox.write(buf)
+    def _telemetry(self) -> None:
+        """Each tick: the mission's events first (MISSION_ITEM_REACHED, a changed MISSION_CURRENT, in the tick they
+        happen), then the streams due."""
+        self.missions.notify()
+        self.downlink.run(self.simclock.time_s)
 
     def _param_veto(self, name: str, value: float) -> tuple[bool, str]:
         if self.core.armed and name.startswith("VEH_"):

@@ -17,7 +17,7 @@ import numpy as np
 
 from autopilot.core.flight import CoreInputs, FlightCore, Mode
 from autopilot.core.hotpath import new_record
-from autopilot.core.mission import AMSL_FRAMES, Cmd, Mission, MissionItem, MissionState
+from autopilot.core.mission import ALT_CMDS, AMSL_FRAMES, HOLD_CMDS, Mission, MissionItem, MissionState
 from autopilot.core.params import ParamSet
 from sim_bridge.plant.baro import isa_pressure_hpa, isa_temperature_c
 from sim_bridge.plant.dynamics import PlantParams, VerticalPlant
@@ -204,18 +204,13 @@ class LeanFlight:
         return metrics, alt[rec.takeoff_k :: every].copy()
 
 
-HOLD_CMDS = (Cmd.NAV_WAYPOINT, Cmd.NAV_LOITER_TIME, Cmd.CONDITION_DELAY)
-ALT_ITEMS = (Cmd.NAV_TAKEOFF, Cmd.NAV_WAYPOINT, Cmd.NAV_LOITER_TIME, Cmd.NAV_LOITER_TO_ALT,
-             Cmd.NAV_CONTINUE_AND_CHANGE_ALT, Cmd.NAV_LOITER_UNLIM)  # fmt: skip
-
-
 def _mission_figures(mission, reached, started, zs, dt, ticks, home_amsl_m) -> dict:
     """The mission-only figures (:data:`~.flight_metrics.MISSION_ONLY`) from the reached and started ticks."""
     items = mission.items
     errs, holds = [], []
     for seq, k in reached:
         it = items[seq]
-        if it.command in ALT_ITEMS and it.z != 0.0:
+        if it.command in ALT_CMDS and it.z != 0.0:
             alt = it.z - home_amsl_m if it.frame in AMSL_FRAMES else it.z
             errs.append(abs(zs[k] - alt))
         nxt = started.get(seq + 1)

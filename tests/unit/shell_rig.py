@@ -125,7 +125,7 @@ class Rig:
             wall_time=lambda: self.wall_s,
             on_text=lambda sev, text: self.mission_texts.append((sev, text)),
             broadcast=self.outbox.broadcast,
-            send_current=self._send_mission_current,
+            send_current=lambda: self.downlink.send_to_all("MISSION_CURRENT"),
         )
         self.gcs = GcsService(
             SYSID,
@@ -152,11 +152,6 @@ class Rig:
 
     def _on_gcs_lost(self) -> None:
         self.gcs_lost_calls += 1
-
-    def _send_mission_current(self) -> None:
-        buf = self.downlink.frame("MISSION_CURRENT", self.snapshot())
-        if buf is not None:
-            self.outbox.write(buf)
 
     def snapshot(self) -> Snapshot:
         return Snapshot(self.core.time_s, self.core.outputs(), None, self.stats)
