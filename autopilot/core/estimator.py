@@ -180,14 +180,17 @@ class AltitudeKF:
         """
         return (self.model.thrust_n(u) - self.model.weight_n) * self._du_scale
 
-    def predict(self, dt_s: float, u: float) -> None:
-        """x = F·x + B_d·δu, P = F·P·Fᵀ + Q_d, for this dt, with the commanded motor input ``u``."""
+    def predict(self, dt_s: float, u: float, accel_mps2: float = 0.0) -> None:
+        """x = F·x + B_d·δu, P = F·P·Fᵀ + Q_d, for this dt, with the commanded motor input ``u``; ``accel_mps2`` is a
+        known acceleration beyond the thrust's (the disturbance observer's estimate; 0 in the paper's filter)."""
         m = self._mats
         if dt_s != self._mats_dt or m is None:
             m = self._matrices(dt_s)
         self._last_dt_s = dt_s
         model = self.model
         du = (model.thrust_coeff_n * u * u - model.weight_n) * self._du_scale  # equivalent_input(u), written out
+        if accel_mps2:
+            du += model.mass_kg * accel_mps2 * self._du_scale
         f00, f01, f10, f11, b0, b1, q00, q01, q11, _ = m  # one unpacking, not a field lookup per use
         x0, x1 = self.x0, self.x1
         self.x0 = f00 * x0 + f01 * x1 + b0 * du

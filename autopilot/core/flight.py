@@ -15,6 +15,7 @@ from .alt_sources import AltSources
 from .auto import AutoMission
 from .baro_alt import BaroZero
 from .controller import AltitudeController, ControlTerms, PidGains, Setpoint
+from .disturbance import LAND_FADE_M, DisturbanceObserver
 from .estimator import Estimate, EstimatorStatus, KfConfig
 from .health import SensorHealth
 from .hotpath import new_record
@@ -62,6 +63,8 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
         self._init_sources()  # GPS altitude and rangefinder fusion (see .alt_sources)
         self.kf = self._new_filter()
         self.controller = AltitudeController(self.model, self.gains)
+        self.dob: DisturbanceObserver | None = None  # the disturbance observer, when ALT_DOB_EN is 1
+        self._configure_dob()
         self.reference = ReferenceGenerator(self.ref_limits, enabled=self.ref_enabled)
         self.mode = Mode.GUIDED
         self.state = FlightState.ON_GROUND
@@ -120,8 +123,19 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
         else:
             self.kf.set_config(self.kf_config)
         self.controller.set_gains(self.gains)
+        self._configure_dob()
         self.reference.limits = self.ref_limits
         self.reference.enabled = self.ref_enabled
+
+    def _configure_dob(self) -> None:
+        p = self.params
+        w, limit = p["ALT_DOB_W"], p["ALT_DOB_MAX"]
+        if not p["ALT_DOB_EN"]:
+            self.dob = None
+        elif self.dob is None:
+            self.dob = DisturbanceObserver(self.model, w, limit)
+        else:
+            self.dob.configure(self.model, w, limit)
 
     def _event(self, severity: Severity, text: str) -> None:
         self.events.append((severity, text[:50]))
@@ -281,7 +295,13 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
         ground_held = self.state == ON_GROUND or (
             est_before.alt_m <= 0.05 and model.thrust_coeff_n * u * u <= model.weight_n
         )
-        kf.predict(dt_s, model.u_hover if ground_held else u)
+        dob = self.dob
+        if ground_held:
+            kf.predict(dt_s, model.u_hover)
+        elif dob is None:
+            kf.predict(dt_s, u)
+        else:
+            kf.predict(dt_s, u, dob.d_mps2)  # the model told of the disturbance it cannot see (see .disturbance)
         status = None
         baro_alt = math.nan
         if isfinite(inp.press_hpa):
@@ -320,12 +340,11 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
         # 3. Reference and control.
         terms = None
         state = self.state
-        if not self.armed:
-            u = self.u = 0.0
+        if not self.armed or state == ON_GROUND:
+            u = self.u = self._u_spin_arm if self.armed else 0.0
             setpoint = GROUND_SETPOINT
-        elif state == ON_GROUND:
-            u = self.u = self._u_spin_arm
-            setpoint = GROUND_SETPOINT
+            if self.dob is not None:
+                self.dob.reset()
         else:
             reference, controller = self.reference, self.controller
             if state == LANDING:
@@ -337,7 +356,19 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
             else:
                 setpoint = reference.update(dt_s)
             xi = controller.integral_ms
-            u, terms = controller.update(est.alt_m, est.climb_mps, setpoint, dt_s)
+            if dob is None:
+                u, terms = controller.update(est.alt_m, est.climb_mps, setpoint, dt_s)
+            else:
+                # Cancel the estimated disturbance through the feed-forward (see .disturbance); nothing is learnt
+                # on the ground or from a dead-reckoned estimate.
+                if ground_held or (state == LANDING and est.alt_m < LAND_FADE_M):
+                    dob.pause(est.climb_mps, dt_s)
+                else:  # the barometer's sample if the filter took it (see .disturbance)
+                    z = baro_alt if status is not None and status.accepted else math.nan
+                    dob.update(z, model.thrust_coeff_n * u * u, dt_s)
+                sp_alt, sp_climb, sp_accel = setpoint
+                cancel = new_record(Setpoint, (sp_alt, sp_climb, sp_accel - dob.d_mps2))
+                u, terms = controller.update(est.alt_m, est.climb_mps, cancel, dt_s)
             if self._failsafes & FS_BARO:
                 controller.integral_ms = xi  # learn nothing from a dead-reckoned estimate
             spool = self.land_detector.spool

@@ -121,10 +121,10 @@ class AltitudeKF3(AltitudeKF):
         return np.array([self.x0, self.x1, self.x2])
 
     # -- propagation ---------------------------------------------------------------------------------
-    def predict(self, dt_s: float, u: float) -> None:
+    def predict(self, dt_s: float, u: float, accel_mps2: float = 0.0) -> None:
         """x = F·x + B_d·δu, P = F·P·Fᵀ + Q_d, F = [[F2, 0], [0, 1]], Q_d = diag(Q2, q_bias·dt): the two-state
         filter's prediction of altitude and climb, then the bias column (F2 applied to it) and the bias variance."""
-        super().predict(dt_s, u)
+        super().predict(dt_s, u, accel_mps2)
         m = self._mats
         assert m is not None
         p02, p12 = self.p02, self.p12

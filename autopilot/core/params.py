@@ -49,9 +49,16 @@ def _p(*args, **kw) -> ParamSpec:
 # ArduCopter's 200 cm/s, as faster landings touch down over the demo's 1 m/s.
 PARAMS: tuple[ParamSpec, ...] = (
     _p("ALT_KP", 0.5, "1/s^2", 0.33, 1.1, "Altitude error gain Kp of eq. 10 (acceleration per metre of error)"),
-    _p("ALT_KI", 0.1, "1/s^3", 0.0, 0.7, "Integral gain Ki of eq. 10"),
+    _p("ALT_KI", 0.1, "1/s^3", 0.0, 0.6, "Integral gain Ki of eq. 10"),
     _p("ALT_KD", 1.3, "1/s", 1.1, 2.4, "Climb-rate error gain Kd of eq. 10 (derivative on the estimate)"),
     _p("ALT_IMAX", 0.25, "m.s", 0.0, 1.0, "Integral clamp of eq. 15: xi in [-ALT_IMAX, ALT_IMAX]"),
+    # Beyond the paper: the disturbance observer (autopilot/core/disturbance.py) cancels what the model does not
+    # explain (wind); ALT_DOB_EN 0 is the paper's loop exactly. Below 1 rad/s it fights the PID (a slow mode: the
+    # demo's hold misses at 0.5), above 6 it passes the barometer's noise (the hold misses at 7, the overshoot at 8).
+    # With it on, ALT_KI above 0.6 is a second integrator too many (the hold misses at 0.7).
+    _p("ALT_DOB_EN", 1, "", 0, 1, "1: cancel the disturbance observer's estimate; 0: the paper's loop", integer=True),
+    _p("ALT_DOB_W", 3.0, "rad/s", 1.0, 6.0, "Disturbance observer bandwidth: the radius of its three poles"),
+    _p("ALT_DOB_MAX", 2.0, "m/s^2", 0.0, 5.0, "Largest disturbance the observer may cancel"),
     _p(
         "ALT_REF_ENABLE",
         1,

@@ -1,4 +1,5 @@
-"""``vtol-paper``'s "beyond the paper" section: the paper's barometer-only filter against GPS fusion under baro drift.
+"""``vtol-paper``'s "beyond the paper" sections: the paper's barometer-only filter against GPS fusion under baro
+drift, and the paper's loop against the shipped disturbance observer in vertical wind.
 
 After 30 s on the ground (GPS warm-up), a 10 m hold for 150 s while the barometer's pressure altitude drifts at
 0.02 m/s (weather and temperature): the barometer-only filter (ALT_SRC_GPS 0, the paper's) follows the drift and so
@@ -6,6 +7,10 @@ does the vehicle; the three-state filter (:mod:`autopilot.core.fusion`) fusing G
 the baro bias and holds the true altitude. Two receivers: a good one (0.3 m sigma, errors correlated over 2 s) and
 the sim's default (1.5 m over 30 s), whose own error bounds what any fusion can do. Seeded; the paper's experiments
 are untouched by it.
+
+Wind: a 120 s hold at 10 m in 1 m/s sigma Dryden vertical turbulence (``WindConfig`` defaults: L = 20 m carried at
+5 m/s), the same seed for both loops: the paper's (ALT_DOB_EN 0) and the shipped one with the disturbance observer
+(:mod:`autopilot.core.disturbance`).
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ from autopilot.core.params import ParamSet
 from sim_bridge.batch.closed_loop import ClosedLoop
 from sim_bridge.plant.baro import BaroConfig
 from sim_bridge.plant.gps import GpsConfig
+from sim_bridge.plant.wind import WindConfig
 
 DRIFT_MPS = 0.02
 HOLD_S = 150.0
@@ -97,6 +103,75 @@ def figures(out: Path, traces: dict) -> list[str]:
     ax2.legend(fontsize=7)
     fig.tight_layout()
     name = "beyond_drift.png"
+    fig.savefig(out / name, dpi=110)
+    plt.close(fig)
+    return [name]
+
+
+WIND_SIGMA_MPS = 1.0
+WIND_HOLD_S = 120.0
+WIND_CASES = (("paper loop (ALT_DOB_EN 0)", {"ALT_DOB_EN": 0}), ("shipped (disturbance observer)", {}))
+
+
+def wind_experiment(seed: int = 7) -> tuple[list, dict]:
+    """(one figures row per loop, traces by label): the hold's RMS and worst distance from the target (truth)."""
+    rows, traces = [], {}
+    for label, params in WIND_CASES:
+        loop = ClosedLoop(ParamSet(params), wind=WindConfig(sigma_mps=WIND_SIGMA_MPS), seed=seed)
+        loop.arm_and_takeoff(TARGET_M)
+        loop.run_until(lambda o: o.state == FlightState.IN_AIR, 30.0)
+        loop.run_for(5.0)
+        k0 = loop.k
+        loop.run_for(WIND_HOLD_S)
+        a = {k: v[k0:] for k, v in loop.trace.arrays().items()}
+        a["t"] = a["t"] - a["t"][0]
+        err = a["alt"] - TARGET_M
+        rows.append(
+            {
+                "case": label,
+                "wind_sigma_mps": WIND_SIGMA_MPS,
+                "hold_rms_m": float(np.sqrt(np.mean(err**2))),
+                "hold_max_m": float(np.max(np.abs(err))),
+                "est_error_rms_m": float(np.sqrt(np.mean((a["est_alt"] - a["alt"]) ** 2))),
+            }
+        )
+        traces[label] = a
+    return rows, traces
+
+
+def wind_markdown(rows: list) -> list[str]:
+    lines = [
+        "## Beyond the paper: vertical wind, the paper's loop vs the disturbance observer",
+        "",
+        f"Hold at {TARGET_M:g} m for {WIND_HOLD_S:g} s in {WIND_SIGMA_MPS:g} m/s sigma Dryden vertical wind.",
+        "",
+        "| loop | hold RMS [m] | worst [m] | estimate error RMS [m] |",
+        "|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(f"| {r['case']} | {r['hold_rms_m']:.3f} | {r['hold_max_m']:.3f} | {r['est_error_rms_m']:.3f} |")
+    return lines + [""]
+
+
+def wind_figures(out: Path, traces: dict, paper_step: dict, shipped_step: dict) -> list[str]:
+    """The wind hold of both loops, and the raw 10 m step of both (the observer leaves the paper's profile)."""
+    import matplotlib.pyplot as plt
+
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6))
+    for label, a in traces.items():
+        ax1.plot(a["t"], a["alt"], lw=0.8, label=label)
+    ax1.axhline(TARGET_M, color="k", lw=0.5)
+    ax1.set_ylabel("true altitude [m]")
+    ax1.set_xlabel(f"hold time [s], {WIND_SIGMA_MPS:g} m/s sigma vertical wind")
+    ax2.plot(paper_step["t"], paper_step["alt"], label="paper loop")
+    ax2.plot(shipped_step["t"], shipped_step["alt"], ls="--", label="shipped (observer)")
+    ax2.set_ylabel("altitude [m]")
+    ax2.set_xlabel("time since the raw 10 m step [s]")
+    for ax in (ax1, ax2):
+        ax.grid(True)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    name = "beyond_wind.png"
     fig.savefig(out / name, dpi=110)
     plt.close(fig)
     return [name]

@@ -7,7 +7,9 @@ Experiments (paper section 4, Fig. 6–14):
   hover input, so motion is information only the barometer carries. Two runs per R: a hover disturbed by a
   random vertical gust (estimation error against truth) and a 1 m/s climb (how far the estimate lags);
 - step_paper: the 10 m step from the ground with the raw reference (Fig. 13–14);
-- step_shaped: the same with the reference generator on and barometer noise on.
+- step_shaped: the same with the reference generator on and barometer noise on;
+- step_shipped: the raw step again with the shipped parameters, i.e. with the disturbance observer that is not the
+  paper's (ALT_DOB_EN; the two above fly the paper's loop, ALT_DOB_EN 0): the profile it must still reproduce.
 """
 
 from __future__ import annotations
@@ -128,9 +130,12 @@ def r_sweep(seed: int = 7, duration_s: float = 60.0, noise_std_m: float = 0.1) -
     return rows, traces
 
 
-def step_experiment(shaped: bool, seed: int = 3, duration_s: float = 25.0, target_m: float = 10.0) -> tuple[dict, dict]:
-    """Fig. 13–14: takeoff from the ground to ``target_m``; figures timed from the takeoff command."""
-    params = ParamSet({"ALT_REF_ENABLE": 1 if shaped else 0})
+def step_experiment(
+    shaped: bool, seed: int = 3, duration_s: float = 25.0, target_m: float = 10.0, shipped: bool = False
+) -> tuple[dict, dict]:
+    """Fig. 13–14: takeoff from the ground to ``target_m``; figures timed from the takeoff command. The paper's loop
+    (no disturbance observer) unless ``shipped``."""
+    params = ParamSet({"ALT_REF_ENABLE": 1 if shaped else 0, **({} if shipped else {"ALT_DOB_EN": 0})})
     cl = ClosedLoop(params, baro=BaroConfig(noise_std_m=0.1 if shaped else 0.0), seed=seed, rate_hz=RATE_HZ)
     cl.arm_and_takeoff(target_m)
     t0 = cl.time_s
@@ -153,7 +158,11 @@ def run_all(seed: int = 7) -> tuple[dict, dict]:
     report["step_shaped"], shaped_tr = step_experiment(True, seed)
     report["gains"] = {k: ParamSet()[k] for k in ("ALT_KP", "ALT_KI", "ALT_KD", "ALT_IMAX")}
     report["beyond_paper"], beyond_tr = beyond.drift_experiment(seed)  # after the paper's: their draws are theirs
-    return report, {"hover": hover_tr, "sweep": sweep_tr, "paper": paper_tr, "shaped": shaped_tr, "beyond": beyond_tr}
+    report["step_shipped"], shipped_tr = step_experiment(False, seed, shipped=True)
+    report["dob"] = {k: ParamSet()[k] for k in ("ALT_DOB_EN", "ALT_DOB_W", "ALT_DOB_MAX")}
+    report["beyond_wind"], wind_tr = beyond.wind_experiment(seed)
+    traces = {"hover": hover_tr, "sweep": sweep_tr, "paper": paper_tr, "shaped": shaped_tr, "beyond": beyond_tr}
+    return report, {**traces, "shipped": shipped_tr, "wind": wind_tr}
 
 
 def _figures(out: Path, tr: dict) -> list[str]:
@@ -228,7 +237,7 @@ def _figures(out: Path, tr: dict) -> list[str]:
         fig.savefig(out / name, dpi=110)
         plt.close(fig)
         files.append(name)
-    return files + beyond.figures(out, tr["beyond"])
+    return files + beyond.figures(out, tr["beyond"]) + beyond.wind_figures(out, tr["wind"], tr["paper"], tr["shipped"])
 
 
 def _markdown(report: dict, files: list[str]) -> str:
@@ -260,7 +269,7 @@ def _markdown(report: dict, files: list[str]) -> str:
         "| final error [m] |",
         "|---|---|---|---|---|---|---|",
     ]
-    for key in ("step_paper", "step_shaped"):
+    for key in ("step_paper", "step_shaped", "step_shipped"):
         m = report[key]
         lines.append(
             f"| {key} | {m['overshoot_pct']:.3f} | {m['peak_climb_mps']:.3f} | {m['t_within_2pct_s']:.2f} | "
@@ -268,7 +277,13 @@ def _markdown(report: dict, files: list[str]) -> str:
         )
     g = report["gains"]
     lines += ["", f"Gains: Kp = {g['ALT_KP']}, Ki = {g['ALT_KI']}, Kd = {g['ALT_KD']}, ξ_max = {g['ALT_IMAX']} m·s", ""]
+    d = report["dob"]
+    lines += [
+        f"step_shipped: the raw step with the shipped disturbance observer, ALT_DOB_W = {d['ALT_DOB_W']} rad/s.",
+        "",
+    ]
     lines += beyond.markdown(report["beyond_paper"])
+    lines += beyond.wind_markdown(report["beyond_wind"])
     lines += [f"![{f}]({f})" for f in files]
     return "\n".join(lines) + "\n"
 

@@ -2,9 +2,10 @@
 lockstep flight with the code of a checkout, then compare two such flights message by message.
 
 ``fly TREE OUT`` runs ``vtol-sim`` and ``vtol-autopilot`` from the checkout ``TREE`` (its code on PYTHONPATH) with
-seed, script and duration fixed, one GCS endpoint drained by a local socket, and writes ``OUT/flight.tlog`` and the
-sim's float64 ``OUT/truth.csv``. ``compare A B`` reads both tlogs and reports the first message whose id, source
-component or fields differ, and whether the truth CSVs are bit-identical; exit 0 when both hold.
+seed, script and duration fixed (``--param NAME=VALUE`` is passed on to the autopilot), one GCS endpoint drained by
+a local socket, and writes ``OUT/flight.tlog`` and the sim's float64 ``OUT/truth.csv``. ``compare A B`` reads both
+tlogs and reports the first message whose id, source component or fields differ, and whether the truth CSVs are
+bit-identical; exit 0 when both hold.
 
 What runs on the wall clock cannot repeat and is left out of the comparison: HEARTBEAT (it also goes out once a
 second of wall time), SYSTEM_TIME's ``time_unix_usec`` (the host's calendar), and SYS_STATUS's ``load`` and
@@ -30,7 +31,7 @@ WALL_FIELDS = {"SYSTEM_TIME": {"time_unix_usec"}, "SYS_STATUS": {"load", "errors
 STOP_WAIT_S = 10.0
 
 
-def fly(tree: Path, out: Path, instance: int, seed: int, duration_s: float) -> Path:
+def fly(tree: Path, out: Path, instance: int, seed: int, duration_s: float, params: tuple[str, ...] = ()) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     for old in out.glob("*.tlog"):
         old.unlink()
@@ -57,7 +58,8 @@ def fly(tree: Path, out: Path, instance: int, seed: int, duration_s: float) -> P
         )  # fmt: skip
         ap = subprocess.Popen(
             [py, "-m", "autopilot", *common, "--no-default-gcs", "--gcs", f"udpout:127.0.0.1:{sink.getsockname()[1]}"]
-            + ["--log-dir", str(out), "--state-dir", str(out / "state"), "--script", SCRIPT],
+            + ["--log-dir", str(out), "--state-dir", str(out / "state"), "--script", SCRIPT]
+            + [a for p in params for a in ("--param", p)],
             cwd=tree, env=env, stdout=ap_log, stderr=subprocess.STDOUT,
         )  # fmt: skip
         try:
@@ -117,12 +119,19 @@ def main(argv: list[str] | None = None) -> int:
     f.add_argument("--instance", type=int, default=47, help="instance number (ports 4560+10*i ...; default 47)")
     f.add_argument("--seed", type=int, default=5)
     f.add_argument("--duration", type=float, default=45.0, help="sim seconds (default 45)")
+    f.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="set a parameter at start (repeatable): a new feature off, to compare with old code",
+    )
     c = sub.add_parser("compare", help="compare the flights in two OUT folders")
     c.add_argument("a", type=Path)
     c.add_argument("b", type=Path)
     args = ap.parse_args(argv)
     if args.cmd == "fly":
-        print(fly(args.tree.resolve(), args.out.resolve(), args.instance, args.seed, args.duration))
+        print(fly(args.tree.resolve(), args.out.resolve(), args.instance, args.seed, args.duration, tuple(args.param)))
         return 0
     return 0 if compare(args.a, args.b) else 1
 

@@ -10,6 +10,7 @@ from autopilot.core.fusion import AltitudeKF3
 from autopilot.core.params import ParamSet
 from sim_bridge.batch.closed_loop import ClosedLoop
 from sim_bridge.plant.baro import BaroConfig
+from sim_bridge.plant.dynamics import PlantParams
 from sim_bridge.plant.gps import GpsConfig
 from sim_bridge.plant.rangefinder import RangefinderConfig
 from sim_bridge.plant.wind import WindConfig
@@ -88,7 +89,7 @@ def rng_landing(seed, rng_on=1):
     landed = loop.run_until(lambda o: not o.armed, 40.0)
     a = loop.trace.arrays()
     alt, climb = a["alt"][k0:], a["climb"][k0:]
-    i = int(np.argmax(alt <= 0.0))
+    i = int(np.argmax(alt <= 1e-3))  # touchdown: the first tick within a millimetre of the ground
     return loop, landed, float(-climb[i - 1]), (len(alt) - i) * loop.dt_s
 
 
@@ -114,27 +115,94 @@ def test_baro_only_landing_with_the_same_bias_is_late():
     assert not landed
 
 
-def wind_hold_rms(sigma_mps, seed=4):
-    loop = ClosedLoop(ParamSet(), wind=WindConfig(sigma_mps=sigma_mps), seed=seed)
+def wind_hold(sigma_mps, seed=4, **params):
+    """120 s of hold at 10 m in Dryden vertical wind: (truth's RMS distance from 10 m, the flight)."""
+    loop = ClosedLoop(ParamSet(params), wind=WindConfig(sigma_mps=sigma_mps), seed=seed)
     hover(loop)
     k0 = loop.k
     loop.run_for(120.0)
     a = loop.trace.arrays()
-    return float(np.sqrt(np.mean((a["alt"][k0:] - 10.0) ** 2)))
+    return float(np.sqrt(np.mean((a["alt"][k0:] - 10.0) ** 2))), loop
+
+
+def wind_hold_rms(sigma_mps, seed=4, **params):
+    return wind_hold(sigma_mps, seed, **params)[0]
+
+
+@pytest.mark.parametrize("seed", [1, 4, 8])
+def test_wind_hold_within_0p3_m_rms(seed):
+    """Must-show 5: 1 m/s sigma Dryden vertical wind, hold at 10 m with the shipped parameters (the paper's gains
+    and the disturbance observer, ALT_DOB_W 4). The paper's loop alone (ALT_DOB_EN 0) gives way to the same wind by
+    more than twice as much."""
+    shipped = wind_hold_rms(1.0, seed)
+    paper_loop = wind_hold_rms(1.0, seed, ALT_DOB_EN=0)
+    print(f"\nseed {seed}, wind 1 m/s sigma: hold {shipped:.3f} m RMS shipped, {paper_loop:.3f} m without the observer")
+    assert shipped < 0.3
+    assert paper_loop > 2.0 * shipped
 
 
 def test_wind_moves_the_hold_and_0p3_m_s_sigma_holds_within_0p3_m():
-    rms = wind_hold_rms(0.3)
-    print(f"\nwind 0.3 m/s sigma: hold error {rms:.3f} m RMS")
-    assert 0.05 < rms < 0.3
+    """The wind model reaches the vehicle: 0.3 m/s sigma moves the paper's loop by a few decimetres, and the
+    observer takes most of it back."""
+    paper_loop = wind_hold_rms(0.3, ALT_DOB_EN=0)
+    shipped = wind_hold_rms(0.3)
+    print(f"\nwind 0.3 m/s sigma: hold {paper_loop:.3f} m RMS without the observer, {shipped:.3f} m with it")
+    assert 0.1 < paper_loop < 0.3
+    assert 0.01 < shipped < paper_loop / 2.0
 
 
-@pytest.mark.xfail(strict=True, reason="shipped (paper-profile) gains hold 1 m/s sigma to about 0.7 m RMS")
-def test_wind_hold_within_0p3_m_rms():
-    """Must-show 5: 1 m/s sigma Dryden vertical wind, hold at 10 m with the shipped gains. Not met: the paper
-    profile's soft gains (ALT_KP 0.5) give 0.66-0.79 m RMS over four seeds; gains stiff enough (KP 3, KI 1, KD 3:
-    0.25-0.29 m) break the paper's step profile (peak climb 6.8 m/s). Strict: it fails loudly once it holds."""
-    assert wind_hold_rms(1.0) < 0.3
+def test_the_observer_estimates_the_wind_it_cancels():
+    """What the observer cancels is the wind's drag force (B/m)*w: averaged over 0.5 s (the estimate also carries
+    about 0.12 m/s^2 of the barometer's noise, which the vehicle's inertia filters), it follows the true
+    disturbance with the same spread, under a second late, with a correlation above 0.75 at the best lag."""
+    _rms, loop = wind_hold(1.0, seed=2)
+    d_true, d_est = [], []
+    for _ in range(int(60.0 / loop.dt_s)):
+        loop.tick()
+        d_true.append(loop.plant.p.drag_nspm / loop.plant.p.mass_kg * loop.wind.w_mps)
+        d_est.append(loop.core.dob.d_mps2)
+    box = np.ones(int(0.5 / loop.dt_s)) / int(0.5 / loop.dt_s)
+    d_true, d_est = np.convolve(d_true, box, "valid"), np.convolve(d_est, box, "valid")
+    lags = range(0, int(2.0 / loop.dt_s), 5)
+    corr = [float(np.corrcoef(d_true[: d_true.size - k], d_est[k:])[0, 1]) for k in lags]
+    best = int(np.argmax(corr))
+    lag_s = lags[best] * loop.dt_s
+    print(f"\ndisturbance {np.std(d_true):.3f} m/s^2 sigma, estimate {np.std(d_est):.3f}: correlation {corr[best]:.3f}"
+          f" {lag_s:.2f} s late")  # fmt: skip
+    assert corr[best] > 0.75
+    assert 0.2 <= lag_s <= 1.5
+    assert 0.7 < np.std(d_est) / np.std(d_true) < 1.3
+
+
+@pytest.mark.parametrize("mass_kg", [2.4, 2.6])
+def test_a_wrong_mass_is_a_constant_disturbance_the_observer_removes(mass_kg):
+    """The vehicle 4 % lighter or heavier than VEH_MASS says: the observer's estimate settles on the acceleration
+    the model gets wrong, g*(1 - m/2.5) at rest (with the integrator's small share; averaged over 20 s, as the
+    barometer's noise moves it by about 0.07 m/s^2), and the hold comes back to 10 m; the paper's loop
+    stays about 2 m off: d/Kp less the integral (ALT_KI*ALT_IMAX = 0.025 m/s^2), and the D term pushing on the
+    climb estimate, which the filter, blind to d, biases by about 1.2 s*d."""
+
+    def fly(**params):
+        """From 40 to 60 s after the takeoff command: the mean altitude error, the mean of the observer's estimate
+        less the integral. (Without the observer the heavier vehicle never even ends its takeoff.)"""
+        loop = ClosedLoop(ParamSet(params), plant_params=PlantParams(mass_kg=mass_kg), seed=3)
+        loop.arm_and_takeoff(10.0)
+        loop.run_for(40.0)
+        err, cancel = [], []
+        for _ in range(int(20.0 / loop.dt_s)):
+            out = loop.tick()
+            err.append(loop.plant.alt_m - 10.0)
+            cancel.append((loop.core.dob.d_mps2 if loop.core.dob else 0.0) - out.terms.i_mps2)
+        return float(np.mean(err)), float(np.mean(cancel))
+
+    err, cancel = fly()
+    d_true = 9.81 * (1.0 - mass_kg / 2.5)  # at rest the thrust is the true weight: d = g - T/m_model
+    print(f"\nmass {mass_kg} kg: cancelled {cancel:+.4f} m/s^2 (the model's error {d_true:+.4f}), hold {err:+.4f} m")
+    assert cancel == pytest.approx(d_true, rel=0.02)
+    assert abs(err) < 0.01
+    paper_err, _ = fly(ALT_DOB_EN=0)
+    print(f"without the observer: hold {paper_err:+.3f} m")
+    assert abs(paper_err) > 0.5
 
 
 def test_sensors_and_sources_off_leave_a_seeded_flight_as_it_was():

@@ -47,14 +47,36 @@ def test_r_sweep_shows_three_regimes(report):
     assert balanced["alt_rmse_m"] == min(r["alt_rmse_m"] for r in rows.values())
 
 
-def test_paper_profile(report):
-    s = report["step_paper"]
+def assert_paper_profile(s):
     assert s["overshoot_pct"] <= 0.5
     assert 2.0 <= s["peak_climb_mps"] <= 3.0
     assert s["t_within_2pct_s"] <= 12.0
     assert s["t_within_0p5pct_s"] <= 20.0
     assert s["thrust_saturated_s"] <= 0.5
     assert s["thrust_max_n"] <= s["thrust_limit_n"]
+
+
+def test_paper_profile(report):
+    assert_paper_profile(report["step_paper"])
+
+
+def test_the_shipped_observer_keeps_the_paper_profile(report):
+    """Must-show 5's other half: the shipped parameters (the disturbance observer on) fly the raw step within the
+    paper's figures, and within a few hundredths of the paper's loop on each."""
+    paper, shipped = report["step_paper"], report["step_shipped"]
+    assert report["dob"]["ALT_DOB_EN"] == 1
+    assert_paper_profile(shipped)
+    assert abs(shipped["overshoot_pct"] - paper["overshoot_pct"]) < 0.05
+    assert abs(shipped["peak_climb_mps"] - paper["peak_climb_mps"]) < 0.05
+    for key in ("t_within_2pct_s", "t_within_0p5pct_s"):
+        assert abs(shipped[key] - paper[key]) <= 0.1, key
+
+
+def test_beyond_the_paper_wind(report):
+    rows = {r["case"]: r for r in report["beyond_wind"]}
+    paper, shipped = rows["paper loop (ALT_DOB_EN 0)"], rows["shipped (disturbance observer)"]
+    assert shipped["hold_rms_m"] < 0.3 < paper["hold_rms_m"]
+    assert "## Beyond the paper: vertical wind" in (report["_out"] / "report.md").read_text()
 
 
 def test_shaped_profile(report):
@@ -67,7 +89,7 @@ def test_report_files_written(report):
     out = report["_out"]
     assert (out / "report.md").read_text().startswith("# vtol-sitl")
     pngs = sorted(p.name for p in out.glob("*.png"))
-    assert len(pngs) == 5 and all((out / p).stat().st_size > 10_000 for p in pngs)  # the paper's 4, beyond's 1
+    assert len(pngs) == 6 and all((out / p).stat().st_size > 10_000 for p in pngs)  # the paper's 4, beyond's 2
     assert "## Beyond the paper: baro drift" in (out / "report.md").read_text()
 
 

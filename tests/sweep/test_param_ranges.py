@@ -61,7 +61,7 @@ def test_every_parameter_is_flown_or_has_a_reason():
     [
         ("ALT_KP", 0.0, "ALT_KP: 0 outside [0.33, 1.1] 1/s^2"),
         ("ALT_KD", 0.0, "ALT_KD: 0 outside [1.1, 2.4] 1/s"),
-        ("ALT_KI", 5.0, "ALT_KI: 5 outside [0, 0.7] 1/s^3"),
+        ("ALT_KI", 5.0, "ALT_KI: 5 outside [0, 0.6] 1/s^3"),
         ("DISARM_DELAY", 1.4e-45, "DISARM_DELAY: 1.4013e-45 is a subnormal REAL32: use 0 or a normal number"),
         ("MOT_SPIN_ARM", 1.4e-45, "MOT_SPIN_ARM: 1.4013e-45 is a subnormal REAL32: use 0 or a normal number"),
         ("MOT_SPIN_ARM", -1e-40, "is a subnormal REAL32"),
