@@ -97,8 +97,11 @@ class AltitudeController:
             return thrust_max, 1
         return t, 0
 
-    def update(self, alt_m: float, climb_mps: float, setpoint: Setpoint, dt_s: float) -> tuple[float, ControlTerms]:
-        """One tick. Returns (u_cmd, terms). Refused input returns the previous command, ``terms.valid`` false."""
+    def update(
+        self, alt_m: float, climb_mps: float, setpoint: Setpoint, dt_s: float, cancel_mps2: float = 0.0
+    ) -> tuple[float, ControlTerms]:
+        """One tick. Returns (u_cmd, terms). Refused input returns the previous command, ``terms.valid`` false.
+        ``cancel_mps2``: an acceleration to cancel through the feed-forward (the disturbance observer's estimate)."""
         isfinite = math.isfinite
         sp_alt_m, sp_climb_mps, sp_accel_mps2 = setpoint
         if (
@@ -124,8 +127,8 @@ class AltitudeController:
         p = g.kp * e_z
         d = g.kd * e_v
         # Feed-forward of the reference's acceleration plus the drag its climb rate will meet (B/m·ż_ref),
-        # so a shaped climb is tracked without a steady lag; zero for the paper's raw step.
-        ff = sp_accel_mps2 + model.drag_nspm / model.mass_kg * sp_climb_mps
+        # so a shaped climb is tracked without a steady lag; zero for the paper's raw step. Less what is cancelled.
+        ff = sp_accel_mps2 - cancel_mps2 + model.drag_nspm / model.mass_kg * sp_climb_mps
         xi_old = self.integral_ms
         xi = clamp(xi_old + e_z * dt_s, g.i_min_ms, g.i_max_ms)
         a_cmd = ff + p + ki * xi + d

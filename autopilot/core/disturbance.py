@@ -31,8 +31,10 @@ What it learns from:
   reading its output back would close a loop with no measurement in it whenever the filter leans on a slow
   source (GPS alone), and a GPS or rangefinder glitch in the estimate would read as an acceleration. The
   barometer's offset (its drift, the baro-bias state) moves slowly and has no second derivative to speak of.
-- Not a step: a residual over ``JUMP_M`` is the barometer stepping (a re-zero), not motion. The observer
-  re-anchors on it and keeps its estimate.
+- Not a step: a residual over ``JUMP_M`` and over ``JUMP_SIGMAS`` times the residuals' own RMS (kept over about
+  a second: the barometer's noise, 0.05-0.3 m) is the barometer stepping (a re-zero), not motion. The observer
+  re-anchors on it and keeps its estimate. (A fixed 0.5 m took a 0.3 m-noise barometer's every tenth sample for a
+  step: 60 % overshoots in the robustness sweep.)
 - Not the ground: in the last ``LAND_FADE_M`` of a landing, and whenever the core's ground-contact hint holds (the
   estimate within 5 cm of the ground with the thrust below the weight), it learns nothing and its estimate fades
   over ``FADE_S``, so the touchdown is the paper's loop's. Holding the estimate there instead froze a moment of
@@ -57,7 +59,9 @@ import math
 from .errors import ConfigError
 from .model import VehicleModel
 
-JUMP_M = 0.5  # a residual this large is the barometer stepping, not the vehicle moving
+JUMP_M = 0.5  # a residual this large, and JUMP_SIGMAS times the residuals' RMS, is the barometer stepping
+JUMP_SIGMAS = 6.0
+JUMP2_M2, JUMP_SIGMAS2 = JUMP_M * JUMP_M, JUMP_SIGMAS * JUMP_SIGMAS
 ANCHOR_S = 0.1  # without a barometer sample for this long the observer stops learning
 FADE_S = 1.0  # and its estimate fades to zero with this time constant
 LAND_FADE_M = 1.0  # landing below this estimated height it learns nothing and fades (the ground is no disturbance)
@@ -87,6 +91,7 @@ class DisturbanceObserver:
         l1 = 2.0 * w - beta  # (s + w)(s^2 + w s + w^2) = s^3 + 2w s^2 + 2w^2 s + w^3
         self.gains = (l1, 2.0 * w * w - beta * l1, w * w * w)
         self._inv_mass = 1.0 / model.mass_kg
+        self._g = model.gravity_mps2
 
     def reset(self, climb_mps: float = 0.0) -> None:
         """Forget: the estimate is zero and the next barometer sample anchors the altitude."""
@@ -94,6 +99,7 @@ class DisturbanceObserver:
         self._since_s = 0.0  # since the last barometer sample
         self._last_z = math.nan
         self._repeats = 0  # barometer samples equal to the one before
+        self._r2 = self._jump2 = 0.0  # the mean square of the residuals, over about MEAN_S, and JUMP_SIGMAS² of it
         self._learning = True
 
     def _stop_learning(self, dt_s: float) -> float:
@@ -113,35 +119,40 @@ class DisturbanceObserver:
 
     def update(self, baro_alt_m: float, thrust_n: float, dt_s: float) -> float:
         """Advance one interval with the applied thrust, then correct with the sample if there is one; returns the
-        clamped estimate (m/s²)."""
+        clamped estimate (m/s²). Every tick in flight runs it: members read twice are bound to locals."""
         v, d = self.climb_mps, self.d_mps2
-        accel = thrust_n * self._inv_mass - self.model.gravity_mps2 - self._beta * v + d
-        self.alt_m += dt_s * (v + 0.5 * dt_s * accel)
-        self.climb_mps = v + dt_s * accel
-        since = self._since_s = self._since_s + dt_s
+        accel = thrust_n * self._inv_mass - self._g - self._beta * v + d
+        h = self.alt_m + dt_s * (v + 0.5 * dt_s * accel)
+        v += dt_s * accel
+        since = self._since_s + dt_s
         if baro_alt_m != baro_alt_m:  # NaN: no sample this tick
+            self.alt_m, self.climb_mps, self._since_s = h, v, since
             return self._stop_learning(dt_s) if since > ANCHOR_S else d
         self._since_s = 0.0
         if baro_alt_m == self._last_z:
             self._repeats += 1
             if self._repeats >= STALE_SAMPLES:  # stuck: as good as no barometer
-                self.alt_m = baro_alt_m
+                self.alt_m, self.climb_mps = baro_alt_m, v
                 return self._stop_learning(dt_s)
         else:
             self._repeats = 0
             self._last_z = baro_alt_m
-        r = baro_alt_m - self.alt_m
-        if not -JUMP_M < r < JUMP_M or not self._learning:
-            # The first sample, a step in the barometer (NaN alt_m fails the test too), or back after a pause or a
-            # gap: anchor again, keep what is left of the estimate.
-            self.alt_m = baro_alt_m
+        r = baro_alt_m - h
+        r2 = r * r
+        if (r2 > self._jump2 and r2 > JUMP2_M2) or r != r or not self._learning:
+            # The first sample (alt_m NaN), a step in the barometer, or back after a pause or a gap: anchor again,
+            # keep what is left of the estimate.
+            self.alt_m, self.climb_mps = baro_alt_m, v
             self._learning = True
             return d
+        k = since / MEAN_S if since < MEAN_S else 1.0
+        mean_r2 = self._r2 = self._r2 + (r2 - self._r2) * k
+        self._jump2 = JUMP_SIGMAS2 * mean_r2
         l1, l2, l3 = self.gains
-        self.alt_m += since * l1 * r
-        self.climb_mps += since * l2 * r
+        self.alt_m = h + since * l1 * r
+        self.climb_mps = v + since * l2 * r
         d += since * l3 * r
         lim = self.limit_mps2
         d = self.d_mps2 = lim if d > lim else -lim if d < -lim else d
-        self.mean_mps2 += (d - self.mean_mps2) * min(since / MEAN_S, 1.0)
+        self.mean_mps2 += (d - self.mean_mps2) * k
         return d

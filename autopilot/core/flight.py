@@ -359,16 +359,14 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
             if dob is None:
                 u, terms = controller.update(est.alt_m, est.climb_mps, setpoint, dt_s)
             else:
-                # Cancel the estimated disturbance through the feed-forward (see .disturbance); nothing is learnt
-                # on the ground or from a dead-reckoned estimate.
+                # Cancel the estimated disturbance through the feed-forward (see .disturbance). Near the ground
+                # it learns nothing; in flight it reads the barometer's sample if the filter took it.
                 if ground_held or (state == LANDING and est.alt_m < LAND_FADE_M):
                     dob.pause(est.climb_mps, dt_s)
-                else:  # the barometer's sample if the filter took it (see .disturbance)
+                else:
                     z = baro_alt if status is not None and status.accepted else math.nan
                     dob.update(z, model.thrust_coeff_n * u * u, dt_s)
-                sp_alt, sp_climb, sp_accel = setpoint
-                cancel = new_record(Setpoint, (sp_alt, sp_climb, sp_accel - dob.d_mps2))
-                u, terms = controller.update(est.alt_m, est.climb_mps, cancel, dt_s)
+                u, terms = controller.update(est.alt_m, est.climb_mps, setpoint, dt_s, dob.d_mps2)
             if self._failsafes & FS_BARO:
                 controller.integral_ms = xi  # learn nothing from a dead-reckoned estimate
             spool = self.land_detector.spool

@@ -129,3 +129,17 @@ def test_it_fades_from_its_mean_not_from_a_moment_of_noise():
     first = obs.pause(0.0, DT)
     assert abs(obs.mean_mps2 - 0.2) < 0.03  # the mean is the push, 0.5 N / 2.5 kg
     assert abs(first - 0.2) < 0.03 and abs(first - 0.2) < max(abs(spread), 0.03)
+
+
+@pytest.mark.parametrize("noise_m", [0.05, 0.3])
+def test_a_noisy_barometer_is_not_a_string_of_steps(noise_m):
+    """A 0.3 m-noise barometer puts one sample in ten beyond 0.5 m: the step test scales with the residuals' own
+    RMS, so the observer keeps learning and finds the push (a fixed 0.5 m re-anchored on the noise)."""
+    rng = np.random.default_rng(2)
+    plant = VerticalPlant(alt_m=50.0, disturbance=lambda _t: 0.5)
+    obs = DisturbanceObserver(M, 3.0, 2.0)
+    seen = []
+    for _ in range(int(40.0 / DT)):
+        seen.append(obs.update(plant.alt_m + noise_m * rng.standard_normal(), M.weight_n, DT))
+        plant.step(M.u_hover, DT)
+    assert np.mean(seen[int(10.0 / DT) :]) == pytest.approx(0.2, abs=0.02)
