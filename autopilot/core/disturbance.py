@@ -35,19 +35,18 @@ What it learns from:
   a second: the barometer's noise, 0.05-0.3 m) is the barometer stepping (a re-zero), not motion. The observer
   re-anchors on it and keeps its estimate. (A fixed 0.5 m took a 0.3 m-noise barometer's every tenth sample for a
   step: 60 % overshoots in the robustness sweep.)
-- Not the ground: in the last ``LAND_FADE_M`` of a landing, and whenever the core's ground-contact hint holds (the
-  estimate within 5 cm of the ground with the thrust below the weight), it learns nothing and its estimate fades
-  over ``FADE_S``, so the touchdown is the paper's loop's. Holding the estimate there instead froze a moment of
-  its barometer noise (up to 0.25 m/s²) as a push that is not there, which the filter was told of: touchdowns at
-  0.33 m/s.
+- Not the ground: in the last ``LAND_HOLD_M`` of a landing, and whenever the core's ground-contact hint holds (the
+  estimate within 5 cm of the ground with the thrust below the weight), it learns nothing and holds its mean: a
+  mass error or a steady wind is still cancelled at touchdown. (Fading it there instead left the paper's loop to
+  land a vehicle heavier than its model: 308 of 1000 robustness runs over 1 m/s.)
 - Not a gap: with no barometer sample for ``ANCHOR_S`` the estimate fades to zero over ``FADE_S``, leaving the
   paper's loop.
 - Not a stuck barometer: ``STALE_SAMPLES`` samples in a row exactly equal to the one before are stale (PX4's
   ``DataValidator`` counts repeats the same way), as good as none. A barometer that cannot move would tell it that
   every change of thrust is met by an equal disturbance, and it would cancel the controller's own commands.
-- Whenever it stops learning it fades from ``mean_mps2``, its mean over the last second, not from the last
-  value, which carries the barometer's noise (a dead-reckoned descent from a moment of −0.18 m/s² landed 0.9 m
-  early).
+- Whenever it stops learning it holds or fades ``mean_mps2``, its mean over the last second, not the last value,
+  which carries the barometer's noise (a dead-reckoned descent from a moment of −0.18 m/s² landed 0.9 m early; a
+  landing holding a moment of +0.23 m/s² touched down at 0.33 m/s).
 
 The prediction holds the acceleration over the tick; the correction is Euler's (ω·dt = 0.04 at the defaults).
 """
@@ -64,14 +63,14 @@ JUMP_SIGMAS = 6.0
 JUMP2_M2, JUMP_SIGMAS2 = JUMP_M * JUMP_M, JUMP_SIGMAS * JUMP_SIGMAS
 ANCHOR_S = 0.1  # without a barometer sample for this long the observer stops learning
 FADE_S = 1.0  # and its estimate fades to zero with this time constant
-LAND_FADE_M = 1.0  # landing below this estimated height it learns nothing and fades (the ground is no disturbance)
+LAND_HOLD_M = 1.0  # landing below this estimated height it learns nothing and holds its mean (the ground is none)
 STALE_SAMPLES = 10  # this many barometer samples equal to the one before: stuck (PX4's DataValidator counts them too)
 MEAN_S = 1.0  # the time constant of the mean it fades from when it stops learning
 
 
 class DisturbanceObserver:
     """``update(baro_alt_m, thrust_n, dt_s)`` once a tick in flight, with the thrust applied over the last interval
-    and the barometric altitude the filter accepted this tick (NaN if none); ``pause`` instead near the ground;
+    and the barometric altitude the filter accepted this tick (NaN if none); ``hold`` instead near the ground;
     ``reset()`` on the ground. ``d_mps2`` is the clamped estimate (positive pushes up), ``mean_mps2`` its mean
     over the last ``MEAN_S``."""
 
@@ -102,20 +101,21 @@ class DisturbanceObserver:
         self._r2 = self._jump2 = 0.0  # the mean square of the residuals, over about MEAN_S, and JUMP_SIGMAS² of it
         self._learning = True
 
-    def _stop_learning(self, dt_s: float) -> float:
-        """Not learning: from the mean (not a moment of noise), fading to zero."""
+    def _stop_learning(self, dt_s: float, fade: bool = True) -> float:
+        """Not learning: from the mean (not a moment of noise), held or fading to zero."""
         if self._learning:
             self._learning = False
             self.d_mps2 = self.mean_mps2
-        d = self.d_mps2 = self.d_mps2 - self.d_mps2 * min(dt_s / FADE_S, 1.0)
-        self.mean_mps2 = d
-        return d
+        if fade:
+            self.d_mps2 -= self.d_mps2 * min(dt_s / FADE_S, 1.0)
+            self.mean_mps2 = self.d_mps2
+        return self.d_mps2
 
-    def pause(self, climb_mps: float, dt_s: float) -> float:
-        """A tick it must not learn from (near the ground, which may be holding the vehicle): the estimate fades, and
-        the next sample anchors the altitude again, with the filter's ``climb_mps``."""
+    def hold(self, climb_mps: float) -> float:
+        """A tick it must not learn from (near the ground, which may be holding the vehicle): the estimate is held at
+        its mean, and the next sample anchors the altitude again, with the filter's ``climb_mps``."""
         self.alt_m, self.climb_mps = math.nan, climb_mps
-        return self._stop_learning(dt_s)
+        return self._stop_learning(0.0, fade=False)
 
     def update(self, baro_alt_m: float, thrust_n: float, dt_s: float) -> float:
         """Advance one interval with the applied thrust, then correct with the sample if there is one; returns the

@@ -15,7 +15,7 @@ from .alt_sources import AltSources
 from .auto import AutoMission
 from .baro_alt import BaroZero
 from .controller import AltitudeController, ControlTerms, PidGains, Setpoint
-from .disturbance import LAND_FADE_M, DisturbanceObserver
+from .disturbance import LAND_HOLD_M, DisturbanceObserver
 from .estimator import Estimate, EstimatorStatus, KfConfig
 from .health import SensorHealth
 from .hotpath import new_record
@@ -361,8 +361,8 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
             else:
                 # Cancel the estimated disturbance through the feed-forward (see .disturbance). Near the ground
                 # it learns nothing; in flight it reads the barometer's sample if the filter took it.
-                if ground_held or (state == LANDING and est.alt_m < LAND_FADE_M):
-                    dob.pause(est.climb_mps, dt_s)
+                if ground_held or (state == LANDING and est.alt_m < LAND_HOLD_M):
+                    dob.hold(est.climb_mps)
                 else:
                     z = baro_alt if status is not None and status.accepted else math.nan
                     dob.update(z, model.thrust_coeff_n * u * u, dt_s)

@@ -119,7 +119,10 @@ def flight_metrics(r: FlightRecord, landing: bool) -> dict:
         if i_td is not None and i_td > 0:
             m["touchdown_speed_mps"] = float(-r.climb[i_td - 1])
             m["flight_time_s"] = (i_td - k0) * dt
-            k_end = i_td + 1
+            # The estimator's figures stop before touchdown: there the truth stops in one tick and the estimate a
+            # few ticks later, a half-metre-per-second error that one tick (or one 10 Hz sample in SITL) weighs
+            # very differently.
+            k_end = i_td
         m["landed_disarmed"] = bool(r.landed_disarmed)
     d_alt = r.est_alt[k0:k_end] - r.alt[k0:k_end]
     m["est_alt_rms_m"] = _rms(d_alt)

@@ -84,7 +84,7 @@ def metrics_of(
     m = flight_metrics(rec, landing=sc.kind == "land")
     te, ea, ec = _estimates(tlog)
     t_end = TAKEOFF_AT_S + (m["flight_time_s"] if m["flight_time_s"] is not None else t[-1])
-    w = (te >= TAKEOFF_AT_S) & (te <= t_end)
+    w = (te >= TAKEOFF_AT_S) & (te < t_end)  # touchdown excluded, as in flight_metrics
     d_alt = ea[w] - np.interp(te[w], t, alt)
     d_climb = ec[w] - np.interp(te[w], t, climb)
     m["est_alt_rms_m"] = float(np.sqrt(np.mean(d_alt**2))) if len(d_alt) else None

@@ -5,10 +5,10 @@ lean closed loop's for the same inputs and seed.
 Tolerance: the two fly the same core on the same barometer noise; they differ only by the sim link carrying the
 pressure as float32 (about 0.5 mm of altitude) and by the estimator's figures being read from the 10 Hz telemetry
 in SITL rather than every tick. So trajectory figures agree to 2 mm (0.05 % of overshoot), event times to one
-tick (0.01 s) and estimator figures to 1 cm: all far inside the barometer's 0.05-0.2 m noise. The disturbance
-observer reads the raw barometer through gains up to w^3 = 64 s^-3, so the float32 half-millimetre reaches the
-thrust: with it on (the default) the touchdown speeds differ by up to 4 mm/s and the climb estimate's RMS by up to
-9 mm/s (with ALT_DOB_EN 0: 0.01 and 1 mm/s), hence 5 mm/s and 1.5 cm/s for those two."""
+tick (0.01 s) and estimator figures to 1 cm: all far inside the barometer's 0.05-0.2 m noise. (Measured with the
+disturbance observer on: 0.02 mm/s on touchdown, 0.1 mm/s on the climb estimate's RMS, 1.6 mN on thrust. The
+estimator's figures leave out the touchdown tick, where the estimate errs by about 0.5 m/s for a tick: it once
+weighed one 10 Hz sample in 150 in SITL and one tick in 1500 in the lean loop.)"""
 
 from __future__ import annotations
 
@@ -47,13 +47,13 @@ TOL = {
     "peak_alt_m": 0.002,
     "peak_climb_mps": 0.002,
     "max_thrust_n": 0.01,
-    "touchdown_speed_mps": 0.005,
+    "touchdown_speed_mps": 0.002,
     "time_to_reach_s": 0.0101,
     "rise_time_s": 0.0101,
     "settling_time_s": 0.0101,
     "flight_time_s": 0.0101,
     "est_alt_rms_m": 0.01,
-    "est_climb_rms_mps": 0.015,
+    "est_climb_rms_mps": 0.01,
 }
 
 

@@ -126,7 +126,7 @@ def test_it_fades_from_its_mean_not_from_a_moment_of_noise():
         obs.update(plant.alt_m + 0.1 * rng.standard_normal(), M.weight_n, DT)
         plant.step(M.u_hover, DT)
     spread = obs.d_mps2 - 0.2
-    first = obs.pause(0.0, DT)
+    first = obs.hold(0.0)
     assert abs(obs.mean_mps2 - 0.2) < 0.03  # the mean is the push, 0.5 N / 2.5 kg
     assert abs(first - 0.2) < 0.03 and abs(first - 0.2) < max(abs(spread), 0.03)
 
