@@ -19,7 +19,9 @@ FLIGHT_S = 60.0
 HOLD_STARTS_S = 6.2  # the pre-arm wait and the climb to 10 m before the hold
 BENCH_SPEC = {
     "sweep": {"scenario": "takeoff", "seed": 1},
-    "scenario": {"alt_m": 10.0, "hold_s": 5.0},
+    # A fixed schedule (take off at 3 s, 12 s of flight): every run flies the same vehicle time, so runs/s measures
+    # the machine, not how soon a controller reaches its band (a waiting run used to fly on to its timeout).
+    "scenario": {"alt_m": 10.0, "step_s": 12.0},
     "vary": {"sim.mass": {"uniform": [2.3, 2.7]}, "sim.baro_noise": {"uniform": [0.05, 0.2]}},
 }
 
@@ -68,7 +70,7 @@ def run_bench(runs: int = 200) -> dict:
         "realtime_factor_1_worker": rtf["realtime_factor"],
     }
     out["text"] = (
-        f"vtol-sweep --bench: {runs} runs (takeoff to 10 m, 5 s hold): {one:.1f} runs/s on 1 worker, "
+        f"vtol-sweep --bench: {runs} runs (takeoff to 10 m, 12 s of flight): {one:.1f} runs/s on 1 worker, "
         f"{two:.1f} runs/s on 2 (speed-up {two / one:.2f}; per worker {rtf_one:.0f}x and {rtf_two:.0f}x real time "
         f"in the sweep); one worker flies a {rtf['vehicle_s']:.0f} s flight at {rtf['realtime_factor']:.0f}x real time"
     )
