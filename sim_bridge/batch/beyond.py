@@ -37,6 +37,18 @@ CASES = (
 )
 
 
+def _hold_trace(loop: ClosedLoop, hold_s: float) -> dict:
+    """Take off to TARGET_M, settle 5 s, hold ``hold_s``: the hold's trace, its time from 0."""
+    loop.arm_and_takeoff(TARGET_M)
+    loop.run_until(lambda o: o.state == FlightState.IN_AIR, 30.0)
+    loop.run_for(5.0)
+    k0 = loop.k
+    loop.run_for(hold_s)
+    a = {k: v[k0:] for k, v in loop.trace.arrays().items()}
+    a["t"] = a["t"] - a["t"][0]
+    return a
+
+
 def drift_experiment(seed: int = 7) -> tuple[list, dict]:
     """(one figures row per case, traces by case label)."""
     rows, traces = [], {}
@@ -44,13 +56,7 @@ def drift_experiment(seed: int = 7) -> tuple[list, dict]:
         params = ParamSet({"ALT_SRC_GPS": gps_on, "ALT_GPS_NOISE": gps.noise_m})
         loop = ClosedLoop(params, baro=BaroConfig(drift_mps=DRIFT_MPS), gps=gps, seed=seed)
         loop.run_for(GROUND_S)  # the GPS origin averages the fixes on the ground
-        loop.arm_and_takeoff(TARGET_M)
-        loop.run_until(lambda o: o.state == FlightState.IN_AIR, 30.0)
-        loop.run_for(5.0)
-        k0 = loop.k
-        loop.run_for(HOLD_S)
-        a = {k: v[k0:] for k, v in loop.trace.arrays().items()}
-        a["t"] = a["t"] - a["t"][0]
+        a = _hold_trace(loop, HOLD_S)
         err = a["est_alt"] - a["alt"]
         bias_err = a["est_bias"] - a["baro_drift"]
         rows.append(
@@ -118,13 +124,7 @@ def wind_experiment(seed: int = 7) -> tuple[list, dict]:
     rows, traces = [], {}
     for label, params in WIND_CASES:
         loop = ClosedLoop(ParamSet(params), wind=WindConfig(sigma_mps=WIND_SIGMA_MPS), seed=seed)
-        loop.arm_and_takeoff(TARGET_M)
-        loop.run_until(lambda o: o.state == FlightState.IN_AIR, 30.0)
-        loop.run_for(5.0)
-        k0 = loop.k
-        loop.run_for(WIND_HOLD_S)
-        a = {k: v[k0:] for k, v in loop.trace.arrays().items()}
-        a["t"] = a["t"] - a["t"][0]
+        a = _hold_trace(loop, WIND_HOLD_S)
         err = a["alt"] - TARGET_M
         rows.append(
             {
