@@ -228,9 +228,9 @@ def test_the_stored_mission_flies_and_each_reached_item_is_logged_in_the_tick_th
     assert c.command(M.MAV_CMD_MISSION_START, 0, 0) == M.MAV_RESULT_ACCEPTED
     c.wait(lambda s: s.armed and s.landed in ("TAKEOFF", "IN_AIR"), 20.0, "in the air")
     c.wait_landed(vehicle_s=60.0)
-    # Over the lossy link a REACHED may be lost (it is not sent again): what arrived is in order, and the tlog
-    # below has them all.
-    assert reached and set(reached) <= {1, 2} and reached == sorted(reached)
+    # Over the lossy link a REACHED may be lost (it is not sent again; both were, once, in a CI run under load):
+    # what arrived is in order, and the tlog below has them all.
+    assert set(reached) <= {1, 2} and reached == sorted(reached)
     v.stop_autopilot(kill=False)  # the tlog closed and complete
     events = tlog_events(v.tlogs()[-1])
     at = {(kind, seq): t for t, kind, seq in reversed(events)}  # the first of each
