@@ -10,6 +10,8 @@ import time
 
 from pymavlink import mavutil
 
+UDP_RCVBUF_BYTES = 4 << 20  # a UDP link's receive buffer (see open_link)
+
 
 class Deadline:
     """A wall-clock budget: ``seconds`` counted from ``start`` (``time.monotonic()``; default: now)."""
@@ -60,7 +62,7 @@ def open_link(url: str, source_system: int, source_component: int, connect_s: fl
             probe.connect(addr)
         finally:
             probe.close()
-    return mavutil.mavlink_connection(
+    conn = mavutil.mavlink_connection(
         url,
         source_system=source_system,
         source_component=source_component,
@@ -68,3 +70,10 @@ def open_link(url: str, source_system: int, source_component: int, connect_s: fl
         autoreconnect=True,
         retries=0,
     )
+    sock = getattr(conn, "port", None)
+    if isinstance(sock, socket.socket) and sock.type == socket.SOCK_DGRAM:
+        # A lockstep vehicle at full speed sends thousands of messages a wall second; the default receive buffer
+        # (208 KiB on Linux) overflows while a script is busy, and a COMMAND_ACK was lost that way in a CI run.
+        # The kernel caps the request at net.core.rmem_max.
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, UDP_RCVBUF_BYTES)
+    return conn

@@ -17,6 +17,8 @@ from pathlib import Path
 
 import pytest
 
+from gcs_scripts.errors import CommandError
+
 pytestmark = pytest.mark.sitl
 
 WALL_S = 240.0  # generous: two cores shared with other test runs
@@ -51,8 +53,16 @@ def url(sitl) -> str:
 
 def fly_to(client, alt_m: float) -> None:
     client.wait_ready(vehicle_s=20.0)
-    client.arm()
-    client.takeoff(alt_m)
+    for attempt in range(3):
+        client.arm()
+        try:
+            client.takeoff(alt_m)
+            break
+        except CommandError as exc:
+            # At full lockstep speed DISARM_DELAY (10 vehicle s) can pass between the arm's ACK and the takeoff
+            # under load, and ArduCopter's auto-disarm is right to disarm: arm again. Anything else is a failure.
+            if "Auto-disarm" not in str(exc) or attempt == 2:
+                raise
     client.wait_altitude(alt_m, 0.3, 1.0, vehicle_s=40.0, truth=True)
 
 
