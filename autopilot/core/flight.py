@@ -1,8 +1,8 @@
 """The transport-agnostic flight core: one ``step(inputs, dt_s) -> outputs`` for every runner.
 
-It owns the barometer zero, the Kalman filter, the reference generator, the PID controller, flight modes
-(ArduCopter's: see :mod:`.modes`; AUTO's missions: :mod:`.auto`), the landed-state machine, the land detector and
-auto-disarm. The MAVLink
+It owns the barometer zero, the Kalman filter, the disturbance observer, the reference generator, the PID
+controller, flight modes (ArduCopter's: see :mod:`.modes`; AUTO's missions: :mod:`.auto`), the landed-state
+machine, the land detector and auto-disarm (:mod:`.landed`). The MAVLink
 shell and the in-process runner both call it; nothing here reads a clock.
 Commands return a :class:`CommandResult`; refusals say why. Events (for STATUSTEXT) are queued.
 """
@@ -20,6 +20,7 @@ from .estimator import Estimate, EstimatorStatus, KfConfig
 from .health import SensorHealth
 from .hotpath import new_record
 from .land_detector import LandDetector
+from .landed import LANDING, ON_GROUND, LandedStates  # the states the tick compares with
 from .model import VehicleModel
 from .modes import NOT_ARMABLE, ModeCommands
 from .params import ParamSet
@@ -38,20 +39,15 @@ from .reference import ReferenceGenerator, ReferenceLimits
 
 __all__ = ["CoreInputs", "CoreOutputs", "CoreStatus", "Failsafe", "FlightCore", "FlightState", "Mode", "Severity"]
 
-TAKEOFF_DONE_M = 0.1
 BARO_ZERO_S = 1.0
 CONVERGED_FUSIONS = 20
 CONVERGED_VAR_M2 = 0.5
 EKF_VAR_MAX_M2 = 1e4
-BARO_LOST_MARGIN_M = 1.5
 GROUND_SETPOINT = Setpoint(0.0)  # the setpoint reported while the motors are off or idle
-# The states the tick compares with, as module constants: an enum member's lookup through its class costs
-# more than the comparison.
-ON_GROUND, TAKEOFF, LANDING = FlightState.ON_GROUND, FlightState.TAKEOFF, FlightState.LANDING
 isfinite = math.isfinite
 
 
-class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
+class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources, LandedStates):
     """The vehicle software, transport-agnostic. Build it from a :class:`ParamSet`."""
 
     def __init__(self, params: ParamSet | None = None) -> None:
@@ -382,41 +378,3 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
             self.mode, state, self.armed, self._status_for(fresh, est), gps.last, self.battery.state,
             self.mission_status, self.fusion_status,
         ))  # fmt: skip
-
-    def _update_state(self, est: Estimate, dt_s: float) -> None:
-        """The landed-state machine, while armed."""
-        state = self.state
-        if state == ON_GROUND:
-            delay = self._disarm_delay_s
-            self._disarm_timer_s += dt_s
-            if delay > 0.0 and self._disarm_timer_s >= delay:
-                self._disarm("Auto-disarm: landed")
-            return
-        if state == TAKEOFF:
-            if est.alt_m >= self.target_alt_m - max(TAKEOFF_DONE_M, 0.01 * self.target_alt_m):
-                self._set_state(FlightState.IN_AIR)
-                self._event(Severity.INFO, "Takeoff complete")
-            elif self._state_time_s >= self._tkoff_timeout_s and est.alt_m < 0.5:
-                self._event(Severity.WARNING, "Takeoff timed out: landing")
-                self.set_mode(Mode.LAND)
-            return
-        if state != LANDING:
-            return  # IN_AIR: the modes and failsafes move it on
-        if self._failsafes & FS_BARO:
-            # Without a barometer the estimate keeps descending after touchdown: once it is well below the
-            # ground the vehicle has been down for a while (LAND_SPEED·t of margin); cut the motors.
-            # The normal land detector below also works: the dead-reckoned estimate stops at the ground
-            # once the thrust is below the weight (the filter's ground contact hint).
-            if est.alt_m < -(BARO_LOST_MARGIN_M + 0.1 * self._baro_lost_alt_m):
-                self._event(Severity.CRITICAL, "Baro lost: landed by dead reckoning")
-                self._disarm("Disarming motors")
-                return
-        model = self.model
-        climb, sink = (self._detector_climb(est.climb_mps), self._sink_mps) if self._fusing else (
-            est.climb_mps, self._land_speed)  # fmt: skip
-        if self.land_detector.update(dt_s, climb, model.thrust_n(self.u), model.weight_n, sink):
-            # As ArduCopter's LAND mode does: disarm as soon as the land detector is sure.
-            self._event(Severity.INFO, "Landed")
-            if self._auto_active:
-                self._auto_landed()
-            self._disarm("Disarming motors")
