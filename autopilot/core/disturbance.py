@@ -56,6 +56,7 @@ from __future__ import annotations
 import math
 
 from .errors import ConfigError
+from .hotpath import clamp
 from .model import VehicleModel
 
 JUMP_M = 0.5  # a residual this large, and JUMP_SIGMAS times the residuals' RMS, is the barometer stepping
@@ -92,9 +93,9 @@ class DisturbanceObserver:
         self._inv_mass = 1.0 / model.mass_kg
         self._g = model.gravity_mps2
 
-    def reset(self, climb_mps: float = 0.0) -> None:
+    def reset(self) -> None:
         """Forget: the estimate is zero and the next barometer sample anchors the altitude."""
-        self.alt_m, self.climb_mps, self.d_mps2, self.mean_mps2 = math.nan, climb_mps, 0.0, 0.0
+        self.alt_m, self.climb_mps, self.d_mps2, self.mean_mps2 = math.nan, 0.0, 0.0, 0.0
         self._since_s = 0.0  # since the last barometer sample
         self._last_z = math.nan
         self._repeats = 0  # barometer samples equal to the one before
@@ -153,6 +154,6 @@ class DisturbanceObserver:
         self.climb_mps = v + since * l2 * r
         d += since * l3 * r
         lim = self.limit_mps2
-        d = self.d_mps2 = lim if d > lim else -lim if d < -lim else d
+        d = self.d_mps2 = clamp(d, -lim, lim)
         self.mean_mps2 += (d - self.mean_mps2) * k
         return d

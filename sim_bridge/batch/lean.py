@@ -19,7 +19,7 @@ from autopilot.core.flight import CoreInputs, FlightCore, Mode
 from autopilot.core.hotpath import new_record
 from autopilot.core.mission import ALT_CMDS, AMSL_FRAMES, HOLD_CMDS, Mission, MissionItem, MissionState
 from autopilot.core.params import ParamSet
-from sim_bridge.plant.baro import isa_pressure_hpa, isa_temperature_c
+from sim_bridge.plant.baro import BaroConfig, isa_pressure_hpa, isa_temperature_c
 from sim_bridge.plant.dynamics import PlantParams, VerticalPlant
 from sim_bridge.plant.faults import SensorFaults
 
@@ -65,13 +65,14 @@ class Scenario:
 
 @dataclass(frozen=True)
 class SimTruth:
-    """The simulated vehicle and its sensors, named as ``vtol-sim``'s options (``mass`` is ``--mass``...)."""
+    """The simulated vehicle and its sensors, named as ``vtol-sim``'s options (``mass`` is ``--mass``...); the
+    defaults are the plant's and the barometer's."""
 
-    mass: float = 2.5
-    ku: float = 30.0
-    drag: float = 0.5
-    baro_noise: float = 0.1
-    field_amsl: float = 0.0
+    mass: float = PlantParams.mass_kg
+    ku: float = PlantParams.thrust_coeff_n
+    drag: float = PlantParams.drag_nspm
+    baro_noise: float = BaroConfig.noise_std_m
+    field_amsl: float = BaroConfig.field_amsl_m
     gust_n: float = 0.0
     gust_at: float = 0.0
     gust_for: float = 1e9
