@@ -10,7 +10,7 @@ truth (SIM_STATE) when the log has it, otherwise the estimate.
 - overshoot: the highest point beyond the target, % of the step
 - settling time: takeoff → inside the band for the rest of the step; the hold is from then to the step's end,
   and hold RMS / max are of (altitude − target) over it
-- estimator RMS: estimate (LOCAL_POSITION_NED) − truth, altitude and climb rate, from takeoff to touchdown
+- estimator RMS: estimate (LOCAL_POSITION_NED) − truth, altitude and climb rate, from takeoff to before touchdown
 - touchdown speed: the true sink rate at the last instant in the air (or the estimate's, without truth)
 - a mission flown: per item reached, its target, the altitude error then and the hold (:mod:`..mission_report`)
 
@@ -197,7 +197,9 @@ def analyze(log: FlightLog, target: float | None = None, band_pct: float = 2.0) 
     if use_truth and log.has("est"):
         e = log["est"]
         t_last = td[0] if td else float(t[-1])
-        w = (e["t"] >= t0) & (e["t"] <= t_last)
+        # Touchdown left out: there the truth stops in one tick and the estimate some ticks later (a 0.5 m/s
+        # error whose weight would depend on the sample rate); the sweep's figures leave it out the same way.
+        w = (e["t"] >= t0) & (e["t"] < t_last)
         te = e["t"][w]
         d_alt = e["alt"][w] - np.interp(te, t, z)
         d_climb = e["climb"][w] - np.interp(te, t, climb)

@@ -5,7 +5,7 @@ The step runs from the takeoff command to the end of the hold (the land command,
 - overshoot: the highest point beyond the target, % of the step;
 - settling time: takeoff → inside the band for the rest of the step; the hold runs from then to the step's end
   (or, with ``hold_from_reach``, from first reaching the band), hold RMS / max of (altitude − target) over it;
-- estimator RMS: estimate − truth, altitude and climb rate, from takeoff to touchdown;
+- estimator RMS: estimate − truth, altitude and climb rate, from takeoff to the tick before touchdown;
 - touchdown speed: the true sink rate at the last tick in the air; max thrust k_u·u² against THR_MAX_G·m·g
   (paper eq. 12, 14) and the time spent within 0.1 % of that limit.
 Figures a flight cannot give (no landing, never settled) are None.
