@@ -91,7 +91,7 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources, LandedStat
     # -- configuration -------------------------------------------------------------------------------
     def _configure(self) -> None:
         p = self.params
-        self.model = VehicleModel(p["VEH_MASS"], 9.81, p["VEH_KU"], p["VEH_DRAG"], p["THR_MAX_G"])
+        self.model = VehicleModel.from_params(p)
         self.gains = PidGains(p["ALT_KP"], p["ALT_KI"], p["ALT_KD"], -p["ALT_IMAX"], p["ALT_IMAX"])
         self.kf_config = KfConfig(q_alt=p["KF_Q_ALT"], q_climb=p["KF_Q_CLIMB"], r_alt=p["KF_R"], gate_nis=p["KF_GATE"])
         self.ref_limits = ReferenceLimits(p["ALT_CLIMB_MAX"], p["ALT_SINK_MAX"], p["ALT_ACC_MAX"])

@@ -10,8 +10,17 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Protocol
 
 from .errors import ConfigError
+
+GRAVITY_MPS2 = 9.81  # the one value of g (paper Table 1): the model, the plant and the tools import it
+
+
+class NamedValues(Protocol):
+    """What :meth:`VehicleModel.from_params` reads: values by parameter name (a ``ParamSet``, a dict)."""
+
+    def __getitem__(self, name: str, /) -> float: ...
 
 
 @dataclass(frozen=True)
@@ -23,7 +32,7 @@ class VehicleModel:
     """
 
     mass_kg: float = 2.5
-    gravity_mps2: float = 9.81
+    gravity_mps2: float = GRAVITY_MPS2
     thrust_coeff_n: float = 30.0
     drag_nspm: float = 0.5
     thrust_max_g: float = 3.0
@@ -40,6 +49,12 @@ class VehicleModel:
                 "VehicleModel.thrust_max_g must exceed 1 (the vehicle must be able to climb), "
                 f"got {self.thrust_max_g!r}"
             )
+
+    @classmethod
+    def from_params(cls, p: NamedValues) -> VehicleModel:
+        """The model the autopilot believes in, from its parameters (``VEH_MASS``, ``VEH_KU``, ``VEH_DRAG``,
+        ``THR_MAX_G``; a :class:`~autopilot.core.params.ParamSet` or any mapping with those names)."""
+        return cls(p["VEH_MASS"], GRAVITY_MPS2, p["VEH_KU"], p["VEH_DRAG"], p["THR_MAX_G"])
 
     @cached_property  # derived constants: asked for every tick, computed once (the model is frozen)
     def weight_n(self) -> float:

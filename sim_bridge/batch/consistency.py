@@ -45,7 +45,7 @@ def lag1(x: np.ndarray) -> float:
 
 def monte_carlo(n_runs: int = 200, duration_s: float = 20.0, dt_s: float = 0.01, seed: int = 0) -> dict:
     p = ParamSet()
-    model = VehicleModel(p["VEH_MASS"], 9.81, p["VEH_KU"], p["VEH_DRAG"], p["THR_MAX_G"])
+    model = VehicleModel.from_params(p)
     cfg = KfConfig(q_alt=p["KF_Q_ALT"], q_climb=p["KF_Q_CLIMB"], r_alt=p["KF_R"], gate_nis=p["KF_GATE"])
     gps_gate = HeightGate(p["ALT_GPS_NOISE"] ** 2, 1e9)  # no gate: a consistency test keeps every sample
     rng_gate = HeightGate(p["ALT_RNG_NOISE"] ** 2, 1e9)
