@@ -1,22 +1,13 @@
-"""The dependency table of DESIGN.md section 2, enforced on every module's imports (read from its AST).
+"""The dependency table of the architecture page (docs/architecture.md, its one copy), enforced on every module's
+imports (read from its AST). The rules below are compared with that table, so the page and the rules cannot drift.
 
-| package | may import |
-|---|---|
-| autopilot/core | itself, numpy, scipy |
-| autopilot/wire | autopilot.core, itself, pymavlink, fastcrc (pure bytes: no sockets, selectors or threads) |
-| autopilot/shell | autopilot.core, autopilot.wire, itself; only the CLI imports the composition root (vehicle) |
-| sim_bridge | autopilot.core, autopilot.wire, itself, numpy, scipy, pymavlink, matplotlib, dask, pandas, pyarrow |
-| gcs_scripts | itself, pymavlink, numpy, matplotlib: never autopilot or sim_bridge |
-
-The standard library is allowed everywhere but where a row says otherwise. One exception, on purpose: the pytest
-plugin (``sim_bridge/sitl/pytest_plugin.py``) hands users a ground-station client, so it imports
-``gcs_scripts.client`` (and pytest); a sweep's mission scenario reads its plan file with the ground station's own
-reader (``sim_bridge/sweep/mission_plan.py`` imports ``gcs_scripts.mission_files``), so it flies what an upload would.
+The standard library is allowed everywhere but where a row says otherwise; the page lists the exceptions and why.
 """
 
 from __future__ import annotations
 
 import ast
+import re
 import sys
 from pathlib import Path
 
@@ -52,6 +43,7 @@ EXCEPTIONS = {
 COMPOSITION_ROOT = "autopilot.shell.vehicle"
 MAY_IMPORT_ROOT = {"autopilot.shell.cli"}
 FIRST_PARTY = ("autopilot", "sim_bridge", "gcs_scripts")
+ARCHITECTURE_PAGE = ROOT / "docs" / "architecture.md"
 
 
 def module_name(path: Path, root: Path) -> str:
@@ -146,3 +138,43 @@ def test_the_check_finds_a_broken_rule(tmp_path):
     ):
         assert expected in found
     assert "autopilot.shell.cli imports" not in found
+
+
+def page_tables(page: Path = ARCHITECTURE_PAGE) -> list[list[list[set[str]]]]:
+    """Every markdown table of the page: rows of cells, each cell the set of names it writes in backticks."""
+    tables, rows = [], []
+    for line in page.read_text(encoding="utf-8").splitlines() + [""]:
+        if re.fullmatch(r"\|[|\-: ]+", line):
+            continue  # the separator under the header
+        if line.startswith("|"):
+            rows.append([set(re.findall(r"`([^`]+)`", cell)) for cell in line.strip().strip("|").split("|")])
+        elif rows:
+            tables.append(rows[1:])  # the header row names no package
+            rows = []
+    return tables
+
+
+def page_rules(page: Path = ARCHITECTURE_PAGE) -> tuple[dict[str, tuple[set[str], set[str]]], set[tuple[str, str]]]:
+    """(package -> (may import, never imports), exceptions) as the architecture page writes them."""
+    rules_table, exceptions_table = [t for t in page_tables(page) if t and len(t[0]) in (3, 4)][:2]
+    rules = {next(iter(row[0])): (row[2], row[3]) for row in rules_table}
+    exceptions = {(next(iter(row[0])), next(iter(row[1]))) for row in exceptions_table}
+    return rules, exceptions
+
+
+def test_the_architecture_page_states_these_rules():
+    rules, exceptions = page_rules()
+    assert set(rules) == set(RULES), "docs/architecture.md and RULES list different packages"
+    for package, (first_party, third_party, no_stdlib) in RULES.items():
+        may, never = rules[package]
+        assert may == set(first_party) | third_party, f"{package}: the page's 'may import' differs from RULES"
+        assert never == no_stdlib, f"{package}: the page's 'never imports' differs from RULES"
+    assert exceptions == EXCEPTIONS | {(m, COMPOSITION_ROOT) for m in MAY_IMPORT_ROOT}
+
+
+def test_the_page_check_sees_a_changed_table(tmp_path):
+    """A package dropped from a row of a copy of the page is seen (so the test above can fail)."""
+    text = ARCHITECTURE_PAGE.read_text(encoding="utf-8")
+    changed = tmp_path / "architecture.md"
+    changed.write_text(text.replace("`pymavlink`, `fastcrc` |", "`pymavlink` |", 1), encoding="utf-8")
+    assert page_rules(changed)[0]["autopilot.wire"][0] != page_rules()[0]["autopilot.wire"][0]
