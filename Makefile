@@ -4,14 +4,14 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-$(shell cat pyproject.toml Makefile | cksum | cut -d" " -f1)
 
-.PHONY: demo test lint paper bench clean
+.PHONY: demo test lint docs paper bench clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 
 $(STAMP): $(BIN)/python pyproject.toml
-	$(BIN)/python -m pip install -q -e '.[test]'
+	$(BIN)/python -m pip install -q -e '.[test,docs]'
 	@# MAVProxy headless: its declared deps pull GUI packages (wxPython, opencv, vtk) a console run never
 	@# imports; what it does import headless (pyserial) comes with the test extras above.
 	$(BIN)/python -m pip install -q --no-deps --no-warn-conflicts MAVProxy==1.8.75
@@ -30,6 +30,12 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
+	$(MAKE) docs
+
+# The site (mkdocs.yml, docs/) into build/site; --strict: a warning, or a page naming a module, option or parameter
+# that does not exist (docs/hooks.py), fails it. Material's notice about its successor is left out of the log.
+docs: $(STAMP)
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
 
 # Two pytest-xdist workers, one a core: SITL vehicles claim their own instances, and a module's tests (which
 # often share one vehicle) stay on one worker (--dist loadscope). PYTEST_ARGS="-n 0" runs them in one process.

@@ -120,14 +120,17 @@ def subcommands(p: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser
     return {}
 
 
-def option_strings(p: argparse.ArgumentParser) -> set[str]:
-    return {s for a in p._actions for s in a.option_strings}
+def option_strings(p: argparse.ArgumentParser, hidden: bool = True) -> set[str]:
+    """Its options; ``hidden=False`` leaves out those its help hides (``argparse.SUPPRESS``)."""
+    return {s for a in p._actions if hidden or a.help != argparse.SUPPRESS for s in a.option_strings}
 
 
 @functools.cache
-def all_options() -> frozenset[str]:
+def all_options(hidden: bool = True) -> frozenset[str]:
+    """Every option of every command and subcommand."""
+
     def walk(p: argparse.ArgumentParser) -> Iterator[str]:
-        yield from option_strings(p)
+        yield from option_strings(p, hidden)
         for sub in subcommands(p).values():
             yield from walk(sub)
 
@@ -302,8 +305,11 @@ def _param_problems(span: str) -> list[str]:
     toks = span.split()
     names += [toks[i + 1] for i, t in enumerate(toks[:-1]) if t in ("set", "get") and "param" in toks[:i]]
     ok = parameter_names() | mavlink_names() | FOREIGN_PARAMS
-    return [f"`{n}` is not a parameter of the table, a MAVLink name or an allowed foreign parameter" for n in names
-            if UPPER.fullmatch(n) and n not in ok]
+    return [
+        f"`{n}` is not a parameter of the table, a MAVLink name or an allowed foreign parameter"
+        for n in names
+        if UPPER.fullmatch(n) and n not in ok
+    ]
 
 
 def problems(markdown: str) -> list[str]:

@@ -84,13 +84,3 @@ def test_corrupt_parameter_file_is_set_aside_with_warning(sitl):
     )
     assert c.param_get("ALT_KP") == pytest.approx(0.5)  # defaults loaded
     assert list(sitl.proc.state_dir.glob("params.json.corrupt-*"))
-
-
-def test_readme_parameter_table_is_generated_from_the_table():
-    from pathlib import Path
-
-    from autopilot.core.params import markdown_table
-
-    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
-    stale = "README parameter table is stale: run `python -m autopilot.core.params --markdown`"
-    assert markdown_table() in readme, stale

@@ -1,5 +1,6 @@
-"""The pytest plugin under pytest-xdist: ``python -m pytest -n 2`` runs the README's example test on two workers at
-once, each with vehicles of its own (instance claims: a lock file per instance, its ports checked free)."""
+"""The pytest plugin under pytest-xdist: ``python -m pytest -n 2`` runs the docs' example test
+(docs/pytest-plugin.md) on two workers at once, each with vehicles of its own (instance claims: a lock file per
+instance, its ports checked free)."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from .test_readme_example import readme_example
+from .test_docs_example import docs_example
 
 pytestmark = pytest.mark.sitl
 
@@ -32,13 +33,13 @@ def _record(sitl, name, other):
 """
 
 
-def test_readme_example_under_xdist_two_workers(tmp_path):
+def test_docs_example_under_xdist_two_workers(tmp_path):
     pytest.importorskip("xdist")
     work = tmp_path / "user-project"
     record = tmp_path / "record"
     work.mkdir()
     record.mkdir()
-    example = readme_example()
+    example = docs_example()
     name = example.split("def ", 1)[1].split("(", 1)[0]
     body = RECORD
     for i in range(2):  # the example twice, so each worker flies one; each records who flew it where

@@ -1,5 +1,6 @@
-"""The README's pytest-plugin example, run as a user would: copied into a fresh folder outside the repository
-and run by ``python -m pytest`` there, against the installed package (its ``pytest11`` entry point)."""
+"""The pytest-plugin example of the docs (docs/pytest-plugin.md), run as a user would: copied into a fresh folder
+outside the repository and run by ``python -m pytest`` there, against the installed package (its ``pytest11``
+entry point)."""
 
 from __future__ import annotations
 
@@ -12,31 +13,29 @@ import pytest
 
 pytestmark = pytest.mark.sitl
 
-README = Path(__file__).resolve().parents[2] / "README.md"
-SECTION = "## Testing your own code against vtol-sitl"
+ROOT = Path(__file__).resolve().parents[2]
+PAGE = ROOT / "docs" / "pytest-plugin.md"
 
 
-def readme_example() -> str:
-    text = README.read_text()
-    assert SECTION in text, f"README has no section {SECTION!r}"
-    section = text.split(SECTION, 1)[1].split("\n## ", 1)[0]
-    blocks = re.findall(r"```python\n(.*?)```", section, flags=re.S)
-    assert blocks, "the section has no ```python example"
+def docs_example() -> str:
+    """The page's first ```python block: the complete test file it shows."""
+    blocks = re.findall(r"```python\n(.*?)```", PAGE.read_text(), flags=re.S)
+    assert blocks, f"{PAGE.name} has no ```python example"
     return blocks[0]
 
 
-def test_readme_example_is_short_and_uses_the_fixture():
-    code = readme_example()
+def test_docs_example_is_short_and_uses_the_fixture():
+    code = docs_example()
     body = [line for line in code.splitlines() if line.strip()]
     assert len(body) <= 5 and body[0].startswith("def test_") and "(sitl)" in body[0]
 
 
-def test_readme_example_passes_in_a_fresh_folder(tmp_path):
-    repo = README.parent
+def test_docs_example_passes_in_a_fresh_folder(tmp_path):
+    repo = ROOT
     work = tmp_path / "user-project"
     work.mkdir()
     assert repo not in work.parents
-    (work / "test_example.py").write_text(readme_example())
+    (work / "test_example.py").write_text(docs_example())
     p = subprocess.run(
         [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "test_example.py"],
         cwd=work,
