@@ -84,7 +84,7 @@ DOTTED = re.compile(r"(?<![\w./])(?:autopilot|sim_bridge|gcs_scripts)(?:\.[A-Za-
 PATH = re.compile(r"(?<![\w./-])(?:autopilot|sim_bridge|gcs_scripts|tests|examples|docs)/[\w./*-]*")
 
 
-class _Captured(Exception):
+class _Captured(BaseException):  # not an Exception: a main that catches those must not swallow it
     def __init__(self, parser: argparse.ArgumentParser) -> None:
         super().__init__(parser.prog)
         self.parser = parser
@@ -153,7 +153,8 @@ def _options_table(p: argparse.ArgumentParser) -> list[str]:
         name = ", ".join(a.option_strings) or a.metavar or a.dest
         if a.option_strings and a.nargs != 0:
             name += f" {a.metavar or a.dest.upper()}"
-        default = "" if a.default in (None, False, argparse.SUPPRESS) or a.nargs == 0 else f"`{a.default}`"
+        shown = a.nargs != 0 and a.default is not None and a.default is not argparse.SUPPRESS
+        default = f"`{a.default}`" if shown else ""
         helptext = fmt._expand_help(a) if a.help else ""
         if a.choices and not isinstance(a.choices, dict):
             helptext += f" (one of {', '.join(map(str, a.choices))})"
@@ -282,13 +283,12 @@ def _option_problems(text: str) -> list[str]:
         p = parser(command)
         first_known = option_strings(p)
         for tok in tokens[start:]:
-            subs = subcommands(p)
-            if tok.startswith("-") or tok not in subs:
-                if not tok.startswith("-"):
-                    continue
+            if tok.startswith("-"):
                 break
-            p = subs[tok]
-            first_known = first_known | option_strings(p)
+            if tok in subcommands(p):  # `vtol-gcs mission upload`: the options of the last subcommand named
+                p = subcommands(p)[tok]
+                command = f"{command} {tok}"
+                first_known = first_known | option_strings(p)
     out = []
     for tok in tokens[start:] if command else tokens:
         for j, opt in enumerate(OPTION.findall(tok)):

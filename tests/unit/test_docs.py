@@ -48,9 +48,9 @@ def test_page_names_only_modules_options_and_parameters_that_exist(page):
         ("`vtol-sitl --alt 3`", "option `--alt` is not an option of `vtol-sitl`"),  # vtol-gcs takeoff's, not its
         (
             "```sh\nvtol-gcs takeoff --alt 10 --hold 3 --no-such\n```",
-            "option `--no-such` is not an option of `vtol-gcs`",
+            "option `--no-such` is not an option of `vtol-gcs takeoff`",
         ),
-        ("`vtol-gcs mission upload --alt 3 FILE`", "option `--alt` is not an option of `vtol-gcs`"),
+        ("`vtol-gcs mission upload --alt 3 FILE`", "option `--alt` is not an option of `vtol-gcs mission upload`"),
         ("`autopilot.core.no_such_module`", "`autopilot.core.no_such_module` does not exist"),
         ("`autopilot.core.design.no_such_name`", "no `no_such_name` in `autopilot.core.design`"),
         ("see `sim_bridge/no_such_file.py`", "path `sim_bridge/no_such_file.py` does not exist"),
