@@ -18,7 +18,7 @@ from sim_bridge.plant.wind import WindConfig
 pytestmark = pytest.mark.closed_loop
 
 # A receiver good enough to hold 0.5 m: 0.3 m sigma, errors correlated over 2 s. The sim's default (1.5 m over 30 s)
-# bounds any fused estimate near its own 1.5 m (README, Altitude sources).
+# bounds any fused estimate near its own 1.5 m (docs/sensors-failsafes.md, altitude sources).
 GOOD_GPS = GpsConfig(noise_m=0.3, tau_s=2.0)
 GROUND_S = 30.0  # GPS warm-up on the ground before the drift experiment's takeoff
 

@@ -1,5 +1,6 @@
 """Issue 15 in SITL: MAV_CMD_INJECT_FAILURE on each sensor and type, refused with SIM_FAIL_EN 0; the fused vehicle
-detects or tolerates each failure as the README's table says, keeps flying, and lands at the end.
+detects or tolerates each failure as the table of docs/sensors-failsafes.md says, keeps flying, and lands at the
+end.
 
 One vehicle per sensor runs through the eight types in turn (inject, watch, clear), to keep the suite short."""
 

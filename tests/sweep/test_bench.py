@@ -1,6 +1,6 @@
 """``vtol-sweep --bench`` (issue 14, must-show 5): it reports runs/s with 1 and 2 workers, the speed-up and one
-worker's real-time factor of a 60 s lean flight. The figures themselves depend on the machine (the README's
-Speed section holds them): here only that they are measured and consistent."""
+worker's real-time factor of a 60 s lean flight. The figures themselves depend on the machine (docs/performance.md
+holds them): here only that they are measured and consistent."""
 
 from __future__ import annotations
 
