@@ -1,8 +1,9 @@
 """The parameter table: one declaration per parameter (name ≤ 16 chars, default, unit, range, doc).
 
 Like PX4's ``*_params.yaml`` and ArduPilot's ``@Param`` blocks, this table is the single source: the MAVLink
-parameter protocol serves it (all REAL32 on the wire), the core is configured from it, and the README's
-parameter table is generated from it (``python -m autopilot.core.params --markdown``).
+parameter protocol serves it (all REAL32 on the wire), the core is configured from it, and the docs'
+parameter reference (docs/reference/parameters.md) is generated from it
+(``python -m autopilot.core.params --markdown``).
 Units are SI (m, m/s, s) with one exception: a parameter whose name ArduCopter also uses has ArduCopter's meaning
 and unit (LAND_SPEED cm/s, RTL_ALT cm, RTL_LOIT_TIME ms, MOT_SPIN_ARM, FS_GCS_ENABLE's values...), because a
 ground station shows ArduCopter's description for it. Each row says its unit.
@@ -41,12 +42,12 @@ def _p(*args, **kw) -> ParamSpec:
     return ParamSpec(*args, **kw)
 
 
-# Gains: chosen to reproduce the paper's Fig. 13-14 (see README "Controller gains").
+# Gains: chosen to reproduce the paper's Fig. 13-14 (docs/paper.md, "Controller gains").
 # Ranges: what flies. Each range is the interval around the default where the demo's flight (10 m, a hold with a
 # 1 N gust up or down, land; shaped and raw reference) meets the demo's criteria, found by
-# `python -m sim_bridge.sweep.ranges_study` and rounded inwards (README "Sweeps"). KF_R too: the paper's R = 1e-6
-# ... 1e4 experiments (vtol-paper) build their filters directly, not through this table; and LAND_SPEED, below
-# ArduCopter's 200 cm/s, as faster landings touch down over the demo's 1 m/s.
+# `python -m sim_bridge.sweep.ranges_study` and rounded inwards (docs/sweeps.md, "Every range flies").
+# KF_R too: the paper's R = 1e-6 ... 1e4 experiments (vtol-paper) build their filters directly, not through this
+# table; and LAND_SPEED, below ArduCopter's 200 cm/s, as faster landings touch down over the demo's 1 m/s.
 PARAMS: tuple[ParamSpec, ...] = (
     _p("ALT_KP", 0.5, "1/s^2", 0.33, 1.1, "Altitude error gain Kp of eq. 10 (acceleration per metre of error)"),
     _p("ALT_KI", 0.1, "1/s^3", 0.0, 0.6, "Integral gain Ki of eq. 10"),
@@ -237,7 +238,7 @@ class ParamSet:
 
 
 def markdown_table() -> str:
-    """The README's parameter table, generated from :data:`PARAMS`."""
+    """The parameter reference's table (docs/reference/parameters.md), generated from :data:`PARAMS`."""
     rows = ["| name | default | unit | range | description |", "|---|---|---|---|---|"]
     for s in PARAMS:
         rows.append(f"| `{s.name}` | {s.default:g} | {s.unit} | {s.min:g} … {s.max:g} | {s.doc} |")
