@@ -43,6 +43,7 @@ MISSION_TRANSFER = ("MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSIO
 
 # Vehicle defaults used when the log holds no PARAM_VALUE (the autopilot's documented parameter table).
 DEFAULT_PARAMS = {"VEH_MASS": 2.5, "VEH_KU": 30.0, "THR_MAX_G": 3.0, "TKOFF_ALT": 10.0}
+G_MPS2 = 9.81  # gravity as the autopilot's model has it (gcs_scripts imports no autopilot; a test holds them equal)
 
 
 @dataclass

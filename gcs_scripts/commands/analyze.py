@@ -29,13 +29,12 @@ import numpy as np
 
 from .. import cli_support
 from ..cli_support import Context, GcsError, Result, read_tlog_or_fail
-from ..logread import FlightLog, mavlink
+from ..logread import G_MPS2, FlightLog, mavlink
 from ..mission_report import mission_report, report_table
 
 NAME = "analyze"
 HELP = "rise time, overshoot, settling, hold RMS, estimator RMS and touchdown speed of a flight's .tlog"
 
-G_MPS2 = 9.81
 GROUND_EPS_M = 1e-3  # the plant holds z = 0 on the ground exactly; anything above is in the air
 TAKEOFF_TEXT = re.compile(r"Takeoff to ([-+0-9.]+) m")
 END_COMMANDS = (

@@ -15,14 +15,13 @@ import numpy as np
 
 from .. import cli_support
 from ..cli_support import Context, GcsError, Result, read_tlog_or_fail
-from ..logread import FlightLog, mavlink
+from ..logread import G_MPS2, FlightLog, mavlink
 
 NAME = "plot"
 HELP = (
     "figures from a .tlog: altitude vs reference and truth, climb estimate vs truth, thrust and u, raw baro vs estimate"
 )
 
-G_MPS2 = 9.81
 PHASES = {
     mavlink.MAV_LANDED_STATE_TAKEOFF: ("takeoff", "#fde9c9"),
     mavlink.MAV_LANDED_STATE_IN_AIR: ("in the air", "#e3f0e3"),

@@ -35,6 +35,7 @@ from .metrics import step_metrics
 
 R_VALUES = (0.01, 10000.0, 1e-6)
 RATE_HZ = 100.0
+TABLE_1 = VehicleModel()  # the paper's vehicle (Table 1): the thrust figure's m·g and T_max lines
 
 
 def design_figures() -> dict:
@@ -225,8 +226,8 @@ def _figures(out: Path, tr: dict) -> list[str]:
         ax[1].plot(p["t"], p["est_climb"], color="tab:orange", ls="--", label="estimate")
         ax[1].set_ylabel("climb rate [m/s]")
         ax[2].plot(p["t"], p["thrust"], color="tab:red", label="thrust command")
-        ax[2].axhline(3 * 2.5 * 9.81, color="k", ls=":", label="T_max = 3 m g")
-        ax[2].axhline(2.5 * 9.81, color="grey", ls=":", label="m g")
+        ax[2].axhline(TABLE_1.thrust_max_n, color="k", ls=":", label="T_max = 3 m g")
+        ax[2].axhline(TABLE_1.weight_n, color="grey", ls=":", label="m g")
         ax[2].set_ylabel("thrust [N]")
         ax[2].set_xlabel("time since takeoff command [s]")
         for a in ax:

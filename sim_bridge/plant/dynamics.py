@@ -14,19 +14,21 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 from autopilot.core.hotpath import clamp, new_record
+from autopilot.core.model import VehicleModel
 
 DisturbanceFn = Callable[[float], float]  # time_s -> external vertical force, newtons (positive up)
 
 
 @dataclass(frozen=True)
 class PlantParams:
-    """Physical constants of the simulated vehicle (paper Table 1); may differ from the autopilot's model."""
+    """Physical constants of the simulated vehicle; may differ from the autopilot's model at run time, but their
+    defaults are one fact (paper Table 1): :class:`~autopilot.core.model.VehicleModel`'s."""
 
-    mass_kg: float = 2.5
-    gravity_mps2: float = 9.81
-    thrust_coeff_n: float = 30.0
-    drag_nspm: float = 0.5
-    thrust_max_g: float = 3.0
+    mass_kg: float = VehicleModel.mass_kg
+    gravity_mps2: float = VehicleModel.gravity_mps2
+    thrust_coeff_n: float = VehicleModel.thrust_coeff_n
+    drag_nspm: float = VehicleModel.drag_nspm
+    thrust_max_g: float = VehicleModel.thrust_max_g
 
     def __post_init__(self) -> None:
         for name in ("mass_kg", "gravity_mps2", "thrust_coeff_n", "thrust_max_g"):

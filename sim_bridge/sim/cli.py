@@ -53,9 +53,20 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--initial-alt", type=float, default=0.0, help="initial altitude above ground, m (default 0)")
     ap.add_argument("--baro-noise", type=float, default=0.1, help="baro noise std, m (default 0.1)")
     ap.add_argument("--field-amsl", type=float, default=0.0, help="ground height above sea level, m (default 0)")
-    ap.add_argument("--mass", type=float, default=2.5, help="true vehicle mass, kg (default 2.5)")
-    ap.add_argument("--ku", type=float, default=30.0, help="true thrust coefficient k_u, N (T = k_u u^2; default 30)")
-    ap.add_argument("--drag", type=float, default=0.5, help="true linear drag coefficient B, N.s/m (default 0.5)")
+    cfg = SimConfig  # the simulated vehicle's defaults (the plant's, paper Table 1)
+    ap.add_argument("--mass", type=float, default=cfg.mass_kg, help=f"true vehicle mass, kg (default {cfg.mass_kg:g})")
+    ap.add_argument(
+        "--ku",
+        type=float,
+        default=cfg.thrust_coeff_n,
+        help=f"true thrust coefficient k_u, N (T = k_u u^2; default {cfg.thrust_coeff_n:g})",
+    )
+    ap.add_argument(
+        "--drag",
+        type=float,
+        default=cfg.drag_nspm,
+        help=f"true linear drag coefficient B, N.s/m (default {cfg.drag_nspm:g})",
+    )
     ap.add_argument(
         "--gust-n",
         type=float,

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from autopilot.core.errors import ConfigError
 from autopilot.wire.instance import BASE_SIM_PORT, check_rate, ports
 from sim_bridge.plant.battery import BatteryConfig
+from sim_bridge.plant.dynamics import PlantParams
 from sim_bridge.plant.faults import SensorFaults
 from sim_bridge.plant.gps import GpsConfig
 from sim_bridge.plant.rangefinder import RangefinderConfig
@@ -34,9 +35,9 @@ class SimConfig:
     initial_alt_m: float = 0.0
     baro_noise_m: float = 0.1
     field_amsl_m: float = 0.0
-    mass_kg: float = 2.5
-    thrust_coeff_n: float = 30.0
-    drag_nspm: float = 0.5
+    mass_kg: float = PlantParams.mass_kg  # the simulated vehicle's defaults are the plant's
+    thrust_coeff_n: float = PlantParams.thrust_coeff_n
+    drag_nspm: float = PlantParams.drag_nspm
     truth_csv: str | None = None
     faults: SensorFaults = field(default_factory=SensorFaults)
     gps: GpsConfig | None = field(default_factory=GpsConfig)  # None: no receiver

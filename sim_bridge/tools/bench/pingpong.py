@@ -29,69 +29,76 @@ def _waiter(sock: socket.socket, spin_us: int):
     return wait
 
 
-def pingpong_sim(steps: int, warmup: int, fast: bool, spin_us: int = 0) -> None:
-    """The sim's side: pack the sensor frame, send it, wait for and parse the reply (pymavlink, or the SITL's
-    own hand framer with ``fast``)."""
-    os.environ.setdefault("MAVLINK20", "1")
-    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+def _sim_state_at_rest(out, alt_m: float):
+    """SIM_STATE of a vehicle at rest at ``alt_m`` over home (fields by name; zacc = -(accel + g))."""
+    from autopilot.core.model import GRAVITY_MPS2
+    from autopilot.wire.instance import HOME_LAT_DEG, HOME_LON_DEG
 
-    from autopilot.wire.instance import HOME_LAT_DEG, HOME_LON_DEG, SIM_SYSID
-    from autopilot.wire.simlink import SimCodec
+    zero = dict.fromkeys(("q2", "q3", "q4", "roll", "pitch", "yaw", "xacc", "yacc", "xgyro", "ygyro", "zgyro"), 0.0)
+    return out.sim_state_encode(
+        q1=1.0,
+        zacc=-GRAVITY_MPS2,
+        lat=HOME_LAT_DEG,
+        lon=HOME_LON_DEG,
+        alt=alt_m,
+        std_dev_horz=0.0,
+        std_dev_vert=0.0,
+        vn=0.0,
+        ve=0.0,
+        vd=-0.1,
+        **zero,
+    )
 
-    out, inp = mavlink.MAVLink(None, srcSystem=SIM_SYSID, srcComponent=1), mavlink.MAVLink(None)
-    inp.robust_parsing = True
-    fast_codec = SimCodec()
+
+def _sim_socket() -> tuple[socket.socket, tuple]:
+    """The sim side's socket, its port printed for the other side, and the other side's address (its hello)."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
     sock.settimeout(10.0)
     print(sock.getsockname()[1], flush=True)
     _, peer = sock.recvfrom(65535)  # the autopilot side's hello
     sock.setblocking(False)
+    return sock, peer
+
+
+def pingpong_sim(steps: int, warmup: int, fast: bool, spin_us: int = 0) -> None:
+    """The sim's side: pack the sensor frame, send it, wait for and parse the reply (pymavlink, or the SITL's
+    own hand framer with ``fast``)."""
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    from autopilot.wire.instance import SIM_SYSID
+    from autopilot.wire.simlink import SimCodec
+
+    out, inp = mavlink.MAVLink(None, srcSystem=SIM_SYSID, srcComponent=1), mavlink.MAVLink(None)
+    inp.robust_parsing = True
+    fast_codec = SimCodec()
+    sock, peer = _sim_socket()
     wait = _waiter(sock, spin_us)
 
     def recv() -> bytes:
         wait()
         return sock.recv(65535)
 
-    t0 = 0.0
-    for k in range(warmup + steps):
-        if k == warmup:
-            t0 = time.perf_counter()
-        t_ms, alt, press = k * 10, 1.0 + k * 1e-4, 1013.0 - k * 1e-5
-        if fast:
-            sock.sendto(fast_codec.sensor_frame(t_ms, press, 15.0, alt, 0.1, 0.0), peer)
-            while not any(kind == "actuator" and t == t_ms * 1000 for kind, t, _u in fast_codec.parse(recv())):
-                pass
-            continue
-        st = out.sim_state_encode(
-            1.0,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            -9.81,
-            0.0,
-            0.0,
-            0.0,
-            HOME_LAT_DEG,
-            HOME_LON_DEG,
-            alt,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            -0.1,
-        )
+    def fast_step(t_ms: int, alt: float, press: float) -> None:
+        sock.sendto(fast_codec.sensor_frame(t_ms, press, 15.0, alt, 0.1, 0.0), peer)
+        while not any(kind == "actuator" and t == t_ms * 1000 for kind, t, _u in fast_codec.parse(recv())):
+            pass
+
+    def pymavlink_step(t_ms: int, alt: float, press: float) -> None:
         sp = out.scaled_pressure_encode(t_ms, press, 0.0, 1500)
-        sock.sendto(st.pack(out) + sp.pack(out), peer)
+        sock.sendto(_sim_state_at_rest(out, alt).pack(out) + sp.pack(out), peer)
         while True:
             msgs = inp.parse_buffer(recv()) or []
             if any(m.get_type() == "HIL_ACTUATOR_CONTROLS" and m.time_usec == t_ms * 1000 for m in msgs):
                 break
+
+    step = fast_step if fast else pymavlink_step
+    t0 = 0.0
+    for k in range(warmup + steps):
+        if k == warmup:
+            t0 = time.perf_counter()
+        step(k * 10, 1.0 + k * 1e-4, 1013.0 - k * 1e-5)
     wall = time.perf_counter() - t0
     sock.sendto(b"", peer)  # tell the other side to stop
     print(json.dumps({"steps": steps, "wall_s": wall, "steps_per_s": steps / wall}), flush=True)
