@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from ..core.params import PARAM_INDEX, PARAMS, SPECS, ParamSet, as_real32
+from ..wire.param_file import PARAM_FILE_FORMAT, document_values, param_document
 from .state_file import StateFile
 
 MAV_PARAM_TYPE_REAL32 = 9  # MAV_PARAM_TYPE enum
@@ -23,8 +24,6 @@ MAV_COMP_ID_ALL = 0
 MAV_SEVERITY_ERROR = 3
 MAV_SEVERITY_WARNING = 4
 _PARAM_ID_LEN = 16  # PARAM_* param_id: char[16], NUL-terminated only when shorter than 16
-_FILE_FORMAT = "vtol-sitl-params"
-_FILE_VERSION = 1
 _PARAM_MESSAGES = frozenset({"PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET", "PARAM_VALUE"})
 
 Reply = Callable[[Any], None]
@@ -44,7 +43,7 @@ class ParamStore:
 
     def __init__(self, path: pathlib.Path) -> None:
         self.path = pathlib.Path(path)
-        self._file = StateFile(self.path, _FILE_FORMAT, "a parameter file")
+        self._file = StateFile(self.path, PARAM_FILE_FORMAT, "a parameter file")
         self._cond = threading.Condition()
         self._pending: dict[str, float] | None = None
         self._handed_seq = 0  # snapshots handed over by save_async
@@ -60,11 +59,12 @@ class ParamStore:
         doc, warning = self._file.read()
         if doc is None:
             return {}, warning
-        if not isinstance(doc.get("values"), dict):
+        stored_values = document_values(doc)
+        if stored_values is None:
             return {}, self._file.set_aside("not a parameter file")
         values, dropped = {}, []
         checker = ParamSet()  # defaults; used only for the table's validation rules
-        for name, value in doc["values"].items():
+        for name, value in stored_values.items():
             ok = isinstance(value, (int, float)) and not isinstance(value, bool)
             ok, _, stored = checker.check(name, value) if ok else (False, "", 0.0)
             if ok:
@@ -78,7 +78,7 @@ class ParamStore:
 
     def save(self, values: dict[str, float]) -> None:
         """Write ``values`` atomically (see :class:`~.state_file.StateFile`)."""
-        self._file.write({"format": _FILE_FORMAT, "version": _FILE_VERSION, "values": dict(sorted(values.items()))})
+        self._file.write(param_document(values))
 
     # -- background writer ------------------------------------------------------------------------------
 

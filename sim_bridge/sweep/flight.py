@@ -5,19 +5,11 @@ A run that raises is a row too, ``error`` holding the last line of its traceback
 
 from __future__ import annotations
 
-import dataclasses
 import traceback
 
-from sim_bridge.batch.lean import LeanFlight, SimTruth
+from sim_bridge.batch.lean import LeanFlight
 
 from .spec import Spec
-
-
-def split_inputs(values: dict[str, float]) -> tuple[SimTruth, dict[str, float]]:
-    """``sim.*`` values as the simulated vehicle, ``param.*`` as autopilot parameters."""
-    sim = {k[4:]: v for k, v in values.items() if k.startswith("sim.")}
-    params = {k[6:]: v for k, v in values.items() if k.startswith("param.")}
-    return dataclasses.replace(SimTruth(), **sim), params
 
 
 def _last_line(exc: BaseException) -> str:
@@ -28,18 +20,17 @@ def _last_line(exc: BaseException) -> str:
 def fly_run(spec: Spec, k: int) -> dict:
     """Run ``k``: {run, noise_seed, inputs..., metrics..., vehicle_s (vehicle time flown), passed, error,
     alt_trace_m}."""
-    values, noise_seed = spec.inputs(k)
-    row: dict = {"run": k, "noise_seed": noise_seed, **values}
+    inputs = spec.inputs(k)
+    row: dict = {"run": k, "noise_seed": inputs.noise_seed, **inputs.values}
     try:
         if spec.mode == "sitl":
             from .sitl_flight import fly_sitl  # imported on demand: it starts processes
 
-            metrics, trace, vehicle_s = fly_sitl(spec.scenario, values, noise_seed)
+            metrics, trace, vehicle_s = fly_sitl(spec.scenario, inputs)
         else:
-            truth, params = split_inputs(values)
-            flight = LeanFlight(spec.scenario, truth, params, noise_seed)
+            flight = LeanFlight(spec.scenario, inputs.truth, inputs.params, inputs.noise_seed)
             metrics, trace = flight.fly()
-            vehicle_s = flight.ticks / truth.rate_hz
+            vehicle_s = flight.ticks / flight.truth.rate_hz
     except Exception as exc:  # recorded, never raised: one bad run must not stop the sweep
         row.update(passed=False, error=_last_line(exc), alt_trace_m=[])
         return row

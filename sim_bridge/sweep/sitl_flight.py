@@ -20,19 +20,19 @@ from pathlib import Path
 
 import numpy as np
 
+from autopilot.core.model import GRAVITY_MPS2
 from autopilot.core.params import ParamSet
+from autopilot.wire.param_file import PARAM_FILE_NAME, param_document
 from sim_bridge.batch.flight_metrics import FlightRecord, flight_metrics
-from sim_bridge.batch.lean import ARM_AT_S, ENVELOPE_EVERY_S, TAKEOFF_AT_S, Scenario
+from sim_bridge.batch.lean import ARM_AT_S, ENVELOPE_EVERY_S, TAKEOFF_AT_S, Scenario, SimTruth
 from sim_bridge.sitl.instances import claim_instance
 from sim_bridge.sitl.launcher import Instance
 
-from .flight import split_inputs
+from .spec import RunInputs
 
 FIRST_INSTANCE = 1
 WALL_TIMEOUT_S = 300.0
 LAND_EXTRA_S = 15.0  # after the land command: the descent at LAND_SPEED plus the land detector and disarm
-# The parameter file's layout (autopilot/shell/param_service.py ParamStore: "format", "version", "values")
-PARAM_FILE, PARAM_FORMAT, PARAM_VERSION = "params.json", "vtol-sitl-params", 1
 
 
 def schedule(sc: Scenario) -> tuple[str, float]:
@@ -44,9 +44,8 @@ def schedule(sc: Scenario) -> tuple[str, float]:
     return script + f",land@{land_at:g}", land_at + sc.alt_m / 0.3 + LAND_EXTRA_S
 
 
-def sim_args(values: dict[str, float], truth_csv: Path, duration_s: float) -> list[str]:
+def sim_args(truth: SimTruth, truth_csv: Path, duration_s: float) -> list[str]:
     """``vtol-sim`` options of the ``sim.*`` inputs (sim.NAME is --NAME), with the lean loop's sensors."""
-    truth, _params = split_inputs(values)
     args = ["--no-gps", "--no-battery", "--truth-csv", str(truth_csv), "--duration", f"{duration_s:g}"]
     for key in ("mass", "ku", "drag", "baro_noise", "field_amsl", "gust_n", "gust_at", "gust_for"):
         args += [f"--{key.replace('_', '-')}", repr(float(getattr(truth, key)))]
@@ -94,10 +93,10 @@ def metrics_of(
     return m, alt[k0::every].tolist(), len(t) * dt
 
 
-def fly_sitl(sc: Scenario, values: dict[str, float], seed: int) -> tuple[dict, list, float]:
+def fly_sitl(sc: Scenario, inputs: RunInputs) -> tuple[dict, list, float]:
     if not sc.step_s > 0:
         raise ValueError('mode = "sitl" flies a fixed schedule: give [scenario] step_s')
-    truth, params = split_inputs(values)
+    truth, params = inputs.truth, inputs.params
     table = ParamSet(params)  # out-of-range values are refused here, as PARAM_SET would
     script, duration_s = schedule(sc)
     instance, lock = claim_instance(FIRST_INSTANCE, 99)
@@ -105,16 +104,15 @@ def fly_sitl(sc: Scenario, values: dict[str, float], seed: int) -> tuple[dict, l
     try:
         state = root / "state"
         state.mkdir()
-        doc = {"format": PARAM_FORMAT, "version": PARAM_VERSION, "values": dict(params)}
-        (state / PARAM_FILE).write_text(json.dumps(doc), encoding="utf-8")
+        (state / PARAM_FILE_NAME).write_text(json.dumps(param_document(params)), encoding="utf-8")
         truth_csv = root / "truth.csv"
         proc = Instance(
             instance,
             root / "logs",
             state,
-            seed=seed,
+            seed=inputs.noise_seed,
             rate_hz=truth.rate_hz,
-            sim_args=sim_args(values, truth_csv, duration_s),
+            sim_args=sim_args(truth, truth_csv, duration_s),
             autopilot_args=["--script", script],
         )
         proc.start()
@@ -128,7 +126,8 @@ def fly_sitl(sc: Scenario, values: dict[str, float], seed: int) -> tuple[dict, l
         if not tlogs:
             raise RuntimeError(f"the autopilot wrote no .tlog: {proc.tail('autopilot', 1)}")
         model_ku, mass, gmax = table["VEH_KU"], table["VEH_MASS"], table["THR_MAX_G"]
-        return metrics_of(sc, truth_csv, tlogs[-1], model_ku, gmax * mass * 9.81 if math.isfinite(mass) else 0.0)
+        thrust_limit_n = gmax * mass * GRAVITY_MPS2 if math.isfinite(mass) else 0.0
+        return metrics_of(sc, truth_csv, tlogs[-1], model_ku, thrust_limit_n)
     finally:
         lock.close()
         shutil.rmtree(root, ignore_errors=True)

@@ -16,6 +16,7 @@ so a run's result does not depend on the worker, the order or the cluster that f
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 import operator
@@ -71,6 +72,26 @@ class Criterion:
 
 
 @dataclass(frozen=True)
+class RunInputs:
+    """Run k's inputs, as both flyers (the lean loop and the SITL pair) take them: ``values`` by key
+    (``"sim.mass"``, ``"param.ALT_KP"``) as drawn, and the seed of the run's noise."""
+
+    values: dict[str, float]
+    noise_seed: int
+
+    @property
+    def truth(self) -> SimTruth:
+        """The ``sim.*`` values as the simulated vehicle."""
+        sim = {k[4:]: v for k, v in self.values.items() if k.startswith("sim.")}
+        return dataclasses.replace(SimTruth(), **sim)
+
+    @property
+    def params(self) -> dict[str, float]:
+        """The ``param.*`` values as autopilot parameters by name."""
+        return {k[6:]: v for k, v in self.values.items() if k.startswith("param.")}
+
+
+@dataclass(frozen=True)
 class Spec:
     scenario: Scenario
     runs: int
@@ -101,8 +122,8 @@ class Spec:
     def input_keys(self) -> list[str]:
         return [v.key for v in self.vary]
 
-    def inputs(self, k: int) -> tuple[dict[str, float], int]:
-        """(input values by key, noise seed) of run ``k``: from (seed, k) alone."""
+    def inputs(self, k: int) -> RunInputs:
+        """Run ``k``'s input values and noise seed: from (seed, k) alone."""
         seq = np.random.SeedSequence([self.seed, k])
         noise_seed = int(seq.generate_state(1, np.uint32)[0])
         grid = self.grid
@@ -121,7 +142,7 @@ class Spec:
         for v in self.vary:
             if v.kind == "same_as":
                 values[v.key] = values[v.args[0]]
-        return values, noise_seed
+        return RunInputs(values, noise_seed)
 
 
 def valid_keys() -> list[str]:

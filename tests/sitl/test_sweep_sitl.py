@@ -17,7 +17,6 @@ import tomllib
 import pytest
 
 from sim_bridge.batch.lean import LeanFlight
-from sim_bridge.sweep.flight import split_inputs
 from sim_bridge.sweep.runner import run_sweep
 from sim_bridge.sweep.spec import parse
 
@@ -64,9 +63,8 @@ def test_eight_sitl_flights_on_two_workers_match_the_closed_loop(tmp_path):
     assert [r["error"] for r in rows] == [""] * 8
     assert res.summary["workers"] == 2
     for r in rows:
-        values, seed = spec.inputs(r["run"])
-        truth, params = split_inputs(values)
-        lean, _trace = LeanFlight(spec.scenario, truth, params, seed).fly()
+        inputs = spec.inputs(r["run"])
+        lean, _trace = LeanFlight(spec.scenario, inputs.truth, inputs.params, inputs.noise_seed).fly()
         assert r["landed_disarmed"] and lean["landed_disarmed"]
         for metric, tol in TOL.items():
             assert r[metric] == pytest.approx(lean[metric], abs=tol), (r["run"], metric)

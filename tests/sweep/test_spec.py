@@ -51,7 +51,8 @@ def test_a_good_spec_parses_with_its_runs_and_criteria():
     assert [str(c) for c in spec.criteria] == ["overshoot_pct <= 2"]
     a, b = spec.inputs(7), spec.inputs(7)
     assert a == b and a != spec.inputs(8)
-    assert 2.0 <= a[0]["sim.mass"] <= 3.0 and a[0]["param.ALT_KP"] in (0.4, 0.5, 0.6)
+    assert 2.0 <= a.values["sim.mass"] <= 3.0 and a.values["param.ALT_KP"] in (0.4, 0.5, 0.6)
+    assert a.truth.mass == a.values["sim.mass"] and a.params["ALT_KP"] == a.values["param.ALT_KP"]
 
 
 def test_an_all_values_spec_flies_the_grid_repeat_times():
@@ -62,9 +63,9 @@ def test_an_all_values_spec_flies_the_grid_repeat_times():
     doc["sweep"]["repeat"] = 2
     spec = parse(doc)
     assert spec.total_runs == 2 * 1 * 3 * 2
-    points = [tuple(spec.inputs(k)[0].values()) for k in range(spec.total_runs)]
+    points = [tuple(spec.inputs(k).values.values()) for k in range(spec.total_runs)]
     assert points[:6] == points[6:] and len(set(points)) == 6
-    assert spec.inputs(0)[1] != spec.inputs(6)[1]  # the repeat has its own noise
+    assert spec.inputs(0).noise_seed != spec.inputs(6).noise_seed  # the repeat has its own noise
 
 
 @pytest.mark.parametrize(
