@@ -11,6 +11,7 @@ No GPS receiver and no battery: the altitude loop reads neither.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -81,9 +82,65 @@ class SimTruth:
     def plant(self) -> VerticalPlant:
         faults = SensorFaults(gust_n=self.gust_n, gust_at_s=self.gust_at, gust_for_s=self.gust_for)
         params = PlantParams(mass_kg=self.mass, thrust_coeff_n=self.ku, drag_nspm=self.drag)
-        # One RK4 step a tick (the sim takes 4): with the drag's time constant m/B of seconds the two agree to
-        # within 1e-12 m, and the plant is a fifth of a lean tick's cost.
+        # One RK4 step a tick (the sim takes 4): the drag's time constant m/B is seconds, far longer than a tick,
+        # so the two trajectories agree far below what the metrics resolve, and one step costs less.
         return VerticalPlant(params, disturbance=faults.disturbance(), substeps=1)
+
+
+class _LeanLoop:
+    """One lean flight's loop: the core, the plant, the five per-tick series and ``k``, the ticks flown."""
+
+    def __init__(self, truth: SimTruth, core: FlightCore, n_max: int, seed: int) -> None:
+        self.dt = 1.0 / truth.rate_hz
+        self.core, self.plant = core, truth.plant()
+        rng = np.random.default_rng(seed)  # the sim's barometer stream: vtol-sim --seed
+        noise = (rng.standard_normal(n_max) * truth.baro_noise).tolist() if truth.baro_noise > 0 else [0.0] * n_max
+        self.zs, self.vs, self.ez, self.ev, self.us = ([0.0] * n_max for _ in range(5))
+        self.k = 0
+        self.tick = self._tick_function(noise, truth.field_amsl)
+
+    def _tick_function(self, noise: list[float], field_m: float) -> Callable[[], float]:
+        """``tick()``: one control period (as ClosedLoop.tick), returning the true altitude after it. A closure
+        over locals: the sweep's hot path."""
+        plant, step, pstep, dt = self.plant, self.core.step, self.plant.step, self.dt
+        zs, vs, ez, ev, us = self.zs, self.vs, self.ez, self.ev, self.us
+        temp_c = isa_temperature_c(field_m)
+
+        def tick() -> float:
+            k = self.k
+            z = plant.alt_m
+            zs[k] = z
+            vs[k] = plant.climb_mps
+            out = step(
+                new_record(CoreInputs, (k * dt, isa_pressure_hpa(field_m + z + noise[k]), temp_c, None, None, None)), dt
+            )
+            est = out.estimate
+            ez[k] = est.alt_m
+            ev[k] = est.climb_mps
+            us[k] = u = out.u
+            pstep(u, dt)
+            self.k = k + 1
+            return plant.alt_m
+
+        return tick
+
+    def until(self, t_s: float) -> None:
+        """Tick up to the first tick k with k·dt >= t_s (the script's rule)."""
+        while self.k * self.dt < t_s - 1e-9:
+            self.tick()
+
+    def ticks_for(self, duration_s: float) -> int:
+        """The tick ``duration_s`` after this one."""
+        return self.k + round(duration_s / self.dt)
+
+    def landed_disarmed(self) -> bool:
+        return not self.core.armed and self.plant.alt_m <= 1e-3
+
+    def series(self, rec: FlightRecord) -> None:
+        """Hand the flown ticks' series to ``rec``."""
+        k = self.k
+        rec.alt, rec.climb = np.asarray(self.zs[:k]), np.asarray(self.vs[:k])
+        rec.est_alt, rec.est_climb, rec.u = np.asarray(self.ez[:k]), np.asarray(self.ev[:k]), np.asarray(self.us[:k])
 
 
 @dataclass
@@ -97,51 +154,47 @@ class LeanFlight:
     ticks: int = field(default=0, init=False)  # control periods the last fly() took
 
     def fly(self) -> tuple[dict, np.ndarray]:
-        sc, truth = self.scenario, self.truth
-        dt = 1.0 / truth.rate_hz
-        core = FlightCore(ParamSet(self.params))
-        plant = truth.plant()
+        sc = self.scenario
+        loop = _LeanLoop(self.truth, FlightCore(ParamSet(self.params)), self._max_ticks(), self.seed)
+        self._wait_until_ready(loop)
+        rec = FlightRecord(dt_s=loop.dt, target_m=sc.alt_m, band_pct=sc.band_pct, hold_from_reach=sc.kind == "hold")
+        mission = self._take_off(loop)
+        rec.takeoff_k = loop.k
+        extra: dict = {}
+        if mission is not None:
+            extra = self._fly_mission(loop, mission, rec)
+        else:
+            self._fly_step(loop)
+            rec.step_end_k = loop.k
+            if sc.kind == "land":
+                self._land(loop, rec)
+        rec.n = self.ticks = loop.k
+        loop.series(rec)
+        rec.ku_model, rec.thrust_limit_n = loop.core.model.thrust_coeff_n, loop.core.model.thrust_max_n
+        metrics = flight_metrics(rec, landing=sc.kind == "land" or bool(rec.landed_disarmed)) | extra
+        every = max(1, round(ENVELOPE_EVERY_S / loop.dt))
+        return metrics, rec.alt[rec.takeoff_k :: every].copy()
+
+    def _max_ticks(self) -> int:
+        """Ticks the longest flight of the scenario may take (the lists are preallocated)."""
+        sc, dt = self.scenario, 1.0 / self.truth.rate_hz
         flight_s = (
             MISSION_TIMEOUT_S if sc.kind == "mission" else max(sc.timeout_s + sc.hold_s, sc.step_s) + LAND_TIMEOUT_S
         )
-        n_max = int(math.ceil((PREARM_TIMEOUT_S + flight_s) / dt)) + 2
-        rng = np.random.default_rng(self.seed)  # the sim's barometer stream: vtol-sim --seed
-        noise = (rng.standard_normal(n_max) * truth.baro_noise).tolist() if truth.baro_noise > 0 else [0.0] * n_max
-        field_m = truth.field_amsl
-        temp_c = isa_temperature_c(field_m)
-        zs, vs, ez, ev, us = ([0.0] * n_max for _ in range(5))
-        step, pstep = core.step, plant.step
-        k = 0
+        return int(math.ceil((PREARM_TIMEOUT_S + flight_s) / dt)) + 2
 
-        def tick() -> float:
-            """One control period (as ClosedLoop.tick); returns the true altitude after it."""
-            nonlocal k
-            z = plant.alt_m
-            zs[k] = z
-            vs[k] = plant.climb_mps
-            out = step(
-                new_record(CoreInputs, (k * dt, isa_pressure_hpa(field_m + z + noise[k]), temp_c, None, None, None)), dt
-            )
-            est = out.estimate
-            ez[k] = est.alt_m
-            ev[k] = est.climb_mps
-            us[k] = u = out.u
-            pstep(u, dt)
-            k += 1
-            return plant.alt_m
+    def _wait_until_ready(self, loop: _LeanLoop) -> None:
+        """The fixed schedule's arming time, or until the pre-arm checks pass (``PREARM_TIMEOUT_S`` at most)."""
+        if self.scenario.step_s > 0:
+            loop.until(ARM_AT_S)
+            return
+        end = round(PREARM_TIMEOUT_S / loop.dt)
+        while loop.k < end and loop.core.prearm_failures():
+            loop.tick()
 
-        def until(t_s: float) -> None:  # the first tick k with k·dt >= t_s (the script's rule)
-            while k * dt < t_s - 1e-9:
-                tick()
-
-        fixed = sc.step_s > 0
-        if fixed:
-            until(ARM_AT_S)
-        else:
-            end = round(PREARM_TIMEOUT_S / dt)
-            while k < end and core.prearm_failures():
-                tick()
-        rec = FlightRecord(dt_s=dt, target_m=sc.alt_m, band_pct=sc.band_pct, hold_from_reach=sc.kind == "hold")
+    def _take_off(self, loop: _LeanLoop) -> Mission | None:
+        """Arm, then take off or start the scenario's mission (returned); a refusal raises."""
+        sc, core = self.scenario, loop.core
         mission = None
         if sc.kind == "mission":
             mission, check = Mission.checked(sc.mission, core.params["ALT_MAX"])
@@ -150,59 +203,56 @@ class LeanFlight:
             core.set_mission(mission)
         start = core.mission_start if mission else (lambda: core.takeoff(sc.alt_m))
         for i, command in enumerate((core.arm, start)):
-            if fixed and i:
-                until(TAKEOFF_AT_S)
+            if sc.step_s > 0 and i:
+                loop.until(TAKEOFF_AT_S)
             result = command()
             if not result.ok:
-                raise RuntimeError(f"{result.reason} at t = {k * dt:.2f} s")
-        rec.takeoff_k = k
-        extra: dict = {}
-        if mission is not None:
-            reached: list[tuple[int, int]] = []  # (seq, the tick it was reached)
-            started: dict[int, int] = {}  # seq -> the tick it became current
-            end, last = k + round(MISSION_TIMEOUT_S / dt), core.mission_status
-            while k < end:
-                tick()
-                reached.extend((seq, k - 1) for seq in core.drain_reached())
-                st = core.mission_status
-                if st is not last:
-                    started.setdefault(st.seq, k - 1)
-                    last = st
-                if st.state == MissionState.COMPLETE and (not core.armed or core.mode != Mode.AUTO):
-                    break
-            rec.step_end_k = started.get(2, k)
-            rec.landed_disarmed = not core.armed and plant.alt_m <= 1e-3
-            extra = _mission_figures(mission, reached, started, zs, dt, k - rec.takeoff_k, core.home_amsl_m)
-        elif fixed:
-            until(TAKEOFF_AT_S + sc.step_s)
-        else:
-            band_m = sc.band_pct / 100.0 * sc.alt_m
-            target, hold_n = sc.alt_m, round(sc.hold_s / dt)
-            end = k + round(sc.timeout_s / dt)
-            while k < end:
-                if abs(tick() - target) <= band_m:
-                    end = k + hold_n
-                    break
-            while k < end:
-                tick()
-        if mission is None:
-            rec.step_end_k = k
-        if sc.kind == "land" and mission is None:
-            result = core.land()
-            if not result.ok:
-                raise RuntimeError(f"land refused: {result.reason}")
-            end = k + round(LAND_TIMEOUT_S / dt)
-            while k < end and core.armed:
-                tick()
-            rec.landed_disarmed = not core.armed and plant.alt_m <= 1e-3
-        rec.n = self.ticks = k
-        every = max(1, round(ENVELOPE_EVERY_S / dt))
-        alt = np.asarray(zs[:k])
-        rec.alt, rec.climb, rec.est_alt, rec.est_climb = alt, np.asarray(vs[:k]), np.asarray(ez[:k]), np.asarray(ev[:k])
-        rec.u = np.asarray(us[:k])
-        rec.ku_model, rec.thrust_limit_n = core.model.thrust_coeff_n, core.model.thrust_max_n
-        metrics = flight_metrics(rec, landing=sc.kind == "land" or bool(rec.landed_disarmed)) | extra
-        return metrics, alt[rec.takeoff_k :: every].copy()
+                raise RuntimeError(f"{result.reason} at t = {loop.k * loop.dt:.2f} s")
+        return mission
+
+    def _fly_mission(self, loop: _LeanLoop, mission: Mission, rec: FlightRecord) -> dict:
+        """Fly the mission to its end (or ``MISSION_TIMEOUT_S``); the mission-only figures."""
+        core = loop.core
+        reached: list[tuple[int, int]] = []  # (seq, the tick it was reached)
+        started: dict[int, int] = {}  # seq -> the tick it became current
+        end, last = loop.ticks_for(MISSION_TIMEOUT_S), core.mission_status
+        while loop.k < end:
+            loop.tick()
+            reached.extend((seq, loop.k - 1) for seq in core.drain_reached())
+            st = core.mission_status
+            if st is not last:
+                started.setdefault(st.seq, loop.k - 1)
+                last = st
+            if st.state == MissionState.COMPLETE and (not core.armed or core.mode != Mode.AUTO):
+                break
+        rec.step_end_k = started.get(2, loop.k)
+        rec.landed_disarmed = loop.landed_disarmed()
+        return _mission_figures(mission, reached, started, loop.zs, loop.dt, loop.k - rec.takeoff_k, core.home_amsl_m)
+
+    def _fly_step(self, loop: _LeanLoop) -> None:
+        """The step: the fixed schedule's ``step_s``, or until the band is reached then ``hold_s`` more."""
+        sc = self.scenario
+        if sc.step_s > 0:
+            loop.until(TAKEOFF_AT_S + sc.step_s)
+            return
+        band_m = sc.band_pct / 100.0 * sc.alt_m
+        end = loop.ticks_for(sc.timeout_s)
+        while loop.k < end:
+            if abs(loop.tick() - sc.alt_m) <= band_m:
+                end = loop.ticks_for(sc.hold_s)
+                break
+        while loop.k < end:
+            loop.tick()
+
+    def _land(self, loop: _LeanLoop, rec: FlightRecord) -> None:
+        """LAND until disarmed (``LAND_TIMEOUT_S`` at most)."""
+        result = loop.core.land()
+        if not result.ok:
+            raise RuntimeError(f"land refused: {result.reason}")
+        end = loop.ticks_for(LAND_TIMEOUT_S)
+        while loop.k < end and loop.core.armed:
+            loop.tick()
+        rec.landed_disarmed = loop.landed_disarmed()
 
 
 def _mission_figures(mission, reached, started, zs, dt, ticks, home_amsl_m) -> dict:
