@@ -166,14 +166,20 @@ def run_all(seed: int = 7) -> tuple[dict, dict]:
     return report, {**traces, "shipped": shipped_tr, "wind": wind_tr}
 
 
-def _figures(out: Path, tr: dict) -> list[str]:
-    import matplotlib
-
-    matplotlib.use("Agg")
+def _save(fig, out: Path, name: str, title: str) -> str:
+    """Title, lay out, write ``out/name`` and close ``fig``; returns ``name``."""
     import matplotlib.pyplot as plt
 
-    files = []
-    h = tr["hover"]
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(out / name, dpi=110)
+    plt.close(fig)
+    return name
+
+
+def _hover_figure(out: Path, h: dict) -> str:
+    import matplotlib.pyplot as plt
+
     fig, ax = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
     ax[0].plot(h["t"], h["alt"], label="altitude − 10 m")
     ax[0].set_ylabel("altitude deviation [m]")
@@ -183,13 +189,12 @@ def _figures(out: Path, tr: dict) -> list[str]:
     for a in ax:
         a.grid(True)
         a.legend(loc="upper right")
-    fig.suptitle("Fig. 6 — hover at u_eq, no noise")
-    fig.tight_layout()
-    fig.savefig(out / "fig6_hover.png", dpi=110)
-    plt.close(fig)
-    files.append("fig6_hover.png")
+    return _save(fig, out, "fig6_hover.png", "Fig. 6 — hover at u_eq, no noise")
 
-    s = tr["sweep"]
+
+def _r_sweep_figure(out: Path, s: dict) -> str:
+    import matplotlib.pyplot as plt
+
     fig, ax = plt.subplots(len(R_VALUES), 2, figsize=(12, 9), sharex=True)
     sel = s["t"] <= 20.0
     for i, r in enumerate(R_VALUES):
@@ -206,38 +211,42 @@ def _figures(out: Path, tr: dict) -> list[str]:
             a.legend(loc="upper right", fontsize=8)
     ax[-1, 0].set_xlabel("time [s]")
     ax[-1, 1].set_xlabel("time [s]")
-    fig.suptitle("Fig. 7–12 — Kalman filter for R = 0.01 (balanced), 10000 (over-filtering), 1e-6 (under-filtering)")
-    fig.tight_layout()
-    fig.savefig(out / "fig7_12_r_sweep.png", dpi=110)
-    plt.close(fig)
-    files.append("fig7_12_r_sweep.png")
+    title = "Fig. 7–12 — Kalman filter for R = 0.01 (balanced), 10000 (over-filtering), 1e-6 (under-filtering)"
+    return _save(fig, out, "fig7_12_r_sweep.png", title)
 
+
+def _step_figure(out: Path, p: dict, title: str, name: str) -> str:
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    ax[0].plot(p["t"], p["ref_alt"], color="gold", label="reference")
+    ax[0].plot(p["t"], p["alt"], color="tab:blue", label="truth")
+    ax[0].plot(p["t"], p["est_alt"], color="tab:purple", ls="--", label="estimate")
+    ax[0].set_ylabel("altitude [m]")
+    ax[1].plot(p["t"], p["climb"], color="tab:blue", label="truth")
+    ax[1].plot(p["t"], p["est_climb"], color="tab:orange", ls="--", label="estimate")
+    ax[1].set_ylabel("climb rate [m/s]")
+    ax[2].plot(p["t"], p["thrust"], color="tab:red", label="thrust command")
+    ax[2].axhline(TABLE_1.thrust_max_n, color="k", ls=":", label="T_max = 3 m g")
+    ax[2].axhline(TABLE_1.weight_n, color="grey", ls=":", label="m g")
+    ax[2].set_ylabel("thrust [N]")
+    ax[2].set_xlabel("time since takeoff command [s]")
+    for a in ax:
+        a.grid(True)
+        a.legend(loc="lower right", fontsize=8)
+    return _save(fig, out, name, f"Fig. 13–14 — {title}")
+
+
+def _figures(out: Path, tr: dict) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    files = [_hover_figure(out, tr["hover"]), _r_sweep_figure(out, tr["sweep"])]
     for key, title, name in (
         ("paper", "raw 10 m step (paper profile)", "fig13_14_step_paper.png"),
         ("shaped", "shaped reference, baro noise on", "fig13_14_step_shaped.png"),
     ):
-        p = tr[key]
-        fig, ax = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
-        ax[0].plot(p["t"], p["ref_alt"], color="gold", label="reference")
-        ax[0].plot(p["t"], p["alt"], color="tab:blue", label="truth")
-        ax[0].plot(p["t"], p["est_alt"], color="tab:purple", ls="--", label="estimate")
-        ax[0].set_ylabel("altitude [m]")
-        ax[1].plot(p["t"], p["climb"], color="tab:blue", label="truth")
-        ax[1].plot(p["t"], p["est_climb"], color="tab:orange", ls="--", label="estimate")
-        ax[1].set_ylabel("climb rate [m/s]")
-        ax[2].plot(p["t"], p["thrust"], color="tab:red", label="thrust command")
-        ax[2].axhline(TABLE_1.thrust_max_n, color="k", ls=":", label="T_max = 3 m g")
-        ax[2].axhline(TABLE_1.weight_n, color="grey", ls=":", label="m g")
-        ax[2].set_ylabel("thrust [N]")
-        ax[2].set_xlabel("time since takeoff command [s]")
-        for a in ax:
-            a.grid(True)
-            a.legend(loc="lower right", fontsize=8)
-        fig.suptitle(f"Fig. 13–14 — {title}")
-        fig.tight_layout()
-        fig.savefig(out / name, dpi=110)
-        plt.close(fig)
-        files.append(name)
+        files.append(_step_figure(out, tr[key], title, name))
     return files + beyond.figures(out, tr["beyond"]) + beyond.wind_figures(out, tr["wind"], tr["paper"], tr["shipped"])
 
 

@@ -122,6 +122,37 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _mode_text(config: SimConfig) -> str:
+    if config.realtime:
+        return "realtime"
+    return f"lockstep speed {config.speed:g}" if config.speed else "lockstep as fast as possible"
+
+
+def _print_summary(sim: Sim, wall0: float, end: float) -> None:
+    """The exit lines: one for people, one ``vtol-sim: summary {json}`` for vtol-bench."""
+    wall = end - wall0
+    t = sim.time_us / 1e6
+    print(
+        f"vtol-sim: stopped at t = {t:.2f} s after {wall:.2f} s wall "
+        f"({t / wall if wall > 0 else 0:.1f} sim s per wall s "
+        f"incl. waiting for the autopilot), resends {sim.resends}, stale replies {sim.stale}",
+        flush=True,
+    )
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    served = end - sim.first_frame_wall if sim.first_frame_wall is not None else None
+    # One machine-readable line for vtol-bench: wall time from the first frame served to the end.
+    summary = {
+        "sim_s": t,
+        "ticks": sim.k,
+        "wall_s": wall,
+        "served_wall_s": served,
+        "resends": sim.resends,
+        "stale": sim.stale,
+        "cpu_s": ru.ru_utime + ru.ru_stime,
+    }
+    print("vtol-sim: summary " + json.dumps(summary), flush=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         config = SimConfig.from_args(build_parser().parse_args(argv))
@@ -142,44 +173,14 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
-    mode = (
-        "realtime"
-        if config.realtime
-        else f"lockstep speed {config.speed:g}"
-        if config.speed
-        else "lockstep as fast as possible"
+    print(
+        f"vtol-sim: {config.host}:{config.port}, {_mode_text(config)}, {config.rate_hz:g} Hz, seed {config.seed}",
+        flush=True,
     )
-    print(f"vtol-sim: {config.host}:{config.port}, {mode}, {config.rate_hz:g} Hz, seed {config.seed}", flush=True)
     wall0 = time.monotonic()
     try:
         sim.run_realtime() if config.realtime else sim.run_lockstep()
     finally:
         sim.close()
-    end = time.monotonic()
-    wall = end - wall0
-    t = sim.time_us / 1e6
-    print(
-        f"vtol-sim: stopped at t = {t:.2f} s after {wall:.2f} s wall "
-        f"({t / wall if wall > 0 else 0:.1f} sim s per wall s "
-        f"incl. waiting for the autopilot), resends {sim.resends}, stale replies {sim.stale}",
-        flush=True,
-    )
-    ru = resource.getrusage(resource.RUSAGE_SELF)
-    served = end - sim.first_frame_wall if sim.first_frame_wall is not None else None
-    # One machine-readable line for vtol-bench: wall time from the first frame served to the end.
-    print(
-        "vtol-sim: summary "
-        + json.dumps(
-            {
-                "sim_s": t,
-                "ticks": sim.k,
-                "wall_s": wall,
-                "served_wall_s": served,
-                "resends": sim.resends,
-                "stale": sim.stale,
-                "cpu_s": ru.ru_utime + ru.ru_stime,
-            }
-        ),
-        flush=True,
-    )
+    _print_summary(sim, wall0, time.monotonic())
     return 0

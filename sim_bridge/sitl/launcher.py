@@ -217,91 +217,116 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+class _Refused(Exception):
+    """A usage error of ``vtol-sitl``: the one line printed before exiting 2."""
+
+
+def _check_options(args: argparse.Namespace) -> None:
+    if not (1 <= args.instances <= 10) or not all(instance_ok(args.first_instance + n) for n in range(args.instances)):
+        raise _Refused(
+            f"--instances {args.instances} from {args.first_instance}: use at most 10 instances, numbered "
+            "0..99 but not 10, 20, ... (their MAVSDK port 14540+i would be another instance's 14550+10*i)"
+        )
+    if args.speed < 0:
+        raise _Refused(f"--speed {args.speed}: use 0 or a positive factor")
+
+
+def _instance_numbers(args: argparse.Namespace, locks: list) -> list[int]:
+    """The instances to start: claimed (``--first-free``, their locks appended to ``locks``) or exactly
+    ``--first-instance`` on, their ports checked free."""
+    numbers: list[int] = []
+    for n in range(args.instances):
+        if args.first_free:
+            try:
+                i, lock = claim_instance(numbers[-1] + 1 if numbers else args.first_instance)
+            except RuntimeError as exc:
+                raise _Refused(str(exc)) from None
+            locks.append(lock)
+        else:
+            i = args.first_instance + n
+            if not ports_free(i, gcs=False):
+                p = ports(i)
+                raise _Refused(
+                    f"instance {i}: its sim port {p['sim']} or TCP port {p['tcp']} is in use (another "
+                    "vehicle?); --first-free takes the next free instance"
+                )
+        numbers.append(i)
+    return numbers
+
+
+def _start_instance(args: argparse.Namespace, i: int) -> Instance:
+    """Start instance ``i`` and print where to connect to it."""
+    inst = Instance(
+        i,
+        Path(args.log_dir) / f"instance-{i}",
+        Path(args.state_dir) / f"instance-{i}",
+        speed=args.speed,
+        realtime=args.realtime,
+        seed=args.seed + i,
+        rate_hz=args.rate_hz,
+        pin=not args.no_pin,
+        sim_args=args.sim_arg,
+        autopilot_args=args.autopilot_arg,
+        spin_us=spin_us_for(args.speed, args.instances, args.no_spin),
+    )
+    inst.start()
+    ep = inst.endpoints()
+    print(
+        f"instance {i}: sysid {inst.sysid}; MAVProxy --master={ep['mavproxy']}; "
+        f"QGroundControl {ep['qgroundcontrol']}; "
+        f"MAVSDK {ep['mavsdk']}; TCP {ep['tcp']}; logs {inst.log_dir}",
+        flush=True,
+    )
+    if inst.spinning:
+        cores = inst.cores()
+        print(
+            f"instance {i}: as fast as possible with the sim on core {cores['sim']} and the autopilot on core "
+            f"{cores['autopilot']}, busy-waiting for each other (both cores stay busy; --no-spin shares one core)",
+            flush=True,
+        )
+    return inst
+
+
+def _supervise(instances: list[Instance], stop: dict) -> int:
+    """Until a signal sets ``stop["flag"]`` (0) or a process of an instance dies (1, its log's tail printed)."""
+    rc = 0
+    while not stop["flag"]:
+        for inst in instances:
+            for what in inst.dead():
+                code = inst.procs[what].returncode
+                print(
+                    f"vtol-sitl: {what} of instance {inst.index} exited with code {code}; log {inst.logs[what]}:\n"
+                    f"{inst.tail(what)}",
+                    file=sys.stderr,
+                )
+                rc = 1
+        if rc:
+            break
+        time.sleep(0.5)  # supervisor poll of the children, not a synchronisation
+    return rc
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    if not (1 <= args.instances <= 10) or not all(instance_ok(args.first_instance + n) for n in range(args.instances)):
-        print(
-            f"vtol-sitl: --instances {args.instances} from {args.first_instance}: use at most 10 instances, numbered "
-            "0..99 but not 10, 20, ... (their MAVSDK port 14540+i would be another instance's 14550+10*i)",
-            file=sys.stderr,
-        )
-        return 2
-    if args.speed < 0:
-        print(f"vtol-sitl: --speed {args.speed}: use 0 or a positive factor", file=sys.stderr)
+    locks: list = []  # the locks of --first-free claims, held while the vehicles run
+    try:
+        _check_options(args)
+        numbers = _instance_numbers(args, locks)
+    except _Refused as exc:
+        print(f"vtol-sitl: {exc}", file=sys.stderr)
         return 2
     stop = {"flag": False}
 
     def on_signal(*_a):
         stop["flag"] = True
 
-    numbers, locks = [], []  # the locks of --first-free claims, held while the vehicles run
-    for n in range(args.instances):
-        if args.first_free:
-            try:
-                i, lock = claim_instance(numbers[-1] + 1 if numbers else args.first_instance)
-            except RuntimeError as exc:
-                print(f"vtol-sitl: {exc}", file=sys.stderr)
-                return 2
-            locks.append(lock)
-        else:
-            i = args.first_instance + n
-            if not ports_free(i, gcs=False):
-                p = ports(i)
-                print(
-                    f"vtol-sitl: instance {i}: its sim port {p['sim']} or TCP port {p['tcp']} is in use (another "
-                    "vehicle?); --first-free takes the next free instance",
-                    file=sys.stderr,
-                )
-                return 2
-        numbers.append(i)
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
-    instances = []
-    for i in numbers:
-        inst = Instance(
-            i,
-            Path(args.log_dir) / f"instance-{i}",
-            Path(args.state_dir) / f"instance-{i}",
-            speed=args.speed,
-            realtime=args.realtime,
-            seed=args.seed + i,
-            rate_hz=args.rate_hz,
-            pin=not args.no_pin,
-            sim_args=args.sim_arg,
-            autopilot_args=args.autopilot_arg,
-            spin_us=spin_us_for(args.speed, args.instances, args.no_spin),
-        )
-        inst.start()
-        instances.append(inst)
-        ep = inst.endpoints()
-        print(
-            f"instance {i}: sysid {inst.sysid}; MAVProxy --master={ep['mavproxy']}; "
-            f"QGroundControl {ep['qgroundcontrol']}; "
-            f"MAVSDK {ep['mavsdk']}; TCP {ep['tcp']}; logs {inst.log_dir}",
-            flush=True,
-        )
-        if inst.spinning:
-            cores = inst.cores()
-            print(
-                f"instance {i}: as fast as possible with the sim on core {cores['sim']} and the autopilot on core "
-                f"{cores['autopilot']}, busy-waiting for each other (both cores stay busy; --no-spin shares one core)",
-                flush=True,
-            )
-    rc = 0
+    instances: list[Instance] = []
     try:
-        while not stop["flag"]:
-            for inst in instances:
-                for what in inst.dead():
-                    code = inst.procs[what].returncode
-                    print(
-                        f"vtol-sitl: {what} of instance {inst.index} exited with code {code}; log {inst.logs[what]}:\n"
-                        f"{inst.tail(what)}",
-                        file=sys.stderr,
-                    )
-                    rc = 1
-            if rc:
-                break
-            time.sleep(0.5)  # supervisor poll of the children, not a synchronisation
+        for i in numbers:
+            instances.append(_start_instance(args, i))
+        rc = _supervise(instances, stop)
     finally:
         for inst in instances:
             inst.stop()
