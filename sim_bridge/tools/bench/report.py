@@ -72,14 +72,9 @@ def measure(args: argparse.Namespace) -> dict:
     }
 
 
-def table(r: dict) -> str:
-    lines = [
-        f"vtol-bench ({'quick, ' if r['quick'] else ''}{r['cpus']} CPUs, load "
-        f"{r['loadavg_start'][0]:.2f} -> {r['loadavg_end'][0]:.2f})",
-        "",
-    ]
+def _lockstep_lines(r: dict) -> list[str]:
     lk = r["lockstep"]
-    lines.append(f"lockstep 100 Hz, {lk['sim_s']:g} s sim, telemetry + tlog, script {lk['script']}")
+    lines = [f"lockstep 100 Hz, {lk['sim_s']:g} s sim, telemetry + tlog, script {lk['script']}"]
     blocks = [(r, "sim and autopilot on a core each, busy-waiting" if lk["spin_us"] else "pair pinned to one core")]
     if r.get("one_core"):
         blocks.append((r["one_core"], "pair pinned to one core, sleeping in poll() (--no-spin)"))
@@ -103,11 +98,14 @@ def table(r: dict) -> str:
             f"  ping-pong, own framer   {fig['ceiling_fast_speedup']:8.1f} x   (SimCodec / SimLink, as the SITL runs)"
         )
         lines.append(f"  lockstep / ceiling      {fig['lockstep_over_ceiling']:8.2f}")
-    lines.append("")
-    lines.append(
+    return lines
+
+
+def _realtime_lines(r: dict) -> list[str]:
+    lines = [
         f"realtime {'rate':>6} {'p50 us':>8} {'p99 us':>8} {'max us':>8} {'missed':>7} {'ticks':>7} "
         f"{'AP cpu%':>8} {'sim cpu%':>9}"
-    )
+    ]
     for rt in r["realtime"].values():
         lines.append(
             f"         {rt['rate_hz']:>6g} {rt['lateness_p50_us']:>8.0f} {rt['lateness_p99_us']:>8.0f} "
@@ -120,17 +118,28 @@ def table(r: dict) -> str:
             f"{b['lateness_max_us']:>8.0f} {'':>7} {b['ticks']:>7} {b['cpu_pct']:>8.1f}   (a sleeping loop "
             "with no work: the machine's own floor)"
         )
+    return lines
+
+
+def _stall_lines(r: dict) -> list[str]:
     st = r["stalls"]
-    lines.append(
+    lines = [
         f"vCPU stalls (a busy loop that never sleeps, {st['duration_s']:g} s per CPU; steal "
         + (f"{st['steal_pct']:.1f} %" if st["steal_pct"] is not None else "n/a")
         + "):"
-    )
+    ]
     for cpu, c in st["cpus"].items():
         lines.append(
             f"  cpu {cpu}: {c['stalls_over_1ms_per_s']:6.1f} gaps > 1 ms per s, {c['stalled_pct']:5.1f} % of the "
             f"time, longest {c['longest_ms']:.1f} ms"
         )
-    lines.append("")
-    lines.append(f"core step (in-process)  {r['core_step_us']:8.1f} us median, {r['core_step_p99_us']:.1f} us p99")
-    return "\n".join(lines)
+    return lines
+
+
+def table(r: dict) -> str:
+    head = (
+        f"vtol-bench ({'quick, ' if r['quick'] else ''}{r['cpus']} CPUs, load "
+        f"{r['loadavg_start'][0]:.2f} -> {r['loadavg_end'][0]:.2f})"
+    )
+    core = f"core step (in-process)  {r['core_step_us']:8.1f} us median, {r['core_step_p99_us']:.1f} us p99"
+    return "\n".join([head, "", *_lockstep_lines(r), "", *_realtime_lines(r), *_stall_lines(r), "", core])
