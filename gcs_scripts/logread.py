@@ -76,7 +76,8 @@ class MissionLog:
         before = [items for tt, items in self.transfers if tt <= t]
         return before[-1] if before else {}
 
-    def _shift(self, epoch: float) -> None:
+    def shift(self, epoch: float) -> None:
+        """Every time minus ``epoch`` (the log clock to vehicle time)."""
         self.transfers = [(t - epoch, items) for t, items in self.transfers]
         self.replaced_t = [t - epoch for t in self.replaced_t]
         self.reached = [(t - epoch, s) for t, s in self.reached]
@@ -134,145 +135,194 @@ def read_tlog(path: str | Path) -> FlightLog:
     if not path.is_file():
         raise LogError(f"{path}: no such file")
     conn = mavutil.mavlink_connection(str(path), dialect="ardupilotmega", notimestamps=False)
-    rows: dict[str, dict[str, list]] = {
-        "est": {"t": [], "alt": [], "climb": []},
-        "ref": {"t": [], "alt": [], "climb": [], "accel": []},
-        "truth": {"t": [], "alt_amsl": [], "climb": []},
-        "baro": {"t": [], "alt": []},
-        "u": {"t": [], "u": []},
-        "pid": {"t": [], "accel_cmd": [], "err_alt": [], "ff": [], "p": [], "i": [], "d": []},
-        "estst": {"t": [], "ratio": [], "innov": [], "std": [], "valid": []},
-        "landed": {"t": [], "state": []},
-        "hb": {"t": [], "armed": [], "mode": []},
-    }
-    truth_vehicle = {"t": [], "alt_amsl": [], "climb": []}  # SIM_STATE as forwarded by the autopilot, a fallback
-    texts: list[tuple[float, str]] = []
-    commands: list[Command] = []
-    params: dict[str, float] = {}
-    epochs: list[float] = []
-    mission = MissionLog()
-    sysid = None
-    n = 0
+    reader = _TlogReader()
     try:
         while True:
             msg = conn.recv_msg()
             if msg is None:
                 break
-            n += 1
-            typ = msg.get_type()
-            if typ == "BAD_DATA":
-                continue
-            ts = msg._timestamp
-            src, comp = msg.get_srcSystem(), msg.get_srcComponent()
-            if typ == "SIM_STATE":
-                target = rows["truth"] if src == SIM_SYSID else truth_vehicle
-                target["t"].append(ts)
-                target["alt_amsl"].append(msg.alt)
-                target["climb"].append(-msg.vd)
-                continue
-            if typ in ("COMMAND_LONG", "COMMAND_INT"):
-                if sysid is None or msg.target_system in (0, sysid):
-                    p = (
-                        (msg.param1, msg.param2, msg.param3, msg.param4, msg.x, msg.y, msg.z)
-                        if typ == "COMMAND_INT"
-                        else (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
-                    )
-                    commands.append(Command(ts, msg.command, p))
-                continue
-            if typ in MISSION_TRANSFER and msg.mission_type == mavlink.MAV_MISSION_TYPE_MISSION:
-                if typ in ("MISSION_ITEM_INT", "MISSION_ITEM"):
-                    if mission.transfers:
-                        mission.transfers[-1][1][msg.seq] = msg
-                    continue
-                if msg.get_srcSystem() != sysid:  # a ground station's COUNT or CLEAR_ALL: a new mission, or none
-                    mission.replaced_t.append(ts)
-                if typ == "MISSION_COUNT":
-                    mission.transfers.append((ts, {}))  # a new transfer, upload or download
-                continue
+            reader.feed(msg)
+    finally:
+        conn.close()
+    if reader.n == 0 or reader.sysid is None:
+        raise LogError(f"{path}: no vehicle messages (not a vtol-sitl .tlog?)")
+    return reader.flight_log(path)
+
+
+class _TlogReader:
+    """The series and events of a tlog as its messages are fed, on the log's clock until :meth:`flight_log`."""
+
+    def __init__(self) -> None:
+        self.rows: dict[str, dict[str, list]] = {
+            "est": {"t": [], "alt": [], "climb": []},
+            "ref": {"t": [], "alt": [], "climb": [], "accel": []},
+            "truth": {"t": [], "alt_amsl": [], "climb": []},
+            "baro": {"t": [], "alt": []},
+            "u": {"t": [], "u": []},
+            "pid": {"t": [], "accel_cmd": [], "err_alt": [], "ff": [], "p": [], "i": [], "d": []},
+            "estst": {"t": [], "ratio": [], "innov": [], "std": [], "valid": []},
+            "landed": {"t": [], "state": []},
+            "hb": {"t": [], "armed": [], "mode": []},
+        }
+        self.truth_vehicle: dict[str, list] = {"t": [], "alt_amsl": [], "climb": []}  # as forwarded: a fallback
+        self.texts: list[tuple[float, str]] = []
+        self.commands: list[Command] = []
+        self.params: dict[str, float] = {}
+        self.epochs: list[float] = []
+        self.mission = MissionLog()
+        self.sysid: int | None = None
+        self.n = 0
+        self._vehicle = {
+            "LOCAL_POSITION_NED": self._local_position,
+            "POSITION_TARGET_LOCAL_NED": self._position_target,
+            "ALTITUDE": self._altitude,
+            "HIL_ACTUATOR_CONTROLS": self._actuators,
+            "PID_TUNING": self._pid,
+            "ESTIMATOR_STATUS": self._estimator_status,
+            "EXTENDED_SYS_STATE": self._landed,
+            "HEARTBEAT": self._heartbeat,
+            "STATUSTEXT": self._statustext,
+            "COMMAND_ACK": self._command_ack,
+            "PARAM_VALUE": self._param_value,
+            "MISSION_ITEM_REACHED": self._item_reached,
+            "MISSION_CURRENT": self._mission_current,
+        }
+
+    def feed(self, msg) -> None:
+        """One message: truth from any source, commands to the vehicle, mission transfers, then the vehicle's own
+        messages (the first vehicle heartbeat names the vehicle)."""
+        self.n += 1
+        typ = msg.get_type()
+        if typ == "BAD_DATA":
+            return
+        ts = msg._timestamp
+        src, comp = msg.get_srcSystem(), msg.get_srcComponent()
+        if typ == "SIM_STATE":
+            self._sim_state(msg, ts, src)
+        elif typ in ("COMMAND_LONG", "COMMAND_INT"):
+            self._command(msg, ts, typ)
+        elif typ in MISSION_TRANSFER and msg.mission_type == mavlink.MAV_MISSION_TYPE_MISSION:
+            self._mission_transfer(msg, ts, typ)
+        else:
             if (
-                sysid is None
+                self.sysid is None
                 and typ == "HEARTBEAT"
                 and comp == VEHICLE_COMPID
                 and msg.type != mavlink.MAV_TYPE_GCS
                 and src != SIM_SYSID
             ):
-                sysid = src
-            if sysid is None or src != sysid or comp != VEHICLE_COMPID:
-                continue
-            if typ == "LOCAL_POSITION_NED":
-                r = rows["est"]
-                r["t"].append(ts), r["alt"].append(-msg.z), r["climb"].append(-msg.vz)
-            elif typ == "POSITION_TARGET_LOCAL_NED":
-                r = rows["ref"]
-                r["t"].append(ts), r["alt"].append(-msg.z), r["climb"].append(-msg.vz), r["accel"].append(-msg.afz)
-            elif typ == "ALTITUDE":
-                rows["baro"]["t"].append(ts)
-                rows["baro"]["alt"].append(msg.altitude_monotonic)
-                epochs.append(ts - msg.time_usec / 1e6)
-            elif typ == "HIL_ACTUATOR_CONTROLS":
-                rows["u"]["t"].append(ts)
-                rows["u"]["u"].append(msg.controls[0])
-            elif typ == "PID_TUNING":
-                r = rows["pid"]
-                for k, v in (
-                    ("t", ts),
-                    ("accel_cmd", msg.desired),
-                    ("err_alt", msg.achieved),
-                    ("ff", msg.FF),
-                    ("p", msg.P),
-                    ("i", msg.I),
-                    ("d", msg.D),
-                ):
-                    r[k].append(v)
-            elif typ == "ESTIMATOR_STATUS":
-                r = rows["estst"]
-                for k, v in (
-                    ("t", ts),
-                    ("ratio", msg.pos_vert_ratio),
-                    ("innov", msg.vel_ratio),
-                    ("std", msg.pos_vert_accuracy),
-                    ("valid", float(bool(msg.flags & mavlink.ESTIMATOR_POS_VERT_ABS))),
-                ):
-                    r[k].append(v)
-            elif typ == "EXTENDED_SYS_STATE":
-                rows["landed"]["t"].append(ts)
-                rows["landed"]["state"].append(msg.landed_state)
-            elif typ == "HEARTBEAT":
-                rows["hb"]["t"].append(ts)
-                rows["hb"]["armed"].append(float(bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)))
-                rows["hb"]["mode"].append(msg.custom_mode)
-            elif typ == "STATUSTEXT":
-                texts.append((ts, msg.text))
-            elif typ == "COMMAND_ACK":
-                for cmd in reversed(commands):
-                    if cmd.command == msg.command and cmd.result is None:
-                        cmd.result, cmd.ack_t = msg.result, ts
-                        break
-            elif typ == "PARAM_VALUE":
-                params[msg.param_id] = msg.param_value
-            elif typ == "MISSION_ITEM_REACHED":
-                if not mission.reached or mission.reached[-1] != (ts, msg.seq):  # logged once per stream
-                    mission.reached.append((ts, msg.seq))
-            elif typ == "MISSION_CURRENT":
-                row = (ts, msg.seq, msg.total, getattr(msg, "mission_state", 0))
-                if not mission.current or mission.current[-1][1:] != row[1:]:
-                    mission.current.append(row)
-    finally:
-        conn.close()
-    if n == 0 or sysid is None:
-        raise LogError(f"{path}: no vehicle messages (not a vtol-sitl .tlog?)")
-    epoch = float(np.median(epochs)) if epochs else (rows["est"]["t"][0] if rows["est"]["t"] else 0.0)
-    if not rows["truth"]["t"] and truth_vehicle["t"]:
-        rows["truth"] = truth_vehicle
-    for r in rows.values():
-        r["t"] = [x - epoch for x in r["t"]]
-    series = {name: _finish(r) for name, r in rows.items()}
-    tr = series["truth"]
-    # SIM_STATE carries altitude above sea level; the ground is the lowest the vehicle ever was (z >= 0).
-    ground = float(np.min(tr["alt_amsl"])) if len(tr["t"]) else 0.0
-    tr["alt"] = tr["alt_amsl"] - ground
-    for cmd in commands:
-        cmd.t -= epoch
-        cmd.ack_t -= epoch
-    mission._shift(epoch)
-    return FlightLog(path, sysid, series, [(t - epoch, s) for t, s in texts], commands, params, mission)
+                self.sysid = src
+            if self.sysid is None or src != self.sysid or comp != VEHICLE_COMPID:
+                return
+            handler = self._vehicle.get(typ)
+            if handler is not None:
+                handler(msg, ts)
+
+    # -- from any source ----------------------------------------------------------------------------------
+
+    def _sim_state(self, msg, ts: float, src: int) -> None:
+        target = self.rows["truth"] if src == SIM_SYSID else self.truth_vehicle
+        target["t"].append(ts)
+        target["alt_amsl"].append(msg.alt)
+        target["climb"].append(-msg.vd)
+
+    def _command(self, msg, ts: float, typ: str) -> None:
+        if self.sysid is None or msg.target_system in (0, self.sysid):
+            p = (
+                (msg.param1, msg.param2, msg.param3, msg.param4, msg.x, msg.y, msg.z)
+                if typ == "COMMAND_INT"
+                else (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
+            )
+            self.commands.append(Command(ts, msg.command, p))
+
+    def _mission_transfer(self, msg, ts: float, typ: str) -> None:
+        mission = self.mission
+        if typ in ("MISSION_ITEM_INT", "MISSION_ITEM"):
+            if mission.transfers:
+                mission.transfers[-1][1][msg.seq] = msg
+            return
+        if msg.get_srcSystem() != self.sysid:  # a ground station's COUNT or CLEAR_ALL: a new mission, or none
+            mission.replaced_t.append(ts)
+        if typ == "MISSION_COUNT":
+            mission.transfers.append((ts, {}))  # a new transfer, upload or download
+
+    # -- the vehicle's own ---------------------------------------------------------------------------------
+
+    def _append(self, series: str, **values: float) -> None:
+        r = self.rows[series]
+        for key, value in values.items():
+            r[key].append(value)
+
+    def _local_position(self, msg, ts: float) -> None:
+        self._append("est", t=ts, alt=-msg.z, climb=-msg.vz)
+
+    def _position_target(self, msg, ts: float) -> None:
+        self._append("ref", t=ts, alt=-msg.z, climb=-msg.vz, accel=-msg.afz)
+
+    def _altitude(self, msg, ts: float) -> None:
+        self._append("baro", t=ts, alt=msg.altitude_monotonic)
+        self.epochs.append(ts - msg.time_usec / 1e6)
+
+    def _actuators(self, msg, ts: float) -> None:
+        self._append("u", t=ts, u=msg.controls[0])
+
+    def _pid(self, msg, ts: float) -> None:
+        self._append("pid", t=ts, accel_cmd=msg.desired, err_alt=msg.achieved, ff=msg.FF, p=msg.P, i=msg.I, d=msg.D)
+
+    def _estimator_status(self, msg, ts: float) -> None:
+        valid = float(bool(msg.flags & mavlink.ESTIMATOR_POS_VERT_ABS))
+        self._append(
+            "estst", t=ts, ratio=msg.pos_vert_ratio, innov=msg.vel_ratio, std=msg.pos_vert_accuracy, valid=valid
+        )
+
+    def _landed(self, msg, ts: float) -> None:
+        self._append("landed", t=ts, state=msg.landed_state)
+
+    def _heartbeat(self, msg, ts: float) -> None:
+        armed = float(bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED))
+        self._append("hb", t=ts, armed=armed, mode=msg.custom_mode)
+
+    def _statustext(self, msg, ts: float) -> None:
+        self.texts.append((ts, msg.text))
+
+    def _command_ack(self, msg, ts: float) -> None:
+        for cmd in reversed(self.commands):
+            if cmd.command == msg.command and cmd.result is None:
+                cmd.result, cmd.ack_t = msg.result, ts
+                break
+
+    def _param_value(self, msg, _ts: float) -> None:
+        self.params[msg.param_id] = msg.param_value
+
+    def _item_reached(self, msg, ts: float) -> None:
+        reached = self.mission.reached
+        if not reached or reached[-1] != (ts, msg.seq):  # logged once per stream
+            reached.append((ts, msg.seq))
+
+    def _mission_current(self, msg, ts: float) -> None:
+        row = (ts, msg.seq, msg.total, getattr(msg, "mission_state", 0))
+        current = self.mission.current
+        if not current or current[-1][1:] != row[1:]:
+            current.append(row)
+
+    # -- the result -----------------------------------------------------------------------------------------
+
+    def flight_log(self, path: Path) -> FlightLog:
+        """Everything on vehicle time (the epoch from ALTITUDE's ``time_usec``), truth above the ground."""
+        rows = self.rows
+        epoch = float(np.median(self.epochs)) if self.epochs else (rows["est"]["t"][0] if rows["est"]["t"] else 0.0)
+        if not rows["truth"]["t"] and self.truth_vehicle["t"]:
+            rows["truth"] = self.truth_vehicle
+        for r in rows.values():
+            r["t"] = [x - epoch for x in r["t"]]
+        series = {name: _finish(r) for name, r in rows.items()}
+        tr = series["truth"]
+        # SIM_STATE carries altitude above sea level; the ground is the lowest the vehicle ever was (z >= 0).
+        ground = float(np.min(tr["alt_amsl"])) if len(tr["t"]) else 0.0
+        tr["alt"] = tr["alt_amsl"] - ground
+        for cmd in self.commands:
+            cmd.t -= epoch
+            cmd.ack_t -= epoch
+        self.mission.shift(epoch)
+        texts = [(t - epoch, s) for t, s in self.texts]
+        return FlightLog(path, self.sysid, series, texts, self.commands, self.params, self.mission)

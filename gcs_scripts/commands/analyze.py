@@ -137,7 +137,27 @@ def analyze(log: FlightLog, target: float | None = None, band_pct: float = 2.0) 
     src = log["truth"] if use_truth else log["est"]
     if len(src["t"]) < 2:
         raise GcsError(f"{log.path}: no altitude samples (neither SIM_STATE nor LOCAL_POSITION_NED)")
-    t, z, climb = src["t"], src["alt"], src["climb"]
+    m: dict = {
+        "log": str(log.path),
+        "source": "truth" if use_truth else "estimate",
+        "takeoff_found_by": how,
+        "target_alt_m": target_m,
+        "takeoff_at_s": t0,
+        "step_end_s": t_end,
+    }
+    m.update(_step_figures(log, src, t0, t_end, target_m, band_pct))
+    td = _touchdown(log, src, use_truth, t_end)
+    m["touchdown_at_s"], m["touchdown_speed_mps"] = td if td else (None, None)
+    m["flight_time_s"] = td[0] - t0 if td else None
+    m.update(_estimator_figures(log, src if use_truth else None, t0, td))
+    m.update(_thrust_figures(log))
+    m["landed_disarmed"] = _landed_disarmed(log, t_end)
+    return m
+
+
+def _step_figures(log: FlightLog, src: dict, t0: float, t_end: float, target_m: float, band_pct: float) -> dict:
+    """Rise, reach, overshoot, settling and hold of the step from ``t0`` to ``t_end`` (the altitude ``src``)."""
+    t, z = src["t"], src["alt"]
     sel = (t >= t0) & (t <= t_end)
     tt, zz = t[sel], z[sel]
     if len(tt) < 2:
@@ -155,13 +175,7 @@ def analyze(log: FlightLog, target: float | None = None, band_pct: float = 2.0) 
     if inside[-1]:
         outside = np.flatnonzero(~inside)
         settle_t = float(tt[outside[-1] + 1]) if len(outside) else float(tt[0])
-    m: dict = {
-        "log": str(log.path),
-        "source": "truth" if use_truth else "estimate",
-        "takeoff_found_by": how,
-        "target_alt_m": target_m,
-        "takeoff_at_s": t0,
-        "step_end_s": t_end,
+    m = {
         "band_m": band_m,
         "rise_time_s": float(tt[i90] - tt[i10]) if i10 is not None and i90 is not None else None,
         "time_to_reach_s": float(tt[i_reach] - t0) if i_reach is not None else None,
@@ -175,64 +189,73 @@ def analyze(log: FlightLog, target: float | None = None, band_pct: float = 2.0) 
         m.update(hold_s=float(tt[-1] - settle_t), hold_rms_m=_rms(err), hold_max_err_m=float(np.max(np.abs(err))))
     else:
         m.update(hold_s=0.0, hold_rms_m=None, hold_max_err_m=None)
-    m["peak_climb_mps"] = float(np.max(climb[sel]))
+    m["peak_climb_mps"] = float(np.max(src["climb"][sel]))
+    return m
 
-    # Touchdown: after the step, the first sample on the ground; the speed is the last one in the air.
+
+def _touchdown(log: FlightLog, src: dict, use_truth: bool, t_end: float) -> tuple[float, float] | None:
+    """(time, speed m/s) of the touchdown: after the step, the first sample on the ground; the speed is the last
+    one in the air (the estimate's: the fastest sink of its last half second)."""
+    t, z, climb = src["t"], src["alt"], src["climb"]
     after = t > t_end
-    td = None
     if use_truth:
         i_td = _first(after & (z <= GROUND_EPS_M))
         if i_td is not None and i_td > 0:
-            td = (float(t[i_td]), float(-climb[i_td - 1]))
+            return float(t[i_td]), float(-climb[i_td - 1])
     elif log.has("est"):
         i_td = _first(after & (z <= 0.05))
         if i_td is not None:
             recent = (t > t[i_td] - 0.5) & (t <= t[i_td])
-            td = (float(t[i_td]), float(np.max(-climb[recent])))
-    m["touchdown_at_s"], m["touchdown_speed_mps"] = td if td else (None, None)
-    m["flight_time_s"] = td[0] - t0 if td else None
+            return float(t[i_td]), float(np.max(-climb[recent]))
+    return None
 
-    # Estimator against truth over the flight.
-    if use_truth and log.has("est"):
-        e = log["est"]
+
+def _estimator_figures(log: FlightLog, truth: dict | None, t0: float, td: tuple[float, float] | None) -> dict:
+    """The estimate against ``truth`` over the flight (None: no truth in the log), and the gate's count."""
+    m: dict = {"est_alt_rms_m": None, "est_climb_rms_mps": None, "est_alt_max_err_m": None}
+    if truth is not None and log.has("est"):
+        e, t = log["est"], truth["t"]
         t_last = td[0] if td else float(t[-1])
         # Touchdown left out: there the truth stops in one tick and the estimate some ticks later (a 0.5 m/s
         # error whose weight would depend on the sample rate); the sweep's figures leave it out the same way.
         w = (e["t"] >= t0) & (e["t"] < t_last)
         te = e["t"][w]
-        d_alt = e["alt"][w] - np.interp(te, t, z)
-        d_climb = e["climb"][w] - np.interp(te, t, climb)
+        d_alt = e["alt"][w] - np.interp(te, t, truth["alt"])
+        d_climb = e["climb"][w] - np.interp(te, t, truth["climb"])
         m.update(
             est_alt_rms_m=_rms(d_alt),
             est_climb_rms_mps=_rms(d_climb),
             est_alt_max_err_m=float(np.max(np.abs(d_alt))) if len(d_alt) else None,
         )
-    else:
-        m.update(est_alt_rms_m=None, est_climb_rms_mps=None, est_alt_max_err_m=None)
     if log.has("estst"):
         st = log["estst"]
-        w = st["t"] >= t0
-        m["est_gate_exceeded"] = int(np.sum(st["ratio"][w] > 1.0))
+        m["est_gate_exceeded"] = int(np.sum(st["ratio"][st["t"] >= t0] > 1.0))
+    return m
 
-    # Thrust T = k_u·u² against its limit T_max = THR_MAX_G·m·g (paper eq. 12, 14).
-    if log.has("u"):
-        ku, mass, gmax = log.param("VEH_KU"), log.param("VEH_MASS"), log.param("THR_MAX_G")
-        thrust = ku * np.square(log["u"]["u"])
-        limit = gmax * mass * G_MPS2
-        m.update(
-            max_thrust_n=float(np.max(thrust)),
-            thrust_limit_n=limit,
-            thrust_saturated=bool(np.max(thrust) >= 0.999 * limit),
-        )
-    # Landed and disarmed at the end of the log?
+
+def _thrust_figures(log: FlightLog) -> dict:
+    """Thrust T = k_u·u² against its limit T_max = THR_MAX_G·m·g (paper eq. 12, 14); empty without u."""
+    if not log.has("u"):
+        return {}
+    ku, mass, gmax = log.param("VEH_KU"), log.param("VEH_MASS"), log.param("THR_MAX_G")
+    thrust = ku * np.square(log["u"]["u"])
+    limit = gmax * mass * G_MPS2
+    return {
+        "max_thrust_n": float(np.max(thrust)),
+        "thrust_limit_n": limit,
+        "thrust_saturated": bool(np.max(thrust) >= 0.999 * limit),
+    }
+
+
+def _landed_disarmed(log: FlightLog, t_end: float) -> bool:
+    """Landed and disarmed at the end of the log (after the step)?"""
     landed = (
         log.has("landed")
         and int(log["landed"]["state"][-1]) == mavlink.MAV_LANDED_STATE_ON_GROUND
         and float(log["landed"]["t"][-1]) > t_end
     )
     disarmed = log.has("hb") and float(log["hb"]["armed"][-1]) == 0.0 and float(log["hb"]["t"][-1]) > t_end
-    m["landed_disarmed"] = bool(landed and disarmed)
-    return m
+    return bool(landed and disarmed)
 
 
 # -- criteria and the table -------------------------------------------------------------------------------
