@@ -189,6 +189,53 @@ def read_rates(client: VehicleClient) -> dict[str, float]:
     return rates
 
 
+def _start(client: VehicleClient) -> float:
+    """QGroundControl's start sequence: AUTO in the air; on the ground GUIDED, arm and MISSION_START (disarming
+    again if the start is refused). Returns the vehicle time the mission started."""
+    if client.in_the_air():
+        t_start = client.state.time_s
+        client.set_mode("AUTO")
+        return t_start
+    was_armed = client.state.armed
+    arm_in_guided(client)
+    t_start = client.state.time_s
+    try:
+        client.mission_start()
+    except CommandError:
+        if not was_armed:
+            client.disarm()  # armed here for nothing: leave the vehicle as it was
+        raise
+    return t_start
+
+
+class _MissionEnd:
+    """``done(state)`` for :meth:`VehicleClient.wait`: a mission ending in a landing ends landed and disarmed,
+    another when the vehicle reports it complete; leaving AUTO for longer than ``MODE_GRACE_S`` interrupts it."""
+
+    def __init__(self, tracker: MissionTracker, items: list[MissionItem]) -> None:
+        self.tracker = tracker
+        self.landing = ends_with_landing(items)
+        self.seen_air = False
+        self.left_auto_s: float | None = None  # vehicle time the mode left AUTO
+
+    def done(self, s) -> bool:
+        self.seen_air = self.seen_air or s.landed in ("TAKEOFF", "IN_AIR", "LANDING")
+        if self.landing:
+            finished = self.seen_air and s.landed == "ON_GROUND" and not s.armed
+        else:
+            finished = self.tracker.state == C.MISSION_STATE_COMPLETE and self.tracker.seq > 0
+        if finished:
+            return True
+        if s.mode != "AUTO":
+            if self.left_auto_s is None:
+                self.left_auto_s = s.time_s
+            if s.time_s - self.left_auto_s > MODE_GRACE_S and not (self.landing and s.landed == "ON_GROUND"):
+                raise MissionInterrupted(s.mode, self.tracker.seq)
+        else:
+            self.left_auto_s = None
+        return False
+
+
 def start_and_fly(
     client: VehicleClient,
     items: list[MissionItem],
@@ -210,43 +257,12 @@ def start_and_fly(
             on_progress(progress_line(tracker, rates, client.state.mode))
 
     with watching(client, watch):
-        t_start = client.state.time_s
-        if client.in_the_air():
-            client.set_mode("AUTO")
-        else:
-            was_armed = client.state.armed
-            arm_in_guided(client)
-            t_start = client.state.time_s
-            try:
-                client.mission_start()
-            except CommandError:
-                if not was_armed:
-                    client.disarm()  # armed here for nothing: leave the vehicle as it was
-                raise
-        landing = ends_with_landing(items)
-        left_auto: dict[str, float] = {}
-        seen_air = {"yes": False}
-
-        def done(s) -> bool:
-            seen_air["yes"] = seen_air["yes"] or s.landed in ("TAKEOFF", "IN_AIR", "LANDING")
-            if landing:
-                finished = seen_air["yes"] and s.landed == "ON_GROUND" and not s.armed
-            else:
-                finished = tracker.state == C.MISSION_STATE_COMPLETE and tracker.seq > 0
-            if finished:
-                return True
-            if s.mode != "AUTO":
-                since = left_auto.setdefault("t", s.time_s)
-                if s.time_s - since > MODE_GRACE_S and not (landing and s.landed == "ON_GROUND"):
-                    raise MissionInterrupted(s.mode, tracker.seq)
-            else:
-                left_auto.clear()
-            return False
-
+        t_start = _start(client)
+        mission_end = _MissionEnd(tracker, items)
         tracker.seq = max(tracker.seq, 1)
         estimate = time_left_s(tracker, rates)
         limit_s = 60.0 + 2.0 * estimate + rates["DISARM_DELAY"]
-        end = client.wait(done, vehicle_s=limit_s, what=f"mission end (estimated {estimate:.0f} s)")
+        end = client.wait(mission_end.done, vehicle_s=limit_s, what=f"mission end (estimated {estimate:.0f} s)")
         # The end is seen on the state (HEARTBEAT, EXTENDED_SYS_STATE); what the vehicle sent in the same ticks
         # (the last item's MISSION_ITEM_REACHED) may still be queued: read up to now before reporting.
         client.catch_up(wall_s=2.0)

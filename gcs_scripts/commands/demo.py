@@ -208,15 +208,14 @@ def fly(client: VehicleClient, ctx: Context, alt_m: float, hold_s: float, band_p
     down = procedures.land_and_wait(client, on_message=show)
     ctx.progress.show(tracker.line("demo landed   "), force=True)
     ctx.progress.done()
+    return {"takeoff": up, "land": down, **_pace(client, t0_vehicle, t0_wall)}
+
+
+def _pace(client: VehicleClient, t0_vehicle: float, t0_wall: float) -> dict:
+    """Vehicle and wall time since (``t0_vehicle``, ``t0_wall``) and the speed achieved."""
     wall = time.monotonic() - t0_wall
     span = client.state.time_s - t0_vehicle
-    return {
-        "takeoff": up,
-        "land": down,
-        "vehicle_s": span,
-        "wall_s": wall,
-        "speed_achieved": span / wall if wall > 0 else None,
-    }
+    return {"vehicle_s": span, "wall_s": wall, "speed_achieved": span / wall if wall > 0 else None}
 
 
 def fly_mission(client: VehicleClient, ctx: Context, items: list[MissionItem]) -> dict:
@@ -228,9 +227,7 @@ def fly_mission(client: VehicleClient, ctx: Context, items: list[MissionItem]) -
     client.mission_upload(items)
     flown = mission_flight.start_and_fly(client, items, on_progress=lambda line: ctx.progress.show("demo " + line))
     ctx.progress.done()
-    wall = time.monotonic() - t0_wall
-    span = client.state.time_s - t0_vehicle
-    return {"mission": flown, "vehicle_s": span, "wall_s": wall, "speed_achieved": span / wall if wall > 0 else None}
+    return {"mission": flown, **_pace(client, t0_vehicle, t0_wall)}
 
 
 def report(tlog: Path, out: Path, hold_s: float, mission: bool = False) -> tuple[dict, list[dict], str, dict]:
@@ -251,31 +248,26 @@ def report(tlog: Path, out: Path, hold_s: float, mission: bool = False) -> tuple
     return metrics, checks, table, figure
 
 
-def run(ctx: Context) -> Result:
+def _read_items(a) -> list[MissionItem] | None:
+    """The ``--mission`` file's items (None without one); a bad file is a usage error."""
+    if a.mission is None:
+        return None
+    try:
+        return read_mission(a.mission).items
+    except MissionFileError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def _fly_vehicle(
+    ctx: Context, vehicle: Vehicle, items: list[MissionItem] | None, intro: str
+) -> tuple[dict, BaseException | None]:
+    """Start ``vehicle``, fly the demo on it, stop it: (what flew, the error that stopped it or None)."""
     a = ctx.args
-    if a.speed < 0:
-        raise UsageError(f"--speed {a.speed:g}: use 0 (as fast as possible) or a positive factor")
-    out: Path = a.out
-    out.mkdir(parents=True, exist_ok=True)
-    for stale in ("flight.tlog", "flight.png", "summary.json"):
-        (out / stale).unlink(missing_ok=True)
-    speed = "as fast as possible" if a.speed == 0 else f"{a.speed:g}x"
-    items = None
-    if a.mission is not None:
-        try:
-            items = read_mission(a.mission).items
-        except MissionFileError as exc:
-            raise UsageError(str(exc)) from None
-    what = f"mission {a.mission}" if items else f"takeoff to {a.alt:g} m, {a.hold:g} s hold, land"
-    vehicle = Vehicle(a.instance, out, a.speed, a.seed)
     flight, error = {}, None
     try:
         vehicle.wait_started(ctx.deadline)
         if not ctx.json:
-            ctx.err.write(
-                f"demo: vehicle instance {vehicle.instance} (sysid {vehicle.sysid}), lockstep {speed}; "
-                f"{what}; output in {out}/\n"
-            )
+            ctx.err.write(f"demo: vehicle instance {vehicle.instance} (sysid {vehicle.sysid}), {intro}\n")
         client = connect(vehicle, ctx.deadline)
         try:
             flight = fly_mission(client, ctx, items) if items else fly(client, ctx, a.alt, a.hold, a.band)
@@ -286,7 +278,11 @@ def run(ctx: Context) -> Result:
     finally:
         ctx.progress.done()
         vehicle.stop()
-    data: dict = {"instance": vehicle.instance, "speed": a.speed, "flight": flight, "out": str(out)}
+    return flight, error
+
+
+def _keep_tlog(vehicle: Vehicle, out: Path, error: BaseException | None) -> Path:
+    """The vehicle's last .tlog copied to ``out/flight.tlog``; without one, the flight's error or a GcsError."""
     logs = vehicle.tlogs()
     if not logs:
         if error is not None:
@@ -294,18 +290,12 @@ def run(ctx: Context) -> Result:
         raise GcsError(f"the autopilot wrote no .tlog under {vehicle.log_dir}")
     tlog = out / "flight.tlog"
     shutil.copyfile(logs[-1], tlog)
-    data["tlog"] = str(tlog)
-    try:
-        metrics, checks, table, figure = report(tlog, out, a.hold, mission=bool(items))
-    except GcsError as exc:
-        if error is not None:
-            raise error from exc
-        raise
-    failed = [c["name"] for c in checks if not c["ok"]]
-    data.update(metrics=metrics, checks=checks, passed=not failed and error is None, png=figure["png"])
-    (out / "summary.json").write_text(json.dumps(cli_support.jsonable(data), indent=2) + "\n")
+    return tlog
+
+
+def _text(what: str, speed: str, flight: dict, table: str, tlog: Path, png: str, out: Path, tail: str) -> list[str]:
     achieved = flight.get("speed_achieved")
-    lines = [
+    return [
         f"vtol-sitl demo: {what} — lockstep {speed}"
         + (
             f" (achieved {achieved:.1f}x: {flight['vehicle_s']:.1f} s of vehicle time in {flight['wall_s']:.1f} s)"
@@ -316,11 +306,39 @@ def run(ctx: Context) -> Result:
         table,
         "",
         f"tlog  {tlog}",
-        f"plot  {figure['png']}",
+        f"plot  {png}",
         f"json  {out / 'summary.json'}",
-        f"same numbers: vtol-gcs analyze {tlog}"
-        + ("" if items else f" --check --min-hold {HOLD_SHORTFALL * a.hold:g}"),
+        f"same numbers: vtol-gcs analyze {tlog}" + tail,
     ]
+
+
+def run(ctx: Context) -> Result:
+    a = ctx.args
+    if a.speed < 0:
+        raise UsageError(f"--speed {a.speed:g}: use 0 (as fast as possible) or a positive factor")
+    out: Path = a.out
+    out.mkdir(parents=True, exist_ok=True)
+    for stale in ("flight.tlog", "flight.png", "summary.json"):
+        (out / stale).unlink(missing_ok=True)
+    speed = "as fast as possible" if a.speed == 0 else f"{a.speed:g}x"
+    items = _read_items(a)
+    what = f"mission {a.mission}" if items else f"takeoff to {a.alt:g} m, {a.hold:g} s hold, land"
+    vehicle = Vehicle(a.instance, out, a.speed, a.seed)
+    flight, error = _fly_vehicle(ctx, vehicle, items, f"lockstep {speed}; {what}; output in {out}/")
+    data: dict = {"instance": vehicle.instance, "speed": a.speed, "flight": flight, "out": str(out)}
+    tlog = _keep_tlog(vehicle, out, error)
+    data["tlog"] = str(tlog)
+    try:
+        metrics, checks, table, figure = report(tlog, out, a.hold, mission=bool(items))
+    except GcsError as exc:
+        if error is not None:
+            raise error from exc
+        raise
+    failed = [c["name"] for c in checks if not c["ok"]]
+    data.update(metrics=metrics, checks=checks, passed=not failed and error is None, png=figure["png"])
+    (out / "summary.json").write_text(json.dumps(cli_support.jsonable(data), indent=2) + "\n")
+    tail = "" if items else f" --check --min-hold {HOLD_SHORTFALL * a.hold:g}"
+    lines = _text(what, speed, flight, table, tlog, figure["png"], out, tail)
     if error is not None:
         message, code, extra = cli_support.describe_failure(error)
         data.update(extra)

@@ -36,75 +36,99 @@ def add_arguments(ap) -> None:
     cli_support.add_json_option(ap)
 
 
+class _Sampler:
+    """Takes a sample every ``period_s`` of vehicle time, from the first complete picture on, and prints it as
+    the options ask (nothing with --json, a CSV row, the live line, or a line)."""
+
+    def __init__(self, ctx: Context, tracker: StatusTracker, period_s: float) -> None:
+        self.ctx, self.tracker, self.period_s = ctx, tracker, period_s
+        self.rows: list[dict] = []
+        self.t_first: float | None = None
+        self.t_start: float | None = None
+        self.next_t = math.inf
+
+    def started(self, t: float) -> bool:
+        """Start once the picture is complete (landed state, altitude, thrust and estimator reported), or after
+        ``FIRST_SAMPLE_WAIT_S`` anyway."""
+        if self.t_first is None:
+            self.t_first = t
+        if self.t_start is None:
+            st = self.tracker.client.state
+            incomplete = (
+                st.landed == "UNDEFINED"
+                or not math.isfinite(st.alt_m)
+                or not math.isfinite(st.thrust_pct)
+                or self.tracker.est.valid is None
+            )
+            if incomplete and t - self.t_first < FIRST_SAMPLE_WAIT_S:
+                return False
+            self.t_start = self.next_t = t
+        return True
+
+    def offer(self, t: float) -> None:
+        """A sample at vehicle time ``t`` if one is due."""
+        if t + 1e-9 < self.next_t:
+            return
+        row = self.tracker.row()
+        self.rows.append(row)
+        self.next_t = self.next_t + self.period_s if t - self.next_t < self.period_s else t + self.period_s
+        ctx = self.ctx
+        if ctx.json:
+            return
+        if ctx.args.csv:
+            ctx.out.write(",".join(csv_value(row[k]) for k in CSV_FIELDS) + "\n")
+            ctx.out.flush()
+        elif ctx.progress.tty:
+            ctx.progress.show(format_line(row), force=True)
+        else:
+            ctx.out.write(format_line(row) + "\n")
+            ctx.out.flush()
+
+
+def _sample(ctx: Context, sampler: _Sampler) -> None:
+    """Read the vehicle until --duration of vehicle time (or forever); a silence of --timeout is an error."""
+    a, c = ctx.args, sampler.tracker.client
+    silence_s = a.timeout
+    last_msg_wall = time.monotonic()
+    # At 1x a --duration takes that long on the wall clock; faster lockstep only shortens it.
+    wall_end = math.inf if a.duration is None else time.monotonic() + silence_s + a.duration
+    while True:
+        msg = c.recv(timeout_s=0.5)
+        now = time.monotonic()
+        if msg is None:
+            if now - last_msg_wall > silence_s:
+                raise GcsError(f"vehicle lost: no message for {silence_s:g} s", samples=len(sampler.rows))
+            continue
+        last_msg_wall = now
+        t = c.state.time_s
+        if not math.isfinite(t) or not sampler.started(t):
+            continue
+        sampler.offer(t)
+        if a.duration is not None:
+            if t - sampler.t_start >= a.duration:
+                return
+            if now > wall_end:
+                raise GcsError(
+                    f"--duration {a.duration:g} s of vehicle time not reached within "
+                    f"{silence_s + a.duration:g} s of wall time",
+                    samples=len(sampler.rows),
+                )
+
+
 def run(ctx: Context) -> Result:
     a = ctx.args
-    silence_s = a.timeout
-    c = ctx.vehicle()
-    tracker = StatusTracker(c)
-    period_s = 1.0 / a.rate
-    rows: list[dict] = []
+    sampler = _Sampler(ctx, StatusTracker(ctx.vehicle()), 1.0 / a.rate)
     live = not ctx.json and not a.csv
     if a.csv and not ctx.json:
         ctx.out.write(",".join(CSV_FIELDS) + "\n")
         ctx.out.flush()
-    t_first = t_start = next_t = None
-    last_msg_wall = time.monotonic()
-    # At 1x a --duration takes that long on the wall clock; faster lockstep only shortens it.
-    wall_end = None if a.duration is None else time.monotonic() + silence_s + a.duration
     interrupted = False
     try:
-        while True:
-            msg = c.recv(timeout_s=0.5)
-            now = time.monotonic()
-            if msg is None:
-                if now - last_msg_wall > silence_s:
-                    raise GcsError(f"vehicle lost: no message for {silence_s:g} s", samples=len(rows))
-                continue
-            last_msg_wall = now
-            t = c.state.time_s
-            if not math.isfinite(t):
-                continue
-            if t_first is None:
-                t_first = t
-            if t_start is None:
-                # Start once the picture is complete (landed state, altitude, thrust and estimator reported), or
-                # after 1 s anyway.
-                st = c.state
-                incomplete = (
-                    st.landed == "UNDEFINED"
-                    or not math.isfinite(st.alt_m)
-                    or not math.isfinite(st.thrust_pct)
-                    or tracker.est.valid is None
-                )
-                if incomplete and t - t_first < FIRST_SAMPLE_WAIT_S:
-                    continue
-                t_start = next_t = t
-            if t + 1e-9 >= next_t:
-                row = tracker.row()
-                rows.append(row)
-                next_t = next_t + period_s if t - next_t < period_s else t + period_s
-                if ctx.json:
-                    pass
-                elif a.csv:
-                    ctx.out.write(",".join(csv_value(row[k]) for k in CSV_FIELDS) + "\n")
-                    ctx.out.flush()
-                elif ctx.progress.tty:
-                    ctx.progress.show(format_line(row), force=True)
-                else:
-                    ctx.out.write(format_line(row) + "\n")
-                    ctx.out.flush()
-            if a.duration is not None:
-                if t - t_start >= a.duration:
-                    break
-                if now > wall_end:
-                    raise GcsError(
-                        f"--duration {a.duration:g} s of vehicle time not reached within "
-                        f"{silence_s + a.duration:g} s of wall time",
-                        samples=len(rows),
-                    )
+        _sample(ctx, sampler)
     except KeyboardInterrupt:
         interrupted = True  # Ctrl-C is how a person ends an open-ended monitor: not an error
     ctx.progress.done()
+    rows = sampler.rows
     span = (rows[-1]["time_s"] - rows[0]["time_s"]) if rows else 0.0
     data = {
         "samples": len(rows),

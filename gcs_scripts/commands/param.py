@@ -99,71 +99,86 @@ def _table(params: dict[str, float]) -> str:
     return "\n".join(f"{k:<{width}}  {fmt_value(v)}" for k, v in params.items())
 
 
-def run(ctx: Context) -> Result:
+def _one_s(ctx: Context) -> float:
+    """The timeout of one parameter's exchange: 3 s at most, what is left of --timeout, 0.1 s at least."""
+    return max(min(ctx.deadline.left(), 3.0), 0.1)
+
+
+def _list(ctx: Context, c) -> Result:
+    params = _matching(c.param_list(timeout_s=ctx.deadline.left()), ctx.args.pattern)
+    return Result({"action": "list", "count": len(params), "params": params}, _table(params) or "no parameter matches")
+
+
+def _get(ctx: Context, c) -> Result:
+    params = {}
+    for name in ctx.args.names:
+        params[name.upper()] = c.param_get(name, timeout_s=_one_s(ctx))
+    return Result({"action": "get", "params": params}, _table(params))
+
+
+def _set(ctx: Context, c) -> Result:
     a = ctx.args
+    name = a.name.upper()
+    old = c.param_get(name, timeout_s=_one_s(ctx))
+    _refuse_in_air(c, ctx)
+    value = c.param_set(name, a.value, timeout_s=_one_s(ctx))
+    return Result(
+        {"action": "set", "name": name, "old": old, "value": value, "forced": a.force},
+        f"{name} = {fmt_value(value)} (was {fmt_value(old)})",
+    )
+
+
+def _save(ctx: Context, c) -> Result:
+    a = ctx.args
+    params = _matching(c.param_list(timeout_s=ctx.deadline.left()), a.pattern)
+    if not params:
+        raise GcsError(f"no parameter matches {a.pattern!r}: nothing saved")
+    a.file.parent.mkdir(parents=True, exist_ok=True)
+    header = f"# vtol-gcs param save: sysid {c.sysid}, {len(params)} parameters, vehicle time {c.state.time_s:.1f} s\n"
+    a.file.write_text(header + "".join(f"{k} {fmt_value(v)}\n" for k, v in sorted(params.items())))
+    return Result(
+        {"action": "save", "file": str(a.file), "count": len(params)}, f"saved {len(params)} parameters to {a.file}"
+    )
+
+
+def _load(ctx: Context, c) -> Result:
+    a = ctx.args
+    wanted = read_param_file(a.file)
+    if not wanted:
+        raise UsageError(f"{a.file}: no parameters in the file")
+    _refuse_in_air(c, ctx)
+    current = c.param_list(timeout_s=ctx.deadline.left())
+    changed, failed, unchanged = {}, {}, 0
+    for name, value in wanted.items():
+        if name not in current:
+            failed[name] = "unknown parameter"
+            continue
+        if real32(value) == real32(current[name]):
+            unchanged += 1
+            continue
+        try:
+            got = c.param_set(name, value, timeout_s=_one_s(ctx))
+            changed[name] = {"old": current[name], "new": got}
+        except VehicleError as exc:
+            failed[name] = str(exc)
+    data = {"action": "load", "file": str(a.file), "changed": changed, "unchanged": unchanged, "failed": failed}
+    lines = [f"{k}: {fmt_value(v['old'])} -> {fmt_value(v['new'])}" for k, v in changed.items()]
+    lines.append(f"loaded {a.file}: {len(changed)} changed, {unchanged} unchanged, {len(failed)} failed")
+    if failed:
+        error = "not loaded: " + "; ".join(f"{k}: {v}" for k, v in failed.items())
+        return Result(data, "\n".join(lines), ok=False, error=error)
+    return Result(data, "\n".join(lines))
+
+
+ACTIONS = {"list": _list, "get": _get, "set": _set, "save": _save, "load": _load}
+
+
+def run(ctx: Context) -> Result:
     c = ctx.vehicle()
-    if a.action == "list":
-        params = _matching(c.param_list(timeout_s=ctx.deadline.left()), a.pattern)
-        return Result(
-            {"action": "list", "count": len(params), "params": params}, _table(params) or "no parameter matches"
-        )
-    if a.action == "get":
-        params = {}
-        for name in a.names:
-            params[name.upper()] = c.param_get(name, timeout_s=max(min(ctx.deadline.left(), 3.0), 0.1))
-        return Result({"action": "get", "params": params}, _table(params))
-    if a.action == "set":
-        name = a.name.upper()
-        old = c.param_get(name, timeout_s=max(min(ctx.deadline.left(), 3.0), 0.1))
-        _refuse_in_air(c, ctx)
-        value = c.param_set(name, a.value, timeout_s=max(min(ctx.deadline.left(), 3.0), 0.1))
-        return Result(
-            {"action": "set", "name": name, "old": old, "value": value, "forced": a.force},
-            f"{name} = {fmt_value(value)} (was {fmt_value(old)})",
-        )
-    if a.action == "save":
-        params = _matching(c.param_list(timeout_s=ctx.deadline.left()), a.pattern)
-        if not params:
-            raise GcsError(f"no parameter matches {a.pattern!r}: nothing saved")
-        a.file.parent.mkdir(parents=True, exist_ok=True)
-        header = (
-            f"# vtol-gcs param save: sysid {c.sysid}, {len(params)} parameters, vehicle time {c.state.time_s:.1f} s\n"
-        )
-        a.file.write_text(header + "".join(f"{k} {fmt_value(v)}\n" for k, v in sorted(params.items())))
-        return Result(
-            {"action": "save", "file": str(a.file), "count": len(params)}, f"saved {len(params)} parameters to {a.file}"
-        )
-    if a.action == "load":
-        wanted = read_param_file(a.file)
-        if not wanted:
-            raise UsageError(f"{a.file}: no parameters in the file")
-        _refuse_in_air(c, ctx)
-        current = c.param_list(timeout_s=ctx.deadline.left())
-        changed, failed, unchanged = {}, {}, 0
-        for name, value in wanted.items():
-            if name not in current:
-                failed[name] = "unknown parameter"
-                continue
-            if real32(value) == real32(current[name]):
-                unchanged += 1
-                continue
-            try:
-                got = c.param_set(name, value, timeout_s=max(min(ctx.deadline.left(), 3.0), 0.1))
-                changed[name] = {"old": current[name], "new": got}
-            except VehicleError as exc:
-                failed[name] = str(exc)
-        data = {"action": "load", "file": str(a.file), "changed": changed, "unchanged": unchanged, "failed": failed}
-        lines = [f"{k}: {fmt_value(v['old'])} -> {fmt_value(v['new'])}" for k, v in changed.items()]
-        lines.append(f"loaded {a.file}: {len(changed)} changed, {unchanged} unchanged, {len(failed)} failed")
-        if failed:
-            return Result(
-                data,
-                "\n".join(lines),
-                ok=False,
-                error="not loaded: " + "; ".join(f"{k}: {v}" for k, v in failed.items()),
-            )
-        return Result(data, "\n".join(lines))
-    raise UsageError(f"unknown action {a.action!r}")
+    action = ACTIONS.get(ctx.args.action)
+    if action is None:
+        raise UsageError(f"unknown action {ctx.args.action!r}")
+    return action(ctx, c)
 
 
 def main(argv=None) -> int:
