@@ -8,6 +8,7 @@ deadline, so the procedures are right at any lockstep speed and never hang. They
 from __future__ import annotations
 
 import contextlib
+import functools
 from collections.abc import Callable
 
 from .client import IN_AIR_STATES, VehicleClient, VehicleError, VehicleState
@@ -77,67 +78,65 @@ def check_alt(alt_m: float) -> None:
         raise BadTarget(alt_m)
 
 
-def takeoff_and_hold(
+# A procedure's start: checks the landed state and sends the command; returns the result's opening fields, the
+# vehicle time the command went out and the vehicle-time limit of the wait.
+Start = Callable[[VehicleClient, float, float, float], tuple[dict, float, float]]
+
+
+def _hold_altitude(
     client: VehicleClient,
     alt_m: float,
     tol_m: float,
     hold_s: float,
     truth: bool = False,
     on_message: Callable | None = None,
+    *,
+    start: Start,
 ) -> dict:
-    """GUIDED, wait for the pre-arm checks, arm, NAV_TAKEOFF to ``alt_m`` and wait until it is held."""
+    """``start`` the flight to ``alt_m`` (above home), then wait until it is held ``hold_s`` within ``tol_m``."""
     check_alt(alt_m)
     with watching(client, on_message):
-        landed = client.landed_state()
-        if landed in IN_AIR_STATES:
-            raise WrongState(
-                f"already flying ({landed}, altitude {client.state.alt_m:.1f} m): use goto to change altitude", landed
-            )
-        arm_in_guided(client)
-        t_cmd = client.state.time_s
-        client.takeoff(alt_m)
-        limit_s = 20.0 + alt_m / CLIMB_ALLOWANCE_MPS + hold_s
+        head, t_cmd, limit_s = start(client, alt_m, tol_m, hold_s)
         held = client.wait_altitude(alt_m, tol_m, hold_s, vehicle_s=limit_s, truth=truth)
     return {
-        "target_alt_m": alt_m,
-        "tol_m": tol_m,
-        "hold_s": hold_s,
-        "takeoff_at_s": t_cmd,
+        **head,
         "held_from_s": held.time_s - hold_s,
         "reached_after_s": held.time_s - hold_s - t_cmd,
         **_summary(held),
     }
 
 
-def goto_and_hold(
-    client: VehicleClient,
-    alt_m: float,
-    tol_m: float,
-    hold_s: float,
-    truth: bool = False,
-    on_message: Callable | None = None,
-) -> dict:
-    """DO_CHANGE_ALTITUDE to ``alt_m`` (relative to home) and wait until it is held."""
-    check_alt(alt_m)
-    with watching(client, on_message):
-        landed = client.landed_state()
-        if landed not in IN_AIR_STATES:
-            raise WrongState(f"the vehicle is not flying ({landed}): take off first", landed)
-        start_alt = client.state.alt_m
-        t_cmd = client.state.time_s
-        client.change_altitude(alt_m)
-        limit_s = 20.0 + abs(alt_m - start_alt) / min(CLIMB_ALLOWANCE_MPS, SINK_ALLOWANCE_MPS * 2) + hold_s
-        held = client.wait_altitude(alt_m, tol_m, hold_s, vehicle_s=limit_s, truth=truth)
-    return {
-        "target_alt_m": alt_m,
-        "from_alt_m": start_alt,
-        "tol_m": tol_m,
-        "hold_s": hold_s,
-        "command_at_s": t_cmd,
-        "held_from_s": held.time_s - hold_s,
-        "reached_after_s": held.time_s - hold_s - t_cmd,
-        **_summary(held),
-    }
+def _takeoff(client: VehicleClient, alt_m: float, tol_m: float, hold_s: float) -> tuple[dict, float, float]:
+    """From the ground: GUIDED, wait for the pre-arm checks, arm, NAV_TAKEOFF to ``alt_m``."""
+    landed = client.landed_state()
+    if landed in IN_AIR_STATES:
+        raise WrongState(
+            f"already flying ({landed}, altitude {client.state.alt_m:.1f} m): use goto to change altitude", landed
+        )
+    arm_in_guided(client)
+    t_cmd = client.state.time_s
+    client.takeoff(alt_m)
+    head = {"target_alt_m": alt_m, "tol_m": tol_m, "hold_s": hold_s, "takeoff_at_s": t_cmd}
+    return head, t_cmd, 20.0 + alt_m / CLIMB_ALLOWANCE_MPS + hold_s
+
+
+def _change_altitude(client: VehicleClient, alt_m: float, tol_m: float, hold_s: float) -> tuple[dict, float, float]:
+    """In the air: DO_CHANGE_ALTITUDE to ``alt_m`` (relative to home)."""
+    landed = client.landed_state()
+    if landed not in IN_AIR_STATES:
+        raise WrongState(f"the vehicle is not flying ({landed}): take off first", landed)
+    start_alt = client.state.alt_m
+    t_cmd = client.state.time_s
+    client.change_altitude(alt_m)
+    head = {"target_alt_m": alt_m, "from_alt_m": start_alt, "tol_m": tol_m, "hold_s": hold_s, "command_at_s": t_cmd}
+    return head, t_cmd, 20.0 + abs(alt_m - start_alt) / min(CLIMB_ALLOWANCE_MPS, SINK_ALLOWANCE_MPS * 2) + hold_s
+
+
+# takeoff_and_hold(client, alt_m, tol_m, hold_s, truth=False, on_message=None): take off to alt_m and hold it;
+# goto_and_hold(...): the same in the air with DO_CHANGE_ALTITUDE. Both return the start's fields, when the hold
+# began and how long after the command, and the vehicle's state then.
+takeoff_and_hold = functools.partial(_hold_altitude, start=_takeoff)
+goto_and_hold = functools.partial(_hold_altitude, start=_change_altitude)
 
 
 def land_and_wait(client: VehicleClient, on_message: Callable | None = None) -> dict:

@@ -22,6 +22,7 @@ import numpy as np
 from autopilot.core.flight import FlightState
 from autopilot.core.params import ParamSet
 from sim_bridge.batch.closed_loop import ClosedLoop
+from sim_bridge.batch.figures import save_figure
 from sim_bridge.plant.baro import BaroConfig
 from sim_bridge.plant.gps import GpsConfig
 from sim_bridge.plant.wind import WindConfig
@@ -107,11 +108,7 @@ def figures(out: Path, traces: dict) -> list[str]:
     ax2.set_xlabel("hold time [s]")
     ax1.legend(fontsize=7)
     ax2.legend(fontsize=7)
-    fig.tight_layout()
-    name = "beyond_drift.png"
-    fig.savefig(out / name, dpi=110)
-    plt.close(fig)
-    return [name]
+    return [save_figure(fig, out, "beyond_drift.png")]
 
 
 WIND_SIGMA_MPS = 1.0
@@ -170,8 +167,4 @@ def wind_figures(out: Path, traces: dict, paper_step: dict, shipped_step: dict) 
     for ax in (ax1, ax2):
         ax.grid(True)
         ax.legend(fontsize=7)
-    fig.tight_layout()
-    name = "beyond_wind.png"
-    fig.savefig(out / name, dpi=110)
-    plt.close(fig)
-    return [name]
+    return [save_figure(fig, out, "beyond_wind.png")]

@@ -31,6 +31,7 @@ from sim_bridge.plant.dynamics import VerticalPlant
 
 from . import beyond
 from .closed_loop import ClosedLoop
+from .figures import save_figure
 from .metrics import step_metrics
 
 R_VALUES = (0.01, 10000.0, 1e-6)
@@ -167,14 +168,9 @@ def run_all(seed: int = 7) -> tuple[dict, dict]:
 
 
 def _save(fig, out: Path, name: str, title: str) -> str:
-    """Title, lay out, write ``out/name`` and close ``fig``; returns ``name``."""
-    import matplotlib.pyplot as plt
-
+    """Title ``fig``, write it to ``out/name`` and close it; returns ``name``."""
     fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(out / name, dpi=110)
-    plt.close(fig)
-    return name
+    return save_figure(fig, out, name)
 
 
 def _hover_figure(out: Path, h: dict) -> str:
