@@ -24,6 +24,24 @@ from .config import SimConfig
 from .process import Sim
 
 
+def _add_vehicle_options(ap: argparse.ArgumentParser) -> None:
+    """--mass, --ku, --drag: the simulated vehicle, its defaults the plant's (paper Table 1)."""
+    cfg = SimConfig
+    ap.add_argument("--mass", type=float, default=cfg.mass_kg, help=f"true vehicle mass, kg (default {cfg.mass_kg:g})")
+    ap.add_argument(
+        "--ku",
+        type=float,
+        default=cfg.thrust_coeff_n,
+        help=f"true thrust coefficient k_u, N (T = k_u u^2; default {cfg.thrust_coeff_n:g})",
+    )
+    ap.add_argument(
+        "--drag",
+        type=float,
+        default=cfg.drag_nspm,
+        help=f"true linear drag coefficient B, N.s/m (default {cfg.drag_nspm:g})",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="vtol-sim", description="vtol-sitl plant simulator (vertical dynamics + barometer)."
@@ -53,20 +71,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--initial-alt", type=float, default=0.0, help="initial altitude above ground, m (default 0)")
     ap.add_argument("--baro-noise", type=float, default=0.1, help="baro noise std, m (default 0.1)")
     ap.add_argument("--field-amsl", type=float, default=0.0, help="ground height above sea level, m (default 0)")
-    cfg = SimConfig  # the simulated vehicle's defaults (the plant's, paper Table 1)
-    ap.add_argument("--mass", type=float, default=cfg.mass_kg, help=f"true vehicle mass, kg (default {cfg.mass_kg:g})")
-    ap.add_argument(
-        "--ku",
-        type=float,
-        default=cfg.thrust_coeff_n,
-        help=f"true thrust coefficient k_u, N (T = k_u u^2; default {cfg.thrust_coeff_n:g})",
-    )
-    ap.add_argument(
-        "--drag",
-        type=float,
-        default=cfg.drag_nspm,
-        help=f"true linear drag coefficient B, N.s/m (default {cfg.drag_nspm:g})",
-    )
+    _add_vehicle_options(ap)
     ap.add_argument(
         "--gust-n",
         type=float,
