@@ -24,6 +24,24 @@ from .config import SimConfig
 from .process import Sim
 
 
+def _add_vehicle_options(ap: argparse.ArgumentParser) -> None:
+    """--mass, --ku, --drag: the simulated vehicle, its defaults the plant's (paper Table 1)."""
+    cfg = SimConfig
+    ap.add_argument("--mass", type=float, default=cfg.mass_kg, help=f"true vehicle mass, kg (default {cfg.mass_kg:g})")
+    ap.add_argument(
+        "--ku",
+        type=float,
+        default=cfg.thrust_coeff_n,
+        help=f"true thrust coefficient k_u, N (T = k_u u^2; default {cfg.thrust_coeff_n:g})",
+    )
+    ap.add_argument(
+        "--drag",
+        type=float,
+        default=cfg.drag_nspm,
+        help=f"true linear drag coefficient B, N.s/m (default {cfg.drag_nspm:g})",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="vtol-sim", description="vtol-sitl plant simulator (vertical dynamics + barometer)."
@@ -53,9 +71,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--initial-alt", type=float, default=0.0, help="initial altitude above ground, m (default 0)")
     ap.add_argument("--baro-noise", type=float, default=0.1, help="baro noise std, m (default 0.1)")
     ap.add_argument("--field-amsl", type=float, default=0.0, help="ground height above sea level, m (default 0)")
-    ap.add_argument("--mass", type=float, default=2.5, help="true vehicle mass, kg (default 2.5)")
-    ap.add_argument("--ku", type=float, default=30.0, help="true thrust coefficient k_u, N (T = k_u u^2; default 30)")
-    ap.add_argument("--drag", type=float, default=0.5, help="true linear drag coefficient B, N.s/m (default 0.5)")
+    _add_vehicle_options(ap)
     ap.add_argument(
         "--gust-n",
         type=float,
@@ -111,6 +127,37 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _mode_text(config: SimConfig) -> str:
+    if config.realtime:
+        return "realtime"
+    return f"lockstep speed {config.speed:g}" if config.speed else "lockstep as fast as possible"
+
+
+def _print_summary(sim: Sim, wall0: float, end: float) -> None:
+    """The exit lines: one for people, one ``vtol-sim: summary {json}`` for vtol-bench."""
+    wall = end - wall0
+    t = sim.time_us / 1e6
+    print(
+        f"vtol-sim: stopped at t = {t:.2f} s after {wall:.2f} s wall "
+        f"({t / wall if wall > 0 else 0:.1f} sim s per wall s "
+        f"incl. waiting for the autopilot), resends {sim.resends}, stale replies {sim.stale}",
+        flush=True,
+    )
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    served = end - sim.first_frame_wall if sim.first_frame_wall is not None else None
+    # One machine-readable line for vtol-bench: wall time from the first frame served to the end.
+    summary = {
+        "sim_s": t,
+        "ticks": sim.k,
+        "wall_s": wall,
+        "served_wall_s": served,
+        "resends": sim.resends,
+        "stale": sim.stale,
+        "cpu_s": ru.ru_utime + ru.ru_stime,
+    }
+    print("vtol-sim: summary " + json.dumps(summary), flush=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         config = SimConfig.from_args(build_parser().parse_args(argv))
@@ -131,44 +178,14 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
-    mode = (
-        "realtime"
-        if config.realtime
-        else f"lockstep speed {config.speed:g}"
-        if config.speed
-        else "lockstep as fast as possible"
+    print(
+        f"vtol-sim: {config.host}:{config.port}, {_mode_text(config)}, {config.rate_hz:g} Hz, seed {config.seed}",
+        flush=True,
     )
-    print(f"vtol-sim: {config.host}:{config.port}, {mode}, {config.rate_hz:g} Hz, seed {config.seed}", flush=True)
     wall0 = time.monotonic()
     try:
         sim.run_realtime() if config.realtime else sim.run_lockstep()
     finally:
         sim.close()
-    end = time.monotonic()
-    wall = end - wall0
-    t = sim.time_us / 1e6
-    print(
-        f"vtol-sim: stopped at t = {t:.2f} s after {wall:.2f} s wall "
-        f"({t / wall if wall > 0 else 0:.1f} sim s per wall s "
-        f"incl. waiting for the autopilot), resends {sim.resends}, stale replies {sim.stale}",
-        flush=True,
-    )
-    ru = resource.getrusage(resource.RUSAGE_SELF)
-    served = end - sim.first_frame_wall if sim.first_frame_wall is not None else None
-    # One machine-readable line for vtol-bench: wall time from the first frame served to the end.
-    print(
-        "vtol-sim: summary "
-        + json.dumps(
-            {
-                "sim_s": t,
-                "ticks": sim.k,
-                "wall_s": wall,
-                "served_wall_s": served,
-                "resends": sim.resends,
-                "stale": sim.stale,
-                "cpu_s": ru.ru_utime + ru.ru_stime,
-            }
-        ),
-        flush=True,
-    )
+    _print_summary(sim, wall0, time.monotonic())
     return 0
