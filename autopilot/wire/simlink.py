@@ -152,7 +152,7 @@ class SimCodec:
         battery: bytes | None = None,
         rng: bytes | None = None,
     ) -> bytes:
-        """SIM_STATE (truth) [+ HIL_GPS] [+ BATTERY_STATUS] [+ DISTANCE_SENSOR] + SCALED_PRESSURE in one datagram;
+        """``SIM_STATE (truth) [+ HIL_GPS] [+ BATTERY_STATUS] [+ DISTANCE_SENSOR] + SCALED_PRESSURE`` in one datagram;
         SCALED_PRESSURE ends the frame. ``gps``, ``battery`` and ``rng`` are payloads from :func:`hil_gps_payload`,
         :func:`battery_payload` and :func:`distance_payload`.
 
