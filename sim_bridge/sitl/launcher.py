@@ -72,7 +72,7 @@ class Instance:
         return {
             "mavproxy": f"udpin:127.0.0.1:{p['qgc']}",
             "qgroundcontrol": f"UDP 127.0.0.1:{p['qgc']} (autopilot sends there)",
-            "mavsdk": f"udpin://0.0.0.0:{p['mavsdk']}",  # MAVSDK 2+ spelling (README)
+            "mavsdk": f"udpin://0.0.0.0:{p['mavsdk']}",  # MAVSDK 2+ spelling (docs/clients.md)
             "tcp": f"tcp:127.0.0.1:{p['tcp']}",
             "sim": f"udp 127.0.0.1:{p['sim']}",
         }
