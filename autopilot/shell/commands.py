@@ -1,27 +1,31 @@
-"""COMMAND_LONG / COMMAND_INT handling (MAVLink Command Protocol).
+"""The Command Protocol (MAVLink "Command Protocol"): COMMAND_LONG, COMMAND_INT and the legacy SET_MODE.
 
-Every received copy of a command addressed to us (or broadcast) gets exactly one COMMAND_ACK, addressed to
-its sender; duplicates are answered again (the protocol's retransmission relies on it). Unknown commands get
-MAV_RESULT_UNSUPPORTED; refusals get DENIED (or FAILED when accepted but not carried out) with a STATUSTEXT
-that says why. Parameter meanings follow the MAVLink common.xml definitions.
+Each message is decoded once into a :class:`Command`, its parameters checked once by the command's handler, and the
+flight core decides. Every received copy of a command addressed to us (or broadcast) gets exactly one COMMAND_ACK,
+addressed to its sender; duplicates are answered again (the protocol's retransmission relies on it). Unknown commands
+get MAV_RESULT_UNSUPPORTED; refusals get DENIED (or FAILED when accepted but not carried out) with a STATUSTEXT that
+says why. Parameter meanings follow the MAVLink common.xml definitions.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from typing import Any
 
 from autopilot.core.flight import FlightCore, Severity
 from autopilot.core.records import CommandResult, Mode
 from autopilot.wire.dialect import MAV, PROTOCOL_VERSION_ID, msg_name
 
 from .downlink import Downlink
-from .outbox import Outbox, Reply
+from .frames import COMMAND_FRAMES, FrameProblem, alt_above_home
+from .outbox import Reply
 from .streams import DEFAULT_RATES_HZ, HEARTBEAT_HZ, StreamTables
 
 FORCE_MAGIC = 21196.0  # MAV_CMD_COMPONENT_ARM_DISARM param2: force (bypass checks)
 MODE_LIST = ", ".join(f"{m.name} {int(m)}" for m in Mode)  # for refusals: the modes there are, with their numbers
+MODE_NUMBERS = frozenset(int(m) for m in Mode)
 
 
 @dataclass(frozen=True)
@@ -32,6 +36,19 @@ class Command:
     src_system: int
     src_component: int
 
+    @classmethod
+    def from_long(cls, msg: Any) -> Command:
+        p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
+        return cls(msg.command, p, None, msg.get_srcSystem(), msg.get_srcComponent())
+
+    @classmethod
+    def from_int(cls, msg: Any) -> Command:
+        p = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z)
+        return cls(msg.command, p, msg.frame, msg.get_srcSystem(), msg.get_srcComponent())
+
+
+Result = tuple[int, str]  # (MAV_RESULT, the reason for a refusal, "" otherwise)
+Handler = Callable[[Command, Reply], Result]
 
 ACCEPTED, DENIED, UNSUPPORTED, FAILED = (
     MAV.MAV_RESULT_ACCEPTED,
@@ -39,39 +56,64 @@ ACCEPTED, DENIED, UNSUPPORTED, FAILED = (
     MAV.MAV_RESULT_UNSUPPORTED,
     MAV.MAV_RESULT_FAILED,
 )
+FRAME_WORDS = {  # a command's altitude refusals
+    FrameProblem.NOT_FINITE: "altitude must be finite",
+    FrameProblem.NO_HOME: "home altitude not known yet",
+}
 
-RELATIVE_FRAMES = {MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, MAV.MAV_FRAME_LOCAL_NED}
-AMSL_FRAMES = {MAV.MAV_FRAME_GLOBAL, MAV.MAV_FRAME_GLOBAL_INT}
+
+@dataclass(frozen=True)
+class ModeWords:
+    """How a mode request's refusals are worded: DO_SET_MODE and the legacy SET_MODE have always said it differently."""
+
+    not_custom: str
+    unknown: str  # formatted with the mode number
 
 
-def _unset(x: float) -> bool:
-    return isinstance(x, float) and math.isnan(x)
+COMMAND_MODE_WORDS = ModeWords(f"Mode: only custom modes ({MODE_LIST})", "Mode: {} unknown (" + MODE_LIST + ")")
+SET_MODE_WORDS = ModeWords("Mode: only custom modes are supported", "unknown mode {}")
+
+
+def mode_refusal(base_mode: int, custom_mode: int, words: ModeWords) -> str:
+    """Why a (base_mode, custom_mode) request names no mode of ours ("" when it names one): the one check of a mode
+    request, from SET_MODE or MAV_CMD_DO_SET_MODE. Whether the mode may be entered now the core decides."""
+    if not base_mode & MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+        return words.not_custom
+    if custom_mode not in MODE_NUMBERS:
+        return words.unknown.format(custom_mode)
+    return ""
+
+
+def _command_frame(frame: int | None) -> int:
+    return MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT if frame is None else frame  # COMMAND_LONG: above home
 
 
 class CommandHandler:
     """Maps each command to a handler returning (MAV_RESULT, reason); answers go out through the request's
-    :class:`~.outbox.Reply`.
+    :class:`~.outbox.Reply`, refusals' reasons through ``text``.
 
     Collaborators: the flight core (commands), the per-link rate tables (message intervals), the downlink (messages
-    asked for), the outbox (PROTOCOL_VERSION framing), the control rate (the fastest stream) and a callback that
-    asks the process to reboot or shut down."""
+    asked for, PROTOCOL_VERSION framing), the control rate (the fastest stream), a callback that asks the process to
+    reboot or shut down, the STATUSTEXT callable and the handlers of commands served elsewhere
+    (MAV_CMD_INJECT_FAILURE)."""
 
     def __init__(
         self,
         core: FlightCore,
         streams: StreamTables,
         downlink: Downlink,
-        outbox: Outbox,
         rate_hz: float,
         request_reboot: Callable[[bool], None],
+        text: Callable[..., None],
+        more: Mapping[int, Handler] | None = None,
     ) -> None:
         self.core = core
         self.streams = streams
         self.downlink = downlink
-        self.outbox = outbox
         self.rate_hz = rate_hz
         self.request_reboot = request_reboot
-        self.table: dict[int, Callable[[Command, Reply], tuple[int, str]]] = {
+        self.text = text
+        self.table: Mapping[int, Handler] = {
             MAV.MAV_CMD_COMPONENT_ARM_DISARM: self.arm_disarm,
             MAV.MAV_CMD_NAV_TAKEOFF: self.takeoff,
             MAV.MAV_CMD_NAV_LAND: self.land,
@@ -89,10 +131,47 @@ class CommandHandler:
             MAV.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: self.reboot,
             MAV.MAV_CMD_MISSION_START: self.mission_start,
             MAV.MAV_CMD_DO_SET_MISSION_CURRENT: self.set_mission_current,
-        }
+        } | dict(more or {})
+
+    def handlers(self) -> dict[str, Callable[[Any, Reply], None]]:
+        """The messages this service answers, for the inbound router."""
+        return {"COMMAND_LONG": self.on_command_long, "COMMAND_INT": self.on_command_int, "SET_MODE": self.on_set_mode}
+
+    # -- messages ------------------------------------------------------------------------------------
+    def on_command_long(self, msg: Any, reply: Reply) -> None:
+        self.answer(Command.from_long(msg), reply)
+
+    def on_command_int(self, msg: Any, reply: Reply) -> None:
+        self.answer(Command.from_int(msg), reply)
+
+    def answer(self, cmd: Command, reply: Reply) -> None:
+        """One COMMAND_ACK to the command's sender, then the reason of a refusal."""
+        result, reason = self.handle(cmd, reply)
+        self._ack(reply, cmd.command, result, cmd.src_system, cmd.src_component)
+        if reason:
+            self.text(Severity.WARNING, reason)
+
+    def on_set_mode(self, msg: Any, reply: Reply) -> None:
+        """The legacy SET_MODE: the reason first, then (ArduPilot's answer) a COMMAND_ACK for MAV_CMD_DO_SET_MODE;
+        a request for a base mode is refused with a text only."""
+        if msg.target_system == 0:
+            return  # SET_MODE names its vehicle: a broadcast is not a mode change (the router checked the rest)
+        refusal = mode_refusal(msg.base_mode, msg.custom_mode, SET_MODE_WORDS)
+        if refusal == SET_MODE_WORDS.not_custom:
+            self.text(Severity.WARNING, refusal)
+            return
+        res = CommandResult(False, refusal) if refusal else self.core.set_mode(msg.custom_mode)
+        if not res.ok:
+            self.text(Severity.WARNING, res.reason)
+        result = ACCEPTED if res.ok else DENIED
+        self._ack(reply, MAV.MAV_CMD_DO_SET_MODE, result, msg.get_srcSystem(), msg.get_srcComponent())
+
+    @staticmethod
+    def _ack(reply: Reply, command: int, result: int, src_system: int, src_component: int) -> None:
+        reply(reply.mav.command_ack_encode(command, result, 0, 0, src_system, src_component))
 
     # -- dispatch --------------------------------------------------------------------------------------
-    def handle(self, cmd: Command, reply: Reply) -> tuple[int, str]:
+    def handle(self, cmd: Command, reply: Reply) -> Result:
         fn = self.table.get(cmd.command)
         if fn is None:
             return UNSUPPORTED, ""
@@ -102,26 +181,20 @@ class CommandHandler:
             return FAILED, f"command {cmd.command} failed: {type(exc).__name__}"
 
     @staticmethod
-    def _result(res: CommandResult) -> tuple[int, str]:
+    def _result(res: CommandResult) -> Result:
         if res.ok:
             return ACCEPTED, ""
         return (FAILED if res.failed else DENIED), res.reason
 
-    def _relative_alt(self, alt: float, frame: int | None) -> tuple[float | None, str]:
-        """Altitude above home from a command's altitude and frame; (None, reason) when it cannot be used."""
-        if not math.isfinite(alt):
-            return None, "altitude must be finite"
-        if frame is None or frame in RELATIVE_FRAMES:
-            return alt, ""
-        if frame in AMSL_FRAMES:
-            home = self.core.home_amsl_m
-            if not math.isfinite(home):
-                return None, "home altitude not known yet"
-            return alt - home, ""
-        return None, f"frame {frame} not supported for altitude"
+    def _above_home(self, alt_m: float, frame: int) -> tuple[float, str]:
+        """A command's altitude above home (NaN and the reason when it cannot be used)."""
+        rel, problem = alt_above_home(alt_m, frame, COMMAND_FRAMES, self.core.home_amsl_m)
+        if problem is FrameProblem.UNSUPPORTED:
+            return rel, f"frame {frame} not supported for altitude"
+        return rel, FRAME_WORDS.get(problem, "")
 
     # -- handlers ------------------------------------------------------------------------------------
-    def arm_disarm(self, c: Command, reply: Reply) -> tuple[int, str]:
+    def arm_disarm(self, c: Command, reply: Reply) -> Result:
         arm, force = c.p[0], c.p[1] == FORCE_MAGIC
         if arm == 1.0:
             return self._result(self.core.arm(force))
@@ -129,57 +202,56 @@ class CommandHandler:
             return self._result(self.core.disarm(force))
         return DENIED, "Arm: param1 must be 0 or 1"
 
-    def takeoff(self, c: Command, reply: Reply) -> tuple[int, str]:
+    def takeoff(self, c: Command, reply: Reply) -> Result:
         alt = c.p[6]
-        if _unset(alt) or alt == 0.0:
-            return self._result(self.core.takeoff(None))
-        rel, why = self._relative_alt(alt, c.frame)
-        if rel is None:
+        if not math.isfinite(alt):
+            return self._result(self.core.takeoff(alt))  # no altitude to convert: the core's default (TKOFF_ALT)
+        rel, why = self._above_home(alt, _command_frame(c.frame))
+        if why:
             return DENIED, "Takeoff: " + why
         return self._result(self.core.takeoff(rel))
 
-    def land(self, c: Command, reply: Reply) -> tuple[int, str]:
+    def land(self, c: Command, reply: Reply) -> Result:
         return self._result(self.core.land())
 
-    def return_to_launch(self, c: Command, reply: Reply) -> tuple[int, str]:
+    def return_to_launch(self, c: Command, reply: Reply) -> Result:
         # MAV_CMD_NAV_RETURN_TO_LAUNCH (MAVSDK's return_to_launch): ArduCopter switches to RTL.
         return self._result(self.core.set_mode(Mode.RTL))
 
-    def set_mode(self, c: Command, reply: Reply) -> tuple[int, str]:
+    def set_mode(self, c: Command, reply: Reply) -> Result:
         base, custom = c.p[0], c.p[1]
         if not (math.isfinite(base) and math.isfinite(custom)):
             return DENIED, "Mode: parameters must be finite"
-        if not int(base) & MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-            return DENIED, f"Mode: only custom modes ({MODE_LIST})"
-        if int(custom) not in {m.value for m in Mode}:
-            return DENIED, f"Mode: {int(custom)} unknown ({MODE_LIST})"
+        refusal = mode_refusal(int(base), int(custom), COMMAND_MODE_WORDS)
+        if refusal:
+            return DENIED, refusal
         return self._result(self.core.set_mode(int(custom)))
 
-    def change_altitude(self, c: Command, reply: Reply) -> tuple[int, str]:
+    def change_altitude(self, c: Command, reply: Reply) -> Result:
         frame = int(c.p[1]) if math.isfinite(c.p[1]) else -1
-        rel, why = self._relative_alt(c.p[0], frame)
-        if rel is None:
+        rel, why = self._above_home(c.p[0], frame)
+        if why:
             return DENIED, "Altitude: " + why
         return self._result(self.core.set_target_alt(rel))
 
-    def reposition(self, c: Command, reply: Reply) -> tuple[int, str]:
+    def reposition(self, c: Command, reply: Reply) -> Result:
         alt = c.p[6]
-        if _unset(alt):
-            return ACCEPTED, ""  # altitude unchanged; we have no horizontal axis
+        if math.isnan(alt):
+            return ACCEPTED, ""  # altitude unchanged (common.xml: NaN); we have no horizontal axis
         frame = c.frame if c.frame is not None else MAV.MAV_FRAME_GLOBAL
-        rel, why = self._relative_alt(alt, frame)
-        if rel is None:
+        rel, why = self._above_home(alt, frame)
+        if why:
             return DENIED, "Reposition: " + why
         return self._result(self.core.set_target_alt(rel))
 
-    def mission_start(self, c: Command, reply: Reply) -> tuple[int, str]:
+    def mission_start(self, c: Command, reply: Reply) -> Result:
         # MAV_CMD_MISSION_START: param1 first item, param2 last item (0: from the current item / to the end).
         first, last = c.p[0], c.p[1]
         if not (math.isfinite(first) and math.isfinite(last)):
             return DENIED, "Mission start: items must be finite"
         return self._result(self.core.mission_start(int(first), int(last)))
 
-    def set_mission_current(self, c: Command, reply: Reply) -> tuple[int, str]:
+    def set_mission_current(self, c: Command, reply: Reply) -> Result:
         # MAV_CMD_DO_SET_MISSION_CURRENT: param1 the item (-1: no change); param2 1 resets the mission (jump counters
         # and a completed state), not supported here.
         seq, reset = c.p[0], c.p[1]
@@ -191,7 +263,7 @@ class CommandHandler:
             return ACCEPTED, ""
         return self._result(self.core.set_mission_current(int(seq)))
 
-    def set_message_interval(self, c: Command, reply: Reply) -> tuple[int, str]:
+    def set_message_interval(self, c: Command, reply: Reply) -> Result:
         mid, interval = c.p[0], c.p[1]
         if not (math.isfinite(mid) and math.isfinite(interval)):
             return DENIED, "Interval: parameters must be finite"
@@ -207,7 +279,7 @@ class CommandHandler:
                 streams.set_rate(name, min(1e6 / interval, self.rate_hz))
         return ACCEPTED, ""
 
-    def get_message_interval(self, c: Command, reply: Reply) -> tuple[int, str]:
+    def get_message_interval(self, c: Command, reply: Reply) -> Result:
         name = msg_name(int(c.p[0])) if math.isfinite(c.p[0]) else None
         if name is None:
             return DENIED, "Interval: unknown message"
@@ -219,7 +291,7 @@ class CommandHandler:
         reply(reply.mav.message_interval_encode(int(c.p[0]), interval))
         return ACCEPTED, ""
 
-    def request_message(self, c: Command, reply: Reply) -> tuple[int, str]:
+    def request_message(self, c: Command, reply: Reply) -> Result:
         if not math.isfinite(c.p[0]):
             return DENIED, "Request: message id must be finite"
         mid = int(c.p[0])
@@ -232,21 +304,21 @@ class CommandHandler:
         reply(msg)
         return ACCEPTED, ""
 
-    def request_capabilities(self, c: Command, reply: Reply) -> tuple[int, str]:
+    def request_capabilities(self, c: Command, reply: Reply) -> Result:
         if c.p[0] != 1.0:
             return ACCEPTED, ""
         reply(self.downlink.build("AUTOPILOT_VERSION"))
         return ACCEPTED, ""
 
-    def request_protocol_version(self, c: Command, reply: Reply) -> tuple[int, str]:
-        reply.frame(self.outbox.protocol_version())
+    def request_protocol_version(self, c: Command, reply: Reply) -> Result:
+        reply.frame(self.downlink.protocol_version())
         return ACCEPTED, ""
 
-    def get_home_position(self, c: Command, reply: Reply) -> tuple[int, str]:
+    def get_home_position(self, c: Command, reply: Reply) -> Result:
         reply(self.downlink.build("HOME_POSITION"))
         return ACCEPTED, ""
 
-    def calibration(self, c: Command, reply: Reply) -> tuple[int, str]:
+    def calibration(self, c: Command, reply: Reply) -> Result:
         p = c.p
         if not all(math.isfinite(x) for x in p):
             return DENIED, "Calibration: parameters must be finite"
@@ -256,7 +328,7 @@ class CommandHandler:
             return ACCEPTED, ""
         return UNSUPPORTED, "Calibration: only the barometer (param3 = 1)"
 
-    def reboot(self, c: Command, reply: Reply) -> tuple[int, str]:
+    def reboot(self, c: Command, reply: Reply) -> Result:
         what = c.p[0]
         if what == 0.0:
             return ACCEPTED, ""
@@ -266,26 +338,3 @@ class CommandHandler:
             return DENIED, "Reboot: disarm first"
         self.request_reboot(what == 2.0)
         return ACCEPTED, ""
-
-
-class ScriptRunner:
-    """Scripted commands (``--script``) run at their vehicle time through the normal command handler; their
-    answers go to every link, and each result is reported by a STATUSTEXT."""
-
-    def __init__(self, script: list, commands: CommandHandler, outbox: Outbox) -> None:
-        self.pending = sorted(script, key=lambda tc: tc[0])
-        self.commands = commands
-        self.outbox = outbox
-        self.reply = outbox.reply_to(None)
-
-    def __bool__(self) -> bool:
-        return bool(self.pending)
-
-    def run(self, vehicle_time_s: float) -> None:
-        while self.pending and self.pending[0][0] <= vehicle_time_s + 1e-9:
-            _t, cmd = self.pending.pop(0)
-            result, reason = self.commands.handle(cmd, self.reply)
-            self.outbox.statustext(
-                Severity.INFO if result == MAV.MAV_RESULT_ACCEPTED else Severity.WARNING,
-                f"script cmd {cmd.command}: result {result}" + (f" ({reason})" if reason else ""),
-            )

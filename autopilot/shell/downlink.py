@@ -77,6 +77,10 @@ class Downlink:
         """Message ``name`` as a pymavlink object from the vehicle as it is now (REQUEST_MESSAGE and the like)."""
         return self.builder.build(name, self.snapshot())
 
+    def protocol_version(self) -> bytes:
+        """PROTOCOL_VERSION, framed by hand (pymavlink's dialects lack it), counted and logged."""
+        return self.outbox.protocol_version()
+
     def heartbeat(self) -> None:
         self.send_to_all("HEARTBEAT")
 

@@ -1,8 +1,8 @@
 """The ground-station side of the process: its links (UDP out, UDP in, TCP clients), the TCP servers that accept
 them, their registration in the loop's selector, and signing on every link.
 
-A received message goes to ``on_message(msg, link)``; a link that closed (a TCP client that left) leaves the
-selector before its descriptor can be reused.
+A received message goes to ``on_message(msg, link)`` (the one inbound router, :mod:`.inbound`); a link that
+closed (a TCP client that left) leaves the selector before its descriptor can be reused.
 """
 
 from __future__ import annotations
@@ -23,15 +23,17 @@ class Peers:
         selector: Any,  # selectors.SelectSelector (realtime) or .dispatch.EpollDispatcher (lockstep)
         signing: Signing,
         mav: Any,
+        links: list[Link],
+        streams: StreamTables,
         on_message: Callable[[Any, Link], None],
     ) -> None:
         self.sel = selector
         self.signing = signing
         self.mav = mav  # our outgoing codec: signed when a key is set
-        self.on_message = on_message
-        self.links: list[Link] = []  # the live list: the outbox, the downlink and the rate tables share it
+        self.links = links  # the live list: the outbox, the downlink and the rate tables share it
+        self.streams = streams
+        self.on_message = on_message  # the inbound router
         self.tcp_servers: list[TcpServer] = []
-        self.streams = StreamTables(self.links)
         signing.apply_outgoing(mav)
 
     def open(self, ep: Endpoint) -> None:

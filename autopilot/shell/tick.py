@@ -16,8 +16,8 @@ from typing import Any
 from autopilot.core.flight import CoreInputs, FlightCore, Severity
 
 from .clock import Clock
-from .commands import ScriptRunner
 from .scheduler import LoopStats, Scheduler
+from .script import ScriptRunner
 from .simclock import SimClock
 from .simlink import SensorFrame, SimLink
 

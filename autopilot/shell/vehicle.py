@@ -22,22 +22,17 @@ from autopilot.wire.dialect import MAV, codec
 from autopilot.wire.signing import Signing
 
 from .clock import SYSTEM_CLOCK, Clock
-from .commands import CommandHandler, ScriptRunner
 from .config import VehicleConfig
 from .dispatch import EpollDispatcher
-from .downlink import Downlink
-from .failure_service import FailureInjector
-from .ftp import FtpService
-from .gcs import GcsService
 from .identity import capabilities
 from .links import Link
 from .loops import run_lockstep, run_realtime
-from .mission_service import MissionService
 from .mission_store import MissionStore
-from .outbox import Outbox
-from .param_service import ParamService, ParamStore, load_into
+from .param_service import ParamStore, load_into
 from .peers import Peers
 from .scheduler import EITHER, WALL, LoopStats, Scheduler, Task
+from .script import ScriptRunner
+from .services import Context, Hooks, Services, Storage, build_services
 from .simclock import SimClock
 from .simlink import SimLink
 from .streams import HEARTBEAT_HZ
@@ -53,155 +48,96 @@ class Vehicle:
         period_s = 1.0 / cfg.rate_hz
         # A timed run (--run-for) keeps every tick's statistics, so vtol-bench sees the whole run.
         self.stats = LoopStats(period_s, window=max(2000, int((cfg.run_for_s or 0.0) * cfg.rate_hz) + 100))
-        self.params = ParamSet()
+        self.param_table = ParamSet()
         self.store = ParamStore(Path(cfg.state_dir) / "params.json") if cfg.state_dir else None
-        self._pending_texts = [(Severity.WARNING, w) for w in load_into(self.params, self.store)] if self.store else []
+        warnings = load_into(self.param_table, self.store) if self.store else []
         for name, value in cfg.params.items():  # --param: checked by the command line already
-            self.params.set(name, value)
-        self.core = core = FlightCore(self.params)
+            self.param_table.set(name, value)
+        self.core = core = FlightCore(self.param_table)
         self.mav = codec(self.sysid, self.compid)
-        # Lockstep waits for the sim and the peers (GCS links, TCP servers) in one epoll. Realtime sleeps in
-        # select(2) on the peers only: its timeout has µs resolution (epoll's has ms), and the sim's frames,
-        # which are read at each tick, do not wake the process between ticks.
-        sel: Any = selectors.SelectSelector() if cfg.realtime else EpollDispatcher()
         self.signing = Signing(cfg.signing_key)
-        self.peers = peers = Peers(sel, self.signing, self.mav, self._on_gcs_message)
         self.simclock = simclock = SimClock(
             period_s, cfg.realtime, self.stats, lambda: core.reset_estimator("Sim restarted: estimator reset")
         )
         self.tlog = TlogWriter(new_log_path(cfg.log_dir, self.sysid)) if cfg.log_dir else None
-        self.outbox = outbox = Outbox(self.mav, peers.links, self.tlog, simclock.now, clock.monotonic)
         self.sim = SimLink(cfg.sim_host, cfg.sim_port, self.sysid, period_us=int(round(1e6 / cfg.rate_hz)))
-        # AUTOPILOT_VERSION's capability bits say what is served: MAVLink FTP and the mission protocol.
-        served = capabilities(cfg.identity, ftp=True, mission=True)
-        # Frames only the .tlog gets (the internals at the log rate) come from the log component with their own
-        # sequence, so a ground station never sees a gap in the autopilot's sequence numbers.
-        self.downlink = downlink = Downlink(
-            Builder(self.sysid, cfg.identity, served),
-            outbox,
-            peers.streams,
-            peers.links,
-            codec(self.sysid, MAV.MAV_COMP_ID_LOG),
-            self.snapshot,
-        )
-        self.param_service = ParamService(
-            self.params, self.mav, self.store, can_write=self._param_veto, on_text=self._text
-        )
-        mission_store = MissionStore(Path(cfg.state_dir) / "missions.json") if cfg.state_dir else None
-        self.missions = MissionService(
-            core,
-            self.params,
-            mission_store,
-            wall_time=clock.monotonic,
-            on_text=self._text,
-            broadcast=outbox.broadcast,
-            send_current=lambda: downlink.send_to_all("MISSION_CURRENT"),
-        )
-        if warning := self.missions.load():
-            self._pending_texts.append((Severity.WARNING, warning))
-        self.commands = CommandHandler(core, peers.streams, downlink, outbox, cfg.rate_hz, self._request_reboot)
-        injector = FailureInjector(self.params, self.sim.send_failure, outbox.statustext)  # gated by SIM_FAIL_EN
-        self.commands.table[MAV.MAV_CMD_INJECT_FAILURE] = injector.inject
-        self.gcs = GcsService(
-            self.sysid,
-            self.compid,
-            core,
-            self.commands,
-            self.param_service,
-            peers.streams,
-            vehicle_time=simclock.now,
-            wall_time=clock.monotonic,
-            text=outbox.statustext,
-            set_signing_key=peers.set_signing_key,
-            table=self.params,
-            on_gcs_lost=lambda: self.scheduler.run_now("heartbeat"),
-            ftp=FtpService(self.params, wall_time=clock.monotonic),
-            missions=self.missions,
-        )
-        watch = SimWatch(self.sim, clock, outbox.statustext)
-        tlog = self.tlog
-        self.scheduler = Scheduler(
-            [
-                # task          rate Hz     budget µs  function                                clock
-                Task("heartbeat", HEARTBEAT_HZ, 300.0, downlink.heartbeat, EITHER),
-                Task("telemetry", cfg.rate_hz, 400.0, self._telemetry),
-                Task("params", 50.0, 500.0, self.param_service.poll),
-                Task("events", 50.0, 200.0, self._flush_events),
-                Task("sim-link", 20.0, 200.0, watch.check, WALL),
-                Task("gcs-failsafe", 20.0, 100.0, self.gcs.check_link, WALL),
-                Task("links", 20.0, 200.0, peers.housekeeping, WALL),
-                Task("params", 20.0, 500.0, self.param_service.poll, WALL),
-                Task("missions", 20.0, 200.0, self.missions.poll, WALL),
-                Task("events", 20.0, 200.0, self._flush_events, WALL),
-                Task("tlog-flush", 1.0, 5000.0, tlog.flush if tlog else (lambda: None), WALL),
-            ],
-            vehicle_time=simclock.now,
-            wall_time=clock.monotonic,
-            perf_counter=clock.perf_counter,
-            on_error=lambda name, exc: outbox.statustext(
-                Severity.ERROR, f"task {name}: {type(exc).__name__}: {exc}"[:50], rate_limited=True
-            ),
-        )
-        script = ScriptRunner(cfg.script, self.commands, outbox) if cfg.script else None
+        self.services = services = self._build_services()
+        for warning in warnings:
+            services.texts.later(Severity.WARNING, warning)
+        if warning := services.missions.load():
+            services.texts.later(Severity.WARNING, warning)
+        # Lockstep waits for the sim and the peers (GCS links, TCP servers) in one epoll. Realtime sleeps in
+        # select(2) on the peers only: its timeout has µs resolution (epoll's has ms), and the sim's frames,
+        # which are read at each tick, do not wake the process between ticks.
+        sel: Any = selectors.SelectSelector() if cfg.realtime else EpollDispatcher()
+        self.peers = Peers(sel, self.signing, self.mav, self.links, services.streams, services.inbound.receive)
+        watch = SimWatch(self.sim, clock, services.texts.say)
+        self.scheduler = self._scheduler(watch)
+        script = ScriptRunner(cfg.script, services.commands, services.outbox) if cfg.script else None
         self.tick = Tick(
-            core,
-            self.sim,
-            simclock,
-            watch,
-            self.scheduler,
-            self.stats,
-            script,
-            tlog,
-            outbox.statustext,
-            clock,
+            core, self.sim, simclock, watch, self.scheduler, self.stats, script, self.tlog, services.texts.say, clock,
             cfg.realtime,
-        )
+        )  # fmt: skip
         if not cfg.realtime:
             sel.register(self.sim, selectors.EVENT_READ, self.tick.on_sim_readable)
         for ep in cfg.gcs:
-            peers.open(ep)
-        self._landed_sent = core.state  # the landed state a ground station was last told of (see _flush_events)
+            self.peers.open(ep)
         self.running = True
         self.reboot_request: str | None = None  # "reboot" or "shutdown", once a command asked for it
+
+    def _build_services(self) -> Services:
+        cfg, clock = self.cfg, self.clock
+        self.links: list[Link] = []  # the live list of ground-station links (the peers add and prune them)
+        ctx = Context(self.sysid, self.compid, cfg.rate_hz, self.simclock.now, clock.monotonic)
+        hooks = Hooks(
+            request_reboot=self._request_reboot,
+            set_signing_key=lambda key: self.peers.set_signing_key(key),
+            on_gcs_lost=lambda: self.scheduler.run_now("heartbeat"),
+            forward_failure=self.sim.send_failure,
+        )
+        mission_store = MissionStore(Path(cfg.state_dir) / "missions.json") if cfg.state_dir else None
+        # AUTOPILOT_VERSION's capability bits say what is served: MAVLink FTP and the mission protocol.
+        builder = Builder(self.sysid, cfg.identity, capabilities(cfg.identity, ftp=True, mission=True))
+        storage = Storage(self.store, mission_store, self.tlog)
+        return build_services(
+            self.core, self.param_table, ctx, self.mav, self.links, builder, self.snapshot, hooks, storage
+        )
+
+    def _scheduler(self, watch: SimWatch) -> Scheduler:
+        services, tlog, rate_hz = self.services, self.tlog, self.cfg.rate_hz
+        downlink, param_service, events = services.downlink, services.param_service, services.events
+        return Scheduler(
+            [
+                # task          rate Hz     budget µs  function                                clock
+                Task("heartbeat", HEARTBEAT_HZ, 300.0, downlink.heartbeat, EITHER),
+                Task("telemetry", rate_hz, 400.0, self._telemetry),
+                Task("params", 50.0, 500.0, param_service.poll),
+                Task("events", 50.0, 200.0, events.flush),
+                Task("sim-link", 20.0, 200.0, watch.check, WALL),
+                Task("gcs-failsafe", 20.0, 100.0, services.presence.check_link, WALL),
+                Task("links", 20.0, 200.0, self.peers.housekeeping, WALL),
+                Task("params", 20.0, 500.0, param_service.poll, WALL),
+                Task("missions", 20.0, 200.0, services.missions.poll, WALL),
+                Task("events", 20.0, 200.0, events.flush, WALL),
+                Task("tlog-flush", 1.0, 5000.0, tlog.flush if tlog else (lambda: None), WALL),
+            ],
+            vehicle_time=self.simclock.now,
+            wall_time=self.clock.monotonic,
+            perf_counter=self.clock.perf_counter,
+            on_error=lambda name, exc: services.texts.say(
+                Severity.ERROR, f"task {name}: {type(exc).__name__}: {exc}"[:50], rate_limited=True
+            ),
+        )
 
     # -- what the parts are given ------------------------------------------------------------------------
     def snapshot(self) -> Snapshot:
         return Snapshot(self.simclock.time_s, self.core.outputs(), self.tick.last_frame, self.stats)
 
-    def _on_gcs_message(self, msg: Any, link: Link) -> None:
-        if self.tlog and msg.get_type() != "SETUP_SIGNING":  # the key never reaches the log
-            self.tlog.write(msg.get_msgbuf(), self.simclock.time_s)
-        try:
-            self.gcs.handle(msg, self.outbox.reply_to(link))
-        except Exception as exc:  # never let one bad message stop the loop
-            self._text(Severity.ERROR, f"GCS msg {msg.get_type()}: {type(exc).__name__}", rate_limited=True)
-
-    def _text(self, severity: int, text: str, rate_limited: bool = False) -> None:
-        self.outbox.statustext(Severity(severity), text, rate_limited)
-
-    def _flush_events(self) -> None:
-        for sev, text in self._pending_texts:
-            self._text(sev, text)
-        self._pending_texts.clear()
-        for sev, text in self.core.drain_events():
-            self._text(sev, text)
-        state = self.core.state
-        if state != self._landed_sent:
-            # A new landed state goes out at once (EXTENDED_SYS_STATE), not at its stream's next slot: a ground
-            # station sees the touchdown when the land detector does.
-            self._landed_sent = state
-            self.downlink.send_now("EXTENDED_SYS_STATE")
-
     def _telemetry(self) -> None:
         """Each tick: the mission's events first (MISSION_ITEM_REACHED, a changed MISSION_CURRENT, in the tick they
         happen), then the streams due."""
-        self.missions.notify()
-        self.downlink.run(self.simclock.time_s)
-
-    def _param_veto(self, name: str, value: float) -> tuple[bool, str]:
-        if self.core.armed and name.startswith("VEH_"):
-            return False, f"{name} can only change while disarmed"
-        return True, ""
+        self.services.missions.notify()
+        self.services.downlink.run(self.simclock.time_s)
 
     def _request_reboot(self, shutdown: bool) -> None:
         self.reboot_request = "shutdown" if shutdown else "reboot"

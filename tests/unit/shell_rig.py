@@ -1,8 +1,9 @@
-"""The shell's services wired as vehicle.py wires them, over in-memory links: no sockets, no processes.
+"""The shell's services from :func:`~autopilot.shell.services.build_services` (the vehicle's one wiring), over
+in-memory links: no sockets, no processes.
 
-A real flight core flies a real plant and barometer (``sim_bridge.batch.closed_loop.ClosedLoop``, seeded); the
-command handler, GCS service, parameter and mission services, downlink and outbox around it are the real ones, and every
-frame they send lands in a :class:`FakeLink`'s list, to be parsed back as a ground station would.
+A real flight core flies a real plant and barometer (``sim_bridge.batch.closed_loop.ClosedLoop``, seeded); every
+service around it is the real one, and every frame they send lands in a :class:`FakeLink`'s list, to be parsed back
+as a ground station would.
 """
 
 from __future__ import annotations
@@ -11,15 +12,9 @@ import math
 
 from autopilot.core.flight import FlightState
 from autopilot.core.params import ParamSet
-from autopilot.shell.commands import Command, CommandHandler
-from autopilot.shell.downlink import Downlink
-from autopilot.shell.ftp import FtpService
-from autopilot.shell.gcs import GcsService
-from autopilot.shell.mission_service import MissionService
-from autopilot.shell.outbox import Outbox
-from autopilot.shell.param_service import ParamService
+from autopilot.shell.commands import Command
 from autopilot.shell.scheduler import LoopStats
-from autopilot.shell.streams import StreamTables
+from autopilot.shell.services import Context, Hooks, build_services
 from autopilot.shell.telemetry import Builder, Snapshot
 from autopilot.wire.dialect import MAV, codec
 from sim_bridge.batch.closed_loop import ClosedLoop
@@ -84,7 +79,8 @@ def texts(msgs: list) -> list[str]:
 
 
 class Rig:
-    """The services around one flight core, two links ``a`` and ``b``, a fake wall clock ``wall_s``."""
+    """The services around one flight core as :func:`~autopilot.shell.services.build_services` wires them for the
+    vehicle, two links ``a`` and ``b``, a fake wall clock ``wall_s``; the process's hooks are recorded."""
 
     def __init__(self, params: ParamSet | None = None, seed: int = 3) -> None:
         self.params = params or ParamSet()
@@ -94,55 +90,21 @@ class Rig:
         self.mav = codec(SYSID, COMPID)
         self.a, self.b = FakeLink("a"), FakeLink("b")
         self.links = [self.a, self.b]
-        self.streams = StreamTables(self.links)
-        for link in self.links:
-            self.streams.attach(link)
-        self.outbox = Outbox(self.mav, self.links, None, lambda: core.time_s, lambda: self.wall_s)
         self.stats = LoopStats(1.0 / RATE_HZ)
-        self.downlink = Downlink(
-            Builder(SYSID, unix_time=lambda: 1.7e9),
-            self.outbox,
-            self.streams,
-            self.links,
-            codec(SYSID, MAV.MAV_COMP_ID_LOG),
-            self.snapshot,
-        )
         self.reboots: list[bool] = []
-        self.commands = CommandHandler(core, self.streams, self.downlink, self.outbox, RATE_HZ, self.reboots.append)
-        self.param_texts: list[tuple[int, str]] = []
-        self.param_service = ParamService(
-            self.params, self.mav, None, on_text=lambda sev, text: self.param_texts.append((sev, text))
-        )
         self.keys: list[bytes] = []
         self.signing_answer = (True, "Signing: key set")
         self.gcs_lost_calls = 0
-        self.ftp = FtpService(self.params, wall_time=lambda: self.wall_s)
-        self.mission_texts: list[tuple[int, str]] = []
-        self.missions = MissionService(
-            core,
-            self.params,
-            None,
-            wall_time=lambda: self.wall_s,
-            on_text=lambda sev, text: self.mission_texts.append((sev, text)),
-            broadcast=self.outbox.broadcast,
-            send_current=lambda: self.downlink.send_to_all("MISSION_CURRENT"),
+        self.failures: list[tuple[int, int]] = []  # MAV_CMD_INJECT_FAILURE's (unit, type) forwarded to the sim
+        ctx = Context(SYSID, COMPID, RATE_HZ, lambda: core.time_s, lambda: self.wall_s)
+        hooks = Hooks(
+            self.reboots.append, self._set_key, self._on_gcs_lost, lambda *failure: self.failures.append(failure)
         )
-        self.gcs = GcsService(
-            SYSID,
-            COMPID,
-            core,
-            self.commands,
-            self.param_service,
-            self.streams,
-            vehicle_time=lambda: core.time_s,
-            wall_time=lambda: self.wall_s,
-            text=self.outbox.statustext,
-            set_signing_key=self._set_key,
-            table=self.params,
-            on_gcs_lost=self._on_gcs_lost,
-            ftp=self.ftp,
-            missions=self.missions,
-        )
+        builder = Builder(SYSID, unix_time=lambda: 1.7e9)
+        self.services = s = build_services(core, self.params, ctx, self.mav, self.links, builder, self.snapshot, hooks)
+        self.streams, self.outbox, self.downlink = s.streams, s.outbox, s.downlink
+        self.commands, self.param_service, self.missions, self.ftp = s.commands, s.param_service, s.missions, s.ftp
+        self.inbound, self.presence = s.inbound, s.presence
         self.gcs_mav = codec(GCS_SYS, GCS_COMP)
         self.downlink_k = 0  # the downlink's own tick count (see streamed)
 
@@ -197,14 +159,14 @@ class Rig:
         return self.commands.handle(cmd, self.outbox.reply_to(link))
 
     def send(self, msg, link: FakeLink | None = None, mav=None) -> list:
-        """One message as the GCS (or ``mav``) packs it, parsed and handed to GcsService.handle as received on
+        """One message as the GCS (or ``mav``) packs it, parsed and handed to the inbound router as received on
         ``link`` (default ``a``); returns what ``link`` got, parsed (``b``'s frames stay in ``b``)."""
         link = link or self.a
         link.take()
         mav = mav or self.gcs_mav
         parsed = codec(0).parse_buffer(msg.pack(mav))
         assert parsed and len(parsed) == 1
-        self.gcs.handle(parsed[0], self.outbox.reply_to(link))
+        self.inbound.receive(parsed[0], link)
         return link.take()
 
     def command_long(self, command: int, *p: float, target=(SYSID, COMPID), link=None) -> list:

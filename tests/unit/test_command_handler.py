@@ -12,7 +12,8 @@ import pytest
 from autopilot.core.flight import FlightState, Mode, Severity
 from autopilot.core.params import ParamSet
 from autopilot.core.records import CommandResult
-from autopilot.shell.commands import FORCE_MAGIC, MODE_LIST, Command, ScriptRunner
+from autopilot.shell.commands import FORCE_MAGIC, MODE_LIST, Command
+from autopilot.shell.script import ScriptRunner
 from autopilot.wire.dialect import MAV
 
 from .shell_rig import ACCEPTED, DENIED, FAILED, GCS_COMP, GCS_SYS, UNSUPPORTED, Rig, statustexts

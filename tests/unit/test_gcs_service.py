@@ -280,7 +280,7 @@ def gcs_heartbeat(rig, at_wall_s, mav_type=MAV.MAV_TYPE_GCS):
 
 def check_at(rig, wall_s):
     rig.wall_s = wall_s
-    rig.gcs.check_link()
+    rig.presence.check_link()
 
 
 def test_no_failsafe_before_a_gcs_has_been_heard():

@@ -17,7 +17,7 @@ from autopilot.shell.mission_store import MissionStore
 from autopilot.wire.dialect import MAV, codec
 from autopilot.wire.instance import HOME_LAT_E7, HOME_LON_E7
 
-from .shell_rig import COMPID, GCS_COMP, GCS_SYS, SYSID, Rig, of_type
+from .shell_rig import COMPID, GCS_COMP, GCS_SYS, SYSID, Rig, of_type, texts
 
 pytestmark = pytest.mark.unit
 
@@ -58,11 +58,11 @@ def item_msg(mav, it, legacy=False):
 
 
 def raw(rig, msg, link=None, mav=None):
-    """Hand ``msg`` to the GCS service; the frames ``link`` got, unparsed."""
+    """Hand ``msg`` to the inbound router as received on ``link``; the frames ``link`` got, unparsed."""
     link = link or rig.a
     link.take()
     parsed = codec(0).parse_buffer(msg.pack(mav or rig.gcs_mav))
-    rig.gcs.handle(parsed[0], rig.outbox.reply_to(link))
+    rig.inbound.receive(parsed[0], link)
     frames = list(link.frames)
     return frames
 
@@ -134,7 +134,8 @@ def test_opaque_id_appended_to_count_and_ack_and_pymavlink_still_decodes_them():
     count_msg = rig.gcs_mav.mission_count_encode(SYSID, COMPID, 1, 0)
     raw(rig, count_msg)
     frames = raw(rig, item_msg(rig.gcs_mav, items_of(())[0]))
-    [ack_frame] = frames
+    [ack_frame, text_frame] = frames  # the ACK, then the report to every station
+    assert texts(codec(0).parse_buffer(text_frame)) == ["Mission: 0 items received"]  # home only
     opaque = rig.core.mission.opaque_id
     assert opaque != 0
     assert struct.unpack_from("<I", payload(ack_frame, 8), 4)[0] == opaque  # MISSION_ACK.opaque_id
@@ -224,7 +225,10 @@ def test_silence_gets_a_re_request_each_second_then_the_upload_is_cancelled_and_
     assert resends[0][3] == pytest.approx(REQUEST_RESEND_S, abs=0.06) and all(
         g == pytest.approx(1.0, abs=0.06) for g in gaps
     )
-    assert requests[-1][:3] == ("MISSION_ACK", None, R.MAV_MISSION_OPERATION_CANCELLED)
+    assert [r[:3] for r in requests[-2:]] == [
+        ("MISSION_ACK", None, R.MAV_MISSION_OPERATION_CANCELLED),
+        ("STATUSTEXT", None, None),  # "Mission upload cancelled at item 1", to every station
+    ]
     assert requests[-1][3] == pytest.approx(UPLOAD_TIMEOUT_S, abs=0.06)
     assert rig.core.mission is old and not rig.missions.uploading
     assert rig.b.take() == [] or not of_type(rig.b.take(), "MISSION_REQUEST_INT")
@@ -248,7 +252,8 @@ def test_second_station_is_denied_while_an_upload_runs_and_its_items_never_mixed
     items = items_of(SIX[:2])
     rig.send(rig.gcs_mav.mission_count_encode(SYSID, COMPID, 3, 0))
     got = rig.send(OTHER.mission_count_encode(SYSID, COMPID, 2, 0), link=rig.b, mav=OTHER)
-    assert [(m.get_type(), m.type, m.target_system) for m in got] == [("MISSION_ACK", R.MAV_MISSION_DENIED, 254)]
+    assert [(m.type, m.target_system) for m in of_type(got, "MISSION_ACK")] == [(R.MAV_MISSION_DENIED, 254)]
+    assert texts(got) == ["Mission: another upload in progress"]
     other_items = items_of(((Cmd.NAV_TAKEOFF, 30.0, 0.0),))
     assert acks(rig.send(item_msg(OTHER, other_items[0]), link=rig.b, mav=OTHER)) == [R.MAV_MISSION_DENIED]
     assert acks(rig.send(item_msg(OTHER, other_items[1]), link=rig.b, mav=OTHER)) == [R.MAV_MISSION_DENIED]
@@ -289,7 +294,7 @@ def test_a_bad_item_ends_the_upload_with_its_result_and_keeps_the_old_mission(re
     assert [m.seq for m in of_type(got, "MISSION_REQUEST_INT")] == [0, 1, 2]  # nothing asked after the bad one
     assert acks(got) == [result]
     assert rig.core.mission is old and not rig.missions.uploading
-    assert rig.mission_texts[-1][1].startswith("Mission rejected: item 2")
+    assert texts(got)[-1].startswith("Mission rejected: item 2")
 
 
 def test_legacy_item_whose_latitude_does_not_fit_is_invalid_param5():
@@ -306,7 +311,7 @@ def test_count_beyond_the_capacity_is_no_space():
     old = rig.core.mission
     got = rig.send(rig.gcs_mav.mission_count_encode(SYSID, COMPID, MISSION_CAPACITY + 1, 0))
     assert acks(got) == [R.MAV_MISSION_NO_SPACE] and not of_type(got, "MISSION_REQUEST_INT")
-    assert rig.core.mission is old and f"holds {MISSION_CAPACITY}" in rig.mission_texts[-1][1]
+    assert rig.core.mission is old and f"holds {MISSION_CAPACITY}" in texts(got)[-1]
     assert not of_type(rig.send(rig.gcs_mav.mission_count_encode(SYSID, COMPID, MISSION_CAPACITY, 0)), "MISSION_ACK")
 
 
@@ -352,8 +357,9 @@ def test_clear_in_auto_is_denied_with_the_reason_and_the_mission_kept():
     rig = auto_with_six()
     old = rig.core.mission
     assert acks(rig.send(rig.gcs_mav.mission_clear_all_encode(SYSID, COMPID, 0))) == [R.MAV_MISSION_DENIED]
-    assert acks(rig.send(rig.gcs_mav.mission_count_encode(SYSID, COMPID, 0, 0))) == [R.MAV_MISSION_DENIED]
-    assert rig.core.mission is old and rig.mission_texts[-1][1] == "Mission: cannot clear in AUTO"
+    got = rig.send(rig.gcs_mav.mission_count_encode(SYSID, COMPID, 0, 0))
+    assert acks(got) == [R.MAV_MISSION_DENIED]
+    assert rig.core.mission is old and texts(got) == ["Mission: cannot clear in AUTO"]
     # A new mission may replace it in flight (ArduPilot allows uploads in AUTO).
     assert acks(upload(rig, items_of(SIX[1:]))) == [R.MAV_MISSION_ACCEPTED] and rig.core.mission.total == 5
 
@@ -416,7 +422,7 @@ def test_set_current_answers_with_mission_current_and_a_refusal_with_a_text():
     raw(rig, rig.gcs_mav.mission_set_current_encode(SYSID, COMPID, 4))  # unchanged: answered all the same
     assert len(current_of(rig.a.frames)) == 1
     raw(rig, rig.gcs_mav.mission_set_current_encode(SYSID, COMPID, 9))
-    assert current_of(rig.a.frames) == [] and rig.mission_texts[-1][1] == "Mission: item 9 not in 1..6"
+    assert current_of(rig.a.frames) == [] and texts(rig.a.take()) == ["Mission: item 9 not in 1..6"]
 
 
 def test_reached_items_are_sent_before_the_next_current_item_in_the_tick_they_happen():

@@ -36,7 +36,7 @@ def fly(v, t0, t1, gps=None, battery=None):
 
 
 def message(v, name):
-    buf = v.downlink.frame(name, v.snapshot())
+    buf = v.services.downlink.frame(name, v.snapshot())
     return codec(1).decode(bytearray(buf))
 
 
@@ -91,7 +91,7 @@ def test_battery_messages(vehicle):
     st = message(vehicle, "SYS_STATUS")
     assert (st.voltage_battery, st.current_battery, st.battery_remaining) == (15200, 1796, 75)
     assert st.onboard_control_sensors_health & BAT_BIT
-    vehicle.params.set("BATT_LOW_MAH", 4000)
+    vehicle.param_table.set("BATT_LOW_MAH", 4000)
     assert vehicle.core.arm(force=True).ok  # the low-battery conditions are judged while armed (AP_BattMonitor)
     fly(vehicle, 1.0, 1.2, battery=BatteryReading(15.2, 17.96, 1250.0, 4))
     st = message(vehicle, "SYS_STATUS")

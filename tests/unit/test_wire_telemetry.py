@@ -38,15 +38,15 @@ def fly_a_little(v, ticks=300):
 
 @pytest.mark.parametrize("name", sorted((set(DEFAULT_RATES_HZ) | set(LOG_STREAMS) | {"HEARTBEAT"}) - {"SIM_STATE"}))
 def test_fast_frame_is_what_pymavlink_packs(vehicle, name):
-    vehicle.downlink.builder.unix_time = lambda: 1_765_000_000.123456  # SYSTEM_TIME: one clock reading
+    vehicle.services.downlink.builder.unix_time = lambda: 1_765_000_000.123456  # SYSTEM_TIME: one clock reading
     fly_a_little(vehicle)
-    cls, fields = vehicle.downlink.builder.fields(name, vehicle.snapshot())
+    cls, fields = vehicle.services.downlink.builder.fields(name, vehicle.snapshot())
     assert len(fields) == len(cls.fieldnames)  # every field given, extensions included
     ref = codec(vehicle.sysid)
     for seq in (0, 41, 255):
         vehicle.mav.seq = seq
         ref.seq = seq
-        buf = vehicle.downlink.frame(name, vehicle.snapshot())
+        buf = vehicle.services.downlink.frame(name, vehicle.snapshot())
         assert buf == cls(*fields).pack(ref)
         assert vehicle.mav.seq == (seq + 1) % 256
         msg = ref.decode(bytearray(buf))
@@ -56,11 +56,11 @@ def test_fast_frame_is_what_pymavlink_packs(vehicle, name):
 def test_messages_with_arrays_and_signed_frames_go_through_pymavlink(vehicle):
     assert WireSpec.of(MAV.MAVLink_home_position_message) is None  # q[4]
     assert WireSpec.of(MAV.MAVLink_local_position_ned_message) is not None
-    home = vehicle.downlink.frame("HOME_POSITION", vehicle.snapshot())
+    home = vehicle.services.downlink.frame("HOME_POSITION", vehicle.snapshot())
     assert codec(1).decode(bytearray(home)).q == [1.0, 0.0, 0.0, 0.0]
     vehicle.signing.set_key(bytes(range(32)))
     vehicle.signing.apply_outgoing(vehicle.mav)
-    buf = vehicle.downlink.frame("LOCAL_POSITION_NED", vehicle.snapshot())
+    buf = vehicle.services.downlink.frame("LOCAL_POSITION_NED", vehicle.snapshot())
     assert buf[2] & MAV.MAVLINK_IFLAG_SIGNED and len(buf) == 12 + buf[1] + 13  # 13-byte signature
 
 
@@ -94,7 +94,7 @@ def test_sim_state_is_forwarded_as_pymavlink_would_repack_it(vehicle):
         vehicle.tick.last_frame = frame
         ref = codec(vehicle.sysid)
         vehicle.mav.seq = ref.seq = 17
-        buf = vehicle.downlink.frame("SIM_STATE", vehicle.snapshot())
+        buf = vehicle.services.downlink.frame("SIM_STATE", vehicle.snapshot())
         assert buf == frame.raw[0].decoded().pack(ref)
         assert ref.decode(bytearray(buf)).alt == pytest.approx(alt)
     rx.close()

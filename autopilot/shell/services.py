@@ -1,0 +1,140 @@
+"""The shell's services wired in one place, without sockets: :func:`build_services`.
+
+:class:`~.vehicle.Vehicle` calls it with its real links list, codec, .tlog and stores, and adds the sockets, the
+scheduler and the loops; the unit tests call it with in-memory links. What the services ask of the process around
+them (a reboot, a signing key for every link, the failsafe's heartbeat, a fault for the sim) is a :class:`Hooks`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from autopilot.core.flight import FlightCore
+from autopilot.core.params import ParamSet
+from autopilot.wire.dialect import MAV, codec
+
+from .commands import CommandHandler
+from .downlink import Downlink
+from .failure_service import FailureInjector
+from .ftp import FtpService
+from .gcs import LinkRequests
+from .inbound import Inbound
+from .links import Link
+from .mission_service import MESSAGES as MISSION_MESSAGES
+from .mission_service import MissionService
+from .mission_store import MissionStore
+from .outbox import Outbox
+from .param_service import ParamService, ParamStore
+from .presence import GcsPresence
+from .streams import StreamTables
+from .targets import GuidedTargets
+from .telemetry import Builder, Snapshot
+from .texts import Events, Texts
+
+
+@dataclass(frozen=True)
+class Context:
+    """What every part of the shell shares: our identity, the control rate and the two clocks."""
+
+    sysid: int
+    compid: int
+    rate_hz: float
+    vehicle_time: Callable[[], float]  # sim time of the current step
+    wall_time: Callable[[], float]  # monotonic host time: timers about external peers
+
+
+@dataclass(frozen=True)
+class Hooks:
+    """What the services ask of the process around them."""
+
+    request_reboot: Callable[[bool], None]  # shutdown: True
+    set_signing_key: Callable[[bytes], tuple[bool, str]]  # for every link at once -> (ok, text)
+    on_gcs_lost: Callable[[], None]  # the GCS failsafe started: report it at once
+    forward_failure: Callable[[int, int], None]  # MAV_CMD_INJECT_FAILURE's (unit, type), to the sim
+
+
+@dataclass(frozen=True)
+class Storage:
+    """Where the services keep what outlives the process (None: nothing kept, as in the unit tests)."""
+
+    params: ParamStore | None = None
+    missions: MissionStore | None = None
+    tlog: Any = None  # .tlog.TlogWriter
+
+
+@dataclass(frozen=True)
+class Services:
+    outbox: Outbox
+    streams: StreamTables
+    downlink: Downlink
+    texts: Texts
+    events: Events
+    param_service: ParamService
+    missions: MissionService
+    commands: CommandHandler
+    presence: GcsPresence
+    ftp: FtpService
+    inbound: Inbound
+
+
+def param_veto(core: FlightCore) -> Callable[[str, float], tuple[bool, str]]:
+    """PARAM_SET's check: the vehicle's model (VEH_*) changes only while disarmed."""
+
+    def can_write(name: str, value: float) -> tuple[bool, str]:
+        if core.armed and name.startswith("VEH_"):
+            return False, f"{name} can only change while disarmed"
+        return True, ""
+
+    return can_write
+
+
+def build_services(
+    core: FlightCore,
+    param_table: ParamSet,
+    ctx: Context,
+    mav: Any,
+    links: list[Link],
+    builder: Builder,
+    snapshot: Callable[[], Snapshot],
+    hooks: Hooks,
+    storage: Storage = Storage(),
+) -> Services:
+    """Every service around ``core``, answering on ``links`` (the live list; a link added later is served) with
+    ``mav`` (our codec: identity, sequence, signing). ``snapshot`` gives the vehicle as it is now (telemetry)."""
+    streams = StreamTables(links)
+    for link in links:
+        streams.attach(link)
+    outbox = Outbox(mav, links, storage.tlog, ctx.vehicle_time, ctx.wall_time)
+    # Frames only the .tlog gets (the internals at the log rate) come from the log component with their own
+    # sequence, so a ground station never sees a gap in the autopilot's sequence numbers.
+    log_mav = codec(ctx.sysid, MAV.MAV_COMP_ID_LOG)
+    downlink = Downlink(builder, outbox, streams, links, log_mav, snapshot)
+    texts = Texts(outbox)
+    param_service = ParamService(param_table, mav, storage.params, can_write=param_veto(core), on_text=texts.say)
+    missions = MissionService(
+        core,
+        param_table,
+        storage.missions,
+        wall_time=ctx.wall_time,
+        on_text=texts.say,
+        broadcast=outbox.broadcast,
+        send_current=lambda: downlink.send_to_all("MISSION_CURRENT"),
+    )
+    injector = FailureInjector(param_table, hooks.forward_failure, texts.say)  # gated by SIM_FAIL_EN
+    served_elsewhere = {MAV.MAV_CMD_INJECT_FAILURE: injector.inject}
+    commands = CommandHandler(core, streams, downlink, ctx.rate_hz, hooks.request_reboot, texts.say, served_elsewhere)
+    presence = GcsPresence(core, param_table, ctx.wall_time, hooks.on_gcs_lost)
+    ftp = FtpService(param_table, wall_time=ctx.wall_time)
+    handlers = (
+        commands.handlers()
+        | presence.handlers()
+        | GuidedTargets(core, texts.say).handlers()
+        | LinkRequests(core, streams, ctx.vehicle_time, texts.say, hooks.set_signing_key).handlers()
+        | {"FILE_TRANSFER_PROTOCOL": ftp.handle}
+        | dict.fromkeys(MISSION_MESSAGES, missions.handle)
+    )
+    inbound = Inbound((ctx.sysid, ctx.compid), handlers, param_service.handle, outbox, storage.tlog, ctx.vehicle_time)
+    events = Events(core, texts, downlink)
+    return Services(outbox, streams, downlink, texts, events, param_service, missions, commands, presence, ftp, inbound)
