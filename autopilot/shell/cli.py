@@ -50,6 +50,13 @@ def build_parser() -> argparse.ArgumentParser:
         "running flat out on another core); realtime: spin up to US µs before each deadline "
         "instead of sleeping (lower lateness, more CPU); default 0",
     )
+    _add_link_options(ap)
+    _add_run_options(ap)
+    return ap
+
+
+def _add_link_options(ap: argparse.ArgumentParser) -> None:
+    """Where the sim and the ground stations are."""
     ap.add_argument("--sim", default=None, help="sim address HOST:PORT (default 127.0.0.1:4560+10*i)")
     ap.add_argument(
         "--gcs",
@@ -63,6 +70,10 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="do not open the default endpoints (UDP 14550+10i, UDP 14540+i, TCP 5760+10i)",
     )
+
+
+def _add_run_options(ap: argparse.ArgumentParser) -> None:
+    """What the process keeps, runs and says it is."""
     ap.add_argument("--log-dir", default="logs", help="folder for the .tlog (default ./logs)")
     ap.add_argument("--no-tlog", action="store_true", help="do not write a .tlog")
     ap.add_argument("--state-dir", default=None, help="folder for persisted parameters (default ./state/instance-i)")
@@ -94,7 +105,6 @@ def build_parser() -> argparse.ArgumentParser:
         help="set a parameter at start, over the saved ones, without saving it (repeatable)",
     )
     ap.add_argument("--run-for", type=float, default=None, help=argparse.SUPPRESS)
-    return ap
 
 
 SCRIPT_MODES = {m.name: int(m) for m in Mode}  # mode:NAME in --script: the core's modes by ArduCopter name

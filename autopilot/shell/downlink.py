@@ -100,11 +100,12 @@ class Downlink:
                     buf = self.frame(name, self.snapshot())
                     if buf is None:
                         return
-                link.write(buf)
+                self.outbox.to_link(buf, link)
 
     def run(self, t_s: float) -> None:
         """The streams due at vehicle time ``t_s`` on every link, and the log streams."""
         frames: dict[str, bytes | None] = {}  # each message built and packed once per tick, for every link due
+        to_link = self.outbox.to_link
         snap = None
         default = self.streams.default
         shared_due = None
@@ -124,7 +125,7 @@ class Downlink:
                     frames[name] = self.frame(name, snap)
                 buf = frames[name]
                 if buf is not None:
-                    link.write(buf)
+                    to_link(buf, link)
         tlog = self.outbox.tlog
         if tlog:
             log_mav = self.log_mav
@@ -132,5 +133,4 @@ class Downlink:
                 if name not in frames:  # a link sent it this tick: already in the log
                     if snap is None:
                         snap = self.snapshot()
-                    tlog.write(self.encode(name, snap, log_mav), t_s)
-                    log_mav.seq = (log_mav.seq + 1) % 256
+                    self.outbox.log_only(self.encode(name, snap, log_mav), log_mav, t_s)

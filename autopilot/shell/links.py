@@ -12,7 +12,6 @@ from dataclasses import dataclass
 from urllib.parse import urlparse
 
 from autopilot.wire.dialect import codec, parse_all
-from autopilot.wire.framing import resequence
 
 RECV_BYTES = 65535
 
@@ -61,7 +60,7 @@ class Link:
         self.rx_msgs = 0
         self.tx_msgs = 0
         self.tx_errors = 0
-        self.seq = 0  # this link's MAVLink sequence number (MAVLink counts per channel)
+        self.seq = 0  # this link's MAVLink sequence number (MAVLink counts per channel): the outbox numbers
         self.closed = False
         self._fd = sock.fileno()  # kept after close, so a selector can still unregister the link
         self.streams = None  # this link's telemetry rates (telemetry.Streams), set by the vehicle
@@ -73,7 +72,12 @@ class Link:
         """Everything available now, as parsed messages (never blocks)."""
         raise NotImplementedError
 
+    @property
+    def can_send(self) -> bool:
+        return not self.closed
+
     def write(self, buf: bytes) -> None:
+        """One frame, numbered for this link by the outbox (:meth:`.outbox.Outbox.to_link`)."""
         raise NotImplementedError
 
     def close(self) -> None:
@@ -82,15 +86,6 @@ class Link:
             self.sock.close()
         except OSError:
             pass
-
-    def _numbered(self, buf: bytes) -> bytes:
-        """``buf`` with this link's next sequence number. The vehicle numbers each frame once for all links; a
-        frame that went to another link only (a reply, a stream at another rate) would look like a lost frame
-        here, so an unsigned MAVLink 2 frame gets this link's number and a new CRC. A signed frame keeps its
-        number: the signature covers it."""
-        seq = self.seq
-        self.seq = (seq + 1) & 0xFF
-        return buf if buf[4] == seq else resequence(buf, seq)
 
     def _parse(self, data: bytes) -> list:
         msgs = parse_all(self.parser, data)
@@ -128,11 +123,15 @@ class UdpLink(Link):
                 self.peer = addr
             out.extend(self._parse(data))
 
+    @property
+    def can_send(self) -> bool:
+        return self.peer is not None  # UDP in: nobody has spoken yet
+
     def write(self, buf: bytes) -> None:
         if self.peer is None:
             return
         try:
-            self.sock.sendto(self._numbered(buf), self.peer)
+            self.sock.sendto(buf, self.peer)
             self.tx_msgs += 1
         except OSError as exc:
             self.tx_errors += 1
@@ -182,7 +181,6 @@ class TcpClientLink(Link):
     def write(self, buf: bytes) -> None:
         if self.closed:
             return
-        buf = self._numbered(buf)
         if self._pending:
             sent = self._send_some(self._pending)
             del self._pending[:sent]

@@ -1,6 +1,10 @@
 """Everything the autopilot sends to its ground stations goes through the :class:`Outbox`: framed with the
 autopilot's identity and sequence number, counted, logged to the .tlog, and written to one link or all.
 
+Frames are numbered here and nowhere else (MAVLink counts per channel): once when framed (``mav.seq``, the number the
+.tlog shows), and per link when written, since a frame that went to one link only (a reply, a stream at another
+rate) would look like a lost frame on the others. The .tlog-only frames of the log component count on its codec.
+
 Handlers never hold a link: they get a :class:`Reply`, a callable that answers on the link the request came from
 (or on every link, for a scripted command). STATUSTEXT is chunked here (MAVLink STATUSTEXT ``id``/``chunk_seq``)
 and optionally rate-limited on the wall clock.
@@ -11,7 +15,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from autopilot.wire.framing import protocol_version_frame
+from autopilot.wire.framing import protocol_version_frame, resequence
 
 from .links import Link
 
@@ -53,14 +57,31 @@ class Outbox:
         mav = self.mav
         return self.sent(protocol_version_frame(mav.seq, mav.srcSystem, mav.srcComponent, mav.signing))
 
+    def log_only(self, buf: bytes, mav: Any, vehicle_time_s: float) -> None:
+        """A frame for the .tlog alone, framed with ``mav`` (the log component's codec, its own sequence)."""
+        self.tlog.write(buf, vehicle_time_s)
+        mav.seq = (mav.seq + 1) % 256
+
     # -- sending -------------------------------------------------------------------------------------
+    @staticmethod
+    def to_link(buf: bytes, link: Link) -> None:
+        """A framed (and counted) buffer on ``link``, with the link's next sequence number: an unsigned MAVLink 2
+        frame framed with another number gets this link's and a new CRC; a signed frame keeps its number (the
+        signature covers it). A link that cannot send now (UDP in before anyone spoke, a closed client) takes no
+        number."""
+        if not link.can_send:
+            return
+        seq = link.seq
+        link.seq = (seq + 1) & 0xFF
+        link.write(buf if buf[4] == seq else resequence(buf, seq))
+
     def write(self, buf: bytes, link: Link | None = None) -> None:
         """A framed (and counted) buffer to ``link``, or to every link."""
         if link is not None:
-            link.write(buf)
+            self.to_link(buf, link)
             return
         for lk in self.links:
-            lk.write(buf)
+            self.to_link(buf, lk)
 
     def send(self, msg: Any, link: Link | None = None) -> None:
         self.write(self.pack(msg), link)

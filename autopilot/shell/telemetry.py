@@ -43,6 +43,15 @@ class Snapshot(NamedTuple):
     stats: LoopStats
 
 
+def by_name(cls: Any, **fields: Any) -> tuple:
+    """Message ``cls``'s encode arguments in pymavlink's order from every one of its fields by name (a missing or
+    misspelt field is a KeyError), for messages with many fields of one type, where an argument's place is easy
+    to get wrong."""
+    if fields.keys() != set(cls.fieldnames):
+        raise KeyError(f"{cls.__name__}: fields {sorted(set(cls.fieldnames) ^ fields.keys())}")
+    return tuple(fields[name] for name in cls.fieldnames)
+
+
 def system_status(out: CoreOutputs, identity: Identity) -> int:
     """HEARTBEAT.system_status: CRITICAL in a failsafe, BOOT until the barometer is zeroed; then, as ArduCopter
     (DESIGN.md section 5), ACTIVE in the air (TAKEOFF, IN_AIR, LANDING) and STANDBY on the ground, armed or not:
@@ -143,23 +152,25 @@ class Builder:
             healthy &= ~MAV.MAV_SYS_STATUS_PREARM_CHECK
         extra_present, extra_healthy = power.sensor_bits(out)  # GPS and battery
         voltage_mv, current_ca, remaining_pct = power.sys_status_battery(out)
-        return (
-            SENSORS | extra_present,
-            SENSORS | extra_present,
-            healthy | extra_healthy,
-            st.load_permille(),
-            voltage_mv,
-            current_ca,
-            remaining_pct,
-            0,
-            0,
-            min(st.missed, 65535),
-            min(st.dt_clamps, 65535),
-            min(st.overruns, 65535),
-            min(status.est_rejected, 65535),
-            0,
-            0,
-            0,
+        return by_name(
+            MAV.MAVLink_sys_status_message,
+            onboard_control_sensors_present=SENSORS | extra_present,
+            onboard_control_sensors_enabled=SENSORS | extra_present,
+            onboard_control_sensors_health=healthy | extra_healthy,
+            load=st.load_permille(),
+            voltage_battery=voltage_mv,
+            current_battery=current_ca,
+            battery_remaining=remaining_pct,
+            drop_rate_comm=0,
+            errors_comm=0,
+            # The spare counters: the loop's missed ticks, dt clamps and task overruns, the estimator's rejections.
+            errors_count1=min(st.missed, 65535),
+            errors_count2=min(st.dt_clamps, 65535),
+            errors_count3=min(st.overruns, 65535),
+            errors_count4=min(status.est_rejected, 65535),
+            onboard_control_sensors_present_extended=0,
+            onboard_control_sensors_enabled_extended=0,
+            onboard_control_sensors_health_extended=0,
         )
 
     @staticmethod

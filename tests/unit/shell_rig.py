@@ -39,6 +39,8 @@ class FakeLink:
         self.name = name
         self.parser = codec(0)
         self.streams = None
+        self.seq = 0  # numbered by the outbox, as a real link is
+        self.can_send = True
         self.frames: list[bytes] = []
 
     def write(self, buf: bytes) -> None:

@@ -1,11 +1,12 @@
 """Sequence numbers are per link: a frame that goes to one link only leaves no gap on another
-(autopilot.wire.framing.resequence, and the links that use it)."""
+(autopilot.wire.framing.resequence, and the outbox that numbers every link's frames)."""
 
 import socket
 
 import pytest
 
 from autopilot.shell.links import Endpoint, UdpLink
+from autopilot.shell.outbox import Outbox
 from autopilot.wire.dialect import MAV, codec
 from autopilot.wire.framing import frame_v2, protocol_version_frame, resequence
 
@@ -30,10 +31,10 @@ def test_frames_sent_elsewhere_leave_no_gap_and_stay_valid():
         msg = mav.local_position_ned_encode(k, 0.0, 0.0, -float(k), 0.0, 0.0, 0.1)
         buf = msg.pack(mav)
         mav.seq = (mav.seq + 1) % 256
-        a.write(buf)
+        Outbox.to_link(buf, a)
         assert rx_a.recv(300) == buf  # a got every frame: numbered as the vehicle numbered it
         if k % 3:  # b misses every third frame (sent to a only)
-            b.write(buf)
+            Outbox.to_link(buf, b)
             for m in parser.parse_buffer(rx_b.recv(300)) or []:
                 assert m.get_type() == "LOCAL_POSITION_NED"  # CRC checked: the renumbered frame is valid
                 seqs.append(m.get_seq())
@@ -55,7 +56,7 @@ def test_signed_frames_keep_their_number():
     mav.signing.sign_outgoing = True
     mav.seq = 77
     buf = mav.heartbeat_encode(MAV.MAV_TYPE_QUADROTOR, MAV.MAV_AUTOPILOT_GENERIC, 0, 0, 0).pack(mav)
-    link.write(buf)
+    Outbox.to_link(buf, link)
     assert rx.recv(300) == buf  # renumbering would break the signature
     rx.close()
     link.close()
