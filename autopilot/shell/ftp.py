@@ -37,7 +37,7 @@ QGroundControl's ArduPilot plugin and MAVProxy are written against:
 
 Socket-free like :class:`~.param_service.ParamService`: its collaborators (the parameter table and a wall clock)
 are passed in and :meth:`FtpService.handle` answers through the :class:`~.outbox.Reply` it is given.
-GcsService routes to it only the FILE_TRANSFER_PROTOCOL messages addressed to us.
+The inbound router (:mod:`.inbound`) hands it only the FILE_TRANSFER_PROTOCOL messages addressed to us.
 """
 
 from __future__ import annotations

@@ -58,7 +58,7 @@ def parse_identity(text: str) -> Identity:
 
 
 # MAV_PROTOCOL_CAPABILITY bits (common.xml, MAV_PROTOCOL_CAPABILITY) for what the shell always serves: MAVLink 2
-# framing, COMMAND_INT (commands.py) and SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT for altitude (gcs.py).
+# framing, COMMAND_INT (commands.py) and SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT for altitude (targets.py).
 _SERVED = (
     MAV.MAV_PROTOCOL_CAPABILITY_MAVLINK2
     | MAV.MAV_PROTOCOL_CAPABILITY_COMMAND_INT

@@ -1,11 +1,13 @@
-"""The autopilot process's composition root: builds the parts of the shell, wires them, and runs the loop.
+"""The autopilot process's composition root: the services (:func:`.services.build_services`, the one wiring the
+unit tests use too) plus the sockets, the scheduler and the loops.
 
-What each part owns: :mod:`.peers` the ground-station links, :mod:`.outbox` every frame sent to them,
-:mod:`.simlink` and :mod:`.simclock` the sim link and the vehicle clock, :mod:`.tick` one core step per frame,
-:mod:`.scheduler` every periodic job on the vehicle and the wall clock, :mod:`.downlink` / :mod:`.telemetry` /
-:mod:`.streams` the telemetry, :mod:`.gcs` / :mod:`.commands` / :mod:`.param_service` / :mod:`.mission_service` the
-services, :mod:`.loops` the lockstep and realtime loops, :mod:`.tlog` the log. Nothing imports this module but the
-CLI (and tests).
+What each part owns: :mod:`.peers` the ground-station links and their sockets, :mod:`.inbound` every message
+received, :mod:`.outbox` every frame sent (and its numbering), :mod:`.texts` every STATUSTEXT, :mod:`.simlink` and
+:mod:`.simclock` the sim link and the vehicle clock, :mod:`.tick` one core step per frame, :mod:`.scheduler` every
+periodic job on the vehicle and the wall clock, :mod:`.downlink` / :mod:`.telemetry` / :mod:`.streams` the
+telemetry, :mod:`.commands` / :mod:`.targets` / :mod:`.gcs` / :mod:`.presence` / :mod:`.param_service` /
+:mod:`.mission_service` / :mod:`.ftp` the services, :mod:`.loops` the lockstep and realtime loops, :mod:`.tlog` the
+log. Nothing imports this module but the CLI (and tests).
 """
 
 from __future__ import annotations

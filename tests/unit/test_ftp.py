@@ -1,5 +1,5 @@
 """MAVLink FTP, read-only, over the shell rig (in memory): every request packed by a ground station's codec, routed
-by GcsService to FtpService, and the answers parsed back. Spec: https://mavlink.io/en/services/ftp.html.
+by the inbound router to FtpService, and the answers parsed back. Spec: https://mavlink.io/en/services/ftp.html.
 
 The parameter file is checked with the independent reader of ``ftp_fuzz`` (written from the format description),
 never with the packer.

@@ -1,4 +1,4 @@
-"""GcsService's smaller services without sockets: the mission protocol's fence and rally answers, TIMESYNC, PING and
+"""The smaller services without sockets: the mission protocol's fence and rally answers, TIMESYNC, PING and
 SETUP_SIGNING, each packed by a ground station's codec and answered on its own link (MAVLink FTP: test_ftp.py).
 """
 

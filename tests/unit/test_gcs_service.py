@@ -1,4 +1,4 @@
-"""GcsService.handle without sockets: every message packed by a ground station's codec (sysid 255, compid 190),
+"""The inbound router without sockets: every message packed by a ground station's codec (sysid 255, compid 190),
 parsed back, handed to the service as received on fake link ``a``; what the links got is parsed again.
 
 Here: the Command Protocol's answers (one COMMAND_ACK per copy, to the sender; the reason as a STATUSTEXT),
