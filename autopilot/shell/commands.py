@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from enum import Enum
 from typing import Any
 
 from autopilot.core.flight import FlightCore, Severity
@@ -62,26 +63,31 @@ FRAME_WORDS = {  # a command's altitude refusals
 }
 
 
-@dataclass(frozen=True)
-class ModeWords:
-    """How a mode request's refusals are worded: DO_SET_MODE and the legacy SET_MODE have always said it differently."""
-
-    not_custom: str
-    unknown: str  # formatted with the mode number
+class ModeProblem(Enum):
+    NONE = 0
+    NOT_CUSTOM = 1  # a base mode: we have custom modes only
+    UNKNOWN = 2  # a custom mode number that names none of ours
 
 
-COMMAND_MODE_WORDS = ModeWords(f"Mode: only custom modes ({MODE_LIST})", "Mode: {} unknown (" + MODE_LIST + ")")
-SET_MODE_WORDS = ModeWords("Mode: only custom modes are supported", "unknown mode {}")
-
-
-def mode_refusal(base_mode: int, custom_mode: int, words: ModeWords) -> str:
-    """Why a (base_mode, custom_mode) request names no mode of ours ("" when it names one): the one check of a mode
-    request, from SET_MODE or MAV_CMD_DO_SET_MODE. Whether the mode may be entered now the core decides."""
+def mode_problem(base_mode: int, custom_mode: int) -> ModeProblem:
+    """The one check of a mode request (SET_MODE and MAV_CMD_DO_SET_MODE): does it name a mode of ours? Whether the
+    mode may be entered now the core decides."""
     if not base_mode & MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-        return words.not_custom
+        return ModeProblem.NOT_CUSTOM
     if custom_mode not in MODE_NUMBERS:
-        return words.unknown.format(custom_mode)
-    return ""
+        return ModeProblem.UNKNOWN
+    return ModeProblem.NONE
+
+
+# How each message has always worded a mode request's refusal ({} is the mode number).
+COMMAND_MODE_WORDS = {
+    ModeProblem.NOT_CUSTOM: f"Mode: only custom modes ({MODE_LIST})",
+    ModeProblem.UNKNOWN: "Mode: {} unknown (" + MODE_LIST + ")",
+}
+SET_MODE_WORDS = {
+    ModeProblem.NOT_CUSTOM: "Mode: only custom modes are supported",
+    ModeProblem.UNKNOWN: "unknown mode {}",
+}
 
 
 def _command_frame(frame: int | None) -> int:
@@ -156,11 +162,14 @@ class CommandHandler:
         a request for a base mode is refused with a text only."""
         if msg.target_system == 0:
             return  # SET_MODE names its vehicle: a broadcast is not a mode change (the router checked the rest)
-        refusal = mode_refusal(msg.base_mode, msg.custom_mode, SET_MODE_WORDS)
-        if refusal == SET_MODE_WORDS.not_custom:
-            self.text(Severity.WARNING, refusal)
+        problem = mode_problem(msg.base_mode, msg.custom_mode)
+        if problem is ModeProblem.NOT_CUSTOM:
+            self.text(Severity.WARNING, SET_MODE_WORDS[problem])
             return
-        res = CommandResult(False, refusal) if refusal else self.core.set_mode(msg.custom_mode)
+        if problem is ModeProblem.UNKNOWN:
+            res = CommandResult(False, SET_MODE_WORDS[problem].format(msg.custom_mode))
+        else:
+            res = self.core.set_mode(msg.custom_mode)
         if not res.ok:
             self.text(Severity.WARNING, res.reason)
         result = ACCEPTED if res.ok else DENIED
@@ -222,9 +231,9 @@ class CommandHandler:
         base, custom = c.p[0], c.p[1]
         if not (math.isfinite(base) and math.isfinite(custom)):
             return DENIED, "Mode: parameters must be finite"
-        refusal = mode_refusal(int(base), int(custom), COMMAND_MODE_WORDS)
-        if refusal:
-            return DENIED, refusal
+        problem = mode_problem(int(base), int(custom))
+        if problem is not ModeProblem.NONE:
+            return DENIED, COMMAND_MODE_WORDS[problem].format(int(custom))
         return self._result(self.core.set_mode(int(custom)))
 
     def change_altitude(self, c: Command, reply: Reply) -> Result:

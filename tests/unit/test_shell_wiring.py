@@ -16,6 +16,7 @@ from autopilot.shell.frames import (
     FrameProblem,
     alt_above_home,
 )
+from autopilot.shell.inbound import Inbound
 from autopilot.shell.services import Services
 from autopilot.shell.telemetry import by_name
 from autopilot.shell.vehicle import Vehicle
@@ -109,14 +110,19 @@ def parsed(msg, mav):
     return m
 
 
+def router(rig, handlers, tlog=None):
+    """An inbound router over the rig's outbox: the services' handlers, or the ones given."""
+    return Inbound((SYSID, COMPID), handlers, rig.param_service.handle, rig.outbox, tlog, lambda: rig.core.time_s)
+
+
 def test_router_logs_what_it_receives_but_never_a_signing_key():
     rig = Rig()
     tlog = FakeTlog()
-    rig.inbound.tlog = tlog
+    inbound = router(rig, rig.inbound.handlers, tlog)
     ping = parsed(rig.gcs_mav.ping_encode(1, 2, 0, 0), rig.gcs_mav)
-    rig.inbound.receive(ping, rig.a)
+    inbound.receive(ping, rig.a)
     key = parsed(rig.gcs_mav.setup_signing_encode(SYSID, COMPID, bytes(range(32)), 0), rig.gcs_mav)
-    rig.inbound.receive(key, rig.a)
+    inbound.receive(key, rig.a)
     assert tlog.frames == [bytes(ping.get_msgbuf())]
     assert of_type(rig.a.take(), "PING") and rig.keys == [bytes(range(32))]
 
@@ -138,10 +144,11 @@ def test_a_failing_handler_is_reported_and_the_router_goes_on():
     def broken(msg, reply):
         raise ZeroDivisionError
 
-    rig.inbound.handlers["PING"] = broken
-    got = rig.send(rig.gcs_mav.ping_encode(1, 2, 0, 0))
-    assert statustexts(got) == [(Severity.ERROR, "GCS msg PING: ZeroDivisionError")]
-    assert of_type(rig.send(rig.gcs_mav.timesync_encode(0, 5)), "TIMESYNC")
+    inbound = router(rig, rig.inbound.handlers | {"PING": broken})
+    inbound.receive(parsed(rig.gcs_mav.ping_encode(1, 2, 0, 0), rig.gcs_mav), rig.a)
+    assert statustexts(rig.a.take()) == [(Severity.ERROR, "GCS msg PING: ZeroDivisionError")]
+    inbound.receive(parsed(rig.gcs_mav.timesync_encode(0, 5), rig.gcs_mav), rig.a)
+    assert of_type(rig.a.take(), "TIMESYNC")
 
 
 def test_set_mode_broadcast_is_no_mode_change():
