@@ -63,6 +63,7 @@ class Vehicle:
         )
         self.tlog = TlogWriter(new_log_path(cfg.log_dir, self.sysid)) if cfg.log_dir else None
         self.sim = SimLink(cfg.sim_host, cfg.sim_port, self.sysid, period_us=int(round(1e6 / cfg.rate_hz)))
+        self.links: list[Link] = []  # the live list of ground-station links (the peers add and prune them)
         self.services = services = self._build_services()
         for warning in warnings:
             services.texts.later(Severity.WARNING, warning)
@@ -89,7 +90,6 @@ class Vehicle:
 
     def _build_services(self) -> Services:
         cfg, clock = self.cfg, self.clock
-        self.links: list[Link] = []  # the live list of ground-station links (the peers add and prune them)
         ctx = Context(self.sysid, self.compid, cfg.rate_hz, self.simclock.now, clock.monotonic)
         hooks = Hooks(
             request_reboot=self._request_reboot,
