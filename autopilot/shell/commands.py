@@ -111,7 +111,7 @@ class CommandHandler:
         rate_hz: float,
         request_reboot: Callable[[bool], None],
         text: Callable[..., None],
-        more: Mapping[int, Handler] | None = None,
+        served_elsewhere: Mapping[int, Handler] | None = None,
     ) -> None:
         self.core = core
         self.streams = streams
@@ -137,7 +137,7 @@ class CommandHandler:
             MAV.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: self.reboot,
             MAV.MAV_CMD_MISSION_START: self.mission_start,
             MAV.MAV_CMD_DO_SET_MISSION_CURRENT: self.set_mission_current,
-        } | dict(more or {})
+        } | dict(served_elsewhere or {})
 
     def handlers(self) -> dict[str, Callable[[Any, Reply], None]]:
         """The messages this service answers, for the inbound router."""
@@ -214,7 +214,7 @@ class CommandHandler:
     def takeoff(self, c: Command, reply: Reply) -> Result:
         alt = c.p[6]
         if not math.isfinite(alt):
-            return self._result(self.core.takeoff(alt))  # no altitude to convert: the core's default (TKOFF_ALT)
+            return self._result(self.core.takeoff(alt))  # nothing to convert: the core decides (NaN: its default)
         rel, why = self._above_home(alt, _command_frame(c.frame))
         if why:
             return DENIED, "Takeoff: " + why
