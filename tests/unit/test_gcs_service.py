@@ -1,4 +1,4 @@
-"""GcsService.handle without sockets: every message packed by a ground station's codec (sysid 255, compid 190),
+"""The inbound router without sockets: every message packed by a ground station's codec (sysid 255, compid 190),
 parsed back, handed to the service as received on fake link ``a``; what the links got is parsed again.
 
 Here: the Command Protocol's answers (one COMMAND_ACK per copy, to the sender; the reason as a STATUSTEXT),
@@ -280,7 +280,7 @@ def gcs_heartbeat(rig, at_wall_s, mav_type=MAV.MAV_TYPE_GCS):
 
 def check_at(rig, wall_s):
     rig.wall_s = wall_s
-    rig.gcs.check_link()
+    rig.presence.check_link()
 
 
 def test_no_failsafe_before_a_gcs_has_been_heard():
