@@ -73,14 +73,19 @@ class Streams:
     The next send times sit in a heap, so a tick with nothing due costs one comparison and a tick with one
     message due one pop, whatever the number of streams."""
 
-    def __init__(self, defaults: dict[str, float] | None = None) -> None:
+    def __init__(
+        self,
+        defaults: dict[str, float] | None = None,
+        rates_hz: dict[str, float] | None = None,
+        next_s: dict[str, float] | None = None,
+    ) -> None:
         self.defaults = dict(defaults or DEFAULT_RATES_HZ)
-        self.rates_hz = dict(self.defaults)
+        self.rates_hz = dict(self.defaults if rates_hz is None else rates_hz)
         # Every stream starts at t = 0, so streams of related rates fall on the same ticks and most ticks send
         # nothing: in realtime each tick that runs the framing code pays for it on a cold cache, so fewer
         # such ticks cost less CPU than streams spread over the second, at the price of a burst of messages at
         # whole seconds.
-        self._next_s: dict[str, float] = {n: 0.0 for n in self.rates_hz}
+        self._next_s: dict[str, float] = {n: 0.0 for n in self.rates_hz} if next_s is None else dict(next_s)
         self._heap: list[tuple[float, str]] | None = None  # (next send time, name); rebuilt after a change
 
     def set_rate(self, name: str, rate_hz: float) -> None:
@@ -90,10 +95,7 @@ class Streams:
 
     def copy(self) -> Streams:
         """The same rates and next send times, as a table of its own."""
-        twin = Streams(self.defaults)
-        twin.rates_hz = dict(self.rates_hz)
-        twin._next_s = dict(self._next_s)
-        return twin
+        return Streams(self.defaults, self.rates_hz, self._next_s)
 
     def reset_to_default(self, name: str) -> None:
         self.set_rate(name, self.defaults.get(name, 0.0))
