@@ -21,6 +21,7 @@ from typing import Any
 from autopilot.core.flight import FlightCore, Severity
 from autopilot.core.params import ParamSet
 from autopilot.wire.dialect import MAV, codec
+from autopilot.wire.param_file import PARAM_FILE_NAME
 from autopilot.wire.signing import Signing
 
 from .clock import SYSTEM_CLOCK, Clock
@@ -51,7 +52,7 @@ class Vehicle:
         # A timed run (--run-for) keeps every tick's statistics, so vtol-bench sees the whole run.
         self.stats = LoopStats(period_s, window=max(2000, int((cfg.run_for_s or 0.0) * cfg.rate_hz) + 100))
         self.param_table = ParamSet()
-        self.store = ParamStore(Path(cfg.state_dir) / "params.json") if cfg.state_dir else None
+        self.store = ParamStore(Path(cfg.state_dir) / PARAM_FILE_NAME) if cfg.state_dir else None
         warnings = load_into(self.param_table, self.store) if self.store else []
         for name, value in cfg.params.items():  # --param: checked by the command line already
             self.param_table.set(name, value)
