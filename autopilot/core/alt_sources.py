@@ -46,8 +46,6 @@ RECOVER_S = 1.0
 RNG_REENTRY_S = 0.5
 ORIGIN_FUSIONS = 20  # baro samples fused before the GPS origin is taken (the filter's convergence)
 ORIGIN_FIXES = 25  # fixes averaged into the origin at least (5 s at 5 Hz)
-FLARE_M = 1.5
-FLARE_MIN_MPS = 0.15
 AIRBORNE_M = 0.03  # the rangefinder's height above which the land detector is told the vehicle still descends
 
 
@@ -107,8 +105,8 @@ class AltSources:
     kf: AltitudeKF
     reference: ReferenceGenerator
     time_s: float
+
     state: FlightState
-    _land_speed: float
     _event: Callable[[Severity, str], None]
 
     def _init_sources(self) -> None:
@@ -133,7 +131,6 @@ class AltSources:
         self._rng_gate = HeightGate(p["ALT_RNG_NOISE"] ** 2, p["ALT_RNG_GATE"])
         self._gps_delay_s = p["ALT_GPS_DELAY"] / 1000.0
         self._rng_clear_m = p["ALT_RNG_GNDCLR"]
-        self._sink_mps = self._land_speed
         self._q_bias = p["KF_Q_BIAS"]
 
     def _new_filter(self) -> AltitudeKF:
@@ -262,17 +259,12 @@ class AltSources:
     def _shift_reference(self, step_m: float) -> None:
         self.reference.alt_m += step_m  # the setpoint moves with the estimate; the target stays where it was asked
 
-    def _land_sink_mps(self, alt_m: float) -> float:
-        """LAND's sink rate: LAND_SPEED, flared near the ground while the rangefinder is healthy."""
-        land = self._land_speed
-        if self._fusing and self.src_rng.healthy(self.time_s) and self.time_s - self._rng_in_range_s <= SRC_TIMEOUT_S:
-            return min(land, max(FLARE_MIN_MPS, land * alt_m / FLARE_M))
-        return land
+    def _rng_near(self) -> bool:
+        """The rangefinder is healthy and was in range within the timeout: LAND may flare."""
+        t = self.time_s
+        return self._fusing and self.src_rng.healthy(t) and t - self._rng_in_range_s <= SRC_TIMEOUT_S
 
-    def _detector_climb(self, climb_mps: float) -> float:
-        """The climb rate the land detector judges: the estimate's, or at most −sink while the rangefinder says
-        the vehicle is still in the air."""
-        if self.src_rng.healthy(self.time_s) and self.time_s - self._rng_in_range_s <= SRC_TIMEOUT_S:
-            if self._rng_m - self._rng_clear_m > AIRBORNE_M:  # the last reading itself, not the fused estimate
-                return min(climb_mps, -self._sink_mps)
-        return climb_mps
+    def _rng_airborne(self) -> bool:
+        """The rangefinder, healthy, still measures the vehicle above the ground (its last reading itself, not the
+        fused estimate): the land detector is told it still descends."""
+        return self._rng_near() and self._rng_m - self._rng_clear_m > AIRBORNE_M

@@ -54,6 +54,7 @@ class AutoMission:
     reference: ReferenceGenerator
     ref_limits: ReferenceLimits
     mode: Mode
+
     state: FlightState
     armed: bool
     target_alt_m: float

@@ -17,10 +17,10 @@ from .baro_alt import BaroZero
 from .controller import AltitudeController, ControlTerms, PidGains, Setpoint
 from .disturbance import LAND_HOLD_M, DisturbanceObserver
 from .estimator import Estimate, EstimatorStatus, KfConfig
+from .events import Events
 from .health import SensorHealth
 from .hotpath import new_record
-from .land_detector import LandDetector
-from .landed import LANDING, ON_GROUND, LandedStates  # the states the tick compares with
+from .landed import LANDING, NOTHING, ON_GROUND, LandedAction, LandedState  # states the tick compares with
 from .model import VehicleModel
 from .modes import NOT_ARMABLE, ModeCommands
 from .params import ParamSet
@@ -47,13 +47,14 @@ GROUND_SETPOINT = Setpoint(0.0)  # the setpoint reported while the motors are of
 isfinite = math.isfinite
 
 
-class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources, LandedStates):
+class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
     """The vehicle software, transport-agnostic. Build it from a :class:`ParamSet`."""
 
     def __init__(self, params: ParamSet | None = None) -> None:
         self.params = params or ParamSet()
         self._params_version = -1
-        self.events: list[tuple[Severity, str]] = []
+        self._events = Events()
+        self.landed = LandedState(self._events)
         self.baro = BaroZero(BARO_ZERO_S)
         self._configure()
         self._init_sources()  # GPS altitude and rangefinder fusion (see .alt_sources)
@@ -63,16 +64,12 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources, LandedStat
         self._configure_dob()
         self.reference = ReferenceGenerator(self.ref_limits, enabled=self.ref_enabled)
         self.mode = Mode.GUIDED
-        self.state = FlightState.ON_GROUND
         self.armed = False
         self.time_s = 0.0
         self.target_alt_m = 0.0
         self.u = 0.0
         self._baro_time_s = -math.inf
         self._baro_alt_m = math.nan
-        self.land_detector = LandDetector()
-        self._disarm_timer_s = 0.0
-        self._state_time_s = 0.0
         self._failsafes = 0  # Failsafe bits as a plain int
         self._baro_lost_alt_m = 0.0
         self._init_health()  # the GPS receiver's and the battery's state (see .health)
@@ -98,10 +95,9 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources, LandedStat
         self.ref_enabled = bool(p["ALT_REF_ENABLE"])
         # Read every tick: kept as plain attributes (refreshed with the rest when the table changes).
         self._baro_timeout_s = p["BARO_TIMEOUT"]
-        self._disarm_delay_s, self._tkoff_timeout_s = p["DISARM_DELAY"], p["TKOFF_TIMEOUT"]
         # MOT_SPIN_ARM as ArduCopter's: a fraction of the whole output range (0 .. u_max).
         self._u_spin_arm = p["MOT_SPIN_ARM"] * self.model.u_max
-        self._land_speed = p["LAND_SPEED"] / 100.0  # cm/s, ArduCopter's unit
+        self.landed.configure(p["DISARM_DELAY"], p["TKOFF_TIMEOUT"], p["LAND_SPEED"] / 100.0)  # cm/s: ArduCopter's
         self._params_version = p.version
 
     def _apply_params(self) -> None:
@@ -134,11 +130,19 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources, LandedStat
             self.dob.configure(self.model, w, limit)
 
     def _event(self, severity: Severity, text: str) -> None:
-        self.events.append((severity, text[:50]))
+        self._events.add(severity, text)
+
+    @property
+    def events(self) -> list[tuple[Severity, str]]:
+        """The events queued since the last drain (read-only use: ``drain_events`` takes them)."""
+        return self._events.queue
 
     def drain_events(self) -> list[tuple[Severity, str]]:
-        ev, self.events = self.events, []
-        return ev
+        return self._events.drain()
+
+    @property
+    def state(self) -> FlightState:  # type: ignore[override]  # the mixins declare it, until they are parts
+        return self.landed.state
 
     # -- state helpers -------------------------------------------------------------------------------
     @property
@@ -211,11 +215,16 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources, LandedStat
         )
 
     def _set_state(self, state: FlightState) -> None:
-        if state != self.state:
-            self.state = state
-            self._state_time_s = 0.0
-            self.land_detector.reset()
-            self._disarm_timer_s = 0.0
+        self.landed.set_state(state)
+
+    def _landed_action(self, act: LandedAction) -> None:
+        """Carry out what the landed state asked for."""
+        if act.land:
+            self.set_mode(Mode.LAND)
+        if act.touchdown and self._auto_active:
+            self._auto_landed()
+        if act.disarm:
+            self._disarm(act.disarm)
 
     def prearm_failures(self) -> list[str]:
         """Reasons arming is refused, empty when every check passes."""
@@ -282,7 +291,6 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources, LandedStat
             self._apply_params()
         time_s = inp.time_s
         self.time_s = time_s
-        self._state_time_s += dt_s
         kf, model, baro = self.kf, self.model, self.baro
         est_before = kf.estimate
 
@@ -327,7 +335,12 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources, LandedStat
 
         # 2. Flight state machine.
         if self.armed:
-            self._update_state(est, dt_s)
+            lost = self._baro_lost_alt_m if self._failsafes & FS_BARO else math.nan
+            airborne = self._fusing and self.landed.state == LANDING and self._rng_airborne()
+            act = self.landed.update(est, dt_s, self.target_alt_m, model.thrust_coeff_n * self.u * self.u,
+                                     model.weight_n, lost, airborne)  # fmt: skip
+            if act is not NOTHING:
+                self._landed_action(act)
         if self._rtl_phase:
             self._rtl_update(est.alt_m, dt_s)
         if self._auto_active:
@@ -345,7 +358,7 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources, LandedStat
             reference, controller = self.reference, self.controller
             if state == LANDING:
                 # Descend at LAND_SPEED with no floor: the land detector ends it on the ground.
-                land = self._sink_mps = self._land_sink_mps(est.alt_m) if self._fusing else self._land_speed
+                land = self.landed.landing_sink_mps(est.alt_m, self._fusing and self._rng_near())
                 reference.alt_m -= land * dt_s
                 reference.target_alt_m = reference.alt_m
                 setpoint = new_record(Setpoint, (reference.alt_m, -land, 0.0))
@@ -365,7 +378,7 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources, LandedStat
                 u, terms = controller.update(est.alt_m, est.climb_mps, setpoint, dt_s, dob.d_mps2)
             if self._failsafes & FS_BARO:
                 controller.integral_ms = xi  # learn nothing from a dead-reckoned estimate
-            spool = self.land_detector.spool
+            spool = self.landed.spool() if state == LANDING else 0.0
             if spool:
                 # Maybe landed: thrust spooled down towards the armed idle (land_detector.py, stage 3).
                 model = self.model

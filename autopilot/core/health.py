@@ -25,6 +25,7 @@ from .records import FS_BATT, FS_GCS, CommandResult, CoreInputs, FlightState, Mo
 class SensorHealth:
     params: ParamSet
     armed: bool
+
     state: FlightState
     _failsafes: int
     _event: Callable[[Severity, str], None]

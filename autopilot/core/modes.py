@@ -37,6 +37,7 @@ from collections.abc import Callable
 from .baro_alt import BaroZero
 from .controller import AltitudeController
 from .estimator import AltitudeKF
+from .landed import LandedState
 from .params import ParamSet
 from .records import FS_BARO, CommandResult, FlightState, Mode, Severity
 from .reference import ReferenceGenerator, ReferenceLimits, stopping_point
@@ -64,12 +65,13 @@ class ModeCommands:
     reference: ReferenceGenerator
     ref_limits: ReferenceLimits
     mode: Mode
+
     state: FlightState
     armed: bool
     u: float
     target_alt_m: float
     _failsafes: int
-    _disarm_timer_s: float
+    landed: LandedState
     _event: Callable[[Severity, str], None]
     _set_state: Callable[[FlightState], None]
     prearm_failures: Callable[[], list[str]]
@@ -91,7 +93,7 @@ class ModeCommands:
             return CommandResult(False, "PreArm: " + failures[0])
         self.armed = True
         self.controller.reset()
-        self._disarm_timer_s = 0.0
+        self.landed.armed()
         self._event(Severity.INFO, "Arming motors")
         return CommandResult(True)
 
