@@ -18,6 +18,7 @@ from .controller import AltitudeController, ControlTerms, PidGains, Setpoint
 from .disturbance import LAND_HOLD_M, DisturbanceObserver
 from .estimator import Estimate, EstimatorStatus, KfConfig
 from .events import Events
+from .failsafes import FailsafeAction, Failsafes
 from .health import SensorHealth
 from .hotpath import new_record
 from .landed import LANDING, NOTHING, ON_GROUND, LandedAction, LandedState  # states the tick compares with
@@ -26,7 +27,6 @@ from .modes import NOT_ARMABLE, ModeCommands
 from .params import ParamSet
 from .records import (
     FS_BARO,
-    FS_EKF,
     CoreInputs,
     CoreOutputs,
     CoreStatus,
@@ -47,7 +47,7 @@ GROUND_SETPOINT = Setpoint(0.0)  # the setpoint reported while the motors are of
 isfinite = math.isfinite
 
 
-class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
+class FlightCore(ModeCommands, AutoMission, AltSources):
     """The vehicle software, transport-agnostic. Build it from a :class:`ParamSet`."""
 
     def __init__(self, params: ParamSet | None = None) -> None:
@@ -55,6 +55,9 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
         self._params_version = -1
         self._events = Events()
         self.landed = LandedState(self._events)
+        self.fs = Failsafes(self._events)
+        self.health = SensorHealth(self._events, self.params)
+        self._ekf_diverged = False
         self.baro = BaroZero(BARO_ZERO_S)
         self._configure()
         self._init_sources()  # GPS altitude and rangefinder fusion (see .alt_sources)
@@ -70,9 +73,6 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
         self.u = 0.0
         self._baro_time_s = -math.inf
         self._baro_alt_m = math.nan
-        self._failsafes = 0  # Failsafe bits as a plain int
-        self._baro_lost_alt_m = 0.0
-        self._init_health()  # the GPS receiver's and the battery's state (see .health)
         self._init_mission()  # the stored mission and AUTO's progress (see .auto)
         # The last tick's signals (setpoint, controller terms, estimator status, barometric altitude): outputs()
         # between ticks reports them with the current state.
@@ -159,7 +159,7 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
 
     @property
     def failsafes(self) -> Failsafe:
-        return Failsafe(self._failsafes)
+        return self.fs.flags(self._ekf_diverged)
 
     def status(self) -> CoreStatus:
         """The status record as it is now."""
@@ -171,14 +171,15 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
         one of them did: a tick pays for a comparison only."""
         kf, baro = self.kf, self.baro
         converged = kf.fused_count >= CONVERGED_FUSIONS and est.var_alt_m2 <= CONVERGED_VAR_M2
-        gps_fix = self.gps.fix_type
-        key = (self._failsafes, baro.done, fresh, converged, self.mode, kf.rejected_count, self.model, gps_fix,
-               self._params_version)  # fmt: skip
+        health = self.health
+        gps_fix = health.gps_fix_type
+        key = (self.fs.bits, self._ekf_diverged, baro.done, fresh, converged, self.mode, kf.rejected_count,
+               self.model, gps_fix, self._params_version)  # fmt: skip
         st = self._status
         if key != self._status_key or st is None:
             self._status_key = key
             st = self._status = CoreStatus(
-                Failsafe(self._failsafes),
+                self.fs.flags(self._ekf_diverged),
                 tuple(self.prearm_failures()),
                 baro.done,
                 baro.ground_amsl_m,
@@ -186,7 +187,7 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
                 converged,
                 kf.rejected_count,
                 gps_fix,
-                self.gps.healthy,
+                health.gps_healthy,
             )
         return st
 
@@ -208,14 +209,28 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
             self.state,
             self.armed,
             self.status(),
-            self.gps.last,
-            self.battery.state,
+            self.health.gps_last,
+            self.health.battery_state,
             self.mission_status,
             self.fusion_status,
         )
 
     def _set_state(self, state: FlightState) -> None:
         self.landed.set_state(state)
+
+    def _failsafe_action(self, act: FailsafeAction) -> None:
+        if act.disarm:
+            self._disarm("Disarming motors")
+        if act.mode is not None:
+            self.set_mode(act.mode)
+
+    def gcs_lost(self, action: int) -> None:
+        """GCS heartbeat loss (timed by the shell on wall time). action: FS_GCS_ENABLE, ArduCopter's values
+        (the mode each flies: ``failsafes.GCS_FS_MODES``; 0 off)."""
+        self._failsafe_action(self.fs.gcs_lost(action, self.armed, self.state))
+
+    def gcs_regained(self) -> None:
+        self.fs.gcs_regained()
 
     def _landed_action(self, act: LandedAction) -> None:
         """Carry out what the landed state asked for."""
@@ -238,7 +253,7 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
             reasons.append("estimator not converged")
         if self.mode in NOT_ARMABLE:
             reasons.append(f"mode {self.mode.name} is not armable")
-        return reasons + self._health_prearm()
+        return reasons + self.fs.prearm_failures() + self.health.prearm_failures()
 
     # -- failsafes (DESIGN.md section 5; shown in HEARTBEAT.system_status by the shell) ------------------
     @property
@@ -247,16 +262,13 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
 
     def _baro_failsafe(self, est: Estimate) -> None:
         """No fresh barometer in flight: dead-reckon on the model and descend at LAND_SPEED, then cut."""
-        self._failsafes |= FS_BARO
-        self._baro_lost_alt_m = max(est.alt_m, 0.0)
-        self._event(Severity.CRITICAL, "Baro lost: dead-reckoning descent")
-        if self.state != FlightState.LANDING:
+        if self.fs.baro_lost(est, self.state):
             self.reference.reset(est.alt_m, est.climb_mps)
             self.mode = Mode.LAND
             self._set_state(FlightState.LANDING)
 
     def _baro_recovered(self, baro_alt_m: float) -> None:
-        self._failsafes &= ~FS_BARO
+        self.fs.baro_recovered()
         self.kf.reset(baro_alt_m, self.kf.estimate.climb_mps)
         self.kf.fused_count = 1
         self.reference.reset(baro_alt_m, self.kf.estimate.climb_mps)
@@ -265,11 +277,11 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
     def _check_estimator(self, est: Estimate) -> None:
         """Divergence: a non-finite state or an altitude variance far beyond anything fusion allows."""
         if math.isfinite(est.alt_m) and math.isfinite(est.climb_mps) and est.var_alt_m2 < EKF_VAR_MAX_M2:
-            self._failsafes &= ~FS_EKF
+            self._ekf_diverged = False
             return
-        if not self._failsafes & FS_EKF:
+        if not self._ekf_diverged:
             self._event(Severity.CRITICAL, "Estimator diverged: reset")
-        self._failsafes |= FS_EKF
+        self._ekf_diverged = True
         alt = self._baro_alt_m if (self.baro_fresh and math.isfinite(self._baro_alt_m)) else 0.0
         self.kf.reset(alt)
 
@@ -317,7 +329,7 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
             if isfinite(baro_alt):
                 self._baro_time_s = time_s
                 self._baro_alt_m = baro_alt
-                if self._failsafes & FS_BARO:
+                if self.fs.bits & FS_BARO:
                     self._baro_recovered(baro_alt)
                 status = kf.fuse_baro(baro_alt)
                 if status.reset:
@@ -325,17 +337,20 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
         if inp.gps is not None or inp.rng is not None or time_s > self._sources_due_s:
             self._fuse_sources(inp, dt_s, status)
         self._check_estimator(kf.estimate)
-        gps = self.gps
-        if inp.gps is not None or inp.battery is not None or time_s > gps.deadline_s:
-            self._sensor_reports(inp)  # GPS and battery health, the battery failsafe (see .health)
+        health = self.health
+        if inp.gps is not None or inp.battery is not None or time_s > health.gps_deadline_s:
+            low = health.reports(inp, self.armed)  # GPS and battery health (see .health)
+            if low is not None:
+                self._failsafe_action(self.fs.battery_low(low, int(self.params["BATT_FS_LOW_ACT"]), self.armed,
+                                                          self.state))  # fmt: skip
         est = kf.estimate
         fresh = time_s - self._baro_time_s <= self._baro_timeout_s  # baro_fresh
-        if not fresh and self.armed and self.state != ON_GROUND and not self._failsafes & FS_BARO and not self._aided:
+        if not fresh and self.armed and self.state != ON_GROUND and not self.fs.bits & FS_BARO and not self._aided:
             self._baro_failsafe(est)
 
         # 2. Flight state machine.
         if self.armed:
-            lost = self._baro_lost_alt_m if self._failsafes & FS_BARO else math.nan
+            lost = self.fs.dead_reckoning_alt_m()
             airborne = self._fusing and self.landed.state == LANDING and self._rng_airborne()
             act = self.landed.update(est, dt_s, self.target_alt_m, model.thrust_coeff_n * self.u * self.u,
                                      model.weight_n, lost, airborne)  # fmt: skip
@@ -376,7 +391,7 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
                     z = baro_alt if status is not None and status.accepted else math.nan
                     dob.update(z, model.thrust_coeff_n * u * u, dt_s)
                 u, terms = controller.update(est.alt_m, est.climb_mps, setpoint, dt_s, dob.d_mps2)
-            if self._failsafes & FS_BARO:
+            if self.fs.bits & FS_BARO:
                 controller.integral_ms = xi  # learn nothing from a dead-reckoned estimate
             spool = self.landed.spool() if state == LANDING else 0.0
             if spool:
@@ -388,6 +403,6 @@ class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources):
         self._tick = (setpoint, terms, status, baro_alt)
         return new_record(CoreOutputs, (  # every field of CoreOutputs, in order
             time_s, u, model.thrust_coeff_n * u * u, est, setpoint, self.target_alt_m, terms, status, baro_alt, fresh,
-            self.mode, state, self.armed, self._status_for(fresh, est), gps.last, self.battery.state,
+            self.mode, state, self.armed, self._status_for(fresh, est), health.gps_last, health.battery_state,
             self.mission_status, self.fusion_status,
         ))  # fmt: skip

@@ -37,6 +37,7 @@ from collections.abc import Callable
 from .baro_alt import BaroZero
 from .controller import AltitudeController
 from .estimator import AltitudeKF
+from .failsafes import Failsafes
 from .landed import LandedState
 from .params import ParamSet
 from .records import FS_BARO, CommandResult, FlightState, Mode, Severity
@@ -46,11 +47,6 @@ from .reference import ReferenceGenerator, ReferenceLimits, stopping_point
 NOT_ARMABLE = frozenset({Mode.AUTO, Mode.RTL, Mode.LAND, Mode.BRAKE})
 # ArduCopter's BRAKE on the vertical axis: BRAKE_MODE_SPEED_Z 250 cm/s both ways, BRAKE_MODE_DECEL_RATE 750 cm/s².
 BRAKE_LIMITS = ReferenceLimits(climb_max_mps=2.5, sink_max_mps=2.5, accel_max_mps2=7.5)
-# FS_GCS_ENABLE (ArduCopter's values) -> the mode the GCS failsafe flies. 1 RTL, 5 Land, 7 Brake (or Land) as
-# ArduCopter; the others as ArduCopter falls back without the feature they need: 2 (removed in ArduCopter 4.0,
-# converted to 1) and 6 (Auto DO_LAND_START, no mission) -> RTL; 3 SmartRTL or RTL -> RTL and 4 SmartRTL or Land
-# -> Land (no SmartRTL here).
-GCS_FS_MODES = {1: Mode.RTL, 2: Mode.RTL, 3: Mode.RTL, 4: Mode.LAND, 5: Mode.LAND, 6: Mode.RTL, 7: Mode.BRAKE}
 MIN_HOLD_ALT_M = 0.5  # a hold below this is raised to it (as ALT_HOLD and GUIDED do)
 RTL_ARRIVED_M = 0.2  # RTL's climb is done when the reference and the estimate are this close (ArduCopter's 20 cm)
 RTL_NONE, RTL_CLIMB, RTL_LOITER = 0, 1, 2  # RTL's phase; its descent is the LANDING state
@@ -70,7 +66,7 @@ class ModeCommands:
     armed: bool
     u: float
     target_alt_m: float
-    _failsafes: int
+    fs: Failsafes
     landed: LandedState
     _event: Callable[[Severity, str], None]
     _set_state: Callable[[FlightState], None]
@@ -176,7 +172,7 @@ class ModeCommands:
             refusal = self._auto_refusal()
             if refusal:
                 return refusal
-        if mode in (Mode.LOITER, Mode.BRAKE, Mode.RTL, Mode.AUTO) and self._failsafes & FS_BARO:
+        if mode in (Mode.LOITER, Mode.BRAKE, Mode.RTL, Mode.AUTO) and self.fs.bits & FS_BARO:
             return f"Mode {mode.name}: need alt estimate (baro lost)"
         return ""
 

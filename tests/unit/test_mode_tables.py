@@ -4,7 +4,8 @@ to it here. Parameters that share a name with ArduCopter carry ArduCopter's unit
 
 import pytest
 
-from autopilot.core.modes import GCS_FS_MODES, NOT_ARMABLE
+from autopilot.core.failsafes import GCS_FS_MODES
+from autopilot.core.modes import NOT_ARMABLE
 from autopilot.core.params import SPECS, ParamSet
 from autopilot.core.records import Mode
 from autopilot.shell.cli import SCRIPT_MODES, parse_script
