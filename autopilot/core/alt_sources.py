@@ -1,6 +1,6 @@
 """Altitude sources beyond the barometer in the flight core: GPS altitude and the downward rangefinder.
 
-A part of :class:`~autopilot.core.flight.FlightCore` (its mixin, like :mod:`.health`). With ``ALT_SRC_GPS`` and
+Owned by the estimation part (:mod:`.estimation`), which hands it the filter to fuse into. With ``ALT_SRC_GPS`` and
 ``ALT_SRC_RNG`` both 0 the core runs the paper's two-state filter and nothing here runs in the tick; with either on
 it runs the bias-augmented filter of :mod:`.fusion` and fuses each source with its own noise, gate and counters.
 
@@ -13,31 +13,29 @@ Source management, after PX4's ekf2 aiding sources and ArduPilot's EKF3 height-s
   when landed). When it comes into range after being out of it for ``RNG_REENTRY_S`` and its reading is outside
   its gate in its own noise (innovation² > ALT_RNG_GATE · ALT_RNG_NOISE², whatever the filter's uncertainty), the
   altitude is reset to its reading (the bias takes the difference, so the barometer's prediction does not jump)
-  and the reference is moved by the same step, so the vehicle does not jump either (ArduCopter moves its position
-  target on an EKF height reset).
+  and the step is returned, for the core to move the reference by it, so the vehicle does not jump either
+  (ArduCopter moves its position target on an EKF height reset).
 - A source silent for ``SRC_TIMEOUT_S`` (no 3D fix, no rangefinder message), or failing its gate for
   ``REJECT_DROP_S`` (each pass taking back ``REJECT_FORGIVE`` failures), is dropped with a STATUSTEXT; a dropped
   source is still tested and comes back after passing its gate for ``RECOVER_S``. While any source is healthy, a
   lost barometer does not start the dead-reckoning descent: the vehicle keeps flying on what remains. All lost:
   the existing dead-reckoning descent.
-- With the rangefinder healthy, LAND flares: below ``FLARE_M`` the sink rate falls with the height, to
-  ``FLARE_MIN_MPS`` at touchdown; and while it measures more than ``AIRBORNE_M`` the land detector sees the
-  vehicle descending (PX4's land detector likewise asks the distance sensor whether it is close to the ground), so
-  a slow flare cannot look like a touchdown.
+- With the rangefinder healthy (:meth:`AltSources.rng_near`), LAND flares (:mod:`.landed`); and while it measures
+  more than ``AIRBORNE_M`` (:meth:`AltSources.rng_airborne`) the land detector sees the vehicle descending (PX4's
+  land detector likewise asks the distance sensor whether it is close to the ground), so a slow flare cannot look
+  like a touchdown.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 
-from .estimator import AltitudeKF, EstimatorStatus, KfConfig
+from .estimator import AltitudeKF, EstimatorStatus
+from .events import Events
 from .fusion import AltitudeKF3, FusionStatus, HeightGate, SourceStatus
 from .gps import FIX_3D
-from .model import VehicleModel
 from .params import ParamSet
-from .records import CoreInputs, FlightState, RangeReading, Severity
-from .reference import ReferenceGenerator
+from .records import CoreInputs, RangeReading, Severity
 
 SRC_TIMEOUT_S = 1.0
 REJECT_DROP_S = 3.0
@@ -99,17 +97,11 @@ class _Source:
 
 
 class AltSources:
-    params: ParamSet
-    model: VehicleModel
-    kf_config: KfConfig
-    kf: AltitudeKF
-    reference: ReferenceGenerator
-    time_s: float
+    """GPS altitude and the rangefinder: ``configure(params)``, then ``fuse(...)`` on a tick with a report or past
+    :attr:`due_s`. Published for the owner: :attr:`fusing`, :attr:`q_bias`, :attr:`due_s`, :attr:`status`."""
 
-    state: FlightState
-    _event: Callable[[Severity, str], None]
-
-    def _init_sources(self) -> None:
+    def __init__(self, events: Events, params: ParamSet) -> None:
+        self._events = events
         self.src_gps = _Source("GPS alt")
         self.src_rng = _Source("rangefinder")
         self._gps_origin_m = math.nan
@@ -118,73 +110,61 @@ class AltSources:
         self._rng_m = math.nan  # the last rangefinder distance fused (m; NaN: out of range)
         self._rng: RangeReading | None = None  # the last rangefinder report
         self._baro_ratio = math.nan
-        self.fusion_status: FusionStatus | None = None
-        self._configure_sources()  # also _sources_due_s: the tick looks at the sources on a report or past it
+        self.status: FusionStatus | None = None
+        self.configure(params)  # also due_s: the tick looks at the sources on a report or past it
 
-    def _configure_sources(self) -> None:
+    def configure(self, p: ParamSet) -> None:
         """Read the sources' parameters (called with the rest when the table changes)."""
-        p = self.params
         self.src_gps.on, self.src_rng.on = bool(p["ALT_SRC_GPS"]), bool(p["ALT_SRC_RNG"])
-        self._fusing = self.src_gps.on or self.src_rng.on
-        self._sources_due_s = -math.inf  # look again at the next tick
+        self.fusing = self.src_gps.on or self.src_rng.on
+        self.due_s = -math.inf  # look again at the next tick
         self._gps_gate = HeightGate(p["ALT_GPS_NOISE"] ** 2, p["ALT_GPS_GATE"])
         self._rng_gate = HeightGate(p["ALT_RNG_NOISE"] ** 2, p["ALT_RNG_GATE"])
         self._gps_delay_s = p["ALT_GPS_DELAY"] / 1000.0
         self._rng_clear_m = p["ALT_RNG_GNDCLR"]
-        self._q_bias = p["KF_Q_BIAS"]
+        self.q_bias = p["KF_Q_BIAS"]
 
-    def _new_filter(self) -> AltitudeKF:
-        """The paper's two-state filter with every source off, else the bias-augmented one."""
-        if not self._fusing:
-            return AltitudeKF(self.model, self.kf_config)
-        return AltitudeKF3(self.model, self.kf_config, q_bias=self._q_bias)
-
-    def _filter_stale(self) -> bool:
-        """Whether the filter in use is not the kind (or bias noise) the sources now ask for."""
-        if isinstance(self.kf, AltitudeKF3):
-            return not self._fusing or self.kf.q_bias != self._q_bias
-        return self._fusing
-
-    @property
-    def _aided(self) -> bool:
+    def aided(self, time_s: float) -> bool:
         """A source other than the barometer is healthy: a lost barometer need not end the flight."""
-        t = self.time_s
-        return self._fusing and (self.src_gps.healthy(t) or self.src_rng.healthy(t))
+        return self.fusing and (self.src_gps.healthy(time_s) or self.src_rng.healthy(time_s))
 
-    def _fuse_sources(self, inp: CoreInputs, dt_s: float, baro: EstimatorStatus | None) -> None:
+    def fuse(
+        self, kf: AltitudeKF, inp: CoreInputs, dt_s: float, baro: EstimatorStatus | None, on_ground: bool
+    ) -> float:
         """A tick's GPS and rangefinder reports into the filter (while fusing; without fusion only a rangefinder
-        report is kept, for DISTANCE_SENSOR). The tick calls it on a tick with a report or past ``_sources_due_s``,
-        so a tick without either pays a comparison."""
-        kf = self.kf
+        report is kept, for DISTANCE_SENSOR); ``on_ground``: the vehicle is landed (the GPS origin is taken there).
+        Returns the height step of a rangefinder reset (0.0 without one), for the reference to follow."""
         t = inp.time_s
         rng = inp.rng
         if rng is not None:
             self._rng = rng
         if not isinstance(kf, AltitudeKF3):
-            self._sources_due_s = math.inf  # nothing times out: only a report calls again
+            self.due_s = math.inf  # nothing times out: only a report calls again
             if rng is not None:
-                self.fusion_status = self._fusion_record(math.nan, math.nan, t)
-            return
+                self.status = self._fusion_record(math.nan, math.nan, t)
+            return 0.0
         if baro is not None:
             self._baro_ratio = baro.test_ratio
         changed = False
+        step_m = 0.0
         gps = inp.gps
         if gps is not None and self.src_gps.on and gps.fix_type >= FIX_3D:
-            self._fuse_gps(kf, gps.alt_amsl_m, t, dt_s)
+            self._fuse_gps(kf, gps.alt_amsl_m, t, dt_s, on_ground)
             changed = True
         if rng is not None and self.src_rng.on:
-            self._fuse_rng(kf, rng.distance_m, t)
+            step_m = self._fuse_rng(kf, rng.distance_m, t)
             changed = True
         for src in (self.src_gps, self.src_rng):
             lost = src.on and not src.dropped and src.fused and math.isfinite(src.heard_s)
             if lost and t - src.heard_s > SRC_TIMEOUT_S:
                 src.heard_s = -math.inf
-                self._event(Severity.WARNING, f"EKF: {src.name} lost: no data for {SRC_TIMEOUT_S:g} s")
+                self._events.add(Severity.WARNING, f"EKF: {src.name} lost: no data for {SRC_TIMEOUT_S:g} s")
                 changed = True
-        if changed or self.fusion_status is None:
+        if changed or self.status is None:
             kf.aided = self.src_gps.healthy(t) or self.src_rng.healthy(t)
-            self.fusion_status = self._fusion_record(kf.bias_m, kf.var_bias_m2, t)
-        self._sources_due_s = self._next_due(t)
+            self.status = self._fusion_record(kf.bias_m, kf.var_bias_m2, t)
+        self.due_s = self._next_due(t)
+        return step_m
 
     def _next_due(self, t: float) -> float:
         """The vehicle time the sources next need a look without a report: a timeout, or a health lapsing."""
@@ -204,16 +184,15 @@ class AltSources:
                             heard, r.distance_m if r else math.nan, r.min_m if r else math.nan,
                             r.max_m if r else math.nan)  # fmt: skip
 
-    def _fuse_gps(self, kf: AltitudeKF3, alt_amsl_m: float, t: float, dt_s: float) -> None:
+    def _fuse_gps(self, kf: AltitudeKF3, alt_amsl_m: float, t: float, dt_s: float, landed: bool) -> None:
         src = self.src_gps
         interval = t - src.heard_s if math.isfinite(src.heard_s) else 0.0
         if src.heard_s == -math.inf and src.fused:
-            self._event(Severity.INFO, f"EKF: {src.name} back")
+            self._events.add(Severity.INFO, f"EKF: {src.name} back")
         src.heard_s = src.valid_s = t
         delay_ticks = round(self._gps_delay_s / dt_s) if dt_s > 0 else 0
         kf.keep_history(delay_ticks)
         unset = not math.isfinite(self._gps_origin_m)
-        landed = self.state == FlightState.ON_GROUND
         if (unset or landed) and kf.fused_count >= ORIGIN_FUSIONS:
             # On the ground the vehicle is at home's height (0), whatever a drifting barometer says.
             self._origin_sum_m += alt_amsl_m - (0.0 if landed else kf.x0)
@@ -221,21 +200,22 @@ class AltSources:
             if self._origin_n >= ORIGIN_FIXES:
                 self._gps_origin_m = self._origin_sum_m / self._origin_n
                 if unset:
-                    self._event(Severity.INFO, "EKF: GPS alt origin set, fusing")
+                    self._events.add(Severity.INFO, "EKF: GPS alt origin set, fusing")
         if not math.isfinite(self._gps_origin_m):
             return
         st = kf.fuse_height(alt_amsl_m - self._gps_origin_m, self._gps_gate, delay_ticks, fuse=not src.dropped)
         self._report(src.record(st, interval))
 
-    def _fuse_rng(self, kf: AltitudeKF3, rng_m: float, t: float) -> None:
+    def _fuse_rng(self, kf: AltitudeKF3, rng_m: float, t: float) -> float:
+        """Returns the height step of a reset to the rangefinder (0.0 without one)."""
         src = self.src_rng
         interval = t - src.heard_s if math.isfinite(src.heard_s) else 0.0
         if src.heard_s == -math.inf and src.fused:
-            self._event(Severity.INFO, f"EKF: {src.name} back")
+            self._events.add(Severity.INFO, f"EKF: {src.name} back")
         src.heard_s = t
         self._rng_m = rng_m
         if not math.isfinite(rng_m):
-            return  # out of its range: alive, nothing to fuse
+            return 0.0  # out of its range: alive, nothing to fuse
         src.valid_s = t
         rng_m -= self._rng_clear_m  # height of the vehicle's bottom above the ground: its altitude above home
         gate = self._rng_gate
@@ -245,26 +225,23 @@ class AltSources:
             and (rng_m - kf.x0) ** 2 > gate.gate_nis * gate.var_m2
         ):
             step = kf.reset_height(rng_m, gate.var_m2)
-            self._shift_reference(step)
-            self._event(Severity.INFO, f"EKF: rangefinder in range, height reset {step:+.2f} m")
+            self._events.add(Severity.INFO, f"EKF: rangefinder in range, height reset {step:+.2f} m")
             src.fused += 1
         else:
+            step = 0.0
             self._report(src.record(kf.fuse_height(rng_m, gate, fuse=not src.dropped), interval))
         self._rng_in_range_s = t
+        return step
 
     def _report(self, text: str | None) -> None:
         if text is not None:
-            self._event(Severity.WARNING, text)
+            self._events.add(Severity.WARNING, text)
 
-    def _shift_reference(self, step_m: float) -> None:
-        self.reference.alt_m += step_m  # the setpoint moves with the estimate; the target stays where it was asked
-
-    def _rng_near(self) -> bool:
+    def rng_near(self, t: float) -> bool:
         """The rangefinder is healthy and was in range within the timeout: LAND may flare."""
-        t = self.time_s
-        return self._fusing and self.src_rng.healthy(t) and t - self._rng_in_range_s <= SRC_TIMEOUT_S
+        return self.fusing and self.src_rng.healthy(t) and t - self._rng_in_range_s <= SRC_TIMEOUT_S
 
-    def _rng_airborne(self) -> bool:
+    def rng_airborne(self, t: float) -> bool:
         """The rangefinder, healthy, still measures the vehicle above the ground (its last reading itself, not the
         fused estimate): the land detector is told it still descends."""
-        return self._rng_near() and self._rng_m - self._rng_clear_m > AIRBORNE_M
+        return self.rng_near(t) and self._rng_m - self._rng_clear_m > AIRBORNE_M

@@ -24,8 +24,8 @@ import dataclasses
 import math
 from collections.abc import Callable
 
-from .baro_alt import BaroZero
-from .estimator import AltitudeKF, Estimate
+from .estimation import Estimation
+from .estimator import Estimate
 from .mission import (
     AMSL_FRAMES,
     DELAY_CMDS,
@@ -58,8 +58,7 @@ class AutoMission:
     state: FlightState
     armed: bool
     target_alt_m: float
-    kf: AltitudeKF
-    baro: BaroZero
+    estimation: Estimation
     _rtl_phase: int
     _event: Callable[[Severity, str], None]
     _set_state: Callable[[FlightState], None]
@@ -280,7 +279,7 @@ class AutoMission:
                 self._item_alt_m = self.target_alt_m  # ArduCopter: a takeoff below where it is completes there
             else:
                 if self.state == FlightState.LANDING:  # AUTO entered from a descent: stop it where it is
-                    est = self.kf.estimate
+                    est = self.estimation.estimate()
                     self.reference.reset(est.alt_m, est.climb_mps)
                     self._set_state(FlightState.IN_AIR)
                 self._set_target(alt)
@@ -292,7 +291,7 @@ class AutoMission:
         target; clamped to the altitudes the vehicle accepts."""
         z = it.z
         if it.frame in AMSL_FRAMES:
-            z -= self.baro.ground_amsl_m
+            z -= self.estimation.home_amsl_m()
         elif z == 0.0:
             z = self.target_alt_m
         return min(max(z, 0.5), self.params["ALT_MAX"])

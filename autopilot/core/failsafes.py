@@ -44,12 +44,13 @@ DISARM = FailsafeAction(disarm=True)
 
 class Failsafes:
     """The active failsafes as bits (:attr:`bits`, the :class:`~autopilot.core.records.Failsafe` values as a plain
-    int, read by the core every tick)."""
+    int) and :attr:`dead_reckoning_alt_m`, published for the core's tick."""
 
     def __init__(self, events: Events) -> None:
         self._events = events
         self.bits = 0
-        self._baro_lost_alt_m = 0.0
+        # The altitude the barometer was lost at while it is lost (the landing's dead-reckoning margin), else NaN.
+        self.dead_reckoning_alt_m = math.nan
 
     def flags(self, ekf_diverged: bool) -> Failsafe:
         return Failsafe(self.bits | (FS_EKF if ekf_diverged else 0))
@@ -59,16 +60,13 @@ class Failsafes:
         """No fresh barometer in flight (and nothing else to hold the height on): True when the vehicle must be
         brought down in LAND (it is not landing yet)."""
         self.bits |= FS_BARO
-        self._baro_lost_alt_m = max(est.alt_m, 0.0)
+        self.dead_reckoning_alt_m = max(est.alt_m, 0.0)
         self._events.add(Severity.CRITICAL, "Baro lost: dead-reckoning descent")
         return state != FlightState.LANDING
 
     def baro_recovered(self) -> None:
         self.bits &= ~FS_BARO
-
-    def dead_reckoning_alt_m(self) -> float:
-        """The altitude the barometer was lost at while it is lost (the landing's dead-reckoning margin), else NaN."""
-        return self._baro_lost_alt_m if self.bits & FS_BARO else math.nan
+        self.dead_reckoning_alt_m = math.nan
 
     # -- battery -----------------------------------------------------------------------------------------
     def battery_low(self, reason: str, action: int, armed: bool, state: FlightState) -> FailsafeAction:

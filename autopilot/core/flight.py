@@ -11,12 +11,11 @@ from __future__ import annotations
 
 import math
 
-from .alt_sources import AltSources
 from .auto import AutoMission
-from .baro_alt import BaroZero
 from .controller import AltitudeController, ControlTerms, PidGains, Setpoint
-from .disturbance import LAND_HOLD_M, DisturbanceObserver
-from .estimator import Estimate, EstimatorStatus, KfConfig
+from .disturbance import LAND_HOLD_M
+from .estimation import Estimation
+from .estimator import Estimate, EstimatorStatus
 from .events import Events
 from .failsafes import FailsafeAction, Failsafes
 from .health import SensorHealth
@@ -39,15 +38,11 @@ from .reference import ReferenceGenerator, ReferenceLimits
 
 __all__ = ["CoreInputs", "CoreOutputs", "CoreStatus", "Failsafe", "FlightCore", "FlightState", "Mode", "Severity"]
 
-BARO_ZERO_S = 1.0
-CONVERGED_FUSIONS = 20
-CONVERGED_VAR_M2 = 0.5
-EKF_VAR_MAX_M2 = 1e4
 GROUND_SETPOINT = Setpoint(0.0)  # the setpoint reported while the motors are off or idle
 isfinite = math.isfinite
 
 
-class FlightCore(ModeCommands, AutoMission, AltSources):
+class FlightCore(ModeCommands, AutoMission):
     """The vehicle software, transport-agnostic. Build it from a :class:`ParamSet`."""
 
     def __init__(self, params: ParamSet | None = None) -> None:
@@ -57,22 +52,15 @@ class FlightCore(ModeCommands, AutoMission, AltSources):
         self.landed = LandedState(self._events)
         self.fs = Failsafes(self._events)
         self.health = SensorHealth(self._events, self.params)
-        self._ekf_diverged = False
-        self.baro = BaroZero(BARO_ZERO_S)
         self._configure()
-        self._init_sources()  # GPS altitude and rangefinder fusion (see .alt_sources)
-        self.kf = self._new_filter()
+        self.estimation = Estimation(self._events, self.params, self.model)
         self.controller = AltitudeController(self.model, self.gains)
-        self.dob: DisturbanceObserver | None = None  # the disturbance observer, when ALT_DOB_EN is 1
-        self._configure_dob()
         self.reference = ReferenceGenerator(self.ref_limits, enabled=self.ref_enabled)
         self.mode = Mode.GUIDED
         self.armed = False
         self.time_s = 0.0
         self.target_alt_m = 0.0
         self.u = 0.0
-        self._baro_time_s = -math.inf
-        self._baro_alt_m = math.nan
         self._init_mission()  # the stored mission and AUTO's progress (see .auto)
         # The last tick's signals (setpoint, controller terms, estimator status, barometric altitude): outputs()
         # between ticks reports them with the current state.
@@ -90,11 +78,9 @@ class FlightCore(ModeCommands, AutoMission, AltSources):
         p = self.params
         self.model = VehicleModel.from_params(p)
         self.gains = PidGains(p["ALT_KP"], p["ALT_KI"], p["ALT_KD"], -p["ALT_IMAX"], p["ALT_IMAX"])
-        self.kf_config = KfConfig(q_alt=p["KF_Q_ALT"], q_climb=p["KF_Q_CLIMB"], r_alt=p["KF_R"], gate_nis=p["KF_GATE"])
         self.ref_limits = ReferenceLimits(p["ALT_CLIMB_MAX"], p["ALT_SINK_MAX"], p["ALT_ACC_MAX"])
         self.ref_enabled = bool(p["ALT_REF_ENABLE"])
         # Read every tick: kept as plain attributes (refreshed with the rest when the table changes).
-        self._baro_timeout_s = p["BARO_TIMEOUT"]
         # MOT_SPIN_ARM as ArduCopter's: a fraction of the whole output range (0 .. u_max).
         self._u_spin_arm = p["MOT_SPIN_ARM"] * self.model.u_max
         self.landed.configure(p["DISARM_DELAY"], p["TKOFF_TIMEOUT"], p["LAND_SPEED"] / 100.0)  # cm/s: ArduCopter's
@@ -102,32 +88,12 @@ class FlightCore(ModeCommands, AutoMission, AltSources):
 
     def _apply_params(self) -> None:
         """Re-read the table after a change: gains, limits and noise apply live."""
-        old_model = self.model
         self._configure()
-        self._configure_sources()
-        if self.model != old_model or self._filter_stale():
-            self.kf.model = self.model
-            est = self.kf.estimate
-            self.kf = self._new_filter()
-            self.kf.reset(est.alt_m, est.climb_mps)
-            self.kf.fused_count = CONVERGED_FUSIONS
-            self.controller.model = self.model
-        else:
-            self.kf.set_config(self.kf_config)
+        self.estimation.configure(self.model)
+        self.controller.model = self.model
         self.controller.set_gains(self.gains)
-        self._configure_dob()
         self.reference.limits = self.ref_limits
         self.reference.enabled = self.ref_enabled
-
-    def _configure_dob(self) -> None:
-        p = self.params
-        w, limit = p["ALT_DOB_W"], p["ALT_DOB_MAX"]
-        if not p["ALT_DOB_EN"]:
-            self.dob = None
-        elif self.dob is None:
-            self.dob = DisturbanceObserver(self.model, w, limit)
-        else:
-            self.dob.configure(self.model, w, limit)
 
     def _event(self, severity: Severity, text: str) -> None:
         self._events.add(severity, text)
@@ -147,48 +113,38 @@ class FlightCore(ModeCommands, AutoMission, AltSources):
     # -- state helpers -------------------------------------------------------------------------------
     @property
     def baro_fresh(self) -> bool:
-        return self.time_s - self._baro_time_s <= self._baro_timeout_s
+        return self.estimation.fresh(self.time_s)
 
     @property
     def estimate(self) -> Estimate:
-        return self.kf.estimate
+        return self.estimation.estimate()
 
     @property
     def home_amsl_m(self) -> float:
-        return self.baro.ground_amsl_m
+        return self.estimation.home_amsl_m()
 
     @property
     def failsafes(self) -> Failsafe:
-        return self.fs.flags(self._ekf_diverged)
+        return self.fs.flags(self.estimation.health().diverged)
 
     def status(self) -> CoreStatus:
         """The status record as it is now."""
-        return self._status_for(self.baro_fresh, self.kf.estimate)
+        h = self.estimation.health()
+        return self._status_for(self.baro_fresh, h.baro_zeroed, h.converged, h.rejected, h.diverged)
 
-    def _status_for(self, fresh: bool, est: Estimate) -> CoreStatus:
-        """The status record for the current barometer freshness and estimate. Its inputs change rarely (a
+    def _status_for(self, fresh: bool, zeroed: bool, converged: bool, rejected: int, diverged: bool) -> CoreStatus:
+        """The status record for the current barometer freshness and estimator health. Its inputs change rarely (a
         failsafe, the baro zeroed, a mode, a rejected sample, the GPS fix, a parameter), so it is rebuilt only when
         one of them did: a tick pays for a comparison only."""
-        kf, baro = self.kf, self.baro
-        converged = kf.fused_count >= CONVERGED_FUSIONS and est.var_alt_m2 <= CONVERGED_VAR_M2
-        health = self.health
-        gps_fix = health.gps_fix_type
-        key = (self.fs.bits, self._ekf_diverged, baro.done, fresh, converged, self.mode, kf.rejected_count,
-               self.model, gps_fix, self._params_version)  # fmt: skip
+        gps_fix = self.health.gps_fix_type
+        key = (self.fs.bits, diverged, zeroed, fresh, converged, self.mode, rejected, self.model, gps_fix,
+               self._params_version)  # fmt: skip
         st = self._status
         if key != self._status_key or st is None:
             self._status_key = key
-            st = self._status = CoreStatus(
-                self.fs.flags(self._ekf_diverged),
-                tuple(self.prearm_failures()),
-                baro.done,
-                baro.ground_amsl_m,
-                self.model.u_max,
-                converged,
-                kf.rejected_count,
-                gps_fix,
-                health.gps_healthy,
-            )
+            st = self._status = CoreStatus(self.fs.flags(diverged), tuple(self.prearm_failures()), zeroed,
+                                           self.estimation.home_amsl_m(), self.model.u_max, converged, rejected,
+                                           gps_fix, self.health.gps_healthy)  # fmt: skip
         return st
 
     def outputs(self) -> CoreOutputs:
@@ -198,7 +154,7 @@ class FlightCore(ModeCommands, AutoMission, AltSources):
             self.time_s,
             self.u,
             self.model.thrust_n(self.u),
-            self.kf.estimate,
+            self.estimation.estimate(),
             setpoint,
             self.target_alt_m,
             terms,
@@ -212,7 +168,7 @@ class FlightCore(ModeCommands, AutoMission, AltSources):
             self.health.gps_last,
             self.health.battery_state,
             self.mission_status,
-            self.fusion_status,
+            self.estimation.fusion(),
         )
 
     def _set_state(self, state: FlightState) -> None:
@@ -243,14 +199,7 @@ class FlightCore(ModeCommands, AutoMission, AltSources):
 
     def prearm_failures(self) -> list[str]:
         """Reasons arming is refused, empty when every check passes."""
-        reasons = []
-        if not self.baro.done:
-            reasons.append("baro not zeroed yet")
-        if not self.baro_fresh:
-            reasons.append("baro data stale")
-        est = self.kf.estimate
-        if self.kf.fused_count < CONVERGED_FUSIONS or est.var_alt_m2 > CONVERGED_VAR_M2:
-            reasons.append("estimator not converged")
+        reasons = self.estimation.prearm_failures(self.time_s)
         if self.mode in NOT_ARMABLE:
             reasons.append(f"mode {self.mode.name} is not armable")
         return reasons + self.fs.prearm_failures() + self.health.prearm_failures()
@@ -267,32 +216,12 @@ class FlightCore(ModeCommands, AutoMission, AltSources):
             self.mode = Mode.LAND
             self._set_state(FlightState.LANDING)
 
-    def _baro_recovered(self, baro_alt_m: float) -> None:
-        self.fs.baro_recovered()
-        self.kf.reset(baro_alt_m, self.kf.estimate.climb_mps)
-        self.kf.fused_count = 1
-        self.reference.reset(baro_alt_m, self.kf.estimate.climb_mps)
-        self._event(Severity.NOTICE, "Baro recovered: estimator reset")
-
-    def _check_estimator(self, est: Estimate) -> None:
-        """Divergence: a non-finite state or an altitude variance far beyond anything fusion allows."""
-        if math.isfinite(est.alt_m) and math.isfinite(est.climb_mps) and est.var_alt_m2 < EKF_VAR_MAX_M2:
-            self._ekf_diverged = False
-            return
-        if not self._ekf_diverged:
-            self._event(Severity.CRITICAL, "Estimator diverged: reset")
-        self._ekf_diverged = True
-        alt = self._baro_alt_m if (self.baro_fresh and math.isfinite(self._baro_alt_m)) else 0.0
-        self.kf.reset(alt)
-
     def reset_estimator(self, reason: str) -> None:
         """Called by the shell on a sim restart (time went backwards)."""
-        alt = self._baro_alt_m if math.isfinite(self._baro_alt_m) else 0.0
-        self.kf.reset(alt)
+        alt = self.estimation.restart()
         self.controller.reset()
         self.reference.reset(alt)
         self.reference.set_target(self.target_alt_m if self.state != FlightState.LANDING else alt)
-        self._baro_time_s = -math.inf
         self._event(Severity.WARNING, reason)
 
     # -- the tick ------------------------------------------------------------------------------------
@@ -303,57 +232,27 @@ class FlightCore(ModeCommands, AutoMission, AltSources):
             self._apply_params()
         time_s = inp.time_s
         self.time_s = time_s
-        kf, model, baro = self.kf, self.model, self.baro
-        est_before = kf.estimate
-
-        # 1. Estimator: propagate over the last interval with the command that was applied.
+        model, fs, landed, estimation = self.model, self.fs, self.landed, self.estimation
         u = self.u
-        ground_held = self.state == ON_GROUND or (
-            est_before.alt_m <= 0.05 and model.thrust_coeff_n * u * u <= model.weight_n
-        )
-        dob = self.dob
-        if ground_held:
-            kf.predict(dt_s, model.u_hover)
-        elif dob is None:
-            kf.predict(dt_s, u)
-        else:
-            kf.predict(dt_s, u, dob.d_mps2)  # the model told of the disturbance it cannot see (see .disturbance)
-        status = None
-        baro_alt = math.nan
-        if isfinite(inp.press_hpa):
-            was_zeroed = baro.done
-            baro_alt = baro.add(inp.press_hpa, dt_s)
-            if not was_zeroed and baro.done:
-                kf.reset(0.0)
-                self._event(Severity.INFO, "Baro zeroed")
-            if isfinite(baro_alt):
-                self._baro_time_s = time_s
-                self._baro_alt_m = baro_alt
-                if self.fs.bits & FS_BARO:
-                    self._baro_recovered(baro_alt)
-                status = kf.fuse_baro(baro_alt)
-                if status.reset:
-                    self._event(Severity.WARNING, "EKF reset to baro after rejections")
-        if inp.gps is not None or inp.rng is not None or time_s > self._sources_due_s:
-            self._fuse_sources(inp, dt_s, status)
-        self._check_estimator(kf.estimate)
+        e = estimation.update(inp, dt_s, u, landed.state == ON_GROUND, fs.bits & FS_BARO)
+        est, status, baro_alt, fresh, ground_held, zeroed, converged, rejected, diverged, reset_to, step_m, near, \
+            airborne, fusion = e  # fmt: skip
+        if reset_to is not None or step_m:
+            self._follow_estimator(reset_to, step_m)
         health = self.health
         if inp.gps is not None or inp.battery is not None or time_s > health.gps_deadline_s:
             low = health.reports(inp, self.armed)  # GPS and battery health (see .health)
             if low is not None:
                 self._failsafe_action(self.fs.battery_low(low, int(self.params["BATT_FS_LOW_ACT"]), self.armed,
                                                           self.state))  # fmt: skip
-        est = kf.estimate
-        fresh = time_s - self._baro_time_s <= self._baro_timeout_s  # baro_fresh
-        if not fresh and self.armed and self.state != ON_GROUND and not self.fs.bits & FS_BARO and not self._aided:
-            self._baro_failsafe(est)
+        if not fresh and self.armed and landed.state != ON_GROUND and not fs.bits & FS_BARO:
+            if not estimation.aided(time_s):
+                self._baro_failsafe(est)
 
         # 2. Flight state machine.
         if self.armed:
-            lost = self.fs.dead_reckoning_alt_m()
-            airborne = self._fusing and self.landed.state == LANDING and self._rng_airborne()
-            act = self.landed.update(est, dt_s, self.target_alt_m, model.thrust_coeff_n * self.u * self.u,
-                                     model.weight_n, lost, airborne)  # fmt: skip
+            act = landed.update(est, dt_s, self.target_alt_m, model.thrust_coeff_n * u * u, model.weight_n,
+                                fs.dead_reckoning_alt_m, airborne)  # fmt: skip
             if act is not NOTHING:
                 self._landed_action(act)
         if self._rtl_phase:
@@ -363,46 +262,47 @@ class FlightCore(ModeCommands, AutoMission, AltSources):
 
         # 3. Reference and control.
         terms = None
-        state = self.state
+        state = landed.state
         if not self.armed or state == ON_GROUND:
             u = self.u = self._u_spin_arm if self.armed else 0.0
             setpoint = GROUND_SETPOINT
-            if self.dob is not None:
-                self.dob.reset()
+            estimation.disturbance_reset()
         else:
             reference, controller = self.reference, self.controller
             if state == LANDING:
                 # Descend at LAND_SPEED with no floor: the land detector ends it on the ground.
-                land = self.landed.landing_sink_mps(est.alt_m, self._fusing and self._rng_near())
+                land = landed.landing_sink_mps(est.alt_m, near)
                 reference.alt_m -= land * dt_s
                 reference.target_alt_m = reference.alt_m
                 setpoint = new_record(Setpoint, (reference.alt_m, -land, 0.0))
             else:
                 setpoint = reference.update(dt_s)
             xi = controller.integral_ms
-            if dob is None:
-                u, terms = controller.update(est.alt_m, est.climb_mps, setpoint, dt_s)
-            else:
-                # Cancel the estimated disturbance through the feed-forward (see .disturbance). Near the ground
-                # it learns nothing; in flight it reads the barometer's sample if the filter took it.
-                if ground_held or (state == LANDING and est.alt_m < LAND_HOLD_M):
-                    dob.hold(est.climb_mps)
-                else:
-                    z = baro_alt if status is not None and status.accepted else math.nan
-                    dob.update(z, model.thrust_coeff_n * u * u, dt_s)
-                u, terms = controller.update(est.alt_m, est.climb_mps, setpoint, dt_s, dob.d_mps2)
-            if self.fs.bits & FS_BARO:
+            # Cancel the estimated disturbance through the feed-forward (see .disturbance). Near the ground
+            # it learns nothing; in flight it reads the barometer's sample if the filter took it.
+            d = estimation.disturbance(ground_held or (state == LANDING and est.alt_m < LAND_HOLD_M), est.climb_mps,
+                                       baro_alt if status is not None and status.accepted else math.nan,
+                                       model.thrust_coeff_n * u * u, dt_s)  # fmt: skip
+            u, terms = controller.update(est.alt_m, est.climb_mps, setpoint, dt_s, d)
+            if fs.bits & FS_BARO:
                 controller.integral_ms = xi  # learn nothing from a dead-reckoned estimate
-            spool = self.landed.spool() if state == LANDING else 0.0
+            spool = landed.spool() if state == LANDING else 0.0
             if spool:
                 # Maybe landed: thrust spooled down towards the armed idle (land_detector.py, stage 3).
-                model = self.model
                 idle_n = model.thrust_n(self._u_spin_arm)  # the armed idle: the ON_GROUND command
                 u = model.u_for_thrust((1.0 - spool) * model.thrust_n(u) + spool * idle_n)
             self.u = u
         self._tick = (setpoint, terms, status, baro_alt)
         return new_record(CoreOutputs, (  # every field of CoreOutputs, in order
-            time_s, u, model.thrust_coeff_n * u * u, est, setpoint, self.target_alt_m, terms, status, baro_alt, fresh,
-            self.mode, state, self.armed, self._status_for(fresh, est), health.gps_last, health.battery_state,
-            self.mission_status, self.fusion_status,
+            time_s, u, model.thrust_coeff_n * u * u, est, setpoint, self.target_alt_m, terms, status, baro_alt,
+            fresh, self.mode, state, self.armed, self._status_for(fresh, zeroed, converged, rejected, diverged),
+            health.gps_last, health.battery_state, self.mission_status, fusion,
         ))  # fmt: skip
+
+    def _follow_estimator(self, reset_to: tuple[float, float] | None, step_m: float) -> None:
+        """The estimator restarted (the barometer back after its failsafe) or stepped (a rangefinder reset): the
+        reference follows it, so the vehicle does not jump; the target stays where it was asked."""
+        if reset_to is not None:
+            self.fs.baro_recovered()
+            self.reference.reset(*reset_to)
+        self.reference.alt_m += step_m

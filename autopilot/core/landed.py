@@ -90,12 +90,12 @@ class LandedState:
         altitude the barometer was lost at (NaN while it is not); ``rng_airborne``: the rangefinder, healthy, still
         measures the vehicle above the ground."""
         state = self.state
-        self._state_time_s += dt_s
         if state == ON_GROUND:
             delay = self._disarm_delay_s
             self._disarm_timer_s += dt_s
             return AUTO_DISARM if delay > 0.0 and self._disarm_timer_s >= delay else NOTHING
         if state == TAKEOFF:
+            self._state_time_s += dt_s  # since the state began: read only here
             if est.alt_m >= target_alt_m - max(TAKEOFF_DONE_M, 0.01 * target_alt_m):
                 self.set_state(IN_AIR)
                 self._events.add(Severity.INFO, "Takeoff complete")

@@ -34,9 +34,8 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
-from .baro_alt import BaroZero
 from .controller import AltitudeController
-from .estimator import AltitudeKF
+from .estimation import Estimation
 from .failsafes import Failsafes
 from .landed import LandedState
 from .params import ParamSet
@@ -55,8 +54,7 @@ IN_FLIGHT = (FlightState.IN_AIR, FlightState.TAKEOFF, FlightState.LANDING)
 
 class ModeCommands:
     params: ParamSet
-    kf: AltitudeKF
-    baro: BaroZero
+    estimation: Estimation
     controller: AltitudeController
     reference: ReferenceGenerator
     ref_limits: ReferenceLimits
@@ -139,7 +137,7 @@ class ModeCommands:
 
     def _begin_takeoff(self, alt_m: float) -> None:
         """Leave the ground for ``alt_m`` (GUIDED's takeoff and AUTO's NAV_TAKEOFF)."""
-        est = self.kf.estimate
+        est = self.estimation.estimate()
         self.controller.reset()
         self.reference.reset(max(est.alt_m, 0.0), 0.0)
         self._set_target(alt_m)
@@ -196,14 +194,14 @@ class ModeCommands:
             # On the ground ArduCopter allows LAND too: nothing to do but the mode change.
         elif mode == Mode.ALT_HOLD:
             if flying:
-                est = self.kf.estimate
+                est = self.estimation.estimate()
                 self.reference.reset(est.alt_m, est.climb_mps)
                 self._set_target(max(est.alt_m, MIN_HOLD_ALT_M))
                 if self.state != FlightState.IN_AIR:
                     self._set_state(FlightState.IN_AIR)
         elif mode == Mode.GUIDED:
             if self.state == FlightState.LANDING:
-                est = self.kf.estimate
+                est = self.estimation.estimate()
                 self.reference.reset(est.alt_m, est.climb_mps)
                 self._set_target(max(est.alt_m, MIN_HOLD_ALT_M))
                 self._set_state(FlightState.IN_AIR)
@@ -227,13 +225,13 @@ class ModeCommands:
 
     def _start_landing(self) -> None:
         """The descent of LAND and of RTL's last phase (the tick descends at LAND_SPEED in the LANDING state)."""
-        est = self.kf.estimate
+        est = self.estimation.estimate()
         self.reference.reset(est.alt_m, est.climb_mps)
         self._set_state(FlightState.LANDING)
 
     def _stop(self, limits: ReferenceLimits) -> None:
         """Brake to a stop under ``limits`` from the estimated state and hold where the path stops."""
-        est = self.kf.estimate
+        est = self.estimation.estimate()
         self.reference.limits = limits
         self.reference.reset(est.alt_m, est.climb_mps)
         self._set_target(max(stopping_point(est.alt_m, est.climb_mps, limits), MIN_HOLD_ALT_M))
@@ -272,7 +270,6 @@ class ModeCommands:
     def rezero_baro(self) -> CommandResult:
         if self.armed:
             return CommandResult(False, "Calibration: disarm first")
-        self.baro.restart()
-        self.kf.reset(0.0)
+        self.estimation.rezero()
         self._event(Severity.INFO, "Baro re-zero started")
         return CommandResult(True)

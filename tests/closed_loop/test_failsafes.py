@@ -58,7 +58,7 @@ def test_20m_baro_glitch_for_1s_barely_moves_the_vehicle():
     cl.run_for(5.0)
     alt = np.asarray(cl.trace.alt[a0:])
     assert np.max(np.abs(alt - 10.0)) < 0.5
-    assert cl.core.kf.rejected_count >= 90  # the gate threw the glitch away
+    assert cl.core.estimation.kf.rejected_count >= 90  # the gate threw the glitch away
 
 
 # FS_GCS_ENABLE, ArduCopter's values: 1 RTL, 5 Land, 7 Brake; the rest as ArduCopter falls back without SmartRTL
@@ -120,7 +120,9 @@ def test_altitude_holding_modes_refused_while_the_baro_is_lost(mode):
 
 def test_estimator_divergence_is_reset_and_reported():
     cl = hovering(5.0)
-    cl.core.kf.x0 = cl.core.kf.x1 = float("nan")  # a numerical fault: the state is no longer a number
+    cl.core.estimation.kf.x0 = cl.core.estimation.kf.x1 = float(
+        "nan"
+    )  # a numerical fault: the state is no longer a number
     cl.tick()
     texts = [t for _s, t in cl.core.events]
     assert any("diverged" in t for t in texts)

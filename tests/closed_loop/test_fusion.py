@@ -43,7 +43,7 @@ def drift_hold(gps_on, seed=1):
 def test_drift_baro_only_walks_away_and_gps_fusion_holds_it():
     """Must-show 1: 0.02 m/s of baro drift over 150 s of hold at 10 m."""
     loop, err, _ = drift_hold(gps_on=0)
-    assert isinstance(loop.core.kf, AltitudeKF) and not isinstance(loop.core.kf, AltitudeKF3)
+    assert isinstance(loop.core.estimation.kf, AltitudeKF) and not isinstance(loop.core.estimation.kf, AltitudeKF3)
     assert np.mean(err[-100:]) > 2.5  # the estimate follows the drifting barometer
     assert abs(loop.plant.alt_m - 10.0) > 2.5  # and so does the vehicle
     loop, err, bias_err = drift_hold(gps_on=1)
@@ -160,7 +160,7 @@ def test_the_observer_estimates_the_wind_it_cancels():
     for _ in range(int(60.0 / loop.dt_s)):
         loop.tick()
         d_true.append(loop.plant.p.drag_nspm / loop.plant.p.mass_kg * loop.wind.w_mps)
-        d_est.append(loop.core.dob.d_mps2)
+        d_est.append(loop.core.estimation.dob.d_mps2)
     box = np.ones(int(0.5 / loop.dt_s)) / int(0.5 / loop.dt_s)
     d_true, d_est = np.convolve(d_true, box, "valid"), np.convolve(d_est, box, "valid")
     lags = range(0, int(2.0 / loop.dt_s), 5)
@@ -192,7 +192,7 @@ def test_a_wrong_mass_is_a_constant_disturbance_the_observer_removes(mass_kg):
         for _ in range(int(20.0 / loop.dt_s)):
             out = loop.tick()
             err.append(loop.plant.alt_m - 10.0)
-            cancel.append((loop.core.dob.d_mps2 if loop.core.dob else 0.0) - out.terms.i_mps2)
+            cancel.append((loop.core.estimation.dob.d_mps2 if loop.core.estimation.dob else 0.0) - out.terms.i_mps2)
         return float(np.mean(err)), float(np.mean(cancel))
 
     err, cancel = fly()

@@ -68,14 +68,14 @@ def test_the_battery_failsafe_acts_as_batt_fs_low_act_says(action, armed, state,
 
 def test_the_baro_failsafe_lands_unless_landing_and_keeps_its_altitude_while_lost():
     fs, events = made()
-    assert math.isnan(fs.dead_reckoning_alt_m())
+    assert math.isnan(fs.dead_reckoning_alt_m)
     assert fs.baro_lost(Estimate(12.0, 0.0, 0.1, 0.1, True), IN_AIR) is True
-    assert fs.dead_reckoning_alt_m() == 12.0 and fs.flags(True) == Failsafe.BARO | Failsafe.EKF
+    assert fs.dead_reckoning_alt_m == 12.0 and fs.flags(True) == Failsafe.BARO | Failsafe.EKF
     assert [t for _s, t in events.drain()] == ["Baro lost: dead-reckoning descent"]
     fs.baro_recovered()
-    assert math.isnan(fs.dead_reckoning_alt_m()) and fs.flags(False) == Failsafe.NONE
+    assert math.isnan(fs.dead_reckoning_alt_m) and fs.flags(False) == Failsafe.NONE
     assert fs.baro_lost(Estimate(-1.0, 0.0, 0.1, 0.1, True), LANDING) is False
-    assert fs.dead_reckoning_alt_m() == 0.0  # never below the ground
+    assert fs.dead_reckoning_alt_m == 0.0  # never below the ground
 
 
 def test_sensor_health_reports_the_fix_the_timeout_and_a_low_battery_once():

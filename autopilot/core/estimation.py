@@ -1,0 +1,257 @@
+"""The estimation part of the flight core: the barometer's ground zero, the Kalman filter, the altitude sources
+beyond the barometer (GPS, rangefinder: :mod:`.alt_sources`), the disturbance observer and the check that the
+filter has not diverged. Sensors in, an :class:`EstimationTick` out, each tick.
+
+It runs in two stages a tick, as the data flows: :meth:`Estimation.update` predicts over the last interval with the
+command that was applied and fuses this tick's samples; once the mode and the landed state have decided how the
+vehicle flies, :meth:`Estimation.disturbance` advances the observer (which learns nothing near the ground, a fact
+known only then) and gives the acceleration the controller cancels.
+
+Divergence (a non-finite state, or an altitude variance far beyond anything fusion allows) resets the filter to
+the barometer at once, before the tick's estimate is used; it shows as the EKF failsafe bit
+(:attr:`EstimatorHealth.diverged`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from .alt_sources import AltSources
+from .baro_alt import BaroZero
+from .disturbance import DisturbanceObserver
+from .estimator import AltitudeKF, Estimate, EstimatorStatus, KfConfig
+from .events import Events
+from .fusion import AltitudeKF3, FusionStatus
+from .hotpath import new_record
+from .model import VehicleModel
+from .params import ParamSet
+from .records import CoreInputs, Severity
+
+BARO_ZERO_S = 1.0
+CONVERGED_FUSIONS = 20
+CONVERGED_VAR_M2 = 0.5
+EKF_VAR_MAX_M2 = 1e4
+GROUND_CONTACT_M = 0.05  # the ground-contact hint: the estimate this close to the ground with the thrust below weight
+isfinite = math.isfinite
+
+
+class EstimatorHealth(NamedTuple):
+    """The estimator's part of the status record (the tick's record carries the same fields)."""
+
+    baro_zeroed: bool  # the ground pressure is known
+    home_amsl_m: float  # NaN until the barometer is zeroed
+    converged: bool  # enough samples fused, and the altitude variance small enough, to arm
+    rejected: int  # barometer samples rejected by the innovation gate, ever
+    diverged: bool  # the filter diverged and was reset (the EKF failsafe)
+
+
+class EstimationTick(NamedTuple):
+    """One tick of estimation."""
+
+    estimate: Estimate
+    status: EstimatorStatus | None  # this tick's barometer fusion (None: no sample)
+    baro_alt_m: float  # the barometric altitude above home (NaN: no sample, or still zeroing)
+    baro_fresh: bool  # a barometer sample within BARO_TIMEOUT
+    ground_held: bool  # on the ground, or resting on it (the ground-contact hint): the filter predicted hover
+    baro_zeroed: bool  # as EstimatorHealth's fields
+    converged: bool
+    rejected: int
+    diverged: bool
+    reset_to: tuple[float, float] | None  # the barometer came back in its failsafe: the filter restarted here
+    height_step_m: float  # a rangefinder reset moved the altitude by this (0.0: none)
+    rng_near: bool  # the rangefinder is healthy and in range: LAND may flare
+    rng_airborne: bool  # ... and still measures the vehicle above the ground
+    fusion: FusionStatus | None  # GPS / rangefinder fusion (None until fusing or a rangefinder report)
+
+
+class Estimation:
+    """Build it from the parameter table and the vehicle model; ``configure`` again when either changes."""
+
+    def __init__(self, events: Events, params: ParamSet, model: VehicleModel) -> None:
+        self._events = events
+        self._params = params
+        self._baro = BaroZero(BARO_ZERO_S)
+        self._sources = AltSources(events, params)
+        self._model = model
+        self._read_params(params)
+        self.kf = self._new_filter()
+        self.dob: DisturbanceObserver | None = None  # the disturbance observer, when ALT_DOB_EN is 1
+        self._configure_dob()
+        self._baro_time_s = -math.inf
+        self._baro_alt_m = math.nan
+        self._diverged = False
+
+    # -- configuration -------------------------------------------------------------------------------
+    def _read_params(self, p: ParamSet) -> None:
+        self._kf_config = KfConfig(q_alt=p["KF_Q_ALT"], q_climb=p["KF_Q_CLIMB"], r_alt=p["KF_R"],
+                                   gate_nis=p["KF_GATE"])  # fmt: skip
+        self._baro_timeout_s = p["BARO_TIMEOUT"]
+
+    def configure(self, model: VehicleModel) -> None:
+        """Re-read the table after a change: noise applies live; a new model or filter kind restarts the filter at
+        its estimate, converged."""
+        p = self._params
+        old_model = self._model
+        self._model = model
+        self._read_params(p)
+        self._sources.configure(p)
+        if model != old_model or self._filter_stale():
+            est = self.kf.estimate
+            self.kf = self._new_filter()
+            self.kf.reset(est.alt_m, est.climb_mps)
+            self.kf.fused_count = CONVERGED_FUSIONS
+        else:
+            self.kf.set_config(self._kf_config)
+        self._configure_dob()
+
+    def _new_filter(self) -> AltitudeKF:
+        """The paper's two-state filter with every source off, else the bias-augmented one."""
+        if not self._sources.fusing:
+            return AltitudeKF(self._model, self._kf_config)
+        return AltitudeKF3(self._model, self._kf_config, q_bias=self._sources.q_bias)
+
+    def _filter_stale(self) -> bool:
+        """Whether the filter in use is not the kind (or bias noise) the sources now ask for."""
+        if isinstance(self.kf, AltitudeKF3):
+            return not self._sources.fusing or self.kf.q_bias != self._sources.q_bias
+        return self._sources.fusing
+
+    def _configure_dob(self) -> None:
+        p = self._params
+        w, limit = p["ALT_DOB_W"], p["ALT_DOB_MAX"]
+        if not p["ALT_DOB_EN"]:
+            self.dob = None
+        elif self.dob is None:
+            self.dob = DisturbanceObserver(self._model, w, limit)
+        else:
+            self.dob.configure(self._model, w, limit)
+
+    # -- the tick ------------------------------------------------------------------------------------
+    def update(self, inp: CoreInputs, dt_s: float, u: float, on_ground: bool, baro_lost: int) -> EstimationTick:
+        """Predict over the last interval with the command ``u`` applied, then fuse this tick's samples.
+        ``on_ground``: the vehicle is landed; ``baro_lost``: non-zero while the barometer failsafe is on (a sample
+        ends it)."""
+        kf, model, baro = self.kf, self._model, self._baro
+        est = kf.estimate
+        ground_held = on_ground or (est.alt_m <= GROUND_CONTACT_M and model.thrust_coeff_n * u * u <= model.weight_n)
+        dob = self.dob
+        if ground_held:
+            kf.predict(dt_s, model.u_hover)
+        elif dob is None:
+            kf.predict(dt_s, u)
+        else:
+            kf.predict(dt_s, u, dob.d_mps2)  # the model told of the disturbance it cannot see (see .disturbance)
+        time_s = inp.time_s
+        status = reset_to = None
+        baro_alt = math.nan
+        if isfinite(inp.press_hpa):
+            was_zeroed = baro.done
+            baro_alt = baro.add(inp.press_hpa, dt_s)
+            if not was_zeroed and baro.done:
+                kf.reset(0.0)
+                self._events.add(Severity.INFO, "Baro zeroed")
+            if isfinite(baro_alt):
+                self._baro_time_s = time_s
+                self._baro_alt_m = baro_alt
+                if baro_lost:
+                    reset_to = self._recovered(baro_alt)
+                status = kf.fuse_baro(baro_alt)
+                if status.reset:
+                    self._events.add(Severity.WARNING, "EKF reset to baro after rejections")
+        sources, step_m = self._sources, 0.0
+        if inp.gps is not None or inp.rng is not None or time_s > sources.due_s:
+            step_m = sources.fuse(kf, inp, dt_s, status, on_ground)
+        fresh = time_s - self._baro_time_s <= self._baro_timeout_s
+        est = kf.estimate
+        if not (isfinite(est.alt_m) and isfinite(est.climb_mps) and est.var_alt_m2 < EKF_VAR_MAX_M2):
+            est = self._diverged_reset(fresh)
+        elif self._diverged:
+            self._diverged = False
+        near = airborne = False
+        if sources.fusing:
+            near, airborne = sources.rng_near(time_s), sources.rng_airborne(time_s)
+        converged = kf.fused_count >= CONVERGED_FUSIONS and est.var_alt_m2 <= CONVERGED_VAR_M2
+        return new_record(EstimationTick, (est, status, baro_alt, fresh, ground_held, baro.done, converged,
+                                           kf.rejected_count, self._diverged, reset_to, step_m, near, airborne,
+                                           sources.status))  # fmt: skip
+
+    def _recovered(self, baro_alt_m: float) -> tuple[float, float]:
+        """The barometer is back after its failsafe: restart the filter on it, keeping the climb rate."""
+        kf = self.kf
+        kf.reset(baro_alt_m, kf.estimate.climb_mps)
+        kf.fused_count = 1
+        self._events.add(Severity.NOTICE, "Baro recovered: estimator reset")
+        return baro_alt_m, kf.estimate.climb_mps
+
+    def _diverged_reset(self, fresh: bool) -> Estimate:
+        """Divergence (a non-finite state, an altitude variance far beyond anything fusion allows): reset to the
+        barometer (or the ground) and report it once."""
+        if not self._diverged:
+            self._events.add(Severity.CRITICAL, "Estimator diverged: reset")
+        self._diverged = True
+        self.kf.reset(self._baro_alt_m if (fresh and isfinite(self._baro_alt_m)) else 0.0)
+        return self.kf.estimate
+
+    def disturbance(self, hold: bool, climb_mps: float, baro_alt_m: float, thrust_n: float, dt_s: float) -> float:
+        """The observer's estimate for the controller to cancel (m/s², 0 without the observer). ``hold``: near the
+        ground, learn nothing; ``baro_alt_m``: the sample the filter accepted this tick (NaN: none); ``thrust_n``:
+        the thrust applied over the last interval."""
+        dob = self.dob
+        if dob is None:
+            return 0.0
+        if hold:
+            return dob.hold(climb_mps)
+        return dob.update(baro_alt_m, thrust_n, dt_s)
+
+    def disturbance_reset(self) -> None:
+        """On the ground, motors off or idle: the observer forgets."""
+        if self.dob is not None:
+            self.dob.reset()
+
+    # -- between ticks -------------------------------------------------------------------------------
+    def estimate(self) -> Estimate:
+        return self.kf.estimate
+
+    def fusion(self) -> FusionStatus | None:
+        return self._sources.status
+
+    def fresh(self, time_s: float) -> bool:
+        return time_s - self._baro_time_s <= self._baro_timeout_s
+
+    def aided(self, time_s: float) -> bool:
+        """A source other than the barometer is healthy: a lost barometer need not end the flight."""
+        return self._sources.aided(time_s)
+
+    def home_amsl_m(self) -> float:
+        return self._baro.ground_amsl_m
+
+    def health(self) -> EstimatorHealth:
+        """The estimator's health as it is now (between ticks: a command may have reset the filter)."""
+        kf, baro = self.kf, self._baro
+        converged = kf.fused_count >= CONVERGED_FUSIONS and kf.estimate.var_alt_m2 <= CONVERGED_VAR_M2
+        return EstimatorHealth(baro.done, baro.ground_amsl_m, converged, kf.rejected_count, self._diverged)
+
+    def prearm_failures(self, time_s: float) -> list[str]:
+        reasons = []
+        if not self._baro.done:
+            reasons.append("baro not zeroed yet")
+        if not self.fresh(time_s):
+            reasons.append("baro data stale")
+        kf = self.kf
+        if kf.fused_count < CONVERGED_FUSIONS or kf.estimate.var_alt_m2 > CONVERGED_VAR_M2:  # NaN: as converged
+            reasons.append("estimator not converged")
+        return reasons
+
+    def restart(self) -> float:
+        """A sim restart (time went backwards): the filter restarts at the last barometric altitude (0 without
+        one), which is returned; the barometer counts as stale until a new sample."""
+        alt = self._baro_alt_m if isfinite(self._baro_alt_m) else 0.0
+        self.kf.reset(alt)
+        self._baro_time_s = -math.inf
+        return alt
+
+    def rezero(self) -> None:
+        """Zero the barometer again (on the ground, disarmed); the filter restarts at the ground."""
+        self._baro.restart()
+        self.kf.reset(0.0)
