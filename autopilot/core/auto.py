@@ -1,6 +1,9 @@
 """AUTO: flying the stored mission, item by item (ArduCopter's ``mode_auto.cpp`` and ``AP_Mission`` on one axis).
 
-A part of :class:`~autopilot.core.flight.FlightCore` (its mixin, like :mod:`.modes`). The rules:
+The mission runner, a part: it keeps the mission and AUTO's progress, takes the vehicle's situation as arguments
+(armed, the flight state, the estimate, home) and steers through the collaborators it is built with
+(:mod:`.steering`, RTL's sequence). Where the mission's end asks for another mode (LOITER) it returns that mode for
+the core to select. The AUTO mode (:mod:`.modes`) runs it each tick. The rules:
 
 - AUTO is entered by a mode change or MAV_CMD_MISSION_START. It needs a mission. Armed on the ground, the first
   NAV item to fly must be NAV_TAKEOFF (ArduCopter refuses with "Missing Takeoff Cmd"). Disarmed it may be
@@ -22,9 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable
 
-from .estimation import Estimation
 from .estimator import Estimate
 from .mission import (
     AMSL_FRAMES,
@@ -40,40 +41,29 @@ from .mission import (
     MissionState,
     MissionStatus,
 )
-from .params import ParamSet
 from .records import CommandResult, FlightState, Mode, Severity
-from .reference import ReferenceGenerator, ReferenceLimits
+from .reference import ReferenceLimits
+from .rtl import RtlSequence
+from .steering import Steering, begin_takeoff, start_landing
 
 DO_CHAIN_MAX = 64  # DO items run in one tick before a NAV item; more is a loop of jumps with nothing to fly
 HOLD_EPS_S = 1e-9  # a hold of n ticks ends on its n-th tick, whatever the sum of dt rounds to
 LANDING_ITEMS = (Cmd.NAV_LAND, Cmd.NAV_RETURN_TO_LAUNCH)
 
 
-class AutoMission:
-    params: ParamSet
-    reference: ReferenceGenerator
-    ref_limits: ReferenceLimits
-    mode: Mode
+class MissionRunner:
+    """The stored mission and AUTO's progress through it. Published for the core: :attr:`mission`,
+    :attr:`status` (MISSION_CURRENT's content, the same object until it changes) and :attr:`active`."""
 
-    state: FlightState
-    armed: bool
-    target_alt_m: float
-    estimation: Estimation
-    _rtl_phase: int
-    _event: Callable[[Severity, str], None]
-    _set_state: Callable[[FlightState], None]
-    _set_target: Callable[[float], None]
-    _start_landing: Callable[[], None]
-    _rtl_start: Callable[[], None]
-    _begin_takeoff: Callable[[float], None]
-    set_mode: Callable[[int], CommandResult]
-
-    def _init_mission(self) -> None:
+    def __init__(self, steering: Steering, rtl: RtlSequence) -> None:
+        self._steer = steering
+        self._rtl = rtl
         self.mission = Mission()
         self._seq = 0  # the current item (1..total), 0 with no mission
         self._last = 0  # the last item to fly (MISSION_START's last_item), 0 the mission's end
         self._mstate = MissionState.NO_MISSION
-        self._auto_active = False  # the tick flies an item (AUTO, not paused)
+        self._in_auto = False  # the vehicle is in AUTO (flying it or not)
+        self.active = False  # an item is being flown (AUTO and armed, not paused)
         self._item: MissionItem | None = None
         self._item_alt_m = math.nan  # the item's altitude above home, NaN for items without one
         self._item_reached = False
@@ -82,83 +72,75 @@ class AutoMission:
         self._jumps: dict[int, int] = {}  # DO_JUMP seq -> jumps done
         self._auto_limits: ReferenceLimits | None = None  # DO_CHANGE_SPEED's, for the rest of the mission
         self._reached: list[int] = []
-        self.mission_status = MissionStatus(0, 0, MissionState.NO_MISSION, MISSION_MODE_SUSPENDED, 0)
+        self.status = MissionStatus(0, 0, MissionState.NO_MISSION, MISSION_MODE_SUSPENDED, 0)
 
     # -- the mission store -----------------------------------------------------------------------------
     def _publish(self) -> None:
         m = self.mission
-        mode = MISSION_MODE_ACTIVE if self.mode == Mode.AUTO else MISSION_MODE_SUSPENDED
+        mode = MISSION_MODE_ACTIVE if self._in_auto else MISSION_MODE_SUSPENDED
         st = MissionStatus(self._seq, m.total, self._mstate, mode, m.opaque_id)
-        if st != self.mission_status:
-            self.mission_status = st
+        if st != self.status:
+            self.status = st
 
-    def set_mission(self, mission: Mission) -> CommandResult:
-        """Replace the mission. In AUTO the current item (or the last one, if fewer) starts again."""
+    def set_mission(self, mission: Mission, est: Estimate, state: FlightState, home_amsl_m: float) -> Mode | None:
+        """Replace the mission. In AUTO the current item (or the last one, if fewer) starts again. Returns the mode
+        to select (LOITER: the mission cleared in flight, or done), else None."""
         self.mission = mission
         self._jumps.clear()
+        then = None
         if mission.total == 0:
             self._seq, self._mstate = 0, MissionState.NO_MISSION
-            if self._auto_active:
-                self._auto_active = False
-                self._event(Severity.WARNING, "Mission cleared: LOITER")
-                self.set_mode(Mode.LOITER)
-        elif self._auto_active:
+            if self.active:
+                self.active = False
+                self._steer.events.add(Severity.WARNING, "Mission cleared: LOITER")
+                then = Mode.LOITER
+        elif self.active:
             self._seq = min(max(self._seq, 1), mission.total)
-            self._start_item(self._seq)
+            then = self._start_item(self._seq, est, state, home_amsl_m)
         else:
             self._seq, self._mstate = 1, MissionState.NOT_STARTED
         self._last = 0
         self._publish()
-        return CommandResult(True)
+        return then
 
-    def clear_mission(self) -> CommandResult:
-        if self.mode == Mode.AUTO:
-            return CommandResult(False, "Mission: cannot clear in AUTO")
-        return self.set_mission(Mission())
+    def clear_refusal(self) -> str:
+        return "Mission: cannot clear in AUTO" if self._in_auto else ""
 
-    def set_mission_current(self, seq: int) -> CommandResult:
+    def set_current(self, seq: int, est: Estimate, state: FlightState, home_amsl_m: float
+                    ) -> tuple[CommandResult, Mode | None]:  # fmt: skip
         """Make item ``seq`` current (MISSION_SET_CURRENT); in AUTO it is flown at once. Seq 0 means item 1, as
         home is not flown."""
         total = self.mission.total
         if total == 0:
-            return CommandResult(False, "Mission: no mission")
+            return CommandResult(False, "Mission: no mission"), None
         seq = int(seq) if seq else 1
         if not 1 <= seq <= total:
-            return CommandResult(False, f"Mission: item {seq} not in 1..{total}")
+            return CommandResult(False, f"Mission: item {seq} not in 1..{total}"), None
         self._seq = seq
-        if self._auto_active:
-            self._start_item(seq)
+        then = None
+        if self.active:
+            then = self._start_item(seq, est, state, home_amsl_m)
         elif self._mstate == MissionState.COMPLETE:
             self._mstate = MissionState.NOT_STARTED
         self._publish()
-        return CommandResult(True)
+        return CommandResult(True), then
 
-    def mission_start(self, first: int = 0, last: int = 0) -> CommandResult:
-        """MAV_CMD_MISSION_START: AUTO from item ``first`` (0: where the mission is) to ``last`` (0: its end)."""
+    def start_refusal(self, first: int, last: int) -> str:
+        """MAV_CMD_MISSION_START's items checked; a valid ``first`` becomes the current item."""
         total = self.mission.total
         if total == 0:
-            return CommandResult(False, "AUTO: no mission")
+            return "AUTO: no mission"
         first, last = int(first), int(last)
         if not 0 <= first <= total or not 0 <= last <= total or (last and last < max(first, 1)):
-            return CommandResult(False, f"Mission start: items {first}..{last} not in 1..{total}")
+            return f"Mission start: items {first}..{last} not in 1..{total}"
         if first:
             self._seq = first
             if self._mstate == MissionState.COMPLETE:
                 self._mstate = MissionState.NOT_STARTED
-        if self.mode != Mode.AUTO:
-            res = self.set_mode(Mode.AUTO)
-            if res.ok:
-                self._last = last
-            return res
-        if not self.armed:
-            return CommandResult(False, "Mission start: arm in GUIDED first")
-        refusal = self._auto_refusal()
-        if refusal:
-            return CommandResult(False, refusal)
+        return ""
+
+    def set_last(self, last: int) -> None:
         self._last = last
-        if first or not self._auto_active:
-            self._auto_enter()
-        return CommandResult(True)
 
     def drain_reached(self) -> list[int]:
         out = self._reached
@@ -166,11 +148,12 @@ class AutoMission:
             self._reached = []
         return out
 
-    # -- entering and leaving AUTO (called by set_mode) ------------------------------------------------------
-    def _auto_refusal(self) -> str:
+    # -- entering and leaving AUTO ----------------------------------------------------------------------------
+    def refusal(self, armed: bool, state: FlightState) -> str:
+        """Why AUTO cannot be entered now ("" when it can)."""
         if self.mission.total == 0:
             return "AUTO: no mission"
-        if self.armed and self.state == FlightState.ON_GROUND:
+        if armed and state == FlightState.ON_GROUND:
             first = self._first_nav(self._start_seq())
             if first is None or first.command != Cmd.NAV_TAKEOFF:
                 return "Auto: Missing Takeoff Cmd"
@@ -192,21 +175,29 @@ class AutoMission:
             seq = self._after_do(it, jumps)
         return None
 
-    def _auto_enter(self) -> None:
-        """AUTO was selected: fly from the current item if armed, else wait for MISSION_START."""
+    def enter(self, armed: bool, est: Estimate, state: FlightState, home_amsl_m: float) -> Mode | None:
+        """AUTO was selected (or MISSION_START in AUTO): fly from the current item if armed, else wait for
+        MISSION_START. Returns the mode to select when the mission ends at once, else None."""
+        self._in_auto = True
         if self._mstate == MissionState.COMPLETE:
             self._jumps.clear()
             self._auto_limits = None
         self._seq = self._start_seq()
-        if self.armed:
-            self._auto_active = True
-            self._start_item(self._seq)
+        then = None
+        if armed:
+            self.active = True
+            then = self._start_item(self._seq, est, state, home_amsl_m)
         self._publish()
+        return then
 
-    def _auto_leave(self) -> None:
+    def leave(self) -> None:
         """A mode change away from AUTO: pause at the current item."""
-        if self._auto_active or self._mstate == MissionState.ACTIVE:
-            self._auto_active = False
+        self._in_auto = False
+        self._pause()
+
+    def _pause(self) -> None:
+        if self.active or self._mstate == MissionState.ACTIVE:
+            self.active = False
             self._mstate = MissionState.PAUSED
         self._publish()
 
@@ -223,23 +214,24 @@ class AutoMission:
     def _do_item(self, it: MissionItem) -> None:
         if it.command == Cmd.DO_CHANGE_SPEED:
             kind, speed = int(it.param1), it.param2
-            lim = self._auto_limits or self.ref_limits
+            pos = self._steer.pos
+            lim = self._auto_limits or pos.limits
             if speed == -2.0:
-                lim = self.ref_limits
+                lim = pos.limits
             elif speed > 0.0 and kind == SPEED_CLIMB:
                 lim = dataclasses.replace(lim, climb_max_mps=speed)
             elif speed > 0.0 and kind == SPEED_DESCENT:
                 lim = dataclasses.replace(lim, sink_max_mps=speed)
             self._auto_limits = lim
-            self.reference.limits = lim
+            pos.use_limits(lim)
 
-    def _start_item(self, seq: int) -> None:
-        """Run DO items from ``seq`` up to the next NAV item and start that (or finish the mission)."""
+    def _start_item(self, seq: int, est: Estimate, state: FlightState, home_amsl_m: float) -> Mode | None:
+        """Run DO items from ``seq`` up to the next NAV item and start that (or finish the mission: the mode to
+        select then, else None)."""
         items = self.mission.items
         for _ in range(DO_CHAIN_MAX):
             if not 1 <= seq < len(items) or (self._last and seq > self._last):
-                self._finish()
-                return
+                return self._finish(state)
             it = items[seq]
             if it.command in NAV_CMDS or it.command in DELAY_CMDS:
                 break
@@ -247,16 +239,16 @@ class AutoMission:
             self._reached.append(seq)
             seq = self._after_do(it, self._jumps)
         else:
-            self._event(Severity.WARNING, "Mission: jumps without a NAV item")
-            self._finish()
-            return
+            self._steer.events.add(Severity.WARNING, "Mission: jumps without a NAV item")
+            return self._finish(state)
         self._seq, self._item = seq, it
         self._mstate = MissionState.ACTIVE
         self._item_reached, self._item_timer_s = False, 0.0
         self._item_alt_m = math.nan
         self._hold_s = 0.0
+        steer = self._steer
         if self._auto_limits is not None:
-            self.reference.limits = self._auto_limits
+            steer.pos.use_limits(self._auto_limits)
         cmd = it.command
         if cmd in (Cmd.NAV_WAYPOINT, Cmd.NAV_LOITER_TIME):
             self._hold_s = max(it.param1, 0.0)
@@ -266,74 +258,77 @@ class AutoMission:
             self._hold_s, self._item_reached = it.param1, True
             self._reached.append(seq)
         if cmd == Cmd.NAV_LAND:
-            if self.state != FlightState.LANDING:
-                self._start_landing()
+            if state != FlightState.LANDING:
+                start_landing(steer, est)
         elif cmd == Cmd.NAV_RETURN_TO_LAUNCH:
-            self._rtl_start()
+            self._rtl.start(est)
         elif cmd not in DELAY_CMDS:
-            alt = self._alt_of(it)
+            alt = self._alt_of(it, home_amsl_m)
             self._item_alt_m = alt
-            if cmd == Cmd.NAV_TAKEOFF and self.state == FlightState.ON_GROUND:
-                self._begin_takeoff(alt)
-            elif cmd == Cmd.NAV_TAKEOFF and alt <= self.target_alt_m:
-                self._item_alt_m = self.target_alt_m  # ArduCopter: a takeoff below where it is completes there
+            target = steer.pos.target()
+            if cmd == Cmd.NAV_TAKEOFF and state == FlightState.ON_GROUND:
+                begin_takeoff(steer, est, alt)
+            elif cmd == Cmd.NAV_TAKEOFF and alt <= target:
+                self._item_alt_m = target  # ArduCopter: a takeoff below where it is completes there
             else:
-                if self.state == FlightState.LANDING:  # AUTO entered from a descent: stop it where it is
-                    est = self.estimation.estimate()
-                    self.reference.reset(est.alt_m, est.climb_mps)
-                    self._set_state(FlightState.IN_AIR)
-                self._set_target(alt)
-        self._event(Severity.INFO, f"Mission: {seq} {Cmd(cmd).name}")
+                if state == FlightState.LANDING:  # AUTO entered from a descent: stop it where it is
+                    steer.pos.restart(est.alt_m, est.climb_mps)
+                    steer.landed.set_state(FlightState.IN_AIR)
+                steer.pos.set_target(alt)
+        steer.events.add(Severity.INFO, f"Mission: {seq} {Cmd(cmd).name}")
         self._publish()
+        return None
 
-    def _alt_of(self, it: MissionItem) -> float:
+    def _alt_of(self, it: MissionItem, home_amsl_m: float) -> float:
         """The item's altitude above home: AMSL frames less the home altitude, 0 on a waypoint the current
         target; clamped to the altitudes the vehicle accepts."""
         z = it.z
         if it.frame in AMSL_FRAMES:
-            z -= self.estimation.home_amsl_m()
+            z -= home_amsl_m
         elif z == 0.0:
-            z = self.target_alt_m
-        return min(max(z, 0.5), self.params["ALT_MAX"])
+            z = self._steer.pos.target()
+        return min(max(z, 0.5), self._steer.params["ALT_MAX"])
 
-    def _finish(self, landed: bool = False) -> None:
-        """The mission is done: landed (a LAND or RTL item), or holding in LOITER."""
+    def _finish(self, state: FlightState, landed: bool = False) -> Mode | None:
+        """The mission is done: landed (a LAND or RTL item), or holding in LOITER (returned, to select)."""
         self._mstate = MissionState.COMPLETE
-        self._auto_active = False
+        self.active = False
         self._item = None
-        self._event(Severity.INFO, "Mission complete")
+        self._steer.events.add(Severity.INFO, "Mission complete")
         self._publish()
-        if not landed and self.mode == Mode.AUTO and self.state != FlightState.ON_GROUND:
-            self.set_mode(Mode.LOITER)
+        if not landed and self._in_auto and state != FlightState.ON_GROUND:
+            return Mode.LOITER
+        return None
 
-    def _auto_update(self, est: Estimate, dt_s: float) -> None:
-        """The tick's part of AUTO (called while ``_auto_active``)."""
-        if self.mode != Mode.AUTO or not self.armed:
-            self._auto_leave()  # a failsafe changed the mode without set_mode, or a disarm
-            return
+    def update(self, est: Estimate, state: FlightState, armed: bool, dt_s: float, home_amsl_m: float) -> Mode | None:
+        """The tick's part of AUTO (while :attr:`active`): the current item reached, held, the next one started.
+        Returns the mode to select when the mission ends in flight, else None."""
+        if not armed:
+            self._pause()
+            return None
         it = self._item
-        if it is None:
-            return
-        if it.command in LANDING_ITEMS:
-            return  # done at touchdown (_auto_landed)
+        if it is None or it.command in LANDING_ITEMS:
+            return None  # nothing to fly, or done at touchdown (touchdown())
         if not self._item_reached:
-            if abs(est.alt_m - self._item_alt_m) > self.params["WP_ALT_ACC"]:
-                return
+            if abs(est.alt_m - self._item_alt_m) > self._steer.params["WP_ALT_ACC"]:
+                return None
             self._item_reached = True
             self._reached.append(self._seq)
             self._item_timer_s = 0.0
             if self._hold_s > 0.0:
-                return
+                return None
         else:
             self._item_timer_s += dt_s
             if self._item_timer_s < self._hold_s - HOLD_EPS_S:
-                return
-        self._start_item(self._seq + 1)
+                return None
+        return self._start_item(self._seq + 1, est, state, home_amsl_m)
 
-    def _auto_landed(self) -> None:
-        """Touchdown in AUTO (called before the disarm): a LAND or RTL item is reached, and the mission done."""
-        if self._auto_active and self._item is not None and self._item.command in LANDING_ITEMS:
+    def touchdown(self, state: FlightState) -> None:
+        """Touchdown (before the disarm): in AUTO a LAND or RTL item is reached, and the mission done."""
+        if not self.active:
+            return
+        if self._item is not None and self._item.command in LANDING_ITEMS:
             self._reached.append(self._seq)
-            self._finish(landed=True)
+            self._finish(state, landed=True)
         else:
-            self._auto_leave()
+            self._pause()

@@ -63,6 +63,7 @@ class EstimationTick(NamedTuple):
     rng_near: bool  # the rangefinder is healthy and in range: LAND may flare
     rng_airborne: bool  # ... and still measures the vehicle above the ground
     fusion: FusionStatus | None  # GPS / rangefinder fusion (None until fusing or a rangefinder report)
+    home_amsl_m: float  # the barometer's ground altitude (NaN until zeroed)
 
 
 class Estimation:
@@ -174,7 +175,7 @@ class Estimation:
         converged = kf.fused_count >= CONVERGED_FUSIONS and est.var_alt_m2 <= CONVERGED_VAR_M2
         return new_record(EstimationTick, (est, status, baro_alt, fresh, ground_held, baro.done, converged,
                                            kf.rejected_count, self._diverged, reset_to, step_m, near, airborne,
-                                           sources.status))  # fmt: skip
+                                           sources.status, baro.ground_amsl_m))  # fmt: skip
 
     def _recovered(self, baro_alt_m: float) -> tuple[float, float]:
         """The barometer is back after its failsafe: restart the filter on it, keeping the climb rate."""

@@ -1,88 +1,80 @@
 """The transport-agnostic flight core: one ``step(inputs, dt_s) -> outputs`` for every runner.
 
-It owns the barometer zero, the Kalman filter, the disturbance observer, the reference generator, the PID
-controller, flight modes (ArduCopter's: see :mod:`.modes`; AUTO's missions: :mod:`.auto`), the landed-state
-machine, the land detector and auto-disarm (:mod:`.landed`). The MAVLink
-shell and the in-process runner both call it; nothing here reads a clock.
-Commands return a :class:`CommandResult`; refusals say why. Events (for STATUSTEXT) are queued.
+:class:`FlightCore` owns its parts and calls them in order each tick; each part keeps its own state, takes explicit
+inputs and returns a record (DESIGN.md, "Inside the core"):
+
+    sensors -> estimation (:mod:`.estimation`) -> failsafes (:mod:`.failsafes`), sensor health (:mod:`.health`)
+    -> landed state (:mod:`.landed`) -> the current flight mode (:mod:`.modes`; RTL :mod:`.rtl`, AUTO :mod:`.auto`)
+    -> position control (:mod:`.pos_control`: reference, PID) -> outputs
+
+Where a part asks for something beyond itself (a mode change, a disarm) it returns it and the core carries it out
+here. The MAVLink shell and the in-process runner both call it; nothing here reads a clock. Commands return a
+:class:`CommandResult`; refusals say why. Events (for STATUSTEXT) are queued.
 """
 
 from __future__ import annotations
 
 import math
 
-from .auto import AutoMission
-from .controller import AltitudeController, ControlTerms, PidGains, Setpoint
+from .auto import MissionRunner
+from .controller import ControlTerms, Setpoint
 from .disturbance import LAND_HOLD_M
 from .estimation import Estimation
 from .estimator import Estimate, EstimatorStatus
 from .events import Events
 from .failsafes import FailsafeAction, Failsafes
+from .fusion import FusionStatus
 from .health import SensorHealth
 from .hotpath import new_record
 from .landed import LANDING, NOTHING, ON_GROUND, LandedAction, LandedState  # states the tick compares with
+from .mission import Mission, MissionStatus
+from .mode_table import ARDUCOPTER_MODES, ModeTable
 from .model import VehicleModel
-from .modes import NOT_ARMABLE, ModeCommands
+from .modes import MODE_CLASSES
 from .params import ParamSet
-from .records import (
-    FS_BARO,
-    CoreInputs,
-    CoreOutputs,
-    CoreStatus,
-    Failsafe,
-    FlightState,
-    Mode,
-    Severity,
-)
-from .reference import ReferenceGenerator, ReferenceLimits
+from .pos_control import GROUND_SETPOINT, PosControl
+from .records import FS_BARO, CommandResult, CoreInputs, CoreOutputs, CoreStatus, Failsafe, FlightState, Mode, Severity
+from .reference import ReferenceLimits
+from .rtl import RtlSequence
+from .steering import Steering, begin_takeoff, start_landing
 
 __all__ = ["CoreInputs", "CoreOutputs", "CoreStatus", "Failsafe", "FlightCore", "FlightState", "Mode", "Severity"]
 
-GROUND_SETPOINT = Setpoint(0.0)  # the setpoint reported while the motors are off or idle
-isfinite = math.isfinite
 
+class FlightCore:
+    """The vehicle software, transport-agnostic. Build it from a :class:`ParamSet`; ``modes`` is the identity's
+    mode table (the numbers ``set_mode`` takes)."""
 
-class FlightCore(ModeCommands, AutoMission):
-    """The vehicle software, transport-agnostic. Build it from a :class:`ParamSet`."""
-
-    def __init__(self, params: ParamSet | None = None) -> None:
-        self.params = params or ParamSet()
-        self._params_version = -1
-        self._events = Events()
-        self.landed = LandedState(self._events)
-        self.fs = Failsafes(self._events)
-        self.health = SensorHealth(self._events, self.params)
-        self._configure()
-        self.estimation = Estimation(self._events, self.params, self.model)
-        self.controller = AltitudeController(self.model, self.gains)
-        self.reference = ReferenceGenerator(self.ref_limits, enabled=self.ref_enabled)
+    def __init__(self, params: ParamSet | None = None, modes: ModeTable = ARDUCOPTER_MODES) -> None:
+        self.params = p = params or ParamSet()
+        self._events = events = Events()
+        self.model = VehicleModel.from_params(p)
+        self.landed = LandedState(events)
+        self.fs = Failsafes(events)
+        self.health = SensorHealth(events, p)
+        self.estimation = Estimation(events, p, self.model)
+        self.pos_control = PosControl(self.model, p)
+        self._steer = Steering(self.pos_control, self.landed, events, p)
+        rtl = RtlSequence(self._steer)
+        self._runner = MissionRunner(self._steer, rtl)
+        self._modes = {mode: cls(self._steer, rtl, self._runner) for mode, cls in MODE_CLASSES.items()}
+        self._table = modes
         self.mode = Mode.GUIDED
+        self._current = self._modes[self.mode]
         self.armed = False
         self.time_s = 0.0
-        self.target_alt_m = 0.0
         self.u = 0.0
-        self._init_mission()  # the stored mission and AUTO's progress (see .auto)
-        # The last tick's signals (setpoint, controller terms, estimator status, barometric altitude): outputs()
-        # between ticks reports them with the current state.
-        self._status_key: tuple | None = None  # what the cached status record was built from (see status())
+        self._configure()
+        self._status_key: tuple | None = None  # what the cached status record was built from (see _status_for)
         self._status: CoreStatus | None = None
+        # The last tick's signals: outputs() between ticks reports them with the current state.
         self._tick: tuple[Setpoint, ControlTerms | None, EstimatorStatus | None, float] = (
-            GROUND_SETPOINT,
-            None,
-            None,
-            math.nan,
-        )
+            GROUND_SETPOINT, None, None, math.nan)  # fmt: skip
 
     # -- configuration -------------------------------------------------------------------------------
     def _configure(self) -> None:
         p = self.params
         self.model = VehicleModel.from_params(p)
-        self.gains = PidGains(p["ALT_KP"], p["ALT_KI"], p["ALT_KD"], -p["ALT_IMAX"], p["ALT_IMAX"])
-        self.ref_limits = ReferenceLimits(p["ALT_CLIMB_MAX"], p["ALT_SINK_MAX"], p["ALT_ACC_MAX"])
-        self.ref_enabled = bool(p["ALT_REF_ENABLE"])
-        # Read every tick: kept as plain attributes (refreshed with the rest when the table changes).
-        # MOT_SPIN_ARM as ArduCopter's: a fraction of the whole output range (0 .. u_max).
-        self._u_spin_arm = p["MOT_SPIN_ARM"] * self.model.u_max
         self.landed.configure(p["DISARM_DELAY"], p["TKOFF_TIMEOUT"], p["LAND_SPEED"] / 100.0)  # cm/s: ArduCopter's
         self._params_version = p.version
 
@@ -90,27 +82,40 @@ class FlightCore(ModeCommands, AutoMission):
         """Re-read the table after a change: gains, limits and noise apply live."""
         self._configure()
         self.estimation.configure(self.model)
-        self.controller.model = self.model
-        self.controller.set_gains(self.gains)
-        self.reference.limits = self.ref_limits
-        self.reference.enabled = self.ref_enabled
+        self.pos_control.configure(self.model, self.params)
 
-    def _event(self, severity: Severity, text: str) -> None:
-        self._events.add(severity, text)
-
+    # -- what the shell reads ------------------------------------------------------------------------
     @property
     def events(self) -> list[tuple[Severity, str]]:
-        """The events queued since the last drain (read-only use: ``drain_events`` takes them)."""
+        """The events queued since the last drain (``drain_events`` takes them)."""
         return self._events.queue
 
     def drain_events(self) -> list[tuple[Severity, str]]:
         return self._events.drain()
 
+    def drain_reached(self) -> list[int]:
+        return self._runner.drain_reached()
+
     @property
-    def state(self) -> FlightState:  # type: ignore[override]  # the mixins declare it, until they are parts
+    def state(self) -> FlightState:
         return self.landed.state
 
-    # -- state helpers -------------------------------------------------------------------------------
+    @property
+    def target_alt_m(self) -> float:
+        return self.pos_control.target_alt_m
+
+    @property
+    def ref_limits(self) -> ReferenceLimits:
+        return self.pos_control.limits
+
+    @property
+    def mission(self) -> Mission:
+        return self._runner.mission
+
+    @property
+    def mission_status(self) -> MissionStatus:
+        return self._runner.status
+
     @property
     def baro_fresh(self) -> bool:
         return self.estimation.fresh(self.time_s)
@@ -126,6 +131,17 @@ class FlightCore(ModeCommands, AutoMission):
     @property
     def failsafes(self) -> Failsafe:
         return self.fs.flags(self.estimation.health().diverged)
+
+    @property
+    def flying(self) -> bool:
+        return self.armed and self.state != FlightState.ON_GROUND
+
+    def prearm_failures(self) -> list[str]:
+        """Reasons arming is refused, empty when every check passes."""
+        reasons = self.estimation.prearm_failures(self.time_s)
+        if not self._current.allows_arming:
+            reasons.append(f"mode {self._table.name_of(self.mode)} is not armable")
+        return reasons + self.fs.prearm_failures() + self.health.prearm_failures()
 
     def status(self) -> CoreStatus:
         """The status record as it is now."""
@@ -149,36 +165,229 @@ class FlightCore(ModeCommands, AutoMission):
 
     def outputs(self) -> CoreOutputs:
         """The current outputs: the last tick's signals with the state as it is now (commands change it)."""
-        setpoint, terms, est_status, baro_alt = self._tick
-        return CoreOutputs(
-            self.time_s,
-            self.u,
-            self.model.thrust_n(self.u),
-            self.estimation.estimate(),
-            setpoint,
-            self.target_alt_m,
-            terms,
-            est_status,
-            baro_alt,
-            self.baro_fresh,
-            self.mode,
-            self.state,
-            self.armed,
-            self.status(),
-            self.health.gps_last,
-            self.health.battery_state,
-            self.mission_status,
-            self.estimation.fusion(),
-        )
+        return self._outputs(self.baro_fresh, self.estimation.estimate(), self.status(), self.estimation.fusion())
 
-    def _set_state(self, state: FlightState) -> None:
-        self.landed.set_state(state)
+    def _outputs(self, fresh: bool, est: Estimate, status: CoreStatus, fusion: FusionStatus | None) -> CoreOutputs:
+        """The outputs record, the one place it is built: the last tick's signals and the state as it is now."""
+        setpoint, terms, est_status, baro_alt_m = self._tick
+        u, health = self.u, self.health
+        return new_record(CoreOutputs, (  # every field, in order (a per-tick record: see hotpath.new_record)
+            self.time_s,                          # time_s
+            u,                                    # u
+            self.model.thrust_coeff_n * u * u,    # thrust_n
+            est,                                  # estimate
+            setpoint,                             # setpoint
+            self.pos_control.target_alt_m,        # target_alt_m
+            terms,                                # terms
+            est_status,                           # est_status
+            baro_alt_m,                           # baro_alt_m
+            fresh,                                # baro_fresh
+            self.mode,                            # mode
+            self.landed.state,                    # state
+            self.armed,                           # armed
+            status,                               # status
+            health.gps_last,                      # gps
+            health.battery_state,                 # battery
+            self._runner.status,                  # mission
+            fusion,                               # fusion
+        ))  # fmt: skip
+
+    # -- the tick ------------------------------------------------------------------------------------
+    def step(self, inp: CoreInputs, dt_s: float) -> CoreOutputs:
+        # Every tick runs this: parts and members read more than once are bound to locals.
+        if self.params.version != self._params_version:
+            self._apply_params()
+        time_s = self.time_s = inp.time_s
+        fs, landed, estimation, pos, u = self.fs, self.landed, self.estimation, self.pos_control, self.u
+        tick = estimation.update(inp, dt_s, u, landed.state == ON_GROUND, fs.bits & FS_BARO)
+        est, status, baro_alt, fresh, ground_held, zeroed, converged, rejected, diverged, reset_to, step_m, near, \
+            airborne, fusion, home = tick  # fmt: skip
+        if reset_to is not None or step_m:
+            self._follow_estimator(reset_to, step_m)
+        if inp.gps is not None or inp.battery is not None or time_s > self.health.gps_deadline_s:
+            self._sensor_reports(inp)
+        if not fresh and self.armed and landed.state != ON_GROUND and not fs.bits & FS_BARO:
+            self._baro_stale(est, time_s)
+        thrust_n = self.model.thrust_coeff_n * u * u  # applied over the last interval
+        if self.armed:
+            act = landed.update(est, dt_s, pos.target_alt_m, thrust_n, self.model.weight_n, fs.dead_reckoning_alt_m,
+                                airborne)  # fmt: skip
+            if act is not NOTHING:
+                self._landed_action(act)
+        if self._current.runs:
+            self._then(self._current.run(est, landed.state, self.armed, dt_s, home))
+        state = landed.state
+        if not self.armed or state == ON_GROUND:
+            setpoint, terms = GROUND_SETPOINT, None
+            self.u = pos.u_spin_arm if self.armed else 0.0
+            estimation.disturbance_reset()
+        else:
+            landing = state == LANDING
+            setpoint = pos.descend(landed.landing_sink_mps(est.alt_m, near), dt_s) if landing else pos.advance(dt_s)
+            # The disturbance to cancel (see .disturbance): near the ground it learns nothing; in flight it reads
+            # the barometer's sample if the filter took it.
+            d = estimation.disturbance(ground_held or (landing and est.alt_m < LAND_HOLD_M), est.climb_mps,
+                                       baro_alt if status is not None and status.accepted else math.nan, thrust_n,
+                                       dt_s)  # fmt: skip
+            self.u, terms = pos.control(est, setpoint, dt_s, d, fs.bits & FS_BARO,
+                                        landed.spool() if landing else 0.0)  # fmt: skip
+        self._tick = (setpoint, terms, status, baro_alt)
+        return self._outputs(fresh, est, self._status_for(fresh, zeroed, converged, rejected, diverged), fusion)
+
+    def _follow_estimator(self, reset_to: tuple[float, float] | None, step_m: float) -> None:
+        """The estimator restarted (the barometer back after its failsafe) or stepped (a rangefinder reset): the
+        reference follows it, so the vehicle does not jump; the target stays where it was asked."""
+        if reset_to is not None:
+            self.fs.baro_recovered()
+            self.pos_control.restart(*reset_to)
+        self.pos_control.shift(step_m)
+
+    def _sensor_reports(self, inp: CoreInputs) -> None:
+        """GPS and battery health (see .health); a battery just low is the failsafe's."""
+        low = self.health.reports(inp, self.armed)
+        if low is not None:
+            action = int(self.params["BATT_FS_LOW_ACT"])
+            self._failsafe_action(self.fs.battery_low(low, action, self.armed, self.landed.state))
+
+    def _baro_stale(self, est: Estimate, time_s: float) -> None:
+        """No fresh barometer in flight: unless another source holds the height, dead-reckon on the model and
+        descend in LAND (no mode change announced: the failsafe's text says it), then cut (see .landed)."""
+        if not self.estimation.aided(time_s) and self.fs.baro_lost(est, self.landed.state):
+            self._force_mode(Mode.LAND)
+            start_landing(self._steer, est)
 
     def _failsafe_action(self, act: FailsafeAction) -> None:
         if act.disarm:
             self._disarm("Disarming motors")
-        if act.mode is not None:
-            self.set_mode(act.mode)
+        self._then(act.mode)
+
+    def _landed_action(self, act: LandedAction) -> None:
+        """Carry out what the landed state asked for."""
+        if act.land:
+            self._select(Mode.LAND)
+        if act.touchdown:
+            self._runner.touchdown(self.landed.state)
+        if act.disarm:
+            self._disarm(act.disarm)
+
+    # -- commands ------------------------------------------------------------------------------------
+    def arm(self, force: bool = False) -> CommandResult:
+        if self.armed:
+            return CommandResult(True)
+        if self.state != FlightState.ON_GROUND:
+            return CommandResult(False, "Arm: not on the ground")
+        failures = [] if force else self.prearm_failures()
+        if failures:
+            return CommandResult(False, "PreArm: " + failures[0])
+        self.armed = True
+        self.pos_control.reset_controller()
+        self.landed.armed()
+        self._events.add(Severity.INFO, "Arming motors")
+        return CommandResult(True)
+
+    def disarm(self, force: bool = False) -> CommandResult:
+        if not self.armed:
+            return CommandResult(True)
+        if self.state != FlightState.ON_GROUND and not force:
+            return CommandResult(False, "Disarm: vehicle in the air (use force)")
+        self._disarm("Disarming motors")
+        return CommandResult(True)
+
+    def _disarm(self, text: str) -> None:
+        self.armed = False
+        self.u = 0.0
+        self.landed.set_state(FlightState.ON_GROUND)
+        self.pos_control.reset_controller()
+        if self._current.lands:  # landed: back to the armable boot mode
+            self._force_mode(Mode.GUIDED)
+        self._events.add(Severity.INFO, text)
+
+    def _check_alt(self, alt_m: float) -> str:
+        if not math.isfinite(alt_m):
+            return "altitude must be finite"
+        if not (0.0 < alt_m <= self.params["ALT_MAX"]):
+            return f"altitude {alt_m:.1f} m outside (0, {self.params['ALT_MAX']:g}] m"
+        return ""
+
+    def takeoff(self, alt_m: float | None = None) -> CommandResult:
+        """Take off to ``alt_m`` above home (None, NaN or 0: TKOFF_ALT)."""
+        if alt_m is None or (isinstance(alt_m, float) and math.isnan(alt_m)) or alt_m == 0.0:
+            alt_m = self.params["TKOFF_ALT"]
+        bad = self._check_alt(alt_m)
+        if bad:
+            return CommandResult(False, "Takeoff: " + bad)
+        if not self.armed:
+            return CommandResult(False, "Takeoff: vehicle not armed")
+        if self.mode != Mode.GUIDED:
+            return CommandResult(False, f"Takeoff: needs GUIDED, mode is {self._table.name_of(self.mode)}")
+        if self.state != FlightState.ON_GROUND:
+            return CommandResult(False, "Takeoff: already flying")
+        begin_takeoff(self._steer, self.estimation.estimate(), alt_m)
+        return CommandResult(True)
+
+    def set_target_alt(self, alt_m: float) -> CommandResult:
+        """Change the altitude target (GUIDED, in the air)."""
+        bad = self._check_alt(alt_m)
+        if bad:
+            return CommandResult(False, bad)
+        if self.mode != Mode.GUIDED:
+            return CommandResult(False, f"altitude change needs GUIDED, mode is {self._table.name_of(self.mode)}")
+        if self.state not in (FlightState.IN_AIR, FlightState.TAKEOFF):
+            return CommandResult(False, "altitude change needs the vehicle in the air")
+        self.pos_control.set_target(alt_m)
+        return CommandResult(True)
+
+    def land(self) -> CommandResult:
+        return self._select(Mode.LAND)
+
+    def set_mode(self, number: int) -> CommandResult:
+        """Select the mode the identity's table numbers ``number`` (as ArduCopter's ``Copter::set_mode`` checks)."""
+        try:
+            mode = self._table.mode_of(int(number))
+        except (ValueError, TypeError, OverflowError):
+            mode = None
+        if mode is None:
+            return CommandResult(False, f"unknown mode {number!r}")
+        return self._select(mode)
+
+    def _select(self, mode: Mode) -> CommandResult:
+        """Change to ``mode`` if it may be entered now: the old mode exits, the new one enters."""
+        if mode == self.mode:
+            return CommandResult(True)
+        new, state, name = self._modes[mode], self.landed.state, self._table.name_of(mode)
+        refusal = new.refusal(self.armed, state)
+        if not refusal and new.needs_alt_estimate and self.fs.bits & FS_BARO:
+            refusal = f"Mode {name}: need alt estimate (baro lost)"
+        if refusal:
+            return CommandResult(False, refusal)
+        est, previous = self.estimation.estimate(), self.mode
+        self.pos_control.use_limits(None)  # BRAKE's harder limits (and a mission's speeds) end with the mode
+        self._current.exit()
+        new.enter(est, state, previous)
+        self._current, self.mode = new, mode
+        self._events.add(Severity.INFO, f"Mode {name}")
+        then = new.entered(self.armed, est, self.landed.state, self.estimation.home_amsl_m())
+        self._then(then)
+        return CommandResult(True)
+
+    def _force_mode(self, mode: Mode) -> None:
+        """A mode change no one asked for (a failsafe's, a disarm's): no checks, no announcement, no enter."""
+        self._current.exit()
+        self._current, self.mode = self._modes[mode], mode
+
+    def rezero_baro(self) -> CommandResult:
+        if self.armed:
+            return CommandResult(False, "Calibration: disarm first")
+        self.estimation.rezero()
+        self._events.add(Severity.INFO, "Baro re-zero started")
+        return CommandResult(True)
+
+    def reset_estimator(self, reason: str) -> None:
+        """Called by the shell on a sim restart (time went backwards)."""
+        alt = self.estimation.restart()
+        self.pos_control.reset_controller()
+        self.pos_control.resume(alt, to_target=self.state != FlightState.LANDING)
+        self._events.add(Severity.WARNING, reason)
 
     def gcs_lost(self, action: int) -> None:
         """GCS heartbeat loss (timed by the shell on wall time). action: FS_GCS_ENABLE, ArduCopter's values
@@ -188,121 +397,47 @@ class FlightCore(ModeCommands, AutoMission):
     def gcs_regained(self) -> None:
         self.fs.gcs_regained()
 
-    def _landed_action(self, act: LandedAction) -> None:
-        """Carry out what the landed state asked for."""
-        if act.land:
-            self.set_mode(Mode.LAND)
-        if act.touchdown and self._auto_active:
-            self._auto_landed()
-        if act.disarm:
-            self._disarm(act.disarm)
+    # -- missions (AUTO: see .auto) ------------------------------------------------------------------
+    def _then(self, mode: Mode | None) -> None:
+        """Select the mode a part asked for (its result is the part's business: a refusal leaves the mode)."""
+        if mode is not None:
+            self._select(mode)
 
-    def prearm_failures(self) -> list[str]:
-        """Reasons arming is refused, empty when every check passes."""
-        reasons = self.estimation.prearm_failures(self.time_s)
-        if self.mode in NOT_ARMABLE:
-            reasons.append(f"mode {self.mode.name} is not armable")
-        return reasons + self.fs.prearm_failures() + self.health.prearm_failures()
+    def set_mission(self, mission: Mission) -> CommandResult:
+        """Replace the mission. In AUTO the current item (or the last one, if fewer) starts again."""
+        est, state, home = self.estimation.estimate(), self.landed.state, self.estimation.home_amsl_m()
+        self._then(self._runner.set_mission(mission, est, state, home))
+        return CommandResult(True)
 
-    # -- failsafes (DESIGN.md section 5; shown in HEARTBEAT.system_status by the shell) ------------------
-    @property
-    def flying(self) -> bool:
-        return self.armed and self.state != FlightState.ON_GROUND
+    def clear_mission(self) -> CommandResult:
+        refusal = self._runner.clear_refusal()
+        return CommandResult(False, refusal) if refusal else self.set_mission(Mission())
 
-    def _baro_failsafe(self, est: Estimate) -> None:
-        """No fresh barometer in flight: dead-reckon on the model and descend at LAND_SPEED, then cut."""
-        if self.fs.baro_lost(est, self.state):
-            self.reference.reset(est.alt_m, est.climb_mps)
-            self.mode = Mode.LAND
-            self._set_state(FlightState.LANDING)
+    def set_mission_current(self, seq: int) -> CommandResult:
+        """Make item ``seq`` current (MISSION_SET_CURRENT); in AUTO it is flown at once. Seq 0 means item 1."""
+        est, state, home = self.estimation.estimate(), self.landed.state, self.estimation.home_amsl_m()
+        result, then = self._runner.set_current(seq, est, state, home)
+        self._then(then)
+        return result
 
-    def reset_estimator(self, reason: str) -> None:
-        """Called by the shell on a sim restart (time went backwards)."""
-        alt = self.estimation.restart()
-        self.controller.reset()
-        self.reference.reset(alt)
-        self.reference.set_target(self.target_alt_m if self.state != FlightState.LANDING else alt)
-        self._event(Severity.WARNING, reason)
-
-    # -- the tick ------------------------------------------------------------------------------------
-    def step(self, inp: CoreInputs, dt_s: float) -> CoreOutputs:
-        # Every tick runs this: members read more than once are bound to locals, and the properties
-        # (baro_fresh, flying, the model's thrust) are written out.
-        if self.params.version != self._params_version:
-            self._apply_params()
-        time_s = inp.time_s
-        self.time_s = time_s
-        model, fs, landed, estimation = self.model, self.fs, self.landed, self.estimation
-        u = self.u
-        e = estimation.update(inp, dt_s, u, landed.state == ON_GROUND, fs.bits & FS_BARO)
-        est, status, baro_alt, fresh, ground_held, zeroed, converged, rejected, diverged, reset_to, step_m, near, \
-            airborne, fusion = e  # fmt: skip
-        if reset_to is not None or step_m:
-            self._follow_estimator(reset_to, step_m)
-        health = self.health
-        if inp.gps is not None or inp.battery is not None or time_s > health.gps_deadline_s:
-            low = health.reports(inp, self.armed)  # GPS and battery health (see .health)
-            if low is not None:
-                self._failsafe_action(self.fs.battery_low(low, int(self.params["BATT_FS_LOW_ACT"]), self.armed,
-                                                          self.state))  # fmt: skip
-        if not fresh and self.armed and landed.state != ON_GROUND and not fs.bits & FS_BARO:
-            if not estimation.aided(time_s):
-                self._baro_failsafe(est)
-
-        # 2. Flight state machine.
-        if self.armed:
-            act = landed.update(est, dt_s, self.target_alt_m, model.thrust_coeff_n * u * u, model.weight_n,
-                                fs.dead_reckoning_alt_m, airborne)  # fmt: skip
-            if act is not NOTHING:
-                self._landed_action(act)
-        if self._rtl_phase:
-            self._rtl_update(est.alt_m, dt_s)
-        if self._auto_active:
-            self._auto_update(est, dt_s)
-
-        # 3. Reference and control.
-        terms = None
-        state = landed.state
-        if not self.armed or state == ON_GROUND:
-            u = self.u = self._u_spin_arm if self.armed else 0.0
-            setpoint = GROUND_SETPOINT
-            estimation.disturbance_reset()
-        else:
-            reference, controller = self.reference, self.controller
-            if state == LANDING:
-                # Descend at LAND_SPEED with no floor: the land detector ends it on the ground.
-                land = landed.landing_sink_mps(est.alt_m, near)
-                reference.alt_m -= land * dt_s
-                reference.target_alt_m = reference.alt_m
-                setpoint = new_record(Setpoint, (reference.alt_m, -land, 0.0))
-            else:
-                setpoint = reference.update(dt_s)
-            xi = controller.integral_ms
-            # Cancel the estimated disturbance through the feed-forward (see .disturbance). Near the ground
-            # it learns nothing; in flight it reads the barometer's sample if the filter took it.
-            d = estimation.disturbance(ground_held or (state == LANDING and est.alt_m < LAND_HOLD_M), est.climb_mps,
-                                       baro_alt if status is not None and status.accepted else math.nan,
-                                       model.thrust_coeff_n * u * u, dt_s)  # fmt: skip
-            u, terms = controller.update(est.alt_m, est.climb_mps, setpoint, dt_s, d)
-            if fs.bits & FS_BARO:
-                controller.integral_ms = xi  # learn nothing from a dead-reckoned estimate
-            spool = landed.spool() if state == LANDING else 0.0
-            if spool:
-                # Maybe landed: thrust spooled down towards the armed idle (land_detector.py, stage 3).
-                idle_n = model.thrust_n(self._u_spin_arm)  # the armed idle: the ON_GROUND command
-                u = model.u_for_thrust((1.0 - spool) * model.thrust_n(u) + spool * idle_n)
-            self.u = u
-        self._tick = (setpoint, terms, status, baro_alt)
-        return new_record(CoreOutputs, (  # every field of CoreOutputs, in order
-            time_s, u, model.thrust_coeff_n * u * u, est, setpoint, self.target_alt_m, terms, status, baro_alt,
-            fresh, self.mode, state, self.armed, self._status_for(fresh, zeroed, converged, rejected, diverged),
-            health.gps_last, health.battery_state, self.mission_status, fusion,
-        ))  # fmt: skip
-
-    def _follow_estimator(self, reset_to: tuple[float, float] | None, step_m: float) -> None:
-        """The estimator restarted (the barometer back after its failsafe) or stepped (a rangefinder reset): the
-        reference follows it, so the vehicle does not jump; the target stays where it was asked."""
-        if reset_to is not None:
-            self.fs.baro_recovered()
-            self.reference.reset(*reset_to)
-        self.reference.alt_m += step_m
+    def mission_start(self, first: int = 0, last: int = 0) -> CommandResult:
+        """MAV_CMD_MISSION_START: AUTO from item ``first`` (0: where the mission is) to ``last`` (0: its end)."""
+        runner = self._runner
+        refusal = runner.start_refusal(first, last)
+        if refusal:
+            return CommandResult(False, refusal)
+        if self.mode != Mode.AUTO:
+            res = self._select(Mode.AUTO)
+            if res.ok:
+                runner.set_last(int(last))
+            return res
+        if not self.armed:
+            return CommandResult(False, "Mission start: arm in GUIDED first")
+        refusal = runner.refusal(self.armed, self.landed.state)
+        if refusal:
+            return CommandResult(False, refusal)
+        runner.set_last(int(last))
+        if int(first) or not runner.active:
+            est, home = self.estimation.estimate(), self.estimation.home_amsl_m()
+            self._then(runner.enter(self.armed, est, self.landed.state, home))
+        return CommandResult(True)

@@ -57,6 +57,6 @@ def test_altitude_change_and_live_gain_change_in_guided():
     assert abs(cl.plant.alt_m - 8.0) < 0.2
     assert cl.core.params.set("ALT_KP", 0.8)[0]
     cl.tick()
-    assert cl.core.controller.gains.kp == pytest.approx(0.8)
+    assert cl.core.pos_control.controller.gains.kp == pytest.approx(0.8)
     assert not cl.core.disarm().ok  # in the air, not forced
     assert cl.core.disarm(force=True).ok

@@ -5,7 +5,8 @@ to it here. Parameters that share a name with ArduCopter carry ArduCopter's unit
 import pytest
 
 from autopilot.core.failsafes import GCS_FS_MODES
-from autopilot.core.modes import NOT_ARMABLE
+from autopilot.core.mode_table import ARDUCOPTER_MODES
+from autopilot.core.modes import MODE_CLASSES
 from autopilot.core.params import SPECS, ParamSet
 from autopilot.core.records import Mode
 from autopilot.shell.cli import SCRIPT_MODES, parse_script
@@ -36,7 +37,14 @@ def test_script_modes_and_refusal_text_derive_from_the_core_table():
 
 
 def test_not_armable_modes_are_arducopters():
-    assert NOT_ARMABLE == {Mode.LAND, Mode.RTL, Mode.BRAKE, Mode.AUTO}  # mode.h allows_arming() false
+    not_armable = {mode for mode, cls in MODE_CLASSES.items() if not cls.allows_arming}
+    assert not_armable == {Mode.LAND, Mode.RTL, Mode.BRAKE, Mode.AUTO}  # mode.h allows_arming() false
+
+
+def test_the_arducopter_table_lists_every_mode_class_by_its_number_and_name():
+    assert {e.name: e.number for e in ARDUCOPTER_MODES.entries} == ARDUCOPTER
+    assert sorted(MODE_CLASSES) == sorted(e.mode for e in ARDUCOPTER_MODES.entries)
+    assert all(MODE_CLASSES[mode].mode == mode for mode in MODE_CLASSES)
 
 
 # name -> (unit, default, min, max) as ArduCopter 4.6 declares them (ArduCopter/Parameters.cpp @Param blocks,
