@@ -142,6 +142,18 @@ class MissionRunner:
     def set_last(self, last: int) -> None:
         self._last = last
 
+    def restart(self, first: int, last: int, armed: bool, est: Estimate, state: FlightState, home_amsl_m: float
+                ) -> tuple[CommandResult, Mode | None]:  # fmt: skip
+        """MISSION_START in AUTO (its items checked): fly from ``first`` (0: the current item, unless flying)."""
+        if not armed:
+            return CommandResult(False, "Mission start: arm in GUIDED first"), None
+        refusal = self.refusal(armed, state)
+        if refusal:
+            return CommandResult(False, refusal), None
+        self._last = last
+        then = self.enter(armed, est, state, home_amsl_m) if first or not self.active else None
+        return CommandResult(True), then
+
     def drain_reached(self) -> list[int]:
         out = self._reached
         if out:  # asked every tick in AUTO: nothing to build when nothing was reached

@@ -28,11 +28,11 @@ from .health import SensorHealth
 from .hotpath import new_record
 from .landed import LANDING, NOTHING, ON_GROUND, LandedAction, LandedState  # states the tick compares with
 from .mission import Mission, MissionStatus
+from .mode_select import ModeSelector
 from .mode_table import ARDUCOPTER_MODES, ModeTable
 from .model import VehicleModel
-from .modes import MODE_CLASSES
 from .params import ParamSet
-from .pos_control import GROUND_SETPOINT, PosControl
+from .pos_control import GROUND_SETPOINT, PosControl, alt_refusal
 from .records import FS_BARO, CommandResult, CoreInputs, CoreOutputs, CoreStatus, Failsafe, FlightState, Mode, Severity
 from .reference import ReferenceLimits
 from .rtl import RtlSequence
@@ -42,8 +42,7 @@ __all__ = ["CoreInputs", "CoreOutputs", "CoreStatus", "Failsafe", "FlightCore", 
 
 
 class FlightCore:
-    """The vehicle software, transport-agnostic. Build it from a :class:`ParamSet`; ``modes`` is the identity's
-    mode table (the numbers ``set_mode`` takes)."""
+    """The vehicle software. ``modes``: the identity's mode table (the numbers ``set_mode`` takes)."""
 
     def __init__(self, params: ParamSet | None = None, modes: ModeTable = ARDUCOPTER_MODES) -> None:
         self.params = p = params or ParamSet()
@@ -57,19 +56,16 @@ class FlightCore:
         self._steer = Steering(self.pos_control, self.landed, events, p)
         rtl = RtlSequence(self._steer)
         self._runner = MissionRunner(self._steer, rtl)
-        self._modes = {mode: cls(self._steer, rtl, self._runner) for mode, cls in MODE_CLASSES.items()}
-        self._table = modes
-        self.mode = Mode.GUIDED
-        self._current = self._modes[self.mode]
+        self._modes = ModeSelector(self._steer, rtl, self._runner, modes)
         self.armed = False
         self.time_s = 0.0
         self.u = 0.0
         self._configure()
         self._status_key: tuple | None = None  # what the cached status record was built from (see _status_for)
         self._status: CoreStatus | None = None
-        # The last tick's signals: outputs() between ticks reports them with the current state.
-        self._tick: tuple[Setpoint, ControlTerms | None, EstimatorStatus | None, float] = (
-            GROUND_SETPOINT, None, None, math.nan)  # fmt: skip
+        # The last tick's signals (outputs() between ticks reports them with the current state).
+        self._tick: tuple[Setpoint, ControlTerms | None, EstimatorStatus | None, float] = (GROUND_SETPOINT, None,
+                                                                                            None, math.nan)  # fmt: skip
 
     # -- configuration -------------------------------------------------------------------------------
     def _configure(self) -> None:
@@ -86,8 +82,7 @@ class FlightCore:
 
     # -- what the shell reads ------------------------------------------------------------------------
     @property
-    def events(self) -> list[tuple[Severity, str]]:
-        """The events queued since the last drain (``drain_events`` takes them)."""
+    def events(self) -> list[tuple[Severity, str]]:  # queued since the last drain_events()
         return self._events.queue
 
     def drain_events(self) -> list[tuple[Severity, str]]:
@@ -95,6 +90,10 @@ class FlightCore:
 
     def drain_reached(self) -> list[int]:
         return self._runner.drain_reached()
+
+    @property
+    def mode(self) -> Mode:
+        return self._modes.mode
 
     @property
     def state(self) -> FlightState:
@@ -139,8 +138,8 @@ class FlightCore:
     def prearm_failures(self) -> list[str]:
         """Reasons arming is refused, empty when every check passes."""
         reasons = self.estimation.prearm_failures(self.time_s)
-        if not self._current.allows_arming:
-            reasons.append(f"mode {self._table.name_of(self.mode)} is not armable")
+        if not self._modes.current.allows_arming:
+            reasons.append(f"mode {self._modes.name()} is not armable")
         return reasons + self.fs.prearm_failures() + self.health.prearm_failures()
 
     def status(self) -> CoreStatus:
@@ -153,7 +152,7 @@ class FlightCore:
         failsafe, the baro zeroed, a mode, a rejected sample, the GPS fix, a parameter), so it is rebuilt only when
         one of them did: a tick pays for a comparison only."""
         gps_fix = self.health.gps_fix_type
-        key = (self.fs.bits, diverged, zeroed, fresh, converged, self.mode, rejected, self.model, gps_fix,
+        key = (self.fs.bits, diverged, zeroed, fresh, converged, self._modes.mode, rejected, self.model, gps_fix,
                self._params_version)  # fmt: skip
         st = self._status
         if key != self._status_key or st is None:
@@ -172,24 +171,11 @@ class FlightCore:
         setpoint, terms, est_status, baro_alt_m = self._tick
         u, health = self.u, self.health
         return new_record(CoreOutputs, (  # every field, in order (a per-tick record: see hotpath.new_record)
-            self.time_s,                          # time_s
-            u,                                    # u
-            self.model.thrust_coeff_n * u * u,    # thrust_n
-            est,                                  # estimate
-            setpoint,                             # setpoint
-            self.pos_control.target_alt_m,        # target_alt_m
-            terms,                                # terms
-            est_status,                           # est_status
-            baro_alt_m,                           # baro_alt_m
-            fresh,                                # baro_fresh
-            self.mode,                            # mode
-            self.landed.state,                    # state
-            self.armed,                           # armed
-            status,                               # status
-            health.gps_last,                      # gps
-            health.battery_state,                 # battery
-            self._runner.status,                  # mission
-            fusion,                               # fusion
+            self.time_s, u, self.model.thrust_coeff_n * u * u,  # time_s, u, thrust_n
+            est, setpoint, self.pos_control.target_alt_m,  # estimate, setpoint, target_alt_m
+            terms, est_status, baro_alt_m, fresh,  # terms, est_status, baro_alt_m, baro_fresh
+            self._modes.mode, self.landed.state, self.armed, status,  # mode, state, armed, status
+            health.gps_last, health.battery_state, self._runner.status, fusion,  # gps, battery, mission, fusion
         ))  # fmt: skip
 
     # -- the tick ------------------------------------------------------------------------------------
@@ -214,8 +200,9 @@ class FlightCore:
                                 airborne)  # fmt: skip
             if act is not NOTHING:
                 self._landed_action(act)
-        if self._current.runs:
-            self._then(self._current.run(est, landed.state, self.armed, dt_s, home))
+        current = self._modes.current
+        if current.runs:
+            self._then(current.run(est, landed.state, self.armed, dt_s, home))
         state = landed.state
         if not self.armed or state == ON_GROUND:
             setpoint, terms = GROUND_SETPOINT, None
@@ -240,23 +227,25 @@ class FlightCore:
         if reset_to is not None:
             self.fs.baro_recovered()
             self.pos_control.restart(*reset_to)
-        self.pos_control.shift(step_m)
+        if step_m:
+            self.pos_control.shift(step_m)
 
     def _sensor_reports(self, inp: CoreInputs) -> None:
         """GPS and battery health (see .health); a battery just low is the failsafe's."""
         low = self.health.reports(inp, self.armed)
         if low is not None:
-            action = int(self.params["BATT_FS_LOW_ACT"])
-            self._failsafe_action(self.fs.battery_low(low, action, self.armed, self.landed.state))
+            act = self.fs.battery_low(low, int(self.params["BATT_FS_LOW_ACT"]), self.armed, self.landed.state)
+            self._failsafe_action(act)
 
     def _baro_stale(self, est: Estimate, time_s: float) -> None:
         """No fresh barometer in flight: unless another source holds the height, dead-reckon on the model and
         descend in LAND (no mode change announced: the failsafe's text says it), then cut (see .landed)."""
         if not self.estimation.aided(time_s) and self.fs.baro_lost(est, self.landed.state):
-            self._force_mode(Mode.LAND)
+            self._modes.force(Mode.LAND)
             start_landing(self._steer, est)
 
     def _failsafe_action(self, act: FailsafeAction) -> None:
+        """Carry out what a failsafe asked for."""
         if act.disarm:
             self._disarm("Disarming motors")
         self._then(act.mode)
@@ -298,28 +287,21 @@ class FlightCore:
         self.u = 0.0
         self.landed.set_state(FlightState.ON_GROUND)
         self.pos_control.reset_controller()
-        if self._current.lands:  # landed: back to the armable boot mode
-            self._force_mode(Mode.GUIDED)
+        if self._modes.current.lands:  # landed: back to the armable boot mode
+            self._modes.force(Mode.GUIDED)
         self._events.add(Severity.INFO, text)
-
-    def _check_alt(self, alt_m: float) -> str:
-        if not math.isfinite(alt_m):
-            return "altitude must be finite"
-        if not (0.0 < alt_m <= self.params["ALT_MAX"]):
-            return f"altitude {alt_m:.1f} m outside (0, {self.params['ALT_MAX']:g}] m"
-        return ""
 
     def takeoff(self, alt_m: float | None = None) -> CommandResult:
         """Take off to ``alt_m`` above home (None, NaN or 0: TKOFF_ALT)."""
         if alt_m is None or (isinstance(alt_m, float) and math.isnan(alt_m)) or alt_m == 0.0:
             alt_m = self.params["TKOFF_ALT"]
-        bad = self._check_alt(alt_m)
+        bad = alt_refusal(alt_m, self.params["ALT_MAX"])
         if bad:
             return CommandResult(False, "Takeoff: " + bad)
         if not self.armed:
             return CommandResult(False, "Takeoff: vehicle not armed")
         if self.mode != Mode.GUIDED:
-            return CommandResult(False, f"Takeoff: needs GUIDED, mode is {self._table.name_of(self.mode)}")
+            return CommandResult(False, f"Takeoff: needs GUIDED, mode is {self._modes.name()}")
         if self.state != FlightState.ON_GROUND:
             return CommandResult(False, "Takeoff: already flying")
         begin_takeoff(self._steer, self.estimation.estimate(), alt_m)
@@ -327,11 +309,11 @@ class FlightCore:
 
     def set_target_alt(self, alt_m: float) -> CommandResult:
         """Change the altitude target (GUIDED, in the air)."""
-        bad = self._check_alt(alt_m)
+        bad = alt_refusal(alt_m, self.params["ALT_MAX"])
         if bad:
             return CommandResult(False, bad)
         if self.mode != Mode.GUIDED:
-            return CommandResult(False, f"altitude change needs GUIDED, mode is {self._table.name_of(self.mode)}")
+            return CommandResult(False, f"altitude change needs GUIDED, mode is {self._modes.name()}")
         if self.state not in (FlightState.IN_AIR, FlightState.TAKEOFF):
             return CommandResult(False, "altitude change needs the vehicle in the air")
         self.pos_control.set_target(alt_m)
@@ -343,7 +325,7 @@ class FlightCore:
     def set_mode(self, number: int) -> CommandResult:
         """Select the mode the identity's table numbers ``number`` (as ArduCopter's ``Copter::set_mode`` checks)."""
         try:
-            mode = self._table.mode_of(int(number))
+            mode = self._modes.table.mode_of(int(number))
         except (ValueError, TypeError, OverflowError):
             mode = None
         if mode is None:
@@ -351,29 +333,10 @@ class FlightCore:
         return self._select(mode)
 
     def _select(self, mode: Mode) -> CommandResult:
-        """Change to ``mode`` if it may be entered now: the old mode exits, the new one enters."""
-        if mode == self.mode:
-            return CommandResult(True)
-        new, state, name = self._modes[mode], self.landed.state, self._table.name_of(mode)
-        refusal = new.refusal(self.armed, state)
-        if not refusal and new.needs_alt_estimate and self.fs.bits & FS_BARO:
-            refusal = f"Mode {name}: need alt estimate (baro lost)"
-        if refusal:
-            return CommandResult(False, refusal)
-        est, previous = self.estimation.estimate(), self.mode
-        self.pos_control.use_limits(None)  # BRAKE's harder limits (and a mission's speeds) end with the mode
-        self._current.exit()
-        new.enter(est, state, previous)
-        self._current, self.mode = new, mode
-        self._events.add(Severity.INFO, f"Mode {name}")
-        then = new.entered(self.armed, est, self.landed.state, self.estimation.home_amsl_m())
+        result, then = self._modes.select(mode, self.armed, self.estimate, self.state, self.home_amsl_m,
+                                          self.fs.bits & FS_BARO)  # fmt: skip
         self._then(then)
-        return CommandResult(True)
-
-    def _force_mode(self, mode: Mode) -> None:
-        """A mode change no one asked for (a failsafe's, a disarm's): no checks, no announcement, no enter."""
-        self._current.exit()
-        self._current, self.mode = self._modes[mode], mode
+        return result
 
     def rezero_baro(self) -> CommandResult:
         if self.armed:
@@ -405,8 +368,7 @@ class FlightCore:
 
     def set_mission(self, mission: Mission) -> CommandResult:
         """Replace the mission. In AUTO the current item (or the last one, if fewer) starts again."""
-        est, state, home = self.estimation.estimate(), self.landed.state, self.estimation.home_amsl_m()
-        self._then(self._runner.set_mission(mission, est, state, home))
+        self._then(self._runner.set_mission(mission, self.estimate, self.landed.state, self.home_amsl_m))
         return CommandResult(True)
 
     def clear_mission(self) -> CommandResult:
@@ -415,8 +377,7 @@ class FlightCore:
 
     def set_mission_current(self, seq: int) -> CommandResult:
         """Make item ``seq`` current (MISSION_SET_CURRENT); in AUTO it is flown at once. Seq 0 means item 1."""
-        est, state, home = self.estimation.estimate(), self.landed.state, self.estimation.home_amsl_m()
-        result, then = self._runner.set_current(seq, est, state, home)
+        result, then = self._runner.set_current(seq, self.estimate, self.landed.state, self.home_amsl_m)
         self._then(then)
         return result
 
@@ -431,13 +392,6 @@ class FlightCore:
             if res.ok:
                 runner.set_last(int(last))
             return res
-        if not self.armed:
-            return CommandResult(False, "Mission start: arm in GUIDED first")
-        refusal = runner.refusal(self.armed, self.landed.state)
-        if refusal:
-            return CommandResult(False, refusal)
-        runner.set_last(int(last))
-        if int(first) or not runner.active:
-            est, home = self.estimation.estimate(), self.estimation.home_amsl_m()
-            self._then(runner.enter(self.armed, est, self.landed.state, home))
-        return CommandResult(True)
+        result, then = runner.restart(int(first), int(last), self.armed, self.estimate, self.state, self.home_amsl_m)
+        self._then(then)
+        return result

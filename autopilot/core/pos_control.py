@@ -8,6 +8,8 @@ estimate); the core calls :meth:`PosControl.advance` or :meth:`PosControl.descen
 
 from __future__ import annotations
 
+import math
+
 from .controller import AltitudeController, ControlTerms, PidGains, Setpoint
 from .estimator import Estimate
 from .hotpath import new_record
@@ -113,6 +115,15 @@ class PosControl:
             idle_n = model.thrust_n(self.u_spin_arm)  # the armed idle: the ON_GROUND command
             u = model.u_for_thrust((1.0 - spool) * model.thrust_n(u) + spool * idle_n)
         return u, terms
+
+
+def alt_refusal(alt_m: float, alt_max_m: float) -> str:
+    """Why ``alt_m`` (above home) is not a target the vehicle accepts ("" when it is)."""
+    if not math.isfinite(alt_m):
+        return "altitude must be finite"
+    if not (0.0 < alt_m <= alt_max_m):
+        return f"altitude {alt_m:.1f} m outside (0, {alt_max_m:g}] m"
+    return ""
 
 
 def _gains(p: ParamSet) -> PidGains:
