@@ -26,7 +26,7 @@ from .failsafes import FailsafeAction, Failsafes
 from .fusion import FusionStatus
 from .health import SensorHealth
 from .hotpath import new_record
-from .landed import LANDING, NOTHING, ON_GROUND, LandedAction, LandedState  # states the tick compares with
+from .landed import IN_AIR, LANDING, NOTHING, ON_GROUND, LandedAction, LandedState  # states the tick compares with
 from .mission import Mission, MissionStatus
 from .mode_select import ModeSelector
 from .mode_table import ARDUCOPTER_MODES, ModeTable
@@ -195,7 +195,7 @@ class FlightCore:
         if not fresh and self.armed and landed.state != ON_GROUND and not fs.bits & FS_BARO:
             self._baro_stale(est, time_s)
         thrust_n = self.model.thrust_coeff_n * u * u  # applied over the last interval
-        if self.armed:
+        if self.armed and landed.state != IN_AIR:  # in the air the modes and failsafes move the state on
             act = landed.update(est, dt_s, pos.target_alt_m, thrust_n, self.model.weight_n, fs.dead_reckoning_alt_m,
                                 airborne)  # fmt: skip
             if act is not NOTHING:

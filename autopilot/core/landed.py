@@ -46,7 +46,8 @@ DEAD_RECKONED = LandedAction(disarm="Disarming motors")
 
 
 class LandedState:
-    """``update(...)`` once a tick while armed; ``set_state(state)`` from the modes and the core."""
+    """``update(...)`` once a tick while armed, but in IN_AIR (nothing to watch there: the modes and failsafes move
+    the state on); ``set_state(state)`` from the modes and the core."""
 
     def __init__(self, events: Events) -> None:
         self._events = events
@@ -104,7 +105,7 @@ class LandedState:
                 return TIMED_OUT
             return NOTHING
         if state != LANDING:
-            return NOTHING  # IN_AIR: the modes and failsafes move it on
+            return NOTHING  # IN_AIR
         return self._landing(est, dt_s, thrust_n, weight_n, baro_lost_alt_m, rng_airborne)
 
     def _landing(self, est: Estimate, dt_s: float, thrust_n: float, weight_n: float, baro_lost_alt_m: float,
