@@ -52,8 +52,8 @@ LANDING_ITEMS = (Cmd.NAV_LAND, Cmd.NAV_RETURN_TO_LAUNCH)
 
 
 class MissionRunner:
-    """The stored mission and AUTO's progress through it. Published for the core: :attr:`mission`,
-    :attr:`status` (MISSION_CURRENT's content, the same object until it changes) and :attr:`active`."""
+    """The stored mission and AUTO's progress through it. Published for the core: :attr:`mission` and
+    :attr:`status` (MISSION_CURRENT's content, the same object until it changes)."""
 
     def __init__(self, steering: Steering, rtl: RtlSequence) -> None:
         self._steer = steering
@@ -63,7 +63,7 @@ class MissionRunner:
         self._last = 0  # the last item to fly (MISSION_START's last_item), 0 the mission's end
         self._mstate = MissionState.NO_MISSION
         self._in_auto = False  # the vehicle is in AUTO (flying it or not)
-        self.active = False  # an item is being flown (AUTO and armed, not paused)
+        self._active = False  # an item is being flown (AUTO and armed, not paused)
         self._item: MissionItem | None = None
         self._item_alt_m = math.nan  # the item's altitude above home, NaN for items without one
         self._item_reached = False
@@ -90,11 +90,11 @@ class MissionRunner:
         then = None
         if mission.total == 0:
             self._seq, self._mstate = 0, MissionState.NO_MISSION
-            if self.active:
-                self.active = False
+            if self._active:
+                self._active = False
                 self._steer.events.add(Severity.WARNING, "Mission cleared: LOITER")
                 then = Mode.LOITER
-        elif self.active:
+        elif self._active:
             self._seq = min(max(self._seq, 1), mission.total)
             then = self._start_item(self._seq, est, state, home_amsl_m)
         else:
@@ -118,7 +118,7 @@ class MissionRunner:
             return CommandResult(False, f"Mission: item {seq} not in 1..{total}"), None
         self._seq = seq
         then = None
-        if self.active:
+        if self._active:
             then = self._start_item(seq, est, state, home_amsl_m)
         elif self._mstate == MissionState.COMPLETE:
             self._mstate = MissionState.NOT_STARTED
@@ -139,6 +139,10 @@ class MissionRunner:
                 self._mstate = MissionState.NOT_STARTED
         return ""
 
+    def flying(self) -> bool:
+        """An item is being flown (AUTO and armed, not paused)."""
+        return self._active
+
     def set_last(self, last: int) -> None:
         self._last = last
 
@@ -151,7 +155,7 @@ class MissionRunner:
         if refusal:
             return CommandResult(False, refusal), None
         self._last = last
-        then = self.enter(armed, est, state, home_amsl_m) if first or not self.active else None
+        then = self.enter(armed, est, state, home_amsl_m) if first or not self._active else None
         return CommandResult(True), then
 
     def drain_reached(self) -> list[int]:
@@ -197,7 +201,7 @@ class MissionRunner:
         self._seq = self._start_seq()
         then = None
         if armed:
-            self.active = True
+            self._active = True
             then = self._start_item(self._seq, est, state, home_amsl_m)
         self._publish()
         return then
@@ -208,8 +212,8 @@ class MissionRunner:
         self._pause()
 
     def _pause(self) -> None:
-        if self.active or self._mstate == MissionState.ACTIVE:
-            self.active = False
+        if self._active or self._mstate == MissionState.ACTIVE:
+            self._active = False
             self._mstate = MissionState.PAUSED
         self._publish()
 
@@ -227,9 +231,9 @@ class MissionRunner:
         if it.command == Cmd.DO_CHANGE_SPEED:
             kind, speed = int(it.param1), it.param2
             pos = self._steer.pos
-            lim = self._auto_limits or pos.limits
+            lim = self._auto_limits or pos.default_limits()
             if speed == -2.0:
-                lim = pos.limits
+                lim = pos.default_limits()
             elif speed > 0.0 and kind == SPEED_CLIMB:
                 lim = dataclasses.replace(lim, climb_max_mps=speed)
             elif speed > 0.0 and kind == SPEED_DESCENT:
@@ -304,7 +308,7 @@ class MissionRunner:
     def _finish(self, state: FlightState, landed: bool = False) -> Mode | None:
         """The mission is done: landed (a LAND or RTL item), or holding in LOITER (returned, to select)."""
         self._mstate = MissionState.COMPLETE
-        self.active = False
+        self._active = False
         self._item = None
         self._steer.events.add(Severity.INFO, "Mission complete")
         self._publish()
@@ -337,7 +341,7 @@ class MissionRunner:
 
     def touchdown(self, state: FlightState) -> None:
         """Touchdown (before the disarm): in AUTO a LAND or RTL item is reached, and the mission done."""
-        if not self.active:
+        if not self._active:
             return
         if self._item is not None and self._item.command in LANDING_ITEMS:
             self._reached.append(self._seq)

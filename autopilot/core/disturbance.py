@@ -33,12 +33,11 @@ What it learns from:
   barometer's offset (its drift, the baro-bias state) moves slowly and has no second derivative to speak of.
 - Not a step: a residual over ``JUMP_M`` and over ``JUMP_SIGMAS`` times the residuals' own RMS (kept over about
   a second: the barometer's noise, 0.05-0.3 m) is the barometer stepping (a re-zero), not motion. The observer
-  re-anchors on it and keeps its estimate. (A fixed 0.5 m took a 0.3 m-noise barometer's every tenth sample for a
-  step: 60 % overshoots in the robustness sweep.)
+  re-anchors on it and keeps its estimate. (A fixed threshold takes a noisy barometer's larger samples for steps.)
 - Not the ground: in the last ``LAND_HOLD_M`` of a landing, and whenever the core's ground-contact hint holds (the
   estimate within 5 cm of the ground with the thrust below the weight), it learns nothing and holds its mean: a
-  mass error or a steady wind is still cancelled at touchdown. (Fading it there instead left the paper's loop to
-  land a vehicle heavier than its model: 308 of 1000 robustness runs over 1 m/s.)
+  mass error or a steady wind is still cancelled at touchdown. (Fading it there instead leaves the paper's loop to
+  land a vehicle heavier than its model, which touches down hard.)
 - Not a gap: with no barometer sample for ``ANCHOR_S`` the estimate fades to zero over ``FADE_S``, leaving the
   paper's loop.
 - Not a stuck barometer: ``STALE_SAMPLES`` samples in a row exactly equal to the one before are stale (PX4's

@@ -64,7 +64,7 @@ class KfConfig:
 class Estimate(NamedTuple):
     """The filter's output at one instant. ``valid`` is false until the filter has fused a measurement.
 
-    Per-tick records are NamedTuples: immutable like a frozen dataclass, built in a fifth of the time."""
+    Per-tick records are NamedTuples: immutable like a frozen dataclass, and cheaper to build."""
 
     alt_m: float
     climb_mps: float

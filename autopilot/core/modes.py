@@ -149,12 +149,12 @@ class Rtl(FlightMode):
             self._rtl.start(est)
 
     def entered(self, armed: bool, est: Estimate, state: FlightState, home_amsl_m: float) -> Mode | None:
-        if self._rtl.phase:
+        if self._rtl.returning():
             self._steer.events.add(Severity.INFO, f"RTL: returning at {self._steer.pos.target():.1f} m")
         return None
 
     def run(self, est: Estimate, state: FlightState, armed: bool, dt_s: float, home_amsl_m: float) -> Mode | None:
-        if self._rtl.phase:
+        if self._rtl.returning():
             self._rtl.update(est, state, dt_s)
         return None
 
@@ -178,9 +178,9 @@ class Auto(FlightMode):
         return self._runner.enter(armed, est, state, home_amsl_m)
 
     def run(self, est: Estimate, state: FlightState, armed: bool, dt_s: float, home_amsl_m: float) -> Mode | None:
-        if self._rtl.phase:  # a NAV_RETURN_TO_LAUNCH item's sequence
+        if self._rtl.returning():  # a NAV_RETURN_TO_LAUNCH item's sequence
             self._rtl.update(est, state, dt_s)
-        if self._runner.active:
+        if self._runner.flying():
             return self._runner.update(est, state, armed, dt_s, home_amsl_m)
         return None
 

@@ -62,6 +62,10 @@ class PosControl:
         """The estimate stepped (a rangefinder reset): the setpoint moves with it, the target stays where it was."""
         self.reference.alt_m += step_m
 
+    def default_limits(self) -> ReferenceLimits:
+        """The path's limits from the parameters (ALT_CLIMB_MAX, ALT_SINK_MAX, ALT_ACC_MAX)."""
+        return self.limits
+
     def use_limits(self, limits: ReferenceLimits | None) -> None:
         """The path's limits from now on (None: the parameters')."""
         self.reference.limits = limits or self.limits

@@ -29,7 +29,7 @@ NONE, CLIMB, LOITER = RtlPhase.NONE, RtlPhase.CLIMB, RtlPhase.LOITER
 
 
 class RtlSequence:
-    """``start(est)`` in flight; ``update(est, state, dt_s)`` each tick while :attr:`phase` is not NONE."""
+    """``start(est)`` in flight; ``update(est, state, dt_s)`` each tick while ``returning()``."""
 
     def __init__(self, steering: Steering) -> None:
         self._steer = steering
@@ -48,6 +48,10 @@ class RtlSequence:
 
     def cancel(self) -> None:
         self.phase = NONE
+
+    def returning(self) -> bool:
+        """Climbing or loitering (the descent is the landed state's)."""
+        return self.phase != NONE
 
     def update(self, est: Estimate, state: FlightState, dt_s: float) -> None:
         """One tick of the climb or the loiter, with the estimate and the flight state."""

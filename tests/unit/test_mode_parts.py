@@ -118,7 +118,7 @@ def run_rtl(v: Vehicle, seconds: float) -> list:
     phases = []
     for _ in range(round(seconds / DT)):
         sp = v.pos.advance(DT)
-        if v.rtl.phase:
+        if v.rtl.returning():
             v.rtl.update(est(sp.alt_m, sp.climb_mps), v.landed.state, DT)
         phases.append(v.rtl.phase)
     return phases
@@ -190,7 +190,7 @@ def test_a_mission_ending_in_the_air_asks_for_loiter():
     v.modes.select(Mode.AUTO, True, est(0.0), ON_GROUND, 0.0, 0)
     v.runner.update(est(5.0), IN_AIR, True, DT, 0.0)
     assert v.runner.update(est(6.0), IN_AIR, True, DT, 0.0) == Mode.LOITER
-    assert v.runner.status.state == MissionState.COMPLETE and not v.runner.active
+    assert v.runner.status.state == MissionState.COMPLETE and not v.runner.flying()
 
 
 def test_auto_armed_on_the_ground_needs_a_takeoff_first():
@@ -207,5 +207,5 @@ def test_auto_armed_on_the_ground_needs_a_takeoff_first():
     assert not result.ok and result.reason == "Auto: Missing Takeoff Cmd"
     assert v.select(Mode.AUTO, est(0.0), armed=False)[0].ok  # disarmed it may be selected
     # In AUTO, waiting for MISSION_START: nothing flown yet.
-    assert not v.runner.active and v.runner.status.mode == MISSION_MODE_ACTIVE
+    assert not v.runner.flying() and v.runner.status.mode == MISSION_MODE_ACTIVE
     assert v.runner.status.state == MissionState.NOT_STARTED and v.landed.state == ON_GROUND
