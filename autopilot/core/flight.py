@@ -8,7 +8,8 @@ inputs and returns a record (DESIGN.md, "Inside the core"):
     -> position control (:mod:`.pos_control`: reference, PID) -> outputs
 
 Where a part asks for something beyond itself (a mode change, a disarm) it returns it and the core carries it out
-here. No part reads another's members; the core reads what its parts publish (plain attributes each documents). The MAVLink shell and the in-process runner both call it; nothing here reads a clock. Commands return a
+here. No part reads another's members; the core reads what its parts publish (plain attributes each documents).
+The MAVLink shell and the in-process runner both call it; nothing here reads a clock. Commands return a
 :class:`CommandResult`; refusals say why. Events (for STATUSTEXT) are queued.
 """
 

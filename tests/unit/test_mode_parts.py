@@ -6,10 +6,11 @@ import pytest
 from autopilot.core.auto import MissionRunner
 from autopilot.core.estimator import Estimate
 from autopilot.core.events import Events
+from autopilot.core.flight import FlightCore
 from autopilot.core.landed import LandedState
 from autopilot.core.mission import MISSION_MODE_ACTIVE, Cmd, Frame, Mission, MissionItem, MissionState
 from autopilot.core.mode_select import ModeSelector
-from autopilot.core.mode_table import ARDUCOPTER_MODES
+from autopilot.core.mode_table import ARDUCOPTER_MODES, ModeEntry, ModeTable
 from autopilot.core.model import VehicleModel
 from autopilot.core.modes import BRAKE_LIMITS
 from autopilot.core.params import ParamSet
@@ -209,3 +210,13 @@ def test_auto_armed_on_the_ground_needs_a_takeoff_first():
     # In AUTO, waiting for MISSION_START: nothing flown yet.
     assert not v.runner.flying() and v.runner.status.mode == MISSION_MODE_ACTIVE
     assert v.runner.status.state == MissionState.NOT_STARTED and v.landed.state == ON_GROUND
+
+
+def test_a_second_identity_is_another_table_over_the_same_modes():
+    other = ModeTable("other", (ModeEntry(1, "ALTCTL", Mode.ALT_HOLD), ModeEntry(3, "POSCTL", Mode.LOITER),
+                                ModeEntry(7, "OFFBOARD", Mode.GUIDED)))  # fmt: skip
+    core = FlightCore(modes=other)
+    assert core.set_mode(3).ok and core.mode == Mode.LOITER
+    assert [t for _s, t in core.drain_events()] == ["Mode POSCTL"]
+    assert not core.set_mode(int(Mode.LOITER)).ok  # ArduCopter's 5 is not a number of this identity
+    assert not core.set_mode(17).ok and core.mode == Mode.LOITER
