@@ -80,6 +80,7 @@ def test_the_part_alone_reproduces_the_old_cores_estimates_tick_by_tick():
     digest = hashlib.sha256()
     for (inp, dt_s), (u, on_ground, baro_lost), out in zip(inputs, seen, outs, strict=True):
         e = part.update(inp, dt_s, u, on_ground, baro_lost)
+        assert len(e) == len(type(e)._fields) and e == type(e)(*e)  # built with new_record: every field
         buf: list[bytes] = []
         for value in (e.estimate, e.status, e.baro_alt_m, e.baro_fresh, e.fusion):
             canon(value, buf)
