@@ -211,14 +211,13 @@ class FlightCore:
             estimation.disturbance_reset()
         else:
             landing = state == LANDING
-            setpoint = pos.descend(landed.landing_sink_mps(est.alt_m, near), dt_s) if landing else pos.advance(dt_s)
             # The disturbance to cancel (see .disturbance): near the ground it learns nothing; in flight it reads
             # the barometer's sample if the filter took it.
             d = estimation.disturbance(ground_held or (landing and est.alt_m < LAND_HOLD_M), est.climb_mps,
                                        baro_alt if status is not None and status.accepted else math.nan, thrust_n,
                                        dt_s)  # fmt: skip
-            self.u, terms = pos.control(est, setpoint, dt_s, d, fs.bits & FS_BARO,
-                                        landed.spool() if landing else 0.0)  # fmt: skip
+            sink, spool = (landed.landing_sink_mps(est.alt_m, near), landed.spool()) if landing else (None, 0.0)
+            setpoint, self.u, terms = pos.fly(est, dt_s, d, fs.bits & FS_BARO, sink, spool)
         self._tick = (setpoint, terms, status, baro_alt)
         return self._outputs(fresh, est, self._status_for(fresh, zeroed, converged, rejected, diverged), fusion)
 

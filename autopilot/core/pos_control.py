@@ -2,8 +2,7 @@
 ``AC_PosControl`` on the vertical axis: modes set targets and limits, the vehicle runs the controller each tick).
 
 The modes and the mission runner call its methods (set a target, stop under limits, restart the path at the
-estimate); the core calls :meth:`PosControl.advance` or :meth:`PosControl.descend` for the tick's setpoint and
-:meth:`PosControl.control` for the motor command. Nothing else reads its members.
+estimate); the core calls :meth:`PosControl.fly` each tick in the air for the setpoint and the motor command.
 """
 
 from __future__ import annotations
@@ -92,22 +91,19 @@ class PosControl:
         self.controller.reset()
 
     # -- the tick --------------------------------------------------------------------------------------
-    def advance(self, dt_s: float) -> Setpoint:
-        """The shaped path's setpoint this tick."""
-        return self.reference.update(dt_s)
-
-    def descend(self, sink_mps: float, dt_s: float) -> Setpoint:
-        """Descend at ``sink_mps`` with no floor (a landing: the land detector ends it on the ground)."""
-        reference = self.reference
-        reference.alt_m -= sink_mps * dt_s
-        reference.target_alt_m = reference.alt_m
-        return new_record(Setpoint, (reference.alt_m, -sink_mps, 0.0))
-
-    def control(self, est: Estimate, setpoint: Setpoint, dt_s: float, cancel_mps2: float, hold_integral: int,
-                spool: float) -> tuple[float, ControlTerms]:  # fmt: skip
-        """The motor command for ``setpoint``: ``cancel_mps2`` the disturbance to cancel; ``hold_integral``
-        non-zero: learn nothing (a dead-reckoned estimate); ``spool`` (0 … 1): how far a landing has spooled its
-        thrust down to the armed idle."""
+    def fly(self, est: Estimate, dt_s: float, cancel_mps2: float, hold_integral: int, sink_mps: float | None,
+            spool: float) -> tuple[Setpoint, float, ControlTerms]:  # fmt: skip
+        """One tick in the air: the setpoint (the shaped path's, or with ``sink_mps`` a descent at that rate with
+        no floor: a landing, which the land detector ends on the ground) and the motor command for it.
+        ``cancel_mps2``: the disturbance to cancel; ``hold_integral`` non-zero: learn nothing (a dead-reckoned
+        estimate); ``spool`` (0 … 1): how far a landing has spooled its thrust down to the armed idle."""
+        if sink_mps is None:
+            setpoint = self.reference.update(dt_s)
+        else:
+            reference = self.reference
+            reference.alt_m -= sink_mps * dt_s
+            reference.target_alt_m = reference.alt_m
+            setpoint = new_record(Setpoint, (reference.alt_m, -sink_mps, 0.0))
         controller = self.controller
         xi = controller.integral_ms
         u, terms = controller.update(est.alt_m, est.climb_mps, setpoint, dt_s, cancel_mps2)
@@ -118,7 +114,7 @@ class PosControl:
             model = self._model
             idle_n = model.thrust_n(self.u_spin_arm)  # the armed idle: the ON_GROUND command
             u = model.u_for_thrust((1.0 - spool) * model.thrust_n(u) + spool * idle_n)
-        return u, terms
+        return setpoint, u, terms
 
 
 def alt_refusal(alt_m: float, alt_max_m: float) -> str:

@@ -116,11 +116,12 @@ def test_a_forced_change_is_not_announced_and_runs_no_enter():
 
 def run_rtl(v: Vehicle, seconds: float) -> list:
     """Fly the RTL sequence with an estimate that follows the reference exactly."""
-    phases = []
+    phases, e = [], est(v.pos.target())
     for _ in range(round(seconds / DT)):
-        sp = v.pos.advance(DT)
+        sp, _u, _terms = v.pos.fly(e, DT, 0.0, 0, None, 0.0)
+        e = est(sp.alt_m, sp.climb_mps)
         if v.rtl.returning():
-            v.rtl.update(est(sp.alt_m, sp.climb_mps), v.landed.state, DT)
+            v.rtl.update(e, v.landed.state, DT)
         phases.append(v.rtl.phase)
     return phases
 
