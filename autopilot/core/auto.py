@@ -317,7 +317,7 @@ class MissionRunner:
         return None
 
     def update(self, est: Estimate, state: FlightState, armed: bool, dt_s: float, home_amsl_m: float) -> Mode | None:
-        """The tick's part of AUTO (while :attr:`active`): the current item reached, held, the next one started.
+        """The tick's part of AUTO (while :meth:`flying`): the current item reached, held, the next one started.
         Returns the mode to select when the mission ends in flight, else None."""
         if not armed:
             self._pause()

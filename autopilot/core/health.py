@@ -2,8 +2,8 @@
 the ``ARMING_GPS`` pre-arm check (arming needs a 3D fix).
 
 A part: the core calls :meth:`SensorHealth.reports` only on a tick with a report or past the GPS timeout
-(:meth:`SensorHealth.due`), so a vehicle without a GPS or a battery pays one comparison per tick. It returns the
-reason the pack just became low, for the failsafes (:mod:`.failsafes`) to act on.
+(:attr:`SensorHealth.gps_deadline_s`), so a vehicle without a GPS or a battery pays one comparison per tick. It
+returns the reason the pack just became low, for the failsafes (:mod:`.failsafes`) to act on.
 """
 
 from __future__ import annotations
