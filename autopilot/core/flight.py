@@ -1,380 +1,397 @@
 """The transport-agnostic flight core: one ``step(inputs, dt_s) -> outputs`` for every runner.
 
-It owns the barometer zero, the Kalman filter, the disturbance observer, the reference generator, the PID
-controller, flight modes (ArduCopter's: see :mod:`.modes`; AUTO's missions: :mod:`.auto`), the landed-state
-machine, the land detector and auto-disarm (:mod:`.landed`). The MAVLink
-shell and the in-process runner both call it; nothing here reads a clock.
-Commands return a :class:`CommandResult`; refusals say why. Events (for STATUSTEXT) are queued.
+:class:`FlightCore` owns its parts and calls them in order each tick; each part keeps its own state, takes explicit
+inputs and returns a record (DESIGN.md, "Inside the core"):
+
+    sensors -> estimation (:mod:`.estimation`) -> failsafes (:mod:`.failsafes`), sensor health (:mod:`.health`)
+    -> landed state (:mod:`.landed`) -> the current flight mode (:mod:`.modes`; RTL :mod:`.rtl`, AUTO :mod:`.auto`)
+    -> position control (:mod:`.pos_control`: reference, PID) -> outputs
+
+Where a part asks for something beyond itself (a mode change, a disarm) it returns it and the core carries it out
+here. No part reads another's members; the core reads what its parts publish (plain attributes each documents).
+The MAVLink shell and the in-process runner both call it; nothing here reads a clock. Commands return a
+:class:`CommandResult`; refusals say why. Events (for STATUSTEXT) are queued.
 """
 
 from __future__ import annotations
 
 import math
 
-from .alt_sources import AltSources
-from .auto import AutoMission
-from .baro_alt import BaroZero
-from .controller import AltitudeController, ControlTerms, PidGains, Setpoint
-from .disturbance import LAND_HOLD_M, DisturbanceObserver
-from .estimator import Estimate, EstimatorStatus, KfConfig
+from .auto import MissionRunner
+from .controller import ControlTerms, Setpoint
+from .disturbance import LAND_HOLD_M
+from .estimation import Estimation
+from .estimator import Estimate, EstimatorStatus
+from .events import Events
+from .failsafes import FailsafeAction, Failsafes
+from .fusion import FusionStatus
 from .health import SensorHealth
 from .hotpath import new_record
-from .land_detector import LandDetector
-from .landed import LANDING, ON_GROUND, LandedStates  # the states the tick compares with
+from .landed import IN_AIR, LANDING, NOTHING, ON_GROUND, LandedAction, LandedState  # states the tick compares with
+from .mission import Mission, MissionStatus
+from .mode_select import ModeSelector
+from .mode_table import ARDUCOPTER_MODES, ModeTable
 from .model import VehicleModel
-from .modes import NOT_ARMABLE, ModeCommands
 from .params import ParamSet
-from .records import (
-    FS_BARO,
-    FS_EKF,
-    CoreInputs,
-    CoreOutputs,
-    CoreStatus,
-    Failsafe,
-    FlightState,
-    Mode,
-    Severity,
-)
-from .reference import ReferenceGenerator, ReferenceLimits
+from .pos_control import GROUND_SETPOINT, PosControl, alt_refusal
+from .records import FS_BARO, CommandResult, CoreInputs, CoreOutputs, CoreStatus, Failsafe, FlightState, Mode, Severity
+from .reference import ReferenceLimits
+from .rtl import RtlSequence
+from .steering import Steering, begin_takeoff, start_landing
 
 __all__ = ["CoreInputs", "CoreOutputs", "CoreStatus", "Failsafe", "FlightCore", "FlightState", "Mode", "Severity"]
 
-BARO_ZERO_S = 1.0
-CONVERGED_FUSIONS = 20
-CONVERGED_VAR_M2 = 0.5
-EKF_VAR_MAX_M2 = 1e4
-GROUND_SETPOINT = Setpoint(0.0)  # the setpoint reported while the motors are off or idle
-isfinite = math.isfinite
 
+class FlightCore:
+    """The vehicle software. ``modes``: the identity's mode table (the numbers ``set_mode`` takes)."""
 
-class FlightCore(ModeCommands, SensorHealth, AutoMission, AltSources, LandedStates):
-    """The vehicle software, transport-agnostic. Build it from a :class:`ParamSet`."""
-
-    def __init__(self, params: ParamSet | None = None) -> None:
-        self.params = params or ParamSet()
-        self._params_version = -1
-        self.events: list[tuple[Severity, str]] = []
-        self.baro = BaroZero(BARO_ZERO_S)
-        self._configure()
-        self._init_sources()  # GPS altitude and rangefinder fusion (see .alt_sources)
-        self.kf = self._new_filter()
-        self.controller = AltitudeController(self.model, self.gains)
-        self.dob: DisturbanceObserver | None = None  # the disturbance observer, when ALT_DOB_EN is 1
-        self._configure_dob()
-        self.reference = ReferenceGenerator(self.ref_limits, enabled=self.ref_enabled)
-        self.mode = Mode.GUIDED
-        self.state = FlightState.ON_GROUND
+    def __init__(self, params: ParamSet | None = None, modes: ModeTable = ARDUCOPTER_MODES) -> None:
+        self.params = p = params or ParamSet()
+        self._events = events = Events()
+        self.model = VehicleModel.from_params(p)
+        self.landed = LandedState(events)
+        self.fs = Failsafes(events)
+        self.health = SensorHealth(events, p)
+        self.estimation = Estimation(events, p, self.model)
+        self.pos_control = PosControl(self.model, p)
+        self._steer = Steering(self.pos_control, self.landed, events, p)
+        rtl = RtlSequence(self._steer)
+        self._runner = MissionRunner(self._steer, rtl)
+        self._modes = ModeSelector(self._steer, rtl, self._runner, modes)
         self.armed = False
         self.time_s = 0.0
-        self.target_alt_m = 0.0
         self.u = 0.0
-        self._baro_time_s = -math.inf
-        self._baro_alt_m = math.nan
-        self.land_detector = LandDetector()
-        self._disarm_timer_s = 0.0
-        self._state_time_s = 0.0
-        self._failsafes = 0  # Failsafe bits as a plain int
-        self._baro_lost_alt_m = 0.0
-        self._init_health()  # the GPS receiver's and the battery's state (see .health)
-        self._init_mission()  # the stored mission and AUTO's progress (see .auto)
-        # The last tick's signals (setpoint, controller terms, estimator status, barometric altitude): outputs()
-        # between ticks reports them with the current state.
-        self._status_key: tuple | None = None  # what the cached status record was built from (see status())
+        self._configure()
+        self._status_key: tuple | None = None  # what the cached status record was built from (see _status_for)
         self._status: CoreStatus | None = None
-        self._tick: tuple[Setpoint, ControlTerms | None, EstimatorStatus | None, float] = (
-            GROUND_SETPOINT,
-            None,
-            None,
-            math.nan,
-        )
+        # The last tick's signals (outputs() between ticks reports them with the current state).
+        self._tick: tuple[Setpoint, ControlTerms | None, EstimatorStatus | None, float] = (GROUND_SETPOINT, None,
+                                                                                            None, math.nan)  # fmt: skip
 
     # -- configuration -------------------------------------------------------------------------------
     def _configure(self) -> None:
         p = self.params
         self.model = VehicleModel.from_params(p)
-        self.gains = PidGains(p["ALT_KP"], p["ALT_KI"], p["ALT_KD"], -p["ALT_IMAX"], p["ALT_IMAX"])
-        self.kf_config = KfConfig(q_alt=p["KF_Q_ALT"], q_climb=p["KF_Q_CLIMB"], r_alt=p["KF_R"], gate_nis=p["KF_GATE"])
-        self.ref_limits = ReferenceLimits(p["ALT_CLIMB_MAX"], p["ALT_SINK_MAX"], p["ALT_ACC_MAX"])
-        self.ref_enabled = bool(p["ALT_REF_ENABLE"])
-        # Read every tick: kept as plain attributes (refreshed with the rest when the table changes).
-        self._baro_timeout_s = p["BARO_TIMEOUT"]
-        self._disarm_delay_s, self._tkoff_timeout_s = p["DISARM_DELAY"], p["TKOFF_TIMEOUT"]
-        # MOT_SPIN_ARM as ArduCopter's: a fraction of the whole output range (0 .. u_max).
-        self._u_spin_arm = p["MOT_SPIN_ARM"] * self.model.u_max
-        self._land_speed = p["LAND_SPEED"] / 100.0  # cm/s, ArduCopter's unit
+        self.landed.configure(p["DISARM_DELAY"], p["TKOFF_TIMEOUT"], p["LAND_SPEED"] / 100.0)  # cm/s: ArduCopter's
         self._params_version = p.version
 
     def _apply_params(self) -> None:
         """Re-read the table after a change: gains, limits and noise apply live."""
-        old_model = self.model
         self._configure()
-        self._configure_sources()
-        if self.model != old_model or self._filter_stale():
-            self.kf.model = self.model
-            est = self.kf.estimate
-            self.kf = self._new_filter()
-            self.kf.reset(est.alt_m, est.climb_mps)
-            self.kf.fused_count = CONVERGED_FUSIONS
-            self.controller.model = self.model
-        else:
-            self.kf.set_config(self.kf_config)
-        self.controller.set_gains(self.gains)
-        self._configure_dob()
-        self.reference.limits = self.ref_limits
-        self.reference.enabled = self.ref_enabled
+        self.estimation.configure(self.model)
+        self.pos_control.configure(self.model, self.params)
 
-    def _configure_dob(self) -> None:
-        p = self.params
-        w, limit = p["ALT_DOB_W"], p["ALT_DOB_MAX"]
-        if not p["ALT_DOB_EN"]:
-            self.dob = None
-        elif self.dob is None:
-            self.dob = DisturbanceObserver(self.model, w, limit)
-        else:
-            self.dob.configure(self.model, w, limit)
-
-    def _event(self, severity: Severity, text: str) -> None:
-        self.events.append((severity, text[:50]))
+    # -- what the shell reads ------------------------------------------------------------------------
+    @property
+    def events(self) -> list[tuple[Severity, str]]:  # queued since the last drain_events()
+        return self._events.queue
 
     def drain_events(self) -> list[tuple[Severity, str]]:
-        ev, self.events = self.events, []
-        return ev
+        return self._events.drain()
 
-    # -- state helpers -------------------------------------------------------------------------------
+    def drain_reached(self) -> list[int]:
+        return self._runner.drain_reached()
+
+    @property
+    def mode(self) -> Mode:
+        return self._modes.mode
+
+    @property
+    def state(self) -> FlightState:
+        return self.landed.state
+
+    @property
+    def target_alt_m(self) -> float:
+        return self.pos_control.target_alt_m
+
+    @property
+    def ref_limits(self) -> ReferenceLimits:
+        return self.pos_control.limits
+
+    @property
+    def mission(self) -> Mission:
+        return self._runner.mission
+
+    @property
+    def mission_status(self) -> MissionStatus:
+        return self._runner.status
+
     @property
     def baro_fresh(self) -> bool:
-        return self.time_s - self._baro_time_s <= self._baro_timeout_s
+        return self.estimation.fresh(self.time_s)
 
     @property
     def estimate(self) -> Estimate:
-        return self.kf.estimate
+        return self.estimation.estimate()
 
     @property
     def home_amsl_m(self) -> float:
-        return self.baro.ground_amsl_m
+        return self.estimation.home_amsl_m()
 
     @property
     def failsafes(self) -> Failsafe:
-        return Failsafe(self._failsafes)
+        return self.fs.flags(self.estimation.health().diverged)
 
-    def status(self) -> CoreStatus:
-        """The status record as it is now."""
-        return self._status_for(self.baro_fresh, self.kf.estimate)
-
-    def _status_for(self, fresh: bool, est: Estimate) -> CoreStatus:
-        """The status record for the current barometer freshness and estimate. Its inputs change rarely (a
-        failsafe, the baro zeroed, a mode, a rejected sample, the GPS fix, a parameter), so it is rebuilt only when
-        one of them did: a tick pays for a comparison only."""
-        kf, baro = self.kf, self.baro
-        converged = kf.fused_count >= CONVERGED_FUSIONS and est.var_alt_m2 <= CONVERGED_VAR_M2
-        gps_fix = self.gps.fix_type
-        key = (self._failsafes, baro.done, fresh, converged, self.mode, kf.rejected_count, self.model, gps_fix,
-               self._params_version)  # fmt: skip
-        st = self._status
-        if key != self._status_key or st is None:
-            self._status_key = key
-            st = self._status = CoreStatus(
-                Failsafe(self._failsafes),
-                tuple(self.prearm_failures()),
-                baro.done,
-                baro.ground_amsl_m,
-                self.model.u_max,
-                converged,
-                kf.rejected_count,
-                gps_fix,
-                self.gps.healthy,
-            )
-        return st
-
-    def outputs(self) -> CoreOutputs:
-        """The current outputs: the last tick's signals with the state as it is now (commands change it)."""
-        setpoint, terms, est_status, baro_alt = self._tick
-        return CoreOutputs(
-            self.time_s,
-            self.u,
-            self.model.thrust_n(self.u),
-            self.kf.estimate,
-            setpoint,
-            self.target_alt_m,
-            terms,
-            est_status,
-            baro_alt,
-            self.baro_fresh,
-            self.mode,
-            self.state,
-            self.armed,
-            self.status(),
-            self.gps.last,
-            self.battery.state,
-            self.mission_status,
-            self.fusion_status,
-        )
-
-    def _set_state(self, state: FlightState) -> None:
-        if state != self.state:
-            self.state = state
-            self._state_time_s = 0.0
-            self.land_detector.reset()
-            self._disarm_timer_s = 0.0
-
-    def prearm_failures(self) -> list[str]:
-        """Reasons arming is refused, empty when every check passes."""
-        reasons = []
-        if not self.baro.done:
-            reasons.append("baro not zeroed yet")
-        if not self.baro_fresh:
-            reasons.append("baro data stale")
-        est = self.kf.estimate
-        if self.kf.fused_count < CONVERGED_FUSIONS or est.var_alt_m2 > CONVERGED_VAR_M2:
-            reasons.append("estimator not converged")
-        if self.mode in NOT_ARMABLE:
-            reasons.append(f"mode {self.mode.name} is not armable")
-        return reasons + self._health_prearm()
-
-    # -- failsafes (DESIGN.md section 5; shown in HEARTBEAT.system_status by the shell) ------------------
     @property
     def flying(self) -> bool:
         return self.armed and self.state != FlightState.ON_GROUND
 
-    def _baro_failsafe(self, est: Estimate) -> None:
-        """No fresh barometer in flight: dead-reckon on the model and descend at LAND_SPEED, then cut."""
-        self._failsafes |= FS_BARO
-        self._baro_lost_alt_m = max(est.alt_m, 0.0)
-        self._event(Severity.CRITICAL, "Baro lost: dead-reckoning descent")
-        if self.state != FlightState.LANDING:
-            self.reference.reset(est.alt_m, est.climb_mps)
-            self.mode = Mode.LAND
-            self._set_state(FlightState.LANDING)
+    def prearm_failures(self) -> list[str]:
+        """Reasons arming is refused, empty when every check passes."""
+        reasons = self.estimation.prearm_failures(self.time_s)
+        if not self._modes.current.allows_arming:
+            reasons.append(f"mode {self._modes.name()} is not armable")
+        return reasons + self.fs.prearm_failures() + self.health.prearm_failures()
 
-    def _baro_recovered(self, baro_alt_m: float) -> None:
-        self._failsafes &= ~FS_BARO
-        self.kf.reset(baro_alt_m, self.kf.estimate.climb_mps)
-        self.kf.fused_count = 1
-        self.reference.reset(baro_alt_m, self.kf.estimate.climb_mps)
-        self._event(Severity.NOTICE, "Baro recovered: estimator reset")
+    def status(self) -> CoreStatus:
+        """The status record as it is now."""
+        h = self.estimation.health()
+        return self._status_for(self.baro_fresh, h.baro_zeroed, h.converged, h.rejected, h.diverged)
 
-    def _check_estimator(self, est: Estimate) -> None:
-        """Divergence: a non-finite state or an altitude variance far beyond anything fusion allows."""
-        if math.isfinite(est.alt_m) and math.isfinite(est.climb_mps) and est.var_alt_m2 < EKF_VAR_MAX_M2:
-            self._failsafes &= ~FS_EKF
-            return
-        if not self._failsafes & FS_EKF:
-            self._event(Severity.CRITICAL, "Estimator diverged: reset")
-        self._failsafes |= FS_EKF
-        alt = self._baro_alt_m if (self.baro_fresh and math.isfinite(self._baro_alt_m)) else 0.0
-        self.kf.reset(alt)
+    def _status_for(self, fresh: bool, zeroed: bool, converged: bool, rejected: int, diverged: bool) -> CoreStatus:
+        """The status record for the current barometer freshness and estimator health. Its inputs change rarely (a
+        failsafe, the baro zeroed, a mode, a rejected sample, the GPS fix, a parameter), so it is rebuilt only when
+        one of them did: a tick pays for a comparison only."""
+        gps_fix = self.health.gps_fix_type
+        key = (self.fs.bits, diverged, zeroed, fresh, converged, self._modes.mode, rejected, self.model, gps_fix,
+               self._params_version)  # fmt: skip
+        st = self._status
+        if key != self._status_key or st is None:
+            self._status_key = key
+            st = self._status = CoreStatus(self.fs.flags(diverged), tuple(self.prearm_failures()), zeroed,
+                                           self.estimation.home_amsl_m(), self.model.u_max, converged, rejected,
+                                           gps_fix, self.health.gps_healthy)  # fmt: skip
+        return st
 
-    def reset_estimator(self, reason: str) -> None:
-        """Called by the shell on a sim restart (time went backwards)."""
-        alt = self._baro_alt_m if math.isfinite(self._baro_alt_m) else 0.0
-        self.kf.reset(alt)
-        self.controller.reset()
-        self.reference.reset(alt)
-        self.reference.set_target(self.target_alt_m if self.state != FlightState.LANDING else alt)
-        self._baro_time_s = -math.inf
-        self._event(Severity.WARNING, reason)
+    def outputs(self) -> CoreOutputs:
+        """The current outputs: the last tick's signals with the state as it is now (commands change it)."""
+        return self._outputs(self.baro_fresh, self.estimation.estimate(), self.status(), self.estimation.fusion())
+
+    def _outputs(self, fresh: bool, est: Estimate, status: CoreStatus, fusion: FusionStatus | None) -> CoreOutputs:
+        """The outputs record, the one place it is built: the last tick's signals and the state as it is now."""
+        setpoint, terms, est_status, baro_alt_m = self._tick
+        u, health = self.u, self.health
+        return new_record(CoreOutputs, (  # every field, in order (a per-tick record: see hotpath.new_record)
+            self.time_s, u, self.model.thrust_coeff_n * u * u,  # time_s, u, thrust_n
+            est, setpoint, self.pos_control.target_alt_m,  # estimate, setpoint, target_alt_m
+            terms, est_status, baro_alt_m, fresh,  # terms, est_status, baro_alt_m, baro_fresh
+            self._modes.mode, self.landed.state, self.armed, status,  # mode, state, armed, status
+            health.gps_last, health.battery_state, self._runner.status, fusion,  # gps, battery, mission, fusion
+        ))  # fmt: skip
 
     # -- the tick ------------------------------------------------------------------------------------
     def step(self, inp: CoreInputs, dt_s: float) -> CoreOutputs:
-        # Every tick runs this: members read more than once are bound to locals, and the properties
-        # (baro_fresh, flying, the model's thrust) are written out.
+        # Every tick runs this: parts and members read more than once are bound to locals.
         if self.params.version != self._params_version:
             self._apply_params()
-        time_s = inp.time_s
-        self.time_s = time_s
-        self._state_time_s += dt_s
-        kf, model, baro = self.kf, self.model, self.baro
-        est_before = kf.estimate
-
-        # 1. Estimator: propagate over the last interval with the command that was applied.
-        u = self.u
-        ground_held = self.state == ON_GROUND or (
-            est_before.alt_m <= 0.05 and model.thrust_coeff_n * u * u <= model.weight_n
-        )
-        dob = self.dob
-        if ground_held:
-            kf.predict(dt_s, model.u_hover)
-        elif dob is None:
-            kf.predict(dt_s, u)
-        else:
-            kf.predict(dt_s, u, dob.d_mps2)  # the model told of the disturbance it cannot see (see .disturbance)
-        status = None
-        baro_alt = math.nan
-        if isfinite(inp.press_hpa):
-            was_zeroed = baro.done
-            baro_alt = baro.add(inp.press_hpa, dt_s)
-            if not was_zeroed and baro.done:
-                kf.reset(0.0)
-                self._event(Severity.INFO, "Baro zeroed")
-            if isfinite(baro_alt):
-                self._baro_time_s = time_s
-                self._baro_alt_m = baro_alt
-                if self._failsafes & FS_BARO:
-                    self._baro_recovered(baro_alt)
-                status = kf.fuse_baro(baro_alt)
-                if status.reset:
-                    self._event(Severity.WARNING, "EKF reset to baro after rejections")
-        if inp.gps is not None or inp.rng is not None or time_s > self._sources_due_s:
-            self._fuse_sources(inp, dt_s, status)
-        self._check_estimator(kf.estimate)
-        gps = self.gps
-        if inp.gps is not None or inp.battery is not None or time_s > gps.deadline_s:
-            self._sensor_reports(inp)  # GPS and battery health, the battery failsafe (see .health)
-        est = kf.estimate
-        fresh = time_s - self._baro_time_s <= self._baro_timeout_s  # baro_fresh
-        if not fresh and self.armed and self.state != ON_GROUND and not self._failsafes & FS_BARO and not self._aided:
-            self._baro_failsafe(est)
-
-        # 2. Flight state machine.
-        if self.armed:
-            self._update_state(est, dt_s)
-        if self._rtl_phase:
-            self._rtl_update(est.alt_m, dt_s)
-        if self._auto_active:
-            self._auto_update(est, dt_s)
-
-        # 3. Reference and control.
-        terms = None
-        state = self.state
+        time_s = self.time_s = inp.time_s
+        fs, landed, estimation, pos, u = self.fs, self.landed, self.estimation, self.pos_control, self.u
+        tick = estimation.update(inp, dt_s, u, landed.state == ON_GROUND, fs.bits & FS_BARO)
+        est, status, baro_alt, fresh, ground_held, zeroed, converged, rejected, diverged, reset_to, step_m, near, \
+            airborne, fusion, home = tick  # fmt: skip
+        if reset_to is not None or step_m:
+            self._follow_estimator(reset_to, step_m)
+        if inp.gps is not None or inp.battery is not None or time_s > self.health.gps_deadline_s:
+            self._sensor_reports(inp)
+        if not fresh and self.armed and landed.state != ON_GROUND and not fs.bits & FS_BARO:
+            self._baro_stale(est, time_s)
+        thrust_n = self.model.thrust_coeff_n * u * u  # applied over the last interval
+        if self.armed and landed.state != IN_AIR:  # in the air the modes and failsafes move the state on
+            act = landed.update(est, dt_s, pos.target_alt_m, thrust_n, self.model.weight_n, fs.dead_reckoning_alt_m,
+                                airborne)  # fmt: skip
+            if act is not NOTHING:
+                self._landed_action(act)
+        current = self._modes.current
+        if current.runs:
+            self._then(current.run(est, landed.state, self.armed, dt_s, home))
+        state = landed.state
         if not self.armed or state == ON_GROUND:
-            u = self.u = self._u_spin_arm if self.armed else 0.0
-            setpoint = GROUND_SETPOINT
-            if self.dob is not None:
-                self.dob.reset()
+            setpoint, terms = GROUND_SETPOINT, None
+            self.u = pos.u_spin_arm if self.armed else 0.0
+            estimation.disturbance_reset()
         else:
-            reference, controller = self.reference, self.controller
-            if state == LANDING:
-                # Descend at LAND_SPEED with no floor: the land detector ends it on the ground.
-                land = self._sink_mps = self._land_sink_mps(est.alt_m) if self._fusing else self._land_speed
-                reference.alt_m -= land * dt_s
-                reference.target_alt_m = reference.alt_m
-                setpoint = new_record(Setpoint, (reference.alt_m, -land, 0.0))
-            else:
-                setpoint = reference.update(dt_s)
-            xi = controller.integral_ms
-            if dob is None:
-                u, terms = controller.update(est.alt_m, est.climb_mps, setpoint, dt_s)
-            else:
-                # Cancel the estimated disturbance through the feed-forward (see .disturbance). Near the ground
-                # it learns nothing; in flight it reads the barometer's sample if the filter took it.
-                if ground_held or (state == LANDING and est.alt_m < LAND_HOLD_M):
-                    dob.hold(est.climb_mps)
-                else:
-                    z = baro_alt if status is not None and status.accepted else math.nan
-                    dob.update(z, model.thrust_coeff_n * u * u, dt_s)
-                u, terms = controller.update(est.alt_m, est.climb_mps, setpoint, dt_s, dob.d_mps2)
-            if self._failsafes & FS_BARO:
-                controller.integral_ms = xi  # learn nothing from a dead-reckoned estimate
-            spool = self.land_detector.spool
-            if spool:
-                # Maybe landed: thrust spooled down towards the armed idle (land_detector.py, stage 3).
-                model = self.model
-                idle_n = model.thrust_n(self._u_spin_arm)  # the armed idle: the ON_GROUND command
-                u = model.u_for_thrust((1.0 - spool) * model.thrust_n(u) + spool * idle_n)
-            self.u = u
+            landing = state == LANDING
+            # The disturbance to cancel (see .disturbance): near the ground it learns nothing; in flight it reads
+            # the barometer's sample if the filter took it.
+            d = estimation.disturbance(ground_held or (landing and est.alt_m < LAND_HOLD_M), est.climb_mps,
+                                       baro_alt if status is not None and status.accepted else math.nan, thrust_n,
+                                       dt_s)  # fmt: skip
+            sink, spool = (landed.landing_sink_mps(est.alt_m, near), landed.spool()) if landing else (None, 0.0)
+            setpoint, self.u, terms = pos.fly(est, dt_s, d, fs.bits & FS_BARO, sink, spool)
         self._tick = (setpoint, terms, status, baro_alt)
-        return new_record(CoreOutputs, (  # every field of CoreOutputs, in order
-            time_s, u, model.thrust_coeff_n * u * u, est, setpoint, self.target_alt_m, terms, status, baro_alt, fresh,
-            self.mode, state, self.armed, self._status_for(fresh, est), gps.last, self.battery.state,
-            self.mission_status, self.fusion_status,
-        ))  # fmt: skip
+        return self._outputs(fresh, est, self._status_for(fresh, zeroed, converged, rejected, diverged), fusion)
+
+    def _follow_estimator(self, reset_to: tuple[float, float] | None, step_m: float) -> None:
+        """The estimator restarted (the barometer back after its failsafe) or stepped (a rangefinder reset): the
+        reference follows it, so the vehicle does not jump; the target stays where it was asked."""
+        if reset_to is not None:
+            self.fs.baro_recovered()
+            self.pos_control.restart(*reset_to)
+        if step_m:
+            self.pos_control.shift(step_m)
+
+    def _sensor_reports(self, inp: CoreInputs) -> None:
+        """GPS and battery health (see .health); a battery just low is the failsafe's."""
+        low = self.health.reports(inp, self.armed)
+        if low is not None:
+            act = self.fs.battery_low(low, int(self.params["BATT_FS_LOW_ACT"]), self.armed, self.landed.state)
+            self._failsafe_action(act)
+
+    def _baro_stale(self, est: Estimate, time_s: float) -> None:
+        """No fresh barometer in flight: unless another source holds the height, dead-reckon on the model and
+        descend in LAND (no mode change announced: the failsafe's text says it), then cut (see .landed)."""
+        if not self.estimation.aided(time_s) and self.fs.baro_lost(est, self.landed.state):
+            self._modes.force(Mode.LAND)
+            start_landing(self._steer, est)
+
+    def _failsafe_action(self, act: FailsafeAction) -> None:
+        """Carry out what a failsafe asked for."""
+        if act.disarm:
+            self._disarm("Disarming motors")
+        self._then(act.mode)
+
+    def _landed_action(self, act: LandedAction) -> None:
+        """Carry out what the landed state asked for."""
+        if act.land:
+            self._select(Mode.LAND)
+        if act.touchdown:
+            self._runner.touchdown(self.landed.state)
+        if act.disarm:
+            self._disarm(act.disarm)
+
+    # -- commands ------------------------------------------------------------------------------------
+    def arm(self, force: bool = False) -> CommandResult:
+        if self.armed:
+            return CommandResult(True)
+        if self.state != FlightState.ON_GROUND:
+            return CommandResult(False, "Arm: not on the ground")
+        failures = [] if force else self.prearm_failures()
+        if failures:
+            return CommandResult(False, "PreArm: " + failures[0])
+        self.armed = True
+        self.pos_control.reset_controller()
+        self.landed.armed()
+        self._events.add(Severity.INFO, "Arming motors")
+        return CommandResult(True)
+
+    def disarm(self, force: bool = False) -> CommandResult:
+        if not self.armed:
+            return CommandResult(True)
+        if self.state != FlightState.ON_GROUND and not force:
+            return CommandResult(False, "Disarm: vehicle in the air (use force)")
+        self._disarm("Disarming motors")
+        return CommandResult(True)
+
+    def _disarm(self, text: str) -> None:
+        self.armed = False
+        self.u = 0.0
+        self.landed.set_state(FlightState.ON_GROUND)
+        self.pos_control.reset_controller()
+        if self._modes.current.lands:  # landed: back to the armable boot mode
+            self._modes.force(Mode.GUIDED)
+        self._events.add(Severity.INFO, text)
+
+    def takeoff(self, alt_m: float | None = None) -> CommandResult:
+        """Take off to ``alt_m`` above home (None, NaN or 0: TKOFF_ALT)."""
+        if alt_m is None or (isinstance(alt_m, float) and math.isnan(alt_m)) or alt_m == 0.0:
+            alt_m = self.params["TKOFF_ALT"]
+        bad = alt_refusal(alt_m, self.params["ALT_MAX"])
+        if bad:
+            return CommandResult(False, "Takeoff: " + bad)
+        if not self.armed:
+            return CommandResult(False, "Takeoff: vehicle not armed")
+        if self.mode != Mode.GUIDED:
+            return CommandResult(False, f"Takeoff: needs GUIDED, mode is {self._modes.name()}")
+        if self.state != FlightState.ON_GROUND:
+            return CommandResult(False, "Takeoff: already flying")
+        begin_takeoff(self._steer, self.estimation.estimate(), alt_m)
+        return CommandResult(True)
+
+    def set_target_alt(self, alt_m: float) -> CommandResult:
+        """Change the altitude target (GUIDED, in the air)."""
+        bad = alt_refusal(alt_m, self.params["ALT_MAX"])
+        if bad:
+            return CommandResult(False, bad)
+        if self.mode != Mode.GUIDED:
+            return CommandResult(False, f"altitude change needs GUIDED, mode is {self._modes.name()}")
+        if self.state not in (FlightState.IN_AIR, FlightState.TAKEOFF):
+            return CommandResult(False, "altitude change needs the vehicle in the air")
+        self.pos_control.set_target(alt_m)
+        return CommandResult(True)
+
+    def land(self) -> CommandResult:
+        return self._select(Mode.LAND)
+
+    def set_mode(self, number: int) -> CommandResult:
+        """Select the mode the identity's table numbers ``number`` (as ArduCopter's ``Copter::set_mode`` checks)."""
+        try:
+            mode = self._modes.table.mode_of(int(number))
+        except (ValueError, TypeError, OverflowError):
+            mode = None
+        if mode is None:
+            return CommandResult(False, f"unknown mode {number!r}")
+        return self._select(mode)
+
+    def _select(self, mode: Mode) -> CommandResult:
+        result, then = self._modes.select(mode, self.armed, self.estimate, self.state, self.home_amsl_m,
+                                          self.fs.bits & FS_BARO)  # fmt: skip
+        self._then(then)
+        return result
+
+    def rezero_baro(self) -> CommandResult:
+        if self.armed:
+            return CommandResult(False, "Calibration: disarm first")
+        self.estimation.rezero()
+        self._events.add(Severity.INFO, "Baro re-zero started")
+        return CommandResult(True)
+
+    def reset_estimator(self, reason: str) -> None:
+        """Called by the shell on a sim restart (time went backwards)."""
+        alt = self.estimation.restart()
+        self.pos_control.reset_controller()
+        self.pos_control.resume(alt, to_target=self.state != FlightState.LANDING)
+        self._events.add(Severity.WARNING, reason)
+
+    def gcs_lost(self, action: int) -> None:
+        """GCS heartbeat loss (timed by the shell on wall time). action: FS_GCS_ENABLE, ArduCopter's values
+        (the mode each flies: ``failsafes.GCS_FS_MODES``; 0 off)."""
+        self._failsafe_action(self.fs.gcs_lost(action, self.armed, self.state))
+
+    def gcs_regained(self) -> None:
+        self.fs.gcs_regained()
+
+    # -- missions (AUTO: see .auto) ------------------------------------------------------------------
+    def _then(self, mode: Mode | None) -> None:
+        """Select the mode a part asked for (its result is the part's business: a refusal leaves the mode)."""
+        if mode is not None:
+            self._select(mode)
+
+    def set_mission(self, mission: Mission) -> CommandResult:
+        """Replace the mission. In AUTO the current item (or the last one, if fewer) starts again."""
+        self._then(self._runner.set_mission(mission, self.estimate, self.landed.state, self.home_amsl_m))
+        return CommandResult(True)
+
+    def clear_mission(self) -> CommandResult:
+        refusal = self._runner.clear_refusal()
+        return CommandResult(False, refusal) if refusal else self.set_mission(Mission())
+
+    def set_mission_current(self, seq: int) -> CommandResult:
+        """Make item ``seq`` current (MISSION_SET_CURRENT); in AUTO it is flown at once. Seq 0 means item 1."""
+        result, then = self._runner.set_current(seq, self.estimate, self.landed.state, self.home_amsl_m)
+        self._then(then)
+        return result
+
+    def mission_start(self, first: int = 0, last: int = 0) -> CommandResult:
+        """MAV_CMD_MISSION_START: AUTO from item ``first`` (0: where the mission is) to ``last`` (0: its end)."""
+        runner = self._runner
+        refusal = runner.start_refusal(first, last)
+        if refusal:
+            return CommandResult(False, refusal)
+        if self.mode != Mode.AUTO:
+            res = self._select(Mode.AUTO)
+            if res.ok:
+                runner.set_last(int(last))
+            return res
+        result, then = runner.restart(int(first), int(last), self.armed, self.estimate, self.state, self.home_amsl_m)
+        self._then(then)
+        return result
