@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NamedTuple
 
 from autopilot.core.flight import CoreInputs, FlightCore, Severity
 
@@ -53,24 +53,30 @@ class SimWatch:
             self.text(Severity.CRITICAL, "Sim link lost: no sensor frames")
 
 
+class SimEnd(NamedTuple):
+    """The autopilot's end of the sim link: the link, the vehicle clock read from its frames (lockstep or
+    realtime), and the wall-clock watch on it."""
+
+    link: SimLink
+    clock: SimClock
+    watch: SimWatch
+
+
 class Tick:
     def __init__(
         self,
         core: FlightCore,
-        sim: SimLink,
-        simclock: SimClock,
-        watch: SimWatch,
+        sim: SimEnd,
         scheduler: Scheduler,
         stats: LoopStats,
         script: ScriptRunner | None,
         tlog: Any,
         text: Text,
         clock: Clock,
-        realtime: bool,
     ) -> None:
-        self.core, self.sim, self.simclock, self.watch = core, sim, simclock, watch
+        self.core, self.sim, self.simclock, self.watch = core, sim.link, sim.clock, sim.watch
         self.scheduler, self.stats, self.script, self.tlog = scheduler, stats, script, tlog
-        self.text, self.clock, self.realtime = text, clock, realtime
+        self.text, self.clock, self.realtime = text, clock, sim.clock.realtime
         self.last_frame: SensorFrame | None = None
         self._frame_k = 0  # realtime: the tick that read the last frame
 

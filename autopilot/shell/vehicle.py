@@ -40,7 +40,7 @@ from .simclock import SimClock
 from .simlink import SimLink
 from .streams import HEARTBEAT_HZ
 from .telemetry import Builder, Snapshot
-from .tick import SimWatch, Tick
+from .tick import SimEnd, SimWatch, Tick
 from .tlog import TlogWriter, new_log_path
 
 
@@ -78,10 +78,8 @@ class Vehicle:
         watch = SimWatch(self.sim, clock, services.texts.say)
         self.scheduler = self._scheduler(watch)
         script = ScriptRunner(cfg.script, services.commands, services.outbox) if cfg.script else None
-        self.tick = Tick(
-            core, self.sim, simclock, watch, self.scheduler, self.stats, script, self.tlog, services.texts.say, clock,
-            cfg.realtime,
-        )  # fmt: skip
+        sim_end = SimEnd(self.sim, simclock, watch)
+        self.tick = Tick(core, sim_end, self.scheduler, self.stats, script, self.tlog, services.texts.say, clock)
         if not cfg.realtime:
             sel.register(self.sim, selectors.EVENT_READ, self.tick.on_sim_readable)
         for ep in cfg.gcs:
