@@ -22,9 +22,9 @@ Its error poles are the third-order Butterworth pattern of radius ω (``ALT_DOB_
 det(sI − A + L·C) = s³ + (β + l1)s² + (β·l1 + l2)s + l3 = (s + ω)(s² + ω·s + ω²) gives l1 = 2ω − β,
 l2 = 2ω² − β·l1, l3 = ω³. It is the pattern of the steady-state Kalman filter of this model with a random-walk
 disturbance and white barometer noise (ω⁶ = the ratio of their intensities): for the same rejection it passes
-less noise than a triple pole (at 3 rad/s it holds the 1 m/s σ wind to 0.17–0.19 m with 0.09 m/s² of noise on
-the estimate; a triple pole at 4 rad/s, 0.18–0.21 m with 0.14 m/s²). At rest the estimate equals the disturbance
-exactly. It is clamped to ±``limit_mps2`` (``ALT_DOB_MAX``): whatever it believes, it moves the thrust by no more.
+less noise than a triple pole (the measured comparison: docs/paper.md, "Beyond the paper"). At rest the
+estimate equals the disturbance exactly. It is clamped to ±``limit_mps2`` (``ALT_DOB_MAX``): whatever it believes,
+it moves the thrust by no more.
 
 What it learns from:
 - The barometer, not the filter's estimate. The filter is told d̂ (``AltitudeKF.predict``'s ``accel_mps2``), so

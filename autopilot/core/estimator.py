@@ -9,7 +9,7 @@ a small status record; an innovation whose normalised square exceeds the gate is
 
 The equations are filterpy's ``KalmanFilter.predict`` / ``update`` (Joseph form) written out for two
 states and a measurement of the first, in Python floats: numpy's small-matrix calls cost several times more
-per tick, and far more on a cold cache after a realtime sleep (README, Speed). tests/unit/test_estimator.py holds
+per tick, and far more on a cold cache after a realtime sleep (docs/performance.md). tests/unit/test_estimator.py holds
 them to filterpy's numbers, tick by tick, through resets, rejections, missing samples and dt changes.
 """
 
