@@ -71,6 +71,7 @@ nav:
       - Command-line options: reference/cli.md
       - API:
           - Flight core: reference/api/core.md
+          - Flight core parts: reference/api/core-parts.md
           - Wire: reference/api/wire.md
           - Ground-station client: reference/api/client.md
           - Plant: reference/api/plant.md
