@@ -11,6 +11,8 @@ import subprocess
 import sys
 import time
 
+from autopilot.core.model import GRAVITY_MPS2
+
 
 def _waiter(sock: socket.socket, spin_us: int):
     """wait() for ``sock`` to be readable as a lockstep end waits: SpinWait, then poll() (10 s at most)."""
@@ -29,25 +31,14 @@ def _waiter(sock: socket.socket, spin_us: int):
     return wait
 
 
-def _sim_state_at_rest(out, alt_m: float):
-    """SIM_STATE of a vehicle at rest at ``alt_m`` over home (fields by name; zacc = -(accel + g))."""
-    from autopilot.core.model import GRAVITY_MPS2
-    from autopilot.wire.instance import HOME_LAT_DEG, HOME_LON_DEG
-
-    zero = dict.fromkeys(("q2", "q3", "q4", "roll", "pitch", "yaw", "xacc", "yacc", "xgyro", "ygyro", "zgyro"), 0.0)
+def _sim_state_at_rest(out, alt_m: float, home_lat: float, home_lon: float):
+    """SIM_STATE of a vehicle at rest at ``alt_m`` over home: quaternion (1, 0, 0, 0), attitude, x/y acceleration
+    and gyros 0, zacc = -g (accel + g with no acceleration), lat, lon, alt, std devs and vn, ve 0, vd -0.1. Positional,
+    as a pymavlink sim packs it each tick (keyword arguments would cost the ceiling it measures)."""
     return out.sim_state_encode(
-        q1=1.0,
-        zacc=-GRAVITY_MPS2,
-        lat=HOME_LAT_DEG,
-        lon=HOME_LON_DEG,
-        alt=alt_m,
-        std_dev_horz=0.0,
-        std_dev_vert=0.0,
-        vn=0.0,
-        ve=0.0,
-        vd=-0.1,
-        **zero,
-    )
+        1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -GRAVITY_MPS2, 0.0, 0.0, 0.0, home_lat, home_lon, alt_m,
+        0.0, 0.0, 0.0, 0.0, -0.1,
+    )  # fmt: skip
 
 
 def _sim_socket() -> tuple[socket.socket, tuple]:
@@ -67,7 +58,7 @@ def pingpong_sim(steps: int, warmup: int, fast: bool, spin_us: int = 0) -> None:
     os.environ.setdefault("MAVLINK20", "1")
     from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-    from autopilot.wire.instance import SIM_SYSID
+    from autopilot.wire.instance import HOME_LAT_DEG, HOME_LON_DEG, SIM_SYSID
     from autopilot.wire.simlink import SimCodec
 
     out, inp = mavlink.MAVLink(None, srcSystem=SIM_SYSID, srcComponent=1), mavlink.MAVLink(None)
@@ -87,7 +78,7 @@ def pingpong_sim(steps: int, warmup: int, fast: bool, spin_us: int = 0) -> None:
 
     def pymavlink_step(t_ms: int, alt: float, press: float) -> None:
         sp = out.scaled_pressure_encode(t_ms, press, 0.0, 1500)
-        sock.sendto(_sim_state_at_rest(out, alt).pack(out) + sp.pack(out), peer)
+        sock.sendto(_sim_state_at_rest(out, alt, HOME_LAT_DEG, HOME_LON_DEG).pack(out) + sp.pack(out), peer)
         while True:
             msgs = inp.parse_buffer(recv()) or []
             if any(m.get_type() == "HIL_ACTUATOR_CONTROLS" and m.time_usec == t_ms * 1000 for m in msgs):
