@@ -12,6 +12,10 @@ divergence check is the estimation part's (it must reset the filter at once); it
   "Battery low: ..." on entry; arming stays refused.
 - Ground station (``FS_GCS_ENABLE``, timed by the shell on wall time): the mode of :data:`GCS_FS_MODES`; on the
   ground a disarm; already landing, the landing goes on (ArduCopter's FS_OPTIONS "continue if landing").
+- Radio (``FS_THR_ENABLE``): the pilot's stick stream stopped for RC_OVERRIDE_TIME (timed by the shell on wall
+  time, only once a stick was heard): the mode of :data:`THR_FS_MODES` in the modes the stick flies
+  (:data:`STICK_FS_MODES`); GUIDED, AUTO and RTL go on (ArduCopter's FS_OPTIONS "continue in auto" and "continue
+  in guided" as always set: they need no stick), a landing goes on, on the ground a disarm.
 """
 
 from __future__ import annotations
@@ -21,13 +25,18 @@ from typing import NamedTuple
 
 from .estimator import Estimate
 from .events import Events
-from .records import FS_BARO, FS_BATT, FS_EKF, FS_GCS, Failsafe, FlightState, Mode, Severity
+from .records import FS_BARO, FS_BATT, FS_EKF, FS_GCS, FS_RADIO, Failsafe, FlightState, Mode, Severity
 
 # FS_GCS_ENABLE (ArduCopter's values) -> the mode the GCS failsafe flies. 1 RTL, 5 Land, 7 Brake (or Land) as
 # ArduCopter; the others as ArduCopter falls back without the feature they need: 2 (removed in ArduCopter 4.0,
 # converted to 1) and 6 (Auto DO_LAND_START, no mission) -> RTL; 3 SmartRTL or RTL -> RTL and 4 SmartRTL or Land
 # -> Land (no SmartRTL here).
 GCS_FS_MODES = {1: Mode.RTL, 2: Mode.RTL, 3: Mode.RTL, 4: Mode.LAND, 5: Mode.LAND, 6: Mode.RTL, 7: Mode.BRAKE}
+# FS_THR_ENABLE (ArduCopter's values) -> the mode the radio failsafe flies: 1 RTL, 3 Land, 7 Brake (or Land) as
+# ArduCopter; without the features they need, 2 (removed in ArduCopter 4.0, converted to 1), 4 SmartRTL or RTL and
+# 6 Auto DO_LAND_START or RTL -> RTL, 5 SmartRTL or Land -> Land.
+THR_FS_MODES = {1: Mode.RTL, 2: Mode.RTL, 3: Mode.LAND, 4: Mode.RTL, 5: Mode.LAND, 6: Mode.RTL, 7: Mode.BRAKE}
+STICK_FS_MODES = (Mode.ALT_HOLD, Mode.LOITER, Mode.BRAKE)  # the radio failsafe acts here; elsewhere the flight goes on
 BATT_FS_MODES = {1: Mode.LAND, 2: Mode.RTL}  # BATT_FS_LOW_ACT -> the mode flown (any other non-zero value: LAND)
 
 
@@ -103,6 +112,28 @@ class Failsafes:
         if self.bits & FS_GCS:
             self.bits &= ~FS_GCS
             self._events.add(Severity.NOTICE, "GCS regained")
+
+    # -- radio (the pilot's stick) -------------------------------------------------------------------------
+    def radio_lost(self, action: int, armed: bool, state: FlightState, mode: Mode) -> FailsafeAction:
+        """The stick stream stopped; ``action``: FS_THR_ENABLE (:data:`THR_FS_MODES`; 0 off)."""
+        fly = THR_FS_MODES.get(action)
+        if self.bits & FS_RADIO or fly is None:
+            return NONE
+        self.bits |= FS_RADIO
+        if not armed or state == FlightState.ON_GROUND:
+            self._events.add(Severity.CRITICAL, "Radio Failsafe" + (" - Disarming" if armed else ""))
+            return DISARM if armed else NONE
+        if state == FlightState.LANDING or mode not in STICK_FS_MODES:
+            going_on = "Landing" if state == FlightState.LANDING else f"{mode.name} Mode"
+            self._events.add(Severity.CRITICAL, f"Radio Failsafe - Continuing {going_on}")
+            return NONE
+        self._events.add(Severity.CRITICAL, f"Radio Failsafe: {fly.name}")
+        return FailsafeAction(fly)
+
+    def radio_regained(self) -> None:
+        if self.bits & FS_RADIO:
+            self.bits &= ~FS_RADIO
+            self._events.add(Severity.NOTICE, "Radio Failsafe Cleared")
 
     def prearm_failures(self) -> list[str]:
         return ["battery low"] if self.bits & FS_BATT else []

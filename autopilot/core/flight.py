@@ -54,7 +54,7 @@ class FlightCore:
         self.health = SensorHealth(events, p)
         self.estimation = Estimation(events, p, self.model)
         self.pos_control = PosControl(self.model, p)
-        self._steer = Steering(self.pos_control, self.landed, events, p)
+        self._steer = Steering.build(self.pos_control, self.landed, events, p)
         rtl = RtlSequence(self._steer)
         self._runner = MissionRunner(self._steer, rtl)
         self._modes = ModeSelector(self._steer, rtl, self._runner, modes)
@@ -131,10 +131,6 @@ class FlightCore:
     @property
     def failsafes(self) -> Failsafe:
         return self.fs.flags(self.estimation.health().diverged)
-
-    @property
-    def flying(self) -> bool:
-        return self.armed and self.state != FlightState.ON_GROUND
 
     def prearm_failures(self) -> list[str]:
         """Reasons arming is refused, empty when every check passes."""
@@ -265,9 +261,9 @@ class FlightCore:
             return CommandResult(True)
         if self.state != FlightState.ON_GROUND:
             return CommandResult(False, "Arm: not on the ground")
-        failures = [] if force else self.prearm_failures()
+        failures = [] if force else self._modes.current.arm_failures(self.prearm_failures())
         if failures:
-            return CommandResult(False, "PreArm: " + failures[0])
+            return CommandResult(False, failures[0])
         self.armed = True
         self.pos_control.reset_controller()
         self.landed.armed()
@@ -353,12 +349,19 @@ class FlightCore:
         self._events.add(Severity.WARNING, reason)
 
     def gcs_lost(self, action: int) -> None:
-        """GCS heartbeat loss (timed by the shell on wall time). action: FS_GCS_ENABLE, ArduCopter's values
-        (the mode each flies: ``failsafes.GCS_FS_MODES``; 0 off)."""
+        """GCS heartbeat loss (timed by the shell on wall time); action: FS_GCS_ENABLE (failsafes.GCS_FS_MODES)."""
         self._failsafe_action(self.fs.gcs_lost(action, self.armed, self.state))
 
     def gcs_regained(self) -> None:
         self.fs.gcs_regained()
+
+    def pilot_input(self, stick: float | None, time_s: float) -> None:
+        """The throttle stick (0 … 1000; None: released or its stream lost) heard at ``time_s`` (see .pilot)."""
+        self._steer.pilot.hear(stick, time_s)
+        self.fs.radio_regained()
+
+    def pilot_lost(self, action: int) -> None:  # action: FS_THR_ENABLE (failsafes.THR_FS_MODES; 0 off)
+        self._failsafe_action(self.fs.radio_lost(action, self.armed, self.state, self.mode))
 
     # -- missions (AUTO: see .auto) ------------------------------------------------------------------
     def _then(self, mode: Mode | None) -> None:

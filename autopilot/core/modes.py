@@ -8,9 +8,9 @@ Flight modes are ArduCopter's (``ArduCopter/mode.h``, ``mode_*.cpp``), for a veh
 and so is always over home:
 
 - GUIDED (the boot mode): altitude targets from the ground station; the only mode that takes off.
-- ALT_HOLD: holds the altitude it had when entered.
-- LOITER: stops with the reference's acceleration limit (``ALT_ACC_MAX``, ArduCopter's ``PILOT_ACCEL_Z`` is the
-  same 2.5 m/s²) and holds where it stopped.
+- ALT_HOLD: holds the altitude it had when entered; the throttle stick (:mod:`.pilot`) commands the climb rate.
+- LOITER: stops with the reference's acceleration limit (``ALT_ACC_MAX``) and holds where it stopped; the throttle
+  stick commands the climb rate, as in ALT_HOLD (on one axis ArduCopter's LOITER and ALT_HOLD fly the stick alike).
 - BRAKE: stops as hard as ArduCopter's BRAKE does on the vertical axis (``mode_brake.cpp`` sets the position
   controller to ``BRAKE_MODE_DECEL_RATE`` 7.5 m/s² and ``BRAKE_MODE_SPEED_Z`` 2.5 m/s) and holds where it stopped.
   QGroundControl's Pause button selects it.
@@ -33,6 +33,7 @@ from typing import ClassVar
 
 from .auto import MissionRunner
 from .estimator import Estimate
+from .pos_control import MIN_HOLD_ALT_M
 from .records import FlightState, Mode, Severity
 from .reference import ReferenceLimits
 from .rtl import RtlSequence
@@ -77,6 +78,42 @@ class FlightMode:
     def exit(self) -> None:
         """Another mode was selected (or forced: a failsafe, a disarm)."""
 
+    def arm_failures(self, prearm: list[str]) -> list[str]:
+        """Why arming is refused, each with its text: the ``prearm`` failures, then the mode's own arm checks
+        (ArduCopter's ``arm_checks``)."""
+        return ["PreArm: " + reason for reason in prearm]
+
+
+class StickMode(FlightMode):
+    """A mode whose altitude the pilot's throttle stick moves (ArduCopter's ``mode_althold.cpp`` run(): the stick's
+    climb rate, ``get_pilot_desired_climb_rate``, through the shaped path within PILOT_ACCEL_Z). Until a stick is
+    heard it flies what it entered with, as before sticks existed; without one (released, or its stream lost) it
+    holds. The climb stops short of ALT_MAX and the descent at MIN_HOLD_ALT_M (the stick does not land here)."""
+
+    runs = True
+
+    def run(self, est: Estimate, state: FlightState, armed: bool, dt_s: float, home_amsl_m: float) -> Mode | None:
+        steer = self._steer
+        pos = steer.pos
+        if state != FlightState.IN_AIR or (pos.climb_rate_mps is None and not steer.pilot.active):
+            return None
+        p = steer.params
+        climb_mps = steer.pilot.climb_rate_mps(p)
+        if climb_mps:
+            stop_alt_m = pos.stopping_alt_m()
+            if (climb_mps > 0.0 and stop_alt_m >= p["ALT_MAX"]) or (climb_mps < 0.0 and stop_alt_m <= MIN_HOLD_ALT_M):
+                climb_mps = 0.0
+        pos.set_climb_rate(climb_mps, p["PILOT_ACCEL_Z"] / 100.0)  # cm/s/s: ArduCopter's
+        return None
+
+    def exit(self) -> None:
+        self._steer.pos.end_climb_rate()
+
+    def arm_failures(self, prearm: list[str]) -> list[str]:
+        # ArduCopter's AP_Arming_Copter::arm_checks: a stick above the dead zone would climb at once.
+        too_high = ["Arm: Throttle too high"] if self._steer.pilot.too_high(self._steer.params) else []
+        return super().arm_failures(prearm) + too_high
+
 
 class Guided(FlightMode):
     """Altitude targets from the ground station; the boot mode, and the only one that takes off."""
@@ -90,7 +127,7 @@ class Guided(FlightMode):
             stop(self._steer, est)  # ArduCopter's GUIDED starts at the stopping point
 
 
-class AltHold(FlightMode):
+class AltHold(StickMode):
     """Holds the altitude it had when entered."""
 
     mode = Mode.ALT_HOLD
@@ -100,7 +137,7 @@ class AltHold(FlightMode):
             hold(self._steer, est)
 
 
-class Loiter(FlightMode):
+class Loiter(StickMode):
     """Stops with the reference's acceleration limit and holds where it stopped."""
 
     mode = Mode.LOITER

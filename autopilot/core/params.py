@@ -166,6 +166,23 @@ PARAMS: tuple[ParamSpec, ...] = (
         "1: MAV_CMD_INJECT_FAILURE accepted (PX4's SYS_FAILURE_EN); 0: refused",
         integer=True,
     ),
+    # Pilot input (autopilot/core/pilot.py; autopilot/shell/sticks.py): ArduCopter's names, units, defaults and
+    # meanings. THR_DZ is in ArduCopter's PWM microseconds around mid stick, on the 0 ... 1000 throttle scale.
+    _p("THR_DZ", 100, "PWM", 0, 300, "Throttle dead zone around mid stick in ALT_HOLD and LOITER", integer=True),
+    _p("PILOT_SPEED_UP", 250, "cm/s", 50, 500, "Climb rate at full stick in ALT_HOLD and LOITER", integer=True),
+    _p("PILOT_SPEED_DN", 0, "cm/s", 0, 500, "Descent rate at zero throttle stick; 0: PILOT_SPEED_UP", integer=True),
+    _p("PILOT_ACCEL_Z", 250, "cm/s/s", 50, 500, "Vertical acceleration of the stick's climb rate", integer=True),
+    _p("RC_OVERRIDE_TIME", 3.0, "s", -1.0, 120.0, "Stick stream lost after this wall time; -1 never, 0 sticks off"),
+    _p(
+        "FS_THR_ENABLE",
+        1,
+        "",
+        0,
+        7,
+        "Stick lost in ALT_HOLD, LOITER, BRAKE (ArduCopter's values): 0 off, 1 RTL, 3 land, 7 brake; 2 4 6 RTL, 5 land",
+        integer=True,
+    ),
+    _p("SYSID_MYGCS", 255, "", 1, 255, "The ground station in control: sticks only from this system id", integer=True),
 )
 
 PARAM_INDEX: dict[str, int] = {spec.name: i for i, spec in enumerate(PARAMS)}

@@ -27,6 +27,9 @@ class PosControl:
         self.reference = ReferenceGenerator()
         self.controller = AltitudeController(model, _gains(params))
         self.target_alt_m = 0.0
+        # The pilot's climb rate (m/s) and its acceleration limit while a stick flies the path, else None.
+        self.climb_rate_mps: float | None = None
+        self._rate_accel_mps2 = 0.0
         self.configure(model, params)
 
     def configure(self, model: VehicleModel, p: ParamSet) -> None:
@@ -46,7 +49,25 @@ class PosControl:
 
     def set_target(self, alt_m: float) -> None:
         self.target_alt_m = float(alt_m)
+        self.climb_rate_mps = None
         self.reference.set_target(self.target_alt_m)
+
+    def set_climb_rate(self, climb_mps: float, accel_max_mps2: float) -> None:
+        """Fly the path at ``climb_mps`` from now on (the pilot's stick in ALT_HOLD and LOITER), reached within
+        ``accel_max_mps2``; a target set later ends it."""
+        self.climb_rate_mps = climb_mps
+        self._rate_accel_mps2 = accel_max_mps2
+
+    def end_climb_rate(self) -> None:
+        """The stick's mode ends: hold where the path stops (at least MIN_HOLD_ALT_M)."""
+        if self.climb_rate_mps is not None:
+            ref = self.reference  # stopped under the limits its path follows from now on (no jump in the demand)
+            self.set_target(max(stopping_point(ref.alt_m, ref.climb_mps, ref.limits), MIN_HOLD_ALT_M))
+
+    def stopping_alt_m(self) -> float:
+        """Where the path would stop now under the pilot's acceleration (while a stick flies it)."""
+        ref = self.reference
+        return ref.alt_m + ref.climb_mps * abs(ref.climb_mps) / (2.0 * max(self._rate_accel_mps2, 1e-3))
 
     def restart(self, alt_m: float, climb_mps: float = 0.0) -> None:
         """Start the path at the vehicle's state (no jump in the reference)."""
@@ -55,6 +76,7 @@ class PosControl:
     def resume(self, alt_m: float, to_target: bool) -> None:
         """Restart the path at rest at ``alt_m``, heading for the target (``to_target``) or staying there."""
         self.reference.reset(alt_m)
+        self.climb_rate_mps = None
         self.reference.set_target(self.target_alt_m if to_target else alt_m)
 
     def shift(self, step_m: float) -> None:
@@ -97,10 +119,13 @@ class PosControl:
         no floor: a landing, which the land detector ends on the ground) and the motor command for it.
         ``cancel_mps2``: the disturbance to cancel; ``hold_integral`` non-zero: learn nothing (a dead-reckoned
         estimate); ``spool`` (0 … 1): how far a landing has spooled its thrust down to the armed idle."""
+        rate, reference = self.climb_rate_mps, self.reference
         if sink_mps is None:
-            setpoint = self.reference.update(dt_s)
+            if rate is None:
+                setpoint = reference.update(dt_s)
+            else:
+                setpoint = reference.update_rate(rate, self._rate_accel_mps2, dt_s)
         else:
-            reference = self.reference
             reference.alt_m -= sink_mps * dt_s
             reference.target_alt_m = reference.alt_m
             setpoint = new_record(Setpoint, (reference.alt_m, -sink_mps, 0.0))

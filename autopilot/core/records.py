@@ -57,11 +57,12 @@ class Failsafe(IntFlag):
     BARO = 2  # no fresh barometer in flight: dead-reckoning descent
     EKF = 4  # estimator state diverged: reset to the barometer
     BATTERY = 8  # battery low (BATT_LOW_MAH / BATT_LOW_VOLT): BATT_FS_LOW_ACT's action
+    RADIO = 32  # the pilot's stick stream lost (RC_OVERRIDE_TIME, timed by the shell on wall time): FS_THR_ENABLE
 
 
 # Plain ints for the per-tick checks (IntFlag arithmetic builds enum members, which the tick need not pay for).
 FS_GCS, FS_BARO, FS_EKF = int(Failsafe.GCS), int(Failsafe.BARO), int(Failsafe.EKF)
-FS_BATT = int(Failsafe.BATTERY)
+FS_BATT, FS_RADIO = int(Failsafe.BATTERY), int(Failsafe.RADIO)
 
 
 @dataclass(frozen=True)

@@ -106,3 +106,15 @@ class ReferenceGenerator:
         climb = self.climb_mps = climb + accel * dt_s
         self.accel_mps2 = accel
         return new_record(Setpoint, (alt, climb, accel))
+
+    def update_rate(self, climb_mps: float, accel_max_mps2: float, dt_s: float) -> Setpoint:
+        """Advance the path by ``dt_s`` at the climb rate ``climb_mps``, reached within ``accel_max_mps2`` (ArduCopter's
+        ``set_pos_target_z_from_climb_rate_cm``: the rate shaped, the position integrated); the target follows
+        the path, so a later :meth:`update` holds where it is."""
+        climb = self.climb_mps
+        accel = clamp((climb_mps - climb) / dt_s, -accel_max_mps2, accel_max_mps2)
+        alt = self.alt_m = self.alt_m + (climb * dt_s + 0.5 * accel * dt_s * dt_s)
+        climb = self.climb_mps = climb + accel * dt_s
+        self.accel_mps2 = accel
+        self.target_alt_m = alt
+        return new_record(Setpoint, (alt, climb, accel))

@@ -13,6 +13,7 @@ from .estimator import Estimate
 from .events import Events
 from .landed import LandedState
 from .params import ParamSet
+from .pilot import PilotStick
 from .pos_control import PosControl
 from .records import FlightState, Severity
 from .reference import ReferenceLimits
@@ -23,6 +24,12 @@ class Steering(NamedTuple):
     landed: LandedState
     events: Events
     params: ParamSet
+    pilot: PilotStick  # the throttle stick ALT_HOLD and LOITER fly
+
+    @classmethod
+    def build(cls, pos: PosControl, landed: LandedState, events: Events, params: ParamSet) -> Steering:
+        """The bundle with a pilot's stick of its own (none heard yet)."""
+        return cls(pos, landed, events, params, PilotStick())
 
 
 def begin_takeoff(steer: Steering, est: Estimate, alt_m: float) -> None:

@@ -28,6 +28,7 @@ from .mission_store import MissionStore
 from .outbox import Outbox
 from .param_service import ParamService, ParamStore
 from .presence import GcsPresence
+from .sticks import PilotSticks
 from .streams import StreamTables
 from .targets import GuidedTargets
 from .telemetry import Builder, Snapshot
@@ -77,6 +78,7 @@ class Services:
     presence: GcsPresence
     ftp: FtpService
     inbound: Inbound
+    sticks: PilotSticks
 
 
 def param_veto(core: FlightCore) -> Callable[[str, float], tuple[bool, str]]:
@@ -127,14 +129,19 @@ def build_services(
     commands = CommandHandler(core, streams, downlink, ctx.rate_hz, hooks.request_reboot, texts.say, served_elsewhere)
     presence = GcsPresence(core, param_table, ctx.wall_time, hooks.on_gcs_lost)
     ftp = FtpService(param_table, wall_time=ctx.wall_time)
+    # The radio failsafe is reported at once as the GCS failsafe is (a HEARTBEAT showing CRITICAL).
+    sticks = PilotSticks(core, param_table, ctx.sysid, ctx.vehicle_time, ctx.wall_time, hooks.on_gcs_lost)
     handlers = (
         commands.handlers()
         | presence.handlers()
         | GuidedTargets(core, texts.say).handlers()
+        | sticks.handlers()
         | LinkRequests(core, streams, ctx.vehicle_time, texts.say, hooks.set_signing_key).handlers()
         | {"FILE_TRANSFER_PROTOCOL": ftp.handle}
         | dict.fromkeys(MISSION_MESSAGES, missions.handle)
     )
     inbound = Inbound((ctx.sysid, ctx.compid), handlers, param_service.handle, outbox, storage.tlog, ctx.vehicle_time)
     events = Events(core, texts, downlink)
-    return Services(outbox, streams, downlink, texts, events, param_service, missions, commands, presence, ftp, inbound)
+    return Services(
+        outbox, streams, downlink, texts, events, param_service, missions, commands, presence, ftp, inbound, sticks
+    )

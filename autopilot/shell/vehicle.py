@@ -116,6 +116,7 @@ class Vehicle:
                 Task("events", 50.0, 200.0, events.flush),
                 Task("sim-link", 20.0, 200.0, watch.check, WALL),
                 Task("gcs-failsafe", 20.0, 100.0, services.presence.check_link, WALL),
+                Task("stick-failsafe", 20.0, 100.0, services.sticks.check_link, WALL),
                 Task("links", 20.0, 200.0, self.peers.housekeeping, WALL),
                 Task("params", 20.0, 500.0, param_service.poll, WALL),
                 Task("missions", 20.0, 200.0, services.missions.poll, WALL),

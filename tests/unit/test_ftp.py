@@ -101,7 +101,7 @@ def test_burst_download_parses_to_the_parameter_table():
     assert (magic, num, total) == (0x671B, len(PARAMS), len(PARAMS))
     assert [(name, value) for name, value, _ in entries] == table_entries(rig)
     assert all(default is None for _, _, default in entries)
-    assert len(data) <= 3 * 239  # a whole download is a few burst replies (three for the table with fusion)
+    assert len(data) <= 4 * 239  # a whole download is a few burst replies (four for the table with sticks)
     print(f"\nparam.pck: {len(PARAMS)} parameters, {len(data)} bytes")
 
 
