@@ -9,6 +9,9 @@ truth file. The vehicle is paced at a few times real time, so a phase of a few v
 (the client streams at 20 Hz of wall time) and the client's phases end close to where it meant them to."""
 
 import csv
+import json
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -139,3 +142,24 @@ def test_the_stick_lost_for_rc_override_time_gives_fs_thr_enables_action(sitl_fa
     assert c.state.system_status == 5  # MAV_STATE_CRITICAL while the failsafe is active
     c.wait_landed(vehicle_s=60.0)
     assert any("Radio Failsafe: LAND" in text for text in c.state.texts)
+
+
+def test_vtol_gcs_stick_climbs_the_vehicle_and_releases_the_stick(sitl_factory):
+    """``vtol-gcs stick --throttle 1 --for 4`` as a subprocess on the vehicle's second endpoint: the vehicle climbs at
+    about PILOT_SPEED_UP, and the released stick starts no failsafe."""
+    v = sitl_factory(speed=SPEED)
+    c = v.client
+    c.param_set("RC_OVERRIDE_TIME", 1.0)
+    climb_to(c, 6.0)
+    cmd = [sys.executable, "-m", "gcs_scripts", "stick", "--url", f"udpin:127.0.0.1:{v.proc.ports['mavsdk']}",
+           "--mode", "ALT_HOLD", "--throttle", "1", "--for", "4", "--json"]  # fmt: skip
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=120, stdin=subprocess.DEVNULL)
+    out = json.loads(p.stdout)
+    assert p.returncode == 0 and out["ok"], (out, p.stderr)
+    assert out["vehicle_s"] >= 4.0 and out["sent"] > 10
+    assert out["end_alt_m"] - out["start_alt_m"] > 0.6 * 2.5 * 4.0  # 2.5 m/s after a 1 s ramp
+    c.catch_up()
+    alt = c.state.alt_m
+    c.pump(2.0)  # more than RC_OVERRIDE_TIME of wall time after the release
+    c.wait_altitude(alt, 1.5, 3.0, vehicle_s=20.0)  # holds (the climb's stop is within the tolerance)
+    assert c.state.mode == "ALT_HOLD" and not any("Radio Failsafe" in t for t in c.state.texts)
