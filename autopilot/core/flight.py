@@ -58,9 +58,7 @@ class FlightCore:
         rtl = RtlSequence(self._steer)
         self._runner = MissionRunner(self._steer, rtl)
         self._modes = ModeSelector(self._steer, rtl, self._runner, modes)
-        self.armed = False
-        self.time_s = 0.0
-        self.u = 0.0
+        self.armed, self.time_s, self.u = False, 0.0, 0.0
         self._configure()
         self._status_key: tuple | None = None  # what the cached status record was built from (see _status_for)
         self._status: CoreStatus | None = None
@@ -131,6 +129,10 @@ class FlightCore:
     @property
     def failsafes(self) -> Failsafe:
         return self.fs.flags(self.estimation.health().diverged)
+
+    @property
+    def flying(self) -> bool:
+        return self.armed and self.state != FlightState.ON_GROUND
 
     def prearm_failures(self) -> list[str]:
         """Reasons arming is refused, empty when every check passes."""
@@ -355,13 +357,11 @@ class FlightCore:
     def gcs_regained(self) -> None:
         self.fs.gcs_regained()
 
-    def pilot_input(self, stick: float | None, time_s: float) -> None:
-        """The throttle stick (0 … 1000; None: released or its stream lost) heard at ``time_s`` (see .pilot)."""
+    def pilot_input(self, stick: float | None, time_s: float, lost_action: int = 0) -> None:
+        """The throttle stick at ``time_s`` (0 … 1000, None released; see .pilot), or its loss: FS_THR_ENABLE given."""
         self._steer.pilot.hear(stick, time_s)
         self.fs.radio_regained()
-
-    def pilot_lost(self, action: int) -> None:  # action: FS_THR_ENABLE (failsafes.THR_FS_MODES; 0 off)
-        self._failsafe_action(self.fs.radio_lost(action, self.armed, self.state, self.mode))
+        self._failsafe_action(self.fs.radio_lost(lost_action, self.armed, self.state, self.mode))
 
     # -- missions (AUTO: see .auto) ------------------------------------------------------------------
     def _then(self, mode: Mode | None) -> None:

@@ -3,8 +3,8 @@ ALT_HOLD and LOITER fly (ArduCopter's ``Copter::get_pilot_desired_climb_rate``, 
 
 The stick is ArduCopter's throttle ``control_in``: 0 … 1000, mid stick 500. The shell decodes MANUAL_CONTROL and
 RC_CHANNELS_OVERRIDE into it once (:mod:`autopilot.shell.sticks`) and times the stream's loss on wall time; the core
-keeps the value and the vehicle time it arrived, and reads no clock; a stream lost is a release (then the radio
-failsafe, :mod:`.failsafes`).
+keeps the value and the vehicle time it arrived, and reads no clock; a stream lost is a release, with the radio
+failsafe's action (:mod:`.failsafes`).
 
     below the dead zone:  rate = PILOT_SPEED_DN · (stick − (500 − THR_DZ)) / (500 − THR_DZ)      (negative)
     above the dead zone:  rate = PILOT_SPEED_UP · (stick − (500 + THR_DZ)) / (1000 − (500 + THR_DZ))

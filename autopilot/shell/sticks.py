@@ -40,7 +40,7 @@ def stick_of_pwm(pwm_us: int) -> float:
 
 
 class PilotSticks:
-    """Collaborators: the flight core (``pilot_input``, ``pilot_lost``), the parameter table (SYSID_MYGCS,
+    """Collaborators: the flight core (``pilot_input``), the parameter table (SYSID_MYGCS,
     RC_OVERRIDE_TIME, FS_THR_ENABLE), our system id, the two clocks and what to do when the failsafe starts
     (report it at once)."""
 
@@ -83,7 +83,8 @@ class PilotSticks:
         if last is None or timeout_s < 0.0 or (timeout_s and self.wall_time() - last <= timeout_s):
             return
         self.last_stick_wall = None
-        self.core.pilot_input(None, self.vehicle_time())  # no stick from now on (RC_OVERRIDE_TIME 0: overrides off)
-        if timeout_s:
-            self.core.pilot_lost(int(self.param_table["FS_THR_ENABLE"]))
+        # No stick from now on; the radio failsafe decides (none when RC_OVERRIDE_TIME 0 turned overrides off).
+        action = int(self.param_table["FS_THR_ENABLE"]) if timeout_s else 0
+        self.core.pilot_input(None, self.vehicle_time(), lost_action=action)
+        if action:
             self.on_lost()

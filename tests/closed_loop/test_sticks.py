@@ -106,8 +106,7 @@ def test_the_stick_lost_in_loiter_gives_fs_thr_enables_mode(action, mode):
     cl = hovering_in(Mode.LOITER)
     stick(cl, FULL_UP)
     truth_over(cl, 2.0)
-    cl.core.pilot_input(None, cl.core.time_s)  # as the shell reports a lost stream: no stick, then the failsafe
-    cl.core.pilot_lost(action)
+    cl.core.pilot_input(None, cl.core.time_s, lost_action=action)  # as the shell reports a lost stream
     assert cl.core.mode == mode
     assert cl.core.failsafes != 0
     stick(cl, CENTRE)
@@ -117,8 +116,7 @@ def test_the_stick_lost_in_loiter_gives_fs_thr_enables_mode(action, mode):
 def test_the_stick_lost_in_guided_keeps_flying():
     cl = hovering_in(Mode.GUIDED)
     stick(cl, CENTRE)
-    cl.core.pilot_input(None, cl.core.time_s)
-    cl.core.pilot_lost(1)
+    cl.core.pilot_input(None, cl.core.time_s, lost_action=1)
     assert cl.core.mode == Mode.GUIDED and cl.core.failsafes != 0
     _, alt, _ = truth_over(cl, 3.0)
     assert np.ptp(alt) < 0.3

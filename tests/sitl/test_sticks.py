@@ -17,6 +17,8 @@ import numpy as np
 import pytest
 from pymavlink import mavutil
 
+from .test_failsafes import climb_to
+
 pytestmark = pytest.mark.sitl
 
 SPEED = 4.0  # vehicle time per wall second
@@ -44,13 +46,6 @@ def hold_stick(c, send, stick, vehicle_s):
     while c.state.time_s < end:
         send(c, stick)
         c.pump(STREAM_WALL_S)
-
-
-def climb_to(c, alt_m):
-    c.wait_ready()
-    c.arm()
-    c.takeoff(alt_m)
-    c.wait_altitude(alt_m, 0.3, 1.0, vehicle_s=40.0)
 
 
 def stick_changes(tlog):

@@ -24,9 +24,9 @@ class Recording(Rig):
         self.sticks: list[float | None] = []
         fly = self.core.pilot_input
 
-        def record(stick, time_s):
+        def record(stick, time_s, lost_action=0):
             self.sticks.append(stick)
-            fly(stick, time_s)
+            fly(stick, time_s, lost_action)
 
         self.core.pilot_input = record
 
