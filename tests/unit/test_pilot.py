@@ -2,7 +2,10 @@
 sticks: ArduCopter's get_pilot_desired_climb_rate written out with its default parameters, the arm check, the radio
 failsafe's actions by mode."""
 
+import json
 import math
+import subprocess
+import sys
 
 import pytest
 
@@ -11,6 +14,7 @@ from autopilot.core.failsafes import Failsafes
 from autopilot.core.params import ParamSet
 from autopilot.core.pilot import PilotStick, desired_climb_rate_cms
 from autopilot.core.records import FS_RADIO, FlightState, Mode
+from autopilot.core.reference import ReferenceGenerator
 
 pytestmark = pytest.mark.unit
 
@@ -86,3 +90,26 @@ def test_the_radio_failsafe_reports_once_and_clears_when_a_stick_returns():
     texts = [text for _, text in events.drain()]
     assert texts == ["Radio Failsafe: RTL", "Radio Failsafe Cleared"]
     assert not fs.bits & FS_RADIO
+
+
+def test_the_reference_flies_a_climb_rate_within_the_acceleration_and_holds_where_it_stops():
+    ref = ReferenceGenerator()
+    ref.reset(10.0)
+    dt = 0.01
+    climbs = [ref.update_rate(2.0, 2.5, dt).climb_mps for _ in range(200)]
+    assert max(b - a for a, b in zip(climbs, climbs[1:])) <= 2.5 * dt + 1e-12  # PILOT_ACCEL_Z
+    assert climbs[79] == pytest.approx(2.0) and climbs[-1] == pytest.approx(2.0)  # reached after 0.8 s
+    for _ in range(100):
+        ref.update_rate(0.0, 2.5, dt)
+    assert ref.climb_mps == pytest.approx(0.0, abs=1e-9) and ref.target_alt_m == ref.alt_m
+    stopped_at = ref.alt_m
+    for _ in range(100):  # the path then holds with the ordinary law: the target followed it
+        ref.update(dt)
+    assert ref.alt_m == pytest.approx(stopped_at, abs=1e-6)
+
+
+def test_vtol_gcs_stick_without_a_terminal_asks_for_throttle(tmp_path):
+    p = subprocess.run([sys.executable, "-m", "gcs_scripts", "stick", "--json"], capture_output=True, text=True,
+                       stdin=subprocess.DEVNULL, timeout=60, cwd=tmp_path)  # fmt: skip
+    out = json.loads(p.stdout)
+    assert p.returncode == 2 and "--throttle" in out["error"]
