@@ -2,9 +2,9 @@
 sticks: ArduCopter's get_pilot_desired_climb_rate written out with its default parameters, the arm check, the radio
 failsafe's actions by mode."""
 
+import io
 import json
 import math
-import subprocess
 import sys
 
 import pytest
@@ -15,6 +15,7 @@ from autopilot.core.params import ParamSet
 from autopilot.core.pilot import PilotStick, desired_climb_rate_cms
 from autopilot.core.records import FS_RADIO, FlightState, Mode
 from autopilot.core.reference import ReferenceGenerator
+from gcs_scripts import cli
 
 pytestmark = pytest.mark.unit
 
@@ -108,8 +109,8 @@ def test_the_reference_flies_a_climb_rate_within_the_acceleration_and_holds_wher
     assert ref.alt_m == pytest.approx(stopped_at, abs=1e-6)
 
 
-def test_vtol_gcs_stick_without_a_terminal_asks_for_throttle(tmp_path):
-    p = subprocess.run([sys.executable, "-m", "gcs_scripts", "stick", "--json"], capture_output=True, text=True,
-                       stdin=subprocess.DEVNULL, timeout=60, cwd=tmp_path)  # fmt: skip
-    out = json.loads(p.stdout)
-    assert p.returncode == 2 and "--throttle" in out["error"]
+def test_vtol_gcs_stick_without_a_terminal_asks_for_throttle(capsys, monkeypatch):
+    monkeypatch.setattr(sys, "stdin", io.StringIO())  # not a terminal
+    code = cli.main(["stick", "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 2 and not out["ok"] and "--throttle" in out["error"]
