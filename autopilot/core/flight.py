@@ -4,8 +4,8 @@
 inputs and returns a record (DESIGN.md, "Inside the core"):
 
     sensors -> estimation (:mod:`.estimation`) -> failsafes (:mod:`.failsafes`), sensor health (:mod:`.health`)
-    -> landed state (:mod:`.landed`) -> the current flight mode (:mod:`.modes`; RTL :mod:`.rtl`, AUTO :mod:`.auto`)
-    -> position control (:mod:`.pos_control`: reference, PID) -> outputs
+    -> landed state (:mod:`.landed`) -> altitude fence (:mod:`.fence`) -> the current flight mode (:mod:`.modes`;
+    RTL :mod:`.rtl`, AUTO :mod:`.auto`) -> position control (:mod:`.pos_control`: reference, PID) -> outputs
 
 Where a part asks for something beyond itself (a mode change, a disarm) it returns it and the core carries it out
 here. No part reads another's members; the core reads what its parts publish (plain attributes each documents).
@@ -24,6 +24,7 @@ from .estimation import Estimation
 from .estimator import Estimate, EstimatorStatus
 from .events import Events
 from .failsafes import FailsafeAction, Failsafes
+from .fence import Fence
 from .fusion import FusionStatus
 from .health import SensorHealth
 from .hotpath import new_record
@@ -52,15 +53,14 @@ class FlightCore:
         self.landed = LandedState(events)
         self.fs = Failsafes(events)
         self.health = SensorHealth(events, p)
+        self.fence = Fence(events, p)
         self.estimation = Estimation(events, p, self.model)
         self.pos_control = PosControl(self.model, p)
         self._steer = Steering(self.pos_control, self.landed, events, p)
         rtl = RtlSequence(self._steer)
         self._runner = MissionRunner(self._steer, rtl)
         self._modes = ModeSelector(self._steer, rtl, self._runner, modes)
-        self.armed = False
-        self.time_s = 0.0
-        self.u = 0.0
+        self.armed, self.time_s, self.u = False, 0.0, 0.0
         self._configure()
         self._status_key: tuple | None = None  # what the cached status record was built from (see _status_for)
         self._status: CoreStatus | None = None
@@ -73,6 +73,7 @@ class FlightCore:
         p = self.params
         self.model = VehicleModel.from_params(p)
         self.landed.configure(p["DISARM_DELAY"], p["TKOFF_TIMEOUT"], p["LAND_SPEED"] / 100.0)  # cm/s: ArduCopter's
+        self.fence.configure()
         self._params_version = p.version
 
     def _apply_params(self) -> None:
@@ -130,7 +131,7 @@ class FlightCore:
 
     @property
     def failsafes(self) -> Failsafe:
-        return self.fs.flags(self.estimation.health().diverged)
+        return self.fs.flags(self.estimation.health().diverged) | self.fence.bits
 
     @property
     def flying(self) -> bool:
@@ -141,7 +142,7 @@ class FlightCore:
         reasons = self.estimation.prearm_failures(self.time_s)
         if not self._modes.current.allows_arming:
             reasons.append(f"mode {self._modes.name()} is not armable")
-        return reasons + self.fs.prearm_failures() + self.health.prearm_failures()
+        return reasons + self.fs.prearm_failures() + self.health.prearm_failures() + self.fence.prearm_failures()
 
     def status(self) -> CoreStatus:
         """The status record as it is now."""
@@ -150,15 +151,15 @@ class FlightCore:
 
     def _status_for(self, fresh: bool, zeroed: bool, converged: bool, rejected: int, diverged: bool) -> CoreStatus:
         """The status record for the current barometer freshness and estimator health. Its inputs change rarely (a
-        failsafe, the baro zeroed, a mode, a rejected sample, the GPS fix, a parameter), so it is rebuilt only when
-        one of them did: a tick pays for a comparison only."""
-        gps_fix = self.health.gps_fix_type
-        key = (self.fs.bits, diverged, zeroed, fresh, converged, self._modes.mode, rejected, self.model, gps_fix,
-               self._params_version)  # fmt: skip
+        failsafe or fence breach, the baro zeroed, a mode, a rejected sample, the GPS fix, a parameter), so it is
+        rebuilt only when one of them did: a tick pays for a comparison only."""
+        gps_fix, fence = self.health.gps_fix_type, self.fence.bits
+        key = (self.fs.bits | fence, diverged, zeroed, fresh, converged, self._modes.mode, rejected, self.model,
+               gps_fix, self._params_version)  # fmt: skip
         st = self._status
         if key != self._status_key or st is None:
             self._status_key = key
-            st = self._status = CoreStatus(self.fs.flags(diverged), tuple(self.prearm_failures()), zeroed,
+            st = self._status = CoreStatus(self.fs.flags(diverged) | fence, tuple(self.prearm_failures()), zeroed,
                                            self.estimation.home_amsl_m(), self.model.u_max, converged, rejected,
                                            gps_fix, self.health.gps_healthy)  # fmt: skip
         return st
@@ -201,6 +202,8 @@ class FlightCore:
                                 airborne)  # fmt: skip
             if act is not NOTHING:
                 self._landed_action(act)
+        if self.fence.enabled:
+            self._failsafe_action(self.fence.check(est.alt_m, self.armed, landed.state))
         current = self._modes.current
         if current.runs:
             self._then(current.run(est, landed.state, self.armed, dt_s, home))
@@ -245,10 +248,11 @@ class FlightCore:
             start_landing(self._steer, est)
 
     def _failsafe_action(self, act: FailsafeAction) -> None:
-        """Carry out what a failsafe asked for."""
+        """Carry out what a failsafe or fence breach asked for; a mode refused: LAND, as ArduCopter ("RTL or Land")."""
         if act.disarm:
             self._disarm("Disarming motors")
-        self._then(act.mode)
+        if act.mode is not None and not self._select(act.mode).ok:
+            self._select(Mode.LAND)
 
     def _landed_action(self, act: LandedAction) -> None:
         """Carry out what the landed state asked for."""
@@ -283,8 +287,7 @@ class FlightCore:
         return CommandResult(True)
 
     def _disarm(self, text: str) -> None:
-        self.armed = False
-        self.u = 0.0
+        self.armed, self.u = False, 0.0
         self.landed.set_state(FlightState.ON_GROUND)
         self.pos_control.reset_controller()
         if self._modes.current.lands:  # landed: back to the armable boot mode
@@ -295,7 +298,7 @@ class FlightCore:
         """Take off to ``alt_m`` above home (None, NaN or 0: TKOFF_ALT)."""
         if alt_m is None or (isinstance(alt_m, float) and math.isnan(alt_m)) or alt_m == 0.0:
             alt_m = self.params["TKOFF_ALT"]
-        bad = alt_refusal(alt_m, self.params["ALT_MAX"])
+        bad = alt_refusal(alt_m, self.params["ALT_MAX"]) or self.fence.target_refusal(alt_m)
         if bad:
             return CommandResult(False, "Takeoff: " + bad)
         if not self.armed:
@@ -309,7 +312,7 @@ class FlightCore:
 
     def set_target_alt(self, alt_m: float) -> CommandResult:
         """Change the altitude target (GUIDED, in the air)."""
-        bad = alt_refusal(alt_m, self.params["ALT_MAX"])
+        bad = alt_refusal(alt_m, self.params["ALT_MAX"]) or self.fence.target_refusal(alt_m)
         if bad:
             return CommandResult(False, bad)
         if self.mode != Mode.GUIDED:

@@ -166,6 +166,29 @@ PARAMS: tuple[ParamSpec, ...] = (
         "1: MAV_CMD_INJECT_FAILURE accepted (PX4's SYS_FAILURE_EN); 0: refused",
         integer=True,
     ),
+    # The altitude fence (autopilot/core/fence.py): ArduCopter's AC_Fence parameters, meanings, defaults and units.
+    _p("FENCE_ENABLE", 0, "", 0, 1, "1: the fences of FENCE_TYPE are on (ArduCopter's); 0: off", integer=True),
+    _p(
+        "FENCE_TYPE",
+        7,
+        "",
+        0,
+        15,
+        "Fences, a bitmask: 1 max altitude, 2 circle, 4 polygon, 8 min altitude (only 1 and 8 can be breached here)",
+        integer=True,
+    ),
+    _p("FENCE_ALT_MAX", 100.0, "m", 10.0, 1000.0, "Fence ceiling above home: at or above it the fence is breached"),
+    _p("FENCE_ALT_MIN", -10.0, "m", -100.0, 100.0, "Fence floor above home, on once FENCE_MARGIN above it"),
+    _p("FENCE_MARGIN", 2.0, "m", 1.0, 10.0, "Distance kept from the fence: RTL returns this far under the ceiling"),
+    _p(
+        "FENCE_ACTION",
+        1,
+        "",
+        0,
+        5,
+        "Breach action (ArduCopter's): 0 report only, 1 RTL or land, 2 land, 3 RTL or land, 4 brake or land, 5 land",
+        integer=True,
+    ),
 )
 
 PARAM_INDEX: dict[str, int] = {spec.name: i for i, spec in enumerate(PARAMS)}

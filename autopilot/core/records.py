@@ -50,18 +50,20 @@ class Severity(IntEnum):
 
 
 class Failsafe(IntFlag):
-    """Active failsafes (DESIGN.md section 5): shown as HEARTBEAT ``system_status`` CRITICAL by the shell."""
+    """Active failsafes (DESIGN.md section 5): shown as HEARTBEAT ``system_status`` CRITICAL by the shell, but for
+    FENCE (ArduCopter's ``any_failsafe_triggered`` leaves the fence out; SYS_STATUS's geofence bit shows it)."""
 
     NONE = 0
     GCS = 1  # ground-station heartbeats lost (timed by the shell on wall time)
     BARO = 2  # no fresh barometer in flight: dead-reckoning descent
     EKF = 4  # estimator state diverged: reset to the barometer
     BATTERY = 8  # battery low (BATT_LOW_MAH / BATT_LOW_VOLT): BATT_FS_LOW_ACT's action
+    FENCE = 16  # an altitude fence breached (autopilot/core/fence.py): FENCE_ACTION's action
 
 
 # Plain ints for the per-tick checks (IntFlag arithmetic builds enum members, which the tick need not pay for).
 FS_GCS, FS_BARO, FS_EKF = int(Failsafe.GCS), int(Failsafe.BARO), int(Failsafe.EKF)
-FS_BATT = int(Failsafe.BATTERY)
+FS_BATT, FS_FENCE = int(Failsafe.BATTERY), int(Failsafe.FENCE)
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,7 @@ The vehicle has only a vertical axis and so is always over home: no return leg. 
 it (else returns at the altitude where it can stop), loiters ``RTL_LOIT_TIME`` there, then descends and lands as
 LAND does (the LANDING flight state; the sequence is done once the descent starts). ArduCopter's ``RTL_CONE_SLOPE``
 would limit the climb right over home to 2.5 m; it is not offered here (as if 0), so RTL always climbs to
-``RTL_ALT``.
+``RTL_ALT``. With the altitude fence's ceiling on it returns no higher than ``FENCE_ALT_MAX - FENCE_MARGIN``.
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ from __future__ import annotations
 from enum import IntEnum
 
 from .estimator import Estimate
+from .fence import safe_ceiling_m
 from .records import FlightState, Severity
 from .steering import Steering, start_landing, stop
 
@@ -40,7 +41,8 @@ class RtlSequence:
         """Begin the return from the estimated state; returns the return altitude (m above home)."""
         steer, p = self._steer, self._steer.params
         stop(steer, est)  # the return altitude is at least where the vehicle can stop
-        return_alt_m = min(max(steer.pos.target(), p["RTL_ALT"] / 100.0), p["ALT_MAX"])  # cm
+        # RTL_ALT in cm (ArduCopter's); no higher than the fence's ceiling less its margin (as mode_rtl.cpp)
+        return_alt_m = min(max(steer.pos.target(), p["RTL_ALT"] / 100.0), p["ALT_MAX"], safe_ceiling_m(p))
         steer.pos.set_target(return_alt_m)
         self.phase = CLIMB
         self._timer_s = 0.0

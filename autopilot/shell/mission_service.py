@@ -4,9 +4,10 @@ Spec: https://mavlink.io/en/services/mission.html ("Mission Protocol"); section 
 where the spec leaves a choice follows ArduPilot's ``MissionItemProtocol`` (libraries/GCS_MAVLink): one upload at a
 time per vehicle, owned by the ground station (sysid, compid) that sent MISSION_COUNT; the vehicle asks for each
 item, re-asks after ``REQUEST_RESEND_S`` of silence and gives the upload up (MAV_MISSION_OPERATION_CANCELLED) after
-``UPLOAD_TIMEOUT_S`` without a new item. Items are checked as they arrive (:func:`~autopilot.core.mission.check_item`),
-so an upload fails at the first bad item with its own MAV_MISSION_RESULT, and only a complete upload replaces the
-mission: a failed, cancelled or timed-out one leaves the previous mission as it was.
+``UPLOAD_TIMEOUT_S`` without a new item. Items are checked as they arrive (:func:`~autopilot.core.mission.check_item`,
+and :func:`~autopilot.core.fence.item_check` against the altitude fence's ceiling), so an upload fails at the first
+bad item with its own MAV_MISSION_RESULT, and only a complete upload replaces the mission: a failed, cancelled or
+timed-out one leaves the previous mission as it was.
 
 Geofence (1) and rally points (2) are not served: their lists are empty, their uploads and clears UNSUPPORTED, as
 is every other mission_type. Socket-free like :class:`~.param_service.ParamService`: answers go out through the
@@ -22,6 +23,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+from autopilot.core.fence import item_check as fence_item_check
 from autopilot.core.mission import ACCEPTED, Check, Mission, MissionItem, MissionState, Result, check_count, check_item
 from autopilot.core.params import ParamSet
 from autopilot.wire.dialect import MAV
@@ -196,6 +198,8 @@ class MissionService:
         item, check = _item_of(msg, legacy)
         if check.ok:
             check = check_item(item, up.count, self.params["ALT_MAX"])
+        if check.ok:  # above the altitude fence's ceiling: refused now rather than breached in flight
+            check = fence_item_check(item, self.params, self.core.home_amsl_m)
         if not check.ok:
             self._upload = None
             self._ack(reply, sender, check.result)

@@ -53,12 +53,12 @@ def by_name(cls: Any, **fields: Any) -> tuple:
 
 
 def system_status(out: CoreOutputs, identity: Identity) -> int:
-    """HEARTBEAT.system_status: CRITICAL in a failsafe, BOOT until the barometer is zeroed; then, as ArduCopter
-    (DESIGN.md section 5), ACTIVE in the air (TAKEOFF, IN_AIR, LANDING) and STANDBY on the ground, armed or not:
-    QGroundControl's "flying" is armed and ACTIVE, CRITICAL or EMERGENCY, and it offers Takeoff only when not
-    flying. Generic: ACTIVE whenever armed, as before there was a choice."""
+    """HEARTBEAT.system_status: CRITICAL in a failsafe (a fence breach aside, as ArduCopter), BOOT until the
+    barometer is zeroed; then, as ArduCopter (DESIGN.md section 5), ACTIVE in the air (TAKEOFF, IN_AIR, LANDING) and
+    STANDBY on the ground, armed or not: QGroundControl's "flying" is armed and ACTIVE, CRITICAL or EMERGENCY, and
+    it offers Takeoff only when not flying. Generic: ACTIVE whenever armed, as before there was a choice."""
     status = out.status
-    if status.failsafes:
+    if status.failsafes & ~Failsafe.FENCE:
         return MAV.MAV_STATE_CRITICAL
     if not status.baro_zeroed:
         return MAV.MAV_STATE_BOOT
@@ -75,7 +75,9 @@ class Builder:
     framer (:class:`~autopilot.wire.framing.WireSpec`); ``build(name, snap)`` gives the message object (None for a
     name we do not build). SIM_STATE is the sim's frame as received. ``identity`` sets HEARTBEAT's autopilot and
     system_status rule and AUTOPILOT_VERSION's fields; ``capabilities`` (AUTOPILOT_VERSION's bits, see
-    :func:`~.identity.capabilities`) comes from the composition root, which knows the services it built."""
+    :func:`~.identity.capabilities`) comes from the composition root, which knows the services it built; ``fence``
+    says whether the altitude fence is (present, enabled) for SYS_STATUS's geofence bit (the core's
+    ``Fence.sys_status``; None: no fence)."""
 
     def __init__(
         self,
@@ -83,8 +85,10 @@ class Builder:
         identity: Identity = DEFAULT_IDENTITY,
         capabilities: int | None = None,
         unix_time: Callable[[], float] = time.time,
+        fence: Callable[[], tuple[bool, bool]] | None = None,
     ) -> None:
         self.sysid = sysid
+        self.fence = fence
         self.identity = identity
         self.capabilities = served_capabilities(identity) if capabilities is None else capabilities
         self.unix_time = unix_time  # SYSTEM_TIME carries the host's calendar time
@@ -137,25 +141,27 @@ class Builder:
         identity = self.identity
         return (MAV.MAV_TYPE_QUADROTOR, identity.mav_autopilot, base, int(out.mode), system_status(out, identity), 3)
 
-    @staticmethod
-    def _sys_status(snap: Snapshot) -> tuple:
+    def _sys_status(self, snap: Snapshot) -> tuple:
         out, st = snap.out, snap.stats
         status = out.status
-        # No geofence: reported "not breached" (healthy, not present), as ArduPilot does; MAVProxy says
-        # "fence breach" when the bit is clear.
-        healthy = SENSORS | MAV.MAV_SYS_STATUS_GEOFENCE
+        healthy = SENSORS
         if not out.baro_fresh or status.failsafes & Failsafe.BARO:
             healthy &= ~MAV.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
-        if status.failsafes & ~Failsafe.BATTERY:  # a low battery is the battery's bit (below), not control's
+        if status.failsafes & ~(Failsafe.BATTERY | Failsafe.FENCE):  # those have their own bits
             healthy &= ~MAV.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
         if status.prearm_failures:
             healthy &= ~MAV.MAV_SYS_STATUS_PREARM_CHECK
         extra_present, extra_healthy = power.sensor_bits(out)  # GPS and battery
+        fence_present, fence_enabled = self.fence() if self.fence is not None else (False, False)
+        # The geofence bit as AC_Fence's sys_status_*: healthy unless breached, so also with no fence (MAVProxy says
+        # "fence breach" when the bit is clear).
+        if not status.failsafes & Failsafe.FENCE:
+            extra_healthy |= MAV.MAV_SYS_STATUS_GEOFENCE
         voltage_mv, current_ca, remaining_pct = power.sys_status_battery(out)
         return by_name(
             MAV.MAVLink_sys_status_message,
-            onboard_control_sensors_present=SENSORS | extra_present,
-            onboard_control_sensors_enabled=SENSORS | extra_present,
+            onboard_control_sensors_present=SENSORS | extra_present | (MAV.MAV_SYS_STATUS_GEOFENCE * fence_present),
+            onboard_control_sensors_enabled=SENSORS | extra_present | (MAV.MAV_SYS_STATUS_GEOFENCE * fence_enabled),
             onboard_control_sensors_health=healthy | extra_healthy,
             load=st.load_permille(),
             voltage_battery=voltage_mv,

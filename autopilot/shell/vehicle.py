@@ -98,7 +98,8 @@ class Vehicle:
         )
         mission_store = MissionStore(Path(cfg.state_dir) / "missions.json") if cfg.state_dir else None
         # AUTOPILOT_VERSION's capability bits say what is served: MAVLink FTP and the mission protocol.
-        builder = Builder(self.sysid, cfg.identity, capabilities(cfg.identity, ftp=True, mission=True))
+        builder = Builder(self.sysid, cfg.identity, capabilities(cfg.identity, ftp=True, mission=True),
+                          fence=self.core.fence.sys_status)  # fmt: skip
         storage = Storage(self.store, mission_store, self.tlog)
         return build_services(
             self.core, self.param_table, ctx, self.mav, self.links, builder, self.snapshot, hooks, storage

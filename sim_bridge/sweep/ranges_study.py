@@ -43,6 +43,7 @@ DEMO_CRITERIA = {  # gcs_scripts/commands/analyze.py Criteria, what `vtol-gcs de
     "landed_disarmed": ">= 1",
 }
 MODEL_LINK = {"VEH_MASS": "sim.mass", "VEH_KU": "sim.ku", "VEH_DRAG": "sim.drag"}
+FENCE_WHY = "the fence acts only with FENCE_ENABLE 1 (flown) and a breach: tests/closed_loop/test_fence.py"
 NOT_FLOWN = {
     "ALT_MAX": "a limit on targets: below the takeoff altitude the takeoff is refused, as it should be",
     "TKOFF_ALT": "the flight's takeoff gives its altitude",
@@ -56,6 +57,11 @@ NOT_FLOWN = {
     "BATT_LOW_VOLT": "no battery in the lean loop",
     "BATT_LOW_TIMER": "no battery in the lean loop",
     "BATT_FS_LOW_ACT": "no battery in the lean loop",
+    "FENCE_TYPE": FENCE_WHY,
+    "FENCE_ALT_MAX": FENCE_WHY,
+    "FENCE_ALT_MIN": FENCE_WHY,
+    "FENCE_MARGIN": FENCE_WHY,
+    "FENCE_ACTION": FENCE_WHY,
 }
 
 # Flown, found narrower, and kept wider on purpose (autopilot/core/params.py says so too)

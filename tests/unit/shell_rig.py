@@ -102,7 +102,7 @@ class Rig:
         hooks = Hooks(
             self.reboots.append, self._set_key, self._on_gcs_lost, lambda *failure: self.failures.append(failure)
         )
-        builder = Builder(SYSID, unix_time=lambda: 1.7e9)
+        builder = Builder(SYSID, unix_time=lambda: 1.7e9, fence=core.fence.sys_status)
         self.services = s = build_services(core, self.params, ctx, self.mav, self.links, builder, self.snapshot, hooks)
         self.streams, self.outbox, self.downlink = s.streams, s.outbox, s.downlink
         self.commands, self.param_service, self.missions, self.ftp = s.commands, s.param_service, s.missions, s.ftp

@@ -93,7 +93,11 @@ def test_sys_status_carries_the_loop_counters_in_their_fields():
     msg = rig.downlink.build("SYS_STATUS")
     assert (msg.errors_count1, msg.errors_count2, msg.errors_count3) == (3, 4, 5)
     assert msg.errors_count4 == rig.core.status().est_rejected
-    assert msg.onboard_control_sensors_present == msg.onboard_control_sensors_enabled
+    # Every sensor present is enabled but the geofence: ArduCopter's defaults configure it (FENCE_TYPE 7) and leave
+    # it off (FENCE_ENABLE 0), so it is present, healthy and not enabled.
+    fence = MAV.MAV_SYS_STATUS_GEOFENCE
+    assert msg.onboard_control_sensors_present & ~fence == msg.onboard_control_sensors_enabled
+    assert msg.onboard_control_sensors_present & fence and msg.onboard_control_sensors_health & fence
 
 
 # -- the inbound router ----------------------------------------------------------------------------------------
