@@ -6,6 +6,9 @@ A command is a module of :mod:`gcs_scripts.commands` with ``NAME``, ``HELP``, ``
 ``--json`` stdout carries exactly one JSON object, success or failure. pymavlink prints some notices on stdout,
 so while a command runs stdout is redirected to stderr and only the command's own output reaches the real stdout.
 
+A command that waits for a vehicle says so on stderr before it starts waiting (:func:`waiting`: what it waits for,
+where, and that it gives up at ``--timeout``), also with ``--json``, whose promise is about stdout.
+
 Exit codes: 0 success, 1 the command failed (refused, timed out, criteria not met), 2 bad usage,
 3 no vehicle (nothing answered within ``--timeout``), 130 interrupted. This module alone maps failures to them
 (:func:`describe_failure`): the client and the procedures raise their own errors, which carry what happened as
@@ -121,6 +124,8 @@ class Context:
 
     def vehicle(self) -> VehicleClient:
         if self._client is None:
+            check_url(self.args.url)
+            waiting(self, f"a vehicle heartbeat on {self.args.url}")
             self._client = connect(self.args.url, self.deadline)
         return self._client
 
@@ -181,6 +186,13 @@ def finite_float(text: str) -> float:
 
 
 # -- connecting -------------------------------------------------------------------------------------------
+def waiting(ctx: Context, what: str) -> None:
+    """Say on stderr, as a wait starts, what the command waits for and where, and when it gives up."""
+    ctx.progress.done()
+    ctx.err.write(f"vtol-gcs {ctx.name}: waiting for {what} (gives up at --timeout {ctx.deadline.seconds:g} s) ...\n")
+    ctx.err.flush()
+
+
 def check_url(url: str) -> None:
     """A ``--url`` the tools can use (``SCHEME:HOST:PORT``), or :class:`UsageError`."""
     if not url.startswith(URL_SCHEMES):

@@ -265,9 +265,11 @@ def _fly_vehicle(
     a = ctx.args
     flight, error = {}, None
     try:
+        cli_support.waiting(ctx, f"vtol-sitl to start a vehicle (its output: {vehicle.launcher_log})")
         vehicle.wait_started(ctx.deadline)
         if not ctx.json:
             ctx.err.write(f"demo: vehicle instance {vehicle.instance} (sysid {vehicle.sysid}), {intro}\n")
+        cli_support.waiting(ctx, f"a heartbeat from the demo vehicle on {vehicle.url}")
         client = connect(vehicle, ctx.deadline)
         try:
             flight = fly_mission(client, ctx, items) if items else fly(client, ctx, a.alt, a.hold, a.band)
