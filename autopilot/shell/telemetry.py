@@ -288,7 +288,7 @@ class Builder:
         st = snap.out.est_status
         flags = (
             MAV.ESTIMATOR_VELOCITY_VERT | MAV.ESTIMATOR_POS_VERT_ABS | MAV.ESTIMATOR_POS_VERT_AGL if est.valid else 0
-        )
+        ) | fusion.horizontal_flags(snap.out)
         ratio = float(st.test_ratio) if st is not None and math.isfinite(st.test_ratio) else 0.0
         innov = float(st.innovation_m) if st is not None and math.isfinite(st.innovation_m) else 0.0
         # vel_ratio: innovation in metres (our one aiding source); pos_vert_ratio: gate test ratio.

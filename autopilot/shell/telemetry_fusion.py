@@ -9,6 +9,10 @@ flags VELOCITY_VERT and POS_VERT_ABS while the filter is valid, POS_VERT_AGL whi
 GPS_GLITCH while the GPS altitude fails its gate. EKF_STATUS_REPORT (ArduPilot's NavEKF3 ``send_status_report``):
 the variances are square roots of test ratios (1 at the gate), ``pos_vert_variance`` the height's,
 ``terrain_alt_variance`` the rangefinder's, with the matching EKF_* flags.
+
+Both carry the horizontal position's flags (:func:`horizontal_flags`): MAVSDK 4.x takes ``is_local_position_ok``
+and ``is_global_position_ok`` from EKF_STATUS_REPORT's EKF_POS_HORIZ_REL / EKF_POS_HORIZ_ABS when an ArduPilot
+sends it (MAVSDK 3.x from SYS_STATUS's GPS bit), as DroneKit judges a GPS position by the EKF's flags.
 """
 
 from __future__ import annotations
@@ -19,6 +23,19 @@ from autopilot.core.records import CoreOutputs
 from autopilot.wire import units
 from autopilot.wire.dialect import MAV
 from autopilot.wire.simlink import RNG_ORIENT_DOWN
+
+# The horizontal position's bits, the same in EKF_STATUS_FLAGS and ESTIMATOR_STATUS_FLAGS (common.xml).
+HORIZ_REL = MAV.EKF_POS_HORIZ_REL | MAV.EKF_PRED_POS_HORIZ_REL
+HORIZ_ABS = MAV.EKF_POS_HORIZ_ABS | MAV.EKF_PRED_POS_HORIZ_ABS
+
+
+def horizontal_flags(out: CoreOutputs) -> int:
+    """The vehicle has no horizontal axis and stays over home: its position relative to home is known while the
+    estimate is valid, and its absolute one once the GPS has a 3D fix (the rule of SYS_STATUS's GPS bit, so both
+    MAVSDK generations agree)."""
+    if not out.estimate.valid:
+        return 0
+    return HORIZ_REL | (HORIZ_ABS if out.status.gps_healthy else 0)
 
 
 def _ratio(value: float) -> float:
@@ -41,6 +58,7 @@ def estimator_status(time_s: float, out: CoreOutputs) -> tuple | None:
         return None  # the barometer-only record (telemetry.py)
     height, hagl, agl, glitch = _height_ratio(out)
     flags = MAV.ESTIMATOR_VELOCITY_VERT | MAV.ESTIMATOR_POS_VERT_ABS if out.estimate.valid else 0
+    flags |= horizontal_flags(out)
     if agl:
         flags |= MAV.ESTIMATOR_POS_VERT_AGL
     if glitch:
@@ -52,7 +70,7 @@ def estimator_status(time_s: float, out: CoreOutputs) -> tuple | None:
 def ekf_status_report(out: CoreOutputs) -> tuple | None:
     """EKF_STATUS_REPORT; without fusion, the barometer's test ratio alone."""
     est = out.estimate
-    flags = MAV.EKF_VELOCITY_VERT | MAV.EKF_POS_VERT_ABS if est.valid else MAV.EKF_UNINITIALIZED
+    flags = MAV.EKF_VELOCITY_VERT | MAV.EKF_POS_VERT_ABS | horizontal_flags(out) if est.valid else MAV.EKF_UNINITIALIZED
     if out.fusion is None or not math.isfinite(out.fusion.bias_m):
         st = out.est_status
         height = _ratio(st.test_ratio) if st is not None else 0.0
