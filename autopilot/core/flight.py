@@ -1,16 +1,14 @@
-"""The transport-agnostic flight core: one ``step(inputs, dt_s) -> outputs`` for every runner.
-
-:class:`FlightCore` owns its parts and calls them in order each tick; each part keeps its own state, takes explicit
-inputs and returns a record (DESIGN.md, "Inside the core"):
+"""The transport-agnostic flight core: one ``step(inputs, dt_s) -> outputs`` for every runner (the MAVLink shell,
+the in-process runner); nothing here reads a clock. :class:`FlightCore` owns its parts and calls them in order each
+tick; each keeps its own state, takes explicit inputs and returns a record (docs/architecture.md):
 
     sensors -> estimation (:mod:`.estimation`) -> failsafes (:mod:`.failsafes`), sensor health (:mod:`.health`)
-    -> landed state (:mod:`.landed`) -> the current flight mode (:mod:`.modes`; RTL :mod:`.rtl`, AUTO :mod:`.auto`)
-    -> position control (:mod:`.pos_control`: reference, PID) -> outputs
+    -> landed state (:mod:`.landed`) -> altitude fence (:mod:`.fence`) -> the current flight mode (:mod:`.modes`;
+    RTL :mod:`.rtl`, AUTO :mod:`.auto`) -> position control (:mod:`.pos_control`: reference, PID) -> outputs
 
-Where a part asks for something beyond itself (a mode change, a disarm) it returns it and the core carries it out
-here. No part reads another's members; the core reads what its parts publish (plain attributes each documents).
-The MAVLink shell and the in-process runner both call it; nothing here reads a clock. Commands return a
-:class:`CommandResult`; refusals say why. Events (for STATUSTEXT) are queued.
+A part that asks for more (a mode change, a disarm) returns it and the core carries it out; no part reads another's
+members (the core reads what its parts publish). Commands return a :class:`CommandResult` (refusals say why);
+events (for STATUSTEXT) are queued.
 """
 
 from __future__ import annotations
@@ -24,6 +22,7 @@ from .estimation import Estimation
 from .estimator import Estimate, EstimatorStatus
 from .events import Events
 from .failsafes import FailsafeAction, Failsafes
+from .fence import Fence
 from .fusion import FusionStatus
 from .health import SensorHealth
 from .hotpath import new_record
@@ -52,6 +51,7 @@ class FlightCore:
         self.landed = LandedState(events)
         self.fs = Failsafes(events)
         self.health = SensorHealth(events, p)
+        self.fence = Fence(events, p)
         self.estimation = Estimation(events, p, self.model)
         self.pos_control = PosControl(self.model, p)
         self._steer = Steering.build(self.pos_control, self.landed, events, p)
@@ -71,6 +71,7 @@ class FlightCore:
         p = self.params
         self.model = VehicleModel.from_params(p)
         self.landed.configure(p["DISARM_DELAY"], p["TKOFF_TIMEOUT"], p["LAND_SPEED"] / 100.0)  # cm/s: ArduCopter's
+        self.fence.configure()
         self._params_version = p.version
 
     def _apply_params(self) -> None:
@@ -128,7 +129,7 @@ class FlightCore:
 
     @property
     def failsafes(self) -> Failsafe:
-        return self.fs.flags(self.estimation.health().diverged)
+        return self.fs.flags(self.estimation.health().diverged) | self.fence.bits
 
     @property
     def flying(self) -> bool:
@@ -139,7 +140,7 @@ class FlightCore:
         reasons = self.estimation.prearm_failures(self.time_s)
         if not self._modes.current.allows_arming:
             reasons.append(f"mode {self._modes.name()} is not armable")
-        return reasons + self.fs.prearm_failures() + self.health.prearm_failures()
+        return reasons + self.fs.prearm_failures() + self.health.prearm_failures() + self.fence.prearm_failures()
 
     def status(self) -> CoreStatus:
         """The status record as it is now."""
@@ -147,16 +148,15 @@ class FlightCore:
         return self._status_for(self.baro_fresh, h.baro_zeroed, h.converged, h.rejected, h.diverged)
 
     def _status_for(self, fresh: bool, zeroed: bool, converged: bool, rejected: int, diverged: bool) -> CoreStatus:
-        """The status record for the current barometer freshness and estimator health. Its inputs change rarely (a
-        failsafe, the baro zeroed, a mode, a rejected sample, the GPS fix, a parameter), so it is rebuilt only when
-        one of them did: a tick pays for a comparison only."""
-        gps_fix = self.health.gps_fix_type
-        key = (self.fs.bits, diverged, zeroed, fresh, converged, self._modes.mode, rejected, self.model, gps_fix,
-               self._params_version)  # fmt: skip
+        """The status record now. Its inputs change rarely (a failsafe or fence breach, the baro zeroed, a mode, a
+        rejected sample, the GPS fix, a parameter): rebuilt only when one did, a tick pays for a comparison."""
+        gps_fix, fence = self.health.gps_fix_type, self.fence.bits
+        key = (self.fs.bits | fence, diverged, zeroed, fresh, converged, self._modes.mode, rejected, self.model,
+               gps_fix, self._params_version)  # fmt: skip
         st = self._status
         if key != self._status_key or st is None:
             self._status_key = key
-            st = self._status = CoreStatus(self.fs.flags(diverged), tuple(self.prearm_failures()), zeroed,
+            st = self._status = CoreStatus(self.fs.flags(diverged) | fence, tuple(self.prearm_failures()), zeroed,
                                            self.estimation.home_amsl_m(), self.model.u_max, converged, rejected,
                                            gps_fix, self.health.gps_healthy)  # fmt: skip
         return st
@@ -199,6 +199,8 @@ class FlightCore:
                                 airborne)  # fmt: skip
             if act is not NOTHING:
                 self._landed_action(act)
+        if self.fence.enabled:
+            self._failsafe_action(self.fence.check(est.alt_m, self.armed, landed.state))
         current = self._modes.current
         if current.runs:
             self._then(current.run(est, landed.state, self.armed, dt_s, home))
@@ -243,10 +245,11 @@ class FlightCore:
             start_landing(self._steer, est)
 
     def _failsafe_action(self, act: FailsafeAction) -> None:
-        """Carry out what a failsafe asked for."""
+        """Carry out what a failsafe or fence breach asked for; a mode refused: LAND, as ArduCopter ("RTL or Land")."""
         if act.disarm:
             self._disarm("Disarming motors")
-        self._then(act.mode)
+        if act.mode is not None and not self._select(act.mode).ok:
+            self._select(Mode.LAND)
 
     def _landed_action(self, act: LandedAction) -> None:
         """Carry out what the landed state asked for."""
@@ -263,8 +266,7 @@ class FlightCore:
             return CommandResult(True)
         if self.state != FlightState.ON_GROUND:
             return CommandResult(False, "Arm: not on the ground")
-        failures = [] if force else self._modes.current.arm_failures(self.prearm_failures())
-        if failures:
+        if failures := [] if force else self._modes.current.arm_failures(self.prearm_failures()):
             return CommandResult(False, failures[0])
         self.armed = True
         self.pos_control.reset_controller()
@@ -281,8 +283,7 @@ class FlightCore:
         return CommandResult(True)
 
     def _disarm(self, text: str) -> None:
-        self.armed = False
-        self.u = 0.0
+        self.armed, self.u = False, 0.0
         self.landed.set_state(FlightState.ON_GROUND)
         self.pos_control.reset_controller()
         if self._modes.current.lands:  # landed: back to the armable boot mode
@@ -293,8 +294,7 @@ class FlightCore:
         """Take off to ``alt_m`` above home (None, NaN or 0: TKOFF_ALT)."""
         if alt_m is None or (isinstance(alt_m, float) and math.isnan(alt_m)) or alt_m == 0.0:
             alt_m = self.params["TKOFF_ALT"]
-        bad = alt_refusal(alt_m, self.params["ALT_MAX"])
-        if bad:
+        if bad := alt_refusal(alt_m, self.params["ALT_MAX"]) or self.fence.target_refusal(alt_m):
             return CommandResult(False, "Takeoff: " + bad)
         if not self.armed:
             return CommandResult(False, "Takeoff: vehicle not armed")
@@ -307,7 +307,7 @@ class FlightCore:
 
     def set_target_alt(self, alt_m: float) -> CommandResult:
         """Change the altitude target (GUIDED, in the air)."""
-        bad = alt_refusal(alt_m, self.params["ALT_MAX"])
+        bad = alt_refusal(alt_m, self.params["ALT_MAX"]) or self.fence.target_refusal(alt_m)
         if bad:
             return CommandResult(False, bad)
         if self.mode != Mode.GUIDED:
@@ -354,7 +354,7 @@ class FlightCore:
         """GCS heartbeat loss (timed by the shell on wall time); action: FS_GCS_ENABLE (failsafes.GCS_FS_MODES)."""
         self._failsafe_action(self.fs.gcs_lost(action, self.armed, self.state))
 
-    def gcs_regained(self) -> None:
+    def gcs_regained(self) -> None:  # the link is back: the failsafe's flag clears (the mode stays)
         self.fs.gcs_regained()
 
     def pilot_input(self, stick: float | None, time_s: float, lost_action: int = 0) -> None:
@@ -386,15 +386,14 @@ class FlightCore:
 
     def mission_start(self, first: int = 0, last: int = 0) -> CommandResult:
         """MAV_CMD_MISSION_START: AUTO from item ``first`` (0: where the mission is) to ``last`` (0: its end)."""
-        runner = self._runner
-        refusal = runner.start_refusal(first, last)
-        if refusal:
+        if refusal := self._runner.start_refusal(first, last):
             return CommandResult(False, refusal)
         if self.mode != Mode.AUTO:
             res = self._select(Mode.AUTO)
             if res.ok:
-                runner.set_last(int(last))
+                self._runner.set_last(int(last))
             return res
-        result, then = runner.restart(int(first), int(last), self.armed, self.estimate, self.state, self.home_amsl_m)
+        result, then = self._runner.restart(int(first), int(last), self.armed, self.estimate, self.state,
+                                            self.home_amsl_m)  # fmt: skip
         self._then(then)
         return result
