@@ -166,6 +166,18 @@ PARAMS: tuple[ParamSpec, ...] = (
         "1: MAV_CMD_INJECT_FAILURE accepted (PX4's SYS_FAILURE_EN); 0: refused",
         integer=True,
     ),
+    # Onboard logs and the .tlog on disk (autopilot/shell/onboard_log.py, tlog.py; docs/logs.md). LOG_MAX_FILES is
+    # ArduPilot's; LOG_MAX_MB is this project's cap in place of ArduPilot's free-space rule (LOG_FILE_MB_FREE).
+    _p("LOG_MAX_MB", 500.0, "MB", 1.0, 100000.0, "Cap on the .bin logs, and on the .tlogs: oldest deleted first"),
+    _p(
+        "LOG_MAX_FILES",
+        500,
+        "",
+        2,
+        500,
+        "At most this many .bin logs kept (ArduPilot's): oldest deleted first",
+        integer=True,
+    ),
 )
 
 PARAM_INDEX: dict[str, int] = {spec.name: i for i, spec in enumerate(PARAMS)}

@@ -25,6 +25,7 @@ from .links import Link
 from .mission_service import MESSAGES as MISSION_MESSAGES
 from .mission_service import MissionService
 from .mission_store import MissionStore
+from .onboard_log import OnboardLog
 from .outbox import Outbox
 from .param_service import ParamService, ParamStore
 from .presence import GcsPresence
@@ -62,6 +63,7 @@ class Storage:
     params: ParamStore | None = None
     missions: MissionStore | None = None
     tlog: Any = None  # .tlog.TlogWriter
+    logs: Any = None  # .onboard_log.LogFolder: the .bin logs
 
 
 @dataclass(frozen=True)
@@ -77,6 +79,7 @@ class Services:
     presence: GcsPresence
     ftp: FtpService
     inbound: Inbound
+    onboard_log: OnboardLog
 
 
 def param_veto(core: FlightCore) -> Callable[[str, float], tuple[bool, str]]:
@@ -137,4 +140,7 @@ def build_services(
     )
     inbound = Inbound((ctx.sysid, ctx.compid), handlers, param_service.handle, outbox, storage.tlog, ctx.vehicle_time)
     events = Events(core, texts, downlink)
-    return Services(outbox, streams, downlink, texts, events, param_service, missions, commands, presence, ftp, inbound)
+    onboard_log = OnboardLog(storage.logs, param_table, snapshot)
+    return Services(
+        outbox, streams, downlink, texts, events, param_service, missions, commands, presence, ftp, inbound, onboard_log
+    )

@@ -31,6 +31,7 @@ from .identity import capabilities
 from .links import Link
 from .loops import run_lockstep, run_realtime
 from .mission_store import MissionStore
+from .onboard_log import LOG_RATE_HZ, LogFolder
 from .param_service import ParamStore, load_into
 from .peers import Peers
 from .scheduler import EITHER, WALL, LoopStats, Scheduler, Task
@@ -99,7 +100,8 @@ class Vehicle:
         mission_store = MissionStore(Path(cfg.state_dir) / "missions.json") if cfg.state_dir else None
         # AUTOPILOT_VERSION's capability bits say what is served: MAVLink FTP and the mission protocol.
         builder = Builder(self.sysid, cfg.identity, capabilities(cfg.identity, ftp=True, mission=True))
-        storage = Storage(self.store, mission_store, self.tlog)
+        logs = LogFolder(Path(cfg.log_dir) / f"bin-{self.sysid}") if cfg.log_dir else None
+        storage = Storage(self.store, mission_store, self.tlog, logs)
         return build_services(
             self.core, self.param_table, ctx, self.mav, self.links, builder, self.snapshot, hooks, storage
         )
@@ -121,6 +123,8 @@ class Vehicle:
                 Task("missions", 20.0, 200.0, services.missions.poll, WALL),
                 Task("events", 20.0, 200.0, events.flush, WALL),
                 Task("tlog-flush", 1.0, 5000.0, tlog.flush if tlog else (lambda: None), WALL),
+                Task("onboard-log", LOG_RATE_HZ, 300.0, services.onboard_log.run),
+                Task("log-flush", 2.0, 5000.0, services.onboard_log.flush, WALL),
             ],
             vehicle_time=self.simclock.now,
             wall_time=self.clock.monotonic,
@@ -175,5 +179,6 @@ class Vehicle:
             self.store.close()
         if self.tlog:
             self.tlog.close()
+        self.services.onboard_log.close()
         self.peers.close()
         self.sim.close()
