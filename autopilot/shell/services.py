@@ -22,6 +22,7 @@ from .ftp import FtpService
 from .gcs import LinkRequests
 from .inbound import Inbound
 from .links import Link
+from .log_service import LogService
 from .mission_service import MESSAGES as MISSION_MESSAGES
 from .mission_service import MissionService
 from .mission_store import MissionStore
@@ -80,6 +81,7 @@ class Services:
     ftp: FtpService
     inbound: Inbound
     onboard_log: OnboardLog
+    logs: LogService
 
 
 def param_veto(core: FlightCore) -> Callable[[str, float], tuple[bool, str]]:
@@ -130,17 +132,20 @@ def build_services(
     commands = CommandHandler(core, streams, downlink, ctx.rate_hz, hooks.request_reboot, texts.say, served_elsewhere)
     presence = GcsPresence(core, param_table, ctx.wall_time, hooks.on_gcs_lost)
     ftp = FtpService(param_table, wall_time=ctx.wall_time)
+    onboard_log = OnboardLog(storage.logs, param_table, snapshot)
+    logs = LogService(storage.logs, onboard_log, lambda: core.armed, texts.say)
     handlers = (
         commands.handlers()
         | presence.handlers()
         | GuidedTargets(core, texts.say).handlers()
         | LinkRequests(core, streams, ctx.vehicle_time, texts.say, hooks.set_signing_key).handlers()
         | {"FILE_TRANSFER_PROTOCOL": ftp.handle}
+        | logs.handlers()
         | dict.fromkeys(MISSION_MESSAGES, missions.handle)
     )
     inbound = Inbound((ctx.sysid, ctx.compid), handlers, param_service.handle, outbox, storage.tlog, ctx.vehicle_time)
     events = Events(core, texts, downlink)
-    onboard_log = OnboardLog(storage.logs, param_table, snapshot)
     return Services(
-        outbox, streams, downlink, texts, events, param_service, missions, commands, presence, ftp, inbound, onboard_log
-    )
+        outbox, streams, downlink, texts, events, param_service, missions, commands, presence, ftp, inbound,
+        onboard_log, logs,
+    )  # fmt: skip

@@ -6,8 +6,9 @@ received, :mod:`.outbox` every frame sent (and its numbering), :mod:`.texts` eve
 :mod:`.simclock` the sim link and the vehicle clock, :mod:`.tick` one core step per frame, :mod:`.scheduler` every
 periodic job on the vehicle and the wall clock, :mod:`.downlink` / :mod:`.telemetry` / :mod:`.streams` the
 telemetry, :mod:`.commands` / :mod:`.targets` / :mod:`.gcs` / :mod:`.presence` / :mod:`.param_service` /
-:mod:`.mission_service` / :mod:`.ftp` the services, :mod:`.loops` the lockstep and realtime loops, :mod:`.tlog` the
-log. Nothing imports this module but the CLI (and tests).
+:mod:`.mission_service` / :mod:`.ftp` / :mod:`.log_service` the services, :mod:`.loops` the lockstep and realtime
+loops, :mod:`.tlog` the .tlog and :mod:`.onboard_log` the .bin logs. Nothing imports this module but the CLI (and
+tests).
 """
 
 from __future__ import annotations
@@ -125,6 +126,7 @@ class Vehicle:
                 Task("tlog-flush", 1.0, 5000.0, tlog.flush if tlog else (lambda: None), WALL),
                 Task("onboard-log", LOG_RATE_HZ, 300.0, services.onboard_log.run),
                 Task("log-flush", 2.0, 5000.0, services.onboard_log.flush, WALL),
+                Task("log-download", 50.0, 1000.0, services.logs.poll, WALL),
             ],
             vehicle_time=self.simclock.now,
             wall_time=self.clock.monotonic,
@@ -180,5 +182,6 @@ class Vehicle:
         if self.tlog:
             self.tlog.close()
         self.services.onboard_log.close()
+        self.services.logs.close()
         self.peers.close()
         self.sim.close()

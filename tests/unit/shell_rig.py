@@ -14,7 +14,7 @@ from autopilot.core.flight import FlightState
 from autopilot.core.params import ParamSet
 from autopilot.shell.commands import Command
 from autopilot.shell.scheduler import LoopStats
-from autopilot.shell.services import Context, Hooks, build_services
+from autopilot.shell.services import Context, Hooks, Storage, build_services
 from autopilot.shell.telemetry import Builder, Snapshot
 from autopilot.wire.dialect import MAV, codec
 from sim_bridge.batch.closed_loop import ClosedLoop
@@ -84,7 +84,7 @@ class Rig:
     """The services around one flight core as :func:`~autopilot.shell.services.build_services` wires them for the
     vehicle, two links ``a`` and ``b``, a fake wall clock ``wall_s``; the process's hooks are recorded."""
 
-    def __init__(self, params: ParamSet | None = None, seed: int = 3) -> None:
+    def __init__(self, params: ParamSet | None = None, seed: int = 3, storage: Storage | None = None) -> None:
         self.params = params or ParamSet()
         self.loop = ClosedLoop(self.params, baro=BaroConfig(field_amsl_m=FIELD_AMSL_M), seed=seed, rate_hz=RATE_HZ)
         self.core = core = self.loop.core
@@ -103,7 +103,9 @@ class Rig:
             self.reboots.append, self._set_key, self._on_gcs_lost, lambda *failure: self.failures.append(failure)
         )
         builder = Builder(SYSID, unix_time=lambda: 1.7e9)
-        self.services = s = build_services(core, self.params, ctx, self.mav, self.links, builder, self.snapshot, hooks)
+        self.services = s = build_services(
+            core, self.params, ctx, self.mav, self.links, builder, self.snapshot, hooks, storage or Storage()
+        )
         self.streams, self.outbox, self.downlink = s.streams, s.outbox, s.downlink
         self.commands, self.param_service, self.missions, self.ftp = s.commands, s.param_service, s.missions, s.ftp
         self.inbound, self.presence = s.inbound, s.presence
