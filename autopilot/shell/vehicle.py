@@ -32,7 +32,7 @@ from .identity import capabilities
 from .links import Link
 from .loops import run_lockstep, run_realtime
 from .mission_store import MissionStore
-from .onboard_log import LOG_RATE_HZ, LogFolder
+from .onboard_log import LOG_RATE_HZ, MB, LogFolder
 from .param_service import ParamStore, load_into
 from .peers import Peers
 from .scheduler import EITHER, WALL, LoopStats, Scheduler, Task
@@ -43,7 +43,7 @@ from .simlink import SimLink
 from .streams import HEARTBEAT_HZ
 from .telemetry import Builder, Snapshot
 from .tick import SimEnd, SimWatch, Tick
-from .tlog import TlogWriter, new_log_path
+from .tlog import TlogCap, TlogWriter, new_log_path
 
 
 class Vehicle:
@@ -64,7 +64,10 @@ class Vehicle:
         self.simclock = simclock = SimClock(
             period_s, cfg.realtime, self.stats, lambda: core.reset_estimator("Sim restarted: estimator reset")
         )
-        self.tlog = TlogWriter(new_log_path(cfg.log_dir, self.sysid)) if cfg.log_dir else None
+        self.tlog = None
+        if cfg.log_dir:
+            cap = TlogCap(cfg.log_dir, self.sysid, lambda: self.param_table["LOG_MAX_MB"] * MB)
+            self.tlog = TlogWriter(new_log_path(cfg.log_dir, self.sysid), cap=cap)
         self.sim = SimLink(cfg.sim_host, cfg.sim_port, self.sysid, period_us=int(round(1e6 / cfg.rate_hz)))
         self.links: list[Link] = []  # the live list of ground-station links (the peers add and prune them)
         self.services = services = self._build_services()
