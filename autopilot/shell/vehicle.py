@@ -129,7 +129,7 @@ class Vehicle:
                 Task("tlog-flush", 1.0, 5000.0, tlog.flush if tlog else (lambda: None), WALL),
                 Task("onboard-log", LOG_RATE_HZ, 300.0, services.onboard_log.run),
                 Task("log-flush", 2.0, 5000.0, services.onboard_log.flush, WALL),
-                Task("log-download", 50.0, 1000.0, services.logs.poll, WALL),
+                Task("log-download", 100.0, 500.0, services.logs.poll, WALL),
             ],
             vehicle_time=self.simclock.now,
             wall_time=self.clock.monotonic,
