@@ -51,6 +51,7 @@ from typing import Any
 from autopilot.core.params import SPECS, ParamSet
 from autopilot.wire import parampck
 
+from .ftp_logs import FtpLogs
 from .outbox import Reply
 
 # OpCodes ("OpCodes/Command")
@@ -138,8 +139,15 @@ def ack(req: Request, data: bytes = b"", offset: int | None = None) -> list[byte
 class FtpService:
     """Serves ``@PARAM/param.pck`` over MAVLink FTP, read-only (see the module docstring for the rules)."""
 
-    def __init__(self, params: ParamSet, wall_time: Callable[[], float], max_sessions: int = MAX_SESSIONS) -> None:
+    def __init__(
+        self,
+        params: ParamSet,
+        wall_time: Callable[[], float],
+        max_sessions: int = MAX_SESSIONS,
+        logs: FtpLogs | None = None,
+    ) -> None:
         self.params = params
+        self.logs = logs  # the onboard logs' folder (/APM/LOGS), None: not served
         self._wall_time = wall_time
         self.max_sessions = max_sessions
         self._defaults = {name: spec.default for name, spec in SPECS.items()}
@@ -198,7 +206,8 @@ class FtpService:
         """The bytes of ``path`` now, or None if there is no such file (a query other than withdefaults=0|1 too)."""
         name, _, query = path.partition("?")
         if _without_leading_slash(name) != PARAM_PATH:
-            return None
+            logs = self.logs
+            return logs.read(_without_leading_slash(name)) if logs and not query else None  # type: ignore[return-value]
         with_defaults = False
         for part in query.split("&") if query else ():
             key, _, value = part.partition("=")
@@ -213,8 +222,8 @@ class FtpService:
         if _without_leading_slash(path) == PARAM_DIR:
             return [f"F{PARAM_FILE}\t{len(self.file(PARAM_PATH) or b'')}".encode("ascii")]
         if path == "/":
-            return [f"D{PARAM_DIR}".encode("ascii")]
-        return None
+            return [f"D{PARAM_DIR}".encode("ascii")] + ([b"DAPM"] if self.logs else [])
+        return self.logs.listing(_without_leading_slash(path)) if self.logs else None
 
     # -- sessions ----------------------------------------------------------------------------------------
     def _expire(self, now: float) -> None:

@@ -61,7 +61,8 @@ class LogFolder:
         found = []
         for entry in os.scandir(self.path):
             stem, dot, ext = entry.name.partition(".")
-            if dot and ext.upper() == "BIN" and len(stem) == 8 and stem.isdigit() and entry.is_file():
+            # A symbolic link is not a log (it could point anywhere): neither listed nor served.
+            if dot and ext == "BIN" and len(stem) == 8 and stem.isdigit() and entry.is_file(follow_symlinks=False):
                 found.append(int(stem))
         return sorted(found)
 

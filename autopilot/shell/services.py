@@ -19,6 +19,7 @@ from .commands import CommandHandler
 from .downlink import Downlink
 from .failure_service import FailureInjector
 from .ftp import FtpService
+from .ftp_logs import FtpLogs
 from .gcs import LinkRequests
 from .inbound import Inbound
 from .links import Link
@@ -131,7 +132,7 @@ def build_services(
     served_elsewhere = {MAV.MAV_CMD_INJECT_FAILURE: injector.inject}
     commands = CommandHandler(core, streams, downlink, ctx.rate_hz, hooks.request_reboot, texts.say, served_elsewhere)
     presence = GcsPresence(core, param_table, ctx.wall_time, hooks.on_gcs_lost)
-    ftp = FtpService(param_table, wall_time=ctx.wall_time)
+    ftp = FtpService(param_table, wall_time=ctx.wall_time, logs=FtpLogs(storage.logs) if storage.logs else None)
     onboard_log = OnboardLog(storage.logs, param_table, snapshot)
     logs = LogService(storage.logs, onboard_log, lambda: core.armed, texts.say)
     handlers = (
