@@ -8,9 +8,9 @@ import argparse
 import sys
 
 from . import cli_support
-from .commands import analyze, demo, goto, inject, land, mission, monitor, param, plot, takeoff
+from .commands import analyze, demo, goto, inject, land, log, mission, monitor, param, plot, takeoff
 
-COMMANDS = (takeoff, land, goto, mission, param, monitor, plot, analyze, demo, inject)
+COMMANDS = (takeoff, land, goto, mission, param, monitor, plot, analyze, demo, inject, log)
 
 
 def build_parser() -> argparse.ArgumentParser:

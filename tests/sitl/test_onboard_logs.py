@@ -14,6 +14,7 @@ from pymavlink import mavutil
 from pymavlink.DFReader import DFReader_binary
 
 from gcs_scripts.client import VehicleClient
+from gcs_scripts.commands.log import BIN_CHUNKS, DATA_BYTES, download_log, list_logs
 from sim_bridge.sitl.pytest_plugin import SitlVehicle, claim_instance
 from sim_bridge.tools.fault_proxy import FaultProxy, Faults
 
@@ -21,43 +22,7 @@ from .test_faults import free_udp_port
 
 pytestmark = pytest.mark.sitl
 
-DATA_BYTES, QGC_BIN_CHUNKS = 90, 512
-QUIET_S = 0.3  # wall: no LOG_DATA for this long ends a request (QGC's own timer is longer)
 WALL_S = 120.0
-
-
-def qgc_list(c) -> list:
-    c.conn.mav.log_request_list_send(c.sysid, 1, 0, 0xFFFF)
-    entries, end = [], time.monotonic() + 5.0
-    while time.monotonic() < end:
-        m = c.recv(("LOG_ENTRY",), timeout_s=0.5)
-        if m is None:
-            if entries:
-                break
-            c.conn.mav.log_request_list_send(c.sysid, 1, 0, 0xFFFF)  # the request or its answer was lost
-            continue
-        entries.append(m)
-        if len({e.id for e in entries}) == m.num_logs:
-            break
-    return entries
-
-
-def qgc_download(c, log_id: int, size: int) -> tuple[bytes, int]:
-    """QGroundControl's LogDownloadController: bins of 512 LOG_DATA; when a bin stops arriving, the first missing
-    chunk and the rest of its bin asked for again. Returns (the bytes, the requests sent)."""
-    chunks = -(-size // DATA_BYTES)
-    got: dict[int, bytes] = {}
-    requests, end = 0, time.monotonic() + WALL_S
-    while len(got) < chunks and time.monotonic() < end:
-        first = next(k for k in range(chunks) if k not in got)
-        last = min((first // QGC_BIN_CHUNKS + 1) * QGC_BIN_CHUNKS, chunks)
-        c.conn.mav.log_request_data_send(c.sysid, 1, log_id, first * DATA_BYTES, (last - first) * DATA_BYTES)
-        requests += 1
-        while (m := c.recv(("LOG_DATA",), timeout_s=QUIET_S)) is not None:
-            if m.id == log_id and m.count:
-                got[m.ofs // DATA_BYTES] = bytes(m.data[: m.count])
-    c.conn.mav.log_request_end_send(c.sysid, 1)
-    return b"".join(got.get(k, b"") for k in range(chunks)), requests
 
 
 def tlog_altitude(paths: list[Path]) -> tuple[np.ndarray, np.ndarray]:
@@ -109,7 +74,7 @@ def test_a_flight_log_downloaded_as_qgc_does_equals_the_file(lossy_vehicle, tmp_
     entries: list = []
     for _ in range(20):  # the log closes at disarm and reaches the disk at the next flush
         c.pump(0.5)
-        entries = qgc_list(c)
+        entries = list_logs(c, 5.0)
         if entries and path.exists() and entries[0].size == path.stat().st_size:
             break
     assert [(e.id, e.num_logs) for e in entries] == [(1, 1)]
@@ -117,12 +82,12 @@ def test_a_flight_log_downloaded_as_qgc_does_equals_the_file(lossy_vehicle, tmp_
     assert entries[0].size == len(on_disk) > 10_000
 
     t0 = time.monotonic()
-    data, requests = qgc_download(c, 1, len(on_disk))
+    data, requests = download_log(c, 1, len(on_disk), WALL_S)  # vtol-gcs log download: QGC's sequence
     wall_s = time.monotonic() - t0
     print(
         f"\nlog download: {len(data)} B in {wall_s:.2f} s ({len(data) / wall_s / 1000:.1f} kB/s), {requests} requests"
     )
-    assert requests > -(-len(on_disk) // (DATA_BYTES * QGC_BIN_CHUNKS))  # holes were asked for again
+    assert requests > -(-len(on_disk) // (DATA_BYTES * BIN_CHUNKS))  # holes were asked for again
     assert data == on_disk
 
     local = tmp_path / "downloaded.BIN"
@@ -144,3 +109,30 @@ def test_a_flight_log_downloaded_as_qgc_does_equals_the_file(lossy_vehicle, tmp_
     inside = (t_ctun >= t_tlog[0]) & (t_ctun <= t_tlog[-1])
     diff = np.abs(np.interp(t_ctun[inside], t_tlog, alt_tlog) - np.array([a for _, a in ctun])[inside])
     assert inside.sum() > 50 and diff.max() <= 0.01, diff.max()
+
+
+def test_vtol_gcs_log_list_download_erase(sitl, tmp_path):
+    from .test_gcs_tools import gcs, url
+
+    c = sitl.client
+    c.wait_ready(vehicle_s=20.0)
+    code, obj, _, _ = gcs("log", "list", "--url", url(sitl))
+    assert code == 0 and obj["logs"] == []
+    c.arm()
+    c.takeoff(3.0)
+    c.wait_altitude(3.0, 0.3, hold_s=1.0, vehicle_s=30.0)
+    code, obj, _, _ = gcs("log", "erase", "--url", url(sitl))  # armed: refused, the log in progress kept
+    assert code != 0 and [log["id"] for log in obj["logs"]] == [1]
+    c.land()
+    c.wait_landed(vehicle_s=60.0)
+    path = sitl.log_dir / f"bin-{sitl.sysid}" / "00000001.BIN"
+    for _ in range(20):
+        c.pump(0.5)
+        code, obj, _, _ = gcs("log", "list", "--url", url(sitl))
+        if obj["logs"] and obj["logs"][0]["size"] == path.stat().st_size:
+            break
+    out = tmp_path / "flight.bin"
+    code, obj, _, _ = gcs("log", "download", "1", "-o", str(out), "--url", url(sitl))
+    assert code == 0 and out.read_bytes() == path.read_bytes(), obj
+    code, obj, _, _ = gcs("log", "erase", "--url", url(sitl))
+    assert code == 0 and obj["logs"] == [] and not path.exists()
