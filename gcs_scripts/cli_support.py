@@ -221,9 +221,12 @@ def held_text(args: argparse.Namespace, data: dict, after: str) -> str:
 
 
 def read_tlog_or_fail(path: str | Path) -> FlightLog:
-    """``read_tlog`` for a command: an unreadable log is a GcsError with its one-line message."""
+    """``read_tlog`` for a command (``read_bin`` for a DataFlash ``.bin``): an unreadable log is a GcsError with its
+    one-line message."""
+    from .binread import read_bin
+
     try:
-        return read_tlog(path)
+        return read_bin(path) if Path(path).suffix.lower() == ".bin" else read_tlog(path)
     except LogError as exc:
         raise GcsError(str(exc)) from None
 

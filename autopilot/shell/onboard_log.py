@@ -132,6 +132,11 @@ class OnboardLog:
         if not out.armed:
             self.close()
 
+    def message(self, text: str) -> None:
+        """A STATUSTEXT said: a MSG row of the log being written (ArduPilot logs every text it sends)."""
+        if self._file is not None:
+            self._add(df.MSG.pack(_us(self.snapshot().time_s), text))
+
     def flush(self) -> None:
         """Wall-clock task: the buffered rows to disk in one write; the folder kept under its caps."""
         if self._file is None:
@@ -164,7 +169,7 @@ class OnboardLog:
         head += [df.MSG.pack(t_us, text) for text in (f"vtol-sitl V{__version__}", "Frame: VTOL vertical axis")]
         head.append(df.MSG.pack(t_us, TRUTH_NOTE))
         head += [df.PARM.pack(t_us, name, value, SPECS[name].default) for name, value in params.items()]
-        self._last = (None, snap.out.state, 0, None, None)
+        self._last = (None, FlightState.ON_GROUND, 0, None, None)  # a log opens at arming, on the ground
         self._thh = hover_throttle(params, snap.out.status.u_max)
         head.append(_rows(snap, self._last_changes(snap), self._thh))
         self._add(b"".join(head), force=True)

@@ -117,7 +117,8 @@ def build_services(
     # sequence, so a ground station never sees a gap in the autopilot's sequence numbers.
     log_mav = codec(ctx.sysid, MAV.MAV_COMP_ID_LOG)
     downlink = Downlink(builder, outbox, streams, links, log_mav, snapshot)
-    texts = Texts(outbox)
+    onboard_log = OnboardLog(storage.logs, param_table, snapshot)
+    texts = Texts(outbox, onboard_log.message)
     param_service = ParamService(param_table, mav, storage.params, can_write=param_veto(core), on_text=texts.say)
     missions = MissionService(
         core,
@@ -133,7 +134,6 @@ def build_services(
     commands = CommandHandler(core, streams, downlink, ctx.rate_hz, hooks.request_reboot, texts.say, served_elsewhere)
     presence = GcsPresence(core, param_table, ctx.wall_time, hooks.on_gcs_lost)
     ftp = FtpService(param_table, wall_time=ctx.wall_time, logs=FtpLogs(storage.logs) if storage.logs else None)
-    onboard_log = OnboardLog(storage.logs, param_table, snapshot)
     logs = LogService(storage.logs, onboard_log, lambda: core.armed, texts.say)
     handlers = (
         commands.handlers()

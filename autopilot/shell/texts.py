@@ -7,6 +7,7 @@ Either way the text leaves through :meth:`Texts.say` and the outbox (which chunk
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 from autopilot.core.records import Severity
@@ -16,12 +17,15 @@ from .outbox import Outbox
 
 
 class Texts:
-    def __init__(self, outbox: Outbox) -> None:
+    def __init__(self, outbox: Outbox, also: Callable[[str], None] | None = None) -> None:
         self.outbox = outbox
+        self.also = also  # every text said, to the onboard log too (its MSG rows)
         self.pending: list[tuple[int, str]] = []  # said at the next flush (start-up warnings)
 
     def say(self, severity: int, text: str, rate_limited: bool = False) -> None:
         self.outbox.statustext(Severity(severity), text, rate_limited)
+        if self.also is not None:
+            self.also(text)
 
     def later(self, severity: int, text: str) -> None:
         self.pending.append((severity, text))
