@@ -14,24 +14,16 @@ from pathlib import Path
 
 from pymavlink.DFReader import DFReader_binary
 
-from .logread import DEFAULT_PARAMS, G_MPS2, FlightLog, LogError, _finish
+from .logread import DEFAULT_PARAMS, G_MPS2, FlightLog, LogError, _finish, empty_rows
 
 EV_ARMED, EV_DISARMED, EV_LAND_COMPLETE, EV_NOT_LANDED = 10, 11, 18, 28  # ArduPilot's LogEvent
 ON_GROUND, TAKEOFF = 1, 3  # MAV_LANDED_STATE: leaving the ground is the takeoff
 
 
 def _rows() -> dict[str, dict[str, list]]:
-    return {
-        "est": {"t": [], "alt": [], "climb": []},
-        "ref": {"t": [], "alt": [], "climb": [], "accel": []},
-        "truth": {"t": [], "alt": [], "climb": []},
-        "baro": {"t": [], "alt": []},
-        "u": {"t": [], "u": []},
-        "pid": {"t": [], "accel_cmd": [], "err_alt": [], "ff": [], "p": [], "i": [], "d": []},
-        "estst": {"t": [], "ratio": [], "innov": [], "std": [], "valid": []},
-        "landed": {"t": [], "state": []},
-        "hb": {"t": [], "armed": [], "mode": []},
-    }
+    rows = empty_rows()
+    rows["truth"] = {"t": [], "alt": [], "climb": []}  # SIMV: above the field already
+    return rows
 
 
 def _add(rows: dict, series: str, **values: float) -> None:

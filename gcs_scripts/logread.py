@@ -149,21 +149,26 @@ def read_tlog(path: str | Path) -> FlightLog:
     return reader.flight_log(path)
 
 
+def empty_rows() -> dict[str, dict[str, list]]:
+    """Every series a :class:`FlightLog` has, empty (truth above sea level, as SIM_STATE carries it)."""
+    return {
+        "est": {"t": [], "alt": [], "climb": []},
+        "ref": {"t": [], "alt": [], "climb": [], "accel": []},
+        "truth": {"t": [], "alt_amsl": [], "climb": []},
+        "baro": {"t": [], "alt": []},
+        "u": {"t": [], "u": []},
+        "pid": {"t": [], "accel_cmd": [], "err_alt": [], "ff": [], "p": [], "i": [], "d": []},
+        "estst": {"t": [], "ratio": [], "innov": [], "std": [], "valid": []},
+        "landed": {"t": [], "state": []},
+        "hb": {"t": [], "armed": [], "mode": []},
+    }
+
+
 class _TlogReader:
     """The series and events of a tlog as its messages are fed, on the log's clock until :meth:`flight_log`."""
 
     def __init__(self) -> None:
-        self.rows: dict[str, dict[str, list]] = {
-            "est": {"t": [], "alt": [], "climb": []},
-            "ref": {"t": [], "alt": [], "climb": [], "accel": []},
-            "truth": {"t": [], "alt_amsl": [], "climb": []},
-            "baro": {"t": [], "alt": []},
-            "u": {"t": [], "u": []},
-            "pid": {"t": [], "accel_cmd": [], "err_alt": [], "ff": [], "p": [], "i": [], "d": []},
-            "estst": {"t": [], "ratio": [], "innov": [], "std": [], "valid": []},
-            "landed": {"t": [], "state": []},
-            "hb": {"t": [], "armed": [], "mode": []},
-        }
+        self.rows = empty_rows()
         self.truth_vehicle: dict[str, list] = {"t": [], "alt_amsl": [], "climb": []}  # as forwarded: a fallback
         self.texts: list[tuple[float, str]] = []
         self.commands: list[Command] = []
