@@ -136,11 +136,6 @@ class MessageFormat:
             vals = flat
         return self._prefix + self._struct.pack(*vals)
 
-    def pack_ints(self, *values: object) -> bytes:
-        """Like :meth:`pack` for a format of plain numeric fields (no scaled, string or array field), given values
-        already of their field's type: no conversion (the per-row path)."""
-        return self._prefix + self._struct.pack(*values)
-
 
 def _stored(c: str, v: Any) -> object:
     if c in STRING_CHARS:
