@@ -111,9 +111,10 @@ def test_a_flight_log_downloaded_as_qgc_does_equals_the_file(lossy_vehicle, tmp_
     assert inside.sum() > 50 and diff.max() <= 0.01, diff.max()
 
 
-def test_vtol_gcs_log_list_download_erase(sitl, tmp_path):
+def test_vtol_gcs_log_list_download_erase(sitl_factory, tmp_path):
     from .test_gcs_tools import gcs, url
 
+    sitl = sitl_factory(speed=4.0)  # paced: at full speed the auto-disarm can come before the takeoff under load
     c = sitl.client
     c.wait_ready(vehicle_s=20.0)
     code, obj, _, _ = gcs("log", "list", "--url", url(sitl))
