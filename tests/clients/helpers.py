@@ -183,3 +183,13 @@ class Console:
         self._reader.join(5.0)
         self._log.close()
         return self.proc.returncode
+
+
+def short_flight(client, alt_m: float = 3.0) -> None:
+    """Arm, climb to ``alt_m``, hold a second, land and disarm: one onboard log on the vehicle."""
+    client.wait_ready(vehicle_s=30.0)
+    client.arm()
+    client.takeoff(alt_m)
+    client.wait_altitude(alt_m, 0.3, hold_s=1.0, vehicle_s=30.0)
+    client.land()
+    client.wait_landed(vehicle_s=60.0)

@@ -7,6 +7,7 @@ import pytest
 
 from gcs_scripts.client import VehicleClient
 
+from .helpers import short_flight
 from .test_mavproxy import expect_detected, start_mavproxy
 
 pytestmark = pytest.mark.clients
@@ -21,12 +22,7 @@ def test_mavproxy_lists_and_downloads_the_flight_log(sitl_factory, tmp_path):
     try:
         expect_detected(mp, vehicle)
         tcp = VehicleClient(vehicle.urls["tcp"], timeout_s=30.0).connect()
-        tcp.wait_ready(vehicle_s=30.0)
-        tcp.arm()
-        tcp.takeoff(3.0)
-        tcp.wait_altitude(3.0, 0.3, hold_s=1.0, vehicle_s=30.0)
-        tcp.land()
-        tcp.wait_landed(vehicle_s=60.0)
+        short_flight(tcp)
         on_disk = vehicle.log_dir / f"bin-{vehicle.sysid}" / "00000001.BIN"
         size = 0
         for _ in range(10):  # the log reaches the disk at the flush after disarming

@@ -7,7 +7,7 @@ import asyncio
 
 import pytest
 
-from .helpers import start_mavsdk_server, stop_process
+from .helpers import short_flight, start_mavsdk_server, stop_process
 from .test_mavsdk import SPEED, import_mavsdk
 
 pytestmark = pytest.mark.clients
@@ -30,12 +30,7 @@ def test_mavsdk_log_files_downloads_the_flight_log(sitl_factory, tmp_path):
     System, server = import_mavsdk()
     vehicle = sitl_factory(speed=SPEED)
     c = vehicle.client
-    c.wait_ready(vehicle_s=30.0)
-    c.arm()
-    c.takeoff(3.0)
-    c.wait_altitude(3.0, 0.3, hold_s=1.0, vehicle_s=30.0)
-    c.land()
-    c.wait_landed(vehicle_s=60.0)
+    short_flight(c)
     on_disk = vehicle.log_dir / f"bin-{vehicle.sysid}" / "00000001.BIN"
     c.pump(2.0)  # the log reaches the disk at the flush after disarming
     log = tmp_path / "mavsdk_server.log"
