@@ -54,13 +54,11 @@ class FlightCore:
         self.health = SensorHealth(events, p)
         self.estimation = Estimation(events, p, self.model)
         self.pos_control = PosControl(self.model, p)
-        self._steer = Steering(self.pos_control, self.landed, events, p)
+        self._steer = Steering.build(self.pos_control, self.landed, events, p)
         rtl = RtlSequence(self._steer)
         self._runner = MissionRunner(self._steer, rtl)
         self._modes = ModeSelector(self._steer, rtl, self._runner, modes)
-        self.armed = False
-        self.time_s = 0.0
-        self.u = 0.0
+        self.armed, self.time_s, self.u = False, 0.0, 0.0
         self._configure()
         self._status_key: tuple | None = None  # what the cached status record was built from (see _status_for)
         self._status: CoreStatus | None = None
@@ -265,9 +263,9 @@ class FlightCore:
             return CommandResult(True)
         if self.state != FlightState.ON_GROUND:
             return CommandResult(False, "Arm: not on the ground")
-        failures = [] if force else self.prearm_failures()
+        failures = [] if force else self._modes.current.arm_failures(self.prearm_failures())
         if failures:
-            return CommandResult(False, "PreArm: " + failures[0])
+            return CommandResult(False, failures[0])
         self.armed = True
         self.pos_control.reset_controller()
         self.landed.armed()
@@ -353,12 +351,17 @@ class FlightCore:
         self._events.add(Severity.WARNING, reason)
 
     def gcs_lost(self, action: int) -> None:
-        """GCS heartbeat loss (timed by the shell on wall time). action: FS_GCS_ENABLE, ArduCopter's values
-        (the mode each flies: ``failsafes.GCS_FS_MODES``; 0 off)."""
+        """GCS heartbeat loss (timed by the shell on wall time); action: FS_GCS_ENABLE (failsafes.GCS_FS_MODES)."""
         self._failsafe_action(self.fs.gcs_lost(action, self.armed, self.state))
 
     def gcs_regained(self) -> None:
         self.fs.gcs_regained()
+
+    def pilot_input(self, stick: float | None, time_s: float, lost_action: int = 0) -> None:
+        """The throttle stick at ``time_s`` (0 … 1000, None released; see .pilot), or its loss: FS_THR_ENABLE given."""
+        self._steer.pilot.hear(stick, time_s)
+        self.fs.radio_regained()
+        self._failsafe_action(self.fs.radio_lost(lost_action, self.armed, self.state, self.mode))
 
     # -- missions (AUTO: see .auto) ------------------------------------------------------------------
     def _then(self, mode: Mode | None) -> None:

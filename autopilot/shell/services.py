@@ -31,6 +31,7 @@ from .onboard_log import OnboardLog
 from .outbox import Outbox
 from .param_service import ParamService, ParamStore
 from .presence import GcsPresence
+from .sticks import PilotSticks
 from .streams import StreamTables
 from .targets import GuidedTargets
 from .telemetry import Builder, Snapshot
@@ -81,6 +82,7 @@ class Services:
     presence: GcsPresence
     ftp: FtpService
     inbound: Inbound
+    sticks: PilotSticks
     onboard_log: OnboardLog
     logs: LogService
 
@@ -135,10 +137,13 @@ def build_services(
     presence = GcsPresence(core, param_table, ctx.wall_time, hooks.on_gcs_lost)
     ftp = FtpService(param_table, wall_time=ctx.wall_time, logs=FtpLogs(storage.logs) if storage.logs else None)
     logs = LogService(storage.logs, onboard_log, lambda: core.armed, texts.say)
+    # The radio failsafe is reported at once as the GCS failsafe is (a HEARTBEAT showing CRITICAL).
+    sticks = PilotSticks(core, param_table, ctx.sysid, ctx.vehicle_time, ctx.wall_time, hooks.on_gcs_lost)
     handlers = (
         commands.handlers()
         | presence.handlers()
         | GuidedTargets(core, texts.say).handlers()
+        | sticks.handlers()
         | LinkRequests(core, streams, ctx.vehicle_time, texts.say, hooks.set_signing_key).handlers()
         | {"FILE_TRANSFER_PROTOCOL": ftp.handle}
         | logs.handlers()
@@ -148,5 +153,5 @@ def build_services(
     events = Events(core, texts, downlink)
     return Services(
         outbox, streams, downlink, texts, events, param_service, missions, commands, presence, ftp, inbound,
-        onboard_log, logs,
+        sticks, onboard_log, logs,
     )  # fmt: skip
