@@ -17,12 +17,11 @@ SPEED = 4.0
 
 def test_mavproxy_lists_and_downloads_the_flight_log(sitl_factory, tmp_path):
     vehicle = sitl_factory(speed=SPEED, connect=False)
+    tcp = VehicleClient(vehicle.urls["tcp"], timeout_s=30.0).connect()  # flies; MAVProxy only reads the logs
+    short_flight(tcp)
     mp = start_mavproxy(vehicle, tmp_path)
-    tcp = None
     try:
         expect_detected(mp, vehicle)
-        tcp = VehicleClient(vehicle.urls["tcp"], timeout_s=30.0).connect()
-        short_flight(tcp)
         on_disk = vehicle.log_dir / f"bin-{vehicle.sysid}" / "00000001.BIN"
         size = 0
         for _ in range(10):  # the log reaches the disk at the flush after disarming
@@ -40,6 +39,5 @@ def test_mavproxy_lists_and_downloads_the_flight_log(sitl_factory, tmp_path):
         mark = mp.send("ftp list /APM/LOGS")
         assert int(mp.expect(r"00000001\.BIN\s+(\d+)", 20, mark, what="ftp list /APM/LOGS")[1]) == size
     finally:
-        if tcp is not None:
-            tcp.close()
+        tcp.close()
         mp.close()
