@@ -19,12 +19,15 @@ from .commands import CommandHandler
 from .downlink import Downlink
 from .failure_service import FailureInjector
 from .ftp import FtpService
+from .ftp_logs import FtpLogs
 from .gcs import LinkRequests
 from .inbound import Inbound
 from .links import Link
+from .log_service import LogService
 from .mission_service import MESSAGES as MISSION_MESSAGES
 from .mission_service import MissionService
 from .mission_store import MissionStore
+from .onboard_log import OnboardLog
 from .outbox import Outbox
 from .param_service import ParamService, ParamStore
 from .presence import GcsPresence
@@ -63,6 +66,7 @@ class Storage:
     params: ParamStore | None = None
     missions: MissionStore | None = None
     tlog: Any = None  # .tlog.TlogWriter
+    logs: Any = None  # .onboard_log.LogFolder: the .bin logs
 
 
 @dataclass(frozen=True)
@@ -79,6 +83,8 @@ class Services:
     ftp: FtpService
     inbound: Inbound
     sticks: PilotSticks
+    onboard_log: OnboardLog
+    logs: LogService
 
 
 def param_veto(core: FlightCore) -> Callable[[str, float], tuple[bool, str]]:
@@ -113,7 +119,8 @@ def build_services(
     # sequence, so a ground station never sees a gap in the autopilot's sequence numbers.
     log_mav = codec(ctx.sysid, MAV.MAV_COMP_ID_LOG)
     downlink = Downlink(builder, outbox, streams, links, log_mav, snapshot)
-    texts = Texts(outbox)
+    onboard_log = OnboardLog(storage.logs, param_table, snapshot)
+    texts = Texts(outbox, onboard_log.message)
     param_service = ParamService(param_table, mav, storage.params, can_write=param_veto(core), on_text=texts.say)
     missions = MissionService(
         core,
@@ -128,7 +135,8 @@ def build_services(
     served_elsewhere = {MAV.MAV_CMD_INJECT_FAILURE: injector.inject}
     commands = CommandHandler(core, streams, downlink, ctx.rate_hz, hooks.request_reboot, texts.say, served_elsewhere)
     presence = GcsPresence(core, param_table, ctx.wall_time, hooks.on_gcs_lost)
-    ftp = FtpService(param_table, wall_time=ctx.wall_time)
+    ftp = FtpService(param_table, wall_time=ctx.wall_time, logs=FtpLogs(storage.logs) if storage.logs else None)
+    logs = LogService(storage.logs, onboard_log, lambda: core.armed, texts.say)
     # The radio failsafe is reported at once as the GCS failsafe is (a HEARTBEAT showing CRITICAL).
     sticks = PilotSticks(core, param_table, ctx.sysid, ctx.vehicle_time, ctx.wall_time, hooks.on_gcs_lost)
     handlers = (
@@ -138,10 +146,12 @@ def build_services(
         | sticks.handlers()
         | LinkRequests(core, streams, ctx.vehicle_time, texts.say, hooks.set_signing_key).handlers()
         | {"FILE_TRANSFER_PROTOCOL": ftp.handle}
+        | logs.handlers()
         | dict.fromkeys(MISSION_MESSAGES, missions.handle)
     )
     inbound = Inbound((ctx.sysid, ctx.compid), handlers, param_service.handle, outbox, storage.tlog, ctx.vehicle_time)
     events = Events(core, texts, downlink)
     return Services(
-        outbox, streams, downlink, texts, events, param_service, missions, commands, presence, ftp, inbound, sticks
-    )
+        outbox, streams, downlink, texts, events, param_service, missions, commands, presence, ftp, inbound,
+        sticks, onboard_log, logs,
+    )  # fmt: skip

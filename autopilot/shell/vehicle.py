@@ -6,8 +6,9 @@ received, :mod:`.outbox` every frame sent (and its numbering), :mod:`.texts` eve
 :mod:`.simclock` the sim link and the vehicle clock, :mod:`.tick` one core step per frame, :mod:`.scheduler` every
 periodic job on the vehicle and the wall clock, :mod:`.downlink` / :mod:`.telemetry` / :mod:`.streams` the
 telemetry, :mod:`.commands` / :mod:`.targets` / :mod:`.gcs` / :mod:`.presence` / :mod:`.param_service` /
-:mod:`.mission_service` / :mod:`.ftp` the services, :mod:`.loops` the lockstep and realtime loops, :mod:`.tlog` the
-log. Nothing imports this module but the CLI (and tests).
+:mod:`.mission_service` / :mod:`.ftp` / :mod:`.log_service` the services, :mod:`.loops` the lockstep and realtime
+loops, :mod:`.tlog` the .tlog and :mod:`.onboard_log` the .bin logs. Nothing imports this module but the CLI (and
+tests).
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from .identity import capabilities
 from .links import Link
 from .loops import run_lockstep, run_realtime
 from .mission_store import MissionStore
+from .onboard_log import LOG_RATE_HZ, MB, LogFolder
 from .param_service import ParamStore, load_into
 from .peers import Peers
 from .scheduler import EITHER, WALL, LoopStats, Scheduler, Task
@@ -41,7 +43,7 @@ from .simlink import SimLink
 from .streams import HEARTBEAT_HZ
 from .telemetry import Builder, Snapshot
 from .tick import SimEnd, SimWatch, Tick
-from .tlog import TlogWriter, new_log_path
+from .tlog import TlogCap, TlogWriter, new_log_path
 
 
 class Vehicle:
@@ -62,7 +64,10 @@ class Vehicle:
         self.simclock = simclock = SimClock(
             period_s, cfg.realtime, self.stats, lambda: core.reset_estimator("Sim restarted: estimator reset")
         )
-        self.tlog = TlogWriter(new_log_path(cfg.log_dir, self.sysid)) if cfg.log_dir else None
+        self.tlog = None
+        if cfg.log_dir:
+            cap = TlogCap(cfg.log_dir, self.sysid, lambda: self.param_table["LOG_MAX_MB"] * MB)
+            self.tlog = TlogWriter(new_log_path(cfg.log_dir, self.sysid), cap=cap)
         self.sim = SimLink(cfg.sim_host, cfg.sim_port, self.sysid, period_us=int(round(1e6 / cfg.rate_hz)))
         self.links: list[Link] = []  # the live list of ground-station links (the peers add and prune them)
         self.services = services = self._build_services()
@@ -100,7 +105,8 @@ class Vehicle:
         # AUTOPILOT_VERSION's capability bits say what is served: MAVLink FTP and the mission protocol.
         builder = Builder(self.sysid, cfg.identity, capabilities(cfg.identity, ftp=True, mission=True),
                           fence=self.core.fence.sys_status)  # fmt: skip
-        storage = Storage(self.store, mission_store, self.tlog)
+        logs = LogFolder(Path(cfg.log_dir) / f"bin-{self.sysid}") if cfg.log_dir else None
+        storage = Storage(self.store, mission_store, self.tlog, logs)
         return build_services(
             self.core, self.param_table, ctx, self.mav, self.links, builder, self.snapshot, hooks, storage
         )
@@ -123,6 +129,9 @@ class Vehicle:
                 Task("missions", 20.0, 200.0, services.missions.poll, WALL),
                 Task("events", 20.0, 200.0, events.flush, WALL),
                 Task("tlog-flush", 1.0, 5000.0, tlog.flush if tlog else (lambda: None), WALL),
+                Task("onboard-log", LOG_RATE_HZ, 300.0, services.onboard_log.run),
+                Task("log-flush", 2.0, 5000.0, services.onboard_log.flush, WALL),
+                Task("log-download", 100.0, 500.0, services.logs.poll, WALL),
             ],
             vehicle_time=self.simclock.now,
             wall_time=self.clock.monotonic,
@@ -177,5 +186,7 @@ class Vehicle:
             self.store.close()
         if self.tlog:
             self.tlog.close()
+        self.services.onboard_log.close()
+        self.services.logs.close()
         self.peers.close()
         self.sim.close()
