@@ -17,7 +17,9 @@ SOAK_VEHICLE_S = 3 * 3600.0
 
 
 def test_hours_of_flights_stay_under_log_max_mb(tmp_path) -> None:
-    flight = Flight(tmp_path, ParamSet({"LOG_MAX_MB": 1.0}))
+    # At the slowest control rate (50 Hz): the log's rows are at 10 Hz of vehicle time whatever the rate, so the disk
+    # sees the same hours of logging for half the ticks.
+    flight = Flight(tmp_path, ParamSet({"LOG_MAX_MB": 1.0}), rate_hz=50.0)
     core = flight.loop.core
     flight.run_for(3.0)
     flights = 0

@@ -17,19 +17,21 @@ from sim_bridge.batch.closed_loop import ClosedLoop
 pytestmark = pytest.mark.unit
 
 RATE_HZ = 100.0
-EVERY = 10  # ticks between log runs: the log task's 10 Hz at 100 Hz
+LOG_HZ, FLUSH_HZ = 10.0, 2.0  # the log task's rate (vehicle time) and the flush's (wall time, here the tick clock)
 
 
 class Flight:
     """A closed loop with the onboard log driven as the vehicle's scheduler drives it (every 10th tick, flushed
     every 50th); its snapshot carries a sensor frame with the plant's truth, as the sim's does."""
 
-    def __init__(self, tmp_path, params: ParamSet | None = None, seed: int = 5) -> None:
+    def __init__(self, tmp_path, params: ParamSet | None = None, seed: int = 5, rate_hz: float = RATE_HZ) -> None:
         self.params = params or ParamSet()
-        self.loop = ClosedLoop(self.params, seed=seed, rate_hz=RATE_HZ)
+        self.rate_hz = rate_hz
+        self.every, self.flush_every = round(rate_hz / LOG_HZ), round(rate_hz / FLUSH_HZ)
+        self.loop = ClosedLoop(self.params, seed=seed, rate_hz=rate_hz)
         self.folder = LogFolder(tmp_path / "bin-1")
         self.log = OnboardLog(self.folder, self.params, self.snapshot)
-        self.stats = LoopStats(1.0 / RATE_HZ)
+        self.stats = LoopStats(1.0 / rate_hz)
         self.truth: dict[int, float] = {}  # TimeUS -> the plant's altitude at the log's rows
         self.est: dict[int, float] = {}
 
@@ -42,11 +44,11 @@ class Flight:
         return Snapshot(out.time_s, out, frame, self.stats)
 
     def run_for(self, seconds: float) -> None:
-        for _ in range(int(round(seconds * RATE_HZ))):
+        for _ in range(int(round(seconds * self.rate_hz))):
             self.loop.tick()
-            if self.loop.k % EVERY == 0:
+            if self.loop.k % self.every == 0:
                 self.log.run()
-            if self.loop.k % 50 == 0:
+            if self.loop.k % self.flush_every == 0:
                 self.log.flush()
 
     def fly(self, alt_m: float = 4.0) -> None:
