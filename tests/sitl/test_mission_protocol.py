@@ -222,11 +222,14 @@ def tlog_events(path):
 def test_the_stored_mission_flies_and_each_reached_item_is_logged_in_the_tick_the_next_one_starts(lossy):
     v, c, _ = lossy  # after the restarts above: SHORT is the stored mission
     c.wait_ready(vehicle_s=20.0)
-    reached = []
+    reached, flew = [], []
     c.listeners.append(lambda m: reached.append(m.seq) if m.get_type() == "MISSION_ITEM_REACHED" else None)
+    # The truth above 0.5 m at any time since the start: over the lossy link a lost ACK is asked for again after a
+    # wall-clock wait, in which the vehicle can fly the whole short mission (seen once in CI under load).
+    c.listeners.append(lambda m: flew.append(m.alt) if m.get_type() == "SIM_STATE" and m.alt > 0.5 else None)
     c.arm()
     assert c.command(M.MAV_CMD_MISSION_START, 0, 0) == M.MAV_RESULT_ACCEPTED
-    c.wait(lambda s: s.armed and s.landed in ("TAKEOFF", "IN_AIR"), 20.0, "in the air")
+    c.wait(lambda s: bool(flew), 20.0, "in the air")
     c.wait_landed(vehicle_s=60.0)
     # Over the lossy link a REACHED may be lost (it is not sent again; both were, once, in a CI run under load):
     # what arrived is in order, and the tlog below has them all.
