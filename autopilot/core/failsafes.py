@@ -109,9 +109,13 @@ class Failsafes:
         return FailsafeAction(mode)
 
     def gcs_regained(self) -> None:
-        if self.bits & FS_GCS:
-            self.bits &= ~FS_GCS
-            self._events.add(Severity.NOTICE, "GCS regained")
+        self._clear(FS_GCS, "GCS regained")
+
+    def _clear(self, bit: int, text: str) -> None:
+        """A failsafe's cause is gone: its bit clears, once, with its text (the mode stays)."""
+        if self.bits & bit:
+            self.bits &= ~bit
+            self._events.add(Severity.NOTICE, text)
 
     # -- radio (the pilot's stick) -------------------------------------------------------------------------
     def radio_lost(self, action: int, armed: bool, state: FlightState, mode: Mode) -> FailsafeAction:
@@ -131,9 +135,7 @@ class Failsafes:
         return FailsafeAction(fly)
 
     def radio_regained(self) -> None:
-        if self.bits & FS_RADIO:
-            self.bits &= ~FS_RADIO
-            self._events.add(Severity.NOTICE, "Radio Failsafe Cleared")
+        self._clear(FS_RADIO, "Radio Failsafe Cleared")
 
     def prearm_failures(self) -> list[str]:
         return ["battery low"] if self.bits & FS_BATT else []
