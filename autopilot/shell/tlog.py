@@ -13,12 +13,14 @@ written is never deleted.
 from __future__ import annotations
 
 import os
+import re
 import struct
 import time
 from collections.abc import Callable
 from pathlib import Path
 
 _TS = struct.Struct(">Q")
+_NAME = re.compile(r"(\d{8}-\d{6})(?:-(\d+))?\.tlog")  # what new_log_path names after vtol-<sysid>-
 
 
 class TlogCap:
@@ -30,14 +32,18 @@ class TlogCap:
         self.log_dir, self.sysid, self.max_bytes = Path(log_dir), sysid, max_bytes
 
     def files(self) -> list[Path]:
-        """This vehicle's .tlogs, oldest first."""
+        """This vehicle's .tlogs, oldest first: by the start time and counter in the name (files started in one
+        second have equal modification times on coarse-clock filesystems), then by modification time."""
         found = []
         for path in self.log_dir.glob(f"vtol-{self.sysid}-*.tlog"):
             try:
-                found.append((path.stat().st_mtime_ns, path.name, path))
+                mtime = path.stat().st_mtime_ns
             except OSError:
                 continue
-        return [path for _, _, path in sorted(found)]
+            named = _NAME.fullmatch(path.name[len(f"vtol-{self.sysid}-") :])
+            key = (named.group(1), int(named.group(2) or 0)) if named else ("", 0)
+            found.append((key, mtime, path.name, path))
+        return [path for *_, path in sorted(found)]
 
     def enforce(self, current: Path) -> list[Path]:
         """Delete the oldest files but ``current`` until all fit under the cap; returns those deleted."""
@@ -95,7 +101,7 @@ class TlogWriter:
         in_file = self.bytes_written - self.file_bytes
         if in_file > cap.max_bytes() / cap.SEGMENTS:
             self._f.close()
-            self.path = new_log_path(cap.log_dir, cap.sysid)
+            self.path = new_log_path(cap.log_dir, cap.sysid, after=self.path)
             self._f = open(self.path, "ab", buffering=1 << 16)
             self.file_bytes = self.bytes_written
         cap.enforce(self.path)
@@ -121,14 +127,18 @@ class TlogWriter:
             self._f.close()
 
 
-def new_log_path(log_dir: Path, sysid: int) -> Path:
-    """``<log_dir>/vtol-<sysid>-<YYYYmmdd-HHMMSS>[-n].tlog``: one file per run, never overwritten."""
+def new_log_path(log_dir: Path, sysid: int, after: Path | None = None) -> Path:
+    """``<log_dir>/vtol-<sysid>-<YYYYmmdd-HHMMSS>[-n].tlog``: one file per run, never overwritten. A file that
+    follows ``after`` (a rotation) is named after it, never with the name of one already deleted."""
     log_dir = Path(log_dir)
     log_dir.mkdir(parents=True, exist_ok=True)
     stamp = time.strftime("%Y%m%d-%H%M%S")
-    path = log_dir / f"vtol-{sysid}-{stamp}.tlog"
-    n = 1
+    n = 0
+    named = _NAME.fullmatch(after.name[len(f"vtol-{sysid}-") :]) if after is not None else None
+    if named is not None and named.group(1) >= stamp:
+        stamp, n = named.group(1), int(named.group(2) or 0) + 1
+    path = log_dir / (f"vtol-{sysid}-{stamp}-{n}.tlog" if n else f"vtol-{sysid}-{stamp}.tlog")
     while path.exists():
-        path = log_dir / f"vtol-{sysid}-{stamp}-{n}.tlog"
         n += 1
+        path = log_dir / f"vtol-{sysid}-{stamp}-{n}.tlog"
     return path

@@ -75,3 +75,20 @@ def test_without_a_cap_nothing_rotates(tmp_path) -> None:
     writer.flush()
     writer.close()
     assert len(list(tmp_path.glob("*.tlog"))) == 1
+
+
+def test_rotated_files_are_ordered_by_name_when_their_times_tie(tmp_path) -> None:
+    """Files rotated within one second have one modification time on a coarse-clock filesystem (CI's did); the
+    oldest is still found, and a rotation never takes back the name of a file already deleted."""
+    cap = TlogCap(tmp_path, 1, lambda: 1e9)
+    paths = [new_log_path(tmp_path, 1)]
+    paths[0].write_bytes(b"z")
+    for _ in range(11):
+        paths.append(new_log_path(tmp_path, 1, after=paths[-1]))
+        paths[-1].write_bytes(b"z")
+    for path in paths:
+        os.utime(path, ns=(1_000_000_000, 1_000_000_000))
+    assert cap.files() == paths  # by start time, then counter
+    paths[0].unlink()
+    again = new_log_path(tmp_path, 1, after=paths[-1])
+    assert again not in paths
