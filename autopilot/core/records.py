@@ -115,9 +115,46 @@ class RangeReading(NamedTuple):
     max_m: float
 
 
+class ImuSample(NamedTuple):
+    """One IMU report (HIL_SENSOR, MAVLink common.xml): body frame FRD as MAVLink's, so a level airframe at rest
+    reads zacc = −g; accelerations in m/s², rates in rad/s, the magnetic field in gauss. ``fields`` is HIL_SENSOR's
+    ``fields_updated``: bits 0–2 the accelerometer, 3–5 the gyro, 6–8 the magnetometer are fresh in this report (a
+    sensor that did not publish has its bits clear and its values NaN)."""
+
+    time_s: float
+    xacc: float
+    yacc: float
+    zacc: float
+    xgyro: float
+    ygyro: float
+    zgyro: float
+    xmag: float
+    ymag: float
+    zmag: float
+    fields: int
+
+
+IMU_ACCEL_BITS, IMU_GYRO_BITS, IMU_MAG_BITS = 0b111, 0b111 << 3, 0b111 << 6  # ImuSample.fields (HIL_SENSOR's)
+
+
+class ImuHealth(NamedTuple):
+    """The IMU as the core judges it (SYS_STATUS's 3D_ACCEL, 3D_GYRO and 3D_MAG bits, the pre-arm checks): each
+    sensor heard (``*_present``) and reporting plausible values within its timeout (``*_healthy``); whether the
+    filter predicts from the accelerometer now, and its accelerometer bias estimate (m/s², up)."""
+
+    accel_present: bool = False
+    accel_healthy: bool = False
+    gyro_present: bool = False
+    gyro_healthy: bool = False
+    mag_present: bool = False
+    mag_healthy: bool = False
+    predicting_from_imu: bool = False
+    accel_bias_mps2: float = 0.0
+
+
 class CoreInputs(NamedTuple):
     """One tick's sensor input. ``press_hpa`` is NaN when no new barometer sample arrived this tick; ``gps``,
-    ``battery`` and ``rng`` (the downward rangefinder) are None on ticks without a new report."""
+    ``battery``, ``rng`` (the downward rangefinder) and ``imu`` are None on ticks without a new report."""
 
     time_s: float
     press_hpa: float = math.nan
@@ -125,6 +162,7 @@ class CoreInputs(NamedTuple):
     gps: GpsFix | None = None
     battery: BatteryReading | None = None
     rng: RangeReading | None = None
+    imu: ImuSample | None = None
 
 
 class CoreStatus(NamedTuple):
@@ -139,6 +177,7 @@ class CoreStatus(NamedTuple):
     est_rejected: int  # barometer samples rejected by the innovation gate, ever
     gps_fix_type: int = 0  # GPS_FIX_TYPE now: 0 no receiver heard (or timed out), 1 no fix, 3 3D fix
     gps_healthy: bool = False  # a 3D fix, reported within the GPS timeout
+    imu: ImuHealth = ImuHealth()  # nothing heard: no IMU
 
 
 class CoreOutputs(NamedTuple):

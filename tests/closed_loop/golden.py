@@ -35,6 +35,9 @@ from sim_bridge.plant.wind import WindConfig
 GOLDEN = Path(__file__).with_name("golden_flights.json")
 REL = Frame.GLOBAL_RELATIVE_ALT_INT
 Action = Callable[[FlightCore, ClosedLoop], object]
+# Fields added to a record after the digests were recorded: hashed only when not at their default, so a flight in
+# which a new feature does not act hashes as before (issue 22: the IMU's health in the status record).
+ADDED_FIELDS = {("CoreStatus", "imu")}
 
 
 def canon(value: object, out: list[bytes]) -> None:
@@ -52,7 +55,10 @@ def canon(value: object, out: list[bytes]) -> None:
     elif isinstance(value, str):
         out.append(b"S" + value.encode() + b"\0")
     elif hasattr(value, "_fields"):  # a NamedTuple: by field name, so a field's position may move
+        defaults = value._field_defaults  # type: ignore[attr-defined]
         for name in sorted(value._fields):  # type: ignore[attr-defined]
+            if (type(value).__name__, name) in ADDED_FIELDS and getattr(value, name) == defaults.get(name, ...):
+                continue
             out.append(name.encode())
             canon(getattr(value, name), out)
     elif is_dataclass(value):
