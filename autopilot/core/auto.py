@@ -6,7 +6,8 @@ The mission runner, a part: it keeps the mission and AUTO's progress, takes the 
 the core to select. The AUTO mode (:mod:`.modes`) runs it each tick. The rules:
 
 - AUTO is entered by a mode change or MAV_CMD_MISSION_START. It needs a mission. Armed on the ground, the first
-  NAV item to fly must be NAV_TAKEOFF (ArduCopter refuses with "Missing Takeoff Cmd"). Disarmed it may be
+  NAV item to fly must be NAV_TAKEOFF (ArduCopter refuses with "Missing Takeoff Cmd"); with ``takes_off`` (PX4's
+  rule) any first item is flown, an altitude item taking off to its altitude first. Disarmed it may be
   selected, but not armed in (ArduCopter's AUTO does not allow arming): arm in GUIDED, then start the mission.
 - Each altitude item sets the target; the shaped reference drives the change. An item is *reached* when the
   estimate is within ``WP_ALT_ACC`` of its altitude: MISSION_ITEM_REACHED goes out then, and the item's hold
@@ -55,8 +56,9 @@ class MissionRunner:
     """The stored mission and AUTO's progress through it. Published for the core: :attr:`mission` and
     :attr:`status` (MISSION_CURRENT's content, the same object until it changes)."""
 
-    def __init__(self, steering: Steering, rtl: RtlSequence) -> None:
+    def __init__(self, steering: Steering, rtl: RtlSequence, takes_off: bool = False) -> None:
         self._steer = steering
+        self.takes_off = takes_off  # PX4's rule (see the module docstring)
         self._rtl = rtl
         self.mission = Mission()
         self._seq = 0  # the current item (1..total), 0 with no mission
@@ -169,7 +171,7 @@ class MissionRunner:
         """Why AUTO cannot be entered now ("" when it can)."""
         if self.mission.total == 0:
             return "AUTO: no mission"
-        if armed and state == FlightState.ON_GROUND:
+        if armed and state == FlightState.ON_GROUND and not self.takes_off:
             first = self._first_nav(self._start_seq())
             if first is None or first.command != Cmd.NAV_TAKEOFF:
                 return "Auto: Missing Takeoff Cmd"
@@ -282,7 +284,7 @@ class MissionRunner:
             alt = self._alt_of(it, home_amsl_m)
             self._item_alt_m = alt
             target = steer.pos.target()
-            if cmd == Cmd.NAV_TAKEOFF and state == FlightState.ON_GROUND:
+            if state == FlightState.ON_GROUND and (cmd == Cmd.NAV_TAKEOFF or self.takes_off):
                 begin_takeoff(steer, est, alt)
             elif cmd == Cmd.NAV_TAKEOFF and alt <= target:
                 self._item_alt_m = target  # ArduCopter: a takeoff below where it is completes there

@@ -36,7 +36,7 @@ from .pos_control import GROUND_SETPOINT, PosControl, alt_refusal
 from .records import FS_BARO, CommandResult, CoreInputs, CoreOutputs, CoreStatus, Failsafe, FlightState, Mode, Severity
 from .reference import ReferenceLimits
 from .rtl import RtlSequence
-from .steering import Steering, begin_takeoff, start_landing
+from .steering import Steering, start_landing
 
 __all__ = ["CoreInputs", "CoreOutputs", "CoreStatus", "Failsafe", "FlightCore", "FlightState", "Mode", "Severity"]
 
@@ -56,7 +56,7 @@ class FlightCore:
         self.pos_control = PosControl(self.model, p)
         self._steer = Steering.build(self.pos_control, self.landed, events, p)
         rtl = RtlSequence(self._steer)
-        self._runner = MissionRunner(self._steer, rtl)
+        self._runner = MissionRunner(self._steer, rtl, modes.mission_takes_off)
         self._modes = ModeSelector(self._steer, rtl, self._runner, modes)
         self.armed, self.time_s, self.u = False, 0.0, 0.0
         self._configure()
@@ -138,7 +138,7 @@ class FlightCore:
     def prearm_failures(self) -> list[str]:
         """Reasons arming is refused, empty when every check passes."""
         reasons = self.estimation.prearm_failures(self.time_s)
-        if not self._modes.current.allows_arming:
+        if not self._modes.armable():
             reasons.append(f"mode {self._modes.name()} is not armable")
         return reasons + self.fs.prearm_failures() + self.health.prearm_failures() + self.fence.prearm_failures()
 
@@ -272,6 +272,7 @@ class FlightCore:
         self.pos_control.reset_controller()
         self.landed.armed()
         self._events.add(Severity.INFO, "Arming motors")
+        self._then(self._modes.current.armed(self.estimate, self.state, self.home_amsl_m))
         return CommandResult(True)
 
     def disarm(self, force: bool = False) -> CommandResult:
@@ -296,14 +297,8 @@ class FlightCore:
             alt_m = self.params["TKOFF_ALT"]
         if bad := alt_refusal(alt_m, self.params["ALT_MAX"]) or self.fence.target_refusal(alt_m):
             return CommandResult(False, "Takeoff: " + bad)
-        if not self.armed:
-            return CommandResult(False, "Takeoff: vehicle not armed")
-        if self.mode != Mode.GUIDED:
-            return CommandResult(False, f"Takeoff: needs GUIDED, mode is {self._modes.name()}")
-        if self.state != FlightState.ON_GROUND:
-            return CommandResult(False, "Takeoff: already flying")
-        begin_takeoff(self._steer, self.estimation.estimate(), alt_m)
-        return CommandResult(True)
+        return self._then_ok(*self._modes.take_off(alt_m, self.armed, self.estimate, self.state, self.home_amsl_m,
+                                                   self.fs.bits & FS_BARO))  # fmt: skip
 
     def set_target_alt(self, alt_m: float) -> CommandResult:
         """Change the altitude target (GUIDED, in the air)."""
@@ -320,10 +315,11 @@ class FlightCore:
     def land(self) -> CommandResult:
         return self._select(Mode.LAND)
 
-    def set_mode(self, number: int) -> CommandResult:
-        """Select the mode the identity's table numbers ``number`` (as ArduCopter's ``Copter::set_mode`` checks)."""
+    def set_mode(self, number: int | Mode) -> CommandResult:
+        """Select the mode the identity's table numbers ``number``, or a core mode itself (as ArduCopter's
+        ``Copter::set_mode`` checks)."""
         try:
-            mode = self._modes.table.mode_of(int(number))
+            mode = number if isinstance(number, Mode) else self._modes.table.mode_of(int(number))
         except (ValueError, TypeError, OverflowError):
             mode = None
         if mode is None:
@@ -331,10 +327,8 @@ class FlightCore:
         return self._select(mode)
 
     def _select(self, mode: Mode) -> CommandResult:
-        result, then = self._modes.select(mode, self.armed, self.estimate, self.state, self.home_amsl_m,
-                                          self.fs.bits & FS_BARO)  # fmt: skip
-        self._then(then)
-        return result
+        return self._then_ok(*self._modes.select(mode, self.armed, self.estimate, self.state, self.home_amsl_m,
+                                                 self.fs.bits & FS_BARO))  # fmt: skip
 
     def rezero_baro(self) -> CommandResult:
         if self.armed:
@@ -357,6 +351,11 @@ class FlightCore:
     def gcs_regained(self) -> None:  # the link is back: the failsafe's flag clears (the mode stays)
         self.fs.gcs_regained()
 
+    def offboard(self, alt_m: float | None, climb_mps: float | None, lost_action: int | None = None) -> None:
+        """A setpoint of PX4's offboard stream (an altitude or a climb rate), or its loss (OFB_LOSS_ACT given)."""
+        if (mode := self._steer.offboard.update(alt_m, climb_mps, lost_action, self.mode)) is not None:
+            self._failsafe_action(FailsafeAction(mode))
+
     def pilot_input(self, stick: float | None, time_s: float, lost_action: int = 0) -> None:
         """The throttle stick at ``time_s`` (0 … 1000, None released; see .pilot), or its loss: FS_THR_ENABLE given."""
         self._steer.pilot.hear(stick, time_s)
@@ -369,6 +368,10 @@ class FlightCore:
         if mode is not None:
             self._select(mode)
 
+    def _then_ok(self, result: CommandResult, then: Mode | None) -> CommandResult:
+        self._then(then)
+        return result
+
     def set_mission(self, mission: Mission) -> CommandResult:
         """Replace the mission. In AUTO the current item (or the last one, if fewer) starts again."""
         self._then(self._runner.set_mission(mission, self.estimate, self.landed.state, self.home_amsl_m))
@@ -380,9 +383,7 @@ class FlightCore:
 
     def set_mission_current(self, seq: int) -> CommandResult:
         """Make item ``seq`` current (MISSION_SET_CURRENT); in AUTO it is flown at once. Seq 0 means item 1."""
-        result, then = self._runner.set_current(seq, self.estimate, self.landed.state, self.home_amsl_m)
-        self._then(then)
-        return result
+        return self._then_ok(*self._runner.set_current(seq, self.estimate, self.landed.state, self.home_amsl_m))
 
     def mission_start(self, first: int = 0, last: int = 0) -> CommandResult:
         """MAV_CMD_MISSION_START: AUTO from item ``first`` (0: where the mission is) to ``last`` (0: its end)."""
@@ -393,7 +394,5 @@ class FlightCore:
             if res.ok:
                 self._runner.set_last(int(last))
             return res
-        result, then = self._runner.restart(int(first), int(last), self.armed, self.estimate, self.state,
-                                            self.home_amsl_m)  # fmt: skip
-        self._then(then)
-        return result
+        return self._then_ok(*self._runner.restart(int(first), int(last), self.armed, self.estimate, self.state,
+                                                    self.home_amsl_m))  # fmt: skip

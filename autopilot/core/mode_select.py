@@ -15,9 +15,10 @@ from .auto import MissionRunner
 from .estimator import Estimate
 from .mode_table import ModeTable
 from .modes import MODE_CLASSES, FlightMode
+from .modes_px4 import PX4_MODE_CLASSES, Takeoff
 from .records import CommandResult, FlightState, Mode, Severity
 from .rtl import RtlSequence
-from .steering import Steering
+from .steering import Steering, begin_takeoff
 
 
 class ModeSelector:
@@ -26,7 +27,8 @@ class ModeSelector:
     def __init__(self, steering: Steering, rtl: RtlSequence, runner: MissionRunner, table: ModeTable,
                  boot: Mode = Mode.GUIDED) -> None:  # fmt: skip
         self._steer = steering
-        self._modes = {mode: cls(steering, rtl, runner) for mode, cls in MODE_CLASSES.items()}
+        classes = MODE_CLASSES | PX4_MODE_CLASSES  # every identity's modes exist; a table says which can be selected
+        self._modes = {mode: cls(steering, rtl, runner) for mode, cls in classes.items()}
         self.table = table
         self.mode = boot
         self.current: FlightMode = self._modes[boot]
@@ -58,3 +60,27 @@ class ModeSelector:
 
     def name(self) -> str:
         return self.table.name_of(self.mode)
+
+    def armable(self) -> bool:
+        """Arming is allowed in the current mode: its own rule, and AUTO where a mission takes off (PX4's)."""
+        return self.current.allows_arming or (self.mode == Mode.AUTO and self.table.mission_takes_off)
+
+    def take_off(self, alt_m: float, armed: bool, est: Estimate, state: FlightState, home_amsl_m: float,
+                 baro_lost: int) -> tuple[CommandResult, Mode | None]:  # fmt: skip
+        """NAV_TAKEOFF to ``alt_m``: ArduCopter's armed and in GUIDED only; under an identity with a Takeoff mode
+        (PX4's) that mode, from any mode, armed or not (it takes off when armed, :mod:`.modes_px4`)."""
+        takeoff = self._modes[Mode.TAKEOFF]
+        if not armed and Mode.TAKEOFF not in self.table:
+            return CommandResult(False, "Takeoff: vehicle not armed"), None
+        if Mode.TAKEOFF not in self.table and self.mode != Mode.GUIDED:
+            return CommandResult(False, f"Takeoff: needs GUIDED, mode is {self.name()}"), None
+        if state != FlightState.ON_GROUND:
+            return CommandResult(False, "Takeoff: already flying"), None
+        if Mode.TAKEOFF not in self.table:
+            begin_takeoff(self._steer, est, alt_m)
+            return CommandResult(True), None
+        assert isinstance(takeoff, Takeoff)
+        takeoff.alt_m = alt_m
+        if self.mode == Mode.TAKEOFF:
+            self.force(Mode.GUIDED)  # asked again on the ground: its entry takes off anew
+        return self.select(Mode.TAKEOFF, armed, est, state, home_amsl_m, baro_lost)

@@ -78,6 +78,10 @@ class FlightMode:
     def exit(self) -> None:
         """Another mode was selected (or forced: a failsafe, a disarm)."""
 
+    def armed(self, est: Estimate, state: FlightState, home_amsl_m: float) -> Mode | None:
+        """The motors were just armed in this mode; returns a mode to select at once, else None."""
+        return None
+
     def arm_failures(self, prearm: list[str]) -> list[str]:
         """Why arming is refused, each with its text: the ``prearm`` failures, then the mode's own arm checks
         (ArduCopter's ``arm_checks``)."""
@@ -224,6 +228,10 @@ class Auto(FlightMode):
     def exit(self) -> None:
         self._rtl.cancel()
         self._runner.leave()
+
+    def armed(self, est: Estimate, state: FlightState, home_amsl_m: float) -> Mode | None:
+        # Armed in AUTO (only where a mission takes off, PX4's): the mission starts, its first item taking off.
+        return self._runner.enter(True, est, state, home_amsl_m) if self._runner.takes_off else None
 
 
 # The classes by the core's mode (ArduCopter's numbers, records.Mode); a table per identity names them.

@@ -19,7 +19,8 @@ from .mission import MissionStatus
 
 class Mode(IntEnum):
     """ArduCopter custom_mode numbers (ArduCopter ``mode.h`` ``Mode::Number``), so pymavlink, MAVProxy and
-    QGroundControl show them by name. AUTO flies the stored mission (:mod:`.auto`)."""
+    QGroundControl show them by name. AUTO flies the stored mission (:mod:`.auto`). TAKEOFF and OFFBOARD are PX4's
+    only (its AUTO.TAKEOFF and OFFBOARD): numbers ArduCopter does not use, in no table but PX4's."""
 
     ALT_HOLD = 2
     AUTO = 3
@@ -28,6 +29,8 @@ class Mode(IntEnum):
     RTL = 6
     LAND = 9
     BRAKE = 17
+    TAKEOFF = 100
+    OFFBOARD = 101
 
 
 class FlightState(IntEnum):

@@ -12,6 +12,7 @@ from typing import NamedTuple
 from .estimator import Estimate
 from .events import Events
 from .landed import LandedState
+from .offboard import OffboardTarget
 from .params import ParamSet
 from .pilot import PilotStick
 from .pos_control import PosControl
@@ -25,11 +26,12 @@ class Steering(NamedTuple):
     events: Events
     params: ParamSet
     pilot: PilotStick  # the throttle stick ALT_HOLD and LOITER fly
+    offboard: OffboardTarget  # the setpoint stream OFFBOARD flies (PX4's)
 
     @classmethod
     def build(cls, pos: PosControl, landed: LandedState, events: Events, params: ParamSet) -> Steering:
-        """The bundle with a pilot's stick of its own (none heard yet)."""
-        return cls(pos, landed, events, params, PilotStick())
+        """The bundle with a pilot's stick and an offboard setpoint of its own (none heard yet)."""
+        return cls(pos, landed, events, params, PilotStick(), OffboardTarget())
 
 
 def begin_takeoff(steer: Steering, est: Estimate, alt_m: float) -> None:

@@ -13,7 +13,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from autopilot.core.errors import ConfigError  # noqa: E402
-from autopilot.core.records import Mode  # noqa: E402
+from autopilot.core.mode_table import ARDUCOPTER_MODES  # noqa: E402
 from autopilot.wire.instance import check_rate, ports, sysid_for  # noqa: E402
 
 from .identity import DEFAULT_IDENTITY, parse_identity  # noqa: E402
@@ -95,7 +95,8 @@ def _add_run_options(ap: argparse.ArgumentParser) -> None:
         default=DEFAULT_IDENTITY.value,
         metavar="NAME",
         help="who the vehicle says it is: arducopter (HEARTBEAT autopilot ARDUPILOTMEGA, so QGroundControl loads "
-        "its ArduCopter plugin; the default) or generic (MAV_AUTOPILOT_GENERIC)",
+        "its ArduCopter plugin; the default), generic (MAV_AUTOPILOT_GENERIC) or px4 (MAV_AUTOPILOT_PX4: PX4's "
+        "modes, parameter names and behaviour, so MAVSDK's examples and QGroundControl's PX4 plugin fly it)",
     )
     ap.add_argument(
         "--param",
@@ -107,7 +108,7 @@ def _add_run_options(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--run-for", type=float, default=None, help=argparse.SUPPRESS)
 
 
-SCRIPT_MODES = {m.name: int(m) for m in Mode}  # mode:NAME in --script: the core's modes by ArduCopter name
+SCRIPT_MODES = {e.name: e.number for e in ARDUCOPTER_MODES.entries}  # mode:NAME in --script: ArduCopter's names
 
 
 def parse_script(text: str, sysid: int) -> list:

@@ -16,17 +16,19 @@ from enum import Enum
 from typing import Any
 
 from autopilot.core.flight import FlightCore, Severity
+from autopilot.core.mode_table import ARDUCOPTER_MODES, ModeTable, px4_custom_mode
 from autopilot.core.records import CommandResult, Mode
 from autopilot.wire.dialect import MAV, PROTOCOL_VERSION_ID, msg_name
 
 from .downlink import Downlink
 from .frames import COMMAND_FRAMES, FrameProblem, alt_above_home
+from .identity import DEFAULT_IDENTITY, Identity
 from .outbox import Reply
 from .streams import DEFAULT_RATES_HZ, HEARTBEAT_HZ, StreamTables
 
 FORCE_MAGIC = 21196.0  # MAV_CMD_COMPONENT_ARM_DISARM param2: force (bypass checks)
-MODE_LIST = ", ".join(f"{m.name} {int(m)}" for m in Mode)  # for refusals: the modes there are, with their numbers
-MODE_NUMBERS = frozenset(int(m) for m in Mode)
+MODE_LIST = ARDUCOPTER_MODES.listing()  # for refusals: the modes there are, with their numbers
+REPOSITION_CHANGE_MODE = 1  # MAV_DO_REPOSITION_FLAGS_CHANGE_MODE (DO_REPOSITION param2)
 
 
 @dataclass(frozen=True)
@@ -69,21 +71,26 @@ class ModeProblem(Enum):
     UNKNOWN = 2  # a custom mode number that names none of ours
 
 
-def mode_problem(base_mode: int, custom_mode: int) -> ModeProblem:
-    """The one check of a mode request (SET_MODE and MAV_CMD_DO_SET_MODE): does it name a mode of ours? Whether the
-    mode may be entered now the core decides."""
+def mode_problem(base_mode: int, custom_mode: int, modes: ModeTable = ARDUCOPTER_MODES) -> ModeProblem:
+    """The one check of a mode request (SET_MODE and MAV_CMD_DO_SET_MODE): does it name a mode of the identity's
+    table? Whether the mode may be entered now the core decides."""
     if not base_mode & MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
         return ModeProblem.NOT_CUSTOM
-    if custom_mode not in MODE_NUMBERS:
+    if modes.mode_of(custom_mode) is None:
         return ModeProblem.UNKNOWN
     return ModeProblem.NONE
 
 
-# How each message has always worded a mode request's refusal ({} is the mode number).
-COMMAND_MODE_WORDS = {
-    ModeProblem.NOT_CUSTOM: f"Mode: only custom modes ({MODE_LIST})",
-    ModeProblem.UNKNOWN: "Mode: {} unknown (" + MODE_LIST + ")",
-}
+def command_mode_words(modes: ModeTable) -> dict[ModeProblem, str]:
+    """How MAV_CMD_DO_SET_MODE has always worded a refusal ({} is the mode number), with the table's modes."""
+    listing = modes.listing()
+    return {
+        ModeProblem.NOT_CUSTOM: f"Mode: only custom modes ({listing})",
+        ModeProblem.UNKNOWN: "Mode: {} unknown (" + listing + ")",
+    }
+
+
+COMMAND_MODE_WORDS = command_mode_words(ARDUCOPTER_MODES)
 SET_MODE_WORDS = {
     ModeProblem.NOT_CUSTOM: "Mode: only custom modes are supported",
     ModeProblem.UNKNOWN: "unknown mode {}",
@@ -100,8 +107,9 @@ class CommandHandler:
 
     Collaborators: the flight core (commands), the per-link rate tables (message intervals), the downlink (messages
     asked for, PROTOCOL_VERSION framing), the control rate (the fastest stream), a callback that asks the process to
-    reboot or shut down, the STATUSTEXT callable and the handlers of commands served elsewhere
-    (MAV_CMD_INJECT_FAILURE)."""
+    reboot or shut down, the STATUSTEXT callable, the handlers of commands served elsewhere
+    (MAV_CMD_INJECT_FAILURE) and the identity (its mode numbers; under PX4 its command conventions: DO_SET_MODE's
+    main and sub mode in param2 and param3, NAV_TAKEOFF's altitude AMSL, DO_REPOSITION's change of mode)."""
 
     def __init__(
         self,
@@ -112,8 +120,12 @@ class CommandHandler:
         request_reboot: Callable[[bool], None],
         text: Callable[..., None],
         served_elsewhere: Mapping[int, Handler] | None = None,
+        identity: Identity = DEFAULT_IDENTITY,
     ) -> None:
         self.core = core
+        self.px4 = identity is Identity.PX4
+        self.modes = identity.modes
+        self.mode_words = command_mode_words(self.modes)
         self.streams = streams
         self.downlink = downlink
         self.rate_hz = rate_hz
@@ -162,7 +174,7 @@ class CommandHandler:
         a request for a base mode is refused with a text only."""
         if msg.target_system == 0:
             return  # SET_MODE names its vehicle: a broadcast is not a mode change (the router checked the rest)
-        problem = mode_problem(msg.base_mode, msg.custom_mode)
+        problem = mode_problem(msg.base_mode, msg.custom_mode, self.modes)
         if problem is ModeProblem.NOT_CUSTOM:
             self.text(Severity.WARNING, SET_MODE_WORDS[problem])
             return
@@ -215,7 +227,9 @@ class CommandHandler:
         alt = c.p[6]
         if not math.isfinite(alt):
             return self._result(self.core.takeoff(alt))  # nothing to convert: the core decides (NaN: its default)
-        rel, why = self._above_home(alt, _command_frame(c.frame))
+        # PX4's NAV_TAKEOFF altitude is AMSL in COMMAND_LONG too (QGroundControl's PX4 plugin sends home + height).
+        frame = MAV.MAV_FRAME_GLOBAL if self.px4 and c.frame is None else _command_frame(c.frame)
+        rel, why = self._above_home(alt, frame)
         if why:
             return DENIED, "Takeoff: " + why
         return self._result(self.core.takeoff(rel))
@@ -231,9 +245,12 @@ class CommandHandler:
         base, custom = c.p[0], c.p[1]
         if not (math.isfinite(base) and math.isfinite(custom)):
             return DENIED, "Mode: parameters must be finite"
-        problem = mode_problem(int(base), int(custom))
+        if self.px4:  # PX4's DO_SET_MODE: param2 the main mode, param3 the sub mode (commander.cpp)
+            sub = c.p[2] if math.isfinite(c.p[2]) else 0.0
+            custom = float(px4_custom_mode(int(custom) & 0xFF, int(sub) & 0xFF))
+        problem = mode_problem(int(base), int(custom), self.modes)
         if problem is not ModeProblem.NONE:
-            return DENIED, COMMAND_MODE_WORDS[problem].format(int(custom))
+            return DENIED, self.mode_words[problem].format(int(custom))
         return self._result(self.core.set_mode(int(custom)))
 
     def change_altitude(self, c: Command, reply: Reply) -> Result:
@@ -245,6 +262,12 @@ class CommandHandler:
 
     def reposition(self, c: Command, reply: Reply) -> Result:
         alt = c.p[6]
+        if self.px4 and c.p[1] == REPOSITION_CHANGE_MODE and self.core.flying:
+            # PX4 flies a reposition in Hold (commander: CHANGE_MODE); without an altitude it is QGroundControl's
+            # Pause: stop and hold there (BRAKE, shown as Hold).
+            res = self.core.set_mode(Mode.BRAKE if math.isnan(alt) else Mode.GUIDED)
+            if not res.ok:
+                return self._result(res)
         if math.isnan(alt):
             return ACCEPTED, ""  # altitude unchanged (common.xml: NaN); we have no horizontal axis
         frame = c.frame if c.frame is not None else MAV.MAV_FRAME_GLOBAL

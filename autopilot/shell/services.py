@@ -133,7 +133,8 @@ def build_services(
     )
     injector = FailureInjector(param_table, hooks.forward_failure, texts.say)  # gated by SIM_FAIL_EN
     served_elsewhere = {MAV.MAV_CMD_INJECT_FAILURE: injector.inject}
-    commands = CommandHandler(core, streams, downlink, ctx.rate_hz, hooks.request_reboot, texts.say, served_elsewhere)
+    commands = CommandHandler(core, streams, downlink, ctx.rate_hz, hooks.request_reboot, texts.say, served_elsewhere,
+                              builder.identity)  # fmt: skip
     presence = GcsPresence(core, param_table, ctx.wall_time, hooks.on_gcs_lost)
     ftp = FtpService(param_table, wall_time=ctx.wall_time, logs=FtpLogs(storage.logs) if storage.logs else None)
     logs = LogService(storage.logs, onboard_log, lambda: core.armed, texts.say)

@@ -23,7 +23,7 @@ from autopilot.wire.instance import HOME_LAT_E7, HOME_LON_E7
 
 from . import telemetry_fusion as fusion
 from . import telemetry_power as power
-from .identity import DEFAULT_IDENTITY, PRODUCT_ID, VENDOR_ID, Identity
+from .identity import DEFAULT_IDENTITY, PRODUCT_ID, PX4_FLIGHT_SW_VERSION, VENDOR_ID, Identity
 from .identity import capabilities as served_capabilities
 from .scheduler import LoopStats
 from .simlink import SensorFrame
@@ -56,7 +56,9 @@ def system_status(out: CoreOutputs, identity: Identity) -> int:
     """HEARTBEAT.system_status: CRITICAL in a failsafe (a fence breach aside, as ArduCopter), BOOT until the
     barometer is zeroed; then, as ArduCopter (DESIGN.md section 5), ACTIVE in the air (TAKEOFF, IN_AIR, LANDING) and
     STANDBY on the ground, armed or not: QGroundControl's "flying" is armed and ACTIVE, CRITICAL or EMERGENCY, and
-    it offers Takeoff only when not flying. Generic: ACTIVE whenever armed, as before there was a choice."""
+    it offers Takeoff only when not flying. Generic: ACTIVE whenever armed, as before there was a choice; PX4 the
+    same (its commander sends ACTIVE while armed; QGroundControl's PX4 plugin takes "flying" from
+    EXTENDED_SYS_STATE's landed_state)."""
     status = out.status
     if status.failsafes & ~Failsafe.FENCE:
         return MAV.MAV_STATE_CRITICAL
@@ -90,6 +92,7 @@ class Builder:
         self.sysid = sysid
         self.fence = fence
         self.identity = identity
+        self.modes = identity.modes  # HEARTBEAT.custom_mode: the identity's number of the core's mode
         self.capabilities = served_capabilities(identity) if capabilities is None else capabilities
         self.unix_time = unix_time  # SYSTEM_TIME carries the host's calendar time
         self._table: dict[str, tuple[Any, Callable[[Snapshot], tuple]]] = {
@@ -139,7 +142,8 @@ class Builder:
         if out.armed:
             base |= MAV.MAV_MODE_FLAG_SAFETY_ARMED
         identity = self.identity
-        return (MAV.MAV_TYPE_QUADROTOR, identity.mav_autopilot, base, int(out.mode), system_status(out, identity), 3)
+        mode = self.modes.number_of(out.mode)
+        return (MAV.MAV_TYPE_QUADROTOR, identity.mav_autopilot, base, mode, system_status(out, identity), 3)
 
     def _sys_status(self, snap: Snapshot) -> tuple:
         out, st = snap.out, snap.stats
@@ -238,6 +242,8 @@ class Builder:
 
     @staticmethod
     def _extended_sys_state(snap: Snapshot) -> tuple:
+        # vtol_state UNDEFINED: what ArduCopter and PX4 send for a multirotor (PX4: MC only when it is a VTOL);
+        # landed_state the land detector's, as both send it (PX4: TAKEOFF in its Takeoff mode, LANDING landing).
         return (MAV.MAV_VTOL_STATE_UNDEFINED, int(snap.out.state))
 
     @staticmethod
@@ -334,9 +340,12 @@ class Builder:
         major, minor, patch = (int(x) for x in __version__.split(".")[:3])
         # flight_sw_version: major, minor, patch, FIRMWARE_VERSION_TYPE from the high byte down (common.xml).
         sw = (major << 24) | (minor << 16) | (patch << 8) | identity.firmware_type
+        middleware = 0
+        if identity is Identity.PX4:  # PX4's version in its layout; its middleware_sw_version repeats it
+            sw = middleware = PX4_FLIGHT_SW_VERSION
         uid = 0x5654_4F4C_0000_0000 | self.sysid
         vendor, product = (VENDOR_ID, PRODUCT_ID) if identity is Identity.ARDUCOPTER else (0, 0)
-        return (self.capabilities, sw, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, vendor, product, uid, [0] * 18)
+        return (self.capabilities, sw, middleware, 0, 0, [0] * 8, [0] * 8, [0] * 8, vendor, product, uid, [0] * 18)
 
 
 _NO_MISSION = MissionStatus(0, 0, MissionState.NO_MISSION, 0, 0)

@@ -58,7 +58,7 @@ class Vehicle:
         warnings = load_into(self.param_table, self.store) if self.store else []
         for name, value in cfg.params.items():  # --param: checked by the command line already
             self.param_table.set(name, value)
-        self.core = core = FlightCore(self.param_table)
+        self.core = core = FlightCore(self.param_table, cfg.identity.modes)
         self.mav = codec(self.sysid, self.compid)
         self.signing = Signing(cfg.signing_key)
         self.simclock = simclock = SimClock(

@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import math
 
-from autopilot.core.flight import FlightState
+from autopilot.core.flight import FlightCore, FlightState
 from autopilot.core.params import ParamSet
 from autopilot.shell.commands import Command
+from autopilot.shell.identity import DEFAULT_IDENTITY, Identity
 from autopilot.shell.scheduler import LoopStats
 from autopilot.shell.services import Context, Hooks, Storage, build_services
 from autopilot.shell.telemetry import Builder, Snapshot
@@ -84,9 +85,12 @@ class Rig:
     """The services around one flight core as :func:`~autopilot.shell.services.build_services` wires them for the
     vehicle, two links ``a`` and ``b``, a fake wall clock ``wall_s``; the process's hooks are recorded."""
 
-    def __init__(self, params: ParamSet | None = None, seed: int = 3, storage: Storage | None = None) -> None:
+    def __init__(self, params: ParamSet | None = None, seed: int = 3, storage: Storage | None = None,
+                 identity: Identity = DEFAULT_IDENTITY) -> None:  # fmt: skip
         self.params = params or ParamSet()
         self.loop = ClosedLoop(self.params, baro=BaroConfig(field_amsl_m=FIELD_AMSL_M), seed=seed, rate_hz=RATE_HZ)
+        if identity is not DEFAULT_IDENTITY:  # the core with the identity's mode table, as vehicle.py builds it
+            self.loop.core = FlightCore(self.params, identity.modes)
         self.core = core = self.loop.core
         self.wall_s = 0.0
         self.mav = codec(SYSID, COMPID)
@@ -102,7 +106,7 @@ class Rig:
         hooks = Hooks(
             self.reboots.append, self._set_key, self._on_gcs_lost, lambda *failure: self.failures.append(failure)
         )
-        builder = Builder(SYSID, unix_time=lambda: 1.7e9, fence=core.fence.sys_status)
+        builder = Builder(SYSID, identity, unix_time=lambda: 1.7e9, fence=core.fence.sys_status)
         self.services = s = build_services(
             core, self.params, ctx, self.mav, self.links, builder, self.snapshot, hooks, storage or Storage()
         )

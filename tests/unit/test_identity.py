@@ -69,9 +69,9 @@ def test_identity_parsed(argv, identity):
     assert cli.config_from_args(argv).identity is identity
 
 
-@pytest.mark.parametrize("bad", ["px4", "", "ardupilot", "arducopter2"])
+@pytest.mark.parametrize("bad", ["px5", "", "ardupilot", "arducopter2"])
 def test_bad_identity_is_a_one_line_error_and_exit_2(bad, capsys):
-    with pytest.raises(ConfigError, match=r"^--identity .*: use arducopter or generic$"):
+    with pytest.raises(ConfigError, match=r"^--identity .*: use arducopter or generic or px4$"):
         parse_identity(bad)
     assert cli.main(["--identity", bad]) == 2
     err = capsys.readouterr().err
@@ -203,7 +203,7 @@ def test_the_default_rig_is_arducopter():
 def test_capabilities_follow_the_services_served(identity):
     base = capabilities(identity)
     ftp, mission = MAV.MAV_PROTOCOL_CAPABILITY_FTP, MAV.MAV_PROTOCOL_CAPABILITY_MISSION_INT
-    if identity is Identity.ARDUCOPTER:  # as ArduCopter: the float items too
+    if identity in (Identity.ARDUCOPTER, Identity.PX4):  # as ArduCopter and PX4: the float items too
         mission |= MAV.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
     assert not base & (ftp | mission)
     assert capabilities(identity, ftp=True) == base | ftp

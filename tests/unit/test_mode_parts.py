@@ -13,6 +13,7 @@ from autopilot.core.mode_select import ModeSelector
 from autopilot.core.mode_table import ARDUCOPTER_MODES, ModeEntry, ModeTable
 from autopilot.core.model import VehicleModel
 from autopilot.core.modes import BRAKE_LIMITS
+from autopilot.core.offboard import OffboardTarget
 from autopilot.core.params import ParamSet
 from autopilot.core.pilot import PilotStick
 from autopilot.core.pos_control import MIN_HOLD_ALT_M, PosControl
@@ -36,7 +37,7 @@ class Vehicle:
         self.params = ParamSet(params)
         self.pos = PosControl(VehicleModel.from_params(self.params), self.params)
         self.landed = LandedState(self.events)
-        self.steer = Steering(self.pos, self.landed, self.events, self.params, PilotStick())
+        self.steer = Steering(self.pos, self.landed, self.events, self.params, PilotStick(), OffboardTarget())
         self.rtl = RtlSequence(self.steer)
         self.runner = MissionRunner(self.steer, self.rtl)
         self.modes = ModeSelector(self.steer, self.rtl, self.runner, ARDUCOPTER_MODES)

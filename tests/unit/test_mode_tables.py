@@ -20,17 +20,21 @@ pytestmark = pytest.mark.unit
 ARDUCOPTER = {"ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6, "LAND": 9, "BRAKE": 17}
 
 
+# The core's modes ArduCopter has (TAKEOFF and OFFBOARD are PX4's only, in its table alone).
+ARDUCOPTER_CORE = [m for m in Mode if m not in (Mode.TAKEOFF, Mode.OFFBOARD)]
+
+
 def test_the_core_modes_are_arducopters_numbers():
-    assert {m.name: int(m) for m in Mode} == ARDUCOPTER
+    assert {m.name: int(m) for m in ARDUCOPTER_CORE} == ARDUCOPTER
 
 
 def test_gcs_scripts_copy_equals_the_core_table():
-    assert MODES == {m.name: int(m) for m in Mode}
-    assert MODE_NAMES == {int(m): m.name for m in Mode}
+    assert MODES == {m.name: int(m) for m in ARDUCOPTER_CORE}
+    assert MODE_NAMES == {int(m): m.name for m in ARDUCOPTER_CORE}
 
 
 def test_script_modes_and_refusal_text_derive_from_the_core_table():
-    assert SCRIPT_MODES == {m.name: int(m) for m in Mode}
+    assert SCRIPT_MODES == {m.name: int(m) for m in ARDUCOPTER_CORE}
     assert MODE_LIST == ", ".join(f"{name} {number}" for name, number in ARDUCOPTER.items())
     ((t, cmd),) = parse_script("mode:brake@1.5", 1)
     assert (t, cmd.command, cmd.p[:2]) == (1.5, MAV.MAV_CMD_DO_SET_MODE, (1.0, 17.0))
