@@ -54,3 +54,21 @@ def claim_instance(first: int, last: int = 99, core: int | None = None):
             return i, fh
         fh.close()
     raise RuntimeError(f"no free vtol-sitl instance in {first}..{last}")
+
+
+def claim_instances(count: int, first: int, last: int = 99) -> list:
+    """[(instance, lock file)] for ``count`` consecutive usable instances in first..last, all claimed as
+    :func:`claim_instance` claims one (``vtol-sitl --instances N --first-instance`` numbers its vehicles so).
+    Raises RuntimeError when no such block is free."""
+    for base in range(first, last - count + 2):
+        held = []
+        for i in range(base, base + count):
+            try:
+                held.append(claim_instance(i, i))
+            except RuntimeError:
+                break
+        if len(held) == count:
+            return held
+        for _i, fh in held:
+            fh.close()
+    raise RuntimeError(f"no {count} consecutive free vtol-sitl instances in {first}..{last}")

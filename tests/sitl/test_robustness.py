@@ -11,7 +11,8 @@ import time
 import pytest
 
 from gcs_scripts.client import VehicleClient
-from sim_bridge.sitl.pytest_plugin import claim_instance
+from sim_bridge.sitl.instances import claim_instances
+from sim_bridge.sitl.pytest_plugin import FIRST_TEST_INSTANCE, claim_instance
 
 pytestmark = pytest.mark.sitl
 
@@ -73,7 +74,10 @@ def test_autopilot_killed_sim_waits_then_serves_new_one(sitl):
 
 
 def test_three_instances_with_vtol_sitl(tmp_path):
-    locks = [claim_instance(i, i) for i in (0, 1, 2)]
+    # Three consecutive free instances from the tests' first on: a vehicle of the user's (or another checkout's
+    # suite) may hold instance 0.
+    locks = claim_instances(3, FIRST_TEST_INSTANCE)
+    base = locks[0][0]
     proc = subprocess.Popen(
         [
             sys.executable,
@@ -81,6 +85,8 @@ def test_three_instances_with_vtol_sitl(tmp_path):
             "sim_bridge.sitl",
             "--instances",
             "3",
+            "--first-instance",
+            str(base),
             "--speed",
             "20",  # paced: at full speed three vehicles outrun a Python client, whose socket then drops most messages
             "--log-dir",
@@ -95,9 +101,9 @@ def test_three_instances_with_vtol_sitl(tmp_path):
     clients = []
     try:
         for i in range(3):
-            cl = VehicleClient(f"udpin:127.0.0.1:{14550 + 10 * i}", timeout_s=20.0).connect()
+            cl = VehicleClient(f"udpin:127.0.0.1:{14550 + 10 * (base + i)}", timeout_s=20.0).connect()
             clients.append(cl)
-            assert cl.sysid == i + 1
+            assert cl.sysid == base + i + 1
         for cl, alt in zip(clients, (4.0, 6.0, 8.0)):
             cl.wait_ready()
             cl.arm()
@@ -114,7 +120,7 @@ def test_three_instances_with_vtol_sitl(tmp_path):
             fh.close()
     assert proc.returncode == 0, out
     for i in range(3):
-        assert f"instance {i}: sysid {i + 1}" in out
+        assert f"instance {base + i}: sysid {base + i + 1}" in out
 
 
 def test_speed_factor_paces_lockstep(sitl_factory):
