@@ -15,8 +15,20 @@ the autopilot sees what a real vehicle would. What each type does to each sensor
 | DELAYED | ``DELAY_S`` late | ``DELAY_S`` late | ``DELAY_S`` late |
 | INTERMITTENT | ``INTERMIT_S`` on, ``INTERMIT_S`` off | the same | the same |
 
+The IMU's three sensors (:mod:`.imu`; each fails on its own, its values a triple of axes):
+
+| type | accelerometer | gyro | magnetometer |
+|---|---|---|---|
+| OFF | bits clear, NaN | bits clear, NaN | bits clear, NaN |
+| STUCK | the three axes of the moment, held | the same | the same |
+| GARBAGE | each axis uniform within the clipping range | each axis uniform ±2000 °/s | each axis uniform ±4 gauss |
+| WRONG | z ``WRONG_ACCEL_MPS2`` more (lighter) | ``WRONG_GYRO_RPS`` on each axis | the field of a heading 90° off |
+| SLOW, DELAYED, INTERMITTENT | as above (bits clear when nothing is published) | the same | the same |
+
 A barometer that does not publish still leaves SCALED_PRESSURE in the frame (it carries the sim's clock), with a
-NaN pressure, as the scheduled ``--baro-fail-at`` fault does. Randomness (GARBAGE) from the injected generator.
+NaN pressure, as the scheduled ``--baro-fail-at`` fault does; an IMU sensor that does not publish leaves HIL_SENSOR
+in the frame with its ``fields_updated`` bits clear and NaN values. Randomness (GARBAGE) from the injected
+generator (the IMU's from a sub-stream of its own).
 """
 
 from __future__ import annotations

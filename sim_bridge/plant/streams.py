@@ -7,3 +7,4 @@ RNG_STREAM = 2
 WIND_STREAM = 3
 BARO_DRIFT_STREAM = 4
 INJECT_STREAM = 5  # the random values of an injected GARBAGE failure
+IMU_STREAM = 6  # the IMU: each kind of error a sub-stream of its own, (IMU_STREAM, sub-stream, --seed)
