@@ -1,9 +1,10 @@
 """The autopilot's end of the sim link (DESIGN.md section 3).
 
 The autopilot sends to the sim's fixed port (HEARTBEAT first, repeated until sensor frames arrive); the
-sim answers the latest sender. A sensor frame is SIM_STATE (truth, for logs only), HIL_GPS and BATTERY_STATUS on
-the ticks they are due, then SCALED_PRESSURE, whose ``time_boot_ms`` is the sim time the frame belongs to. Our answer is
-HIL_ACTUATOR_CONTROLS with ``time_usec`` = that time, ``controls[0]`` = u and ``flags`` bit 0 = lockstep.
+sim answers the latest sender. A sensor frame is SIM_STATE (truth, for logs only), HIL_GPS, BATTERY_STATUS and
+DISTANCE_SENSOR on the ticks they are due, HIL_SENSOR (the IMU) on every tick the sim has one, then
+SCALED_PRESSURE, whose ``time_boot_ms`` is the sim time the frame belongs to. Our answer is HIL_ACTUATOR_CONTROLS
+with ``time_usec`` = that time, ``controls[0]`` = u and ``flags`` bit 0 = lockstep.
 
 Sim time is kept in microseconds. The sim runs on the grid k·period (a whole number of µs, e.g. 2500 µs at
 400 Hz) and sends ``time_boot_ms`` = floor(t / 1 ms); since every period is at least 2 ms, the grid point in
@@ -20,7 +21,8 @@ import math
 import socket
 from typing import NamedTuple
 
-from autopilot.core.records import BatteryReading, GpsFix, RangeReading
+from autopilot.core.hotpath import new_record
+from autopilot.core.records import BatteryReading, GpsFix, ImuSample, RangeReading
 from autopilot.wire.dialect import MAV, codec, parse_all
 from autopilot.wire.framing import split_v2
 from autopilot.wire.simlink import (
@@ -38,6 +40,9 @@ from autopilot.wire.simlink import (
     GPS_SATS,
     GPS_T,
     HIL_GPS,
+    HIL_SENSOR,
+    IMU_FIELDS,
+    IMU_T,
     MAX_CELLS,
     SENSOR_MSGS,
     SIM_STATE,
@@ -93,6 +98,7 @@ class SensorFrame(NamedTuple):
     gps: GpsFix | None = None  # a GPS report in this frame
     battery: BatteryReading | None = None  # a battery report in this frame
     rng: RangeReading | None = None  # a rangefinder report in this frame
+    imu: ImuSample | None = None  # an IMU report (HIL_SENSOR) in this frame
 
 
 def gps_fix(v: tuple) -> GpsFix:
@@ -100,6 +106,11 @@ def gps_fix(v: tuple) -> GpsFix:
     return GpsFix(
         v[GPS_T] / 1e6, v[GPS_FIX], v[GPS_LAT], v[GPS_LON], v[GPS_ALT] / 1000.0, v[GPS_EPH], v[GPS_EPV], v[GPS_SATS]
     )
+
+
+def imu_sample(v: tuple) -> ImuSample:
+    """HIL_SENSOR's fields (wire order) as the core's record: time, the nine body-FRD values, fields_updated."""
+    return new_record(ImuSample, (v[IMU_T] / 1e6, *v[1:10], v[IMU_FIELDS]))
 
 
 def battery_reading(v: tuple) -> BatteryReading:
@@ -139,6 +150,7 @@ class SimLink:
         self.seq = 0  # MAVLink sequence number of our messages on this link
         self._truth: tuple[float, float, object] | None = None
         self._extra: list | None = None  # this frame's reports so far: [gps, battery, rng, *raw]
+        self._imu: tuple[ImuSample, object] | None = None  # this frame's IMU report and its message
         self.frames_rx = 0
         self.slow_rx = 0  # datagrams that needed pymavlink's parser
         self.last_reply: bytes | None = None
@@ -179,6 +191,8 @@ class SimLink:
                 elif msgid == BATTERY_STATUS:
                     msg = RawMessage(data[start:end], "BATTERY_STATUS", self.decoder)
                     self._add_extra(1, battery_reading(v), msg)
+                elif msgid == HIL_SENSOR:
+                    self._imu = (imu_sample(v), RawMessage(data[start:end], "HIL_SENSOR", self.decoder))
                 elif msgid == DISTANCE_SENSOR:
                     self._add_extra(
                         2, RangeReading(*distance_m(v)), RawMessage(data[start:end], "DISTANCE_SENSOR", self.decoder)
@@ -202,6 +216,8 @@ class SimLink:
             t = msg.get_type()
             if t == "SIM_STATE":
                 self._truth = (msg.alt, -msg.vd, msg)
+            elif t == "HIL_SENSOR":
+                self._imu = (imu_sample(_wire_fields(msg)), msg)
             elif t in ("HIL_GPS", "BATTERY_STATUS", "DISTANCE_SENSOR"):
                 fields = _wire_fields(msg)
                 if t == "HIL_GPS":
@@ -216,17 +232,21 @@ class SimLink:
     def _add_frame(self, frames: list, t_ms: int, press: float, temp_cdeg: int, msg) -> None:
         alt, climb, truth_msg = self._truth if self._truth else (math.nan, math.nan, None)
         raw = (truth_msg, msg) if truth_msg is not None else (msg,)
-        extra = self._extra
-        if extra is None:  # most frames
+        extra, imu = self._extra, self._imu
+        if extra is None and imu is None:  # a frame of the barometer alone
             frames.append(SensorFrame(t_ms, press, temp_cdeg / 100.0, alt, climb, raw, self.time_us(t_ms)))
         else:
-            # SIM_STATE first (the downlink forwards raw[0] as the truth), the reports, SCALED_PRESSURE last.
-            raw = raw[:-1] + tuple(extra[3:]) + (msg,)
-            frame = SensorFrame(
-                t_ms, press, temp_cdeg / 100.0, alt, climb, raw, self.time_us(t_ms), extra[0], extra[1], extra[2]
-            )
+            # SIM_STATE first (the downlink forwards raw[0] as the truth), the reports, HIL_SENSOR, SCALED_PRESSURE.
+            reports = (None, None, None) if extra is None else (extra[0], extra[1], extra[2])
+            middle = () if extra is None else tuple(extra[3:])
+            if imu is not None:
+                middle += (imu[1],)
+                imu = imu[0]
+            raw = raw[:-1] + middle + (msg,)
+            frame = new_record(SensorFrame, (t_ms, press, temp_cdeg / 100.0, alt, climb, raw, self.time_us(t_ms),
+                                             *reports, imu))  # fmt: skip
             frames.append(frame)
-            self._extra = None
+            self._extra = self._imu = None
         self._truth = None
         self.frames_rx += 1
 

@@ -149,8 +149,8 @@ class Tick:
         script = self.script
         if script is not None and script.pending:
             script.run(vehicle_time_s)
-        if f is not None and fresh:  # a frame's GPS and battery reports count once, like its barometer
-            inp = CoreInputs(vehicle_time_s, f.press_hpa, f.temp_c, f.gps, f.battery, f.rng)
+        if f is not None and fresh:  # a frame's GPS, battery and IMU reports count once, like its barometer
+            inp = CoreInputs(vehicle_time_s, f.press_hpa, f.temp_c, f.gps, f.battery, f.rng, f.imu)
         else:
             inp = CoreInputs(vehicle_time_s, math.nan, f.temp_c if f is not None else math.nan)
         core = self.core

@@ -1,9 +1,10 @@
 """The sim link's frame format, both ends (DESIGN.md section 3).
 
 A sensor frame is SIM_STATE (truth, for logs only), then on the ticks they are due HIL_GPS (a GPS fix, its own
-``time_usec``) and BATTERY_STATUS (the battery monitor), then SCALED_PRESSURE (``time_boot_ms`` = sim time) in one
-datagram; the answer is HIL_ACTUATOR_CONTROLS (``time_usec`` = that time, ``controls[0]`` = u,
-``flags`` bit 0 = lockstep) or a HEARTBEAT. These hot messages are framed and parsed by hand: MAVLink 2,
+``time_usec``), BATTERY_STATUS (the battery monitor) and DISTANCE_SENSOR (the rangefinder), then HIL_SENSOR (the IMU,
+every tick while the sim has one), then SCALED_PRESSURE (``time_boot_ms`` = sim time) in one datagram; the answer
+is HIL_ACTUATOR_CONTROLS (``time_usec`` = that time, ``controls[0]`` = u, ``flags`` bit 0 = lockstep) or a
+HEARTBEAT. These hot messages are framed and parsed by hand: MAVLink 2,
 unsigned, pymavlink's CRC_EXTRA values, payload layouts and trailing-zero truncation, so the bytes are exactly
 what pymavlink's ``encode().pack()`` gives (tests/unit/test_wire_simlink.py). A datagram the fast parsers do
 not recognise (another message, MAVLink 1, a signed or corrupt frame) is the caller's to give to pymavlink.
@@ -26,6 +27,7 @@ SCALED_PRESSURE = MAV.MAVLINK_MSG_ID_SCALED_PRESSURE
 HIL_GPS = MAV.MAVLINK_MSG_ID_HIL_GPS
 BATTERY_STATUS = MAV.MAVLINK_MSG_ID_BATTERY_STATUS
 DISTANCE_SENSOR = MAV.MAVLINK_MSG_ID_DISTANCE_SENSOR
+HIL_SENSOR = MAV.MAVLINK_MSG_ID_HIL_SENSOR
 HIL_ACTUATOR_CONTROLS = MAV.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS
 HEARTBEAT = MAV.MAVLINK_MSG_ID_HEARTBEAT
 
@@ -36,19 +38,25 @@ _HB = MAV.MAVLink_heartbeat_message
 _GPS = MAV.MAVLink_hil_gps_message
 _BAT = MAV.MAVLink_battery_status_message
 _RNG = MAV.MAVLink_distance_sensor_message
+_IMU = MAV.MAVLink_hil_sensor_message
 SIM_STATE_P = _SS.unpacker  # <21f2i, wire order
 SCALED_PRESSURE_P = _SP.unpacker  # <Iffhh: time_boot_ms, press_abs, press_diff, temperature, temperature_press_diff
 HIL_GPS_P = _GPS.unpacker  # <QiiiHHHhhhHBBBH: time_usec, lat, lon, alt, eph, epv, vel, vn, ve, vd, cog, fix, sats, ...
 BATTERY_STATUS_P = _BAT.unpacker  # <iih10HhBBBbiB4HBI: consumed, energy, temperature, voltages[10], current, ...
 DISTANCE_SENSOR_P = _RNG.unpacker  # <IHHHBBBBff4fB: time_boot_ms, min, max, current (cm), type, id, orientation, ...
+HIL_SENSOR_P = _IMU.unpacker  # <Q13fIB: time_usec, xacc … zmag, abs_pressure, diff, pressure_alt, temp, fields, id
+# HIL_SENSOR as the sim sends it, in one pack: the four pressure/temperature floats unused (0.0 is four zero bytes,
+# so they are padding here) and id 0.
+HIL_SENSOR_OUT = struct.Struct("<Q9f16xIB")
 ACT_HEAD = struct.Struct("<QQf")  # time_usec, flags, controls[0]: the head of HIL_ACTUATOR_CONTROLS' payload
 _SS_EXTRA, _SP_EXTRA, _ACT_EXTRA = _SS.crc_extra, _SP.crc_extra, _ACT.crc_extra
-_GPS_EXTRA, _BAT_EXTRA, _RNG_EXTRA = _GPS.crc_extra, _BAT.crc_extra, _RNG.crc_extra
+_GPS_EXTRA, _BAT_EXTRA, _RNG_EXTRA, _IMU_EXTRA = _GPS.crc_extra, _BAT.crc_extra, _RNG.crc_extra, _IMU.crc_extra
 SS_ALT, SS_VD = 15, 20  # field indices in SIM_STATE's wire order
 # Field indices in HIL_GPS's and BATTERY_STATUS's wire order (arrays flattened).
 GPS_T, GPS_LAT, GPS_LON, GPS_ALT, GPS_EPH, GPS_EPV, GPS_FIX, GPS_SATS = 0, 1, 2, 3, 4, 5, 11, 12
 BAT_CONSUMED, BAT_CELLS, BAT_CURRENT = 0, 3, 13  # voltages[10] at 3..12
 RNG_T, RNG_MIN, RNG_MAX, RNG_CUR = 0, 1, 2, 3  # DISTANCE_SENSOR's, in cm
+IMU_T, IMU_FIELDS = 0, 14  # HIL_SENSOR's time_usec and fields_updated; xacc … zmag at 1..9
 RNG_ORIENT_DOWN = MAV.MAV_SENSOR_ROTATION_PITCH_270  # a downward-facing sensor (MAV_SENSOR_ORIENTATION)
 UINT16_MAX, INT16_MAX = 65535, 32767
 MAX_CELLS = 10  # BATTERY_STATUS.voltages
@@ -60,6 +68,7 @@ SENSOR_MSGS = {
     HIL_GPS: (_GPS.crc_extra, HIL_GPS_P.size, HIL_GPS_P),
     BATTERY_STATUS: (_BAT.crc_extra, BATTERY_STATUS_P.size, BATTERY_STATUS_P),
     DISTANCE_SENSOR: (_RNG.crc_extra, DISTANCE_SENSOR_P.size, DISTANCE_SENSOR_P),
+    HIL_SENSOR: (_IMU.crc_extra, HIL_SENSOR_P.size, HIL_SENSOR_P),
 }
 REPLY_MSGS = {
     HIL_ACTUATOR_CONTROLS: (_ACT.crc_extra, _ACT.unpacker.size, ACT_HEAD),
@@ -121,6 +130,14 @@ def distance_payload(time_ms: int, distance_m: float, min_m: float, max_m: float
     )  # fmt: skip
 
 
+def hil_sensor_payload(time_usec: int, imu: tuple) -> bytes:
+    """HIL_SENSOR's payload: ``imu`` is (xacc, yacc, zacc, xgyro, ygyro, zgyro, xmag, ymag, zmag, fields_updated)
+    (m/s², rad/s, gauss, body FRD); abs_pressure, diff_pressure, pressure_alt and temperature 0 and their bits clear
+    (the barometer stays in SCALED_PRESSURE), id 0: the fields of ``hil_sensor_encode(time_usec, *imu[:9], 0, 0, 0,
+    0, imu[9], 0)``."""
+    return HIL_SENSOR_OUT.pack(time_usec, *imu, 0)
+
+
 def distance_m(v: tuple) -> tuple[float, float, float]:
     """A DISTANCE_SENSOR's (wire order) (distance, min, max) in m, the distance NaN when outside its own
     [min, max] (no valid reading)."""
@@ -151,10 +168,11 @@ class SimCodec:
         gps: bytes | None = None,
         battery: bytes | None = None,
         rng: bytes | None = None,
+        imu: bytes | None = None,
     ) -> bytes:
-        """``SIM_STATE (truth) [+ HIL_GPS] [+ BATTERY_STATUS] [+ DISTANCE_SENSOR] + SCALED_PRESSURE`` in one datagram;
-        SCALED_PRESSURE ends the frame. ``gps``, ``battery`` and ``rng`` are payloads from :func:`hil_gps_payload`,
-        :func:`battery_payload` and :func:`distance_payload`.
+        """``SIM_STATE (truth) [+ HIL_GPS] [+ BATTERY_STATUS] [+ DISTANCE_SENSOR] [+ HIL_SENSOR] + SCALED_PRESSURE``
+        in one datagram; SCALED_PRESSURE ends the frame. ``gps``, ``battery``, ``rng`` and ``imu`` are payloads from
+        :func:`hil_gps_payload`, :func:`battery_payload`, :func:`distance_payload` and :func:`hil_sensor_payload`.
 
         The same fields as ``sim_state_encode(1, 0, 0, 0, 0, 0, 0, 0, 0, -(a + g), 0, 0, 0, lat, lon, alt, 0, 0,
         0, 0, -climb)`` and ``scaled_pressure_encode(time_ms, press, 0, round(temp * 100))``."""
@@ -183,6 +201,9 @@ class SimCodec:
         if rng is not None:
             seq = (seq + 1) & 0xFF
             out += frame_v2(seq, sysid, compid, DISTANCE_SENSOR, _RNG_EXTRA, rng)
+        if imu is not None:
+            seq = (seq + 1) & 0xFF
+            out += frame_v2(seq, sysid, compid, HIL_SENSOR, _IMU_EXTRA, imu)
         seq = (seq + 1) & 0xFF
         self.seq = (seq + 1) & 0xFF
         return out + frame_v2(seq, sysid, compid, SCALED_PRESSURE, _SP_EXTRA, sp)

@@ -30,7 +30,7 @@ and NaN values (the table of what each type does is in :mod:`.injection`).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -53,6 +53,7 @@ WRONG_GYRO_RPS = 0.2  # WRONG: a rotation on every axis that is not happening
 SUB_ACCEL_NOISE, SUB_ACCEL_DRIFT, SUB_VIBRATION, SUB_GYRO_NOISE, SUB_MAG_NOISE, SUB_GARBAGE = range(6)
 ALL_FIELDS = IMU_ACCEL_BITS | IMU_GYRO_BITS | IMU_MAG_BITS
 _NAN3 = (math.nan, math.nan, math.nan)
+_INDEX = {0: 1, 1: 0, 2: 2}  # FAILURE_UNIT_SENSOR_GYRO, _ACCEL, _MAG to HIL_SENSOR's order (accel, gyro, mag)
 
 
 @dataclass(frozen=True)
@@ -60,16 +61,18 @@ class ImuConfig:
     """The IMU's errors (units in the names; see the module docstring for each). The defaults are a small, realistic
     noise and no other error."""
 
-    accel_noise_mps2: float = 0.02
-    accel_bias_mps2: float = 0.0
-    accel_drift_mps2_rts: float = 0.0
-    accel_scale: float = 0.0
-    vib_mps2: float = 0.0
-    vib_freq_hz: float = 0.0
-    clip_mps2: float = 16.0 * G_MPS2
-    gyro_noise_rps: float = 0.001
-    gyro_bias_rps: float = 0.0
-    mag_noise_gauss: float = 0.002
+    accel_noise_mps2: float = field(default=0.02, metadata={"help": "accelerometer noise sigma per sample, m/s^2"})
+    accel_bias_mps2: float = field(default=0.0, metadata={"help": "accelerometer bias on each axis, m/s^2"})
+    accel_drift_mps2_rts: float = field(
+        default=0.0, metadata={"help": "accelerometer bias random walk on each axis, m/s^2 per root second"}
+    )
+    accel_scale: float = field(default=0.0, metadata={"help": "accelerometer scale-factor error, fraction"})
+    vib_mps2: float = field(default=0.0, metadata={"help": "motor vibration amplitude on each axis, m/s^2"})
+    vib_freq_hz: float = field(default=0.0, metadata={"help": "motor vibration frequency, Hz"})
+    clip_mps2: float = field(default=16.0 * G_MPS2, metadata={"help": "accelerometer range (clipping), m/s^2"})
+    gyro_noise_rps: float = field(default=0.001, metadata={"help": "gyro noise sigma per sample, rad/s"})
+    gyro_bias_rps: float = field(default=0.0, metadata={"help": "gyro bias on each axis, rad/s"})
+    mag_noise_gauss: float = field(default=0.002, metadata={"help": "magnetometer noise sigma per sample, gauss"})
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -89,7 +92,7 @@ class ImuConfig:
         if abs(self.gyro_bias_rps) > 1.0:
             raise ValueError(f"ImuConfig.gyro_bias_rps must be within ±1 rad/s, got {self.gyro_bias_rps!r}")
         if self.vib_mps2 > 0.0 and self.vib_freq_hz <= 0.0:
-            raise ValueError("ImuConfig: a vibration (vib_mps2 > 0) needs vib_freq_hz > 0")
+            raise ValueError("ImuConfig.vib_freq_hz must be > 0 for a vibration (vib_mps2 > 0)")
 
 
 def _accel_wrong(v: tuple) -> tuple:
@@ -197,9 +200,12 @@ class ImuModel:
                 SensorFailure(g, dt, _gyro_wrong, _uniform3(GARBAGE_GYRO_RPS)),
                 SensorFailure(g, dt, _mag_wrong, _uniform3(GARBAGE_MAG_GAUSS)),
             )
-        index = {0: 1, 1: 0, 2: 2}[sensor]  # FAILURE_UNIT order (gyro, accel, mag) to HIL_SENSOR's (accel, gyro, mag)
-        self.failures[index].set(failure_type, k)
+        self.failures[_INDEX[sensor]].set(failure_type, k)
         self._failing = any(f.type != OK for f in self.failures)
+
+    def failure_type(self, sensor: int) -> int:
+        """The FAILURE_TYPE sensor ``sensor`` (a FAILURE_UNIT, as :meth:`inject`) is in now (OK before any)."""
+        return OK if self.failures is None else self.failures[_INDEX[sensor]].type
 
     def _failed(self, accel: tuple, gyro: tuple, mag: tuple, k: int) -> tuple:
         assert self.failures is not None

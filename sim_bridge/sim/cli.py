@@ -8,6 +8,7 @@ cannot be bound. The last line, ``vtol-sim: summary {json}``, is what ``vtol-ben
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import resource
 import signal
@@ -17,10 +18,11 @@ import time
 from autopilot.core.errors import ConfigError
 from sim_bridge.plant.battery import BatteryConfig as Bat
 from sim_bridge.plant.gps import GpsConfig as Gps
+from sim_bridge.plant.imu import ImuConfig
 from sim_bridge.plant.rangefinder import RangefinderConfig as Rng
 from sim_bridge.plant.wind import WindConfig as Wind
 
-from .config import SimConfig
+from .config import SimConfig, imu_option
 from .process import Sim
 
 
@@ -40,6 +42,16 @@ def _add_vehicle_options(ap: argparse.ArgumentParser) -> None:
         default=cfg.drag_nspm,
         help=f"true linear drag coefficient B, N.s/m (default {cfg.drag_nspm:g})",
     )
+
+
+def _add_imu_options(ap: argparse.ArgumentParser) -> None:
+    """--no-imu and one --imu-* option per field of the IMU's configuration, its help and default the field's."""
+    imu = ap.add_argument_group("IMU (HIL_SENSOR every tick: accelerometer, gyro, magnetometer of a level airframe)")
+    imu.add_argument("--no-imu", action="store_true", help="no IMU")
+    for f in dataclasses.fields(ImuConfig):
+        imu.add_argument(
+            imu_option(f.name), type=float, default=f.default, help=f"{f.metadata['help']} (default {f.default:g})"
+        )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -114,6 +126,7 @@ def build_parser() -> argparse.ArgumentParser:
     gps.add_argument(
         "--gps-fail-silent", action="store_true", help="fault: the receiver stops sending (default: it reports NO_FIX)"
     )
+    _add_imu_options(ap)
     bat = ap.add_argument_group("battery (BATTERY_STATUS at 10 Hz; current from the thrust's power)")
     bat.add_argument("--no-battery", action="store_true", help="no battery monitor")
     bat.add_argument("--battery-mah", type=float, default=Bat.capacity_mah, help="capacity, mAh (default 5000)")

@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import argparse
 import math
-from dataclasses import dataclass, field
+import re
+from dataclasses import dataclass, field, fields
 
 from autopilot.core.errors import ConfigError
 from autopilot.wire.instance import BASE_SIM_PORT, check_rate, ports
@@ -16,6 +17,7 @@ from sim_bridge.plant.battery import BatteryConfig
 from sim_bridge.plant.dynamics import PlantParams
 from sim_bridge.plant.faults import SensorFaults
 from sim_bridge.plant.gps import GpsConfig
+from sim_bridge.plant.imu import ImuConfig
 from sim_bridge.plant.rangefinder import RangefinderConfig
 from sim_bridge.plant.wind import WindConfig
 
@@ -46,6 +48,7 @@ class SimConfig:
     baro_walk_m: float = 0.0
     rangefinder: RangefinderConfig | None = field(default_factory=RangefinderConfig)  # None: no rangefinder
     wind: WindConfig | None = None  # None: no turbulence (the gust pulse is in ``faults``)
+    imu: ImuConfig | None = field(default_factory=ImuConfig)  # None: no IMU (no HIL_SENSOR in the frame)
 
     def __post_init__(self) -> None:
         err = self._check()
@@ -127,6 +130,7 @@ class SimConfig:
             battery=_built("--battery-*", BatteryConfig, capacity_mah=args.battery_mah, cells=args.battery_cells,
                            r_cell_ohm=args.battery_r_cell_ohm, rotor_area_m2=args.rotor_area_m2,
                            efficiency=args.power_efficiency, avionics_w=args.avionics_w, when=not args.no_battery),
+            imu=None if args.no_imu else imu_config(args),
         )  # fmt: skip
 
 
@@ -144,3 +148,20 @@ def _built(options: str, cls, *args, when: bool = True, **kw):
         return cls(*args, **kw)
     except ValueError as exc:
         raise ConfigError(f"{options}: {exc}") from None
+
+
+def imu_option(name: str) -> str:
+    """The ``vtol-sim`` option of :class:`~sim_bridge.plant.imu.ImuConfig`'s field ``name``: ``--imu-`` and the
+    field's name (units in it), dashed."""
+    return "--imu-" + name.replace("_", "-")
+
+
+def imu_config(args: argparse.Namespace) -> ImuConfig:
+    """The IMU from its ``--imu-*`` options (one per field); a bad value is a ConfigError naming its option."""
+    values = {f.name: getattr(args, "imu_" + f.name) for f in fields(ImuConfig)}
+    try:
+        return ImuConfig(**values)
+    except ValueError as exc:
+        named = re.search(r"ImuConfig\.(\w+)", str(exc))
+        name = named.group(1) if named else next(iter(values))
+        raise ConfigError(f"{imu_option(name)} {values[name]:g}: {str(exc).split(' ', 1)[1]}") from None

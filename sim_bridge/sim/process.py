@@ -3,9 +3,10 @@
 Binds UDP 127.0.0.1:4560+10·i and serves the latest autopilot that talks to it. Per control tick it sends
 one sensor frame, SIM_STATE (truth, for logs and tests), HIL_GPS on the ticks a fix is due (5 Hz, ``--gps-delay-ms``
 after the instant it describes), BATTERY_STATUS on the ticks a battery report is due (10 Hz), DISTANCE_SENSOR on
-the rangefinder's ticks (20 Hz), then SCALED_PRESSURE (``time_boot_ms`` = sim time), in one datagram. The GPS, the
-rangefinder, the wind and the barometer's drift each draw from a generator of their own (:mod:`..plant.streams`),
-so the barometer's noise is the same with or without them; the battery integrates its charge every tick.
+the rangefinder's ticks (20 Hz), HIL_SENSOR (the IMU, ``time_usec`` = the tick) on every tick unless ``--no-imu``,
+then SCALED_PRESSURE (``time_boot_ms`` = sim time), in one datagram. The GPS, the rangefinder, the wind, the IMU and
+the barometer's drift each draw from a generator of their own (:mod:`..plant.streams`), so the barometer's noise is
+the same with or without them; the battery integrates its charge every tick.
 
 Lockstep (default): send the frame for t_k, wait for HIL_ACTUATOR_CONTROLS answering t_k, integrate to
 t_k+1, repeat. A lost reply is answered by re-sending the same frame after ``RESEND_S`` of wall time; a
@@ -27,12 +28,13 @@ import numpy as np
 
 from autopilot.wire.dialect import MAV
 from autopilot.wire.instance import SIM_SYSID, period_us
-from autopilot.wire.simlink import SimCodec, battery_payload, distance_payload, hil_gps_payload
+from autopilot.wire.simlink import SimCodec, battery_payload, distance_payload, hil_gps_payload, hil_sensor_payload
 from autopilot.wire.spin import SpinWait  # the lockstep wait both ends of the sim link share
 from sim_bridge.plant.baro import BaroConfig, Barometer
 from sim_bridge.plant.battery import Battery
 from sim_bridge.plant.dynamics import PlantParams, VerticalPlant
 from sim_bridge.plant.gps import DelayLine, GpsReceiver
+from sim_bridge.plant.imu import ImuModel
 from sim_bridge.plant.injection import TYPE_NAMES, SensorFailure, baro_failure, gps_failure, rng_failure
 from sim_bridge.plant.rangefinder import Rangefinder
 from sim_bridge.plant.streams import BARO_DRIFT_STREAM, GPS_STREAM, INJECT_STREAM, RNG_STREAM, WIND_STREAM
@@ -40,6 +42,7 @@ from sim_bridge.plant.wind import DrydenWind, disturbance_with_wind
 
 from .config import SimConfig
 
+IMU_UNITS = (MAV.FAILURE_UNIT_SENSOR_GYRO, MAV.FAILURE_UNIT_SENSOR_ACCEL, MAV.FAILURE_UNIT_SENSOR_MAG)
 RESEND_S = 0.02  # wall: re-send a frame whose reply has not come (lost frame or lost reply)
 BATTERY_RATE_HZ = 10.0  # battery reports (ArduPilot reads its battery monitors at 10 Hz)
 
@@ -84,6 +87,7 @@ class Sim:
         self._rng_every = max(1, round(config.rate_hz / rc.rate_hz)) if rc else 0
         self._rng_next_k = 0 if rc else never
         self.battery = Battery(config.battery) if config.battery else None
+        self.imu = ImuModel(config.imu, config.seed, self.dt_s, plant_params.gravity_mps2) if config.imu else None
         self._bat_every = max(1, round(config.rate_hz / BATTERY_RATE_HZ))
         self._bat_next_k = 0 if self.battery else never
         # Injected failures (MAV_CMD_INJECT_FAILURE from the autopilot), by FAILURE_UNIT; None until the first.
@@ -136,6 +140,10 @@ class Sim:
         gps = self._gps_delay.pop() if k >= self._gps_delay.due_k else None
         battery = self._battery_report(k) if k >= self._bat_next_k else None
         rng = self._rng_report(k) if k >= self._rng_next_k else None
+        imu = self.imu
+        if imu is not None:
+            imu.motors_on = self.u > 0.0  # the motors' vibration: the command held over the last tick
+            imu = hil_sensor_payload(self.time_us, imu.read(p.accel_mps2, k))
         return self.codec.sensor_frame(
             self.time_ms,
             press,
@@ -146,6 +154,7 @@ class Sim:
             gps,
             battery,
             rng,
+            imu,
         )
 
     def _gps_sample(self, k: int) -> None:
@@ -177,7 +186,15 @@ class Sim:
         return distance_payload(self.time_ms, d, c.min_m, c.max_m, c.noise_m)
 
     def inject(self, unit: int, failure_type: int) -> None:
-        """Apply MAV_CMD_INJECT_FAILURE to a sensor (baro, GPS, distance sensor); others are ignored."""
+        """Apply MAV_CMD_INJECT_FAILURE to a sensor (baro, GPS, distance sensor, accelerometer, gyro, magnetometer);
+        others are ignored."""
+        if not 0 <= failure_type < len(TYPE_NAMES):
+            return
+        if unit in IMU_UNITS:
+            if self.imu is not None and self.imu.failure_type(unit) != failure_type:
+                self.imu.inject(unit, failure_type, self.k)
+                self._announce(unit, failure_type)
+            return
         if self.failures is None:
             g = np.random.default_rng([INJECT_STREAM, self.config.seed])
             rc = self.config.rangefinder
@@ -189,11 +206,12 @@ class Sim:
                 ),
             }
         failure = self.failures.get(unit)
-        if failure is not None and 0 <= failure_type < len(TYPE_NAMES) and failure.type != failure_type:
+        if failure is not None and failure.type != failure_type:
             failure.set(failure_type, self.k)
-            print(
-                f"vtol-sim: t = {self.time_us / 1e6:.2f} s: failure unit {unit} {TYPE_NAMES[failure_type]}", flush=True
-            )
+            self._announce(unit, failure_type)
+
+    def _announce(self, unit: int, failure_type: int) -> None:
+        print(f"vtol-sim: t = {self.time_us / 1e6:.2f} s: failure unit {unit} {TYPE_NAMES[failure_type]}", flush=True)
 
     def _battery_report(self, k: int) -> bytes:
         battery = self.battery

@@ -181,3 +181,32 @@ def test_slow_delayed_and_intermittent_go_through_the_generic_failure():
     assert delayed[120][2] == pytest.approx(-(0.1 * 20 + G))  # the sample of tick 20, 1 s (100 ticks) late
     inter = failed(ImuConfig(), MAG, injection.INTERMITTENT, n=250, at=0)
     assert inter[50][9] & IMU_MAG_BITS and not inter[150][9] & IMU_MAG_BITS and inter[210][9] & IMU_MAG_BITS
+
+
+def test_the_imu_leaves_the_other_sensors_draws_and_the_truth_as_they_were(tmp_path):
+    """vtol-sim with the IMU (default) and with --no-imu: every other message of every frame is the same."""
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    from sim_bridge.plant.dynamics import PlantParams
+    from sim_bridge.sim.cli import build_parser
+    from sim_bridge.sim.config import SimConfig
+    from sim_bridge.sim.process import Sim
+
+    def fly(*argv):
+        csv = tmp_path / f"truth{len(argv)}.csv"
+        args = ["--port", "0", "--seed", "4", "--truth-csv", str(csv), *argv]
+        sim, parser, seen = Sim(SimConfig.from_args(build_parser().parse_args(args))), mavlink.MAVLink(None), []
+        try:
+            for k in range(300):
+                msgs = parser.parse_buffer(sim.frame())
+                seen.append([(m.get_type(), m.to_dict()) for m in msgs if m.get_type() != "HIL_SENSOR"])
+                sim._advance(PlantParams().u_hover * (1.1 if k < 150 else 0.9))
+        finally:
+            sim.close()
+        return seen, csv.read_text()
+
+    with_imu, truth_with = fly("--imu-accel-drift-mps2-rts", "0.01", "--imu-vib-mps2", "1", "--imu-vib-freq-hz", "80")
+    without, truth_without = fly("--no-imu")
+    assert {t for frame in with_imu for t, _ in frame} >= {"SIM_STATE", "HIL_GPS", "DISTANCE_SENSOR", "SCALED_PRESSURE"}
+    assert with_imu == without  # the sequence numbers are not in to_dict(); every field is
+    assert truth_with == truth_without

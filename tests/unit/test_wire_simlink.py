@@ -12,9 +12,10 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
+from autopilot.core.records import ImuSample  # noqa: E402
 from autopilot.shell.simlink import SimLink  # noqa: E402
 from autopilot.wire.instance import HOME_LAT_DEG, HOME_LON_DEG  # noqa: E402
-from autopilot.wire.simlink import SimCodec, battery_payload, hil_gps_payload  # noqa: E402
+from autopilot.wire.simlink import SimCodec, battery_payload, hil_gps_payload, hil_sensor_payload  # noqa: E402
 from sim_bridge.sim.cli import build_parser  # noqa: E402
 from sim_bridge.sim.config import SimConfig  # noqa: E402
 from sim_bridge.sim.process import Sim  # noqa: E402
@@ -360,3 +361,89 @@ def test_rangefinder_report_rides_the_frame_and_a_failure_goes_back(link, tx):
     got = [codec.parse(sim.recvfrom(65535)[0]) for _ in range(2)]  # sent twice: a lost datagram must not lose it
     sim.close()
     assert got == [[("failure", mavlink.FAILURE_UNIT_SENSOR_GPS, float(mavlink.FAILURE_TYPE_WRONG))]] * 2
+
+
+# -- the IMU (HIL_SENSOR) in the sensor frame ------------------------------------------------------------------
+def imu_cases(n=300):
+    rng = random.Random(13)
+    nan = math.nan
+    out = [
+        (0.0, 0.0, -9.81, 0.0, 0.0, 0.0, 0.2128, 0.0119, 0.4313, 0b111111111),
+        (nan, nan, nan, 0.0, 0.0, 0.0, 0.2, 0.0, 0.4, 0b111111000),  # accelerometer OFF
+        (nan,) * 9 + (0,),  # everything OFF: the zero fields and id are trimmed away
+        (0.0,) * 9 + (0,),
+        (-0.0, 1e-30, -156.9, 35.0, -35.0, 1e9, -4.0, 4.0, math.inf, 0b111),
+    ]
+    for _ in range(n):
+        vals = [rng.gauss(0, 1) for _ in range(6)] + [rng.uniform(-1, 1) for _ in range(3)]
+        vals[2] -= 9.81
+        out.append((*vals, rng.choice([0b111111111, 0b111111000, 0b000111111, 0])))
+    return out
+
+
+def test_hil_sensor_matches_pymavlink_byte_for_byte():
+    codec = SimCodec(sysid=250, compid=1)
+    ref = mavlink.MAVLink(None, srcSystem=250, srcComponent=1)
+    for k, imu in enumerate(imu_cases()):
+        seq = codec.seq
+        t_us = k * 10_000 + (2**40 if k % 7 == 0 else 0)
+        base = (t_us // 1000, 1000.0, 15.0, 488.0, 0.5, 0.0)
+        mine = codec.sensor_frame(*base, imu=hil_sensor_payload(t_us, imu))
+        ref.seq = (seq + 2) % 256
+        sp = ref.scaled_pressure_encode(base[0], 1000.0, 0.0, 1500).pack(ref)
+        st = reference_frame(ref, seq, *base)[: -len(sp)]  # SIM_STATE as before
+        ref.seq = (seq + 1) % 256
+        hs = ref.hil_sensor_encode(t_us, *imu[:9], 0.0, 0.0, 0.0, 0.0, imu[9], 0).pack(ref)
+        assert mine == st + hs + sp, (k, imu)  # HIL_SENSOR just before SCALED_PRESSURE, which stays last
+        assert codec.seq == (seq + 3) % 256
+
+
+def test_autopilot_reads_the_imu_on_the_fast_path_and_the_slow_one(link, tx):
+    codec = SimCodec()
+    parser = mavlink.MAVLink(None)
+    for k, imu in enumerate(imu_cases(60)):
+        gps = hil_gps_payload(k * 10_000, 3, 1, 2, 488_000, 72, 120, 10) if k % 3 == 0 else None
+        data = codec.sensor_frame(k * 10, 1000.0, 15.0, 10.0, 0.0, 0.0, gps, imu=hil_sensor_payload(k * 10_000, imu))
+        tx.sendto(data, link.sock.getsockname())
+        (f,) = link.read_frames()
+        m = {x.get_type(): x for x in parser.parse_buffer(data)}["HIL_SENSOR"]
+        want = (m.time_usec / 1e6, m.xacc, m.yacc, m.zacc, m.xgyro, m.ygyro, m.zgyro, m.xmag, m.ymag, m.zmag,
+                m.fields_updated)  # fmt: skip
+        assert type(f.imu) is ImuSample and len(f.imu) == len(ImuSample._fields) and f == type(f)(*f)
+        assert all((a == b) or (math.isnan(a) and math.isnan(b)) for a, b in zip(f.imu, want, strict=True))
+        assert f.imu.fields == imu[9]
+        types = ["SIM_STATE"] + (["HIL_GPS"] if gps else []) + ["HIL_SENSOR", "SCALED_PRESSURE"]
+        assert [x.get_type() for x in f.raw] == types
+        assert b"".join(x.get_msgbuf() for x in f.raw) == data  # the tlog keeps HIL_SENSOR as received
+        assert (f.gps is not None) == (gps is not None)
+    assert link.slow_rx == 0
+    ref = mavlink.MAVLink(None, srcSystem=250, srcComponent=1)
+    imu = imu_cases()[0]
+    slow = (ref.heartbeat_encode(6, 8, 0, 0, 0).pack(ref)
+            + ref.hil_sensor_encode(20_000, *imu[:9], 0, 0, 0, 0, imu[9], 0).pack(ref)
+            + ref.scaled_pressure_encode(20, 1000.0, 0.0, 1500).pack(ref))  # fmt: skip
+    (f,) = deliver(tx, link, slow)
+    assert link.slow_rx == 1
+    assert f.imu == pytest.approx((0.02, *[struct.unpack("<f", struct.pack("<f", v))[0] for v in imu[:9]], imu[9]))
+    assert [x.get_type() for x in f.raw] == ["HIL_SENSOR", "SCALED_PRESSURE"]
+    (f,) = deliver(tx, link, codec.sensor_frame(30, 1000.0, 15.0, 10.0, 0.0, 0.0))
+    assert f.imu is None  # a frame without HIL_SENSOR (vtol-sim --no-imu)
+
+
+def test_the_sim_sends_hil_sensor_every_tick_unless_no_imu():
+    parser = mavlink.MAVLink(None)
+    for argv, want in (([], True), (["--no-imu"], False)):
+        s = Sim(SimConfig.from_args(build_parser().parse_args(["--port", "0", *argv])))
+        try:
+            for _ in range(25):
+                msgs = parser.parse_buffer(s.frame())
+                types = [m.get_type() for m in msgs]
+                assert types[-1] == "SCALED_PRESSURE"
+                assert ("HIL_SENSOR" in types) == want
+                if want:
+                    hs = msgs[-2]
+                    assert hs.get_type() == "HIL_SENSOR" and hs.time_usec == s.time_us and hs.fields_updated == 511
+                    assert hs.zacc == pytest.approx(-9.81, abs=0.2) and hs.id == 0
+                s._advance(0.0)
+        finally:
+            s.close()
