@@ -1,11 +1,12 @@
 """MAV_CMD_INJECT_FAILURE (MAVLink common.xml): inject a sensor failure into the simulator, as PX4's failure
 injection does, gated by ``SIM_FAIL_EN`` (PX4's ``SYS_FAILURE_EN``).
 
-Units: FAILURE_UNIT_SENSOR_BARO, _GPS and _DISTANCE_SENSOR; types FAILURE_TYPE OK … INTERMITTENT (their meanings:
-:mod:`sim_bridge.plant.injection`). param3, the instance, is 0 (all) or 1 (our one sensor of each kind). Other
-units are UNSUPPORTED, as PX4 NACKs the combinations nothing implements; with ``SIM_FAIL_EN`` 0 every injection is
-DENIED with a STATUSTEXT that says why. An accepted one is forwarded to the sim over the sim link (so the fault is
-in the sensor, not in the autopilot's reading of it) and announced with a STATUSTEXT.
+Units: FAILURE_UNIT_SENSOR_BARO, _GPS, _DISTANCE_SENSOR and the IMU's _ACCEL, _GYRO and _MAG; types FAILURE_TYPE OK …
+INTERMITTENT (their meanings: :mod:`sim_bridge.plant.injection`). param3, the instance, is 0 (all) or 1 (our one
+sensor of each kind). Other units are UNSUPPORTED, as PX4 NACKs the combinations nothing implements; with
+``SIM_FAIL_EN`` 0 every injection is DENIED with a STATUSTEXT that says why. An accepted one is forwarded to the sim
+over the sim link (so the fault is in the sensor, not in the autopilot's reading of it) and announced with a
+STATUSTEXT.
 """
 
 from __future__ import annotations
@@ -20,6 +21,9 @@ UNITS = {
     MAV.FAILURE_UNIT_SENSOR_BARO: "baro",
     MAV.FAILURE_UNIT_SENSOR_GPS: "GPS",
     MAV.FAILURE_UNIT_SENSOR_DISTANCE_SENSOR: "rangefinder",
+    MAV.FAILURE_UNIT_SENSOR_ACCEL: "accelerometer",
+    MAV.FAILURE_UNIT_SENSOR_GYRO: "gyro",
+    MAV.FAILURE_UNIT_SENSOR_MAG: "magnetometer",
 }
 TYPES = ("ok", "off", "stuck", "garbage", "wrong", "slow", "delayed", "intermittent")  # FAILURE_TYPE 0..7
 

@@ -1,6 +1,7 @@
 """``vtol-gcs inject SENSOR TYPE``: inject a sensor failure (MAV_CMD_INJECT_FAILURE) into a simulated vehicle.
 
-SENSOR is ``baro``, ``gps`` or ``rangefinder`` (FAILURE_UNIT_SENSOR_BARO, _GPS, _DISTANCE_SENSOR); TYPE one of
+SENSOR is ``baro``, ``gps``, ``rangefinder``, ``accel``, ``gyro`` or ``mag`` (FAILURE_UNIT_SENSOR_BARO, _GPS,
+_DISTANCE_SENSOR, _ACCEL, _GYRO, _MAG); TYPE one of
 FAILURE_TYPE's ``ok`` (clear), ``off``, ``stuck``, ``garbage``, ``wrong``, ``slow``, ``delayed``, ``intermittent``.
 The vehicle refuses it unless its ``SIM_FAIL_EN`` parameter is 1 (exit 1, with the vehicle's reason).
 """
@@ -21,6 +22,9 @@ SENSORS = {
     "baro": mavlink.FAILURE_UNIT_SENSOR_BARO,
     "gps": mavlink.FAILURE_UNIT_SENSOR_GPS,
     "rangefinder": mavlink.FAILURE_UNIT_SENSOR_DISTANCE_SENSOR,
+    "accel": mavlink.FAILURE_UNIT_SENSOR_ACCEL,
+    "gyro": mavlink.FAILURE_UNIT_SENSOR_GYRO,
+    "mag": mavlink.FAILURE_UNIT_SENSOR_MAG,
 }
 TYPES = ("ok", "off", "stuck", "garbage", "wrong", "slow", "delayed", "intermittent")  # FAILURE_TYPE 0..7
 

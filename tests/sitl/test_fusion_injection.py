@@ -70,7 +70,7 @@ def fused_vehicle(sitl_factory, alt_m, cli=False, **params):
         c.command(INJECT, BARO, OFF, 0)  # SIM_FAIL_EN is 0 by default
     assert refused.value.result == 2 and "SIM_FAIL_EN 0" in refused.value.reason  # MAV_RESULT_DENIED
     with pytest.raises(CommandError) as unsupported:
-        c.command(INJECT, 0, OFF, 0)  # FAILURE_UNIT_SENSOR_GYRO: we have none
+        c.command(INJECT, 5, OFF, 0)  # FAILURE_UNIT_SENSOR_AIRSPEED: we have none
     assert unsupported.value.result == 3  # MAV_RESULT_UNSUPPORTED
     for name, value in {"SIM_FAIL_EN": 1, "ALT_GPS_NOISE": 0.3, **params}.items():
         c.param_set(name, value)
