@@ -4,8 +4,9 @@ The same :class:`~autopilot.core.flight.FlightCore` the MAVLink shell runs, with
 experiments (``vtol-paper``) and closed-loop tests. Deterministic for a given seed. A GPS receiver and a battery
 are optional (off by default, so the paper's runs are what they were); when on they report as the sim does
 (GPS 5 Hz, battery 10 Hz), the GPS from a generator of its own. So are a downward rangefinder (20 Hz), the vertical
-wind and the barometer's drift, each from a generator of its own as in the sim: a seeded baro-only flight is the
-same with or without them being possible.
+wind, the barometer's drift and an IMU (every tick, ``CoreInputs.imu``; off by default here, unlike the sim, so the
+golden flights and the paper stay as they are), each from a generator of its own as in the sim: a seeded baro-only
+flight is the same with or without them being possible.
 """
 
 from __future__ import annotations
@@ -17,12 +18,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from autopilot.core.flight import CoreInputs, CoreOutputs, FlightCore
+from autopilot.core.hotpath import new_record
 from autopilot.core.params import ParamSet
-from autopilot.core.records import BatteryReading, GpsFix, RangeReading
+from autopilot.core.records import BatteryReading, GpsFix, ImuSample, RangeReading
 from sim_bridge.plant.baro import BaroConfig, Barometer
 from sim_bridge.plant.battery import Battery, BatteryConfig
 from sim_bridge.plant.dynamics import PlantParams, VerticalPlant
 from sim_bridge.plant.gps import DelayLine, GpsConfig, GpsReceiver
+from sim_bridge.plant.imu import ImuConfig, ImuModel
 from sim_bridge.plant.rangefinder import Rangefinder, RangefinderConfig
 from sim_bridge.plant.streams import BARO_DRIFT_STREAM, GPS_STREAM, RNG_STREAM, WIND_STREAM
 from sim_bridge.plant.wind import DrydenWind, WindConfig, disturbance_with_wind
@@ -69,6 +72,7 @@ class ClosedLoop:
         battery: BatteryConfig | None = None,
         rangefinder: RangefinderConfig | None = None,
         wind: WindConfig | None = None,
+        imu: ImuConfig | None = None,
     ) -> None:
         self.dt_s = 1.0 / rate_hz
         self.rng = np.random.default_rng(seed)
@@ -77,6 +81,7 @@ class ClosedLoop:
             drag = (plant_params or PlantParams()).drag_nspm
             disturbance = disturbance_with_wind(disturbance, self.wind, drag)
         self.plant = VerticalPlant(plant_params, alt_m=initial_alt_m, disturbance=disturbance)
+        self.imu = ImuModel(imu, seed, self.dt_s, self.plant.p.gravity_mps2) if imu else None
         self.baro = Barometer(self.rng, baro or BaroConfig(), np.random.default_rng([BARO_DRIFT_STREAM, seed]))
         self.core = FlightCore(params)
         self.gps = GpsReceiver(np.random.default_rng([GPS_STREAM, seed]), gps) if gps else None
@@ -108,7 +113,11 @@ class ClosedLoop:
         if self.battery is not None and self.k % self._bat_every == 0:
             b = self.battery.read()
             bat = BatteryReading(b.voltage_v, b.current_a, b.consumed_mah, self.battery.config.cells)
-        out = self.core.step(CoreInputs(t, reading.press_hpa, reading.temp_c, gps, bat, rng), self.dt_s)
+        imu = None
+        if self.imu is not None:
+            self.imu.motors_on = self.plant.u > 0.0  # vibration while the motors turn, as in the sim
+            imu = new_record(ImuSample, (t, *self.imu.read(self.plant.accel_mps2, self.k)))
+        out = self.core.step(CoreInputs(t, reading.press_hpa, reading.temp_c, gps, bat, rng, imu), self.dt_s)
         tr = self.trace
         tr.t.append(t)
         tr.alt.append(self.plant.alt_m)
