@@ -72,7 +72,8 @@ FOREIGN_OPTIONS = {
 FOREIGN_PARAMS = {
     "PILOT_TKOFF_ALT",  # ArduCopter: the pilot's takeoff altitude (we have no throttle stick)
     "RNGFND1_GNDCLEAR",  # ArduPilot: rangefinder ground clearance (ours is ALT_RNG_GNDCLR)
-    "SYS_FAILURE_EN",  # PX4: gate of MAV_CMD_INJECT_FAILURE (ours is SIM_FAIL_EN)
+    "MPC_THR_HOVER",  # PX4: hover throttle (here the model's, not a parameter)
+    "RTL_DESCEND_ALT",  # PX4: RTL's loiter altitude (no counterpart here)
 }
 MARKERS = ("parameters", "cli")
 MARKER = re.compile(r"<!-- generated: (\w+) -->")
@@ -183,9 +184,15 @@ def cli_reference() -> str:
 
 
 def parameter_reference() -> str:
+    from autopilot.core import params_px4
     from autopilot.core.params import markdown_table
 
-    return markdown_table()
+    px4 = (
+        "### The same parameters under PX4's names\n\nWith `--identity px4` the parameter protocol serves these "
+        "PX4 names, types and units in place of the parameter each maps to (the rest keep their names; integer ones "
+        "are INT32 there, byte-wise). A value set under one identity is the same setting under the other.\n\n"
+    )
+    return markdown_table() + "\n\n" + px4 + params_px4.markdown_table()
 
 
 def expand(markdown: str) -> str:
@@ -218,8 +225,9 @@ def mavlink_names() -> frozenset[str]:
 @functools.cache
 def parameter_names() -> frozenset[str]:
     from autopilot.core.params import PARAMS
+    from autopilot.core.params_px4 import PX4_PARAMS
 
-    return frozenset(s.name for s in PARAMS)
+    return frozenset(s.name for s in PARAMS) | frozenset(p.name for p in PX4_PARAMS)
 
 
 def _module_problem(dotted: str) -> str | None:

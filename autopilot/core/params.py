@@ -218,6 +218,18 @@ PARAMS: tuple[ParamSpec, ...] = (
         "At most this many .bin logs kept (ArduPilot's): oldest deleted first",
         integer=True,
     ),
+    # PX4's Offboard mode (autopilot/core/modes_px4.py; the stream's loss timed by autopilot/shell/offboard.py on wall
+    # time): ArduCopter has no such mode, so the names are PX4's concept (COM_OF_LOSS_T, COM_OBL_RC_ACT) shortened.
+    _p("OFB_LOSS_T", 1.0, "s", 0.1, 60.0, "Offboard: the setpoint stream is lost after this much wall time"),
+    _p(
+        "OFB_LOSS_ACT",
+        0,
+        "",
+        0,
+        5,
+        "Offboard stream lost (PX4's COM_OBL_RC_ACT): 0 Position, 1 Altitude, 2 Altitude, 3 Return, 4 Land, 5 Hold",
+        integer=True,
+    ),
 )
 
 PARAM_INDEX: dict[str, int] = {spec.name: i for i, spec in enumerate(PARAMS)}

@@ -3,7 +3,8 @@
 Spec: https://mavlink.io/en/services/parameter.html ("Parameter Protocol"); section names below refer to it.
 Socket-free on purpose: :class:`ParamService` only *builds* messages with a pymavlink ``MAVLink`` object and
 hands them to the ``reply``/``broadcast`` callables it is given, so unit tests drive it over in-memory
-buffers. All values travel as MAV_PARAM_TYPE_REAL32 (integer table entries too), as DESIGN.md section 5 says.
+buffers. All values travel as MAV_PARAM_TYPE_REAL32 (integer table entries too), as DESIGN.md section 5 says, but
+under the PX4 identity: its names, types and byte-wise INT32 (:mod:`.param_names`).
 """
 
 from __future__ import annotations
@@ -15,11 +16,12 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from ..core.params import PARAM_INDEX, PARAMS, SPECS, ParamSet, as_real32
+from ..core.params import SPECS, ParamSet, as_real32
 from ..wire.param_file import PARAM_FILE_FORMAT, document_values, param_document
+from .identity import DEFAULT_IDENTITY
+from .param_names import ParamNames
 from .state_file import StateFile
 
-MAV_PARAM_TYPE_REAL32 = 9  # MAV_PARAM_TYPE enum
 MAV_COMP_ID_ALL = 0
 MAV_SEVERITY_ERROR = 3
 MAV_SEVERITY_WARNING = 4
@@ -186,8 +188,10 @@ class ParamService:
         store: ParamStore | None = None,
         can_write: Callable[[str, float], tuple[bool, str]] | None = None,
         on_text: Callable[[int, str], None] | None = None,
+        names: ParamNames | None = None,
     ) -> None:
         self.params = params
+        self.names = names or ParamNames(DEFAULT_IDENTITY)  # what ground stations see (the identity's)
         self._mav = mav
         self._store = store
         self._can_write = can_write
@@ -232,7 +236,7 @@ class ParamService:
                 download.reply(self._value_msg(download.next_index))
                 budget -= 1
                 download.next_index += 1
-                if download.next_index >= len(PARAMS):
+                if download.next_index >= self.names.count:
                     del self._downloads[key]
 
     @property
@@ -247,11 +251,11 @@ class ParamService:
         index = _as_int(getattr(msg, "param_index", None))
         if index == -1:
             name = _param_name(msg)
-            index = PARAM_INDEX.get(name)
+            index = self.names.index.get(name)
             if index is None:
                 self._on_text(MAV_SEVERITY_WARNING, f"param read: unknown {name!r}")
                 return
-        elif index is None or not (0 <= index < len(PARAMS)):
+        elif index is None or not (0 <= index < self.names.count):
             self._on_text(MAV_SEVERITY_WARNING, f"param read: no index {index}")
             return
         reply(self._value_msg(index))
@@ -260,15 +264,17 @@ class ParamService:
         """ "Write Parameters": an accepted value is broadcast to all GCSs; a refusal echoes the old value.
 
         The echo lets the setter stop retrying and see the value did not change; the STATUSTEXT says why.
-        param_type is not consulted: every parameter here is REAL32 and the value field is a float.
+        param_type is not consulted: each parameter has its own type (:mod:`.param_names`), and the value field is
+        read as that type.
         """
         name = _param_name(msg)
-        index = PARAM_INDEX.get(name)
+        index = self.names.index.get(name)
         if index is None:
             self._on_text(MAV_SEVERITY_WARNING, f"param set: unknown {name!r}")
             return
-        value = getattr(msg, "param_value", None)
-        ok, reason, stored = self.params.check(name, value)
+        value, why = self.names.decode(index, getattr(msg, "param_value", None))
+        name = self.names.core_name(index)
+        ok, reason, stored = self.params.check(name, value) if not why else (False, why, 0.0)
         if ok and self._can_write is not None:
             ok, reason = self._can_write(name, stored)
             reason = reason if ok or reason else f"{name}: not writable now"
@@ -283,9 +289,9 @@ class ParamService:
         broadcast(self._value_msg(index))
 
     def _value_msg(self, index: int) -> Any:
-        name = PARAMS[index].name
+        names = self.names
         return self._mav.param_value_encode(
-            name.encode("ascii"), as_real32(self.params[name]), MAV_PARAM_TYPE_REAL32, len(PARAMS), index
+            names.names[index].encode("ascii"), names.encode(index, self.params), names.types[index], names.count, index
         )
 
     def _addressed_to_us(self, msg: Any) -> bool:

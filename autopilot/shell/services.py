@@ -29,6 +29,7 @@ from .mission_service import MissionService
 from .mission_store import MissionStore
 from .onboard_log import OnboardLog
 from .outbox import Outbox
+from .param_names import ParamNames
 from .param_service import ParamService, ParamStore
 from .presence import GcsPresence
 from .sticks import PilotSticks
@@ -121,7 +122,8 @@ def build_services(
     downlink = Downlink(builder, outbox, streams, links, log_mav, snapshot)
     onboard_log = OnboardLog(storage.logs, param_table, snapshot)
     texts = Texts(outbox, onboard_log.message)
-    param_service = ParamService(param_table, mav, storage.params, can_write=param_veto(core), on_text=texts.say)
+    param_service = ParamService(param_table, mav, storage.params, can_write=param_veto(core), on_text=texts.say,
+                                 names=ParamNames(builder.identity))  # fmt: skip
     missions = MissionService(
         core,
         param_table,

@@ -11,11 +11,13 @@ import pytest
 
 from autopilot.core.mission import Cmd, Frame, Mission, MissionItem
 from autopilot.core.mode_table import ARDUCOPTER_MODES, PX4_MODES, px4_custom_mode
+from autopilot.core.params_px4 import PX4_PARAMS
 from autopilot.core.records import FlightState, Mode
 from autopilot.shell.identity import Identity
+from autopilot.shell.param_names import int32_bytewise, int32_of
 from autopilot.wire.dialect import MAV
 
-from .shell_rig import ACCEPTED, FIELD_AMSL_M, Rig, of_type
+from .shell_rig import ACCEPTED, FIELD_AMSL_M, SYSID, Rig, of_type
 
 pytestmark = pytest.mark.unit
 
@@ -160,3 +162,41 @@ def test_offboard_needs_setpoints_climbs_from_the_ground_and_its_loss_flies_posi
     assert abs(rig.loop.plant.alt_m - held) < 0.3
     rig.core.offboard(None, None, lost_action=0)
     assert rig.core.mode == Mode.LOITER
+
+
+# -- parameters ------------------------------------------------------------------------------------------
+def param_values(rig: Rig) -> dict:
+    rig.send(rig.gcs_mav.param_request_list_encode(SYSID, 1))
+    out = []
+    for _ in range(20):
+        rig.services.param_service.poll()
+        out += of_type(rig.a.take(), "PARAM_VALUE")
+    return {m.param_id: m for m in out}
+
+
+def test_px4_names_types_and_bytewise_int32_on_the_wire():
+    rig = px4()
+    got = param_values(rig)
+    assert len(got) == got["MIS_TAKEOFF_ALT"].param_count
+    assert "TKOFF_ALT" not in got and "FS_GCS_ENABLE" not in got and "ALT_KP" in got  # PX4's name where PX4 has it
+    land = got["MPC_LAND_SPEED"]
+    assert land.param_type == MAV.MAV_PARAM_TYPE_REAL32 and land.param_value == pytest.approx(0.5)  # 50 cm/s
+    fail = got["SYS_FAILURE_EN"]
+    assert fail.param_type == MAV.MAV_PARAM_TYPE_INT32 and int32_of(fail.param_value) == 0
+    assert int32_of(got["COM_DL_LOSS_T"].param_value) == 5 and got["ALT_DOB_EN"].param_type == MAV.MAV_PARAM_TYPE_INT32
+    # MAVSDK's set_param_int("SYS_FAILURE_EN", 1): INT32, byte-wise; the echo carries the same bytes.
+    [echo] = of_type(rig.send(rig.gcs_mav.param_set_encode(SYSID, 1, b"SYS_FAILURE_EN", int32_bytewise(1), 6)),
+                     "PARAM_VALUE")  # fmt: skip
+    assert int32_of(echo.param_value) == 1 and rig.params["SIM_FAIL_EN"] == 1.0
+    rig.send(rig.gcs_mav.param_set_encode(SYSID, 1, b"MPC_LAND_SPEED", 0.8, 9))
+    rig.send(rig.gcs_mav.param_set_encode(SYSID, 1, b"NAV_DLL_ACT", int32_bytewise(3), 6))  # Land
+    assert rig.params["LAND_SPEED"] == 80.0 and rig.params["FS_GCS_ENABLE"] == 5.0  # the same settings, core names
+    rig.send(rig.gcs_mav.param_set_encode(SYSID, 1, b"NAV_DLL_ACT", int32_bytewise(6), 6))  # Lockdown: none here
+    assert rig.params["FS_GCS_ENABLE"] == 5.0
+
+
+def test_arducopter_serves_the_core_names_all_real32():
+    got = param_values(Rig().ready())
+    assert "TKOFF_ALT" in got and "MIS_TAKEOFF_ALT" not in got
+    assert {m.param_type for m in got.values()} == {MAV.MAV_PARAM_TYPE_REAL32}
+    assert {p.core for p in PX4_PARAMS} <= set(got)
