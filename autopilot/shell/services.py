@@ -21,12 +21,14 @@ from .failure_service import FailureInjector
 from .ftp import FtpService
 from .ftp_logs import FtpLogs
 from .gcs import LinkRequests
+from .identity import Identity
 from .inbound import Inbound
 from .links import Link
 from .log_service import LogService
 from .mission_service import MESSAGES as MISSION_MESSAGES
 from .mission_service import MissionService
 from .mission_store import MissionStore
+from .offboard import OffboardStream
 from .onboard_log import OnboardLog
 from .outbox import Outbox
 from .param_names import ParamNames
@@ -86,6 +88,7 @@ class Services:
     sticks: PilotSticks
     onboard_log: OnboardLog
     logs: LogService
+    offboard: OffboardStream | None = None  # PX4's offboard stream (its loss timer is a wall task), else None
 
 
 def param_veto(core: FlightCore) -> Callable[[str, float], tuple[bool, str]]:
@@ -142,10 +145,13 @@ def build_services(
     logs = LogService(storage.logs, onboard_log, lambda: core.armed, texts.say)
     # The radio failsafe is reported at once as the GCS failsafe is (a HEARTBEAT showing CRITICAL).
     sticks = PilotSticks(core, param_table, ctx.sysid, ctx.vehicle_time, ctx.wall_time, hooks.on_gcs_lost)
+    px4 = builder.identity is Identity.PX4  # PX4's setpoints are Offboard's stream, not GUIDED's targets
+    offboard = OffboardStream(core, param_table, ctx.wall_time, texts.say) if px4 else None
     handlers = (
         commands.handlers()
         | presence.handlers()
         | GuidedTargets(core, texts.say).handlers()
+        | ({"SET_POSITION_TARGET_LOCAL_NED": offboard.on_target_local} if offboard else {})
         | sticks.handlers()
         | LinkRequests(core, streams, ctx.vehicle_time, texts.say, hooks.set_signing_key).handlers()
         | {"FILE_TRANSFER_PROTOCOL": ftp.handle}
@@ -156,5 +162,5 @@ def build_services(
     events = Events(core, texts, downlink)
     return Services(
         outbox, streams, downlink, texts, events, param_service, missions, commands, presence, ftp, inbound,
-        sticks, onboard_log, logs,
+        sticks, onboard_log, logs, offboard,
     )  # fmt: skip

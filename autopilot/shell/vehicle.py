@@ -114,6 +114,8 @@ class Vehicle:
     def _scheduler(self, watch: SimWatch) -> Scheduler:
         services, tlog, rate_hz = self.services, self.tlog, self.cfg.rate_hz
         downlink, param_service, events = services.downlink, services.param_service, services.events
+        offboard = services.offboard  # PX4's offboard stream: its loss timer (only under that identity)
+        extra = [Task("offboard-loss", 20.0, 100.0, offboard.check_link, WALL)] if offboard else []
         return Scheduler(
             [
                 # task          rate Hz     budget µs  function                                clock
@@ -132,7 +134,8 @@ class Vehicle:
                 Task("onboard-log", LOG_RATE_HZ, 300.0, services.onboard_log.run),
                 Task("log-flush", 2.0, 5000.0, services.onboard_log.flush, WALL),
                 Task("log-download", 100.0, 500.0, services.logs.poll, WALL),
-            ],
+            ]
+            + extra,
             vehicle_time=self.simclock.now,
             wall_time=self.clock.monotonic,
             perf_counter=self.clock.perf_counter,

@@ -200,3 +200,32 @@ def test_arducopter_serves_the_core_names_all_real32():
     assert "TKOFF_ALT" in got and "MIS_TAKEOFF_ALT" not in got
     assert {m.param_type for m in got.values()} == {MAV.MAV_PARAM_TYPE_REAL32}
     assert {p.core for p in PX4_PARAMS} <= set(got)
+
+
+def test_offboard_stream_from_set_position_target_and_its_loss_on_wall_time():
+    rig = px4()
+    offboard = rig.services.offboard
+    assert offboard is not None and Rig().services.offboard is None  # PX4's alone
+    frame, vel_only = MAV.MAV_FRAME_LOCAL_NED, 0b0000_1111_1100_0111  # MAVSDK's set_velocity_ned: x, y, z ignored
+
+    def velocity(vz: float, vx: float = 0.0) -> None:
+        rig.send(rig.gcs_mav.set_position_target_local_ned_encode(0, SYSID, 1, frame, vel_only, 0, 0, 0, vx, 0, vz,
+                                                                  0, 0, 0, 0, 0))  # fmt: skip
+
+    assert rig.core.arm().ok
+    velocity(0.0)
+    assert rig.command(MAV.MAV_CMD_DO_SET_MODE, MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 6) == (ACCEPTED, "")
+    velocity(-2.0)  # up 2 m/s
+    rig.run_for(4.0)
+    assert rig.core.state == FlightState.IN_AIR and rig.loop.plant.alt_m > 5.0
+    velocity(0.0, vx=2.0)  # north: ignored, the altitude holds
+    rig.run_for(2.0)
+    held = rig.loop.plant.alt_m
+    rig.run_for(2.0)
+    assert abs(rig.loop.plant.alt_m - held) < 0.3
+    rig.wall_s += rig.params["OFB_LOSS_T"] * 0.9
+    offboard.check_link()
+    assert rig.core.mode == Mode.OFFBOARD
+    rig.wall_s += rig.params["OFB_LOSS_T"] * 0.2
+    offboard.check_link()
+    assert rig.core.mode == Mode.LOITER  # OFB_LOSS_ACT 0: Position
