@@ -102,6 +102,12 @@ def param_veto(core: FlightCore) -> Callable[[str, float], tuple[bool, str]]:
     return can_write
 
 
+def px4_offboard(core: FlightCore, params: ParamSet, ctx: Context, identity: Identity,
+                 text: Callable[..., None]) -> OffboardStream | None:  # fmt: skip
+    """PX4's setpoints are Offboard's stream, not GUIDED's targets: its service under that identity, else None."""
+    return OffboardStream(core, params, ctx.wall_time, text) if identity is Identity.PX4 else None
+
+
 def build_services(
     core: FlightCore,
     param_table: ParamSet,
@@ -137,16 +143,14 @@ def build_services(
         send_current=lambda: downlink.send_to_all("MISSION_CURRENT"),
     )
     injector = FailureInjector(param_table, hooks.forward_failure, texts.say)  # gated by SIM_FAIL_EN
-    served_elsewhere = {MAV.MAV_CMD_INJECT_FAILURE: injector.inject}
-    commands = CommandHandler(core, streams, downlink, ctx.rate_hz, hooks.request_reboot, texts.say, served_elsewhere,
-                              builder.identity)  # fmt: skip
+    commands = CommandHandler(core, streams, downlink, ctx.rate_hz, hooks.request_reboot, texts.say,
+                              {MAV.MAV_CMD_INJECT_FAILURE: injector.inject}, builder.identity)  # fmt: skip
     presence = GcsPresence(core, param_table, ctx.wall_time, hooks.on_gcs_lost)
     ftp = FtpService(param_table, wall_time=ctx.wall_time, logs=FtpLogs(storage.logs) if storage.logs else None)
     logs = LogService(storage.logs, onboard_log, lambda: core.armed, texts.say)
     # The radio failsafe is reported at once as the GCS failsafe is (a HEARTBEAT showing CRITICAL).
     sticks = PilotSticks(core, param_table, ctx.sysid, ctx.vehicle_time, ctx.wall_time, hooks.on_gcs_lost)
-    px4 = builder.identity is Identity.PX4  # PX4's setpoints are Offboard's stream, not GUIDED's targets
-    offboard = OffboardStream(core, param_table, ctx.wall_time, texts.say) if px4 else None
+    offboard = px4_offboard(core, param_table, ctx, builder.identity, texts.say)
     handlers = (
         commands.handlers()
         | presence.handlers()
