@@ -1,0 +1,249 @@
+"""MAVSDK-Python's own examples, unmodified (``mavsdk_examples/``, copied from MAVSDK-Python), fly a ``--identity px4``
+vehicle, each judged on the simulator's truth (SIM_STATE) as the flight it commands.
+
+The examples are PX4's: each runs ``System()`` (its own ``mavsdk_server`` on gRPC 50051) and connects to
+``udpin://0.0.0.0:14540``, so the one vehicle of this module is instance 0, whose MAVSDK stream goes to 14540; the
+module fails (it does not skip) when instance 0 or port 50051 is taken. Each example runs as ``python example.py``;
+its wall-clock sleeps are its own, so the vehicle runs paced at :data:`SPEED` sim seconds per wall second and the
+figures below scale with it. Between examples the test lands the vehicle (a pymavlink client on the QGC port) where
+the example leaves it flying.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from autopilot.core.params import SPECS
+from sim_bridge.sitl.pytest_plugin import SitlVehicle, claim_instance
+
+from .test_mavsdk import import_mavsdk
+
+pytestmark = [pytest.mark.clients, pytest.mark.slow]
+
+EXAMPLES = Path(__file__).parent / "mavsdk_examples"
+SPEED = 2.0  # sim s per wall s: the examples' sleeps are wall time
+GRPC_PORT = 50051  # System()'s default: the mavsdk_server each example starts
+TOL_M = 0.6
+
+
+def port_free(port: int) -> bool:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
+
+
+@pytest.fixture(scope="module")
+def px4(tmp_path_factory):
+    import_mavsdk()  # a clear failure when MAVSDK is not installed
+    try:
+        instance, lock = claim_instance(0, 0)
+    except RuntimeError:
+        pytest.fail("instance 0 (MAVSDK's UDP 14540, where the examples connect) is held by another vehicle", False)
+    v = SitlVehicle(instance, lock, tmp_path_factory.mktemp("px4-examples"), speed=SPEED,
+                    autopilot_args=["--identity", "px4"])  # fmt: skip
+    v.client.wait_ready(vehicle_s=30.0)
+    yield v
+    v.close()
+
+
+class Truth:
+    """Every SIM_STATE altitude, GPS_RAW_INT fix and STATUSTEXT the fixture's client hears while an example runs."""
+
+    def __init__(self, vehicle: SitlVehicle) -> None:
+        self.client = vehicle.client
+        self.alts: list[tuple[float, float]] = []  # (vehicle time, true altitude)
+        self.fixes: list[int] = []
+        self.client.listeners.append(self.on_msg)
+
+    def on_msg(self, msg) -> None:
+        kind = msg.get_type()
+        if kind == "SIM_STATE":
+            self.alts.append((self.client.state.time_s, msg.alt))
+        elif kind == "GPS_RAW_INT":
+            self.fixes.append(msg.fix_type)
+
+    def close(self) -> None:
+        self.client.listeners.remove(self.on_msg)
+
+    def peak_m(self) -> float:
+        return max(a for _, a in self.alts)
+
+    def between(self, t0: float, t1: float) -> list[float]:
+        return [a for t, a in self.alts if t0 <= t <= t1]
+
+
+def start(name: str, log: Path) -> subprocess.Popen:
+    """``python <example>.py`` as a user runs it, in its own session (so the test can end goto's endless loop)."""
+    deadline = time.monotonic() + 20.0
+    while not port_free(GRPC_PORT):  # the previous example's mavsdk_server is still going away
+        if time.monotonic() > deadline:
+            pytest.fail(f"gRPC port {GRPC_PORT} (System()'s mavsdk_server) stays taken", False)
+        time.sleep(0.2)
+    with open(log, "wb") as fh:
+        return subprocess.Popen([sys.executable, str(EXAMPLES / f"{name}.py")], stdout=fh, stderr=subprocess.STDOUT,
+                                stdin=subprocess.DEVNULL, cwd=log.parent, start_new_session=True)  # fmt: skip
+
+
+def finished(vehicle: SitlVehicle, proc: subprocess.Popen, log: Path, wall_s: float) -> None:
+    """The example ran to its end: exit code 0 within ``wall_s``; the fixture's client reads on meanwhile (its
+    listeners see every message of the flight)."""
+    end = time.monotonic() + wall_s
+    while proc.poll() is None:
+        if time.monotonic() > end:
+            stop(proc)
+            pytest.fail(
+                f"{log.stem} did not end within {wall_s:g} s:\n{log.read_text(errors='replace')[-3000:]}", False
+            )
+        vehicle.client.pump(0.2)
+    code = proc.returncode
+    assert code == 0, f"{log.stem} exited {code}:\n{log.read_text(errors='replace')[-3000:]}"
+
+
+def stop(proc: subprocess.Popen) -> None:
+    for sig in (signal.SIGINT, signal.SIGKILL):
+        if proc.poll() is None:
+            try:
+                os.killpg(proc.pid, sig)
+                proc.wait(10)
+            except (ProcessLookupError, subprocess.TimeoutExpired):
+                continue
+
+
+def land(vehicle: SitlVehicle) -> None:
+    """Back on the ground and disarmed for the next example."""
+    c = vehicle.client
+    c.catch_up()
+    if c.state.armed and c.state.true_alt_m > 0.3:
+        c.land()
+    c.wait_landed(vehicle_s=120.0)
+
+
+def wait_alt(vehicle: SitlVehicle, alt_m: float, what: str, hold_s: float = 2.0, vehicle_s: float = 90.0) -> float:
+    s = vehicle.client.wait(lambda s: abs(s.true_alt_m - alt_m) <= TOL_M, vehicle_s, what, hold_s=hold_s)
+    return s.time_s
+
+
+def run(vehicle: SitlVehicle, tmp_path: Path, name: str):
+    truth = Truth(vehicle)
+    return truth, start(name, tmp_path / f"{name}.log"), tmp_path / f"{name}.log"
+
+
+def test_takeoff_and_land(px4, tmp_path):
+    truth, proc, log = run(px4, tmp_path, "takeoff_and_land")
+    try:
+        tkoff = SPECS["TKOFF_ALT"].default  # MIS_TAKEOFF_ALT under PX4: the example takes off without an altitude
+        wait_alt(px4, tkoff, "takeoff to MIS_TAKEOFF_ALT")
+        finished(px4, proc, log, 90.0)
+        px4.client.wait_landed(vehicle_s=120.0)
+    finally:
+        stop(proc)
+        truth.close()
+    assert abs(truth.peak_m() - tkoff) <= TOL_M
+    print(f"\ntakeoff_and_land: peak {truth.peak_m():.2f} m (MIS_TAKEOFF_ALT {tkoff:g}), landed and disarmed")
+
+
+def test_telemetry_takeoff_and_land(px4, tmp_path):
+    truth, proc, log = run(px4, tmp_path, "telemetry_takeoff_and_land")
+    try:
+        wait_alt(px4, 10.0, "set_takeoff_altitude(10) and takeoff")
+        finished(px4, proc, log, 120.0)  # it ends once MAVSDK's in_air goes false
+        px4.client.wait_landed(vehicle_s=30.0)
+    finally:
+        stop(proc)
+        truth.close()
+    assert abs(truth.peak_m() - 10.0) <= TOL_M and px4.client.state.true_alt_m < 0.3
+    out = log.read_text()
+    assert "Flight mode: TAKEOFF" in out and "Flight mode: HOLD" in out and "Flight mode: LAND" in out, out[-2000:]
+    print(f"\ntelemetry_takeoff_and_land: peak {truth.peak_m():.2f} m; MAVSDK saw TAKEOFF, HOLD, LAND")
+
+
+def test_goto_climbs_to_home_plus_20(px4, tmp_path):
+    truth, proc, log = run(px4, tmp_path, "goto")
+    try:
+        wait_alt(px4, 20.0, "goto_location(home AMSL + 20 m)", hold_s=3.0)
+        assert proc.poll() is None, "goto ends with an endless loop: it must still run"
+    finally:
+        stop(proc)
+        truth.close()
+    land(px4)
+    assert abs(truth.peak_m() - 20.0) <= TOL_M
+    print(f"\ngoto: peak {truth.peak_m():.2f} m (home + 20 m), held 3 s; the test ended its loop and landed")
+
+
+def test_offboard_velocity_ned_vertical_parts(px4, tmp_path):
+    truth, proc, log = run(px4, tmp_path, "offboard_velocity_ned")
+    try:
+        finished(px4, proc, log, 120.0)
+    finally:
+        stop(proc)
+        truth.close()
+    out = log.read_text()
+    assert "Starting offboard mode failed" not in out, out[-2000:]
+    land(px4)
+    alts = [a for _, a in truth.alts]
+    peak = max(alts)
+    up_m = 2.0 * 4.0 * SPEED  # "Go up 2 m/s" for the example's 4 s
+    assert up_m - 3.0 < peak < up_m + 3.0, peak
+    # The lateral legs (16 s) and the turn (2 s) hold the altitude; "Go down 1 m/s" for 4 s descends 1·4·SPEED m.
+    t_top = next(t for t, a in truth.alts if a >= peak - 0.3)  # the climb's end
+    level = truth.between(t_top + 2.0 * SPEED, t_top + 16.0 * SPEED)
+    trace = [(round(t, 1), round(a, 2)) for t, a in truth.alts[::20]]
+    assert level and max(level) - min(level) < 1.0, (min(level), max(level), t_top, trace)
+    low = min(a for t, a in truth.alts if t > t_top + 18.0 * SPEED)
+    assert 4.0 * SPEED - 2.0 < peak - low < 4.0 * SPEED + 2.0, (peak, low, trace)
+    print(
+        f"\noffboard_velocity_ned: up to {peak:.2f} m, level {min(level):.2f}..{max(level):.2f} m, down to {low:.2f} m"
+    )
+
+
+def test_mission_raw_uploads(px4, tmp_path):
+    truth, proc, log = run(px4, tmp_path, "mission_raw")
+    try:
+        finished(px4, proc, log, 60.0)
+    finally:
+        stop(proc)
+        truth.close()
+    assert "-- Done" in log.read_text()
+    c = px4.client
+    c.conn.mav.mission_request_list_send(px4.sysid, 1, 0)
+    count = c.recv(("MISSION_COUNT",), timeout_s=5.0)
+    assert count is not None and count.count == 2
+    print("\nmission_raw: its two waypoints uploaded (MISSION_COUNT 2)")
+
+
+def test_mission_takes_off_without_a_takeoff_item_and_returns(px4, tmp_path):
+    truth, proc, log = run(px4, tmp_path, "mission")
+    try:
+        wait_alt(px4, 25.0, "the mission's 25 m, from the ground with no takeoff item", hold_s=1.0)
+        finished(px4, proc, log, 240.0)  # it ends once MAVSDK's in_air goes false: RTL landed
+        px4.client.wait_landed(vehicle_s=30.0)
+    finally:
+        stop(proc)
+        truth.close()
+    assert abs(truth.peak_m() - 25.0) <= TOL_M and px4.client.state.true_alt_m < 0.3
+    print(f"\nmission: peak {truth.peak_m():.2f} m, RTL landed at home")
+
+
+def test_failure_injection_gps_off_in_flight(px4, tmp_path):
+    truth, proc, log = run(px4, tmp_path, "failure_injection")
+    try:
+        tkoff = SPECS["TKOFF_ALT"].default
+        wait_alt(px4, tkoff + 20.0, "goto_location(position + 20 m)", hold_s=1.0, vehicle_s=120.0)
+        finished(px4, proc, log, 120.0)
+    finally:
+        stop(proc)
+        truth.close()
+    land(px4)
+    assert 3 in truth.fixes and truth.fixes[-1] < 3, "the GPS was not seen failing"
+    print(f"\nfailure_injection: peak {truth.peak_m():.2f} m; GPS fix {truth.fixes[0]} -> {truth.fixes[-1]}")
