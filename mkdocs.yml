@@ -57,6 +57,7 @@ nav:
       - vtol-gcs: gcs-tools.md
       - pymavlink, MAVProxy, MAVSDK, QGroundControl: clients.md
       - Missions: missions.md
+      - ArduCopter and PX4 identities: identities.md
       - Sensors and failsafes: sensors-failsafes.md
       - Logs (.tlog and .bin): logs.md
   - Studies:

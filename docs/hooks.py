@@ -75,7 +75,7 @@ FOREIGN_PARAMS = {
     "MPC_THR_HOVER",  # PX4: hover throttle (here the model's, not a parameter)
     "RTL_DESCEND_ALT",  # PX4: RTL's loiter altitude (no counterpart here)
 }
-MARKERS = ("parameters", "cli")
+MARKERS = ("parameters", "cli", "identities")
 MARKER = re.compile(r"<!-- generated: (\w+) -->")
 FENCE = re.compile(r"^```.*?$(.*?)^```", re.M | re.S)
 SPAN = re.compile(r"`([^`\n]+)`")
@@ -202,6 +202,10 @@ def expand(markdown: str) -> str:
         name = match.group(1)
         if name not in MARKERS:
             raise ValueError(f"unknown generated block {name!r} (known: {', '.join(MARKERS)})")
+        if name == "identities":
+            from autopilot.shell.counterparts import markdown as identities
+
+            return identities()
         return parameter_reference() if name == "parameters" else cli_reference()
 
     return MARKER.sub(one, markdown)
