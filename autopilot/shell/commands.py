@@ -281,6 +281,8 @@ class CommandHandler:
         first, last = c.p[0], c.p[1]
         if not (math.isfinite(first) and math.isfinite(last)):
             return DENIED, "Mission start: items must be finite"
+        if self.px4:  # PX4's plans have no home item: their item k is the core's k + 1 (0 0: the whole mission)
+            first, last = (first + 1 if first or last else 0), (last + 1 if last else 0)
         return self._result(self.core.mission_start(int(first), int(last)))
 
     def set_mission_current(self, c: Command, reply: Reply) -> Result:
@@ -293,7 +295,7 @@ class CommandHandler:
             return DENIED, "Mission current: reset (param2 1) not supported"
         if seq == -1:
             return ACCEPTED, ""
-        return self._result(self.core.set_mission_current(int(seq)))
+        return self._result(self.core.set_mission_current(int(seq) + self.px4))  # PX4: no home item
 
     def set_message_interval(self, c: Command, reply: Reply) -> Result:
         mid, interval = c.p[0], c.p[1]

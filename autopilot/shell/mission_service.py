@@ -24,20 +24,20 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from autopilot.core.fence import item_check as fence_item_check
-from autopilot.core.mission import ACCEPTED, Check, Mission, MissionItem, MissionState, Result, check_count, check_item
+from autopilot.core.mission import Mission, MissionItem, MissionState, Result, check_count, check_item
 from autopilot.core.params import ParamSet
 from autopilot.wire.dialect import MAV
 from autopilot.wire.framing import WireSpec, extended_frame
 from autopilot.wire.instance import HOME_LAT_E7, HOME_LON_E7
 
+from .mission_items import E7, MISSION_TYPE_MISSION, item_of, renumbered
 from .mission_store import MissionStore
 from .outbox import Reply
 
-MISSION_TYPE_MISSION, MISSION_TYPE_FENCE, MISSION_TYPE_RALLY = 0, 1, 2  # MAV_MISSION_TYPE
+MISSION_TYPE_FENCE, MISSION_TYPE_RALLY = 1, 2  # MAV_MISSION_TYPE (MISSION_TYPE_MISSION: .mission_items)
 REQUEST_RESEND_S = 1.0  # wall: re-ask for the expected item after this silence (ArduPilot: 1 s)
 UPLOAD_TIMEOUT_S = 8.0  # wall: an upload with no new item for this long is cancelled (ArduPilot: 8 s)
 MAV_SEVERITY_WARNING, MAV_SEVERITY_INFO = 4, 6
-E7 = 1e7  # degE7 per degree (MISSION_ITEM_INT x, y)
 _U32 = struct.Struct("<I")  # the opaque_id extension of MISSION_COUNT / MISSION_ACK (common.xml)
 MESSAGES = ("MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_REQUEST_LIST", "MISSION_REQUEST_INT")
 MESSAGES += ("MISSION_REQUEST", "MISSION_ACK", "MISSION_CLEAR_ALL", "MISSION_SET_CURRENT")
@@ -78,8 +78,10 @@ class MissionService:
         on_text: Text,
         broadcast: Callable[[Any], None],
         send_current: Callable[[], None],
+        home_item: bool = True,
     ) -> None:
         self.core = core
+        self._off = 0 if home_item else 1  # PX4's plans have no home item: their seq k is the core's item k + 1
         self.params = params
         self.store = store
         self.wall_time = wall_time
@@ -141,7 +143,7 @@ class MissionService:
         if status is self._sent_status and status.state != MissionState.ACTIVE:
             return
         for seq in self.core.drain_reached():
-            self.broadcast(MAV.MAVLink_mission_item_reached_message(seq))
+            self.broadcast(MAV.MAVLink_mission_item_reached_message(seq - self._off))
         if status is not self._sent_status:
             self._send_current()
 
@@ -162,7 +164,7 @@ class MissionService:
             self.on_text(MAV_SEVERITY_WARNING, "Mission: another upload in progress")
             return
         self._upload = None  # the same sender sending COUNT again restarts its upload
-        check = check_count(msg.count)
+        check = check_count(msg.count + self._off)
         if not check.ok:
             self._ack(reply, sender, check.result)
             self.on_text(MAV_SEVERITY_WARNING, f"Mission: {check.reason}")
@@ -172,7 +174,8 @@ class MissionService:
             return
         now = self.wall_time()
         self._done = None
-        self._upload = _Upload(sender, reply, msg.count, sender in self._legacy, now, now)
+        self._upload = _Upload(sender, reply, msg.count + self._off, sender in self._legacy, now, now)
+        self._upload.items += [self._home_item()] * self._off  # PX4's numbering: home is ours, not asked for
         self._request(self._upload, now)
 
     def _on_item(self, msg: Any, reply: Reply) -> None:
@@ -185,17 +188,17 @@ class MissionService:
             return
         if up is None:
             done = self._done
-            if done is not None and done[0] == sender and msg.seq == done[1] - 1:
+            if done is not None and done[0] == sender and msg.seq + self._off == done[1] - 1:
                 self._ack(reply, sender, Result.ACCEPTED, opaque=done[2])  # our ACK was lost: say it again
             return
         if up.sender != sender:
             self._ack(reply, sender, Result.DENIED)  # never mixed into another station's upload
             return
         up.legacy = legacy
-        if msg.seq != len(up.items):  # a duplicate or one out of order: ask for the one expected
+        if msg.seq + self._off != len(up.items):  # a duplicate or one out of order: ask for the one expected
             self._request(up, self.wall_time())
             return
-        item, check = _item_of(msg, legacy)
+        item, check = item_of(msg, legacy, self._off)
         if check.ok:
             check = check_item(item, up.count, self.params["ALT_MAX"])
         if check.ok:  # above the altitude fence's ceiling: refused now rather than breached in flight
@@ -231,7 +234,7 @@ class MissionService:
         self.on_text(MAV_SEVERITY_INFO, f"Mission: {mission.total} items received")
 
     def _request(self, up: _Upload, now: float) -> None:
-        seq = len(up.items)
+        seq = len(up.items) - self._off
         sysid, compid = up.sender
         if up.legacy:
             msg = up.reply.mav.mission_request_encode(sysid, compid, seq, MISSION_TYPE_MISSION)
@@ -241,9 +244,8 @@ class MissionService:
         up.reply(msg)
 
     def _on_ack(self, msg: Any, reply: Reply) -> None:
-        """A download ends with the ground station's ACK (nothing is held for it); the uploader's ACK
-        OPERATION_CANCELLED ends its upload ("Canceling Operations"). Any other ACK is left alone: a late ACCEPTED of
-        the station's last download must not end the upload it started since."""
+        """The uploader's ACK OPERATION_CANCELLED ends its upload ("Canceling Operations"); any other ACK is left
+        alone (a download holds nothing; a late ACCEPTED of one must not end the upload started since)."""
         up = self._upload
         if (
             up is not None
@@ -264,7 +266,9 @@ class MissionService:
             self._ack(reply, sender, Result.DENIED)  # ArduPilot: no download while an upload is in progress
             return
         mission = self.core.mission
-        count, opaque = (mission.count, mission.opaque_id) if kind == MISSION_TYPE_MISSION else (0, 0)
+        count, opaque = (
+            (max(mission.count - self._off, 0), mission.opaque_id) if kind == MISSION_TYPE_MISSION else (0, 0)
+        )
         fields = (sender[0], sender[1], count, kind)
         self._frame(reply, MAV.MAVLink_mission_count_message, fields, _U32.pack(opaque))
 
@@ -280,11 +284,11 @@ class MissionService:
         if self._upload is not None:
             self._ack(reply, sender, Result.DENIED)
             return
-        items = self.core.mission.items
-        if not 0 <= seq < len(items):
+        items, seq = self.core.mission.items, seq + self._off
+        if not self._off <= seq < len(items):
             self._ack(reply, sender, Result.INVALID_SEQUENCE)
             return
-        it = items[seq] if seq else self._home_item()
+        it = renumbered(items[seq], -self._off) if seq else self._home_item()
         mav = reply.mav
         if legacy:
             x, y = it.x / E7, it.y / E7
@@ -293,7 +297,7 @@ class MissionService:
             x, y, encode = it.x, it.y, mav.mission_item_int_encode
         reply(
             encode(
-                sender[0], sender[1], seq, it.frame, it.command, it.current, it.autocontinue,
+                sender[0], sender[1], it.seq, it.frame, it.command, it.current, it.autocontinue,
                 it.param1, it.param2, it.param3, it.param4, x, y, it.z, MISSION_TYPE_MISSION,
             )
         )  # fmt: skip
@@ -331,7 +335,7 @@ class MissionService:
     def _on_set_current(self, msg: Any, reply: Reply) -> None:
         """No ACK in the protocol: the answer is MISSION_CURRENT (sent even when the item did not change);
         a refusal is a STATUSTEXT."""
-        res = self.core.set_mission_current(msg.seq)
+        res = self.core.set_mission_current(msg.seq + self._off)
         if not res.ok:
             self.on_text(MAV_SEVERITY_WARNING, res.reason)
             return
@@ -361,8 +365,7 @@ class MissionService:
 
     @staticmethod
     def _frame(reply: Reply, cls: Any, fields: tuple, extension: bytes) -> None:
-        """``cls`` with ``fields`` and the extension bytes the dialect lacks (see
-        :func:`~autopilot.wire.framing.extended_frame`), counted and logged by the outbox."""
+        """``cls`` with ``fields`` and the extension bytes the dialect lacks (``extended_frame``), via the outbox."""
         spec = WireSpec.of(cls)
         assert spec is not None  # mission messages have no array fields
         mav = reply.mav
@@ -372,28 +375,3 @@ class MissionService:
 
 def _sender(msg: Any) -> tuple[int, int]:
     return msg.get_srcSystem(), msg.get_srcComponent()
-
-
-def _item_of(msg: Any, legacy: bool) -> tuple[MissionItem, Check]:
-    """The item as MISSION_ITEM_INT carries it; MISSION_ITEM's float degrees become degE7 (the horizontal part is
-    ignored in flight, but it must fit MISSION_ITEM_INT's int32 to be sent back on a download)."""
-    x, y, check = msg.x, msg.y, ACCEPTED
-    if legacy:
-        x, y = _e7(x), _e7(y)
-        if x is None:
-            x, check = 0, Check(Result.INVALID_PARAM5_X, f"item {msg.seq}: x {msg.x} not a latitude")
-        if y is None:
-            y, check = 0, Check(Result.INVALID_PARAM6_Y, f"item {msg.seq}: y {msg.y} not a longitude")
-    item = MissionItem(
-        msg.seq, msg.frame, msg.command, msg.current, msg.autocontinue,
-        msg.param1, msg.param2, msg.param3, msg.param4, int(x), int(y), msg.z, MISSION_TYPE_MISSION,
-    )  # fmt: skip
-    return item, check
-
-
-def _e7(deg: float) -> int | None:
-    """Degrees as degE7, None when not finite or beyond int32."""
-    if not math.isfinite(deg):
-        return None
-    e7 = int(round(deg * E7))
-    return e7 if -(2**31) <= e7 < 2**31 else None

@@ -133,15 +133,9 @@ def build_services(
     texts = Texts(outbox, onboard_log.message)
     param_service = ParamService(param_table, mav, storage.params, can_write=param_veto(core), on_text=texts.say,
                                  names=ParamNames(builder.identity))  # fmt: skip
-    missions = MissionService(
-        core,
-        param_table,
-        storage.missions,
-        wall_time=ctx.wall_time,
-        on_text=texts.say,
-        broadcast=outbox.broadcast,
-        send_current=lambda: downlink.send_to_all("MISSION_CURRENT"),
-    )
+    missions = MissionService(core, param_table, storage.missions, wall_time=ctx.wall_time, on_text=texts.say,
+                              broadcast=outbox.broadcast, send_current=lambda: downlink.send_to_all("MISSION_CURRENT"),
+                              home_item=builder.identity is not Identity.PX4)  # fmt: skip  # PX4's: no home item
     injector = FailureInjector(param_table, hooks.forward_failure, texts.say)  # gated by SIM_FAIL_EN
     commands = CommandHandler(core, streams, downlink, ctx.rate_hz, hooks.request_reboot, texts.say,
                               {MAV.MAV_CMD_INJECT_FAILURE: injector.inject}, builder.identity)  # fmt: skip

@@ -114,7 +114,7 @@ class Builder:
             "AUTOPILOT_VERSION": (MAV.MAVLink_autopilot_version_message, self._autopilot_version),
             "GPS_RAW_INT": (MAV.MAVLink_gps_raw_int_message, lambda snap: power.gps_raw_int(snap.time_s, snap.out)),
             "BATTERY_STATUS": (MAV.MAVLink_battery_status_message, lambda snap: power.battery_status(snap.out)),
-            "MISSION_CURRENT": (MAV.MAVLink_mission_current_message, _mission_current),
+            "MISSION_CURRENT": (MAV.MAVLink_mission_current_message, self._mission_current),
             "EKF_STATUS_REPORT": (MAV.MAVLink_ekf_status_report_message, lambda s: fusion.ekf_status_report(s.out)),
             "DISTANCE_SENSOR": (MAV.MAVLink_distance_sensor_message, lambda s: fusion.distance_sensor(s.time_s, s.out)),
         }
@@ -333,6 +333,9 @@ class Builder:
             0.0,
         )
 
+    def _mission_current(self, snap: Snapshot) -> tuple:
+        return _mission_current(snap, 1 if self.identity is Identity.PX4 else 0)
+
     def _autopilot_version(self, snap: Snapshot) -> tuple:
         from autopilot import __version__
 
@@ -352,9 +355,10 @@ _NO_MISSION = MissionStatus(0, 0, MissionState.NO_MISSION, 0, 0)
 _PLAN_IDS = struct.Struct("<III")  # MISSION_CURRENT's mission_id, fence_id, rally_points_id (common.xml extensions)
 
 
-def _mission_current(snap: Snapshot) -> tuple:
+def _mission_current(snap: Snapshot, off: int = 0) -> tuple:
+    """MISSION_CURRENT; ``off`` 1 under PX4, whose plans have no home item (their seq 0 is the core's item 1)."""
     st = snap.out.mission or _NO_MISSION
-    return (st.seq, st.total, int(st.state), st.mode)
+    return (st.seq - off if st.seq else 0, st.total, int(st.state), st.mode)
 
 
 def _mission_ids(snap: Snapshot) -> bytes:

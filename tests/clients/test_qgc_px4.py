@@ -15,10 +15,8 @@ InitialConnectStateMachine, ComponentInformationManager, StandardModes and Param
 - Start Mission (startMission): the Mission mode by SET_MODE, then arm; PX4 takes off by itself.
 QGC's PX4 "flying" comes from EXTENDED_SYS_STATE's landed_state. Holds are judged on the simulator's truth and the
 vehicle's clock; QGC's timeouts are wall time, so the vehicle runs paced.
-
-Known difference: QGC's PX4 plans have no home item (seq 0 is the first item); this vehicle keeps ArduPilot's
-numbering, so a PX4 plan's item 0 stands in for home and is not flown (the test's plan starts with the takeoff item
-QGC puts first, and the flight shows the rest).
+QGC's PX4 plans have no home item (PX4FirmwarePlugin::sendHomePositionToVehicle is false): seq 0 is the first item
+to fly, and MISSION_CURRENT and MISSION_ITEM_REACHED number the items so.
 """
 
 from __future__ import annotations
@@ -47,12 +45,15 @@ class QgcPx4(Qgc):
         self.true_alt_m = math.nan
         self.modes_seen: list[int] = []
         self.landed_state = 0
+        self.reached: list[int] = []
 
     def watch(self, msg) -> None:
         super().watch(msg)
         kind = msg.get_type()
         if kind == "SIM_STATE":
             self.true_alt_m = msg.alt
+        elif kind == "MISSION_ITEM_REACHED":
+            self.reached.append(msg.seq)
         elif kind == "EXTENDED_SYS_STATE":
             self.landed_state = msg.landed_state
         elif kind == "HEARTBEAT" and msg.get_srcComponent() == 1:
@@ -176,6 +177,7 @@ def test_qgc_px4_buttons(sitl_factory):
         qgc.hold(12.0, 0.3, 1.0)  # within the waypoint's HOLD_S
         qgc.wait_landed_and_disarmed()
         assert abs(qgc.true_alt_m) < 0.3
+        assert qgc.reached[:2] == [0, 1], qgc.reached  # the takeoff (item 0), then the waypoint
     finally:
         qgc.conn.close()
     print(f"\nQGC PX4 plugin: {info}; modes seen {[hex(m) for m in qgc.modes_seen]}")

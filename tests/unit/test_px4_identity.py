@@ -17,6 +17,7 @@ from autopilot.shell.identity import Identity
 from autopilot.shell.param_names import int32_bytewise, int32_of
 from autopilot.wire.dialect import MAV
 
+from .mission_rig import items_of, upload
 from .shell_rig import ACCEPTED, FIELD_AMSL_M, SYSID, Rig, of_type
 
 pytestmark = pytest.mark.unit
@@ -229,3 +230,32 @@ def test_offboard_stream_from_set_position_target_and_its_loss_on_wall_time():
     rig.wall_s += rig.params["OFB_LOSS_T"] * 0.2
     offboard.check_link()
     assert rig.core.mode == Mode.LOITER  # OFB_LOSS_ACT 0: Position
+
+
+# -- missions: PX4's numbering (no home item) ------------------------------------------------------------------
+def test_a_px4_plan_is_numbered_from_its_first_item_both_ways():
+    rig = px4()
+    # PX4's plan: seq 0 the takeoff, 1 a waypoint, 2 a jump back to item 1 once, 3 land (no home item)
+    specs = ((Cmd.NAV_TAKEOFF, 5.0, 0.0), (Cmd.NAV_WAYPOINT, 8.0, 0.0), (Cmd.DO_JUMP, 0.0, 1.0, 1.0),
+             (Cmd.NAV_LAND, 0.0, 0.0))  # fmt: skip
+    plan = [(k - 1, *rest) for k, *rest in items_of(specs)[1:]]
+    got = upload(rig, plan)
+    assert [m.seq for m in of_type(got, "MISSION_REQUEST_INT")] == [0, 1, 2, 3]  # home is not asked for
+    [ack] = of_type(got, "MISSION_ACK")
+    assert ack.type == MAV.MAV_MISSION_ACCEPTED
+    core_items = rig.core.mission.items
+    assert [it.command for it in core_items[1:]] == [it[2] for it in plan] and core_items[3].param1 == 2.0
+    [count] = of_type(rig.send(rig.gcs_mav.mission_request_list_encode(SYSID, 1, 0)), "MISSION_COUNT")
+    assert count.count == 4
+    [first] = rig.send(rig.gcs_mav.mission_request_int_encode(SYSID, 1, 0, 0))
+    [jump] = rig.send(rig.gcs_mav.mission_request_int_encode(SYSID, 1, 2, 0))
+    assert (first.seq, first.command, jump.param1) == (0, Cmd.NAV_TAKEOFF, 1.0)  # as uploaded
+    assert rig.core.arm().ok and rig.core.set_mode(MISSION).ok
+    rig.a.take()
+    rig.downlink.send_to_all("MISSION_CURRENT")
+    [current] = of_type(rig.a.take(), "MISSION_CURRENT")
+    assert (current.seq, current.total) == (0, 4)  # flying the plan's item 0, the takeoff
+    rig.core.drain_events()
+    fly_until(rig, lambda o: o.state == FlightState.LANDING, 40.0)  # the plan's item 3, after the jump
+    texts = [t for _, t in rig.core.drain_events()]
+    assert texts.count("Mission: 2 NAV_WAYPOINT") == 2 and rig.loop.plant.alt_m > 7.0, texts
