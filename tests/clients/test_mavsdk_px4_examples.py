@@ -35,7 +35,10 @@ TOL_M = 0.6
 
 
 def port_free(port: int) -> bool:
+    """Nothing listens on ``port`` (SO_REUSEADDR, as gRPC binds: the last server's connections in TIME_WAIT do not
+    count)."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
             s.bind(("127.0.0.1", port))
         except OSError:
@@ -111,13 +114,24 @@ def finished(vehicle: SitlVehicle, proc: subprocess.Popen, log: Path, wall_s: fl
 
 
 def stop(proc: subprocess.Popen) -> None:
-    for sig in (signal.SIGINT, signal.SIGKILL):
-        if proc.poll() is None:
-            try:
-                os.killpg(proc.pid, sig)
-                proc.wait(10)
-            except (ProcessLookupError, subprocess.TimeoutExpired):
-                continue
+    """End the example (SIGINT, as Ctrl-C) and then what is left of its process group: the mavsdk_server its
+    System() started outlives a Python killed by a signal, holding gRPC 50051."""
+    if proc.poll() is None:
+        _signal_group(proc, signal.SIGINT)
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            pass
+    _signal_group(proc, signal.SIGKILL)
+    if proc.poll() is None:
+        proc.wait(10)
+
+
+def _signal_group(proc: subprocess.Popen, sig: int) -> None:
+    try:
+        os.killpg(proc.pid, sig)  # the example's own session (start_new_session): only it and its children
+    except (ProcessLookupError, PermissionError):
+        pass
 
 
 def land(vehicle: SitlVehicle) -> None:
