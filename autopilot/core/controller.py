@@ -77,6 +77,14 @@ class AltitudeController:
         self.integral_ms = 0.0
         self.last_terms: ControlTerms | None = None
         self.refused_count = 0
+        # The hover throttle in use relative to the model's (see .hover): 1.0 maps as the model does.
+        self._ratio2, self._u_scale = 1.0, 1.0
+
+    def set_hover_ratio(self, ratio: float) -> None:
+        """Map through a hover command ``1/ratio`` times the model's (``ratio`` = h_model / h, see .hover): the
+        thrust is clamped to T_max·ratio² and the model's command divided by ``ratio``, so u = u_h·sqrt((g + a)/g)
+        within the same command range."""
+        self._ratio2, self._u_scale = ratio * ratio, 1.0 / ratio
 
     def set_gains(self, gains: PidGains) -> None:
         """Apply new gains (live tuning); the integral is re-clamped to the new limits."""
@@ -92,7 +100,7 @@ class AltitudeController:
         t = model.mass_kg * (model.gravity_mps2 + accel_cmd)
         if t <= 0.0:
             return 0.0, -1
-        thrust_max = model.thrust_max_n
+        thrust_max = model.thrust_max_n * self._ratio2
         if t >= thrust_max:
             return thrust_max, 1
         return t, 0
@@ -117,8 +125,8 @@ class AltitudeController:
         ):
             self.refused_count += 1
             prev = self.last_terms
-            u = prev.u if prev is not None else self.model.u_hover
-            thrust = self.model.thrust_n(u)
+            u = prev.u if prev is not None else self.model.u_hover * self._u_scale
+            thrust = self.model.thrust_n(u / self._u_scale)
             return u, ControlTerms(math.nan, math.nan, 0.0, 0.0, 0.0, 0.0, self.integral_ms, 0.0, thrust, u, 0, False)
         g, model = self.gains, self.model
         ki = g.ki
@@ -139,7 +147,7 @@ class AltitudeController:
             a_cmd = ff + p + ki * xi + d
             thrust, sat = self._thrust(a_cmd)
         self.integral_ms = xi
-        u = model.u_for_thrust(thrust)
+        u = model.u_for_thrust(thrust) * self._u_scale
         terms = new_record(ControlTerms, (e_z, e_v, p, ki * xi, d, ff, xi, a_cmd, thrust, u, sat, True))
         self.last_terms = terms
         return u, terms

@@ -26,6 +26,7 @@ from .fence import Fence
 from .fusion import FusionStatus
 from .health import SensorHealth
 from .hotpath import new_record
+from .hover import HoverThrottle
 from .landed import IN_AIR, LANDING, NOTHING, ON_GROUND, LandedAction, LandedState  # states the tick compares with
 from .mission import Mission, MissionStatus
 from .mode_select import ModeSelector
@@ -54,9 +55,9 @@ class FlightCore:
         self.fence = Fence(events, p)
         self.estimation = Estimation(events, p, self.model)
         self.pos_control = PosControl(self.model, p)
+        self.hover = HoverThrottle(p, self.pos_control.use_hover)
         self._steer = Steering.build(self.pos_control, self.landed, events, p)
-        rtl = RtlSequence(self._steer)
-        self._runner = MissionRunner(self._steer, rtl)
+        self._runner = MissionRunner(self._steer, rtl := RtlSequence(self._steer))
         self._modes = ModeSelector(self._steer, rtl, self._runner, modes)
         self.armed, self.time_s, self.u = False, 0.0, 0.0
         self._configure()
@@ -183,7 +184,8 @@ class FlightCore:
         if self.params.version != self._params_version:
             self._apply_params()
         time_s = self.time_s = inp.time_s
-        fs, landed, estimation, pos, u = self.fs, self.landed, self.estimation, self.pos_control, self.u
+        fs, landed, estimation, pos = self.fs, self.landed, self.estimation, self.pos_control
+        u = self.u * self.hover.ratio  # the model's command for the thrust applied (see .hover: 1.0 without an IMU)
         tick = estimation.update(inp, dt_s, u, landed.state == ON_GROUND, fs.bits & FS_BARO)
         est, status, baro_alt, fresh, ground_held, zeroed, converged, rejected, diverged, reset_to, step_m, near, \
             airborne, fusion, home = tick  # fmt: skip
@@ -205,14 +207,15 @@ class FlightCore:
         if current.runs:
             self._then(current.run(est, landed.state, self.armed, dt_s, home))
         state = landed.state
+        if inp.imu is not None or self.hover.active:  # the hover throttle, learnt in a steady hover (see .hover)
+            self.hover.update(inp, self.flying, self._modes.current.manual_throttle, self.u, self._tick[0], est, dt_s)
         if not self.armed or state == ON_GROUND:
             setpoint, terms = GROUND_SETPOINT, None
             self.u = pos.u_spin_arm if self.armed else 0.0
             estimation.disturbance_reset()
         else:
             landing = state == LANDING
-            # The disturbance to cancel (see .disturbance): near the ground it learns nothing; in flight it reads
-            # the barometer's sample if the filter took it.
+            # The disturbance to cancel (see .disturbance): learnt from an accepted barometer sample, not near ground.
             d = estimation.disturbance(ground_held or (landing and est.alt_m < LAND_HOLD_M), est.climb_mps,
                                        baro_alt if status is not None and status.accepted else math.nan, thrust_n,
                                        dt_s)  # fmt: skip
@@ -283,6 +286,7 @@ class FlightCore:
         return CommandResult(True)
 
     def _disarm(self, text: str) -> None:
+        self.hover.disarmed()
         self.armed, self.u = False, 0.0
         self.landed.set_state(FlightState.ON_GROUND)
         self.pos_control.reset_controller()
@@ -307,8 +311,7 @@ class FlightCore:
 
     def set_target_alt(self, alt_m: float) -> CommandResult:
         """Change the altitude target (GUIDED, in the air)."""
-        bad = alt_refusal(alt_m, self.params["ALT_MAX"]) or self.fence.target_refusal(alt_m)
-        if bad:
+        if bad := alt_refusal(alt_m, self.params["ALT_MAX"]) or self.fence.target_refusal(alt_m):
             return CommandResult(False, bad)
         if self.mode != Mode.GUIDED:
             return CommandResult(False, f"altitude change needs GUIDED, mode is {self._modes.name()}")
@@ -331,10 +334,8 @@ class FlightCore:
         return self._select(mode)
 
     def _select(self, mode: Mode) -> CommandResult:
-        result, then = self._modes.select(mode, self.armed, self.estimate, self.state, self.home_amsl_m,
-                                          self.fs.bits & FS_BARO)  # fmt: skip
-        self._then(then)
-        return result
+        return self._carry(self._modes.select(mode, self.armed, self.estimate, self.state, self.home_amsl_m,
+                                              self.fs.bits & FS_BARO))  # fmt: skip
 
     def rezero_baro(self) -> CommandResult:
         if self.armed:
@@ -369,20 +370,22 @@ class FlightCore:
         if mode is not None:
             self._select(mode)
 
+    def _carry(self, asked: tuple[CommandResult, Mode | None]) -> CommandResult:
+        """A command's result, after selecting the mode the part it went to asked for."""
+        self._then(asked[1])
+        return asked[0]
+
     def set_mission(self, mission: Mission) -> CommandResult:
         """Replace the mission. In AUTO the current item (or the last one, if fewer) starts again."""
         self._then(self._runner.set_mission(mission, self.estimate, self.landed.state, self.home_amsl_m))
         return CommandResult(True)
 
     def clear_mission(self) -> CommandResult:
-        refusal = self._runner.clear_refusal()
-        return CommandResult(False, refusal) if refusal else self.set_mission(Mission())
+        return CommandResult(False, bad) if (bad := self._runner.clear_refusal()) else self.set_mission(Mission())
 
     def set_mission_current(self, seq: int) -> CommandResult:
         """Make item ``seq`` current (MISSION_SET_CURRENT); in AUTO it is flown at once. Seq 0 means item 1."""
-        result, then = self._runner.set_current(seq, self.estimate, self.landed.state, self.home_amsl_m)
-        self._then(then)
-        return result
+        return self._carry(self._runner.set_current(seq, self.estimate, self.landed.state, self.home_amsl_m))
 
     def mission_start(self, first: int = 0, last: int = 0) -> CommandResult:
         """MAV_CMD_MISSION_START: AUTO from item ``first`` (0: where the mission is) to ``last`` (0: its end)."""
@@ -393,7 +396,5 @@ class FlightCore:
             if res.ok:
                 self._runner.set_last(int(last))
             return res
-        result, then = self._runner.restart(int(first), int(last), self.armed, self.estimate, self.state,
-                                            self.home_amsl_m)  # fmt: skip
-        self._then(then)
-        return result
+        return self._carry(self._runner.restart(int(first), int(last), self.armed, self.estimate, self.state,
+                                                self.home_amsl_m))  # fmt: skip

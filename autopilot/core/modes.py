@@ -54,6 +54,7 @@ class FlightMode:
     needs_alt_estimate: ClassVar[bool] = False
     lands: ClassVar[bool] = False
     runs: ClassVar[bool] = False
+    manual_throttle: ClassVar[bool] = False  # ArduCopter's has_manual_throttle(): none here (no hover learnt if so)
 
     def __init__(self, steering: Steering, rtl: RtlSequence, runner: MissionRunner) -> None:
         self._steer = steering

@@ -218,6 +218,26 @@ PARAMS: tuple[ParamSpec, ...] = (
         "At most this many .bin logs kept (ArduPilot's): oldest deleted first",
         integer=True,
     ),
+    # The hover throttle learnt in flight (autopilot/core/hover.py): ArduCopter's names, values and range. Here the
+    # hover throttle is the hover command as a fraction of the output range, u_hover / u_max, u_max = sqrt(T_max/k_u);
+    # the model's is 1/sqrt(THR_MAX_G) (VEH_MASS and VEH_KU cancel: 0.5774 with the defaults), which 0 stands for.
+    _p(
+        "MOT_HOVER_LEARN",
+        2,
+        "",
+        0,
+        2,
+        "Hover throttle learnt in flight (ArduCopter's): 0 off, 1 learn, 2 learn and save MOT_THST_HOVER at disarm",
+        integer=True,
+    ),
+    _p(
+        "MOT_THST_HOVER",
+        0.0,
+        "",
+        0.0,
+        0.6875,
+        "Hover command as a fraction of the output range, learnt or set; 0: the model's (1/sqrt(THR_MAX_G)); >= 0.125",
+    ),
 )
 
 PARAM_INDEX: dict[str, int] = {spec.name: i for i, spec in enumerate(PARAMS)}
@@ -238,6 +258,7 @@ class ParamSet:
     def __init__(self, values: Mapping[str, float] | None = None) -> None:
         self._values = {s.name: float(s.default) for s in PARAMS}
         self.version = 0  # bumped on every accepted change, so consumers re-read cheaply
+        self._to_save: dict[str, None] = {}  # names save() set, in order, for the shell to persist
         if values:
             for name, value in values.items():
                 ok, reason = self.set(name, value)
@@ -287,6 +308,21 @@ class ParamSet:
             self._values[name] = stored
             self.version += 1
         return ok, reason
+
+    def save(self, name: str, value: float) -> tuple[bool, str]:
+        """Set ``name`` and ask for it to be persisted: a value the vehicle changes itself (ArduPilot's
+        ``AP_Param::set_and_save``, as the learnt MOT_THST_HOVER at disarm). The shell takes the names with
+        :meth:`drain_saved` and persists and announces them as it does a PARAM_SET."""
+        ok, reason = self.set(name, value)
+        if ok:
+            self._to_save[name] = None
+        return ok, reason
+
+    def drain_saved(self) -> list[str]:
+        """The names :meth:`save` changed since the last call, once each."""
+        names = list(self._to_save)
+        self._to_save.clear()
+        return names
 
 
 def markdown_table() -> str:

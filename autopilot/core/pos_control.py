@@ -112,6 +112,10 @@ class PosControl:
     def reset_controller(self) -> None:
         self.controller.reset()
 
+    def use_hover(self, ratio: float) -> None:
+        """The hover throttle in use, relative to the model's (see .hover; 1.0: the model's)."""
+        self.controller.set_hover_ratio(ratio)
+
     # -- the tick --------------------------------------------------------------------------------------
     def fly(self, est: Estimate, dt_s: float, cancel_mps2: float, hold_integral: int, sink_mps: float | None,
             spool: float) -> tuple[Setpoint, float, ControlTerms]:  # fmt: skip

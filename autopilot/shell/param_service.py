@@ -186,10 +186,12 @@ class ParamService:
         store: ParamStore | None = None,
         can_write: Callable[[str, float], tuple[bool, str]] | None = None,
         on_text: Callable[[int, str], None] | None = None,
+        broadcast: Reply | None = None,
     ) -> None:
         self.params = params
         self._mav = mav
         self._store = store
+        self._broadcast = broadcast  # to every ground station: a value the vehicle saved itself
         self._can_write = can_write
         self._on_text = on_text or (lambda severity, text: None)
         self._downloads: dict[tuple[int, int], _Download] = {}  # keyed by requester (sysid, compid)
@@ -223,6 +225,8 @@ class ParamService:
         """
         if self._store is not None and (error := self._store.take_error()):
             self._on_text(MAV_SEVERITY_ERROR, error)
+        if saved := self.params.drain_saved():
+            self._vehicle_saved(saved)
         budget = max(0, int(max_msgs))
         while budget > 0 and self._downloads:
             for key in list(self._downloads):
@@ -239,6 +243,16 @@ class ParamService:
     def downloads_pending(self) -> int:
         """Number of PARAM_REQUEST_LIST downloads still being sent."""
         return len(self._downloads)
+
+    def _vehicle_saved(self, names: list[str]) -> None:
+        """Values the vehicle set and saved itself (``ParamSet.save``: the learnt MOT_THST_HOVER at disarm): persisted
+        as a PARAM_SET's are and announced to every ground station, as ArduPilot's ``AP_Param::save`` sends the
+        PARAM_VALUE once the value is stored."""
+        if self._store is not None:
+            self._store.save_async(non_default_values(self.params))
+        if self._broadcast is not None:
+            for name in names:
+                self._broadcast(self._value_msg(PARAM_INDEX[name]))
 
     # -- messages ---------------------------------------------------------------------------------------
 

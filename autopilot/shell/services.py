@@ -121,7 +121,9 @@ def build_services(
     downlink = Downlink(builder, outbox, streams, links, log_mav, snapshot)
     onboard_log = OnboardLog(storage.logs, param_table, snapshot)
     texts = Texts(outbox, onboard_log.message)
-    param_service = ParamService(param_table, mav, storage.params, can_write=param_veto(core), on_text=texts.say)
+    param_service = ParamService(
+        param_table, mav, storage.params, can_write=param_veto(core), on_text=texts.say, broadcast=outbox.broadcast
+    )
     missions = MissionService(
         core,
         param_table,

@@ -1,0 +1,136 @@
+"""The hover throttle, learnt in flight (ArduCopter's ``MOT_HOVER_LEARN`` and ``MOT_THST_HOVER``), and the
+controller's thrust-to-command mapping through it.
+
+The controller asks for an acceleration ``a``; the model turns it into a command through T = m·(g + a) and
+u = sqrt(T/k_u), so the hover command is u_hover = sqrt(m·g/k_u) and any error in m or k_u is an error in every
+command. Here the hover throttle is the hover command as a fraction of the output range, h = u_hover / u_max with
+u_max = sqrt(T_max/k_u): the model's is 1/sqrt(THR_MAX_G) (m and k_u cancel), 0.5774 with the defaults. With a
+learnt hover command u_h = h·u_max the same demand maps as
+
+    u = u_h·sqrt((g + a)/g),
+
+which is the model's mapping when h is the model's. The controller keeps working in the model's newtons: it is
+told ``ratio`` = h_model / h, clamps the thrust to T_max·ratio² (so u stays within u_max) and divides the model's
+command by ``ratio``; the core multiplies the command by ``ratio`` before the estimator, the observer and the land
+detector turn it into thrust, so each of them sees the thrust of the vehicle that flies.
+
+How it learns is ArduCopter's (``Copter::update_throttle_hover``, ``AP_MotorsMulticopter::update_throttle_hover``):
+a first-order filter of the throttle with ArduCopter's time constant, ``AP_MOTORS_THST_HOVER_TC`` (10 s), kept
+within ``AP_MOTORS_THST_HOVER_MIN`` … ``_MAX`` (0.125 … 0.6875), on ticks when the vehicle is armed and not landed,
+in a mode with automatic throttle, with no climb asked for (the reference's climb rate exactly zero) and a climb
+rate under 0.6 m/s. ArduCopter also asks for a level attitude; this airframe is always level, so the measured
+vertical acceleration (low-passed) must be small instead: the command is the hover command only in a steady hover.
+PX4 estimates the same thing differently (``mc_hover_thrust_estimator``, used with ``MPC_USE_HTE``): a one-state
+Kalman filter fusing the measured vertical acceleration against the thrust, a = g·(T/T_hover − 1), so it learns
+during manoeuvres too; ArduCopter's filter needs nothing but the command and a steady hover.
+
+It learns, and its value is used, only while the estimator predicts from the accelerometer. With the paper's model
+predicting, the disturbance observer already covers a wrong mass or k_u (it is told the model's thrust); learning
+too would count the error twice, and the paper's flights stay the paper's. Until the estimator reports whether it
+predicts from the accelerometer (``predicting``), an accelerometer sample within ``IMU_TIMEOUT_S`` stands for it.
+
+``MOT_HOVER_LEARN`` 2 saves the learnt value at disarm (ArduCopter's ``save_params_on_disarm``) through the parameter
+table, which the shell persists as it does a PARAM_SET; 1 learns for this run only; 0 uses ``MOT_THST_HOVER`` as it
+is. ``MOT_THST_HOVER`` 0 is the model's (it follows VEH_MASS, VEH_KU and THR_MAX_G); a value set or learnt is a
+fraction of the output range those set and is kept when they change (it stays right when VEH_MASS follows a change of
+the real mass); setting it (0 for the model) restarts the learning from it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+from .controller import Setpoint
+from .estimator import Estimate
+from .hotpath import clamp
+from .model import VehicleModel
+from .params import ParamSet
+from .records import CoreInputs
+
+HOVER_TC_S = 10.0  # AP_MOTORS_THST_HOVER_TC
+HOVER_MIN, HOVER_MAX = 0.125, 0.6875  # AP_MOTORS_THST_HOVER_MIN, _MAX
+CLIMB_MAX_MPS = 0.6  # Copter::update_throttle_hover: |vel_d| < 0.6 m/s
+ACCEL_MAX_MPS2 = 1.0  # the measured vertical acceleration, low-passed, under this: a steady hover
+ACCEL_TC_S = 0.2  # the low-pass's time constant (the accelerometer's noise and vibration are not motion)
+IMU_TIMEOUT_S = 0.1  # an accelerometer sample this recent: predicting from it (until the estimator says so)
+ACCEL_Z_BIT = 0b100  # ImuSample.fields: zacc is fresh (HIL_SENSOR's fields_updated bit 2)
+LEARN_OFF, LEARN, LEARN_AND_SAVE = 0, 1, 2  # MOT_HOVER_LEARN (ArduCopter's HoverLearn)
+
+
+class HoverThrottle:
+    """``update(...)`` once a tick while an IMU reports or the learnt value is in use; ``disarmed()`` at disarm. It
+    tells the controller the ratio to map with through ``use_ratio`` (the position controller's ``use_hover``) and
+    re-reads MOT_* itself when the table changes. ``throttle`` is the hover throttle (fraction of u_max), ``active``
+    whether it is in use (else the model's: ``ratio`` 1.0), ``learnt`` whether it has learnt since it was set."""
+
+    def __init__(self, params: ParamSet, use_ratio: Callable[[float], None]) -> None:
+        self._params, self._use_ratio = params, use_ratio
+        self._version = -1
+        self._model: VehicleModel | None = None
+        self._set_value = math.nan  # MOT_THST_HOVER as last read
+        self._learn = LEARN_AND_SAVE
+        self.active, self.learnt, self.ratio = False, False, 1.0
+        self.throttle = self._model_throttle = self._u_max = self._g = 1.0
+        self.accel_mps2 = 0.0  # the measured vertical acceleration (up), low-passed
+        self._accel_time_s = -math.inf
+        self.configure()
+
+    def configure(self) -> None:
+        """Re-read MOT_* and the model. A new MOT_THST_HOVER (a user's, or the one saved at disarm) or model starts
+        from it."""
+        p = self._params
+        self._version = p.version
+        self._learn = int(p["MOT_HOVER_LEARN"])
+        value, model = p["MOT_THST_HOVER"], VehicleModel.from_params(p)
+        if value == self._set_value and model == self._model:
+            return
+        self._set_value, self._model = value, model
+        self._model_throttle = 1.0 / math.sqrt(model.thrust_max_g)  # u_hover / u_max of the model
+        self._u_max, self._g = model.u_max, model.gravity_mps2
+        self.throttle = self._model_throttle if value == 0.0 else clamp(value, HOVER_MIN, HOVER_MAX)
+        self.learnt = False
+        self._use()
+
+    def _use(self) -> None:
+        # x / x is exactly 1.0: the model's hover throttle maps exactly as the model does.
+        ratio = self.ratio = self._model_throttle / self.throttle if self.active else 1.0
+        self._use_ratio(ratio)
+
+    def update(self, inp: CoreInputs, flying: bool, manual_throttle: bool, u: float, setpoint: Setpoint,
+               est: Estimate, dt_s: float, predicting: bool | None = None) -> None:  # fmt: skip
+        """One tick: its inputs (the IMU report), whether the vehicle is armed and not landed, whether the mode flies
+        the pilot's throttle, the command ``u`` applied over the last interval and the ``setpoint`` it answered, the
+        estimate; ``predicting``: the estimator predicts from the accelerometer (None: an accelerometer sample within
+        IMU_TIMEOUT_S stands for it)."""
+        if self._params.version != self._version:
+            self.configure()
+        imu, time_s = inp.imu, inp.time_s
+        if imu is not None and imu.fields & ACCEL_Z_BIT and math.isfinite(imu.zacc):
+            self._accel_time_s = time_s
+            # FRD specific force: a level airframe at rest reads zacc = -g.
+            self.accel_mps2 += (-imu.zacc - self._g - self.accel_mps2) * min(dt_s / ACCEL_TC_S, 1.0)
+        active = time_s - self._accel_time_s <= IMU_TIMEOUT_S if predicting is None else predicting
+        if active != self.active:
+            self.active = active
+            self._use()
+        if active and self._learn and flying and not manual_throttle and self._steady(u, setpoint, est.climb_mps):
+            hover = self.throttle
+            hover += dt_s / (dt_s + HOVER_TC_S) * (u / self._u_max - hover)
+            self.throttle = clamp(hover, HOVER_MIN, HOVER_MAX)
+            self.learnt = True
+            self._use()
+
+    def _steady(self, u: float, setpoint: Setpoint, climb_mps: float) -> bool:
+        """ArduCopter's conditions for a hover whose throttle is the hover throttle (and a small acceleration)."""
+        return (
+            setpoint.climb_mps == 0.0
+            and u > 0.0
+            and abs(climb_mps) < CLIMB_MAX_MPS
+            and abs(self.accel_mps2) < ACCEL_MAX_MPS2
+        )
+
+    def disarmed(self) -> None:
+        """At disarm (ArduCopter's ``save_params_on_disarm``): MOT_HOVER_LEARN 2 saves what was learnt."""
+        if self.learnt and self._learn == LEARN_AND_SAVE:
+            self._params.save("MOT_THST_HOVER", self.throttle)
