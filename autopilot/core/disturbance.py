@@ -111,6 +111,13 @@ class DisturbanceObserver:
             self.mean_mps2 = self.d_mps2
         return self.d_mps2
 
+    def shift(self, delta_mps2: float) -> None:
+        """The model it is told the thrust by now explains ``delta_mps2`` less (a learnt hover throttle, see .hover):
+        the estimate takes it over at once, so the model and the estimate together predict as before."""
+        lim = self.limit_mps2
+        self.d_mps2 = clamp(self.d_mps2 + delta_mps2, -lim, lim)
+        self.mean_mps2 += delta_mps2
+
     def hold(self, climb_mps: float) -> float:
         """A tick it must not learn from (near the ground, which may be holding the vehicle): the estimate is held at
         its mean, and the next sample anchors the altitude again, with the filter's ``climb_mps``."""

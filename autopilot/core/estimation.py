@@ -205,6 +205,11 @@ class Estimation:
             return dob.hold(climb_mps)
         return dob.update(baro_alt_m, thrust_n, dt_s)
 
+    def disturbance_shift(self, delta_mps2: float) -> None:
+        """The thrust the core reports now explains ``delta_mps2`` less (see .hover): the observer takes it over."""
+        if self.dob is not None:
+            self.dob.shift(delta_mps2)
+
     def disturbance_reset(self) -> None:
         """On the ground, motors off or idle: the observer forgets."""
         if self.dob is not None:

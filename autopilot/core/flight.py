@@ -55,7 +55,7 @@ class FlightCore:
         self.fence = Fence(events, p)
         self.estimation = Estimation(events, p, self.model)
         self.pos_control = PosControl(self.model, p)
-        self.hover = HoverThrottle(p, self.pos_control.use_hover)
+        self.hover = HoverThrottle(p, self.pos_control.use_hover, self.estimation.disturbance_shift)
         self._steer = Steering.build(self.pos_control, self.landed, events, p)
         self._runner = MissionRunner(self._steer, rtl := RtlSequence(self._steer))
         self._modes = ModeSelector(self._steer, rtl, self._runner, modes)

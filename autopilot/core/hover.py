@@ -64,38 +64,43 @@ class HoverThrottle:
     re-reads MOT_* itself when the table changes. ``throttle`` is the hover throttle (fraction of u_max), ``active``
     whether it is in use (else the model's: ``ratio`` 1.0), ``learnt`` whether it has learnt since it was set."""
 
-    def __init__(self, params: ParamSet, use_ratio: Callable[[float], None]) -> None:
-        self._params, self._use_ratio = params, use_ratio
+    def __init__(self, params: ParamSet, use_ratio: Callable[[float], None], shift: Callable[[float], None]) -> None:
+        self._params, self._use_ratio, self._shift = params, use_ratio, shift
         self._version = -1
         self._model: VehicleModel | None = None
         self._set_value = math.nan  # MOT_THST_HOVER as last read
-        self._learn = LEARN_AND_SAVE
+        self._learn = -1  # MOT_HOVER_LEARN as last read
         self.active, self.learnt, self.ratio = False, False, 1.0
-        self.throttle = self._model_throttle = self._u_max = self._g = 1.0
+        self.throttle = self._model_throttle = self._u_max = self._g = self._k_per_kg = 1.0
         self.accel_mps2 = 0.0  # the measured vertical acceleration (up), low-passed
         self._accel_time_s = -math.inf
-        self.configure()
+        self.configure(0.0)
 
-    def configure(self) -> None:
-        """Re-read MOT_* and the model. A new MOT_THST_HOVER (a user's, or the one saved at disarm) or model starts
-        from it."""
+    def configure(self, u: float) -> None:
+        """Re-read MOT_* and the model. A new MOT_THST_HOVER (a user's, or the one saved at disarm), MOT_HOVER_LEARN
+        or model starts from MOT_THST_HOVER (so MOT_HOVER_LEARN 0 uses it as it is)."""
         p = self._params
         self._version = p.version
-        self._learn = int(p["MOT_HOVER_LEARN"])
-        value, model = p["MOT_THST_HOVER"], VehicleModel.from_params(p)
-        if value == self._set_value and model == self._model:
+        learn, value, model = int(p["MOT_HOVER_LEARN"]), p["MOT_THST_HOVER"], VehicleModel.from_params(p)
+        if value == self._set_value and model == self._model and learn == self._learn:
             return
-        self._set_value, self._model = value, model
+        self._set_value, self._model, self._learn = value, model, learn
         self._model_throttle = 1.0 / math.sqrt(model.thrust_max_g)  # u_hover / u_max of the model
         self._u_max, self._g = model.u_max, model.gravity_mps2
+        self._k_per_kg = model.thrust_coeff_n / model.mass_kg
         self.throttle = self._model_throttle if value == 0.0 else clamp(value, HOVER_MIN, HOVER_MAX)
         self.learnt = False
-        self._use()
+        self._use(u)
 
-    def _use(self) -> None:
+    def _use(self, u: float) -> None:
+        """Map with the hover throttle now in use. The thrust the core reports for the command ``u`` changes with it,
+        k_u·(u·ratio)²: the disturbance observer is told, and takes the change over (no step in what is cancelled)."""
+        old = self.ratio
         # x / x is exactly 1.0: the model's hover throttle maps exactly as the model does.
         ratio = self.ratio = self._model_throttle / self.throttle if self.active else 1.0
         self._use_ratio(ratio)
+        if u and ratio != old:
+            self._shift(self._k_per_kg * u * u * (old * old - ratio * ratio))
 
     def update(self, inp: CoreInputs, flying: bool, manual_throttle: bool, u: float, setpoint: Setpoint,
                est: Estimate, dt_s: float, predicting: bool | None = None) -> None:  # fmt: skip
@@ -104,7 +109,7 @@ class HoverThrottle:
         estimate; ``predicting``: the estimator predicts from the accelerometer (None: an accelerometer sample within
         IMU_TIMEOUT_S stands for it)."""
         if self._params.version != self._version:
-            self.configure()
+            self.configure(u)
         imu, time_s = inp.imu, inp.time_s
         if imu is not None and imu.fields & ACCEL_Z_BIT and math.isfinite(imu.zacc):
             self._accel_time_s = time_s
@@ -113,13 +118,13 @@ class HoverThrottle:
         active = time_s - self._accel_time_s <= IMU_TIMEOUT_S if predicting is None else predicting
         if active != self.active:
             self.active = active
-            self._use()
+            self._use(u)
         if active and self._learn and flying and not manual_throttle and self._steady(u, setpoint, est.climb_mps):
             hover = self.throttle
             hover += dt_s / (dt_s + HOVER_TC_S) * (u / self._u_max - hover)
             self.throttle = clamp(hover, HOVER_MIN, HOVER_MAX)
             self.learnt = True
-            self._use()
+            self._use(u)
 
     def _steady(self, u: float, setpoint: Setpoint, climb_mps: float) -> bool:
         """ArduCopter's conditions for a hover whose throttle is the hover throttle (and a small acceleration)."""
@@ -133,4 +138,6 @@ class HoverThrottle:
     def disarmed(self) -> None:
         """At disarm (ArduCopter's ``save_params_on_disarm``): MOT_HOVER_LEARN 2 saves what was learnt."""
         if self.learnt and self._learn == LEARN_AND_SAVE:
-            self._params.save("MOT_THST_HOVER", self.throttle)
+            p = self._params
+            p.save("MOT_THST_HOVER", self.throttle)
+            self._set_value = p["MOT_THST_HOVER"]  # what it learnt is what the table holds: setting it again resets
