@@ -6,6 +6,9 @@
     T_cmd = m·(g + a_cmd) clamped to [0, T_max]  (11, 14)
     u_cmd = sqrt(T_cmd / k_u)               (13)
 
+With a hover throttle learnt in flight (:mod:`.hover`) the same demand maps through the learnt hover command u_h,
+u_cmd = u_h·sqrt((g + a_cmd)/g), within the same command range; with the model's it is eq. 13 exactly.
+
 Semantics follow PX4's ``PID`` and ArduPilot's ``AC_PID``: explicit dt; the derivative acts on the measured
 climb rate, not on the differentiated error (no kick on a step); the integrator limit is separate from the
 output limit; while the thrust saturates the integrator may only shrink; non-finite input is refused and the

@@ -22,7 +22,9 @@ rate under 0.6 m/s. ArduCopter also asks for a level attitude; this airframe is 
 vertical acceleration (low-passed) must be small instead: the command is the hover command only in a steady hover.
 PX4 estimates the same thing differently (``mc_hover_thrust_estimator``, used with ``MPC_USE_HTE``): a one-state
 Kalman filter fusing the measured vertical acceleration against the thrust, a = g·(T/T_hover − 1), so it learns
-during manoeuvres too; ArduCopter's filter needs nothing but the command and a steady hover.
+during manoeuvres too; ArduCopter's filter needs nothing but the command and a steady hover. From PX4 comes one more
+condition: it learns only once the vehicle has been above 1 m since it left the ground (PX4's "in air"), so a
+takeoff that has not lifted off (TAKEOFF, the reference at its target, the vehicle still down) teaches nothing.
 
 It learns, and its value is used, only while the estimator predicts from the accelerometer. With the paper's model
 predicting, the disturbance observer already covers a wrong mass or k_u (it is told the model's thrust); learning
@@ -51,6 +53,7 @@ from .records import CoreInputs
 HOVER_TC_S = 10.0  # AP_MOTORS_THST_HOVER_TC
 HOVER_MIN, HOVER_MAX = 0.125, 0.6875  # AP_MOTORS_THST_HOVER_MIN, _MAX
 CLIMB_MAX_MPS = 0.6  # Copter::update_throttle_hover: |vel_d| < 0.6 m/s
+AIRBORNE_M = 1.0  # PX4's hover thrust estimator learns once the vehicle has been this high (its "in air")
 ACCEL_MAX_MPS2 = 1.0  # the measured vertical acceleration, low-passed, under this: a steady hover
 ACCEL_TC_S = 0.2  # the low-pass's time constant (the accelerometer's noise and vibration are not motion)
 IMU_TIMEOUT_S = 0.1  # an accelerometer sample this recent: predicting from it (until the estimator says so)
@@ -73,6 +76,7 @@ class HoverThrottle:
         self.active, self.learnt, self.ratio = False, False, 1.0
         self.throttle = self._model_throttle = self._u_max = self._g = self._k_per_kg = 1.0
         self.accel_mps2 = 0.0  # the measured vertical acceleration (up), low-passed
+        self._airborne = False  # above AIRBORNE_M since the vehicle was last on the ground
         self._accel_time_s = -math.inf
         self.configure(0.0)
 
@@ -119,19 +123,20 @@ class HoverThrottle:
         if active != self.active:
             self.active = active
             self._use(u)
-        if active and self._learn and flying and not manual_throttle and self._steady(u, setpoint, est.climb_mps):
+        self._airborne = flying and (self._airborne or est.alt_m > AIRBORNE_M)
+        if active and self._learn and self._airborne and not manual_throttle and self._steady(u, setpoint, est):
             hover = self.throttle
             hover += dt_s / (dt_s + HOVER_TC_S) * (u / self._u_max - hover)
             self.throttle = clamp(hover, HOVER_MIN, HOVER_MAX)
             self.learnt = True
             self._use(u)
 
-    def _steady(self, u: float, setpoint: Setpoint, climb_mps: float) -> bool:
+    def _steady(self, u: float, setpoint: Setpoint, est: Estimate) -> bool:
         """ArduCopter's conditions for a hover whose throttle is the hover throttle (and a small acceleration)."""
         return (
             setpoint.climb_mps == 0.0
             and u > 0.0
-            and abs(climb_mps) < CLIMB_MAX_MPS
+            and abs(est.climb_mps) < CLIMB_MAX_MPS
             and abs(self.accel_mps2) < ACCEL_MAX_MPS2
         )
 

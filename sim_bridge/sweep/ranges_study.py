@@ -43,6 +43,10 @@ DEMO_CRITERIA = {  # gcs_scripts/commands/analyze.py Criteria, what `vtol-gcs de
     "landed_disarmed": ">= 1",
 }
 MODEL_LINK = {"VEH_MASS": "sim.mass", "VEH_KU": "sim.ku", "VEH_DRAG": "sim.drag"}
+HOVER_WHY = (
+    "acts only while the estimator predicts from an accelerometer, and the lean loop has none "
+    "(tests/closed_loop/test_hover_learning.py flies it; ArduCopter's range, what its learning is kept to)"
+)
 FENCE_WHY = "the fence acts only with FENCE_ENABLE 1 (flown) and a breach: tests/closed_loop/test_fence.py"
 NOT_FLOWN = {
     "ALT_MAX": "a limit on targets: below the takeoff altitude the takeoff is refused, as it should be",
@@ -62,6 +66,8 @@ NOT_FLOWN = {
     "FENCE_ALT_MIN": FENCE_WHY,
     "FENCE_MARGIN": FENCE_WHY,
     "FENCE_ACTION": FENCE_WHY,
+    "MOT_HOVER_LEARN": HOVER_WHY,
+    "MOT_THST_HOVER": HOVER_WHY,
 }
 
 # Flown, found narrower, and kept wider on purpose (autopilot/core/params.py says so too)

@@ -78,8 +78,8 @@ def test_the_first_flight_learns_the_true_hover_throttle_and_saves_it_at_disarm(
 
 def test_the_second_flight_takes_off_and_holds_on_the_learnt_value(flights):
     first, _, second = flights
-    # The first takeoff, on the model's hover throttle, trails the reference by 1.2 m until the disturbance observer
-    # has caught up; the second follows it within 0.13 m.
+    # The first takeoff, on the model's hover throttle, trails the reference by 1.24 m until the disturbance observer
+    # has caught up; the second follows it within 0.12 m (RMS 0.28 m and 0.029 m).
     assert second["max_m"] < 0.25 * first["max_m"]
     assert second["rms_m"] < 0.25 * first["rms_m"]
     assert second["throttle"] == pytest.approx(TRUE_HOVER, rel=0.002)

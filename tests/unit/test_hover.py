@@ -46,9 +46,9 @@ class Rig:
 
     def fly(self, seconds: float, u: float, flying: bool = True, setpoint: Setpoint = HOLD, climb_mps: float = 0.0,
             accel_mps2: float = 0.0, manual: bool = False, with_imu: bool = True, noise: float = 0.0,
-            predicting: bool | None = None) -> None:  # fmt: skip
+            predicting: bool | None = None, alt_m: float | None = None) -> None:  # fmt: skip
         rng = np.random.default_rng(5)
-        est = Estimate(setpoint.alt_m, climb_mps, 0.01, 0.01, True)
+        est = Estimate(setpoint.alt_m if alt_m is None else alt_m, climb_mps, 0.01, 0.01, True)
         for _ in range(round(seconds / DT_S)):
             self.time_s += DT_S
             sample = imu(self.time_s, accel_mps2 + noise * float(rng.standard_normal())) if with_imu else None
@@ -75,6 +75,7 @@ def test_converges_to_the_true_hover_throttle_with_arducopters_time_constant(mas
     "case",
     [
         dict(flying=False),  # on the ground (or disarmed)
+        dict(alt_m=0.8),  # taking off, not yet 1 m up (PX4's "in air"): perhaps still on the ground
         dict(climb_mps=0.7),  # climbing faster than ArduCopter's 0.6 m/s
         dict(climb_mps=-0.7),
         dict(setpoint=Setpoint(10.0, climb_mps=0.5)),  # a climb asked for
