@@ -114,8 +114,8 @@ class DisturbanceObserver:
     def shift(self, delta_mps2: float) -> None:
         """The model it is told the thrust by now explains ``delta_mps2`` less (a learnt hover throttle, see .hover):
         the estimate takes it over at once, so the model and the estimate together predict as before."""
-        lim = self.limit_mps2
-        self.d_mps2 = clamp(self.d_mps2 + delta_mps2, -lim, lim)
+        lim, d = self.limit_mps2, self.d_mps2 + delta_mps2
+        self.d_mps2 = d if -lim <= d <= lim else (lim if d > lim else -lim)  # clamp, written out (every learning tick)
         self.mean_mps2 += delta_mps2
 
     def hold(self, climb_mps: float) -> float:

@@ -56,6 +56,9 @@ CLIMB_MAX_MPS = 0.6  # Copter::update_throttle_hover: |vel_d| < 0.6 m/s
 AIRBORNE_M = 1.0  # PX4's hover thrust estimator learns once the vehicle has been this high (its "in air")
 ACCEL_MAX_MPS2 = 1.0  # the measured vertical acceleration, low-passed, under this: a steady hover
 ACCEL_TC_S = 0.2  # the low-pass's time constant (the accelerometer's noise and vibration are not motion)
+MAP_STEP = (
+    1e-4  # the mapping follows the learnt value in steps of this fraction (a 0.02 % thrust change), not every tick
+)
 IMU_TIMEOUT_S = 0.1  # an accelerometer sample this recent: predicting from it (until the estimator says so)
 ACCEL_Z_BIT = 0b100  # ImuSample.fields: zacc is fresh (HIL_SENSOR's fields_updated bit 2)
 LEARN_OFF, LEARN, LEARN_AND_SAVE = 0, 1, 2  # MOT_HOVER_LEARN (ArduCopter's HoverLearn)
@@ -74,6 +77,7 @@ class HoverThrottle:
         self._set_value = math.nan  # MOT_THST_HOVER as last read
         self._learn = -1  # MOT_HOVER_LEARN as last read
         self.active, self.learnt, self.ratio = False, False, 1.0
+        self._mapped = 1.0  # the hover throttle the mapping was last given (ratio = model's / this)
         self.throttle = self._model_throttle = self._u_max = self._g = self._k_per_kg = 1.0
         self.accel_mps2 = 0.0  # the measured vertical acceleration (up), low-passed
         self._airborne = False  # above AIRBORNE_M since the vehicle was last on the ground
@@ -99,7 +103,7 @@ class HoverThrottle:
     def _use(self, u: float) -> None:
         """Map with the hover throttle now in use. The thrust the core reports for the command ``u`` changes with it,
         k_u·(u·ratio)²: the disturbance observer is told, and takes the change over (no step in what is cancelled)."""
-        old = self.ratio
+        old, self._mapped = self.ratio, self.throttle
         # x / x is exactly 1.0: the model's hover throttle maps exactly as the model does.
         ratio = self.ratio = self._model_throttle / self.throttle if self.active else 1.0
         self._use_ratio(ratio)
@@ -112,33 +116,40 @@ class HoverThrottle:
         the pilot's throttle, the command ``u`` applied over the last interval and the ``setpoint`` it answered, the
         estimate; ``predicting``: the estimator predicts from the accelerometer (None: an accelerometer sample within
         IMU_TIMEOUT_S stands for it)."""
+        # Every tick with an IMU runs this: members read more than once are bound to locals.
         if self._params.version != self._version:
             self.configure(u)
         imu, time_s = inp.imu, inp.time_s
-        if imu is not None and imu.fields & ACCEL_Z_BIT and math.isfinite(imu.zacc):
+        if imu is not None and imu.fields & ACCEL_Z_BIT and (zacc := imu.zacc) - zacc == 0.0:  # finite
             self._accel_time_s = time_s
+            k = dt_s / ACCEL_TC_S
             # FRD specific force: a level airframe at rest reads zacc = -g.
-            self.accel_mps2 += (-imu.zacc - self._g - self.accel_mps2) * min(dt_s / ACCEL_TC_S, 1.0)
+            accel = self.accel_mps2
+            accel = self.accel_mps2 = accel + (-zacc - self._g - accel) * (k if k < 1.0 else 1.0)
+        else:
+            accel = self.accel_mps2
         active = time_s - self._accel_time_s <= IMU_TIMEOUT_S if predicting is None else predicting
         if active != self.active:
             self.active = active
             self._use(u)
-        self._airborne = flying and (self._airborne or est.alt_m > AIRBORNE_M)
-        if active and self._learn and self._airborne and not manual_throttle and self._steady(u, setpoint, est):
+        airborne = self._airborne = flying and (self._airborne or est.alt_m > AIRBORNE_M)
+        if (
+            active
+            and airborne
+            and self._learn
+            and not manual_throttle
+            and setpoint.climb_mps == 0.0  # ArduCopter's conditions for a hover at the hover throttle ...
+            and u > 0.0
+            and -CLIMB_MAX_MPS < est.climb_mps < CLIMB_MAX_MPS
+            and -ACCEL_MAX_MPS2 < accel < ACCEL_MAX_MPS2  # ... and, for its level attitude, a small acceleration
+        ):
             hover = self.throttle
             hover += dt_s / (dt_s + HOVER_TC_S) * (u / self._u_max - hover)
-            self.throttle = clamp(hover, HOVER_MIN, HOVER_MAX)
+            hover = self.throttle = HOVER_MIN if hover < HOVER_MIN else HOVER_MAX if hover > HOVER_MAX else hover
             self.learnt = True
-            self._use(u)
-
-    def _steady(self, u: float, setpoint: Setpoint, est: Estimate) -> bool:
-        """ArduCopter's conditions for a hover whose throttle is the hover throttle (and a small acceleration)."""
-        return (
-            setpoint.climb_mps == 0.0
-            and u > 0.0
-            and abs(est.climb_mps) < CLIMB_MAX_MPS
-            and abs(self.accel_mps2) < ACCEL_MAX_MPS2
-        )
+            step = hover - self._mapped
+            if step > MAP_STEP * hover or -step > MAP_STEP * hover:
+                self._use(u)
 
     def disarmed(self) -> None:
         """At disarm (ArduCopter's ``save_params_on_disarm``): MOT_HOVER_LEARN 2 saves what was learnt."""

@@ -68,7 +68,7 @@ def test_converges_to_the_true_hover_throttle_with_arducopters_time_constant(mas
     # A first-order filter with ArduCopter's 10 s: e^-1, e^-2, e^-3 of the gap left after one, two, three of them.
     assert gaps == pytest.approx([math.exp(-1), math.exp(-2), math.exp(-3)], rel=0.01)
     assert rig.hover.learnt and rig.hover.active
-    assert rig.hover.ratio == pytest.approx((1.0 / math.sqrt(3.0)) / rig.hover.throttle)
+    assert rig.hover.ratio == pytest.approx((1.0 / math.sqrt(3.0)) / rig.hover.throttle, rel=1e-4)
 
 
 @pytest.mark.parametrize(
@@ -162,7 +162,9 @@ def test_the_observer_takes_over_what_the_learnt_thrust_no_longer_explains():
     before = k_per_kg * (u * old_ratio) ** 2 + GRAVITY_MPS2 * (1.0 - 2.9 / 2.5)
     assert k_per_kg * (u * rig.hover.ratio) ** 2 + d_mps2 == pytest.approx(before, abs=1e-9)
     # ... and it is left with what the learnt hover throttle does not yet explain: g (1 - (h_true / h)^2).
-    assert d_mps2 == pytest.approx(GRAVITY_MPS2 * (1.0 - (true_hover_throttle(2.9) / rig.hover.throttle) ** 2))
+    assert d_mps2 == pytest.approx(
+        GRAVITY_MPS2 * (1.0 - (true_hover_throttle(2.9) / rig.hover.throttle) ** 2), rel=0.01
+    )
     assert abs(d_mps2) < 0.2 * GRAVITY_MPS2 * (2.9 / 2.5 - 1.0)
 
 
