@@ -9,10 +9,10 @@ import pytest
 
 from autopilot.core.model import GRAVITY_MPS2, VehicleModel
 from autopilot.core.params import ParamSet
-from autopilot.core.records import ImuSample
 from autopilot.shell.param_service import non_default_values
 from sim_bridge.batch.closed_loop import ClosedLoop
 from sim_bridge.plant.dynamics import PlantParams
+from sim_bridge.plant.imu import ImuConfig
 
 pytestmark = pytest.mark.closed_loop
 
@@ -21,27 +21,10 @@ ALT_M, HOLD_S = 10.0, 45.0
 TRUE_HOVER = math.sqrt(TRUE_MASS_KG * GRAVITY_MPS2 / VehicleModel().thrust_coeff_n) / VehicleModel().u_max  # 0.6218
 
 
-def with_imu(loop: ClosedLoop, seed: int = 3, noise_mps2: float = 0.02) -> ClosedLoop:
-    """Give the core an accelerometer: the plant's vertical acceleration as HIL_SENSOR's zacc, with white noise.
-    (Until the in-process loop carries the sim's IMU model.)"""
-    rng = np.random.default_rng(seed)
-    step = loop.core.step
-
-    def step_with_imu(inp, dt_s):
-        zacc = -(loop.plant.accel_mps2 + GRAVITY_MPS2) + noise_mps2 * float(rng.standard_normal())
-        nan = math.nan
-        return step(inp._replace(imu=ImuSample(inp.time_s, 0.0, 0.0, zacc, 0.0, 0.0, 0.0, nan, nan, nan, 0o777)), dt_s)
-
-    loop.core.step = step_with_imu  # type: ignore[method-assign]
-    return loop
-
-
 def fly(params: ParamSet, imu: bool = True) -> dict:
     """Take off to ALT_M, hold HOLD_S, land until disarmed. The truth's distance from the reference, from the
     takeoff command on: its largest, its RMS, and its RMS in the hold once the takeoff is 15 s old."""
-    loop = ClosedLoop(params, PlantParams(mass_kg=TRUE_MASS_KG), seed=1)
-    if imu:
-        with_imu(loop)
+    loop = ClosedLoop(params, PlantParams(mass_kg=TRUE_MASS_KG), seed=1, imu=ImuConfig() if imu else None)
     loop.arm_and_takeoff(ALT_M)
     start_s = loop.time_s
     loop.run_for(HOLD_S + 8.0)
