@@ -35,7 +35,7 @@ predicts from the accelerometer (``predicting``), an accelerometer sample within
 table, which the shell persists as it does a PARAM_SET; 1 learns for this run only; 0 uses ``MOT_THST_HOVER`` as it
 is. ``MOT_THST_HOVER`` 0 is the model's (it follows VEH_MASS, VEH_KU and THR_MAX_G); a value set or learnt is a
 fraction of the output range those set and is kept when they change (it stays right when VEH_MASS follows a change of
-the real mass); setting it (0 for the model) restarts the learning from it.
+the real mass). Setting it (0 for the model), or MOT_HOVER_LEARN, restarts from MOT_THST_HOVER.
 """
 
 from __future__ import annotations
@@ -56,9 +56,8 @@ CLIMB_MAX_MPS = 0.6  # Copter::update_throttle_hover: |vel_d| < 0.6 m/s
 AIRBORNE_M = 1.0  # PX4's hover thrust estimator learns once the vehicle has been this high (its "in air")
 ACCEL_MAX_MPS2 = 1.0  # the measured vertical acceleration, low-passed, under this: a steady hover
 ACCEL_TC_S = 0.2  # the low-pass's time constant (the accelerometer's noise and vibration are not motion)
-MAP_STEP = (
-    1e-4  # the mapping follows the learnt value in steps of this fraction (a 0.02 % thrust change), not every tick
-)
+# The mapping (and the observer) follow the learnt value in steps of this fraction (0.02 % of thrust), not every tick.
+MAP_STEP = 1e-4
 IMU_TIMEOUT_S = 0.1  # an accelerometer sample this recent: predicting from it (until the estimator says so)
 ACCEL_Z_BIT = 0b100  # ImuSample.fields: zacc is fresh (HIL_SENSOR's fields_updated bit 2)
 LEARN_OFF, LEARN, LEARN_AND_SAVE = 0, 1, 2  # MOT_HOVER_LEARN (ArduCopter's HoverLearn)
@@ -152,8 +151,9 @@ class HoverThrottle:
                 self._use(u)
 
     def disarmed(self) -> None:
-        """At disarm (ArduCopter's ``save_params_on_disarm``): MOT_HOVER_LEARN 2 saves what was learnt."""
+        """At disarm (ArduCopter's ``save_params_on_disarm``): MOT_HOVER_LEARN 2 saves what was learnt (once)."""
         if self.learnt and self._learn == LEARN_AND_SAVE:
             p = self._params
             p.save("MOT_THST_HOVER", self.throttle)
             self._set_value = p["MOT_THST_HOVER"]  # what it learnt is what the table holds: setting it again resets
+            self.learnt = False  # saved: a flight that learns nothing saves nothing

@@ -23,6 +23,9 @@ def run_scripted(sitl_factory, seed):
     v = sitl_factory(seed=seed, sim_args=["--duration", "40"], autopilot_args=["--script", SCRIPT], connect=False)
     v.proc.procs["sim"].wait(timeout=120)
     v.close()
+    # Each run boots from the same table: the hover throttle it learnt, saved at disarm (MOT_HOVER_LEARN 2), would
+    # be the next run's on this instance.
+    (v.proc.state_dir / "params.json").unlink(missing_ok=True)
     return v.truth_csv.read_text()
 
 

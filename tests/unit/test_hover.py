@@ -133,6 +133,8 @@ def test_learn_two_saves_at_disarm_learn_one_keeps_it_for_the_run(learn, saved):
     assert rig.params.drain_saved() == (["MOT_THST_HOVER"] if saved else [])
     rig.fly(0.05, 0.0, flying=False)  # the next tick re-reads the table: the learnt value stays in use either way
     assert rig.hover.throttle == pytest.approx(learnt, abs=1e-7)
+    rig.hover.disarmed()  # a flight that learnt nothing more saves nothing
+    assert rig.params.drain_saved() == []
 
 
 def test_setting_the_parameters_restarts_the_learning_from_mot_thst_hover():
