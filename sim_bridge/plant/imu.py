@@ -30,6 +30,7 @@ and NaN values (the table of what each type does is in :mod:`.injection`).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field, fields
 
 import numpy as np
@@ -119,7 +120,6 @@ class ImuModel:
         self.config = c = config
         self.seed, self.dt_s = seed, dt_s
         self.motors_on = True  # the caller's: vibration only while the motors turn
-        self._g = gravity_mps2
         self._zgain = -(1.0 + c.accel_scale)
         self._clip = c.clip_mps2
 
@@ -132,12 +132,12 @@ class ImuModel:
         self._gyro_noise = gen(SUB_GYRO_NOISE, c.gyro_noise_rps > 0.0)
         self._mag_noise = gen(SUB_MAG_NOISE, c.mag_noise_gauss > 0.0)
         b, gb = c.accel_bias_mps2, c.gyro_bias_rps
-        self._base = np.array([b, b, b, gb, gb, gb, *EARTH_FIELD_GAUSS])
+        # What a still airframe reads without noise (gravity on z, scale factor included), in HIL_SENSOR's order.
+        self._base = np.array([b, b, b + self._zgain * gravity_mps2, gb, gb, gb, *EARTH_FIELD_GAUSS])
         self._drift = np.zeros(3)  # the random walk's value at the end of the last block
         self._phase = float(self._vib_gen.uniform(0.0, 2.0 * math.pi)) if self._vib_gen is not None else 0.0
-        self._rows: list = []
-        self._vib: list = []
-        self._i = 0
+        self._next_row = iter(()).__next__  # the current block's rows, one per tick (empty: draw a block first)
+        self._next_vib: Callable[[], list] | None = None  # the vibration's, beside them (None: no vibration)
         self.failures: tuple[SensorFailure, SensorFailure, SensorFailure] | None = None  # accel, gyro, mag
         self._failing = False
 
@@ -157,30 +157,30 @@ class ImuModel:
         if self._mag_noise is not None:
             rows[:, 6:9] += c.mag_noise_gauss * self._mag_noise.standard_normal((n, 3))
         rows[:, 0:2] = np.clip(rows[:, 0:2], -self._clip, self._clip)  # x and y change only with the vibration
-        self._rows = rows.tolist()
+        self._next_row = iter(rows.tolist()).__next__
         if self._vib_gen is not None:
             step = 2.0 * math.pi * c.vib_freq_hz * self.dt_s
             phase = self._phase + np.cumsum(step * (1.0 + VIB_FREQ_JITTER * self._vib_gen.standard_normal(n)))
             self._phase = float(phase[-1] % (2.0 * math.pi))
             third = 2.0 * math.pi / 3.0
             vib = c.vib_mps2 * np.sin(np.stack([phase, phase + third, phase + 2.0 * third], axis=1))
-            self._vib = vib.tolist()
-        self._i = 0
+            self._next_vib = iter(vib.tolist()).__next__
 
     def read(self, accel_up_mps2: float, k: int) -> tuple:
-        i = self._i
-        if i == len(self._rows):
+        try:
+            row = self._next_row()
+        except StopIteration:
             self._refill()
-            i = 0
-        self._i = i + 1
-        ax, ay, az, gx, gy, gz, mx, my, mz = self._rows[i]
-        az += self._zgain * (accel_up_mps2 + self._g)
+            row = self._next_row()
+        ax, ay, az, gx, gy, gz, mx, my, mz = row
+        az += self._zgain * accel_up_mps2
         lim = self._clip
-        if self._vib and self.motors_on:
-            vx, vy, vz = self._vib[i]
-            ax = min(max(ax + vx, -lim), lim)
-            ay = min(max(ay + vy, -lim), lim)
-            az += vz
+        if self._next_vib is not None:
+            vx, vy, vz = self._next_vib()  # drawn whether or not the motors turn: the sequence stays the same
+            if self.motors_on:
+                ax = min(max(ax + vx, -lim), lim)
+                ay = min(max(ay + vy, -lim), lim)
+                az += vz
         if az > lim:
             az = lim
         elif az < -lim:

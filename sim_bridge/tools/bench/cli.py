@@ -31,6 +31,21 @@ def build_parser() -> argparse.ArgumentParser:
         help="lockstep runs with the sim's default sensors, the barometer alone, or all of them with GPS altitude "
         "and the rangefinder fused (default: default)",
     )
+    ap.add_argument(
+        "--sim-arg",
+        action="append",
+        default=[],
+        metavar="ARG",
+        help="an option for every lockstep run's vtol-sim (repeat it; --sim-arg=--no-imu for a value starting --)",
+    )
+    ap.add_argument(
+        "--compare-sim-arg",
+        action="append",
+        default=[],
+        metavar="ARG",
+        help="run each lockstep run again, interleaved, with these vtol-sim options added (repeat it), and report "
+        "both (e.g. --compare-sim-arg=--no-imu: the IMU's cost)",
+    )
     ap.add_argument("--pingpong-sim", type=int, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--pingpong-warmup", type=int, default=500, help=argparse.SUPPRESS)
     ap.add_argument("--pingpong-autopilot", type=int, default=None, help=argparse.SUPPRESS)

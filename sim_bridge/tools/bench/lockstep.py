@@ -34,7 +34,10 @@ SENSORS = {
 }
 
 
-def run_lockstep(duration_s: float, rate_hz: float = 100.0, spin_us: int = 0, sensors: str = "default") -> dict:
+def run_lockstep(
+    duration_s: float, rate_hz: float = 100.0, spin_us: int = 0, sensors: str = "default", sim_args: tuple = ()
+) -> dict:
+    """One run; ``sim_args`` are added to the sim's options (``vtol-bench --sim-arg``)."""
     sim_extra, autopilot_extra = SENSORS[sensors]
     with Run(prefer_idle_core=True, spin_us=spin_us) as run:
         inst = run.instance(
@@ -43,7 +46,7 @@ def run_lockstep(duration_s: float, rate_hz: float = 100.0, spin_us: int = 0, se
             rate_hz=rate_hz,
             pin=True,
             spin_us=spin_us,
-            sim_args=["--duration", f"{duration_s:g}", *sim_extra],
+            sim_args=["--duration", f"{duration_s:g}", *sim_extra, *sim_args],
             autopilot_args=["--script", SCRIPT, *autopilot_extra],
         )
         inst.start()

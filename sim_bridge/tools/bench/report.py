@@ -24,14 +24,7 @@ def measure(args: argparse.Namespace) -> dict:
     load0 = os.getloadavg()
     spin = spin_us_for(0.0, 1) if len(os.sched_getaffinity(0)) > 1 else 0  # as vtol-sitl --speed 0 runs one instance
     modes = {"default": spin, "one_core": 0} if spin else {"default": 0}
-    res = {m: {"lock": [], "ceil": [], "fast": []} for m in modes}
-    for _ in range(runs):  # each lockstep run next to its ceilings, on the same cores, so they see the same load
-        for mode, spin_us in modes.items():
-            r = res[mode]
-            r["lock"].append(run_lockstep(lock_s, spin_us=spin_us, sensors=getattr(args, "sensors", "default")))
-            cores = r["lock"][-1]["cores"]
-            r["ceil"].append(run_pingpong(pp_steps, cores, spin_us=spin_us))
-            r["fast"].append(run_pingpong(pp_steps, cores, fast=True, spin_us=spin_us))
+    res, compared = _lockstep_runs(args, modes, runs, lock_s, pp_steps)
 
     def figures(r: dict) -> dict:
         lock_speed = statistics.median(x["speedup"] for x in r["lock"])
@@ -59,7 +52,9 @@ def measure(args: argparse.Namespace) -> dict:
             "spin_us": spin,
             "runs": lock,
             "sensors": getattr(args, "sensors", "default"),
+            "sim_args": list(getattr(args, "sim_arg", None) or []),
         },  # fmt: skip
+        "compare": _compare(args, main_fig["lockstep_speedup"], compared),
         "one_core": figures(res["one_core"]) | {"runs": res["one_core"]["lock"]} if "one_core" in res else None,
         "realtime": realtime,
         "stalls": stalls,
@@ -69,6 +64,40 @@ def measure(args: argparse.Namespace) -> dict:
         "loadavg_start": list(load0),
         "loadavg_end": list(os.getloadavg()),
         "quick": quick,
+    }
+
+
+def _lockstep_runs(args: argparse.Namespace, modes: dict, runs: int, lock_s: float, pp_steps: int):
+    """({mode: {"lock", "ceil", "fast": [runs]}}, [the --compare-sim-arg runs]). Each lockstep run sits next to its
+    ceilings, on the same cores, so they see the same load; a compared run follows each default-mode run."""
+    res: dict = {m: {"lock": [], "ceil": [], "fast": []} for m in modes}
+    compared: list = []
+    sensors = getattr(args, "sensors", "default")
+    sim_args = tuple(getattr(args, "sim_arg", None) or ())
+    compare = tuple(getattr(args, "compare_sim_arg", None) or ())
+    for _ in range(runs):
+        for mode, spin_us in modes.items():
+            r = res[mode]
+            r["lock"].append(run_lockstep(lock_s, spin_us=spin_us, sensors=sensors, sim_args=sim_args))
+            if compare and mode == "default":
+                compared.append(run_lockstep(lock_s, spin_us=spin_us, sensors=sensors, sim_args=sim_args + compare))
+            cores = r["lock"][-1]["cores"]
+            r["ceil"].append(run_pingpong(pp_steps, cores, spin_us=spin_us))
+            r["fast"].append(run_pingpong(pp_steps, cores, fast=True, spin_us=spin_us))
+    return res, compared
+
+
+def _compare(args: argparse.Namespace, speedup: float, compared: list) -> dict | None:
+    """The --compare-sim-arg runs: their median speedup and the main runs' as a fraction of it."""
+    if not compared:
+        return None
+    other = statistics.median(x["speedup"] for x in compared)
+    return {
+        "sim_args": list(getattr(args, "sim_arg", None) or []) + list(args.compare_sim_arg),
+        "lockstep_speedup": other,
+        "lockstep_runs": [x["speedup"] for x in compared],
+        "runs": compared,
+        "speedup_ratio": speedup / other if other > 0 else 0.0,  # main / compared: 0.87 = 13 % slower
     }
 
 
@@ -98,6 +127,13 @@ def _lockstep_lines(r: dict) -> list[str]:
             f"  ping-pong, own framer   {fig['ceiling_fast_speedup']:8.1f} x   (SimCodec / SimLink, as the SITL runs)"
         )
         lines.append(f"  lockstep / ceiling      {fig['lockstep_over_ceiling']:8.2f}")
+    cmp = r.get("compare")
+    if cmp:
+        lines.append(
+            f" with {' '.join(cmp['sim_args'])}: speedup (median) {cmp['lockstep_speedup']:.1f} x   runs: "
+            + ", ".join(f"{x:.1f}" for x in cmp["lockstep_runs"])
+            + f"; speedup above / this {cmp['speedup_ratio']:.3f}"
+        )
     return lines
 
 

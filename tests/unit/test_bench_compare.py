@@ -1,0 +1,35 @@
+"""vtol-bench's --sim-arg and --compare-sim-arg (sim_bridge.tools.bench.report): the options reach every lockstep
+run's sim, the compared runs interleave with the main ones, and the ratio is main over compared."""
+
+import pytest
+
+from sim_bridge.tools.bench import report
+from sim_bridge.tools.bench.cli import build_parser
+
+pytestmark = pytest.mark.unit
+
+
+def test_compared_runs_interleave_and_carry_their_options(monkeypatch):
+    calls = []
+
+    def lockstep(lock_s, spin_us=0, sensors="default", sim_args=()):
+        calls.append(("lock", spin_us, tuple(sim_args)))
+        return {"speedup": 10.0 if "--no-imu" in sim_args else 9.0, "cores": {}}
+
+    def pingpong(steps, cores, fast=False, spin_us=0):
+        calls.append(("pp", spin_us, fast))
+        return {"speedup": 1.0, "steps_per_s": 100.0}
+
+    monkeypatch.setattr(report, "run_lockstep", lockstep)
+    monkeypatch.setattr(report, "run_pingpong", pingpong)
+    args = build_parser().parse_args(["--sim-arg=--no-gps", "--compare-sim-arg=--no-imu", "--runs", "2"])
+    res, compared = report._lockstep_runs(args, {"default": 500, "one_core": 0}, 2, 30.0, 100)
+    locks = [c for c in calls if c[0] == "lock"]
+    assert (
+        locks == [("lock", 500, ("--no-gps",)), ("lock", 500, ("--no-gps", "--no-imu")), ("lock", 0, ("--no-gps",))] * 2
+    )
+    assert len(res["default"]["lock"]) == len(res["one_core"]["lock"]) == len(compared) == 2
+    cmp = report._compare(args, 9.0, compared)
+    assert cmp["sim_args"] == ["--no-gps", "--no-imu"] and cmp["lockstep_runs"] == [10.0, 10.0]
+    assert cmp["speedup_ratio"] == pytest.approx(0.9)
+    assert report._compare(build_parser().parse_args([]), 9.0, []) is None
