@@ -1,5 +1,5 @@
 """vtol-bench's --sim-arg and --compare-sim-arg (sim_bridge.tools.bench.report): the options reach every lockstep
-run's sim, the compared runs interleave with the main ones, and the ratio is main over compared."""
+run's sim, the compared runs interleave with the main ones (ABBA), and the ratio is main over compared."""
 
 import pytest
 
@@ -25,9 +25,12 @@ def test_compared_runs_interleave_and_carry_their_options(monkeypatch):
     args = build_parser().parse_args(["--sim-arg=--no-gps", "--compare-sim-arg=--no-imu", "--runs", "2"])
     res, compared = report._lockstep_runs(args, {"default": 500, "one_core": 0}, 2, 30.0, 100)
     locks = [c for c in calls if c[0] == "lock"]
-    assert (
-        locks == [("lock", 500, ("--no-gps",)), ("lock", 500, ("--no-gps", "--no-imu")), ("lock", 0, ("--no-gps",))] * 2
+    main, other, one_core = (
+        ("lock", 500, ("--no-gps",)),
+        ("lock", 500, ("--no-gps", "--no-imu")),
+        ("lock", 0, ("--no-gps",)),
     )
+    assert locks == [main, other, one_core, other, main, one_core]  # ABBA: drift in the load cancels
     assert len(res["default"]["lock"]) == len(res["one_core"]["lock"]) == len(compared) == 2
     cmp = report._compare(args, 9.0, compared)
     assert cmp["sim_args"] == ["--no-gps", "--no-imu"] and cmp["lockstep_runs"] == [10.0, 10.0]

@@ -69,18 +69,21 @@ def measure(args: argparse.Namespace) -> dict:
 
 def _lockstep_runs(args: argparse.Namespace, modes: dict, runs: int, lock_s: float, pp_steps: int):
     """({mode: {"lock", "ceil", "fast": [runs]}}, [the --compare-sim-arg runs]). Each lockstep run sits next to its
-    ceilings, on the same cores, so they see the same load; a compared run follows each default-mode run."""
+    ceilings, on the same cores, so they see the same load; a compared run sits beside each default-mode run."""
     res: dict = {m: {"lock": [], "ceil": [], "fast": []} for m in modes}
     compared: list = []
     sensors = getattr(args, "sensors", "default")
     sim_args = tuple(getattr(args, "sim_arg", None) or ())
     compare = tuple(getattr(args, "compare_sim_arg", None) or ())
-    for _ in range(runs):
+    for i in range(runs):
         for mode, spin_us in modes.items():
             r = res[mode]
-            r["lock"].append(run_lockstep(lock_s, spin_us=spin_us, sensors=sensors, sim_args=sim_args))
+            pair = [(r["lock"], sim_args)]
             if compare and mode == "default":
-                compared.append(run_lockstep(lock_s, spin_us=spin_us, sensors=sensors, sim_args=sim_args + compare))
+                # ABBA: the compared run goes second, then first, so a drift in the machine's load cancels out
+                pair.insert(1 if i % 2 == 0 else 0, (compared, sim_args + compare))
+            for out, options in pair:
+                out.append(run_lockstep(lock_s, spin_us=spin_us, sensors=sensors, sim_args=options))
             cores = r["lock"][-1]["cores"]
             r["ceil"].append(run_pingpong(pp_steps, cores, spin_us=spin_us))
             r["fast"].append(run_pingpong(pp_steps, cores, fast=True, spin_us=spin_us))
