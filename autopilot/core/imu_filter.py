@@ -1,0 +1,253 @@
+"""Four-state altitude filter predicting from the accelerometer: x = [alt_m, climb_mps, baro_bias_m, accel_bias_mps2].
+
+ArduPilot's EKF3 and PX4's EKF2 integrate the IMU's delta-velocities and correct with the barometer, GPS and the
+rangefinder; this is their vertical axis. The measured vertical acceleration (up) is the specific force less
+gravity, ``a_m = −zacc − g`` (``zacc`` body FRD, level: −g at rest), and the accelerometer's bias is a state, so
+the true acceleration is ``a_m − accel_bias``. With a sample interval ``dt`` held constant over it (the IMU's
+delta-velocity):
+
+    alt'  = alt + dt·climb + dt²/2·(a_m − b_a)        F = [[1, dt, 0, −dt²/2],
+    climb' = climb + dt·(a_m − b_a)                        [0,  1, 0, −dt   ],
+    b_baro' = b_baro,  b_a' = b_a                          [0,  0, 1,  0    ],
+                                                           [0,  0, 0,  1    ]],  B = [dt²/2, dt, 0, 0]ᵀ
+
+Process noise as EKF3 sets it (``EK3_ACC_P_NSE``, ``EK3_ABIAS_P_NSE``; here ``KF_ACC_NSE``, ``KF_ABIAS_NSE``):
+the accelerometer's noise ``σ_a`` (m/s²) is a delta-velocity variance (σ_a·dt)² per step, entering the altitude
+through the same step (Q = (σ_a·dt)²·g·gᵀ, g = [dt/2, 1, 0, 0]); the bias's random walk ``σ_b`` (m/s³) adds
+(σ_b·dt)² to its variance per step; the barometer's offset a random walk of intensity ``q_bias`` (m²/s), as in
+the three-state filter (0 without another height source: the barometer is then the height reference, as EKF3's
+primary height source has no offset state, and the altitude's variance stays bounded).
+
+Measurements and their rules are :class:`~autopilot.core.fusion.AltitudeKF3`'s: the barometer measures
+``alt + b_baro`` (``fuse_baro``: the gate, the counters, the reset after ``reset_after_s`` of rejections, the bias
+reset while ``aided``), GPS altitude and the rangefinder ``alt`` (``fuse_height``, delayed against the history
+``keep_history`` keeps; ``reset_height``), so :mod:`.alt_sources` fuses into either. ``fuse_climb`` measures the
+climb rate: the zero-velocity update on the ground (EKF3 and EKF2 fuse zero velocity while landed).
+
+The equations are filterpy's ``KalmanFilter.predict`` / ``update`` written out for four states and one scalar
+measurement at a time, in Python floats (the update in Joseph form expanded for a scalar measurement:
+P − K·vᵀ − v·Kᵀ + s·K·Kᵀ with v = P·Hᵀ, s = H·P·Hᵀ + r). tests/unit/test_imu_filter.py holds them to filterpy's
+numbers tick by tick.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+
+from .errors import ConfigError
+from .estimator import Estimate, EstimatorStatus, KfConfig
+from .fusion import HISTORY_TICKS_MAX, HeightGate
+from .hotpath import new_record
+
+
+class ImuAltitudeKF:
+    """``predict(dt_s, accel_up_mps2)`` with the measured vertical acceleration (−zacc − g), then ``fuse_baro``,
+    ``fuse_height``, ``fuse_climb``. ``config``: the barometer's noise (its variance r_alt/dt), gate, reset time and
+    the initial altitude and climb variances, as the model filters'."""
+
+    def __init__(self, config: KfConfig, acc_nse_mps2: float, abias_nse_mps3: float, q_bias: float = 0.0,
+                 init_var_bias_m2: float = 0.01, init_var_abias: float = 0.25) -> None:  # fmt: skip
+        for name, v, zero_ok in (("acc_nse_mps2", acc_nse_mps2, False), ("abias_nse_mps3", abias_nse_mps3, True),
+                                 ("q_bias", q_bias, True), ("init_var_bias_m2", init_var_bias_m2, False),
+                                 ("init_var_abias", init_var_abias, False)):  # fmt: skip
+            if not (math.isfinite(v) and (v >= 0.0 if zero_ok else v > 0.0)):
+                raise ConfigError(f"ImuAltitudeKF: {name} must be a finite number > 0, got {v!r}")
+        self.config = config
+        self.acc_nse_mps2, self.abias_nse_mps3, self.q_bias = acc_nse_mps2, abias_nse_mps3, q_bias
+        self.init_var_bias_m2, self.init_var_abias = init_var_bias_m2, init_var_abias
+        self._hist: deque[float] | None = None  # alt − corrections so far, one a prediction (as AltitudeKF3's)
+        self._corr_m = 0.0
+        self.aided = False
+        self.rejected_count = 0
+        self._rejected_for_s = 0.0
+        self._last_dt_s = 0.01
+        self.fused_count = 0
+        self._est: Estimate | None = None
+        self.x3 = 0.0
+        self.reset(0.0)
+
+    # -- configuration -------------------------------------------------------------------------------
+    def set_config(self, config: KfConfig) -> None:
+        """Apply new barometer noise and gate settings (live tuning); the state and covariance are kept."""
+        self.config = config
+
+    # -- state ---------------------------------------------------------------------------------------
+    def reset(self, alt_m: float, climb_mps: float = 0.0, bias_m: float = 0.0, accel_bias_mps2: float = 0.0) -> None:
+        """Restart at a known state with the initial covariance; the fused count restarts too."""
+        cfg = self.config
+        self.x0, self.x1, self.x2, self.x3 = float(alt_m), float(climb_mps), float(bias_m), float(accel_bias_mps2)
+        self.p00, self.p11, self.p22 = cfg.init_var_alt_m2, cfg.init_var_climb_m2s2, self.init_var_bias_m2
+        self.p33 = self.init_var_abias
+        self.p01 = self.p02 = self.p03 = self.p12 = self.p13 = self.p23 = 0.0
+        self._est = None
+        self._rejected_for_s = 0.0
+        self.fused_count = 0
+        if self._hist is not None:
+            self._hist.clear()
+        self._corr_m = 0.0
+
+    def keep_history(self, ticks: int) -> None:
+        """Keep the last ``ticks`` predicted altitudes (0: none) for delayed measurements."""
+        ticks = min(max(int(ticks), 0), HISTORY_TICKS_MAX)
+        if ticks == 0:
+            self._hist = None
+        elif self._hist is None or self._hist.maxlen != ticks + 1:
+            self._hist = deque(maxlen=ticks + 1)
+
+    @property
+    def estimate(self) -> Estimate:
+        est = self._est
+        if est is None or est.valid != (self.fused_count > 0):
+            est = self._est = new_record(Estimate, (self.x0, self.x1, self.p00, self.p11, self.fused_count > 0))
+        return est
+
+    @property
+    def bias_m(self) -> float:
+        return self.x2
+
+    @property
+    def var_bias_m2(self) -> float:
+        return self.p22
+
+    @property
+    def accel_bias_mps2(self) -> float:
+        return self.x3
+
+    @property
+    def x(self) -> np.ndarray:
+        return np.array([self.x0, self.x1, self.x2, self.x3])
+
+    @property
+    def P(self) -> np.ndarray:
+        rows = ((self.p00, self.p01, self.p02, self.p03), (self.p01, self.p11, self.p12, self.p13),
+                (self.p02, self.p12, self.p22, self.p23), (self.p03, self.p13, self.p23, self.p33))  # fmt: skip
+        return np.array(rows)
+
+    # -- propagation ---------------------------------------------------------------------------------
+    def predict(self, dt_s: float, accel_up_mps2: float) -> None:
+        """x = F·x + B·a_m, P = F·P·Fᵀ + Q over ``dt_s`` with the measured vertical acceleration (m/s², up)."""
+        dt = dt_s
+        self._last_dt_s = dt
+        h2 = 0.5 * dt * dt
+        a = accel_up_mps2 - self.x3
+        x1 = self.x1
+        self.x0 += dt * x1 + h2 * a
+        self.x1 = x1 + dt * a
+        # F·P·Fᵀ with F's three off-diagonal terms (dt, −dt²/2, −dt): M = F·P by rows, then M·Fᵀ by columns.
+        p00, p01, p02, p03 = self.p00, self.p01, self.p02, self.p03
+        p11, p12, p13, p23, p33 = self.p11, self.p12, self.p13, self.p23, self.p33
+        m00 = p00 + dt * p01 - h2 * p03
+        m01 = p01 + dt * p11 - h2 * p13
+        m02 = p02 + dt * p12 - h2 * p23
+        m03 = p03 + dt * p13 - h2 * p33
+        m11 = p11 - dt * p13
+        m12 = p12 - dt * p23
+        m13 = p13 - dt * p33
+        qv = (self.acc_nse_mps2 * dt) ** 2  # the delta-velocity's variance, g = [dt/2, 1, 0, 0]
+        self.p00 = m00 + dt * m01 - h2 * m03 + 0.25 * dt * dt * qv
+        self.p01 = m01 - dt * m03 + 0.5 * dt * qv
+        self.p02, self.p03 = m02, m03
+        self.p11 = m11 - dt * m13 + qv
+        self.p12, self.p13 = m12, m13
+        self.p22 += self.q_bias * dt
+        self.p33 = p33 + (self.abias_nse_mps3 * dt) ** 2
+        self._est = None
+        if self._hist is not None:
+            self._hist.append(self.x0 - self._corr_m)
+
+    # -- fusion --------------------------------------------------------------------------------------
+    def _update(self, y: float, v0: float, v1: float, v2: float, v3: float, s: float) -> None:
+        """The scalar update for innovation ``y`` with v = P·Hᵀ and s = H·P·Hᵀ + r."""
+        k0, k1, k2, k3 = v0 / s, v1 / s, v2 / s, v3 / s
+        self.x0 += k0 * y
+        self.x1 += k1 * y
+        self.x2 += k2 * y
+        self.x3 += k3 * y
+        # Joseph form for a scalar measurement: P − K·vᵀ − v·Kᵀ + s·K·Kᵀ.
+        self.p00 += s * k0 * k0 - 2.0 * k0 * v0
+        self.p01 += s * k0 * k1 - k0 * v1 - v0 * k1
+        self.p02 += s * k0 * k2 - k0 * v2 - v0 * k2
+        self.p03 += s * k0 * k3 - k0 * v3 - v0 * k3
+        self.p11 += s * k1 * k1 - 2.0 * k1 * v1
+        self.p12 += s * k1 * k2 - k1 * v2 - v1 * k2
+        self.p13 += s * k1 * k3 - k1 * v3 - v1 * k3
+        self.p22 += s * k2 * k2 - 2.0 * k2 * v2
+        self.p23 += s * k2 * k3 - k2 * v3 - v2 * k3
+        self.p33 += s * k3 * k3 - 2.0 * k3 * v3
+        self._est = None
+        self._corr_m += k0 * y
+
+    def fuse_baro(self, alt_m: float, var_m2: float | None = None) -> EstimatorStatus:
+        """Fuse one barometric altitude (H = [1, 0, 1, 0]); ``var_m2`` defaults to r_alt / dt. Gate, counters and
+        the reset after ``reset_after_s`` of rejections as AltitudeKF3's: the reset keeps both biases and the climb
+        and moves the altitude to alt_m − bias; while ``aided`` it keeps the altitude and resets the baro bias."""
+        cfg = self.config
+        r = cfg.r_alt / self._last_dt_s if var_m2 is None else float(var_m2)
+        if not math.isfinite(alt_m):
+            self.rejected_count += 1
+            return EstimatorStatus(math.nan, math.nan, math.inf, False, self.rejected_count)
+        v0, v1, v2, v3 = self.p00 + self.p02, self.p01 + self.p12, self.p02 + self.p22, self.p03 + self.p23
+        y = alt_m - self.x0 - self.x2
+        s = v0 + v2 + r
+        ratio = (y * y / s) / cfg.gate_nis
+        if ratio > 1.0:
+            self.rejected_count += 1
+            self._rejected_for_s += self._last_dt_s
+            if self._rejected_for_s >= cfg.reset_after_s:
+                self._rejected_for_s = 0.0
+                if self.aided:  # another source holds the altitude: the barometer's offset is what moved
+                    self.x2 = alt_m - self.x0
+                    self.p02, self.p12, self.p22, self.p23 = 0.0, 0.0, self.init_var_bias_m2, 0.0
+                    self._est = None
+                else:
+                    self.reset(alt_m - self.x2, self.x1, self.x2, self.x3)
+                    self.fused_count = 1
+                return EstimatorStatus(y, s, ratio, False, self.rejected_count, reset=True)
+            return EstimatorStatus(y, s, ratio, False, self.rejected_count)
+        self._update(y, v0, v1, v2, v3, s)
+        self.fused_count += 1
+        self._rejected_for_s = 0.0
+        return new_record(EstimatorStatus, (y, s, ratio, True, self.rejected_count, False))
+
+    def fuse_height(self, z_m: float, gate: HeightGate, delay_ticks: int = 0, fuse: bool = True) -> EstimatorStatus:
+        """Fuse a measurement of the altitude itself (H = [1, 0, 0, 0]) as AltitudeKF3.fuse_height does: variance
+        ``gate.var_m2``, its gate, ``delay_ticks`` predictions late; ``fuse`` False only tests it."""
+        if not math.isfinite(z_m):
+            return EstimatorStatus(math.nan, math.nan, math.inf, False, 0)
+        then = self.x0
+        hist = self._hist
+        if delay_ticks > 0 and hist:
+            then = hist[max(len(hist) - 1 - delay_ticks, 0)] + self._corr_m
+        y = z_m - then
+        s = self.p00 + gate.var_m2
+        ratio = (y * y / s) / gate.gate_nis
+        if ratio > 1.0 or not fuse:
+            return EstimatorStatus(y, s, ratio, False, 0)
+        self._update(y, self.p00, self.p01, self.p02, self.p03, s)
+        self.fused_count += 1
+        return EstimatorStatus(y, s, ratio, True, 0)
+
+    def fuse_climb(self, climb_mps: float, var_m2s2: float) -> None:
+        """Fuse a measurement of the climb rate (H = [0, 1, 0, 0], variance ``var_m2s2``): zero on the ground. Not
+        counted in ``fused_count`` (the convergence counts heights)."""
+        p11 = self.p11
+        self._update(climb_mps - self.x1, self.p01, p11, self.p12, self.p13, p11 + var_m2s2)
+
+    def reset_height(self, z_m: float, var_m2: float) -> float:
+        """Set the altitude to a direct measurement of it, moving the baro bias the other way so alt + bias is kept
+        (AltitudeKF3.reset_height); the accelerometer bias keeps its covariance with alt + bias. Returns the step."""
+        delta = z_m - self.x0
+        v = self.p00 + 2.0 * self.p02 + self.p22  # var(alt + bias), kept
+        c = self.p01 + self.p12  # cov(alt + bias, climb), kept
+        c3 = self.p03 + self.p23  # cov(alt + bias, accel bias), kept
+        self.x0 = z_m
+        self.x2 -= delta
+        self.p00, self.p01, self.p02, self.p03 = var_m2, 0.0, -var_m2, 0.0
+        self.p12, self.p23 = c, c3
+        self.p22 = v + var_m2
+        self._corr_m += delta
+        self._est = None
+        return delta
