@@ -218,6 +218,19 @@ PARAMS: tuple[ParamSpec, ...] = (
         "At most this many .bin logs kept (ArduPilot's): oldest deleted first",
         integer=True,
     ),
+    # The filter predicting from the accelerometer (autopilot/core/imu_filter.py, docs/imu.md): EKF3's noise
+    # parameters EK3_ACC_P_NSE and EK3_ABIAS_P_NSE, their defaults and units.
+    _p(
+        "ALT_PRED_SRC",
+        1,
+        "",
+        0,
+        1,
+        "Filter prediction: 1 the accelerometer while it is healthy (else the model); 0 the paper's thrust model",
+        integer=True,
+    ),
+    _p("KF_ACC_NSE", 0.35, "m/s^2", 0.01, 1.0, "Accelerometer noise of the IMU filter (EKF3's EK3_ACC_P_NSE)"),
+    _p("KF_ABIAS_NSE", 0.02, "m/s^3", 1e-5, 0.05, "Accelerometer bias random walk (EKF3's EK3_ABIAS_P_NSE)"),
 )
 
 PARAM_INDEX: dict[str, int] = {spec.name: i for i, spec in enumerate(PARAMS)}

@@ -112,7 +112,10 @@ class _LeanLoop:
             zs[k] = z
             vs[k] = plant.climb_mps
             out = step(
-                new_record(CoreInputs, (k * dt, isa_pressure_hpa(field_m + z + noise[k]), temp_c, None, None, None)), dt
+                new_record(
+                    CoreInputs, (k * dt, isa_pressure_hpa(field_m + z + noise[k]), temp_c, None, None, None, None)
+                ),
+                dt,
             )
             est = out.estimate
             ez[k] = est.alt_m

@@ -34,7 +34,7 @@ def _fly(params: dict, disturbance=None):
             assert core.arm().ok and core.takeoff(3.0).ok
         if k == 1200:
             assert core.land().ok
-        inp = new_record(CoreInputs, (t, isa_pressure_hpa(plant.alt_m), 15.0, None, None, None))
+        inp = new_record(CoreInputs, (t, isa_pressure_hpa(plant.alt_m), 15.0, None, None, None, None))
         _whole(inp)
         out = core.step(inp, DT_S)
         outs.append(out)
