@@ -2,7 +2,8 @@
 
 Owned by the estimation part (:mod:`.estimation`), which hands it the filter to fuse into. With ``ALT_SRC_GPS`` and
 ``ALT_SRC_RNG`` both 0 the core runs the paper's two-state filter and nothing here runs in the tick; with either on
-it runs the bias-augmented filter of :mod:`.fusion` and fuses each source with its own noise, gate and counters.
+it runs the bias-augmented filter of :mod:`.fusion` (or, predicting from the IMU, :mod:`.imu_filter`'s, which has
+the same measurements) and fuses each source with its own noise, gate and counters.
 
 Source management, after PX4's ekf2 aiding sources and ArduPilot's EKF3 height-source selection:
 
@@ -34,6 +35,7 @@ from .estimator import AltitudeKF, EstimatorStatus
 from .events import Events
 from .fusion import AltitudeKF3, FusionStatus, HeightGate, SourceStatus
 from .gps import FIX_3D
+from .imu_filter import ImuAltitudeKF
 from .params import ParamSet
 from .records import CoreInputs, RangeReading, Severity
 
@@ -44,6 +46,7 @@ RECOVER_S = 1.0
 RNG_REENTRY_S = 0.5
 ORIGIN_FUSIONS = 20  # baro samples fused before the GPS origin is taken (the filter's convergence)
 ORIGIN_FIXES = 25  # fixes averaged into the origin at least (5 s at 5 Hz)
+HeightFilter = AltitudeKF3 | ImuAltitudeKF  # the filters with a baro bias, fusing GPS and the rangefinder
 AIRBORNE_M = 0.03  # the rangefinder's height above which the land detector is told the vehicle still descends
 
 
@@ -129,7 +132,7 @@ class AltSources:
         return self.fusing and (self.src_gps.healthy(time_s) or self.src_rng.healthy(time_s))
 
     def fuse(
-        self, kf: AltitudeKF, inp: CoreInputs, dt_s: float, baro: EstimatorStatus | None, on_ground: bool
+        self, kf: AltitudeKF | HeightFilter, inp: CoreInputs, dt_s: float, baro: EstimatorStatus | None, on_ground: bool
     ) -> float:
         """A tick's GPS and rangefinder reports into the filter (while fusing; without fusion only a rangefinder
         report is kept, for DISTANCE_SENSOR); ``on_ground``: the vehicle is landed (the GPS origin is taken there).
@@ -138,7 +141,7 @@ class AltSources:
         rng = inp.rng
         if rng is not None:
             self._rng = rng
-        if not isinstance(kf, AltitudeKF3):
+        if not (isinstance(kf, AltitudeKF3) or (self.fusing and isinstance(kf, ImuAltitudeKF))):
             self.due_s = math.inf  # nothing times out: only a report calls again
             if rng is not None:
                 self.status = self._fusion_record(math.nan, math.nan, t)
@@ -184,7 +187,7 @@ class AltSources:
                             heard, r.distance_m if r else math.nan, r.min_m if r else math.nan,
                             r.max_m if r else math.nan)  # fmt: skip
 
-    def _fuse_gps(self, kf: AltitudeKF3, alt_amsl_m: float, t: float, dt_s: float, landed: bool) -> None:
+    def _fuse_gps(self, kf: HeightFilter, alt_amsl_m: float, t: float, dt_s: float, landed: bool) -> None:
         src = self.src_gps
         interval = t - src.heard_s if math.isfinite(src.heard_s) else 0.0
         if src.heard_s == -math.inf and src.fused:
@@ -206,7 +209,7 @@ class AltSources:
         st = kf.fuse_height(alt_amsl_m - self._gps_origin_m, self._gps_gate, delay_ticks, fuse=not src.dropped)
         self._report(src.record(st, interval))
 
-    def _fuse_rng(self, kf: AltitudeKF3, rng_m: float, t: float) -> float:
+    def _fuse_rng(self, kf: HeightFilter, rng_m: float, t: float) -> float:
         """Returns the height step of a reset to the rangefinder (0.0 without one)."""
         src = self.src_rng
         interval = t - src.heard_s if math.isfinite(src.heard_s) else 0.0

@@ -101,6 +101,12 @@ class DisturbanceObserver:
         self._r2 = self._jump2 = 0.0  # the mean square of the residuals, over about MEAN_S, and JUMP_SIGMAS² of it
         self._learning = True
 
+    def resume(self, d_mps2: float) -> None:
+        """Take over from a measured disturbance (the IMU filter's, see .imu_estimation): forget, but start from
+        ``d_mps2``; the next barometer sample anchors the altitude."""
+        self.reset()
+        self.d_mps2 = self.mean_mps2 = clamp(d_mps2, -self.limit_mps2, self.limit_mps2)
+
     def _stop_learning(self, dt_s: float, fade: bool = True) -> float:
         """Not learning: from the mean (not a moment of noise), held or fading to zero."""
         if self._learning:

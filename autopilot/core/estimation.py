@@ -10,6 +10,10 @@ known only then) and gives the acceleration the controller cancels.
 Divergence (a non-finite state, or an altitude variance far beyond anything fusion allows) resets the filter to
 the barometer at once, before the tick's estimate is used; it shows as the EKF failsafe bit
 (:attr:`EstimatorHealth.diverged`).
+
+With an IMU heard and ``ALT_PRED_SRC`` 1 the filter predicts from the accelerometer (:mod:`.imu_filter`) while the
+IMU is healthy (:mod:`.imu_health`); without one every tick runs as the paper's and the three-state filter did. The
+switch and the IMU's failure in flight are :mod:`.imu_estimation`'s (docs/imu.md).
 """
 
 from __future__ import annotations
@@ -24,9 +28,11 @@ from .estimator import AltitudeKF, Estimate, EstimatorStatus, KfConfig
 from .events import Events
 from .fusion import AltitudeKF3, FusionStatus
 from .hotpath import new_record
+from .imu_estimation import GIVE_UP, KEEP, ImuPrediction
+from .imu_filter import ImuAltitudeKF
 from .model import VehicleModel
 from .params import ParamSet
-from .records import CoreInputs, Severity
+from .records import CoreInputs, ImuHealth, Severity
 
 BARO_ZERO_S = 1.0
 CONVERGED_FUSIONS = 20
@@ -75,6 +81,7 @@ class Estimation:
         self._baro = BaroZero(BARO_ZERO_S)
         self._sources = AltSources(events, params)
         self._model = model
+        self.imu = ImuPrediction(events, model.gravity_mps2)  # the IMU's health and the filter it predicts with
         self._read_params(params)
         self.kf = self._new_filter()
         self.dob: DisturbanceObserver | None = None  # the disturbance observer, when ALT_DOB_EN is 1
@@ -88,6 +95,8 @@ class Estimation:
         self._kf_config = KfConfig(q_alt=p["KF_Q_ALT"], q_climb=p["KF_Q_CLIMB"], r_alt=p["KF_R"],
                                    gate_nis=p["KF_GATE"])  # fmt: skip
         self._baro_timeout_s = p["BARO_TIMEOUT"]
+        self._imu_noise = (p["KF_ACC_NSE"], p["KF_ABIAS_NSE"])
+        self._pred_imu = bool(p["ALT_PRED_SRC"])
 
     def configure(self, model: VehicleModel) -> None:
         """Re-read the table after a change: noise applies live; a new model or filter kind restarts the filter at
@@ -97,7 +106,12 @@ class Estimation:
         self._model = model
         self._read_params(p)
         self._sources.configure(p)
-        if model != old_model or self._filter_stale():
+        if self.imu.on:
+            if self._filter_stale():
+                self._handover(self._new_filter(), CONVERGED_FUSIONS)
+            else:
+                self.kf.set_config(self._kf_config)
+        elif model != old_model or self._filter_stale():
             est = self.kf.estimate
             self.kf = self._new_filter()
             self.kf.reset(est.alt_m, est.climb_mps)
@@ -106,21 +120,32 @@ class Estimation:
             self.kf.set_config(self._kf_config)
         self._configure_dob()
 
-    def _new_filter(self) -> AltitudeKF:
-        """The paper's two-state filter with every source off, else the bias-augmented one."""
+    def _new_filter(self) -> AltitudeKF | ImuAltitudeKF:
+        """The IMU filter while predicting from the IMU, the paper's two-state filter with every source off, else the
+        bias-augmented one."""
+        if self.imu.on:
+            return ImuAltitudeKF(self._kf_config, *self._imu_noise, q_bias=self._imu_q_bias())
         if not self._sources.fusing:
             return AltitudeKF(self._model, self._kf_config)
         return AltitudeKF3(self._model, self._kf_config, q_bias=self._sources.q_bias)
 
+    def _imu_q_bias(self) -> float:
+        """The baro bias's random walk in the IMU filter: none without another height source (see .imu_filter)."""
+        return self._sources.q_bias if self._sources.fusing else 0.0
+
     def _filter_stale(self) -> bool:
-        """Whether the filter in use is not the kind (or bias noise) the sources now ask for."""
-        if isinstance(self.kf, AltitudeKF3):
-            return not self._sources.fusing or self.kf.q_bias != self._sources.q_bias
+        """Whether the filter in use is not the kind (or noise) the sources and the IMU's settings now ask for."""
+        kf = self.kf
+        if isinstance(kf, ImuAltitudeKF):
+            return kf.q_bias != self._imu_q_bias() or (kf.acc_nse_mps2, kf.abias_nse_mps3) != self._imu_noise
+        if isinstance(kf, AltitudeKF3):
+            return not self._sources.fusing or kf.q_bias != self._sources.q_bias
         return self._sources.fusing
 
     def _configure_dob(self) -> None:
         p = self._params
         w, limit = p["ALT_DOB_W"], p["ALT_DOB_MAX"]
+        self.imu.configure(w, limit)
         if not p["ALT_DOB_EN"]:
             self.dob = None
         elif self.dob is None:
@@ -133,11 +158,17 @@ class Estimation:
         """Predict over the last interval with the command ``u`` applied, then fuse this tick's samples.
         ``on_ground``: the vehicle is landed; ``baro_lost``: non-zero while the barometer failsafe is on (a sample
         ends it)."""
+        imu = self.imu
+        step_m = 0.0
+        if inp.imu is not None or imu.heard:  # never true without an IMU: the tick is the model filters' own
+            step_m = self._imu_tick(inp, on_ground)
         kf, model, baro = self.kf, self._model, self._baro
         est = kf.estimate
         ground_held = on_ground or (est.alt_m <= GROUND_CONTACT_M and model.thrust_coeff_n * u * u <= model.weight_n)
         dob = self.dob
-        if ground_held:
+        if isinstance(kf, ImuAltitudeKF):
+            kf.predict(dt_s, imu.accel_up_mps2)
+        elif ground_held:
             kf.predict(dt_s, model.u_hover)
         elif dob is None:
             kf.predict(dt_s, u)
@@ -160,9 +191,11 @@ class Estimation:
                 status = kf.fuse_baro(baro_alt)
                 if status.reset:
                     self._events.add(Severity.WARNING, "EKF reset to baro after rejections")
-        sources, step_m = self._sources, 0.0
+        if isinstance(kf, ImuAltitudeKF):
+            imu.fused(kf, status, dt_s, on_ground)
+        sources = self._sources
         if inp.gps is not None or inp.rng is not None or time_s > sources.due_s:
-            step_m = sources.fuse(kf, inp, dt_s, status, on_ground)
+            step_m += sources.fuse(kf, inp, dt_s, status, on_ground)
         fresh = time_s - self._baro_time_s <= self._baro_timeout_s
         est = kf.estimate
         if not (isfinite(est.alt_m) and isfinite(est.climb_mps) and est.var_alt_m2 < EKF_VAR_MAX_M2):
@@ -174,8 +207,42 @@ class Estimation:
             near, airborne = sources.rng_near(time_s), sources.rng_airborne(time_s)
         converged = kf.fused_count >= CONVERGED_FUSIONS and est.var_alt_m2 <= CONVERGED_VAR_M2
         return new_record(EstimationTick, (est, status, baro_alt, fresh, ground_held, baro.done, converged,
-                                           kf.rejected_count, self._diverged, reset_to, step_m, near, airborne,
-                                           sources.status, baro.ground_amsl_m))  # fmt: skip
+                                           kf.rejected_count, self._diverged or imu.failsafe, reset_to, step_m, near,
+                                           airborne, sources.status, baro.ground_amsl_m))  # fmt: skip
+
+    def _imu_tick(self, inp: CoreInputs, on_ground: bool) -> float:
+        """The IMU's report into its monitor; a change of what the filter predicts from hands the state over (from a
+        failed accelerometer's suspect estimate, to the barometer: EKF3's height reset). Returns the height step."""
+        est = self.kf.estimate
+        switch = self.imu.tick(inp.imu, inp.time_s, on_ground, self._pred_imu)
+        if switch == KEEP:
+            return 0.0
+        self._handover(self._new_filter(), self.kf.fused_count, self.dob)
+        if switch != GIVE_UP or not (self.fresh(inp.time_s) and isfinite(self._baro_alt_m)):
+            return 0.0
+        kf = self.kf
+        kf.reset(self._baro_alt_m - kf.bias_m if isinstance(kf, AltitudeKF3) else self._baro_alt_m, 0.0)
+        kf.fused_count = 1
+        self._events.add(Severity.WARNING, "EKF reset to baro")
+        return kf.estimate.alt_m - est.alt_m
+
+    def _handover(self, new: AltitudeKF | ImuAltitudeKF, fused: int, dob: DisturbanceObserver | None = None) -> None:
+        """Replace the filter by ``new``, keeping the altitude, climb, baro bias and the accelerometer's bias (the
+        one the IMU filter last had), the counters and the aiding flag."""
+        old = self.kf
+        est = old.estimate
+        bias = old.bias_m if isinstance(old, (AltitudeKF3, ImuAltitudeKF)) else 0.0
+        if isinstance(new, ImuAltitudeKF):
+            new.reset(est.alt_m, est.climb_mps, bias, self.imu.accel_bias_mps2)
+        elif isinstance(new, AltitudeKF3):
+            new.reset(est.alt_m, est.climb_mps, bias)
+        else:
+            new.reset(est.alt_m, est.climb_mps)
+        new.fused_count, new.rejected_count = fused, old.rejected_count
+        if isinstance(new, (AltitudeKF3, ImuAltitudeKF)) and isinstance(old, (AltitudeKF3, ImuAltitudeKF)):
+            new.aided = old.aided
+        self.kf = new
+        self.imu.handed_over(old, dob)
 
     def _recovered(self, baro_alt_m: float) -> tuple[float, float]:
         """The barometer is back after its failsafe: restart the filter on it, keeping the climb rate."""
@@ -201,6 +268,9 @@ class Estimation:
         dob = self.dob
         if dob is None:
             return 0.0
+        kf = self.kf
+        if isinstance(kf, ImuAltitudeKF):  # measured, not observed (see .imu_estimation)
+            return self.imu.disturbance(hold, climb_mps, thrust_n, dt_s, self._model, kf.x3)
         if hold:
             return dob.hold(climb_mps)
         return dob.update(baro_alt_m, thrust_n, dt_s)
@@ -209,6 +279,7 @@ class Estimation:
         """On the ground, motors off or idle: the observer forgets."""
         if self.dob is not None:
             self.dob.reset()
+        self.imu.disturbance_reset()
 
     # -- between ticks -------------------------------------------------------------------------------
     def estimate(self) -> Estimate:
@@ -231,7 +302,12 @@ class Estimation:
         """The estimator's health as it is now (between ticks: a command may have reset the filter)."""
         kf, baro = self.kf, self._baro
         converged = kf.fused_count >= CONVERGED_FUSIONS and kf.estimate.var_alt_m2 <= CONVERGED_VAR_M2
-        return EstimatorHealth(baro.done, baro.ground_amsl_m, converged, kf.rejected_count, self._diverged)
+        return EstimatorHealth(baro.done, baro.ground_amsl_m, converged, kf.rejected_count,
+                               self._diverged or self.imu.failsafe)  # fmt: skip
+
+    def imu_health(self, time_s: float) -> ImuHealth:
+        """The IMU's part of the status record (the default record while none was heard)."""
+        return self.imu.health(time_s, self.kf)
 
     def prearm_failures(self, time_s: float) -> list[str]:
         reasons = []
@@ -242,7 +318,7 @@ class Estimation:
         kf = self.kf
         if kf.fused_count < CONVERGED_FUSIONS or kf.estimate.var_alt_m2 > CONVERGED_VAR_M2:  # NaN: as converged
             reasons.append("estimator not converged")
-        return reasons
+        return reasons + self.imu.prearm_failures(time_s)
 
     def restart(self) -> float:
         """A sim restart (time went backwards): the filter restarts at the last barometric altitude (0 without

@@ -16,6 +16,7 @@ divergence check is the estimation part's (it must reset the filter at once); it
   time, only once a stick was heard): the mode of :data:`THR_FS_MODES` in the modes the stick flies
   (:data:`STICK_FS_MODES`); GUIDED, AUTO and RTL go on (ArduCopter's FS_OPTIONS "continue in auto" and "continue
   in guided" as always set: they need no stick), a landing goes on, on the ground a disarm.
+- EKF (the IMU failed in flight, :mod:`.imu_estimation`): ArduCopter's ``FS_EKF_ACTION`` default, land.
 """
 
 from __future__ import annotations
@@ -139,3 +140,13 @@ class Failsafes:
 
     def prearm_failures(self) -> list[str]:
         return ["battery low"] if self.bits & FS_BATT else []
+
+    # -- the EKF (the IMU failed in flight: see .imu_estimation) -------------------------------------------
+    def ekf_failsafe(self, armed: bool, state: FlightState) -> FailsafeAction:
+        """ArduCopter's EKF failsafe at FS_EKF_ACTION's default: land; landed, disarm; already landing, go on. The
+        bit itself is the estimation part's (the flags' ``ekf_diverged``)."""
+        if not armed:
+            return NONE
+        if state == FlightState.ON_GROUND:
+            return DISARM
+        return NONE if state == FlightState.LANDING else FailsafeAction(Mode.LAND)

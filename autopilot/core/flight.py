@@ -1,6 +1,5 @@
-"""The transport-agnostic flight core: one ``step(inputs, dt_s) -> outputs`` for every runner (the MAVLink shell,
-the in-process runner); nothing here reads a clock. :class:`FlightCore` owns its parts and calls them in order each
-tick; each keeps its own state, takes explicit inputs and returns a record (docs/architecture.md):
+"""The transport-agnostic flight core: one ``step(inputs, dt_s) -> outputs`` for every runner; nothing here reads a
+clock. :class:`FlightCore` owns its parts and calls them in order each tick (docs/architecture.md):
 
     sensors -> estimation (:mod:`.estimation`) -> failsafes (:mod:`.failsafes`), sensor health (:mod:`.health`)
     -> landed state (:mod:`.landed`) -> altitude fence (:mod:`.fence`) -> the current flight mode (:mod:`.modes`;
@@ -150,15 +149,15 @@ class FlightCore:
     def _status_for(self, fresh: bool, zeroed: bool, converged: bool, rejected: int, diverged: bool) -> CoreStatus:
         """The status record now. Its inputs change rarely (a failsafe or fence breach, the baro zeroed, a mode, a
         rejected sample, the GPS fix, a parameter): rebuilt only when one did, a tick pays for a comparison."""
-        gps_fix, fence = self.health.gps_fix_type, self.fence.bits
+        gps_fix, fence, imu = self.health.gps_fix_type, self.fence.bits, self.estimation.imu_health(self.time_s)
         key = (self.fs.bits | fence, diverged, zeroed, fresh, converged, self._modes.mode, rejected, self.model,
-               gps_fix, self._params_version)  # fmt: skip
+               gps_fix, self._params_version, imu)  # fmt: skip
         st = self._status
         if key != self._status_key or st is None:
             self._status_key = key
             st = self._status = CoreStatus(self.fs.flags(diverged) | fence, tuple(self.prearm_failures()), zeroed,
                                            self.estimation.home_amsl_m(), self.model.u_max, converged, rejected,
-                                           gps_fix, self.health.gps_healthy)  # fmt: skip
+                                           gps_fix, self.health.gps_healthy, imu)  # fmt: skip
         return st
 
     def outputs(self) -> CoreOutputs:
@@ -189,6 +188,8 @@ class FlightCore:
             airborne, fusion, home = tick  # fmt: skip
         if reset_to is not None or step_m:
             self._follow_estimator(reset_to, step_m)
+        if estimation.imu.failsafe_now:  # the IMU failed in flight: ArduCopter's EKF failsafe (see .imu_estimation)
+            self._failsafe_action(fs.ekf_failsafe(self.armed, landed.state))
         if inp.gps is not None or inp.battery is not None or time_s > self.health.gps_deadline_s:
             self._sensor_reports(inp)
         if not fresh and self.armed and landed.state != ON_GROUND and not fs.bits & FS_BARO:

@@ -1,0 +1,143 @@
+"""What the estimation part does with an IMU (docs/imu.md): which filter predicts, the disturbance measured rather
+than observed, the zero-velocity update on the ground, and the IMU's failure in flight.
+
+A part owned by :mod:`.estimation`, which swaps the filter when :meth:`ImuPrediction.tick` says so and hands the
+state over. Nothing here runs before an IMU report arrives: every golden flight and ``vtol-paper`` fly without one.
+
+- Prediction (``ALT_PRED_SRC``): 1 predicts from the accelerometer (:mod:`.imu_filter`) while it is usable
+  (:meth:`~autopilot.core.imu_health.ImuMonitor.usable`), 0 from the paper's thrust model.
+- On the ground (the landed state's ON_GROUND) the IMU filter fuses a zero climb rate, as EKF3 and EKF2 fuse zero
+  velocity while landed: no climb estimate creeping back to zero after a touchdown.
+- The disturbance: the accelerometer measures what the thrust model does not explain, so the observer of
+  :mod:`.disturbance`, which infers it from the barometer through the model, is not run while predicting from the
+  IMU; the controller's feed-forward is the measured one, d = (a_m − b_a) − (T/m − g − B/m·ż), low-passed at
+  ``ALT_DOB_W``, limited to ``ALT_DOB_MAX`` and held near the ground (where the ground pushes back) as the
+  observer is. The filter needs no model correction: it predicts from the measured acceleration itself. A vehicle
+  heavier than ``VEH_MASS`` shows as d < 0 from the first thrust of the takeoff. Switching back to the model hands
+  the observer the measured value, and the other way the observer's mean.
+- The IMU failing in flight (accelerometer or gyro: off, stuck, garbage, wrong) is ArduCopter's EKF failsafe
+  (``FS_EKF_ACTION``'s default, land; the EKF failsafe bit): the prediction goes back to the thrust model. An
+  accelerometer that failed by its own checks (silent, stuck, out of range) or a failed gyro leaves a sound
+  estimate behind, which is kept; one found inconsistent with the barometer has been feeding the filter wrong
+  values, so the estimate is given up for the barometer's (EKF3's height reset: the altitude to the barometer,
+  the climb rate to zero). It stays on the model until the vehicle is on the ground with the IMU usable again.
+"""
+
+from __future__ import annotations
+
+from .estimator import AltitudeKF, EstimatorStatus
+from .events import Events
+from .hotpath import clamp
+from .imu_filter import ImuAltitudeKF
+from .imu_health import ImuMonitor
+from .model import VehicleModel
+from .records import ImuHealth, ImuSample, Severity
+
+KEEP, TO_IMU, TO_MODEL, GIVE_UP = range(4)  # what tick() asks of the filter (GIVE_UP: to the model, reset to baro)
+ZV_VAR_M2S2 = 0.01  # the zero-velocity measurement's variance on the ground ((0.1 m/s)²)
+BIAS_STEP_MPS2 = 0.005  # the status record's bias is refreshed when it moved this much (telemetry resolution)
+NO_IMU = ImuHealth()
+
+
+class ImuPrediction:
+    """Published: :attr:`on` (the filter predicts from the IMU), :attr:`failsafe` (the IMU failed in flight; until
+    on the ground with it usable), :attr:`failsafe_now` (this tick), :attr:`heard`."""
+
+    def __init__(self, events: Events, gravity_mps2: float) -> None:
+        self._events = events
+        self.monitor = ImuMonitor(gravity_mps2)
+        self.on = self.failsafe = self.failsafe_now = False
+        self.accel_bias_mps2 = 0.0  # the IMU filter's last accelerometer bias (kept across a switch)
+        self.d_mps2 = 0.0  # the measured disturbance, filtered
+        self._w_rps, self._limit_mps2 = 3.0, 2.0
+        self._was_on_ground = True
+        self._health: ImuHealth = NO_IMU
+
+    @property
+    def heard(self) -> bool:
+        return self.monitor.heard
+
+    @property
+    def accel_up_mps2(self) -> float:
+        return self.monitor.accel_up_mps2
+
+    def configure(self, bandwidth_rps: float, limit_mps2: float) -> None:
+        """The observer's bandwidth and limit (ALT_DOB_W, ALT_DOB_MAX) for the measured disturbance."""
+        self._w_rps, self._limit_mps2 = bandwidth_rps, limit_mps2
+
+    # -- the tick ------------------------------------------------------------------------------------
+    def tick(self, imu: ImuSample | None, time_s: float, on_ground: bool, predict_from_imu: bool) -> int:
+        """This tick's report (None: none) into the monitor; returns what the filter must become (KEEP...)."""
+        mon = self.monitor
+        if imu is not None:
+            mon.add(imu, time_s, not on_ground)
+        if on_ground and not self._was_on_ground:
+            mon.on_ground()  # landed: judged afresh
+        self._was_on_ground = on_ground
+        usable = mon.usable(time_s)
+        self.failsafe_now = False
+        if not usable and not on_ground and not self.failsafe and mon.accel.present:
+            self.failsafe = self.failsafe_now = True
+            self._events.add(Severity.CRITICAL, f"EKF Failsafe: IMU {mon.why_not(time_s)}")
+        elif self.failsafe and on_ground and usable:
+            self.failsafe = False
+        want = usable and predict_from_imu and not self.failsafe
+        if want == self.on:
+            return KEEP
+        self.on = want
+        if want:
+            self._events.add(Severity.INFO, "EKF: predicting from the IMU")
+            return TO_IMU
+        self._events.add(Severity.WARNING, "EKF: predicting from the thrust model")
+        return GIVE_UP if mon.inconsistent else TO_MODEL
+
+    def fused(self, kf: ImuAltitudeKF, baro: EstimatorStatus | None, dt_s: float, on_ground: bool) -> None:
+        """After the IMU filter's barometer fusion: zero velocity on the ground; in the air the innovations judge the
+        accelerometer."""
+        if on_ground:
+            kf.fuse_climb(0.0, ZV_VAR_M2S2)
+        elif baro is not None:
+            self.monitor.innovation(baro.test_ratio, dt_s, kf.x3)
+
+    def handed_over(self, old: AltitudeKF | ImuAltitudeKF, dob) -> None:
+        """The estimation part replaced the filter ``old``: keep what the next switch hands back."""
+        if isinstance(old, ImuAltitudeKF):
+            self.accel_bias_mps2 = old.x3
+            if dob is not None:
+                dob.resume(self.d_mps2)
+        elif dob is not None:
+            self.d_mps2 = dob.mean_mps2
+
+    # -- the disturbance -----------------------------------------------------------------------------
+    def disturbance(self, hold: bool, climb_mps: float, thrust_n: float, dt_s: float, model: VehicleModel,
+                    accel_bias_mps2: float) -> float:  # fmt: skip
+        """The measured disturbance (m/s², up): what the accelerometer saw beyond the model's prediction for the
+        thrust applied over the last interval; held while ``hold``."""
+        if not hold:
+            inv_m = 1.0 / model.mass_kg
+            d = (self.monitor.accel_up_mps2 - accel_bias_mps2
+                 - (thrust_n * inv_m - model.gravity_mps2 - model.drag_nspm * inv_m * climb_mps))  # fmt: skip
+            k = min(self._w_rps * dt_s, 1.0)
+            lim = self._limit_mps2
+            self.d_mps2 = clamp(self.d_mps2 + (d - self.d_mps2) * k, -lim, lim)
+        return self.d_mps2
+
+    def disturbance_reset(self) -> None:
+        self.d_mps2 = 0.0
+
+    # -- status --------------------------------------------------------------------------------------
+    def health(self, time_s: float, kf: AltitudeKF | ImuAltitudeKF) -> ImuHealth:
+        """The status record's IMU part (rebuilt when a flag changed or the bias moved by ``BIAS_STEP_MPS2``)."""
+        if not self.monitor.heard:
+            return NO_IMU
+        bias = kf.x3 if isinstance(kf, ImuAltitudeKF) else self.accel_bias_mps2
+        h = self._health
+        flags = self.monitor.health(time_s, self.on, h.accel_bias_mps2)  # with the record's bias: equal unless a flag
+        if flags != h:
+            h = self._health = flags._replace(accel_bias_mps2=bias)
+        elif abs(bias - h.accel_bias_mps2) >= BIAS_STEP_MPS2:
+            h = self._health = h._replace(accel_bias_mps2=bias)
+        return h
+
+    def prearm_failures(self, time_s: float) -> list[str]:
+        return self.monitor.prearm_failures(time_s) if self.monitor.heard else []
