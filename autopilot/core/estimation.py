@@ -145,7 +145,7 @@ class Estimation:
     def _configure_dob(self) -> None:
         p = self._params
         w, limit = p["ALT_DOB_W"], p["ALT_DOB_MAX"]
-        self.imu.configure(w, limit)
+        self.imu.configure(w, p["ALT_DMEAS_MAX"])
         if not p["ALT_DOB_EN"]:
             self.dob = None
         elif self.dob is None:
@@ -217,16 +217,20 @@ class Estimation:
         switch = self.imu.tick(inp.imu, inp.time_s, on_ground, self._pred_imu)
         if switch == KEEP:
             return 0.0
-        self._handover(self._new_filter(), self.kf.fused_count, self.dob)
+        self._handover(self._new_filter(), self.kf.fused_count, self.dob, trusted=switch != GIVE_UP)
         if switch != GIVE_UP or not (self.fresh(inp.time_s) and isfinite(self._baro_alt_m)):
             return 0.0
         kf = self.kf
-        kf.reset(self._baro_alt_m - kf.bias_m if isinstance(kf, AltitudeKF3) else self._baro_alt_m, 0.0)
+        if isinstance(kf, AltitudeKF3):
+            kf.reset(self._baro_alt_m - kf.bias_m, 0.0, kf.bias_m)
+        else:
+            kf.reset(self._baro_alt_m, 0.0)
         kf.fused_count = 1
         self._events.add(Severity.WARNING, "EKF reset to baro")
         return kf.estimate.alt_m - est.alt_m
 
-    def _handover(self, new: AltitudeKF | ImuAltitudeKF, fused: int, dob: DisturbanceObserver | None = None) -> None:
+    def _handover(self, new: AltitudeKF | ImuAltitudeKF, fused: int, dob: DisturbanceObserver | None = None,
+                  trusted: bool = True) -> None:  # fmt: skip
         """Replace the filter by ``new``, keeping the altitude, climb, baro bias and the accelerometer's bias (the
         one the IMU filter last had), the counters and the aiding flag."""
         old = self.kf
@@ -242,7 +246,7 @@ class Estimation:
         if isinstance(new, (AltitudeKF3, ImuAltitudeKF)) and isinstance(old, (AltitudeKF3, ImuAltitudeKF)):
             new.aided = old.aided
         self.kf = new
-        self.imu.handed_over(old, dob)
+        self.imu.handed_over(old, dob, trusted)
 
     def _recovered(self, baro_alt_m: float) -> tuple[float, float]:
         """The barometer is back after its failsafe: restart the filter on it, keeping the climb rate."""

@@ -11,10 +11,13 @@ state over. Nothing here runs before an IMU report arrives: every golden flight 
 - The disturbance: the accelerometer measures what the thrust model does not explain, so the observer of
   :mod:`.disturbance`, which infers it from the barometer through the model, is not run while predicting from the
   IMU; the controller's feed-forward is the measured one, d = (a_m − b_a) − (T/m − g − B/m·ż), low-passed at
-  ``ALT_DOB_W``, limited to ``ALT_DOB_MAX`` and held near the ground (where the ground pushes back) as the
-  observer is. The filter needs no model correction: it predicts from the measured acceleration itself. A vehicle
-  heavier than ``VEH_MASS`` shows as d < 0 from the first thrust of the takeoff. Switching back to the model hands
-  the observer the measured value, and the other way the observer's mean.
+  ``ALT_DOB_W``, limited to ``ALT_DMEAS_MAX`` and held near the ground (where the ground pushes back) as the
+  observer is (``ALT_DOB_EN`` 0 cancels neither). Its limit is not the observer's ``ALT_DOB_MAX``: that one guards
+  against what the observer may wrongly believe, and a measurement has the IMU's health checks instead; 2 m/s²
+  would leave a 3 kg vehicle with k_u 10 % low (3.3 m/s² unexplained) short of its target. The filter needs no
+  model correction: it predicts from the measured acceleration itself. A vehicle heavier than ``VEH_MASS`` shows
+  as d < 0 from the first thrust of the takeoff. Switching back to the model hands the observer the measured
+  value, and the other way the observer's mean.
 - The IMU failing in flight (accelerometer or gyro: off, stuck, garbage, wrong) is ArduCopter's EKF failsafe
   (``FS_EKF_ACTION``'s default, land; the EKF failsafe bit): the prediction goes back to the thrust model. An
   accelerometer that failed by its own checks (silent, stuck, out of range) or a failed gyro leaves a sound
@@ -25,6 +28,7 @@ state over. Nothing here runs before an IMU report arrives: every golden flight 
 
 from __future__ import annotations
 
+from .disturbance import DisturbanceObserver
 from .estimator import AltitudeKF, EstimatorStatus
 from .events import Events
 from .hotpath import clamp
@@ -62,7 +66,7 @@ class ImuPrediction:
         return self.monitor.accel_up_mps2
 
     def configure(self, bandwidth_rps: float, limit_mps2: float) -> None:
-        """The observer's bandwidth and limit (ALT_DOB_W, ALT_DOB_MAX) for the measured disturbance."""
+        """The measured disturbance's low-pass (ALT_DOB_W, the observer's bandwidth) and limit (ALT_DMEAS_MAX)."""
         self._w_rps, self._limit_mps2 = bandwidth_rps, limit_mps2
 
     # -- the tick ------------------------------------------------------------------------------------
@@ -97,14 +101,15 @@ class ImuPrediction:
         if on_ground:
             kf.fuse_climb(0.0, ZV_VAR_M2S2)
         elif baro is not None:
-            self.monitor.innovation(baro.test_ratio, dt_s, kf.x3)
+            self.monitor.innovation(baro, dt_s, kf.x3)
 
-    def handed_over(self, old: AltitudeKF | ImuAltitudeKF, dob) -> None:
-        """The estimation part replaced the filter ``old``: keep what the next switch hands back."""
+    def handed_over(self, old: AltitudeKF | ImuAltitudeKF, dob: DisturbanceObserver | None, trusted: bool) -> None:
+        """The estimation part replaced the filter ``old``: keep what the next switch hands back. The observer starts
+        from the measured disturbance, or from nothing when the accelerometer was not ``trusted``."""
         if isinstance(old, ImuAltitudeKF):
-            self.accel_bias_mps2 = old.x3
+            self.accel_bias_mps2 = old.x3 if trusted else 0.0
             if dob is not None:
-                dob.resume(self.d_mps2)
+                dob.resume(self.d_mps2 if trusted else 0.0)
         elif dob is not None:
             self.d_mps2 = dob.mean_mps2
 
@@ -124,6 +129,12 @@ class ImuPrediction:
 
     def disturbance_reset(self) -> None:
         self.d_mps2 = 0.0
+
+    def shift(self, delta_mps2: float) -> None:
+        """The thrust the core reports now explains ``delta_mps2`` less (a learnt hover throttle): the measured
+        disturbance takes it over at once, as the observer's does."""
+        lim = self._limit_mps2
+        self.d_mps2 = clamp(self.d_mps2 + delta_mps2, -lim, lim)
 
     # -- status --------------------------------------------------------------------------------------
     def health(self, time_s: float, kf: AltitudeKF | ImuAltitudeKF) -> ImuHealth:

@@ -231,6 +231,9 @@ PARAMS: tuple[ParamSpec, ...] = (
     ),
     _p("KF_ACC_NSE", 0.35, "m/s^2", 0.01, 1.0, "Accelerometer noise of the IMU filter (EKF3's EK3_ACC_P_NSE)"),
     _p("KF_ABIAS_NSE", 0.02, "m/s^3", 1e-5, 0.05, "Accelerometer bias random walk (EKF3's EK3_ABIAS_P_NSE)"),
+    # Measured, the disturbance needs no guard against the observer's beliefs: the limit covers a 2-3 kg vehicle with
+    # k_u off by 10 % (3.3 m/s^2) and a 3 N gust on it (1.5 m/s^2).
+    _p("ALT_DMEAS_MAX", 5.0, "m/s^2", 0.0, 8.0, "Largest measured disturbance (predicting from the IMU) cancelled"),
 )
 
 PARAM_INDEX: dict[str, int] = {spec.name: i for i, spec in enumerate(PARAMS)}
