@@ -17,7 +17,8 @@ state over. Nothing here runs before an IMU report arrives: every golden flight 
   would leave a 3 kg vehicle with k_u 10 % low (3.3 m/s² unexplained) short of its target. The filter needs no
   model correction: it predicts from the measured acceleration itself. A vehicle heavier than ``VEH_MASS`` shows
   as d < 0 from the first thrust of the takeoff. Switching back to the model hands the observer the measured
-  value, and the other way the observer's mean.
+  value (from ``D_TRUSTED_S`` before, when the accelerometer was found wrong: it was measuring wrong since), and the
+  other way the observer's mean.
 - The IMU failing in flight (accelerometer or gyro: off, stuck, garbage, wrong) is ArduCopter's EKF failsafe
   (``FS_EKF_ACTION``'s default, land; the EKF failsafe bit): the prediction goes back to the thrust model. An
   accelerometer that failed by its own checks (silent, stuck, out of range) or a failed gyro leaves a sound
@@ -27,6 +28,8 @@ state over. Nothing here runs before an IMU report arrives: every golden flight 
 """
 
 from __future__ import annotations
+
+from collections import deque
 
 from .disturbance import DisturbanceObserver
 from .estimator import AltitudeKF, EstimatorStatus
@@ -41,6 +44,7 @@ KEEP, TO_IMU, TO_MODEL, GIVE_UP = range(4)  # what tick() asks of the filter (GI
 ZV_VAR_M2S2 = 0.01  # the zero-velocity measurement's variance on the ground ((0.1 m/s)²)
 BIAS_STEP_MPS2 = 0.005  # the status record's bias is refreshed when it moved this much (telemetry resolution)
 NO_IMU = ImuHealth()
+D_EVERY_S, D_TRUSTED_S = 0.1, 1.5  # the measured disturbance kept every D_EVERY_S, for D_TRUSTED_S
 
 
 class ImuPrediction:
@@ -54,6 +58,8 @@ class ImuPrediction:
         self.accel_bias_mps2 = 0.0  # the IMU filter's last accelerometer bias (kept across a switch)
         self.d_mps2 = 0.0  # the measured disturbance, filtered
         self._w_rps, self._limit_mps2 = 3.0, 2.0
+        self._d_hist: deque[float] = deque(maxlen=round(D_TRUSTED_S / D_EVERY_S))
+        self._d_since_s = 0.0
         self._was_on_ground = True
         self._health: ImuHealth = NO_IMU
 
@@ -109,7 +115,7 @@ class ImuPrediction:
         if isinstance(old, ImuAltitudeKF):
             self.accel_bias_mps2 = old.x3 if trusted else 0.0
             if dob is not None:
-                dob.resume(self.d_mps2 if trusted else 0.0)
+                dob.resume(self.d_mps2 if trusted or not self._d_hist else self._d_hist[0])
         elif dob is not None:
             self.d_mps2 = dob.mean_mps2
 
@@ -125,10 +131,15 @@ class ImuPrediction:
             k = min(self._w_rps * dt_s, 1.0)
             lim = self._limit_mps2
             self.d_mps2 = clamp(self.d_mps2 + (d - self.d_mps2) * k, -lim, lim)
+        self._d_since_s += dt_s
+        if self._d_since_s >= D_EVERY_S:
+            self._d_since_s = 0.0
+            self._d_hist.append(self.d_mps2)
         return self.d_mps2
 
     def disturbance_reset(self) -> None:
         self.d_mps2 = 0.0
+        self._d_hist.clear()
 
     def shift(self, delta_mps2: float) -> None:
         """The thrust the core reports now explains ``delta_mps2`` less (a learnt hover throttle): the measured

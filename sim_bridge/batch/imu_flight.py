@@ -49,7 +49,7 @@ def fly(mass_kg: float = 2.5, ku_n: float = 30.0, drag_nspm: float = 0.5, gust_n
             end = min(end, loop.k + round(HOLD_S / loop.dt_s))
         if failed_at_k is not None and not loop.core.armed:
             break
-    step_end_k = loop.k
+    step_end_k = loop.k if failed_at_k is None else min(failed_at_k, loop.k)
     if loop.core.armed and loop.core.mode.name != "LAND":
         loop.core.land()
     end = loop.k + round(LAND_TIMEOUT_S / loop.dt_s)
@@ -65,6 +65,7 @@ def fly(mass_kg: float = 2.5, ku_n: float = 30.0, drag_nspm: float = 0.5, gust_n
     m["passed"] = bool(rec.landed_disarmed) and all(m.get(k) is not None and m[k] <= v for k, v in CRITERIA.items())
     m["imu"] = loop.core.status().imu._asdict()
     m["max_descent_mps"] = float(-np.min(tr["climb"]))
+    m["lowest_before_land_m"] = float(np.min(tr["alt"][step_end_k : step_end_k + round(3.0 / loop.dt_s)]))
     return m
 
 
