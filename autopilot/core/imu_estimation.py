@@ -41,6 +41,7 @@ from .model import VehicleModel
 from .records import ImuHealth, ImuSample, Severity
 
 KEEP, TO_IMU, TO_MODEL, GIVE_UP = range(4)  # what tick() asks of the filter (GIVE_UP: to the model, reset to baro)
+TOUCHDOWN_M = 1.0  # below this the innovations do not judge the accelerometer (a touchdown's stop, ground effect)
 ZV_VAR_M2S2 = 0.01  # the zero-velocity measurement's variance on the ground ((0.1 m/s)²)
 BIAS_STEP_MPS2 = 0.005  # the status record's bias is refreshed when it moved this much (telemetry resolution)
 NO_IMU = ImuHealth()
@@ -103,10 +104,11 @@ class ImuPrediction:
 
     def fused(self, kf: ImuAltitudeKF, baro: EstimatorStatus | None, dt_s: float, on_ground: bool) -> None:
         """After the IMU filter's barometer fusion: zero velocity on the ground; in the air the innovations judge the
-        accelerometer."""
+        accelerometer, but not within ``TOUCHDOWN_M`` of the ground, where a touchdown stops the vehicle between two
+        samples and the barometer reads the ground effect (ArduCopter tells EKF3 a touchdown is expected there)."""
         if on_ground:
             kf.fuse_climb(0.0, ZV_VAR_M2S2)
-        elif baro is not None:
+        elif baro is not None and kf.x0 > TOUCHDOWN_M:
             self.monitor.innovation(baro, dt_s, kf.x3)
 
     def handed_over(self, old: AltitudeKF | ImuAltitudeKF, dob: DisturbanceObserver | None, trusted: bool) -> None:

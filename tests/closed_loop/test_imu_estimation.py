@@ -91,6 +91,8 @@ def test_zero_velocity_on_the_ground_stops_the_climb_estimate_creeping():
         loop.arm_and_takeoff(5.0)
         loop.run_for(15.0)
         creep[name] = _land_and_watch(loop)
+        texts = [t for _, t in loop.core.drain_events()]
+        assert not any("EKF Failsafe" in t for t in texts), (name, texts)  # a touchdown is no IMU failure
     assert creep["imu"] < 0.02, creep
     assert creep["model"] > 2 * creep["imu"], creep
 
