@@ -5,8 +5,7 @@ import math
 import pytest
 
 from autopilot.core.estimator import EstimatorStatus
-from autopilot.core.imu_health import (ACC_BIAS_MAX, BAD_SAMPLES, IMU_TIMEOUT_S, INNOV_MEAN_M, STUCK_S,
-                                       ImuMonitor)  # fmt: skip
+from autopilot.core.imu_health import ACC_BIAS_MAX, BAD_SAMPLES, IMU_TIMEOUT_S, INNOV_MEAN_M, STUCK_S, ImuMonitor
 from autopilot.core.model import GRAVITY_MPS2
 from autopilot.core.records import IMU_ACCEL_BITS, IMU_GYRO_BITS, ImuSample
 
