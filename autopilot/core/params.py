@@ -218,6 +218,22 @@ PARAMS: tuple[ParamSpec, ...] = (
         "At most this many .bin logs kept (ArduPilot's): oldest deleted first",
         integer=True,
     ),
+    # The filter predicting from the accelerometer (autopilot/core/imu_filter.py, docs/imu.md): EKF3's noise
+    # parameters EK3_ACC_P_NSE and EK3_ABIAS_P_NSE, their defaults and units.
+    _p(
+        "ALT_PRED_SRC",
+        1,
+        "",
+        0,
+        1,
+        "Filter prediction: 1 the accelerometer while it is healthy (else the model); 0 the paper's thrust model",
+        integer=True,
+    ),
+    _p("KF_ACC_NSE", 0.35, "m/s^2", 0.01, 1.0, "Accelerometer noise of the IMU filter (EKF3's EK3_ACC_P_NSE)"),
+    _p("KF_ABIAS_NSE", 0.02, "m/s^3", 1e-5, 0.05, "Accelerometer bias random walk (EKF3's EK3_ABIAS_P_NSE)"),
+    # Measured, the disturbance needs no guard against the observer's beliefs: the limit covers a 2-3 kg vehicle with
+    # k_u off by 10 % (3.3 m/s^2) and a 3 N gust on it (1.5 m/s^2).
+    _p("ALT_DMEAS_MAX", 5.0, "m/s^2", 0.0, 8.0, "Largest measured disturbance (predicting from the IMU) cancelled"),
     # The hover throttle learnt in flight (autopilot/core/hover.py): ArduCopter's names, values and range. Here the
     # hover throttle is the hover command as a fraction of the output range, u_hover / u_max, u_max = sqrt(T_max/k_u);
     # the model's is 1/sqrt(THR_MAX_G) (VEH_MASS and VEH_KU cancel: 0.5774 with the defaults), which 0 stands for.
