@@ -280,8 +280,13 @@ class Estimation:
         return dob.update(baro_alt_m, thrust_n, dt_s)
 
     def disturbance_shift(self, delta_mps2: float) -> None:
-        """The thrust the core reports now explains ``delta_mps2`` less (see .hover): the observer takes it over."""
-        if self.dob is not None:
+        """The thrust the core reports now explains ``delta_mps2`` less (see .hover): what the controller cancels, the
+        measured disturbance or the observer's, takes it over."""
+        if self.dob is None:
+            return
+        if isinstance(self.kf, ImuAltitudeKF):
+            self.imu.shift(delta_mps2)
+        else:
             self.dob.shift(delta_mps2)
 
     def disturbance_reset(self) -> None:

@@ -6,8 +6,7 @@ clock. :class:`FlightCore` owns its parts and calls them in order each tick (doc
     RTL :mod:`.rtl`, AUTO :mod:`.auto`) -> position control (:mod:`.pos_control`: reference, PID) -> outputs
 
 A part that asks for more (a mode change, a disarm) returns it and the core carries it out; no part reads another's
-members (the core reads what its parts publish). Commands return a :class:`CommandResult` (refusals say why);
-events (for STATUSTEXT) are queued.
+members (the core reads what its parts publish). Commands return a :class:`CommandResult`; events are queued.
 """
 
 from __future__ import annotations
@@ -208,8 +207,8 @@ class FlightCore:
         if current.runs:
             self._then(current.run(est, landed.state, self.armed, dt_s, home))
         state = landed.state
-        if inp.imu is not None or self.hover.active:  # the hover throttle, learnt in a steady hover (see .hover)
-            self.hover.update(inp, self.flying, self._modes.current.manual_throttle, self.u, self._tick[0], est, dt_s)
+        if estimation.imu.on or self.hover.active:  # the hover throttle, learnt in a steady hover (see .hover)
+            self.hover.update(estimation.imu, self.flying, current.manual_throttle, self.u, self._tick[0], est, dt_s)
         if not self.armed or state == ON_GROUND:
             setpoint, terms = GROUND_SETPOINT, None
             self.u = pos.u_spin_arm if self.armed else 0.0

@@ -26,10 +26,10 @@ during manoeuvres too; ArduCopter's filter needs nothing but the command and a s
 condition: it learns only once the vehicle has been above 1 m since it left the ground (PX4's "in air"), so a
 takeoff that has not lifted off (TAKEOFF, the reference at its target, the vehicle still down) teaches nothing.
 
-It learns, and its value is used, only while the estimator predicts from the accelerometer. With the paper's model
-predicting, the disturbance observer already covers a wrong mass or k_u (it is told the model's thrust); learning
-too would count the error twice, and the paper's flights stay the paper's. Until the estimator reports whether it
-predicts from the accelerometer (``predicting``), an accelerometer sample within ``IMU_TIMEOUT_S`` stands for it.
+It learns, and its value is used, only while the estimator predicts from the accelerometer (``ALT_PRED_SRC`` 1 and
+the IMU usable: :mod:`.imu_estimation`). With the paper's model predicting, the disturbance observer already covers a
+wrong mass or k_u; learning too would count the error twice, and the paper's flights stay the paper's. The
+acceleration it judges a steady hover by is the one the estimator's IMU monitor accepted last.
 
 ``MOT_HOVER_LEARN`` 2 saves the learnt value at disarm (ArduCopter's ``save_params_on_disarm``) through the parameter
 table, which the shell persists as it does a PARAM_SET; 1 learns for this run only; 0 uses ``MOT_THST_HOVER`` as it
@@ -42,13 +42,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import Protocol
 
 from .controller import Setpoint
 from .estimator import Estimate
 from .hotpath import clamp
 from .model import VehicleModel
 from .params import ParamSet
-from .records import CoreInputs
 
 HOVER_TC_S = 10.0  # AP_MOTORS_THST_HOVER_TC
 HOVER_MIN, HOVER_MAX = 0.125, 0.6875  # AP_MOTORS_THST_HOVER_MIN, _MAX
@@ -58,16 +58,27 @@ ACCEL_MAX_MPS2 = 1.0  # the measured vertical acceleration, low-passed, under th
 ACCEL_TC_S = 0.2  # the low-pass's time constant (the accelerometer's noise and vibration are not motion)
 # The mapping (and the observer) follow the learnt value in steps of this fraction (0.02 % of thrust), not every tick.
 MAP_STEP = 1e-4
-IMU_TIMEOUT_S = 0.1  # an accelerometer sample this recent: predicting from it (until the estimator says so)
-ACCEL_Z_BIT = 0b100  # ImuSample.fields: zacc is fresh (HIL_SENSOR's fields_updated bit 2)
 LEARN_OFF, LEARN, LEARN_AND_SAVE = 0, 1, 2  # MOT_HOVER_LEARN (ArduCopter's HoverLearn)
 
 
+class ImuView(Protocol):
+    """What it reads of the estimator's IMU (``Estimation.imu``, a
+    :class:`~autopilot.core.imu_estimation.ImuPrediction`): whether the filter predicts from the accelerometer, and
+    the vertical acceleration last accepted (m/s², up; NaN before one)."""
+
+    on: bool
+
+    @property
+    def accel_up_mps2(self) -> float: ...
+
+
 class HoverThrottle:
-    """``update(...)`` once a tick while an IMU reports or the learnt value is in use; ``disarmed()`` at disarm. It
-    tells the controller the ratio to map with through ``use_ratio`` (the position controller's ``use_hover``) and
+    """``update(...)`` once a tick while the estimator predicts from the IMU or the learnt value is in use,
+    ``disarmed()`` at disarm. It tells the controller the ratio to map with through ``use_ratio`` (the position
+    controller's ``use_hover``) and what to take over through ``shift`` (the estimation's ``disturbance_shift``), and
     re-reads MOT_* itself when the table changes. ``throttle`` is the hover throttle (fraction of u_max), ``active``
-    whether it is in use (else the model's: ``ratio`` 1.0), ``learnt`` whether it has learnt since it was set."""
+    whether it is in use (else the model's: ``ratio`` 1.0), ``learnt`` whether it has learnt since it was set or
+    saved."""
 
     def __init__(self, params: ParamSet, use_ratio: Callable[[float], None], shift: Callable[[float], None]) -> None:
         self._params, self._use_ratio, self._shift = params, use_ratio, shift
@@ -80,7 +91,6 @@ class HoverThrottle:
         self.throttle = self._model_throttle = self._u_max = self._g = self._k_per_kg = 1.0
         self.accel_mps2 = 0.0  # the measured vertical acceleration (up), low-passed
         self._airborne = False  # above AIRBORNE_M since the vehicle was last on the ground
-        self._accel_time_s = -math.inf
         self.configure(0.0)
 
     def configure(self, u: float) -> None:
@@ -109,25 +119,19 @@ class HoverThrottle:
         if u and ratio != old:
             self._shift(self._k_per_kg * u * u * (old * old - ratio * ratio))
 
-    def update(self, inp: CoreInputs, flying: bool, manual_throttle: bool, u: float, setpoint: Setpoint,
-               est: Estimate, dt_s: float, predicting: bool | None = None) -> None:  # fmt: skip
-        """One tick: its inputs (the IMU report), whether the vehicle is armed and not landed, whether the mode flies
-        the pilot's throttle, the command ``u`` applied over the last interval and the ``setpoint`` it answered, the
-        estimate; ``predicting``: the estimator predicts from the accelerometer (None: an accelerometer sample within
-        IMU_TIMEOUT_S stands for it)."""
+    def update(self, imu: ImuView, flying: bool, manual_throttle: bool, u: float, setpoint: Setpoint, est: Estimate,
+               dt_s: float) -> None:  # fmt: skip
+        """One tick while the estimator hears an IMU (or the learnt value is in use): the estimator's IMU, whether the
+        vehicle is armed and not landed, whether the mode flies the pilot's throttle, the command ``u`` applied over
+        the last interval and the ``setpoint`` it answered, the estimate."""
         # Every tick with an IMU runs this: members read more than once are bound to locals.
         if self._params.version != self._version:
             self.configure(u)
-        imu, time_s = inp.imu, inp.time_s
-        if imu is not None and imu.fields & ACCEL_Z_BIT and (zacc := imu.zacc) - zacc == 0.0:  # finite
-            self._accel_time_s = time_s
+        accel = self.accel_mps2
+        if (a := imu.accel_up_mps2) == a:  # NaN before the first good sample
             k = dt_s / ACCEL_TC_S
-            # FRD specific force: a level airframe at rest reads zacc = -g.
-            accel = self.accel_mps2
-            accel = self.accel_mps2 = accel + (-zacc - self._g - accel) * (k if k < 1.0 else 1.0)
-        else:
-            accel = self.accel_mps2
-        active = time_s - self._accel_time_s <= IMU_TIMEOUT_S if predicting is None else predicting
+            accel = self.accel_mps2 = accel + (a - accel) * (k if k < 1.0 else 1.0)
+        active = imu.on
         if active != self.active:
             self.active = active
             self._use(u)

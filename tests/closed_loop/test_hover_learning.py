@@ -61,19 +61,21 @@ def test_the_first_flight_learns_the_true_hover_throttle_and_saves_it_at_disarm(
 
 def test_the_second_flight_takes_off_and_holds_on_the_learnt_value(flights):
     first, _, second = flights
-    # The first takeoff, on the model's hover throttle, trails the reference by 1.24 m until the disturbance observer
-    # has caught up; the second follows it within 0.12 m (RMS 0.28 m and 0.029 m).
+    # The first takeoff, on the model's hover throttle, trails the reference by 0.30 m until the measured disturbance
+    # has caught up; the second follows it within 0.035 m (RMS 0.060 m and 0.015 m).
     assert second["max_m"] < 0.25 * first["max_m"]
     assert second["rms_m"] < 0.25 * first["rms_m"]
     assert second["throttle"] == pytest.approx(TRUE_HOVER, rel=0.002)
 
 
-def test_learning_hands_over_to_the_observer_without_costing_the_hold():
-    """While it learns, the disturbance observer gives up what the learnt thrust explains (no step, no lag): the
-    first flight holds as closely as the same flight without an IMU, which learns nothing and saves nothing."""
+def test_learning_hands_over_to_the_disturbance_without_costing_the_hold():
+    """While it learns, what the controller cancels (the measured disturbance) gives up what the learnt thrust
+    explains, at once: the first flight holds as closely as the same flight with learning off. Without an IMU nothing
+    is learnt and nothing saved."""
+    off = fly(ParamSet({"MOT_HOVER_LEARN": 0}))
+    learning = fly(ParamSet())
+    assert learning["hold_rms_m"] < 1.2 * off["hold_rms_m"]
     params = ParamSet()
     without = fly(params, imu=False)
     assert params.as_dict() == ParamSet().as_dict() and params.drain_saved() == []
     assert without["throttle"] == 1.0 / math.sqrt(3.0)
-    learning = fly(ParamSet())
-    assert learning["hold_rms_m"] < 1.5 * without["hold_rms_m"]

@@ -12,7 +12,6 @@ from autopilot.core.estimator import Estimate
 from autopilot.core.hover import HOVER_MAX, HOVER_MIN, HOVER_TC_S, HoverThrottle
 from autopilot.core.model import GRAVITY_MPS2, VehicleModel
 from autopilot.core.params import ParamSet, as_real32
-from autopilot.core.records import CoreInputs, ImuSample
 from autopilot.shell.param_service import ParamStore
 
 from .param_rig import Link
@@ -29,9 +28,11 @@ def true_hover_throttle(mass_kg: float) -> float:
     return math.sqrt(mass_kg * GRAVITY_MPS2 / MODEL.thrust_coeff_n) / MODEL.u_max
 
 
-def imu(time_s: float, accel_up_mps2: float = 0.0, fields: int = 0b111111111) -> ImuSample:
-    nan = math.nan
-    return ImuSample(time_s, 0.0, 0.0, -(accel_up_mps2 + GRAVITY_MPS2), 0.0, 0.0, 0.0, nan, nan, nan, fields)
+class Imu:
+    """The estimator's IMU as the part reads it: predicting from it (``on``), the last accepted acceleration."""
+
+    def __init__(self) -> None:
+        self.on, self.accel_up_mps2 = False, math.nan
 
 
 class Rig:
@@ -42,17 +43,18 @@ class Rig:
         self.ratios: list[float] = []
         self.shifts: list[float] = []
         self.hover = HoverThrottle(self.params, self.ratios.append, self.shifts.append)
-        self.time_s = 0.0
+        self.imu = Imu()
 
     def fly(self, seconds: float, u: float, flying: bool = True, setpoint: Setpoint = HOLD, climb_mps: float = 0.0,
-            accel_mps2: float = 0.0, manual: bool = False, with_imu: bool = True, noise: float = 0.0,
-            predicting: bool | None = None, alt_m: float | None = None) -> None:  # fmt: skip
+            accel_mps2: float = 0.0, manual: bool = False, predicting: bool = True, noise: float = 0.0,
+            alt_m: float | None = None) -> None:  # fmt: skip
         rng = np.random.default_rng(5)
         est = Estimate(setpoint.alt_m if alt_m is None else alt_m, climb_mps, 0.01, 0.01, True)
+        imu = self.imu
+        imu.on = predicting
         for _ in range(round(seconds / DT_S)):
-            self.time_s += DT_S
-            sample = imu(self.time_s, accel_mps2 + noise * float(rng.standard_normal())) if with_imu else None
-            self.hover.update(CoreInputs(self.time_s, imu=sample), flying, manual, u, setpoint, est, DT_S, predicting)
+            imu.accel_up_mps2 = accel_mps2 + noise * float(rng.standard_normal())
+            self.hover.update(imu, flying, manual, u, setpoint, est, DT_S)
 
 
 @pytest.mark.parametrize("mass_kg", [2.9, 2.1])
@@ -81,8 +83,7 @@ def test_converges_to_the_true_hover_throttle_with_arducopters_time_constant(mas
         dict(setpoint=Setpoint(10.0, climb_mps=0.5)),  # a climb asked for
         dict(accel_mps2=1.5),  # accelerating: the command is not the hover command
         dict(manual=True),  # a mode flying the pilot's throttle
-        dict(with_imu=False),  # the estimator does not predict from an accelerometer
-        dict(predicting=False),
+        dict(predicting=False),  # the estimator does not predict from the accelerometer (the paper's model does)
     ],
     ids=lambda c: ",".join(f"{k}={v}" for k, v in c.items()),
 )
@@ -109,7 +110,7 @@ def test_the_model_maps_exactly_as_the_model_and_only_while_predicting_from_the_
     assert rig.hover.ratio == 1.0  # no IMU: the model's mapping, whatever the parameter
     rig.fly(0.05, 1.0, flying=False)
     assert rig.hover.ratio == pytest.approx((1.0 / math.sqrt(3.0)) / as_real32(0.65))
-    rig.fly(0.5, 1.0, flying=False, with_imu=False)  # the accelerometer gone: back to the model
+    rig.fly(0.5, 1.0, flying=False, predicting=False)  # the model predicting again: the model's mapping
     assert rig.hover.ratio == 1.0
     rig.params.set("MOT_THST_HOVER", 0.0)  # 0: the model's hover throttle, exactly
     rig.fly(0.05, 1.0, flying=False)
