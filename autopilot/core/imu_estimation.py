@@ -29,6 +29,7 @@ state over. Nothing here runs before an IMU report arrives: every golden flight 
 
 from __future__ import annotations
 
+import math
 from collections import deque
 
 from .disturbance import DisturbanceObserver
@@ -43,6 +44,7 @@ from .records import ImuHealth, ImuSample, Severity
 KEEP, TO_IMU, TO_MODEL, GIVE_UP = range(4)  # what tick() asks of the filter (GIVE_UP: to the model, reset to baro)
 TOUCHDOWN_M = 1.0  # below this the innovations do not judge the accelerometer (a touchdown's stop, ground effect)
 ZV_VAR_M2S2 = 0.01  # the zero-velocity measurement's variance on the ground ((0.1 m/s)²)
+HEALTH_EVERY_S = 0.05  # the status record's IMU part is looked at this often (telemetry sends it at a few hertz)
 BIAS_STEP_MPS2 = 0.005  # the status record's bias is refreshed when it moved this much (telemetry resolution)
 NO_IMU = ImuHealth()
 D_EVERY_S, D_TRUSTED_S = 0.1, 1.5  # the measured disturbance kept every D_EVERY_S, for D_TRUSTED_S
@@ -63,6 +65,7 @@ class ImuPrediction:
         self._d_since_s = 0.0
         self._was_on_ground = True
         self._health: ImuHealth = NO_IMU
+        self._health_due_s = -math.inf
 
     @property
     def heard(self) -> bool:
@@ -151,9 +154,13 @@ class ImuPrediction:
 
     # -- status --------------------------------------------------------------------------------------
     def health(self, time_s: float, kf: AltitudeKF | ImuAltitudeKF) -> ImuHealth:
-        """The status record's IMU part (rebuilt when a flag changed or the bias moved by ``BIAS_STEP_MPS2``)."""
+        """The status record's IMU part: looked at every ``HEALTH_EVERY_S`` (and when the prediction switches), rebuilt
+        when a flag changed or the bias moved by ``BIAS_STEP_MPS2`` (the status record is rebuilt with it)."""
         if not self.monitor.heard:
             return NO_IMU
+        if time_s < self._health_due_s and self._health.predicting_from_imu == self.on:
+            return self._health
+        self._health_due_s = time_s + HEALTH_EVERY_S
         bias = kf.x3 if isinstance(kf, ImuAltitudeKF) else self.accel_bias_mps2
         h = self._health
         flags = self.monitor.health(time_s, self.on, h.accel_bias_mps2)  # with the record's bias: equal unless a flag

@@ -8,8 +8,10 @@ each barometer fusion of the IMU-predicting filter. A sensor is
 - present once a report carried its ``fields`` bits (HIL_SENSOR's ``fields_updated``);
 - healthy while its last good sample is within ``IMU_TIMEOUT_S`` (OFF: the sensor stops publishing), a sample being
   good when finite and plausible, ``BAD_SAMPLES`` bad ones in a row failing it (GARBAGE): each axis inside the
-  sensor's range, the accelerometer's specific force under ``ACCEL_NORM_MAX`` (twice the thrust limit's 3 g), the
-  gyro's rate changing by less than ``GYRO_JUMP_RPS`` from one sample to the next;
+  sensor's range, the accelerometer's specific force under ``ACCEL_NORM_MAX`` (twice the thrust limit's 3 g, well
+  inside a ±16 g sensor's range), the gyro's rate changing by less than ``GYRO_JUMP_RPS`` from one judged sample to
+  the next (the gyro and the magnetometer are judged on every ``OTHERS_EVERY``-th report: the filter does not
+  predict from them);
 - stuck (STUCK, or an axis clipped for good) when its three axes repeat exactly for ``STUCK_S`` in flight, judged
   only for a sensor that has varied since it was heard (a noise-free sensor cannot be told from a stuck one; PX4's
   DataValidator counts repeats the same way);
@@ -34,11 +36,12 @@ from .records import IMU_ACCEL_BITS, IMU_GYRO_BITS, IMU_MAG_BITS, ImuHealth, Imu
 
 IMU_TIMEOUT_S = 0.1  # no good sample for this long: not healthy
 BAD_SAMPLES = 5  # this many bad samples in a row: not healthy
+OTHERS_EVERY = 4  # the gyro and the magnetometer are judged on every 4th report
 STUCK_S = 0.5  # the three axes exactly repeated this long in flight: stuck
-ACCEL_RANGE_MPS2 = 16.0 * 9.80665  # a ±16 g accelerometer: beyond it a reading is garbage
 ACCEL_NORM_MAX = 6.0 * 9.80665  # a specific force this large is not this vehicle's (its thrust limit is 3 g)
+ACCEL_NORM2 = ACCEL_NORM_MAX * ACCEL_NORM_MAX
 GYRO_RANGE_RPS = math.radians(2000.0)  # a ±2000 °/s gyro
-GYRO_JUMP_RPS = 10.0  # a rate change this large between two samples is no airframe's
+GYRO_JUMP_RPS = 10.0  # a rate change this large between two judged samples is no airframe's
 MAG_RANGE_GAUSS = 4.0
 INNOV_TAU_S = 0.3  # the baro innovations' average, over about this long (a 0.3 m barometer's: 0.04 m sigma)
 INNOV_MEAN_M = 0.3  # ... beyond this: the accelerometer is inconsistent with the barometer
@@ -49,37 +52,37 @@ LEVEL_MPS2 = 1.0  # the accelerometer's horizontal axes (averaged) under this: t
 
 
 class _Sensor:
-    """One sensor's bookkeeping: heard, its last good sample's time and values, repeats, bad samples in a row."""
+    """One sensor's bookkeeping: heard, its last good sample's time and a key of its values (for repeats), bad
+    samples in a row. The caller judges a sample's plausibility (every tick pays for it: written out there)."""
 
-    def __init__(self, name: str, range_max: float, plausible) -> None:
-        self.name, self.range_max, self._plausible = name, range_max, plausible
+    def __init__(self, name: str) -> None:
+        self.name = name
         self.present = False
         self.good_s = -math.inf
-        self.values: tuple[float, float, float] | None = None
+        self.key = math.nan  # a sum of the last good sample's values, weighted: equal when the sample repeats
         self.varied = False
         self.same_s = 0.0
         self.bad = 0
         self.fault = ""  # why it is failed now ("" healthy by its own checks)
 
-    def add(self, v: tuple[float, float, float], time_s: float, dt_s: float, flying: bool) -> bool:
-        """One reported sample: True if it is good (finite, in range, not stuck)."""
+    def add(self, ok: bool, key: float, time_s: float, dt_s: float, flying: bool) -> bool:
+        """One reported sample, plausible (``ok``) or not: True if it is good (plausible and not stuck)."""
         self.present = True
-        lim = self.range_max
-        if not (all(math.isfinite(c) and abs(c) <= lim for c in v) and self._plausible(v, self.values)):
+        if not ok:
             self.bad += 1
             if self.bad >= BAD_SAMPLES:
                 self.fault = "bad data"
             return False
         self.bad = 0
-        if v == self.values:
+        if key == self.key:
             self.same_s += dt_s
             if flying and self.varied and self.same_s >= STUCK_S:
                 self.fault = "stuck"
                 return False
         else:
-            self.varied = self.varied or self.values is not None
+            self.varied = self.varied or self.key == self.key  # not NaN: a sample before this one
             self.same_s = 0.0
-            self.values = v
+            self.key = key
         self.good_s = time_s
         self.fault = ""
         return True
@@ -91,26 +94,15 @@ class _Sensor:
         return self.fault or ("no data" if time_s - self.good_s > IMU_TIMEOUT_S else "")
 
 
-def _accel_plausible(v: tuple[float, float, float], _last) -> bool:
-    return v[0] * v[0] + v[1] * v[1] + v[2] * v[2] <= ACCEL_NORM_MAX * ACCEL_NORM_MAX
-
-
-def _gyro_plausible(v: tuple[float, float, float], last: tuple[float, float, float] | None) -> bool:
-    return last is None or max(abs(v[0] - last[0]), abs(v[1] - last[1]), abs(v[2] - last[2])) <= GYRO_JUMP_RPS
-
-
-def _any(_v, _last) -> bool:
-    return True
-
-
 class ImuMonitor:
     """Publishes :attr:`accel_up_mps2` (the last good vertical acceleration, up: −zacc − g; NaN before one)."""
 
     def __init__(self, gravity_mps2: float) -> None:
         self._g = gravity_mps2
-        self.accel = _Sensor("accel", ACCEL_RANGE_MPS2, _accel_plausible)
-        self.gyro = _Sensor("gyro", GYRO_RANGE_RPS, _gyro_plausible)
-        self.mag = _Sensor("mag", MAG_RANGE_GAUSS, _any)
+        self.accel, self.gyro, self.mag = _Sensor("accel"), _Sensor("gyro"), _Sensor("mag")
+        self._last_gyro = (0.0, 0.0, 0.0)
+        self._n = 0  # reports heard
+        self._others_s = 0.0  # the time the gyro and magnetometer were last judged
         self.accel_up_mps2 = math.nan
         self.heard = False  # any report ever: the core's tick looks here only then
         self._last_s = -math.inf
@@ -121,29 +113,51 @@ class ImuMonitor:
         self.gyro_wrong = False
 
     def add(self, s: ImuSample, time_s: float, flying: bool) -> None:
-        dt = time_s - self._last_s if math.isfinite(self._last_s) else 0.0
+        """One report. Every tick with an IMU runs it: the plausibility checks are written out (a comparison chain
+        is False for NaN, and a norm over the limit is out of every axis's range too)."""
+        dt = time_s - self._last_s if self.heard else 0.0
         self._last_s, self.heard = time_s, True
         f = s.fields
-        if f & IMU_ACCEL_BITS and self.accel.add((s.xacc, s.yacc, s.zacc), time_s, dt, flying):
-            self.accel_up_mps2 = -s.zacc - self._g
-            k = min(dt / GYRO_MEAN_S, 1.0)
-            lv = self._level
-            lv[0] += (s.xacc - lv[0]) * k
-            lv[1] += (s.yacc - lv[1]) * k
-        if f & IMU_GYRO_BITS and self.gyro.add((s.xgyro, s.ygyro, s.zgyro), time_s, dt, flying):
-            self._gyro_still(s, dt)
-        if f & IMU_MAG_BITS:
-            self.mag.add((s.xmag, s.ymag, s.zmag), time_s, dt, False)
+        k = dt / GYRO_MEAN_S if dt < GYRO_MEAN_S else 1.0
+        n = self._n = self._n + 1
+        if n % OTHERS_EVERY == 1:  # the first report, then every OTHERS_EVERY-th
+            self._others(s, f, time_s, flying)
+        if f & IMU_ACCEL_BITS:
+            x, y, z = s.xacc, s.yacc, s.zacc
+            if self.accel.add(x * x + y * y + z * z <= ACCEL_NORM2, x + 3.0 * y + 7.0 * z, time_s, dt, flying):
+                self.accel_up_mps2 = -z - self._g
+                lv = self._level
+                lv[0] += (x - lv[0]) * k
+                lv[1] += (y - lv[1]) * k
 
-    def _gyro_still(self, s: ImuSample, dt_s: float) -> None:
+    def _others(self, s: ImuSample, f: int, time_s: float, flying: bool) -> None:
+        """The gyro and the magnetometer, judged on every ``OTHERS_EVERY``-th report (the filter does not predict
+        from them: their health may lag a few samples, and the tick need not pay for every one)."""
+        dt = time_s - self._others_s
+        self._others_s = time_s
+        if f & IMU_GYRO_BITS:
+            x, y, z = s.xgyro, s.ygyro, s.zgyro
+            lx, ly, lz = self._last_gyro
+            lim, jump = GYRO_RANGE_RPS, GYRO_JUMP_RPS
+            ok = -lim <= x <= lim and -lim <= y <= lim and -lim <= z <= lim
+            ok = ok and abs(x - lx) <= jump and abs(y - ly) <= jump and abs(z - lz) <= jump
+            if self.gyro.add(ok, x + 3.0 * y + 7.0 * z, time_s, dt, flying):
+                self._last_gyro = (x, y, z)
+                self._gyro_still(x, y, z, dt / GYRO_MEAN_S if dt < GYRO_MEAN_S else 1.0)
+        if f & IMU_MAG_BITS:
+            x, y, z = s.xmag, s.ymag, s.zmag
+            lim = MAG_RANGE_GAUSS
+            self.mag.add(-lim <= x <= lim and -lim <= y <= lim and -lim <= z <= lim, x + 3.0 * y + 7.0 * z, time_s,
+                         dt, False)  # fmt: skip
+
+    def _gyro_still(self, x: float, y: float, z: float, k: float) -> None:
         """A rate held while the airframe stays level is a rotation that is not happening (see the module doc)."""
-        k = min(dt_s / GYRO_MEAN_S, 1.0)
         r = self._rate
-        r[0] += (s.xgyro - r[0]) * k
-        r[1] += (s.ygyro - r[1]) * k
-        r[2] += (s.zgyro - r[2]) * k
-        level = max(abs(self._level[0]), abs(self._level[1])) < LEVEL_MPS2
-        if level and max(abs(r[0]), abs(r[1]), abs(r[2])) > GYRO_STILL_RPS:
+        r[0] += (x - r[0]) * k
+        r[1] += (y - r[1]) * k
+        r[2] += (z - r[2]) * k
+        lv = self._level
+        if max(abs(r[0]), abs(r[1]), abs(r[2])) > GYRO_STILL_RPS and max(abs(lv[0]), abs(lv[1])) < LEVEL_MPS2:
             self.gyro_wrong = True
 
     def usable(self, time_s: float) -> bool:

@@ -2,6 +2,7 @@
 
 import math
 
+import numpy as np
 import pytest
 
 from autopilot.core.estimator import EstimatorStatus
@@ -63,10 +64,12 @@ def test_garbage_fails_after_a_few_samples_and_is_never_predicted_from():
 
 
 def test_a_gyro_jumping_is_garbage():
+    """The sim's GARBAGE: uniform within the gyro's ±2000 °/s range, so only the jumps give it away."""
     mon, t = fed()
-    for k in range(BAD_SAMPLES):
-        mon.add(sample(t + k * DT, gyro=(20.0 if k % 2 else -20.0, 0.0, 0.0)), t + k * DT, True)
-    assert not mon.gyro.healthy(t + BAD_SAMPLES * DT)
+    g = np.random.default_rng(1)
+    for k in range(10 * BAD_SAMPLES):
+        mon.add(sample(t + k * DT, gyro=tuple(g.uniform(-34.0, 34.0, 3))), t + k * DT, True)
+    assert not mon.gyro.healthy(t + 10 * BAD_SAMPLES * DT) and mon.accel.healthy(t + 10 * BAD_SAMPLES * DT)
 
 
 def test_stuck_is_judged_in_flight_for_a_sensor_that_varied():
