@@ -101,11 +101,12 @@ class DisturbanceObserver:
         self._r2 = self._jump2 = 0.0  # the mean square of the residuals, over about MEAN_S, and JUMP_SIGMAS² of it
         self._learning = True
 
-    def resume(self, d_mps2: float) -> None:
+    def resume(self, d_mps2: float, climb_mps: float) -> None:
         """Take over from a measured disturbance (the IMU filter's, see .imu_estimation): forget, but start from
-        ``d_mps2``; the next barometer sample anchors the altitude."""
+        ``d_mps2`` and the filter's ``climb_mps``; the next barometer sample anchors the altitude."""
         self.reset()
         self.d_mps2 = self.mean_mps2 = clamp(d_mps2, -self.limit_mps2, self.limit_mps2)
+        self.climb_mps = climb_mps
 
     def _stop_learning(self, dt_s: float, fade: bool = True) -> float:
         """Not learning: from the mean (not a moment of noise), held or fading to zero."""

@@ -192,7 +192,7 @@ class Estimation:
                 if status.reset:
                     self._events.add(Severity.WARNING, "EKF reset to baro after rejections")
         if isinstance(kf, ImuAltitudeKF):
-            imu.fused(kf, status, dt_s, on_ground)
+            imu.fused(kf, status, baro_alt, u, dt_s, on_ground)
         sources = self._sources
         if inp.gps is not None or inp.rng is not None or time_s > sources.due_s:
             step_m += sources.fuse(kf, inp, dt_s, status, on_ground)
@@ -211,26 +211,24 @@ class Estimation:
                                            airborne, sources.status, baro.ground_amsl_m))  # fmt: skip
 
     def _imu_tick(self, inp: CoreInputs, on_ground: bool) -> float:
-        """The IMU's report into its monitor; a change of what the filter predicts from hands the state over (from a
-        failed accelerometer's suspect estimate, to the barometer: EKF3's height reset). Returns the height step."""
+        """The IMU's report into its monitor; a change of what the filter predicts from hands the state over (a wrong
+        accelerometer's estimate is rebuilt on the thrust model, see .imu_estimation). Returns the height step."""
         est = self.kf.estimate
         switch = self.imu.tick(inp.imu, inp.time_s, on_ground, self._pred_imu)
         if switch == KEEP:
             return 0.0
-        self._handover(self._new_filter(), self.kf.fused_count, self.dob, trusted=switch != GIVE_UP)
-        if switch != GIVE_UP or not (self.fresh(inp.time_s) and isfinite(self._baro_alt_m)):
-            return 0.0
+        trusted = switch != GIVE_UP
+        self._handover(self._new_filter(), self.kf.fused_count, trusted)
         kf = self.kf
-        if isinstance(kf, AltitudeKF3):
-            kf.reset(self._baro_alt_m - kf.bias_m, 0.0, kf.bias_m)
-        else:
-            kf.reset(self._baro_alt_m, 0.0)
-        kf.fused_count = 1
-        self._events.add(Severity.WARNING, "EKF reset to baro")
-        return kf.estimate.alt_m - est.alt_m
+        if not isinstance(kf, ImuAltitudeKF) and not trusted:
+            fused = kf.fused_count
+            self.imu.rebuild(kf)
+            kf.fused_count = fused
+            self._events.add(Severity.WARNING, "EKF: estimate rebuilt on the thrust model")
+        self.imu.observer_handover(self.dob, trusted, kf.estimate.climb_mps)
+        return kf.estimate.alt_m - est.alt_m if not trusted else 0.0
 
-    def _handover(self, new: AltitudeKF | ImuAltitudeKF, fused: int, dob: DisturbanceObserver | None = None,
-                  trusted: bool = True) -> None:  # fmt: skip
+    def _handover(self, new: AltitudeKF | ImuAltitudeKF, fused: int, trusted: bool = True) -> None:
         """Replace the filter by ``new``, keeping the altitude, climb, baro bias and the accelerometer's bias (the
         one the IMU filter last had), the counters and the aiding flag."""
         old = self.kf
@@ -246,7 +244,7 @@ class Estimation:
         if isinstance(new, (AltitudeKF3, ImuAltitudeKF)) and isinstance(old, (AltitudeKF3, ImuAltitudeKF)):
             new.aided = old.aided
         self.kf = new
-        self.imu.handed_over(old, dob, trusted)
+        self.imu.handed_over(old, trusted)
 
     def _recovered(self, baro_alt_m: float) -> tuple[float, float]:
         """The barometer is back after its failsafe: restart the filter on it, keeping the climb rate."""

@@ -23,8 +23,11 @@ state over. Nothing here runs before an IMU report arrives: every golden flight 
   (``FS_EKF_ACTION``'s default, land; the EKF failsafe bit): the prediction goes back to the thrust model. An
   accelerometer that failed by its own checks (silent, stuck, out of range) or a failed gyro leaves a sound
   estimate behind, which is kept; one found inconsistent with the barometer has been feeding the filter wrong
-  values, so the estimate is given up for the barometer's (EKF3's height reset: the altitude to the barometer,
-  the climb rate to zero). It stays on the model until the vehicle is on the ground with the IMU usable again.
+  values, so the estimate is given up: the model filter is rebuilt from the IMU filter's state ``D_TRUSTED_S``
+  before, predicting from the thrust applied since and fusing the barometer's samples again (EKF3 resets the
+  height to the barometer and the vertical velocity to GPS's or zero: with no GPS here, a climb rate of zero while
+  the vehicle climbs would soon look like a touchdown to the land detector). It stays on the model until the
+  vehicle is on the ground with the IMU usable again.
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ from collections import deque
 from .disturbance import DisturbanceObserver
 from .estimator import AltitudeKF, EstimatorStatus
 from .events import Events
+from .fusion import AltitudeKF3
 from .hotpath import clamp
 from .imu_filter import ImuAltitudeKF
 from .imu_health import ImuMonitor
@@ -48,6 +52,7 @@ HEALTH_EVERY_S = 0.05  # the status record's IMU part is looked at this often (t
 BIAS_STEP_MPS2 = 0.005  # the status record's bias is refreshed when it moved this much (telemetry resolution)
 NO_IMU = ImuHealth()
 D_EVERY_S, D_TRUSTED_S = 0.1, 1.5  # the measured disturbance kept every D_EVERY_S, for D_TRUSTED_S
+TICKS_KEPT = 150  # the ticks kept for a rebuild on the model (D_TRUSTED_S at the default 100 Hz)
 
 
 class ImuPrediction:
@@ -62,6 +67,7 @@ class ImuPrediction:
         self.d_mps2 = 0.0  # the measured disturbance, filtered
         self._w_rps, self._limit_mps2 = 3.0, 2.0
         self._d_hist: deque[float] = deque(maxlen=round(D_TRUSTED_S / D_EVERY_S))
+        self._ticks: deque[tuple[float, float, float, float, float, float]] = deque(maxlen=TICKS_KEPT)
         self._d_since_s = 0.0
         self._was_on_ground = True
         self._health: ImuHealth = NO_IMU
@@ -105,24 +111,58 @@ class ImuPrediction:
         self._events.add(Severity.WARNING, "EKF: predicting from the thrust model")
         return GIVE_UP if mon.inconsistent else TO_MODEL
 
-    def fused(self, kf: ImuAltitudeKF, baro: EstimatorStatus | None, dt_s: float, on_ground: bool) -> None:
+    def fused(self, kf: ImuAltitudeKF, baro: EstimatorStatus | None, baro_alt_m: float, u: float, dt_s: float,
+              on_ground: bool) -> None:  # fmt: skip
         """After the IMU filter's barometer fusion: zero velocity on the ground; in the air the innovations judge the
         accelerometer, but not within ``TOUCHDOWN_M`` of the ground, where a touchdown stops the vehicle between two
         samples and the barometer reads the ground effect (ArduCopter tells EKF3 a touchdown is expected there)."""
         if on_ground:
             kf.fuse_climb(0.0, ZV_VAR_M2S2)
-        elif baro is not None and kf.x0 > TOUCHDOWN_M:
+            self._ticks.clear()
+            return
+        # What a rebuild on the model would need (see rebuild): the tick's interval, command, the barometer's sample
+        # if the filter took it, and the state after it.
+        self._ticks.append((dt_s, u, baro_alt_m if baro is not None and baro.accepted else math.nan, kf.x0, kf.x1,
+                            kf.x2))  # fmt: skip
+        if baro is not None and kf.x0 > TOUCHDOWN_M:
             self.monitor.innovation(baro, dt_s, kf.x3)
 
-    def handed_over(self, old: AltitudeKF | ImuAltitudeKF, dob: DisturbanceObserver | None, trusted: bool) -> None:
-        """The estimation part replaced the filter ``old``: keep what the next switch hands back. The observer starts
-        from the measured disturbance, or from nothing when the accelerometer was not ``trusted``."""
+    def rebuild(self, kf: AltitudeKF) -> float:
+        """Give up the IMU filter's estimate: ``kf`` (the model filter it was handed to) restarts from the IMU
+        filter's state ``D_TRUSTED_S`` ago, before the accelerometer went wrong, and predicts from the thrust applied
+        since (with the disturbance measured then) and fuses the barometer's samples again. Returns the climb rate."""
+        ticks = self._ticks
+        if not ticks:
+            return kf.estimate.climb_mps
+        _, _, _, alt, climb, bias = ticks[0]
+        if isinstance(kf, AltitudeKF3):
+            kf.reset(alt, climb, bias)
+        else:
+            kf.reset(alt + bias, climb)
+        d = self._d_hist[0] if self._d_hist else 0.0
+        for dt, u, z, *_ in list(ticks)[1:]:
+            kf.predict(dt, u, d)
+            if z == z:
+                kf.fuse_baro(z)
+        ticks.clear()
+        return kf.estimate.climb_mps
+
+    def handed_over(self, old: AltitudeKF | ImuAltitudeKF, trusted: bool) -> None:
+        """The estimation part replaced the filter ``old``: keep its accelerometer bias for the next switch, unless
+        the accelerometer was not ``trusted``."""
         if isinstance(old, ImuAltitudeKF):
             self.accel_bias_mps2 = old.x3 if trusted else 0.0
-            if dob is not None:
-                dob.resume(self.d_mps2 if trusted or not self._d_hist else self._d_hist[0])
-        elif dob is not None:
+
+    def observer_handover(self, dob: DisturbanceObserver | None, trusted: bool, climb_mps: float) -> None:
+        """After a switch: to the model, the observer starts from the measured disturbance (from ``D_TRUSTED_S`` ago
+        when the accelerometer was not ``trusted``) and the filter's climb rate; to the IMU, the measured one starts
+        from the observer's mean."""
+        if dob is None:
+            return
+        if self.on:
             self.d_mps2 = dob.mean_mps2
+        else:
+            dob.resume(self.d_mps2 if trusted or not self._d_hist else self._d_hist[0], climb_mps)
 
     # -- the disturbance -----------------------------------------------------------------------------
     def disturbance(self, hold: bool, climb_mps: float, thrust_n: float, dt_s: float, model: VehicleModel,

@@ -143,22 +143,23 @@ class ImuMonitor:
             ok = ok and abs(x - lx) <= jump and abs(y - ly) <= jump and abs(z - lz) <= jump
             if self.gyro.add(ok, x + 3.0 * y + 7.0 * z, time_s, dt, flying):
                 self._last_gyro = (x, y, z)
-                self._gyro_still(x, y, z, dt / GYRO_MEAN_S if dt < GYRO_MEAN_S else 1.0)
+                self._gyro_still(x, y, z, dt / GYRO_MEAN_S if dt < GYRO_MEAN_S else 1.0, flying)
         if f & IMU_MAG_BITS:
             x, y, z = s.xmag, s.ymag, s.zmag
             lim = MAG_RANGE_GAUSS
             self.mag.add(-lim <= x <= lim and -lim <= y <= lim and -lim <= z <= lim, x + 3.0 * y + 7.0 * z, time_s,
                          dt, False)  # fmt: skip
 
-    def _gyro_still(self, x: float, y: float, z: float, k: float) -> None:
-        """A rate held while the airframe stays level is a rotation that is not happening (see the module doc)."""
+    def _gyro_still(self, x: float, y: float, z: float, k: float, flying: bool) -> None:
+        """A rate held while the airframe stays level is a rotation that is not happening (see the module doc): in
+        flight it fails the gyro until the ground, on the ground for as long as it lasts."""
         r = self._rate
         r[0] += (x - r[0]) * k
         r[1] += (y - r[1]) * k
         r[2] += (z - r[2]) * k
         lv = self._level
-        if max(abs(r[0]), abs(r[1]), abs(r[2])) > GYRO_STILL_RPS and max(abs(lv[0]), abs(lv[1])) < LEVEL_MPS2:
-            self.gyro_wrong = True
+        wrong = max(abs(r[0]), abs(r[1]), abs(r[2])) > GYRO_STILL_RPS and max(abs(lv[0]), abs(lv[1])) < LEVEL_MPS2
+        self.gyro_wrong = wrong or (flying and self.gyro_wrong)
 
     def usable(self, time_s: float) -> bool:
         """The accelerometer may be predicted from: healthy, consistent, and the gyro (if heard) healthy."""
