@@ -141,8 +141,8 @@ class ImuMonitor:
             lim, jump = GYRO_RANGE_RPS, GYRO_JUMP_RPS
             ok = -lim <= x <= lim and -lim <= y <= lim and -lim <= z <= lim
             ok = ok and abs(x - lx) <= jump and abs(y - ly) <= jump and abs(z - lz) <= jump
+            self._last_gyro = (x, y, z)  # consecutive samples must agree: garbage's never do, a gyro back does
             if self.gyro.add(ok, x + 3.0 * y + 7.0 * z, time_s, dt, flying):
-                self._last_gyro = (x, y, z)
                 self._gyro_still(x, y, z, dt / GYRO_MEAN_S if dt < GYRO_MEAN_S else 1.0, flying)
         if f & IMU_MAG_BITS:
             x, y, z = s.xmag, s.ymag, s.zmag
