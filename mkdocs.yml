@@ -58,6 +58,7 @@ nav:
       - pymavlink, MAVProxy, MAVSDK, QGroundControl: clients.md
       - Missions: missions.md
       - Sensors and failsafes: sensors-failsafes.md
+      - The IMU and its failures: imu.md
       - Logs (.tlog and .bin): logs.md
   - Studies:
       - The paper's reproduction: paper.md
