@@ -18,7 +18,8 @@ each barometer fusion of the IMU-predicting filter. A sensor is
 - WRONG (plausible values, not the truth): for the accelerometer, the barometer's innovations through the filter
   predicting from it, averaged over ``INNOV_TAU_S`` (the barometer's noise averages out, an acceleration error
   integrates), must stay under ``INNOV_MEAN_M`` and its bias estimate under ``ACC_BIAS_MAX``; only accepted samples
-  count, so a barometer stepping (rejected at once) is not taken for the accelerometer's fault. For the gyro, a
+  count, so a barometer stepping (rejected at once) is not taken for the accelerometer's fault, nor is the filter
+  settling after a reset to the barometer (``INNOV_HOLDOFF_S``). For the gyro, a
   rate held over ``GYRO_MEAN_S`` beyond ``GYRO_STILL_RPS`` while the accelerometer reads a level airframe (its
   horizontal axes under ``LEVEL_MPS2``: a real rotation would tilt it) is a rotation that is not happening.
   Failed this way, the sensor stays failed until the vehicle is on the ground.
@@ -45,6 +46,7 @@ GYRO_JUMP_RPS = 10.0  # a rate change this large between two judged samples is n
 MAG_RANGE_GAUSS = 4.0
 INNOV_TAU_S = 0.3  # the baro innovations' average, over about this long (a 0.3 m barometer's: 0.04 m sigma)
 INNOV_MEAN_M = 0.3  # ... beyond this: the accelerometer is inconsistent with the barometer
+INNOV_HOLDOFF_S = 2.0  # after the filter reset to the barometer, its innovations judge nothing for this long
 ACC_BIAS_MAX = 1.5  # m/s²: a bias estimate beyond this is not a calibrated accelerometer's
 GYRO_MEAN_S = 1.0  # the gyro's rate averaged over about this long
 GYRO_STILL_RPS = 0.1  # ... beyond this, with the airframe level, the gyro is wrong
@@ -107,6 +109,7 @@ class ImuMonitor:
         self.heard = False  # any report ever: the core's tick looks here only then
         self._last_s = -math.inf
         self._innov_m = 0.0  # the baro innovations' average
+        self._holdoff_s = 0.0  # after a reset to the barometer, its innovations do not judge the accelerometer
         self._rate = [0.0, 0.0, 0.0]  # the gyro's rates averaged, and the accelerometer's horizontal axes
         self._level = [0.0, 0.0]
         self.inconsistent = ""  # why the accelerometer disagrees with the barometer ("" it does not)
@@ -175,8 +178,14 @@ class ImuMonitor:
         return f"accel {self.inconsistent or self.accel.why(time_s)}"
 
     def innovation(self, baro: EstimatorStatus, dt_s: float, bias_mps2: float) -> None:
-        """One barometer fusion of the IMU-predicting filter in flight, and its accelerometer bias."""
-        if baro.accepted:
+        """One barometer fusion of the IMU-predicting filter in flight, and its accelerometer bias. A reset to the
+        barometer after its rejections (its fault, or its recovery from one: an accelerometer's error is caught long
+        before) restarts the average and holds the judgement off for ``INNOV_HOLDOFF_S``."""
+        if baro.reset:
+            self._innov_m, self._holdoff_s = 0.0, INNOV_HOLDOFF_S
+        if self._holdoff_s > 0.0:
+            self._holdoff_s -= dt_s
+        elif baro.accepted:
             m = self._innov_m = self._innov_m + (baro.innovation_m - self._innov_m) * min(dt_s / INNOV_TAU_S, 1.0)
             if abs(m) > INNOV_MEAN_M:
                 self.inconsistent = "inconsistent with baro"

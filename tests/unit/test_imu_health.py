@@ -121,3 +121,15 @@ def test_fields_select_the_sensors_a_report_carries():
     mon = ImuMonitor(GRAVITY_MPS2)
     mon.add(sample(0.0, fields=IMU_GYRO_BITS), 0.0, False)
     assert mon.gyro.present and not mon.accel.present and not mon.mag.present
+
+
+def test_a_reset_to_the_baro_holds_the_judgement_off():
+    mon, _ = fed()
+    mon.innovation(EstimatorStatus(15.0, 1.0, 9.0, False, 300, reset=True), DT, 0.0)
+    settling = EstimatorStatus(3.0 * INNOV_MEAN_M, 1.0, 0.2, True, 300)
+    for _ in range(100):
+        mon.innovation(settling, DT, 0.0)
+    assert not mon.inconsistent
+    for _ in range(200):
+        mon.innovation(settling, DT, 0.0)
+    assert mon.inconsistent
