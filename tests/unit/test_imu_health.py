@@ -2,6 +2,7 @@
 
 import math
 
+import numpy as np
 import pytest
 
 from autopilot.core.estimator import EstimatorStatus
@@ -63,10 +64,12 @@ def test_garbage_fails_after_a_few_samples_and_is_never_predicted_from():
 
 
 def test_a_gyro_jumping_is_garbage():
+    """The sim's GARBAGE: uniform within the gyro's ±2000 °/s range, so only the jumps give it away."""
     mon, t = fed()
-    for k in range(BAD_SAMPLES):
-        mon.add(sample(t + k * DT, gyro=(20.0 if k % 2 else -20.0, 0.0, 0.0)), t + k * DT, True)
-    assert not mon.gyro.healthy(t + BAD_SAMPLES * DT)
+    g = np.random.default_rng(1)
+    for k in range(10 * BAD_SAMPLES):
+        mon.add(sample(t + k * DT, gyro=tuple(g.uniform(-34.0, 34.0, 3))), t + k * DT, True)
+    assert not mon.gyro.healthy(t + 10 * BAD_SAMPLES * DT) and mon.accel.healthy(t + 10 * BAD_SAMPLES * DT)
 
 
 def test_stuck_is_judged_in_flight_for_a_sensor_that_varied():
@@ -118,3 +121,15 @@ def test_fields_select_the_sensors_a_report_carries():
     mon = ImuMonitor(GRAVITY_MPS2)
     mon.add(sample(0.0, fields=IMU_GYRO_BITS), 0.0, False)
     assert mon.gyro.present and not mon.accel.present and not mon.mag.present
+
+
+def test_a_reset_to_the_baro_holds_the_judgement_off():
+    mon, _ = fed()
+    mon.innovation(EstimatorStatus(15.0, 1.0, 9.0, False, 300, reset=True), DT, 0.0)
+    settling = EstimatorStatus(3.0 * INNOV_MEAN_M, 1.0, 0.2, True, 300)
+    for _ in range(100):
+        mon.innovation(settling, DT, 0.0)
+    assert not mon.inconsistent
+    for _ in range(200):
+        mon.innovation(settling, DT, 0.0)
+    assert mon.inconsistent
