@@ -8,8 +8,10 @@ arms (ArduPilot's default, LOG_DISARMED 0) and closes when it disarms: ArduPilot
 (LOG_FILE_DSRMROT 1) is the only behaviour here.
 
 What: at the start the format records, every parameter (PARM, with its default), the firmware's MSG lines and
-the mode; then at :data:`LOG_RATE_HZ` of vehicle time CTUN, PIDA, XKF1 and XKV1 (the filter), BARO, and the sim's
-truth as SIM and SIMV (a MSG at the start says they are truth, never read by control; ArduPilot's SITL logs its
+the mode; then at :data:`LOG_RATE_HZ` of vehicle time CTUN, PIDA, XKF1 and XKV1 (the filter), BARO, IMU and VIBE
+once an IMU has reported (AP_InertialSensor's rows: the newest gyro and accelerometer values, their health, the
+report rate; the vibration levels and clip count as VIBRATION carries them; ArduCopter logs IMU at 25 Hz), and the
+sim's truth as SIM and SIMV (a MSG at the start says they are truth, never read by control; ArduPilot's SITL logs its
 truth as SIM too); GPS, BAT and RFND when a new report came; MODE on a mode change; EV on arming, disarming,
 take-off and touch-down; ERR when a failsafe starts (ECode 1) or clears (0), with ArduCopter's subsystem numbers.
 
@@ -36,6 +38,7 @@ from autopilot.wire.dataflash import clamp_int
 from autopilot.wire.instance import HOME_LAT_DEG, HOME_LON_DEG
 
 from .telemetry import Snapshot
+from .telemetry_imu import ImuMonitor
 
 LOG_RATE_HZ = 10.0  # vehicle: the rows of every run (ArduCopter logs CTUN at 10 Hz)
 MB = 1 << 20
@@ -104,11 +107,17 @@ class LogFolder:
 
 
 class OnboardLog:
-    """Collaborators: the folder (None: no onboard log), the parameters (the PARM rows, the caps) and the snapshot
-    of the vehicle the telemetry uses."""
+    """Collaborators: the folder (None: no onboard log), the parameters (the PARM rows, the caps), the snapshot
+    of the vehicle the telemetry uses and the IMU's monitor (None: no IMU rows)."""
 
-    def __init__(self, folder: LogFolder | None, params: ParamSet, snapshot: Callable[[], Snapshot]) -> None:
-        self.folder, self.params, self.snapshot = folder, params, snapshot
+    def __init__(
+        self,
+        folder: LogFolder | None,
+        params: ParamSet,
+        snapshot: Callable[[], Snapshot],
+        imu: ImuMonitor | None = None,
+    ) -> None:
+        self.folder, self.params, self.snapshot, self.imu = folder, params, snapshot, imu
         self.current: int | None = None  # the log being written (never deleted)
         self._file: Any = None
         self._buf: list[bytes] = []
@@ -128,7 +137,7 @@ class OnboardLog:
             if out.armed:
                 self._open(snap)
             return
-        self._add(_rows(snap, self._last_changes(snap), self._thh))
+        self._add(_rows(snap, self._last_changes(snap), self._thh) + self._imu_rows(snap))
         if not out.armed:
             self.close()
 
@@ -171,7 +180,7 @@ class OnboardLog:
         head += [df.PARM.pack(t_us, name, value, SPECS[name].default) for name, value in params.items()]
         self._last = (None, FlightState.ON_GROUND, 0, None, None)  # a log opens at arming, on the ground
         self._thh = hover_throttle(params, snap.out.status.u_max)
-        head.append(_rows(snap, self._last_changes(snap), self._thh))
+        head.append(_rows(snap, self._last_changes(snap), self._thh) + self._imu_rows(snap))
         self._add(b"".join(head), force=True)
 
     def _add(self, data: bytes, force: bool = False) -> None:
@@ -180,6 +189,19 @@ class OnboardLog:
             return
         self._buf.append(data)
         self._bytes += len(data)
+
+    def _imu_rows(self, snap: Snapshot) -> bytes:
+        """IMU and VIBE, once an IMU has reported (ArduPilot logs them from its first sample)."""
+        st = self.imu.state() if self.imu is not None else None
+        if st is None:
+            return b""
+        t_us, health = _us(snap.time_s), snap.out.status.imu
+        (gx, gy, gz), (ax, ay, az), rate_hz = st.gyro_rps, st.accel_mps2, clamp_int("H", st.rate_hz)
+        imu_row = df.IMU.pack(
+            t_us, 0, gx, gy, gz, ax, ay, az, 0, 0, 0.0, int(health.gyro_healthy), int(health.accel_healthy),
+            rate_hz, rate_hz,
+        )  # fmt: skip
+        return imu_row + df.VIBE.pack(t_us, 0, *st.vibe_mps2, st.clips)
 
     def _last_changes(self, snap: Snapshot) -> bytes:
         """MODE, EV, ERR for what changed since the last run; GPS and BAT for a new report."""

@@ -119,7 +119,7 @@ def build_services(
     # sequence, so a ground station never sees a gap in the autopilot's sequence numbers.
     log_mav = codec(ctx.sysid, MAV.MAV_COMP_ID_LOG)
     downlink = Downlink(builder, outbox, streams, links, log_mav, snapshot)
-    onboard_log = OnboardLog(storage.logs, param_table, snapshot)
+    onboard_log = OnboardLog(storage.logs, param_table, snapshot, builder.imu_monitor)
     texts = Texts(outbox, onboard_log.message)
     param_service = ParamService(param_table, mav, storage.params, can_write=param_veto(core), on_text=texts.say)
     missions = MissionService(

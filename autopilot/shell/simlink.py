@@ -20,7 +20,7 @@ import math
 import socket
 from typing import NamedTuple
 
-from autopilot.core.records import BatteryReading, GpsFix, RangeReading
+from autopilot.core.records import BatteryReading, GpsFix, ImuSample, RangeReading
 from autopilot.wire.dialect import MAV, codec, parse_all
 from autopilot.wire.framing import split_v2
 from autopilot.wire.simlink import (
@@ -93,6 +93,7 @@ class SensorFrame(NamedTuple):
     gps: GpsFix | None = None  # a GPS report in this frame
     battery: BatteryReading | None = None  # a battery report in this frame
     rng: RangeReading | None = None  # a rangefinder report in this frame
+    imu: ImuSample | None = None  # an IMU report (HIL_SENSOR) in this frame
 
 
 def gps_fix(v: tuple) -> GpsFix:

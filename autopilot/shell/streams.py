@@ -32,6 +32,11 @@ DEFAULT_RATES_HZ: dict[str, float] = {
     "MISSION_CURRENT": 1.0,  # also sent at once on every change (mission_service.MissionService.notify)
     "EKF_STATUS_REPORT": 1.0,  # MAVProxy's and QGC's EKF indicator (ArduPilot sends it in EXTRA3)
     "DISTANCE_SENSOR": 4.0,  # only once a rangefinder has reported
+    # The IMU's, only once it has reported: RAW_IMU in RAW_SENSORS at SCALED_PRESSURE's rate, VIBRATION in EXTRA3 at
+    # EKF_STATUS_REPORT's, SCALED_IMU on request (ArduCopter streams SCALED_IMU2/3, the other IMUs', not the first's).
+    "RAW_IMU": 4.0,
+    "VIBRATION": 1.0,
+    "SCALED_IMU": 0.0,
 }
 
 HEARTBEAT_HZ = 1.0  # on vehicle time and on wall time (the scheduler's either-clock task)
@@ -60,8 +65,9 @@ DATA_STREAM_GROUPS: dict[int, tuple[str, ...]] = {
         "BATTERY_STATUS",
         "EKF_STATUS_REPORT",
         "DISTANCE_SENSOR",
+        "VIBRATION",
     ),  # fmt: skip
-    MAV.MAV_DATA_STREAM_RAW_SENSORS: ("SCALED_PRESSURE",),
+    MAV.MAV_DATA_STREAM_RAW_SENSORS: ("SCALED_PRESSURE", "RAW_IMU"),
     MAV.MAV_DATA_STREAM_RAW_CONTROLLER: ("SERVO_OUTPUT_RAW", "POSITION_TARGET_LOCAL_NED"),
     MAV.MAV_DATA_STREAM_RC_CHANNELS: ("SERVO_OUTPUT_RAW",),
 }

@@ -22,6 +22,7 @@ from autopilot.wire.dialect import MAV
 from autopilot.wire.instance import HOME_LAT_E7, HOME_LON_E7
 
 from . import telemetry_fusion as fusion
+from . import telemetry_imu as imu
 from . import telemetry_power as power
 from .identity import DEFAULT_IDENTITY, PRODUCT_ID, VENDOR_ID, Identity
 from .identity import capabilities as served_capabilities
@@ -86,9 +87,12 @@ class Builder:
         capabilities: int | None = None,
         unix_time: Callable[[], float] = time.time,
         fence: Callable[[], tuple[bool, bool]] | None = None,
+        imu_monitor: imu.ImuMonitor | None = None,
     ) -> None:
         self.sysid = sysid
         self.fence = fence
+        self.imu_monitor = imu_monitor or imu.ImuMonitor()  # every IMU report heard: RAW_IMU, VIBRATION, the log
+        imu_state = self.imu_monitor.state
         self.identity = identity
         self.capabilities = served_capabilities(identity) if capabilities is None else capabilities
         self.unix_time = unix_time  # SYSTEM_TIME carries the host's calendar time
@@ -114,6 +118,9 @@ class Builder:
             "MISSION_CURRENT": (MAV.MAVLink_mission_current_message, _mission_current),
             "EKF_STATUS_REPORT": (MAV.MAVLink_ekf_status_report_message, lambda s: fusion.ekf_status_report(s.out)),
             "DISTANCE_SENSOR": (MAV.MAVLink_distance_sensor_message, lambda s: fusion.distance_sensor(s.time_s, s.out)),
+            "RAW_IMU": (MAV.MAVLink_raw_imu_message, lambda s: imu.raw_imu(s.time_s, imu_state())),
+            "SCALED_IMU": (MAV.MAVLink_scaled_imu_message, lambda s: imu.scaled_imu(s.time_s, imu_state())),
+            "VIBRATION": (MAV.MAVLink_vibration_message, lambda s: imu.vibration(s.time_s, imu_state())),
         }
 
     def fields(self, name: str, snap: Snapshot) -> tuple[Any, tuple] | None:
@@ -152,6 +159,8 @@ class Builder:
         if status.prearm_failures:
             healthy &= ~MAV.MAV_SYS_STATUS_PREARM_CHECK
         extra_present, extra_healthy = power.sensor_bits(out)  # GPS and battery
+        imu_present, imu_healthy = imu.sensor_bits(status.imu)
+        extra_present, extra_healthy = extra_present | imu_present, extra_healthy | imu_healthy
         fence_present, fence_enabled = self.fence() if self.fence is not None else (False, False)
         # The geofence bit as AC_Fence's sys_status_*: healthy unless breached, so also with no fence (MAVProxy says
         # "fence breach" when the bit is clear).
@@ -286,9 +295,8 @@ class Builder:
             return fused
         est = snap.out.estimate
         st = snap.out.est_status
-        flags = (
-            MAV.ESTIMATOR_VELOCITY_VERT | MAV.ESTIMATOR_POS_VERT_ABS | MAV.ESTIMATOR_POS_VERT_AGL if est.valid else 0
-        ) | fusion.horizontal_flags(snap.out)
+        vert = MAV.ESTIMATOR_VELOCITY_VERT | MAV.ESTIMATOR_POS_VERT_ABS | MAV.ESTIMATOR_POS_VERT_AGL if est.valid else 0
+        flags = vert | fusion.horizontal_flags(snap.out) | imu.estimator_flags(snap.out.status.imu)[1]
         ratio = float(st.test_ratio) if st is not None and math.isfinite(st.test_ratio) else 0.0
         innov = float(st.innovation_m) if st is not None and math.isfinite(st.innovation_m) else 0.0
         # vel_ratio: innovation in metres (our one aiding source); pos_vert_ratio: gate test ratio.

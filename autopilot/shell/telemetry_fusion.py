@@ -24,6 +24,8 @@ from autopilot.wire import units
 from autopilot.wire.dialect import MAV
 from autopilot.wire.simlink import RNG_ORIENT_DOWN
 
+from .telemetry_imu import estimator_flags
+
 # The horizontal position's bits, the same in EKF_STATUS_FLAGS and ESTIMATOR_STATUS_FLAGS (common.xml).
 HORIZ_REL = MAV.EKF_POS_HORIZ_REL | MAV.EKF_PRED_POS_HORIZ_REL
 HORIZ_ABS = MAV.EKF_POS_HORIZ_ABS | MAV.EKF_PRED_POS_HORIZ_ABS
@@ -58,7 +60,7 @@ def estimator_status(time_s: float, out: CoreOutputs) -> tuple | None:
         return None  # the barometer-only record (telemetry.py)
     height, hagl, agl, glitch = _height_ratio(out)
     flags = MAV.ESTIMATOR_VELOCITY_VERT | MAV.ESTIMATOR_POS_VERT_ABS if out.estimate.valid else 0
-    flags |= horizontal_flags(out)
+    flags |= horizontal_flags(out) | estimator_flags(out.status.imu)[1]
     if agl:
         flags |= MAV.ESTIMATOR_POS_VERT_AGL
     if glitch:
@@ -71,6 +73,7 @@ def ekf_status_report(out: CoreOutputs) -> tuple | None:
     """EKF_STATUS_REPORT; without fusion, the barometer's test ratio alone."""
     est = out.estimate
     flags = MAV.EKF_VELOCITY_VERT | MAV.EKF_POS_VERT_ABS | horizontal_flags(out) if est.valid else MAV.EKF_UNINITIALIZED
+    flags |= estimator_flags(out.status.imu)[0]
     if out.fusion is None or not math.isfinite(out.fusion.bias_m):
         st = out.est_status
         height = _ratio(st.test_ratio) if st is not None else 0.0

@@ -146,8 +146,12 @@ class Vehicle:
         return Snapshot(self.simclock.time_s, self.core.outputs(), self.tick.last_frame, self.stats)
 
     def _telemetry(self) -> None:
-        """Each tick: the mission's events first (MISSION_ITEM_REACHED, a changed MISSION_CURRENT, in the tick they
-        happen), then the streams due."""
+        """Each tick: the IMU's report to its monitor (RAW_IMU, VIBRATION and the log's IMU rows are built from every
+        report), the mission's events (MISSION_ITEM_REACHED, a changed MISSION_CURRENT, in the tick they happen), then
+        the streams due."""
+        frame = self.tick.last_frame
+        if frame is not None:
+            self.services.downlink.builder.imu_monitor.observe(frame.imu)
         self.services.missions.notify()
         self.services.downlink.run(self.simclock.time_s)
 

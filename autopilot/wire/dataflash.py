@@ -67,8 +67,8 @@ _INT_RANGE = {
 # LogStructure.h log_Units and log_Multipliers: the ids this project's formats use (all SI base units but deg).
 UNITS: dict[str, str] = {
     "-": "", "#": "instance", "A": "A", "b": "B", "d": "deg", "D": "deglatitude", "U": "deglongitude",
-    "h": "degheading", "k": "deg/s", "i": "A.s", "J": "W.s", "m": "m", "n": "m/s", "o": "m/s/s", "O": "degC",
-    "P": "Pa", "S": "satellites",
+    "E": "rad/s", "h": "degheading", "k": "deg/s", "i": "A.s", "J": "W.s", "m": "m", "n": "m/s", "o": "m/s/s",
+    "O": "degC", "P": "Pa", "S": "satellites", "z": "Hz",
     "s": "s", "v": "V", "w": "Ohm", "%": "%", "?": "UNKNOWN",
 }  # fmt: skip
 MULTS: dict[str, float] = {
@@ -238,6 +238,16 @@ SIM = MessageFormat(
     77, "SIM", "QccCfLLffff", "TimeUS,Roll,Pitch,Yaw,Alt,Lat,Lng,Q1,Q2,Q3,Q4", "sddhmDU????", "FBBB0GG????"
 )
 SIMV = MessageFormat(78, "SIMV", "Qff", "TimeUS,Alt,CRt", "smn", "F00")
+# AP_InertialSensor's LogStructure.h: IMU (the first IMU's gyro rad/s and accelerometer m/s/s, body FRD) and VIBE.
+IMU = MessageFormat(
+    79,
+    "IMU",
+    "QBffffffIIfBBHH",
+    "TimeUS,I,GyrX,GyrY,GyrZ,AccX,AccY,AccZ,EG,EA,T,GH,AH,GHz,AHz",
+    "s#EEEooo--O--zz",
+    "F-000000-----00",
+)
+VIBE = MessageFormat(80, "VIBE", "QBfffI", "TimeUS,IMU,VibeX,VibeY,VibeZ,Clip", "s#----", "F-----")
 VEHICLE_FORMATS: tuple[MessageFormat, ...] = (
     PARM,
     MSG,
@@ -254,4 +264,6 @@ VEHICLE_FORMATS: tuple[MessageFormat, ...] = (
     XKV1,
     SIM,
     SIMV,
+    IMU,
+    VIBE,
 )

@@ -9,7 +9,7 @@ import pytest
 os.environ.setdefault("MAVLINK20", "1")
 
 from autopilot.core.flight import CoreInputs  # noqa: E402
-from autopilot.core.records import RangeReading  # noqa: E402
+from autopilot.core.records import ImuSample, RangeReading  # noqa: E402
 from autopilot.shell.config import VehicleConfig  # noqa: E402
 from autopilot.shell.streams import DEFAULT_RATES_HZ, LOG_STREAMS  # noqa: E402
 from autopilot.shell.vehicle import Vehicle  # noqa: E402
@@ -27,12 +27,14 @@ def vehicle(tmp_path):
 
 
 def fly_a_little(v, ticks=300):
-    """Baro zeroing and a few steps, so every message carries non-trivial values (estimate, terms, status)."""
+    """Baro zeroing and a few steps, so every message carries non-trivial values (estimate, terms, status, IMU)."""
     for k in range(ticks):
         t = k * 0.01
         v.simclock.time_s = t
         rng = RangeReading(0.1 + 0.001 * k, 0.05, 8.0) if k % 5 == 0 else None  # a rangefinder, for DISTANCE_SENSOR
-        v.core.step(CoreInputs(t, 1013.25 - 0.0001 * k, 15.0 + 0.001 * k, rng=rng), 0.01)
+        imu = ImuSample(t, 0.01 * k, -0.02, -9.81 + 0.001 * k, 0.001, -0.002, 0.003, 0.21, 0.0, 0.43, 0b111_111_111)
+        v.core.step(CoreInputs(t, 1013.25 - 0.0001 * k, 15.0 + 0.001 * k, rng=rng, imu=imu), 0.01)
+        v.services.downlink.builder.imu_monitor.observe(imu)  # as the vehicle's telemetry task does each tick
     assert v.core.outputs().est_status is not None
 
 

@@ -1,0 +1,188 @@
+"""Telemetry of the IMU: RAW_IMU, SCALED_IMU, VIBRATION, the IMU's part of SYS_STATUS and of the estimator reports.
+
+:class:`ImuMonitor` is fed every IMU report the vehicle receives (:class:`~autopilot.core.records.ImuSample`,
+HIL_SENSOR's fields) and keeps what ArduPilot's AP_InertialSensor keeps for telemetry and logs: each sensor's newest
+values (a report updates only the sensors its ``fields`` bits name), the vibration levels and the clipping count.
+Reports are queued and folded in when a message or log row asks (or when the queue is long), so a tick that sends
+none of them pays for one append.
+
+As ArduPilot computes them (AP_InertialSensor::calc_vibration_and_clipping, called for every accelerometer sample):
+
+- vibration: the accelerometer low-passed at 5 Hz (the "vibe floor"), the sample minus that floor squared and
+  low-passed at 2 Hz, and the square root of the result: a filtered RMS of the acceleration above the floor, m/s²
+  per axis. The filters are first order, alpha = dt / (dt + 1 / (2 pi fc)) (AP_Math's calc_lowpass_alpha_dt); the
+  floor starts at the first sample.
+- clipping: a sample with any axis beyond the backend's clip limit, 15.5 g of a 16 g range
+  (AP_InertialSensor_Backend ``_clip_limit``), counts once; the count only grows.
+
+The messages, with ArduPilot's units (GCS_Common.cpp ``send_raw_imu`` and ``send_scaled_imu``): acceleration in
+milli-g of standard gravity (ArduPilot's GRAVITY_MSS, 9.80665 m/s², not the paper's 9.81, so a level airframe at rest
+reads about -1000.3 mG), rates in mrad/s, the field in milligauss; body frame FRD as HIL_SENSOR's. RAW_IMU streams in
+RAW_SENSORS and VIBRATION in EXTRA3 as in ArduCopter; SCALED_IMU (ArduPilot's first IMU's, requestable) only on
+request. None of them is sent before an IMU has been heard. No IMU temperature is reported: 0, MAVLink's "not
+provided".
+
+SYS_STATUS (GCS_MAVLINK::update_sensor_status_flags): 3D_ACCEL, 3D_GYRO and 3D_MAG present and enabled once heard,
+healthy while the core judges them so (``CoreStatus.imu``); without an IMU the bits stay clear. MAVSDK's
+``is_gyrometer/accelerometer/magnetometer_calibration_ok`` are those bits present and healthy (telemetry_impl.cpp
+``process_sys_status``, ArduPilot and PX4 alike), QGroundControl's unhealthy sensors are enabled and not healthy.
+
+Estimator flags (:func:`estimator_flags`): EKF_ATTITUDE / ESTIMATOR_ATTITUDE while the accelerometer and the gyro are
+healthy (EKF3 reports its attitude valid once tilt-aligned from the accelerometer and propagating on the gyro; this
+airframe is level and still, so its attitude is known whenever both are), ESTIMATOR_ACCEL_ERROR while an accelerometer
+that was heard is not healthy (PX4's "bad accelerometer data"; EKF_STATUS_REPORT has no such bit). Neither message
+has a field for the accelerometer bias: it goes to the onboard log.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from autopilot.core.records import IMU_ACCEL_BITS, IMU_GYRO_BITS, IMU_MAG_BITS, ImuHealth, ImuSample
+from autopilot.wire import units
+from autopilot.wire.dialect import MAV
+
+STANDARD_GRAVITY_MPS2 = 9.80665  # ArduPilot's GRAVITY_MSS: the g of milli-g
+CLIP_LIMIT_MPS2 = 15.5 * STANDARD_GRAVITY_MPS2  # AP_InertialSensor_Backend's default clip limit (16 g range)
+VIBE_FLOOR_HZ, VIBE_HZ = 5.0, 2.0  # AP_INERTIAL_SENSOR_ACCEL_VIBE_FLOOR_FILT_HZ, _VIBE_FILT_HZ
+_TAU_FLOOR_S, _TAU_VIBE_S = 1.0 / (2.0 * math.pi * VIBE_FLOOR_HZ), 1.0 / (2.0 * math.pi * VIBE_HZ)
+MAX_PENDING = 256  # reports queued before they are folded in anyway
+_NAN3 = (math.nan, math.nan, math.nan)
+
+ACCEL_BIT, GYRO_BIT = MAV.MAV_SYS_STATUS_SENSOR_3D_ACCEL, MAV.MAV_SYS_STATUS_SENSOR_3D_GYRO
+MAG_BIT = MAV.MAV_SYS_STATUS_SENSOR_3D_MAG
+
+
+class ImuState(NamedTuple):
+    """The IMU as last heard: the time of the newest report (s), each sensor's newest values (body FRD: m/s²,
+    rad/s, gauss; NaN until heard), vibration levels (m/s², per axis), the clip count, and the report rate (Hz, 0
+    until two reports)."""
+
+    time_s: float
+    accel_mps2: tuple[float, float, float]
+    gyro_rps: tuple[float, float, float]
+    mag_gauss: tuple[float, float, float]
+    vibe_mps2: tuple[float, float, float]
+    clips: int
+    rate_hz: float
+
+
+class ImuMonitor:
+    """Every IMU report in (:meth:`observe`), the IMU as last heard out (:meth:`state`, None before any)."""
+
+    def __init__(self) -> None:
+        self._pending: list[ImuSample] = []
+        self._seen_s = math.nan  # the newest report observed (a repeat is the same report held, not a new one)
+        self._time_s = math.nan
+        self._accel, self._gyro, self._mag = _NAN3, _NAN3, _NAN3
+        self._floor: list[float] | None = None  # the 5 Hz vibe floor, per axis
+        self._vibe_sq = [0.0, 0.0, 0.0]  # the 2 Hz low-pass of the squared difference
+        self._accel_t = math.nan  # the last accelerometer sample folded in (its dt)
+        self._rate_hz = 0.0
+        self.clips = 0
+
+    def observe(self, sample: ImuSample | None) -> None:
+        """One tick's report (None: none this tick). Cheap: queued until asked for."""
+        if sample is None or sample.time_s == self._seen_s:
+            return
+        self._seen_s = sample.time_s
+        pending = self._pending
+        pending.append(sample)
+        if len(pending) >= MAX_PENDING:
+            self._fold()
+
+    def state(self) -> ImuState | None:
+        if self._pending:
+            self._fold()
+        if math.isnan(self._time_s):
+            return None
+        vx, vy, vz = (math.sqrt(max(v, 0.0)) for v in self._vibe_sq)
+        return ImuState(self._time_s, self._accel, self._gyro, self._mag, (vx, vy, vz), self.clips, self._rate_hz)
+
+    def _fold(self) -> None:
+        for s in self._pending:
+            if not math.isnan(self._time_s) and s.time_s > self._time_s:
+                self._rate_hz = 1.0 / (s.time_s - self._time_s)
+            self._time_s = s.time_s
+            bits = s.fields
+            if bits & IMU_GYRO_BITS:
+                self._gyro = (s.xgyro, s.ygyro, s.zgyro)
+            if bits & IMU_MAG_BITS:
+                self._mag = (s.xmag, s.ymag, s.zmag)
+            if bits & IMU_ACCEL_BITS:
+                accel = (s.xacc, s.yacc, s.zacc)
+                self._accel = accel
+                if all(math.isfinite(a) for a in accel):
+                    self._vibration(s.time_s, accel)
+        self._pending.clear()
+
+    def _vibration(self, t_s: float, accel: tuple[float, float, float]) -> None:
+        if any(abs(a) > CLIP_LIMIT_MPS2 for a in accel):
+            self.clips += 1
+        floor, last_t = self._floor, self._accel_t
+        self._accel_t = t_s
+        if floor is None or not t_s > last_t:
+            self._floor = list(accel)  # the first sample (or time going back: a restart)
+            self._vibe_sq = [0.0, 0.0, 0.0]
+            return
+        dt = t_s - last_t
+        a_floor, a_vibe = dt / (dt + _TAU_FLOOR_S), dt / (dt + _TAU_VIBE_S)
+        vibe_sq = self._vibe_sq
+        for i in range(3):
+            floor[i] += (accel[i] - floor[i]) * a_floor
+            diff = accel[i] - floor[i]
+            vibe_sq[i] += (diff * diff - vibe_sq[i]) * a_vibe
+
+
+def _i16(v: float) -> int:
+    return min(max(int(round(v)), -32768), 32767) if math.isfinite(v) else 0
+
+
+def _scaled(st: ImuState) -> tuple:
+    """(xacc, yacc, zacc mG, xgyro, ygyro, zgyro mrad/s, xmag, ymag, zmag mgauss) as int16."""
+    mg = 1000.0 / STANDARD_GRAVITY_MPS2
+    acc = tuple(_i16(a * mg) for a in st.accel_mps2)
+    gyro = tuple(_i16(w * 1000.0) for w in st.gyro_rps)
+    mag = tuple(_i16(b * 1000.0) for b in st.mag_gauss)
+    return acc + gyro + mag
+
+
+def raw_imu(time_s: float, st: ImuState | None) -> tuple | None:
+    """RAW_IMU (id 0, no temperature)."""
+    if st is None:
+        return None
+    return (units.s_to_us(time_s), *_scaled(st), 0, 0)
+
+
+def scaled_imu(time_s: float, st: ImuState | None) -> tuple | None:
+    """SCALED_IMU (no temperature)."""
+    if st is None:
+        return None
+    return (units.s_to_ms_u32(time_s), *_scaled(st), 0)
+
+
+def vibration(time_s: float, st: ImuState | None) -> tuple | None:
+    """VIBRATION: the levels and the first accelerometer's clip count (there is one)."""
+    if st is None:
+        return None
+    vx, vy, vz = st.vibe_mps2
+    return (units.s_to_us(time_s), vx, vy, vz, min(st.clips, 0xFFFFFFFF), 0, 0)
+
+
+def sensor_bits(imu: ImuHealth) -> tuple[int, int]:
+    """(present and enabled, healthy): SYS_STATUS' 3D_ACCEL, 3D_GYRO and 3D_MAG bits."""
+    present = (ACCEL_BIT * imu.accel_present) | (GYRO_BIT * imu.gyro_present) | (MAG_BIT * imu.mag_present)
+    healthy = (ACCEL_BIT * imu.accel_healthy) | (GYRO_BIT * imu.gyro_healthy) | (MAG_BIT * imu.mag_healthy)
+    return present, healthy & present
+
+
+def estimator_flags(imu: ImuHealth) -> tuple[int, int]:
+    """(EKF_STATUS_FLAGS, ESTIMATOR_STATUS_FLAGS) the IMU adds: attitude while the accelerometer and gyro are
+    healthy; ESTIMATOR_ACCEL_ERROR while a heard accelerometer is not."""
+    attitude = imu.accel_healthy and imu.gyro_healthy
+    ekf = MAV.EKF_ATTITUDE if attitude else 0
+    est = MAV.ESTIMATOR_ATTITUDE if attitude else 0
+    if imu.accel_present and not imu.accel_healthy:
+        est |= MAV.ESTIMATOR_ACCEL_ERROR
+    return ekf, est
