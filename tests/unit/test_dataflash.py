@@ -110,6 +110,10 @@ def test_units_and_multipliers_as_the_tools_read_them(tmp_path) -> None:
     assert [baro.get_unit(c) for c in ("Press", "Temp", "SMS")] == ["Pa", "degC", "ms"]
     assert bat.get_unit("Volt") == "V" and bat.get_unit("Instance") == "instance"
     assert ctun.len == df.CTUN.length and fmts["FMT"].len == 89  # LogStructure.h's sizeof(log_Format)
+    imu, vibe = fmts["IMU"], fmts["VIBE"]
+    assert [imu.get_unit(c) for c in ("GyrX", "AccZ", "T", "GHz")] == ["rad/s", "m/s/s", "degC", "Hz"]
+    assert (imu.len, vibe.len) == (54, 28)  # sizeof(log_IMU), sizeof(log_Vibe) (AP_InertialSensor/LogStructure.h)
+    assert vibe.columns == ["TimeUS", "IMU", "VibeX", "VibeY", "VibeZ", "Clip"]
 
 
 def test_a_record_is_always_written_even_from_bad_numbers(tmp_path) -> None:

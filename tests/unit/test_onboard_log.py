@@ -3,15 +3,18 @@ pymavlink's DFReader; its disk caps (LOG_MAX_MB, LOG_MAX_FILES)."""
 
 from __future__ import annotations
 
+import math
+
 import pytest
 from pymavlink.DFReader import DFReader_binary
 
 from autopilot.core.params import SPECS, ParamSet
-from autopilot.core.records import FlightState, Mode
+from autopilot.core.records import FlightState, ImuSample, Mode
 from autopilot.shell.onboard_log import EV_ARMED, EV_DISARMED, MB, TRUTH_NOTE, LogFolder, OnboardLog
 from autopilot.shell.scheduler import LoopStats
 from autopilot.shell.simlink import SensorFrame
 from autopilot.shell.telemetry import Snapshot
+from autopilot.shell.telemetry_imu import ImuMonitor
 from sim_bridge.batch.closed_loop import ClosedLoop
 
 pytestmark = pytest.mark.unit
@@ -24,13 +27,18 @@ class Flight:
     """A closed loop with the onboard log driven as the vehicle's scheduler drives it (every 10th tick, flushed
     every 50th); its snapshot carries a sensor frame with the plant's truth, as the sim's does."""
 
-    def __init__(self, tmp_path, params: ParamSet | None = None, seed: int = 5, rate_hz: float = RATE_HZ) -> None:
+    def __init__(
+        self, tmp_path, params: ParamSet | None = None, seed: int = 5, rate_hz: float = RATE_HZ, imu: bool = False
+    ) -> None:
         self.params = params or ParamSet()
         self.rate_hz = rate_hz
         self.every, self.flush_every = round(rate_hz / LOG_HZ), round(rate_hz / FLUSH_HZ)
         self.loop = ClosedLoop(self.params, seed=seed, rate_hz=rate_hz)
         self.folder = LogFolder(tmp_path / "bin-1")
-        self.log = OnboardLog(self.folder, self.params, self.snapshot)
+        # An IMU report per tick (the specific force of the plant, FRD, with a 37 Hz vibration) when asked for.
+        self.imu = ImuMonitor() if imu else None
+        self.acc_z: dict[int, float] = {}  # TimeUS -> the zacc reported at the log's rows
+        self.log = OnboardLog(self.folder, self.params, self.snapshot, self.imu)
         self.stats = LoopStats(1.0 / rate_hz)
         self.truth: dict[int, float] = {}  # TimeUS -> the plant's altitude at the log's rows
         self.est: dict[int, float] = {}
@@ -46,6 +54,11 @@ class Flight:
     def run_for(self, seconds: float) -> None:
         for _ in range(int(round(seconds * self.rate_hz))):
             self.loop.tick()
+            if self.imu is not None:
+                t = self.loop.core.time_s  # the tick's time, as the sim stamps its report
+                zacc = -9.81 + 0.5 * math.sin(2 * math.pi * 37.0 * t)
+                self.acc_z[int(round(t * 1e6))] = zacc
+                self.imu.observe(ImuSample(t, 0.0, 0.0, zacc, 0.001, 0.0, 0.0, 0.2, 0.0, 0.4, 0b111_111_111))
             if self.loop.k % self.every == 0:
                 self.log.run()
             if self.loop.k % self.flush_every == 0:
@@ -107,6 +120,24 @@ def test_a_flight_is_one_bin_that_dfreader_reads(tmp_path) -> None:
     for kind in ("XKF1", "XKV1", "BARO", "SIM"):
         assert len(_all(reader, kind)) == len(ctun), kind
     assert len(ctun) - 2 <= len(_all(reader, "PIDA")) <= len(ctun)  # none while the controller is idle (disarmed)
+
+
+def test_imu_and_vibe_rows_as_ardupilot_logs_them(tmp_path) -> None:
+    flight = Flight(tmp_path, imu=True)
+    flight.fly()
+    reader = _read(flight.folder.file(1))
+    ctun, imu, vibe = _all(reader, "CTUN"), _all(reader, "IMU"), _all(reader, "VIBE")
+    assert len(imu) == len(vibe) == len(ctun) > 150
+    for m in imu:
+        assert m.AccZ == pytest.approx(flight.acc_z[m.TimeUS], abs=1e-5)  # the newest report at the row's time
+        assert (m.I, m.GyrX, m.AccX, m.GHz, m.AHz) == (0, pytest.approx(0.001), 0.0, 100, 100)
+    # The 0.5 m/s² 37 Hz vibration: its RMS through the 5 Hz floor's high-pass (discrete, at 100 Hz), once settled.
+    a = 0.01 / (0.01 + 1 / (2 * math.pi * 5.0))
+    z1 = complex(math.cos(2 * math.pi * 0.37), -math.sin(2 * math.pi * 0.37))
+    rms = 0.5 / math.sqrt(2) * abs(1 - a / (1 - (1 - a) * z1))
+    assert [m.VibeZ for m in vibe[20:]] == pytest.approx([rms] * (len(vibe) - 20), rel=0.05)
+    assert all(m.VibeX == 0.0 and m.Clip == 0 for m in vibe)
+    assert Flight(tmp_path / "no-imu").fly() is None and not _all(_read(tmp_path / "no-imu/bin-1/00000001.BIN"), "IMU")
 
 
 def test_each_arming_gets_the_next_number(tmp_path) -> None:
