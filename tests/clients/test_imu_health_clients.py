@@ -1,0 +1,167 @@
+"""With the sim's IMU on (its default), MAVSDK-Python's ``telemetry.health()`` reports every field true, and
+``health_all_ok``, within 5 s of the vehicle's start; QGroundControl's sensor checks read the same SYS_STATUS bits.
+
+MAVSDK (telemetry_impl.cpp ``process_sys_status``, for ArduPilot as for PX4) takes each calibration from SYS_STATUS:
+``is_gyrometer_calibration_ok`` is 3D_GYRO present and healthy, the accelerometer's 3D_ACCEL, the magnetometer's
+3D_MAG; ``is_armable`` PREARM_CHECK healthy; global and local position the GPS bit; home a HOME_POSITION. QGroundControl
+(Vehicle::_handleSysStatus) keeps unhealthy = enabled & ~health, and its pre-flight Sensors check fails on any of
+3D_MAG, 3D_ACCEL, 3D_GYRO, ABSOLUTE_PRESSURE, DIFFERENTIAL_PRESSURE, GPS, AHRS among them; its compass indicator
+is 3D_MAG present and not unhealthy.
+
+The vehicle runs in lockstep at real-time pace (speed 1), so "within 5 s of start" is the vehicle's own
+``time_boot_ms``, read from the fixture's pymavlink client, when MAVSDK first reports every field true. Without the
+IMU (``--no-imu``) the three bits stay clear and MAVSDK leaves the calibrations false.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+
+import pytest
+
+from autopilot.core.flight import CoreInputs, FlightCore
+from autopilot.core.params import ParamSet
+from autopilot.core.records import ImuSample
+from autopilot.wire.dialect import MAV
+
+from .helpers import start_mavsdk_server, stop_process
+from .test_mavsdk import first, import_mavsdk
+
+pytestmark = pytest.mark.clients
+
+SPEED = 1.0  # vehicle seconds per wall second: the 5 s bar is the user's 5 s
+HEALTH_BY_S = 5.0
+IMU_BITS = MAV.MAV_SYS_STATUS_SENSOR_3D_GYRO | MAV.MAV_SYS_STATUS_SENSOR_3D_ACCEL | MAV.MAV_SYS_STATUS_SENSOR_3D_MAG
+QGC_CHECKED = IMU_BITS | (
+    MAV.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+    | MAV.MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE
+    | MAV.MAV_SYS_STATUS_SENSOR_GPS
+    | MAV.MAV_SYS_STATUS_AHRS
+)
+FIELDS = (
+    "is_gyrometer_calibration_ok",
+    "is_accelerometer_calibration_ok",
+    "is_magnetometer_calibration_ok",
+    "is_local_position_ok",
+    "is_global_position_ok",
+    "is_home_position_ok",
+    "is_armable",
+)
+
+
+def core_judges_the_imu() -> bool:
+    """Whether the flight core reports the IMU it hears in ``CoreStatus.imu`` (the filter's part of issue 22)."""
+    core = FlightCore(ParamSet())
+    for k in range(50):
+        t = k * 0.01
+        imu = ImuSample(t, 0.0, 0.0, -9.81, 0.0, 0.0, 0.0, 0.2, 0.0, 0.4, 0b111_111_111)
+        core.step(CoreInputs(t, 1013.25, 15.0, imu=imu), 0.01)
+    return core.outputs().status.imu.accel_present
+
+
+class Watch:
+    """The vehicle's clock and latest SYS_STATUS from the fixture's pymavlink connection, read without blocking."""
+
+    def __init__(self, conn, sysid: int) -> None:
+        self.conn, self.sysid = conn, sysid
+        self.time_s = math.nan
+        self.sys_status = None
+
+    def drain(self, max_msgs: int = 2000) -> float:
+        for _ in range(max_msgs):
+            msg = self.conn.recv_match(blocking=False)
+            if msg is None:
+                break
+            if msg.get_srcSystem() != self.sysid:
+                continue
+            kind = msg.get_type()
+            if kind in ("GLOBAL_POSITION_INT", "SYSTEM_TIME"):
+                self.time_s = msg.time_boot_ms / 1000.0
+            elif kind == "SYS_STATUS":
+                self.sys_status = msg
+        return self.time_s
+
+
+async def health_all_true(System, grpc_port: int, watch: Watch, wall_s: float) -> dict:
+    drone = System(mavsdk_server_address="127.0.0.1", port=grpc_port)
+    await asyncio.wait_for(drone.connect(), 30)
+    await first(drone.core.connection_state(), lambda s: s.is_connected, 30, "connection")
+
+    async def run():
+        async for health in drone.telemetry.health():
+            t = watch.drain()
+            if all(getattr(health, f) for f in FIELDS):
+                return {"vehicle_s": t, "health": health}
+        raise AssertionError("MAVSDK: the health stream ended")
+
+    try:
+        got = await asyncio.wait_for(run(), wall_s)
+    except TimeoutError:
+        raise AssertionError(f"MAVSDK: health() not all true within {wall_s:g} s of wall time") from None
+    got["all_ok"] = await first(drone.telemetry.health_all_ok(), bool, 10, "health_all_ok")
+    return got
+
+
+async def position_health(System, grpc_port: int):
+    """The first health() with global and home position OK: MAVSDK 3.x sets global position from SYS_STATUS' GPS
+    bit in the same update that judges the three calibrations, so that sample says what SYS_STATUS carried."""
+    drone = System(mavsdk_server_address="127.0.0.1", port=grpc_port)
+    await asyncio.wait_for(drone.connect(), 30)
+    await first(drone.core.connection_state(), lambda s: s.is_connected, 30, "connection")
+    return await first(
+        drone.telemetry.health(), lambda h: h.is_global_position_ok and h.is_home_position_ok, 20, "global and home"
+    )
+
+
+def run_client(coro_fn, vehicle, tmp_path, *args):
+    System, server = import_mavsdk()
+    log = tmp_path / "mavsdk_server.log"
+    server_proc, grpc_port = start_mavsdk_server(server, vehicle.urls["mavsdk"], log)
+    try:
+        return asyncio.run(asyncio.wait_for(coro_fn(System, grpc_port, *args), 120))
+    except BaseException as exc:
+        tail = "\n".join(log.read_text(errors="replace").splitlines()[-25:]) if log.exists() else ""
+        raise AssertionError(f"{exc}\nmavsdk_server log ({log}):\n{tail}") from exc
+    finally:
+        stop_process(server_proc)
+
+
+@pytest.mark.skipif(not core_judges_the_imu(), reason="the core does not report CoreStatus.imu yet (issue 22 filter)")
+def test_mavsdk_health_all_ok_within_5_s_and_qgc_sensors_healthy(sitl_factory, tmp_path):
+    vehicle = sitl_factory(speed=SPEED)
+    watch = Watch(vehicle.client.conn, vehicle.sysid)
+    got = run_client(health_all_true, vehicle, tmp_path, watch, 30.0)
+    print(f"\nMAVSDK health() all true at vehicle time {got['vehicle_s']:.2f} s: {got['health']}")
+    assert got["vehicle_s"] <= HEALTH_BY_S and got["all_ok"] is True
+    st = watch.sys_status
+    assert st is not None
+    present, enabled, health = (
+        st.onboard_control_sensors_present,
+        st.onboard_control_sensors_enabled,
+        st.onboard_control_sensors_health,
+    )
+    assert present & IMU_BITS == enabled & IMU_BITS == health & IMU_BITS == IMU_BITS
+    unhealthy = enabled & ~health  # QGroundControl's
+    assert not unhealthy & QGC_CHECKED, f"QGC's Sensors check fails on {unhealthy & QGC_CHECKED:#x}"
+    assert present & MAV.MAV_SYS_STATUS_SENSOR_3D_MAG and not unhealthy & MAV.MAV_SYS_STATUS_SENSOR_3D_MAG  # compass
+
+
+def sim_args_without_imu() -> list[str]:
+    """The sim's option that turns its IMU off (none needed by a sim without an IMU)."""
+    from sim_bridge.sim.cli import build_parser
+
+    return ["--no-imu"] if "--no-imu" in build_parser().format_help() else []
+
+
+def test_without_the_imu_the_calibrations_stay_false(sitl_factory, tmp_path):
+    vehicle = sitl_factory(speed=4.0, sim_args=sim_args_without_imu())
+    health = run_client(position_health, vehicle, tmp_path)
+    assert health.is_global_position_ok and health.is_home_position_ok
+    assert not (
+        health.is_gyrometer_calibration_ok
+        or health.is_accelerometer_calibration_ok
+        or health.is_magnetometer_calibration_ok
+    ), health
+    st = vehicle.client.conn.recv_match(type="SYS_STATUS", blocking=True, timeout=10)
+    assert st is not None and not (st.onboard_control_sensors_present | st.onboard_control_sensors_health) & IMU_BITS
