@@ -81,6 +81,7 @@ class ImuMonitor:
         self._accel_t = math.nan  # the last accelerometer sample folded in (its dt)
         self._rate_hz = 0.0
         self.clips = 0
+        self._state: ImuState | None = None  # the last state() until a report is folded in
 
     def observe(self, sample: ImuSample | None) -> None:
         """One tick's report (None: none this tick). Cheap: queued until asked for."""
@@ -95,57 +96,69 @@ class ImuMonitor:
     def state(self) -> ImuState | None:
         if self._pending:
             self._fold()
+        elif self._state is not None:  # asked again with nothing new (RAW_IMU and the log on one tick)
+            return self._state
         if math.isnan(self._time_s):
             return None
-        vx, vy, vz = (math.sqrt(max(v, 0.0)) for v in self._vibe_sq)
-        return ImuState(self._time_s, self._accel, self._gyro, self._mag, (vx, vy, vz), self.clips, self._rate_hz)
+        vx, vy, vz = self._vibe_sq
+        vibe = (math.sqrt(vx), math.sqrt(vy), math.sqrt(vz))  # each a low-passed square: never negative
+        self._state = ImuState(self._time_s, self._accel, self._gyro, self._mag, vibe, self.clips, self._rate_hz)
+        return self._state
 
     def _fold(self) -> None:
-        for s in self._pending:
-            if not math.isnan(self._time_s) and s.time_s > self._time_s:
-                self._rate_hz = 1.0 / (s.time_s - self._time_s)
-            self._time_s = s.time_s
-            bits = s.fields
+        """The queued reports in order: written out per axis (this is the IMU's per-sample work)."""
+        t_last, accel_t, clips, rate_hz = self._time_s, self._accel_t, self.clips, self._rate_hz
+        floor, (vx, vy, vz) = self._floor, self._vibe_sq
+        clip = CLIP_LIMIT_MPS2
+        for t, ax, ay, az, gx, gy, gz, mx, my, mz, bits in self._pending:
+            if t > t_last:
+                rate_hz = 1.0 / (t - t_last)
+            t_last = t
             if bits & IMU_GYRO_BITS:
-                self._gyro = (s.xgyro, s.ygyro, s.zgyro)
+                self._gyro = (gx, gy, gz)
             if bits & IMU_MAG_BITS:
-                self._mag = (s.xmag, s.ymag, s.zmag)
-            if bits & IMU_ACCEL_BITS:
-                accel = (s.xacc, s.yacc, s.zacc)
-                self._accel = accel
-                if all(math.isfinite(a) for a in accel):
-                    self._vibration(s.time_s, accel)
+                self._mag = (mx, my, mz)
+            if not bits & IMU_ACCEL_BITS:
+                continue
+            self._accel = (ax, ay, az)
+            if not (ax - ax == 0.0 and ay - ay == 0.0 and az - az == 0.0):  # NaN or infinite: not a sample
+                continue
+            if ax > clip or ax < -clip or ay > clip or ay < -clip or az > clip or az < -clip:
+                clips += 1
+            if floor is None or not t > accel_t:  # the first sample (or time going back: a restart)
+                floor, vx, vy, vz = [ax, ay, az], 0.0, 0.0, 0.0
+            else:
+                dt = t - accel_t
+                a_floor, a_vibe = dt / (dt + _TAU_FLOOR_S), dt / (dt + _TAU_VIBE_S)
+                fx, fy, fz = floor
+                fx += (ax - fx) * a_floor
+                fy += (ay - fy) * a_floor
+                fz += (az - fz) * a_floor
+                floor[0], floor[1], floor[2] = fx, fy, fz
+                dx, dy, dz = ax - fx, ay - fy, az - fz
+                vx += (dx * dx - vx) * a_vibe
+                vy += (dy * dy - vy) * a_vibe
+                vz += (dz * dz - vz) * a_vibe
+            accel_t = t
         self._pending.clear()
-
-    def _vibration(self, t_s: float, accel: tuple[float, float, float]) -> None:
-        if any(abs(a) > CLIP_LIMIT_MPS2 for a in accel):
-            self.clips += 1
-        floor, last_t = self._floor, self._accel_t
-        self._accel_t = t_s
-        if floor is None or not t_s > last_t:
-            self._floor = list(accel)  # the first sample (or time going back: a restart)
-            self._vibe_sq = [0.0, 0.0, 0.0]
-            return
-        dt = t_s - last_t
-        a_floor, a_vibe = dt / (dt + _TAU_FLOOR_S), dt / (dt + _TAU_VIBE_S)
-        vibe_sq = self._vibe_sq
-        for i in range(3):
-            floor[i] += (accel[i] - floor[i]) * a_floor
-            diff = accel[i] - floor[i]
-            vibe_sq[i] += (diff * diff - vibe_sq[i]) * a_vibe
+        self._time_s, self._accel_t, self.clips, self._rate_hz = t_last, accel_t, clips, rate_hz
+        self._floor, self._vibe_sq = floor, [vx, vy, vz]
+        self._state = None
 
 
 def _i16(v: float) -> int:
     return min(max(int(round(v)), -32768), 32767) if math.isfinite(v) else 0
 
 
+_MG_PER_MPS2 = 1000.0 / STANDARD_GRAVITY_MPS2
+
+
 def _scaled(st: ImuState) -> tuple:
     """(xacc, yacc, zacc mG, xgyro, ygyro, zgyro mrad/s, xmag, ymag, zmag mgauss) as int16."""
-    mg = 1000.0 / STANDARD_GRAVITY_MPS2
-    acc = tuple(_i16(a * mg) for a in st.accel_mps2)
-    gyro = tuple(_i16(w * 1000.0) for w in st.gyro_rps)
-    mag = tuple(_i16(b * 1000.0) for b in st.mag_gauss)
-    return acc + gyro + mag
+    (ax, ay, az), (gx, gy, gz), (mx, my, mz) = st.accel_mps2, st.gyro_rps, st.mag_gauss
+    k = _MG_PER_MPS2
+    return (_i16(ax * k), _i16(ay * k), _i16(az * k), _i16(gx * 1000.0), _i16(gy * 1000.0), _i16(gz * 1000.0),
+            _i16(mx * 1000.0), _i16(my * 1000.0), _i16(mz * 1000.0))  # fmt: skip
 
 
 def raw_imu(time_s: float, st: ImuState | None) -> tuple | None:

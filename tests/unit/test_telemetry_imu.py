@@ -13,7 +13,7 @@ from scipy.signal import lfilter
 from autopilot.core.records import ImuHealth, ImuSample
 from autopilot.shell.streams import DATA_STREAM_GROUPS, DEFAULT_RATES_HZ
 from autopilot.shell.telemetry import Snapshot
-from autopilot.shell.telemetry_imu import ImuMonitor
+from autopilot.shell.telemetry_imu import MAX_PENDING, ImuMonitor
 from autopilot.wire.dialect import MAV, codec
 
 from .shell_rig import ACCEPTED, DENIED, RATE_HZ, Rig, of_type
@@ -246,3 +246,15 @@ def test_set_message_interval_and_request_message():
     got = rig.command_long(MAV.MAV_CMD_REQUEST_MESSAGE, MAV.MAVLINK_MSG_ID_VIBRATION)
     assert [(m.command, m.result) for m in of_type(got, "COMMAND_ACK")] == [(MAV.MAV_CMD_REQUEST_MESSAGE, ACCEPTED)]
     assert len(of_type(got, "VIBRATION")) == 1
+
+
+def test_state_follows_every_report_however_it_is_asked_for():
+    """A long queue is folded in on arrival and the next state() says so; asking twice gives the same state."""
+    monitor = ImuMonitor()
+    monitor.observe(sample(0.0, (0.0, 0.0, -9.0)))
+    assert monitor.state().accel_mps2 == (0.0, 0.0, -9.0)
+    for k in range(1, MAX_PENDING + 1):  # the queue's length: folded in by observe itself, nothing left queued
+        monitor.observe(sample(k * 0.01, (0.0, 0.0, -9.0 - k * 0.001)))
+    st = monitor.state()
+    assert st.accel_mps2 == (0.0, 0.0, -9.0 - MAX_PENDING * 0.001) and st.time_s == MAX_PENDING * 0.01
+    assert monitor.state() is st
