@@ -10,7 +10,8 @@ arms (ArduPilot's default, LOG_DISARMED 0) and closes when it disarms: ArduPilot
 What: at the start the format records, every parameter (PARM, with its default), the firmware's MSG lines and
 the mode; then at :data:`LOG_RATE_HZ` of vehicle time CTUN, PIDA, XKF1 and XKV1 (the filter), BARO, IMU and VIBE
 once an IMU has reported (AP_InertialSensor's rows: the newest gyro and accelerometer values, their health, the
-report rate; the vibration levels and clip count as VIBRATION carries them; ArduCopter logs IMU at 25 Hz), and the
+report rate; the vibration levels and clip count as VIBRATION carries them; ArduCopter logs IMU at 25 Hz) with XKF2
+(EKF3's accelerometer bias and body field), and the
 sim's truth as SIM and SIMV (a MSG at the start says they are truth, never read by control; ArduPilot's SITL logs its
 truth as SIM too); GPS, BAT and RFND when a new report came; MODE on a mode change; EV on arming, disarming,
 take-off and touch-down; ERR when a failsafe starts (ECode 1) or clears (0), with ArduCopter's subsystem numbers.
@@ -201,7 +202,11 @@ class OnboardLog:
             t_us, 0, gx, gy, gz, ax, ay, az, 0, 0, 0.0, int(health.gyro_healthy), int(health.accel_healthy),
             rate_hz, rate_hz,
         )  # fmt: skip
-        return imu_row + df.VIBE.pack(t_us, 0, *st.vibe_mps2, st.clips)
+        # XKF2 as EKF3 logs it: the accelerometer bias in the body frame (FRD: z is down, the core's bias is up) and the
+        # body field in milligauss; no wind, earth field or drag innovations here.
+        mx, my, mz = (clamp_int("h", b * 1000.0) for b in st.mag_gauss)
+        xkf2 = df.XKF2.pack(t_us, 0, 0.0, 0.0, -health.accel_bias_mps2, 0.0, 0.0, 0, 0, 0, mx, my, mz, 0.0, 0.0, 0.0)
+        return imu_row + df.VIBE.pack(t_us, 0, *st.vibe_mps2, st.clips) + xkf2
 
     def _last_changes(self, snap: Snapshot) -> bytes:
         """MODE, EV, ERR for what changed since the last run; GPS and BAT for a new report."""

@@ -31,7 +31,7 @@ Estimator flags (:func:`estimator_flags`): EKF_ATTITUDE / ESTIMATOR_ATTITUDE whi
 healthy (EKF3 reports its attitude valid once tilt-aligned from the accelerometer and propagating on the gyro; this
 airframe is level and still, so its attitude is known whenever both are), ESTIMATOR_ACCEL_ERROR while an accelerometer
 that was heard is not healthy (PX4's "bad accelerometer data"; EKF_STATUS_REPORT has no such bit). Neither message
-has a field for the accelerometer bias: it goes to the onboard log.
+has a field for the accelerometer bias: it goes to the onboard log (XKF2.AZ, as EKF3 logs it).
 """
 
 from __future__ import annotations

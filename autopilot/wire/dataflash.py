@@ -67,8 +67,8 @@ _INT_RANGE = {
 # LogStructure.h log_Units and log_Multipliers: the ids this project's formats use (all SI base units but deg).
 UNITS: dict[str, str] = {
     "-": "", "#": "instance", "A": "A", "b": "B", "d": "deg", "D": "deglatitude", "U": "deglongitude",
-    "E": "rad/s", "h": "degheading", "k": "deg/s", "i": "A.s", "J": "W.s", "m": "m", "n": "m/s", "o": "m/s/s",
-    "O": "degC", "P": "Pa", "S": "satellites", "z": "Hz",
+    "E": "rad/s", "G": "Gauss", "h": "degheading", "k": "deg/s", "i": "A.s", "J": "W.s", "m": "m", "n": "m/s",
+    "o": "m/s/s", "O": "degC", "P": "Pa", "r": "rad", "S": "satellites", "z": "Hz",
     "s": "s", "v": "V", "w": "Ohm", "%": "%", "?": "UNKNOWN",
 }  # fmt: skip
 MULTS: dict[str, float] = {
@@ -248,6 +248,15 @@ IMU = MessageFormat(
     "F-000000-----00",
 )
 VIBE = MessageFormat(80, "VIBE", "QBfffI", "TimeUS,IMU,VibeX,VibeY,VibeZ,Clip", "s#----", "F-----")
+# AP_NavEKF3's LogStructure.h: XKF2, the estimator's accelerometer bias (AX..AZ, m/s/s) and the body field (MX..MZ).
+XKF2 = MessageFormat(
+    81,
+    "XKF2",
+    "QBccccchhhhhhfff",
+    "TimeUS,C,AX,AY,AZ,VWN,VWE,MN,ME,MD,MX,MY,MZ,IDX,IDY,IS",
+    "s#---nnGGGGGGoor",
+    "F----BBCCCCCC000",
+)
 VEHICLE_FORMATS: tuple[MessageFormat, ...] = (
     PARM,
     MSG,
@@ -266,4 +275,5 @@ VEHICLE_FORMATS: tuple[MessageFormat, ...] = (
     SIMV,
     IMU,
     VIBE,
+    XKF2,
 )

@@ -114,6 +114,9 @@ def test_units_and_multipliers_as_the_tools_read_them(tmp_path) -> None:
     assert [imu.get_unit(c) for c in ("GyrX", "AccZ", "T", "GHz")] == ["rad/s", "m/s/s", "degC", "Hz"]
     assert (imu.len, vibe.len) == (54, 28)  # sizeof(log_IMU), sizeof(log_Vibe) (AP_InertialSensor/LogStructure.h)
     assert vibe.columns == ["TimeUS", "IMU", "VibeX", "VibeY", "VibeZ", "Clip"]
+    xkf2 = fmts["XKF2"]
+    assert [xkf2.get_unit(c) for c in ("AZ", "VWN", "MZ", "IS")] == ["", "m/s", "mGauss", "rad"]
+    assert xkf2.len == 46  # sizeof(log_XKF2) (AP_NavEKF3/LogStructure.h)
 
 
 def test_a_record_is_always_written_even_from_bad_numbers(tmp_path) -> None:

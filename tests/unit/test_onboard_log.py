@@ -9,12 +9,13 @@ import pytest
 from pymavlink.DFReader import DFReader_binary
 
 from autopilot.core.params import SPECS, ParamSet
-from autopilot.core.records import FlightState, ImuSample, Mode
+from autopilot.core.records import FlightState, ImuHealth, ImuSample, Mode
 from autopilot.shell.onboard_log import EV_ARMED, EV_DISARMED, MB, TRUTH_NOTE, LogFolder, OnboardLog
 from autopilot.shell.scheduler import LoopStats
 from autopilot.shell.simlink import SensorFrame
 from autopilot.shell.telemetry import Snapshot
 from autopilot.shell.telemetry_imu import ImuMonitor
+from autopilot.wire import dataflash as df
 from sim_bridge.batch.closed_loop import ClosedLoop
 
 pytestmark = pytest.mark.unit
@@ -137,6 +138,8 @@ def test_imu_and_vibe_rows_as_ardupilot_logs_them(tmp_path) -> None:
     rms = 0.5 / math.sqrt(2) * abs(1 - a / (1 - (1 - a) * z1))
     assert [m.VibeZ for m in vibe[20:]] == pytest.approx([rms] * (len(vibe) - 20), rel=0.05)
     assert all(m.VibeX == 0.0 and m.Clip == 0 for m in vibe)
+    xkf2 = _all(reader, "XKF2")
+    assert len(xkf2) == len(imu) and all((m.MX, m.MZ, m.AZ) == (200, 400, 0.0) for m in xkf2)  # mGauss; no bias yet
     assert Flight(tmp_path / "no-imu").fly() is None and not _all(_read(tmp_path / "no-imu/bin-1/00000001.BIN"), "IMU")
 
 
@@ -188,3 +191,18 @@ def test_a_log_alone_at_the_cap_stops_growing_and_stays_readable(tmp_path) -> No
     assert 0.9 * MB < flight.folder.size(1) <= 1.0 * MB
     ctun = _all(_read(flight.folder.file(1)), "CTUN")
     assert ctun and ctun[-1].TimeUS < int(flight.loop.time_s * 1e6)
+
+
+def test_xkf2_carries_the_filters_accelerometer_bias_in_the_body_frame(tmp_path) -> None:
+    flight = Flight(tmp_path, imu=True)
+    flight.run_for(1.0)
+    snap = flight.snapshot()
+    health = ImuHealth(True, True, True, True, True, True, True, 0.07)  # the core's estimate: +0.07 m/s² up
+    snap = snap._replace(out=snap.out._replace(status=snap.out.status._replace(imu=health)))
+    path = tmp_path / "rows.BIN"
+    path.write_bytes(df.log_header(df.VEHICLE_FORMATS) + flight.log._imu_rows(snap))
+    reader = _read(path)
+    (xkf2,) = _all(reader, "XKF2")
+    (imu,) = _all(reader, "IMU")
+    assert xkf2.AZ == pytest.approx(-0.07) and (xkf2.AX, xkf2.AY) == (0.0, 0.0)  # body z is down
+    assert (imu.GH, imu.AH) == (1, 1)
