@@ -107,7 +107,13 @@ class MessageFormat:
         codes = "".join(FORMAT_CHARS[c][0] for c in self.format)
         object.__setattr__(self, "_struct", struct.Struct("<" + codes))
         object.__setattr__(self, "_prefix", HEAD + bytes((self.type_id,)))
-        convert = tuple((i, c) for i, c in enumerate(self.format) if c not in "fda")
+        # Per converted field: (index, scale or None, range); a string's range is None. Looked up once here, so
+        # packing a row (the onboard log's per-tick work) does no table lookups.
+        convert = tuple(
+            (i, FORMAT_CHARS[c][1], None if c in STRING_CHARS else _INT_RANGE[c])
+            for i, c in enumerate(self.format)
+            if c not in "fda"
+        )
         object.__setattr__(self, "_convert", convert)
         if self.length > 255:
             raise ValueError(f"{self.name}: {self.length} bytes, FMT's Length is a uint8")
@@ -127,24 +133,23 @@ class MessageFormat:
         integers for ``a``. A value out of its field's range is clamped, a non-finite one in an integer field is 0,
         so a record is always written."""
         vals = list(values)
-        for i, c in self._convert:
-            vals[i] = _stored(c, vals[i])
+        for i, scale, limits in self._convert:
+            v = vals[i]
+            if limits is None:  # a string
+                vals[i] = v.encode("ascii", "replace") if isinstance(v, str) else bytes(v)
+                continue
+            lo, hi = limits
+            if scale is None and type(v) is int:
+                vals[i] = lo if v < lo else hi if v > hi else v
+                continue
+            x = float(v) * (scale or 1.0)
+            vals[i] = int(min(max(round(x), lo), hi)) if x - x == 0.0 else 0  # x - x is NaN for NaN and inf
         if "a" in self.format:
             flat: list = []
             for c, v in zip(self.format, vals, strict=True):
                 flat.extend(v) if c == "a" else flat.append(v)
             vals = flat
         return self._prefix + self._struct.pack(*vals)
-
-
-def _stored(c: str, v: Any) -> object:
-    if c in STRING_CHARS:
-        return v.encode("ascii", "replace") if isinstance(v, str) else bytes(v)
-    scale = FORMAT_CHARS[c][1]
-    if scale is None and type(v) is int:
-        lo, hi = _INT_RANGE[c]
-        return min(max(v, lo), hi)
-    return clamp_int(c, float(v) * (scale or 1.0))
 
 
 def clamp_int(c: str, v: float) -> int:
