@@ -218,6 +218,42 @@ PARAMS: tuple[ParamSpec, ...] = (
         "At most this many .bin logs kept (ArduPilot's): oldest deleted first",
         integer=True,
     ),
+    # The filter predicting from the accelerometer (autopilot/core/imu_filter.py, docs/imu.md): EKF3's noise
+    # parameters EK3_ACC_P_NSE and EK3_ABIAS_P_NSE, their defaults and units.
+    _p(
+        "ALT_PRED_SRC",
+        1,
+        "",
+        0,
+        1,
+        "Filter prediction: 1 the accelerometer while it is healthy (else the model); 0 the paper's thrust model",
+        integer=True,
+    ),
+    _p("KF_ACC_NSE", 0.35, "m/s^2", 0.01, 1.0, "Accelerometer noise of the IMU filter (EKF3's EK3_ACC_P_NSE)"),
+    _p("KF_ABIAS_NSE", 0.02, "m/s^3", 1e-5, 0.05, "Accelerometer bias random walk (EKF3's EK3_ABIAS_P_NSE)"),
+    # Measured, the disturbance needs no guard against the observer's beliefs: the limit covers a 2-3 kg vehicle with
+    # k_u off by 10 % (3.3 m/s^2) and a 3 N gust on it (1.5 m/s^2).
+    _p("ALT_DMEAS_MAX", 5.0, "m/s^2", 0.0, 8.0, "Largest measured disturbance (predicting from the IMU) cancelled"),
+    # The hover throttle learnt in flight (autopilot/core/hover.py): ArduCopter's names, values and range. Here the
+    # hover throttle is the hover command as a fraction of the output range, u_hover / u_max, u_max = sqrt(T_max/k_u);
+    # the model's is 1/sqrt(THR_MAX_G) (VEH_MASS and VEH_KU cancel: 0.5774 with the defaults), which 0 stands for.
+    _p(
+        "MOT_HOVER_LEARN",
+        2,
+        "",
+        0,
+        2,
+        "Hover throttle learnt in flight (ArduCopter's): 0 off, 1 learn, 2 learn and save MOT_THST_HOVER at disarm",
+        integer=True,
+    ),
+    _p(
+        "MOT_THST_HOVER",
+        0.0,
+        "",
+        0.0,
+        0.6875,
+        "Hover command as a fraction of the output range, learnt or set; 0: the model's (1/sqrt(THR_MAX_G)); >= 0.125",
+    ),
 )
 
 PARAM_INDEX: dict[str, int] = {spec.name: i for i, spec in enumerate(PARAMS)}
@@ -238,6 +274,7 @@ class ParamSet:
     def __init__(self, values: Mapping[str, float] | None = None) -> None:
         self._values = {s.name: float(s.default) for s in PARAMS}
         self.version = 0  # bumped on every accepted change, so consumers re-read cheaply
+        self._to_save: dict[str, None] = {}  # names save() set, in order, for the shell to persist
         if values:
             for name, value in values.items():
                 ok, reason = self.set(name, value)
@@ -287,6 +324,21 @@ class ParamSet:
             self._values[name] = stored
             self.version += 1
         return ok, reason
+
+    def save(self, name: str, value: float) -> tuple[bool, str]:
+        """Set ``name`` and ask for it to be persisted: a value the vehicle changes itself (ArduPilot's
+        ``AP_Param::set_and_save``, as the learnt MOT_THST_HOVER at disarm). The shell takes the names with
+        :meth:`drain_saved` and persists and announces them as it does a PARAM_SET."""
+        ok, reason = self.set(name, value)
+        if ok:
+            self._to_save[name] = None
+        return ok, reason
+
+    def drain_saved(self) -> list[str]:
+        """The names :meth:`save` changed since the last call, once each."""
+        names = list(self._to_save)
+        self._to_save.clear()
+        return names
 
 
 def markdown_table() -> str:
