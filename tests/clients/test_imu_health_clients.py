@@ -20,9 +20,6 @@ import math
 
 import pytest
 
-from autopilot.core.flight import CoreInputs, FlightCore
-from autopilot.core.params import ParamSet
-from autopilot.core.records import ImuSample
 from autopilot.wire.dialect import MAV
 
 from .helpers import start_mavsdk_server, stop_process
@@ -48,16 +45,6 @@ FIELDS = (
     "is_home_position_ok",
     "is_armable",
 )
-
-
-def core_judges_the_imu() -> bool:
-    """Whether the flight core reports the IMU it hears in ``CoreStatus.imu`` (the filter's part of issue 22)."""
-    core = FlightCore(ParamSet())
-    for k in range(50):
-        t = k * 0.01
-        imu = ImuSample(t, 0.0, 0.0, -9.81, 0.0, 0.0, 0.0, 0.2, 0.0, 0.4, 0b111_111_111)
-        core.step(CoreInputs(t, 1013.25, 15.0, imu=imu), 0.01)
-    return core.outputs().status.imu.accel_present
 
 
 class Watch:
@@ -127,7 +114,6 @@ def run_client(coro_fn, vehicle, tmp_path, *args):
         stop_process(server_proc)
 
 
-@pytest.mark.skipif(not core_judges_the_imu(), reason="the core does not report CoreStatus.imu yet (issue 22 filter)")
 def test_mavsdk_health_all_ok_within_5_s_and_qgc_sensors_healthy(sitl_factory, tmp_path):
     vehicle = sitl_factory(speed=SPEED)
     watch = Watch(vehicle.client.conn, vehicle.sysid)
