@@ -133,15 +133,8 @@ def test_mavsdk_health_all_ok_within_5_s_and_qgc_sensors_healthy(sitl_factory, t
     assert present & MAV.MAV_SYS_STATUS_SENSOR_3D_MAG and not unhealthy & MAV.MAV_SYS_STATUS_SENSOR_3D_MAG  # compass
 
 
-def sim_args_without_imu() -> list[str]:
-    """The sim's option that turns its IMU off (none needed by a sim without an IMU)."""
-    from sim_bridge.sim.cli import build_parser
-
-    return ["--no-imu"] if "--no-imu" in build_parser().format_help() else []
-
-
 def test_without_the_imu_the_calibrations_stay_false(sitl_factory, tmp_path):
-    vehicle = sitl_factory(speed=4.0, sim_args=sim_args_without_imu())
+    vehicle = sitl_factory(speed=4.0, sim_args=["--no-imu"])
     health = run_client(position_health, vehicle, tmp_path)
     assert health.is_global_position_ok and health.is_home_position_ok
     assert not (
