@@ -59,6 +59,7 @@ nav:
       - Missions: missions.md
       - ArduCopter and PX4 identities: identities.md
       - Sensors and failsafes: sensors-failsafes.md
+      - The IMU and its failures: imu.md
       - Logs (.tlog and .bin): logs.md
   - Studies:
       - The paper's reproduction: paper.md

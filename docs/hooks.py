@@ -72,7 +72,6 @@ FOREIGN_OPTIONS = {
 FOREIGN_PARAMS = {
     "PILOT_TKOFF_ALT",  # ArduCopter: the pilot's takeoff altitude (we have no throttle stick)
     "RNGFND1_GNDCLEAR",  # ArduPilot: rangefinder ground clearance (ours is ALT_RNG_GNDCLR)
-    "MPC_THR_HOVER",  # PX4: hover throttle (here the model's, not a parameter)
     "RTL_DESCEND_ALT",  # PX4: RTL's loiter altitude (no counterpart here)
 }
 MARKERS = ("parameters", "cli", "identities")

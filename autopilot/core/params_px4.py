@@ -8,8 +8,8 @@ core parameter; the factor (PX4 value = core value × factor) or, for an enumera
 name; the core's integer ones are INT32 there), INT32 values byte-wise as PX4 encodes them (the shell's
 ``param_names``).
 
-Not mapped, with why: MPC_THR_HOVER (the hover throttle is the model's, from VEH_MASS and VEH_KU, not a
-parameter); RTL_DESCEND_ALT (RTL here returns at RTL_ALT and lands from there: there is no lower loiter altitude).
+Not mapped, with why: RTL_DESCEND_ALT (RTL here returns at RTL_ALT and lands from there: there is no lower loiter
+altitude).
 """
 
 from __future__ import annotations
@@ -60,6 +60,9 @@ PX4_PARAMS: tuple[Px4Param, ...] = (
         int32=True,
         doc="Offboard lost: 0 Position, 1 Altitude, 2 Manual, 3 Return, 4 Land, 5 Hold",
     ),  # fmt: skip
+    Px4Param(
+        "MPC_THR_HOVER", "MOT_THST_HOVER", "", doc="Hover thrust, a fraction of the output range (0: the model's)"
+    ),
     Px4Param("SYS_FAILURE_EN", "SIM_FAIL_EN", "", int32=True, doc="1: MAV_CMD_INJECT_FAILURE accepted"),
 )
 BY_CORE: dict[str, Px4Param] = {p.core: p for p in PX4_PARAMS}

@@ -129,10 +129,10 @@ def build_services(
     # sequence, so a ground station never sees a gap in the autopilot's sequence numbers.
     log_mav = codec(ctx.sysid, MAV.MAV_COMP_ID_LOG)
     downlink = Downlink(builder, outbox, streams, links, log_mav, snapshot)
-    onboard_log = OnboardLog(storage.logs, param_table, snapshot)
+    onboard_log = OnboardLog(storage.logs, param_table, snapshot, builder.imu_monitor)
     texts = Texts(outbox, onboard_log.message)
     param_service = ParamService(param_table, mav, storage.params, can_write=param_veto(core), on_text=texts.say,
-                                 names=ParamNames(builder.identity))  # fmt: skip
+                                 names=ParamNames(builder.identity), broadcast=outbox.broadcast)  # fmt: skip
     missions = MissionService(core, param_table, storage.missions, wall_time=ctx.wall_time, on_text=texts.say,
                               broadcast=outbox.broadcast, send_current=lambda: downlink.send_to_all("MISSION_CURRENT"),
                               home_item=builder.identity is not Identity.PX4)  # fmt: skip  # PX4's: no home item
