@@ -125,7 +125,7 @@ class ImuPrediction:
         self._ticks.append((dt_s, u, baro_alt_m if baro is not None and baro.accepted else math.nan, kf.x0, kf.x1,
                             kf.x2))  # fmt: skip
         if baro is not None and kf.x0 > TOUCHDOWN_M:
-            self.monitor.innovation(baro, dt_s, kf.x3)
+            self.monitor.innovation(baro, dt_s, kf.x3, kf.aided)
 
     def rebuild(self, kf: AltitudeKF) -> float:
         """Give up the IMU filter's estimate: ``kf`` (the model filter it was handed to) restarts from the IMU

@@ -19,7 +19,8 @@ each barometer fusion of the IMU-predicting filter. A sensor is
   predicting from it, averaged over ``INNOV_TAU_S`` (the barometer's noise averages out, an acceleration error
   integrates), must stay under ``INNOV_MEAN_M`` and its bias estimate under ``ACC_BIAS_MAX``; only accepted samples
   count, so a barometer stepping (rejected at once) is not taken for the accelerometer's fault, nor is the filter
-  settling after a reset to the barometer (``INNOV_HOLDOFF_S``). For the gyro, a
+  settling after a reset to the barometer (``INNOV_HOLDOFF_S``). While GPS or the rangefinder is fused, their
+  faults move the estimate too and show in the barometer's innovations: then only the bias is judged. For the gyro, a
   rate held over ``GYRO_MEAN_S`` beyond ``GYRO_STILL_RPS`` while the accelerometer reads a level airframe (its
   horizontal axes under ``LEVEL_MPS2``: a real rotation would tilt it) is a rotation that is not happening.
   Failed this way, the sensor stays failed until the vehicle is on the ground.
@@ -177,11 +178,12 @@ class ImuMonitor:
             return f"gyro {self.gyro.why(time_s) or 'inconsistent with accel'}"
         return f"accel {self.inconsistent or self.accel.why(time_s)}"
 
-    def innovation(self, baro: EstimatorStatus, dt_s: float, bias_mps2: float) -> None:
+    def innovation(self, baro: EstimatorStatus, dt_s: float, bias_mps2: float, aided: bool = False) -> None:
         """One barometer fusion of the IMU-predicting filter in flight, and its accelerometer bias. A reset to the
         barometer after its rejections (its fault, or its recovery from one: an accelerometer's error is caught long
-        before) restarts the average and holds the judgement off for ``INNOV_HOLDOFF_S``."""
-        if baro.reset:
+        before) restarts the average and holds the judgement off for ``INNOV_HOLDOFF_S``. While ``aided`` (GPS or the
+        rangefinder fused) a fault of theirs shows in the barometer's innovations too: only the bias is judged."""
+        if baro.reset or aided:
             self._innov_m, self._holdoff_s = 0.0, INNOV_HOLDOFF_S
         if self._holdoff_s > 0.0:
             self._holdoff_s -= dt_s

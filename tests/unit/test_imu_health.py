@@ -133,3 +133,13 @@ def test_a_reset_to_the_baro_holds_the_judgement_off():
     for _ in range(200):
         mon.innovation(settling, DT, 0.0)
     assert mon.inconsistent
+
+
+def test_with_another_height_source_fused_only_the_bias_is_judged():
+    mon, _ = fed()
+    off = EstimatorStatus(3.0 * INNOV_MEAN_M, 1.0, 0.2, True, 0)  # a rangefinder's garbage, fused, shows here
+    for _ in range(300):
+        mon.innovation(off, DT, 0.0, aided=True)
+    assert not mon.inconsistent
+    mon.innovation(off, DT, 1.1 * ACC_BIAS_MAX, aided=True)
+    assert mon.inconsistent == "bias beyond limit"
