@@ -119,7 +119,7 @@ class ImuMonitor:
     def add(self, s: ImuSample, time_s: float, flying: bool) -> None:
         """One report. Every tick with an IMU runs it: the plausibility checks are written out (a comparison chain
         is False for NaN, and a norm over the limit is out of every axis's range too)."""
-        dt = time_s - self._last_s if self.heard else 0.0
+        dt = time_s - self._last_s if self.heard and time_s > self._last_s else 0.0  # a sim restart goes back
         self._last_s, self.heard = time_s, True
         f = s.fields
         k = dt / GYRO_MEAN_S if dt < GYRO_MEAN_S else 1.0
@@ -137,7 +137,7 @@ class ImuMonitor:
     def _others(self, s: ImuSample, f: int, time_s: float, flying: bool) -> None:
         """The gyro and the magnetometer, judged on every ``OTHERS_EVERY``-th report (the filter does not predict
         from them: their health may lag a few samples, and the tick need not pay for every one)."""
-        dt = time_s - self._others_s
+        dt = max(time_s - self._others_s, 0.0)
         self._others_s = time_s
         if f & IMU_GYRO_BITS:
             x, y, z = s.xgyro, s.ygyro, s.zgyro
