@@ -156,3 +156,18 @@ def test_an_accelerometer_off_on_the_ground_refuses_arming_and_recovers():
     loop.run_for(0.5)
     assert not loop.core.prearm_failures() and isinstance(loop.core.estimation.kf, ImuAltitudeKF)
     assert math.isfinite(loop.core.estimate.alt_m)
+
+
+def test_the_measured_disturbance_takes_a_shift_of_the_thrust_model_at_once():
+    """A learnt hover throttle (the thrust the core reports explains more) hands its change over, as the observer's
+    shift does: the measured disturbance is what the model still leaves out."""
+    loop = ClosedLoop(plant_params=PlantParams(mass_kg=3.0), imu=ImuConfig())
+    loop.arm_and_takeoff(10.0)
+    loop.run_for(15.0)
+    imu = loop.core.estimation.imu
+    d = imu.d_mps2
+    assert d == pytest.approx(-1.96, abs=0.15)  # 2.5 kg model, 3 kg vehicle: g·(1 − 3/2.5)
+    imu.shift(1.0)
+    assert imu.d_mps2 == pytest.approx(d + 1.0)
+    imu.shift(100.0)
+    assert imu.d_mps2 == loop.core.params["ALT_DMEAS_MAX"]
