@@ -8,10 +8,10 @@ each barometer fusion of the IMU-predicting filter. A sensor is
 - present once a report carried its ``fields`` bits (HIL_SENSOR's ``fields_updated``);
 - healthy while its last good sample is within ``IMU_TIMEOUT_S`` (OFF: the sensor stops publishing), a sample being
   good when finite and plausible, ``BAD_SAMPLES`` bad ones in a row failing it (GARBAGE): each axis inside the
-  sensor's range, the accelerometer's specific force under ``ACCEL_NORM_MAX`` (twice the thrust limit's 3 g, well
-  inside a ±16 g sensor's range), the gyro's rate changing by less than ``GYRO_JUMP_RPS`` from one judged sample to
-  the next (the gyro and the magnetometer are judged on every ``OTHERS_EVERY``-th report: the filter does not
-  predict from them);
+  sensor's range, the accelerometer's horizontal axes under ``ACCEL_HORIZ_MAX`` (a near-level airframe's; the
+  vertical one takes a touchdown's spike), the gyro's rate changing by less than ``GYRO_JUMP_RPS`` from one judged
+  sample to the next (the gyro and the magnetometer are judged on every ``OTHERS_EVERY``-th report: the filter does
+  not predict from them);
 - stuck (STUCK, or an axis clipped for good) when its three axes repeat exactly for ``STUCK_S`` in flight, judged
   only for a sensor that has varied since it was heard (a noise-free sensor cannot be told from a stuck one; PX4's
   DataValidator counts repeats the same way);
@@ -40,8 +40,8 @@ IMU_TIMEOUT_S = 0.1  # no good sample for this long: not healthy
 BAD_SAMPLES = 5  # this many bad samples in a row: not healthy
 OTHERS_EVERY = 4  # the gyro and the magnetometer are judged on every 4th report
 STUCK_S = 0.5  # the three axes exactly repeated this long in flight: stuck
-ACCEL_NORM_MAX = 6.0 * 9.80665  # a specific force this large is not this vehicle's (its thrust limit is 3 g)
-ACCEL_NORM2 = ACCEL_NORM_MAX * ACCEL_NORM_MAX
+ACCEL_RANGE_MPS2 = 16.0 * 9.80665  # a ±16 g accelerometer: beyond it a reading is garbage
+ACCEL_HORIZ_MAX = 2.0 * 9.80665  # a horizontal specific force this large is no near-level airframe's
 GYRO_RANGE_RPS = math.radians(2000.0)  # a ±2000 °/s gyro
 GYRO_JUMP_RPS = 10.0  # a rate change this large between two judged samples is no airframe's
 MAG_RANGE_GAUSS = 4.0
@@ -118,7 +118,7 @@ class ImuMonitor:
 
     def add(self, s: ImuSample, time_s: float, flying: bool) -> None:
         """One report. Every tick with an IMU runs it: the plausibility checks are written out (a comparison chain
-        is False for NaN, and a norm over the limit is out of every axis's range too)."""
+        is False for NaN)."""
         dt = time_s - self._last_s if self.heard and time_s > self._last_s else 0.0  # a sim restart goes back
         self._last_s, self.heard = time_s, True
         f = s.fields
@@ -128,7 +128,9 @@ class ImuMonitor:
             self._others(s, f, time_s, flying)
         if f & IMU_ACCEL_BITS:
             x, y, z = s.xacc, s.yacc, s.zacc
-            if self.accel.add(x * x + y * y + z * z <= ACCEL_NORM2, x + 3.0 * y + 7.0 * z, time_s, dt, flying):
+            h, lim = ACCEL_HORIZ_MAX, ACCEL_RANGE_MPS2
+            if self.accel.add(-h <= x <= h and -h <= y <= h and -lim <= z <= lim, x + 3.0 * y + 7.0 * z, time_s, dt,
+                              flying):  # fmt: skip
                 self.accel_up_mps2 = -z - self._g
                 lv = self._level
                 lv[0] += (x - lv[0]) * k

@@ -116,7 +116,7 @@ class ClosedLoop:
         imu = None
         if self.imu is not None:
             self.imu.motors_on = self.plant.u > 0.0  # vibration while the motors turn, as in the sim
-            imu = new_record(ImuSample, (t, *self.imu.read(self.plant.accel_mps2, self.k)))
+            imu = new_record(ImuSample, (t, *self.imu.read(self.plant.mean_accel_mps2, self.k)))
         out = self.core.step(CoreInputs(t, reading.press_hpa, reading.temp_c, gps, bat, rng, imu), self.dt_s)
         tr = self.trace
         tr.t.append(t)

@@ -87,6 +87,9 @@ class VerticalPlant:
         self.climb_mps = float(climb_mps)
         self.u = 0.0
         self.accel_mps2 = 0.0
+        # The mean acceleration over the last step (its change of climb rate over dt): what an IMU's delta-velocity
+        # measures, a touchdown's stop included (accel_mps2, the end of the step's, is zero once on the ground).
+        self.mean_accel_mps2 = 0.0
 
     def clamp_u(self, u: float) -> float:
         """Motor command limits [0, sqrt(T_max/k_u)]; a non-finite command is treated as motors off."""
@@ -143,6 +146,7 @@ class VerticalPlant:
             self.accel_mps2 = 0.0 if on_ground and f_thrust <= 0.0 else (f_thrust - drag * v) / m
         else:
             self.accel_mps2 = 0.0 if on_ground and self._force_n(t, thrust) <= 0.0 else self._accel(t, v, thrust)
+        self.mean_accel_mps2 = (v - self.climb_mps) / dt_s if dt_s > 0.0 else 0.0
         self.alt_m, self.climb_mps, self.time_s = z, v, t
         return new_record(PlantState, (t, z, v, self.accel_mps2, thrust, on_ground))  # what state(thrust) reads back
 

@@ -56,7 +56,7 @@ def test_a_silent_sensor_times_out_in_arduPilots_words():
 def test_garbage_fails_after_a_few_samples_and_is_never_predicted_from():
     mon, t = fed()
     for k in range(BAD_SAMPLES):
-        mon.add(sample(t + k * DT, zacc=80.0), t + k * DT, True)  # plausible per axis, 8 g: no vehicle's
+        mon.add(sample(t + k * DT)._replace(xacc=30.0), t + k * DT, True)  # 3 g sideways: no level airframe's
         assert mon.accel_up_mps2 == pytest.approx(0.0, abs=0.01)  # the last good sample stays
     assert mon.accel.fault == "bad data"
     mon.add(sample(t, zacc=math.nan), t, True)
