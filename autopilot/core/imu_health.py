@@ -196,6 +196,11 @@ class ImuMonitor:
         if abs(bias_mps2) > ACC_BIAS_MAX:
             self.inconsistent = "bias beyond limit"
 
+    def hold_off(self) -> None:
+        """The estimator was restarted (a sim restart, the barometer back, a divergence): its innovations settle
+        first and judge nothing for ``INNOV_HOLDOFF_S``."""
+        self._innov_m, self._holdoff_s = 0.0, INNOV_HOLDOFF_S
+
     def on_ground(self) -> None:
         """Landed: the accelerometer is judged afresh."""
         self.inconsistent = ""
