@@ -39,6 +39,7 @@ from .records import IMU_ACCEL_BITS, IMU_GYRO_BITS, IMU_MAG_BITS, ImuHealth, Imu
 IMU_TIMEOUT_S = 0.1  # no good sample for this long: not healthy
 BAD_SAMPLES = 5  # this many bad samples in a row: not healthy
 OTHERS_EVERY = 4  # the gyro and the magnetometer are judged on every 4th report
+OTHERS_BITS = IMU_GYRO_BITS | IMU_MAG_BITS
 STUCK_S = 0.5  # the three axes exactly repeated this long in flight: stuck
 ACCEL_RANGE_MPS2 = 16.0 * 9.80665  # a ±16 g accelerometer: beyond it a reading is garbage
 ACCEL_HORIZ_MAX = 2.0 * 9.80665  # a horizontal specific force this large is no near-level airframe's
@@ -105,6 +106,7 @@ class ImuMonitor:
         self.accel, self.gyro, self.mag = _Sensor("accel"), _Sensor("gyro"), _Sensor("mag")
         self._last_gyro = (0.0, 0.0, 0.0)
         self._n = 0  # reports heard
+        self._others_n = self._gyro_n = self._mag_n = 0  # the reports the gyro and the magnetometer are next judged on
         self._others_s = 0.0  # the time the gyro and magnetometer were last judged
         self.accel_up_mps2 = math.nan
         self.heard = False  # any report ever: the core's tick looks here only then
@@ -124,8 +126,8 @@ class ImuMonitor:
         f = s.fields
         k = dt / GYRO_MEAN_S if dt < GYRO_MEAN_S else 1.0
         n = self._n = self._n + 1
-        if n % OTHERS_EVERY == 1:  # the first report, then every OTHERS_EVERY-th
-            self._others(s, f, time_s, flying)
+        if f & OTHERS_BITS and n >= self._others_n:  # the first report with them, then OTHERS_EVERY reports on
+            self._others(s, f, n, time_s, flying)
         if f & IMU_ACCEL_BITS:
             x, y, z = s.xacc, s.yacc, s.zacc
             h, lim = ACCEL_HORIZ_MAX, ACCEL_RANGE_MPS2
@@ -136,12 +138,17 @@ class ImuMonitor:
                 lv[0] += (x - lv[0]) * k
                 lv[1] += (y - lv[1]) * k
 
-    def _others(self, s: ImuSample, f: int, time_s: float, flying: bool) -> None:
-        """The gyro and the magnetometer, judged on every ``OTHERS_EVERY``-th report (the filter does not predict
-        from them: their health may lag a few samples, and the tick need not pay for every one)."""
+    def _others(self, s: ImuSample, f: int, n: int, time_s: float, flying: bool) -> None:
+        """The gyro and the magnetometer, each judged on a report carrying it ``OTHERS_EVERY`` reports after its
+        last (the filter does not predict from them: their health may lag a few samples, and the tick need not pay
+        for every one)."""
         dt = max(time_s - self._others_s, 0.0)
         self._others_s = time_s
-        if f & IMU_GYRO_BITS:
+        gyro_due, mag_due = n >= self._gyro_n, n >= self._mag_n
+        self._gyro_n = n + OTHERS_EVERY if gyro_due and f & IMU_GYRO_BITS else self._gyro_n
+        self._mag_n = n + OTHERS_EVERY if mag_due and f & IMU_MAG_BITS else self._mag_n
+        self._others_n = min(self._gyro_n, self._mag_n)
+        if gyro_due and f & IMU_GYRO_BITS:
             x, y, z = s.xgyro, s.ygyro, s.zgyro
             lx, ly, lz = self._last_gyro
             lim, jump = GYRO_RANGE_RPS, GYRO_JUMP_RPS
@@ -150,7 +157,7 @@ class ImuMonitor:
             self._last_gyro = (x, y, z)  # consecutive samples must agree: garbage's never do, a gyro back does
             if self.gyro.add(ok, x + 3.0 * y + 7.0 * z, time_s, dt, flying):
                 self._gyro_still(x, y, z, dt / GYRO_MEAN_S if dt < GYRO_MEAN_S else 1.0, flying)
-        if f & IMU_MAG_BITS:
+        if mag_due and f & IMU_MAG_BITS:
             x, y, z = s.xmag, s.ymag, s.zmag
             lim = MAG_RANGE_GAUSS
             self.mag.add(-lim <= x <= lim and -lim <= y <= lim and -lim <= z <= lim, x + 3.0 * y + 7.0 * z, time_s,

@@ -16,7 +16,7 @@ from sim_bridge.batch.closed_loop import ClosedLoop
 from sim_bridge.batch.imu_flight import CRITERIA, fly
 from sim_bridge.plant.dynamics import PlantParams
 from sim_bridge.plant.imu import ImuConfig
-from sim_bridge.plant.injection import GARBAGE, OFF, STUCK, WRONG
+from sim_bridge.plant.injection import GARBAGE, OFF, SLOW, STUCK, WRONG
 
 pytestmark = pytest.mark.closed_loop
 
@@ -171,3 +171,17 @@ def test_the_measured_disturbance_takes_a_shift_of_the_thrust_model_at_once():
     assert imu.d_mps2 == pytest.approx(d + 1.0)
     imu.shift(100.0)
     assert imu.d_mps2 == loop.core.params["ALT_DMEAS_MAX"]
+
+
+@pytest.mark.parametrize("unit", [ACCEL, GYRO, MAG])
+def test_a_slow_imu_sensor_is_still_healthy_and_the_flight_goes_on(unit):
+    loop = ClosedLoop(imu=ImuConfig())
+    loop.arm_and_takeoff(10.0)
+    loop.run_for(15.0)
+    assert loop.imu is not None
+    loop.imu.inject(unit, SLOW, loop.k)
+    loop.run_for(10.0)
+    st = loop.core.status()
+    assert st.imu.predicting_from_imu and not st.failsafes & Failsafe.EKF and loop.core.mode == Mode.GUIDED
+    assert st.imu.accel_healthy and st.imu.gyro_healthy and st.imu.mag_healthy
+    assert abs(loop.plant.alt_m - 10.0) < 0.3
