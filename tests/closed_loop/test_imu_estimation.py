@@ -129,13 +129,19 @@ def test_an_imu_failure_in_flight_lands_and_disarms_softly(unit, failure, mass_k
     assert words in loop.core.prearm_failures()
 
 
-def test_a_magnetometer_failure_is_reported_and_the_flight_goes_on():
+def _inject_in_a_hold(unit: int, failure: int, then_s: float) -> ClosedLoop:
+    """Take off to 10 m, hold, inject the failure, fly ``then_s`` more."""
     loop = ClosedLoop(imu=ImuConfig())
     loop.arm_and_takeoff(10.0)
     loop.run_for(15.0)
     assert loop.imu is not None
-    loop.imu.inject(MAG, OFF, loop.k)
-    loop.run_for(2.0)
+    loop.imu.inject(unit, failure, loop.k)
+    loop.run_for(then_s)
+    return loop
+
+
+def test_a_magnetometer_failure_is_reported_and_the_flight_goes_on():
+    loop = _inject_in_a_hold(MAG, OFF, 2.0)
     st = loop.core.status()
     assert not st.imu.mag_healthy and st.imu.predicting_from_imu
     assert not st.failsafes & Failsafe.EKF and loop.core.mode == Mode.GUIDED
@@ -175,12 +181,7 @@ def test_the_measured_disturbance_takes_a_shift_of_the_thrust_model_at_once():
 
 @pytest.mark.parametrize("unit", [ACCEL, GYRO, MAG])
 def test_a_slow_imu_sensor_is_still_healthy_and_the_flight_goes_on(unit):
-    loop = ClosedLoop(imu=ImuConfig())
-    loop.arm_and_takeoff(10.0)
-    loop.run_for(15.0)
-    assert loop.imu is not None
-    loop.imu.inject(unit, SLOW, loop.k)
-    loop.run_for(10.0)
+    loop = _inject_in_a_hold(unit, SLOW, 10.0)
     st = loop.core.status()
     assert st.imu.predicting_from_imu and not st.failsafes & Failsafe.EKF and loop.core.mode == Mode.GUIDED
     assert st.imu.accel_healthy and st.imu.gyro_healthy and st.imu.mag_healthy
