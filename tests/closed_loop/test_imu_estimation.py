@@ -167,7 +167,7 @@ def test_an_accelerometer_off_on_the_ground_refuses_arming_and_recovers():
 def test_the_measured_disturbance_takes_a_shift_of_the_thrust_model_at_once():
     """A learnt hover throttle (the thrust the core reports explains more) hands its change over, as the observer's
     shift does: the measured disturbance is what the model still leaves out."""
-    loop = ClosedLoop(plant_params=PlantParams(mass_kg=3.0), imu=ImuConfig())
+    loop = ClosedLoop(ParamSet({"MOT_HOVER_LEARN": 0}), PlantParams(mass_kg=3.0), imu=ImuConfig())  # all measured
     loop.arm_and_takeoff(10.0)
     loop.run_for(15.0)
     imu = loop.core.estimation.imu
