@@ -8,10 +8,10 @@ each barometer fusion of the IMU-predicting filter. A sensor is
 - present once a report carried its ``fields`` bits (HIL_SENSOR's ``fields_updated``);
 - healthy while its last good sample is within ``IMU_TIMEOUT_S`` (OFF: the sensor stops publishing), a sample being
   good when finite and plausible, ``BAD_SAMPLES`` bad ones in a row failing it (GARBAGE): each axis inside the
-  sensor's range, the accelerometer's specific force under ``ACCEL_NORM_MAX`` (twice the thrust limit's 3 g, well
-  inside a ±16 g sensor's range), the gyro's rate changing by less than ``GYRO_JUMP_RPS`` from one judged sample to
-  the next (the gyro and the magnetometer are judged on every ``OTHERS_EVERY``-th report: the filter does not
-  predict from them);
+  sensor's range, the accelerometer's horizontal axes under ``ACCEL_HORIZ_MAX`` (a near-level airframe's; the
+  vertical one takes a touchdown's spike), the gyro's rate changing by less than ``GYRO_JUMP_RPS`` from one judged
+  sample to the next (the gyro and the magnetometer are judged on every ``OTHERS_EVERY``-th report: the filter does
+  not predict from them);
 - stuck (STUCK, or an axis clipped for good) when its three axes repeat exactly for ``STUCK_S`` in flight, judged
   only for a sensor that has varied since it was heard (a noise-free sensor cannot be told from a stuck one; PX4's
   DataValidator counts repeats the same way);
@@ -19,7 +19,8 @@ each barometer fusion of the IMU-predicting filter. A sensor is
   predicting from it, averaged over ``INNOV_TAU_S`` (the barometer's noise averages out, an acceleration error
   integrates), must stay under ``INNOV_MEAN_M`` and its bias estimate under ``ACC_BIAS_MAX``; only accepted samples
   count, so a barometer stepping (rejected at once) is not taken for the accelerometer's fault, nor is the filter
-  settling after a reset to the barometer (``INNOV_HOLDOFF_S``). For the gyro, a
+  settling after a reset to the barometer (``INNOV_HOLDOFF_S``). While GPS or the rangefinder is fused, their
+  faults move the estimate too and show in the barometer's innovations: then only the bias is judged. For the gyro, a
   rate held over ``GYRO_MEAN_S`` beyond ``GYRO_STILL_RPS`` while the accelerometer reads a level airframe (its
   horizontal axes under ``LEVEL_MPS2``: a real rotation would tilt it) is a rotation that is not happening.
   Failed this way, the sensor stays failed until the vehicle is on the ground.
@@ -38,9 +39,10 @@ from .records import IMU_ACCEL_BITS, IMU_GYRO_BITS, IMU_MAG_BITS, ImuHealth, Imu
 IMU_TIMEOUT_S = 0.1  # no good sample for this long: not healthy
 BAD_SAMPLES = 5  # this many bad samples in a row: not healthy
 OTHERS_EVERY = 4  # the gyro and the magnetometer are judged on every 4th report
+OTHERS_BITS = IMU_GYRO_BITS | IMU_MAG_BITS
 STUCK_S = 0.5  # the three axes exactly repeated this long in flight: stuck
-ACCEL_NORM_MAX = 6.0 * 9.80665  # a specific force this large is not this vehicle's (its thrust limit is 3 g)
-ACCEL_NORM2 = ACCEL_NORM_MAX * ACCEL_NORM_MAX
+ACCEL_RANGE_MPS2 = 16.0 * 9.80665  # a ±16 g accelerometer: beyond it a reading is garbage
+ACCEL_HORIZ_MAX = 2.0 * 9.80665  # a horizontal specific force this large is no near-level airframe's
 GYRO_RANGE_RPS = math.radians(2000.0)  # a ±2000 °/s gyro
 GYRO_JUMP_RPS = 10.0  # a rate change this large between two judged samples is no airframe's
 MAG_RANGE_GAUSS = 4.0
@@ -104,6 +106,7 @@ class ImuMonitor:
         self.accel, self.gyro, self.mag = _Sensor("accel"), _Sensor("gyro"), _Sensor("mag")
         self._last_gyro = (0.0, 0.0, 0.0)
         self._n = 0  # reports heard
+        self._others_n = self._gyro_n = self._mag_n = 0  # the reports the gyro and the magnetometer are next judged on
         self._others_s = 0.0  # the time the gyro and magnetometer were last judged
         self.accel_up_mps2 = math.nan
         self.heard = False  # any report ever: the core's tick looks here only then
@@ -117,28 +120,35 @@ class ImuMonitor:
 
     def add(self, s: ImuSample, time_s: float, flying: bool) -> None:
         """One report. Every tick with an IMU runs it: the plausibility checks are written out (a comparison chain
-        is False for NaN, and a norm over the limit is out of every axis's range too)."""
-        dt = time_s - self._last_s if self.heard else 0.0
+        is False for NaN)."""
+        dt = time_s - self._last_s if self.heard and time_s > self._last_s else 0.0  # a sim restart goes back
         self._last_s, self.heard = time_s, True
         f = s.fields
         k = dt / GYRO_MEAN_S if dt < GYRO_MEAN_S else 1.0
         n = self._n = self._n + 1
-        if n % OTHERS_EVERY == 1:  # the first report, then every OTHERS_EVERY-th
-            self._others(s, f, time_s, flying)
+        if f & OTHERS_BITS and n >= self._others_n:  # the first report with them, then OTHERS_EVERY reports on
+            self._others(s, f, n, time_s, flying)
         if f & IMU_ACCEL_BITS:
             x, y, z = s.xacc, s.yacc, s.zacc
-            if self.accel.add(x * x + y * y + z * z <= ACCEL_NORM2, x + 3.0 * y + 7.0 * z, time_s, dt, flying):
+            h, lim = ACCEL_HORIZ_MAX, ACCEL_RANGE_MPS2
+            if self.accel.add(-h <= x <= h and -h <= y <= h and -lim <= z <= lim, x + 3.0 * y + 7.0 * z, time_s, dt,
+                              flying):  # fmt: skip
                 self.accel_up_mps2 = -z - self._g
                 lv = self._level
                 lv[0] += (x - lv[0]) * k
                 lv[1] += (y - lv[1]) * k
 
-    def _others(self, s: ImuSample, f: int, time_s: float, flying: bool) -> None:
-        """The gyro and the magnetometer, judged on every ``OTHERS_EVERY``-th report (the filter does not predict
-        from them: their health may lag a few samples, and the tick need not pay for every one)."""
-        dt = time_s - self._others_s
+    def _others(self, s: ImuSample, f: int, n: int, time_s: float, flying: bool) -> None:
+        """The gyro and the magnetometer, each judged on a report carrying it ``OTHERS_EVERY`` reports after its
+        last (the filter does not predict from them: their health may lag a few samples, and the tick need not pay
+        for every one)."""
+        dt = max(time_s - self._others_s, 0.0)
         self._others_s = time_s
-        if f & IMU_GYRO_BITS:
+        gyro_due, mag_due = n >= self._gyro_n, n >= self._mag_n
+        self._gyro_n = n + OTHERS_EVERY if gyro_due and f & IMU_GYRO_BITS else self._gyro_n
+        self._mag_n = n + OTHERS_EVERY if mag_due and f & IMU_MAG_BITS else self._mag_n
+        self._others_n = min(self._gyro_n, self._mag_n)
+        if gyro_due and f & IMU_GYRO_BITS:
             x, y, z = s.xgyro, s.ygyro, s.zgyro
             lx, ly, lz = self._last_gyro
             lim, jump = GYRO_RANGE_RPS, GYRO_JUMP_RPS
@@ -147,7 +157,7 @@ class ImuMonitor:
             self._last_gyro = (x, y, z)  # consecutive samples must agree: garbage's never do, a gyro back does
             if self.gyro.add(ok, x + 3.0 * y + 7.0 * z, time_s, dt, flying):
                 self._gyro_still(x, y, z, dt / GYRO_MEAN_S if dt < GYRO_MEAN_S else 1.0, flying)
-        if f & IMU_MAG_BITS:
+        if mag_due and f & IMU_MAG_BITS:
             x, y, z = s.xmag, s.ymag, s.zmag
             lim = MAG_RANGE_GAUSS
             self.mag.add(-lim <= x <= lim and -lim <= y <= lim and -lim <= z <= lim, x + 3.0 * y + 7.0 * z, time_s,
@@ -177,11 +187,12 @@ class ImuMonitor:
             return f"gyro {self.gyro.why(time_s) or 'inconsistent with accel'}"
         return f"accel {self.inconsistent or self.accel.why(time_s)}"
 
-    def innovation(self, baro: EstimatorStatus, dt_s: float, bias_mps2: float) -> None:
+    def innovation(self, baro: EstimatorStatus, dt_s: float, bias_mps2: float, aided: bool = False) -> None:
         """One barometer fusion of the IMU-predicting filter in flight, and its accelerometer bias. A reset to the
         barometer after its rejections (its fault, or its recovery from one: an accelerometer's error is caught long
-        before) restarts the average and holds the judgement off for ``INNOV_HOLDOFF_S``."""
-        if baro.reset:
+        before) restarts the average and holds the judgement off for ``INNOV_HOLDOFF_S``. While ``aided`` (GPS or the
+        rangefinder fused) a fault of theirs shows in the barometer's innovations too: only the bias is judged."""
+        if baro.reset or aided:
             self._innov_m, self._holdoff_s = 0.0, INNOV_HOLDOFF_S
         if self._holdoff_s > 0.0:
             self._holdoff_s -= dt_s
@@ -191,6 +202,11 @@ class ImuMonitor:
                 self.inconsistent = "inconsistent with baro"
         if abs(bias_mps2) > ACC_BIAS_MAX:
             self.inconsistent = "bias beyond limit"
+
+    def hold_off(self) -> None:
+        """The estimator was restarted (a sim restart, the barometer back, a divergence): its innovations settle
+        first and judge nothing for ``INNOV_HOLDOFF_S``."""
+        self._innov_m, self._holdoff_s = 0.0, INNOV_HOLDOFF_S
 
     def on_ground(self) -> None:
         """Landed: the accelerometer is judged afresh."""

@@ -16,7 +16,7 @@ from sim_bridge.batch.closed_loop import ClosedLoop
 from sim_bridge.batch.imu_flight import CRITERIA, fly
 from sim_bridge.plant.dynamics import PlantParams
 from sim_bridge.plant.imu import ImuConfig
-from sim_bridge.plant.injection import GARBAGE, OFF, STUCK, WRONG
+from sim_bridge.plant.injection import GARBAGE, OFF, SLOW, STUCK, WRONG
 
 pytestmark = pytest.mark.closed_loop
 
@@ -129,13 +129,19 @@ def test_an_imu_failure_in_flight_lands_and_disarms_softly(unit, failure, mass_k
     assert words in loop.core.prearm_failures()
 
 
-def test_a_magnetometer_failure_is_reported_and_the_flight_goes_on():
+def _inject_in_a_hold(unit: int, failure: int, then_s: float) -> ClosedLoop:
+    """Take off to 10 m, hold, inject the failure, fly ``then_s`` more."""
     loop = ClosedLoop(imu=ImuConfig())
     loop.arm_and_takeoff(10.0)
     loop.run_for(15.0)
     assert loop.imu is not None
-    loop.imu.inject(MAG, OFF, loop.k)
-    loop.run_for(2.0)
+    loop.imu.inject(unit, failure, loop.k)
+    loop.run_for(then_s)
+    return loop
+
+
+def test_a_magnetometer_failure_is_reported_and_the_flight_goes_on():
+    loop = _inject_in_a_hold(MAG, OFF, 2.0)
     st = loop.core.status()
     assert not st.imu.mag_healthy and st.imu.predicting_from_imu
     assert not st.failsafes & Failsafe.EKF and loop.core.mode == Mode.GUIDED
@@ -156,3 +162,27 @@ def test_an_accelerometer_off_on_the_ground_refuses_arming_and_recovers():
     loop.run_for(0.5)
     assert not loop.core.prearm_failures() and isinstance(loop.core.estimation.kf, ImuAltitudeKF)
     assert math.isfinite(loop.core.estimate.alt_m)
+
+
+def test_the_measured_disturbance_takes_a_shift_of_the_thrust_model_at_once():
+    """A learnt hover throttle (the thrust the core reports explains more) hands its change over, as the observer's
+    shift does: the measured disturbance is what the model still leaves out."""
+    loop = ClosedLoop(ParamSet({"MOT_HOVER_LEARN": 0}), PlantParams(mass_kg=3.0), imu=ImuConfig())  # all measured
+    loop.arm_and_takeoff(10.0)
+    loop.run_for(15.0)
+    imu = loop.core.estimation.imu
+    d = imu.d_mps2
+    assert d == pytest.approx(-1.96, abs=0.15)  # 2.5 kg model, 3 kg vehicle: g·(1 − 3/2.5)
+    imu.shift(1.0)
+    assert imu.d_mps2 == pytest.approx(d + 1.0)
+    imu.shift(100.0)
+    assert imu.d_mps2 == loop.core.params["ALT_DMEAS_MAX"]
+
+
+@pytest.mark.parametrize("unit", [ACCEL, GYRO, MAG])
+def test_a_slow_imu_sensor_is_still_healthy_and_the_flight_goes_on(unit):
+    loop = _inject_in_a_hold(unit, SLOW, 10.0)
+    st = loop.core.status()
+    assert st.imu.predicting_from_imu and not st.failsafes & Failsafe.EKF and loop.core.mode == Mode.GUIDED
+    assert st.imu.accel_healthy and st.imu.gyro_healthy and st.imu.mag_healthy
+    assert abs(loop.plant.alt_m - 10.0) < 0.3
