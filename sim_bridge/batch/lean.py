@@ -10,6 +10,7 @@ No GPS receiver and no battery: the altitude loop reads neither.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -20,11 +21,13 @@ from autopilot.core.flight import CoreInputs, FlightCore, Mode
 from autopilot.core.hotpath import new_record
 from autopilot.core.mission import ALT_CMDS, AMSL_FRAMES, HOLD_CMDS, Mission, MissionItem, MissionState
 from autopilot.core.params import ParamSet
-from sim_bridge.plant.baro import BaroConfig, isa_pressure_hpa, isa_temperature_c
+from sim_bridge.plant.baro import isa_pressure_hpa, isa_temperature_c
 from sim_bridge.plant.dynamics import PlantParams, VerticalPlant
-from sim_bridge.plant.faults import SensorFaults
+from sim_bridge.sim.config import SimConfig
+from sim_bridge.sweep import sim_keys
 
 from .flight_metrics import FlightRecord, flight_metrics
+from .sim_loop import Injection, SimLoop
 
 SCENARIOS = ("takeoff", "hold", "land", "mission")
 PREARM_TIMEOUT_S = 5.0
@@ -64,40 +67,38 @@ class Scenario:
                 raise ValueError(f"scenario.{name} must be >= 0, got {getattr(self, name)!r}")
 
 
-@dataclass(frozen=True)
-class SimTruth:
-    """The simulated vehicle and its sensors, named as ``vtol-sim``'s options (``mass`` is ``--mass``...); the
-    defaults are the plant's and the barometer's."""
+LEAN_FIELDS = ("rate_hz", "baro_noise_m", "field_amsl_m", "mass_kg", "thrust_coeff_n", "drag_nspm")
+LEAN_FAULTS = ("gust_n", "gust_at_s", "gust_for_s")  # of SimConfig.faults
 
-    mass: float = PlantParams.mass_kg
-    ku: float = PlantParams.thrust_coeff_n
-    drag: float = PlantParams.drag_nspm
-    baro_noise: float = BaroConfig.noise_std_m
-    field_amsl: float = BaroConfig.field_amsl_m
-    gust_n: float = 0.0
-    gust_at: float = 0.0
-    gust_for: float = 1e9
-    rate_hz: float = 100.0
 
-    def plant(self) -> VerticalPlant:
-        faults = SensorFaults(gust_n=self.gust_n, gust_at_s=self.gust_at, gust_for_s=self.gust_for)
-        params = PlantParams(mass_kg=self.mass, thrust_coeff_n=self.ku, drag_nspm=self.drag)
-        # One RK4 step a tick (the sim takes 4): the drag's time constant m/B is seconds, far longer than a tick,
-        # so the two trajectories agree far below what the metrics resolve, and one step costs less.
-        return VerticalPlant(params, disturbance=faults.disturbance(), substeps=1)
+def flies_lean(config: SimConfig) -> bool:
+    """Whether the lean loop models all of ``config``: the vehicle, the barometer's noise, the gust, nothing else
+    (the sweep's defaults otherwise, :func:`~sim_bridge.sweep.sim_keys.config`)."""
+    base = sim_keys.base_config()
+    kept = {name: getattr(base, name) for name in LEAN_FIELDS}
+    faults = dataclasses.replace(config.faults, **{name: getattr(base.faults, name) for name in LEAN_FAULTS})
+    return dataclasses.replace(config, faults=faults, **kept) == base
+
+
+def lean_plant(config: SimConfig) -> VerticalPlant:
+    params = PlantParams(mass_kg=config.mass_kg, thrust_coeff_n=config.thrust_coeff_n, drag_nspm=config.drag_nspm)
+    # One RK4 step a tick (the sim takes 4): the drag's time constant m/B is seconds, far longer than a tick,
+    # so the two trajectories agree far below what the metrics resolve, and one step costs less.
+    return VerticalPlant(params, disturbance=config.faults.disturbance(), substeps=1)
 
 
 class _LeanLoop:
     """One lean flight's loop: the core, the plant, the five per-tick series and ``k``, the ticks flown."""
 
-    def __init__(self, truth: SimTruth, core: FlightCore, n_max: int, seed: int) -> None:
+    def __init__(self, truth: SimConfig, core: FlightCore, n_max: int, seed: int) -> None:
         self.dt = 1.0 / truth.rate_hz
-        self.core, self.plant = core, truth.plant()
+        self.core, self.plant = core, lean_plant(truth)
         rng = np.random.default_rng(seed)  # the sim's barometer stream: vtol-sim --seed
-        noise = (rng.standard_normal(n_max) * truth.baro_noise).tolist() if truth.baro_noise > 0 else [0.0] * n_max
+        sigma = truth.baro_noise_m
+        noise = (rng.standard_normal(n_max) * sigma).tolist() if sigma > 0 else [0.0] * n_max
         self.zs, self.vs, self.ez, self.ev, self.us = ([0.0] * n_max for _ in range(5))
         self.k = 0
-        self.tick = self._tick_function(noise, truth.field_amsl)
+        self.tick = self._tick_function(noise, truth.field_amsl_m)
 
     def _tick_function(self, noise: list[float], field_m: float) -> Callable[[], float]:
         """``tick()``: one control period (as ClosedLoop.tick), returning the true altitude after it. A closure
@@ -143,19 +144,41 @@ class _LeanLoop:
         rec.est_alt, rec.est_climb, rec.u = np.asarray(self.ez[:k]), np.asarray(self.ev[:k]), np.asarray(self.us[:k])
 
 
+class _SimLoopTicks(_LeanLoop):
+    """The full in-process loop (:class:`~.sim_loop.SimLoop`) behind the lean loop's interface and series."""
+
+    def __init__(self, loop: SimLoop, n_max: int) -> None:
+        self.dt, self.core, self.plant = loop.dt_s, loop.core, loop.plant
+        self.zs, self.vs, self.ez, self.ev, self.us = ([0.0] * n_max for _ in range(5))
+        self.k = 0
+        plant, step, zs, vs, ez, ev, us = self.plant, loop.tick, self.zs, self.vs, self.ez, self.ev, self.us
+
+        def tick() -> float:
+            k = self.k
+            zs[k], vs[k] = plant.alt_m, plant.climb_mps
+            out = step()
+            ez[k], ev[k], us[k] = out.estimate.alt_m, out.estimate.climb_mps, out.u
+            self.k = k + 1
+            return plant.alt_m
+
+        self.tick = tick
+
+
 @dataclass
 class LeanFlight:
     """One flight: ``fly()`` returns its metrics (the names of ``vtol-gcs analyze``) and the 10 Hz altitude."""
 
     scenario: Scenario = field(default_factory=Scenario)
-    truth: SimTruth = field(default_factory=SimTruth)
+    truth: SimConfig = field(default_factory=sim_keys.base_config)
     params: dict[str, float] = field(default_factory=dict)
     seed: int = 1
+    full: bool = False  # fly the full loop even where the lean loop models ``truth`` (one loop for a whole sweep)
+    injections: tuple[Injection, ...] = ()
     ticks: int = field(default=0, init=False)  # control periods the last fly() took
 
     def fly(self) -> tuple[dict, np.ndarray]:
         sc = self.scenario
-        loop = _LeanLoop(self.truth, FlightCore(ParamSet(self.params)), self._max_ticks(), self.seed)
+        loop = self._loop()
         self._wait_until_ready(loop)
         rec = FlightRecord(dt_s=loop.dt, target_m=sc.alt_m, band_pct=sc.band_pct, hold_from_reach=sc.kind == "hold")
         mission = self._take_off(loop)
@@ -174,6 +197,13 @@ class LeanFlight:
         metrics = flight_metrics(rec, landing=sc.kind == "land" or bool(rec.landed_disarmed)) | extra
         every = max(1, round(ENVELOPE_EVERY_S / loop.dt))
         return metrics, rec.alt[rec.takeoff_k :: every].copy()
+
+    def _loop(self) -> _LeanLoop:
+        """The lean loop where it models the flight, else the full in-process one."""
+        params = ParamSet(self.params)
+        if not self.full and not self.injections and flies_lean(self.truth):
+            return _LeanLoop(self.truth, FlightCore(params), self._max_ticks(), self.seed)
+        return _SimLoopTicks(SimLoop(self.truth, params, self.seed, self.injections), self._max_ticks())
 
     def _max_ticks(self) -> int:
         """Ticks the longest flight of the scenario may take (the lists are preallocated)."""

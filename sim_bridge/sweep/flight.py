@@ -28,7 +28,9 @@ def fly_run(spec: Spec, k: int) -> dict:
 
             metrics, trace, vehicle_s = fly_sitl(spec.scenario, inputs)
         else:
-            flight = LeanFlight(spec.scenario, inputs.truth, inputs.params, inputs.noise_seed)
+            flight = LeanFlight(
+                spec.scenario, inputs.truth, inputs.params, inputs.noise_seed, spec.full_loop, inputs.injections
+            )
             metrics, trace = flight.fly()
             vehicle_s = flight.ticks / flight.truth.rate_hz
     except Exception as exc:  # recorded, never raised: one bad run must not stop the sweep

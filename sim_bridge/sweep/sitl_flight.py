@@ -3,9 +3,10 @@
 The instance comes from the launcher's claims (a lock file per instance, its ports checked free), so runs on
 several workers, tests and ``vtol-sitl`` never share ports. The flight is the autopilot's ``--script``
 (arm, take off, optionally land, at fixed vehicle times: the fixed schedule of
-:class:`~sim_bridge.batch.lean.Scenario`), the sim runs ``--duration`` and stops; no GPS and no battery, as in the
-lean loop. ``param.*`` inputs go in the instance's parameter file before the autopilot starts, as values a
-ground station had set would. The figures come from the sim's per-tick truth (``--truth-csv``: altitude, climb,
+:class:`~sim_bridge.batch.lean.Scenario`), the sim runs ``--duration`` and stops; its options are the run's
+``sim.*`` values (:func:`~.sim_keys.argv`: the barometer alone unless a ``sim.no_SENSOR`` key is 0, as
+in-process). ``param.*`` inputs go in the instance's parameter file before the autopilot starts, as values a ground
+station had set would. The figures come from the sim's per-tick truth (``--truth-csv``: altitude, climb,
 the command applied) and, for the estimator's, from the autopilot's .tlog (LOCAL_POSITION_NED against the
 SIM_STATE truth of the same log, as ``vtol-gcs analyze`` reads them).
 """
@@ -24,10 +25,11 @@ from autopilot.core.model import GRAVITY_MPS2
 from autopilot.core.params import ParamSet
 from autopilot.wire.param_file import PARAM_FILE_NAME, param_document
 from sim_bridge.batch.flight_metrics import FlightRecord, flight_metrics
-from sim_bridge.batch.lean import ARM_AT_S, ENVELOPE_EVERY_S, TAKEOFF_AT_S, Scenario, SimTruth
+from sim_bridge.batch.lean import ARM_AT_S, ENVELOPE_EVERY_S, TAKEOFF_AT_S, Scenario
 from sim_bridge.sitl.instances import claim_instance
 from sim_bridge.sitl.launcher import Instance
 
+from . import sim_keys
 from .spec import RunInputs
 
 FIRST_INSTANCE = 1
@@ -44,12 +46,10 @@ def schedule(sc: Scenario) -> tuple[str, float]:
     return script + f",land@{land_at:g}", land_at + sc.alt_m / 0.3 + LAND_EXTRA_S
 
 
-def sim_args(truth: SimTruth, truth_csv: Path, duration_s: float) -> list[str]:
-    """``vtol-sim`` options of the ``sim.*`` inputs (sim.NAME is --NAME), with the lean loop's sensors."""
-    args = ["--no-gps", "--no-battery", "--truth-csv", str(truth_csv), "--duration", f"{duration_s:g}"]
-    for key in ("mass", "ku", "drag", "baro_noise", "field_amsl", "gust_n", "gust_at", "gust_for"):
-        args += [f"--{key.replace('_', '-')}", repr(float(getattr(truth, key)))]
-    return args
+def sim_args(inputs: RunInputs, truth_csv: Path, duration_s: float) -> list[str]:
+    """``vtol-sim`` options of the run's ``sim.*`` inputs (sim.NAME is --NAME; the rate is the instance's)."""
+    args = ["--truth-csv", str(truth_csv), "--duration", f"{duration_s:g}"]
+    return args + sim_keys.argv(inputs.sim, skip=frozenset({"rate_hz"}))
 
 
 def _estimates(tlog: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -112,7 +112,7 @@ def fly_sitl(sc: Scenario, inputs: RunInputs) -> tuple[dict, list, float]:
             state,
             seed=inputs.noise_seed,
             rate_hz=truth.rate_hz,
-            sim_args=sim_args(truth, truth_csv, duration_s),
+            sim_args=sim_args(inputs, truth_csv, duration_s),
             autopilot_args=["--script", script],
         )
         proc.start()

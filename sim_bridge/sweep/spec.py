@@ -3,20 +3,24 @@
     [sweep]     scenario, runs, repeat, seed, mode
     [scenario]  alt_m, hold_s, band_pct, timeout_s, step_s (> 0: a fixed schedule; needed by mode = "sitl")
                 plan = "FILE.plan" (or .waypoints; relative to the spec): the plan a scenario = "mission" flies
-    [vary]      "sim.NAME" / "param.NAME" = { uniform = [lo, hi] } | { normal = [mean, std] } | { values = [...] }
-                | { same_as = "sim.OTHER" } (the other input's value: e.g. an autopilot that knows the true mass)
+    [vary]      "sim.NAME" / "param.NAME" / "inject.UNIT.TYPE" = { uniform = [lo, hi] } | { normal = [mean, std] }
+                | { values = [...] } | { same_as = "sim.OTHER" } (the other input's value: e.g. an autopilot that
+                knows the true mass)
     [fixed]     "sim.NAME" / "param.NAME" = value (the same for every run)
     [criteria]  METRIC = "<= 2" (also <, >=, >): a run passes when every criterion holds
 
-``sim.NAME`` means what ``vtol-sim --NAME`` means (``sim.mass`` is ``--mass``, ``sim.baro_noise`` ``--baro-noise``);
-``param.NAME`` is a parameter of the autopilot's table. Any mistake is a :class:`SpecError` with one line that
-says what and where (the CLI prints it and exits 2). Run k's inputs and its noise seed come from (seed, k) alone,
-so a run's result does not depend on the worker, the order or the cluster that flew it.
+``sim.NAME`` means what ``vtol-sim --NAME`` means (``sim.mass`` is ``--mass``, ``sim.baro_drift_mps``
+``--baro-drift-mps``): every option of the sim, read from its parser (:mod:`.sim_keys`); ``param.NAME`` is a
+parameter of the autopilot's table; ``inject.UNIT.TYPE`` is a time (s) at which MAV_CMD_INJECT_FAILURE's TYPE
+(off, stuck, garbage, wrong, slow, delayed, intermittent, ok) reaches the sim's UNIT (baro, gps, rng). A run flies
+the lean loop when it models every ``sim.*`` value of the spec, else the full in-process loop
+(``Spec.full_loop``). Any mistake is a :class:`SpecError` with one line that says what and where (the CLI prints
+it and exits 2). Run k's inputs and its noise seed come from (seed, k) alone, so a run's result does not depend on
+the worker, the order or the cluster that flew it.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import itertools
 import math
 import operator
@@ -30,12 +34,17 @@ import numpy as np
 from autopilot.core.errors import ConfigError
 from autopilot.core.params import SPECS
 from sim_bridge.batch.flight_metrics import LANDING_ONLY, METRICS, MISSION_ONLY
-from sim_bridge.batch.lean import SCENARIOS, Scenario, SimTruth
+from sim_bridge.batch.lean import SCENARIOS, Scenario, flies_lean
+from sim_bridge.batch.sim_loop import TYPES, UNITS, Injection
+from sim_bridge.sim.config import SimConfig
+
+from . import sim_keys
 
 MODES = ("closed_loop", "sitl")
 SWEEP_KEYS = {"scenario": str, "runs": int, "repeat": int, "seed": int, "mode": str}
 SCENARIO_KEYS = ({f.name for f in fields(Scenario)} - {"kind", "mission"}) | {"plan"}
-SIM_KEYS = tuple(f.name for f in fields(SimTruth))
+SIM_KEYS = tuple(sim_keys.options())
+INJECT_KEYS = tuple(f"inject.{unit}.{kind}" for unit in UNITS for kind in TYPES)
 DISTRIBUTIONS = ("uniform", "normal", "values", "same_as")
 OPS = {"<=": operator.le, "<": operator.lt, ">=": operator.ge, ">": operator.gt}
 CRITERION = re.compile(r"^\s*(<=|>=|<|>)\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*$")
@@ -80,10 +89,19 @@ class RunInputs:
     noise_seed: int
 
     @property
-    def truth(self) -> SimTruth:
-        """The ``sim.*`` values as the simulated vehicle."""
-        sim = {k[4:]: v for k, v in self.values.items() if k.startswith("sim.")}
-        return dataclasses.replace(SimTruth(), **sim)
+    def sim(self) -> dict[str, float]:
+        """The ``sim.*`` values by option name (``baro_drift_mps``)."""
+        return {k[4:]: v for k, v in self.values.items() if k.startswith("sim.")}
+
+    @property
+    def truth(self) -> SimConfig:
+        """The ``sim.*`` values as the simulated vehicle: the sim's own configuration of those options."""
+        return sim_keys.config(self.sim)
+
+    @property
+    def injections(self) -> tuple[Injection, ...]:
+        """The ``inject.*`` values: failures injected at their times."""
+        return tuple(sorted(Injection(v, *k.split(".")[1:]) for k, v in self.values.items() if k.startswith("inject.")))
 
     @property
     def params(self) -> dict[str, float]:
@@ -98,6 +116,7 @@ class Spec:
     repeat: int = 1
     seed: int = 1
     mode: str = "closed_loop"
+    full_loop: bool = False  # a sim.* value the lean loop does not model, or an injection: the full in-process loop
     vary: tuple[Vary, ...] = ()
     fixed: dict[str, float] = field(default_factory=dict)
     criteria: tuple[Criterion, ...] = ()
@@ -146,7 +165,7 @@ class Spec:
 
 
 def valid_keys() -> list[str]:
-    return [f"sim.{k}" for k in SIM_KEYS] + [f"param.{k}" for k in SPECS]
+    return [f"sim.{k}" for k in SIM_KEYS] + [f"param.{k}" for k in SPECS] + list(INJECT_KEYS)
 
 
 def _table(doc: dict, name: str) -> dict:
@@ -164,7 +183,7 @@ def _number(where: str, v) -> float:
 
 def _check_key(where: str, key: str) -> None:
     if key not in valid_keys():
-        raise SpecError(f"{where}: unknown key {key!r}; valid keys: {', '.join(valid_keys())}")
+        raise SpecError(f"{where}: unknown key {key!r}; nearest valid keys: {sim_keys.nearest(key, valid_keys())}")
 
 
 def _check_param_range(where: str, key: str, lo: float, hi: float) -> None:
@@ -200,6 +219,40 @@ def _vary(key: str, entry) -> Vary:
     else:
         _check_param_range(where, key, min(args), max(args))
     return Vary(key, kind, args)
+
+
+def _probes(vary: tuple[Vary, ...], fixed: dict[str, float]) -> dict[str, tuple[tuple[float, ...], int]]:
+    """Values each key takes that show what it needs (a uniform's ends, a normal's mean and mean ± std, every
+    value) and how many of them it must take (a normal's draws may leave the sim's range: those runs error)."""
+    out: dict[str, tuple[tuple[float, ...], int]] = {k: ((x,), 1) for k, x in fixed.items()}
+    for v in vary:
+        if v.kind == "normal":
+            out[v.key] = ((v.args[0], v.args[0] - v.args[1], v.args[0] + v.args[1]), 1)
+        elif v.kind != "same_as":
+            out[v.key] = (v.args, len(v.args))
+    out.update({v.key: out[v.args[0]] for v in vary if v.kind == "same_as"})
+    return out
+
+
+def _full_loop(vary: tuple[Vary, ...], fixed: dict[str, float], mode: str) -> bool:
+    """Whether the runs need the full in-process loop; the ``sim.*`` values checked as the sim checks them."""
+    full = False
+    for key, (xs, must) in _probes(vary, fixed).items():
+        where = f"[{'fixed' if key in fixed else 'vary'}] {key!r}"
+        if key.startswith("inject."):
+            if mode == "sitl":
+                raise SpecError(f'{where}: failures injected at a time fly in-process (mode = "closed_loop")')
+            if min(xs[:must]) < 0:
+                raise SpecError(f"{where}: a time >= 0 s, got {min(xs[:must]):g}")
+            full = True
+        elif key.startswith("sim."):
+            for i, x in enumerate(xs):
+                try:
+                    full |= not flies_lean(sim_keys.config({key[4:]: x}))
+                except ValueError as exc:  # ConfigError too: the sim's own refusal
+                    if i < must:
+                        raise SpecError(f"{where} = {x:g}: {exc}") from None
+    return full
 
 
 def _criterion(metric: str, text, scenario: str) -> Criterion:
@@ -291,7 +344,8 @@ def parse(doc: dict, base_dir: Path = Path(".")) -> Spec:
     if both:
         raise SpecError(f"{sorted(both)[0]!r} is both in [vary] and in [fixed]")
     criteria = tuple(_criterion(k, v, kind) for k, v in _table(doc, "criteria").items())
-    spec = Spec(scenario, runs, repeat, sw.get("seed", 1), mode, vary, fixed, criteria)
+    full_loop = _full_loop(vary, fixed, mode)
+    spec = Spec(scenario, runs, repeat, sw.get("seed", 1), mode, full_loop, vary, fixed, criteria)
     if spec.total_runs > MAX_RUNS:
         raise SpecError(f"the grid gives {spec.total_runs} runs, more than {MAX_RUNS}")
     return spec

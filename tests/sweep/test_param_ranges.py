@@ -10,8 +10,9 @@ import pytest
 
 from autopilot.core import params as table
 from autopilot.core.params import PARAMS, SPECS, ParamSet, as_real32
-from sim_bridge.batch.lean import LeanFlight, Scenario, SimTruth
+from sim_bridge.batch.lean import LeanFlight, Scenario
 from sim_bridge.sweep import ranges_study as study
+from sim_bridge.sweep import sim_keys
 from sim_bridge.sweep.spec import Criterion, _criterion
 from tests.unit.test_param_service import Link
 
@@ -28,9 +29,10 @@ def misses(name: str, value: float, seed: int = 7) -> list[str]:
     for gust in gusts:
         for ref in refs:
             values = {name: value} | ({} if ref is None else {"ALT_REF_ENABLE": ref})
-            truth = SimTruth(gust_n=gust, gust_at=study.GUST["sim.gust_at"], gust_for=study.GUST["sim.gust_for"])
+            sim = {"gust_n": gust, "gust_at": study.GUST["sim.gust_at"], "gust_for": study.GUST["sim.gust_for"]}
             if name in study.MODEL_LINK:
-                truth = dataclasses.replace(truth, **{study.MODEL_LINK[name][4:]: value})
+                sim[study.MODEL_LINK[name][4:]] = value
+            truth = sim_keys.config(sim)
             metrics, _ = LeanFlight(SCENARIO, truth, values, seed).fly()
             missed += [c for c in CRITERIA if not c.holds(metrics.get(c.metric))]
     return sorted({str(c) for c in missed})

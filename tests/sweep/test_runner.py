@@ -90,10 +90,12 @@ def test_resume_with_another_spec_is_refused(swept, capsys):
 
 
 def test_a_run_that_raises_is_recorded_as_errored(tmp_path):
-    # a mass of 0 is refused by the plant: every such run errors, the others fly
-    spec = parse(tomllib.loads(SPEC.replace("runs = 200", "runs = 6").replace("[2.3, 2.7]", "[-1.0, 2.5]")))
+    # a mass <= 0 is refused by the sim's configuration: every run drawing one errors, the others fly (a uniform
+    # reaching it would be refused before any run; a normal's tail is not)
+    text = SPEC.replace("runs = 200", "runs = 6").replace("uniform = [2.3, 2.7]", "normal = [1.0, 1.5]")
+    spec = parse(tomllib.loads(text))
     res = run_sweep(spec, tmp_path, workers=1, progress=False)
     errored = [r for r in res.rows if r["error"]]
     assert errored and len(errored) < 6
-    assert all("mass_kg must be a positive finite number" in r["error"] for r in errored)
+    assert all("--mass" in r["error"] and "must be > 0" in r["error"] for r in errored)
     assert all(r["sim.mass"] <= 0 for r in errored) and res.summary["errored"] == len(errored)

@@ -52,7 +52,7 @@ def test_a_good_spec_parses_with_its_runs_and_criteria():
     a, b = spec.inputs(7), spec.inputs(7)
     assert a == b and a != spec.inputs(8)
     assert 2.0 <= a.values["sim.mass"] <= 3.0 and a.values["param.ALT_KP"] in (0.4, 0.5, 0.6)
-    assert a.truth.mass == a.values["sim.mass"] and a.params["ALT_KP"] == a.values["param.ALT_KP"]
+    assert a.truth.mass_kg == a.values["sim.mass"] and a.params["ALT_KP"] == a.values["param.ALT_KP"]
 
 
 def test_an_all_values_spec_flies_the_grid_repeat_times():
@@ -71,8 +71,14 @@ def test_an_all_values_spec_flies_the_grid_repeat_times():
 @pytest.mark.parametrize(
     "edit, expected",
     [
-        (('"sim.mass"', '"sim.mas"'), "unknown key 'sim.mas'; valid keys: sim.mass, sim.ku"),
-        (('"param.ALT_KP"', '"param.ALT_XX"'), "valid keys: "),
+        (('"sim.mass"', '"sim.mas"'), "unknown key 'sim.mas'; nearest valid keys: sim.mass"),
+        (('"sim.mass"', '"sim.baro_drift"'), "nearest valid keys: sim.baro_drift_mps"),
+        (('"param.ALT_KP"', '"param.ALT_XX"'), "nearest valid keys: param.ALT_"),
+        (('"sim.mass" = { uniform = [2.0, 3.0] }', '"sim.ku" = { values = [30.0, 0.0] }'), "--ku 0.0: must be > 0"),
+        (('"sim.mass" = { uniform = [2.0, 3.0] }', '"sim.no_gps" = { values = [0.5] }'), "the flag --no-gps: 0 or 1"),
+        (('"sim.mass" = { uniform = [2.0, 3.0] }', '"sim.battery_cells" = { values = [3.5] }'), "a whole number"),
+        (('"sim.mass" = { uniform = [2.0, 3.0] }', '"inject.baro.melted" = { values = [3.0] }'), "nearest valid"),
+        (('"sim.mass" = { uniform = [2.0, 3.0] }', '"inject.baro.stuck" = { values = [-1.0] }'), "a time >= 0"),
         (("runs = 20", "runs = 20\nworkers = 2"), "[sweep] unknown key 'workers'; valid keys: scenario, runs"),
         (("hold_s = 1.0", "hold_time = 1.0"), "[scenario] unknown key 'hold_time'"),
         (("[criteria]", "[critera]"), "unknown section [critera]"),
