@@ -5,7 +5,9 @@ barometer as ``vtol-sim`` + ``vtol-autopilot``, with the barometer's noise drawn
 sim draws it, so a lean flight and a SITL flight with the same seed see the same noise. Unlike
 :class:`~sim_bridge.batch.closed_loop.ClosedLoop` it keeps no per-tick trace of a dozen series: five preallocated
 lists (true altitude and climb, estimate, motor command) that :mod:`.flight_metrics` reads once at the end.
-No GPS receiver and no battery: the altitude loop reads neither.
+It models the vehicle, the barometer's noise and the gust (:func:`flies_lean`); a flight of anything else a
+``vtol-sim`` configuration holds (GPS, rangefinder, battery, wind, drift, IMU, faults, injections) flies the full
+in-process loop (:class:`~.sim_loop.SimLoop`) behind the same interface and figures.
 """
 
 from __future__ import annotations

@@ -1,11 +1,12 @@
 """The full in-process loop of a ``vtol-sim`` configuration: a :class:`~.closed_loop.ClosedLoop` built from a
 :class:`~sim_bridge.sim.config.SimConfig`, for the sweeps' runs that vary what the lean loop does not model (GPS,
-rangefinder, battery, wind, the barometer's drift, the initial altitude, the sim's scheduled faults).
+rangefinder, battery, wind, the barometer's drift, the IMU, the initial altitude, the sim's scheduled faults).
 
 The sim's scheduled faults (``--baro-fail-at``, ``--baro-glitch-at``, ``--gps-fail-at``) are set on the sensors
 at each tick from the same schedule the sim reads. Failures injected at a time (:class:`Injection`: what
 MAV_CMD_INJECT_FAILURE does to the sim's sensors) go through the sim's own
-:class:`~sim_bridge.plant.injection.SensorFailure` on the readings, drawing GARBAGE from the sim's injection stream.
+:class:`~sim_bridge.plant.injection.SensorFailure` on the readings, drawing GARBAGE from the sim's injection stream,
+and the IMU's through its own (:meth:`~sim_bridge.plant.imu.ImuModel.inject`).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import numpy as np
 
 from autopilot.core.flight import CoreOutputs
 from autopilot.core.params import ParamSet
+from autopilot.wire.dialect import MAV
 from sim_bridge.plant.baro import BaroConfig
 from sim_bridge.plant.dynamics import PlantParams
 from sim_bridge.plant.injection import TYPE_NAMES, SensorFailure, baro_failure, gps_failure, rng_failure
@@ -31,9 +33,11 @@ from .closed_loop import ClosedLoop
 RUN_FIELDS = ("host", "port", "speed", "realtime", "spin_us", "seed", "duration_s", "truth_csv")
 MODELLED_FIELDS = (
     "rate_hz", "initial_alt_m", "baro_noise_m", "field_amsl_m", "mass_kg", "thrust_coeff_n", "drag_nspm", "faults",
-    "gps", "battery", "baro_drift_mps", "baro_walk_m", "rangefinder", "wind",
+    "gps", "battery", "baro_drift_mps", "baro_walk_m", "rangefinder", "wind", "imu",
 )  # fmt: skip
-UNITS = ("baro", "gps", "rng")  # the sensors MAV_CMD_INJECT_FAILURE reaches in the sim
+IMU_UNITS = {"accel": MAV.FAILURE_UNIT_SENSOR_ACCEL, "gyro": MAV.FAILURE_UNIT_SENSOR_GYRO,
+             "mag": MAV.FAILURE_UNIT_SENSOR_MAG}  # fmt: skip
+UNITS = ("baro", "gps", "rng", *IMU_UNITS)  # the sensors MAV_CMD_INJECT_FAILURE reaches in the sim
 TYPES = tuple(name.lower() for name in TYPE_NAMES)
 
 
@@ -59,7 +63,7 @@ class SimLoop(ClosedLoop):
         plant = PlantParams(mass_kg=config.mass_kg, thrust_coeff_n=config.thrust_coeff_n, drag_nspm=config.drag_nspm)
         super().__init__(params, plant, baro, seed, config.rate_hz, config.faults.disturbance(), config.initial_alt_m,
                          gps=config.gps, battery=config.battery, rangefinder=config.rangefinder,
-                         wind=config.wind)  # fmt: skip
+                         wind=config.wind, imu=config.imu)  # fmt: skip
         f = config.faults
         self._baro_faults = f.baro_at if f.baro_scheduled else None
         self._gps_faults = f.gps_at if f.gps_scheduled and self.gps is not None else None
@@ -102,6 +106,8 @@ class SimLoop(ClosedLoop):
             failure = self._failures.get(i.unit)
             if failure is not None:
                 failure.set(TYPES.index(i.kind), self.k)
+            elif i.unit in IMU_UNITS and self.imu is not None:
+                self.imu.inject(IMU_UNITS[i.unit], TYPES.index(i.kind), self.k)
         return super().tick()
 
 

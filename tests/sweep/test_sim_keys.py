@@ -10,6 +10,8 @@ import tomllib
 import pytest
 
 from autopilot.core.errors import ConfigError
+from autopilot.core.params import ParamSet
+from autopilot.wire.dialect import MAV
 from sim_bridge.batch import sim_loop
 from sim_bridge.batch.lean import LeanFlight, Scenario, flies_lean
 from sim_bridge.sim.cli import build_parser
@@ -30,8 +32,10 @@ def _changed(option: sim_keys.SimOption, now: dict[str, float]) -> float:
         return 0.0 if d else 1.0
     if option.name == "rate_hz":
         return 200.0
-    if d is None or d == 0:
-        return 3.0
+    if d is None:
+        return 3.0  # a time
+    if d == 0:
+        return 0.1
     return float(d) * (0.5 if option.kind == "float" else 2.0)
 
 
@@ -41,9 +45,9 @@ def test_every_vtol_sim_option_is_a_sweep_key_that_reaches_the_sim_config():
     assert parser_options - sim_keys.RUN_OPTIONS == set(SIM_KEYS)
     assert {"baro_drift_mps", "baro_walk_m", "wind_sigma_mps", "gps_noise_m", "gps_delay_ms", "gps_fail_at",
             "rng_noise_m", "battery_mah", "baro_fail_at"} <= set(SIM_KEYS)  # fmt: skip
-    # every sensor fitted and the wind blowing, so that the options of each reach the config
+    # every sensor fitted, the wind blowing and a vibration frequency, so that the options of each reach the config
     fitted = {o.name: 0.0 for o in sim_keys.options().values() if o.name.startswith(sim_keys.SENSOR_OFF)}
-    fitted["wind_sigma_mps"] = 1.0
+    fitted |= {"wind_sigma_mps": 1.0, "imu_vib_freq_hz": 80.0}
     base = sim_keys.config(fitted)
     for option in sim_keys.options().values():
         changed = sim_keys.config(fitted | {option.name: _changed(option, fitted)})
@@ -63,6 +67,7 @@ def test_a_sweep_defaults_to_the_barometer_alone_and_the_lean_loop():
     assert flies_lean(base) and flies_lean(sim_keys.config({"mass": 2.7, "gust_n": 1.0}))
     assert not flies_lean(sim_keys.config({"baro_drift_mps": 0.01}))
     assert not flies_lean(sim_keys.config({"no_gps": 0.0}))
+    assert not flies_lean(sim_keys.config({"no_imu": 0.0}))
 
 
 def test_the_sims_own_checks_refuse_a_value():
@@ -121,6 +126,22 @@ def test_the_full_loop_flies_what_the_lean_loop_flies_within_what_the_metrics_re
 
 
 @pytest.mark.closed_loop
+def test_the_imu_and_its_errors_reach_the_core_in_process():
+    spec = parse(tomllib.loads(DRIFT.replace("sim.baro_drift_mps", "sim.imu_accel_bias_mps2").replace("0.01]", "0.3]")))
+    assert not spec.full_loop  # the IMU's errors without the IMU: nothing the lean loop lacks
+    doc = tomllib.loads(DRIFT.replace("sim.baro_drift_mps", "sim.imu_accel_bias_mps2").replace("0.01]", "0.3]"))
+    doc["fixed"] = {"sim.no_imu": 0.0}
+    spec = parse(doc)
+    assert spec.full_loop and spec.inputs(1).truth.imu.accel_bias_mps2 == 0.3
+    loop = sim_loop.SimLoop(spec.inputs(1).truth, ParamSet(), 1, (sim_loop.Injection(0.5, "accel", "off"),))
+    samples = [loop.tick() and loop.imu.read(0.0, loop.k) for _ in range(3)]
+    assert samples and loop.imu.failure_type(MAV.FAILURE_UNIT_SENSOR_ACCEL) == 0
+    loop.run_for(0.5)
+    assert loop.imu.failure_type(MAV.FAILURE_UNIT_SENSOR_ACCEL) == 1  # OFF from 0.5 s
+    assert fly_run(spec, 1)["error"] == ""
+
+
+@pytest.mark.closed_loop
 def test_a_failure_injected_at_a_time_changes_the_flight_from_that_time():
     sc = Scenario("land", 5.0, 2.0)
     clean, _ = LeanFlight(sc, seed=4).fly()
@@ -139,7 +160,7 @@ def test_sitl_mode_passes_the_sim_keys_as_vtol_sim_options(tmp_path):
     args = sim_args(spec.inputs(0), tmp_path / "t.csv", 30.0)
     parsed = build_parser().parse_args(args)
     assert parsed.baro_drift_mps == 0.02 and parsed.gps_delay_ms == 200.0 and parsed.mass == 2.6
-    assert not parsed.no_gps and parsed.no_battery and parsed.no_rng  # the sensors a sweep does not fit: off
+    assert not parsed.no_gps and parsed.no_battery and parsed.no_rng and parsed.no_imu  # the sensors not fitted
     assert "--rate-hz" not in args  # the instance's rate, given to both processes
     assert parsed.duration == 30.0 and parsed.truth_csv == str(tmp_path / "t.csv")
     # what the sim builds from those options is the run's configuration (the rate aside)
