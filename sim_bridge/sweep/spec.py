@@ -12,8 +12,8 @@
 ``sim.NAME`` means what ``vtol-sim --NAME`` means (``sim.mass`` is ``--mass``, ``sim.baro_drift_mps``
 ``--baro-drift-mps``): every option of the sim, read from its parser (:mod:`.sim_keys`); ``param.NAME`` is a
 parameter of the autopilot's table; ``inject.UNIT.TYPE`` is a time (s) at which MAV_CMD_INJECT_FAILURE's TYPE
-(off, stuck, garbage, wrong, slow, delayed, intermittent, ok) reaches the sim's UNIT (baro, gps, rng, accel...). A run flies
-the lean loop when it models every ``sim.*`` value of the spec, else the full in-process loop
+(off, stuck, garbage, wrong, slow, delayed, intermittent, ok) reaches the sim's UNIT (baro, gps, rng, accel, gyro,
+mag). A run flies the lean loop when it models every ``sim.*`` value of the spec, else the full in-process loop
 (``Spec.full_loop``). Any mistake is a :class:`SpecError` with one line that says what and where (the CLI prints
 it and exits 2). Run k's inputs and its noise seed come from (seed, k) alone, so a run's result does not depend on
 the worker, the order or the cluster that flew it.
