@@ -90,6 +90,9 @@ def summarise(spec: Spec, rows: list[dict], wall_s: float, workers: int, flown: 
         "failed": len(rows) - passed - errored,
         "errored": errored,
         "criteria": [str(c) for c in spec.criteria],
+        # runs meeting each criterion on its own (an errored run meets none)
+        "passed_by_criterion": {str(c): sum(1 for r in ok_rows if c.holds(r.get(c.metric))) for c in spec.criteria},
+        "loop": spec.mode if spec.mode == "sitl" else "full" if spec.full_loop else "lean",
         "metrics": stats,
         "flown_now": len(flown),
         "wall_s": wall_s,

@@ -62,6 +62,7 @@ def test_one_and_two_workers_give_identical_results(swept):
     s1, s2 = (json.loads((root / w / outputs.SUMMARY).read_text()) for w in ("w1", "w2"))
     assert s1["workers"] == 1 and s2["workers"] == 2 and s1["metrics"] == s2["metrics"]
     assert s1["runs"] == 200 and s1["errored"] == 0 and 0 < s1["passed"] <= 200
+    assert s1["passed_by_criterion"] == {"overshoot_pct <= 20": s1["passed"]} and s1["loop"] == "lean"
     vehicle_s = sum(pq.read_table(root / "w1" / outputs.RESULTS).column("vehicle_s").to_pylist())
     assert s1["realtime_factor_per_worker"] == pytest.approx(vehicle_s / s1["wall_s"])
     # the flights really differ from run to run (the inputs are drawn, not constant)
