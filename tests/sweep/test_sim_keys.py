@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import tomllib
+from pathlib import Path
 
 import pytest
 
@@ -20,7 +21,7 @@ from sim_bridge.sim.process import Sim
 from sim_bridge.sweep import sim_keys
 from sim_bridge.sweep.flight import fly_run
 from sim_bridge.sweep.sitl_flight import sim_args
-from sim_bridge.sweep.spec import SIM_KEYS, parse
+from sim_bridge.sweep.spec import SIM_KEYS, load, parse
 
 pytestmark = pytest.mark.unit
 
@@ -167,3 +168,15 @@ def test_sitl_mode_passes_the_sim_keys_as_vtol_sim_options(tmp_path):
     assert dataclasses.replace(SimConfig.from_args(parsed), rate_hz=200.0, duration_s=None, truth_csv=None) == (
         spec.inputs(0).truth
     )
+
+
+def test_the_studies_parse_and_the_imu_study_flies_the_imu_in_the_full_loop():
+    studies = Path(sim_keys.__file__).parent / "studies"
+    specs = {p.stem: load(p) for p in sorted(studies.glob("*.toml"))}
+    assert {"robustness", "robustness_matched", "robustness_imu"} <= set(specs)
+    assert not specs["robustness"].full_loop and specs["robustness"].inputs(0).truth.imu is None
+    imu = specs["robustness_imu"]
+    assert imu.full_loop and imu.inputs(0).truth.imu is not None
+    # the same vehicles, gusts and noise as the study without the IMU
+    assert {k: v for k, v in imu.inputs(7).values.items() if k != "sim.no_imu"} == specs["robustness"].inputs(7).values
+    assert imu.inputs(7).noise_seed == specs["robustness"].inputs(7).noise_seed
