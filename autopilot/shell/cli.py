@@ -82,7 +82,8 @@ def _add_run_options(ap: argparse.ArgumentParser) -> None:
         default=None,
         metavar="PLAN",
         help="commands at fixed vehicle times, for deterministic batch runs: e.g. "
-        "'arm@2,takeoff:10@3,land@20' (arm, disarm, takeoff:ALT, alt:ALT, land, mode:NAME)",
+        "'arm@2,takeoff:10@3,land@20' (arm, disarm, takeoff:ALT, alt:ALT, land, mode:NAME, failure:UNIT:TYPE: "
+        "MAV_CMD_INJECT_FAILURE's FAILURE_UNIT and FAILURE_TYPE numbers, with SIM_FAIL_EN 1)",
     )
     ap.add_argument(
         "--signing-key",
@@ -122,7 +123,8 @@ def parse_script(text: str, sysid: int) -> list:
             what, at = item.rsplit("@", 1)
             t = float(at)
             name, _, arg = what.partition(":")
-            value = float(arg) if arg and name != "mode" else 0.0
+            value = float(arg) if arg and name not in ("mode", "failure") else 0.0
+            unit, kind = (float(x) for x in arg.split(":")) if name == "failure" else (0.0, 0.0)
         except ValueError:
             raise ConfigError(f"--script item {item!r}: expected NAME[:VALUE]@TIME_S") from None
         nan = float("nan")
@@ -132,6 +134,7 @@ def parse_script(text: str, sysid: int) -> list:
             "takeoff": (MAV.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, nan, nan, nan, value)),
             "alt": (MAV.MAV_CMD_DO_CHANGE_ALTITUDE, (value, MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT, 0, 0, 0, 0, 0)),
             "land": (MAV.MAV_CMD_NAV_LAND, (0, 0, 0, nan, nan, nan, nan)),
+            "failure": (MAV.MAV_CMD_INJECT_FAILURE, (unit, kind, 0, 0, 0, 0, 0)),  # FAILURE_UNIT:FAILURE_TYPE
         }
         if name == "mode":
             if arg.upper() not in SCRIPT_MODES:
@@ -139,7 +142,8 @@ def parse_script(text: str, sysid: int) -> list:
             table["mode"] = (MAV.MAV_CMD_DO_SET_MODE, (1.0, float(SCRIPT_MODES[arg.upper()]), 0, 0, 0, 0, 0))
         if name not in table or not (t >= 0.0):
             raise ConfigError(
-                f"--script item {item!r}: use arm, disarm, takeoff:ALT, alt:ALT, land or mode:NAME at a time >= 0"
+                f"--script item {item!r}: use arm, disarm, takeoff:ALT, alt:ALT, land, mode:NAME or failure:UNIT:TYPE "
+                "at a time >= 0"
             )
         cmd, params = table[name]
         out.append((t, Command(cmd, tuple(float(p) for p in params), None, sysid, 1)))

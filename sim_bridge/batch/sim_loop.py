@@ -37,7 +37,10 @@ MODELLED_FIELDS = (
 )  # fmt: skip
 IMU_UNITS = {"accel": MAV.FAILURE_UNIT_SENSOR_ACCEL, "gyro": MAV.FAILURE_UNIT_SENSOR_GYRO,
              "mag": MAV.FAILURE_UNIT_SENSOR_MAG}  # fmt: skip
-UNITS = ("baro", "gps", "rng", *IMU_UNITS)  # the sensors MAV_CMD_INJECT_FAILURE reaches in the sim
+# The sensors MAV_CMD_INJECT_FAILURE reaches in the sim, by their FAILURE_UNIT; TYPES are FAILURE_TYPE 0, 1...
+UNIT_IDS = {"baro": MAV.FAILURE_UNIT_SENSOR_BARO, "gps": MAV.FAILURE_UNIT_SENSOR_GPS,
+            "rng": MAV.FAILURE_UNIT_SENSOR_DISTANCE_SENSOR, **IMU_UNITS}  # fmt: skip
+UNITS = tuple(UNIT_IDS)
 TYPES = tuple(name.lower() for name in TYPE_NAMES)
 
 
@@ -52,6 +55,11 @@ class Injection:
     def __post_init__(self) -> None:
         if self.unit not in UNITS or self.kind not in TYPES:
             raise ValueError(f"inject.{self.unit}.{self.kind}: units {', '.join(UNITS)}; types {', '.join(TYPES)}")
+
+    @property
+    def script_item(self) -> str:
+        """The autopilot's ``--script`` item sending it as MAV_CMD_INJECT_FAILURE at its time."""
+        return f"failure:{UNIT_IDS[self.unit]}:{TYPES.index(self.kind)}@{self.at_s!r}"
 
 
 class SimLoop(ClosedLoop):

@@ -26,6 +26,7 @@ from autopilot.core.params import ParamSet
 from autopilot.wire.param_file import PARAM_FILE_NAME, param_document
 from sim_bridge.batch.flight_metrics import FlightRecord, flight_metrics
 from sim_bridge.batch.lean import ARM_AT_S, ENVELOPE_EVERY_S, TAKEOFF_AT_S, Scenario
+from sim_bridge.batch.sim_loop import Injection
 from sim_bridge.sitl.instances import claim_instance
 from sim_bridge.sitl.launcher import Instance
 
@@ -37,10 +38,11 @@ WALL_TIMEOUT_S = 300.0
 LAND_EXTRA_S = 15.0  # after the land command: the descent at LAND_SPEED plus the land detector and disarm
 
 
-def schedule(sc: Scenario) -> tuple[str, float]:
-    """(the autopilot's --script, the sim's --duration) of the fixed schedule."""
+def schedule(sc: Scenario, injections: tuple[Injection, ...] = ()) -> tuple[str, float]:
+    """(the autopilot's --script, the sim's --duration) of the fixed schedule; the injections go to the sim as
+    MAV_CMD_INJECT_FAILURE through the autopilot, as a ground station's would."""
     land_at = TAKEOFF_AT_S + sc.step_s
-    script = f"arm@{ARM_AT_S:g},takeoff:{sc.alt_m:g}@{TAKEOFF_AT_S:g}"
+    script = ",".join([f"arm@{ARM_AT_S:g},takeoff:{sc.alt_m:g}@{TAKEOFF_AT_S:g}"] + [i.script_item for i in injections])
     if sc.kind != "land":
         return script, land_at
     return script + f",land@{land_at:g}", land_at + sc.alt_m / 0.3 + LAND_EXTRA_S
@@ -97,8 +99,10 @@ def fly_sitl(sc: Scenario, inputs: RunInputs) -> tuple[dict, list, float]:
     if not sc.step_s > 0:
         raise ValueError('mode = "sitl" flies a fixed schedule: give [scenario] step_s')
     truth, params = inputs.truth, inputs.params
+    if inputs.injections:
+        params = {"SIM_FAIL_EN": 1.0} | params  # the autopilot forwards injections only when enabled
     table = ParamSet(params)  # out-of-range values are refused here, as PARAM_SET would
-    script, duration_s = schedule(sc)
+    script, duration_s = schedule(sc, inputs.injections)
     instance, lock = claim_instance(FIRST_INSTANCE, 99)
     root = Path(tempfile.mkdtemp(prefix=f"vtol-sweep-{instance}-"))
     try:

@@ -234,14 +234,12 @@ def _probes(vary: tuple[Vary, ...], fixed: dict[str, float]) -> dict[str, tuple[
     return out
 
 
-def _full_loop(vary: tuple[Vary, ...], fixed: dict[str, float], mode: str) -> bool:
+def _full_loop(vary: tuple[Vary, ...], fixed: dict[str, float]) -> bool:
     """Whether the runs need the full in-process loop; the ``sim.*`` values checked as the sim checks them."""
     full = False
     for key, (xs, must) in _probes(vary, fixed).items():
         where = f"[{'fixed' if key in fixed else 'vary'}] {key!r}"
         if key.startswith("inject."):
-            if mode == "sitl":
-                raise SpecError(f'{where}: failures injected at a time fly in-process (mode = "closed_loop")')
             if min(xs[:must]) < 0:
                 raise SpecError(f"{where}: a time >= 0 s, got {min(xs[:must]):g}")
             full = True
@@ -344,7 +342,7 @@ def parse(doc: dict, base_dir: Path = Path(".")) -> Spec:
     if both:
         raise SpecError(f"{sorted(both)[0]!r} is both in [vary] and in [fixed]")
     criteria = tuple(_criterion(k, v, kind) for k, v in _table(doc, "criteria").items())
-    full_loop = _full_loop(vary, fixed, mode)
+    full_loop = _full_loop(vary, fixed)
     spec = Spec(scenario, runs, repeat, sw.get("seed", 1), mode, full_loop, vary, fixed, criteria)
     if spec.total_runs > MAX_RUNS:
         raise SpecError(f"the grid gives {spec.total_runs} runs, more than {MAX_RUNS}")

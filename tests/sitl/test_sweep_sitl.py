@@ -69,3 +69,32 @@ def test_eight_sitl_flights_on_two_workers_match_the_closed_loop(tmp_path):
         for metric, tol in TOL.items():
             assert r[metric] == pytest.approx(lean[metric], abs=tol), (r["run"], metric)
     assert len({r["max_thrust_n"] for r in rows}) == 8  # eight different flights
+
+
+INJECTED = """
+[sweep]
+scenario = "land"
+runs = 1
+seed = 4
+mode = "sitl"
+[scenario]
+alt_m = 4.0
+step_s = 7.0
+[fixed]
+"inject.baro.wrong" = 6.0
+"""
+
+
+def test_a_failure_injected_at_a_time_in_sitl_is_the_one_injected_in_process(tmp_path):
+    """The injection reaches the sim through the autopilot (its --script, MAV_CMD_INJECT_FAILURE, the sim link) and
+    does there what the full in-process loop does: the barometer 15 m wrong from 6 s, the estimate following it."""
+    spec = parse(tomllib.loads(INJECTED))
+    row = run_sweep(spec, tmp_path, workers=1, progress=False).rows[0]
+    assert row["error"] == ""
+    inputs = spec.inputs(0)
+    flight = LeanFlight(spec.scenario, inputs.truth, inputs.params, inputs.noise_seed, True, inputs.injections)
+    in_process, _trace = flight.fly()
+    assert in_process["est_alt_max_err_m"] > 10.0
+    # forwarded by the autopilot, the failure reaches the sim's frames a tick or two after the in-process one
+    assert row["est_alt_max_err_m"] == pytest.approx(in_process["est_alt_max_err_m"], abs=0.5)
+    assert row["peak_alt_m"] == pytest.approx(in_process["peak_alt_m"], abs=0.05)

@@ -180,3 +180,18 @@ def test_the_studies_parse_and_the_imu_study_flies_the_imu_in_the_full_loop():
     # the same vehicles, gusts and noise as the study without the IMU
     assert {k: v for k, v in imu.inputs(7).values.items() if k != "sim.no_imu"} == specs["robustness"].inputs(7).values
     assert imu.inputs(7).noise_seed == specs["robustness"].inputs(7).noise_seed
+
+
+def test_sitl_mode_sends_the_injections_through_the_autopilots_script():
+    from autopilot.shell.cli import parse_script
+    from sim_bridge.sweep.sitl_flight import schedule
+
+    doc = tomllib.loads(DRIFT.replace('"sim.baro_drift_mps" = { values = [0.0, 0.01] }', ""))
+    doc["sweep"]["mode"] = "sitl"
+    doc["scenario"] = {"alt_m": 5.0, "step_s": 6.0}
+    doc["fixed"] = {"inject.baro.wrong": 6.0, "inject.accel.off": 7.5}
+    inputs = parse(doc).inputs(0)
+    script, _duration = schedule(parse(doc).scenario, inputs.injections)
+    commands = {t: c for t, c in parse_script(script, 1) if c.command == MAV.MAV_CMD_INJECT_FAILURE}
+    assert commands[6.0].p[:2] == (MAV.FAILURE_UNIT_SENSOR_BARO, 4.0)  # FAILURE_TYPE_WRONG
+    assert commands[7.5].p[:2] == (MAV.FAILURE_UNIT_SENSOR_ACCEL, 1.0)  # FAILURE_TYPE_OFF
