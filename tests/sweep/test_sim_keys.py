@@ -195,3 +195,16 @@ def test_sitl_mode_sends_the_injections_through_the_autopilots_script():
     commands = {t: c for t, c in parse_script(script, 1) if c.command == MAV.MAV_CMD_INJECT_FAILURE}
     assert commands[6.0].p[:2] == (MAV.FAILURE_UNIT_SENSOR_BARO, 4.0)  # FAILURE_TYPE_WRONG
     assert commands[7.5].p[:2] == (MAV.FAILURE_UNIT_SENSOR_ACCEL, 1.0)  # FAILURE_TYPE_OFF
+
+
+def test_the_full_loop_applies_the_sims_scheduled_faults_on_their_ticks():
+    truth = sim_keys.config({"baro_glitch_at": 1.0, "baro_glitch_m": 20.0, "no_gps": 0.0, "gps_fail_at": 1.5,
+                             "gps_fail_silent": 1.0})  # fmt: skip
+    loop = sim_loop.SimLoop(truth, ParamSet(), 1)
+    glitch, gps_silent = {}, {}
+    for _ in range(250):
+        t = round(loop.time_s, 2)
+        loop.tick()
+        glitch[t], gps_silent[t] = loop.baro.glitch_m, loop.gps is not None and loop.gps.silent
+    assert glitch[0.99] == 0.0 and glitch[1.0] == glitch[1.99] == 20.0 and glitch[2.0] == 0.0  # --baro-glitch-for 1
+    assert not gps_silent[1.49] and gps_silent[1.5] and gps_silent[2.49]
