@@ -101,6 +101,12 @@ class DisturbanceObserver:
         self._r2 = self._jump2 = 0.0  # the mean square of the residuals, over about MEAN_S, and JUMP_SIGMAS² of it
         self._learning = True
 
+    def resume(self, d_mps2: float) -> None:
+        """Take over from a measured disturbance (the IMU filter's, see .imu_estimation): forget, but start from
+        ``d_mps2``; the next barometer sample anchors the altitude."""
+        self.reset()
+        self.d_mps2 = self.mean_mps2 = clamp(d_mps2, -self.limit_mps2, self.limit_mps2)
+
     def _stop_learning(self, dt_s: float, fade: bool = True) -> float:
         """Not learning: from the mean (not a moment of noise), held or fading to zero."""
         if self._learning:
@@ -110,6 +116,13 @@ class DisturbanceObserver:
             self.d_mps2 -= self.d_mps2 * min(dt_s / FADE_S, 1.0)
             self.mean_mps2 = self.d_mps2
         return self.d_mps2
+
+    def shift(self, delta_mps2: float) -> None:
+        """The model it is told the thrust by now explains ``delta_mps2`` less (a learnt hover throttle, see .hover):
+        the estimate takes it over at once, so the model and the estimate together predict as before."""
+        lim, d = self.limit_mps2, self.d_mps2 + delta_mps2
+        self.d_mps2 = d if -lim <= d <= lim else (lim if d > lim else -lim)  # clamp, written out (every learning tick)
+        self.mean_mps2 += delta_mps2
 
     def hold(self, climb_mps: float) -> float:
         """A tick it must not learn from (near the ground, which may be holding the vehicle): the estimate is held at
