@@ -3,9 +3,10 @@
 The instance comes from the launcher's claims (a lock file per instance, its ports checked free), so runs on
 several workers, tests and ``vtol-sitl`` never share ports. The flight is the autopilot's ``--script``
 (arm, take off, optionally land, at fixed vehicle times: the fixed schedule of
-:class:`~sim_bridge.batch.lean.Scenario`), the sim runs ``--duration`` and stops; no GPS and no battery, as in the
-lean loop. ``param.*`` inputs go in the instance's parameter file before the autopilot starts, as values a
-ground station had set would. The figures come from the sim's per-tick truth (``--truth-csv``: altitude, climb,
+:class:`~sim_bridge.batch.lean.Scenario`), the sim runs ``--duration`` and stops; its options are the run's
+``sim.*`` values (:func:`~.sim_keys.argv`: the barometer alone unless a ``sim.no_SENSOR`` key is 0, as
+in-process). ``param.*`` inputs go in the instance's parameter file before the autopilot starts, as values a ground
+station had set would. The figures come from the sim's per-tick truth (``--truth-csv``: altitude, climb,
 the command applied) and, for the estimator's, from the autopilot's .tlog (LOCAL_POSITION_NED against the
 SIM_STATE truth of the same log, as ``vtol-gcs analyze`` reads them).
 """
@@ -24,10 +25,12 @@ from autopilot.core.model import GRAVITY_MPS2
 from autopilot.core.params import ParamSet
 from autopilot.wire.param_file import PARAM_FILE_NAME, param_document
 from sim_bridge.batch.flight_metrics import FlightRecord, flight_metrics
-from sim_bridge.batch.lean import ARM_AT_S, ENVELOPE_EVERY_S, TAKEOFF_AT_S, Scenario, SimTruth
+from sim_bridge.batch.lean import ARM_AT_S, ENVELOPE_EVERY_S, TAKEOFF_AT_S, Scenario
+from sim_bridge.batch.sim_loop import Injection
 from sim_bridge.sitl.instances import claim_instance
 from sim_bridge.sitl.launcher import Instance
 
+from . import sim_keys
 from .spec import RunInputs
 
 FIRST_INSTANCE = 1
@@ -35,21 +38,20 @@ WALL_TIMEOUT_S = 300.0
 LAND_EXTRA_S = 15.0  # after the land command: the descent at LAND_SPEED plus the land detector and disarm
 
 
-def schedule(sc: Scenario) -> tuple[str, float]:
-    """(the autopilot's --script, the sim's --duration) of the fixed schedule."""
+def schedule(sc: Scenario, injections: tuple[Injection, ...] = ()) -> tuple[str, float]:
+    """(the autopilot's --script, the sim's --duration) of the fixed schedule; the injections go to the sim as
+    MAV_CMD_INJECT_FAILURE through the autopilot, as a ground station's would."""
     land_at = TAKEOFF_AT_S + sc.step_s
-    script = f"arm@{ARM_AT_S:g},takeoff:{sc.alt_m:g}@{TAKEOFF_AT_S:g}"
+    script = ",".join([f"arm@{ARM_AT_S:g},takeoff:{sc.alt_m:g}@{TAKEOFF_AT_S:g}"] + [i.script_item for i in injections])
     if sc.kind != "land":
         return script, land_at
     return script + f",land@{land_at:g}", land_at + sc.alt_m / 0.3 + LAND_EXTRA_S
 
 
-def sim_args(truth: SimTruth, truth_csv: Path, duration_s: float) -> list[str]:
-    """``vtol-sim`` options of the ``sim.*`` inputs (sim.NAME is --NAME), with the lean loop's sensors."""
-    args = ["--no-gps", "--no-battery", "--truth-csv", str(truth_csv), "--duration", f"{duration_s:g}"]
-    for key in ("mass", "ku", "drag", "baro_noise", "field_amsl", "gust_n", "gust_at", "gust_for"):
-        args += [f"--{key.replace('_', '-')}", repr(float(getattr(truth, key)))]
-    return args
+def sim_args(inputs: RunInputs, truth_csv: Path, duration_s: float) -> list[str]:
+    """``vtol-sim`` options of the run's ``sim.*`` inputs (sim.NAME is --NAME; the rate is the instance's)."""
+    args = ["--truth-csv", str(truth_csv), "--duration", f"{duration_s:g}"]
+    return args + sim_keys.argv(inputs.sim, skip=frozenset({"rate_hz"}))
 
 
 def _estimates(tlog: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -97,8 +99,10 @@ def fly_sitl(sc: Scenario, inputs: RunInputs) -> tuple[dict, list, float]:
     if not sc.step_s > 0:
         raise ValueError('mode = "sitl" flies a fixed schedule: give [scenario] step_s')
     truth, params = inputs.truth, inputs.params
+    if inputs.injections:
+        params = {"SIM_FAIL_EN": 1.0} | params  # the autopilot forwards injections only when enabled
     table = ParamSet(params)  # out-of-range values are refused here, as PARAM_SET would
-    script, duration_s = schedule(sc)
+    script, duration_s = schedule(sc, inputs.injections)
     instance, lock = claim_instance(FIRST_INSTANCE, 99)
     root = Path(tempfile.mkdtemp(prefix=f"vtol-sweep-{instance}-"))
     try:
@@ -112,7 +116,7 @@ def fly_sitl(sc: Scenario, inputs: RunInputs) -> tuple[dict, list, float]:
             state,
             seed=inputs.noise_seed,
             rate_hz=truth.rate_hz,
-            sim_args=sim_args(truth, truth_csv, duration_s),
+            sim_args=sim_args(inputs, truth_csv, duration_s),
             autopilot_args=["--script", script],
         )
         proc.start()

@@ -62,6 +62,7 @@ def test_one_and_two_workers_give_identical_results(swept):
     s1, s2 = (json.loads((root / w / outputs.SUMMARY).read_text()) for w in ("w1", "w2"))
     assert s1["workers"] == 1 and s2["workers"] == 2 and s1["metrics"] == s2["metrics"]
     assert s1["runs"] == 200 and s1["errored"] == 0 and 0 < s1["passed"] <= 200
+    assert s1["passed_by_criterion"] == {"overshoot_pct <= 20": s1["passed"]} and s1["loop"] == "lean"
     vehicle_s = sum(pq.read_table(root / "w1" / outputs.RESULTS).column("vehicle_s").to_pylist())
     assert s1["realtime_factor_per_worker"] == pytest.approx(vehicle_s / s1["wall_s"])
     # the flights really differ from run to run (the inputs are drawn, not constant)
@@ -90,10 +91,12 @@ def test_resume_with_another_spec_is_refused(swept, capsys):
 
 
 def test_a_run_that_raises_is_recorded_as_errored(tmp_path):
-    # a mass of 0 is refused by the plant: every such run errors, the others fly
-    spec = parse(tomllib.loads(SPEC.replace("runs = 200", "runs = 6").replace("[2.3, 2.7]", "[-1.0, 2.5]")))
+    # a mass <= 0 is refused by the sim's configuration: every run drawing one errors, the others fly (a uniform
+    # reaching it would be refused before any run; a normal's tail is not)
+    text = SPEC.replace("runs = 200", "runs = 6").replace("uniform = [2.3, 2.7]", "normal = [1.0, 1.5]")
+    spec = parse(tomllib.loads(text))
     res = run_sweep(spec, tmp_path, workers=1, progress=False)
     errored = [r for r in res.rows if r["error"]]
     assert errored and len(errored) < 6
-    assert all("mass_kg must be a positive finite number" in r["error"] for r in errored)
+    assert all("--mass" in r["error"] and "must be > 0" in r["error"] for r in errored)
     assert all(r["sim.mass"] <= 0 for r in errored) and res.summary["errored"] == len(errored)
