@@ -43,6 +43,27 @@ def lag1(x: np.ndarray) -> float:
     return float(np.dot(x[:-1], x[1:]) / np.dot(x, x))
 
 
+def summary(nees: np.ndarray, nes: np.ndarray, k0: int, lag1s: dict[str, list[float]]) -> dict:
+    """The study's figures from every run's NEES (runs × ticks), each state's normalised error (runs × ticks ×
+    states) and each source's innovation lag-1 autocorrelations, the first ``k0`` ticks (settling) left out."""
+    n_runs, n, n_states = nes.shape
+    lo, hi = (b / n_runs for b in chi2_bounds(n_states * n_runs))
+    lo1, hi1 = (b / n_runs for b in chi2_bounds(n_runs))
+    mean_nees = nees[:, k0:].mean(axis=0)
+    mean_nes = nes[:, k0:].mean(axis=0)
+    return {
+        "runs": n_runs,
+        "ticks": n - k0,
+        "nees_bounds": [lo, hi],
+        "nees_mean": float(mean_nees.mean()),
+        "nees_in_bounds": float(np.mean((mean_nees >= lo) & (mean_nees <= hi))),
+        "state_bounds": [lo1, hi1],
+        "state_mean": [float(v) for v in mean_nes.mean(axis=0)],
+        "state_in_bounds": [float(np.mean((mean_nes[:, i] >= lo1) & (mean_nes[:, i] <= hi1))) for i in range(n_states)],
+        "innovation_lag1": {name: float(np.mean(v)) for name, v in lag1s.items()},
+    }
+
+
 def monte_carlo(n_runs: int = 200, duration_s: float = 20.0, dt_s: float = 0.01, seed: int = 0) -> dict:
     p = ParamSet()
     model = VehicleModel.from_params(p)
@@ -85,21 +106,7 @@ def monte_carlo(n_runs: int = 200, duration_s: float = 20.0, dt_s: float = 0.01,
         for name, seq in innov.items():
             arr = np.asarray(seq)
             lag1s[name].append(lag1(arr[len(arr) // 4 :]))
-    lo3, hi3 = (b / n_runs for b in chi2_bounds(3 * n_runs))
-    lo1, hi1 = (b / n_runs for b in chi2_bounds(n_runs))
-    mean_nees = nees[:, k0:].mean(axis=0)
-    mean_nes = nes[:, k0:].mean(axis=0)
-    return {
-        "runs": n_runs,
-        "ticks": n - k0,
-        "nees_bounds": [lo3, hi3],
-        "nees_mean": float(mean_nees.mean()),
-        "nees_in_bounds": float(np.mean((mean_nees >= lo3) & (mean_nees <= hi3))),
-        "state_bounds": [lo1, hi1],
-        "state_mean": [float(v) for v in mean_nes.mean(axis=0)],
-        "state_in_bounds": [float(np.mean((mean_nes[:, i] >= lo1) & (mean_nes[:, i] <= hi1))) for i in range(3)],
-        "innovation_lag1": {name: float(np.mean(v)) for name, v in lag1s.items()},
-    }
+    return summary(nees, nes, k0, lag1s)
 
 
 def main(argv: list[str] | None = None) -> int:

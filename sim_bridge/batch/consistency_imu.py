@@ -23,7 +23,7 @@ from autopilot.core.fusion import HeightGate
 from autopilot.core.imu_filter import ImuAltitudeKF
 from autopilot.core.params import ParamSet
 
-from .consistency import GPS_EVERY, RNG_EVERY, SETTLE_S, chi2_bounds, lag1
+from .consistency import GPS_EVERY, RNG_EVERY, SETTLE_S, lag1, summary
 
 N_STATES = 4
 
@@ -80,21 +80,7 @@ def monte_carlo(n_runs: int = 200, duration_s: float = 20.0, dt_s: float = 0.01,
         for name, seq in innov.items():
             arr = np.asarray(seq)
             lag1s[name].append(lag1(arr[len(arr) // 4 :]))
-    lo, hi = (b / n_runs for b in chi2_bounds(N_STATES * n_runs))
-    lo1, hi1 = (b / n_runs for b in chi2_bounds(n_runs))
-    mean_nees = nees[:, k0:].mean(axis=0)
-    mean_nes = nes[:, k0:].mean(axis=0)
-    return {
-        "runs": n_runs,
-        "ticks": n - k0,
-        "nees_bounds": [lo, hi],
-        "nees_mean": float(mean_nees.mean()),
-        "nees_in_bounds": float(np.mean((mean_nees >= lo) & (mean_nees <= hi))),
-        "state_bounds": [lo1, hi1],
-        "state_mean": [float(v) for v in mean_nes.mean(axis=0)],
-        "state_in_bounds": [float(np.mean((mean_nes[:, i] >= lo1) & (mean_nes[:, i] <= hi1))) for i in range(4)],
-        "innovation_lag1": {name: float(np.mean(v)) for name, v in lag1s.items()},
-    }
+    return summary(nees, nes, k0, lag1s)
 
 
 def main(argv: list[str] | None = None) -> int:
