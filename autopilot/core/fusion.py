@@ -33,6 +33,17 @@ from .model import VehicleModel
 HISTORY_TICKS_MAX = 200  # the longest GPS delay handled, in ticks (2 s at 100 Hz)
 
 
+def history(hist: deque[float] | None, ticks: int) -> deque[float] | None:
+    """The history a filter keeps for measurements ``ticks`` late (None: none): ``hist`` itself while its length
+    fits, else a new one (at most HISTORY_TICKS_MAX)."""
+    ticks = min(max(int(ticks), 0), HISTORY_TICKS_MAX)
+    if ticks == 0:
+        return None
+    if hist is None or hist.maxlen != ticks + 1:
+        return deque(maxlen=ticks + 1)
+    return hist
+
+
 class HeightGate(NamedTuple):
     """One aiding source's measurement noise (variance, m²) and gate (on innovation² / S)."""
 
@@ -96,11 +107,7 @@ class AltitudeKF3(AltitudeKF):
 
     def keep_history(self, ticks: int) -> None:
         """Keep the last ``ticks`` predicted altitudes (0: none) for delayed measurements."""
-        ticks = min(max(int(ticks), 0), HISTORY_TICKS_MAX)
-        if ticks == 0:
-            self._hist = None
-        elif self._hist is None or self._hist.maxlen != ticks + 1:
-            self._hist = deque(maxlen=ticks + 1)
+        self._hist = history(self._hist, ticks)
 
     @property
     def bias_m(self) -> float:

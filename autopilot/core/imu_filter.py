@@ -39,7 +39,7 @@ import numpy as np
 
 from .errors import ConfigError
 from .estimator import Estimate, EstimatorStatus, KfConfig
-from .fusion import HISTORY_TICKS_MAX, HeightGate
+from .fusion import HeightGate, history
 from .hotpath import new_record
 
 
@@ -91,11 +91,7 @@ class ImuAltitudeKF:
 
     def keep_history(self, ticks: int) -> None:
         """Keep the last ``ticks`` predicted altitudes (0: none) for delayed measurements."""
-        ticks = min(max(int(ticks), 0), HISTORY_TICKS_MAX)
-        if ticks == 0:
-            self._hist = None
-        elif self._hist is None or self._hist.maxlen != ticks + 1:
-            self._hist = deque(maxlen=ticks + 1)
+        self._hist = history(self._hist, ticks)
 
     @property
     def estimate(self) -> Estimate:
