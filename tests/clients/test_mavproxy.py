@@ -49,6 +49,14 @@ def start_mavproxy(vehicle, tmp_path) -> Console:
     return Console(cmd, cwd=state, env=env, log_path=tmp_path / "mavproxy-console.log", name="MAVProxy")
 
 
+def param_shown(mp, name: str) -> float:
+    """``param show NAME`` in MAVProxy: the value in its table. MAVProxy prints its prompt from another thread, and
+    the prompt can land before the name or between the value and its newline (``ALT_KP  0.6GUIDED> ``)."""
+    mark = mp.send(f"param show {name}")
+    rx = rf"\b{name}\s+([-+0-9.eE]+)(?:[A-Z_]+> ?)*\s*$"
+    return float(mp.expect(rx, 20, mark, what=f"param show {name}")[1])
+
+
 def expect_detected(mp, vehicle) -> None:
     """MAVProxy saw our autopilot (sysid, component 1) and shows its boot mode by name."""
     m = mp.expect(r"Detected vehicle (\d+):(\d+)", 60, what="vehicle detection")
@@ -119,9 +127,7 @@ def test_mavproxy_console_flight_modes_and_params(sitl_factory, tmp_path, identi
         mark = mp.send("param fetch ALT_KP")
         m = mp.expect(r"ALT_KP = ([-+0-9.eE]+)", 20, mark, what="param fetch ALT_KP")
         assert float(m[1]) == pytest.approx(NEW_KP, rel=1e-6)
-        mark = mp.send("param show ALT_KP")
-        m = mp.expect(r"ALT_KP\s+([-+0-9.eE]+)\s*$", 20, mark, what="param show ALT_KP")
-        assert float(m[1]) == pytest.approx(NEW_KP, rel=1e-6)
+        assert param_shown(mp, "ALT_KP") == pytest.approx(NEW_KP, rel=1e-6)
 
         mark = mp.send("mode")
         modes = mp.expect(r"Available modes:(.*)", 20, mark)[1]

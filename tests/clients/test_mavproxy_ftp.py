@@ -16,18 +16,19 @@ from autopilot.core.params import PARAMS, SPECS, ParamSet
 from autopilot.wire import parampck
 from gcs_scripts.client import VehicleClient
 
-from .test_mavproxy import expect_detected, start_mavproxy
+from .test_mavproxy import expect_detected, param_shown, start_mavproxy
 
 pytestmark = pytest.mark.clients
 
 SPEED = 4.0
 CHANGED = {"ALT_KP": 0.6, "TKOFF_ALT": 12.5}
-FTP_FETCH = r"Received (\d+) parameters \(ftp\)"
 
 
-def shown(mp, name: str) -> float:
-    mark = mp.send(f"param show {name}")
-    return float(mp.expect(rf"{name}\s+([-+0-9.eE]+)\s*$", 20, mark, what=f"param show {name}")[1])
+def ftp_fetched(vehicle) -> str:
+    """The line MAVProxy prints when an FTP download for this vehicle has replaced its table ("Received N
+    parameters (ftp)" comes first, but from each system MAVProxy keeps a table for: at connect also one for system
+    0, before it detects the vehicle, and that download can finish first)."""
+    return rf"Saved (\d+) parameters to .*mav_{vehicle.sysid}_1\.parm"
 
 
 def test_mavproxy_fetches_parameters_over_ftp(sitl_factory, tmp_path):
@@ -37,18 +38,19 @@ def test_mavproxy_fetches_parameters_over_ftp(sitl_factory, tmp_path):
     t0 = time.monotonic()
     try:
         expect_detected(mp, vehicle)
-        assert int(mp.expect(FTP_FETCH, 60, what="parameter download over FTP at connect")[1]) == len(PARAMS)
+        fetched = ftp_fetched(vehicle)
+        assert int(mp.expect(fetched, 60, what="parameter download over FTP at connect")[1]) == len(PARAMS)
         connect_s = time.monotonic() - t0
 
         tcp = VehicleClient(vehicle.urls["tcp"], timeout_s=30.0).connect()
         for name, value in CHANGED.items():
             assert tcp.param_set(name, value) == pytest.approx(value)
         mark = mp.send("param ftp")
-        assert int(mp.expect(FTP_FETCH, 30, mark, what="param ftp")[1]) == len(PARAMS)
+        assert int(mp.expect(fetched, 30, mark, what="param ftp")[1]) == len(PARAMS)
         for name, value in CHANGED.items():
-            assert shown(mp, name) == pytest.approx(value, rel=1e-6)
-        assert shown(mp, "LAND_SPEED") == pytest.approx(SPECS["LAND_SPEED"].default, rel=1e-6)
-        assert shown(mp, "FS_GCS_TIMEOUT") == pytest.approx(SPECS["FS_GCS_TIMEOUT"].default, rel=1e-6)
+            assert param_shown(mp, name) == pytest.approx(value, rel=1e-6)
+        assert param_shown(mp, "LAND_SPEED") == pytest.approx(SPECS["LAND_SPEED"].default, rel=1e-6)
+        assert param_shown(mp, "FS_GCS_TIMEOUT") == pytest.approx(SPECS["FS_GCS_TIMEOUT"].default, rel=1e-6)
 
         mark = mp.send("ftp list @PARAM")
         size = int(mp.expect(r"param\.pck\s+(\d+)", 20, mark, what="ftp list @PARAM")[1])
