@@ -1,5 +1,6 @@
 import sys
 
 from autopilot.shell.cli import main
+from autopilot.wire.profiling import run_main
 
-sys.exit(main())
+sys.exit(run_main(main, "autopilot"))
