@@ -14,7 +14,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from autopilot.core.errors import ConfigError  # noqa: E402
 from autopilot.core.mode_table import ARDUCOPTER_MODES  # noqa: E402
-from autopilot.wire.instance import check_rate, ports, sysid_for  # noqa: E402
+from autopilot.wire.instance import MAX_INSTANCE, check_rate, ports, sysid_for  # noqa: E402
 
 from .identity import DEFAULT_IDENTITY, parse_identity  # noqa: E402
 from .links import Endpoint, parse_endpoint  # noqa: E402
@@ -155,8 +155,8 @@ def config_from_args(argv: list[str] | None = None):
     from .config import VehicleConfig
 
     args = build_parser().parse_args(argv)
-    if not (0 <= args.instance <= 99):
-        raise ConfigError(f"--instance {args.instance}: use 0..99")
+    if not (0 <= args.instance <= MAX_INSTANCE):
+        raise ConfigError(f"--instance {args.instance}: use 0..{MAX_INSTANCE}")
     sysid = args.sysid if args.sysid is not None else sysid_for(args.instance)
     if not 0 <= args.spin_us <= 100_000:
         raise ConfigError(f"--spin-us {args.spin_us}: use 0 (off) to 100000")

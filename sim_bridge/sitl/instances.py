@@ -11,7 +11,7 @@ import socket
 import tempfile
 from pathlib import Path
 
-from autopilot.wire.instance import instance_ok, ports
+from autopilot.wire.instance import MAX_INSTANCE, instance_ok, ports, slot
 
 LOCK_DIR = Path(tempfile.gettempdir()) / "vtol-sitl-locks"
 
@@ -35,14 +35,20 @@ def ports_free(instance: int, gcs: bool = True) -> bool:
     return True
 
 
-def claim_instance(first: int, last: int = 99, core: int | None = None):
+def core_for(instance: int, cpus: list[int]) -> int:
+    """The pinning rule of a lockstep pair: the usable instances take the cores in turn (cpus[slot % n]), so a
+    swarm that passes by 10, 20, ... still puts as many vehicles on each core."""
+    return cpus[slot(instance) % len(cpus)]
+
+
+def claim_instance(first: int, last: int = MAX_INSTANCE, core: int | None = None):
     """(instance, lock file) for the first instance in first..last whose lock we get and whose ports are free,
-    so parallel pytest workers and benchmarks never clash; with ``core``, only instances the pinning rule
-    (cpus[i % n]) puts on that core. Raises RuntimeError when none is free."""
+    so parallel pytest workers and benchmarks never clash; with ``core``, only instances :func:`core_for` puts
+    on that core. Raises RuntimeError when none is free."""
     LOCK_DIR.mkdir(parents=True, exist_ok=True)
     cpus = sorted(os.sched_getaffinity(0))
     for i in range(first, last + 1):
-        if not instance_ok(i) or (core is not None and cpus[i % len(cpus)] != core):
+        if not instance_ok(i) or (core is not None and core_for(i, cpus) != core):
             continue
         fh = open(LOCK_DIR / f"instance-{i}.lock", "w")
         try:
@@ -56,9 +62,9 @@ def claim_instance(first: int, last: int = 99, core: int | None = None):
     raise RuntimeError(f"no free vtol-sitl instance in {first}..{last}")
 
 
-def claim_instances(count: int, first: int, last: int = 99) -> list:
+def claim_instances(count: int, first: int, last: int = MAX_INSTANCE) -> list:
     """[(instance, lock file)] for ``count`` consecutive usable instances in first..last, all claimed as
-    :func:`claim_instance` claims one (``vtol-sitl --instances N --first-instance`` numbers its vehicles so).
+    :func:`claim_instance` claims one.
     Raises RuntimeError when no such block is free."""
     for base in range(first, last - count + 2):
         held = []

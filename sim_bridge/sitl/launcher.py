@@ -21,9 +21,10 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from autopilot.wire.instance import instance_ok, ports, sysid_for
+from autopilot.core.errors import ConfigError
+from autopilot.wire.instance import MAX_INSTANCE, instance_ok, plan, ports, sysid_for
 
-from .instances import claim_instance, ports_free
+from .instances import claim_instance, core_for, ports_free
 
 STOP_WAIT_S = 3.0
 SPIN_US = 500  # busy-wait budget of a spinning pair (a few steps' work; a miss falls back to sleeping)
@@ -123,11 +124,11 @@ class Instance:
         return self.spin_us > 0 and self.pin and not self.realtime and len(os.sched_getaffinity(0)) > 1
 
     def cores(self) -> dict[str, int]:
-        """The core each process is pinned to in lockstep: cpus[i % n] for both, or for the autopilot the next
-        core when the pair spins."""
+        """The core each process is pinned to in lockstep: :func:`core_for` for both, or for the autopilot the
+        next core when the pair spins."""
         cpus = sorted(os.sched_getaffinity(0))
-        k = self.index % len(cpus)
-        return {"sim": cpus[k], "autopilot": cpus[(k + 1) % len(cpus)] if self.spinning else cpus[k]}
+        sim = core_for(self.index, cpus)
+        return {"sim": sim, "autopilot": cpus[(cpus.index(sim) + 1) % len(cpus)] if self.spinning else sim}
 
     def start(self, which: tuple[str, ...] = ("sim", "autopilot")) -> None:
         self.log_dir.mkdir(parents=True, exist_ok=True)
@@ -222,36 +223,49 @@ class _Refused(Exception):
 
 
 def _check_options(args: argparse.Namespace) -> None:
-    if not (1 <= args.instances <= 10) or not all(instance_ok(args.first_instance + n) for n in range(args.instances)):
+    first = args.first_instance
+    if not (0 <= first <= MAX_INSTANCE) or not (args.first_free or instance_ok(first)):
         raise _Refused(
-            f"--instances {args.instances} from {args.first_instance}: use at most 10 instances, numbered "
-            "0..99 but not 10, 20, ... (their MAVSDK port 14540+i would be another instance's 14550+10*i)"
+            f"--first-instance {first}: use 0..{MAX_INSTANCE} but not 10, 20, ... (their MAVSDK port 14540+i is "
+            "another instance's QGC port 14550+10*j); a swarm passes by those itself"
         )
     if args.speed < 0:
         raise _Refused(f"--speed {args.speed}: use 0 or a positive factor")
 
 
 def _instance_numbers(args: argparse.Namespace, locks: list) -> list[int]:
-    """The instances to start: claimed (``--first-free``, their locks appended to ``locks``) or exactly
-    ``--first-instance`` on, their ports checked free."""
-    numbers: list[int] = []
-    for n in range(args.instances):
-        if args.first_free:
-            try:
-                i, lock = claim_instance(numbers[-1] + 1 if numbers else args.first_instance)
-            except RuntimeError as exc:
-                raise _Refused(str(exc)) from None
-            locks.append(lock)
-        else:
-            i = args.first_instance + n
-            if not ports_free(i, gcs=False):
-                p = ports(i)
-                raise _Refused(
-                    f"instance {i}: its sim port {p['sim']} or TCP port {p['tcp']} is in use (another "
-                    "vehicle?); --first-free takes the next free instance"
-                )
-        numbers.append(i)
+    """The instances to start: the plan's ``-n`` usable numbers from ``--first-instance`` on (10, 20, ... left
+    out), each claimed and passed by when taken with ``--first-free`` (its lock appended to ``locks``), or else
+    refused when another vehicle holds its sim or TCP port."""
+
+    def claim(i: int) -> bool:
+        try:
+            locks.append(claim_instance(i, i)[1])
+        except RuntimeError:
+            return False
+        return True
+
+    try:
+        numbers = plan(args.instances, args.first_instance, claim if args.first_free else lambda i: True)
+    except ConfigError as exc:
+        raise _Refused(str(exc)) from None
+    for i in numbers:
+        if not args.first_free and not ports_free(i, gcs=False):
+            p = ports(i)
+            raise _Refused(
+                f"instance {i}: its sim port {p['sim']} or TCP port {p['tcp']} is in use (another "
+                "vehicle?); --first-free takes the next free instance"
+            )
     return numbers
+
+
+def _passed_by(numbers: list[int]) -> str:
+    """The line saying which numbers between the first and the last vehicle's a swarm left out, and why."""
+    gaps = sorted(set(range(numbers[0], numbers[-1] + 1)) - set(numbers))
+    if not gaps:
+        return ""
+    why = ", ".join(f"{i} ({'ports shared with another instance' if not instance_ok(i) else 'taken'})" for i in gaps)
+    return f"vtol-sitl: {len(numbers)} vehicles on instances {numbers[0]}..{numbers[-1]}, passing by {why}"
 
 
 def _start_instance(args: argparse.Namespace, i: int) -> Instance:
@@ -322,6 +336,8 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
+    if _passed_by(numbers):
+        print(_passed_by(numbers), flush=True)
     instances: list[Instance] = []
     try:
         for i in numbers:
