@@ -336,12 +336,12 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
-    if _passed_by(numbers):
-        print(_passed_by(numbers), flush=True)
     instances: list[Instance] = []
     try:
         for i in numbers:
             instances.append(_start_instance(args, i))
+        if _passed_by(numbers):  # after the vehicles' own lines, which scripts read first
+            print(_passed_by(numbers), flush=True)
         rc = _supervise(instances, stop)
     finally:
         for inst in instances:
