@@ -1,6 +1,7 @@
 """``vtol-sitl``: start a sim and an autopilot per instance, like ArduPilot's ``sim_vehicle.py``.
 
-Instance i's ports are the plan in :mod:`sim_bridge.sitl.instances`; its sysid is i+1. Each process writes
+Instance i's ports are the plan in :mod:`autopilot.wire.instance`; its sysid is i+1. ``-n N`` takes the N usable
+instance numbers from ``--first-instance`` on (:func:`autopilot.wire.instance.plan`). Each process writes
 to its own log file. In lockstep each sim/autopilot pair is pinned to one core: waking a sleeping process on
 the other core (on a VM) costs about as much as a step's work. The exception is a single instance at
 ``--speed 0`` on a machine with two or more cores: there the sim and the autopilot each get a core of their
@@ -189,13 +190,20 @@ def spin_us_for(speed: float, instances: int, no_spin: bool = False) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="vtol-sitl", description="Start N lockstep (or realtime) vtol-sitl vehicles.")
-    ap.add_argument("-n", "--instances", type=int, default=1, help="number of vehicles (default 1)")
+    ap.add_argument(
+        "-n",
+        "--instances",
+        type=int,
+        default=1,
+        help="number of vehicles (default 1); they take the usable instance numbers from --first-instance on, "
+        "passing by 10, 20, ... (ports shared with another instance)",
+    )
     ap.add_argument("--first-instance", type=int, default=0, help="instance number of the first vehicle (default 0)")
     ap.add_argument(
         "--first-free",
         action="store_true",
         help="take the first free instances from --first-instance on (ports free, not held by a test run "
-        "or a benchmark) instead of exactly --first-instance, --first-instance + 1, ...",
+        "or a benchmark), passing by the others, instead of refusing a busy one",
     )
     ap.add_argument(
         "--speed", type=float, default=1.0, help="lockstep speed, sim s per wall s; 0 = as fast as possible (default 1)"
