@@ -1,6 +1,7 @@
 """The downlink: which telemetry goes out on a tick, framed once for every link due, and the heartbeat.
 
-Each message due on a tick is built and framed once and written to every link whose rate table has it due;
+Each message due on a tick is built and framed once and written to every link whose rate table has it due, a
+link's messages of the tick in one write (one datagram on UDP);
 messages without array fields go through the fast framer (byte for byte what pymavlink packs), the rest and
 every signed frame through pymavlink. SIM_STATE is the sim's frame re-addressed. The controller and estimator
 internals go to the .tlog at the log rate even when no link streams them, from the log component
@@ -105,7 +106,7 @@ class Downlink:
     def run(self, t_s: float) -> None:
         """The streams due at vehicle time ``t_s`` on every link, and the log streams."""
         frames: dict[str, bytes | None] = {}  # each message built and packed once per tick, for every link due
-        to_link = self.outbox.to_link
+        to_link = self.outbox.to_link_many
         snap = None
         default = self.streams.default
         shared_due = None
@@ -120,12 +121,15 @@ class Downlink:
                 continue
             if snap is None:
                 snap = self.snapshot()
+            bufs = []
             for name in due:
                 if name not in frames:
                     frames[name] = self.frame(name, snap)
                 buf = frames[name]
                 if buf is not None:
-                    to_link(buf, link)
+                    bufs.append(buf)
+            if bufs:
+                to_link(bufs, link)  # the link's messages of this tick in one write
         tlog = self.outbox.tlog
         if tlog:
             log_mav = self.log_mav

@@ -21,6 +21,7 @@ from .links import Link
 
 STATUSTEXT_REPEAT_S = 1.0  # wall: the same rate-limited text at most this often
 STATUSTEXT_BYTES = 50  # STATUSTEXT.text is char[50]
+BATCH_BYTES = 1200  # one datagram of a tick's telemetry: below an Ethernet MTU, so a real link does not fragment it
 
 
 class Outbox:
@@ -74,6 +75,27 @@ class Outbox:
         seq = link.seq
         link.seq = (seq + 1) & 0xFF
         link.write(buf if buf[4] == seq else resequence(buf, seq))
+
+    @staticmethod
+    def to_link_many(bufs: list[bytes], link: Link) -> None:
+        """Framed (and counted) buffers on ``link`` in one write, each numbered as :meth:`to_link` numbers it: one
+        datagram on UDP (up to ``BATCH_BYTES``; more in as many as it takes), as ArduPilot packs a link's messages,
+        so a tick's telemetry costs one system call instead of one per message."""
+        if not link.can_send:
+            return
+        seq = link.seq
+        out: list[bytes] = []
+        size = 0
+        for buf in bufs:
+            framed = buf if buf[4] == seq else resequence(buf, seq)
+            seq = (seq + 1) & 0xFF
+            if size + len(framed) > BATCH_BYTES and out:
+                link.write(b"".join(out))
+                out, size = [], 0
+            out.append(framed)
+            size += len(framed)
+        link.seq = seq
+        link.write(out[0] if len(out) == 1 else b"".join(out))
 
     def write(self, buf: bytes, link: Link | None = None) -> None:
         """A framed (and counted) buffer to ``link``, or to every link."""

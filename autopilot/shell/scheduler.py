@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 VEHICLE, WALL, EITHER = "vehicle", "wall", "either"
+TICK_PARTS = ("sim_in", "core", "sim_out", "tlog", "tasks")  # a lockstep tick's parts, in order (.tick.Tick)
 
 
 @dataclass
@@ -30,6 +31,7 @@ class Task:
     runs: int = 0
     overruns: int = 0
     max_us: float = 0.0
+    total_s: float = 0.0  # the wall time of all its runs (vtol-bench's per-tick budget)
     period_s: float = field(init=False)
     either: bool = field(init=False)
 
@@ -103,11 +105,18 @@ class Scheduler:
             self.errors += 1
             if self.on_error:
                 self.on_error(task.name, exc)
-        us = (self.perf_counter() - t0) * 1e6
+        took_s = self.perf_counter() - t0
+        us = took_s * 1e6
+        task.total_s += took_s
         task.runs += 1
         task.max_us = max(task.max_us, us)
         if us > task.budget_us:
             task.overruns += 1
+
+    def budget_us(self, ticks: int) -> dict[str, float]:
+        """Each task's wall time per tick (µs) over ``ticks`` ticks (vehicle tasks; wall tasks as ``wall:<name>``)."""
+        n = max(ticks, 1)
+        return {(t.name if t.clock != WALL else f"wall:{t.name}"): t.total_s / n * 1e6 for t in self.tasks}
 
     def table(self) -> str:
         lines = [f"{'task':<16}{'clock':>8}{'rate Hz':>8}{'budget us':>10}{'runs':>9}{'overruns':>9}{'max us':>9}"]
@@ -130,6 +139,10 @@ class LoopStats:
     missed: int = 0
     overruns: int = 0
     dt_clamps: int = 0
+    # vtol-bench's per-tick budget: wall seconds summed per part of the tick (see .tick.Tick), and the span of
+    # perf-counter time from the first tick's start to the last one's end
+    parts_s: dict = field(default_factory=dict)
+    span_s: list = field(default_factory=list)
 
     def add(self, lateness_us: float, work_us: float) -> None:
         self.ticks += 1
@@ -139,6 +152,21 @@ class LoopStats:
             buf.append(v)
             if len(buf) > self.window:
                 del buf[: len(buf) - self.window]
+
+    def part(self, name: str, seconds: float) -> None:
+        parts = self.parts_s
+        parts[name] = parts.get(name, 0.0) + seconds
+
+    def budget_us(self) -> dict[str, float]:
+        """Each part's wall time per tick (µs), and ``wait``: the rest of the span between ticks."""
+        n = max(self.ticks, 1)
+        out = {name: total / n * 1e6 for name, total in self.parts_s.items()}
+        if "callbacks" in out:  # the loop's callbacks hold the sim's frames and the ground stations' datagrams
+            tick = sum(out.get(name, 0.0) for name in TICK_PARTS)
+            out["gcs_in"] = max(0.0, out.pop("callbacks") - tick)
+        if len(self.span_s) == 2:
+            out["wait"] = max(0.0, (self.span_s[1] - self.span_s[0]) / n * 1e6 - sum(out.values()))
+        return out
 
     def load_permille(self) -> int:
         """Loop utilisation over the last 200 ticks, for SYS_STATUS.load (0..1000)."""

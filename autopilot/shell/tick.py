@@ -83,7 +83,10 @@ class Tick:
     # -- lockstep ------------------------------------------------------------------------------------
     def on_sim_readable(self) -> None:
         """Lockstep: the sim's next frame (one per wake-up; the next select finds any other)."""
+        perf = self.clock.perf_counter
+        t0 = perf()
         frames = self.sim.read_frames(1)
+        self.stats.part("sim_in", perf() - t0)
         if frames:
             self.watch.heard()
             for f in frames:
@@ -153,18 +156,32 @@ class Tick:
             inp = CoreInputs(vehicle_time_s, f.press_hpa, f.temp_c, f.gps, f.battery, f.rng, f.imu)
         else:
             inp = CoreInputs(vehicle_time_s, math.nan, f.temp_c if f is not None else math.nan)
-        core = self.core
+        core, stats, perf = self.core, self.stats, self.clock.perf_counter
+        t0 = perf()
+        if not stats.span_s:
+            stats.span_s[:] = [t0, t0]
         try:
             u = core.step(inp, dt).u
         except Exception as exc:  # never raise in the loop: hold the last command and say so
             u = core.u if math.isfinite(core.u) else 0.0
             self.text(Severity.CRITICAL, f"core step failed: {type(exc).__name__}", rate_limited=True)
+        t1 = perf()
+        t2 = t3 = t1
         if f is not None:
             buf = self.sim.send_actuator(f.time_us, u, not self.realtime)
+            t2 = perf()
             tlog = self.tlog
             if tlog:
                 if fresh:
                     tlog.write_many([m.get_msgbuf() for m in f.raw] + [buf], vehicle_time_s)
                 else:
                     tlog.write(buf, vehicle_time_s)
+            t3 = perf()
         self.scheduler.run_vehicle(vehicle_time_s)
+        t4 = perf()
+        part = stats.part
+        part("core", t1 - t0)
+        part("sim_out", t2 - t1)
+        part("tlog", t3 - t2)
+        part("tasks", t4 - t3)
+        stats.span_s[1] = t4

@@ -180,11 +180,16 @@ class Vehicle:
                     self.stats, cfg.spin_us, end,
                 )  # fmt: skip
             else:
-                run_lockstep(self.peers.sel, self.scheduler.run_wall, self._running, clock, cfg.spin_us, end)
+                run_lockstep(
+                    self.peers.sel, self.scheduler.run_wall, self._running, clock, cfg.spin_us, end, self.stats
+                )
         finally:
             self.close()
             # The loop statistics at exit, one JSON line (read by vtol-bench) and the task table.
-            print("vtol-autopilot: loop stats " + json.dumps(self.stats.summary()), flush=True)
+            summary = self.stats.summary()
+            summary["budget_us"] = self.stats.budget_us()
+            summary["tasks_us"] = self.scheduler.budget_us(self.stats.ticks)
+            print("vtol-autopilot: loop stats " + json.dumps(summary), flush=True)
             print(self.scheduler.table(), flush=True)
         return 0
 

@@ -146,6 +146,14 @@ def _mode_text(config: SimConfig) -> str:
     return f"lockstep speed {config.speed:g}" if config.speed else "lockstep as fast as possible"
 
 
+def _budget_us(sim: Sim, served_s: float | None) -> dict[str, float]:
+    n = max(sim.k, 1)
+    out = {name: total / n * 1e6 for name, total in sim.budget_s.items()}
+    if served_s:
+        out["wait"] = max(0.0, served_s / n * 1e6 - sum(out.values()))
+    return out
+
+
 def _print_summary(sim: Sim, wall0: float, end: float) -> None:
     """The exit lines: one for people, one ``vtol-sim: summary {json}`` for vtol-bench."""
     wall = end - wall0
@@ -167,6 +175,9 @@ def _print_summary(sim: Sim, wall0: float, end: float) -> None:
         "resends": sim.resends,
         "stale": sim.stale,
         "cpu_s": ru.ru_utime + ru.ru_stime,
+        # µs per tick in each part of the sim's lockstep tick; "wait" is the rest of the served time (the autopilot
+        # and the link's latency, and pacing)
+        "budget_us": _budget_us(sim, served),
     }
     print("vtol-sim: summary " + json.dumps(summary), flush=True)
 

@@ -45,6 +45,7 @@ from .config import SimConfig
 IMU_UNITS = (MAV.FAILURE_UNIT_SENSOR_GYRO, MAV.FAILURE_UNIT_SENSOR_ACCEL, MAV.FAILURE_UNIT_SENSOR_MAG)
 RESEND_S = 0.02  # wall: re-send a frame whose reply has not come (lost frame or lost reply)
 BATTERY_RATE_HZ = 10.0  # battery reports (ArduPilot reads its battery monitors at 10 Hz)
+BUDGET_PARTS = ("plant", "sensors", "link_out", "link_in")  # a lockstep tick's parts (vtol-bench's budget)
 
 
 class Sim:
@@ -104,8 +105,8 @@ class Sim:
         self._end_k = math.inf if duration_s is None else math.ceil((duration_s * 1e6 - 0.5) / self.period_us)
         self.u = 0.0
         self.running = True
-        self.resends = 0
-        self.stale = 0
+        self.budget_s = dict.fromkeys(BUDGET_PARTS, 0.0)  # lockstep: wall seconds per part, for vtol-bench
+        self.resends = self.stale = 0  # frames sent again; replies to an earlier frame
         self.first_frame_wall: float | None = None  # wall time the first frame went to an autopilot
         self.truth_file = open(config.truth_csv, "w") if config.truth_csv else None
         if self.truth_file:
@@ -250,6 +251,17 @@ class Sim:
         return self.k >= self._end_k
 
     # -- lockstep ------------------------------------------------------------------------------------
+    def _next_frame(self, speed: float, wall0: float | None) -> bytes:
+        """The next tick's frame, at its wall time when paced (``speed`` > 0); the replies are read after."""
+        t0 = time.perf_counter()
+        frame = self.frame()
+        self.budget_s["sensors"] += time.perf_counter() - t0
+        if speed > 0 and wall0 is not None:
+            delay = wall0 + self.time_us / 1e6 / speed - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)  # pacing only
+        return frame
+
     def run_lockstep(self) -> None:
         poller = select.poll()  # one fd: poll() directly, without the selectors layer (it runs every step)
         poller.register(self.sock, select.POLLIN)
@@ -262,16 +274,15 @@ class Sim:
         wall0 = None
         frame = None
         sent_at = 0.0
+        perf, budget = time.perf_counter, self.budget_s
         while self.running and not self.done():
             if frame is None:
-                frame = self.frame()
-                if speed > 0 and wall0 is not None:
-                    delay = wall0 + self.time_us / 1e6 / speed - time.monotonic()
-                    if delay > 0:
-                        time.sleep(delay)  # pacing only; replies are read below
+                frame = self._next_frame(speed, wall0)
                 if self.peer is not None:
+                    t1 = perf()
                     sock.sendto(frame, self.peer)
                     sent_at = time.monotonic()
+                    budget["link_out"] += perf() - t1
             ready = spin.wait(poll_now) if self.peer is not None else None
             if not (ready or poller.poll(1000.0 * (RESEND_S if self.peer is not None else 0.2))):
                 if self.peer is not None and time.monotonic() - sent_at >= RESEND_S:
@@ -279,6 +290,7 @@ class Sim:
                     sent_at = time.monotonic()
                     self.resends += 1
                 continue
+            t_in = perf()
             while frame is not None:
                 try:
                     data, addr = sock.recvfrom(65535)
@@ -302,7 +314,10 @@ class Sim:
                     if not self._answers(t_us):
                         self.stale += 1  # a duplicate or late reply for an earlier frame
                         continue
+                    t1 = perf()
+                    budget["link_in"] += t1 - t_in
                     self._advance(u)
+                    budget["plant"] += perf() - t1
                     frame = None  # the rest of this datagram and any queued ones wait for the next frame
                     break
 

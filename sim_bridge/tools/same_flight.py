@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -50,6 +51,9 @@ def fly(tree: Path, out: Path, instance: int, seed: int, duration_s: float, para
 
     threading.Thread(target=drain, daemon=True).start()
     py, common = sys.executable, ["--instance", str(instance)]
+    # A fresh state folder: a value the vehicle saved on an earlier flight into OUT (the learnt MOT_THST_HOVER)
+    # would start this one differently.
+    shutil.rmtree(out / "state", ignore_errors=True)
     with open(out / "sim.log", "w") as sim_log, open(out / "autopilot.log", "w") as ap_log:
         sim = subprocess.Popen(
             [py, "-m", "sim_bridge.sim", *common, "--seed", str(seed), "--duration", str(duration_s)]

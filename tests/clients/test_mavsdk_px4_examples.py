@@ -29,7 +29,7 @@ from .test_mavsdk import import_mavsdk
 pytestmark = [pytest.mark.clients, pytest.mark.slow]
 
 EXAMPLES = Path(__file__).parent / "mavsdk_examples"
-SPEED = 2.0  # sim s per wall s: the examples' sleeps are wall time
+SPEED = 4.0  # sim s per wall s: the examples' sleeps are wall time
 GRPC_PORT = 50051  # System()'s default: the mavsdk_server each example starts
 TOL_M = 0.6
 

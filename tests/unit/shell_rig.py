@@ -45,7 +45,15 @@ class FakeLink:
         self.frames: list[bytes] = []
 
     def write(self, buf: bytes) -> None:
-        self.frames.append(bytes(buf))
+        """One write may hold several frames (a tick's telemetry in one datagram): kept one frame per entry."""
+        buf = bytes(buf)
+        while buf:
+            if buf[0] == 0xFD:  # MAVLink 2: 10-byte header, payload, CRC, and a 13-byte signature when flagged
+                n = 12 + buf[1] + (13 if buf[2] & 1 else 0)
+            else:  # MAVLink 1
+                n = 8 + buf[1]
+            self.frames.append(buf[:n])
+            buf = buf[n:]
 
     def take(self) -> list:
         """Everything written since the last take, parsed (a frame pymavlink has no definition for comes back

@@ -46,6 +46,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="run each lockstep run again, interleaved, with these vtol-sim options added (repeat it), and report "
         "both (e.g. --compare-sim-arg=--no-imu: the IMU's cost)",
     )
+    ap.add_argument(
+        "--profile",
+        nargs="?",
+        const="vtol-bench-profile",
+        default=None,
+        metavar="DIR",
+        help="one more lockstep run with both processes under cProfile: their .prof files in DIR (default "
+        "vtol-bench-profile) and the functions that take the most time in the table",
+    )
     ap.add_argument("--pingpong-sim", type=int, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--pingpong-warmup", type=int, default=500, help=argparse.SUPPRESS)
     ap.add_argument("--pingpong-autopilot", type=int, default=None, help=argparse.SUPPRESS)

@@ -3,7 +3,12 @@ one instance, timed from the first frame the sim serves to its end."""
 
 from __future__ import annotations
 
+import contextlib
+import os
+from collections.abc import Iterator
 from pathlib import Path
+
+from autopilot.wire.profiling import PROFILE_ENV
 
 from .harness import LOOP_STATS_RE, SIM_SUMMARY_RE, BenchError, Run, json_line, wait_for
 
@@ -25,6 +30,19 @@ def tlog_max_alt(log_dir: Path) -> float | None:
     return best
 
 
+@contextlib.contextmanager
+def profiled(folder: Path | None) -> Iterator[None]:
+    """The processes started inside inherit ``VTOL_PROFILE_DIR`` (nothing without a folder)."""
+    if folder is None:
+        yield
+        return
+    os.environ[PROFILE_ENV] = str(folder)
+    try:
+        yield
+    finally:
+        del os.environ[PROFILE_ENV]
+
+
 # --sensors: what the pair runs with. "default": the sim's defaults (barometer, GPS, battery, rangefinder), nothing
 # fused beyond the barometer; "baro": the barometer alone; "all": every sensor, GPS altitude and rangefinder fused.
 SENSORS = {
@@ -35,9 +53,15 @@ SENSORS = {
 
 
 def run_lockstep(
-    duration_s: float, rate_hz: float = 100.0, spin_us: int = 0, sensors: str = "default", sim_args: tuple = ()
+    duration_s: float,
+    rate_hz: float = 100.0,
+    spin_us: int = 0,
+    sensors: str = "default",
+    sim_args: tuple = (),
+    profile_dir: Path | None = None,
 ) -> dict:
-    """One run; ``sim_args`` are added to the sim's options (``vtol-bench --sim-arg``)."""
+    """One run; ``sim_args`` are added to the sim's options (``vtol-bench --sim-arg``); with ``profile_dir`` both
+    processes run under cProfile and leave their ``.prof`` there (:mod:`autopilot.wire.profiling`)."""
     sim_extra, autopilot_extra = SENSORS[sensors]
     with Run(prefer_idle_core=True, spin_us=spin_us) as run:
         inst = run.instance(
@@ -49,7 +73,8 @@ def run_lockstep(
             sim_args=["--duration", f"{duration_s:g}", *sim_extra, *sim_args],
             autopilot_args=["--script", SCRIPT, *autopilot_extra],
         )
-        inst.start()
+        with profiled(profile_dir):
+            inst.start()
         sim = inst.procs["sim"]
         wait_for(lambda: sim.poll() is not None, max(300.0, 10.0 * duration_s), "the lockstep run to end")
         inst.stop()
@@ -72,4 +97,9 @@ def run_lockstep(
             "gcs_packets": run.drain.packets,
             "gcs_bytes": run.drain.bytes,
             "max_alt_m": tlog_max_alt(inst.log_dir),
+            "budget_us": {  # µs per tick in each part of each process's tick (vtol-bench's budget table)
+                "autopilot": loop.get("budget_us", {}),
+                "autopilot_tasks": loop.get("tasks_us", {}),
+                "sim": summary.get("budget_us", {}),
+            },
         }

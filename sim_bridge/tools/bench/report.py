@@ -5,9 +5,11 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
+from pathlib import Path
 
 from sim_bridge.sitl.launcher import spin_us_for
 
+from .budget import budget_lines, median_budget, profile_lines
 from .core_step import core_step
 from .lockstep import SCRIPT, run_lockstep
 from .machine import stall_probe
@@ -40,6 +42,14 @@ def measure(args: argparse.Namespace) -> dict:
 
     main_fig = figures(res["default"])
     lock = res["default"]["lock"]
+    profile = getattr(args, "profile", None)
+    if profile:
+        folder = Path(profile).resolve()
+        folder.mkdir(parents=True, exist_ok=True)
+        for old in folder.glob("*.prof"):
+            old.unlink()
+        run_lockstep(lock_s, spin_us=spin, sensors=getattr(args, "sensors", "default"),
+                     sim_args=tuple(getattr(args, "sim_arg", None) or ()), profile_dir=folder)  # fmt: skip
     realtime = {f"{r:g}": run_realtime(r, rt_s) | {"baseline": run_baseline(r, rt_s)} for r in (100.0, 400.0)}
     stalls = stall_probe(0.5 if quick else 3.0)
     core = core_step(500 if quick else 5000)
@@ -54,6 +64,8 @@ def measure(args: argparse.Namespace) -> dict:
             "sensors": getattr(args, "sensors", "default"),
             "sim_args": list(getattr(args, "sim_arg", None) or []),
         },  # fmt: skip
+        "budget_us": median_budget(lock),
+        "profile_dir": str(Path(profile).resolve()) if profile else None,
         "compare": _compare(args, main_fig["lockstep_speedup"], compared),
         "one_core": figures(res["one_core"]) | {"runs": res["one_core"]["lock"]} if "one_core" in res else None,
         "realtime": realtime,
@@ -130,6 +142,9 @@ def _lockstep_lines(r: dict) -> list[str]:
             f"  ping-pong, own framer   {fig['ceiling_fast_speedup']:8.1f} x   (SimCodec / SimLink, as the SITL runs)"
         )
         lines.append(f"  lockstep / ceiling      {fig['lockstep_over_ceiling']:8.2f}")
+    lines += budget_lines(r.get("budget_us", {}), 1e6 / (lk["rate_hz"] * r["lockstep_speedup"]))
+    if r.get("profile_dir"):
+        lines += profile_lines(Path(r["profile_dir"]))
     cmp = r.get("compare")
     if cmp:
         lines.append(
