@@ -16,15 +16,23 @@ from .state import VehicleState
 
 
 class ParamProtocol:
-    """Needs the client's ``conn``, ``sysid``, ``compid``, ``state``, ``recv`` and ``pump``."""
+    """Needs the client's ``conn``, ``sysid``, ``compid``, ``state``, ``recv``, ``pump`` and ``catch_up``.
+
+    A single read or write first catches up with the link: a client that has not read for a while has a backlog of
+    telemetry (a lockstep vehicle sends tens of vehicle seconds' worth per wall second), and the answer queues
+    behind it; the retries' wall-clock windows would run out while the backlog is read."""
 
     conn: Any
     sysid: int | None
     compid: int
     state: VehicleState
 
+    def catch_up(self, wall_s: float = 2.0) -> bool:
+        raise NotImplementedError  # the client's
+
     def param_get(self, name: str, timeout_s: float = 2.0, retries: int = 3) -> float:
         name = name.upper()
+        self.catch_up()
         for _ in range(retries):
             self.conn.mav.param_request_read_send(self.sysid or 1, self.compid, name.encode(), -1)
             end = time.monotonic() + timeout_s / retries
@@ -37,6 +45,7 @@ class ParamProtocol:
     def param_set(self, name: str, value: float, timeout_s: float = 2.0, retries: int = 3) -> float:
         """Set and return the echoed value; raises :class:`VehicleError` if the echo differs (rejected)."""
         name = name.upper()
+        self.catch_up()
         n_texts = len(self.state.texts)
         for _ in range(retries):
             self.conn.mav.param_set_send(
