@@ -123,9 +123,10 @@ def test_filter_gives_filterpys_numbers_through_every_event():
     missing, outliers, variance, other_dt, reset_at, step_at = 2000, 3600, 5200, 6800, 8400, 9000
     rng = np.random.default_rng(9)
     worst, resets, rejected = 0.0, [], 0
+    discrete = {dt: discretise(lin, q_c, cfg.r_alt, dt) for dt in (0.01, 0.02)}  # the two dts, each done once
     for k in range(10000):
         dt = 0.02 if other_dt <= k < other_dt + 100 else 0.01
-        F, B, Q, R = discretise(lin, q_c, cfg.r_alt, dt)
+        F, B, Q, R = discrete[dt]
         u = model.u_hover + 0.02 * float(rng.standard_normal())
         du = (model.thrust_coeff_n * u * u - model.weight_n) / (2 * model.thrust_coeff_n * lin.u_eq)
         kf.predict(dt, u)
