@@ -40,18 +40,18 @@ def run_lockstep(
     poll, callbacks = dispatcher.poll, dispatcher.callbacks
     poll_now = functools.partial(poll, 0)
     monotonic, perf = clock.monotonic, clock.perf_counter
-    part = stats.part  # the per-tick budget: what the loop spends besides the sim's frames (.tick.Tick's parts)
+    parts = stats.parts_s  # the per-tick budget: what the loop spends besides the sim's frames (.tick.Tick's parts)
     while running():
         for fd, _events in spin.wait(poll_now) or poll(0.02):
             fn = callbacks.get(fd)  # an earlier callback may have closed and unregistered it
             if fn is not None:
                 t0 = perf()
                 fn()
-                part("callbacks", perf() - t0)
+                parts["callbacks"] += perf() - t0
         now = monotonic()
         t0 = perf()
         wall_tasks(now)
-        part("wall_tasks", perf() - t0)
+        parts["wall_tasks"] += perf() - t0
         if end is not None and now >= end:
             break
 

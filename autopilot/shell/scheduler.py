@@ -8,7 +8,9 @@ vehicle while the sim is stalled or slow, and both periods restart whenever it g
 
 from __future__ import annotations
 
+import itertools
 import math
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -16,6 +18,7 @@ import numpy as np
 
 VEHICLE, WALL, EITHER = "vehicle", "wall", "either"
 TICK_PARTS = ("sim_in", "core", "sim_out", "tlog", "tasks")  # a lockstep tick's parts, in order (.tick.Tick)
+LOOP_PARTS = (*TICK_PARTS, "tick", "callbacks", "wall_tasks")  # and the lockstep loop's (.loops.run_lockstep)
 
 
 @dataclass
@@ -133,36 +136,36 @@ class LoopStats:
 
     period_s: float
     window: int = 2000
-    lateness_us: list = field(default_factory=list)
-    work_us: list = field(default_factory=list)
+    # the last ``window`` ticks' figures (a deque: a list trimmed from the front moved the whole window every tick)
+    lateness_us: deque = field(init=False)
+    work_us: deque = field(init=False)
     ticks: int = 0
     missed: int = 0
     overruns: int = 0
     dt_clamps: int = 0
     # vtol-bench's per-tick budget: wall seconds summed per part of the tick (see .tick.Tick), and the span of
     # perf-counter time from the first tick's start to the last one's end
-    parts_s: dict = field(default_factory=dict)
+    parts_s: dict = field(default_factory=lambda: dict.fromkeys(LOOP_PARTS, 0.0))
     span_s: list = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.lateness_us = deque(maxlen=self.window)
+        self.work_us = deque(maxlen=self.window)
 
     def add(self, lateness_us: float, work_us: float) -> None:
         self.ticks += 1
         if work_us > self.period_s * 1e6:
             self.overruns += 1
-        for buf, v in ((self.lateness_us, lateness_us), (self.work_us, work_us)):
-            buf.append(v)
-            if len(buf) > self.window:
-                del buf[: len(buf) - self.window]
-
-    def part(self, name: str, seconds: float) -> None:
-        parts = self.parts_s
-        parts[name] = parts.get(name, 0.0) + seconds
+        self.lateness_us.append(lateness_us)
+        self.work_us.append(work_us)
 
     def budget_us(self) -> dict[str, float]:
         """Each part's wall time per tick (µs), and ``wait``: the rest of the span between ticks."""
         n = max(self.ticks, 1)
-        out = {name: total / n * 1e6 for name, total in self.parts_s.items()}
-        if "callbacks" in out:  # the loop's callbacks hold the sim's frames and the ground stations' datagrams
-            tick = sum(out.get(name, 0.0) for name in TICK_PARTS)
+        out = {name: total / n * 1e6 for name, total in self.parts_s.items() if total}
+        if "callbacks" in out:  # the loop's callbacks: the sim's frames (the tick) and the ground stations' datagrams
+            tick = out.pop("tick", 0.0)
+            out["tick_other"] = max(0.0, tick - sum(out.get(name, 0.0) for name in TICK_PARTS))
             out["gcs_in"] = max(0.0, out.pop("callbacks") - tick)
         if len(self.span_s) == 2:
             out["wait"] = max(0.0, (self.span_s[1] - self.span_s[0]) / n * 1e6 - sum(out.values()))
@@ -172,7 +175,7 @@ class LoopStats:
         """Loop utilisation over the last 200 ticks, for SYS_STATUS.load (0..1000)."""
         if not self.work_us:
             return 0
-        recent = self.work_us[-200:]
+        recent = list(itertools.islice(reversed(self.work_us), 200))
         return int(min(1000.0, sum(recent) / len(recent) / (self.period_s * 1e6) * 1000.0))
 
     def summary(self) -> dict:

@@ -86,11 +86,13 @@ class Tick:
         perf = self.clock.perf_counter
         t0 = perf()
         frames = self.sim.read_frames(1)
-        self.stats.part("sim_in", perf() - t0)
+        parts = self.stats.parts_s
+        parts["sim_in"] += perf() - t0
         if frames:
             self.watch.heard()
             for f in frames:
                 self.lockstep_frame(f)
+        parts["tick"] += perf() - t0  # the whole callback: what the parts leave out is the tick's bookkeeping
 
     def lockstep_frame(self, f: SensorFrame) -> None:
         perf = self.clock.perf_counter
@@ -179,9 +181,9 @@ class Tick:
             t3 = perf()
         self.scheduler.run_vehicle(vehicle_time_s)
         t4 = perf()
-        part = stats.part
-        part("core", t1 - t0)
-        part("sim_out", t2 - t1)
-        part("tlog", t3 - t2)
-        part("tasks", t4 - t3)
+        parts = stats.parts_s
+        parts["core"] += t1 - t0
+        parts["sim_out"] += t2 - t1
+        parts["tlog"] += t3 - t2
+        parts["tasks"] += t4 - t3
         stats.span_s[1] = t4

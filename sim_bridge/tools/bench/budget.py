@@ -14,7 +14,7 @@ import pstats
 import statistics
 from pathlib import Path
 
-AUTOPILOT_PARTS = ("sim_in", "core", "sim_out", "tlog", "tasks", "gcs_in", "wall_tasks", "wait")
+AUTOPILOT_PARTS = ("sim_in", "core", "sim_out", "tlog", "tasks", "tick_other", "gcs_in", "wall_tasks", "wait")
 SIM_PARTS = ("plant", "sensors", "link_out", "link_in", "wait")
 PART_NAMES = {
     "sim_in": "sim link in (frame read + parsed)",
@@ -22,6 +22,7 @@ PART_NAMES = {
     "sim_out": "sim link out (actuator reply)",
     "tlog": ".tlog",
     "tasks": "vehicle-clock tasks",
+    "tick_other": "the tick's bookkeeping (clock, statistics)",
     "gcs_in": "ground stations' datagrams",
     "wall_tasks": "wall-clock tasks",
     "wait": "waiting",
