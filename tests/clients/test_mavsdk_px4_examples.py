@@ -2,8 +2,9 @@
 vehicle, each judged on the simulator's truth (SIM_STATE) as the flight it commands.
 
 The examples are PX4's: each runs ``System()`` (its own ``mavsdk_server`` on gRPC 50051) and connects to
-``udpin://0.0.0.0:14540``, so the one vehicle of this module is instance 0, whose MAVSDK stream goes to 14540; the
-module fails (it does not skip) when instance 0 or port 50051 is taken. Each example runs as ``python example.py``;
+``udpin://0.0.0.0:14540``, so the one vehicle of this module is instance 0, whose MAVSDK stream goes to 14540: the
+module waits for instance 0 while another vehicle holds it (two checkouts' suites at once take turns), and fails (it
+does not skip) when it stays taken, or port 50051 does. Each example runs as ``python example.py``;
 its wall-clock sleeps are its own, so the vehicle runs paced at :data:`SPEED` sim seconds per wall second and the
 figures below scale with it. Between examples the test lands the vehicle (a pymavlink client on the QGC port) where
 the example leaves it flying.
@@ -32,6 +33,7 @@ EXAMPLES = Path(__file__).parent / "mavsdk_examples"
 SPEED = 4.0  # sim s per wall s: the examples' sleeps are wall time
 GRPC_PORT = 50051  # System()'s default: the mavsdk_server each example starts
 TOL_M = 0.6
+INSTANCE_0_WAIT_S = 600.0  # wall: how long the module waits for instance 0 (another checkout's suite runs it too)
 
 
 def port_free(port: int) -> bool:
@@ -49,10 +51,16 @@ def port_free(port: int) -> bool:
 @pytest.fixture(scope="module")
 def px4(tmp_path_factory):
     import_mavsdk()  # a clear failure when MAVSDK is not installed
-    try:
-        instance, lock = claim_instance(0, 0)
-    except RuntimeError:
-        pytest.fail("instance 0 (MAVSDK's UDP 14540, where the examples connect) is held by another vehicle", False)
+    deadline = time.monotonic() + INSTANCE_0_WAIT_S
+    while True:  # another suite's run of this module (or a user's instance 0) ends: then it is ours
+        try:
+            instance, lock = claim_instance(0, 0)
+            break
+        except RuntimeError:
+            if time.monotonic() > deadline:
+                pytest.fail(f"instance 0 (MAVSDK's UDP 14540, where the examples connect) is held by another vehicle "
+                            f"for over {INSTANCE_0_WAIT_S:g} s", False)  # fmt: skip
+            time.sleep(1.0)  # polling a lock another process holds: no event to wait on
     v = SitlVehicle(instance, lock, tmp_path_factory.mktemp("px4-examples"), speed=SPEED,
                     autopilot_args=["--identity", "px4"])  # fmt: skip
     v.client.wait_ready(vehicle_s=30.0)
