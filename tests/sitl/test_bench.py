@@ -115,3 +115,37 @@ def test_bad_arguments_and_help():
     assert proc.returncode == 2 and "--runs" in proc.stderr
     proc = subprocess.run(bench_cmd() + ["--help"], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0 and "--quick" in proc.stdout and "--json" in proc.stdout
+
+
+def test_per_tick_budget(report):
+    """Each process's parts of a lockstep tick, in µs per tick: every part was timed, and the parts with the
+    waiting add up to the tick the run measured (the sim's from its served time; the autopilot's from its first tick
+    to its last, within the sim's served span)."""
+    (run,) = report["lockstep"]["runs"]
+    budget = run["budget_us"]
+    tick_us = 1e6 / (report["lockstep"]["rate_hz"] * run["speedup"])
+    sim, ap, tasks = budget["sim"], budget["autopilot"], budget["autopilot_tasks"]
+    assert set(sim) == {"plant", "sensors", "link_out", "link_in", "wait"}
+    assert {"sim_in", "core", "sim_out", "tlog", "tasks", "tick_other", "wait"} <= set(ap)
+    for part in ("plant", "sensors", "link_out", "link_in"):
+        assert positive(sim[part]), part
+    for part in ("sim_in", "core", "sim_out", "tlog", "tasks"):
+        assert positive(ap[part]), part
+    assert sum(sim.values()) == pytest.approx(tick_us, rel=0.02)
+    assert sum(ap.values()) <= tick_us * 1.05
+    assert (
+        positive(tasks["telemetry"])
+        and sum(v for k, v in tasks.items() if not k.startswith("wall:")) <= ap["tasks"] * 1.05
+    )  # the vehicle-clock tasks are what the tick's "tasks" part spent
+    assert report["budget_us"]["sim"]["plant"] == pytest.approx(sim["plant"])  # one run: its median is itself
+
+
+def test_profile_writes_both_processes_profiles(tmp_path):
+    out = tmp_path / "prof"
+    cmd = bench_cmd() + ["--quick", "--runs", "1", "--lockstep-s", "3", "--realtime-s", "0.2", "--profile", str(out)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    names = sorted(p.name.split("-")[0] for p in out.glob("*.prof"))
+    assert names == ["autopilot", "sim"], names  # the profiled lockstep run's pair, nothing else
+    assert "per-tick budget" in proc.stdout and "profile (cProfile" in proc.stdout
+    assert "  autopilot-" in proc.stdout and "  sim-" in proc.stdout  # each process's functions listed

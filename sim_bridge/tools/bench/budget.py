@@ -16,6 +16,7 @@ from pathlib import Path
 
 AUTOPILOT_PARTS = ("sim_in", "core", "sim_out", "tlog", "tasks", "tick_other", "gcs_in", "wall_tasks", "wait")
 SIM_PARTS = ("plant", "sensors", "link_out", "link_in", "wait")
+WAITING = {"wait", "<method 'poll' of 'select.epoll' objects>", "<method 'poll' of 'select.poll' objects>"}
 PART_NAMES = {
     "sim_in": "sim link in (frame read + parsed)",
     "core": "core step",
@@ -67,11 +68,17 @@ def budget_lines(budget: dict[str, dict[str, float]], tick_us: float) -> list[st
 def profile_lines(folder: Path, top: int = 12) -> list[str]:
     """The functions with the most own time in each process's profile (cProfile adds its own overhead: read the
     shares, not the figures)."""
-    lines = [f" profile (cProfile, the .prof files in {folder}; `python -m pstats <file>` or snakeviz to explore):"]
+    lines = [
+        f" profile (cProfile, the .prof files in {folder}; `python -m pstats <file>` or snakeviz to explore; own time"
+        " as a share of the process's, waiting in poll() and the spin left out):"
+    ]
     for prof in sorted(folder.glob("*.prof")):
         st = pstats.Stats(str(prof))
         total = st.total_tt or 1.0  # type: ignore[attr-defined]
-        rows = sorted(st.stats.items(), key=lambda kv: -kv[1][2])[:top]  # type: ignore[attr-defined]
+        rows = sorted(
+            (kv for kv in st.stats.items() if kv[0][2] not in WAITING),  # type: ignore[attr-defined]
+            key=lambda kv: -kv[1][2],
+        )[:top]
         lines.append(f"  {prof.stem}: {total:.2f} s")
         for (path, line, fn), (_cc, ncalls, tottime, _ct, _callers) in rows:
             where = f"{Path(path).name}:{line}({fn})" if line else fn
