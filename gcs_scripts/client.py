@@ -135,6 +135,10 @@ class VehicleClient(ParamProtocol, MissionProtocol):
 
     def _update(self, msg) -> None:
         t = msg.get_type()
+        if t == "TIMESYNC" and msg.tc1 == 0 and msg.get_srcSystem() == self.sysid:
+            # A request from the vehicle: answered as MAVLink asks (tc1 our time, ts1 echoed). A lockstep vehicle that
+            # holds its clock for this link (``--gcs-sync``) learns from the answer how far we have read.
+            self.conn.mav.timesync_send(time.monotonic_ns(), msg.ts1)
         if t.startswith("UNKNOWN_"):
             # pymavlink keeps messages missing from its dialect (e.g. PROTOCOL_VERSION) raw, without a header.
             for fn in self.listeners:
@@ -162,7 +166,7 @@ class VehicleClient(ParamProtocol, MissionProtocol):
             left = end - time.monotonic()
             if left <= 0:
                 return None
-            msg = self.conn.recv_match(blocking=True, timeout=min(left, 0.2))
+            msg = self._recv_match(blocking=True, timeout=min(left, 0.2))
             if msg is None:
                 continue
             if msg.get_type() == "BAD_DATA":
@@ -171,6 +175,20 @@ class VehicleClient(ParamProtocol, MissionProtocol):
             if types is None or msg.get_type() in types:
                 return msg
 
+    def _recv_match(self, **kwargs):
+        """The connection's next message; over TCP a connection the vehicle closed (a reboot, a restart) is opened
+        again within the connect budget, and the call returns None."""
+        try:
+            return self.conn.recv_match(**kwargs)
+        except OSError:
+            if not self.url.startswith("tcp:"):
+                raise
+        self.close()
+        self.conn = None
+        self._reach(heartbeat=False)
+        self.conn.target_system, self.conn.target_component = self.sysid or 1, self.compid
+        return None
+
     def pump(self, wall_s: float = 0.0) -> None:
         """Read everything waiting (for up to ``wall_s``)."""
         end = time.monotonic() + wall_s
@@ -178,7 +196,7 @@ class VehicleClient(ParamProtocol, MissionProtocol):
             self._heartbeat()
             left = end - time.monotonic()
             # pymavlink checks a timeout before it reads: a zero timeout would never read anything.
-            msg = self.conn.recv_match(blocking=left > 0, timeout=min(0.05, left) if left > 0 else None)
+            msg = self._recv_match(blocking=left > 0, timeout=min(0.05, left) if left > 0 else None)
             if msg is not None:
                 self._update(msg)
             now = time.monotonic()

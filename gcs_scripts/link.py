@@ -48,6 +48,11 @@ def retryable(url: str, exc: OSError) -> bool:
     return url.startswith("tcp:") or isinstance(exc, (ConnectionRefusedError, ConnectionResetError))
 
 
+def _closed() -> None:
+    """pymavlink's TCP link at EOF: raise, as it does for a reset, rather than return nothing for ever."""
+    raise ConnectionAbortedError("the vehicle closed the TCP connection")
+
+
 def open_link(url: str, source_system: int, source_component: int, connect_s: float):
     """One attempt at the pymavlink connection (``mavutil.mavfile``): OSError if it cannot be made now,
     ValueError for an address that is not one.
@@ -70,6 +75,9 @@ def open_link(url: str, source_system: int, source_component: int, connect_s: fl
         autoreconnect=True,
         retries=0,
     )
+    if url.startswith("tcp:"):
+        conn.autoreconnect = False  # the client opens it again (VehicleClient._recv_match), within its budget
+        conn.handle_eof = _closed
     sock = getattr(conn, "port", None)
     if isinstance(sock, socket.socket) and sock.type == socket.SOCK_DGRAM:
         # A lockstep vehicle at full speed sends thousands of messages a wall second; the default receive buffer

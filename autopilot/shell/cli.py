@@ -16,6 +16,7 @@ from autopilot.core.errors import ConfigError  # noqa: E402
 from autopilot.core.mode_table import ARDUCOPTER_MODES  # noqa: E402
 from autopilot.wire.instance import check_rate, ports, sysid_for  # noqa: E402
 
+from .clock_hold import DEFAULT_TIMEOUT_S  # noqa: E402
 from .identity import DEFAULT_IDENTITY, parse_identity  # noqa: E402
 from .links import Endpoint, parse_endpoint  # noqa: E402
 
@@ -64,6 +65,23 @@ def _add_link_options(ap: argparse.ArgumentParser) -> None:
         default=[],
         metavar="URL",
         help="extra GCS endpoint: udpout:HOST:PORT, udpin:HOST:PORT or tcpin:HOST:PORT (repeatable)",
+    )
+    ap.add_argument(
+        "--gcs-sync",
+        action="append",
+        default=[],
+        metavar="URL",
+        help="lockstep: a UDP endpoint (udpout:HOST:PORT, udpin:HOST:PORT, or a PORT for udpout:127.0.0.1:PORT; a "
+        "default one is taken over) whose client never loses a message: the clock waits for it, as for every TCP "
+        "client; the client must answer TIMESYNC requests (repeatable)",
+    )
+    ap.add_argument(
+        "--gcs-sync-timeout",
+        type=float,
+        default=DEFAULT_TIMEOUT_S,
+        metavar="S",
+        help=f"lockstep: wall seconds a client that takes nothing holds the clock before the vehicle goes on without "
+        f"it (and says so); 0: no client holds the clock (default {DEFAULT_TIMEOUT_S:g})",
     )
     ap.add_argument(
         "--no-default-gcs",
@@ -171,11 +189,7 @@ def config_from_args(argv: list[str] | None = None):
             port = int(p)
         except ValueError:
             raise ConfigError(f"--sim {args.sim!r}: expected HOST:PORT") from None
-    gcs = [] if args.no_default_gcs else default_endpoints(args.instance)
-    try:
-        gcs += [parse_endpoint(u) for u in args.gcs]
-    except ValueError as exc:
-        raise ConfigError(str(exc)) from None
+    gcs, sync = gcs_endpoints(args)
     state = Path(args.state_dir) if args.state_dir else Path("state") / f"instance-{args.instance}"
     return VehicleConfig(
         instance=args.instance,
@@ -193,7 +207,24 @@ def config_from_args(argv: list[str] | None = None):
         signing_key=Path(args.signing_key) if args.signing_key else None,
         identity=identity,
         params=parse_params(args.param),
+        gcs_sync=sync,
+        gcs_sync_timeout_s=args.gcs_sync_timeout,
     )
+
+
+def gcs_endpoints(args: argparse.Namespace) -> tuple[list[Endpoint], list[Endpoint]]:
+    """(endpoints, the UDP endpoints whose client holds the clock): the defaults, --gcs and --gcs-sync."""
+    gcs = [] if args.no_default_gcs else default_endpoints(args.instance)
+    try:
+        gcs += [parse_endpoint(u) for u in args.gcs]
+        sync = [parse_endpoint(f"udpout:127.0.0.1:{u}" if u.strip().isdigit() else u) for u in args.gcs_sync]
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+    if any(ep.kind == "tcpin" for ep in sync):
+        raise ConfigError("--gcs-sync: TCP clients hold the clock already; use --gcs tcpin:HOST:PORT")
+    if not 0.0 <= args.gcs_sync_timeout <= 3600.0:
+        raise ConfigError(f"--gcs-sync-timeout {args.gcs_sync_timeout:g}: use 0 (off) to 3600 s")
+    return [ep for ep in gcs if ep not in sync], sync  # a default endpoint named by --gcs-sync is taken over
 
 
 def parse_params(items: list[str]) -> dict[str, float]:

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from autopilot.wire.instance import BASE_SIM_PORT
 
+from .clock_hold import DEFAULT_TIMEOUT_S
 from .identity import DEFAULT_IDENTITY, Identity
 from .links import Endpoint
 
@@ -28,4 +29,6 @@ class VehicleConfig:
     spin_us: int = 0  # lockstep: busy-wait this long for the next frame; realtime: at most this long before each
     # deadline (0 = never)
     identity: Identity = DEFAULT_IDENTITY  # who the vehicle says it is to ground stations (DESIGN.md section 5)
+    gcs_sync: list[Endpoint] = field(default_factory=list)  # --gcs-sync: UDP endpoints whose client holds the clock
+    gcs_sync_timeout_s: float = DEFAULT_TIMEOUT_S  # wall: how long a client that takes nothing holds it (0: never)
     params: dict = field(default_factory=dict)  # --param NAME=VALUE: set at start, over params.json, not saved

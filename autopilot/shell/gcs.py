@@ -17,7 +17,8 @@ from .streams import DATA_STREAM_GROUPS, StreamTables
 
 class LinkRequests:
     """Collaborators: the flight core (signing only while disarmed), the per-link rate tables, the vehicle clock
-    (TIMESYNC), the STATUSTEXT callable and a signing callable (``set_signing_key(key) -> (ok, text)``)."""
+    (TIMESYNC), the STATUSTEXT callable, a signing callable (``set_signing_key(key) -> (ok, text)``) and where a
+    TIMESYNC answer goes (``on_answer(msg, link)``: the clock's hold, :mod:`.clock_hold`)."""
 
     def __init__(
         self,
@@ -26,12 +27,14 @@ class LinkRequests:
         vehicle_time: Callable[[], float],
         text: Callable[..., None],
         set_signing_key: Callable[[bytes], tuple[bool, str]],
+        on_answer: Callable[[Any, Any], None] = lambda _msg, _link: None,
     ) -> None:
         self.core = core
         self.streams = streams
         self.vehicle_time = vehicle_time
         self.text = text
         self.set_signing_key = set_signing_key
+        self.on_answer = on_answer
 
     def handlers(self) -> dict[str, Callable[[Any, Reply], None]]:
         return {
@@ -54,7 +57,8 @@ class LinkRequests:
 
     def on_timesync(self, msg: Any, reply: Reply) -> None:
         if msg.tc1 != 0:
-            return  # a reply to someone's request, not ours to answer
+            self.on_answer(msg, reply.link)  # an answer to our request (an opted-in client's progress)
+            return
         now_ns = int(self.vehicle_time() * 1e9)
         reply(reply.mav.timesync_encode(now_ns, msg.ts1))
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import errno
 import socket
 from dataclasses import dataclass
+from typing import Any
 from urllib.parse import urlparse
 
 from autopilot.wire.dialect import codec, parse_all
@@ -60,6 +61,8 @@ class Link:
         self.rx_msgs = 0
         self.tx_msgs = 0
         self.tx_errors = 0
+        self.tx_frames = 0  # frames written to this link (sent, queued or dropped)
+        self.tx_dropped = 0  # frames a full queue dropped
         self.seq = 0  # this link's MAVLink sequence number (MAVLink counts per channel): the outbox numbers
         self.closed = False
         self._fd = sock.fileno()  # kept after close, so a selector can still unregister the link
@@ -130,6 +133,7 @@ class UdpLink(Link):
     def write(self, buf: bytes) -> None:
         if self.peer is None:
             return
+        self.tx_frames += 1
         try:
             self.sock.sendto(buf, self.peer)
             self.tx_msgs += 1
@@ -140,18 +144,26 @@ class UdpLink(Link):
 
 
 class TcpClientLink(Link):
-    """One accepted TCP client. A slow reader never stalls the loop: what the socket does not take is kept
-    (up to ``MAX_PENDING`` bytes) and sent first next time; beyond that whole frames are dropped, so the
-    stream stays aligned on frame boundaries."""
+    """One accepted TCP client. What the socket does not take is kept and sent first next time. A client that holds
+    the lockstep clock (:mod:`.clock_hold`) loses nothing: the tick waits until its queue is empty. Any other (in
+    realtime, or one that stopped reading) never stalls the loop: its queue is bounded by ``MAX_PENDING`` bytes and
+    whole frames are dropped beyond it, so the stream stays aligned on frame boundaries."""
 
     MAX_PENDING = 1 << 18
+    HELD_MAX_PENDING = 1 << 24  # a guard only: the clock waits for a client that holds it long before this
 
     def __init__(self, sock: socket.socket, addr) -> None:
         sock.setblocking(False)
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         super().__init__(f"tcp:{addr[0]}:{addr[1]}", sock)
         self._pending = bytearray()
-        self.tx_dropped = 0
+        self.hold: Any = None  # the lockstep clock hold (.clock_hold.ClockHold) when this client may hold the clock
+        self.holding = False
+        self.progress_wall = 0.0  # wall: when the socket last took bytes from the queue, or the queue began
+
+    @property
+    def pending_bytes(self) -> int:
+        return len(self._pending)
 
     def read(self) -> list:
         out = []
@@ -178,14 +190,24 @@ class TcpClientLink(Link):
             self.close()
             return 0
 
+    def flush(self) -> int:
+        """As much of the queue as the socket takes now; the bytes it took."""
+        if not self._pending or self.closed:
+            return 0
+        sent = self._send_some(self._pending)
+        del self._pending[:sent]
+        return sent
+
     def write(self, buf: bytes) -> None:
         if self.closed:
             return
+        self.tx_frames += 1
         if self._pending:
-            sent = self._send_some(self._pending)
-            del self._pending[:sent]
+            if self.flush() and self.hold is not None:
+                self.hold.progress(self)
             if self._pending:
-                if len(self._pending) + len(buf) > self.MAX_PENDING:
+                cap = self.HELD_MAX_PENDING if self.holding else self.MAX_PENDING
+                if len(self._pending) + len(buf) > cap:
                     self.tx_dropped += 1
                 else:
                     self._pending += buf
@@ -194,6 +216,8 @@ class TcpClientLink(Link):
         self.tx_msgs += 1
         if sent < len(buf) and not self.closed:
             self._pending += buf[sent:]
+            if self.holding:
+                self.hold.lagging(self)
 
 
 class TcpServer:

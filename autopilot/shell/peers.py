@@ -2,7 +2,8 @@
 them, their registration in the loop's selector, and signing on every link.
 
 A received message goes to ``on_message(msg, link)`` (the one inbound router, :mod:`.inbound`); a link that
-closed (a TCP client that left) leaves the selector before its descriptor can be reused.
+closed (a TCP client that left) leaves the selector before its descriptor can be reused. In lockstep the links that
+must not lose a message (every TCP client, and the UDP endpoints opted in) hold the clock (:mod:`.clock_hold`).
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from typing import Any
 
 from autopilot.wire.signing import Signing
 
+from .clock_hold import ClockHold, SyncedUdpLink
 from .links import Endpoint, Link, TcpServer, UdpLink
 from .streams import StreamTables
 
@@ -26,6 +28,7 @@ class Peers:
         links: list[Link],
         streams: StreamTables,
         on_message: Callable[[Any, Link], None],
+        hold: ClockHold | None = None,
     ) -> None:
         self.sel = selector
         self.signing = signing
@@ -34,13 +37,19 @@ class Peers:
         self.streams = streams
         self.on_message = on_message  # the inbound router
         self.tcp_servers: list[TcpServer] = []
+        self.hold = hold  # lockstep: the clock's hold (None: nobody holds it, as in realtime)
+        if hold is not None:
+            hold.serve = self._readable
         signing.apply_outgoing(mav)
 
-    def open(self, ep: Endpoint) -> None:
+    def open(self, ep: Endpoint, sync: bool = False) -> None:
+        """An endpoint; ``sync``: a UDP one whose client holds the clock (TCP clients always do, in lockstep)."""
         if ep.kind == "tcpin":
             srv = TcpServer(ep)
             self.tcp_servers.append(srv)
             self.sel.register(srv, selectors.EVENT_READ, lambda: self._accept(srv))
+        elif sync and self.hold is not None:
+            self._add(SyncedUdpLink(ep, self.hold))
         else:
             self._add(UdpLink(ep))
 
@@ -62,6 +71,8 @@ class Peers:
 
     def _accept(self, srv: TcpServer) -> None:
         for link in srv.accept_all():
+            if self.hold is not None:
+                self.hold.attach(link)
             self._add(link)
 
     def _readable(self, link: Link) -> None:
@@ -82,8 +93,11 @@ class Peers:
         return bool(ready)
 
     def housekeeping(self) -> None:
-        """Wall-clock task: drop closed links; keep the signing timestamp on the wall clock."""
+        """Wall-clock task: drop closed links; say what the clock's hold has to say; keep the signing timestamp on
+        the wall clock."""
         self.prune()
+        if self.hold is not None:
+            self.hold.announce()
         if self.signing.enabled:
             self.signing.apply_outgoing(self.mav)
 
@@ -96,7 +110,10 @@ class Peers:
         return True, "Signing " + ("enabled" if self.signing.enabled else "disabled")
 
     def close(self) -> None:
+        if self.hold is not None:
+            self.hold.close(self.links)  # what the TCP clients still have queued
         for link in self.links:
+            print(f"vtol-autopilot: link {link.name}: {link.tx_frames} frames written, {link.tx_dropped} dropped")
             link.close()
         for srv in self.tcp_servers:
             srv.close()

@@ -16,6 +16,7 @@ from typing import Any, NamedTuple
 from autopilot.core.flight import CoreInputs, FlightCore, Severity
 
 from .clock import Clock
+from .clock_hold import ClockHold
 from .scheduler import LoopStats, Scheduler
 from .script import ScriptRunner
 from .simclock import SimClock
@@ -73,16 +74,22 @@ class Tick:
         tlog: Any,
         text: Text,
         clock: Clock,
+        hold: ClockHold | None = None,
     ) -> None:
         self.core, self.sim, self.simclock, self.watch = core, sim.link, sim.clock, sim.watch
         self.scheduler, self.stats, self.script, self.tlog = scheduler, stats, script, tlog
         self.text, self.clock, self.realtime = text, clock, sim.clock.realtime
         self.last_frame: SensorFrame | None = None
         self._frame_k = 0  # realtime: the tick that read the last frame
+        self.hold = hold  # lockstep: the ground stations the clock waits for (None: it never waits)
 
     # -- lockstep ------------------------------------------------------------------------------------
     def on_sim_readable(self) -> None:
-        """Lockstep: the sim's next frame (one per wake-up; the next select finds any other)."""
+        """Lockstep: the sim's next frame (one per wake-up; the next select finds any other), once every ground
+        station that holds the clock has taken what it was given (waiting here changes wall time only)."""
+        hold = self.hold
+        if hold is not None and hold.backlog:
+            hold.wait()
         frames = self.sim.read_frames(1)
         if frames:
             self.watch.heard()

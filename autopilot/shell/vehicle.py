@@ -26,6 +26,7 @@ from autopilot.wire.param_file import PARAM_FILE_NAME
 from autopilot.wire.signing import Signing
 
 from .clock import SYSTEM_CLOCK, Clock
+from .clock_hold import ClockHold
 from .config import VehicleConfig
 from .dispatch import EpollDispatcher
 from .identity import capabilities
@@ -70,7 +71,9 @@ class Vehicle:
             self.tlog = TlogWriter(new_log_path(cfg.log_dir, self.sysid), cap=cap)
         self.sim = SimLink(cfg.sim_host, cfg.sim_port, self.sysid, period_us=int(round(1e6 / cfg.rate_hz)))
         self.links: list[Link] = []  # the live list of ground-station links (the peers add and prune them)
+        self.hold: ClockHold | None = None
         self.services = services = self._build_services()
+        self.hold = self._clock_hold()
         for warning in warnings:
             services.texts.later(Severity.WARNING, warning)
         if warning := services.missions.load():
@@ -79,16 +82,22 @@ class Vehicle:
         # select(2) on the peers only: its timeout has µs resolution (epoll's has ms), and the sim's frames,
         # which are read at each tick, do not wake the process between ticks.
         sel: Any = selectors.SelectSelector() if cfg.realtime else EpollDispatcher()
-        self.peers = Peers(sel, self.signing, self.mav, self.links, services.streams, services.inbound.receive)
+        self.peers = Peers(
+            sel, self.signing, self.mav, self.links, services.streams, services.inbound.receive, self.hold
+        )
         watch = SimWatch(self.sim, clock, services.texts.say)
         self.scheduler = self._scheduler(watch)
         script = ScriptRunner(cfg.script, services.commands, services.outbox) if cfg.script else None
         sim_end = SimEnd(self.sim, simclock, watch)
-        self.tick = Tick(core, sim_end, self.scheduler, self.stats, script, self.tlog, services.texts.say, clock)
+        self.tick = Tick(
+            core, sim_end, self.scheduler, self.stats, script, self.tlog, services.texts.say, clock, self.hold
+        )
         if not cfg.realtime:
             sel.register(self.sim, selectors.EVENT_READ, self.tick.on_sim_readable)
         for ep in cfg.gcs:
             self.peers.open(ep)
+        for ep in cfg.gcs_sync:
+            self.peers.open(ep, sync=True)
         self.running = True
         self.reboot_request: str | None = None  # "reboot" or "shutdown", once a command asked for it
 
@@ -100,6 +109,7 @@ class Vehicle:
             set_signing_key=lambda key: self.peers.set_signing_key(key),
             on_gcs_lost=lambda: self.scheduler.run_now("heartbeat"),
             forward_failure=self.sim.send_failure,
+            timesync_answer=lambda msg, link: self.hold.answered(msg, link) if self.hold is not None else None,
         )
         mission_store = MissionStore(Path(cfg.state_dir) / "missions.json") if cfg.state_dir else None
         # AUTOPILOT_VERSION's capability bits say what is served: MAVLink FTP and the mission protocol.
@@ -110,6 +120,18 @@ class Vehicle:
         return build_services(
             self.core, self.param_table, ctx, self.mav, self.links, builder, self.snapshot, hooks, storage
         )
+
+    def _clock_hold(self) -> ClockHold | None:
+        """Lockstep: the ground stations that must not lose a message hold the clock (:mod:`.clock_hold`); realtime
+        never waits, and a timeout of 0 turns the hold off."""
+        cfg, outbox = self.cfg, self.services.outbox
+        if cfg.realtime or cfg.gcs_sync_timeout_s <= 0.0:
+            return None
+
+        def mark(link: Link, count: int) -> None:  # a TIMESYNC request carrying how many frames the link was given
+            outbox.send(self.mav.timesync_encode(0, count), link)
+
+        return ClockHold(cfg.gcs_sync_timeout_s, self.clock.monotonic, mark, self.services.texts.say)
 
     def _scheduler(self, watch: SimWatch) -> Scheduler:
         services, tlog, rate_hz = self.services, self.tlog, self.cfg.rate_hz

@@ -5,8 +5,10 @@
         sitl.client.wait_altitude(5, tol_m=0.3, hold_s=3, vehicle_s=30)
 
 Each vehicle gets an instance number nobody else holds (a lock file per instance, and its ports checked
-free), so parallel pytest workers never clash. Teardown terminates, waits, then kills; the processes' logs
-and the .tlog are kept in pytest's tmp folder and their path is printed when a test fails.
+free), so parallel pytest workers never clash. The client reads the vehicle's TCP port, so in lockstep it loses no
+message: the vehicle's clock waits while the client cannot take more (docs/pytest-plugin.md). Teardown terminates,
+waits, then kills; the processes' logs and the .tlog are kept in pytest's tmp folder and their path is printed when
+a test fails.
 ``sitl_factory(**options)`` starts more or differently configured vehicles.
 """
 
@@ -34,7 +36,14 @@ class SitlVehicle:
     """A running sim + autopilot, its URLs, logs and a connected :class:`VehicleClient`."""
 
     def __init__(
-        self, instance: int, lock, root: Path, connect: bool = True, timeout_s: float = 20.0, **options
+        self,
+        instance: int,
+        lock,
+        root: Path,
+        connect: bool = True,
+        timeout_s: float = 20.0,
+        client: str = "tcp",
+        **options,
     ) -> None:
         self.instance = instance
         self._lock = lock
@@ -53,7 +62,7 @@ class SitlVehicle:
         self.client: VehicleClient | None = None
         self.proc.start()
         if connect:
-            self.client = VehicleClient(self.urls["gcs"], timeout_s=timeout_s).connect()
+            self.client = VehicleClient(self.urls[client], timeout_s=timeout_s).connect()
 
     @property
     def mav(self):
@@ -98,7 +107,8 @@ def pytest_runtest_makereport(item, call):
 @pytest.fixture
 def sitl_factory(request, tmp_path):
     """``sitl_factory(**options)`` → :class:`SitlVehicle`; options: speed, realtime, seed, rate_hz, sim_args,
-    autopilot_args, connect (default True), instance (default: the first free from 11)."""
+    autopilot_args, connect (default True), client (the ``urls`` key it connects to: ``tcp``, the default, or
+    ``gcs``), instance (default: the first free from 11)."""
     started: list[SitlVehicle] = []
 
     def make(**options) -> SitlVehicle:

@@ -1,0 +1,214 @@
+"""Lossless lockstep: the vehicle's clock waits for the ground stations that must not lose a message.
+
+In lockstep the sim waits for the autopilot's reply, so the autopilot may wait too without changing the flight: a
+held tick changes wall time only. Before it reads the sim's next frame, the tick calls :meth:`ClockHold.wait` when
+a link that holds the clock cannot take more (the backlog is not empty; an empty backlog costs one truth test):
+
+- **TCP** (every client of a ``tcpin`` endpoint, the vehicle's TCP port among them): what the socket does not take
+  waits in the link's queue (:class:`.links.TcpClientLink`); the tick waits, in poll(2) on writability, until the
+  socket has taken all of it.
+- **UDP, opted in** (``--gcs-sync URL``, :class:`SyncedUdpLink`): UDP has no backpressure, so the client says how
+  far it has read. After every ``MARK_FRAMES`` frames the vehicle sends a TIMESYNC request whose ``ts1`` is the
+  number of frames it has written to the link, that request included; the client answers it as MAVLink asks
+  (``tc1`` its own time, ``ts1`` echoed), which it can only do once it has read every frame before it. The tick
+  waits while more than ``WINDOW_FRAMES`` frames are unanswered, re-sending the request while it waits (a lost
+  request or answer). So the client's socket must hold ``WINDOW_FRAMES`` datagrams plus one tick's frames: Linux's
+  default UDP receive buffer does. The link holds from the client's first answer.
+
+A link that takes nothing for ``timeout_s`` of wall time while the clock waits for it stops holding it: the vehicle
+says so (a STATUSTEXT and a line in its log) and from then on treats it as realtime does (a bounded queue, whole
+frames dropped beyond it). As soon as it takes something again it holds again, and the vehicle says that too. The
+texts are said by :meth:`ClockHold.announce` (a wall task), never from inside a link's write.
+"""
+
+from __future__ import annotations
+
+import select
+import socket
+from collections.abc import Callable
+from typing import Any
+
+from autopilot.core.records import Severity
+
+from .links import Endpoint, Link, TcpClientLink, UdpLink
+
+DEFAULT_TIMEOUT_S = 5.0  # wall: how long a client that takes nothing holds the clock
+MARK_FRAMES = 32  # a TIMESYNC request to an opted-in UDP client after this many frames
+WINDOW_FRAMES = 128  # at most this many frames unanswered by an opted-in UDP client before the clock waits
+MARK_RESEND_S = 0.05  # wall: while the clock waits, the request again this often (a lost request or answer)
+# A TCP client's socket send buffer (Linux doubles it), fixed instead of autotuned (to a few MiB on loopback): the
+# vehicle runs at most this far ahead of what the client has read, plus the client's own receive buffer.
+TCP_SNDBUF_BYTES = 1 << 17
+CLOSE_FLUSH_S = 1.0  # wall: at exit, how long a TCP client that takes nothing may delay the close
+
+
+class SyncedUdpLink(UdpLink):
+    """A UDP link whose client answers TIMESYNC requests and so holds the clock (see the module docstring)."""
+
+    def __init__(self, endpoint: Endpoint, hold: ClockHold) -> None:
+        super().__init__(endpoint)
+        self.hold: ClockHold = hold
+        self.holding = False  # from the client's first answer
+        self.marked = 0  # the count the last request carried
+        self.acked = 0  # the count the client's latest answer echoed: it has read that many frames
+        self.marker_wall = 0.0
+        self.progress_wall = 0.0  # when it last answered further, or began to lag
+
+    def write(self, buf: bytes) -> None:
+        super().write(buf)
+        n = self.tx_frames
+        if n - self.acked == WINDOW_FRAMES + 1 and self.holding:
+            self.hold.lagging(self)
+        elif n - self.marked >= MARK_FRAMES:
+            self.hold.backlog.add(self)
+
+    @property
+    def behind(self) -> bool:
+        return self.holding and self.tx_frames - self.acked > WINDOW_FRAMES
+
+    def answered(self, ts1: int) -> bool:
+        """The client's answer to our request ``ts1``: True if it read further than it had said."""
+        if not (self.acked < ts1 <= self.tx_frames):
+            return False
+        self.acked = ts1
+        return True
+
+
+class ClockHold:
+    """Collaborators: the timeout (wall s), the wall clock, a sender of TIMESYNC requests
+    (``mark(link, count)``, through the outbox), the STATUSTEXT callable and the log line's printer."""
+
+    def __init__(
+        self,
+        timeout_s: float,
+        wall_time: Callable[[], float],
+        mark: Callable[[Link, int], None],
+        text: Callable[..., None],
+        log: Callable[[str], None] = print,
+    ) -> None:
+        self.timeout_s = timeout_s
+        self.wall_time = wall_time
+        self.mark = mark
+        self.text = text
+        self.log = log
+        self.backlog: set[Link] = set()  # the links the clock may have to wait for (their write adds them)
+        self.serve: Callable[[Link], None] = lambda _link: None  # read a link's messages (set by the peers)
+        self.notices: list[tuple[int, str, str]] = []  # (severity, STATUSTEXT, log line), said by announce()
+        self.waits = 0  # ticks that waited
+        self.waited_s = 0.0  # wall seconds spent waiting
+        self.stalls = 0  # times a link stopped holding the clock
+
+    # -- what the links tell -------------------------------------------------------------------------
+    def attach(self, link: Link) -> None:
+        """A TCP client holds the clock from its connection on."""
+        if isinstance(link, TcpClientLink):
+            link.hold, link.holding = self, True
+            link.progress_wall = self.wall_time()
+            try:
+                link.sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, TCP_SNDBUF_BYTES)
+            except OSError:
+                pass
+
+    def lagging(self, link: Any) -> None:
+        """``link`` began to lag (a TCP queue that was empty, a UDP window just exceeded): its timeout starts now."""
+        link.progress_wall = self.wall_time()
+        self.backlog.add(link)
+
+    def progress(self, link: Any) -> None:
+        """``link`` took something: its timeout starts again, and a link that had stopped holding holds again."""
+        link.progress_wall = self.wall_time()
+        if not link.holding:
+            link.holding = True
+            self._notice(Severity.NOTICE, link, "reading: clock held", "reads again: the clock waits for it again")
+
+    def answered(self, msg: Any, link: Link | None) -> None:
+        """A TIMESYNC answer (``tc1`` set) on ``link``: an opted-in UDP client's progress."""
+        if isinstance(link, SyncedUdpLink) and link.answered(int(msg.ts1)):
+            self.progress(link)  # the first answer too: from it on the link holds the clock
+
+    def _notice(self, severity: int, link: Link, text: str, line: str) -> None:
+        self.notices.append((severity, f"GCS {link.name} {text}", f"vtol-autopilot: GCS {link.name} {line}"))
+
+    def announce(self) -> None:
+        """Wall task: say what happened to the links since the last call (STATUSTEXT and log line)."""
+        notices, self.notices = self.notices, []
+        for severity, text, line in notices:
+            self.log(line)
+            self.text(severity, text)
+
+    # -- the wait ------------------------------------------------------------------------------------
+    def wait(self) -> None:
+        """Lockstep, before the next frame: until every link in the backlog has taken what it was given (TCP) or
+        answered close enough (UDP), or has taken nothing for the timeout."""
+        t0 = self.wall_time()
+        waiting = self._settle(t0)
+        if not waiting:
+            return
+        self.waits += 1
+        while waiting:
+            now = self.wall_time()
+            for link in [lk for lk in waiting if now - lk.progress_wall >= self.timeout_s]:
+                self._stall(link)
+                waiting.remove(link)
+            if not waiting:
+                break
+            left_s = min(lk.progress_wall for lk in waiting) + self.timeout_s - now
+            self._poll(waiting, min(left_s, MARK_RESEND_S))
+            waiting = self._settle(self.wall_time())
+        self.waited_s += self.wall_time() - t0
+
+    def _settle(self, now: float) -> list[Link]:
+        """The links the clock must still wait for; on the way, the queues flushed and the requests sent."""
+        out = []
+        for link in list(self.backlog):
+            if link.closed:
+                self.backlog.discard(link)
+            elif isinstance(link, TcpClientLink):
+                if link.holding and link.flush():
+                    self.progress(link)
+                if link.holding and link.pending_bytes:
+                    out.append(link)
+                else:
+                    self.backlog.discard(link)
+            elif isinstance(link, SyncedUdpLink):  # requests go out whether or not it holds (its first answer)
+                resend = link.behind and now - link.marker_wall >= MARK_RESEND_S
+                if resend or link.tx_frames - link.marked >= MARK_FRAMES:
+                    self._mark(link, now)
+                if link.behind:
+                    out.append(link)
+                else:
+                    self.backlog.discard(link)
+        return out
+
+    def _mark(self, link: SyncedUdpLink, now: float) -> None:
+        if not link.can_send:
+            return
+        link.marked = link.tx_frames + 1  # the request counts itself
+        link.marker_wall = now
+        self.mark(link, link.marked)
+
+    def _poll(self, links: list[Link], timeout_s: float) -> None:
+        poller = select.poll()
+        for link in links:
+            poller.register(link.fileno(), select.POLLOUT if isinstance(link, TcpClientLink) else select.POLLIN)
+        ready = {fd for fd, _ev in poller.poll(max(timeout_s, 0.0) * 1000.0)}
+        for link in links:
+            if not isinstance(link, TcpClientLink) and link.fileno() in ready:
+                self.serve(link)  # the answers, and whatever else the client said
+
+    def _stall(self, link: Any) -> None:
+        link.holding = False
+        self.backlog.discard(link)
+        self.stalls += 1
+        self._notice(
+            Severity.WARNING, link, "stalled: clock not held",
+            f"took nothing for {self.timeout_s:g} s of wall time: the clock no longer waits for it",
+        )  # fmt: skip
+
+    def close(self, links: list[Link]) -> None:
+        """At exit: what the TCP clients still have queued, for as long as they keep taking it (CLOSE_FLUSH_S)."""
+        self.timeout_s = min(self.timeout_s, CLOSE_FLUSH_S)
+        for link in links:
+            if isinstance(link, TcpClientLink) and link.holding and link.pending_bytes:
+                self.backlog.add(link)
+        self.wait()

@@ -1,0 +1,175 @@
+"""The lockstep clock's hold (autopilot/shell/clock_hold.py) on real loopback sockets: a TCP client's queue is kept
+whole and waited for; an opted-in UDP client holds the clock from its first TIMESYNC answer and only within the
+window; a client that takes nothing stops holding after the timeout, and the vehicle says so (text and log line);
+one that reads again holds again."""
+
+from __future__ import annotations
+
+import socket
+import threading
+from types import SimpleNamespace
+
+import pytest
+
+from autopilot.shell.clock_hold import MARK_FRAMES, WINDOW_FRAMES, ClockHold, SyncedUdpLink
+from autopilot.shell.links import Endpoint, TcpClientLink
+
+pytestmark = pytest.mark.unit
+
+FRAME = bytes(range(256)) * 4  # 1 KiB: the link never looks inside
+
+
+class FakeWall:
+    """A wall clock that moves on by ``step_s`` each time it is read, so a timeout passes in a few polls."""
+
+    def __init__(self, step_s: float) -> None:
+        self.now, self.step_s = 100.0, step_s
+
+    def __call__(self) -> float:
+        self.now += self.step_s
+        return self.now
+
+
+def make_hold(step_s=0.0, timeout_s=5.0):
+    texts, lines, marks = [], [], []
+    hold = ClockHold(timeout_s, FakeWall(step_s), lambda link, n: marks.append((link, n)),
+                     lambda sev, text: texts.append(text), lines.append)  # fmt: skip
+    return hold, texts, lines, marks
+
+
+@pytest.fixture
+def tcp_pair():
+    """(the vehicle's accepted socket, the client's socket with a small receive buffer, not read)."""
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(1)
+    client = socket.socket()
+    client.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+    client.connect(srv.getsockname())
+    sock, addr = srv.accept()
+    srv.close()
+    yield sock, addr, client
+    client.close()
+
+
+def fill(link, frames=4000):
+    for _ in range(frames):
+        link.write(FRAME)
+
+
+def read_all(sock, n_bytes: int) -> int:
+    sock.settimeout(10.0)
+    n = 0
+    while n < n_bytes and (data := sock.recv(1 << 20)):
+        n += len(data)
+    return n
+
+
+def drain(sock) -> int:
+    sock.setblocking(False)
+    n = 0
+    while True:
+        try:
+            data = sock.recv(1 << 20)
+        except BlockingIOError:
+            return n
+        n += len(data)
+
+
+def test_a_tcp_client_that_holds_the_clock_loses_nothing_and_is_waited_for(tcp_pair):
+    sock, addr, client = tcp_pair
+    hold, texts, lines, _ = make_hold()
+    link = TcpClientLink(sock, addr)
+    hold.attach(link)
+    fill(link)
+    assert link.tx_dropped == 0 and link.pending_bytes > 0 and link in hold.backlog
+    # The client reads everything (in a thread, as a ground station would): the wait ends once the socket has taken
+    # the queue, and nothing was lost.
+    got = []
+    reader = threading.Thread(target=lambda: got.append(read_all(client, 4000 * len(FRAME))))
+    reader.start()
+    hold.wait()
+    reader.join(10.0)
+    assert got == [4000 * len(FRAME)] and not link.pending_bytes and not hold.backlog and hold.stalls == 0
+    hold.announce()
+    assert texts == [] and lines == []
+
+
+def test_without_the_hold_a_tcp_client_that_does_not_read_loses_whole_frames(tcp_pair):
+    sock, addr, _client = tcp_pair
+    link = TcpClientLink(sock, addr)  # realtime, or the hold off: the queue is bounded
+    fill(link)
+    assert link.tx_dropped > 0 and link.pending_bytes <= TcpClientLink.MAX_PENDING
+
+
+def test_a_tcp_client_that_takes_nothing_holds_only_until_the_timeout_then_again_once_it_reads(tcp_pair):
+    sock, addr, client = tcp_pair
+    hold, texts, lines, _ = make_hold(step_s=0.5, timeout_s=2.0)
+    link = TcpClientLink(sock, addr)
+    hold.attach(link)
+    fill(link)
+    hold.wait()  # the fake wall clock runs past the timeout
+    assert hold.stalls == 1 and not link.holding and not hold.backlog
+    hold.announce()
+    assert texts == [f"GCS {link.name} stalled: clock not held"]
+    assert "took nothing for 2 s of wall time" in lines[0]
+    fill(link, 1000)
+    assert link.tx_dropped > 0  # no longer held: bounded, as without the hold
+    drain(client)
+    link.write(FRAME)  # the socket takes some again: the link holds again
+    assert link.holding
+    hold.announce()
+    assert texts[-1] == f"GCS {link.name} reading: clock held" and "reads again" in lines[-1]
+
+
+@pytest.fixture
+def udp_client():
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    yield sock
+    sock.close()
+
+
+def answer(hold, link, ts1):
+    hold.answered(SimpleNamespace(tc1=12345, ts1=ts1), link)
+
+
+def test_an_opted_in_udp_client_holds_from_its_first_answer_within_the_window(udp_client):
+    hold, texts, _lines, marks = make_hold(step_s=0.5, timeout_s=2.0)
+    link = SyncedUdpLink(Endpoint("udpout", "127.0.0.1", udp_client.getsockname()[1]), hold)
+    hold.mark = lambda lk, n: (marks.append(n), lk.write(FRAME))  # the request is a frame on the link too
+    for _ in range(MARK_FRAMES):
+        link.write(FRAME)
+    assert link in hold.backlog and not link.holding
+    hold.wait()  # not holding yet: sends the request, does not wait
+    assert marks == [MARK_FRAMES + 1] and hold.stalls == 0 and not link.holding
+    answer(hold, link, marks[-1])
+    assert link.holding
+    answer(hold, link, link.tx_frames + 1)  # more than it was given: not an answer to us
+    assert link.acked == MARK_FRAMES + 1
+    # Within the window the clock does not wait; beyond it, it waits for answers (served here as the peers would).
+    for _ in range(WINDOW_FRAMES):
+        link.write(FRAME)
+    hold.serve = lambda lk: answer(hold, lk, lk.marked)
+    udp_client.sendto(b"answer", link.sock.getsockname())  # the link is readable: the peers would read the answer
+    hold.wait()
+    assert hold.stalls == 0 and link.tx_frames - link.acked <= WINDOW_FRAMES
+
+
+def test_an_opted_in_udp_client_that_stops_answering_holds_only_until_the_timeout(udp_client):
+    hold, texts, lines, marks = make_hold(step_s=0.5, timeout_s=2.0)
+    link = SyncedUdpLink(Endpoint("udpout", "127.0.0.1", udp_client.getsockname()[1]), hold)
+    hold.mark = lambda lk, n: (marks.append(n), lk.write(FRAME))
+    for _ in range(MARK_FRAMES):
+        link.write(FRAME)
+    hold.wait()
+    answer(hold, link, marks[-1])
+    for _ in range(WINDOW_FRAMES + 1):
+        link.write(FRAME)
+    n_marks = len(marks)
+    hold.wait()  # no answer comes: the request is sent again while it waits, then the link stops holding
+    assert len(marks) > n_marks + 1 and hold.stalls == 1 and not link.holding
+    hold.announce()
+    assert texts[-1] == f"GCS {link.name} stalled: clock not held" and "took nothing for 2 s" in lines[-1]
+    answer(hold, link, marks[-1])
+    assert link.holding
