@@ -15,10 +15,12 @@ a link that holds the clock cannot take more (the backlog is not empty; an empty
   request or answer). So the client's socket must hold ``WINDOW_FRAMES`` datagrams plus one tick's frames: Linux's
   default UDP receive buffer does. The link holds from the client's first answer.
 
-A link that takes nothing for ``timeout_s`` of wall time while the clock waits for it stops holding it: the vehicle
-says so (a STATUSTEXT and a line in its log) and from then on treats it as realtime does (a bounded queue, whole
-frames dropped beyond it). As soon as it takes something again it holds again, and the vehicle says that too. The
-texts are said by :meth:`ClockHold.announce` (a wall task), never from inside a link's write.
+A link that takes nothing for ``timeout_s`` of wall time while the clock waits for it stops holding it, and so does
+a TCP client that has spoken (a ground station's HEARTBEAT, anything) but has been silent that long: a client that
+neither reads nor speaks is gone, as the GCS failsafe judges it. The vehicle says so (a STATUSTEXT and a line in its
+log) and from then on treats the link as realtime does (a bounded queue, whole frames dropped beyond it). Once it
+takes something again (and, if it ever spoke, speaks again) it holds again, and the vehicle says that too. The texts
+are said by :meth:`ClockHold.announce` (a wall task), never from inside a link's write.
 """
 
 from __future__ import annotations
@@ -38,7 +40,7 @@ WINDOW_FRAMES = 128  # at most this many frames unanswered by an opted-in UDP cl
 MARK_RESEND_S = 0.05  # wall: while the clock waits, the request again this often (a lost request or answer)
 # A TCP client's socket send buffer (Linux doubles it), fixed instead of autotuned (to a few MiB on loopback): the
 # vehicle runs at most this far ahead of what the client has read, plus the client's own receive buffer.
-TCP_SNDBUF_BYTES = 1 << 17
+TCP_SNDBUF_BYTES = 1 << 20
 CLOSE_FLUSH_S = 1.0  # wall: at exit, how long a TCP client that takes nothing may delay the close
 
 
@@ -84,13 +86,13 @@ class ClockHold:
         wall_time: Callable[[], float],
         mark: Callable[[Link, int], None],
         text: Callable[..., None],
-        log: Callable[[str], None] = print,
+        log: Callable[[str], None] | None = None,
     ) -> None:
         self.timeout_s = timeout_s
         self.wall_time = wall_time
         self.mark = mark
         self.text = text
-        self.log = log
+        self.log = log or (lambda line: print(line, flush=True))  # the autopilot's log (its stdout)
         self.backlog: set[Link] = set()  # the links the clock may have to wait for (their write adds them)
         self.serve: Callable[[Link], None] = lambda _link: None  # read a link's messages (set by the peers)
         self.notices: list[tuple[int, str, str]] = []  # (severity, STATUSTEXT, log line), said by announce()
@@ -116,8 +118,24 @@ class ClockHold:
 
     def progress(self, link: Any) -> None:
         """``link`` took something: its timeout starts again, and a link that had stopped holding holds again."""
-        link.progress_wall = self.wall_time()
+        link.progress_wall = now = self.wall_time()
         if not link.holding:
+            self._resume(link, now)
+
+    def heard(self, link: Link) -> None:
+        """``link`` said something (the peers read it): a TCP client that had stopped holding and reads holds again."""
+        if isinstance(link, TcpClientLink):
+            link.heard_wall = now = self.wall_time()
+            if not link.holding:
+                self._resume(link, now)
+
+    def _silent(self, link: Any, now: float) -> bool:
+        """A TCP client that has spoken, but not for the timeout."""
+        heard = getattr(link, "heard_wall", 0.0)
+        return heard > 0.0 and now - heard >= self.timeout_s
+
+    def _resume(self, link: Any, now: float) -> None:
+        if now - link.progress_wall < self.timeout_s and not self._silent(link, now):
             link.holding = True
             self._notice(Severity.NOTICE, link, "reading: clock held", "reads again: the clock waits for it again")
 
@@ -147,8 +165,8 @@ class ClockHold:
         self.waits += 1
         while waiting:
             now = self.wall_time()
-            for link in [lk for lk in waiting if now - lk.progress_wall >= self.timeout_s]:
-                self._stall(link)
+            for link in [lk for lk in waiting if now - lk.progress_wall >= self.timeout_s or self._silent(lk, now)]:
+                self._stall(link, now)
                 waiting.remove(link)
             if not waiting:
                 break
@@ -188,27 +206,36 @@ class ClockHold:
         self.mark(link, link.marked)
 
     def _poll(self, links: list[Link], timeout_s: float) -> None:
+        """Until a link can take more (TCP) or has something to say (both), at most ``timeout_s``; what they said is
+        read and handled (an opted-in client's answers; a TCP client's HEARTBEATs say it is alive)."""
         poller = select.poll()
         for link in links:
-            poller.register(link.fileno(), select.POLLOUT if isinstance(link, TcpClientLink) else select.POLLIN)
-        ready = {fd for fd, _ev in poller.poll(max(timeout_s, 0.0) * 1000.0)}
+            tcp = isinstance(link, TcpClientLink)
+            poller.register(link.fileno(), select.POLLIN | select.POLLOUT if tcp else select.POLLIN)
+        ready = {fd for fd, ev in poller.poll(max(timeout_s, 0.0) * 1000.0) if ev & (select.POLLIN | select.POLLHUP)}
         for link in links:
-            if not isinstance(link, TcpClientLink) and link.fileno() in ready:
-                self.serve(link)  # the answers, and whatever else the client said
+            if link.fileno() in ready and not link.closed:
+                self.serve(link)
 
-    def _stall(self, link: Any) -> None:
+    def _stall(self, link: Any, now: float) -> None:
         link.holding = False
         self.backlog.discard(link)
         self.stalls += 1
+        why = "silent and not reading" if self._silent(link, now) else "took nothing"
         self._notice(
             Severity.WARNING, link, "stalled: clock not held",
-            f"took nothing for {self.timeout_s:g} s of wall time: the clock no longer waits for it",
+            f"{why} for {self.timeout_s:g} s of wall time: the clock no longer waits for it",
         )  # fmt: skip
 
     def close(self, links: list[Link]) -> None:
-        """At exit: what the TCP clients still have queued, for as long as they keep taking it (CLOSE_FLUSH_S)."""
+        """At exit: what the TCP clients still have queued, for as long as they keep taking it (CLOSE_FLUSH_S); then
+        the hold's figures in the log."""
         self.timeout_s = min(self.timeout_s, CLOSE_FLUSH_S)
         for link in links:
             if isinstance(link, TcpClientLink) and link.holding and link.pending_bytes:
                 self.backlog.add(link)
         self.wait()
+        self.log(
+            f"vtol-autopilot: clock held for ground stations: {self.waits} ticks, {self.waited_s:.3f} s of wall time, "
+            f"{self.stalls} stalls"
+        )

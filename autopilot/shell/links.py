@@ -160,6 +160,7 @@ class TcpClientLink(Link):
         self.hold: Any = None  # the lockstep clock hold (.clock_hold.ClockHold) when this client may hold the clock
         self.holding = False
         self.progress_wall = 0.0  # wall: when the socket last took bytes from the queue, or the queue began
+        self.heard_wall = 0.0  # wall: when the client last said something (0: never)
 
     @property
     def pending_bytes(self) -> int:

@@ -76,7 +76,10 @@ class Peers:
             self._add(link)
 
     def _readable(self, link: Link) -> None:
-        for msg in link.read():
+        msgs = link.read()
+        if msgs and self.hold is not None:
+            self.hold.heard(link)
+        for msg in msgs:
             self.on_message(msg, link)
         if link.closed:
             self.prune()

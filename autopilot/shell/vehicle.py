@@ -3,7 +3,8 @@ unit tests use too) plus the sockets, the scheduler and the loops.
 
 What each part owns: :mod:`.peers` the ground-station links and their sockets, :mod:`.inbound` every message
 received, :mod:`.outbox` every frame sent (and its numbering), :mod:`.texts` every STATUSTEXT, :mod:`.simlink` and
-:mod:`.simclock` the sim link and the vehicle clock, :mod:`.tick` one core step per frame, :mod:`.scheduler` every
+:mod:`.simclock` the sim link and the vehicle clock, :mod:`.tick` one core step per frame, :mod:`.clock_hold` the
+lockstep clock's wait for the ground stations that must not lose a message, :mod:`.scheduler` every
 periodic job on the vehicle and the wall clock, :mod:`.downlink` / :mod:`.telemetry` / :mod:`.streams` the
 telemetry, :mod:`.commands` / :mod:`.targets` / :mod:`.gcs` / :mod:`.presence` / :mod:`.param_service` /
 :mod:`.mission_service` / :mod:`.ftp` / :mod:`.log_service` the services, :mod:`.loops` the lockstep and realtime

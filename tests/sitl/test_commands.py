@@ -262,12 +262,19 @@ def test_force_arm_and_disarm(c):
     c.wait(lambda s: not s.armed, 2.0, "disarmed")
 
 
-def test_reboot_when_disarmed(c):
-    n = len(c.state.texts)
-    assert c.command(M.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 1) == ACCEPTED
-    # After the reboot the baro is zeroed again and the parameters persisted before it are back.
-    c.wait(lambda s: "Baro zeroed" in s.texts[n:], vehicle_s=10.0, what="reboot", wall_s=20.0)
-    assert c.param_get("TKOFF_ALT") == 4.0
+def test_reboot_when_disarmed(c, shared_vehicle):
+    from gcs_scripts.client import VehicleClient
+
+    # Over UDP: its port stays bound across the reboot, so it hears the boot's texts (a TCP client reconnects after).
+    udp = VehicleClient(shared_vehicle.urls["gcs"], timeout_s=20.0).connect()
+    try:
+        n = len(udp.state.texts)
+        assert udp.command(M.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 1) == ACCEPTED
+        # After the reboot the baro is zeroed again and the parameters persisted before it are back.
+        udp.wait(lambda s: "Baro zeroed" in s.texts[n:], vehicle_s=10.0, what="reboot", wall_s=20.0)
+    finally:
+        udp.close()
+    assert c.param_get("TKOFF_ALT") == 4.0  # the fixture's TCP client has connected again
 
 
 def test_takeoff_command_int_with_amsl_frame(c):

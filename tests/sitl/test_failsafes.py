@@ -3,7 +3,6 @@
 import csv
 
 import pytest
-from pymavlink import mavutil
 
 pytestmark = pytest.mark.sitl
 
@@ -24,14 +23,10 @@ def truth(v):
 
 
 def sent_texts(v):
-    """Every STATUSTEXT the autopilot sent, from its tlog (stopped first: it closes the log). A client reading a
-    lockstep vehicle at full speed can miss a datagram when its socket overflows; the log has what was sent."""
-    v.proc.stop()
-    log = mavutil.mavlink_connection(str(v.tlogs()[-1]))
-    out = []
-    while (m := log.recv_match(type="STATUSTEXT")) is not None:
-        out.append(m.text)
-    return out
+    """Every STATUSTEXT the autopilot sent, as the fixture's client received them: it reads the vehicle's TCP port,
+    where in lockstep no message is lost (the clock waits for it)."""
+    v.client.catch_up()
+    return list(v.client.state.texts)
 
 
 def test_gcs_loss_with_fs_land_lands_and_disarms(sitl):

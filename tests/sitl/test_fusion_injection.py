@@ -61,7 +61,9 @@ class Watch:
 
 
 def fused_vehicle(sitl_factory, alt_m, cli=False, **params):
-    v = sitl_factory(speed=FAULT_SPEED, sim_args=GOOD_GPS)
+    # The client on the UDP port, as when these bounds were set: over TCP the commands land on other ticks, and the
+    # GPS stuck while the vehicle still settles from the GPS's return leaves the truth 1.04 m off (a follow-up).
+    v = sitl_factory(speed=FAULT_SPEED, sim_args=GOOD_GPS, client="gcs")
     c = v.client
     if cli:  # vtol-gcs inject: refused (exit 1, the vehicle's reason), then accepted once SIM_FAIL_EN is 1
         code, obj, _err, _s = gcs("inject", "rangefinder", "off", "--url", url(v))

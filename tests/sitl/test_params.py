@@ -72,7 +72,8 @@ def test_set_echoes_applies_live_and_survives_restart(sitl):
         c2.close()
 
 
-def test_corrupt_parameter_file_is_set_aside_with_warning(sitl):
+def test_corrupt_parameter_file_is_set_aside_with_warning(sitl_factory):
+    sitl = sitl_factory(client="gcs")
     c = sitl.client  # its UDP port stays bound across the restart, so it hears the boot-time warning
     sitl.stop_autopilot(kill=True)
     path = sitl.proc.state_dir / "params.json"

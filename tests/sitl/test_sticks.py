@@ -136,12 +136,7 @@ def test_the_stick_lost_for_rc_override_time_gives_fs_thr_enables_action(sitl_fa
     c.wait(lambda s: s.mode == "LAND", vehicle_s=1e9, what="LAND after the stick's loss", wall_s=10.0)
     assert c.state.system_status == 5  # MAV_STATE_CRITICAL while the failsafe is active
     c.wait_landed(vehicle_s=60.0)
-    v.proc.stop()  # the texts the autopilot sent, from its tlog (a client at speed can miss a datagram)
-    log = mavutil.mavlink_connection(str(v.tlogs()[-1]))
-    sent = []
-    while (m := log.recv_match(type="STATUSTEXT")) is not None:
-        sent.append(m.text)
-    assert "Radio Failsafe: LAND" in sent
+    assert "Radio Failsafe: LAND" in c.state.texts  # over TCP in lockstep the client misses no message
 
 
 def test_vtol_gcs_stick_climbs_the_vehicle_and_releases_the_stick(sitl_factory):

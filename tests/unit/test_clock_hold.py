@@ -122,6 +122,20 @@ def test_a_tcp_client_that_takes_nothing_holds_only_until_the_timeout_then_again
     assert texts[-1] == f"GCS {link.name} reading: clock held" and "reads again" in lines[-1]
 
 
+def test_a_tcp_client_that_spoke_and_fell_silent_stops_holding_at_once(tcp_pair):
+    sock, addr, _client = tcp_pair
+    hold, texts, lines, _ = make_hold(step_s=0.5, timeout_s=2.0)
+    link = TcpClientLink(sock, addr)
+    hold.attach(link)
+    hold.heard(link)  # a HEARTBEAT, then nothing: gone, as the GCS failsafe would judge it
+    hold.wall_time.now += 3.0
+    fill(link)
+    hold.wait()
+    assert hold.stalls == 1 and not link.holding
+    hold.announce()
+    assert "silent and not reading for 2 s" in lines[0]
+
+
 @pytest.fixture
 def udp_client():
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
