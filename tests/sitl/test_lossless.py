@@ -254,3 +254,34 @@ def test_a_client_that_stops_reading_holds_the_clock_only_until_its_timeout(sitl
     stalled.close()
     log = v.proc.logs["autopilot"].read_text()
     assert f"GCS {name} took nothing for {timeout_s:g} s of wall time" in log and f"GCS {name} reads again" in log
+
+
+def fly_scripted(tmp_path, name: str, autopilot_args: list[str], flight_s: float) -> tuple[bytes, str]:
+    """A seeded scripted flight of ``flight_s`` to its end: (the sim's truth CSV, the autopilot's log)."""
+    instance, lock = claim_instance()
+    v = SitlVehicle(instance, lock, tmp_path / name, connect=False, sim_args=["--duration", f"{flight_s:g}"],
+                    autopilot_args=["--script", SCRIPT, "--no-default-gcs", *autopilot_args])  # fmt: skip
+    try:
+        v.proc.procs["sim"].wait(60.0 + flight_s)  # it closes its truth file as it ends
+        v.stop_autopilot(kill=False)
+        return v.truth_csv.read_bytes(), v.proc.logs["autopilot"].read_text()
+    finally:
+        v.close()
+
+
+def test_a_slow_client_changes_wall_time_only(tmp_path):
+    """The same seeded flight with nobody listening and with an opted-in client that keeps the clock waiting: the
+    sim's truth is the same to the last bit."""
+    alone, _log = fly_scripted(tmp_path, "alone", [], 30.0)
+    udp, got, stop = free_udp_socket(), Received(), threading.Event()
+    reader = threading.Thread(target=read_udp, args=(udp, got, stop), daemon=True)
+    reader.start()
+    try:
+        waited, log = fly_scripted(tmp_path, "waited", ["--gcs-sync", f"udpout:127.0.0.1:{udp.getsockname()[1]}"], 30.0)
+    finally:
+        stop.set()
+        reader.join(10.0)
+        udp.close()
+    held = re.search(r"clock held for ground stations: (\d+) ticks", log)
+    assert held and int(held[1]) > 0, log[-2000:]  # the client did keep the clock waiting
+    assert len(alone) > 1000 and waited == alone
