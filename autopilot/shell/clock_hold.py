@@ -15,12 +15,13 @@ a link that holds the clock cannot take more (the backlog is not empty; an empty
   request or answer). So the client's socket must hold ``WINDOW_FRAMES`` datagrams plus one tick's frames: Linux's
   default UDP receive buffer does. The link holds from the client's first answer.
 
-A link that takes nothing for ``timeout_s`` of wall time while the clock waits for it stops holding it, and so does
-a TCP client that has spoken (a ground station's HEARTBEAT, anything) but has been silent that long: a client that
-neither reads nor speaks is gone, as the GCS failsafe judges it. The vehicle says so (a STATUSTEXT and a line in its
+A link that takes nothing for ``timeout_s`` of wall time while the clock waits for it stops holding it. A TCP client
+that has spoken (a ground station's HEARTBEAT, anything) but has been silent for ``timeout_s`` is given only
+``SILENT_GRACE_S`` to take something: one that neither reads nor speaks is gone, as the GCS failsafe judges it (a
+script's idle client, say), and the vehicle does not stop for it. The vehicle says so (a STATUSTEXT and a line in its
 log) and from then on treats the link as realtime does (a bounded queue, whole frames dropped beyond it). Once it
-takes something again (and, if it ever spoke, speaks again) it holds again, and the vehicle says that too. The texts
-are said by :meth:`ClockHold.announce` (a wall task), never from inside a link's write.
+takes something again it holds again, and the vehicle says that too. The texts are said by
+:meth:`ClockHold.announce` (a wall task), never from inside a link's write.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ from .links import Endpoint, Link, TcpClientLink, UdpLink
 DEFAULT_TIMEOUT_S = 5.0  # wall: how long a client that takes nothing holds the clock
 MARK_FRAMES = 32  # a TIMESYNC request to an opted-in UDP client after this many frames
 WINDOW_FRAMES = 128  # at most this many frames unanswered by an opted-in UDP client before the clock waits
+SILENT_GRACE_S = 0.5  # wall: how long a TCP client silent for the timeout holds the clock without taking anything
 MARK_RESEND_S = 0.05  # wall: while the clock waits, the request again this often (a lost request or answer)
 # A TCP client's socket send buffer (Linux doubles it), fixed instead of autotuned (to a few MiB on loopback): the
 # vehicle runs at most this far ahead of what the client has read, plus the client's own receive buffer.
@@ -118,26 +120,27 @@ class ClockHold:
 
     def progress(self, link: Any) -> None:
         """``link`` took something: its timeout starts again, and a link that had stopped holding holds again."""
-        link.progress_wall = now = self.wall_time()
+        link.progress_wall = self.wall_time()
         if not link.holding:
-            self._resume(link, now)
+            self._resume(link)
 
     def heard(self, link: Link) -> None:
-        """``link`` said something (the peers read it): a TCP client that had stopped holding and reads holds again."""
+        """``link`` said something (the peers read it): a TCP client that speaks is alive."""
         if isinstance(link, TcpClientLink):
-            link.heard_wall = now = self.wall_time()
-            if not link.holding:
-                self._resume(link, now)
+            link.heard_wall = self.wall_time()
 
     def _silent(self, link: Any, now: float) -> bool:
         """A TCP client that has spoken, but not for the timeout."""
         heard = getattr(link, "heard_wall", 0.0)
         return heard > 0.0 and now - heard >= self.timeout_s
 
-    def _resume(self, link: Any, now: float) -> None:
-        if now - link.progress_wall < self.timeout_s and not self._silent(link, now):
-            link.holding = True
-            self._notice(Severity.NOTICE, link, "reading: clock held", "reads again: the clock waits for it again")
+    def _deadline(self, link: Any, now: float) -> float:
+        """When the clock stops waiting for ``link`` unless it takes something first."""
+        return link.progress_wall + (SILENT_GRACE_S if self._silent(link, now) else self.timeout_s)
+
+    def _resume(self, link: Any) -> None:
+        link.holding = True
+        self._notice(Severity.NOTICE, link, "reading: clock held", "reads again: the clock waits for it again")
 
     def answered(self, msg: Any, link: Link | None) -> None:
         """A TIMESYNC answer (``tc1`` set) on ``link``: an opted-in UDP client's progress."""
@@ -165,12 +168,12 @@ class ClockHold:
         self.waits += 1
         while waiting:
             now = self.wall_time()
-            for link in [lk for lk in waiting if now - lk.progress_wall >= self.timeout_s or self._silent(lk, now)]:
+            for link in [lk for lk in waiting if now >= self._deadline(lk, now)]:
                 self._stall(link, now)
                 waiting.remove(link)
             if not waiting:
                 break
-            left_s = min(lk.progress_wall for lk in waiting) + self.timeout_s - now
+            left_s = min(self._deadline(lk, now) for lk in waiting) - now
             self._poll(waiting, min(left_s, MARK_RESEND_S))
             waiting = self._settle(self.wall_time())
         self.waited_s += self.wall_time() - t0
@@ -221,11 +224,12 @@ class ClockHold:
         link.holding = False
         self.backlog.discard(link)
         self.stalls += 1
-        why = "silent and not reading" if self._silent(link, now) else "took nothing"
-        self._notice(
-            Severity.WARNING, link, "stalled: clock not held",
-            f"{why} for {self.timeout_s:g} s of wall time: the clock no longer waits for it",
-        )  # fmt: skip
+        why = (
+            f"silent for {self.timeout_s:g} s and took nothing for {SILENT_GRACE_S:g} s"
+            if self._silent(link, now)
+            else f"took nothing for {self.timeout_s:g} s"
+        )
+        self._notice(Severity.WARNING, link, "stalled: clock not held", f"{why} of wall time: no longer waited for")
 
     def close(self, links: list[Link]) -> None:
         """At exit: what the TCP clients still have queued, for as long as they keep taking it (CLOSE_FLUSH_S); then

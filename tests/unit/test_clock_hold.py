@@ -122,7 +122,7 @@ def test_a_tcp_client_that_takes_nothing_holds_only_until_the_timeout_then_again
     assert texts[-1] == f"GCS {link.name} reading: clock held" and "reads again" in lines[-1]
 
 
-def test_a_tcp_client_that_spoke_and_fell_silent_stops_holding_at_once(tcp_pair):
+def test_a_tcp_client_that_spoke_and_fell_silent_holds_only_briefly(tcp_pair):
     sock, addr, _client = tcp_pair
     hold, texts, lines, _ = make_hold(step_s=0.5, timeout_s=2.0)
     link = TcpClientLink(sock, addr)
@@ -133,7 +133,7 @@ def test_a_tcp_client_that_spoke_and_fell_silent_stops_holding_at_once(tcp_pair)
     hold.wait()
     assert hold.stalls == 1 and not link.holding
     hold.announce()
-    assert "silent and not reading for 2 s" in lines[0]
+    assert "silent for 2 s and took nothing for 0.5 s" in lines[0]
 
 
 @pytest.fixture
