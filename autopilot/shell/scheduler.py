@@ -18,7 +18,13 @@ import numpy as np
 
 VEHICLE, WALL, EITHER = "vehicle", "wall", "either"
 TICK_PARTS = ("sim_in", "core", "sim_out", "tlog", "tasks")  # a lockstep tick's parts, in order (.tick.Tick)
-LOOP_PARTS = (*TICK_PARTS, "tick", "callbacks", "wall_tasks")  # and the lockstep loop's (.loops.run_lockstep)
+LOOP_PARTS = (
+    *TICK_PARTS,
+    "tick",
+    "clients",
+    "callbacks",
+    "wall_tasks",
+)  # and the lockstep loop's (.loops.run_lockstep)
 
 
 @dataclass
@@ -166,7 +172,7 @@ class LoopStats:
         if "callbacks" in out:  # the loop's callbacks: the sim's frames (the tick) and the ground stations' datagrams
             tick = out.pop("tick", 0.0)
             out["tick_other"] = max(0.0, tick - sum(out.get(name, 0.0) for name in TICK_PARTS))
-            out["gcs_in"] = max(0.0, out.pop("callbacks") - tick)
+            out["gcs_in"] = max(0.0, out.pop("callbacks") - tick - out.get("clients", 0.0))
         if len(self.span_s) == 2:
             out["wait"] = max(0.0, (self.span_s[1] - self.span_s[0]) / n * 1e6 - sum(out.values()))
         return out

@@ -14,7 +14,8 @@ import pstats
 import statistics
 from pathlib import Path
 
-AUTOPILOT_PARTS = ("sim_in", "core", "sim_out", "tlog", "tasks", "tick_other", "gcs_in", "wall_tasks", "wait")
+AUTOPILOT_PARTS = ("sim_in", "core", "sim_out", "tlog", "tasks", "tick_other", "gcs_in", "wall_tasks")
+AUTOPILOT_PARTS += ("clients", "wait")
 SIM_PARTS = ("plant", "sensors", "link_out", "link_in", "wait")
 WAITING = {"wait", "<method 'poll' of 'select.epoll' objects>", "<method 'poll' of 'select.poll' objects>"}
 PART_NAMES = {
@@ -26,7 +27,8 @@ PART_NAMES = {
     "tick_other": "the tick's bookkeeping (clock, statistics)",
     "gcs_in": "ground stations' datagrams",
     "wall_tasks": "wall-clock tasks",
-    "wait": "waiting",
+    "clients": "waiting for clients that hold the clock",
+    "wait": "waiting (for the sim)",
     "plant": "plant (dynamics, battery, wind)",
     "sensors": "sensors + frame encoding",
     "link_out": "sim link out (sensor frame)",
