@@ -16,12 +16,13 @@ a link that holds the clock cannot take more (the backlog is not empty; an empty
   default UDP receive buffer does. The link holds from the client's first answer.
 
 A link that takes nothing for ``timeout_s`` of wall time while the clock waits for it stops holding it. A TCP client
-that has spoken (a ground station's HEARTBEAT, anything) but has been silent for ``timeout_s`` is given only
-``SILENT_GRACE_S`` to take something: one that neither reads nor speaks is gone, as the GCS failsafe judges it (a
-script's idle client, say), and the vehicle does not stop for it. The vehicle says so (a STATUSTEXT and a line in its
-log) and from then on treats the link as realtime does (a bounded queue, whole frames dropped beyond it). Once it
-takes something again it holds again, and the vehicle says that too. The texts are said by
-:meth:`ClockHold.announce` (a wall task), never from inside a link's write.
+that has spoken (a ground station's HEARTBEAT, anything) but has been silent for ``SILENT_S`` (two missed
+heartbeats) is given only ``SILENT_GRACE_S`` to take something: one that neither reads nor speaks is gone, as the
+GCS failsafe judges it (a script's idle client, say), and the vehicle does not stop for it. The vehicle says so (a
+STATUSTEXT and a line in its log) and from then on treats the link as realtime does (a bounded queue, whole frames
+dropped beyond it). Once it takes something again it holds again, and the vehicle says that too. The texts are said
+by :meth:`ClockHold.announce` (a wall task), never from inside a link's write. While the clock waits, every link is
+still read and answered: only vehicle time stands still.
 """
 
 from __future__ import annotations
@@ -38,11 +39,12 @@ from .links import Endpoint, Link, TcpClientLink, UdpLink
 DEFAULT_TIMEOUT_S = 5.0  # wall: how long a client that takes nothing holds the clock
 MARK_FRAMES = 32  # a TIMESYNC request to an opted-in UDP client after this many frames
 WINDOW_FRAMES = 128  # at most this many frames unanswered by an opted-in UDP client before the clock waits
+SILENT_S = 2.0  # wall: a TCP client that spoke and has said nothing for this long is silent (two 1 Hz heartbeats)
 SILENT_GRACE_S = 0.5  # wall: how long a TCP client silent for the timeout holds the clock without taking anything
 MARK_RESEND_S = 0.05  # wall: while the clock waits, the request again this often (a lost request or answer)
 # A TCP client's socket send buffer (Linux doubles it), fixed instead of autotuned (to a few MiB on loopback): the
 # vehicle runs at most this far ahead of what the client has read, plus the client's own receive buffer.
-TCP_SNDBUF_BYTES = 1 << 20
+TCP_SNDBUF_BYTES = 1 << 16
 CLOSE_FLUSH_S = 1.0  # wall: at exit, how long a TCP client that takes nothing may delay the close
 
 
@@ -97,6 +99,7 @@ class ClockHold:
         self.log = log or (lambda line: print(line, flush=True))  # the autopilot's log (its stdout)
         self.backlog: set[Link] = set()  # the links the clock may have to wait for (their write adds them)
         self.serve: Callable[[Link], None] = lambda _link: None  # read a link's messages (set by the peers)
+        self.links: list[Link] = []  # every ground-station link (the peers' live list): served while the clock waits
         self.notices: list[tuple[int, str, str]] = []  # (severity, STATUSTEXT, log line), said by announce()
         self.waits = 0  # ticks that waited
         self.waited_s = 0.0  # wall seconds spent waiting
@@ -130,9 +133,9 @@ class ClockHold:
             link.heard_wall = self.wall_time()
 
     def _silent(self, link: Any, now: float) -> bool:
-        """A TCP client that has spoken, but not for the timeout."""
+        """A TCP client that has spoken, but not for ``SILENT_S`` (or the timeout, if shorter)."""
         heard = getattr(link, "heard_wall", 0.0)
-        return heard > 0.0 and now - heard >= self.timeout_s
+        return heard > 0.0 and now - heard >= min(SILENT_S, self.timeout_s)
 
     def _deadline(self, link: Any, now: float) -> float:
         """When the clock stops waiting for ``link`` unless it takes something first."""
@@ -140,6 +143,7 @@ class ClockHold:
 
     def _resume(self, link: Any) -> None:
         link.holding = True
+        self.backlog.add(link)  # what it has queued is waited for from now on (the next tick settles it)
         self._notice(Severity.NOTICE, link, "reading: clock held", "reads again: the clock waits for it again")
 
     def answered(self, msg: Any, link: Link | None) -> None:
@@ -209,14 +213,18 @@ class ClockHold:
         self.mark(link, link.marked)
 
     def _poll(self, links: list[Link], timeout_s: float) -> None:
-        """Until a link can take more (TCP) or has something to say (both), at most ``timeout_s``; what they said is
-        read and handled (an opted-in client's answers; a TCP client's HEARTBEATs say it is alive)."""
+        """Until a link waited for can take more (TCP) or any link has something to say, at most ``timeout_s``; what
+        they said is read and handled, so the vehicle answers while its clock waits (commands, an opted-in client's
+        answers, the HEARTBEATs that say a TCP client is alive)."""
         poller = select.poll()
+        for link in self.links:
+            if not link.closed and link not in links:
+                poller.register(link.fileno(), select.POLLIN)
         for link in links:
             tcp = isinstance(link, TcpClientLink)
             poller.register(link.fileno(), select.POLLIN | select.POLLOUT if tcp else select.POLLIN)
         ready = {fd for fd, ev in poller.poll(max(timeout_s, 0.0) * 1000.0) if ev & (select.POLLIN | select.POLLHUP)}
-        for link in links:
+        for link in list(self.links) + [lk for lk in links if lk not in self.links]:
             if link.fileno() in ready and not link.closed:
                 self.serve(link)
 
@@ -225,7 +233,7 @@ class ClockHold:
         self.backlog.discard(link)
         self.stalls += 1
         why = (
-            f"silent for {self.timeout_s:g} s and took nothing for {SILENT_GRACE_S:g} s"
+            f"silent for {min(SILENT_S, self.timeout_s):g} s and took nothing for {SILENT_GRACE_S:g} s"
             if self._silent(link, now)
             else f"took nothing for {self.timeout_s:g} s"
         )

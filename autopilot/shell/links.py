@@ -151,6 +151,7 @@ class TcpClientLink(Link):
 
     MAX_PENDING = 1 << 18
     HELD_MAX_PENDING = 1 << 24  # a guard only: the clock waits for a client that holds it long before this
+    STALLED_MAX_PENDING = 1 << 14  # one that stopped holding it: little kept, so it reads current frames sooner
 
     def __init__(self, sock: socket.socket, addr) -> None:
         sock.setblocking(False)
@@ -207,7 +208,13 @@ class TcpClientLink(Link):
             if self.flush() and self.hold is not None:
                 self.hold.progress(self)
             if self._pending:
-                cap = self.HELD_MAX_PENDING if self.holding else self.MAX_PENDING
+                cap = (
+                    self.MAX_PENDING
+                    if self.hold is None
+                    else self.HELD_MAX_PENDING
+                    if self.holding
+                    else self.STALLED_MAX_PENDING
+                )
                 if len(self._pending) + len(buf) > cap:
                     self.tx_dropped += 1
                 else:

@@ -39,7 +39,7 @@ class Peers:
         self.tcp_servers: list[TcpServer] = []
         self.hold = hold  # lockstep: the clock's hold (None: nobody holds it, as in realtime)
         if hold is not None:
-            hold.serve = self._readable
+            hold.serve, hold.links = self._readable, links
         signing.apply_outgoing(mav)
 
     def open(self, ep: Endpoint, sync: bool = False) -> None:

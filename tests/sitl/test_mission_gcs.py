@@ -130,7 +130,8 @@ def test_start_without_takeoff_is_refused_with_the_reason(shared_vehicle, capsys
     assert code == 1 and "MISSION_START refused" in run["error"] and "Missing Takeoff Cmd" in run["error"], run
     client = VehicleClient(url, timeout_s=20.0).connect()  # a fresh link: nothing stale queued on it
     try:
-        st = client.wait(lambda s: not s.armed, 5.0, "disarmed again")  # start disarms what it armed
+        # start disarms what it armed (and the fresh link's first landed report may come after its first HEARTBEAT)
+        st = client.wait(lambda s: not s.armed and s.landed != "UNDEFINED", 5.0, "disarmed again")
     finally:
         client.close()
     assert st.landed == "ON_GROUND"
