@@ -127,7 +127,7 @@ def test_get_message_interval_and_request_data_stream(c):
     mi = c.expect("MESSAGE_INTERVAL", n)
     assert mi.message_id == M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT and mi.interval_us == 100_000  # 10 Hz default
     c.conn.mav.request_data_stream_send(c.sysid, 1, M.MAV_DATA_STREAM_EXTRA2, 0, 0)  # stop VFR_HUD
-    c.pump(0.3)
+    assert c.catch_up()  # everything sent before the stop read (over TCP none of it is lost: it has to be read)
     assert c.recv(("VFR_HUD",), timeout_s=0.5) is None
     c.conn.mav.request_data_stream_send(c.sysid, 1, M.MAV_DATA_STREAM_EXTRA2, 4, 1)
     assert c.recv(("VFR_HUD",), timeout_s=2.0) is not None
