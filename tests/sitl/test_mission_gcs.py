@@ -84,6 +84,7 @@ def test_upload_download_start(shared_vehicle, capsys, tmp_path, flown, name):
 def test_set_current_moves_the_current_item(shared_vehicle, capsys):
     url = shared_vehicle.urls["tcp"]
     assert gcs(capsys, "mission", "upload", str(EXAMPLES / "six_items.plan"), "--url", url)[0] == 0
+    shared_vehicle.client.catch_up(wall_s=10.0)  # idle while the tools flew: read what queued up on its link first
     shared_vehicle.client.mission_set_current(3)  # MAV_CMD_DO_SET_MISSION_CURRENT, accepted on the ground
     code, st = gcs(capsys, "mission", "status", "--url", url)
     assert code == 0 and st["seq"] == 3 and st["total"] == 6, st
@@ -139,6 +140,7 @@ def test_start_without_takeoff_is_refused_with_the_reason(shared_vehicle, capsys
 
 def test_analyze_reports_each_item(shared_vehicle, capsys, flown):
     assert len(flown) == len(FLIGHTS), "the flights before this test did not all complete"
+    shared_vehicle.client.catch_up(wall_s=10.0)  # idle while the tools flew: read what queued up on its link first
     acc = shared_vehicle.client.param_get("WP_ALT_ACC")
     shared_vehicle.client.close()
     shared_vehicle.client = None
