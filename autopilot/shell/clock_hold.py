@@ -12,7 +12,8 @@ a link that holds the clock cannot take more (the backlog is not empty; an empty
   number of frames it has written to the link, that request included; the client answers it as MAVLink asks
   (``tc1`` its own time, ``ts1`` echoed), which it can only do once it has read every frame before it. The tick
   waits while more than ``WINDOW_FRAMES`` frames are unanswered, re-sending the request while it waits (a lost
-  request or answer). So the client's socket must hold ``WINDOW_FRAMES`` datagrams plus one tick's frames: Linux's
+  request or answer). Frames, not datagrams, are counted (a tick's telemetry is one datagram of many frames), so the
+  client's socket must hold ``WINDOW_FRAMES`` frames plus one tick's, in at most as many datagrams: Linux's
   default UDP receive buffer does. The link holds from the client's first answer.
 
 A link that takes nothing for ``timeout_s`` of wall time while the clock waits for it stops holding it. A TCP client
@@ -48,6 +49,21 @@ TCP_SNDBUF_BYTES = 1 << 16
 CLOSE_FLUSH_S = 1.0  # wall: at exit, how long a TCP client that takes nothing may delay the close
 
 
+def frames_in(buf: bytes) -> int:
+    """The MAVLink frames in ``buf`` (the outbox's batch of whole frames); anything else counts as one."""
+    n = i = 0
+    size = len(buf)
+    while i + 2 < size:
+        if buf[i] == 0xFD:  # MAVLink 2: 10 header bytes, the payload, 2 CRC bytes, a 13-byte signature if signed
+            i += 12 + buf[i + 1] + (13 if buf[i + 2] & 1 else 0)
+        elif buf[i] == 0xFE:  # MAVLink 1: 6 header bytes, the payload, 2 CRC bytes
+            i += 8 + buf[i + 1]
+        else:
+            break
+        n += 1
+    return max(n, 1)
+
+
 class SyncedUdpLink(UdpLink):
     """A UDP link whose client answers TIMESYNC requests and so holds the clock (see the module docstring)."""
 
@@ -61,9 +77,12 @@ class SyncedUdpLink(UdpLink):
         self.progress_wall = 0.0  # when it last answered further, or began to lag
 
     def write(self, buf: bytes) -> None:
+        before = self.tx_frames
         super().write(buf)
-        n = self.tx_frames
-        if n - self.acked == WINDOW_FRAMES + 1 and self.holding:
+        if self.tx_frames == before:
+            return  # nobody to send to
+        n = self.tx_frames = before + frames_in(buf)  # a tick's batch is one datagram of many frames
+        if self.holding and n - self.acked > WINDOW_FRAMES >= before - self.acked:
             self.hold.lagging(self)
         elif n - self.marked >= MARK_FRAMES:
             self.hold.backlog.add(self)

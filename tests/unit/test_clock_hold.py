@@ -11,8 +11,9 @@ from types import SimpleNamespace
 
 import pytest
 
-from autopilot.shell.clock_hold import MARK_FRAMES, WINDOW_FRAMES, ClockHold, SyncedUdpLink
+from autopilot.shell.clock_hold import MARK_FRAMES, WINDOW_FRAMES, ClockHold, SyncedUdpLink, frames_in
 from autopilot.shell.links import Endpoint, TcpClientLink
+from autopilot.wire.dialect import codec
 
 pytestmark = pytest.mark.unit
 
@@ -187,3 +188,26 @@ def test_an_opted_in_udp_client_that_stops_answering_holds_only_until_the_timeou
     assert texts[-1] == f"GCS {link.name} stalled: clock not held" and "took nothing for 2 s" in lines[-1]
     answer(hold, link, marks[-1])
     assert link.holding
+
+
+def test_an_opted_in_udp_client_counts_the_frames_of_a_batch_not_its_datagrams(udp_client):
+    """A tick's telemetry is one datagram of many frames: the window and the requests' counts are in frames, so the
+    client's socket never has to hold more than the window's frames."""
+    mav = codec(1)
+    plain = mav.heartbeat_encode(6, 8, 0, 0, 0).pack(mav)
+    batch = plain * 5 + mav.statustext_encode(6, b"long enough to differ").pack(mav) + plain
+    assert frames_in(batch) == 7 and frames_in(plain) == 1 and frames_in(FRAME) == 1
+    hold, _texts, _lines, marks = make_hold(step_s=0.5, timeout_s=2.0)
+    link = SyncedUdpLink(Endpoint("udpout", "127.0.0.1", udp_client.getsockname()[1]), hold)
+    hold.mark = lambda lk, n: (marks.append(n), lk.write(plain))
+    for _ in range(MARK_FRAMES // 7 + 1):
+        link.write(batch)
+    hold.wait()  # the request goes after the first MARK_FRAMES frames, with their count
+    n = (MARK_FRAMES // 7 + 1) * 7
+    assert marks == [n + 1] and link.tx_frames == n + 1
+    answer(hold, link, marks[-1])
+    for _ in range(WINDOW_FRAMES // 7):
+        link.write(batch)
+    assert link.holding and not link.behind
+    link.write(batch)  # beyond the window in frames, long before it in datagrams
+    assert link.behind and link in hold.backlog
