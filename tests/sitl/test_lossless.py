@@ -3,9 +3,12 @@
 read; a client that stops reading holds the clock only until its timeout, and the vehicle says so.
 
 The clients here are plain sockets and pymavlink's parser, so nothing of the project's client is assumed: the TCP one
-reads a few KiB at a time, slower than a full-speed vehicle writes; the UDP one keeps Linux's default receive buffer
-(208 KiB), answers the vehicle's TIMESYNC requests as MAVLink asks, and stops reading now and then for longer than
-that buffer lasts. ``VTOL_LOSSLESS_FLIGHT_S`` sets the flight's length (vehicle s; 600 for the issue's 10 minutes).
+has a small receive buffer, the UDP one Linux's default (208 KiB) and answers the vehicle's TIMESYNC requests as
+MAVLink asks. Every ``PAUSE_EVERY_S`` of the vehicle time they have read (the UDP one in the flight's first sixth,
+the TCP one after it, so each is seen holding the clock alone), a client stops reading until the vehicle's clock
+stands still (its buffers full, the vehicle waits for it), as a third client, a plain UDP ground station that does
+not hold the clock, hears it; so the hold is exercised however fast the machine is. ``VTOL_LOSSLESS_FLIGHT_S``
+sets the flight's length (vehicle s; 600 for the issue's 10 minutes).
 """
 
 from __future__ import annotations
@@ -26,10 +29,10 @@ pytestmark = pytest.mark.sitl
 
 FLIGHT_S = float(os.environ.get("VTOL_LOSSLESS_FLIGHT_S", "60"))
 SCRIPT = "arm@2,takeoff:10@3,alt:5@20,land@35"
-TCP_CHUNK_BYTES = 4096  # the slow TCP client reads this much at a time...
-TCP_READ_PAUSE_S = 0.05  # ...and then does something else for this long (load, not synchronisation)
-UDP_BURST = 1500  # the UDP client stops reading after this many datagrams...
-UDP_BUSY_S = 0.5  # ...for this long: at full speed the vehicle sends more than a default buffer holds meanwhile
+TCP_CHUNK_BYTES = 4096  # the slow TCP client's receive buffer and read size
+PAUSE_EVERY_S = 4.0  # vehicle: a slow client stops reading after this much of the vehicle's time...
+STILL_S = 0.5  # wall: ...until the vehicle's time has stood still this long (well within --gcs-sync-timeout)
+HELD_WALL_S = 120.0  # wall: a pause waits at most this long for the clock to stand still (a loaded machine)
 
 
 def key(buf) -> bytes:
@@ -51,18 +54,92 @@ def sent_to_ground_stations(tlog, sysid: int) -> list:
     return out
 
 
-class Received:
-    """What one client received: frame keys and the link's sequence numbers, in order."""
+def free_udp_socket() -> socket.socket:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))  # Linux's default receive buffer: the window must fit it
+    return s
+
+
+class VehicleClock:
+    """The vehicle's time (``time_boot_ms``) as a plain UDP ground station hears it: one that does not hold the clock,
+    so it tells when the clock stands still. ``url`` is the ``--gcs`` endpoint that feeds it."""
 
     def __init__(self) -> None:
+        self.sock = free_udp_socket()
+        self.url = f"udpout:127.0.0.1:{self.sock.getsockname()[1]}"
+        self.ms = -1
+        self.moved_wall = time.monotonic()
+        self.claimed_ms = -1  # the vehicle time of the last stand-still a caller had
+        self.changed = threading.Condition()
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        parser = mavlink.MAVLink(None)
+        self.sock.settimeout(0.1)
+        while not self.stop.is_set():
+            try:
+                data = self.sock.recv(65535)
+            except TimeoutError:
+                continue
+            for m in parser.parse_buffer(data) or []:
+                ms = getattr(m, "time_boot_ms", None)
+                if ms is not None and ms > self.ms:
+                    with self.changed:
+                        self.ms, self.moved_wall = ms, time.monotonic()
+                        self.changed.notify_all()
+
+    def wait_still(self) -> int | None:
+        """For at least ``STILL_S`` of wall time, until the vehicle's time has not moved for ``STILL_S``, at most
+        ``HELD_WALL_S``: the vehicle's time then, if this is a stand-still no caller has had (one that goes on from
+        an earlier call, or held for another client, is not this caller's), else None."""
+        start = time.monotonic()
+        end = start + HELD_WALL_S
+        with self.changed:
+            while True:
+                now = time.monotonic()
+                still_s = now - max(self.moved_wall, start)
+                if self.ms >= 0 and still_s >= STILL_S:
+                    new = self.ms > self.claimed_ms
+                    self.claimed_ms = self.ms
+                    return self.ms if new else None
+                if now >= end:
+                    return None
+                self.changed.wait(min(end - now, STILL_S - still_s))
+
+    def close(self) -> None:
+        self.stop.set()
+        self.thread.join(5.0)
+        self.sock.close()
+
+
+class Received:
+    """What one client received: frame keys and the link's sequence numbers, in order. Every ``PAUSE_EVERY_S`` of
+    the vehicle time it has read, from ``pause_from_s`` on, until ``pause_until_s``, it stops reading until ``clock``
+    stands still; ``ahead_s`` lists how far the vehicle had run ahead of it each time it stood still for it (a new
+    stand-still, before the flight's end at ``flight_s``, when it stands still for good)."""
+
+    def __init__(self, clock: VehicleClock, flight_s: float, pause_from_s: float, pause_until_s: float) -> None:
         self.keys: list[bytes] = []
         self.seqs: list[int] = []
         self.error: BaseException | None = None
+        self.clock = clock
+        self.pause_ms = 1000.0 * pause_from_s
+        self.until_ms = 1000.0 * pause_until_s
+        self.end_ms = 1000.0 * (flight_s - 0.5)
+        self.ahead_s: list[float] = []
 
     def add(self, msg) -> None:
         buf = msg.get_msgbuf()
         self.keys.append(key(buf))
         self.seqs.append(buf[4])
+        ms = getattr(msg, "time_boot_ms", None)
+        if ms is not None and self.pause_ms <= ms < self.until_ms:
+            still_ms = self.clock.wait_still()  # a busy ground station: the vehicle must wait for it
+            if still_ms is not None and still_ms < self.end_ms:
+                self.ahead_s.append((still_ms - ms) / 1000.0)
+            self.pause_ms = ms + PAUSE_EVERY_S * 1000.0
 
     def gaps(self) -> int:
         return sum(1 for a, b in zip(self.seqs, self.seqs[1:]) if (a + 1) & 0xFF != b)
@@ -91,17 +168,15 @@ def read_tcp(sock: socket.socket, got: Received) -> None:
         while data := sock.recv(TCP_CHUNK_BYTES):
             for m in parser.parse_buffer(data) or []:
                 got.add(m)
-            time.sleep(TCP_READ_PAUSE_S)  # a busy ground station (load, not synchronisation)
     except BaseException as exc:  # reported by the test
         got.error = exc
 
 
 def read_udp(sock: socket.socket, got: Received, stop: threading.Event) -> None:
-    """Until ``stop`` and an empty socket; answering the vehicle's TIMESYNC requests, stopping now and then."""
+    """Until ``stop`` and an empty socket; answering the vehicle's TIMESYNC requests."""
     parser = mavlink.MAVLink(None)
     me = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
     sock.settimeout(0.2)
-    n = 0
     try:
         while True:
             try:
@@ -111,27 +186,22 @@ def read_udp(sock: socket.socket, got: Received, stop: threading.Event) -> None:
                     return
                 continue
             for m in parser.parse_buffer(data) or []:
-                got.add(m)
                 if m.get_type() == "TIMESYNC" and m.tc1 == 0:
                     sock.sendto(me.timesync_encode(time.monotonic_ns(), m.ts1).pack(me), addr)
-            n += 1
-            if n % UDP_BURST == 0:
-                time.sleep(UDP_BUSY_S)  # a busy ground station (load, not synchronisation)
+                got.add(m)
     except BaseException as exc:
         got.error = exc
 
 
-def free_udp_socket() -> socket.socket:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))  # Linux's default receive buffer: the window must fit it
-    return s
-
-
 def test_tcp_and_opted_in_udp_clients_receive_every_message_in_order(tmp_path):
-    udp = free_udp_socket()
+    udp, clock = free_udp_socket(), VehicleClock()
     instance, lock = claim_instance()
     v = None
-    udp_got, tcp_got, stop = Received(), Received(), threading.Event()
+    # Each stops reading in its part of the flight alone, so what stands the clock still is that client: UDP early
+    # (its window fills in a vehicle second or two), TCP after (its buffers hold half a minute of telemetry).
+    split_s = FLIGHT_S / 6
+    udp_got, tcp_got = Received(clock, FLIGHT_S, PAUSE_EVERY_S, split_s), Received(clock, FLIGHT_S, split_s, FLIGHT_S)
+    stop = threading.Event()
     udp_reader = threading.Thread(target=read_udp, args=(udp, udp_got, stop), daemon=True)
     udp_reader.start()
     try:
@@ -142,12 +212,12 @@ def test_tcp_and_opted_in_udp_clients_receive_every_message_in_order(tmp_path):
             instance, lock, tmp_path, connect=False,
             sim_args=["--duration", f"{FLIGHT_S:g}"],
             autopilot_args=["--script", SCRIPT, "--no-default-gcs", "--gcs", f"tcpin:127.0.0.1:{tcp_port}",
-                            "--gcs-sync", f"udpout:127.0.0.1:{udp.getsockname()[1]}"],
+                            "--gcs", clock.url, "--gcs-sync", f"udpout:127.0.0.1:{udp.getsockname()[1]}"],
         )  # fmt: skip
         tcp = connect_tcp(tcp_port)
         tcp_reader = threading.Thread(target=read_tcp, args=(tcp, tcp_got), daemon=True)
         tcp_reader.start()
-        v.proc.procs["sim"].wait(60.0 + FLIGHT_S)  # the sim ends the flight at FLIGHT_S of sim time
+        v.proc.procs["sim"].wait(60.0 + 2.0 * FLIGHT_S)  # the sim ends the flight at FLIGHT_S of sim time
         v.stop_autopilot(kill=False)  # it gives the TCP client what it still has queued, then closes
         tcp_reader.join(30.0)
         stop.set()
@@ -157,6 +227,7 @@ def test_tcp_and_opted_in_udp_clients_receive_every_message_in_order(tmp_path):
         sent = sent_to_ground_stations(v.tlogs()[-1], v.sysid)
     finally:
         udp.close()
+        clock.close()
         if v is not None:
             v.close()
     assert tcp_got.error is None and udp_got.error is None, (tcp_got.error, udp_got.error)
@@ -171,12 +242,19 @@ def test_tcp_and_opted_in_udp_clients_receive_every_message_in_order(tmp_path):
         tail = aligned(expected, got.keys)
         assert got.keys == tail, (name, len(got.keys), len(tail), first_difference(got.keys, tail))
         assert got.gaps() == 0, name
-        print(f"{name}: {len(got.keys)} messages received of {len(tail)} sent since its first, none lost")
+        # It stopped reading until the clock stood still, more than once: the vehicle waited for it.
+        assert len(got.ahead_s) >= 2, (name, got.ahead_s)
+        print(
+            f"{name}: {len(got.keys)} messages received of {len(tail)} sent since its first, none lost; "
+            f"held {len(got.ahead_s)} times, the vehicle ahead of it by {max(got.ahead_s):.1f} s at most"
+        )
     # Nothing dropped, the clock did wait for them, and nobody stalled.
     assert re.search(r"link tcp:\S+ \d+ frames written, 0 dropped", log), log[-2000:]
     assert not re.search(r"[1-9]\d* dropped", log), log[-2000:]
     held = re.search(r"clock held for ground stations: (\d+) ticks, ([\d.]+) s of wall time, (\d+) stalls", log)
-    assert held and int(held[1]) > 0 and int(held[3]) == 0, log[-2000:]
+    # Every stand-still a client saw was a tick the vehicle held, as long as that client's pause at least.
+    stills = len(tcp_got.ahead_s) + len(udp_got.ahead_s)
+    assert held and int(held[1]) >= stills and float(held[2]) >= STILL_S * stills and int(held[3]) == 0, log[-2000:]
     print(held[0])
 
 
@@ -272,16 +350,23 @@ def fly_scripted(tmp_path, name: str, autopilot_args: list[str], flight_s: float
 def test_a_slow_client_changes_wall_time_only(tmp_path):
     """The same seeded flight with nobody listening and with an opted-in client that keeps the clock waiting: the
     sim's truth is the same to the last bit."""
-    alone, _log = fly_scripted(tmp_path, "alone", [], 30.0)
-    udp, got, stop = free_udp_socket(), Received(), threading.Event()
+    flight_s = 30.0
+    alone, _log = fly_scripted(tmp_path, "alone", [], flight_s)
+    udp, clock, stop = free_udp_socket(), VehicleClock(), threading.Event()
+    got = Received(clock, flight_s, PAUSE_EVERY_S, flight_s)
     reader = threading.Thread(target=read_udp, args=(udp, got, stop), daemon=True)
     reader.start()
     try:
-        waited, log = fly_scripted(tmp_path, "waited", ["--gcs-sync", f"udpout:127.0.0.1:{udp.getsockname()[1]}"], 30.0)
+        sync = f"udpout:127.0.0.1:{udp.getsockname()[1]}"
+        waited, log = fly_scripted(tmp_path, "waited", ["--gcs", clock.url, "--gcs-sync", sync], flight_s)
     finally:
         stop.set()
         reader.join(10.0)
         udp.close()
-    held = re.search(r"clock held for ground stations: (\d+) ticks", log)
-    assert held and int(held[1]) > 0, log[-2000:]  # the client did keep the clock waiting
+        clock.close()
+    held = re.search(r"clock held for ground stations: (\d+) ticks, ([\d.]+) s of wall time, (\d+) stalls", log)
+    # The client did keep the clock waiting, each time it saw it stand still.
+    stills = len(got.ahead_s)
+    assert held and stills >= 2 and int(held[1]) >= stills and float(held[2]) >= STILL_S * stills, (stills, log[-2000:])
+    assert int(held[3]) == 0, held[0]
     assert len(alone) > 1000 and waited == alone
