@@ -13,6 +13,7 @@ from pymavlink.dialects.v20 import ardupilotmega as M
 
 from autopilot.core.params import SPECS
 from gcs_scripts.client import VehicleClient
+from gcs_scripts.errors import CommandError
 from sim_bridge.sitl.launcher import Instance
 from sim_bridge.sitl.pytest_plugin import claim_instance
 from sim_bridge.tools.fault_proxy import FaultProxy, Faults
@@ -36,12 +37,20 @@ def test_gcs_link_with_loss_duplicates_and_reordering(sitl_factory):
     try:
         # Paced at 3x: a lost ACK is retried after 1 s of wall time, and DISARM_DELAY (10 s of vehicle time)
         # must not run out between an arm and a takeoff that needed retries.
-        sitl_factory(speed=3.0, autopilot_args=["--gcs", f"udpout:127.0.0.1:{proxy.listen_addr[1]}"])
+        # The fixture's own client is not connected: an idle TCP client would hold the clock (lossless lockstep)
+        # while this one, on the lossy link, waits for its ACKs on the wall clock.
+        sitl_factory(speed=3.0, autopilot_args=["--gcs", f"udpout:127.0.0.1:{proxy.listen_addr[1]}"], connect=False)
         c = VehicleClient(f"udpin:127.0.0.1:{client_port}", timeout_s=20.0).connect()
         try:
             c.wait_ready()
             c.arm()
-            c.takeoff(5.0)
+            try:
+                c.takeoff(5.0)
+            except CommandError as exc:
+                # The first ACK lost or overtaken: a retry or a duplicate found it climbing ("already flying", a text
+                # the link may lose too): denied, and the climb below is the proof that the first try took.
+                if exc.result != M.MAV_RESULT_DENIED:
+                    raise
             c.wait_altitude(5.0, 0.3, 2.0, vehicle_s=40.0)
             c.land()
             c.wait_landed(vehicle_s=60.0)
