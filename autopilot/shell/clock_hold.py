@@ -71,17 +71,19 @@ class SyncedUdpLink(UdpLink):
         super().__init__(endpoint)
         self.hold: ClockHold = hold
         self.holding = False  # from the client's first answer
+        self.frames = 0  # frames written to the link: what the requests count
         self.marked = 0  # the count the last request carried
         self.acked = 0  # the count the client's latest answer echoed: it has read that many frames
         self.marker_wall = 0.0
         self.progress_wall = 0.0  # when it last answered further, or began to lag
 
     def write(self, buf: bytes) -> None:
-        before = self.tx_frames
+        writes = self.tx_writes
         super().write(buf)
-        if self.tx_frames == before:
+        if self.tx_writes == writes:
             return  # nobody to send to
-        n = self.tx_frames = before + frames_in(buf)  # a tick's batch is one datagram of many frames
+        before = self.frames
+        n = self.frames = before + frames_in(buf)  # a tick's batch is one datagram of many frames
         if self.holding and n - self.acked > WINDOW_FRAMES >= before - self.acked:
             self.hold.lagging(self)
         elif n - self.marked >= MARK_FRAMES:
@@ -89,11 +91,11 @@ class SyncedUdpLink(UdpLink):
 
     @property
     def behind(self) -> bool:
-        return self.holding and self.tx_frames - self.acked > WINDOW_FRAMES
+        return self.holding and self.frames - self.acked > WINDOW_FRAMES
 
     def answered(self, ts1: int) -> bool:
         """The client's answer to our request ``ts1``: True if it read further than it had said."""
-        if not (self.acked < ts1 <= self.tx_frames):
+        if not (self.acked < ts1 <= self.frames):
             return False
         self.acked = ts1
         return True
@@ -216,7 +218,7 @@ class ClockHold:
                     self.backlog.discard(link)
             elif isinstance(link, SyncedUdpLink):  # requests go out whether or not it holds (its first answer)
                 resend = link.behind and now - link.marker_wall >= MARK_RESEND_S
-                if resend or link.tx_frames - link.marked >= MARK_FRAMES:
+                if resend or link.frames - link.marked >= MARK_FRAMES:
                     self._mark(link, now)
                 if link.behind:
                     out.append(link)
@@ -227,7 +229,7 @@ class ClockHold:
     def _mark(self, link: SyncedUdpLink, now: float) -> None:
         if not link.can_send:
             return
-        link.marked = link.tx_frames + 1  # the request counts itself
+        link.marked = link.frames + 1  # the request counts itself
         link.marker_wall = now
         self.mark(link, link.marked)
 

@@ -61,8 +61,8 @@ class Link:
         self.rx_msgs = 0
         self.tx_msgs = 0
         self.tx_errors = 0
-        self.tx_frames = 0  # frames written to this link (sent, queued or dropped)
-        self.tx_dropped = 0  # frames a full queue dropped
+        self.tx_writes = 0  # writes to this link, each a frame or a tick's batch of them (sent, queued or dropped)
+        self.tx_dropped = 0  # writes a full queue dropped (whole: the stream stays aligned on frames)
         self.seq = 0  # this link's MAVLink sequence number (MAVLink counts per channel): the outbox numbers
         self.closed = False
         self._fd = sock.fileno()  # kept after close, so a selector can still unregister the link
@@ -133,7 +133,7 @@ class UdpLink(Link):
     def write(self, buf: bytes) -> None:
         if self.peer is None:
             return
-        self.tx_frames += 1
+        self.tx_writes += 1
         try:
             self.sock.sendto(buf, self.peer)
             self.tx_msgs += 1
@@ -203,7 +203,7 @@ class TcpClientLink(Link):
     def write(self, buf: bytes) -> None:
         if self.closed:
             return
-        self.tx_frames += 1
+        self.tx_writes += 1
         if self._pending:
             if self.flush() and self.hold is not None:
                 self.hold.progress(self)

@@ -116,7 +116,7 @@ class Peers:
         if self.hold is not None:
             self.hold.close(self.links)  # what the TCP clients still have queued
         for link in self.links:
-            print(f"vtol-autopilot: link {link.name}: {link.tx_frames} frames written, {link.tx_dropped} dropped")
+            print(f"vtol-autopilot: link {link.name}: {link.tx_writes} writes, {link.tx_dropped} dropped")
             link.close()
         for srv in self.tcp_servers:
             srv.close()

@@ -249,7 +249,7 @@ def test_tcp_and_opted_in_udp_clients_receive_every_message_in_order(tmp_path):
             f"held {len(got.ahead_s)} times, the vehicle ahead of it by {max(got.ahead_s):.1f} s at most"
         )
     # Nothing dropped, the clock did wait for them, and nobody stalled.
-    assert re.search(r"link tcp:\S+ \d+ frames written, 0 dropped", log), log[-2000:]
+    assert re.search(r"link tcp:\S+ \d+ writes, 0 dropped", log), log[-2000:]
     assert not re.search(r"[1-9]\d* dropped", log), log[-2000:]
     held = re.search(r"clock held for ground stations: (\d+) ticks, ([\d.]+) s of wall time, (\d+) stalls", log)
     # Every stand-still a client saw was a tick the vehicle held, as long as that client's pause at least.

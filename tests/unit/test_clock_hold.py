@@ -160,7 +160,7 @@ def test_an_opted_in_udp_client_holds_from_its_first_answer_within_the_window(ud
     assert marks == [MARK_FRAMES + 1] and hold.stalls == 0 and not link.holding
     answer(hold, link, marks[-1])
     assert link.holding
-    answer(hold, link, link.tx_frames + 1)  # more than it was given: not an answer to us
+    answer(hold, link, link.frames + 1)  # more than it was given: not an answer to us
     assert link.acked == MARK_FRAMES + 1
     # Within the window the clock does not wait; beyond it, it waits for answers (served here as the peers would).
     for _ in range(WINDOW_FRAMES):
@@ -168,7 +168,7 @@ def test_an_opted_in_udp_client_holds_from_its_first_answer_within_the_window(ud
     hold.serve = lambda lk: answer(hold, lk, lk.marked)
     udp_client.sendto(b"answer", link.sock.getsockname())  # the link is readable: the peers would read the answer
     hold.wait()
-    assert hold.stalls == 0 and link.tx_frames - link.acked <= WINDOW_FRAMES
+    assert hold.stalls == 0 and link.frames - link.acked <= WINDOW_FRAMES
 
 
 def test_an_opted_in_udp_client_that_stops_answering_holds_only_until_the_timeout(udp_client):
@@ -204,7 +204,7 @@ def test_an_opted_in_udp_client_counts_the_frames_of_a_batch_not_its_datagrams(u
         link.write(batch)
     hold.wait()  # the request goes after the first MARK_FRAMES frames, with their count
     n = (MARK_FRAMES // 7 + 1) * 7
-    assert marks == [n + 1] and link.tx_frames == n + 1
+    assert marks == [n + 1] and link.frames == n + 1
     answer(hold, link, marks[-1])
     for _ in range(WINDOW_FRAMES // 7):
         link.write(batch)
