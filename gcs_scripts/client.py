@@ -29,6 +29,8 @@ from .state import IN_AIR_STATES, LANDED, MODE_NAMES, MODES, VehicleState  # noq
 
 CONNECT_RETRY_S = 0.1  # pacing of a TCP connect's retries while the server is not accepting, not a synchronisation
 CONNECT_MARGIN_S = 0.25  # with a deadline, connecting gives up this much before it: the caller closes and reports
+CATCH_UP_MAX_S = 30.0  # wall: how long catch_up may read what queued up on a link, while messages keep coming
+CATCH_UP_QUIET_S = 0.5  # wall: ...and how long after the last of them it goes on waiting for its answer
 LANDED_WAIT_S = 3.0  # how long landed_state waits for a first EXTENDED_SYS_STATE (vehicle and wall time)
 
 
@@ -59,6 +61,7 @@ class VehicleClient(ParamProtocol, MissionProtocol):
         self.params: dict[str, float] = {}
         self.latest: dict[str, object] = {}  # the last message of each type
         self.counts: dict[str, int] = {}  # how many of each type have arrived
+        self.rx_msgs = 0  # messages read (any type, any sender)
         # Optional: called while receiving; a non-empty string ends the current wait or command with a VehicleError
         # (e.g. "the vehicle process exited"), so a caller that knows the vehicle is gone need not sit out a timeout.
         # While connecting it ends the connect with NoVehicle.
@@ -134,6 +137,7 @@ class VehicleClient(ParamProtocol, MissionProtocol):
             self.conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
 
     def _update(self, msg) -> None:
+        self.rx_msgs += 1
         t = msg.get_type()
         if t == "TIMESYNC" and msg.tc1 == 0 and msg.get_srcSystem() == self.sysid:
             # A request from the vehicle: answered as MAVLink asks (tc1 our time, ts1 echoed). A lockstep vehicle that
@@ -203,18 +207,21 @@ class VehicleClient(ParamProtocol, MissionProtocol):
             if now >= end and (msg is None or wall_s > 0 or now >= end + 0.25):
                 return  # (a fast vehicle may never leave the socket empty: bounded all the same)
 
-    def catch_up(self, wall_s: float = 2.0) -> bool:
+    def catch_up(self, wall_s: float = 2.0, max_wall_s: float = CATCH_UP_MAX_S) -> bool:
         """Read everything the vehicle sent before now, so what follows is current. A link nobody read for a
         while holds stale messages (a lockstep vehicle fills a socket buffer in a few vehicle seconds, and then
         the newest are the ones dropped); a wait that started on them would judge old states and time its limit
         from an old clock. The marker is a TIMESYNC request: the vehicle answers it after all it had queued.
         Re-sent every 0.2 s (a full buffer drops the answer). False if no answer came within ``wall_s``; a
-        vehicle that has never answered one is taken not to support TIMESYNC and is not asked again."""
+        vehicle that has never answered one is taken not to support TIMESYNC and is not asked again. One that has
+        answered before is given more time while messages keep coming, up to ``max_wall_s``: what queued up on a
+        link while its client was busy is read through to the answer (a loaded machine reads it slowly)."""
         if self._timesync is False:
             self.pump()
             return False
         token = self._sync_token = self._sync_token + 1
-        end = time.monotonic() + wall_s
+        start = time.monotonic()
+        end, cap = start + wall_s, start + max(wall_s, max_wall_s)
         resend = 0.0
         while True:
             now = time.monotonic()
@@ -225,10 +232,13 @@ class VehicleClient(ParamProtocol, MissionProtocol):
             if now >= resend:
                 self.conn.mav.timesync_send(0, token)
                 resend = now + 0.2
+            n_read = self.rx_msgs
             msg = self.recv(("TIMESYNC",), timeout_s=min(0.2, end - now))
             if msg is not None and msg.tc1 != 0 and msg.ts1 == token:
                 self._timesync = True
                 return True
+            if self._timesync and self.rx_msgs > n_read:
+                end = min(cap, max(end, time.monotonic() + CATCH_UP_QUIET_S))
 
     def expect(self, msg_type: str, since: int, wall_s: float = 2.0):
         """The newest ``msg_type`` once more than ``since`` of them have arrived (``since`` from :attr:`counts`)."""
@@ -254,7 +264,8 @@ class VehicleClient(ParamProtocol, MissionProtocol):
         just did (``caught_up``)."""
         wall_end = time.monotonic() + self._wall_s(wall_s, self.timeout_s + vehicle_s)
         if not caught_up:
-            self.catch_up(wall_s=min(2.0, max(wall_end - time.monotonic(), 0.0)))  # judge current states only
+            left_s = max(wall_end - time.monotonic(), 0.0)
+            self.catch_up(wall_s=min(2.0, left_s), max_wall_s=left_s)  # judge current states only
         start_t = None
         held_since = None
         while time.monotonic() < wall_end:

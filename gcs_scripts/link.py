@@ -11,7 +11,7 @@ import time
 from pymavlink import mavutil
 
 UDP_RCVBUF_BYTES = 4 << 20  # a UDP link's receive buffer (see open_link)
-TCP_RCVBUF_BYTES = 1 << 16  # a TCP link's receive buffer, fixed (see open_link)
+TCP_RCVBUF_BYTES = 1 << 18  # a TCP link's receive buffer, fixed (see open_link)
 
 
 class Deadline:
@@ -81,9 +81,10 @@ def open_link(url: str, source_system: int, source_component: int, connect_s: fl
         conn.handle_eof = _closed
     sock = getattr(conn, "port", None)
     if isinstance(sock, socket.socket) and sock.type == socket.SOCK_STREAM:
-        # A lockstep vehicle waits for a TCP client that cannot take more: a small buffer keeps what is queued for a
-        # client that was busy short, so its next command's answer is not behind seconds of telemetry (Linux would
-        # grow it to megabytes while the client reads fast).
+        # A lockstep vehicle waits for a TCP client that cannot take more: a fixed buffer bounds what is queued for a
+        # client that was busy, so its next command's answer is not behind minutes of telemetry (Linux would grow it
+        # to megabytes while the client reads fast). Well above loopback's MSS (64 KiB): a window that shrinks
+        # below it waits for TCP's persist timer instead of the reader.
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, TCP_RCVBUF_BYTES)
     if isinstance(sock, socket.socket) and sock.type == socket.SOCK_DGRAM:
         # A lockstep vehicle at full speed sends thousands of messages a wall second; the default receive buffer

@@ -44,8 +44,10 @@ SILENT_S = 2.0  # wall: a TCP client that spoke and has said nothing for this lo
 SILENT_GRACE_S = 0.5  # wall: how long a TCP client silent for the timeout holds the clock without taking anything
 MARK_RESEND_S = 0.05  # wall: while the clock waits, the request again this often (a lost request or answer)
 # A TCP client's socket send buffer (Linux doubles it), fixed instead of autotuned (to a few MiB on loopback): the
-# vehicle runs at most this far ahead of what the client has read, plus the client's own receive buffer.
-TCP_SNDBUF_BYTES = 1 << 16
+# vehicle runs at most this far ahead of what the client has read, plus the client's own receive buffer. Small,
+# because it fills with payload (a tick's telemetry is one write) and a client that was busy reads all of it before
+# the answer to its next request.
+TCP_SNDBUF_BYTES = 1 << 13
 CLOSE_FLUSH_S = 1.0  # wall: at exit, how long a TCP client that takes nothing may delay the close
 
 

@@ -198,7 +198,7 @@ def test_tcp_and_opted_in_udp_clients_receive_every_message_in_order(tmp_path):
     instance, lock = claim_instance()
     v = None
     # Each stops reading in its part of the flight alone, so what stands the clock still is that client: UDP early
-    # (its window fills in a vehicle second or two), TCP after (its buffers hold half a minute of telemetry).
+    # (its window fills in a vehicle second or two), TCP after (its buffers hold a few seconds of telemetry).
     split_s = FLIGHT_S / 6
     udp_got, tcp_got = Received(clock, FLIGHT_S, PAUSE_EVERY_S, split_s), Received(clock, FLIGHT_S, split_s, FLIGHT_S)
     stop = threading.Event()

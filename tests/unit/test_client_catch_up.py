@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import socket
 import threading
+import time
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -29,7 +30,9 @@ class FakeVehicle:
         self.mav = mavlink.MAVLink(None, srcSystem=7, srcComponent=mavlink.MAV_COMP_ID_AUTOPILOT1)
         self.t_ms = 40_000
         self.answers = 0
+        self.slow_s = 0.0  # wall: a stream of current telemetry this long before each answer (a backlog read slowly)
         self.running = True
+        self.paced = threading.Event()  # never set: its wait paces the slow stream
         self.thread = threading.Thread(target=self._serve, daemon=True)
 
     def send(self, msg) -> None:
@@ -56,6 +59,10 @@ class FakeVehicle:
                 continue
             for msg in parser.parse_buffer(data) or []:
                 if msg.get_type() == "TIMESYNC" and msg.tc1 == 0:
+                    end = time.monotonic() + self.slow_s
+                    while time.monotonic() < end and self.running:
+                        self.current(0.1)
+                        self.paced.wait(0.01)  # the fake's send rate, not a synchronisation
                     self.current(2.0)
                     self.send(self.mav.timesync_encode(self.t_ms * 1_000_000, msg.ts1))
                     self.answers += 1
@@ -128,6 +135,25 @@ def test_one_unanswered_request_does_not_give_up_on_a_vehicle_that_answered_befo
     vehicle.thread.join(timeout=2.0)
     assert not client.catch_up(wall_s=0.3)  # e.g. the vehicle restarting
     assert client._timesync is True
+
+
+def test_a_vehicle_that_answered_before_is_read_through_to_a_late_answer(pair):
+    """What queued up on a busy client's link can take longer to read than ``wall_s``: while messages keep coming,
+    a vehicle known to answer gets until ``max_wall_s``."""
+    client, vehicle = pair
+    assert client.catch_up(wall_s=5.0)
+    vehicle.slow_s = 1.5
+    assert not client.catch_up(wall_s=0.3, max_wall_s=0.6)  # the cap holds
+    assert client._timesync is True
+    assert client.catch_up(wall_s=0.3, max_wall_s=20.0)  # read through to the answer
+    assert vehicle.answers >= 2
+
+
+def test_a_vehicle_not_known_to_answer_gets_wall_s_only(pair):
+    client, vehicle = pair
+    vehicle.slow_s = 1.5
+    assert not client.catch_up(wall_s=0.3, max_wall_s=20.0)
+    assert client._timesync is False
 
 
 def test_a_stale_ready_does_not_pass_the_prearm_wait(pair):
