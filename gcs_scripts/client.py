@@ -30,6 +30,7 @@ from .state import IN_AIR_STATES, LANDED, MODE_NAMES, MODES, VehicleState  # noq
 CONNECT_RETRY_S = 0.1  # pacing of a TCP connect's retries while the server is not accepting, not a synchronisation
 CONNECT_MARGIN_S = 0.25  # with a deadline, connecting gives up this much before it: the caller closes and reports
 CATCH_UP_MAX_S = 30.0  # wall: how long catch_up may read what queued up on a link, while messages keep coming
+CATCH_UP_PROBE_S = 10.0  # wall: the same for a vehicle not yet known to answer TIMESYNC (at most once: then it is)
 CATCH_UP_QUIET_S = 0.5  # wall: ...and how long after the last of them it goes on waiting for its answer
 LANDED_WAIT_S = 3.0  # how long landed_state waits for a first EXTENDED_SYS_STATE (vehicle and wall time)
 
@@ -213,15 +214,17 @@ class VehicleClient(ParamProtocol, MissionProtocol):
         the newest are the ones dropped); a wait that started on them would judge old states and time its limit
         from an old clock. The marker is a TIMESYNC request: the vehicle answers it after all it had queued.
         Re-sent every 0.2 s (a full buffer drops the answer). False if no answer came within ``wall_s``; a
-        vehicle that has never answered one is taken not to support TIMESYNC and is not asked again. One that has
-        answered before is given more time while messages keep coming, up to ``max_wall_s``: what queued up on a
-        link while its client was busy is read through to the answer (a loaded machine reads it slowly)."""
+        vehicle that has never answered one is taken not to support TIMESYNC and is not asked again. While messages
+        keep coming it is given more time, up to ``max_wall_s`` (``CATCH_UP_PROBE_S`` for one not yet known to
+        answer): what queued up on a link while its client was busy is read through to the answer (a loaded machine
+        reads it slowly)."""
         if self._timesync is False:
             self.pump()
             return False
         token = self._sync_token = self._sync_token + 1
         start = time.monotonic()
-        end, cap = start + wall_s, start + max(wall_s, max_wall_s)
+        end = start + wall_s
+        cap = start + max(wall_s, max_wall_s if self._timesync else min(max_wall_s, CATCH_UP_PROBE_S))
         resend = 0.0
         while True:
             now = time.monotonic()
@@ -237,7 +240,7 @@ class VehicleClient(ParamProtocol, MissionProtocol):
             if msg is not None and msg.tc1 != 0 and msg.ts1 == token:
                 self._timesync = True
                 return True
-            if self._timesync and self.rx_msgs > n_read:
+            if self.rx_msgs > n_read:
                 end = min(cap, max(end, time.monotonic() + CATCH_UP_QUIET_S))
 
     def expect(self, msg_type: str, since: int, wall_s: float = 2.0):

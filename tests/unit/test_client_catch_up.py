@@ -149,11 +149,18 @@ def test_a_vehicle_that_answered_before_is_read_through_to_a_late_answer(pair):
     assert vehicle.answers >= 2
 
 
-def test_a_vehicle_not_known_to_answer_gets_wall_s_only(pair):
+def test_a_vehicle_not_known_to_answer_is_read_through_within_the_probe(pair, monkeypatch):
     client, vehicle = pair
     vehicle.slow_s = 1.5
-    assert not client.catch_up(wall_s=0.3, max_wall_s=20.0)
+    monkeypatch.setattr("gcs_scripts.client.CATCH_UP_PROBE_S", 0.6)
+    assert not client.catch_up(wall_s=0.3, max_wall_s=20.0)  # past the probe's cap: taken not to answer
     assert client._timesync is False
+
+
+def test_a_first_answer_behind_a_backlog_is_found(pair):
+    client, vehicle = pair
+    vehicle.slow_s = 1.5
+    assert client.catch_up(wall_s=0.3, max_wall_s=20.0) and client._timesync is True
 
 
 def test_a_stale_ready_does_not_pass_the_prearm_wait(pair):
