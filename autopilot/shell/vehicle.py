@@ -22,6 +22,7 @@ from typing import Any
 from autopilot.core.flight import FlightCore, Severity
 from autopilot.core.params import ParamSet
 from autopilot.wire.dialect import MAV, codec
+from autopilot.wire.heap import freeze_startup
 from autopilot.wire.param_file import PARAM_FILE_NAME
 from autopilot.wire.signing import Signing
 
@@ -173,6 +174,7 @@ class Vehicle:
         signal.signal(signal.SIGINT, self.stop)
         cfg, clock = self.cfg, self.clock
         end = None if cfg.run_for_s is None else clock.monotonic() + cfg.run_for_s
+        freeze_startup()
         try:
             if cfg.realtime:
                 run_realtime(

@@ -19,6 +19,7 @@ IFLAG_SIGNED = 0x01  # incompat_flags bit 0: a 13-byte signature follows the CRC
 HEADER_LEN = 10  # STX to the end of the 24-bit message id
 _HEADER = struct.Struct("<BBBBBBBHB")  # STX, len, incompat, compat, seq, sysid, compid, msgid (24 bit)
 _CRC = struct.Struct("<H")
+_SPLIT_HEAD = struct.Struct("<BBB4xBH")  # STX, len, incompat, msgid's low byte and high 16 bits
 _SIGN_HEAD = struct.Struct("<BQ")  # link id, timestamp (48 bit: the first 7 bytes are sent)
 
 # CRC-16/MCRF4XX (X.25 as MAVLink uses it), initial 0xFFFF: crc16_mcrf4xx(data) or crc16_mcrf4xx(data, crc)
@@ -51,25 +52,27 @@ def split_v2(data: bytes, known: dict[int, tuple[int, int, struct.Struct]]) -> l
     ids, else None (the caller falls back to pymavlink). ``known`` is {msgid: (crc_extra, full payload length,
     struct)}: the payload, zero-filled to the struct's size, gives ``fields`` (the struct may cover only its
     head)."""
+    # Every sim-link frame passes here: the header is read in one unpack, the CRC from the frame's own two bytes.
     out = []
     off, n = 0, len(data)
     while off < n:
-        if n - off < HEADER_LEN + 2 or data[off] != STX_V2 or data[off + 2] != 0:
+        if n - off < HEADER_LEN + 2:
             return None
-        plen = data[off + 1]
-        end = off + HEADER_LEN + plen + 2
-        msgid = data[off + 7] | (data[off + 8] << 8) | (data[off + 9] << 16)
+        stx, plen, incompat, id_lo, id_hi = _SPLIT_HEAD.unpack_from(data, off)
+        msgid = id_lo | id_hi << 8
         spec = known.get(msgid)
-        if end > n or spec is None or plen > spec[1]:
+        crc_at = off + HEADER_LEN + plen
+        if stx != STX_V2 or incompat or spec is None or crc_at + 2 > n or plen > spec[1]:
             return None
-        if _mcrf4xx(data[off + 1 : end - 2] + _BYTE[spec[0]], 0xFFFF) != (data[end - 2] | (data[end - 1] << 8)):
+        if _mcrf4xx(data[off + 1 : crc_at] + _BYTE[spec[0]], 0xFFFF) != _CRC.unpack_from(data, crc_at)[0]:
             return None
-        payload = data[off + HEADER_LEN : end - 2]
         unpacker = spec[2]
         if plen < unpacker.size:
-            payload += bytes(unpacker.size - plen)
-        out.append((msgid, unpacker.unpack_from(payload), off, end))
-        off = end
+            fields = unpacker.unpack_from(data[off + HEADER_LEN : crc_at] + bytes(unpacker.size - plen))
+        else:
+            fields = unpacker.unpack_from(data, off + HEADER_LEN)
+        out.append((msgid, fields, off, crc_at + 2))
+        off = crc_at + 2
     return out
 
 

@@ -16,6 +16,7 @@ import sys
 import time
 
 from autopilot.core.errors import ConfigError
+from autopilot.wire.heap import freeze_startup
 from sim_bridge.plant.battery import BatteryConfig as Bat
 from sim_bridge.plant.gps import GpsConfig as Gps
 from sim_bridge.plant.imu import ImuConfig
@@ -207,6 +208,7 @@ def main(argv: list[str] | None = None) -> int:
         flush=True,
     )
     wall0 = time.monotonic()
+    freeze_startup()
     try:
         sim.run_realtime() if config.realtime else sim.run_lockstep()
     finally:
