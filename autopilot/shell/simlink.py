@@ -30,7 +30,6 @@ from autopilot.wire.simlink import (
     BAT_CONSUMED,
     BAT_CURRENT,
     BATTERY_STATUS,
-    DISTANCE_SENSOR,
     GPS_ALT,
     GPS_EPH,
     GPS_EPV,
@@ -44,6 +43,7 @@ from autopilot.wire.simlink import (
     IMU_FIELDS,
     IMU_T,
     MAX_CELLS,
+    SCALED_PRESSURE,
     SENSOR_MSGS,
     SIM_STATE,
     SS_ALT,
@@ -183,24 +183,24 @@ class SimLink:
             if parts is None:
                 self._read_slow(data, frames)
                 continue
-            for msgid, v, start, end in parts:
+            for msgid, v, start, end in parts:  # the messages of every tick first, then the sensors' at their rates
                 if msgid == SIM_STATE:
                     self._truth = (v[SS_ALT], -v[SS_VD], RawMessage(data[start:end], "SIM_STATE", self.decoder))
+                elif msgid == SCALED_PRESSURE:
+                    t_ms, press, _diff, temp, _tdiff = v
+                    msg = RawMessage(data[start:end], "SCALED_PRESSURE", self.decoder)
+                    self._add_frame(frames, t_ms, press, temp, msg)
+                elif msgid == HIL_SENSOR:
+                    self._imu = (imu_sample(v), RawMessage(data[start:end], "HIL_SENSOR", self.decoder))
                 elif msgid == HIL_GPS:
                     self._add_extra(0, gps_fix(v), RawMessage(data[start:end], "HIL_GPS", self.decoder))
                 elif msgid == BATTERY_STATUS:
                     msg = RawMessage(data[start:end], "BATTERY_STATUS", self.decoder)
                     self._add_extra(1, battery_reading(v), msg)
-                elif msgid == HIL_SENSOR:
-                    self._imu = (imu_sample(v), RawMessage(data[start:end], "HIL_SENSOR", self.decoder))
-                elif msgid == DISTANCE_SENSOR:
+                else:
                     self._add_extra(
                         2, RangeReading(*distance_m(v)), RawMessage(data[start:end], "DISTANCE_SENSOR", self.decoder)
                     )
-                else:
-                    t_ms, press, _diff, temp, _tdiff = v
-                    msg = RawMessage(data[start:end], "SCALED_PRESSURE", self.decoder)
-                    self._add_frame(frames, t_ms, press, temp, msg)
         return frames
 
     def _add_extra(self, slot: int, record: object, msg: object) -> None:
@@ -233,8 +233,13 @@ class SimLink:
         alt, climb, truth_msg = self._truth if self._truth else (math.nan, math.nan, None)
         raw = (truth_msg, msg) if truth_msg is not None else (msg,)
         extra, imu = self._extra, self._imu
-        if extra is None and imu is None:  # a frame of the barometer alone
-            frames.append(SensorFrame(t_ms, press, temp_cdeg / 100.0, alt, climb, raw, self.time_us(t_ms)))
+        if extra is None:  # a frame of the barometer alone, or with the IMU's report (most ticks)
+            if imu is not None:
+                raw = raw[:-1] + (imu[1], msg)
+                imu = imu[0]
+                self._imu = None
+            frames.append(new_record(SensorFrame, (t_ms, press, temp_cdeg / 100.0, alt, climb, raw,
+                                                   self.time_us(t_ms), None, None, None, imu)))  # fmt: skip
         else:
             # SIM_STATE first (the downlink forwards raw[0] as the truth), the reports, HIL_SENSOR, SCALED_PRESSURE.
             reports = (None, None, None) if extra is None else (extra[0], extra[1], extra[2])
