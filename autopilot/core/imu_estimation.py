@@ -72,14 +72,11 @@ class ImuPrediction:
         self._was_on_ground = True
         self._health: ImuHealth = NO_IMU
         self._health_due_s = -math.inf
+        self.accel_up_mps2 = math.nan  # the monitor's, copied at each report (read twice a tick)
 
     @property
     def heard(self) -> bool:
         return self.monitor.heard
-
-    @property
-    def accel_up_mps2(self) -> float:
-        return self.monitor.accel_up_mps2
 
     def configure(self, bandwidth_rps: float, limit_mps2: float) -> None:
         """The measured disturbance's low-pass (ALT_DOB_W, the observer's bandwidth) and limit (ALT_DMEAS_MAX)."""
@@ -91,6 +88,7 @@ class ImuPrediction:
         mon = self.monitor
         if imu is not None:
             mon.add(imu, time_s, not on_ground)
+            self.accel_up_mps2 = mon.accel_up_mps2
         if on_ground and not self._was_on_ground:
             mon.on_ground()  # landed: judged afresh
         self._was_on_ground = on_ground
@@ -175,7 +173,8 @@ class ImuPrediction:
                  - (thrust_n * inv_m - model.gravity_mps2 - model.drag_nspm * inv_m * climb_mps))  # fmt: skip
             k = min(self._w_rps * dt_s, 1.0)
             lim = self._limit_mps2
-            self.d_mps2 = clamp(self.d_mps2 + (d - self.d_mps2) * k, -lim, lim)
+            d = self.d_mps2 + (d - self.d_mps2) * k
+            self.d_mps2 = -lim if -lim > d else lim if lim < d else d  # clamp(d, -lim, lim), every tick: written out
         self._d_since_s += dt_s
         if self._d_since_s >= D_EVERY_S:
             self._d_since_s = 0.0
