@@ -12,7 +12,7 @@ and optionally rate-limited on the wall clock.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from autopilot.wire.framing import protocol_version_frame, resequence
@@ -70,14 +70,10 @@ class Outbox:
         frame framed with another number gets this link's and a new CRC; a signed frame keeps its number (the
         signature covers it). A link that cannot send now (UDP in before anyone spoke, a closed client) takes no
         number."""
-        if not link.can_send:
-            return
-        seq = link.seq
-        link.seq = (seq + 1) & 0xFF
-        link.write(buf if buf[4] == seq else resequence(buf, seq))
+        Outbox.to_link_many((buf,), link)
 
     @staticmethod
-    def to_link_many(bufs: list[bytes], link: Link) -> None:
+    def to_link_many(bufs: Sequence[bytes], link: Link) -> None:
         """Framed (and counted) buffers on ``link`` in one write, each numbered as :meth:`to_link` numbers it: one
         datagram on UDP (up to ``BATCH_BYTES``; more in as many as it takes), as ArduPilot packs a link's messages,
         so a tick's telemetry costs one system call instead of one per message."""
