@@ -18,9 +18,14 @@ Source management, after PX4's ekf2 aiding sources and ArduPilot's EKF3 height-s
   (ArduCopter moves its position target on an EKF height reset).
 - A source silent for ``SRC_TIMEOUT_S`` (no 3D fix, no rangefinder message), or failing its gate for
   ``REJECT_DROP_S`` (each pass taking back ``REJECT_FORGIVE`` failures), is dropped with a STATUSTEXT; a dropped
-  source is still tested and comes back after passing its gate for ``RECOVER_S``. While any source is healthy, a
-  lost barometer does not start the dead-reckoning descent: the vehicle keeps flying on what remains. All lost:
-  the existing dead-reckoning descent.
+  source is still tested and comes back after passing its gate for ``RECOVER_S``. The rangefinder's sample right
+  after a rejection is only tested, not fused: garbage now and then lands inside its gate, and at its small noise
+  one such sample would move the altitude by most of its innovation, an error the barometer cannot see once the
+  rangefinder is dropped. ``RNG_STALE_REPEATS`` in-range readings in a row equal to the one before, in the air, are
+  a stuck rangefinder (PX4's DataValidator counts repeats the same way): it is dropped with a STATUSTEXT, since a
+  frozen altitude leaves the controller pushing on an error it can never close, the vehicle drifting away while
+  the baro bias takes the difference. While any source is healthy, a lost barometer does not start the
+  dead-reckoning descent: the vehicle keeps flying on what remains. All lost: the existing dead-reckoning descent.
 - With the rangefinder healthy (:meth:`AltSources.rng_near`), LAND flares (:mod:`.landed`); and while it measures
   more than ``AIRBORNE_M`` (:meth:`AltSources.rng_airborne`) the land detector sees the vehicle descending (PX4's
   land detector likewise asks the distance sensor whether it is close to the ground), so a slow flare cannot look
@@ -44,6 +49,7 @@ REJECT_DROP_S = 3.0
 REJECT_FORGIVE = 1.0
 RECOVER_S = 1.0
 RNG_REENTRY_S = 0.5
+RNG_STALE_REPEATS = 20  # in-range readings in a row equal to the one before: the rangefinder is stuck
 ORIGIN_FUSIONS = 20  # baro samples fused before the GPS origin is taken (the filter's convergence)
 ORIGIN_FIXES = 25  # fixes averaged into the origin at least (5 s at 5 Hz)
 HeightFilter = AltitudeKF3 | ImuAltitudeKF  # the filters with a baro bias, fusing GPS and the rangefinder
@@ -75,6 +81,11 @@ class _Source:
         return SourceStatus(self.on, self.healthy(time_s), self.fused, self.rejected, st.innovation_m,
                             st.innovation_var_m2, st.test_ratio)  # fmt: skip
 
+    @property
+    def passed_last(self) -> bool:
+        """The last sample tested passed its gate (or none was tested yet)."""
+        return self.last is None or self.last.test_ratio <= 1.0
+
     def record(self, st: EstimatorStatus, interval_s: float) -> str | None:
         """Count one tested sample; the STATUSTEXT to send when the source is dropped or restored."""
         self.last = st
@@ -87,7 +98,7 @@ class _Source:
                 if self.passing_s >= RECOVER_S:
                     self.dropped = False
                     return f"EKF: {self.name} restored"
-            else:
+            elif st.accepted:
                 self.fused += 1
             return None
         self.rejected += 1
@@ -97,6 +108,15 @@ class _Source:
             self.dropped = True
             return f"EKF: {self.name} dropped: innovations fail gate"
         return None
+
+    def stuck(self, repeats: int) -> str | None:
+        """The source repeats its reading: dropped as a gate failure is (it comes back the same way, once its
+        readings move again and pass); the STATUSTEXT the first time."""
+        self.passing_s = 0.0
+        if self.dropped:
+            return None
+        self.dropped = True
+        return f"EKF: {self.name} stuck: {repeats} equal readings"
 
 
 class AltSources:
@@ -111,6 +131,7 @@ class AltSources:
         self._origin_sum_m, self._origin_n = 0.0, 0
         self._rng_in_range_s = -math.inf  # vehicle time of the last in-range reading
         self._rng_m = math.nan  # the last rangefinder distance fused (m; NaN: out of range)
+        self._rng_repeats = 0  # readings in a row equal to the one before (in the air)
         self._rng: RangeReading | None = None  # the last rangefinder report
         self._baro_ratio = math.nan
         self.status: FusionStatus | None = None
@@ -155,7 +176,7 @@ class AltSources:
             self._fuse_gps(kf, gps.alt_amsl_m, t, dt_s, on_ground)
             changed = True
         if rng is not None and self.src_rng.on:
-            step_m = self._fuse_rng(kf, rng.distance_m, t)
+            step_m = self._fuse_rng(kf, rng.distance_m, t, on_ground)
             changed = True
         for src in (self.src_gps, self.src_rng):
             lost = src.on and not src.dropped and src.fused and math.isfinite(src.heard_s)
@@ -209,20 +230,27 @@ class AltSources:
         st = kf.fuse_height(alt_amsl_m - self._gps_origin_m, self._gps_gate, delay_ticks, fuse=not src.dropped)
         self._report(src.record(st, interval))
 
-    def _fuse_rng(self, kf: HeightFilter, rng_m: float, t: float) -> float:
+    def _fuse_rng(self, kf: HeightFilter, rng_m: float, t: float, on_ground: bool) -> float:
         """Returns the height step of a reset to the rangefinder (0.0 without one)."""
         src = self.src_rng
         interval = t - src.heard_s if math.isfinite(src.heard_s) else 0.0
         if src.heard_s == -math.inf and src.fused:
             self._events.add(Severity.INFO, f"EKF: {src.name} back")
         src.heard_s = t
+        # A stuck rangefinder pins the altitude: whatever the vehicle does, the estimate stays and the controller
+        # pushes on an error it can never close. Its noise makes equal readings in a row unlikely in the air (on the
+        # ground a still vehicle may read the same); PX4's DataValidator counts repeats the same way.
+        self._rng_repeats = self._rng_repeats + 1 if rng_m == self._rng_m and not on_ground else 0
         self._rng_m = rng_m
         if not math.isfinite(rng_m):
             return 0.0  # out of its range: alive, nothing to fuse
         src.valid_s = t
         rng_m -= self._rng_clear_m  # height of the vehicle's bottom above the ground: its altitude above home
         gate = self._rng_gate
-        if (
+        step = 0.0
+        if self._rng_repeats >= RNG_STALE_REPEATS:
+            self._report(src.stuck(self._rng_repeats))
+        elif (
             t - self._rng_in_range_s > RNG_REENTRY_S
             and not src.dropped
             and (rng_m - kf.x0) ** 2 > gate.gate_nis * gate.var_m2
@@ -231,8 +259,11 @@ class AltSources:
             self._events.add(Severity.INFO, f"EKF: rangefinder in range, height reset {step:+.2f} m")
             src.fused += 1
         else:
-            step = 0.0
-            self._report(src.record(kf.fuse_height(rng_m, gate, fuse=not src.dropped), interval))
+            # A sample right after a rejection is only tested: garbage now and then lands inside the gate, and at the
+            # rangefinder's small noise one such sample moves the altitude most of its innovation (PX4's ekf2 likewise
+            # fuses the rangefinder only while its readings are consistent from one to the next).
+            fuse = not src.dropped and src.passed_last
+            self._report(src.record(kf.fuse_height(rng_m, gate, fuse=fuse), interval))
         self._rng_in_range_s = t
         return step
 
