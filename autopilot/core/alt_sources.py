@@ -21,11 +21,12 @@ Source management, after PX4's ekf2 aiding sources and ArduPilot's EKF3 height-s
   source is still tested and comes back after passing its gate for ``RECOVER_S``. The rangefinder's sample right
   after a rejection is only tested, not fused: garbage now and then lands inside its gate, and at its small noise
   one such sample would move the altitude by most of its innovation, an error the barometer cannot see once the
-  rangefinder is dropped. ``RNG_STALE_REPEATS`` in-range readings in a row equal to the one before, in the air, are
-  a stuck rangefinder (PX4's DataValidator counts repeats the same way): it is dropped with a STATUSTEXT, since a
-  frozen altitude leaves the controller pushing on an error it can never close, the vehicle drifting away while
-  the baro bias takes the difference. While any source is healthy, a lost barometer does not start the
-  dead-reckoning descent: the vehicle keeps flying on what remains. All lost: the existing dead-reckoning descent.
+  rangefinder is dropped. ``RNG_STALE_REPEATS`` readings in a row equal to the one before, over at least
+  ``RNG_STALE_S`` (a sensor sent faster than it measures repeats itself), in the air, are a stuck rangefinder
+  (PX4's DataValidator counts repeats the same way): it is dropped with a STATUSTEXT, since a frozen altitude
+  leaves the controller pushing on an error it can never close, the vehicle drifting away while the baro bias
+  takes the difference. While any source is healthy, a lost barometer does not start the dead-reckoning descent:
+  the vehicle keeps flying on what remains. All lost: the existing dead-reckoning descent.
 - With the rangefinder healthy (:meth:`AltSources.rng_near`), LAND flares (:mod:`.landed`); and while it measures
   more than ``AIRBORNE_M`` (:meth:`AltSources.rng_airborne`) the land detector sees the vehicle descending (PX4's
   land detector likewise asks the distance sensor whether it is close to the ground), so a slow flare cannot look
@@ -49,7 +50,7 @@ REJECT_DROP_S = 3.0
 REJECT_FORGIVE = 1.0
 RECOVER_S = 1.0
 RNG_REENTRY_S = 0.5
-RNG_STALE_REPEATS = 20  # in-range readings in a row equal to the one before: the rangefinder is stuck
+RNG_STALE_REPEATS, RNG_STALE_S = 20, 1.0  # readings in a row equal to the one before, over this long: stuck
 ORIGIN_FUSIONS = 20  # baro samples fused before the GPS origin is taken (the filter's convergence)
 ORIGIN_FIXES = 25  # fixes averaged into the origin at least (5 s at 5 Hz)
 HeightFilter = AltitudeKF3 | ImuAltitudeKF  # the filters with a baro bias, fusing GPS and the rangefinder
@@ -109,14 +110,14 @@ class _Source:
             return f"EKF: {self.name} dropped: innovations fail gate"
         return None
 
-    def stuck(self, repeats: int) -> str | None:
+    def stuck(self, for_s: float) -> str | None:
         """The source repeats its reading: dropped as a gate failure is (it comes back the same way, once its
         readings move again and pass); the STATUSTEXT the first time."""
         self.passing_s = 0.0
         if self.dropped:
             return None
         self.dropped = True
-        return f"EKF: {self.name} stuck: {repeats} equal readings"
+        return f"EKF: {self.name} stuck: the same reading for {for_s:g} s"
 
 
 class AltSources:
@@ -131,7 +132,8 @@ class AltSources:
         self._origin_sum_m, self._origin_n = 0.0, 0
         self._rng_in_range_s = -math.inf  # vehicle time of the last in-range reading
         self._rng_m = math.nan  # the last rangefinder distance fused (m; NaN: out of range)
-        self._rng_repeats = 0  # readings in a row equal to the one before (in the air)
+        self._rng_repeats = 0  # readings in a row equal to the one before (in the air)...
+        self._rng_same_s = -math.inf  # ... since this vehicle time
         self._rng: RangeReading | None = None  # the last rangefinder report
         self._baro_ratio = math.nan
         self.status: FusionStatus | None = None
@@ -240,7 +242,10 @@ class AltSources:
         # A stuck rangefinder pins the altitude: whatever the vehicle does, the estimate stays and the controller
         # pushes on an error it can never close. Its noise makes equal readings in a row unlikely in the air (on the
         # ground a still vehicle may read the same); PX4's DataValidator counts repeats the same way.
-        self._rng_repeats = self._rng_repeats + 1 if rng_m == self._rng_m and not on_ground else 0
+        if rng_m == self._rng_m and not on_ground:
+            self._rng_repeats += 1
+        else:
+            self._rng_repeats, self._rng_same_s = 0, t
         self._rng_m = rng_m
         if not math.isfinite(rng_m):
             return 0.0  # out of its range: alive, nothing to fuse
@@ -248,8 +253,8 @@ class AltSources:
         rng_m -= self._rng_clear_m  # height of the vehicle's bottom above the ground: its altitude above home
         gate = self._rng_gate
         step = 0.0
-        if self._rng_repeats >= RNG_STALE_REPEATS:
-            self._report(src.stuck(self._rng_repeats))
+        if self._rng_repeats >= RNG_STALE_REPEATS and t - self._rng_same_s >= RNG_STALE_S:
+            self._report(src.stuck(RNG_STALE_S))
         elif (
             t - self._rng_in_range_s > RNG_REENTRY_S
             and not src.dropped

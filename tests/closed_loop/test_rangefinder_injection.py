@@ -47,8 +47,8 @@ def flight(shift_s: float):
 @pytest.mark.parametrize("shift_s", [0.0, 0.04])
 def test_a_stuck_rangefinder_is_dropped_and_garbage_moves_nothing(shift_s):
     worst, texts = flight(shift_s)
-    # Twenty equal readings (1 s) and it is dropped: the barometer holds the height, not a frozen reading.
-    assert "EKF: rangefinder stuck: 20 equal readings" in texts["stuck"], texts["stuck"]
+    # The same reading for 1 s (20 readings) and it is dropped: the barometer holds the height, not a frozen one.
+    assert "EKF: rangefinder stuck: the same reading for 1 s" in texts["stuck"], texts["stuck"]
     assert "EKF: rangefinder restored" in texts["stuck"]  # its readings move again and pass once it is cleared
     assert "EKF: rangefinder dropped: innovations fail gate" in texts["garbage"], texts["garbage"]
     assert "EKF: rangefinder dropped: innovations fail gate" not in texts["stuck"]  # the healthy one stays

@@ -101,7 +101,8 @@ def test_baro_failures_with_gps_fused(sitl_factory):
 
 def through_the_types(c, w, unit, name):
     """Each type but OK on one source: the vehicle keeps flying within 1 m; OFF is a timeout, GARBAGE and WRONG a
-    gate failure, each with its STATUSTEXT. Yields (type, ESTIMATOR_STATUS flags seen) for the caller's checks."""
+    gate failure, each with its STATUSTEXT. Yields (type, ESTIMATOR_STATUS flags, STATUSTEXTs) for the caller's
+    checks."""
     for kind in (OFF, STUCK, GARBAGE, WRONG, SLOW, DELAYED, INTERMITTENT):
         worst, texts, flags = w.run(unit, kind)
         assert c.state.armed and worst < 1.0, (kind, worst, texts)
@@ -109,12 +110,12 @@ def through_the_types(c, w, unit, name):
             assert f"EKF: {name} lost: no data for 1 s" in texts
         if kind in (GARBAGE, WRONG):
             assert f"EKF: {name} dropped: innovations fail gate" in texts, (kind, texts)
-        yield kind, flags
+        yield kind, flags, texts
 
 
 def test_gps_failures(sitl_factory):
     v, c, w = fused_vehicle(sitl_factory, 10.0, ALT_SRC_GPS=1)
-    for kind, flags in through_the_types(c, w, GPS, "GPS alt"):
+    for kind, flags, _texts in through_the_types(c, w, GPS, "GPS alt"):
         if kind in (GARBAGE, WRONG):
             assert any(f & 1024 for f in flags)  # ESTIMATOR_GPS_GLITCH
     land_softly(v, c)
@@ -126,9 +127,14 @@ def test_rangefinder_failures(sitl_factory):
     c.listeners.append(lambda m: distances.append(m.current_distance) if m.get_type() == "DISTANCE_SENSOR" else None)
     c.wait(lambda s: bool(distances), vehicle_s=2.0, what="DISTANCE_SENSOR")
     assert abs(distances[-1] - 510) < 15  # 5 m plus its 0.1 m ground clearance, in cm
-    for kind, flags in through_the_types(c, w, RNG, "rangefinder"):
-        if kind in (GARBAGE, WRONG):
+    for kind, flags, texts in through_the_types(c, w, RNG, "rangefinder"):
+        if kind in (STUCK, GARBAGE, WRONG):
             assert not flags[-1] & 64  # ESTIMATOR_POS_VERT_AGL off while dropped
+        if kind == STUCK:  # its frozen distance (in whole cm on the wire) repeats: dropped, not flown on
+            assert "EKF: rangefinder stuck: the same reading for 1 s" in texts, texts
+        if kind == GARBAGE:  # dropped for the garbage, not (as it was) the healthy one after the stuck readings
+            injected = texts.index("Failure injected: rangefinder garbage")
+            assert texts.index("EKF: rangefinder dropped: innovations fail gate") > injected, texts
     assert not math.isnan(c.state.true_alt_m)
     land_softly(v, c)
 
