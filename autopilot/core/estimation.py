@@ -213,10 +213,10 @@ class Estimation:
     def _imu_tick(self, inp: CoreInputs, on_ground: bool) -> float:
         """The IMU's report into its monitor; a change of what the filter predicts from hands the state over (a wrong
         accelerometer's estimate is rebuilt on the thrust model, see .imu_estimation). Returns the height step."""
-        est = self.kf.estimate
         switch = self.imu.tick(inp.imu, inp.time_s, on_ground, self._pred_imu)
         if switch == KEEP:
             return 0.0
+        est = self.kf.estimate  # the tick changes no filter: this is the estimate before the switch
         trusted = switch != GIVE_UP
         self._handover(self._new_filter(), self.kf.fused_count, trusted)
         kf = self.kf

@@ -64,6 +64,7 @@ class ImuAltitudeKF:
         self.rejected_count = 0
         self._rejected_for_s = 0.0
         self._last_dt_s = 0.01
+        self._step_terms(0.01)
         self.fused_count = 0
         self._est: Estimate | None = None
         self.x3 = 0.0
@@ -123,33 +124,43 @@ class ImuAltitudeKF:
         return np.array(rows)
 
     # -- propagation ---------------------------------------------------------------------------------
+    def _step_terms(self, dt: float) -> None:
+        """The terms of a prediction over ``dt`` that depend on it alone (the interval is the tick's: it seldom
+        changes), each computed as the prediction's expression computes it: dt²/2 and Q's terms."""
+        self._last_dt_s = dt
+        qv = (self.acc_nse_mps2 * dt) ** 2  # the delta-velocity's variance, g = [dt/2, 1, 0, 0]
+        self._terms = (0.5 * dt * dt, 0.25 * dt * dt * qv, 0.5 * dt * qv, qv, self.q_bias * dt,
+                       (self.abias_nse_mps3 * dt) ** 2)  # fmt: skip
+
     def predict(self, dt_s: float, accel_up_mps2: float) -> None:
         """x = F·x + B·a_m, P = F·P·Fᵀ + Q over ``dt_s`` with the measured vertical acceleration (m/s², up)."""
         dt = dt_s
-        self._last_dt_s = dt
-        h2 = 0.5 * dt * dt
+        if dt != self._last_dt_s:
+            self._step_terms(dt)
+        h2, q00, q01, q11, q22, q33 = self._terms
         a = accel_up_mps2 - self.x3
         x1 = self.x1
         self.x0 += dt * x1 + h2 * a
         self.x1 = x1 + dt * a
         # F·P·Fᵀ with F's three off-diagonal terms (dt, −dt²/2, −dt): M = F·P by rows, then M·Fᵀ by columns.
-        p00, p01, p02, p03 = self.p00, self.p01, self.p02, self.p03
-        p11, p12, p13, p23, p33 = self.p11, self.p12, self.p13, self.p23, self.p33
-        m00 = p00 + dt * p01 - h2 * p03
-        m01 = p01 + dt * p11 - h2 * p13
-        m02 = p02 + dt * p12 - h2 * p23
+        p03 = self.p03
+        p13 = self.p13
+        p23 = self.p23
+        p33 = self.p33
+        m00 = self.p00 + dt * self.p01 - h2 * p03
+        m01 = self.p01 + dt * self.p11 - h2 * p13
+        m02 = self.p02 + dt * self.p12 - h2 * p23
         m03 = p03 + dt * p13 - h2 * p33
-        m11 = p11 - dt * p13
-        m12 = p12 - dt * p23
         m13 = p13 - dt * p33
-        qv = (self.acc_nse_mps2 * dt) ** 2  # the delta-velocity's variance, g = [dt/2, 1, 0, 0]
-        self.p00 = m00 + dt * m01 - h2 * m03 + 0.25 * dt * dt * qv
-        self.p01 = m01 - dt * m03 + 0.5 * dt * qv
-        self.p02, self.p03 = m02, m03
-        self.p11 = m11 - dt * m13 + qv
-        self.p12, self.p13 = m12, m13
-        self.p22 += self.q_bias * dt
-        self.p33 = p33 + (self.abias_nse_mps3 * dt) ** 2
+        self.p00 = m00 + dt * m01 - h2 * m03 + q00
+        self.p01 = m01 - dt * m03 + q01
+        self.p02 = m02
+        self.p03 = m03
+        self.p11 = self.p11 - dt * p13 - dt * m13 + q11
+        self.p12 = self.p12 - dt * p23
+        self.p13 = m13
+        self.p22 += q22
+        self.p33 = p33 + q33
         self._est = None
         if self._hist is not None:
             self._hist.append(self.x0 - self._corr_m)
@@ -157,19 +168,23 @@ class ImuAltitudeKF:
     # -- fusion --------------------------------------------------------------------------------------
     def _update(self, y: float, v0: float, v1: float, v2: float, v3: float, s: float) -> None:
         """The scalar update for innovation ``y`` with v = P·Hᵀ and s = H·P·Hᵀ + r."""
-        k0, k1, k2, k3 = v0 / s, v1 / s, v2 / s, v3 / s
+        k0 = v0 / s
+        k1 = v1 / s
+        k2 = v2 / s
+        k3 = v3 / s
         self.x0 += k0 * y
         self.x1 += k1 * y
         self.x2 += k2 * y
         self.x3 += k3 * y
-        # Joseph form for a scalar measurement: P − K·vᵀ − v·Kᵀ + s·K·Kᵀ.
-        self.p00 += s * k0 * k0 - 2.0 * k0 * v0
-        self.p01 += s * k0 * k1 - k0 * v1 - v0 * k1
-        self.p02 += s * k0 * k2 - k0 * v2 - v0 * k2
-        self.p03 += s * k0 * k3 - k0 * v3 - v0 * k3
-        self.p11 += s * k1 * k1 - 2.0 * k1 * v1
-        self.p12 += s * k1 * k2 - k1 * v2 - v1 * k2
-        self.p13 += s * k1 * k3 - k1 * v3 - v1 * k3
+        # Joseph form for a scalar measurement: P − K·vᵀ − v·Kᵀ + s·K·Kᵀ (s·kᵢ·kⱼ evaluated as (s·kᵢ)·kⱼ).
+        sk0, sk1 = s * k0, s * k1
+        self.p00 += sk0 * k0 - 2.0 * k0 * v0
+        self.p01 += sk0 * k1 - k0 * v1 - v0 * k1
+        self.p02 += sk0 * k2 - k0 * v2 - v0 * k2
+        self.p03 += sk0 * k3 - k0 * v3 - v0 * k3
+        self.p11 += sk1 * k1 - 2.0 * k1 * v1
+        self.p12 += sk1 * k2 - k1 * v2 - v1 * k2
+        self.p13 += sk1 * k3 - k1 * v3 - v1 * k3
         self.p22 += s * k2 * k2 - 2.0 * k2 * v2
         self.p23 += s * k2 * k3 - k2 * v3 - v2 * k3
         self.p33 += s * k3 * k3 - 2.0 * k3 * v3

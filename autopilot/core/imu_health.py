@@ -84,7 +84,8 @@ class _Sensor:
                 self.fault = "stuck"
                 return False
         else:
-            self.varied = self.varied or self.key == self.key  # not NaN: a sample before this one
+            if not self.varied:  # (once it has varied, the every-tick path skips this)
+                self.varied = self.key == self.key  # not NaN: a sample before this one
             self.same_s = 0.0
             self.key = key
         self.good_s = time_s
@@ -110,33 +111,35 @@ class ImuMonitor:
         self._others_s = 0.0  # the time the gyro and magnetometer were last judged
         self.accel_up_mps2 = math.nan
         self.heard = False  # any report ever: the core's tick looks here only then
-        self._last_s = -math.inf
+        self._last_s = math.inf  # the last report's time (+inf before one)
         self._innov_m = 0.0  # the baro innovations' average
         self._holdoff_s = 0.0  # after a reset to the barometer, its innovations do not judge the accelerometer
         self._rate = [0.0, 0.0, 0.0]  # the gyro's rates averaged, and the accelerometer's horizontal axes
-        self._level = [0.0, 0.0]
+        self._level_x = self._level_y = 0.0
         self.inconsistent = ""  # why the accelerometer disagrees with the barometer ("" it does not)
         self.gyro_wrong = False
 
     def add(self, s: ImuSample, time_s: float, flying: bool) -> None:
-        """One report. Every tick with an IMU runs it: the plausibility checks are written out (a comparison chain
-        is False for NaN)."""
-        dt = time_s - self._last_s if self.heard and time_s > self._last_s else 0.0  # a sim restart goes back
-        self._last_s, self.heard = time_s, True
+        """One report. Every tick with an IMU runs it, so it is written for the interpreter: the plausibility checks
+        written out as ``abs(v) <= limit`` (False for NaN, as a range's comparisons are), the average of the level
+        computed only for a good sample (the only one it takes)."""
+        last = self._last_s  # +inf until the first report: its interval is 0; a sim restart goes back, 0 too
+        dt = time_s - last if time_s > last else 0.0
+        self._last_s = time_s
+        self.heard = True
         f = s.fields
-        k = dt / GYRO_MEAN_S if dt < GYRO_MEAN_S else 1.0
         n = self._n = self._n + 1
         if f & OTHERS_BITS and n >= self._others_n:  # the first report with them, then OTHERS_EVERY reports on
             self._others(s, f, n, time_s, flying)
         if f & IMU_ACCEL_BITS:
             x, y, z = s.xacc, s.yacc, s.zacc
-            h, lim = ACCEL_HORIZ_MAX, ACCEL_RANGE_MPS2
-            if self.accel.add(-h <= x <= h and -h <= y <= h and -lim <= z <= lim, x + 3.0 * y + 7.0 * z, time_s, dt,
-                              flying):  # fmt: skip
+            ok = abs(x) <= ACCEL_HORIZ_MAX and abs(y) <= ACCEL_HORIZ_MAX and abs(z) <= ACCEL_RANGE_MPS2
+            if self.accel.add(ok, x + 3.0 * y + 7.0 * z, time_s, dt, flying):
                 self.accel_up_mps2 = -z - self._g
-                lv = self._level
-                lv[0] += (x - lv[0]) * k
-                lv[1] += (y - lv[1]) * k
+                k = dt / GYRO_MEAN_S if dt < GYRO_MEAN_S else 1.0
+                lx, ly = self._level_x, self._level_y
+                self._level_x = lx + (x - lx) * k
+                self._level_y = ly + (y - ly) * k
 
     def _others(self, s: ImuSample, f: int, n: int, time_s: float, flying: bool) -> None:
         """The gyro and the magnetometer, each judged on a report carrying it ``OTHERS_EVERY`` reports after its
@@ -152,7 +155,7 @@ class ImuMonitor:
             x, y, z = s.xgyro, s.ygyro, s.zgyro
             lx, ly, lz = self._last_gyro
             lim, jump = GYRO_RANGE_RPS, GYRO_JUMP_RPS
-            ok = -lim <= x <= lim and -lim <= y <= lim and -lim <= z <= lim
+            ok = abs(x) <= lim and abs(y) <= lim and abs(z) <= lim
             ok = ok and abs(x - lx) <= jump and abs(y - ly) <= jump and abs(z - lz) <= jump
             self._last_gyro = (x, y, z)  # consecutive samples must agree: garbage's never do, a gyro back does
             if self.gyro.add(ok, x + 3.0 * y + 7.0 * z, time_s, dt, flying):
@@ -160,8 +163,7 @@ class ImuMonitor:
         if mag_due and f & IMU_MAG_BITS:
             x, y, z = s.xmag, s.ymag, s.zmag
             lim = MAG_RANGE_GAUSS
-            self.mag.add(-lim <= x <= lim and -lim <= y <= lim and -lim <= z <= lim, x + 3.0 * y + 7.0 * z, time_s,
-                         dt, False)  # fmt: skip
+            self.mag.add(abs(x) <= lim and abs(y) <= lim and abs(z) <= lim, x + 3.0 * y + 7.0 * z, time_s, dt, False)
 
     def _gyro_still(self, x: float, y: float, z: float, k: float, flying: bool) -> None:
         """A rate held while the airframe stays level is a rotation that is not happening (see the module doc): in
@@ -170,13 +172,21 @@ class ImuMonitor:
         r[0] += (x - r[0]) * k
         r[1] += (y - r[1]) * k
         r[2] += (z - r[2]) * k
-        lv = self._level
-        wrong = max(abs(r[0]), abs(r[1]), abs(r[2])) > GYRO_STILL_RPS and max(abs(lv[0]), abs(lv[1])) < LEVEL_MPS2
+        wrong = (max(abs(r[0]), abs(r[1]), abs(r[2])) > GYRO_STILL_RPS
+                 and max(abs(self._level_x), abs(self._level_y)) < LEVEL_MPS2)  # fmt: skip
         self.gyro_wrong = wrong or (flying and self.gyro_wrong)
 
     def usable(self, time_s: float) -> bool:
-        """The accelerometer may be predicted from: healthy, consistent, and the gyro (if heard) healthy."""
-        return self.accel.healthy(time_s) and not self.inconsistent and (not self.gyro.present or self.gyro_ok(time_s))
+        """The accelerometer may be predicted from: healthy, consistent, and the gyro (if heard) healthy. Every tick
+        asks: the sensors' ``healthy`` and :meth:`gyro_ok` are written out here."""
+        a, g = self.accel, self.gyro
+        return (
+            a.present
+            and not a.fault
+            and time_s - a.good_s <= IMU_TIMEOUT_S
+            and not self.inconsistent
+            and (not g.present or (not g.fault and time_s - g.good_s <= IMU_TIMEOUT_S and not self.gyro_wrong))
+        )
 
     def gyro_ok(self, time_s: float) -> bool:
         return self.gyro.healthy(time_s) and not self.gyro_wrong
