@@ -161,7 +161,9 @@ class Estimation:
         imu = self.imu
         step_m = 0.0
         if inp.imu is not None or imu.heard:  # never true without an IMU: the tick is the model filters' own
-            step_m = self._imu_tick(inp, on_ground)
+            switch = imu.tick(inp.imu, inp.time_s, on_ground, self._pred_imu)  # the report into the IMU's monitor
+            if switch != KEEP:
+                step_m = self._imu_switch(switch)
         kf, model, baro = self.kf, self._model, self._baro
         est = kf.estimate
         ground_held = on_ground or (est.alt_m <= GROUND_CONTACT_M and model.thrust_coeff_n * u * u <= model.weight_n)
@@ -210,13 +212,10 @@ class Estimation:
                                            kf.rejected_count, self._diverged or imu.failsafe, reset_to, step_m, near,
                                            airborne, sources.status, baro.ground_amsl_m))  # fmt: skip
 
-    def _imu_tick(self, inp: CoreInputs, on_ground: bool) -> float:
-        """The IMU's report into its monitor; a change of what the filter predicts from hands the state over (a wrong
+    def _imu_switch(self, switch: int) -> float:
+        """The IMU's tick changed what the filter predicts from (``switch``, not KEEP): hand the state over (a wrong
         accelerometer's estimate is rebuilt on the thrust model, see .imu_estimation). Returns the height step."""
-        switch = self.imu.tick(inp.imu, inp.time_s, on_ground, self._pred_imu)
-        if switch == KEEP:
-            return 0.0
-        est = self.kf.estimate  # the tick changes no filter: this is the estimate before the switch
+        est = self.kf.estimate
         trusted = switch != GIVE_UP
         self._handover(self._new_filter(), self.kf.fused_count, trusted)
         kf = self.kf

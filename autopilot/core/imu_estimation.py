@@ -103,6 +103,7 @@ class ImuPrediction:
         if want == self.on:
             return KEEP
         self.on = want
+        self._health_due_s = -math.inf  # the status record's predicting_from_imu changes now
         if want:
             self._events.add(Severity.INFO, "EKF: predicting from the IMU")
             return TO_IMU
@@ -197,7 +198,7 @@ class ImuPrediction:
         when a flag changed or the bias moved by ``BIAS_STEP_MPS2`` (the status record is rebuilt with it)."""
         if not self.monitor.heard:
             return NO_IMU
-        if time_s < self._health_due_s and self._health.predicting_from_imu == self.on:
+        if time_s < self._health_due_s:  # (a switch makes it due)
             return self._health
         self._health_due_s = time_s + HEALTH_EVERY_S
         bias = kf.x3 if isinstance(kf, ImuAltitudeKF) else self.accel_bias_mps2

@@ -68,11 +68,17 @@ class _Sensor:
         self.same_s = 0.0
         self.bad = 0
         self.fault = ""  # why it is failed now ("" healthy by its own checks)
+        self._settled = False  # present, varied, no bad sample, no repeat, no fault: a new good sample changes no more
 
     def add(self, ok: bool, key: float, time_s: float, dt_s: float, flying: bool) -> bool:
         """One reported sample, plausible (``ok``) or not: True if it is good (plausible and not stuck)."""
+        if ok and self._settled and key != self.key:  # every tick's case: of what follows, only these two change
+            self.key = key
+            self.good_s = time_s
+            return True
         self.present = True
         if not ok:
+            self._settled = False
             self.bad += 1
             if self.bad >= BAD_SAMPLES:
                 self.fault = "bad data"
@@ -82,6 +88,7 @@ class _Sensor:
             self.same_s += dt_s
             if flying and self.varied and self.same_s >= STUCK_S:
                 self.fault = "stuck"
+                self._settled = False
                 return False
         else:
             if not self.varied:  # (once it has varied, the every-tick path skips this)
@@ -90,6 +97,7 @@ class _Sensor:
             self.key = key
         self.good_s = time_s
         self.fault = ""
+        self._settled = self.varied and self.same_s == 0.0
         return True
 
     def healthy(self, time_s: float) -> bool:

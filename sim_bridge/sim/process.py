@@ -144,7 +144,7 @@ class Sim:
         imu = self.imu
         if imu is not None:
             imu.motors_on = self.u > 0.0  # the motors' vibration: the command held over the last tick
-            imu = hil_sensor_payload(self.time_us, imu.read(p.mean_accel_mps2, k))  # the delta-velocity's mean
+            imu = hil_sensor_payload(k * self.period_us, imu.read(p.mean_accel_mps2, k))  # time_us; delta-v's mean
         return self.codec.sensor_frame(
             self.time_ms,
             press,
