@@ -28,7 +28,7 @@ from .estimator import AltitudeKF, Estimate, EstimatorStatus, KfConfig
 from .events import Events
 from .fusion import AltitudeKF3, FusionStatus
 from .hotpath import new_record
-from .imu_estimation import GIVE_UP, KEEP, ImuPrediction
+from .imu_estimation import GIVE_UP, ImuPrediction
 from .imu_filter import ImuAltitudeKF
 from .model import VehicleModel
 from .params import ParamSet
@@ -162,7 +162,7 @@ class Estimation:
         step_m = 0.0
         if inp.imu is not None or imu.heard:  # never true without an IMU: the tick is the model filters' own
             switch = imu.tick(inp.imu, inp.time_s, on_ground, self._pred_imu)  # the report into the IMU's monitor
-            if switch != KEEP:
+            if switch:  # not KEEP (0)
                 step_m = self._imu_switch(switch)
         kf, model, baro = self.kf, self._model, self._baro
         est = kf.estimate

@@ -62,7 +62,7 @@ class _Sensor:
     def __init__(self, name: str) -> None:
         self.name = name
         self.present = False
-        self.good_s = -math.inf
+        self.good_s = -math.inf  # the last good sample's time: -inf while failed (fault) or before one
         self.key = math.nan  # a sum of the last good sample's values, weighted: equal when the sample repeats
         self.varied = False
         self.same_s = 0.0
@@ -81,13 +81,13 @@ class _Sensor:
             self._settled = False
             self.bad += 1
             if self.bad >= BAD_SAMPLES:
-                self.fault = "bad data"
+                self.fault, self.good_s = "bad data", -math.inf
             return False
         self.bad = 0
         if key == self.key:
             self.same_s += dt_s
             if flying and self.varied and self.same_s >= STUCK_S:
-                self.fault = "stuck"
+                self.fault, self.good_s = "stuck", -math.inf
                 self._settled = False
                 return False
         else:
@@ -101,7 +101,8 @@ class _Sensor:
         return True
 
     def healthy(self, time_s: float) -> bool:
-        return self.present and not self.fault and time_s - self.good_s <= IMU_TIMEOUT_S
+        """Present, not failed and heard from within IMU_TIMEOUT_S: all three are in ``good_s``."""
+        return time_s - self.good_s <= IMU_TIMEOUT_S
 
     def why(self, time_s: float) -> str:
         return self.fault or ("no data" if time_s - self.good_s > IMU_TIMEOUT_S else "")
@@ -118,7 +119,6 @@ class ImuMonitor:
         self._others_n = self._gyro_n = self._mag_n = 0  # the reports the gyro and the magnetometer are next judged on
         self._others_s = 0.0  # the time the gyro and magnetometer were last judged
         self.accel_up_mps2 = math.nan
-        self.heard = False  # any report ever: the core's tick looks here only then
         self._last_s = math.inf  # the last report's time (+inf before one)
         self._innov_m = 0.0  # the baro innovations' average
         self._holdoff_s = 0.0  # after a reset to the barometer, its innovations do not judge the accelerometer
@@ -134,10 +134,9 @@ class ImuMonitor:
         last = self._last_s  # +inf until the first report: its interval is 0; a sim restart goes back, 0 too
         dt = time_s - last if time_s > last else 0.0
         self._last_s = time_s
-        self.heard = True
         f = s.fields
         n = self._n = self._n + 1
-        if f & OTHERS_BITS and n >= self._others_n:  # the first report with them, then OTHERS_EVERY reports on
+        if n >= self._others_n and f & OTHERS_BITS:  # the first report with them, then OTHERS_EVERY reports on
             self._others(s, f, n, time_s, flying)
         if f & IMU_ACCEL_BITS:
             x, y, z = s.xacc, s.yacc, s.zacc
@@ -148,6 +147,11 @@ class ImuMonitor:
                 lx, ly = self._level_x, self._level_y
                 self._level_x = lx + (x - lx) * k
                 self._level_y = ly + (y - ly) * k
+
+    @property
+    def heard(self) -> bool:
+        """Any report ever: the core's tick looks here only then (on a tick without one)."""
+        return self._last_s != math.inf
 
     def _others(self, s: ImuSample, f: int, n: int, time_s: float, flying: bool) -> None:
         """The gyro and the magnetometer, each judged on a report carrying it ``OTHERS_EVERY`` reports after its
@@ -187,13 +191,10 @@ class ImuMonitor:
     def usable(self, time_s: float) -> bool:
         """The accelerometer may be predicted from: healthy, consistent, and the gyro (if heard) healthy. Every tick
         asks: the sensors' ``healthy`` and :meth:`gyro_ok` are written out here."""
-        a, g = self.accel, self.gyro
         return (
-            a.present
-            and not a.fault
-            and time_s - a.good_s <= IMU_TIMEOUT_S
+            time_s - self.accel.good_s <= IMU_TIMEOUT_S
             and not self.inconsistent
-            and (not g.present or (not g.fault and time_s - g.good_s <= IMU_TIMEOUT_S and not self.gyro_wrong))
+            and (not self.gyro.present or (time_s - self.gyro.good_s <= IMU_TIMEOUT_S and not self.gyro_wrong))
         )
 
     def gyro_ok(self, time_s: float) -> bool:
