@@ -143,8 +143,8 @@ class HoverThrottle:
             and not manual_throttle
             and setpoint.climb_mps == 0.0  # ArduCopter's conditions for a hover at the hover throttle ...
             and u > 0.0
-            and -CLIMB_MAX_MPS < est.climb_mps < CLIMB_MAX_MPS
-            and -ACCEL_MAX_MPS2 < accel < ACCEL_MAX_MPS2  # ... and, for its level attitude, a small acceleration
+            and abs(est.climb_mps) < CLIMB_MAX_MPS
+            and abs(accel) < ACCEL_MAX_MPS2  # ... and, for its level attitude, a small acceleration
         ):
             hover = self.throttle
             hover += dt_s / (dt_s + HOVER_TC_S) * (u / self._u_max - hover)

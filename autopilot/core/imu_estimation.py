@@ -176,7 +176,7 @@ class ImuPrediction:
             lim = self._limit_mps2
             d = self.d_mps2 + (d - self.d_mps2) * k
             self.d_mps2 = -lim if -lim > d else lim if lim < d else d  # clamp(d, -lim, lim), every tick: written out
-        self._d_since_s += dt_s
+        self._d_since_s = self._d_since_s + dt_s
         if self._d_since_s >= D_EVERY_S:
             self._d_since_s = 0.0
             self._d_hist.append(self.d_mps2)

@@ -140,7 +140,7 @@ class ImuAltitudeKF:
         h2, q00, q01, q11, q22, q33 = self._terms
         a = accel_up_mps2 - self.x3
         x1 = self.x1
-        self.x0 += dt * x1 + h2 * a
+        self.x0 = self.x0 + (dt * x1 + h2 * a)
         self.x1 = x1 + dt * a
         # F·P·Fᵀ with F's three off-diagonal terms (dt, −dt²/2, −dt): M = F·P by rows, then M·Fᵀ by columns.
         p03 = self.p03
@@ -159,7 +159,7 @@ class ImuAltitudeKF:
         self.p11 = self.p11 - dt * p13 - dt * m13 + q11
         self.p12 = self.p12 - dt * p23
         self.p13 = m13
-        self.p22 += q22
+        self.p22 = self.p22 + q22
         self.p33 = p33 + q33
         self._est = None
         if self._hist is not None:
@@ -167,29 +167,31 @@ class ImuAltitudeKF:
 
     # -- fusion --------------------------------------------------------------------------------------
     def _update(self, y: float, v0: float, v1: float, v2: float, v3: float, s: float) -> None:
-        """The scalar update for innovation ``y`` with v = P·Hᵀ and s = H·P·Hᵀ + r."""
+        """The scalar update for innovation ``y`` with v = P·Hᵀ and s = H·P·Hᵀ + r. Every tick runs it: ``a = a + e``
+        is one bytecode fewer than ``a += e`` (the same float)."""
         k0 = v0 / s
         k1 = v1 / s
         k2 = v2 / s
         k3 = v3 / s
-        self.x0 += k0 * y
-        self.x1 += k1 * y
-        self.x2 += k2 * y
-        self.x3 += k3 * y
+        self.x0 = self.x0 + k0 * y
+        self.x1 = self.x1 + k1 * y
+        self.x2 = self.x2 + k2 * y
+        self.x3 = self.x3 + k3 * y
         # Joseph form for a scalar measurement: P − K·vᵀ − v·Kᵀ + s·K·Kᵀ (s·kᵢ·kⱼ evaluated as (s·kᵢ)·kⱼ).
-        sk0, sk1 = s * k0, s * k1
-        self.p00 += sk0 * k0 - 2.0 * k0 * v0
-        self.p01 += sk0 * k1 - k0 * v1 - v0 * k1
-        self.p02 += sk0 * k2 - k0 * v2 - v0 * k2
-        self.p03 += sk0 * k3 - k0 * v3 - v0 * k3
-        self.p11 += sk1 * k1 - 2.0 * k1 * v1
-        self.p12 += sk1 * k2 - k1 * v2 - v1 * k2
-        self.p13 += sk1 * k3 - k1 * v3 - v1 * k3
-        self.p22 += s * k2 * k2 - 2.0 * k2 * v2
-        self.p23 += s * k2 * k3 - k2 * v3 - v2 * k3
-        self.p33 += s * k3 * k3 - 2.0 * k3 * v3
+        sk0 = s * k0
+        sk1 = s * k1
+        self.p00 = self.p00 + (sk0 * k0 - 2.0 * k0 * v0)
+        self.p01 = self.p01 + (sk0 * k1 - k0 * v1 - v0 * k1)
+        self.p02 = self.p02 + (sk0 * k2 - k0 * v2 - v0 * k2)
+        self.p03 = self.p03 + (sk0 * k3 - k0 * v3 - v0 * k3)
+        self.p11 = self.p11 + (sk1 * k1 - 2.0 * k1 * v1)
+        self.p12 = self.p12 + (sk1 * k2 - k1 * v2 - v1 * k2)
+        self.p13 = self.p13 + (sk1 * k3 - k1 * v3 - v1 * k3)
+        self.p22 = self.p22 + (s * k2 * k2 - 2.0 * k2 * v2)
+        self.p23 = self.p23 + (s * k2 * k3 - k2 * v3 - v2 * k3)
+        self.p33 = self.p33 + (s * k3 * k3 - 2.0 * k3 * v3)
         self._est = None
-        self._corr_m += k0 * y
+        self._corr_m = self._corr_m + k0 * y
 
     def fuse_baro(self, alt_m: float, var_m2: float | None = None) -> EstimatorStatus:
         """Fuse one barometric altitude (H = [1, 0, 1, 0]); ``var_m2`` defaults to r_alt / dt. Gate, counters and
@@ -219,7 +221,7 @@ class ImuAltitudeKF:
                 return EstimatorStatus(y, s, ratio, False, self.rejected_count, reset=True)
             return EstimatorStatus(y, s, ratio, False, self.rejected_count)
         self._update(y, v0, v1, v2, v3, s)
-        self.fused_count += 1
+        self.fused_count = self.fused_count + 1
         self._rejected_for_s = 0.0
         return new_record(EstimatorStatus, (y, s, ratio, True, self.rejected_count, False))
 

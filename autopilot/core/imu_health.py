@@ -122,7 +122,7 @@ class ImuMonitor:
         self._last_s = math.inf  # the last report's time (+inf before one)
         self._innov_m = 0.0  # the baro innovations' average
         self._holdoff_s = 0.0  # after a reset to the barometer, its innovations do not judge the accelerometer
-        self._rate = [0.0, 0.0, 0.0]  # the gyro's rates averaged, and the accelerometer's horizontal axes
+        self._rate = (0.0, 0.0, 0.0)  # the gyro's rates averaged, and the accelerometer's horizontal axes
         self._level_x = self._level_y = 0.0
         self.inconsistent = ""  # why the accelerometer disagrees with the barometer ("" it does not)
         self.gyro_wrong = False
@@ -159,11 +159,14 @@ class ImuMonitor:
         for every one)."""
         dt = max(time_s - self._others_s, 0.0)
         self._others_s = time_s
-        gyro_due, mag_due = n >= self._gyro_n, n >= self._mag_n
-        self._gyro_n = n + OTHERS_EVERY if gyro_due and f & IMU_GYRO_BITS else self._gyro_n
-        self._mag_n = n + OTHERS_EVERY if mag_due and f & IMU_MAG_BITS else self._mag_n
+        gyro = n >= self._gyro_n and f & IMU_GYRO_BITS  # due and carried
+        mag = n >= self._mag_n and f & IMU_MAG_BITS
+        if gyro:
+            self._gyro_n = n + OTHERS_EVERY
+        if mag:
+            self._mag_n = n + OTHERS_EVERY
         self._others_n = min(self._gyro_n, self._mag_n)
-        if gyro_due and f & IMU_GYRO_BITS:
+        if gyro:
             x, y, z = s.xgyro, s.ygyro, s.zgyro
             lx, ly, lz = self._last_gyro
             lim, jump = GYRO_RANGE_RPS, GYRO_JUMP_RPS
@@ -172,7 +175,7 @@ class ImuMonitor:
             self._last_gyro = (x, y, z)  # consecutive samples must agree: garbage's never do, a gyro back does
             if self.gyro.add(ok, x + 3.0 * y + 7.0 * z, time_s, dt, flying):
                 self._gyro_still(x, y, z, dt / GYRO_MEAN_S if dt < GYRO_MEAN_S else 1.0, flying)
-        if mag_due and f & IMU_MAG_BITS:
+        if mag:
             x, y, z = s.xmag, s.ymag, s.zmag
             lim = MAG_RANGE_GAUSS
             self.mag.add(abs(x) <= lim and abs(y) <= lim and abs(z) <= lim, x + 3.0 * y + 7.0 * z, time_s, dt, False)
@@ -180,11 +183,12 @@ class ImuMonitor:
     def _gyro_still(self, x: float, y: float, z: float, k: float, flying: bool) -> None:
         """A rate held while the airframe stays level is a rotation that is not happening (see the module doc): in
         flight it fails the gyro until the ground, on the ground for as long as it lasts."""
-        r = self._rate
-        r[0] += (x - r[0]) * k
-        r[1] += (y - r[1]) * k
-        r[2] += (z - r[2]) * k
-        wrong = (max(abs(r[0]), abs(r[1]), abs(r[2])) > GYRO_STILL_RPS
+        rx, ry, rz = self._rate
+        rx += (x - rx) * k
+        ry += (y - ry) * k
+        rz += (z - rz) * k
+        self._rate = (rx, ry, rz)
+        wrong = (max(abs(rx), abs(ry), abs(rz)) > GYRO_STILL_RPS
                  and max(abs(self._level_x), abs(self._level_y)) < LEVEL_MPS2)  # fmt: skip
         self.gyro_wrong = wrong or (flying and self.gyro_wrong)
 
@@ -232,7 +236,7 @@ class ImuMonitor:
         self.inconsistent = ""
         self.gyro_wrong = False
         self._innov_m = 0.0
-        self._rate[:] = (0.0, 0.0, 0.0)
+        self._rate = (0.0, 0.0, 0.0)
 
     def health(self, time_s: float, predicting: bool, bias_mps2: float) -> ImuHealth:
         a, g, m = self.accel, self.gyro, self.mag
