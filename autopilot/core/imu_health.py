@@ -126,6 +126,9 @@ class ImuMonitor:
         self._level_x = self._level_y = 0.0
         self.inconsistent = ""  # why the accelerometer disagrees with the barometer ("" it does not)
         self.gyro_wrong = False
+        # usable()'s gyro in one time (its part is time_s − _gyro_s ≤ IMU_TIMEOUT_S): the gyro's good_s, −inf while it
+        # is wrong, +inf before it is heard (no gyro: nothing to wait for); set where those change (_others, on_ground).
+        self._gyro_s = math.inf
 
     def add(self, s: ImuSample, time_s: float, flying: bool) -> None:
         """One report. Every tick with an IMU runs it, so it is written for the interpreter: the plausibility checks
@@ -175,6 +178,7 @@ class ImuMonitor:
             self._last_gyro = (x, y, z)  # consecutive samples must agree: garbage's never do, a gyro back does
             if self.gyro.add(ok, x + 3.0 * y + 7.0 * z, time_s, dt, flying):
                 self._gyro_still(x, y, z, dt / GYRO_MEAN_S if dt < GYRO_MEAN_S else 1.0, flying)
+            self._gyro_s = -math.inf if self.gyro_wrong else self.gyro.good_s
         if mag:
             x, y, z = s.xmag, s.ymag, s.zmag
             lim = MAG_RANGE_GAUSS
@@ -194,11 +198,11 @@ class ImuMonitor:
 
     def usable(self, time_s: float) -> bool:
         """The accelerometer may be predicted from: healthy, consistent, and the gyro (if heard) healthy. Every tick
-        asks: the sensors' ``healthy`` and :meth:`gyro_ok` are written out here."""
+        asks: the accelerometer's ``healthy`` is written out here, the gyro's :meth:`gyro_ok` kept in ``_gyro_s``."""
         return (
             time_s - self.accel.good_s <= IMU_TIMEOUT_S
             and not self.inconsistent
-            and (not self.gyro.present or (time_s - self.gyro.good_s <= IMU_TIMEOUT_S and not self.gyro_wrong))
+            and time_s - self._gyro_s <= IMU_TIMEOUT_S
         )
 
     def gyro_ok(self, time_s: float) -> bool:
@@ -235,6 +239,7 @@ class ImuMonitor:
         """Landed: the accelerometer is judged afresh."""
         self.inconsistent = ""
         self.gyro_wrong = False
+        self._gyro_s = self.gyro.good_s if self.gyro.present else math.inf
         self._innov_m = 0.0
         self._rate = (0.0, 0.0, 0.0)
 
