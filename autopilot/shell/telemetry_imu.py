@@ -76,8 +76,8 @@ class ImuMonitor:
         self._seen_s = math.nan  # the newest report observed (a repeat is the same report held, not a new one)
         self._time_s = math.nan
         self._accel, self._gyro, self._mag = _NAN3, _NAN3, _NAN3
-        self._floor: list[float] | None = None  # the 5 Hz vibe floor, per axis
-        self._vibe_sq = [0.0, 0.0, 0.0]  # the 2 Hz low-pass of the squared difference
+        self._floor: tuple[float, float, float] | None = None  # the 5 Hz vibe floor, per axis
+        self._vibe_sq = (0.0, 0.0, 0.0)  # the 2 Hz low-pass of the squared difference
         self._accel_t = math.nan  # the last accelerometer sample folded in (its dt)
         self._rate_hz = 0.0
         self.clips = 0
@@ -106,44 +106,68 @@ class ImuMonitor:
         return self._state
 
     def _fold(self) -> None:
-        """The queued reports in order: written out per axis (this is the IMU's per-sample work)."""
-        t_last, accel_t, clips, rate_hz = self._time_s, self._accel_t, self.clips, self._rate_hz
-        floor, (vx, vy, vz) = self._floor, self._vibe_sq
+        """The queued reports in order: written out per axis, the floor and the vibe's averages in locals across the
+        reports (this is the IMU's per-sample work; the last values are taken once, after)."""
+        t_last, accel_t, clips = self._time_s, self._accel_t, self.clips
+        vx, vy, vz = self._vibe_sq
+        first = self._floor is None
+        fx, fy, fz = self._floor or _NAN3
         clip = CLIP_LIMIT_MPS2
-        for t, ax, ay, az, gx, gy, gz, mx, my, mz, bits in self._pending:
-            if t > t_last:
-                rate_hz = 1.0 / (t - t_last)
+        dt_was = a_floor = a_vibe = math.nan  # the coefficients for the interval dt_was (the tick's: seldom new)
+        rate_hz = self._rate_of(t_last, self._rate_hz)
+        for t, ax, ay, az, _gx, _gy, _gz, _mx, _my, _mz, bits in self._pending:
             t_last = t
-            if bits & IMU_GYRO_BITS:
-                self._gyro = (gx, gy, gz)
-            if bits & IMU_MAG_BITS:
-                self._mag = (mx, my, mz)
             if not bits & IMU_ACCEL_BITS:
                 continue
-            self._accel = (ax, ay, az)
-            if not (ax - ax == 0.0 and ay - ay == 0.0 and az - az == 0.0):  # NaN or infinite: not a sample
+            if (ax - ax) + (ay - ay) + (az - az) != 0.0:  # NaN or infinite (each difference NaN): not a sample
                 continue
-            if ax > clip or ax < -clip or ay > clip or ay < -clip or az > clip or az < -clip:
+            if max(abs(ax), abs(ay), abs(az)) > clip:
                 clips += 1
-            if floor is None or not t > accel_t:  # the first sample (or time going back: a restart)
-                floor, vx, vy, vz = [ax, ay, az], 0.0, 0.0, 0.0
+            if first or not t > accel_t:  # the first sample (or time going back: a restart)
+                fx, fy, fz, vx, vy, vz = ax, ay, az, 0.0, 0.0, 0.0
+                first = False
             else:
                 dt = t - accel_t
-                a_floor, a_vibe = dt / (dt + _TAU_FLOOR_S), dt / (dt + _TAU_VIBE_S)
-                fx, fy, fz = floor
+                if dt != dt_was:
+                    dt_was, a_floor, a_vibe = dt, dt / (dt + _TAU_FLOOR_S), dt / (dt + _TAU_VIBE_S)
                 fx += (ax - fx) * a_floor
                 fy += (ay - fy) * a_floor
                 fz += (az - fz) * a_floor
-                floor[0], floor[1], floor[2] = fx, fy, fz
-                dx, dy, dz = ax - fx, ay - fy, az - fz
+                dx = ax - fx
                 vx += (dx * dx - vx) * a_vibe
+                dy = ay - fy
                 vy += (dy * dy - vy) * a_vibe
+                dz = az - fz
                 vz += (dz * dz - vz) * a_vibe
             accel_t = t
+        self._last_values()
         self._pending.clear()
         self._time_s, self._accel_t, self.clips, self._rate_hz = t_last, accel_t, clips, rate_hz
-        self._floor, self._vibe_sq = floor, [vx, vy, vz]
+        self._floor, self._vibe_sq = (None if first else (fx, fy, fz)), (vx, vy, vz)
         self._state = None
+
+    def _rate_of(self, t_last: float, rate_hz: float) -> float:
+        """The report rate from the last queued report later than the one before it (``t_last`` before the first;
+        ``rate_hz`` without one): only the last counts, so it is looked for from the end."""
+        pending = self._pending
+        for i in range(len(pending) - 1, -1, -1):
+            t, before = pending[i].time_s, pending[i - 1].time_s if i else t_last
+            if t > before:
+                return 1.0 / (t - before)
+        return rate_hz
+
+    def _last_values(self) -> None:
+        """Each sensor's values from the last queued report carrying it (NaN values included, as reported)."""
+        need_a = need_g = need_m = True
+        for _t, ax, ay, az, gx, gy, gz, mx, my, mz, bits in reversed(self._pending):
+            if need_a and bits & IMU_ACCEL_BITS:
+                self._accel, need_a = (ax, ay, az), False
+            if need_g and bits & IMU_GYRO_BITS:
+                self._gyro, need_g = (gx, gy, gz), False
+            if need_m and bits & IMU_MAG_BITS:
+                self._mag, need_m = (mx, my, mz), False
+            if not (need_a or need_g or need_m):
+                return
 
 
 def _i16(v: float) -> int:
