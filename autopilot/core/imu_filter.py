@@ -139,28 +139,24 @@ class ImuAltitudeKF:
             self._step_terms(dt)
         h2, q00, q01, q11, q22, q33 = self._terms
         a = accel_up_mps2 - self.x3
-        x1 = self.x1
-        self.x0 = self.x0 + (dt * x1 + h2 * a)
-        self.x1 = x1 + dt * a
+        self.x0 = self.x0 + (dt * self.x1 + h2 * a)
+        self.x1 = self.x1 + dt * a
         # F·P·Fᵀ with F's three off-diagonal terms (dt, −dt²/2, −dt): M = F·P by rows, then M·Fᵀ by columns.
-        p03 = self.p03
         p13 = self.p13
-        p23 = self.p23
-        p33 = self.p33
-        m00 = self.p00 + dt * self.p01 - h2 * p03
+        m00 = self.p00 + dt * self.p01 - h2 * self.p03
         m01 = self.p01 + dt * self.p11 - h2 * p13
-        m02 = self.p02 + dt * self.p12 - h2 * p23
-        m03 = p03 + dt * p13 - h2 * p33
-        m13 = p13 - dt * p33
+        m02 = self.p02 + dt * self.p12 - h2 * self.p23
+        m03 = self.p03 + dt * p13 - h2 * self.p33
+        m13 = p13 - dt * self.p33
         self.p00 = m00 + dt * m01 - h2 * m03 + q00
         self.p01 = m01 - dt * m03 + q01
         self.p02 = m02
         self.p03 = m03
         self.p11 = self.p11 - dt * p13 - dt * m13 + q11
-        self.p12 = self.p12 - dt * p23
+        self.p12 = self.p12 - dt * self.p23
         self.p13 = m13
         self.p22 = self.p22 + q22
-        self.p33 = p33 + q33
+        self.p33 = self.p33 + q33
         self._est = None
         if self._hist is not None:
             self._hist.append(self.x0 - self._corr_m)
@@ -202,7 +198,10 @@ class ImuAltitudeKF:
         if not math.isfinite(alt_m):
             self.rejected_count += 1
             return EstimatorStatus(math.nan, math.nan, math.inf, False, self.rejected_count)
-        v0, v1, v2, v3 = self.p00 + self.p02, self.p01 + self.p12, self.p02 + self.p22, self.p03 + self.p23
+        v0 = self.p00 + self.p02
+        v1 = self.p01 + self.p12
+        v2 = self.p02 + self.p22
+        v3 = self.p03 + self.p23
         y = alt_m - self.x0 - self.x2
         s = v0 + v2 + r
         ratio = (y * y / s) / cfg.gate_nis

@@ -147,9 +147,8 @@ class ImuMonitor:
             if self.accel.add(ok, x + 3.0 * y + 7.0 * z, time_s, dt, flying):
                 self.accel_up_mps2 = -z - self._g
                 k = dt / GYRO_MEAN_S if dt < GYRO_MEAN_S else 1.0
-                lx, ly = self._level_x, self._level_y
-                self._level_x = lx + (x - lx) * k
-                self._level_y = ly + (y - ly) * k
+                self._level_x = self._level_x + (x - self._level_x) * k
+                self._level_y = self._level_y + (y - self._level_y) * k
 
     @property
     def heard(self) -> bool:
