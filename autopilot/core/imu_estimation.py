@@ -196,10 +196,10 @@ class ImuPrediction:
     def health(self, time_s: float, kf: AltitudeKF | ImuAltitudeKF) -> ImuHealth:
         """The status record's IMU part: looked at every ``HEALTH_EVERY_S`` (and when the prediction switches), rebuilt
         when a flag changed or the bias moved by ``BIAS_STEP_MPS2`` (the status record is rebuilt with it)."""
-        if time_s < self._health_due_s:  # not before a report (due at -inf until the first); a switch makes it due
-            return self._health
         if not self.monitor.heard:
             return NO_IMU
+        if time_s < self._health_due_s:  # (a switch makes it due)
+            return self._health
         self._health_due_s = time_s + HEALTH_EVERY_S
         bias = kf.x3 if isinstance(kf, ImuAltitudeKF) else self.accel_bias_mps2
         h = self._health

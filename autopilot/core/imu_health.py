@@ -120,6 +120,7 @@ class ImuMonitor:
         self._others_s = 0.0  # the time the gyro and magnetometer were last judged
         self.accel_up_mps2 = math.nan
         self._last_s = math.inf  # the last report's time (+inf before one)
+        self.heard = False  # any report ever: the core's tick looks here only then
         self._innov_m = 0.0  # the baro innovations' average
         self._holdoff_s = 0.0  # after a reset to the barometer, its innovations do not judge the accelerometer
         self._rate = (0.0, 0.0, 0.0)  # the gyro's rates averaged, and the accelerometer's horizontal axes
@@ -137,6 +138,7 @@ class ImuMonitor:
         last = self._last_s  # +inf until the first report: its interval is 0; a sim restart goes back, 0 too
         dt = time_s - last if time_s > last else 0.0
         self._last_s = time_s
+        self.heard = True
         f = s.fields
         n = self._n = self._n + 1
         if n >= self._others_n and f & OTHERS_BITS:  # the first report with them, then OTHERS_EVERY reports on
@@ -149,11 +151,6 @@ class ImuMonitor:
                 k = dt / GYRO_MEAN_S if dt < GYRO_MEAN_S else 1.0
                 self._level_x = self._level_x + (x - self._level_x) * k
                 self._level_y = self._level_y + (y - self._level_y) * k
-
-    @property
-    def heard(self) -> bool:
-        """Any report ever: the core's tick looks here only then (on a tick without one)."""
-        return self._last_s != math.inf
 
     def _others(self, s: ImuSample, f: int, n: int, time_s: float, flying: bool) -> None:
         """The gyro and the magnetometer, each judged on a report carrying it ``OTHERS_EVERY`` reports after its
