@@ -94,12 +94,10 @@ class ImuPrediction:
         self._was_on_ground = on_ground
         usable = mon.usable(time_s)
         self.failsafe_now = False
-        if not usable and not on_ground and not self.failsafe and mon.accel.present:
-            self.failsafe = self.failsafe_now = True
-            self._events.add(Severity.CRITICAL, f"EKF Failsafe: IMU {mon.why_not(time_s)}")
-        elif self.failsafe and on_ground and usable:
-            self.failsafe = False
-        want = usable and predict_from_imu and not self.failsafe
+        if usable and not self.failsafe:  # every tick's case: nothing for the failsafe to do
+            want = predict_from_imu
+        else:
+            want = self._failsafe(usable, on_ground, time_s) and predict_from_imu
         if want == self.on:
             return KEEP
         self.on = want
@@ -109,6 +107,16 @@ class ImuPrediction:
             return TO_IMU
         self._events.add(Severity.WARNING, "EKF: predicting from the thrust model")
         return GIVE_UP if mon.inconsistent else TO_MODEL
+
+    def _failsafe(self, usable: bool, on_ground: bool, time_s: float) -> bool:
+        """The IMU failing in flight starts the failsafe; usable again on the ground, it ends. Returns whether the
+        filter may predict from the IMU (usable, no failsafe)."""
+        if not usable and not on_ground and not self.failsafe and self.monitor.accel.present:
+            self.failsafe = self.failsafe_now = True
+            self._events.add(Severity.CRITICAL, f"EKF Failsafe: IMU {self.monitor.why_not(time_s)}")
+        elif self.failsafe and on_ground and usable:
+            self.failsafe = False
+        return usable and not self.failsafe
 
     def fused(self, kf: ImuAltitudeKF, baro: EstimatorStatus | None, baro_alt_m: float, u: float, dt_s: float,
               on_ground: bool) -> None:  # fmt: skip
