@@ -20,7 +20,8 @@ SITL's SIM_ACC_TRIM (a board mounted off level) is not modelled: a level airfram
 Randomness: each kind of error draws from a generator of its own, seeded with (IMU_STREAM, sub-stream, seed), and is
 drawn only when it is on, so turning one on changes no other's draws; the IMU as a whole is a stream of its own, so
 the barometer, GPS and rangefinder read the same with it or without it. The draws are made a block of ticks at a
-time (plain Python floats per tick after that), so a read costs a list lookup and a few additions.
+time (plain Python floats per tick after that), so a read costs a call and a few additions. A block is one flat list,
+not a list per tick: a thousand new lists at once would set off the garbage collector in the middle of a tick.
 
 Failures (MAV_CMD_INJECT_FAILURE, units FAILURE_UNIT_SENSOR_ACCEL, _GYRO, _MAG) go through the generic
 :class:`~.injection.SensorFailure` per sensor; a sensor that does not publish has its ``fields_updated`` bits clear
@@ -108,6 +109,13 @@ def _mag_wrong(v: tuple) -> tuple:
     return (v[1], -v[0], v[2])  # the field of a heading 90° off: a plausible field, the wrong direction
 
 
+def _rows_of(block: np.ndarray) -> Callable[[], tuple]:
+    """The rows of a block one call at a time, as tuples of floats made as they are asked for (the block is one flat
+    list: a row each would be a thousand lists at once)."""
+    flat = iter(block.ravel().tolist())
+    return zip(*[flat] * block.shape[1], strict=False).__next__
+
+
 def _uniform3(limit: float):
     return lambda g, _v: tuple(float(x) for x in g.uniform(-limit, limit, 3))
 
@@ -137,7 +145,7 @@ class ImuModel:
         self._drift = np.zeros(3)  # the random walk's value at the end of the last block
         self._phase = float(self._vib_gen.uniform(0.0, 2.0 * math.pi)) if self._vib_gen is not None else 0.0
         self._next_row = iter(()).__next__  # the current block's rows, one per tick (empty: draw a block first)
-        self._next_vib: Callable[[], list] | None = None  # the vibration's, beside them (None: no vibration)
+        self._next_vib: Callable[[], tuple] | None = None  # the vibration's, beside them (None: no vibration)
         self.failures: tuple[SensorFailure, SensorFailure, SensorFailure] | None = None  # accel, gyro, mag
         self._failing = False
 
@@ -157,14 +165,14 @@ class ImuModel:
         if self._mag_noise is not None:
             rows[:, 6:9] += c.mag_noise_gauss * self._mag_noise.standard_normal((n, 3))
         rows[:, 0:2] = np.clip(rows[:, 0:2], -self._clip, self._clip)  # x and y change only with the vibration
-        self._next_row = iter(rows.tolist()).__next__
+        self._next_row = _rows_of(rows)
         if self._vib_gen is not None:
             step = 2.0 * math.pi * c.vib_freq_hz * self.dt_s
             phase = self._phase + np.cumsum(step * (1.0 + VIB_FREQ_JITTER * self._vib_gen.standard_normal(n)))
             self._phase = float(phase[-1] % (2.0 * math.pi))
             third = 2.0 * math.pi / 3.0
             vib = c.vib_mps2 * np.sin(np.stack([phase, phase + third, phase + 2.0 * third], axis=1))
-            self._next_vib = iter(vib.tolist()).__next__
+            self._next_vib = _rows_of(vib)
 
     def read(self, accel_up_mps2: float, k: int) -> tuple:
         try:
