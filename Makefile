@@ -38,8 +38,11 @@ docs: $(STAMP)
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
 
 # Two pytest-xdist workers, one a core: SITL vehicles claim their own instances, and a module's tests (which
-# often share one vehicle) stay on one worker (--dist loadscope). PYTEST_ARGS="-n 0" runs them in one process.
-PYTEST_ARGS ?= -n 2 --dist loadscope
+# often share one vehicle) stay on one worker (--dist loadscope). --no-loadscope-reorder hands the modules out in
+# collection order (the slow clients and SITL modules first, the many short unit modules last to even out the two
+# workers' ends) instead of by test count, which leaves the one-test modules (the longest flights) for the end.
+# PYTEST_ARGS="-n 0" runs them in one process.
+PYTEST_ARGS ?= -n 2 --dist loadscope --no-loadscope-reorder
 
 test: lint
 	$(BIN)/python -m pytest $(PYTEST_ARGS); rc=$$?; \

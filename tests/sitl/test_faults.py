@@ -101,7 +101,7 @@ def malformed_frames(n, seed, for_sim=False):
         if kind == 0:
             out.append(rng.integers(0, 256, int(rng.integers(1, 280)), dtype=np.uint8).tobytes())
             continue
-        p = [float(rng.choice(HOSTILE)) for _ in range(7)]
+        p = [HOSTILE[i] for i in rng.integers(0, len(HOSTILE), 7)]  # one draw (rng.choice per value: most of the test)
         if for_sim:
             msg = mav.hil_actuator_controls_encode(int(rng.integers(0, 2**40)), [p[0]] * 16, 0, 1)
         elif k % 4 == 0:

@@ -4,10 +4,9 @@ never leaving a torn file.
 """
 
 import json
+import multiprocessing
 import pathlib
 import random
-import subprocess
-import sys
 import threading
 import time
 
@@ -20,8 +19,6 @@ from autopilot.shell.param_service import ParamStore, load_into
 from .param_rig import Link, default_wire
 
 pytestmark = pytest.mark.unit
-
-REPO = pathlib.Path(__file__).resolve().parents[2]
 
 
 # --------------------------------------------------------------------------------------------- persistence
@@ -131,35 +128,37 @@ def test_write_failure_is_reported_as_statustext(tmp_path):
     store.close()
 
 
-_CHILD = """
-import pathlib, sys
-from autopilot.shell.param_service import ParamStore
-store = ParamStore(pathlib.Path(sys.argv[1]))
-gen = int(sys.argv[2])
-while True:
-    gen += 1
-    other = float(1 + gen % 999)
-    store.save({"KF_GATE": float(gen), "VEH_KU": other, "TKOFF_ALT": other, "ALT_MAX": other, "RTL_ALT": other})
-    print(gen, flush=True)
-"""
+def _save_forever(path: pathlib.Path, base: int, out) -> None:
+    """The child's loop: save generation after generation, reporting each one that returned."""
+    store = ParamStore(path)
+    gen = base
+    while True:
+        gen += 1
+        other = float(1 + gen % 999)
+        store.save({"KF_GATE": float(gen), "VEH_KU": other, "TKOFF_ALT": other, "ALT_MAX": other, "RTL_ALT": other})
+        out.send(gen)
 
 
 def test_sigkill_at_random_moments_never_leaves_a_torn_file(tmp_path):
     path = tmp_path / "params.json"
     rng = random.Random(20240611)
+    # Forked children: a process of its own for each kill, without the interpreter start and imports of a new one.
+    fork = multiprocessing.get_context("fork")
     for run in range(20):
         base = run * 40_000
-        child = subprocess.Popen(
-            [sys.executable, "-c", _CHILD, str(path), str(base)], cwd=REPO, stdout=subprocess.PIPE, text=True
-        )
+        ours, theirs = fork.Pipe(duplex=False)
+        child = fork.Process(target=_save_forever, args=(path, base, theirs), daemon=True)
+        child.start()
+        theirs.close()
         try:
             last_done = 0
             for _ in range(rng.randint(1, 25)):
-                last_done = int(child.stdout.readline())
+                assert ours.poll(10.0), "the child saved nothing within 10 s"  # a timeout, not a speed requirement
+                last_done = ours.recv()
         finally:
             child.kill()  # SIGKILL, mid-save most of the time
-            child.wait(5.0)
-            child.stdout.close()
+            child.join(5.0)
+            ours.close()
         values, warning = ParamStore(path).load()
         assert warning is None, warning
         assert set(values) == {"KF_GATE", "VEH_KU", "TKOFF_ALT", "ALT_MAX", "RTL_ALT"}
