@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pytest
 
+from sim_bridge.tools.bench.report import table
+
 # It starts real sim and autopilot processes (lockstep and realtime) and a ping-pong pair.
 pytestmark = pytest.mark.sitl
 
@@ -27,8 +29,12 @@ def count(x) -> bool:
 
 
 @pytest.fixture(scope="module")
-def report():
-    proc = subprocess.run(bench_cmd() + ["--quick", "--json"], capture_output=True, text=True, timeout=600)
+def report(tmp_path_factory):
+    """One ``--quick --json`` run, with ``--profile``'s extra lockstep run after the measured ones (one bench's
+    fixed costs, the ping-pong and realtime runs, for both the figures and the profiles)."""
+    prof = tmp_path_factory.mktemp("bench") / "prof"
+    cmd = bench_cmd() + ["--quick", "--json", "--profile", str(prof)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     lines = proc.stdout.strip().splitlines()
     assert len(lines) == 1, proc.stdout  # one JSON object, nothing else on stdout
@@ -140,12 +146,10 @@ def test_per_tick_budget(report):
     assert report["budget_us"]["sim"]["plant"] == pytest.approx(sim["plant"])  # one run: its median is itself
 
 
-def test_profile_writes_both_processes_profiles(tmp_path):
-    out = tmp_path / "prof"
-    cmd = bench_cmd() + ["--quick", "--runs", "1", "--lockstep-s", "3", "--realtime-s", "0.2", "--profile", str(out)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
-    assert proc.returncode == 0, proc.stderr[-3000:]
+def test_profile_writes_both_processes_profiles(report):
+    out = Path(report["profile_dir"])
     names = sorted(p.name.split("-")[0] for p in out.glob("*.prof"))
     assert names == ["autopilot", "sim"], names  # the profiled lockstep run's pair, nothing else
-    assert "per-tick budget" in proc.stdout and "profile (cProfile" in proc.stdout
-    assert "  autopilot-" in proc.stdout and "  sim-" in proc.stdout  # each process's functions listed
+    text = table(report)  # what vtol-bench prints without --json
+    assert "per-tick budget" in text and "profile (cProfile" in text
+    assert "  autopilot-" in text and "  sim-" in text  # each process's functions listed
