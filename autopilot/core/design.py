@@ -9,7 +9,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 from .errors import ConfigError
 from .model import VehicleModel
@@ -62,6 +61,8 @@ def lqe(A, G, C, Q, R) -> LqeResult:
         raise ConfigError(f"lqe: Q{Q.shape} must match G's columns and R{R.shape} C's rows")
     if np.any(np.linalg.eigvalsh(R) <= 0.0):
         raise ConfigError("lqe: R must be positive definite")
+    import scipy.linalg  # here, not at the top: records imports this module, and the sim never needs SciPy
+
     P = scipy.linalg.solve_continuous_are(A.T, C.T, G @ Q @ G.T, R)
     K = P @ C.T @ np.linalg.inv(R)
     return LqeResult(K=K, P=P, poles=np.linalg.eigvals(A - K @ C))
@@ -78,6 +79,8 @@ def discretise(lin: LinearModel, Q_c: np.ndarray, R_c: float, dt_s: float):
     """
     if not dt_s > 0.0:
         raise ConfigError(f"discretise: dt_s must be > 0, got {dt_s!r}")
+    import scipy.linalg  # see lqe
+
     n = lin.A.shape[0]
     # Van Loan block matrix for F and Q_d.
     m = np.zeros((2 * n, 2 * n))
