@@ -65,6 +65,7 @@ FOREIGN_OPTIONS = {
     "--no-deps",  # pip
     "--strict-markers",  # pytest
     "--dist",  # pytest-xdist
+    "--no-loadscope-reorder",  # pytest-xdist
     "--strict",  # mkdocs build
     "--markdown",  # python -m autopilot.core.params
 }
