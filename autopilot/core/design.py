@@ -61,7 +61,7 @@ def lqe(A, G, C, Q, R) -> LqeResult:
         raise ConfigError(f"lqe: Q{Q.shape} must match G's columns and R{R.shape} C's rows")
     if np.any(np.linalg.eigvalsh(R) <= 0.0):
         raise ConfigError("lqe: R must be positive definite")
-    import scipy.linalg  # here, not at the top: records imports this module, and the sim never needs SciPy
+    import scipy.linalg  # here: records imports this module, and the sim needs no SciPy (estimation loads it)
 
     P = scipy.linalg.solve_continuous_are(A.T, C.T, G @ Q @ G.T, R)
     K = P @ C.T @ np.linalg.inv(R)
