@@ -30,7 +30,7 @@ from .estimator import AltitudeKF, Estimate, EstimatorStatus, KfConfig
 from .events import Events
 from .fusion import AltitudeKF3, FusionStatus
 from .hotpath import new_record
-from .imu_estimation import GIVE_UP, KEEP, ImuPrediction
+from .imu_estimation import GIVE_UP, ImuPrediction
 from .imu_filter import ImuAltitudeKF
 from .model import VehicleModel
 from .params import ParamSet
@@ -163,7 +163,9 @@ class Estimation:
         imu = self.imu
         step_m = 0.0
         if inp.imu is not None or imu.heard:  # never true without an IMU: the tick is the model filters' own
-            step_m = self._imu_tick(inp, on_ground)
+            switch = imu.tick(inp.imu, inp.time_s, on_ground, self._pred_imu)  # the report into the IMU's monitor
+            if switch:  # not KEEP (0)
+                step_m = self._imu_switch(switch)
         kf, model, baro = self.kf, self._model, self._baro
         est = kf.estimate
         ground_held = on_ground or (est.alt_m <= GROUND_CONTACT_M and model.thrust_coeff_n * u * u <= model.weight_n)
@@ -212,13 +214,10 @@ class Estimation:
                                            kf.rejected_count, self._diverged or imu.failsafe, reset_to, step_m, near,
                                            airborne, sources.status, baro.ground_amsl_m))  # fmt: skip
 
-    def _imu_tick(self, inp: CoreInputs, on_ground: bool) -> float:
-        """The IMU's report into its monitor; a change of what the filter predicts from hands the state over (a wrong
+    def _imu_switch(self, switch: int) -> float:
+        """The IMU's tick changed what the filter predicts from (``switch``, not KEEP): hand the state over (a wrong
         accelerometer's estimate is rebuilt on the thrust model, see .imu_estimation). Returns the height step."""
         est = self.kf.estimate
-        switch = self.imu.tick(inp.imu, inp.time_s, on_ground, self._pred_imu)
-        if switch == KEEP:
-            return 0.0
         trusted = switch != GIVE_UP
         self._handover(self._new_filter(), self.kf.fused_count, trusted)
         kf = self.kf

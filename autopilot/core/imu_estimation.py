@@ -94,20 +94,29 @@ class ImuPrediction:
         self._was_on_ground = on_ground
         usable = mon.usable(time_s)
         self.failsafe_now = False
-        if not usable and not on_ground and not self.failsafe and mon.accel.present:
-            self.failsafe = self.failsafe_now = True
-            self._events.add(Severity.CRITICAL, f"EKF Failsafe: IMU {mon.why_not(time_s)}")
-        elif self.failsafe and on_ground and usable:
-            self.failsafe = False
-        want = usable and predict_from_imu and not self.failsafe
+        if usable and not self.failsafe:  # every tick's case: nothing for the failsafe to do
+            want = predict_from_imu
+        else:
+            want = self._failsafe(usable, on_ground, time_s) and predict_from_imu
         if want == self.on:
             return KEEP
         self.on = want
+        self._health_due_s = -math.inf  # the status record's predicting_from_imu changes now
         if want:
             self._events.add(Severity.INFO, "EKF: predicting from the IMU")
             return TO_IMU
         self._events.add(Severity.WARNING, "EKF: predicting from the thrust model")
         return GIVE_UP if mon.inconsistent else TO_MODEL
+
+    def _failsafe(self, usable: bool, on_ground: bool, time_s: float) -> bool:
+        """The IMU failing in flight starts the failsafe; usable again on the ground, it ends. Returns whether the
+        filter may predict from the IMU (usable, no failsafe)."""
+        if not usable and not on_ground and not self.failsafe and self.monitor.accel.present:
+            self.failsafe = self.failsafe_now = True
+            self._events.add(Severity.CRITICAL, f"EKF Failsafe: IMU {self.monitor.why_not(time_s)}")
+        elif self.failsafe and on_ground and usable:
+            self.failsafe = False
+        return usable and not self.failsafe
 
     def fused(self, kf: ImuAltitudeKF, baro: EstimatorStatus | None, baro_alt_m: float, u: float, dt_s: float,
               on_ground: bool) -> None:  # fmt: skip
@@ -175,7 +184,7 @@ class ImuPrediction:
             lim = self._limit_mps2
             d = self.d_mps2 + (d - self.d_mps2) * k
             self.d_mps2 = -lim if -lim > d else lim if lim < d else d  # clamp(d, -lim, lim), every tick: written out
-        self._d_since_s += dt_s
+        self._d_since_s = self._d_since_s + dt_s
         if self._d_since_s >= D_EVERY_S:
             self._d_since_s = 0.0
             self._d_hist.append(self.d_mps2)
@@ -197,7 +206,7 @@ class ImuPrediction:
         when a flag changed or the bias moved by ``BIAS_STEP_MPS2`` (the status record is rebuilt with it)."""
         if not self.monitor.heard:
             return NO_IMU
-        if time_s < self._health_due_s and self._health.predicting_from_imu == self.on:
+        if time_s < self._health_due_s:  # (a switch makes it due)
             return self._health
         self._health_due_s = time_s + HEALTH_EVERY_S
         bias = kf.x3 if isinstance(kf, ImuAltitudeKF) else self.accel_bias_mps2

@@ -62,37 +62,47 @@ class _Sensor:
     def __init__(self, name: str) -> None:
         self.name = name
         self.present = False
-        self.good_s = -math.inf
+        self.good_s = -math.inf  # the last good sample's time: -inf while failed (fault) or before one
         self.key = math.nan  # a sum of the last good sample's values, weighted: equal when the sample repeats
         self.varied = False
         self.same_s = 0.0
         self.bad = 0
         self.fault = ""  # why it is failed now ("" healthy by its own checks)
+        self._settled = False  # present, varied, no bad sample, no repeat, no fault: a new good sample changes no more
 
     def add(self, ok: bool, key: float, time_s: float, dt_s: float, flying: bool) -> bool:
         """One reported sample, plausible (``ok``) or not: True if it is good (plausible and not stuck)."""
+        if ok and self._settled and key != self.key:  # every tick's case: of what follows, only these two change
+            self.key = key
+            self.good_s = time_s
+            return True
         self.present = True
         if not ok:
+            self._settled = False
             self.bad += 1
             if self.bad >= BAD_SAMPLES:
-                self.fault = "bad data"
+                self.fault, self.good_s = "bad data", -math.inf
             return False
         self.bad = 0
         if key == self.key:
             self.same_s += dt_s
             if flying and self.varied and self.same_s >= STUCK_S:
-                self.fault = "stuck"
+                self.fault, self.good_s = "stuck", -math.inf
+                self._settled = False
                 return False
         else:
-            self.varied = self.varied or self.key == self.key  # not NaN: a sample before this one
+            if not self.varied:  # (once it has varied, the every-tick path skips this)
+                self.varied = self.key == self.key  # not NaN: a sample before this one
             self.same_s = 0.0
             self.key = key
         self.good_s = time_s
         self.fault = ""
+        self._settled = self.varied and self.same_s == 0.0
         return True
 
     def healthy(self, time_s: float) -> bool:
-        return self.present and not self.fault and time_s - self.good_s <= IMU_TIMEOUT_S
+        """Present, not failed and heard from within IMU_TIMEOUT_S: all three are in ``good_s``."""
+        return time_s - self.good_s <= IMU_TIMEOUT_S
 
     def why(self, time_s: float) -> str:
         return self.fault or ("no data" if time_s - self.good_s > IMU_TIMEOUT_S else "")
@@ -109,34 +119,38 @@ class ImuMonitor:
         self._others_n = self._gyro_n = self._mag_n = 0  # the reports the gyro and the magnetometer are next judged on
         self._others_s = 0.0  # the time the gyro and magnetometer were last judged
         self.accel_up_mps2 = math.nan
+        self._last_s = math.inf  # the last report's time (+inf before one)
         self.heard = False  # any report ever: the core's tick looks here only then
-        self._last_s = -math.inf
         self._innov_m = 0.0  # the baro innovations' average
         self._holdoff_s = 0.0  # after a reset to the barometer, its innovations do not judge the accelerometer
-        self._rate = [0.0, 0.0, 0.0]  # the gyro's rates averaged, and the accelerometer's horizontal axes
-        self._level = [0.0, 0.0]
+        self._rate = (0.0, 0.0, 0.0)  # the gyro's rates averaged, and the accelerometer's horizontal axes
+        self._level_x = self._level_y = 0.0
         self.inconsistent = ""  # why the accelerometer disagrees with the barometer ("" it does not)
         self.gyro_wrong = False
+        # usable()'s gyro in one time (its part is time_s − _gyro_s ≤ IMU_TIMEOUT_S): the gyro's good_s, −inf while it
+        # is wrong, +inf before it is heard (no gyro: nothing to wait for); set where those change (_others, on_ground).
+        self._gyro_s = math.inf
 
     def add(self, s: ImuSample, time_s: float, flying: bool) -> None:
-        """One report. Every tick with an IMU runs it: the plausibility checks are written out (a comparison chain
-        is False for NaN)."""
-        dt = time_s - self._last_s if self.heard and time_s > self._last_s else 0.0  # a sim restart goes back
-        self._last_s, self.heard = time_s, True
+        """One report. Every tick with an IMU runs it, so it is written for the interpreter: the plausibility checks
+        written out as ``abs(v) <= limit`` (False for NaN, as a range's comparisons are), the average of the level
+        computed only for a good sample (the only one it takes)."""
+        last = self._last_s  # +inf until the first report: its interval is 0; a sim restart goes back, 0 too
+        dt = time_s - last if time_s > last else 0.0
+        self._last_s = time_s
+        self.heard = True
         f = s.fields
-        k = dt / GYRO_MEAN_S if dt < GYRO_MEAN_S else 1.0
         n = self._n = self._n + 1
-        if f & OTHERS_BITS and n >= self._others_n:  # the first report with them, then OTHERS_EVERY reports on
+        if n >= self._others_n and f & OTHERS_BITS:  # the first report with them, then OTHERS_EVERY reports on
             self._others(s, f, n, time_s, flying)
         if f & IMU_ACCEL_BITS:
             x, y, z = s.xacc, s.yacc, s.zacc
-            h, lim = ACCEL_HORIZ_MAX, ACCEL_RANGE_MPS2
-            if self.accel.add(-h <= x <= h and -h <= y <= h and -lim <= z <= lim, x + 3.0 * y + 7.0 * z, time_s, dt,
-                              flying):  # fmt: skip
+            ok = abs(x) <= ACCEL_HORIZ_MAX and abs(y) <= ACCEL_HORIZ_MAX and abs(z) <= ACCEL_RANGE_MPS2
+            if self.accel.add(ok, x + 3.0 * y + 7.0 * z, time_s, dt, flying):
                 self.accel_up_mps2 = -z - self._g
-                lv = self._level
-                lv[0] += (x - lv[0]) * k
-                lv[1] += (y - lv[1]) * k
+                k = dt / GYRO_MEAN_S if dt < GYRO_MEAN_S else 1.0
+                self._level_x = self._level_x + (x - self._level_x) * k
+                self._level_y = self._level_y + (y - self._level_y) * k
 
     def _others(self, s: ImuSample, f: int, n: int, time_s: float, flying: bool) -> None:
         """The gyro and the magnetometer, each judged on a report carrying it ``OTHERS_EVERY`` reports after its
@@ -144,39 +158,48 @@ class ImuMonitor:
         for every one)."""
         dt = max(time_s - self._others_s, 0.0)
         self._others_s = time_s
-        gyro_due, mag_due = n >= self._gyro_n, n >= self._mag_n
-        self._gyro_n = n + OTHERS_EVERY if gyro_due and f & IMU_GYRO_BITS else self._gyro_n
-        self._mag_n = n + OTHERS_EVERY if mag_due and f & IMU_MAG_BITS else self._mag_n
+        gyro = n >= self._gyro_n and f & IMU_GYRO_BITS  # due and carried
+        mag = n >= self._mag_n and f & IMU_MAG_BITS
+        if gyro:
+            self._gyro_n = n + OTHERS_EVERY
+        if mag:
+            self._mag_n = n + OTHERS_EVERY
         self._others_n = min(self._gyro_n, self._mag_n)
-        if gyro_due and f & IMU_GYRO_BITS:
+        if gyro:
             x, y, z = s.xgyro, s.ygyro, s.zgyro
             lx, ly, lz = self._last_gyro
             lim, jump = GYRO_RANGE_RPS, GYRO_JUMP_RPS
-            ok = -lim <= x <= lim and -lim <= y <= lim and -lim <= z <= lim
+            ok = abs(x) <= lim and abs(y) <= lim and abs(z) <= lim
             ok = ok and abs(x - lx) <= jump and abs(y - ly) <= jump and abs(z - lz) <= jump
             self._last_gyro = (x, y, z)  # consecutive samples must agree: garbage's never do, a gyro back does
             if self.gyro.add(ok, x + 3.0 * y + 7.0 * z, time_s, dt, flying):
                 self._gyro_still(x, y, z, dt / GYRO_MEAN_S if dt < GYRO_MEAN_S else 1.0, flying)
-        if mag_due and f & IMU_MAG_BITS:
+            self._gyro_s = -math.inf if self.gyro_wrong else self.gyro.good_s
+        if mag:
             x, y, z = s.xmag, s.ymag, s.zmag
             lim = MAG_RANGE_GAUSS
-            self.mag.add(-lim <= x <= lim and -lim <= y <= lim and -lim <= z <= lim, x + 3.0 * y + 7.0 * z, time_s,
-                         dt, False)  # fmt: skip
+            self.mag.add(abs(x) <= lim and abs(y) <= lim and abs(z) <= lim, x + 3.0 * y + 7.0 * z, time_s, dt, False)
 
     def _gyro_still(self, x: float, y: float, z: float, k: float, flying: bool) -> None:
         """A rate held while the airframe stays level is a rotation that is not happening (see the module doc): in
         flight it fails the gyro until the ground, on the ground for as long as it lasts."""
-        r = self._rate
-        r[0] += (x - r[0]) * k
-        r[1] += (y - r[1]) * k
-        r[2] += (z - r[2]) * k
-        lv = self._level
-        wrong = max(abs(r[0]), abs(r[1]), abs(r[2])) > GYRO_STILL_RPS and max(abs(lv[0]), abs(lv[1])) < LEVEL_MPS2
+        rx, ry, rz = self._rate
+        rx += (x - rx) * k
+        ry += (y - ry) * k
+        rz += (z - rz) * k
+        self._rate = (rx, ry, rz)
+        wrong = (max(abs(rx), abs(ry), abs(rz)) > GYRO_STILL_RPS
+                 and max(abs(self._level_x), abs(self._level_y)) < LEVEL_MPS2)  # fmt: skip
         self.gyro_wrong = wrong or (flying and self.gyro_wrong)
 
     def usable(self, time_s: float) -> bool:
-        """The accelerometer may be predicted from: healthy, consistent, and the gyro (if heard) healthy."""
-        return self.accel.healthy(time_s) and not self.inconsistent and (not self.gyro.present or self.gyro_ok(time_s))
+        """The accelerometer may be predicted from: healthy, consistent, and the gyro (if heard) healthy. Every tick
+        asks: the accelerometer's ``healthy`` is written out here, the gyro's :meth:`gyro_ok` kept in ``_gyro_s``."""
+        return (
+            time_s - self.accel.good_s <= IMU_TIMEOUT_S
+            and not self.inconsistent
+            and time_s - self._gyro_s <= IMU_TIMEOUT_S
+        )
 
     def gyro_ok(self, time_s: float) -> bool:
         return self.gyro.healthy(time_s) and not self.gyro_wrong
@@ -212,8 +235,9 @@ class ImuMonitor:
         """Landed: the accelerometer is judged afresh."""
         self.inconsistent = ""
         self.gyro_wrong = False
+        self._gyro_s = self.gyro.good_s if self.gyro.present else math.inf
         self._innov_m = 0.0
-        self._rate[:] = (0.0, 0.0, 0.0)
+        self._rate = (0.0, 0.0, 0.0)
 
     def health(self, time_s: float, predicting: bool, bias_mps2: float) -> ImuHealth:
         a, g, m = self.accel, self.gyro, self.mag
