@@ -64,6 +64,7 @@ class VehicleClient(CommandProtocol, ParamProtocol, MissionProtocol):
         self.latest: dict[str, object] = {}  # the last message of each type
         self.counts: dict[str, int] = {}  # how many of each type have arrived
         self.rx_msgs = 0  # messages read (any type, any sender)
+        self.late_acks: dict[int, int] = {}  # see CommandProtocol.command
         # Optional: called while receiving; a non-empty string ends the current wait or command with a VehicleError
         # (e.g. "the vehicle process exited"), so a caller that knows the vehicle is gone need not sit out a timeout.
         # While connecting it ends the connect with NoVehicle.

@@ -15,31 +15,49 @@ from .state import MODES, VehicleState
 
 
 class CommandProtocol:
-    """Needs the client's ``conn``, ``sysid``, ``compid``, ``state``, ``recv`` and ``pump``."""
+    """Needs the client's ``conn``, ``sysid``, ``compid``, ``state``, ``recv``, ``pump`` and ``late_acks`` (an empty
+    dict at first)."""
 
     conn: Any
     sysid: int | None
     compid: int
     state: VehicleState
+    late_acks: dict[int, int]  # per command id: ACKs still to come for the resent attempts of a call already answered
 
     def command(
         self, command: int, *params: float, retries: int = 3, ack_timeout_s: float = 1.0, check: bool = True
     ) -> int:
-        """COMMAND_LONG with retransmission (confirmation field counts up); returns the MAV_RESULT."""
+        """COMMAND_LONG with retransmission (confirmation field counts up); returns the MAV_RESULT.
+
+        COMMAND_ACK names the command, not the attempt: when the first answer comes to a resent command, the
+        vehicle still owes one for each attempt after the answered one. Those come later, and are not the next call's
+        answer (an ACCEPTED that came late is no answer to the DENIED disarm that follows): the next call of the same
+        command passes over that many ACKs. One that never comes (lost) costs that call a resend, not a wrong
+        answer."""
         p = list(params) + [0.0] * (7 - len(params))
         n_texts = len(self.state.texts)
+        owed = self.late_acks.pop(command, 0)
         for attempt in range(retries + 1):
             self.conn.mav.command_long_send(self.sysid or 1, self.compid, command, attempt, *p)
             end = time.monotonic() + ack_timeout_s
             while time.monotonic() < end:
                 msg = self.recv(("COMMAND_ACK",), timeout_s=end - time.monotonic())
                 if msg is not None and msg.command == command:
+                    if owed:  # an earlier call's late answer
+                        owed -= 1
+                        continue
+                    self._owe(command, attempt)  # one answer came for the attempt + 1 sent
                     if check and msg.result != mavlink.MAV_RESULT_ACCEPTED:
                         self.pump(0.05)
                         reason = "; ".join(self.state.texts[n_texts:])
                         raise CommandError(command, msg.result, reason)
                     return msg.result
+        self._owe(command, owed + retries + 1)
         raise CommandError(command, None, f"after {retries + 1} tries")
+
+    def _owe(self, command: int, acks: int) -> None:
+        if acks:
+            self.late_acks[command] = acks
 
     def arm(self, force: bool = False) -> None:
         self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, 21196 if force else 0)
