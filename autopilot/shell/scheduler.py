@@ -73,7 +73,7 @@ class Scheduler:
         """After each core step, at vehicle time ``t_s``."""
         for task in self._vehicle:
             if task.either:
-                if t_s - task.last_vehicle_s >= task.period_s:
+                if t_s - task.last_vehicle_s + 1e-9 >= task.period_s:  # (vehicle times are sums of ticks: rounded)
                     self._run_either(task, t_s, self.wall_time())
             elif t_s + 1e-9 >= task.next_s:
                 self._reschedule(task, t_s)
@@ -90,7 +90,8 @@ class Scheduler:
             elif now_s + 1e-9 >= task.next_s:
                 self._reschedule(task, now_s)
                 self._run(task)
-        self._wall_next = min((t.last_wall_s + t.period_s) if t.either else t.next_s - 1e-9 for t in self._wall)
+        self._wall_next = min(((t.last_wall_s + t.period_s) if t.either else t.next_s - 1e-9 for t in self._wall),
+                              default=math.inf)  # fmt: skip
 
     def run_now(self, name: str) -> None:
         """An either-clock task at once (an event that must be reported now); its periods restart."""

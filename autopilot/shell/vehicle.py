@@ -145,15 +145,16 @@ class Vehicle:
                 # task          rate Hz     budget µs  function                                clock
                 Task("heartbeat", HEARTBEAT_HZ, 300.0, downlink.heartbeat, EITHER),
                 Task("telemetry", rate_hz, 400.0, self._telemetry),
-                Task("params", 50.0, 500.0, param_service.poll),
-                Task("events", 50.0, 200.0, events.flush),
+                # The parameter stream and the events go out on vehicle time, and on wall time only while the vehicle
+                # clock stands still (a stalled sim): in lockstep a wall-clock flush between two ticks would put a
+                # STATUSTEXT before or after a tick's frames as the machine's speed has it.
+                Task("params", 50.0, 500.0, param_service.poll, EITHER),
+                Task("events", 50.0, 200.0, events.flush, EITHER),
                 Task("sim-link", 20.0, 200.0, watch.check, WALL),
                 Task("gcs-failsafe", 20.0, 100.0, services.presence.check_link, WALL),
                 Task("stick-failsafe", 20.0, 100.0, services.sticks.check_link, WALL),
                 Task("links", 20.0, 200.0, self.peers.housekeeping, WALL),
-                Task("params", 20.0, 500.0, param_service.poll, WALL),
                 Task("missions", 20.0, 200.0, services.missions.poll, WALL),
-                Task("events", 20.0, 200.0, events.flush, WALL),
                 Task("tlog-flush", 1.0, 5000.0, tlog.flush if tlog else (lambda: None), WALL),
                 Task("onboard-log", LOG_RATE_HZ, 300.0, services.onboard_log.run),
                 Task("log-flush", 2.0, 5000.0, services.onboard_log.flush, WALL),

@@ -1,0 +1,55 @@
+"""The task table's clocks: a vehicle task at its rate on vehicle time, an either-clock task on vehicle time while the
+vehicle clock runs and on wall time only while it stands still (autopilot/shell/scheduler.py)."""
+
+from __future__ import annotations
+
+import pytest
+
+from autopilot.shell.scheduler import EITHER, VEHICLE, Scheduler, Task
+
+pytestmark = pytest.mark.unit
+
+
+class Clocks:
+    def __init__(self) -> None:
+        self.vehicle_s = 0.0
+        self.wall_s = 100.0
+
+
+def table(clock: str, rate_hz: float) -> tuple[Scheduler, list[tuple[float, float]], Clocks]:
+    clocks, runs = Clocks(), []
+    task = Task("t", rate_hz, 1e9, lambda: runs.append((clocks.vehicle_s, clocks.wall_s)), clock)
+    return Scheduler([task], lambda: clocks.vehicle_s, lambda: clocks.wall_s, lambda: 0.0), runs, clocks
+
+
+def ticks(sched: Scheduler, clocks: Clocks, n: int, wall_per_tick_s: float) -> None:
+    """``n`` ticks of 10 ms as the tick adds them up (floats: 0.03 - 0.01 < 0.02), and a loop pass after each."""
+    for _ in range(n):
+        clocks.vehicle_s += 0.01
+        clocks.wall_s += wall_per_tick_s
+        sched.run_vehicle(clocks.vehicle_s)
+        sched.run_wall(clocks.wall_s)
+
+
+@pytest.mark.parametrize("clock", [VEHICLE, EITHER])
+def test_a_50_hz_task_runs_every_second_tick_of_100_hz(clock):
+    sched, runs, clocks = table(clock, 50.0)
+    ticks(sched, clocks, 1000, 0.0001)  # lockstep, 100 times real time: its wall side never comes due
+    assert len(runs) == 500
+    gaps = {round(b[0] - a[0], 6) for a, b in zip(runs, runs[1:], strict=False)}
+    assert gaps == {0.02}
+
+
+def test_either_runs_on_wall_time_only_while_the_vehicle_clock_stands_still():
+    sched, runs, clocks = table(EITHER, 50.0)
+    ticks(sched, clocks, 100, 0.001)
+    on_vehicle = len(runs)
+    for _ in range(50):  # the sim stalls: no tick for 0.25 s of wall time, the loop passes every 5 ms
+        clocks.wall_s += 0.005
+        sched.run_wall(clocks.wall_s)
+    stalled = runs[on_vehicle:]
+    assert on_vehicle == 50 and 10 <= len(stalled) <= 13  # 50 Hz of wall time, on the loop's 5 ms passes
+    assert 0.02 <= stalled[0][1] - runs[on_vehicle - 1][1] < 0.025  # the first pass 20 ms after its last run
+    assert all(v == pytest.approx(1.0) for v, _ in stalled)  # at the vehicle time it stopped at
+    ticks(sched, clocks, 100, 0.001)  # running again: back to vehicle time, one run per two ticks
+    assert len(runs) - on_vehicle - len(stalled) == 50
