@@ -10,6 +10,7 @@ import time
 
 import pytest
 
+from autopilot.wire.instance import BASE_TCP_PORT
 from gcs_scripts.client import VehicleClient
 from sim_bridge.sitl.instances import claim_instances
 from sim_bridge.sitl.pytest_plugin import FIRST_TEST_INSTANCE, claim_instance
@@ -91,7 +92,11 @@ def test_three_instances_with_vtol_sitl(tmp_path):
             "--first-instance",
             str(base),
             "--speed",
-            "20",  # paced: at full speed three vehicles outrun a Python client, whose socket then drops most messages
+            "20",  # paced: three vehicles and their clients share two cores
+            # The client arms, then sends the takeoff; one that lags on a loaded machine (its socket holds seconds of
+            # telemetry) sends it seconds of vehicle time later, and a vehicle armed that long disarms itself.
+            "--autopilot-arg=--param",
+            "--autopilot-arg=DISARM_DELAY=0",
             "--log-dir",
             str(tmp_path / "logs"),
             "--state-dir",
@@ -104,7 +109,10 @@ def test_three_instances_with_vtol_sitl(tmp_path):
     clients = []
     try:
         for i in range(3):
-            cl = VehicleClient(f"udpin:127.0.0.1:{14550 + 10 * (base + i)}", timeout_s=20.0).connect()
+            # Each on its vehicle's TCP port, which holds the vehicle's clock while the client has not read what it
+            # was sent: on a loaded machine a UDP client fell seconds behind, a COMMAND_ACK came after its resend,
+            # and the vehicle, armed twice, had disarmed itself before the takeoff.
+            cl = VehicleClient(f"tcp:127.0.0.1:{BASE_TCP_PORT + 10 * (base + i)}", timeout_s=20.0).connect()
             clients.append(cl)
             assert cl.sysid == base + i + 1
         for cl, alt in zip(clients, (4.0, 6.0, 8.0)):
