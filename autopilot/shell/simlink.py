@@ -55,34 +55,36 @@ from autopilot.wire.simlink import (
 )
 
 
-class RawMessage:
+class RawMessage(tuple):
     """A received frame kept as its bytes (for the tlog); pymavlink decodes it only when a field is asked for
-    (e.g. SIM_STATE forwarded to the GCS), so it behaves like the message pymavlink would have returned."""
+    (e.g. SIM_STATE forwarded to the GCS), so it behaves like the message pymavlink would have returned.
 
-    __slots__ = ("_buf", "_type", "_decoder", "_msg")
-
-    def __init__(self, buf: bytes, type_name: str, decoder) -> None:
-        self._buf = buf
-        self._type = type_name
-        self._decoder = decoder
-        self._msg = None
+    A tuple (the bytes, the type's name, the decoder) built with ``raw_message``: every frame's messages are, and a
+    tuple's constructor runs no Python code; the decoded message is cached in the instance's dict."""
 
     def get_msgbuf(self) -> bytes:
-        return self._buf
+        return self[0]
 
     def get_type(self) -> str:
-        return self._type
+        return self[1]
 
     def decoded(self):
-        if self._msg is None:
-            self._msg = self._decoder.decode(bytearray(self._buf))
-        return self._msg
+        d = self.__dict__
+        msg = d.get("msg")
+        if msg is None:
+            msg = d["msg"] = self[2].decode(bytearray(self[0]))
+        return msg
 
     def pack(self, mav, force_mavlink1: bool = False) -> bytes:
         return self.decoded().pack(mav, force_mavlink1=force_mavlink1)
 
     def __getattr__(self, name: str):
         return getattr(self.decoded(), name)
+
+
+def raw_message(buf: bytes, type_name: str, decoder) -> RawMessage:
+    """A :class:`RawMessage` of ``buf``, its message type ``type_name``, decoded with ``decoder`` when asked."""
+    return new_record(RawMessage, (buf, type_name, decoder))
 
 
 class SensorFrame(NamedTuple):
@@ -109,8 +111,9 @@ def gps_fix(v: tuple) -> GpsFix:
 
 
 def imu_sample(v: tuple) -> ImuSample:
-    """HIL_SENSOR's fields (wire order) as the core's record: time, the nine body-FRD values, fields_updated."""
-    return new_record(ImuSample, (v[IMU_T] / 1e6, *v[1:10], v[IMU_FIELDS]))
+    """HIL_SENSOR's fields as HIL_SENSOR_IN reads them as the core's record: time, the nine body-FRD values,
+    fields_updated (the record's order: only the time is converted)."""
+    return new_record(ImuSample, (v[IMU_T] / 1e6, *v[1 : IMU_FIELDS + 1]))
 
 
 def battery_reading(v: tuple) -> BatteryReading:
@@ -183,23 +186,28 @@ class SimLink:
             if parts is None:
                 self._read_slow(data, frames)
                 continue
+            decoder = self.decoder
             for msgid, v, start, end in parts:  # the messages of every tick first, then the sensors' at their rates
                 if msgid == SIM_STATE:
-                    self._truth = (v[SS_ALT], -v[SS_VD], RawMessage(data[start:end], "SIM_STATE", self.decoder))
+                    self._truth = (
+                        v[SS_ALT],
+                        -v[SS_VD],
+                        new_record(RawMessage, (data[start:end], "SIM_STATE", decoder)),
+                    )
                 elif msgid == SCALED_PRESSURE:
                     t_ms, press, _diff, temp, _tdiff = v
-                    msg = RawMessage(data[start:end], "SCALED_PRESSURE", self.decoder)
+                    msg = new_record(RawMessage, (data[start:end], "SCALED_PRESSURE", decoder))
                     self._add_frame(frames, t_ms, press, temp, msg)
-                elif msgid == HIL_SENSOR:
-                    self._imu = (imu_sample(v), RawMessage(data[start:end], "HIL_SENSOR", self.decoder))
+                elif msgid == HIL_SENSOR:  # imu_sample(v), written out: every tick with an IMU has one
+                    sample = new_record(ImuSample, (v[IMU_T] / 1e6, *v[1 : IMU_FIELDS + 1]))
+                    self._imu = (sample, new_record(RawMessage, (data[start:end], "HIL_SENSOR", decoder)))
                 elif msgid == HIL_GPS:
-                    self._add_extra(0, gps_fix(v), RawMessage(data[start:end], "HIL_GPS", self.decoder))
+                    self._add_extra(0, gps_fix(v), raw_message(data[start:end], "HIL_GPS", decoder))
                 elif msgid == BATTERY_STATUS:
-                    msg = RawMessage(data[start:end], "BATTERY_STATUS", self.decoder)
-                    self._add_extra(1, battery_reading(v), msg)
+                    self._add_extra(1, battery_reading(v), raw_message(data[start:end], "BATTERY_STATUS", decoder))
                 else:
                     self._add_extra(
-                        2, RangeReading(*distance_m(v)), RawMessage(data[start:end], "DISTANCE_SENSOR", self.decoder)
+                        2, RangeReading(*distance_m(v)), raw_message(data[start:end], "DISTANCE_SENSOR", decoder)
                     )
         return frames
 
@@ -230,18 +238,20 @@ class SimLink:
                 self._add_frame(frames, msg.time_boot_ms, msg.press_abs, msg.temperature, msg)
 
     def _add_frame(self, frames: list, t_ms: int, press: float, temp_cdeg: int, msg) -> None:
-        alt, climb, truth_msg = self._truth if self._truth else (math.nan, math.nan, None)
-        raw = (truth_msg, msg) if truth_msg is not None else (msg,)
-        extra, imu = self._extra, self._imu
+        truth, extra, imu = self._truth, self._extra, self._imu
+        alt, climb, truth_msg = truth if truth else (math.nan, math.nan, None)
         if extra is None:  # a frame of the barometer alone, or with the IMU's report (most ticks)
-            if imu is not None:
-                raw = raw[:-1] + (imu[1], msg)
-                imu = imu[0]
+            if imu is None:
+                raw = (truth_msg, msg) if truth_msg is not None else (msg,)
+            else:  # SIM_STATE, HIL_SENSOR, SCALED_PRESSURE
+                imu, imu_msg = imu
+                raw = (truth_msg, imu_msg, msg) if truth_msg is not None else (imu_msg, msg)
                 self._imu = None
             frames.append(new_record(SensorFrame, (t_ms, press, temp_cdeg / 100.0, alt, climb, raw,
                                                    self.time_us(t_ms), None, None, None, imu)))  # fmt: skip
         else:
             # SIM_STATE first (the downlink forwards raw[0] as the truth), the reports, HIL_SENSOR, SCALED_PRESSURE.
+            raw = (truth_msg, msg) if truth_msg is not None else (msg,)
             reports = (None, None, None) if extra is None else (extra[0], extra[1], extra[2])
             middle = () if extra is None else tuple(extra[3:])
             if imu is not None:

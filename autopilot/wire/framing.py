@@ -25,6 +25,9 @@ _SIGN_HEAD = struct.Struct("<BQ")  # link id, timestamp (48 bit: the first 7 byt
 # CRC-16/MCRF4XX (X.25 as MAVLink uses it), initial 0xFFFF: crc16_mcrf4xx(data) or crc16_mcrf4xx(data, crc)
 crc16_mcrf4xx = _mcrf4xx = crc16.mcrf4xx  # the one CRC (CRC-16/MCRF4XX, MAVLink's X.25): public, and local for speed
 _BYTE = [bytes((i,)) for i in range(256)]  # CRC_EXTRA as the byte the CRC takes last, without building it
+SplitSpec = tuple[bytes, int, struct.Struct, int]  # split_spec's: CRC_EXTRA's byte, full length, struct, its size
+_UNKNOWN: SplitSpec = (b"", -1, struct.Struct(""), 0)  # an id split_v2 does not know: no payload length fits
+_ZEROS = bytes(255)  # appended to a trimmed payload (the longest is 255 bytes)
 
 
 def frame_v2(
@@ -47,33 +50,40 @@ def frame_v2(
     return body + _CRC.pack(_mcrf4xx(body[1:] + _BYTE[crc_extra], 0xFFFF))
 
 
-def split_v2(data: bytes, known: dict[int, tuple[int, int, struct.Struct]]) -> list[tuple[int, tuple, int, int]] | None:
+def split_v2(data: bytes, known: dict[int, SplitSpec]) -> list[tuple[int, tuple, int, int]] | None:
     """[(msgid, fields, start, end)] for a datagram made only of valid unsigned MAVLink 2 frames of ``known``
-    ids, else None (the caller falls back to pymavlink). ``known`` is {msgid: (crc_extra, full payload length,
-    struct)}: the payload, zero-filled to the struct's size, gives ``fields`` (the struct may cover only its
-    head)."""
-    # Every sim-link frame passes here: the header is read in one unpack, the CRC from the frame's own two bytes.
+    ids, else None (the caller falls back to pymavlink). ``known`` is {msgid: :func:`split_spec`}: the payload,
+    zero-filled to the struct's size, gives ``fields`` (the struct may cover only its head)."""
+    # Every sim-link frame passes here: the header is read in one unpack (too few bytes for one raise), the CRC from
+    # the frame's own two bytes, an unknown id gets a spec no payload length fits.
     out = []
     off, n = 0, len(data)
     while off < n:
-        if n - off < HEADER_LEN + 2:
+        try:
+            stx, plen, incompat, id_lo, id_hi = _SPLIT_HEAD.unpack_from(data, off)
+        except struct.error:
             return None
-        stx, plen, incompat, id_lo, id_hi = _SPLIT_HEAD.unpack_from(data, off)
         msgid = id_lo | id_hi << 8
-        spec = known.get(msgid)
+        extra, full, unpacker, size = known.get(msgid, _UNKNOWN)
         crc_at = off + HEADER_LEN + plen
-        if stx != STX_V2 or incompat or spec is None or crc_at + 2 > n or plen > spec[1]:
+        end = crc_at + 2
+        if stx != STX_V2 or incompat or end > n or plen > full:
             return None
-        if _mcrf4xx(data[off + 1 : crc_at] + _BYTE[spec[0]], 0xFFFF) != _CRC.unpack_from(data, crc_at)[0]:
+        if _mcrf4xx(data[off + 1 : crc_at] + extra, 0xFFFF) != data[crc_at] | data[crc_at + 1] << 8:
             return None
-        unpacker = spec[2]
-        if plen < unpacker.size:
-            fields = unpacker.unpack_from(data[off + HEADER_LEN : crc_at] + bytes(unpacker.size - plen))
+        if plen < size:  # trailing zeros trimmed: unpack_from reads the struct's size of the zero-filled payload
+            fields = unpacker.unpack_from(data[off + HEADER_LEN : crc_at] + _ZEROS)
         else:
             fields = unpacker.unpack_from(data, off + HEADER_LEN)
-        out.append((msgid, fields, off, crc_at + 2))
-        off = crc_at + 2
+        out.append((msgid, fields, off, end))
+        off = end
     return out
+
+
+def split_spec(crc_extra: int, full_len: int, unpacker: struct.Struct) -> SplitSpec:
+    """What :func:`split_v2` needs of one message: its CRC_EXTRA (as the byte the CRC takes last), the full payload
+    length, and the struct giving its fields (with its size)."""
+    return _BYTE[crc_extra], full_len, unpacker, unpacker.size
 
 
 def resequence(buf: bytes, seq: int) -> bytes:

@@ -17,7 +17,7 @@ import struct
 from collections.abc import Iterator
 
 from .dialect import MAV
-from .framing import frame_v2, split_v2
+from .framing import frame_v2, split_spec, split_v2
 from .instance import HOME_LAT_DEG, HOME_LON_DEG, SIM_SYSID
 
 HIL_FLAG_LOCKSTEP = 1  # HIL_ACTUATOR_CONTROLS.flags bit 0
@@ -48,6 +48,9 @@ HIL_SENSOR_P = _IMU.unpacker  # <Q13fIB: time_usec, xacc … zmag, abs_pressure,
 # HIL_SENSOR as the sim sends it, in one pack: the four pressure/temperature floats unused (0.0 is four zero bytes,
 # so they are padding here) and id 0.
 HIL_SENSOR_OUT = struct.Struct("<Q9f16xIB")
+# HIL_SENSOR as the autopilot reads it: what the core's record takes (time_usec, the nine values, fields_updated), the
+# four floats skipped as padding and id not read.
+HIL_SENSOR_IN = struct.Struct("<Q9f16xI")
 ACT_HEAD = struct.Struct("<QQf")  # time_usec, flags, controls[0]: the head of HIL_ACTUATOR_CONTROLS' payload
 _SS_EXTRA, _SP_EXTRA, _ACT_EXTRA = _SS.crc_extra, _SP.crc_extra, _ACT.crc_extra
 _GPS_EXTRA, _BAT_EXTRA, _RNG_EXTRA, _IMU_EXTRA = _GPS.crc_extra, _BAT.crc_extra, _RNG.crc_extra, _IMU.crc_extra
@@ -56,23 +59,23 @@ SS_ALT, SS_VD = 15, 20  # field indices in SIM_STATE's wire order
 GPS_T, GPS_LAT, GPS_LON, GPS_ALT, GPS_EPH, GPS_EPV, GPS_FIX, GPS_SATS = 0, 1, 2, 3, 4, 5, 11, 12
 BAT_CONSUMED, BAT_CELLS, BAT_CURRENT = 0, 3, 13  # voltages[10] at 3..12
 RNG_T, RNG_MIN, RNG_MAX, RNG_CUR = 0, 1, 2, 3  # DISTANCE_SENSOR's, in cm
-IMU_T, IMU_FIELDS = 0, 14  # HIL_SENSOR's time_usec and fields_updated; xacc … zmag at 1..9
+IMU_T, IMU_FIELDS = 0, 10  # HIL_SENSOR_IN's time_usec and fields_updated; xacc … zmag at 1..9
 RNG_ORIENT_DOWN = MAV.MAV_SENSOR_ROTATION_PITCH_270  # a downward-facing sensor (MAV_SENSOR_ORIENTATION)
 UINT16_MAX, INT16_MAX = 65535, 32767
 MAX_CELLS = 10  # BATTERY_STATUS.voltages
 
-# What each end's fast parser takes, for split_v2: {msgid: (CRC_EXTRA, full payload length, struct)}
+# What each end's fast parser takes, for split_v2: {msgid: split_spec(CRC_EXTRA, full payload length, struct)}
 SENSOR_MSGS = {
-    SIM_STATE: (_SS.crc_extra, SIM_STATE_P.size, SIM_STATE_P),
-    SCALED_PRESSURE: (_SP.crc_extra, SCALED_PRESSURE_P.size, SCALED_PRESSURE_P),
-    HIL_GPS: (_GPS.crc_extra, HIL_GPS_P.size, HIL_GPS_P),
-    BATTERY_STATUS: (_BAT.crc_extra, BATTERY_STATUS_P.size, BATTERY_STATUS_P),
-    DISTANCE_SENSOR: (_RNG.crc_extra, DISTANCE_SENSOR_P.size, DISTANCE_SENSOR_P),
-    HIL_SENSOR: (_IMU.crc_extra, HIL_SENSOR_P.size, HIL_SENSOR_P),
+    SIM_STATE: split_spec(_SS.crc_extra, SIM_STATE_P.size, SIM_STATE_P),
+    SCALED_PRESSURE: split_spec(_SP.crc_extra, SCALED_PRESSURE_P.size, SCALED_PRESSURE_P),
+    HIL_GPS: split_spec(_GPS.crc_extra, HIL_GPS_P.size, HIL_GPS_P),
+    BATTERY_STATUS: split_spec(_BAT.crc_extra, BATTERY_STATUS_P.size, BATTERY_STATUS_P),
+    DISTANCE_SENSOR: split_spec(_RNG.crc_extra, DISTANCE_SENSOR_P.size, DISTANCE_SENSOR_P),
+    HIL_SENSOR: split_spec(_IMU.crc_extra, HIL_SENSOR_P.size, HIL_SENSOR_IN),
 }
 REPLY_MSGS = {
-    HIL_ACTUATOR_CONTROLS: (_ACT.crc_extra, _ACT.unpacker.size, ACT_HEAD),
-    HEARTBEAT: (_HB.crc_extra, _HB.unpacker.size, _HB.unpacker),
+    HIL_ACTUATOR_CONTROLS: split_spec(_ACT.crc_extra, _ACT.unpacker.size, ACT_HEAD),
+    HEARTBEAT: split_spec(_HB.crc_extra, _HB.unpacker.size, _HB.unpacker),
 }
 
 
