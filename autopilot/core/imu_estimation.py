@@ -41,7 +41,7 @@ from .events import Events
 from .fusion import AltitudeKF3
 from .hotpath import clamp
 from .imu_filter import ImuAltitudeKF
-from .imu_health import ImuMonitor
+from .imu_health import IMU_TIMEOUT_S, ImuMonitor
 from .model import VehicleModel
 from .records import ImuHealth, ImuSample, Severity
 
@@ -92,7 +92,10 @@ class ImuPrediction:
         if on_ground and not self._was_on_ground:
             mon.on_ground()  # landed: judged afresh
         self._was_on_ground = on_ground
-        usable = mon.usable(time_s)
+        # mon.usable(time_s), written out (every tick asks)
+        usable = (
+            time_s - mon.accel.good_s <= IMU_TIMEOUT_S and not mon.inconsistent and time_s - mon.gyro_s <= IMU_TIMEOUT_S
+        )
         self.failsafe_now = False
         if usable and not self.failsafe:  # every tick's case: nothing for the failsafe to do
             want = predict_from_imu

@@ -68,17 +68,19 @@ class _Sensor:
         self.same_s = 0.0
         self.bad = 0
         self.fault = ""  # why it is failed now ("" healthy by its own checks)
-        self._settled = False  # present, varied, no bad sample, no repeat, no fault: a new good sample changes no more
+        # Present, varied, no bad sample, no repeat, no fault: a new good sample changes no more than key and good_s
+        # (ImuMonitor.add writes that case out for the accelerometer).
+        self.settled = False
 
     def add(self, ok: bool, key: float, time_s: float, dt_s: float, flying: bool) -> bool:
         """One reported sample, plausible (``ok``) or not: True if it is good (plausible and not stuck)."""
-        if ok and self._settled and key != self.key:  # every tick's case: of what follows, only these two change
+        if ok and self.settled and key != self.key:  # every tick's case: of what follows, only these two change
             self.key = key
             self.good_s = time_s
             return True
         self.present = True
         if not ok:
-            self._settled = False
+            self.settled = False
             self.bad += 1
             if self.bad >= BAD_SAMPLES:
                 self.fault, self.good_s = "bad data", -math.inf
@@ -88,7 +90,7 @@ class _Sensor:
             self.same_s += dt_s
             if flying and self.varied and self.same_s >= STUCK_S:
                 self.fault, self.good_s = "stuck", -math.inf
-                self._settled = False
+                self.settled = False
                 return False
         else:
             if not self.varied:  # (once it has varied, the every-tick path skips this)
@@ -97,7 +99,7 @@ class _Sensor:
             self.key = key
         self.good_s = time_s
         self.fault = ""
-        self._settled = self.varied and self.same_s == 0.0
+        self.settled = self.varied and self.same_s == 0.0
         return True
 
     def healthy(self, time_s: float) -> bool:
@@ -127,9 +129,9 @@ class ImuMonitor:
         self._level_x = self._level_y = 0.0
         self.inconsistent = ""  # why the accelerometer disagrees with the barometer ("" it does not)
         self.gyro_wrong = False
-        # usable()'s gyro in one time (its part is time_s − _gyro_s ≤ IMU_TIMEOUT_S): the gyro's good_s, −inf while it
+        # usable()'s gyro in one time (its part is time_s − gyro_s ≤ IMU_TIMEOUT_S): the gyro's good_s, −inf while it
         # is wrong, +inf before it is heard (no gyro: nothing to wait for); set where those change (_others, on_ground).
-        self._gyro_s = math.inf
+        self.gyro_s = math.inf
 
     def add(self, s: ImuSample, time_s: float, flying: bool) -> None:
         """One report. Every tick with an IMU runs it, so it is written for the interpreter: the plausibility checks
@@ -146,11 +148,16 @@ class ImuMonitor:
         if f & IMU_ACCEL_BITS:
             x, y, z = s.xacc, s.yacc, s.zacc
             ok = abs(x) <= ACCEL_HORIZ_MAX and abs(y) <= ACCEL_HORIZ_MAX and abs(z) <= ACCEL_RANGE_MPS2
-            if self.accel.add(ok, x + 3.0 * y + 7.0 * z, time_s, dt, flying):
-                self.accel_up_mps2 = -z - self._g
-                k = dt / GYRO_MEAN_S if dt < GYRO_MEAN_S else 1.0
-                self._level_x = self._level_x + (x - self._level_x) * k
-                self._level_y = self._level_y + (y - self._level_y) * k
+            key, acc = x + 3.0 * y + 7.0 * z, self.accel
+            if ok and acc.settled and key != acc.key:  # _Sensor.add's every-tick case, written out
+                acc.key = key
+                acc.good_s = time_s
+            elif not acc.add(ok, key, time_s, dt, flying):
+                return
+            self.accel_up_mps2 = -z - self._g
+            k = dt / GYRO_MEAN_S if dt < GYRO_MEAN_S else 1.0
+            self._level_x = self._level_x + (x - self._level_x) * k
+            self._level_y = self._level_y + (y - self._level_y) * k
 
     def _others(self, s: ImuSample, f: int, n: int, time_s: float, flying: bool) -> None:
         """The gyro and the magnetometer, each judged on a report carrying it ``OTHERS_EVERY`` reports after its
@@ -174,7 +181,7 @@ class ImuMonitor:
             self._last_gyro = (x, y, z)  # consecutive samples must agree: garbage's never do, a gyro back does
             if self.gyro.add(ok, x + 3.0 * y + 7.0 * z, time_s, dt, flying):
                 self._gyro_still(x, y, z, dt / GYRO_MEAN_S if dt < GYRO_MEAN_S else 1.0, flying)
-            self._gyro_s = -math.inf if self.gyro_wrong else self.gyro.good_s
+            self.gyro_s = -math.inf if self.gyro_wrong else self.gyro.good_s
         if mag:
             x, y, z = s.xmag, s.ymag, s.zmag
             lim = MAG_RANGE_GAUSS
@@ -194,11 +201,11 @@ class ImuMonitor:
 
     def usable(self, time_s: float) -> bool:
         """The accelerometer may be predicted from: healthy, consistent, and the gyro (if heard) healthy. Every tick
-        asks: the accelerometer's ``healthy`` is written out here, the gyro's :meth:`gyro_ok` kept in ``_gyro_s``."""
+        asks: the accelerometer's ``healthy`` is written out here, the gyro's :meth:`gyro_ok` kept in ``gyro_s``."""
         return (
             time_s - self.accel.good_s <= IMU_TIMEOUT_S
             and not self.inconsistent
-            and time_s - self._gyro_s <= IMU_TIMEOUT_S
+            and time_s - self.gyro_s <= IMU_TIMEOUT_S
         )
 
     def gyro_ok(self, time_s: float) -> bool:
@@ -220,7 +227,10 @@ class ImuMonitor:
         if self._holdoff_s > 0.0:
             self._holdoff_s -= dt_s
         elif baro.accepted:
-            m = self._innov_m = self._innov_m + (baro.innovation_m - self._innov_m) * min(dt_s / INNOV_TAU_S, 1.0)
+            k = dt_s / INNOV_TAU_S
+            m = self._innov_m = self._innov_m + (baro.innovation_m - self._innov_m) * (
+                1.0 if 1.0 < k else k
+            )  # min(k, 1)
             if abs(m) > INNOV_MEAN_M:
                 self.inconsistent = "inconsistent with baro"
         if abs(bias_mps2) > ACC_BIAS_MAX:
@@ -235,7 +245,7 @@ class ImuMonitor:
         """Landed: the accelerometer is judged afresh."""
         self.inconsistent = ""
         self.gyro_wrong = False
-        self._gyro_s = self.gyro.good_s if self.gyro.present else math.inf
+        self.gyro_s = self.gyro.good_s if self.gyro.present else math.inf
         self._innov_m = 0.0
         self._rate = (0.0, 0.0, 0.0)
 

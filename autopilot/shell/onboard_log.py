@@ -204,7 +204,8 @@ class OnboardLog:
         )  # fmt: skip
         # XKF2 as EKF3 logs it: the accelerometer bias in the body frame (FRD: z is down, the core's bias is up) and the
         # body field in milligauss; no wind, earth field or drag innovations here.
-        mx, my, mz = (clamp_int("h", b * 1000.0) for b in st.mag_gauss)
+        bx, by, bz = st.mag_gauss
+        mx, my, mz = clamp_int("h", bx * 1000.0), clamp_int("h", by * 1000.0), clamp_int("h", bz * 1000.0)
         xkf2 = df.XKF2.pack(t_us, 0, 0.0, 0.0, -health.accel_bias_mps2, 0.0, 0.0, 0, 0, 0, mx, my, mz, 0.0, 0.0, 0.0)
         return imu_row + df.VIBE.pack(t_us, 0, *st.vibe_mps2, st.clips) + xkf2
 

@@ -115,14 +115,14 @@ class ImuMonitor:
         clip = CLIP_LIMIT_MPS2
         dt_was = a_floor = a_vibe = math.nan  # the coefficients for the interval dt_was (the tick's: seldom new)
         rate_hz = self._rate_of(t_last, self._rate_hz)
-        for t, ax, ay, az, _gx, _gy, _gz, _mx, _my, _mz, bits in self._pending:
-            t_last = t
+        pending = self._pending
+        for t, ax, ay, az, _gx, _gy, _gz, _mx, _my, _mz, bits in pending:
             if not bits & IMU_ACCEL_BITS:
                 continue
-            if (ax - ax) + (ay - ay) + (az - az) != 0.0:  # NaN or infinite (each difference NaN): not a sample
-                continue
-            if max(abs(ax), abs(ay), abs(az)) > clip:
-                clips += 1
+            if not (-clip <= ax <= clip and -clip <= ay <= clip and -clip <= az <= clip):  # (a sample's case: no calls)
+                if (ax - ax) + (ay - ay) + (az - az) != 0.0:  # NaN or infinite (each difference NaN): not a sample
+                    continue
+                clips += 1  # finite, and an axis beyond the limit
             if first or not t > accel_t:  # the first sample (or time going back: a restart)
                 fx, fy, fz, vx, vy, vz = ax, ay, az, 0.0, 0.0, 0.0
                 first = False
@@ -140,8 +140,9 @@ class ImuMonitor:
                 dz = az - fz
                 vz += (dz * dz - vz) * a_vibe
             accel_t = t
+        t_last = pending[-1].time_s if pending else t_last  # the newest report, with or without an accelerometer
         self._last_values()
-        self._pending.clear()
+        pending.clear()
         self._time_s, self._accel_t, self.clips, self._rate_hz = t_last, accel_t, clips, rate_hz
         self._floor, self._vibe_sq = (None if first else (fx, fy, fz)), (vx, vy, vz)
         self._state = None
