@@ -42,6 +42,7 @@ CONVERGED_VAR_M2 = 0.5
 EKF_VAR_MAX_M2 = 1e4
 GROUND_CONTACT_M = 0.05  # the ground-contact hint: the estimate this close to the ground with the thrust below weight
 isfinite = math.isfinite
+NAN = math.nan
 
 
 class EstimatorHealth(NamedTuple):
@@ -157,46 +158,50 @@ class Estimation:
 
     # -- the tick ------------------------------------------------------------------------------------
     def update(self, inp: CoreInputs, dt_s: float, u: float, on_ground: bool, baro_lost: int) -> EstimationTick:
-        """Predict over the last interval with the command ``u`` applied, then fuse this tick's samples.
-        ``on_ground``: the vehicle is landed; ``baro_lost``: non-zero while the barometer failsafe is on (a sample
-        ends it)."""
+        """Predict over the last interval with the command ``u`` applied, then fuse this tick's samples (``baro_lost``:
+        non-zero while the barometer failsafe is on; a sample ends it)."""
         imu = self.imu
         step_m = 0.0
-        if inp.imu is not None or imu.heard:  # never true without an IMU: the tick is the model filters' own
+        if inp.imu is not None or imu.monitor.heard:  # never true without an IMU: the tick is the model filters' own
             switch = imu.tick(inp.imu, inp.time_s, on_ground, self._pred_imu)  # the report into the IMU's monitor
             if switch:  # not KEEP (0)
                 step_m = self._imu_switch(switch)
         kf, model, baro = self.kf, self._model, self._baro
         est = kf.estimate
         ground_held = on_ground or (est.alt_m <= GROUND_CONTACT_M and model.thrust_coeff_n * u * u <= model.weight_n)
-        dob = self.dob
+        ikf: ImuAltitudeKF | None = None  # the IMU filter if it is the one; later: it too, while its prediction waits
+        later: ImuAltitudeKF | None = None  # for the barometer's sample (one step with it: predict_fuse_baro)
         if isinstance(kf, ImuAltitudeKF):
-            kf.predict(dt_s, imu.accel_up_mps2)
+            ikf = kf
+            if baro_lost or not baro.done:  # a recovery or the zeroing restarts the filter: it predicts first
+                kf.predict(dt_s, imu.accel_up_mps2)
+            else:
+                later = kf
         elif ground_held:
             kf.predict(dt_s, model.u_hover)
-        elif dob is None:
+        elif self.dob is None:
             kf.predict(dt_s, u)
         else:
-            kf.predict(dt_s, u, dob.d_mps2)  # the model told of the disturbance it cannot see (see .disturbance)
-        time_s = inp.time_s
+            kf.predict(dt_s, u, self.dob.d_mps2)  # the model told of the disturbance it cannot see (see .disturbance)
+        time_s, baro_alt = inp.time_s, NAN
         status = reset_to = None
-        baro_alt = math.nan
         if isfinite(inp.press_hpa):
             was_zeroed = baro.done
             baro_alt = baro.add(inp.press_hpa, dt_s)
             if not was_zeroed and baro.done:
-                kf.reset(0.0)
-                self._events.add(Severity.INFO, "Baro zeroed")
+                self._zeroed()
             if isfinite(baro_alt):
                 self._baro_time_s = time_s
                 self._baro_alt_m = baro_alt
                 if baro_lost:
                     reset_to = self._recovered(baro_alt)
-                status = kf.fuse_baro(baro_alt)
+                status = later.predict_fuse_baro(dt_s, imu.accel_up_mps2, baro_alt) if later else kf.fuse_baro(baro_alt)
                 if status.reset:
                     self._events.add(Severity.WARNING, "EKF reset to baro after rejections")
-        if isinstance(kf, ImuAltitudeKF):
-            imu.fused(kf, status, baro_alt, u, dt_s, on_ground)
+        if later is not None and status is None:  # no barometer sample this tick
+            later.predict(dt_s, imu.accel_up_mps2)
+        if ikf is not None:
+            imu.fused(ikf, status, baro_alt, u, dt_s, on_ground)
         sources = self._sources
         if inp.gps is not None or inp.rng is not None or time_s > sources.due_s:
             step_m += sources.fuse(kf, inp, dt_s, status, on_ground)
@@ -206,13 +211,16 @@ class Estimation:
             est = self._diverged_reset(fresh)
         elif self._diverged:
             self._diverged = False
-        near = airborne = False
-        if sources.fusing:
-            near, airborne = sources.rng_near(time_s), sources.rng_airborne(time_s)
+        near, airborne = (sources.rng_near(time_s), sources.rng_airborne(time_s)) if sources.fusing else (False, False)
         converged = kf.fused_count >= CONVERGED_FUSIONS and est.var_alt_m2 <= CONVERGED_VAR_M2
         return new_record(EstimationTick, (est, status, baro_alt, fresh, ground_held, baro.done, converged,
                                            kf.rejected_count, self._diverged or imu.failsafe, reset_to, step_m, near,
                                            airborne, sources.status, baro.ground_amsl_m))  # fmt: skip
+
+    def _zeroed(self) -> None:
+        """The barometer's ground zero is known: the filter starts at the ground."""
+        self.kf.reset(0.0)
+        self._events.add(Severity.INFO, "Baro zeroed")
 
     def _imu_switch(self, switch: int) -> float:
         """The IMU's tick changed what the filter predicts from (``switch``, not KEEP): hand the state over (a wrong

@@ -181,9 +181,10 @@ class ImuPrediction:
         thrust applied over the last interval; held while ``hold``."""
         if not hold:
             inv_m = 1.0 / model.mass_kg
-            d = (self.monitor.accel_up_mps2 - accel_bias_mps2
+            d = (self.accel_up_mps2 - accel_bias_mps2
                  - (thrust_n * inv_m - model.gravity_mps2 - model.drag_nspm * inv_m * climb_mps))  # fmt: skip
-            k = min(self._w_rps * dt_s, 1.0)
+            k = self._w_rps * dt_s
+            k = 1.0 if 1.0 < k else k  # min(k, 1.0), written out
             lim = self._limit_mps2
             d = self.d_mps2 + (d - self.d_mps2) * k
             self.d_mps2 = -lim if -lim > d else lim if lim < d else d  # clamp(d, -lim, lim), every tick: written out

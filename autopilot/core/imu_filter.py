@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from typing import overload
 
 import numpy as np
 
@@ -134,58 +135,92 @@ class ImuAltitudeKF:
 
     def predict(self, dt_s: float, accel_up_mps2: float) -> None:
         """x = F·x + B·a_m, P = F·P·Fᵀ + Q over ``dt_s`` with the measured vertical acceleration (m/s², up)."""
+        self.predict_fuse_baro(dt_s, accel_up_mps2, None)
+
+    @overload
+    def predict_fuse_baro(self, dt_s: float, accel_up_mps2: float, alt_m: float) -> EstimatorStatus: ...
+    @overload
+    def predict_fuse_baro(self, dt_s: float, accel_up_mps2: float, alt_m: None) -> None: ...
+    def predict_fuse_baro(self, dt_s: float, accel_up_mps2: float, alt_m: float | None) -> EstimatorStatus | None:
+        """``predict(dt_s, accel_up_mps2)``, then with a finite barometric altitude ``alt_m`` ``fuse_baro(alt_m)``
+        (its status; None without a sample): the same arithmetic, in one frame. Every tick with an IMU does both, so
+        the state and covariance stay in locals from the prediction to the update and are stored once."""
         dt = dt_s
         if dt != self._last_dt_s:
             self._step_terms(dt)
         h2, q00, q01, q11, q22, q33 = self._terms
-        a = accel_up_mps2 - self.x3
-        self.x0 = self.x0 + (dt * self.x1 + h2 * a)
-        self.x1 = self.x1 + dt * a
+        x1, x2, x3 = self.x1, self.x2, self.x3
+        a = accel_up_mps2 - x3
+        x0 = self.x0 + (dt * x1 + h2 * a)
+        x1 = x1 + dt * a
         # F·P·Fᵀ with F's three off-diagonal terms (dt, −dt²/2, −dt): M = F·P by rows, then M·Fᵀ by columns.
-        p13 = self.p13
-        m00 = self.p00 + dt * self.p01 - h2 * self.p03
-        m01 = self.p01 + dt * self.p11 - h2 * p13
-        m02 = self.p02 + dt * self.p12 - h2 * self.p23
-        m03 = self.p03 + dt * p13 - h2 * self.p33
-        m13 = p13 - dt * self.p33
-        self.p00 = m00 + dt * m01 - h2 * m03 + q00
-        self.p01 = m01 - dt * m03 + q01
-        self.p02 = m02
-        self.p03 = m03
-        self.p11 = self.p11 - dt * p13 - dt * m13 + q11
-        self.p12 = self.p12 - dt * self.p23
-        self.p13 = m13
-        self.p22 = self.p22 + q22
-        self.p33 = self.p33 + q33
-        self._est = None
+        p01, p03, p12, p13, p23, p33 = self.p01, self.p03, self.p12, self.p13, self.p23, self.p33
+        m00 = self.p00 + dt * p01 - h2 * p03
+        m01 = p01 + dt * self.p11 - h2 * p13
+        p02 = self.p02 + dt * p12 - h2 * p23  # (m02 = the new p02, m03 = p03, m13 = p13)
+        p03 = p03 + dt * p13 - h2 * p33
+        m13 = p13 - dt * p33
+        p00 = m00 + dt * m01 - h2 * p03 + q00
+        p01 = m01 - dt * p03 + q01
+        p11 = self.p11 - dt * p13 - dt * m13 + q11
+        p12 = p12 - dt * p23
+        p13 = m13
+        p22 = self.p22 + q22
+        p33 = p33 + q33
         if self._hist is not None:
-            self._hist.append(self.x0 - self._corr_m)
+            self._hist.append(x0 - self._corr_m)
+        if alt_m is not None:  # fuse_baro's (a finite sample: the caller's check)
+            cfg = self.config
+            v0 = p00 + p02
+            v1 = p01 + p12
+            v2 = p02 + p22
+            v3 = p03 + p23
+            y = alt_m - x0 - x2
+            s = v0 + v2 + cfg.r_alt / self._last_dt_s  # r as fuse_baro's
+            ratio = (y * y / s) / cfg.gate_nis
+            if ratio <= 1.0:
+                self._apply(y, v0, v1, v2, v3, s, x0, x1, x2, x3, p00, p01, p02, p03, p11, p12, p13, p22, p23, p33)
+                self.fused_count = self.fused_count + 1
+                self._rejected_for_s = 0.0
+                return new_record(EstimatorStatus, (y, s, ratio, True, self.rejected_count, False))
+        self.x0, self.x1 = x0, x1
+        self.p00, self.p01, self.p02, self.p03, self.p11 = p00, p01, p02, p03, p11
+        self.p12, self.p13, self.p22, self.p33 = p12, p13, p22, p33
+        self._est = None
+        return None if alt_m is None else self._rejected(alt_m, y, s, ratio)
 
     # -- fusion --------------------------------------------------------------------------------------
     def _update(self, y: float, v0: float, v1: float, v2: float, v3: float, s: float) -> None:
-        """The scalar update for innovation ``y`` with v = P·Hᵀ and s = H·P·Hᵀ + r. Every tick runs it: ``a = a + e``
-        is one bytecode fewer than ``a += e`` (the same float)."""
+        """The scalar update for innovation ``y`` with v = P·Hᵀ and s = H·P·Hᵀ + r."""
+        self._apply(y, v0, v1, v2, v3, s, self.x0, self.x1, self.x2, self.x3, self.p00, self.p01, self.p02,
+                    self.p03, self.p11, self.p12, self.p13, self.p22, self.p23, self.p33)  # fmt: skip
+
+    def _apply(self, y: float, v0: float, v1: float, v2: float, v3: float, s: float, x0: float, x1: float, x2: float,
+               x3: float, p00: float, p01: float, p02: float, p03: float, p11: float, p12: float, p13: float,
+               p22: float, p23: float, p33: float) -> None:  # fmt: skip
+        """:meth:`_update` on the state and covariance given (the filter's, or the prediction's not yet stored),
+        storing the result. ``a = a + e`` is one bytecode fewer than ``a += e`` (the same float)."""
         k0 = v0 / s
         k1 = v1 / s
         k2 = v2 / s
         k3 = v3 / s
-        self.x0 = self.x0 + k0 * y
-        self.x1 = self.x1 + k1 * y
-        self.x2 = self.x2 + k2 * y
-        self.x3 = self.x3 + k3 * y
+        self.x0 = x0 + k0 * y
+        self.x1 = x1 + k1 * y
+        self.x2 = x2 + k2 * y
+        self.x3 = x3 + k3 * y
         # Joseph form for a scalar measurement: P − K·vᵀ − v·Kᵀ + s·K·Kᵀ (s·kᵢ·kⱼ evaluated as (s·kᵢ)·kⱼ).
         sk0 = s * k0
         sk1 = s * k1
-        self.p00 = self.p00 + (sk0 * k0 - 2.0 * k0 * v0)
-        self.p01 = self.p01 + (sk0 * k1 - k0 * v1 - v0 * k1)
-        self.p02 = self.p02 + (sk0 * k2 - k0 * v2 - v0 * k2)
-        self.p03 = self.p03 + (sk0 * k3 - k0 * v3 - v0 * k3)
-        self.p11 = self.p11 + (sk1 * k1 - 2.0 * k1 * v1)
-        self.p12 = self.p12 + (sk1 * k2 - k1 * v2 - v1 * k2)
-        self.p13 = self.p13 + (sk1 * k3 - k1 * v3 - v1 * k3)
-        self.p22 = self.p22 + (s * k2 * k2 - 2.0 * k2 * v2)
-        self.p23 = self.p23 + (s * k2 * k3 - k2 * v3 - v2 * k3)
-        self.p33 = self.p33 + (s * k3 * k3 - 2.0 * k3 * v3)
+        self.p00 = p00 + (sk0 * k0 - 2.0 * k0 * v0)
+        self.p01 = p01 + (sk0 * k1 - k0 * v1 - v0 * k1)
+        self.p02 = p02 + (sk0 * k2 - k0 * v2 - v0 * k2)
+        self.p03 = p03 + (sk0 * k3 - k0 * v3 - v0 * k3)
+        self.p11 = p11 + (sk1 * k1 - 2.0 * k1 * v1)
+        self.p12 = p12 + (sk1 * k2 - k1 * v2 - v1 * k2)
+        self.p13 = p13 + (sk1 * k3 - k1 * v3 - v1 * k3)
+        self.p22 = p22 + (s * k2 * k2 - 2.0 * k2 * v2)
+        self.p23 = p23 + (s * k2 * k3 - k2 * v3 - v2 * k3)
+        self.p33 = p33 + (s * k3 * k3 - 2.0 * k3 * v3)
         self._est = None
         self._corr_m = self._corr_m + k0 * y
 
@@ -206,23 +241,28 @@ class ImuAltitudeKF:
         s = v0 + v2 + r
         ratio = (y * y / s) / cfg.gate_nis
         if ratio > 1.0:
-            self.rejected_count += 1
-            self._rejected_for_s += self._last_dt_s
-            if self._rejected_for_s >= cfg.reset_after_s:
-                self._rejected_for_s = 0.0
-                if self.aided:  # another source holds the altitude: the barometer's offset is what moved
-                    self.x2 = alt_m - self.x0
-                    self.p02, self.p12, self.p22, self.p23 = 0.0, 0.0, self.init_var_bias_m2, 0.0
-                    self._est = None
-                else:
-                    self.reset(alt_m - self.x2, self.x1, self.x2, self.x3)
-                    self.fused_count = 1
-                return EstimatorStatus(y, s, ratio, False, self.rejected_count, reset=True)
-            return EstimatorStatus(y, s, ratio, False, self.rejected_count)
+            return self._rejected(alt_m, y, s, ratio)
         self._update(y, v0, v1, v2, v3, s)
         self.fused_count = self.fused_count + 1
         self._rejected_for_s = 0.0
         return new_record(EstimatorStatus, (y, s, ratio, True, self.rejected_count, False))
+
+    def _rejected(self, alt_m: float, y: float, s: float, ratio: float) -> EstimatorStatus:
+        """The barometer's sample failed the gate: count it, and after ``reset_after_s`` of rejections reset."""
+        cfg = self.config
+        self.rejected_count += 1
+        self._rejected_for_s += self._last_dt_s
+        if self._rejected_for_s >= cfg.reset_after_s:
+            self._rejected_for_s = 0.0
+            if self.aided:  # another source holds the altitude: the barometer's offset is what moved
+                self.x2 = alt_m - self.x0
+                self.p02, self.p12, self.p22, self.p23 = 0.0, 0.0, self.init_var_bias_m2, 0.0
+                self._est = None
+            else:
+                self.reset(alt_m - self.x2, self.x1, self.x2, self.x3)
+                self.fused_count = 1
+            return EstimatorStatus(y, s, ratio, False, self.rejected_count, reset=True)
+        return EstimatorStatus(y, s, ratio, False, self.rejected_count)
 
     def fuse_height(self, z_m: float, gate: HeightGate, delay_ticks: int = 0, fuse: bool = True) -> EstimatorStatus:
         """Fuse a measurement of the altitude itself (H = [1, 0, 0, 0]) as AltitudeKF3.fuse_height does: variance
