@@ -112,14 +112,14 @@ class ImuMonitor:
         vx, vy, vz = self._vibe_sq
         first = self._floor is None
         fx, fy, fz = self._floor or _NAN3
-        clip = CLIP_LIMIT_MPS2
+        clip, nclip = CLIP_LIMIT_MPS2, -CLIP_LIMIT_MPS2
         dt_was = a_floor = a_vibe = math.nan  # the coefficients for the interval dt_was (the tick's: seldom new)
         rate_hz = self._rate_of(t_last, self._rate_hz)
         pending = self._pending
         for t, ax, ay, az, _gx, _gy, _gz, _mx, _my, _mz, bits in pending:
             if not bits & IMU_ACCEL_BITS:
                 continue
-            if not (-clip <= ax <= clip and -clip <= ay <= clip and -clip <= az <= clip):  # (a sample's case: no calls)
+            if not (nclip <= ax <= clip and nclip <= ay <= clip and nclip <= az <= clip):  # (a sample's case: no calls)
                 if (ax - ax) + (ay - ay) + (az - az) != 0.0:  # NaN or infinite (each difference NaN): not a sample
                     continue
                 clips += 1  # finite, and an axis beyond the limit
