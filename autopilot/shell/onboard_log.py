@@ -192,22 +192,26 @@ class OnboardLog:
         self._bytes += len(data)
 
     def _imu_rows(self, snap: Snapshot) -> bytes:
-        """IMU and VIBE, once an IMU has reported (ArduPilot logs them from its first sample)."""
+        """IMU and VIBE, once an IMU has reported (ArduPilot logs them from its first sample). Packed exactly
+        (:meth:`~autopilot.wire.dataflash.MessageFormat.pack_exact`): each integer field is given as it is stored."""
         st = self.imu.state() if self.imu is not None else None
         if st is None:
             return b""
         t_us, health = _us(snap.time_s), snap.out.status.imu
         (gx, gy, gz), (ax, ay, az), rate_hz = st.gyro_rps, st.accel_mps2, clamp_int("H", st.rate_hz)
-        imu_row = df.IMU.pack(
+        imu_row = df.IMU.pack_exact(
             t_us, 0, gx, gy, gz, ax, ay, az, 0, 0, 0.0, int(health.gyro_healthy), int(health.accel_healthy),
             rate_hz, rate_hz,
         )  # fmt: skip
-        # XKF2 as EKF3 logs it: the accelerometer bias in the body frame (FRD: z is down, the core's bias is up) and the
-        # body field in milligauss; no wind, earth field or drag innovations here.
+        # XKF2 as EKF3 logs it: the accelerometer bias in the body frame (FRD: z is down, the core's bias is up; a
+        # centi-unit field) and the body field in milligauss; no wind, earth field or drag innovations here.
         bx, by, bz = st.mag_gauss
         mx, my, mz = clamp_int("h", bx * 1000.0), clamp_int("h", by * 1000.0), clamp_int("h", bz * 1000.0)
-        xkf2 = df.XKF2.pack(t_us, 0, 0.0, 0.0, -health.accel_bias_mps2, 0.0, 0.0, 0, 0, 0, mx, my, mz, 0.0, 0.0, 0.0)
-        return imu_row + df.VIBE.pack(t_us, 0, *st.vibe_mps2, st.clips) + xkf2
+        az_c = clamp_int("c", -health.accel_bias_mps2 * 100.0)
+        xkf2 = df.XKF2.pack_exact(t_us, 0, 0, 0, az_c, 0, 0, 0, 0, 0, mx, my, mz, 0.0, 0.0, 0.0)
+        vx, vy, vz = st.vibe_mps2
+        clips = st.clips if st.clips <= 0xFFFFFFFF else 0xFFFFFFFF
+        return imu_row + df.VIBE.pack_exact(t_us, 0, vx, vy, vz, clips) + xkf2
 
     def _last_changes(self, snap: Snapshot) -> bytes:
         """MODE, EV, ERR for what changed since the last run; GPS and BAT for a new report."""

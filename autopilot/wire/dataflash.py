@@ -151,6 +151,11 @@ class MessageFormat:
             vals = flat
         return self._prefix + self._struct.pack(*vals)
 
+    def pack_exact(self, *values: Any) -> bytes:
+        """:meth:`pack` for values already as the fields store them (integers in range, scaled fields scaled and
+        rounded, no strings or arrays), converting nothing: for rows written often (the IMU's)."""
+        return self._prefix + self._struct.pack(*values)
+
 
 def clamp_int(c: str, v: float) -> int:
     """``v`` as an integer field of format character ``c`` stores it (rounded, clamped; 0 if not finite)."""
