@@ -41,7 +41,7 @@ from .events import Events
 from .fusion import AltitudeKF3
 from .hotpath import clamp
 from .imu_filter import ImuAltitudeKF
-from .imu_health import ImuMonitor
+from .imu_health import IMU_TIMEOUT_S, ImuMonitor
 from .model import VehicleModel
 from .records import ImuHealth, ImuSample, Severity
 
@@ -92,7 +92,10 @@ class ImuPrediction:
         if on_ground and not self._was_on_ground:
             mon.on_ground()  # landed: judged afresh
         self._was_on_ground = on_ground
-        usable = mon.usable(time_s)
+        # mon.usable(time_s), written out (every tick asks)
+        usable = (
+            time_s - mon.accel.good_s <= IMU_TIMEOUT_S and not mon.inconsistent and time_s - mon.gyro_s <= IMU_TIMEOUT_S
+        )
         self.failsafe_now = False
         if usable and not self.failsafe:  # every tick's case: nothing for the failsafe to do
             want = predict_from_imu
@@ -178,9 +181,10 @@ class ImuPrediction:
         thrust applied over the last interval; held while ``hold``."""
         if not hold:
             inv_m = 1.0 / model.mass_kg
-            d = (self.monitor.accel_up_mps2 - accel_bias_mps2
+            d = (self.accel_up_mps2 - accel_bias_mps2
                  - (thrust_n * inv_m - model.gravity_mps2 - model.drag_nspm * inv_m * climb_mps))  # fmt: skip
-            k = min(self._w_rps * dt_s, 1.0)
+            k = self._w_rps * dt_s
+            k = 1.0 if 1.0 < k else k  # min(k, 1.0), written out
             lim = self._limit_mps2
             d = self.d_mps2 + (d - self.d_mps2) * k
             self.d_mps2 = -lim if -lim > d else lim if lim < d else d  # clamp(d, -lim, lim), every tick: written out
