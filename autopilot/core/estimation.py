@@ -260,7 +260,7 @@ class Estimation:
         kf = self.kf
         kf.reset(baro_alt_m, kf.estimate.climb_mps)
         kf.fused_count = 1
-        self.imu.monitor.hold_off()
+        self.imu.hold_off()
         self._events.add(Severity.NOTICE, "Baro recovered: estimator reset")
         return baro_alt_m, kf.estimate.climb_mps
 
@@ -270,7 +270,7 @@ class Estimation:
         if not self._diverged:
             self._events.add(Severity.CRITICAL, "Estimator diverged: reset")
         self._diverged = True
-        self.imu.monitor.hold_off()
+        self.imu.hold_off()
         self.kf.reset(self._baro_alt_m if (fresh and isfinite(self._baro_alt_m)) else 0.0)
         return self.kf.estimate
 
@@ -348,7 +348,7 @@ class Estimation:
         one), which is returned; the barometer counts as stale until a new sample."""
         alt = self._baro_alt_m if isfinite(self._baro_alt_m) else 0.0
         self.kf.reset(alt)
-        self.imu.monitor.hold_off()
+        self.imu.hold_off()
         self._baro_time_s = -math.inf
         return alt
 

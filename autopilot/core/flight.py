@@ -1,5 +1,6 @@
-"""The transport-agnostic flight core: one ``step(inputs, dt_s) -> outputs`` for every runner; nothing here reads a
-clock. :class:`FlightCore` owns its parts and calls them in order each tick (docs/architecture.md):
+"""The transport-agnostic flight core: one ``step(inputs, dt_s) -> outputs`` for every runner (or its two halves,
+``control`` to the command and ``finish``, for a shell that answers in between); nothing here reads a clock.
+:class:`FlightCore` owns its parts and calls them in order each tick (docs/architecture.md):
 
     sensors -> estimation (:mod:`.estimation`) -> failsafes (:mod:`.failsafes`), sensor health (:mod:`.health`)
     -> landed state (:mod:`.landed`) -> altitude fence (:mod:`.fence`) -> the current flight mode (:mod:`.modes`;
@@ -178,7 +179,18 @@ class FlightCore:
 
     # -- the tick ------------------------------------------------------------------------------------
     def step(self, inp: CoreInputs, dt_s: float) -> CoreOutputs:
-        # Every tick runs this: parts and members read more than once are bound to locals.
+        """One tick: :meth:`control` to the command, then :meth:`finish` (a shell runs it after its reply)."""
+        self.control(inp, dt_s)
+        return self.finish()
+
+    def finish(self) -> CoreOutputs:
+        """The tick after its command: the IMU's bookkeeping (see .imu_estimation), the status and outputs records."""
+        fresh, est, zeroed, converged, rejected, diverged, fusion = self._done
+        self.estimation.imu.settle()
+        return self._outputs(fresh, est, self._status_for(fresh, zeroed, converged, rejected, diverged), fusion)
+
+    def control(self, inp: CoreInputs, dt_s: float) -> float:
+        """The tick to its command, returned. Every tick runs it: what is read more than once is bound to locals."""
         if self.params.version != self._params_version:
             self._apply_params()
         time_s = self.time_s = inp.time_s
@@ -221,8 +233,9 @@ class FlightCore:
                                        dt_s)  # fmt: skip
             sink, spool = (landed.landing_sink_mps(est.alt_m, near), landed.spool()) if landing else (None, 0.0)
             setpoint, self.u, terms = pos.fly(est, dt_s, d, fs.bits & FS_BARO, sink, spool)
-        self._tick = (setpoint, terms, status, baro_alt)
-        return self._outputs(fresh, est, self._status_for(fresh, zeroed, converged, rejected, diverged), fusion)
+        self._tick, self._done = (setpoint, terms, status, baro_alt), (fresh, est, zeroed, converged, rejected,
+                                                                        diverged, fusion)  # fmt: skip
+        return self.u
 
     def _follow_estimator(self, reset_to: tuple[float, float] | None, step_m: float) -> None:
         """The estimator restarted (the barometer back after its failsafe) or stepped (a rangefinder reset): the

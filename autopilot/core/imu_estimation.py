@@ -73,6 +73,7 @@ class ImuPrediction:
         self._health: ImuHealth = NO_IMU
         self._health_due_s = -math.inf
         self.accel_up_mps2 = math.nan  # the monitor's, copied at each report (read twice a tick)
+        self._later: tuple | None = None  # the in-air rest of this tick's fused(), for settle()
 
     @property
     def heard(self) -> bool:
@@ -85,6 +86,8 @@ class ImuPrediction:
     # -- the tick ------------------------------------------------------------------------------------
     def tick(self, imu: ImuSample | None, time_s: float, on_ground: bool, predict_from_imu: bool) -> int:
         """This tick's report (None: none) into the monitor; returns what the filter must become (KEEP...)."""
+        if self._later is not None:  # a tick that ended without the core's finish (its step failed)
+            self.settle()
         mon = self.monitor
         if imu is not None:
             mon.add(imu, time_s, not on_ground)
@@ -131,11 +134,28 @@ class ImuPrediction:
             self._ticks.clear()
             return
         # What a rebuild on the model would need (see rebuild): the tick's interval, command, the barometer's sample
-        # if the filter took it, and the state after it.
-        self._ticks.append((dt_s, u, baro_alt_m if baro is not None and baro.accepted else math.nan, kf.x0, kf.x1,
-                            kf.x2))  # fmt: skip
-        if baro is not None and kf.x0 > TOUCHDOWN_M:
-            self.monitor.innovation(baro, dt_s, kf.x3, kf.aided)
+        # if the filter took it, and the state after it; kept, with what the innovations need, for :meth:`settle`.
+        self._later = (dt_s, u, baro_alt_m if baro is not None and baro.accepted else math.nan, kf.x0, kf.x1, kf.x2,
+                       baro, kf.x3, kf.aided)  # fmt: skip
+
+    def settle(self) -> None:
+        """The rest of :meth:`fused` in the air, which the tick's command does not wait for (the core's ``finish``, or
+        anything that reads or resets the innovations' judgement first): the tick kept for a rebuild, and the
+        barometer's innovation judging the accelerometer (its verdict acts from the next tick)."""
+        later = self._later
+        if later is None:
+            return
+        self._later = None
+        dt_s, _u, _z, alt, _climb, _bias, baro, accel_bias, aided = later
+        self._ticks.append(later[:6])
+        if baro is not None and alt > TOUCHDOWN_M:
+            self.monitor.innovation(baro, dt_s, accel_bias, aided)
+
+    def hold_off(self) -> None:
+        """The estimator restarted: the innovations judge nothing for a while (the monitor's ``hold_off``), after
+        this tick's own are counted."""
+        self.settle()
+        self.monitor.hold_off()
 
     def rebuild(self, kf: AltitudeKF) -> float:
         """Give up the IMU filter's estimate: ``kf`` (the model filter it was handed to) restarts from the IMU

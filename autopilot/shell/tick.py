@@ -171,8 +171,10 @@ class Tick:
         t0 = perf()
         if not stats.span_s:
             stats.span_s[:] = [t0, t0]
+        done = False
         try:
-            u = core.step(inp, dt).u
+            u = core.control(inp, dt)
+            done = True
         except Exception as exc:  # never raise in the loop: hold the last command and say so
             u = core.u if math.isfinite(core.u) else 0.0
             self.text(Severity.CRITICAL, f"core step failed: {type(exc).__name__}", rate_limited=True)
@@ -181,6 +183,13 @@ class Tick:
         if f is not None:
             buf = self.sim.send_actuator(f.time_us, u, not self.realtime)
             t2 = perf()
+        if done:  # the rest of the core's tick, which the command did not wait for (counted in "core")
+            try:
+                core.finish()
+            except Exception as exc:
+                self.text(Severity.CRITICAL, f"core step failed: {type(exc).__name__}", rate_limited=True)
+            t1, t2 = t1 + perf() - t2, perf()
+        if f is not None:
             tlog = self.tlog
             if tlog:
                 if fresh:
