@@ -32,7 +32,17 @@ def test_compared_runs_interleave_and_carry_their_options(monkeypatch):
     )
     assert locks == [main, other, one_core, other, main, one_core]  # ABBA: drift in the load cancels
     assert len(res["default"]["lock"]) == len(res["one_core"]["lock"]) == len(compared) == 2
-    cmp = report._compare(args, 9.0, compared)
+    cmp = report._compare(args, [9.0, 9.0], compared)
     assert cmp["sim_args"] == ["--no-gps", "--no-imu"] and cmp["lockstep_runs"] == [10.0, 10.0]
     assert cmp["speedup_ratio"] == pytest.approx(0.9)
-    assert report._compare(build_parser().parse_args([]), 9.0, []) is None
+    assert report._compare(build_parser().parse_args([]), [9.0], []) is None
+
+
+def test_the_ratio_pairs_each_run_with_the_compared_run_beside_it():
+    # The machine slows by half for the second pair: each pair shares it, the two medians do not.
+    args = build_parser().parse_args(["--compare-sim-arg=--no-imu", "--runs", "3"])
+    main, compared = [80.0, 40.0, 82.0], [{"speedup": s} for s in (100.0, 50.0, 48.0)]
+    cmp = report._compare(args, main, compared)
+    assert cmp["pair_ratios"] == pytest.approx([0.8, 0.8, 82.0 / 48.0])
+    assert cmp["speedup_ratio"] == pytest.approx(0.8)
+    assert cmp["ratio_of_medians"] == pytest.approx(80.0 / 50.0)

@@ -66,7 +66,7 @@ def measure(args: argparse.Namespace) -> dict:
         },  # fmt: skip
         "budget_us": median_budget(lock),
         "profile_dir": str(Path(profile).resolve()) if profile else None,
-        "compare": _compare(args, main_fig["lockstep_speedup"], compared),
+        "compare": _compare(args, [x["speedup"] for x in lock], compared),
         "one_core": figures(res["one_core"]) | {"runs": res["one_core"]["lock"]} if "one_core" in res else None,
         "realtime": realtime,
         "stalls": stalls,
@@ -102,17 +102,23 @@ def _lockstep_runs(args: argparse.Namespace, modes: dict, runs: int, lock_s: flo
     return res, compared
 
 
-def _compare(args: argparse.Namespace, speedup: float, compared: list) -> dict | None:
-    """The --compare-sim-arg runs: their median speedup and the main runs' as a fraction of it."""
+def _compare(args: argparse.Namespace, main_runs: list[float], compared: list) -> dict | None:
+    """The --compare-sim-arg runs: their median speedup, and the main runs' against them. The ratio is the median of
+    each main run over the compared run beside it (ABBA: run back to back, they share the machine's moment). On a
+    shared host the speed drifts over seconds, and a ratio of the two medians moves with the drift more than the
+    pairs do (docs/performance.md). ``ratio_of_medians`` is kept beside it."""
     if not compared:
         return None
     other = statistics.median(x["speedup"] for x in compared)
+    pairs = [a / b["speedup"] for a, b in zip(main_runs, compared, strict=False) if b["speedup"] > 0]
     return {
         "sim_args": list(getattr(args, "sim_arg", None) or []) + list(args.compare_sim_arg),
         "lockstep_speedup": other,
         "lockstep_runs": [x["speedup"] for x in compared],
         "runs": compared,
-        "speedup_ratio": speedup / other if other > 0 else 0.0,  # main / compared: 0.87 = 13 % slower
+        "pair_ratios": pairs,
+        "speedup_ratio": statistics.median(pairs) if pairs else 0.0,  # main / compared: 0.87 = 13 % slower
+        "ratio_of_medians": statistics.median(main_runs) / other if other > 0 and main_runs else 0.0,
     }
 
 
@@ -150,7 +156,8 @@ def _lockstep_lines(r: dict) -> list[str]:
         lines.append(
             f" with {' '.join(cmp['sim_args'])}: speedup (median) {cmp['lockstep_speedup']:.1f} x   runs: "
             + ", ".join(f"{x:.1f}" for x in cmp["lockstep_runs"])
-            + f"; speedup above / this {cmp['speedup_ratio']:.3f}"
+            + f"; speedup above / this {cmp['speedup_ratio']:.3f} (median of the back-to-back pairs; "
+            + f"of the medians {cmp['ratio_of_medians']:.3f})"
         )
     return lines
 
