@@ -9,37 +9,26 @@ the stale ones.
 
 from __future__ import annotations
 
-import socket
 import threading
 import time
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from gcs_scripts.client import VehicleClient, WaitTimeout
+from gcs_scripts.client import WaitTimeout
+
+from .loopback_vehicle import LoopbackVehicle, connected
 
 pytestmark = pytest.mark.unit  # a fake vehicle on loopback, no processes
 
 
-class FakeVehicle:
+class FakeVehicle(LoopbackVehicle):
     def __init__(self, client_port: int) -> None:
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", 0))
-        self.sock.settimeout(0.05)
-        self.dest = ("127.0.0.1", client_port)
-        self.mav = mavlink.MAVLink(None, srcSystem=7, srcComponent=mavlink.MAV_COMP_ID_AUTOPILOT1)
+        super().__init__(client_port)
         self.t_ms = 40_000
         self.answers = 0
         self.slow_s = 0.0  # wall: a stream of current telemetry this long before each answer (a backlog read slowly)
-        self.running = True
         self.paced = threading.Event()  # never set: its wait paces the slow stream
-        self.thread = threading.Thread(target=self._serve, daemon=True)
-
-    def send(self, msg) -> None:
-        self.sock.sendto(msg.pack(self.mav), self.dest)
-
-    def heartbeat(self) -> None:
-        self.send(self.mav.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_GENERIC, 0, 0, 0))
 
     def position(self, t_ms: int, alt_m: float) -> None:
         self.send(self.mav.global_position_int_encode(t_ms, 0, 0, 0, int(alt_m * 1000), 0, 0, 0, 0))
@@ -50,46 +39,27 @@ class FakeVehicle:
             self.t_ms += 100
             self.position(self.t_ms, 6.0)
 
-    def _serve(self) -> None:
-        parser = mavlink.MAVLink(None)
-        while self.running:
-            try:
-                data = self.sock.recv(65535)
-            except TimeoutError:
-                continue
-            for msg in parser.parse_buffer(data) or []:
-                if msg.get_type() == "TIMESYNC" and msg.tc1 == 0:
-                    end = time.monotonic() + self.slow_s
-                    while time.monotonic() < end and self.running:
-                        self.current(0.1)
-                        self.paced.wait(0.01)  # the fake's send rate, not a synchronisation
-                    self.current(2.0)
-                    self.send(self.mav.timesync_encode(self.t_ms * 1_000_000, msg.ts1))
-                    self.answers += 1
-                    self.current(3.0)
+    def on_message(self, msg) -> None:
+        if msg.get_type() == "TIMESYNC" and msg.tc1 == 0:
+            end = time.monotonic() + self.slow_s
+            while time.monotonic() < end and self.running:
+                self.current(0.1)
+                self.paced.wait(0.01)  # the fake's send rate, not a synchronisation
+            self.current(2.0)
+            self.send(self.mav.timesync_encode(self.t_ms * 1_000_000, msg.ts1))
+            self.answers += 1
+            self.current(3.0)
 
-    def close(self) -> None:
-        self.running = False
-        self.thread.join(timeout=2.0)
-        self.sock.close()
+
+def stale(vehicle) -> None:
+    for k in range(1, 201):  # stale: queued before anyone waits
+        vehicle.position(k * 100, 3.0)
 
 
 @pytest.fixture
 def pair():
-    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    probe.bind(("127.0.0.1", 0))
-    port = probe.getsockname()[1]
-    probe.close()
-    client = VehicleClient(f"udpin:127.0.0.1:{port}", timeout_s=5.0)
-    vehicle = FakeVehicle(port)
-    vehicle.heartbeat()
-    client.connect()
-    for k in range(1, 201):  # stale: queued before anyone waits
-        vehicle.position(k * 100, 3.0)
-    vehicle.thread.start()
-    yield client, vehicle
-    vehicle.close()
-    client.close()
+    with connected(FakeVehicle, stale) as both:
+        yield both
 
 
 def test_wait_starts_on_current_messages(pair):

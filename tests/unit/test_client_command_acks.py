@@ -7,75 +7,43 @@ The next ARM_DISARM (a disarm the fake refuses) must get its own answer, DENIED,
 
 from __future__ import annotations
 
-import socket
-import threading
-
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from gcs_scripts.client import CommandError, VehicleClient
+from gcs_scripts.client import CommandError
+
+from .loopback_vehicle import LoopbackVehicle, connected
 
 pytestmark = pytest.mark.unit  # a fake vehicle on loopback, no processes
 
 ARM = mavlink.MAV_CMD_COMPONENT_ARM_DISARM
 
 
-class LateAnswers:
+class LateAnswers(LoopbackVehicle):
     """Answers ARM_DISARM: an arm's first attempt only once its resend came (both then), a disarm DENIED."""
 
     def __init__(self, client_port: int) -> None:
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", 0))
-        self.sock.settimeout(0.05)
-        self.dest = ("127.0.0.1", client_port)
-        self.mav = mavlink.MAVLink(None, srcSystem=7, srcComponent=mavlink.MAV_COMP_ID_AUTOPILOT1)
+        super().__init__(client_port)
         self.commands: list[tuple[float, int]] = []  # (param1, confirmation) of each COMMAND_LONG heard
-        self.running = True
-        self.thread = threading.Thread(target=self._serve, daemon=True)
-
-    def send(self, msg) -> None:
-        self.sock.sendto(msg.pack(self.mav), self.dest)
 
     def ack(self, result: int) -> None:
         self.send(self.mav.command_ack_encode(ARM, result))
 
-    def _serve(self) -> None:
-        parser = mavlink.MAVLink(None)
-        while self.running:
-            try:
-                data = self.sock.recv(65535)
-            except TimeoutError:
-                continue
-            for msg in parser.parse_buffer(data) or []:
-                if msg.get_type() != "COMMAND_LONG" or msg.command != ARM:
-                    continue
-                self.commands.append((msg.param1, msg.confirmation))
-                if msg.param1 == 0.0:
-                    self.ack(mavlink.MAV_RESULT_DENIED)
-                elif msg.confirmation == 1:  # the resend: the first attempt's answer, late, and this one's
-                    self.ack(mavlink.MAV_RESULT_ACCEPTED)
-                    self.ack(mavlink.MAV_RESULT_ACCEPTED)
-
-    def close(self) -> None:
-        self.running = False
-        self.thread.join(timeout=2.0)
-        self.sock.close()
+    def on_message(self, msg) -> None:
+        if msg.get_type() != "COMMAND_LONG" or msg.command != ARM:
+            return
+        self.commands.append((msg.param1, msg.confirmation))
+        if msg.param1 == 0.0:
+            self.ack(mavlink.MAV_RESULT_DENIED)
+        elif msg.confirmation == 1:  # the resend: the first attempt's answer, late, and this one's
+            self.ack(mavlink.MAV_RESULT_ACCEPTED)
+            self.ack(mavlink.MAV_RESULT_ACCEPTED)
 
 
 @pytest.fixture
 def pair():
-    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    probe.bind(("127.0.0.1", 0))
-    port = probe.getsockname()[1]
-    probe.close()
-    client = VehicleClient(f"udpin:127.0.0.1:{port}", timeout_s=5.0)
-    vehicle = LateAnswers(port)
-    vehicle.send(vehicle.mav.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_GENERIC, 0, 0, 0))
-    client.connect()
-    vehicle.thread.start()
-    yield client, vehicle
-    vehicle.close()
-    client.close()
+    with connected(LateAnswers) as both:
+        yield both
 
 
 def test_a_late_answer_is_not_the_next_calls(pair):
