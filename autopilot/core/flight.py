@@ -1,6 +1,5 @@
-"""The transport-agnostic flight core: one ``step(inputs, dt_s) -> outputs`` for every runner (or its two halves,
-``control`` to the command and ``finish``, for a shell that answers in between); nothing here reads a clock.
-:class:`FlightCore` owns its parts and calls them in order each tick (docs/architecture.md):
+"""The transport-agnostic flight core: one ``step(inputs, dt_s) -> outputs`` for every runner (``control`` to the
+command, then ``finish``); nothing here reads a clock. It owns its parts and calls them in order (docs/architecture.md):
 
     sensors -> estimation (:mod:`.estimation`) -> failsafes (:mod:`.failsafes`), sensor health (:mod:`.health`)
     -> landed state (:mod:`.landed`) -> altitude fence (:mod:`.fence`) -> the current flight mode (:mod:`.modes`;
@@ -36,6 +35,7 @@ from .pos_control import GROUND_SETPOINT, PosControl, alt_refusal
 from .records import FS_BARO, CommandResult, CoreInputs, CoreOutputs, CoreStatus, Failsafe, FlightState, Mode, Severity
 from .reference import ReferenceLimits
 from .rtl import RtlSequence
+from .status_record import StatusRecord
 from .steering import Steering, start_landing
 
 __all__ = ["CoreInputs", "CoreOutputs", "CoreStatus", "Failsafe", "FlightCore", "FlightState", "Mode", "Severity"]
@@ -60,8 +60,7 @@ class FlightCore:
         self._modes = ModeSelector(self._steer, rtl, self._runner, modes)
         self.armed, self.time_s, self.u = False, 0.0, 0.0
         self._configure()
-        self._status_key: tuple | None = None  # what the cached status record was built from (see _status_for)
-        self._status: CoreStatus | None = None
+        self._status = StatusRecord()
         # The last tick's signals (outputs() between ticks reports them with the current state).
         self._tick: tuple[Setpoint, ControlTerms | None, EstimatorStatus | None, float] = (GROUND_SETPOINT, None,
                                                                                             None, math.nan)  # fmt: skip
@@ -148,18 +147,13 @@ class FlightCore:
         return self._status_for(self.baro_fresh, h.baro_zeroed, h.converged, h.rejected, h.diverged)
 
     def _status_for(self, fresh: bool, zeroed: bool, converged: bool, rejected: int, diverged: bool) -> CoreStatus:
-        """The status record now. Its inputs change rarely (a failsafe or fence breach, the baro zeroed, a mode, a
-        rejected sample, the GPS fix, a parameter): rebuilt only when one did, a tick pays for a comparison."""
+        """The status record now (see .status_record: rebuilt only when what it is built from changed)."""
         gps_fix, fence, imu = self.health.gps_fix_type, self.fence.bits, self.estimation.imu_health(self.time_s)
         key = (self.fs.bits | fence, diverged, zeroed, fresh, converged, self._modes.mode, rejected, self.model,
                gps_fix, self._params_version, imu)  # fmt: skip
-        st = self._status
-        if key != self._status_key or st is None:
-            self._status_key = key
-            st = self._status = CoreStatus(self.fs.flags(diverged) | fence, tuple(self.prearm_failures()), zeroed,
-                                           self.estimation.home_amsl_m(), self.model.u_max, converged, rejected,
-                                           gps_fix, self.health.gps_healthy, imu)  # fmt: skip
-        return st
+        return self._status.get(key, lambda: CoreStatus(
+            self.fs.flags(diverged) | fence, tuple(self.prearm_failures()), zeroed, self.estimation.home_amsl_m(),
+            self.model.u_max, converged, rejected, gps_fix, self.health.gps_healthy, imu))  # fmt: skip
 
     def outputs(self) -> CoreOutputs:
         """The current outputs: the last tick's signals with the state as it is now (commands change it)."""
@@ -185,9 +179,10 @@ class FlightCore:
 
     def finish(self) -> CoreOutputs:
         """The tick after its command: the IMU's bookkeeping (see .imu_estimation), the status and outputs records."""
-        fresh, est, zeroed, converged, rejected, diverged, fusion = self._done
+        t = self._done
         self.estimation.imu.settle()
-        return self._outputs(fresh, est, self._status_for(fresh, zeroed, converged, rejected, diverged), fusion)
+        status = self._status_for(t.baro_fresh, t.baro_zeroed, t.converged, t.rejected, t.diverged)
+        return self._outputs(t.baro_fresh, t.estimate, status, t.fusion)
 
     def control(self, inp: CoreInputs, dt_s: float) -> float:
         """The tick to its command, returned. Every tick runs it: what is read more than once is bound to locals."""
@@ -197,10 +192,12 @@ class FlightCore:
         fs, landed, estimation, pos = self.fs, self.landed, self.estimation, self.pos_control
         u = self.u * self.hover.ratio  # the model's command for the thrust applied (see .hover: 1.0 without an IMU)
         tick = estimation.update(inp, dt_s, u, landed.state == ON_GROUND, fs.bits & FS_BARO)
-        est, status, baro_alt, fresh, ground_held, zeroed, converged, rejected, diverged, reset_to, step_m, near, \
-            airborne, fusion, home = tick  # fmt: skip
+        est, status, baro_alt, fresh, ground_held, _zeroed, _converged, _rejected, _diverged, reset_to, step_m, near, \
+            airborne, _fusion, home = tick  # fmt: skip
+        if reset_to is not None:
+            fs.baro_recovered()
         if reset_to is not None or step_m:
-            self._follow_estimator(reset_to, step_m)
+            pos.follow(reset_to, step_m)
         if estimation.imu.failsafe_now:  # the IMU failed in flight: ArduCopter's EKF failsafe (see .imu_estimation)
             self._failsafe_action(fs.ekf_failsafe(self.armed, landed.state))
         if inp.gps is not None or inp.battery is not None or time_s > self.health.gps_deadline_s:
@@ -233,18 +230,8 @@ class FlightCore:
                                        dt_s)  # fmt: skip
             sink, spool = (landed.landing_sink_mps(est.alt_m, near), landed.spool()) if landing else (None, 0.0)
             setpoint, self.u, terms = pos.fly(est, dt_s, d, fs.bits & FS_BARO, sink, spool)
-        self._tick, self._done = (setpoint, terms, status, baro_alt), (fresh, est, zeroed, converged, rejected,
-                                                                        diverged, fusion)  # fmt: skip
+        self._tick, self._done = (setpoint, terms, status, baro_alt), tick
         return self.u
-
-    def _follow_estimator(self, reset_to: tuple[float, float] | None, step_m: float) -> None:
-        """The estimator restarted (the barometer back after its failsafe) or stepped (a rangefinder reset): the
-        reference follows it, so the vehicle does not jump; the target stays where it was asked."""
-        if reset_to is not None:
-            self.fs.baro_recovered()
-            self.pos_control.restart(*reset_to)
-        if step_m:
-            self.pos_control.shift(step_m)
 
     def _sensor_reports(self, inp: CoreInputs) -> None:
         """GPS and battery health (see .health); a battery just low is the failsafe's."""
@@ -333,10 +320,7 @@ class FlightCore:
 
     def set_mode(self, number: int | Mode) -> CommandResult:
         """Select the identity's mode ``number`` or a core mode itself (as ArduCopter's ``Copter::set_mode``)."""
-        try:
-            mode = number if isinstance(number, Mode) else self._modes.table.mode_of(int(number))
-        except (ValueError, TypeError, OverflowError):
-            mode = None
+        mode = number if isinstance(number, Mode) else self._modes.table.mode_of(number)
         if mode is None:
             return CommandResult(False, f"unknown mode {number!r}")
         return self._select(mode)

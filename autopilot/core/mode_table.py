@@ -43,8 +43,12 @@ class ModeTable:
         """``mode`` can be selected under this identity (an entry of its own, not only shown as another)."""
         return any(e.mode == mode for e in self.entries)
 
-    def mode_of(self, number: int) -> Mode | None:
-        entry = self._by_number.get(number)
+    def mode_of(self, number: float) -> Mode | None:
+        """The mode numbered ``number`` (anything ``int()`` takes: a command's float parameter); None for none."""
+        try:
+            entry = self._by_number.get(int(number))
+        except (ValueError, TypeError, OverflowError):  # NaN, infinite, not a number
+            return None
         return entry.mode if entry is not None else None
 
     def number_of(self, mode: Mode) -> int:

@@ -83,6 +83,15 @@ class PosControl:
         """The estimate stepped (a rangefinder reset): the setpoint moves with it, the target stays where it was."""
         self.reference.alt_m += step_m
 
+    def follow(self, reset_to: tuple[float, float] | None, step_m: float) -> None:
+        """The estimator restarted at ``reset_to`` (altitude, climb: the barometer back after its failsafe) or stepped
+        by ``step_m`` (a rangefinder reset): the reference follows it, so the vehicle does not jump; the target stays
+        where it was asked."""
+        if reset_to is not None:
+            self.restart(*reset_to)
+        if step_m:
+            self.shift(step_m)
+
     def default_limits(self) -> ReferenceLimits:
         """The path's limits from the parameters (ALT_CLIMB_MAX, ALT_SINK_MAX, ALT_ACC_MAX)."""
         return self.limits
