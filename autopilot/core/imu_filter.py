@@ -169,25 +169,18 @@ class ImuAltitudeKF:
         p33 = p33 + q33
         if self._hist is not None:
             self._hist.append(x0 - self._corr_m)
-        if alt_m is not None:  # fuse_baro's (a finite sample: the caller's check)
-            cfg = self.config
-            v0 = p00 + p02
-            v1 = p01 + p12
-            v2 = p02 + p22
-            v3 = p03 + p23
-            y = alt_m - x0 - x2
-            s = v0 + v2 + cfg.r_alt / self._last_dt_s  # r as fuse_baro's
-            ratio = (y * y / s) / cfg.gate_nis
-            if ratio <= 1.0:
-                self._apply(y, v0, v1, v2, v3, s, x0, x1, x2, x3, p00, p01, p02, p03, p11, p12, p13, p22, p23, p33)
-                self.fused_count = self.fused_count + 1
-                self._rejected_for_s = 0.0
-                return new_record(EstimatorStatus, (y, s, ratio, True, self.rejected_count, False))
-        self.x0, self.x1 = x0, x1
+        if alt_m is not None:  # a finite sample (the caller's check)
+            return self._fuse_baro_on(alt_m, self.config.r_alt / self._last_dt_s, x0, x1, x2, x3, p00, p01, p02, p03,
+                                      p11, p12, p13, p22, p23, p33)  # fmt: skip
+        self._store(x0, x1, x2, x3, p00, p01, p02, p03, p11, p12, p13, p22, p23, p33)
+        return None
+
+    def _store(self, x0: float, x1: float, x2: float, x3: float, p00: float, p01: float, p02: float, p03: float,
+               p11: float, p12: float, p13: float, p22: float, p23: float, p33: float) -> None:  # fmt: skip
+        self.x0, self.x1, self.x2, self.x3 = x0, x1, x2, x3
         self.p00, self.p01, self.p02, self.p03, self.p11 = p00, p01, p02, p03, p11
-        self.p12, self.p13, self.p22, self.p33 = p12, p13, p22, p33
+        self.p12, self.p13, self.p22, self.p23, self.p33 = p12, p13, p22, p23, p33
         self._est = None
-        return None if alt_m is None else self._rejected(alt_m, y, s, ratio)
 
     # -- fusion --------------------------------------------------------------------------------------
     def _update(self, y: float, v0: float, v1: float, v2: float, v3: float, s: float) -> None:
@@ -233,16 +226,25 @@ class ImuAltitudeKF:
         if not math.isfinite(alt_m):
             self.rejected_count += 1
             return EstimatorStatus(math.nan, math.nan, math.inf, False, self.rejected_count)
-        v0 = self.p00 + self.p02
-        v1 = self.p01 + self.p12
-        v2 = self.p02 + self.p22
-        v3 = self.p03 + self.p23
-        y = alt_m - self.x0 - self.x2
+        return self._fuse_baro_on(alt_m, r, self.x0, self.x1, self.x2, self.x3, self.p00, self.p01, self.p02,
+                                  self.p03, self.p11, self.p12, self.p13, self.p22, self.p23, self.p33)  # fmt: skip
+
+    def _fuse_baro_on(self, alt_m: float, r: float, x0: float, x1: float, x2: float, x3: float, p00: float,
+                      p01: float, p02: float, p03: float, p11: float, p12: float, p13: float, p22: float, p23: float,
+                      p33: float) -> EstimatorStatus:  # fmt: skip
+        """:meth:`fuse_baro` of a finite sample with variance ``r`` on the state and covariance given (the filter's,
+        or a prediction's not yet stored): the gate, then the update or the rejection, the result stored."""
+        v0 = p00 + p02
+        v1 = p01 + p12
+        v2 = p02 + p22
+        v3 = p03 + p23
+        y = alt_m - x0 - x2
         s = v0 + v2 + r
-        ratio = (y * y / s) / cfg.gate_nis
+        ratio = (y * y / s) / self.config.gate_nis
         if ratio > 1.0:
+            self._store(x0, x1, x2, x3, p00, p01, p02, p03, p11, p12, p13, p22, p23, p33)
             return self._rejected(alt_m, y, s, ratio)
-        self._update(y, v0, v1, v2, v3, s)
+        self._apply(y, v0, v1, v2, v3, s, x0, x1, x2, x3, p00, p01, p02, p03, p11, p12, p13, p22, p23, p33)
         self.fused_count = self.fused_count + 1
         self._rejected_for_s = 0.0
         return new_record(EstimatorStatus, (y, s, ratio, True, self.rejected_count, False))
