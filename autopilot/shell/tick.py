@@ -158,6 +158,9 @@ class Tick:
         self.step(self.simclock.offset_s + k * self.simclock.period_s, self.last_frame, dt_s, fresh)
 
     # -- both ----------------------------------------------------------------------------------------
+    def _core_failed(self, exc: Exception) -> None:
+        self.text(Severity.CRITICAL, f"core step failed: {type(exc).__name__}", rate_limited=True)
+
     def step(self, vehicle_time_s: float, f: SensorFrame | None, dt: float, fresh: bool) -> None:
         self.simclock.time_s = vehicle_time_s
         script = self.script
@@ -177,18 +180,20 @@ class Tick:
             done = True
         except Exception as exc:  # never raise in the loop: hold the last command and say so
             u = core.u if math.isfinite(core.u) else 0.0
-            self.text(Severity.CRITICAL, f"core step failed: {type(exc).__name__}", rate_limited=True)
+            self._core_failed(exc)
         t1 = perf()
-        t2 = t3 = t1
+        t2 = t1
         if f is not None:
             buf = self.sim.send_actuator(f.time_us, u, not self.realtime)
             t2 = perf()
-        if done:  # the rest of the core's tick, which the command did not wait for (counted in "core")
+        t_fin = t2
+        if done:  # the tick after its command, which the sim does not wait for (counted in the "core" part)
             try:
                 core.finish()
             except Exception as exc:
-                self.text(Severity.CRITICAL, f"core step failed: {type(exc).__name__}", rate_limited=True)
-            t1, t2 = t1 + perf() - t2, perf()
+                self._core_failed(exc)
+            t_fin = perf()
+        t3 = t_fin
         if f is not None:
             tlog = self.tlog
             if tlog:
@@ -200,8 +205,8 @@ class Tick:
         self.scheduler.run_vehicle(vehicle_time_s)
         t4 = perf()
         parts = stats.parts_s
-        parts["core"] += t1 - t0
+        parts["core"] += (t1 - t0) + (t_fin - t2)
         parts["sim_out"] += t2 - t1
-        parts["tlog"] += t3 - t2
+        parts["tlog"] += t3 - t_fin
         parts["tasks"] += t4 - t3
         stats.span_s[1] = t4
