@@ -10,9 +10,17 @@ import socket
 import subprocess
 import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
+
+# The pace (paced lockstep, vehicle seconds per wall second) the client tests fly at. The clients' own timeouts and
+# the vehicle's link failsafes (FS_GCS_TIMEOUT, RC_OVERRIDE_TIME, OFB_LOSS_T) are wall time, so a faster vehicle
+# only answers sooner; the pace is bounded by what a client's own process reads (MAVProxy's console parses every
+# message in Python) and by the tests whose clients sleep on wall time (those keep their own).
+CLIENT_SPEED = 8.0
 
 
 def free_tcp_port() -> int:
@@ -51,6 +59,27 @@ def stop_process(proc: subprocess.Popen, wait_s: float = 5.0) -> None:
             return
         except subprocess.TimeoutExpired:
             continue
+
+
+@contextmanager
+def read_meanwhile(client) -> Iterator[None]:
+    """``client`` (a :class:`~gcs_scripts.client.VehicleClient` the test watches the flight with) read in a thread
+    while the block drives another ground station, as a ground station reads its link all the time. A TCP client
+    holds the lockstep clock (lossless lockstep) while it does not read; unread, it would stop the vehicle until
+    it counted as silent. The block must not call ``client`` itself (its ``state`` may be looked at)."""
+    stop = threading.Event()
+
+    def read() -> None:
+        while not stop.is_set():
+            client.pump(0.05)
+
+    reader = threading.Thread(target=read, name="read-meanwhile", daemon=True)
+    reader.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        reader.join(10.0)
 
 
 class VehicleClock:

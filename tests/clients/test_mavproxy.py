@@ -17,11 +17,11 @@ import pytest
 
 from gcs_scripts.client import VehicleClient
 
-from .helpers import Console
+from .helpers import CLIENT_SPEED, Console
 
 pytestmark = pytest.mark.clients
 
-SPEED = 4.0  # lockstep sim seconds per wall second: MAVProxy's wall-clock timers keep their meaning
+SPEED = CLIENT_SPEED
 ALT_M, TOL_M, HOLD_S = 10.0, 0.3, 5.0
 NEW_KP = 0.6
 

@@ -16,11 +16,12 @@ from autopilot.core.params import PARAMS, SPECS, ParamSet
 from autopilot.wire import parampck
 from gcs_scripts.client import VehicleClient
 
+from .helpers import CLIENT_SPEED
 from .test_mavproxy import expect_detected, param_shown, start_mavproxy
 
 pytestmark = pytest.mark.clients
 
-SPEED = 4.0
+SPEED = CLIENT_SPEED
 CHANGED = {"ALT_KP": 0.6, "TKOFF_ALT": 12.5}
 
 

@@ -7,12 +7,12 @@ import pytest
 
 from gcs_scripts.client import VehicleClient
 
-from .helpers import short_flight
+from .helpers import CLIENT_SPEED, short_flight
 from .test_mavproxy import expect_detected, start_mavproxy
 
 pytestmark = pytest.mark.clients
 
-SPEED = 4.0
+SPEED = CLIENT_SPEED
 
 
 def test_mavproxy_lists_and_downloads_the_flight_log(sitl_factory, tmp_path):

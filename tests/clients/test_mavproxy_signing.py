@@ -18,11 +18,12 @@ import pytest
 from autopilot.wire.signing import key_from_bytes
 from gcs_scripts.client import VehicleClient, mavlink
 
+from .helpers import CLIENT_SPEED
 from .test_mavproxy import expect_detected, land_with_mavproxy, start_mavproxy
 
 pytestmark = pytest.mark.clients
 
-SPEED = 4.0  # lockstep: MAVProxy's wall-clock timers keep their meaning
+SPEED = CLIENT_SPEED
 PASSPHRASE = "vtol-sitl-mavproxy-signing"  # no spaces (one console argument), neither 32 bytes nor 64 hex chars
 WRONG_PASSPHRASE = "not-the-vehicle-passphrase"
 ALT_M, TOL_M, HOLD_S = 5.0, 0.3, 5.0

@@ -17,11 +17,11 @@ from pathlib import Path
 
 import pytest
 
-from .helpers import VehicleClock, start_mavsdk_server, stop_process
+from .helpers import CLIENT_SPEED, VehicleClock, start_mavsdk_server, stop_process
 
 pytestmark = pytest.mark.clients
 
-SPEED = 4.0  # lockstep sim seconds per wall second: a real client's wall-clock timeouts keep their meaning
+SPEED = CLIENT_SPEED
 ALT_M, TOL_M, HOLD_S = 10.0, 0.3, 5.0
 
 

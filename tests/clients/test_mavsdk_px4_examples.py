@@ -4,10 +4,11 @@ vehicle, each judged on the simulator's truth (SIM_STATE) as the flight it comma
 The examples are PX4's: each runs ``System()`` (its own ``mavsdk_server`` on gRPC 50051) and connects to
 ``udpin://0.0.0.0:14540``, so the one vehicle of this module is instance 0, whose MAVSDK stream goes to 14540: the
 module waits for instance 0 while another vehicle holds it (two checkouts' suites at once take turns), and fails (it
-does not skip) when it stays taken, or port 50051 does. Each example runs as ``python example.py``;
-its wall-clock sleeps are its own, so the vehicle runs paced at :data:`SPEED` sim seconds per wall second and the
-figures below scale with it. Between examples the test lands the vehicle (a pymavlink client on the QGC port) where
-the example leaves it flying.
+does not skip) when it stays taken, or port 50051 does. Each example file runs unmodified, as ``python
+example.py`` runs it, its ``asyncio.sleep`` delays divided by :data:`WARP` (``warped_example.py``) while the vehicle
+runs paced at ``SPEED·WARP``: each second an example sleeps is :data:`SPEED` seconds of vehicle time, as at
+``SPEED`` unwarped, and the figures below scale with it. Between examples the test lands the vehicle (a pymavlink
+client on the QGC port) where the example leaves it flying.
 """
 
 from __future__ import annotations
@@ -30,7 +31,9 @@ from .test_mavsdk import import_mavsdk
 pytestmark = [pytest.mark.clients, pytest.mark.slow]
 
 EXAMPLES = Path(__file__).parent / "mavsdk_examples"
-SPEED = 4.0  # sim s per wall s: the examples' sleeps are wall time
+WARPED = Path(__file__).parent / "warped_example.py"
+SPEED = 4.0  # vehicle s per second an example sleeps
+WARP = 2.0  # the examples' sleeps this many times shorter, the vehicle paced this many times faster
 GRPC_PORT = 50051  # System()'s default: the mavsdk_server each example starts
 TOL_M = 0.6
 INSTANCE_0_WAIT_S = 600.0  # wall: how long the module waits for instance 0 (another checkout's suite runs it too)
@@ -61,7 +64,7 @@ def px4(tmp_path_factory):
                 pytest.fail(f"instance 0 (MAVSDK's UDP 14540, where the examples connect) is held by another vehicle "
                             f"for over {INSTANCE_0_WAIT_S:g} s", False)  # fmt: skip
             time.sleep(1.0)  # polling a lock another process holds: no event to wait on
-    v = SitlVehicle(instance, lock, tmp_path_factory.mktemp("px4-examples"), speed=SPEED,
+    v = SitlVehicle(instance, lock, tmp_path_factory.mktemp("px4-examples"), speed=SPEED * WARP,
                     autopilot_args=["--identity", "px4"])  # fmt: skip
     v.client.wait_ready(vehicle_s=30.0)
     yield v
@@ -95,15 +98,17 @@ class Truth:
 
 
 def start(name: str, log: Path) -> subprocess.Popen:
-    """``python <example>.py`` as a user runs it, in its own session (so the test can end goto's endless loop)."""
+    """``python <example>.py`` as a user runs it (its sleeps warped), in its own session (so the test can end goto's
+    endless loop)."""
     deadline = time.monotonic() + 20.0
     while not port_free(GRPC_PORT):  # the previous example's mavsdk_server is still going away
         if time.monotonic() > deadline:
             pytest.fail(f"gRPC port {GRPC_PORT} (System()'s mavsdk_server) stays taken", False)
         time.sleep(0.2)
     with open(log, "wb") as fh:
-        return subprocess.Popen([sys.executable, str(EXAMPLES / f"{name}.py")], stdout=fh, stderr=subprocess.STDOUT,
-                                stdin=subprocess.DEVNULL, cwd=log.parent, start_new_session=True)  # fmt: skip
+        argv = [sys.executable, str(WARPED), str(WARP), str(EXAMPLES / f"{name}.py")]
+        return subprocess.Popen(argv, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, cwd=log.parent,
+                                start_new_session=True)  # fmt: skip
 
 
 def finished(vehicle: SitlVehicle, proc: subprocess.Popen, log: Path, wall_s: float) -> None:

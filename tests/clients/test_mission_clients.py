@@ -20,7 +20,7 @@ from gcs_scripts.client import VehicleClient
 from gcs_scripts.mission_files import read_mission, renumber
 from sim_bridge.sitl.pytest_plugin import SitlVehicle, claim_instance
 
-from .helpers import start_mavsdk_server, stop_process
+from .helpers import CLIENT_SPEED, read_meanwhile, start_mavsdk_server, stop_process
 from .mission_helpers import EXAMPLES, TICK_S, check_flight, flight_rows, landed_and_disarmed
 from .test_mavproxy import start_mavproxy
 from .test_mavsdk import first, import_mavsdk
@@ -29,7 +29,7 @@ from .test_qgc_sequence import mavlink
 
 pytestmark = pytest.mark.clients
 
-SPEED = 4.0
+SPEED = CLIENT_SPEED
 SIX = EXAMPLES / "six_items"
 SIX_REACHED = [1, 2, 3, 4, 5]  # takeoff, waypoint, loiter, change altitude, waypoint; the LAND (6) optional
 FLIGHT_WALL_S = 120.0
@@ -75,31 +75,35 @@ def test_mavproxy_wp_load_list_and_auto(vehicle, watcher, acc_m, tmp_path):
         mp.expect(r"Detected vehicle (\d+):1", 60, what="vehicle detection")
         mp.expect(r"Received (\d+) parameters", 60, what="parameter download")
         since = start_time(watcher)
-        mark = mp.send(f"wp load {SIX.with_suffix('.waypoints')}")
-        mp.expect(rf"Loaded {len(items)} waypoints from", 20, mark)
-        mp.expect(rf"Sent all {len(items)} waypoints", 30, mark)
-        mp.expect(r"Got MISSION_ACK: TYPE_MISSION: ACCEPTED", 20, mark)
-        mark = mp.send("wp list")
-        mp.expect(rf"Requesting {len(items)} waypoints", 20, mark)
-        mp.expect(rf"Saved {len(items)} waypoints to", 30, mark)
-        listed = [ln for ln in mp.lines[mark:] if ln.startswith(("16 ", "22 ", "19 ", "30 ", "21 "))]
-        assert [int(ln.split()[0]) for ln in listed[-len(items) + 1 :]] == [it.command for it in items[1:]]
-        mark = mp.send("arm throttle")
-        mp.expect(r"COMPONENT_ARM_DISARM: ACCEPTED", 20, mark)
-        mark = mp.send("mode AUTO")
-        mp.expect(r"DO_SET_MODE: ACCEPTED", 20, mark)
-        mp.expect(r"\bMode AUTO\b", 20, mark, what="AUTO shown by name")
-        for seq in range(
-            2, len(items)
-        ):  # MAVProxy announces each change of MISSION_CURRENT (1 is current since upload)
-            mp.expect(rf"^waypoint {seq}\b", FLIGHT_WALL_S, mark, what=f"MAVProxy's 'waypoint {seq}'")
-        mp.expect(r"AP: Mission complete", FLIGHT_WALL_S, mark, what="the vehicle's 'Mission complete'")
+        with read_meanwhile(watcher):
+            fly_mavproxy(mp, items)
         landed_and_disarmed(watcher)
     finally:
         mp.close()
     summary = check_flight(flight_rows(vehicle, watcher, since), SIX_REACHED, acc_m, optional=(6,))
     assert "Traceback" not in mp.output(), mp.tail()
     print(f"\nMAVProxy mission: {summary}")
+
+
+def fly_mavproxy(mp, items) -> None:
+    """``wp load``, ``wp list``, arm, ``mode AUTO``, to MAVProxy's and the vehicle's "Mission complete"."""
+    mark = mp.send(f"wp load {SIX.with_suffix('.waypoints')}")
+    mp.expect(rf"Loaded {len(items)} waypoints from", 20, mark)
+    mp.expect(rf"Sent all {len(items)} waypoints", 30, mark)
+    mp.expect(r"Got MISSION_ACK: TYPE_MISSION: ACCEPTED", 20, mark)
+    mark = mp.send("wp list")
+    mp.expect(rf"Requesting {len(items)} waypoints", 20, mark)
+    mp.expect(rf"Saved {len(items)} waypoints to", 30, mark)
+    listed = [ln for ln in mp.lines[mark:] if ln.startswith(("16 ", "22 ", "19 ", "30 ", "21 "))]
+    assert [int(ln.split()[0]) for ln in listed[-len(items) + 1 :]] == [it.command for it in items[1:]]
+    mark = mp.send("arm throttle")
+    mp.expect(r"COMPONENT_ARM_DISARM: ACCEPTED", 20, mark)
+    mark = mp.send("mode AUTO")
+    mp.expect(r"DO_SET_MODE: ACCEPTED", 20, mark)
+    mp.expect(r"\bMode AUTO\b", 20, mark, what="AUTO shown by name")
+    for seq in range(2, len(items)):  # MAVProxy announces each change of MISSION_CURRENT (1 is current since upload)
+        mp.expect(rf"^waypoint {seq}\b", FLIGHT_WALL_S, mark, what=f"MAVProxy's 'waypoint {seq}'")
+    mp.expect(r"AP: Mission complete", FLIGHT_WALL_S, mark, what="the vehicle's 'Mission complete'")
 
 
 # -- MAVSDK -------------------------------------------------------------------------------------------------
@@ -166,7 +170,8 @@ def test_mavsdk_mission_raw(vehicle, watcher, acc_m, mavsdk_server):
         return imported, back, progress
 
     since = start_time(watcher)
-    imported, back, progress = run_mavsdk(fly(), log)
+    with read_meanwhile(watcher):
+        imported, back, progress = run_mavsdk(fly(), log)
     for what, got in zip(("the .plan", "the .waypoints"), imported, strict=True):
         theirs = [(g.command, INT_FRAME.get(g.frame, g.frame), round(g.z, 3), round(g.param1, 3), g.x) for g in got]
         ours = [
@@ -220,7 +225,8 @@ def test_mavsdk_mission_plan_ending_in_rtl(vehicle, watcher, acc_m, mavsdk_serve
         return await drone.mission_raw.download_mission()
 
     since = start_time(watcher)
-    uploaded = run_mavsdk(fly(), log)
+    with read_meanwhile(watcher):
+        uploaded = run_mavsdk(fly(), log)
     commands = [it.command for it in uploaded]
     assert commands[-1] == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, commands
     delays = [it.param1 for it in uploaded if it.command == mavlink.MAV_CMD_NAV_DELAY]
@@ -263,20 +269,25 @@ def test_qgc_start_mission_and_refusal_without_takeoff(vehicle, watcher, acc_m):
         hb = qgc.recv(lambda m: m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1, 30, "HEARTBEAT")
         qgc.sysid = hb.get_srcSystem()
         since = start_time(watcher)
-        qgc_upload(qgc, items)
-        qgc_arm_in_guided(qgc)
-        assert qgc.command(mavlink.MAV_CMD_MISSION_START, 0, 0) == mavlink.MAV_RESULT_ACCEPTED
-        qgc.recv(lambda m: m.get_type() == "HEARTBEAT" and m.custom_mode == 3, 5.0, "AUTO shown by HEARTBEAT")
-        qgc.wait_landed_and_disarmed(vehicle_s=120.0)
+        with read_meanwhile(watcher):
+            qgc_upload(qgc, items)
+            qgc_arm_in_guided(qgc)
+            assert qgc.command(mavlink.MAV_CMD_MISSION_START, 0, 0) == mavlink.MAV_RESULT_ACCEPTED
+            qgc.recv(lambda m: m.get_type() == "HEARTBEAT" and m.custom_mode == 3, 5.0, "AUTO shown by HEARTBEAT")
+            qgc.wait_landed_and_disarmed(vehicle_s=120.0)
         summary = check_flight(flight_rows(vehicle, watcher, since), SIX_REACHED, acc_m, optional=(6,))
 
         # No takeoff item: from the ground, AUTO is refused with the reason (ArduCopter: "Missing Takeoff Cmd").
+        # The refusal is of an armed vehicle: DISARM_DELAY's 10 s (1.25 s of wall time at 8x) kept from ending it.
         no_takeoff = renumber([items[0], *items[2:]])
         start_time(watcher)
-        qgc_upload(qgc, no_takeoff)
-        qgc_arm_in_guided(qgc)
-        n_texts = len(watcher.state.texts)
-        result = qgc.command(mavlink.MAV_CMD_MISSION_START, 0, 0)
+        disarm_delay_s = watcher.param_get("DISARM_DELAY")
+        watcher.param_set("DISARM_DELAY", 127.0)
+        with read_meanwhile(watcher):
+            qgc_upload(qgc, no_takeoff)
+            qgc_arm_in_guided(qgc)
+            n_texts = len(watcher.state.texts)
+            result = qgc.command(mavlink.MAV_CMD_MISSION_START, 0, 0)
         assert result != mavlink.MAV_RESULT_ACCEPTED
         watcher.pump(0.5)
         reasons = watcher.state.texts[n_texts:]
@@ -284,6 +295,7 @@ def test_qgc_start_mission_and_refusal_without_takeoff(vehicle, watcher, acc_m):
         assert qgc.command(mavlink.MAV_CMD_DO_SET_MODE, 1, 3) != mavlink.MAV_RESULT_ACCEPTED
         assert watcher.state.mode == "GUIDED" and watcher.state.landed == "ON_GROUND"
         assert qgc.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0) == mavlink.MAV_RESULT_ACCEPTED
+        watcher.param_set("DISARM_DELAY", disarm_delay_s)
     finally:
         qgc.conn.close()
     print(f"\nQGC Start Mission: {summary}; without a takeoff item: {reasons}")

@@ -22,11 +22,12 @@ import time
 
 import pytest
 
+from .helpers import CLIENT_SPEED
 from .test_qgc_sequence import Gcs, mavlink
 
 pytestmark = pytest.mark.clients
 
-SPEED = 4.0
+SPEED = CLIENT_SPEED
 FLYING_STATES = {mavlink.MAV_STATE_ACTIVE, mavlink.MAV_STATE_CRITICAL, mavlink.MAV_STATE_EMERGENCY}
 STREAM_GAP_S = 10.0  # QGC re-requests streams after this much wall time without BATTERY_STATUS / HOME_POSITION
 GUIDED, RTL, LAND, BRAKE = 4, 6, 9, 17

@@ -26,12 +26,13 @@ import struct
 
 import pytest
 
+from .helpers import CLIENT_SPEED
 from .test_qgc_arducopter import Qgc
 from .test_qgc_sequence import mavlink
 
 pytestmark = pytest.mark.clients
 
-SPEED = 4.0
+SPEED = CLIENT_SPEED
 HOLD, TAKEOFF, RETURN, LAND, MISSION = 0x03040000, 0x02040000, 0x05040000, 0x06040000, 0x04040000
 CHANGE_MODE = 1  # MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
 COMPONENT_METADATA, AVAILABLE_MODES = 397, 435

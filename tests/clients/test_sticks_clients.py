@@ -14,13 +14,13 @@ import pytest
 
 from gcs_scripts.client import VehicleClient
 
-from .helpers import start_mavsdk_server, stop_process
+from .helpers import CLIENT_SPEED, start_mavsdk_server, stop_process
 from .test_mavproxy import expect_detected, start_mavproxy
 from .test_mavsdk import first, import_mavsdk
 
 pytestmark = pytest.mark.clients
 
-SPEED = 4.0
+SPEED = CLIENT_SPEED
 ALT_M = 8.0
 CLIMB_STICK_800_MPS = 1.25  # stick 800 with THR_DZ 100 and PILOT_SPEED_UP 250 cm/s: 250 * 200 / 400 cm/s
 
