@@ -28,8 +28,26 @@ FIRST_TEST_INSTANCE = 11
 
 
 def claim_instance(first: int = FIRST_TEST_INSTANCE, last: int = 99):
-    """(instance, lock file): the launcher's claim, from the first test instance on."""
+    """(instance, lock file): the launcher's claim, from the first test instance on. Under pytest-xdist a worker
+    takes, while one is free, an instance whose lockstep pair is pinned to the worker's own core
+    (:func:`worker_core`): a lockstep pair runs on one core, so two workers' vehicles pinned to the same core would
+    take turns on it while the other core idles."""
+    core = worker_core()
+    if core is not None:
+        try:
+            return launcher_claim(first, last, core=core)
+        except RuntimeError:
+            pass  # none of the worker's own is free: any free one
     return launcher_claim(first, last)
+
+
+def worker_core() -> int | None:
+    """The core of pytest-xdist worker ``gwK`` (the K-th usable core, in turn); None outside xdist or on one core."""
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "")
+    cpus = sorted(os.sched_getaffinity(0))
+    if not worker.startswith("gw") or not worker[2:].isdigit() or len(cpus) < 2:
+        return None
+    return cpus[int(worker[2:]) % len(cpus)]
 
 
 class SitlVehicle:
