@@ -37,12 +37,15 @@ lint: $(STAMP)
 docs: $(STAMP)
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
 
-# Two pytest-xdist workers, one a core: SITL vehicles claim their own instances, and a module's tests (which
-# often share one vehicle) stay on one worker (--dist loadscope). --no-loadscope-reorder hands the modules out in
+# Three pytest-xdist workers on two cores: SITL vehicles claim their own instances (worker K's pinned to core K
+# in turn), and a module's tests (which often share one vehicle) stay on one worker (--dist loadscope). The third
+# worker takes the CPU the paced vehicles leave idle (the third-party client tests fly at the pace their wall-clock
+# timers allow, the fault tests at one that leaves a loaded machine time to command them): with two the cores
+# idled a third of the time. --no-loadscope-reorder hands the modules out in
 # collection order (the slow clients and SITL modules first, the many short unit modules last to even out the two
 # workers' ends) instead of by test count, which leaves the one-test modules (the longest flights) for the end.
 # PYTEST_ARGS="-n 0" runs them in one process.
-PYTEST_ARGS ?= -n 2 --dist loadscope --no-loadscope-reorder
+PYTEST_ARGS ?= -n 3 --dist loadscope --no-loadscope-reorder
 
 test: lint
 	$(BIN)/python -m pytest $(PYTEST_ARGS); rc=$$?; \

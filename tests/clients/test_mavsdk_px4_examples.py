@@ -33,7 +33,7 @@ pytestmark = [pytest.mark.clients, pytest.mark.slow]
 EXAMPLES = Path(__file__).parent / "mavsdk_examples"
 WARPED = Path(__file__).parent / "warped_example.py"
 SPEED = 4.0  # vehicle s per second an example sleeps
-WARP = 2.0  # the examples' sleeps this many times shorter, the vehicle paced this many times faster
+WARP = 4.0  # the examples' sleeps this many times shorter, the vehicle paced this many times faster
 GRPC_PORT = 50051  # System()'s default: the mavsdk_server each example starts
 TOL_M = 0.6
 INSTANCE_0_WAIT_S = 600.0  # wall: how long the module waits for instance 0 (another checkout's suite runs it too)
@@ -218,19 +218,26 @@ def test_offboard_velocity_ned_vertical_parts(px4, tmp_path):
     out = log.read_text()
     assert "Starting offboard mode failed" not in out, out[-2000:]
     land(px4)
-    alts = [a for _, a in truth.alts]
-    peak = max(alts)
-    up_m = 2.0 * 4.0 * SPEED  # "Go up 2 m/s" for the example's 4 s
-    assert up_m - 3.0 < peak < up_m + 3.0, peak
-    # The lateral legs (16 s) and the turn (2 s) hold the altitude; "Go down 1 m/s" for 4 s descends 1·4·SPEED m.
-    t_top = next(t for t, a in truth.alts if a >= peak - 0.3)  # the climb's end
-    level = truth.between(t_top + 2.0 * SPEED, t_top + 16.0 * SPEED)
-    trace = [(round(t, 1), round(a, 2)) for t, a in truth.alts[::20]]
-    assert level and max(level) - min(level) < 1.0, (min(level), max(level), t_top, trace)
-    low = min(a for t, a in truth.alts if t > t_top + 18.0 * SPEED)
-    assert 4.0 * SPEED - 2.0 < peak - low < 4.0 * SPEED + 2.0, (peak, low, trace)
+    # Judged on vehicle time only (rates and a hold's length), so a loaded machine that holds the pace less well
+    # than SPEED·WARP (the example's legs then last fewer vehicle seconds) judges the same flight.
+    alts, trace = truth.alts, [(round(t, 1), round(a, 2)) for t, a in truth.alts[::20]]
+    peak = max(a for _, a in alts)
+    t_up, a_up = next((t, a) for t, a in alts if a >= 2.0)  # past the climb's first metres (its acceleration)
+    t_top = next(t for t, a in alts if a >= peak - 0.3)  # the climb's end
+    rate_up = (peak - 0.3 - a_up) / (t_top - t_up)
+    assert 1.6 < rate_up < 2.3, ("Go up 2 m/s", rate_up, trace)
+    # The four lateral legs and the turn (18 s of the example's) hold the altitude, until "Go down 1 m/s".
+    t_down = next(t for t, a in alts if t > t_top and a < peak - 1.0)
+    level = truth.between(t_top + 2.0, t_down - 2.0)
+    assert t_down - t_top >= 9.0 * SPEED, ("the level legs' length", t_top, t_down, trace)
+    assert max(level) - min(level) < 0.5, (min(level), max(level), t_top, t_down, trace)
+    low = min(a for t, a in alts if t > t_down)
+    t_low = next(t for t, a in alts if t > t_down and a <= low + 0.3)
+    rate_down = (peak - 1.0 - (low + 0.3)) / (t_low - t_down)
+    assert 0.75 < rate_down < 1.25, ("Go down 1 m/s", rate_down, trace)
     print(
-        f"\noffboard_velocity_ned: up to {peak:.2f} m, level {min(level):.2f}..{max(level):.2f} m, down to {low:.2f} m"
+        f"\noffboard_velocity_ned: up at {rate_up:.2f} m/s to {peak:.2f} m, level {min(level):.2f}..{max(level):.2f} m"
+        f" for {t_down - t_top:.1f} s, down at {rate_down:.2f} m/s to {low:.2f} m"
     )
 
 
