@@ -30,7 +30,7 @@ from .test_qgc_sequence import mavlink
 pytestmark = pytest.mark.clients
 
 # Half the clients' pace: the watcher parses the tick-rate estimate stream in the test's process beside the client
-# under test, and at 8x on a loaded machine it falls behind and holds the clock (98 s for one test under -n 3).
+# under test, and at the full pace on a loaded machine it falls behind and holds the clock.
 SPEED = CLIENT_SPEED / 2
 SIX = EXAMPLES / "six_items"
 SIX_REACHED = [1, 2, 3, 4, 5]  # takeoff, waypoint, loiter, change altitude, waypoint; the LAND (6) optional
@@ -280,7 +280,7 @@ def test_qgc_start_mission_and_refusal_without_takeoff(vehicle, watcher, acc_m):
         summary = check_flight(flight_rows(vehicle, watcher, since), SIX_REACHED, acc_m, optional=(6,))
 
         # No takeoff item: from the ground, AUTO is refused with the reason (ArduCopter: "Missing Takeoff Cmd").
-        # The refusal is of an armed vehicle: DISARM_DELAY's 10 s (2.5 s of wall time at 4x) kept from ending it.
+        # The refusal is of an armed vehicle: DISARM_DELAY's auto-disarm kept from ending it first.
         no_takeoff = renumber([items[0], *items[2:]])
         start_time(watcher)
         disarm_delay_s = watcher.param_get("DISARM_DELAY")
