@@ -1,0 +1,27 @@
+"""The suite shares the machine with any other suite on it (another checkout's, a second ``make test``): each
+xdist worker holds a machine slot while it runs a module (see sim_bridge/sitl/slots.py), so at most
+``machine_slots()`` modules run at once however many suites are started."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+from sim_bridge.sitl.slots import MachineSlot, machine_slots
+
+_worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0")
+_slot = MachineSlot(machine_slots(), int(_worker[2:]) if _worker[2:].isdigit() else 0)
+
+
+@pytest.hookimpl(hookwrapper=True, tryfirst=True)
+def pytest_runtest_setup(item):
+    _slot.take()  # a module's first test: before its fixtures start a vehicle (held until the module's end)
+    yield
+
+
+@pytest.hookimpl(hookwrapper=True, tryfirst=True)
+def pytest_runtest_teardown(item, nextitem):
+    yield  # the module's fixtures (its vehicle) are torn down by now
+    if nextitem is None or nextitem.path != item.path:
+        _slot.give_back()
