@@ -10,6 +10,7 @@ import os
 import socket
 import tempfile
 from pathlib import Path
+from typing import IO
 
 from autopilot.wire.instance import MAX_INSTANCE, instance_ok, ports, slot
 
@@ -41,6 +42,18 @@ def core_for(instance: int, cpus: list[int]) -> int:
     return cpus[slot(instance) % len(cpus)]
 
 
+def try_lock(path: Path) -> IO[str] | None:
+    """The open lock file ``path`` with its exclusive lock held (closing it releases the lock), or None when
+    another open file holds it."""
+    fh = open(path, "w")
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        fh.close()
+        return None
+    return fh
+
+
 def claim_instance(first: int, last: int = MAX_INSTANCE, core: int | None = None):
     """(instance, lock file) for the first instance in first..last whose lock we get and whose ports are free,
     so parallel pytest workers and benchmarks never clash; with ``core``, only instances :func:`core_for` puts
@@ -50,11 +63,8 @@ def claim_instance(first: int, last: int = MAX_INSTANCE, core: int | None = None
     for i in range(first, last + 1):
         if not instance_ok(i) or (core is not None and core_for(i, cpus) != core):
             continue
-        fh = open(LOCK_DIR / f"instance-{i}.lock", "w")
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            fh.close()
+        fh = try_lock(LOCK_DIR / f"instance-{i}.lock")
+        if fh is None:
             continue
         if ports_free(i):
             return i, fh

@@ -14,7 +14,8 @@ import fcntl
 import os
 from typing import IO
 
-from .instances import LOCK_DIR
+from . import instances
+from .instances import try_lock
 
 SLOTS_ENV = "VTOL_TEST_SLOTS"  # how many modules may run at once on the machine (0: no limit)
 
@@ -47,18 +48,15 @@ class MachineSlot:
         the kernel wakes this worker when its holder gives it back or exits)."""
         if self._fh is not None or self.slots <= 0:
             return
-        LOCK_DIR.mkdir(parents=True, exist_ok=True)
+        lock_dir = instances.LOCK_DIR
+        lock_dir.mkdir(parents=True, exist_ok=True)
         order = [(self.prefer + i) % self.slots for i in range(self.slots)]
         for k in order:
-            fh = open(LOCK_DIR / f"test-slot-{k}.lock", "w")
-            try:
-                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError:
-                fh.close()
-                continue
-            self._fh, self.waited = fh, False
-            return
-        fh = open(LOCK_DIR / f"test-slot-{order[0]}.lock", "w")
+            fh = try_lock(lock_dir / f"test-slot-{k}.lock")
+            if fh is not None:
+                self._fh, self.waited = fh, False
+                return
+        fh = open(lock_dir / f"test-slot-{order[0]}.lock", "w")
         fcntl.flock(fh, fcntl.LOCK_EX)
         self._fh, self.waited = fh, True
 

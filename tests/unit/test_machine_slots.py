@@ -8,13 +8,13 @@ import threading
 
 import pytest
 
-from sim_bridge.sitl import slots
+from sim_bridge.sitl import instances, slots
 from sim_bridge.sitl.slots import MachineSlot, machine_slots
 
 
 @pytest.fixture
 def lock_dir(monkeypatch, tmp_path):
-    monkeypatch.setattr(slots, "LOCK_DIR", tmp_path)  # never the machine's own slots (the suite holds them)
+    monkeypatch.setattr(instances, "LOCK_DIR", tmp_path)  # never the machine's own slots (the suite holds them)
     return tmp_path
 
 
