@@ -9,7 +9,9 @@ MAVSDK (telemetry_impl.cpp ``process_sys_status``, for ArduPilot as for PX4) tak
 is 3D_MAG present and not unhealthy.
 
 The vehicle runs in lockstep at real-time pace (speed 1), so "within 5 s of start" is the vehicle's own
-``time_boot_ms``, read from the fixture's pymavlink client, when MAVSDK first reports every field true. Without the
+``time_boot_ms``, read from its pymavlink client, when MAVSDK first reports every field true. mavsdk_server and
+MAVSDK-Python are started before the vehicle, as a ground station usually is: their own start-up, seconds on a
+loaded machine, is not counted in the vehicle's 5 s. Without the
 IMU (``--no-imu``) the three bits stay clear and MAVSDK leaves the calibrations false.
 """
 
@@ -21,6 +23,8 @@ import math
 import pytest
 
 from autopilot.wire.dialect import MAV
+from autopilot.wire.instance import ports
+from sim_bridge.sitl.pytest_plugin import SitlVehicle, claim_instance
 
 from .helpers import start_mavsdk_server, stop_process
 from .test_mavsdk import first, import_mavsdk
@@ -48,7 +52,7 @@ FIELDS = (
 
 
 class Watch:
-    """The vehicle's clock and latest SYS_STATUS from the fixture's pymavlink connection, read without blocking."""
+    """The vehicle's clock and latest SYS_STATUS from the vehicle's pymavlink client, read without blocking."""
 
     def __init__(self, conn, sysid: int) -> None:
         self.conn, self.sysid = conn, sysid
@@ -70,9 +74,15 @@ class Watch:
         return self.time_s
 
 
-async def health_all_true(System, grpc_port: int, watch: Watch, wall_s: float) -> dict:
+async def health_all_true(System, grpc_port: int, start_vehicle, wall_s: float) -> dict:
+    """MAVSDK-Python connecting to its server (which opens its gRPC port once it hears a vehicle) while the vehicle
+    starts (``start_vehicle()``, in a thread), so neither program's own start-up is the vehicle's time; then the
+    first health() with every field true."""
     drone = System(mavsdk_server_address="127.0.0.1", port=grpc_port)
-    await asyncio.wait_for(drone.connect(), 30)
+    connecting = asyncio.ensure_future(drone.connect())
+    vehicle = await asyncio.to_thread(start_vehicle)
+    await asyncio.wait_for(connecting, 30)
+    watch = Watch(vehicle.client.conn, vehicle.sysid)
     await first(drone.core.connection_state(), lambda s: s.is_connected, 30, "connection")
 
     async def run():
@@ -87,6 +97,7 @@ async def health_all_true(System, grpc_port: int, watch: Watch, wall_s: float) -
     except TimeoutError:
         raise AssertionError(f"MAVSDK: health() not all true within {wall_s:g} s of wall time") from None
     got["all_ok"] = await first(drone.telemetry.health_all_ok(), bool, 10, "health_all_ok")
+    got["watch"] = watch
     return got
 
 
@@ -101,10 +112,10 @@ async def position_health(System, grpc_port: int):
     )
 
 
-def run_client(coro_fn, vehicle, tmp_path, *args):
+def run_client(coro_fn, mavsdk_url: str, tmp_path, *args):
     System, server = import_mavsdk()
     log = tmp_path / "mavsdk_server.log"
-    server_proc, grpc_port = start_mavsdk_server(server, vehicle.urls["mavsdk"], log)
+    server_proc, grpc_port = start_mavsdk_server(server, mavsdk_url, log)
     try:
         return asyncio.run(asyncio.wait_for(coro_fn(System, grpc_port, *args), 120))
     except BaseException as exc:
@@ -114,10 +125,23 @@ def run_client(coro_fn, vehicle, tmp_path, *args):
         stop_process(server_proc)
 
 
-def test_mavsdk_health_all_ok_within_5_s_and_qgc_sensors_healthy(sitl_factory, tmp_path):
-    vehicle = sitl_factory(speed=SPEED)
-    watch = Watch(vehicle.client.conn, vehicle.sysid)
-    got = run_client(health_all_true, vehicle, tmp_path, watch, 30.0)
+def test_mavsdk_health_all_ok_within_5_s_and_qgc_sensors_healthy(tmp_path):
+    instance, lock = claim_instance()
+    started: list[SitlVehicle] = []
+
+    def start_vehicle() -> SitlVehicle:
+        started.append(SitlVehicle(instance, lock, tmp_path / f"vehicle-{instance}", speed=SPEED))
+        return started[0]
+
+    try:
+        got = run_client(health_all_true, f"udpin://127.0.0.1:{ports(instance)['mavsdk']}", tmp_path, start_vehicle,
+                         30.0)  # fmt: skip
+    finally:
+        for v in started:
+            v.close()
+        if not started:
+            lock.close()
+    watch = got["watch"]
     print(f"\nMAVSDK health() all true at vehicle time {got['vehicle_s']:.2f} s: {got['health']}")
     assert got["vehicle_s"] <= HEALTH_BY_S and got["all_ok"] is True
     st = watch.sys_status
@@ -135,7 +159,7 @@ def test_mavsdk_health_all_ok_within_5_s_and_qgc_sensors_healthy(sitl_factory, t
 
 def test_without_the_imu_the_calibrations_stay_false(sitl_factory, tmp_path):
     vehicle = sitl_factory(speed=4.0, sim_args=["--no-imu"])
-    health = run_client(position_health, vehicle, tmp_path)
+    health = run_client(position_health, vehicle.urls["mavsdk"], tmp_path)
     assert health.is_global_position_ok and health.is_home_position_ok
     assert not (
         health.is_gyrometer_calibration_ok
