@@ -43,11 +43,16 @@ def sweep_rate(runs: int, workers: int) -> tuple[float, float]:
     """(runs/s, vehicle s per wall s and worker) of the bench sweep on ``workers`` workers."""
     from distributed import Client, LocalCluster
 
-    from .runner import run_sweep
+    from .runner import NO_DASHBOARD, run_sweep
 
     spec = parse({**BENCH_SPEC, "sweep": {**BENCH_SPEC["sweep"], "runs": runs}})
     with LocalCluster(
-        n_workers=workers, threads_per_worker=1, host="127.0.0.1", dashboard_address=None, silence_logs=50
+        n_workers=workers,
+        threads_per_worker=1,
+        host="127.0.0.1",
+        dashboard_address=":0",
+        scheduler_kwargs=NO_DASHBOARD,
+        silence_logs=50,
     ) as cluster:
         with Client(cluster) as client:
             client.submit(sum, [1]).result()  # the workers are up
