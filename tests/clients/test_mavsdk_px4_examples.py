@@ -2,12 +2,12 @@
 vehicle, each judged on the simulator's truth (SIM_STATE) as the flight it commands.
 
 The examples are PX4's: each runs ``System()`` (its own ``mavsdk_server`` on gRPC 50051) and connects to
-``udpin://0.0.0.0:14540``, so the one vehicle of this module is instance 0, whose MAVSDK stream goes to 14540: the
-module waits for instance 0 while another vehicle holds it (two checkouts' suites at once take turns), and fails (it
-does not skip) when it stays taken, or port 50051 does. Each example file runs unmodified, as ``python
-example.py`` runs it, its ``asyncio.sleep`` delays divided by :data:`WARP` (``warped_example.py``) while the vehicle
-runs paced at ``SPEED·WARP``: each second an example sleeps is :data:`SPEED` seconds of vehicle time, as at
-``SPEED`` unwarped, and the figures below scale with it. Between examples the test lands the vehicle (a pymavlink
+``udpin://0.0.0.0:14540``, instance 0's MAVSDK stream. Each example file runs unmodified, as ``python example.py`` runs
+it (``warped_example.py``), pointed at this module's vehicle, a free instance like every test's, and at a free gRPC
+port, as a user edits the address for their vehicle (so a user's instance 0, or their own MAVSDK on 50051, may run
+meanwhile); its ``asyncio.sleep`` delays divided by :data:`WARP` while the vehicle runs paced at ``SPEED·WARP``: each
+second an example sleeps is :data:`SPEED` seconds of vehicle time, as at ``SPEED`` unwarped, and the figures below
+scale with it. Between examples the test lands the vehicle (a pymavlink
 client on the QGC port) where the example leaves it flying.
 """
 
@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -26,6 +25,7 @@ import pytest
 from autopilot.core.params import SPECS
 from sim_bridge.sitl.pytest_plugin import SitlVehicle, claim_instance
 
+from .helpers import free_tcp_port
 from .test_mavsdk import import_mavsdk
 
 pytestmark = [pytest.mark.clients, pytest.mark.slow]
@@ -34,36 +34,13 @@ EXAMPLES = Path(__file__).parent / "mavsdk_examples"
 WARPED = Path(__file__).parent / "warped_example.py"
 SPEED = 4.0  # vehicle s per second an example sleeps
 WARP = 4.0  # the examples' sleeps this many times shorter, the vehicle paced this many times faster
-GRPC_PORT = 50051  # System()'s default: the mavsdk_server each example starts
 TOL_M = 0.6
-INSTANCE_0_WAIT_S = 600.0  # wall: how long the module waits for instance 0 (another checkout's suite runs it too)
-
-
-def port_free(port: int) -> bool:
-    """Nothing listens on ``port`` (SO_REUSEADDR, as gRPC binds: the last server's connections in TIME_WAIT do not
-    count)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError:
-            return False
-    return True
 
 
 @pytest.fixture(scope="module")
 def px4(tmp_path_factory):
     import_mavsdk()  # a clear failure when MAVSDK is not installed
-    deadline = time.monotonic() + INSTANCE_0_WAIT_S
-    while True:  # another suite's run of this module (or a user's instance 0) ends: then it is ours
-        try:
-            instance, lock = claim_instance(0, 0)
-            break
-        except RuntimeError:
-            if time.monotonic() > deadline:
-                pytest.fail(f"instance 0 (MAVSDK's UDP 14540, where the examples connect) is held by another vehicle "
-                            f"for over {INSTANCE_0_WAIT_S:g} s", False)  # fmt: skip
-            time.sleep(1.0)  # polling a lock another process holds: no event to wait on
+    instance, lock = claim_instance()
     v = SitlVehicle(instance, lock, tmp_path_factory.mktemp("px4-examples"), speed=SPEED * WARP,
                     autopilot_args=["--identity", "px4"])  # fmt: skip
     v.client.wait_ready(vehicle_s=30.0)
@@ -97,16 +74,12 @@ class Truth:
         return [a for t, a in self.alts if t0 <= t <= t1]
 
 
-def start(name: str, log: Path) -> subprocess.Popen:
-    """``python <example>.py`` as a user runs it (its sleeps warped), in its own session (so the test can end goto's
-    endless loop)."""
-    deadline = time.monotonic() + 20.0
-    while not port_free(GRPC_PORT):  # the previous example's mavsdk_server is still going away
-        if time.monotonic() > deadline:
-            pytest.fail(f"gRPC port {GRPC_PORT} (System()'s mavsdk_server) stays taken", False)
-        time.sleep(0.2)
+def start(vehicle: SitlVehicle, name: str, log: Path) -> subprocess.Popen:
+    """``python <example>.py`` as a user runs it (its sleeps warped, its vehicle this one, its mavsdk_server on a free
+    gRPC port), in its own session (so the test can end goto's endless loop)."""
     with open(log, "wb") as fh:
-        argv = [sys.executable, str(WARPED), str(WARP), str(EXAMPLES / f"{name}.py")]
+        argv = [sys.executable, str(WARPED), str(WARP), vehicle.urls["mavsdk"], str(free_tcp_port()),
+                str(EXAMPLES / f"{name}.py")]  # fmt: skip
         return subprocess.Popen(argv, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, cwd=log.parent,
                                 start_new_session=True)  # fmt: skip
 
@@ -128,7 +101,7 @@ def finished(vehicle: SitlVehicle, proc: subprocess.Popen, log: Path, wall_s: fl
 
 def stop(proc: subprocess.Popen) -> None:
     """End the example (SIGINT, as Ctrl-C) and then what is left of its process group: the mavsdk_server its
-    System() started outlives a Python killed by a signal, holding gRPC 50051."""
+    System() started outlives a Python killed by a signal, holding its gRPC port."""
     if proc.poll() is None:
         _signal_group(proc, signal.SIGINT)
         try:
@@ -163,7 +136,7 @@ def wait_alt(vehicle: SitlVehicle, alt_m: float, what: str, hold_s: float = 2.0,
 
 def run(vehicle: SitlVehicle, tmp_path: Path, name: str):
     truth = Truth(vehicle)
-    return truth, start(name, tmp_path / f"{name}.log"), tmp_path / f"{name}.log"
+    return truth, start(vehicle, name, tmp_path / f"{name}.log"), tmp_path / f"{name}.log"
 
 
 def test_takeoff_and_land(px4, tmp_path):
