@@ -187,9 +187,14 @@ def test_vtol_sitl_exits_nonzero_when_a_child_dies(tmp_path):
 
 
 def test_vtol_sitl_first_free_skips_a_held_instance_and_refuses_a_busy_one(tmp_path):
-    held, lock = claim_instance(1, 8)  # a test run holds this one: --first-free must pass it by
+    # Two consecutive instances claimed, so no other vehicle is on the second: a test run holds the first (--first-free
+    # must pass it by), and the second's sim port is taken (its claim given back, so only the port refuses it).
+    (held, lock), (_next, next_lock) = claim_instances(2, 1, 8)
     busy = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    busy.bind(("127.0.0.1", 4560 + 10 * (held + 1)))  # and this one's sim port is taken
+    try:
+        busy.bind(("127.0.0.1", 4560 + 10 * (held + 1)))
+    finally:
+        next_lock.close()
     cmd = [
         sys.executable,
         "-m",
