@@ -41,23 +41,18 @@ def realtime_factor(repeats: int = 5) -> dict:
 
 def sweep_rate(runs: int, workers: int) -> tuple[float, float]:
     """(runs/s, vehicle s per wall s and worker) of the bench sweep on ``workers`` workers."""
-    from distributed import Client, LocalCluster
-
-    from .runner import NO_DASHBOARD, run_sweep
+    from .runner import open_client, run_sweep
 
     spec = parse({**BENCH_SPEC, "sweep": {**BENCH_SPEC["sweep"], "runs": runs}})
-    with LocalCluster(
-        n_workers=workers,
-        threads_per_worker=1,
-        host="127.0.0.1",
-        dashboard_address=":0",
-        scheduler_kwargs=NO_DASHBOARD,
-        silence_logs=50,
-    ) as cluster:
-        with Client(cluster) as client:
-            client.submit(sum, [1]).result()  # the workers are up
-            with tempfile.TemporaryDirectory() as tmp:
-                res = run_sweep(spec, Path(tmp), progress=False, client=client)
+    client, cluster = open_client(workers, None)  # the sweep's own embedded cluster
+    try:
+        client.submit(sum, [1]).result()  # the workers are up
+        with tempfile.TemporaryDirectory() as tmp:
+            res = run_sweep(spec, Path(tmp), progress=False, client=client)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
     return res.summary["runs_per_s"], res.summary["realtime_factor_per_worker"]
 
 

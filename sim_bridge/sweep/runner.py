@@ -25,9 +25,6 @@ from .spec import Spec
 FLUSH_S = 5.0
 TASKS_PER_WORKER = 8  # enough tasks that a worker never waits, few enough to keep the scheduler's share small
 MAX_CHUNK = 32
-# The scheduler of an embedded cluster: no dashboard (nobody looks at it), and its HTTP server, which it always starts,
-# on a free port rather than 8787, which another cluster or a user's may hold.
-NO_DASHBOARD = {"dashboard": False}
 
 
 @dataclass
@@ -60,8 +57,10 @@ def open_client(workers: int | None, scheduler: str | None) -> tuple[Client, Loc
         threads_per_worker=1,
         processes=True,
         host="127.0.0.1",  # loopback: the embedded cluster serves nobody else
-        dashboard_address=":0",  # its HTTP server (health routes) on any free port: 8787 may be taken
-        scheduler_kwargs=NO_DASHBOARD,
+        # No dashboard (nobody looks at it); the HTTP server the scheduler always starts (its health routes) on a free
+        # port rather than 8787, which another cluster or a user's may hold.
+        dashboard_address=":0",
+        scheduler_kwargs={"dashboard": False},
         scheduler_port=0,
         silence_logs=50,
     )
