@@ -50,6 +50,17 @@ def worker_core() -> int | None:
     return cpus[int(worker[2:]) % len(cpus)]
 
 
+def vehicle_urls(p: dict[str, int]) -> dict[str, str]:
+    """The URLs a test's clients meet an instance at, from its ``ports``: known before the vehicle starts, so a ground
+    station can be up first."""
+    return {
+        "gcs": f"udpin:127.0.0.1:{p['qgc']}",
+        "mavsdk": f"udpin://127.0.0.1:{p['mavsdk']}",
+        "mavproxy": f"udpin:127.0.0.1:{p['qgc']}",
+        "tcp": f"tcp:127.0.0.1:{p['tcp']}",
+    }
+
+
 class SitlVehicle:
     """A running sim + autopilot, its URLs, logs and a connected :class:`VehicleClient`."""
 
@@ -71,12 +82,7 @@ class SitlVehicle:
         self.proc = Instance(instance, root / "logs", root / "state", sim_args=sim_args, **options)
         p = self.proc.ports
         self.sysid = instance + 1
-        self.urls = {
-            "gcs": f"udpin:127.0.0.1:{p['qgc']}",
-            "mavsdk": f"udpin://127.0.0.1:{p['mavsdk']}",
-            "mavproxy": f"udpin:127.0.0.1:{p['qgc']}",
-            "tcp": f"tcp:127.0.0.1:{p['tcp']}",
-        }
+        self.urls = vehicle_urls(p)
         self.client: VehicleClient | None = None
         self.proc.start()
         if connect:

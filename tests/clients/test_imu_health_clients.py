@@ -24,7 +24,7 @@ import pytest
 
 from autopilot.wire.dialect import MAV
 from autopilot.wire.instance import ports
-from sim_bridge.sitl.pytest_plugin import SitlVehicle, claim_instance
+from sim_bridge.sitl.pytest_plugin import SitlVehicle, claim_instance, vehicle_urls
 
 from .helpers import start_mavsdk_server, stop_process
 from .test_mavsdk import first, import_mavsdk
@@ -134,8 +134,7 @@ def test_mavsdk_health_all_ok_within_5_s_and_qgc_sensors_healthy(tmp_path):
         return started[0]
 
     try:
-        got = run_client(health_all_true, f"udpin://127.0.0.1:{ports(instance)['mavsdk']}", tmp_path, start_vehicle,
-                         30.0)  # fmt: skip
+        got = run_client(health_all_true, vehicle_urls(ports(instance))["mavsdk"], tmp_path, start_vehicle, 30.0)
     finally:
         for v in started:
             v.close()
