@@ -4,14 +4,12 @@ xdist worker holds a machine slot while it runs a module (see sim_bridge/sitl/sl
 
 from __future__ import annotations
 
-import os
-
 import pytest
 
+from sim_bridge.sitl.pytest_plugin import worker_index
 from sim_bridge.sitl.slots import MachineSlot, machine_slots
 
-_worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0")
-_slot = MachineSlot(machine_slots(), int(_worker[2:]) if _worker[2:].isdigit() else 0)
+_slot = MachineSlot(machine_slots(), worker_index() or 0)
 
 
 @pytest.hookimpl(hookwrapper=True, tryfirst=True)

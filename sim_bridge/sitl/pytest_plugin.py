@@ -41,13 +41,19 @@ def claim_instance(first: int = FIRST_TEST_INSTANCE, last: int = 99):
     return launcher_claim(first, last)
 
 
+def worker_index() -> int | None:
+    """K of pytest-xdist worker ``gwK``; None outside xdist."""
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "")
+    return int(worker[2:]) if worker.startswith("gw") and worker[2:].isdigit() else None
+
+
 def worker_core() -> int | None:
     """The core of pytest-xdist worker ``gwK`` (the K-th usable core, in turn); None outside xdist or on one core."""
-    worker = os.environ.get("PYTEST_XDIST_WORKER", "")
+    k = worker_index()
     cpus = sorted(os.sched_getaffinity(0))
-    if not worker.startswith("gw") or not worker[2:].isdigit() or len(cpus) < 2:
+    if k is None or len(cpus) < 2:
         return None
-    return cpus[int(worker[2:]) % len(cpus)]
+    return cpus[k % len(cpus)]
 
 
 def vehicle_urls(p: dict[str, int]) -> dict[str, str]:

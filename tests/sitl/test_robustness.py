@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from autopilot.wire.instance import BASE_TCP_PORT
+from autopilot.wire.instance import BASE_TCP_PORT, ports
 from gcs_scripts.client import VehicleClient
 from sim_bridge.sitl.instances import claim_instances
 from sim_bridge.sitl.pytest_plugin import FIRST_TEST_INSTANCE, claim_instance
@@ -189,10 +189,10 @@ def test_vtol_sitl_exits_nonzero_when_a_child_dies(tmp_path):
 def test_vtol_sitl_first_free_skips_a_held_instance_and_refuses_a_busy_one(tmp_path):
     # Two consecutive instances claimed, so no other vehicle is on the second: a test run holds the first (--first-free
     # must pass it by), and the second's sim port is taken (its claim given back, so only the port refuses it).
-    (held, lock), (_next, next_lock) = claim_instances(2, 1, 8)
+    (held, lock), (after, next_lock) = claim_instances(2, 1, 8)
     busy = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
-        busy.bind(("127.0.0.1", 4560 + 10 * (held + 1)))
+        busy.bind(("127.0.0.1", ports(after)["sim"]))
     finally:
         next_lock.close()
     cmd = [
