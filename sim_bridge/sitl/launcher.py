@@ -24,23 +24,12 @@ from pathlib import Path
 
 from autopilot.core.errors import ConfigError
 from autopilot.wire.instance import MAX_INSTANCE, instance_ok, plan, ports, sysid_for
+from autopilot.wire.lifetime import parent_env
 
 from .instances import claim_instance, core_for, ports_free
 
 STOP_WAIT_S = 3.0
 SPIN_US = 500  # busy-wait budget of a spinning pair (a few steps' work; a miss falls back to sleeping)
-PR_SET_PDEATHSIG = 1
-
-
-def _die_with_parent() -> None:
-    """In the child before exec: SIGTERM when the parent dies, so no sim or autopilot outlives a crashed
-    launcher or test run (Linux prctl; elsewhere a no-op)."""
-    try:
-        import ctypes
-
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
-    except (OSError, AttributeError):
-        pass
 
 
 @dataclass
@@ -146,7 +135,7 @@ class Instance:
                 stderr=subprocess.STDOUT,
                 stdin=subprocess.DEVNULL,
                 start_new_session=True,
-                preexec_fn=_die_with_parent,
+                env=parent_env(),  # each child ends with this process (see autopilot.wire.lifetime)
             )
             fh.close()
             if self.pin and not self.realtime and len(cpus) > 1:

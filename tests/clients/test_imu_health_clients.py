@@ -24,6 +24,7 @@ import pytest
 
 from autopilot.wire.dialect import MAV
 from autopilot.wire.instance import ports
+from gcs_scripts.client import VehicleClient
 from sim_bridge.sitl.pytest_plugin import SitlVehicle, claim_instance, vehicle_urls
 
 from .helpers import start_mavsdk_server, stop_process
@@ -76,11 +77,13 @@ class Watch:
 
 async def health_all_true(System, grpc_port: int, start_vehicle, wall_s: float) -> dict:
     """MAVSDK-Python connecting to its server (which opens its gRPC port once it hears a vehicle) while the vehicle
-    starts (``start_vehicle()``, in a thread), so neither program's own start-up is the vehicle's time; then the
-    first health() with every field true."""
+    starts, so neither program's own start-up is the vehicle's time; then the first health() with every field true.
+    ``start_vehicle()`` starts its processes here, before gRPC runs in this process (see autopilot.wire.lifetime);
+    the test's own client connects to it in a thread, beside MAVSDK's connection."""
+    vehicle = start_vehicle()
     drone = System(mavsdk_server_address="127.0.0.1", port=grpc_port)
     connecting = asyncio.ensure_future(drone.connect())
-    vehicle = await asyncio.to_thread(start_vehicle)
+    vehicle.client = await asyncio.to_thread(VehicleClient(vehicle.urls["tcp"], timeout_s=20.0).connect)
     await asyncio.wait_for(connecting, 30)
     watch = Watch(vehicle.client.conn, vehicle.sysid)
     await first(drone.core.connection_state(), lambda s: s.is_connected, 30, "connection")
@@ -130,7 +133,7 @@ def test_mavsdk_health_all_ok_within_5_s_and_qgc_sensors_healthy(tmp_path):
     started: list[SitlVehicle] = []
 
     def start_vehicle() -> SitlVehicle:
-        started.append(SitlVehicle(instance, lock, tmp_path / f"vehicle-{instance}", speed=SPEED))
+        started.append(SitlVehicle(instance, lock, tmp_path / f"vehicle-{instance}", connect=False, speed=SPEED))
         return started[0]
 
     try:
