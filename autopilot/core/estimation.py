@@ -217,6 +217,14 @@ class Estimation:
                                            kf.rejected_count, self._diverged or imu.failsafe, reset_to, step_m, near,
                                            airborne, sources.status, baro.ground_amsl_m))  # fmt: skip
 
+    def settle(self) -> None:
+        """The tick's rest after its command (the core's ``finish``): the IMU's bookkeeping (.imu_estimation) and the
+        IMU filter's covariance (:meth:`ImuAltitudeKF.settle`)."""
+        self.imu.settle()
+        kf = self.kf
+        if isinstance(kf, ImuAltitudeKF):
+            kf.settle()
+
     def _zeroed(self) -> None:
         """The barometer's ground zero is known: the filter starts at the ground."""
         self.kf.reset(0.0)

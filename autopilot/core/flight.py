@@ -178,9 +178,9 @@ class FlightCore:
         return self.finish()
 
     def finish(self) -> CoreOutputs:
-        """The tick after its command: the IMU's bookkeeping (see .imu_estimation), the status and outputs records."""
+        """The tick after its command: the estimation's rest (.estimation's ``settle``), the status and outputs."""
         t = self._done
-        self.estimation.imu.settle()
+        self.estimation.settle()
         status = self._status_for(t.baro_fresh, t.baro_zeroed, t.converged, t.rejected, t.diverged)
         return self._outputs(t.baro_fresh, t.estimate, status, t.fusion)
 

@@ -68,6 +68,9 @@ class ImuAltitudeKF:
         self._step_terms(0.01)
         self.fused_count = 0
         self._est: Estimate | None = None
+        # The covariance's work left for settle() (see there): the last update's rest, the next tick's prediction.
+        self._rest: tuple[float, ...] | None = None
+        self._prior: tuple[float, float, float, float, float, float, float, float, float, float] | None = None
         self.x3 = 0.0
         self.reset(0.0)
 
@@ -85,6 +88,7 @@ class ImuAltitudeKF:
         self.p33 = self.init_var_abias
         self.p01 = self.p02 = self.p03 = self.p12 = self.p13 = self.p23 = 0.0
         self._est = None
+        self._rest = self._prior = None
         self._rejected_for_s = 0.0
         self.fused_count = 0
         if self._hist is not None:
@@ -108,6 +112,7 @@ class ImuAltitudeKF:
 
     @property
     def var_bias_m2(self) -> float:
+        self._settled()
         return self.p22
 
     @property
@@ -120,6 +125,7 @@ class ImuAltitudeKF:
 
     @property
     def P(self) -> np.ndarray:
+        self._settled()
         rows = ((self.p00, self.p01, self.p02, self.p03), (self.p01, self.p11, self.p12, self.p13),
                 (self.p02, self.p12, self.p22, self.p23), (self.p03, self.p13, self.p23, self.p33))  # fmt: skip
         return np.array(rows)
@@ -144,29 +150,25 @@ class ImuAltitudeKF:
     def predict_fuse_baro(self, dt_s: float, accel_up_mps2: float, alt_m: float | None) -> EstimatorStatus | None:
         """``predict(dt_s, accel_up_mps2)``, then with a finite barometric altitude ``alt_m`` ``fuse_baro(alt_m)``
         (its status; None without a sample): the same arithmetic, in one frame. Every tick with an IMU does both, so
-        the state and covariance stay in locals from the prediction to the update and are stored once."""
+        the state and covariance stay in locals from the prediction to the update and are stored once. The predicted
+        covariance is the one :meth:`settle` made after the last tick's command when the interval is the same, and
+        the update leaves most of the covariance's arithmetic to it (the state and the estimate's variances are
+        exact at once)."""
         dt = dt_s
-        if dt != self._last_dt_s:
-            self._step_terms(dt)
-        h2, q00, q01, q11, q22, q33 = self._terms
+        if self._rest is not None:  # the last update's covariance, not completed by a settle() since
+            self._complete()
+        prior = self._prior
+        self._prior = None
+        if prior is None or dt != self._last_dt_s:
+            if dt != self._last_dt_s:
+                self._step_terms(dt)
+            prior = self._propagate()
+        p00, p01, p02, p03, p11, p12, p13, p22, p23, p33 = prior
+        h2 = self._terms[0]
         x1, x2, x3 = self.x1, self.x2, self.x3
         a = accel_up_mps2 - x3
         x0 = self.x0 + (dt * x1 + h2 * a)
         x1 = x1 + dt * a
-        # F·P·Fᵀ with F's three off-diagonal terms (dt, −dt²/2, −dt): M = F·P by rows, then M·Fᵀ by columns.
-        p01, p03, p12, p13, p23, p33 = self.p01, self.p03, self.p12, self.p13, self.p23, self.p33
-        m00 = self.p00 + dt * p01 - h2 * p03
-        m01 = p01 + dt * self.p11 - h2 * p13
-        p02 = self.p02 + dt * p12 - h2 * p23  # (m02 = the new p02, m03 = p03, m13 = p13)
-        p03 = p03 + dt * p13 - h2 * p33
-        m13 = p13 - dt * p33
-        p00 = m00 + dt * m01 - h2 * p03 + q00
-        p01 = m01 - dt * p03 + q01
-        p11 = self.p11 - dt * p13 - dt * m13 + q11
-        p12 = p12 - dt * p23
-        p13 = m13
-        p22 = self.p22 + q22
-        p33 = p33 + q33
         if self._hist is not None:
             self._hist.append(x0 - self._corr_m)
         if alt_m is not None:  # a finite sample (the caller's check)
@@ -174,6 +176,38 @@ class ImuAltitudeKF:
                                       p11, p12, p13, p22, p23, p33)  # fmt: skip
         self._store(x0, x1, x2, x3, p00, p01, p02, p03, p11, p12, p13, p22, p23, p33)
         return None
+
+    def _propagate(self) -> tuple[float, float, float, float, float, float, float, float, float, float]:
+        """F·P·Fᵀ + Q over the interval of ``_terms`` from the stored covariance (complete): (p00, p01, p02, p03, p11,
+        p12, p13, p22, p23, p33). F's three off-diagonal terms are dt, −dt²/2 and −dt: M = F·P by rows, then M·Fᵀ by
+        columns (m02 is the new p02, m03 = p03, m13 = p13)."""
+        dt = self._last_dt_s
+        h2, q00, q01, q11, q22, q33 = self._terms
+        p01, p03, p12, p13, p23, p33 = self.p01, self.p03, self.p12, self.p13, self.p23, self.p33
+        m00 = self.p00 + dt * p01 - h2 * p03
+        m01 = p01 + dt * self.p11 - h2 * p13
+        p02 = self.p02 + dt * p12 - h2 * p23
+        p03 = p03 + dt * p13 - h2 * p33
+        m13 = p13 - dt * p33
+        return (m00 + dt * m01 - h2 * p03 + q00, m01 - dt * p03 + q01, p02, p03, self.p11 - dt * p13 - dt * m13 + q11,
+                p12 - dt * p23, m13, self.p22 + q22, p23, p33 + q33)  # fmt: skip
+
+    def settle(self) -> None:
+        """The covariance work that no estimate of this tick needs, done after the command is sent (the core's
+        ``finish``): the last update's covariance completed, and the next tick's prediction of it, which the next
+        :meth:`predict_fuse_baro` takes if its interval is the same. A covariance depends on no measurement's value,
+        so the arithmetic is the same, only later; anything that reads or changes it completes it first."""
+        if self._rest is not None:
+            self._complete()
+        if self._prior is None:
+            self._prior = self._propagate()
+
+    def _settled(self) -> None:
+        """Before the covariance is read or changed elsewhere than in the tick's prediction: complete it, and drop
+        the prediction made from it."""
+        if self._rest is not None:
+            self._complete()
+        self._prior = None
 
     def _store(self, x0: float, x1: float, x2: float, x3: float, p00: float, p01: float, p02: float, p03: float,
                p11: float, p12: float, p13: float, p22: float, p23: float, p33: float) -> None:  # fmt: skip
@@ -192,7 +226,9 @@ class ImuAltitudeKF:
                x3: float, p00: float, p01: float, p02: float, p03: float, p11: float, p12: float, p13: float,
                p22: float, p23: float, p33: float) -> None:  # fmt: skip
         """:meth:`_update` on the state and covariance given (the filter's, or the prediction's not yet stored),
-        storing the result. ``a = a + e`` is one bytecode fewer than ``a += e`` (the same float)."""
+        storing the result: the state, the altitude's and the climb's variances (the estimate's) now, the rest of the
+        covariance by :meth:`_complete` when it is next read or the tick settles. ``a = a + e`` is one bytecode
+        fewer than ``a += e`` (the same float)."""
         k0 = v0 / s
         k1 = v1 / s
         k2 = v2 / s
@@ -202,25 +238,33 @@ class ImuAltitudeKF:
         self.x2 = x2 + k2 * y
         self.x3 = x3 + k3 * y
         # Joseph form for a scalar measurement: P − K·vᵀ − v·Kᵀ + s·K·Kᵀ (s·kᵢ·kⱼ evaluated as (s·kᵢ)·kⱼ).
+        self.p00 = p00 + (s * k0 * k0 - 2.0 * k0 * v0)
+        self.p11 = p11 + (s * k1 * k1 - 2.0 * k1 * v1)
+        self._rest = (k0, k1, k2, k3, v0, v1, v2, v3, s, p01, p02, p03, p12, p13, p22, p23, p33)
+        self._est = None
+        self._corr_m = self._corr_m + k0 * y
+
+    def _complete(self) -> None:
+        """The rest of the last update's Joseph form (:meth:`_apply`), stored."""
+        assert self._rest is not None
+        k0, k1, k2, k3, v0, v1, v2, v3, s, p01, p02, p03, p12, p13, p22, p23, p33 = self._rest
+        self._rest = None
         sk0 = s * k0
         sk1 = s * k1
-        self.p00 = p00 + (sk0 * k0 - 2.0 * k0 * v0)
         self.p01 = p01 + (sk0 * k1 - k0 * v1 - v0 * k1)
         self.p02 = p02 + (sk0 * k2 - k0 * v2 - v0 * k2)
         self.p03 = p03 + (sk0 * k3 - k0 * v3 - v0 * k3)
-        self.p11 = p11 + (sk1 * k1 - 2.0 * k1 * v1)
         self.p12 = p12 + (sk1 * k2 - k1 * v2 - v1 * k2)
         self.p13 = p13 + (sk1 * k3 - k1 * v3 - v1 * k3)
         self.p22 = p22 + (s * k2 * k2 - 2.0 * k2 * v2)
         self.p23 = p23 + (s * k2 * k3 - k2 * v3 - v2 * k3)
         self.p33 = p33 + (s * k3 * k3 - 2.0 * k3 * v3)
-        self._est = None
-        self._corr_m = self._corr_m + k0 * y
 
     def fuse_baro(self, alt_m: float, var_m2: float | None = None) -> EstimatorStatus:
         """Fuse one barometric altitude (H = [1, 0, 1, 0]); ``var_m2`` defaults to r_alt / dt. Gate, counters and
         the reset after ``reset_after_s`` of rejections as AltitudeKF3's: the reset keeps both biases and the climb
         and moves the altitude to alt_m − bias; while ``aided`` it keeps the altitude and resets the baro bias."""
+        self._settled()
         cfg = self.config
         r = cfg.r_alt / self._last_dt_s if var_m2 is None else float(var_m2)
         if not math.isfinite(alt_m):
@@ -271,6 +315,7 @@ class ImuAltitudeKF:
         ``gate.var_m2``, its gate, ``delay_ticks`` predictions late; ``fuse`` False only tests it."""
         if not math.isfinite(z_m):
             return EstimatorStatus(math.nan, math.nan, math.inf, False, 0)
+        self._settled()
         then = self.x0
         hist = self._hist
         if delay_ticks > 0 and hist:
@@ -287,12 +332,14 @@ class ImuAltitudeKF:
     def fuse_climb(self, climb_mps: float, var_m2s2: float) -> None:
         """Fuse a measurement of the climb rate (H = [0, 1, 0, 0], variance ``var_m2s2``): zero on the ground. Not
         counted in ``fused_count`` (the convergence counts heights)."""
+        self._settled()
         p11 = self.p11
         self._update(climb_mps - self.x1, self.p01, p11, self.p12, self.p13, p11 + var_m2s2)
 
     def reset_height(self, z_m: float, var_m2: float) -> float:
         """Set the altitude to a direct measurement of it, moving the baro bias the other way so alt + bias is kept
         (AltitudeKF3.reset_height); the accelerometer bias keeps its covariance with alt + bias. Returns the step."""
+        self._settled()
         delta = z_m - self.x0
         v = self.p00 + 2.0 * self.p02 + self.p22  # var(alt + bias), kept
         c = self.p01 + self.p12  # cov(alt + bias, climb), kept

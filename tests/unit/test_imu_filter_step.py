@@ -2,7 +2,8 @@
 bit for bit (predict is predict_fuse_baro without a sample: this holds its fusion to fuse_baro's; filterpy and the
 seeded flights' hash hold the prediction): the state, covariance, counters and status, through rejections, resets
 (unaided and aided), an interval change and fusions of other measurements in between (a delayed height reads the
-history)."""
+history). And settle() (the core's after its command: the covariance's update completed and the next prediction made
+early) changes no bit: one filter settles every tick, the other never does."""
 
 import math
 import struct
@@ -19,22 +20,8 @@ pytestmark = pytest.mark.unit
 
 def _state(kf: ImuAltitudeKF) -> bytes:
     """Everything the filter keeps, as the bytes of its floats (so -0.0 and NaN payloads count too)."""
-    floats = [
-        kf.x0,
-        kf.x1,
-        kf.x2,
-        kf.x3,
-        kf.p00,
-        kf.p01,
-        kf.p02,
-        kf.p03,
-        kf.p11,
-        kf.p12,
-        kf.p13,
-        kf.p22,
-        kf.p23,
-        kf.p33,
-    ]
+    P = kf.P  # (completes the covariance the last update left for later)
+    floats = [kf.x0, kf.x1, kf.x2, kf.x3, *(P[i, j] for i in range(4) for j in range(i, 4))]
     est = kf.estimate
     floats += [est.alt_m, est.climb_mps, est.var_alt_m2, est.var_climb_m2s2]
     return struct.pack(f"<{len(floats)}d", *floats) + repr((kf.fused_count, kf.rejected_count, est.valid)).encode()
@@ -49,7 +36,8 @@ def _filters() -> tuple[ImuAltitudeKF, ImuAltitudeKF]:
 
 
 @pytest.mark.parametrize("aided", [False, True])
-def test_predict_fuse_baro_is_predict_then_fuse_baro(aided: bool) -> None:
+@pytest.mark.parametrize("settles", [False, True])
+def test_predict_fuse_baro_is_predict_then_fuse_baro(aided: bool, settles: bool) -> None:
     rng = np.random.default_rng(7)
     split, joined = _filters()
     split.aided = joined.aided = aided
@@ -73,5 +61,8 @@ def test_predict_fuse_baro_is_predict_then_fuse_baro(aided: bool) -> None:
             for kf in (split, joined):
                 kf.fuse_height(alt - 0.05, gate, delay_ticks=3)
                 kf.fuse_climb(0.0, 0.01)
-        assert _state(split) == _state(joined), f"tick {k}"
+        if settles:
+            joined.settle()
+        if not settles or k % 50 == 0:  # (reading the covariance drops the prediction settle() made: read seldom)
+            assert _state(split) == _state(joined), f"tick {k}"
     assert split.rejected_count > 10 and resets >= 2 and split.fused_count > 2000
