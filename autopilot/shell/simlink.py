@@ -111,9 +111,9 @@ def gps_fix(v: tuple) -> GpsFix:
 
 
 def imu_sample(v: tuple) -> ImuSample:
-    """HIL_SENSOR's fields as HIL_SENSOR_IN reads them as the core's record: time, the nine body-FRD values,
-    fields_updated (the record's order: only the time is converted)."""
-    return new_record(ImuSample, (v[IMU_T] / 1e6, *v[1 : IMU_FIELDS + 1]))
+    """HIL_SENSOR's fields in wire order (pymavlink's) as the core's record: time, the nine body-FRD values,
+    fields_updated's low 16 bits, as the fast path's HIL_SENSOR_IN reads them (only the time is converted)."""
+    return new_record(ImuSample, (v[IMU_T] / 1e6, *v[1:IMU_FIELDS], v[IMU_FIELDS] & 0xFFFF))
 
 
 def battery_reading(v: tuple) -> BatteryReading:

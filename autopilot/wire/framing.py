@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import struct
+from collections.abc import Callable
 from typing import Any
 
 from fastcrc import crc16
@@ -48,6 +49,21 @@ def frame_v2(
         _HEADER.pack(STX_V2, len(payload), incompat_flags, 0, seq, sysid, compid, msgid & 0xFFFF, msgid >> 16) + payload
     )
     return body + _CRC.pack(_mcrf4xx(body[1:] + _BYTE[crc_extra], 0xFFFF))
+
+
+def fixed_framer(msgid: int, crc_extra: int, payload: struct.Struct) -> Callable[..., bytes]:
+    """``framer(seq, sysid, compid, *fields)``: :func:`frame_v2` of ``payload.pack(*fields)``, in one pack, for a
+    payload known to end in a non-zero byte (the caller's check: then no trailing zero is dropped, and the length is
+    the struct's). For a message sent every tick."""
+    frame = struct.Struct(_HEADER.format + payload.format.lstrip("<"))
+    pack, plen, extra, crc_pack = frame.pack, payload.size, _BYTE[crc_extra], _CRC.pack
+    lo, hi = msgid & 0xFFFF, msgid >> 16
+
+    def framer(seq: int, sysid: int, compid: int, *fields: Any) -> bytes:
+        body = pack(STX_V2, plen, 0, 0, seq, sysid, compid, lo, hi, *fields)
+        return body + crc_pack(_mcrf4xx(body[1:] + extra, 0xFFFF))
+
+    return framer
 
 
 def split_v2(data: bytes, known: dict[int, SplitSpec]) -> list[tuple[int, tuple, int, int]] | None:

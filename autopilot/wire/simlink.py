@@ -17,7 +17,7 @@ import struct
 from collections.abc import Iterator
 
 from .dialect import MAV
-from .framing import frame_v2, split_spec, split_v2
+from .framing import fixed_framer, frame_v2, split_spec, split_v2
 from .instance import HOME_LAT_DEG, HOME_LON_DEG, SIM_SYSID
 
 HIL_FLAG_LOCKSTEP = 1  # HIL_ACTUATOR_CONTROLS.flags bit 0
@@ -48,9 +48,13 @@ HIL_SENSOR_P = _IMU.unpacker  # <Q13fIB: time_usec, xacc … zmag, abs_pressure,
 # HIL_SENSOR as the sim sends it, in one pack: the four pressure/temperature floats unused (0.0 is four zero bytes,
 # so they are padding here) and id 0.
 HIL_SENSOR_OUT = struct.Struct("<Q9f16xIB")
-# HIL_SENSOR as the autopilot reads it: what the core's record takes (time_usec, the nine values, fields_updated), the
-# four floats skipped as padding and id not read.
-HIL_SENSOR_IN = struct.Struct("<Q9f16xI")
+# HIL_SENSOR framed in one pack when fields_updated has a bit in its second byte and none above (every sensor's, 0x1FF):
+# its last non-zero byte is then that one, where frame_v2's trimming ends the payload (62 bytes).
+_IMU_FRAMER = fixed_framer(HIL_SENSOR, _IMU.crc_extra, struct.Struct("<Q9f16xH"))
+# HIL_SENSOR as the autopilot reads it: what the core's record takes (time_usec, the nine values, the low 16 bits of
+# fields_updated: every sensor's bit, not bit 31's attitude reset), the four floats skipped as padding, id not read. It
+# ends where the sim's trimmed payload ends (_IMU_FRAMER's), so split_v2 unpacks it in place.
+HIL_SENSOR_IN = struct.Struct("<Q9f16xH")
 ACT_HEAD = struct.Struct("<QQf")  # time_usec, flags, controls[0]: the head of HIL_ACTUATOR_CONTROLS' payload
 _SS_EXTRA, _SP_EXTRA, _ACT_EXTRA = _SS.crc_extra, _SP.crc_extra, _ACT.crc_extra
 _GPS_EXTRA, _BAT_EXTRA, _RNG_EXTRA, _IMU_EXTRA = _GPS.crc_extra, _BAT.crc_extra, _RNG.crc_extra, _IMU.crc_extra
@@ -133,6 +137,13 @@ def distance_payload(time_ms: int, distance_m: float, min_m: float, max_m: float
     )  # fmt: skip
 
 
+def hil_sensor_frame(seq: int, sysid: int, compid: int, time_usec: int, imu: tuple) -> bytes:
+    """The HIL_SENSOR frame of :func:`hil_sensor_payload`'s fields: frame_v2 of that payload, byte for byte."""
+    if 0x100 <= imu[9] <= 0xFFFF:
+        return _IMU_FRAMER(seq, sysid, compid, time_usec, *imu)
+    return frame_v2(seq, sysid, compid, HIL_SENSOR, _IMU_EXTRA, hil_sensor_payload(time_usec, imu))
+
+
 def hil_sensor_payload(time_usec: int, imu: tuple) -> bytes:
     """HIL_SENSOR's payload: ``imu`` is (xacc, yacc, zacc, xgyro, ygyro, zgyro, xmag, ymag, zmag, fields_updated)
     (m/s², rad/s, gauss, body FRD); abs_pressure, diff_pressure, pressure_alt and temperature 0 and their bits clear
@@ -171,11 +182,12 @@ class SimCodec:
         gps: bytes | None = None,
         battery: bytes | None = None,
         rng: bytes | None = None,
-        imu: bytes | None = None,
+        imu: tuple[int, tuple] | None = None,
     ) -> bytes:
         """``SIM_STATE (truth) [+ HIL_GPS] [+ BATTERY_STATUS] [+ DISTANCE_SENSOR] [+ HIL_SENSOR] + SCALED_PRESSURE``
         in one datagram; SCALED_PRESSURE ends the frame. ``gps``, ``battery``, ``rng`` and ``imu`` are payloads from
-        :func:`hil_gps_payload`, :func:`battery_payload`, :func:`distance_payload` and :func:`hil_sensor_payload`.
+        :func:`hil_gps_payload`, :func:`battery_payload` and :func:`distance_payload`; ``imu`` is (time_usec, the
+        fields :func:`hil_sensor_payload` takes), framed by :func:`hil_sensor_frame`.
 
         The same fields as ``sim_state_encode(1, 0, 0, 0, 0, 0, 0, 0, 0, -(a + g), 0, 0, 0, lat, lon, alt, 0, 0,
         0, 0, -climb)`` and ``scaled_pressure_encode(time_ms, press, 0, round(temp * 100))``."""
@@ -206,7 +218,11 @@ class SimCodec:
             out += frame_v2(seq, sysid, compid, DISTANCE_SENSOR, _RNG_EXTRA, rng)
         if imu is not None:
             seq = (seq + 1) & 0xFF
-            out += frame_v2(seq, sysid, compid, HIL_SENSOR, _IMU_EXTRA, imu)
+            t_us, row = imu
+            if 0x100 <= row[9] <= 0xFFFF:  # hil_sensor_frame's fast case, written out (every tick)
+                out += _IMU_FRAMER(seq, sysid, compid, t_us, *row)
+            else:
+                out += hil_sensor_frame(seq, sysid, compid, t_us, row)
         seq = (seq + 1) & 0xFF
         self.seq = (seq + 1) & 0xFF
         return out + frame_v2(seq, sysid, compid, SCALED_PRESSURE, _SP_EXTRA, sp)

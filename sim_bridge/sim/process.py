@@ -28,7 +28,7 @@ import numpy as np
 
 from autopilot.wire.dialect import MAV
 from autopilot.wire.instance import SIM_SYSID, period_us
-from autopilot.wire.simlink import SimCodec, battery_payload, distance_payload, hil_gps_payload, hil_sensor_payload
+from autopilot.wire.simlink import SimCodec, battery_payload, distance_payload, hil_gps_payload
 from autopilot.wire.spin import SpinWait  # the lockstep wait both ends of the sim link share
 from sim_bridge.plant.baro import BaroConfig, Barometer
 from sim_bridge.plant.battery import Battery
@@ -144,7 +144,7 @@ class Sim:
         imu = self.imu
         if imu is not None:
             imu.motors_on = self.u > 0.0  # the motors' vibration: the command held over the last tick
-            imu = hil_sensor_payload(k * self.period_us, imu.read(p.mean_accel_mps2, k))  # time_us; delta-v's mean
+            imu = (k * self.period_us, imu.read(p.mean_accel_mps2, k))  # time_us; the delta-v's mean
         return self.codec.sensor_frame(
             self.time_ms,
             press,

@@ -15,7 +15,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 from autopilot.core.records import ImuSample  # noqa: E402
 from autopilot.shell.simlink import SimLink  # noqa: E402
 from autopilot.wire.instance import HOME_LAT_DEG, HOME_LON_DEG  # noqa: E402
-from autopilot.wire.simlink import SimCodec, battery_payload, hil_gps_payload, hil_sensor_payload  # noqa: E402
+from autopilot.wire.simlink import SimCodec, battery_payload, hil_gps_payload  # noqa: E402
 from sim_bridge.sim.cli import build_parser  # noqa: E402
 from sim_bridge.sim.config import SimConfig  # noqa: E402
 from sim_bridge.sim.process import Sim  # noqa: E402
@@ -388,7 +388,7 @@ def test_hil_sensor_matches_pymavlink_byte_for_byte():
         seq = codec.seq
         t_us = k * 10_000 + (2**40 if k % 7 == 0 else 0)
         base = (t_us // 1000, 1000.0, 15.0, 488.0, 0.5, 0.0)
-        mine = codec.sensor_frame(*base, imu=hil_sensor_payload(t_us, imu))
+        mine = codec.sensor_frame(*base, imu=(t_us, imu))
         ref.seq = (seq + 2) % 256
         sp = ref.scaled_pressure_encode(base[0], 1000.0, 0.0, 1500).pack(ref)
         st = reference_frame(ref, seq, *base)[: -len(sp)]  # SIM_STATE as before
@@ -403,7 +403,7 @@ def test_autopilot_reads_the_imu_on_the_fast_path_and_the_slow_one(link, tx):
     parser = mavlink.MAVLink(None)
     for k, imu in enumerate(imu_cases(60)):
         gps = hil_gps_payload(k * 10_000, 3, 1, 2, 488_000, 72, 120, 10) if k % 3 == 0 else None
-        data = codec.sensor_frame(k * 10, 1000.0, 15.0, 10.0, 0.0, 0.0, gps, imu=hil_sensor_payload(k * 10_000, imu))
+        data = codec.sensor_frame(k * 10, 1000.0, 15.0, 10.0, 0.0, 0.0, gps, imu=(k * 10_000, imu))
         tx.sendto(data, link.sock.getsockname())
         (f,) = link.read_frames()
         m = {x.get_type(): x for x in parser.parse_buffer(data)}["HIL_SENSOR"]
