@@ -119,6 +119,16 @@ def _line(c, stick: float) -> str:
     return f"stick {stick:4.2f}  {s.mode:8s} alt {fmt(s.alt_m, '6.2f', 'm')}  climb {fmt(s.climb_mps, '+5.2f', 'm/s')}"
 
 
+def _vehicle_time(c, wall_s: float = 10.0) -> None:
+    """Until a message has given the vehicle's time (the stick's span is measured on it): on a loaded machine the
+    catch-up can end, unanswered, before the first one arrives."""
+    end = time.monotonic() + wall_s
+    while not math.isfinite(c.state.time_s):
+        if time.monotonic() >= end:
+            raise GcsError(f"stick: no message with the vehicle's time within {wall_s:g} s: is it running?")
+        c.pump(0.1)
+
+
 def run(ctx: Context) -> Result:
     a = ctx.args
     if a.throttle is None and not sys.stdin.isatty():
@@ -127,6 +137,7 @@ def run(ctx: Context) -> Result:
     if a.mode:
         c.set_mode(a.mode)
     c.catch_up()
+    _vehicle_time(c)
     if c.state.mode not in STICK_MODES:
         ctx.err.write(f"stick: the vehicle is in {c.state.mode}: the stick moves it only in ALT_HOLD or LOITER\n")
     sender = _Stick(c, a.rc)

@@ -30,6 +30,14 @@ def free_tcp_port() -> int:
         return s.getsockname()[1]
 
 
+def before_cleanup(out: str) -> str:
+    """MAVProxy's output up to its clean-up at exit. mavproxy.py unloads its modules while its main_loop thread (a
+    daemon) may still be in an iteration, which can then raise, its traceback cut off as the interpreter exits:
+    MAVProxy's own exit race (seen under load), not something the vehicle did."""
+    i = out.find("Unloading module ")
+    return out if i < 0 else out[:i]
+
+
 def start_mavsdk_server(server: Path, url: str, log: Path) -> tuple[subprocess.Popen, int]:
     """MAVSDK's own ``mavsdk_server`` on ``url`` (the vehicle's MAVSDK stream), output to ``log``; (process, its gRPC
     port). Stop it with :func:`stop_process`."""

@@ -17,7 +17,7 @@ import pytest
 
 from gcs_scripts.client import VehicleClient
 
-from .helpers import CLIENT_SPEED, Console
+from .helpers import CLIENT_SPEED, Console, before_cleanup
 
 pytestmark = pytest.mark.clients
 
@@ -142,7 +142,7 @@ def test_mavproxy_console_flight_modes_and_params(sitl_factory, tmp_path, identi
         f"\nMAVProxy flight: {n_params} parameters, wall {time.monotonic() - t0:.1f} s at lockstep speed {SPEED:g}, "
         f"exit code {code}"
     )
-    assert "Traceback" not in out, "MAVProxy raised an exception:\n" + mp.tail()
+    assert "Traceback" not in before_cleanup(out), "MAVProxy raised an exception:\n" + mp.tail()
     assert "fence breach" not in out, "MAVProxy reported a fence breach on a vehicle without a fence"
     for name in ("GUIDED", "BRAKE", "RTL", "LAND"):
         assert f"{name}>" in out, f"MAVProxy's prompt did not show {name} by name"

@@ -16,7 +16,7 @@ from autopilot.core.params import PARAMS, SPECS, ParamSet
 from autopilot.wire import parampck
 from gcs_scripts.client import VehicleClient
 
-from .helpers import CLIENT_SPEED
+from .helpers import CLIENT_SPEED, before_cleanup
 from .test_mavproxy import expect_detected, param_shown, start_mavproxy
 
 pytestmark = pytest.mark.clients
@@ -64,7 +64,7 @@ def test_mavproxy_fetches_parameters_over_ftp(sitl_factory, tmp_path):
         if tcp is not None:
             tcp.close()
     out = mp.output()
-    assert "Traceback" not in out, "MAVProxy raised an exception:\n" + mp.tail()
+    assert "Traceback" not in before_cleanup(out), "MAVProxy raised an exception:\n" + mp.tail()
     assert "ftp open failed" not in out and "burst Nack" not in out, mp.tail()
     # The defaults MAVProxy saved came from the FTP file (PARAM_VALUE carries no defaults): the table's, for the
     # changed parameters too.

@@ -18,7 +18,7 @@ import pytest
 from autopilot.wire.signing import key_from_bytes
 from gcs_scripts.client import VehicleClient, mavlink
 
-from .helpers import CLIENT_SPEED
+from .helpers import CLIENT_SPEED, before_cleanup
 from .test_mavproxy import expect_detected, land_with_mavproxy, start_mavproxy
 
 pytestmark = pytest.mark.clients
@@ -148,7 +148,7 @@ def test_mavproxy_signing_key_flight(sitl_factory, tmp_path):
             tcp.close()
     out = mp.output()
     print(f"\nMAVProxy signed flight: wall {time.monotonic() - t0:.1f} s at lockstep speed {SPEED:g}, exit code {code}")
-    assert "Traceback" not in out, "MAVProxy raised an exception:\n" + mp.tail()
+    assert "Traceback" not in before_cleanup(out), "MAVProxy raised an exception:\n" + mp.tail()
     assert code is not None and code >= 0 and "Unloading module link" in out, (
         f"MAVProxy did not shut down by itself at the end of its input (exit code {code})"
     )

@@ -20,7 +20,7 @@ from gcs_scripts.client import VehicleClient
 from gcs_scripts.mission_files import read_mission, renumber
 from sim_bridge.sitl.pytest_plugin import SitlVehicle, claim_instance
 
-from .helpers import CLIENT_SPEED, read_meanwhile, start_mavsdk_server, stop_process
+from .helpers import CLIENT_SPEED, before_cleanup, read_meanwhile, start_mavsdk_server, stop_process
 from .mission_helpers import EXAMPLES, TICK_S, check_flight, flight_rows, landed_and_disarmed
 from .test_mavproxy import start_mavproxy
 from .test_mavsdk import first, import_mavsdk
@@ -83,7 +83,7 @@ def test_mavproxy_wp_load_list_and_auto(vehicle, watcher, acc_m, tmp_path):
     finally:
         mp.close()
     summary = check_flight(flight_rows(vehicle, watcher, since), SIX_REACHED, acc_m, optional=(6,))
-    assert "Traceback" not in mp.output(), mp.tail()
+    assert "Traceback" not in before_cleanup(mp.output()), mp.tail()
     print(f"\nMAVProxy mission: {summary}")
 
 

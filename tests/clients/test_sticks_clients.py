@@ -14,7 +14,7 @@ import pytest
 
 from gcs_scripts.client import VehicleClient
 
-from .helpers import CLIENT_SPEED, start_mavsdk_server, stop_process
+from .helpers import CLIENT_SPEED, before_cleanup, start_mavsdk_server, stop_process
 from .test_mavproxy import expect_detected, start_mavproxy
 from .test_mavsdk import first, import_mavsdk
 
@@ -64,7 +64,7 @@ def test_mavproxy_rc_3_1800_climbs_in_alt_hold(sitl_factory, tmp_path):
         mp.close()
         if tcp is not None:
             tcp.close()
-    assert "Traceback" not in mp.output(), mp.tail()
+    assert "Traceback" not in before_cleanup(mp.output()), mp.tail()
 
 
 async def stream_sticks(System, grpc_port: int, phases: list[tuple[float, float]]) -> int:
