@@ -1,6 +1,8 @@
 """vtol-bench's --sim-arg and --compare-sim-arg (sim_bridge.tools.bench.report): the options reach every lockstep
 run's sim, the compared runs interleave with the main ones (ABBA), and the ratio is main over compared."""
 
+import math
+
 import pytest
 
 from sim_bridge.tools.bench import report
@@ -46,3 +48,27 @@ def test_the_ratio_pairs_each_run_with_the_compared_run_beside_it():
     assert cmp["pair_ratios"] == pytest.approx([0.8, 0.8, 82.0 / 48.0])
     assert cmp["speedup_ratio"] == pytest.approx(0.8)
     assert cmp["ratio_of_medians"] == pytest.approx(80.0 / 50.0)
+
+
+@pytest.mark.parametrize("n", [5, 6, 7, 10, 21, 31, 60])
+def test_the_ratio_carries_a_distribution_free_95_percent_interval_for_its_median(n):
+    from scipy.stats import binom
+
+    values = [float(k) for k in range(n, 0, -1)]  # the ranks, unsorted
+    lo, hi = report.median_ci(values)
+    # The reference: the largest j with 2 P(B <= j - 1) <= 0.05, B ~ Binomial(n, 1/2).
+    ranks = [j for j in range(1, n + 1) if 2.0 * binom.cdf(j - 1, n, 0.5) <= 0.05]
+    if not ranks:
+        assert n < 6 and math.isnan(lo) and math.isnan(hi)
+        return
+    j = max(ranks)
+    assert (lo, hi) == (float(j), float(n + 1 - j))
+    assert 1.0 - 2.0 * binom.cdf(j - 1, n, 0.5) >= 0.95 > 1.0 - 2.0 * binom.cdf(j, n, 0.5)  # the tightest such
+
+
+def test_the_interval_is_in_the_json_beside_the_ratio():
+    args = build_parser().parse_args(["--compare-sim-arg=--no-imu", "--runs", "8"])
+    main = [80.0, 40.0, 82.0, 81.0, 79.0, 60.0, 70.0, 90.0]
+    cmp = report._compare(args, main, [{"speedup": 100.0}] * 8)
+    lo, hi = cmp["speedup_ratio_ci95"]
+    assert lo <= cmp["speedup_ratio"] <= hi and (lo, hi) == (0.4, 0.9)  # n = 8: the 1st and 8th of the sorted pairs

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import statistics
 from pathlib import Path
@@ -102,6 +103,20 @@ def _lockstep_runs(args: argparse.Namespace, modes: dict, runs: int, lock_s: flo
     return res, compared
 
 
+def median_ci(values: list[float], level: float = 0.95) -> tuple[float, float]:
+    """A distribution-free confidence interval for the median of ``values``: the order statistics x_(j) and
+    x_(n+1-j), j the largest rank with 2·P(B < j) <= 1 - level for B ~ Binomial(n, 1/2), so the interval covers the
+    median with at least ``level``. (nan, nan) when no j qualifies (fewer than six values at 95 %)."""
+    xs, n = sorted(values), len(values)
+    below, j = 0.0, 0  # P(B < j + 1), j qualified so far
+    for rank in range(1, n + 1):
+        below += math.comb(n, rank - 1) / 2.0**n  # P(B < rank)
+        if 2.0 * below > 1.0 - level:
+            break
+        j = rank
+    return (xs[j - 1], xs[n - j]) if j else (math.nan, math.nan)
+
+
 def _compare(args: argparse.Namespace, main_runs: list[float], compared: list) -> dict | None:
     """The --compare-sim-arg runs: their median speedup, and the main runs' against them. The ratio is the median of
     each main run over the compared run beside it (ABBA: run back to back, they share the machine's moment). On a
@@ -118,6 +133,7 @@ def _compare(args: argparse.Namespace, main_runs: list[float], compared: list) -
         "runs": compared,
         "pair_ratios": pairs,
         "speedup_ratio": statistics.median(pairs) if pairs else 0.0,  # main / compared: 0.87 = 13 % slower
+        "speedup_ratio_ci95": list(median_ci(pairs)),  # where the pairs' median lies, at 95 % (the host's noise)
         "ratio_of_medians": statistics.median(main_runs) / other if other > 0 and main_runs else 0.0,
     }
 
@@ -156,8 +172,8 @@ def _lockstep_lines(r: dict) -> list[str]:
         lines.append(
             f" with {' '.join(cmp['sim_args'])}: speedup (median) {cmp['lockstep_speedup']:.1f} x   runs: "
             + ", ".join(f"{x:.1f}" for x in cmp["lockstep_runs"])
-            + f"; speedup above / this {cmp['speedup_ratio']:.3f} (median of the back-to-back pairs; "
-            + f"of the medians {cmp['ratio_of_medians']:.3f})"
+            + f"; speedup above / this {cmp['speedup_ratio']:.3f} (median of the back-to-back pairs, 95 % interval "
+            + "{:.3f}–{:.3f}; of the medians {:.3f})".format(*cmp["speedup_ratio_ci95"], cmp["ratio_of_medians"])
         )
     return lines
 
