@@ -210,6 +210,17 @@ class VehicleClient(CommandProtocol, ParamProtocol, MissionProtocol):
             if now >= end and (msg is None or wall_s > 0 or now >= end + 0.25):
                 return  # (a fast vehicle may never leave the socket empty: bounded all the same)
 
+    def vehicle_time(self, wall_s: float = 10.0) -> float:
+        """The vehicle's time (s), once a message has carried it: a client just connected, or one whose vehicle's
+        clock a lossless client holds (its catch-up answered, no telemetry yet), may have none. Reads for up to
+        ``wall_s``; :class:`VehicleError` if none comes. What a command measures from must not be NaN."""
+        end = time.monotonic() + wall_s
+        while not math.isfinite(self.state.time_s):
+            if time.monotonic() >= end:
+                raise VehicleError(f"no message with the vehicle's time within {wall_s:g} s of wall time")
+            self.pump(0.1)
+        return self.state.time_s
+
     def catch_up(self, wall_s: float = 2.0, max_wall_s: float = CATCH_UP_MAX_S) -> bool:
         """Read everything the vehicle sent before now, so what follows is current. A link nobody read for a
         while holds stale messages (a lockstep vehicle fills a socket buffer in a few vehicle seconds, and then

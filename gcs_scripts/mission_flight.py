@@ -193,12 +193,12 @@ def _start(client: VehicleClient) -> float:
     """QGroundControl's start sequence: AUTO in the air; on the ground GUIDED, arm and MISSION_START (disarming
     again if the start is refused). Returns the vehicle time the mission started."""
     if client.in_the_air():
-        t_start = client.state.time_s
+        t_start = client.vehicle_time()
         client.set_mode("AUTO")
         return t_start
     was_armed = client.state.armed
     arm_in_guided(client)
-    t_start = client.state.time_s
+    t_start = client.vehicle_time()
     try:
         client.mission_start()
     except CommandError:

@@ -114,7 +114,7 @@ def _takeoff(client: VehicleClient, alt_m: float, tol_m: float, hold_s: float) -
             f"already flying ({landed}, altitude {client.state.alt_m:.1f} m): use goto to change altitude", landed
         )
     arm_in_guided(client)
-    t_cmd = client.state.time_s
+    t_cmd = client.vehicle_time()
     client.takeoff(alt_m)
     head = {"target_alt_m": alt_m, "tol_m": tol_m, "hold_s": hold_s, "takeoff_at_s": t_cmd}
     return head, t_cmd, 20.0 + alt_m / CLIMB_ALLOWANCE_MPS + hold_s
@@ -126,7 +126,7 @@ def _change_altitude(client: VehicleClient, alt_m: float, tol_m: float, hold_s: 
     if landed not in IN_AIR_STATES:
         raise WrongState(f"the vehicle is not flying ({landed}): take off first", landed)
     start_alt = client.state.alt_m
-    t_cmd = client.state.time_s
+    t_cmd = client.vehicle_time()
     client.change_altitude(alt_m)
     head = {"target_alt_m": alt_m, "from_alt_m": start_alt, "tol_m": tol_m, "hold_s": hold_s, "command_at_s": t_cmd}
     return head, t_cmd, 20.0 + abs(alt_m - start_alt) / min(CLIMB_ALLOWANCE_MPS, SINK_ALLOWANCE_MPS * 2) + hold_s
@@ -144,7 +144,7 @@ def land_and_wait(client: VehicleClient, on_message: Callable | None = None) -> 
     with watching(client, on_message):
         landed = client.landed_state()
         start_alt = client.state.alt_m
-        t_cmd = client.state.time_s
+        t_cmd = client.vehicle_time()
         if landed == "ON_GROUND" and not client.state.armed:
             return {"already_landed": True, "command_at_s": t_cmd, "landed_after_s": 0.0, **_summary(client.state)}
         if landed == "ON_GROUND":

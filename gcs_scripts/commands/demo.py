@@ -200,7 +200,7 @@ def fly(client: VehicleClient, ctx: Context, alt_m: float, hold_s: float, band_p
         ctx.progress.show(tracker.line(f"demo {phase['name']:<8} "))
 
     client.param_list(timeout_s=min(ctx.deadline.left(), 20.0))  # the log then holds the parameter values flown
-    t0_vehicle, t0_wall = client.state.time_s, time.monotonic()
+    t0_vehicle, t0_wall = client.vehicle_time(), time.monotonic()
     tol = band_pct / 100.0 * alt_m
     phase["name"] = "takeoff"
     up = procedures.takeoff_and_hold(client, alt_m, tol, hold_s, truth=True, on_message=show)
@@ -223,7 +223,7 @@ def fly_mission(client: VehicleClient, ctx: Context, items: list[MissionItem]) -
     client.param_list(timeout_s=min(ctx.deadline.left(), 20.0))
     # The estimate at the tick rate: the log then holds its value in the very tick each item is reached.
     client.set_message_rate(mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 1.0 / TICK_S)
-    t0_vehicle, t0_wall = client.state.time_s, time.monotonic()
+    t0_vehicle, t0_wall = client.vehicle_time(), time.monotonic()
     client.mission_upload(items)
     flown = mission_flight.start_and_fly(client, items, on_progress=lambda line: ctx.progress.show("demo " + line))
     ctx.progress.done()

@@ -77,7 +77,7 @@ def _fixed(ctx: Context, sender: _Stick, stick: float) -> None:
     """Stream ``stick`` for --for seconds of vehicle time (within --timeout of wall time)."""
     a, c = ctx.args, sender.client
     c.catch_up()
-    start = c.state.time_s
+    start = c.vehicle_time()
     while not c.state.time_s - start >= a.for_s:
         if ctx.deadline.left() <= 0:
             raise GcsError(f"--for {a.for_s:g} s of vehicle time not reached within --timeout {a.timeout:g} s")
@@ -119,16 +119,6 @@ def _line(c, stick: float) -> str:
     return f"stick {stick:4.2f}  {s.mode:8s} alt {fmt(s.alt_m, '6.2f', 'm')}  climb {fmt(s.climb_mps, '+5.2f', 'm/s')}"
 
 
-def _vehicle_time(c, wall_s: float = 10.0) -> None:
-    """Until a message has given the vehicle's time (the stick's span is measured on it): on a loaded machine the
-    catch-up can end, unanswered, before the first one arrives."""
-    end = time.monotonic() + wall_s
-    while not math.isfinite(c.state.time_s):
-        if time.monotonic() >= end:
-            raise GcsError(f"stick: no message with the vehicle's time within {wall_s:g} s: is it running?")
-        c.pump(0.1)
-
-
 def run(ctx: Context) -> Result:
     a = ctx.args
     if a.throttle is None and not sys.stdin.isatty():
@@ -137,7 +127,7 @@ def run(ctx: Context) -> Result:
     if a.mode:
         c.set_mode(a.mode)
     c.catch_up()
-    _vehicle_time(c)
+    c.vehicle_time()  # (the stick's span is measured on it)
     if c.state.mode not in STICK_MODES:
         ctx.err.write(f"stick: the vehicle is in {c.state.mode}: the stick moves it only in ALT_HOLD or LOITER\n")
     sender = _Stick(c, a.rc)
