@@ -2,12 +2,15 @@
 downloaded back, started and flown to its end; then ``vtol-gcs analyze`` on the vehicle's tlog reports each item
 reached within WP_ALT_ACC on the estimate and each hold honoured within a tick.
 
-One vehicle for the module, its tests in order; the commands run in-process (``gcs_scripts.cli.main``) on the
-vehicle's TCP port, each with its own connection, as a user would run them one after the other.
+One vehicle for the module; each test stands alone (a flight it needs that no test before it flew, it flies). The
+commands run in-process (``gcs_scripts.cli.main``) on the vehicle's TCP port, each with its own connection, as a user
+would run them one after the other.
 """
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import math
 import subprocess
@@ -42,12 +45,45 @@ def gcs(capsys, *argv: str) -> tuple[int, dict]:
     return code, json.loads(out[-1])
 
 
+def gcs_quiet(*argv: str) -> tuple[int, dict]:
+    """``vtol-gcs ARGV --json`` in-process, its stdout captured here (for a module-scoped fixture: no capsys)."""
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        code = cli.main([*argv, "--json"])
+    lines = out.getvalue().strip().splitlines()
+    assert lines, f"vtol-gcs {' '.join(argv)} printed nothing on stdout"
+    return code, json.loads(lines[-1])
+
+
+class Flights:
+    """The example flights flown on the module's vehicle, in the order flown: ``fly(name)`` uploads and starts one
+    (``mission start``'s JSON), ``done`` maps each name flown to it. A test that needs a flight flies it if no test
+    before it did, so each test stands alone and the module flies each example once."""
+
+    def __init__(self, vehicle) -> None:
+        self.vehicle = vehicle
+        self.done: dict[str, dict] = {}
+
+    def fly(self, name: str, upload: bool = True) -> dict:
+        url = self.vehicle.urls["tcp"]
+        if upload:
+            code, up = gcs_quiet("mission", "upload", str(EXAMPLES / name), "--url", url)
+            assert code == 0 and up["ok"], up
+        code, run = gcs_quiet("mission", "start", "--url", url, "--timeout", "300")
+        assert code == 0 and run["ok"], run
+        self.done[name] = run
+        return run
+
+    def get(self, name: str) -> dict:
+        return self.done[name] if name in self.done else self.fly(name)
+
+
 @pytest.fixture(scope="module")
-def flown(shared_vehicle):
-    """The flights' results, in order. The fixture's link asks for the estimate at the tick rate, so the tlog
-    holds the estimate of the very tick each item was reached in."""
+def flown(shared_vehicle) -> Flights:
+    """The module's flights. The fixture's link asks for the estimate at the tick rate, so the tlog holds the
+    estimate of the very tick each item was reached in."""
     shared_vehicle.client.set_message_rate(mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 1.0 / TICK_S)
-    return []
+    return Flights(shared_vehicle)
 
 
 @pytest.mark.parametrize("name", FLIGHTS)
@@ -69,13 +105,11 @@ def test_upload_download_start(shared_vehicle, capsys, tmp_path, flown, name):
     code, st = gcs(capsys, "mission", "status", "--url", url)
     assert code == 0 and st["count"] == len(items) - 1, st
 
-    code, run = gcs(capsys, "mission", "start", "--url", url, "--timeout", "300")
-    assert code == 0 and run["ok"], run
+    run = flown.fly(name, upload=False)  # the mission uploaded above
     assert run["landed"] == "ON_GROUND" and run["armed"] is False
     assert run["reached"], f"{name}: no MISSION_ITEM_REACHED seen during the flight"
     # the progress line's time left, as estimated at the start, within a tenth of the flight
     assert abs(run["estimated_s"] - run["duration_s"]) <= 0.1 * run["duration_s"], run
-    flown.append((name, run))
     print(
         f"\n{name}: flown in {run['duration_s']:.1f} s of vehicle time, estimated {run['estimated_s']:.1f} s at start"
     )
@@ -139,7 +173,9 @@ def test_start_without_takeoff_is_refused_with_the_reason(shared_vehicle, capsys
 
 
 def test_analyze_reports_each_item(shared_vehicle, capsys, flown):
-    assert len(flown) == len(FLIGHTS), "the flights before this test did not all complete"
+    for name in FLIGHTS:  # those the tests before this one did not fly (run alone, or after a failure)
+        flown.get(name)
+    runs = sorted(flown.done.items(), key=lambda nr: nr[1]["started_at_s"])
     shared_vehicle.client.catch_up(wall_s=10.0)  # idle while the tools flew: read what queued up on its link first
     acc = shared_vehicle.client.param_get("WP_ALT_ACC")
     shared_vehicle.client.close()
@@ -150,8 +186,8 @@ def test_analyze_reports_each_item(shared_vehicle, capsys, flown):
     assert code == 0, rep
     rows = rep["mission"]["reached"]
     assert rep["mission"]["transfers"] >= len(FLIGHTS)
-    starts = [run["started_at_s"] for _n, run in flown] + [math.inf]
-    for k, (name, run) in enumerate(flown):  # each flight's events in the tlog, as the command saw them
+    starts = [run["started_at_s"] for _n, run in runs] + [math.inf]
+    for k, (name, run) in enumerate(runs):  # each flight's events in the tlog, as the command saw them
         seqs = [r["seq"] for r in rows if starts[k] <= r["reached_at_s"] < min(starts[k + 1], run["ended_at_s"] + 1.0)]
         assert seqs == [r["seq"] for r in run["reached"]], f"{name}: the tlog has {seqs}"
     for r in rows:
