@@ -137,13 +137,6 @@ def distance_payload(time_ms: int, distance_m: float, min_m: float, max_m: float
     )  # fmt: skip
 
 
-def hil_sensor_frame(seq: int, sysid: int, compid: int, time_usec: int, imu: tuple) -> bytes:
-    """The HIL_SENSOR frame of :func:`hil_sensor_payload`'s fields: frame_v2 of that payload, byte for byte."""
-    if 0x100 <= imu[9] <= 0xFFFF:
-        return _IMU_FRAMER(seq, sysid, compid, time_usec, *imu)
-    return frame_v2(seq, sysid, compid, HIL_SENSOR, _IMU_EXTRA, hil_sensor_payload(time_usec, imu))
-
-
 def hil_sensor_payload(time_usec: int, imu: tuple) -> bytes:
     """HIL_SENSOR's payload: ``imu`` is (xacc, yacc, zacc, xgyro, ygyro, zgyro, xmag, ymag, zmag, fields_updated)
     (m/s², rad/s, gauss, body FRD); abs_pressure, diff_pressure, pressure_alt and temperature 0 and their bits clear
@@ -187,7 +180,7 @@ class SimCodec:
         """``SIM_STATE (truth) [+ HIL_GPS] [+ BATTERY_STATUS] [+ DISTANCE_SENSOR] [+ HIL_SENSOR] + SCALED_PRESSURE``
         in one datagram; SCALED_PRESSURE ends the frame. ``gps``, ``battery``, ``rng`` and ``imu`` are payloads from
         :func:`hil_gps_payload`, :func:`battery_payload` and :func:`distance_payload`; ``imu`` is (time_usec, the
-        fields :func:`hil_sensor_payload` takes), framed by :func:`hil_sensor_frame`.
+        fields :func:`hil_sensor_payload` takes), framed in one pack when its fields_updated allows (_IMU_FRAMER).
 
         The same fields as ``sim_state_encode(1, 0, 0, 0, 0, 0, 0, 0, 0, -(a + g), 0, 0, 0, lat, lon, alt, 0, 0,
         0, 0, -climb)`` and ``scaled_pressure_encode(time_ms, press, 0, round(temp * 100))``."""
@@ -219,10 +212,10 @@ class SimCodec:
         if imu is not None:
             seq = (seq + 1) & 0xFF
             t_us, row = imu
-            if 0x100 <= row[9] <= 0xFFFF:  # hil_sensor_frame's fast case, written out (every tick)
+            if 0x100 <= row[9] <= 0xFFFF:  # the payload ends in fields_updated's second byte (_IMU_FRAMER)
                 out += _IMU_FRAMER(seq, sysid, compid, t_us, *row)
             else:
-                out += hil_sensor_frame(seq, sysid, compid, t_us, row)
+                out += frame_v2(seq, sysid, compid, HIL_SENSOR, _IMU_EXTRA, hil_sensor_payload(t_us, row))
         seq = (seq + 1) & 0xFF
         self.seq = (seq + 1) & 0xFF
         return out + frame_v2(seq, sysid, compid, SCALED_PRESSURE, _SP_EXTRA, sp)

@@ -127,11 +127,10 @@ def run(ctx: Context) -> Result:
     if a.mode:
         c.set_mode(a.mode)
     c.catch_up()
-    c.vehicle_time()  # (the stick's span is measured on it)
     if c.state.mode not in STICK_MODES:
         ctx.err.write(f"stick: the vehicle is in {c.state.mode}: the stick moves it only in ALT_HOLD or LOITER\n")
     sender = _Stick(c, a.rc)
-    t0, alt0 = c.state.time_s, c.state.alt_m
+    t0, alt0 = c.vehicle_time(), c.state.alt_m  # the span is measured on the vehicle's time
     interrupted = False
     try:
         if a.throttle is None:

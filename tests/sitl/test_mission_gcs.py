@@ -36,17 +36,9 @@ FLIGHTS = (  # each example once, in the format named
 TICK_S = 0.01  # the fixture's vehicle runs at the default 100 Hz
 
 
-def gcs(capsys, *argv: str) -> tuple[int, dict]:
-    """``vtol-gcs ARGV --json`` in-process; (exit code, its one JSON object)."""
-    capsys.readouterr()
-    code = cli.main([*argv, "--json"])
-    out = capsys.readouterr().out.strip().splitlines()
-    assert out, f"vtol-gcs {' '.join(argv)} printed nothing on stdout"
-    return code, json.loads(out[-1])
-
-
-def gcs_quiet(*argv: str) -> tuple[int, dict]:
-    """``vtol-gcs ARGV --json`` in-process, its stdout captured here (for a module-scoped fixture: no capsys)."""
+def gcs(*argv: str) -> tuple[int, dict]:
+    """``vtol-gcs ARGV --json`` in-process; (exit code, its one JSON object). Its stdout is captured here, so a
+    module-scoped fixture can run it too."""
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
         code = cli.main([*argv, "--json"])
@@ -67,9 +59,9 @@ class Flights:
     def fly(self, name: str, upload: bool = True) -> dict:
         url = self.vehicle.urls["tcp"]
         if upload:
-            code, up = gcs_quiet("mission", "upload", str(EXAMPLES / name), "--url", url)
+            code, up = gcs("mission", "upload", str(EXAMPLES / name), "--url", url)
             assert code == 0 and up["ok"], up
-        code, run = gcs_quiet("mission", "start", "--url", url, "--timeout", "300")
+        code, run = gcs("mission", "start", "--url", url, "--timeout", "300")
         assert code == 0 and run["ok"], run
         self.done[name] = run
         return run
@@ -87,22 +79,22 @@ def flown(shared_vehicle) -> Flights:
 
 
 @pytest.mark.parametrize("name", FLIGHTS)
-def test_upload_download_start(shared_vehicle, capsys, tmp_path, flown, name):
+def test_upload_download_start(shared_vehicle, tmp_path, flown, name):
     url = shared_vehicle.urls["tcp"]
     path = EXAMPLES / name
-    code, up = gcs(capsys, "mission", "upload", str(path), "--url", url)
+    code, up = gcs("mission", "upload", str(path), "--url", url)
     assert code == 0 and up["ok"], up
     items = read_mission(path).items
     assert up["items"] == len(items) - 1
 
     copy = tmp_path / "downloaded.waypoints"
-    code, down = gcs(capsys, "mission", "download", str(copy), "--url", url)
+    code, down = gcs("mission", "download", str(copy), "--url", url)
     assert code == 0, down
     back = read_waypoints(copy).items
     # item 0 comes back as the vehicle's home; the items flown come back as uploaded
     assert len(back) == len(items) and all(a.same_as(b) for a, b in zip(back[1:], items[1:]))
 
-    code, st = gcs(capsys, "mission", "status", "--url", url)
+    code, st = gcs("mission", "status", "--url", url)
     assert code == 0 and st["count"] == len(items) - 1, st
 
     run = flown.fly(name, upload=False)  # the mission uploaded above
@@ -115,12 +107,12 @@ def test_upload_download_start(shared_vehicle, capsys, tmp_path, flown, name):
     )
 
 
-def test_set_current_moves_the_current_item(shared_vehicle, capsys):
+def test_set_current_moves_the_current_item(shared_vehicle):
     url = shared_vehicle.urls["tcp"]
-    assert gcs(capsys, "mission", "upload", str(EXAMPLES / "six_items.plan"), "--url", url)[0] == 0
+    assert gcs("mission", "upload", str(EXAMPLES / "six_items.plan"), "--url", url)[0] == 0
     shared_vehicle.client.catch_up(wall_s=10.0)  # idle while the tools flew: read what queued up on its link first
     shared_vehicle.client.mission_set_current(3)  # MAV_CMD_DO_SET_MISSION_CURRENT, accepted on the ground
-    code, st = gcs(capsys, "mission", "status", "--url", url)
+    code, st = gcs("mission", "status", "--url", url)
     assert code == 0 and st["seq"] == 3 and st["total"] == 6, st
 
 
@@ -154,14 +146,14 @@ def test_start_ends_when_the_vehicle_leaves_auto(shared_vehicle, tmp_path):
             run.kill()
 
 
-def test_start_without_takeoff_is_refused_with_the_reason(shared_vehicle, capsys, tmp_path):
+def test_start_without_takeoff_is_refused_with_the_reason(shared_vehicle, tmp_path):
     url = shared_vehicle.urls["tcp"]
     items = read_mission(EXAMPLES / "six_items.plan").items
     path = tmp_path / "no_takeoff.waypoints"
     write_waypoints(path, renumber([items[0], *items[2:]]))
-    code, up = gcs(capsys, "mission", "upload", str(path), "--url", url)
+    code, up = gcs("mission", "upload", str(path), "--url", url)
     assert code == 0, up
-    code, run = gcs(capsys, "mission", "start", "--url", url, "--timeout", "60")
+    code, run = gcs("mission", "start", "--url", url, "--timeout", "60")
     assert code == 1 and "MISSION_START refused" in run["error"] and "Missing Takeoff Cmd" in run["error"], run
     client = VehicleClient(url, timeout_s=20.0).connect()  # a fresh link: nothing stale queued on it
     try:
@@ -182,7 +174,7 @@ def test_analyze_reports_each_item(shared_vehicle, capsys, flown):
     shared_vehicle.client = None
     shared_vehicle.proc.stop()  # the autopilot closes its tlog
     (tlog,) = shared_vehicle.tlogs()
-    code, rep = gcs(capsys, "analyze", str(tlog))
+    code, rep = gcs("analyze", str(tlog))
     assert code == 0, rep
     rows = rep["mission"]["reached"]
     assert rep["mission"]["transfers"] >= len(FLIGHTS)
