@@ -18,12 +18,17 @@ class Clock(Protocol):
         """Seconds on the finest clock: how long a tick's work or a task took."""
         ...
 
+    def sleep(self, s: float) -> None:
+        """Sleep ``s`` seconds (the realtime loop, to its deadline)."""
+        ...
+
 
 class SystemClock:
     """The process's own clocks."""
 
     monotonic = staticmethod(time.monotonic)
     perf_counter = staticmethod(time.perf_counter)
+    sleep = staticmethod(time.sleep)
 
 
 SYSTEM_CLOCK = SystemClock()

@@ -4,10 +4,12 @@ Lockstep: wait for the sim's next frame (or any ground-station datagram) in one 
 busy-wait for it first (a sim running flat out on another core answers faster than a sleeping core wakes; a paced
 sim makes the spins time out, and then they back off). Every pass runs the wall-clock tasks.
 
-Realtime: one wake-up per tick. Sleep to the deadline in select() on the ground-station links only (so the sim's
-frames wait in their socket instead of waking the process for each), serve a peer that speaks, then read the sim's
-newest frame and step on it. With a spin budget the loop sleeps to the timer's median lateness (of the last 64
-wake-ups, plus a margin, at most the budget) before the deadline and spins the rest. A missed tick is counted and
+Realtime: one wake-up per tick. Sleep to the deadline (``time.sleep``: an absolute deadline on the monotonic clock,
+as the empty loop that measures the machine's floor in vtol-bench sleeps), read the sim's newest frame and step on
+it, then serve what the ground stations sent since the last tick without waiting (ArduPilot reads its GCS links
+once a loop, after the fast tasks). Neither the sim's frames nor a ground station wakes the process between ticks.
+With a spin budget the loop sleeps to the timer's median lateness (of the last 64 wake-ups, plus a margin, at most
+the budget) before the deadline and spins the rest. A missed tick is counted and
 skipped, never caught up in a burst; the step after skipped ticks covers the time they took.
 """
 
@@ -67,7 +69,7 @@ def run_realtime(
     spin_us: int,
     end: float | None,
 ) -> None:
-    monotonic = clock.monotonic
+    monotonic, sleep = clock.monotonic, clock.sleep
     period_s = simclock.period_s
     t0 = monotonic()
     k = 0
@@ -77,16 +79,15 @@ def run_realtime(
     while running():
         deadline = t0 + k * period_s
         target = deadline - spin_s
-        while (wait := target - monotonic()) > 0.0:
-            if serve_peers(wait):
-                continue  # served a peer before the deadline: sleep again for the rest
+        wait = target - monotonic()
+        if wait > 0.0:
+            sleep(wait)  # to the deadline (less the spin), as the machine's floor in vtol-bench sleeps
             if spin_max:
                 wakes.append(monotonic() - target)
                 if len(wakes) == 64:
                     wakes.sort()
                     spin_s = min(max(wakes[32] + SPIN_MARGIN_S, SPIN_MARGIN_S), spin_max)
                     wakes.clear()
-            break
         while monotonic() < deadline:
             pass
         start = monotonic()
@@ -98,8 +99,9 @@ def run_realtime(
         tick.realtime_step(k, dt, fresh)
         done = monotonic()
         stats.add((start - deadline) * 1e6, (done - start) * 1e6)
+        serve_peers(0.0)  # what the ground stations sent since the last tick, once a tick (ArduPilot's GCS input)
         k += 1
-        behind = done - (t0 + k * period_s)
+        behind = monotonic() - (t0 + k * period_s)
         if behind > 0.0:
             missed = int(behind // period_s) + 1
             stats.missed += missed

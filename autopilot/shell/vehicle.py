@@ -80,9 +80,9 @@ class Vehicle:
             services.texts.later(Severity.WARNING, warning)
         if warning := services.missions.load():
             services.texts.later(Severity.WARNING, warning)
-        # Lockstep waits for the sim and the peers (GCS links, TCP servers) in one epoll. Realtime sleeps in
-        # select(2) on the peers only: its timeout has µs resolution (epoll's has ms), and the sim's frames,
-        # which are read at each tick, do not wake the process between ticks.
+        # Lockstep waits for the sim and the peers (GCS links, TCP servers) in one epoll. Realtime sleeps to its
+        # deadlines and looks at the peers once a tick without waiting (select(2), timeout 0; .loops), so neither
+        # they nor the sim's frames, which are read at each tick, wake the process between ticks.
         sel: Any = selectors.SelectSelector() if cfg.realtime else EpollDispatcher()
         self.peers = Peers(
             sel, self.signing, self.mav, self.links, services.streams, services.inbound.receive, self.hold

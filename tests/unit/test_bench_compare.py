@@ -72,3 +72,40 @@ def test_the_interval_is_in_the_json_beside_the_ratio():
     cmp = report._compare(args, main, [{"speedup": 100.0}] * 8)
     lo, hi = cmp["speedup_ratio_ci95"]
     assert lo <= cmp["speedup_ratio"] <= hi and (lo, hi) == (0.4, 0.9)  # n = 8: the 1st and 8th of the sorted pairs
+
+
+def test_realtime_runs_pair_each_run_with_its_own_floor(monkeypatch):
+    """--realtime-runs N: each rate's run beside an empty loop of its own, the empty loop first on every other pass
+    (ABBA), the p99 over the floor of every pair, their median and its interval; the first pair's figures stay the
+    rate's headline ones (the table and the JSON keys of one run)."""
+    calls, p99 = [], iter(range(200, 300, 10))
+
+    def realtime(rate, s):
+        calls.append(("vehicle", rate))
+        return {"rate_hz": rate, "lateness_p99_us": float(next(p99)), "cpu_autopilot_pct": 3.0}
+
+    def baseline(rate, s):
+        calls.append(("floor", rate))
+        return {"lateness_p99_us": 100.0}
+
+    monkeypatch.setattr(report, "run_realtime", realtime)
+    monkeypatch.setattr(report, "run_baseline", baseline)
+    rt = report._realtime_runs(3, 20.0)
+    assert calls == [("vehicle", 100.0), ("floor", 100.0), ("vehicle", 400.0), ("floor", 400.0),
+                     ("floor", 100.0), ("vehicle", 100.0), ("floor", 400.0), ("vehicle", 400.0),
+                     ("vehicle", 100.0), ("floor", 100.0), ("vehicle", 400.0), ("floor", 400.0)]  # fmt: skip
+    assert rt["100"]["p99_over_floor_runs"] == [2.0, 2.2, 2.4] and rt["400"]["p99_over_floor_runs"] == [2.1, 2.3, 2.5]
+    assert rt["100"]["p99_over_floor"] == 2.2 and rt["100"]["lateness_p99_us"] == 200.0
+    assert len(rt["400"]["runs"]) == 2 and rt["400"]["baseline"] == {"lateness_p99_us": 100.0}
+    assert all(math.isnan(x) for x in rt["100"]["p99_over_floor_ci95"])  # three pairs give no 95 % interval
+    floor = {"lateness_p50_us": 1.0, "lateness_p99_us": 100.0, "lateness_max_us": 1.0, "ticks": 1, "cpu_pct": 1.0}
+    one = {"missed": 0, "ticks": 1, "lateness_p50_us": 1.0, "lateness_max_us": 1.0, "cpu_sim_pct": 1.0}
+    lines = report._realtime_lines({"realtime": {"100": rt["100"] | one | {"baseline": floor}}})
+    assert "p99 over the floor 2.20 (median of 3 pairs: 2.00, 2.20, 2.40" in lines[-1]
+
+
+def test_realtime_runs_must_be_positive(capsys):
+    from sim_bridge.tools.bench.cli import main
+
+    assert main(["--realtime-runs", "0"]) == 2
+    assert "--realtime-runs must be >= 1" in capsys.readouterr().err

@@ -53,6 +53,42 @@ def test_skipped_ticks_are_counted_and_the_next_dt_covers_them():
     assert [t for t, _dt in steps] == [0.0, 0.01, 0.02, 0.05, 0.06, 0.07, 0.08, 0.09, 0.1]  # ends at end
 
 
+def test_the_loop_sleeps_to_each_deadline_and_serves_the_peers_once_a_tick_without_waiting():
+    """The wake-up is a sleep to the deadline, as the empty loop that measures the machine's floor sleeps; the peers
+    are looked at once a tick, after the step, with no timeout: neither they nor the sim wake the process."""
+    clock = FakeClock()
+    stats = LoopStats(0.01)
+    simclock = SimClock(0.01, realtime=True, stats=stats, on_restart=lambda: None)
+    events, t0 = [], clock.now
+    sleep = clock.sleep
+
+    def traced_sleep(s):
+        sleep(s)
+        events.append(("woke", round((clock.now - t0) * 1e3, 3)))
+
+    clock.sleep = traced_sleep
+
+    class FakeTick:
+        def read_latest(self, k):
+            return True
+
+        def realtime_step(self, k, dt, fresh):
+            events.append(("step", k))
+
+    def serve_peers(timeout_s):
+        events.append(("serve", timeout_s))
+        return False
+
+    end = clock.now + 0.035
+    run_realtime(FakeTick(), serve_peers, lambda now: None, lambda: True, clock, simclock, stats, 0, end)
+    steps = [e for e in events if e[0] == "step"]
+    assert len(steps) == 5  # 0 … 40 ms: the tick at 40 ms ends past the end
+    assert [e for e in events if e[0] == "serve"] == [("serve", 0.0)] * 5  # one a tick, never a wait
+    woke = [e[1] for e in events if e[0] == "woke"]
+    assert len(woke) == 4 and all(abs(w - 10.0 * (i + 1)) < 0.01 for i, w in enumerate(woke))  # at the deadlines
+    assert [e[0] for e in events[:4]] == ["step", "serve", "woke", "step"]  # served after the step, then slept
+
+
 class QueuedSock:
     """The sim socket as a queue of datagrams; counts recv() calls, and the failing ones."""
 

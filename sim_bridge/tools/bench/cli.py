@@ -25,6 +25,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--realtime-s", type=float, default=None, help="measured wall seconds per realtime rate (default 20)"
     )
     ap.add_argument(
+        "--realtime-runs",
+        type=int,
+        default=1,
+        metavar="N",
+        help="realtime runs per rate, each beside its own empty loop; the median p99 over the floor and its 95 %% "
+        "interval are reported (default 1)",
+    )
+    ap.add_argument(
         "--sensors",
         choices=("default", "baro", "all"),
         default="default",
@@ -77,6 +85,9 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.runs is not None and args.runs < 1:
         print("vtol-bench: --runs must be >= 1", file=sys.stderr)
+        return 2
+    if args.realtime_runs < 1:
+        print("vtol-bench: --realtime-runs must be >= 1", file=sys.stderr)
         return 2
     try:
         result = measure(args)

@@ -51,7 +51,7 @@ def measure(args: argparse.Namespace) -> dict:
             old.unlink()
         run_lockstep(lock_s, spin_us=spin, sensors=getattr(args, "sensors", "default"),
                      sim_args=tuple(getattr(args, "sim_arg", None) or ()), profile_dir=folder)  # fmt: skip
-    realtime = {f"{r:g}": run_realtime(r, rt_s) | {"baseline": run_baseline(r, rt_s)} for r in (100.0, 400.0)}
+    realtime = _realtime_runs(getattr(args, "realtime_runs", 1) or 1, rt_s)
     stalls = stall_probe(0.5 if quick else 3.0)
     core = core_step(500 if quick else 5000)
     return {
@@ -101,6 +101,36 @@ def _lockstep_runs(args: argparse.Namespace, modes: dict, runs: int, lock_s: flo
             r["ceil"].append(run_pingpong(pp_steps, cores, spin_us=spin_us))
             r["fast"].append(run_pingpong(pp_steps, cores, fast=True, spin_us=spin_us))
     return res, compared
+
+
+def _realtime_runs(runs: int, rt_s: float) -> dict:
+    """Each rate's realtime run and its empty loop, ``runs`` times, the rates in turn (ABBA: the empty loop first
+    on every other pass, so a drift in the machine's timer cancels out). A rate's entry is its first pair's figures
+    (the vehicle's, its floor as ``baseline``), the p99 over the floor of every pair, their median and its 95 %
+    interval: the lateness tail of a 20-s run on a VM moves by a third from one run to the next."""
+    pairs: dict[str, list[dict]] = {"100": [], "400": []}
+    for i in range(runs):
+        for rate in (100.0, 400.0):
+            if i % 2 == 0:
+                r = run_realtime(rate, rt_s)
+                r["baseline"] = run_baseline(rate, rt_s)
+            else:
+                b = run_baseline(rate, rt_s)
+                r = run_realtime(rate, rt_s) | {"baseline": b}
+            pairs[f"{rate:g}"].append(r)
+    out = {}
+    for rate, rs in pairs.items():
+        ratios = [
+            r["lateness_p99_us"] / r["baseline"]["lateness_p99_us"] for r in rs if r["baseline"]["lateness_p99_us"] > 0
+        ]
+        out[rate] = rs[0] | {
+            "p99_over_floor": statistics.median(ratios) if ratios else math.nan,
+            "p99_over_floor_runs": ratios,
+            "p99_over_floor_ci95": list(median_ci(ratios)),
+            "cpu_autopilot_pct_runs": [r["cpu_autopilot_pct"] for r in rs],
+            "runs": rs[1:],
+        }
+    return out
 
 
 def median_ci(values: list[float], level: float = 0.95) -> tuple[float, float]:
@@ -194,6 +224,17 @@ def _realtime_lines(r: dict) -> list[str]:
             f"   empty  {rt['rate_hz']:>6g} {b['lateness_p50_us']:>8.0f} {b['lateness_p99_us']:>8.0f} "
             f"{b['lateness_max_us']:>8.0f} {'':>7} {b['ticks']:>7} {b['cpu_pct']:>8.1f}   (a sleeping loop "
             "with no work: the machine's own floor)"
+        )
+        ratios = rt["p99_over_floor_runs"]
+        lines.append(
+            f"   p99 over the floor {rt['p99_over_floor']:.2f}"
+            + (
+                " (median of {} pairs: {}; 95 % interval {:.2f}–{:.2f})".format(
+                    len(ratios), ", ".join(f"{x:.2f}" for x in ratios), *rt["p99_over_floor_ci95"]
+                )
+                if len(ratios) > 1
+                else ""
+            )  # fmt: skip
         )
     return lines
 
