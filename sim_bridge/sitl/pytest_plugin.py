@@ -118,6 +118,17 @@ class SitlVehicle:
     def start_autopilot(self) -> None:
         self.proc.start(("autopilot",))
 
+    def restart(self) -> None:
+        """Stop both processes (the autopilot closes its tlog) and start them again on the same instance and state
+        folder (its parameters kept, a new tlog begun); a connected client is replaced by a new one."""
+        client = self.client
+        if client is not None:
+            client.close()
+        self.proc.stop()
+        self.proc.start()
+        if client is not None:
+            self.client = VehicleClient(client.url, timeout_s=client.timeout_s).connect()
+
     def close(self) -> None:
         if self.client is not None:
             self.client.close()

@@ -20,6 +20,35 @@ def c(shared_vehicle):
     return client
 
 
+def on_the_ground(c, mode="GUIDED"):
+    """Landed and disarmed in ``mode``: the state the ground tests start from, whether or not a test before this
+    one left the vehicle so (each test stands alone; in file order this does nothing but the mode)."""
+    if c.state.armed:
+        if c.in_the_air():
+            c.set_mode("GUIDED")
+            c.land()
+        c.wait_landed(vehicle_s=60.0)
+    c.set_mode(mode)
+    c.wait(lambda s: s.mode == mode and not s.armed, 3.0, f"disarmed in {mode}")
+
+
+def in_the_air(c, alt_m):
+    """Flying in GUIDED at ``alt_m``: a takeoff from the ground, or a change of altitude, if a test before this one
+    did not leave the vehicle so."""
+    if not (c.state.armed and c.state.landed == "IN_AIR"):
+        on_the_ground(c)
+        c.wait_ready()
+        c.arm()
+        c.wait(lambda s: s.armed, 2.0, "armed")
+        c.takeoff(alt_m)
+        c.wait(lambda s: s.landed == "IN_AIR", vehicle_s=30.0, what="takeoff complete (IN_AIR)")
+    c.set_mode("GUIDED")
+    c.wait(lambda s: s.mode == "GUIDED", 3.0, "mode GUIDED")
+    if abs(c.state.alt_m - alt_m) > 0.3:
+        c.change_altitude(alt_m)
+    c.wait_altitude(alt_m, 0.3, 1.0, vehicle_s=30.0)
+
+
 def acks_for(c, command, n_expected, wall_s=2.0):
     out = []
     while len(out) < n_expected:
@@ -159,6 +188,7 @@ def test_timesync_ping_ftp_and_mission_protocol_answered(c):
 
 
 def test_calibration_rezeroes_baro_when_disarmed(c):
+    on_the_ground(c)
     n = len(c.state.texts)
     assert c.command(M.MAV_CMD_PREFLIGHT_CALIBRATION, 0, 0, 1, 0, 0, 0, 0) == ACCEPTED
     c.wait(lambda s: "Baro zeroed" in s.texts[n:], vehicle_s=5.0, what="baro re-zero")
@@ -172,6 +202,7 @@ def test_arm_with_bad_param_denied_with_reason(c):
 
 
 def test_takeoff_nan_uses_tkoff_alt_and_set_mode_and_change_altitude(c):
+    on_the_ground(c)
     c.wait_ready()
     assert c.param_set("TKOFF_ALT", 4.0) == 4.0
     c.arm()
@@ -191,6 +222,7 @@ def test_takeoff_nan_uses_tkoff_alt_and_set_mode_and_change_altitude(c):
 
 
 def test_reposition_command_int_amsl_and_relative(c):
+    in_the_air(c, 6.0)
     n = c.counts.get("HOME_POSITION", 0)
     c.command(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_HOME_POSITION)
     home = c.expect("HOME_POSITION", n)
@@ -213,6 +245,7 @@ def test_reposition_command_int_amsl_and_relative(c):
 
 
 def test_set_position_target_local_and_global(c):
+    in_the_air(c, 7.0)
     mask_z_only = 0b0000_1101_1111_1011  # everything ignored but z
     c.conn.mav.set_position_target_local_ned_send(
         0, c.sysid, 1, M.MAV_FRAME_LOCAL_NED, mask_z_only, 0, 0, -5.0, 0, 0, 0, 0, 0, 0, 0, 0
@@ -231,6 +264,7 @@ def test_set_position_target_local_and_global(c):
 
 
 def test_alt_hold_mode_holds_and_guided_only_commands_refused(c):
+    in_the_air(c, 6.5)
     c.set_mode("ALT_HOLD")
     c.wait(lambda s: s.mode == "ALT_HOLD", 3.0, "mode ALT_HOLD")
     with pytest.raises(CommandError) as e:
@@ -248,6 +282,7 @@ def test_alt_hold_mode_holds_and_guided_only_commands_refused(c):
 
 
 def test_land_command_lands_and_disarms(c):
+    in_the_air(c, 6.5)
     c.set_mode("GUIDED")
     assert c.command(M.MAV_CMD_NAV_LAND) == ACCEPTED
     c.wait(lambda s: s.mode == "LAND", 3.0, "mode LAND")
@@ -256,6 +291,7 @@ def test_land_command_lands_and_disarms(c):
 
 
 def test_force_arm_and_disarm(c):
+    on_the_ground(c)
     c.arm(force=True)
     c.wait(lambda s: s.armed, 2.0, "armed")
     c.disarm(force=True)
@@ -265,6 +301,8 @@ def test_force_arm_and_disarm(c):
 def test_reboot_when_disarmed(c, shared_vehicle):
     from gcs_scripts.client import VehicleClient
 
+    on_the_ground(c)
+    assert c.param_set("TKOFF_ALT", 4.0) == 4.0  # persisted before the reboot, read back after it
     # Over UDP: its port stays bound across the reboot, so it hears the boot's texts (a TCP client reconnects after).
     udp = VehicleClient(shared_vehicle.urls["gcs"], timeout_s=20.0).connect()
     try:
@@ -278,6 +316,7 @@ def test_reboot_when_disarmed(c, shared_vehicle):
 
 
 def test_takeoff_command_int_with_amsl_frame(c):
+    on_the_ground(c)
     c.wait_ready()
     n = c.counts.get("HOME_POSITION", 0)
     c.command(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_HOME_POSITION)

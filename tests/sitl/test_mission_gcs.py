@@ -170,10 +170,8 @@ def test_analyze_reports_each_item(shared_vehicle, capsys, flown):
     runs = sorted(flown.done.items(), key=lambda nr: nr[1]["started_at_s"])
     shared_vehicle.client.catch_up(wall_s=10.0)  # idle while the tools flew: read what queued up on its link first
     acc = shared_vehicle.client.param_get("WP_ALT_ACC")
-    shared_vehicle.client.close()
-    shared_vehicle.client = None
-    shared_vehicle.proc.stop()  # the autopilot closes its tlog
     (tlog,) = shared_vehicle.tlogs()
+    shared_vehicle.restart()  # the autopilot closes that tlog; the vehicle is back for the tests after this one
     code, rep = gcs("analyze", str(tlog))
     assert code == 0, rep
     rows = rep["mission"]["reached"]

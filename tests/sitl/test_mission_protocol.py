@@ -220,7 +220,10 @@ def tlog_events(path):
 
 
 def test_the_stored_mission_flies_and_each_reached_item_is_logged_in_the_tick_the_next_one_starts(lossy):
-    v, c, _ = lossy  # after the restarts above: SHORT is the stored mission
+    v, c, _ = lossy
+    count, _id, items, _ = download(c)
+    if (count, items[1:]) != (len(SHORT), SHORT[1:]):  # not left stored by the test before this one (run alone)
+        assert upload(c, SHORT)[0] == M.MAV_MISSION_ACCEPTED
     c.wait_ready(vehicle_s=20.0)
     reached, flew = [], []
     c.listeners.append(lambda m: reached.append(m.seq) if m.get_type() == "MISSION_ITEM_REACHED" else None)
@@ -236,6 +239,9 @@ def test_the_stored_mission_flies_and_each_reached_item_is_logged_in_the_tick_th
     assert set(reached) <= {1, 2} and reached == sorted(reached)
     v.stop_autopilot(kill=False)  # the tlog closed and complete
     events = tlog_events(v.tlogs()[-1])
+    n = c.counts.get("HEARTBEAT", 0)
+    v.start_autopilot()  # back for the tests after this one
+    assert c.expect("HEARTBEAT", n, wall_s=20.0) is not None, v.proc.tail("autopilot", 15)
     at = {(kind, seq): t for t, kind, seq in reversed(events)}  # the first of each
     assert at[("MISSION_ITEM_REACHED", 1)] == at[("MISSION_CURRENT", 2)]  # the same tick
     assert [e[1:] for e in events if e[1] == "MISSION_ITEM_REACHED"] == [

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 import tomllib
 
 import pyarrow.parquet as pq
@@ -69,14 +70,16 @@ def test_one_and_two_workers_give_identical_results(swept):
     assert len(set(a.column("max_thrust_n").to_pylist())) == 200
 
 
-def test_resume_flies_exactly_the_deleted_runs(swept):
+def test_resume_flies_exactly_the_deleted_runs(swept, tmp_path):
     spec, root, one, _two = swept
-    path = root / "w1" / outputs.RESULTS
+    out = tmp_path / "w1"
+    shutil.copytree(root / "w1", out)  # the fixture's sweep stays as it was for the other tests
+    path = out / outputs.RESULTS
     full = pq.read_table(path)
     deleted = sorted(range(3, 200, 4))[:50]
     keep = [k for k in range(200) if k not in deleted]
     pq.write_table(full.take(keep), path)  # the schema's metadata (the spec's fingerprint) comes along
-    again = run_sweep(spec, root / "w1", workers=2, resume=True, progress=False)
+    again = run_sweep(spec, out, workers=2, resume=True, progress=False)
     assert sorted(again.flown) == deleted
     assert again.summary["flown_now"] == 50 and again.summary["runs"] == 200
     assert pq.read_table(path).equals(full)
