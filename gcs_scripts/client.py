@@ -61,6 +61,8 @@ class VehicleClient(CommandProtocol, ParamProtocol, MissionProtocol):
         self._hb_wall = 0.0
         self.listeners: list[Callable] = []
         self.params: dict[str, float] = {}
+        self.param_types: dict[str, int] = {}  # MAV_PARAM_TYPE of each parameter seen (ParamProtocol)
+        self.bytewise = False  # a PX4 vehicle: INT32 parameters encoded bytewise (ParamProtocol), from its HEARTBEAT
         self.latest: dict[str, object] = {}  # the last message of each type
         self.counts: dict[str, int] = {}  # how many of each type have arrived
         self.rx_msgs = 0  # messages read (any type, any sender)
@@ -119,6 +121,7 @@ class VehicleClient(CommandProtocol, ParamProtocol, MissionProtocol):
             msg = self.conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.2)
             if msg is not None and msg.get_srcComponent() == self.compid and msg.type != mavlink.MAV_TYPE_GCS:
                 self.sysid = msg.get_srcSystem()
+                self.bytewise = msg.autopilot == mavlink.MAV_AUTOPILOT_PX4
                 self.conn.target_system, self.conn.target_component = self.sysid, self.compid
                 self._update(msg)
                 self._hb_wall = 0.0
@@ -157,7 +160,7 @@ class VehicleClient(CommandProtocol, ParamProtocol, MissionProtocol):
         self.counts[t] = self.counts.get(t, 0) + 1
         self.state.apply(msg, t, self.compid)
         if t == "PARAM_VALUE":
-            self.params[msg.param_id] = msg.param_value
+            self.params[msg.param_id] = self.param_value(msg)
         for fn in self.listeners:
             fn(msg)
 

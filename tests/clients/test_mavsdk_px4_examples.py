@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import os
 import signal
-import struct
 import subprocess
 import sys
 import time
@@ -120,16 +119,6 @@ def _signal_group(proc: subprocess.Popen, sig: int) -> None:
         os.killpg(proc.pid, sig)  # the example's own session (start_new_session): only it and its children
     except (ProcessLookupError, PermissionError):
         pass
-
-
-def set_int32(c, name: str, value: int) -> None:
-    """PARAM_SET of a PX4 INT32 parameter, its bytes in the float field as PX4 and MAVSDK send them (the client's
-    ``param_set`` speaks REAL32, ArduPilot's way); the echo carries the value."""
-    raw = struct.unpack("<f", struct.pack("<i", value))[0]
-    n = c.counts.get("PARAM_VALUE", 0)
-    c.conn.mav.param_set_send(c.sysid, c.compid, name.encode(), raw, M.MAV_PARAM_TYPE_INT32)
-    echo = c.expect("PARAM_VALUE", n)
-    assert echo is not None and struct.unpack("<i", struct.pack("<f", echo.param_value))[0] == value, echo
 
 
 def land(vehicle: SitlVehicle) -> None:
@@ -265,11 +254,12 @@ def test_failure_injection_gps_off_in_flight(px4, tmp_path):
         truth.close()
     land(px4)
     # The GPS back (FAILURE_TYPE_OK; the example turned injection off again at its end), so a test after this one
-    # arms: PX4's pre-arm checks want a fix.
+    # arms: PX4's pre-arm checks want a fix. SYS_FAILURE_EN is an INT32: the client sends it bytewise, as PX4 wants.
     c = px4.client
-    set_int32(c, "SYS_FAILURE_EN", 1)
+    assert c.param_get("SYS_FAILURE_EN") == 0.0
+    assert c.param_set("SYS_FAILURE_EN", 1) == 1.0
     c.command(M.MAV_CMD_INJECT_FAILURE, M.FAILURE_UNIT_SENSOR_GPS, M.FAILURE_TYPE_OK, 0)
-    set_int32(c, "SYS_FAILURE_EN", 0)
+    assert c.param_set("SYS_FAILURE_EN", 0) == 0.0
     c.wait_ready(vehicle_s=30.0)
     assert 3 in truth.fixes and truth.fixes[-1] < 3, "the GPS was not seen failing"
     print(f"\nfailure_injection: peak {truth.peak_m():.2f} m; GPS fix {truth.fixes[0]} -> {truth.fixes[-1]}")
