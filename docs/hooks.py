@@ -66,6 +66,7 @@ FOREIGN_OPTIONS = {
     "--strict-markers",  # pytest
     "--dist",  # pytest-xdist
     "--no-loadscope-reorder",  # pytest-xdist
+    "--reverse-within-modules",  # pytest: the suite's own audit (tests/conftest.py)
     "--strict",  # mkdocs build
     "--markdown",  # python -m autopilot.core.params
 }
