@@ -25,7 +25,7 @@ Measures, on this machine, with the real processes started as ``vtol-sitl`` star
   lateness and CPU the machine itself gives (a VM's timer wake-ups can be milliseconds late and cost CPU).
   ``p99_over_floor`` is the autopilot's p99 over the empty loop's. ``--realtime-runs N`` repeats each pair N times
   (the empty loop first on every other pass) and reports the median ratio and its 95 % interval (six pairs or
-  more): a 20-s p99 on a VM moves by a third from one run to the next.
+  more): a 20-s p99 on a VM moves by half from one run to the next.
 * **stalls**: a loop that never sleeps reads the clock for a few seconds on each CPU; every gap over 1 ms is
   time the CPU was taken away (on a VM, by the hypervisor, whether or not the kernel counts it as steal).
   Lateness p99 cannot beat it.

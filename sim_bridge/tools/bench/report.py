@@ -107,7 +107,7 @@ def _realtime_runs(runs: int, rt_s: float) -> dict:
     """Each rate's realtime run and its empty loop, ``runs`` times, the rates in turn (ABBA: the empty loop first
     on every other pass, so a drift in the machine's timer cancels out). A rate's entry is its first pair's figures
     (the vehicle's, its floor as ``baseline``), the p99 over the floor of every pair, their median and its 95 %
-    interval: the lateness tail of a 20-s run on a VM moves by a third from one run to the next."""
+    interval: the lateness tail of a 20-s run on a VM moves by half from one run to the next."""
     pairs: dict[str, list[dict]] = {"100": [], "400": []}
     for i in range(runs):
         for rate in (100.0, 400.0):
