@@ -7,6 +7,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as M
 
 from gcs_scripts.client import CommandError
+from gcs_scripts.procedures import arm_in_guided
 
 pytestmark = pytest.mark.sitl
 
@@ -37,8 +38,7 @@ def in_the_air(c, alt_m):
     did not leave the vehicle so."""
     if not (c.state.armed and c.state.landed == "IN_AIR"):
         on_the_ground(c)
-        c.wait_ready()
-        c.arm()
+        arm_in_guided(c)
         c.wait(lambda s: s.armed, 2.0, "armed")
         c.takeoff(alt_m)
         c.wait(lambda s: s.landed == "IN_AIR", vehicle_s=30.0, what="takeoff complete (IN_AIR)")
