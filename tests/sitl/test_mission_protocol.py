@@ -162,12 +162,17 @@ def clear(c):
     return ack.type
 
 
-def restart_autopilot(v, c):
-    """SIGKILL the autopilot, start it again, wait for its heartbeat on the same link."""
-    v.stop_autopilot(kill=True)
+def start_autopilot(v, c):
+    """Start the stopped autopilot again and wait for its heartbeat on the same link."""
     n = c.counts.get("HEARTBEAT", 0)
     v.start_autopilot()
     assert c.expect("HEARTBEAT", n, wall_s=20.0) is not None, v.proc.tail("autopilot", 15)
+
+
+def restart_autopilot(v, c):
+    """SIGKILL the autopilot, start it again, wait for its heartbeat on the same link."""
+    v.stop_autopilot(kill=True)
+    start_autopilot(v, c)
     c.catch_up()
 
 
@@ -239,9 +244,7 @@ def test_the_stored_mission_flies_and_each_reached_item_is_logged_in_the_tick_th
     assert set(reached) <= {1, 2} and reached == sorted(reached)
     v.stop_autopilot(kill=False)  # the tlog closed and complete
     events = tlog_events(v.tlogs()[-1])
-    n = c.counts.get("HEARTBEAT", 0)
-    v.start_autopilot()  # back for the tests after this one
-    assert c.expect("HEARTBEAT", n, wall_s=20.0) is not None, v.proc.tail("autopilot", 15)
+    start_autopilot(v, c)  # back for the tests after this one
     at = {(kind, seq): t for t, kind, seq in reversed(events)}  # the first of each
     assert at[("MISSION_ITEM_REACHED", 1)] == at[("MISSION_CURRENT", 2)]  # the same tick
     assert [e[1:] for e in events if e[1] == "MISSION_ITEM_REACHED"] == [
