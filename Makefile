@@ -2,7 +2,8 @@
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
-STAMP := $(VENV)/.installed-$(shell cat pyproject.toml Makefile | cksum | cut -d" " -f1)
+# The install again when the build changes, or a source that setup.py compiles (autopilot.native.COMPILED).
+STAMP := $(VENV)/.installed-$(shell cat pyproject.toml Makefile setup.py autopilot/core/imu_*.py | cksum | cut -d" " -f1)
 
 .PHONY: demo test lint docs paper bench clean
 

@@ -1,1 +1,11 @@
-"""The pure flight core: no clocks, no I/O, no globals. Time arrives as ``dt_s`` or timestamps."""
+"""The pure flight core: no clocks, no I/O, no globals. Time arrives as ``dt_s`` or timestamps.
+
+Some of its modules may run compiled (:mod:`autopilot.native`): their sources are loaded instead when they changed
+since.
+"""
+
+from pathlib import Path
+
+from autopilot.native import use_sources_if_stale
+
+use_sources_if_stale(__name__, Path(__file__).parent)

@@ -1,0 +1,85 @@
+"""Which of the flight core's compiled modules a process runs: the compiled ones, or their sources when told to.
+
+``setup.py`` compiles the modules of :data:`COMPILED` with mypyc (the compiler mypy ships: the same annotated Python,
+as C) when the machine has a C compiler, and records each source's SHA-256 beside them in :data:`STAMP`. Python
+imports a compiled module (``imu_filter.cpython-311-x86_64-linux-gnu.so``) before its source, so a source edited
+after the build would be shadowed by the old code; :func:`use_sources_if_stale`, run by ``autopilot.core`` before
+anything imports them, loads every one of them from its source instead when any source differs from its recorded
+hash, or when ``VTOL_PURE_PYTHON`` is set (non-empty). All or none: compiled code checks the types of the compiled
+classes it is handed. ``make`` rebuilds them when a source changes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.machinery
+import importlib.util
+import json
+import os
+import sys
+from pathlib import Path
+
+COMPILED = ("imu_filter", "imu_health", "imu_estimation")  # autopilot/core, in the order they import each other
+STAMP = "compiled.json"  # in autopilot/core: {module: sha256 of its source when compiled}
+PURE_ENV = "VTOL_PURE_PYTHON"
+
+
+def source_hash_of(source: bytes) -> str:
+    return hashlib.sha256(source).hexdigest()
+
+
+def source_hash(path: Path) -> str:
+    return source_hash_of(path.read_bytes())
+
+
+def compiled_files(folder: Path, name: str) -> list[Path]:
+    """The extension modules built from ``folder/name.py`` (one per ABI suffix)."""
+    return [folder / f"{name}{suffix}" for suffix in importlib.machinery.EXTENSION_SUFFIXES
+            if (folder / f"{name}{suffix}").exists()]  # fmt: skip
+
+
+def stale(folder: Path, names: tuple[str, ...] = COMPILED) -> list[str]:
+    """The modules of ``names`` compiled in ``folder`` whose source differs from the hash recorded when they were
+    compiled (a missing or unreadable record: all compiled ones)."""
+    built = [n for n in names if compiled_files(folder, n)]
+    if not built:
+        return []
+    try:
+        recorded = json.loads((folder / STAMP).read_text())
+    except (OSError, ValueError):
+        return built
+    return [n for n in built if recorded.get(n) != source_hash(folder / f"{n}.py")]
+
+
+def use_sources_if_stale(package: str, folder: Path, names: tuple[str, ...] = COMPILED) -> list[str]:
+    """Load ``names`` from their sources (into ``sys.modules``, before anything imports them) when one is stale or
+    ``VTOL_PURE_PYTHON`` is set; say so once on stderr when stale. Returns the modules that run compiled."""
+    built = [n for n in names if compiled_files(folder, n)]
+    if not built:
+        return []
+    old = stale(folder, names)
+    if not old and not os.environ.get(PURE_ENV):
+        return built
+    if old:
+        print(f"vtol-sitl: {', '.join(n + '.py' for n in old)} changed since compiled; running the flight core's "
+              f"compiled modules as Python (make rebuilds them)", file=sys.stderr)  # fmt: skip
+    for n in names:
+        name = f"{package}.{n}"
+        spec = importlib.util.spec_from_file_location(name, folder / f"{n}.py")
+        assert spec is not None and spec.loader is not None
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+    return []
+
+
+def running_compiled() -> list[str]:
+    """The modules of :data:`COMPILED` this process runs compiled (imports them)."""
+    import importlib
+
+    out = []
+    for n in COMPILED:
+        module = importlib.import_module(f"autopilot.core.{n}")
+        if Path(module.__file__ or "").suffix != ".py":
+            out.append(n)
+    return out
