@@ -22,6 +22,7 @@ import hashlib, json, numpy as np
 from sim_bridge.batch import closed_loop, imu_flight
 from sim_bridge.plant.imu import ImuConfig
 from autopilot import native
+from autopilot.core import COMPILED_MODULES
 loops = []
 init = closed_loop.ClosedLoop.__init__
 def keep(self, *a, **k):
@@ -37,7 +38,7 @@ for seed, case in enumerate(cases, 1):
         if isinstance(values, list):
             h.update(name.encode() + np.asarray(values, dtype=float).tobytes())
     h.update(repr(sorted(figures.items())).encode())
-print(json.dumps({"compiled": native.running_compiled(), "digest": h.hexdigest()}))
+print(json.dumps({"compiled": native.running_compiled(), "said": list(COMPILED_MODULES), "digest": h.hexdigest()}))
 """
 
 
@@ -56,4 +57,5 @@ def test_the_compiled_core_flies_bit_for_bit_as_its_sources():
     if not compiled["compiled"]:
         pytest.skip("the install compiled nothing (no C compiler, or VTOL_PURE_PYTHON at install): nothing to compare")
     assert compiled["compiled"] == list(native.COMPILED)
+    assert compiled["said"] == compiled["compiled"] and sources["said"] == []  # what vtol-bench reports
     assert compiled["digest"] == sources["digest"]

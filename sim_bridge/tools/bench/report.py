@@ -8,6 +8,7 @@ import os
 import statistics
 from pathlib import Path
 
+from autopilot.core import COMPILED_MODULES
 from sim_bridge.sitl.launcher import spin_us_for
 
 from .budget import budget_lines, median_budget, profile_lines
@@ -74,6 +75,7 @@ def measure(args: argparse.Namespace) -> dict:
         "core_step_us": core["median_us"],
         "core_step_p99_us": core["p99_us"],
         "cpus": len(os.sched_getaffinity(0)),
+        "compiled": list(COMPILED_MODULES),  # the flight core's modules that run compiled (autopilot.native)
         "loadavg_start": list(load0),
         "loadavg_end": list(os.getloadavg()),
         "quick": quick,
@@ -260,4 +262,6 @@ def table(r: dict) -> str:
         f"{r['loadavg_start'][0]:.2f} -> {r['loadavg_end'][0]:.2f})"
     )
     core = f"core step (in-process)  {r['core_step_us']:8.1f} us median, {r['core_step_p99_us']:.1f} us p99"
+    compiled = ", ".join(r.get("compiled") or []) or "none (the flight core runs as Python)"
+    core += f"\ncompiled modules        {compiled}"
     return "\n".join([head, "", *_lockstep_lines(r), "", *_realtime_lines(r), *_stall_lines(r), "", core])
