@@ -20,12 +20,11 @@ from .realtime import run_baseline, run_realtime
 
 
 def measure(args: argparse.Namespace) -> dict:
-    quick = args.quick
+    quick, load0 = args.quick, os.getloadavg()
     runs = args.runs if args.runs is not None else (1 if quick else 3)
     lock_s = args.lockstep_s if args.lockstep_s is not None else (6.0 if quick else 60.0)
     rt_s = args.realtime_s if args.realtime_s is not None else (1.0 if quick else 20.0)
     pp_steps = 1000 if quick else 20000
-    load0 = os.getloadavg()
     spin = spin_us_for(0.0, 1) if len(os.sched_getaffinity(0)) > 1 else 0  # as vtol-sitl --speed 0 runs one instance
     modes = {"default": spin, "one_core": 0} if spin else {"default": 0}
     res, compared = _lockstep_runs(args, modes, runs, lock_s, pp_steps)
