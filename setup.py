@@ -44,4 +44,5 @@ def compiled_extensions() -> list:
     return extensions
 
 
-setup(ext_modules=compiled_extensions())
+# The record of the compiled sources goes with them (a wheel's autopilot/core, as the source tree's).
+setup(ext_modules=compiled_extensions(), package_data={"autopilot.core": [_native().STAMP]})
