@@ -54,3 +54,4 @@ test: lint
 
 clean:
 	rm -rf $(VENV) build
+	rm -f autopilot/core/*.so autopilot/core/compiled.json vtol_core__mypyc.*.so  # setup.py's compiled modules
