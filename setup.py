@@ -25,8 +25,7 @@ def _native():
     return module
 
 
-def compiled_extensions() -> list:
-    native = _native()
+def compiled_extensions(native) -> list:
     if os.environ.get(native.PURE_ENV):
         return []
     try:
@@ -45,4 +44,5 @@ def compiled_extensions() -> list:
 
 
 # The record of the compiled sources goes with them (a wheel's autopilot/core, as the source tree's).
-setup(ext_modules=compiled_extensions(), package_data={"autopilot.core": [_native().STAMP]})
+NATIVE = _native()
+setup(ext_modules=compiled_extensions(NATIVE), package_data={"autopilot.core": [NATIVE.STAMP]})

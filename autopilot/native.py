@@ -41,7 +41,14 @@ def compiled_files(folder: Path, name: str) -> list[Path]:
 def stale(folder: Path, names: tuple[str, ...] = COMPILED) -> list[str]:
     """The modules of ``names`` compiled in ``folder`` whose source differs from the hash recorded when they were
     compiled (a missing or unreadable record: all compiled ones)."""
-    built = [n for n in names if compiled_files(folder, n)]
+    return _stale(folder, _built(folder, names))
+
+
+def _built(folder: Path, names: tuple[str, ...]) -> list[str]:
+    return [n for n in names if compiled_files(folder, n)]
+
+
+def _stale(folder: Path, built: list[str]) -> list[str]:
     if not built:
         return []
     try:
@@ -54,12 +61,10 @@ def stale(folder: Path, names: tuple[str, ...] = COMPILED) -> list[str]:
 def use_sources_if_stale(package: str, folder: Path, names: tuple[str, ...] = COMPILED) -> list[str]:
     """Load ``names`` from their sources (into ``sys.modules``, before anything imports them) when one is stale or
     ``VTOL_PURE_PYTHON`` is set; say so once on stderr when stale. Returns the modules that run compiled."""
-    built = [n for n in names if compiled_files(folder, n)]
-    if not built:
-        return []
-    old = stale(folder, names)
-    if not old and not os.environ.get(PURE_ENV):
-        return built
+    built = _built(folder, names)
+    old = _stale(folder, built)
+    if not built or (not old and not os.environ.get(PURE_ENV)):
+        return built  # nothing compiled, or a fresh build not refused
     if old:
         print(f"vtol-sitl: {', '.join(n + '.py' for n in old)} changed since compiled; running the flight core's "
               f"compiled modules as Python (make rebuilds them)", file=sys.stderr)  # fmt: skip
@@ -71,15 +76,3 @@ def use_sources_if_stale(package: str, folder: Path, names: tuple[str, ...] = CO
         sys.modules[name] = module
         spec.loader.exec_module(module)
     return []
-
-
-def running_compiled() -> list[str]:
-    """The modules of :data:`COMPILED` this process runs compiled (imports them)."""
-    import importlib
-
-    out = []
-    for n in COMPILED:
-        module = importlib.import_module(f"autopilot.core.{n}")
-        if Path(module.__file__ or "").suffix != ".py":
-            out.append(n)
-    return out

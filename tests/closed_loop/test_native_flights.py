@@ -18,7 +18,7 @@ ROOT = Path(__file__).resolve().parents[2]
 # Seeded IMU flights in process, hashed tick by tick: a hover with gusts on a heavier vehicle, a noisy IMU with bias,
 # drift and vibration, and each accelerometer failure in flight (the filter's resets, the rebuild on the model).
 FLIGHTS = """
-import hashlib, json, numpy as np
+import hashlib, importlib, json, numpy as np
 from sim_bridge.batch import closed_loop, imu_flight
 from sim_bridge.plant.imu import ImuConfig
 from autopilot import native
@@ -38,7 +38,8 @@ for seed, case in enumerate(cases, 1):
         if isinstance(values, list):
             h.update(name.encode() + np.asarray(values, dtype=float).tobytes())
     h.update(repr(sorted(figures.items())).encode())
-print(json.dumps({"compiled": native.running_compiled(), "said": list(COMPILED_MODULES), "digest": h.hexdigest()}))
+compiled = [n for n in native.COMPILED if not importlib.import_module(f"autopilot.core.{n}").__file__.endswith(".py")]
+print(json.dumps({"compiled": compiled, "said": list(COMPILED_MODULES), "digest": h.hexdigest()}))
 """
 
 

@@ -261,6 +261,6 @@ def table(r: dict) -> str:
         f"{r['loadavg_start'][0]:.2f} -> {r['loadavg_end'][0]:.2f})"
     )
     core = f"core step (in-process)  {r['core_step_us']:8.1f} us median, {r['core_step_p99_us']:.1f} us p99"
-    compiled = ", ".join(r.get("compiled") or []) or "none (the flight core runs as Python)"
-    core += f"\ncompiled modules        {compiled}"
-    return "\n".join([head, "", *_lockstep_lines(r), "", *_realtime_lines(r), *_stall_lines(r), "", core])
+    names = ", ".join(r.get("compiled") or []) or "none (the flight core runs as Python)"
+    compiled = f"compiled modules        {names}"
+    return "\n".join([head, "", *_lockstep_lines(r), "", *_realtime_lines(r), *_stall_lines(r), "", core, compiled])
