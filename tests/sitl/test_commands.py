@@ -7,7 +7,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as M
 
 from gcs_scripts.client import CommandError
-from gcs_scripts.procedures import arm_in_guided
+from gcs_scripts.procedures import arm_in_guided, land_and_wait
 
 pytestmark = pytest.mark.sitl
 
@@ -25,10 +25,8 @@ def on_the_ground(c, mode="GUIDED"):
     """Landed and disarmed in ``mode``: the state the ground tests start from, whether or not a test before this
     one left the vehicle so (each test stands alone; in file order this does nothing but the mode)."""
     if c.state.armed:
-        if c.in_the_air():
-            c.set_mode("GUIDED")
-            c.land()
-        c.wait_landed(vehicle_s=60.0)
+        c.set_mode("GUIDED")
+        land_and_wait(c)
     c.set_mode(mode)
     c.wait(lambda s: s.mode == mode and not s.armed, 3.0, f"disarmed in {mode}")
 
