@@ -2,8 +2,9 @@
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
-# The install again when the build changes, or a source that setup.py compiles (autopilot.native.COMPILED).
-STAMP := $(VENV)/.installed-$(shell cat pyproject.toml Makefile setup.py autopilot/core/imu_*.py | cksum | cut -d" " -f1)
+# The install again when the build changes, or a flight core source (setup.py compiles all but a few of them:
+# autopilot.native.COMPILED).
+STAMP := $(VENV)/.installed-$(shell cat pyproject.toml Makefile setup.py autopilot/native.py autopilot/core/*.py | cksum | cut -d" " -f1)
 
 .PHONY: demo test lint docs paper bench clean
 

@@ -305,8 +305,9 @@ class ParamSet:
     def as_dict(self) -> dict[str, float]:
         return dict(self.items())
 
-    def check(self, name: str, value: float) -> tuple[bool, str, float]:
-        """(ok, reason, value as stored) for a proposed value, without applying it."""
+    def check(self, name: str, value: float | str) -> tuple[bool, str, float]:
+        """(ok, reason, value as stored) for a proposed value (a number, or the text of one, as ``--param``
+        gives it), without applying it."""
         spec = SPECS.get(name)
         if spec is None:
             return False, f"unknown parameter {name!r}", math.nan
@@ -330,7 +331,7 @@ class ParamSet:
             )
         return True, "", as_real32(value)
 
-    def set(self, name: str, value: float) -> tuple[bool, str]:
+    def set(self, name: str, value: float | str) -> tuple[bool, str]:
         ok, reason, stored = self.check(name, value)
         if ok and stored != self._values[name]:
             self._values[name] = stored

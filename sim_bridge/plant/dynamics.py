@@ -16,6 +16,7 @@ from typing import NamedTuple
 from autopilot.core.hotpath import clamp, new_record
 from autopilot.core.model import VehicleModel
 
+_MODEL = VehicleModel()  # its defaults as values: a compiled class has no class-level defaults to read
 DisturbanceFn = Callable[[float], float]  # time_s -> external vertical force, newtons (positive up)
 
 
@@ -24,11 +25,11 @@ class PlantParams:
     """Physical constants of the simulated vehicle; may differ from the autopilot's model at run time, but their
     defaults are one fact (paper Table 1): :class:`~autopilot.core.model.VehicleModel`'s."""
 
-    mass_kg: float = VehicleModel.mass_kg
-    gravity_mps2: float = VehicleModel.gravity_mps2
-    thrust_coeff_n: float = VehicleModel.thrust_coeff_n
-    drag_nspm: float = VehicleModel.drag_nspm
-    thrust_max_g: float = VehicleModel.thrust_max_g
+    mass_kg: float = _MODEL.mass_kg
+    gravity_mps2: float = _MODEL.gravity_mps2
+    thrust_coeff_n: float = _MODEL.thrust_coeff_n
+    drag_nspm: float = _MODEL.drag_nspm
+    thrust_max_g: float = _MODEL.thrust_max_g
 
     def __post_init__(self) -> None:
         for name in ("mass_kg", "gravity_mps2", "thrust_coeff_n", "thrust_max_g"):

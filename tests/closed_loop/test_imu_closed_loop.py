@@ -11,6 +11,7 @@ from sim_bridge.plant.baro import BaroConfig
 from sim_bridge.plant.gps import GpsConfig
 from sim_bridge.plant.imu import ImuConfig
 from sim_bridge.plant.rangefinder import RangefinderConfig
+from tests.core_spy import CoreSpy
 
 pytestmark = pytest.mark.closed_loop
 
@@ -26,6 +27,7 @@ def recording(loop):
         seen.append((inp, loop.plant.accel_mps2))
         return step(inp, dt_s)
 
+    loop.core = CoreSpy(loop.core)
     loop.core.step = spy
     return seen
 

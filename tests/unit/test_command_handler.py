@@ -326,7 +326,7 @@ def test_unknown_command_unsupported_without_reason():
 
 
 def test_a_handler_that_raises_fails_with_the_exception_name(monkeypatch):
-    rig = Rig().flying()
+    rig = Rig(spied=True).flying()
 
     def broken():
         raise RuntimeError("boom")
@@ -337,7 +337,7 @@ def test_a_handler_that_raises_fails_with_the_exception_name(monkeypatch):
 
 
 def test_a_core_result_marked_failed_is_failed_with_its_reason(monkeypatch):
-    rig = Rig().ready()
+    rig = Rig(spied=True).ready()
     monkeypatch.setattr(rig.core, "rezero_baro", lambda: CommandResult(False, "Calibration: busy", failed=True))
     assert rig.command(CALIBRATION, 0, 0, 1, 0, 0, 0, 0) == (FAILED, "Calibration: busy")
 

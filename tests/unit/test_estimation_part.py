@@ -28,6 +28,7 @@ from sim_bridge.plant.gps import GpsConfig
 from sim_bridge.plant.rangefinder import RangefinderConfig
 from sim_bridge.plant.wind import WindConfig
 from tests.closed_loop.golden import canon
+from tests.core_spy import CoreSpy
 
 pytestmark = pytest.mark.unit
 
@@ -50,7 +51,7 @@ def flight(record=None) -> list:
         if abs(t - 30.0) < 1e-9:
             core.land()
         if record is not None:
-            record(core)
+            record(cl)
         outs.append(cl.tick())
     return outs
 
@@ -59,16 +60,18 @@ def test_the_part_alone_reproduces_the_old_cores_estimates_tick_by_tick():
     seen: list[tuple] = []  # per tick, before the step: u applied, landed, baro failsafe on
     inputs: list[tuple] = []
 
-    def record(core):
+    def record(cl):
+        core = cl.core
         seen.append((core.u, core.state == FlightState.ON_GROUND, bool(core.failsafes & Failsafe.BARO)))
-        if not hasattr(core, "_recording"):
+        if not isinstance(core, CoreSpy):
             step = core.step
 
             def recording_step(inp, dt_s):
                 inputs.append((inp, dt_s))
                 return step(inp, dt_s)
 
-            core.step, core._recording = recording_step, True
+            cl.core = CoreSpy(core)
+            cl.core.step = recording_step
 
     outs = flight(record)
     # The flight did what it is for: the barometer went stale in the air, GPS and rangefinder fused, it landed.

@@ -3,9 +3,11 @@ tests/closed_loop/test_native_flights.py)."""
 
 from __future__ import annotations
 
+import importlib
 import importlib.machinery
 import json
 import sys
+import types
 from pathlib import Path
 
 import pytest
@@ -36,27 +38,37 @@ def test_a_source_changed_since_its_build_is_stale(tmp_path):
     assert native.stale(tmp_path, ("m",)) == []  # nothing compiled: nothing stale
 
 
+def _probe(tmp_path: Path, monkeypatch) -> str:
+    """A package ``vtol_native_probe`` whose modules are in ``tmp_path``; the import system as it was after the test."""
+    package = "vtol_native_probe"
+    parent = types.ModuleType(package)
+    parent.__path__ = [str(tmp_path)]
+    monkeypatch.setitem(sys.modules, package, parent)
+    monkeypatch.delitem(sys.modules, f"{package}.m", raising=False)
+    monkeypatch.setattr(sys, "meta_path", list(sys.meta_path))
+    return package
+
+
 @pytest.mark.unit
 def test_a_stale_build_runs_from_its_source(tmp_path, capsys, monkeypatch):
-    package = "vtol_native_probe"
-    monkeypatch.delitem(sys.modules, f"{package}.m", raising=False)
+    package = _probe(tmp_path, monkeypatch)
     _built(tmp_path, "X = 2\n", native.source_hash_of(b"X = 1\n"))
     assert native.use_sources_if_stale(package, tmp_path, ("m",)) == []
-    assert sys.modules[f"{package}.m"].X == 2
-    assert sys.modules[f"{package}.m"].__file__ == str(tmp_path / "m.py")
+    m = importlib.import_module(f"{package}.m")
+    assert m.X == 2 and m.__file__ == str(tmp_path / "m.py")
     assert "m.py changed since compiled" in capsys.readouterr().err
-    monkeypatch.delitem(sys.modules, f"{package}.m")
+    sys.modules.pop(f"{package}.m")
 
 
 @pytest.mark.unit
 def test_a_fresh_build_is_left_to_the_import_system_unless_told(tmp_path, monkeypatch):
-    package = "vtol_native_probe"
-    monkeypatch.delitem(sys.modules, f"{package}.m", raising=False)
+    package = _probe(tmp_path, monkeypatch)
     _built(tmp_path, "X = 1\n", native.source_hash_of(b"X = 1\n"))
     monkeypatch.delenv(native.PURE_ENV, raising=False)
     assert native.use_sources_if_stale(package, tmp_path, ("m",)) == ["m"]
-    assert f"{package}.m" not in sys.modules
+    with pytest.raises(ImportError):  # the import system takes the (planted, unloadable) extension before the source
+        importlib.import_module(f"{package}.m")
     monkeypatch.setenv(native.PURE_ENV, "1")
     assert native.use_sources_if_stale(package, tmp_path, ("m",)) == []
-    assert sys.modules[f"{package}.m"].X == 1
-    monkeypatch.delitem(sys.modules, f"{package}.m")
+    assert importlib.import_module(f"{package}.m").X == 1
+    sys.modules.pop(f"{package}.m")

@@ -20,7 +20,7 @@ class Recording(Rig):
     """A rig whose core records the sticks handed to it (and still flies them)."""
 
     def __init__(self, params=None) -> None:
-        super().__init__(params)
+        super().__init__(params, spied=True)
         self.sticks: list[float | None] = []
         fly = self.core.pilot_input
 
