@@ -1,4 +1,4 @@
-"""The build's one step beyond pyproject.toml: the flight core's IMU modules compiled with mypyc (docs/performance.md).
+"""The build's one step beyond pyproject.toml: the flight core compiled with mypyc (docs/performance.md).
 
 mypyc is the compiler that ships with mypy (it compiles mypy itself): it turns the annotated modules of
 ``autopilot.native.COMPILED`` into C extensions, the same code and the same IEEE-754 double arithmetic, without the
