@@ -82,8 +82,9 @@ class SourceFinder(importlib.abc.MetaPathFinder):
 
 
 def use_sources_if_stale(package: str, folder: Path, names: tuple[str, ...] = COMPILED) -> list[str]:
-    """Load ``names`` from their sources (into ``sys.modules``, before anything imports them) when one is stale or
-    ``VTOL_PURE_PYTHON`` is set; say so once on stderr when stale. Returns the modules that run compiled."""
+    """From now on, import ``names`` from their sources (a :class:`SourceFinder` first on ``sys.meta_path``, before
+    anything imports them) when one is stale or ``VTOL_PURE_PYTHON`` is set; say so once on stderr when stale.
+    Returns the modules that run compiled."""
     built = _built(folder, names)
     old = _stale(folder, built)
     if not built or (not old and not os.environ.get(PURE_ENV)):
