@@ -87,3 +87,6 @@ class VehicleModel:
     def accel_mps2(self, climb_mps: float, u: float) -> float:
         """z̈ from eq. 7 in free flight (no ground contact)."""
         return (self.thrust_n(u) - self.weight_n - self.drag_nspm * climb_mps) / self.mass_kg
+
+
+TABLE_1 = VehicleModel()  # the paper's vehicle (Table 1), the defaults as values (a compiled class has none to read)

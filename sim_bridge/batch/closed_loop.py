@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -31,6 +32,19 @@ from sim_bridge.plant.streams import BARO_DRIFT_STREAM, GPS_STREAM, RNG_STREAM, 
 from sim_bridge.plant.wind import DrydenWind, WindConfig, disturbance_with_wind
 
 GPS_EVERY_S, BATTERY_EVERY_S = 0.2, 0.1
+
+
+class CoreView:
+    """A flight core seen through a stand-in, for code that replaces one of its methods (a test's spy, the bench's
+    timer): a compiled core's methods cannot be replaced on it, since a compiled class has no instance ``__dict__``.
+    Set ``view.step = ...`` and hand the view (``loop.core = view``) to the code under test; everything not replaced
+    is the core's own."""
+
+    def __init__(self, core: FlightCore) -> None:
+        self.core = core
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.core, name)
 
 
 @dataclass

@@ -18,9 +18,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from autopilot.core.model import VehicleModel
+from autopilot.core.model import TABLE_1
 
-_MODEL = VehicleModel()  # its defaults as values: a compiled class has no class-level defaults to read
 GROUND_EPS_M = 1e-3  # the plant holds z = 0 on the ground exactly (analyze's rule)
 
 # name -> (unit, lowest possible value, highest possible value): what a criterion may ask of it
@@ -64,7 +63,7 @@ class FlightRecord:
     step_end_k: int = 0
     n: int = 0
     landed_disarmed: bool | None = None
-    ku_model: float = _MODEL.thrust_coeff_n
+    ku_model: float = TABLE_1.thrust_coeff_n
     thrust_limit_n: float = math.inf
     alt: np.ndarray = field(default_factory=lambda: np.zeros(0))
     climb: np.ndarray = field(default_factory=lambda: np.zeros(0))

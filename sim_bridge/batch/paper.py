@@ -24,7 +24,7 @@ import numpy as np
 
 from autopilot.core.design import linearise, lqe
 from autopilot.core.estimator import AltitudeKF, KfConfig
-from autopilot.core.model import VehicleModel
+from autopilot.core.model import TABLE_1, VehicleModel
 from autopilot.core.params import ParamSet
 from sim_bridge.plant.baro import BaroConfig
 from sim_bridge.plant.dynamics import VerticalPlant
@@ -36,7 +36,6 @@ from .metrics import step_metrics
 
 R_VALUES = (0.01, 10000.0, 1e-6)
 RATE_HZ = 100.0
-TABLE_1 = VehicleModel()  # the paper's vehicle (Table 1): the thrust figure's m·g and T_max lines
 
 
 def design_figures() -> dict:

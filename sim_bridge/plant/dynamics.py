@@ -14,9 +14,8 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 from autopilot.core.hotpath import clamp, new_record
-from autopilot.core.model import VehicleModel
+from autopilot.core.model import TABLE_1
 
-_MODEL = VehicleModel()  # its defaults as values: a compiled class has no class-level defaults to read
 DisturbanceFn = Callable[[float], float]  # time_s -> external vertical force, newtons (positive up)
 
 
@@ -25,11 +24,11 @@ class PlantParams:
     """Physical constants of the simulated vehicle; may differ from the autopilot's model at run time, but their
     defaults are one fact (paper Table 1): :class:`~autopilot.core.model.VehicleModel`'s."""
 
-    mass_kg: float = _MODEL.mass_kg
-    gravity_mps2: float = _MODEL.gravity_mps2
-    thrust_coeff_n: float = _MODEL.thrust_coeff_n
-    drag_nspm: float = _MODEL.drag_nspm
-    thrust_max_g: float = _MODEL.thrust_max_g
+    mass_kg: float = TABLE_1.mass_kg
+    gravity_mps2: float = TABLE_1.gravity_mps2
+    thrust_coeff_n: float = TABLE_1.thrust_coeff_n
+    drag_nspm: float = TABLE_1.drag_nspm
+    thrust_max_g: float = TABLE_1.thrust_max_g
 
     def __post_init__(self) -> None:
         for name in ("mass_kg", "gravity_mps2", "thrust_coeff_n", "thrust_max_g"):

@@ -6,12 +6,11 @@ import math
 import pytest
 
 from autopilot.core.records import ImuSample
-from sim_bridge.batch.closed_loop import ClosedLoop
+from sim_bridge.batch.closed_loop import ClosedLoop, CoreView
 from sim_bridge.plant.baro import BaroConfig
 from sim_bridge.plant.gps import GpsConfig
 from sim_bridge.plant.imu import ImuConfig
 from sim_bridge.plant.rangefinder import RangefinderConfig
-from tests.core_spy import CoreSpy
 
 pytestmark = pytest.mark.closed_loop
 
@@ -27,7 +26,7 @@ def recording(loop):
         seen.append((inp, loop.plant.accel_mps2))
         return step(inp, dt_s)
 
-    loop.core = CoreSpy(loop.core)
+    loop.core = CoreView(loop.core)
     loop.core.step = spy
     return seen
 

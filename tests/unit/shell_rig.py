@@ -18,9 +18,8 @@ from autopilot.shell.scheduler import LoopStats
 from autopilot.shell.services import Context, Hooks, Storage, build_services
 from autopilot.shell.telemetry import Builder, Snapshot
 from autopilot.wire.dialect import MAV, codec
-from sim_bridge.batch.closed_loop import ClosedLoop
+from sim_bridge.batch.closed_loop import ClosedLoop, CoreView
 from sim_bridge.plant.baro import BaroConfig
-from tests.core_spy import CoreSpy
 
 SYSID, COMPID = 1, MAV.MAV_COMP_ID_AUTOPILOT1
 GCS_SYS, GCS_COMP = 255, 190
@@ -93,7 +92,7 @@ def texts(msgs: list) -> list[str]:
 class Rig:
     """The services around one flight core as :func:`~autopilot.shell.services.build_services` wires them for the
     vehicle, two links ``a`` and ``b``, a fake wall clock ``wall_s``; the process's hooks are recorded. ``spied``:
-    the services (and ``core``) get a :class:`~tests.core_spy.CoreSpy` of the loop's core."""
+    the services (and ``core``) get a :class:`~sim_bridge.batch.closed_loop.CoreView` of the loop's core."""
 
     def __init__(self, params: ParamSet | None = None, seed: int = 3, storage: Storage | None = None,
                  identity: Identity = DEFAULT_IDENTITY, spied: bool = False) -> None:  # fmt: skip
@@ -101,8 +100,8 @@ class Rig:
         self.loop = ClosedLoop(self.params, baro=BaroConfig(field_amsl_m=FIELD_AMSL_M), seed=seed, rate_hz=RATE_HZ)
         if identity is not DEFAULT_IDENTITY:  # the core with the identity's mode table, as vehicle.py builds it
             self.loop.core = FlightCore(self.params, identity.modes)
-        # spied: the services are handed a CoreSpy, on which a test may replace the core's methods
-        self.core = core = CoreSpy(self.loop.core) if spied else self.loop.core
+        # spied: the services are handed a CoreView, on which a test may replace the core's methods
+        self.core = core = CoreView(self.loop.core) if spied else self.loop.core
         self.wall_s = 0.0
         self.mav = codec(SYSID, COMPID)
         self.a, self.b = FakeLink("a"), FakeLink("b")

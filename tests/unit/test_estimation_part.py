@@ -21,14 +21,13 @@ from autopilot.core.events import Events
 from autopilot.core.model import VehicleModel
 from autopilot.core.params import ParamSet
 from autopilot.core.records import CoreInputs, Failsafe, FlightState, RangeReading
-from sim_bridge.batch.closed_loop import ClosedLoop
+from sim_bridge.batch.closed_loop import ClosedLoop, CoreView
 from sim_bridge.plant.baro import isa_pressure_hpa
 from sim_bridge.plant.battery import BatteryConfig
 from sim_bridge.plant.gps import GpsConfig
 from sim_bridge.plant.rangefinder import RangefinderConfig
 from sim_bridge.plant.wind import WindConfig
 from tests.closed_loop.golden import canon
-from tests.core_spy import CoreSpy
 
 pytestmark = pytest.mark.unit
 
@@ -63,14 +62,14 @@ def test_the_part_alone_reproduces_the_old_cores_estimates_tick_by_tick():
     def record(cl):
         core = cl.core
         seen.append((core.u, core.state == FlightState.ON_GROUND, bool(core.failsafes & Failsafe.BARO)))
-        if not isinstance(core, CoreSpy):
+        if not isinstance(core, CoreView):
             step = core.step
 
             def recording_step(inp, dt_s):
                 inputs.append((inp, dt_s))
                 return step(inp, dt_s)
 
-            cl.core = CoreSpy(core)
+            cl.core = CoreView(core)
             cl.core.step = recording_step
 
     outs = flight(record)
