@@ -7,6 +7,16 @@ a link that holds the clock cannot take more (the backlog is not empty; an empty
 - **TCP** (every client of a ``tcpin`` endpoint, the vehicle's TCP port among them): what the socket does not take
   waits in the link's queue (:class:`.links.TcpClientLink`); the tick waits, in poll(2) on writability, until the
   socket has taken all of it.
+- **TCP, answering:** the socket's buffers alone would let the vehicle run as far ahead as they hold (the client's
+  receive buffer is its own: autotuned, megabytes on loopback, tens of vehicle seconds of telemetry). A wait that
+  then reads up to "now" skips those seconds, and a state that lasted less went unseen (a failsafe's LAND, found by a
+  suite run). So a TCP client that speaks TIMESYNC (its first request, as the project's client and MAVSDK send) is
+  also sent a request after every ``TCP_MARK_BYTES`` bytes, whose ``ts1`` is the bytes written to it before the
+  request; from its first answer the tick also waits while more than ``TCP_WINDOW_BYTES`` are unanswered. Bytes,
+  not frames: TCP loses nothing, and a byte count costs nothing to keep. A client that reads answers within
+  milliseconds; one that has not answered for ``TCP_ANSWER_S`` is busy elsewhere (a test running a tool against the
+  same vehicle), and is held by its socket alone, as any TCP client is, until it answers again: the vehicle does not
+  stand still for a client that is not reading, and loses nothing for it either.
 - **UDP, opted in** (``--gcs-sync URL``, :class:`SyncedUdpLink`): UDP has no backpressure, so the client says how
   far it has read. After every ``MARK_FRAMES`` frames the vehicle sends a TIMESYNC request whose ``ts1`` is the
   number of frames it has written to the link, that request included; the client answers it as MAVLink asks
@@ -48,6 +58,10 @@ MARK_RESEND_S = 0.05  # wall: while the clock waits, the request again this ofte
 # because it fills with payload (a tick's telemetry is one write) and a client that was busy reads all of it before
 # the answer to its next request.
 TCP_SNDBUF_BYTES = 1 << 13
+TCP_MARK_BYTES = 1 << 10  # a TIMESYNC request to an answering TCP client after this many bytes...
+TCP_WINDOW_BYTES = 1 << 12  # ...and at most this many unanswered before the clock waits (a vehicle second or less)
+TCP_ANSWER_S = 0.25  # wall: how long a full window waits for an answer (a client busy elsewhere does not answer)
+NEVER = 1 << 62  # a byte count no stream reaches
 CLOSE_FLUSH_S = 1.0  # wall: at exit, how long a TCP client that takes nothing may delay the close
 
 
@@ -127,6 +141,8 @@ class ClockHold:
         self.waits = 0  # ticks that waited
         self.waited_s = 0.0  # wall seconds spent waiting
         self.stalls = 0  # times a link stopped holding the clock
+        self.unanswered = 0  # times a TCP client stopped answering within the timeout (held by its socket since)
+        self.closing = False  # at exit only the TCP queues are waited for
 
     # -- what the links tell -------------------------------------------------------------------------
     def attach(self, link: Link) -> None:
@@ -161,7 +177,10 @@ class ClockHold:
         return heard > 0.0 and now - heard >= min(SILENT_S, self.timeout_s)
 
     def _deadline(self, link: Any, now: float) -> float:
-        """When the clock stops waiting for ``link`` unless it takes something first."""
+        """When the clock stops waiting for ``link`` unless it takes something first (a TCP client whose socket has
+        taken everything: unless it answers)."""
+        if isinstance(link, TcpClientLink) and not link.pending_bytes:
+            return link.progress_wall + min(TCP_ANSWER_S, self.timeout_s)
         return link.progress_wall + (SILENT_GRACE_S if self._silent(link, now) else self.timeout_s)
 
     def _resume(self, link: Any) -> None:
@@ -169,10 +188,39 @@ class ClockHold:
         self.backlog.add(link)  # what it has queued is waited for from now on (the next tick settles it)
         self._notice(Severity.NOTICE, link, "reading: clock held", "reads again: the clock waits for it again")
 
-    def answered(self, msg: Any, link: Link | None) -> None:
-        """A TIMESYNC answer (``tc1`` set) on ``link``: an opted-in UDP client's progress."""
-        if isinstance(link, SyncedUdpLink) and link.answered(int(msg.ts1)):
-            self.progress(link)  # the first answer too: from it on the link holds the clock
+    def timesync(self, msg: Any, link: Link | None) -> None:
+        """A TIMESYNC on ``link``. An answer (``tc1`` set): an opted-in UDP client's or a TCP client's progress. A
+        request: a TCP client that speaks TIMESYNC, whose stream the requests mark from now on."""
+        if not isinstance(link, TcpClientLink):
+            if msg.tc1 != 0 and isinstance(link, SyncedUdpLink) and link.answered(int(msg.ts1)):
+                self.progress(link)  # the first answer too: from it on the link holds the clock
+            return
+        if link.hold is not self:
+            return
+        if msg.tc1 == 0:
+            if not link.marking:
+                link.marking, link.marked = True, link.written - TCP_MARK_BYTES  # a request is due
+                self.backlog.add(link)  # its first request goes out before the next frame
+        elif link.acked < int(msg.ts1) <= link.written:
+            link.acked, link.answering = int(msg.ts1), True
+            self._recheck(link)
+            self.progress(link)
+
+    def due(self, link: TcpClientLink) -> None:
+        """``link``'s write reached its ``check_at``: a request is due, or its window is full (its timeout starts)."""
+        if link not in self.backlog and self._tcp_behind(link):
+            self.lagging(link)
+        else:
+            self.backlog.add(link)
+
+    def _tcp_behind(self, link: TcpClientLink) -> bool:
+        return link.answering and link.written - link.acked > TCP_WINDOW_BYTES and not self.closing
+
+    @staticmethod
+    def _recheck(link: TcpClientLink) -> None:
+        """When ``link``'s writes next tell the hold: at its next request, or past its window."""
+        at = link.marked + TCP_MARK_BYTES if link.marking else NEVER
+        link.check_at = min(at, link.acked + TCP_WINDOW_BYTES + 1) if link.answering else at
 
     def _notice(self, severity: int, link: Link, text: str, line: str) -> None:
         self.notices.append((severity, f"GCS {link.name} {text}", f"vtol-autopilot: GCS {link.name} {line}"))
@@ -196,7 +244,7 @@ class ClockHold:
         while waiting:
             now = self.wall_time()
             for link in [lk for lk in waiting if now >= self._deadline(lk, now)]:
-                self._stall(link, now)
+                self._expire(link, now)
                 waiting.remove(link)
             if not waiting:
                 break
@@ -214,7 +262,11 @@ class ClockHold:
             elif isinstance(link, TcpClientLink):
                 if link.holding and link.flush():
                     self.progress(link)
-                if link.holding and link.pending_bytes:
+                if link.marking and link.written - link.marked >= TCP_MARK_BYTES:
+                    link.marked = link.written  # what the client has read once it answers this request
+                    self.mark(link, link.marked)
+                self._recheck(link)
+                if link.holding and (link.pending_bytes or self._tcp_behind(link)):
                     out.append(link)
                 else:
                     self.backlog.discard(link)
@@ -244,12 +296,23 @@ class ClockHold:
             if not link.closed and link not in links:
                 poller.register(link.fileno(), select.POLLIN)
         for link in links:
-            tcp = isinstance(link, TcpClientLink)
+            tcp = isinstance(link, TcpClientLink) and link.pending_bytes > 0  # (a full window waits for an answer)
             poller.register(link.fileno(), select.POLLIN | select.POLLOUT if tcp else select.POLLIN)
         ready = {fd for fd, ev in poller.poll(max(timeout_s, 0.0) * 1000.0) if ev & (select.POLLIN | select.POLLHUP)}
         for link in list(self.links) + [lk for lk in links if lk not in self.links]:
             if link.fileno() in ready and not link.closed:
                 self.serve(link)
+
+    def _expire(self, link: Any, now: float) -> None:
+        """``link`` took nothing for its timeout: a TCP client that only did not answer is held by its socket alone
+        until it answers again; anything else stalls."""
+        if isinstance(link, TcpClientLink) and not link.pending_bytes:
+            link.answering = False
+            self._recheck(link)
+            self.backlog.discard(link)
+            self.unanswered += 1
+            return
+        self._stall(link, now)
 
     def _stall(self, link: Any, now: float) -> None:
         link.holding = False
@@ -266,11 +329,12 @@ class ClockHold:
         """At exit: what the TCP clients still have queued, for as long as they keep taking it (CLOSE_FLUSH_S); then
         the hold's figures in the log."""
         self.timeout_s = min(self.timeout_s, CLOSE_FLUSH_S)
+        self.closing = True
         for link in links:
             if isinstance(link, TcpClientLink) and link.holding and link.pending_bytes:
                 self.backlog.add(link)
         self.wait()
         self.log(
             f"vtol-autopilot: clock held for ground stations: {self.waits} ticks, {self.waited_s:.3f} s of wall time, "
-            f"{self.stalls} stalls"
+            f"{self.stalls} stalls, {self.unanswered} unanswered"
         )

@@ -18,7 +18,7 @@ from .streams import DATA_STREAM_GROUPS, StreamTables
 class LinkRequests:
     """Collaborators: the flight core (signing only while disarmed), the per-link rate tables, the vehicle clock
     (TIMESYNC), the STATUSTEXT callable, a signing callable (``set_signing_key(key) -> (ok, text)``) and where a
-    TIMESYNC answer goes (``on_answer(msg, link)``: the clock's hold, :mod:`.clock_hold`)."""
+    TIMESYNC heard goes, a request or an answer (``on_sync(msg, link)``: the clock's hold, :mod:`.clock_hold`)."""
 
     def __init__(
         self,
@@ -27,14 +27,14 @@ class LinkRequests:
         vehicle_time: Callable[[], float],
         text: Callable[..., None],
         set_signing_key: Callable[[bytes], tuple[bool, str]],
-        on_answer: Callable[[Any, Any], None] = lambda _msg, _link: None,
+        on_sync: Callable[[Any, Any], None] = lambda _msg, _link: None,
     ) -> None:
         self.core = core
         self.streams = streams
         self.vehicle_time = vehicle_time
         self.text = text
         self.set_signing_key = set_signing_key
-        self.on_answer = on_answer
+        self.on_sync = on_sync
 
     def handlers(self) -> dict[str, Callable[[Any, Reply], None]]:
         return {
@@ -56,9 +56,9 @@ class LinkRequests:
             streams.set_rate(name, float(msg.req_message_rate) if msg.start_stop else 0.0)
 
     def on_timesync(self, msg: Any, reply: Reply) -> None:
+        self.on_sync(msg, reply.link)  # an answer: a client's progress; a request: a client that speaks TIMESYNC
         if msg.tc1 != 0:
-            self.on_answer(msg, reply.link)  # an answer to our request (an opted-in client's progress)
-            return
+            return  # an answer to our request
         now_ns = int(self.vehicle_time() * 1e9)
         reply(reply.mav.timesync_encode(now_ns, msg.ts1))
 

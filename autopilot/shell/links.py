@@ -162,6 +162,14 @@ class TcpClientLink(Link):
         self.holding = False
         self.progress_wall = 0.0  # wall: when the socket last took bytes from the queue, or the queue began
         self.heard_wall = 0.0  # wall: when the client last said something (0: never)
+        # A client that speaks TIMESYNC gets the hold's requests in its stream and is held to a window of bytes
+        # (.clock_hold, "TCP, answering"): the stream's byte counts, and when the hold must next look (``check_at``).
+        self.written = 0  # bytes put in the stream (sent or queued, never dropped)
+        self.marked = 0  # the count the hold's last request carried
+        self.acked = 0  # the count the client's latest answer echoed: it has read that far
+        self.marking = False  # it spoke TIMESYNC: the hold's requests mark its stream
+        self.answering = False  # its answers hold it to the window
+        self.check_at = 1 << 62  # ``written`` at which the write tells the hold (a request due, the window full)
 
     @property
     def pending_bytes(self) -> int:
@@ -217,11 +225,17 @@ class TcpClientLink(Link):
                 )
                 if len(self._pending) + len(buf) > cap:
                     self.tx_dropped += 1
-                else:
-                    self._pending += buf
+                    return
+                self._pending += buf
+                self.written += len(buf)
+                if self.written >= self.check_at:
+                    self.hold.due(self)
                 return
         sent = self._send_some(buf)
         self.tx_msgs += 1
+        self.written += len(buf)
+        if self.written >= self.check_at:
+            self.hold.due(self)
         if sent < len(buf) and not self.closed:
             self._pending += buf[sent:]
             if self.holding:

@@ -60,7 +60,7 @@ class Hooks:
     set_signing_key: Callable[[bytes], tuple[bool, str]]  # for every link at once -> (ok, text)
     on_gcs_lost: Callable[[], None]  # the GCS failsafe started: report it at once
     forward_failure: Callable[[int, int], None]  # MAV_CMD_INJECT_FAILURE's (unit, type), to the sim
-    timesync_answer: Callable[[Any, Any], None] = lambda _msg, _link: None  # a TIMESYNC answer (tc1 set), its link
+    timesync: Callable[[Any, Any], None] = lambda _msg, _link: None  # a TIMESYNC heard (request or answer), its link
 
 
 @dataclass(frozen=True)
@@ -152,9 +152,7 @@ def build_services(
         | GuidedTargets(core, texts.say).handlers()
         | ({"SET_POSITION_TARGET_LOCAL_NED": offboard.on_target_local} if offboard else {})
         | sticks.handlers()
-        | LinkRequests(
-            core, streams, ctx.vehicle_time, texts.say, hooks.set_signing_key, hooks.timesync_answer
-        ).handlers()
+        | LinkRequests(core, streams, ctx.vehicle_time, texts.say, hooks.set_signing_key, hooks.timesync).handlers()
         | {"FILE_TRANSFER_PROTOCOL": ftp.handle}
         | logs.handlers()
         | dict.fromkeys(MISSION_MESSAGES, missions.handle)

@@ -111,7 +111,7 @@ class Vehicle:
             set_signing_key=lambda key: self.peers.set_signing_key(key),
             on_gcs_lost=lambda: self.scheduler.run_now("heartbeat"),
             forward_failure=self.sim.send_failure,
-            timesync_answer=lambda msg, link: self.hold.answered(msg, link) if self.hold is not None else None,
+            timesync=lambda msg, link: self.hold.timesync(msg, link) if self.hold is not None else None,
         )
         mission_store = MissionStore(Path(cfg.state_dir) / "missions.json") if cfg.state_dir else None
         # AUTOPILOT_VERSION's capability bits say what is served: MAVLink FTP and the mission protocol.
@@ -130,7 +130,7 @@ class Vehicle:
         if cfg.realtime or cfg.gcs_sync_timeout_s <= 0.0:
             return None
 
-        def mark(link: Link, count: int) -> None:  # a TIMESYNC request carrying how many frames the link was given
+        def mark(link: Link, count: int) -> None:  # a TIMESYNC request: the frames (UDP) or bytes (TCP) it was given
             outbox.send(self.mav.timesync_encode(0, count), link)
 
         return ClockHold(cfg.gcs_sync_timeout_s, self.clock.monotonic, mark, self.services.texts.say)

@@ -370,3 +370,26 @@ def test_a_slow_client_changes_wall_time_only(tmp_path):
     assert held and stills >= 2 and int(held[1]) >= stills and float(held[2]) >= STILL_S * stills, (stills, log[-2000:])
     assert int(held[3]) == 0, held[0]
     assert len(alone) > 1000 and waited == alone
+
+
+def test_a_slow_client_is_never_more_than_a_window_behind(sitl_factory):
+    """The plugin's client speaks TIMESYNC, so the vehicle holds it to a window of bytes (``TCP_WINDOW_BYTES``), not
+    to what the sockets' buffers hold (tens of vehicle seconds of telemetry on loopback). A client that reads slower
+    than the vehicle runs (a loaded machine: here a millisecond per message) is kept close behind; so when its wait
+    ends and the next one reads up to "now", it skips a fraction of a vehicle second, and a state that lasted a few
+    seconds (a failsafe's LAND, which a suite run missed that way) is seen."""
+    v = sitl_factory()
+    c = v.client
+    c.wait_ready()
+    skipped = []
+    for _ in range(3):
+        c.listeners.append(lambda _m: time.sleep(0.001))  # a slow reader: the load, not a synchronisation
+        end = c.vehicle_time() + 10.0
+        c.wait(lambda s, end=end: s.time_s >= end, vehicle_s=20.0, what="10 s read slowly", caught_up=True)
+        c.listeners.pop()
+        read_to = c.state.time_s
+        c.catch_up()  # as the next wait does: on to the vehicle's "now"
+        skipped.append(round(c.state.time_s - read_to, 2))
+    print(f"a slow client's next wait skipped {max(skipped):.2f} s of vehicle time at most: {skipped}")
+    assert max(skipped) < 2.0, skipped
+    assert not any("stalled" in t for t in c.state.texts)

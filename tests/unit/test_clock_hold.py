@@ -1,7 +1,8 @@
 """The lockstep clock's hold (autopilot/shell/clock_hold.py) on real loopback sockets: a TCP client's queue is kept
 whole and waited for; an opted-in UDP client holds the clock from its first TIMESYNC answer and only within the
 window; a client that takes nothing stops holding after the timeout, and the vehicle says so (text and log line);
-one that reads again holds again."""
+one that reads again holds again; a TCP client that speaks TIMESYNC is held to a window of bytes, and one that stops
+answering (busy elsewhere) is held by its socket alone after a moment."""
 
 from __future__ import annotations
 
@@ -11,7 +12,15 @@ from types import SimpleNamespace
 
 import pytest
 
-from autopilot.shell.clock_hold import MARK_FRAMES, WINDOW_FRAMES, ClockHold, SyncedUdpLink, frames_in
+from autopilot.shell.clock_hold import (
+    MARK_FRAMES,
+    TCP_MARK_BYTES,
+    TCP_WINDOW_BYTES,
+    WINDOW_FRAMES,
+    ClockHold,
+    SyncedUdpLink,
+    frames_in,
+)
 from autopilot.shell.links import Endpoint, TcpClientLink
 from autopilot.wire.dialect import codec
 
@@ -137,6 +146,90 @@ def test_a_tcp_client_that_spoke_and_fell_silent_holds_only_briefly(tcp_pair):
     assert "silent for 2 s and took nothing for 0.5 s" in lines[0]
 
 
+class Drain:
+    """Reads the client's socket in a thread until closed, so the vehicle's socket always takes what it is given."""
+
+    def __init__(self, client) -> None:
+        self.client, self.n = client, 0
+        client.settimeout(0.05)
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        while not self.stop.is_set():
+            try:
+                self.n += len(self.client.recv(1 << 20))
+            except TimeoutError:
+                pass
+
+    def close(self) -> None:
+        self.stop.set()
+        self.thread.join(5.0)
+
+
+def speaking_tcp_link(tcp_pair, step_s):
+    """A held TCP link whose requests are frames on it, and the hold, its marks and a reader of the client's side."""
+    sock, addr, client = tcp_pair
+    client.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)  # room for the windows here: not held by bytes
+    hold, texts, lines, marks = make_hold(step_s=step_s, timeout_s=2.0)
+    link = TcpClientLink(sock, addr)
+    hold.attach(link)
+    hold.mark = lambda lk, n: (marks.append(n), lk.write(FRAME))
+    return hold, texts, link, marks, Drain(client)
+
+
+def test_a_tcp_client_that_speaks_timesync_is_held_to_a_window_of_bytes(tcp_pair):
+    """Its socket alone would let the vehicle run as far ahead as the client's receive buffer holds; once it answers,
+    the clock waits while more than the window is unanswered, though the socket takes everything."""
+    hold, texts, link, marks, drain = speaking_tcp_link(tcp_pair, step_s=0.0)  # no timeout
+    try:
+        fill(link, 64)
+        hold.wait()
+        assert marks == [] and link not in hold.backlog  # a client that never spoke TIMESYNC is not asked
+        hold.timesync(SimpleNamespace(tc1=0, ts1=7), link)  # its own request
+        hold.wait()
+        assert marks == [64 * len(FRAME)]  # the bytes it was given before the request
+        fill(link, TCP_MARK_BYTES // len(FRAME))
+        hold.wait()
+        assert marks[1] - marks[0] == TCP_MARK_BYTES + len(FRAME)  # every TCP_MARK_BYTES (its own frame counted)
+        answer(hold, link, marks[1])
+        answer(hold, link, link.written + 1)  # more than it was given: not an answer to us
+        assert link.answering and link.acked == marks[1]
+        fill(link, TCP_WINDOW_BYTES // len(FRAME))  # within the window (and the requests it carries): no wait
+        assert link.written - link.acked > TCP_WINDOW_BYTES and link in hold.backlog
+        served = []  # the answer to the latest request, read by the peers while the clock waits
+        hold.serve = lambda lk: (served.append(lk.marked), answer(hold, lk, lk.marked))
+        tcp_pair[2].send(b"answer")  # the link is readable: the peers would read the answer
+        hold.wait()
+        assert served and hold.stalls == 0 and hold.unanswered == 0 and link.written - link.acked <= TCP_WINDOW_BYTES
+        assert not link.pending_bytes and texts == []
+    finally:
+        drain.close()
+
+
+def test_a_tcp_client_that_stops_answering_is_held_by_its_socket_alone_after_a_moment(tcp_pair):
+    hold, texts, link, marks, drain = speaking_tcp_link(tcp_pair, step_s=0.5)
+    try:
+        hold.timesync(SimpleNamespace(tc1=0, ts1=7), link)
+        fill(link, 8)
+        hold.wait()
+        answer(hold, link, marks[-1])
+        fill(link, 2 * TCP_WINDOW_BYTES // len(FRAME))
+        hold.wait()  # no answer comes: busy elsewhere, no longer held to the window, not stalled (nothing is queued)
+        assert hold.waits == 1 and hold.stalls == 0 and hold.unanswered == 1
+        assert link.holding and not link.answering and link not in hold.backlog
+        fill(link, 2 * TCP_WINDOW_BYTES // len(FRAME))
+        hold.wait()  # waited for as long as its socket is full, no longer
+        assert hold.unanswered == 1 and hold.stalls == 0 and not link.pending_bytes
+        hold.announce()
+        assert texts == []
+        answer(hold, link, marks[-1])  # it answers again: the window holds it again
+        assert link.answering
+    finally:
+        drain.close()
+
+
 @pytest.fixture
 def udp_client():
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -146,7 +239,7 @@ def udp_client():
 
 
 def answer(hold, link, ts1):
-    hold.answered(SimpleNamespace(tc1=12345, ts1=ts1), link)
+    hold.timesync(SimpleNamespace(tc1=12345, ts1=ts1), link)
 
 
 def test_an_opted_in_udp_client_holds_from_its_first_answer_within_the_window(udp_client):
