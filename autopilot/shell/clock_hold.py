@@ -255,7 +255,7 @@ class ClockHold:
 
     def _settle(self, now: float) -> list[Link]:
         """The links the clock must still wait for; on the way, the queues flushed and the requests sent."""
-        out = []
+        out: list[Link] = []
         for link in list(self.backlog):
             if link.closed:
                 self.backlog.discard(link)

@@ -137,4 +137,6 @@ class Downlink:
                 if name not in frames:  # a link sent it this tick: already in the log
                     if snap is None:
                         snap = self.snapshot()
-                    self.outbox.log_only(self.encode(name, snap, log_mav), log_mav, t_s)
+                    buf = self.encode(name, snap, log_mav)
+                    if buf is not None:  # (every log stream is one the builder builds)
+                        self.outbox.log_only(buf, log_mav, t_s)

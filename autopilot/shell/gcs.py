@@ -45,7 +45,7 @@ class LinkRequests:
         }
 
     def on_request_data_stream(self, msg: Any, reply: Reply) -> None:
-        names = []
+        names: list[str] = []
         if msg.req_stream_id == MAV.MAV_DATA_STREAM_ALL:
             for group in DATA_STREAM_GROUPS.values():
                 names.extend(group)

@@ -66,7 +66,7 @@ class Link:
         self.seq = 0  # this link's MAVLink sequence number (MAVLink counts per channel): the outbox numbers
         self.closed = False
         self._fd = sock.fileno()  # kept after close, so a selector can still unregister the link
-        self.streams = None  # this link's telemetry rates (telemetry.Streams), set by the vehicle
+        self.streams: Any = None  # this link's telemetry rates (streams.Streams), set by the vehicle
 
     def fileno(self) -> int:
         return self._fd
@@ -114,7 +114,7 @@ class UdpLink(Link):
         self.endpoint = endpoint
 
     def read(self) -> list:
-        out = []
+        out: list = []
         while True:
             try:
                 data, addr = self.sock.recvfrom(RECV_BYTES)
@@ -257,7 +257,7 @@ class TcpServer:
         return self.sock.fileno()
 
     def accept_all(self) -> list[TcpClientLink]:
-        out = []
+        out: list[TcpClientLink] = []
         while True:
             try:
                 s, addr = self.sock.accept()

@@ -39,8 +39,8 @@ REQUEST_RESEND_S = 1.0  # wall: re-ask for the expected item after this silence 
 UPLOAD_TIMEOUT_S = 8.0  # wall: an upload with no new item for this long is cancelled (ArduPilot: 8 s)
 MAV_SEVERITY_WARNING, MAV_SEVERITY_INFO = 4, 6
 _U32 = struct.Struct("<I")  # the opaque_id extension of MISSION_COUNT / MISSION_ACK (common.xml)
-MESSAGES = ("MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_REQUEST_LIST", "MISSION_REQUEST_INT")
-MESSAGES += ("MISSION_REQUEST", "MISSION_ACK", "MISSION_CLEAR_ALL", "MISSION_SET_CURRENT")
+MESSAGES: tuple[str, ...] = ("MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_REQUEST_LIST")
+MESSAGES += ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK", "MISSION_CLEAR_ALL", "MISSION_SET_CURRENT")
 
 Text = Callable[[int, str], None]
 

@@ -95,7 +95,7 @@ class LogFolder:
         numbers = self.numbers()
         sizes = {n: self.size(n) for n in numbers}
         total = sum(sizes.values())
-        deleted = []
+        deleted: list[int] = []
         for n in numbers:
             if total <= max_bytes and len(numbers) - len(deleted) <= max_files:
                 break

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import struct
+from typing import Any
 
 from autopilot.core.params import PARAM_INDEX, PARAMS, ParamSet, as_real32
 from autopilot.core.params_px4 import BY_CORE, Px4Param, to_core, to_px4
@@ -59,7 +60,7 @@ class ParamNames:
             return int32_bytewise(int(min(max(round(value), INT32_MIN), INT32_MAX)))
         return as_real32(value)
 
-    def decode(self, index: int, param_value: float) -> tuple[float, str]:
+    def decode(self, index: int, param_value: object) -> tuple[Any, str]:
         """A PARAM_SET's value for parameter ``index`` in the core's unit (NaN and why, when it has none); the
         core's table checks the range."""
         if not isinstance(param_value, float):

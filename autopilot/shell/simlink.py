@@ -174,7 +174,7 @@ class SimLink:
     def read_frames(self, max_frames: int | None = None) -> list[SensorFrame]:
         """The sensor frames waiting, all of them or the first ``max_frames`` (the loops read one at a time and
         so save the failing recv() that ends a drain). Datagrams that hold no frame are consumed on the way."""
-        frames = []
+        frames: list[SensorFrame] = []
         while max_frames is None or len(frames) < max_frames:
             try:
                 data = self.sock.recv(65535)
@@ -240,26 +240,28 @@ class SimLink:
     def _add_frame(self, frames: list, t_ms: int, press: float, temp_cdeg: int, msg) -> None:
         truth, extra, imu = self._truth, self._extra, self._imu
         alt, climb, truth_msg = truth if truth else (math.nan, math.nan, None)
+        raw: tuple[object, ...]
+        sample: ImuSample | None = None
         if extra is None:  # a frame of the barometer alone, or with the IMU's report (most ticks)
             if imu is None:
                 raw = (truth_msg, msg) if truth_msg is not None else (msg,)
             else:  # SIM_STATE, HIL_SENSOR, SCALED_PRESSURE
-                imu, imu_msg = imu
+                sample, imu_msg = imu
                 raw = (truth_msg, imu_msg, msg) if truth_msg is not None else (imu_msg, msg)
                 self._imu = None
             frames.append(new_record(SensorFrame, (t_ms, press, temp_cdeg / 100.0, alt, climb, raw,
-                                                   self.time_us(t_ms), None, None, None, imu)))  # fmt: skip
+                                                   self.time_us(t_ms), None, None, None, sample)))  # fmt: skip
         else:
             # SIM_STATE first (the downlink forwards raw[0] as the truth), the reports, HIL_SENSOR, SCALED_PRESSURE.
             raw = (truth_msg, msg) if truth_msg is not None else (msg,)
-            reports = (None, None, None) if extra is None else (extra[0], extra[1], extra[2])
-            middle = () if extra is None else tuple(extra[3:])
+            reports = (extra[0], extra[1], extra[2])
+            middle = tuple(extra[3:])
             if imu is not None:
                 middle += (imu[1],)
-                imu = imu[0]
+                sample = imu[0]
             raw = raw[:-1] + middle + (msg,)
             frame = new_record(SensorFrame, (t_ms, press, temp_cdeg / 100.0, alt, climb, raw, self.time_us(t_ms),
-                                             *reports, imu))  # fmt: skip
+                                             *reports, sample))  # fmt: skip
             frames.append(frame)
             self._extra = self._imu = None
         self._truth = None

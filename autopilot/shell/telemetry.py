@@ -99,7 +99,7 @@ class Builder:
         self.modes = identity.modes  # HEARTBEAT.custom_mode: the identity's number of the core's mode
         self.capabilities = served_capabilities(identity) if capabilities is None else capabilities
         self.unix_time = unix_time  # SYSTEM_TIME carries the host's calendar time
-        self._table: dict[str, tuple[Any, Callable[[Snapshot], tuple]]] = {
+        self._table: dict[str, tuple[Any, Callable[[Snapshot], tuple | None]]] = {
             "HEARTBEAT": (MAV.MAVLink_heartbeat_message, self._heartbeat),
             "SYS_STATUS": (MAV.MAVLink_sys_status_message, self._sys_status),
             "GLOBAL_POSITION_INT": (MAV.MAVLink_global_position_int_message, self._global_position_int),

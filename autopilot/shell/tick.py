@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, cast
 
 from autopilot.core.flight import CoreInputs, FlightCore, Severity
 
@@ -133,7 +133,8 @@ class Tick:
             return False
         last_us = self.simclock.last_us
         if last_us is not None:
-            expect_us = last_us + (k - self._frame_k) * sim.period_us - sim.period_us // 2
+            period_us = cast(int, sim.period_us)  # the autopilot's SimLink always has its period
+            expect_us = last_us + (k - self._frame_k) * period_us - period_us // 2
             while frames[-1].time_us < expect_us:
                 more = sim.read_frames(1)
                 if not more:

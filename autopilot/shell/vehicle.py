@@ -78,8 +78,8 @@ class Vehicle:
         self.hold = self._clock_hold()
         for warning in warnings:
             services.texts.later(Severity.WARNING, warning)
-        if warning := services.missions.load():
-            services.texts.later(Severity.WARNING, warning)
+        if mission_warning := services.missions.load():
+            services.texts.later(Severity.WARNING, mission_warning)
         # Lockstep waits for the sim and the peers (GCS links, TCP servers) in one epoll. Realtime sleeps to its
         # deadlines and looks at the peers once a tick without waiting (select(2), timeout 0; .loops), so neither
         # they nor the sim's frames, which are read at each tick, wake the process between ticks.
