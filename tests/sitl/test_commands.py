@@ -2,6 +2,7 @@
 
 import math
 import struct
+import time
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as M
@@ -160,11 +161,21 @@ def test_get_message_interval_and_request_data_stream(c):
     assert c.recv(("VFR_HUD",), timeout_s=2.0) is not None
 
 
+def answer_to_timesync(c, ts1: int, wall_s: float = 2.0):
+    """The vehicle's answer (``tc1`` set) to our TIMESYNC request ``ts1``, or None within ``wall_s``."""
+    end = time.monotonic() + wall_s
+    while time.monotonic() < end:
+        m = c.recv(("TIMESYNC",), timeout_s=0.2)
+        if m is not None and m.tc1 != 0 and m.ts1 == ts1:
+            return m
+    return None
+
+
 def test_timesync_ping_ftp_and_mission_protocol_answered(c):
-    n = {t: c.counts.get(t, 0) for t in ("TIMESYNC", "PING", "FILE_TRANSFER_PROTOCOL", "MISSION_COUNT", "MISSION_ACK")}
+    n = {t: c.counts.get(t, 0) for t in ("PING", "FILE_TRANSFER_PROTOCOL", "MISSION_COUNT", "MISSION_ACK")}
     c.conn.mav.timesync_send(0, 123456789)
-    ts = c.expect("TIMESYNC", n["TIMESYNC"])
-    assert ts.ts1 == 123456789 and ts.tc1 > 0
+    ts = answer_to_timesync(c, 123456789)  # (the vehicle's own requests to a client that speaks TIMESYNC come too)
+    assert ts is not None and ts.tc1 > 0
     c.conn.mav.ping_send(42, 7, 0, 0)
     ping = c.expect("PING", n["PING"])
     assert (ping.time_usec, ping.seq, ping.target_system) == (42, 7, 255)
