@@ -142,7 +142,7 @@ class ClockHold:
         self.waited_s = 0.0  # wall seconds spent waiting
         self.stalls = 0  # times a link stopped holding the clock
         self.unanswered = 0  # times a TCP client stopped answering within the timeout (held by its socket since)
-        self.closing = False  # at exit only the TCP queues are waited for
+        self.closing = False  # at exit only the TCP queues are waited for, and nothing new is sent (the tlog is shut)
 
     # -- what the links tell -------------------------------------------------------------------------
     def attach(self, link: Link) -> None:
@@ -262,7 +262,7 @@ class ClockHold:
             elif isinstance(link, TcpClientLink):
                 if link.holding and link.flush():
                     self.progress(link)
-                if link.marking and link.written - link.marked >= TCP_MARK_BYTES:
+                if link.marking and link.written - link.marked >= TCP_MARK_BYTES and not self.closing:
                     link.marked = link.written  # what the client has read once it answers this request
                     self.mark(link, link.marked)
                 self._recheck(link)
@@ -270,6 +270,8 @@ class ClockHold:
                     out.append(link)
                 else:
                     self.backlog.discard(link)
+            elif self.closing:  # at exit a UDP client is not waited for
+                self.backlog.discard(link)
             elif isinstance(link, SyncedUdpLink):  # requests go out whether or not it holds (its first answer)
                 resend = link.behind and now - link.marker_wall >= MARK_RESEND_S
                 if resend or link.frames - link.marked >= MARK_FRAMES:

@@ -230,12 +230,44 @@ def test_a_tcp_client_that_stops_answering_is_held_by_its_socket_alone_after_a_m
         drain.close()
 
 
+def test_at_exit_a_speaking_tcp_client_gets_its_queue_and_no_new_request(tcp_pair):
+    """The autopilot closes its links after its .tlog: a request framed then would be logged to a closed file (a
+    reboot in a suite run crashed that way)."""
+    hold, _texts, link, marks, drain = speaking_tcp_link(tcp_pair, step_s=0.0)
+    try:
+        hold.timesync(SimpleNamespace(tc1=0, ts1=7), link)
+        fill(link, 8)
+        hold.wait()
+        n = len(marks)
+        fill(link, 2 * TCP_MARK_BYTES // len(FRAME))  # a request is due
+        hold.close([link])
+        assert len(marks) == n and not link.pending_bytes
+    finally:
+        drain.close()
+
+
 @pytest.fixture
 def udp_client():
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
     yield sock
     sock.close()
+
+
+def test_at_exit_an_opted_in_udp_client_gets_no_new_request_and_is_not_waited_for(udp_client):
+    hold, _texts, _lines, marks = make_hold(step_s=0.5, timeout_s=2.0)
+    link = SyncedUdpLink(Endpoint("udpout", "127.0.0.1", udp_client.getsockname()[1]), hold)
+    hold.mark = lambda lk, n: (marks.append(n), lk.write(FRAME))
+    for _ in range(MARK_FRAMES):
+        link.write(FRAME)
+    hold.wait()
+    answer(hold, link, marks[-1])
+    for _ in range(WINDOW_FRAMES + 1):
+        link.write(FRAME)  # behind, and a request due
+    assert link.behind and link in hold.backlog
+    n = len(marks)
+    hold.close([link])
+    assert len(marks) == n and hold.waits == 0 and not hold.backlog
 
 
 def answer(hold, link, ts1):
