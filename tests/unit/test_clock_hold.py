@@ -254,8 +254,10 @@ def udp_client():
     sock.close()
 
 
-def test_at_exit_an_opted_in_udp_client_gets_no_new_request_and_is_not_waited_for(udp_client):
-    hold, _texts, _lines, marks = make_hold(step_s=0.5, timeout_s=2.0)
+def behind_udp_link(udp_client):
+    """An opted-in UDP link that has answered once and is now beyond its window: the hold, its texts, log lines and
+    requests, and the link."""
+    hold, texts, lines, marks = make_hold(step_s=0.5, timeout_s=2.0)
     link = SyncedUdpLink(Endpoint("udpout", "127.0.0.1", udp_client.getsockname()[1]), hold)
     hold.mark = lambda lk, n: (marks.append(n), lk.write(FRAME))
     for _ in range(MARK_FRAMES):
@@ -263,8 +265,13 @@ def test_at_exit_an_opted_in_udp_client_gets_no_new_request_and_is_not_waited_fo
     hold.wait()
     answer(hold, link, marks[-1])
     for _ in range(WINDOW_FRAMES + 1):
-        link.write(FRAME)  # behind, and a request due
-    assert link.behind and link in hold.backlog
+        link.write(FRAME)
+    return hold, texts, lines, marks, link
+
+
+def test_at_exit_an_opted_in_udp_client_gets_no_new_request_and_is_not_waited_for(udp_client):
+    hold, _texts, _lines, marks, link = behind_udp_link(udp_client)
+    assert link.behind and link in hold.backlog  # and a request due
     n = len(marks)
     hold.close([link])
     assert len(marks) == n and hold.waits == 0 and not hold.backlog
@@ -297,15 +304,7 @@ def test_an_opted_in_udp_client_holds_from_its_first_answer_within_the_window(ud
 
 
 def test_an_opted_in_udp_client_that_stops_answering_holds_only_until_the_timeout(udp_client):
-    hold, texts, lines, marks = make_hold(step_s=0.5, timeout_s=2.0)
-    link = SyncedUdpLink(Endpoint("udpout", "127.0.0.1", udp_client.getsockname()[1]), hold)
-    hold.mark = lambda lk, n: (marks.append(n), lk.write(FRAME))
-    for _ in range(MARK_FRAMES):
-        link.write(FRAME)
-    hold.wait()
-    answer(hold, link, marks[-1])
-    for _ in range(WINDOW_FRAMES + 1):
-        link.write(FRAME)
+    hold, texts, lines, marks, link = behind_udp_link(udp_client)
     n_marks = len(marks)
     hold.wait()  # no answer comes: the request is sent again while it waits, then the link stops holding
     assert len(marks) > n_marks + 1 and hold.stalls == 1 and not link.holding
