@@ -45,7 +45,7 @@ from typing import Any
 
 from autopilot.core.records import Severity
 
-from .links import Endpoint, Link, TcpClientLink, UdpLink
+from .links import NEVER, Endpoint, Link, TcpClientLink, UdpLink
 
 DEFAULT_TIMEOUT_S = 5.0  # wall: how long a client that takes nothing holds the clock
 MARK_FRAMES = 32  # a TIMESYNC request to an opted-in UDP client after this many frames
@@ -61,7 +61,6 @@ TCP_SNDBUF_BYTES = 1 << 13
 TCP_MARK_BYTES = 1 << 10  # a TIMESYNC request to an answering TCP client after this many bytes...
 TCP_WINDOW_BYTES = 1 << 12  # ...and at most this many unanswered before the clock waits (a vehicle second or less)
 TCP_ANSWER_S = 0.25  # wall: how long a full window waits for an answer (a client busy elsewhere does not answer)
-NEVER = 1 << 62  # a byte count no stream reaches
 CLOSE_FLUSH_S = 1.0  # wall: at exit, how long a TCP client that takes nothing may delay the close
 
 

@@ -15,6 +15,7 @@ from urllib.parse import urlparse
 from autopilot.wire.dialect import codec, parse_all
 
 RECV_BYTES = 65535
+NEVER = 1 << 62  # a byte count no stream reaches
 
 
 @dataclass(frozen=True)
@@ -169,7 +170,7 @@ class TcpClientLink(Link):
         self.acked = 0  # the count the client's latest answer echoed: it has read that far
         self.marking = False  # it spoke TIMESYNC: the hold's requests mark its stream
         self.answering = False  # its answers hold it to the window
-        self.check_at = 1 << 62  # ``written`` at which the write tells the hold (a request due, the window full)
+        self.check_at = NEVER  # ``written`` at which the write tells the hold (a request due, the window full)
 
     @property
     def pending_bytes(self) -> int:
@@ -208,6 +209,12 @@ class TcpClientLink(Link):
         del self._pending[:sent]
         return sent
 
+    def _wrote(self, n: int) -> None:
+        """``n`` bytes more in the stream; the hold is told when its ``check_at`` is reached."""
+        self.written += n
+        if self.written >= self.check_at:
+            self.hold.due(self)
+
     def write(self, buf: bytes) -> None:
         if self.closed:
             return
@@ -227,15 +234,11 @@ class TcpClientLink(Link):
                     self.tx_dropped += 1
                     return
                 self._pending += buf
-                self.written += len(buf)
-                if self.written >= self.check_at:
-                    self.hold.due(self)
+                self._wrote(len(buf))
                 return
         sent = self._send_some(buf)
         self.tx_msgs += 1
-        self.written += len(buf)
-        if self.written >= self.check_at:
-            self.hold.due(self)
+        self._wrote(len(buf))
         if sent < len(buf) and not self.closed:
             self._pending += buf[sent:]
             if self.holding:
