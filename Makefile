@@ -2,9 +2,10 @@
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
-# The install again when the build changes, or a flight core source (setup.py compiles all but a few of them:
-# autopilot.native.COMPILED).
-STAMP := $(VENV)/.installed-$(shell cat pyproject.toml Makefile setup.py autopilot/native.py autopilot/core/*.py | cksum | cut -d" " -f1)
+# The install again when the build changes, or a source in a package setup.py compiles modules of (the flight core
+# and the per-tick path: autopilot.native.COMPILED).
+COMPILED_DIRS := autopilot/core autopilot/wire autopilot/shell sim_bridge/plant sim_bridge/sim
+STAMP := $(VENV)/.installed-$(shell cat pyproject.toml Makefile setup.py autopilot/native.py $(addsuffix /*.py,$(COMPILED_DIRS)) | cksum | cut -d" " -f1)
 
 .PHONY: demo test lint docs paper bench clean
 
@@ -55,4 +56,4 @@ test: lint
 
 clean:
 	rm -rf $(VENV) build
-	rm -f autopilot/core/*.so autopilot/core/compiled.json vtol_core__mypyc.*.so  # setup.py's compiled modules
+	rm -f $(addsuffix /*.so,$(COMPILED_DIRS)) $(addsuffix /compiled.json,$(COMPILED_DIRS)) vtol_core__mypyc.*.so  # setup.py's

@@ -1,13 +1,15 @@
-"""Which of the flight core's compiled modules a process runs: the compiled ones, or their sources when told to.
+"""Which of vtol-sitl's compiled modules a process runs: the compiled ones, or their sources when told to.
 
 ``setup.py`` compiles the modules of :data:`COMPILED` with mypyc (the compiler mypy ships: the same annotated Python,
-as C) when the machine has a C compiler, and records each source's SHA-256 beside them in :data:`STAMP`. Python
-imports a compiled module (``imu_filter.cpython-311-x86_64-linux-gnu.so``) before its source, so a source edited
-after the build would be shadowed by the old code; :func:`use_sources_if_stale`, run by ``autopilot.core`` before
-anything imports them, puts a :class:`SourceFinder` ahead of the others, so every one of them is imported from its
-source, when any source differs from its recorded hash, or when ``VTOL_PURE_PYTHON`` is set (non-empty). All or
-none: compiled code checks the types of the compiled classes it is handed. ``make`` rebuilds them when a source
-changes.
+as C) when the machine has a C compiler, and records each source's SHA-256 beside them, in each package's
+:data:`STAMP`. They are the flight core (all of ``autopilot.core`` but :data:`INTERPRETED`) and the per-tick path
+around it (:data:`PER_TICK`: the sim link at both ends, the tick, telemetry, the logs, the plant and its sensors).
+Python imports a compiled module (``tick.cpython-311-x86_64-linux-gnu.so``) before its source, so a source edited
+after the build would be shadowed by the old code; :func:`use_sources_if_any_stale`, run by ``autopilot`` and
+``sim_bridge`` before anything imports them, puts a :class:`SourceFinder` ahead of the others, so every one of them
+is imported from its source, when any source differs from its recorded hash, or when ``VTOL_PURE_PYTHON`` is set
+(non-empty). All or none: compiled code checks the types of the compiled classes it is handed, across packages (the
+compiled tick is handed the compiled flight core). ``make`` rebuilds them when a source changes.
 """
 
 from __future__ import annotations
@@ -28,9 +30,38 @@ INTERPRETED = {
     "mission": "a mission's opaque id is the CRC of its items' repr, and a compiled item would hold a whole number "
     "given for a float field as a float: 3 would become 3.0, and the id would change",
 }
-COMPILED = tuple(sorted(p.stem for p in (Path(__file__).parent / "core").glob("*.py") if p.stem not in INTERPRETED))
-STAMP = "compiled.json"  # in autopilot/core: {module: sha256 of its source when compiled}
+CORE = tuple(sorted(p.stem for p in (Path(__file__).parent / "core").glob("*.py") if p.stem not in INTERPRETED))
+
+# Beyond the core, the modules each lockstep tick runs through (vtol-bench's per-tick budget, docs/performance.md),
+# by package. The rest of those packages stays Python: it runs at a command, a connection or a wall-clock rate.
+# Left Python on the path, each for its reason:
+# - shell.raw_message: a tuple subclass, which mypyc cannot build;
+# - shell.mission_service: a mission item's x and y are floats for MISSION_ITEM, integers for MISSION_ITEM_INT;
+# - shell.links and shell.param_service: the unit tests hand the shell duck-typed links and replace a store's save;
+# - plant.baro, plant.gps, plant.rangefinder: the in-process sim (sim_bridge.batch.sim_loop) injects a failure by
+#   replacing a sensor's read, which a compiled instance refuses.
+PER_TICK = {
+    "autopilot.wire": ("framing", "simlink", "spin", "units"),
+    "autopilot.shell": (
+        "clock_hold", "downlink", "loops", "onboard_log", "outbox", "scheduler", "simclock", "simlink", "streams",
+        "telemetry", "telemetry_fusion", "telemetry_imu", "telemetry_power", "texts", "tick", "tlog", "vehicle",
+    ),
+    "sim_bridge.plant": ("battery", "dynamics", "faults", "imu", "wind"),
+    "sim_bridge.sim": ("process",),
+}  # fmt: skip
+COMPILED: dict[str, tuple[str, ...]] = {"autopilot.core": CORE, **PER_TICK}  # package: its compiled modules
+ROOT = Path(__file__).parent.parent  # the folder holding the autopilot and sim_bridge packages
+STAMP = "compiled.json"  # in each package of COMPILED: {module: sha256 of its source when compiled}
 PURE_ENV = "VTOL_PURE_PYTHON"
+
+
+def folder_of(package: str) -> Path:
+    return ROOT.joinpath(*package.split("."))
+
+
+def compiled_names(groups: dict[str, tuple[str, ...]] = COMPILED) -> list[str]:
+    """Every module of ``groups`` as ``package.module``, in order."""
+    return [f"{p}.{n}" for p, names in groups.items() for n in names]
 
 
 def source_hash_of(source: bytes) -> str:
@@ -47,7 +78,7 @@ def compiled_files(folder: Path, name: str) -> list[Path]:
             if (folder / f"{name}{suffix}").exists()]  # fmt: skip
 
 
-def stale(folder: Path, names: tuple[str, ...] = COMPILED) -> list[str]:
+def stale(folder: Path, names: tuple[str, ...] = CORE) -> list[str]:
     """The modules of ``names`` compiled in ``folder`` whose source differs from the hash recorded when they were
     compiled (a missing or unreadable record: all compiled ones)."""
     return _stale(folder, _built(folder, names))
@@ -74,6 +105,9 @@ class SourceFinder(importlib.abc.MetaPathFinder):
     def __init__(self, package: str, folder: Path, names: tuple[str, ...]) -> None:
         self.sources = {f"{package}.{n}": folder / f"{n}.py" for n in names}
 
+    def add(self, package: str, folder: Path, names: tuple[str, ...]) -> None:
+        self.sources.update(SourceFinder(package, folder, names).sources)
+
     def find_spec(
         self, fullname: str, path: object = None, target: object = None
     ) -> importlib.machinery.ModuleSpec | None:
@@ -81,7 +115,7 @@ class SourceFinder(importlib.abc.MetaPathFinder):
         return None if source is None else importlib.util.spec_from_file_location(fullname, source)
 
 
-def use_sources_if_stale(package: str, folder: Path, names: tuple[str, ...] = COMPILED) -> list[str]:
+def use_sources_if_stale(package: str, folder: Path, names: tuple[str, ...] = CORE) -> list[str]:
     """From now on, import ``names`` from their sources (a :class:`SourceFinder` first on ``sys.meta_path``, before
     anything imports them) when one is stale or ``VTOL_PURE_PYTHON`` is set; say so once on stderr when stale.
     Returns the modules that run compiled."""
@@ -94,3 +128,31 @@ def use_sources_if_stale(package: str, folder: Path, names: tuple[str, ...] = CO
               f"compiled modules as Python (make rebuilds them)", file=sys.stderr)  # fmt: skip
     sys.meta_path.insert(0, SourceFinder(package, folder, names))
     return []
+
+
+_running: list[str] | None = None  # use_sources_if_any_stale's answer, once per process
+
+
+def use_sources_if_any_stale(groups: dict[str, tuple[str, ...]] | None = None) -> list[str]:
+    """:func:`use_sources_if_stale` for every package of ``groups`` (default :data:`COMPILED`) at once: when one
+    module anywhere is stale, or ``VTOL_PURE_PYTHON`` is set, all of them are imported from their sources. Returns
+    the modules that run compiled (``package.module``); the first call decides, later ones repeat its answer."""
+    global _running
+    if _running is not None and groups is None:
+        return _running
+    groups = COMPILED if groups is None else groups
+    built = {p: _built(folder_of(p), names) for p, names in groups.items()}
+    old = [f"{p}.{n}" for p, names in built.items() for n in _stale(folder_of(p), names)]
+    running = compiled_names({p: tuple(names) for p, names in built.items()})
+    if running and (old or os.environ.get(PURE_ENV)):
+        if old:
+            print(f"vtol-sitl: {', '.join(old)} changed since compiled; running every compiled module as Python "
+                  f"(make rebuilds them)", file=sys.stderr)  # fmt: skip
+        finder = SourceFinder("", ROOT, ())
+        for p, names in groups.items():
+            finder.add(p, folder_of(p), names)
+        sys.meta_path.insert(0, finder)
+        running = []
+    if groups is COMPILED:
+        _running = running
+    return running

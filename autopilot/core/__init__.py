@@ -1,11 +1,9 @@
 """The pure flight core: no clocks, no I/O, no globals. Time arrives as ``dt_s`` or timestamps.
 
-Some of its modules may run compiled (:mod:`autopilot.native`): their sources are loaded instead when they changed
-since (:data:`COMPILED_MODULES`: the modules that run compiled).
+Most of its modules may run compiled (:mod:`autopilot.native`; the choice is made when ``autopilot`` is imported):
+:data:`COMPILED_MODULES` are the modules that run compiled, the core's and the per-tick path's (``package.module``).
 """
 
-from pathlib import Path
+from autopilot.native import use_sources_if_any_stale
 
-from autopilot.native import use_sources_if_stale
-
-COMPILED_MODULES = use_sources_if_stale(__name__, Path(__file__).parent)  # the ones that run compiled, if any
+COMPILED_MODULES = use_sources_if_any_stale()  # the ones that run compiled, if any (the choice already made)

@@ -44,6 +44,7 @@ from collections.abc import Callable
 from typing import Any
 
 from autopilot.core.records import Severity
+from autopilot.wire.framing import Frame
 
 from .links import NEVER, Endpoint, Link, TcpClientLink, UdpLink
 
@@ -64,7 +65,7 @@ TCP_ANSWER_S = 0.25  # wall: how long a full window waits for an answer (a clien
 CLOSE_FLUSH_S = 1.0  # wall: at exit, how long a TCP client that takes nothing may delay the close
 
 
-def frames_in(buf: bytes) -> int:
+def frames_in(buf: Frame) -> int:
     """The MAVLink frames in ``buf`` (the outbox's batch of whole frames); anything else counts as one."""
     n = i = 0
     size = len(buf)
@@ -92,7 +93,7 @@ class SyncedUdpLink(UdpLink):
         self.marker_wall = 0.0
         self.progress_wall = 0.0  # when it last answered further, or began to lag
 
-    def write(self, buf: bytes) -> None:
+    def write(self, buf: Frame) -> None:
         writes = self.tx_writes
         super().write(buf)
         if self.tx_writes == writes:

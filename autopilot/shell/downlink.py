@@ -14,7 +14,7 @@ from collections.abc import Callable
 from typing import Any
 
 from autopilot.wire.dialect import MAV
-from autopilot.wire.framing import WireSpec, extended_frame, frame_v2
+from autopilot.wire.framing import Frame, WireSpec, extended_frame, frame_v2
 
 from .links import Link
 from .outbox import Outbox
@@ -43,7 +43,7 @@ class Downlink:
         self.log_streams = Streams({name: LOG_RATE_HZ for name in LOG_STREAMS})
         self.snapshot = snapshot
 
-    def encode(self, name: str, snap: Snapshot, mav: Any) -> bytes | None:
+    def encode(self, name: str, snap: Snapshot, mav: Any) -> Frame | None:
         """Message ``name`` framed with ``mav``'s identity and sequence number (neither counted nor logged here);
         None for a name we do not build."""
         if name == "SIM_STATE":
@@ -69,7 +69,7 @@ class Downlink:
             return cls(*fields).pack(mav)
         return spec.frame(mav.seq, mav.srcSystem, mav.srcComponent, fields)
 
-    def frame(self, name: str, snap: Snapshot) -> bytes | None:
+    def frame(self, name: str, snap: Snapshot) -> Frame | None:
         """Message ``name`` framed for every link, counted and logged like every frame we send."""
         buf = self.encode(name, snap, self.outbox.mav)
         return self.outbox.sent(buf) if buf is not None else None
@@ -78,7 +78,7 @@ class Downlink:
         """Message ``name`` as a pymavlink object from the vehicle as it is now (REQUEST_MESSAGE and the like)."""
         return self.builder.build(name, self.snapshot())
 
-    def protocol_version(self) -> bytes:
+    def protocol_version(self) -> Frame:
         """PROTOCOL_VERSION, framed by hand (pymavlink's dialects lack it), counted and logged."""
         return self.outbox.protocol_version()
 
@@ -105,7 +105,7 @@ class Downlink:
 
     def run(self, t_s: float) -> None:
         """The streams due at vehicle time ``t_s`` on every link, and the log streams."""
-        frames: dict[str, bytes | None] = {}  # each message built and packed once per tick, for every link due
+        frames: dict[str, Frame | None] = {}  # each message built and packed once per tick, for every link due
         to_link = self.outbox.to_link_many
         snap = None
         default = self.streams.default

@@ -13,6 +13,7 @@ from typing import Any
 from urllib.parse import urlparse
 
 from autopilot.wire.dialect import codec, parse_all
+from autopilot.wire.framing import Frame
 
 RECV_BYTES = 65535
 NEVER = 1 << 62  # a byte count no stream reaches
@@ -80,7 +81,7 @@ class Link:
     def can_send(self) -> bool:
         return not self.closed
 
-    def write(self, buf: bytes) -> None:
+    def write(self, buf: Frame) -> None:
         """One frame, numbered for this link by the outbox (:meth:`.outbox.Outbox.to_link`)."""
         raise NotImplementedError
 
@@ -131,7 +132,7 @@ class UdpLink(Link):
     def can_send(self) -> bool:
         return self.peer is not None  # UDP in: nobody has spoken yet
 
-    def write(self, buf: bytes) -> None:
+    def write(self, buf: Frame) -> None:
         if self.peer is None:
             return
         self.tx_writes += 1
@@ -215,7 +216,7 @@ class TcpClientLink(Link):
         if self.written >= self.check_at:
             self.hold.due(self)
 
-    def write(self, buf: bytes) -> None:
+    def write(self, buf: Frame) -> None:
         if self.closed:
             return
         self.tx_writes += 1

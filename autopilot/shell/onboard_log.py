@@ -33,13 +33,13 @@ from typing import Any
 from autopilot import __version__
 from autopilot.core.model import GRAVITY_MPS2
 from autopilot.core.params import SPECS, ParamSet
-from autopilot.core.records import FS_BARO, FS_BATT, FS_EKF, FS_GCS, FlightState
+from autopilot.core.records import FS_BARO, FS_BATT, FS_EKF, FS_GCS, FlightState, ImuHealth
 from autopilot.wire import dataflash as df
 from autopilot.wire.dataflash import clamp_int
 from autopilot.wire.instance import HOME_LAT_DEG, HOME_LON_DEG
 
 from .telemetry import Snapshot
-from .telemetry_imu import ImuMonitor
+from .telemetry_imu import ImuMonitor, ImuState
 
 LOG_RATE_HZ = 10.0  # vehicle: the rows of every run (ArduCopter logs CTUN at 10 Hz)
 MB = 1 << 20
@@ -192,26 +192,9 @@ class OnboardLog:
         self._bytes += len(data)
 
     def _imu_rows(self, snap: Snapshot) -> bytes:
-        """IMU and VIBE, once an IMU has reported (ArduPilot logs them from its first sample). Packed exactly
-        (:meth:`~autopilot.wire.dataflash.MessageFormat.pack_exact`): each integer field is given as it is stored."""
+        """IMU and VIBE, once an IMU has reported (ArduPilot logs them from its first sample)."""
         st = self.imu.state() if self.imu is not None else None
-        if st is None:
-            return b""
-        t_us, health = _us(snap.time_s), snap.out.status.imu
-        (gx, gy, gz), (ax, ay, az), rate_hz = st.gyro_rps, st.accel_mps2, clamp_int("H", st.rate_hz)
-        imu_row = df.IMU.pack_exact(
-            t_us, 0, gx, gy, gz, ax, ay, az, 0, 0, 0.0, int(health.gyro_healthy), int(health.accel_healthy),
-            rate_hz, rate_hz,
-        )  # fmt: skip
-        # XKF2 as EKF3 logs it: the accelerometer bias in the body frame (FRD: z is down, the core's bias is up; a
-        # centi-unit field) and the body field in milligauss; no wind, earth field or drag innovations here.
-        bx, by, bz = st.mag_gauss
-        mx, my, mz = clamp_int("h", bx * 1000.0), clamp_int("h", by * 1000.0), clamp_int("h", bz * 1000.0)
-        az_c = clamp_int("c", -health.accel_bias_mps2 * 100.0)
-        xkf2 = df.XKF2.pack_exact(t_us, 0, 0, 0, az_c, 0, 0, 0, 0, 0, mx, my, mz, 0.0, 0.0, 0.0)
-        vx, vy, vz = st.vibe_mps2
-        clips = st.clips if st.clips <= 0xFFFFFFFF else 0xFFFFFFFF
-        return imu_row + df.VIBE.pack_exact(t_us, 0, vx, vy, vz, clips) + xkf2
+        return b"" if st is None else imu_rows(st, snap.time_s, snap.out.status.imu)
 
     def _last_changes(self, snap: Snapshot) -> bytes:
         """MODE, EV, ERR for what changed since the last run; GPS and BAT for a new report."""
@@ -308,3 +291,23 @@ def _rows(snap: Snapshot, changes: bytes, hover: float) -> bytes:
 def hover_throttle(params: ParamSet, u_max: float) -> float:
     """CTUN.ThH: the hover command u_eq = sqrt(m g / k_u) as a fraction of the largest."""
     return math.sqrt(params["VEH_MASS"] * GRAVITY_MPS2 / params["VEH_KU"]) / (u_max or 1.0)
+
+
+def imu_rows(st: ImuState, time_s: float, health: ImuHealth) -> bytes:
+    """The IMU, VIBE and XKF2 rows of IMU state ``st`` at ``time_s``, with the core's IMU ``health``. Packed exactly
+    (:meth:`~autopilot.wire.dataflash.MessageFormat.pack_exact`): each integer field is given as it is stored."""
+    t_us = _us(time_s)
+    (gx, gy, gz), (ax, ay, az), rate_hz = st.gyro_rps, st.accel_mps2, clamp_int("H", st.rate_hz)
+    imu_row = df.IMU.pack_exact(
+        t_us, 0, gx, gy, gz, ax, ay, az, 0, 0, 0.0, int(health.gyro_healthy), int(health.accel_healthy),
+        rate_hz, rate_hz,
+    )  # fmt: skip
+    # XKF2 as EKF3 logs it: the accelerometer bias in the body frame (FRD: z is down, the core's bias is up; a
+    # centi-unit field) and the body field in milligauss; no wind, earth field or drag innovations here.
+    bx, by, bz = st.mag_gauss
+    mx, my, mz = clamp_int("h", bx * 1000.0), clamp_int("h", by * 1000.0), clamp_int("h", bz * 1000.0)
+    az_c = clamp_int("c", -health.accel_bias_mps2 * 100.0)
+    xkf2 = df.XKF2.pack_exact(t_us, 0, 0, 0, az_c, 0, 0, 0, 0, 0, mx, my, mz, 0.0, 0.0, 0.0)
+    vx, vy, vz = st.vibe_mps2
+    clips = st.clips if st.clips <= 0xFFFFFFFF else 0xFFFFFFFF
+    return imu_row + df.VIBE.pack_exact(t_us, 0, vx, vy, vz, clips) + xkf2

@@ -15,7 +15,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from autopilot.wire.framing import protocol_version_frame, resequence
+from autopilot.wire.framing import Frame, protocol_version_frame, resequence
 
 from .links import Link
 
@@ -42,30 +42,30 @@ class Outbox:
         self._text_id = 0
 
     # -- framing -------------------------------------------------------------------------------------
-    def sent(self, buf: bytes) -> bytes:
+    def sent(self, buf: Frame) -> Frame:
         """Every frame we send, once framed with ``mav.seq``: count the sequence and log the frame."""
         self.mav.seq = (self.mav.seq + 1) % 256  # pymavlink's pack() leaves the sequence to send(); we count
         if self.tlog:
             self.tlog.write(buf, self.vehicle_time())
         return buf
 
-    def pack(self, msg: Any) -> bytes:
+    def pack(self, msg: Any) -> Frame:
         return self.sent(msg.pack(self.mav))
 
-    def protocol_version(self) -> bytes:
+    def protocol_version(self) -> Frame:
         """PROTOCOL_VERSION (missing from pymavlink's dialects, so framed by hand), signed like every other frame
         when signing is on; counted and logged."""
         mav = self.mav
         return self.sent(protocol_version_frame(mav.seq, mav.srcSystem, mav.srcComponent, mav.signing))
 
-    def log_only(self, buf: bytes, mav: Any, vehicle_time_s: float) -> None:
+    def log_only(self, buf: Frame, mav: Any, vehicle_time_s: float) -> None:
         """A frame for the .tlog alone, framed with ``mav`` (the log component's codec, its own sequence)."""
         self.tlog.write(buf, vehicle_time_s)
         mav.seq = (mav.seq + 1) % 256
 
     # -- sending -------------------------------------------------------------------------------------
     @staticmethod
-    def to_link(buf: bytes, link: Link) -> None:
+    def to_link(buf: Frame, link: Link) -> None:
         """A framed (and counted) buffer on ``link``, with the link's next sequence number: an unsigned MAVLink 2
         frame framed with another number gets this link's and a new CRC; a signed frame keeps its number (the
         signature covers it). A link that cannot send now (UDP in before anyone spoke, a closed client) takes no
@@ -73,14 +73,14 @@ class Outbox:
         Outbox.to_link_many((buf,), link)
 
     @staticmethod
-    def to_link_many(bufs: Sequence[bytes], link: Link) -> None:
+    def to_link_many(bufs: Sequence[Frame], link: Link) -> None:
         """Framed (and counted) buffers on ``link`` in one write, each numbered as :meth:`to_link` numbers it: one
         datagram on UDP (up to ``BATCH_BYTES``; more in as many as it takes), as ArduPilot packs a link's messages,
         so a tick's telemetry costs one system call instead of one per message."""
         if not link.can_send:
             return
         seq = link.seq
-        out: list[bytes] = []
+        out: list[Frame] = []
         size = 0
         for buf in bufs:
             framed = buf if buf[4] == seq else resequence(buf, seq)
@@ -93,7 +93,7 @@ class Outbox:
         link.seq = seq
         link.write(out[0] if len(out) == 1 else b"".join(out))
 
-    def write(self, buf: bytes, link: Link | None = None) -> None:
+    def write(self, buf: Frame, link: Link | None = None) -> None:
         """A framed (and counted) buffer to ``link``, or to every link."""
         if link is not None:
             self.to_link(buf, link)
@@ -141,7 +141,7 @@ class Reply:
     def __call__(self, msg: Any) -> None:
         self.outbox.send(msg, self.link)
 
-    def frame(self, buf: bytes) -> None:
+    def frame(self, buf: Frame) -> None:
         self.outbox.write(buf, self.link)
 
     @property

@@ -54,37 +54,7 @@ from autopilot.wire.simlink import (
     failure_frame,
 )
 
-
-class RawMessage(tuple):
-    """A received frame kept as its bytes (for the tlog); pymavlink decodes it only when a field is asked for
-    (e.g. SIM_STATE forwarded to the GCS), so it behaves like the message pymavlink would have returned.
-
-    A tuple (the bytes, the type's name, the decoder) built with ``raw_message``: every frame's messages are, and a
-    tuple's constructor runs no Python code; the decoded message is cached in the instance's dict."""
-
-    def get_msgbuf(self) -> bytes:
-        return self[0]
-
-    def get_type(self) -> str:
-        return self[1]
-
-    def decoded(self):
-        d = self.__dict__
-        msg = d.get("msg")
-        if msg is None:
-            msg = d["msg"] = self[2].decode(bytearray(self[0]))
-        return msg
-
-    def pack(self, mav, force_mavlink1: bool = False) -> bytes:
-        return self.decoded().pack(mav, force_mavlink1=force_mavlink1)
-
-    def __getattr__(self, name: str):
-        return getattr(self.decoded(), name)
-
-
-def raw_message(buf: bytes, type_name: str, decoder) -> RawMessage:
-    """A :class:`RawMessage` of ``buf``, its message type ``type_name``, decoded with ``decoder`` when asked."""
-    return new_record(RawMessage, (buf, type_name, decoder))
+from .raw_message import RawMessage, raw_message
 
 
 class SensorFrame(NamedTuple):

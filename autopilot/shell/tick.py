@@ -148,9 +148,9 @@ class Tick:
         if len(frames) > 1 and (last.gps is None or last.battery is None or last.rng is None):
             # The frames read past are dropped (the newest barometer is what the tick needs); a GPS or battery report
             # in one of them is still the newest report of its kind.
-            gps = next((f.gps for f in reversed(frames) if f.gps is not None), None)
-            battery = next((f.battery for f in reversed(frames) if f.battery is not None), None)
-            rng = next((f.rng for f in reversed(frames) if f.rng is not None), None)
+            gps = next((f.gps for f in frames[::-1] if f.gps is not None), None)
+            battery = next((f.battery for f in frames[::-1] if f.battery is not None), None)
+            rng = next((f.rng for f in frames[::-1] if f.rng is not None), None)
             last = last._replace(gps=gps, battery=battery, rng=rng)
         self.last_frame = last
         return True

@@ -19,6 +19,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from autopilot.wire.framing import Frame
+
 _TS = struct.Struct(">Q")
 _NAME = re.compile(r"(\d{8}-\d{6})(?:-(\d+))?\.tlog")  # what new_log_path names after vtol-<sysid>-
 
@@ -84,7 +86,7 @@ class TlogWriter:
         self._last_flush = time.monotonic()
         self.bytes_written = 0
 
-    def write(self, frame: bytes, vehicle_time_s: float | None = None) -> None:
+    def write(self, frame: Frame, vehicle_time_s: float | None = None) -> None:
         t = self.vehicle_time_s if vehicle_time_s is None else vehicle_time_s
         self.bytes_written += self._f.write(_TS.pack(self.epoch_us + int(t * 1e6)) + frame)
 

@@ -9,11 +9,13 @@ from __future__ import annotations
 import hashlib
 import struct
 from collections.abc import Callable
-from typing import Any
+from typing import Any, ClassVar
 
 from fastcrc import crc16
 
 from .dialect import CRC_EXTRA, PROTOCOL_VERSION_CRC_EXTRA, PROTOCOL_VERSION_ID
+
+Frame = bytes | bytearray  # a frame as framed here (bytes) or by pymavlink (its pack() and get_msgbuf(): bytearray)
 
 STX_V2 = 0xFD
 IFLAG_SIGNED = 0x01  # incompat_flags bit 0: a 13-byte signature follows the CRC
@@ -102,7 +104,7 @@ def split_spec(crc_extra: int, full_len: int, unpacker: struct.Struct) -> SplitS
     return _BYTE[crc_extra], full_len, unpacker, unpacker.size
 
 
-def resequence(buf: bytes, seq: int) -> bytes:
+def resequence(buf: Frame, seq: int) -> Frame:
     """``buf`` (a frame) with sequence number ``seq``: an unsigned MAVLink 2 frame of a known id gets it and a
     new CRC; a signed frame keeps its number (the signature covers it), and so do MAVLink 1 and unknown ids."""
     if buf[0] != STX_V2 or buf[2] & IFLAG_SIGNED:
@@ -115,7 +117,7 @@ def resequence(buf: bytes, seq: int) -> bytes:
     return _BYTE[STX_V2] + body + _CRC.pack(_mcrf4xx(body + _BYTE[extra], 0xFFFF)) + buf[end + 2 :]
 
 
-def sign_v2(buf: bytes, signing: Any) -> bytes:
+def sign_v2(buf: Frame, signing: Any) -> Frame:
     """``buf`` (a frame with IFLAG_SIGNED set) with its signature: link id, 48-bit timestamp and the first 6
     bytes of SHA-256(key + frame + link id + timestamp). ``signing`` is a pymavlink codec's ``signing``
     (``secret_key``, ``link_id``, ``timestamp``); its timestamp advances by one, as pymavlink's does."""
@@ -128,7 +130,7 @@ def sign_v2(buf: bytes, signing: Any) -> bytes:
 _PROTOCOL_VERSION = struct.Struct("<HHH8s8s").pack(200, 100, 200, bytes(8), bytes(8))  # MAVLink 2.0, hashes 0
 
 
-def protocol_version_frame(seq: int, sysid: int, compid: int, signing: Any) -> bytes:
+def protocol_version_frame(seq: int, sysid: int, compid: int, signing: Any) -> Frame:
     """PROTOCOL_VERSION (version 200, min 100, max 200, no spec or library hash), signed when ``signing``
     (a pymavlink codec's) signs outgoing frames. Sent with its full payload (not trimmed), as always."""
     signed = signing.sign_outgoing and signing.secret_key is not None
@@ -150,7 +152,7 @@ class WireSpec:
     the permutation from the encode argument order. None from :meth:`of` for messages with array fields."""
 
     __slots__ = ("msgid", "crc_extra", "payload", "order")
-    _cache: dict = {}
+    _cache: ClassVar[dict] = {}
 
     def __init__(self, cls: Any) -> None:
         self.msgid, self.crc_extra, self.payload = cls.id, cls.crc_extra, cls.unpacker
@@ -174,7 +176,7 @@ class WireSpec:
 
 def extended_frame(
     spec: WireSpec, seq: int, sysid: int, compid: int, fields: tuple, extension: bytes, signing: Any
-) -> bytes:
+) -> Frame:
     """The frame of ``spec``'s message with ``fields`` (encode order) and ``extension`` appended to its payload:
     MAVLink 2 extension fields newer than the dialect (MAVLink spec "Message Extensions"). CRC_EXTRA covers only
     the base fields, so the seed is the dialect's; a receiver that knows fewer fields ignores the trailing bytes, one

@@ -9,6 +9,7 @@ almost nothing. Used by the autopilot's and the sim's lockstep loops and by vtol
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 SPIN_MISSES = 3  # busy-waits in a row that time out before backing off
 SPIN_BACKOFF = 50  # waits without spinning after that
@@ -24,7 +25,7 @@ class SpinWait:
         self._misses = 0
         self._backoff = 0
 
-    def wait(self, poll: Callable[[], object]):
+    def wait(self, poll: Callable[[], Any]) -> Any:
         """Poll until it returns something truthy or the budget runs out; returns the last poll result."""
         if self.budget_s <= 0.0:
             return None

@@ -27,7 +27,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -126,9 +126,9 @@ class DelayLine:
     def push(self, due_k: int, item: object) -> None:
         self._items.append((due_k, item))
         if len(self._items) == 1:
-            self.due_k = due_k
+            self.due_k = float(due_k)
 
-    def pop(self) -> object:
+    def pop(self) -> Any:
         _k, item = self._items.popleft()
         self.due_k = self._items[0][0] if self._items else math.inf
         return item

@@ -144,7 +144,9 @@ class ImuModel:
         self._base = np.array([b, b, b + self._zgain * gravity_mps2, gb, gb, gb, *EARTH_FIELD_GAUSS])
         self._drift = np.zeros(3)  # the random walk's value at the end of the last block
         self._phase = float(self._vib_gen.uniform(0.0, 2.0 * math.pi)) if self._vib_gen is not None else 0.0
-        self._next_row = iter(()).__next__  # the current block's rows, one per tick (empty: draw a block first)
+        self._next_row: Callable[[], tuple] = iter(
+            ()
+        ).__next__  # the current block's rows, one per tick (empty: draw a block first)
         self._next_vib: Callable[[], tuple] | None = None  # the vibration's, beside them (None: no vibration)
         self.failures: tuple[SensorFailure, SensorFailure, SensorFailure] | None = None  # accel, gyro, mag
         self._failing = False
@@ -175,6 +177,7 @@ class ImuModel:
             self._next_vib = _rows_of(vib)
 
     def read(self, accel_up_mps2: float, k: int) -> tuple:
+        row: tuple
         try:
             row = self._next_row()
         except StopIteration:

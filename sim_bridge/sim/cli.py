@@ -17,14 +17,17 @@ import time
 
 from autopilot.core.errors import ConfigError
 from autopilot.wire.heap import freeze_startup
-from sim_bridge.plant.battery import BatteryConfig as Bat
-from sim_bridge.plant.gps import GpsConfig as Gps
+from sim_bridge.plant.battery import BatteryConfig
+from sim_bridge.plant.gps import GpsConfig
 from sim_bridge.plant.imu import ImuConfig
-from sim_bridge.plant.rangefinder import RangefinderConfig as Rng
-from sim_bridge.plant.wind import WindConfig as Wind
+from sim_bridge.plant.rangefinder import RangefinderConfig
+from sim_bridge.plant.wind import WindConfig
 
 from .config import SimConfig, imu_option
 from .process import Sim
+
+# The sensors' defaults, read from instances (a compiled dataclass's class holds no field values).
+Bat, Gps, Rng, Wind = BatteryConfig(), GpsConfig(), RangefinderConfig(), WindConfig()
 
 
 def _add_vehicle_options(ap: argparse.ArgumentParser) -> None:

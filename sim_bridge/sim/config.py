@@ -21,6 +21,8 @@ from sim_bridge.plant.imu import ImuConfig
 from sim_bridge.plant.rangefinder import RangefinderConfig
 from sim_bridge.plant.wind import WindConfig
 
+_PLANT = PlantParams()  # an instance: a compiled dataclass's class holds no field values
+
 
 @dataclass(frozen=True)
 class SimConfig:
@@ -37,9 +39,9 @@ class SimConfig:
     initial_alt_m: float = 0.0
     baro_noise_m: float = 0.1
     field_amsl_m: float = 0.0
-    mass_kg: float = PlantParams.mass_kg  # the simulated vehicle's defaults are the plant's
-    thrust_coeff_n: float = PlantParams.thrust_coeff_n
-    drag_nspm: float = PlantParams.drag_nspm
+    mass_kg: float = _PLANT.mass_kg  # the simulated vehicle's defaults are the plant's
+    thrust_coeff_n: float = _PLANT.thrust_coeff_n
+    drag_nspm: float = _PLANT.drag_nspm
     truth_csv: str | None = None
     faults: SensorFaults = field(default_factory=SensorFaults)
     gps: GpsConfig | None = field(default_factory=GpsConfig)  # None: no receiver

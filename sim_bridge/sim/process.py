@@ -65,7 +65,7 @@ class Sim:
             mass_kg=config.mass_kg, thrust_coeff_n=config.thrust_coeff_n, drag_nspm=config.drag_nspm
         )
         disturbance = faults.disturbance()
-        self.wind = None
+        self.wind: DrydenWind | None = None
         if config.wind is not None and config.wind.sigma_mps > 0.0:
             self.wind = DrydenWind(np.random.default_rng([WIND_STREAM, config.seed]), config.wind, self.dt_s)
             disturbance = disturbance_with_wind(disturbance, self.wind, plant_params.drag_nspm)
@@ -98,7 +98,7 @@ class Sim:
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
         self.sock.bind((config.host, config.port))
         self.sock.setblocking(False)
-        self.peer = None
+        self.peer: tuple[str, int] | None = None
         self.k = 0
         # --duration as a tick count: the first k with k·period >= duration (the loop asks every step)
         duration_s = config.duration_s
@@ -134,17 +134,18 @@ class Sim:
         press = reading.press_hpa
         failures = self.failures
         if failures is not None:
-            press = failures[MAV.FAILURE_UNIT_SENSOR_BARO].apply(press, k)
-            press = math.nan if press is None else press
+            failed: float | None = failures[MAV.FAILURE_UNIT_SENSOR_BARO].apply(press, k)
+            press = math.nan if failed is None else failed
         if k >= self._gps_next_k:
             self._gps_sample(k)
         gps = self._gps_delay.pop() if k >= self._gps_delay.due_k else None
         battery = self._battery_report(k) if k >= self._bat_next_k else None
         rng = self._rng_report(k) if k >= self._rng_next_k else None
         imu = self.imu
+        row = None
         if imu is not None:
             imu.motors_on = self.u > 0.0  # the motors' vibration: the command held over the last tick
-            imu = (k * self.period_us, imu.read(p.mean_accel_mps2, k))  # time_us; the delta-v's mean
+            row = (k * self.period_us, imu.read(p.mean_accel_mps2, k))  # time_us; the delta-v's mean
         return self.codec.sensor_frame(
             self.time_ms,
             press,
@@ -155,7 +156,7 @@ class Sim:
             gps,
             battery,
             rng,
-            imu,
+            row,
         )
 
     def _gps_sample(self, k: int) -> None:
@@ -181,9 +182,10 @@ class Sim:
         c = sensor.config
         d = sensor.read(self.plant.alt_m)
         if self.failures is not None:
-            d = self.failures[MAV.FAILURE_UNIT_SENSOR_DISTANCE_SENSOR].apply(d, k)
-            if d is None:
+            failed: float | None = self.failures[MAV.FAILURE_UNIT_SENSOR_DISTANCE_SENSOR].apply(d, k)
+            if failed is None:
                 return None
+            d = failed
         return distance_payload(self.time_ms, d, c.min_m, c.max_m, c.noise_m)
 
     def inject(self, unit: int, failure_type: int) -> None:
@@ -283,7 +285,7 @@ class Sim:
                     sock.sendto(frame, self.peer)
                     sent_at = time.monotonic()
                     budget["link_out"] += perf() - t1
-            ready = spin.wait(poll_now) if self.peer is not None else None
+            ready: object = spin.wait(poll_now) if self.peer is not None else None
             if not (ready or poller.poll(1000.0 * (RESEND_S if self.peer is not None else 0.2))):
                 if self.peer is not None and time.monotonic() - sent_at >= RESEND_S:
                     sock.sendto(frame, self.peer)  # lost frame or lost reply: the same frame again
@@ -307,7 +309,7 @@ class Sim:
                                 wall0 = time.monotonic() - self.time_us / 1e6 / speed if speed > 0 else 0.0
                             if self.first_frame_wall is None:
                                 self.first_frame_wall = time.monotonic()
-                            sock.sendto(frame, self.peer)
+                            sock.sendto(frame, addr)
                             sent_at = time.monotonic()
                         continue
                     self.peer = addr

@@ -1,4 +1,5 @@
-"""The flight core's compiled modules (autopilot.native, setup.py) fly bit for bit as their sources do."""
+"""The compiled modules (autopilot.native, setup.py: the flight core and the per-tick path) fly bit for bit as their
+sources do."""
 
 from __future__ import annotations
 
@@ -38,7 +39,7 @@ for seed, case in enumerate(cases, 1):
         if isinstance(values, list):
             h.update(name.encode() + np.asarray(values, dtype=float).tobytes())
     h.update(repr(sorted(figures.items())).encode())
-compiled = [n for n in native.COMPILED if not importlib.import_module(f"autopilot.core.{n}").__file__.endswith(".py")]
+compiled = [n for n in native.compiled_names() if not importlib.import_module(n).__file__.endswith(".py")]
 print(json.dumps({"compiled": compiled, "said": list(COMPILED_MODULES), "digest": h.hexdigest()}))
 """
 
@@ -57,6 +58,6 @@ def test_the_compiled_core_flies_bit_for_bit_as_its_sources():
     assert sources["compiled"] == []
     if not compiled["compiled"]:
         pytest.skip("the install compiled nothing (no C compiler, or VTOL_PURE_PYTHON at install): nothing to compare")
-    assert compiled["compiled"] == list(native.COMPILED)
+    assert compiled["compiled"] == native.compiled_names()
     assert compiled["said"] == compiled["compiled"] and sources["said"] == []  # what vtol-bench reports
     assert compiled["digest"] == sources["digest"]

@@ -5,12 +5,11 @@ out-of-range biases, fields and rates, a clip count beyond uint32."""
 from __future__ import annotations
 
 import math
-from types import SimpleNamespace
 
 import pytest
 
 from autopilot.core.records import ImuHealth
-from autopilot.shell.onboard_log import OnboardLog
+from autopilot.shell.onboard_log import imu_rows
 from autopilot.shell.telemetry_imu import ImuState
 from autopilot.wire import dataflash as df
 
@@ -36,6 +35,4 @@ def _converted(time_s: float, st: ImuState, h: ImuHealth) -> bytes:
 def test_exact_rows_are_the_converted_ones(bias: float, mag: tuple, rate_hz: float, clips: int) -> None:
     st = ImuState(12.3456785, (0.1, -0.2, -9.81), (0.01, math.nan, -0.03), mag, (0.5, 0.25, 1.5), clips, rate_hz)
     h = ImuHealth(True, True, True, False, True, True, True, bias)
-    log = SimpleNamespace(imu=SimpleNamespace(state=lambda: st))
-    snap = SimpleNamespace(time_s=12.3456785, out=SimpleNamespace(status=SimpleNamespace(imu=h)))
-    assert OnboardLog._imu_rows(log, snap) == _converted(12.3456785, st, h)  # type: ignore[arg-type]
+    assert imu_rows(st, 12.3456785, h) == _converted(12.3456785, st, h)
