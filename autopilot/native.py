@@ -59,9 +59,9 @@ def folder_of(package: str) -> Path:
     return ROOT.joinpath(*package.split("."))
 
 
-def compiled_names(groups: dict[str, tuple[str, ...]] = COMPILED) -> list[str]:
-    """Every module of ``groups`` as ``package.module``, in order."""
-    return [f"{p}.{n}" for p, names in groups.items() for n in names]
+def compiled_names() -> list[str]:
+    """Every module of :data:`COMPILED` as ``package.module``, in order."""
+    return [f"{p}.{n}" for p, names in COMPILED.items() for n in names]
 
 
 def source_hash_of(source: bytes) -> str:
@@ -99,14 +99,11 @@ def _stale(folder: Path, built: list[str]) -> list[str]:
 
 
 class SourceFinder(importlib.abc.MetaPathFinder):
-    """Finds ``package.name`` for each of ``names`` at its source, ahead of the compiled module beside it: whatever
-    imports one first, and in whatever order, every one of them runs as Python."""
+    """Finds each module of ``sources`` (``package.module``: its source file) at its source, ahead of the compiled
+    module beside it: whatever imports one first, and in whatever order, every one of them runs as Python."""
 
-    def __init__(self, package: str, folder: Path, names: tuple[str, ...]) -> None:
-        self.sources = {f"{package}.{n}": folder / f"{n}.py" for n in names}
-
-    def add(self, package: str, folder: Path, names: tuple[str, ...]) -> None:
-        self.sources.update(SourceFinder(package, folder, names).sources)
+    def __init__(self, sources: dict[str, Path]) -> None:
+        self.sources = sources
 
     def find_spec(
         self, fullname: str, path: object = None, target: object = None
@@ -115,44 +112,36 @@ class SourceFinder(importlib.abc.MetaPathFinder):
         return None if source is None else importlib.util.spec_from_file_location(fullname, source)
 
 
-def use_sources_if_stale(package: str, folder: Path, names: tuple[str, ...] = CORE) -> list[str]:
-    """From now on, import ``names`` from their sources (a :class:`SourceFinder` first on ``sys.meta_path``, before
-    anything imports them) when one is stale or ``VTOL_PURE_PYTHON`` is set; say so once on stderr when stale.
-    Returns the modules that run compiled."""
-    built = _built(folder, names)
-    old = _stale(folder, built)
-    if not built or (not old and not os.environ.get(PURE_ENV)):
-        return built  # nothing compiled, or a fresh build not refused
+def _use_sources(groups: dict[str, tuple[Path, tuple[str, ...]]]) -> list[str]:
+    """From now on, import every module of ``groups`` (package: its folder and module names) from its source (a
+    :class:`SourceFinder` first on ``sys.meta_path``, before anything imports them) when one anywhere is stale or
+    ``VTOL_PURE_PYTHON`` is set; say so once on stderr when stale. Returns the modules that run compiled
+    (``package.module``)."""
+    built = {p: _built(folder, names) for p, (folder, names) in groups.items()}
+    running = [f"{p}.{n}" for p, names in built.items() for n in names]
+    old = [str(Path(*p.split(".")) / f"{n}.py") for p, (f, _) in groups.items() for n in _stale(f, built[p])]
+    if not running or (not old and not os.environ.get(PURE_ENV)):
+        return running  # nothing compiled, or a fresh build not refused
     if old:
-        print(f"vtol-sitl: {', '.join(n + '.py' for n in old)} changed since compiled; running the flight core's "
-              f"compiled modules as Python (make rebuilds them)", file=sys.stderr)  # fmt: skip
-    sys.meta_path.insert(0, SourceFinder(package, folder, names))
+        print(f"vtol-sitl: {', '.join(old)} changed since compiled; running every compiled module as Python "
+              f"(make rebuilds them)", file=sys.stderr)  # fmt: skip
+    sources = {f"{p}.{n}": folder / f"{n}.py" for p, (folder, names) in groups.items() for n in names}
+    sys.meta_path.insert(0, SourceFinder(sources))
     return []
+
+
+def use_sources_if_stale(package: str, folder: Path, names: tuple[str, ...] = CORE) -> list[str]:
+    """:func:`_use_sources` for one package's ``names`` in ``folder``; returns the module names that run compiled."""
+    return [n.rpartition(".")[2] for n in _use_sources({package: (folder, names)})]
 
 
 _running: list[str] | None = None  # use_sources_if_any_stale's answer, once per process
 
 
-def use_sources_if_any_stale(groups: dict[str, tuple[str, ...]] | None = None) -> list[str]:
-    """:func:`use_sources_if_stale` for every package of ``groups`` (default :data:`COMPILED`) at once: when one
-    module anywhere is stale, or ``VTOL_PURE_PYTHON`` is set, all of them are imported from their sources. Returns
-    the modules that run compiled (``package.module``); the first call decides, later ones repeat its answer."""
+def use_sources_if_any_stale() -> list[str]:
+    """:func:`_use_sources` for every package of :data:`COMPILED` at once (all or none, across packages). The first
+    call decides (``autopilot``'s import); later ones repeat its answer."""
     global _running
-    if _running is not None and groups is None:
-        return _running
-    groups = COMPILED if groups is None else groups
-    built = {p: _built(folder_of(p), names) for p, names in groups.items()}
-    old = [f"{p}.{n}" for p, names in built.items() for n in _stale(folder_of(p), names)]
-    running = compiled_names({p: tuple(names) for p, names in built.items()})
-    if running and (old or os.environ.get(PURE_ENV)):
-        if old:
-            print(f"vtol-sitl: {', '.join(old)} changed since compiled; running every compiled module as Python "
-                  f"(make rebuilds them)", file=sys.stderr)  # fmt: skip
-        finder = SourceFinder("", ROOT, ())
-        for p, names in groups.items():
-            finder.add(p, folder_of(p), names)
-        sys.meta_path.insert(0, finder)
-        running = []
-    if groups is COMPILED:
-        _running = running
-    return running
+    if _running is None:
+        _running = _use_sources({p: (folder_of(p), names) for p, names in COMPILED.items()})
+    return _running

@@ -23,7 +23,7 @@ import hashlib, importlib, json, numpy as np
 from sim_bridge.batch import closed_loop, imu_flight
 from sim_bridge.plant.imu import ImuConfig
 from autopilot import native
-from autopilot.core import COMPILED_MODULES
+from autopilot import COMPILED_MODULES
 loops = []
 init = closed_loop.ClosedLoop.__init__
 def keep(self, *a, **k):

@@ -39,8 +39,8 @@ EXCEPTIONS = {
     ("sim_bridge.sitl.pytest_plugin", "gcs_scripts.client"),
     ("sim_bridge.sitl.pytest_plugin", "pytest"),
     ("sim_bridge.sweep.mission_plan", "gcs_scripts.mission_files"),
-    ("autopilot.core", "autopilot.native"),
     ("sim_bridge", "autopilot"),
+    ("sim_bridge.tools.bench.report", "autopilot"),
 }
 COMPOSITION_ROOT = "autopilot.shell.vehicle"
 MAY_IMPORT_ROOT = {"autopilot.shell.cli"}

@@ -8,7 +8,7 @@ import os
 import statistics
 from pathlib import Path
 
-from autopilot.core import COMPILED_MODULES
+from autopilot import COMPILED_MODULES
 from sim_bridge.sitl.launcher import spin_us_for
 
 from .budget import budget_lines, median_budget, profile_lines
@@ -74,7 +74,7 @@ def measure(args: argparse.Namespace) -> dict:
         "core_step_us": core["median_us"],
         "core_step_p99_us": core["p99_us"],
         "cpus": len(os.sched_getaffinity(0)),
-        "compiled": list(COMPILED_MODULES),  # the flight core's modules that run compiled (autopilot.native)
+        "compiled": list(COMPILED_MODULES),  # the modules that run compiled (autopilot.native)
         "loadavg_start": list(load0),
         "loadavg_end": list(os.getloadavg()),
         "quick": quick,
