@@ -24,10 +24,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from . import tlogframes
 
 SIM_SYSID = 250  # the simulator's MAVLink system id
 VEHICLE_COMPID = mavlink.MAV_COMP_ID_AUTOPILOT1
@@ -134,19 +137,25 @@ def read_tlog(path: str | Path) -> FlightLog:
     path = Path(path)
     if not path.is_file():
         raise LogError(f"{path}: no such file")
-    conn = mavutil.mavlink_connection(str(path), dialect="ardupilotmega", notimestamps=False)
     reader = _TlogReader()
     try:
-        while True:
-            msg = conn.recv_msg()
-            if msg is None:
-                break
-            reader.feed(msg)
-    finally:
-        conn.close()
+        reader.read_frames(tlogframes.index(path.read_bytes()))
+    except tlogframes.Irregular:  # not a clean run of records: pymavlink resynchronises, message by message
+        reader = _TlogReader()
+        read_messages(path, reader.feed)
     if reader.n == 0 or reader.sysid is None:
         raise LogError(f"{path}: no vehicle messages (not a vtol-sitl .tlog?)")
     return reader.flight_log(path)
+
+
+def read_messages(path: Path, feed) -> None:
+    """Every message of the tlog, decoded by pymavlink, to ``feed`` (BAD_DATA too)."""
+    conn = mavutil.mavlink_connection(str(path), dialect="ardupilotmega", notimestamps=False)
+    try:
+        while (msg := conn.recv_msg()) is not None:
+            feed(msg)
+    finally:
+        conn.close()
 
 
 def empty_rows() -> dict[str, dict[str, list]]:
@@ -164,12 +173,57 @@ def empty_rows() -> dict[str, dict[str, list]]:
     }
 
 
+# The vehicle's series: message → (series, its values from the message). Each works on one pymavlink message and
+# on a message type's columns alike (arrays, an array field indexed by element first: see _Columns).
+VEHICLE_SERIES = {
+    "LOCAL_POSITION_NED": ("est", lambda m: {"alt": -m.z, "climb": -m.vz}),
+    "POSITION_TARGET_LOCAL_NED": ("ref", lambda m: {"alt": -m.z, "climb": -m.vz, "accel": -m.afz}),
+    "ALTITUDE": ("baro", lambda m: {"alt": m.altitude_monotonic}),
+    "HIL_ACTUATOR_CONTROLS": ("u", lambda m: {"u": m.controls[0]}),
+    "PID_TUNING": (
+        "pid",
+        lambda m: {"accel_cmd": m.desired, "err_alt": m.achieved, "ff": m.FF, "p": m.P, "i": m.I, "d": m.D},
+    ),
+    "ESTIMATOR_STATUS": (
+        "estst",
+        lambda m: {
+            "ratio": m.pos_vert_ratio,
+            "innov": m.vel_ratio,
+            "std": m.pos_vert_accuracy,
+            "valid": (m.flags & mavlink.ESTIMATOR_POS_VERT_ABS) != 0,
+        },
+    ),
+    "EXTENDED_SYS_STATE": ("landed", lambda m: {"state": m.landed_state}),
+    "HEARTBEAT": (
+        "hb",
+        lambda m: {"armed": (m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED) != 0, "mode": m.custom_mode},
+    ),
+}
+# Read message by message even from the columns: the events, few, whose meaning depends on what came before.
+EVENTS = ("COMMAND_LONG", "COMMAND_INT", *MISSION_TRANSFER, "HEARTBEAT", "STATUSTEXT", "COMMAND_ACK")
+EVENTS += ("PARAM_VALUE", "MISSION_ITEM_REACHED", "MISSION_CURRENT")
+
+
+class _Columns:
+    """A message type's fields as attributes, one array each; an array field's element first (``controls[0]``
+    is every message's first control, as ``msg.controls[0]`` is one message's)."""
+
+    def __init__(self, fields: np.ndarray) -> None:
+        self._fields = fields
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        col = self._fields[name]
+        return col.T if col.ndim > 1 else col
+
+
 class _TlogReader:
-    """The series and events of a tlog as its messages are fed, on the log's clock until :meth:`flight_log`."""
+    """The series and events of a tlog as its messages are fed, on the log's clock until :meth:`flight_log`.
+    :meth:`read_frames` fills the same from a tlog's frames: the vehicle's series and the truth as columns, the
+    rest fed message by message."""
 
     def __init__(self) -> None:
-        self.rows = empty_rows()
-        self.truth_vehicle: dict[str, list] = {"t": [], "alt_amsl": [], "climb": []}  # as forwarded: a fallback
+        self.rows: dict[str, dict[str, Any]] = empty_rows()
+        self.truth_vehicle: dict[str, Any] = {"t": [], "alt_amsl": [], "climb": []}  # as forwarded: a fallback
         self.texts: list[tuple[float, str]] = []
         self.commands: list[Command] = []
         self.params: dict[str, float] = {}
@@ -177,15 +231,8 @@ class _TlogReader:
         self.mission = MissionLog()
         self.sysid: int | None = None
         self.n = 0
+        self.series_too = True  # feed() fills the vehicle's series (read_frames fills them from columns)
         self._vehicle = {
-            "LOCAL_POSITION_NED": self._local_position,
-            "POSITION_TARGET_LOCAL_NED": self._position_target,
-            "ALTITUDE": self._altitude,
-            "HIL_ACTUATOR_CONTROLS": self._actuators,
-            "PID_TUNING": self._pid,
-            "ESTIMATOR_STATUS": self._estimator_status,
-            "EXTENDED_SYS_STATE": self._landed,
-            "HEARTBEAT": self._heartbeat,
             "STATUSTEXT": self._statustext,
             "COMMAND_ACK": self._command_ack,
             "PARAM_VALUE": self._param_value,
@@ -203,7 +250,8 @@ class _TlogReader:
         ts = msg._timestamp
         src, comp = msg.get_srcSystem(), msg.get_srcComponent()
         if typ == "SIM_STATE":
-            self._sim_state(msg, ts, src)
+            if self.series_too:
+                self._sim_state(msg, ts, src)
         elif typ in ("COMMAND_LONG", "COMMAND_INT"):
             self._command(msg, ts, typ)
         elif typ in MISSION_TRANSFER and msg.mission_type == mavlink.MAV_MISSION_TYPE_MISSION:
@@ -222,6 +270,39 @@ class _TlogReader:
             handler = self._vehicle.get(typ)
             if handler is not None:
                 handler(msg, ts)
+            elif self.series_too and typ in VEHICLE_SERIES:
+                self._series(typ, msg, ts)
+
+    def read_frames(self, frames: tlogframes.Frames) -> None:
+        """The events message by message in file order (pymavlink decodes them), then the series as columns."""
+        self.series_too = False
+        first_vehicle = len(frames)
+        for k, msg in tlogframes.decoded(frames, EVENTS):
+            had = self.sysid
+            self.feed(msg)
+            if had is None and self.sysid is not None:
+                first_vehicle = k
+        self.n = len(frames)
+        rows, fields = tlogframes.columns(frames, "SIM_STATE", frames.where("SIM_STATE"))
+        sim = frames.src[rows] == SIM_SYSID
+        for target, sel in ((self.rows["truth"], sim), (self.truth_vehicle, ~sim)):
+            target.update(t=frames.t[rows][sel], alt_amsl=fields["alt"][sel], climb=-fields["vd"][sel])
+        for typ, (series, values) in VEHICLE_SERIES.items():
+            k = frames.where(typ)
+            k = k[(k >= first_vehicle) & (frames.src[k] == self.sysid) & (frames.comp[k] == VEHICLE_COMPID)]
+            rows, fields = tlogframes.columns(frames, typ, k)
+            self.rows[series] = {"t": frames.t[rows], **values(_Columns(fields))}
+            if typ == "ALTITUDE":
+                self.epochs = list(frames.t[rows] - fields["time_usec"] / 1e6)
+
+    def _series(self, typ: str, msg, ts: float) -> None:
+        series, values = VEHICLE_SERIES[typ]
+        r = self.rows[series]
+        r["t"].append(ts)
+        for key, value in values(msg).items():
+            r[key].append(value)
+        if typ == "ALTITUDE":
+            self.epochs.append(ts - msg.time_usec / 1e6)
 
     # -- from any source ----------------------------------------------------------------------------------
 
@@ -253,40 +334,6 @@ class _TlogReader:
 
     # -- the vehicle's own ---------------------------------------------------------------------------------
 
-    def _append(self, series: str, **values: float) -> None:
-        r = self.rows[series]
-        for key, value in values.items():
-            r[key].append(value)
-
-    def _local_position(self, msg, ts: float) -> None:
-        self._append("est", t=ts, alt=-msg.z, climb=-msg.vz)
-
-    def _position_target(self, msg, ts: float) -> None:
-        self._append("ref", t=ts, alt=-msg.z, climb=-msg.vz, accel=-msg.afz)
-
-    def _altitude(self, msg, ts: float) -> None:
-        self._append("baro", t=ts, alt=msg.altitude_monotonic)
-        self.epochs.append(ts - msg.time_usec / 1e6)
-
-    def _actuators(self, msg, ts: float) -> None:
-        self._append("u", t=ts, u=msg.controls[0])
-
-    def _pid(self, msg, ts: float) -> None:
-        self._append("pid", t=ts, accel_cmd=msg.desired, err_alt=msg.achieved, ff=msg.FF, p=msg.P, i=msg.I, d=msg.D)
-
-    def _estimator_status(self, msg, ts: float) -> None:
-        valid = float(bool(msg.flags & mavlink.ESTIMATOR_POS_VERT_ABS))
-        self._append(
-            "estst", t=ts, ratio=msg.pos_vert_ratio, innov=msg.vel_ratio, std=msg.pos_vert_accuracy, valid=valid
-        )
-
-    def _landed(self, msg, ts: float) -> None:
-        self._append("landed", t=ts, state=msg.landed_state)
-
-    def _heartbeat(self, msg, ts: float) -> None:
-        armed = float(bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED))
-        self._append("hb", t=ts, armed=armed, mode=msg.custom_mode)
-
     def _statustext(self, msg, ts: float) -> None:
         self.texts.append((ts, msg.text))
 
@@ -315,11 +362,12 @@ class _TlogReader:
     def flight_log(self, path: Path) -> FlightLog:
         """Everything on vehicle time (the epoch from ALTITUDE's ``time_usec``), truth above the ground."""
         rows = self.rows
-        epoch = float(np.median(self.epochs)) if self.epochs else (rows["est"]["t"][0] if rows["est"]["t"] else 0.0)
-        if not rows["truth"]["t"] and self.truth_vehicle["t"]:
+        est_t = rows["est"]["t"]
+        epoch = float(np.median(self.epochs)) if len(self.epochs) else (float(est_t[0]) if len(est_t) else 0.0)
+        if not len(rows["truth"]["t"]) and len(self.truth_vehicle["t"]):
             rows["truth"] = self.truth_vehicle
         for r in rows.values():
-            r["t"] = [x - epoch for x in r["t"]]
+            r["t"] = np.asarray(r["t"], dtype=float) - epoch
         series = {name: _finish(r) for name, r in rows.items()}
         tr = series["truth"]
         # SIM_STATE carries altitude above sea level; the ground is the lowest the vehicle ever was (z >= 0).

@@ -56,15 +56,13 @@ def sim_args(inputs: RunInputs, truth_csv: Path, duration_s: float) -> list[str]
 
 def _estimates(tlog: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(time s, estimated altitude m, estimated climb m/s) of the log's LOCAL_POSITION_NED (NED: z down)."""
-    from pymavlink import mavutil
+    from gcs_scripts.tlogframes import messages
 
-    conn = mavutil.mavlink_connection(str(tlog), dialect="ardupilotmega")
     t, alt, climb = [], [], []
-    while (msg := conn.recv_match(type="LOCAL_POSITION_NED")) is not None:
+    for msg in messages(tlog, ["LOCAL_POSITION_NED"]):
         t.append(msg.time_boot_ms / 1000.0)
         alt.append(-msg.z)
         climb.append(-msg.vz)
-    conn.close()
     return np.asarray(t), np.asarray(alt), np.asarray(climb)
 
 

@@ -7,9 +7,9 @@ as received), so it shows what reached the autopilot's frame, tick by tick."""
 import math
 
 import pytest
-from pymavlink import mavutil
 
 from autopilot.wire.instance import SIM_SYSID
+from gcs_scripts import tlogframes
 
 pytestmark = pytest.mark.sitl
 
@@ -22,9 +22,8 @@ def received(v, kinds=("HIL_SENSOR", "SCALED_PRESSURE")):
     """The sim's messages in the autopilot's tlog (the vehicle stopped first: that closes it): {type: [messages]}.
     The tlog also holds what the autopilot sent its ground stations (its own SCALED_PRESSURE among them)."""
     v.proc.stop()
-    log = mavutil.mavlink_connection(str(v.tlogs()[-1]))
     out: dict = {k: [] for k in kinds}
-    while (m := log.recv_match(type=list(kinds))) is not None:
+    for m in tlogframes.messages(v.tlogs()[-1], kinds):
         if m.get_srcSystem() == SIM_SYSID:
             out[m.get_type()].append(m)
     return out

@@ -12,9 +12,9 @@ import struct
 import time
 
 import pytest
-from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as M
 
+from gcs_scripts import tlogframes
 from gcs_scripts.client import VehicleClient
 from sim_bridge.sitl.pytest_plugin import SitlVehicle, claim_instance
 from sim_bridge.tools.fault_proxy import FaultProxy, Faults
@@ -216,9 +216,8 @@ def test_sigkill_mid_upload_keeps_the_old_mission_and_a_completed_upload_survive
 
 def tlog_events(path):
     """(timestamp µs, type, seq) of each MISSION_ITEM_REACHED and MISSION_CURRENT the autopilot logged."""
-    log = mavutil.mavlink_connection(str(path))
     out = []
-    while (m := log.recv_match(type=["MISSION_ITEM_REACHED", "MISSION_CURRENT"])) is not None:
+    for m in tlogframes.messages(path, ["MISSION_ITEM_REACHED", "MISSION_CURRENT"]):
         if m.get_srcSystem() != 255:
             out.append((round(m._timestamp * 1e6), m.get_type(), m.seq))
     return out

@@ -15,7 +15,8 @@ import sys
 
 import numpy as np
 import pytest
-from pymavlink import mavutil
+
+from gcs_scripts import tlogframes
 
 from .test_failsafes import climb_to
 
@@ -50,9 +51,8 @@ def hold_stick(c, send, stick, vehicle_s):
 
 def stick_changes(tlog):
     """(vehicle time s, stick) each time the stick the autopilot received changed, from its .tlog."""
-    log = mavutil.mavlink_connection(str(tlog))
     offsets, changes, last = [], [], None
-    while (m := log.recv_match(type=["MANUAL_CONTROL", "RC_CHANNELS_OVERRIDE", "GLOBAL_POSITION_INT"])) is not None:
+    for m in tlogframes.messages(tlog, ["MANUAL_CONTROL", "RC_CHANNELS_OVERRIDE", "GLOBAL_POSITION_INT"]):
         if m.get_type() == "GLOBAL_POSITION_INT":
             offsets.append(m._timestamp - m.time_boot_ms / 1000.0)
             continue

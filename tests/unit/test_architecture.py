@@ -39,6 +39,8 @@ EXCEPTIONS = {
     ("sim_bridge.sitl.pytest_plugin", "gcs_scripts.client"),
     ("sim_bridge.sitl.pytest_plugin", "pytest"),
     ("sim_bridge.sweep.mission_plan", "gcs_scripts.mission_files"),
+    ("sim_bridge.sweep.sitl_flight", "gcs_scripts.tlogframes"),
+    ("sim_bridge.tools.bench.lockstep", "gcs_scripts.tlogframes"),
     ("sim_bridge", "autopilot"),
     ("sim_bridge.tools.bench.report", "autopilot"),
 }

@@ -17,16 +17,12 @@ SCRIPT = "arm@2,takeoff:10@3,land@40"
 
 def tlog_max_alt(log_dir: Path) -> float | None:
     """Highest estimated altitude in the run's tlog (LOCAL_POSITION_NED): proof that a flight happened."""
-    from pymavlink import mavutil
+    from gcs_scripts.tlogframes import messages
 
     best = None
     for path in log_dir.glob("*.tlog"):
-        conn = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
-        try:
-            while (m := conn.recv_match(type="LOCAL_POSITION_NED")) is not None:
-                best = -m.z if best is None else max(best, -m.z)
-        finally:
-            conn.close()
+        for m in messages(path, ["LOCAL_POSITION_NED"]):
+            best = -m.z if best is None else max(best, -m.z)
     return best
 
 
