@@ -77,6 +77,7 @@ nav:
           - Flight core parts: reference/api/core-parts.md
           - Wire: reference/api/wire.md
           - Ground-station client: reference/api/client.md
+          - Log readers: reference/api/logs.md
           - Plant: reference/api/plant.md
           - Closed loop: reference/api/closed-loop.md
           - pytest plugin: reference/api/pytest-plugin.md
