@@ -142,7 +142,10 @@ def read_tlog(path: str | Path) -> FlightLog:
         reader.read_frames(tlogframes.index(path.read_bytes()))
     except tlogframes.Irregular:  # not a clean run of records: pymavlink resynchronises, message by message
         reader = _TlogReader()
-        read_messages(path, reader.feed)
+        try:
+            read_messages(path, reader.feed)
+        except Exception as exc:  # pymavlink raises plain exceptions on bytes that are not MAVLink
+            raise LogError(f"{path}: not a MAVLink .tlog (pymavlink: {type(exc).__name__})") from None
     if reader.n == 0 or reader.sysid is None:
         raise LogError(f"{path}: no vehicle messages (not a vtol-sitl .tlog?)")
     return reader.flight_log(path)

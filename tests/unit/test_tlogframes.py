@@ -153,3 +153,13 @@ def test_messages_gives_the_types_named_in_file_order_as_pymavlink_does(tmp_path
     while (m := conn.recv_match(type=list(names))) is not None:
         want.append((m.get_type(), m._timestamp, m.get_msgbuf()))
     assert got == want and len(got) == 2 + 1 + 700
+
+
+def test_bytes_that_are_not_a_tlog_are_a_log_error_not_a_crash(tmp_path):
+    path = tmp_path / "noise.tlog"
+    path.write_bytes(np.random.default_rng(7).integers(0, 256, 5000, dtype=np.uint8).tobytes())
+    with pytest.raises(logread.LogError, match="noise.tlog: "):
+        logread.read_tlog(path)
+    (tmp_path / "empty.tlog").write_bytes(b"")
+    with pytest.raises(logread.LogError, match="no vehicle messages"):
+        logread.read_tlog(tmp_path / "empty.tlog")
