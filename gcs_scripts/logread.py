@@ -27,7 +27,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from . import tlogframes
@@ -153,12 +152,8 @@ def read_tlog(path: str | Path) -> FlightLog:
 
 def read_messages(path: Path, feed) -> None:
     """Every message of the tlog, decoded by pymavlink, to ``feed`` (BAD_DATA too)."""
-    conn = mavutil.mavlink_connection(str(path), dialect="ardupilotmega", notimestamps=False)
-    try:
-        while (msg := conn.recv_msg()) is not None:
-            feed(msg)
-    finally:
-        conn.close()
+    for msg in tlogframes.by_pymavlink(path):
+        feed(msg)
 
 
 def empty_rows() -> dict[str, dict[str, list]]:

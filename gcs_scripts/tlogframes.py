@@ -90,8 +90,8 @@ def index(raw: bytes) -> Frames:
     rec = np.asarray(_walk(raw), dtype=np.int64)
     s = rec + 8
     v2 = data[s] == V2
-    msgid = np.where(v2, data[s + 7] | (data[s + 8].astype(np.int64) << 8) | (data[s + 9].astype(np.int64) << 16), 0)
-    msgid = np.where(v2, msgid, data[s + 5])
+    id_v2 = data[s + 7] | (data[s + 8].astype(np.int64) << 8) | (data[s + 9].astype(np.int64) << 16)
+    msgid = np.where(v2, id_v2, data[s + 5])
     src = np.where(v2, data[s + 5], data[s + 3])
     comp = np.where(v2, data[s + 6], data[s + 4])
     tusec = np.zeros(len(rec), dtype=np.uint64)
@@ -108,15 +108,21 @@ def messages(path: str | Path, names: Iterable[str]) -> Iterator[Any]:
     try:
         frames = index(Path(path).read_bytes())
     except Irregular:
-        conn = mavutil.mavlink_connection(str(path), dialect="ardupilotmega", notimestamps=False)
-        try:
-            while (msg := conn.recv_match(type=list(names))) is not None:
-                yield msg
-        finally:
-            conn.close()
+        yield from by_pymavlink(path, names)
         return
     for _k, msg in decoded(frames, names):
         yield msg
+
+
+def by_pymavlink(path: str | Path, names: Iterable[str] | None = None) -> Iterator[Any]:
+    """pymavlink's own reader, message by message: the types named, or every message (BAD_DATA too)."""
+    conn = mavutil.mavlink_connection(str(path), dialect="ardupilotmega", notimestamps=False)
+    wanted = None if names is None else list(names)
+    try:
+        while (msg := conn.recv_msg() if wanted is None else conn.recv_match(type=wanted)) is not None:
+            yield msg
+    finally:
+        conn.close()
 
 
 def decoded(frames: Frames, names: Iterable[str]) -> Iterator[tuple[int, Any]]:
@@ -135,8 +141,8 @@ def decoded(frames: Frames, names: Iterable[str]) -> Iterator[tuple[int, Any]]:
 def _crc_ok(rows: np.ndarray, crc_extra: int, got: np.ndarray) -> np.ndarray:
     """X.25 (CRC-16/MCRF4XX) over each row's bytes and the message's CRC_EXTRA, against the frames' CRC."""
     crc = np.full(len(rows), 0xFFFF, dtype=np.uint32)
-    cols = [rows[:, j].astype(np.uint32) for j in range(rows.shape[1])]
-    for b in [*cols, np.uint32(crc_extra)]:
+    for j in range(rows.shape[1] + 1):
+        b = rows[:, j].astype(np.uint32) if j < rows.shape[1] else np.uint32(crc_extra)
         tmp = (b ^ (crc & 0xFF)) & 0xFF
         tmp = (tmp ^ (tmp << 4)) & 0xFF
         crc = ((crc >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)) & 0xFFFF
@@ -164,19 +170,19 @@ def columns(frames: Frames, name: str, rows: np.ndarray) -> tuple[np.ndarray, np
     out = np.zeros(len(rows), dtype=dt)
     keep = np.zeros(len(rows), dtype=bool)
     data = frames.data
-    for v2 in (True, False):
-        hdr = 10 if v2 else 6
-        for n in np.unique(frames.length[rows]):
-            group = np.flatnonzero((frames.length[rows] == n) & (frames.v2[rows] == v2))
-            for c in range(0, len(group), CHUNK):
-                sel = group[c : c + CHUNK]
-                s = frames.start[rows[sel]]
-                body = data[s[:, None] + np.arange(1, hdr + n + 2)]  # after the marker: header, payload, CRC
-                got = body[:, -2].astype(np.uint32) | (body[:, -1].astype(np.uint32) << 8)
-                ok = _crc_ok(body[:, :-2], cls.crc_extra, got)
-                payload = np.zeros((len(sel), dt.itemsize), dtype=np.uint8)
-                m = min(int(n), dt.itemsize)
-                payload[:, :m] = body[:, hdr - 1 : hdr - 1 + m]
-                out[sel] = payload.view(dt)[:, 0]
-                keep[sel] = ok
+    # One group per (MAVLink version, payload length): the same header size and byte count in every row.
+    key = frames.length[rows] * 2 + frames.v2[rows]
+    for k in np.unique(key).tolist():
+        n, hdr = k // 2, 10 if k % 2 else 6
+        group = np.flatnonzero(key == k)
+        for c in range(0, len(group), CHUNK):
+            sel = group[c : c + CHUNK]
+            s = frames.start[rows[sel]]
+            body = data[s[:, None] + np.arange(1, hdr + n + 2)]  # after the marker: header, payload, CRC
+            got = body[:, -2].astype(np.uint32) | (body[:, -1].astype(np.uint32) << 8)
+            payload = np.zeros((len(sel), dt.itemsize), dtype=np.uint8)
+            m = min(n, dt.itemsize)
+            payload[:, :m] = body[:, hdr - 1 : hdr - 1 + m]
+            out[sel] = payload.view(dt)[:, 0]
+            keep[sel] = _crc_ok(body[:, :-2], cls.crc_extra, got)
     return rows[keep], out[keep]
