@@ -9,6 +9,11 @@ STAMP := $(VENV)/.installed-$(shell cat pyproject.toml Makefile setup.py autopil
 
 .PHONY: demo test lint docs paper bench clean
 
+# Python's bytecode cache (__pycache__, .gitignore'd) even where the environment turns it off: with
+# PYTHONDONTWRITEBYTECODE set, each pytest worker compiled and rewrote every test module again (8.8 s of CPU against
+# 4.1 s for its collection), and each ground tool and sweep worker the sources it imports.
+unexport PYTHONDONTWRITEBYTECODE
+
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip

@@ -2,11 +2,19 @@
 
 Pure functions in the manner of python-control's ``control.lqe``: they return gains, the Riccati solution
 and the closed-loop poles, and raise :class:`ConfigError` on bad shapes.
+
+SciPy's matrix exponential (the filters' discretisation) is remembered: in the process, and across processes in a
+:class:`ResultStore` the shell installs (:func:`use_store`), which keeps SciPy's result bit for bit. A vehicle whose
+design was computed before, by any earlier vehicle on the machine, then starts without importing SciPy at all
+(0.4 s of CPU, half of a start). SciPy is imported on the first result not remembered; :func:`preload` imports it
+at once, for a realtime vehicle, where no tick may wait on an import.
 """
 
 from __future__ import annotations
 
+import struct
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -61,11 +69,64 @@ def lqe(A, G, C, Q, R) -> LqeResult:
         raise ConfigError(f"lqe: Q{Q.shape} must match G's columns and R{R.shape} C's rows")
     if np.any(np.linalg.eigvalsh(R) <= 0.0):
         raise ConfigError("lqe: R must be positive definite")
-    import scipy.linalg  # here: records imports this module, and the sim needs no SciPy (estimation loads it)
+    import scipy.linalg  # here, on first use: the sim needs no SciPy, and a vehicle needs it only for new designs
 
     P = scipy.linalg.solve_continuous_are(A.T, C.T, G @ Q @ G.T, R)
     K = P @ C.T @ np.linalg.inv(R)
     return LqeResult(K=K, P=P, poles=np.linalg.eigvals(A - K @ C))
+
+
+class ResultStore(Protocol):
+    """Bytes by key, kept between processes (:class:`autopilot.shell.design_store.DesignStore`); a store that
+    cannot answer returns None, and one that cannot keep a value drops it."""
+
+    def get(self, key: bytes) -> bytes | None: ...
+
+    def put(self, key: bytes, value: bytes) -> None: ...
+
+
+class _Remembered:
+    def __init__(self) -> None:
+        self.store: ResultStore | None = None
+        self.expm: dict[bytes, bytes] = {}
+
+
+_REMEMBERED = _Remembered()
+
+
+def use_store(store: ResultStore | None) -> None:
+    """Remember SciPy's results in ``store`` too (None: in this process only)."""
+    _REMEMBERED.store = store
+
+
+def preload() -> None:
+    """Import SciPy now rather than at the first result not remembered."""
+    import scipy.linalg  # noqa: F401
+
+
+def expm(m: np.ndarray) -> np.ndarray:
+    """``scipy.linalg.expm(m)`` of a square float matrix, bit for bit, from memory when it was computed before."""
+    a = np.ascontiguousarray(m, dtype=float)
+    key = b"expm" + struct.pack("<2q", *a.shape) + a.tobytes()
+    mem = _REMEMBERED.expm
+    raw = mem.get(key)
+    store = _REMEMBERED.store
+    if raw is None and store is not None:
+        raw = store.get(key)
+        if raw is not None and len(raw) != a.nbytes:
+            raw = None
+        if raw is not None:
+            mem[key] = raw
+    if raw is None:
+        import scipy.linalg
+
+        raw = np.ascontiguousarray(scipy.linalg.expm(a), dtype=float).tobytes()
+        if len(mem) > 256:
+            mem.clear()
+        mem[key] = raw
+        if store is not None:
+            store.put(key, raw)
+    return np.frombuffer(raw, dtype=float).reshape(a.shape).copy()
 
 
 def discretise(lin: LinearModel, Q_c: np.ndarray, R_c: float, dt_s: float):
@@ -79,15 +140,13 @@ def discretise(lin: LinearModel, Q_c: np.ndarray, R_c: float, dt_s: float):
     """
     if not dt_s > 0.0:
         raise ConfigError(f"discretise: dt_s must be > 0, got {dt_s!r}")
-    import scipy.linalg  # see lqe
-
     n = lin.A.shape[0]
     # Van Loan block matrix for F and Q_d.
     m = np.zeros((2 * n, 2 * n))
     m[:n, :n] = -lin.A
     m[:n, n:] = Q_c
     m[n:, n:] = lin.A.T
-    e = scipy.linalg.expm(m * dt_s)
+    e = expm(m * dt_s)
     F = e[n:, n:].T
     Q_d = F @ e[:n, n:]
     Q_d = 0.5 * (Q_d + Q_d.T)
@@ -95,6 +154,6 @@ def discretise(lin: LinearModel, Q_c: np.ndarray, R_c: float, dt_s: float):
     mb = np.zeros((n + 1, n + 1))
     mb[:n, :n] = lin.A
     mb[:n, n:] = lin.B
-    B_d = scipy.linalg.expm(mb * dt_s)[:n, n:]
+    B_d = expm(mb * dt_s)[:n, n:]
     R_d = np.array([[R_c / dt_s]])
     return F, B_d, Q_d, R_d

@@ -21,8 +21,6 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-import scipy.linalg  # noqa: F401  (the filters' design needs it: loaded with this part, never on a tick)
-
 from .alt_sources import AltSources
 from .baro_alt import BaroZero
 from .disturbance import DisturbanceObserver

@@ -20,6 +20,7 @@ import signal
 from pathlib import Path
 from typing import Any
 
+from autopilot.core import design
 from autopilot.core.flight import FlightCore, Severity
 from autopilot.core.params import ParamSet
 from autopilot.wire.dialect import MAV, codec
@@ -30,6 +31,7 @@ from autopilot.wire.signing import Signing
 from .clock import SYSTEM_CLOCK, Clock
 from .clock_hold import ClockHold
 from .config import VehicleConfig
+from .design_store import DesignStore
 from .dispatch import EpollDispatcher
 from .identity import capabilities
 from .links import Link
@@ -61,6 +63,11 @@ class Vehicle:
         warnings = load_into(self.param_table, self.store) if self.store else []
         for name, value in cfg.params.items():  # --param: checked by the command line already
             self.param_table.set(name, value)
+        # The filters' design from the machine's earlier vehicles when it is there (no SciPy import); realtime loads
+        # SciPy at once all the same, since a parameter set in flight designs them again, on a tick.
+        design.use_store(DesignStore.default())
+        if cfg.realtime:
+            design.preload()
         self.core = core = FlightCore(self.param_table, cfg.identity.modes)
         self.mav = codec(self.sysid, self.compid)
         self.signing = Signing(cfg.signing_key)

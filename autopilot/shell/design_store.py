@@ -1,0 +1,84 @@
+"""Where the flight core's design keeps SciPy's results between processes (:class:`autopilot.core.design.ResultStore`).
+
+One file per result in ``$VTOL_CACHE_DIR`` (default ``$XDG_CACHE_HOME/vtol-sitl/design``, else
+``~/.cache/vtol-sitl/design``; ``VTOL_CACHE_DIR=off`` keeps nothing). A result is named by a hash of the question and
+of the SciPy and NumPy that answered it (a new SciPy answers again), and carries a hash of the question and the answer
+together: a file that does not match, or that cannot be read, is not an answer, and the design asks SciPy. Files are
+written whole (a temporary file renamed), so vehicles started at once share the folder safely. Nothing here runs on
+a tick.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import os
+import platform
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+CACHE_ENV = "VTOL_CACHE_DIR"
+_CHECK = 32  # bytes: the sha256 at the end of each file
+
+
+def default_folder() -> Path | None:
+    """The folder from the environment (None when ``VTOL_CACHE_DIR`` is ``off`` or empty)."""
+    env = os.environ.get(CACHE_ENV)
+    if env is not None:
+        return None if env.strip().lower() in ("", "off", "0", "no") else Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "vtol-sitl" / "design"
+
+
+def solver_id() -> bytes | None:
+    """What the results depend on beyond the question: SciPy's version file (read, not imported: importing it is what
+    the store saves), NumPy's version and the machine's architecture. None when SciPy cannot be found."""
+    spec = importlib.util.find_spec("scipy")
+    if spec is None or not spec.submodule_search_locations:
+        return None
+    try:
+        version = (Path(next(iter(spec.submodule_search_locations))) / "version.py").read_bytes()
+    except OSError:
+        return None
+    return hashlib.sha256(version).digest() + f"|numpy {np.__version__}|{platform.machine()}".encode()
+
+
+class DesignStore:
+    def __init__(self, folder: Path, solver: bytes) -> None:
+        self.folder, self.solver = Path(folder), solver
+
+    @classmethod
+    def default(cls) -> DesignStore | None:
+        folder, solver = default_folder(), solver_id()
+        return None if folder is None or solver is None else cls(folder, solver)
+
+    def _path(self, key: bytes) -> Path:
+        return self.folder / hashlib.sha256(self.solver + key).hexdigest()[:40]
+
+    def _check(self, key: bytes, value: bytes) -> bytes:
+        return hashlib.sha256(self.solver + key + b"=" + value).digest()
+
+    def get(self, key: bytes) -> bytes | None:
+        try:
+            data = self._path(key).read_bytes()
+        except OSError:
+            return None
+        value, check = data[:-_CHECK], data[-_CHECK:]
+        return value if len(data) > _CHECK and check == self._check(key, value) else None
+
+    def put(self, key: bytes, value: bytes) -> None:
+        path = self._path(key)
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=self.folder, prefix=".new-")
+            try:
+                with os.fdopen(fd, "wb") as f:
+                    f.write(value + self._check(key, value))
+                os.replace(tmp, path)
+            except OSError:
+                os.unlink(tmp)
+                raise
+        except OSError:
+            pass  # a read-only or full disk: the result is kept in this process only
