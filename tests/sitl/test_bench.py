@@ -55,6 +55,12 @@ def test_lockstep_and_ceiling(report):
     assert report["lockstep_over_ceiling"] == pytest.approx(report["lockstep_speedup"] / report["ceiling_speedup"])
     assert report["ceiling_speedup"] == pytest.approx(report["ceiling_steps_per_s"] / 100.0)
     assert len(report["lockstep_runs"]) == 1 and all(positive(x) for x in report["lockstep_runs"])
+    # Run by run: each lockstep run over the ceiling run measured beside it (one pair in --quick).
+    (ceil,) = report["ceiling_runs"]
+    assert positive(ceil) and report["ceiling_speedup"] == pytest.approx(ceil)
+    assert report["paired_over_ceiling_runs"] == [pytest.approx(report["lockstep_runs"][0] / ceil)]
+    assert report["paired_over_ceiling"] == pytest.approx(report["lockstep_over_ceiling"])  # one pair: the same
+    assert all(math.isnan(x) for x in report["paired_over_ceiling_ci95"])  # no interval from one pair
     lk = report["lockstep"]
     assert lk["rate_hz"] == 100.0 and lk["script"] == "arm@2,takeoff:10@3,land@40"
     (run,) = lk["runs"]

@@ -12,8 +12,10 @@ Measures, on this machine, with the real processes started as ``vtol-sitl`` star
 * **ceiling_speedup**: in the same runs, a bare two-process UDP ping-pong of the same two messages (the sensor
   frame SIM_STATE + SCALED_PRESSURE in one datagram, answered by HIL_ACTUATOR_CONTROLS), packed and parsed by
   pymavlink on both sides, pinned (and busy-waiting) as the pair is: steps per second ÷ 100.
-  ``lockstep_over_ceiling`` is the ratio. ``ceiling_fast_speedup``: the same ping-pong with the SITL's own
-  framers (SimCodec / SimLink), its IPC floor.
+  ``lockstep_over_ceiling`` is the ratio of the two medians. ``paired_over_ceiling`` is the median of each lockstep
+  run over the ceiling run beside it (``_runs``, and a 95 % interval from six runs): a VM whose speed drifts during
+  the bench (by 2× within minutes, seen on 2026-12-25) moves both runs of a pair alike.
+  ``ceiling_fast_speedup``: the same ping-pong with the SITL's own framers (SimCodec / SimLink), its IPC floor.
 * **one_core**: the same three figures with the pair pinned to one core and sleeping in poll() between
   datagrams (``vtol-sitl --no-spin``, and how every lockstep pair in the test suite runs).
   The pair goes to the least busy core (an instance number the launcher's rule pins there); the GCS sink reads

@@ -32,12 +32,17 @@ def measure(args: argparse.Namespace) -> dict:
     def figures(r: dict) -> dict:
         lock_speed = statistics.median(x["speedup"] for x in r["lock"])
         ceil_speed = statistics.median(x["speedup"] for x in r["ceil"])
+        pairs = [lk["speedup"] / c["speedup"] for lk, c in zip(r["lock"], r["ceil"], strict=True) if c["speedup"] > 0]
         return {
             "lockstep_speedup": lock_speed,
             "lockstep_runs": [x["speedup"] for x in r["lock"]],
             "ceiling_speedup": ceil_speed,
+            "ceiling_runs": [x["speedup"] for x in r["ceil"]],
             "ceiling_steps_per_s": statistics.median(x["steps_per_s"] for x in r["ceil"]),
             "lockstep_over_ceiling": lock_speed / ceil_speed if ceil_speed > 0 else 0.0,
+            "paired_over_ceiling": statistics.median(pairs) if pairs else 0.0,
+            "paired_over_ceiling_runs": pairs,
+            "paired_over_ceiling_ci95": list(median_ci(pairs)),
             "ceiling_fast_speedup": statistics.median(x["speedup"] for x in r["fast"]),
         }
 
@@ -195,6 +200,12 @@ def _lockstep_lines(r: dict) -> list[str]:
             f"  ping-pong, own framer   {fig['ceiling_fast_speedup']:8.1f} x   (SimCodec / SimLink, as the SITL runs)"
         )
         lines.append(f"  lockstep / ceiling      {fig['lockstep_over_ceiling']:8.2f}")
+        if "paired_over_ceiling" in fig:
+            lo, hi = fig["paired_over_ceiling_ci95"]
+            lines.append(
+                f"  the same, run by run    {fig['paired_over_ceiling']:8.2f}     (median of each run over its own "
+                f"ceiling; 95 % interval {lo:.2f}-{hi:.2f})"
+            )
     lines += budget_lines(r.get("budget_us", {}), 1e6 / (lk["rate_hz"] * r["lockstep_speedup"]))
     if r.get("profile_dir"):
         lines += profile_lines(Path(r["profile_dir"]))
