@@ -1,11 +1,11 @@
 """Where the flight core's design keeps SciPy's results between processes (:class:`autopilot.core.design.ResultStore`).
 
 One file per result in ``$VTOL_CACHE_DIR`` (default ``$XDG_CACHE_HOME/vtol-sitl/design``, else
-``~/.cache/vtol-sitl/design``; ``VTOL_CACHE_DIR=off`` keeps nothing). A result is named by a hash of the question and
-of the SciPy and NumPy that answered it (a new SciPy answers again), and carries a hash of the question and the answer
-together: a file that does not match, or that cannot be read, is not an answer, and the design asks SciPy. Files are
-written whole (a temporary file renamed), so vehicles started at once share the folder safely. Nothing here runs on
-a tick.
+``~/.cache/vtol-sitl/design``; ``VTOL_CACHE_DIR=off`` keeps nothing). A result is named by a hash of the question
+and of the SciPy, NumPy and processor that answered it (a new SciPy answers again), and carries a hash of the
+question and the answer together: a file that does not match, or that cannot be read, is not an answer, and the
+design asks SciPy. Files are written whole (a temporary file renamed), so vehicles started at once share the folder
+safely. Each is about 100 bytes. Nothing here runs on a tick.
 """
 
 from __future__ import annotations
@@ -32,9 +32,20 @@ def default_folder() -> Path | None:
     return Path(base) / "vtol-sitl" / "design"
 
 
+def _cpu() -> bytes:
+    """The processor's model and instruction-set flags (Linux; elsewhere the architecture alone): BLAS picks its
+    kernels by them, and two kernels may round differently."""
+    try:
+        with open("/proc/cpuinfo", "rb") as f:
+            first = f.read(1 << 16).split(b"\n\n", 1)[0]
+    except OSError:
+        return b""
+    return b"|".join(ln for ln in first.splitlines() if ln.startswith((b"model name", b"flags")))
+
+
 def solver_id() -> bytes | None:
     """What the results depend on beyond the question: SciPy's version file (read, not imported: importing it is what
-    the store saves), NumPy's version and the machine's architecture. None when SciPy cannot be found."""
+    the store saves), NumPy's version, the machine's architecture and processor. None when SciPy cannot be found."""
     spec = importlib.util.find_spec("scipy")
     if spec is None or not spec.submodule_search_locations:
         return None
@@ -42,7 +53,8 @@ def solver_id() -> bytes | None:
         version = (Path(next(iter(spec.submodule_search_locations))) / "version.py").read_bytes()
     except OSError:
         return None
-    return hashlib.sha256(version).digest() + f"|numpy {np.__version__}|{platform.machine()}".encode()
+    machine = f"|numpy {np.__version__}|{platform.machine()}|".encode() + _cpu()
+    return hashlib.sha256(version).digest() + hashlib.sha256(machine).digest()
 
 
 class DesignStore:
