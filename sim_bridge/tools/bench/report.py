@@ -19,6 +19,25 @@ from .pingpong import run_pingpong
 from .realtime import run_baseline, run_realtime
 
 
+def figures(r: dict) -> dict:
+    """The headline figures of one mode's runs: medians, each run, and each lockstep run over its own ceiling."""
+    lock_speed = statistics.median(x["speedup"] for x in r["lock"])
+    ceil_speed = statistics.median(x["speedup"] for x in r["ceil"])
+    pairs = [lk["speedup"] / c["speedup"] for lk, c in zip(r["lock"], r["ceil"], strict=True) if c["speedup"] > 0]
+    return {
+        "lockstep_speedup": lock_speed,
+        "lockstep_runs": [x["speedup"] for x in r["lock"]],
+        "ceiling_speedup": ceil_speed,
+        "ceiling_runs": [x["speedup"] for x in r["ceil"]],
+        "ceiling_steps_per_s": statistics.median(x["steps_per_s"] for x in r["ceil"]),
+        "lockstep_over_ceiling": lock_speed / ceil_speed if ceil_speed > 0 else 0.0,
+        "paired_over_ceiling": statistics.median(pairs) if pairs else 0.0,
+        "paired_over_ceiling_runs": pairs,
+        "paired_over_ceiling_ci95": list(median_ci(pairs)),
+        "ceiling_fast_speedup": statistics.median(x["speedup"] for x in r["fast"]),
+    }
+
+
 def measure(args: argparse.Namespace) -> dict:
     quick, load0 = args.quick, os.getloadavg()
     runs = args.runs if args.runs is not None else (1 if quick else 3)
@@ -28,23 +47,6 @@ def measure(args: argparse.Namespace) -> dict:
     spin = spin_us_for(0.0, 1) if len(os.sched_getaffinity(0)) > 1 else 0  # as vtol-sitl --speed 0 runs one instance
     modes = {"default": spin, "one_core": 0} if spin else {"default": 0}
     res, compared = _lockstep_runs(args, modes, runs, lock_s, pp_steps)
-
-    def figures(r: dict) -> dict:
-        lock_speed = statistics.median(x["speedup"] for x in r["lock"])
-        ceil_speed = statistics.median(x["speedup"] for x in r["ceil"])
-        pairs = [lk["speedup"] / c["speedup"] for lk, c in zip(r["lock"], r["ceil"], strict=True) if c["speedup"] > 0]
-        return {
-            "lockstep_speedup": lock_speed,
-            "lockstep_runs": [x["speedup"] for x in r["lock"]],
-            "ceiling_speedup": ceil_speed,
-            "ceiling_runs": [x["speedup"] for x in r["ceil"]],
-            "ceiling_steps_per_s": statistics.median(x["steps_per_s"] for x in r["ceil"]),
-            "lockstep_over_ceiling": lock_speed / ceil_speed if ceil_speed > 0 else 0.0,
-            "paired_over_ceiling": statistics.median(pairs) if pairs else 0.0,
-            "paired_over_ceiling_runs": pairs,
-            "paired_over_ceiling_ci95": list(median_ci(pairs)),
-            "ceiling_fast_speedup": statistics.median(x["speedup"] for x in r["fast"]),
-        }
 
     main_fig = figures(res["default"])
     lock = res["default"]["lock"]
