@@ -144,7 +144,11 @@ def test_per_tick_budget(report):
     for part in ("sim_in", "core", "sim_out", "tlog", "tasks"):
         assert positive(ap[part]), part
     assert sum(sim.values()) == pytest.approx(tick_us, rel=0.02)
-    assert sum(ap.values()) <= tick_us * 1.05
+    # The autopilot's parts may exceed the tick by its one-time work too (the first tick's cold paths: about a
+    # millisecond, which a --quick run's 600 ticks of 20 us on a fast minute spread to 1.7 us a tick): 2 ms of the run
+    # beside the 5 %. A part counted twice is several us a tick beyond both.
+    slack_us = 2000.0 / run["autopilot_ticks"]
+    assert sum(ap.values()) <= tick_us * 1.05 + slack_us
     assert (
         positive(tasks["telemetry"])
         and sum(v for k, v in tasks.items() if not k.startswith("wall:")) <= ap["tasks"] * 1.05
