@@ -5,7 +5,7 @@ One file per result in ``$VTOL_CACHE_DIR`` (default ``$XDG_CACHE_HOME/vtol-sitl/
 and of the SciPy, NumPy and processor that answered it (a new SciPy answers again), and carries a hash of the
 question and the answer together: a file that does not match, or that cannot be read, is not an answer, and the
 design asks SciPy. Files are written whole (a temporary file renamed), so vehicles started at once share the folder
-safely. Each is about 100 bytes. Nothing here runs on a tick.
+safely. Each is about 100 bytes; past ``MAX_FILES`` the oldest quarter is removed. Nothing here runs on a tick.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ import numpy as np
 
 CACHE_ENV = "VTOL_CACHE_DIR"
 _CHECK = 32  # bytes: the sha256 at the end of each file
+MAX_FILES = 4096  # past this many results (about 0.5 MB), a write removes the oldest quarter
 
 
 def default_folder() -> Path | None:
@@ -92,5 +93,19 @@ class DesignStore:
             except OSError:
                 os.unlink(tmp)
                 raise
+            self._prune()
         except OSError:
             pass  # a read-only or full disk: the result is kept in this process only
+
+    def _prune(self) -> None:
+        """Past ``MAX_FILES`` results, the oldest quarter goes (by modification time): each noise setting and time
+        step designed is a result, and a user tuning for months would otherwise fill the folder."""
+        entries = [e for e in os.scandir(self.folder) if e.is_file() and not e.name.startswith(".")]
+        if len(entries) <= MAX_FILES:
+            return
+        entries.sort(key=lambda e: e.stat().st_mtime_ns)
+        for e in entries[: len(entries) - MAX_FILES * 3 // 4]:
+            try:
+                os.unlink(e.path)
+            except OSError:
+                pass  # another vehicle removed it first

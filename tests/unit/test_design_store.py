@@ -100,6 +100,22 @@ def test_an_unwritable_folder_keeps_results_in_the_process(tmp_path):
         design._REMEMBERED.expm.clear()
 
 
+def test_past_max_files_the_oldest_quarter_goes(tmp_path, monkeypatch):
+    from autopilot.shell import design_store
+
+    monkeypatch.setattr(design_store, "MAX_FILES", 8)
+    s = DesignStore(tmp_path / "d", b"s")
+    keys = [f"k{i}".encode() for i in range(9)]
+    for i, key in enumerate(keys[:8]):
+        s.put(key, b"v%d" % i)
+        os.utime(s._path(key), ns=(i * 10**9, i * 10**9))  # written one second apart, oldest first
+    assert all(s.get(k) is not None for k in keys[:8])  # at the limit: all kept
+    s.put(keys[8], b"v8")  # the ninth: the folder goes down to 6, the oldest first
+    kept = [k for k in keys if s.get(k) is not None]
+    assert kept == keys[3:]
+    assert not [p for p in s.folder.iterdir() if p.name.startswith(".new-")]  # no temporary file left
+
+
 def test_the_folder_from_the_environment(monkeypatch, tmp_path):
     monkeypatch.setenv(CACHE_ENV, str(tmp_path / "c"))
     assert default_folder() == tmp_path / "c"
