@@ -6,8 +6,8 @@ and the closed-loop poles, and raise :class:`ConfigError` on bad shapes.
 SciPy's matrix exponential (the filters' discretisation) is remembered: in the process, and across processes in a
 :class:`ResultStore` the shell installs (:func:`use_store`), which keeps SciPy's result bit for bit. A vehicle whose
 design was computed before, by any earlier vehicle on the machine, then starts without importing SciPy at all
-(0.4 s of CPU, half of a start). SciPy is imported on the first result not remembered; :func:`preload` imports it
-at once, for a realtime vehicle, where no tick may wait on an import.
+(0.2–0.5 s of CPU, half of a start). SciPy is imported on the first result not remembered; :func:`preload` imports
+it at once, for a realtime vehicle, where no tick may wait on an import (nor on the store's files: it has none).
 """
 
 from __future__ import annotations
@@ -104,28 +104,29 @@ def preload() -> None:
     import scipy.linalg  # noqa: F401
 
 
+def expm_key(a: np.ndarray) -> bytes:
+    """What :func:`expm` is asked, as the store's key: the name, the shape and the float64 entries."""
+    return b"expm" + struct.pack("<2q", *a.shape) + a.tobytes()
+
+
 def expm(m: np.ndarray) -> np.ndarray:
     """``scipy.linalg.expm(m)`` of a square float matrix, bit for bit, from memory when it was computed before."""
     a = np.ascontiguousarray(m, dtype=float)
-    key = b"expm" + struct.pack("<2q", *a.shape) + a.tobytes()
+    key = expm_key(a)
     mem = _REMEMBERED.expm
     raw = mem.get(key)
-    store = _REMEMBERED.store
-    if raw is None and store is not None:
-        raw = store.get(key)
-        if raw is not None and len(raw) != a.nbytes:
-            raw = None
-        if raw is not None:
-            mem[key] = raw
     if raw is None:
-        import scipy.linalg
+        store = _REMEMBERED.store
+        raw = store.get(key) if store is not None else None
+        if raw is None or len(raw) != a.nbytes:
+            import scipy.linalg
 
-        raw = np.ascontiguousarray(scipy.linalg.expm(a), dtype=float).tobytes()
+            raw = np.ascontiguousarray(scipy.linalg.expm(a), dtype=float).tobytes()
+            if store is not None:
+                store.put(key, raw)
         if len(mem) > 256:
             mem.clear()
         mem[key] = raw
-        if store is not None:
-            store.put(key, raw)
     return np.frombuffer(raw, dtype=float).reshape(a.shape).copy()
 
 

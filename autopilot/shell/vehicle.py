@@ -63,11 +63,14 @@ class Vehicle:
         warnings = load_into(self.param_table, self.store) if self.store else []
         for name, value in cfg.params.items():  # --param: checked by the command line already
             self.param_table.set(name, value)
-        # The filters' design from the machine's earlier vehicles when it is there (no SciPy import); realtime loads
-        # SciPy at once all the same, since a parameter set in flight designs them again, on a tick.
-        design.use_store(DesignStore.default())
+        # Lockstep: the filters' design from the machine's earlier vehicles when it is there (no SciPy import; a new
+        # design in flight costs wall time only). Realtime: SciPy at once and no files, since a parameter set in
+        # flight designs them again on a tick, which may wait on neither.
         if cfg.realtime:
+            design.use_store(None)
             design.preload()
+        else:
+            design.use_store(DesignStore.default())
         self.core = core = FlightCore(self.param_table, cfg.identity.modes)
         self.mav = codec(self.sysid, self.compid)
         self.signing = Signing(cfg.signing_key)

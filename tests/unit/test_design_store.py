@@ -74,7 +74,7 @@ def test_a_damaged_a_cut_or_a_foreign_file_is_no_answer(store):
     m = _matrices(2)[3]
     design.expm(m)
     (path,) = store.folder.iterdir()
-    key = b"expm" + np.array(m.shape, dtype="<i8").tobytes() + np.ascontiguousarray(m).tobytes()
+    key = design.expm_key(np.ascontiguousarray(m))
     assert store.get(key) == scipy.linalg.expm(m).tobytes()
     good = path.read_bytes()
     for bad in (good[:-1], good[:10], b"", bytes([good[0] ^ 1]) + good[1:]):

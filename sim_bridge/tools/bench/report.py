@@ -202,12 +202,11 @@ def _lockstep_lines(r: dict) -> list[str]:
             f"  ping-pong, own framer   {fig['ceiling_fast_speedup']:8.1f} x   (SimCodec / SimLink, as the SITL runs)"
         )
         lines.append(f"  lockstep / ceiling      {fig['lockstep_over_ceiling']:8.2f}")
-        if "paired_over_ceiling" in fig:
-            lo, hi = fig["paired_over_ceiling_ci95"]
-            lines.append(
-                f"  the same, run by run    {fig['paired_over_ceiling']:8.2f}     (median of each run over its own "
-                f"ceiling; 95 % interval {lo:.2f}-{hi:.2f})"
-            )
+        lo, hi = fig["paired_over_ceiling_ci95"]
+        lines.append(
+            f"  the same, run by run    {fig['paired_over_ceiling']:8.2f}     (median of each run over its own "
+            f"ceiling; 95 % interval {lo:.2f}-{hi:.2f})"
+        )
     lines += budget_lines(r.get("budget_us", {}), 1e6 / (lk["rate_hz"] * r["lockstep_speedup"]))
     if r.get("profile_dir"):
         lines += profile_lines(Path(r["profile_dir"]))
