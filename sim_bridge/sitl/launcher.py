@@ -26,7 +26,9 @@ from autopilot.core.errors import ConfigError
 from autopilot.wire.instance import MAX_INSTANCE, instance_ok, plan, ports, sysid_for
 from autopilot.wire.lifetime import parent_env
 
+from . import zygote
 from .instances import claim_instance, core_for, ports_free
+from .zygote import ZygoteProcess
 
 STOP_WAIT_S = 3.0
 SPIN_US = 500  # busy-wait budget of a spinning pair (a few steps' work; a miss falls back to sleeping)
@@ -47,7 +49,7 @@ class Instance:
     spin_us: int = 0  # lockstep: busy-wait budget; > 0 puts the sim and the autopilot on two different cores
     sim_args: list[str] = field(default_factory=list)
     autopilot_args: list[str] = field(default_factory=list)
-    procs: dict[str, subprocess.Popen] = field(default_factory=dict)
+    procs: dict[str, subprocess.Popen | ZygoteProcess] = field(default_factory=dict)
     logs: dict[str, Path] = field(default_factory=dict)
 
     @property
@@ -128,22 +130,25 @@ class Instance:
         for what in which:
             log = self.log_dir / f"{what}-{self.index}.log"
             self.logs[what] = log
-            fh = open(log, "ab")
-            proc = subprocess.Popen(
-                self._cmd(what),
-                stdout=fh,
-                stderr=subprocess.STDOUT,
-                stdin=subprocess.DEVNULL,
-                start_new_session=True,
-                env=parent_env(),  # each child ends with this process (see autopilot.wire.lifetime)
-            )
-            fh.close()
+            self.procs[what] = self._spawn(self._cmd(what), log)
             if self.pin and not self.realtime and len(cpus) > 1:
                 try:
-                    os.sched_setaffinity(proc.pid, {cores[what]})
+                    os.sched_setaffinity(self.procs[what].pid, {cores[what]})
                 except OSError:
                     pass
-            self.procs[what] = proc
+
+    @staticmethod
+    def _spawn(cmd: list[str], log: Path) -> subprocess.Popen | ZygoteProcess:
+        """``cmd`` (``python -m module …``) as a fork of this process's fork server (:mod:`.zygote`), or as a new
+        interpreter where a fork would not be the same; its output appended to ``log``."""
+        env = parent_env()  # each child ends with this process (see autopilot.wire.lifetime)
+        with open(log, "ab") as fh:  # (the log exists when this returns, as a reader of it expects)
+            proc = zygote.start(cmd[2], cmd[3:], env, str(log)) if cmd[1] == "-m" else None
+            if proc is not None:
+                return proc
+            return subprocess.Popen(
+                cmd, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True, env=env
+            )
 
     def dead(self) -> list[str]:
         return [w for w, p in self.procs.items() if p.poll() is not None]

@@ -20,6 +20,27 @@ pytestmark = pytest.mark.sitl
 SCRIPT = "arm@2,takeoff:10@2.5,alt:6@15,land@22"
 
 
+def descendants(pid: int) -> list[int]:
+    """Every process below ``pid`` (the launcher's children, and those its fork server started)."""
+    out, todo = [], [pid]
+    while todo:
+        p = todo.pop()
+        try:
+            with open(f"/proc/{p}/task/{p}/children") as fh:
+                kids = [int(x) for x in fh.read().split()]
+        except OSError:
+            continue
+        out += kids
+        todo += kids
+    return out
+
+
+def command_words(pid: int) -> list[bytes]:
+    """A process's command line, word by word (a fork of the fork server shows it as one string)."""
+    with open(f"/proc/{pid}/cmdline", "rb") as fh:
+        return fh.read().replace(b"\0", b" ").split()
+
+
 def run_scripted(sitl_factory, seed):
     v = sitl_factory(seed=seed, sim_args=["--duration", "40"], autopilot_args=["--script", SCRIPT], connect=False)
     v.proc.procs["sim"].wait(timeout=120)
@@ -169,10 +190,7 @@ def test_vtol_sitl_exits_nonzero_when_a_child_dies(tmp_path):
     try:
         cl = VehicleClient(f"udpin:127.0.0.1:{14550 + 10 * i}", timeout_s=20.0).connect()  # up and running
         cl.close()
-        children_file = f"/proc/{proc.pid}/task/{proc.pid}/children"
-        with open(children_file) as fh:
-            children = [int(x) for x in fh.read().split()]
-        sims = [pid for pid in children if b"sim_bridge.sim" in open(f"/proc/{pid}/cmdline", "rb").read()]
+        sims = [pid for pid in descendants(proc.pid) if b"sim_bridge.sim" in command_words(pid)]
         assert len(sims) == 1
         os.kill(sims[0], signal.SIGKILL)
         out, _ = proc.communicate(timeout=20)

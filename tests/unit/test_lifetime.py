@@ -71,5 +71,6 @@ def test_without_parent_env_the_child_outlives_its_parent():
 
 
 def test_the_launcher_runs_no_python_between_fork_and_exec():
-    source = inspect.getsource(launcher.Instance.start)
+    # (its fork server runs Python after fork, but in a process of its own that has no other thread: zygote.py)
+    source = inspect.getsource(launcher.Instance._spawn)
     assert "preexec_fn" not in source and "parent_env()" in source

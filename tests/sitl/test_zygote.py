@@ -1,0 +1,117 @@
+"""The launcher's fork server (sim_bridge/sitl/zygote.py): a forked vehicle flies exactly as a new interpreter does,
+its handle reports what ``subprocess.Popen`` would, and it ends with the process that asked for it."""
+
+from __future__ import annotations
+
+import os
+import select
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from gcs_scripts.tlogframes import by_pymavlink
+from sim_bridge.sitl.launcher import Instance
+from sim_bridge.sitl.pytest_plugin import claim_instance
+from sim_bridge.sitl.zygote import ZYGOTE_ENV, ZygoteProcess
+
+pytestmark = pytest.mark.sitl
+
+FLIGHT_S = 12.0
+
+
+def fly(root: Path) -> tuple[type, bytes, list]:
+    """A seeded lockstep flight (take-off to 5 m): the processes' handle type, the truth file, the tlog."""
+    index, lock = claim_instance()
+    truth = root / "truth.csv"
+    inst = Instance(index, root / "logs", root / "state", sim_args=["--duration", f"{FLIGHT_S:g}", "--truth-csv",
+                    str(truth)], autopilot_args=["--script", "arm@1,takeoff:5@1.5"])  # fmt: skip
+    try:
+        inst.start()
+        kind = type(inst.procs["sim"])
+        words = open(f"/proc/{inst.procs['sim'].pid}/cmdline", "rb").read().replace(b"\0", b" ").split()
+        assert words[1:4] == [b"-m", b"sim_bridge.sim", b"--instance"], words  # ps shows what runs
+        assert inst.procs["sim"].wait(120) == 0, inst.tail("sim")
+    finally:
+        inst.stop()
+        lock.close()
+    (tlog,) = (root / "logs").glob("*.tlog")
+    return kind, truth.read_bytes(), tlog_content(tlog)
+
+
+def tlog_content(path: Path) -> list:
+    """Every message with its time from the first, less what follows the wall clock (SYS_STATUS.load, the calendar
+    time of SYSTEM_TIME); NaN compared as text."""
+    rows, t0 = [], None
+    for m in by_pymavlink(path):
+        d = m.to_dict()
+        d.pop("load", None) if d["mavpackettype"] == "SYS_STATUS" else None
+        d.pop("time_unix_usec", None) if d["mavpackettype"] == "SYSTEM_TIME" else None
+        t0 = m._timestamp if t0 is None else t0
+        rows.append((round(m._timestamp - t0, 6), repr(sorted(d.items()))))
+    return rows
+
+
+def test_a_forked_vehicle_flies_as_a_new_interpreter(tmp_path, monkeypatch):
+    forked = fly(tmp_path / "forked")
+    monkeypatch.setenv(ZYGOTE_ENV, "off")
+    fresh = fly(tmp_path / "fresh")
+    assert forked[0] is ZygoteProcess and fresh[0] is subprocess.Popen
+    assert forked[1] == fresh[1] and forked[1].count(b"\n") > FLIGHT_S * 100  # the truth, bit for bit
+    assert len(forked[2]) > 1000 and forked[2] == fresh[2]  # every message the autopilot sent and logged
+
+
+def test_the_handle_reports_exit_codes_signals_and_timeouts(tmp_path):
+    index, lock = claim_instance()
+    try:
+        bad = Instance(index, tmp_path / "bad", tmp_path / "state", autopilot_args=["--no-such-option"])
+        bad.start(("autopilot",))
+        proc = bad.procs["autopilot"]
+        assert isinstance(proc, ZygoteProcess)
+        assert proc.wait(60) == 2 and proc.poll() == 2 and proc.returncode == 2  # argparse's usage error
+        assert "unrecognized arguments: --no-such-option" in bad.tail("autopilot", 1)
+        sim = Instance(index, tmp_path / "sim", tmp_path / "state")
+        sim.start(("sim",))  # waits for an autopilot that never comes
+        proc = sim.procs["sim"]
+        with pytest.raises(subprocess.TimeoutExpired):
+            proc.wait(0.3)
+        assert proc.poll() is None
+        proc.kill()
+        assert proc.wait(10) == -signal.SIGKILL and proc.poll() == -signal.SIGKILL
+        proc.kill()  # a second kill of a reaped process is nothing, as with Popen
+    finally:
+        lock.close()
+
+
+MIDDLE = """
+import sys
+from pathlib import Path
+from sim_bridge.sitl.launcher import Instance
+from sim_bridge.sitl.pytest_plugin import claim_instance
+index, lock = claim_instance()
+inst = Instance(index, Path(sys.argv[1]), Path(sys.argv[1]))
+inst.start(("sim",))
+print(type(inst.procs["sim"]).__name__, inst.procs["sim"].pid, flush=True)
+sys.stdin.read()
+"""
+
+
+def test_a_fork_ends_with_the_process_that_asked_for_it(tmp_path):
+    middle = subprocess.Popen([sys.executable, "-c", MIDDLE, str(tmp_path)], stdin=subprocess.PIPE,
+                              stdout=subprocess.PIPE, text=True)  # fmt: skip
+    pidfd = None
+    try:
+        kind, pid = middle.stdout.readline().split()
+        pidfd = os.pidfd_open(int(pid))  # readable once the process has ended (a parent is not needed)
+        assert kind == "ZygoteProcess" and not select.select([pidfd], [], [], 0)[0]
+        middle.kill()
+        middle.wait(10)
+        assert select.select([pidfd], [], [], 10)[0], "the sim outlived the process that started it"
+    finally:
+        middle.kill()
+        if pidfd is not None:
+            if not select.select([pidfd], [], [], 0)[0]:
+                signal.pidfd_send_signal(pidfd, signal.SIGKILL)
+            os.close(pidfd)
