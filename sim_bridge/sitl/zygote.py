@@ -53,6 +53,7 @@ PRELOAD = (
 _DEFAULTS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MAVLINK20": "1"}
 _RUNTIME_VTOL = ("VTOL_PARENT_PID", "VTOL_PROFILE_DIR")  # read by the child when it runs, not when it imports
 START_S = 30.0  # wall: the server's imports on a loaded machine
+SERVER_TITLE: list[str] = []  # the server's command line (its title between forks)
 
 
 def _import_env(env: Mapping[str, str]) -> dict[str, str]:
@@ -84,12 +85,6 @@ def _child(req: dict[str, Any]) -> int:
     env = {**_DEFAULTS, **req["env"], "VTOL_PARENT_PID": str(req["server"])}
     os.environ.clear()
     os.environ.update(env)
-    try:  # ps and /proc/PID/cmdline show what a new interpreter would (the server's command line otherwise)
-        import setproctitle
-
-        setproctitle.setproctitle(" ".join([req["python"], "-m", req["module"], *req["args"]]))
-    except ImportError:
-        pass
     import runpy
 
     atexit._clear()  # (the server registers none; a child runs its own)
@@ -113,10 +108,22 @@ def _child(req: dict[str, Any]) -> int:
     return code
 
 
+def _title(text: str) -> None:
+    try:
+        import setproctitle
+    except ImportError:
+        return
+    setproctitle.setproctitle(text)
+
+
 def _fork(req: dict[str, Any], keep_out: list[int]) -> int:
     req["server"] = os.getpid()
+    # The child's title before the fork, so that it has it from its first instant: ps and /proc/PID/cmdline show
+    # what a new interpreter would (the server's command line otherwise); then the server's own again.
+    _title(" ".join([req["python"], "-m", req["module"], *req["args"]]))
     pid = os.fork()
     if pid:
+        _title(" ".join(SERVER_TITLE))
         return pid
     code = 1
     try:
@@ -168,12 +175,8 @@ def serve(fd: int) -> None:
             importlib.import_module(name)
         except Exception:  # the child imports it again and reports what is wrong
             pass
-    try:  # set up here, before a child changes its environment (it claims the memory of argv and environ)
-        import setproctitle
-
-        setproctitle.setproctitle(" ".join([sys.executable, "-m", "sim_bridge.sitl.zygote", str(fd)]))
-    except ImportError:
-        pass
+    SERVER_TITLE[:] = [sys.executable, "-m", "sim_bridge.sitl.zygote", str(fd)]
+    _title(" ".join(SERVER_TITLE))  # (setproctitle claims the memory of argv and environ once, here)
     gc.collect()
     gc.freeze()
     wake_r, wake_w = os.pipe()

@@ -54,6 +54,12 @@ def tlog_content(path: Path) -> list:
     return rows
 
 
+@pytest.fixture(autouse=True)
+def zygote_on(monkeypatch):
+    """These tests are about the fork server: on, whatever the caller's environment says."""
+    monkeypatch.delenv(ZYGOTE_ENV, raising=False)
+
+
 def test_a_forked_vehicle_flies_as_a_new_interpreter(tmp_path, monkeypatch):
     forked = fly(tmp_path / "forked")
     monkeypatch.setenv(ZYGOTE_ENV, "off")
