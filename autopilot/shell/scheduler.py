@@ -40,7 +40,8 @@ class Task:
     runs: int = 0
     overruns: int = 0
     max_us: float = 0.0
-    total_s: float = 0.0  # the wall time of all its runs (vtol-bench's per-tick budget)
+    total_s: float = 0.0  # the wall time of its runs on the vehicle clock (vtol-bench's per-tick budget)
+    wall_total_s: float = 0.0  # ... and of its runs on the wall clock or at once (run_now): outside the tick
     period_s: float = field(init=False)
     either: bool = field(init=False)
 
@@ -86,16 +87,16 @@ class Scheduler:
         for task in self._wall:
             if task.either:
                 if now_s - task.last_wall_s >= task.period_s:
-                    self._run_either(task, self.vehicle_time(), now_s)
+                    self._run_either(task, self.vehicle_time(), now_s, True)
             elif now_s + 1e-9 >= task.next_s:
                 self._reschedule(task, now_s)
-                self._run(task)
+                self._run(task, True)
         self._wall_next = min(((t.last_wall_s + t.period_s) if t.either else t.next_s - 1e-9 for t in self._wall),
                               default=math.inf)  # fmt: skip
 
     def run_now(self, name: str) -> None:
         """An either-clock task at once (an event that must be reported now); its periods restart."""
-        self._run_either(self._by_name[name], self.vehicle_time(), self.wall_time())
+        self._run_either(self._by_name[name], self.vehicle_time(), self.wall_time(), True)
 
     @staticmethod
     def _reschedule(task: Task, now_s: float) -> None:
@@ -103,11 +104,11 @@ class Scheduler:
         # The next slot on the task's own grid; after a gap (restart, missed ticks) no burst to catch up.
         task.next_s = max(task.next_s + period, now_s + 0.5 * period) if task.runs else now_s + period
 
-    def _run_either(self, task: Task, vehicle_s: float, wall_s: float) -> None:
+    def _run_either(self, task: Task, vehicle_s: float, wall_s: float, off_tick: bool = False) -> None:
         task.last_vehicle_s, task.last_wall_s = vehicle_s, wall_s
-        self._run(task)
+        self._run(task, off_tick)
 
-    def _run(self, task: Task) -> None:
+    def _run(self, task: Task, off_tick: bool = False) -> None:
         t0 = self.perf_counter()
         try:
             task.fn()
@@ -117,16 +118,26 @@ class Scheduler:
                 self.on_error(task.name, exc)
         took_s = self.perf_counter() - t0
         us = took_s * 1e6
-        task.total_s += took_s
+        if off_tick:
+            task.wall_total_s += took_s
+        else:
+            task.total_s += took_s
         task.runs += 1
         task.max_us = max(task.max_us, us)
         if us > task.budget_us:
             task.overruns += 1
 
     def budget_us(self, ticks: int) -> dict[str, float]:
-        """Each task's wall time per tick (µs) over ``ticks`` ticks (vehicle tasks; wall tasks as ``wall:<name>``)."""
+        """Each task's wall time per tick (µs) over ``ticks`` ticks: its runs after a core step as ``<name>`` (part of
+        the tick's "tasks"), its runs from the loop or at once as ``wall:<name>`` (an either-clock task has both)."""
         n = max(ticks, 1)
-        return {(t.name if t.clock != WALL else f"wall:{t.name}"): t.total_s / n * 1e6 for t in self.tasks}
+        out: dict[str, float] = {}
+        for t in self.tasks:
+            if t.clock != WALL:
+                out[t.name] = t.total_s / n * 1e6
+            if t.clock != VEHICLE:
+                out[f"wall:{t.name}"] = t.wall_total_s / n * 1e6
+        return out
 
     def table(self) -> str:
         lines = [f"{'task':<16}{'clock':>8}{'rate Hz':>8}{'budget us':>10}{'runs':>9}{'overruns':>9}{'max us':>9}"]

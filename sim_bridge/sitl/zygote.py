@@ -11,9 +11,10 @@ with one end of a socket pair. The server imports :data:`PRELOAD`, freezes its h
 children's collector never writes to the shared pages), then serves one JSON line per request: fork, and in the
 child the request's session (``setsid``), log file (stdout and stderr), ``/dev/null`` as stdin, working directory,
 environment and arguments, then the module's ``__main__`` as ``python -m`` runs it, its exit handlers, and its exit
-code. It answers with the pid, reaps each child and sends its exit code (``os.waitstatus_to_exitcode``: negative for
-a signal, as ``subprocess`` reports it). :class:`ZygoteProcess` is the launcher's handle: ``pid``, ``poll``,
-``wait``, ``send_signal``, ``terminate``, ``kill`` and ``returncode``, as ``subprocess.Popen`` has them.
+code. It answers with the pid, reaps each child and sends its exit code by the request's id
+(``os.waitstatus_to_exitcode``: negative for a signal, as ``subprocess`` reports it; an id, since a reaped child's
+pid may be reused). :class:`ZygoteProcess` is the launcher's handle: ``pid``, ``poll``, ``wait``, ``send_signal``,
+``terminate``, ``kill`` and ``returncode``, as ``subprocess.Popen`` has them; it signals through a pidfd.
 
 Lifetime: the server ends with its starter (``VTOL_PARENT_PID``, :mod:`autopilot.wire.lifetime`) and when its
 socket closes; each child ends with the server, so a child still ends with the process that asked for it.
@@ -149,7 +150,8 @@ def _send(sock: socket.socket, msg: dict[str, Any]) -> None:
     sock.sendall((json.dumps(msg) + "\n").encode())
 
 
-def _reap(sock: socket.socket) -> None:
+def _reap(sock: socket.socket, children: dict[int, int]) -> None:
+    """Every child that has ended, reaped and reported by its request's id (its pid may be reused from now on)."""
     while True:
         try:
             pid, status = os.waitpid(-1, os.WNOHANG)
@@ -157,7 +159,7 @@ def _reap(sock: socket.socket) -> None:
             return
         if pid == 0:
             return
-        _send(sock, {"exit": pid, "code": os.waitstatus_to_exitcode(status)})
+        _send(sock, {"exit": children.pop(pid, -1), "code": os.waitstatus_to_exitcode(status)})
 
 
 def serve(fd: int) -> None:
@@ -185,6 +187,7 @@ def serve(fd: int) -> None:
     signal.signal(signal.SIGCHLD, lambda *_: None)  # a handler, so SIGCHLD writes to the wake-up pipe
     _send(sock, {"ready": os.getpid(), "env": start_env})
     buf = b""
+    children: dict[int, int] = {}  # pid -> the id of the request that started it
     while True:
         try:
             ready = select.select([sock, wake_r], [], [])[0]
@@ -192,7 +195,7 @@ def serve(fd: int) -> None:
             continue
         if wake_r in ready:
             os.read(wake_r, 4096)
-        _reap(sock)
+        _reap(sock, children)
         if sock not in ready:
             continue
         data = sock.recv(1 << 16)
@@ -203,7 +206,9 @@ def serve(fd: int) -> None:
             line, buf = buf.split(b"\n", 1)
             req = json.loads(line)
             try:
-                _send(sock, {"id": req["id"], "pid": _fork(req, [sock.fileno(), wake_r, wake_w])})
+                pid = _fork(req, [sock.fileno(), wake_r, wake_w])
+                children[pid] = req["id"]
+                _send(sock, {"id": req["id"], "pid": pid})
             except OSError as exc:
                 _send(sock, {"id": req["id"], "error": str(exc)})
 
@@ -297,7 +302,7 @@ class Zygote:
             line, self._buf = self._buf.split(b"\n", 1)
             msg = json.loads(line)
             if "exit" in msg:
-                self.codes[msg["exit"]] = msg["code"]
+                self.codes[msg["exit"]] = msg["code"]  # by request id: a pid may be reused, an id is not
             elif "ready" in msg:
                 self._ready, self._ready_env = msg["ready"], msg["env"]
             else:
@@ -332,17 +337,14 @@ class Zygote:
             reply = self.replies.pop(rid)
         if "pid" not in reply:
             raise ZygoteError(reply.get("error", "fork failed"))
-        return ZygoteProcess(self, reply["pid"], [module, *args])
+        return ZygoteProcess(self, reply["pid"], rid, [module, *args])
 
-    def exit_code(self, pid: int, timeout_s: float) -> int | None:
-        """The child's exit code once the server has reaped it (waiting up to ``timeout_s``), else None."""
+    def exit_code(self, rid: int, timeout_s: float) -> int | None:
+        """The exit code of request ``rid``'s child once the server has reaped it (waiting up to ``timeout_s``), else
+        None; read once."""
         with self.lock:
-            self._until(lambda: pid in self.codes or not self.alive, timeout_s)
-            if pid in self.codes:
-                return self.codes[pid]
-        if not self.alive and not _exists(pid):
-            return -signal.SIGTERM  # the server went first: its children had SIGTERM (PR_SET_PDEATHSIG)
-        return None
+            self._until(lambda: rid in self.codes or not self.alive, timeout_s)
+            return self.codes.pop(rid, None)
 
     def close(self) -> None:
         self.alive = False
@@ -357,26 +359,43 @@ class Zygote:
             self.proc.wait()
 
 
-def _exists(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 class ZygoteProcess:
-    """A process the server forked, with ``subprocess.Popen``'s handle: its exit code comes from the server."""
+    """A process the server forked, with ``subprocess.Popen``'s handle. Its exit code comes from the server; it is
+    signalled through a pidfd (Linux's process handle, opened when it started), never by pid: the server reaps it at
+    once, so its pid may belong to another process by the time the launcher learns of the exit."""
 
-    def __init__(self, zygote: Zygote, pid: int, args: list[str]) -> None:
-        self.zygote, self.pid, self.args = zygote, pid, args
+    def __init__(self, zygote: Zygote, pid: int, rid: int, args: list[str]) -> None:
+        self.zygote, self.pid, self.rid, self.args = zygote, pid, rid, args
         self.returncode: int | None = None
+        try:
+            self._pidfd: int | None = os.pidfd_open(pid)
+        except OSError:  # gone already (its exit code is on its way), or a kernel without pidfds
+            self._pidfd = None
+
+    def _ended(self) -> bool:
+        """The process has ended (by its pidfd; without one, by its pid)."""
+        if self._pidfd is not None:
+            return bool(select.select([self._pidfd], [], [], 0)[0])
+        try:
+            os.kill(self.pid, 0)
+        except ProcessLookupError:
+            return True
+        except PermissionError:
+            pass
+        return False
+
+    def _code(self, timeout_s: float) -> int | None:
+        code = self.zygote.exit_code(self.rid, timeout_s)
+        if code is None and not self.zygote.alive and self._ended():
+            code = -signal.SIGTERM  # the server went first: its children had SIGTERM (PR_SET_PDEATHSIG)
+        if code is not None:
+            self.returncode = code
+            self._close()
+        return code
 
     def poll(self) -> int | None:
         if self.returncode is None:
-            self.returncode = self.zygote.exit_code(self.pid, 0.0)
+            self._code(0.0)
         return self.returncode
 
     def wait(self, timeout: float | None = None) -> int:
@@ -385,21 +404,33 @@ class ZygoteProcess:
             left = 1.0 if end is None else end - time.monotonic()
             if left <= 0:
                 raise subprocess.TimeoutExpired(self.args, timeout or 0.0)
-            self.returncode = self.zygote.exit_code(self.pid, min(left, 0.05))
+            self._code(min(left, 0.05))
         return self.returncode
 
     def send_signal(self, sig: int) -> None:
-        if self.poll() is None:
-            try:
+        if self.poll() is not None:
+            return
+        try:
+            if self._pidfd is not None:
+                signal.pidfd_send_signal(self._pidfd, sig)
+            else:
                 os.kill(self.pid, sig)
-            except ProcessLookupError:
-                pass
+        except ProcessLookupError:
+            pass
 
     def terminate(self) -> None:
         self.send_signal(signal.SIGTERM)
 
     def kill(self) -> None:
         self.send_signal(signal.SIGKILL)
+
+    def _close(self) -> None:
+        if self._pidfd is not None:
+            os.close(self._pidfd)
+            self._pidfd = None
+
+    def __del__(self) -> None:
+        self._close()
 
 
 def start(module: str, args: list[str], env: Mapping[str, str], log: str) -> ZygoteProcess | None:

@@ -6,8 +6,10 @@ from __future__ import annotations
 import os
 import select
 import signal
+import socket
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import pytest
@@ -15,7 +17,7 @@ import pytest
 from gcs_scripts.tlogframes import by_pymavlink
 from sim_bridge.sitl.launcher import Instance
 from sim_bridge.sitl.pytest_plugin import claim_instance
-from sim_bridge.sitl.zygote import ZYGOTE_ENV, ZygoteProcess
+from sim_bridge.sitl.zygote import ZYGOTE_ENV, Zygote, ZygoteProcess
 
 pytestmark = pytest.mark.sitl
 
@@ -121,3 +123,30 @@ def test_a_fork_ends_with_the_process_that_asked_for_it(tmp_path):
             if not select.select([pidfd], [], [], 0)[0]:
                 signal.pidfd_send_signal(pidfd, signal.SIGKILL)
             os.close(pidfd)
+
+
+def test_a_reused_pid_is_not_taken_for_the_old_process_that_had_it():
+    """The server reaps a child at once, so its pid may come back for a later child: exit codes are keyed by the
+    request, and the handle signals through a pidfd (here: a process of this test's own, standing in for both)."""
+    z = object.__new__(Zygote)
+    ours, server = socket.socketpair()
+    z.sock, z.lock, z.codes, z.replies, z._buf, z.alive = ours, threading.Lock(), {}, {}, b"", True
+    sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        server.sendall(
+            b'{"id": 1, "pid": %d}\n{"exit": 1, "code": 0}\n{"id": 2, "pid": %d}\n' % (sleeper.pid, sleeper.pid)
+        )
+        with z.lock:
+            z._until(lambda: 2 in z.replies, 5.0)
+        old = ZygoteProcess(z, sleeper.pid, 1, ["old"])
+        new = ZygoteProcess(z, sleeper.pid, 2, ["new"])
+        assert old.poll() == 0 and new.poll() is None  # the same pid, two processes
+        old.kill()  # the old one has ended: nothing is sent, whatever has its pid now
+        assert sleeper.poll() is None
+        new.kill()  # the live one, through its pidfd
+        assert sleeper.wait(10) == -signal.SIGKILL
+    finally:
+        sleeper.kill()
+        sleeper.wait()
+        ours.close()
+        server.close()

@@ -53,3 +53,23 @@ def test_either_runs_on_wall_time_only_while_the_vehicle_clock_stands_still():
     assert all(v == pytest.approx(1.0) for v, _ in stalled)  # at the vehicle time it stopped at
     ticks(sched, clocks, 100, 0.001)  # running again: back to vehicle time, one run per two ticks
     assert len(runs) - on_vehicle - len(stalled) == 50
+
+
+def test_the_budget_keeps_an_either_task_s_wall_runs_apart_from_the_tick():
+    """vtol-bench's tasks (``<name>``) are what the tick's "tasks" part spent: an either-clock task's runs from the
+    loop or at once (run_now) count as ``wall:<name>``."""
+    clocks, now = Clocks(), [0.0]
+
+    def work() -> None:
+        now[0] += 1e-6 if clocks.wall_s < 200.0 else 1e-3  # 1 us a run on vehicle time, 1 ms on wall time
+
+    task = Task("t", 50.0, 1e9, work, EITHER)
+    sched = Scheduler([task], lambda: clocks.vehicle_s, lambda: clocks.wall_s, lambda: now[0])
+    ticks(sched, clocks, 100, 0.0001)  # 50 runs after core steps
+    clocks.wall_s = 200.0
+    for _ in range(3):  # the vehicle clock stands still: 3 runs from the loop, and one at once
+        clocks.wall_s += 0.05
+        sched.run_wall(clocks.wall_s)
+    sched.run_now("t")
+    budget = sched.budget_us(100)
+    assert budget["t"] == pytest.approx(50 * 1.0 / 100) and budget["wall:t"] == pytest.approx(4 * 1000.0 / 100)
