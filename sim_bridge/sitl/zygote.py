@@ -101,12 +101,29 @@ def _child(req: dict[str, Any]) -> int:
         traceback.print_exc()
         code = 1
     atexit._run_exitfuncs()
+    _flush_open_files()
     if code is None:
         code = 0
     elif not isinstance(code, int):
         print(code, file=sys.stderr)
         code = 1
     return code
+
+
+def _flush_open_files() -> None:
+    """What a new interpreter's exit does and ``os._exit`` does not: every file still open flushed (a process that
+    ends by an exception leaves its writers to the interpreter). The heap is unfrozen first, since a process that froze
+    its start-up (``autopilot.wire.heap``) froze the files it opened then."""
+    import gc
+    import io
+
+    gc.unfreeze()
+    for obj in gc.get_objects():
+        if isinstance(obj, (io.BufferedWriter, io.BufferedRandom, io.TextIOWrapper)) and not obj.closed:
+            try:
+                obj.flush()
+            except Exception:  # (a stream whose descriptor is gone: nothing to keep)
+                pass
 
 
 def _title(text: str) -> None:

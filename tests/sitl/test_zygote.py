@@ -33,8 +33,6 @@ def fly(root: Path) -> tuple[type, bytes, list]:
     try:
         inst.start()
         kind = type(inst.procs["sim"])
-        words = open(f"/proc/{inst.procs['sim'].pid}/cmdline", "rb").read().replace(b"\0", b" ").split()
-        assert words[1:4] == [b"-m", b"sim_bridge.sim", b"--instance"], words  # ps shows what runs
         assert inst.procs["sim"].wait(120) == 0, inst.tail("sim")
     finally:
         inst.stop()
@@ -83,6 +81,8 @@ def test_the_handle_reports_exit_codes_signals_and_timeouts(tmp_path):
         sim = Instance(index, tmp_path / "sim", tmp_path / "state")
         sim.start(("sim",))  # waits for an autopilot that never comes
         proc = sim.procs["sim"]
+        words = open(f"/proc/{proc.pid}/cmdline", "rb").read().replace(b"\0", b" ").split()
+        assert words[1:5] == [b"-m", b"sim_bridge.sim", b"--instance", str(index).encode()], words  # as ps shows it
         with pytest.raises(subprocess.TimeoutExpired):
             proc.wait(0.3)
         assert proc.poll() is None
