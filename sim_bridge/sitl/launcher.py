@@ -2,10 +2,11 @@
 
 Instance i's ports are the plan in :mod:`autopilot.wire.instance`; its sysid is i+1. ``-n N`` takes the N usable
 instance numbers from ``--first-instance`` on (:func:`autopilot.wire.instance.plan`). Each process writes
-to its own log file. In lockstep each sim/autopilot pair is pinned to one core: waking a sleeping process on
-the other core (on a VM) costs about as much as a step's work. The exception is a single instance at
-``--speed 0`` on a machine with two or more cores: there the sim and the autopilot each get a core of their
-own and busy-wait for each other's datagrams (``--spin-us``), which keeps their caches warm and lets the
+to its own log file, and starts as a fork of this process's fork server (:mod:`.zygote`: the imports done once),
+or as a new interpreter where a fork would not be the same. In lockstep each sim/autopilot pair is pinned to one
+core: waking a sleeping process on the other core (on a VM) costs about as much as a step's work. The exception is
+a single instance at ``--speed 0`` on a machine with two or more cores: there the sim and the autopilot each get a
+core of their own and busy-wait for each other's datagrams (``--spin-us``), which keeps their caches warm and lets the
 autopilot's telemetry and logging run while the sim steps; the pair then uses two cores fully while it runs
 (``--no-spin`` turns it off). Ctrl-C or SIGTERM stops everything (terminate, wait, kill); a child that dies
 ends the run with a non-zero exit and the tail of its log.
