@@ -6,20 +6,21 @@ Why: a vehicle's imports cost 0.3–0.4 s of CPU per process on a 2-core VM, and
 them (``docs/performance.md``). Forking a process that holds them costs a few milliseconds. Android's zygote and
 Python's own ``multiprocessing`` forkserver do the same.
 
-How: :class:`Zygote` starts ``python -m sim_bridge.sitl.zygote FD`` once per launching process, on first use,
-with one end of a socket pair. The server imports :data:`PRELOAD`, freezes its heap (``gc.freeze``, so that the
-children's collector never writes to the shared pages), then serves one JSON line per request: fork, and in the
-child the request's session (``setsid``), log file (stdout and stderr), ``/dev/null`` as stdin, working directory,
-environment and arguments, then the module's ``__main__`` as ``python -m`` runs it, its exit handlers, and its exit
-code. It answers with the pid, reaps each child and sends its exit code by the request's id
-(``os.waitstatus_to_exitcode``: negative for a signal, as ``subprocess`` reports it; an id, since a reaped child's
-pid may be reused). :class:`ZygoteProcess` is the launcher's handle: ``pid``, ``poll``, ``wait``, ``send_signal``,
-``terminate``, ``kill`` and ``returncode``, as ``subprocess.Popen`` has them; it signals through a pidfd.
+How: :class:`Zygote` starts ``python -m sim_bridge.sitl.zygote_server FD`` (:mod:`.zygote_server`) once per
+launching process and import environment, on first use, with one end of a socket pair. The server imports
+:data:`PRELOAD`, freezes its heap (``gc.freeze``, so that the children's collector never writes to the shared
+pages), then serves one JSON line per request: fork, and in the child the request's session (``setsid``), log file
+(stdout and stderr), ``/dev/null`` as stdin, working directory, environment and arguments, then the module's
+``__main__`` as ``python -m`` runs it, its exit handlers, and its exit code. It answers with the pid, reaps each
+child and sends its exit code by the request's id (``os.waitstatus_to_exitcode``: negative for a signal, as
+``subprocess`` reports it; an id, since a reaped child's pid may be reused). :class:`ZygoteProcess` is the
+launcher's handle: ``pid``, ``poll``, ``wait``, ``send_signal``, ``terminate``, ``kill`` and ``returncode``, as
+``subprocess.Popen`` has them; it signals through a pidfd.
 
 Lifetime: the server ends with its starter (``VTOL_PARENT_PID``, :mod:`autopilot.wire.lifetime`) and when its
 socket closes; each child ends with the server, so a child still ends with the process that asked for it.
 
-When it is not used (:func:`usable`): ``VTOL_ZYGOTE=off``; not Linux; or the request's environment differs from
+When it is not used (:func:`start`): ``VTOL_ZYGOTE=off``; not Linux; or the request's environment differs from
 the server's in a variable read at import time (``PYTHON*``, ``VTOL_*`` but the parent pid and the profile folder,
 ``MAVLINK*``, the BLAS thread counts): the import already happened with the server's. Then the launcher starts an
 interpreter, as before.
@@ -54,7 +55,6 @@ PRELOAD = (
 _DEFAULTS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MAVLINK20": "1"}
 _RUNTIME_VTOL = ("VTOL_PARENT_PID", "VTOL_PROFILE_DIR")  # read by the child when it runs, not when it imports
 START_S = 30.0  # wall: the server's imports on a loaded machine
-SERVER_TITLE: list[str] = []  # the server's command line (its title between forks)
 
 
 def _import_env(env: Mapping[str, str]) -> dict[str, str]:
@@ -69,165 +69,8 @@ def enabled() -> bool:
     return sys.platform.startswith("linux") and not off
 
 
-# -- the server ----------------------------------------------------------------------------------------------------
-def _child(req: dict[str, Any]) -> int:
-    """In the forked child: the request's process, then its exit code."""
-    os.setsid()
-    fd = os.open(req["log"], os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
-    os.dup2(fd, 1)
-    os.dup2(fd, 2)
-    os.close(fd)
-    null = os.open(os.devnull, os.O_RDONLY)
-    os.dup2(null, 0)
-    os.close(null)
-    os.chdir(req["cwd"])
-    # Its parent is this server (its pid, not getppid(): a server gone by now must not leave an orphan bound to
-    # whoever adopted it; die_with_parent then finds the parent changed and ends the child).
-    env = {**_DEFAULTS, **req["env"], "VTOL_PARENT_PID": str(req["server"])}
-    os.environ.clear()
-    os.environ.update(env)
-    import runpy
-
-    atexit._clear()  # (the server registers none; a child runs its own)
-    sys.argv = [req["module"], *req["args"]]
-    code: Any = 0
-    try:
-        runpy.run_module(req["module"], run_name="__main__", alter_sys=True)
-    except SystemExit as exc:
-        code = exc.code
-    except BaseException:
-        import traceback
-
-        traceback.print_exc()
-        code = 1
-    atexit._run_exitfuncs()
-    _flush_open_files()
-    if code is None:
-        code = 0
-    elif not isinstance(code, int):
-        print(code, file=sys.stderr)
-        code = 1
-    return code
-
-
-def _flush_open_files() -> None:
-    """What a new interpreter's exit does and ``os._exit`` does not: every file still open flushed (a process that
-    ends by an exception leaves its writers to the interpreter). The heap is unfrozen first, since a process that froze
-    its start-up (``autopilot.wire.heap``) froze the files it opened then."""
-    import gc
-    import io
-
-    gc.unfreeze()
-    for obj in gc.get_objects():
-        if isinstance(obj, (io.BufferedWriter, io.BufferedRandom, io.TextIOWrapper)) and not obj.closed:
-            try:
-                obj.flush()
-            except Exception:  # (a stream whose descriptor is gone: nothing to keep)
-                pass
-
-
-def _title(text: str) -> None:
-    try:
-        import setproctitle
-    except ImportError:
-        return
-    setproctitle.setproctitle(text)
-
-
-def _fork(req: dict[str, Any], keep_out: list[int]) -> int:
-    req["server"] = os.getpid()
-    # The child's title before the fork, so that it has it from its first instant: ps and /proc/PID/cmdline show
-    # what a new interpreter would (the server's command line otherwise); then the server's own again.
-    _title(" ".join([req["python"], "-m", req["module"], *req["args"]]))
-    pid = os.fork()
-    if pid:
-        _title(" ".join(SERVER_TITLE))
-        return pid
-    code = 1
-    try:
-        signal.set_wakeup_fd(-1)
-        signal.signal(signal.SIGCHLD, signal.SIG_DFL)
-        for fd in keep_out:
-            os.close(fd)
-        code = _child(req)
-    except BaseException:
-        import traceback
-
-        traceback.print_exc()
-    finally:
-        for stream in (sys.stdout, sys.stderr):
-            try:
-                stream.flush()
-            except Exception:
-                pass
-        os._exit(code)
-
-
 def _send(sock: socket.socket, msg: dict[str, Any]) -> None:
     sock.sendall((json.dumps(msg) + "\n").encode())
-
-
-def _reap(sock: socket.socket, children: dict[int, int]) -> None:
-    """Every child that has ended, reaped and reported by its request's id (its pid may be reused from now on)."""
-    while True:
-        try:
-            pid, status = os.waitpid(-1, os.WNOHANG)
-        except ChildProcessError:
-            return
-        if pid == 0:
-            return
-        _send(sock, {"exit": children.pop(pid, -1), "code": os.waitstatus_to_exitcode(status)})
-
-
-def serve(fd: int) -> None:
-    """The server's loop on socket ``fd``: one request per line, until the socket closes."""
-    import gc
-    import importlib
-
-    from autopilot.wire.lifetime import die_with_parent
-
-    die_with_parent()
-    sock = socket.socket(fileno=fd)
-    start_env = _import_env(os.environ)  # before the imports set their defaults
-    for name in PRELOAD:
-        try:
-            importlib.import_module(name)
-        except Exception:  # the child imports it again and reports what is wrong
-            pass
-    SERVER_TITLE[:] = [sys.executable, "-m", "sim_bridge.sitl.zygote", str(fd)]
-    _title(" ".join(SERVER_TITLE))  # (setproctitle claims the memory of argv and environ once, here)
-    gc.collect()
-    gc.freeze()
-    wake_r, wake_w = os.pipe()
-    os.set_blocking(wake_w, False)
-    signal.set_wakeup_fd(wake_w)
-    signal.signal(signal.SIGCHLD, lambda *_: None)  # a handler, so SIGCHLD writes to the wake-up pipe
-    _send(sock, {"ready": os.getpid(), "env": start_env})
-    buf = b""
-    children: dict[int, int] = {}  # pid -> the id of the request that started it
-    while True:
-        try:
-            ready = select.select([sock, wake_r], [], [])[0]
-        except InterruptedError:
-            continue
-        if wake_r in ready:
-            os.read(wake_r, 4096)
-        _reap(sock, children)
-        if sock not in ready:
-            continue
-        data = sock.recv(1 << 16)
-        if not data:
-            return
-        buf += data
-        while b"\n" in buf:
-            line, buf = buf.split(b"\n", 1)
-            req = json.loads(line)
-            try:
-                pid = _fork(req, [sock.fileno(), wake_r, wake_w])
-                children[pid] = req["id"]
-                _send(sock, {"id": req["id"], "pid": pid})
-            except OSError as exc:
-                _send(sock, {"id": req["id"], "error": str(exc)})
 
 
 # -- the launcher's side -------------------------------------------------------------------------------------------
@@ -276,7 +119,7 @@ class Zygote:
         self.pid_owner = os.getpid()
         mine, theirs = socket.socketpair()
         env = {**_DEFAULTS, **env}
-        cmd = [sys.executable, "-m", "sim_bridge.sitl.zygote", str(theirs.fileno())]
+        cmd = [sys.executable, "-m", "sim_bridge.sitl.zygote_server", str(theirs.fileno())]
         self.proc = subprocess.Popen(
             cmd, pass_fds=(theirs.fileno(),), env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL
         )
@@ -288,18 +131,10 @@ class Zygote:
         self._buf = b""
         self._next_id = 0
         self.alive = True
-        ready = self._until(lambda: self._ready is not None, START_S)
-        if not ready:
+        self._ready = False
+        if not self._until(lambda: self._ready, START_S):
             self.close()
             raise ZygoteError("the fork server did not start")
-        self.env = self._ready_env
-
-    _ready: int | None = None
-    _ready_env: dict[str, str] = {}
-
-    def usable(self, env: Mapping[str, str]) -> bool:
-        """True when a fork of the server equals a new interpreter started with ``env``."""
-        return self.alive and _import_env(env) == self.env
 
     # -- messages (under the lock) --------------------------------------------------------------------
     def _read(self, timeout_s: float) -> None:
@@ -321,7 +156,7 @@ class Zygote:
             if "exit" in msg:
                 self.codes[msg["exit"]] = msg["code"]  # by request id: a pid may be reused, an id is not
             elif "ready" in msg:
-                self._ready, self._ready_env = msg["ready"], msg["env"]
+                self._ready = True
             else:
                 self.replies[msg["id"]] = msg
 
@@ -455,14 +290,10 @@ def start(module: str, args: list[str], env: Mapping[str, str], log: str) -> Zyg
     above <sim_bridge.sitl.zygote>`): the caller then starts an interpreter."""
     if module not in MODULES or not enabled():
         return None
-    z = Zygote.shared(env)
-    if z is None or not z.usable(env):
+    z = Zygote.shared(env)  # (a server of this import environment: a fork of it is a new interpreter with env)
+    if z is None:
         return None
     try:
         return z.spawn(module, args, env, log)
     except ZygoteError:
         return None
-
-
-if __name__ == "__main__":
-    serve(int(sys.argv[1]))

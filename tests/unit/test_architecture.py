@@ -43,7 +43,7 @@ EXCEPTIONS = {
     ("sim_bridge.tools.bench.lockstep", "gcs_scripts.tlogframes"),
     ("sim_bridge", "autopilot"),
     ("sim_bridge.tools.bench.report", "autopilot"),
-    ("sim_bridge.sitl.zygote", "setproctitle"),  # a forked process's title (ps shows what runs)
+    ("sim_bridge.sitl.zygote_server", "setproctitle"),  # a forked process's title (ps shows what runs)
 }
 COMPOSITION_ROOT = "autopilot.shell.vehicle"
 MAY_IMPORT_ROOT = {"autopilot.shell.cli"}
