@@ -41,13 +41,13 @@ CORE = tuple(sorted(p.stem for p in (Path(__file__).parent / "core").glob("*.py"
 # - plant.baro, plant.gps, plant.rangefinder: the in-process sim (sim_bridge.batch.sim_loop) injects a failure by
 #   replacing a sensor's read, which a compiled instance refuses.
 PER_TICK = {
-    "autopilot.wire": ("framing", "simlink", "spin", "units"),
+    "autopilot.wire": ("dataflash", "framing", "shm", "simlink", "spin", "units"),
     "autopilot.shell": (
         "clock_hold", "downlink", "loops", "onboard_log", "outbox", "scheduler", "simclock", "simlink", "streams",
         "telemetry", "telemetry_fusion", "telemetry_imu", "telemetry_power", "texts", "tick", "tlog", "vehicle",
     ),
     "sim_bridge.plant": ("battery", "dynamics", "faults", "imu", "wind"),
-    "sim_bridge.sim": ("process",),
+    "sim_bridge.sim": ("link", "process"),
 }  # fmt: skip
 COMPILED: dict[str, tuple[str, ...]] = {"autopilot.core": CORE, **PER_TICK}  # package: its compiled modules
 ROOT = Path(__file__).parent.parent  # the folder holding the autopilot and sim_bridge packages

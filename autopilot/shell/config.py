@@ -32,3 +32,8 @@ class VehicleConfig:
     gcs_sync: list[Endpoint] = field(default_factory=list)  # --gcs-sync: UDP endpoints whose client holds the clock
     gcs_sync_timeout_s: float = DEFAULT_TIMEOUT_S  # wall: how long a client that takes nothing holds it (0: never)
     params: dict = field(default_factory=dict)  # --param NAME=VALUE: set at start, over params.json, not saved
+
+    @property
+    def spins_in_lockstep(self) -> bool:
+        """A lockstep autopilot that busy-waits for its sim (it meets a local sim in shared memory)."""
+        return self.spin_us > 0 and not self.realtime

@@ -37,14 +37,15 @@ def run_lockstep(
     spin_us: int,
     end: float | None,
     stats: LoopStats,
+    sim: Any = None,  # the SimLink, when it may meet the sim in its mailboxes (autopilot.wire.shm)
 ) -> None:
     spin = SpinWait(spin_us * 1e-6, clock.perf_counter)
     poll, callbacks = dispatcher.poll, dispatcher.callbacks
-    poll_now = functools.partial(poll, 0)
+    poll_now, wait = lockstep_polls(poll, sim)
     monotonic, perf = clock.monotonic, clock.perf_counter
     parts = stats.parts_s  # the per-tick budget: what the loop spends besides the sim's frames (.tick.Tick's parts)
     while running():
-        for fd, _events in spin.wait(poll_now) or poll(0.02):
+        for fd, _events in spin.wait(poll_now) or wait():
             fn = callbacks.get(fd)  # an earlier callback may have closed and unregistered it
             if fn is not None:
                 t0 = perf()
@@ -56,6 +57,33 @@ def run_lockstep(
         parts["wall_tasks"] += perf() - t0
         if end is not None and now >= end:
             break
+
+
+def lockstep_polls(poll: Callable[[float], list], sim: Any) -> tuple[Callable[[], list], Callable[[], list]]:
+    """The lockstep loop's two looks at its descriptors: (now, without waiting; wait, up to 20 ms). With the sim's
+    mailboxes, a frame waiting in them reads as the sim's socket ready, and the wait tells the sim to ring."""
+    if sim is None or not sim.wants_box:
+        return functools.partial(poll, 0), functools.partial(poll, 0.02)
+    sim_ready = [(sim.fileno(), 1)]
+    n = [0]
+
+    def now() -> list:  # the mailbox's word every time, the sockets (the ground stations, a knock) one time in 8
+        if sim.frame_waiting():
+            return sim_ready
+        n[0] += 1
+        return [] if n[0] & 7 else poll(0)
+
+    def wait() -> list:
+        box = sim.box
+        if box is None:
+            return poll(0.02)
+        box.ap_sleeping(True)
+        try:
+            return now() or poll(0.02)
+        finally:
+            box.ap_sleeping(False)
+
+    return now, wait
 
 
 def run_realtime(

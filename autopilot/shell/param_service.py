@@ -125,6 +125,8 @@ class ParamStore:
 
     def take_error(self) -> str | None:
         """The last background write failure (once), so the owner can report it on its own thread."""
+        if self._error is None:  # most calls (50 a second): no lock for nothing to take
+            return None
         with self._cond:
             error, self._error = self._error, None
             return error

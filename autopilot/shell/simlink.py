@@ -25,6 +25,8 @@ from autopilot.core.hotpath import new_record
 from autopilot.core.records import BatteryReading, GpsFix, ImuSample, RangeReading
 from autopilot.wire.dialect import MAV, codec, parse_all
 from autopilot.wire.framing import split_v2
+from autopilot.wire.shm import DOORBELL, Mailboxes
+from autopilot.wire.shm import enabled as shm_enabled
 from autopilot.wire.simlink import (
     BAT_CELLS,
     BAT_CONSUMED,
@@ -109,7 +111,8 @@ def _wire_fields(msg) -> tuple:
 
 
 class SimLink:
-    def __init__(self, host: str, port: int, sysid: int, period_us: int | None = None) -> None:
+    def __init__(self, host: str, port: int, sysid: int, period_us: int | None = None, mailboxes: bool = False) -> None:
+        """``mailboxes``: meet a sim on this machine in shared memory (a spinning lockstep autopilot)."""
         self.addr = (host, port)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1" if host.startswith("127.") else "0.0.0.0", 0))
@@ -127,6 +130,12 @@ class SimLink:
         self.frames_rx = 0
         self.slow_rx = 0  # datagrams that needed pymavlink's parser
         self.last_reply: bytes | None = None
+        # A spinning lockstep autopilot and its sim on one machine meet in shared memory (autopilot.wire.shm); the
+        # frames that come through the mailboxes are answered there.
+        self.wants_box = mailboxes and host.startswith("127.") and shm_enabled()
+        self.box: Mailboxes | None = None
+        self.via_box = False  # the last frame came through the mailboxes
+        self._ahead = b""  # messages for the sim (injected failures) that go ahead of the next reply in the mailbox
 
     def fileno(self) -> int:
         return self.sock.fileno()
@@ -145,6 +154,17 @@ class SimLink:
         """The sensor frames waiting, all of them or the first ``max_frames`` (the loops read one at a time and
         so save the failing recv() that ends a drain). Datagrams that hold no frame are consumed on the way."""
         frames: list[SensorFrame] = []
+        box = self.box
+        if box is not None:
+            data = box.take_frame()
+            if data is not None:
+                if box.owned():
+                    self.via_box = True
+                    self._parse(data, frames, False)
+                    if max_frames is not None and len(frames) >= max_frames:
+                        return frames
+                else:  # a newer autopilot took the mailboxes over
+                    self.detach()
         while max_frames is None or len(frames) < max_frames:
             try:
                 data = self.sock.recv(65535)
@@ -152,10 +172,19 @@ class SimLink:
                 return frames
             except OSError:
                 return frames
-            parts = split_v2(data, SENSOR_MSGS)
-            if parts is None:
-                self._read_slow(data, frames)
+            if len(data) == 1:  # DOORBELL: a frame waits in the mailbox
                 continue
+            self.via_box = False
+            self._parse(data, frames)
+        return frames
+
+    def _parse(self, data: bytes, frames: list[SensorFrame], checked: bool = True) -> None:
+        """One datagram's messages; a frame's last one (SCALED_PRESSURE) adds the frame to ``frames``. From the
+        mailboxes, the CRCs are not checked (``checked=False``): those bytes never crossed a wire."""
+        parts = split_v2(data, SENSOR_MSGS, checked)
+        if parts is None:
+            self._read_slow(data, frames)
+        else:
             decoder = self.decoder
             for msgid, v, start, end in parts:  # the messages of every tick first, then the sensors' at their rates
                 if msgid == SIM_STATE:
@@ -179,7 +208,6 @@ class SimLink:
                     self._add_extra(
                         2, RangeReading(*distance_m(v)), raw_message(data[start:end], "DISTANCE_SENSOR", decoder)
                     )
-        return frames
 
     def _add_extra(self, slot: int, record: object, msg: object) -> None:
         extra = self._extra
@@ -243,22 +271,63 @@ class SimLink:
         self.seq = (seq + 1) & 0xFF
         buf = actuator_frame(seq, self.sysid, self.compid, time_usec, u, lockstep)
         self.last_reply = buf
-        self._send(buf)
+        self._reply(buf)
         return buf
+
+    def _reply(self, buf: bytes) -> None:
+        """A reply goes back the way its frame came: through the mailboxes (with what waits to go ahead of it) or
+        by UDP."""
+        box = self.box
+        if self.via_box and box is not None and box.post_reply(self._ahead + buf):
+            self._ahead = b""
+            if box.sim_sleeps():
+                self._send(DOORBELL)
+        else:
+            self._send(buf)
+
+    def attach(self) -> None:
+        """(Again) to the sim's mailboxes, when the vehicle wants them: at each knock, so a restarted sim's new file
+        is found."""
+        if not self.wants_box:
+            return
+        if self.box is not None:
+            if self.box.current() and self.box.owned():
+                return
+            self.detach()
+        self.box = Mailboxes.attach(self.addr[1], self.sock.getsockname()[1])
+
+    def detach(self) -> None:
+        if self.box is not None:
+            self.box.close()
+            self.box = None
+        self.via_box = False
+        if self._ahead:
+            self._send(self._ahead)
+            self._ahead = b""
+
+    def frame_waiting(self) -> bool:
+        """A frame waits in the mailboxes (the lockstep loop's spin reads this before the sockets)."""
+        box = self.box
+        return box is not None and box.frame_waiting()
 
     def send_failure(self, unit: int, failure_type: int) -> None:
         """Forward an injected failure (MAV_CMD_INJECT_FAILURE) to the sim, twice: it is idempotent, and a lost
-        datagram should not lose it."""
-        for _ in range(2):
+        datagram should not lose it. Through the mailboxes, once, ahead of the next reply (in order with it)."""
+        for _ in range(1 if self.via_box else 2):
             seq = self.seq
             self.seq = (seq + 1) & 0xFF
-            self._send(failure_frame(seq, self.sysid, self.compid, unit, failure_type))
+            buf = failure_frame(seq, self.sysid, self.compid, unit, failure_type)
+            if self.via_box:
+                self._ahead += buf
+            else:
+                self._send(buf)
 
     def resend_last(self) -> None:
         if self.last_reply is not None:
-            self._send(self.last_reply)
+            self._reply(self.last_reply)
 
     def send_heartbeat(self) -> bytes:
+        self.attach()
         self.mav.seq = self.seq
         self.seq = (self.seq + 1) & 0xFF
         buf = self.mav.heartbeat_encode(MAV.MAV_TYPE_QUADROTOR, MAV.MAV_AUTOPILOT_GENERIC, 0, 0, 0).pack(self.mav)
@@ -272,4 +341,5 @@ class SimLink:
             pass
 
     def close(self) -> None:
+        self.detach()
         self.sock.close()

@@ -34,6 +34,7 @@ class SimWatch:
         self.last_frame_wall: float | None = None
         self.lost_reported = False
         self._knock_wall = 0.0
+        self._attach_wall = 0.0
 
     def heard(self) -> None:
         self.last_frame_wall = self.clock.monotonic()
@@ -52,6 +53,10 @@ class SimWatch:
         if last is not None and not self.lost_reported and now - last > SIM_LOST_S:
             self.lost_reported = True
             self.text(Severity.CRITICAL, "Sim link lost: no sensor frames")
+        sim = self.sim
+        if sim.wants_box and sim.box is None and now - self._attach_wall >= SIM_LOST_S:
+            self._attach_wall = now  # frames by UDP from a sim that made its mailboxes after this knocked
+            sim.attach()
 
 
 class SimEnd(NamedTuple):
@@ -98,9 +103,9 @@ class Tick:
         frames = self.sim.read_frames(1)
         parts["sim_in"] += perf() - t0
         if frames:
-            self.watch.heard()
             for f in frames:
                 self.lockstep_frame(f)
+            self.watch.heard()  # after the reply: the sim waits for that, not for this
         parts["tick"] += perf() - t0  # the whole callback: what the parts leave out is the tick's bookkeeping
 
     def lockstep_frame(self, f: SensorFrame) -> None:

@@ -25,6 +25,7 @@ from autopilot.core.flight import FlightCore, Severity
 from autopilot.core.params import ParamSet
 from autopilot.wire.dialect import MAV, codec
 from autopilot.wire.heap import freeze_startup
+from autopilot.wire.instance import period_us
 from autopilot.wire.param_file import PARAM_FILE_NAME
 from autopilot.wire.signing import Signing
 
@@ -81,7 +82,7 @@ class Vehicle:
         if cfg.log_dir:
             cap = TlogCap(cfg.log_dir, self.sysid, lambda: self.param_table["LOG_MAX_MB"] * MB)
             self.tlog = TlogWriter(new_log_path(cfg.log_dir, self.sysid), cap=cap)
-        self.sim = SimLink(cfg.sim_host, cfg.sim_port, self.sysid, period_us=int(round(1e6 / cfg.rate_hz)))
+        self.sim = SimLink(cfg.sim_host, cfg.sim_port, self.sysid, period_us(cfg.rate_hz), cfg.spins_in_lockstep)
         self.links: list[Link] = []  # the live list of ground-station links (the peers add and prune them)
         self.hold: ClockHold | None = None
         self.services = services = self._build_services()
@@ -217,8 +218,9 @@ class Vehicle:
                 )  # fmt: skip
             else:
                 run_lockstep(
-                    self.peers.sel, self.scheduler.run_wall, self._running, clock, cfg.spin_us, end, self.stats
-                )
+                    self.peers.sel, self.scheduler.run_wall, self._running, clock, cfg.spin_us, end, self.stats,
+                    self.sim,
+                )  # fmt: skip
         finally:
             self.close()
             # The loop statistics at exit, one JSON line (read by vtol-bench) and the task table.

@@ -68,12 +68,17 @@ def fixed_framer(msgid: int, crc_extra: int, payload: struct.Struct) -> Callable
     return framer
 
 
-def split_v2(data: bytes, known: dict[int, SplitSpec]) -> list[tuple[int, tuple, int, int]] | None:
+def split_v2(
+    data: bytes, known: dict[int, SplitSpec], checked: bool = True
+) -> list[tuple[int, tuple, int, int]] | None:
     """[(msgid, fields, start, end)] for a datagram made only of valid unsigned MAVLink 2 frames of ``known``
     ids, else None (the caller falls back to pymavlink). ``known`` is {msgid: :func:`split_spec`}: the payload,
-    zero-filled to the struct's size, gives ``fields`` (the struct may cover only its head)."""
+    zero-filled to the struct's size, gives ``fields`` (the struct may cover only its head). ``checked=False``
+    skips the CRCs, for bytes that never crossed a wire (the sim link's shared-memory mailboxes)."""
     # Every sim-link frame passes here: the header is read in one unpack (too few bytes for one raise), the CRC from
     # the frame's own two bytes, an unknown id gets a spec no payload length fits.
+    if not checked:
+        return _split_trusted(data, known)
     out = []
     off, n = 0, len(data)
     while off < n:
@@ -87,13 +92,39 @@ def split_v2(data: bytes, known: dict[int, SplitSpec]) -> list[tuple[int, tuple,
         end = crc_at + 2
         if stx != STX_V2 or incompat or end > n or plen > full:
             return None
-        if _mcrf4xx(data[off + 1 : crc_at] + extra, 0xFFFF) != data[crc_at] | data[crc_at + 1] << 8:
+        if checked and _mcrf4xx(data[off + 1 : crc_at] + extra, 0xFFFF) != data[crc_at] | data[crc_at + 1] << 8:
             return None
         if plen < size:  # trailing zeros trimmed: unpack_from reads the struct's size of the zero-filled payload
             fields = unpacker.unpack_from(data[off + HEADER_LEN : crc_at] + _ZEROS)
         else:
             fields = unpacker.unpack_from(data, off + HEADER_LEN)
         out.append((msgid, fields, off, end))
+        off = end
+    return out
+
+
+def _split_trusted(data: bytes, known: dict[int, SplitSpec]) -> list[tuple[int, tuple, int, int]] | None:
+    """:func:`split_v2` of bytes framed by our own framer that never crossed a wire: the header read byte by byte, no
+    CRC; still None for anything else (a signed frame, an unknown id, a short buffer), which then goes the long way."""
+    out = []
+    off, n = 0, len(data)
+    while off < n:
+        if off + HEADER_LEN > n or data[off] != STX_V2 or data[off + 2]:
+            return None
+        plen = data[off + 1]
+        spec = known.get(data[off + 7] | data[off + 8] << 8 | data[off + 9] << 16)
+        if spec is None:
+            return None
+        unpacker, size = spec[2], spec[3]
+        crc_at = off + HEADER_LEN + plen
+        end = crc_at + 2
+        if end > n or plen > spec[1]:
+            return None
+        if plen < size:
+            fields = unpacker.unpack_from(data[off + HEADER_LEN : crc_at] + _ZEROS)
+        else:
+            fields = unpacker.unpack_from(data, off + HEADER_LEN)
+        out.append((data[off + 7] | data[off + 8] << 8 | data[off + 9] << 16, fields, off, end))
         off = end
     return out
 

@@ -55,10 +55,13 @@ _IMU_FRAMER = fixed_framer(HIL_SENSOR, _IMU.crc_extra, struct.Struct("<Q9f16xH")
 # fields_updated: every sensor's bit, not bit 31's attitude reset), the four floats skipped as padding, id not read. It
 # ends where the sim's trimmed payload ends (_IMU_FRAMER's), so split_v2 unpacks it in place.
 HIL_SENSOR_IN = struct.Struct("<Q9f16xH")
+# SIM_STATE as the autopilot reads it: alt and vd (the truth it logs), the rest padding (the frame goes to the tlog and
+# the downlink as received).
+SIM_STATE_IN = struct.Struct("<60xf16xf")
 ACT_HEAD = struct.Struct("<QQf")  # time_usec, flags, controls[0]: the head of HIL_ACTUATOR_CONTROLS' payload
 _SS_EXTRA, _SP_EXTRA, _ACT_EXTRA = _SS.crc_extra, _SP.crc_extra, _ACT.crc_extra
 _GPS_EXTRA, _BAT_EXTRA, _RNG_EXTRA, _IMU_EXTRA = _GPS.crc_extra, _BAT.crc_extra, _RNG.crc_extra, _IMU.crc_extra
-SS_ALT, SS_VD = 15, 20  # field indices in SIM_STATE's wire order
+SS_ALT, SS_VD = 0, 1  # SIM_STATE_IN's fields
 # Field indices in HIL_GPS's and BATTERY_STATUS's wire order (arrays flattened).
 GPS_T, GPS_LAT, GPS_LON, GPS_ALT, GPS_EPH, GPS_EPV, GPS_FIX, GPS_SATS = 0, 1, 2, 3, 4, 5, 11, 12
 BAT_CONSUMED, BAT_CELLS, BAT_CURRENT = 0, 3, 13  # voltages[10] at 3..12
@@ -70,7 +73,7 @@ MAX_CELLS = 10  # BATTERY_STATUS.voltages
 
 # What each end's fast parser takes, for split_v2: {msgid: split_spec(CRC_EXTRA, full payload length, struct)}
 SENSOR_MSGS = {
-    SIM_STATE: split_spec(_SS.crc_extra, SIM_STATE_P.size, SIM_STATE_P),
+    SIM_STATE: split_spec(_SS.crc_extra, SIM_STATE_P.size, SIM_STATE_IN),
     SCALED_PRESSURE: split_spec(_SP.crc_extra, SCALED_PRESSURE_P.size, SCALED_PRESSURE_P),
     HIL_GPS: split_spec(_GPS.crc_extra, HIL_GPS_P.size, HIL_GPS_P),
     BATTERY_STATUS: split_spec(_BAT.crc_extra, BATTERY_STATUS_P.size, BATTERY_STATUS_P),
@@ -220,10 +223,11 @@ class SimCodec:
         self.seq = (seq + 1) & 0xFF
         return out + frame_v2(seq, sysid, compid, SCALED_PRESSURE, _SP_EXTRA, sp)
 
-    def parse(self, data: bytes) -> list:
+    def parse(self, data: bytes, checked: bool = True) -> list:
         """[("actuator", time_usec, u), ("heartbeat", 0, 0.0) or ("failure", unit, type)] for the messages in
-        ``data``; a failure is MAV_CMD_INJECT_FAILURE in a COMMAND_LONG, forwarded by the autopilot."""
-        frames = split_v2(data, REPLY_MSGS)
+        ``data``; a failure is MAV_CMD_INJECT_FAILURE in a COMMAND_LONG, forwarded by the autopilot. ``checked``:
+        see :func:`~autopilot.wire.framing.split_v2`."""
+        frames = split_v2(data, REPLY_MSGS, checked)
         if frames is not None:
             self.fast_rx += 1
             out = []

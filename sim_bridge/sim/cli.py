@@ -178,6 +178,7 @@ def _print_summary(sim: Sim, wall0: float, end: float) -> None:
         "served_wall_s": served,
         "resends": sim.resends,
         "stale": sim.stale,
+        "mailbox_frames": sim.link.box_frames,  # frames that went through shared memory (autopilot.wire.shm)
         "cpu_s": ru.ru_utime + ru.ru_stime,
         # µs per tick in each part of the sim's lockstep tick; "wait" is the rest of the served time (the autopilot
         # and the link's latency, and pacing)

@@ -18,10 +18,7 @@ command is held between replies (zero-order hold).
 
 from __future__ import annotations
 
-import functools
 import math
-import select
-import socket
 import time
 
 import numpy as np
@@ -41,6 +38,7 @@ from sim_bridge.plant.streams import BARO_DRIFT_STREAM, GPS_STREAM, INJECT_STREA
 from sim_bridge.plant.wind import DrydenWind, disturbance_with_wind
 
 from .config import SimConfig
+from .link import AutopilotEnd
 
 IMU_UNITS = (MAV.FAILURE_UNIT_SENSOR_GYRO, MAV.FAILURE_UNIT_SENSOR_ACCEL, MAV.FAILURE_UNIT_SENSOR_MAG)
 RESEND_S = 0.02  # wall: re-send a frame whose reply has not come (lost frame or lost reply)
@@ -94,11 +92,9 @@ class Sim:
         # Injected failures (MAV_CMD_INJECT_FAILURE from the autopilot), by FAILURE_UNIT; None until the first.
         self.failures: dict[int, SensorFailure] | None = None
         self.codec = SimCodec(sysid=SIM_SYSID)
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
-        self.sock.bind((config.host, config.port))
-        self.sock.setblocking(False)
-        self.peer: tuple[str, int] | None = None
+        self.link = AutopilotEnd.bind(config.host, config.port, mailboxes=config.spin_us > 0 and not config.realtime)
+        self.sock = self.link.sock
+        self._wall0: float | None = None  # paced lockstep: the wall time of sim time 0
         self.k = 0
         # --duration as a tick count: the first k with k·period >= duration (the loop asks every step)
         duration_s = config.duration_s
@@ -253,11 +249,12 @@ class Sim:
         return self.k >= self._end_k
 
     # -- lockstep ------------------------------------------------------------------------------------
-    def _next_frame(self, speed: float, wall0: float | None) -> bytes:
-        """The next tick's frame, at its wall time when paced (``speed`` > 0); the replies are read after."""
+    def _next_frame(self) -> bytes:
+        """The next tick's frame, at its wall time when paced (``--speed`` > 0); the replies are read after."""
         t0 = time.perf_counter()
         frame = self.frame()
         self.budget_s["sensors"] += time.perf_counter() - t0
+        speed, wall0 = self.config.speed, self._wall0
         if speed > 0 and wall0 is not None:
             delay = wall0 + self.time_us / 1e6 / speed - time.monotonic()
             if delay > 0:
@@ -265,63 +262,71 @@ class Sim:
         return frame
 
     def run_lockstep(self) -> None:
-        poller = select.poll()  # one fd: poll() directly, without the selectors layer (it runs every step)
-        poller.register(self.sock, select.POLLIN)
-        sock, parse = self.sock, self.codec.parse
-        speed = self.config.speed
+        link = self.link
         # --spin-us: busy-wait for the reply before sleeping in poll(). On its own core the autopilot answers
         # sooner than a sleeping vCPU wakes; spins that keep timing out back off.
         spin = SpinWait(self.config.spin_us * 1e-6, time.perf_counter)
-        poll_now = functools.partial(poller.poll, 0)
-        wall0 = None
+        ready_now = link.spin_poll()
+        sock = self.sock
         frame = None
-        sent_at = 0.0
         perf, budget = time.perf_counter, self.budget_s
         while self.running and not self.done():
             if frame is None:
-                frame = self._next_frame(speed, wall0)
-                if self.peer is not None:
+                frame = self._next_frame()
+                if link.peer is not None:
                     t1 = perf()
-                    sock.sendto(frame, self.peer)
-                    sent_at = time.monotonic()
+                    link.send(frame)
                     budget["link_out"] += perf() - t1
-            ready: object = spin.wait(poll_now) if self.peer is not None else None
-            if not (ready or poller.poll(1000.0 * (RESEND_S if self.peer is not None else 0.2))):
-                if self.peer is not None and time.monotonic() - sent_at >= RESEND_S:
-                    sock.sendto(frame, self.peer)  # lost frame or lost reply: the same frame again
-                    sent_at = time.monotonic()
+            ready: object = spin.wait(ready_now) if link.peer is not None else None
+            if not (ready or link.sleep(RESEND_S if link.peer is not None else 0.2)):
+                if link.resend(frame, RESEND_S):
                     self.resends += 1
                 continue
             t_in = perf()
+            data = link.take_reply()
+            if data is not None and self._take(data, link.peer, frame, t_in, False):
+                frame = None
+                continue
             while frame is not None:
                 try:
                     data, addr = sock.recvfrom(65535)
                 except OSError:  # BlockingIOError: all read; anything else: nothing to read either
                     break
-                for kind, t_us, u in parse(data):
-                    if kind == "failure":
-                        self.inject(t_us, int(u))
-                        continue
-                    if kind == "heartbeat":
-                        if addr != self.peer:
-                            self.peer = addr  # a new autopilot: serve it from the current frame
-                            if wall0 is None:
-                                wall0 = time.monotonic() - self.time_us / 1e6 / speed if speed > 0 else 0.0
-                            if self.first_frame_wall is None:
-                                self.first_frame_wall = time.monotonic()
-                            sock.sendto(frame, addr)
-                            sent_at = time.monotonic()
-                        continue
-                    self.peer = addr
-                    if not self._answers(t_us):
-                        self.stale += 1  # a duplicate or late reply for an earlier frame
-                        continue
-                    t1 = perf()
-                    budget["link_in"] += t1 - t_in
-                    self._advance(u)
-                    budget["plant"] += perf() - t1
+                if self._take(data, addr, frame, t_in):
                     frame = None  # the rest of this datagram and any queued ones wait for the next frame
-                    break
+                    link.upgrade()
+
+    def _take(self, data: bytes, addr: tuple[str, int] | None, frame: bytes, t_in: float, checked: bool = True) -> bool:
+        """The messages of one datagram from ``addr`` (from the mailboxes: ``checked=False``, no CRCs to check);
+        True when a reply to ``frame`` advanced the plant."""
+        link = self.link
+        for kind, t_us, u in self.codec.parse(data, checked):
+            if kind == "failure":
+                self.inject(t_us, int(u))
+                continue
+            if addr is None:
+                continue
+            if kind == "heartbeat":
+                if addr != link.peer:  # a new autopilot: serve it from the current frame
+                    link.set_peer(addr)
+                    if self._wall0 is None:
+                        speed = self.config.speed
+                        self._wall0 = time.monotonic() - self.time_us / 1e6 / speed if speed > 0 else 0.0
+                    if self.first_frame_wall is None:
+                        self.first_frame_wall = time.monotonic()
+                    link.send(frame)
+                continue
+            if addr != link.peer:
+                link.set_peer(addr)
+            if not self._answers(t_us):
+                self.stale += 1  # a duplicate or late reply for an earlier frame
+                continue
+            t1 = time.perf_counter()
+            self.budget_s["link_in"] += t1 - t_in
+            self._advance(u)
+            self.budget_s["plant"] += time.perf_counter() - t1
+            return True
+        return False
 
     # -- realtime ------------------------------------------------------------------------------------
     def run_realtime(self) -> None:
@@ -334,7 +339,7 @@ class Sim:
                 # command is held until the next tick either way), and the process wakes once per tick.
                 time.sleep(deadline - now)
             for kind, _t_us, u, addr in self._recv():
-                self.peer = addr
+                self.link.peer = addr
                 if self.first_frame_wall is None:
                     self.first_frame_wall = time.monotonic()
                 if kind == "actuator":
@@ -342,9 +347,9 @@ class Sim:
                 elif kind == "failure":
                     self.inject(_t_us, int(u))
             frame = self.frame()
-            if self.peer is not None:
+            if self.link.peer is not None:
                 try:
-                    self.sock.sendto(frame, self.peer)
+                    self.sock.sendto(frame, self.link.peer)
                 except OSError:
                     pass
             # Integrate every elapsed period so physics keeps wall time even after a late tick.
@@ -353,6 +358,6 @@ class Sim:
                 self._advance(self.u)
 
     def close(self) -> None:
-        self.sock.close()
+        self.link.close()
         if self.truth_file:
             self.truth_file.close()
