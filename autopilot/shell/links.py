@@ -6,8 +6,8 @@ Sending never raises: an unreachable peer is counted, not fatal (a GCS may come 
 
 from __future__ import annotations
 
-import errno
 import socket
+import sys
 from dataclasses import dataclass
 from typing import Any
 from urllib.parse import urlparse
@@ -16,6 +16,11 @@ from autopilot.wire.dialect import codec, parse_all
 from autopilot.wire.framing import Frame
 
 RECV_BYTES = 65535
+# A UDP peer whose port refused a datagram (ICMP port unreachable: nobody listens there, e.g. no QGroundControl on
+# 14550) is passed over by this many writes (about a second of vehicle time at the default streams: a tick's
+# telemetry is one write), then asked again with the next; a datagram from it ends the rest at once.
+REST_WRITES = 12
+_IP_RECVERR = getattr(socket, "IP_RECVERR", 11) if sys.platform.startswith("linux") else None
 NEVER = 1 << 62  # a byte count no stream reaches
 
 
@@ -81,6 +86,9 @@ class Link:
     def can_send(self) -> bool:
         return not self.closed
 
+    def passed_over(self) -> None:
+        """A write the outbox did not make because the link could not send (:attr:`can_send`)."""
+
     def write(self, buf: Frame) -> None:
         """One frame, numbered for this link by the outbox (:meth:`.outbox.Outbox.to_link`)."""
         raise NotImplementedError
@@ -112,8 +120,15 @@ class UdpLink(Link):
             sock.bind(("127.0.0.1" if endpoint.host.startswith("127.") else "0.0.0.0", 0))
             self.peer = (endpoint.host, endpoint.port)
         sock.setblocking(False)
+        if _IP_RECVERR is not None:  # a refused datagram is reported on this unconnected socket too (ip(7))
+            try:
+                sock.setsockopt(socket.IPPROTO_IP, _IP_RECVERR, 1)
+            except OSError:
+                pass
         super().__init__(endpoint.url, sock)
         self.endpoint = endpoint
+        self.rest = 0  # writes still to pass over, the peer's port having refused one
+        self.refusals = 0
 
     def read(self) -> list:
         out: list = []
@@ -122,15 +137,25 @@ class UdpLink(Link):
                 data, addr = self.sock.recvfrom(RECV_BYTES)
             except (BlockingIOError, InterruptedError):
                 return out
+            except ConnectionRefusedError:  # an earlier datagram of ours found no one at the peer's port
+                self._refused()
+                continue
             except OSError:
-                return out  # e.g. ECONNREFUSED from an earlier send: nothing to read
+                return out
             if self.endpoint.kind == "udpin":
                 self.peer = addr
+            self.rest = 0  # someone is there
             out.extend(self._parse(data))
 
     @property
     def can_send(self) -> bool:
-        return self.peer is not None  # UDP in: nobody has spoken yet
+        """False while nobody has spoken (UDP in), and for the :data:`REST_WRITES` writes after a refusal: the
+        outbox then gives the link no sequence number, so a listener that comes later sees no gap."""
+        return self.peer is not None and not self.rest
+
+    def passed_over(self) -> None:
+        if self.rest:
+            self.rest -= 1
 
     def write(self, buf: Frame) -> None:
         if self.peer is None:
@@ -139,10 +164,22 @@ class UdpLink(Link):
         try:
             self.sock.sendto(buf, self.peer)
             self.tx_msgs += 1
-        except OSError as exc:
+        except ConnectionRefusedError:
             self.tx_errors += 1
-            if exc.errno not in (errno.ECONNREFUSED, errno.EAGAIN, errno.ENOBUFS, errno.EWOULDBLOCK):
-                pass
+            self._refused()
+        except OSError:
+            self.tx_errors += 1  # EAGAIN, ENOBUFS, an unreachable network: counted, never fatal
+
+    def _refused(self) -> None:
+        """Nobody listens at the peer's port: rest, and drop the reports queued on the socket (a queued report
+        keeps the socket readable in the loop's poll)."""
+        self.refusals += 1
+        self.rest = REST_WRITES
+        while True:
+            try:
+                self.sock.recvmsg(1, 1024, socket.MSG_ERRQUEUE)
+            except OSError:
+                return
 
 
 class TcpClientLink(Link):

@@ -78,6 +78,7 @@ class Outbox:
         datagram on UDP (up to ``BATCH_BYTES``; more in as many as it takes), as ArduPilot packs a link's messages,
         so a tick's telemetry costs one system call instead of one per message."""
         if not link.can_send:
+            link.passed_over()
             return
         seq = link.seq
         out: list[Frame] = []

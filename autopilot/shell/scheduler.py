@@ -8,7 +8,6 @@ vehicle while the sim is stalled or slow, and both periods restart whenever it g
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections import deque
 from collections.abc import Callable
@@ -165,6 +164,8 @@ class LoopStats:
     # perf-counter time from the first tick's start to the last one's end
     parts_s: dict = field(default_factory=lambda: dict.fromkeys(LOOP_PARTS, 0.0))
     span_s: list = field(default_factory=list)
+    work_sum_us: float = 0.0  # every tick's work, summed: SYS_STATUS.load over the ticks since the last report
+    _load_at: tuple = (0, 0.0, 0)  # (ticks, work_sum_us, permille) at the last report
 
     def __post_init__(self) -> None:
         self.lateness_us = deque(maxlen=self.window)
@@ -176,6 +177,7 @@ class LoopStats:
             self.overruns += 1
         self.lateness_us.append(lateness_us)
         self.work_us.append(work_us)
+        self.work_sum_us += work_us
 
     def budget_us(self) -> dict[str, float]:
         """Each part's wall time per tick (µs), and ``wait``: the rest of the span between ticks."""
@@ -190,11 +192,14 @@ class LoopStats:
         return out
 
     def load_permille(self) -> int:
-        """Loop utilisation over the last 200 ticks, for SYS_STATUS.load (0..1000)."""
-        if not self.work_us:
-            return 0
-        recent = list(itertools.islice(reversed(self.work_us), 200))
-        return int(min(1000.0, sum(recent) / len(recent) / (self.period_s * 1e6) * 1000.0))
+        """Loop utilisation over the ticks since the last call (SYS_STATUS.load, 0..1000): two sums, not a walk of
+        the window (the 200 newest ticks' sum took 18 µs); asked again before a tick, the same answer."""
+        ticks, sum_us, permille = self._load_at
+        n = self.ticks - ticks
+        if n > 0:
+            permille = int(min(1000.0, (self.work_sum_us - sum_us) / n / (self.period_s * 1e6) * 1000.0))
+            self._load_at = (self.ticks, self.work_sum_us, permille)
+        return permille
 
     def summary(self) -> dict:
         lat = np.asarray(self.lateness_us) if self.lateness_us else np.zeros(1)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from autopilot.shell.scheduler import EITHER, VEHICLE, Scheduler, Task
+from autopilot.shell.scheduler import EITHER, VEHICLE, LoopStats, Scheduler, Task
 
 pytestmark = pytest.mark.unit
 
@@ -73,3 +73,18 @@ def test_the_budget_keeps_an_either_task_s_wall_runs_apart_from_the_tick():
     sched.run_now("t")
     budget = sched.budget_us(100)
     assert budget["t"] == pytest.approx(50 * 1.0 / 100) and budget["wall:t"] == pytest.approx(4 * 1000.0 / 100)
+
+
+def test_load_is_the_work_over_the_ticks_since_the_last_report():
+    stats = LoopStats(0.01)  # 100 Hz: a 10 000 µs period
+    assert stats.load_permille() == 0  # before any tick
+    for _ in range(50):
+        stats.add(0.0, 2500.0)
+    assert stats.load_permille() == 250
+    assert stats.load_permille() == 250  # asked again before another tick: the same
+    for _ in range(10):
+        stats.add(0.0, 9000.0)
+    assert stats.load_permille() == 900  # the ticks since the last report only
+    for _ in range(3):
+        stats.add(0.0, 30000.0)  # overruns
+    assert stats.load_permille() == 1000
