@@ -35,6 +35,20 @@ def frames(n: int) -> list[bytes]:
     return out
 
 
+def listener(addr: tuple[str, int] = ("127.0.0.1", 0)) -> socket.socket:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(addr)
+    s.settimeout(2.0)
+    return s
+
+
+def speak(sock: socket.socket, server: UdpLink) -> None:
+    """``sock`` sends the server a frame, which the server reads (waiting 2 s at most): it is now its peer."""
+    sock.sendto(frames(1)[0], server.sock.getsockname())
+    select.select([server.sock], [], [], 2.0)
+    assert len(server.read()) == 1 and server.can_send
+
+
 def refused(link: UdpLink) -> None:
     """Waits (2 s at most) until the bounce is reported on the link's socket, then reads it as the loop would."""
     ready = select.select([link.sock], [], [link.sock], 2.0)
@@ -51,9 +65,7 @@ def test_a_refused_peer_rests_then_a_late_listener_gets_the_stream_without_a_gap
     assert link.refusals == 1 and not link.can_send
     assert select.select([link.sock], [], [link.sock], 0.0) == ([], [], [])  # the report is gone: no busy loop
     seq = link.seq
-    rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    rx.bind(("127.0.0.1", port))  # a ground station starts listening
-    rx.settimeout(2.0)
+    rx = listener(("127.0.0.1", port))  # a ground station starts listening
     for buf in bufs[1 : REST_WRITES + 1]:
         Outbox.to_link(buf, link)  # resting: not sent, and numbered for no one
     assert link.seq == seq and link.tx_writes == 1
@@ -71,31 +83,22 @@ def test_a_refused_peer_rests_then_a_late_listener_gets_the_stream_without_a_gap
 
 
 def test_a_datagram_from_the_peer_ends_the_rest():
-    rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    rx.bind(("127.0.0.1", 0))
-    rx.settimeout(2.0)
+    rx = listener()
     server = UdpLink(Endpoint("udpin", "127.0.0.1", 0))
-    rx.sendto(frames(1)[0], server.sock.getsockname())  # a client speaks: the server's peer
-    select.select([server.sock], [], [], 2.0)
-    assert len(server.read()) == 1 and server.can_send
+    speak(rx, server)  # a client speaks: the server's peer
     peer = rx.getsockname()
     rx.close()  # and goes away
     Outbox.to_link(frames(1)[0], server)
     refused(server)
     assert server.refusals == 1 and not server.can_send
-    back = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    back.bind(peer)  # it comes back on the same port and speaks: no need to wait out the rest
-    back.sendto(frames(1)[0], server.sock.getsockname())
-    select.select([server.sock], [], [], 2.0)
-    assert len(server.read()) == 1 and server.can_send
+    back = listener(peer)  # it comes back on the same port and speaks: no need to wait out the rest
+    speak(back, server)
     back.close()
     server.close()
 
 
 def test_a_listener_is_never_refused():
-    rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    rx.bind(("127.0.0.1", 0))
-    rx.settimeout(2.0)
+    rx = listener()
     link = UdpLink(Endpoint("udpout", "127.0.0.1", rx.getsockname()[1]))
     for buf in frames(300):
         Outbox.to_link(buf, link)
