@@ -38,15 +38,15 @@ CORE = tuple(sorted(p.stem for p in (Path(__file__).parent / "core").glob("*.py"
 # - shell.raw_message: a tuple subclass, which mypyc cannot build;
 # - shell.mission_service: a mission item's x and y are floats for MISSION_ITEM, integers for MISSION_ITEM_INT;
 # - shell.links and shell.param_service: the unit tests hand the shell duck-typed links and replace a store's save;
-# - plant.baro, plant.gps, plant.rangefinder: the in-process sim (sim_bridge.batch.sim_loop) injects a failure by
-#   replacing a sensor's read, which a compiled instance refuses.
+# - plant.gps, plant.rangefinder: the in-process sim (sim_bridge.batch.sim_loop) injects a failure by replacing a
+#   sensor's read, which a compiled instance refuses (plant.baro takes it through its ``through`` hook instead).
 PER_TICK = {
     "autopilot.wire": ("dataflash", "framing", "shm", "simlink", "spin", "units"),
     "autopilot.shell": (
         "clock_hold", "downlink", "loops", "onboard_log", "outbox", "scheduler", "simclock", "simlink", "streams",
         "telemetry", "telemetry_fusion", "telemetry_imu", "telemetry_power", "texts", "tick", "tlog", "vehicle",
     ),
-    "sim_bridge.plant": ("battery", "dynamics", "faults", "imu", "wind"),
+    "sim_bridge.plant": ("baro", "battery", "dynamics", "faults", "imu", "wind"),
     "sim_bridge.sim": ("link", "process"),
 }  # fmt: skip
 COMPILED: dict[str, tuple[str, ...]] = {"autopilot.core": CORE, **PER_TICK}  # package: its compiled modules

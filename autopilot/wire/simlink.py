@@ -51,6 +51,14 @@ HIL_SENSOR_OUT = struct.Struct("<Q9f16xIB")
 # HIL_SENSOR framed in one pack when fields_updated has a bit in its second byte and none above (every sensor's, 0x1FF):
 # its last non-zero byte is then that one, where frame_v2's trimming ends the payload (62 bytes).
 _IMU_FRAMER = fixed_framer(HIL_SENSOR, _IMU.crc_extra, struct.Struct("<Q9f16xH"))
+# SIM_STATE and SCALED_PRESSURE framed in one pack each when the payload's last field ends in a non-zero byte (every
+# tick in flight): SIM_STATE's zero fields as padding and its zero extensions (lat_int, lon_int) trimmed, so it ends
+# with vd (84 bytes: vd's sign and exponent byte is zero only for +0.0 and the tiniest magnitudes); SCALED_PRESSURE
+# without its zero extension (temperature_press_diff) and press_diff as padding, so it ends with the temperature (14
+# bytes: its high byte is zero only from 0.00 to 2.55 °C). Otherwise frame_v2 trims them, as pymavlink does.
+_SS_FRAMER = fixed_framer(SIM_STATE, _SS.crc_extra, struct.Struct("<f32xf12x3f16xf"))
+_SS_VD_MIN = 2.0**-125  # float32 values with a zero top byte: [+0.0, 2**-125)
+_SP_FRAMER = fixed_framer(SCALED_PRESSURE, _SP.crc_extra, struct.Struct("<If4xh"))
 # HIL_SENSOR as the autopilot reads it: what the core's record takes (time_usec, the nine values, the low 16 bits of
 # fields_updated: every sensor's bit, not bit 31's attitude reset), the four floats skipped as padding, id not read. It
 # ends where the sim's trimmed payload ends (_IMU_FRAMER's), so split_v2 unpacks it in place.
@@ -189,20 +197,23 @@ class SimCodec:
         0, 0, -climb)`` and ``scaled_pressure_encode(time_ms, press, 0, round(temp * 100))``."""
         seq = self.seq
         sysid, compid = self.sysid, self.compid
-        # fmt: off
-        st = SIM_STATE_P.pack(
-            1.0, 0.0, 0.0, 0.0,  # q1..q4: level
-            0.0, 0.0, 0.0,  # roll, pitch, yaw
-            0.0, 0.0, -(accel_mps2 + 9.81),  # xacc, yacc, zacc (body z down: -g at rest)
-            0.0, 0.0, 0.0,  # xgyro, ygyro, zgyro
-            HOME_LAT_DEG, HOME_LON_DEG, alt_amsl_m,  # lat, lon, alt
-            0.0, 0.0,  # std_dev_horz, std_dev_vert
-            0.0, 0.0, -climb_mps,  # vn, ve, vd
-            0, 0,  # lat_int, lon_int
-        )
-        # fmt: on
-        sp = SCALED_PRESSURE_P.pack(time_ms, press_hpa, 0.0, int(round(temp_c * 100.0)), 0)
-        out = frame_v2(seq, sysid, compid, SIM_STATE, _SS_EXTRA, st)
+        zacc, vd = -(accel_mps2 + 9.81), -climb_mps  # body z down: -g at rest
+        if not 0.0 <= vd < _SS_VD_MIN:  # (-0.0 too: it takes frame_v2's way, which gives the same bytes)
+            out = _SS_FRAMER(seq, sysid, compid, 1.0, zacc, HOME_LAT_DEG, HOME_LON_DEG, alt_amsl_m, vd)
+        else:
+            # fmt: off
+            st = SIM_STATE_P.pack(
+                1.0, 0.0, 0.0, 0.0,  # q1..q4: level
+                0.0, 0.0, 0.0,  # roll, pitch, yaw
+                0.0, 0.0, zacc,  # xacc, yacc, zacc
+                0.0, 0.0, 0.0,  # xgyro, ygyro, zgyro
+                HOME_LAT_DEG, HOME_LON_DEG, alt_amsl_m,  # lat, lon, alt
+                0.0, 0.0,  # std_dev_horz, std_dev_vert
+                0.0, 0.0, vd,  # vn, ve, vd
+                0, 0,  # lat_int, lon_int
+            )
+            # fmt: on
+            out = frame_v2(seq, sysid, compid, SIM_STATE, _SS_EXTRA, st)
         if gps is not None:
             seq = (seq + 1) & 0xFF
             out += frame_v2(seq, sysid, compid, HIL_GPS, _GPS_EXTRA, gps)
@@ -221,6 +232,10 @@ class SimCodec:
                 out += frame_v2(seq, sysid, compid, HIL_SENSOR, _IMU_EXTRA, hil_sensor_payload(t_us, row))
         seq = (seq + 1) & 0xFF
         self.seq = (seq + 1) & 0xFF
+        temp_cdeg = int(round(temp_c * 100.0))
+        if temp_cdeg >= 0x100 or temp_cdeg < 0:  # its high byte is not zero
+            return out + _SP_FRAMER(seq, sysid, compid, time_ms, press_hpa, temp_cdeg)
+        sp = SCALED_PRESSURE_P.pack(time_ms, press_hpa, 0.0, temp_cdeg, 0)
         return out + frame_v2(seq, sysid, compid, SCALED_PRESSURE, _SP_EXTRA, sp)
 
     def parse(self, data: bytes, checked: bool = True) -> list:

@@ -20,7 +20,7 @@ import numpy as np
 from autopilot.core.flight import CoreOutputs
 from autopilot.core.params import ParamSet
 from autopilot.wire.dialect import MAV
-from sim_bridge.plant.baro import BaroConfig
+from sim_bridge.plant.baro import BaroConfig, BaroReading
 from sim_bridge.plant.dynamics import PlantParams
 from sim_bridge.plant.injection import TYPE_NAMES, SensorFailure, baro_failure, gps_failure, rng_failure
 from sim_bridge.plant.streams import INJECT_STREAM
@@ -86,14 +86,12 @@ class SimLoop(ClosedLoop):
         units = {i.unit for i in self._injections}
         if "baro" in units:
             fail = self._failures["baro"] = baro_failure(g, dt)
-            read = self.baro.read
 
-            def baro_read(alt_m: float, dt_s: float):
-                r = read(alt_m, dt_s)
+            def baro_through(r: BaroReading) -> BaroReading:
                 p = fail.apply(r.press_hpa, k())
                 return r._replace(press_hpa=math.nan if p is None else p)
 
-            self.baro.read = baro_read  # type: ignore[method-assign]
+            self.baro.through = baro_through
         if "gps" in units and self.gps is not None:
             self._failures["gps"] = gps_failure(g, dt)
             self.gps.read = _through(self.gps.read, self._failures["gps"], k, None)  # type: ignore[method-assign]

@@ -12,6 +12,7 @@ T0 = 288.15 K, L = 0.0065 K/m, g·M/(R·L) = 5.25588. Temperature T = T0 − L·
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -79,8 +80,15 @@ class Barometer:
         self.bias_m = 0.0
         self.glitch_m = 0.0  # fault injection: an added altitude offset (e.g. +20 m for a glitch test)
         self.failed = False  # fault injection: the sensor gives no reading (NaN pressure)
+        # Fault injection in the in-process sim (sim_bridge.batch.sim_loop): every reading through it.
+        self.through: Callable[[BaroReading], BaroReading] | None = None
 
     def read(self, alt_m: float, dt_s: float) -> BaroReading:
+        reading = self._read(alt_m, dt_s)
+        through = self.through
+        return reading if through is None else through(reading)
+
+    def _read(self, alt_m: float, dt_s: float) -> BaroReading:
         c = self.config
         if c.bias_drift_mps > 0.0:
             self.bias_m += c.bias_drift_mps * math.sqrt(dt_s) * float(self.rng.standard_normal())

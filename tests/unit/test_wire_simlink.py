@@ -42,6 +42,11 @@ def frame_cases(n=400):
         (4294967295, 1e5, -40.0, 1e4, 50.0, 100.0),
         (10, float("nan"), 20.0, float("inf"), 1.0, 0.0),
     ]
+    # Where the one-pack framers (vd's top byte, the temperature's high byte non-zero) give way to trimming.
+    for climb in (-(2.0**-125), -(2.0**-125) * (1 - 2.0**-30), -(2.0**-126), -1e-300, 1e-300, -(2.0**-149), 2.0**-125):
+        cases.append((20, 1000.0, 15.0, 5.0, climb, 0.0))
+    for temp in (2.55, 2.56, 2.554, 2.555, 0.0, -0.004, -0.005, -0.01, -327.68, 327.67):
+        cases.append((30, 1000.0, temp, 5.0, 1.0, 0.0))
     for k in range(n):
         cases.append(
             (
