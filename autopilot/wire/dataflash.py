@@ -90,7 +90,16 @@ class MessageFormat:
     mults: str
     _struct: struct.Struct = field(init=False, repr=False, compare=False)
     _prefix: bytes = field(init=False, repr=False, compare=False)
-    _convert: tuple = field(init=False, repr=False, compare=False)
+    # Per converted field (every one but f, d, a): its index, its scale (1.0 for none), whether it has one, its
+    # integer range, whether it is a string. Worked out once here and kept in typed lists, so packing a row (the
+    # onboard log's per-tick work) does no table lookups and, compiled, no boxing of the numbers it compares.
+    _conv_index: list[int] = field(init=False, repr=False, compare=False)
+    _conv_scale: list[float] = field(init=False, repr=False, compare=False)
+    _conv_scaled: list[bool] = field(init=False, repr=False, compare=False)
+    _conv_lo: list[int] = field(init=False, repr=False, compare=False)
+    _conv_hi: list[int] = field(init=False, repr=False, compare=False)
+    _conv_str: list[bool] = field(init=False, repr=False, compare=False)
+    _arrays: bool = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         labels = self.columns.split(",")
@@ -107,14 +116,14 @@ class MessageFormat:
         codes = "".join(FORMAT_CHARS[c][0] for c in self.format)
         object.__setattr__(self, "_struct", struct.Struct("<" + codes))
         object.__setattr__(self, "_prefix", HEAD + bytes((self.type_id,)))
-        # Per converted field: (index, scale or None, range); a string's range is None. Looked up once here, so
-        # packing a row (the onboard log's per-tick work) does no table lookups.
-        convert = tuple(
-            (i, FORMAT_CHARS[c][1], None if c in STRING_CHARS else _INT_RANGE[c])
-            for i, c in enumerate(self.format)
-            if c not in "fda"
-        )
-        object.__setattr__(self, "_convert", convert)
+        conv = [(i, c, FORMAT_CHARS[c][1]) for i, c in enumerate(self.format) if c not in "fda"]
+        object.__setattr__(self, "_conv_index", [i for i, _c, _s in conv])
+        object.__setattr__(self, "_conv_scale", [float(scale or 1.0) for _i, _c, scale in conv])
+        object.__setattr__(self, "_conv_scaled", [scale is not None for _i, _c, scale in conv])
+        object.__setattr__(self, "_conv_lo", [_INT_RANGE.get(c, (0, 0))[0] for _i, c, _s in conv])
+        object.__setattr__(self, "_conv_hi", [_INT_RANGE.get(c, (0, 0))[1] for _i, c, _s in conv])
+        object.__setattr__(self, "_conv_str", [c in STRING_CHARS for _i, c, _s in conv])
+        object.__setattr__(self, "_arrays", "a" in self.format)
         if self.length > 255:
             raise ValueError(f"{self.name}: {self.length} bytes, FMT's Length is a uint8")
 
@@ -133,18 +142,20 @@ class MessageFormat:
         integers for ``a``. A value out of its field's range is clamped, a non-finite one in an integer field is 0,
         so a record is always written."""
         vals = list(values)
-        for i, scale, limits in self._convert:
+        scales, scaled = self._conv_scale, self._conv_scaled
+        los, his, strings = self._conv_lo, self._conv_hi, self._conv_str
+        for j, i in enumerate(self._conv_index):
             v = vals[i]
-            if limits is None:  # a string
+            if strings[j]:
                 vals[i] = v.encode("ascii", "replace") if isinstance(v, str) else bytes(v)
                 continue
-            lo, hi = limits
-            if scale is None and type(v) is int:
+            lo, hi = los[j], his[j]
+            if not scaled[j] and type(v) is int:
                 vals[i] = lo if v < lo else hi if v > hi else v
                 continue
-            x = float(v) * (scale or 1.0)
+            x = float(v) * scales[j]
             vals[i] = int(min(max(round(x), lo), hi)) if x - x == 0.0 else 0  # x - x is NaN for NaN and inf
-        if "a" in self.format:
+        if self._arrays:
             flat: list = []
             for c, v in zip(self.format, vals, strict=True):
                 flat.extend(v) if c == "a" else flat.append(v)

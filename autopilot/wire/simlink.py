@@ -163,6 +163,22 @@ def distance_m(v: tuple) -> tuple[float, float, float]:
     return (math.nan if cur < lo or cur > hi else cur / 100.0), lo / 100.0, hi / 100.0
 
 
+def _sim_state_payload(zacc: float, alt_amsl_m: float, vd: float) -> bytes:
+    """SIM_STATE's whole payload (frame_v2 trims it): level, at home, only zacc, alt and vd set."""
+    # fmt: off
+    return SIM_STATE_P.pack(
+        1.0, 0.0, 0.0, 0.0,  # q1..q4: level
+        0.0, 0.0, 0.0,  # roll, pitch, yaw
+        0.0, 0.0, zacc,  # xacc, yacc, zacc
+        0.0, 0.0, 0.0,  # xgyro, ygyro, zgyro
+        HOME_LAT_DEG, HOME_LON_DEG, alt_amsl_m,  # lat, lon, alt
+        0.0, 0.0,  # std_dev_horz, std_dev_vert
+        0.0, 0.0, vd,  # vn, ve, vd
+        0, 0,  # lat_int, lon_int
+    )
+    # fmt: on
+
+
 class SimCodec:
     """The sim's end: its sequence number, the sensor frame it sends, the replies it parses (fast, else with
     pymavlink's robust parser)."""
@@ -201,19 +217,7 @@ class SimCodec:
         if not 0.0 <= vd < _SS_VD_MIN:  # (-0.0 too: it takes frame_v2's way, which gives the same bytes)
             out = _SS_FRAMER(seq, sysid, compid, 1.0, zacc, HOME_LAT_DEG, HOME_LON_DEG, alt_amsl_m, vd)
         else:
-            # fmt: off
-            st = SIM_STATE_P.pack(
-                1.0, 0.0, 0.0, 0.0,  # q1..q4: level
-                0.0, 0.0, 0.0,  # roll, pitch, yaw
-                0.0, 0.0, zacc,  # xacc, yacc, zacc
-                0.0, 0.0, 0.0,  # xgyro, ygyro, zgyro
-                HOME_LAT_DEG, HOME_LON_DEG, alt_amsl_m,  # lat, lon, alt
-                0.0, 0.0,  # std_dev_horz, std_dev_vert
-                0.0, 0.0, vd,  # vn, ve, vd
-                0, 0,  # lat_int, lon_int
-            )
-            # fmt: on
-            out = frame_v2(seq, sysid, compid, SIM_STATE, _SS_EXTRA, st)
+            out = frame_v2(seq, sysid, compid, SIM_STATE, _SS_EXTRA, _sim_state_payload(zacc, alt_amsl_m, vd))
         if gps is not None:
             seq = (seq + 1) & 0xFF
             out += frame_v2(seq, sysid, compid, HIL_GPS, _GPS_EXTRA, gps)
