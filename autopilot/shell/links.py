@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import socket
 import sys
+import time
 from dataclasses import dataclass
 from typing import Any
 from urllib.parse import urlparse
@@ -18,8 +19,11 @@ from autopilot.wire.framing import Frame
 RECV_BYTES = 65535
 # A UDP peer whose port refused a datagram (ICMP port unreachable: nobody listens there, e.g. no QGroundControl on
 # 14550) is passed over by this many writes (about a second of vehicle time at the default streams: a tick's
-# telemetry is one write), then asked again with the next; a datagram from it ends the rest at once.
+# telemetry is one write) or for this long of wall time, whichever ends first, then asked again with the next write;
+# a datagram from it ends the rest at once. In fast lockstep the writes end it (a few ms of wall time), paced or in
+# realtime the wall time (a tool that starts listening hears the vehicle as soon as from its 10-Hz streams).
 REST_WRITES = 12
+REST_S = 0.1
 _IP_RECVERR = getattr(socket, "IP_RECVERR", 11) if sys.platform.startswith("linux") else None
 NEVER = 1 << 62  # a byte count no stream reaches
 
@@ -128,6 +132,7 @@ class UdpLink(Link):
         super().__init__(endpoint.url, sock)
         self.endpoint = endpoint
         self.rest = 0  # writes still to pass over, the peer's port having refused one
+        self.rest_until = 0.0  # and the wall time (time.monotonic) the rest ends at the latest
         self.refusals = 0
 
     def read(self) -> list:
@@ -149,13 +154,13 @@ class UdpLink(Link):
 
     @property
     def can_send(self) -> bool:
-        """False while nobody has spoken (UDP in), and for the :data:`REST_WRITES` writes after a refusal: the
+        """False while nobody has spoken (UDP in), and for the rest after a refusal (:data:`REST_WRITES`): the
         outbox then gives the link no sequence number, so a listener that comes later sees no gap."""
         return self.peer is not None and not self.rest
 
     def passed_over(self) -> None:
         if self.rest:
-            self.rest -= 1
+            self.rest = self.rest - 1 if time.monotonic() < self.rest_until else 0
 
     def write(self, buf: Frame) -> None:
         if self.peer is None:
@@ -174,7 +179,7 @@ class UdpLink(Link):
         """Nobody listens at the peer's port: rest, and drop the reports queued on the socket (a queued report
         keeps the socket readable in the loop's poll)."""
         self.refusals += 1
-        self.rest = REST_WRITES
+        self.rest, self.rest_until = REST_WRITES, time.monotonic() + REST_S
         while True:
             try:
                 self.sock.recvmsg(1, 1024, socket.MSG_ERRQUEUE)

@@ -8,7 +8,8 @@ import sys
 
 import pytest
 
-from autopilot.shell.links import REST_WRITES, Endpoint, UdpLink
+from autopilot.shell import links
+from autopilot.shell.links import REST_S, REST_WRITES, Endpoint, UdpLink
 from autopilot.shell.outbox import Outbox
 from autopilot.wire.dialect import codec
 
@@ -106,4 +107,21 @@ def test_a_listener_is_never_refused():
         assert link.read() == []
     assert link.refusals == 0 and link.tx_writes == 300 and link.can_send
     rx.close()
+    link.close()
+
+
+def test_paced_the_rest_ends_after_rest_s_of_wall_time(monkeypatch):
+    now = [1000.0]
+    monkeypatch.setattr(links.time, "monotonic", lambda: now[0])
+    link = UdpLink(Endpoint("udpout", "127.0.0.1", free_port()))
+    bufs = frames(4)
+    Outbox.to_link(bufs[0], link)
+    refused(link)
+    Outbox.to_link(bufs[1], link)  # passed over: the rest has REST_WRITES - 1 writes to go
+    now[0] += REST_S * 0.9
+    Outbox.to_link(bufs[2], link)
+    assert not link.can_send and link.tx_writes == 1
+    now[0] += REST_S * 0.2  # a paced vehicle writes a dozen times a second: the wall time ends it first
+    Outbox.to_link(bufs[3], link)  # the write that finds the rest over is itself passed over
+    assert link.can_send and link.tx_writes == 1
     link.close()
