@@ -145,7 +145,8 @@ class UdpLink(Link):
             except ConnectionRefusedError:  # an earlier datagram of ours found no one at the peer's port
                 self._refused()
                 continue
-            except OSError:
+            except OSError:  # another ICMP report (host or network unreachable): its queued copy goes too
+                self._drop_reports()
                 return out
             if self.endpoint.kind == "udpin":
                 self.peer = addr
@@ -174,12 +175,17 @@ class UdpLink(Link):
             self._refused()
         except OSError:
             self.tx_errors += 1  # EAGAIN, ENOBUFS, an unreachable network: counted, never fatal
+            self._drop_reports()
 
     def _refused(self) -> None:
-        """Nobody listens at the peer's port: rest, and drop the reports queued on the socket (a queued report
-        keeps the socket readable in the loop's poll)."""
+        """Nobody listens at the peer's port: rest, and drop the reports queued on the socket."""
         self.refusals += 1
         self.rest, self.rest_until = REST_WRITES, time.monotonic() + REST_S
+        self._drop_reports()
+
+    def _drop_reports(self) -> None:
+        """Empty the socket's error queue (IP_RECVERR): a report left there keeps the socket readable in the loop's
+        poll."""
         while True:
             try:
                 self.sock.recvmsg(1, 1024, socket.MSG_ERRQUEUE)
