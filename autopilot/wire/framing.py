@@ -92,7 +92,7 @@ def split_v2(
         end = crc_at + 2
         if stx != STX_V2 or incompat or end > n or plen > full:
             return None
-        if checked and _mcrf4xx(data[off + 1 : crc_at] + extra, 0xFFFF) != data[crc_at] | data[crc_at + 1] << 8:
+        if _mcrf4xx(data[off + 1 : crc_at] + extra, 0xFFFF) != data[crc_at] | data[crc_at + 1] << 8:
             return None
         if plen < size:  # trailing zeros trimmed: unpack_from reads the struct's size of the zero-filled payload
             fields = unpacker.unpack_from(data[off + HEADER_LEN : crc_at] + _ZEROS)
@@ -111,8 +111,8 @@ def _split_trusted(data: bytes, known: dict[int, SplitSpec]) -> list[tuple[int, 
     while off < n:
         if off + HEADER_LEN > n or data[off] != STX_V2 or data[off + 2]:
             return None
-        plen = data[off + 1]
-        spec = known.get(data[off + 7] | data[off + 8] << 8 | data[off + 9] << 16)
+        plen, msgid = data[off + 1], data[off + 7] | data[off + 8] << 8 | data[off + 9] << 16
+        spec = known.get(msgid)
         if spec is None:
             return None
         unpacker, size = spec[2], spec[3]
@@ -124,7 +124,7 @@ def _split_trusted(data: bytes, known: dict[int, SplitSpec]) -> list[tuple[int, 
             fields = unpacker.unpack_from(data[off + HEADER_LEN : crc_at] + _ZEROS)
         else:
             fields = unpacker.unpack_from(data, off + HEADER_LEN)
-        out.append((data[off + 7] | data[off + 8] << 8 | data[off + 9] << 16, fields, off, end))
+        out.append((msgid, fields, off, end))
         off = end
     return out
 
