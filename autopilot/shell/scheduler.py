@@ -3,7 +3,10 @@
 Every periodic job is a task with a rate, a time budget and overrun counts. A task runs on the vehicle clock
 (after each core step), on the wall clock (from the loop, whatever the sim does), or on either: the heartbeat
 goes out once a second of vehicle time and also once a second of wall time, so a ground station sees the
-vehicle while the sim is stalled or slow, and both periods restart whenever it goes out.
+vehicle while the sim is stalled or slow, and both periods restart whenever it goes out. An either-clock task with a
+``stall_s`` (the parameter stream, the events) runs on wall time only once the vehicle clock has stood still that long:
+while the clock moves, however slowly, it runs on vehicle time alone, so a lockstep flight's .tlog does not depend on
+the machine's speed.
 """
 
 from __future__ import annotations
@@ -16,6 +19,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 VEHICLE, WALL, EITHER = "vehicle", "wall", "either"
+STALL_S = 0.5  # a vehicle clock that has not moved for this long of wall time has stalled (a lockstep tick, even on a
+# loaded machine, takes milliseconds)
 TICK_PARTS = ("sim_in", "core", "sim_out", "tlog", "tasks")  # a lockstep tick's parts, in order (.tick.Tick)
 LOOP_PARTS = (
     *TICK_PARTS,
@@ -36,6 +41,7 @@ class Task:
     next_s: float = 0.0  # the next run on the task's clock (VEHICLE or WALL)
     last_vehicle_s: float = -math.inf  # EITHER: when it last ran, on each clock
     last_wall_s: float = -math.inf
+    stall_s: float = 0.0  # EITHER: runs on wall time only after the vehicle clock stood still this long (0: any time)
     runs: int = 0
     overruns: int = 0
     max_us: float = 0.0
@@ -68,9 +74,12 @@ class Scheduler:
         self.on_error = on_error
         self.errors = 0
         self._wall_next = -math.inf  # the earliest wall time any wall task can be due: most passes stop here
+        self._ticked = False  # a tick since the last wall pass, and the wall time of the first pass after the last tick
+        self._tick_wall_s = -math.inf  # (before the first tick the clock stands still: a stall from the start)
 
     def run_vehicle(self, t_s: float) -> None:
         """After each core step, at vehicle time ``t_s``."""
+        self._ticked = True
         for task in self._vehicle:
             if task.either:
                 if t_s - task.last_vehicle_s + 1e-9 >= task.period_s:  # (vehicle times are sums of ticks: rounded)
@@ -81,17 +90,25 @@ class Scheduler:
 
     def run_wall(self, now_s: float) -> None:
         """From the loop (every pass), at wall time ``now_s``."""
+        if self._ticked:
+            self._ticked, self._tick_wall_s = False, now_s
         if now_s < self._wall_next:
             return
         for task in self._wall:
             if task.either:
-                if now_s - task.last_wall_s >= task.period_s:
+                if now_s - task.last_wall_s >= task.period_s and now_s - self._tick_wall_s >= task.stall_s:
                     self._run_either(task, self.vehicle_time(), now_s, True)
             elif now_s + 1e-9 >= task.next_s:
                 self._reschedule(task, now_s)
                 self._run(task, True)
-        self._wall_next = min(((t.last_wall_s + t.period_s) if t.either else t.next_s - 1e-9 for t in self._wall),
-                              default=math.inf)  # fmt: skip
+        self._wall_next = min(
+            (self._wall_due(t) if t.either else t.next_s - 1e-9 for t in self._wall), default=math.inf
+        )
+
+    def _wall_due(self, task: Task) -> float:
+        """An either-clock task's next look on the wall clock: a period after its last run, and not before the vehicle
+        clock has stood still for its ``stall_s``."""
+        return max(task.last_wall_s + task.period_s, self._tick_wall_s + task.stall_s)
 
     def run_now(self, name: str) -> None:
         """An either-clock task at once (an event that must be reported now); its periods restart."""

@@ -41,7 +41,7 @@ from .mission_store import MissionStore
 from .onboard_log import LOG_RATE_HZ, MB, LogFolder
 from .param_service import ParamStore, load_into
 from .peers import Peers
-from .scheduler import EITHER, WALL, LoopStats, Scheduler, Task
+from .scheduler import EITHER, STALL_S, WALL, LoopStats, Scheduler, Task
 from .script import ScriptRunner
 from .services import Context, Hooks, Services, Storage, build_services
 from .simclock import SimClock
@@ -156,11 +156,11 @@ class Vehicle:
                 # task          rate Hz     budget µs  function                                clock
                 Task("heartbeat", HEARTBEAT_HZ, 300.0, downlink.heartbeat, EITHER),
                 Task("telemetry", rate_hz, 400.0, self._telemetry),
-                # The parameter stream and the events go out on vehicle time, and on wall time only while the vehicle
-                # clock stands still (a stalled sim): in lockstep a wall-clock flush between two ticks would put a
-                # STATUSTEXT before or after a tick's frames as the machine's speed has it.
-                Task("params", 50.0, 500.0, param_service.poll, EITHER),
-                Task("events", 50.0, 200.0, events.flush, EITHER),
+                # The parameter stream and the events go out on vehicle time, and on wall time only once the vehicle
+                # clock has stood still for STALL_S (a stalled sim): in lockstep a wall-clock flush between two slow
+                # ticks would put a STATUSTEXT before or after a tick's frames as the machine's speed has it.
+                Task("params", 50.0, 500.0, param_service.poll, EITHER, stall_s=STALL_S),
+                Task("events", 50.0, 200.0, events.flush, EITHER, stall_s=STALL_S),
                 Task("sim-link", 20.0, 200.0, watch.check, WALL),
                 Task("gcs-failsafe", 20.0, 100.0, services.presence.check_link, WALL),
                 Task("stick-failsafe", 20.0, 100.0, services.sticks.check_link, WALL),

@@ -14,6 +14,7 @@ from autopilot.wire.instance import BASE_TCP_PORT, ports
 from gcs_scripts.client import VehicleClient
 from sim_bridge.sitl.instances import claim_instances
 from sim_bridge.sitl.pytest_plugin import FIRST_TEST_INSTANCE, claim_instance
+from tests.sitl.test_zygote import fly
 
 pytestmark = pytest.mark.sitl
 
@@ -164,6 +165,19 @@ def test_speed_factor_paces_lockstep(sitl_factory):
     assert wall >= 0.3 * 0.95
     v.close()
     assert "stopped at t = 3.00 s" in v.proc.logs["sim"].read_text()
+
+
+def test_a_paced_flight_logs_what_a_flat_out_one_logs(tmp_path):
+    """At half real time two ticks take 40 ms of wall time, longer than the event queue's 20 ms: its STATUSTEXTs still
+    go out on their ticks (a wall-clock flush between ticks would log one a tick early). The HEARTBEAT is left out:
+    below real time it also goes out once a wall second, as DESIGN.md asks."""
+    flat, paced = fly(tmp_path / "flat", 2.5, 0.0), fly(tmp_path / "paced", 2.5, 0.5)
+    assert flat[1] == paced[1]
+    beats = [[r for r in rows if "'HEARTBEAT'" in r[1]] for rows in (flat[2], paced[2])]
+    assert len(beats[0]) == 2 and len(beats[1]) >= 3  # at 1 and 2 s of vehicle time; and ~5 s of wall time
+    texts = [r for r in flat[2] if "'STATUSTEXT'" in r[1]]
+    assert len(texts) >= 4 and texts[0][0] > 0.0  # arming and take-off say so: the comparison has texts to place
+    assert [r for r in flat[2] if r not in beats[0]] == [r for r in paced[2] if r not in beats[1]]
 
 
 def test_vtol_sitl_exits_nonzero_when_a_child_dies(tmp_path):

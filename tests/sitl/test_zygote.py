@@ -24,12 +24,12 @@ pytestmark = pytest.mark.sitl
 FLIGHT_S = 12.0
 
 
-def fly(root: Path) -> tuple[type, bytes, list]:
+def fly(root: Path, flight_s: float = FLIGHT_S, speed: float = 0.0) -> tuple[type, bytes, list]:
     """A seeded lockstep flight (take-off to 5 m): the processes' handle type, the truth file, the tlog."""
     index, lock = claim_instance()
     truth = root / "truth.csv"
-    inst = Instance(index, root / "logs", root / "state", sim_args=["--duration", f"{FLIGHT_S:g}", "--truth-csv",
-                    str(truth)], autopilot_args=["--script", "arm@1,takeoff:5@1.5"])  # fmt: skip
+    inst = Instance(index, root / "logs", root / "state", speed=speed, sim_args=["--duration", f"{flight_s:g}",
+                    "--truth-csv", str(truth)], autopilot_args=["--script", "arm@1,takeoff:5@1.5"])  # fmt: skip
     try:
         inst.start()
         kind = type(inst.procs["sim"])
@@ -42,13 +42,17 @@ def fly(root: Path) -> tuple[type, bytes, list]:
 
 
 def tlog_content(path: Path) -> list:
-    """Every message with its time from the first, less what follows the wall clock (SYS_STATUS.load, the calendar
-    time of SYSTEM_TIME); NaN compared as text."""
+    """Every message from the sim's first frame on, with its time from that frame, less what follows the wall clock:
+    the HEARTBEATs before it (one a wall second until the sim answers, however long its start takes), SYS_STATUS.load,
+    the calendar time of SYSTEM_TIME. NaN compared as text."""
     rows, t0 = [], None
     for m in by_pymavlink(path):
         d = m.to_dict()
-        d.pop("load", None) if d["mavpackettype"] == "SYS_STATUS" else None
-        d.pop("time_unix_usec", None) if d["mavpackettype"] == "SYSTEM_TIME" else None
+        kind = d["mavpackettype"]
+        if t0 is None and kind != "SIM_STATE":
+            continue
+        d.pop("load", None) if kind == "SYS_STATUS" else None
+        d.pop("time_unix_usec", None) if kind == "SYSTEM_TIME" else None
         t0 = m._timestamp if t0 is None else t0
         rows.append((round(m._timestamp - t0, 6), repr(sorted(d.items()))))
     return rows

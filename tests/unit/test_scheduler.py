@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from autopilot.shell.scheduler import EITHER, VEHICLE, LoopStats, Scheduler, Task
+from autopilot.shell.scheduler import EITHER, STALL_S, VEHICLE, LoopStats, Scheduler, Task
 
 pytestmark = pytest.mark.unit
 
@@ -53,6 +53,27 @@ def test_either_runs_on_wall_time_only_while_the_vehicle_clock_stands_still():
     assert all(v == pytest.approx(1.0) for v, _ in stalled)  # at the vehicle time it stopped at
     ticks(sched, clocks, 100, 0.001)  # running again: back to vehicle time, one run per two ticks
     assert len(runs) - on_vehicle - len(stalled) == 50
+
+
+def test_a_task_with_a_stall_time_stays_on_vehicle_time_however_slow_the_ticks():
+    """The parameter stream and the events: a lockstep vehicle on a loaded machine (ticks 21 ms of wall time apart,
+    longer than the task's 20 ms) runs them on the tick grid alone; on wall time only STALL_S after the clock stopped,
+    then at their rate."""
+    clocks, runs = Clocks(), []
+    task = Task("t", 50.0, 1e9, lambda: runs.append((clocks.vehicle_s, clocks.wall_s)), EITHER, stall_s=STALL_S)
+    sched = Scheduler([task], lambda: clocks.vehicle_s, lambda: clocks.wall_s, lambda: 0.0)
+    for _ in range(200):  # the loop passes twice a tick: after the tick, and once more before the next frame
+        ticks(sched, clocks, 1, 0.015)
+        last_tick_wall = clocks.wall_s
+        clocks.wall_s += 0.006
+        sched.run_wall(clocks.wall_s)
+    assert len(runs) == 100 and {round(b[0] - a[0], 6) for a, b in zip(runs, runs[1:], strict=False)} == {0.02}
+    for _ in range(200):  # the clock stops: the loop's passes every 5 ms for a second
+        clocks.wall_s += 0.005
+        sched.run_wall(clocks.wall_s)
+    stalled = runs[100:]
+    assert STALL_S <= stalled[0][1] - last_tick_wall < STALL_S + 0.006  # not before the stall is a stall
+    assert 20 <= len(stalled) <= 26 and all(v == pytest.approx(2.0) for v, _ in stalled)  # then 50 Hz of wall time
 
 
 def test_the_budget_keeps_an_either_task_s_wall_runs_apart_from_the_tick():
