@@ -18,6 +18,7 @@ from gcs_scripts.tlogframes import by_pymavlink
 from sim_bridge.sitl.launcher import Instance
 from sim_bridge.sitl.pytest_plugin import claim_instance
 from sim_bridge.sitl.zygote import ZYGOTE_ENV, Zygote, ZygoteProcess
+from sim_bridge.tools.same_flight import WALL_FIELDS
 
 pytestmark = pytest.mark.sitl
 
@@ -43,16 +44,17 @@ def fly(root: Path, flight_s: float = FLIGHT_S, speed: float = 0.0) -> tuple[typ
 
 def tlog_content(path: Path) -> list:
     """Every message from the sim's first frame on, with its time from that frame, less what follows the wall clock:
-    the HEARTBEATs before it (one a wall second until the sim answers, however long its start takes), SYS_STATUS.load,
-    the calendar time of SYSTEM_TIME. NaN compared as text."""
+    the HEARTBEATs before it (one a wall second until the sim answers, however long its start takes) and the fields
+    ``same_flight`` leaves out (SYS_STATUS's load and task overruns, SYSTEM_TIME's calendar time). NaN compared as
+    text."""
     rows, t0 = [], None
     for m in by_pymavlink(path):
         d = m.to_dict()
         kind = d["mavpackettype"]
         if t0 is None and kind != "SIM_STATE":
             continue
-        d.pop("load", None) if kind == "SYS_STATUS" else None
-        d.pop("time_unix_usec", None) if kind == "SYSTEM_TIME" else None
+        for name in WALL_FIELDS.get(kind, ()):
+            del d[name]
         t0 = m._timestamp if t0 is None else t0
         rows.append((round(m._timestamp - t0, 6), repr(sorted(d.items()))))
     return rows
