@@ -2,7 +2,7 @@
 
 Each message due on a tick is built and framed once and written to every link whose rate table has it due, a
 link's messages of the tick in one write (one datagram on UDP);
-messages without array fields go through the fast framer (byte for byte what pymavlink packs), the rest and
+messages without a text field go through the fast framer (byte for byte what pymavlink packs), the rest and
 every signed frame through pymavlink. SIM_STATE is the sim's frame re-addressed. The controller and estimator
 internals go to the .tlog at the log rate even when no link streams them, from the log component
 (``MAV_COMP_ID_LOG``) with their own sequence, so a ground station never sees a gap in the autopilot's.

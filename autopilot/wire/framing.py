@@ -179,30 +179,44 @@ def protocol_version_frame(seq: int, sysid: int, compid: int, signing: Any) -> F
 
 
 class WireSpec:
-    """How pymavlink lays out one message class on the wire: id, CRC_EXTRA, the payload struct (wire order) and
-    the permutation from the encode argument order. None from :meth:`of` for messages with array fields."""
+    """How pymavlink lays out one message class on the wire: id, CRC_EXTRA, the payload struct (wire order), the
+    permutation from the encode argument order and, for a message with number arrays (BATTERY_STATUS's voltages,
+    DISTANCE_SENSOR's quaternion), each field's array length in wire order (pymavlink packs an array's first n items).
+    None from :meth:`of` for messages with a char array (a text: pymavlink encodes it)."""
 
-    __slots__ = ("msgid", "crc_extra", "payload", "order")
+    __slots__ = ("msgid", "crc_extra", "payload", "order", "arrays")
     _cache: ClassVar[dict] = {}
 
     def __init__(self, cls: Any) -> None:
         self.msgid, self.crc_extra, self.payload = cls.id, cls.crc_extra, cls.unpacker
         self.order = tuple(cls.fieldnames.index(n) for n in cls.ordered_fieldnames)
+        lengths = tuple(int(n) for n in cls.array_lengths)
+        self.arrays: tuple[int, ...] | None = lengths if any(lengths) else None
 
     @classmethod
     def of(cls, msg_cls: Any) -> WireSpec | None:
         try:
             return cls._cache[msg_cls]
         except KeyError:
-            spec = cls(msg_cls) if not any(msg_cls.array_lengths) else None
+            spec = cls(msg_cls) if "char" not in msg_cls.fieldtypes else None
             cls._cache[msg_cls] = spec
             return spec
 
+    def pack(self, fields: tuple) -> bytes:
+        """The payload of ``fields`` (encode order), untrimmed."""
+        if self.arrays is None:
+            return self.payload.pack(*[fields[i] for i in self.order])
+        args: list[Any] = []
+        for i, n in zip(self.order, self.arrays, strict=True):
+            if n:
+                args.extend(fields[i][:n])
+            else:
+                args.append(fields[i])
+        return self.payload.pack(*args)
+
     def frame(self, seq: int, sysid: int, compid: int, fields: tuple) -> bytes:
         """The frame pymavlink's ``msg_cls(*fields).pack(mav)`` gives (unsigned, MAVLink 2)."""
-        return frame_v2(
-            seq, sysid, compid, self.msgid, self.crc_extra, self.payload.pack(*[fields[i] for i in self.order])
-        )
+        return frame_v2(seq, sysid, compid, self.msgid, self.crc_extra, self.pack(fields))
 
 
 def extended_frame(
@@ -212,7 +226,7 @@ def extended_frame(
     MAVLink 2 extension fields newer than the dialect (MAVLink spec "Message Extensions"). CRC_EXTRA covers only
     the base fields, so the seed is the dialect's; a receiver that knows fewer fields ignores the trailing bytes, one
     that knows them reads them. Trailing zeros trimmed; signed when ``signing`` (a pymavlink codec's) signs."""
-    payload = spec.payload.pack(*[fields[i] for i in spec.order]) + extension
+    payload = spec.pack(fields) + extension
     signed = signing.sign_outgoing and signing.secret_key is not None
     buf = frame_v2(seq, sysid, compid, spec.msgid, spec.crc_extra, payload, IFLAG_SIGNED if signed else 0)
     return sign_v2(buf, signing) if signed else buf

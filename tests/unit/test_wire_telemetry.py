@@ -2,6 +2,7 @@
 
 import math
 import os
+import random
 import socket
 
 import pytest
@@ -55,9 +56,9 @@ def test_fast_frame_is_what_pymavlink_packs(vehicle, name):
         assert msg.get_type() == name and msg.get_srcSystem() == 7
 
 
-def test_messages_with_arrays_and_signed_frames_go_through_pymavlink(vehicle):
-    assert WireSpec.of(MAV.MAVLink_home_position_message) is None  # q[4]
-    assert WireSpec.of(MAV.MAVLink_local_position_ned_message) is not None
+def test_messages_with_texts_and_signed_frames_go_through_pymavlink(vehicle):
+    assert WireSpec.of(MAV.MAVLink_statustext_message) is None  # char[50]
+    assert WireSpec.of(MAV.MAVLink_home_position_message) is not None  # q[4]: a number array
     home = vehicle.services.downlink.frame("HOME_POSITION", vehicle.snapshot())
     assert codec(1).decode(bytearray(home)).q == [1.0, 0.0, 0.0, 0.0]
     vehicle.signing.set_key(bytes(range(32)))
@@ -79,6 +80,36 @@ def test_wire_spec_on_edge_values():
     ]:
         ref.seq = 3
         assert spec.frame(3, 250, 1, fields) == cls(*fields).pack(ref), fields
+
+
+def test_every_message_with_number_arrays_frames_as_pymavlink_packs_it():
+    """Each dialect message with an array and no text, its fields from a seeded generator (arrays given one item
+    more than they hold, as pymavlink packs only the first n), framed by hand and by pymavlink."""
+    rng = random.Random(3)
+    limits = {"int8_t": 7, "int16_t": 15, "int32_t": 31, "int64_t": 63}
+    unsigned = {"uint8_t": 8, "uint16_t": 16, "uint32_t": 32, "uint64_t": 64, "uint8_t_mavlink_version": 8}
+
+    def value(kind: str) -> float | int:
+        if kind in limits:
+            return rng.randrange(-(2 ** limits[kind]), 2 ** limits[kind])
+        if kind in unsigned:
+            return rng.randrange(2 ** unsigned[kind])
+        return rng.choice([0.0, -0.0, 1.5, -3.25e-7, 1e30, math.inf])
+
+    classes = [c for c in MAV.mavlink_map.values() if any(c.array_lengths) and "char" not in c.fieldtypes]
+    assert len(classes) > 40
+    ref = codec(250, 1)
+    for cls in classes:
+        spec = WireSpec.of(cls)
+        assert spec is not None, cls.name
+        lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths, strict=True))
+        for _ in range(3):
+            fields = tuple(
+                [value(t) for _ in range(lengths[n] + 1)] if lengths[n] else value(t)
+                for n, t in zip(cls.fieldnames, cls.fieldtypes, strict=True)
+            )
+            ref.seq = 9
+            assert spec.frame(9, 250, 1, fields) == cls(*fields).pack(ref), cls.name
 
 
 def test_sim_state_is_forwarded_as_pymavlink_would_repack_it(vehicle):
