@@ -46,7 +46,7 @@ PER_TICK = {
         "clock_hold", "downlink", "loops", "onboard_log", "outbox", "scheduler", "simclock", "simlink", "streams",
         "telemetry", "telemetry_fusion", "telemetry_imu", "telemetry_power", "texts", "tick", "tlog", "vehicle",
     ),
-    "sim_bridge.plant": ("baro", "battery", "dynamics", "faults", "imu", "wind"),
+    "sim_bridge.plant": ("baro", "battery", "dynamics", "faults", "imu", "streams", "wind"),
     "sim_bridge.sim": ("link", "process"),
 }  # fmt: skip
 COMPILED: dict[str, tuple[str, ...]] = {"autopilot.core": CORE, **PER_TICK}  # package: its compiled modules

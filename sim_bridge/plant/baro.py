@@ -18,6 +18,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .streams import normals
+
 P0_HPA = 1013.25
 T0_K = 288.15
 LAPSE_KPM = 0.0065
@@ -71,6 +73,7 @@ class Barometer:
         self, rng: np.random.Generator, config: BaroConfig | None = None, drift_rng: np.random.Generator | None = None
     ) -> None:
         self.rng = rng
+        self._normal = normals(rng)  # the noise and the bias's walk, in the order they are asked for
         self.config = config or BaroConfig()
         if self.config.walk_m > 0.0 and drift_rng is None:
             raise ValueError("Barometer: a drift random walk needs its own generator (drift_rng)")
@@ -91,10 +94,10 @@ class Barometer:
     def _read(self, alt_m: float, dt_s: float) -> BaroReading:
         c = self.config
         if c.bias_drift_mps > 0.0:
-            self.bias_m += c.bias_drift_mps * math.sqrt(dt_s) * float(self.rng.standard_normal())
+            self.bias_m += c.bias_drift_mps * math.sqrt(dt_s) * self._normal()
         if self._drifts:
             self._drift(dt_s)
-        noise = c.noise_std_m * float(self.rng.standard_normal()) if c.noise_std_m > 0.0 else 0.0
+        noise = c.noise_std_m * self._normal() if c.noise_std_m > 0.0 else 0.0
         h = c.field_amsl_m + alt_m + self.bias_m + self.drift_m + noise + self.glitch_m
         if self.failed:
             return BaroReading(math.nan, isa_temperature_c(c.field_amsl_m + alt_m), math.nan)

@@ -33,6 +33,8 @@ import numpy as np
 
 from autopilot.wire.instance import HOME_LAT_E7, HOME_LON_E7
 
+from .streams import normals
+
 UERE_M = 1.25  # user-equivalent range error of a single-frequency receiver, m (one sigma)
 HDOP_PER_VDOP = 0.6
 FIX_NONE, FIX_3D = 1, 3  # GPS_FIX_TYPE_NO_FIX, GPS_FIX_TYPE_3D_FIX
@@ -92,8 +94,9 @@ class GpsReceiver:
 
     def __init__(self, rng: np.random.Generator, config: GpsConfig | None = None) -> None:
         self.rng = rng
+        self._normal = normals(rng)
         self.config = config or GpsConfig()
-        self.error_m = self.config.noise_m * float(rng.standard_normal())
+        self.error_m = self.config.noise_m * self._normal()
         self._dt_s = math.nan  # the interval the coefficient below was worked out for
         self._a = self._b = 0.0
         self.failed = False  # fault: no satellites (NO_FIX reports)
@@ -106,7 +109,7 @@ class GpsReceiver:
             self._a = math.exp(-dt_s / c.tau_s)
             self._b = c.noise_m * math.sqrt(1.0 - self._a * self._a)
         # The error process runs on whether or not the fix is reported, so a fault does not change the draws after it.
-        self.error_m = self._a * self.error_m + self._b * float(self.rng.standard_normal())
+        self.error_m = self._a * self.error_m + self._b * self._normal()
         if self.silent:
             return None
         if self.failed:

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .streams import normals
+
 
 @dataclass(frozen=True)
 class RangefinderConfig:
@@ -45,13 +47,14 @@ class Rangefinder:
 
     def __init__(self, rng: np.random.Generator, config: RangefinderConfig | None = None) -> None:
         self.rng = rng
+        self._normal = normals(rng)
         self.config = config or RangefinderConfig()
         self.failed = False
 
     def read(self, alt_m: float) -> float:
         c = self.config
         # The draw happens whether or not the reading is valid, so the sequence after a range change is the same.
-        noise = c.noise_m * float(self.rng.standard_normal()) if c.noise_m > 0.0 else 0.0
+        noise = c.noise_m * self._normal() if c.noise_m > 0.0 else 0.0
         d = max(alt_m, 0.0) + c.mount_m + noise
         if self.failed or not c.min_m <= d <= c.max_m:
             return math.nan

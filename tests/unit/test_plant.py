@@ -6,6 +6,7 @@ import pytest
 from autopilot.core.baro_alt import BaroZero, pressure_altitude_m
 from sim_bridge.plant.baro import BaroConfig, Barometer, isa_pressure_hpa
 from sim_bridge.plant.dynamics import PlantParams, VerticalPlant
+from sim_bridge.plant.streams import NORMAL_BLOCK
 
 pytestmark = pytest.mark.unit
 P = PlantParams()
@@ -85,6 +86,20 @@ def test_baro_noise_is_seeded_and_has_configured_std():
     assert np.std(a) == pytest.approx(0.1, rel=0.05)
     assert np.mean(a) == pytest.approx(10.0, abs=0.01)
     assert not np.array_equal(a, readings(4))
+
+
+def test_baro_draws_its_noise_in_blocks_as_one_draw_a_call_would():
+    """The block draws (sim_bridge.plant.streams.normals) against the sequence of one ``standard_normal()`` a draw,
+    the bias's walk and the noise interleaved, across three blocks: the same readings to the bit."""
+    cfg = BaroConfig(noise_std_m=0.1, bias_drift_mps=0.05)
+    baro, ref = Barometer(np.random.default_rng(7), cfg), np.random.default_rng(7)
+    bias = 0.0
+    for k in range(3 * NORMAL_BLOCK // 2 + 5):
+        alt = 0.01 * k
+        got = baro.read(alt, 0.01)
+        bias += cfg.bias_drift_mps * math.sqrt(0.01) * float(ref.standard_normal())
+        h = alt + bias + cfg.noise_std_m * float(ref.standard_normal())
+        assert got.alt_amsl_m == h and got.press_hpa == isa_pressure_hpa(h), k
 
 
 def test_baro_quantisation_and_drift():
