@@ -268,15 +268,18 @@ def first_difference(a: list, b: list) -> int | None:
     return next((i for i, (x, y) in enumerate(zip(a, b)) if x != y), None)
 
 
-def watch_udp(sock: socket.socket, arrivals: list, stop: threading.Event) -> None:
-    """The wall time of every datagram on ``sock`` until ``stop``: nothing parsed, so it keeps up with the vehicle."""
+def watch_udp(sock: socket.socket, arrivals: list, stop: threading.Event, heard: threading.Condition) -> None:
+    """The wall time of every datagram on ``sock`` until ``stop``, each one notified on ``heard``: nothing parsed, so
+    it keeps up with the vehicle."""
     sock.settimeout(0.1)
     while not stop.is_set():
         try:
             sock.recv(65535)
         except TimeoutError:
             continue
-        arrivals.append(time.monotonic())
+        with heard:
+            arrivals.append(time.monotonic())
+            heard.notify_all()
 
 
 def heartbeats(sock: socket.socket, me, stop: threading.Event) -> None:
@@ -297,17 +300,22 @@ def test_a_client_that_stops_reading_holds_the_clock_only_until_its_timeout(sitl
     listener = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     listener.bind(("127.0.0.1", v.proc.ports["qgc"]))
     arrivals: list[float] = []
-    stop = threading.Event()
-    watcher = threading.Thread(target=watch_udp, args=(listener, arrivals, stop), daemon=True)
+    stop, heard = threading.Event(), threading.Condition()
+    watcher = threading.Thread(target=watch_udp, args=(listener, arrivals, stop, heard), daemon=True)
     watcher.start()
     try:
+        with heard:  # the port is heard before the freeze (a refused port rests a moment: autopilot.shell.links)
+            assert heard.wait_for(lambda: arrivals, 30.0), "nothing on the ground-station port"
         stalled = connect_tcp(v.proc.ports["tcp"])
         me = mavlink.MAVLink(None, srcSystem=254, srcComponent=190)
         stalled.sendall(me.request_data_stream_encode(v.sysid, 1, mavlink.MAV_DATA_STREAM_ALL, 50, 1).pack(me))
         beats = threading.Thread(target=heartbeats, args=(stalled, me, stop), daemon=True)
         beats.start()  # alive, only not reading: a ground station whose reader is stuck
         c.wait(lambda s: any("stalled: clock not held" in t for t in s.texts), vehicle_s=1e9, what="stall", wall_s=60)
+        said = time.monotonic()  # the vehicle says so as the freeze ends
         c.wait(lambda s: True, vehicle_s=1.0, what="a message after the stall")  # caught up: the freeze is over
+        with heard:  # and the port is heard after it (the watcher may not have run yet on a loaded machine)
+            assert heard.wait_for(lambda: arrivals[-1] > said, 30.0), "nothing on the ground-station port after"
     finally:
         stop.set()
         watcher.join(5.0)
