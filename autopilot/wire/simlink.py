@@ -68,6 +68,10 @@ HIL_SENSOR_IN = struct.Struct("<Q9f16xH")
 SIM_STATE_IN = struct.Struct("<60xf16xf")
 ACT_HEAD = struct.Struct("<QQf")  # time_usec, flags, controls[0]: the head of HIL_ACTUATOR_CONTROLS' payload
 _SS_EXTRA, _SP_EXTRA, _ACT_EXTRA = _SS.crc_extra, _SP.crc_extra, _ACT.crc_extra
+# HIL_ACTUATOR_CONTROLS framed in one pack when u's float32 ends in a non-zero byte (its sign and exponent's high bits:
+# from 2**-125 up in size, and negative values), so no trailing zero is trimmed there; else frame_v2 trims.
+_ACT_FRAMER = fixed_framer(HIL_ACTUATOR_CONTROLS, _ACT_EXTRA, ACT_HEAD)
+_ACT_U_MIN = 1e-37
 _GPS_EXTRA, _BAT_EXTRA, _RNG_EXTRA, _IMU_EXTRA = _GPS.crc_extra, _BAT.crc_extra, _RNG.crc_extra, _IMU.crc_extra
 SS_ALT, SS_VD = 0, 1  # SIM_STATE_IN's fields
 # Field indices in HIL_GPS's and BATTERY_STATUS's wire order (arrays flattened).
@@ -107,7 +111,10 @@ def actuator_frame(seq: int, sysid: int, compid: int, time_usec: int, u: float, 
     """HIL_ACTUATOR_CONTROLS(time_usec, controls = [u, 0 × 15], mode 0, flags), as pymavlink would pack it; a
     non-finite u is sent as 0."""
     # The rest of the payload (controls[1:], mode) is zeros, which framing trims: it is left out from the start.
-    payload = ACT_HEAD.pack(int(time_usec), HIL_FLAG_LOCKSTEP if lockstep else 0, u if math.isfinite(u) else 0.0)
+    flags = HIL_FLAG_LOCKSTEP if lockstep else 0
+    if _ACT_U_MIN <= abs(u) < math.inf:  # u's last byte is not zero: nothing to trim, one pack (every tick in flight)
+        return _ACT_FRAMER(seq, sysid, compid, int(time_usec), flags, u)
+    payload = ACT_HEAD.pack(int(time_usec), flags, u if math.isfinite(u) else 0.0)
     return frame_v2(seq, sysid, compid, HIL_ACTUATOR_CONTROLS, _ACT_EXTRA, payload)
 
 

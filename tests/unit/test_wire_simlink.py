@@ -102,7 +102,27 @@ def deliver(tx, link, *datagrams):
     return link.read_frames()
 
 
-@pytest.mark.parametrize("u", [0.0, 0.9042, 1.7, -0.0, 1e-30, math.nan, math.inf])
+@pytest.mark.parametrize(
+    "u",
+    [
+        0.0,
+        0.9042,
+        1.7,
+        -0.0,
+        1e-30,
+        1e-37,
+        -1e-37,
+        9.9e-38,
+        2.35e-38,
+        1e-39,
+        1e-45,
+        -1e-45,
+        3e38,
+        math.nan,
+        math.inf,
+        -math.inf,
+    ],
+)
 @pytest.mark.parametrize("lockstep", [True, False])
 def test_actuator_matches_pymavlink_byte_for_byte(link, u, lockstep):
     ref = mavlink.MAVLink(None, srcSystem=7, srcComponent=mavlink.MAV_COMP_ID_AUTOPILOT1)
